@@ -1,0 +1,286 @@
+//! Writing the 2.5D stack: `composite.png`, `layers/layer-KK.png`,
+//! `layers/depth-KK.png`, `normals.png` and `manifest.json`.
+//!
+//! Encodings (also in `docs/scene-spec.md`):
+//! - layer images are RGBA8 with straight alpha: the layer's shaded colour and the
+//!   opacity it was composited with; (0, 0, 0, 0) where the layer has no sample;
+//! - depth images are 16-bit grey: 0 = no sample, 1..=65535 map linearly onto
+//!   [near, far] of view depth (`view = near + (v − 1) / 65534 · (far − near)`);
+//! - `normals.png` is 16-bit RGB `n · 0.5 + 0.5` of the first surface's view-space
+//!   normal (as modelled; +Z towards the viewer); all zero where there is no surface.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+use image::{ExtendedColorType, ImageEncoder};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::composite::quantize;
+use crate::error::{RenderError, Result};
+use crate::gpu::AdapterSummary;
+use crate::layers::{LayerStack, LayerStats};
+use crate::scene::Scene;
+
+/// Which renderer produced an image.
+#[derive(Clone, Debug, Serialize)]
+pub struct RendererInfo {
+    /// `"gpu-depth-peeling"` or `"cpu-reference"`.
+    pub strategy: String,
+    pub adapter: Option<AdapterSummary>,
+}
+
+/// What the exporter needs from either renderer.
+pub struct Rendered<'a> {
+    pub composite_rgba8: &'a [u8],
+    pub stack: &'a LayerStack,
+    pub stats: LayerStats,
+    pub renderer: RendererInfo,
+    /// Stage name → milliseconds, as measured by the renderer.
+    pub timings: Vec<(String, f64)>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct LayerFiles {
+    pub index: usize,
+    pub colour: String,
+    pub depth: String,
+    /// Pixels with a sample in this layer.
+    pub coverage: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct MeshInfo {
+    pub id: usize,
+    pub name: String,
+    pub triangles: usize,
+    pub degenerate_triangles: usize,
+    pub normals_from_file: bool,
+    pub visible: bool,
+    pub colour: [f64; 3],
+    pub opacity: f64,
+    pub importance: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Manifest {
+    pub renderer_version: String,
+    pub scene_hash: String,
+    pub width: u32,
+    pub height: u32,
+    pub renderer: RendererInfo,
+    pub composite: String,
+    pub normals: String,
+    pub layers: Vec<LayerFiles>,
+    pub layer_stats: LayerStats,
+    /// Column-major 4×4 matrices, wgpu conventions (NDC z in [0, 1], +Y up in NDC,
+    /// pixel (0, 0) top-left, pixel centres at +0.5).
+    pub model_matrix: [f64; 16],
+    pub view_matrix: [f64; 16],
+    pub projection_matrix: [f64; 16],
+    pub projection: crate::spec::Projection,
+    /// View depths of the clip planes; depth images map [near, far] linearly.
+    pub near: f64,
+    pub far: f64,
+    /// Hits closer than this (fraction of far − near) form one sample.
+    pub depth_merge_epsilon: f32,
+    pub model: ModelInfo,
+    pub meshes: Vec<MeshInfo>,
+    /// Stage → milliseconds, including `encode` for writing these files.
+    pub timings_ms: serde_json::Map<String, serde_json::Value>,
+    /// The scene spec with every default filled in.
+    pub scene: crate::spec::SceneSpec,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelInfo {
+    pub source: String,
+    pub content_hash: String,
+    pub triangles: usize,
+    pub vertices: usize,
+    pub bounding_sphere_centre: [f64; 3],
+    pub bounding_sphere_radius: f64,
+}
+
+/// PNG encoding tuned for speed: fast deflate, and the cheap `Sub` filter that does
+/// well on rendered images (`Adaptive` costs ~3× more for ~10 % smaller files).
+pub fn encode_png(path: &Path, bytes: &[u8], width: u32, height: u32, colour: ExtendedColorType) -> Result<()> {
+    let file = std::fs::File::create(path).map_err(|e| RenderError::io(path, e))?;
+    let writer = std::io::BufWriter::new(file);
+    PngEncoder::new_with_quality(writer, CompressionType::Fast, FilterType::Sub)
+        .write_image(bytes, width, height, colour)
+        .map_err(|e| RenderError::Encode {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+}
+
+/// Encodes an RGBA8 image to PNG bytes in memory (for serving stimuli).
+pub fn png_bytes(rgba8: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub)
+        .write_image(rgba8, width, height, ExtendedColorType::Rgba8)
+        .map_err(|e| RenderError::Encode {
+            path: PathBuf::from("<memory>"),
+            message: e.to_string(),
+        })?;
+    Ok(out)
+}
+
+pub fn depth_to_u16(depth: f32, covered: bool) -> u16 {
+    if !covered {
+        return 0;
+    }
+    let d = if depth.is_nan() { 0.0 } else { depth.clamp(0.0, 1.0) };
+    1 + (d as f64 * 65534.0).round() as u16
+}
+
+pub fn normal_to_u16(c: f32) -> u16 {
+    let c = if c.is_nan() { 0.0 } else { c };
+    let v = (c * 0.5 + 0.5).clamp(0.0, 1.0);
+    (v as f64 * 65535.0).round() as u16
+}
+
+/// Writes every file of the stack into `dir` and returns the manifest (also written).
+pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
+    let (w, h) = (scene.width(), scene.height());
+    let layers_dir = dir.join("layers");
+    std::fs::create_dir_all(&layers_dir).map_err(|e| RenderError::io(&layers_dir, e))?;
+    let start = Instant::now();
+
+    enum Job<'a> {
+        Composite,
+        Normals,
+        Colour(usize, &'a crate::layers::Layer),
+        Depth(usize, &'a crate::layers::Layer),
+    }
+    let mut jobs = vec![Job::Composite, Job::Normals];
+    for (k, layer) in r.stack.layers.iter().enumerate() {
+        jobs.push(Job::Colour(k, layer));
+        jobs.push(Job::Depth(k, layer));
+    }
+    let name = |k: usize, kind: &str| format!("layers/{kind}-{k:02}.png");
+    jobs.par_iter()
+        .map(|job| match job {
+            Job::Composite => encode_png(&dir.join("composite.png"), r.composite_rgba8, w, h, ExtendedColorType::Rgba8),
+            Job::Normals => {
+                let mut px: Vec<u16> = vec![0; (w * h * 3) as usize];
+                if let Some(first) = r.stack.layers.first() {
+                    for i in 0..(w * h) as usize {
+                        if first.covered(i) {
+                            for c in 0..3 {
+                                px[3 * i + c] = normal_to_u16(first.normal[i][c]);
+                            }
+                        }
+                    }
+                }
+                encode_png(&dir.join("normals.png"), bytemuck::cast_slice(&px), w, h, ExtendedColorType::Rgb16)
+            }
+            Job::Colour(k, layer) => {
+                let bytes: Vec<u8> = layer.rgba.iter().flat_map(|c| c.map(|v| quantize(v as f64))).collect();
+                encode_png(&dir.join(name(*k, "layer")), &bytes, w, h, ExtendedColorType::Rgba8)
+            }
+            Job::Depth(k, layer) => {
+                let px: Vec<u16> = (0..(w * h) as usize).map(|i| depth_to_u16(layer.depth[i], layer.covered(i))).collect();
+                encode_png(&dir.join(name(*k, "depth")), bytemuck::cast_slice(&px), w, h, ExtendedColorType::L16)
+            }
+        })
+        .collect::<Result<Vec<()>>>()?;
+    let encode_ms = start.elapsed().as_secs_f64() * 1e3;
+
+    let mut timings_ms = serde_json::Map::new();
+    for (k, v) in &r.timings {
+        timings_ms.insert(k.clone(), serde_json::json!(round3(*v)));
+    }
+    timings_ms.insert("encode".into(), serde_json::json!(round3(encode_ms)));
+    let cam = &scene.camera;
+    let (centre, radius) = scene.model.bounding_sphere();
+    let manifest = Manifest {
+        renderer_version: crate::VERSION.to_string(),
+        scene_hash: scene.content_hash.clone(),
+        width: w,
+        height: h,
+        renderer: r.renderer.clone(),
+        composite: "composite.png".into(),
+        normals: "normals.png".into(),
+        layers: r
+            .stack
+            .layers
+            .iter()
+            .enumerate()
+            .map(|(k, l)| LayerFiles {
+                index: k,
+                colour: name(k, "layer"),
+                depth: name(k, "depth"),
+                coverage: l.coverage(),
+            })
+            .collect(),
+        layer_stats: r.stats,
+        model_matrix: cam.model.to_cols_array(),
+        view_matrix: cam.view.to_cols_array(),
+        projection_matrix: cam.projection_matrix.to_cols_array(),
+        projection: cam.projection,
+        near: cam.near,
+        far: cam.far,
+        depth_merge_epsilon: crate::layers::DEPTH_MERGE_EPSILON,
+        model: ModelInfo {
+            source: scene.model.source.clone(),
+            content_hash: scene.model.content_hash.clone(),
+            triangles: scene.model.triangle_count(),
+            vertices: scene.model.vertex_count(),
+            bounding_sphere_centre: centre,
+            bounding_sphere_radius: radius,
+        },
+        meshes: scene
+            .model
+            .meshes
+            .iter()
+            .zip(&scene.materials)
+            .enumerate()
+            .map(|(id, (m, mat))| MeshInfo {
+                id,
+                name: m.name.clone(),
+                triangles: m.triangles.len(),
+                degenerate_triangles: m.degenerate_triangles(),
+                normals_from_file: m.normals_from_file,
+                visible: mat.visible,
+                colour: mat.colour,
+                opacity: mat.opacity,
+                importance: mat.importance,
+            })
+            .collect(),
+        timings_ms,
+        scene: scene.spec.clone(),
+    };
+    let path = dir.join("manifest.json");
+    let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
+    std::fs::write(&path, text).map_err(|e| RenderError::io(&path, e))?;
+    Ok(manifest)
+}
+
+fn round3(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depth_encoding_reserves_zero_for_no_sample() {
+        assert_eq!(depth_to_u16(0.5, false), 0);
+        assert_eq!(depth_to_u16(0.0, true), 1);
+        assert_eq!(depth_to_u16(1.0, true), 65535);
+        assert_eq!(depth_to_u16(f32::NAN, true), 1);
+        assert_eq!(depth_to_u16(2.0, true), 65535);
+    }
+
+    #[test]
+    fn normal_encoding_maps_minus_one_to_one_onto_the_full_range() {
+        assert_eq!(normal_to_u16(-1.0), 0);
+        assert_eq!(normal_to_u16(1.0), 65535);
+        assert_eq!(normal_to_u16(0.0), 32768);
+        assert_eq!(normal_to_u16(f32::NAN), 32768);
+    }
+}

@@ -1,0 +1,155 @@
+//! Choosing a graphics adapter: prefer a discrete GPU, accept a CPU rasteriser
+//! (Mesa lavapipe), let `DIAPHANE_ADAPTER` override.
+
+use serde::Serialize;
+
+use crate::error::{RenderError, Result};
+
+/// Which adapter to use.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum AdapterChoice {
+    /// Best available: discrete > integrated > virtual > CPU > other; Vulkan first.
+    Auto,
+    /// A CPU rasteriser only (lavapipe, llvmpipe).
+    Cpu,
+    /// A hardware GPU only.
+    Gpu,
+    /// The first adapter whose "name (backend)" contains this, case-insensitively.
+    Named(String),
+}
+
+impl AdapterChoice {
+    /// Reads `DIAPHANE_ADAPTER` (`cpu`, `gpu`, `auto` or a name substring).
+    pub fn from_env() -> AdapterChoice {
+        AdapterChoice::parse(&std::env::var("DIAPHANE_ADAPTER").unwrap_or_default())
+    }
+
+    pub fn parse(s: &str) -> AdapterChoice {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "" | "auto" => AdapterChoice::Auto,
+            "cpu" => AdapterChoice::Cpu,
+            "gpu" => AdapterChoice::Gpu,
+            other => AdapterChoice::Named(other.to_string()),
+        }
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            AdapterChoice::Auto => "any adapter".into(),
+            AdapterChoice::Cpu => "DIAPHANE_ADAPTER=cpu (a CPU rasteriser)".into(),
+            AdapterChoice::Gpu => "DIAPHANE_ADAPTER=gpu (a hardware GPU)".into(),
+            AdapterChoice::Named(n) => format!("DIAPHANE_ADAPTER={n:?}"),
+        }
+    }
+}
+
+/// What the manifest and benchmarks record about the adapter.
+#[derive(Clone, Debug, Serialize, PartialEq, Eq)]
+pub struct AdapterSummary {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+    pub driver_info: String,
+}
+
+impl AdapterSummary {
+    pub fn from_info(info: &wgpu::AdapterInfo) -> AdapterSummary {
+        AdapterSummary {
+            name: info.name.clone(),
+            backend: format!("{:?}", info.backend),
+            device_type: format!("{:?}", info.device_type),
+            driver: info.driver.clone(),
+            driver_info: info.driver_info.clone(),
+        }
+    }
+
+    pub fn label(&self) -> String {
+        format!("{} ({}, {})", self.name, self.backend, self.device_type)
+    }
+}
+
+fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
+    use wgpu::{Backend, DeviceType};
+    let device = match info.device_type {
+        DeviceType::DiscreteGpu => 0,
+        DeviceType::IntegratedGpu => 1,
+        DeviceType::VirtualGpu => 2,
+        DeviceType::Cpu => 3,
+        DeviceType::Other => 4,
+    };
+    let backend = match info.backend {
+        Backend::Vulkan => 0,
+        Backend::Metal => 1,
+        Backend::Dx12 => 2,
+        Backend::Gl => 3,
+        _ => 4,
+    };
+    (device, backend)
+}
+
+fn is_cpu(info: &wgpu::AdapterInfo) -> bool {
+    let name = info.name.to_ascii_lowercase();
+    info.device_type == wgpu::DeviceType::Cpu || name.contains("llvmpipe") || name.contains("lavapipe") || name.contains("softpipe")
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12 | wgpu::Backends::GL;
+    // Validation layers are slow and absent on servers; wgpu's own validation stays on.
+    desc.flags = wgpu::InstanceFlags::empty().with_env();
+    wgpu::Instance::new(desc)
+}
+
+/// Every adapter wgpu can see, best first.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    let instance = instance();
+    let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    adapters.sort_by_key(|a| rank(&a.get_info()));
+    adapters.iter().map(|a| AdapterSummary::from_info(&a.get_info())).collect()
+}
+
+/// Picks the adapter `choice` asks for.
+pub(crate) fn choose(choice: &AdapterChoice) -> Result<(wgpu::Instance, wgpu::Adapter)> {
+    let instance = instance();
+    let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    adapters.sort_by_key(|a| rank(&a.get_info()));
+    let found: Vec<String> = adapters.iter().map(|a| AdapterSummary::from_info(&a.get_info()).label()).collect();
+    let pick = adapters.into_iter().find(|a| {
+        let info = a.get_info();
+        match choice {
+            AdapterChoice::Auto => true,
+            AdapterChoice::Cpu => is_cpu(&info),
+            AdapterChoice::Gpu => !is_cpu(&info) && info.device_type != wgpu::DeviceType::Other,
+            AdapterChoice::Named(n) => AdapterSummary::from_info(&info).label().to_ascii_lowercase().contains(n.as_str()),
+        }
+    });
+    match pick {
+        Some(a) => Ok((instance, a)),
+        None => Err(RenderError::NoAdapter {
+            wanted: choice.describe(),
+            found,
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn choices_parse() {
+        assert_eq!(AdapterChoice::parse(""), AdapterChoice::Auto);
+        assert_eq!(AdapterChoice::parse(" CPU "), AdapterChoice::Cpu);
+        assert_eq!(AdapterChoice::parse("gpu"), AdapterChoice::Gpu);
+        assert_eq!(AdapterChoice::parse("NVIDIA"), AdapterChoice::Named("nvidia".into()));
+    }
+
+    #[test]
+    fn a_missing_adapter_names_what_was_found_and_how_to_get_one() {
+        let e = choose(&AdapterChoice::Named("no such adapter 1234".into())).unwrap_err().to_string();
+        assert!(e.contains("no such adapter 1234"), "{e}");
+        assert!(e.contains("mesa-vulkan-drivers"), "{e}");
+        assert!(e.contains("Found:"), "{e}");
+    }
+}

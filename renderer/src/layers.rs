@@ -1,0 +1,234 @@
+//! The 2.5D layer stack, as both renderers produce it, and the comparison of two
+//! stacks that the tests and the accuracy study use.
+//!
+//! Layer `k` at a pixel is the k-th *sample* along that pixel's ray, counted front to
+//! back, where a sample is a group of surface hits closer together than
+//! [`DEPTH_MERGE_EPSILON`] (see `docs/peeling.md`): coincident surfaces form one
+//! sample, represented by the hit of the lowest mesh index (then the lowest triangle
+//! index), and the sample's depth is that of its nearest hit.
+
+use serde::Serialize;
+
+/// Hits closer than this in normalised depth (a fraction of far − near) are one
+/// sample. It must exceed the disagreement between the GPU's interpolated depth and
+/// the CPU's ray parameter (about 1e-7 for f32 interpolation) by orders of magnitude,
+/// so that both renderers group the same hits, and stay well below the depth
+/// tolerance of the tests (1e-4) and any real gap between surfaces (one pixel of the
+/// fitted model at 512² is about 2e-3 of the depth range).
+pub const DEPTH_MERGE_EPSILON: f32 = 1e-5;
+
+/// Mesh value of a pixel with no sample in a layer (meshes are stored as index + 1).
+pub const NO_SAMPLE: u32 = 0;
+
+#[derive(Clone, Debug, Default)]
+pub struct Layer {
+    /// Normalised depth in [0, 1]; 0 where there is no sample.
+    pub depth: Vec<f32>,
+    /// Mesh index + 1; [`NO_SAMPLE`] where there is none.
+    pub mesh: Vec<u32>,
+    /// Unit view-space normal as modelled (may face away from the viewer); zero where
+    /// there is no sample.
+    pub normal: Vec<[f32; 3]>,
+    /// Straight colour and the opacity used in compositing; zero where no sample.
+    pub rgba: Vec<[f32; 4]>,
+}
+
+impl Layer {
+    pub fn empty(pixels: usize) -> Layer {
+        Layer {
+            depth: vec![0.0; pixels],
+            mesh: vec![NO_SAMPLE; pixels],
+            normal: vec![[0.0; 3]; pixels],
+            rgba: vec![[0.0; 4]; pixels],
+        }
+    }
+
+    pub fn covered(&self, i: usize) -> bool {
+        self.mesh[i] != NO_SAMPLE
+    }
+
+    pub fn coverage(&self) -> usize {
+        self.mesh.iter().filter(|&&m| m != NO_SAMPLE).count()
+    }
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct LayerStack {
+    pub width: u32,
+    pub height: u32,
+    pub layers: Vec<Layer>,
+}
+
+impl LayerStack {
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// Normalised distance from layer `k`'s sample at pixel `i` to the next sample
+    /// along the ray (thesis eq. 2.1), or `None` if either is missing.
+    pub fn next_distance(&self, k: usize, i: usize) -> Option<f32> {
+        let here = self.layers.get(k)?;
+        let next = self.layers.get(k + 1)?;
+        (here.covered(i) && next.covered(i)).then(|| next.depth[i] - here.depth[i])
+    }
+
+    /// Number of samples along each pixel's ray.
+    pub fn depth_complexity(&self) -> Vec<u32> {
+        (0..self.pixels())
+            .map(|i| self.layers.iter().filter(|l| l.covered(i)).count() as u32)
+            .collect()
+    }
+}
+
+/// How many layers a render peeled and whether the budget cut any off.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct LayerStats {
+    pub budget: u32,
+    /// Layers peeled and composited (≤ budget).
+    pub rendered: u32,
+    /// True when no sample lies beyond the last rendered layer.
+    pub complete: bool,
+    /// The scene's depth complexity (most samples along any ray) when known: always
+    /// when complete, and when `layers.measure_depth_complexity` asked for it.
+    pub needed: Option<u32>,
+}
+
+/// Agreement of one layer of two stacks, `a` usually the GPU and `b` the reference.
+#[derive(Clone, Debug, Serialize)]
+pub struct LayerAgreement {
+    pub layer: usize,
+    /// Fraction of all pixels where both have a sample or both have none.
+    pub coverage: f64,
+    /// Pixels where both have a sample.
+    pub both: usize,
+    /// Largest |depth difference| over pixels where both have a sample.
+    pub max_depth_error: f32,
+    /// Pixels (of `both`) whose depth differs by more than the tolerance.
+    pub depth_outliers: usize,
+    /// Pixels (of `both`) whose representative mesh differs.
+    pub mesh_mismatches: usize,
+    /// Pixels (of `both`) whose normals differ by more than the tolerance (radians).
+    pub normal_outliers: usize,
+    /// Largest per-channel difference of colour and opacity over `both`.
+    pub max_rgba_error: f32,
+    /// Any NaN or infinity in either layer.
+    pub non_finite: usize,
+}
+
+/// Compares `a` and `b` layer by layer (missing layers count as empty).
+pub fn compare(a: &LayerStack, b: &LayerStack, depth_tolerance: f32, normal_tolerance_rad: f32) -> Vec<LayerAgreement> {
+    assert_eq!((a.width, a.height), (b.width, b.height), "stacks of different sizes");
+    let n = a.pixels();
+    let empty = Layer::empty(n);
+    let cos_tol = normal_tolerance_rad.cos();
+    (0..a.layers.len().max(b.layers.len()))
+        .map(|k| {
+            let la = a.layers.get(k).unwrap_or(&empty);
+            let lb = b.layers.get(k).unwrap_or(&empty);
+            let mut agree = 0usize;
+            let mut r = LayerAgreement {
+                layer: k,
+                coverage: 0.0,
+                both: 0,
+                max_depth_error: 0.0,
+                depth_outliers: 0,
+                mesh_mismatches: 0,
+                normal_outliers: 0,
+                max_rgba_error: 0.0,
+                non_finite: 0,
+            };
+            for l in [la, lb] {
+                r.non_finite += l.depth.iter().filter(|v| !v.is_finite()).count();
+                r.non_finite += l.normal.iter().flatten().filter(|v| !v.is_finite()).count();
+                r.non_finite += l.rgba.iter().flatten().filter(|v| !v.is_finite()).count();
+            }
+            for i in 0..n {
+                let (ca, cb) = (la.covered(i), lb.covered(i));
+                if ca == cb {
+                    agree += 1;
+                }
+                if !(ca && cb) {
+                    continue;
+                }
+                r.both += 1;
+                let e = (la.depth[i] - lb.depth[i]).abs();
+                r.max_depth_error = r.max_depth_error.max(e);
+                if !(e <= depth_tolerance) {
+                    r.depth_outliers += 1;
+                }
+                if la.mesh[i] != lb.mesh[i] {
+                    r.mesh_mismatches += 1;
+                }
+                let (na, nb) = (la.normal[i], lb.normal[i]);
+                let dot = na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2];
+                if !(dot >= cos_tol) {
+                    r.normal_outliers += 1;
+                }
+                for c in 0..4 {
+                    r.max_rgba_error = r.max_rgba_error.max((la.rgba[i][c] - lb.rgba[i][c]).abs());
+                }
+            }
+            r.coverage = if n == 0 { 1.0 } else { agree as f64 / n as f64 };
+            r
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stack(depths: &[&[Option<f32>]]) -> LayerStack {
+        let n = depths[0].len();
+        LayerStack {
+            width: n as u32,
+            height: 1,
+            layers: depths
+                .iter()
+                .map(|l| {
+                    let mut layer = Layer::empty(n);
+                    for (i, d) in l.iter().enumerate() {
+                        if let Some(d) = d {
+                            layer.depth[i] = *d;
+                            layer.mesh[i] = 1;
+                            layer.normal[i] = [0.0, 0.0, 1.0];
+                        }
+                    }
+                    layer
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn next_distance_needs_both_samples() {
+        let s = stack(&[&[Some(0.1), Some(0.2)], &[Some(0.5), None]]);
+        assert!((s.next_distance(0, 0).unwrap() - 0.4).abs() < 1e-7);
+        assert_eq!(s.next_distance(0, 1), None);
+        assert_eq!(s.next_distance(1, 0), None);
+        assert_eq!(s.depth_complexity(), vec![2, 1]);
+    }
+
+    #[test]
+    fn comparison_counts_coverage_and_depth_outliers() {
+        let a = stack(&[&[Some(0.1), Some(0.2), None, None], &[Some(0.3), None, None, None]]);
+        let b = stack(&[&[Some(0.1), Some(0.21), Some(0.4), None]]);
+        let r = compare(&a, &b, 1e-4, 0.01);
+        assert_eq!(r.len(), 2);
+        assert_eq!(r[0].coverage, 0.75);
+        assert_eq!(r[0].both, 2);
+        assert_eq!(r[0].depth_outliers, 1);
+        assert!((r[0].max_depth_error - 0.01).abs() < 1e-6);
+        assert_eq!(r[1].coverage, 0.75, "a missing layer counts as empty");
+    }
+
+    #[test]
+    fn comparison_flags_non_finite_values() {
+        let mut a = stack(&[&[Some(0.1)]]);
+        a.layers[0].depth[0] = f32::NAN;
+        let b = stack(&[&[Some(0.1)]]);
+        let r = compare(&a, &b, 1e-4, 0.01);
+        assert_eq!(r[0].non_finite, 1);
+        assert_eq!(r[0].depth_outliers, 1, "NaN is never within tolerance");
+    }
+}

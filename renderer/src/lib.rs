@@ -1,0 +1,31 @@
+//! Diaphane's renderer: semi-transparent surfaces peeled into an exact 2.5D layer
+//! stack on the GPU (wgpu, headless), with an independent CPU ray-casting reference.
+//!
+//! The renderer knows nothing of HTTP, databases or studies. Its API:
+//! - [`SceneSpec::from_json`] → [`Scene::resolve`] (load the model, fit the view);
+//! - [`GpuRenderer::render`] (depth peeling) or [`Reference::render`] (exact ray casting);
+//! - [`Reference::samples`] to probe what lies under a pixel;
+//! - [`export::write`] for the files of the 2.5D stack and the manifest.
+
+pub mod camera;
+pub mod composite;
+pub mod error;
+pub mod export;
+pub mod geometry;
+pub mod gpu;
+pub mod layers;
+pub mod modelgen;
+pub mod reference;
+pub mod scene;
+pub mod shading;
+pub mod spec;
+
+pub use error::{RenderError, Result};
+pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer};
+pub use layers::{LayerStack, LayerStats};
+pub use reference::Reference;
+pub use scene::{ModelRoot, Scene};
+pub use spec::SceneSpec;
+
+/// Version recorded in manifests and mixed into scene hashes.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

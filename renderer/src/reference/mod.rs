@@ -1,0 +1,221 @@
+//! The exact CPU reference: ray casting with a BVH, every intersection per pixel,
+//! sorted front to back and grouped into samples by the same rule the GPU peels by.
+//!
+//! It shares no code with the GPU path except the scene (camera, materials) and the
+//! Rust mirrors of shading and compositing, so the two are independent oracles for
+//! each other. It is also how the platform answers "what exactly is under this
+//! pixel" (ground truth for gauge figures and depth questions): [`Reference::samples`].
+
+mod bvh;
+
+use std::time::Instant;
+
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+pub use bvh::{Bvh, Hit, Triangle};
+
+use crate::composite::{quantize, Accum};
+use crate::layers::{Layer, LayerStack, LayerStats, DEPTH_MERGE_EPSILON};
+use crate::scene::Scene;
+use crate::shading::shade;
+
+/// Below this squared length an interpolated normal is treated as vanished (opposite
+/// vertex normals across a fold) and the triangle's own normal is used; the shader
+/// uses the same threshold.
+pub const VANISHED_NORMAL_LEN2: f64 = 1e-12;
+
+/// One sample along a ray: a group of coincident hits.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    /// Normalised depth of the group's nearest hit.
+    pub depth: f64,
+    /// View depth (distance along the view direction) of that hit.
+    pub view_depth: f64,
+    /// Representative hit: lowest mesh index, then lowest triangle index in the group.
+    pub mesh: u32,
+    pub triangle: u32,
+    /// View-space point of the representative hit.
+    pub view_pos: DVec3,
+    /// Unit view-space normal as modelled (interpolated vertex normals).
+    pub normal: DVec3,
+    /// How many hits were merged into this sample (2 for a shared face).
+    pub hits: u32,
+}
+
+pub struct Reference<'a> {
+    scene: &'a Scene,
+    tris: Vec<Triangle>,
+    /// View-space unit vertex normals per triangle.
+    normals: Vec<[DVec3; 3]>,
+    bvh: Bvh,
+}
+
+/// Result of a reference render.
+pub struct ReferenceImage {
+    pub stack: LayerStack,
+    /// Straight RGBA after compositing the budgeted layers over the background.
+    pub composite: Vec<[f32; 4]>,
+    pub composite_rgba8: Vec<u8>,
+    pub stats: LayerStats,
+    /// Wall time of casting every ray and shading every sample.
+    pub cast_ms: f64,
+}
+
+impl<'a> Reference<'a> {
+    pub fn new(scene: &'a Scene) -> Reference<'a> {
+        let mv = scene.camera.model_view();
+        let normal_matrix = DMat3::from_mat4(mv).inverse().transpose();
+        let mut tris = Vec::with_capacity(scene.model.triangle_count());
+        let mut normals = Vec::with_capacity(tris.capacity());
+        for (mesh_index, mesh) in scene.visible_meshes() {
+            for (prim, t) in mesh.triangles.iter().enumerate() {
+                let v = t.map(|i| mv.transform_point3(DVec3::from(mesh.positions[i as usize].map(f64::from))));
+                let n = t.map(|i| {
+                    (normal_matrix * DVec3::from(mesh.normals[i as usize].map(f64::from)))
+                        .try_normalize()
+                        .unwrap_or(DVec3::Z)
+                });
+                tris.push(Triangle {
+                    v,
+                    mesh: mesh_index as u32,
+                    prim: prim as u32,
+                });
+                normals.push(n);
+            }
+        }
+        let bvh = Bvh::build(&tris);
+        Reference {
+            scene,
+            tris,
+            normals,
+            bvh,
+        }
+    }
+
+    /// Every sample along the ray through continuous pixel coordinate (x, y), front to
+    /// back (pixel centres are at +0.5).
+    pub fn samples(&self, x: f64, y: f64) -> Vec<Sample> {
+        let cam = &self.scene.camera;
+        let (origin, dir) = cam.ray(x, y);
+        let mut hits: Vec<Hit> = Vec::new();
+        self.bvh.for_each_hit(&self.tris, origin, dir, cam.near, cam.far, |h| hits.push(h));
+        let key = |h: &Hit| {
+            let t = &self.tris[h.triangle as usize];
+            (t.mesh, t.prim)
+        };
+        hits.sort_by(|a, b| a.t.total_cmp(&b.t).then(key(a).cmp(&key(b))));
+        let eps = DEPTH_MERGE_EPSILON as f64;
+        let mut samples = Vec::new();
+        let mut i = 0;
+        while i < hits.len() {
+            // A group runs from its nearest hit to every hit within eps of it.
+            let d0 = cam.normalized_depth(hits[i].t);
+            let mut j = i + 1;
+            while j < hits.len() && cam.normalized_depth(hits[j].t) <= d0 + eps {
+                j += 1;
+            }
+            let rep = hits[i..j].iter().min_by_key(|h| key(h)).expect("non-empty group");
+            samples.push(self.sample(rep, d0, hits[i].t, origin + dir * rep.t, (j - i) as u32));
+            i = j;
+        }
+        samples
+    }
+
+    fn sample(&self, hit: &Hit, depth: f64, view_depth: f64, view_pos: DVec3, merged: u32) -> Sample {
+        let tri = &self.tris[hit.triangle as usize];
+        let [n0, n1, n2] = self.normals[hit.triangle as usize];
+        let n = n0 * hit.bary[0] + n1 * hit.bary[1] + n2 * hit.bary[2];
+        let normal = if n.length_squared() < VANISHED_NORMAL_LEN2 {
+            // The triangle's own normal by its winding.
+            (tri.v[1] - tri.v[0]).cross(tri.v[2] - tri.v[0]).try_normalize().unwrap_or(DVec3::Z)
+        } else {
+            n.normalize()
+        };
+        Sample {
+            depth,
+            view_depth,
+            mesh: tri.mesh,
+            triangle: tri.prim,
+            view_pos,
+            normal,
+            hits: merged,
+        }
+    }
+
+    /// Straight colour and opacity of a sample, as it is composited.
+    pub fn shade_sample(&self, s: &Sample) -> ([f64; 3], f64) {
+        let scene = self.scene;
+        let m = &scene.materials[s.mesh as usize];
+        let to_eye = scene.camera.to_eye(s.view_pos);
+        (shade(m.colour, s.normal, to_eye, &scene.lights, &scene.shading), m.opacity)
+    }
+
+    /// Renders the whole image: the layer stack up to the scene's layer budget and the
+    /// composite of those layers.
+    pub fn render(&self) -> ReferenceImage {
+        let scene = self.scene;
+        let (w, h) = (scene.width() as usize, scene.height() as usize);
+        let budget = scene.layer_budget() as usize;
+        let start = Instant::now();
+        let rows: Vec<(Vec<Vec<Sample>>, Vec<[f64; 4]>)> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                let mut samples = Vec::with_capacity(w);
+                let mut colours = Vec::with_capacity(w);
+                for x in 0..w {
+                    let s = self.samples(x as f64 + 0.5, y as f64 + 0.5);
+                    let mut acc = Accum::EMPTY;
+                    for sample in s.iter().take(budget) {
+                        let (c, a) = self.shade_sample(sample);
+                        acc.under(c, a);
+                    }
+                    colours.push(acc.over_background(scene.background));
+                    samples.push(s);
+                }
+                (samples, colours)
+            })
+            .collect();
+        let cast_ms = start.elapsed().as_secs_f64() * 1e3;
+
+        let needed = rows.iter().flat_map(|(s, _)| s.iter().map(|v| v.len())).max().unwrap_or(0);
+        let rendered = needed.min(budget);
+        let mut layers = vec![Layer::empty(w * h); rendered];
+        let mut composite = Vec::with_capacity(w * h);
+        for (y, (samples, colours)) in rows.into_iter().enumerate() {
+            for (x, s) in samples.iter().enumerate() {
+                let i = y * w + x;
+                for (k, sample) in s.iter().take(rendered).enumerate() {
+                    let (c, a) = self.shade_sample(sample);
+                    let l = &mut layers[k];
+                    l.depth[i] = sample.depth as f32;
+                    l.mesh[i] = sample.mesh + 1;
+                    l.normal[i] = sample.normal.as_vec3().to_array();
+                    l.rgba[i] = [c[0] as f32, c[1] as f32, c[2] as f32, a as f32];
+                }
+            }
+            composite.extend(colours.iter().map(|c| c.map(|v| v as f32)));
+        }
+        let composite_rgba8 = composite.iter().flat_map(|c| c.map(|v| quantize(v as f64))).collect();
+        ReferenceImage {
+            stack: LayerStack {
+                width: w as u32,
+                height: h as u32,
+                layers,
+            },
+            composite,
+            composite_rgba8,
+            stats: LayerStats {
+                budget: budget as u32,
+                rendered: rendered as u32,
+                complete: needed <= budget,
+                needed: Some(needed as u32),
+            },
+            cast_ms,
+        }
+    }
+
+    pub fn triangles(&self) -> usize {
+        self.tris.len()
+    }
+}

@@ -1,0 +1,277 @@
+//! A resolved scene: the validated spec with the model loaded, the view fitted,
+//! defaults filled in and a content hash that names the stimulus.
+
+use std::collections::HashMap;
+use std::path::{Component, Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use glam::DVec3;
+use serde::Serialize;
+
+use crate::camera::Camera;
+use crate::error::{RenderError, Result};
+use crate::geometry::{load_obj, Model};
+use crate::spec::{SceneSpec, ShadingSpec};
+
+/// Colours of meshes without a colour of their own, by mesh index: a light neutral
+/// for the first (outer) mesh and saturated, distinguishable hues for inner ones.
+pub const PALETTE: [[f64; 3]; 6] = [
+    [0.85, 0.85, 0.82],
+    [0.86, 0.30, 0.26],
+    [0.26, 0.52, 0.86],
+    [0.35, 0.70, 0.30],
+    [0.90, 0.62, 0.20],
+    [0.60, 0.40, 0.80],
+];
+
+/// Most meshes a scene may draw: the GPU keys its coincident-surface tie-break on
+/// `mesh / 65536` in a 32-bit depth buffer, which is exact below this count.
+pub const MAX_MESHES: usize = 65_535;
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Material {
+    pub colour: [f64; 3],
+    pub opacity: f64,
+    pub importance: f64,
+    pub visible: bool,
+}
+
+/// A directional light with its direction normalised, in view space.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Light {
+    pub direction: [f64; 3],
+    /// Colour × intensity.
+    pub radiance: [f64; 3],
+}
+
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub spec: SceneSpec,
+    pub model: Arc<Model>,
+    pub camera: Camera,
+    /// One per mesh of the model, in model order.
+    pub materials: Vec<Material>,
+    pub lights: Vec<Light>,
+    pub shading: ShadingSpec,
+    pub background: [f64; 4],
+    /// blake3 (hex) of the resolved spec, the model's bytes and the renderer version.
+    pub content_hash: String,
+}
+
+impl Scene {
+    /// Loads the model through `models` and resolves every default.
+    pub fn resolve(spec: SceneSpec, models: &ModelRoot) -> Result<Scene> {
+        spec.validate()?;
+        let model = models.load(&spec.model)?;
+        Scene::with_model(spec, model)
+    }
+
+    /// Resolves a spec against an already loaded model.
+    pub fn with_model(spec: SceneSpec, model: Arc<Model>) -> Result<Scene> {
+        spec.validate()?;
+        if model.meshes.len() > MAX_MESHES {
+            return Err(RenderError::Limit(format!(
+                "{} has {} meshes; at most {MAX_MESHES}",
+                model.source,
+                model.meshes.len()
+            )));
+        }
+        for name in spec.meshes.keys() {
+            if model.mesh_index(name).is_none() {
+                let names: Vec<&str> = model.meshes.iter().map(|m| m.name.as_str()).collect();
+                return Err(RenderError::spec(
+                    format!("meshes.{name}"),
+                    format!("{} has no mesh named {name:?} (it has: {})", spec.model, names.join(", ")),
+                ));
+            }
+        }
+        let materials = model
+            .meshes
+            .iter()
+            .enumerate()
+            .map(|(i, mesh)| {
+                let o = spec.meshes.get(&mesh.name).cloned().unwrap_or_default();
+                let colour = o
+                    .colour
+                    .or(spec.material.colour)
+                    .map(|c| c.rgb())
+                    .unwrap_or(PALETTE[i % PALETTE.len()]);
+                Material {
+                    colour,
+                    opacity: o.opacity.unwrap_or(spec.material.opacity),
+                    importance: o.importance.unwrap_or(spec.material.importance),
+                    visible: o.visible.unwrap_or(true),
+                }
+            })
+            .collect();
+        let lights = spec
+            .lights
+            .iter()
+            .map(|l| {
+                let d = DVec3::from(l.direction).normalize();
+                let c = l.colour.rgb();
+                Light {
+                    direction: d.into(),
+                    radiance: [c[0] * l.intensity, c[1] * l.intensity, c[2] * l.intensity],
+                }
+            })
+            .collect();
+        let (centre, radius) = model.bounding_sphere();
+        let camera = Camera::fit(&spec.camera, spec.size, centre, radius);
+        let content_hash = {
+            let mut h = blake3::Hasher::new();
+            h.update(crate::VERSION.as_bytes());
+            h.update(b"\0");
+            h.update(model.content_hash.as_bytes());
+            h.update(b"\0");
+            h.update(serde_json::to_string(&spec).expect("a spec always serialises").as_bytes());
+            h.finalize().to_hex().to_string()
+        };
+        Ok(Scene {
+            shading: spec.shading.clone(),
+            background: spec.background.0,
+            spec,
+            model,
+            camera,
+            materials,
+            lights,
+            content_hash,
+        })
+    }
+
+    pub fn width(&self) -> u32 {
+        self.camera.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.camera.height
+    }
+
+    pub fn layer_budget(&self) -> u32 {
+        self.spec.layers.max
+    }
+
+    /// Meshes that are drawn, with their index.
+    pub fn visible_meshes(&self) -> impl Iterator<Item = (usize, &crate::geometry::Mesh)> {
+        self.model.meshes.iter().enumerate().filter(|(i, _)| self.materials[*i].visible)
+    }
+}
+
+/// Where relative model paths of scene specs are resolved, with a cache of loaded
+/// models keyed by path, size and modification time.
+pub struct ModelRoot {
+    root: PathBuf,
+    cache: Mutex<HashMap<PathBuf, (u64, Option<std::time::SystemTime>, Arc<Model>)>>,
+}
+
+impl ModelRoot {
+    pub fn new(root: impl Into<PathBuf>) -> ModelRoot {
+        ModelRoot {
+            root: root.into(),
+            cache: Mutex::new(HashMap::new()),
+        }
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Joins a spec's model path to the root. Absolute paths and `..` are refused, so a
+    /// scene spec can never reach outside the root.
+    pub fn resolve_path(&self, model: &str) -> Result<PathBuf> {
+        let rel = Path::new(model);
+        let mut clean = PathBuf::new();
+        for c in rel.components() {
+            match c {
+                Component::Normal(part) => clean.push(part),
+                Component::CurDir => {}
+                _ => {
+                    return Err(RenderError::spec(
+                        "model",
+                        format!(
+                            "{model:?} must be a relative path inside the model root ({}) without `..`",
+                            self.root.display()
+                        ),
+                    ));
+                }
+            }
+        }
+        if clean.as_os_str().is_empty() {
+            return Err(RenderError::spec("model", "must name an OBJ file"));
+        }
+        Ok(self.root.join(clean))
+    }
+
+    pub fn load(&self, model: &str) -> Result<Arc<Model>> {
+        let path = self.resolve_path(model)?;
+        let meta = std::fs::metadata(&path).map_err(|e| RenderError::Model {
+            file: path.clone(),
+            line: None,
+            message: format!("cannot read: {e}"),
+        })?;
+        let stamp = (meta.len(), meta.modified().ok());
+        if let Some((len, modified, m)) = self.cache.lock().expect("model cache poisoned").get(&path)
+            && (*len, *modified) == stamp
+        {
+            return Ok(m.clone());
+        }
+        let mut loaded = load_obj(&path)?;
+        loaded.source = model.to_string();
+        let loaded = Arc::new(loaded);
+        self.cache
+            .lock()
+            .expect("model cache poisoned")
+            .insert(path, (stamp.0, stamp.1, loaded.clone()));
+        Ok(loaded)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn model_paths_cannot_leave_the_root() {
+        let root = ModelRoot::new("/srv/models");
+        assert_eq!(root.resolve_path("models/bunny.obj").unwrap(), Path::new("/srv/models/models/bunny.obj"));
+        assert_eq!(root.resolve_path("./a.obj").unwrap(), Path::new("/srv/models/a.obj"));
+        for bad in ["../secret.obj", "a/../../b.obj", "/etc/passwd", "", "."] {
+            let e = root.resolve_path(bad).unwrap_err().to_string();
+            assert!(e.contains("model"), "{bad}: {e}");
+        }
+    }
+
+    fn two_mesh_model() -> Arc<Model> {
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\no shell\nf 1 2 3\no skull\nf 1 3 2\n";
+        Arc::new(crate::geometry::load_obj_bytes(text.as_bytes(), Path::new("m.obj")).unwrap())
+    }
+
+    #[test]
+    fn overrides_apply_by_name_and_unknown_names_list_the_real_ones() {
+        let spec = SceneSpec::from_json(
+            r#"{"model": "m.obj", "material": {"opacity": 0.3},
+                "meshes": {"skull": {"colour": [1, 0, 0], "opacity": 1, "visible": false}}}"#,
+        )
+        .unwrap();
+        let scene = Scene::with_model(spec, two_mesh_model()).unwrap();
+        assert_eq!(scene.materials[0].opacity, 0.3);
+        assert_eq!(scene.materials[0].colour, PALETTE[0]);
+        assert_eq!(scene.materials[1].colour, [1.0, 0.0, 0.0]);
+        assert!(!scene.materials[1].visible);
+        assert_eq!(scene.visible_meshes().count(), 1);
+
+        let spec = SceneSpec::from_json(r#"{"model": "m.obj", "meshes": {"brain": {"opacity": 1}}}"#).unwrap();
+        let e = Scene::with_model(spec, two_mesh_model()).unwrap_err().to_string();
+        assert!(e.contains("meshes.brain") && e.contains("shell, skull"), "{e}");
+    }
+
+    #[test]
+    fn content_hash_changes_with_any_value_and_not_without() {
+        let a = SceneSpec::from_json(r#"{"model": "m.obj"}"#).unwrap();
+        let mut b = a.clone();
+        b.camera.yaw_deg = 1.0;
+        let h = |s: SceneSpec| Scene::with_model(s, two_mesh_model()).unwrap().content_hash;
+        assert_eq!(h(a.clone()), h(a.clone()));
+        assert_ne!(h(a), h(b));
+    }
+}

@@ -1,0 +1,560 @@
+//! The scene spec: what a person writes in JSON to describe one stimulus.
+//!
+//! Parsing is strict: unknown fields are errors, and every value is range-checked with
+//! the dotted path of the field in the message (`camera.zoom: must be > 0, got -1`).
+//! Defaults are explicit functions so that `docs/scene-spec.md` can quote them and the
+//! resolved spec written to the manifest shows every value that was used.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use serde::{Deserialize, Serialize, Serializer};
+
+use crate::error::{RenderError, Result};
+
+/// Largest image side. wgpu's default `max_texture_dimension_2d` is 8192.
+pub const MAX_SIDE: u32 = 8192;
+/// Largest pixel count (4096²). Each pixel holds about 60 bytes of GPU state while
+/// peeling, so this bounds the renderer's memory to roughly a gigabyte.
+pub const MAX_PIXELS: u64 = 4096 * 4096;
+/// Largest layer budget. Depth complexity of the shipped models stays below 40.
+pub const MAX_LAYERS: u32 = 256;
+/// Most lights a scene may have (a uniform array on the GPU).
+pub const MAX_LIGHTS: usize = 8;
+
+/// A colour in display-referred RGBA, each component in [0, 1].
+///
+/// Written as `[r, g, b]`, `[r, g, b, a]` or `"#rrggbb"` / `"#rrggbbaa"`; always
+/// serialised as `[r, g, b, a]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Colour(pub [f64; 4]);
+
+impl Colour {
+    pub const WHITE: Colour = Colour([1.0, 1.0, 1.0, 1.0]);
+
+    pub fn rgb(&self) -> [f64; 3] {
+        [self.0[0], self.0[1], self.0[2]]
+    }
+
+    pub fn alpha(&self) -> f64 {
+        self.0[3]
+    }
+
+    fn from_hex(s: &str) -> Option<Colour> {
+        let hex = s.strip_prefix('#')?;
+        if !(hex.len() == 6 || hex.len() == 8) || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return None;
+        }
+        let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).ok().map(|v| v as f64 / 255.0);
+        let a = if hex.len() == 8 { byte(6)? } else { 1.0 };
+        Some(Colour([byte(0)?, byte(2)?, byte(4)?, a]))
+    }
+}
+
+impl Serialize for Colour {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        self.0.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Colour {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct ColourVisitor;
+        const EXPECTED: &str = "[r, g, b], [r, g, b, a] with components in [0, 1], or \"#rrggbb\"";
+        impl<'de> Visitor<'de> for ColourVisitor {
+            type Value = Colour;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(EXPECTED)
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> std::result::Result<Colour, E> {
+                Colour::from_hex(v)
+                    .ok_or_else(|| E::custom(format!("colour {v:?} is not \"#rrggbb\" or \"#rrggbbaa\"")))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<Colour, A::Error> {
+                let mut c = [1.0f64; 4];
+                let mut n = 0;
+                while let Some(v) = seq.next_element::<f64>()? {
+                    if n == 4 {
+                        return Err(de::Error::custom(format!("a colour has 3 or 4 components; expected {EXPECTED}")));
+                    }
+                    if !(0.0..=1.0).contains(&v) {
+                        return Err(de::Error::custom(format!("colour component {v} is outside [0, 1]")));
+                    }
+                    c[n] = v;
+                    n += 1;
+                }
+                if n < 3 {
+                    return Err(de::Error::custom(format!("a colour has 3 or 4 components, got {n}")));
+                }
+                Ok(Colour(c))
+            }
+        }
+        d.deserialize_any(ColourVisitor)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Projection {
+    #[default]
+    Orthographic,
+    Perspective,
+}
+
+/// An orbit camera around the fitted model (the model is scaled into the unit sphere).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    #[serde(default)]
+    pub projection: Projection,
+    /// Rotation of the camera around the model's up axis (+Y); positive moves the
+    /// camera towards +X, so the model's right side turns into view.
+    #[serde(default)]
+    pub yaw_deg: f64,
+    /// Elevation of the camera; positive looks down on the model.
+    #[serde(default)]
+    pub pitch_deg: f64,
+    /// Rotation of the image around the viewing axis, counter-clockwise on screen.
+    #[serde(default)]
+    pub roll_deg: f64,
+    /// Magnification; 1 fits the model's bounding sphere into the shorter image side.
+    #[serde(default = "default_zoom")]
+    pub zoom: f64,
+    /// Vertical field of view of the perspective camera, before zoom (shorter image side).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fov_y_deg: Option<f64>,
+    /// Near clipping distance from the camera, in fitted units (the model's bounding
+    /// sphere has radius 1). Defaults to just in front of the sphere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub near: Option<f64>,
+    /// Far clipping distance from the camera, in fitted units. Defaults to just behind
+    /// the sphere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub far: Option<f64>,
+}
+
+fn default_zoom() -> f64 {
+    1.0
+}
+
+pub const DEFAULT_FOV_Y_DEG: f64 = 30.0;
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        CameraSpec {
+            projection: Projection::Orthographic,
+            yaw_deg: 0.0,
+            pitch_deg: 0.0,
+            roll_deg: 0.0,
+            zoom: default_zoom(),
+            fov_y_deg: None,
+            near: None,
+            far: None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LayersSpec {
+    /// Layer budget: at most this many layers are peeled and composited.
+    #[serde(default = "default_max_layers")]
+    pub max: u32,
+    /// When the budget cuts layers off, keep peeling depth only (no shading) to report
+    /// the scene's true depth complexity in the manifest. Costs one cheap pass per
+    /// extra layer, so it is off unless asked for.
+    #[serde(default)]
+    pub measure_depth_complexity: bool,
+}
+
+fn default_max_layers() -> u32 {
+    16
+}
+
+impl Default for LayersSpec {
+    fn default() -> Self {
+        LayersSpec {
+            max: default_max_layers(),
+            measure_depth_complexity: false,
+        }
+    }
+}
+
+/// Appearance shared by all meshes unless a mesh overrides it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    /// Base colour. When absent, mesh `i` takes colour `i` of the default palette.
+    #[serde(default, alias = "color", skip_serializing_if = "Option::is_none")]
+    pub colour: Option<Colour>,
+    #[serde(default = "default_opacity")]
+    pub opacity: f64,
+    /// Importance in [0, 1], used by importance-driven cues and colouring.
+    #[serde(default)]
+    pub importance: f64,
+}
+
+fn default_opacity() -> f64 {
+    0.5
+}
+
+impl Default for MaterialSpec {
+    fn default() -> Self {
+        MaterialSpec {
+            colour: None,
+            opacity: default_opacity(),
+            importance: 0.0,
+        }
+    }
+}
+
+/// Per-mesh override, keyed by the OBJ object/group name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MeshOverride {
+    #[serde(default, alias = "color", skip_serializing_if = "Option::is_none")]
+    pub colour: Option<Colour>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub opacity: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub importance: Option<f64>,
+    /// A hidden mesh is not drawn at all (it still counts for fitting the view, so
+    /// hiding an inner structure does not move the outer one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub visible: Option<bool>,
+}
+
+/// A directional light in view space.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightSpec {
+    /// Direction from the surface towards the light, in view space (+X right, +Y up,
+    /// +Z towards the viewer). Need not be normalised; must not be zero.
+    pub direction: [f64; 3],
+    #[serde(default = "white", alias = "color")]
+    pub colour: Colour,
+    #[serde(default = "default_intensity")]
+    pub intensity: f64,
+}
+
+fn white() -> Colour {
+    Colour::WHITE
+}
+
+fn default_intensity() -> f64 {
+    1.0
+}
+
+/// The default key light: from the upper left and in front, the convention of
+/// shape-from-shading studies (people assume light from above).
+pub fn default_lights() -> Vec<LightSpec> {
+    vec![LightSpec {
+        direction: [-0.4, 0.6, 1.0],
+        colour: Colour::WHITE,
+        intensity: 1.0,
+    }]
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ShadingModel {
+    /// Base colour only.
+    Unlit,
+    /// Ambient + diffuse.
+    Lambert,
+    /// Ambient + diffuse + Blinn–Phong specular.
+    #[default]
+    Phong,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShadingSpec {
+    #[serde(default)]
+    pub model: ShadingModel,
+    #[serde(default = "default_ambient")]
+    pub ambient: f64,
+    #[serde(default = "default_diffuse")]
+    pub diffuse: f64,
+    #[serde(default = "default_specular")]
+    pub specular: f64,
+    #[serde(default = "default_shininess")]
+    pub shininess: f64,
+}
+
+fn default_ambient() -> f64 {
+    0.25
+}
+fn default_diffuse() -> f64 {
+    0.75
+}
+fn default_specular() -> f64 {
+    0.2
+}
+fn default_shininess() -> f64 {
+    32.0
+}
+
+impl Default for ShadingSpec {
+    fn default() -> Self {
+        ShadingSpec {
+            model: ShadingModel::Phong,
+            ambient: default_ambient(),
+            diffuse: default_diffuse(),
+            specular: default_specular(),
+            shininess: default_shininess(),
+        }
+    }
+}
+
+fn default_size() -> [u32; 2] {
+    [512, 512]
+}
+
+/// The whole scene spec. See `docs/scene-spec.md`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    /// OBJ file, relative to the model root (the current directory for the CLI).
+    pub model: String,
+    /// Image width and height in pixels.
+    #[serde(default = "default_size")]
+    pub size: [u32; 2],
+    #[serde(default)]
+    pub camera: CameraSpec,
+    #[serde(default)]
+    pub layers: LayersSpec,
+    #[serde(default = "white")]
+    pub background: Colour,
+    /// Appearance of every mesh, before per-mesh overrides.
+    #[serde(default)]
+    pub material: MaterialSpec,
+    /// Overrides by OBJ object/group name.
+    #[serde(default)]
+    pub meshes: BTreeMap<String, MeshOverride>,
+    #[serde(default = "default_lights")]
+    pub lights: Vec<LightSpec>,
+    #[serde(default)]
+    pub shading: ShadingSpec,
+}
+
+impl SceneSpec {
+    /// Parses and validates a scene spec from JSON text.
+    pub fn from_json(text: &str) -> Result<SceneSpec> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let spec: SceneSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            let path = if path == "." { "(top level)".to_string() } else { path };
+            RenderError::spec(path, inner.to_string())
+        })?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Checks every value that the type system does not. Mesh names are checked later,
+    /// against the model, by [`crate::scene::Scene::resolve`].
+    pub fn validate(&self) -> Result<()> {
+        if self.model.trim().is_empty() {
+            return Err(RenderError::spec("model", "must name an OBJ file"));
+        }
+        let [w, h] = self.size;
+        if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
+            return Err(RenderError::spec(
+                "size",
+                format!("each side must be in 1..={MAX_SIDE}, got [{w}, {h}]"),
+            ));
+        }
+        if (w as u64) * (h as u64) > MAX_PIXELS {
+            return Err(RenderError::spec(
+                "size",
+                format!("at most {MAX_PIXELS} pixels (4096²), got {}", w as u64 * h as u64),
+            ));
+        }
+        let c = &self.camera;
+        for (name, v) in [("yaw_deg", c.yaw_deg), ("pitch_deg", c.pitch_deg), ("roll_deg", c.roll_deg)] {
+            finite(&format!("camera.{name}"), v)?;
+        }
+        finite("camera.zoom", c.zoom)?;
+        if !(c.zoom > 0.0 && c.zoom <= 1000.0) {
+            return Err(RenderError::spec("camera.zoom", format!("must be in (0, 1000], got {}", c.zoom)));
+        }
+        if let Some(fov) = c.fov_y_deg {
+            if c.projection != Projection::Perspective {
+                return Err(RenderError::spec(
+                    "camera.fov_y_deg",
+                    "only applies to \"projection\": \"perspective\"",
+                ));
+            }
+            if !(fov > 0.5 && fov < 170.0) {
+                return Err(RenderError::spec("camera.fov_y_deg", format!("must be in (0.5, 170), got {fov}")));
+            }
+        }
+        for (name, v) in [("near", c.near), ("far", c.far)] {
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return Err(RenderError::spec(format!("camera.{name}"), format!("must be a positive distance, got {v}")));
+            }
+        }
+        if let (Some(n), Some(f)) = (c.near, c.far)
+            && n >= f
+        {
+            return Err(RenderError::spec("camera.far", format!("must be greater than camera.near ({n}), got {f}")));
+        }
+        if self.layers.max == 0 || self.layers.max > MAX_LAYERS {
+            return Err(RenderError::spec(
+                "layers.max",
+                format!("must be in 1..={MAX_LAYERS}, got {}", self.layers.max),
+            ));
+        }
+        unit("material.opacity", self.material.opacity)?;
+        unit("material.importance", self.material.importance)?;
+        for (name, o) in &self.meshes {
+            if let Some(v) = o.opacity {
+                unit(&format!("meshes.{name}.opacity"), v)?;
+            }
+            if let Some(v) = o.importance {
+                unit(&format!("meshes.{name}.importance"), v)?;
+            }
+        }
+        if self.lights.len() > MAX_LIGHTS {
+            return Err(RenderError::spec("lights", format!("at most {MAX_LIGHTS} lights, got {}", self.lights.len())));
+        }
+        for (i, l) in self.lights.iter().enumerate() {
+            let path = format!("lights[{i}].direction");
+            for v in l.direction {
+                finite(&path, v)?;
+            }
+            let len2: f64 = l.direction.iter().map(|v| v * v).sum();
+            if !(len2 > 1e-18) || !len2.is_finite() {
+                return Err(RenderError::spec(path, "must be a non-zero finite vector"));
+            }
+            finite(&format!("lights[{i}].intensity"), l.intensity)?;
+            if !(0.0..=100.0).contains(&l.intensity) {
+                return Err(RenderError::spec(
+                    format!("lights[{i}].intensity"),
+                    format!("must be in [0, 100], got {}", l.intensity),
+                ));
+            }
+        }
+        let s = &self.shading;
+        unit("shading.ambient", s.ambient)?;
+        unit("shading.diffuse", s.diffuse)?;
+        unit("shading.specular", s.specular)?;
+        finite("shading.shininess", s.shininess)?;
+        // pow(x, 0) would be 1 even where n·h = 0 (and pow(0, 0) is undefined in
+        // WGSL), so the exponent is kept at least 1.
+        if !(1.0..=4096.0).contains(&s.shininess) {
+            return Err(RenderError::spec(
+                "shading.shininess",
+                format!("must be in [1, 4096], got {}", s.shininess),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn finite(path: &str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(RenderError::spec(path, format!("must be a finite number, got {v}")))
+    }
+}
+
+fn unit(path: &str, v: f64) -> Result<()> {
+    finite(path, v)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(RenderError::spec(path, format!("must be in [0, 1], got {v}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(json: &str) -> String {
+        SceneSpec::from_json(json).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn minimal_spec_from_the_issue_parses_with_defaults() {
+        let s = SceneSpec::from_json(
+            r#"{"model": "models/bunny.obj", "size": [512, 512],
+                "camera": {"projection": "orthographic", "yaw_deg": 30, "pitch_deg": 15},
+                "layers": {"max": 16}}"#,
+        )
+        .unwrap();
+        assert_eq!(s.model, "models/bunny.obj");
+        assert_eq!(s.camera.yaw_deg, 30.0);
+        assert_eq!(s.camera.projection, Projection::Orthographic);
+        assert_eq!(s.layers.max, 16);
+        assert_eq!(s.material.opacity, 0.5);
+        assert_eq!(s.background, Colour::WHITE);
+        assert_eq!(s.shading.model, ShadingModel::Phong);
+        assert_eq!(s.lights, default_lights());
+    }
+
+    #[test]
+    fn unknown_fields_name_the_field_and_its_parent() {
+        let e = err(r#"{"model": "m.obj", "camera": {"yaw": 3}}"#);
+        assert!(e.contains("camera") && e.contains("`yaw`"), "{e}");
+        let e = err(r#"{"model": "m.obj", "colour": [1,1,1]}"#);
+        assert!(e.contains("`colour`"), "{e}");
+        let e = err(r#"{"model": "m.obj", "meshes": {"skull": {"opacty": 1}}}"#);
+        assert!(e.contains("meshes.skull") && e.contains("`opacty`"), "{e}");
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        for (json, field) in [
+            (r#"{"model": "m.obj", "size": [0, 10]}"#, "size"),
+            (r#"{"model": "m.obj", "size": [8193, 10]}"#, "size"),
+            (r#"{"model": "m.obj", "size": [8192, 8192]}"#, "size"),
+            (r#"{"model": "m.obj", "camera": {"zoom": -1}}"#, "camera.zoom"),
+            (r#"{"model": "m.obj", "camera": {"zoom": 0}}"#, "camera.zoom"),
+            (r#"{"model": "m.obj", "camera": {"fov_y_deg": 40}}"#, "camera.fov_y_deg"),
+            (r#"{"model": "m.obj", "camera": {"projection": "perspective", "fov_y_deg": 180}}"#, "camera.fov_y_deg"),
+            (r#"{"model": "m.obj", "camera": {"near": 2, "far": 1}}"#, "camera.far"),
+            (r#"{"model": "m.obj", "camera": {"near": 0}}"#, "camera.near"),
+            (r#"{"model": "m.obj", "camera": {"projection": "fisheye"}}"#, "camera.projection"),
+            (r#"{"model": "m.obj", "layers": {"max": 0}}"#, "layers.max"),
+            (r#"{"model": "m.obj", "layers": {"max": -3}}"#, "layers.max"),
+            (r#"{"model": "m.obj", "material": {"opacity": 1.5}}"#, "material.opacity"),
+            (r#"{"model": "m.obj", "meshes": {"a": {"opacity": -0.1}}}"#, "meshes.a.opacity"),
+            (r#"{"model": "m.obj", "background": [1, 2, 0]}"#, "background"),
+            (r#"{"model": "m.obj", "background": [1, 1]}"#, "background"),
+            (r##"{"model": "m.obj", "background": "#12"}"##, "background"),
+            (r#"{"model": "m.obj", "lights": [{"direction": [0, 0, 0]}]}"#, "lights[0].direction"),
+            (r#"{"model": "m.obj", "shading": {"shininess": 0}}"#, "shading.shininess"),
+            (r#"{"model": "m.obj", "shading": {"model": "toon"}}"#, "shading.model"),
+            (r#"{"model": ""}"#, "model"),
+        ] {
+            let e = err(json);
+            assert!(e.contains(field), "{json}: {e}");
+        }
+    }
+
+    #[test]
+    fn missing_model_and_syntax_errors_are_reported() {
+        assert!(err(r#"{"size": [1, 1]}"#).contains("`model`"));
+        let e = err("{\"model\": \"m.obj\",\n  \"size\": [1, }");
+        assert!(e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn colours_accept_three_forms_and_serialise_as_rgba() {
+        let s = SceneSpec::from_json(r##"{"model": "m.obj", "background": "#ff000080", "material": {"color": [0, 1, 0]}}"##)
+            .unwrap();
+        assert_eq!(s.background.0[0], 1.0);
+        assert!((s.background.0[3] - 128.0 / 255.0).abs() < 1e-12);
+        assert_eq!(s.material.colour, Some(Colour([0.0, 1.0, 0.0, 1.0])));
+        let json = serde_json::to_string(&s).unwrap();
+        let back = SceneSpec::from_json(&json).unwrap();
+        assert_eq!(back, s);
+    }
+}
