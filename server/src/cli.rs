@@ -1,0 +1,260 @@
+//! The `diaphane` command line. Each subcommand is a thin shell over a library call.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use diaphane_renderer::modelgen::Catalogue;
+use diaphane_renderer::{gpu, AdapterChoice, GpuRenderer, ModelRoot};
+
+use crate::render::{load_scene, render_to_dir, Engine};
+
+#[derive(Parser)]
+#[command(name = "diaphane", version, about = "Perceptual studies of semi-transparent 3D rendering")]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Args, Clone)]
+struct RenderTarget {
+    /// Directory that relative model paths in scene specs are resolved against.
+    #[arg(long, default_value = ".")]
+    model_root: PathBuf,
+    /// Render with the exact CPU ray caster instead of the GPU.
+    #[arg(long)]
+    reference: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene spec into a directory: composite, layer stack, normals, manifest.
+    Render {
+        scene: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        target: RenderTarget,
+    },
+    /// Render every scene of a directory into an HTML contact sheet.
+    Gallery {
+        /// Directory of scene specs (*.json).
+        #[arg(long, default_value = "examples/scenes")]
+        scenes: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        target: RenderTarget,
+    },
+    /// List the graphics adapters wgpu finds, best first.
+    Adapters,
+    /// Benchmarks (timings, never pass/fail).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+    /// Build or list the models of models/catalogue.json.
+    Models {
+        #[command(subcommand)]
+        what: ModelsCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Milliseconds per stimulus for each model and size, by stage.
+    Render {
+        /// Model files (relative to --model-root); default: every catalogue model.
+        #[arg(long, value_delimiter = ',')]
+        models: Vec<String>,
+        #[arg(long, value_delimiter = ',', default_value = "512,1024")]
+        sizes: Vec<u32>,
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        /// Also time the exact CPU reference.
+        #[arg(long)]
+        reference: bool,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        /// Write the cases as JSON here too.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum ModelsCommand {
+    /// Generate the catalogue's generated models that are missing (or all with --all).
+    Build {
+        #[arg(long, default_value = "models/catalogue.json")]
+        catalogue: PathBuf,
+        /// Regenerate every model with a recipe, committed ones included.
+        #[arg(long)]
+        all: bool,
+        /// Regenerate and compare with the files on disk instead of writing.
+        #[arg(long)]
+        check: bool,
+    },
+    /// Print the catalogue with triangle counts as loaded.
+    List {
+        #[arg(long, default_value = "models/catalogue.json")]
+        catalogue: PathBuf,
+    },
+}
+
+/// Runs the CLI; returns the process exit code.
+pub fn main() -> i32 {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            1
+        }
+    }
+}
+
+fn gpu_renderer() -> Result<GpuRenderer> {
+    let r = GpuRenderer::new(&AdapterChoice::from_env())?;
+    tracing::info!("adapter: {}", r.adapter().label());
+    Ok(r)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Render { scene, out, target } => {
+            let models = ModelRoot::new(&target.model_root);
+            let scene = load_scene(&scene, &models)?;
+            let gpu = if target.reference { None } else { Some(gpu_renderer()?) };
+            let engine = match &gpu {
+                Some(g) => Engine::Gpu(g),
+                None => Engine::Reference,
+            };
+            let m = render_to_dir(&scene, &engine, &out)?;
+            let s = m.layer_stats;
+            println!(
+                "{}: {} layers ({}) at {}×{} by {} → {}",
+                scene.spec.model,
+                s.rendered,
+                if s.complete { "complete".to_string() } else { format!("budget {} cut layers off", s.budget) },
+                m.width,
+                m.height,
+                m.renderer.adapter.as_ref().map(|a| a.label()).unwrap_or_else(|| "the CPU reference".into()),
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Gallery { scenes, out, target } => {
+            let models = ModelRoot::new(&target.model_root);
+            let files = crate::gallery::scene_files(&scenes)?;
+            if files.is_empty() {
+                bail!("no scene specs (*.json) in {}", scenes.display());
+            }
+            let gpu = if target.reference { None } else { Some(gpu_renderer()?) };
+            let (engine, label) = match &gpu {
+                Some(g) => (Engine::Gpu(g), g.adapter().label()),
+                None => (Engine::Reference, "the CPU reference".to_string()),
+            };
+            let entries = crate::gallery::gallery(&files, &models, &engine, &label, &out)?;
+            let failed = entries.iter().filter(|e| e.error.is_some()).count();
+            println!("gallery of {} scenes: {}", entries.len(), out.join("index.html").display());
+            if failed > 0 {
+                bail!("{failed} of {} scenes failed to render (see the gallery page)", entries.len());
+            }
+            Ok(())
+        }
+        Command::Adapters => {
+            let adapters = gpu::list_adapters();
+            if adapters.is_empty() {
+                println!("no adapters; install a CPU renderer with `apt-get install mesa-vulkan-drivers`");
+            }
+            for a in adapters {
+                println!("{}\t{} {}", a.label(), a.driver, a.driver_info);
+            }
+            Ok(())
+        }
+        Command::Bench { what } => match what {
+            BenchCommand::Render {
+                models,
+                sizes,
+                repeat,
+                reference,
+                model_root,
+                json,
+            } => {
+                let root = ModelRoot::new(&model_root);
+                let files = if models.is_empty() {
+                    let cat_path = model_root.join("models/catalogue.json");
+                    let cat = Catalogue::load(&cat_path)?;
+                    cat.models.iter().map(|m| format!("models/{}", m.file)).collect()
+                } else {
+                    models
+                };
+                let gpu = gpu_renderer()?;
+                let cases = crate::bench::bench_render(&gpu, &root, &files, &sizes, repeat, reference)?;
+                println!(
+                    "{}",
+                    crate::bench::markdown(&cases, &gpu.adapter().label(), gpu.has_timestamps())
+                );
+                println!(
+                    "Machine: {} logical CPUs. Command: `diaphane bench render --sizes {} --repeat {repeat}{}`.",
+                    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+                    sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(","),
+                    if reference { " --reference" } else { "" }
+                );
+                if let Some(path) = json {
+                    std::fs::write(&path, serde_json::to_string_pretty(&cases)?)?;
+                }
+                Ok(())
+            }
+        },
+        Command::Models { what } => match what {
+            ModelsCommand::Build { catalogue, all, check } => build_models(&catalogue, all, check),
+            ModelsCommand::List { catalogue } => {
+                let cat = Catalogue::load(&catalogue)?;
+                let dir = catalogue.parent().unwrap_or(Path::new("."));
+                for m in &cat.models {
+                    let path = m.path(dir);
+                    let status = match diaphane_renderer::geometry::load_obj(&path) {
+                        Ok(model) => format!("{} triangles, {} meshes", model.triangle_count(), model.meshes.len()),
+                        Err(e) => format!("not loadable: {e}"),
+                    };
+                    println!("{}\t{}\t{}", m.name, path.display(), status);
+                }
+                Ok(())
+            }
+        },
+    }
+}
+
+fn build_models(catalogue: &Path, all: bool, check: bool) -> Result<()> {
+    let cat = Catalogue::load(catalogue)?;
+    let dir = catalogue.parent().unwrap_or(Path::new("."));
+    let mut mismatches = Vec::new();
+    for entry in &cat.models {
+        let Some(recipe) = &entry.recipe else { continue };
+        let path = entry.path(dir);
+        let wanted = all || check || !entry.committed;
+        if !wanted || (!all && !check && path.exists()) {
+            continue;
+        }
+        let text = recipe.generate(dir, entry)?;
+        if check {
+            let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
+            if on_disk != text {
+                mismatches.push(path.display().to_string());
+            }
+            println!("{}: {}", path.display(), if on_disk == text { "identical" } else { "DIFFERS" });
+            continue;
+        }
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
+        std::fs::write(&path, &text).with_context(|| format!("writing {}", path.display()))?;
+        println!("{}: generated ({} bytes)", path.display(), text.len());
+    }
+    if !mismatches.is_empty() {
+        bail!("regenerated models differ from the files: {}", mismatches.join(", "));
+    }
+    Ok(())
+}

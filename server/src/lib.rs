@@ -1,0 +1,7 @@
+//! Diaphane's application crate: the `diaphane` command line, and (as the platform
+//! grows) the study server. The binary in `main.rs` only calls [`cli::main`].
+
+pub mod bench;
+pub mod cli;
+pub mod gallery;
+pub mod render;
