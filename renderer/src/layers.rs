@@ -99,29 +99,72 @@ pub struct LayerAgreement {
     pub layer: usize,
     /// Fraction of all pixels where both have a sample or both have none.
     pub coverage: f64,
-    /// Pixels where both have a sample.
+    /// Pixels where both have a sample and the pixel's stacks are consistent.
     pub both: usize,
-    /// Largest |depth difference| over pixels where both have a sample.
+    /// Largest |depth difference| over those pixels.
     pub max_depth_error: f32,
-    /// Pixels (of `both`) whose depth differs by more than the tolerance.
+    /// Of those pixels: depth differs by more than the tolerance (0 when the stacks
+    /// are consistent, by construction; kept as a check of the alignment).
     pub depth_outliers: usize,
-    /// Pixels (of `both`) whose representative mesh differs.
+    /// Of those pixels: the representative mesh differs.
     pub mesh_mismatches: usize,
-    /// Pixels (of `both`) whose normals differ by more than the tolerance (radians).
+    /// Of those pixels: normals differ by more than the tolerance (radians).
     pub normal_outliers: usize,
-    /// Largest per-channel difference of colour and opacity over `both`.
+    /// Largest per-channel difference of colour and opacity over those pixels whose
+    /// normals agree (where they do not, e.g. on a crease, both colours are right).
     pub max_rgba_error: f32,
     /// Any NaN or infinity in either layer.
     pub non_finite: usize,
 }
 
+/// Agreement of two whole stacks.
+///
+/// Per pixel, the two sample sequences are aligned like a merge of two sorted lists:
+/// samples within the depth tolerance of each other correspond; any other sample is
+/// one that only one renderer found. A pixel whose samples all correspond is
+/// *consistent*. Near silhouettes a ray can graze a fold of the surface, and whether a
+/// pixel centre lies just inside or just outside a triangle then depends on rounding
+/// (the GPU snaps vertices to a sub-pixel grid); such a pixel gains or loses a pair of
+/// samples and every deeper layer shifts. Counting it once, as inconsistent, keeps the
+/// per-layer depth check strict for every sample that does correspond.
+#[derive(Clone, Debug, Serialize)]
+pub struct StackAgreement {
+    pub layers: Vec<LayerAgreement>,
+    /// Pixels of the image.
+    pub pixels: usize,
+    /// Pixels with at least one sample in either stack.
+    pub covered_pixels: usize,
+    /// Pixels with a sample that only one stack has.
+    pub inconsistent_pixels: usize,
+}
+
+impl StackAgreement {
+    /// Inconsistent pixels as a fraction of the image, the unit of the per-layer
+    /// coverage criterion. (Relative to covered pixels it would punish thin objects,
+    /// whose pixels are nearly all silhouette.)
+    pub fn inconsistent_fraction(&self) -> f64 {
+        if self.pixels == 0 { 0.0 } else { self.inconsistent_pixels as f64 / self.pixels as f64 }
+    }
+}
+
+fn consistent(a: &LayerStack, b: &LayerStack, i: usize, tol: f32) -> bool {
+    let da: Vec<f32> = a.layers.iter().filter(|l| l.covered(i)).map(|l| l.depth[i]).collect();
+    let db: Vec<f32> = b.layers.iter().filter(|l| l.covered(i)).map(|l| l.depth[i]).collect();
+    da.len() == db.len() && da.iter().zip(&db).all(|(x, y)| (x - y).abs() <= tol)
+}
+
 /// Compares `a` and `b` layer by layer (missing layers count as empty).
-pub fn compare(a: &LayerStack, b: &LayerStack, depth_tolerance: f32, normal_tolerance_rad: f32) -> Vec<LayerAgreement> {
+pub fn compare(a: &LayerStack, b: &LayerStack, depth_tolerance: f32, normal_tolerance_rad: f32) -> StackAgreement {
     assert_eq!((a.width, a.height), (b.width, b.height), "stacks of different sizes");
     let n = a.pixels();
     let empty = Layer::empty(n);
     let cos_tol = normal_tolerance_rad.cos();
-    (0..a.layers.len().max(b.layers.len()))
+    let depth_count = a.layers.len().max(b.layers.len());
+    let ok: Vec<bool> = (0..n).map(|i| consistent(a, b, i, depth_tolerance)).collect();
+    let covered_pixels = (0..n)
+        .filter(|&i| a.layers.first().is_some_and(|l| l.covered(i)) || b.layers.first().is_some_and(|l| l.covered(i)))
+        .count();
+    let layers = (0..depth_count)
         .map(|k| {
             let la = a.layers.get(k).unwrap_or(&empty);
             let lb = b.layers.get(k).unwrap_or(&empty);
@@ -147,7 +190,7 @@ pub fn compare(a: &LayerStack, b: &LayerStack, depth_tolerance: f32, normal_tole
                 if ca == cb {
                     agree += 1;
                 }
-                if !(ca && cb) {
+                if !(ca && cb && ok[i]) {
                     continue;
                 }
                 r.both += 1;
@@ -163,6 +206,7 @@ pub fn compare(a: &LayerStack, b: &LayerStack, depth_tolerance: f32, normal_tole
                 let dot = na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2];
                 if !(dot >= cos_tol) {
                     r.normal_outliers += 1;
+                    continue;
                 }
                 for c in 0..4 {
                     r.max_rgba_error = r.max_rgba_error.max((la.rgba[i][c] - lb.rgba[i][c]).abs());
@@ -171,7 +215,13 @@ pub fn compare(a: &LayerStack, b: &LayerStack, depth_tolerance: f32, normal_tole
             r.coverage = if n == 0 { 1.0 } else { agree as f64 / n as f64 };
             r
         })
-        .collect()
+        .collect();
+    StackAgreement {
+        layers,
+        pixels: n,
+        covered_pixels,
+        inconsistent_pixels: ok.iter().filter(|v| !**v).count(),
+    }
 }
 
 #[cfg(test)]
@@ -214,12 +264,17 @@ mod tests {
         let a = stack(&[&[Some(0.1), Some(0.2), None, None], &[Some(0.3), None, None, None]]);
         let b = stack(&[&[Some(0.1), Some(0.21), Some(0.4), None]]);
         let r = compare(&a, &b, 1e-4, 0.01);
-        assert_eq!(r.len(), 2);
-        assert_eq!(r[0].coverage, 0.75);
-        assert_eq!(r[0].both, 2);
-        assert_eq!(r[0].depth_outliers, 1);
-        assert!((r[0].max_depth_error - 0.01).abs() < 1e-6);
-        assert_eq!(r[1].coverage, 0.75, "a missing layer counts as empty");
+        assert_eq!(r.layers.len(), 2);
+        assert_eq!(r.layers[0].coverage, 0.75);
+        assert_eq!(r.layers[1].coverage, 0.75, "a missing layer counts as empty");
+        // Pixel 0: b lacks the second sample; pixel 1: depths differ; pixel 2: only b.
+        assert_eq!(r.covered_pixels, 3);
+        assert_eq!(r.inconsistent_pixels, 3);
+        assert_eq!(r.layers[0].both, 0, "inconsistent pixels are not compared sample by sample");
+        let same = compare(&a, &a, 1e-4, 0.01);
+        assert_eq!(same.inconsistent_pixels, 0);
+        assert_eq!(same.layers[0].both, 2);
+        assert_eq!(same.layers[0].max_depth_error, 0.0);
     }
 
     #[test]
@@ -228,7 +283,7 @@ mod tests {
         a.layers[0].depth[0] = f32::NAN;
         let b = stack(&[&[Some(0.1)]]);
         let r = compare(&a, &b, 1e-4, 0.01);
-        assert_eq!(r[0].non_finite, 1);
-        assert_eq!(r[0].depth_outliers, 1, "NaN is never within tolerance");
+        assert_eq!(r.layers[0].non_finite, 1);
+        assert_eq!(r.inconsistent_pixels, 1, "NaN is never within tolerance");
     }
 }

@@ -8,8 +8,10 @@
 // that holds `mesh / 65536`; ties within a mesh go to the first primitive drawn, which
 // the rasteriser's primitive order guarantees. It writes the layer's normal and mesh.
 //
-// Depth here is normalised view depth, (−z_view − near) / (far − near): linear for both
-// projections, so EPS means the same distance everywhere in the view.
+// Depth here is normalised view depth, (−z_view − near) / (far − near), from the
+// perspective-correctly interpolated view position: linear for both projections, so EPS
+// means the same distance everywhere in the view. (Intersecting the pixel's ray with the
+// triangle's plane instead was measured to be less accurate in f32 at grazing angles.)
 
 struct Frame {
     model_view: mat4x4<f32>,

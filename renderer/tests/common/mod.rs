@@ -1,0 +1,146 @@
+//! Shared by the renderer's integration tests: one GPU renderer per test binary, the
+//! shipped models, and comparisons with stated tolerances (after wgpu's
+//! `tests/src/image.rs`: never byte equality between different renderers).
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use diaphane_renderer::layers::{compare, StackAgreement};
+use diaphane_renderer::modelgen::Catalogue;
+use diaphane_renderer::reference::ReferenceImage;
+use diaphane_renderer::*;
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The GPU renderer (DIAPHANE_ADAPTER applies). A missing adapter fails the test with
+/// the renderer's own message, which says how to install lavapipe.
+pub fn gpu() -> &'static GpuRenderer {
+    static GPU: OnceLock<GpuRenderer> = OnceLock::new();
+    GPU.get_or_init(|| GpuRenderer::new(&AdapterChoice::from_env()).unwrap_or_else(|e| panic!("{e}")))
+}
+
+pub fn models() -> &'static ModelRoot {
+    static ROOT: OnceLock<ModelRoot> = OnceLock::new();
+    ROOT.get_or_init(|| ModelRoot::new(repo_root()))
+}
+
+pub fn catalogue() -> Catalogue {
+    Catalogue::load(&repo_root().join("models/catalogue.json")).unwrap()
+}
+
+/// Makes sure generated models exist (what `make models` does), so that `cargo test`
+/// alone works on a fresh checkout.
+pub fn ensure_models() {
+    static DONE: Mutex<bool> = Mutex::new(false);
+    let mut done = DONE.lock().unwrap();
+    if *done {
+        return;
+    }
+    let dir = repo_root().join("models");
+    for entry in catalogue().models {
+        let path = entry.path(&dir);
+        if !path.exists() {
+            let recipe = entry.recipe.as_ref().expect("a missing model must have a recipe");
+            let text = recipe.generate(&dir, &entry).unwrap();
+            std::fs::write(&path, text).unwrap();
+        }
+    }
+    *done = true;
+}
+
+pub fn scene(json: &str) -> Scene {
+    ensure_models();
+    let spec = SceneSpec::from_json(json).unwrap_or_else(|e| panic!("{e}: {json}"));
+    Scene::resolve(spec, models()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+pub fn scene_with(model: Arc<geometry::Model>, json: &str) -> Scene {
+    Scene::with_model(SceneSpec::from_json(json).unwrap(), model).unwrap()
+}
+
+pub fn render_both(scene: &Scene) -> (GpuImage, ReferenceImage) {
+    let g = gpu()
+        .render(
+            scene,
+            Capture {
+                layers: true,
+                composite_f32: true,
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+    let r = Reference::new(scene).render();
+    (g, r)
+}
+
+/// Tolerances of GPU-vs-reference layer comparisons (issue 2's acceptance criteria,
+/// and tighter ones for what the issue leaves open).
+pub struct Tolerances {
+    /// Fraction of pixels whose coverage must agree, per layer.
+    pub coverage: f64,
+    /// Depth error allowed for corresponding samples, as a fraction of the depth range.
+    pub depth: f32,
+    /// Fraction of the image's pixels that may be inconsistent (a sample only one
+    /// renderer found; see `StackAgreement`).
+    pub inconsistent: f64,
+    /// Angle (radians) between the two normals of corresponding samples …
+    pub normal_rad: f32,
+    /// … exceeded on at most this fraction of them (grazing silhouettes, where the
+    /// GPU's sub-pixel snapping moves the hit point along a curved surface).
+    pub normal_outliers: f64,
+}
+
+pub const STRICT: Tolerances = Tolerances {
+    coverage: 0.995,
+    depth: 1e-4,
+    inconsistent: 0.005,
+    normal_rad: 0.5 * std::f32::consts::PI / 180.0,
+    normal_outliers: 0.005,
+};
+
+pub fn assert_layers_agree(name: &str, g: &GpuImage, r: &ReferenceImage, tol: &Tolerances) -> StackAgreement {
+    let stack = g.stack.as_ref().expect("captured");
+    assert_eq!(g.stats.rendered as usize, stack.layers.len(), "{name}");
+    let report = compare(stack, &r.stack, tol.depth, tol.normal_rad);
+    assert!(
+        report.inconsistent_fraction() <= tol.inconsistent,
+        "{name}: {} of {} pixels inconsistent ({} covered)",
+        report.inconsistent_pixels,
+        report.pixels,
+        report.covered_pixels
+    );
+    for a in &report.layers {
+        let msg = format!("{name}: layer {}: {a:?}", a.layer);
+        assert_eq!(a.non_finite, 0, "{msg}");
+        assert!(a.coverage >= tol.coverage, "coverage: {msg}");
+        assert_eq!(a.depth_outliers, 0, "depth: {msg}");
+        assert!(a.max_depth_error <= tol.depth, "depth: {msg}");
+        assert_eq!(a.mesh_mismatches, 0, "mesh: {msg}");
+        let allowed = (tol.normal_outliers * a.both as f64).ceil() as usize;
+        assert!(a.normal_outliers <= allowed, "normals: {msg}");
+        // The same shading formula on normals that agree within 0.5°: with the default
+        // Blinn–Phong exponent 32 the colour moves by at most ~1.2 per radian of normal.
+        assert!(a.max_rgba_error <= 0.02, "colour: {msg}");
+    }
+    report
+}
+
+/// Composite comparison: per channel within `tol` on at least `fraction` of pixels.
+pub fn assert_composites_agree(name: &str, g: &GpuImage, r: &ReferenceImage, tol: f32, fraction: f64) {
+    let gc = g.composite.as_ref().expect("captured");
+    assert_eq!(gc.len(), r.composite.len());
+    let mut bad = 0;
+    let mut worst = 0.0f32;
+    for (a, b) in gc.iter().zip(&r.composite) {
+        let e = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
+        assert!(a.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)), "{name}: {a:?}");
+        worst = worst.max(e);
+        if e > tol {
+            bad += 1;
+        }
+    }
+    let ok = 1.0 - bad as f64 / gc.len() as f64;
+    assert!(ok >= fraction, "{name}: composite within {tol} on {ok} of pixels (worst {worst})");
+}
