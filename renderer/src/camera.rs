@@ -6,9 +6,9 @@
 //! pixel centres lie at +0.5. "View depth" is the distance along the view direction,
 //! `−z_view`, and "normalised depth" maps [near, far] linearly onto [0, 1].
 
+use crate::spec::{CameraSpec, DEFAULT_FOV_Y_DEG, Projection};
 use glam::dcamera::rh::proj::directx;
 use glam::{DMat4, DVec3, DVec4};
-use crate::spec::{CameraSpec, Projection, DEFAULT_FOV_Y_DEG};
 
 /// Camera distance of the orthographic camera from the model's centre (fitted units).
 /// Any value beyond the bounding sphere gives the same image; 3 keeps near > 0.
@@ -40,7 +40,11 @@ impl Camera {
         let [width, height] = size;
         // A model whose vertices all coincide has radius 0; scaling by 1/0 would make
         // every coordinate infinite. Its triangles are all degenerate anyway.
-        let radius = if radius > 0.0 && radius.is_finite() { radius } else { 1.0 };
+        let radius = if radius > 0.0 && radius.is_finite() {
+            radius
+        } else {
+            1.0
+        };
         let model = DMat4::from_scale(DVec3::splat(1.0 / radius)) * DMat4::from_translation(-DVec3::from(centre));
 
         let aspect = width as f64 / height as f64;
@@ -54,10 +58,17 @@ impl Camera {
             }
         };
         let short = short / spec.zoom;
-        let half_extent = if aspect >= 1.0 { [short * aspect, short] } else { [short, short / aspect] };
+        let half_extent = if aspect >= 1.0 {
+            [short * aspect, short]
+        } else {
+            [short, short / aspect]
+        };
 
         let near = spec.near.unwrap_or((distance - 1.0) * (1.0 - CLIP_MARGIN));
-        let far = spec.far.unwrap_or((distance + 1.0) * (1.0 + CLIP_MARGIN)).max(near * (1.0 + 1e-6));
+        let far = spec
+            .far
+            .unwrap_or((distance + 1.0) * (1.0 + CLIP_MARGIN))
+            .max(near * (1.0 + 1e-6));
 
         let view = DMat4::from_rotation_z(spec.roll_deg.to_radians())
             * DMat4::from_translation(DVec3::new(0.0, 0.0, -distance))
@@ -138,7 +149,11 @@ impl Camera {
         }
         let nx = clip.x / clip.w;
         let ny = clip.y / clip.w;
-        Some([(nx + 1.0) * 0.5 * self.width as f64, (1.0 - ny) * 0.5 * self.height as f64, -p.z])
+        Some([
+            (nx + 1.0) * 0.5 * self.width as f64,
+            (1.0 - ny) * 0.5 * self.height as f64,
+            -p.z,
+        ])
     }
 }
 
@@ -162,10 +177,17 @@ mod tests {
             s.roll_deg = 10.0;
             s.zoom = 1.3;
             let cam = Camera::fit(&s, [320, 200], [1.0, 2.0, 3.0], 5.0);
-            for (x, y, depth) in [(0.5, 0.5, cam.near + 0.1), (160.0, 100.0, 3.0), (319.5, 10.25, cam.far - 0.1)] {
+            for (x, y, depth) in [
+                (0.5, 0.5, cam.near + 0.1),
+                (160.0, 100.0, 3.0),
+                (319.5, 10.25, cam.far - 0.1),
+            ] {
                 let p = cam.view_position(x, y, depth);
                 let [px, py, d] = cam.project_view(p).unwrap();
-                assert!((px - x).abs() < 1e-9 && (py - y).abs() < 1e-9 && (d - depth).abs() < 1e-12, "{projection:?}");
+                assert!(
+                    (px - x).abs() < 1e-9 && (py - y).abs() < 1e-9 && (d - depth).abs() < 1e-12,
+                    "{projection:?}"
+                );
                 // And NDC z is in [0, 1] between near and far (wgpu convention).
                 let clip = cam.projection_matrix * DVec4::new(p.x, p.y, p.z, 1.0);
                 let z = clip.z / clip.w;

@@ -145,7 +145,10 @@ mod tests {
         // One sample c = (0, 0, 0), α = 0.5 over white: 0 + 0.5 · 1 = 0.5.
         assert_eq!(composite([([0.0; 3], 0.5)], WHITE), [0.5, 0.5, 0.5, 1.0]);
         // Two such layers: T = 0.25.
-        assert_eq!(composite([([0.0; 3], 0.5), ([0.0; 3], 0.5)], WHITE), [0.25, 0.25, 0.25, 1.0]);
+        assert_eq!(
+            composite([([0.0; 3], 0.5), ([0.0; 3], 0.5)], WHITE),
+            [0.25, 0.25, 0.25, 1.0]
+        );
     }
 
     #[test]

@@ -163,7 +163,13 @@ pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
     let name = |k: usize, kind: &str| format!("layers/{kind}-{k:02}.png");
     jobs.par_iter()
         .map(|job| match job {
-            Job::Composite => encode_png(&dir.join("composite.png"), r.composite_rgba8, w, h, ExtendedColorType::Rgba8),
+            Job::Composite => encode_png(
+                &dir.join("composite.png"),
+                r.composite_rgba8,
+                w,
+                h,
+                ExtendedColorType::Rgba8,
+            ),
             Job::Normals => {
                 let mut px: Vec<u16> = vec![0; (w * h * 3) as usize];
                 if let Some(first) = r.stack.layers.first() {
@@ -175,15 +181,29 @@ pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
                         }
                     }
                 }
-                encode_png(&dir.join("normals.png"), bytemuck::cast_slice(&px), w, h, ExtendedColorType::Rgb16)
+                encode_png(
+                    &dir.join("normals.png"),
+                    bytemuck::cast_slice(&px),
+                    w,
+                    h,
+                    ExtendedColorType::Rgb16,
+                )
             }
             Job::Colour(k, layer) => {
                 let bytes: Vec<u8> = layer.rgba.iter().flat_map(|c| c.map(|v| quantize(v as f64))).collect();
                 encode_png(&dir.join(name(*k, "layer")), &bytes, w, h, ExtendedColorType::Rgba8)
             }
             Job::Depth(k, layer) => {
-                let px: Vec<u16> = (0..(w * h) as usize).map(|i| depth_to_u16(layer.depth[i], layer.covered(i))).collect();
-                encode_png(&dir.join(name(*k, "depth")), bytemuck::cast_slice(&px), w, h, ExtendedColorType::L16)
+                let px: Vec<u16> = (0..(w * h) as usize)
+                    .map(|i| depth_to_u16(layer.depth[i], layer.covered(i)))
+                    .collect();
+                encode_png(
+                    &dir.join(name(*k, "depth")),
+                    bytemuck::cast_slice(&px),
+                    w,
+                    h,
+                    ExtendedColorType::L16,
+                )
             }
         })
         .collect::<Result<Vec<()>>>()?;

@@ -143,7 +143,11 @@ impl StackAgreement {
     /// coverage criterion. (Relative to covered pixels it would punish thin objects,
     /// whose pixels are nearly all silhouette.)
     pub fn inconsistent_fraction(&self) -> f64 {
-        if self.pixels == 0 { 0.0 } else { self.inconsistent_pixels as f64 / self.pixels as f64 }
+        if self.pixels == 0 {
+            0.0
+        } else {
+            self.inconsistent_pixels as f64 / self.pixels as f64
+        }
     }
 }
 
@@ -270,7 +274,10 @@ mod tests {
         // Pixel 0: b lacks the second sample; pixel 1: depths differ; pixel 2: only b.
         assert_eq!(r.covered_pixels, 3);
         assert_eq!(r.inconsistent_pixels, 3);
-        assert_eq!(r.layers[0].both, 0, "inconsistent pixels are not compared sample by sample");
+        assert_eq!(
+            r.layers[0].both, 0,
+            "inconsistent pixels are not compared sample by sample"
+        );
         let same = compare(&a, &a, 1e-4, 0.01);
         assert_eq!(same.inconsistent_pixels, 0);
         assert_eq!(same.layers[0].both, 2);

@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use crate::camera::Camera;
 use crate::error::{RenderError, Result};
-use crate::geometry::{load_obj, Model};
+use crate::geometry::{Model, load_obj};
 use crate::spec::{SceneSpec, ShadingSpec};
 
 /// Colours of meshes without a colour of their own, by mesh index: a light neutral
@@ -81,7 +81,11 @@ impl Scene {
                 let names: Vec<&str> = model.meshes.iter().map(|m| m.name.as_str()).collect();
                 return Err(RenderError::spec(
                     format!("meshes.{name}"),
-                    format!("{} has no mesh named {name:?} (it has: {})", spec.model, names.join(", ")),
+                    format!(
+                        "{} has no mesh named {name:?} (it has: {})",
+                        spec.model,
+                        names.join(", ")
+                    ),
                 ));
             }
         }
@@ -124,7 +128,11 @@ impl Scene {
             h.update(b"\0");
             h.update(model.content_hash.as_bytes());
             h.update(b"\0");
-            h.update(serde_json::to_string(&spec).expect("a spec always serialises").as_bytes());
+            h.update(
+                serde_json::to_string(&spec)
+                    .expect("a spec always serialises")
+                    .as_bytes(),
+            );
             h.finalize().to_hex().to_string()
         };
         Ok(Scene {
@@ -153,7 +161,11 @@ impl Scene {
 
     /// Meshes that are drawn, with their index.
     pub fn visible_meshes(&self) -> impl Iterator<Item = (usize, &crate::geometry::Mesh)> {
-        self.model.meshes.iter().enumerate().filter(|(i, _)| self.materials[*i].visible)
+        self.model
+            .meshes
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.materials[*i].visible)
     }
 }
 
@@ -233,7 +245,10 @@ mod tests {
     #[test]
     fn model_paths_cannot_leave_the_root() {
         let root = ModelRoot::new("/srv/models");
-        assert_eq!(root.resolve_path("models/bunny.obj").unwrap(), Path::new("/srv/models/models/bunny.obj"));
+        assert_eq!(
+            root.resolve_path("models/bunny.obj").unwrap(),
+            Path::new("/srv/models/models/bunny.obj")
+        );
         assert_eq!(root.resolve_path("./a.obj").unwrap(), Path::new("/srv/models/a.obj"));
         for bad in ["../secret.obj", "a/../../b.obj", "/etc/passwd", "", "."] {
             let e = root.resolve_path(bad).unwrap_err().to_string();

@@ -76,7 +76,9 @@ impl<'de> Deserialize<'de> for Colour {
                 let mut n = 0;
                 while let Some(v) = seq.next_element::<f64>()? {
                     if n == 4 {
-                        return Err(de::Error::custom(format!("a colour has 3 or 4 components; expected {EXPECTED}")));
+                        return Err(de::Error::custom(format!(
+                            "a colour has 3 or 4 components; expected {EXPECTED}"
+                        )));
                     }
                     if !(0.0..=1.0).contains(&v) {
                         return Err(de::Error::custom(format!("colour component {v} is outside [0, 1]")));
@@ -373,12 +375,19 @@ impl SceneSpec {
             ));
         }
         let c = &self.camera;
-        for (name, v) in [("yaw_deg", c.yaw_deg), ("pitch_deg", c.pitch_deg), ("roll_deg", c.roll_deg)] {
+        for (name, v) in [
+            ("yaw_deg", c.yaw_deg),
+            ("pitch_deg", c.pitch_deg),
+            ("roll_deg", c.roll_deg),
+        ] {
             finite(&format!("camera.{name}"), v)?;
         }
         finite("camera.zoom", c.zoom)?;
         if !(c.zoom > 0.0 && c.zoom <= 1000.0) {
-            return Err(RenderError::spec("camera.zoom", format!("must be in (0, 1000], got {}", c.zoom)));
+            return Err(RenderError::spec(
+                "camera.zoom",
+                format!("must be in (0, 1000], got {}", c.zoom),
+            ));
         }
         if let Some(fov) = c.fov_y_deg {
             if c.projection != Projection::Perspective {
@@ -388,20 +397,29 @@ impl SceneSpec {
                 ));
             }
             if !(fov > 0.5 && fov < 170.0) {
-                return Err(RenderError::spec("camera.fov_y_deg", format!("must be in (0.5, 170), got {fov}")));
+                return Err(RenderError::spec(
+                    "camera.fov_y_deg",
+                    format!("must be in (0.5, 170), got {fov}"),
+                ));
             }
         }
         for (name, v) in [("near", c.near), ("far", c.far)] {
             if let Some(v) = v
                 && !(v.is_finite() && v > 0.0)
             {
-                return Err(RenderError::spec(format!("camera.{name}"), format!("must be a positive distance, got {v}")));
+                return Err(RenderError::spec(
+                    format!("camera.{name}"),
+                    format!("must be a positive distance, got {v}"),
+                ));
             }
         }
         if let (Some(n), Some(f)) = (c.near, c.far)
             && n >= f
         {
-            return Err(RenderError::spec("camera.far", format!("must be greater than camera.near ({n}), got {f}")));
+            return Err(RenderError::spec(
+                "camera.far",
+                format!("must be greater than camera.near ({n}), got {f}"),
+            ));
         }
         if self.layers.max == 0 || self.layers.max > MAX_LAYERS {
             return Err(RenderError::spec(
@@ -420,7 +438,10 @@ impl SceneSpec {
             }
         }
         if self.lights.len() > MAX_LIGHTS {
-            return Err(RenderError::spec("lights", format!("at most {MAX_LIGHTS} lights, got {}", self.lights.len())));
+            return Err(RenderError::spec(
+                "lights",
+                format!("at most {MAX_LIGHTS} lights, got {}", self.lights.len()),
+            ));
         }
         for (i, l) in self.lights.iter().enumerate() {
             let path = format!("lights[{i}].direction");
@@ -518,19 +539,37 @@ mod tests {
             (r#"{"model": "m.obj", "camera": {"zoom": -1}}"#, "camera.zoom"),
             (r#"{"model": "m.obj", "camera": {"zoom": 0}}"#, "camera.zoom"),
             (r#"{"model": "m.obj", "camera": {"fov_y_deg": 40}}"#, "camera.fov_y_deg"),
-            (r#"{"model": "m.obj", "camera": {"projection": "perspective", "fov_y_deg": 180}}"#, "camera.fov_y_deg"),
+            (
+                r#"{"model": "m.obj", "camera": {"projection": "perspective", "fov_y_deg": 180}}"#,
+                "camera.fov_y_deg",
+            ),
             (r#"{"model": "m.obj", "camera": {"near": 2, "far": 1}}"#, "camera.far"),
             (r#"{"model": "m.obj", "camera": {"near": 0}}"#, "camera.near"),
-            (r#"{"model": "m.obj", "camera": {"projection": "fisheye"}}"#, "camera.projection"),
+            (
+                r#"{"model": "m.obj", "camera": {"projection": "fisheye"}}"#,
+                "camera.projection",
+            ),
             (r#"{"model": "m.obj", "layers": {"max": 0}}"#, "layers.max"),
             (r#"{"model": "m.obj", "layers": {"max": -3}}"#, "layers.max"),
-            (r#"{"model": "m.obj", "material": {"opacity": 1.5}}"#, "material.opacity"),
-            (r#"{"model": "m.obj", "meshes": {"a": {"opacity": -0.1}}}"#, "meshes.a.opacity"),
+            (
+                r#"{"model": "m.obj", "material": {"opacity": 1.5}}"#,
+                "material.opacity",
+            ),
+            (
+                r#"{"model": "m.obj", "meshes": {"a": {"opacity": -0.1}}}"#,
+                "meshes.a.opacity",
+            ),
             (r#"{"model": "m.obj", "background": [1, 2, 0]}"#, "background"),
             (r#"{"model": "m.obj", "background": [1, 1]}"#, "background"),
             (r##"{"model": "m.obj", "background": "#12"}"##, "background"),
-            (r#"{"model": "m.obj", "lights": [{"direction": [0, 0, 0]}]}"#, "lights[0].direction"),
-            (r#"{"model": "m.obj", "shading": {"shininess": 0}}"#, "shading.shininess"),
+            (
+                r#"{"model": "m.obj", "lights": [{"direction": [0, 0, 0]}]}"#,
+                "lights[0].direction",
+            ),
+            (
+                r#"{"model": "m.obj", "shading": {"shininess": 0}}"#,
+                "shading.shininess",
+            ),
             (r#"{"model": "m.obj", "shading": {"model": "toon"}}"#, "shading.model"),
             (r#"{"model": ""}"#, "model"),
         ] {
@@ -548,8 +587,10 @@ mod tests {
 
     #[test]
     fn colours_accept_three_forms_and_serialise_as_rgba() {
-        let s = SceneSpec::from_json(r##"{"model": "m.obj", "background": "#ff000080", "material": {"color": [0, 1, 0]}}"##)
-            .unwrap();
+        let s = SceneSpec::from_json(
+            r##"{"model": "m.obj", "background": "#ff000080", "material": {"color": [0, 1, 0]}}"##,
+        )
+        .unwrap();
         assert_eq!(s.background.0[0], 1.0);
         assert!((s.background.0[3] - 128.0 / 255.0).abs() < 1e-12);
         assert_eq!(s.material.colour, Some(Colour([0.0, 1.0, 0.0, 1.0])));

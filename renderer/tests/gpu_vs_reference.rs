@@ -17,14 +17,27 @@ fn every_shipped_model_matches_the_reference() {
     assert!(cat.models.len() >= 5, "at least five shipped models");
     for entry in &cat.models {
         for (v, view) in VIEWS.iter().enumerate() {
-            let json = format!(r#"{{"model": "models/{}", "size": [161, 119], {view}, "layers": {{"max": 64}}}}"#, entry.file);
+            let json = format!(
+                r#"{{"model": "models/{}", "size": [161, 119], {view}, "layers": {{"max": 64}}}}"#,
+                entry.file
+            );
             let scene = scene(&json);
-            assert_eq!(scene.model.triangle_count(), entry.triangles, "catalogue triangle count of {}", entry.name);
+            assert_eq!(
+                scene.model.triangle_count(),
+                entry.triangles,
+                "catalogue triangle count of {}",
+                entry.name
+            );
             let names: Vec<_> = scene.model.meshes.iter().map(|m| m.name.clone()).collect();
             assert_eq!(names, entry.meshes, "catalogue meshes of {}", entry.name);
             let (g, r) = render_both(&scene);
             let name = format!("{} view {v}", entry.name);
-            assert!(g.stats.complete && r.stats.complete, "{name}: {:?} {:?}", g.stats, r.stats);
+            assert!(
+                g.stats.complete && r.stats.complete,
+                "{name}: {:?} {:?}",
+                g.stats,
+                r.stats
+            );
             assert_eq!(g.stats.rendered, r.stats.rendered, "{name}: depth complexity");
             let report = assert_layers_agree(&name, &g, &r, &STRICT);
             let worst = report.layers.iter().map(|a| a.max_depth_error).fold(0.0, f32::max);
@@ -50,5 +63,9 @@ fn the_issue_minimal_spec_renders_the_bunny() {
     // White background in the corner, a darker (grey, half transparent) bunny in the middle.
     assert_eq!(&g.composite_rgba8[0..4], &[255, 255, 255, 255]);
     let centre = 4 * (256 * 512 + 256);
-    assert!(g.composite_rgba8[centre] < 250, "{:?}", &g.composite_rgba8[centre..centre + 4]);
+    assert!(
+        g.composite_rgba8[centre] < 250,
+        "{:?}",
+        &g.composite_rgba8[centre..centre + 4]
+    );
 }

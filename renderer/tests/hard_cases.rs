@@ -9,7 +9,9 @@ use diaphane_renderer::layers::NO_SAMPLE;
 use diaphane_renderer::{Capture, Reference};
 
 fn fixture_scene(file: &str, extra: &str) -> diaphane_renderer::Scene {
-    scene(&format!(r#"{{"model": "tests/fixtures/{file}", "size": [96, 80], "layers": {{"max": 32}}{extra}}}"#))
+    scene(&format!(
+        r#"{{"model": "tests/fixtures/{file}", "size": [96, 80], "layers": {{"max": 32}}{extra}}}"#
+    ))
 }
 
 /// Samples per pixel, as a histogram: `counts[n]` = pixels with n samples.
@@ -48,12 +50,18 @@ fn a_face_shared_by_two_meshes_is_one_sample_of_the_lower_mesh() {
             }
         }
     }
-    assert!(shared > 500, "the shared face is visible across much of the image: {shared}");
+    assert!(
+        shared > 500,
+        "the shared face is visible across much of the image: {shared}"
+    );
 }
 
 #[test]
 fn duplicated_faces_count_once_whatever_their_winding() {
-    let scene = fixture_scene("duplicated-faces.obj", r#", "camera": {"yaw_deg": 20, "pitch_deg": 25}"#);
+    let scene = fixture_scene(
+        "duplicated-faces.obj",
+        r#", "camera": {"yaw_deg": 20, "pitch_deg": 25}"#,
+    );
     let (g, r) = render_both(&scene);
     assert_layers_agree("duplicated faces", &g, &r, &STRICT);
     // Each box is convex: two samples per ray through it, never four.
@@ -66,7 +74,10 @@ fn duplicated_faces_count_once_whatever_their_winding() {
 
 #[test]
 fn degenerate_triangles_produce_nothing_and_no_nan() {
-    let scene = fixture_scene("degenerate-triangles.obj", r#", "camera": {"yaw_deg": 30, "pitch_deg": 30}"#);
+    let scene = fixture_scene(
+        "degenerate-triangles.obj",
+        r#", "camera": {"yaw_deg": 30, "pitch_deg": 30}"#,
+    );
     assert_eq!(scene.model.meshes[0].degenerate_triangles(), 5);
     let (g, r) = render_both(&scene);
     assert_layers_agree("degenerate", &g, &r, &STRICT);
@@ -88,7 +99,10 @@ fn a_plane_at_grazing_angles_matches_the_reference() {
             let (g, r) = render_both(&scene);
             let name = format!("plane at {pitch}° {projection}");
             let report = assert_layers_agree(&name, &g, &r, &STRICT);
-            assert!(report.layers[0].both > 100, "{name}: the plane must be visible: {report:?}");
+            assert!(
+                report.layers[0].both > 100,
+                "{name}: the plane must be visible: {report:?}"
+            );
             assert_composites_agree(&name, &g, &r, 2.0 / 255.0, 0.995);
         }
     }
@@ -141,7 +155,10 @@ fn an_empty_scene_is_the_background() {
         assert_eq!(r.stats.rendered, 0);
         assert!(g.stats.complete);
         assert_eq!(g.stats.needed, Some(0));
-        assert!(g.composite_rgba8.chunks(4).all(|p| p == [0x33, 0x66, 0x99, 255]), "{extra}");
+        assert!(
+            g.composite_rgba8.chunks(4).all(|p| p == [0x33, 0x66, 0x99, 255]),
+            "{extra}"
+        );
         assert_eq!(g.composite_rgba8, r.composite_rgba8);
     }
 }
@@ -175,7 +192,9 @@ fn the_budget_cuts_layers_off_and_says_so() {
     assert!(!r.stats.complete);
     // The budgeted composites agree with each other, and differ from the exact one.
     assert_composites_agree("budget 2", &g, &r, 2.0 / 255.0, 0.995);
-    let exact = gpu().render(&fixture_scene("nested-boxes.obj", base), Capture::default()).unwrap();
+    let exact = gpu()
+        .render(&fixture_scene("nested-boxes.obj", base), Capture::default())
+        .unwrap();
     assert_ne!(exact.composite_rgba8, g.composite_rgba8);
 
     let measured = scene(&format!(
@@ -209,8 +228,19 @@ fn opaque_front_layers_hide_the_rest_and_renders_are_deterministic() {
         }
     }
     assert_composites_agree("opaque", &g, &r, 1.0 / 255.0, 1.0);
-    let again = gpu().render(&scene, Capture { layers: true, composite_f32: true }).unwrap();
-    assert_eq!(again.composite_rgba8, g.composite_rgba8, "the same scene renders the same bytes");
+    let again = gpu()
+        .render(
+            &scene,
+            Capture {
+                layers: true,
+                composite_f32: true,
+            },
+        )
+        .unwrap();
+    assert_eq!(
+        again.composite_rgba8, g.composite_rgba8,
+        "the same scene renders the same bytes"
+    );
 }
 
 #[test]

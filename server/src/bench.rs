@@ -46,7 +46,11 @@ fn median(mut v: Vec<f64>) -> f64 {
     if n == 0 {
         return f64::NAN;
     }
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// The scene every benchmark case uses: the thesis's classic transparency (opacity
@@ -141,12 +145,19 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
         "Adapter: {adapter}. GPU stage times: {}.\n\n\
          | model | triangles | size | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | shade + composite ms (GPU) | finish + readback ms (wall) | PNG encode ms | PNG KiB | cold ms | CPU reference ms |\n\
          |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
-        if timestamps { "timestamp queries" } else { "not available on this adapter (wall time only)" }
+        if timestamps {
+            "timestamp queries"
+        } else {
+            "not available on this adapter (wall time only)"
+        }
     );
     for c in cases {
         s += &format!(
             "| {} | {} | {}² | {}{} | {:.1} | {} | {} | {} | {:.1} | {:.1} | {:.0} | {:.0} | {} |\n",
-            Path::new(&c.model).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+            Path::new(&c.model)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
             c.triangles,
             c.size,
             c.layers,

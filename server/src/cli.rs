@@ -2,15 +2,19 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use diaphane_renderer::modelgen::Catalogue;
-use diaphane_renderer::{gpu, AdapterChoice, GpuRenderer, ModelRoot};
+use diaphane_renderer::{AdapterChoice, GpuRenderer, ModelRoot, gpu};
 
-use crate::render::{load_scene, render_to_dir, Engine};
+use crate::render::{Engine, load_scene, render_to_dir};
 
 #[derive(Parser)]
-#[command(name = "diaphane", version, about = "Perceptual studies of semi-transparent 3D rendering")]
+#[command(
+    name = "diaphane",
+    version,
+    about = "Perceptual studies of semi-transparent 3D rendering"
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -136,10 +140,18 @@ fn run(cli: Cli) -> Result<()> {
                 "{}: {} layers ({}) at {}×{} by {} → {}",
                 scene.spec.model,
                 s.rendered,
-                if s.complete { "complete".to_string() } else { format!("budget {} cut layers off", s.budget) },
+                if s.complete {
+                    "complete".to_string()
+                } else {
+                    format!("budget {} cut layers off", s.budget)
+                },
                 m.width,
                 m.height,
-                m.renderer.adapter.as_ref().map(|a| a.label()).unwrap_or_else(|| "the CPU reference".into()),
+                m.renderer
+                    .adapter
+                    .as_ref()
+                    .map(|a| a.label())
+                    .unwrap_or_else(|| "the CPU reference".into()),
                 out.display()
             );
             Ok(())
@@ -157,9 +169,16 @@ fn run(cli: Cli) -> Result<()> {
             };
             let entries = crate::gallery::gallery(&files, &models, &engine, &label, &out)?;
             let failed = entries.iter().filter(|e| e.error.is_some()).count();
-            println!("gallery of {} scenes: {}", entries.len(), out.join("index.html").display());
+            println!(
+                "gallery of {} scenes: {}",
+                entries.len(),
+                out.join("index.html").display()
+            );
             if failed > 0 {
-                bail!("{failed} of {} scenes failed to render (see the gallery page)", entries.len());
+                bail!(
+                    "{failed} of {} scenes failed to render (see the gallery page)",
+                    entries.len()
+                );
             }
             Ok(())
         }
@@ -240,11 +259,19 @@ fn build_models(catalogue: &Path, all: bool, check: bool) -> Result<()> {
         }
         let text = recipe.generate(dir, entry)?;
         if check {
+            if !entry.committed && !path.exists() {
+                println!("{}: not generated yet (run `diaphane models build`)", path.display());
+                continue;
+            }
             let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
             if on_disk != text {
                 mismatches.push(path.display().to_string());
             }
-            println!("{}: {}", path.display(), if on_disk == text { "identical" } else { "DIFFERS" });
+            println!(
+                "{}: {}",
+                path.display(),
+                if on_disk == text { "identical" } else { "DIFFERS" }
+            );
             continue;
         }
         if let Some(parent) = path.parent() {

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use askama::Template;
 use diaphane_renderer::ModelRoot;
 
-use crate::render::{load_scene, render_to_dir, Engine};
+use crate::render::{Engine, load_scene, render_to_dir};
 
 pub struct Entry {
     pub name: String,
@@ -45,11 +45,20 @@ pub fn scene_files(dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// Renders every scene of `scenes` into `out/<name>/` and writes `out/index.html`.
 /// A scene that fails is shown with its error; the others still render.
-pub fn gallery(scenes: &[PathBuf], models: &ModelRoot, engine: &Engine<'_>, renderer_label: &str, out: &Path) -> Result<Vec<Entry>> {
+pub fn gallery(
+    scenes: &[PathBuf],
+    models: &ModelRoot,
+    engine: &Engine<'_>,
+    renderer_label: &str,
+    out: &Path,
+) -> Result<Vec<Entry>> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut entries = Vec::new();
     for path in scenes {
-        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let started = std::time::Instant::now();
         let result = load_scene(path, models).and_then(|scene| {
             let manifest = render_to_dir(&scene, engine, &out.join(&name))?;
@@ -76,7 +85,11 @@ pub fn gallery(scenes: &[PathBuf], models: &ModelRoot, engine: &Engine<'_>, rend
                         "{} of budget {}{}",
                         stats.rendered,
                         stats.budget,
-                        if stats.complete { ", complete".to_string() } else { ", cut off by the budget".to_string() }
+                        if stats.complete {
+                            ", complete".to_string()
+                        } else {
+                            ", cut off by the budget".to_string()
+                        }
                     ),
                     materials: m
                         .meshes

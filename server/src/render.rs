@@ -26,7 +26,13 @@ pub fn render_to_dir(scene: &Scene, engine: &Engine<'_>, out: &Path) -> Result<M
     let total = Instant::now();
     let manifest = match engine {
         Engine::Gpu(gpu) => {
-            let img = gpu.render(scene, Capture { layers: true, composite_f32: false })?;
+            let img = gpu.render(
+                scene,
+                Capture {
+                    layers: true,
+                    composite_f32: false,
+                },
+            )?;
             let t = &img.timings;
             let mut timings = vec![
                 ("upload".to_string(), t.upload_ms),
@@ -77,6 +83,10 @@ pub fn render_to_dir(scene: &Scene, engine: &Engine<'_>, out: &Path) -> Result<M
             )?
         }
     };
-    tracing::debug!("rendered {} in {:.1} ms", out.display(), total.elapsed().as_secs_f64() * 1e3);
+    tracing::debug!(
+        "rendered {} in {:.1} ms",
+        out.display(),
+        total.elapsed().as_secs_f64() * 1e3
+    );
     Ok(manifest)
 }

@@ -5,7 +5,7 @@ mod normals;
 mod obj;
 
 pub use normals::{area_weighted_normals, normalize_or, triangle_normal};
-pub use obj::{load_obj, load_obj_bytes, MAX_OBJ_BYTES, MAX_TRIANGLES};
+pub use obj::{MAX_OBJ_BYTES, MAX_TRIANGLES, load_obj, load_obj_bytes};
 
 /// One object/group of an OBJ file.
 #[derive(Clone, Debug)]

@@ -46,11 +46,19 @@ pub fn normalize_or(n: [f64; 3], fallback: [f32; 3]) -> [f32; 3] {
 }
 
 fn sub(a: [f32; 3], b: [f32; 3]) -> [f64; 3] {
-    [a[0] as f64 - b[0] as f64, a[1] as f64 - b[1] as f64, a[2] as f64 - b[2] as f64]
+    [
+        a[0] as f64 - b[0] as f64,
+        a[1] as f64 - b[1] as f64,
+        a[2] as f64 - b[2] as f64,
+    ]
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -67,7 +75,13 @@ mod tests {
     #[test]
     fn degenerate_triangles_contribute_nothing_and_never_nan() {
         // Triangle 0 is proper; 1 repeats a vertex; 2 is collinear.
-        let p = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0], [5.0, 5.0, 5.0]];
+        let p = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [5.0, 5.0, 5.0],
+        ];
         let t = [[0, 1, 2], [4, 4, 4], [0, 1, 3]];
         let n = area_weighted_normals(&p, &t, UP);
         assert_eq!(n[0], [0.0, 0.0, 1.0]);
@@ -95,7 +109,13 @@ mod tests {
     #[test]
     fn area_weighting_favours_the_larger_face() {
         // A big face in XY and a small face in XZ share vertex 0.
-        let p = [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]];
+        let p = [
+            [0.0, 0.0, 0.0],
+            [10.0, 0.0, 0.0],
+            [0.0, 10.0, 0.0],
+            [0.0, 0.0, -1.0],
+            [1.0, 0.0, 0.0],
+        ];
         let n = area_weighted_normals(&p, &[[0, 1, 2], [0, 3, 4]], UP);
         assert!(n[0][2] > 0.99, "{:?}", n[0]);
     }

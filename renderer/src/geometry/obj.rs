@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::io::Cursor;
 use std::path::Path;
 
-use super::{area_weighted_normals, normalize_or, Mesh, Model};
+use super::{Mesh, Model, area_weighted_normals, normalize_or};
 use crate::error::{RenderError, Result};
 
 /// Largest OBJ file the loader reads (bytes).
@@ -22,7 +22,11 @@ pub const MAX_TRIANGLES: usize = 20_000_000;
 pub fn load_obj(path: &Path) -> Result<Model> {
     let meta = std::fs::metadata(path).map_err(|e| model_err(path, None, format!("cannot read: {e}")))?;
     if meta.len() > MAX_OBJ_BYTES {
-        return Err(model_err(path, None, format!("file is {} bytes; the limit is {MAX_OBJ_BYTES}", meta.len())));
+        return Err(model_err(
+            path,
+            None,
+            format!("file is {} bytes; the limit is {MAX_OBJ_BYTES}", meta.len()),
+        ));
     }
     let bytes = std::fs::read(path).map_err(|e| model_err(path, None, format!("cannot read: {e}")))?;
     load_obj_bytes(&bytes, path)
@@ -36,7 +40,6 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     // Materials are not used (colours come from the scene spec); never open MTL files.
     let (models, _) = tobj::load_obj_buf(&mut Cursor::new(bytes), &options, |_| Ok(Default::default()))
@@ -64,7 +67,11 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
         }
     }
     if meshes.is_empty() {
-        return Err(model_err(file, None, "no triangles (the file has no faces with three or more vertices)"));
+        return Err(model_err(
+            file,
+            None,
+            "no triangles (the file has no faces with three or more vertices)",
+        ));
     }
     Ok(Model {
         source: file.display().to_string(),
@@ -119,7 +126,10 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
             }
             "vt" => {
                 if !(2..=3).contains(&args.len()) {
-                    return Err(err(format!("a texture coordinate needs 2 or 3 values, got {}", args.len())));
+                    return Err(err(format!(
+                        "a texture coordinate needs 2 or 3 values, got {}",
+                        args.len()
+                    )));
                 }
                 numbers(&args, &err)?;
                 counts.vt += 1;
@@ -158,7 +168,10 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
         return Err(model_err(
             file,
             None,
-            format!("{coloured_vertices} of {} vertices have colours; either all or none must", counts.v),
+            format!(
+                "{coloured_vertices} of {} vertices have colours; either all or none must",
+                counts.v
+            ),
         ));
     }
     Ok(Summary { has_names })
@@ -187,7 +200,11 @@ fn check_reference(reference: &str, counts: &Counts) -> std::result::Result<(), 
     if parts.len() > 3 {
         return Err("has more than three parts".into());
     }
-    let kinds = [("vertex", counts.v), ("texture coordinate", counts.vt), ("normal", counts.vn)];
+    let kinds = [
+        ("vertex", counts.v),
+        ("texture coordinate", counts.vt),
+        ("normal", counts.vn),
+    ];
     for (k, part) in parts.iter().enumerate() {
         let (what, defined) = kinds[k];
         if part.is_empty() {
@@ -196,14 +213,18 @@ fn check_reference(reference: &str, counts: &Counts) -> std::result::Result<(), 
             }
             continue;
         }
-        let index: i64 = part.parse().map_err(|_| format!("{what} index `{part}` is not an integer"))?;
+        let index: i64 = part
+            .parse()
+            .map_err(|_| format!("{what} index `{part}` is not an integer"))?;
         let ok = match index {
             0 => return Err(format!("{what} index 0 (OBJ indices start at 1)")),
             i if i > 0 => (i as u64) <= defined as u64,
             i => i.unsigned_abs() <= defined as u64,
         };
         if !ok {
-            return Err(format!("{what} index {index} is out of range: {defined} defined so far"));
+            return Err(format!(
+                "{what} index {index} is out of range: {defined} defined so far"
+            ));
         }
     }
     Ok(())
@@ -258,7 +279,8 @@ fn append(into: &mut Mesh, part: Mesh) {
     let offset = into.positions.len() as u32;
     into.positions.extend(part.positions);
     into.normals.extend(part.normals);
-    into.triangles.extend(part.triangles.into_iter().map(|t| t.map(|i| i + offset)));
+    into.triangles
+        .extend(part.triangles.into_iter().map(|t| t.map(|i| i + offset)));
     into.normals_from_file &= part.normals_from_file;
 }
 
@@ -293,9 +315,7 @@ mod tests {
 
     #[test]
     fn objects_and_groups_are_separate_meshes_and_usemtl_parts_rejoin() {
-        let text = format!(
-            "{QUAD}o shell\nf 1 2 3\nusemtl red\nf 1 3 4\ng skull\nf -4 -3 -2\n"
-        );
+        let text = format!("{QUAD}o shell\nf 1 2 3\nusemtl red\nf 1 3 4\ng skull\nf -4 -3 -2\n");
         let m = load(&text).unwrap();
         let names: Vec<_> = m.meshes.iter().map(|m| m.name.as_str()).collect();
         assert_eq!(names, ["shell", "skull"]);
@@ -327,7 +347,11 @@ mod tests {
             (&format!("{QUAD}f 1 2 0\n"), 5, "index 0"),
             (&format!("{QUAD}f 1 2 -5\n"), 5, "out of range"),
             (&format!("{QUAD}f 1 2\n"), 5, "at least 3"),
-            (&format!("{QUAD}f 1/1 2 3\n"), 5, "texture coordinate index 1 is out of range"),
+            (
+                &format!("{QUAD}f 1/1 2 3\n"),
+                5,
+                "texture coordinate index 1 is out of range",
+            ),
             (&format!("{QUAD}f 1//9 2 3\n"), 5, "normal index 9"),
             (&format!("{QUAD}f 1/2/3/4 2 3\n"), 5, "three parts"),
             (&format!("{QUAD}f /1 2 3\n"), 5, "no vertex index"),
@@ -346,10 +370,15 @@ mod tests {
         let (_, msg) = error(&format!("{QUAD}l 1 2\n"));
         assert!(msg.contains("no triangles"), "lines alone are not a mesh: {msg}");
         let (l, _) = error("v 0 0 0\n\u{0}\u{ff}\n");
-        assert_eq!(l, None, "a NUL-ish line without keyword is ignored, but then there are no triangles");
+        assert_eq!(
+            l, None,
+            "a NUL-ish line without keyword is ignored, but then there are no triangles"
+        );
         let bad_utf8 = b"v 0 0 0\nv \xff 0 0\n";
         match load_obj_bytes(bad_utf8, Path::new("x.obj")) {
-            Err(RenderError::Model { line: Some(2), message, .. }) => assert!(message.contains("UTF-8")),
+            Err(RenderError::Model {
+                line: Some(2), message, ..
+            }) => assert!(message.contains("UTF-8")),
             other => panic!("{other:?}"),
         }
     }

@@ -90,47 +90,95 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
 
 fn is_cpu(info: &wgpu::AdapterInfo) -> bool {
     let name = info.name.to_ascii_lowercase();
-    info.device_type == wgpu::DeviceType::Cpu || name.contains("llvmpipe") || name.contains("lavapipe") || name.contains("softpipe")
+    info.device_type == wgpu::DeviceType::Cpu
+        || name.contains("llvmpipe")
+        || name.contains("lavapipe")
+        || name.contains("softpipe")
 }
 
 fn instance() -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-    desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12 | wgpu::Backends::GL;
+    desc.backends = wgpu::Backends::all().with_env();
     // Validation layers are slow and absent on servers; wgpu's own validation stays on.
     desc.flags = wgpu::InstanceFlags::empty().with_env();
     wgpu::Instance::new(desc)
 }
 
-/// Every adapter wgpu can see, best first.
-pub fn list_adapters() -> Vec<AdapterSummary> {
-    let instance = instance();
-    let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+fn enumerate(instance: &wgpu::Instance, backends: wgpu::Backends) -> Vec<wgpu::Adapter> {
+    let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
     adapters.sort_by_key(|a| rank(&a.get_info()));
-    adapters.iter().map(|a| AdapterSummary::from_info(&a.get_info())).collect()
+    adapters
 }
 
-/// Picks the adapter `choice` asks for.
+/// Every adapter wgpu can see, best first.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    enumerate(&instance(), wgpu::Backends::all())
+        .iter()
+        .map(|a| AdapterSummary::from_info(&a.get_info()))
+        .collect()
+}
+
+fn matches(choice: &AdapterChoice, info: &wgpu::AdapterInfo) -> bool {
+    match choice {
+        AdapterChoice::Auto => true,
+        AdapterChoice::Cpu => is_cpu(info),
+        AdapterChoice::Gpu => !is_cpu(info) && info.device_type != wgpu::DeviceType::Other,
+        AdapterChoice::Named(n) => AdapterSummary::from_info(info)
+            .label()
+            .to_ascii_lowercase()
+            .contains(n.as_str()),
+    }
+}
+
+/// Why an adapter cannot run the peeling pipelines, if it cannot: they render to
+/// 32-bit float and integer targets, sample depth textures and run compute passes,
+/// which WebGL-class (downlevel) adapters, such as wgpu's OpenGL backend, lack.
+pub(crate) fn unsupported(adapter: &wgpu::Adapter) -> Option<String> {
+    use wgpu::{TextureFormat as F, TextureUsages as U};
+    let caps = adapter.get_downlevel_capabilities();
+    if !caps.flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS) {
+        return Some("no compute shaders".into());
+    }
+    for (format, usage) in [
+        (
+            F::Rgba32Float,
+            U::RENDER_ATTACHMENT | U::STORAGE_BINDING | U::TEXTURE_BINDING,
+        ),
+        (F::R32Uint, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING),
+        (F::Depth32Float, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING),
+    ] {
+        if !adapter
+            .get_texture_format_features(format)
+            .allowed_usages
+            .contains(usage)
+        {
+            return Some(format!("{format:?} cannot be used as {usage:?}"));
+        }
+    }
+    None
+}
+
+/// Picks the adapter `choice` asks for. The native backends (Vulkan, Metal, DX12) are
+/// asked first; OpenGL only when none of them has a match, because probing EGL on a
+/// headless machine is slow and prints warnings.
 pub(crate) fn choose(choice: &AdapterChoice) -> Result<(wgpu::Instance, wgpu::Adapter)> {
     let instance = instance();
-    let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-    adapters.sort_by_key(|a| rank(&a.get_info()));
-    let found: Vec<String> = adapters.iter().map(|a| AdapterSummary::from_info(&a.get_info()).label()).collect();
-    let pick = adapters.into_iter().find(|a| {
-        let info = a.get_info();
-        match choice {
-            AdapterChoice::Auto => true,
-            AdapterChoice::Cpu => is_cpu(&info),
-            AdapterChoice::Gpu => !is_cpu(&info) && info.device_type != wgpu::DeviceType::Other,
-            AdapterChoice::Named(n) => AdapterSummary::from_info(&info).label().to_ascii_lowercase().contains(n.as_str()),
+    let native = wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12;
+    let mut found = Vec::new();
+    for backends in [native, wgpu::Backends::GL] {
+        for a in enumerate(&instance, backends) {
+            let label = AdapterSummary::from_info(&a.get_info()).label();
+            match unsupported(&a) {
+                Some(why) => found.push(format!("{label} [unusable: {why}]")),
+                None if matches(choice, &a.get_info()) => return Ok((instance, a)),
+                None => found.push(label),
+            }
         }
-    });
-    match pick {
-        Some(a) => Ok((instance, a)),
-        None => Err(RenderError::NoAdapter {
-            wanted: choice.describe(),
-            found,
-        }),
     }
+    Err(RenderError::NoAdapter {
+        wanted: choice.describe(),
+        found,
+    })
 }
 
 #[cfg(test)]
@@ -147,7 +195,9 @@ mod tests {
 
     #[test]
     fn a_missing_adapter_names_what_was_found_and_how_to_get_one() {
-        let e = choose(&AdapterChoice::Named("no such adapter 1234".into())).unwrap_err().to_string();
+        let e = choose(&AdapterChoice::Named("no such adapter 1234".into()))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no such adapter 1234"), "{e}");
         assert!(e.contains("mesa-vulkan-drivers"), "{e}");
         assert!(e.contains("Found:"), "{e}");

@@ -18,14 +18,14 @@ use bytemuck::{Pod, Zeroable};
 use glam::{DMat3, DMat4};
 use serde::Serialize;
 
-pub use adapter::{list_adapters, AdapterChoice, AdapterSummary};
+pub use adapter::{AdapterChoice, AdapterSummary, list_adapters};
 
 use crate::error::{RenderError, Result};
-use crate::layers::{Layer, LayerStack, LayerStats, DEPTH_MERGE_EPSILON};
+use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats};
 use crate::reference::VANISHED_NORMAL_LEN2;
 use crate::scene::Scene;
-use crate::spec::{Projection, ShadingModel, MAX_LIGHTS};
-use readback::{map_all, read_buffer, TextureReadback};
+use crate::spec::{MAX_LIGHTS, Projection, ShadingModel};
+use readback::{TextureReadback, map_all, read_buffer};
 
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
@@ -178,7 +178,11 @@ pub struct GpuRenderer {
     geometry: Mutex<Vec<(String, Arc<GpuGeometry>)>>,
 }
 
-fn texture_entry(binding: u32, visibility: wgpu::ShaderStages, sample_type: wgpu::TextureSampleType) -> wgpu::BindGroupLayoutEntry {
+fn texture_entry(
+    binding: u32,
+    visibility: wgpu::ShaderStages,
+    sample_type: wgpu::TextureSampleType,
+) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility,
@@ -191,7 +195,11 @@ fn texture_entry(binding: u32, visibility: wgpu::ShaderStages, sample_type: wgpu
     }
 }
 
-fn buffer_entry(binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
+fn buffer_entry(
+    binding: u32,
+    visibility: wgpu::ShaderStages,
+    ty: wgpu::BufferBindingType,
+) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility,
@@ -214,7 +222,11 @@ impl GpuRenderer {
         let (_instance, adapter) = adapter::choose(choice)?;
         let info = AdapterSummary::from_info(&adapter.get_info());
         let timestamps = adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-        let required_features = if timestamps { wgpu::Features::TIMESTAMP_QUERY } else { wgpu::Features::empty() };
+        let required_features = if timestamps {
+            wgpu::Features::TIMESTAMP_QUERY
+        } else {
+            wgpu::Features::empty()
+        };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("diaphane"),
             required_features,
@@ -238,7 +250,10 @@ impl GpuRenderer {
         let uniform = wgpu::BufferBindingType::Uniform;
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("frame"),
-            entries: &[buffer_entry(0, both, uniform), texture_entry(1, frag, wgpu::TextureSampleType::Depth)],
+            entries: &[
+                buffer_entry(0, both, uniform),
+                texture_entry(1, frag, wgpu::TextureSampleType::Depth),
+            ],
         });
         let layer_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("layer depth"),
@@ -534,7 +549,7 @@ impl GpuRenderer {
                 limits.max_texture_dimension_2d
             )));
         }
-        if pixels * 16 > limits.max_storage_buffer_binding_size as u64 {
+        if pixels * 16 > limits.max_storage_buffer_binding_size {
             return Err(RenderError::Limit(format!(
                 "{w}×{h} needs {} bytes of accumulation buffer; this adapter binds at most {}",
                 pixels * 16,
@@ -589,7 +604,12 @@ impl GpuRenderer {
             .materials
             .iter()
             .map(|m| MaterialUniform {
-                colour: [m.colour[0] as f32, m.colour[1] as f32, m.colour[2] as f32, m.opacity as f32],
+                colour: [
+                    m.colour[0] as f32,
+                    m.colour[1] as f32,
+                    m.colour[2] as f32,
+                    m.opacity as f32,
+                ],
                 extra: [m.importance as f32, 0.0, 0.0, 0.0],
             })
             .collect();
@@ -604,9 +624,21 @@ impl GpuRenderer {
             b
         };
         let frame_buf = uniform("frame", bytemuck::bytes_of(&frame), wgpu::BufferUsages::UNIFORM);
-        let shade_buf = uniform("shade params", bytemuck::bytes_of(&shade_uniform), wgpu::BufferUsages::UNIFORM);
-        let finish_buf = uniform("finish params", bytemuck::bytes_of(&finish_uniform), wgpu::BufferUsages::UNIFORM);
-        let material_buf = uniform("materials", bytemuck::cast_slice(&materials), wgpu::BufferUsages::STORAGE);
+        let shade_buf = uniform(
+            "shade params",
+            bytemuck::bytes_of(&shade_uniform),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let finish_buf = uniform(
+            "finish params",
+            bytemuck::bytes_of(&finish_uniform),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let material_buf = uniform(
+            "materials",
+            bytemuck::cast_slice(&materials),
+            wgpu::BufferUsages::STORAGE,
+        );
 
         let size = wgpu::Extent3d {
             width: w,
@@ -627,12 +659,28 @@ impl GpuRenderer {
         };
         use wgpu::TextureUsages as U;
         let depth = [
-            texture("depth a", DEPTH_FORMAT, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC),
-            texture("depth b", DEPTH_FORMAT, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC),
+            texture(
+                "depth a",
+                DEPTH_FORMAT,
+                U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+            ),
+            texture(
+                "depth b",
+                DEPTH_FORMAT,
+                U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+            ),
         ];
         let priority = texture("priority", DEPTH_FORMAT, U::RENDER_ATTACHMENT);
-        let g_normal = texture("normal", NORMAL_FORMAT, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC);
-        let g_mesh = texture("mesh", MESH_FORMAT, U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC);
+        let g_normal = texture(
+            "normal",
+            NORMAL_FORMAT,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+        );
+        let g_mesh = texture(
+            "mesh",
+            MESH_FORMAT,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+        );
         // Without capture the shader never stores to it; a 1×1 texture satisfies the layout.
         let layer_out = if capture.layers {
             texture("layer colour", LAYER_FORMAT, U::STORAGE_BINDING | U::COPY_SRC)
@@ -662,7 +710,11 @@ impl GpuRenderer {
         };
         let accum = storage("accum", pixels * 16, wgpu::BufferUsages::COPY_DST);
         let out_rgba8 = storage("composite rgba8", pixels * 4, wgpu::BufferUsages::COPY_SRC);
-        let out_f32 = storage("composite f32", if capture.composite_f32 { pixels * 16 } else { 16 }, wgpu::BufferUsages::COPY_SRC);
+        let out_f32 = storage(
+            "composite f32",
+            if capture.composite_f32 { pixels * 16 } else { 16 },
+            wgpu::BufferUsages::COPY_SRC,
+        );
 
         let view = |t: &wgpu::Texture| t.create_view(&Default::default());
         let depth_views = [view(&depth[0]), view(&depth[1])];
@@ -806,7 +858,11 @@ impl GpuRenderer {
             ]
         });
         // Nothing is drawn until the queue runs; upload time is the staging writes above.
-        timings.upload_ms = if cached { 0.0 } else { upload_start.elapsed().as_secs_f64() * 1e3 };
+        timings.upload_ms = if cached {
+            0.0
+        } else {
+            upload_start.elapsed().as_secs_f64() * 1e3
+        };
 
         let draw = |pass: &mut wgpu::RenderPass<'_>| {
             pass.set_vertex_buffer(0, geometry.vertices.slice(..));
@@ -817,9 +873,7 @@ impl GpuRenderer {
                 pass.draw_indexed(first..first + count, base, mesh as u32..mesh as u32 + 1);
             }
         };
-        let ts_writes = |begin: u32| {
-            timestamps.as_ref().map(|q| (q, begin, begin + 1))
-        };
+        let ts_writes = |begin: u32| timestamps.as_ref().map(|q| (q, begin, begin + 1));
         let peel_pass = |encoder: &mut wgpu::CommandEncoder, k: u32| {
             let p = (k % 2) as usize;
             let tw = ts_writes(0);
@@ -1070,7 +1124,7 @@ impl GpuRenderer {
             height: h,
             composite_rgba8,
             composite,
-            stack: capture.layers.then(|| LayerStack {
+            stack: capture.layers.then_some(LayerStack {
                 width: w,
                 height: h,
                 layers: stack_layers,

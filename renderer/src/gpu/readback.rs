@@ -20,7 +20,14 @@ pub(crate) struct TextureReadback {
 }
 
 impl TextureReadback {
-    pub fn new(device: &wgpu::Device, label: &str, width: u32, height: u32, bytes_per_pixel: u32, aspect: wgpu::TextureAspect) -> Self {
+    pub fn new(
+        device: &wgpu::Device,
+        label: &str,
+        width: u32,
+        height: u32,
+        bytes_per_pixel: u32,
+        aspect: wgpu::TextureAspect,
+    ) -> Self {
         let size = padded_row_bytes(width, bytes_per_pixel) as u64 * height as u64;
         TextureReadback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{molecule, to_obj, MoleculeRecipe, SurfaceParams};
+use super::{MoleculeRecipe, SurfaceParams, molecule, to_obj};
 use crate::error::{RenderError, Result};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

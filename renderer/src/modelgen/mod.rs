@@ -12,8 +12,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 pub use catalogue::{Catalogue, CatalogueEntry, Recipe};
-pub use pdb::{ca_traces, parse_pdb, Atom};
-pub use surface::{gaussian_surface, SurfaceParams, TriMesh};
+pub use pdb::{Atom, ca_traces, parse_pdb};
+pub use surface::{SurfaceParams, TriMesh, gaussian_surface};
 pub use tube::tube;
 
 use crate::error::{RenderError, Result};
@@ -43,7 +43,10 @@ pub fn molecule(pdb_text: &str, file: &Path, recipe: &MoleculeRecipe) -> Result<
     let atoms = parse_pdb(pdb_text, file)?;
     let centres: Vec<[f64; 3]> = atoms.iter().map(|a| a.position).collect();
     let radii: Vec<f64> = atoms.iter().map(Atom::radius).collect();
-    let mut meshes = vec![(recipe.surface_name.clone(), gaussian_surface(&centres, &radii, &recipe.surface))];
+    let mut meshes = vec![(
+        recipe.surface_name.clone(),
+        gaussian_surface(&centres, &radii, &recipe.surface),
+    )];
     if let Some(r) = recipe.backbone_radius {
         let traces = ca_traces(&atoms);
         if traces.is_empty() {
@@ -75,7 +78,13 @@ pub fn to_obj(meshes: &[(String, TriMesh)], header: &str) -> String {
             let _ = writeln!(out, "v {:.4} {:.4} {:.4}", p[0], p[1], p[2]);
         }
         for t in &m.triangles {
-            let _ = writeln!(out, "f {} {} {}", t[0] as u64 + offset, t[1] as u64 + offset, t[2] as u64 + offset);
+            let _ = writeln!(
+                out,
+                "f {} {} {}",
+                t[0] as u64 + offset,
+                t[1] as u64 + offset,
+                t[2] as u64 + offset
+            );
         }
         offset += m.positions.len() as u64;
     }
@@ -110,6 +119,9 @@ ATOM      4  CA  GLY A   2       5.200   0.500   0.300  1.00  0.00           C
         let names: Vec<_> = model.meshes.iter().map(|m| m.name.as_str()).collect();
         assert_eq!(names, ["surface", "backbone"]);
         // Deterministic: the same input gives the same bytes.
-        assert_eq!(text, to_obj(&molecule(PEPTIDE, Path::new("p.pdb"), &recipe).unwrap(), "test"));
+        assert_eq!(
+            text,
+            to_obj(&molecule(PEPTIDE, Path::new("p.pdb"), &recipe).unwrap(), "test")
+        );
     }
 }

@@ -78,7 +78,11 @@ pub fn parse_pdb(text: &str, file: &Path) -> Result<Vec<Atom>> {
         };
         let position = [coord(30, 38)?, coord(38, 46)?, coord(46, 54)?];
         let element = match col(76, 78) {
-            "" => name.trim_start_matches(|c: char| c.is_ascii_digit()).chars().take(1).collect::<String>(),
+            "" => name
+                .trim_start_matches(|c: char| c.is_ascii_digit())
+                .chars()
+                .take(1)
+                .collect::<String>(),
             e => e.to_ascii_uppercase(),
         };
         if element == "H" || element == "D" {
@@ -148,7 +152,11 @@ ATOM      9  CA  ALA B   3      99.000   0.000   0.000  1.00  0.00           C
     fn parses_heavy_atoms_of_the_first_model() {
         let atoms = parse_pdb(TEXT, Path::new("t.pdb")).unwrap();
         let names: Vec<_> = atoms.iter().map(|a| a.name.as_str()).collect();
-        assert_eq!(names, ["N", "CA", "CA", "CA", "CA"], "no H, no altloc B, no water, nothing after ENDMDL");
+        assert_eq!(
+            names,
+            ["N", "CA", "CA", "CA", "CA"],
+            "no H, no altloc B, no water, nothing after ENDMDL"
+        );
         assert_eq!(atoms[0].radius(), 1.55);
         assert_eq!(atoms[2].position, [3.8, 0.0, 0.0]);
     }
@@ -164,7 +172,11 @@ ATOM      9  CA  ALA B   3      99.000   0.000   0.000  1.00  0.00           C
 
     #[test]
     fn bad_coordinates_name_the_line() {
-        let e = parse_pdb("ATOM      1  N   MET A   1      -1.000     nan   3.000\n", Path::new("t.pdb")).unwrap_err();
+        let e = parse_pdb(
+            "ATOM      1  N   MET A   1      -1.000     nan   3.000\n",
+            Path::new("t.pdb"),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("t.pdb:1"), "{e}");
         assert!(parse_pdb("REMARK nothing\n", Path::new("t.pdb")).is_err());
     }

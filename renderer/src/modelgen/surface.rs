@@ -92,8 +92,30 @@ pub fn gaussian_surface(centres: &[[f64; 3]], radii: &[f64], p: &SurfaceParams) 
     // One vertex per cell (i, j, k) = the cube from grid point (i, j, k) to (i+1, j+1, k+1).
     let mut mesh = TriMesh::default();
     let mut cell_vertex: HashMap<(usize, usize, usize), u32> = HashMap::new();
-    const CORNERS: [[usize; 3]; 8] = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]];
-    const EDGES: [(usize, usize); 12] = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)];
+    const CORNERS: [[usize; 3]; 8] = [
+        [0, 0, 0],
+        [1, 0, 0],
+        [0, 1, 0],
+        [1, 1, 0],
+        [0, 0, 1],
+        [1, 0, 1],
+        [0, 1, 1],
+        [1, 1, 1],
+    ];
+    const EDGES: [(usize, usize); 12] = [
+        (0, 1),
+        (2, 3),
+        (4, 5),
+        (6, 7),
+        (0, 2),
+        (1, 3),
+        (4, 6),
+        (5, 7),
+        (0, 4),
+        (1, 5),
+        (2, 6),
+        (3, 7),
+    ];
     for k in 0..dims[2] - 1 {
         for j in 0..dims[1] - 1 {
             for i in 0..dims[0] - 1 {
@@ -144,7 +166,8 @@ pub fn gaussian_surface(centres: &[[f64; 3]], radii: &[f64], p: &SurfaceParams) 
                         cell_vertex.get(&(p[0], p[1], p[2])).copied()
                     };
                     // Counter-clockwise about +axis (b × c = axis).
-                    let (Some(v0), Some(v1), Some(v2), Some(v3)) = (cell(0, 0), cell(1, 0), cell(1, 1), cell(0, 1)) else {
+                    let (Some(v0), Some(v1), Some(v2), Some(v3)) = (cell(0, 0), cell(1, 0), cell(1, 1), cell(0, 1))
+                    else {
                         continue;
                     };
                     let mut quad = [v0, v1, v2, v3];
@@ -187,21 +210,33 @@ mod tests {
                 (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]),
             ];
             area += 0.5 * (cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]).sqrt();
-            vol += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) + a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0;
+            vol += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]))
+                / 6.0;
         }
         (vol, area)
     }
 
     #[test]
     fn one_atom_gives_its_sphere_closed_and_outward() {
-        let m = gaussian_surface(&[[1.0, 2.0, 3.0]], &[2.0], &SurfaceParams { spacing: 0.1, ..Default::default() });
+        let m = gaussian_surface(
+            &[[1.0, 2.0, 3.0]],
+            &[2.0],
+            &SurfaceParams {
+                spacing: 0.1,
+                ..Default::default()
+            },
+        );
         for p in &m.positions {
             let r = ((p[0] - 1.0).powi(2) + (p[1] - 2.0).powi(2) + (p[2] - 3.0).powi(2)).sqrt();
             assert!((r - 2.0).abs() < 0.02, "{r}");
         }
         let (vol, area) = volume_and_area(&m);
         let sphere_vol = 4.0 / 3.0 * std::f64::consts::PI * 8.0;
-        assert!((vol - sphere_vol).abs() / sphere_vol < 0.02, "positive volume = outward winding: {vol}");
+        assert!(
+            (vol - sphere_vol).abs() / sphere_vol < 0.02,
+            "positive volume = outward winding: {vol}"
+        );
         assert!(area > 0.0);
         // Closed: every edge is shared by exactly two triangles.
         let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
@@ -217,14 +252,28 @@ mod tests {
     #[test]
     fn neighbouring_atoms_blend_into_one_surface_and_the_offset_inflates_it() {
         let centres = [[0.0, 0.0, 0.0], [2.5, 0.0, 0.0]];
-        let p = SurfaceParams { spacing: 0.2, ..Default::default() };
+        let p = SurfaceParams {
+            spacing: 0.2,
+            ..Default::default()
+        };
         let (v0, _) = volume_and_area(&gaussian_surface(&centres, &[1.7, 1.7], &p));
-        let (v1, _) = volume_and_area(&gaussian_surface(&centres, &[1.7, 1.7], &SurfaceParams { radius_offset: 1.4, ..p }));
+        let (v1, _) = volume_and_area(&gaussian_surface(
+            &centres,
+            &[1.7, 1.7],
+            &SurfaceParams {
+                radius_offset: 1.4,
+                ..p
+            },
+        ));
         assert!(v1 > 2.0 * v0);
     }
 
     #[test]
     fn no_atoms_no_surface() {
-        assert!(gaussian_surface(&[], &[], &SurfaceParams::default()).triangles.is_empty());
+        assert!(
+            gaussian_surface(&[], &[], &SurfaceParams::default())
+                .triangles
+                .is_empty()
+        );
     }
 }

@@ -18,7 +18,11 @@ fn dot(a: V, b: V) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 fn cross(a: V, b: V) -> V {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn normalize(a: V) -> Option<V> {
     let l = dot(a, a).sqrt();
@@ -31,7 +35,12 @@ fn spline(points: &[V], per_segment: usize) -> Vec<V> {
     let at = |i: isize| points[i.clamp(0, n as isize - 1) as usize];
     let mut out = Vec::with_capacity((n - 1) * per_segment + 1);
     for s in 0..n - 1 {
-        let (p0, p1, p2, p3) = (at(s as isize - 1), at(s as isize), at(s as isize + 1), at(s as isize + 2));
+        let (p0, p1, p2, p3) = (
+            at(s as isize - 1),
+            at(s as isize),
+            at(s as isize + 1),
+            at(s as isize + 2),
+        );
         for k in 0..per_segment {
             let t = k as f64 / per_segment as f64;
             let (t2, t3) = (t * t, t * t * t);
@@ -77,7 +86,11 @@ pub fn tube(mesh: &mut TriMesh, points: &[V], radius: f64, sides: usize, per_seg
         .collect();
     // Initial normal: any vector perpendicular to the first tangent.
     let t0 = tangents[0];
-    let helper = if t0[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let helper = if t0[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
     let mut normal = normalize(cross(t0, helper)).expect("helper is not parallel");
     let base = mesh.positions.len() as u32;
     for (i, &p) in path.iter().enumerate() {
@@ -89,7 +102,11 @@ pub fn tube(mesh: &mut TriMesh, points: &[V], radius: f64, sides: usize, per_seg
             let t_l = sub(tangents[i - 1], mul(v1, 2.0 * dot(v1, tangents[i - 1]) / c1));
             let v2 = sub(tangents[i], t_l);
             let c2 = dot(v2, v2);
-            normal = if c2 > 1e-18 { sub(r_l, mul(v2, 2.0 * dot(v2, r_l) / c2)) } else { r_l };
+            normal = if c2 > 1e-18 {
+                sub(r_l, mul(v2, 2.0 * dot(v2, r_l) / c2))
+            } else {
+                r_l
+            };
             normal = normalize(sub(normal, mul(tangents[i], dot(normal, tangents[i])))).unwrap_or(normal);
         }
         let binormal = cross(tangents[i], normal);

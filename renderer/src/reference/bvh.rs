@@ -88,7 +88,15 @@ impl Bvh {
     }
 
     /// Calls `on_hit` for every intersection with `t_min <= t <= t_max`, in no order.
-    pub fn for_each_hit(&self, tris: &[Triangle], origin: DVec3, dir: DVec3, t_min: f64, t_max: f64, mut on_hit: impl FnMut(Hit)) {
+    pub fn for_each_hit(
+        &self,
+        tris: &[Triangle],
+        origin: DVec3,
+        dir: DVec3,
+        t_min: f64,
+        t_max: f64,
+        mut on_hit: impl FnMut(Hit),
+    ) {
         if self.order.is_empty() {
             return;
         }
@@ -240,7 +248,13 @@ struct RayPrep {
 impl RayPrep {
     fn new(dir: DVec3) -> RayPrep {
         let a = dir.abs();
-        let kz = if a.x >= a.y && a.x >= a.z { 0 } else if a.y >= a.z { 1 } else { 2 };
+        let kz = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
         let mut kx = (kz + 1) % 3;
         let mut ky = (kx + 1) % 3;
         if dir[kz] < 0.0 {
@@ -298,7 +312,9 @@ mod tests {
     fn hits(tris: &[Triangle], o: [f64; 3], d: [f64; 3]) -> Vec<(f64, u32)> {
         let bvh = Bvh::build(tris);
         let mut v = Vec::new();
-        bvh.for_each_hit(tris, o.into(), d.into(), 0.0, f64::INFINITY, |h| v.push((h.t, tris[h.triangle as usize].prim)));
+        bvh.for_each_hit(tris, o.into(), d.into(), 0.0, f64::INFINITY, |h| {
+            v.push((h.t, tris[h.triangle as usize].prim))
+        });
         v.sort_by(|a, b| a.partial_cmp(b).unwrap());
         v
     }
@@ -355,7 +371,9 @@ mod tests {
 
     #[test]
     fn identical_centroids_do_not_recurse_forever() {
-        let tris: Vec<_> = (0..1000).map(|i| tri([-1.0, -1.0, -1.0], [1.0, -1.0, -1.0], [0.0, 2.0, -1.0], i)).collect();
+        let tris: Vec<_> = (0..1000)
+            .map(|i| tri([-1.0, -1.0, -1.0], [1.0, -1.0, -1.0], [0.0, 2.0, -1.0], i))
+            .collect();
         assert_eq!(hits(&tris, [0.0, 0.0, 0.0], [0.0, 0.0, -1.0]).len(), 1000);
     }
 

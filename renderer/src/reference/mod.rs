@@ -15,8 +15,8 @@ use rayon::prelude::*;
 
 pub use bvh::{Bvh, Hit, Triangle};
 
-use crate::composite::{quantize, Accum};
-use crate::layers::{Layer, LayerStack, LayerStats, DEPTH_MERGE_EPSILON};
+use crate::composite::{Accum, quantize};
+use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats};
 use crate::scene::Scene;
 use crate::shading::shade;
 
@@ -99,7 +99,8 @@ impl<'a> Reference<'a> {
         let cam = &self.scene.camera;
         let (origin, dir) = cam.ray(x, y);
         let mut hits: Vec<Hit> = Vec::new();
-        self.bvh.for_each_hit(&self.tris, origin, dir, cam.near, cam.far, |h| hits.push(h));
+        self.bvh
+            .for_each_hit(&self.tris, origin, dir, cam.near, cam.far, |h| hits.push(h));
         let key = |h: &Hit| {
             let t = &self.tris[h.triangle as usize];
             (t.mesh, t.prim)
@@ -128,7 +129,10 @@ impl<'a> Reference<'a> {
         let n = n0 * hit.bary[0] + n1 * hit.bary[1] + n2 * hit.bary[2];
         let normal = if n.length_squared() < VANISHED_NORMAL_LEN2 {
             // The triangle's own normal by its winding.
-            (tri.v[1] - tri.v[0]).cross(tri.v[2] - tri.v[0]).try_normalize().unwrap_or(DVec3::Z)
+            (tri.v[1] - tri.v[0])
+                .cross(tri.v[2] - tri.v[0])
+                .try_normalize()
+                .unwrap_or(DVec3::Z)
         } else {
             n.normalize()
         };
@@ -148,7 +152,10 @@ impl<'a> Reference<'a> {
         let scene = self.scene;
         let m = &scene.materials[s.mesh as usize];
         let to_eye = scene.camera.to_eye(s.view_pos);
-        (shade(m.colour, s.normal, to_eye, &scene.lights, &scene.shading), m.opacity)
+        (
+            shade(m.colour, s.normal, to_eye, &scene.lights, &scene.shading),
+            m.opacity,
+        )
     }
 
     /// Renders the whole image: the layer stack up to the scene's layer budget and the
@@ -178,7 +185,11 @@ impl<'a> Reference<'a> {
             .collect();
         let cast_ms = start.elapsed().as_secs_f64() * 1e3;
 
-        let needed = rows.iter().flat_map(|(s, _)| s.iter().map(|v| v.len())).max().unwrap_or(0);
+        let needed = rows
+            .iter()
+            .flat_map(|(s, _)| s.iter().map(|v| v.len()))
+            .max()
+            .unwrap_or(0);
         let rendered = needed.min(budget);
         let mut layers = vec![Layer::empty(w * h); rendered];
         let mut composite = Vec::with_capacity(w * h);

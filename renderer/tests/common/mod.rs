@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex, OnceLock};
 
-use diaphane_renderer::layers::{compare, StackAgreement};
+use diaphane_renderer::layers::{StackAgreement, compare};
 use diaphane_renderer::modelgen::Catalogue;
 use diaphane_renderer::reference::ReferenceImage;
 use diaphane_renderer::*;
@@ -135,12 +135,18 @@ pub fn assert_composites_agree(name: &str, g: &GpuImage, r: &ReferenceImage, tol
     let mut worst = 0.0f32;
     for (a, b) in gc.iter().zip(&r.composite) {
         let e = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
-        assert!(a.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)), "{name}: {a:?}");
+        assert!(
+            a.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)),
+            "{name}: {a:?}"
+        );
         worst = worst.max(e);
         if e > tol {
             bad += 1;
         }
     }
     let ok = 1.0 - bad as f64 / gc.len() as f64;
-    assert!(ok >= fraction, "{name}: composite within {tol} on {ok} of pixels (worst {worst})");
+    assert!(
+        ok >= fraction,
+        "{name}: composite within {tol} on {ok} of pixels (worst {worst})"
+    );
 }

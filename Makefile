@@ -1,0 +1,55 @@
+# Diaphane: the two commands of the README's Quick start are `make run` and `make test`.
+# Both install missing Debian packages first (idempotently: nothing happens when they
+# are present), so they work on a fresh Debian 12 machine.
+
+SHELL := /bin/bash
+CARGO ?= cargo
+BIN := target/release/diaphane
+# Debian packages the build, the renderer and the tests need.
+#   mesa-vulkan-drivers + libvulkan1: lavapipe, the Vulkan CPU renderer used when no GPU is present.
+DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1
+ADDR ?= 127.0.0.1
+PORT ?= 8080
+
+.PHONY: run test deps build models gallery bench fmt clean
+
+## make run: build, generate models, render the example gallery and serve it on http://$(ADDR):$(PORT)
+run: gallery
+	@echo "Serving the gallery on http://$(ADDR):$(PORT)/ (Ctrl-C to stop)"
+	python3 -m http.server $(PORT) --bind $(ADDR) --directory out/gallery
+
+## make test: everything CI checks
+test: deps
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
+	$(CARGO) test --workspace --locked
+
+deps:
+	@missing=""; for p in $(DEBIAN_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "Installing Debian packages:$$missing"; \
+	  sudo=""; [ "$$(id -u)" -ne 0 ] && sudo="sudo"; \
+	  $$sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -qq $$missing; \
+	fi
+
+build: deps
+	$(CARGO) build --release --locked -p diaphane
+
+models: build
+	$(BIN) models build
+
+gallery: models
+	$(BIN) gallery --scenes examples/scenes --out out/gallery
+
+## make bench: the renderer benchmark of docs/benchmarks.md
+bench: models
+	$(BIN) bench render --sizes 512,1024 --repeat 5
+
+fmt:
+	$(CARGO) fmt --all
+
+clean:
+	$(CARGO) clean
+	rm -rf out

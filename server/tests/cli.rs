@@ -1,0 +1,220 @@
+//! The `diaphane` binary as a person uses it: files written, errors printed.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn diaphane(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_diaphane"))
+        .args(args)
+        .current_dir(repo())
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("the binary runs")
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const MINIMAL: &str = r#"{"model": "models/bunny.obj", "size": [512, 512],
+ "camera": {"projection": "orthographic", "yaw_deg": 30, "pitch_deg": 15},
+ "layers": {"max": 16}}"#;
+
+#[test]
+fn render_writes_the_whole_stack_and_a_manifest_that_describes_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write(tmp.path(), "bunny.json", MINIMAL);
+    let out = tmp.path().join("out");
+    let o = diaphane(&["render", spec.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["width"], 512);
+    assert_eq!(m["height"], 512);
+    for key in ["model_matrix", "view_matrix", "projection_matrix"] {
+        assert_eq!(m[key].as_array().unwrap().len(), 16, "{key}");
+    }
+    assert!(m["near"].as_f64().unwrap() < m["far"].as_f64().unwrap());
+    assert_eq!(m["renderer_version"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(m["scene_hash"].as_str().unwrap().len(), 64);
+    assert_eq!(m["renderer"]["strategy"], "gpu-depth-peeling");
+    assert!(m["timings_ms"]["encode"].as_f64().unwrap() > 0.0);
+    assert!(m["timings_ms"]["layers"].as_f64().unwrap() > 0.0);
+    let stats = &m["layer_stats"];
+    assert_eq!(stats["budget"], 16);
+    assert_eq!(stats["complete"], true);
+    let layers = m["layers"].as_array().unwrap();
+    assert_eq!(layers.len() as u64, stats["rendered"].as_u64().unwrap());
+    assert!(layers.len() >= 2);
+    // The scene in the manifest has every default filled in.
+    assert_eq!(m["scene"]["material"]["opacity"], 0.5);
+    assert_eq!(m["scene"]["background"], serde_json::json!([1.0, 1.0, 1.0, 1.0]));
+
+    let composite = image::open(out.join("composite.png")).unwrap();
+    assert_eq!(composite.color(), image::ColorType::Rgba8);
+    assert_eq!((composite.width(), composite.height()), (512, 512));
+    let normals = image::open(out.join("normals.png")).unwrap();
+    assert_eq!(normals.color(), image::ColorType::Rgb16);
+    for l in layers {
+        let colour = image::open(out.join(l["colour"].as_str().unwrap())).unwrap();
+        assert_eq!(colour.color(), image::ColorType::Rgba8);
+        let depth = image::open(out.join(l["depth"].as_str().unwrap())).unwrap();
+        assert_eq!(depth.color(), image::ColorType::L16);
+        let depth = depth.into_luma16();
+        let covered = depth.pixels().filter(|p| p.0[0] != 0).count();
+        assert_eq!(covered as u64, l["coverage"].as_u64().unwrap(), "0 means no sample");
+        // Layer colour images have alpha exactly where the layer has samples.
+        let colour = colour.into_rgba8();
+        let with_alpha = colour.pixels().filter(|p| p.0[3] != 0).count();
+        assert_eq!(with_alpha, covered);
+    }
+    // Depth increases from layer to layer at every pixel covered by both.
+    let d0 = image::open(out.join("layers/depth-00.png")).unwrap().into_luma16();
+    let d1 = image::open(out.join("layers/depth-01.png")).unwrap().into_luma16();
+    for (a, b) in d0.pixels().zip(d1.pixels()) {
+        if b.0[0] != 0 {
+            assert!(a.0[0] != 0 && a.0[0] < b.0[0]);
+        }
+    }
+}
+
+#[test]
+fn the_reference_renderer_writes_the_same_kind_of_stack() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write(
+        tmp.path(),
+        "s.json",
+        r#"{"model": "tests/fixtures/nested-boxes.obj", "size": [64, 48], "camera": {"yaw_deg": 30, "pitch_deg": 20}}"#,
+    );
+    let gpu = tmp.path().join("gpu");
+    let cpu = tmp.path().join("cpu");
+    assert!(
+        diaphane(&["render", spec.to_str().unwrap(), "--out", gpu.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let o = diaphane(&[
+        "render",
+        spec.to_str().unwrap(),
+        "--out",
+        cpu.to_str().unwrap(),
+        "--reference",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cpu.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["renderer"]["strategy"], "cpu-reference");
+    assert_eq!(m["layers"].as_array().unwrap().len(), 4);
+    let a = image::open(gpu.join("composite.png")).unwrap().into_rgba8();
+    let b = image::open(cpu.join("composite.png")).unwrap().into_rgba8();
+    let worst = a
+        .pixels()
+        .zip(b.pixels())
+        .map(|(p, q)| (0..4).map(|k| p.0[k].abs_diff(q.0[k])).max().unwrap())
+        .max()
+        .unwrap();
+    assert!(worst <= 2, "composites differ by {worst}/255");
+}
+
+#[test]
+fn bad_input_is_a_clear_error_and_a_failing_exit_code() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let nan_obj = write(tmp.path(), "nan.obj", "v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n");
+    // The model root is the temp dir for the NaN model.
+    let cases: Vec<(String, Vec<&str>, &str)> = vec![
+        (
+            r#"{"model": "models/bunny.obj", "camera": {"zoom": -2}}"#.into(),
+            vec![],
+            "camera.zoom",
+        ),
+        (
+            r#"{"model": "models/bunny.obj", "camra": {}}"#.into(),
+            vec![],
+            "`camra`",
+        ),
+        (r#"{"model": "../etc/passwd"}"#.into(), vec![], "without `..`"),
+        (r#"{"model": "models/missing.obj"}"#.into(), vec![], "missing.obj"),
+        (
+            r#"{"model": "models/bunny.obj", "meshes": {"ears": {"opacity": 1}}}"#.into(),
+            vec![],
+            "has no mesh named \"ears\"",
+        ),
+        (
+            r#"{"model": "nan.obj"}"#.into(),
+            vec!["--model-root", tmp.path().to_str().unwrap()],
+            "nan.obj:3",
+        ),
+        ("{not json".into(), vec![], "line 1"),
+    ];
+    let _ = nan_obj;
+    for (i, (json, extra, needle)) in cases.iter().enumerate() {
+        let spec = write(tmp.path(), &format!("bad{i}.json"), json);
+        let mut args = vec!["render", spec.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.extend(extra.iter().copied());
+        let o = diaphane(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{json}: {err}");
+        assert!(err.contains(needle), "{json}: expected {needle:?} in {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let o = diaphane(&["render", "no-such-scene.json", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no-such-scene.json"));
+}
+
+#[test]
+fn the_gallery_renders_every_scene_and_reports_the_broken_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenes = tmp.path().join("scenes");
+    std::fs::create_dir(&scenes).unwrap();
+    write(
+        &scenes,
+        "a-good.json",
+        r#"{"model": "models/suzanne.obj", "size": [64, 64], "camera": {"yaw_deg": 20}}"#,
+    );
+    write(
+        &scenes,
+        "b-bad.json",
+        r#"{"model": "models/suzanne.obj", "size": [0, 64]}"#,
+    );
+    let out = tmp.path().join("gallery");
+    let o = diaphane(&[
+        "gallery",
+        "--scenes",
+        scenes.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "one scene is broken");
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(html.contains("a-good/composite.png"));
+    assert!(
+        html.contains("b-bad") && html.contains("size"),
+        "the error is on the page"
+    );
+    assert!(out.join("a-good/manifest.json").exists());
+}
+
+#[test]
+fn the_shipped_example_scenes_all_render() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("gallery");
+    let o = diaphane(&["gallery", "--scenes", "examples/scenes", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn committed_molecular_models_regenerate_byte_for_byte() {
+    let o = diaphane(&["models", "build", "--check"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("adk.obj: identical"), "{stdout}");
+}
