@@ -8,13 +8,16 @@ BIN := target/release/diaphane
 # Debian packages the build, the renderer and the tests need.
 #   mesa-vulkan-drivers + libvulkan1: lavapipe, the Vulkan CPU renderer used when no GPU is present.
 DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1
+#   python3: serves the gallery for `make run` (until the study server exists).
+RUN_PACKAGES := python3
 ADDR ?= 127.0.0.1
 PORT ?= 8080
 
-.PHONY: run test deps build models gallery bench fmt clean
+.PHONY: run test deps install-packages build models gallery bench fmt clean
 
 ## make run: build, generate models, render the example gallery and serve it on http://$(ADDR):$(PORT)
 run: gallery
+	@$(MAKE) --no-print-directory install-packages PACKAGES="$(RUN_PACKAGES)"
 	@echo "Serving the gallery on http://$(ADDR):$(PORT)/ (Ctrl-C to stop)"
 	python3 -m http.server $(PORT) --bind $(ADDR) --directory out/gallery
 
@@ -25,7 +28,10 @@ test: deps
 	$(CARGO) test --workspace --locked
 
 deps:
-	@missing=""; for p in $(DEBIAN_PACKAGES); do \
+	@$(MAKE) --no-print-directory install-packages PACKAGES="$(DEBIAN_PACKAGES)"
+
+install-packages:
+	@missing=""; for p in $(PACKAGES); do \
 	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
 	done; \
 	if [ -n "$$missing" ]; then \

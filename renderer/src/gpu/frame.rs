@@ -1,0 +1,497 @@
+//! One render's GPU resources (targets, bind groups, queries, readback buffers) and
+//! the passes that use them. [`super::GpuRenderer::render`] sequences the passes.
+
+use super::readback::{TextureReadback, map_all, read_buffer};
+use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, materials};
+use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes, ShadeKey};
+use crate::error::Result;
+use crate::layers::{Layer, NO_SAMPLE};
+use crate::scene::Scene;
+
+pub(crate) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub(crate) const NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+pub(crate) const MESH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+pub(crate) const LAYER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+
+/// The passes whose GPU time is measured (timestamp pair `2·stage`, `2·stage + 1`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Stage {
+    Peel = 0,
+    Resolve = 1,
+    Shade = 2,
+    Finish = 3,
+}
+
+const STAGES: u32 = 4;
+/// Each query-resolve destination must be 256-byte aligned: the occlusion count at 0,
+/// then one slot per stage holding its begin and end timestamps.
+const SLOT: u64 = wgpu::QUERY_RESOLVE_BUFFER_ALIGNMENT;
+const QUERY_BYTES: u64 = SLOT * (1 + STAGES as u64);
+
+pub(crate) struct Frame<'a> {
+    r: &'a GpuRenderer,
+    scene: &'a Scene,
+    geometry: &'a GpuGeometry,
+    width: u32,
+    height: u32,
+    pub pixels: u64,
+    depth: [wgpu::Texture; 2],
+    depth_views: [wgpu::TextureView; 2],
+    priority_view: wgpu::TextureView,
+    g_normal: wgpu::Texture,
+    g_mesh: wgpu::Texture,
+    normal_view: wgpu::TextureView,
+    mesh_view: wgpu::TextureView,
+    layer_out: wgpu::Texture,
+    pub accum: wgpu::Buffer,
+    out_rgba8: wgpu::Buffer,
+    out_f32: wgpu::Buffer,
+    frame_groups: [wgpu::BindGroup; 2],
+    layer_groups: [wgpu::BindGroup; 2],
+    shade_groups: [wgpu::BindGroup; 2],
+    finish_group: wgpu::BindGroup,
+    shade_pipeline: wgpu::ComputePipeline,
+    occlusion: wgpu::QuerySet,
+    timestamps: Option<wgpu::QuerySet>,
+    query_resolve: wgpu::Buffer,
+    query_read: wgpu::Buffer,
+    /// Depth, normal, mesh and colour readbacks of one layer (capture only).
+    captures: Option<[TextureReadback; 4]>,
+    capture: Capture,
+}
+
+impl<'a> Frame<'a> {
+    pub fn new(r: &'a GpuRenderer, scene: &'a Scene, geometry: &'a GpuGeometry, capture: Capture) -> Frame<'a> {
+        use wgpu::TextureUsages as U;
+        let device = &r.device;
+        let (width, height) = (scene.width(), scene.height());
+        let pixels = width as u64 * height as u64;
+        let filled = |label, bytes: &[u8], usage: wgpu::BufferUsages| {
+            let b = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: (bytes.len() as u64).max(16),
+                usage: usage | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            r.queue.write_buffer(&b, 0, bytes);
+            b
+        };
+        let frame_buf = filled(
+            "frame",
+            bytemuck::bytes_of(&FrameUniform::new(scene)),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let shade_buf = filled(
+            "shade",
+            bytemuck::bytes_of(&ShadeUniform::new(scene)),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let finish_buf = filled(
+            "finish",
+            bytemuck::bytes_of(&FinishUniform::new(scene)),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let material_buf = filled(
+            "materials",
+            bytemuck::cast_slice(&materials(scene)),
+            wgpu::BufferUsages::STORAGE,
+        );
+
+        let texture = |label, format, usage, (w, h): (u32, u32)| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let full = (width, height);
+        let depth = [
+            texture(
+                "depth a",
+                DEPTH_FORMAT,
+                U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+                full,
+            ),
+            texture(
+                "depth b",
+                DEPTH_FORMAT,
+                U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+                full,
+            ),
+        ];
+        let priority = texture("priority", DEPTH_FORMAT, U::RENDER_ATTACHMENT, full);
+        let g_normal = texture(
+            "normal",
+            NORMAL_FORMAT,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+            full,
+        );
+        let g_mesh = texture(
+            "mesh",
+            MESH_FORMAT,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
+            full,
+        );
+        // Without capture the shader never stores to it; 1×1 satisfies the layout.
+        let layer_out = if capture.layers {
+            texture("layer colour", LAYER_FORMAT, U::STORAGE_BINDING | U::COPY_SRC, full)
+        } else {
+            texture("layer colour (unused)", LAYER_FORMAT, U::STORAGE_BINDING, (1, 1))
+        };
+        let storage = |label, size: u64, extra: wgpu::BufferUsages| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::STORAGE | extra,
+                mapped_at_creation: false,
+            })
+        };
+        let accum = storage("accum", pixels * 16, wgpu::BufferUsages::COPY_DST);
+        let out_rgba8 = storage("composite rgba8", pixels * 4, wgpu::BufferUsages::COPY_SRC);
+        let f32_size = if capture.composite_f32 { pixels * 16 } else { 16 };
+        let out_f32 = storage("composite f32", f32_size, wgpu::BufferUsages::COPY_SRC);
+
+        let view = |t: &wgpu::Texture| t.create_view(&Default::default());
+        let depth_views = [view(&depth[0]), view(&depth[1])];
+        let normal_view = view(&g_normal);
+        let mesh_view = view(&g_mesh);
+        let layer_out_view = view(&layer_out);
+        let tex = wgpu::BindingResource::TextureView;
+        let entry = |binding, resource| wgpu::BindGroupEntry { binding, resource };
+        let group = |label, layout: &wgpu::BindGroupLayout, entries: &[wgpu::BindGroupEntry]| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(label),
+                layout,
+                entries,
+            })
+        };
+        // Index p = k % 2: layer k is peeled into depth[p]; its predecessor is depth[1 − p].
+        let frame_groups = [0, 1].map(|p| {
+            group(
+                "frame",
+                &r.frame_layout,
+                &[
+                    entry(0, frame_buf.as_entire_binding()),
+                    entry(1, tex(&depth_views[1 - p])),
+                ],
+            )
+        });
+        let layer_groups = [0, 1].map(|p| group("layer depth", &r.layer_layout, &[entry(0, tex(&depth_views[p]))]));
+        let shade_groups = [0, 1].map(|p| {
+            group(
+                "shade",
+                &r.shade_layout,
+                &[
+                    entry(0, shade_buf.as_entire_binding()),
+                    entry(1, material_buf.as_entire_binding()),
+                    entry(2, tex(&depth_views[p])),
+                    entry(3, tex(&normal_view)),
+                    entry(4, tex(&mesh_view)),
+                    entry(5, accum.as_entire_binding()),
+                    entry(6, tex(&layer_out_view)),
+                ],
+            )
+        });
+        let finish_group = group(
+            "finish",
+            &r.finish_layout,
+            &[
+                entry(0, finish_buf.as_entire_binding()),
+                entry(1, accum.as_entire_binding()),
+                entry(2, out_rgba8.as_entire_binding()),
+                entry(3, out_f32.as_entire_binding()),
+            ],
+        );
+        let shade_pipeline = r.shade_pipeline(ShadeKey {
+            shading: scene.shading.model,
+            capture: capture.layers,
+        });
+        let occlusion = device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("layer fragments"),
+            ty: wgpu::QueryType::Occlusion,
+            count: 1,
+        });
+        let timestamps = r.timestamps.then(|| {
+            device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("stage times"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2 * STAGES,
+            })
+        });
+        let buffer = |label, usage| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: QUERY_BYTES,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        let query_resolve = buffer(
+            "query resolve",
+            wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+        );
+        let query_read = buffer(
+            "query read",
+            wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        );
+        let captures = capture.layers.then(|| {
+            let rb = |label, bpp, aspect| TextureReadback::new(device, label, width, height, bpp, aspect);
+            [
+                rb("depth readback", 4, wgpu::TextureAspect::DepthOnly),
+                rb("normal readback", 16, wgpu::TextureAspect::All),
+                rb("mesh readback", 4, wgpu::TextureAspect::All),
+                rb("colour readback", 16, wgpu::TextureAspect::All),
+            ]
+        });
+        Frame {
+            r,
+            scene,
+            geometry,
+            width,
+            height,
+            pixels,
+            depth,
+            depth_views,
+            priority_view: view(&priority),
+            g_normal,
+            g_mesh,
+            normal_view,
+            mesh_view,
+            layer_out,
+            accum,
+            out_rgba8,
+            out_f32,
+            frame_groups,
+            layer_groups,
+            shade_groups,
+            finish_group,
+            shade_pipeline,
+            occlusion,
+            timestamps,
+            query_resolve,
+            query_read,
+            captures,
+            capture,
+        }
+    }
+
+    pub fn encoder(&self) -> wgpu::CommandEncoder {
+        self.r.device.create_command_encoder(&Default::default())
+    }
+
+    fn render_timestamps(&self, stage: Stage) -> Option<wgpu::RenderPassTimestampWrites<'_>> {
+        self.timestamps.as_ref().map(|q| wgpu::RenderPassTimestampWrites {
+            query_set: q,
+            beginning_of_pass_write_index: Some(2 * stage as u32),
+            end_of_pass_write_index: Some(2 * stage as u32 + 1),
+        })
+    }
+
+    fn compute_timestamps(&self, stage: Stage) -> Option<wgpu::ComputePassTimestampWrites<'_>> {
+        self.timestamps.as_ref().map(|q| wgpu::ComputePassTimestampWrites {
+            query_set: q,
+            beginning_of_pass_write_index: Some(2 * stage as u32),
+            end_of_pass_write_index: Some(2 * stage as u32 + 1),
+        })
+    }
+
+    fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_vertex_buffer(0, self.geometry.vertices.slice(..));
+        pass.set_index_buffer(self.geometry.indices.slice(..), wgpu::IndexFormat::Uint32);
+        for (mesh, _) in self.scene.visible_meshes() {
+            let (first, count, base) = self.geometry.ranges[mesh];
+            // The instance index carries the mesh id to the shader.
+            pass.draw_indexed(first..first + count, base, mesh as u32..mesh as u32 + 1);
+        }
+    }
+
+    /// Depth-only pass: the nearest fragment deeper than layer k − 1, counted by the
+    /// occlusion query.
+    pub fn peel(&self, encoder: &mut wgpu::CommandEncoder, k: u32) {
+        let p = (k % 2) as usize;
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("peel"),
+            color_attachments: &[],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.depth_views[p],
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: self.render_timestamps(Stage::Peel),
+            occlusion_query_set: Some(&self.occlusion),
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.r.peel[(k > 0) as usize]);
+        pass.set_bind_group(0, &self.frame_groups[p], &[]);
+        pass.begin_occlusion_query(0);
+        self.draw(&mut pass);
+        pass.end_occlusion_query();
+    }
+
+    /// Picks each pixel's representative among the coincident fragments of layer k and
+    /// writes its normal and mesh id.
+    pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder, k: u32) {
+        let p = (k % 2) as usize;
+        let clear = wgpu::Operations {
+            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+            store: wgpu::StoreOp::Store,
+        };
+        let target = |view| {
+            Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear,
+            })
+        };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("resolve"),
+            color_attachments: &[target(&self.normal_view), target(&self.mesh_view)],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.priority_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: self.render_timestamps(Stage::Resolve),
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.r.resolve[(k > 0) as usize]);
+        pass.set_bind_group(0, &self.frame_groups[p], &[]);
+        pass.set_bind_group(1, &self.layer_groups[p], &[]);
+        self.draw(&mut pass);
+    }
+
+    /// Shades layer k and composites it under the accumulated image.
+    pub fn shade(&self, encoder: &mut wgpu::CommandEncoder, k: u32) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("shade"),
+            timestamp_writes: self.compute_timestamps(Stage::Shade),
+        });
+        pass.set_pipeline(&self.shade_pipeline);
+        pass.set_bind_group(0, &self.shade_groups[(k % 2) as usize], &[]);
+        pass.dispatch_workgroups(self.width.div_ceil(8), self.height.div_ceil(8), 1);
+    }
+
+    /// Blends over the background and packs RGBA8 (and keeps f32 if captured).
+    pub fn finish(&self, encoder: &mut wgpu::CommandEncoder) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("finish"),
+            timestamp_writes: self.compute_timestamps(Stage::Finish),
+        });
+        pass.set_pipeline(&self.r.finish[self.capture.composite_f32 as usize]);
+        pass.set_bind_group(0, &self.finish_group, &[]);
+        pass.dispatch_workgroups(self.width.div_ceil(8), self.height.div_ceil(8), 1);
+    }
+
+    /// Copies layer k (its depth is in depth[k % 2]) into the capture buffers.
+    pub fn copy_layer(&self, encoder: &mut wgpu::CommandEncoder, k: u32) {
+        if let Some(c) = &self.captures {
+            c[0].copy_from(encoder, &self.depth[(k % 2) as usize]);
+            c[1].copy_from(encoder, &self.g_normal);
+            c[2].copy_from(encoder, &self.g_mesh);
+            c[3].copy_from(encoder, &self.layer_out);
+        }
+    }
+
+    /// Copies the composite into new mappable buffers: RGBA8, and f32 if captured.
+    pub fn copy_composite(&self, encoder: &mut wgpu::CommandEncoder) -> (wgpu::Buffer, Option<wgpu::Buffer>) {
+        let read = |label, size| {
+            self.r.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            })
+        };
+        let rgba8 = read("composite read", self.pixels * 4);
+        encoder.copy_buffer_to_buffer(&self.out_rgba8, 0, &rgba8, 0, self.pixels * 4);
+        let f32s = self.capture.composite_f32.then(|| {
+            let b = read("composite f32 read", self.pixels * 16);
+            encoder.copy_buffer_to_buffer(&self.out_f32, 0, &b, 0, self.pixels * 16);
+            b
+        });
+        (rgba8, f32s)
+    }
+
+    /// Ends `encoder` with the query resolves, submits it, waits, and returns the
+    /// occlusion count of the last peel pass. `stages` are the passes it recorded
+    /// (their GPU time is added to `times`); `extra` buffers are mapped in the same wait.
+    pub fn submit(
+        &self,
+        mut encoder: wgpu::CommandEncoder,
+        stages: &[Stage],
+        extra: &[&wgpu::Buffer],
+        times: &mut GpuStageTimes,
+    ) -> Result<u64> {
+        encoder.resolve_query_set(&self.occlusion, 0..1, &self.query_resolve, 0);
+        if let Some(q) = &self.timestamps {
+            for &s in stages {
+                let b = 2 * s as u32;
+                encoder.resolve_query_set(q, b..b + 2, &self.query_resolve, SLOT * (1 + s as u64));
+            }
+        }
+        encoder.copy_buffer_to_buffer(&self.query_resolve, 0, &self.query_read, 0, QUERY_BYTES);
+        self.r.queue.submit([encoder.finish()]);
+        let mut all = vec![&self.query_read];
+        all.extend_from_slice(extra);
+        map_all(&self.r.device, &all)?;
+        let bytes = read_buffer(&self.query_read)?;
+        let q: &[u64] = bytemuck::cast_slice(&bytes);
+        if self.timestamps.is_some() {
+            let period = self.r.queue.get_timestamp_period() as f64;
+            for &s in stages {
+                let b = (SLOT / 8) as usize * (1 + s as usize);
+                let ms = q[b + 1].saturating_sub(q[b]) as f64 * period / 1e6;
+                match s {
+                    Stage::Peel => times.peel_ms += ms,
+                    Stage::Resolve => times.resolve_ms += ms,
+                    Stage::Shade => times.shade_ms += ms,
+                    Stage::Finish => times.finish_ms += ms,
+                }
+            }
+        }
+        Ok(q[0])
+    }
+
+    /// The capture buffers to map with a layer's submission.
+    pub fn capture_buffers(&self) -> Vec<&wgpu::Buffer> {
+        self.captures.iter().flat_map(|c| c.iter().map(|r| &r.buffer)).collect()
+    }
+
+    /// Reads the mapped capture buffers into a layer.
+    pub fn read_layer(&self) -> Result<Option<Layer>> {
+        let Some(c) = &self.captures else { return Ok(None) };
+        let mesh: Vec<u32> = bytemuck::pod_collect_to_vec(&c[2].read()?);
+        let mut depth: Vec<f32> = bytemuck::pod_collect_to_vec(&c[0].read()?);
+        let normal4: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&c[1].read()?);
+        let rgba: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&c[3].read()?);
+        // Empty pixels hold the depth clear value 1; the stack's convention is 0.
+        for (d, m) in depth.iter_mut().zip(&mesh) {
+            if *m == NO_SAMPLE {
+                *d = 0.0;
+            }
+        }
+        Ok(Some(Layer {
+            depth,
+            mesh,
+            normal: normal4.into_iter().map(|n| [n[0], n[1], n[2]]).collect(),
+            rgba,
+        }))
+    }
+}
