@@ -17,6 +17,10 @@ use serde::Serialize;
 /// fitted model at 512² is about 2e-3 of the depth range).
 pub const DEPTH_MERGE_EPSILON: f32 = 1e-5;
 
+/// Largest layer stack a render keeps in host memory (per-layer capture on the GPU,
+/// the CPU reference): 4 GiB, e.g. 4096² pixels × 7 layers, or 1024² × 100.
+pub const MAX_STACK_BYTES: u64 = 4 << 30;
+
 /// Mesh value of a pixel with no sample in a layer (meshes are stored as index + 1).
 pub const NO_SAMPLE: u32 = 0;
 

@@ -254,3 +254,25 @@ fn odd_sizes_read_back_without_row_padding_artifacts() {
     let (g, r) = render_both(&one);
     assert_composites_agree("1x1", &g, &r, 2.0 / 255.0, 1.0);
 }
+
+#[test]
+fn distances_to_the_next_sample_match_the_geometry() {
+    // Looking straight down −Z at the nested boxes: faces at z = 1, 0.4, −0.4, −1 (model
+    // units). The fit scales by 1/√3 (the box's corner radius) and the orthographic
+    // camera sits 3 units away, so the clip planes are 0.99·2 and 1.01·4.
+    let scene = fixture_scene("nested-boxes.obj", "");
+    let (g, r) = render_both(&scene);
+    let range = 4.04 - 1.98;
+    let expect = |dz: f64| (dz / 3f64.sqrt() / range) as f32;
+    for stack in [g.stack.as_ref().unwrap(), &r.stack] {
+        let i = 40 * 96 + 48;
+        for (k, dz) in [(0, 0.6), (1, 0.8), (2, 0.6)] {
+            let d = stack.next_distance(k, i).expect("a next sample");
+            assert!((d - expect(dz)).abs() < 2e-6, "layer {k}: {d} vs {}", expect(dz));
+        }
+        assert_eq!(stack.next_distance(3, i), None, "the last sample has no next one");
+        // And the first sample's absolute depth: view depth 3 − 1/√3.
+        let d0 = ((3.0 - 1.0 / 3f64.sqrt() - 1.98) / range) as f32;
+        assert!((stack.layers[0].depth[i] - d0).abs() < 2e-6);
+    }
+}

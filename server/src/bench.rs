@@ -104,12 +104,13 @@ pub fn bench_render(
             }
             let (stats, png_len) = last.expect("at least one repeat");
             let opt = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
-            let reference_ms = with_reference.then(|| {
+            let reference_ms = if with_reference {
                 let start = Instant::now();
-                let r = Reference::new(&scene);
-                let _ = r.render();
-                start.elapsed().as_secs_f64() * 1e3
-            });
+                Reference::new(&scene).render()?;
+                Some(start.elapsed().as_secs_f64() * 1e3)
+            } else {
+                None
+            };
             let case = RenderCase {
                 model: file.clone(),
                 triangles: model.triangle_count(),

@@ -277,7 +277,10 @@ fn build_models(catalogue: &Path, all: bool, check: bool) -> Result<()> {
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent)?;
         }
-        std::fs::write(&path, &text).with_context(|| format!("writing {}", path.display()))?;
+        // Write beside and rename, so that a reader never sees half a model.
+        let tmp = path.with_extension(format!("obj.tmp{}", std::process::id()));
+        std::fs::write(&tmp, &text).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
         println!("{}: generated ({} bytes)", path.display(), text.len());
     }
     if !mismatches.is_empty() {

@@ -66,7 +66,7 @@ pub fn render_to_dir(scene: &Scene, engine: &Engine<'_>, out: &Path) -> Result<M
             let start = Instant::now();
             let reference = Reference::new(scene);
             let build_ms = start.elapsed().as_secs_f64() * 1e3;
-            let img = reference.render();
+            let img = reference.render()?;
             export::write(
                 out,
                 scene,

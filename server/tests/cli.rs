@@ -205,6 +205,9 @@ fn the_gallery_renders_every_scene_and_reports_the_broken_ones() {
 
 #[test]
 fn the_shipped_example_scenes_all_render() {
+    // As `make run` does: generate the models that are not committed, then render.
+    let o = diaphane(&["models", "build"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("gallery");
     let o = diaphane(&["gallery", "--scenes", "examples/scenes", "--out", out.to_str().unwrap()]);

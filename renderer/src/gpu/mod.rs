@@ -21,7 +21,7 @@ use serde::Serialize;
 pub use adapter::{AdapterChoice, AdapterSummary, list_adapters};
 
 use crate::error::{RenderError, Result};
-use crate::layers::{LayerStack, LayerStats};
+use crate::layers::{LayerStack, LayerStats, MAX_STACK_BYTES};
 use crate::scene::Scene;
 use crate::spec::ShadingModel;
 use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NORMAL_FORMAT, Stage};
@@ -511,8 +511,16 @@ impl GpuRenderer {
         // Invariant at the top of the loop: layer `rendered` has been peeled and has
         // `next_count` fragments.
         let mut rendered = 0u32;
+        // Bytes one captured layer takes in host memory (depth, mesh, normal, colour).
+        let layer_bytes = f.pixels * (4 + 4 + 12 + 16);
         while next_count > 0 && rendered < budget {
             let k = rendered;
+            if capture.layers && (k as u64 + 1) * layer_bytes > MAX_STACK_BYTES {
+                return Err(RenderError::Limit(format!(
+                    "capturing more than {k} layers of {w}×{h} exceeds {} GiB; lower `size` or `layers.max`",
+                    MAX_STACK_BYTES >> 30
+                )));
+            }
             let mut encoder = f.encoder();
             f.resolve(&mut encoder, k);
             f.peel(&mut encoder, k + 1);

@@ -8,6 +8,7 @@
 
 mod bvh;
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use glam::{DMat3, DVec3};
@@ -16,7 +17,8 @@ use rayon::prelude::*;
 pub use bvh::{Bvh, Hit, Triangle};
 
 use crate::composite::{Accum, quantize};
-use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats};
+use crate::error::{RenderError, Result};
+use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats, MAX_STACK_BYTES};
 use crate::scene::Scene;
 use crate::shading::shade;
 
@@ -49,6 +51,14 @@ pub struct Reference<'a> {
     /// View-space unit vertex normals per triangle.
     normals: Vec<[DVec3; 3]>,
     bvh: Bvh,
+}
+
+/// One sample as the stack stores it (colour kept in f64 until compositing).
+struct LayerPixel {
+    depth: f32,
+    mesh: u32,
+    normal: [f32; 3],
+    rgba: [f64; 4],
 }
 
 /// Result of a reference render.
@@ -159,56 +169,60 @@ impl<'a> Reference<'a> {
     }
 
     /// Renders the whole image: the layer stack up to the scene's layer budget and the
-    /// composite of those layers.
-    pub fn render(&self) -> ReferenceImage {
+    /// composite of those layers. Refuses (rather than exhausting memory) a stack larger
+    /// than [`MAX_STACK_BYTES`].
+    pub fn render(&self) -> Result<ReferenceImage> {
         let scene = self.scene;
         let (w, h) = (scene.width() as usize, scene.height() as usize);
         let budget = scene.layer_budget() as usize;
         let start = Instant::now();
-        let rows: Vec<(Vec<Vec<Sample>>, Vec<[f64; 4]>)> = (0..h)
+        let stored = AtomicU64::new(0);
+        let too_large = || {
+            RenderError::Limit(format!(
+                "the reference layer stack of this scene exceeds {} GiB; lower `size` or `layers.max`",
+                MAX_STACK_BYTES >> 30
+            ))
+        };
+        // Per pixel: its first `budget` samples as layer pixels, and how many it has.
+        let rows: Vec<Vec<(Vec<LayerPixel>, usize)>> = (0..h)
             .into_par_iter()
             .map(|y| {
-                let mut samples = Vec::with_capacity(w);
-                let mut colours = Vec::with_capacity(w);
+                let mut row = Vec::with_capacity(w);
                 for x in 0..w {
-                    let s = self.samples(x as f64 + 0.5, y as f64 + 0.5);
-                    let mut acc = Accum::EMPTY;
-                    for sample in s.iter().take(budget) {
-                        let (c, a) = self.shade_sample(sample);
-                        acc.under(c, a);
+                    let samples = self.samples(x as f64 + 0.5, y as f64 + 0.5);
+                    let kept: Vec<LayerPixel> = samples.iter().take(budget).map(|s| self.layer_pixel(s)).collect();
+                    let bytes = (kept.len() * std::mem::size_of::<LayerPixel>()) as u64;
+                    if stored.fetch_add(bytes, Ordering::Relaxed) + bytes > MAX_STACK_BYTES {
+                        return Err(too_large());
                     }
-                    colours.push(acc.over_background(scene.background));
-                    samples.push(s);
+                    row.push((kept, samples.len()));
                 }
-                (samples, colours)
+                Ok(row)
             })
-            .collect();
+            .collect::<Result<_>>()?;
         let cast_ms = start.elapsed().as_secs_f64() * 1e3;
 
-        let needed = rows
-            .iter()
-            .flat_map(|(s, _)| s.iter().map(|v| v.len()))
-            .max()
-            .unwrap_or(0);
+        let needed = rows.iter().flatten().map(|(_, n)| *n).max().unwrap_or(0);
         let rendered = needed.min(budget);
+        if (rendered * w * h * std::mem::size_of::<LayerPixel>()) as u64 > MAX_STACK_BYTES {
+            return Err(too_large());
+        }
         let mut layers = vec![Layer::empty(w * h); rendered];
         let mut composite = Vec::with_capacity(w * h);
-        for (y, (samples, colours)) in rows.into_iter().enumerate() {
-            for (x, s) in samples.iter().enumerate() {
-                let i = y * w + x;
-                for (k, sample) in s.iter().take(rendered).enumerate() {
-                    let (c, a) = self.shade_sample(sample);
-                    let l = &mut layers[k];
-                    l.depth[i] = sample.depth as f32;
-                    l.mesh[i] = sample.mesh + 1;
-                    l.normal[i] = sample.normal.as_vec3().to_array();
-                    l.rgba[i] = [c[0] as f32, c[1] as f32, c[2] as f32, a as f32];
-                }
+        for (i, (kept, _)) in rows.iter().flatten().enumerate() {
+            let mut acc = Accum::EMPTY;
+            for (k, p) in kept.iter().enumerate() {
+                let l = &mut layers[k];
+                l.depth[i] = p.depth;
+                l.mesh[i] = p.mesh;
+                l.normal[i] = p.normal;
+                l.rgba[i] = p.rgba.map(|v| v as f32);
+                acc.under([p.rgba[0], p.rgba[1], p.rgba[2]], p.rgba[3]);
             }
-            composite.extend(colours.iter().map(|c| c.map(|v| v as f32)));
+            composite.push(acc.over_background(scene.background).map(|v| v as f32));
         }
         let composite_rgba8 = composite.iter().flat_map(|c| c.map(|v| quantize(v as f64))).collect();
-        ReferenceImage {
+        Ok(ReferenceImage {
             stack: LayerStack {
                 width: w as u32,
                 height: h as u32,
@@ -223,6 +237,16 @@ impl<'a> Reference<'a> {
                 needed: Some(needed as u32),
             },
             cast_ms,
+        })
+    }
+
+    fn layer_pixel(&self, s: &Sample) -> LayerPixel {
+        let (c, a) = self.shade_sample(s);
+        LayerPixel {
+            depth: s.depth as f32,
+            mesh: s.mesh + 1,
+            normal: s.normal.as_vec3().to_array(),
+            rgba: [c[0], c[1], c[2], a],
         }
     }
 

@@ -45,7 +45,10 @@ pub fn ensure_models() {
         if !path.exists() {
             let recipe = entry.recipe.as_ref().expect("a missing model must have a recipe");
             let text = recipe.generate(&dir, &entry).unwrap();
-            std::fs::write(&path, text).unwrap();
+            // Write beside and rename, so that a concurrent reader never sees half a file.
+            let tmp = path.with_extension(format!("obj.tmp{}", std::process::id()));
+            std::fs::write(&tmp, text).unwrap();
+            std::fs::rename(&tmp, &path).unwrap();
         }
     }
     *done = true;
@@ -71,7 +74,7 @@ pub fn render_both(scene: &Scene) -> (GpuImage, ReferenceImage) {
             },
         )
         .unwrap_or_else(|e| panic!("{e}"));
-    let r = Reference::new(scene).render();
+    let r = Reference::new(scene).render().unwrap_or_else(|e| panic!("{e}"));
     (g, r)
 }
 
