@@ -103,8 +103,9 @@ pub struct ModelInfo {
     pub bounding_sphere_radius: f64,
 }
 
-/// PNG encoding tuned for speed: fast deflate, and the cheap `Sub` filter that does
-/// well on rendered images (`Adaptive` costs ~3× more for ~10 % smaller files).
+/// PNG encoding tuned for speed: fast deflate and the `Sub` filter. Measured on 512²
+/// composites (`diaphane bench png`, docs/benchmarks.md): `Adaptive` takes ~1.6× as
+/// long for files ~12 % smaller, default deflate ~30× as long.
 pub fn encode_png(path: &Path, bytes: &[u8], width: u32, height: u32, colour: ExtendedColorType) -> Result<()> {
     let file = std::fs::File::create(path).map_err(|e| RenderError::io(path, e))?;
     let writer = std::io::BufWriter::new(file);

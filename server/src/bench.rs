@@ -36,7 +36,7 @@ pub struct RenderCase {
     pub png_bytes: usize,
     /// First render of the model: geometry upload and pipeline compilation included.
     pub cold_ms: f64,
-    /// CPU reference (exact ray casting) wall time, when asked for.
+    /// CPU reference (exact ray casting, BVH build included) wall time, median of 3.
     pub reference_ms: Option<f64>,
 }
 
@@ -104,10 +104,16 @@ pub fn bench_render(
             }
             let (stats, png_len) = last.expect("at least one repeat");
             let opt = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
+            // The reference is slower to repeat; three runs (BVH build included) suffice
+            // for a stable median.
             let reference_ms = if with_reference {
-                let start = Instant::now();
-                Reference::new(&scene).render()?;
-                Some(start.elapsed().as_secs_f64() * 1e3)
+                let mut t = Vec::new();
+                for _ in 0..3 {
+                    let start = Instant::now();
+                    Reference::new(&scene).render()?;
+                    t.push(start.elapsed().as_secs_f64() * 1e3);
+                }
+                Some(median(t))
             } else {
                 None
             };
@@ -175,6 +181,45 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
         );
     }
     s
+}
+
+/// PNG encoder settings compared by `diaphane bench png`.
+pub fn bench_png(files: &[std::path::PathBuf], repeat: usize) -> Result<String> {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    use image::{ExtendedColorType, ImageEncoder};
+    let settings = [
+        ("fast + Sub (used)", CompressionType::Fast, FilterType::Sub),
+        ("fast + Adaptive", CompressionType::Fast, FilterType::Adaptive),
+        ("fast + no filter", CompressionType::Fast, FilterType::NoFilter),
+        ("default + Adaptive", CompressionType::Default, FilterType::Adaptive),
+    ];
+    let mut s = String::from("| image | size | setting | best ms | KiB |\n|---|---|---|---:|---:|\n");
+    for path in files {
+        let img = image::open(path)?.into_rgba8();
+        let (w, h) = img.dimensions();
+        for (name, compression, filter) in settings {
+            let mut best = f64::INFINITY;
+            let mut len = 0;
+            for _ in 0..repeat.max(1) {
+                let mut out = Vec::new();
+                let start = Instant::now();
+                PngEncoder::new_with_quality(&mut out, compression, filter).write_image(
+                    img.as_raw(),
+                    w,
+                    h,
+                    ExtendedColorType::Rgba8,
+                )?;
+                best = best.min(start.elapsed().as_secs_f64() * 1e3);
+                len = out.len();
+            }
+            s += &format!(
+                "| {} | {w}×{h} | {name} | {best:.2} | {} |\n",
+                path.display(),
+                len / 1024
+            );
+        }
+    }
+    Ok(s)
 }
 
 #[cfg(test)]

@@ -84,6 +84,12 @@ enum BenchCommand {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// PNG encoder settings on existing images: time and size.
+    Png {
+        files: Vec<PathBuf>,
+        #[arg(long, default_value_t = 9)]
+        repeat: usize,
+    },
 }
 
 #[derive(Subcommand)]
@@ -224,6 +230,13 @@ fn run(cli: Cli) -> Result<()> {
                 if let Some(path) = json {
                     std::fs::write(&path, serde_json::to_string_pretty(&cases)?)?;
                 }
+                Ok(())
+            }
+            BenchCommand::Png { files, repeat } => {
+                if files.is_empty() {
+                    bail!("name one or more PNG files");
+                }
+                println!("{}", crate::bench::bench_png(&files, repeat)?);
                 Ok(())
             }
         },
