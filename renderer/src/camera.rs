@@ -8,15 +8,40 @@
 
 use crate::spec::{CameraSpec, DEFAULT_FOV_Y_DEG, Projection};
 use glam::dcamera::rh::proj::directx;
-use glam::{DMat4, DVec3, DVec4};
+use glam::{DMat3, DMat4, DVec3, DVec4};
 
 /// Camera distance of the orthographic camera from the model's centre (fitted units).
 /// Any value beyond the bounding sphere gives the same image; 3 keeps near > 0.
-const ORTHO_DISTANCE: f64 = 3.0;
+pub const ORTHO_DISTANCE: f64 = 3.0;
 
 /// Default clip planes sit 1 % outside the bounding sphere, so no geometry of the
 /// fitted model is ever clipped and no fragment lands exactly on a clip plane.
 const CLIP_MARGIN: f64 = 0.01;
+
+impl CameraSpec {
+    /// Distance from the camera to the fitted model's centre, and the half extent of
+    /// the shorter image side before zoom (orthographic: view units; perspective: the
+    /// tangent of the half angle). The perspective camera stands where the bounding
+    /// sphere touches the frustum on the shorter side.
+    pub fn distance_and_half_extent(&self) -> (f64, f64) {
+        match self.projection {
+            Projection::Orthographic => (ORTHO_DISTANCE, 1.0),
+            Projection::Perspective => {
+                let half = (self.fov_y_deg.unwrap_or(DEFAULT_FOV_Y_DEG) / 2.0).to_radians();
+                (1.0 / half.sin(), half.tan())
+            }
+        }
+    }
+
+    /// The near and far clip distances, given or defaulted (just outside the sphere).
+    pub fn clip_planes(&self) -> (f64, f64) {
+        let (distance, _) = self.distance_and_half_extent();
+        (
+            self.near.unwrap_or((distance - 1.0) * (1.0 - CLIP_MARGIN)),
+            self.far.unwrap_or((distance + 1.0) * (1.0 + CLIP_MARGIN)),
+        )
+    }
+}
 
 #[derive(Clone, Debug)]
 pub struct Camera {
@@ -48,15 +73,7 @@ impl Camera {
         let model = DMat4::from_scale(DVec3::splat(1.0 / radius)) * DMat4::from_translation(-DVec3::from(centre));
 
         let aspect = width as f64 / height as f64;
-        // `short` is the half extent of the shorter image side before zoom.
-        let (distance, short) = match spec.projection {
-            Projection::Orthographic => (ORTHO_DISTANCE, 1.0),
-            Projection::Perspective => {
-                let half = (spec.fov_y_deg.unwrap_or(DEFAULT_FOV_Y_DEG) / 2.0).to_radians();
-                // The bounding sphere touches the frustum on the shorter side.
-                (1.0 / half.sin(), half.tan())
-            }
-        };
+        let (distance, short) = spec.distance_and_half_extent();
         let short = short / spec.zoom;
         let half_extent = if aspect >= 1.0 {
             [short * aspect, short]
@@ -64,11 +81,8 @@ impl Camera {
             [short, short / aspect]
         };
 
-        let near = spec.near.unwrap_or((distance - 1.0) * (1.0 - CLIP_MARGIN));
-        let far = spec
-            .far
-            .unwrap_or((distance + 1.0) * (1.0 + CLIP_MARGIN))
-            .max(near * (1.0 + 1e-6));
+        // Validation guarantees near < far (SceneSpec::validate checks clip_planes).
+        let (near, far) = spec.clip_planes();
 
         let view = DMat4::from_rotation_z(spec.roll_deg.to_radians())
             * DMat4::from_translation(DVec3::new(0.0, 0.0, -distance))
@@ -101,6 +115,14 @@ impl Camera {
 
     pub fn model_view(&self) -> DMat4 {
         self.view * self.model
+    }
+
+    /// Model → view transform of normals. The fit is a uniform scale, whose inverse
+    /// transpose only rescales normals, so the view's rotation alone is used: it keeps
+    /// unit normals unit whatever the model's size (the scale would be 1/radius, and
+    /// tiny or huge models would underflow or overflow the shader's f32 normals).
+    pub fn normal_matrix(&self) -> DMat3 {
+        DMat3::from_mat4(self.view).inverse().transpose()
     }
 
     /// NDC x and y of a continuous pixel coordinate (pixel centres at +0.5).
@@ -223,6 +245,17 @@ mod tests {
         let cam = Camera::fit(&s, [10, 10], [0.0; 3], 1.0);
         let p = cam.model_view().transform_point3(DVec3::Y);
         assert!((p.z - (-2.0)).abs() < 1e-9, "camera above: +Y nearest, {p}");
+    }
+
+    #[test]
+    fn the_normal_matrix_is_a_rotation_for_models_of_any_size() {
+        for radius in [1e-20, 1.0, 1e25] {
+            let mut s = spec(Projection::Orthographic);
+            s.yaw_deg = 40.0;
+            let cam = Camera::fit(&s, [8, 8], [0.0; 3], radius);
+            let n = cam.normal_matrix() * DVec3::new(0.0, 0.0, 1.0);
+            assert!((n.length() - 1.0).abs() < 1e-12, "{radius}: {n}");
+        }
     }
 
     #[test]

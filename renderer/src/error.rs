@@ -20,6 +20,11 @@ pub enum RenderError {
         message: String,
     },
 
+    /// A configuration file other than a scene spec (e.g. `models/catalogue.json`) is
+    /// malformed or asks for something out of range.
+    #[error("{}: {message}", file.display())]
+    Config { file: PathBuf, message: String },
+
     /// No graphics adapter matched the request.
     #[error(
         "no graphics adapter matches {wanted}. Found: {}. \

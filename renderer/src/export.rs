@@ -6,6 +6,9 @@
 //!   opacity it was composited with; (0, 0, 0, 0) where the layer has no sample;
 //! - depth images are 16-bit grey: 0 = no sample, 1..=65535 map linearly onto
 //!   [near, far] of view depth (`view = near + (v − 1) / 65534 · (far − near)`);
+//! - next-distance images (`layers/next-KK.png`) are 16-bit grey: 0 = no sample or no
+//!   next sample, 1..=65535 map linearly onto [0, 1] of the depth range
+//!   (`distance = (v − 1) / 65534`, a fraction of far − near; thesis eq. 2.1);
 //! - `normals.png` is 16-bit RGB `n · 0.5 + 0.5` of the first surface's view-space
 //!   normal (as modelled; +Z towards the viewer); all zero where there is no surface.
 
@@ -46,6 +49,8 @@ pub struct LayerFiles {
     pub index: usize,
     pub colour: String,
     pub depth: String,
+    /// Distance from each sample to the next along its ray (16-bit, see module docs).
+    pub next: String,
     /// Pixels with a sample in this layer.
     pub coverage: usize,
 }
@@ -133,21 +138,73 @@ pub fn depth_to_u16(depth: f32, covered: bool) -> u16 {
     if !covered {
         return 0;
     }
-    let d = if depth.is_nan() { 0.0 } else { depth.clamp(0.0, 1.0) };
-    1 + (d as f64 * 65534.0).round() as u16
+    1 + (depth.clamp(0.0, 1.0) as f64 * 65534.0).round() as u16
+}
+
+/// Next-sample distance (normalised, in [0, 1]) → 16 bits: 0 = no next sample,
+/// 1..=65535 linear over [0, 1].
+pub fn distance_to_u16(d: f32) -> u16 {
+    if !(d >= 0.0) {
+        return 0;
+    }
+    1 + (d.min(1.0) as f64 * 65534.0).round() as u16
 }
 
 pub fn normal_to_u16(c: f32) -> u16 {
-    let c = if c.is_nan() { 0.0 } else { c };
     let v = (c * 0.5 + 0.5).clamp(0.0, 1.0);
     (v as f64 * 65535.0).round() as u16
+}
+
+/// Refuses a stack with NaN or infinity rather than encoding it as a plausible value:
+/// the renderers guard every operation, so a non-finite value is a bug to report.
+fn check_finite(stack: &LayerStack) -> Result<()> {
+    for (k, l) in stack.layers.iter().enumerate() {
+        let bad = l
+            .depth
+            .iter()
+            .position(|v| !v.is_finite())
+            .or_else(|| l.next.iter().position(|v| !v.is_finite()))
+            .or_else(|| l.normal.iter().position(|n| n.iter().any(|v| !v.is_finite())))
+            .or_else(|| l.rgba.iter().position(|c| c.iter().any(|v| !v.is_finite())));
+        if let Some(i) = bad {
+            return Err(RenderError::Gpu(format!(
+                "layer {k} has a non-finite value at pixel ({}, {}); nothing was written",
+                i % stack.width.max(1) as usize,
+                i / stack.width.max(1) as usize
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Removes layer files of an earlier, deeper render into the same directory, so that
+/// the directory holds exactly what the new manifest lists. Only our own file names
+/// (`layer-NN.png`, `depth-NN.png`, `next-NN.png`) are touched.
+fn remove_stale_layers(layers_dir: &Path) -> Result<()> {
+    let entries = std::fs::read_dir(layers_dir).map_err(|e| RenderError::io(layers_dir, e))?;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let ours = ["layer-", "depth-", "next-"].iter().any(|p| {
+            name.strip_prefix(p)
+                .and_then(|rest| rest.strip_suffix(".png"))
+                .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+        });
+        if ours {
+            let path = entry.path();
+            std::fs::remove_file(&path).map_err(|e| RenderError::io(&path, e))?;
+        }
+    }
+    Ok(())
 }
 
 /// Writes every file of the stack into `dir` and returns the manifest (also written).
 pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
     let (w, h) = (scene.width(), scene.height());
+    check_finite(r.stack)?;
     let layers_dir = dir.join("layers");
     std::fs::create_dir_all(&layers_dir).map_err(|e| RenderError::io(&layers_dir, e))?;
+    remove_stale_layers(&layers_dir)?;
     let start = Instant::now();
 
     enum Job<'a> {
@@ -155,11 +212,13 @@ pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
         Normals,
         Colour(usize, &'a crate::layers::Layer),
         Depth(usize, &'a crate::layers::Layer),
+        Next(usize, &'a crate::layers::Layer),
     }
     let mut jobs = vec![Job::Composite, Job::Normals];
     for (k, layer) in r.stack.layers.iter().enumerate() {
         jobs.push(Job::Colour(k, layer));
         jobs.push(Job::Depth(k, layer));
+        jobs.push(Job::Next(k, layer));
     }
     let name = |k: usize, kind: &str| format!("layers/{kind}-{k:02}.png");
     jobs.par_iter()
@@ -206,6 +265,16 @@ pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
                     ExtendedColorType::L16,
                 )
             }
+            Job::Next(k, layer) => {
+                let px: Vec<u16> = (0..(w * h) as usize).map(|i| distance_to_u16(layer.next[i])).collect();
+                encode_png(
+                    &dir.join(name(*k, "next")),
+                    bytemuck::cast_slice(&px),
+                    w,
+                    h,
+                    ExtendedColorType::L16,
+                )
+            }
         })
         .collect::<Result<Vec<()>>>()?;
     let encode_ms = start.elapsed().as_secs_f64() * 1e3;
@@ -234,6 +303,7 @@ pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
                 index: k,
                 colour: name(k, "layer"),
                 depth: name(k, "depth"),
+                next: name(k, "next"),
                 coverage: l.coverage(),
             })
             .collect(),
@@ -293,7 +363,6 @@ mod tests {
         assert_eq!(depth_to_u16(0.5, false), 0);
         assert_eq!(depth_to_u16(0.0, true), 1);
         assert_eq!(depth_to_u16(1.0, true), 65535);
-        assert_eq!(depth_to_u16(f32::NAN, true), 1);
         assert_eq!(depth_to_u16(2.0, true), 65535);
     }
 
@@ -302,6 +371,48 @@ mod tests {
         assert_eq!(normal_to_u16(-1.0), 0);
         assert_eq!(normal_to_u16(1.0), 65535);
         assert_eq!(normal_to_u16(0.0), 32768);
-        assert_eq!(normal_to_u16(f32::NAN), 32768);
+    }
+
+    #[test]
+    fn non_finite_values_are_refused_not_encoded() {
+        let mut stack = LayerStack {
+            width: 2,
+            height: 1,
+            layers: vec![crate::layers::Layer::empty(2)],
+        };
+        assert!(check_finite(&stack).is_ok());
+        stack.layers[0].normal[1][2] = f32::NAN;
+        let e = check_finite(&stack).unwrap_err().to_string();
+        assert!(e.contains("layer 0") && e.contains("(1, 0)"), "{e}");
+    }
+
+    #[test]
+    fn stale_layer_files_are_removed_and_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        for f in [
+            "layer-07.png",
+            "depth-12.png",
+            "next-03.png",
+            "notes.txt",
+            "layer-x.png",
+            "my-depth-01.png",
+        ] {
+            std::fs::write(dir.path().join(f), b"x").unwrap();
+        }
+        remove_stale_layers(dir.path()).unwrap();
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["layer-x.png", "my-depth-01.png", "notes.txt"]);
+    }
+
+    #[test]
+    fn distance_encoding_reserves_zero_for_no_next_sample() {
+        assert_eq!(distance_to_u16(crate::layers::NO_NEXT), 0);
+        assert_eq!(distance_to_u16(0.0), 1);
+        assert_eq!(distance_to_u16(1.0), 65535);
+        assert_eq!(distance_to_u16(f32::NAN), 0);
     }
 }

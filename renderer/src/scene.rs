@@ -11,7 +11,7 @@ use serde::Serialize;
 use crate::camera::Camera;
 use crate::error::{RenderError, Result};
 use crate::geometry::{Model, load_obj};
-use crate::spec::{SceneSpec, ShadingSpec};
+use crate::spec::{DEFAULT_FOV_Y_DEG, Projection, SceneSpec, ShadingSpec};
 
 /// Colours of meshes without a colour of their own, by mesh index: a light neutral
 /// for the first (outer) mesh and saturated, distinguishable hues for inner ones.
@@ -69,6 +69,16 @@ impl Scene {
     /// Resolves a spec against an already loaded model.
     pub fn with_model(spec: SceneSpec, model: Arc<Model>) -> Result<Scene> {
         spec.validate()?;
+        // The resolved spec names every value used, defaults included (manifests record
+        // it; the content hash covers it, so an explicit default hashes like an omitted one).
+        let mut spec = spec;
+        let camera = &mut spec.camera;
+        if camera.projection == Projection::Perspective && camera.fov_y_deg.is_none() {
+            camera.fov_y_deg = Some(DEFAULT_FOV_Y_DEG);
+        }
+        let (near, far) = camera.clip_planes();
+        camera.near = Some(near);
+        camera.far = Some(far);
         if model.meshes.len() > MAX_MESHES {
             return Err(RenderError::Limit(format!(
                 "{} has {} meshes; at most {MAX_MESHES}",
@@ -98,7 +108,7 @@ impl Scene {
                 let colour = o
                     .colour
                     .or(spec.material.colour)
-                    .map(|c| c.rgb())
+                    .map(|c| c.0)
                     .unwrap_or(PALETTE[i % PALETTE.len()]);
                 Material {
                     colour,
@@ -113,7 +123,7 @@ impl Scene {
             .iter()
             .map(|l| {
                 let d = DVec3::from(l.direction).normalize();
-                let c = l.colour.rgb();
+                let c = l.colour.0;
                 Light {
                     direction: d.into(),
                     radiance: [c[0] * l.intensity, c[1] * l.intensity, c[2] * l.intensity],
@@ -278,6 +288,21 @@ mod tests {
         let spec = SceneSpec::from_json(r#"{"model": "m.obj", "meshes": {"brain": {"opacity": 1}}}"#).unwrap();
         let e = Scene::with_model(spec, two_mesh_model()).unwrap_err().to_string();
         assert!(e.contains("meshes.brain") && e.contains("shell, skull"), "{e}");
+    }
+
+    #[test]
+    fn the_resolved_spec_records_every_default() {
+        let spec = SceneSpec::from_json(r#"{"model": "m.obj", "camera": {"projection": "perspective"}}"#).unwrap();
+        let scene = Scene::with_model(spec, two_mesh_model()).unwrap();
+        let c = &scene.spec.camera;
+        assert_eq!(c.fov_y_deg, Some(DEFAULT_FOV_Y_DEG));
+        assert_eq!((c.near, c.far), (Some(scene.camera.near), Some(scene.camera.far)));
+        // An explicit default is the same scene as an omitted one.
+        let explicit = SceneSpec::from_json(&serde_json::to_string(&scene.spec).unwrap()).unwrap();
+        assert_eq!(
+            Scene::with_model(explicit, two_mesh_model()).unwrap().content_hash,
+            scene.content_hash
+        );
     }
 
     #[test]

@@ -20,15 +20,24 @@ pub const MAX_SIDE: u32 = 8192;
 pub const MAX_PIXELS: u64 = 4096 * 4096;
 /// Largest layer budget. Depth complexity of the shipped models stays below 40.
 pub const MAX_LAYERS: u32 = 256;
+/// Largest clip distance (fitted units: the model's bounding sphere has radius 1).
+/// Far beyond it, f32 depth arithmetic on the GPU would lose the model's detail.
+pub const MAX_CLIP_DISTANCE: f64 = 1e4;
 /// Most lights a scene may have (a uniform array on the GPU).
 pub const MAX_LIGHTS: usize = 8;
 
-/// A colour in display-referred RGBA, each component in [0, 1].
+/// A colour with alpha (the background), display-referred, components in [0, 1].
 ///
 /// Written as `[r, g, b]`, `[r, g, b, a]` or `"#rrggbb"` / `"#rrggbbaa"`; always
 /// serialised as `[r, g, b, a]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Colour(pub [f64; 4]);
+
+/// A colour without alpha (surfaces and lights, whose opacity is a separate field):
+/// `[r, g, b]` or `"#rrggbb"`. An alpha here would be ambiguous with `opacity`, so it is
+/// an error rather than something silently ignored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rgb(pub [f64; 3]);
 
 impl Colour {
     pub const WHITE: Colour = Colour([1.0, 1.0, 1.0, 1.0]);
@@ -40,15 +49,71 @@ impl Colour {
     pub fn alpha(&self) -> f64 {
         self.0[3]
     }
+}
 
-    fn from_hex(s: &str) -> Option<Colour> {
-        let hex = s.strip_prefix('#')?;
-        if !(hex.len() == 6 || hex.len() == 8) || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
-            return None;
+impl Rgb {
+    pub const WHITE: Rgb = Rgb([1.0, 1.0, 1.0]);
+}
+
+fn colour_from_hex(s: &str) -> Option<[f64; 4]> {
+    let hex = s.strip_prefix('#')?;
+    if !(hex.len() == 6 || hex.len() == 8) || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return None;
+    }
+    let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).ok().map(|v| v as f64 / 255.0);
+    let a = if hex.len() == 8 { byte(6)? } else { 1.0 };
+    Some([byte(0)?, byte(2)?, byte(4)?, a])
+}
+
+/// Parses either colour form; `with_alpha` says whether a fourth component is allowed.
+struct ColourVisitor {
+    with_alpha: bool,
+}
+
+impl ColourVisitor {
+    fn expected(&self) -> &'static str {
+        if self.with_alpha {
+            "[r, g, b], [r, g, b, a] with components in [0, 1], or \"#rrggbb\" / \"#rrggbbaa\""
+        } else {
+            "[r, g, b] with components in [0, 1], or \"#rrggbb\" (opacity is a separate field)"
         }
-        let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).ok().map(|v| v as f64 / 255.0);
-        let a = if hex.len() == 8 { byte(6)? } else { 1.0 };
-        Some(Colour([byte(0)?, byte(2)?, byte(4)?, a]))
+    }
+}
+
+impl<'de> Visitor<'de> for ColourVisitor {
+    type Value = [f64; 4];
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str(self.expected())
+    }
+    fn visit_str<E: de::Error>(self, v: &str) -> std::result::Result<[f64; 4], E> {
+        match colour_from_hex(v) {
+            Some(c) if self.with_alpha || v.len() == 7 => Ok(c),
+            _ => Err(E::custom(format!("colour {v:?} is not {}", self.expected()))),
+        }
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<[f64; 4], A::Error> {
+        let max = if self.with_alpha { 4 } else { 3 };
+        let mut c = [1.0f64; 4];
+        let mut n = 0;
+        while let Some(v) = seq.next_element::<f64>()? {
+            if n == max {
+                return Err(de::Error::custom(format!(
+                    "too many components; expected {}",
+                    self.expected()
+                )));
+            }
+            if !(0.0..=1.0).contains(&v) {
+                return Err(de::Error::custom(format!("colour component {v} is outside [0, 1]")));
+            }
+            c[n] = v;
+            n += 1;
+        }
+        if n < 3 {
+            return Err(de::Error::custom(format!(
+                "a colour has at least 3 components, got {n}"
+            )));
+        }
+        Ok(c)
     }
 }
 
@@ -60,39 +125,20 @@ impl Serialize for Colour {
 
 impl<'de> Deserialize<'de> for Colour {
     fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        struct ColourVisitor;
-        const EXPECTED: &str = "[r, g, b], [r, g, b, a] with components in [0, 1], or \"#rrggbb\"";
-        impl<'de> Visitor<'de> for ColourVisitor {
-            type Value = Colour;
-            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-                f.write_str(EXPECTED)
-            }
-            fn visit_str<E: de::Error>(self, v: &str) -> std::result::Result<Colour, E> {
-                Colour::from_hex(v)
-                    .ok_or_else(|| E::custom(format!("colour {v:?} is not \"#rrggbb\" or \"#rrggbbaa\"")))
-            }
-            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<Colour, A::Error> {
-                let mut c = [1.0f64; 4];
-                let mut n = 0;
-                while let Some(v) = seq.next_element::<f64>()? {
-                    if n == 4 {
-                        return Err(de::Error::custom(format!(
-                            "a colour has 3 or 4 components; expected {EXPECTED}"
-                        )));
-                    }
-                    if !(0.0..=1.0).contains(&v) {
-                        return Err(de::Error::custom(format!("colour component {v} is outside [0, 1]")));
-                    }
-                    c[n] = v;
-                    n += 1;
-                }
-                if n < 3 {
-                    return Err(de::Error::custom(format!("a colour has 3 or 4 components, got {n}")));
-                }
-                Ok(Colour(c))
-            }
-        }
-        d.deserialize_any(ColourVisitor)
+        d.deserialize_any(ColourVisitor { with_alpha: true }).map(Colour)
+    }
+}
+
+impl Serialize for Rgb {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        self.0.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Rgb {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        d.deserialize_any(ColourVisitor { with_alpha: false })
+            .map(|c| Rgb([c[0], c[1], c[2]]))
     }
 }
 
@@ -164,9 +210,9 @@ pub struct LayersSpec {
     #[serde(default = "default_max_layers")]
     pub max: u32,
     /// When the budget cuts layers off, keep peeling depth only (no shading) to report
-    /// the scene's true depth complexity in the manifest. Costs one cheap pass per
-    /// extra layer, so it is off unless asked for.
-    #[serde(default)]
+    /// how many layers the scene needs. Costs one depth-only pass per extra layer; a
+    /// stimulus server that renders a fixed budget many times can turn it off.
+    #[serde(default = "yes")]
     pub measure_depth_complexity: bool,
 }
 
@@ -174,11 +220,15 @@ fn default_max_layers() -> u32 {
     16
 }
 
+fn yes() -> bool {
+    true
+}
+
 impl Default for LayersSpec {
     fn default() -> Self {
         LayersSpec {
             max: default_max_layers(),
-            measure_depth_complexity: false,
+            measure_depth_complexity: true,
         }
     }
 }
@@ -189,7 +239,7 @@ impl Default for LayersSpec {
 pub struct MaterialSpec {
     /// Base colour. When absent, mesh `i` takes colour `i` of the default palette.
     #[serde(default, alias = "color", skip_serializing_if = "Option::is_none")]
-    pub colour: Option<Colour>,
+    pub colour: Option<Rgb>,
     #[serde(default = "default_opacity")]
     pub opacity: f64,
     /// Importance in [0, 1], used by importance-driven cues and colouring.
@@ -216,7 +266,7 @@ impl Default for MaterialSpec {
 #[serde(deny_unknown_fields)]
 pub struct MeshOverride {
     #[serde(default, alias = "color", skip_serializing_if = "Option::is_none")]
-    pub colour: Option<Colour>,
+    pub colour: Option<Rgb>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub opacity: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -234,14 +284,18 @@ pub struct LightSpec {
     /// Direction from the surface towards the light, in view space (+X right, +Y up,
     /// +Z towards the viewer). Need not be normalised; must not be zero.
     pub direction: [f64; 3],
-    #[serde(default = "white", alias = "color")]
-    pub colour: Colour,
+    #[serde(default = "white_rgb", alias = "color")]
+    pub colour: Rgb,
     #[serde(default = "default_intensity")]
     pub intensity: f64,
 }
 
 fn white() -> Colour {
     Colour::WHITE
+}
+
+fn white_rgb() -> Rgb {
+    Rgb::WHITE
 }
 
 fn default_intensity() -> f64 {
@@ -253,7 +307,7 @@ fn default_intensity() -> f64 {
 pub fn default_lights() -> Vec<LightSpec> {
     vec![LightSpec {
         direction: [-0.4, 0.6, 1.0],
-        colour: Colour::WHITE,
+        colour: Rgb::WHITE,
         intensity: 1.0,
     }]
 }
@@ -383,10 +437,10 @@ impl SceneSpec {
             finite(&format!("camera.{name}"), v)?;
         }
         finite("camera.zoom", c.zoom)?;
-        if !(c.zoom > 0.0 && c.zoom <= 1000.0) {
+        if !(c.zoom >= 1e-3 && c.zoom <= 1000.0) {
             return Err(RenderError::spec(
                 "camera.zoom",
-                format!("must be in (0, 1000], got {}", c.zoom),
+                format!("must be in [0.001, 1000], got {}", c.zoom),
             ));
         }
         if let Some(fov) = c.fov_y_deg {
@@ -405,21 +459,33 @@ impl SceneSpec {
         }
         for (name, v) in [("near", c.near), ("far", c.far)] {
             if let Some(v) = v
-                && !(v.is_finite() && v > 0.0)
+                && !(v.is_finite() && v > 0.0 && v <= MAX_CLIP_DISTANCE)
             {
                 return Err(RenderError::spec(
                     format!("camera.{name}"),
-                    format!("must be a positive distance, got {v}"),
+                    format!("must be a distance in (0, {MAX_CLIP_DISTANCE}], got {v}"),
                 ));
             }
         }
-        if let (Some(n), Some(f)) = (c.near, c.far)
-            && n >= f
-        {
-            return Err(RenderError::spec(
-                "camera.far",
-                format!("must be greater than camera.near ({n}), got {f}"),
-            ));
+        // Whichever plane is given must leave room for the other, defaulted or not;
+        // nothing is moved silently.
+        let (near, far) = c.clip_planes();
+        if !(far - near >= 1e-6 * far) {
+            let (field, msg) = match (c.near, c.far) {
+                (Some(_), None) => (
+                    "camera.near",
+                    format!("({near}) must be nearer than the default far plane ({far}); set camera.far"),
+                ),
+                (None, Some(_)) => (
+                    "camera.far",
+                    format!("({far}) must be farther than the default near plane ({near}); set camera.near"),
+                ),
+                _ => (
+                    "camera.far",
+                    format!("must be greater than camera.near ({near}) by a millionth, got {far}"),
+                ),
+            };
+            return Err(RenderError::spec(field, msg));
         }
         if self.layers.max == 0 || self.layers.max > MAX_LAYERS {
             return Err(RenderError::spec(
@@ -538,6 +604,14 @@ mod tests {
             (r#"{"model": "m.obj", "size": [8192, 8192]}"#, "size"),
             (r#"{"model": "m.obj", "camera": {"zoom": -1}}"#, "camera.zoom"),
             (r#"{"model": "m.obj", "camera": {"zoom": 0}}"#, "camera.zoom"),
+            (r#"{"model": "m.obj", "camera": {"zoom": 1e-39}}"#, "camera.zoom"),
+            (r#"{"model": "m.obj", "camera": {"far": 1e39}}"#, "camera.far"),
+            (r#"{"model": "m.obj", "camera": {"near": 5}}"#, "camera.near"),
+            (r#"{"model": "m.obj", "camera": {"far": 1}}"#, "camera.far"),
+            (
+                r#"{"model": "m.obj", "camera": {"near": 2, "far": 2.0000000001}}"#,
+                "camera.far",
+            ),
             (r#"{"model": "m.obj", "camera": {"fov_y_deg": 40}}"#, "camera.fov_y_deg"),
             (
                 r#"{"model": "m.obj", "camera": {"projection": "perspective", "fov_y_deg": 180}}"#,
@@ -562,6 +636,18 @@ mod tests {
             (r#"{"model": "m.obj", "background": [1, 2, 0]}"#, "background"),
             (r#"{"model": "m.obj", "background": [1, 1]}"#, "background"),
             (r##"{"model": "m.obj", "background": "#12"}"##, "background"),
+            (
+                r#"{"model": "m.obj", "material": {"colour": [1, 0, 0, 0.5]}}"#,
+                "material.colour",
+            ),
+            (
+                r##"{"model": "m.obj", "meshes": {"a": {"colour": "#ff000080"}}}"##,
+                "meshes.a.colour",
+            ),
+            (
+                r#"{"model": "m.obj", "lights": [{"direction": [0, 0, 1], "colour": [1, 1, 1, 1]}]}"#,
+                "lights[0].colour",
+            ),
             (
                 r#"{"model": "m.obj", "lights": [{"direction": [0, 0, 0]}]}"#,
                 "lights[0].direction",
@@ -593,7 +679,7 @@ mod tests {
         .unwrap();
         assert_eq!(s.background.0[0], 1.0);
         assert!((s.background.0[3] - 128.0 / 255.0).abs() < 1e-12);
-        assert_eq!(s.material.colour, Some(Colour([0.0, 1.0, 0.0, 1.0])));
+        assert_eq!(s.material.colour, Some(Rgb([0.0, 1.0, 0.0])));
         let json = serde_json::to_string(&s).unwrap();
         let back = SceneSpec::from_json(&json).unwrap();
         assert_eq!(back, s);

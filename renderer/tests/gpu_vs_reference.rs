@@ -39,7 +39,7 @@ fn every_shipped_model_matches_the_reference() {
                 r.stats
             );
             assert_eq!(g.stats.rendered, r.stats.rendered, "{name}: depth complexity");
-            let report = assert_layers_agree(&name, &g, &r, &STRICT);
+            let report = assert_layers_agree(&name, &scene, &g, &r, &STRICT);
             let worst = report.layers.iter().map(|a| a.max_depth_error).fold(0.0, f32::max);
             eprintln!(
                 "{name}: {} layers, worst depth error {worst:.2e}, {} of {} pixels inconsistent",

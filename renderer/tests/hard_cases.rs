@@ -27,7 +27,7 @@ fn histogram(stack: &diaphane_renderer::LayerStack) -> Vec<usize> {
 fn a_face_shared_by_two_meshes_is_one_sample_of_the_lower_mesh() {
     let scene = fixture_scene("shared-face.obj", r#", "camera": {"yaw_deg": 55, "pitch_deg": 20}"#);
     let (g, r) = render_both(&scene);
-    assert_layers_agree("shared face", &g, &r, &STRICT);
+    assert_layers_agree("shared face", &scene, &g, &r, &STRICT);
     // Through both boxes a ray meets: left's front face, the shared face (two hits,
     // one sample), right's back face. Never 4 samples (duplicated) and, where it crosses
     // x = 0, never only 2 (dropped).
@@ -63,7 +63,7 @@ fn duplicated_faces_count_once_whatever_their_winding() {
         r#", "camera": {"yaw_deg": 20, "pitch_deg": 25}"#,
     );
     let (g, r) = render_both(&scene);
-    assert_layers_agree("duplicated faces", &g, &r, &STRICT);
+    assert_layers_agree("duplicated faces", &scene, &g, &r, &STRICT);
     // Each box is convex: two samples per ray through it, never four.
     let stack = g.stack.as_ref().unwrap();
     assert_eq!(stack.layers.len(), 2, "{:?}", histogram(stack));
@@ -80,7 +80,7 @@ fn degenerate_triangles_produce_nothing_and_no_nan() {
     );
     assert_eq!(scene.model.meshes[0].degenerate_triangles(), 5);
     let (g, r) = render_both(&scene);
-    assert_layers_agree("degenerate", &g, &r, &STRICT);
+    assert_layers_agree("degenerate", &scene, &g, &r, &STRICT);
     assert_eq!(g.stack.as_ref().unwrap().layers.len(), 2);
     for n in &scene.model.meshes[0].normals {
         assert!(n.iter().all(|c| c.is_finite()));
@@ -98,7 +98,7 @@ fn a_plane_at_grazing_angles_matches_the_reference() {
             ));
             let (g, r) = render_both(&scene);
             let name = format!("plane at {pitch}° {projection}");
-            let report = assert_layers_agree(&name, &g, &r, &STRICT);
+            let report = assert_layers_agree(&name, &scene, &g, &r, &STRICT);
             assert!(
                 report.layers[0].both > 100,
                 "{name}: the plane must be visible: {report:?}"
@@ -117,26 +117,39 @@ fn geometry_crossing_the_near_plane_is_clipped_like_the_reference() {
             r#"{{"model": "{model}", "size": [120, 100], "camera": {{"yaw_deg": 30, "pitch_deg": 15, "near": 3.0}}, "layers": {{"max": 32}}}}"#
         ));
         let (g, r) = render_both(&scene);
-        assert_layers_agree(&format!("near plane {model}"), &g, &r, &STRICT);
-        // Nothing nearer than the near plane (normalised depth 0) survives.
-        for l in &g.stack.as_ref().unwrap().layers {
-            assert!(l.depth.iter().all(|d| *d >= 0.0));
-        }
+        assert_layers_agree(&format!("near plane {model}"), &scene, &g, &r, &STRICT);
         assert_composites_agree(model, &g, &r, 2.0 / 255.0, 0.995);
+    }
+    // Head-on at the nested boxes, a near plane at view depth 3 (the fitted centre)
+    // removes the shell's and the core's front faces: two samples remain, the core's
+    // back face first, at (3 + 0.4/√3 − 3) / (4.04 − 3) of the depth range.
+    let head_on = fixture_scene("nested-boxes.obj", r#", "camera": {"near": 3.0}"#);
+    let (g, r) = render_both(&head_on);
+    assert_layers_agree("near plane head-on", &head_on, &g, &r, &STRICT);
+    let i = 40 * 96 + 48;
+    for stack in [g.stack.as_ref().unwrap(), &r.stack] {
+        assert_eq!(stack.layers.len(), 2);
+        let d = (0.4 / 3f64.sqrt() / (4.04 - 3.0)) as f32;
+        assert!(
+            (stack.layers[0].depth[i] - d).abs() < 2e-6,
+            "{} vs {d}",
+            stack.layers[0].depth[i]
+        );
+        assert_eq!(stack.layers[0].mesh[i], 2, "the core");
     }
     // Perspective, with the near plane inside the model.
     let scene = scene(
         r#"{"model": "models/suzanne.obj", "size": [120, 100], "camera": {"projection": "perspective", "yaw_deg": 200, "near": 3.6}, "layers": {"max": 32}}"#,
     );
     let (g, r) = render_both(&scene);
-    assert_layers_agree("near plane perspective", &g, &r, &STRICT);
+    assert_layers_agree("near plane perspective", &scene, &g, &r, &STRICT);
 }
 
 #[test]
 fn a_single_triangle() {
     let scene = fixture_scene("triangle.obj", r#", "camera": {"yaw_deg": 40, "pitch_deg": -20}"#);
     let (g, r) = render_both(&scene);
-    assert_layers_agree("triangle", &g, &r, &STRICT);
+    assert_layers_agree("triangle", &scene, &g, &r, &STRICT);
     assert_eq!(g.stats.rendered, 1);
     assert!(g.stats.complete);
     assert_composites_agree("triangle", &g, &r, 2.0 / 255.0, 0.995);
@@ -167,7 +180,7 @@ fn an_empty_scene_is_the_background() {
 fn nested_meshes_keep_their_order_and_ids() {
     let scene = fixture_scene("nested-boxes.obj", r#", "camera": {"yaw_deg": 30, "pitch_deg": 20}"#);
     let (g, r) = render_both(&scene);
-    assert_layers_agree("nested", &g, &r, &STRICT);
+    assert_layers_agree("nested", &scene, &g, &r, &STRICT);
     let stack = g.stack.as_ref().unwrap();
     assert_eq!(stack.layers.len(), 4);
     // At the centre: shell, core, core, shell.
@@ -187,7 +200,18 @@ fn the_budget_cuts_layers_off_and_says_so() {
     let (g, r) = render_both(&scene2);
     assert_eq!(g.stats.rendered, 2);
     assert!(!g.stats.complete);
-    assert_eq!(g.stats.needed, None, "not measured unless asked");
+    assert_eq!(g.stats.needed, Some(4), "measured by default");
+    assert_eq!(r.stats.needed, Some(4));
+    // The last budgeted layer still knows its distance to the next (unrendered) sample.
+    let i = 40 * 96 + 48;
+    let (gn, rn) = (
+        g.stack.as_ref().unwrap().next_distance(1, i),
+        r.stack.next_distance(1, i),
+    );
+    assert!(
+        gn.is_some() && (gn.unwrap() - rn.unwrap()).abs() < 2e-4,
+        "{gn:?} {rn:?}"
+    );
     assert_eq!(r.stats.rendered, 2);
     assert!(!r.stats.complete);
     // The budgeted composites agree with each other, and differ from the exact one.
@@ -197,13 +221,13 @@ fn the_budget_cuts_layers_off_and_says_so() {
         .unwrap();
     assert_ne!(exact.composite_rgba8, g.composite_rgba8);
 
-    let measured = scene(&format!(
-        r#"{{"model": "tests/fixtures/nested-boxes.obj", "size": [96, 80], "layers": {{"max": 1, "measure_depth_complexity": true}}{base}}}"#
+    let unmeasured = scene(&format!(
+        r#"{{"model": "tests/fixtures/nested-boxes.obj", "size": [96, 80], "layers": {{"max": 1, "measure_depth_complexity": false}}{base}}}"#
     ));
-    let m = gpu().render(&measured, Capture::default()).unwrap();
+    let m = gpu().render(&unmeasured, Capture::default()).unwrap();
     assert_eq!(m.stats.rendered, 1);
     assert!(!m.stats.complete);
-    assert_eq!(m.stats.needed, Some(4));
+    assert_eq!(m.stats.needed, None, "not measured when turned off");
     // Exactly at the budget: complete, nothing cut.
     let four = scene(&format!(
         r#"{{"model": "tests/fixtures/nested-boxes.obj", "size": [96, 80], "layers": {{"max": 4}}{base}}}"#
@@ -248,7 +272,7 @@ fn odd_sizes_read_back_without_row_padding_artifacts() {
     // 131 × 67: rows of 524 (RGBA8) and 2096 (RGBA32F) bytes, neither a multiple of 256.
     let scene = scene(r#"{"model": "models/bunny.obj", "size": [131, 67], "camera": {"yaw_deg": 30}}"#);
     let (g, r) = render_both(&scene);
-    assert_layers_agree("131x67", &g, &r, &STRICT);
+    assert_layers_agree("131x67", &scene, &g, &r, &STRICT);
     assert_composites_agree("131x67", &g, &r, 2.0 / 255.0, 0.995);
     let one = scene_with(scene.model.clone(), r#"{"model": "models/bunny.obj", "size": [1, 1]}"#);
     let (g, r) = render_both(&one);

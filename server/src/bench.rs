@@ -26,8 +26,13 @@ pub struct RenderCase {
     pub total_ms: f64,
     /// Wall time of the per-layer loop (peel, resolve, shade, sync).
     pub layers_wall_ms: f64,
-    /// Wall time of the background blend and composite readback.
-    pub finish_readback_ms: f64,
+    /// Wall time of the background blend and quantisation.
+    pub finish_ms: f64,
+    /// Wall time of copying the RGBA8 composite to the host.
+    pub readback_ms: f64,
+    /// Host time of reading a full layer capture (what `diaphane render` adds for the
+    /// 2.5D export), from one extra render with capture.
+    pub capture_readback_ms: f64,
     pub gpu_peel_ms: Option<f64>,
     pub gpu_resolve_ms: Option<f64>,
     pub gpu_shade_composite_ms: Option<f64>,
@@ -82,6 +87,7 @@ pub fn bench_render(
             let mut totals = Vec::new();
             let mut layers = Vec::new();
             let mut finish = Vec::new();
+            let mut readback = Vec::new();
             let (mut peel, mut resolve, mut shade, mut fin) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             let mut encode = Vec::new();
             let mut last = None;
@@ -91,6 +97,7 @@ pub fn bench_render(
                 totals.push(start.elapsed().as_secs_f64() * 1e3);
                 layers.push(img.timings.layers_ms);
                 finish.push(img.timings.finish_ms);
+                readback.push(img.timings.readback_ms);
                 if let Some(g) = &img.timings.gpu {
                     peel.push(g.peel_ms);
                     resolve.push(g.resolve_ms);
@@ -103,6 +110,13 @@ pub fn bench_render(
                 last = Some((img.stats, png.len()));
             }
             let (stats, png_len) = last.expect("at least one repeat");
+            let captured = gpu.render(
+                &scene,
+                Capture {
+                    layers: true,
+                    composite_f32: false,
+                },
+            )?;
             let opt = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
             // The reference is slower to repeat; three runs (BVH build included) suffice
             // for a stable median.
@@ -125,7 +139,9 @@ pub fn bench_render(
                 complete: stats.complete,
                 total_ms: median(totals),
                 layers_wall_ms: median(layers),
-                finish_readback_ms: median(finish),
+                finish_ms: median(finish),
+                readback_ms: median(readback),
+                capture_readback_ms: captured.timings.capture_ms,
                 gpu_peel_ms: opt(peel),
                 gpu_resolve_ms: opt(resolve),
                 gpu_shade_composite_ms: opt(shade),
@@ -150,8 +166,8 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
     let f = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into());
     let mut s = format!(
         "Adapter: {adapter}. GPU stage times: {}.\n\n\
-         | model | triangles | size | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | shade + composite ms (GPU) | finish + readback ms (wall) | PNG encode ms | PNG KiB | cold ms | CPU reference ms |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+         | model | triangles | size | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | shade + composite ms (GPU) | finish ms (wall) | readback ms (wall) | PNG encode ms | PNG KiB | layer capture ms | cold ms | CPU reference ms |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         if timestamps {
             "timestamp queries"
         } else {
@@ -160,7 +176,7 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
     );
     for c in cases {
         s += &format!(
-            "| {} | {} | {}² | {}{} | {:.1} | {} | {} | {} | {:.1} | {:.1} | {:.0} | {:.0} | {} |\n",
+            "| {} | {} | {}² | {}{} | {:.1} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.0} | {} |\n",
             Path::new(&c.model)
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
@@ -173,9 +189,11 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
             f(c.gpu_peel_ms),
             f(c.gpu_resolve_ms),
             f(c.gpu_shade_composite_ms),
-            c.finish_readback_ms,
+            c.finish_ms,
+            c.readback_ms,
             c.png_encode_ms,
             c.png_bytes as f64 / 1024.0,
+            c.capture_readback_ms,
             c.cold_ms,
             f(c.reference_ms),
         );

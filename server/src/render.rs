@@ -37,7 +37,8 @@ pub fn render_to_dir(scene: &Scene, engine: &Engine<'_>, out: &Path) -> Result<M
             let mut timings = vec![
                 ("upload".to_string(), t.upload_ms),
                 ("layers".to_string(), t.layers_ms),
-                ("finish_and_readback".to_string(), t.finish_ms),
+                ("finish".to_string(), t.finish_ms),
+                ("readback".to_string(), t.readback_ms),
                 ("layer_readback".to_string(), t.capture_ms),
             ];
             if let Some(g) = &t.gpu {

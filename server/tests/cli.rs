@@ -75,6 +75,12 @@ fn render_writes_the_whole_stack_and_a_manifest_that_describes_it() {
         let with_alpha = colour.pixels().filter(|p| p.0[3] != 0).count();
         assert_eq!(with_alpha, covered);
     }
+    // Next-distance images: a value exactly where a next sample exists.
+    let n0 = image::open(out.join(layers[0]["next"].as_str().unwrap()))
+        .unwrap()
+        .into_luma16();
+    assert!(n0.pixels().any(|p| p.0[0] != 0));
+
     // Depth increases from layer to layer at every pixel covered by both.
     let d0 = image::open(out.join("layers/depth-00.png")).unwrap().into_luma16();
     let d1 = image::open(out.join("layers/depth-01.png")).unwrap().into_luma16();
@@ -82,6 +88,28 @@ fn render_writes_the_whole_stack_and_a_manifest_that_describes_it() {
         if b.0[0] != 0 {
             assert!(a.0[0] != 0 && a.0[0] < b.0[0]);
         }
+    }
+
+    // Rendering a shallower scene into the same directory leaves no stale layer files.
+    let flat = write(
+        tmp.path(),
+        "flat.json",
+        r#"{"model": "tests/fixtures/triangle.obj", "size": [32, 32]}"#,
+    );
+    assert!(
+        diaphane(&["render", flat.to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let mut files: Vec<String> = std::fs::read_dir(out.join("layers"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(files, ["depth-00.png", "layer-00.png", "next-00.png"]);
+    let out_pngs = [("composite.png", 32), ("normals.png", 32)];
+    for (f, side) in out_pngs {
+        assert_eq!(image::open(out.join(f)).unwrap().width(), side);
     }
 }
 

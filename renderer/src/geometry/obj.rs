@@ -116,8 +116,15 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
                     )));
                 }
                 let values = numbers(&args, &err)?;
-                if n == 4 && values[3] == 0.0 {
-                    return Err(err("vertex weight w is 0".into()));
+                if n == 4 {
+                    // tobj divides x, y, z by w in f32; refuse what that would overflow.
+                    let w = values[3];
+                    if w == 0.0 {
+                        return Err(err("vertex weight w is 0".into()));
+                    }
+                    if values[..3].iter().any(|v| !(v / w).is_finite()) {
+                        return Err(err(format!("x, y, z divided by the weight w = {w} are not finite")));
+                    }
                 }
                 if n == 6 {
                     coloured_vertices += 1;
@@ -343,6 +350,7 @@ mod tests {
             ("v 0 0\n", 1, "x y z"),
             ("v 0 0 x\n", 1, "not a number"),
             ("v 0 0 0 0\n", 1, "weight"),
+            ("v 1e30 0 0 1e-20\n", 1, "not finite"),
             (&format!("{QUAD}f 1 2 5\n"), 5, "out of range"),
             (&format!("{QUAD}f 1 2 0\n"), 5, "index 0"),
             (&format!("{QUAD}f 1 2 -5\n"), 5, "out of range"),

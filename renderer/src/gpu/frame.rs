@@ -12,6 +12,7 @@ pub(crate) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth3
 pub(crate) const NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 pub(crate) const MESH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 pub(crate) const LAYER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+pub(crate) const NEXT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 
 /// The passes whose GPU time is measured (timestamp pair `2·stage`, `2·stage + 1`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -43,6 +44,7 @@ pub(crate) struct Frame<'a> {
     normal_view: wgpu::TextureView,
     mesh_view: wgpu::TextureView,
     layer_out: wgpu::Texture,
+    next_out: wgpu::Texture,
     pub accum: wgpu::Buffer,
     out_rgba8: wgpu::Buffer,
     out_f32: wgpu::Buffer,
@@ -55,8 +57,8 @@ pub(crate) struct Frame<'a> {
     timestamps: Option<wgpu::QuerySet>,
     query_resolve: wgpu::Buffer,
     query_read: wgpu::Buffer,
-    /// Depth, normal, mesh and colour readbacks of one layer (capture only).
-    captures: Option<[TextureReadback; 4]>,
+    /// Depth, normal, mesh, colour and next-distance readbacks of one layer (capture only).
+    captures: Option<[TextureReadback; 5]>,
     capture: Capture,
 }
 
@@ -141,11 +143,17 @@ impl<'a> Frame<'a> {
             U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
             full,
         );
-        // Without capture the shader never stores to it; 1×1 satisfies the layout.
-        let layer_out = if capture.layers {
-            texture("layer colour", LAYER_FORMAT, U::STORAGE_BINDING | U::COPY_SRC, full)
+        // Without capture the shader never stores to them; 1×1 satisfies the layout.
+        let (layer_out, next_out) = if capture.layers {
+            (
+                texture("layer colour", LAYER_FORMAT, U::STORAGE_BINDING | U::COPY_SRC, full),
+                texture("next distance", NEXT_FORMAT, U::STORAGE_BINDING | U::COPY_SRC, full),
+            )
         } else {
-            texture("layer colour (unused)", LAYER_FORMAT, U::STORAGE_BINDING, (1, 1))
+            (
+                texture("layer colour (unused)", LAYER_FORMAT, U::STORAGE_BINDING, (1, 1)),
+                texture("next distance (unused)", NEXT_FORMAT, U::STORAGE_BINDING, (1, 1)),
+            )
         };
         let storage = |label, size: u64, extra: wgpu::BufferUsages| {
             device.create_buffer(&wgpu::BufferDescriptor {
@@ -165,6 +173,7 @@ impl<'a> Frame<'a> {
         let normal_view = view(&g_normal);
         let mesh_view = view(&g_mesh);
         let layer_out_view = view(&layer_out);
+        let next_out_view = view(&next_out);
         let tex = wgpu::BindingResource::TextureView;
         let entry = |binding, resource| wgpu::BindGroupEntry { binding, resource };
         let group = |label, layout: &wgpu::BindGroupLayout, entries: &[wgpu::BindGroupEntry]| {
@@ -198,6 +207,8 @@ impl<'a> Frame<'a> {
                     entry(4, tex(&mesh_view)),
                     entry(5, accum.as_entire_binding()),
                     entry(6, tex(&layer_out_view)),
+                    entry(7, tex(&depth_views[1 - p])),
+                    entry(8, tex(&next_out_view)),
                 ],
             )
         });
@@ -214,6 +225,7 @@ impl<'a> Frame<'a> {
         let shade_pipeline = r.shade_pipeline(ShadeKey {
             shading: scene.shading.model,
             capture: capture.layers,
+            next_distance: capture.layers,
         });
         let occlusion = device.create_query_set(&wgpu::QuerySetDescriptor {
             label: Some("layer fragments"),
@@ -250,6 +262,7 @@ impl<'a> Frame<'a> {
                 rb("normal readback", 16, wgpu::TextureAspect::All),
                 rb("mesh readback", 4, wgpu::TextureAspect::All),
                 rb("colour readback", 16, wgpu::TextureAspect::All),
+                rb("next readback", 4, wgpu::TextureAspect::All),
             ]
         });
         Frame {
@@ -267,6 +280,7 @@ impl<'a> Frame<'a> {
             normal_view,
             mesh_view,
             layer_out,
+            next_out,
             accum,
             out_rgba8,
             out_f32,
@@ -406,6 +420,7 @@ impl<'a> Frame<'a> {
             c[1].copy_from(encoder, &self.g_normal);
             c[2].copy_from(encoder, &self.g_mesh);
             c[3].copy_from(encoder, &self.layer_out);
+            c[4].copy_from(encoder, &self.next_out);
         }
     }
 
@@ -481,6 +496,7 @@ impl<'a> Frame<'a> {
         let mut depth: Vec<f32> = bytemuck::pod_collect_to_vec(&c[0].read()?);
         let normal4: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&c[1].read()?);
         let rgba: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&c[3].read()?);
+        let next: Vec<f32> = bytemuck::pod_collect_to_vec(&c[4].read()?);
         // Empty pixels hold the depth clear value 1; the stack's convention is 0.
         for (d, m) in depth.iter_mut().zip(&mesh) {
             if *m == NO_SAMPLE {
@@ -492,6 +508,7 @@ impl<'a> Frame<'a> {
             mesh,
             normal: normal4.into_iter().map(|n| [n[0], n[1], n[2]]).collect(),
             rgba,
+            next,
         }))
     }
 }

@@ -24,7 +24,7 @@ use crate::error::{RenderError, Result};
 use crate::layers::{LayerStack, LayerStats, MAX_STACK_BYTES};
 use crate::scene::Scene;
 use crate::spec::ShadingModel;
-use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NORMAL_FORMAT, Stage};
+use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NEXT_FORMAT, NORMAL_FORMAT, Stage};
 use readback::read_buffer;
 use uniforms::Vertex;
 
@@ -48,9 +48,12 @@ pub struct StageTimings {
     /// Peeling, resolving, shading and compositing every layer, including the wait for
     /// each layer's occlusion count.
     pub layers_ms: f64,
-    /// Background blend, quantisation and composite readback.
+    /// Background blend and quantisation.
     pub finish_ms: f64,
-    /// Copying and unpadding captured layers (0 without capture).
+    /// Copying the composite to the host.
+    pub readback_ms: f64,
+    /// Reading captured layers on the host (mapping and unpadding; 0 without capture).
+    /// The GPU-side copies run inside the layer submissions.
     pub capture_ms: f64,
     /// GPU execution time per stage from timestamp queries.
     pub gpu: Option<GpuStageTimes>,
@@ -91,6 +94,7 @@ struct GpuGeometry {
 struct ShadeKey {
     shading: ShadingModel,
     capture: bool,
+    next_distance: bool,
 }
 
 /// Geometry cache size: models a render worker keeps on the GPU.
@@ -127,6 +131,23 @@ fn texture_entry(
             sample_type,
             view_dimension: wgpu::TextureViewDimension::D2,
             multisampled: false,
+        },
+        count: None,
+    }
+}
+
+fn storage_texture_entry(
+    binding: u32,
+    visibility: wgpu::ShaderStages,
+    format: wgpu::TextureFormat,
+) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty: wgpu::BindingType::StorageTexture {
+            access: wgpu::StorageTextureAccess::WriteOnly,
+            format,
+            view_dimension: wgpu::TextureViewDimension::D2,
         },
         count: None,
     }
@@ -201,16 +222,9 @@ impl GpuRenderer {
                 texture_entry(3, comp, wgpu::TextureSampleType::Float { filterable: false }),
                 texture_entry(4, comp, wgpu::TextureSampleType::Uint),
                 buffer_entry(5, comp, wgpu::BufferBindingType::Storage { read_only: false }),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 6,
-                    visibility: comp,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: LAYER_FORMAT,
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                    },
-                    count: None,
-                },
+                storage_texture_entry(6, comp, LAYER_FORMAT),
+                texture_entry(7, comp, wgpu::TextureSampleType::Depth),
+                storage_texture_entry(8, comp, NEXT_FORMAT),
             ],
         });
         let finish_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -388,7 +402,11 @@ impl GpuRenderer {
                     module: &self.shade_module,
                     entry_point: Some("shade_layer"),
                     compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &[("SHADING", shading), ("CAPTURE", if key.capture { 1.0 } else { 0.0 })],
+                        constants: &[
+                            ("SHADING", shading),
+                            ("CAPTURE", key.capture as u8 as f64),
+                            ("NEXT_DISTANCE", key.next_distance as u8 as f64),
+                        ],
                         ..Default::default()
                     },
                     cache: None,
@@ -539,16 +557,19 @@ impl GpuRenderer {
         if !complete && scene.spec.layers.measure_depth_complexity {
             // Keep peeling depth only; layer `k` is known to be non-empty.
             let mut k = rendered;
-            while k + 1 < MEASURE_LIMIT {
+            needed = loop {
+                if k + 1 >= MEASURE_LIMIT {
+                    tracing::warn!("depth complexity exceeds {MEASURE_LIMIT} layers; not measured further");
+                    break None;
+                }
                 let mut encoder = f.encoder();
                 f.peel(&mut encoder, k + 1);
                 timings.geometry_passes += 1;
                 if f.submit(encoder, &[Stage::Peel], &[], &mut gpu)? == 0 {
-                    break;
+                    break Some(k + 1);
                 }
                 k += 1;
-            }
-            needed = Some(k + 1);
+            };
         }
         timings.layers_ms = layers_start.elapsed().as_secs_f64() * 1e3 - capture_ms;
         timings.capture_ms = capture_ms;
@@ -556,16 +577,21 @@ impl GpuRenderer {
         let finish_start = Instant::now();
         let mut encoder = f.encoder();
         f.finish(&mut encoder);
+        f.submit(encoder, &[Stage::Finish], &[], &mut gpu)?;
+        timings.finish_ms = finish_start.elapsed().as_secs_f64() * 1e3;
+        // A submission of its own, so that the copy to the host is timed by itself.
+        let readback_start = Instant::now();
+        let mut encoder = f.encoder();
         let (rgba8, f32s) = f.copy_composite(&mut encoder);
         let mut extra = vec![&rgba8];
         extra.extend(f32s.as_ref());
-        f.submit(encoder, &[Stage::Finish], &extra, &mut gpu)?;
+        f.submit(encoder, &[], &extra, &mut gpu)?;
         let composite_rgba8 = read_buffer(&rgba8)?;
         let composite = match &f32s {
             Some(b) => Some(bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&read_buffer(b)?)),
             None => None,
         };
-        timings.finish_ms = finish_start.elapsed().as_secs_f64() * 1e3;
+        timings.readback_ms = readback_start.elapsed().as_secs_f64() * 1e3;
         timings.gpu = self.timestamps.then_some(gpu);
 
         Ok(GpuImage {

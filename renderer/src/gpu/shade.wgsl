@@ -35,11 +35,17 @@ struct Material {
 @group(0) @binding(4) var g_mesh: texture_2d<u32>;
 @group(0) @binding(5) var<storage, read_write> accum: array<vec4<f32>>;
 @group(0) @binding(6) var layer_out: texture_storage_2d<rgba32float, write>;
+// Layer k + 1's depth: peeled before layer k is shaded, so each sample knows the
+// distance to the next one along its ray (thesis eq. 2.1).
+@group(0) @binding(7) var next_depth: texture_depth_2d;
+@group(0) @binding(8) var next_out: texture_storage_2d<r32float, write>;
 
 // 0 = unlit, 1 = Lambert, 2 = Phong (Blinn–Phong highlight).
 override SHADING: u32 = 2u;
 // Write each layer's colour and opacity for export; off, the store is compiled out.
 override CAPTURE: bool = false;
+// Write each sample's distance to the next sample (export); off, nothing reads layer k + 1.
+override NEXT_DISTANCE: bool = false;
 
 fn normalize_or(v: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
     let len2 = dot(v, v);
@@ -74,6 +80,17 @@ fn to_eye(p: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(0.0, 0.0, 1.0);
 }
 
+// Normalised distance from this layer's sample at `pixel` (depth `d`) to the next
+// sample along the ray, or −1 if there is none. An empty pixel of layer k + 1 holds the
+// depth clear value 1, which no sample can have (the depth test is `Less` against it).
+fn next_distance(pixel: vec2<i32>, d: f32) -> f32 {
+    let n = textureLoad(next_depth, pixel, 0);
+    if n < 1.0 {
+        return n - d;
+    }
+    return -1.0;
+}
+
 fn shade_colour(base: vec3<f32>, normal: vec3<f32>, eye: vec3<f32>) -> vec3<f32> {
     if SHADING == 0u {
         return clamp(base, vec3<f32>(0.0), vec3<f32>(1.0));
@@ -102,9 +119,13 @@ fn shade_layer(@builtin(global_invocation_id) gid: vec3<u32>) {
     let pixel = vec2<i32>(gid.xy);
     let mesh = textureLoad(g_mesh, pixel, 0).x;
     var sample = vec4<f32>(0.0);
+    var next = -1.0;
     if mesh != 0u {
         let m = materials[mesh - 1u];
         let d = textureLoad(layer_depth, pixel, 0);
+        if NEXT_DISTANCE {
+            next = next_distance(pixel, d);
+        }
         let p = view_position(gid.xy, d);
         let c = shade_colour(m.colour.rgb, textureLoad(g_normal, pixel, 0).xyz, to_eye(p));
         let a = m.colour.a;
@@ -117,5 +138,8 @@ fn shade_layer(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     if CAPTURE {
         textureStore(layer_out, pixel, sample);
+    }
+    if NEXT_DISTANCE {
+        textureStore(next_out, pixel, vec4<f32>(next, 0.0, 0.0, 0.0));
     }
 }

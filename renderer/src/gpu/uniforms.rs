@@ -3,7 +3,7 @@
 //! the WGSL struct it must match byte for byte.
 
 use bytemuck::{Pod, Zeroable};
-use glam::{DMat3, DMat4};
+use glam::DMat4;
 
 use crate::layers::DEPTH_MERGE_EPSILON;
 use crate::reference::VANISHED_NORMAL_LEN2;
@@ -37,7 +37,7 @@ impl FrameUniform {
         let mv = cam.model_view();
         FrameUniform {
             model_view: mat(mv),
-            normal_matrix: mat(DMat4::from_mat3(DMat3::from_mat4(mv).inverse().transpose())),
+            normal_matrix: mat(DMat4::from_mat3(cam.normal_matrix())),
             projection: mat(cam.projection_matrix),
             near: cam.near as f32,
             far: cam.far as f32,

@@ -54,13 +54,48 @@ fn surface_name() -> String {
 }
 
 impl Catalogue {
+    /// Reads and checks a catalogue: every path stays inside the catalogue's directory
+    /// and every recipe's parameters are in range.
     pub fn load(path: &Path) -> Result<Catalogue> {
         let text = std::fs::read_to_string(path).map_err(|e| RenderError::io(path, e))?;
-        serde_json::from_str(&text).map_err(|e| RenderError::spec(path.display().to_string(), e.to_string()))
+        let err = |message: String| RenderError::Config {
+            file: path.to_path_buf(),
+            message,
+        };
+        let cat: Catalogue = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
+        for m in &cat.models {
+            let mut paths = vec![("file", &m.file)];
+            if let Some(r) = &m.recipe {
+                paths.push(("recipe.pdb", &r.pdb));
+                r.check().map_err(|e| err(format!("model {:?}: {e}", m.name)))?;
+            }
+            for (field, p) in paths {
+                if !inside(p) {
+                    return Err(err(format!(
+                        "model {:?}: {field} {p:?} must be a relative path inside the catalogue's directory",
+                        m.name
+                    )));
+                }
+            }
+        }
+        Ok(cat)
     }
 }
 
+/// A relative path without `..`, `/` roots or prefixes.
+fn inside(p: &str) -> bool {
+    let path = Path::new(p);
+    !p.is_empty()
+        && path
+            .components()
+            .all(|c| matches!(c, std::path::Component::Normal(_) | std::path::Component::CurDir))
+}
+
 impl Recipe {
+    fn check(&self) -> std::result::Result<(), String> {
+        self.to_molecule_recipe().check()
+    }
+
     pub fn to_molecule_recipe(&self) -> MoleculeRecipe {
         MoleculeRecipe {
             surface: SurfaceParams {
@@ -75,6 +110,10 @@ impl Recipe {
 
     /// Generates the OBJ text of this recipe; `dir` is the catalogue's directory.
     pub fn generate(&self, dir: &Path, entry: &CatalogueEntry) -> Result<String> {
+        self.check().map_err(|message| RenderError::Config {
+            file: dir.join("catalogue.json"),
+            message,
+        })?;
         let pdb_path = dir.join(&self.pdb);
         let text = std::fs::read_to_string(&pdb_path).map_err(|e| RenderError::io(&pdb_path, e))?;
         let meshes = molecule(&text, Path::new(&self.pdb), &self.to_molecule_recipe())?;
@@ -94,5 +133,64 @@ impl Recipe {
 impl CatalogueEntry {
     pub fn path(&self, dir: &Path) -> PathBuf {
         dir.join(&self.file)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write_catalogue(body: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("catalogue.json");
+        std::fs::write(&path, body).unwrap();
+        (dir, path)
+    }
+
+    fn entry(file: &str, recipe: &str) -> String {
+        format!(
+            r#"{{"models": [{{"name": "m", "file": "{file}", "description": "", "committed": false, "triangles": 0,
+                "meshes": [], "source": "", "licence": "", "made_by": ""{recipe}}}]}}"#
+        )
+    }
+
+    #[test]
+    fn paths_must_stay_inside_and_recipes_in_range() {
+        for (file, recipe, needle) in [
+            ("../x.obj", "", "inside"),
+            ("/tmp/x.obj", "", "inside"),
+            (
+                "x.obj",
+                r#", "recipe": {"pdb": "../../etc/x.pdb", "spacing": 1, "blobbiness": -2}"#,
+                "recipe.pdb",
+            ),
+            (
+                "x.obj",
+                r#", "recipe": {"pdb": "x.pdb", "spacing": 0, "blobbiness": -2}"#,
+                "spacing",
+            ),
+            (
+                "x.obj",
+                r#", "recipe": {"pdb": "x.pdb", "spacing": 1, "blobbiness": 2}"#,
+                "blobbiness",
+            ),
+            (
+                "x.obj",
+                r#", "recipe": {"pdb": "x.pdb", "spacing": 1, "blobbiness": -2, "backbone_radius": -1}"#,
+                "backbone",
+            ),
+        ] {
+            let (_dir, path) = write_catalogue(&entry(file, recipe));
+            let e = Catalogue::load(&path).unwrap_err().to_string();
+            assert!(
+                e.contains(needle) && e.contains("catalogue.json"),
+                "{file} {recipe}: {e}"
+            );
+        }
+        let (_dir, path) = write_catalogue(&entry(
+            "sub/x.obj",
+            r#", "recipe": {"pdb": "x.pdb", "spacing": 1, "blobbiness": -2}"#,
+        ));
+        assert!(Catalogue::load(&path).is_ok());
     }
 }

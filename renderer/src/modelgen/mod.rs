@@ -38,8 +38,34 @@ impl Default for MoleculeRecipe {
     }
 }
 
+impl MoleculeRecipe {
+    /// Ranges that keep generation finite and the grid in memory.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let p = &self.surface;
+        if !(p.spacing >= 0.05 && p.spacing <= 10.0) {
+            return Err(format!("spacing must be in [0.05, 10] Å, got {}", p.spacing));
+        }
+        if !(p.blobbiness < 0.0 && p.blobbiness >= -20.0) {
+            return Err(format!("blobbiness must be in [-20, 0), got {}", p.blobbiness));
+        }
+        if !(p.radius_offset >= 0.0 && p.radius_offset <= 10.0) {
+            return Err(format!("radius_offset must be in [0, 10] Å, got {}", p.radius_offset));
+        }
+        if let Some(r) = self.backbone_radius
+            && !(r > 0.0 && r <= 5.0)
+        {
+            return Err(format!("backbone_radius must be in (0, 5] Å, got {r}"));
+        }
+        Ok(())
+    }
+}
+
 /// Builds the meshes of a molecule: its surface, then (if asked) its backbone.
 pub fn molecule(pdb_text: &str, file: &Path, recipe: &MoleculeRecipe) -> Result<Vec<(String, TriMesh)>> {
+    recipe.check().map_err(|message| RenderError::Config {
+        file: file.to_path_buf(),
+        message,
+    })?;
     let atoms = parse_pdb(pdb_text, file)?;
     let centres: Vec<[f64; 3]> = atoms.iter().map(|a| a.position).collect();
     let radii: Vec<f64> = atoms.iter().map(Atom::radius).collect();

@@ -43,6 +43,10 @@ pub struct TriMesh {
 const CUTOFF: f64 = 1e-4;
 
 /// The Gaussian surface of spheres (`centres`, `radii`).
+///
+/// # Panics
+/// If `p.spacing <= 0` or `p.blobbiness >= 0`; [`super::molecule`] checks its recipe
+/// before calling this.
 pub fn gaussian_surface(centres: &[[f64; 3]], radii: &[f64], p: &SurfaceParams) -> TriMesh {
     assert_eq!(centres.len(), radii.len());
     assert!(p.spacing > 0.0 && p.blobbiness < 0.0);

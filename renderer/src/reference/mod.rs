@@ -11,14 +11,14 @@ mod bvh;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use rayon::prelude::*;
 
 pub use bvh::{Bvh, Hit, Triangle};
 
 use crate::composite::{Accum, quantize};
 use crate::error::{RenderError, Result};
-use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats, MAX_STACK_BYTES};
+use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats, MAX_STACK_BYTES, NO_NEXT};
 use crate::scene::Scene;
 use crate::shading::shade;
 
@@ -56,6 +56,7 @@ pub struct Reference<'a> {
 /// One sample as the stack stores it (colour kept in f64 until compositing).
 struct LayerPixel {
     depth: f32,
+    next: f32,
     mesh: u32,
     normal: [f32; 3],
     rgba: [f64; 4],
@@ -75,7 +76,7 @@ pub struct ReferenceImage {
 impl<'a> Reference<'a> {
     pub fn new(scene: &'a Scene) -> Reference<'a> {
         let mv = scene.camera.model_view();
-        let normal_matrix = DMat3::from_mat4(mv).inverse().transpose();
+        let normal_matrix = scene.camera.normal_matrix();
         let mut tris = Vec::with_capacity(scene.model.triangle_count());
         let mut normals = Vec::with_capacity(tris.capacity());
         for (mesh_index, mesh) in scene.visible_meshes() {
@@ -109,8 +110,13 @@ impl<'a> Reference<'a> {
         let cam = &self.scene.camera;
         let (origin, dir) = cam.ray(x, y);
         let mut hits: Vec<Hit> = Vec::new();
-        self.bvh
-            .for_each_hit(&self.tris, origin, dir, cam.near, cam.far, |h| hits.push(h));
+        // [near, far): a hit exactly at the far plane has normalised depth 1, which the
+        // GPU's depth buffer (cleared to 1, test `Less`) cannot hold either.
+        self.bvh.for_each_hit(&self.tris, origin, dir, cam.near, cam.far, |h| {
+            if h.t < cam.far {
+                hits.push(h)
+            }
+        });
         let key = |h: &Hit| {
             let t = &self.tris[h.triangle as usize];
             (t.mesh, t.prim)
@@ -190,7 +196,10 @@ impl<'a> Reference<'a> {
                 let mut row = Vec::with_capacity(w);
                 for x in 0..w {
                     let samples = self.samples(x as f64 + 0.5, y as f64 + 0.5);
-                    let kept: Vec<LayerPixel> = samples.iter().take(budget).map(|s| self.layer_pixel(s)).collect();
+                    // The next sample may lie beyond the budget; its distance is still known.
+                    let kept: Vec<LayerPixel> = (0..samples.len().min(budget))
+                        .map(|k| self.layer_pixel(&samples[k], samples.get(k + 1)))
+                        .collect();
                     let bytes = (kept.len() * std::mem::size_of::<LayerPixel>()) as u64;
                     if stored.fetch_add(bytes, Ordering::Relaxed) + bytes > MAX_STACK_BYTES {
                         return Err(too_large());
@@ -217,6 +226,7 @@ impl<'a> Reference<'a> {
                 l.mesh[i] = p.mesh;
                 l.normal[i] = p.normal;
                 l.rgba[i] = p.rgba.map(|v| v as f32);
+                l.next[i] = p.next;
                 acc.under([p.rgba[0], p.rgba[1], p.rgba[2]], p.rgba[3]);
             }
             composite.push(acc.over_background(scene.background).map(|v| v as f32));
@@ -240,9 +250,10 @@ impl<'a> Reference<'a> {
         })
     }
 
-    fn layer_pixel(&self, s: &Sample) -> LayerPixel {
+    fn layer_pixel(&self, s: &Sample, next: Option<&Sample>) -> LayerPixel {
         let (c, a) = self.shade_sample(s);
         LayerPixel {
+            next: next.map_or(NO_NEXT, |n| (n.depth - s.depth) as f32),
             depth: s.depth as f32,
             mesh: s.mesh + 1,
             normal: s.normal.as_vec3().to_array(),

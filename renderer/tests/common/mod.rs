@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex, OnceLock};
 
-use diaphane_renderer::layers::{StackAgreement, compare};
+use diaphane_renderer::layers::{self, StackAgreement, compare};
 use diaphane_renderer::modelgen::Catalogue;
 use diaphane_renderer::reference::ReferenceImage;
 use diaphane_renderer::*;
@@ -83,6 +83,9 @@ pub fn render_both(scene: &Scene) -> (GpuImage, ReferenceImage) {
 pub struct Tolerances {
     /// Fraction of pixels whose coverage must agree, per layer.
     pub coverage: f64,
+    /// Samples closer than this correspond (see `StackAgreement`): ten times the depth
+    /// tolerance, so that a depth error is caught rather than counted as a missing sample.
+    pub align: f32,
     /// Depth error allowed for corresponding samples, as a fraction of the depth range.
     pub depth: f32,
     /// Fraction of the image's pixels that may be inconsistent (a sample only one
@@ -97,19 +100,87 @@ pub struct Tolerances {
 
 pub const STRICT: Tolerances = Tolerances {
     coverage: 0.995,
+    align: 1e-3,
     depth: 1e-4,
     inconsistent: 0.005,
     normal_rad: 0.5 * std::f32::consts::PI / 180.0,
     normal_outliers: 0.005,
 };
 
-pub fn assert_layers_agree(name: &str, g: &GpuImage, r: &ReferenceImage, tol: &Tolerances) -> StackAgreement {
+/// Sub-pixel distance (in pixels) by which the reference jitters a ray to decide whether
+/// a depth difference comes from an edge passing the pixel centre. The GPU rasteriser
+/// snaps vertices to 1/256 pixel, so its coverage decision can differ from the exact ray
+/// within 1/512 pixel of an edge; 1/128 is a safe margin above that.
+pub const EDGE_JITTER_PX: f64 = 1.0 / 128.0;
+
+/// Whether layer `k`'s GPU depth `d` at pixel `i` is what the exact geometry gives
+/// somewhere within `EDGE_JITTER_PX` of the pixel centre: then the two renderers saw
+/// the two sides of an occluding edge, a coverage ambiguity, not a depth error.
+fn explained_by_an_edge(scene: &Scene, reference: &Reference, i: usize, k: usize, d: f32, tol: f32) -> bool {
+    let w = scene.width() as usize;
+    let (x, y) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+    let j = EDGE_JITTER_PX;
+    let depths: Vec<f32> = [
+        (0.0, 0.0),
+        (-j, 0.0),
+        (j, 0.0),
+        (0.0, -j),
+        (0.0, j),
+        (-j, -j),
+        (j, j),
+        (-j, j),
+        (j, -j),
+    ]
+    .iter()
+    .filter_map(|(dx, dy)| reference.samples(x + dx, y + dy).get(k).map(|s| s.depth as f32))
+    .collect();
+    let lo = depths.iter().cloned().fold(f32::INFINITY, f32::min);
+    let hi = depths.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    depths.len() > 1 && hi - lo > tol && d >= lo - tol && d <= hi + tol
+}
+
+pub fn assert_layers_agree(
+    name: &str,
+    scene: &Scene,
+    g: &GpuImage,
+    r: &ReferenceImage,
+    tol: &Tolerances,
+) -> StackAgreement {
     let stack = g.stack.as_ref().expect("captured");
     assert_eq!(g.stats.rendered as usize, stack.layers.len(), "{name}");
-    let report = compare(stack, &r.stack, tol.depth, tol.normal_rad);
+    let report = compare(
+        stack,
+        &r.stack,
+        layers::Tolerances {
+            align: tol.align,
+            depth: tol.depth,
+            normal_rad: tol.normal_rad,
+        },
+    );
+    // Every depth outlier must be a sample that sits on an occluding edge; those count
+    // with the inconsistent pixels against the coverage allowance.
+    let reference = Reference::new(scene);
+    let mut at_edges = 0;
+    for a in &report.layers {
+        for &i in &a.depth_outlier_pixels {
+            let d = stack.layers[a.layer].depth[i];
+            assert!(
+                explained_by_an_edge(scene, &reference, i, a.layer, d, tol.depth),
+                "{name}: layer {}: pixel {i}: GPU depth {d} vs reference {} is not at an edge",
+                a.layer,
+                r.stack.layers[a.layer].depth[i]
+            );
+            at_edges += 1;
+        }
+        assert!(
+            a.depth_outlier_pixels.len() == a.depth_outliers,
+            "{name}: too many outliers to explain"
+        );
+    }
+    let disagreeing = (report.inconsistent_pixels + at_edges) as f64 / report.pixels.max(1) as f64;
     assert!(
-        report.inconsistent_fraction() <= tol.inconsistent,
-        "{name}: {} of {} pixels inconsistent ({} covered)",
+        disagreeing <= tol.inconsistent,
+        "{name}: {} inconsistent and {at_edges} edge pixels of {} ({} covered)",
         report.inconsistent_pixels,
         report.pixels,
         report.covered_pixels
@@ -118,11 +189,13 @@ pub fn assert_layers_agree(name: &str, g: &GpuImage, r: &ReferenceImage, tol: &T
         let msg = format!("{name}: layer {}: {a:?}", a.layer);
         assert_eq!(a.non_finite, 0, "{msg}");
         assert!(a.coverage >= tol.coverage, "coverage: {msg}");
-        assert_eq!(a.depth_outliers, 0, "depth: {msg}");
-        assert!(a.max_depth_error <= tol.depth, "depth: {msg}");
         assert_eq!(a.mesh_mismatches, 0, "mesh: {msg}");
         let allowed = (tol.normal_outliers * a.both as f64).ceil() as usize;
         assert!(a.normal_outliers <= allowed, "normals: {msg}");
+        assert!(
+            a.next_outliers <= a.depth_outliers + allowed,
+            "next-sample distance: {msg}"
+        );
         // The same shading formula on normals that agree within 0.5°: with the default
         // Blinn–Phong exponent 32 the colour moves by at most ~1.2 per radian of normal.
         assert!(a.max_rgba_error <= 0.02, "colour: {msg}");
