@@ -76,10 +76,16 @@ impl TextureReadback {
             .slice(..)
             .get_mapped_range()
             .map_err(|e| RenderError::Gpu(format!("reading back a texture: {e:?}")))?;
-        let mut out = Vec::with_capacity(row * self.height as usize);
-        for r in 0..self.height as usize {
-            out.extend_from_slice(&view[r * padded..r * padded + row]);
-        }
+        let out = if row == padded {
+            // Rows are already aligned (widths that are multiples of 64 or 16 texels).
+            view[..row * self.height as usize].to_vec()
+        } else {
+            let mut out = Vec::with_capacity(row * self.height as usize);
+            for r in 0..self.height as usize {
+                out.extend_from_slice(&view[r * padded..r * padded + row]);
+            }
+            out
+        };
         drop(view);
         self.buffer.unmap();
         Ok(out)
