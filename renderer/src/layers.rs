@@ -130,6 +130,8 @@ pub struct LayerAgreement {
     /// Largest per-channel difference of colour and opacity over those pixels whose
     /// normals agree (where they do not, e.g. on a crease, both colours are right).
     pub max_rgba_error: f32,
+    /// Of those pixels: colour or opacity differ by more than the colour tolerance.
+    pub rgba_outliers: usize,
     /// Any NaN or infinity in either layer.
     pub non_finite: usize,
 }
@@ -177,6 +179,8 @@ pub struct Tolerances {
     pub depth: f32,
     /// Corresponding samples whose normals differ by more (radians) are normal outliers.
     pub normal_rad: f32,
+    /// Corresponding samples whose colour or opacity differ by more are colour outliers.
+    pub rgba: f32,
 }
 
 fn consistent(a: &LayerStack, b: &LayerStack, i: usize, align: f32) -> bool {
@@ -212,6 +216,7 @@ pub fn compare(a: &LayerStack, b: &LayerStack, tol: Tolerances) -> StackAgreemen
                 normal_outliers: 0,
                 next_outliers: 0,
                 max_rgba_error: 0.0,
+                rgba_outliers: 0,
                 non_finite: 0,
             };
             for l in [la, lb] {
@@ -250,8 +255,12 @@ pub fn compare(a: &LayerStack, b: &LayerStack, tol: Tolerances) -> StackAgreemen
                     r.normal_outliers += 1;
                     continue;
                 }
-                for c in 0..4 {
-                    r.max_rgba_error = r.max_rgba_error.max((la.rgba[i][c] - lb.rgba[i][c]).abs());
+                let e = (0..4)
+                    .map(|c| (la.rgba[i][c] - lb.rgba[i][c]).abs())
+                    .fold(0.0, f32::max);
+                r.max_rgba_error = r.max_rgba_error.max(e);
+                if !(e <= tol.rgba) {
+                    r.rgba_outliers += 1;
                 }
             }
             r.coverage = if n == 0 { 1.0 } else { agree as f64 / n as f64 };
@@ -306,6 +315,7 @@ mod tests {
         align: 1e-3,
         depth: 1e-4,
         normal_rad: 0.01,
+        rgba: 0.02,
     };
 
     #[test]

@@ -9,6 +9,7 @@
 
 pub mod camera;
 pub mod composite;
+pub mod effects;
 pub mod error;
 pub mod export;
 pub mod geometry;

@@ -9,9 +9,10 @@ use glam::DVec3;
 use serde::Serialize;
 
 use crate::camera::Camera;
+use crate::effects::plan::EffectPlan;
 use crate::error::{RenderError, Result};
 use crate::geometry::{Model, load_obj};
-use crate::spec::{DEFAULT_FOV_Y_DEG, Projection, SceneSpec, ShadingSpec};
+use crate::spec::{DEFAULT_FOV_Y_DEG, Method, Projection, SceneSpec, default_lights, three_point_lights};
 
 /// Colours of meshes without a colour of their own, by mesh index: a light neutral
 /// for the first (outer) mesh and saturated, distinguishable hues for inner ones.
@@ -32,6 +33,9 @@ pub const MAX_MESHES: usize = 65_535;
 pub struct Material {
     pub colour: [f64; 3],
     pub opacity: f64,
+    /// `meshes.<name>.opacity` was given: this mesh keeps that opacity instead of the
+    /// scene's opacity expression (e.g. an opaque inner structure in a ghosted shell).
+    pub fixed_opacity: bool,
     pub importance: f64,
     pub visible: bool,
 }
@@ -52,7 +56,8 @@ pub struct Scene {
     /// One per mesh of the model, in model order.
     pub materials: Vec<Material>,
     pub lights: Vec<Light>,
-    pub shading: ShadingSpec,
+    /// The effects the scene enables: opacity expression, shading, colour modes.
+    pub effects: EffectPlan,
     pub background: [f64; 4],
     /// blake3 (hex) of the resolved spec, the model's bytes and the renderer version.
     pub content_hash: String,
@@ -79,6 +84,34 @@ impl Scene {
         let (near, far) = camera.clip_planes();
         camera.near = Some(near);
         camera.far = Some(far);
+        let effects = EffectPlan::resolve(&spec);
+        spec.opacity = Some(effects.opacity.clone());
+        spec.shading = Some(effects.shading.clone());
+        if spec.layers.max.is_none() {
+            spec.layers.max = Some(spec.method.map(Method::max_layers).unwrap_or(16));
+        }
+        let needed = effects.lights_needed();
+        match &spec.lights {
+            None => {
+                spec.lights = Some(if needed == 3 {
+                    three_point_lights()
+                } else {
+                    default_lights()
+                });
+            }
+            Some(l) if l.len() < needed => {
+                return Err(RenderError::spec(
+                    "lights",
+                    format!(
+                        "{} shading and the three_point cue need three lights (key, fill, rim), got {}; \
+                         leave `lights` out for the default rig",
+                        effects.shading.name(),
+                        l.len()
+                    ),
+                ));
+            }
+            Some(_) => {}
+        }
         if model.meshes.len() > MAX_MESHES {
             return Err(RenderError::Limit(format!(
                 "{} has {} meshes; at most {MAX_MESHES}",
@@ -113,6 +146,7 @@ impl Scene {
                 Material {
                     colour,
                     opacity: o.opacity.unwrap_or(spec.material.opacity),
+                    fixed_opacity: o.opacity.is_some(),
                     importance: o.importance.unwrap_or(spec.material.importance),
                     visible: o.visible.unwrap_or(true),
                 }
@@ -121,6 +155,7 @@ impl Scene {
         let lights = spec
             .lights
             .iter()
+            .flatten()
             .map(|l| {
                 let d = DVec3::from(l.direction).normalize();
                 let c = l.colour.0;
@@ -146,7 +181,7 @@ impl Scene {
             h.finalize().to_hex().to_string()
         };
         Ok(Scene {
-            shading: spec.shading.clone(),
+            effects,
             background: spec.background.0,
             spec,
             model,
@@ -166,7 +201,7 @@ impl Scene {
     }
 
     pub fn layer_budget(&self) -> u32 {
-        self.spec.layers.max
+        self.spec.layers.max.unwrap_or(16)
     }
 
     /// Meshes that are drawn, with their index.

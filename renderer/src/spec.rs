@@ -11,6 +11,7 @@ use std::fmt;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize, Serializer};
 
+use crate::effects::expr::OpacityExpr;
 use crate::error::{RenderError, Result};
 
 /// Largest image side. wgpu's default `max_texture_dimension_2d` is 8192.
@@ -206,9 +207,10 @@ impl Default for CameraSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LayersSpec {
-    /// Layer budget: at most this many layers are peeled and composited.
-    #[serde(default = "default_max_layers")]
-    pub max: u32,
+    /// Layer budget: at most this many layers are peeled and composited. Absent: 16,
+    /// or the method's (1 for `opaque`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<u32>,
     /// When the budget cuts layers off, keep peeling depth only (no shading) to report
     /// how many layers the scene needs. Costs one depth-only pass per extra layer; a
     /// stimulus server that renders a fixed budget many times can turn it off.
@@ -227,7 +229,7 @@ fn yes() -> bool {
 impl Default for LayersSpec {
     fn default() -> Self {
         LayersSpec {
-            max: default_max_layers(),
+            max: None,
             measure_depth_complexity: true,
         }
     }
@@ -312,31 +314,67 @@ pub fn default_lights() -> Vec<LightSpec> {
     }]
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum ShadingModel {
-    /// Base colour only.
-    Unlit,
-    /// Ambient + diffuse.
-    Lambert,
-    /// Ambient + diffuse + Blinn–Phong specular.
-    #[default]
-    Phong,
+/// The default three-point rig: the key light, a dimmer fill from the lower right and a
+/// rim light from behind (listing 2.2 names them L1, L2, L3).
+pub fn three_point_lights() -> Vec<LightSpec> {
+    let light = |direction, intensity| LightSpec {
+        direction,
+        colour: Rgb::WHITE,
+        intensity,
+    };
+    vec![
+        light([-0.4, 0.6, 1.0], 1.0),
+        light([0.7, -0.2, 0.6], 0.5),
+        light([0.0, 0.4, -1.0], 0.6),
+    ]
 }
 
+/// How surfaces are lit. The object names its model; each model has its parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ShadingSpec {
-    #[serde(default)]
-    pub model: ShadingModel,
-    #[serde(default = "default_ambient")]
-    pub ambient: f64,
-    #[serde(default = "default_diffuse")]
-    pub diffuse: f64,
-    #[serde(default = "default_specular")]
-    pub specular: f64,
-    #[serde(default = "default_shininess")]
-    pub shininess: f64,
+#[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ShadingSpec {
+    /// Base colour only.
+    Unlit {},
+    /// Ambient + diffuse.
+    Lambert {
+        #[serde(default = "default_ambient")]
+        ambient: f64,
+        #[serde(default = "default_diffuse")]
+        diffuse: f64,
+    },
+    /// Ambient + diffuse + Blinn–Phong specular.
+    Phong {
+        #[serde(default = "default_ambient")]
+        ambient: f64,
+        #[serde(default = "default_diffuse")]
+        diffuse: f64,
+        #[serde(default = "default_specular")]
+        specular: f64,
+        #[serde(default = "default_shininess")]
+        shininess: f64,
+    },
+    /// Gooch's cool-to-warm shading (eq. 2.5, listing 2.1) with the key light:
+    /// `mix((0, 0, blue) + alpha·c, (yellow, yellow, 0) + beta·c, (1 + n·l) / 2)`.
+    Gooch {
+        #[serde(default = "default_gooch_alpha")]
+        alpha: f64,
+        #[serde(default = "default_gooch_beta")]
+        beta: f64,
+        #[serde(default = "default_gooch_blue_yellow")]
+        blue: f64,
+        #[serde(default = "default_gooch_blue_yellow")]
+        yellow: f64,
+    },
+    /// NPR three-point lighting (listing 2.2): key, fill and rim light, optionally a
+    /// specular highlight from the key light.
+    Npr {
+        #[serde(default = "default_npr_ambient")]
+        ambient: f64,
+        #[serde(default)]
+        specular: bool,
+        #[serde(default = "default_shininess")]
+        specular_power: f64,
+    },
 }
 
 fn default_ambient() -> f64 {
@@ -351,11 +389,22 @@ fn default_specular() -> f64 {
 fn default_shininess() -> f64 {
     32.0
 }
+fn default_gooch_alpha() -> f64 {
+    0.25
+}
+fn default_gooch_beta() -> f64 {
+    0.5
+}
+fn default_gooch_blue_yellow() -> f64 {
+    0.4
+}
+fn default_npr_ambient() -> f64 {
+    0.3
+}
 
 impl Default for ShadingSpec {
     fn default() -> Self {
-        ShadingSpec {
-            model: ShadingModel::Phong,
+        ShadingSpec::Phong {
             ambient: default_ambient(),
             diffuse: default_diffuse(),
             specular: default_specular(),
@@ -363,6 +412,203 @@ impl Default for ShadingSpec {
         }
     }
 }
+
+impl ShadingSpec {
+    pub fn name(&self) -> &'static str {
+        match self {
+            ShadingSpec::Unlit {} => "unlit",
+            ShadingSpec::Lambert { .. } => "lambert",
+            ShadingSpec::Phong { .. } => "phong",
+            ShadingSpec::Gooch { .. } => "gooch",
+            ShadingSpec::Npr { .. } => "npr",
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        match *self {
+            ShadingSpec::Unlit {} => Ok(()),
+            ShadingSpec::Lambert { ambient, diffuse } => {
+                unit("shading.ambient", ambient)?;
+                unit("shading.diffuse", diffuse)
+            }
+            ShadingSpec::Phong {
+                ambient,
+                diffuse,
+                specular,
+                shininess,
+            } => {
+                unit("shading.ambient", ambient)?;
+                unit("shading.diffuse", diffuse)?;
+                unit("shading.specular", specular)?;
+                exponent("shading.shininess", shininess)
+            }
+            ShadingSpec::Gooch {
+                alpha,
+                beta,
+                blue,
+                yellow,
+            } => {
+                unit("shading.alpha", alpha)?;
+                unit("shading.beta", beta)?;
+                unit("shading.blue", blue)?;
+                unit("shading.yellow", yellow)
+            }
+            ShadingSpec::Npr {
+                ambient,
+                specular_power,
+                ..
+            } => {
+                unit("shading.ambient", ambient)?;
+                exponent("shading.specular_power", specular_power)
+            }
+        }
+    }
+}
+
+/// The four methods of the thesis's study (chapter 5) as presets. A preset fills in
+/// `opacity`, `shading` and `layers.max` where the spec leaves them out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The object fully transparent (opacity 0), so the labels lie on top of everything.
+    LabelsOver,
+    /// Classic semi-transparency: every mesh at its base opacity (0.5 by default).
+    Classic,
+    /// Ghosting: opacity from shape and depth cues,
+    /// `probsum(curvature(sP=0.25), fog(dP=5))`, with NPR three-point shading (thesis
+    /// fig. 4.8; its dP = 25 is in other units, see docs/effects.md).
+    Ghosting,
+    /// Opaque and depth-tested: opacity 1, one layer, labels behind the surface hidden.
+    Opaque,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [Method::LabelsOver, Method::Classic, Method::Ghosting, Method::Opaque];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::LabelsOver => "labels-over",
+            Method::Classic => "classic",
+            Method::Ghosting => "ghosting",
+            Method::Opaque => "opaque",
+        }
+    }
+
+    /// The opacity expression of the preset.
+    pub fn opacity(self) -> OpacityExpr {
+        match self {
+            Method::LabelsOver => OpacityExpr::Constant(0.0),
+            Method::Classic => OpacityExpr::base(),
+            Method::Ghosting => {
+                OpacityExpr::from_json(&serde_json::json!("probsum(curvature(sP=0.25), fog(dP=5))"), "method")
+                    .expect("the preset parses")
+            }
+            Method::Opaque => OpacityExpr::Constant(1.0),
+        }
+    }
+
+    pub fn shading(self) -> ShadingSpec {
+        match self {
+            Method::Ghosting => ShadingSpec::Npr {
+                ambient: default_npr_ambient(),
+                specular: false,
+                specular_power: default_shininess(),
+            },
+            _ => ShadingSpec::default(),
+        }
+    }
+
+    pub fn max_layers(self) -> u32 {
+        match self {
+            Method::Opaque => 1,
+            _ => default_max_layers(),
+        }
+    }
+}
+
+/// Dark contours where curvature is high (thesis 2.3.2.1, "edge detection").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EdgesSpec {
+    /// Curvature above which a sample becomes an edge, rising to full strength at 1.
+    #[serde(default = "default_edge_threshold")]
+    pub threshold: f64,
+    #[serde(default = "black", alias = "color")]
+    pub colour: Rgb,
+    /// Edges are drawn opaque (opacity raised to the edge strength), as contours are.
+    #[serde(default = "yes")]
+    pub opaque: bool,
+    /// Depth gain of the curvature measure (eq. 2.8).
+    #[serde(default = "default_depth_gain")]
+    pub depth_gain: f64,
+}
+
+fn default_edge_threshold() -> f64 {
+    0.5
+}
+fn default_depth_gain() -> f64 {
+    10.0
+}
+fn black() -> Rgb {
+    Rgb([0.0; 3])
+}
+
+/// A colour mode that replaces or modifies the base colour before shading.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "mode", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ColourSpec {
+    /// Chromadepth-style colour by depth (after eq. 2.4): warm near, cool far.
+    Chromadepth {
+        #[serde(default = "chroma_near")]
+        near: Rgb,
+        #[serde(default = "chroma_far")]
+        far: Rgb,
+        /// Weight of eq. 2.4's distance term (distance to the next sample × far colour).
+        #[serde(default)]
+        distance_weight: f64,
+        /// Weight of eq. 2.4's curvature term (darkens curved regions).
+        #[serde(default)]
+        curvature_weight: f64,
+    },
+    /// Importance colouring ("attention"): unimportant meshes fade to grey.
+    Attention {},
+}
+
+fn chroma_near() -> Rgb {
+    Rgb([1.0, 0.85, 0.1])
+}
+fn chroma_far() -> Rgb {
+    Rgb([0.1, 0.3, 1.0])
+}
+
+/// A text label placed in the scene (model coordinates).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabelSpec {
+    pub text: String,
+    /// Centre of the label, in the model's coordinates (as in the OBJ file).
+    pub position: [f64; 3],
+    /// Height of the text's line box, in model units.
+    pub height: f64,
+    /// The label's facing direction in model coordinates; absent: it faces the camera.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal: Option<[f64; 3]>,
+    /// The label's up direction in model coordinates; absent: the camera's up.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub up: Option<[f64; 3]>,
+    #[serde(default = "black", alias = "color")]
+    pub colour: Rgb,
+    #[serde(default = "one")]
+    pub opacity: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Longest label text (characters) and most labels in a scene.
+pub const MAX_LABEL_CHARS: usize = 64;
+pub const MAX_LABELS: usize = 32;
 
 fn default_size() -> [u32; 2] {
     [512, 512]
@@ -389,10 +635,29 @@ pub struct SceneSpec {
     /// Overrides by OBJ object/group name.
     #[serde(default)]
     pub meshes: BTreeMap<String, MeshOverride>,
-    #[serde(default = "default_lights")]
-    pub lights: Vec<LightSpec>,
+    /// Lights; absent: the key light, or the three-point rig (key, fill, rim) when NPR
+    /// shading or the three-point cue needs three.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lights: Option<Vec<LightSpec>>,
+    /// A study method preset (`labels-over`, `classic`, `ghosting`, `opaque`); it fills
+    /// in `opacity`, `shading` and `layers.max` where they are left out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<Method>,
+    /// How opaque each sample is: an expression of cues (see docs/effects.md). Absent:
+    /// the method's, or `base` (each mesh's opacity).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub opacity: Option<OpacityExpr>,
+    /// The last sample along each ray is opaque (thesis 2.1.1).
     #[serde(default)]
-    pub shading: ShadingSpec,
+    pub selective_transparency: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shading: Option<ShadingSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edges: Option<EdgesSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none", alias = "color")]
+    pub colour: Option<ColourSpec>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub labels: Vec<LabelSpec>,
 }
 
 impl SceneSpec {
@@ -487,10 +752,12 @@ impl SceneSpec {
             };
             return Err(RenderError::spec(field, msg));
         }
-        if self.layers.max == 0 || self.layers.max > MAX_LAYERS {
+        if let Some(max) = self.layers.max
+            && (max == 0 || max > MAX_LAYERS)
+        {
             return Err(RenderError::spec(
                 "layers.max",
-                format!("must be in 1..={MAX_LAYERS}, got {}", self.layers.max),
+                format!("must be in 1..={MAX_LAYERS}, got {max}"),
             ));
         }
         unit("material.opacity", self.material.opacity)?;
@@ -503,13 +770,14 @@ impl SceneSpec {
                 unit(&format!("meshes.{name}.importance"), v)?;
             }
         }
-        if self.lights.len() > MAX_LIGHTS {
+        let lights = self.lights.as_deref().unwrap_or_default();
+        if lights.len() > MAX_LIGHTS {
             return Err(RenderError::spec(
                 "lights",
-                format!("at most {MAX_LIGHTS} lights, got {}", self.lights.len()),
+                format!("at most {MAX_LIGHTS} lights, got {}", lights.len()),
             ));
         }
-        for (i, l) in self.lights.iter().enumerate() {
+        for (i, l) in lights.iter().enumerate() {
             let path = format!("lights[{i}].direction");
             for v in l.direction {
                 finite(&path, v)?;
@@ -526,20 +794,75 @@ impl SceneSpec {
                 ));
             }
         }
-        let s = &self.shading;
-        unit("shading.ambient", s.ambient)?;
-        unit("shading.diffuse", s.diffuse)?;
-        unit("shading.specular", s.specular)?;
-        finite("shading.shininess", s.shininess)?;
-        // pow(x, 0) would be 1 even where n·h = 0 (and pow(0, 0) is undefined in
-        // WGSL), so the exponent is kept at least 1.
-        if !(1.0..=4096.0).contains(&s.shininess) {
+        if let Some(shading) = &self.shading {
+            shading.validate()?;
+        }
+        if let Some(e) = &self.edges {
+            unit("edges.threshold", e.threshold)?;
+            finite("edges.depth_gain", e.depth_gain)?;
+            if !(0.0..=1000.0).contains(&e.depth_gain) {
+                return Err(RenderError::spec(
+                    "edges.depth_gain",
+                    format!("must be in [0, 1000], got {}", e.depth_gain),
+                ));
+            }
+        }
+        if let Some(ColourSpec::Chromadepth {
+            distance_weight,
+            curvature_weight,
+            ..
+        }) = &self.colour
+        {
+            unit("colour.distance_weight", *distance_weight)?;
+            unit("colour.curvature_weight", *curvature_weight)?;
+        }
+        if self.labels.len() > MAX_LABELS {
             return Err(RenderError::spec(
-                "shading.shininess",
-                format!("must be in [1, 4096], got {}", s.shininess),
+                "labels",
+                format!("at most {MAX_LABELS} labels, got {}", self.labels.len()),
             ));
         }
+        for (i, l) in self.labels.iter().enumerate() {
+            let path = |f: &str| format!("labels[{i}].{f}");
+            let chars = l.text.chars().count();
+            if chars == 0 || chars > MAX_LABEL_CHARS || l.text.chars().any(char::is_control) {
+                return Err(RenderError::spec(
+                    path("text"),
+                    format!("must be 1 to {MAX_LABEL_CHARS} printable characters, got {chars}"),
+                ));
+            }
+            for v in l.position {
+                finite(&path("position"), v)?;
+            }
+            finite(&path("height"), l.height)?;
+            if !(l.height > 0.0) {
+                return Err(RenderError::spec(
+                    path("height"),
+                    format!("must be positive, got {}", l.height),
+                ));
+            }
+            for (field, v) in [("normal", l.normal), ("up", l.up)] {
+                if let Some(v) = v {
+                    let len2: f64 = v.iter().map(|c| c * c).sum();
+                    if !(len2.is_finite() && len2 > 1e-18) {
+                        return Err(RenderError::spec(path(field), "must be a non-zero finite vector"));
+                    }
+                }
+            }
+            unit(&path("opacity"), l.opacity)?;
+        }
         Ok(())
+    }
+}
+
+/// An exponent of a highlight: at least 1, so that `pow(x, e)` is continuous at
+/// `x = 0` (and `pow(0, 0)`, undefined in WGSL, never arises).
+fn exponent(path: &str, v: f64) -> Result<()> {
+    finite(path, v)?;
+    if (1.0..=4096.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(RenderError::spec(path, format!("must be in [1, 4096], got {v}")))
     }
 }
 
@@ -579,19 +902,19 @@ mod tests {
         assert_eq!(s.model, "models/bunny.obj");
         assert_eq!(s.camera.yaw_deg, 30.0);
         assert_eq!(s.camera.projection, Projection::Orthographic);
-        assert_eq!(s.layers.max, 16);
+        assert_eq!(s.layers.max, Some(16));
         assert_eq!(s.material.opacity, 0.5);
         assert_eq!(s.background, Colour::WHITE);
-        assert_eq!(s.shading.model, ShadingModel::Phong);
-        assert_eq!(s.lights, default_lights());
+        assert_eq!(s.shading, None, "the scene resolves the default: Phong");
+        assert_eq!(s.lights, None, "the scene resolves the default: one key light");
     }
 
     #[test]
     fn unknown_fields_name_the_field_and_its_parent() {
         let e = err(r#"{"model": "m.obj", "camera": {"yaw": 3}}"#);
         assert!(e.contains("camera") && e.contains("`yaw`"), "{e}");
-        let e = err(r#"{"model": "m.obj", "colour": [1,1,1]}"#);
-        assert!(e.contains("`colour`"), "{e}");
+        let e = err(r#"{"model": "m.obj", "tint": [1,1,1]}"#);
+        assert!(e.contains("`tint`"), "{e}");
         let e = err(r#"{"model": "m.obj", "meshes": {"skull": {"opacty": 1}}}"#);
         assert!(e.contains("meshes.skull") && e.contains("`opacty`"), "{e}");
     }
@@ -653,7 +976,7 @@ mod tests {
                 "lights[0].direction",
             ),
             (
-                r#"{"model": "m.obj", "shading": {"shininess": 0}}"#,
+                r#"{"model": "m.obj", "shading": {"model": "phong", "shininess": 0}}"#,
                 "shading.shininess",
             ),
             (r#"{"model": "m.obj", "shading": {"model": "toon"}}"#, "shading.model"),

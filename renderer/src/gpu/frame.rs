@@ -3,7 +3,7 @@
 
 use super::readback::{TextureReadback, map_all, read_buffer};
 use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, materials};
-use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes, ShadeKey};
+use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes};
 use crate::error::Result;
 use crate::layers::{Layer, NO_SAMPLE};
 use crate::scene::Scene;
@@ -222,11 +222,7 @@ impl<'a> Frame<'a> {
                 entry(3, out_f32.as_entire_binding()),
             ],
         );
-        let shade_pipeline = r.shade_pipeline(ShadeKey {
-            shading: scene.shading.model,
-            capture: capture.layers,
-            next_distance: capture.layers,
-        });
+        let shade_pipeline = r.shade_pipeline(&scene.effects, capture.layers);
         let occlusion = device.create_query_set(&wgpu::QuerySetDescriptor {
             label: Some("layer fragments"),
             ty: wgpu::QueryType::Occlusion,

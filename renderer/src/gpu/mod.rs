@@ -9,6 +9,7 @@
 mod adapter;
 mod frame;
 mod readback;
+pub mod shader;
 mod uniforms;
 
 use std::collections::HashMap;
@@ -20,10 +21,10 @@ use serde::Serialize;
 
 pub use adapter::{AdapterChoice, AdapterSummary, list_adapters};
 
+use crate::effects::plan::EffectPlan;
 use crate::error::{RenderError, Result};
 use crate::layers::{LayerStack, LayerStats, MAX_STACK_BYTES};
 use crate::scene::Scene;
-use crate::spec::ShadingModel;
 use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NEXT_FORMAT, NORMAL_FORMAT, Stage};
 use readback::read_buffer;
 use uniforms::Vertex;
@@ -89,13 +90,9 @@ struct GpuGeometry {
     ranges: Vec<(u32, u32, i32)>,
 }
 
-/// Shader variant of the shade pass: what the scene enables decides what is compiled.
-#[derive(Clone, Copy, Debug, Hash, PartialEq, Eq)]
-struct ShadeKey {
-    shading: ShadingModel,
-    capture: bool,
-    next_distance: bool,
-}
+/// Shader variant of the shade pass: the plan's structure and whether layers are
+/// captured decide what is compiled (`shader::shade_source`).
+type ShadeKey = (String, bool);
 
 /// Geometry cache size: models a render worker keeps on the GPU.
 const GEOMETRY_CACHE: usize = 8;
@@ -110,7 +107,6 @@ pub struct GpuRenderer {
     layer_layout: wgpu::BindGroupLayout,
     shade_layout: wgpu::BindGroupLayout,
     finish_layout: wgpu::BindGroupLayout,
-    shade_module: wgpu::ShaderModule,
     shade_pipeline_layout: wgpu::PipelineLayout,
     peel: [wgpu::RenderPipeline; 2],
     resolve: [wgpu::RenderPipeline; 2],
@@ -241,10 +237,6 @@ impl GpuRenderer {
             label: Some("peel.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("peel.wgsl").into()),
         });
-        let shade_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("shade.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("shade.wgsl").into()),
-        });
         let finish_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("finish.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("finish.wgsl").into()),
@@ -362,7 +354,6 @@ impl GpuRenderer {
             layer_layout,
             shade_layout,
             finish_layout,
-            shade_module,
             shade_pipeline_layout,
             peel,
             resolve,
@@ -386,33 +377,27 @@ impl GpuRenderer {
         self.shade.lock().expect("pipeline cache poisoned").len()
     }
 
-    fn shade_pipeline(&self, key: ShadeKey) -> wgpu::ComputePipeline {
+    /// The shade pipeline of `plan`, compiled on first use and cached by structure.
+    fn shade_pipeline(&self, plan: &EffectPlan, capture: bool) -> wgpu::ComputePipeline {
+        let key: ShadeKey = (plan.key(), capture);
         let mut cache = self.shade.lock().expect("pipeline cache poisoned");
-        cache
-            .entry(key)
-            .or_insert_with(|| {
-                let shading = match key.shading {
-                    ShadingModel::Unlit => 0.0,
-                    ShadingModel::Lambert => 1.0,
-                    ShadingModel::Phong => 2.0,
-                };
-                self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some("shade"),
-                    layout: Some(&self.shade_pipeline_layout),
-                    module: &self.shade_module,
-                    entry_point: Some("shade_layer"),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &[
-                            ("SHADING", shading),
-                            ("CAPTURE", key.capture as u8 as f64),
-                            ("NEXT_DISTANCE", key.next_distance as u8 as f64),
-                        ],
-                        ..Default::default()
-                    },
-                    cache: None,
-                })
-            })
-            .clone()
+        if let Some(p) = cache.get(&key) {
+            return p.clone();
+        }
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("shade (generated)"),
+            source: wgpu::ShaderSource::Wgsl(shader::shade_source(plan, capture).into()),
+        });
+        let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("shade"),
+            layout: Some(&self.shade_pipeline_layout),
+            module: &module,
+            entry_point: Some("shade_layer"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        cache.insert(key, pipeline.clone());
+        pipeline
     }
 
     fn geometry(&self, scene: &Scene) -> Result<(Arc<GpuGeometry>, bool)> {
@@ -468,6 +453,75 @@ impl GpuRenderer {
         }
         cache.push((key, g.clone()));
         Ok((g, false))
+    }
+
+    /// Runs a one-binding-in, one-binding-out compute shader over `invocations` threads
+    /// (workgroups of 64) and returns its output buffer. For the test harness that checks
+    /// the WGSL formulas against their Rust mirrors; not used by rendering.
+    #[doc(hidden)]
+    pub fn run_compute_for_tests(
+        &self,
+        source: &str,
+        entry: &str,
+        input: &[u8],
+        output_bytes: usize,
+        invocations: u32,
+    ) -> Result<Vec<u8>> {
+        let device = &self.device;
+        let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("harness"),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("harness"),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        let buffer = |label, size: u64, usage| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as B;
+        let inputs = buffer("harness in", input.len() as u64, B::STORAGE | B::COPY_DST);
+        self.queue.write_buffer(&inputs, 0, input);
+        let outputs = buffer("harness out", output_bytes as u64, B::STORAGE | B::COPY_SRC);
+        let read = buffer("harness read", output_bytes as u64, B::COPY_DST | B::MAP_READ);
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("harness"),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: inputs.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: outputs.as_entire_binding(),
+                },
+            ],
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &group, &[]);
+            pass.dispatch_workgroups(invocations.div_ceil(64), 1, 1);
+        }
+        encoder.copy_buffer_to_buffer(&outputs, 0, &read, 0, output_bytes as u64);
+        self.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(validation.pop()) {
+            return Err(RenderError::Gpu(e.to_string()));
+        }
+        readback::map_all(device, &[&read])?;
+        read_buffer(&read)
     }
 
     /// Renders `scene` by depth peeling.

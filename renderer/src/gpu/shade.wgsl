@@ -1,5 +1,10 @@
 // Shades one peeled layer and composites it under the accumulated image.
-// Rust mirrors: shading::shade and composite::Accum::under.
+//
+// This is a template: `gpu::shade_source` keeps the `// #if FLAG` … `// #endif` blocks of
+// the effects a scene enables, drops the others, and fills in the library and the
+// generated code (see effects/plan.rs). A scene without curvature never reads a
+// neighbouring pixel; one without depth cues never reads the next layer.
+// Rust mirrors: effects::plan::EffectPlan::sample and composite::Accum::under.
 
 struct Light {
     direction: vec4<f32>,
@@ -11,21 +16,43 @@ struct Params {
     height: u32,
     light_count: u32,
     perspective: u32,
-    ambient: f32,
-    diffuse: f32,
-    specular: f32,
-    shininess: f32,
     near: f32,
     far: f32,
     half_extent: vec2<f32>,
+    // The shading model's parameters (see uniforms.rs).
+    shading: vec4<f32>,
+    // threshold, depth gain, opaque (0 or 1), unused
+    edge: vec4<f32>,
+    edge_colour: vec4<f32>,
+    // rgb, distance weight / rgb, curvature weight
+    chroma_near: vec4<f32>,
+    chroma_far: vec4<f32>,
     lights: array<Light, 8>,
+    // Parameters of the opacity expression, in the order effects::plan assigns them.
+    slots: array<vec4<f32>, 16>,
 }
 
 struct Material {
     // rgb = base colour, a = opacity
     colour: vec4<f32>,
-    // x = importance
+    // x = importance, y = 1 when the opacity is fixed (not the expression's)
     extra: vec4<f32>,
+}
+
+// What the opacity expression and the colour pipeline read about a sample.
+struct Ctx {
+    normal: vec3<f32>,
+    eye: vec3<f32>,
+    key: vec3<f32>,
+    fill: vec3<f32>,
+    rim: vec3<f32>,
+    depth: f32,
+    next: f32,
+    accumulated: f32,
+    curv_normals: f32,
+    laplacian: f32,
+    opacity: f32,
+    importance: f32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -40,28 +67,9 @@ struct Material {
 @group(0) @binding(7) var next_depth: texture_depth_2d;
 @group(0) @binding(8) var next_out: texture_storage_2d<r32float, write>;
 
-// 0 = unlit, 1 = Lambert, 2 = Phong (Blinn–Phong highlight).
-override SHADING: u32 = 2u;
-// Write each layer's colour and opacity for export; off, the store is compiled out.
-override CAPTURE: bool = false;
-// Write each sample's distance to the next sample (export); off, nothing reads layer k + 1.
-override NEXT_DISTANCE: bool = false;
+//{{LIBRARY}}
 
-fn normalize_or(v: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
-    let len2 = dot(v, v);
-    if len2 > 1e-30 {
-        return v * inverseSqrt(len2);
-    }
-    return fallback;
-}
-
-// x^e for x > 0, else 0: WGSL leaves pow undefined for x <= 0.
-fn positive_pow(x: f32, e: f32) -> f32 {
-    if x > 0.0 {
-        return pow(x, e);
-    }
-    return 0.0;
-}
+//{{SAMPLE_ALPHA}}
 
 fn view_position(pixel: vec2<u32>, d: f32) -> vec3<f32> {
     let ndc = vec2<f32>(
@@ -80,9 +88,24 @@ fn to_eye(p: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(0.0, 0.0, 1.0);
 }
 
-// Normalised distance from this layer's sample at `pixel` (depth `d`) to the next
-// sample along the ray, or −1 if there is none. An empty pixel of layer k + 1 holds the
-// depth clear value 1, which no sample can have (the depth test is `Less` against it).
+// Ambient + diffuse over every light (Lambert), plus Blinn–Phong highlights (Phong).
+fn lit(base: vec3<f32>, n: vec3<f32>, eye: vec3<f32>, ambient: f32, diffuse: f32, specular: f32, shininess: f32) -> vec3<f32> {
+    var d = vec3<f32>(0.0);
+    var s = vec3<f32>(0.0);
+    for (var i = 0u; i < params.light_count; i++) {
+        let l = params.lights[i];
+        d += l.radiance.rgb * max(dot(n, l.direction.xyz), 0.0);
+        if specular > 0.0 {
+            s += l.radiance.rgb * blinn_phong(n, l.direction.xyz, eye, shininess);
+        }
+    }
+    return base * (ambient + diffuse * d) + specular * s;
+}
+
+// #if NEXT
+// Distance from this layer's sample at `pixel` (depth `d`) to the next sample along the
+// ray, or −1 if there is none. An empty pixel of layer k + 1 holds the depth clear value
+// 1, which no sample can have (the depth test is `Less` against it).
 fn next_distance(pixel: vec2<i32>, d: f32) -> f32 {
     let n = textureLoad(next_depth, pixel, 0);
     if n < 1.0 {
@@ -90,26 +113,20 @@ fn next_distance(pixel: vec2<i32>, d: f32) -> f32 {
     }
     return -1.0;
 }
+// #endif
 
-fn shade_colour(base: vec3<f32>, normal: vec3<f32>, eye: vec3<f32>) -> vec3<f32> {
-    if SHADING == 0u {
-        return clamp(base, vec3<f32>(0.0), vec3<f32>(1.0));
+// #if NEIGHBOURS
+// A neighbour's normal and depth in this layer: clamped to the image; a hole (no sample)
+// has the centre's normal and the far depth 1, as an empty depth buffer does.
+fn neighbour(pixel: vec2<i32>, offset: vec2<i32>, centre: vec3<f32>) -> vec4<f32> {
+    let size = vec2<i32>(i32(params.width), i32(params.height));
+    let q = clamp(pixel + offset, vec2<i32>(0), size - vec2<i32>(1));
+    if textureLoad(g_mesh, q, 0).x == 0u {
+        return vec4<f32>(centre, 1.0);
     }
-    // Two-sided: a surface seen from behind is lit as if it faced the viewer.
-    let n = select(normal, -normal, dot(normal, eye) < 0.0);
-    var diffuse = vec3<f32>(0.0);
-    var specular = vec3<f32>(0.0);
-    for (var i = 0u; i < params.light_count; i++) {
-        let l = params.lights[i];
-        diffuse += l.radiance.rgb * max(dot(n, l.direction.xyz), 0.0);
-        if SHADING == 2u {
-            let h = normalize_or(l.direction.xyz + eye, vec3<f32>(0.0));
-            specular += l.radiance.rgb * positive_pow(dot(n, h), params.shininess);
-        }
-    }
-    let c = base * (params.ambient + params.diffuse * diffuse) + params.specular * specular;
-    return clamp(c, vec3<f32>(0.0), vec3<f32>(1.0));
+    return vec4<f32>(textureLoad(g_normal, q, 0).xyz, textureLoad(layer_depth, q, 0));
 }
+// #endif
 
 @compute @workgroup_size(8, 8)
 fn shade_layer(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -123,23 +140,69 @@ fn shade_layer(@builtin(global_invocation_id) gid: vec3<u32>) {
     if mesh != 0u {
         let m = materials[mesh - 1u];
         let d = textureLoad(layer_depth, pixel, 0);
-        if NEXT_DISTANCE {
-            next = next_distance(pixel, d);
-        }
-        let p = view_position(gid.xy, d);
-        let c = shade_colour(m.colour.rgb, textureLoad(g_normal, pixel, 0).xyz, to_eye(p));
-        let a = m.colour.a;
-        sample = vec4<f32>(c, a);
-        // Under operator: C += T·a·c, A += T·a with T = 1 − A.
         let i = gid.y * params.width + gid.x;
         let acc = accum[i];
+        var c: Ctx;
+        c.normal = textureLoad(g_normal, pixel, 0).xyz;
+        c.eye = to_eye(view_position(gid.xy, d));
+        c.key = params.lights[0].direction.xyz;
+        c.fill = params.lights[1].direction.xyz;
+        c.rim = params.lights[2].direction.xyz;
+        c.depth = d;
+        c.next = -1.0;
+        c.accumulated = acc.a;
+        c.curv_normals = 0.0;
+        c.laplacian = 0.0;
+        c.opacity = m.colour.a;
+        c.importance = m.extra.x;
+// #if NEXT
+        c.next = next_distance(pixel, d);
+// #endif
+// #if NEIGHBOURS
+        let na = neighbour(pixel, vec2<i32>(-1, 0), c.normal);
+        let nb = neighbour(pixel, vec2<i32>(1, 0), c.normal);
+        let nc = neighbour(pixel, vec2<i32>(0, -1), c.normal);
+        let nd = neighbour(pixel, vec2<i32>(0, 1), c.normal);
+        c.curv_normals = curvature_normals(c.normal, na.xyz, nb.xyz, nc.xyz, nd.xyz);
+        c.laplacian = 4.0 * d - (na.w + nb.w + nc.w + nd.w);
+// #endif
+        var base = m.colour.rgb;
+// #if CHROMADEPTH
+        base = colour_chromadepth(params.chroma_near.rgb, params.chroma_far.rgb, d, c.next,
+            cue_curvature_measure(c.curv_normals, c.laplacian, 10.0), params.chroma_near.w, params.chroma_far.w);
+// #endif
+// #if ATTENTION
+        base = colour_attention(base, c.importance);
+// #endif
+        // Two-sided: a surface seen from behind is lit as if it faced the viewer.
+        let n = select(c.normal, -c.normal, dot(c.normal, c.eye) < 0.0);
+        var rgb = //{{SHADE_CALL}};
+        var a = m.colour.a;
+        if m.extra.y == 0.0 {
+            a = sample_alpha(c);
+        }
+// #if SELECTIVE
+        if !(c.next >= 0.0) {
+            a = 1.0;
+        }
+// #endif
+// #if EDGES
+        let e = edge_factor(cue_curvature_measure(c.curv_normals, c.laplacian, params.edge.y), params.edge.x);
+        rgb = mix(rgb, params.edge_colour.rgb, e);
+        if params.edge.z != 0.0 {
+            a = max(a, e);
+        }
+// #endif
+        rgb = clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0));
+        a = unit(a);
+        sample = vec4<f32>(rgb, a);
+        next = c.next;
+        // Under operator: C += T·a·c, A += T·a with T = 1 − A.
         let t = 1.0 - acc.a;
-        accum[i] = vec4<f32>(acc.rgb + t * a * c, acc.a + t * a);
+        accum[i] = vec4<f32>(acc.rgb + t * a * rgb, acc.a + t * a);
     }
-    if CAPTURE {
-        textureStore(layer_out, pixel, sample);
-    }
-    if NEXT_DISTANCE {
-        textureStore(next_out, pixel, vec4<f32>(next, 0.0, 0.0, 0.0));
-    }
+// #if CAPTURE
+    textureStore(layer_out, pixel, sample);
+    textureStore(next_out, pixel, vec4<f32>(next, 0.0, 0.0, 0.0));
+// #endif
 }

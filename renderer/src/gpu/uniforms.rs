@@ -5,10 +5,11 @@
 use bytemuck::{Pod, Zeroable};
 use glam::DMat4;
 
+use crate::effects::plan::MAX_SLOTS;
 use crate::layers::DEPTH_MERGE_EPSILON;
 use crate::reference::VANISHED_NORMAL_LEN2;
 use crate::scene::Scene;
-use crate::spec::{MAX_LIGHTS, Projection};
+use crate::spec::{ColourSpec, MAX_LIGHTS, Projection, ShadingSpec};
 
 fn mat(m: DMat4) -> [[f32; 4]; 4] {
     m.as_mat4().to_cols_array_2d()
@@ -63,38 +64,84 @@ pub(crate) struct ShadeUniform {
     height: u32,
     light_count: u32,
     perspective: u32,
-    ambient: f32,
-    diffuse: f32,
-    specular: f32,
-    shininess: f32,
     near: f32,
     far: f32,
     half_extent: [f32; 2],
+    shading: [f32; 4],
+    edge: [f32; 4],
+    edge_colour: [f32; 4],
+    chroma_near: [f32; 4],
+    chroma_far: [f32; 4],
     lights: [LightUniform; MAX_LIGHTS],
+    slots: [[f32; 4]; MAX_SLOTS / 4],
 }
 
 impl ShadeUniform {
     pub fn new(scene: &Scene) -> ShadeUniform {
         let cam = &scene.camera;
-        let s = &scene.shading;
+        let plan = &scene.effects;
         let mut lights = [LightUniform::zeroed(); MAX_LIGHTS];
         for (slot, l) in lights.iter_mut().zip(&scene.lights) {
             slot.direction = vec4(l.direction, 0.0);
             slot.radiance = vec4(l.radiance, 0.0);
+        }
+        let f = |v: f64| v as f32;
+        let shading = match plan.shading {
+            ShadingSpec::Unlit {} => [0.0; 4],
+            ShadingSpec::Lambert { ambient, diffuse } => [f(ambient), f(diffuse), 0.0, 1.0],
+            ShadingSpec::Phong {
+                ambient,
+                diffuse,
+                specular,
+                shininess,
+            } => [f(ambient), f(diffuse), f(specular), f(shininess)],
+            ShadingSpec::Gooch {
+                alpha,
+                beta,
+                blue,
+                yellow,
+            } => [f(alpha), f(beta), f(blue), f(yellow)],
+            ShadingSpec::Npr {
+                ambient,
+                specular_power,
+                ..
+            } => [f(ambient), f(specular_power), 0.0, 0.0],
+        };
+        let (edge, edge_colour) = match &plan.edges {
+            Some(e) => (
+                [f(e.threshold), f(e.depth_gain), e.opaque as u8 as f32, 0.0],
+                vec4(e.colour.0, 1.0),
+            ),
+            None => ([1.0, 0.0, 0.0, 0.0], [0.0; 4]),
+        };
+        let (chroma_near, chroma_far) = match &plan.colour {
+            Some(ColourSpec::Chromadepth {
+                near,
+                far,
+                distance_weight,
+                curvature_weight,
+            }) => (vec4(near.0, f(*distance_weight)), vec4(far.0, f(*curvature_weight))),
+            _ => ([0.0; 4], [0.0; 4]),
+        };
+        let mut slots = [[0.0f32; 4]; MAX_SLOTS / 4];
+        for (i, v) in plan.slots().into_iter().take(MAX_SLOTS).enumerate() {
+            slots[i / 4][i % 4] = v;
         }
         ShadeUniform {
             width: scene.width(),
             height: scene.height(),
             light_count: scene.lights.len() as u32,
             perspective: (cam.projection == Projection::Perspective) as u32,
-            ambient: s.ambient as f32,
-            diffuse: s.diffuse as f32,
-            specular: s.specular as f32,
-            shininess: s.shininess as f32,
             near: cam.near as f32,
             far: cam.far as f32,
             half_extent: [cam.half_extent[0] as f32, cam.half_extent[1] as f32],
+            shading,
+            edge,
+            edge_colour,
+            chroma_near,
+            chroma_far,
             lights,
+            slots,
         }
     }
 }
@@ -120,7 +167,7 @@ impl FinishUniform {
     }
 }
 
-/// `Material` in shade.wgsl: rgb + opacity, then importance.
+/// `Material` in shade.wgsl: rgb + opacity, then importance and the fixed-opacity flag.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 pub(crate) struct MaterialUniform {
@@ -134,7 +181,7 @@ pub(crate) fn materials(scene: &Scene) -> Vec<MaterialUniform> {
         .iter()
         .map(|m| MaterialUniform {
             colour: vec4(m.colour, m.opacity as f32),
-            extra: [m.importance as f32, 0.0, 0.0, 0.0],
+            extra: [m.importance as f32, m.fixed_opacity as u8 as f32, 0.0, 0.0],
         })
         .collect()
 }
@@ -155,7 +202,10 @@ mod tests {
     fn sizes_match_the_wgsl_structs() {
         // Sizes as WGSL lays the structs out (naga would reject a binding that is smaller).
         assert_eq!(std::mem::size_of::<FrameUniform>(), 3 * 64 + 16);
-        assert_eq!(std::mem::size_of::<ShadeUniform>(), 48 + MAX_LIGHTS * 32);
+        assert_eq!(
+            std::mem::size_of::<ShadeUniform>(),
+            112 + MAX_LIGHTS * 32 + MAX_SLOTS * 4
+        );
         assert_eq!(std::mem::size_of::<FinishUniform>(), 32);
         assert_eq!(std::mem::size_of::<MaterialUniform>(), 32);
         assert_eq!(std::mem::size_of::<Vertex>(), 24);

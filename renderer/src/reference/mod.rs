@@ -17,10 +17,11 @@ use rayon::prelude::*;
 pub use bvh::{Bvh, Hit, Triangle};
 
 use crate::composite::{Accum, quantize};
+use crate::effects::cues::Neighbours;
+use crate::effects::plan::SampleInputs;
 use crate::error::{RenderError, Result};
 use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats, MAX_STACK_BYTES, NO_NEXT};
 use crate::scene::Scene;
-use crate::shading::shade;
 
 /// Below this squared length an interpolated normal is treated as vanished (opposite
 /// vertex normals across a fold) and the triangle's own normal is used; the shader
@@ -53,13 +54,36 @@ pub struct Reference<'a> {
     bvh: Bvh,
 }
 
-/// One sample as the stack stores it (colour kept in f64 until compositing).
+/// One sample's geometry as the stack stores it.
 struct LayerPixel {
     depth: f32,
     next: f32,
     mesh: u32,
     normal: [f32; 3],
-    rgba: [f64; 4],
+}
+
+/// A pixel's four neighbours in `layer` (left, right, up, down), by the rule of
+/// `effects::cues::Neighbours`: clamped to the image; a hole has the centre's normal
+/// and depth 1.
+fn neighbours_of(layer: &Layer, w: usize, h: usize, x: usize, y: usize, centre: DVec3) -> Neighbours {
+    let at = |qx: usize, qy: usize| {
+        let j = qy * w + qx;
+        if layer.covered(j) {
+            (DVec3::from(layer.normal[j].map(f64::from)), layer.depth[j] as f64)
+        } else {
+            (centre, 1.0)
+        }
+    };
+    let pts = [
+        at(x.saturating_sub(1), y),
+        at((x + 1).min(w - 1), y),
+        at(x, y.saturating_sub(1)),
+        at(x, (y + 1).min(h - 1)),
+    ];
+    Neighbours {
+        normal: pts.map(|p| p.0),
+        depth: pts.map(|p| p.1),
+    }
 }
 
 /// Result of a reference render.
@@ -163,17 +187,6 @@ impl<'a> Reference<'a> {
         }
     }
 
-    /// Straight colour and opacity of a sample, as it is composited.
-    pub fn shade_sample(&self, s: &Sample) -> ([f64; 3], f64) {
-        let scene = self.scene;
-        let m = &scene.materials[s.mesh as usize];
-        let to_eye = scene.camera.to_eye(s.view_pos);
-        (
-            shade(m.colour, s.normal, to_eye, &scene.lights, &scene.shading),
-            m.opacity,
-        )
-    }
-
     /// Renders the whole image: the layer stack up to the scene's layer budget and the
     /// composite of those layers. Refuses (rather than exhausting memory) a stack larger
     /// than [`MAX_STACK_BYTES`].
@@ -189,7 +202,7 @@ impl<'a> Reference<'a> {
                 MAX_STACK_BYTES >> 30
             ))
         };
-        // Per pixel: its first `budget` samples as layer pixels, and how many it has.
+        // Per pixel: its first `budget` samples, and how many it has.
         let rows: Vec<Vec<(Vec<LayerPixel>, usize)>> = (0..h)
             .into_par_iter()
             .map(|y| {
@@ -198,7 +211,14 @@ impl<'a> Reference<'a> {
                     let samples = self.samples(x as f64 + 0.5, y as f64 + 0.5);
                     // The next sample may lie beyond the budget; its distance is still known.
                     let kept: Vec<LayerPixel> = (0..samples.len().min(budget))
-                        .map(|k| self.layer_pixel(&samples[k], samples.get(k + 1)))
+                        .map(|k| LayerPixel {
+                            depth: samples[k].depth as f32,
+                            next: samples
+                                .get(k + 1)
+                                .map_or(NO_NEXT, |n| (n.depth - samples[k].depth) as f32),
+                            mesh: samples[k].mesh + 1,
+                            normal: samples[k].normal.as_vec3().to_array(),
+                        })
                         .collect();
                     let bytes = (kept.len() * std::mem::size_of::<LayerPixel>()) as u64;
                     if stored.fetch_add(bytes, Ordering::Relaxed) + bytes > MAX_STACK_BYTES {
@@ -209,28 +229,37 @@ impl<'a> Reference<'a> {
                 Ok(row)
             })
             .collect::<Result<_>>()?;
-        let cast_ms = start.elapsed().as_secs_f64() * 1e3;
 
         let needed = rows.iter().flatten().map(|(_, n)| *n).max().unwrap_or(0);
         let rendered = needed.min(budget);
-        if (rendered * w * h * std::mem::size_of::<LayerPixel>()) as u64 > MAX_STACK_BYTES {
+        if (rendered * w * h * (std::mem::size_of::<LayerPixel>() + 16)) as u64 > MAX_STACK_BYTES {
             return Err(too_large());
         }
         let mut layers = vec![Layer::empty(w * h); rendered];
-        let mut composite = Vec::with_capacity(w * h);
         for (i, (kept, _)) in rows.iter().flatten().enumerate() {
-            let mut acc = Accum::EMPTY;
             for (k, p) in kept.iter().enumerate() {
                 let l = &mut layers[k];
                 l.depth[i] = p.depth;
                 l.mesh[i] = p.mesh;
                 l.normal[i] = p.normal;
-                l.rgba[i] = p.rgba.map(|v| v as f32);
                 l.next[i] = p.next;
-                acc.under([p.rgba[0], p.rgba[1], p.rgba[2]], p.rgba[3]);
             }
-            composite.push(acc.over_background(scene.background).map(|v| v as f32));
         }
+        drop(rows);
+        // Shading needs the whole layer (curvature reads neighbours) and, per pixel, the
+        // opacity accumulated in front (Bruckner), so it runs after casting.
+        let shaded: Vec<(Vec<[f32; 4]>, [f32; 4])> = (0..w * h)
+            .into_par_iter()
+            .map(|i| self.shade_pixel(&layers, i))
+            .collect();
+        let mut composite = Vec::with_capacity(w * h);
+        for (i, (rgba, c)) in shaded.into_iter().enumerate() {
+            for (k, v) in rgba.into_iter().enumerate() {
+                layers[k].rgba[i] = v;
+            }
+            composite.push(c);
+        }
+        let cast_ms = start.elapsed().as_secs_f64() * 1e3;
         let composite_rgba8 = composite.iter().flat_map(|c| c.map(|v| quantize(v as f64))).collect();
         Ok(ReferenceImage {
             stack: LayerStack {
@@ -250,15 +279,51 @@ impl<'a> Reference<'a> {
         })
     }
 
-    fn layer_pixel(&self, s: &Sample, next: Option<&Sample>) -> LayerPixel {
-        let (c, a) = self.shade_sample(s);
-        LayerPixel {
-            next: next.map_or(NO_NEXT, |n| (n.depth - s.depth) as f32),
-            depth: s.depth as f32,
-            mesh: s.mesh + 1,
-            normal: s.normal.as_vec3().to_array(),
-            rgba: [c[0], c[1], c[2], a],
+    /// Shades pixel `i` of every layer front to back: the layers' straight colours and
+    /// opacities, and the composite over the background.
+    fn shade_pixel(&self, layers: &[Layer], i: usize) -> (Vec<[f32; 4]>, [f32; 4]) {
+        let scene = self.scene;
+        let plan = &scene.effects;
+        let (w, h) = (scene.width() as usize, scene.height() as usize);
+        let (x, y) = (i % w, i / w);
+        let neighbours = plan.needs_neighbours();
+        let mut acc = Accum::EMPTY;
+        let mut out = Vec::new();
+        for layer in layers {
+            if !layer.covered(i) {
+                break;
+            }
+            let normal = DVec3::from(layer.normal[i].map(f64::from));
+            let depth = layer.depth[i] as f64;
+            let (curv_normals, laplacian) = if neighbours {
+                let nb = neighbours_of(layer, w, h, x, y, normal);
+                SampleInputs::curvature_terms(normal, depth, &nb)
+            } else {
+                (0.0, 0.0)
+            };
+            // The eye direction at the pixel centre and layer depth, as the shader has it.
+            let p = scene
+                .camera
+                .view_position(x as f64 + 0.5, y as f64 + 0.5, scene.camera.view_depth(depth));
+            let m = &scene.materials[layer.mesh[i] as usize - 1];
+            let s = SampleInputs {
+                normal,
+                eye: scene.camera.to_eye(p),
+                depth,
+                next: layer.next[i] as f64,
+                accumulated: acc.alpha,
+                curv_normals,
+                laplacian,
+                colour: m.colour,
+                opacity: m.opacity,
+                importance: m.importance,
+                fixed_opacity: m.fixed_opacity,
+            };
+            let (c, a) = plan.sample(&s, &scene.lights);
+            acc.under(c, a);
+            out.push([c[0] as f32, c[1] as f32, c[2] as f32, a as f32]);
         }
+        (out, acc.over_background(scene.background).map(|v| v as f32))
     }
 
     pub fn triangles(&self) -> usize {

@@ -96,6 +96,12 @@ pub struct Tolerances {
     /// … exceeded on at most this fraction of them (grazing silhouettes, where the
     /// GPU's sub-pixel snapping moves the hit point along a curved surface).
     pub normal_outliers: f64,
+    /// Colour and opacity of corresponding samples with agreeing normals …
+    pub rgba: f32,
+    /// … differ by more on at most this fraction of them. 0 for effects of the sample
+    /// alone; effects that read neighbouring pixels (curvature) differ wherever a
+    /// neighbour is an inconsistent pixel.
+    pub rgba_outliers: f64,
 }
 
 pub const STRICT: Tolerances = Tolerances {
@@ -105,6 +111,16 @@ pub const STRICT: Tolerances = Tolerances {
     inconsistent: 0.005,
     normal_rad: 0.5 * std::f32::consts::PI / 180.0,
     normal_outliers: 0.005,
+    // The same shading formula on normals that agree within 0.5°: with the default
+    // Blinn–Phong exponent 32 the colour moves by at most ~1.2 per radian of normal.
+    rgba: 0.02,
+    rgba_outliers: 0.0,
+};
+
+/// For effects that read the neighbouring pixels of a layer.
+pub const NEIGHBOURLY: Tolerances = Tolerances {
+    rgba_outliers: 0.02,
+    ..STRICT
 };
 
 /// Sub-pixel distance (in pixels) by which the reference jitters a ray to decide whether
@@ -155,6 +171,7 @@ pub fn assert_layers_agree(
             align: tol.align,
             depth: tol.depth,
             normal_rad: tol.normal_rad,
+            rgba: tol.rgba,
         },
     );
     // Every depth outlier must be a sample that sits on an occluding edge; those count
@@ -196,9 +213,8 @@ pub fn assert_layers_agree(
             a.next_outliers <= a.depth_outliers + allowed,
             "next-sample distance: {msg}"
         );
-        // The same shading formula on normals that agree within 0.5°: with the default
-        // Blinn–Phong exponent 32 the colour moves by at most ~1.2 per radian of normal.
-        assert!(a.max_rgba_error <= 0.02, "colour: {msg}");
+        let colour_allowed = (tol.rgba_outliers * a.both as f64).ceil() as usize;
+        assert!(a.rgba_outliers <= colour_allowed, "colour: {msg}");
     }
     report
 }

@@ -1,0 +1,141 @@
+//! Assembling the shade pass's WGSL from what a scene enables.
+//!
+//! `shade.wgsl` is a template: blocks between `// #if FLAG` and `// #endif` stay only
+//! when the flag is set, and three markers receive the effect library and the code that
+//! [`EffectPlan`] generates. The result depends on the plan's structure only (never on
+//! parameter values), so one compiled pipeline serves every scene of that structure.
+
+use crate::effects::LIBRARY_WGSL;
+use crate::effects::plan::EffectPlan;
+use crate::spec::{ColourSpec, ShadingSpec};
+
+const TEMPLATE: &str = include_str!("shade.wgsl");
+
+/// Keeps the lines of `// #if FLAG` blocks whose flag is in `flags` (blocks nest).
+pub fn preprocess(source: &str, flags: &[&str]) -> String {
+    let mut out = String::with_capacity(source.len());
+    let mut stack: Vec<bool> = Vec::new();
+    for line in source.lines() {
+        let t = line.trim();
+        if let Some(flag) = t.strip_prefix("// #if ") {
+            stack.push(flags.contains(&flag.trim()));
+            continue;
+        }
+        if t == "// #endif" {
+            stack.pop();
+            continue;
+        }
+        if stack.iter().all(|on| *on) {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// The flags a plan sets; `capture` adds the per-layer stores (and the next distance).
+pub fn flags(plan: &EffectPlan, capture: bool) -> Vec<&'static str> {
+    let mut f = Vec::new();
+    if plan.needs_next() || capture {
+        f.push("NEXT");
+    }
+    if plan.needs_neighbours() {
+        f.push("NEIGHBOURS");
+    }
+    match plan.colour {
+        Some(ColourSpec::Chromadepth { .. }) => f.push("CHROMADEPTH"),
+        Some(ColourSpec::Attention {}) => f.push("ATTENTION"),
+        None => {}
+    }
+    if plan.selective {
+        f.push("SELECTIVE");
+    }
+    if plan.edges.is_some() {
+        f.push("EDGES");
+    }
+    if capture {
+        f.push("CAPTURE");
+    }
+    f
+}
+
+fn shade_call(plan: &EffectPlan) -> String {
+    match plan.shading {
+        ShadingSpec::Unlit {} => "unit3(base)".into(),
+        ShadingSpec::Lambert { .. } => "lit(base, n, c.eye, params.shading.x, params.shading.y, 0.0, 1.0)".into(),
+        ShadingSpec::Phong { .. } => {
+            "lit(base, n, c.eye, params.shading.x, params.shading.y, params.shading.z, params.shading.w)".into()
+        }
+        ShadingSpec::Gooch { .. } => {
+            "shade_gooch(base, n, c.key, params.shading.x, params.shading.y, params.shading.z, params.shading.w)".into()
+        }
+        ShadingSpec::Npr { specular, .. } => format!(
+            "shade_npr(base, n, c.eye, c.key, params.lights[0].radiance.rgb, c.fill, params.lights[1].radiance.rgb, \
+             c.rim, params.lights[2].radiance.rgb, params.shading.x, {specular}, params.shading.y)"
+        ),
+    }
+}
+
+/// The WGSL of the shade pass for `plan`.
+pub fn shade_source(plan: &EffectPlan, capture: bool) -> String {
+    preprocess(TEMPLATE, &flags(plan, capture))
+        .replace("//{{LIBRARY}}", LIBRARY_WGSL)
+        .replace("//{{SAMPLE_ALPHA}}", &plan.wgsl_opacity())
+        .replace("//{{SHADE_CALL}}", &shade_call(plan))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spec::SceneSpec;
+
+    fn source(json: &str, capture: bool) -> String {
+        shade_source(&EffectPlan::resolve(&SceneSpec::from_json(json).unwrap()), capture)
+    }
+
+    #[test]
+    fn preprocessing_keeps_enabled_blocks_and_nests() {
+        let src = "a\n// #if X\nb\n// #if Y\nc\n// #endif\nd\n// #endif\ne\n";
+        assert_eq!(preprocess(src, &[]), "a\ne\n");
+        assert_eq!(preprocess(src, &["X"]), "a\nb\nd\ne\n");
+        assert_eq!(preprocess(src, &["X", "Y"]), "a\nb\nc\nd\ne\n");
+        assert_eq!(preprocess(src, &["Y"]), "a\ne\n");
+    }
+
+    #[test]
+    fn a_disabled_effect_is_absent_from_the_shader() {
+        // Classic transparency reads neither neighbours nor the next layer.
+        let classic = source(r#"{"model": "m.obj"}"#, false);
+        assert!(
+            !classic.contains("fn neighbour") && !classic.contains("neighbour(pixel"),
+            "no neighbour reads"
+        );
+        assert!(!classic.contains("next_depth, pixel"), "no next-layer reads");
+        assert!(!classic.contains("edge_factor(cue"), "no edges");
+        assert!(!classic.contains("colour_chromadepth(params"));
+        assert!(!classic.contains("textureStore"), "no capture stores");
+        // Ghosting reads both; edges and chromadepth appear only when asked for.
+        let ghosting = source(r#"{"model": "m.obj", "method": "ghosting"}"#, false);
+        assert!(ghosting.contains("neighbour(pixel, vec2") && ghosting.contains("next_distance(pixel, d)"));
+        assert!(ghosting.contains("shade_npr(base"));
+        let edges = source(
+            r#"{"model": "m.obj", "edges": {}, "colour": {"mode": "chromadepth"}}"#,
+            false,
+        );
+        assert!(edges.contains("edge_factor(cue") && edges.contains("colour_chromadepth(params"));
+        assert!(edges.contains("neighbour(pixel, vec2") && !edges.contains("next_depth, pixel"));
+        // Capture adds the stores and the next distance, for export.
+        let captured = source(r#"{"model": "m.obj"}"#, true);
+        assert!(captured.contains("textureStore") && captured.contains("next_distance(pixel, d)"));
+    }
+
+    #[test]
+    fn every_marker_is_filled() {
+        let src = source(r#"{"model": "m.obj", "method": "ghosting", "edges": {}}"#, true);
+        assert!(!src.contains("{{"), "unfilled marker");
+        assert!(
+            !src.lines().any(|l| l.trim_start().starts_with("// #")),
+            "unprocessed directive"
+        );
+    }
+}
