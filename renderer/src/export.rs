@@ -92,6 +92,8 @@ pub struct Manifest {
     pub depth_merge_epsilon: f32,
     pub model: ModelInfo,
     pub meshes: Vec<MeshInfo>,
+    /// Every label: its text, mesh id, placement and its bounding box on screen.
+    pub labels: Vec<crate::labels::PlacedLabel>,
     /// Stage → milliseconds, including `encode` for writing these files.
     pub timings_ms: serde_json::Map<String, serde_json::Value>,
     /// The scene spec with every default filled in.
@@ -341,6 +343,7 @@ pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
                 importance: mat.importance,
             })
             .collect(),
+        labels: scene.labels.clone(),
         timings_ms,
         scene: scene.spec.clone(),
     };

@@ -14,6 +14,7 @@ pub mod error;
 pub mod export;
 pub mod geometry;
 pub mod gpu;
+pub mod labels;
 pub mod layers;
 pub mod modelgen;
 pub mod reference;

@@ -12,6 +12,7 @@ use crate::camera::Camera;
 use crate::effects::plan::EffectPlan;
 use crate::error::{RenderError, Result};
 use crate::geometry::{Model, load_obj};
+use crate::labels::{LabelAtlas, PlacedLabel, layout};
 use crate::spec::{DEFAULT_FOV_Y_DEG, Method, Projection, SceneSpec, default_lights, three_point_lights};
 
 /// Colours of meshes without a colour of their own, by mesh index: a light neutral
@@ -36,6 +37,9 @@ pub struct Material {
     /// `meshes.<name>.opacity` was given: this mesh keeps that opacity instead of the
     /// scene's opacity expression (e.g. an opaque inner structure in a ghosted shell).
     pub fixed_opacity: bool,
+    /// A text label: its colour as is (not shaded), its opacity times the glyphs'
+    /// coverage.
+    pub label: bool,
     pub importance: f64,
     pub visible: bool,
 }
@@ -53,8 +57,11 @@ pub struct Scene {
     pub spec: SceneSpec,
     pub model: Arc<Model>,
     pub camera: Camera,
-    /// One per mesh of the model, in model order.
+    /// One per mesh of the model, in model order, then one per label.
     pub materials: Vec<Material>,
+    /// The labels, placed; label `i` is mesh `model.meshes.len() + i`.
+    pub labels: Vec<PlacedLabel>,
+    pub atlas: Arc<LabelAtlas>,
     pub lights: Vec<Light>,
     /// The effects the scene enables: opacity expression, shading, colour modes.
     pub effects: EffectPlan,
@@ -112,7 +119,7 @@ impl Scene {
             }
             Some(_) => {}
         }
-        if model.meshes.len() > MAX_MESHES {
+        if model.meshes.len() + spec.labels.len() > MAX_MESHES {
             return Err(RenderError::Limit(format!(
                 "{} has {} meshes; at most {MAX_MESHES}",
                 model.source,
@@ -132,7 +139,7 @@ impl Scene {
                 ));
             }
         }
-        let materials = model
+        let materials: Vec<Material> = model
             .meshes
             .iter()
             .enumerate()
@@ -147,6 +154,7 @@ impl Scene {
                     colour,
                     opacity: o.opacity.unwrap_or(spec.material.opacity),
                     fixed_opacity: o.opacity.is_some(),
+                    label: false,
                     importance: o.importance.unwrap_or(spec.material.importance),
                     visible: o.visible.unwrap_or(true),
                 }
@@ -167,6 +175,16 @@ impl Scene {
             .collect();
         let (centre, radius) = model.bounding_sphere();
         let camera = Camera::fit(&spec.camera, spec.size, centre, radius);
+        let mut materials: Vec<Material> = materials;
+        let (labels, atlas) = layout(&spec.labels, &camera, model.meshes.len() as u32)?;
+        materials.extend(labels.iter().map(|l| Material {
+            colour: l.colour,
+            opacity: l.opacity,
+            fixed_opacity: true,
+            label: true,
+            importance: 0.0,
+            visible: true,
+        }));
         let content_hash = {
             let mut h = blake3::Hasher::new();
             h.update(crate::VERSION.as_bytes());
@@ -182,6 +200,8 @@ impl Scene {
         };
         Ok(Scene {
             effects,
+            labels,
+            atlas: Arc::new(atlas),
             background: spec.background.0,
             spec,
             model,

@@ -10,14 +10,8 @@ use diaphane_renderer::Capture;
 /// importance all vary across the image.
 const BASE: &str = r#"{"model": "models/adk.obj", "size": [120, 100], "camera": {"yaw_deg": 30, "pitch_deg": 15}, "layers": {"max": 32}, "meshes": {"backbone": {"importance": 1.0}}, "material": {"importance": 0.2}}"#;
 
-/// BASE with the top-level fields of `extra` (a JSON object's members, with a leading
-/// comma) replacing its own.
 fn spec(extra: &str) -> String {
-    let mut base: serde_json::Map<String, serde_json::Value> = serde_json::from_str(BASE).unwrap();
-    let extra: serde_json::Map<String, serde_json::Value> =
-        serde_json::from_str(&format!("{{{}}}", extra.trim_start_matches(','))).unwrap();
-    base.extend(extra);
-    serde_json::Value::Object(base).to_string()
+    merged(BASE, extra)
 }
 
 fn check(name: &str, extra: &str) -> diaphane_renderer::GpuImage {

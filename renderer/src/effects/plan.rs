@@ -56,6 +56,9 @@ pub struct SampleInputs {
     pub importance: f64,
     /// The mesh's opacity is fixed by `meshes.<name>.opacity` (or the sample is a label).
     pub fixed_opacity: bool,
+    /// On a label: the glyphs' coverage of the sample's texel. Labels are neither
+    /// shaded nor modulated: their colour as is, opacity times coverage.
+    pub label_coverage: Option<f64>,
 }
 
 impl SampleInputs {
@@ -265,6 +268,9 @@ impl EffectPlan {
 
     /// The whole per-sample pipeline on the CPU: straight colour and opacity.
     pub fn sample(&self, s: &SampleInputs, lights: &[Light]) -> ([f64; 3], f64) {
+        if let Some(c) = s.label_coverage {
+            return (s.colour.map(ops::unit), ops::unit(s.opacity * (c as f32 as f64)));
+        }
         let mut base = DVec3::from(s.colour);
         match self.colour {
             Some(ColourSpec::Chromadepth {
@@ -398,6 +404,7 @@ mod tests {
             opacity: 0.5,
             importance: 0.8,
             fixed_opacity: false,
+            label_coverage: None,
         }
     }
 

@@ -2,9 +2,10 @@
 //! the passes that use them. [`super::GpuRenderer::render`] sequences the passes.
 
 use super::readback::{TextureReadback, map_all, read_buffer};
-use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, materials};
+use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, Vertex, materials};
 use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes};
 use crate::error::Result;
+use crate::labels::PlacedLabel;
 use crate::layers::{Layer, NO_SAMPLE};
 use crate::scene::Scene;
 
@@ -33,6 +34,8 @@ pub(crate) struct Frame<'a> {
     r: &'a GpuRenderer,
     scene: &'a Scene,
     geometry: &'a GpuGeometry,
+    /// The labels' quads (per render: they depend on the camera), or None.
+    labels: Option<(wgpu::Buffer, wgpu::Buffer)>,
     width: u32,
     height: u32,
     pub pixels: u64,
@@ -116,6 +119,67 @@ impl<'a> Frame<'a> {
             })
         };
         let full = (width, height);
+        // The glyph atlas (1×1 and empty without labels, to satisfy the layout).
+        let atlas = &scene.atlas;
+        let (aw, ah) = (atlas.width.max(1), atlas.height.max(1));
+        let atlas_texture = texture(
+            "label atlas",
+            wgpu::TextureFormat::R8Unorm,
+            U::TEXTURE_BINDING | U::COPY_DST,
+            (aw, ah),
+        );
+        let atlas_bytes = if atlas.coverage.is_empty() {
+            vec![0u8]
+        } else {
+            atlas.coverage.clone()
+        };
+        r.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &atlas_texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &atlas_bytes,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(aw),
+                rows_per_image: Some(ah),
+            },
+            wgpu::Extent3d {
+                width: aw,
+                height: ah,
+                depth_or_array_layers: 1,
+            },
+        );
+        let atlas_view = atlas_texture.create_view(&Default::default());
+        let labels = (!scene.labels.is_empty()).then(|| {
+            let mut vertices = Vec::with_capacity(4 * scene.labels.len());
+            let mut indices: Vec<u32> = Vec::with_capacity(6 * scene.labels.len());
+            for l in &scene.labels {
+                let base = vertices.len() as u32;
+                for k in 0..4 {
+                    vertices.push(Vertex {
+                        position: l.corners[k].map(|v| v as f32),
+                        normal: l.normal.map(|v| v as f32),
+                        uv: l.uv[k].map(|v| v as f32),
+                    });
+                }
+                indices.extend(PlacedLabel::TRIANGLES.iter().flatten().map(|&i| base + i as u32));
+            }
+            (
+                filled(
+                    "label vertices",
+                    bytemuck::cast_slice(&vertices),
+                    wgpu::BufferUsages::VERTEX,
+                ),
+                filled(
+                    "label indices",
+                    bytemuck::cast_slice(&indices),
+                    wgpu::BufferUsages::INDEX,
+                ),
+            )
+        });
         let depth = [
             texture(
                 "depth a",
@@ -191,6 +255,7 @@ impl<'a> Frame<'a> {
                 &[
                     entry(0, frame_buf.as_entire_binding()),
                     entry(1, tex(&depth_views[1 - p])),
+                    entry(2, tex(&atlas_view)),
                 ],
             )
         });
@@ -265,6 +330,7 @@ impl<'a> Frame<'a> {
             r,
             scene,
             geometry,
+            labels,
             width,
             height,
             pixels,
@@ -321,6 +387,14 @@ impl<'a> Frame<'a> {
             let (first, count, base) = self.geometry.ranges[mesh];
             // The instance index carries the mesh id to the shader.
             pass.draw_indexed(first..first + count, base, mesh as u32..mesh as u32 + 1);
+        }
+        if let Some((vertices, indices)) = &self.labels {
+            pass.set_vertex_buffer(0, vertices.slice(..));
+            pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+            for (i, l) in self.scene.labels.iter().enumerate() {
+                let first = 6 * i as u32;
+                pass.draw_indexed(first..first + 6, 0, l.mesh..l.mesh + 1);
+            }
         }
     }
 

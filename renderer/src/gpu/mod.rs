@@ -203,6 +203,7 @@ impl GpuRenderer {
             entries: &[
                 buffer_entry(0, both, uniform),
                 texture_entry(1, frag, wgpu::TextureSampleType::Depth),
+                texture_entry(2, frag, wgpu::TextureSampleType::Float { filterable: false }),
             ],
         });
         let layer_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -255,7 +256,7 @@ impl GpuRenderer {
         let vertex_layout = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
+            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2],
         };
         let primitive = wgpu::PrimitiveState {
             topology: wgpu::PrimitiveTopology::TriangleList,
@@ -418,6 +419,7 @@ impl GpuRenderer {
             vertices.extend(mesh.positions.iter().zip(&mesh.normals).map(|(p, n)| Vertex {
                 position: *p,
                 normal: *n,
+                uv: [0.0; 2],
             }));
             indices.extend(mesh.triangles.iter().flatten());
             ranges.push((first, indices.len() as u32 - first, base));

@@ -35,7 +35,8 @@ struct Params {
 struct Material {
     // rgb = base colour, a = opacity
     colour: vec4<f32>,
-    // x = importance, y = 1 when the opacity is fixed (not the expression's)
+    // x = importance, y = 1 when the opacity is fixed (not the expression's),
+    // z = 1 on a label
     extra: vec4<f32>,
 }
 
@@ -143,7 +144,8 @@ fn shade_layer(@builtin(global_invocation_id) gid: vec3<u32>) {
         let i = gid.y * params.width + gid.x;
         let acc = accum[i];
         var c: Ctx;
-        c.normal = textureLoad(g_normal, pixel, 0).xyz;
+        let g = textureLoad(g_normal, pixel, 0);
+        c.normal = g.xyz;
         c.eye = to_eye(view_position(gid.xy, d));
         c.key = params.lights[0].direction.xyz;
         c.fill = params.lights[1].direction.xyz;
@@ -193,6 +195,11 @@ fn shade_layer(@builtin(global_invocation_id) gid: vec3<u32>) {
             a = max(a, e);
         }
 // #endif
+        if m.extra.z != 0.0 {
+            // A label: its colour as is, its opacity times the glyphs' coverage.
+            rgb = m.colour.rgb;
+            a = m.colour.a * g.w;
+        }
         rgb = clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0));
         a = unit(a);
         sample = vec4<f32>(rgb, a);

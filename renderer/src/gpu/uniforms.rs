@@ -30,6 +30,10 @@ pub(crate) struct FrameUniform {
     far: f32,
     eps: f32,
     vanished_normal_len2: f32,
+    /// Meshes from this id on are labels (their fragments test the glyph atlas).
+    first_label: u32,
+    pad: u32,
+    atlas_size: [f32; 2],
 }
 
 impl FrameUniform {
@@ -44,6 +48,9 @@ impl FrameUniform {
             far: cam.far as f32,
             eps: DEPTH_MERGE_EPSILON,
             vanished_normal_len2: VANISHED_NORMAL_LEN2 as f32,
+            first_label: scene.model.meshes.len() as u32,
+            pad: 0,
+            atlas_size: [scene.atlas.width.max(1) as f32, scene.atlas.height.max(1) as f32],
         }
     }
 }
@@ -167,7 +174,8 @@ impl FinishUniform {
     }
 }
 
-/// `Material` in shade.wgsl: rgb + opacity, then importance and the fixed-opacity flag.
+/// `Material` in shade.wgsl: rgb + opacity, then importance, the fixed-opacity flag
+/// and the label flag.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 pub(crate) struct MaterialUniform {
@@ -181,7 +189,12 @@ pub(crate) fn materials(scene: &Scene) -> Vec<MaterialUniform> {
         .iter()
         .map(|m| MaterialUniform {
             colour: vec4(m.colour, m.opacity as f32),
-            extra: [m.importance as f32, m.fixed_opacity as u8 as f32, 0.0, 0.0],
+            extra: [
+                m.importance as f32,
+                m.fixed_opacity as u8 as f32,
+                m.label as u8 as f32,
+                0.0,
+            ],
         })
         .collect()
 }
@@ -192,6 +205,8 @@ pub(crate) fn materials(scene: &Scene) -> Vec<MaterialUniform> {
 pub(crate) struct Vertex {
     pub position: [f32; 3],
     pub normal: [f32; 3],
+    /// Atlas coordinates (labels only; 0 on the model).
+    pub uv: [f32; 2],
 }
 
 #[cfg(test)]
@@ -201,13 +216,13 @@ mod tests {
     #[test]
     fn sizes_match_the_wgsl_structs() {
         // Sizes as WGSL lays the structs out (naga would reject a binding that is smaller).
-        assert_eq!(std::mem::size_of::<FrameUniform>(), 3 * 64 + 16);
+        assert_eq!(std::mem::size_of::<FrameUniform>(), 3 * 64 + 32);
         assert_eq!(
             std::mem::size_of::<ShadeUniform>(),
             112 + MAX_LIGHTS * 32 + MAX_SLOTS * 4
         );
         assert_eq!(std::mem::size_of::<FinishUniform>(), 32);
         assert_eq!(std::mem::size_of::<MaterialUniform>(), 32);
-        assert_eq!(std::mem::size_of::<Vertex>(), 24);
+        assert_eq!(std::mem::size_of::<Vertex>(), 32);
     }
 }

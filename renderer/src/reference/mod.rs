@@ -20,6 +20,7 @@ use crate::composite::{Accum, quantize};
 use crate::effects::cues::Neighbours;
 use crate::effects::plan::SampleInputs;
 use crate::error::{RenderError, Result};
+use crate::labels::PlacedLabel;
 use crate::layers::{DEPTH_MERGE_EPSILON, Layer, LayerStack, LayerStats, MAX_STACK_BYTES, NO_NEXT};
 use crate::scene::Scene;
 
@@ -44,6 +45,8 @@ pub struct Sample {
     pub normal: DVec3,
     /// How many hits were merged into this sample (2 for a shared face).
     pub hits: u32,
+    /// Glyph coverage where the sample is on a label (in (0, 1]); 1 on the model.
+    pub coverage: f32,
 }
 
 pub struct Reference<'a> {
@@ -51,6 +54,8 @@ pub struct Reference<'a> {
     tris: Vec<Triangle>,
     /// View-space unit vertex normals per triangle.
     normals: Vec<[DVec3; 3]>,
+    /// Atlas coordinates of label triangles' vertices (None for the model's).
+    uvs: Vec<Option<[[f64; 2]; 3]>>,
     bvh: Bvh,
 }
 
@@ -60,6 +65,7 @@ struct LayerPixel {
     next: f32,
     mesh: u32,
     normal: [f32; 3],
+    coverage: f32,
 }
 
 /// A pixel's four neighbours in `layer` (left, right, up, down), by the rule of
@@ -119,11 +125,27 @@ impl<'a> Reference<'a> {
                 normals.push(n);
             }
         }
+        let mut uvs = vec![None; tris.len()];
+        for label in &scene.labels {
+            let n = (normal_matrix * DVec3::from(label.normal))
+                .try_normalize()
+                .unwrap_or(DVec3::Z);
+            for (prim, t) in PlacedLabel::TRIANGLES.iter().enumerate() {
+                tris.push(Triangle {
+                    v: t.map(|i| mv.transform_point3(DVec3::from(label.corners[i]))),
+                    mesh: label.mesh,
+                    prim: prim as u32,
+                });
+                normals.push([n; 3]);
+                uvs.push(Some(t.map(|i| label.uv[i])));
+            }
+        }
         let bvh = Bvh::build(&tris);
         Reference {
             scene,
             tris,
             normals,
+            uvs,
             bvh,
         }
     }
@@ -136,8 +158,9 @@ impl<'a> Reference<'a> {
         let mut hits: Vec<Hit> = Vec::new();
         // [near, far): a hit exactly at the far plane has normalised depth 1, which the
         // GPU's depth buffer (cleared to 1, test `Less`) cannot hold either.
+        // A hit on a label texel without ink is no surface.
         self.bvh.for_each_hit(&self.tris, origin, dir, cam.near, cam.far, |h| {
-            if h.t < cam.far {
+            if h.t < cam.far && self.coverage(&h) > 0.0 {
                 hits.push(h)
             }
         });
@@ -184,6 +207,20 @@ impl<'a> Reference<'a> {
             view_pos,
             normal,
             hits: merged,
+            coverage: self.coverage(hit),
+        }
+    }
+
+    /// Glyph coverage at a hit: the atlas texel under its interpolated uv on a label,
+    /// 1 on the model.
+    fn coverage(&self, hit: &Hit) -> f32 {
+        match &self.uvs[hit.triangle as usize] {
+            None => 1.0,
+            Some([a, b, c]) => {
+                let w = hit.bary;
+                let uv = [0, 1].map(|k| a[k] * w[0] + b[k] * w[1] + c[k] * w[2]);
+                self.scene.atlas.coverage_at(uv)
+            }
         }
     }
 
@@ -218,6 +255,7 @@ impl<'a> Reference<'a> {
                                 .map_or(NO_NEXT, |n| (n.depth - samples[k].depth) as f32),
                             mesh: samples[k].mesh + 1,
                             normal: samples[k].normal.as_vec3().to_array(),
+                            coverage: samples[k].coverage,
                         })
                         .collect();
                     let bytes = (kept.len() * std::mem::size_of::<LayerPixel>()) as u64;
@@ -236,6 +274,8 @@ impl<'a> Reference<'a> {
             return Err(too_large());
         }
         let mut layers = vec![Layer::empty(w * h); rendered];
+        // Glyph coverage per layer and pixel (labels only; 1 elsewhere).
+        let mut coverage = vec![vec![1.0f32; w * h]; rendered];
         for (i, (kept, _)) in rows.iter().flatten().enumerate() {
             for (k, p) in kept.iter().enumerate() {
                 let l = &mut layers[k];
@@ -243,6 +283,7 @@ impl<'a> Reference<'a> {
                 l.mesh[i] = p.mesh;
                 l.normal[i] = p.normal;
                 l.next[i] = p.next;
+                coverage[k][i] = p.coverage;
             }
         }
         drop(rows);
@@ -250,7 +291,7 @@ impl<'a> Reference<'a> {
         // opacity accumulated in front (Bruckner), so it runs after casting.
         let shaded: Vec<(Vec<[f32; 4]>, [f32; 4])> = (0..w * h)
             .into_par_iter()
-            .map(|i| self.shade_pixel(&layers, i))
+            .map(|i| self.shade_pixel(&layers, &coverage, i))
             .collect();
         let mut composite = Vec::with_capacity(w * h);
         for (i, (rgba, c)) in shaded.into_iter().enumerate() {
@@ -281,7 +322,7 @@ impl<'a> Reference<'a> {
 
     /// Shades pixel `i` of every layer front to back: the layers' straight colours and
     /// opacities, and the composite over the background.
-    fn shade_pixel(&self, layers: &[Layer], i: usize) -> (Vec<[f32; 4]>, [f32; 4]) {
+    fn shade_pixel(&self, layers: &[Layer], coverage: &[Vec<f32>], i: usize) -> (Vec<[f32; 4]>, [f32; 4]) {
         let scene = self.scene;
         let plan = &scene.effects;
         let (w, h) = (scene.width() as usize, scene.height() as usize);
@@ -289,7 +330,7 @@ impl<'a> Reference<'a> {
         let neighbours = plan.needs_neighbours();
         let mut acc = Accum::EMPTY;
         let mut out = Vec::new();
-        for layer in layers {
+        for (layer, coverage) in layers.iter().zip(coverage) {
             if !layer.covered(i) {
                 break;
             }
@@ -318,6 +359,7 @@ impl<'a> Reference<'a> {
                 opacity: m.opacity,
                 importance: m.importance,
                 fixed_opacity: m.fixed_opacity,
+                label_coverage: m.label.then_some(coverage[i] as f64),
             };
             let (c, a) = plan.sample(&s, &scene.lights);
             acc.under(c, a);

@@ -54,6 +54,16 @@ pub fn ensure_models() {
     *done = true;
 }
 
+/// The JSON object `base` with the top-level fields of `extra` (an object's members,
+/// optionally with a leading comma) replacing its own.
+pub fn merged(base: &str, extra: &str) -> String {
+    let mut b: serde_json::Map<String, serde_json::Value> = serde_json::from_str(base).unwrap();
+    let e: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_str(&format!("{{{}}}", extra.trim_start().trim_start_matches(','))).unwrap();
+    b.extend(e);
+    serde_json::Value::Object(b).to_string()
+}
+
 pub fn scene(json: &str) -> Scene {
     ensure_models();
     let spec = SceneSpec::from_json(json).unwrap_or_else(|e| panic!("{e}: {json}"));

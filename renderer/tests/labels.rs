@@ -1,0 +1,135 @@
+//! Text labels peeled with the model: both renderers, and what the study methods need
+//! of them (readable on top of a transparent object, hidden behind an opaque one).
+
+mod common;
+
+use common::*;
+use diaphane_renderer::Capture;
+
+/// The bunny with two labels: "front" well in front of it, "inside" at its centre, so
+/// that the surface cuts through the label.
+fn scene_json(extra: &str) -> String {
+    let base = r#"{"model": "models/bunny.obj", "size": [160, 128], "camera": {"yaw_deg": 30, "pitch_deg": 15}, "layers": {"max": 32},
+            "labels": [
+              {"text": "front", "position": [1.0, 6.5, 6.0], "height": 1.5, "colour": [0.8, 0.1, 0.1]},
+              {"text": "inside α", "position": [0.0, 3.0, 0.0], "height": 1.5, "colour": [0.1, 0.1, 0.8], "opacity": 0.9}
+            ]}"#;
+    merged(base, extra)
+}
+
+#[test]
+fn labels_peel_with_the_model_in_both_renderers() {
+    for extra in [
+        "",
+        r#", "method": "ghosting""#,
+        r#", "camera": {"projection": "perspective", "yaw_deg": -20}"#,
+    ] {
+        let scene = scene(&scene_json(extra));
+        assert_eq!(scene.labels.len(), 2);
+        let (g, r) = render_both(&scene);
+        let tol = if scene.effects.needs_neighbours() {
+            &NEIGHBOURLY
+        } else {
+            &STRICT
+        };
+        assert_layers_agree(&format!("labels {extra}"), &scene, &g, &r, tol);
+        assert_composites_agree(&format!("labels {extra}"), &g, &r, 2.0 / 255.0, 0.99);
+        // Both labels left samples (mesh ids after the bunny's one mesh).
+        let stack = g.stack.as_ref().unwrap();
+        for id in [2, 3] {
+            assert!(
+                stack.layers.iter().any(|l| l.mesh.contains(&id)),
+                "label mesh {id} missing ({extra})"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_label_inside_the_model_is_cut_by_its_surface() {
+    let scene = scene(&scene_json(""));
+    let (g, _) = render_both(&scene);
+    let stack = g.stack.unwrap();
+    // The "inside" label (mesh 3) is never the first sample: the bunny's front surface
+    // lies in front of it; the "front" label (mesh 2) is the first sample where it has ink.
+    assert!(!stack.layers[0].mesh.contains(&3));
+    assert!(stack.layers[0].mesh.contains(&2));
+    assert!(stack.layers[1..].iter().any(|l| l.mesh.contains(&3)));
+    // Where a label has ink its colour is its own, unshaded, and its opacity is at most
+    // its own.
+    for l in &stack.layers {
+        for (m, c) in l.mesh.iter().zip(&l.rgba) {
+            if *m == 3 {
+                assert_eq!([c[0], c[1], c[2]], [0.1, 0.1, 0.8]);
+                assert!(c[3] > 0.0 && c[3] <= 0.9 + 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn opaque_hides_the_label_inside_and_labels_over_shows_it_on_white() {
+    let blue = |rgba8: &[u8]| rgba8.chunks(4).filter(|p| p[2] > 150 && p[0] < 100).count();
+    let render = |method: &str| {
+        let s = scene(&scene_json(&format!(r#", "method": "{method}", "layers": {{}}"#)));
+        gpu().render(&s, Capture::default()).unwrap()
+    };
+    let opaque = render("opaque");
+    let over = render("labels-over");
+    assert_eq!(
+        blue(&opaque.composite_rgba8),
+        0,
+        "the inside label is hidden by the opaque bunny"
+    );
+    assert!(
+        blue(&over.composite_rgba8) > 20,
+        "readable when the object is fully transparent"
+    );
+    let red = |rgba8: &[u8]| rgba8.chunks(4).filter(|p| p[0] > 150 && p[2] < 100).count();
+    assert!(red(&opaque.composite_rgba8) > 20, "the front label stays visible");
+}
+
+#[test]
+fn the_manifest_describes_every_label() {
+    let scene = scene(&scene_json(""));
+    let l = &scene.labels[0];
+    assert_eq!(l.text, "front");
+    // 1.5 model units of a bunny whose bounding radius is about 7.9 is ~ 19 % of the
+    // half view height of 64 pixels: about 12 pixels.
+    assert!(
+        l.screen_height_px > 8.0 && l.screen_height_px < 40.0,
+        "{}",
+        l.screen_height_px
+    );
+    let [x0, y0, x1, y1] = l.bbox;
+    assert!(
+        x0 < x1 && y0 < y1 && x1 - x0 > 1.5 * (y1 - y0),
+        "a wide word: {:?}",
+        l.bbox
+    );
+    assert!(
+        x0 > 0.0 && x1 < 160.0 && y0 > 0.0 && y1 < 128.0,
+        "inside the image: {:?}",
+        l.bbox
+    );
+}
+
+#[test]
+fn label_edge_cases_render_without_errors_or_nan() {
+    let long = "w".repeat(64);
+    for labels in [
+        format!(r#"[{{"text": "{long}", "position": [0, 5, 5], "height": 0.3}}]"#),
+        r#"[{"text": "tiny", "position": [0, 5, 5], "height": 1e-6}]"#.to_string(),
+        r#"[{"text": "far away", "position": [500, 500, 500], "height": 1}]"#.to_string(),
+        r#"[{"text": "edge-on", "position": [0, 5, 0], "height": 1, "normal": [1, 0, 0], "up": [0, 1, 0]}]"#
+            .to_string(),
+        r#"[{"text": "clear", "position": [0, 5, 5], "height": 1, "opacity": 0}]"#.to_string(),
+    ] {
+        let scene = scene(&format!(
+            r#"{{"model": "models/bunny.obj", "size": [96, 80], "camera": {{"yaw_deg": 0}}, "labels": {labels}}}"#
+        ));
+        let (g, r) = render_both(&scene);
+        assert_layers_agree(&labels, &scene, &g, &r, &STRICT);
+        assert_composites_agree(&labels, &g, &r, 2.0 / 255.0, 0.99);
+    }
+}
