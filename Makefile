@@ -47,11 +47,12 @@ models: build
 	$(BIN) models build
 
 gallery: models
-	$(BIN) gallery --scenes examples/scenes --out out/gallery
+	$(BIN) gallery --out out/gallery
 
-## make bench: the renderer benchmark of docs/benchmarks.md
+## make bench: the benchmarks of docs/benchmarks.md
 bench: models
-	$(BIN) bench render --sizes 512,1024 --repeat 5
+	$(BIN) bench render --sizes 512,1024 --repeat 9 --reference
+	$(BIN) bench effects --size 1024 --repeat 7
 
 fmt:
 	$(CARGO) fmt --all

@@ -251,3 +251,171 @@ mod tests {
         assert!(median(vec![]).is_nan());
     }
 }
+
+/// One row of `diaphane bench effects`.
+#[derive(Clone, Debug, Serialize)]
+pub struct EffectCase {
+    pub effect: String,
+    pub spec: String,
+    /// Median wall time of a render with the effect on (ms).
+    pub on_ms: f64,
+    /// Median GPU time of the shade passes with the effect on (timestamp queries).
+    pub on_shade_ms: Option<f64>,
+    /// The same scene with the effect's field removed: median wall time (ms).
+    pub off_ms: f64,
+    /// … and the median GPU time of its shade passes.
+    pub off_shade_ms: Option<f64>,
+    /// Whether "off" compiles to the baseline's shader (no code of the effect at all).
+    pub off_is_baseline_shader: bool,
+}
+
+/// The effects `bench effects` measures, as spec fields over the classic baseline.
+pub fn effect_variants() -> Vec<(&'static str, serde_json::Value)> {
+    use serde_json::json;
+    vec![
+        ("curvature cue", json!({"opacity": "curvature"})),
+        ("light cue", json!({"opacity": "light"})),
+        ("three-point cue", json!({"opacity": "three_point"})),
+        ("linear distance cue", json!({"opacity": "distance(dP=5)"})),
+        ("fog cue", json!({"opacity": "fog"})),
+        ("Bruckner", json!({"opacity": "bruckner"})),
+        (
+            "ghosting expression",
+            json!({"opacity": "max(probsum(curvature, fog), importance)"}),
+        ),
+        ("Gooch shading", json!({"shading": {"model": "gooch"}})),
+        ("NPR shading", json!({"shading": {"model": "npr"}})),
+        ("NPR + specular", json!({"shading": {"model": "npr", "specular": true}})),
+        ("edges", json!({"edges": {}})),
+        ("chromadepth", json!({"colour": {"mode": "chromadepth"}})),
+        ("attention", json!({"colour": {"mode": "attention"}})),
+        ("selective transparency", json!({"selective_transparency": true})),
+        // Placed at the model's centre and in front of it by `bench_effects`.
+        ("two labels", json!({"labels": []})),
+    ]
+}
+
+/// Measures each effect on and off against the classic baseline, renders interleaved so
+/// that drift of the machine affects every variant alike.
+/// Baseline figures of `bench effects`: median wall time, its median absolute deviation
+/// (the noise), and the median GPU time of the shade passes.
+#[derive(Clone, Debug, Serialize)]
+pub struct EffectBaseline {
+    pub ms: f64,
+    pub mad_ms: f64,
+    pub shade_ms: Option<f64>,
+}
+
+pub fn bench_effects(
+    gpu: &GpuRenderer,
+    models: &ModelRoot,
+    model: &str,
+    size: u32,
+    repeat: usize,
+) -> Result<(EffectBaseline, Vec<EffectCase>)> {
+    let base = bench_spec(model, size, 64)?;
+    let base_json = serde_json::to_value(&base)?;
+    let scene_of = |extra: &serde_json::Value| -> Result<Scene> {
+        let mut v = base_json.clone();
+        if let (Some(m), Some(e)) = (v.as_object_mut(), extra.as_object()) {
+            m.extend(e.clone());
+        }
+        Ok(Scene::resolve(serde_json::from_value(v)?, models)?)
+    };
+    let baseline = scene_of(&serde_json::json!({}))?;
+    let (c, r) = baseline.model.bounding_sphere();
+    let mut variants = effect_variants();
+    for (name, extra) in &mut variants {
+        if *name == "two labels" {
+            *extra = serde_json::json!({"labels": [
+                {"text": "front label", "position": [c[0], c[1], c[2] + 0.8 * r], "height": r / 6.0},
+                {"text": "inside", "position": c, "height": r / 6.0}
+            ]});
+        }
+    }
+    let on: Vec<Scene> = variants.iter().map(|(_, e)| scene_of(e)).collect::<Result<_>>()?;
+    // "Off": the field removed, which is what a scene that does not ask for it has.
+    let off: Vec<Scene> = variants
+        .iter()
+        .map(|_| scene_of(&serde_json::json!({})))
+        .collect::<Result<_>>()?;
+    let mut base_t = Vec::new();
+    let mut on_t = vec![Vec::new(); variants.len()];
+    let mut on_shade = vec![Vec::new(); variants.len()];
+    let mut off_t = vec![Vec::new(); variants.len()];
+    let mut off_shade = vec![Vec::new(); variants.len()];
+    let mut base_shade = Vec::new();
+    let time = |s: &Scene| -> Result<(f64, Option<f64>)> {
+        let start = Instant::now();
+        let img = gpu.render(s, Capture::default())?;
+        Ok((start.elapsed().as_secs_f64() * 1e3, img.timings.gpu.map(|g| g.shade_ms)))
+    };
+    // Warm up every pipeline first.
+    time(&baseline)?;
+    for s in on.iter().chain(&off) {
+        time(s)?;
+    }
+    let measure = |s: &Scene, t: &mut Vec<f64>, shade: &mut Vec<f64>| -> Result<()> {
+        let (ms, sh) = time(s)?;
+        t.push(ms);
+        shade.extend(sh);
+        Ok(())
+    };
+    for _ in 0..repeat.max(1) {
+        measure(&baseline, &mut base_t, &mut base_shade)?;
+        for i in 0..variants.len() {
+            measure(&on[i], &mut on_t[i], &mut on_shade[i])?;
+            measure(&off[i], &mut off_t[i], &mut off_shade[i])?;
+            measure(&baseline, &mut base_t, &mut base_shade)?;
+        }
+    }
+    let base_med = median(base_t.clone());
+    // Noise: the median absolute deviation of the baseline's renders.
+    let mad = median(base_t.iter().map(|t| (t - base_med).abs()).collect());
+    let cases = variants
+        .iter()
+        .enumerate()
+        .map(|(i, (name, extra))| EffectCase {
+            effect: name.to_string(),
+            spec: extra.to_string(),
+            on_ms: median(on_t[i].clone()),
+            on_shade_ms: (!on_shade[i].is_empty()).then(|| median(on_shade[i].clone())),
+            off_ms: median(off_t[i].clone()),
+            off_shade_ms: (!off_shade[i].is_empty()).then(|| median(off_shade[i].clone())),
+            off_is_baseline_shader: off[i].effects.key() == baseline.effects.key(),
+        })
+        .collect();
+    let baseline = EffectBaseline {
+        ms: base_med,
+        mad_ms: mad,
+        shade_ms: (!base_shade.is_empty()).then(|| median(base_shade)),
+    };
+    Ok((baseline, cases))
+}
+
+pub fn effects_markdown(b: &EffectBaseline, cases: &[EffectCase], adapter: &str) -> String {
+    let f = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into());
+    let mut s = format!(
+        "Adapter: {adapter}. Baseline (classic transparency, Phong): {:.1} ms per render (median absolute \
+         deviation {:.1} ms), shade passes {} ms on the GPU.\n\n\
+         | effect | on: ms | on − baseline | on: shade ms (GPU) | off: ms | off − baseline | off: shade ms (GPU) | off compiles to the baseline shader |\n\
+         |---|---:|---:|---:|---:|---:|---:|---|\n",
+        b.ms,
+        b.mad_ms,
+        f(b.shade_ms)
+    );
+    for c in cases {
+        s += &format!(
+            "| {} | {:.1} | {:+.1} | {} | {:.1} | {:+.1} | {} | {} |\n",
+            c.effect,
+            c.on_ms,
+            c.on_ms - b.ms,
+            f(c.on_shade_ms),
+            c.off_ms,
+            c.off_ms - b.ms,
+            f(c.off_shade_ms),
+            if c.off_is_baseline_shader { "yes" } else { "NO" }
+        );
+    }
+    s
+}

@@ -40,13 +40,23 @@ enum Command {
         #[command(flatten)]
         target: RenderTarget,
     },
-    /// Render every scene of a directory into an HTML contact sheet.
+    /// Render every method, cue and shading mode on every shipped model, the thesis's
+    /// figure sweeps and the example scenes into an HTML contact sheet.
     Gallery {
-        /// Directory of scene specs (*.json).
-        #[arg(long, default_value = "examples/scenes")]
-        scenes: PathBuf,
         #[arg(long)]
         out: PathBuf,
+        /// Directory of scene specs (*.json) to add as a section.
+        #[arg(long, default_value = "examples/scenes")]
+        scenes: PathBuf,
+        /// Only the scene files, no effect sections.
+        #[arg(long)]
+        no_effects: bool,
+        /// Only these catalogue models (by name) in the effect sections.
+        #[arg(long, value_delimiter = ',')]
+        models: Vec<String>,
+        /// Side of the effect images, in pixels.
+        #[arg(long, default_value_t = 256)]
+        size: u32,
         #[command(flatten)]
         target: RenderTarget,
     },
@@ -81,6 +91,19 @@ enum BenchCommand {
         #[arg(long, default_value = ".")]
         model_root: PathBuf,
         /// Write the cases as JSON here too.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Each effect on and off against the classic baseline.
+    Effects {
+        #[arg(long, default_value = "models/gramicidin.obj")]
+        model: String,
+        #[arg(long, default_value_t = 1024)]
+        size: u32,
+        #[arg(long, default_value_t = 7)]
+        repeat: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
         #[arg(long)]
         json: Option<PathBuf>,
     },
@@ -162,28 +185,43 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Command::Gallery { scenes, out, target } => {
-            let models = ModelRoot::new(&target.model_root);
-            let files = crate::gallery::scene_files(&scenes)?;
-            if files.is_empty() {
-                bail!("no scene specs (*.json) in {}", scenes.display());
+        Command::Gallery {
+            out,
+            scenes,
+            no_effects,
+            models,
+            size,
+            target,
+        } => {
+            let root = ModelRoot::new(&target.model_root);
+            let mut sections = Vec::new();
+            if !no_effects {
+                let cat = Catalogue::load(&target.model_root.join("models/catalogue.json"))?;
+                sections = crate::gallery::effect_sections(&cat, &root, &models, size)?;
+            }
+            if scenes.is_dir() {
+                let files = crate::gallery::scene_files(&scenes)?;
+                sections.push(crate::gallery::files_section("examples", "Example scenes", &files));
+            } else if no_effects {
+                bail!("no scene directory {}", scenes.display());
             }
             let gpu = if target.reference { None } else { Some(gpu_renderer()?) };
             let (engine, label) = match &gpu {
                 Some(g) => (Engine::Gpu(g), g.adapter().label()),
                 None => (Engine::Reference, "the CPU reference".to_string()),
             };
-            let entries = crate::gallery::gallery(&files, &models, &engine, &label, &out)?;
-            let failed = entries.iter().filter(|e| e.error.is_some()).count();
+            let rendered = crate::gallery::gallery(sections, &root, &engine, &label, &out)?;
+            let cards: Vec<_> = rendered.iter().flat_map(|s| &s.cards).collect();
+            let failed = cards.iter().filter(|c| c.error.is_some()).count();
             println!(
-                "gallery of {} scenes: {}",
-                entries.len(),
+                "gallery of {} images: {}",
+                cards.len(),
                 out.join("index.html").display()
             );
             if failed > 0 {
                 bail!(
-                    "{failed} of {} scenes failed to render (see the gallery page)",
-                    entries.len()
+                    "{failed} of {} images failed to render (see the gallery page)",
+                    cards.len()
                 );
             }
             Ok(())
@@ -226,6 +264,29 @@ fn run(cli: Cli) -> Result<()> {
                     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
                     sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(","),
                     if reference { " --reference" } else { "" }
+                );
+                if let Some(path) = json {
+                    std::fs::write(&path, serde_json::to_string_pretty(&cases)?)?;
+                }
+                Ok(())
+            }
+            BenchCommand::Effects {
+                model,
+                size,
+                repeat,
+                model_root,
+                json,
+            } => {
+                let root = ModelRoot::new(&model_root);
+                let gpu = gpu_renderer()?;
+                let (base, cases) = crate::bench::bench_effects(&gpu, &root, &model, size, repeat)?;
+                println!(
+                    "{}",
+                    crate::bench::effects_markdown(&base, &cases, &gpu.adapter().label())
+                );
+                println!(
+                    "Machine: {} logical CPUs. Command: `diaphane bench effects --model {model} --size {size} --repeat {repeat}`.",
+                    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)
                 );
                 if let Some(path) = json {
                     std::fs::write(&path, serde_json::to_string_pretty(&cases)?)?;

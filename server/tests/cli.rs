@@ -216,6 +216,7 @@ fn the_gallery_renders_every_scene_and_reports_the_broken_ones() {
     let out = tmp.path().join("gallery");
     let o = diaphane(&[
         "gallery",
+        "--no-effects",
         "--scenes",
         scenes.to_str().unwrap(),
         "--out",
@@ -223,12 +224,12 @@ fn the_gallery_renders_every_scene_and_reports_the_broken_ones() {
     ]);
     assert_eq!(o.status.code(), Some(1), "one scene is broken");
     let html = std::fs::read_to_string(out.join("index.html")).unwrap();
-    assert!(html.contains("a-good/composite.png"));
+    assert!(html.contains("examples/000/composite.png") && html.contains("a-good"));
     assert!(
         html.contains("b-bad") && html.contains("size"),
         "the error is on the page"
     );
-    assert!(out.join("a-good/manifest.json").exists());
+    assert!(out.join("examples/000/manifest.json").exists());
 }
 
 #[test]
@@ -238,8 +239,56 @@ fn the_shipped_example_scenes_all_render() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("gallery");
-    let o = diaphane(&["gallery", "--scenes", "examples/scenes", "--out", out.to_str().unwrap()]);
+    let o = diaphane(&[
+        "gallery",
+        "--no-effects",
+        "--scenes",
+        "examples/scenes",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn the_effects_gallery_has_every_method_cue_and_figure() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("gallery");
+    let o = diaphane(&[
+        "gallery",
+        "--models",
+        "bunny,adk",
+        "--size",
+        "48",
+        "--scenes",
+        "none",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    for needle in [
+        "labels-over",
+        "ghosting",
+        "opaque",
+        "classic",
+        "curvature",
+        "fog(dP=5)",
+        "bruckner",
+        "three_point",
+        "Gooch",
+        "NPR",
+        "chromadepth",
+        "attention",
+        "selective",
+        "Fig. 4.1",
+        "Fig. 4.8",
+        "adk",
+        "bunny",
+    ] {
+        assert!(html.contains(needle), "{needle} missing from the gallery");
+    }
+    assert!(!html.contains("failed"));
 }
 
 #[test]
