@@ -26,6 +26,9 @@ const MIN_RASTER_PX: f64 = 12.0;
 const MAX_RASTER_PX: f64 = 256.0;
 /// Blank texels around each label's text, so that no glyph touches the quad's edge.
 const PAD: u32 = 2;
+/// Largest side of the atlas: well inside every adapter's texture limit (WebGPU
+/// guarantees 8192). Long or large labels are rasterised smaller to fit.
+pub const MAX_ATLAS_SIDE: u32 = 4096;
 
 /// Coverage of every label, stacked vertically; row-major, one byte per texel.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -67,8 +70,9 @@ pub struct PlacedLabel {
     pub colour: [f64; 3],
     pub opacity: f64,
     /// Screen-space bounding box of the quad in pixels: [x_min, y_min, x_max, y_max]
-    /// (continuous coordinates, pixel (0, 0) top-left; may extend past the image).
-    pub bbox: [f64; 4],
+    /// (continuous coordinates, pixel (0, 0) top-left; may extend past the image), or
+    /// `None` when a corner lies behind a perspective camera (no finite box exists).
+    pub bbox: Option<[f64; 4]>,
     /// Height of the text line on screen at the label's centre, in pixels.
     pub screen_height_px: f64,
 }
@@ -97,6 +101,7 @@ pub fn layout(labels: &[LabelSpec], cam: &Camera, first_mesh: u32) -> Result<(Ve
     let font = font();
     let (cam_right, cam_up, cam_eye) = camera_axes(cam);
     let mut bitmaps = Vec::with_capacity(labels.len());
+    let mut raster_px = Vec::with_capacity(labels.len());
     let mut placed = Vec::with_capacity(labels.len());
     for (i, l) in labels.iter().enumerate() {
         if let Some(c) = l.text.chars().find(|c| font.glyph_id(*c).0 == 0) {
@@ -129,7 +134,12 @@ pub fn layout(labels: &[LabelSpec], cam: &Camera, first_mesh: u32) -> Result<(Ve
             (Some(a), Some(b)) => ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt(),
             _ => 0.0,
         };
-        let px = (screen_height_px * OVERSAMPLE).clamp(MIN_RASTER_PX, MAX_RASTER_PX);
+        let mut px = (screen_height_px * OVERSAMPLE).clamp(MIN_RASTER_PX, MAX_RASTER_PX);
+        // Text width grows with the raster height; keep the line inside the atlas.
+        // The bitmap is ceil(px · advance) + 2 PAD wide.
+        let advance = text_advance(&font, &l.text).max(1e-6);
+        px = px.min((MAX_ATLAS_SIDE - 2 * PAD - 2) as f64 / advance).max(1.0);
+        raster_px.push(px);
         let bitmap = rasterise(&font, &l.text, px as f32);
         let width = l.height * bitmap.1 as f64 / bitmap.2 as f64;
         let w2 = right * (width / 2.0);
@@ -139,15 +149,13 @@ pub fn layout(labels: &[LabelSpec], cam: &Camera, first_mesh: u32) -> Result<(Ve
             centre + w2 - half,
             centre - w2 - half,
         ];
-        let mut bbox = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for c in &corners {
-            if let Some([x, y, _]) = project(*c) {
-                bbox = [bbox[0].min(x), bbox[1].min(y), bbox[2].max(x), bbox[3].max(y)];
-            }
-        }
-        if !bbox.iter().all(|v| v.is_finite()) {
-            bbox = [0.0; 4];
-        }
+        let projected: Option<Vec<[f64; 3]>> = corners.iter().map(|c| project(*c)).collect();
+        let bbox = projected.map(|ps| {
+            ps.iter().fold(
+                [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY],
+                |b, p| [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])],
+            )
+        });
         placed.push(PlacedLabel {
             text: l.text.clone(),
             mesh: first_mesh + i as u32,
@@ -160,6 +168,15 @@ pub fn layout(labels: &[LabelSpec], cam: &Camera, first_mesh: u32) -> Result<(Ve
             screen_height_px,
         });
         bitmaps.push(bitmap);
+    }
+    // Many tall labels together could exceed the atlas height: rasterise them all
+    // proportionally smaller then (their quads keep their size; only texels shrink).
+    let total: u32 = bitmaps.iter().map(|b| b.2).sum();
+    if total > MAX_ATLAS_SIDE {
+        let scale = MAX_ATLAS_SIDE as f64 / total as f64 * 0.95;
+        for ((l, px), b) in labels.iter().zip(&raster_px).zip(&mut bitmaps) {
+            *b = rasterise(&font, &l.text, ((px * scale).max(1.0)) as f32);
+        }
     }
     // Stack the bitmaps; each label's uv covers exactly its texels.
     let atlas_w = bitmaps.iter().map(|b| b.1).max().unwrap_or(0);
@@ -187,6 +204,22 @@ pub fn layout(labels: &[LabelSpec], cam: &Camera, first_mesh: u32) -> Result<(Ve
             coverage,
         },
     ))
+}
+
+/// Advance of the text per pixel of raster height (kerning included).
+fn text_advance(font: &FontRef<'_>, text: &str) -> f64 {
+    let scaled = font.as_scaled(PxScale::from(1000.0));
+    let mut pen = 0.0f32;
+    let mut previous = None;
+    for c in text.chars() {
+        let id = scaled.glyph_id(c);
+        if let Some(p) = previous {
+            pen += scaled.kern(p, id);
+        }
+        pen += scaled.h_advance(id);
+        previous = Some(id);
+    }
+    pen as f64 / 1000.0
 }
 
 /// Rasterises one line of text at `px` pixels per line height: (coverage, width, height).
@@ -255,7 +288,8 @@ mod tests {
         assert!(p.corners[0][0] < p.corners[1][0] && p.corners[0][1] > p.corners[3][1]);
         // 0.2 of the unit sphere's 2 units of height at 100 px is 10 px on screen.
         assert!((p.screen_height_px - 10.0).abs() < 1e-9, "{}", p.screen_height_px);
-        assert!(p.bbox[3] - p.bbox[1] > 9.9 && p.bbox[2] > p.bbox[0]);
+        let b = p.bbox.unwrap();
+        assert!(b[3] - b[1] > 9.9 && b[2] > b[0]);
         // Some ink, and none in the padding.
         assert!(atlas.coverage.iter().any(|c| *c > 200));
         assert_eq!(atlas.coverage_at([0.0, 0.0]), 0.0);
@@ -281,6 +315,34 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("labels[1].text"), "{e}");
+    }
+
+    #[test]
+    fn huge_and_many_labels_keep_the_atlas_within_its_limit() {
+        let mut big = label(&"W".repeat(64));
+        big.height = 1.9;
+        let many: Vec<LabelSpec> = (0..32).map(|_| big.clone()).collect();
+        let (_, atlas) = layout(&many, &camera(), 0).unwrap();
+        assert!(
+            atlas.width <= MAX_ATLAS_SIDE && atlas.height <= MAX_ATLAS_SIDE,
+            "{}×{}",
+            atlas.width,
+            atlas.height
+        );
+        assert!(atlas.coverage.iter().any(|c| *c > 0));
+    }
+
+    #[test]
+    fn a_label_behind_a_perspective_camera_has_no_bounding_box() {
+        let spec = CameraSpec {
+            projection: crate::spec::Projection::Perspective,
+            ..Default::default()
+        };
+        let cam = Camera::fit(&spec, [100, 100], [0.0; 3], 1.0);
+        let mut l = label("behind");
+        l.position = [0.0, 0.0, 10.0];
+        let (p, _) = layout(&[l], &cam, 0).unwrap();
+        assert_eq!(p[0].bbox, None);
     }
 
     #[test]

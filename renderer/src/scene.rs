@@ -95,7 +95,14 @@ impl Scene {
         spec.opacity = Some(effects.opacity.clone());
         spec.shading = Some(effects.shading.clone());
         if spec.layers.max.is_none() {
-            spec.layers.max = Some(spec.method.map(Method::max_layers).unwrap_or(16));
+            spec.layers.max = Some(match spec.method {
+                // An opaque model hides everything behind its first sample, but a label in
+                // front of it blends its anti-aliased edge with what lies behind: each label
+                // adds at most one sample in front, so 1 + labels layers are exact.
+                Some(Method::Opaque) => 1 + spec.labels.len() as u32,
+                Some(m) => m.max_layers(),
+                None => 16,
+            });
         }
         let needed = effects.lights_needed();
         match &spec.lights {

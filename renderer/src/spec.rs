@@ -478,7 +478,9 @@ pub enum Method {
     /// `probsum(curvature(sP=0.25), fog(dP=5))`, with NPR three-point shading (thesis
     /// fig. 4.8; its dP = 25 is in other units, see docs/effects.md).
     Ghosting,
-    /// Opaque and depth-tested: opacity 1, one layer, labels behind the surface hidden.
+    /// Opaque and depth-tested: opacity 1, one layer (one more per label, so that a
+    /// label in front blends its anti-aliased edges with the surface), labels behind the
+    /// surface hidden.
     Opaque,
 }
 

@@ -101,7 +101,7 @@ fn the_manifest_describes_every_label() {
         "{}",
         l.screen_height_px
     );
-    let [x0, y0, x1, y1] = l.bbox;
+    let [x0, y0, x1, y1] = l.bbox.expect("in front of the camera");
     assert!(
         x0 < x1 && y0 < y1 && x1 - x0 > 1.5 * (y1 - y0),
         "a wide word: {:?}",

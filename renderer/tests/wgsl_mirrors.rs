@@ -11,7 +11,7 @@ use diaphane_renderer::shading;
 use diaphane_renderer::spec::ShadingSpec;
 use glam::DVec3;
 
-const SLOTS: usize = 8;
+const SLOTS: usize = 12;
 
 /// One case: the formula's code and up to 7 vec4 of arguments.
 #[derive(Clone)]
@@ -26,13 +26,13 @@ const KERNEL: &str = r#"
 @group(0) @binding(0) var<storage, read> cases: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read_write> results: array<vec4<f32>>;
 
-fn arg(i: u32, k: u32) -> vec4<f32> { return cases[i * 8u + 1u + k]; }
+fn arg(i: u32, k: u32) -> vec4<f32> { return cases[i * 12u + 1u + k]; }
 
 @compute @workgroup_size(64)
 fn run(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if i >= arrayLength(&results) { return; }
-    let kind = u32(cases[i * 8u].x);
+    let kind = u32(cases[i * 12u].x);
     let a = arg(i, 0u);
     let b = arg(i, 1u);
     let c = arg(i, 2u);
@@ -63,6 +63,13 @@ fn run(@builtin(global_invocation_id) gid: vec3<u32>) {
         case 19u: { r = shade_npr(a.xyz, b.xyz, c.xyz, d.xyz, d.www, e.xyz, e.www, f.xyz, f.www, a.w, b.w > 0.5, c.w); }
         case 20u: { r.x = blinn_phong(a.xyz, b.xyz, c.xyz, a.w); }
         case 21u: { r.x = pow0(a.x, a.y); }
+        case 22u: {
+            var lights: array<Light, 8>;
+            lights[0] = Light(e, f);
+            lights[1] = Light(arg(i, 6u), arg(i, 7u));
+            lights[2] = Light(arg(i, 8u), arg(i, 9u));
+            r = lit(a.xyz, b.xyz, c.xyz, lights, u32(a.w), d.x, d.y, d.z, d.w);
+        }
         default: { r = vec3<f32>(-7.0); }
     }
     results[i] = vec4<f32>(r, 0.0);
@@ -237,6 +244,11 @@ fn cases() -> Vec<Case> {
                 (0.9, 1.0, 0.0, 3.0, 0.0),
                 (0.5, 0.0, 1.0, 1000.0, 100.0),
                 (1.0, 0.3, 0.3, 1.0, 1.0),
+                // Exponents beyond f32: (1000 |n·l|)^100 overflows; importance 1 and 0.5.
+                (1.0, 0.0, 0.0, 1000.0, 100.0),
+                (0.5, 0.0, 0.0, 1000.0, 100.0),
+                (0.999999, 0.0, 0.0, 10.0, 40.0),
+                (0.3, 0.0, 0.0, 1.5, 100.0),
             ] {
                 push(
                     14,
@@ -314,6 +326,62 @@ fn cases() -> Vec<Case> {
                     ],
                     want,
                     format!("npr {n:?} {l:?} specular={specular}"),
+                );
+            }
+        }
+    }
+    // Lambert and Phong over up to three lights, strong lights included (clamped).
+    for &n in &dirs {
+        for count in [0u32, 1, 3] {
+            for (amb, diff, spec, shin, rad) in [
+                (0.25f32, 0.75f32, 0.0f32, 1.0f32, 1.0f32),
+                (0.25, 0.75, 0.2, 32.0, 1.0),
+                (0.1, 0.9, 1.0, 4096.0, 1.0),
+                (0.25, 0.75, 0.2, 32.0, 100.0),
+            ] {
+                let base = [0.7f32, 0.4, 0.2];
+                let eye = dirs[2];
+                let light_dirs = [dirs[0], dirs[1], dirs[5]];
+                let lights: Vec<Light> = (0..count as usize)
+                    .map(|k| Light {
+                        direction: light_dirs[k].map(f),
+                        radiance: [f(rad) * 0.8, f(rad) * 0.9, f(rad)],
+                    })
+                    .collect();
+                let spec_model = if spec > 0.0 {
+                    ShadingSpec::Phong {
+                        ambient: f(amb),
+                        diffuse: f(diff),
+                        specular: f(spec),
+                        shininess: f(shin),
+                    }
+                } else {
+                    ShadingSpec::Lambert {
+                        ambient: f(amb),
+                        diffuse: f(diff),
+                    }
+                };
+                // The shader receives the normal already facing the eye.
+                let nv = v3(with_w(n, 0.0));
+                let ev = v3(with_w(eye, 0.0));
+                let nf = if nv.dot(ev) < 0.0 { n.map(|c| -c) } else { n };
+                let want = shading::shade(base.map(f), v3(with_w(nf, 0.0)), ev, &lights, &spec_model);
+                let mut args = vec![
+                    with_w(base, count as f32),
+                    with_w(nf, 0.0),
+                    with_w(eye, 0.0),
+                    [amb, diff, spec, shin],
+                ];
+                for k in 0..3 {
+                    let r = [rad * 0.8, rad * 0.9, rad, 0.0];
+                    args.push(with_w(light_dirs[k], 0.0));
+                    args.push(r);
+                }
+                push(
+                    22,
+                    args,
+                    want,
+                    format!("lit {n:?} lights={count} spec={spec} shin={shin} rad={rad}"),
                 );
             }
         }
@@ -410,4 +478,155 @@ fn every_wgsl_formula_matches_its_rust_mirror() {
     }
     eprintln!("{} cases, worst difference {worst:.2e}", cases.len());
     assert!(cases.len() > 1000);
+}
+
+/// The generated opacity expression of a plan (`EffectPlan::wgsl_opacity`), on the GPU
+/// over a grid of sample inputs, against `EffectPlan::eval_opacity`.
+#[test]
+fn generated_opacity_expressions_match_the_cpu_evaluation() {
+    use diaphane_renderer::SceneSpec;
+    use diaphane_renderer::effects::plan::{EffectPlan, SampleInputs};
+    let gpu = common::gpu();
+    let expressions = [
+        "base",
+        "importance",
+        "0.37",
+        "curvature(sP=0.25, depth_gain=10)",
+        "curvature(sP=0, depth_gain=1000)",
+        "light(sP=2)",
+        "three_point(sP=0.5)",
+        "distance(dP=7)",
+        "fog(dP=1000)",
+        "bruckner(dP=1000, sP=100)",
+        "bruckner(dP=2, sP=2.5)",
+        "probsum(curvature, fog, importance)",
+        "max(probsum(curvature(sP=0.25), fog(dP=25)), importance)",
+        "min(light, 0.8, base)",
+        "weighted(curvature, fog, importance, weights=[2, 0, 1e-6])",
+        "weighted(base, fog, weights=[0, 0])",
+        "einstein(bounded(light, distance), base)",
+        "dubois_prade(curvature, fog, alpha=0)",
+        "dubois_prade(max(base, importance), bruckner, alpha=0.7)",
+    ];
+    let dirs = [
+        unitv(0.0, 0.0, 1.0),
+        unitv(-0.4, 0.6, 1.0),
+        unitv(1.0, 1e-6, 0.0),
+        unitv(0.3, -0.9, 0.2),
+    ];
+    let lights: Vec<Light> = [unitv(-0.4, 0.6, 1.0), unitv(0.7, -0.2, 0.6), unitv(0.0, 0.4, -1.0)]
+        .iter()
+        .map(|d| Light {
+            direction: d.map(|c| c as f64),
+            radiance: [1.0; 3],
+        })
+        .collect();
+    let mut worst = 0.0f64;
+    let mut total = 0;
+    for expr in expressions {
+        let spec = SceneSpec::from_json(&format!(r#"{{"model": "m.obj", "opacity": "{expr}"}}"#)).unwrap();
+        let plan = EffectPlan::resolve(&spec);
+        let kernel = format!(
+            r#"
+struct Params {{ slots: array<vec4<f32>, 16> }}
+var<private> params: Params;
+{}
+@group(0) @binding(0) var<storage, read> cases: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read_write> results: array<vec4<f32>>;
+@compute @workgroup_size(64)
+fn run(@builtin(global_invocation_id) gid: vec3<u32>) {{
+    let i = gid.x;
+    if i >= arrayLength(&results) {{ return; }}
+    for (var k = 0u; k < 16u; k++) {{ params.slots[k] = cases[k]; }}
+    let b = 16u + i * 5u;
+    var c: Ctx;
+    c.normal = cases[b].xyz;
+    c.depth = cases[b].w;
+    c.key = cases[b + 1u].xyz;
+    c.next = cases[b + 1u].w;
+    c.fill = cases[b + 2u].xyz;
+    c.accumulated = cases[b + 2u].w;
+    c.rim = cases[b + 3u].xyz;
+    c.curv_normals = cases[b + 3u].w;
+    c.laplacian = cases[b + 4u].x;
+    c.opacity = cases[b + 4u].y;
+    c.importance = cases[b + 4u].z;
+    c.eye = vec3<f32>(0.0, 0.0, 1.0);
+    results[i] = vec4<f32>(sample_alpha(c), 0.0, 0.0, 0.0);
+}}
+"#,
+            plan.wgsl_opacity()
+        );
+        let mut data = vec![[0.0f32; 4]; 16];
+        for (k, v) in plan.slots().iter().enumerate() {
+            data[k / 4][k % 4] = *v;
+        }
+        let mut expect = Vec::new();
+        for &n in &dirs {
+            for depth in [0.0f32, 0.3, 1.0] {
+                for next in [-1.0f32, 0.0, 0.05, 1.0] {
+                    for acc in [0.0f32, 0.5, 1.0] {
+                        for curv in [0.0f32, 0.3, 1.0] {
+                            for lap in [0.0f32, 0.01, -0.2] {
+                                for importance in [0.0f32, 0.6, 1.0] {
+                                    let opacity = 0.5f32;
+                                    let l = &lights;
+                                    let lw = |k: usize, w: f32| {
+                                        [
+                                            l[k].direction[0] as f32,
+                                            l[k].direction[1] as f32,
+                                            l[k].direction[2] as f32,
+                                            w,
+                                        ]
+                                    };
+                                    data.push(with_w(n, depth));
+                                    data.push(lw(0, next));
+                                    data.push(lw(1, acc));
+                                    data.push(lw(2, curv));
+                                    data.push([lap, opacity, importance, 0.0]);
+                                    let s = SampleInputs {
+                                        normal: v3(with_w(n, 0.0)),
+                                        eye: DVec3::Z,
+                                        depth: depth as f64,
+                                        next: next as f64,
+                                        accumulated: acc as f64,
+                                        curv_normals: curv as f64,
+                                        laplacian: lap as f64,
+                                        colour: [0.5; 3],
+                                        opacity: opacity as f64,
+                                        importance: importance as f64,
+                                        fixed_opacity: false,
+                                        label_coverage: None,
+                                    };
+                                    expect.push(plan.eval_opacity(&s, &lights));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let source = format!("{LIBRARY_WGSL}\n{kernel}");
+        let out = gpu
+            .run_compute_for_tests(
+                &source,
+                "run",
+                bytemuck::cast_slice(&data),
+                expect.len() * 16,
+                expect.len() as u32,
+            )
+            .unwrap_or_else(|e| panic!("{expr}: {e}"));
+        let out: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&out);
+        for (k, (g, c)) in out.iter().zip(&expect).enumerate() {
+            let e = (g[0] as f64 - c).abs();
+            assert!(
+                g[0].is_finite() && e <= 1e-5,
+                "{expr} case {k}: GPU {} vs Rust {c}",
+                g[0]
+            );
+            worst = worst.max(e);
+        }
+        total += expect.len();
+    }
+    eprintln!("{total} expression cases, worst difference {worst:.2e}");
 }

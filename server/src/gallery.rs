@@ -150,6 +150,29 @@ fn figure_variants() -> Vec<(&'static str, &'static str, Vec<Value>)> {
                 .collect(),
         ),
         (
+            "Fig. 4.3",
+            "shape and depth combined: probsum, max, min, and max(probsum(…), importance)",
+            ["probsum", "max", "min"]
+                .iter()
+                .map(|op| json!({"opacity": format!("{op}(curvature(sP=0.25), fog(dP=5))"), "shading": npr}))
+                .chain([json!({"opacity": "max(probsum(curvature(sP=0.25), fog(dP=5)), importance)", "shading": npr})])
+                .collect(),
+        ),
+        (
+            "Fig. 4.4",
+            "NPR shading with distance fog, then with specular highlights from the key light (dP = 5, 12)",
+            [5, 12]
+                .iter()
+                .flat_map(|d| {
+                    let o = format!("fog(dP={d})");
+                    [
+                        json!({"opacity": o, "shading": npr}),
+                        json!({"opacity": o, "shading": {"model": "npr", "specular": true}}),
+                    ]
+                })
+                .collect(),
+        ),
+        (
             "Fig. 4.5",
             "distance fog alone, then with NPR shading, dP = 0, 2, 7",
             [0, 2, 7]

@@ -85,11 +85,32 @@ pub fn fog(next: f64, d_power: f64) -> f64 {
 
 /// Eq. 2.9–2.10, Bruckner's context-preserving opacity:
 /// `importance^((dP · |n·l| · (1 − depth) · (1 − accumulated))^sP)`.
+///
+/// The exponent `base^sP` can exceed any float (dP = 1000, sP = 100), and then
+/// `importance^∞` is `0^∞` or `1^∞`: so `importance ≥ 1` gives 1 before any power,
+/// and an exponent above e^80 (where every importance below 1 − 1e-30 gives 0 already)
+/// gives 0. Everything is decided on the inputs, before an operation could overflow.
 pub fn bruckner(importance: f64, n: DVec3, l: DVec3, depth: f64, accumulated: f64, d_power: f64, s_power: f64) -> f64 {
+    let importance = unit(importance);
+    if importance >= 1.0 {
+        return 1.0;
+    }
     let base = d_power * n.dot(l).abs() * (1.0 - unit(depth)) * (1.0 - unit(accumulated));
-    let exponent = pow0(base.max(0.0), s_power);
-    unit(pow0(unit(importance), exponent))
+    let exponent = if base > 0.0 && s_power != 0.0 {
+        // ln(base^sP), compared before exponentiating.
+        let log_exponent = s_power * base.ln();
+        if log_exponent > BRUCKNER_MAX_LOG_EXPONENT {
+            return 0.0;
+        }
+        log_exponent.exp()
+    } else {
+        pow0(base.max(0.0), s_power)
+    };
+    unit(pow0(importance, exponent))
 }
+
+/// ln of the largest exponent Bruckner's formula evaluates (e^80 ≈ 5.5e34 fits f32).
+pub const BRUCKNER_MAX_LOG_EXPONENT: f64 = 80.0;
 
 /// How strongly a sample is an edge: 0 below the curvature threshold, rising linearly
 /// to 1 at curvature 1.
@@ -184,6 +205,12 @@ mod tests {
             "sP = 0 makes the exponent 1"
         );
         assert_eq!(bruckner(0.5, n, l, 0.0, 0.0, 1000.0, 100.0), 0.0, "huge exponent");
+        assert_eq!(bruckner(1.0, n, l, 0.0, 0.0, 1000.0, 100.0), 1.0, "1^∞ is 1, not NaN");
+        assert_eq!(bruckner(0.0, n, l, 0.0, 0.0, 1000.0, 100.0), 0.0);
+        assert!(
+            bruckner(0.999, n, l, 0.0, 0.0, 1.5, 1.0) > 0.99,
+            "moderate exponents are exact"
+        );
     }
 
     #[test]

@@ -49,8 +49,11 @@ pub enum OpacityExpr {
     },
 }
 
-/// Largest number of nodes in an expression (parameters live in a fixed uniform array).
+/// Largest number of nodes in an expression.
 pub const MAX_NODES: usize = 32;
+/// Largest number of parameters (constants, cue parameters, weights, alphas) in an
+/// expression: they live in a fixed uniform array of the shade pass.
+pub const MAX_PARAMS: usize = 64;
 
 impl Cue {
     pub fn name(&self) -> &'static str {
@@ -152,6 +155,22 @@ impl OpacityExpr {
         out
     }
 
+    /// Parameters the expression stores (the shader reads each from a uniform slot).
+    pub fn param_count(&self) -> usize {
+        match self {
+            OpacityExpr::Constant(_) => 1,
+            OpacityExpr::Cue(c) => c.params().len(),
+            OpacityExpr::Op { op, args, .. } => {
+                let own = match op {
+                    Op::Weighted => args.len(),
+                    Op::DuboisPrade => 1,
+                    _ => 0,
+                };
+                own + args.iter().map(OpacityExpr::param_count).sum::<usize>()
+            }
+        }
+    }
+
     pub fn node_count(&self) -> usize {
         match self {
             OpacityExpr::Op { args, .. } => 1 + args.iter().map(OpacityExpr::node_count).sum::<usize>(),
@@ -200,6 +219,12 @@ impl OpacityExpr {
         let e = parse_value(v, path)?;
         if e.node_count() > MAX_NODES {
             return Err(format!("{path}: at most {MAX_NODES} nodes, got {}", e.node_count()));
+        }
+        if e.param_count() > MAX_PARAMS {
+            return Err(format!(
+                "{path}: at most {MAX_PARAMS} parameters (constants, cue parameters, weights), got {}",
+                e.param_count()
+            ));
         }
         Ok(e)
     }
@@ -278,7 +303,11 @@ fn make_op(
             ));
         }
         for (i, v) in w.iter().enumerate() {
-            check_range(path, &format!("weights[{i}]"), *v, (0.0, 1e6))?;
+            // 0, or in [1e-6, 1e6]: smaller weights would be f32 denormals on the GPU,
+            // which some drivers flush to zero.
+            if *v != 0.0 {
+                check_range(path, &format!("weights[{i}]"), *v, (1e-6, 1e6))?;
+            }
         }
         w
     } else {
@@ -526,8 +555,9 @@ impl<'de> Deserialize<'de> for OpacityExpr {
 mod tests {
     use super::*;
 
+    /// Goes through `from_json`, as a scene's string does, so the size limits apply.
     fn parse(s: &str) -> Result<OpacityExpr, String> {
-        parse_text(s, "opacity")
+        OpacityExpr::from_json(&Value::String(s.into()), "opacity")
     }
 
     #[test]
@@ -597,5 +627,12 @@ mod tests {
         assert!(e.contains("opacity.args[1].dP"), "{e}");
         let deep = (0..40).fold("base".to_string(), |acc, _| format!("max({acc})"));
         assert!(parse(&deep).is_err());
+        // 23 nodes, but 22 weights + 44 cue parameters: more than the uniform slots hold.
+        let wide = format!("weighted({})", vec!["curvature"; 22].join(", "));
+        let e = parse(&wide).unwrap_err();
+        assert!(e.contains("at most 64 parameters"), "{e}");
+        let e = parse("weighted(base, fog, weights=[1e-30, 1])").unwrap_err();
+        assert!(e.contains("weights[0]"), "{e}");
+        assert!(parse("weighted(base, fog, weights=[0, 1])").is_ok());
     }
 }

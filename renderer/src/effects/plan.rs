@@ -19,8 +19,9 @@ use super::ops::{self, Op};
 use crate::scene::Light;
 use crate::spec::{ColourSpec, EdgesSpec, Method, SceneSpec, ShadingSpec};
 
-/// Parameter slots of the opacity expression live in a uniform `array<vec4<f32>, 16>`.
-pub const MAX_SLOTS: usize = 64;
+/// Parameter slots of the opacity expression live in a uniform `array<vec4<f32>, 16>`;
+/// validation keeps every expression within them (`expr::MAX_PARAMS`).
+pub const MAX_SLOTS: usize = super::expr::MAX_PARAMS;
 
 /// Depth gain of the curvature measure used by chromadepth's curvature term (eq. 2.8).
 pub const CHROMA_DEPTH_GAIN: f64 = 10.0;

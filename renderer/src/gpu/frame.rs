@@ -66,7 +66,7 @@ pub(crate) struct Frame<'a> {
 }
 
 impl<'a> Frame<'a> {
-    pub fn new(r: &'a GpuRenderer, scene: &'a Scene, geometry: &'a GpuGeometry, capture: Capture) -> Frame<'a> {
+    pub fn new(r: &'a GpuRenderer, scene: &'a Scene, geometry: &'a GpuGeometry, capture: Capture) -> Result<Frame<'a>> {
         use wgpu::TextureUsages as U;
         let device = &r.device;
         let (width, height) = (scene.width(), scene.height());
@@ -122,6 +122,12 @@ impl<'a> Frame<'a> {
         // The glyph atlas (1×1 and empty without labels, to satisfy the layout).
         let atlas = &scene.atlas;
         let (aw, ah) = (atlas.width.max(1), atlas.height.max(1));
+        let max_side = r.device.limits().max_texture_dimension_2d;
+        if aw.max(ah) > max_side {
+            return Err(crate::error::RenderError::Limit(format!(
+                "the label atlas is {aw}×{ah}; this adapter allows {max_side}"
+            )));
+        }
         let atlas_texture = texture(
             "label atlas",
             wgpu::TextureFormat::R8Unorm,
@@ -287,7 +293,7 @@ impl<'a> Frame<'a> {
                 entry(3, out_f32.as_entire_binding()),
             ],
         );
-        let shade_pipeline = r.shade_pipeline(&scene.effects, capture.layers);
+        let shade_pipeline = r.shade_pipeline(&scene.effects, capture.layers)?;
         let occlusion = device.create_query_set(&wgpu::QuerySetDescriptor {
             label: Some("layer fragments"),
             ty: wgpu::QueryType::Occlusion,
@@ -326,7 +332,7 @@ impl<'a> Frame<'a> {
                 rb("next readback", 4, wgpu::TextureAspect::All),
             ]
         });
-        Frame {
+        Ok(Frame {
             r,
             scene,
             geometry,
@@ -357,7 +363,7 @@ impl<'a> Frame<'a> {
             query_read,
             captures,
             capture,
-        }
+        })
     }
 
     pub fn encoder(&self) -> wgpu::CommandEncoder {

@@ -12,7 +12,6 @@ mod readback;
 pub mod shader;
 mod uniforms;
 
-use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -94,6 +93,9 @@ struct GpuGeometry {
 /// captured decide what is compiled (`shader::shade_source`).
 type ShadeKey = (String, bool);
 
+/// Shade-pass variants kept compiled (a server fed arbitrary specs stays bounded).
+const SHADE_CACHE: usize = 64;
+
 /// Geometry cache size: models a render worker keeps on the GPU.
 const GEOMETRY_CACHE: usize = 8;
 
@@ -110,7 +112,7 @@ pub struct GpuRenderer {
     shade_pipeline_layout: wgpu::PipelineLayout,
     peel: [wgpu::RenderPipeline; 2],
     resolve: [wgpu::RenderPipeline; 2],
-    shade: Mutex<HashMap<ShadeKey, wgpu::ComputePipeline>>,
+    shade: Mutex<Vec<(ShadeKey, wgpu::ComputePipeline)>>,
     finish: [wgpu::ComputePipeline; 2],
     geometry: Mutex<Vec<(String, Arc<GpuGeometry>)>>,
 }
@@ -358,7 +360,7 @@ impl GpuRenderer {
             shade_pipeline_layout,
             peel,
             resolve,
-            shade: Mutex::new(HashMap::new()),
+            shade: Mutex::new(Vec::new()),
             finish,
             geometry: Mutex::new(Vec::new()),
         })
@@ -379,12 +381,19 @@ impl GpuRenderer {
     }
 
     /// The shade pipeline of `plan`, compiled on first use and cached by structure.
-    fn shade_pipeline(&self, plan: &EffectPlan, capture: bool) -> wgpu::ComputePipeline {
+    /// The shade pipeline of `plan`, compiled on first use and cached by structure (the
+    /// least recently used of more than `SHADE_CACHE` variants is dropped). A variant
+    /// that fails to compile is an error and is not cached.
+    fn shade_pipeline(&self, plan: &EffectPlan, capture: bool) -> Result<wgpu::ComputePipeline> {
         let key: ShadeKey = (plan.key(), capture);
         let mut cache = self.shade.lock().expect("pipeline cache poisoned");
-        if let Some(p) = cache.get(&key) {
-            return p.clone();
+        if let Some(pos) = cache.iter().position(|(k, _)| *k == key) {
+            let entry = cache.remove(pos);
+            let p = entry.1.clone();
+            cache.push(entry);
+            return Ok(p);
         }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("shade (generated)"),
             source: wgpu::ShaderSource::Wgsl(shader::shade_source(plan, capture).into()),
@@ -397,8 +406,14 @@ impl GpuRenderer {
             compilation_options: Default::default(),
             cache: None,
         });
-        cache.insert(key, pipeline.clone());
-        pipeline
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Gpu(format!("compiling the shade pass for {}: {e}", key.0)));
+        }
+        if cache.len() >= SHADE_CACHE {
+            cache.remove(0);
+        }
+        cache.push((key, pipeline.clone()));
+        Ok(pipeline)
     }
 
     fn geometry(&self, scene: &Scene) -> Result<(Arc<GpuGeometry>, bool)> {
@@ -564,7 +579,7 @@ impl GpuRenderer {
         let mut timings = StageTimings::default();
         let upload_start = Instant::now();
         let (geometry, cached) = self.geometry(scene)?;
-        let f = Frame::new(self, scene, &geometry, capture);
+        let f = Frame::new(self, scene, &geometry, capture)?;
         // Nothing runs until the first submission; this is the staging of buffers.
         timings.upload_ms = if cached {
             0.0

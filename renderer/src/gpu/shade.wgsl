@@ -6,11 +6,7 @@
 // neighbouring pixel; one without depth cues never reads the next layer.
 // Rust mirrors: effects::plan::EffectPlan::sample and composite::Accum::under.
 
-struct Light {
-    direction: vec4<f32>,
-    radiance: vec4<f32>,
-}
-
+// `Light` is defined in the library (effects.wgsl).
 struct Params {
     width: u32,
     height: u32,
@@ -40,21 +36,7 @@ struct Material {
     extra: vec4<f32>,
 }
 
-// What the opacity expression and the colour pipeline read about a sample.
-struct Ctx {
-    normal: vec3<f32>,
-    eye: vec3<f32>,
-    key: vec3<f32>,
-    fill: vec3<f32>,
-    rim: vec3<f32>,
-    depth: f32,
-    next: f32,
-    accumulated: f32,
-    curv_normals: f32,
-    laplacian: f32,
-    opacity: f32,
-    importance: f32,
-}
+// `Ctx`, what the opacity expression reads about a sample, is in the library.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> materials: array<Material>;
@@ -87,20 +69,6 @@ fn to_eye(p: vec3<f32>) -> vec3<f32> {
         return normalize_or(-p, vec3<f32>(0.0, 0.0, 1.0));
     }
     return vec3<f32>(0.0, 0.0, 1.0);
-}
-
-// Ambient + diffuse over every light (Lambert), plus Blinn–Phong highlights (Phong).
-fn lit(base: vec3<f32>, n: vec3<f32>, eye: vec3<f32>, ambient: f32, diffuse: f32, specular: f32, shininess: f32) -> vec3<f32> {
-    var d = vec3<f32>(0.0);
-    var s = vec3<f32>(0.0);
-    for (var i = 0u; i < params.light_count; i++) {
-        let l = params.lights[i];
-        d += l.radiance.rgb * max(dot(n, l.direction.xyz), 0.0);
-        if specular > 0.0 {
-            s += l.radiance.rgb * blinn_phong(n, l.direction.xyz, eye, shininess);
-        }
-    }
-    return base * (ambient + diffuse * d) + specular * s;
 }
 
 // #if NEXT
@@ -178,7 +146,8 @@ fn shade_layer(@builtin(global_invocation_id) gid: vec3<u32>) {
 // #endif
         // Two-sided: a surface seen from behind is lit as if it faced the viewer.
         let n = select(c.normal, -c.normal, dot(c.normal, c.eye) < 0.0);
-        var rgb = //{{SHADE_CALL}};
+        // Every shading function returns [0, 1] (edges below mix a clamped colour).
+        var rgb = clamp(//{{SHADE_CALL}}, vec3<f32>(0.0), vec3<f32>(1.0));
         var a = m.colour.a;
         if m.extra.y == 0.0 {
             a = sample_alpha(c);

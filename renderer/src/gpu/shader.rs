@@ -62,10 +62,13 @@ pub fn flags(plan: &EffectPlan, capture: bool) -> Vec<&'static str> {
 fn shade_call(plan: &EffectPlan) -> String {
     match plan.shading {
         ShadingSpec::Unlit {} => "unit3(base)".into(),
-        ShadingSpec::Lambert { .. } => "lit(base, n, c.eye, params.shading.x, params.shading.y, 0.0, 1.0)".into(),
-        ShadingSpec::Phong { .. } => {
-            "lit(base, n, c.eye, params.shading.x, params.shading.y, params.shading.z, params.shading.w)".into()
+        ShadingSpec::Lambert { .. } => {
+            "lit(base, n, c.eye, params.lights, params.light_count, params.shading.x, params.shading.y, 0.0, 1.0)"
+                .into()
         }
+        ShadingSpec::Phong { .. } => "lit(base, n, c.eye, params.lights, params.light_count, params.shading.x, \
+                                      params.shading.y, params.shading.z, params.shading.w)"
+            .into(),
         ShadingSpec::Gooch { .. } => {
             "shade_gooch(base, n, c.key, params.shading.x, params.shading.y, params.shading.z, params.shading.w)".into()
         }
