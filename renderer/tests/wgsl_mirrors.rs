@@ -28,6 +28,10 @@ const KERNEL: &str = r#"
 
 fn arg(i: u32, k: u32) -> vec4<f32> { return cases[i * 12u + 1u + k]; }
 
+// The lights of the library's `lit()`, set per case.
+var<private> harness_lights: array<Light, 8>;
+fn scene_light(i: u32) -> Light { return harness_lights[i]; }
+
 @compute @workgroup_size(64)
 fn run(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
@@ -64,11 +68,10 @@ fn run(@builtin(global_invocation_id) gid: vec3<u32>) {
         case 20u: { r.x = blinn_phong(a.xyz, b.xyz, c.xyz, a.w); }
         case 21u: { r.x = pow0(a.x, a.y); }
         case 22u: {
-            var lights: array<Light, 8>;
-            lights[0] = Light(e, f);
-            lights[1] = Light(arg(i, 6u), arg(i, 7u));
-            lights[2] = Light(arg(i, 8u), arg(i, 9u));
-            r = lit(a.xyz, b.xyz, c.xyz, lights, u32(a.w), d.x, d.y, d.z, d.w);
+            harness_lights[0] = Light(e, f);
+            harness_lights[1] = Light(arg(i, 6u), arg(i, 7u));
+            harness_lights[2] = Light(arg(i, 8u), arg(i, 9u));
+            r = lit(a.xyz, b.xyz, c.xyz, u32(a.w), d.x, d.y, d.z, d.w);
         }
         default: { r = vec3<f32>(-7.0); }
     }
@@ -530,6 +533,8 @@ fn generated_opacity_expressions_match_the_cpu_evaluation() {
             r#"
 struct Params {{ slots: array<vec4<f32>, 16> }}
 var<private> params: Params;
+// Opacity expressions never light anything; the library's `lit()` needs the function.
+fn scene_light(i: u32) -> Light {{ return Light(vec4<f32>(0.0), vec4<f32>(0.0)); }}
 {}
 @group(0) @binding(0) var<storage, read> cases: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read_write> results: array<vec4<f32>>;

@@ -183,13 +183,16 @@ struct Light {
 }
 
 // Ambient + diffuse over the first `count` lights (Lambert), plus Blinn–Phong
-// highlights (Phong); clamped to [0, 1].
-fn lit(base: vec3<f32>, n: vec3<f32>, eye: vec3<f32>, lights: array<Light, 8>, count: u32,
+// highlights (Phong); clamped to [0, 1]. The lights come from `scene_light(i)`, which the
+// module that includes this library defines (the shade pass reads its uniform, the
+// harness its own array). Passing the array by value instead copies 8 lights into every
+// invocation's private memory, which made Phong shading four times slower on lavapipe.
+fn lit(base: vec3<f32>, n: vec3<f32>, eye: vec3<f32>, count: u32,
        ambient: f32, diffuse: f32, specular: f32, shininess: f32) -> vec3<f32> {
     var d = vec3<f32>(0.0);
     var s = vec3<f32>(0.0);
     for (var i = 0u; i < min(count, 8u); i++) {
-        let l = lights[i];
+        let l = scene_light(i);
         d += l.radiance.rgb * max(dot(n, l.direction.xyz), 0.0);
         if specular > 0.0 {
             s += l.radiance.rgb * blinn_phong(n, l.direction.xyz, eye, shininess);

@@ -28,6 +28,11 @@ struct Params {
     slots: array<vec4<f32>, 16>,
 }
 
+// The lights of the library's `lit()`.
+fn scene_light(i: u32) -> Light {
+    return params.lights[i];
+}
+
 struct Material {
     // rgb = base colour, a = opacity
     colour: vec4<f32>,

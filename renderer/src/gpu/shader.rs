@@ -63,10 +63,9 @@ fn shade_call(plan: &EffectPlan) -> String {
     match plan.shading {
         ShadingSpec::Unlit {} => "unit3(base)".into(),
         ShadingSpec::Lambert { .. } => {
-            "lit(base, n, c.eye, params.lights, params.light_count, params.shading.x, params.shading.y, 0.0, 1.0)"
-                .into()
+            "lit(base, n, c.eye, params.light_count, params.shading.x, params.shading.y, 0.0, 1.0)".into()
         }
-        ShadingSpec::Phong { .. } => "lit(base, n, c.eye, params.lights, params.light_count, params.shading.x, \
+        ShadingSpec::Phong { .. } => "lit(base, n, c.eye, params.light_count, params.shading.x, \
                                       params.shading.y, params.shading.z, params.shading.w)"
             .into(),
         ShadingSpec::Gooch { .. } => {
