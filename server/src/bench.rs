@@ -250,18 +250,38 @@ mod tests {
         assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
         assert!(median(vec![]).is_nan());
     }
+
+    /// What the bench's last column reports, checked without a GPU: every effect written
+    /// out as off compiles to the baseline's shader and its budget, and every effect on
+    /// compiles to something else (otherwise the row would measure nothing).
+    #[test]
+    fn effects_switched_off_compile_to_the_baseline() {
+        let root = ModelRoot::new(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."));
+        let scenes = effect_scenes(&root, "models/bunny.obj", 64).unwrap();
+        let key = scenes.baseline.effects.key();
+        for ((v, on), off) in scenes.variants.iter().zip(&scenes.on).zip(&scenes.off) {
+            assert_eq!(off.effects.key(), key, "{} off", v.name);
+            assert_eq!(off.layer_budget(), scenes.baseline.layer_budget(), "{} off", v.name);
+            assert!(off.labels.is_empty(), "{} off", v.name);
+            // Labels change the geometry, not the shader.
+            assert!(on.effects.key() != key || !on.labels.is_empty(), "{} on", v.name);
+        }
+    }
 }
 
 /// One row of `diaphane bench effects`.
 #[derive(Clone, Debug, Serialize)]
 pub struct EffectCase {
     pub effect: String,
+    /// The fields that turn the effect on …
     pub spec: String,
+    /// … and those that turn it off explicitly.
+    pub off_spec: String,
     /// Median wall time of a render with the effect on (ms).
     pub on_ms: f64,
     /// Median GPU time of the shade passes with the effect on (timestamp queries).
     pub on_shade_ms: Option<f64>,
-    /// The same scene with the effect's field removed: median wall time (ms).
+    /// The same scene with the effect switched off explicitly: median wall time (ms).
     pub off_ms: f64,
     /// … and the median GPU time of its shade passes.
     pub off_shade_ms: Option<f64>,
@@ -269,29 +289,59 @@ pub struct EffectCase {
     pub off_is_baseline_shader: bool,
 }
 
-/// The effects `bench effects` measures, as spec fields over the classic baseline.
-pub fn effect_variants() -> Vec<(&'static str, serde_json::Value)> {
+/// One effect `bench effects` measures: spec fields over the classic baseline that
+/// turn it on, and the fields a scene writes to turn it off explicitly.
+pub struct EffectVariant {
+    pub name: &'static str,
+    pub on: serde_json::Value,
+    pub off: serde_json::Value,
+}
+
+/// The effects `bench effects` measures. "Off" is written out (`"edges": null`,
+/// `"selective_transparency": false`, …) rather than left to the defaults, so the table
+/// shows that a scene which names an effect and switches it off pays nothing for it.
+pub fn effect_variants() -> Vec<EffectVariant> {
     use serde_json::json;
+    let v = |name, on, off| EffectVariant { name, on, off };
+    let base = || json!({"opacity": "base"});
+    let phong = || json!({"shading": {"model": "phong"}});
     vec![
-        ("curvature cue", json!({"opacity": "curvature"})),
-        ("light cue", json!({"opacity": "light"})),
-        ("three-point cue", json!({"opacity": "three_point"})),
-        ("linear distance cue", json!({"opacity": "distance(dP=5)"})),
-        ("fog cue", json!({"opacity": "fog"})),
-        ("Bruckner", json!({"opacity": "bruckner"})),
-        (
+        v("curvature cue", json!({"opacity": "curvature"}), base()),
+        v("light cue", json!({"opacity": "light"}), base()),
+        v("three-point cue", json!({"opacity": "three_point"}), base()),
+        v("linear distance cue", json!({"opacity": "distance(dP=5)"}), base()),
+        v("fog cue", json!({"opacity": "fog"}), base()),
+        v("Bruckner", json!({"opacity": "bruckner"}), base()),
+        v(
             "ghosting expression",
             json!({"opacity": "max(probsum(curvature, fog), importance)"}),
+            base(),
         ),
-        ("Gooch shading", json!({"shading": {"model": "gooch"}})),
-        ("NPR shading", json!({"shading": {"model": "npr"}})),
-        ("NPR + specular", json!({"shading": {"model": "npr", "specular": true}})),
-        ("edges", json!({"edges": {}})),
-        ("chromadepth", json!({"colour": {"mode": "chromadepth"}})),
-        ("attention", json!({"colour": {"mode": "attention"}})),
-        ("selective transparency", json!({"selective_transparency": true})),
+        v("Gooch shading", json!({"shading": {"model": "gooch"}}), phong()),
+        v("NPR shading", json!({"shading": {"model": "npr"}}), phong()),
+        v(
+            "NPR + specular",
+            json!({"shading": {"model": "npr", "specular": true}}),
+            phong(),
+        ),
+        v("edges", json!({"edges": {}}), json!({"edges": null})),
+        v(
+            "chromadepth",
+            json!({"colour": {"mode": "chromadepth"}}),
+            json!({"colour": null}),
+        ),
+        v(
+            "attention",
+            json!({"colour": {"mode": "attention"}}),
+            json!({"colour": null}),
+        ),
+        v(
+            "selective transparency",
+            json!({"selective_transparency": true}),
+            json!({"selective_transparency": false}),
+        ),
         // Placed at the model's centre and in front of it by `bench_effects`.
-        ("two labels", json!({"labels": []})),
+        v("two labels", json!({"labels": []}), json!({"labels": []})),
     ]
 }
 
@@ -306,13 +356,15 @@ pub struct EffectBaseline {
     pub shade_ms: Option<f64>,
 }
 
-pub fn bench_effects(
-    gpu: &GpuRenderer,
-    models: &ModelRoot,
-    model: &str,
-    size: u32,
-    repeat: usize,
-) -> Result<(EffectBaseline, Vec<EffectCase>)> {
+/// The scenes `bench effects` renders: the baseline, and each variant on and off.
+pub struct EffectScenes {
+    pub baseline: Scene,
+    pub variants: Vec<EffectVariant>,
+    pub on: Vec<Scene>,
+    pub off: Vec<Scene>,
+}
+
+pub fn effect_scenes(models: &ModelRoot, model: &str, size: u32) -> Result<EffectScenes> {
     let base = bench_spec(model, size, 64)?;
     let base_json = serde_json::to_value(&base)?;
     let scene_of = |extra: &serde_json::Value| -> Result<Scene> {
@@ -325,20 +377,37 @@ pub fn bench_effects(
     let baseline = scene_of(&serde_json::json!({}))?;
     let (c, r) = baseline.model.bounding_sphere();
     let mut variants = effect_variants();
-    for (name, extra) in &mut variants {
-        if *name == "two labels" {
-            *extra = serde_json::json!({"labels": [
+    for variant in &mut variants {
+        if variant.name == "two labels" {
+            variant.on = serde_json::json!({"labels": [
                 {"text": "front label", "position": [c[0], c[1], c[2] + 0.8 * r], "height": r / 6.0},
                 {"text": "inside", "position": c, "height": r / 6.0}
             ]});
         }
     }
-    let on: Vec<Scene> = variants.iter().map(|(_, e)| scene_of(e)).collect::<Result<_>>()?;
-    // "Off": the field removed, which is what a scene that does not ask for it has.
-    let off: Vec<Scene> = variants
-        .iter()
-        .map(|_| scene_of(&serde_json::json!({})))
-        .collect::<Result<_>>()?;
+    let on = variants.iter().map(|v| scene_of(&v.on)).collect::<Result<_>>()?;
+    let off = variants.iter().map(|v| scene_of(&v.off)).collect::<Result<_>>()?;
+    Ok(EffectScenes {
+        baseline,
+        variants,
+        on,
+        off,
+    })
+}
+
+pub fn bench_effects(
+    gpu: &GpuRenderer,
+    models: &ModelRoot,
+    model: &str,
+    size: u32,
+    repeat: usize,
+) -> Result<(EffectBaseline, Vec<EffectCase>)> {
+    let EffectScenes {
+        baseline,
+        variants,
+        on,
+        off,
+    } = effect_scenes(models, model, size)?;
     let mut base_t = Vec::new();
     let mut on_t = vec![Vec::new(); variants.len()];
     let mut on_shade = vec![Vec::new(); variants.len()];
@@ -375,9 +444,10 @@ pub fn bench_effects(
     let cases = variants
         .iter()
         .enumerate()
-        .map(|(i, (name, extra))| EffectCase {
-            effect: name.to_string(),
-            spec: extra.to_string(),
+        .map(|(i, v)| EffectCase {
+            effect: v.name.to_string(),
+            spec: v.on.to_string(),
+            off_spec: v.off.to_string(),
             on_ms: median(on_t[i].clone()),
             on_shade_ms: (!on_shade[i].is_empty()).then(|| median(on_shade[i].clone())),
             off_ms: median(off_t[i].clone()),
@@ -398,19 +468,20 @@ pub fn effects_markdown(b: &EffectBaseline, cases: &[EffectCase], adapter: &str)
     let mut s = format!(
         "Adapter: {adapter}. Baseline (classic transparency, Phong): {:.1} ms per render (median absolute \
          deviation {:.1} ms), shade passes {} ms on the GPU.\n\n\
-         | effect | on: ms | on − baseline | on: shade ms (GPU) | off: ms | off − baseline | off: shade ms (GPU) | off compiles to the baseline shader |\n\
-         |---|---:|---:|---:|---:|---:|---:|---|\n",
+         | effect | on: ms | on − baseline | on: shade ms (GPU) | off, written as | off: ms | off − baseline | off: shade ms (GPU) | off compiles to the baseline shader |\n\
+         |---|---:|---:|---:|---|---:|---:|---:|---|\n",
         b.ms,
         b.mad_ms,
         f(b.shade_ms)
     );
     for c in cases {
         s += &format!(
-            "| {} | {:.1} | {:+.1} | {} | {:.1} | {:+.1} | {} | {} |\n",
+            "| {} | {:.1} | {:+.1} | {} | `{}` | {:.1} | {:+.1} | {} | {} |\n",
             c.effect,
             c.on_ms,
             c.on_ms - b.ms,
             f(c.on_shade_ms),
+            c.off_spec,
             c.off_ms,
             c.off_ms - b.ms,
             f(c.off_shade_ms),

@@ -289,7 +289,13 @@ fn run(cli: Cli) -> Result<()> {
                     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)
                 );
                 if let Some(path) = json {
-                    std::fs::write(&path, serde_json::to_string_pretty(&cases)?)?;
+                    let doc = serde_json::json!({
+                        "adapter": gpu.adapter().label(),
+                        "command": format!("diaphane bench effects --model {model} --size {size} --repeat {repeat}"),
+                        "baseline": base,
+                        "cases": cases,
+                    });
+                    std::fs::write(&path, serde_json::to_string_pretty(&doc)?)?;
                 }
                 Ok(())
             }
