@@ -183,3 +183,37 @@ fn parameters_do_not_recompile_and_structures_do() {
     .unwrap();
     assert_eq!(gpu.compiled_shade_variants(), 3, "capturing is a variant of its own");
 }
+
+/// Neighbour-reading effects at the image border: zoomed in, the model crosses all four
+/// edges, where the GPU's clamped loads and the reference's clamped indices must agree
+/// (a neighbour outside the image is the sample itself, so the border is not a crease).
+#[test]
+fn curvature_and_edges_at_the_image_border() {
+    let camera = r#", "camera": {"yaw_deg": 30, "pitch_deg": 15, "zoom": 3}"#;
+    for (name, extra) in [
+        (
+            "curvature at the border",
+            r#", "opacity": "curvature(sP=1, depth_gain=30)""#,
+        ),
+        ("edges at the border", r#", "edges": {"threshold": 0.3}"#),
+        (
+            "chromadepth curvature at the border",
+            r#", "colour": {"mode": "chromadepth", "curvature_weight": 1}"#,
+        ),
+    ] {
+        let g = check(name, &format!("{camera}{extra}"));
+        let (w, h) = (120usize, 100usize);
+        let first = &g.stack.as_ref().unwrap().layers[0];
+        let covered = |x: usize, y: usize| first.rgba[y * w + x][3] > 0.0;
+        // The case is a border case only if the model really reaches every edge.
+        assert!(
+            (0..w).any(|x| covered(x, 0)) && (0..w).any(|x| covered(x, h - 1)),
+            "{name}"
+        );
+        assert!(
+            (0..h).any(|y| covered(0, y)) && (0..h).any(|y| covered(w - 1, y)),
+            "{name}"
+        );
+        assert!(first.rgba.iter().all(|c| c.iter().all(|v| v.is_finite())), "{name}");
+    }
+}

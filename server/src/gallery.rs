@@ -36,6 +36,9 @@ pub struct SectionPlan {
 pub struct Card {
     pub title: String,
     pub params: String,
+    /// What the renderer made of the spec: the opacity expression with every parameter,
+    /// the shading model and the layer budget (empty when the card failed).
+    pub resolved: String,
     pub dir: String,
     pub error: Option<String>,
     pub width: u32,
@@ -185,10 +188,17 @@ fn figure_variants() -> Vec<(&'static str, &'static str, Vec<Value>)> {
         ),
         (
             "Fig. 4.6",
-            "Bruckner's context-preserving opacity with NPR shading, dP = 1, 2, 3, sP = 2.5",
-            [1, 2, 3]
+            "Bruckner's context-preserving opacity, dP = 1, 2, 3, sP = 2.5; first row Phong, second row NPR, \
+             each after its reference (classic transparency with the same shading)",
+            [json!({"model": "phong"}), npr.clone()]
                 .iter()
-                .map(|d| json!({"opacity": format!("bruckner(dP={d}, sP=2.5)"), "shading": npr}))
+                .flat_map(|shading| {
+                    std::iter::once(json!({"shading": shading})).chain(
+                        [1, 2, 3]
+                            .iter()
+                            .map(move |d| json!({"opacity": format!("bruckner(dP={d}, sP=2.5)"), "shading": shading})),
+                    )
+                })
                 .collect(),
         ),
         (
@@ -356,6 +366,42 @@ pub fn effect_sections(
     Ok(sections)
 }
 
+/// The resolved opacity, shading and budget of a scene, in the spec's own syntax, so a
+/// card shows the parameters a preset or default filled in.
+pub fn resolved_summary(scene: &Scene) -> String {
+    let spec = &scene.spec;
+    let mut parts = vec![
+        format!(
+            "opacity {}",
+            spec.opacity
+                .as_ref()
+                .map(|o| o.to_text())
+                .unwrap_or_else(|| "base".into())
+        ),
+        format!(
+            "shading {}",
+            spec.shading
+                .as_ref()
+                .and_then(|s| serde_json::to_string(s).ok())
+                .unwrap_or_else(|| "default".into())
+        ),
+        format!("budget {} layers", scene.layer_budget()),
+    ];
+    if let Some(e) = &spec.edges {
+        parts.push(format!("edges {}", serde_json::to_string(e).unwrap_or_default()));
+    }
+    if let Some(c) = &spec.colour {
+        parts.push(format!("colour {}", serde_json::to_string(c).unwrap_or_default()));
+    }
+    if spec.selective_transparency {
+        parts.push("selective transparency".into());
+    }
+    if !spec.labels.is_empty() {
+        parts.push(format!("{} labels", spec.labels.len()));
+    }
+    parts.join(" · ")
+}
+
 /// Renders every card into `out/<section>/<n>/` and writes `out/index.html`. A card that
 /// fails shows its error; the others still render.
 pub fn gallery(
@@ -378,14 +424,18 @@ pub fn gallery(
                     .map_err(anyhow::Error::from)
                     .and_then(|s| Ok(Scene::resolve(s, models)?)),
             };
-            let result = scene.and_then(|scene| render_to_dir(&scene, engine, &out.join(&dir)));
+            let result = scene.and_then(|scene| {
+                let resolved = resolved_summary(&scene);
+                render_to_dir(&scene, engine, &out.join(&dir)).map(|m| (m, resolved))
+            });
             let ms = started.elapsed().as_secs_f64() * 1e3;
             cards.push(match result {
-                Ok(m) => {
+                Ok((m, resolved)) => {
                     let s = m.layer_stats;
                     Card {
                         title: card.title,
                         params: card.params,
+                        resolved,
                         dir: dir.clone(),
                         error: None,
                         width: m.width,
@@ -410,6 +460,7 @@ pub fn gallery(
                         title: card.title,
                         params: card.params,
                         dir,
+                        resolved: String::new(),
                         error: Some(format!("{e:#}")),
                         width: 0,
                         height: 0,

@@ -294,6 +294,25 @@ fn the_effects_gallery_has_every_method_cue_and_figure() {
     ] {
         assert!(html.contains(needle), "{needle} missing from the gallery");
     }
+    // Under each card, what the presets resolved to: the ghosting preset's expression with
+    // every parameter, the opaque preset's budget (one layer and one per label).
+    for resolved in [
+        "opacity probsum(curvature(sP=0.25, depth_gain=10), fog(dP=5))",
+        "opacity 1 · shading",
+        "budget 3 layers · 2 labels",
+        "opacity bruckner(dP=3, sP=2.5)",
+    ] {
+        assert!(html.contains(resolved), "{resolved:?} missing from the gallery");
+    }
+    // Fig. 4.6: a reference and three Bruckner cards in each of its two rows.
+    let fig46 = html
+        .split("id=\"fig46\"")
+        .nth(1)
+        .unwrap()
+        .split("<section")
+        .next()
+        .unwrap();
+    assert_eq!(fig46.matches("<figure").count(), 8);
     assert!(!html.contains("failed"));
 }
 

@@ -213,6 +213,40 @@ impl OpacityExpr {
         }
     }
 
+    /// The tree in the string syntax, every parameter written out (what the gallery
+    /// prints under a card). `from_json` of the text gives the same tree back: Rust
+    /// prints the shortest decimal that reads back to the same `f64`.
+    pub fn to_text(&self) -> String {
+        let list = |items: &[f64]| items.iter().map(f64::to_string).collect::<Vec<_>>().join(", ");
+        match self {
+            OpacityExpr::Constant(v) => v.to_string(),
+            OpacityExpr::Cue(c) => {
+                let params = c.params();
+                if params.is_empty() {
+                    c.name().to_string()
+                } else {
+                    let kv: Vec<String> = params.iter().map(|(k, v, _)| format!("{k}={v}")).collect();
+                    format!("{}({})", c.name(), kv.join(", "))
+                }
+            }
+            OpacityExpr::Op {
+                op,
+                args,
+                weights,
+                alpha,
+            } => {
+                let mut parts: Vec<String> = args.iter().map(OpacityExpr::to_text).collect();
+                if *op == Op::Weighted {
+                    parts.push(format!("weights=[{}]", list(weights)));
+                }
+                if *op == Op::DuboisPrade {
+                    parts.push(format!("alpha={alpha}"));
+                }
+                format!("{}({})", op.name(), parts.join(", "))
+            }
+        }
+    }
+
     /// Parses the JSON form (or a string in the expression syntax); `path` is used in
     /// error messages.
     pub fn from_json(v: &Value, path: &str) -> Result<OpacityExpr, String> {
@@ -554,6 +588,51 @@ impl<'de> Deserialize<'de> for OpacityExpr {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// Small random trees within the limits, every operator and cue with random parameters.
+    fn arb_expr() -> impl Strategy<Value = OpacityExpr> {
+        let leaf = prop_oneof![
+            (0.0..=1.0f64).prop_map(OpacityExpr::Constant),
+            (0..Cue::NAMES.len(), 0.0..=100.0f64, 0.0..=1000.0f64).prop_map(|(i, sp, dp)| {
+                let mut c = Cue::by_name(Cue::NAMES[i]).unwrap();
+                c.set("sP", sp);
+                c.set("dP", dp);
+                OpacityExpr::Cue(c)
+            }),
+        ];
+        leaf.prop_recursive(3, 16, 3, |inner| {
+            (0..Op::ALL.len(), prop::collection::vec(inner, 1..4), 0.0..=1.0f64).prop_flat_map(|(i, args, alpha)| {
+                let n = args.len();
+                let op = Op::ALL[i];
+                // Dubois–Prade takes exactly two arguments.
+                let args = if op == Op::DuboisPrade {
+                    vec![args[0].clone(), args[n - 1].clone()]
+                } else {
+                    args
+                };
+                let n = args.len();
+                prop::collection::vec(prop_oneof![Just(0.0), 1e-6..=1e6f64], n).prop_map(move |weights| {
+                    OpacityExpr::Op {
+                        op,
+                        args: args.clone(),
+                        weights: if op == Op::Weighted { weights } else { Vec::new() },
+                        alpha: if op == Op::DuboisPrade { alpha } else { 0.5 },
+                    }
+                })
+            })
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn text_form_reads_back_to_the_same_tree(e in arb_expr()) {
+            prop_assume!(e.param_count() <= MAX_PARAMS && e.node_count() <= MAX_NODES);
+            let text = e.to_text();
+            let back = parse(&text).map_err(|err| TestCaseError::fail(format!("{text}: {err}")))?;
+            prop_assert_eq!(back, e, "{}", text);
+        }
+    }
 
     /// Goes through `from_json`, as a scene's string does, so the size limits apply.
     fn parse(s: &str) -> Result<OpacityExpr, String> {
