@@ -40,8 +40,10 @@ pub struct Rendered<'a> {
     pub stack: &'a LayerStack,
     pub stats: LayerStats,
     pub renderer: RendererInfo,
-    /// Stage name → milliseconds, as measured by the renderer.
-    pub timings: Vec<(String, f64)>,
+    /// Stage name → milliseconds, as measured by the renderer; `None` records no
+    /// timings at all (not even the encoding's), so that the same render writes the same
+    /// manifest bytes (study packages).
+    pub timings: Option<Vec<(String, f64)>>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -282,10 +284,12 @@ pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
     let encode_ms = start.elapsed().as_secs_f64() * 1e3;
 
     let mut timings_ms = serde_json::Map::new();
-    for (k, v) in &r.timings {
-        timings_ms.insert(k.clone(), serde_json::json!(round3(*v)));
+    if let Some(timings) = &r.timings {
+        for (k, v) in timings {
+            timings_ms.insert(k.clone(), serde_json::json!(round3(*v)));
+        }
+        timings_ms.insert("encode".into(), serde_json::json!(round3(encode_ms)));
     }
-    timings_ms.insert("encode".into(), serde_json::json!(round3(encode_ms)));
     let cam = &scene.camera;
     let (centre, radius) = scene.model.bounding_sphere();
     let manifest = Manifest {

@@ -23,6 +23,13 @@ pub fn load_scene(spec_path: &Path, models: &ModelRoot) -> Result<Scene> {
 
 /// Renders `scene` with `engine` and writes the 2.5D stack into `out`.
 pub fn render_to_dir(scene: &Scene, engine: &Engine<'_>, out: &Path) -> Result<Manifest> {
+    render_to_dir_with(scene, engine, out, true)
+}
+
+/// As [`render_to_dir`]; without `timings` the manifest leaves them out, so that the
+/// same scene on the same adapter writes the same bytes (study packages).
+pub fn render_to_dir_with(scene: &Scene, engine: &Engine<'_>, out: &Path, timings: bool) -> Result<Manifest> {
+    let keep = timings;
     let total = Instant::now();
     let manifest = match engine {
         Engine::Gpu(gpu) => {
@@ -59,7 +66,7 @@ pub fn render_to_dir(scene: &Scene, engine: &Engine<'_>, out: &Path) -> Result<M
                         strategy: "gpu-depth-peeling".into(),
                         adapter: Some(gpu.adapter().clone()),
                     },
-                    timings,
+                    timings: keep.then_some(timings),
                 },
             )?
         }
@@ -79,7 +86,7 @@ pub fn render_to_dir(scene: &Scene, engine: &Engine<'_>, out: &Path) -> Result<M
                         strategy: "cpu-reference".into(),
                         adapter: None,
                     },
-                    timings: vec![("bvh_build".into(), build_ms), ("ray_cast".into(), img.cast_ms)],
+                    timings: keep.then(|| vec![("bvh_build".into(), build_ms), ("ray_cast".into(), img.cast_ms)]),
                 },
             )?
         }

@@ -54,6 +54,31 @@ fn surface_name() -> String {
 }
 
 impl Catalogue {
+    /// Generates the catalogue's models whose files are missing (what `make models`
+    /// does), each written beside its target and renamed, so that a concurrent reader
+    /// never sees half a file. Tests call it so that `cargo test` alone works on a
+    /// fresh checkout.
+    pub fn ensure_generated(&self, dir: &Path) -> Result<()> {
+        for entry in &self.models {
+            let path = entry.path(dir);
+            if path.exists() {
+                continue;
+            }
+            let Some(recipe) = entry.recipe.as_ref() else {
+                return Err(RenderError::Model {
+                    file: path,
+                    line: None,
+                    message: "missing, and the catalogue has no recipe to generate it".into(),
+                });
+            };
+            let text = recipe.generate(dir, entry)?;
+            let tmp = path.with_extension(format!("obj.tmp{}", std::process::id()));
+            std::fs::write(&tmp, text).map_err(|e| RenderError::io(&tmp, e))?;
+            std::fs::rename(&tmp, &path).map_err(|e| RenderError::io(&path, e))?;
+        }
+        Ok(())
+    }
+
     /// Reads and checks a catalogue: every path stays inside the catalogue's directory
     /// and every recipe's parameters are in range.
     pub fn load(path: &Path) -> Result<Catalogue> {

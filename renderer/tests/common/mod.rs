@@ -39,18 +39,7 @@ pub fn ensure_models() {
     if *done {
         return;
     }
-    let dir = repo_root().join("models");
-    for entry in catalogue().models {
-        let path = entry.path(&dir);
-        if !path.exists() {
-            let recipe = entry.recipe.as_ref().expect("a missing model must have a recipe");
-            let text = recipe.generate(&dir, &entry).unwrap();
-            // Write beside and rename, so that a concurrent reader never sees half a file.
-            let tmp = path.with_extension(format!("obj.tmp{}", std::process::id()));
-            std::fs::write(&tmp, text).unwrap();
-            std::fs::rename(&tmp, &path).unwrap();
-        }
-    }
+    catalogue().ensure_generated(&repo_root().join("models")).unwrap();
     *done = true;
 }
 
