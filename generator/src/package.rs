@@ -1,0 +1,323 @@
+//! The study package: `study.json`, the file a study is created from and exported to.
+//!
+//! Its scenes keep the spirit of the thesis's format (sec. 2.6.1: `id`, `modelName`,
+//! `normalMap`, `methods`, `gaugePosition`, `leftText`, `rightText`, `closer`) and add
+//! what Diaphane needs to render and score them: the full scene spec (without a
+//! method: the server renders each method from it on demand), the task, and the exact
+//! ground truth. Field order is fixed by the structs and numbers print in their
+//! shortest round-trip form, so equal packages are equal bytes.
+
+use std::collections::BTreeMap;
+
+use diaphane_renderer::SceneSpec;
+use diaphane_renderer::spec::Method;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{GenerateError, Result};
+use crate::recipe::Recipe;
+
+/// `format` of every package this version writes and reads.
+pub const FORMAT: &str = "diaphane-study/1";
+
+/// Largest `study.json` an import reads (a package with thousands of scenes is far
+/// smaller).
+pub const MAX_PACKAGE_BYTES: usize = 64 << 20;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyPackage {
+    pub format: String,
+    /// Short name for URLs (`/s/{slug}`): lower-case letters, digits and dashes.
+    pub slug: String,
+    pub title: String,
+    /// The Diaphane version and the recipe that made the package.
+    pub generator: GeneratorInfo,
+    pub models: Vec<ModelInfo>,
+    /// The methods (levels of the between-subject factor), in presentation order of
+    /// the Latin-square rows' method index.
+    pub methods: Vec<Method>,
+    pub scenes: Vec<PackageScene>,
+    pub text_trials: Vec<TextTrial>,
+    /// Scenes that could not be made fair (only with `skip_unfair`; otherwise the
+    /// generator fails instead).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<Rejection>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeneratorInfo {
+    pub diaphane: String,
+    pub recipe: Recipe,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelInfo {
+    /// The model's name in the package (`modelName` of its scenes): the file's stem.
+    pub name: String,
+    /// The OBJ file, relative to the model root.
+    pub file: String,
+    /// blake3 of the file's bytes when the package was made.
+    pub blake3: String,
+    pub triangles: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Task {
+    Shape,
+    Depth,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    Left,
+    Right,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct View {
+    pub yaw_deg: f64,
+    pub pitch_deg: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+pub struct PackageScene {
+    pub id: String,
+    pub task: Task,
+    /// A practice scene (shown after the task's instructions, not scored).
+    pub practice: bool,
+    pub model_name: String,
+    pub view: View,
+    /// The scene without a method; each method's stimulus is this spec with `method`
+    /// set.
+    pub spec: SceneSpec,
+    /// Method name → pre-rendered composite, relative to the package (present only
+    /// when the package was made with images).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub methods: BTreeMap<String, String>,
+    /// The first surface's normals (thesis `normalMap`), when rendered.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_map: Option<String>,
+    /// Gauge positions in pixels (column, row from the top left); the gauge sits at
+    /// the pixel's centre. Shape scenes only.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gauge_position: Vec<Pixel>,
+    /// Depth scenes: the texts of the label on the left and on the right of the
+    /// screen, and which of the two is closer to the model's visible surface.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_text: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub right_text: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closer: Option<Side>,
+    pub truth: Truth,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pixel {
+    pub x: u32,
+    pub y: u32,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Truth {
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gauges: Vec<GaugeTruth>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub labels: Vec<LabelTruth>,
+}
+
+/// The exact answer at a gauge point, from the reference ray caster.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaugeTruth {
+    pub x: u32,
+    pub y: u32,
+    /// Unit view-space normal (+x right, +y up, +z towards the viewer).
+    pub normal: [f64; 3],
+    /// Thesis eq. 2.13 and 2.12, in degrees.
+    pub slant_deg: f64,
+    pub tilt_deg: f64,
+    /// View depth of the surface point (fitted units: the model's bounding sphere has
+    /// radius 1).
+    pub depth: f64,
+    /// Distance in pixels to the nearest outline, occluding contour or image border.
+    pub edge_distance_px: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabelTruth {
+    pub text: String,
+    /// Depth scenes: which side of the screen the label is on; absent for the label of
+    /// a shape scene (the one its text trial asks for).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub side: Option<Side>,
+    /// The pixel the label is centred on.
+    pub anchor: Pixel,
+    /// Screen-space box [x_min, y_min, x_max, y_max] in pixels.
+    pub bbox: [f64; 4],
+    pub screen_height_px: f64,
+    /// View depth of the label and of the model's visible surface under its centre.
+    pub depth: f64,
+    pub surface_depth: f64,
+    /// |depth − surface_depth|: the distance the depth task asks about.
+    pub surface_distance: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TextTrial {
+    pub id: String,
+    /// The scene whose label the participant retypes.
+    pub scene: String,
+    pub text: String,
+}
+
+/// A scene the generator could not make fair, and why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rejection {
+    pub scene: String,
+    pub reason: String,
+}
+
+impl StudyPackage {
+    /// The canonical bytes of `study.json`: pretty-printed, with a final newline.
+    pub fn to_json_bytes(&self) -> Vec<u8> {
+        let mut v = serde_json::to_vec_pretty(self).expect("a package always serialises");
+        v.push(b'\n');
+        v
+    }
+
+    /// Parses and checks a package (an import): format, slug, unique ids, every scene
+    /// spec valid, every answer consistent with its scene.
+    pub fn from_json(text: &str) -> Result<StudyPackage> {
+        if text.len() > MAX_PACKAGE_BYTES {
+            return Err(GenerateError::Package(format!(
+                "study.json is {} bytes; at most {MAX_PACKAGE_BYTES}",
+                text.len()
+            )));
+        }
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let package: StudyPackage = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            GenerateError::Package(format!("at {path}: {}", e.into_inner()))
+        })?;
+        package.check()?;
+        Ok(package)
+    }
+
+    pub fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(GenerateError::Package(m));
+        if self.format != FORMAT {
+            return bad(format!("format is {:?}; this Diaphane reads {FORMAT:?}", self.format));
+        }
+        check_slug(&self.slug)?;
+        if self.methods.is_empty() {
+            return bad("methods: at least one method is needed".into());
+        }
+        let mut ids = std::collections::BTreeSet::new();
+        let models: std::collections::BTreeSet<&str> = self.models.iter().map(|m| m.name.as_str()).collect();
+        for (i, s) in self.scenes.iter().enumerate() {
+            let at = format!("scenes[{i}] ({})", s.id);
+            if !ids.insert(s.id.as_str()) {
+                return bad(format!("{at}: the id is used twice"));
+            }
+            if !models.contains(s.model_name.as_str()) {
+                return bad(format!("{at}: modelName {:?} is not among the models", s.model_name));
+            }
+            s.spec
+                .validate()
+                .map_err(|e| GenerateError::Package(format!("{at}.spec: {e}")))?;
+            if s.spec.method.is_some() {
+                return bad(format!(
+                    "{at}.spec: must not set a method (each method is applied to it)"
+                ));
+            }
+            match s.task {
+                Task::Shape => {
+                    if s.gauge_position.is_empty() || s.gauge_position.len() != s.truth.gauges.len() {
+                        return bad(format!(
+                            "{at}: a shape scene needs gauge positions, each with its truth"
+                        ));
+                    }
+                    for (p, t) in s.gauge_position.iter().zip(&s.truth.gauges) {
+                        let [w, h] = s.spec.size;
+                        if p.x >= w || p.y >= h || (p.x, p.y) != (t.x, t.y) {
+                            return bad(format!(
+                                "{at}: gauge ({}, {}) is outside the image or disagrees with its truth",
+                                p.x, p.y
+                            ));
+                        }
+                        let n = t.normal;
+                        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                        if !((len - 1.0).abs() < 1e-6) || !(n[2] > 0.0) {
+                            return bad(format!(
+                                "{at}: the normal at ({}, {}) is not a unit vector facing the viewer",
+                                p.x, p.y
+                            ));
+                        }
+                    }
+                }
+                Task::Depth => {
+                    let (Some(l), Some(r), Some(c)) = (&s.left_text, &s.right_text, s.closer) else {
+                        return bad(format!("{at}: a depth scene needs leftText, rightText and closer"));
+                    };
+                    let side = |sd: Side| s.truth.labels.iter().find(|t| t.side == Some(sd));
+                    let (Some(lt), Some(rt)) = (side(Side::Left), side(Side::Right)) else {
+                        return bad(format!("{at}: the truth needs a left and a right label"));
+                    };
+                    if &lt.text != l || &rt.text != r {
+                        return bad(format!("{at}: leftText/rightText disagree with the labels' truth"));
+                    }
+                    let truly = if lt.surface_distance < rt.surface_distance {
+                        Side::Left
+                    } else {
+                        Side::Right
+                    };
+                    if lt.surface_distance == rt.surface_distance || truly != c {
+                        return bad(format!("{at}: closer is {c:?} but the labels' distances say otherwise"));
+                    }
+                }
+            }
+        }
+        for (i, t) in self.text_trials.iter().enumerate() {
+            let Some(scene) = self.scenes.iter().find(|s| s.id == t.scene) else {
+                return bad(format!("text_trials[{i}]: no scene {:?}", t.scene));
+            };
+            if !scene.spec.labels.iter().any(|l| l.text == t.text) {
+                return bad(format!(
+                    "text_trials[{i}]: scene {:?} has no label {:?}",
+                    t.scene, t.text
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A slug names a study in URLs and file names: 1–64 of `a-z`, `0-9`, `-`, starting
+/// with a letter or digit.
+pub fn check_slug(slug: &str) -> Result<()> {
+    let ok = !slug.is_empty()
+        && slug.len() <= 64
+        && slug
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-')
+        && !slug.starts_with('-');
+    if ok {
+        Ok(())
+    } else {
+        Err(GenerateError::Package(format!(
+            "slug {slug:?} must be 1–64 characters of a-z, 0-9 and '-', not starting with '-'"
+        )))
+    }
+}

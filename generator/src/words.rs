@@ -1,0 +1,91 @@
+//! Label texts: the bundled word list (`generator/assets/words.txt`, public domain),
+//! dealt from a deck shuffled by the recipe's seed, so that no word repeats within a
+//! package until the list is exhausted (then the deck is reshuffled).
+
+use crate::rng::Stream;
+
+static WORDS: &str = include_str!("../assets/words.txt");
+
+/// The words of the bundled list, in file order.
+pub fn all() -> Vec<&'static str> {
+    WORDS
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect()
+}
+
+pub struct Deck {
+    rng: Stream,
+    cards: Vec<&'static str>,
+}
+
+impl Deck {
+    pub fn new(seed: u64) -> Deck {
+        Deck {
+            rng: Stream::new(seed, "words"),
+            cards: Vec::new(),
+        }
+    }
+
+    pub fn draw(&mut self) -> String {
+        if self.cards.is_empty() {
+            let mut cards = all();
+            self.rng.shuffle(&mut cards);
+            // Dealt from the end.
+            cards.reverse();
+            self.cards = cards;
+        }
+        self.cards.pop().expect("the word list is not empty").to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one_letter_apart(a: &str, b: &str) -> bool {
+        a.len() == b.len() && a.bytes().zip(b.bytes()).filter(|(x, y)| x != y).count() == 1
+    }
+
+    #[test]
+    fn the_list_keeps_its_promises() {
+        let words = all();
+        assert!(words.len() >= 150, "{}", words.len());
+        for (i, a) in words.iter().enumerate() {
+            assert!(
+                (4..=8).contains(&a.len()) && a.bytes().all(|b| b.is_ascii_lowercase()),
+                "{a}"
+            );
+            for b in &words[i + 1..] {
+                assert_ne!(a, b);
+                assert!(!a.starts_with(b) && !b.starts_with(a), "{a} / {b}");
+                assert!(!one_letter_apart(a, b), "{a} / {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_deck_deals_every_word_once_before_repeating() {
+        let n = all().len();
+        let mut deck = Deck::new(3);
+        let mut seen: Vec<String> = (0..n).map(|_| deck.draw()).collect();
+        seen.sort();
+        seen.dedup();
+        assert_eq!(seen.len(), n);
+        // And the same seed deals the same order.
+        let a: Vec<String> = (0..5)
+            .map({
+                let mut d = Deck::new(9);
+                move |_| d.draw()
+            })
+            .collect();
+        let b: Vec<String> = (0..5)
+            .map({
+                let mut d = Deck::new(9);
+                move |_| d.draw()
+            })
+            .collect();
+        assert_eq!(a, b);
+    }
+}

@@ -1,0 +1,363 @@
+//! The generator against independent computations: the exact reference at every gauge
+//! point, a brute-force distance to the silhouette, brute-force ray casting from each
+//! label to the surface on every shipped model, and byte-identical reruns.
+
+use std::path::PathBuf;
+use std::sync::{Arc, OnceLock};
+
+use diaphane_generator::*;
+use diaphane_renderer::modelgen::Catalogue;
+use diaphane_renderer::spec::Method;
+use diaphane_renderer::{ModelRoot, Reference, Scene};
+use glam::DVec3;
+
+fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn models() -> &'static ModelRoot {
+    static ROOT: OnceLock<ModelRoot> = OnceLock::new();
+    ROOT.get_or_init(|| {
+        let root = repo_root();
+        Catalogue::load(&root.join("models/catalogue.json"))
+            .unwrap()
+            .ensure_generated(&root.join("models"))
+            .unwrap();
+        ModelRoot::new(root)
+    })
+}
+
+fn recipe(json: serde_json::Value) -> Recipe {
+    Recipe::from_json(&json.to_string()).unwrap()
+}
+
+fn bunny_and_gramicidin() -> &'static StudyPackage {
+    static P: OnceLock<StudyPackage> = OnceLock::new();
+    P.get_or_init(|| {
+        let r = recipe(serde_json::json!({
+            "models": ["models/bunny.obj", "models/gramicidin.obj"],
+            "views": 2, "gauges": 4, "label_pairs": 2, "seed": 11, "size": [320, 320]
+        }));
+        generate(&r, models()).unwrap()
+    })
+}
+
+fn model_of(p: &StudyPackage, s: &PackageScene) -> Arc<diaphane_renderer::geometry::Model> {
+    let file = &p.models.iter().find(|m| m.name == s.model_name).unwrap().file;
+    models().load(file).unwrap()
+}
+
+#[test]
+fn the_package_has_what_the_recipe_asked_for() {
+    let p = bunny_and_gramicidin();
+    let tests: Vec<_> = p.scenes.iter().filter(|s| !s.practice).collect();
+    let shape = tests.iter().filter(|s| s.task == Task::Shape).count();
+    let depth = tests.iter().filter(|s| s.task == Task::Depth).count();
+    assert_eq!((shape, depth), (2 * 2, 2 * 2 * 2));
+    assert!(
+        tests
+            .iter()
+            .filter(|s| s.task == Task::Shape)
+            .all(|s| s.gauge_position.len() == 4)
+    );
+    assert_eq!(p.text_trials.len(), 4);
+    let practice: Vec<_> = p.scenes.iter().filter(|s| s.practice).map(|s| s.task).collect();
+    assert_eq!(practice, vec![Task::Shape, Task::Depth]);
+    // The practice view is none of the test views.
+    let pv = &p.scenes.iter().find(|s| s.practice).unwrap().view;
+    assert!(tests.iter().all(|s| &s.view != pv));
+    assert!(p.skipped.is_empty());
+}
+
+#[test]
+fn ground_truth_matches_the_exact_reference_at_every_point() {
+    let p = bunny_and_gramicidin();
+    let mut checked = 0;
+    for s in p.scenes.iter().filter(|s| s.task == Task::Shape) {
+        let model = model_of(p, s);
+        for method in [Method::Classic, Method::Ghosting] {
+            let mut spec = s.spec.clone();
+            spec.method = Some(method);
+            let scene = Scene::with_model(spec, model.clone()).unwrap();
+            let reference = Reference::new(&scene);
+            for g in &s.truth.gauges {
+                let first = reference.samples(g.x as f64 + 0.5, g.y as f64 + 0.5)[0];
+                assert!(
+                    (first.mesh as usize) < model.meshes.len(),
+                    "{}: a label covers the gauge",
+                    s.id
+                );
+                let n = first.normal;
+                assert!(
+                    (n - DVec3::from(g.normal)).length() < 1e-12,
+                    "{} ({}, {})",
+                    s.id,
+                    g.x,
+                    g.y
+                );
+                assert!((first.view_depth - g.depth).abs() < 1e-12);
+                // Slant and tilt as the thesis defines them (eq. 2.12, 2.13).
+                assert!((n.z.acos().to_degrees() - g.slant_deg).abs() < 1e-9);
+                assert!((n.y.atan2(n.x).to_degrees() - g.tilt_deg).abs() < 1e-9);
+                assert!(g.slant_deg <= p.generator.recipe.fairness.max_slant_deg);
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 2 * (4 * 4 + 2));
+}
+
+/// Distance in pixels to the nearest pixel that is off the model or an edge,
+/// by brute force (independent of the generator's distance transform).
+fn brute_distance(map: &SurfaceMap, x: i64, y: i64) -> f64 {
+    let mut best = f64::INFINITY;
+    for j in 0..map.width * map.height {
+        if map.edge[j] || map.first[j].is_none() {
+            let (qx, qy) = ((j % map.width) as f64, (j / map.width) as f64);
+            best = best.min(((qx - x as f64).powi(2) + (qy - y as f64).powi(2)).sqrt());
+        }
+    }
+    let border = (x + 1).min(map.width as i64 - x).min(y + 1).min(map.height as i64 - y) as f64;
+    best.min(border)
+}
+
+#[test]
+fn a_gauge_moved_toward_the_silhouette_is_rejected_once_it_violates_the_margin() {
+    let p = bunny_and_gramicidin();
+    let fairness = &p.generator.recipe.fairness;
+    let margin = fairness.silhouette_margin_px;
+    let mut rejections = 0;
+    for s in p.scenes.iter().filter(|s| s.task == Task::Shape) {
+        let mut plain = s.spec.clone();
+        plain.labels.clear();
+        let scene = Scene::with_model(plain, model_of(p, s)).unwrap();
+        let map = SurfaceMap::new(&scene);
+        let boxes: Vec<[f64; 4]> = s.truth.labels.iter().map(|l| l.bbox).collect();
+        for g in &s.truth.gauges {
+            let (x0, y0) = (g.x as i64, g.y as i64);
+            assert!(brute_distance(&map, x0, y0) >= margin);
+            assert!((brute_distance(&map, x0, y0) - g.edge_distance_px).abs() < 1e-9);
+            // The nearest edge pixel, and a walk toward it one pixel at a time.
+            let target = (0..map.width * map.height)
+                .filter(|&j| map.edge[j] || map.first[j].is_none())
+                .min_by(|&a, &b| {
+                    let d = |j: usize| ((j % map.width) as f64 - x0 as f64).hypot((j / map.width) as f64 - y0 as f64);
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap();
+            let (tx, ty) = ((target % map.width) as i64, (target / map.width) as i64);
+            let (mut x, mut y) = (x0, y0);
+            let mut rejected = false;
+            while (x, y) != (tx, ty) {
+                // One pixel along the longer axis of the remaining way.
+                if (tx - x).abs() >= (ty - y).abs() {
+                    x += (tx - x).signum();
+                } else {
+                    y += (ty - y).signum();
+                }
+                let d = brute_distance(&map, x, y);
+                let verdict = check_gauge(&map, x, y, &boxes, fairness);
+                if d < margin {
+                    assert!(
+                        matches!(
+                            verdict,
+                            Err(GaugeProblem::NearSilhouette) | Err(GaugeProblem::NotOnModel)
+                        ),
+                        "{} ({x}, {y}) at {d:.2} px must be rejected, got {verdict:?}",
+                        s.id
+                    );
+                    rejected = true;
+                    break;
+                }
+                assert_ne!(
+                    verdict,
+                    Err(GaugeProblem::NearSilhouette),
+                    "{} ({x}, {y}) at {d:.2} px",
+                    s.id
+                );
+            }
+            assert!(
+                rejected,
+                "{}: the walk from ({x0}, {y0}) never crossed the margin",
+                s.id
+            );
+            rejections += 1;
+        }
+    }
+    assert_eq!(rejections, 4 * 4 + 2);
+}
+
+/// Every intersection parameter of the line `o + t·d` (any t) with the model's
+/// triangles, by brute force in model coordinates (Möller–Trumbore, no BVH).
+fn line_hits(model: &diaphane_renderer::geometry::Model, o: DVec3, d: DVec3) -> Vec<f64> {
+    let mut ts = Vec::new();
+    for mesh in &model.meshes {
+        for t in &mesh.triangles {
+            let [a, b, c] = t.map(|i| DVec3::from(mesh.positions[i as usize].map(f64::from)));
+            let (e1, e2) = (b - a, c - a);
+            let p = d.cross(e2);
+            let det = e1.dot(p);
+            if det.abs() < 1e-300 {
+                continue;
+            }
+            let s = o - a;
+            let u = s.dot(p) / det;
+            let q = s.cross(e1);
+            let v = d.dot(q) / det;
+            if u < 0.0 || v < 0.0 || u + v > 1.0 {
+                continue;
+            }
+            ts.push(e2.dot(q) / det);
+        }
+    }
+    ts
+}
+
+#[test]
+fn depth_answers_hold_by_ray_casting_from_each_label_on_every_shipped_model() {
+    let cat = Catalogue::load(&repo_root().join("models/catalogue.json")).unwrap();
+    let files: Vec<String> = cat.models.iter().map(|m| format!("models/{}", m.file)).collect();
+    assert!(files.len() >= 5);
+    let r = recipe(serde_json::json!({
+        "models": files, "views": 1, "gauges": 0, "label_pairs": 2, "seed": 5, "size": [512, 512]
+    }));
+    let p = generate(&r, models()).unwrap();
+    let mut pairs = 0;
+    for s in p.scenes.iter().filter(|s| s.task == Task::Depth) {
+        let model = model_of(&p, s);
+        let scene = Scene::with_model(s.spec.clone(), model.clone()).unwrap();
+        let mv = scene.camera.model_view();
+        let to_model = mv.inverse();
+        // Towards the eye, in model coordinates, and the model → fitted length scale.
+        let towards_eye = to_model.transform_vector3(DVec3::Z).normalize();
+        let scale = mv.transform_vector3(towards_eye).length();
+        let distance = |text: &str| {
+            let label = s.spec.labels.iter().find(|l| l.text == text).unwrap();
+            let o = DVec3::from(label.position);
+            let hits = line_hits(&model, o, towards_eye);
+            // The visible surface is the hit nearest the eye: the largest t.
+            let front = hits.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            assert!(front.is_finite(), "{}: no surface under {text}", s.id);
+            let d = front.abs() * scale;
+            let truth = s.truth.labels.iter().find(|l| l.text == text).unwrap();
+            assert!(
+                (d - truth.surface_distance).abs() < 1e-6,
+                "{} {text}: ray cast {d} vs package {}",
+                s.id,
+                truth.surface_distance
+            );
+            d
+        };
+        let (l, r) = (
+            distance(s.left_text.as_ref().unwrap()),
+            distance(s.right_text.as_ref().unwrap()),
+        );
+        let closer = if l < r { Side::Left } else { Side::Right };
+        assert_eq!(Some(closer), s.closer, "{}", s.id);
+        assert!((l - r).abs() >= p.generator.recipe.fairness.depth_margin, "{}", s.id);
+        // Left is left on screen.
+        let lb = s.truth.labels.iter().find(|t| t.side == Some(Side::Left)).unwrap().bbox;
+        let rb = s
+            .truth
+            .labels
+            .iter()
+            .find(|t| t.side == Some(Side::Right))
+            .unwrap()
+            .bbox;
+        assert!(lb[2] < rb[0]);
+        pairs += 1;
+    }
+    assert_eq!(pairs, (files.len() + 1) * 2 - 1, "two per model and one practice pair");
+}
+
+/// Equal texts, or a failure that shows the first line that differs (not two megabytes
+/// of bytes).
+fn assert_same_text(a: &str, b: &str) {
+    if let Some((i, (x, y))) = a.lines().zip(b.lines()).enumerate().find(|(_, (x, y))| x != y) {
+        panic!("line {}: {x:?} vs {y:?}", i + 1);
+    }
+    assert_eq!(a.len(), b.len(), "one text is a prefix of the other");
+}
+
+#[test]
+fn the_same_recipe_and_seed_give_the_same_bytes() {
+    let r = recipe(serde_json::json!({
+        "models": ["models/suzanne.obj"], "views": 2, "gauges": 3, "label_pairs": 1, "seed": 42, "size": [200, 200]
+    }));
+    let text = |p: &StudyPackage| String::from_utf8(p.to_json_bytes()).unwrap();
+    let a = text(&generate(&r, models()).unwrap());
+    let b = text(&generate(&r, models()).unwrap());
+    assert_same_text(&a, &b);
+    let mut other = r.clone();
+    other.seed = 43;
+    assert_ne!(a, text(&generate(&other, models()).unwrap()));
+    // And the bytes read back as the same package.
+    let back = StudyPackage::from_json(&a).unwrap();
+    assert_same_text(&text(&back), &a);
+}
+
+#[test]
+fn a_scene_that_cannot_be_fair_is_reported_not_emitted() {
+    let mut r = recipe(serde_json::json!({
+        "models": ["models/bunny.obj"], "views": 1, "gauges": 4, "label_pairs": 1, "seed": 1, "size": [256, 256]
+    }));
+    // Four gauges 300 px apart cannot fit in a 256 px image.
+    r.fairness.gauge_spacing_px = 300.0;
+    r.fairness.attempts = 20;
+    match generate(&r, models()) {
+        Err(GenerateError::Unfair(rejected)) => {
+            let ids: Vec<&str> = rejected.iter().map(|x| x.scene.as_str()).collect();
+            assert_eq!(ids, vec!["bunny-v1-shape", "practice-shape"]);
+            assert!(
+                rejected[0].reason.contains("gauge points fit"),
+                "{}",
+                rejected[0].reason
+            );
+            let message = GenerateError::Unfair(rejected).to_string();
+            assert!(message.contains("nothing was written"), "{message}");
+        }
+        other => panic!("expected unfair scenes, got {other:?}"),
+    }
+    r.skip_unfair = true;
+    let p = generate(&r, models()).unwrap();
+    assert_eq!(p.skipped.len(), 2);
+    assert!(p.scenes.iter().all(|s| s.task == Task::Depth));
+    assert!(p.text_trials.is_empty());
+}
+
+#[test]
+fn a_tampered_package_is_refused_with_the_reason() {
+    let p = bunny_and_gramicidin();
+    let text = String::from_utf8(p.to_json_bytes()).unwrap();
+    let mut doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let depth = doc["scenes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .position(|s| s["task"] == "depth")
+        .unwrap();
+    let flip = |c: &serde_json::Value| if c == "left" { "right" } else { "left" };
+    let mut wrong = doc.clone();
+    wrong["scenes"][depth]["closer"] = flip(&doc["scenes"][depth]["closer"]).into();
+    let e = StudyPackage::from_json(&wrong.to_string()).unwrap_err().to_string();
+    assert!(e.contains("closer"), "{e}");
+    let mut with_method = doc.clone();
+    with_method["scenes"][0]["spec"]["method"] = "ghosting".into();
+    let e = StudyPackage::from_json(&with_method.to_string())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("must not set a method"), "{e}");
+    doc["slug"] = "Bad Slug".into();
+    let e = StudyPackage::from_json(&doc.to_string()).unwrap_err().to_string();
+    assert!(e.contains("slug"), "{e}");
+    let e = StudyPackage::from_json("{\"format\": 3}").unwrap_err().to_string();
+    assert!(e.contains("format"), "{e}");
+}
+
+#[test]
+fn every_scene_passes_its_check_in_every_method() {
+    let p = bunny_and_gramicidin();
+    for s in &p.scenes {
+        verify_scene(s, &model_of(p, s), &Method::ALL, &p.generator.recipe.fairness).unwrap();
+    }
+}
