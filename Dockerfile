@@ -13,6 +13,7 @@ WORKDIR /app
 COPY --from=build /src/target/release/diaphane /usr/local/bin/diaphane
 COPY models ./models
 COPY examples ./examples
+COPY studies ./studies
 COPY tests/fixtures ./tests/fixtures
 # Generate the models that are not committed (hiv-protease.obj) into the image.
 RUN diaphane models build

@@ -7,13 +7,15 @@ CARGO ?= cargo
 BIN := target/release/diaphane
 # Debian packages the build, the renderer and the tests need.
 #   mesa-vulkan-drivers + libvulkan1: lavapipe, the Vulkan CPU renderer used when no GPU is present.
-DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1
+#   postgresql-15: server binaries for the store tests' throwaway cluster (initdb, pg_ctl in a
+#   temp dir; no system cluster is started or needed).
+DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15
 #   python3: serves the gallery for `make run` (until the study server exists).
 RUN_PACKAGES := python3
 ADDR ?= 127.0.0.1
 PORT ?= 8080
 
-.PHONY: run test deps install-packages build models gallery bench fmt clean
+.PHONY: run test deps install-packages build models gallery demo bench fmt clean
 
 ## make run: build, generate models, render the example gallery and serve it on http://$(ADDR):$(PORT)
 run: gallery
@@ -28,6 +30,14 @@ test: deps
 	$(CARGO) test --workspace --locked
 
 deps:
+	@# Tests run their own throwaway Postgres; a fresh install must not create and start a
+	@# system cluster that would outlive them (postgresql-common reads this before installing).
+	@if ! dpkg-query -W -f='$${Status}' postgresql-15 2>/dev/null | grep -q "install ok installed" \
+	    && [ ! -e /etc/postgresql-common/createcluster.conf ]; then \
+	  sudo=""; [ "$$(id -u)" -ne 0 ] && sudo="sudo"; \
+	  $$sudo mkdir -p /etc/postgresql-common; \
+	  echo "create_main_cluster = false" | $$sudo tee /etc/postgresql-common/createcluster.conf >/dev/null; \
+	fi
 	@$(MAKE) --no-print-directory install-packages PACKAGES="$(DEBIAN_PACKAGES)"
 
 install-packages:
@@ -48,6 +58,10 @@ models: build
 
 gallery: models
 	$(BIN) gallery --out out/gallery
+
+## make demo: regenerate the committed demo study package from its recipe
+demo: models
+	$(BIN) generate --recipe studies/demo/recipe.json --out studies/demo --force
 
 ## make bench: the benchmarks of docs/benchmarks.md
 bench: models

@@ -67,11 +67,156 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Generate a study package: fair gauge points, label pairs with exact answers,
+    /// text trials and practice scenes for each model and view (and, with --images,
+    /// every scene rendered in every method).
+    Generate(GenerateArgs),
+    /// Studies in the database: import a package, export one, list them.
+    Study {
+        #[command(subcommand)]
+        what: StudyCommand,
+        /// Database URL: sqlite://FILE (default sqlite://data/diaphane.db) or
+        /// postgres://…; DATABASE_URL is read when this is absent.
+        #[arg(long, env = "DATABASE_URL", default_value = crate::store::DEFAULT_DATABASE_URL, global = true)]
+        database: String,
+    },
     /// Build or list the models of models/catalogue.json.
     Models {
         #[command(subcommand)]
         what: ModelsCommand,
     },
+}
+
+#[derive(Args)]
+struct GenerateArgs {
+    /// A recipe file (JSON, see docs/generator.md) instead of the flags below.
+    #[arg(long, conflicts_with_all = ["models", "views", "gauges", "label_pairs", "seed", "size", "slug", "title", "practice_model"])]
+    recipe: Option<PathBuf>,
+    /// OBJ file relative to --model-root; repeat (or separate by commas) for several.
+    #[arg(long = "model", value_delimiter = ',')]
+    models: Vec<String>,
+    /// Views per model.
+    #[arg(long)]
+    views: Option<u32>,
+    /// Gauge points per shape scene.
+    #[arg(long)]
+    gauges: Option<u32>,
+    /// Depth scenes (label pairs) per model and view.
+    #[arg(long)]
+    label_pairs: Option<u32>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Side of the square stimuli, in pixels.
+    #[arg(long)]
+    size: Option<u32>,
+    #[arg(long)]
+    slug: Option<String>,
+    #[arg(long)]
+    title: Option<String>,
+    /// Model of the practice scenes (default: the first model, from another view).
+    #[arg(long)]
+    practice_model: Option<String>,
+    /// Emit the scenes that are fair and list the others under `skipped`.
+    #[arg(long)]
+    skip_unfair: bool,
+    #[command(flatten)]
+    output: PackageOutput,
+}
+
+/// Where and how a package is written (`generate`, `study export`).
+#[derive(Args)]
+struct PackageOutput {
+    #[arg(long)]
+    out: PathBuf,
+    /// Also render every scene in every method (the 2.5D export) into the package.
+    #[arg(long)]
+    images: bool,
+    /// Replace an existing package in --out.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    target: RenderTarget,
+}
+
+impl PackageOutput {
+    fn models(&self) -> ModelRoot {
+        ModelRoot::new(&self.target.model_root)
+    }
+
+    fn write(&self, package: &mut diaphane_generator::StudyPackage, models: &ModelRoot) -> Result<PathBuf> {
+        let gpu = if self.images && !self.target.reference {
+            Some(gpu_renderer()?)
+        } else {
+            None
+        };
+        let engine = match &gpu {
+            Some(g) => Engine::Gpu(g),
+            None => Engine::Reference,
+        };
+        crate::package::write_package(&self.out, package, self.images.then_some(&engine), models, self.force)
+    }
+}
+
+impl GenerateArgs {
+    fn recipe(&self) -> Result<diaphane_generator::Recipe> {
+        if let Some(path) = &self.recipe {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            let mut r =
+                diaphane_generator::Recipe::from_json(&text).with_context(|| format!("in {}", path.display()))?;
+            r.skip_unfair |= self.skip_unfair;
+            return Ok(r);
+        }
+        if self.models.is_empty() {
+            bail!("name a model with --model models/X.obj (or give --recipe FILE)");
+        }
+        let mut doc = serde_json::json!({ "models": self.models, "skip_unfair": self.skip_unfair });
+        let o = doc.as_object_mut().expect("an object");
+        if let Some(v) = self.views {
+            o.insert("views".into(), v.into());
+        }
+        if let Some(v) = self.gauges {
+            o.insert("gauges".into(), v.into());
+        }
+        if let Some(v) = self.label_pairs {
+            o.insert("label_pairs".into(), v.into());
+        }
+        if let Some(v) = self.seed {
+            o.insert("seed".into(), v.into());
+        }
+        if let Some(v) = self.size {
+            o.insert("size".into(), serde_json::json!([v, v]));
+        }
+        if let Some(v) = &self.slug {
+            o.insert("slug".into(), v.clone().into());
+        }
+        if let Some(v) = &self.title {
+            o.insert("title".into(), v.clone().into());
+        }
+        if let Some(v) = &self.practice_model {
+            o.insert("practice_model".into(), v.clone().into());
+        }
+        Ok(diaphane_generator::Recipe::from_json(&doc.to_string())?)
+    }
+}
+
+#[derive(Subcommand)]
+enum StudyCommand {
+    /// Create a study from a package (its directory or its study.json). Every scene
+    /// is checked again against the models on disk, which must be the ones the
+    /// package was made from.
+    Import {
+        package: PathBuf,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+    },
+    /// Write a study's package (study.json; with --images, every stimulus too).
+    Export {
+        slug: String,
+        #[command(flatten)]
+        output: PackageOutput,
+    },
+    /// The studies in the database.
+    List,
 }
 
 #[derive(Subcommand)]
@@ -307,6 +452,33 @@ fn run(cli: Cli) -> Result<()> {
                 Ok(())
             }
         },
+        Command::Generate(args) => {
+            let recipe = args.recipe()?;
+            let models = args.output.models();
+            let mut package = diaphane_generator::generate(&recipe, &models)?;
+            let path = args.output.write(&mut package, &models)?;
+            let count =
+                |t: diaphane_generator::Task| package.scenes.iter().filter(|s| s.task == t && !s.practice).count();
+            println!(
+                "{}: {} shape scenes ({} gauge points), {} depth scenes, {} text trials, {} practice scenes{}",
+                path.display(),
+                count(diaphane_generator::Task::Shape),
+                package.scenes.iter().map(|s| s.truth.gauges.len()).sum::<usize>(),
+                count(diaphane_generator::Task::Depth),
+                package.text_trials.len(),
+                package.scenes.iter().filter(|s| s.practice).count(),
+                if args.output.images {
+                    format!(", {} images", package.scenes.len() * package.methods.len())
+                } else {
+                    String::new()
+                }
+            );
+            for r in &package.skipped {
+                eprintln!("skipped {}: {}", r.scene, r.reason);
+            }
+            Ok(())
+        }
+        Command::Study { what, database } => run_study(what, &database),
         Command::Models { what } => match what {
             ModelsCommand::Build { catalogue, all, check } => build_models(&catalogue, all, check),
             ModelsCommand::List { catalogue } => {
@@ -324,6 +496,49 @@ fn run(cli: Cli) -> Result<()> {
             }
         },
     }
+}
+
+fn run_study(what: StudyCommand, database: &str) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let store = crate::store::Store::open(database).await?;
+        let result = match what {
+            StudyCommand::Import { package, model_root } => {
+                let p = crate::package::read_package(&package)?;
+                let models = ModelRoot::new(&model_root);
+                crate::package::verify_against_models(&p, &models)?;
+                store.import(&p).await?;
+                println!(
+                    "imported study {:?} ({} scenes, {} text trials) into {}",
+                    p.slug,
+                    p.scenes.len(),
+                    p.text_trials.len(),
+                    database
+                );
+                Ok(())
+            }
+            StudyCommand::Export { slug, output } => {
+                let mut p = store.export(&slug).await?;
+                let path = output.write(&mut p, &output.models())?;
+                println!("exported study {slug:?} to {}", path.display());
+                Ok(())
+            }
+            StudyCommand::List => {
+                for s in store.list().await? {
+                    println!(
+                        "{}\t{}\t{} scenes\t{}\t{}",
+                        s.slug, s.status, s.scenes, s.created_at, s.title
+                    );
+                }
+                Ok(())
+            }
+        };
+        store.close().await;
+        result
+    })
 }
 
 fn build_models(catalogue: &Path, all: bool, check: bool) -> Result<()> {

@@ -4,4 +4,6 @@
 pub mod bench;
 pub mod cli;
 pub mod gallery;
+pub mod package;
 pub mod render;
+pub mod store;

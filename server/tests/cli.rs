@@ -323,3 +323,216 @@ fn committed_molecular_models_regenerate_byte_for_byte() {
     assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("adk.obj: identical"), "{stdout}");
 }
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Every file under `dir`, relative, sorted.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+const SMALL: &[&str] = &[
+    "generate",
+    "--model",
+    "models/bunny.obj",
+    "--views",
+    "1",
+    "--gauges",
+    "2",
+    "--label-pairs",
+    "1",
+    "--seed",
+    "9",
+    "--size",
+    "192",
+];
+
+#[test]
+fn generate_writes_a_package_and_never_overwrites_one_unasked() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("pkg");
+    let mut args = SMALL.to_vec();
+    args.extend(["--out", out.to_str().unwrap()]);
+    let o = diaphane(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("1 shape scenes (4 gauge points), 1 depth scenes, 1 text trials, 2 practice scenes"),
+        "{stdout}"
+    );
+    let first = std::fs::read(out.join("study.json")).unwrap();
+    let p: serde_json::Value = serde_json::from_slice(&first).unwrap();
+    assert_eq!(p["format"], "diaphane-study/1");
+    assert_eq!(p["scenes"][0]["gaugePosition"].as_array().unwrap().len(), 2);
+
+    let again = diaphane(&args);
+    assert!(!again.status.success());
+    assert!(stderr(&again).contains("pass --force"), "{}", stderr(&again));
+    assert_eq!(std::fs::read(out.join("study.json")).unwrap(), first);
+}
+
+#[test]
+fn generated_images_are_identical_on_a_rerun_and_cover_every_method() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dirs = [tmp.path().join("a"), tmp.path().join("b")];
+    for d in &dirs {
+        let mut args = SMALL.to_vec();
+        args.extend(["--images", "--reference", "--out", d.to_str().unwrap()]);
+        let o = diaphane(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let files = files_under(&dirs[0]);
+    assert_eq!(files, files_under(&dirs[1]));
+    for f in &files {
+        let same = std::fs::read(dirs[0].join(f)).unwrap() == std::fs::read(dirs[1].join(f)).unwrap();
+        assert!(same, "{} differs between two runs", f.display());
+    }
+    let p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dirs[0].join("study.json")).unwrap()).unwrap();
+    for s in p["scenes"].as_array().unwrap() {
+        let methods = s["methods"].as_object().unwrap();
+        assert_eq!(methods.len(), 4, "{}", s["id"]);
+        for path in methods.values() {
+            assert!(dirs[0].join(path.as_str().unwrap()).is_file(), "{path}");
+        }
+        assert!(dirs[0].join(s["normalMap"].as_str().unwrap()).is_file());
+    }
+    // Manifests of a package carry no timings (they would differ on every run).
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dirs[0].join("images/practice-depth/ghosting/manifest.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        m["timings_ms"].as_object().is_none_or(|t| t.is_empty()),
+        "{}",
+        m["timings_ms"]
+    );
+}
+
+#[test]
+fn a_package_imports_exports_and_refuses_a_changed_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let pkg = tmp.path().join("pkg");
+    let mut args = SMALL.to_vec();
+    args.extend(["--slug", "bunny-small", "--out", pkg.to_str().unwrap()]);
+    assert!(diaphane(&args).status.success());
+    let db = format!("sqlite://{}/db/diaphane.db", tmp.path().display());
+
+    // A package whose model hash does not match the file on disk is refused.
+    let text = std::fs::read_to_string(pkg.join("study.json")).unwrap();
+    let mut doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+    doc["models"][0]["blake3"] = "0".repeat(64).into();
+    let bad = write(tmp.path(), "changed.json", &doc.to_string());
+    let o = diaphane(&["study", "import", bad.to_str().unwrap(), "--database", &db]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("not the file this package was made from"),
+        "{}",
+        stderr(&o)
+    );
+
+    let o = diaphane(&["study", "import", pkg.to_str().unwrap(), "--database", &db]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = diaphane(&["study", "list", "--database", &db]);
+    let listed = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(listed.lines().count(), 1, "{listed}");
+    assert!(listed.starts_with("bunny-small\tdraft\t4 scenes"), "{listed}");
+
+    let out = tmp.path().join("exported");
+    let o = diaphane(&[
+        "study",
+        "export",
+        "bunny-small",
+        "--out",
+        out.to_str().unwrap(),
+        "--database",
+        &db,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(out.join("study.json")).unwrap(), text);
+
+    let o = diaphane(&[
+        "study",
+        "export",
+        "missing",
+        "--out",
+        out.to_str().unwrap(),
+        "--database",
+        &db,
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("no study with the slug \"missing\""),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn bad_recipes_say_what_is_wrong() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("pkg");
+    for (recipe, expected) in [
+        (
+            r#"{"models": ["models/bunny.obj"], "fairness": {"margin": 3}}"#,
+            "fairness",
+        ),
+        (
+            r#"{"models": ["models/bunny.obj"], "views": 0}"#,
+            "views must be in 1..=",
+        ),
+        (r#"{"models": ["../secret.obj"]}"#, "without `..`"),
+        (
+            r#"{"models": ["models/bunny.obj"], "fairness": {"max_slant_deg": 90}}"#,
+            "max_slant_deg",
+        ),
+        (r#"{"models": []}"#, "models"),
+    ] {
+        let file = write(tmp.path(), "recipe.json", recipe);
+        let o = diaphane(&[
+            "generate",
+            "--recipe",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!o.status.success(), "{recipe}");
+        assert!(stderr(&o).contains(expected), "{recipe}: {}", stderr(&o));
+        assert!(!out.join("study.json").exists());
+    }
+}
+
+#[test]
+fn the_committed_demo_package_is_what_its_recipe_generates() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = diaphane(&[
+        "generate",
+        "--recipe",
+        "studies/demo/recipe.json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let made = std::fs::read_to_string(out.join("study.json")).unwrap();
+    let committed = std::fs::read_to_string(repo().join("studies/demo/study.json")).unwrap();
+    assert!(
+        made == committed,
+        "studies/demo/study.json is stale: run `diaphane generate --recipe studies/demo/recipe.json --out studies/demo --force`"
+    );
+}
