@@ -111,6 +111,14 @@ pub fn check_gauge(
     })
 }
 
+/// Whether a pixel is fair for a gauge or a label's centre: on the model, facing the
+/// viewer, slant within the limit (behind a grazing surface the distance along the line
+/// of sight says little about the distance to the surface), away from every edge.
+pub fn is_fair_anchor(map: &SurfaceMap, i: usize, fairness: &Fairness) -> bool {
+    map.first[i].is_some_and(|f| f.normal.z > 0.0 && slant_tilt_deg(f.normal.into()).0 <= fairness.max_slant_deg)
+        && map.edge_distance[i] >= fairness.silhouette_margin_px
+}
+
 /// Tallies the reasons of failed attempts, for the report of an unfair scene.
 #[derive(Default)]
 struct Reasons(BTreeMap<String, u32>);
@@ -142,9 +150,7 @@ impl ViewContext {
         let scene = Scene::with_model(spec.clone(), model.clone())?;
         let map = SurfaceMap::new(&scene);
         let safe = (0..map.width * map.height)
-            .filter(|&i| {
-                map.first[i].is_some_and(|f| f.normal.z > 0.0) && map.edge_distance[i] >= fairness.silhouette_margin_px
-            })
+            .filter(|&i| is_fair_anchor(&map, i, fairness))
             .collect();
         Ok(ViewContext {
             model,
@@ -323,7 +329,12 @@ fn shape_scene(
         // Behind the surface, inside the model: readable when the object is transparent,
         // hidden by the opaque method (thesis fig. 5.1).
         let behind = view.thickness(anchor).min(fairness.max_behind);
+        if behind < 2.0 * fairness.min_label_offset {
+            reasons.add("the model is too thin there to hide a label behind its surface");
+            continue;
+        }
         let offset = rng.range(0.25, 0.75) * behind;
+        let offset = offset.max(fairness.min_label_offset);
         let (label, depth, surface) = view.label_at(word, anchor, offset, fairness.label_height_px);
         let Ok((spec, scene)) = view.with_labels(vec![label]) else {
             reasons.add("the label could not be laid out");
@@ -429,7 +440,9 @@ fn depth_scene(
         let mut offsets = None;
         for _ in 0..16 {
             let o = ranges.map(|(lo, hi)| rng.range(lo, hi));
-            if (o[0].abs() - o[1].abs()).abs() >= fairness.depth_margin {
+            // Never on the surface itself, where label and surface would be one sample.
+            let clear = o.iter().all(|v| v.abs() >= fairness.min_label_offset);
+            if clear && (o[0].abs() - o[1].abs()).abs() >= fairness.depth_margin {
                 offsets = Some(o);
                 break;
             }
@@ -540,9 +553,21 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
     let mut rejected = Vec::new();
     let mut infos = Vec::new();
     let mut text_trials = Vec::new();
-    let mut push = |r: std::result::Result<PackageScene, Rejection>, scenes: &mut Vec<PackageScene>| match r {
-        Ok(s) => scenes.push(s),
-        Err(r) => rejected.push(r),
+    let methods = &recipe.methods;
+    // Every scene is verified against its view's map as soon as it is made.
+    let mut push = |r: std::result::Result<PackageScene, Rejection>,
+                    view: &ViewContext,
+                    scenes: &mut Vec<PackageScene>|
+     -> Result<()> {
+        match r {
+            Ok(s) => {
+                verify_scene(&s, &view.model, methods, f, &view.map)
+                    .map_err(|why| GenerateError::Package(format!("scene {} failed its own check: {why}", s.id)))?;
+                scenes.push(s);
+            }
+            Err(r) => rejected.push(r),
+        }
+        Ok(())
     };
     let mut loaded: BTreeMap<String, Arc<Model>> = BTreeMap::new();
     let mut load = |file: &str| -> Result<Arc<Model>> {
@@ -587,20 +612,21 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
                         id: format!("{id}-text"),
                         scene: id.clone(),
                         text: s.truth.labels[0].text.clone(),
+                        practice: false,
                     });
                 }
-                push(r, &mut scenes);
+                push(r, &view, &mut scenes)?;
             }
             for j in 0..recipe.label_pairs {
                 let id = format!("{name}-v{}-depth-{}", k + 1, j + 1);
-                let pair = [deck.draw(), deck.draw()];
+                let pair = deck.draw_pair();
                 let at = SceneId {
                     id: &id,
                     model_name: &name,
                     view: v,
                     seed: recipe.seed,
                 };
-                push(depth_scene(&view, &at, [&pair[0], &pair[1]], f), &mut scenes);
+                push(depth_scene(&view, &at, [&pair[0], &pair[1]], f), &view, &mut scenes)?;
             }
             tracing::info!(
                 "{name} view {}: scenes placed in {:.0} ms",
@@ -644,20 +670,31 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
             view: &pv,
             seed: recipe.seed,
         };
-        push(
-            practice(shape_scene(&view, &at, recipe.gauges.min(2), &word, f)),
-            &mut scenes,
-        );
+        let r = practice(shape_scene(&view, &at, recipe.gauges.min(2), &word, f));
+        if let Ok(s) = &r {
+            // The text task's practice: the practice shape scene's label.
+            text_trials.push(TextTrial {
+                id: "practice-shape-text".into(),
+                scene: s.id.clone(),
+                text: s.truth.labels[0].text.clone(),
+                practice: true,
+            });
+        }
+        push(r, &view, &mut scenes)?;
     }
     if recipe.label_pairs > 0 {
-        let pair = [deck.draw(), deck.draw()];
+        let pair = deck.draw_pair();
         let at = SceneId {
             id: "practice-depth",
             model_name: &practice_name,
             view: &pv,
             seed: recipe.seed,
         };
-        push(practice(depth_scene(&view, &at, [&pair[0], &pair[1]], f)), &mut scenes);
+        push(
+            practice(depth_scene(&view, &at, [&pair[0], &pair[1]], f)),
+            &view,
+            &mut scenes,
+        )?;
     }
     if !rejected.is_empty() && !recipe.skip_unfair {
         return Err(GenerateError::Unfair(rejected));
@@ -677,38 +714,24 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
         skipped: rejected,
     };
     package.check()?;
-    let start = std::time::Instant::now();
-    for s in &package.scenes {
-        let model = load(
-            &package
-                .models
-                .iter()
-                .find(|m| m.name == s.model_name)
-                .expect("checked")
-                .file,
-        )?;
-        verify_scene(s, &model, &package.methods, f)
-            .map_err(|why| GenerateError::Package(format!("scene {} failed its own check: {why}", s.id)))?;
-    }
-    tracing::info!(
-        "{} scenes verified in every method in {:.0} ms",
-        package.scenes.len(),
-        start.elapsed().as_secs_f64() * 1e3
-    );
     Ok(package)
 }
 
-/// Checks a scene as participants will see it, from its spec alone: it resolves in
-/// every method with the same geometry (camera, label placement), its labels are
-/// legible where the object is transparent, each gauge point is on the model's first
-/// surface with its stored normal and no label in front of it, and the labels of a depth
-/// scene are clearly left and right. Used on every scene the generator makes and on
-/// every imported package's scenes.
+/// Checks a scene as participants will see it, against the geometry and not against
+/// its own stored numbers: it resolves in every method with the same geometry (camera,
+/// label placement); its labels are legible and inside the image; every gauge point
+/// passes [`check_gauge`] again on `map` (the first-surface map of the scene's view,
+/// without labels) with the stored normal, and no label lies in front of it; every
+/// label's distance to the visible surface is recomputed from its position, and a depth
+/// scene's `closer`, margin and left/right order follow from those distances. Used on
+/// every scene the generator makes and, through [`verify_package`], on every package
+/// that is imported.
 pub fn verify_scene(
     s: &PackageScene,
     model: &Arc<Model>,
     methods: &[Method],
     fairness: &Fairness,
+    map: &SurfaceMap,
 ) -> std::result::Result<(), String> {
     let meshes = model.meshes.len() as u32;
     // A method changes how samples are shaded and composited, never where they are:
@@ -738,39 +761,83 @@ pub fn verify_scene(
                 m.name()
             ));
         }
-        if *m == Method::LabelsOver {
-            for l in &scene.labels {
-                if !(l.screen_height_px >= fairness.min_label_px) {
-                    return Err(format!(
-                        "label {:?} is {:.1} px high in labels-over, below {} px",
-                        l.text, l.screen_height_px, fairness.min_label_px
-                    ));
-                }
-            }
+    }
+    if (map.width, map.height) != (first.width() as usize, first.height() as usize) {
+        return Err("the surface map is not of this scene's view".into());
+    }
+    for l in &first.labels {
+        if let Some(p) = label_problem(l, s.spec.size, fairness) {
+            return Err(format!("label {:?}: {p}", l.text));
         }
     }
+    let boxes: Vec<[f64; 4]> = first.labels.iter().filter_map(|l| l.bbox).collect();
     let reference = Reference::new(first);
     for g in &s.truth.gauges {
-        let samples = reference.samples(g.x as f64 + 0.5, g.y as f64 + 0.5);
-        let Some(front) = samples.first() else {
-            return Err(format!("gauge ({}, {}) hits nothing", g.x, g.y));
-        };
-        if front.mesh >= meshes {
-            return Err(format!("gauge ({}, {}) is covered by a label", g.x, g.y));
-        }
-        let d = front.normal - DVec3::from(g.normal);
-        if d.length() > 1e-9 {
+        let fresh = check_gauge(map, g.x as i64, g.y as i64, &boxes, fairness)
+            .map_err(|p| format!("gauge ({}, {}) is unfair: {}", g.x, g.y, p.describe()))?;
+        if (DVec3::from(fresh.normal) - DVec3::from(g.normal)).length() > 1e-9 {
             return Err(format!(
-                "gauge ({}, {}): the surface normal differs from the stored truth",
+                "gauge ({}, {}): the stored normal is not the surface's",
+                g.x, g.y
+            ));
+        }
+        let samples = reference.samples(g.x as f64 + 0.5, g.y as f64 + 0.5);
+        if samples.first().is_none_or(|f| f.mesh >= meshes) {
+            return Err(format!(
+                "gauge ({}, {}) is covered by a label or hits nothing",
                 g.x, g.y
             ));
         }
     }
+    // Each label's distance to the visible surface, from its position.
+    let mv = first.camera.model_view();
+    let mut distances = Vec::new();
+    for t in &s.truth.labels {
+        let Some(spec) = s.spec.labels.iter().find(|l| l.text == t.text) else {
+            return Err(format!("the truth names a label {:?} the scene does not have", t.text));
+        };
+        let centre = mv.transform_point3(DVec3::from(spec.position));
+        let Some([px, py, depth]) = first.camera.project_view(centre) else {
+            return Err(format!("label {:?} is behind the camera", t.text));
+        };
+        let (ax, ay) = (t.anchor.x as usize, t.anchor.y as usize);
+        if (px - (ax as f64 + 0.5)).abs() > 1e-6 || (py - (ay as f64 + 0.5)).abs() > 1e-6 {
+            return Err(format!("label {:?} is not centred on its anchor pixel", t.text));
+        }
+        if ax >= map.width || ay >= map.height || !is_fair_anchor(map, ay * map.width + ax, fairness) {
+            return Err(format!("label {:?} is centred where the surface is ambiguous", t.text));
+        }
+        let surface = map.at(ax, ay).expect("a fair anchor is on the model").depth;
+        let distance = (depth - surface).abs();
+        if distance < fairness.min_label_offset {
+            return Err(format!("label {:?} lies on the surface", t.text));
+        }
+        if (distance - t.surface_distance).abs() > 1e-9 {
+            return Err(format!(
+                "label {:?} is {distance} from the surface, the truth says {}",
+                t.text, t.surface_distance
+            ));
+        }
+        distances.push((t.side, t.text.as_str(), distance));
+    }
     if s.task == Task::Depth {
-        let left = first.labels.iter().find(|l| Some(&l.text) == s.left_text.as_ref());
-        let right = first.labels.iter().find(|l| Some(&l.text) == s.right_text.as_ref());
-        let (Some(l), Some(r)) = (left.and_then(|l| l.bbox), right.and_then(|r| r.bbox)) else {
-            return Err("the depth scene's labels are missing or have no screen box".into());
+        let side = |sd: Side| distances.iter().find(|d| d.0 == Some(sd)).copied();
+        let (Some(left), Some(right)) = (side(Side::Left), side(Side::Right)) else {
+            return Err("a depth scene needs a left and a right label".into());
+        };
+        if Some(left.1) != s.left_text.as_deref() || Some(right.1) != s.right_text.as_deref() {
+            return Err("leftText/rightText are not the labels on the left and the right".into());
+        }
+        if (left.2 - right.2).abs() < fairness.depth_margin {
+            return Err("the labels' distances to the surface differ by less than the margin".into());
+        }
+        let closer = if left.2 < right.2 { Side::Left } else { Side::Right };
+        if s.closer != Some(closer) {
+            return Err(format!("closer is {:?}, but by geometry it is {closer:?}", s.closer));
+        }
+        let bbox = |text: &str| first.labels.iter().find(|l| l.text == text).and_then(|l| l.bbox);
+        let (Some(l), Some(r)) = (bbox(left.1), bbox(right.1)) else {
+            return Err("the depth scene's labels have no screen box".into());
         };
         if !(l[2] + fairness.left_right_gap_px <= r[0]) {
             return Err(format!(
@@ -778,6 +845,49 @@ pub fn verify_scene(
                 l[2], r[0]
             ));
         }
+    }
+    Ok(())
+}
+
+/// [`verify_scene`] for every scene of a package, with one first-surface map per view
+/// (model file and camera). `load` gives the model of a file, as on disk now; the
+/// package's blake3 of each model must match it.
+pub fn verify_package(
+    package: &StudyPackage,
+    load: impl Fn(&str) -> Result<Arc<Model>>,
+) -> std::result::Result<(), String> {
+    package.check().map_err(|e| e.to_string())?;
+    let fairness = &package.generator.recipe.fairness;
+    let mut maps: BTreeMap<String, SurfaceMap> = BTreeMap::new();
+    for s in &package.scenes {
+        let info = package
+            .models
+            .iter()
+            .find(|m| m.name == s.model_name)
+            .ok_or_else(|| format!("scene {}: unknown model {:?}", s.id, s.model_name))?;
+        if s.spec.model != info.file {
+            return Err(format!(
+                "scene {}: its spec renders {:?}, not {:?}",
+                s.id, s.spec.model, info.file
+            ));
+        }
+        let model = load(&info.file).map_err(|e| format!("model {}: {e}", info.name))?;
+        if model.content_hash != info.blake3 {
+            return Err(format!(
+                "{} is not the file this package was made from (blake3 {}, the package says {}); \
+                 regenerate the package for this model",
+                info.file, model.content_hash, info.blake3
+            ));
+        }
+        let mut plain = s.spec.clone();
+        plain.labels.clear();
+        let key = serde_json::to_string(&plain).expect("a spec serialises");
+        if !maps.contains_key(&key) {
+            let scene = Scene::with_model(plain, model.clone()).map_err(|e| format!("scene {}: {e}", s.id))?;
+            maps.insert(key.clone(), SurfaceMap::new(&scene));
+        }
+        verify_scene(s, &model, &package.methods, fairness, &maps[&key])
+            .map_err(|why| format!("scene {}: {why}", s.id))?;
     }
     Ok(())
 }

@@ -179,6 +179,8 @@ pub struct TextTrial {
     /// The scene whose label the participant retypes.
     pub scene: String,
     pub text: String,
+    /// The text task's practice trial (shown after its instructions, not scored).
+    pub practice: bool,
 }
 
 /// A scene the generator could not make fair, and why.
@@ -217,6 +219,12 @@ impl StudyPackage {
 
     pub fn check(&self) -> Result<()> {
         let bad = |m: String| Err(GenerateError::Package(m));
+        // The recipe's fairness rules are what import re-checks every scene against:
+        // they must be valid rules, not switched off.
+        self.generator
+            .recipe
+            .validate()
+            .map_err(|e| GenerateError::Package(format!("generator.recipe: {e}")))?;
         if self.format != FORMAT {
             return bad(format!("format is {:?}; this Diaphane reads {FORMAT:?}", self.format));
         }

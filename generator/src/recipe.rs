@@ -74,6 +74,9 @@ pub struct Fairness {
     pub max_in_front: f64,
     /// ... and at most this far behind it (and never behind the model's back).
     pub max_behind: f64,
+    /// Least distance of a label from the visible surface along the line of sight, so
+    /// that label and surface never coincide (they would merge into one sample).
+    pub min_label_offset: f64,
     /// Least horizontal gap between the two labels' boxes, so left and right are
     /// unambiguous.
     pub left_right_gap_px: f64,
@@ -93,6 +96,7 @@ impl Default for Fairness {
             depth_margin: 0.1,
             max_in_front: 0.05,
             max_behind: 0.6,
+            min_label_offset: 0.02,
             left_right_gap_px: 16.0,
             attempts: 400,
         }
@@ -157,6 +161,15 @@ impl Recipe {
                 ));
             }
         }
+        if let Some(p) = &self.practice_model
+            && !self.models.contains(p)
+            && stems.contains(&model_name(p))
+        {
+            return bad(format!(
+                "practice_model {p:?} has the same name ({:?}) as a test model but is another file",
+                model_name(p)
+            ));
+        }
         if self.views == 0 || self.views > MAX_VIEWS {
             return bad(format!("views must be in 1..={MAX_VIEWS}, got {}", self.views));
         }
@@ -193,6 +206,7 @@ impl Recipe {
             ("min_label_px", f.min_label_px),
             ("depth_margin", f.depth_margin),
             ("max_behind", f.max_behind),
+            ("min_label_offset", f.min_label_offset),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -222,6 +236,9 @@ impl Recipe {
         }
         if f.attempts == 0 || f.attempts > 100_000 {
             return bad(format!("fairness.attempts must be in 1..=100000, got {}", f.attempts));
+        }
+        if f.min_label_offset >= f.max_behind {
+            return bad("fairness.min_label_offset must be below max_behind".into());
         }
         if f.max_in_front + f.max_behind < f.depth_margin {
             return bad(

@@ -38,6 +38,16 @@ impl Deck {
         }
         self.cards.pop().expect("the word list is not empty").to_string()
     }
+
+    /// Two different words (a reshuffle between the two draws could repeat one).
+    pub fn draw_pair(&mut self) -> [String; 2] {
+        let first = self.draw();
+        let mut second = self.draw();
+        while second == first {
+            second = self.draw();
+        }
+        [first, second]
+    }
 }
 
 #[cfg(test)]
@@ -87,5 +97,15 @@ mod tests {
             })
             .collect();
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn pairs_never_repeat_a_word_even_across_a_reshuffle() {
+        let n = all().len();
+        let mut deck = Deck::new(5);
+        for _ in 0..3 * n {
+            let [a, b] = deck.draw_pair();
+            assert_ne!(a, b);
+        }
     }
 }

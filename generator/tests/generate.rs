@@ -60,7 +60,8 @@ fn the_package_has_what_the_recipe_asked_for() {
             .filter(|s| s.task == Task::Shape)
             .all(|s| s.gauge_position.len() == 4)
     );
-    assert_eq!(p.text_trials.len(), 4);
+    assert_eq!(p.text_trials.iter().filter(|t| !t.practice).count(), 4);
+    assert_eq!(p.text_trials.iter().filter(|t| t.practice).count(), 1);
     let practice: Vec<_> = p.scenes.iter().filter(|s| s.practice).map(|s| s.task).collect();
     assert_eq!(practice, vec![Task::Shape, Task::Depth]);
     // The practice view is none of the test views.
@@ -354,10 +355,88 @@ fn a_tampered_package_is_refused_with_the_reason() {
     assert!(e.contains("format"), "{e}");
 }
 
+fn load(file: &str) -> diaphane_generator::Result<Arc<diaphane_renderer::geometry::Model>> {
+    Ok(models().load(file)?)
+}
+
 #[test]
-fn every_scene_passes_its_check_in_every_method() {
+fn a_package_passes_its_own_verification_and_edits_that_break_the_truth_do_not() {
     let p = bunny_and_gramicidin();
-    for s in &p.scenes {
-        verify_scene(s, &model_of(p, s), &Method::ALL, &p.generator.recipe.fairness).unwrap();
-    }
+    verify_package(p, load).unwrap();
+    let depth = p
+        .scenes
+        .iter()
+        .position(|s| s.task == Task::Depth && !s.practice)
+        .unwrap();
+    let shape = p
+        .scenes
+        .iter()
+        .position(|s| s.task == Task::Shape && !s.practice)
+        .unwrap();
+    let fails = |edit: &dyn Fn(&mut StudyPackage), expected: &str| {
+        let mut q = p.clone();
+        edit(&mut q);
+        let e = verify_package(&q, load).unwrap_err();
+        assert!(e.contains(expected), "expected {expected:?} in: {e}");
+    };
+    // A label moved toward the viewer: its stored distance is no longer true.
+    fails(
+        &|q| {
+            // Along the line of sight, so that it stays centred on its pixel.
+            let s = &mut q.scenes[depth];
+            let scene = Scene::resolve(s.spec.clone(), models()).unwrap();
+            let mv = scene.camera.model_view();
+            let towards_eye = mv.inverse().transform_vector3(DVec3::Z).normalize();
+            let per_fitted_unit = 1.0 / mv.transform_vector3(towards_eye).length();
+            let l = &mut s.spec.labels[0];
+            l.position = (DVec3::from(l.position) + towards_eye * 0.05 * per_fitted_unit).into();
+        },
+        "from the surface, the truth says",
+    );
+    // The answer flipped.
+    fails(
+        &|q| {
+            let s = &mut q.scenes[depth];
+            let flipped = if s.closer == Some(Side::Left) {
+                Side::Right
+            } else {
+                Side::Left
+            };
+            s.closer = Some(flipped);
+            // Keep the package's own numbers consistent with the flip, so that only the
+            // geometry can tell.
+            for t in &mut s.truth.labels {
+                t.surface_distance = if t.side == Some(flipped) { 0.5 } else { 1.0 };
+            }
+        },
+        "the truth says",
+    );
+    // A gauge moved onto the silhouette (and its truth with it).
+    fails(
+        &|q| {
+            let s = &mut q.scenes[shape];
+            s.gauge_position[0] = Pixel { x: 0, y: 0 };
+            s.truth.gauges[0].x = 0;
+            s.truth.gauges[0].y = 0;
+        },
+        "is unfair",
+    );
+    // A normal that is not the surface's.
+    fails(
+        &|q| {
+            let g = &mut q.scenes[shape].truth.gauges[0];
+            g.normal = [0.0, 0.0, 1.0];
+        },
+        "not the surface's",
+    );
+    // Fairness rules switched off in the package are refused, not obeyed.
+    fails(
+        &|q| q.generator.recipe.fairness.left_right_gap_px = -1e9,
+        "left_right_gap_px",
+    );
+    // A model that is not the file the package was made from.
+    fails(
+        &|q| q.models[0].blake3 = "0".repeat(64),
+        "not the file this package was made from",
+    );
 }

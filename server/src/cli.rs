@@ -465,7 +465,7 @@ fn run(cli: Cli) -> Result<()> {
                 count(diaphane_generator::Task::Shape),
                 package.scenes.iter().map(|s| s.truth.gauges.len()).sum::<usize>(),
                 count(diaphane_generator::Task::Depth),
-                package.text_trials.len(),
+                package.text_trials.iter().filter(|t| !t.practice).count(),
                 package.scenes.iter().filter(|s| s.practice).count(),
                 if args.output.images {
                     format!(", {} images", package.scenes.len() * package.methods.len())
@@ -515,7 +515,7 @@ fn run_study(what: StudyCommand, database: &str) -> Result<()> {
                     "imported study {:?} ({} scenes, {} text trials) into {}",
                     p.slug,
                     p.scenes.len(),
-                    p.text_trials.len(),
+                    p.text_trials.iter().filter(|t| !t.practice).count(),
                     database
                 );
                 Ok(())

@@ -70,36 +70,10 @@ pub fn read_package(path: &Path) -> Result<StudyPackage> {
 }
 
 /// Checks a package against the models on disk before it becomes a study: each model
-/// must be the very file the package was made from (blake3), and every scene must
-/// pass the generator's checks again ([`diaphane_generator::verify_scene`]), since the
-/// ground truth is only true for that geometry.
+/// must be the very file the package was made from (blake3), and every scene must pass
+/// the generator's checks again against the geometry
+/// ([`diaphane_generator::verify_package`]), since the ground truth is only true for it
+/// and a hand-edited package could carry answers that are not.
 pub fn verify_against_models(package: &StudyPackage, models: &ModelRoot) -> Result<()> {
-    let fairness = &package.generator.recipe.fairness;
-    for info in &package.models {
-        let model = models
-            .load(&info.file)
-            .with_context(|| format!("model {}", info.name))?;
-        if model.content_hash != info.blake3 {
-            bail!(
-                "{} is not the file this package was made from (blake3 {}, the package says {}); \
-                 regenerate the package for this model",
-                info.file,
-                model.content_hash,
-                info.blake3
-            );
-        }
-        for s in package.scenes.iter().filter(|s| s.model_name == info.name) {
-            if s.spec.model != info.file {
-                bail!(
-                    "scene {}: its spec renders {:?}, not the package's model {:?}",
-                    s.id,
-                    s.spec.model,
-                    info.file
-                );
-            }
-            diaphane_generator::verify_scene(s, &model, &package.methods, fairness)
-                .map_err(|why| anyhow::anyhow!("scene {}: {why}", s.id))?;
-        }
-    }
-    Ok(())
+    diaphane_generator::verify_package(package, |file| Ok(models.load(file)?)).map_err(|why| anyhow::anyhow!(why))
 }

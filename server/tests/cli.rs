@@ -1,5 +1,7 @@
 //! The `diaphane` binary as a person uses it: files written, errors printed.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -519,6 +521,7 @@ fn bad_recipes_say_what_is_wrong() {
 
 #[test]
 fn the_committed_demo_package_is_what_its_recipe_generates() {
+    common::ensure_models();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("demo");
     let o = diaphane(&[

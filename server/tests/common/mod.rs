@@ -9,6 +9,18 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// Generates the catalogue's models that are not committed (hiv-protease), so that a
+/// test binary never depends on another having run first.
+pub fn ensure_models() {
+    static DONE: std::sync::Once = std::sync::Once::new();
+    DONE.call_once(|| {
+        diaphane_renderer::modelgen::Catalogue::load(&repo().join("models/catalogue.json"))
+            .unwrap()
+            .ensure_generated(&repo().join("models"))
+            .unwrap();
+    });
+}
+
 /// A small package of the bunny: one view, three gauges, one label pair.
 pub fn small_package(slug: &str) -> diaphane_generator::StudyPackage {
     let recipe = diaphane_generator::Recipe::from_json(
