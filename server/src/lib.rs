@@ -3,7 +3,9 @@
 
 pub mod bench;
 pub mod cli;
+pub mod design;
 pub mod gallery;
 pub mod package;
 pub mod render;
+pub mod scoring;
 pub mod store;

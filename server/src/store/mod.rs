@@ -1,5 +1,7 @@
 //! The study store: one interface over SQLite (the default) and Postgres, through
 //! sqlx's Any driver with runtime-checked queries (no database is needed to build).
+//! Studies and their packages here; participants and their assignment in
+//! `participants.rs`; trials in `trials.rs`.
 //!
 //! Opening a store applies the embedded migrations of its backend
 //! (`migrations/sqlite`, `migrations/postgres`). SQLite runs in WAL mode with
@@ -10,10 +12,38 @@
 use std::path::Path;
 use std::time::Duration;
 
+mod participants;
+mod trials;
+
+pub use participants::{Join, Joined, Participant, ParticipantState};
+pub use trials::{NewTrial, StoredTrial, TrialScores};
+
 use anyhow::{Context, Result, bail};
 use diaphane_generator::StudyPackage;
 use sqlx::any::{AnyConnectOptions, AnyPoolOptions};
 use sqlx::{AnyPool, Executor, Row};
+
+/// What the store refuses or fails at, for callers that answer differently to each
+/// (the HTTP handlers: 404, 409, 410, 422, 500).
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{0}")]
+    NotFound(String),
+    #[error("{0}")]
+    NotOpen(String),
+    /// The participant has finished (or was excluded) and cannot start again.
+    #[error("{0}")]
+    Finished(String),
+    #[error("{0}")]
+    Invalid(String),
+    #[error("{0}")]
+    Conflict(String),
+    /// A row that cannot be what the schema allows: a bug, not input.
+    #[error("the database holds an unexpected value: {0}")]
+    Corrupt(String),
+    #[error("database: {0}")]
+    Database(#[from] sqlx::Error),
+}
 
 /// Where `diaphane` keeps its data unless `--database` or `DATABASE_URL` says
 /// otherwise.
@@ -104,7 +134,12 @@ impl Store {
         }
         let text = String::from_utf8(package.to_json_bytes()).expect("JSON is UTF-8");
         let hash = blake3::hash(text.as_bytes()).to_hex().to_string();
-        let mut tx = self.pool.begin().await?;
+        // SQLite: take the write lock first, so that a concurrent import waits (busy
+        // timeout) instead of failing when its read snapshot goes stale.
+        let mut tx = match self.backend {
+            Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
+            Backend::Postgres => self.pool.begin().await?,
+        };
         let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM studies WHERE slug = $1")
             .bind(&package.slug)
             .fetch_optional(&mut *tx)
@@ -115,17 +150,39 @@ impl Store {
                 package.slug
             );
         }
+        let rows = crate::design::williams(
+            package
+                .models
+                .iter()
+                .filter(|m| is_test_model(&package, &m.name))
+                .count()
+                .max(1),
+        )
+        .map_err(|e| anyhow::anyhow!(e))?
+        .len();
         let id: i64 = sqlx::query_scalar(
-            "INSERT INTO studies (slug, title, package, package_blake3, created_at) VALUES ($1, $2, $3, $4, $5) RETURNING id",
+            "INSERT INTO studies (slug, title, package, package_blake3, design_rows, design_methods, consent_text, \
+             completion_code, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id",
         )
         .bind(&package.slug)
         .bind(&package.title)
         .bind(&text)
         .bind(&hash)
+        .bind(rows as i64)
+        .bind(package.methods.len() as i64)
+        .bind(DEFAULT_CONSENT)
+        .bind(random_code(8))
         .bind(now_rfc3339())
         .fetch_one(&mut *tx)
         .await
-        .context("inserting the study")?;
+        .map_err(|e| match &e {
+            // Postgres: a concurrent import of the same slug won the race.
+            sqlx::Error::Database(d) if d.is_unique_violation() => anyhow::anyhow!(
+                "a study with the slug {:?} exists already; change `slug` in the package (nothing was imported)",
+                package.slug
+            ),
+            _ => anyhow::Error::from(e).context("inserting the study"),
+        })?;
         for (position, s) in package.scenes.iter().enumerate() {
             sqlx::query(
                 "INSERT INTO scenes (study_id, scene_id, position, task, practice, model, spec, truth) \
@@ -138,7 +195,7 @@ impl Store {
                 diaphane_generator::Task::Shape => "shape",
                 diaphane_generator::Task::Depth => "depth",
             })
-            .bind(s.practice as i32)
+            .bind(i64::from(s.practice))
             .bind(&s.model_name)
             .bind(serde_json::to_string(&s.spec)?)
             .bind(serde_json::to_string(&s.truth)?)
@@ -162,11 +219,27 @@ impl Store {
         Ok(StudyPackage::from_json(&text)?)
     }
 
+    /// Opens or closes a study for participants (`draft`, `open`, `closed`).
+    pub async fn set_status(&self, slug: &str, status: &str) -> Result<()> {
+        if !["draft", "open", "closed"].contains(&status) {
+            bail!("a study's status is draft, open or closed, not {status:?}");
+        }
+        let done = sqlx::query("UPDATE studies SET status = $1 WHERE slug = $2")
+            .bind(status)
+            .bind(slug)
+            .execute(&self.pool)
+            .await?;
+        if done.rows_affected() == 0 {
+            bail!("no study with the slug {slug:?} (see `diaphane study list`)");
+        }
+        Ok(())
+    }
+
     pub async fn list(&self) -> Result<Vec<StudySummary>> {
         let rows = sqlx::query(
             "SELECT s.slug, s.title, s.status, s.created_at, \
                     (SELECT COUNT(*) FROM scenes c WHERE c.study_id = s.id) AS scenes \
-             FROM studies s ORDER BY s.slug",
+             FROM studies s ORDER BY s.id",
         )
         .fetch_all(&self.pool)
         .await?;
@@ -182,6 +255,45 @@ impl Store {
             })
             .collect()
     }
+}
+
+/// Shown on the consent page until an experimenter writes their own.
+pub const DEFAULT_CONSENT: &str = "This study is about how people see the shape and depth of \
+semi-transparent objects on a screen. It takes about 20 minutes. You will set the orientation of small \
+gauges, decide which of two labels is closer to a surface, and retype short words. We record your answers, \
+how long each took, your age and your gender, and nothing else; the data are stored without your name and \
+used for research only. You may stop at any time by closing the page.";
+
+/// Whether a model of the package appears in a test (not only a practice) scene: the
+/// Latin square counterbalances those.
+pub fn is_test_model(package: &StudyPackage, name: &str) -> bool {
+    package.scenes.iter().any(|s| !s.practice && s.model_name == name)
+}
+
+/// `n` random characters from an alphabet without look-alikes (no 0/O, 1/I/L).
+pub fn random_code(n: usize) -> String {
+    const ALPHABET: &[u8] = b"23456789ABCDEFGHJKMNPQRSTUVWXYZ";
+    let mut bytes = vec![0u8; n * 2];
+    getrandom::fill(&mut bytes).expect("the operating system provides random bytes");
+    bytes
+        .chunks(2)
+        .map(|c| ALPHABET[(u16::from_le_bytes([c[0], c[1]]) as usize) % ALPHABET.len()] as char)
+        .collect()
+}
+
+/// 128 random bits as 32 hex digits: participant tokens, never guessable.
+pub fn random_token() -> String {
+    let mut bytes = [0u8; 16];
+    getrandom::fill(&mut bytes).expect("the operating system provides random bytes");
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Seconds since the Unix epoch.
+pub fn unix_now() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0)
 }
 
 /// `sqlite://path` with the file created if missing (`mode=rwc`) and its folder made.

@@ -1,0 +1,356 @@
+//! Participants: joining a study (assignment to the least-filled Latin-square cell),
+//! resuming, registration, finishing, exclusion.
+
+use sqlx::Row;
+use sqlx::any::AnyRow;
+
+use super::{Backend, Store, StoreError, now_rfc3339, random_token};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParticipantState {
+    Started,
+    Finished,
+    Excluded,
+}
+
+impl ParticipantState {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ParticipantState::Started => "started",
+            ParticipantState::Finished => "finished",
+            ParticipantState::Excluded => "excluded",
+        }
+    }
+
+    fn parse(s: &str) -> Result<ParticipantState, StoreError> {
+        match s {
+            "started" => Ok(ParticipantState::Started),
+            "finished" => Ok(ParticipantState::Finished),
+            "excluded" => Ok(ParticipantState::Excluded),
+            other => Err(StoreError::Corrupt(format!("participant state {other:?}"))),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Participant {
+    pub id: i64,
+    pub study_id: i64,
+    pub token: String,
+    pub external_id: Option<String>,
+    /// 0-based row of the Latin square and index of the method.
+    pub row: i64,
+    pub method: i64,
+    pub state: ParticipantState,
+    pub age: Option<i64>,
+    pub gender: Option<String>,
+    pub consented: bool,
+    pub last_seen: i64,
+}
+
+/// The columns [`participant`] reads; a macro so that queries stay `&'static str`
+/// (sqlx refuses SQL built at run time unless it is audited).
+macro_rules! participant_columns {
+    () => {
+        "id, study_id, token, external_id, row_index, method_index, state, age, gender, consented, last_seen"
+    };
+}
+
+fn participant(r: &AnyRow) -> Result<Participant, StoreError> {
+    Ok(Participant {
+        id: r.try_get("id")?,
+        study_id: r.try_get("study_id")?,
+        token: r.try_get("token")?,
+        external_id: r.try_get("external_id")?,
+        row: r.try_get("row_index")?,
+        method: r.try_get("method_index")?,
+        state: ParticipantState::parse(&r.try_get::<String, _>("state")?)?,
+        age: r.try_get("age")?,
+        gender: r.try_get("gender")?,
+        consented: r.try_get::<i64, _>("consented")? != 0,
+        last_seen: r.try_get("last_seen")?,
+    })
+}
+
+macro_rules! study_to_join {
+    () => {
+        "SELECT id, status, design_rows, design_methods, active_timeout_s FROM studies WHERE slug = $1"
+    };
+}
+const STUDY_TO_JOIN: &str = study_to_join!();
+
+/// Who is joining: the panel's ids when the link carried them, and the time.
+#[derive(Clone, Debug, Default)]
+pub struct Join {
+    pub external_id: Option<String>,
+    pub external_study: Option<String>,
+    pub external_session: Option<String>,
+    /// Unix seconds.
+    pub now: i64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Joined {
+    New(Participant),
+    /// The external id has joined before and not finished: the same participant, same
+    /// cell, resumes.
+    Resumed(Participant),
+}
+
+impl Joined {
+    pub fn participant(&self) -> &Participant {
+        match self {
+            Joined::New(p) | Joined::Resumed(p) => p,
+        }
+    }
+}
+
+/// Longest external id, study or session id kept (Prolific's are 24 characters).
+pub const MAX_EXTERNAL_ID: usize = 128;
+
+impl Store {
+    /// Assigns a participant to the least-filled (row, method) cell of an open study,
+    /// counting finished participants and those started and seen within the study's
+    /// timeout (an abandoned cell is reused); ties go to the first cell in the thesis's
+    /// order (fig. 5.4: row 1 with each method, then row 2, …). One transaction that
+    /// holds the study's write lock (SQLite `BEGIN IMMEDIATE`; Postgres `SELECT … FOR
+    /// UPDATE` on the study's row), so simultaneous joins — from any number of server
+    /// processes on one database — are serialised and never fill a cell twice.
+    pub async fn join(&self, slug: &str, who: &Join) -> Result<Joined, StoreError> {
+        for (name, v) in [
+            ("external id", &who.external_id),
+            ("study id", &who.external_study),
+            ("session id", &who.external_session),
+        ] {
+            if let Some(v) = v
+                && (v.is_empty() || v.len() > MAX_EXTERNAL_ID || v.chars().any(char::is_control))
+            {
+                return Err(StoreError::Invalid(format!(
+                    "the {name} must be 1–{MAX_EXTERNAL_ID} printable characters"
+                )));
+            }
+        }
+        let mut tx = match self.backend {
+            Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
+            Backend::Postgres => self.pool.begin().await?,
+        };
+        let study = sqlx::query(match self.backend {
+            Backend::Sqlite => STUDY_TO_JOIN,
+            // Locks the study's row until the transaction ends: joins of one study are
+            // serialised across connections and server processes.
+            Backend::Postgres => concat!(study_to_join!(), " FOR UPDATE"),
+        })
+        .bind(slug)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(study) = study else {
+            return Err(StoreError::NotFound(format!("no study {slug:?}")));
+        };
+        let study_id: i64 = study.try_get("id")?;
+        let status: String = study.try_get("status")?;
+        if status != "open" {
+            return Err(StoreError::NotOpen(format!("the study {slug:?} is {status}, not open")));
+        }
+        let rows: i64 = study.try_get("design_rows")?;
+        let methods: i64 = study.try_get("design_methods")?;
+        let timeout: i64 = study.try_get("active_timeout_s")?;
+
+        if let Some(ext) = &who.external_id {
+            let known = sqlx::query(concat!(
+                "SELECT ",
+                participant_columns!(),
+                " FROM participants WHERE study_id = $1 AND external_id = $2"
+            ))
+            .bind(study_id)
+            .bind(ext)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if let Some(row) = known {
+                let mut p = participant(&row)?;
+                match p.state {
+                    ParticipantState::Finished => {
+                        return Err(StoreError::Finished("you have already taken part in this study".into()));
+                    }
+                    ParticipantState::Excluded => {
+                        return Err(StoreError::Finished("this participation has ended".into()));
+                    }
+                    ParticipantState::Started => {}
+                }
+                sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2")
+                    .bind(who.now)
+                    .bind(p.id)
+                    .execute(&mut *tx)
+                    .await?;
+                tx.commit().await?;
+                p.last_seen = who.now;
+                return Ok(Joined::Resumed(p));
+            }
+        }
+
+        let mut counts = vec![0i64; (rows * methods).max(0) as usize];
+        let filled = sqlx::query(
+            "SELECT row_index, method_index, COUNT(*) AS n FROM participants \
+             WHERE study_id = $1 AND (state = 'finished' OR (state = 'started' AND last_seen >= $2)) \
+             GROUP BY row_index, method_index",
+        )
+        .bind(study_id)
+        .bind(who.now - timeout)
+        .fetch_all(&mut *tx)
+        .await?;
+        for r in &filled {
+            let (row, method, n): (i64, i64, i64) =
+                (r.try_get("row_index")?, r.try_get("method_index")?, r.try_get("n")?);
+            if (0..rows).contains(&row) && (0..methods).contains(&method) {
+                counts[(row * methods + method) as usize] = n;
+            }
+        }
+        let Some((cell, _)) = counts.iter().enumerate().min_by_key(|(i, n)| (**n, *i)) else {
+            return Err(StoreError::Corrupt(format!("the study {slug:?} has no cells")));
+        };
+        let (row, method) = (cell as i64 / methods, cell as i64 % methods);
+        let token = random_token();
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO participants (study_id, token, external_id, external_study, external_session, \
+             row_index, method_index, state, created_at, last_seen) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, 'started', $8, $9) RETURNING id",
+        )
+        .bind(study_id)
+        .bind(&token)
+        .bind(&who.external_id)
+        .bind(&who.external_study)
+        .bind(&who.external_session)
+        .bind(row)
+        .bind(method)
+        .bind(now_rfc3339())
+        .bind(who.now)
+        .fetch_one(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(Joined::New(Participant {
+            id,
+            study_id,
+            token,
+            external_id: who.external_id.clone(),
+            row,
+            method,
+            state: ParticipantState::Started,
+            age: None,
+            gender: None,
+            consented: false,
+            last_seen: who.now,
+        }))
+    }
+
+    /// The participant holding `token`, seen now (`last_seen` updated).
+    pub async fn participant(&self, token: &str, now: i64) -> Result<Participant, StoreError> {
+        let row = sqlx::query(concat!(
+            "SELECT ",
+            participant_columns!(),
+            " FROM participants WHERE token = $1"
+        ))
+        .bind(token)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(row) = row else {
+            return Err(StoreError::NotFound("unknown participant".into()));
+        };
+        let mut p = participant(&row)?;
+        if p.state == ParticipantState::Started {
+            sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2")
+                .bind(now)
+                .bind(p.id)
+                .execute(&self.pool)
+                .await?;
+            p.last_seen = now;
+        }
+        Ok(p)
+    }
+
+    pub async fn consent(&self, participant_id: i64) -> Result<(), StoreError> {
+        sqlx::query("UPDATE participants SET consented = 1 WHERE id = $1 AND state = 'started'")
+            .bind(participant_id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Age in 16..=120; gender one of female, male, other, prefer-not-to-say.
+    pub async fn register(&self, participant_id: i64, age: i64, gender: &str) -> Result<(), StoreError> {
+        if !(16..=120).contains(&age) {
+            return Err(StoreError::Invalid(format!(
+                "age must be between 16 and 120, got {age}"
+            )));
+        }
+        if !["female", "male", "other", "prefer-not-to-say"].contains(&gender) {
+            return Err(StoreError::Invalid(format!(
+                "gender must be female, male, other or prefer-not-to-say, got {gender:?}"
+            )));
+        }
+        sqlx::query("UPDATE participants SET age = $1, gender = $2 WHERE id = $3 AND state = 'started'")
+            .bind(age)
+            .bind(gender)
+            .bind(participant_id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    pub async fn finish(&self, participant_id: i64) -> Result<(), StoreError> {
+        sqlx::query("UPDATE participants SET state = 'finished', finished_at = $1 WHERE id = $2 AND state = 'started'")
+            .bind(now_rfc3339())
+            .bind(participant_id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Excludes a participant (their cell is free again) or restores them (it counts
+    /// again: a restored participant is `finished` if they finished, else `started`).
+    pub async fn set_excluded(&self, participant_id: i64, excluded: bool) -> Result<(), StoreError> {
+        let q = if excluded {
+            "UPDATE participants SET state = 'excluded' WHERE id = $1"
+        } else {
+            "UPDATE participants SET state = CASE WHEN finished_at IS NULL THEN 'started' ELSE 'finished' END \
+             WHERE id = $1 AND state = 'excluded'"
+        };
+        let done = sqlx::query(q).bind(participant_id).execute(&self.pool).await?;
+        if excluded && done.rows_affected() == 0 {
+            return Err(StoreError::NotFound(format!("no participant {participant_id}")));
+        }
+        Ok(())
+    }
+
+    /// How many participants count toward each (row, method) cell now, row-major.
+    pub async fn cell_counts(&self, slug: &str, now: i64) -> Result<Vec<Vec<i64>>, StoreError> {
+        let study =
+            sqlx::query("SELECT id, design_rows, design_methods, active_timeout_s FROM studies WHERE slug = $1")
+                .bind(slug)
+                .fetch_optional(&self.pool)
+                .await?
+                .ok_or_else(|| StoreError::NotFound(format!("no study {slug:?}")))?;
+        let (id, rows, methods, timeout): (i64, i64, i64, i64) = (
+            study.try_get("id")?,
+            study.try_get("design_rows")?,
+            study.try_get("design_methods")?,
+            study.try_get("active_timeout_s")?,
+        );
+        let mut counts = vec![vec![0i64; methods.max(0) as usize]; rows.max(0) as usize];
+        let filled = sqlx::query(
+            "SELECT row_index, method_index, COUNT(*) AS n FROM participants \
+             WHERE study_id = $1 AND (state = 'finished' OR (state = 'started' AND last_seen >= $2)) \
+             GROUP BY row_index, method_index",
+        )
+        .bind(id)
+        .bind(now - timeout)
+        .fetch_all(&self.pool)
+        .await?;
+        for r in &filled {
+            let (row, method, n): (i64, i64, i64) =
+                (r.try_get("row_index")?, r.try_get("method_index")?, r.try_get("n")?);
+            if let Some(c) = counts.get_mut(row as usize).and_then(|r| r.get_mut(method as usize)) {
+                *c = n;
+            }
+        }
+        Ok(counts)
+    }
+}

@@ -1,0 +1,129 @@
+//! Trials: stored once per idempotency key, with the server's own scores.
+
+use sqlx::Row;
+
+use super::{Store, StoreError, now_rfc3339};
+
+/// The scores the server computed from ground truth (`crate::scoring`); a field is
+/// `None` where it does not apply to the trial's part.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrialScores {
+    pub angle_error_deg: Option<f64>,
+    pub tilt_error_deg: Option<f64>,
+    pub slant_error_deg: Option<f64>,
+    pub depth_error: Option<i64>,
+    pub text_error: Option<i64>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct NewTrial {
+    pub idempotency_key: String,
+    pub trial_key: String,
+    pub part: String,
+    pub scene_id: String,
+    pub model: String,
+    pub method: String,
+    pub practice: bool,
+    /// The participant's response as posted (JSON text).
+    pub response: String,
+    pub time_ms: f64,
+    pub scores: TrialScores,
+    pub stimulus_hash: String,
+    pub renderer_version: String,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredTrial {
+    pub id: i64,
+    pub trial_key: String,
+    /// False when the post repeated a trial already stored (same idempotency key, or
+    /// the same trial answered again): the first answer stands.
+    pub created: bool,
+}
+
+impl Store {
+    /// Stores a trial of `participant_id` exactly once. A repeated idempotency key of the
+    /// same participant, or a second answer to the same trial, stores nothing and
+    /// returns the stored trial; a key that belongs to another participant is refused.
+    pub async fn record_trial(&self, participant_id: i64, t: &NewTrial) -> Result<StoredTrial, StoreError> {
+        if t.idempotency_key.len() < 16 || t.idempotency_key.len() > 64 {
+            return Err(StoreError::Invalid(
+                "the idempotency key must have 16–64 characters".into(),
+            ));
+        }
+        if !t.time_ms.is_finite() || t.time_ms < 0.0 {
+            return Err(StoreError::Invalid(format!(
+                "time_ms must be a finite number ≥ 0, got {}",
+                t.time_ms
+            )));
+        }
+        let s = &t.scores;
+        let inserted = sqlx::query(
+            "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
+             response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, depth_error, text_error, \
+             stimulus_hash, renderer_version, received_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18) \
+             ON CONFLICT DO NOTHING",
+        )
+        .bind(participant_id)
+        .bind(&t.idempotency_key)
+        .bind(&t.trial_key)
+        .bind(&t.part)
+        .bind(&t.scene_id)
+        .bind(&t.model)
+        .bind(&t.method)
+        .bind(i64::from(t.practice))
+        .bind(&t.response)
+        .bind(t.time_ms)
+        .bind(s.angle_error_deg)
+        .bind(s.tilt_error_deg)
+        .bind(s.slant_error_deg)
+        .bind(s.depth_error)
+        .bind(s.text_error)
+        .bind(&t.stimulus_hash)
+        .bind(&t.renderer_version)
+        .bind(now_rfc3339())
+        .execute(&self.pool)
+        .await?
+        .rows_affected()
+            == 1;
+        let by_key = sqlx::query("SELECT id, participant_id, trial_key FROM trials WHERE idempotency_key = $1")
+            .bind(&t.idempotency_key)
+            .fetch_optional(&self.pool)
+            .await?;
+        if let Some(r) = by_key {
+            let owner: i64 = r.try_get("participant_id")?;
+            let key: String = r.try_get("trial_key")?;
+            if owner != participant_id || key != t.trial_key {
+                return Err(StoreError::Conflict(
+                    "this idempotency key was used for another trial; generate a new key per trial".into(),
+                ));
+            }
+            return Ok(StoredTrial {
+                id: r.try_get("id")?,
+                trial_key: key,
+                created: inserted,
+            });
+        }
+        // Not stored under this key: the trial was answered before under another key.
+        let r = sqlx::query("SELECT id FROM trials WHERE participant_id = $1 AND trial_key = $2")
+            .bind(participant_id)
+            .bind(&t.trial_key)
+            .fetch_one(&self.pool)
+            .await?;
+        Ok(StoredTrial {
+            id: r.try_get("id")?,
+            trial_key: t.trial_key.clone(),
+            created: false,
+        })
+    }
+
+    /// The trial keys a participant has answered (their progress through the sequence).
+    pub async fn answered(&self, participant_id: i64) -> Result<Vec<String>, StoreError> {
+        let rows = sqlx::query("SELECT trial_key FROM trials WHERE participant_id = $1 ORDER BY id")
+            .bind(participant_id)
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter().map(|r| Ok(r.try_get("trial_key")?)).collect()
+    }
+}

@@ -1,0 +1,206 @@
+//! Assignment and trials on both backends: race-free joins, abandoned and excluded
+//! cells reused, resuming, trials stored exactly once.
+
+mod common;
+
+use common::*;
+use diaphane::store::{Join, Joined, NewTrial, Store, StoreError, TrialScores};
+
+/// The committed demo package: 4 test models (4 Latin-square rows) × 4 methods.
+fn demo() -> diaphane_generator::StudyPackage {
+    let text = std::fs::read_to_string(repo().join("studies/demo/study.json")).unwrap();
+    diaphane_generator::StudyPackage::from_json(&text).unwrap()
+}
+
+/// Imports the demo package under `slug` and opens it.
+async fn open_copy(store: &Store, slug: &str) {
+    let mut p = demo();
+    p.slug = slug.into();
+    store.import(&p).await.unwrap();
+    store.set_status(slug, "open").await.unwrap();
+}
+
+fn at(now: i64) -> Join {
+    Join { now, ..Join::default() }
+}
+
+async fn concurrent_joins_fill_cells_evenly(store: &Store) {
+    let slug = "concurrent-joins-fill-cells-evenly";
+    open_copy(store, slug).await;
+    let t0 = 1_000_000;
+    let mut tasks = Vec::new();
+    for _ in 0..240 {
+        let s = store.clone();
+        tasks.push(tokio::spawn(async move { s.join(slug, &at(t0)).await }));
+    }
+    let mut tokens = std::collections::BTreeSet::new();
+    for t in tasks {
+        let joined = t.await.unwrap().unwrap();
+        assert!(matches!(joined, Joined::New(_)));
+        assert!(tokens.insert(joined.participant().token.clone()), "tokens are unique");
+    }
+    let counts = store.cell_counts(slug, t0).await.unwrap();
+    assert_eq!(counts.len(), 4, "rows");
+    let flat: Vec<i64> = counts.iter().flatten().copied().collect();
+    assert_eq!(flat.len(), 16);
+    assert_eq!(flat.iter().sum::<i64>(), 240);
+    let (min, max) = (flat.iter().min().unwrap(), flat.iter().max().unwrap());
+    assert!(max - min <= 1, "cells differ by more than 1: {counts:?}");
+}
+
+async fn abandoned_and_excluded_cells_are_reused(store: &Store) {
+    let slug = "abandoned-and-excluded-cells-are-reused";
+    open_copy(store, slug).await;
+    let t0 = 2_000_000;
+    let mut people = Vec::new();
+    for _ in 0..16 {
+        people.push(store.join(slug, &at(t0)).await.unwrap().participant().clone());
+    }
+    // One per cell, in the thesis's order: row 0 with methods 0..3, then row 1, ...
+    for (i, p) in people.iter().enumerate() {
+        assert_eq!((p.row, p.method), (i as i64 / 4, i as i64 % 4));
+    }
+    // All finish but the one in cell 5, who goes quiet.
+    for (i, p) in people.iter().enumerate() {
+        if i != 5 {
+            store.finish(p.id).await.unwrap();
+        }
+    }
+    // Within the timeout the quiet one still counts: every cell has one, the first wins.
+    let soon = store.join(slug, &at(t0 + 60)).await.unwrap();
+    assert_eq!((soon.participant().row, soon.participant().method), (0, 0));
+    store.finish(soon.participant().id).await.unwrap();
+    // After the timeout (30 min) cell 5 is free again.
+    let late = store.join(slug, &at(t0 + 1801)).await.unwrap();
+    assert_eq!((late.participant().row, late.participant().method), (1, 1));
+    store.finish(late.participant().id).await.unwrap();
+    // Excluding frees a cell; restoring takes it back.
+    store.set_excluded(people[3].id, true).await.unwrap();
+    let next = store.join(slug, &at(t0 + 1900)).await.unwrap();
+    assert_eq!((next.participant().row, next.participant().method), (0, 3));
+    store.set_excluded(people[3].id, false).await.unwrap();
+    let counts = store.cell_counts(slug, t0 + 1900).await.unwrap();
+    assert_eq!(counts[0][3], 2);
+}
+
+async fn external_ids_resume_and_finished_ones_cannot_restart(store: &Store) {
+    let slug = "external-ids-resume-and-finished-ones-ca";
+    open_copy(store, slug).await;
+    let t0 = 3_000_000;
+    let who = Join {
+        external_id: Some("5f1d0c7e9a8b7c6d5e4f3a2b".into()),
+        external_study: Some("study-1".into()),
+        external_session: Some("session-1".into()),
+        now: t0,
+    };
+    let first = store.join(slug, &who).await.unwrap();
+    assert!(matches!(first, Joined::New(_)));
+    let again = store
+        .join(
+            slug,
+            &Join {
+                now: t0 + 5,
+                ..who.clone()
+            },
+        )
+        .await
+        .unwrap();
+    match &again {
+        Joined::Resumed(p) => assert_eq!(p.token, first.participant().token),
+        other => panic!("expected a resume, got {other:?}"),
+    }
+    store.finish(first.participant().id).await.unwrap();
+    let e = store.join(slug, &who).await.unwrap_err();
+    assert!(matches!(e, StoreError::Finished(_)), "{e}");
+    // Bad ids and closed studies are refused with a reason.
+    let bad = Join {
+        external_id: Some("x\u{7}".into()),
+        now: t0,
+        ..Join::default()
+    };
+    assert!(matches!(store.join(slug, &bad).await, Err(StoreError::Invalid(_))));
+    assert!(matches!(
+        store.join("nope", &at(t0)).await,
+        Err(StoreError::NotFound(_))
+    ));
+    store.set_status(slug, "closed").await.unwrap();
+    assert!(matches!(store.join(slug, &at(t0)).await, Err(StoreError::NotOpen(_))));
+    store.set_status(slug, "open").await.unwrap();
+}
+
+fn trial(key: &str, trial_key: &str) -> NewTrial {
+    NewTrial {
+        idempotency_key: key.into(),
+        trial_key: trial_key.into(),
+        part: "depth".into(),
+        scene_id: "adk-v1-depth-1".into(),
+        model: "adk".into(),
+        method: "ghosting".into(),
+        practice: false,
+        response: r#"{"choice":"left"}"#.into(),
+        time_ms: 1234.5,
+        scores: TrialScores {
+            depth_error: Some(0),
+            ..TrialScores::default()
+        },
+        stimulus_hash: "0".repeat(64),
+        renderer_version: "0.1.0".into(),
+    }
+}
+
+async fn trials_are_stored_exactly_once(store: &Store) {
+    let slug = "trials-are-stored-exactly-once";
+    open_copy(store, slug).await;
+    let a = store.join(slug, &at(4_000_000)).await.unwrap().participant().clone();
+    let b = store.join(slug, &at(4_000_000)).await.unwrap().participant().clone();
+    let t = trial("key-0123456789abcdef", "depth:adk-v1-depth-1");
+    let first = store.record_trial(a.id, &t).await.unwrap();
+    assert!(first.created);
+    let retry = store.record_trial(a.id, &t).await.unwrap();
+    assert_eq!((retry.id, retry.created), (first.id, false));
+    // The same trial answered again under a new key: the first answer stands.
+    let twice = store
+        .record_trial(a.id, &trial("key-fedcba9876543210", "depth:adk-v1-depth-1"))
+        .await
+        .unwrap();
+    assert_eq!((twice.id, twice.created), (first.id, false));
+    // Another participant cannot claim the key.
+    let e = store.record_trial(b.id, &t).await.unwrap_err();
+    assert!(matches!(e, StoreError::Conflict(_)), "{e}");
+    let mut bad = trial("key-aaaaaaaaaaaaaaaa", "depth:x");
+    bad.time_ms = f64::NAN;
+    assert!(matches!(
+        store.record_trial(a.id, &bad).await,
+        Err(StoreError::Invalid(_))
+    ));
+    assert!(matches!(
+        store.record_trial(a.id, &trial("short", "depth:y")).await,
+        Err(StoreError::Invalid(_))
+    ));
+    assert_eq!(
+        store.answered(a.id).await.unwrap(),
+        vec!["depth:adk-v1-depth-1".to_string()]
+    );
+    assert!(store.answered(b.id).await.unwrap().is_empty());
+}
+
+async fn everything(url: &str) {
+    let store = Store::open(url).await.unwrap();
+    concurrent_joins_fill_cells_evenly(&store).await;
+    abandoned_and_excluded_cells_are_reused(&store).await;
+    external_ids_resume_and_finished_ones_cannot_restart(&store).await;
+    trials_are_stored_exactly_once(&store).await;
+    store.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn assignment_and_trials_on_sqlite() {
+    let tmp = tempfile::tempdir().unwrap();
+    everything(&format!("sqlite://{}/p.db", tmp.path().display())).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn assignment_and_trials_on_postgres() {
+    let pg = TempPostgres::start();
+    everything(&pg.url()).await;
+}
