@@ -9,19 +9,20 @@ BIN := target/release/diaphane
 #   mesa-vulkan-drivers + libvulkan1: lavapipe, the Vulkan CPU renderer used when no GPU is present.
 #   postgresql-15: server binaries for the store tests' throwaway cluster (initdb, pg_ctl in a
 #   temp dir; no system cluster is started or needed).
-DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15
-#   python3: serves the gallery for `make run` (until the study server exists).
-RUN_PACKAGES := python3
+#   chromium + chromium-driver: the browser test drives Debian's Chromium through WebDriver.
+DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver
 ADDR ?= 127.0.0.1
 PORT ?= 8080
+DATABASE ?= sqlite://data/diaphane.db
 
 .PHONY: run test deps install-packages build models gallery demo bench fmt clean
 
-## make run: build, generate models, render the example gallery and serve it on http://$(ADDR):$(PORT)
-run: gallery
-	@$(MAKE) --no-print-directory install-packages PACKAGES="$(RUN_PACKAGES)"
-	@echo "Serving the gallery on http://$(ADDR):$(PORT)/ (Ctrl-C to stop)"
-	python3 -m http.server $(PORT) --bind $(ADDR) --directory out/gallery
+## make run: build, generate models, import and open the demo study, serve it on http://$(ADDR):$(PORT)/s/demo
+run: models
+	$(BIN) study import studies/demo --skip-existing --database $(DATABASE)
+	$(BIN) study open demo --database $(DATABASE)
+	@echo "The demo study: http://$(ADDR):$(PORT)/s/demo (Ctrl-C to stop)"
+	$(BIN) serve --addr $(ADDR):$(PORT) --database $(DATABASE)
 
 ## make test: everything CI checks
 test: deps

@@ -47,3 +47,11 @@ CREATE TABLE trials (
     received_at TEXT NOT NULL,
     UNIQUE (participant_id, trial_key)
 );
+
+-- Stimuli the server has handed out: the content hash names the PNG (cached on disk),
+-- the spec is what renders it. Filled when a participant's trials are planned.
+CREATE TABLE stimuli (
+    hash TEXT PRIMARY KEY,
+    spec TEXT NOT NULL,
+    created_at TEXT NOT NULL
+);

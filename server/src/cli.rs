@@ -71,6 +71,28 @@ enum Command {
     /// text trials and practice scenes for each model and view (and, with --images,
     /// every scene rendered in every method).
     Generate(GenerateArgs),
+    /// Serve the studies of the database to participants (until SIGTERM or ctrl-c).
+    Serve {
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: std::net::SocketAddr,
+        /// Database URL (see `study --help`).
+        #[arg(long, env = "DATABASE_URL", default_value = crate::store::DEFAULT_DATABASE_URL)]
+        database: String,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        /// Where rendered stimuli are cached (by content hash).
+        #[arg(long, default_value = "data/stimuli")]
+        cache: PathBuf,
+        /// Stimuli waiting to be rendered before requests get 503 + Retry-After.
+        #[arg(long, default_value_t = 64)]
+        queue: usize,
+        /// Render stimuli with the exact CPU ray caster instead of the GPU.
+        #[arg(long)]
+        reference: bool,
+    },
+    /// Print the balanced Latin square (Williams design) for N conditions as a JSON array
+    /// of rows of 1-based condition numbers.
+    LatinSquare { n: usize },
     /// Studies in the database: import a package, export one, list them.
     Study {
         #[command(subcommand)]
@@ -208,6 +230,10 @@ enum StudyCommand {
         package: PathBuf,
         #[arg(long, default_value = ".")]
         model_root: PathBuf,
+        /// A study with the package's slug exists already: leave it and succeed (when
+        /// it holds this very package) instead of failing.
+        #[arg(long)]
+        skip_existing: bool,
     },
     /// Write a study's package (study.json; with --images, every stimulus too).
     Export {
@@ -217,6 +243,10 @@ enum StudyCommand {
     },
     /// The studies in the database.
     List,
+    /// Open a study to participants.
+    Open { slug: String },
+    /// Close a study (its link answers "not available").
+    Close { slug: String },
 }
 
 #[derive(Subcommand)]
@@ -479,6 +509,35 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Study { what, database } => run_study(what, &database),
+        Command::LatinSquare { n } => {
+            let rows = crate::design::williams_one_based(n).map_err(anyhow::Error::msg)?;
+            println!("{}", serde_json::to_string(&rows)?);
+            Ok(())
+        }
+        Command::Serve {
+            addr,
+            database,
+            model_root,
+            cache,
+            queue,
+            reference,
+        } => {
+            let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+            runtime.block_on(async {
+                let store = crate::store::Store::open(&database).await?;
+                let models = std::sync::Arc::new(ModelRoot::new(&model_root));
+                let engine = if reference {
+                    crate::worker::Engine::Reference
+                } else {
+                    crate::worker::Engine::Gpu(AdapterChoice::from_env())
+                };
+                let worker = crate::worker::RenderWorker::start(models.clone(), cache, queue, engine)?;
+                let state = crate::http::AppState::new(store.clone(), models, worker);
+                let result = crate::http::serve(addr, state).await;
+                store.close().await;
+                result
+            })
+        }
         Command::Models { what } => match what {
             ModelsCommand::Build { catalogue, all, check } => build_models(&catalogue, all, check),
             ModelsCommand::List { catalogue } => {
@@ -506,8 +565,27 @@ fn run_study(what: StudyCommand, database: &str) -> Result<()> {
     runtime.block_on(async {
         let store = crate::store::Store::open(database).await?;
         let result = match what {
-            StudyCommand::Import { package, model_root } => {
+            StudyCommand::Import {
+                package,
+                model_root,
+                skip_existing,
+            } => {
                 let p = crate::package::read_package(&package)?;
+                if skip_existing && let Ok(existing) = store.export(&p.slug).await {
+                    let mut incoming = p.clone();
+                    for s in &mut incoming.scenes {
+                        s.methods.clear();
+                        s.normal_map = None;
+                    }
+                    if existing.to_json_bytes() != incoming.to_json_bytes() {
+                        bail!(
+                            "the study {:?} exists with a different package; export it or choose another slug",
+                            p.slug
+                        );
+                    }
+                    println!("study {:?} is already imported", p.slug);
+                    return Ok(());
+                }
                 let models = ModelRoot::new(&model_root);
                 crate::package::verify_against_models(&p, &models)?;
                 store.import(&p).await?;
@@ -524,6 +602,16 @@ fn run_study(what: StudyCommand, database: &str) -> Result<()> {
                 let mut p = store.export(&slug).await?;
                 let path = output.write(&mut p, &output.models())?;
                 println!("exported study {slug:?} to {}", path.display());
+                Ok(())
+            }
+            StudyCommand::Open { slug } => {
+                store.set_status(&slug, "open").await?;
+                println!("study {slug:?} is open");
+                Ok(())
+            }
+            StudyCommand::Close { slug } => {
+                store.set_status(&slug, "closed").await?;
+                println!("study {slug:?} is closed");
                 Ok(())
             }
             StudyCommand::List => {

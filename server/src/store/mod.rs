@@ -13,9 +13,11 @@ use std::path::Path;
 use std::time::Duration;
 
 mod participants;
+mod studies;
 mod trials;
 
 pub use participants::{Join, Joined, Participant, ParticipantState};
+pub use studies::Study;
 pub use trials::{NewTrial, StoredTrial, TrialScores};
 
 use anyhow::{Context, Result, bail};

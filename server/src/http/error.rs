@@ -1,0 +1,87 @@
+//! One error type for every handler, turned into a response in one place (after
+//! realworld-axum-sqlx's `http/error.rs`): a status, a JSON body `{"error": "…"}` that
+//! says what is wrong, and a log line for the server's own failures.
+
+use axum::Json;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+
+use crate::store::StoreError;
+use crate::worker::StimulusError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ApiError {
+    #[error("{0}")]
+    NotFound(String),
+    /// The participant has finished; starting again is not allowed.
+    #[error("{0}")]
+    Gone(String),
+    #[error("{0}")]
+    Invalid(String),
+    #[error("{0}")]
+    Conflict(String),
+    #[error("{0}")]
+    TooLarge(String),
+    /// Too much to do right now: try again after the given seconds.
+    #[error("the server is busy; try again in {0} s")]
+    Busy(u32),
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            StoreError::NotFound(m) => ApiError::NotFound(m),
+            StoreError::NotOpen(m) => ApiError::NotFound(m),
+            StoreError::Finished(m) => ApiError::Gone(m),
+            StoreError::Invalid(m) => ApiError::Invalid(m),
+            StoreError::Conflict(m) => ApiError::Conflict(m),
+            e @ (StoreError::Corrupt(_) | StoreError::Database(_)) => ApiError::Internal(e.to_string()),
+        }
+    }
+}
+
+impl From<StimulusError> for ApiError {
+    fn from(e: StimulusError) -> Self {
+        match e {
+            StimulusError::Busy => ApiError::Busy(2),
+            StimulusError::Failed(m) => ApiError::Internal(format!("the stimulus could not be rendered: {m}")),
+        }
+    }
+}
+
+impl From<axum::extract::rejection::JsonRejection> for ApiError {
+    fn from(e: axum::extract::rejection::JsonRejection) -> Self {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::TooLarge(format!(
+                "the request body is larger than {} bytes",
+                super::MAX_BODY_BYTES
+            ))
+        } else {
+            ApiError::Invalid(e.body_text())
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let status = match &self {
+            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Gone(_) => StatusCode::GONE,
+            ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Internal(m) => {
+                tracing::error!("{m}");
+                StatusCode::INTERNAL_SERVER_ERROR
+            }
+        };
+        let mut response = (status, Json(serde_json::json!({ "error": self.to_string() }))).into_response();
+        if let ApiError::Busy(s) = self {
+            response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        response
+    }
+}

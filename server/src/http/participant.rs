@@ -1,0 +1,501 @@
+//! The participant's routes: the study link, the JSON API the page drives, stimuli and
+//! the page's static files. The browser reports what the participant did; the server
+//! scores it from ground truth.
+
+use std::sync::Arc;
+
+use askama::Template;
+use axum::Json;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{Html, IntoResponse, Response};
+use diaphane_generator::Side;
+use diaphane_renderer::Scene;
+use serde::{Deserialize, Serialize};
+
+use super::{ApiError, AppState, Planned};
+use crate::plan::{Answer, Part, plan};
+use crate::scoring;
+use crate::store::{Join, NewTrial, Participant, ParticipantState, Study, TrialScores, unix_now};
+
+type ApiResult<T> = Result<T, ApiError>;
+
+pub async fn healthz(State(state): State<Arc<AppState>>) -> ApiResult<&'static str> {
+    state
+        .store
+        .list()
+        .await
+        .map_err(|e| ApiError::Internal(format!("database: {e:#}")))?;
+    Ok("ok")
+}
+
+/// Query parameters of a study link (Prolific's, or a plain `pid`).
+#[derive(Debug, Default, Deserialize)]
+pub struct LinkParams {
+    #[serde(rename = "PROLIFIC_PID")]
+    prolific_pid: Option<String>,
+    #[serde(rename = "STUDY_ID")]
+    study_id: Option<String>,
+    #[serde(rename = "SESSION_ID")]
+    session_id: Option<String>,
+    pid: Option<String>,
+}
+
+#[derive(Template)]
+#[template(path = "participant.html")]
+struct ParticipantPage<'a> {
+    title: &'a str,
+    token: &'a str,
+}
+
+#[derive(Template)]
+#[template(path = "message.html")]
+struct MessagePage<'a> {
+    title: &'a str,
+    message: &'a str,
+}
+
+fn cookie_name(slug: &str) -> String {
+    format!("diaphane_{}", slug.replace('-', "_"))
+}
+
+fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
+    headers
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .filter_map(|kv| kv.trim().split_once('='))
+        .find(|(k, _)| *k == name)
+        .map(|(_, v)| v.to_string())
+}
+
+fn message(status: StatusCode, title: &str, text: &str) -> Response {
+    let page = MessagePage { title, message: text }
+        .render()
+        .unwrap_or_else(|_| text.to_string());
+    (status, Html(page)).into_response()
+}
+
+/// `/s/{slug}`: joins (or resumes, by cookie or external id) and serves the page.
+pub async fn start(
+    State(state): State<Arc<AppState>>,
+    Path(slug): Path<String>,
+    Query(q): Query<LinkParams>,
+    headers: HeaderMap,
+) -> Response {
+    let name = cookie_name(&slug);
+    let study = match state.store.study(&slug).await {
+        Ok(s) => s,
+        Err(_) => {
+            return message(
+                StatusCode::NOT_FOUND,
+                "Study not found",
+                "There is no study at this address.",
+            );
+        }
+    };
+    // A participant who has this study's cookie resumes (or is told they are done).
+    if let Some(token) = cookie(&headers, &name)
+        && let Ok(p) = state.store.participant(&token, unix_now()).await
+        && p.study_id == study.id
+    {
+        return match p.state {
+            ParticipantState::Started => page(&study, &p.token, &name),
+            _ => message(
+                StatusCode::GONE,
+                "Thank you",
+                "You have already taken part in this study; it can be taken only once.",
+            ),
+        };
+    }
+    let who = Join {
+        external_id: q.prolific_pid.or(q.pid),
+        external_study: q.study_id,
+        external_session: q.session_id,
+        now: unix_now(),
+    };
+    match state.store.join(&slug, &who).await {
+        Ok(joined) => page(&study, &joined.participant().token, &name),
+        Err(e) => match ApiError::from(e) {
+            ApiError::Gone(m) => message(StatusCode::GONE, "Thank you", &m),
+            ApiError::NotFound(m) => message(StatusCode::NOT_FOUND, "Study not available", &m),
+            ApiError::Invalid(m) => message(StatusCode::UNPROCESSABLE_ENTITY, "Invalid link", &m),
+            other => other.into_response(),
+        },
+    }
+}
+
+fn page(study: &Study, token: &str, cookie_name: &str) -> Response {
+    let html = match (ParticipantPage {
+        title: &study.title,
+        token,
+    })
+    .render()
+    {
+        Ok(h) => h,
+        Err(e) => return ApiError::Internal(format!("template: {e}")).into_response(),
+    };
+    let mut r = Html(html).into_response();
+    let c = format!("{cookie_name}={token}; Path=/; Max-Age=2592000; HttpOnly; SameSite=Lax");
+    if let Ok(v) = HeaderValue::from_str(&c) {
+        r.headers_mut().insert(header::SET_COOKIE, v);
+    }
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    r
+}
+
+/// The participant of a token, with their study.
+async fn who(state: &AppState, token: &str) -> ApiResult<(Participant, Study)> {
+    if token.len() != 32 || !token.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(ApiError::NotFound("unknown participant".into()));
+    }
+    let p = state.store.participant(token, unix_now()).await?;
+    let study = state.store.study_by_id(p.study_id).await?;
+    Ok((p, study))
+}
+
+/// The plan of the participant's cell, computed once per cell (resolving every
+/// stimulus for its content hash loads models and lays out labels: CPU work, off the
+/// async threads), with every stimulus's spec recorded for `/stimuli/{hash}.png`.
+async fn plan_of(state: &Arc<AppState>, p: &Participant, study: &Study) -> ApiResult<Arc<Vec<Planned>>> {
+    let key = (study.id, p.row, p.method);
+    if let Some(plan) = state.plans.lock().expect("plans poisoned").get(&key) {
+        return Ok(plan.clone());
+    }
+    let package = study.package.clone();
+    let models = state.models.clone();
+    let (row, method) = (p.row as usize, p.method as usize);
+    let planned = tokio::task::spawn_blocking(move || -> Result<Vec<Planned>, String> {
+        plan(&package, row, method)?
+            .into_iter()
+            .map(|t| {
+                let scene =
+                    Scene::resolve(t.spec.clone(), &models).map_err(|e| format!("scene {}: {e}", t.scene_id))?;
+                Ok(Planned {
+                    hash: scene.content_hash,
+                    trial: t,
+                })
+            })
+            .collect()
+    })
+    .await
+    .map_err(|e| ApiError::Internal(e.to_string()))?
+    .map_err(ApiError::Internal)?;
+    let mut seen = std::collections::BTreeSet::new();
+    for t in &planned {
+        if seen.insert(t.hash.clone()) {
+            state.store.remember_stimulus(&t.hash, &t.trial.spec).await?;
+        }
+    }
+    let planned = Arc::new(planned);
+    state.plans.lock().expect("plans poisoned").insert(key, planned.clone());
+    Ok(planned)
+}
+
+#[derive(Serialize)]
+pub struct TrialView {
+    key: String,
+    part: Part,
+    practice: bool,
+    stimulus: String,
+    size: [u32; 2],
+    gauge: Option<[u32; 2]>,
+}
+
+#[derive(Serialize)]
+pub struct ProgressView {
+    study: StudyView,
+    state: &'static str,
+    consented: bool,
+    registered: bool,
+    trials: Vec<TrialView>,
+    answered: Vec<String>,
+    done: Option<DoneView>,
+}
+
+#[derive(Serialize)]
+pub struct StudyView {
+    slug: String,
+    title: String,
+    consent: String,
+}
+
+#[derive(Serialize)]
+pub struct DoneView {
+    completion_code: String,
+    redirect_url: Option<String>,
+}
+
+/// Everything the page needs to run (or resume) the participant's session; no answers.
+pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<Json<ProgressView>> {
+    let (p, study) = who(&state, &token).await?;
+    let planned = plan_of(&state, &p, &study).await?;
+    let answered = state.store.answered(p.id).await?;
+    Ok(Json(ProgressView {
+        study: StudyView {
+            slug: study.slug.clone(),
+            title: study.title.clone(),
+            consent: study.consent_text.clone(),
+        },
+        state: p.state.as_str(),
+        consented: p.consented,
+        registered: p.age.is_some() && p.gender.is_some(),
+        trials: planned
+            .iter()
+            .map(|t| TrialView {
+                key: t.trial.key.clone(),
+                part: t.trial.part,
+                practice: t.trial.practice,
+                stimulus: format!("/stimuli/{}.png", t.hash),
+                size: t.trial.size,
+                gauge: t.trial.gauge,
+            })
+            .collect(),
+        answered,
+        done: (p.state == ParticipantState::Finished).then(|| done_view(&study)),
+    }))
+}
+
+fn done_view(study: &Study) -> DoneView {
+    DoneView {
+        completion_code: study.completion_code.clone(),
+        redirect_url: study.redirect_url.clone(),
+    }
+}
+
+fn started(p: &Participant) -> ApiResult<()> {
+    match p.state {
+        ParticipantState::Started => Ok(()),
+        _ => Err(ApiError::Gone("this participation has ended".into())),
+    }
+}
+
+pub async fn consent(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<StatusCode> {
+    let (p, _) = who(&state, &token).await?;
+    started(&p)?;
+    state.store.consent(p.id).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Registration {
+    age: i64,
+    gender: String,
+}
+
+pub async fn register(
+    State(state): State<Arc<AppState>>,
+    Path(token): Path<String>,
+    body: Result<Json<Registration>, axum::extract::rejection::JsonRejection>,
+) -> ApiResult<StatusCode> {
+    let Json(r) = body?;
+    let (p, _) = who(&state, &token).await?;
+    started(&p)?;
+    if !p.consented {
+        return Err(ApiError::Conflict("consent comes before registration".into()));
+    }
+    state.store.register(p.id, r.age, &r.gender).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// What the participant did in one trial.
+#[derive(Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialPost {
+    idempotency_key: String,
+    trial_key: String,
+    /// From the stimulus being painted to the answer, measured in the browser.
+    time_ms: f64,
+    response: TrialResponse,
+}
+
+#[derive(Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialResponse {
+    /// Shape: the unit normal the gauge was set to (view space, +z towards the viewer).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    normal: Option<[f64; 3]>,
+    /// Depth: which label the participant chose as closer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    choice: Option<Side>,
+    /// Text: what the participant typed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    text: Option<String>,
+    /// Browser timestamps (ms since the page's time origin) of the stimulus being painted
+    /// and of the answer, for the record.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shown_at: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    answered_at: Option<f64>,
+}
+
+#[derive(Serialize)]
+pub struct TrialAck {
+    trial_key: String,
+    /// False when this post repeated one already stored.
+    stored: bool,
+}
+
+/// Longest text answer kept.
+pub const MAX_TEXT: usize = 256;
+/// Longest time a trial may take (a day): beyond it the measurement is broken.
+pub const MAX_TIME_MS: f64 = 86_400_000.0;
+
+pub async fn post_trial(
+    State(state): State<Arc<AppState>>,
+    Path(token): Path<String>,
+    body: Result<Json<TrialPost>, axum::extract::rejection::JsonRejection>,
+) -> ApiResult<Json<TrialAck>> {
+    let Json(t) = body?;
+    let (p, study) = who(&state, &token).await?;
+    started(&p)?;
+    if !(t.time_ms.is_finite() && (0.0..=MAX_TIME_MS).contains(&t.time_ms)) {
+        return Err(ApiError::Invalid(format!(
+            "time_ms must be a finite number of milliseconds in [0, {MAX_TIME_MS}], got {}",
+            t.time_ms
+        )));
+    }
+    for v in [t.response.shown_at, t.response.answered_at].into_iter().flatten() {
+        if !v.is_finite() {
+            return Err(ApiError::Invalid("browser timestamps must be finite".into()));
+        }
+    }
+    let planned = plan_of(&state, &p, &study).await?;
+    let Some(pt) = planned.iter().find(|x| x.trial.key == t.trial_key) else {
+        return Err(ApiError::Invalid(format!(
+            "{:?} is not one of your trials",
+            t.trial_key
+        )));
+    };
+    let r = &t.response;
+    let scores = match (&pt.trial.answer, r.normal, r.choice, &r.text) {
+        (Answer::Normal(truth), Some(n), None, None) => {
+            let n = scoring::check_user_normal(n).map_err(|e| ApiError::Invalid(e.0))?;
+            let s = scoring::score_shape(*truth, n);
+            TrialScores {
+                angle_error_deg: Some(s.angle_error_deg),
+                tilt_error_deg: s.tilt_error_deg,
+                slant_error_deg: Some(s.slant_error_deg),
+                ..TrialScores::default()
+            }
+        }
+        (Answer::Closer(closer), None, Some(choice), None) => TrialScores {
+            depth_error: Some(i64::from(scoring::depth_error(
+                choice == Side::Left,
+                *closer == Side::Left,
+            ))),
+            ..TrialScores::default()
+        },
+        (Answer::Text(label), None, None, Some(typed)) => {
+            if typed.chars().count() > MAX_TEXT {
+                return Err(ApiError::Invalid(format!(
+                    "the text answer is longer than {MAX_TEXT} characters"
+                )));
+            }
+            TrialScores {
+                text_error: Some(i64::from(scoring::text_error(typed, label))),
+                ..TrialScores::default()
+            }
+        }
+        _ => {
+            return Err(ApiError::Invalid(format!(
+                "a {} trial is answered with exactly {}",
+                pt.trial.part.as_str(),
+                match pt.trial.part {
+                    Part::Shape => "`normal`",
+                    Part::Depth => "`choice` (left or right)",
+                    Part::Text => "`text`",
+                }
+            )));
+        }
+    };
+    let stored = state
+        .store
+        .record_trial(
+            p.id,
+            &NewTrial {
+                idempotency_key: t.idempotency_key.clone(),
+                trial_key: t.trial_key.clone(),
+                part: pt.trial.part.as_str().into(),
+                scene_id: pt.trial.scene_id.clone(),
+                model: pt.trial.model.clone(),
+                method: study
+                    .package
+                    .methods
+                    .get(p.method as usize)
+                    .map(|m| m.name().to_string())
+                    .unwrap_or_default(),
+                practice: pt.trial.practice,
+                response: serde_json::to_string(&t.response).map_err(|e| ApiError::Internal(e.to_string()))?,
+                time_ms: t.time_ms,
+                scores,
+                stimulus_hash: pt.hash.clone(),
+                renderer_version: diaphane_renderer::VERSION.into(),
+            },
+        )
+        .await?;
+    Ok(Json(TrialAck {
+        trial_key: stored.trial_key,
+        stored: stored.created,
+    }))
+}
+
+/// Ends the session once every trial is answered; returns the completion code (or
+/// the study's redirect).
+pub async fn finish(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<Json<DoneView>> {
+    let (p, study) = who(&state, &token).await?;
+    if p.state == ParticipantState::Finished {
+        return Ok(Json(done_view(&study)));
+    }
+    started(&p)?;
+    let planned = plan_of(&state, &p, &study).await?;
+    let answered: std::collections::BTreeSet<String> = state.store.answered(p.id).await?.into_iter().collect();
+    let missing = planned.iter().filter(|t| !answered.contains(&t.trial.key)).count();
+    if missing > 0 {
+        return Err(ApiError::Conflict(format!("{missing} trials are not answered yet")));
+    }
+    state.store.finish(p.id).await?;
+    Ok(Json(done_view(&study)))
+}
+
+/// `/stimuli/{hash}.png`: from the disk cache, or rendered by the worker.
+pub async fn stimulus(State(state): State<Arc<AppState>>, Path(file): Path<String>) -> ApiResult<Response> {
+    let Some(hash) = file.strip_suffix(".png") else {
+        return Err(ApiError::NotFound("stimuli are PNG files".into()));
+    };
+    if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(ApiError::NotFound("no such stimulus".into()));
+    }
+    let spec = state.store.stimulus_spec(hash).await?;
+    let png = state.worker.get(hash, &spec).await?;
+    let mut r = (StatusCode::OK, png.as_ref().clone()).into_response();
+    let h = r.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
+    // The hash names the content: it never changes.
+    h.insert(
+        header::CACHE_CONTROL,
+        HeaderValue::from_static("public, max-age=31536000, immutable"),
+    );
+    Ok(r)
+}
+
+/// The page's script and style, compiled into the binary.
+pub async fn static_file(Path(file): Path<String>) -> ApiResult<Response> {
+    let (body, kind): (&'static str, &'static str) = match file.as_str() {
+        "study.js" => (
+            include_str!("../../../web/static/study.js"),
+            "text/javascript; charset=utf-8",
+        ),
+        "study.css" => (include_str!("../../../web/static/study.css"), "text/css; charset=utf-8"),
+        _ => return Err(ApiError::NotFound(format!("no static file {file:?}"))),
+    };
+    let mut r = (StatusCode::OK, body).into_response();
+    r.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static(kind));
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    Ok(r)
+}

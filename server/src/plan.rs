@@ -1,0 +1,228 @@
+//! A participant's sequence of trials, from the study package and their cell: the
+//! thesis's flow (appendix A) — shape practice and trials, depth practice and trials,
+//! text practice and trials — with the models of each part in the order of the
+//! participant's Latin-square row and every stimulus in the participant's method.
+
+use diaphane_generator::{PackageScene, Side, StudyPackage, Task};
+use diaphane_renderer::SceneSpec;
+use diaphane_renderer::spec::Method;
+use serde::Serialize;
+
+use crate::design::williams;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Part {
+    Shape,
+    Depth,
+    Text,
+}
+
+impl Part {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Part::Shape => "shape",
+            Part::Depth => "depth",
+            Part::Text => "text",
+        }
+    }
+}
+
+/// What a trial asks and the answer it is scored against (the answer never leaves the
+/// server).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Answer {
+    Normal([f64; 3]),
+    Closer(Side),
+    Text(String),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannedTrial {
+    /// Unique within the participant's sequence: `shape:<scene>:<gauge>`,
+    /// `depth:<scene>`, `text:<text trial>`.
+    pub key: String,
+    pub part: Part,
+    pub practice: bool,
+    pub scene_id: String,
+    pub model: String,
+    /// The gauge's pixel (shape trials).
+    pub gauge: Option<[u32; 2]>,
+    pub size: [u32; 2],
+    /// The stimulus: the scene in the participant's method.
+    pub spec: SceneSpec,
+    pub answer: Answer,
+}
+
+/// The test models of a package (those in non-practice scenes), in package order: the
+/// conditions the Latin square counterbalances.
+pub fn test_models(package: &StudyPackage) -> Vec<String> {
+    package
+        .models
+        .iter()
+        .filter(|m| package.scenes.iter().any(|s| !s.practice && s.model_name == m.name))
+        .map(|m| m.name.clone())
+        .collect()
+}
+
+/// The trials of the participant in Latin-square `row` with method `method` (0-based).
+pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<PlannedTrial>, String> {
+    let m: Method = *package
+        .methods
+        .get(method)
+        .ok_or_else(|| format!("method {method} is not in the study"))?;
+    let models = test_models(package);
+    let rows = williams(models.len().max(1))?;
+    let order: Vec<&str> = rows
+        .get(row)
+        .ok_or_else(|| format!("row {row} is not in the study's Latin square"))?
+        .iter()
+        .filter_map(|&i| models.get(i).map(String::as_str))
+        .collect();
+    let with_method = |s: &PackageScene| {
+        let mut spec = s.spec.clone();
+        spec.method = Some(m);
+        spec
+    };
+    let practice = |task: Task| package.scenes.iter().filter(move |s| s.practice && s.task == task);
+    let tests = |task: Task, model: &str| {
+        let model = model.to_string();
+        package
+            .scenes
+            .iter()
+            .filter(move |s| !s.practice && s.task == task && s.model_name == model)
+    };
+    let mut out = Vec::new();
+    let shape_trials = |s: &PackageScene, out: &mut Vec<PlannedTrial>| {
+        for (i, g) in s.truth.gauges.iter().enumerate() {
+            out.push(PlannedTrial {
+                key: format!("shape:{}:{i}", s.id),
+                part: Part::Shape,
+                practice: s.practice,
+                scene_id: s.id.clone(),
+                model: s.model_name.clone(),
+                gauge: Some([g.x, g.y]),
+                size: s.spec.size,
+                spec: with_method(s),
+                answer: Answer::Normal(g.normal),
+            });
+        }
+    };
+    let depth_trial = |s: &PackageScene| -> Result<PlannedTrial, String> {
+        Ok(PlannedTrial {
+            key: format!("depth:{}", s.id),
+            part: Part::Depth,
+            practice: s.practice,
+            scene_id: s.id.clone(),
+            model: s.model_name.clone(),
+            gauge: None,
+            size: s.spec.size,
+            spec: with_method(s),
+            answer: Answer::Closer(s.closer.ok_or_else(|| format!("depth scene {} has no answer", s.id))?),
+        })
+    };
+    for s in practice(Task::Shape) {
+        shape_trials(s, &mut out);
+    }
+    for model in &order {
+        for s in tests(Task::Shape, model) {
+            shape_trials(s, &mut out);
+        }
+    }
+    for s in practice(Task::Depth) {
+        out.push(depth_trial(s)?);
+    }
+    for model in &order {
+        for s in tests(Task::Depth, model) {
+            out.push(depth_trial(s)?);
+        }
+    }
+    let text_trials = package
+        .text_trials
+        .iter()
+        .filter(|t| t.practice)
+        .chain(order.iter().flat_map(|model| {
+            package.text_trials.iter().filter(move |t| {
+                !t.practice && package.scenes.iter().any(|s| s.id == t.scene && s.model_name == *model)
+            })
+        }));
+    for t in text_trials {
+        let s = package
+            .scenes
+            .iter()
+            .find(|s| s.id == t.scene)
+            .ok_or_else(|| format!("text trial {} names no scene", t.id))?;
+        out.push(PlannedTrial {
+            key: format!("text:{}", t.id),
+            part: Part::Text,
+            practice: t.practice,
+            scene_id: s.id.clone(),
+            model: s.model_name.clone(),
+            gauge: None,
+            size: s.spec.size,
+            spec: with_method(s),
+            answer: Answer::Text(t.text.clone()),
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demo() -> StudyPackage {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../studies/demo/study.json")).unwrap();
+        StudyPackage::from_json(&text).unwrap()
+    }
+
+    #[test]
+    fn the_demo_plan_follows_the_thesis_flow_and_the_row_order() {
+        let p = demo();
+        let models = test_models(&p);
+        assert_eq!(models, ["gramicidin", "adr1", "adk", "hiv-protease"]);
+        // Row 1 of fig. 5.3 is 1 2 4 3: gramicidin, adr1, hiv-protease, adk.
+        let trials = plan(&p, 0, 2).unwrap();
+        let parts: Vec<(Part, bool)> = trials.iter().map(|t| (t.part, t.practice)).collect();
+        // Practice first in each part, parts in order shape, depth, text.
+        let mut seen = Vec::new();
+        for w in &parts {
+            if seen.last() != Some(w) {
+                seen.push(*w);
+            }
+        }
+        assert_eq!(
+            seen,
+            vec![
+                (Part::Shape, true),
+                (Part::Shape, false),
+                (Part::Depth, true),
+                (Part::Depth, false),
+                (Part::Text, true),
+                (Part::Text, false)
+            ]
+        );
+        let shape_models: Vec<&str> = trials
+            .iter()
+            .filter(|t| t.part == Part::Shape && !t.practice)
+            .map(|t| t.model.as_str())
+            .collect();
+        let mut order = shape_models.clone();
+        order.dedup();
+        assert_eq!(order, ["gramicidin", "adr1", "hiv-protease", "adk"]);
+        assert_eq!(shape_models.len(), 16, "4 gauges × 4 models (thesis: 16 shape values)");
+        assert_eq!(
+            trials.iter().filter(|t| t.part == Part::Depth && !t.practice).count(),
+            16
+        );
+        assert_eq!(trials.iter().filter(|t| t.part == Part::Text && !t.practice).count(), 4);
+        // Every stimulus is in the participant's method, keys are unique.
+        assert!(trials.iter().all(|t| t.spec.method == Some(Method::Ghosting)));
+        let mut keys: Vec<&str> = trials.iter().map(|t| t.key.as_str()).collect();
+        keys.sort();
+        keys.dedup();
+        assert_eq!(keys.len(), trials.len());
+        assert!(plan(&p, 4, 0).is_err());
+        assert!(plan(&p, 0, 4).is_err());
+    }
+}

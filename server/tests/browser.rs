@@ -1,0 +1,288 @@
+//! A real participant in a real browser (Debian's chromium, driven by chromedriver
+//! through WebDriver from Rust): the whole demo study — consent, registration, practice
+//! and test trials of every part, a gauge dragged with the mouse, a reload half-way —
+//! then every stored row checked against what the browser did and the ground truth.
+
+mod common;
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use common::*;
+use diaphane::http::{AppState, router};
+use diaphane::store::Store;
+use diaphane::worker::{Engine, RenderWorker};
+use diaphane_generator::{Side, StudyPackage};
+use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+use fantoccini::{ClientBuilder, Locator};
+use serde_json::{Value, json};
+
+struct Driver(Child);
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn start_chromedriver() -> (Driver, u16) {
+    let port = free_port();
+    let child = Command::new("chromedriver")
+        .arg(format!("--port={port}"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("chromedriver runs (Debian package chromium-driver; `make test` installs it)");
+    let driver = Driver(child);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "chromedriver did not start");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    (driver, port)
+}
+
+fn demo() -> StudyPackage {
+    StudyPackage::from_json(&std::fs::read_to_string(repo().join("studies/demo/study.json")).unwrap()).unwrap()
+}
+
+/// What the page shows now (polled: the page changes screens by itself).
+const STATE: &str = r#"
+  const app = document.getElementById("app");
+  const code = document.getElementById("completion-code");
+  return {
+    trial: app && app.dataset.trial || null,
+    part: app && app.dataset.part || null,
+    consent: !!document.getElementById("consent"),
+    register: !!document.getElementById("register"),
+    begin: !!document.getElementById("begin"),
+    code: code ? code.textContent : null,
+  };
+"#;
+
+/// Answers the trial on screen like a participant: drags the gauge (from just beside it,
+/// so that the needle tilts toward the pointer), picks a side, or types the label.
+async fn answer(
+    c: &fantoccini::Client,
+    package: &StudyPackage,
+    key: &str,
+    part: &str,
+    n: usize,
+) -> Result<Value, fantoccini::error::CmdError> {
+    let mut parts = key.splitn(3, ':');
+    let (_, id) = (parts.next(), parts.next().unwrap_or_default());
+    Ok(match part {
+        "shape" => {
+            let i: usize = parts.next().and_then(|x| x.parse().ok()).unwrap_or(0);
+            let scene = package.scenes.iter().find(|s| s.id == id).expect("a planned scene");
+            let g = &scene.truth.gauges[i];
+            let [w, h] = scene.spec.size;
+            let canvas = c.find(Locator::Id("gauge")).await?;
+            // WebDriver offsets are from the element's centre.
+            let (x, y) = (g.x as f64 + 0.5 - w as f64 / 2.0, g.y as f64 + 0.5 - h as f64 / 2.0);
+            let drag = MouseActions::new("mouse".into())
+                .then(PointerAction::MoveToElement {
+                    element: canvas.clone(),
+                    duration: None,
+                    x: x + 6.0,
+                    y: y - 4.0,
+                })
+                .then(PointerAction::Down {
+                    button: MOUSE_BUTTON_LEFT,
+                })
+                .then(PointerAction::MoveBy {
+                    duration: Some(Duration::from_millis(50)),
+                    x: 10.0 + (n % 7) as f64 * 4.0,
+                    y: -8.0 + (n % 5) as f64 * 5.0,
+                })
+                .then(PointerAction::Up {
+                    button: MOUSE_BUTTON_LEFT,
+                });
+            c.perform_actions(drag).await?;
+            let normal: Value =
+                serde_json::from_str(&canvas.attr("data-normal").await?.unwrap_or_default()).unwrap_or(Value::Null);
+            c.find(Locator::Id("confirm")).await?.click().await?;
+            json!({ "normal": normal })
+        }
+        "depth" => {
+            let choice = if n.is_multiple_of(2) { "left" } else { "right" };
+            c.find(Locator::Id(choice)).await?.click().await?;
+            json!({ "choice": choice })
+        }
+        _ => {
+            let t = package
+                .text_trials
+                .iter()
+                .find(|t| format!("text:{}", t.id) == key)
+                .expect("a planned text trial");
+            c.find(Locator::Id("typed")).await?.send_keys(&t.text).await?;
+            c.find(Locator::Id("confirm")).await?.click().await?;
+            json!({ "text": t.text })
+        }
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_participant_completes_the_demo_study_in_chromium() {
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/browser.db", tmp.path().display());
+    let store = Store::open(&url).await.unwrap();
+    let package = demo();
+    store.import(&package).await.unwrap();
+    store.set_status("demo", "open").await.unwrap();
+    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
+    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
+    let worker = RenderWorker::start(models.clone(), tmp.path().join("stimuli"), 64, engine).unwrap();
+    let state = AppState::new(store.clone(), models, worker);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let base = format!("http://{}", listener.local_addr().unwrap());
+    tokio::spawn(async move { axum::serve(listener, router(state)).await.unwrap() });
+
+    let (_driver, port) = start_chromedriver();
+    let profile = tempfile::tempdir().unwrap();
+    let caps = json!({
+        "goog:chromeOptions": {
+            "binary": "/usr/bin/chromium",
+            "args": [
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run",
+                format!("--user-data-dir={}", profile.path().display()), "--window-size=1100,1000"
+            ]
+        }
+    });
+    let caps = caps.as_object().unwrap().clone();
+    let c = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
+        .capabilities(caps)
+        .connect(&format!("http://127.0.0.1:{port}"))
+        .await
+        .expect("a WebDriver session");
+
+    c.goto(&format!(
+        "{base}/s/demo?PROLIFIC_PID=e2e-participant-0001&STUDY_ID=demo&SESSION_ID=s1"
+    ))
+    .await
+    .unwrap();
+    let mut handled: Vec<(String, Value)> = Vec::new();
+    let mut reloaded = false;
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let code = loop {
+        assert!(
+            Instant::now() < deadline,
+            "the study did not finish in time; handled {}",
+            handled.len()
+        );
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        if let Some(code) = s["code"].as_str() {
+            break code.to_string();
+        }
+        if s["consent"] == true {
+            c.find(Locator::Id("consent")).await.unwrap().click().await.unwrap();
+        } else if s["register"] == true {
+            let age = c.find(Locator::Id("age")).await.unwrap();
+            age.send_keys("34").await.unwrap();
+            c.find(Locator::Css("input[name=gender][value=female]"))
+                .await
+                .unwrap()
+                .click()
+                .await
+                .unwrap();
+            c.find(Locator::Id("register")).await.unwrap().click().await.unwrap();
+        } else if s["begin"] == true {
+            c.find(Locator::Id("begin")).await.unwrap().click().await.unwrap();
+        } else if let Some(key) = s["trial"].as_str()
+            && !handled.iter().any(|(k, _)| k == key)
+        {
+            let n = handled.len();
+            // A screen can change under a command (the page moves on by itself): such a
+            // trial is simply tried again on the next poll, unless the page has moved past it.
+            let response = match answer(&c, &package, key, s["part"].as_str().unwrap(), n).await {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("{key}: {e}; polling again");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    continue;
+                }
+            };
+            handled.push((key.to_string(), response));
+            // Half-way through the depth trials, the participant reloads the page.
+            if !reloaded && handled.iter().filter(|(k, _)| k.starts_with("depth:")).count() == 6 {
+                tokio::time::sleep(Duration::from_millis(300)).await;
+                c.refresh().await.unwrap();
+                reloaded = true;
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert!(reloaded);
+    c.close().await.unwrap();
+
+    // Every trial stored once, as the browser answered it, scored from the truth.
+    let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
+    let participant: (String, String, i64, String) = sqlx::query_as(
+        "SELECT p.state, p.gender, p.age, s.completion_code FROM participants p JOIN studies s ON s.id = p.study_id \
+         WHERE p.external_id = 'e2e-participant-0001'",
+    )
+    .fetch_one(&pool)
+    .await
+    .unwrap();
+    assert_eq!(participant, ("finished".into(), "female".into(), 34, code.clone()));
+    let rows: Vec<(String, String, f64, Option<f64>, Option<i64>, Option<i64>)> = sqlx::query_as(
+        "SELECT trial_key, response, time_ms, angle_error_deg, depth_error, text_error FROM trials ORDER BY id",
+    )
+    .fetch_all(&pool)
+    .await
+    .unwrap();
+    assert_eq!(rows.len(), handled.len(), "one row per trial answered");
+    assert_eq!(rows.len(), 2 + 16 + 1 + 16 + 1 + 4, "the whole demo plan");
+    for (key, response, time_ms, angle, depth, text) in &rows {
+        let (_, sent) = handled
+            .iter()
+            .find(|(k, _)| k == key)
+            .expect("a trial the browser answered");
+        let stored: Value = serde_json::from_str(response).unwrap();
+        assert!(*time_ms > 0.0 && *time_ms < 600_000.0, "{key}: {time_ms}");
+        let mut parts = key.splitn(3, ':');
+        let (part, id) = (parts.next().unwrap(), parts.next().unwrap());
+        match part {
+            "shape" => {
+                let i: usize = parts.next().unwrap().parse().unwrap();
+                let truth = package.scenes.iter().find(|s| s.id == id).unwrap().truth.gauges[i].normal;
+                let n: Vec<f64> = serde_json::from_value(stored["normal"].clone()).unwrap();
+                let browser: Vec<f64> = serde_json::from_value(sent["normal"].clone()).unwrap();
+                for k in 0..3 {
+                    assert!(
+                        (n[k] - browser[k]).abs() < 1e-12,
+                        "{key}: stored {n:?}, browser {browser:?}"
+                    );
+                }
+                let dot: f64 = (0..3).map(|k| n[k] * truth[k]).sum();
+                let expected = dot.clamp(-1.0, 1.0).acos().to_degrees();
+                assert!(
+                    (angle.unwrap() - expected).abs() < 1e-6,
+                    "{key}: {angle:?} vs {expected}"
+                );
+                assert!(n[2] > 0.0, "the needle never points away");
+            }
+            "depth" => {
+                let closer = package.scenes.iter().find(|s| s.id == id).unwrap().closer.unwrap();
+                let chose_left = stored["choice"] == "left";
+                assert_eq!(stored["choice"], sent["choice"]);
+                assert_eq!(*depth, Some(i64::from(chose_left != (closer == Side::Left))), "{key}");
+            }
+            _ => assert_eq!(*text, Some(0), "{key}: typed correctly"),
+        }
+    }
+    pool.close().await;
+    store.close().await;
+}

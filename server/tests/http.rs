@@ -1,0 +1,385 @@
+//! The participant routes in-process (router from a function, `oneshot`), on SQLite
+//! and on Postgres: the whole flow, scoring from ground truth, idempotent trials, bad
+//! input refused with a reason, finished participants kept out, stimuli rendered once.
+
+mod common;
+
+use std::sync::Arc;
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use common::*;
+use diaphane::http::{AppState, router};
+use diaphane::store::Store;
+use diaphane::worker::{Engine, RenderWorker};
+use diaphane_generator::{Side, StudyPackage};
+use http_body_util::BodyExt;
+use serde_json::{Value, json};
+use tower::ServiceExt;
+
+struct App {
+    state: Arc<AppState>,
+    url: String,
+    _cache: tempfile::TempDir,
+}
+
+async fn app(url: &str, queue: usize) -> App {
+    ensure_models();
+    let store = Store::open(url).await.unwrap();
+    let cache = tempfile::tempdir().unwrap();
+    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
+    let worker = RenderWorker::start(models.clone(), cache.path().to_path_buf(), queue, Engine::Reference).unwrap();
+    App {
+        state: AppState::new(store, models, worker),
+        url: url.to_string(),
+        _cache: cache,
+    }
+}
+
+async fn send(app: &App, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+    let r = router(app.state.clone()).oneshot(req).await.unwrap();
+    let (parts, body) = r.into_parts();
+    (
+        parts.status,
+        parts.headers,
+        body.collect().await.unwrap().to_bytes().to_vec(),
+    )
+}
+
+async fn get(app: &App, uri: &str) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+    send(app, Request::get(uri).body(Body::empty()).unwrap()).await
+}
+
+async fn post(app: &App, uri: &str, body: Value) -> (StatusCode, Value) {
+    let (s, _, b) = send(
+        app,
+        Request::post(uri)
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(body.to_string()))
+            .unwrap(),
+    )
+    .await;
+    (s, serde_json::from_slice(&b).unwrap_or(Value::Null))
+}
+
+fn token_of(html: &[u8]) -> String {
+    let html = String::from_utf8_lossy(html);
+    let at = html.find("data-token=\"").expect("the page carries the token") + 12;
+    html[at..at + 32].to_string()
+}
+
+/// The correct response to a planned trial, from the package's truth.
+fn right_answer(package: &StudyPackage, key: &str) -> Value {
+    let mut parts = key.splitn(3, ':');
+    let (part, id) = (parts.next().unwrap(), parts.next().unwrap());
+    match part {
+        "shape" => {
+            let i: usize = parts.next().unwrap().parse().unwrap();
+            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
+            json!({ "normal": s.truth.gauges[i].normal })
+        }
+        "depth" => {
+            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
+            json!({ "choice": if s.closer == Some(Side::Left) { "left" } else { "right" } })
+        }
+        _ => {
+            let t = package.text_trials.iter().find(|t| t.id == id).unwrap();
+            // Case and surrounding spaces are forgiven.
+            json!({ "text": format!("  {}  ", t.text.to_uppercase()) })
+        }
+    }
+}
+
+fn trial(key: &str, n: usize, response: Value) -> Value {
+    json!({ "idempotency_key": format!("k{n:04}-0123456789abcdef"), "trial_key": key, "time_ms": 1500.0 + n as f64, "response": response })
+}
+
+async fn participant_flow(app: &App) {
+    let package = small_package("flow");
+    app.state.store.import(&package).await.unwrap();
+    // A study that is not open is not available.
+    let (s, _, _) = get(app, "/s/flow").await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    app.state.store.set_status("flow", "open").await.unwrap();
+
+    let (s, _, body) = get(app, "/healthz").await;
+    assert_eq!((s, body.as_slice()), (StatusCode::OK, b"ok".as_slice()));
+
+    let (s, headers, page) = get(
+        app,
+        "/s/flow?PROLIFIC_PID=60d5f1c0a1b2c3d4e5f60718&STUDY_ID=s1&SESSION_ID=x9",
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let token = token_of(&page);
+    let cookie = headers[header::SET_COOKIE].to_str().unwrap();
+    assert!(
+        cookie.starts_with(&format!("diaphane_flow={token};")) && cookie.contains("HttpOnly"),
+        "{cookie}"
+    );
+
+    let (s, _, body) = get(app, &format!("/api/p/{token}")).await;
+    assert_eq!(s, StatusCode::OK);
+    let progress: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(progress["state"], "started");
+    assert_eq!(progress["consented"], false);
+    let trials = progress["trials"].as_array().unwrap().clone();
+    // Practice gauges (2) + 3 gauges, practice depth + 1, practice text + 1.
+    assert_eq!(trials.len(), 2 + 3 + 1 + 1 + 1 + 1);
+    assert!(
+        !String::from_utf8_lossy(&body).contains("normal"),
+        "no answers reach the browser"
+    );
+
+    let p = |path: &str| format!("/api/p/{token}{path}");
+    let (s, _) = post(app, &p("/register"), json!({"age": 30, "gender": "female"})).await;
+    assert_eq!(s, StatusCode::CONFLICT, "consent first");
+    let (s, _, _) = send(app, Request::post(p("/consent")).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::NO_CONTENT);
+    let (s, e) = post(app, &p("/register"), json!({"age": 200, "gender": "female"})).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(e["error"].as_str().unwrap().contains("age"), "{e}");
+    let (s, e) = post(app, &p("/register"), json!({"age": 30, "gender": "robot"})).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    let (s, _) = post(app, &p("/register"), json!({"age": 30, "gender": "prefer-not-to-say"})).await;
+    assert_eq!(s, StatusCode::NO_CONTENT);
+
+    // Bad input: a 4xx that says what is wrong, and nothing stored.
+    let first = trials[0]["key"].as_str().unwrap();
+    for (body, expected) in [
+        (trial(first, 900, json!({"normal": [0.0, 0.0, 0.5]})), "length"),
+        (trial(first, 901, json!({"normal": [0.0, 0.0, -1.0]})), "away"),
+        (
+            trial(first, 902, json!({"choice": "left"})),
+            "answered with exactly `normal`",
+        ),
+        (
+            trial("shape:nope:0", 903, json!({"normal": [0.0, 0.0, 1.0]})),
+            "not one of your trials",
+        ),
+        (
+            json!({"idempotency_key": "k-0123456789abcdef0", "trial_key": first, "time_ms": -1.0, "response": {"normal": [0.0, 0.0, 1.0]}}),
+            "time_ms",
+        ),
+        (
+            json!({"idempotency_key": "short", "trial_key": first, "time_ms": 1.0, "response": {"normal": [0.0, 0.0, 1.0]}}),
+            "idempotency key",
+        ),
+        (json!({"trial_key": first}), "idempotency_key"),
+        (
+            json!({"idempotency_key": "k-0123456789abcdef1", "trial_key": first, "time_ms": 1.0, "response": {"normal": [0.0, 0.0, 1.0]}, "extra": 1}),
+            "unknown field",
+        ),
+    ] {
+        let (s, e) = post(app, &p("/trials"), body.clone()).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{body} → {e}");
+        assert!(e["error"].as_str().unwrap().contains(expected), "{body}: {e}");
+    }
+    let (s, _, _) = send(
+        app,
+        Request::post(p("/trials"))
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(vec![b' '; 100_000]))
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
+
+    // Answer all but the last trial correctly; the first shape trial twice (a retry).
+    for (n, t) in trials.iter().enumerate().take(trials.len() - 1) {
+        let key = t["key"].as_str().unwrap();
+        let (s, ack) = post(app, &p("/trials"), trial(key, n, right_answer(&package, key))).await;
+        assert_eq!(s, StatusCode::OK, "{key}: {ack}");
+        assert_eq!(ack["stored"], true);
+    }
+    let key0 = trials[0]["key"].as_str().unwrap();
+    let (s, ack) = post(app, &p("/trials"), trial(key0, 0, right_answer(&package, key0))).await;
+    assert_eq!((s, ack["stored"].clone()), (StatusCode::OK, Value::Bool(false)));
+
+    let (s, e) = send(app, Request::post(p("/finish")).body(Body::empty()).unwrap())
+        .await
+        .clone_pair();
+    assert_eq!(s, StatusCode::CONFLICT, "{e}");
+    // Reloading mid-way: the progress lists what is answered.
+    let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
+    let progress: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(progress["answered"].as_array().unwrap().len(), trials.len() - 1);
+    assert_eq!(progress["registered"], true);
+
+    // The last one wrong on purpose (a text trial: a typo).
+    let last = trials.last().unwrap()["key"].as_str().unwrap();
+    assert!(last.starts_with("text:"));
+    let (s, _) = post(app, &p("/trials"), trial(last, 99, json!({"text": "xylophone"}))).await;
+    assert_eq!(s, StatusCode::OK);
+    let (s, _, body) = send(app, Request::post(p("/finish")).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::OK);
+    let done: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(done["completion_code"].as_str().unwrap().len(), 8);
+
+    // Finished: neither the panel id nor the cookie starts again; no more trials.
+    let (s, _, page) = get(app, "/s/flow?PROLIFIC_PID=60d5f1c0a1b2c3d4e5f60718").await;
+    assert_eq!(s, StatusCode::GONE);
+    assert!(String::from_utf8_lossy(&page).contains("already taken part"));
+    let (s, _, _) = send(
+        app,
+        Request::get("/s/flow")
+            .header(header::COOKIE, format!("other=1; diaphane_flow={token}"))
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::GONE);
+    let (s, _) = post(app, &p("/trials"), trial(last, 98, json!({"text": "x"}))).await;
+    assert_eq!(s, StatusCode::GONE);
+
+    // What was stored, scored by the server.
+    let pool = sqlx::AnyPool::connect(&any_url(&app.url)).await.unwrap();
+    let rows: Vec<(String, f64, Option<f64>, Option<i64>, Option<i64>, String)> = sqlx::query_as(
+        "SELECT t.trial_key, t.time_ms, t.angle_error_deg, t.depth_error, t.text_error, t.method \
+         FROM trials t JOIN participants p ON p.id = t.participant_id WHERE p.token = $1 ORDER BY t.id",
+    )
+    .bind(&token)
+    .fetch_all(&pool)
+    .await
+    .unwrap();
+    assert_eq!(rows.len(), trials.len(), "one row per trial, the retry stored nothing");
+    for (key, time, angle, depth, text, method) in &rows {
+        assert_eq!(method, "labels-over", "the first cell's method");
+        assert!(*time >= 1500.0);
+        if key.starts_with("shape:") {
+            assert!(angle.unwrap() < 1e-9, "{key}: the true normal scores 0°, got {angle:?}");
+        } else if key.starts_with("depth:") {
+            assert_eq!(*depth, Some(0), "{key}");
+        } else if key == last {
+            assert_eq!(*text, Some(1), "the typo");
+        } else {
+            assert_eq!(*text, Some(0), "{key}: case and spaces forgiven");
+        }
+    }
+    pool.close().await;
+}
+
+fn any_url(url: &str) -> String {
+    if url.starts_with("sqlite:") {
+        format!("{url}?mode=rw")
+    } else {
+        url.to_string()
+    }
+}
+
+trait ClonePair {
+    fn clone_pair(self) -> (StatusCode, String);
+}
+impl ClonePair for (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+    fn clone_pair(self) -> (StatusCode, String) {
+        (self.0, String::from_utf8_lossy(&self.2).into_owned())
+    }
+}
+
+async fn stimuli_render_once(app: &App) {
+    let package = small_package("stimuli");
+    app.state.store.import(&package).await.unwrap();
+    app.state.store.set_status("stimuli", "open").await.unwrap();
+    let (_, _, page) = get(app, "/s/stimuli").await;
+    let token = token_of(&page);
+    let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
+    let progress: Value = serde_json::from_slice(&body).unwrap();
+    let url = progress["trials"][0]["stimulus"].as_str().unwrap().to_string();
+    let before = app.state.worker.renders();
+    // Four identical requests at once: one render.
+    let mut tasks = Vec::new();
+    for _ in 0..4 {
+        let r = router(app.state.clone());
+        let u = url.clone();
+        tasks.push(tokio::spawn(async move {
+            r.oneshot(Request::get(u).body(Body::empty()).unwrap()).await.unwrap()
+        }));
+    }
+    for t in tasks {
+        let r = t.await.unwrap();
+        assert_eq!(r.status(), StatusCode::OK);
+        assert_eq!(r.headers()[header::CONTENT_TYPE], "image/png");
+        let bytes = r.into_body().collect().await.unwrap().to_bytes();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    }
+    assert_eq!(app.state.worker.renders() - before, 1);
+    // Cached: no render on a second request.
+    let (s, h, _) = get(app, &url).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(h[header::CACHE_CONTROL].to_str().unwrap().contains("immutable"));
+    assert_eq!(app.state.worker.renders() - before, 1);
+    for bad in [
+        "/stimuli/0000.png",
+        "/stimuli/../../etc/passwd",
+        &format!("/stimuli/{}.png", "a".repeat(64)),
+        "/stimuli/x.jpg",
+    ] {
+        let (s, _, _) = get(app, bad).await;
+        assert_eq!(s, StatusCode::NOT_FOUND, "{bad}");
+    }
+    let (s, _, _) = get(app, "/api/p/0123456789abcdef0123456789abcdef").await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    let (s, _, js) = get(app, "/static/study.js").await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(String::from_utf8_lossy(&js).contains("idempotency_key"));
+}
+
+/// A full queue answers 503 with Retry-After instead of piling up work.
+async fn a_full_queue_says_busy(url: &str) {
+    let app = app(url, 1).await;
+    let package = small_package("busy");
+    app.state.store.import(&package).await.unwrap();
+    // Eight distinct stimuli: the bunny at eight sizes.
+    let mut urls = Vec::new();
+    for k in 0..8u32 {
+        let mut spec = package.scenes[0].spec.clone();
+        spec.size = [200 + k, 200 + k];
+        let scene =
+            diaphane_renderer::Scene::resolve(spec.clone(), &diaphane_renderer::ModelRoot::new(repo())).unwrap();
+        app.state
+            .store
+            .remember_stimulus(&scene.content_hash, &spec)
+            .await
+            .unwrap();
+        urls.push(format!("/stimuli/{}.png", scene.content_hash));
+    }
+    let mut tasks = Vec::new();
+    for u in urls {
+        let r = router(app.state.clone());
+        tasks.push(tokio::spawn(async move {
+            r.oneshot(Request::get(u).body(Body::empty()).unwrap()).await.unwrap()
+        }));
+    }
+    let mut busy = 0;
+    for t in tasks {
+        let r = t.await.unwrap();
+        match r.status() {
+            StatusCode::OK => {}
+            StatusCode::SERVICE_UNAVAILABLE => {
+                assert!(r.headers().contains_key(header::RETRY_AFTER));
+                busy += 1;
+            }
+            other => panic!("unexpected {other}"),
+        }
+    }
+    assert!(busy >= 1, "a queue of one cannot take eight renders at once");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn participant_routes_on_sqlite() {
+    let tmp = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/http.db", tmp.path().display());
+    let app = app(&url, 16).await;
+    participant_flow(&app).await;
+    stimuli_render_once(&app).await;
+    let busy_url = format!("sqlite://{}/busy.db", tmp.path().display());
+    a_full_queue_says_busy(&busy_url).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn participant_routes_on_postgres() {
+    let pg = TempPostgres::start();
+    let app = app(&pg.url(), 16).await;
+    participant_flow(&app).await;
+    stimuli_render_once(&app).await;
+}

@@ -1,0 +1,311 @@
+// The participant's side of a Diaphane study: consent, registration, then the trials
+// the server planned (shape with a gauge figure, depth, text), each posted through an
+// outbox in localStorage that is retried with backoff until the server acknowledges.
+// The browser only reports what the participant did; the server scores it.
+
+const app = document.getElementById("app");
+const token = app.dataset.token;
+const api = (path) => `/api/p/${token}${path}`;
+const OUTBOX = `diaphane-outbox-${token}`;
+
+// ---- outbox: every answer is kept until the server has it ------------------------
+function outbox() {
+  try { return JSON.parse(localStorage.getItem(OUTBOX) || "[]"); } catch { return []; }
+}
+function saveOutbox(items) { localStorage.setItem(OUTBOX, JSON.stringify(items)); }
+let flushing = null;
+let delay = 500;
+function status(text) {
+  const s = document.getElementById("status");
+  if (s) s.textContent = text;
+}
+async function flush() {
+  if (flushing) return flushing;
+  flushing = (async () => {
+    for (;;) {
+      const items = outbox();
+      if (items.length === 0) { delay = 500; status(""); return; }
+      const item = items[0];
+      let retry = false;
+      try {
+        const r = await fetch(api("/trials"), {
+          method: "POST",
+          headers: { "Content-Type": "application/json" },
+          body: JSON.stringify(item),
+        });
+        if (r.ok || (r.status >= 400 && r.status < 500 && r.status !== 408 && r.status !== 429)) {
+          if (!r.ok) console.error("trial refused", r.status, await r.text());
+          saveOutbox(outbox().filter((x) => x.idempotency_key !== item.idempotency_key));
+          delay = 500;
+          continue;
+        }
+        retry = true;
+      } catch {
+        retry = true;
+      }
+      if (retry) {
+        status(`Saving your answers… (retrying in ${Math.round(delay / 1000)} s)`);
+        await new Promise((ok) => setTimeout(ok, delay));
+        delay = Math.min(delay * 2, 30000);
+      }
+    }
+  })().finally(() => { flushing = null; });
+  return flushing;
+}
+window.addEventListener("online", () => flush());
+
+async function post(path, body) {
+  for (let wait = 500; ; wait = Math.min(wait * 2, 30000)) {
+    try {
+      const r = await fetch(api(path), {
+        method: "POST",
+        headers: { "Content-Type": "application/json" },
+        body: body === undefined ? undefined : JSON.stringify(body),
+      });
+      if (r.status < 500) return r;
+    } catch { /* offline: retry */ }
+    await new Promise((ok) => setTimeout(ok, wait));
+  }
+}
+
+// ---- screens -----------------------------------------------------------------------
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "on") for (const [ev, f] of Object.entries(v)) e.addEventListener(ev, f);
+    else if (k === "text") e.textContent = v;
+    else e.setAttribute(k, v);
+  }
+  for (const c of children) e.append(c);
+  return e;
+}
+function screen(...children) {
+  app.replaceChildren(...children, el("p", { id: "status", class: "status" }));
+  delete app.dataset.trial;
+}
+// Marks the screen as showing `trial` (for people reading the page's source, and tests).
+function showing(trial) {
+  app.dataset.trial = trial.key;
+  app.dataset.part = trial.part;
+}
+
+function consentScreen(study) {
+  return new Promise((done) => {
+    screen(
+      el("h1", { text: study.title }),
+      el("p", { id: "consent-text", text: study.consent }),
+      el("div", { class: "controls" },
+        el("button", { id: "consent", class: "primary", text: "I agree to take part", on: { click: async () => {
+          await post("/consent");
+          done();
+        } } })),
+    );
+  });
+}
+
+function registrationScreen() {
+  return new Promise((done) => {
+    const age = el("input", { id: "age", type: "number", min: "16", max: "120", required: "" });
+    const genders = [["female", "Female"], ["male", "Male"], ["other", "Other"], ["prefer-not-to-say", "Prefer not to say"]];
+    const error = el("p", { class: "status" });
+    screen(
+      el("h1", { text: "About you" }),
+      el("p", {}, el("label", { for: "age", text: "Age " }), age),
+      el("fieldset", {}, el("legend", { text: "Gender" }),
+        ...genders.map(([v, t]) => el("label", {}, el("input", { type: "radio", name: "gender", value: v }), ` ${t}`))),
+      error,
+      el("div", { class: "controls" }, el("button", { id: "register", class: "primary", text: "Continue", on: { click: async () => {
+        const g = document.querySelector("input[name=gender]:checked");
+        const a = Number(age.value);
+        if (!g || !Number.isInteger(a)) { error.textContent = "Please give your age and gender."; return; }
+        const r = await post("/register", { age: a, gender: g.value });
+        if (r.ok) done(); else error.textContent = (await r.json()).error;
+      } } })),
+    );
+  });
+}
+
+const INSTRUCTIONS = {
+  shape: ["Shape", "A small gauge — a disk with a needle — sits on the object's surface. Turn it by dragging (or with the arrow keys) until the disk lies flat on the surface and the needle sticks straight out of it. The enlarged gauge in the corner shows the same orientation. Press Confirm when it fits. First, one practice scene."],
+  depth: ["Depth", "Two labels are placed in or near the object. Decide which of the two is closer to the object's surface. First, one practice scene."],
+  text: ["Text", "Type the label you see in the picture, then press Confirm. First, one practice scene."],
+};
+function instructions(part) {
+  return new Promise((done) => {
+    const [title, text] = INSTRUCTIONS[part];
+    screen(el("h1", { text: title }), el("p", { id: "instructions", text }),
+      el("div", { class: "controls" }, el("button", { id: "begin", class: "primary", text: "Begin", on: { click: done } })));
+  });
+}
+
+// The stimulus, painted: the time of the first frame after it is decoded is when the
+// participant can see it.
+async function stage(trial) {
+  const img = el("img", { src: trial.stimulus, width: trial.size[0], height: trial.size[1], alt: "stimulus" });
+  const box = el("div", { class: "stage" }, img);
+  await img.decode().catch(() => {});
+  return { box, img };
+}
+function painted() {
+  return new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(() => ok(performance.now()))));
+}
+function header(trial, index, total) {
+  return el("p", { class: "progress" },
+    trial.practice ? el("span", { class: "practice", text: "Practice " }) : "",
+    `${index + 1} / ${total}`);
+}
+
+// ---- gauge figure ----------------------------------------------------------------
+const NEEDLE = 24; // px; the disk's radius is 3/4 of the needle's length (thesis 2.6.2)
+function fromSlantTilt(s, t) { return [Math.sin(s) * Math.cos(t), Math.sin(s) * Math.sin(t), Math.cos(s)]; }
+function slantTilt(n) { return [Math.acos(Math.max(-1, Math.min(1, n[2]))), Math.atan2(n[1], n[0])]; }
+function unit(n) { const l = Math.hypot(...n); return n.map((v) => v / l); }
+// Orthographic projection of the disk (an ellipse) and the needle, view space +y up.
+function drawGauge(ctx, cx, cy, n, needle) {
+  const r = 0.75 * needle;
+  const len = Math.hypot(n[0], n[1]);
+  const angle = len > 1e-9 ? Math.atan2(-n[1], n[0]) : 0;
+  ctx.save();
+  ctx.beginPath();
+  ctx.ellipse(cx, cy, Math.max(r * Math.abs(n[2]), 0.5), r, angle, 0, 2 * Math.PI);
+  ctx.fillStyle = "rgba(40, 200, 90, 0.55)";
+  ctx.strokeStyle = "rgb(10, 90, 30)";
+  ctx.lineWidth = 1.5;
+  ctx.fill();
+  ctx.stroke();
+  ctx.beginPath();
+  ctx.moveTo(cx, cy);
+  ctx.lineTo(cx + needle * n[0], cy - needle * n[1]);
+  ctx.strokeStyle = "rgb(200, 30, 30)";
+  ctx.lineWidth = 3;
+  ctx.stroke();
+  ctx.restore();
+}
+function shapeTrial(trial, index, total) {
+  return new Promise(async (done) => {
+    const { box } = await stage(trial);
+    const [w, h] = trial.size;
+    const canvas = el("canvas", { id: "gauge", width: w, height: h, tabindex: "0" });
+    box.append(canvas);
+    const ctx = canvas.getContext("2d");
+    const cx = trial.gauge[0] + 0.5, cy = trial.gauge[1] + 0.5;
+    let n = [0, 0, 1];
+    const draw = () => {
+      ctx.clearRect(0, 0, w, h);
+      ctx.fillStyle = "rgba(255, 255, 255, 0.85)";
+      ctx.beginPath(); ctx.arc(54, 54, 50, 0, 2 * Math.PI); ctx.fill();
+      drawGauge(ctx, 54, 54, n, 3 * NEEDLE / 2);
+      drawGauge(ctx, cx, cy, n, NEEDLE);
+      canvas.dataset.normal = JSON.stringify(n);
+    };
+    // Dragging points the needle: the pointer's offset from the gauge, on a sphere of
+    // radius 3 needle lengths; the needle never points away from the viewer.
+    const R = 3 * NEEDLE;
+    const aim = (e) => {
+      const b = canvas.getBoundingClientRect();
+      const dx = (e.clientX - b.left) * (w / b.width) - cx;
+      const dy = (e.clientY - b.top) * (h / b.height) - cy;
+      const d = Math.hypot(dx, dy);
+      const k = d > R ? R / d : 1;
+      const x = (dx * k) / R, y = (-dy * k) / R;
+      n = unit([x, y, Math.sqrt(Math.max(0, 1 - x * x - y * y))]);
+      draw();
+    };
+    let dragging = false;
+    canvas.addEventListener("pointerdown", (e) => { dragging = true; canvas.setPointerCapture(e.pointerId); aim(e); });
+    canvas.addEventListener("pointermove", (e) => { if (dragging) aim(e); });
+    canvas.addEventListener("pointerup", () => { dragging = false; });
+    canvas.addEventListener("keydown", (e) => {
+      let [s, t] = slantTilt(n);
+      const step = Math.PI / 60;
+      if (e.key === "ArrowLeft") t += 2 * step;
+      else if (e.key === "ArrowRight") t -= 2 * step;
+      else if (e.key === "ArrowUp") s = Math.min(Math.PI / 2, s + step);
+      else if (e.key === "ArrowDown") s = Math.max(0, s - step);
+      else return;
+      e.preventDefault();
+      n = unit(fromSlantTilt(s, t));
+      draw();
+    });
+    draw();
+    screen(header(trial, index, total), box,
+      el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: () => done({ normal: n }) } })));
+    showing(trial);
+    canvas.focus();
+    shown = await painted();
+  });
+}
+let shown = 0;
+
+function depthTrial(trial, index, total) {
+  return new Promise(async (done) => {
+    const { box } = await stage(trial);
+    screen(header(trial, index, total), box, el("p", { text: "Which label is closer to the surface?" }),
+      el("div", { class: "controls" },
+        el("button", { id: "left", text: "Left is closer", on: { click: () => done({ choice: "left" }) } }),
+        el("button", { id: "right", text: "Right is closer", on: { click: () => done({ choice: "right" }) } })));
+    showing(trial);
+    shown = await painted();
+  });
+}
+
+function textTrial(trial, index, total) {
+  return new Promise(async (done) => {
+    const { box } = await stage(trial);
+    const input = el("input", { id: "typed", type: "text", autocomplete: "off", maxlength: "256" });
+    const submit = () => done({ text: input.value });
+    input.addEventListener("keydown", (e) => { if (e.key === "Enter") submit(); });
+    screen(header(trial, index, total), box, el("p", {}, el("label", { for: "typed", text: "The label reads: " }), input),
+      el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: submit } })));
+    showing(trial);
+    input.focus();
+    shown = await painted();
+  });
+}
+
+function doneScreen(done) {
+  if (done.redirect_url) { location.href = done.redirect_url; return; }
+  screen(el("h1", { text: "Thank you!" }), el("p", { text: "You have finished the study. Your completion code:" }),
+    el("p", {}, el("strong", { id: "completion-code", text: done.completion_code })));
+}
+
+// ---- the session -------------------------------------------------------------------
+async function run() {
+  let progress;
+  for (let wait = 500; ; wait = Math.min(wait * 2, 30000)) {
+    try {
+      const r = await fetch(api(""));
+      if (r.ok) { progress = await r.json(); break; }
+      if (r.status < 500) { screen(el("p", { text: (await r.json()).error })); return; }
+    } catch { /* retry */ }
+    await new Promise((ok) => setTimeout(ok, wait));
+  }
+  flush();
+  if (progress.done) { doneScreen(progress.done); return; }
+  if (!progress.consented) await consentScreen(progress.study);
+  if (!progress.registered) await registrationScreen();
+  const answered = new Set([...progress.answered, ...outbox().map((x) => x.trial_key)]);
+  const trials = progress.trials;
+  for (let i = 0; i < trials.length; i++) {
+    const trial = trials[i];
+    if (answered.has(trial.key)) continue;
+    if (trial.practice && (i === 0 || trials[i - 1].part !== trial.part)) await instructions(trial.part);
+    const run = { shape: shapeTrial, depth: depthTrial, text: textTrial }[trial.part];
+    const response = await run(trial, i, trials.length);
+    const answeredAt = performance.now();
+    const item = {
+      idempotency_key: crypto.randomUUID ? crypto.randomUUID() : `${Date.now()}-${Math.random()}`.padEnd(16, "0"),
+      trial_key: trial.key,
+      time_ms: Math.max(0, answeredAt - shown),
+      response: { ...response, shown_at: shown, answered_at: answeredAt },
+    };
+    saveOutbox([...outbox(), item]);
+    flush();
+  }
+  screen(el("p", { text: "Saving your answers…" }));
+  await flush();
+  const r = await post("/finish");
+  if (r.ok) doneScreen(await r.json());
+  else screen(el("p", { text: (await r.json()).error }));
+}
+run();
