@@ -243,6 +243,38 @@ enum StudyCommand {
     },
     /// The studies in the database.
     List,
+    /// The study's design: models, methods, the Latin square, the parts with their
+    /// repetition counts (trials per participant), the cells' fill, its settings.
+    Show { slug: String },
+    /// Change a study's settings.
+    Set {
+        slug: String,
+        #[arg(long)]
+        title: Option<String>,
+        /// A file with the consent text shown before the study.
+        #[arg(long)]
+        consent_file: Option<PathBuf>,
+        /// The code the done page shows (e.g. Prolific's completion code).
+        #[arg(long)]
+        completion_code: Option<String>,
+        /// Send finished participants here instead of showing the code ("" removes it).
+        #[arg(long)]
+        redirect_url: Option<String>,
+        /// A started participant holds their cell for this long after last being seen.
+        #[arg(long)]
+        active_timeout_s: Option<i64>,
+    },
+    /// Render every stimulus of the study (every cell's plan) into the cache, with
+    /// progress, so that participants never wait for a render.
+    Prerender {
+        slug: String,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long, default_value = "data/stimuli")]
+        cache: PathBuf,
+        #[arg(long)]
+        reference: bool,
+    },
     /// Open a study to participants.
     Open { slug: String },
     /// Close a study (its link answers "not available").
@@ -604,6 +636,36 @@ fn run_study(what: StudyCommand, database: &str) -> Result<()> {
                 println!("exported study {slug:?} to {}", path.display());
                 Ok(())
             }
+            StudyCommand::Show { slug } => show_study(&store, &slug).await,
+            StudyCommand::Set {
+                slug,
+                title,
+                consent_file,
+                completion_code,
+                redirect_url,
+                active_timeout_s,
+            } => {
+                let consent_text = match consent_file {
+                    Some(f) => Some(std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?),
+                    None => None,
+                };
+                let settings = crate::store::StudySettings {
+                    title,
+                    consent_text,
+                    completion_code,
+                    redirect_url: redirect_url.map(|u| (!u.is_empty()).then_some(u)),
+                    active_timeout_s,
+                };
+                store.update_settings(&slug, &settings).await?;
+                println!("study {slug:?} updated");
+                Ok(())
+            }
+            StudyCommand::Prerender {
+                slug,
+                model_root,
+                cache,
+                reference,
+            } => prerender(&store, &slug, model_root, cache, reference).await,
             StudyCommand::Open { slug } => {
                 store.set_status(&slug, "open").await?;
                 println!("study {slug:?} is open");
@@ -627,6 +689,110 @@ fn run_study(what: StudyCommand, database: &str) -> Result<()> {
         store.close().await;
         result
     })
+}
+
+async fn show_study(store: &crate::store::Store, slug: &str) -> Result<()> {
+    let study = store.study(slug).await?;
+    let p = &study.package;
+    let models = crate::plan::test_models(p);
+    let rows = crate::design::williams(models.len().max(1)).map_err(anyhow::Error::msg)?;
+    println!("{} ({}): {}", study.slug, study.status, study.title);
+    println!("models (counterbalanced): {}", models.join(", "));
+    let methods: Vec<&str> = p.methods.iter().map(|m| m.name()).collect();
+    println!("methods (between subjects): {}", methods.join(", "));
+    println!(
+        "Latin square ({} rows × {} methods = {} cells):",
+        rows.len(),
+        methods.len(),
+        rows.len() * methods.len()
+    );
+    for (i, r) in rows.iter().enumerate() {
+        let names: Vec<&str> = r.iter().map(|&k| models[k].as_str()).collect();
+        println!("  row {}: {}", i + 1, names.join(" → "));
+    }
+    let plan = crate::plan::plan(p, 0, 0).map_err(anyhow::Error::msg)?;
+    println!("parts (trials per participant, practice in brackets):");
+    println!("  participant: 1 (consent, age, gender)");
+    for part in [
+        crate::plan::Part::Shape,
+        crate::plan::Part::Depth,
+        crate::plan::Part::Text,
+    ] {
+        let n = plan.iter().filter(|t| t.part == part && !t.practice).count();
+        let k = plan.iter().filter(|t| t.part == part && t.practice).count();
+        println!("  {}: {n} [{k}]", part.as_str());
+    }
+    let counts = store.cell_counts(slug, crate::store::unix_now()).await?;
+    println!("cell fill (rows × methods, finished + active):");
+    for (i, r) in counts.iter().enumerate() {
+        println!("  row {}: {:?}", i + 1, r);
+    }
+    println!(
+        "completion code: {}; redirect: {}",
+        study.completion_code,
+        study.redirect_url.as_deref().unwrap_or("none")
+    );
+    Ok(())
+}
+
+/// Renders every stimulus of every cell's plan that is not cached yet, printing progress.
+async fn prerender(
+    store: &crate::store::Store,
+    slug: &str,
+    model_root: PathBuf,
+    cache: PathBuf,
+    reference: bool,
+) -> Result<()> {
+    let study = store.study(slug).await?;
+    let models = std::sync::Arc::new(ModelRoot::new(&model_root));
+    let rows = crate::design::williams(crate::plan::test_models(&study.package).len().max(1))
+        .map_err(anyhow::Error::msg)?
+        .len();
+    let mut stimuli: Vec<(String, diaphane_renderer::SceneSpec)> = Vec::new();
+    let mut seen = std::collections::BTreeSet::new();
+    for row in 0..rows {
+        for method in 0..study.package.methods.len() {
+            for t in crate::plan::plan(&study.package, row, method).map_err(anyhow::Error::msg)? {
+                let scene = diaphane_renderer::Scene::resolve(t.spec.clone(), &models)?;
+                if seen.insert(scene.content_hash.clone()) {
+                    stimuli.push((scene.content_hash, t.spec));
+                }
+            }
+        }
+    }
+    let engine = if reference {
+        crate::worker::Engine::Reference
+    } else {
+        crate::worker::Engine::Gpu(AdapterChoice::from_env())
+    };
+    let worker = crate::worker::RenderWorker::start(models, cache, 4, engine)?;
+    let total = stimuli.len();
+    let start = std::time::Instant::now();
+    for (i, (hash, spec)) in stimuli.iter().enumerate() {
+        store.remember_stimulus(hash, spec).await?;
+        let cached = worker.cached_path(hash).exists();
+        let t = std::time::Instant::now();
+        worker
+            .get(hash, spec)
+            .await
+            .map_err(|e| anyhow::anyhow!("stimulus {hash}: {e:?}"))?;
+        println!(
+            "[{}/{total}] {} {}{}",
+            i + 1,
+            spec.model,
+            spec.method.map(|m| m.name()).unwrap_or("-"),
+            if cached {
+                " (cached)".to_string()
+            } else {
+                format!(" {:.0} ms", t.elapsed().as_secs_f64() * 1e3)
+            }
+        );
+    }
+    println!(
+        "{total} stimuli of {slug:?} ready in {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 fn build_models(catalogue: &Path, all: bool, check: bool) -> Result<()> {

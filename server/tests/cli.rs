@@ -539,3 +539,169 @@ fn the_committed_demo_package_is_what_its_recipe_generates() {
         "studies/demo/study.json is stale: run `diaphane generate --recipe studies/demo/recipe.json --out studies/demo --force`"
     );
 }
+
+#[test]
+fn latin_square_prints_the_williams_rows() {
+    let o = diaphane(&["latin-square", "4"]);
+    assert!(o.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout).trim(),
+        "[[1,2,4,3],[2,3,1,4],[3,4,2,1],[4,1,3,2]]"
+    );
+    let o = diaphane(&["latin-square", "3"]);
+    let rows: Vec<Vec<usize>> = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rows.len(), 6, "odd n: the square and its mirror");
+    let o = diaphane(&["latin-square", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("1..=64"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_study_is_shown_configured_and_prerendered() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
+    let pkg = tmp.path().join("pkg");
+    let mut args = SMALL.to_vec();
+    args.extend(["--slug", "small", "--out", pkg.to_str().unwrap()]);
+    assert!(diaphane(&args).status.success());
+    assert!(
+        diaphane(&["study", "import", pkg.to_str().unwrap(), "--database", &db])
+            .status
+            .success()
+    );
+    // Importing the same package again with --skip-existing succeeds and changes nothing.
+    let o = diaphane(&[
+        "study",
+        "import",
+        pkg.to_str().unwrap(),
+        "--skip-existing",
+        "--database",
+        &db,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("already imported"));
+
+    let o = diaphane(&["study", "show", "small", "--database", &db]);
+    let shown = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{}", stderr(&o));
+    for expected in [
+        "small (draft)",
+        "1 rows × 4 methods = 4 cells",
+        "shape: 2 [2]",
+        "depth: 1 [1]",
+        "text: 1 [1]",
+    ] {
+        assert!(shown.contains(expected), "{expected:?} in:\n{shown}");
+    }
+    let o = diaphane(&["study", "set", "small", "--redirect-url", "ftp://x", "--database", &db]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("https://"), "{}", stderr(&o));
+    let o = diaphane(&[
+        "study",
+        "set",
+        "small",
+        "--completion-code",
+        "C0DE-42",
+        "--redirect-url",
+        "https://example.org/done",
+        "--database",
+        &db,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let shown = String::from_utf8_lossy(&diaphane(&["study", "show", "small", "--database", &db]).stdout).into_owned();
+    assert!(
+        shown.contains("completion code: C0DE-42; redirect: https://example.org/done"),
+        "{shown}"
+    );
+
+    let cache = tmp.path().join("cache");
+    let o = diaphane(&[
+        "study",
+        "prerender",
+        "small",
+        "--reference",
+        "--cache",
+        cache.to_str().unwrap(),
+        "--database",
+        &db,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    // Four methods × (shape, depth, practice shape, practice depth) = 16 distinct stimuli.
+    assert!(
+        out.contains("[16/16]") && out.contains("16 stimuli of \"small\" ready"),
+        "{out}"
+    );
+    assert_eq!(std::fs::read_dir(&cache).unwrap().count(), 16);
+    let again = String::from_utf8_lossy(
+        &diaphane(&[
+            "study",
+            "prerender",
+            "small",
+            "--reference",
+            "--cache",
+            cache.to_str().unwrap(),
+            "--database",
+            &db,
+        ])
+        .stdout,
+    )
+    .into_owned();
+    assert_eq!(again.matches("(cached)").count(), 16, "{again}");
+}
+
+#[test]
+fn serve_answers_health_checks_and_stops_cleanly_on_sigterm() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
+        .args([
+            "serve",
+            "--reference",
+            "--addr",
+            &format!("127.0.0.1:{port}"),
+            "--database",
+            &db,
+        ])
+        .args(["--cache", tmp.path().join("cache").to_str().unwrap()])
+        .current_dir(repo())
+        .env("RUST_LOG", "error")
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let response = loop {
+        if let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) {
+            use std::io::{Read, Write};
+            s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+                .unwrap();
+            let mut r = String::new();
+            s.read_to_string(&mut r).unwrap();
+            break r;
+        }
+        assert!(std::time::Instant::now() < deadline, "the server did not start");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    assert!(
+        response.starts_with("HTTP/1.1 200") && response.ends_with("ok"),
+        "{response}"
+    );
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(std::time::Instant::now() < deadline, "SIGTERM did not stop the server");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(status.success(), "a graceful stop exits 0, got {status}");
+}

@@ -17,7 +17,7 @@ mod studies;
 mod trials;
 
 pub use participants::{Join, Joined, Participant, ParticipantState};
-pub use studies::Study;
+pub use studies::{Study, StudySettings};
 pub use trials::{NewTrial, StoredTrial, TrialScores};
 
 use anyhow::{Context, Result, bail};

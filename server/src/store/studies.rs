@@ -83,6 +83,64 @@ impl Store {
     }
 }
 
+/// Settings an experimenter may change on an imported study (absent: unchanged).
+#[derive(Clone, Debug, Default)]
+pub struct StudySettings {
+    pub title: Option<String>,
+    pub consent_text: Option<String>,
+    pub completion_code: Option<String>,
+    /// `Some(None)` removes the redirect.
+    pub redirect_url: Option<Option<String>>,
+    pub active_timeout_s: Option<i64>,
+}
+
+impl Store {
+    pub async fn update_settings(&self, slug: &str, s: &StudySettings) -> Result<(), StoreError> {
+        let bad = |m: String| Err(StoreError::Invalid(m));
+        if let Some(t) = &s.title
+            && (t.trim().is_empty() || t.len() > 200)
+        {
+            return bad("the title must have 1–200 characters".into());
+        }
+        if let Some(c) = &s.consent_text
+            && (c.trim().is_empty() || c.len() > 20_000)
+        {
+            return bad("the consent text must have 1–20000 characters".into());
+        }
+        if let Some(c) = &s.completion_code
+            && (c.is_empty() || c.len() > 64 || !c.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_'))
+        {
+            return bad("a completion code is 1–64 letters, digits, '-' or '_'".into());
+        }
+        if let Some(Some(u)) = &s.redirect_url
+            && !(u.starts_with("https://") || u.starts_with("http://"))
+        {
+            return bad(format!(
+                "the redirect URL must start with https:// or http://, got {u:?}"
+            ));
+        }
+        if let Some(t) = s.active_timeout_s
+            && !(60..=7 * 86_400).contains(&t)
+        {
+            return bad(format!("the active timeout must be 60 s to 7 days, got {t} s"));
+        }
+        let study = self.study(slug).await?;
+        sqlx::query(
+            "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
+             active_timeout_s = COALESCE($5, active_timeout_s) WHERE id = $6",
+        )
+        .bind(s.title.clone().unwrap_or(study.title))
+        .bind(s.consent_text.clone().unwrap_or(study.consent_text))
+        .bind(s.completion_code.clone().unwrap_or(study.completion_code))
+        .bind(s.redirect_url.clone().unwrap_or(study.redirect_url))
+        .bind(s.active_timeout_s)
+        .bind(study.id)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+}
+
 enum StudyKey<'a> {
     Slug(&'a str),
     Id(i64),
