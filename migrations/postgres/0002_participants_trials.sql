@@ -40,6 +40,8 @@ CREATE TABLE trials (
     angle_error_deg DOUBLE PRECISION,
     tilt_error_deg DOUBLE PRECISION,
     slant_error_deg DOUBLE PRECISION,
+    abs_tilt_error_deg DOUBLE PRECISION,
+    abs_slant_error_deg DOUBLE PRECISION,
     depth_error BIGINT,
     text_error BIGINT,
     stimulus_hash TEXT NOT NULL,

@@ -40,6 +40,8 @@ CREATE TABLE trials (
     angle_error_deg REAL,
     tilt_error_deg REAL,
     slant_error_deg REAL,
+    abs_tilt_error_deg REAL,
+    abs_slant_error_deg REAL,
     depth_error INTEGER,
     text_error INTEGER,
     stimulus_hash TEXT NOT NULL,

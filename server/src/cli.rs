@@ -276,7 +276,18 @@ enum StudyCommand {
         reference: bool,
     },
     /// Open a study to participants.
-    Open { slug: String },
+    Open {
+        slug: String,
+        /// First render every stimulus into the cache (as `prerender`), with progress.
+        #[arg(long)]
+        prerender: bool,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long, default_value = "data/stimuli")]
+        cache: PathBuf,
+        #[arg(long)]
+        reference: bool,
+    },
     /// Close a study (its link answers "not available").
     Close { slug: String },
 }
@@ -666,7 +677,16 @@ fn run_study(what: StudyCommand, database: &str) -> Result<()> {
                 cache,
                 reference,
             } => prerender(&store, &slug, model_root, cache, reference).await,
-            StudyCommand::Open { slug } => {
+            StudyCommand::Open {
+                slug,
+                prerender: first,
+                model_root,
+                cache,
+                reference,
+            } => {
+                if first {
+                    prerender(&store, &slug, model_root, cache, reference).await?;
+                }
                 store.set_status(&slug, "open").await?;
                 println!("study {slug:?} is open");
                 Ok(())

@@ -237,15 +237,16 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
     .await
     .unwrap();
     assert_eq!(participant, ("finished".into(), "female".into(), 34, code.clone()));
-    let rows: Vec<(String, String, f64, Option<f64>, Option<i64>, Option<i64>)> = sqlx::query_as(
-        "SELECT trial_key, response, time_ms, angle_error_deg, depth_error, text_error FROM trials ORDER BY id",
+    let rows: Vec<(String, String, f64, Option<f64>, Option<i64>, Option<i64>, Option<f64>)> = sqlx::query_as(
+        "SELECT trial_key, response, time_ms, angle_error_deg, depth_error, text_error, abs_slant_error_deg \
+         FROM trials ORDER BY id",
     )
     .fetch_all(&pool)
     .await
     .unwrap();
     assert_eq!(rows.len(), handled.len(), "one row per trial answered");
     assert_eq!(rows.len(), 2 + 16 + 1 + 16 + 1 + 4, "the whole demo plan");
-    for (key, response, time_ms, angle, depth, text) in &rows {
+    for (key, response, time_ms, angle, depth, text, abs_slant) in &rows {
         let (_, sent) = handled
             .iter()
             .find(|(k, _)| k == key)
@@ -271,6 +272,12 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
                 assert!(
                     (angle.unwrap() - expected).abs() < 1e-6,
                     "{key}: {angle:?} vs {expected}"
+                );
+                let slant = |z: f64| z.clamp(-1.0, 1.0).acos().to_degrees();
+                let expected_slant = (slant(n[2]) - slant(truth[2])).abs();
+                assert!(
+                    (abs_slant.unwrap() - expected_slant).abs() < 1e-6,
+                    "{key}: |slant error|"
                 );
                 assert!(n[2] > 0.0, "the needle never points away");
             }

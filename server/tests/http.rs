@@ -235,7 +235,8 @@ async fn participant_flow(app: &App) {
     // What was stored, scored by the server.
     let pool = sqlx::AnyPool::connect(&any_url(&app.url)).await.unwrap();
     let rows: Vec<(String, f64, Option<f64>, Option<i64>, Option<i64>, String)> = sqlx::query_as(
-        "SELECT t.trial_key, t.time_ms, t.angle_error_deg, t.depth_error, t.text_error, t.method \
+        "SELECT t.trial_key, t.time_ms, t.angle_error_deg + COALESCE(t.abs_slant_error_deg, 0), t.depth_error, \
+         t.text_error, t.method \
          FROM trials t JOIN participants p ON p.id = t.participant_id WHERE p.token = $1 ORDER BY t.id",
     )
     .bind(&token)

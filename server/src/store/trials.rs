@@ -60,9 +60,9 @@ impl Store {
         let s = &t.scores;
         let inserted = sqlx::query(
             "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
-             response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, depth_error, text_error, \
-             stimulus_hash, renderer_version, received_at) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18) \
+             response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
+             abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20) \
              ON CONFLICT DO NOTHING",
         )
         .bind(participant_id)
@@ -78,6 +78,8 @@ impl Store {
         .bind(s.angle_error_deg)
         .bind(s.tilt_error_deg)
         .bind(s.slant_error_deg)
+        .bind(s.tilt_error_deg.map(f64::abs))
+        .bind(s.slant_error_deg.map(f64::abs))
         .bind(s.depth_error)
         .bind(s.text_error)
         .bind(&t.stimulus_hash)
