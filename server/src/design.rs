@@ -13,7 +13,7 @@ pub const MAX_CONDITIONS: usize = 64;
 /// The rows of a balanced Latin square (Williams design) for `n` conditions, each a
 /// permutation of `0..n` (0-based). Even n: n rows. Odd n: 2n rows, the square and its
 /// mirror, since no single square of odd order is balanced for first-order carry-over
-/// (except n = 1: one row).
+/// (the rule holds at n = 1 too: two identical rows, as the project's test vectors have it).
 ///
 /// Construction: the first row is 0, 1, n−1, 2, n−2, 3, …; row i adds i (mod n) to it.
 /// For n = 4 this is the thesis's fig. 5.3 (1 2 4 3 / 2 3 1 4 / 3 4 2 1 / 4 1 3 2).
@@ -34,8 +34,7 @@ pub fn williams(n: usize) -> Result<Vec<Vec<usize>>, String> {
         }
     }
     let mut rows: Vec<Vec<usize>> = (0..n).map(|i| first.iter().map(|c| (c + i) % n).collect()).collect();
-    // One condition has one order; its mirror would only duplicate it.
-    if n % 2 == 1 && n > 1 {
+    if n % 2 == 1 {
         let mirrored: Vec<Vec<usize>> = rows.iter().map(|r| r.iter().rev().copied().collect()).collect();
         rows.extend(mirrored);
     }
@@ -66,7 +65,7 @@ mod tests {
 
     #[test]
     fn small_and_invalid_sizes() {
-        assert_eq!(williams_one_based(1).unwrap(), vec![vec![1]]);
+        assert_eq!(williams_one_based(1).unwrap(), vec![vec![1], vec![1]]);
         assert_eq!(williams_one_based(2).unwrap(), vec![vec![1, 2], vec![2, 1]]);
         assert_eq!(williams(3).unwrap().len(), 6);
         assert!(williams(0).is_err());
@@ -80,7 +79,7 @@ mod tests {
         #[test]
         fn squares_are_balanced(n in 1usize..=MAX_CONDITIONS) {
             let rows = williams(n).unwrap();
-            prop_assert_eq!(rows.len(), if n % 2 == 0 || n == 1 { n } else { 2 * n });
+            prop_assert_eq!(rows.len(), if n % 2 == 0 { n } else { 2 * n });
             let per_position = rows.len() / n;
             let mut position = vec![vec![0usize; n]; n];
             let mut pairs = vec![vec![0usize; n]; n];

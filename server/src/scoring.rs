@@ -14,10 +14,12 @@ pub const TILT_UNDEFINED_SLANT_DEG: f64 = 0.5;
 pub struct ShapeScore {
     /// Eq. 2.11: the angle between the true and the set normal, in [0, 180].
     pub angle_error_deg: f64,
-    /// Set tilt − true tilt (eq. 2.12), wrapped into [−180, 180); `None` where either
-    /// slant is below [`TILT_UNDEFINED_SLANT_DEG`].
+    /// True tilt − set tilt (eq. 2.12), wrapped into [−180, 180); `None` where either
+    /// slant is below [`TILT_UNDEFINED_SLANT_DEG`]. (True minus set, as the project's
+    /// test vectors define it: a participant who under-rotates has a positive error.)
     pub tilt_error_deg: Option<f64>,
-    /// Set slant − true slant (eq. 2.13), in [−180, 180].
+    /// True slant − set slant (eq. 2.13), in [−180, 180]: positive when the participant
+    /// set the surface flatter (less slanted) than it is.
     pub slant_error_deg: f64,
 }
 
@@ -87,11 +89,11 @@ pub fn score_shape(truth: [f64; 3], user: [f64; 3]) -> ShapeScore {
     let angle_error_deg = sin.atan2(dot).to_degrees();
     let (ts, tt) = slant_tilt_deg(truth);
     let (us, ut) = slant_tilt_deg(user);
-    let tilt_error_deg = (ts >= TILT_UNDEFINED_SLANT_DEG && us >= TILT_UNDEFINED_SLANT_DEG).then(|| wrap_deg(ut - tt));
+    let tilt_error_deg = (ts >= TILT_UNDEFINED_SLANT_DEG && us >= TILT_UNDEFINED_SLANT_DEG).then(|| wrap_deg(tt - ut));
     ShapeScore {
         angle_error_deg,
         tilt_error_deg,
-        slant_error_deg: us - ts,
+        slant_error_deg: ts - us,
     }
 }
 
@@ -128,14 +130,14 @@ mod tests {
         let x = [1.0, 0.0, 0.0];
         let s = score_shape(z, x);
         assert!((s.angle_error_deg - 90.0).abs() < 1e-12);
-        assert!((s.slant_error_deg - 90.0).abs() < 1e-12);
+        assert!((s.slant_error_deg + 90.0).abs() < 1e-12, "true 0°, set 90°: −90°");
         // The truth faces the viewer: its tilt is undefined, so no tilt error.
         assert_eq!(s.tilt_error_deg, None);
         let a = unit(0.5, 170f64.to_radians());
         let b = unit(0.5, (-170f64).to_radians());
-        // Tilts 170° and −170° are 20° apart, not 340°.
-        assert!((score_shape(a, b).tilt_error_deg.unwrap() - 20.0).abs() < 1e-9);
-        assert!((score_shape(b, a).tilt_error_deg.unwrap() + 20.0).abs() < 1e-9);
+        // Tilts 170° and −170° are 20° apart, not 340° (true − set, wrapped).
+        assert!((score_shape(a, b).tilt_error_deg.unwrap() + 20.0).abs() < 1e-9);
+        assert!((score_shape(b, a).tilt_error_deg.unwrap() - 20.0).abs() < 1e-9);
     }
 
     #[test]

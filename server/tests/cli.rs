@@ -586,7 +586,7 @@ fn a_study_is_shown_configured_and_prerendered() {
     assert!(o.status.success(), "{}", stderr(&o));
     for expected in [
         "small (draft)",
-        "1 rows × 4 methods = 4 cells",
+        "2 rows × 4 methods = 8 cells",
         "shape: 2 [2]",
         "depth: 1 [1]",
         "text: 1 [1]",
