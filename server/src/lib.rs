@@ -10,5 +10,6 @@ pub mod package;
 pub mod plan;
 pub mod render;
 pub mod scoring;
+pub mod stats;
 pub mod store;
 pub mod worker;

@@ -37,3 +37,68 @@ fn tilt_errors_match_the_vectors() {
         assert_eq!(wrap_deg(t - u), e, "{case}");
     }
 }
+
+use diaphane::stats::{self, RateInterval};
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{what}: {a} vs {b}");
+}
+
+#[test]
+fn proportion_intervals_match_the_vectors() {
+    let v = vectors();
+    let c = v["confidence"].as_f64().unwrap();
+    let cases = v["proportion_intervals"].as_array().unwrap();
+    assert!(cases.len() >= 8);
+    for case in cases {
+        let (x, n) = (case["x"].as_u64().unwrap(), case["n"].as_u64().unwrap());
+        for (kind, key) in [
+            (RateInterval::Wilson, "wilson"),
+            (RateInterval::AdjustedWald, "adjusted_wald"),
+            (RateInterval::ClopperPearson, "clopper_pearson"),
+        ] {
+            let i = stats::proportion(x, n, c, kind).unwrap();
+            close(i.low, case[key][0].as_f64().unwrap(), &format!("{key} {x}/{n} low"));
+            close(i.high, case[key][1].as_f64().unwrap(), &format!("{key} {x}/{n} high"));
+        }
+    }
+    close(stats::z_quantile(0.975), v["z"].as_f64().unwrap(), "z");
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+#[test]
+fn welch_newcombe_geometric_means_and_holm_match_the_vectors() {
+    let v = vectors();
+    let c = v["confidence"].as_f64().unwrap();
+    for case in v["welch"].as_array().unwrap() {
+        let w = stats::welch(&floats(&case["a"]), &floats(&case["b"]), c).unwrap();
+        close(w.estimate, case["diff"].as_f64().unwrap(), "welch diff");
+        close(w.df, case["df"].as_f64().unwrap(), "welch df");
+        close(w.statistic, case["t"].as_f64().unwrap(), "welch t");
+        close(w.p, case["p"].as_f64().unwrap(), "welch p");
+        close(w.low, case["ci"][0].as_f64().unwrap(), "welch ci low");
+        close(w.high, case["ci"][1].as_f64().unwrap(), "welch ci high");
+    }
+    for case in v["newcombe"].as_array().unwrap() {
+        let u = |k: &str| case[k].as_u64().unwrap();
+        let d = stats::newcombe(u("x1"), u("n1"), u("x2"), u("n2"), c).unwrap();
+        close(d.estimate, case["diff"].as_f64().unwrap(), "newcombe diff");
+        close(d.low, case["ci"][0].as_f64().unwrap(), "newcombe low");
+        close(d.high, case["ci"][1].as_f64().unwrap(), "newcombe high");
+    }
+    for case in v["geometric_mean_time"].as_array().unwrap() {
+        let g = stats::geometric_mean_t(&floats(&case["times_ms"]), c).unwrap();
+        close(g.estimate, case["geometric_mean"].as_f64().unwrap(), "geometric mean");
+        close(g.low, case["ci"][0].as_f64().unwrap(), "gm low");
+        close(g.high, case["ci"][1].as_f64().unwrap(), "gm high");
+    }
+    for case in v["holm"].as_array().unwrap() {
+        let h = stats::holm(&floats(&case["p"]));
+        for (a, b) in h.iter().zip(floats(&case["holm"])) {
+            close(*a, b, "holm");
+        }
+    }
+}
