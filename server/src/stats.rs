@@ -364,7 +364,7 @@ pub fn participants_for_mean(sd: f64, half_width: f64, confidence: f64) -> Stat<
 /// `half_width` around proportion `p` (use 0.5 when nothing is known: the worst case).
 pub fn participants_for_rate(p: f64, half_width: f64, confidence: f64) -> Stat<u64> {
     check_confidence(confidence)?;
-    if !(0.0..=1.0).contains(&p) || !(half_width > 0.0 && half_width < 1.0) {
+    if !((0.0..=1.0).contains(&p) && half_width > 0.0 && half_width < 1.0) {
         return none("the proportion must be in [0, 1] and the half-width in (0, 1)");
     }
     let z = z_quantile(0.5 + confidence / 2.0);
