@@ -47,12 +47,15 @@ pub enum Engine {
 impl RenderWorker {
     /// Starts the worker thread. `queue` bounds the jobs waiting (beyond them,
     /// [`StimulusError::Busy`]).
+    /// Fails when the GPU was asked for and no adapter can render: the server then
+    /// refuses to start rather than serve stimuli from another renderer under the same
+    /// content hashes (pass `--reference` to ray cast on purpose).
     pub fn start(
         models: Arc<ModelRoot>,
         cache_dir: PathBuf,
         queue: usize,
         engine: Engine,
-    ) -> std::io::Result<RenderWorker> {
+    ) -> anyhow::Result<RenderWorker> {
         std::fs::create_dir_all(&cache_dir)?;
         let (tx, rx) = sync_channel::<Job>(queue.max(1));
         let worker = RenderWorker {
@@ -62,10 +65,34 @@ impl RenderWorker {
             renders: Arc::new(AtomicU64::new(0)),
         };
         let w = worker.clone();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
         std::thread::Builder::new()
             .name("render-worker".into())
-            .spawn(move || w.run(rx, models, engine))?;
-        Ok(worker)
+            .spawn(move || {
+                // The device is made and used on this thread only.
+                let gpu = match &engine {
+                    Engine::Gpu(choice) => match GpuRenderer::new(choice) {
+                        Ok(g) => {
+                            tracing::info!("render worker on {}", g.adapter().label());
+                            Some(g)
+                        }
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e.to_string()));
+                            return;
+                        }
+                    },
+                    Engine::Reference => None,
+                };
+                let _ = ready_tx.send(Ok(()));
+                w.run(rx, models, gpu)
+            })?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(worker),
+            Ok(Err(e)) => {
+                anyhow::bail!("the render worker has no GPU: {e} (or pass --reference to ray cast on the CPU)")
+            }
+            Err(_) => anyhow::bail!("the render worker stopped while starting"),
+        }
     }
 
     /// How many stimuli this worker has rendered (cache hits and joined requests do not
@@ -121,23 +148,15 @@ impl RenderWorker {
             .unwrap_or_else(|_| Err(StimulusError::Failed("the render worker dropped the job".into())))
     }
 
-    fn run(self, rx: Receiver<Job>, models: Arc<ModelRoot>, engine: Engine) {
-        let gpu = match &engine {
-            Engine::Gpu(choice) => match GpuRenderer::new(choice) {
-                Ok(g) => {
-                    tracing::info!("render worker on {}", g.adapter().label());
-                    Some(g)
-                }
-                Err(e) => {
-                    tracing::error!("no GPU adapter ({e}); stimuli are ray cast on the CPU instead");
-                    None
-                }
-            },
-            Engine::Reference => None,
-        };
+    fn run(self, rx: Receiver<Job>, models: Arc<ModelRoot>, gpu: Option<GpuRenderer>) {
         while let Ok(job) = rx.recv() {
-            let result = render_png(&job.spec, &models, gpu.as_ref())
-                .and_then(|png| write_atomically(&self.cached_path(&job.hash), &png).map(|()| png));
+            // A panic in a render (a bug, a lost device) fails this stimulus, answers its
+            // waiters and leaves the worker running for the next.
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                render_png(&job.spec, &models, gpu.as_ref())
+            }))
+            .unwrap_or_else(|_| Err("the renderer panicked on this scene".into()))
+            .and_then(|png| write_atomically(&self.cached_path(&job.hash), &png).map(|()| png));
             if result.is_ok() {
                 self.renders.fetch_add(1, Ordering::Relaxed);
             }

@@ -70,6 +70,22 @@ const STATE: &str = r#"
   };
 "#;
 
+/// Clicks the button `id` and waits until its screen has gone (the page may take a
+/// while: the next screen waits for its stimulus), so that no button is pressed twice.
+async fn click_and_wait(c: &fantoccini::Client, id: &str) {
+    c.find(Locator::Id(id)).await.unwrap().click().await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while c
+        .execute(&format!("return !!document.getElementById('{id}')"), vec![])
+        .await
+        .unwrap()
+        == true
+    {
+        assert!(Instant::now() < deadline, "the page did not move on from #{id}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// Answers the trial on screen like a participant: drags the gauge (from just beside it,
 /// so that the needle tilts toward the pointer), picks a side, or types the label.
 async fn answer(
@@ -187,9 +203,10 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
             break code.to_string();
         }
         if s["consent"] == true {
-            c.find(Locator::Id("consent")).await.unwrap().click().await.unwrap();
+            click_and_wait(&c, "consent").await;
         } else if s["register"] == true {
             let age = c.find(Locator::Id("age")).await.unwrap();
+            age.clear().await.unwrap();
             age.send_keys("34").await.unwrap();
             c.find(Locator::Css("input[name=gender][value=female]"))
                 .await
@@ -197,9 +214,9 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
                 .click()
                 .await
                 .unwrap();
-            c.find(Locator::Id("register")).await.unwrap().click().await.unwrap();
+            click_and_wait(&c, "register").await;
         } else if s["begin"] == true {
-            c.find(Locator::Id("begin")).await.unwrap().click().await.unwrap();
+            click_and_wait(&c, "begin").await;
         } else if let Some(key) = s["trial"].as_str()
             && !handled.iter().any(|(k, _)| k == key)
         {

@@ -134,6 +134,15 @@ async fn participant_flow(app: &App) {
     let p = |path: &str| format!("/api/p/{token}{path}");
     let (s, _) = post(app, &p("/register"), json!({"age": 30, "gender": "female"})).await;
     assert_eq!(s, StatusCode::CONFLICT, "consent first");
+    let k0 = trials[0]["key"].as_str().unwrap();
+    let (s, e) = post(app, &p("/trials"), trial(k0, 800, right_answer(&package, k0))).await;
+    assert_eq!(
+        s,
+        StatusCode::CONFLICT,
+        "trials come after consent and registration: {e}"
+    );
+    let (s, _, _) = send(app, Request::post(p("/finish")).body(Body::empty()).unwrap()).await;
+    assert_eq!(s, StatusCode::CONFLICT);
     let (s, _, _) = send(app, Request::post(p("/consent")).body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::NO_CONTENT);
     let (s, e) = post(app, &p("/register"), json!({"age": 200, "gender": "female"})).await;

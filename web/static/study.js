@@ -138,13 +138,26 @@ function instructions(part) {
   });
 }
 
-// The stimulus, painted: the time of the first frame after it is decoded is when the
-// participant can see it.
+// The stimulus, fetched until the server has it (a render may be queued: 503 with
+// Retry-After), decoded, then shown; no trial starts on a broken image.
 async function stage(trial) {
-  const img = el("img", { src: trial.stimulus, width: trial.size[0], height: trial.size[1], alt: "stimulus" });
-  const box = el("div", { class: "stage" }, img);
-  await img.decode().catch(() => {});
-  return { box, img };
+  let blob;
+  for (let wait = 1000; ; wait = Math.min(wait * 2, 30000)) {
+    try {
+      const r = await fetch(trial.stimulus);
+      if (r.ok) { blob = await r.blob(); break; }
+      const after = Number(r.headers.get("Retry-After"));
+      if (after > 0) wait = Math.max(wait, after * 1000);
+      status(r.status === 503 ? "Preparing the picture…" : `The picture could not be loaded (${r.status}); retrying…`);
+    } catch {
+      status("Connection lost; retrying…");
+    }
+    await new Promise((ok) => setTimeout(ok, wait));
+  }
+  const img = el("img", { src: URL.createObjectURL(blob), width: trial.size[0], height: trial.size[1], alt: "stimulus" });
+  await img.decode();
+  status("");
+  return { box: el("div", { class: "stage" }, img), img };
 }
 function painted() {
   return new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(() => ok(performance.now()))));
@@ -181,14 +194,21 @@ function drawGauge(ctx, cx, cy, n, needle) {
   ctx.stroke();
   ctx.restore();
 }
+// Each trial resolves with the participant's response and the time its stimulus was
+// first painted; its controls only work from that moment on.
 function shapeTrial(trial, index, total) {
-  return new Promise(async (done) => {
+  return new Promise(async (resolve) => {
+    let shownAt = null;
+    const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
     const { box } = await stage(trial);
     const [w, h] = trial.size;
     const canvas = el("canvas", { id: "gauge", width: w, height: h, tabindex: "0" });
     box.append(canvas);
     const ctx = canvas.getContext("2d");
     const cx = trial.gauge[0] + 0.5, cy = trial.gauge[1] + 0.5;
+    // Slant and tilt are the state (the normal follows from them), so the arrow keys keep
+    // the tilt even while the needle points at the viewer.
+    let slant = 0, tilt = 0;
     let n = [0, 0, 1];
     const draw = () => {
       ctx.clearRect(0, 0, w, h);
@@ -209,22 +229,24 @@ function shapeTrial(trial, index, total) {
       const k = d > R ? R / d : 1;
       const x = (dx * k) / R, y = (-dy * k) / R;
       n = unit([x, y, Math.sqrt(Math.max(0, 1 - x * x - y * y))]);
+      [slant, tilt] = slantTilt(n);
+      if (Math.hypot(n[0], n[1]) < 1e-9) tilt = 0;
       draw();
     };
     let dragging = false;
     canvas.addEventListener("pointerdown", (e) => { dragging = true; canvas.setPointerCapture(e.pointerId); aim(e); });
     canvas.addEventListener("pointermove", (e) => { if (dragging) aim(e); });
     canvas.addEventListener("pointerup", () => { dragging = false; });
+    canvas.addEventListener("pointercancel", () => { dragging = false; });
     canvas.addEventListener("keydown", (e) => {
-      let [s, t] = slantTilt(n);
       const step = Math.PI / 60;
-      if (e.key === "ArrowLeft") t += 2 * step;
-      else if (e.key === "ArrowRight") t -= 2 * step;
-      else if (e.key === "ArrowUp") s = Math.min(Math.PI / 2, s + step);
-      else if (e.key === "ArrowDown") s = Math.max(0, s - step);
+      if (e.key === "ArrowLeft") tilt += 2 * step;
+      else if (e.key === "ArrowRight") tilt -= 2 * step;
+      else if (e.key === "ArrowUp") slant = Math.min(Math.PI / 2, slant + step);
+      else if (e.key === "ArrowDown") slant = Math.max(0, slant - step);
       else return;
       e.preventDefault();
-      n = unit(fromSlantTilt(s, t));
+      n = unit(fromSlantTilt(slant, tilt));
       draw();
     });
     draw();
@@ -232,25 +254,28 @@ function shapeTrial(trial, index, total) {
       el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: () => done({ normal: n }) } })));
     showing(trial);
     canvas.focus();
-    shown = await painted();
+    shownAt = await painted();
   });
 }
-let shown = 0;
 
 function depthTrial(trial, index, total) {
-  return new Promise(async (done) => {
+  return new Promise(async (resolve) => {
+    let shownAt = null;
+    const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
     const { box } = await stage(trial);
     screen(header(trial, index, total), box, el("p", { text: "Which label is closer to the surface?" }),
       el("div", { class: "controls" },
         el("button", { id: "left", text: "Left is closer", on: { click: () => done({ choice: "left" }) } }),
         el("button", { id: "right", text: "Right is closer", on: { click: () => done({ choice: "right" }) } })));
     showing(trial);
-    shown = await painted();
+    shownAt = await painted();
   });
 }
 
 function textTrial(trial, index, total) {
-  return new Promise(async (done) => {
+  return new Promise(async (resolve) => {
+    let shownAt = null;
+    const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
     const { box } = await stage(trial);
     const input = el("input", { id: "typed", type: "text", autocomplete: "off", maxlength: "256" });
     const submit = () => done({ text: input.value });
@@ -259,7 +284,7 @@ function textTrial(trial, index, total) {
       el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: submit } })));
     showing(trial);
     input.focus();
-    shown = await painted();
+    shownAt = await painted();
   });
 }
 
@@ -282,6 +307,10 @@ async function run() {
   }
   flush();
   if (progress.done) { doneScreen(progress.done); return; }
+  if (progress.state !== "started") {
+    screen(el("p", { text: "This participation has ended. Thank you." }));
+    return;
+  }
   if (!progress.consented) await consentScreen(progress.study);
   if (!progress.registered) await registrationScreen();
   const answered = new Set([...progress.answered, ...outbox().map((x) => x.trial_key)]);
@@ -291,13 +320,13 @@ async function run() {
     if (answered.has(trial.key)) continue;
     if (trial.practice && (i === 0 || trials[i - 1].part !== trial.part)) await instructions(trial.part);
     const run = { shape: shapeTrial, depth: depthTrial, text: textTrial }[trial.part];
-    const response = await run(trial, i, trials.length);
+    const { response, shownAt } = await run(trial, i, trials.length);
     const answeredAt = performance.now();
     const item = {
       idempotency_key: crypto.randomUUID ? crypto.randomUUID() : `${Date.now()}-${Math.random()}`.padEnd(16, "0"),
       trial_key: trial.key,
-      time_ms: Math.max(0, answeredAt - shown),
-      response: { ...response, shown_at: shown, answered_at: answeredAt },
+      time_ms: Math.max(0, answeredAt - shownAt),
+      response: { ...response, shown_at: shownAt, answered_at: answeredAt },
     };
     saveOutbox([...outbox(), item]);
     flush();
@@ -305,7 +334,10 @@ async function run() {
   screen(el("p", { text: "Saving your answers…" }));
   await flush();
   const r = await post("/finish");
-  if (r.ok) doneScreen(await r.json());
-  else screen(el("p", { text: (await r.json()).error }));
+  if (r.ok) { doneScreen(await r.json()); return; }
+  // 409: a trial is missing (an answer was refused): start over from the server's view,
+  // which shows the missing trials again.
+  if (r.status === 409) { setTimeout(run, 1000); return; }
+  screen(el("p", { text: (await r.json()).error }));
 }
 run();

@@ -95,9 +95,17 @@ pub async fn start(
             );
         }
     };
-    // A participant who has this study's cookie resumes (or is told they are done).
-    if let Some(token) = cookie(&headers, &name)
-        && let Ok(p) = state.store.participant(&token, unix_now()).await
+    // A participant who has this study's cookie resumes (or is told they are done). An
+    // unknown token joins afresh; any other failure must not start a second session.
+    let known = match cookie(&headers, &name) {
+        Some(token) => match state.store.participant(&token, unix_now()).await {
+            Ok(p) => Some(p),
+            Err(crate::store::StoreError::NotFound(_)) => None,
+            Err(e) => return ApiError::from(e).into_response(),
+        },
+        None => None,
+    };
+    if let Some(p) = known
         && p.study_id == study.id
     {
         return match p.state {
@@ -272,6 +280,18 @@ fn started(p: &Participant) -> ApiResult<()> {
     }
 }
 
+/// Trials come after consent and registration.
+fn registered(p: &Participant) -> ApiResult<()> {
+    started(p)?;
+    if p.consented && p.age.is_some() && p.gender.is_some() {
+        Ok(())
+    } else {
+        Err(ApiError::Conflict(
+            "consent and registration come before the trials".into(),
+        ))
+    }
+}
+
 pub async fn consent(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<StatusCode> {
     let (p, _) = who(&state, &token).await?;
     started(&p)?;
@@ -351,7 +371,7 @@ pub async fn post_trial(
 ) -> ApiResult<Json<TrialAck>> {
     let Json(t) = body?;
     let (p, study) = who(&state, &token).await?;
-    started(&p)?;
+    registered(&p)?;
     if !(t.time_ms.is_finite() && (0.0..=MAX_TIME_MS).contains(&t.time_ms)) {
         return Err(ApiError::Invalid(format!(
             "time_ms must be a finite number of milliseconds in [0, {MAX_TIME_MS}], got {}",
@@ -450,7 +470,7 @@ pub async fn finish(State(state): State<Arc<AppState>>, Path(token): Path<String
     if p.state == ParticipantState::Finished {
         return Ok(Json(done_view(&study)));
     }
-    started(&p)?;
+    registered(&p)?;
     let planned = plan_of(&state, &p, &study).await?;
     let answered: std::collections::BTreeSet<String> = state.store.answered(p.id).await?.into_iter().collect();
     let missing = planned.iter().filter(|t| !answered.contains(&t.trial.key)).count();
