@@ -90,6 +90,13 @@ enum Command {
         #[arg(long)]
         reference: bool,
     },
+    /// Tidy CSV of a study's results, streamed from the database.
+    Export {
+        #[command(subcommand)]
+        what: ExportCommand,
+        #[arg(long, env = "DATABASE_URL", default_value = crate::store::DEFAULT_DATABASE_URL, global = true)]
+        database: String,
+    },
     /// Print the balanced Latin square (Williams design) for N conditions as a JSON array
     /// of rows of 1-based condition numbers.
     LatinSquare { n: usize },
@@ -219,6 +226,25 @@ impl GenerateArgs {
         }
         Ok(diaphane_generator::Recipe::from_json(&doc.to_string())?)
     }
+}
+
+#[derive(Subcommand)]
+enum ExportCommand {
+    /// trials.csv: one row per trial (see docs/study-server.md for the columns).
+    Trials {
+        #[arg(long)]
+        study: String,
+        /// The file to write (`-`: standard output).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// participants.csv: one row per participant.
+    Participants {
+        #[arg(long)]
+        study: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -552,6 +578,51 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Study { what, database } => run_study(what, &database),
+        Command::Export { what, database } => {
+            let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+            runtime.block_on(async {
+                let store = crate::store::Store::open(&database).await?;
+                let (study, out, trials) = match &what {
+                    ExportCommand::Trials { study, out } => (study, out, true),
+                    ExportCommand::Participants { study, out } => (study, out, false),
+                };
+                if out.as_os_str() == "-" {
+                    let mut w = std::io::BufWriter::new(std::io::stdout().lock());
+                    let n = if trials {
+                        store.export_trials(study, &mut w).await?
+                    } else {
+                        store.export_participants(study, &mut w).await?
+                    };
+                    std::io::Write::flush(&mut w)?;
+                    eprintln!("{n} rows");
+                } else {
+                    // Written beside and renamed: a failed export leaves no half file.
+                    let tmp = out.with_extension(format!("csv.tmp{}", std::process::id()));
+                    let mut w = std::io::BufWriter::new(
+                        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?,
+                    );
+                    let result = if trials {
+                        store.export_trials(study, &mut w).await
+                    } else {
+                        store.export_participants(study, &mut w).await
+                    };
+                    let n = match result {
+                        Ok(n) => n,
+                        Err(e) => {
+                            drop(w);
+                            let _ = std::fs::remove_file(&tmp);
+                            return Err(e.into());
+                        }
+                    };
+                    std::io::Write::flush(&mut w)?;
+                    drop(w);
+                    std::fs::rename(&tmp, out).with_context(|| format!("renaming to {}", out.display()))?;
+                    eprintln!("{n} rows → {}", out.display());
+                }
+                store.close().await;
+                Ok(())
+            })
+        }
         Command::LatinSquare { n } => {
             let rows = crate::design::williams_one_based(n).map_err(anyhow::Error::msg)?;
             println!("{}", serde_json::to_string(&rows)?);

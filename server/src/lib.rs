@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod cli;
 pub mod design;
+pub mod export;
 pub mod gallery;
 pub mod http;
 pub mod package;

@@ -705,3 +705,57 @@ fn serve_answers_health_checks_and_stops_cleanly_on_sigterm() {
     };
     assert!(status.success(), "a graceful stop exits 0, got {status}");
 }
+
+#[test]
+fn export_writes_csv_files_whole_or_not_at_all() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
+    let pkg = tmp.path().join("pkg");
+    let mut args = SMALL.to_vec();
+    args.extend(["--slug", "small", "--out", pkg.to_str().unwrap()]);
+    assert!(diaphane(&args).status.success());
+    assert!(
+        diaphane(&["study", "import", pkg.to_str().unwrap(), "--database", &db])
+            .status
+            .success()
+    );
+    let file = tmp.path().join("trials.csv");
+    let o = diaphane(&[
+        "export",
+        "trials",
+        "--study",
+        "small",
+        "--out",
+        file.to_str().unwrap(),
+        "--database",
+        &db,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(
+        text.starts_with("study,participant,external_id,method,model,part,trial,"),
+        "{text}"
+    );
+    assert_eq!(text.matches("\r\n").count(), 1, "a header and no trials yet");
+    let missing = tmp.path().join("none.csv");
+    let o = diaphane(&[
+        "export",
+        "participants",
+        "--study",
+        "nope",
+        "--out",
+        missing.to_str().unwrap(),
+        "--database",
+        &db,
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no such study"), "{}", stderr(&o));
+    assert!(!missing.exists());
+    assert_eq!(
+        std::fs::read_dir(tmp.path())
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains(".tmp"))
+            .count(),
+        0
+    );
+}

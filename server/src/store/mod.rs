@@ -115,6 +115,11 @@ impl Store {
         Ok(Store { pool, backend })
     }
 
+    /// The pool, for the crate's streaming readers (`export`).
+    pub(crate) fn pool(&self) -> &AnyPool {
+        &self.pool
+    }
+
     pub fn backend(&self) -> Backend {
         self.backend
     }

@@ -1,0 +1,189 @@
+//! Tidy CSV of a study's results, streamed from the database row by row (a million
+//! trials never sit in memory): `trials.csv`, one row per trial, and `participants.csv`,
+//! one row per participant. UTF-8, a header row, RFC 4180 quoting, `\r\n` line ends,
+//! empty fields where a value does not apply, numbers in their shortest round-trip form
+//! — so R's `read.csv` and pandas' `read_csv` load them with the right types untouched.
+
+use std::io::Write;
+
+use futures_util::TryStreamExt;
+use sqlx::Row;
+
+use crate::store::{Store, StoreError};
+
+/// The columns of `trials.csv`, in order.
+pub const TRIAL_COLUMNS: [&str; 22] = [
+    "study",
+    "participant",
+    "external_id",
+    "method",
+    "model",
+    "part",
+    "trial",
+    "scene",
+    "practice",
+    "stimulus",
+    "time_ms",
+    "angle_error_deg",
+    "tilt_error_deg",
+    "slant_error_deg",
+    "abs_tilt_error_deg",
+    "abs_slant_error_deg",
+    "depth_error",
+    "text_error",
+    "response",
+    "renderer_version",
+    "received_at",
+    "idempotency_key",
+];
+
+pub const PARTICIPANT_COLUMNS: [&str; 11] = [
+    "study",
+    "participant",
+    "external_id",
+    "row",
+    "method",
+    "state",
+    "age",
+    "gender",
+    "consented",
+    "created_at",
+    "finished_at",
+];
+
+/// One CSV field, quoted when it must be (RFC 4180: a comma, a quote, CR or LF).
+pub fn field(s: &str) -> String {
+    if s.contains([',', '"', '\r', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn opt_f64(v: Option<f64>) -> String {
+    v.filter(|x| x.is_finite()).map(|x| x.to_string()).unwrap_or_default()
+}
+
+fn opt_i64(v: Option<i64>) -> String {
+    v.map(|x| x.to_string()).unwrap_or_default()
+}
+
+fn line(out: &mut impl Write, fields: &[String]) -> std::io::Result<()> {
+    let joined: Vec<String> = fields.iter().map(|f| field(f)).collect();
+    out.write_all(joined.join(",").as_bytes())?;
+    out.write_all(b"\r\n")
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("database: {0}")]
+    Database(#[from] sqlx::Error),
+    #[error("writing: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+impl Store {
+    /// Writes `trials.csv` of the study; returns the number of rows.
+    pub async fn export_trials(&self, slug: &str, out: &mut impl Write) -> Result<u64, ExportError> {
+        let study = self.study(slug).await?;
+        let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
+        let header: Vec<String> = TRIAL_COLUMNS.iter().map(|s| s.to_string()).collect();
+        line(out, &header)?;
+        let mut rows = sqlx::query(
+            "SELECT p.id AS participant, p.external_id, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
+             t.practice, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
+             t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
+             t.renderer_version, t.received_at, t.idempotency_key \
+             FROM trials t JOIN participants p ON p.id = t.participant_id \
+             WHERE p.study_id = $1 ORDER BY t.id",
+        )
+        .bind(study.id)
+        .fetch(self.pool());
+        let mut n = 0u64;
+        while let Some(r) = rows.try_next().await? {
+            let method: i64 = r.try_get("method_index")?;
+            let fields = vec![
+                study.slug.clone(),
+                r.try_get::<i64, _>("participant")?.to_string(),
+                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
+                methods.get(method as usize).copied().unwrap_or("").to_string(),
+                r.try_get("model")?,
+                r.try_get("part")?,
+                r.try_get("trial_key")?,
+                r.try_get("scene_id")?,
+                r.try_get::<i64, _>("practice")?.to_string(),
+                r.try_get("stimulus_hash")?,
+                r.try_get::<f64, _>("time_ms")?.to_string(),
+                opt_f64(r.try_get("angle_error_deg")?),
+                opt_f64(r.try_get("tilt_error_deg")?),
+                opt_f64(r.try_get("slant_error_deg")?),
+                opt_f64(r.try_get("abs_tilt_error_deg")?),
+                opt_f64(r.try_get("abs_slant_error_deg")?),
+                opt_i64(r.try_get("depth_error")?),
+                opt_i64(r.try_get("text_error")?),
+                r.try_get("response")?,
+                r.try_get("renderer_version")?,
+                r.try_get("received_at")?,
+                r.try_get("idempotency_key")?,
+            ];
+            line(out, &fields)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Writes `participants.csv` of the study; returns the number of rows.
+    pub async fn export_participants(&self, slug: &str, out: &mut impl Write) -> Result<u64, ExportError> {
+        let study = self.study(slug).await?;
+        let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
+        let header: Vec<String> = PARTICIPANT_COLUMNS.iter().map(|s| s.to_string()).collect();
+        line(out, &header)?;
+        let mut rows = sqlx::query(
+            "SELECT id, external_id, row_index, method_index, state, age, gender, consented, created_at, finished_at \
+             FROM participants WHERE study_id = $1 ORDER BY id",
+        )
+        .bind(study.id)
+        .fetch(self.pool());
+        let mut n = 0u64;
+        while let Some(r) = rows.try_next().await? {
+            let method: i64 = r.try_get("method_index")?;
+            let fields = vec![
+                study.slug.clone(),
+                r.try_get::<i64, _>("id")?.to_string(),
+                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
+                // 1-based, as the thesis numbers rows.
+                (r.try_get::<i64, _>("row_index")? + 1).to_string(),
+                methods.get(method as usize).copied().unwrap_or("").to_string(),
+                r.try_get("state")?,
+                opt_i64(r.try_get("age")?),
+                r.try_get::<Option<String>, _>("gender")?.unwrap_or_default(),
+                r.try_get::<i64, _>("consented")?.to_string(),
+                r.try_get("created_at")?,
+                r.try_get::<Option<String>, _>("finished_at")?.unwrap_or_default(),
+            ];
+            line(out, &fields)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fields_are_quoted_only_when_they_must_be() {
+        assert_eq!(field("plain"), "plain");
+        assert_eq!(field("a,b"), "\"a,b\"");
+        assert_eq!(field("say \"hi\""), "\"say \"\"hi\"\"\"");
+        assert_eq!(field("two\nlines"), "\"two\nlines\"");
+        assert_eq!(field("r\rn"), "\"r\rn\"");
+        assert_eq!(field(""), "");
+        assert_eq!(opt_f64(Some(f64::NAN)), "");
+        assert_eq!(opt_f64(Some(0.1)), "0.1");
+        assert_eq!(opt_i64(None), "");
+    }
+}

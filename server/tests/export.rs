@@ -1,0 +1,176 @@
+//! trials.csv and participants.csv on both backends: the columns, one row per trial,
+//! empty where a value does not apply, and RFC 4180 quoting that reads back exactly.
+
+mod common;
+
+use common::*;
+use diaphane::export::{PARTICIPANT_COLUMNS, TRIAL_COLUMNS};
+use diaphane::store::{Join, NewTrial, Store, TrialScores};
+
+/// A strict RFC 4180 reader (CRLF line ends, quotes doubled inside quoted fields).
+fn parse(text: &str) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    let mut row = Vec::new();
+    let mut field = String::new();
+    let mut chars = text.chars().peekable();
+    let mut quoted = false;
+    while let Some(c) = chars.next() {
+        if quoted {
+            match c {
+                '"' if chars.peek() == Some(&'"') => {
+                    chars.next();
+                    field.push('"');
+                }
+                '"' => quoted = false,
+                _ => field.push(c),
+            }
+        } else {
+            match c {
+                '"' if field.is_empty() => quoted = true,
+                ',' => row.push(std::mem::take(&mut field)),
+                '\r' => {
+                    assert_eq!(chars.next(), Some('\n'), "CRLF line ends");
+                    row.push(std::mem::take(&mut field));
+                    rows.push(std::mem::take(&mut row));
+                }
+                '"' => panic!("a quote inside an unquoted field"),
+                _ => field.push(c),
+            }
+        }
+    }
+    assert!(row.is_empty() && field.is_empty(), "the file ends with a line end");
+    rows
+}
+
+async fn round_trip(url: &str) {
+    let store = Store::open(url).await.unwrap();
+    let package = small_package("csv");
+    store.import(&package).await.unwrap();
+    store.set_status("csv", "open").await.unwrap();
+    let a = store
+        .join(
+            "csv",
+            &Join {
+                external_id: Some("P,1 \"quoted\"".into()),
+                now: 10,
+                ..Join::default()
+            },
+        )
+        .await
+        .unwrap()
+        .participant()
+        .clone();
+    store.consent(a.id).await.unwrap();
+    store.register(a.id, 41, "other").await.unwrap();
+    let b = store
+        .join(
+            "csv",
+            &Join {
+                now: 10,
+                ..Join::default()
+            },
+        )
+        .await
+        .unwrap()
+        .participant()
+        .clone();
+    let awkward = "line one,\r\n\"two\" — ünïcode";
+    let trials = [
+        (
+            "shape:bunny-v1-shape:0",
+            "shape",
+            TrialScores {
+                angle_error_deg: Some(12.5),
+                tilt_error_deg: None,
+                slant_error_deg: Some(-3.25),
+                ..TrialScores::default()
+            },
+            r#"{"normal":[0,0,1]}"#.to_string(),
+        ),
+        (
+            "depth:bunny-v1-depth-1",
+            "depth",
+            TrialScores {
+                depth_error: Some(1),
+                ..TrialScores::default()
+            },
+            r#"{"choice":"left"}"#.into(),
+        ),
+        (
+            "text:bunny-v1-shape-text",
+            "text",
+            TrialScores {
+                text_error: Some(0),
+                ..TrialScores::default()
+            },
+            serde_json::json!({ "text": awkward }).to_string(),
+        ),
+    ];
+    for (i, (key, part, scores, response)) in trials.iter().enumerate() {
+        store
+            .record_trial(
+                a.id,
+                &NewTrial {
+                    idempotency_key: format!("csv-key-0123456789-{i}"),
+                    trial_key: key.to_string(),
+                    part: part.to_string(),
+                    scene_id: key.split(':').nth(1).unwrap().to_string(),
+                    model: "bunny".into(),
+                    method: "labels-over".into(),
+                    practice: false,
+                    response: response.clone(),
+                    time_ms: 1000.5 + i as f64,
+                    scores: *scores,
+                    stimulus_hash: "ab".repeat(32),
+                    renderer_version: "0.1.0".into(),
+                },
+            )
+            .await
+            .unwrap();
+    }
+    let mut out = Vec::new();
+    assert_eq!(store.export_trials("csv", &mut out).await.unwrap(), 3);
+    let rows = parse(std::str::from_utf8(&out).unwrap());
+    assert_eq!(rows[0], TRIAL_COLUMNS);
+    assert_eq!(rows.len(), 4);
+    let col = |name: &str| TRIAL_COLUMNS.iter().position(|c| *c == name).unwrap();
+    let shape = &rows[1];
+    assert_eq!(shape[col("study")], "csv");
+    assert_eq!(shape[col("external_id")], "P,1 \"quoted\"");
+    assert_eq!(shape[col("method")], "labels-over");
+    assert_eq!(shape[col("angle_error_deg")], "12.5");
+    assert_eq!(shape[col("tilt_error_deg")], "", "undefined tilt is empty, not NaN");
+    assert_eq!(shape[col("slant_error_deg")], "-3.25");
+    assert_eq!(shape[col("abs_slant_error_deg")], "3.25");
+    assert_eq!(shape[col("depth_error")], "");
+    assert_eq!(shape[col("time_ms")], "1000.5");
+    assert_eq!(rows[2][col("depth_error")], "1");
+    assert_eq!(rows[2][col("angle_error_deg")], "");
+    let typed: serde_json::Value = serde_json::from_str(&rows[3][col("response")]).unwrap();
+    assert_eq!(typed["text"], awkward, "quoting reads back exactly");
+
+    let mut out = Vec::new();
+    assert_eq!(store.export_participants("csv", &mut out).await.unwrap(), 2);
+    let rows = parse(std::str::from_utf8(&out).unwrap());
+    assert_eq!(rows[0], PARTICIPANT_COLUMNS);
+    let col = |name: &str| PARTICIPANT_COLUMNS.iter().position(|c| *c == name).unwrap();
+    assert_eq!(rows[1][col("age")], "41");
+    assert_eq!(rows[1][col("gender")], "other");
+    assert_eq!(rows[1][col("row")], "1");
+    assert_eq!(rows[2][col("participant")], b.id.to_string());
+    assert_eq!(rows[2][col("age")], "", "not registered: empty");
+    assert!(store.export_trials("nope", &mut Vec::new()).await.is_err());
+    store.close().await;
+}
+
+#[tokio::test]
+async fn csv_exports_on_sqlite() {
+    let tmp = tempfile::tempdir().unwrap();
+    round_trip(&format!("sqlite://{}/csv.db", tmp.path().display())).await;
+}
+
+#[tokio::test]
+async fn csv_exports_on_postgres() {
+    let pg = TempPostgres::start();
+    round_trip(&pg.url()).await;
+}
