@@ -786,7 +786,7 @@ async fn show_study(store: &crate::store::Store, slug: &str) -> Result<()> {
     let study = store.study(slug).await?;
     let p = &study.package;
     let models = crate::plan::test_models(p);
-    let rows = crate::design::williams(models.len().max(1)).map_err(anyhow::Error::msg)?;
+    let rows = crate::plan::latin_rows(p).map_err(anyhow::Error::msg)?;
     println!("{} ({}): {}", study.slug, study.status, study.title);
     println!("models (counterbalanced): {}", models.join(", "));
     let methods: Vec<&str> = p.methods.iter().map(|m| m.name()).collect();
@@ -836,7 +836,7 @@ async fn prerender(
 ) -> Result<()> {
     let study = store.study(slug).await?;
     let models = std::sync::Arc::new(ModelRoot::new(&model_root));
-    let rows = crate::design::williams(crate::plan::test_models(&study.package).len().max(1))
+    let rows = crate::plan::latin_rows(&study.package)
         .map_err(anyhow::Error::msg)?
         .len();
     let mut stimuli: Vec<(String, diaphane_renderer::SceneSpec)> = Vec::new();

@@ -65,6 +65,11 @@ pub fn test_models(package: &StudyPackage) -> Vec<String> {
         .collect()
 }
 
+/// The Latin square over a package's test models: the rows participants are assigned to.
+pub fn latin_rows(package: &StudyPackage) -> Result<Vec<Vec<usize>>, String> {
+    williams(test_models(package).len().max(1))
+}
+
 /// The trials of the participant in Latin-square `row` with method `method` (0-based).
 pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<PlannedTrial>, String> {
     let m: Method = *package
@@ -72,7 +77,7 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
         .get(method)
         .ok_or_else(|| format!("method {method} is not in the study"))?;
     let models = test_models(package);
-    let rows = williams(models.len().max(1))?;
+    let rows = latin_rows(package)?;
     let order: Vec<&str> = rows
         .get(row)
         .ok_or_else(|| format!("row {row} is not in the study's Latin square"))?

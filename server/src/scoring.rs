@@ -59,11 +59,9 @@ pub fn check_user_normal(n: [f64; 3]) -> Result<[f64; 3], BadNormal> {
     Ok(n.map(|v| v / len))
 }
 
-/// Slant (eq. 2.13) and tilt (eq. 2.12) in degrees of a unit normal; the cosine is
-/// clamped so that rounding never yields NaN.
-pub fn slant_tilt_deg(n: [f64; 3]) -> (f64, f64) {
-    (n[2].clamp(-1.0, 1.0).acos().to_degrees(), n[1].atan2(n[0]).to_degrees())
-}
+/// Slant (eq. 2.13) and tilt (eq. 2.12) in degrees: the generator's definition, the
+/// one the stored truth was computed with.
+pub use diaphane_generator::slant_tilt_deg;
 
 /// Wraps an angle difference into [−180, 180).
 pub fn wrap_deg(d: f64) -> f64 {

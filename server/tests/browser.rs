@@ -27,14 +27,6 @@ impl Drop for Driver {
     }
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 fn start_chromedriver() -> (Driver, u16) {
     let port = free_port();
     let child = Command::new("chromedriver")

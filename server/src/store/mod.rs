@@ -157,16 +157,7 @@ impl Store {
                 package.slug
             );
         }
-        let rows = crate::design::williams(
-            package
-                .models
-                .iter()
-                .filter(|m| is_test_model(&package, &m.name))
-                .count()
-                .max(1),
-        )
-        .map_err(|e| anyhow::anyhow!(e))?
-        .len();
+        let rows = crate::plan::latin_rows(&package).map_err(|e| anyhow::anyhow!(e))?.len();
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO studies (slug, title, package, package_blake3, design_rows, design_methods, consent_text, \
              completion_code, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id",
@@ -270,12 +261,6 @@ semi-transparent objects on a screen. It takes about 20 minutes. You will set th
 gauges, decide which of two labels is closer to a surface, and retype short words. We record your answers, \
 how long each took, your age and your gender, and nothing else; the data are stored without your name and \
 used for research only. You may stop at any time by closing the page.";
-
-/// Whether a model of the package appears in a test (not only a practice) scene: the
-/// Latin square counterbalances those.
-pub fn is_test_model(package: &StudyPackage, name: &str) -> bool {
-    package.scenes.iter().any(|s| !s.practice && s.model_name == name)
-}
 
 /// `n` random characters from an alphabet without look-alikes (no 0/O, 1/I/L).
 pub fn random_code(n: usize) -> String {

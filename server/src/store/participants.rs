@@ -187,23 +187,11 @@ impl Store {
             }
         }
 
-        let mut counts = vec![0i64; (rows * methods).max(0) as usize];
-        let filled = sqlx::query(
-            "SELECT row_index, method_index, COUNT(*) AS n FROM participants \
-             WHERE study_id = $1 AND (state = 'finished' OR (state = 'started' AND last_seen >= $2)) \
-             GROUP BY row_index, method_index",
-        )
-        .bind(study_id)
-        .bind(who.now - timeout)
-        .fetch_all(&mut *tx)
-        .await?;
-        for r in &filled {
-            let (row, method, n): (i64, i64, i64) =
-                (r.try_get("row_index")?, r.try_get("method_index")?, r.try_get("n")?);
-            if (0..rows).contains(&row) && (0..methods).contains(&method) {
-                counts[(row * methods + method) as usize] = n;
-            }
-        }
+        let counts: Vec<i64> = filled_cells(&mut *tx, study_id, rows, methods, who.now - timeout)
+            .await?
+            .into_iter()
+            .flatten()
+            .collect();
         let Some((cell, _)) = counts.iter().enumerate().min_by_key(|(i, n)| (**n, *i)) else {
             return Err(StoreError::Corrupt(format!("the study {slug:?} has no cells")));
         };
@@ -334,23 +322,39 @@ impl Store {
             study.try_get("design_methods")?,
             study.try_get("active_timeout_s")?,
         );
-        let mut counts = vec![vec![0i64; methods.max(0) as usize]; rows.max(0) as usize];
-        let filled = sqlx::query(
-            "SELECT row_index, method_index, COUNT(*) AS n FROM participants \
-             WHERE study_id = $1 AND (state = 'finished' OR (state = 'started' AND last_seen >= $2)) \
-             GROUP BY row_index, method_index",
-        )
-        .bind(id)
-        .bind(now - timeout)
-        .fetch_all(&self.pool)
-        .await?;
-        for r in &filled {
-            let (row, method, n): (i64, i64, i64) =
-                (r.try_get("row_index")?, r.try_get("method_index")?, r.try_get("n")?);
-            if let Some(c) = counts.get_mut(row as usize).and_then(|r| r.get_mut(method as usize)) {
-                *c = n;
-            }
-        }
+        let counts = filled_cells(&self.pool, id, rows, methods, now - timeout).await?;
         Ok(counts)
     }
+}
+
+/// How many participants count toward each (row, method) cell, row-major: those who
+/// finished and those started and seen at or after `seen_since`. The one definition of a
+/// cell's fill, for assignment (inside its transaction) and for monitoring.
+async fn filled_cells<'e, E>(
+    executor: E,
+    study_id: i64,
+    rows: i64,
+    methods: i64,
+    seen_since: i64,
+) -> Result<Vec<Vec<i64>>, StoreError>
+where
+    E: sqlx::Executor<'e, Database = sqlx::Any>,
+{
+    let mut counts = vec![vec![0i64; methods.max(0) as usize]; rows.max(0) as usize];
+    let filled = sqlx::query(
+        "SELECT row_index, method_index, COUNT(*) AS n FROM participants \
+         WHERE study_id = $1 AND (state = 'finished' OR (state = 'started' AND last_seen >= $2)) \
+         GROUP BY row_index, method_index",
+    )
+    .bind(study_id)
+    .bind(seen_since)
+    .fetch_all(executor)
+    .await?;
+    for r in &filled {
+        let (row, method, n): (i64, i64, i64) = (r.try_get("row_index")?, r.try_get("method_index")?, r.try_get("n")?);
+        if let Some(c) = counts.get_mut(row as usize).and_then(|r| r.get_mut(method as usize)) {
+            *c = n;
+        }
+    }
+    Ok(counts)
 }

@@ -66,7 +66,7 @@ impl TempPostgres {
     pub fn start() -> TempPostgres {
         let bin = postgres_bin();
         let dir = tempfile::Builder::new().prefix("diaphane-pg").tempdir().unwrap();
-        let as_postgres = unsafe_is_root();
+        let as_postgres = running_as_root();
         if as_postgres {
             let ok = Command::new("chown")
                 .args(["-R", "postgres:postgres"])
@@ -160,7 +160,7 @@ fn path(p: &Path) -> &str {
     p.to_str().expect("temporary paths are UTF-8")
 }
 
-fn unsafe_is_root() -> bool {
+fn running_as_root() -> bool {
     Command::new("id")
         .arg("-u")
         .output()
@@ -168,7 +168,8 @@ fn unsafe_is_root() -> bool {
         .unwrap_or(false)
 }
 
-fn free_port() -> u16 {
+/// A TCP port nobody listens on right now.
+pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
