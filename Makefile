@@ -10,7 +10,8 @@ BIN := target/release/diaphane
 #   postgresql-15: server binaries for the store tests' throwaway cluster (initdb, pg_ctl in a
 #   temp dir; no system cluster is started or needed).
 #   chromium + chromium-driver: the browser test drives Debian's Chromium through WebDriver.
-DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver
+#   python3-pandas: a test loads the exported CSV with pandas' read_csv and checks its dtypes.
+DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver python3-pandas
 ADDR ?= 127.0.0.1
 PORT ?= 8080
 DATABASE ?= sqlite://data/diaphane.db
@@ -22,6 +23,7 @@ run: models
 	$(BIN) study import studies/demo --skip-existing --database $(DATABASE)
 	$(BIN) study open demo --database $(DATABASE)
 	@echo "The demo study: http://$(ADDR):$(PORT)/s/demo (Ctrl-C to stop)"
+	@echo "The dashboard: http://$(ADDR):$(PORT)/admin (first account: $(BIN) admin create --email you@example.org --password-stdin)"
 	$(BIN) serve --addr $(ADDR):$(PORT) --database $(DATABASE)
 
 ## make test: everything CI checks

@@ -89,6 +89,32 @@ enum Command {
         /// Render stimuli with the exact CPU ray caster instead of the GPU.
         #[arg(long)]
         reference: bool,
+        /// Mark cookies Secure: set this when the site is served over HTTPS (directly or
+        /// behind a proxy), so that browsers never send a session in clear text.
+        #[arg(long, env = "DIAPHANE_SECURE_COOKIES")]
+        secure_cookies: bool,
+    },
+    /// Experimenters' dashboard accounts.
+    Admin {
+        #[command(subcommand)]
+        what: AdminCommand,
+        #[arg(long, env = "DATABASE_URL", default_value = crate::store::DEFAULT_DATABASE_URL, global = true)]
+        database: String,
+    },
+    /// Statistics of a trials.csv (as `export trials` writes it): per part × variable ×
+    /// method an estimate with its interval, pairwise comparisons with Holm-adjusted p,
+    /// omnibus tests — the numbers the dashboard shows.
+    Analyze {
+        file: PathBuf,
+        #[arg(long, default_value_t = 0.95)]
+        confidence: f64,
+        #[arg(long, value_enum, default_value_t = RateIntervalArg::AdjustedWald)]
+        rate_interval: RateIntervalArg,
+        /// Also summarise per model.
+        #[arg(long)]
+        by_model: bool,
+        #[arg(long, value_enum, default_value_t = AnalyzeFormat::Table)]
+        format: AnalyzeFormat,
     },
     /// Tidy CSV of a study's results, streamed from the database.
     Export {
@@ -226,6 +252,43 @@ impl GenerateArgs {
         }
         Ok(diaphane_generator::Recipe::from_json(&doc.to_string())?)
     }
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum RateIntervalArg {
+    AdjustedWald,
+    Wilson,
+    ClopperPearson,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum AnalyzeFormat {
+    Json,
+    Table,
+}
+
+#[derive(Subcommand)]
+enum AdminCommand {
+    /// Create an account (an administrator unless --experimenter), the password read
+    /// from standard input (one line) so that it never shows in the process list.
+    Create {
+        #[arg(long)]
+        email: String,
+        #[arg(long, required = true)]
+        password_stdin: bool,
+        /// An experimenter who sees only the studies they have a role on.
+        #[arg(long)]
+        experimenter: bool,
+    },
+    /// Set a new password (read from standard input); the account's sessions end.
+    Password {
+        #[arg(long)]
+        email: String,
+        #[arg(long, required = true)]
+        password_stdin: bool,
+    },
+    /// List the accounts.
+    List,
 }
 
 #[derive(Subcommand)]
@@ -587,7 +650,7 @@ fn run(cli: Cli) -> Result<()> {
                     ExportCommand::Participants { study, out } => (study, out, false),
                 };
                 if out.as_os_str() == "-" {
-                    let mut w = std::io::BufWriter::new(std::io::stdout().lock());
+                    let mut w = std::io::BufWriter::new(std::io::stdout());
                     let n = if trials {
                         store.export_trials(study, &mut w).await?
                     } else {
@@ -623,6 +686,33 @@ fn run(cli: Cli) -> Result<()> {
                 Ok(())
             })
         }
+        Command::Admin { what, database } => run_admin(what, &database),
+        Command::Analyze {
+            file,
+            confidence,
+            rate_interval,
+            by_model,
+            format,
+        } => {
+            let input = std::fs::File::open(&file).with_context(|| format!("opening {}", file.display()))?;
+            let data = crate::analysis::read_csv(std::io::BufReader::new(input), by_model)
+                .with_context(|| format!("in {}", file.display()))?;
+            let options = crate::analysis::Options {
+                confidence,
+                rate_interval: match rate_interval {
+                    RateIntervalArg::AdjustedWald => crate::stats::RateInterval::AdjustedWald,
+                    RateIntervalArg::Wilson => crate::stats::RateInterval::Wilson,
+                    RateIntervalArg::ClopperPearson => crate::stats::RateInterval::ClopperPearson,
+                },
+                by_model,
+            };
+            let report = data.report(&options).map_err(anyhow::Error::msg)?;
+            match format {
+                AnalyzeFormat::Json => println!("{}", serde_json::to_string_pretty(&report)?),
+                AnalyzeFormat::Table => print!("{}", report.table()),
+            }
+            Ok(())
+        }
         Command::LatinSquare { n } => {
             let rows = crate::design::williams_one_based(n).map_err(anyhow::Error::msg)?;
             println!("{}", serde_json::to_string(&rows)?);
@@ -635,6 +725,7 @@ fn run(cli: Cli) -> Result<()> {
             cache,
             queue,
             reference,
+            secure_cookies,
         } => {
             let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
             runtime.block_on(async {
@@ -646,7 +737,12 @@ fn run(cli: Cli) -> Result<()> {
                     crate::worker::Engine::Gpu(AdapterChoice::from_env())
                 };
                 let worker = crate::worker::RenderWorker::start(models.clone(), cache, queue, engine)?;
-                let state = crate::http::AppState::new(store.clone(), models, worker);
+                let state = crate::http::AppState::with_options(
+                    store.clone(),
+                    models,
+                    worker,
+                    crate::http::ServerOptions { secure_cookies },
+                );
                 let result = crate::http::serve(addr, state).await;
                 store.close().await;
                 result
@@ -669,6 +765,60 @@ fn run(cli: Cli) -> Result<()> {
             }
         },
     }
+}
+
+/// One line of standard input, without its line end.
+fn read_password() -> Result<String> {
+    let mut line = String::new();
+    std::io::stdin()
+        .read_line(&mut line)
+        .context("reading the password from standard input")?;
+    let password = line.trim_end_matches(['\r', '\n']).to_string();
+    if password.is_empty() {
+        bail!("no password on standard input (e.g. `printf '%s\\n' \"$PASSWORD\" | diaphane admin create …`)");
+    }
+    Ok(password)
+}
+
+fn run_admin(what: AdminCommand, database: &str) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(async {
+        let store = crate::store::Store::open(database).await?;
+        match what {
+            AdminCommand::Create {
+                email, experimenter, ..
+            } => {
+                let hash = crate::auth::hash_password(&read_password()?).map_err(anyhow::Error::msg)?;
+                let who = store.create_experimenter(&email, &hash, !experimenter).await?;
+                println!(
+                    "created {} {} (id {})",
+                    if who.is_admin { "administrator" } else { "experimenter" },
+                    who.email,
+                    who.id
+                );
+            }
+            AdminCommand::Password { email, .. } => {
+                let who = store
+                    .experimenter_by_email(&email)
+                    .await?
+                    .with_context(|| format!("no account for {email:?}"))?;
+                let hash = crate::auth::hash_password(&read_password()?).map_err(anyhow::Error::msg)?;
+                store.set_password(who.id, &hash).await?;
+                println!("password of {} changed; its sessions ended", who.email);
+            }
+            AdminCommand::List => {
+                for e in store.experimenters().await? {
+                    println!(
+                        "{}\t{}",
+                        e.email,
+                        if e.is_admin { "administrator" } else { "experimenter" }
+                    );
+                }
+            }
+        }
+        store.close().await;
+        Ok(())
+    })
 }
 
 fn run_study(what: StudyCommand, database: &str) -> Result<()> {

@@ -9,10 +9,11 @@ use std::io::Write;
 use futures_util::TryStreamExt;
 use sqlx::Row;
 
-use crate::store::{Store, StoreError};
+use crate::analysis::{Dataset, Observation, Scale, VARIABLES};
+use crate::store::{Store, StoreError, Study};
 
 /// The columns of `trials.csv`, in order.
-pub const TRIAL_COLUMNS: [&str; 22] = [
+pub const TRIAL_COLUMNS: [&str; 23] = [
     "study",
     "participant",
     "external_id",
@@ -22,6 +23,8 @@ pub const TRIAL_COLUMNS: [&str; 22] = [
     "trial",
     "scene",
     "practice",
+    // 1 when the participant is excluded (the dashboard and `analyze` leave them out).
+    "excluded",
     "stimulus",
     "time_ms",
     "angle_error_deg",
@@ -68,10 +71,48 @@ fn opt_i64(v: Option<i64>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
 }
 
-fn line(out: &mut impl Write, fields: &[String]) -> std::io::Result<()> {
+fn line(out: &mut Vec<u8>, fields: &[String]) {
     let joined: Vec<String> = fields.iter().map(|f| field(f)).collect();
-    out.write_all(joined.join(",").as_bytes())?;
-    out.write_all(b"\r\n")
+    out.extend_from_slice(joined.join(",").as_bytes());
+    out.extend_from_slice(b"\r\n");
+}
+
+/// Where CSV bytes go, in chunks of about [`CHUNK`]: a file or stdout (the CLI), or an
+/// HTTP response body (the dashboard), which waits while the client is slow.
+pub trait CsvSink: Send {
+    fn send(&mut self, bytes: Vec<u8>) -> impl Future<Output = std::io::Result<()>> + Send;
+}
+
+pub const CHUNK: usize = 64 * 1024;
+
+/// A [`CsvSink`] over anything written synchronously.
+pub struct WriteSink<W: Write + Send>(pub W);
+
+impl<W: Write + Send> CsvSink for WriteSink<W> {
+    fn send(&mut self, bytes: Vec<u8>) -> impl Future<Output = std::io::Result<()>> + Send {
+        std::future::ready(self.0.write_all(&bytes))
+    }
+}
+
+/// A [`CsvSink`] into a bounded channel (an HTTP body stream): back-pressure, not memory.
+pub struct ChannelSink(pub tokio::sync::mpsc::Sender<Result<axum::body::Bytes, std::io::Error>>);
+
+impl CsvSink for ChannelSink {
+    async fn send(&mut self, bytes: Vec<u8>) -> std::io::Result<()> {
+        self.0
+            .send(Ok(axum::body::Bytes::from(bytes)))
+            .await
+            .map_err(|_| std::io::Error::new(std::io::ErrorKind::BrokenPipe, "the client went away"))
+    }
+}
+
+/// Sends the buffer once it holds a chunk (or, `last`, whatever it holds).
+async fn flush(sink: &mut impl CsvSink, buf: &mut Vec<u8>, last: bool) -> std::io::Result<()> {
+    if buf.len() >= CHUNK || (last && !buf.is_empty()) {
+        sink.send(std::mem::replace(buf, Vec::with_capacity(CHUNK + 4096)))
+            .await?;
+    }
+    Ok(())
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -86,14 +127,25 @@ pub enum ExportError {
 
 impl Store {
     /// Writes `trials.csv` of the study; returns the number of rows.
-    pub async fn export_trials(&self, slug: &str, out: &mut impl Write) -> Result<u64, ExportError> {
+    pub async fn export_trials(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
+        self.export_trials_to(slug, &mut WriteSink(out)).await
+    }
+
+    /// Writes `participants.csv` of the study; returns the number of rows.
+    pub async fn export_participants(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
+        self.export_participants_to(slug, &mut WriteSink(out)).await
+    }
+
+    /// `trials.csv` into a sink, streamed from the database.
+    pub async fn export_trials_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
         let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
         let header: Vec<String> = TRIAL_COLUMNS.iter().map(|s| s.to_string()).collect();
-        line(out, &header)?;
+        let mut out = Vec::with_capacity(CHUNK + 4096);
+        line(&mut out, &header);
         let mut rows = sqlx::query(
             "SELECT p.id AS participant, p.external_id, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
-             t.practice, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
+             t.practice, p.state, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
              t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
              t.renderer_version, t.received_at, t.idempotency_key \
              FROM trials t JOIN participants p ON p.id = t.participant_id \
@@ -114,6 +166,12 @@ impl Store {
                 r.try_get("trial_key")?,
                 r.try_get("scene_id")?,
                 r.try_get::<i64, _>("practice")?.to_string(),
+                if r.try_get::<String, _>("state")? == "excluded" {
+                    "1"
+                } else {
+                    "0"
+                }
+                .to_string(),
                 r.try_get("stimulus_hash")?,
                 r.try_get::<f64, _>("time_ms")?.to_string(),
                 opt_f64(r.try_get("angle_error_deg")?),
@@ -128,18 +186,55 @@ impl Store {
                 r.try_get("received_at")?,
                 r.try_get("idempotency_key")?,
             ];
-            line(out, &fields)?;
+            line(&mut out, &fields);
+            flush(sink, &mut out, false).await?;
             n += 1;
         }
+        flush(sink, &mut out, true).await?;
         Ok(n)
     }
 
-    /// Writes `participants.csv` of the study; returns the number of rows.
-    pub async fn export_participants(&self, slug: &str, out: &mut impl Write) -> Result<u64, ExportError> {
+    /// The study's trials as the analysis reads them: the same rows `trials.csv` holds,
+    /// with practice trials and excluded participants left out (as `analyze` does).
+    pub async fn analysis_dataset(&self, study: &Study, by_model: bool) -> Result<Dataset, ExportError> {
+        let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
+        let mut rows = sqlx::query(
+            "SELECT p.id AS participant, p.method_index, t.model, t.part, t.time_ms, t.angle_error_deg, \
+             t.tilt_error_deg, t.slant_error_deg, t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, \
+             t.text_error FROM trials t JOIN participants p ON p.id = t.participant_id \
+             WHERE p.study_id = $1 AND t.practice = 0 AND p.state <> 'excluded' ORDER BY t.id",
+        )
+        .bind(study.id)
+        .fetch(self.pool());
+        let mut data = Dataset::new(by_model);
+        while let Some(r) = rows.try_next().await? {
+            let method: i64 = r.try_get("method_index")?;
+            let mut o = Observation {
+                participant: r.try_get::<i64, _>("participant")?.to_string(),
+                method: methods.get(method as usize).copied().unwrap_or("").to_string(),
+                model: r.try_get("model")?,
+                part: r.try_get("part")?,
+                values: [None; VARIABLES.len()],
+            };
+            for (i, v) in VARIABLES.iter().enumerate() {
+                o.values[i] = match v.scale {
+                    Scale::Rate => r.try_get::<Option<i64>, _>(v.name)?.map(|x| x as f64),
+                    _ => r.try_get::<Option<f64>, _>(v.name)?,
+                };
+            }
+            data.add(&o)
+                .map_err(|e| StoreError::Corrupt(format!("a stored trial: {e}")))?;
+        }
+        Ok(data)
+    }
+
+    /// `participants.csv` into a sink, streamed from the database.
+    pub async fn export_participants_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
         let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
         let header: Vec<String> = PARTICIPANT_COLUMNS.iter().map(|s| s.to_string()).collect();
-        line(out, &header)?;
+        let mut out = Vec::with_capacity(CHUNK + 4096);
+        line(&mut out, &header);
         let mut rows = sqlx::query(
             "SELECT id, external_id, row_index, method_index, state, age, gender, consented, created_at, finished_at \
              FROM participants WHERE study_id = $1 ORDER BY id",
@@ -163,9 +258,11 @@ impl Store {
                 r.try_get("created_at")?,
                 r.try_get::<Option<String>, _>("finished_at")?.unwrap_or_default(),
             ];
-            line(out, &fields)?;
+            line(&mut out, &fields);
+            flush(sink, &mut out, false).await?;
             n += 1;
         }
+        flush(sink, &mut out, true).await?;
         Ok(n)
     }
 }

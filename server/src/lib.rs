@@ -1,6 +1,8 @@
 //! Diaphane's application crate: the `diaphane` command line, and (as the platform
 //! grows) the study server. The binary in `main.rs` only calls [`cli::main`].
 
+pub mod analysis;
+pub mod auth;
 pub mod bench;
 pub mod cli;
 pub mod design;
@@ -9,6 +11,7 @@ pub mod gallery;
 pub mod http;
 pub mod package;
 pub mod plan;
+pub mod plot;
 pub mod render;
 pub mod scoring;
 pub mod stats;

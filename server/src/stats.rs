@@ -6,7 +6,7 @@
 //! Distributions come from statrs; each is only asked for what it defines (degrees of
 //! freedom finite and positive, probabilities strictly inside (0, 1)).
 
-use statrs::distribution::{Beta, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
+use statrs::distribution::{Beta, ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
 
 /// Why an estimate or an interval could not be computed.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -296,7 +296,8 @@ pub fn hedges_g(a: &[f64], b: &[f64]) -> Stat<f64> {
     Ok(j * (ma - mb) / pooled)
 }
 
-/// Welch's ANOVA (the omnibus test over methods): F, its degrees of freedom and p.
+/// An omnibus test's statistic (Welch's F, or Pearson's χ² with `df2` infinite), its
+/// degrees of freedom and p.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Anova {
     pub f: f64,
@@ -339,6 +340,40 @@ pub fn welch_anova(groups: &[&[f64]]) -> Stat<Anova> {
     })
 }
 
+/// Pearson's chi-square test that k proportions x_i / n_i are equal (the k × 2 table of
+/// errors and non-errors, no continuity correction): the omnibus test for error rates.
+/// For two groups its statistic is the two-proportion z of [`newcombe`] squared.
+pub fn chi_square_rates(groups: &[(u64, u64)]) -> Stat<Anova> {
+    if groups.len() < 2 {
+        return none("at least two groups are needed");
+    }
+    if let Some((x, n)) = groups.iter().find(|(x, n)| x > n || *n == 0) {
+        return none(format!("a group has {x} errors out of {n}"));
+    }
+    let total: f64 = groups.iter().map(|g| g.1 as f64).sum();
+    let errors: f64 = groups.iter().map(|g| g.0 as f64).sum();
+    if errors == 0.0 || errors == total {
+        return none("every group is all errors or all correct: no test");
+    }
+    let p = errors / total;
+    let statistic: f64 = groups
+        .iter()
+        .map(|&(x, n)| {
+            let (x, n) = (x as f64, n as f64);
+            let (e1, e0) = (n * p, n * (1.0 - p));
+            (x - e1).powi(2) / e1 + ((n - x) - e0).powi(2) / e0
+        })
+        .sum();
+    let df = (groups.len() - 1) as f64;
+    let dist = ChiSquared::new(df).map_err(|e| NoEstimate(e.to_string()))?;
+    Ok(Anova {
+        f: statistic,
+        df1: df,
+        df2: f64::INFINITY,
+        p: (1.0 - dist.cdf(statistic)).clamp(0.0, 1.0),
+    })
+}
+
 /// Precision planner for a mean: the smallest n whose t interval's half-width, for the
 /// standard deviation `sd`, is at most `half_width`.
 pub fn participants_for_mean(sd: f64, half_width: f64, confidence: f64) -> Stat<u64> {
@@ -377,6 +412,32 @@ pub fn participants_for_rate(p: f64, half_width: f64, confidence: f64) -> Stat<u
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn chi_square_of_rates_at_a_known_table_and_its_edges() {
+        // 10/30 vs 20/30: expected 15 everywhere, χ² = 4 · 25 / 15, p = P(χ²₁ > 6.667).
+        let c = chi_square_rates(&[(10, 30), (20, 30)]).unwrap();
+        assert!((c.f - 20.0 / 3.0).abs() < 1e-12, "{c:?}");
+        assert!((c.p - 0.009_823_274_507_519_4).abs() < 1e-9, "{c:?}");
+        assert!(chi_square_rates(&[(0, 5), (0, 7)]).unwrap_err().0.contains("no test"));
+        assert!(chi_square_rates(&[(5, 5), (7, 7)]).is_err());
+        assert!(chi_square_rates(&[(1, 5)]).is_err());
+        assert!(chi_square_rates(&[(1, 5), (0, 0)]).is_err());
+        assert!(chi_square_rates(&[(6, 5), (1, 2)]).is_err());
+    }
+
+    proptest! {
+        /// Two groups: Pearson's χ² is the two-proportion z squared, and p agrees.
+        #[test]
+        fn chi_square_of_two_rates_is_z_squared(x1 in 0u64..40, extra1 in 1u64..40, x2 in 0u64..40, extra2 in 1u64..40) {
+            let (n1, n2) = (x1 + extra1, x2 + extra2);
+            prop_assume!(x1 + x2 > 0);
+            let c = chi_square_rates(&[(x1, n1), (x2, n2)]).unwrap();
+            let z = newcombe(x1, n1, x2, n2, 0.95).unwrap();
+            prop_assert!((c.f - z.statistic * z.statistic).abs() <= 1e-9 * c.f.max(1.0));
+            prop_assert!((c.p - z.p).abs() <= 1e-9);
+        }
+    }
 
     #[test]
     fn edges_answer_with_reasons_not_nan() {

@@ -302,3 +302,232 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
     pool.close().await;
     store.close().await;
 }
+
+/// Waits until the browser is at `path` (a form's post and redirect may take a while:
+/// generating a study runs the generator).
+async fn wait_for_path(c: &fantoccini::Client, path: &str) {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let now = c.current_url().await.unwrap();
+        if now.path() == path && c.execute("return document.readyState", vec![]).await.unwrap() == "complete" {
+            return;
+        }
+        assert!(Instant::now() < deadline, "still at {now}, not {path}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// An experimenter in a real browser: logs in, generates a study from a recipe, opens
+/// it, and sees a participant's result appear in the monitor and the statistics.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium() {
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/admin-browser.db", tmp.path().display());
+    let store = Store::open(&url).await.unwrap();
+    let hash = diaphane::auth::hash_password("a long enough passphrase").unwrap();
+    store
+        .create_experimenter("lead@example.org", &hash, false)
+        .await
+        .unwrap();
+    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
+    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
+    let worker = RenderWorker::start(models.clone(), tmp.path().join("stimuli"), 64, engine).unwrap();
+    let state = AppState::new(store.clone(), models, worker);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let base = format!("http://{}", listener.local_addr().unwrap());
+    tokio::spawn(async move { axum::serve(listener, router(state)).await.unwrap() });
+
+    let (_driver, port) = start_chromedriver();
+    let profile = tempfile::tempdir().unwrap();
+    let caps = json!({
+        "goog:chromeOptions": {
+            "binary": "/usr/bin/chromium",
+            "args": [
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run",
+                format!("--user-data-dir={}", profile.path().display()), "--window-size=1200,1000"
+            ]
+        }
+    });
+    let c = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
+        .capabilities(caps.as_object().unwrap().clone())
+        .connect(&format!("http://127.0.0.1:{port}"))
+        .await
+        .expect("a WebDriver session");
+    let text = |id: &'static str| {
+        let c = c.clone();
+        async move { c.find(Locator::Id(id)).await.unwrap().text().await.unwrap() }
+    };
+
+    // The dashboard sends an anonymous visitor to the login page.
+    c.goto(&format!("{base}/admin")).await.unwrap();
+    wait_for_path(&c, "/admin/login").await;
+    c.find(Locator::Id("email"))
+        .await
+        .unwrap()
+        .send_keys("lead@example.org")
+        .await
+        .unwrap();
+    c.find(Locator::Id("password"))
+        .await
+        .unwrap()
+        .send_keys("not it")
+        .await
+        .unwrap();
+    c.find(Locator::Id("login")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("login-error")).await.unwrap();
+    assert!(text("login-error").await.contains("wrong"));
+    c.find(Locator::Id("password"))
+        .await
+        .unwrap()
+        .send_keys("a long enough passphrase")
+        .await
+        .unwrap();
+    c.find(Locator::Id("login")).await.unwrap().click().await.unwrap();
+    wait_for_path(&c, "/admin").await;
+    assert_eq!(text("who").await, "lead@example.org");
+
+    // Generate a draft from a recipe, then open it.
+    let recipe = json!({"slug": "e2e", "title": "End <b>to</b> end", "models": ["models/bunny.obj"], "views": 1,
+                        "gauges": 3, "label_pairs": 1, "seed": 5, "size": [256, 256], "methods": ["ghosting", "classic"]});
+    let area = c.find(Locator::Id("recipe")).await.unwrap();
+    area.clear().await.unwrap();
+    area.send_keys(&recipe.to_string()).await.unwrap();
+    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    wait_for_path(&c, "/admin/studies/e2e").await;
+    assert_eq!(
+        text("study-title").await,
+        "End <b>to</b> end",
+        "markup in a title is text"
+    );
+    assert_eq!(text("status").await, "draft");
+    c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("close")).await.unwrap();
+    assert_eq!(text("status").await, "open");
+
+    // A participant takes part (through the page's own API, from the study link).
+    c.goto(&format!("{base}/s/e2e?pid=e2e-participant")).await.unwrap();
+    wait_for_path(&c, "/s/e2e").await;
+    let token = c
+        .find(Locator::Id("app"))
+        .await
+        .unwrap()
+        .attr("data-token")
+        .await
+        .unwrap()
+        .unwrap();
+    let progress = c
+        .execute(
+            "return fetch(`/api/p/${arguments[0]}`).then(r => r.json())",
+            vec![json!(token)],
+        )
+        .await
+        .unwrap();
+    let package = store.export("e2e").await.unwrap();
+    let answers: Vec<Value> = progress["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(n, t)| {
+            let key = t["key"].as_str().unwrap();
+            let mut a = right_answer(&package, key);
+            if let Some(v) = a.get("normal").cloned() {
+                let v: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+                let w = [v[0] + 0.15 * (n % 3) as f64, v[1], v[2]];
+                let l = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+                a = json!({"normal": [w[0] / l, w[1] / l, w[2] / l]});
+            }
+            let mut body = trial(key, n, a);
+            body["idempotency_key"] = json!(format!("e2e-{n:04}-0123456789abcdef"));
+            body
+        })
+        .collect();
+    let outcome = c
+        .execute(
+            r#"const [token, answers] = arguments;
+               const post = (p, b) => fetch(`/api/p/${token}${p}`, {method: "POST",
+                   headers: {"content-type": "application/json"}, body: JSON.stringify(b)}).then(r => r.status);
+               return (async () => {
+                 if (await post("/consent", {}) !== 204) return "consent";
+                 if (await post("/register", {age: 33, gender: "female"}) !== 204) return "register";
+                 for (const a of answers) { const s = await post("/trials", a); if (s !== 200) return `trial ${s}`; }
+                 return String(await post("/finish", {}));
+               })();"#,
+            vec![json!(token), json!(answers)],
+        )
+        .await
+        .unwrap();
+    assert_eq!(outcome, "200");
+
+    // The monitor shows them finished in their cell; the results show their trials.
+    c.goto(&format!("{base}/admin/studies/e2e")).await.unwrap();
+    wait_for_path(&c, "/admin/studies/e2e").await;
+    let state = c
+        .find(Locator::Css("#participant-list td.state"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(state, "finished");
+    let filled: i64 = c
+        .execute(
+            "return [...document.querySelectorAll('#fill td.num')].reduce((s, td) => s + Number(td.textContent), 0)",
+            vec![],
+        )
+        .await
+        .unwrap()
+        .as_i64()
+        .unwrap();
+    assert_eq!(filled, 1);
+    c.find(Locator::Id("results-link"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    let shape_trials = package
+        .scenes
+        .iter()
+        .filter(|s| !s.practice)
+        .map(|s| s.truth.gauges.len())
+        .sum::<usize>();
+    let shown = c
+        .execute(
+            r#"const row = document.querySelector('table.summaries[data-part="shape"][data-variable="angle_error_deg"] tbody tr');
+               const cells = row.querySelectorAll("td");
+               return {method: row.dataset.method, n: Number(cells[2].textContent), estimate: cells[4].dataset.value,
+                       plots: document.querySelectorAll("figure.plot svg").length};"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(shown["n"].as_u64(), Some(shape_trials as u64));
+    let json = c
+        .execute(
+            "return fetch('/admin/studies/e2e/analysis.json').then(r => r.json())",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let expected = json["summaries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["variable"] == "angle_error_deg" && s["method"] == shown["method"])
+        .unwrap()["estimate"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(shown["estimate"].as_str().unwrap().parse::<f64>().unwrap(), expected);
+    assert!(expected > 0.0, "the answers were off");
+    assert!(
+        shown["plots"].as_u64().unwrap() >= 4,
+        "charts drawn on the server: {shown}"
+    );
+    c.find(Locator::Id("logout")).await.unwrap().click().await.unwrap();
+    wait_for_path(&c, "/admin/login").await;
+    c.close().await.unwrap();
+    store.close().await;
+}

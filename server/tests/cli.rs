@@ -759,3 +759,239 @@ fn export_writes_csv_files_whole_or_not_at_all() {
         0
     );
 }
+
+fn diaphane_with_stdin(args: &[&str], stdin: &str) -> Output {
+    use std::io::Write;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
+        .args(args)
+        .current_dir(repo())
+        .env("RUST_LOG", "error")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn admin_accounts_come_from_standard_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
+    let create = |email: &str, password: &str, extra: &[&str]| {
+        let mut args = vec![
+            "admin",
+            "create",
+            "--email",
+            email,
+            "--password-stdin",
+            "--database",
+            &db,
+        ];
+        args.extend_from_slice(extra);
+        diaphane_with_stdin(&args, password)
+    };
+    let o = create("Ada@Example.org", "a long enough passphrase\n", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("created administrator ada@example.org"));
+    let o = create("ada@example.org", "another long passphrase\n", &[]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("exists already"), "{}", stderr(&o));
+    let o = create("bob@example.org", "short\n", &["--experimenter"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("at least 12 characters"), "{}", stderr(&o));
+    let o = create("not an address", "a long enough passphrase\n", &[]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("not an e-mail address"),
+        "{}",
+        stderr(&o)
+    );
+    let o = create("bob@example.org", "", &["--experimenter"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("no password"),
+        "{}",
+        stderr(&o)
+    );
+    let o = create("bob@example.org", "bob's long passphrase\r\n", &["--experimenter"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The password never goes on the command line.
+    let o = diaphane(&["admin", "create", "--email", "c@example.org", "--database", &db]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--password-stdin"),
+        "{}",
+        stderr(&o)
+    );
+    let o = diaphane(&["admin", "list", "--database", &db]);
+    let listed = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(
+        listed,
+        "ada@example.org\tadministrator\nbob@example.org\texperimenter\n"
+    );
+    let o = diaphane_with_stdin(
+        &[
+            "admin",
+            "password",
+            "--email",
+            "bob@example.org",
+            "--password-stdin",
+            "--database",
+            &db,
+        ],
+        "bob's new long passphrase\n",
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = diaphane_with_stdin(
+        &[
+            "admin",
+            "password",
+            "--email",
+            "zed@example.org",
+            "--password-stdin",
+            "--database",
+            &db,
+        ],
+        "zed's new long passphrase\n",
+    );
+    assert!(
+        !o.status.success() && stderr(&o).contains("no account"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// Two methods, a shape part with angle errors and times, a depth part with rates;
+/// `ghosting` has one depth trial only, a practice row and an excluded row that must not count.
+const TRIALS: &str = "participant,method,model,part,practice,excluded,time_ms,angle_error_deg,depth_error\r\n\
+1,classic,bunny,shape,0,0,1000,10,\r\n\
+1,classic,bunny,shape,0,0,2000,20,\r\n\
+2,classic,adk,shape,0,0,4000,30,\r\n\
+3,ghosting,bunny,shape,0,0,3000,5,\r\n\
+3,ghosting,adk,shape,0,0,3000,7,\r\n\
+3,ghosting,adk,shape,1,0,100,90,\r\n\
+4,ghosting,adk,shape,0,1,100,90,\r\n\
+1,classic,bunny,depth,0,0,1500,,1\r\n\
+2,classic,adk,depth,0,0,1500,,0\r\n\
+3,ghosting,bunny,depth,0,0,2500,,0\r\n";
+
+#[test]
+fn analyze_reads_a_trials_csv_into_the_documented_json() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "trials.csv", TRIALS);
+    let o = diaphane(&["analyze", file.to_str().unwrap(), "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["confidence"], 0.95);
+    assert_eq!(r["trials"], 8, "practice and excluded rows left out");
+    let summaries = r["summaries"].as_array().unwrap();
+    let find = |part: &str, variable: &str, method: &str| {
+        summaries
+            .iter()
+            .find(|s| s["part"] == part && s["variable"] == variable && s["method"] == method && s["model"].is_null())
+            .unwrap_or_else(|| panic!("{part} {variable} {method}"))
+    };
+    let angle = find("shape", "angle_error_deg", "classic");
+    for key in [
+        "part", "variable", "method", "model", "n", "estimate", "ci_low", "ci_high", "interval", "note",
+    ] {
+        assert!(angle.get(key).is_some(), "{key} in {angle}");
+    }
+    assert_eq!((angle["n"].as_u64(), angle["estimate"].as_f64()), (Some(3), Some(20.0)));
+    assert_eq!(angle["interval"], "t");
+    // t(0.975, 2) = 4.302653, sd = 10: half-width 24.8414.
+    assert!((angle["ci_high"].as_f64().unwrap() - (20.0 + 4.302_652_729_911_275 * 10.0 / 3f64.sqrt())).abs() < 1e-9);
+    let time = find("shape", "time_ms", "classic");
+    assert_eq!(time["interval"], "log-t");
+    assert!(
+        (time["estimate"].as_f64().unwrap() - 2000.0).abs() < 1e-9,
+        "geometric mean of 1000, 2000, 4000"
+    );
+    let depth = find("depth", "depth_error", "ghosting");
+    assert_eq!((depth["n"].as_u64(), depth["estimate"].as_f64()), (Some(1), Some(0.0)));
+    assert_eq!(
+        (depth["ci_low"].as_f64(), depth["interval"].as_str()),
+        (Some(0.0), Some("adjusted-wald"))
+    );
+    let comparisons = r["comparisons"].as_array().unwrap();
+    let c = comparisons.iter().find(|c| c["variable"] == "angle_error_deg").unwrap();
+    assert_eq!(
+        (c["a"].as_str(), c["b"].as_str(), c["test"].as_str()),
+        (Some("classic"), Some("ghosting"), Some("welch"))
+    );
+    assert_eq!(c["estimate"].as_f64(), Some(14.0));
+    assert_eq!(c["p_holm"], c["p"], "one pair: Holm changes nothing");
+    let t = comparisons
+        .iter()
+        .find(|c| c["variable"] == "time_ms" && c["part"] == "shape")
+        .unwrap();
+    assert_eq!(t["test"], "welch-log");
+    assert!(
+        (t["estimate"].as_f64().unwrap() - 2000.0 / 3000.0).abs() < 1e-9,
+        "a ratio of geometric means"
+    );
+    // Ghosting's times do not vary: Welch on logs cannot be computed, and says why.
+    let d = comparisons
+        .iter()
+        .find(|c| c["variable"] == "time_ms" && c["part"] == "depth")
+        .unwrap();
+    assert!(d["p"].is_null() && d["note"].as_str().unwrap().contains("n = 1"), "{d}");
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("NaN"));
+
+    let o = diaphane(&[
+        "analyze",
+        file.to_str().unwrap(),
+        "--format",
+        "json",
+        "--rate-interval",
+        "clopper-pearson",
+        "--by-model",
+        "--confidence",
+        "0.9",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["confidence"], 0.9);
+    let by_model: Vec<&serde_json::Value> = r["summaries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["model"] == "adk")
+        .collect();
+    assert!(!by_model.is_empty());
+    assert!(
+        r["summaries"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["interval"] == "clopper-pearson")
+    );
+
+    let o = diaphane(&["analyze", file.to_str().unwrap()]);
+    assert!(o.status.success());
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.starts_with("8 trials; 95 % intervals") && table.contains("classic vs ghosting"),
+        "{table}"
+    );
+
+    let bad = write(
+        tmp.path(),
+        "bad.csv",
+        "participant,method,part,depth_error\r\n1,a,depth,0\r\n1,a,depth,2\r\n",
+    );
+    let o = diaphane(&["analyze", bad.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("line 3: depth_error must be 0 or 1, got 2"),
+        "{}",
+        stderr(&o)
+    );
+    let o = diaphane(&["analyze", file.to_str().unwrap(), "--confidence", "1.5"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("confidence"),
+        "{}",
+        stderr(&o)
+    );
+    let o = diaphane(&["analyze", tmp.path().join("none.csv").to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("none.csv"), "{}", stderr(&o));
+}

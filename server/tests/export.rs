@@ -42,6 +42,26 @@ fn parse(text: &str) -> Vec<Vec<String>> {
     rows
 }
 
+/// pandas' `read_csv`, untouched, gives every column its type (tests/pandas_dtypes.py).
+fn pandas_reads(trials: &[u8], participants: &[u8]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let (t, p) = (tmp.path().join("trials.csv"), tmp.path().join("participants.csv"));
+    std::fs::write(&t, trials).unwrap();
+    std::fs::write(&p, participants).unwrap();
+    // Debian's interpreter, where python3-pandas is installed (not a pyenv shim on PATH).
+    let out = std::process::Command::new("/usr/bin/python3")
+        .arg(repo().join("server/tests/pandas_dtypes.py"))
+        .args([&t, &p])
+        .output()
+        .expect("python3 runs (make test installs python3-pandas)");
+    assert!(
+        out.status.success(),
+        "pandas: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 async fn round_trip(url: &str) {
     let store = Store::open(url).await.unwrap();
     let package = small_package("csv");
@@ -128,6 +148,7 @@ async fn round_trip(url: &str) {
             .await
             .unwrap();
     }
+    store.finish(a.id).await.unwrap();
     let mut out = Vec::new();
     assert_eq!(store.export_trials("csv", &mut out).await.unwrap(), 3);
     let rows = parse(std::str::from_utf8(&out).unwrap());
@@ -149,8 +170,10 @@ async fn round_trip(url: &str) {
     let typed: serde_json::Value = serde_json::from_str(&rows[3][col("response")]).unwrap();
     assert_eq!(typed["text"], awkward, "quoting reads back exactly");
 
+    let trials_csv = out;
     let mut out = Vec::new();
     assert_eq!(store.export_participants("csv", &mut out).await.unwrap(), 2);
+    pandas_reads(&trials_csv, &out);
     let rows = parse(std::str::from_utf8(&out).unwrap());
     assert_eq!(rows[0], PARTICIPANT_COLUMNS);
     let col = |name: &str| PARTICIPANT_COLUMNS.iter().position(|c| *c == name).unwrap();

@@ -12,7 +12,6 @@ use common::*;
 use diaphane::http::{AppState, router};
 use diaphane::store::Store;
 use diaphane::worker::{Engine, RenderWorker};
-use diaphane_generator::{Side, StudyPackage};
 use http_body_util::BodyExt;
 use serde_json::{Value, json};
 use tower::ServiceExt;
@@ -66,32 +65,6 @@ fn token_of(html: &[u8]) -> String {
     let html = String::from_utf8_lossy(html);
     let at = html.find("data-token=\"").expect("the page carries the token") + 12;
     html[at..at + 32].to_string()
-}
-
-/// The correct response to a planned trial, from the package's truth.
-fn right_answer(package: &StudyPackage, key: &str) -> Value {
-    let mut parts = key.splitn(3, ':');
-    let (part, id) = (parts.next().unwrap(), parts.next().unwrap());
-    match part {
-        "shape" => {
-            let i: usize = parts.next().unwrap().parse().unwrap();
-            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
-            json!({ "normal": s.truth.gauges[i].normal })
-        }
-        "depth" => {
-            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
-            json!({ "choice": if s.closer == Some(Side::Left) { "left" } else { "right" } })
-        }
-        _ => {
-            let t = package.text_trials.iter().find(|t| t.id == id).unwrap();
-            // Case and surrounding spaces are forgiven.
-            json!({ "text": format!("  {}  ", t.text.to_uppercase()) })
-        }
-    }
-}
-
-fn trial(key: &str, n: usize, response: Value) -> Value {
-    json!({ "idempotency_key": format!("k{n:04}-0123456789abcdef"), "trial_key": key, "time_ms": 1500.0 + n as f64, "response": response })
 }
 
 async fn participant_flow(app: &App) {

@@ -13,6 +13,12 @@ use crate::worker::StimulusError;
 pub enum ApiError {
     #[error("{0}")]
     NotFound(String),
+    /// Not logged in (dashboard).
+    #[error("{0}")]
+    Unauthorized(String),
+    /// Logged in, without the role this needs.
+    #[error("{0}")]
+    Forbidden(String),
     /// The participant has finished; starting again is not allowed.
     #[error("{0}")]
     Gone(String),
@@ -64,10 +70,13 @@ impl From<axum::extract::rejection::JsonRejection> for ApiError {
     }
 }
 
-impl IntoResponse for ApiError {
-    fn into_response(self) -> Response {
-        let status = match &self {
+impl ApiError {
+    /// The response status; the server's own failures are logged here.
+    pub fn status(&self) -> StatusCode {
+        match self {
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::Gone(_) => StatusCode::GONE,
             ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
@@ -77,7 +86,13 @@ impl IntoResponse for ApiError {
                 tracing::error!("{m}");
                 StatusCode::INTERNAL_SERVER_ERROR
             }
-        };
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let status = self.status();
         let mut response = (status, Json(serde_json::json!({ "error": self.to_string() }))).into_response();
         if let ApiError::Busy(s) = self {
             response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));

@@ -1,6 +1,7 @@
 //! The study server's HTTP side: the router (built by one function, so tests drive it
 //! in-process with `oneshot`), its state, and `serve` with graceful shutdown.
 
+pub mod admin;
 mod error;
 mod participant;
 
@@ -28,28 +29,47 @@ pub struct Planned {
     pub hash: String,
 }
 
+/// How the server is deployed.
+#[derive(Clone, Debug, Default)]
+pub struct ServerOptions {
+    /// Mark cookies `Secure` (the site is served over HTTPS, perhaps by a proxy).
+    pub secure_cookies: bool,
+}
+
 pub struct AppState {
     pub store: Store,
     pub models: Arc<ModelRoot>,
     pub worker: RenderWorker,
+    pub options: ServerOptions,
     /// Plans by (study, row, method): every participant of a cell has the same one.
     plans: Mutex<HashMap<(i64, i64, i64), Arc<Vec<Planned>>>>,
 }
 
 impl AppState {
     pub fn new(store: Store, models: Arc<ModelRoot>, worker: RenderWorker) -> Arc<AppState> {
+        AppState::with_options(store, models, worker, ServerOptions::default())
+    }
+
+    pub fn with_options(
+        store: Store,
+        models: Arc<ModelRoot>,
+        worker: RenderWorker,
+        options: ServerOptions,
+    ) -> Arc<AppState> {
         Arc::new(AppState {
             store,
             models,
             worker,
+            options,
             plans: Mutex::new(HashMap::new()),
         })
     }
 }
 
-/// Every route of the participant side.
+/// Every route: the participant side here, the dashboard's from its route table.
 pub fn router(state: Arc<AppState>) -> Router {
     Router::new()
+        .merge(admin::router(state.clone()))
         .route("/healthz", get(participant::healthz))
         .route("/s/{slug}", get(participant::start))
         .route("/api/p/{token}", get(participant::progress))

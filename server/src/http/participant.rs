@@ -372,9 +372,11 @@ pub async fn post_trial(
     let Json(t) = body?;
     let (p, study) = who(&state, &token).await?;
     registered(&p)?;
-    if !(t.time_ms.is_finite() && (0.0..=MAX_TIME_MS).contains(&t.time_ms)) {
+    // Positive: a completion time is summarised on the log scale, and no one answers
+    // in no time at all.
+    if !(t.time_ms > 0.0 && t.time_ms <= MAX_TIME_MS) {
         return Err(ApiError::Invalid(format!(
-            "time_ms must be a finite number of milliseconds in [0, {MAX_TIME_MS}], got {}",
+            "time_ms must be a finite number of milliseconds in (0, {MAX_TIME_MS}], got {}",
             t.time_ms
         )));
     }
@@ -510,6 +512,7 @@ pub async fn static_file(Path(file): Path<String>) -> ApiResult<Response> {
             "text/javascript; charset=utf-8",
         ),
         "study.css" => (include_str!("../../../web/static/study.css"), "text/css; charset=utf-8"),
+        "admin.css" => (include_str!("../../../web/static/admin.css"), "text/css; charset=utf-8"),
         _ => return Err(ApiError::NotFound(format!("no static file {file:?}"))),
     };
     let mut r = (StatusCode::OK, body).into_response();

@@ -1,7 +1,8 @@
 //! The study store: one interface over SQLite (the default) and Postgres, through
 //! sqlx's Any driver with runtime-checked queries (no database is needed to build).
 //! Studies and their packages here; participants and their assignment in
-//! `participants.rs`; trials in `trials.rs`.
+//! `participants.rs`; trials in `trials.rs`; experimenters, sessions and roles in
+//! `accounts.rs`.
 //!
 //! Opening a store applies the embedded migrations of its backend
 //! (`migrations/sqlite`, `migrations/postgres`). SQLite runs in WAL mode with
@@ -12,11 +13,13 @@
 use std::path::Path;
 use std::time::Duration;
 
+mod accounts;
 mod participants;
 mod studies;
 mod trials;
 
-pub use participants::{Join, Joined, Participant, ParticipantState};
+pub use accounts::{Experimenter, Role, Session, normalise_email};
+pub use participants::{Join, Joined, Participant, ParticipantRow, ParticipantState};
 pub use studies::{Study, StudySettings};
 pub use trials::{NewTrial, StoredTrial, TrialScores};
 
@@ -133,6 +136,12 @@ impl Store {
     /// stored package (stimuli are rendered on demand; pre-rendered images are a
     /// cache, not part of the study). Returns the study's id.
     pub async fn import(&self, package: &StudyPackage) -> Result<i64> {
+        self.import_owned(package, None).await
+    }
+
+    /// [`Store::import`], with `owner` (an experimenter) made the study's owner in the
+    /// same transaction: a study created from the dashboard is never without one.
+    pub async fn import_owned(&self, package: &StudyPackage, owner: Option<i64>) -> Result<i64> {
         package.check()?;
         let mut package = package.clone();
         for s in &mut package.scenes {
@@ -201,6 +210,14 @@ impl Store {
             .await
             .with_context(|| format!("inserting scene {}", s.id))?;
         }
+        if let Some(owner) = owner {
+            sqlx::query("INSERT INTO study_members (study_id, experimenter_id, role) VALUES ($1, $2, 'owner')")
+                .bind(id)
+                .bind(owner)
+                .execute(&mut *tx)
+                .await
+                .context("making the creator the study's owner")?;
+        }
         tx.commit().await?;
         Ok(id)
     }
@@ -233,7 +250,7 @@ impl Store {
         Ok(())
     }
 
-    pub async fn list(&self) -> Result<Vec<StudySummary>> {
+    pub async fn list(&self) -> Result<Vec<StudySummary>, StoreError> {
         let rows = sqlx::query(
             "SELECT s.slug, s.title, s.status, s.created_at, \
                     (SELECT COUNT(*) FROM scenes c WHERE c.study_id = s.id) AS scenes \
@@ -241,18 +258,18 @@ impl Store {
         )
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                Ok(StudySummary {
-                    slug: r.try_get("slug")?,
-                    title: r.try_get("title")?,
-                    status: r.try_get("status")?,
-                    created_at: r.try_get("created_at")?,
-                    scenes: r.try_get("scenes")?,
-                })
-            })
-            .collect()
+        rows.iter().map(study_summary).collect()
     }
+}
+
+fn study_summary(r: &sqlx::any::AnyRow) -> Result<StudySummary, StoreError> {
+    Ok(StudySummary {
+        slug: r.try_get("slug")?,
+        title: r.try_get("title")?,
+        status: r.try_get("status")?,
+        created_at: r.try_get("created_at")?,
+        scenes: r.try_get("scenes")?,
+    })
 }
 
 /// Shown on the consent page until an experimenter writes their own.

@@ -327,6 +327,83 @@ impl Store {
     }
 }
 
+/// A participant as the dashboard's monitor lists them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParticipantRow {
+    pub id: i64,
+    pub external_id: Option<String>,
+    /// 0-based row and method index.
+    pub row: i64,
+    pub method: i64,
+    pub state: ParticipantState,
+    /// What the monitor shows: `started` (no trial yet), `in progress`, `abandoned`
+    /// (started, not seen within the study's timeout: the cell is free again),
+    /// `finished` or `excluded`.
+    pub activity: &'static str,
+    pub age: Option<i64>,
+    pub gender: Option<String>,
+    pub created_at: String,
+    /// Unix seconds.
+    pub last_seen: i64,
+    pub finished_at: Option<String>,
+    /// Trials stored, practice included.
+    pub answered: i64,
+}
+
+impl Store {
+    /// Every participant of the study with their state and progress, newest first.
+    pub async fn participants_overview(&self, study_id: i64, now: i64) -> Result<Vec<ParticipantRow>, StoreError> {
+        let timeout: i64 = sqlx::query_scalar("SELECT active_timeout_s FROM studies WHERE id = $1")
+            .bind(study_id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("no study {study_id}")))?;
+        let rows = sqlx::query(
+            "SELECT p.id, p.external_id, p.row_index, p.method_index, p.state, p.age, p.gender, p.created_at,              p.last_seen, p.finished_at, (SELECT COUNT(*) FROM trials t WHERE t.participant_id = p.id) AS answered              FROM participants p WHERE p.study_id = $1 ORDER BY p.id DESC",
+        )
+        .bind(study_id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let state = ParticipantState::parse(&r.try_get::<String, _>("state")?)?;
+                let last_seen: i64 = r.try_get("last_seen")?;
+                let answered: i64 = r.try_get("answered")?;
+                let activity = match state {
+                    ParticipantState::Excluded => "excluded",
+                    ParticipantState::Finished => "finished",
+                    ParticipantState::Started if last_seen < now - timeout => "abandoned",
+                    ParticipantState::Started if answered == 0 => "started",
+                    ParticipantState::Started => "in progress",
+                };
+                Ok(ParticipantRow {
+                    id: r.try_get("id")?,
+                    external_id: r.try_get("external_id")?,
+                    row: r.try_get("row_index")?,
+                    method: r.try_get("method_index")?,
+                    state,
+                    activity,
+                    age: r.try_get("age")?,
+                    gender: r.try_get("gender")?,
+                    created_at: r.try_get("created_at")?,
+                    last_seen,
+                    finished_at: r.try_get("finished_at")?,
+                    answered,
+                })
+            })
+            .collect()
+    }
+
+    /// The study a participant (by id) belongs to.
+    pub async fn participant_study(&self, participant_id: i64) -> Result<i64, StoreError> {
+        sqlx::query_scalar("SELECT study_id FROM participants WHERE id = $1")
+            .bind(participant_id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("no participant {participant_id}")))
+    }
+}
+
 /// How many participants count toward each (row, method) cell, row-major: those who
 /// finished and those started and seen at or after `seen_since`. The one definition of a
 /// cell's fill, for assignment (inside its transaction) and for monitoring.

@@ -18,7 +18,15 @@ pub struct Study {
     pub consent_text: String,
     pub completion_code: String,
     pub redirect_url: Option<String>,
+    pub active_timeout_s: i64,
     pub package: Arc<StudyPackage>,
+}
+
+/// The columns a [`Study`] is read from (a macro: sqlx wants `&'static str` SQL).
+macro_rules! study_columns {
+    () => {
+        "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, package FROM studies"
+    };
 }
 
 impl Store {
@@ -42,24 +50,19 @@ impl Store {
             consent_text: r.try_get("consent_text")?,
             completion_code: r.try_get("completion_code")?,
             redirect_url: r.try_get("redirect_url")?,
+            active_timeout_s: r.try_get("active_timeout_s")?,
             package: Arc::new(package),
         })
     }
 
     pub async fn study(&self, slug: &str) -> Result<Study, StoreError> {
-        self.study_where(
-            "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, package FROM studies WHERE slug = $1",
-            StudyKey::Slug(slug),
-        )
-        .await
+        self.study_where(concat!(study_columns!(), " WHERE slug = $1"), StudyKey::Slug(slug))
+            .await
     }
 
     pub async fn study_by_id(&self, id: i64) -> Result<Study, StoreError> {
-        self.study_where(
-            "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, package FROM studies WHERE id = $1",
-            StudyKey::Id(id),
-        )
-        .await
+        self.study_where(concat!(study_columns!(), " WHERE id = $1"), StudyKey::Id(id))
+            .await
     }
 
     /// Records the spec of a stimulus hash (once; the hash names the spec exactly).
@@ -144,4 +147,35 @@ impl Store {
 enum StudyKey<'a> {
     Slug(&'a str),
     Id(i64),
+}
+
+impl Store {
+    /// Deletes a draft study nobody has joined (a generator run that was not wanted);
+    /// an opened or closed study, or one with participants, keeps its data.
+    pub async fn delete_draft(&self, study_id: i64) -> Result<(), StoreError> {
+        let mut tx = self.pool.begin().await?;
+        let status: Option<String> = sqlx::query_scalar("SELECT status FROM studies WHERE id = $1")
+            .bind(study_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let status = status.ok_or_else(|| StoreError::NotFound("no such study".into()))?;
+        let joined: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE study_id = $1")
+            .bind(study_id)
+            .fetch_one(&mut *tx)
+            .await?;
+        if status != "draft" || joined > 0 {
+            return Err(StoreError::Conflict(format!(
+                "only a draft study that nobody has joined can be deleted (this one is {status}, with {joined} participants)"
+            )));
+        }
+        for q in [
+            "DELETE FROM study_members WHERE study_id = $1",
+            "DELETE FROM scenes WHERE study_id = $1",
+            "DELETE FROM studies WHERE id = $1",
+        ] {
+            sqlx::query(q).bind(study_id).execute(&mut *tx).await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
 }

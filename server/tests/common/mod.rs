@@ -5,6 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use diaphane_generator::{Side, StudyPackage};
+use serde_json::{Value, json};
+
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
@@ -19,6 +22,32 @@ pub fn ensure_models() {
             .ensure_generated(&repo().join("models"))
             .unwrap();
     });
+}
+
+/// The correct response to a planned trial, from the package's truth.
+pub fn right_answer(package: &StudyPackage, key: &str) -> Value {
+    let mut parts = key.splitn(3, ':');
+    let (part, id) = (parts.next().unwrap(), parts.next().unwrap());
+    match part {
+        "shape" => {
+            let i: usize = parts.next().unwrap().parse().unwrap();
+            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
+            json!({ "normal": s.truth.gauges[i].normal })
+        }
+        "depth" => {
+            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
+            json!({ "choice": if s.closer == Some(Side::Left) { "left" } else { "right" } })
+        }
+        _ => {
+            let t = package.text_trials.iter().find(|t| t.id == id).unwrap();
+            // Case and surrounding spaces are forgiven.
+            json!({ "text": format!("  {}  ", t.text.to_uppercase()) })
+        }
+    }
+}
+
+pub fn trial(key: &str, n: usize, response: Value) -> Value {
+    json!({ "idempotency_key": format!("k{n:04}-0123456789abcdef"), "trial_key": key, "time_ms": 1500.0 + n as f64, "response": response })
 }
 
 /// A small package of the bunny: one view, three gauges, one label pair.

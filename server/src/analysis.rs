@@ -1,0 +1,836 @@
+//! A study's results as statistics: per part × variable × method (and optionally per
+//! model) an estimate with its interval, pairwise comparisons of the methods with
+//! Holm-adjusted p, and an omnibus test per variable. One computation for the dashboard
+//! (rows read from the store) and for `diaphane analyze` (rows read from `trials.csv`),
+//! so both show the same numbers: the CSV holds every value in its shortest
+//! round-trip form, and both paths feed [`Dataset::add`] the same observations.
+//!
+//! Choices, written down (docs/study-server.md, "Statistics"):
+//! - The unit is the trial, as in the thesis (sec. 5.5): a summary's `n` counts trials;
+//!   `participants` says how many people they came from. Practice trials and excluded
+//!   participants' trials are left out.
+//! - Methods are ordered by name, models by name, parts shape → depth → text; a
+//!   comparison `a` vs `b` has `a` first in that order (estimate a − b, or a / b).
+//! - Comparisons and omnibus tests pool the models (the design counterbalances them).
+//! - `sd` is the SD on the scale of the interval: of the values for `t`, of ln(time)
+//!   for `log-t`; none for rates.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Read;
+
+use serde::Serialize;
+
+use crate::stats::{self, NoEstimate, RateInterval};
+
+/// How a variable is summarised.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scale {
+    /// Mean with a t interval; compared by Welch's t.
+    Mean,
+    /// Geometric mean with a t interval on logs; compared by Welch on logs (a ratio).
+    LogMean,
+    /// A proportion of 0/1 values; compared by Newcombe's interval and a z test.
+    Rate,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Variable {
+    /// The column of `trials.csv`.
+    pub name: &'static str,
+    pub scale: Scale,
+    /// The axis label of its plot.
+    pub label: &'static str,
+}
+
+/// Every variable the analysis knows, in the order reports list them.
+pub const VARIABLES: [Variable; 8] = [
+    Variable {
+        name: "angle_error_deg",
+        scale: Scale::Mean,
+        label: "angular error (°)",
+    },
+    Variable {
+        name: "abs_tilt_error_deg",
+        scale: Scale::Mean,
+        label: "absolute tilt error (°)",
+    },
+    Variable {
+        name: "abs_slant_error_deg",
+        scale: Scale::Mean,
+        label: "absolute slant error (°)",
+    },
+    Variable {
+        name: "tilt_error_deg",
+        scale: Scale::Mean,
+        label: "tilt error, true − set (°)",
+    },
+    Variable {
+        name: "slant_error_deg",
+        scale: Scale::Mean,
+        label: "slant error, true − set (°)",
+    },
+    Variable {
+        name: "depth_error",
+        scale: Scale::Rate,
+        label: "depth error rate",
+    },
+    Variable {
+        name: "text_error",
+        scale: Scale::Rate,
+        label: "text error rate",
+    },
+    Variable {
+        name: "time_ms",
+        scale: Scale::LogMean,
+        label: "completion time (ms, geometric mean)",
+    },
+];
+
+pub const PARTS: [&str; 3] = ["shape", "depth", "text"];
+
+pub fn variable(name: &str) -> Option<&'static Variable> {
+    VARIABLES.iter().find(|v| v.name == name)
+}
+
+/// One trial, as the analysis sees it.
+#[derive(Clone, Debug, Default)]
+pub struct Observation {
+    pub participant: String,
+    pub method: String,
+    pub model: String,
+    pub part: String,
+    /// By [`VARIABLES`] index; `None` where the trial has no value.
+    pub values: [Option<f64>; VARIABLES.len()],
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Options {
+    pub confidence: f64,
+    pub rate_interval: RateInterval,
+    pub by_model: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            confidence: 0.95,
+            rate_interval: RateInterval::AdjustedWald,
+            by_model: false,
+        }
+    }
+}
+
+/// (part index, variable index, method, model or none for all models).
+type Key = (usize, usize, String, Option<String>);
+
+#[derive(Default)]
+struct Group {
+    values: Vec<f64>,
+    participants: BTreeSet<String>,
+}
+
+/// Observations gathered into groups, ready to summarise.
+pub struct Dataset {
+    by_model: bool,
+    groups: BTreeMap<Key, Group>,
+    trials: u64,
+}
+
+impl Dataset {
+    pub fn new(by_model: bool) -> Dataset {
+        Dataset {
+            by_model,
+            groups: BTreeMap::new(),
+            trials: 0,
+        }
+    }
+
+    /// Trials added.
+    pub fn trials(&self) -> u64 {
+        self.trials
+    }
+
+    /// Adds one trial; refuses values the variables cannot take (a rate that is not 0
+    /// or 1, a time that is not positive, anything not finite, an unknown part).
+    pub fn add(&mut self, o: &Observation) -> Result<(), String> {
+        let part = PARTS
+            .iter()
+            .position(|p| *p == o.part)
+            .ok_or_else(|| format!("part {:?} is not shape, depth or text", o.part))?;
+        if o.method.is_empty() {
+            return Err("the method is empty".into());
+        }
+        for (i, v) in o.values.iter().enumerate() {
+            let Some(x) = *v else { continue };
+            let var = &VARIABLES[i];
+            if !x.is_finite() {
+                return Err(format!("{} is not a finite number", var.name));
+            }
+            match var.scale {
+                Scale::Rate if x != 0.0 && x != 1.0 => return Err(format!("{} must be 0 or 1, got {x}", var.name)),
+                Scale::LogMean if !(x > 0.0) => return Err(format!("{} must be positive, got {x}", var.name)),
+                _ => {}
+            }
+        }
+        for (i, v) in o.values.iter().enumerate() {
+            let Some(x) = *v else { continue };
+            let mut keys = vec![(part, i, o.method.clone(), None)];
+            if self.by_model {
+                keys.push((part, i, o.method.clone(), Some(o.model.clone())));
+            }
+            for k in keys {
+                let g = self.groups.entry(k).or_default();
+                g.values.push(x);
+                if !g.participants.contains(&o.participant) {
+                    g.participants.insert(o.participant.clone());
+                }
+            }
+        }
+        self.trials += 1;
+        Ok(())
+    }
+
+    /// The statistics of everything added.
+    pub fn report(&self, options: &Options) -> Result<Report, String> {
+        stats::check_confidence(options.confidence).map_err(|e| e.0)?;
+        let c = options.confidence;
+        let mut summaries = Vec::new();
+        let mut comparisons = Vec::new();
+        let mut omnibus = Vec::new();
+        // Pooled summaries first (model none), then per model, each in key order.
+        let pooled: Vec<(&Key, &Group)> = self.groups.iter().filter(|(k, _)| k.3.is_none()).collect();
+        let per_model: Vec<(&Key, &Group)> = self.groups.iter().filter(|(k, _)| k.3.is_some()).collect();
+        for (k, g) in pooled.iter().chain(per_model.iter()) {
+            summaries.push(summarise(k, g, options));
+        }
+        // Comparisons and the omnibus test per (part, variable), over pooled groups.
+        let mut by_variable: BTreeMap<(usize, usize), Vec<(&str, &Group)>> = BTreeMap::new();
+        for (k, g) in &pooled {
+            by_variable.entry((k.0, k.1)).or_default().push((k.2.as_str(), g));
+        }
+        for ((part, var), groups) in &by_variable {
+            let variable = &VARIABLES[*var];
+            let first = comparisons.len();
+            for i in 0..groups.len() {
+                for j in i + 1..groups.len() {
+                    comparisons.push(compare(PARTS[*part], variable, groups[i], groups[j], c));
+                }
+            }
+            let family: Vec<usize> = (first..comparisons.len())
+                .filter(|&i| comparisons[i].p.is_some())
+                .collect();
+            let adjusted = stats::holm(
+                &family
+                    .iter()
+                    .map(|&i| comparisons[i].p.unwrap_or(1.0))
+                    .collect::<Vec<_>>(),
+            );
+            for (&i, p) in family.iter().zip(adjusted) {
+                comparisons[i].p_holm = Some(p);
+            }
+            if groups.len() >= 2 {
+                omnibus.push(omnibus_test(PARTS[*part], variable, groups));
+            }
+        }
+        Ok(Report {
+            confidence: c,
+            rate_interval: options.rate_interval.name(),
+            trials: self.trials,
+            summaries,
+            comparisons,
+            omnibus,
+        })
+    }
+}
+
+/// What `diaphane analyze --format json` prints and the dashboard shows.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Report {
+    pub confidence: f64,
+    pub rate_interval: &'static str,
+    /// Trials analysed (practice and excluded participants left out).
+    pub trials: u64,
+    pub summaries: Vec<Summary>,
+    pub comparisons: Vec<ComparisonRow>,
+    pub omnibus: Vec<OmnibusRow>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Summary {
+    pub part: String,
+    pub variable: String,
+    pub method: String,
+    pub model: Option<String>,
+    pub n: u64,
+    pub participants: u64,
+    pub estimate: Option<f64>,
+    pub sd: Option<f64>,
+    pub ci_low: Option<f64>,
+    pub ci_high: Option<f64>,
+    pub interval: &'static str,
+    pub note: Option<String>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ComparisonRow {
+    pub part: String,
+    pub variable: String,
+    pub a: String,
+    pub b: String,
+    pub estimate: Option<f64>,
+    pub ci_low: Option<f64>,
+    pub ci_high: Option<f64>,
+    pub p: Option<f64>,
+    pub p_holm: Option<f64>,
+    pub test: &'static str,
+    /// Hedges' g (a − b over the pooled SD), for means.
+    pub hedges_g: Option<f64>,
+    pub note: Option<String>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct OmnibusRow {
+    pub part: String,
+    pub variable: String,
+    /// `welch-anova` (means), `welch-anova-log` (log times), `chi-square` (rates).
+    pub test: &'static str,
+    pub statistic: Option<f64>,
+    pub df1: Option<f64>,
+    /// Welch's denominator degrees of freedom; none for χ².
+    pub df2: Option<f64>,
+    pub p: Option<f64>,
+    pub note: Option<String>,
+}
+
+fn interval_name(scale: Scale, options: &Options) -> &'static str {
+    match scale {
+        Scale::Mean => "t",
+        Scale::LogMean => "log-t",
+        Scale::Rate => options.rate_interval.name(),
+    }
+}
+
+fn summarise(k: &Key, g: &Group, options: &Options) -> Summary {
+    let variable = &VARIABLES[k.1];
+    let c = options.confidence;
+    let xs = &g.values;
+    let n = xs.len() as u64;
+    let (estimate, sd, interval) = match variable.scale {
+        Scale::Mean => (stats::mean(xs), stats::sd(xs), stats::mean_t(xs, c)),
+        Scale::LogMean => {
+            let logs: Vec<f64> = xs.iter().map(|x| x.ln()).collect();
+            (
+                stats::mean(&logs).map(f64::exp),
+                stats::sd(&logs),
+                stats::geometric_mean_t(xs, c),
+            )
+        }
+        Scale::Rate => {
+            let x = xs.iter().filter(|v| **v == 1.0).count() as u64;
+            let i = stats::proportion(x, n, c, options.rate_interval);
+            (
+                i.clone().map(|i| i.estimate),
+                Err(NoEstimate("rates have no SD".into())),
+                i,
+            )
+        }
+    };
+    let note = match (&estimate, &interval) {
+        (Err(e), _) | (Ok(_), Err(e)) => Some(e.0.clone()),
+        _ => None,
+    };
+    Summary {
+        part: PARTS[k.0].to_string(),
+        variable: variable.name.to_string(),
+        method: k.2.clone(),
+        model: k.3.clone(),
+        n,
+        participants: g.participants.len() as u64,
+        estimate: estimate.ok(),
+        sd: sd.ok(),
+        ci_low: interval.as_ref().ok().map(|i| i.low),
+        ci_high: interval.as_ref().ok().map(|i| i.high),
+        interval: interval_name(variable.scale, options),
+        note,
+    }
+}
+
+fn compare(part: &str, variable: &Variable, a: (&str, &Group), b: (&str, &Group), c: f64) -> ComparisonRow {
+    let (xa, xb) = (&a.1.values, &b.1.values);
+    let errors = |xs: &[f64]| xs.iter().filter(|v| **v == 1.0).count() as u64;
+    let (result, test, g) = match variable.scale {
+        Scale::Mean => (stats::welch(xa, xb, c), "welch", stats::hedges_g(xa, xb).ok()),
+        Scale::LogMean => (stats::welch_log(xa, xb, c), "welch-log", None),
+        Scale::Rate => (
+            stats::newcombe(errors(xa), xa.len() as u64, errors(xb), xb.len() as u64, c),
+            "newcombe",
+            None,
+        ),
+    };
+    ComparisonRow {
+        part: part.to_string(),
+        variable: variable.name.to_string(),
+        a: a.0.to_string(),
+        b: b.0.to_string(),
+        estimate: result.as_ref().ok().map(|r| r.estimate),
+        ci_low: result.as_ref().ok().map(|r| r.low),
+        ci_high: result.as_ref().ok().map(|r| r.high),
+        p: result.as_ref().ok().map(|r| r.p),
+        p_holm: None,
+        test,
+        hedges_g: g,
+        note: result.err().map(|e| e.0),
+    }
+}
+
+fn omnibus_test(part: &str, variable: &Variable, groups: &[(&str, &Group)]) -> OmnibusRow {
+    let (result, test) = match variable.scale {
+        Scale::Mean => {
+            let gs: Vec<&[f64]> = groups.iter().map(|g| g.1.values.as_slice()).collect();
+            (stats::welch_anova(&gs), "welch-anova")
+        }
+        Scale::LogMean => {
+            let logs: Vec<Vec<f64>> = groups
+                .iter()
+                .map(|g| g.1.values.iter().map(|x| x.ln()).collect())
+                .collect();
+            let gs: Vec<&[f64]> = logs.iter().map(|g| g.as_slice()).collect();
+            (stats::welch_anova(&gs), "welch-anova-log")
+        }
+        Scale::Rate => {
+            let table: Vec<(u64, u64)> = groups
+                .iter()
+                .map(|g| {
+                    (
+                        g.1.values.iter().filter(|v| **v == 1.0).count() as u64,
+                        g.1.values.len() as u64,
+                    )
+                })
+                .collect();
+            (stats::chi_square_rates(&table), "chi-square")
+        }
+    };
+    OmnibusRow {
+        part: part.to_string(),
+        variable: variable.name.to_string(),
+        test,
+        statistic: result.as_ref().ok().map(|r| r.f),
+        df1: result.as_ref().ok().map(|r| r.df1),
+        df2: result.as_ref().ok().map(|r| r.df2).filter(|d| d.is_finite()),
+        p: result.as_ref().ok().map(|r| r.p),
+        note: result.err().map(|e| e.0),
+    }
+}
+
+/// Participants needed (in the summary's method) for an interval of at most
+/// `half_width` — degrees for means, a proportion for rates, a relative half-width on
+/// the ratio scale for times (0.1: ±10 %) — from the current SD or proportion,
+/// assuming each participant contributes as many trials as now.
+pub fn participants_needed(s: &Summary, half_width: f64, confidence: f64) -> Result<u64, NoEstimate> {
+    let variable = variable(&s.variable).ok_or_else(|| NoEstimate(format!("unknown variable {}", s.variable)))?;
+    if s.participants == 0 || s.n == 0 {
+        return Err(NoEstimate("no data".into()));
+    }
+    let trials = match variable.scale {
+        Scale::Mean => stats::participants_for_mean(
+            s.sd.ok_or_else(|| NoEstimate("no SD yet".into()))?,
+            half_width,
+            confidence,
+        )?,
+        Scale::LogMean => {
+            if !(half_width > 0.0) {
+                return Err(NoEstimate("the half-width must be > 0".into()));
+            }
+            stats::participants_for_mean(
+                s.sd.ok_or_else(|| NoEstimate("no SD yet".into()))?,
+                (1.0 + half_width).ln(),
+                confidence,
+            )?
+        }
+        Scale::Rate => stats::participants_for_rate(
+            s.estimate.ok_or_else(|| NoEstimate("no estimate yet".into()))?,
+            half_width,
+            confidence,
+        )?,
+    };
+    let per_participant = s.n as f64 / s.participants as f64;
+    Ok(((trials as f64 / per_participant).ceil() as u64).max(1))
+}
+
+/// What is wrong with a CSV given to `diaphane analyze`, with where.
+#[derive(Debug, thiserror::Error)]
+pub enum CsvError {
+    #[error("the CSV has no column {0:?} (it needs participant, method, part and at least one variable)")]
+    MissingColumn(String),
+    #[error("the CSV has none of the variable columns ({})", VARIABLES.map(|v| v.name).join(", "))]
+    NoVariables,
+    #[error("line {line}: {message}")]
+    Bad { line: u64, message: String },
+    #[error("reading the CSV: {0}")]
+    Read(String),
+}
+
+/// Reads `trials.csv` (as `diaphane export trials` writes it, or any CSV with those
+/// columns) into a dataset. Rows with `practice` = 1 or `excluded` = 1 are left out
+/// when those columns exist; an empty field is no value. Errors name the line (records
+/// counted from the header, line 1).
+pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(false)
+        .from_reader(input);
+    let headers = reader.headers().map_err(|e| CsvError::Read(e.to_string()))?.clone();
+    let column = |name: &str| headers.iter().position(|h| h.trim_start_matches('\u{feff}') == name);
+    let need = |name: &str| column(name).ok_or_else(|| CsvError::MissingColumn(name.to_string()));
+    let participant = need("participant")?;
+    let method = need("method")?;
+    let part = need("part")?;
+    let model = if by_model {
+        Some(need("model")?)
+    } else {
+        column("model")
+    };
+    let practice = column("practice");
+    let excluded = column("excluded");
+    let vars: Vec<(usize, usize)> = VARIABLES
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| column(v.name).map(|c| (i, c)))
+        .collect();
+    if vars.is_empty() {
+        return Err(CsvError::NoVariables);
+    }
+    let mut data = Dataset::new(by_model);
+    let mut record = csv::StringRecord::new();
+    // Lines count records, the header being line 1 (a quoted field that spans lines
+    // counts once): the csv crate's own line numbers are off by one with CRLF ends.
+    let mut line: u64 = 1;
+    loop {
+        line += 1;
+        match reader.read_record(&mut record) {
+            Ok(false) => break,
+            Ok(true) => {}
+            Err(e) => {
+                return Err(CsvError::Bad {
+                    line,
+                    message: e.to_string(),
+                });
+            }
+        }
+        let bad = |message: String| CsvError::Bad { line, message };
+        let flag = |c: Option<usize>, name: &str| -> Result<bool, CsvError> {
+            match c.map(|c| &record[c]) {
+                None | Some("") | Some("0") => Ok(false),
+                Some("1") => Ok(true),
+                Some(v) => Err(bad(format!("{name} must be 0 or 1, got {v:?}"))),
+            }
+        };
+        if flag(practice, "practice")? || flag(excluded, "excluded")? {
+            continue;
+        }
+        let mut o = Observation {
+            participant: record[participant].to_string(),
+            method: record[method].to_string(),
+            model: model.map(|c| record[c].to_string()).unwrap_or_default(),
+            part: record[part].to_string(),
+            values: [None; VARIABLES.len()],
+        };
+        for &(i, c) in &vars {
+            let text = record[c].trim();
+            if text.is_empty() {
+                continue;
+            }
+            let x: f64 = text
+                .parse()
+                .map_err(|_| bad(format!("{} is not a number: {text:?}", VARIABLES[i].name)))?;
+            o.values[i] = Some(x);
+        }
+        data.add(&o).map_err(bad)?;
+    }
+    Ok(data)
+}
+
+fn fmt(x: Option<f64>) -> String {
+    match x {
+        None => "–".into(),
+        Some(x) if x.abs() >= 1000.0 => format!("{x:.0}"),
+        Some(x) if x.abs() >= 10.0 => format!("{x:.2}"),
+        Some(x) => format!("{x:.4}"),
+    }
+}
+
+impl Report {
+    /// A plain-text rendering for the terminal (`--format table`).
+    pub fn table(&self) -> String {
+        use std::fmt::Write;
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "{} trials; {:.0} % intervals; rates: {}",
+            self.trials,
+            self.confidence * 100.0,
+            self.rate_interval
+        );
+        let _ = writeln!(
+            out,
+            "\n{:<6} {:<20} {:<14} {:<14} {:>7} {:>5} {:>10} {:>10} {:>10}  {:<15} note",
+            "part", "variable", "method", "model", "n", "ppl", "estimate", "low", "high", "interval"
+        );
+        for s in &self.summaries {
+            let _ = writeln!(
+                out,
+                "{:<6} {:<20} {:<14} {:<14} {:>7} {:>5} {:>10} {:>10} {:>10}  {:<15} {}",
+                s.part,
+                s.variable,
+                s.method,
+                s.model.as_deref().unwrap_or("(all)"),
+                s.n,
+                s.participants,
+                fmt(s.estimate),
+                fmt(s.ci_low),
+                fmt(s.ci_high),
+                s.interval,
+                s.note.as_deref().unwrap_or("")
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\n{:<6} {:<20} {:<25} {:>10} {:>10} {:>10} {:>9} {:>9} {:>7}  {:<9} note",
+            "part", "variable", "a vs b", "estimate", "low", "high", "p", "p (Holm)", "g", "test"
+        );
+        for c in &self.comparisons {
+            let _ = writeln!(
+                out,
+                "{:<6} {:<20} {:<25} {:>10} {:>10} {:>10} {:>9} {:>9} {:>7}  {:<9} {}",
+                c.part,
+                c.variable,
+                format!("{} vs {}", c.a, c.b),
+                fmt(c.estimate),
+                fmt(c.ci_low),
+                fmt(c.ci_high),
+                fmt(c.p),
+                fmt(c.p_holm),
+                fmt(c.hedges_g),
+                c.test,
+                c.note.as_deref().unwrap_or("")
+            );
+        }
+        let _ = writeln!(out, "\nomnibus:");
+        for o in &self.omnibus {
+            let _ = writeln!(
+                out,
+                "{:<6} {:<20} {:<16} statistic {} df {} / {} p {} {}",
+                o.part,
+                o.variable,
+                o.test,
+                fmt(o.statistic),
+                fmt(o.df1),
+                fmt(o.df2),
+                fmt(o.p),
+                o.note.as_deref().unwrap_or("")
+            );
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(participant: &str, method: &str, part: &str, var: &str, x: f64) -> Observation {
+        let mut o = Observation {
+            participant: participant.into(),
+            method: method.into(),
+            model: "bunny".into(),
+            part: part.into(),
+            ..Default::default()
+        };
+        o.values[VARIABLES.iter().position(|v| v.name == var).unwrap()] = Some(x);
+        o
+    }
+
+    #[test]
+    fn one_observation_gives_an_estimate_and_a_reason_not_nan() {
+        let mut d = Dataset::new(false);
+        d.add(&obs("1", "ghosting", "shape", "angle_error_deg", 12.5)).unwrap();
+        let r = d.report(&Options::default()).unwrap();
+        assert_eq!(r.summaries.len(), 1);
+        let s = &r.summaries[0];
+        assert_eq!((s.n, s.participants, s.estimate), (1, 1, Some(12.5)));
+        assert_eq!((s.ci_low, s.ci_high, s.sd), (None, None, None));
+        assert!(s.note.as_deref().unwrap().contains("n = 1"), "{s:?}");
+        let json = serde_json::to_string(&r).unwrap();
+        assert!(!json.contains("NaN") && json.contains("\"ci_low\":null"), "{json}");
+        assert!(r.comparisons.is_empty() && r.omnibus.is_empty());
+    }
+
+    #[test]
+    fn rates_at_zero_and_one_are_exact_and_compared() {
+        let mut d = Dataset::new(false);
+        for i in 0..5 {
+            d.add(&obs(&i.to_string(), "a", "depth", "depth_error", 0.0)).unwrap();
+            d.add(&obs(&(i + 10).to_string(), "b", "depth", "depth_error", 1.0))
+                .unwrap();
+        }
+        let r = d.report(&Options::default()).unwrap();
+        let (a, b) = (&r.summaries[0], &r.summaries[1]);
+        assert_eq!((a.estimate, a.ci_low), (Some(0.0), Some(0.0)));
+        assert_eq!((b.estimate, b.ci_high), (Some(1.0), Some(1.0)));
+        assert_eq!(a.interval, "adjusted-wald");
+        let c = &r.comparisons[0];
+        assert_eq!((c.a.as_str(), c.b.as_str(), c.test), ("a", "b", "newcombe"));
+        assert_eq!(c.estimate, Some(-1.0));
+        assert!(c.p.unwrap() < 0.01 && c.p_holm == c.p);
+        assert_eq!(r.omnibus[0].test, "chi-square");
+        assert!(r.omnibus[0].p.unwrap() < 0.01);
+    }
+
+    #[test]
+    fn holm_runs_over_the_pairs_of_each_variable() {
+        let mut d = Dataset::new(false);
+        let data = [
+            ("a", [1.0, 2.0, 3.0, 4.0]),
+            ("b", [2.0, 3.0, 4.0, 6.0]),
+            ("c", [9.0, 8.0, 7.0, 9.5]),
+        ];
+        for (m, xs) in data {
+            for (i, x) in xs.iter().enumerate() {
+                d.add(&obs(&format!("{m}{i}"), m, "shape", "angle_error_deg", *x))
+                    .unwrap();
+                d.add(&obs(&format!("{m}{i}"), m, "shape", "time_ms", 1000.0 + 100.0 * x))
+                    .unwrap();
+            }
+        }
+        let r = d.report(&Options::default()).unwrap();
+        let angle: Vec<&ComparisonRow> = r
+            .comparisons
+            .iter()
+            .filter(|c| c.variable == "angle_error_deg")
+            .collect();
+        assert_eq!(angle.len(), 3);
+        let p: Vec<f64> = angle.iter().map(|c| c.p.unwrap()).collect();
+        let holm = stats::holm(&p);
+        for (c, h) in angle.iter().zip(holm) {
+            assert_eq!(c.p_holm, Some(h));
+            assert!(c.hedges_g.is_some());
+        }
+        let time = r.comparisons.iter().find(|c| c.variable == "time_ms").unwrap();
+        assert_eq!(time.test, "welch-log");
+        assert!(time.estimate.unwrap() < 1.0, "a is faster than b: ratio below 1");
+        assert_eq!(r.omnibus.len(), 2);
+    }
+
+    #[test]
+    fn bad_values_are_refused_with_the_reason() {
+        let mut d = Dataset::new(false);
+        assert!(
+            d.add(&obs("1", "a", "depth", "depth_error", 0.5))
+                .unwrap_err()
+                .contains("0 or 1")
+        );
+        assert!(
+            d.add(&obs("1", "a", "shape", "time_ms", 0.0))
+                .unwrap_err()
+                .contains("positive")
+        );
+        assert!(
+            d.add(&obs("1", "a", "shape", "angle_error_deg", f64::NAN))
+                .unwrap_err()
+                .contains("finite")
+        );
+        assert!(
+            d.add(&obs("1", "a", "colour", "time_ms", 1.0))
+                .unwrap_err()
+                .contains("part")
+        );
+        assert_eq!(d.trials(), 0);
+        assert!(
+            Dataset::new(false)
+                .report(&Options {
+                    confidence: 1.0,
+                    ..Default::default()
+                })
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn csv_errors_say_where() {
+        let e = read_csv("participant,method\n1,a\n".as_bytes(), false).err().unwrap();
+        assert!(e.to_string().contains("\"part\""), "{e}");
+        let e = read_csv("participant,method,part\n1,a,shape\n".as_bytes(), false)
+            .err()
+            .unwrap();
+        assert!(matches!(e, CsvError::NoVariables), "{e}");
+        let e = read_csv(
+            "participant,method,part,time_ms\n1,a,shape,12\n2,a,shape,fast\n".as_bytes(),
+            false,
+        )
+        .err()
+        .unwrap();
+        assert!(
+            e.to_string().starts_with("line 3:") && e.to_string().contains("fast"),
+            "{e}"
+        );
+        let e = read_csv("participant,method,part,time_ms\n1,a,shape,12,13\n".as_bytes(), false)
+            .err()
+            .unwrap();
+        assert!(e.to_string().starts_with("line 2:"), "{e}");
+        let e = read_csv("participant,method,part,time_ms\n1,a,shape,NaN\n".as_bytes(), false)
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("finite"), "{e}");
+        assert!(read_csv("participant,method,part,time_ms\n".as_bytes(), true).is_err());
+        // Practice and excluded rows are left out; by model adds per-model rows.
+        let d = read_csv(
+            "participant,method,model,part,practice,excluded,time_ms\n1,a,m,shape,1,0,5\n2,a,m,shape,0,1,6\n3,a,m,shape,0,0,7\n3,a,n,shape,0,0,8\n"
+                .as_bytes(),
+            true,
+        )
+        .unwrap();
+        assert_eq!(d.trials(), 2);
+        let r = d.report(&Options::default()).unwrap();
+        assert_eq!(r.summaries.len(), 3);
+        assert_eq!(r.summaries[0].model, None);
+        assert_eq!(r.summaries[0].participants, 1);
+        assert_eq!(r.summaries[1].model.as_deref(), Some("m"));
+    }
+
+    #[test]
+    fn planner_converts_trials_to_participants() {
+        let s = Summary {
+            part: "shape".into(),
+            variable: "angle_error_deg".into(),
+            method: "a".into(),
+            model: None,
+            n: 40,
+            participants: 4,
+            estimate: Some(20.0),
+            sd: Some(10.0),
+            ci_low: None,
+            ci_high: None,
+            interval: "t",
+            note: None,
+        };
+        let trials = stats::participants_for_mean(10.0, 2.0, 0.95).unwrap();
+        assert_eq!(participants_needed(&s, 2.0, 0.95).unwrap(), trials.div_ceil(10));
+        let rate = Summary {
+            variable: "depth_error".into(),
+            sd: None,
+            estimate: Some(0.0),
+            ..s.clone()
+        };
+        assert_eq!(
+            participants_needed(&rate, 0.05, 0.95).unwrap(),
+            1,
+            "p = 0 needs the least"
+        );
+        let none = Summary {
+            n: 0,
+            participants: 0,
+            ..s
+        };
+        assert!(participants_needed(&none, 2.0, 0.95).is_err());
+    }
+}

@@ -1,0 +1,172 @@
+//! Logging in and out, and (administrators) the accounts of experimenters.
+
+use std::sync::Arc;
+
+use askama::Template;
+use axum::Extension;
+use axum::extract::{Form, Query, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::Response;
+use serde::Deserialize;
+
+use super::{Access, HtmlError, LOGIN_COOKIE, PageResult, SESSION_COOKIE, cookie, html, safe_next, see_other};
+use crate::auth;
+use crate::http::{ApiError, AppState};
+use crate::store::{Experimenter, unix_now};
+
+#[derive(Template)]
+#[template(path = "admin/login.html")]
+struct LoginPage<'a> {
+    csrf: &'a str,
+    next: &'a str,
+    error: Option<&'a str>,
+    email: &'a str,
+}
+
+#[derive(Deserialize)]
+pub struct NextQuery {
+    next: Option<String>,
+}
+
+fn cookie_header(state: &AppState, name: &str, value: &str, path: &str, max_age: i64) -> Option<HeaderValue> {
+    let secure = if state.options.secure_cookies { "; Secure" } else { "" };
+    HeaderValue::from_str(&format!(
+        "{name}={value}; Path={path}; Max-Age={max_age}; HttpOnly; SameSite=Strict{secure}"
+    ))
+    .ok()
+}
+
+/// The login form, with a fresh double-submit token in a cookie and in the form.
+fn login_form(state: &AppState, status: StatusCode, next: &str, error: Option<&str>, email: &str) -> PageResult {
+    let token = auth::new_token();
+    let mut r = html(LoginPage {
+        csrf: &token,
+        next,
+        error,
+        email,
+    })?;
+    *r.status_mut() = status;
+    if let Some(v) = cookie_header(state, LOGIN_COOKIE, &token, "/admin/login", 3600) {
+        r.headers_mut().append(header::SET_COOKIE, v);
+    }
+    Ok(r)
+}
+
+pub async fn login_page(State(state): State<Arc<AppState>>, Query(q): Query<NextQuery>) -> PageResult {
+    login_form(&state, StatusCode::OK, &safe_next(q.next.as_deref()), None, "")
+}
+
+#[derive(Deserialize)]
+pub struct LoginForm {
+    email: String,
+    password: String,
+    csrf: String,
+    next: Option<String>,
+}
+
+pub async fn login(State(state): State<Arc<AppState>>, headers: HeaderMap, Form(f): Form<LoginForm>) -> PageResult {
+    let next = safe_next(f.next.as_deref());
+    // Login CSRF: the form must come from our own login page (its cookie matches).
+    let same = cookie(&headers, LOGIN_COOKIE).is_some_and(|c| auth::constant_time_eq(&c, &f.csrf));
+    if !same {
+        return login_form(
+            &state,
+            StatusCode::FORBIDDEN,
+            &next,
+            Some("The form has expired; please try again."),
+            &f.email,
+        );
+    }
+    let found = state.store.experimenter_credentials(&f.email).await?;
+    let (who, hash) = match found {
+        Some((e, h)) => (Some(e), Some(h)),
+        None => (None, None),
+    };
+    let password = f.password;
+    // Hashing is CPU work: off the async threads. An unknown address is checked
+    // against a dummy hash, so both failures take as long and read the same.
+    let ok = tokio::task::spawn_blocking(move || auth::verify_password(&password, hash.as_deref()))
+        .await
+        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
+    let Some(who) = who.filter(|_| ok) else {
+        return login_form(
+            &state,
+            StatusCode::UNAUTHORIZED,
+            &next,
+            Some("The e-mail address or the password is wrong."),
+            &f.email,
+        );
+    };
+    let token = auth::new_token();
+    state
+        .store
+        .create_session(
+            who.id,
+            &auth::token_hash(&token),
+            &auth::new_token(),
+            unix_now() + auth::SESSION_SECONDS,
+        )
+        .await?;
+    tracing::info!(experimenter = who.id, "logged in");
+    let mut r = see_other(&next);
+    if let Some(v) = cookie_header(&state, SESSION_COOKIE, &token, "/admin", auth::SESSION_SECONDS) {
+        r.headers_mut().append(header::SET_COOKIE, v);
+    }
+    if let Some(v) = cookie_header(&state, LOGIN_COOKIE, "", "/admin/login", 0) {
+        r.headers_mut().append(header::SET_COOKIE, v);
+    }
+    Ok(r)
+}
+
+pub async fn logout(State(state): State<Arc<AppState>>, headers: HeaderMap) -> PageResult {
+    if let Some(token) = cookie(&headers, SESSION_COOKIE) {
+        state
+            .store
+            .delete_session(&auth::token_hash(&token), unix_now())
+            .await?;
+    }
+    let mut r = see_other("/admin/login");
+    if let Some(v) = cookie_header(&state, SESSION_COOKIE, "", "/admin", 0) {
+        r.headers_mut().append(header::SET_COOKIE, v);
+    }
+    Ok(r)
+}
+
+#[derive(Template)]
+#[template(path = "admin/accounts.html")]
+struct AccountsPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    accounts: Vec<Experimenter>,
+}
+
+pub async fn accounts_page(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    html(AccountsPage {
+        me: &a.session.experimenter,
+        csrf: &a.session.csrf_token,
+        accounts: state.store.experimenters().await?,
+    })
+}
+
+#[derive(Deserialize)]
+pub struct NewAccount {
+    email: String,
+    password: String,
+    admin: Option<String>,
+}
+
+pub async fn create_account(
+    State(state): State<Arc<AppState>>,
+    Form(f): Form<NewAccount>,
+) -> Result<Response, HtmlError> {
+    let password = f.password;
+    let hash = tokio::task::spawn_blocking(move || auth::hash_password(&password))
+        .await
+        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?
+        .map_err(|m| HtmlError(ApiError::Invalid(m)))?;
+    state
+        .store
+        .create_experimenter(&f.email, &hash, f.admin.is_some())
+        .await?;
+    Ok(see_other("/admin/accounts"))
+}

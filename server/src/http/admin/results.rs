@@ -1,0 +1,458 @@
+//! A study's results: the statistics of [`crate::analysis`] as tables and SVG charts
+//! (accuracy and completion time side by side), the same numbers as JSON, and the tidy
+//! CSV downloads, streamed.
+
+use std::sync::Arc;
+
+use askama::Template;
+use axum::Extension;
+use axum::body::Body;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+
+use super::{Access, HtmlError, PageResult, html};
+use crate::analysis::{self, Options, Report, Scale, Summary, VARIABLES};
+use crate::http::{ApiError, AppState};
+use crate::plot::{self, Bar, TradeoffPoint};
+use crate::stats::RateInterval;
+use crate::store::{Experimenter, Study};
+
+/// The dashboard's choices (a GET form: bookmarkable, no CSRF needed).
+#[derive(Clone, Debug, Deserialize)]
+pub struct ResultsQuery {
+    confidence: Option<String>,
+    rate: Option<String>,
+    by_model: Option<String>,
+    /// Planner half-widths: degrees, a proportion, a relative width for times.
+    hw_deg: Option<f64>,
+    hw_rate: Option<f64>,
+    hw_time: Option<f64>,
+}
+
+impl ResultsQuery {
+    fn options(&self) -> Result<Options, HtmlError> {
+        let confidence = match self.confidence.as_deref().unwrap_or("0.95") {
+            "0.90" | "0.9" => 0.90,
+            "0.95" => 0.95,
+            "0.99" => 0.99,
+            other => {
+                return Err(HtmlError(ApiError::Invalid(format!(
+                    "the confidence level is 0.90, 0.95 or 0.99, not {other:?}"
+                ))));
+            }
+        };
+        let rate_interval = match self.rate.as_deref().unwrap_or("adjusted-wald") {
+            "adjusted-wald" => RateInterval::AdjustedWald,
+            "wilson" => RateInterval::Wilson,
+            "clopper-pearson" => RateInterval::ClopperPearson,
+            other => {
+                return Err(HtmlError(ApiError::Invalid(format!(
+                    "the rate interval is adjusted-wald, wilson or clopper-pearson, not {other:?}"
+                ))));
+            }
+        };
+        Ok(Options {
+            confidence,
+            rate_interval,
+            by_model: self.by_model.as_deref().is_some_and(|v| v == "1" || v == "on"),
+        })
+    }
+}
+
+/// The report of the study's stored trials (practice and excluded left out).
+async fn report(state: &AppState, study: &Study, options: &Options) -> Result<Report, HtmlError> {
+    let data = state
+        .store
+        .analysis_dataset(study, options.by_model)
+        .await
+        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
+    data.report(options).map_err(|e| HtmlError(ApiError::Invalid(e)))
+}
+
+/// The number as the page shows it (the exact value is in the cell's `data-value`).
+fn show(x: Option<f64>) -> String {
+    match x {
+        None => "–".into(),
+        Some(0.0) => "0".into(),
+        Some(x) if x.abs() >= 100.0 => format!("{x:.1}"),
+        Some(x) if x.abs() >= 1.0 => format!("{x:.2}"),
+        Some(x) => format!("{x:.3}"),
+    }
+}
+
+fn raw(x: Option<f64>) -> String {
+    x.map(|x| x.to_string()).unwrap_or_default()
+}
+
+pub struct Cell {
+    pub shown: String,
+    pub raw: String,
+}
+
+fn cell(x: Option<f64>) -> Cell {
+    Cell {
+        shown: show(x),
+        raw: raw(x),
+    }
+}
+
+pub struct SummaryView {
+    method: String,
+    model: String,
+    n: u64,
+    participants: u64,
+    estimate: Cell,
+    sd: Cell,
+    low: Cell,
+    high: Cell,
+    interval: &'static str,
+    needed: String,
+    note: String,
+}
+
+pub struct ComparisonView {
+    pair: String,
+    estimate: Cell,
+    low: Cell,
+    high: Cell,
+    p: Cell,
+    p_holm: Cell,
+    g: Cell,
+    test: &'static str,
+    note: String,
+}
+
+pub struct VariableView {
+    name: &'static str,
+    label: &'static str,
+    svg: String,
+    summaries: Vec<SummaryView>,
+    comparisons: Vec<ComparisonView>,
+    omnibus: String,
+}
+
+pub struct SideView {
+    method: String,
+    n: u64,
+    participants: u64,
+    accuracy: String,
+    time: String,
+}
+
+pub struct PartView {
+    name: &'static str,
+    accuracy_label: &'static str,
+    tradeoff: String,
+    side: Vec<SideView>,
+    variables: Vec<VariableView>,
+}
+
+#[derive(Template)]
+#[template(path = "admin/results.html")]
+struct ResultsPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    slug: &'a str,
+    title: &'a str,
+    confidence: String,
+    rate: &'static str,
+    by_model: bool,
+    hw_deg: f64,
+    hw_rate: f64,
+    hw_time: f64,
+    trials: u64,
+    parts: Vec<PartView>,
+}
+
+/// The variable a part's accuracy is read from (lower is better).
+fn accuracy_variable(part: &str) -> &'static str {
+    match part {
+        "shape" => "angle_error_deg",
+        "depth" => "depth_error",
+        _ => "text_error",
+    }
+}
+
+fn pooled<'r>(r: &'r Report, part: &str, variable: &str) -> Vec<&'r Summary> {
+    r.summaries
+        .iter()
+        .filter(|s| s.part == part && s.variable == variable && s.model.is_none())
+        .collect()
+}
+
+fn bar(s: &Summary) -> Bar {
+    Bar {
+        label: s.method.clone(),
+        n: s.n,
+        estimate: s.estimate,
+        low: s.ci_low,
+        high: s.ci_high,
+    }
+}
+
+fn with_interval(s: Option<&&Summary>) -> String {
+    match s {
+        Some(s) => match (s.estimate, s.ci_low, s.ci_high) {
+            (Some(e), Some(l), Some(h)) => format!("{} [{}, {}]", show(Some(e)), show(Some(l)), show(Some(h))),
+            (Some(e), _, _) => format!("{} ({})", show(Some(e)), s.note.as_deref().unwrap_or("no interval")),
+            _ => "no data".into(),
+        },
+        None => "no data".into(),
+    }
+}
+
+fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable) -> String {
+    let bars: Vec<Bar> = pooled(r, part, variable.name).into_iter().map(bar).collect();
+    plot::interval_chart(
+        &format!("{part}: {} ({:.0} % CI)", variable.label, r.confidence * 100.0),
+        variable.label,
+        &bars,
+        variable.scale == Scale::Rate,
+    )
+}
+
+fn tradeoff_svg(r: &Report, part: &str) -> String {
+    let acc = analysis::variable(accuracy_variable(part)).expect("a known variable");
+    let times = pooled(r, part, "time_ms");
+    let points: Vec<TradeoffPoint> = pooled(r, part, acc.name)
+        .into_iter()
+        .filter_map(|a| {
+            times.iter().find(|t| t.method == a.method).map(|t| TradeoffPoint {
+                label: a.method.clone(),
+                time: bar(t),
+                accuracy: bar(a),
+            })
+        })
+        .collect();
+    plot::tradeoff_chart(
+        &format!("{part}: accuracy against time ({:.0} % CIs)", r.confidence * 100.0),
+        "completion time (ms, geometric mean)",
+        acc.label,
+        &points,
+        acc.scale == Scale::Rate,
+    )
+}
+
+pub async fn page(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Query(q): Query<ResultsQuery>,
+) -> PageResult {
+    let study = a.study()?;
+    let options = q.options()?;
+    let r = report(&state, study, &options).await?;
+    let (hw_deg, hw_rate, hw_time) = (
+        q.hw_deg.filter(|x| *x > 0.0 && x.is_finite()).unwrap_or(5.0),
+        q.hw_rate.filter(|x| *x > 0.0 && *x < 1.0).unwrap_or(0.05),
+        q.hw_time.filter(|x| *x > 0.0 && x.is_finite()).unwrap_or(0.10),
+    );
+    let mut parts = Vec::new();
+    for part in analysis::PARTS {
+        if !r.summaries.iter().any(|s| s.part == part) {
+            continue;
+        }
+        let acc = accuracy_variable(part);
+        let times = pooled(&r, part, "time_ms");
+        let accs = pooled(&r, part, acc);
+        let mut methods: Vec<&str> = accs.iter().chain(times.iter()).map(|s| s.method.as_str()).collect();
+        methods.sort();
+        methods.dedup();
+        let side = methods
+            .iter()
+            .map(|m| {
+                let a = accs.iter().find(|s| s.method == *m);
+                let t = times.iter().find(|s| s.method == *m);
+                SideView {
+                    method: m.to_string(),
+                    n: a.or(t).map(|s| s.n).unwrap_or(0),
+                    participants: a.or(t).map(|s| s.participants).unwrap_or(0),
+                    accuracy: with_interval(a),
+                    time: with_interval(t),
+                }
+            })
+            .collect();
+        let mut variables = Vec::new();
+        for v in &VARIABLES {
+            let rows: Vec<&Summary> = r
+                .summaries
+                .iter()
+                .filter(|s| s.part == part && s.variable == v.name)
+                .collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let hw = match v.scale {
+                Scale::Mean => hw_deg,
+                Scale::Rate => hw_rate,
+                Scale::LogMean => hw_time,
+            };
+            let summaries = rows
+                .iter()
+                .map(|s| SummaryView {
+                    method: s.method.clone(),
+                    model: s.model.clone().unwrap_or_else(|| "all".into()),
+                    n: s.n,
+                    participants: s.participants,
+                    estimate: cell(s.estimate),
+                    sd: cell(s.sd),
+                    low: cell(s.ci_low),
+                    high: cell(s.ci_high),
+                    interval: s.interval,
+                    needed: analysis::participants_needed(s, hw, r.confidence)
+                        .map(|n| n.to_string())
+                        .unwrap_or_else(|e| format!("– ({e})")),
+                    note: s.note.clone().unwrap_or_default(),
+                })
+                .collect();
+            let comparisons = r
+                .comparisons
+                .iter()
+                .filter(|c| c.part == part && c.variable == v.name)
+                .map(|c| ComparisonView {
+                    pair: format!("{} vs {}", c.a, c.b),
+                    estimate: cell(c.estimate),
+                    low: cell(c.ci_low),
+                    high: cell(c.ci_high),
+                    p: cell(c.p),
+                    p_holm: cell(c.p_holm),
+                    g: cell(c.hedges_g),
+                    test: c.test,
+                    note: c.note.clone().unwrap_or_default(),
+                })
+                .collect();
+            let omnibus = r
+                .omnibus
+                .iter()
+                .find(|o| o.part == part && o.variable == v.name)
+                .map(|o| match (o.statistic, o.p) {
+                    (Some(s), Some(p)) => format!(
+                        "{}: statistic {}, df {}{}, p = {}",
+                        o.test,
+                        show(Some(s)),
+                        show(o.df1),
+                        o.df2.map(|d| format!(" and {}", show(Some(d)))).unwrap_or_default(),
+                        show(Some(p))
+                    ),
+                    _ => format!("{}: {}", o.test, o.note.as_deref().unwrap_or("not computed")),
+                })
+                .unwrap_or_else(|| "one method only: no omnibus test".into());
+            variables.push(VariableView {
+                name: v.name,
+                label: v.label,
+                svg: interval_svg(&r, part, v),
+                summaries,
+                comparisons,
+                omnibus,
+            });
+        }
+        parts.push(PartView {
+            name: part,
+            accuracy_label: analysis::variable(acc).map(|v| v.label).unwrap_or(""),
+            tradeoff: tradeoff_svg(&r, part),
+            side,
+            variables,
+        });
+    }
+    html(ResultsPage {
+        me: &a.session.experimenter,
+        csrf: &a.session.csrf_token,
+        slug: &study.slug,
+        title: &study.title,
+        confidence: format!("{:.2}", options.confidence),
+        rate: options.rate_interval.name(),
+        by_model: options.by_model,
+        hw_deg,
+        hw_rate,
+        hw_time,
+        trials: r.trials,
+        parts,
+    })
+}
+
+/// The report as `diaphane analyze --format json` prints it.
+pub async fn json(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Query(q): Query<ResultsQuery>,
+) -> Result<Response, HtmlError> {
+    let r = report(&state, a.study()?, &q.options()?).await?;
+    let mut resp = axum::Json(r).into_response();
+    resp.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    Ok(resp)
+}
+
+/// One chart alone: `{variable}.svg` or `tradeoff.svg`.
+pub async fn plot(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path((_, part, file)): Path<(String, String, String)>,
+    Query(q): Query<ResultsQuery>,
+) -> Result<Response, HtmlError> {
+    let not_found = || HtmlError(ApiError::NotFound(format!("no plot {part}/{file}")));
+    let name = file.strip_suffix(".svg").ok_or_else(not_found)?;
+    let part: &'static str = analysis::PARTS.into_iter().find(|p| *p == part).ok_or_else(not_found)?;
+    let r = report(&state, a.study()?, &q.options()?).await?;
+    let svg = if name == "tradeoff" {
+        tradeoff_svg(&r, part)
+    } else {
+        interval_svg(&r, part, analysis::variable(name).ok_or_else(not_found)?)
+    };
+    let mut resp = (StatusCode::OK, svg).into_response();
+    resp.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("image/svg+xml; charset=utf-8"),
+    );
+    resp.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    Ok(resp)
+}
+
+/// A CSV download, streamed from the database through a bounded channel.
+fn csv_response(state: &AppState, study: &Study, trials: bool) -> Response {
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<axum::body::Bytes, std::io::Error>>(8);
+    let store = state.store.clone();
+    let slug = study.slug.clone();
+    tokio::spawn(async move {
+        let mut sink = crate::export::ChannelSink(tx.clone());
+        let result = if trials {
+            store.export_trials_to(&slug, &mut sink).await
+        } else {
+            store.export_participants_to(&slug, &mut sink).await
+        };
+        if let Err(e) = result {
+            tracing::error!(study = %slug, "CSV export failed: {e}");
+            // The body ends in an error: the client sees a broken download, not a short file.
+            let _ = tx.send(Err(std::io::Error::other(e.to_string()))).await;
+        }
+    });
+    let stream = futures_util::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|item| (item, rx)) });
+    let mut r = Response::new(Body::from_stream(stream));
+    let h = r.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/csv; charset=utf-8"),
+    );
+    let name = format!(
+        "attachment; filename=\"{}-{}.csv\"",
+        study
+            .slug
+            .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "_"),
+        if trials { "trials" } else { "participants" }
+    );
+    if let Ok(v) = HeaderValue::from_str(&name) {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    r
+}
+
+pub async fn trials_csv(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    Ok(csv_response(&state, a.study()?, true))
+}
+
+pub async fn participants_csv(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    Ok(csv_response(&state, a.study()?, false))
+}

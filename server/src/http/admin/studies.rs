@@ -1,0 +1,502 @@
+//! Studies in the dashboard: the list, creating one (uploading a package or running the
+//! generator on a recipe: the result is a draft to preview), its overview (design,
+//! parts, Latin-square fill, participants, settings, members), and previews of its
+//! stimuli rendered on demand.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use askama::Template;
+use axum::Extension;
+use axum::extract::{Form, Multipart, Path, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use diaphane_generator::{StudyPackage, Task};
+use diaphane_renderer::Scene;
+use diaphane_renderer::spec::Method;
+use serde::Deserialize;
+
+use super::{Access, HtmlError, PageResult, html, see_other};
+use crate::http::{ApiError, AppState};
+use crate::plan::{Part, latin_rows, plan, test_models};
+use crate::store::{Experimenter, ParticipantState, Role, StoreError, StudySettings, StudySummary, rfc3339, unix_now};
+
+fn internal(e: impl std::fmt::Display) -> HtmlError {
+    HtmlError(ApiError::Internal(e.to_string()))
+}
+
+fn invalid(e: impl std::fmt::Display) -> HtmlError {
+    HtmlError(ApiError::Invalid(e.to_string()))
+}
+
+#[derive(Template)]
+#[template(path = "admin/studies.html")]
+struct StudiesPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    studies: Vec<StudySummary>,
+    recipe: String,
+    models: Vec<String>,
+    methods: Vec<&'static str>,
+}
+
+/// The OBJ files under the model root's `models/` folder, as recipe paths.
+fn available_models(state: &AppState) -> Vec<String> {
+    let mut out: Vec<String> = std::fs::read_dir(state.models.root().join("models"))
+        .map(|d| {
+            d.flatten()
+                .filter_map(|e| e.file_name().into_string().ok())
+                .filter(|n| n.ends_with(".obj"))
+                .map(|n| format!("models/{n}"))
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort();
+    out
+}
+
+pub async fn list(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    let me = &a.session.experimenter;
+    let models = available_models(&state);
+    let recipe = serde_json::to_string_pretty(&serde_json::json!({
+        "slug": "my-study",
+        "title": "My transparency study",
+        "models": models.iter().take(2).collect::<Vec<_>>(),
+        "views": 1,
+        "gauges": 4,
+        "label_pairs": 4,
+        "seed": 1,
+        "size": [512, 512],
+        "methods": Method::ALL.map(|m| m.name()),
+    }))
+    .map_err(internal)?;
+    html(StudiesPage {
+        me,
+        csrf: &a.session.csrf_token,
+        studies: state.store.visible_studies(me).await?,
+        recipe,
+        models,
+        methods: Method::ALL.map(|m| m.name()).to_vec(),
+    })
+}
+
+/// Imports a checked package as a draft owned by its creator; its answers are
+/// re-derived from the geometry first (a hand-edited package with untrue answers is
+/// refused with the scene and the reason).
+async fn create(state: &Arc<AppState>, a: &Access, package: StudyPackage) -> PageResult {
+    let models = state.models.clone();
+    let checked = package.clone();
+    tokio::task::spawn_blocking(move || {
+        checked.check()?;
+        crate::package::verify_against_models(&checked, &models)
+    })
+    .await
+    .map_err(internal)?
+    .map_err(|e| invalid(format!("{e:#}")))?;
+    let slug = package.slug.clone();
+    state
+        .store
+        .import_owned(&package, Some(a.session.experimenter.id))
+        .await
+        .map_err(|e| {
+            let m = format!("{e:#}");
+            if m.contains("exists already") {
+                HtmlError(ApiError::Conflict(m))
+            } else {
+                invalid(m)
+            }
+        })?;
+    tracing::info!(study = %slug, experimenter = a.session.experimenter.id, "study created");
+    Ok(see_other(&format!("/admin/studies/{slug}")))
+}
+
+/// `POST /admin/studies` (multipart): a `study.json` package file.
+pub async fn upload(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    mut form: Multipart,
+) -> PageResult {
+    let mut text = None;
+    while let Some(field) = form.next_field().await.map_err(|e| invalid(e.body_text()))? {
+        if field.name() == Some("package") {
+            let bytes = field.bytes().await.map_err(|e| invalid(e.body_text()))?;
+            text = Some(String::from_utf8(bytes.to_vec()).map_err(|_| invalid("the package is not UTF-8 text"))?);
+        }
+    }
+    let text = text
+        .filter(|t| !t.trim().is_empty())
+        .ok_or_else(|| invalid("choose a study.json file"))?;
+    let package = StudyPackage::from_json(&text).map_err(|e| invalid(format!("{e:#}")))?;
+    create(&state, &a, package).await
+}
+
+#[derive(Deserialize)]
+pub struct GenerateForm {
+    recipe: String,
+}
+
+/// `POST /admin/studies/generate`: runs the generator on a recipe; the package becomes
+/// a draft study whose overview and previews are the generator's preview.
+pub async fn generate(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Form(f): Form<GenerateForm>,
+) -> PageResult {
+    let recipe = diaphane_generator::Recipe::from_json(&f.recipe).map_err(|e| invalid(format!("{e:#}")))?;
+    let models = state.models.clone();
+    let package = tokio::task::spawn_blocking(move || diaphane_generator::generate(&recipe, &models))
+        .await
+        .map_err(internal)?
+        .map_err(|e| invalid(format!("{e:#}")))?;
+    create(&state, &a, package).await
+}
+
+struct RowView {
+    number: usize,
+    order: String,
+    cells: Vec<i64>,
+}
+
+struct PartView {
+    name: &'static str,
+    variables: &'static str,
+    trials: usize,
+    practice: usize,
+}
+
+struct ParticipantView {
+    id: i64,
+    external_id: String,
+    row: i64,
+    method: String,
+    activity: &'static str,
+    age: String,
+    gender: String,
+    progress: String,
+    last_seen: String,
+    excluded: bool,
+}
+
+#[derive(Template)]
+#[template(path = "admin/study.html")]
+struct OverviewPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    owner: bool,
+    slug: &'a str,
+    title: &'a str,
+    status: &'a str,
+    consent_text: &'a str,
+    completion_code: &'a str,
+    redirect_url: &'a str,
+    active_timeout_s: i64,
+    models: Vec<String>,
+    methods: Vec<&'static str>,
+    rows: Vec<RowView>,
+    parts: Vec<PartView>,
+    participants: Vec<ParticipantView>,
+    counts: Vec<(&'static str, usize)>,
+    members: Vec<(String, &'static str)>,
+    can_delete: bool,
+}
+
+/// The variables each part records (thesis fig. 5.5), as `trials.csv` names them.
+fn part_variables(part: Part) -> &'static str {
+    match part {
+        Part::Shape => {
+            "time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, abs_slant_error_deg, model, method"
+        }
+        Part::Depth => "time_ms, depth_error, model, method",
+        Part::Text => "time_ms, text_error, model, method",
+    }
+}
+
+pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    let study = a.study()?;
+    let p = &study.package;
+    let models = test_models(p);
+    let methods: Vec<&'static str> = p.methods.iter().map(|m| m.name()).collect();
+    let now = unix_now();
+    let counts = state.store.cell_counts(&study.slug, now).await?;
+    let squares = latin_rows(p).map_err(internal)?;
+    let rows = squares
+        .iter()
+        .enumerate()
+        .map(|(i, r)| RowView {
+            number: i + 1,
+            order: r
+                .iter()
+                .filter_map(|&k| models.get(k).map(String::as_str))
+                .collect::<Vec<_>>()
+                .join(" → "),
+            cells: counts.get(i).cloned().unwrap_or_default(),
+        })
+        .collect();
+    let first = plan(p, 0, 0).map_err(internal)?;
+    let parts = [Part::Shape, Part::Depth, Part::Text]
+        .into_iter()
+        .map(|part| PartView {
+            name: part.as_str(),
+            variables: part_variables(part),
+            trials: first.iter().filter(|t| t.part == part && !t.practice).count(),
+            practice: first.iter().filter(|t| t.part == part && t.practice).count(),
+        })
+        .collect();
+    let mut planned: HashMap<(i64, i64), usize> = HashMap::new();
+    let mut participants = Vec::new();
+    let list = state.store.participants_overview(study.id, now).await?;
+    let mut counts_by_activity: Vec<(&'static str, usize)> =
+        ["started", "in progress", "abandoned", "finished", "excluded"]
+            .into_iter()
+            .map(|k| (k, 0))
+            .collect();
+    for r in list {
+        let total = match planned.get(&(r.row, r.method)) {
+            Some(n) => *n,
+            None => {
+                let n = plan(p, r.row as usize, r.method as usize).map(|v| v.len()).unwrap_or(0);
+                planned.insert((r.row, r.method), n);
+                n
+            }
+        };
+        if let Some(c) = counts_by_activity.iter_mut().find(|(k, _)| *k == r.activity) {
+            c.1 += 1;
+        }
+        participants.push(ParticipantView {
+            id: r.id,
+            external_id: r.external_id.unwrap_or_default(),
+            row: r.row + 1,
+            method: methods.get(r.method as usize).copied().unwrap_or("?").to_string(),
+            activity: r.activity,
+            age: r.age.map(|a| a.to_string()).unwrap_or_default(),
+            gender: r.gender.unwrap_or_default(),
+            progress: format!("{} / {total}", r.answered),
+            last_seen: rfc3339(r.last_seen),
+            excluded: r.state == ParticipantState::Excluded,
+        });
+    }
+    let members = state
+        .store
+        .members(study.id)
+        .await?
+        .into_iter()
+        .map(|(e, r)| (e.email, r.as_str()))
+        .collect();
+    html(OverviewPage {
+        me: &a.session.experimenter,
+        csrf: &a.session.csrf_token,
+        owner: a.is_owner(),
+        slug: &study.slug,
+        title: &study.title,
+        status: &study.status,
+        consent_text: &study.consent_text,
+        completion_code: &study.completion_code,
+        redirect_url: study.redirect_url.as_deref().unwrap_or(""),
+        active_timeout_s: study.active_timeout_s,
+        models,
+        methods,
+        rows,
+        parts,
+        can_delete: study.status == "draft" && participants.is_empty(),
+        participants,
+        counts: counts_by_activity,
+        members,
+    })
+}
+
+#[derive(Deserialize)]
+pub struct SettingsForm {
+    title: String,
+    consent_text: String,
+    completion_code: String,
+    redirect_url: String,
+    active_timeout_s: String,
+}
+
+pub async fn settings(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Form(f): Form<SettingsForm>,
+) -> PageResult {
+    let study = a.study()?;
+    let timeout: i64 = f.active_timeout_s.trim().parse().map_err(|_| {
+        invalid(format!(
+            "the active timeout must be whole seconds, got {:?}",
+            f.active_timeout_s
+        ))
+    })?;
+    let redirect = f.redirect_url.trim();
+    state
+        .store
+        .update_settings(
+            &study.slug,
+            &StudySettings {
+                title: Some(f.title.trim().to_string()),
+                consent_text: Some(f.consent_text.trim().to_string()),
+                completion_code: Some(f.completion_code.trim().to_string()),
+                redirect_url: Some((!redirect.is_empty()).then(|| redirect.to_string())),
+                active_timeout_s: Some(timeout),
+            },
+        )
+        .await?;
+    Ok(see_other(&format!("/admin/studies/{}", study.slug)))
+}
+
+#[derive(Deserialize)]
+pub struct StatusForm {
+    status: String,
+}
+
+pub async fn status(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Form(f): Form<StatusForm>,
+) -> PageResult {
+    let study = a.study()?;
+    if !["open", "closed"].contains(&f.status.as_str()) {
+        return Err(invalid(format!("a study is opened or closed, not {:?}", f.status)));
+    }
+    state
+        .store
+        .set_status(&study.slug, &f.status)
+        .await
+        .map_err(|e| invalid(format!("{e:#}")))?;
+    tracing::info!(study = %study.slug, status = %f.status, "study status");
+    Ok(see_other(&format!("/admin/studies/{}", study.slug)))
+}
+
+pub async fn delete(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    let study = a.study()?;
+    state.store.delete_draft(study.id).await?;
+    Ok(see_other("/admin"))
+}
+
+#[derive(Deserialize)]
+pub struct MemberForm {
+    email: String,
+    /// `owner`, `member` or `remove`.
+    role: String,
+}
+
+pub async fn members(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Form(f): Form<MemberForm>,
+) -> PageResult {
+    let study = a.study()?;
+    let role = match f.role.as_str() {
+        "remove" => None,
+        r => Some(Role::parse(r).ok_or_else(|| invalid(format!("a role is owner or member, not {r:?}")))?),
+    };
+    let who = state
+        .store
+        .experimenter_by_email(&f.email)
+        .await?
+        .ok_or_else(|| HtmlError(StoreError::NotFound(format!("no account for {:?}", f.email.trim())).into()))?;
+    state.store.set_role(study.id, who.id, role).await?;
+    Ok(see_other(&format!("/admin/studies/{}", study.slug)))
+}
+
+#[derive(Deserialize)]
+pub struct ExclusionForm {
+    /// `1` excludes, `0` restores.
+    excluded: String,
+}
+
+pub async fn exclusion(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path((_, id)): Path<(String, i64)>,
+    Form(f): Form<ExclusionForm>,
+) -> PageResult {
+    let study = a.study()?;
+    // The participant must be this study's: an owner of one study cannot touch another's.
+    if state.store.participant_study(id).await? != study.id {
+        return Err(StoreError::NotFound(format!("no participant {id} in this study")).into());
+    }
+    let excluded = match f.excluded.as_str() {
+        "1" => true,
+        "0" => false,
+        v => return Err(invalid(format!("excluded is 1 or 0, not {v:?}"))),
+    };
+    state.store.set_excluded(id, excluded).await?;
+    tracing::info!(study = %study.slug, participant = id, excluded, "exclusion");
+    Ok(see_other(&format!("/admin/studies/{}#participants", study.slug)))
+}
+
+struct PreviewView {
+    model: String,
+    scene: String,
+    methods: Vec<(usize, &'static str)>,
+}
+
+#[derive(Template)]
+#[template(path = "admin/previews.html")]
+struct PreviewsPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    slug: &'a str,
+    title: &'a str,
+    previews: Vec<PreviewView>,
+}
+
+/// One shape scene and one depth scene per model, in every method.
+pub async fn previews(Extension(a): Extension<Access>) -> PageResult {
+    let study = a.study()?;
+    let p = &study.package;
+    let methods: Vec<(usize, &'static str)> = p.methods.iter().map(|m| m.name()).enumerate().collect();
+    let mut previews = Vec::new();
+    for model in p.models.iter().map(|m| &m.name) {
+        for task in [Task::Shape, Task::Depth] {
+            if let Some(s) = p.scenes.iter().find(|s| &s.model_name == model && s.task == task) {
+                previews.push(PreviewView {
+                    model: format!("{model}{}", if s.practice { " (practice)" } else { "" }),
+                    scene: s.id.clone(),
+                    methods: methods.clone(),
+                });
+            }
+        }
+    }
+    html(PreviewsPage {
+        me: &a.session.experimenter,
+        csrf: &a.session.csrf_token,
+        slug: &study.slug,
+        title: &study.title,
+        previews,
+    })
+}
+
+/// A scene of the study in one method, rendered (or taken from the cache) now.
+pub async fn preview_image(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path((_, scene, method)): Path<(String, String, usize)>,
+) -> Result<Response, HtmlError> {
+    let study = a.study()?;
+    let p = &study.package;
+    let s = p
+        .scenes
+        .iter()
+        .find(|s| s.id == scene)
+        .ok_or_else(|| HtmlError(ApiError::NotFound(format!("no scene {scene:?} in this study"))))?;
+    let m = *p
+        .methods
+        .get(method)
+        .ok_or_else(|| HtmlError(ApiError::NotFound(format!("no method {method} in this study"))))?;
+    let mut spec = s.spec.clone();
+    spec.method = Some(m);
+    let models = state.models.clone();
+    let resolved = spec.clone();
+    let hash = tokio::task::spawn_blocking(move || Scene::resolve(resolved, &models).map(|s| s.content_hash))
+        .await
+        .map_err(internal)?
+        .map_err(|e| internal(format!("scene {scene}: {e}")))?;
+    state.store.remember_stimulus(&hash, &spec).await?;
+    let png = state.worker.get(&hash, &spec).await.map_err(ApiError::from)?;
+    let mut r = (StatusCode::OK, png.as_ref().clone()).into_response();
+    r.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=3600"));
+    Ok(r)
+}

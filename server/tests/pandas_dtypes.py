@@ -1,0 +1,61 @@
+"""Loads trials.csv and participants.csv as an analyst would (pandas.read_csv, no
+arguments) and checks every column's dtype: numbers are numbers, text is text, empty
+fields are missing values. Run by tests/export.rs: python3 pandas_dtypes.py TRIALS PARTICIPANTS."""
+import sys
+
+import pandas as pd
+from pandas.api.types import is_float_dtype, is_integer_dtype, is_object_dtype
+
+trials = pd.read_csv(sys.argv[1])
+participants = pd.read_csv(sys.argv[2])
+
+INTEGER = {"participant", "practice", "excluded"}
+FLOAT = {
+    "time_ms", "angle_error_deg", "tilt_error_deg", "slant_error_deg",
+    "abs_tilt_error_deg", "abs_slant_error_deg",
+    # 0/1 with missing values where the part does not record them: float with NaN.
+    "depth_error", "text_error",
+}
+TEXT = {"study", "external_id", "method", "model", "part", "trial", "scene", "stimulus",
+        "response", "renderer_version", "received_at", "idempotency_key"}
+
+problems = []
+
+
+def check(frame, name, integer, floats, text):
+    for c in frame.columns:
+        d = frame[c].dtype
+        if c in integer and not is_integer_dtype(d):
+            problems.append(f"{name}.{c}: {d}, expected an integer")
+        elif c in floats and not is_float_dtype(d):
+            problems.append(f"{name}.{c}: {d}, expected a float")
+        elif c in text and not is_object_dtype(d):
+            # A column empty in every row has nothing to type: pandas reads NaN floats.
+            if frame[c].isna().all():
+                print(f"note: {name}.{c} is empty in every row (read as {d})")
+            else:
+                problems.append(f"{name}.{c}: {d}, expected text")
+        elif c not in integer | floats | text:
+            problems.append(f"{name}.{c}: a column this check does not know")
+
+
+check(trials, "trials", INTEGER, FLOAT, TEXT)
+check(participants, "participants",
+      {"participant", "row", "consented"}, {"age"},
+      {"study", "external_id", "method", "state", "gender", "created_at", "finished_at"})
+
+# Values read back as written.
+shape = trials[trials.part == "shape"].iloc[0]
+if shape.angle_error_deg != 12.5 or not pd.isna(shape.tilt_error_deg):
+    problems.append(f"shape row read back as {shape.to_dict()}")
+if trials[trials.part == "depth"].iloc[0].depth_error != 1:
+    problems.append("depth_error did not read back as 1")
+if pd.to_datetime(participants.finished_at, utc=True).notna().sum() != 1:
+    problems.append("finished_at is not one timestamp and one missing value")
+if pd.to_datetime(trials.received_at, utc=True).isna().any():
+    problems.append("received_at is not a timestamp pandas parses")
+
+if problems:
+    print("\n".join(problems))
+    sys.exit(1)
+print(f"pandas {pd.__version__}: {len(trials)} trials, {len(participants)} participants, dtypes as expected")
