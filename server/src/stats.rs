@@ -1,5 +1,5 @@
 //! The statistics of a study's results (thesis sec. 5.5, done right at the edges): pure
-//! functions over slices, shared by the dashboard and `diaphane analyze` (issue 6).
+//! functions over slices, used by `analysis` for the dashboard and `diaphane analyze`.
 //!
 //! Every function answers `Err(NoEstimate)` with a reason where a number cannot be
 //! computed (no data, one observation, no variance) — never NaN, never a panic.

@@ -109,7 +109,7 @@ pub async fn start(
         && p.study_id == study.id
     {
         return match p.state {
-            ParticipantState::Started => page(&study, &p.token, &name),
+            ParticipantState::Started => page(&study, &p.token, &name, state.options.secure_cookies),
             _ => message(
                 StatusCode::GONE,
                 "Thank you",
@@ -124,7 +124,7 @@ pub async fn start(
         now: unix_now(),
     };
     match state.store.join(&slug, &who).await {
-        Ok(joined) => page(&study, &joined.participant().token, &name),
+        Ok(joined) => page(&study, &joined.participant().token, &name, state.options.secure_cookies),
         Err(e) => match ApiError::from(e) {
             ApiError::Gone(m) => message(StatusCode::GONE, "Thank you", &m),
             ApiError::NotFound(m) => message(StatusCode::NOT_FOUND, "Study not available", &m),
@@ -134,7 +134,7 @@ pub async fn start(
     }
 }
 
-fn page(study: &Study, token: &str, cookie_name: &str) -> Response {
+fn page(study: &Study, token: &str, cookie_name: &str, secure: bool) -> Response {
     let html = match (ParticipantPage {
         title: &study.title,
         token,
@@ -145,7 +145,10 @@ fn page(study: &Study, token: &str, cookie_name: &str) -> Response {
         Err(e) => return ApiError::Internal(format!("template: {e}")).into_response(),
     };
     let mut r = Html(html).into_response();
-    let c = format!("{cookie_name}={token}; Path=/; Max-Age=2592000; HttpOnly; SameSite=Lax");
+    let c = format!(
+        "{cookie_name}={token}; Path=/; Max-Age=2592000; HttpOnly; SameSite=Lax{}",
+        if secure { "; Secure" } else { "" }
+    );
     if let Ok(v) = HeaderValue::from_str(&c) {
         r.headers_mut().insert(header::SET_COOKIE, v);
     }

@@ -203,8 +203,29 @@ fn with_interval(s: Option<&&Summary>) -> String {
     }
 }
 
-fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable) -> String {
-    let bars: Vec<Bar> = pooled(r, part, variable.name).into_iter().map(bar).collect();
+/// The study's methods in the report's order (by name): each gets a place in every
+/// chart and table, "no data" until it has some.
+fn study_methods(study: &Study) -> Vec<String> {
+    let mut m: Vec<String> = study.package.methods.iter().map(|m| m.name().to_string()).collect();
+    m.sort();
+    m
+}
+
+fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable, methods: &[String]) -> String {
+    let found = pooled(r, part, variable.name);
+    let bars: Vec<Bar> = methods
+        .iter()
+        .map(|m| match found.iter().find(|s| &s.method == m) {
+            Some(s) => bar(s),
+            None => Bar {
+                label: m.clone(),
+                n: 0,
+                estimate: None,
+                low: None,
+                high: None,
+            },
+        })
+        .collect();
     plot::interval_chart(
         &format!("{part}: {} ({:.0} % CI)", variable.label, r.confidence * 100.0),
         variable.label,
@@ -248,6 +269,7 @@ pub async fn page(
         q.hw_rate.filter(|x| *x > 0.0 && *x < 1.0).unwrap_or(0.05),
         q.hw_time.filter(|x| *x > 0.0 && x.is_finite()).unwrap_or(0.10),
     );
+    let methods = study_methods(study);
     let mut parts = Vec::new();
     for part in analysis::PARTS {
         if !r.summaries.iter().any(|s| s.part == part) {
@@ -256,9 +278,6 @@ pub async fn page(
         let acc = accuracy_variable(part);
         let times = pooled(&r, part, "time_ms");
         let accs = pooled(&r, part, acc);
-        let mut methods: Vec<&str> = accs.iter().chain(times.iter()).map(|s| s.method.as_str()).collect();
-        methods.sort();
-        methods.dedup();
         let side = methods
             .iter()
             .map(|m| {
@@ -341,7 +360,7 @@ pub async fn page(
             variables.push(VariableView {
                 name: v.name,
                 label: v.label,
-                svg: interval_svg(&r, part, v),
+                svg: interval_svg(&r, part, v, &methods),
                 summaries,
                 comparisons,
                 omnibus,
@@ -394,11 +413,17 @@ pub async fn plot(
     let not_found = || HtmlError(ApiError::NotFound(format!("no plot {part}/{file}")));
     let name = file.strip_suffix(".svg").ok_or_else(not_found)?;
     let part: &'static str = analysis::PARTS.into_iter().find(|p| *p == part).ok_or_else(not_found)?;
-    let r = report(&state, a.study()?, &q.options()?).await?;
+    let study = a.study()?;
+    let r = report(&state, study, &q.options()?).await?;
     let svg = if name == "tradeoff" {
         tradeoff_svg(&r, part)
     } else {
-        interval_svg(&r, part, analysis::variable(name).ok_or_else(not_found)?)
+        interval_svg(
+            &r,
+            part,
+            analysis::variable(name).ok_or_else(not_found)?,
+            &study_methods(study),
+        )
     };
     let mut resp = (StatusCode::OK, svg).into_response();
     resp.headers_mut().insert(
