@@ -134,6 +134,9 @@ pub struct Dataset {
     by_model: bool,
     groups: BTreeMap<Key, Group>,
     trials: u64,
+    /// Completion times that cannot be on the log scale (≤ 0: only possible in data
+    /// stored before times were required to be positive), left out and reported.
+    times_not_positive: u64,
 }
 
 impl Dataset {
@@ -142,6 +145,7 @@ impl Dataset {
             by_model,
             groups: BTreeMap::new(),
             trials: 0,
+            times_not_positive: 0,
         }
     }
 
@@ -151,7 +155,8 @@ impl Dataset {
     }
 
     /// Adds one trial; refuses values the variables cannot take (a rate that is not 0
-    /// or 1, a time that is not positive, anything not finite, an unknown part).
+    /// or 1, anything not finite, an unknown part). A time that is not positive is left
+    /// out of `time_ms` (the trial's other values count) and reported in `left_out`.
     pub fn add(&mut self, o: &Observation) -> Result<(), String> {
         let part = PARTS
             .iter()
@@ -166,14 +171,16 @@ impl Dataset {
             if !x.is_finite() {
                 return Err(format!("{} is not a finite number", var.name));
             }
-            match var.scale {
-                Scale::Rate if x != 0.0 && x != 1.0 => return Err(format!("{} must be 0 or 1, got {x}", var.name)),
-                Scale::LogMean if !(x > 0.0) => return Err(format!("{} must be positive, got {x}", var.name)),
-                _ => {}
+            if var.scale == Scale::Rate && x != 0.0 && x != 1.0 {
+                return Err(format!("{} must be 0 or 1, got {x}", var.name));
             }
         }
         for (i, v) in o.values.iter().enumerate() {
             let Some(x) = *v else { continue };
+            if VARIABLES[i].scale == Scale::LogMean && !(x > 0.0) {
+                self.times_not_positive += 1;
+                continue;
+            }
             let mut keys = vec![(part, i, o.method.clone(), None)];
             if self.by_model {
                 keys.push((part, i, o.method.clone(), Some(o.model.clone())));
@@ -232,10 +239,19 @@ impl Dataset {
                 omnibus.push(omnibus_test(PARTS[*part], variable, groups));
             }
         }
+        let left_out = (self.times_not_positive > 0)
+            .then_some(LeftOut {
+                variable: "time_ms",
+                values: self.times_not_positive,
+                reason: "not positive: a completion time must be > 0 to be averaged on the log scale",
+            })
+            .into_iter()
+            .collect();
         Ok(Report {
             confidence: c,
             rate_interval: options.rate_interval.name(),
             trials: self.trials,
+            left_out,
             summaries,
             comparisons,
             omnibus,
@@ -250,9 +266,18 @@ pub struct Report {
     pub rate_interval: &'static str,
     /// Trials analysed (practice and excluded participants left out).
     pub trials: u64,
+    /// Values that were present but could not be used, with why.
+    pub left_out: Vec<LeftOut>,
     pub summaries: Vec<Summary>,
     pub comparisons: Vec<ComparisonRow>,
     pub omnibus: Vec<OmnibusRow>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct LeftOut {
+    pub variable: &'static str,
+    pub values: u64,
+    pub reason: &'static str,
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -337,6 +362,7 @@ fn summarise(k: &Key, g: &Group, options: &Options) -> Summary {
     };
     let note = match (&estimate, &interval) {
         (Err(e), _) | (Ok(_), Err(e)) => Some(e.0.clone()),
+        _ if sd.as_ref().is_ok_and(|s| *s == 0.0) => Some("every value is the same: the interval has no width".into()),
         _ => None,
     };
     Summary {
@@ -502,11 +528,13 @@ pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
     }
     let mut data = Dataset::new(by_model);
     let mut record = csv::StringRecord::new();
-    // Lines count records, the header being line 1 (a quoted field that spans lines
-    // counts once): the csv crate's own line numbers are off by one with CRLF ends.
-    let mut line: u64 = 1;
+    // The line a record starts on, counted here: the csv crate's own line numbers are
+    // off by one with CRLF ends. A record spans one line plus the line breaks inside its
+    // quoted fields.
+    let mut line: u64 = 1 + headers.iter().map(|h| h.matches('\n').count() as u64).sum::<u64>();
+    let mut next_line = line + 1;
     loop {
-        line += 1;
+        line = next_line;
         match reader.read_record(&mut record) {
             Ok(false) => break,
             Ok(true) => {}
@@ -517,6 +545,7 @@ pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
                 });
             }
         }
+        next_line = line + 1 + record.iter().map(|f| f.matches('\n').count() as u64).sum::<u64>();
         let bad = |message: String| CsvError::Bad { line, message };
         let flag = |c: Option<usize>, name: &str| -> Result<bool, CsvError> {
             match c.map(|c| &record[c]) {
@@ -730,11 +759,6 @@ mod tests {
                 .contains("0 or 1")
         );
         assert!(
-            d.add(&obs("1", "a", "shape", "time_ms", 0.0))
-                .unwrap_err()
-                .contains("positive")
-        );
-        assert!(
             d.add(&obs("1", "a", "shape", "angle_error_deg", f64::NAN))
                 .unwrap_err()
                 .contains("finite")
@@ -745,6 +769,20 @@ mod tests {
                 .contains("part")
         );
         assert_eq!(d.trials(), 0);
+        // A time of 0 (stored before times had to be positive) is left out and said so.
+        let mut o = obs("1", "a", "shape", "time_ms", 0.0);
+        o.values[0] = Some(3.0);
+        d.add(&o).unwrap();
+        d.add(&obs("2", "a", "shape", "angle_error_deg", 3.0)).unwrap();
+        let r = d.report(&Options::default()).unwrap();
+        assert_eq!(r.left_out.len(), 1);
+        assert_eq!((r.left_out[0].variable, r.left_out[0].values), ("time_ms", 1));
+        assert_eq!(r.summaries.len(), 1, "no time summary from no usable time");
+        assert!(
+            r.summaries[0].note.as_deref().unwrap().contains("no width"),
+            "{:?}",
+            r.summaries[0]
+        );
         assert!(
             Dataset::new(false)
                 .report(&Options {
@@ -777,6 +815,15 @@ mod tests {
             .err()
             .unwrap();
         assert!(e.to_string().starts_with("line 2:"), "{e}");
+        // A quoted field over two lines: the next record's line is still right.
+        let e = read_csv(
+            "participant,method,part,response,time_ms\r\n1,a,shape,\"two\r\nlines\",12\r\n2,a,shape,x,slow\r\n"
+                .as_bytes(),
+            false,
+        )
+        .err()
+        .unwrap();
+        assert!(e.to_string().starts_with("line 4:"), "{e}");
         let e = read_csv("participant,method,part,time_ms\n1,a,shape,NaN\n".as_bytes(), false)
             .err()
             .unwrap();
@@ -821,11 +868,8 @@ mod tests {
             estimate: Some(0.0),
             ..s.clone()
         };
-        assert_eq!(
-            participants_needed(&rate, 0.05, 0.95).unwrap(),
-            1,
-            "p = 0 needs the least"
-        );
+        let trials = stats::participants_for_rate(0.0, 0.05, 0.95).unwrap();
+        assert_eq!(participants_needed(&rate, 0.05, 0.95).unwrap(), trials.div_ceil(10));
         let none = Summary {
             n: 0,
             participants: 0,

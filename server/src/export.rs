@@ -95,14 +95,27 @@ impl<W: Write + Send> CsvSink for WriteSink<W> {
 }
 
 /// A [`CsvSink`] into a bounded channel (an HTTP body stream): back-pressure, not memory.
+/// A client that takes no chunk for [`ChannelSink::STALL`] is dropped, so that a stalled
+/// download does not hold its database connection for ever.
 pub struct ChannelSink(pub tokio::sync::mpsc::Sender<Result<axum::body::Bytes, std::io::Error>>);
+
+impl ChannelSink {
+    pub const STALL: std::time::Duration = std::time::Duration::from_secs(60);
+}
 
 impl CsvSink for ChannelSink {
     async fn send(&mut self, bytes: Vec<u8>) -> std::io::Result<()> {
-        self.0
-            .send(Ok(axum::body::Bytes::from(bytes)))
-            .await
-            .map_err(|_| std::io::Error::new(std::io::ErrorKind::BrokenPipe, "the client went away"))
+        match tokio::time::timeout(Self::STALL, self.0.send(Ok(axum::body::Bytes::from(bytes)))).await {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(_)) => Err(std::io::Error::new(
+                std::io::ErrorKind::BrokenPipe,
+                "the client went away",
+            )),
+            Err(_) => Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "the client read nothing for a minute",
+            )),
+        }
     }
 }
 

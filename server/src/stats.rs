@@ -2,7 +2,9 @@
 //! functions over slices, used by `analysis` for the dashboard and `diaphane analyze`.
 //!
 //! Every function answers `Err(NoEstimate)` with a reason where a number cannot be
-//! computed (no data, one observation, no variance) — never NaN, never a panic.
+//! computed (no data, one observation, groups that do not vary in a comparison) —
+//! never NaN, never a panic. A sample whose values are all equal has an interval of no
+//! width (what the formula gives; `analysis` adds a note).
 //! Distributions come from statrs; each is only asked for what it defines (degrees of
 //! freedom finite and positive, probabilities strictly inside (0, 1)).
 
@@ -253,7 +255,7 @@ pub fn newcombe(x1: u64, n1: u64, x2: u64, n2: u64, confidence: f64) -> Stat<Com
         let z = d / se;
         (
             z,
-            (2.0 * (1.0 - Normal::new(0.0, 1.0).expect("N(0,1)").cdf(z.abs()))).clamp(0.0, 1.0),
+            (2.0 * Normal::new(0.0, 1.0).expect("N(0,1)").sf(z.abs())).clamp(0.0, 1.0),
         )
     } else {
         (0.0, 1.0)
@@ -336,7 +338,8 @@ pub fn welch_anova(groups: &[&[f64]]) -> Stat<Anova> {
         f,
         df1,
         df2,
-        p: (1.0 - dist.cdf(f)).clamp(0.0, 1.0),
+        // The upper tail directly: 1 − cdf would round small p to 0.
+        p: dist.sf(f).clamp(0.0, 1.0),
     })
 }
 
@@ -370,7 +373,7 @@ pub fn chi_square_rates(groups: &[(u64, u64)]) -> Stat<Anova> {
         f: statistic,
         df1: df,
         df2: f64::INFINITY,
-        p: (1.0 - dist.cdf(statistic)).clamp(0.0, 1.0),
+        p: dist.sf(statistic).clamp(0.0, 1.0),
     })
 }
 
@@ -386,7 +389,11 @@ pub fn participants_for_mean(sd: f64, half_width: f64, confidence: f64) -> Stat<
     }
     let z = z_quantile(0.5 + confidence / 2.0);
     // Start from the normal approximation and walk up to where t's half-width fits.
-    let start = (((z * sd / half_width).powi(2)).ceil() as u64).max(2);
+    let normal = (z * sd / half_width).powi(2).ceil();
+    if !(normal < 1e9) {
+        return none("more than a billion observations would be needed");
+    }
+    let start = (normal as u64).max(2);
     for n in start..start + 1_000_000 {
         if t_quantile(0.5 + confidence / 2.0, (n - 1) as f64)? * sd / (n as f64).sqrt() <= half_width {
             return Ok(n);
@@ -395,17 +402,36 @@ pub fn participants_for_mean(sd: f64, half_width: f64, confidence: f64) -> Stat<
     none("more than a million observations would be needed")
 }
 
-/// Precision planner for a rate: observations for an adjusted-Wald half-width at most
-/// `half_width` around proportion `p` (use 0.5 when nothing is known: the worst case).
+/// Precision planner for a rate: the smallest n whose adjusted-Wald half-width around
+/// the proportion `p` is at most `half_width` (use 0.5 when nothing is known: the worst
+/// case). The half-width is that of p̃ = (np + z²/2)/(n + z²), not of p: near 0 and 1 the
+/// adjustment is what sets n (p = 0 still needs about 50 observations for ±0.05).
 pub fn participants_for_rate(p: f64, half_width: f64, confidence: f64) -> Stat<u64> {
     check_confidence(confidence)?;
     if !((0.0..=1.0).contains(&p) && half_width > 0.0 && half_width < 1.0) {
         return none("the proportion must be in [0, 1] and the half-width in (0, 1)");
     }
     let z = z_quantile(0.5 + confidence / 2.0);
-    // ñ = n + z² observations give half-width z·sqrt(p̃(1 − p̃)/ñ).
-    let needed = (z * z * p * (1.0 - p) / (half_width * half_width) - z * z).ceil();
-    Ok(needed.max(1.0) as u64)
+    let half = |n: f64| {
+        let nt = n + z * z;
+        let pt = (n * p + z * z / 2.0) / nt;
+        z * (pt * (1.0 - pt) / nt).sqrt()
+    };
+    // The half-width falls as n grows (p̃ moves from ½ toward p, ñ grows): bisect.
+    const MAX: u64 = 1_000_000_000;
+    if half(MAX as f64) > half_width {
+        return none("more than a billion observations would be needed");
+    }
+    let (mut lo, mut hi) = (0u64, MAX);
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if half(mid as f64) <= half_width {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(hi.max(1))
 }
 
 #[cfg(test)]
@@ -491,6 +517,26 @@ mod tests {
         let r = participants_for_rate(0.5, 0.1, 0.95).unwrap();
         let i = proportion(r / 2, r, 0.95, RateInterval::AdjustedWald).unwrap();
         assert!((i.high - i.low) / 2.0 <= 0.1 + 1e-9, "{r}: {i:?}");
+        // Near 0 and 1 the adjusted interval sets n: the smallest n that reaches ±0.05
+        // at the observed proportion, and n − 1 does not.
+        for p in [0.0, 0.05, 0.5, 0.9, 1.0] {
+            let n = participants_for_rate(p, 0.05, 0.95).unwrap();
+            let half = |n: u64| {
+                let x = (p * n as f64).round() as u64;
+                let i = proportion(x, n, 0.95, RateInterval::AdjustedWald).unwrap();
+                let z = z_quantile(0.975);
+                let nt = n as f64 + z * z;
+                let pt = (p * n as f64 + z * z / 2.0) / nt;
+                (z * (pt * (1.0 - pt) / nt).sqrt(), i)
+            };
+            assert!(half(n).0 <= 0.05 && half(n - 1).0 > 0.05, "p = {p}: {n}");
+            if p == 0.0 {
+                assert!((45..=60).contains(&n), "p = 0 needs about 50, got {n}");
+                assert!(half(n).1.high <= 0.1 + 1e-9, "the interval at p = 0 is [0, ~0.1]");
+            }
+        }
+        assert!(participants_for_mean(10.0, 1e-12, 0.95).is_err(), "no overflow");
+        assert!(participants_for_rate(0.5, 1e-9, 0.95).is_err());
     }
 
     proptest! {

@@ -345,6 +345,28 @@ async fn guarded_everywhere(url: &str) {
             );
         }
     }
+    // A participant of another study cannot be reached through this one, not even by its
+    // owner: the stranger's study gets a participant, alpha's owner tries to exclude them.
+    assert_eq!(
+        stranger
+            .post(&app, "/admin/studies/beta/status", &[("status", "open")])
+            .await
+            .status,
+        StatusCode::SEE_OTHER
+    );
+    let theirs = take_part(&app, "beta", "b1", 0.0).await;
+    let r = owner
+        .post(
+            &app,
+            &format!("/admin/studies/alpha/participants/{theirs}/exclusion"),
+            &[("excluded", "1")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
+    let beta = app.state.store.study("beta").await.unwrap();
+    let row = app.state.store.participants_overview(beta.id, 0).await.unwrap();
+    assert_eq!(row[0].activity, "finished", "untouched");
+
     // An administrator sees every study; the stranger only their own.
     assert!(root.get(&app, "/admin").await.body.contains("/admin/studies/beta"));
     let theirs = stranger.get(&app, "/admin").await.body;
@@ -449,12 +471,102 @@ async fn login_failures(app: &App) {
         .await;
     assert_eq!(r.status, StatusCode::SEE_OTHER);
     assert_eq!(r.headers[header::LOCATION], "/admin");
+    // A `next` with a line break cannot break the redirect (it was a 500).
+    let r = b
+        .post_raw(
+            app,
+            "/admin/login",
+            &[
+                ("csrf", &csrf),
+                ("email", "ada@example.org"),
+                ("password", "ada@example.org password"),
+                ("next", "/admin/\nx"),
+            ],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER);
+    assert_eq!(r.headers[header::LOCATION], "/admin");
+    // Behind an HTTPS proxy the cookies are Secure.
+    let page = send(
+        app,
+        Request::get("/admin/login")
+            .header("x-forwarded-proto", "https")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    assert!(
+        set_cookie(&page.headers, "diaphane_login")
+            .unwrap()
+            .contains("; Secure")
+    );
     // A forged or expired session cookie is nobody.
     let fake = Browser {
         cookie: format!("diaphane_admin={}", "ab".repeat(16)),
         csrf: String::new(),
     };
     assert_eq!(fake.get(app, "/admin").await.status, StatusCode::SEE_OTHER);
+
+    // Guessing is slowed down: after five failures an address is refused for a while,
+    // the right password included, whether or not it has an account (429 both ways).
+    for email in ["ada@example.org", "carol@example.org"] {
+        for _ in 0..5 {
+            let r = b
+                .post_raw(
+                    app,
+                    "/admin/login",
+                    &[("csrf", &csrf), ("email", email), ("password", "a wrong guess")],
+                )
+                .await;
+            assert_eq!(r.status, StatusCode::UNAUTHORIZED);
+        }
+        let r = b
+            .post_raw(
+                app,
+                "/admin/login",
+                &[
+                    ("csrf", &csrf),
+                    ("email", email),
+                    ("password", &format!("{email} password")),
+                ],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS, "{email}");
+        let wait: u32 = r.headers[header::RETRY_AFTER].to_str().unwrap().parse().unwrap();
+        assert!(wait > 0 && wait <= 900, "{wait}");
+        assert!(set_cookie(&r.headers, "diaphane_admin").is_none());
+    }
+}
+
+#[tokio::test]
+async fn every_response_carries_the_security_headers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let app = app(&format!("sqlite://{}/headers.db", tmp.path().display())).await;
+    for uri in [
+        "/healthz",
+        "/admin/login",
+        "/admin",
+        "/s/none",
+        "/static/study.js",
+        "/nope",
+    ] {
+        let r = send(&app, Request::get(uri).body(Body::empty()).unwrap()).await;
+        let h = |name: &str| {
+            r.headers
+                .get(name)
+                .map(|v| v.to_str().unwrap().to_string())
+                .unwrap_or_default()
+        };
+        let csp = h("content-security-policy");
+        assert!(
+            csp.contains("script-src 'self'") && csp.contains("frame-ancestors 'none'"),
+            "{uri}: {csp}"
+        );
+        assert!(!csp.contains("unsafe-inline"), "{uri}");
+        assert_eq!(h("x-content-type-options"), "nosniff", "{uri}");
+        assert_eq!(h("x-frame-options"), "DENY", "{uri}");
+        assert_eq!(h("referrer-policy"), "same-origin", "{uri}");
+    }
 }
 
 #[tokio::test]
@@ -516,6 +628,15 @@ async fn owner_runs_a_study(url: &str) {
             .body(Body::from(body))
             .unwrap()
     };
+    // Without the CSRF field the upload is refused, whatever else the form holds.
+    let without = body.replacen(
+        &format!("name=\"csrf\"\r\n\r\n{}", owner.csrf),
+        "name=\"note\"\r\n\r\nx",
+        1,
+    );
+    assert_ne!(without, body);
+    assert_eq!(send(&app, upload(without)).await.status, StatusCode::FORBIDDEN);
+    assert!(app.state.store.study("uploaded").await.is_err(), "nothing imported");
     let r = send(&app, upload(body.clone())).await;
     assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
     let page = owner.get(&app, "/admin/studies/uploaded").await;
@@ -696,17 +817,65 @@ async fn owner_runs_a_study(url: &str) {
                 .any(|c| c["test"] == "welch-log")
         );
     }
-    // The page shows those numbers (each cell carries its exact value).
+    // The binary itself: `diaphane analyze` of the downloaded file prints the same JSON.
     let dashboard: Value =
         serde_json::from_str(&owner.get(&app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("trials.csv");
+    std::fs::write(&file, &csv.body).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_diaphane"))
+        .args(["analyze", file.to_str().unwrap(), "--format", "json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        serde_json::from_slice::<Value>(&out.stdout).unwrap(),
+        dashboard,
+        "diaphane analyze = the dashboard"
+    );
+
+    // The page shows those numbers, each in its own row (each cell carries its exact value).
     let results = owner.get(&app, "/admin/studies/study-a/results").await.body;
     for s in dashboard["summaries"].as_array().unwrap() {
-        if let Some(e) = s["estimate"].as_f64() {
-            assert!(
-                results.contains(&format!("data-value=\"{e}\"")),
-                "estimate {e} on the page"
-            );
-        }
+        let table = format!(
+            "data-part=\"{}\" data-variable=\"{}\"",
+            s["part"].as_str().unwrap(),
+            s["variable"].as_str().unwrap()
+        );
+        let at = results
+            .find(&format!("<table class=\"summaries\" {table}"))
+            .unwrap_or_else(|| panic!("{table}"));
+        let rest = &results[at..];
+        let rest = &rest[..rest.find("</table>").unwrap()];
+        let row_at = rest
+            .find(&format!(
+                "<tr data-method=\"{}\" data-model=\"all\">",
+                s["method"].as_str().unwrap()
+            ))
+            .unwrap_or_else(|| panic!("{table} {}", s["method"]));
+        let row = &rest[row_at..];
+        let row = &row[..row.find("</tr>").unwrap()];
+        let values: Vec<&str> = row
+            .split("data-value=\"")
+            .skip(1)
+            .map(|v| v.split('"').next().unwrap())
+            .collect();
+        let shown = |v: &Value| v.as_f64().map(|x| x.to_string()).unwrap_or_default();
+        assert_eq!(
+            values,
+            vec![
+                shown(&s["estimate"]),
+                shown(&s["sd"]),
+                shown(&s["ci_low"]),
+                shown(&s["ci_high"])
+            ],
+            "{table} {}",
+            s["method"]
+        );
+        assert!(
+            row.contains(&format!("<td class=\"num\">{}</td>", s["n"])),
+            "n of {table}"
+        );
     }
     assert!(results.contains("Accuracy and time, side by side") && results.matches("<svg").count() >= 4);
     let svg = owner
@@ -784,7 +953,7 @@ async fn owner_runs_a_study(url: &str) {
     let restored: Value =
         serde_json::from_str(&owner.get(&app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
     assert_eq!(restored, dashboard);
-    // A participant of another study cannot be reached through this one.
+    // A participant that does not exist: 404.
     let r = owner
         .post(
             &app,

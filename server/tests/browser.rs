@@ -317,6 +317,11 @@ async fn wait_for_path(c: &fantoccini::Client, path: &str) {
     }
 }
 
+/// Markup where people type text: it must show as text everywhere (and the CSP would
+/// block it anyway; these checks do not rely on that).
+const TITLE: &str = "End <img src=x onerror=\"window.__xss=1\"> to <b>end</b>";
+const CONSENT: &str = "<script>window.__xss=2</script><img src=x onerror=\"window.__xss=3\">I agree.";
+
 /// An experimenter in a real browser: logs in, generates a study from a recipe, opens
 /// it, and sees a participant's result appear in the monitor and the statistics.
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
@@ -389,26 +394,48 @@ async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium() {
     assert_eq!(text("who").await, "lead@example.org");
 
     // Generate a draft from a recipe, then open it.
-    let recipe = json!({"slug": "e2e", "title": "End <b>to</b> end", "models": ["models/bunny.obj"], "views": 1,
+    let recipe = json!({"slug": "e2e", "title": TITLE, "models": ["models/bunny.obj"], "views": 1,
                         "gauges": 3, "label_pairs": 1, "seed": 5, "size": [256, 256], "methods": ["ghosting", "classic"]});
     let area = c.find(Locator::Id("recipe")).await.unwrap();
     area.clear().await.unwrap();
     area.send_keys(&recipe.to_string()).await.unwrap();
     c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
     wait_for_path(&c, "/admin/studies/e2e").await;
-    assert_eq!(
-        text("study-title").await,
-        "End <b>to</b> end",
-        "markup in a title is text"
-    );
+    assert_eq!(text("study-title").await, TITLE, "markup in a title is text");
     assert_eq!(text("status").await, "draft");
     c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
     c.wait().for_element(Locator::Id("close")).await.unwrap();
     assert_eq!(text("status").await, "open");
 
+    // Markup in the consent text and in a panel's participant id stays text.
+    store
+        .update_settings(
+            "e2e",
+            &diaphane::store::StudySettings {
+                consent_text: Some(CONSENT.into()),
+                ..Default::default()
+            },
+        )
+        .await
+        .unwrap();
+
     // A participant takes part (through the page's own API, from the study link).
-    c.goto(&format!("{base}/s/e2e?pid=e2e-participant")).await.unwrap();
+    c.goto(&format!("{base}/s/e2e?pid=%3Csvg%2Fonload%3Dwindow.__xss%3D4%3E"))
+        .await
+        .unwrap();
     wait_for_path(&c, "/s/e2e").await;
+    c.wait().for_element(Locator::Id("consent")).await.unwrap();
+    let page = c
+        .execute(
+            "return {xss: window.__xss === undefined ? null : window.__xss, injected: document.querySelectorAll('img[src=\"x\"], script:not([src]), svg').length, text: document.body.textContent, title: document.querySelector('h1').textContent}",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(page["xss"], Value::Null, "{page}");
+    assert_eq!(page["injected"], 0, "{page}");
+    assert!(page["text"].as_str().unwrap().contains(CONSENT), "{page}");
+    assert_eq!(page["title"], TITLE);
     let token = c
         .find(Locator::Id("app"))
         .await
@@ -472,6 +499,19 @@ async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium() {
         .await
         .unwrap();
     assert_eq!(state, "finished");
+    let monitor = c
+        .execute(
+            "return {xss: window.__xss === undefined ? null : window.__xss, id: document.querySelector('#participant-list tbody td:nth-child(2)').textContent, svg: document.querySelectorAll('main svg').length}",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(monitor["xss"], Value::Null);
+    assert_eq!(
+        monitor["id"], "<svg/onload=window.__xss=4>",
+        "the external id is shown as text"
+    );
+    assert_eq!(monitor["svg"], 0);
     let filled: i64 = c
         .execute(
             "return [...document.querySelectorAll('#fill td.num')].reduce((s, td) => s + Number(td.textContent), 0)",

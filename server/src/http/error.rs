@@ -31,6 +31,9 @@ pub enum ApiError {
     /// Too much to do right now: try again after the given seconds.
     #[error("the server is busy; try again in {0} s")]
     Busy(u32),
+    /// Too many attempts (logins): try again after the given seconds.
+    #[error("too many attempts; try again in {0} s")]
+    TooManyAttempts(u32),
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -71,6 +74,14 @@ impl From<axum::extract::rejection::JsonRejection> for ApiError {
 }
 
 impl ApiError {
+    /// Seconds a client should wait before trying again, where that is the answer.
+    pub fn retry_after(&self) -> Option<u32> {
+        match self {
+            ApiError::Busy(s) | ApiError::TooManyAttempts(s) => Some(*s),
+            _ => None,
+        }
+    }
+
     /// The response status; the server's own failures are logged here.
     pub fn status(&self) -> StatusCode {
         match self {
@@ -82,6 +93,7 @@ impl ApiError {
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::TooManyAttempts(_) => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Internal(m) => {
                 tracing::error!("{m}");
                 StatusCode::INTERNAL_SERVER_ERROR
@@ -94,7 +106,7 @@ impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = self.status();
         let mut response = (status, Json(serde_json::json!({ "error": self.to_string() }))).into_response();
-        if let ApiError::Busy(s) = self {
+        if let Some(s) = self.retry_after() {
             response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
         response

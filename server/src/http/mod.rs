@@ -29,6 +29,16 @@ pub struct Planned {
     pub hash: String,
 }
 
+/// Whether cookies set in answer to this request are `Secure`: always with
+/// `--secure-cookies`, and whenever a proxy says the request came over HTTPS.
+pub fn secure_cookies(state: &AppState, headers: &axum::http::HeaderMap) -> bool {
+    state.options.secure_cookies
+        || headers
+            .get("x-forwarded-proto")
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|v| v.eq_ignore_ascii_case("https"))
+}
+
 /// How the server is deployed.
 #[derive(Clone, Debug, Default)]
 pub struct ServerOptions {
@@ -41,6 +51,13 @@ pub struct AppState {
     pub models: Arc<ModelRoot>,
     pub worker: RenderWorker,
     pub options: ServerOptions,
+    /// Failed logins per address and per client, to slow down password guessing.
+    pub logins: LoginLimiter,
+    /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
+    /// flood of logins waits here instead of filling the blocking pool.
+    pub hashing: tokio::sync::Semaphore,
+    /// CSV downloads at once: each holds a database connection while the client reads.
+    pub exports: Arc<tokio::sync::Semaphore>,
     /// Plans by (study, row, method): every participant of a cell has the same one.
     plans: Mutex<HashMap<(i64, i64, i64), Arc<Vec<Planned>>>>,
 }
@@ -61,8 +78,66 @@ impl AppState {
             models,
             worker,
             options,
+            logins: LoginLimiter::default(),
+            hashing: tokio::sync::Semaphore::new(4),
+            exports: Arc::new(tokio::sync::Semaphore::new(2)),
             plans: Mutex::new(HashMap::new()),
         })
+    }
+}
+
+/// Failed logins in a sliding window, per key (an e-mail address, a client address).
+/// Unknown addresses are counted like known ones, so the limit tells nothing about which
+/// accounts exist. Bounded: beyond [`LoginLimiter::MAX_KEYS`] keys the oldest windows go.
+#[derive(Default)]
+pub struct LoginLimiter {
+    failures: Mutex<HashMap<String, (u32, i64)>>,
+}
+
+impl LoginLimiter {
+    /// Failures allowed per address within the window (per client: ten times as many).
+    pub const MAX_FAILURES: u32 = 5;
+    pub const WINDOW_S: i64 = 15 * 60;
+    pub const MAX_KEYS: usize = 100_000;
+
+    fn limit(key: &str) -> u32 {
+        if key.starts_with("ip:") {
+            Self::MAX_FAILURES * 10
+        } else {
+            Self::MAX_FAILURES
+        }
+    }
+
+    /// Seconds to wait when any key is over its limit at `now`.
+    pub fn blocked(&self, keys: &[String], now: i64) -> Option<u32> {
+        let map = self.failures.lock().expect("login limiter poisoned");
+        keys.iter()
+            .filter_map(|k| map.get(k).map(|&(n, start)| (k, n, start)))
+            .filter(|&(k, n, start)| n >= Self::limit(k) && now - start < Self::WINDOW_S)
+            .map(|(_, _, start)| (Self::WINDOW_S - (now - start)).max(1) as u32)
+            .max()
+    }
+
+    pub fn failed(&self, keys: &[String], now: i64) {
+        let mut map = self.failures.lock().expect("login limiter poisoned");
+        if map.len() >= Self::MAX_KEYS {
+            map.retain(|_, &mut (_, start)| now - start < Self::WINDOW_S);
+            if map.len() >= Self::MAX_KEYS {
+                map.clear();
+            }
+        }
+        for k in keys {
+            let e = map.entry(k.clone()).or_insert((0, now));
+            if now - e.1 >= Self::WINDOW_S {
+                *e = (0, now);
+            }
+            e.0 += 1;
+        }
+    }
+
+    /// A successful login clears its address's failures (not the client's).
+    pub fn succeeded(&self, email_key: &str) {
+        self.failures.lock().expect("login limiter poisoned").remove(email_key);
     }
 }
 
@@ -80,7 +155,30 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/stimuli/{file}", get(participant::stimulus))
         .route("/static/{file}", get(participant::static_file))
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::middleware::map_response(security_headers))
         .with_state(state)
+}
+
+/// The content security policy of every page: scripts, styles, images and requests
+/// from this origin only (no inline script or style, no framing, no plug-ins); stimuli
+/// are shown from `blob:` URLs of fetched PNGs.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self'; style-src 'self'; \
+img-src 'self' blob:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
+
+/// Headers every response carries (OWASP's secure headers): the CSP above, no MIME
+/// sniffing, no framing, no referrer to other sites.
+async fn security_headers(mut r: axum::response::Response) -> axum::response::Response {
+    use axum::http::{HeaderValue, header};
+    let h = r.headers_mut();
+    h.insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(CONTENT_SECURITY_POLICY),
+    );
+    h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    h.insert(header::REFERRER_POLICY, HeaderValue::from_static("same-origin"));
+    h.insert("cross-origin-opener-policy", HeaderValue::from_static("same-origin"));
+    r
 }
 
 /// Serves until SIGTERM or ctrl-c, then stops accepting and lets requests in flight
@@ -88,9 +186,13 @@ pub fn router(state: Arc<AppState>) -> Router {
 pub async fn serve(addr: SocketAddr, state: Arc<AppState>) -> anyhow::Result<()> {
     let listener = tokio::net::TcpListener::bind(addr).await?;
     tracing::info!("serving on http://{}", listener.local_addr()?);
-    axum::serve(listener, router(state))
-        .with_graceful_shutdown(shutdown_signal())
-        .await?;
+    // With the peer's address, for the login limiter.
+    axum::serve(
+        listener,
+        router(state).into_make_service_with_connect_info::<SocketAddr>(),
+    )
+    .with_graceful_shutdown(shutdown_signal())
+    .await?;
     tracing::info!("stopped");
     Ok(())
 }

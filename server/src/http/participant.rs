@@ -109,7 +109,7 @@ pub async fn start(
         && p.study_id == study.id
     {
         return match p.state {
-            ParticipantState::Started => page(&study, &p.token, &name, state.options.secure_cookies),
+            ParticipantState::Started => page(&study, &p.token, &name, super::secure_cookies(&state, &headers)),
             _ => message(
                 StatusCode::GONE,
                 "Thank you",
@@ -124,7 +124,12 @@ pub async fn start(
         now: unix_now(),
     };
     match state.store.join(&slug, &who).await {
-        Ok(joined) => page(&study, &joined.participant().token, &name, state.options.secure_cookies),
+        Ok(joined) => page(
+            &study,
+            &joined.participant().token,
+            &name,
+            super::secure_cookies(&state, &headers),
+        ),
         Err(e) => match ApiError::from(e) {
             ApiError::Gone(m) => message(StatusCode::GONE, "Thank you", &m),
             ApiError::NotFound(m) => message(StatusCode::NOT_FOUND, "Study not available", &m),

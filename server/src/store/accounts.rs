@@ -208,7 +208,18 @@ impl Store {
     /// Gives a role on the study, changes it, or (`None`) takes it away. The last owner
     /// cannot be demoted or removed: a study always has someone who can manage it.
     pub async fn set_role(&self, study_id: i64, experimenter_id: i64, role: Option<Role>) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        // The study's lock first (SQLite: the write lock; Postgres: its row), so that two
+        // owners demoting each other at once cannot both see another owner left.
+        let mut tx = match self.backend {
+            super::Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
+            super::Backend::Postgres => self.pool.begin().await?,
+        };
+        if self.backend == super::Backend::Postgres {
+            sqlx::query("SELECT id FROM studies WHERE id = $1 FOR UPDATE")
+                .bind(study_id)
+                .fetch_optional(&mut *tx)
+                .await?;
+        }
         let current: Option<String> =
             sqlx::query_scalar("SELECT role FROM study_members WHERE study_id = $1 AND experimenter_id = $2")
                 .bind(study_id)

@@ -4,14 +4,14 @@ use std::sync::Arc;
 
 use askama::Template;
 use axum::Extension;
-use axum::extract::{Form, Query, State};
+use axum::extract::{ConnectInfo, Form, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::Response;
 use serde::Deserialize;
 
 use super::{Access, HtmlError, LOGIN_COOKIE, PageResult, SESSION_COOKIE, cookie, html, safe_next, see_other};
 use crate::auth;
-use crate::http::{ApiError, AppState};
+use crate::http::{ApiError, AppState, secure_cookies};
 use crate::store::{Experimenter, unix_now};
 
 #[derive(Template)]
@@ -28,8 +28,8 @@ pub struct NextQuery {
     next: Option<String>,
 }
 
-fn cookie_header(state: &AppState, name: &str, value: &str, path: &str, max_age: i64) -> Option<HeaderValue> {
-    let secure = if state.options.secure_cookies { "; Secure" } else { "" };
+fn cookie_header(secure: bool, name: &str, value: &str, path: &str, max_age: i64) -> Option<HeaderValue> {
+    let secure = if secure { "; Secure" } else { "" };
     HeaderValue::from_str(&format!(
         "{name}={value}; Path={path}; Max-Age={max_age}; HttpOnly; SameSite=Strict{secure}"
     ))
@@ -37,7 +37,7 @@ fn cookie_header(state: &AppState, name: &str, value: &str, path: &str, max_age:
 }
 
 /// The login form, with a fresh double-submit token in a cookie and in the form.
-fn login_form(state: &AppState, status: StatusCode, next: &str, error: Option<&str>, email: &str) -> PageResult {
+fn login_form(secure: bool, status: StatusCode, next: &str, error: Option<&str>, email: &str) -> PageResult {
     let token = auth::new_token();
     let mut r = html(LoginPage {
         csrf: &token,
@@ -46,14 +46,24 @@ fn login_form(state: &AppState, status: StatusCode, next: &str, error: Option<&s
         email,
     })?;
     *r.status_mut() = status;
-    if let Some(v) = cookie_header(state, LOGIN_COOKIE, &token, "/admin/login", 3600) {
+    if let Some(v) = cookie_header(secure, LOGIN_COOKIE, &token, "/admin/login", 3600) {
         r.headers_mut().append(header::SET_COOKIE, v);
     }
     Ok(r)
 }
 
-pub async fn login_page(State(state): State<Arc<AppState>>, Query(q): Query<NextQuery>) -> PageResult {
-    login_form(&state, StatusCode::OK, &safe_next(q.next.as_deref()), None, "")
+pub async fn login_page(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    Query(q): Query<NextQuery>,
+) -> PageResult {
+    login_form(
+        secure_cookies(&state, &headers),
+        StatusCode::OK,
+        &safe_next(q.next.as_deref()),
+        None,
+        "",
+    )
 }
 
 #[derive(Deserialize)]
@@ -64,13 +74,29 @@ pub struct LoginForm {
     next: Option<String>,
 }
 
-pub async fn login(State(state): State<Arc<AppState>>, headers: HeaderMap, Form(f): Form<LoginForm>) -> PageResult {
+pub async fn login(
+    State(state): State<Arc<AppState>>,
+    extensions: axum::http::Extensions,
+    headers: HeaderMap,
+    Form(f): Form<LoginForm>,
+) -> PageResult {
     let next = safe_next(f.next.as_deref());
+    let secure = secure_cookies(&state, &headers);
+    // Rate limits, per address (whether or not it has an account) and per client.
+    let email_key = format!("email:{}", f.email.trim().to_lowercase());
+    let mut keys = vec![email_key.clone()];
+    if let Some(ConnectInfo(peer)) = extensions.get::<ConnectInfo<std::net::SocketAddr>>() {
+        keys.push(format!("ip:{}", peer.ip()));
+    }
+    let now = unix_now();
+    if let Some(wait) = state.logins.blocked(&keys, now) {
+        return Err(HtmlError(ApiError::TooManyAttempts(wait)));
+    }
     // Login CSRF: the form must come from our own login page (its cookie matches).
     let same = cookie(&headers, LOGIN_COOKIE).is_some_and(|c| auth::constant_time_eq(&c, &f.csrf));
     if !same {
         return login_form(
-            &state,
+            secure,
             StatusCode::FORBIDDEN,
             &next,
             Some("The form has expired; please try again."),
@@ -85,18 +111,31 @@ pub async fn login(State(state): State<Arc<AppState>>, headers: HeaderMap, Form(
     let password = f.password;
     // Hashing is CPU work: off the async threads. An unknown address is checked
     // against a dummy hash, so both failures take as long and read the same.
-    let ok = tokio::task::spawn_blocking(move || auth::verify_password(&password, hash.as_deref()))
-        .await
-        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
+    let ok = {
+        let _permit = state
+            .hashing
+            .acquire()
+            .await
+            .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
+        tokio::task::spawn_blocking(move || auth::verify_password(&password, hash.as_deref()))
+            .await
+            .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?
+    };
     let Some(who) = who.filter(|_| ok) else {
+        state.logins.failed(&keys, now);
         return login_form(
-            &state,
+            secure,
             StatusCode::UNAUTHORIZED,
             &next,
             Some("The e-mail address or the password is wrong."),
             &f.email,
         );
     };
+    state.logins.succeeded(&email_key);
+    // A session this browser had before ends: each login starts a fresh one.
+    if let Some(old) = cookie(&headers, SESSION_COOKIE) {
+        state.store.delete_session(&auth::token_hash(&old), now).await?;
+    }
     let token = auth::new_token();
     state
         .store
@@ -109,10 +148,10 @@ pub async fn login(State(state): State<Arc<AppState>>, headers: HeaderMap, Form(
         .await?;
     tracing::info!(experimenter = who.id, "logged in");
     let mut r = see_other(&next);
-    if let Some(v) = cookie_header(&state, SESSION_COOKIE, &token, "/admin", auth::SESSION_SECONDS) {
+    if let Some(v) = cookie_header(secure, SESSION_COOKIE, &token, "/admin", auth::SESSION_SECONDS) {
         r.headers_mut().append(header::SET_COOKIE, v);
     }
-    if let Some(v) = cookie_header(&state, LOGIN_COOKIE, "", "/admin/login", 0) {
+    if let Some(v) = cookie_header(secure, LOGIN_COOKIE, "", "/admin/login", 0) {
         r.headers_mut().append(header::SET_COOKIE, v);
     }
     Ok(r)
@@ -126,7 +165,7 @@ pub async fn logout(State(state): State<Arc<AppState>>, headers: HeaderMap) -> P
             .await?;
     }
     let mut r = see_other("/admin/login");
-    if let Some(v) = cookie_header(&state, SESSION_COOKIE, "", "/admin", 0) {
+    if let Some(v) = cookie_header(secure_cookies(&state, &headers), SESSION_COOKIE, "", "/admin", 0) {
         r.headers_mut().append(header::SET_COOKIE, v);
     }
     Ok(r)
@@ -160,6 +199,11 @@ pub async fn create_account(
     Form(f): Form<NewAccount>,
 ) -> Result<Response, HtmlError> {
     let password = f.password;
+    let _permit = state
+        .hashing
+        .acquire()
+        .await
+        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
     let hash = tokio::task::spawn_blocking(move || auth::hash_password(&password))
         .await
         .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?

@@ -355,7 +355,14 @@ pub fn percent_encode(s: &str) -> String {
 /// Where to go after logging in: only a dashboard path of this site (no open redirect).
 pub fn safe_next(next: Option<&str>) -> String {
     match next {
-        Some(n) if (n == "/admin" || n.starts_with("/admin/")) && !n.contains("//") && !n.contains('\\') => n.into(),
+        // Visible ASCII only: no line breaks for a header, no spaces, nothing encoded oddly.
+        Some(n)
+            if (n == "/admin" || n.starts_with("/admin/"))
+                && !n.contains("//")
+                && n.bytes().all(|b| (0x21..=0x7e).contains(&b) && b != b'\\') =>
+        {
+            n.into()
+        }
         _ => "/admin".into(),
     }
 }
@@ -405,7 +412,7 @@ impl IntoResponse for HtmlError {
         let mut r = (status, Html(html)).into_response();
         r.headers_mut()
             .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
-        if let ApiError::Busy(s) = self.0 {
+        if let Some(s) = self.0.retry_after() {
             r.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
         r

@@ -435,12 +435,20 @@ pub async fn plot(
     Ok(resp)
 }
 
-/// A CSV download, streamed from the database through a bounded channel.
-fn csv_response(state: &AppState, study: &Study, trials: bool) -> Response {
+/// A CSV download, streamed from the database through a bounded channel. At most
+/// `state.exports` run at once (each holds a database connection: the participants'
+/// requests must not wait behind slow downloads); beyond that, 503 with Retry-After.
+fn csv_response(state: &Arc<AppState>, study: &Study, trials: bool) -> Result<Response, HtmlError> {
+    let permit = state
+        .exports
+        .clone()
+        .try_acquire_owned()
+        .map_err(|_| HtmlError(ApiError::Busy(10)))?;
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<axum::body::Bytes, std::io::Error>>(8);
     let store = state.store.clone();
     let slug = study.slug.clone();
     tokio::spawn(async move {
+        let _permit = permit;
         let mut sink = crate::export::ChannelSink(tx.clone());
         let result = if trials {
             store.export_trials_to(&slug, &mut sink).await
@@ -471,13 +479,13 @@ fn csv_response(state: &AppState, study: &Study, trials: bool) -> Response {
         h.insert(header::CONTENT_DISPOSITION, v);
     }
     h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
-    r
+    Ok(r)
 }
 
 pub async fn trials_csv(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
-    Ok(csv_response(&state, a.study()?, true))
+    csv_response(&state, a.study()?, true)
 }
 
 pub async fn participants_csv(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
-    Ok(csv_response(&state, a.study()?, false))
+    csv_response(&state, a.study()?, false)
 }

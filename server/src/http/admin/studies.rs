@@ -100,7 +100,9 @@ async fn create(state: &Arc<AppState>, a: &Access, package: StudyPackage) -> Pag
         .await
         .map_err(|e| {
             let m = format!("{e:#}");
-            if m.contains("exists already") {
+            if e.chain().any(|c| c.is::<sqlx::Error>()) && !m.contains("exists already") {
+                internal(m)
+            } else if m.contains("exists already") {
                 HtmlError(ApiError::Conflict(m))
             } else {
                 invalid(m)
@@ -356,11 +358,13 @@ pub async fn status(
     if !["open", "closed"].contains(&f.status.as_str()) {
         return Err(invalid(format!("a study is opened or closed, not {:?}", f.status)));
     }
+    // The status is checked above and the study exists (the guard found it): what can
+    // still fail is the database.
     state
         .store
         .set_status(&study.slug, &f.status)
         .await
-        .map_err(|e| invalid(format!("{e:#}")))?;
+        .map_err(|e| internal(format!("{e:#}")))?;
     tracing::info!(study = %study.slug, status = %f.status, "study status");
     Ok(see_other(&format!("/admin/studies/{}", study.slug)))
 }
