@@ -73,7 +73,11 @@ pub fn read_package(path: &Path) -> Result<StudyPackage> {
 /// must be the very file the package was made from (blake3), and every scene must pass
 /// the generator's checks again against the geometry
 /// ([`diaphane_generator::verify_package`]), since the ground truth is only true for it
-/// and a hand-edited package could carry answers that are not.
+/// and a hand-edited package could carry answers that are not. Every scene must also be
+/// within what the server renders ([`crate::worker::check_limits`]).
 pub fn verify_against_models(package: &StudyPackage, models: &ModelRoot) -> Result<()> {
+    for s in &package.scenes {
+        crate::worker::check_limits(&s.spec).map_err(|why| anyhow::anyhow!("scene {}: {why}", s.id))?;
+    }
     diaphane_generator::verify_package(package, |file| Ok(models.load(file)?)).map_err(|why| anyhow::anyhow!(why))
 }
