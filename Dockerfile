@@ -6,8 +6,9 @@ COPY . .
 RUN cargo build --release --locked -p diaphane
 
 FROM debian:bookworm-slim
+# curl: the compose file's health check.
 RUN apt-get update \
- && apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1 ca-certificates \
+ && apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1 ca-certificates curl \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /app
 COPY --from=build /src/target/release/diaphane /usr/local/bin/diaphane

@@ -10,8 +10,9 @@ BIN := target/release/diaphane
 #   postgresql-15: server binaries for the store tests' throwaway cluster (initdb, pg_ctl in a
 #   temp dir; no system cluster is started or needed).
 #   chromium + chromium-driver: the browser test drives Debian's Chromium through WebDriver.
-#   python3-pandas: a test loads the exported CSV with pandas' read_csv and checks its dtypes.
-DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver python3-pandas
+#   python3-pandas: a test loads the exported CSV with pandas' read_csv and checks its dtypes;
+#   python3-yaml: a test reads docker-compose.yml (there is no Docker engine to run it).
+DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver python3-pandas python3-yaml
 ADDR ?= 127.0.0.1
 PORT ?= 8080
 DATABASE ?= sqlite://data/diaphane.db

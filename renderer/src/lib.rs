@@ -12,6 +12,7 @@ pub mod composite;
 pub mod effects;
 pub mod error;
 pub mod export;
+pub mod fuzzing;
 pub mod geometry;
 pub mod gpu;
 pub mod labels;

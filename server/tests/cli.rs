@@ -995,3 +995,56 @@ fn analyze_reads_a_trials_csv_into_the_documented_json() {
     let o = diaphane(&["analyze", tmp.path().join("none.csv").to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("none.csv"), "{}", stderr(&o));
 }
+
+/// docker-compose.yml cannot be run here (no Docker engine), so its shape is checked:
+/// Postgres with a volume and a health check, the server waiting for it, the database
+/// URL pointing at it, health checks on the server, and every `diaphane` command the
+/// file runs accepted by the binary's argument parser.
+#[test]
+fn the_compose_file_describes_a_postgres_deployment() {
+    let out = Command::new("/usr/bin/python3")
+        .args([
+            "-c",
+            "import json, sys, yaml; print(json.dumps(yaml.safe_load(open(sys.argv[1]))))",
+            repo().join("docker-compose.yml").to_str().unwrap(),
+        ])
+        .output()
+        .expect("Debian's python3 with python3-yaml (make test installs it)");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let pg = &c["services"]["postgres"];
+    assert!(pg["image"].as_str().unwrap().starts_with("postgres:"));
+    assert!(pg["healthcheck"]["test"].to_string().contains("pg_isready"));
+    let pg_volume = pg["volumes"][0].as_str().unwrap().split(':').next().unwrap();
+    assert!(
+        c["volumes"].get(pg_volume).is_some(),
+        "the data volume {pg_volume} is declared"
+    );
+    let server = &c["services"]["server"];
+    assert_eq!(server["depends_on"]["postgres"]["condition"], "service_healthy");
+    let url = server["environment"]["DATABASE_URL"].as_str().unwrap();
+    assert!(
+        url.starts_with("postgres://diaphane:") && url.ends_with("@postgres:5432/diaphane"),
+        "{url}"
+    );
+    assert!(server["healthcheck"]["test"].to_string().contains("/healthz"));
+    assert_eq!(server["build"], ".");
+    let dockerfile = std::fs::read_to_string(repo().join("Dockerfile")).unwrap();
+    assert!(dockerfile.contains("curl"), "the health check's curl is in the image");
+    for name in ["server", "server-sqlite"] {
+        let command = c["services"][name]["command"][0].as_str().unwrap().to_string();
+        for step in command.split("&&") {
+            let words: Vec<&str> = step.split_whitespace().skip_while(|w| *w == "exec").skip(1).collect();
+            // The same arguments with --help: clap checks every flag before printing help.
+            let mut args = words.clone();
+            args.push("--help");
+            let o = diaphane(&args);
+            assert!(
+                o.status.success(),
+                "{name}: `diaphane {}`: {}",
+                words.join(" "),
+                stderr(&o)
+            );
+        }
+    }
+}

@@ -1,0 +1,99 @@
+//! Mutations of valid inputs for the robustness ("fuzz") tests of every parser — OBJ
+//! files, scene specs, study packages, trial posts, CSV — driven by random numbers that
+//! proptest chooses (and shrinks). Structure-aware enough to get past the first byte:
+//! besides flipping, inserting and deleting bytes it splices in tokens that parsers of
+//! these formats find hard (huge and negative numbers, NaN, deep nesting, quotes, line
+//! breaks, invalid UTF-8).
+
+/// Tokens that have broken parsers of text formats before.
+pub const NASTY: &[&[u8]] = &[
+    b"1e309",
+    b"-1e309",
+    b"NaN",
+    b"inf",
+    b"-0",
+    b"0",
+    b"-1",
+    b"18446744073709551616",
+    b"4294967296",
+    b"9999999999",
+    b"\"\"",
+    b"null",
+    b"[]",
+    b"{}",
+    b"[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[",
+    b"\"\\u0000\"",
+    b"\xff\xfe",
+    b"\r\n",
+    b"\n",
+    b",",
+    b"\"",
+    b"f 1 2 3",
+    b"v 1e38 1e38 1e38",
+    b"f -1 -2 -3",
+    b"f 0 0 0",
+    b"../../etc/passwd",
+    b"/etc/passwd",
+    b"<script>",
+];
+
+/// Applies one mutation per pair of numbers in `choices` to `input`.
+pub fn mutate(input: &[u8], choices: &[(u64, u64)]) -> Vec<u8> {
+    let mut out = input.to_vec();
+    for &(kind, at) in choices {
+        let pos = if out.is_empty() {
+            0
+        } else {
+            (at as usize) % (out.len() + 1)
+        };
+        match kind % 6 {
+            // Flip a byte.
+            0 if !out.is_empty() => {
+                let i = pos.min(out.len() - 1);
+                out[i] ^= 1 << (at % 8);
+            }
+            // Delete a short range.
+            1 if !out.is_empty() => {
+                let end = (pos + 1 + (at as usize >> 8) % 16).min(out.len());
+                out.drain(pos.min(end)..end);
+            }
+            // Duplicate a short range (repetition finds quadratic behaviour).
+            2 if !out.is_empty() => {
+                let start = pos.min(out.len() - 1);
+                let end = (start + 1 + (at as usize >> 8) % 64).min(out.len());
+                let copy = out[start..end].to_vec();
+                out.splice(start..start, copy);
+            }
+            // Splice in a nasty token, replacing what is there.
+            3 => {
+                let token = NASTY[(at as usize >> 8) % NASTY.len()];
+                let end = (pos + (at as usize >> 16) % 8).min(out.len());
+                out.splice(pos..end, token.iter().copied());
+            }
+            // Insert a random byte.
+            4 => out.insert(pos, (at >> 24) as u8),
+            // Truncate.
+            _ => out.truncate(pos),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mutations_stay_within_bounds_and_change_things() {
+        let input = b"v 0 0 0\nf 1 2 3\n";
+        assert_eq!(mutate(input, &[]), input);
+        for kind in 0..6 {
+            for at in [0, 1, 7, 255, 1 << 20, u64::MAX] {
+                let m = mutate(input, &[(kind, at)]);
+                assert!(m.len() <= input.len() + 64, "{kind} {at}");
+            }
+        }
+        assert!(mutate(b"", &[(0, 3), (1, 3), (2, 3), (3, 3), (4, 3), (5, 3)]).len() < 64);
+        assert_ne!(mutate(input, &[(3, 0)]), input);
+    }
+}

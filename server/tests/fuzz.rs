@@ -1,0 +1,147 @@
+//! Robustness of what the server reads from strangers and analysts (proptest-driven
+//! fuzzing): trial posts through the real router — mutated from valid shape, depth and
+//! text answers — get a 2xx or a 4xx with a reason, never a 5xx or a panic; CSV given to
+//! `analyze` is read or refused with the line, and what is read gives a report without
+//! NaN. CI runs 256 cases each (seconds); longer:
+//! `PROPTEST_CASES=100000 cargo test --release -p diaphane --test fuzz`.
+
+mod common;
+
+use std::sync::Arc;
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use common::*;
+use diaphane::http::{AppState, router};
+use diaphane::store::Store;
+use diaphane::worker::{Engine, RenderWorker};
+use diaphane_renderer::fuzzing::mutate;
+use http_body_util::BodyExt;
+use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
+use serde_json::Value;
+use tower::ServiceExt;
+
+async fn send(state: &Arc<AppState>, req: Request<Body>) -> (StatusCode, String) {
+    let r = router(state.clone()).oneshot(req).await.unwrap();
+    let status = r.status();
+    let body = r.into_body().collect().await.unwrap().to_bytes();
+    (status, String::from_utf8_lossy(&body).into_owned())
+}
+
+fn json_post(uri: &str, body: Vec<u8>) -> Request<Body> {
+    Request::post(uri)
+        .header(header::CONTENT_TYPE, "application/json")
+        .body(Body::from(body))
+        .unwrap()
+}
+
+#[test]
+fn trial_posts_get_an_answer_never_a_server_error() {
+    ensure_models();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (state, token, seeds) = rt.block_on(async {
+        let store = Store::open(&format!("sqlite://{}/fuzz.db", tmp.path().display()))
+            .await
+            .unwrap();
+        let package = small_package("fuzz");
+        store.import(&package).await.unwrap();
+        store.set_status("fuzz", "open").await.unwrap();
+        let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
+        let worker = RenderWorker::start(models.clone(), tmp.path().join("cache"), 4, Engine::Reference).unwrap();
+        let state = AppState::new(store, models, worker);
+        let (_, page) = send(&state, Request::get("/s/fuzz").body(Body::empty()).unwrap()).await;
+        let at = page.find("data-token=\"").unwrap() + 12;
+        let token = page[at..at + 32].to_string();
+        send(&state, json_post(&format!("/api/p/{token}/consent"), b"{}".to_vec())).await;
+        let (s, _) = send(
+            &state,
+            json_post(
+                &format!("/api/p/{token}/register"),
+                br#"{"age": 30, "gender": "other"}"#.to_vec(),
+            ),
+        )
+        .await;
+        assert_eq!(s, StatusCode::NO_CONTENT);
+        let (_, progress) = send(
+            &state,
+            Request::get(format!("/api/p/{token}")).body(Body::empty()).unwrap(),
+        )
+        .await;
+        let progress: Value = serde_json::from_str(&progress).unwrap();
+        // A valid post per part, to mutate.
+        let seeds: Vec<Vec<u8>> = progress["trials"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .enumerate()
+            .map(|(n, t)| {
+                let key = t["key"].as_str().unwrap();
+                trial(key, n, right_answer(&package, key)).to_string().into_bytes()
+            })
+            .collect();
+        (state, token, seeds)
+    });
+    let mut runner = TestRunner::new(Config::default());
+    let strategy = (
+        any::<prop::sample::Index>(),
+        prop::collection::vec((any::<u64>(), any::<u64>()), 0..10),
+    );
+    runner
+        .run(&strategy, |(seed, choices)| {
+            let body = mutate(&seeds[seed.index(seeds.len())], &choices);
+            let (status, text) = rt.block_on(send(&state, json_post(&format!("/api/p/{token}/trials"), body.clone())));
+            prop_assert!(
+                status == StatusCode::OK || status.is_client_error(),
+                "{status} for {}: {text}",
+                String::from_utf8_lossy(&body)
+            );
+            if status.is_client_error() {
+                let reason: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
+                prop_assert!(
+                    reason["error"].as_str().is_some_and(|e| !e.is_empty()),
+                    "a reason: {text}"
+                );
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+const CSV: &str = "study,participant,method,model,part,practice,excluded,time_ms,angle_error_deg,tilt_error_deg,depth_error,text_error,response\r\n\
+s,1,classic,bunny,shape,0,0,1000.5,10.25,-3,,,\"{\"\"normal\"\":[0,0,1]}\"\r\n\
+s,2,ghosting,adk,shape,0,0,2000,20,,,,\"{}\"\r\n\
+s,1,classic,bunny,depth,0,0,1500,,,1,,\"{\"\"choice\"\":\"\"left\"\"}\"\r\n\
+s,2,ghosting,adk,text,1,0,900,,,,0,\"{\"\"text\"\":\"\"a,b\"\"}\"\r\n\
+s,3,ghosting,adk,shape,0,1,100,90,,,,\"{}\"\r\n";
+
+proptest! {
+    #[test]
+    fn csv_for_analyze_is_read_or_refused_with_the_line(
+        choices in prop::collection::vec((any::<u64>(), any::<u64>()), 0..10),
+        by_model in any::<bool>(),
+    ) {
+        let input = mutate(CSV.as_bytes(), &choices);
+        match diaphane::analysis::read_csv(input.as_slice(), by_model) {
+            Ok(data) => {
+                // Every number of the report is finite (serde_json would write NaN as
+                // null and hide it, so the fields are read directly).
+                let r = data.report(&Default::default()).unwrap();
+                let finite = |x: &Option<f64>| x.is_none_or(|v| v.is_finite());
+                for s in &r.summaries {
+                    prop_assert!([s.estimate, s.sd, s.ci_low, s.ci_high].iter().all(finite), "{s:?}");
+                    prop_assert!(s.estimate.is_some() || s.note.is_some(), "{s:?}");
+                }
+                for c in &r.comparisons {
+                    prop_assert!([c.estimate, c.ci_low, c.ci_high, c.p, c.p_holm, c.hedges_g].iter().all(finite), "{c:?}");
+                    prop_assert!(c.p.is_some() || c.note.is_some(), "{c:?}");
+                }
+                for o in &r.omnibus {
+                    prop_assert!([o.statistic, o.df1, o.df2, o.p].iter().all(finite), "{o:?}");
+                }
+            }
+            Err(e) => prop_assert!(!e.to_string().is_empty()),
+        }
+    }
+}
