@@ -251,19 +251,18 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, engine: &Engine, 
         let rendered = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             check_limits(&spec).and_then(|()| render_png(&spec, models, gpu.as_ref()))
         }));
-        let result = match rendered {
-            Ok(r) => r,
-            Err(_) => {
-                if gpu.is_some() {
-                    match make_gpu(engine) {
-                        Ok(g) => gpu = g,
-                        Err(e) => tracing::error!("making the GPU renderer again after a panic: {e}"),
-                    }
-                }
-                Err("the renderer panicked on this scene".into())
+        let panicked = rendered.is_err();
+        // After a panic or a lost device (the adapter reset or went away), the next
+        // render gets a new device; this one fails with the reason.
+        if (panicked || gpu.as_ref().is_some_and(GpuRenderer::is_lost)) && gpu.is_some() {
+            match make_gpu(engine) {
+                Ok(g) => gpu = g,
+                Err(e) => tracing::error!("making the GPU renderer again: {e}"),
             }
         }
-        .and_then(|png| write_atomically(&shared.cached_path(&hash), &png).map(|()| png));
+        let result = rendered
+            .unwrap_or_else(|_| Err("the renderer panicked on this scene".into()))
+            .and_then(|png| write_atomically(&shared.cached_path(&hash), &png).map(|()| png));
         if result.is_ok() {
             shared.renders.fetch_add(1, Ordering::Relaxed);
         }

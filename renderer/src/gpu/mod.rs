@@ -366,6 +366,12 @@ impl GpuRenderer {
         })
     }
 
+    /// Whether the device was lost (driver reset, GPU removed): every render fails from
+    /// then on, and the owner should make a new renderer.
+    pub fn is_lost(&self) -> bool {
+        self.lost.load(Ordering::SeqCst)
+    }
+
     pub fn adapter(&self) -> &AdapterSummary {
         &self.adapter
     }

@@ -46,6 +46,8 @@ impl From<StoreError> for ApiError {
             StoreError::Finished(m) => ApiError::Gone(m),
             StoreError::Invalid(m) => ApiError::Invalid(m),
             StoreError::Conflict(m) => ApiError::Conflict(m),
+            // Every connection busy for the pool's whole timeout: overloaded, not broken.
+            StoreError::Database(sqlx::Error::PoolTimedOut) => ApiError::Busy(5),
             e @ (StoreError::Corrupt(_) | StoreError::Database(_)) => ApiError::Internal(e.to_string()),
         }
     }

@@ -56,6 +56,8 @@ pub struct AppState {
     /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
     /// flood of logins waits here instead of filling the blocking pool.
     pub hashing: tokio::sync::Semaphore,
+    /// Logins waiting for `hashing` (bounded too: beyond it, 503 + Retry-After).
+    pub hashing_queue: tokio::sync::Semaphore,
     /// CSV downloads at once: each holds a database connection while the client reads.
     pub exports: Arc<tokio::sync::Semaphore>,
     /// Plans by (study, row, method): every participant of a cell has the same one.
@@ -80,6 +82,7 @@ impl AppState {
             options,
             logins: LoginLimiter::default(),
             hashing: tokio::sync::Semaphore::new(4),
+            hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),
             plans: Mutex::new(HashMap::new()),
         })

@@ -66,6 +66,19 @@ pub async fn login_page(
     )
 }
 
+/// A turn at Argon2: at most 4 at once, at most 64 waiting (then 503 + Retry-After).
+async fn hashing_permit(state: &AppState) -> Result<tokio::sync::SemaphorePermit<'_>, HtmlError> {
+    let _place = state
+        .hashing_queue
+        .try_acquire()
+        .map_err(|_| HtmlError(ApiError::Busy(2)))?;
+    state
+        .hashing
+        .acquire()
+        .await
+        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))
+}
+
 #[derive(Deserialize)]
 pub struct LoginForm {
     email: String,
@@ -112,11 +125,7 @@ pub async fn login(
     // Hashing is CPU work: off the async threads. An unknown address is checked
     // against a dummy hash, so both failures take as long and read the same.
     let ok = {
-        let _permit = state
-            .hashing
-            .acquire()
-            .await
-            .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
+        let _permit = hashing_permit(&state).await?;
         tokio::task::spawn_blocking(move || auth::verify_password(&password, hash.as_deref()))
             .await
             .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?
@@ -199,11 +208,7 @@ pub async fn create_account(
     Form(f): Form<NewAccount>,
 ) -> Result<Response, HtmlError> {
     let password = f.password;
-    let _permit = state
-        .hashing
-        .acquire()
-        .await
-        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
+    let _permit = hashing_permit(&state).await?;
     let hash = tokio::task::spawn_blocking(move || auth::hash_password(&password))
         .await
         .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?
