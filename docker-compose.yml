@@ -2,7 +2,7 @@
 # Mesa's lavapipe, or on a GPU passed into the container).
 #
 #   POSTGRES_PASSWORD=… docker compose up -d server      Postgres + the server on :8080
-#   docker compose exec server sh -c 'printf "%s\n" "$PW" | diaphane admin create --email you@example.org --password-stdin'
+#   printf '%s\n' "$PASSWORD" | docker compose exec -T server diaphane admin create --email you@example.org --password-stdin
 #   docker compose --profile sqlite up server-sqlite     the same on SQLite, no Postgres
 #   docker compose run --rm gallery                      the effect gallery into ./out/gallery
 #

@@ -5,10 +5,10 @@
 //! `PROPTEST_CASES=100000 cargo test --release -p diaphane-generator --test fuzz`.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use diaphane_generator::{Recipe, StudyPackage};
-use diaphane_renderer::fuzzing::mutate;
+use diaphane_renderer::fuzzing::{mutate, within};
 use proptest::prelude::*;
 
 fn demo(file: &str) -> Vec<u8> {
@@ -24,19 +24,23 @@ proptest! {
     #[test]
     fn packages_never_panic(choices in prop::collection::vec((any::<u64>(), any::<u64>()), 1..8)) {
         let input = mutate(&demo("study.json"), &choices);
-        let start = Instant::now();
-        match StudyPackage::from_json(&String::from_utf8_lossy(&input)) {
+        let text = String::from_utf8_lossy(&input).into_owned();
+        let parsed = within(Duration::from_secs(10), move || StudyPackage::from_json(&text));
+        prop_assert!(parsed.is_some(), "the package parser hung");
+        match parsed.unwrap() {
             // A mutation that still parses is a package that passes its own checks.
             Ok(p) => prop_assert!(p.check().is_ok()),
             Err(e) => prop_assert!(!e.to_string().is_empty()),
         }
-        prop_assert!(start.elapsed() < Duration::from_secs(5));
     }
 
     #[test]
     fn recipes_never_panic(choices in prop::collection::vec((any::<u64>(), any::<u64>()), 0..12)) {
         let input = mutate(&demo("recipe.json"), &choices);
-        match Recipe::from_json(&String::from_utf8_lossy(&input)) {
+        let text = String::from_utf8_lossy(&input).into_owned();
+        let parsed = within(Duration::from_secs(10), move || Recipe::from_json(&text));
+        prop_assert!(parsed.is_some(), "the recipe parser hung");
+        match parsed.unwrap() {
             Ok(r) => prop_assert!(r.validate().is_ok()),
             Err(e) => prop_assert!(!e.to_string().is_empty()),
         }

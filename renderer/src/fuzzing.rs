@@ -37,6 +37,17 @@ pub const NASTY: &[&[u8]] = &[
     b"<script>",
 ];
 
+/// Runs `f` on its own thread and waits at most `limit` for it: `None` is a hang (the
+/// thread is left behind; the test fails on it). A check after the call returns could
+/// never see a hang.
+pub fn within<T: Send + 'static>(limit: std::time::Duration, f: impl FnOnce() -> T + Send + 'static) -> Option<T> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(limit).ok()
+}
+
 /// Applies one mutation per pair of numbers in `choices` to `input`.
 pub fn mutate(input: &[u8], choices: &[(u64, u64)]) -> Vec<u8> {
     let mut out = input.to_vec();
@@ -95,5 +106,13 @@ mod tests {
         }
         assert!(mutate(b"", &[(0, 3), (1, 3), (2, 3), (3, 3), (4, 3), (5, 3)]).len() < 64);
         assert_ne!(mutate(input, &[(3, 0)]), input);
+        assert_eq!(within(std::time::Duration::from_secs(5), || 7), Some(7));
+        assert_eq!(
+            within(std::time::Duration::from_millis(10), || std::thread::sleep(
+                std::time::Duration::from_secs(1)
+            )),
+            None,
+            "a hang is seen"
+        );
     }
 }

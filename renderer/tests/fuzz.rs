@@ -5,10 +5,10 @@
 //! `PROPTEST_CASES=100000 cargo test --release -p diaphane-renderer --test fuzz`.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use diaphane_renderer::SceneSpec;
-use diaphane_renderer::fuzzing::mutate;
+use diaphane_renderer::fuzzing::{mutate, within};
 use diaphane_renderer::geometry::load_obj_bytes;
 use proptest::prelude::*;
 
@@ -27,8 +27,8 @@ fn files(dir: &str, ext: &str) -> Vec<Vec<u8>> {
     v.iter().map(|p| std::fs::read(p).unwrap()).collect()
 }
 
-/// A case must finish quickly: a parser that slows down on some input is a hang waiting
-/// to happen (generous, for debug builds on two cores).
+/// A case must finish within this (generous, for debug builds on two cores): a parser
+/// that stalls on some input fails the case (`within` watches from another thread).
 const PER_CASE: Duration = Duration::from_secs(5);
 
 proptest! {
@@ -41,8 +41,9 @@ proptest! {
     ) {
         let seeds = files("tests/fixtures", "obj");
         let input = if use_random { random } else { mutate(&seeds[seed.index(seeds.len())], &choices) };
-        let start = Instant::now();
-        match load_obj_bytes(&input, Path::new("fuzz.obj")) {
+        let loaded = within(PER_CASE, move || load_obj_bytes(&input, Path::new("fuzz.obj")));
+        prop_assert!(loaded.is_some(), "the loader hung");
+        match loaded.unwrap() {
             Ok(model) => {
                 // What loads is usable: finite bounds, unit normals.
                 if let Some(b) = model.bounds() {
@@ -57,7 +58,6 @@ proptest! {
             }
             Err(e) => prop_assert!(!e.to_string().is_empty()),
         }
-        prop_assert!(start.elapsed() < PER_CASE, "{:?}", start.elapsed());
     }
 
     #[test]
@@ -67,9 +67,11 @@ proptest! {
     ) {
         let seeds = files("examples/scenes", "json");
         let input = mutate(&seeds[seed.index(seeds.len())], &choices);
-        let start = Instant::now();
-        let text = String::from_utf8_lossy(&input);
-        match SceneSpec::from_json(&text) {
+        // The API takes text: invalid UTF-8 is the caller's to refuse (lossily replaced).
+        let text = String::from_utf8_lossy(&input).into_owned();
+        let parsed = within(PER_CASE, move || SceneSpec::from_json(&text));
+        prop_assert!(parsed.is_some(), "the parser hung");
+        match parsed.unwrap() {
             // What parses is valid and survives a round trip.
             Ok(spec) => {
                 let again = SceneSpec::from_json(&serde_json::to_string(&spec).unwrap());
@@ -77,6 +79,5 @@ proptest! {
             }
             Err(e) => prop_assert!(!e.to_string().is_empty()),
         }
-        prop_assert!(start.elapsed() < PER_CASE);
     }
 }

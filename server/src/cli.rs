@@ -93,6 +93,10 @@ enum Command {
         /// behind a proxy), so that browsers never send a session in clear text.
         #[arg(long, env = "DIAPHANE_SECURE_COOKIES")]
         secure_cookies: bool,
+        /// Behind one reverse proxy: take the client's address (for the login limits)
+        /// from the last X-Forwarded-For entry it appends.
+        #[arg(long, env = "DIAPHANE_TRUST_FORWARDED_FOR")]
+        trust_forwarded_for: bool,
     },
     /// Experimenters' dashboard accounts.
     Admin {
@@ -414,6 +418,31 @@ enum BenchCommand {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// What a layer budget costs in accuracy and saves in time: every budget from 1 to
+    /// each scene's depth complexity against the complete render (CSV, markdown, SVG).
+    Accuracy {
+        /// Scene files or directories of them.
+        #[arg(long, value_delimiter = ',', default_value = "examples/scenes")]
+        scenes: Vec<PathBuf>,
+        /// Methods to render each scene in (default: the scene's own).
+        #[arg(long, value_delimiter = ',')]
+        methods: Vec<String>,
+        /// Render every scene at this side instead of its own size.
+        #[arg(long)]
+        size: Option<u32>,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Time to compute the dashboard's statistics for N synthetic trials (and to read
+    /// them from trials.csv, as `analyze` does).
+    Analysis {
+        #[arg(long, default_value_t = 1_000_000)]
+        trials: usize,
+    },
     /// PNG encoder settings on existing images: time and size.
     Png {
         files: Vec<PathBuf>,
@@ -606,6 +635,43 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 Ok(())
             }
+            BenchCommand::Accuracy {
+                scenes,
+                methods,
+                size,
+                repeat,
+                model_root,
+                out,
+            } => {
+                let methods: Vec<diaphane_renderer::spec::Method> = methods
+                    .iter()
+                    .map(|m| {
+                        diaphane_renderer::spec::Method::ALL
+                            .into_iter()
+                            .find(|x| x.name() == m)
+                            .with_context(|| format!("no method {m:?} (labels-over, classic, ghosting, opaque)"))
+                    })
+                    .collect::<Result<_>>()?;
+                let files = crate::accuracy::scene_files(&scenes)?;
+                let gpu = gpu_renderer()?;
+                let root = ModelRoot::new(&model_root);
+                let (cases, summaries) =
+                    crate::accuracy::bench_accuracy(&Engine::Gpu(&gpu), &root, &files, &methods, size, repeat)?;
+                let adapter = gpu.adapter().label();
+                crate::accuracy::write(&out, &cases, &summaries, &adapter)?;
+                println!("{}", crate::accuracy::markdown(&summaries, &adapter));
+                println!(
+                    "Machine: {} logical CPUs. {} cases → {}",
+                    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+                    cases.len(),
+                    out.display()
+                );
+                Ok(())
+            }
+            BenchCommand::Analysis { trials } => {
+                println!("{}", crate::analysis::bench(trials)?);
+                Ok(())
+            }
             BenchCommand::Png { files, repeat } => {
                 if files.is_empty() {
                     bail!("name one or more PNG files");
@@ -726,6 +792,7 @@ fn run(cli: Cli) -> Result<()> {
             queue,
             reference,
             secure_cookies,
+            trust_forwarded_for,
         } => {
             let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
             runtime.block_on(async {
@@ -741,7 +808,10 @@ fn run(cli: Cli) -> Result<()> {
                     store.clone(),
                     models,
                     worker,
-                    crate::http::ServerOptions { secure_cookies },
+                    crate::http::ServerOptions {
+                        secure_cookies,
+                        trust_forwarded_for,
+                    },
                 );
                 let result = crate::http::serve(addr, state).await;
                 store.close().await;

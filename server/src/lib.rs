@@ -1,6 +1,7 @@
 //! Diaphane's application crate: the `diaphane` command line, and (as the platform
 //! grows) the study server. The binary in `main.rs` only calls [`cli::main`].
 
+pub mod accuracy;
 pub mod analysis;
 pub mod auth;
 pub mod bench;

@@ -304,6 +304,110 @@ pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[Trade
     out
 }
 
+/// Curves of positive values on a logarithmic y axis against a linear x axis from 0
+/// (the accuracy/time report: error against time per scene), with an optional dashed
+/// horizontal line (a threshold).
+pub fn line_chart(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+    threshold: Option<f64>,
+) -> String {
+    let points = || {
+        series
+            .iter()
+            .flat_map(|(_, p)| p.iter())
+            .filter(|(x, y)| x.is_finite() && *y > 0.0 && y.is_finite())
+    };
+    let xaxis = Axis::new(points().map(|p| p.0), true, false);
+    let logs: Vec<f64> = points().map(|p| p.1.log10()).chain(threshold.map(f64::log10)).collect();
+    let (lo, hi) = logs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+    let (lo, hi) = if lo.is_finite() {
+        (lo.floor(), hi.ceil().max(lo.floor() + 1.0))
+    } else {
+        (0.0, 1.0)
+    };
+    let (x0, x1, y0, y1) = (LEFT, W - RIGHT, H - BOTTOM, TOP);
+    let ymap = |v: f64| y0 + (v.log10() - lo) / (hi - lo) * (y1 - y0);
+    let mut out = String::new();
+    open_svg(&mut out, title);
+    for e in (lo as i32)..=(hi as i32) {
+        let y = y0 + (f64::from(e) - lo) / (hi - lo) * (y1 - y0);
+        let _ = write!(
+            out,
+            r##"<line x1="{x0}" x2="{x1}" y1="{y:.2}" y2="{y:.2}" stroke="#ddd"/><text x="{tx}" y="{ty:.2}" text-anchor="end">{l}</text>"##,
+            tx = x0 - 6.0,
+            ty = y + 4.0,
+            l = escape(&format!("{}", 10f64.powi(e)))
+        );
+    }
+    let _ = write!(
+        out,
+        r##"<line x1="{x0}" x2="{x0}" y1="{y0}" y2="{y1}" stroke="#333"/><text transform="translate(18 {cy}) rotate(-90)" text-anchor="middle">{l}</text>"##,
+        cy = (y0 + y1) / 2.0,
+        l = escape(y_label)
+    );
+    let step = xaxis.step();
+    for t in &xaxis.ticks {
+        let x = xaxis.map(*t, x0, x1);
+        let _ = write!(
+            out,
+            r##"<text x="{x:.2}" y="{ty}" text-anchor="middle">{l}</text>"##,
+            ty = y0 + 16.0,
+            l = tick_label(*t, step)
+        );
+    }
+    let _ = write!(
+        out,
+        r##"<line x1="{x0}" x2="{x1}" y1="{y0}" y2="{y0}" stroke="#333"/><text x="{cx}" y="{ty}" text-anchor="middle">{l}</text>"##,
+        cx = (x0 + x1) / 2.0,
+        ty = y0 + 40.0,
+        l = escape(x_label)
+    );
+    if let Some(t) = threshold {
+        let y = ymap(t);
+        let _ = write!(
+            out,
+            r##"<line class="threshold" x1="{x0}" x2="{x1}" y1="{y:.2}" y2="{y:.2}" stroke="#a11" stroke-dasharray="6 4"/>"##
+        );
+    }
+    const COLOURS: [&str; 8] = [
+        "#1f5fa8", "#c4411c", "#2e8b3e", "#7a3fa0", "#b8860b", "#444", "#0a8a8a", "#b03060",
+    ];
+    for (i, (label, pts)) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        let mut pts: Vec<&(f64, f64)> = pts
+            .iter()
+            .filter(|(x, y)| x.is_finite() && *y > 0.0 && y.is_finite())
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let path: Vec<String> = pts
+            .iter()
+            .map(|(x, y)| format!("{:.2},{:.2}", xaxis.map(*x, x0, x1), ymap(*y)))
+            .collect();
+        let _ = write!(
+            out,
+            r#"<polyline class="series" data-label="{l}" fill="none" stroke="{colour}" stroke-width="2" points="{p}"/>"#,
+            l = escape(label),
+            p = path.join(" ")
+        );
+        if let Some(last) = pts.last() {
+            let _ = write!(
+                out,
+                r#"<text x="{:.2}" y="{:.2}" fill="{colour}" font-size="10">{}</text>"#,
+                xaxis.map(last.0, x0, x1) + 4.0,
+                ymap(last.1) - 4.0,
+                escape(label)
+            );
+        }
+    }
+    out.push_str("</svg>");
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -403,5 +507,43 @@ mod tests {
             1
         );
         assert!(tradeoff_chart("x", "y", "z", &[], false).contains("no data"));
+    }
+
+    #[test]
+    fn line_charts_put_lower_errors_lower() {
+        let svg = line_chart(
+            "e",
+            "ms",
+            "error",
+            &[
+                ("a<b".into(), vec![(1.0, 10.0), (4.0, 0.1), (2.0, 1.0)]),
+                ("empty".into(), vec![]),
+            ],
+            Some(1.0),
+        );
+        let doc = roxmltree::Document::parse(&svg).expect("well-formed SVG");
+        let line = doc
+            .descendants()
+            .find(|n| n.attribute("class") == Some("series"))
+            .unwrap();
+        let ys: Vec<f64> = line
+            .attribute("points")
+            .unwrap()
+            .split(' ')
+            .map(|p| p.split(',').nth(1).unwrap().parse().unwrap())
+            .collect();
+        // Sorted by time; error falls, so y (downwards) grows, a decade per equal step.
+        assert!(ys[0] < ys[1] && ys[1] < ys[2], "{ys:?}");
+        assert!(((ys[1] - ys[0]) - (ys[2] - ys[1])).abs() < 0.01);
+        let t = doc
+            .descendants()
+            .find(|n| n.attribute("class") == Some("threshold"))
+            .unwrap();
+        assert!(
+            (t.attribute("y1").unwrap().parse::<f64>().unwrap() - ys[1]).abs() < 0.01,
+            "the 1.0 line"
+        );
+        assert!(!svg.contains("a<b"));
+        assert!(line_chart("x", "y", "z", &[], None).ends_with("</svg>"));
     }
 }

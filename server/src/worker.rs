@@ -25,10 +25,20 @@ pub enum StimulusError {
 
 type Waiters = Vec<oneshot::Sender<Result<Arc<Vec<u8>>, StimulusError>>>;
 
+/// What a measurement of layer budgets gives (`crate::accuracy`).
+pub type Measured = (Vec<crate::accuracy::AccuracyCase>, crate::accuracy::AccuracySummary);
+
 enum Job {
     Render {
         hash: String,
         spec: Box<SceneSpec>,
+    },
+    /// Every layer budget of a stimulus against its complete render (the dashboard's
+    /// accuracy/time preview), on the worker's own renderer.
+    Measure {
+        hash: String,
+        spec: Box<SceneSpec>,
+        reply: oneshot::Sender<Result<Arc<Measured>, StimulusError>>,
     },
     /// Ends the thread as if it had died (tests of the restart).
     Exit,
@@ -61,6 +71,10 @@ pub fn check_limits(spec: &SceneSpec) -> Result<(), String> {
 /// What the worker threads share with the requests.
 struct Shared {
     inflight: Mutex<HashMap<String, Waiters>>,
+    /// Budget measurements by stimulus hash (they do not change either).
+    measured: Mutex<HashMap<String, Arc<Measured>>>,
+    /// Stimuli that failed lately, with why (see `recent_failure`).
+    failed: Mutex<HashMap<String, (std::time::Instant, String)>>,
     cache_dir: PathBuf,
     renders: AtomicU64,
     restarts: AtomicU64,
@@ -99,6 +113,8 @@ impl RenderWorker {
         std::fs::create_dir_all(&cache_dir)?;
         let shared = Arc::new(Shared {
             inflight: Mutex::new(HashMap::new()),
+            measured: Mutex::new(HashMap::new()),
+            failed: Mutex::new(HashMap::new()),
             cache_dir,
             renders: AtomicU64::new(0),
             restarts: AtomicU64::new(0),
@@ -124,18 +140,53 @@ impl RenderWorker {
         let _ = self.jobs.lock().expect("jobs poisoned").send(Job::Exit);
     }
 
-    /// Queues a job; a dead thread is started again once and the job queued there.
-    fn enqueue(&self, job: Job) -> Result<(), StimulusError> {
+    /// Every layer budget of the stimulus `hash` against its complete render, with the
+    /// time of each (measured once per stimulus, then remembered).
+    pub async fn measure(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Measured>, StimulusError> {
+        if let Some(m) = self.shared.measured.lock().expect("measured poisoned").get(hash) {
+            return Ok(m.clone());
+        }
+        let (tx, rx) = oneshot::channel();
+        self.enqueue(Job::Measure {
+            hash: hash.to_string(),
+            spec: Box::new(spec.clone()),
+            reply: tx,
+        })
+        .await?;
+        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
+            Err(_) => Err(StimulusError::Failed("the measurement took too long".into())),
+        }
+    }
+
+    /// Queues a job. A dead thread is started again (off the async threads, with no lock
+    /// held while the new renderer is made) and the job queued there.
+    async fn enqueue(&self, job: Job) -> Result<(), StimulusError> {
+        let job = match self.jobs.lock().expect("jobs poisoned").try_send(job) {
+            Ok(()) => return Ok(()),
+            Err(TrySendError::Full(_)) => return Err(StimulusError::Busy),
+            Err(TrySendError::Disconnected(job)) => job,
+        };
+        tracing::error!("the render worker had stopped; starting it again");
+        let (shared, models, engine, queue) = (
+            self.shared.clone(),
+            self.models.clone(),
+            self.engine.clone(),
+            self.queue,
+        );
+        let fresh = tokio::task::spawn_blocking(move || spawn_thread(&shared, &models, &engine, queue))
+            .await
+            .map_err(|e| StimulusError::Failed(format!("starting the render worker: {e}")))?
+            .map_err(|e| StimulusError::Failed(format!("the render worker could not start again: {e}")))?;
         let mut jobs = self.jobs.lock().expect("jobs poisoned");
         match jobs.try_send(job) {
+            // Another request started it meanwhile: that one stays, ours ends with `fresh`.
             Ok(()) => Ok(()),
             Err(TrySendError::Full(_)) => Err(StimulusError::Busy),
             Err(TrySendError::Disconnected(job)) => {
-                tracing::error!("the render worker had stopped; starting it again");
-                let fresh = spawn_thread(&self.shared, &self.models, &self.engine, self.queue)
-                    .map_err(|e| StimulusError::Failed(format!("the render worker could not start again: {e}")))?;
-                self.shared.restarts.fetch_add(1, Ordering::Relaxed);
                 *jobs = fresh;
+                self.shared.restarts.fetch_add(1, Ordering::Relaxed);
                 jobs.try_send(job).map_err(|_| StimulusError::Busy)
             }
         }
@@ -153,44 +204,119 @@ impl RenderWorker {
 
     /// The PNG of the stimulus `hash` (rendered from `spec` if it is not cached yet).
     pub async fn get(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Vec<u8>>, StimulusError> {
+        if let Some(why) = self.shared.recent_failure(hash) {
+            return Err(StimulusError::Failed(why));
+        }
         let path = self.cached_path(hash);
-        if let Ok(bytes) = tokio::fs::read(&path).await {
+        if let Some(bytes) = read_png(&path).await {
             return Ok(Arc::new(bytes));
         }
         let (tx, rx) = oneshot::channel();
+        enum Next {
+            Disk,
+            Wait,
+            Enqueue,
+        }
         // Decide under the lock, act after it (no guard may live across an await).
-        let on_disk = {
+        let next = {
             let mut inflight = self.shared.inflight.lock().expect("inflight map poisoned");
             // The worker writes the file before it takes the waiters out of the map: a
             // render that finished since the read above is on disk now.
             if !inflight.contains_key(hash) && path.exists() {
-                true
+                Next::Disk
             } else if let Some(waiters) = inflight.get_mut(hash) {
                 waiters.push(tx);
-                false
+                Next::Wait
             } else {
-                self.enqueue(Job::Render {
-                    hash: hash.to_string(),
-                    spec: Box::new(spec.clone()),
-                })?;
                 inflight.insert(hash.to_string(), vec![tx]);
-                false
+                Next::Enqueue
             }
         };
-        if on_disk {
-            return tokio::fs::read(&path)
-                .await
-                .map(Arc::new)
-                .map_err(|e| StimulusError::Failed(format!("reading {}: {e}", path.display())));
+        match next {
+            Next::Disk => {
+                return read_png(&path)
+                    .await
+                    .map(Arc::new)
+                    .ok_or_else(|| StimulusError::Failed(format!("reading {}", path.display())));
+            }
+            Next::Wait => {}
+            Next::Enqueue => {
+                let job = Job::Render {
+                    hash: hash.to_string(),
+                    spec: Box::new(spec.clone()),
+                };
+                if let Err(e) = self.enqueue(job).await {
+                    // Everyone who joined this request in the meantime hears the same.
+                    let waiters = self.shared.inflight.lock().expect("inflight map poisoned").remove(hash);
+                    for w in waiters.unwrap_or_default() {
+                        let _ = w.send(Err(e.clone()));
+                    }
+                }
+            }
         }
-        rx.await
-            .unwrap_or_else(|_| Err(StimulusError::Failed("the render worker dropped the job".into())))
+        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
+            Err(_) => Err(StimulusError::Failed("the render took too long".into())),
+        }
     }
 }
 
 impl Shared {
     fn cached_path(&self, hash: &str) -> PathBuf {
         self.cache_dir.join(format!("{hash}.png"))
+    }
+
+    /// Why this stimulus failed, if it did within [`FAILURE_MEMORY`]: a broken scene is
+    /// not rendered again for every retry of every participant.
+    fn recent_failure(&self, hash: &str) -> Option<String> {
+        let failed = self.failed.lock().expect("failed map poisoned");
+        failed
+            .get(hash)
+            .filter(|(when, _)| when.elapsed() < FAILURE_MEMORY)
+            .map(|(_, why)| why.clone())
+    }
+
+    /// Fails every request still waiting (the thread is stopping).
+    fn fail_pending(&self, why: &str) {
+        let pending: Vec<Waiters> = match self.inflight.lock() {
+            Ok(mut m) => m.drain().map(|(_, w)| w).collect(),
+            Err(poisoned) => poisoned.into_inner().drain().map(|(_, w)| w).collect(),
+        };
+        for w in pending.into_iter().flatten() {
+            let _ = w.send(Err(StimulusError::Failed(why.into())));
+        }
+    }
+}
+
+/// How long a request waits for its render or measurement before it gives up.
+pub const JOB_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(300);
+/// How long a failed stimulus is answered from memory before it is tried again.
+pub const FAILURE_MEMORY: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// The worker thread's queue while it runs; when the thread ends — by request, or by a
+/// panic that escaped — the queue is closed first (nothing more can be sent into it) and
+/// then every waiting request is failed, so that none waits for ever.
+struct Stopping<'a> {
+    shared: &'a Shared,
+    rx: Option<Receiver<Job>>,
+}
+
+impl Drop for Stopping<'_> {
+    fn drop(&mut self) {
+        drop(self.rx.take());
+        self.shared.fail_pending("the render worker stopped; try again");
+    }
+}
+
+/// A cached PNG, if it is there and whole (a file cut short by a crash is removed).
+async fn read_png(path: &Path) -> Option<Vec<u8>> {
+    let bytes = tokio::fs::read(path).await.ok()?;
+    if bytes.len() > 8 && bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.ends_with(b"IEND\xaeB`\x82") {
+        Some(bytes)
+    } else {
+        let _ = tokio::fs::remove_file(path).await;
+        None
     }
 }
 
@@ -240,10 +366,44 @@ fn make_gpu(engine: &Engine) -> Result<Option<GpuRenderer>, String> {
 }
 
 fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, engine: &Engine, mut gpu: Option<GpuRenderer>) {
-    while let Ok(job) = rx.recv() {
-        let Job::Render { hash, spec } = job else {
-            tracing::warn!("render worker exiting on request");
-            return;
+    let stopping = Stopping { shared, rx: Some(rx) };
+    while let Some(Ok(job)) = stopping.rx.as_ref().map(Receiver::recv) {
+        let (hash, spec) = match job {
+            Job::Render { hash, spec } => (hash, spec),
+            Job::Measure { hash, spec, reply } => {
+                let measured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    check_limits(&spec)?;
+                    let engine = match &gpu {
+                        Some(g) => crate::render::Engine::Gpu(g),
+                        None => crate::render::Engine::Reference,
+                    };
+                    crate::accuracy::measure_spec(
+                        &engine,
+                        models,
+                        &hash,
+                        spec.method.map(|m| m.name()).unwrap_or(""),
+                        &spec,
+                        1,
+                    )
+                    .map_err(|e| format!("{e:#}"))?
+                    .ok_or_else(|| "the scene is deeper than the largest layer budget".to_string())
+                }))
+                .unwrap_or_else(|_| Err("the renderer panicked on this scene".into()))
+                .map(Arc::new);
+                if let Ok(m) = &measured {
+                    shared
+                        .measured
+                        .lock()
+                        .expect("measured poisoned")
+                        .insert(hash, m.clone());
+                }
+                let _ = reply.send(measured.map_err(StimulusError::Failed));
+                continue;
+            }
+            Job::Exit => {
+                tracing::warn!("render worker exiting on request");
+                return;
+            }
         };
         // A panic in a render (a bug, a lost device) fails this stimulus, answers its
         // waiters and leaves the worker running for the next, with a renderer made
@@ -255,16 +415,27 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, engine: &Engine, 
         // After a panic or a lost device (the adapter reset or went away), the next
         // render gets a new device; this one fails with the reason.
         if (panicked || gpu.as_ref().is_some_and(GpuRenderer::is_lost)) && gpu.is_some() {
-            match make_gpu(engine) {
-                Ok(g) => gpu = g,
-                Err(e) => tracing::error!("making the GPU renderer again: {e}"),
+            match std::panic::catch_unwind(|| make_gpu(engine)) {
+                Ok(Ok(g)) => gpu = g,
+                Ok(Err(e)) => tracing::error!("making the GPU renderer again: {e}"),
+                Err(_) => tracing::error!("making the GPU renderer again panicked"),
             }
         }
         let result = rendered
             .unwrap_or_else(|_| Err("the renderer panicked on this scene".into()))
             .and_then(|png| write_atomically(&shared.cached_path(&hash), &png).map(|()| png));
-        if result.is_ok() {
-            shared.renders.fetch_add(1, Ordering::Relaxed);
+        match &result {
+            Ok(_) => {
+                shared.renders.fetch_add(1, Ordering::Relaxed);
+                shared.failed.lock().expect("failed map poisoned").remove(&hash);
+            }
+            Err(why) => {
+                shared
+                    .failed
+                    .lock()
+                    .expect("failed map poisoned")
+                    .insert(hash.clone(), (std::time::Instant::now(), why.clone()));
+            }
         }
         let result = result.map(Arc::new).map_err(StimulusError::Failed);
         if let Err(StimulusError::Failed(e)) = &result {
@@ -301,8 +472,14 @@ fn render_png(spec: &SceneSpec, models: &ModelRoot, gpu: Option<&GpuRenderer>) -
     export::png_bytes(&rgba, w, h).map_err(|e| e.to_string())
 }
 
+/// Written beside and renamed, the data synced first: after a crash or a power loss the
+/// cache holds the whole file or none (and `read_png` drops one cut short anyway).
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    use std::io::Write;
     let tmp = path.with_extension(format!("png.tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| format!("writing {}: {e}", tmp.display()))?;
+    let mut f = std::fs::File::create(&tmp).map_err(|e| format!("writing {}: {e}", tmp.display()))?;
+    f.write_all(bytes)
+        .and_then(|()| f.sync_all())
+        .map_err(|e| format!("writing {}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("renaming {}: {e}", tmp.display()))
 }

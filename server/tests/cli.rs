@@ -1048,3 +1048,62 @@ fn the_compose_file_describes_a_postgres_deployment() {
         }
     }
 }
+
+#[test]
+fn bench_accuracy_measures_every_budget_against_the_complete_render() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("acc");
+    let o = diaphane(&[
+        "bench",
+        "accuracy",
+        "--scenes",
+        "examples/scenes/shared-face.json,examples/scenes/bunny-minimal.json",
+        "--methods",
+        "classic,opaque",
+        "--size",
+        "64",
+        "--repeat",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("accuracy.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let col = |name: &str| csv.lines().next().unwrap().split(',').position(|c| c == name).unwrap();
+    for scene in ["shared-face", "bunny-minimal"] {
+        let classic: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == scene && r[1] == "classic").collect();
+        assert!(classic.len() >= 2, "{scene}: budgets 1 … depth complexity");
+        let last = classic.last().unwrap();
+        assert_eq!(last[col("complete")], "1");
+        assert_eq!(last[col("mean_abs_error")], "0", "the complete render is the reference");
+        assert_eq!(last[col("psnr_db")], "", "identical: no finite PSNR");
+        let first = classic.first().unwrap();
+        assert_eq!(first[col("budget")], "1");
+        assert!(
+            first[col("mean_abs_error")].parse::<f64>().unwrap() > 0.0,
+            "{scene}: one layer is not all of them"
+        );
+        assert!(["gpu-timestamps", "wall"].contains(&first[col("timing")]));
+    }
+    let md = std::fs::read_to_string(out.join("accuracy.md")).unwrap();
+    assert!(
+        md.contains("| shared-face | classic |") && md.contains("| bunny-minimal | opaque |"),
+        "{md}"
+    );
+    let svg = std::fs::read_to_string(out.join("accuracy-classic.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("shared-face"));
+    let o = diaphane(&[
+        "bench",
+        "accuracy",
+        "--methods",
+        "sepia",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("no method \"sepia\""),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -56,12 +56,13 @@ async fn call(c: &Http, method: Method, url: &str, body: Option<&Value>) -> Resu
     Ok((status, String::from_utf8_lossy(&body).into_owned()))
 }
 
-/// The server binary on a port, restartable.
+/// The server binary on a port, restartable; its log goes to a file per start.
 struct Server {
     child: Option<Child>,
     port: u16,
     database: String,
     cache: std::path::PathBuf,
+    starts: usize,
 }
 
 impl Server {
@@ -71,6 +72,7 @@ impl Server {
             port: free_port(),
             database: database.to_string(),
             cache: cache.to_path_buf(),
+            starts: 0,
         }
     }
 
@@ -94,9 +96,10 @@ impl Server {
             .arg(repo())
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(self.log(self.starts)).unwrap())
             .spawn()
             .expect("the server binary starts");
+        self.starts += 1;
         self.child = Some(child);
         let c = http();
         let deadline = Instant::now() + Duration::from_secs(60);
@@ -107,6 +110,24 @@ impl Server {
             assert!(Instant::now() < deadline, "the server did not come up");
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
+    }
+
+    fn log(&self, n: usize) -> std::path::PathBuf {
+        self.cache.with_extension(format!("server-{}-{n}.log", self.port))
+    }
+
+    /// Every log line of every start that says the server panicked.
+    fn panics(&self) -> Vec<String> {
+        (0..self.starts)
+            .flat_map(|n| {
+                std::fs::read_to_string(self.log(n))
+                    .unwrap_or_default()
+                    .lines()
+                    .map(str::to_string)
+                    .collect::<Vec<_>>()
+            })
+            .filter(|l| l.contains("panicked"))
+            .collect()
     }
 
     /// SIGKILL: no shutdown, no flushing, nothing the process can do about it.
@@ -139,11 +160,17 @@ impl Lcg {
 
 #[derive(Default)]
 struct Tally {
-    retries: AtomicU64,
+    /// Trial posts that had to be sent again (the server was down or went down).
+    retried_trials: AtomicU64,
+    /// Trial posts the server answered as already stored: the commit had happened, the
+    /// answer was lost with the process.
+    replayed: AtomicU64,
     acknowledged: Mutex<Vec<(String, String)>>,
 }
 
-/// Retries `step` until it gives an answer, backing off like the page's outbox.
+/// Sends until there is an answer to act on, backing off like the page's outbox
+/// (`study.js`: a failure to connect, 408, 429 and 503 are retried). Any other 5xx is a
+/// bug in the server, and fails the test.
 async fn until_answered(
     c: &Http,
     method: Method,
@@ -155,9 +182,18 @@ async fn until_answered(
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
         match call(c, method.clone(), url, body).await {
-            Ok((s, b)) if !s.is_server_error() => return (s, b),
+            Ok((s, b))
+                if !s.is_server_error() && s != StatusCode::REQUEST_TIMEOUT && s != StatusCode::TOO_MANY_REQUESTS =>
+            {
+                return (s, b);
+            }
+            Ok((s, b)) if s.is_server_error() && s != StatusCode::SERVICE_UNAVAILABLE => {
+                panic!("{url}: the server failed: {s} {b}")
+            }
             _ => {
-                tally.retries.fetch_add(1, Ordering::Relaxed);
+                if url.ends_with("/trials") {
+                    tally.retried_trials.fetch_add(1, Ordering::Relaxed);
+                }
                 assert!(Instant::now() < deadline, "{url} never answered");
                 tokio::time::sleep(Duration::from_millis(wait)).await;
                 wait = (wait * 2).min(400);
@@ -204,8 +240,12 @@ async fn participant(
         body["idempotency_key"] = json!(idempotency);
         let (s, ack) = until_answered(&c, Method::POST, &api("/trials"), Some(&body), &tally).await;
         assert_eq!(s, StatusCode::OK, "{ack}");
+        let ack: Value = serde_json::from_str(&ack).unwrap();
+        if ack["stored"] == false {
+            tally.replayed.fetch_add(1, Ordering::Relaxed);
+        }
         tally.acknowledged.lock().await.push((token.clone(), key.to_string()));
-        tokio::time::sleep(Duration::from_millis(20 + rng.next(60))).await;
+        tokio::time::sleep(Duration::from_millis(80 + rng.next(120))).await;
     }
     let (s, b) = until_answered(&c, Method::POST, &api("/finish"), Some(&json!({})), &tally).await;
     assert_eq!(s, StatusCode::OK, "{b}");
@@ -232,14 +272,46 @@ async fn crash_and_recover(url: &str) {
     let clients: Vec<_> = (0..PARTICIPANTS)
         .map(|n| tokio::spawn(participant(server.base(), "crash", n, package.clone(), tally.clone())))
         .collect();
+    let planned_total = PARTICIPANTS * diaphane::plan::plan(&package, 0, 0).unwrap().len();
     let mut rng = Lcg(2018);
-    let mut kills = 0;
-    while kills < 5 && !clients.iter().all(|c| c.is_finished()) {
-        tokio::time::sleep(Duration::from_millis(150 + rng.next(350))).await;
+    let (mut kills, mut kills_mid_study) = (0, 0);
+    let c = http();
+    while kills < 6 && !clients.iter().all(|c| c.is_finished()) {
+        tokio::time::sleep(Duration::from_millis(100 + rng.next(250))).await;
+        let acked_before: Vec<(String, String)> = tally.acknowledged.lock().await.clone();
         server.kill();
         kills += 1;
+        // A kill counts when the participants were part-way: some trials stored, not all.
+        if !acked_before.is_empty() && acked_before.len() < planned_total {
+            kills_mid_study += 1;
+        }
         tokio::time::sleep(Duration::from_millis(rng.next(200))).await;
         server.start().await;
+        // Resuming: after the restart the server knows every trial it acknowledged.
+        let tokens: BTreeSet<&String> = acked_before.iter().map(|(t, _)| t).collect();
+        for token in tokens {
+            let (_, progress) = until_answered(
+                &c,
+                Method::GET,
+                &format!("{}/api/p/{token}", server.base()),
+                None,
+                &tally,
+            )
+            .await;
+            let progress: Value = serde_json::from_str(&progress).unwrap();
+            let answered: BTreeSet<&str> = progress["answered"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|k| k.as_str().unwrap())
+                .collect();
+            for (_, key) in acked_before.iter().filter(|(t, _)| t == token) {
+                assert!(
+                    answered.contains(key.as_str()),
+                    "{key} was acknowledged before the kill and is gone"
+                );
+            }
+        }
     }
     let mut planned = 0;
     let mut tokens = Vec::new();
@@ -249,10 +321,14 @@ async fn crash_and_recover(url: &str) {
         tokens.push(token);
     }
     assert!(
-        kills >= 3,
-        "the server died {kills} times while participants were at work"
+        kills_mid_study >= 3,
+        "the server died {kills_mid_study} times (of {kills}) while participants were part-way"
     );
-    assert!(tally.retries.load(Ordering::Relaxed) > 0, "the clients had to retry");
+    assert!(
+        tally.retried_trials.load(Ordering::Relaxed) > 0,
+        "trial posts had to be sent again"
+    );
+    assert_eq!(server.panics(), Vec::<String>::new(), "the server never panicked");
 
     // Every acknowledged trial stored exactly once; nothing else stored.
     let acknowledged = tally.acknowledged.lock().await.clone();
@@ -285,8 +361,9 @@ async fn crash_and_recover(url: &str) {
         PARTICIPANTS as i64
     );
     eprintln!(
-        "{kills} kills, {} retries, {planned} trials",
-        tally.retries.load(Ordering::Relaxed)
+        "{kills} kills ({kills_mid_study} part-way), {} trial posts sent again, {} answered as already stored, {planned} trials",
+        tally.retried_trials.load(Ordering::Relaxed),
+        tally.replayed.load(Ordering::Relaxed)
     );
     store.close().await;
 }

@@ -15,7 +15,7 @@ use common::*;
 use diaphane::http::{AppState, router};
 use diaphane::store::Store;
 use diaphane::worker::{Engine, RenderWorker};
-use diaphane_renderer::fuzzing::mutate;
+use diaphane_renderer::fuzzing::{mutate, within};
 use http_body_util::BodyExt;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
@@ -91,7 +91,15 @@ fn trial_posts_get_an_answer_never_a_server_error() {
     runner
         .run(&strategy, |(seed, choices)| {
             let body = mutate(&seeds[seed.index(seeds.len())], &choices);
-            let (status, text) = rt.block_on(send(&state, json_post(&format!("/api/p/{token}/trials"), body.clone())));
+            let answered = rt.block_on(async {
+                tokio::time::timeout(
+                    std::time::Duration::from_secs(10),
+                    send(&state, json_post(&format!("/api/p/{token}/trials"), body.clone())),
+                )
+                .await
+            });
+            prop_assert!(answered.is_ok(), "no answer within 10 s");
+            let (status, text) = answered.unwrap();
             prop_assert!(
                 status == StatusCode::OK || status.is_client_error(),
                 "{status} for {}: {text}",
@@ -123,7 +131,9 @@ proptest! {
         by_model in any::<bool>(),
     ) {
         let input = mutate(CSV.as_bytes(), &choices);
-        match diaphane::analysis::read_csv(input.as_slice(), by_model) {
+        let read = within(std::time::Duration::from_secs(10), move || diaphane::analysis::read_csv(input.as_slice(), by_model));
+        prop_assert!(read.is_some(), "the CSV reader hung");
+        match read.unwrap() {
             Ok(data) => {
                 // Every number of the report is finite (serde_json would write NaN as
                 // null and hide it, so the fields are read directly).

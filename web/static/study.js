@@ -325,7 +325,8 @@ async function run() {
     const item = {
       idempotency_key: crypto.randomUUID ? crypto.randomUUID() : `${Date.now()}-${Math.random()}`.padEnd(16, "0"),
       trial_key: trial.key,
-      time_ms: Math.max(0, answeredAt - shownAt),
+      // At least 1 ms: the server refuses 0 (times are averaged on the log scale).
+      time_ms: Math.max(1, answeredAt - shownAt),
       response: { ...response, shown_at: shownAt, answered_at: answeredAt },
     };
     saveOutbox([...outbox(), item]);

@@ -31,6 +31,9 @@ pub enum ApiError {
     /// Too much to do right now: try again after the given seconds.
     #[error("the server is busy; try again in {0} s")]
     Busy(u32),
+    /// This stimulus could not be rendered (the log says why): try again later.
+    #[error("this stimulus could not be rendered; try again in {0} s (the server's log says why)")]
+    Unavailable(u32),
     /// Too many attempts (logins): try again after the given seconds.
     #[error("too many attempts; try again in {0} s")]
     TooManyAttempts(u32),
@@ -57,7 +60,12 @@ impl From<StimulusError> for ApiError {
     fn from(e: StimulusError) -> Self {
         match e {
             StimulusError::Busy => ApiError::Busy(2),
-            StimulusError::Failed(m) => ApiError::Internal(format!("the stimulus could not be rendered: {m}")),
+            // The reason (which may name files on the server) goes to the log; the client
+            // hears that this stimulus is unavailable for now.
+            StimulusError::Failed(m) => {
+                tracing::warn!("stimulus unavailable: {m}");
+                ApiError::Unavailable(10)
+            }
         }
     }
 }
@@ -79,7 +87,7 @@ impl ApiError {
     /// Seconds a client should wait before trying again, where that is the answer.
     pub fn retry_after(&self) -> Option<u32> {
         match self {
-            ApiError::Busy(s) | ApiError::TooManyAttempts(s) => Some(*s),
+            ApiError::Busy(s) | ApiError::TooManyAttempts(s) | ApiError::Unavailable(s) => Some(*s),
             _ => None,
         }
     }
@@ -94,7 +102,7 @@ impl ApiError {
             ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
-            ApiError::Busy(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Busy(_) | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::TooManyAttempts(_) => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Internal(m) => {
                 tracing::error!("{m}");

@@ -39,11 +39,37 @@ pub fn secure_cookies(state: &AppState, headers: &axum::http::HeaderMap) -> bool
             .is_some_and(|v| v.eq_ignore_ascii_case("https"))
 }
 
+/// The client's address: the peer's, or behind a trusted proxy the one it forwarded.
+pub fn client_address(
+    state: &AppState,
+    headers: &axum::http::HeaderMap,
+    extensions: &axum::http::Extensions,
+) -> Option<std::net::IpAddr> {
+    if state.options.trust_forwarded_for
+        && let Some(ip) = headers
+            .get_all("x-forwarded-for")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(','))
+            .filter_map(|a| a.trim().parse::<std::net::IpAddr>().ok())
+            .next_back()
+    {
+        return Some(ip);
+    }
+    extensions
+        .get::<axum::extract::ConnectInfo<SocketAddr>>()
+        .map(|c| c.0.ip())
+}
+
 /// How the server is deployed.
 #[derive(Clone, Debug, Default)]
 pub struct ServerOptions {
     /// Mark cookies `Secure` (the site is served over HTTPS, perhaps by a proxy).
     pub secure_cookies: bool,
+    /// Take the client's address from the last `X-Forwarded-For` entry (set when the
+    /// server is behind one reverse proxy that appends it; otherwise a client could
+    /// claim any address).
+    pub trust_forwarded_for: bool,
 }
 
 pub struct AppState {
@@ -89,58 +115,85 @@ impl AppState {
     }
 }
 
-/// Failed logins in a sliding window, per key (an e-mail address, a client address).
-/// Unknown addresses are counted like known ones, so the limit tells nothing about which
-/// accounts exist. Bounded: beyond [`LoginLimiter::MAX_KEYS`] keys the oldest windows go.
+/// Login attempts in a fixed window per key: an address from one client (5), an address
+/// from anywhere (100: distributed guessing, without letting a stranger lock the owner
+/// out with five tries), and a client (100). Unknown addresses count like known ones, so
+/// the limit tells nothing about which accounts exist. An attempt is counted before its
+/// password is checked, so a burst of simultaneous tries cannot slip past the limit.
+/// Keys are hashed (bounded size); beyond [`LoginLimiter::MAX_KEYS`] the expired windows
+/// go, then the oldest half.
 #[derive(Default)]
 pub struct LoginLimiter {
-    failures: Mutex<HashMap<String, (u32, i64)>>,
+    attempts: Mutex<HashMap<String, (u32, i64)>>,
 }
 
 impl LoginLimiter {
-    /// Failures allowed per address within the window (per client: ten times as many).
     pub const MAX_FAILURES: u32 = 5;
     pub const WINDOW_S: i64 = 15 * 60;
     pub const MAX_KEYS: usize = 100_000;
 
-    fn limit(key: &str) -> u32 {
-        if key.starts_with("ip:") {
-            Self::MAX_FAILURES * 10
+    /// The keys of one login: (key, limit).
+    pub fn keys(email: &str, client: Option<std::net::IpAddr>) -> Vec<(String, u32)> {
+        let email = blake3::hash(email.trim().to_lowercase().as_bytes()).to_hex()[..32].to_string();
+        let mut keys = vec![(format!("e:{email}"), 100)];
+        if let Some(ip) = client {
+            // IPv6 clients by their /64: one host has many addresses.
+            let ip = match ip {
+                std::net::IpAddr::V6(v6) => {
+                    let s = v6.segments();
+                    format!("{:x}:{:x}:{:x}:{:x}::/64", s[0], s[1], s[2], s[3])
+                }
+                v4 => v4.to_string(),
+            };
+            keys.push((format!("i:{ip}"), 100));
+            keys.push((format!("ei:{email}:{ip}"), Self::MAX_FAILURES));
         } else {
-            Self::MAX_FAILURES
+            keys.push((format!("ei:{email}:-"), Self::MAX_FAILURES));
         }
+        keys
     }
 
-    /// Seconds to wait when any key is over its limit at `now`.
-    pub fn blocked(&self, keys: &[String], now: i64) -> Option<u32> {
-        let map = self.failures.lock().expect("login limiter poisoned");
-        keys.iter()
-            .filter_map(|k| map.get(k).map(|&(n, start)| (k, n, start)))
-            .filter(|&(k, n, start)| n >= Self::limit(k) && now - start < Self::WINDOW_S)
-            .map(|(_, _, start)| (Self::WINDOW_S - (now - start)).max(1) as u32)
-            .max()
-    }
-
-    pub fn failed(&self, keys: &[String], now: i64) {
-        let mut map = self.failures.lock().expect("login limiter poisoned");
-        if map.len() >= Self::MAX_KEYS {
-            map.retain(|_, &mut (_, start)| now - start < Self::WINDOW_S);
-            if map.len() >= Self::MAX_KEYS {
-                map.clear();
+    /// Counts an attempt; `Err(seconds to wait)` when a key is over its limit (the
+    /// attempt is then not counted).
+    pub fn attempt(&self, keys: &[(String, u32)], now: i64) -> Result<(), u32> {
+        let mut map = self.attempts.lock().expect("login limiter poisoned");
+        let mut wait = None;
+        for (k, limit) in keys {
+            if let Some(&(n, start)) = map.get(k)
+                && now - start < Self::WINDOW_S
+                && n >= *limit
+            {
+                wait = wait.max(Some((Self::WINDOW_S - (now - start)).max(1) as u32));
             }
         }
-        for k in keys {
+        if let Some(w) = wait {
+            return Err(w);
+        }
+        if map.len() + keys.len() > Self::MAX_KEYS {
+            map.retain(|_, &mut (_, start)| now - start < Self::WINDOW_S);
+            if map.len() + keys.len() > Self::MAX_KEYS {
+                let mut starts: Vec<i64> = map.values().map(|v| v.1).collect();
+                starts.sort_unstable();
+                let median = starts[starts.len() / 2];
+                map.retain(|_, &mut (_, start)| start > median);
+            }
+        }
+        for (k, _) in keys {
             let e = map.entry(k.clone()).or_insert((0, now));
             if now - e.1 >= Self::WINDOW_S {
                 *e = (0, now);
             }
             e.0 += 1;
         }
+        Ok(())
     }
 
-    /// A successful login clears its address's failures (not the client's).
-    pub fn succeeded(&self, email_key: &str) {
-        self.failures.lock().expect("login limiter poisoned").remove(email_key);
+    /// A successful login clears the attempts of its address from its client.
+    pub fn succeeded(&self, keys: &[(String, u32)]) {
+        let mut map = self.attempts.lock().expect("login limiter poisoned");
+        for (k, _) in keys.iter().filter(|(k, _)| k.starts_with("ei:")) {
+            map.remove(k);
+        }
     }
 }
 
@@ -158,8 +211,16 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/stimuli/{file}", get(participant::stimulus))
         .route("/static/{file}", get(participant::static_file))
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        // A handler that panics (a bug) answers 500 with the same JSON as other errors
+        // instead of dropping the connection; the panic is logged.
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(panicked))
         .layer(axum::middleware::map_response(security_headers))
         .with_state(state)
+}
+
+fn panicked(_: Box<dyn std::any::Any + Send + 'static>) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    ApiError::Internal("a handler panicked".into()).into_response()
 }
 
 /// The content security policy of every page: scripts, styles, images and requests

@@ -4,14 +4,14 @@ use std::sync::Arc;
 
 use askama::Template;
 use axum::Extension;
-use axum::extract::{ConnectInfo, Form, Query, State};
+use axum::extract::{Form, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::Response;
 use serde::Deserialize;
 
 use super::{Access, HtmlError, LOGIN_COOKIE, PageResult, SESSION_COOKIE, cookie, html, safe_next, see_other};
 use crate::auth;
-use crate::http::{ApiError, AppState, secure_cookies};
+use crate::http::{ApiError, AppState, client_address, secure_cookies};
 use crate::store::{Experimenter, unix_now};
 
 #[derive(Template)]
@@ -95,16 +95,6 @@ pub async fn login(
 ) -> PageResult {
     let next = safe_next(f.next.as_deref());
     let secure = secure_cookies(&state, &headers);
-    // Rate limits, per address (whether or not it has an account) and per client.
-    let email_key = format!("email:{}", f.email.trim().to_lowercase());
-    let mut keys = vec![email_key.clone()];
-    if let Some(ConnectInfo(peer)) = extensions.get::<ConnectInfo<std::net::SocketAddr>>() {
-        keys.push(format!("ip:{}", peer.ip()));
-    }
-    let now = unix_now();
-    if let Some(wait) = state.logins.blocked(&keys, now) {
-        return Err(HtmlError(ApiError::TooManyAttempts(wait)));
-    }
     // Login CSRF: the form must come from our own login page (its cookie matches).
     let same = cookie(&headers, LOGIN_COOKIE).is_some_and(|c| auth::constant_time_eq(&c, &f.csrf));
     if !same {
@@ -115,6 +105,13 @@ pub async fn login(
             Some("The form has expired; please try again."),
             &f.email,
         );
+    }
+    // Rate limits (per address and client, per address, per client), counted before the
+    // password is checked.
+    let keys = crate::http::LoginLimiter::keys(&f.email, client_address(&state, &headers, &extensions));
+    let now = unix_now();
+    if let Err(wait) = state.logins.attempt(&keys, now) {
+        return Err(HtmlError(ApiError::TooManyAttempts(wait)));
     }
     let found = state.store.experimenter_credentials(&f.email).await?;
     let (who, hash) = match found {
@@ -131,7 +128,6 @@ pub async fn login(
             .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?
     };
     let Some(who) = who.filter(|_| ok) else {
-        state.logins.failed(&keys, now);
         return login_form(
             secure,
             StatusCode::UNAUTHORIZED,
@@ -140,7 +136,7 @@ pub async fn login(
             &f.email,
         );
     };
-    state.logins.succeeded(&email_key);
+    state.logins.succeeded(&keys);
     // A session this browser had before ends: each login starts a fresh one.
     if let Some(old) = cookie(&headers, SESSION_COOKIE) {
         state.store.delete_session(&auth::token_hash(&old), now).await?;

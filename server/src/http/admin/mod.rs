@@ -126,6 +126,12 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
             Member,
             get(studies::preview_image),
         ),
+        route(
+            g.clone(),
+            "/admin/studies/{slug}/preview/{scene}/{method}/budgets",
+            Member,
+            get(studies::preview_budgets),
+        ),
         route(g.clone(), "/admin/studies/{slug}/results", Member, get(results::page)),
         route(
             g.clone(),

@@ -470,12 +470,14 @@ pub async fn previews(Extension(a): Extension<Access>) -> PageResult {
     })
 }
 
-/// A scene of the study in one method, rendered (or taken from the cache) now.
-pub async fn preview_image(
-    State(state): State<Arc<AppState>>,
-    Extension(a): Extension<Access>,
-    Path((_, scene, method)): Path<(String, String, usize)>,
-) -> Result<Response, HtmlError> {
+/// The stimulus of a scene of the study in one method: its spec and content hash (the
+/// spec recorded for `/stimuli/{hash}.png` too).
+async fn preview_spec(
+    state: &Arc<AppState>,
+    a: &Access,
+    scene: &str,
+    method: usize,
+) -> Result<(String, diaphane_renderer::SceneSpec, &'static str), HtmlError> {
     let study = a.study()?;
     let p = &study.package;
     let s = p
@@ -491,11 +493,22 @@ pub async fn preview_image(
     spec.method = Some(m);
     let models = state.models.clone();
     let resolved = spec.clone();
+    let name = scene.to_string();
     let hash = tokio::task::spawn_blocking(move || Scene::resolve(resolved, &models).map(|s| s.content_hash))
         .await
         .map_err(internal)?
-        .map_err(|e| internal(format!("scene {scene}: {e}")))?;
+        .map_err(|e| internal(format!("scene {name}: {e}")))?;
     state.store.remember_stimulus(&hash, &spec).await?;
+    Ok((hash, spec, m.name()))
+}
+
+/// A scene of the study in one method, rendered (or taken from the cache) now.
+pub async fn preview_image(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path((_, scene, method)): Path<(String, String, usize)>,
+) -> Result<Response, HtmlError> {
+    let (hash, spec, _) = preview_spec(&state, &a, &scene, method).await?;
     let png = state.worker.get(&hash, &spec).await.map_err(ApiError::from)?;
     let mut r = (StatusCode::OK, png.as_ref().clone()).into_response();
     r.headers_mut()
@@ -503,4 +516,74 @@ pub async fn preview_image(
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=3600"));
     Ok(r)
+}
+
+struct BudgetRow {
+    budget: u32,
+    time_ms: String,
+    mean_error: String,
+    max_error: String,
+    psnr: String,
+    off_pct: String,
+}
+
+#[derive(Template)]
+#[template(path = "admin/budgets.html")]
+struct BudgetsPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    slug: &'a str,
+    scene: &'a str,
+    method: &'static str,
+    depth: u32,
+    exact_ms: String,
+    smallest: u32,
+    smallest_ms: String,
+    relative: String,
+    timing: &'static str,
+    rows: Vec<BudgetRow>,
+    chart: String,
+}
+
+/// What layer budgets cost in accuracy and save in time for one stimulus of the study
+/// (the accuracy/time report of `diaphane bench accuracy`, measured by the server's own
+/// renderer once per stimulus).
+pub async fn preview_budgets(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path((_, scene, method)): Path<(String, String, usize)>,
+) -> PageResult {
+    let (hash, spec, method_name) = preview_spec(&state, &a, &scene, method).await?;
+    let measured = state.worker.measure(&hash, &spec).await.map_err(ApiError::from)?;
+    let (cases, summary) = measured.as_ref();
+    let rows = cases
+        .iter()
+        .map(|c| BudgetRow {
+            budget: c.budget,
+            time_ms: format!("{:.2}", c.time_ms),
+            mean_error: format!("{:.3}", c.error.mean_abs * 255.0),
+            max_error: format!("{:.0}", c.error.max_abs * 255.0),
+            psnr: c.error.psnr_db.map(|p| format!("{p:.1}")).unwrap_or_else(|| "∞".into()),
+            off_pct: format!("{:.2}", c.error.pixels_off_pct),
+        })
+        .collect();
+    let mut named = cases.clone();
+    for c in &mut named {
+        c.scene = scene.clone();
+    }
+    html(BudgetsPage {
+        me: &a.session.experimenter,
+        csrf: &a.session.csrf_token,
+        slug: &a.study()?.slug,
+        scene: &scene,
+        method: method_name,
+        depth: summary.depth_complexity,
+        exact_ms: format!("{:.2}", summary.exact_ms),
+        smallest: summary.smallest_budget,
+        smallest_ms: format!("{:.2}", summary.smallest_budget_ms),
+        relative: format!("{:.0}", 100.0 * summary.relative_cost),
+        timing: summary.timing,
+        rows,
+        chart: crate::accuracy::chart(&named, &summary.method),
+    })
 }
