@@ -145,6 +145,33 @@ fn y_axis(out: &mut String, axis: &Axis, label: &str) {
     );
 }
 
+/// A linear x axis along the bottom, with light grid lines, tick labels and its label.
+fn x_axis(out: &mut String, axis: &Axis, label: &str) {
+    let (x0, x1, y0, y1) = (LEFT, W - RIGHT, H - BOTTOM, TOP);
+    let step = axis.step();
+    for t in &axis.ticks {
+        let x = axis.map(*t, x0, x1);
+        let _ = write!(
+            out,
+            r##"<line x1="{x:.2}" x2="{x:.2}" y1="{y0}" y2="{y1}" stroke="#eee"/><text x="{x:.2}" y="{ty}" text-anchor="middle">{l}</text>"##,
+            ty = y0 + 16.0,
+            l = tick_label(*t, step)
+        );
+    }
+    let _ = write!(
+        out,
+        r##"<line x1="{x0}" x2="{x1}" y1="{y0}" y2="{y0}" stroke="#333"/><text x="{cx}" y="{ty}" text-anchor="middle">{l}</text>"##,
+        cx = (x0 + x1) / 2.0,
+        ty = y0 + 40.0,
+        l = escape(label)
+    );
+}
+
+/// Series colours, told apart also in greyscale by their labels.
+const COLOURS: [&str; 8] = [
+    "#1f5fa8", "#c4411c", "#2e8b3e", "#7a3fa0", "#b8860b", "#444", "#0a8a8a", "#b03060",
+];
+
 /// The estimate and its interval per category (method), with n under each.
 pub fn interval_chart(title: &str, y_label: &str, bars: &[Bar], rate: bool) -> String {
     let axis = Axis::new(
@@ -240,24 +267,7 @@ pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[Trade
     open_svg(&mut out, title);
     y_axis(&mut out, &yaxis, y_label);
     let (x0, x1, y0, y1) = (LEFT, W - RIGHT, H - BOTTOM, TOP);
-    let step = xaxis.step();
-    for t in &xaxis.ticks {
-        let x = xaxis.map(*t, x0, x1);
-        let _ = write!(
-            out,
-            r##"<line x1="{x:.2}" x2="{x:.2}" y1="{y0}" y2="{y1}" stroke="#eee"/><text x="{x:.2}" y="{ty}" text-anchor="middle">{l}</text>"##,
-            ty = y0 + 16.0,
-            l = tick_label(*t, step)
-        );
-    }
-    let _ = write!(
-        out,
-        r##"<line x1="{x0}" x2="{x1}" y1="{y0}" y2="{y0}" stroke="#333"/><text x="{cx}" y="{ty}" text-anchor="middle">{l}</text>"##,
-        cx = (x0 + x1) / 2.0,
-        ty = y0 + 40.0,
-        l = escape(x_label)
-    );
-    const COLOURS: [&str; 6] = ["#1f5fa8", "#c4411c", "#2e8b3e", "#7a3fa0", "#b8860b", "#444"];
+    x_axis(&mut out, &xaxis, x_label);
     for (i, p) in shown.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
         let (tx, ay) = (p.time.estimate.unwrap_or(0.0), p.accuracy.estimate.unwrap_or(0.0));
@@ -350,23 +360,7 @@ pub fn line_chart(
         cy = (y0 + y1) / 2.0,
         l = escape(y_label)
     );
-    let step = xaxis.step();
-    for t in &xaxis.ticks {
-        let x = xaxis.map(*t, x0, x1);
-        let _ = write!(
-            out,
-            r##"<text x="{x:.2}" y="{ty}" text-anchor="middle">{l}</text>"##,
-            ty = y0 + 16.0,
-            l = tick_label(*t, step)
-        );
-    }
-    let _ = write!(
-        out,
-        r##"<line x1="{x0}" x2="{x1}" y1="{y0}" y2="{y0}" stroke="#333"/><text x="{cx}" y="{ty}" text-anchor="middle">{l}</text>"##,
-        cx = (x0 + x1) / 2.0,
-        ty = y0 + 40.0,
-        l = escape(x_label)
-    );
+    x_axis(&mut out, &xaxis, x_label);
     if let Some(t) = threshold {
         let y = ymap(t);
         let _ = write!(

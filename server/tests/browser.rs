@@ -44,6 +44,49 @@ fn start_chromedriver() -> (Driver, u16) {
     (driver, port)
 }
 
+/// What a browser session holds until the test ends: chromedriver and the profile.
+struct Browser {
+    _driver: Driver,
+    _profile: tempfile::TempDir,
+}
+
+/// The server in-process (GPU worker: lavapipe without a GPU) on a free port, and a
+/// WebDriver session of a fresh headless Chromium: the client and the server's base URL.
+async fn serve_and_browse(store: &Store, tmp: &std::path::Path) -> (fantoccini::Client, String, Browser) {
+    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
+    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
+    let worker = RenderWorker::start(models.clone(), tmp.join("stimuli"), 64, engine).unwrap();
+    let state = AppState::new(store.clone(), models, worker);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let base = format!("http://{}", listener.local_addr().unwrap());
+    tokio::spawn(async move { axum::serve(listener, router(state)).await.unwrap() });
+    let (driver, port) = start_chromedriver();
+    let profile = tempfile::tempdir().unwrap();
+    let caps = json!({
+        "goog:chromeOptions": {
+            "binary": "/usr/bin/chromium",
+            "args": [
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run",
+                format!("--user-data-dir={}", profile.path().display()), "--window-size=1200,1000"
+            ]
+        }
+    });
+    let c = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
+        .capabilities(caps.as_object().unwrap().clone())
+        .connect(&format!("http://127.0.0.1:{port}"))
+        .await
+        .expect("a WebDriver session");
+    (
+        c,
+        base,
+        Browser {
+            _driver: driver,
+            _profile: profile,
+        },
+    )
+}
+
 fn demo() -> StudyPackage {
     StudyPackage::from_json(&std::fs::read_to_string(repo().join("studies/demo/study.json")).unwrap()).unwrap()
 }
@@ -149,32 +192,7 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
     let package = demo();
     store.import(&package).await.unwrap();
     store.set_status("demo", "open").await.unwrap();
-    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
-    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
-    let worker = RenderWorker::start(models.clone(), tmp.path().join("stimuli"), 64, engine).unwrap();
-    let state = AppState::new(store.clone(), models, worker);
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let base = format!("http://{}", listener.local_addr().unwrap());
-    tokio::spawn(async move { axum::serve(listener, router(state)).await.unwrap() });
-
-    let (_driver, port) = start_chromedriver();
-    let profile = tempfile::tempdir().unwrap();
-    let caps = json!({
-        "goog:chromeOptions": {
-            "binary": "/usr/bin/chromium",
-            "args": [
-                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--no-first-run",
-                format!("--user-data-dir={}", profile.path().display()), "--window-size=1100,1000"
-            ]
-        }
-    });
-    let caps = caps.as_object().unwrap().clone();
-    let c = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
-        .capabilities(caps)
-        .connect(&format!("http://127.0.0.1:{port}"))
-        .await
-        .expect("a WebDriver session");
+    let (c, base, _browser) = serve_and_browse(&store, tmp.path()).await;
 
     c.goto(&format!(
         "{base}/s/demo?PROLIFIC_PID=e2e-participant-0001&STUDY_ID=demo&SESSION_ID=s1"
@@ -325,41 +343,27 @@ const CONSENT: &str = "<script>window.__xss=2</script><img src=x onerror=\"windo
 /// An experimenter in a real browser: logs in, generates a study from a recipe, opens
 /// it, and sees a participant's result appear in the monitor and the statistics.
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium() {
+async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium_sqlite() {
+    let tmp = tempfile::tempdir().unwrap();
+    experimenter(&format!("sqlite://{}/admin-browser.db", tmp.path().display())).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium_postgres() {
+    let pg = TempPostgres::start();
+    experimenter(&pg.url()).await;
+}
+
+async fn experimenter(url: &str) {
     ensure_models();
     let tmp = tempfile::tempdir().unwrap();
-    let url = format!("sqlite://{}/admin-browser.db", tmp.path().display());
-    let store = Store::open(&url).await.unwrap();
+    let store = Store::open(url).await.unwrap();
     let hash = diaphane::auth::hash_password("a long enough passphrase").unwrap();
     store
         .create_experimenter("lead@example.org", &hash, false)
         .await
         .unwrap();
-    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
-    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
-    let worker = RenderWorker::start(models.clone(), tmp.path().join("stimuli"), 64, engine).unwrap();
-    let state = AppState::new(store.clone(), models, worker);
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let base = format!("http://{}", listener.local_addr().unwrap());
-    tokio::spawn(async move { axum::serve(listener, router(state)).await.unwrap() });
-
-    let (_driver, port) = start_chromedriver();
-    let profile = tempfile::tempdir().unwrap();
-    let caps = json!({
-        "goog:chromeOptions": {
-            "binary": "/usr/bin/chromium",
-            "args": [
-                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--no-first-run",
-                format!("--user-data-dir={}", profile.path().display()), "--window-size=1200,1000"
-            ]
-        }
-    });
-    let c = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
-        .capabilities(caps.as_object().unwrap().clone())
-        .connect(&format!("http://127.0.0.1:{port}"))
-        .await
-        .expect("a WebDriver session");
+    let (c, base, _browser) = serve_and_browse(&store, tmp.path()).await;
     let text = |id: &'static str| {
         let c = c.clone();
         async move { c.find(Locator::Id(id)).await.unwrap().text().await.unwrap() }
@@ -466,6 +470,10 @@ async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium() {
                 let l = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
                 a = json!({"normal": [w[0] / l, w[1] / l, w[2] / l]});
             }
+            // A typed answer with markup (scored wrong, stored as typed, shown nowhere as HTML).
+            if key.starts_with("text:") {
+                a = json!({"text": "<img src=x onerror=\"window.__xss=5\">"});
+            }
             let mut body = trial(key, n, a);
             body["idempotency_key"] = json!(format!("e2e-{n:04}-0123456789abcdef"));
             body
@@ -538,13 +546,15 @@ async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium() {
         .execute(
             r#"const row = document.querySelector('table.summaries[data-part="shape"][data-variable="angle_error_deg"] tbody tr');
                const cells = row.querySelectorAll("td");
-               return {method: row.dataset.method, n: Number(cells[2].textContent), estimate: cells[4].dataset.value,
+               return {xss: window.__xss === undefined ? null : window.__xss,
+                       method: row.dataset.method, n: Number(cells[2].textContent), estimate: cells[4].dataset.value,
                        plots: document.querySelectorAll("figure.plot svg").length};"#,
             vec![],
         )
         .await
         .unwrap();
     assert_eq!(shown["n"].as_u64(), Some(shape_trials as u64));
+    assert_eq!(shown["xss"], Value::Null, "typed markup ran nowhere");
     let json = c
         .execute(
             "return fetch('/admin/studies/e2e/analysis.json').then(r => r.json())",

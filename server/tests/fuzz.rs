@@ -37,14 +37,23 @@ fn json_post(uri: &str, body: Vec<u8>) -> Request<Body> {
 }
 
 #[test]
-fn trial_posts_get_an_answer_never_a_server_error() {
+fn trial_posts_get_an_answer_never_a_server_error_sqlite() {
+    let tmp = tempfile::tempdir().unwrap();
+    trial_posts(&format!("sqlite://{}/fuzz.db", tmp.path().display()));
+}
+
+#[test]
+fn trial_posts_get_an_answer_never_a_server_error_postgres() {
+    let pg = TempPostgres::start();
+    trial_posts(&pg.url());
+}
+
+fn trial_posts(url: &str) {
     ensure_models();
     let rt = tokio::runtime::Runtime::new().unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let (state, token, seeds) = rt.block_on(async {
-        let store = Store::open(&format!("sqlite://{}/fuzz.db", tmp.path().display()))
-            .await
-            .unwrap();
+        let store = Store::open(url).await.unwrap();
         let package = small_package("fuzz");
         store.import(&package).await.unwrap();
         store.set_status("fuzz", "open").await.unwrap();

@@ -19,6 +19,9 @@ use crate::plan::PlannedTrial;
 use crate::store::Store;
 use crate::worker::RenderWorker;
 
+/// Requests handled at once (each participant has one or two in flight).
+pub const MAX_IN_FLIGHT: usize = 1024;
+
 /// Largest request body (a trial is a few hundred bytes).
 pub const MAX_BODY_BYTES: usize = 64 * 1024;
 
@@ -27,6 +30,18 @@ pub const MAX_BODY_BYTES: usize = 64 * 1024;
 pub struct Planned {
     pub trial: PlannedTrial,
     pub hash: String,
+}
+
+/// The value of the cookie `name` in a request.
+pub fn cookie(headers: &axum::http::HeaderMap, name: &str) -> Option<String> {
+    headers
+        .get_all(axum::http::header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .filter_map(|kv| kv.trim().split_once('='))
+        .find(|(k, _)| *k == name)
+        .map(|(_, v)| v.to_string())
 }
 
 /// Whether cookies set in answer to this request are `Secure`: always with
@@ -214,6 +229,19 @@ pub fn router(state: Arc<AppState>) -> Router {
         // A handler that panics (a bug) answers 500 with the same JSON as other errors
         // instead of dropping the connection; the panic is logged.
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(panicked))
+        // At most MAX_IN_FLIGHT requests at once; beyond, 503 + Retry-After at once
+        // rather than a queue that grows with the load.
+        .layer(
+            tower::ServiceBuilder::new()
+                .layer(axum::error_handling::HandleErrorLayer::new(
+                    |_: tower::BoxError| async {
+                        use axum::response::IntoResponse;
+                        ApiError::Busy(1).into_response()
+                    },
+                ))
+                .load_shed()
+                .concurrency_limit(MAX_IN_FLIGHT),
+        )
         .layer(axum::middleware::map_response(security_headers))
         .with_state(state)
 }

@@ -13,7 +13,7 @@ use diaphane_generator::Side;
 use diaphane_renderer::Scene;
 use serde::{Deserialize, Serialize};
 
-use super::{ApiError, AppState, Planned};
+use super::{ApiError, AppState, Planned, cookie};
 use crate::plan::{Answer, Part, plan};
 use crate::scoring;
 use crate::store::{Join, NewTrial, Participant, ParticipantState, Study, TrialScores, unix_now};
@@ -57,17 +57,6 @@ struct MessagePage<'a> {
 
 fn cookie_name(slug: &str) -> String {
     format!("diaphane_{}", slug.replace('-', "_"))
-}
-
-fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
-    headers
-        .get_all(header::COOKIE)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(';'))
-        .filter_map(|kv| kv.trim().split_once('='))
-        .find(|(k, _)| *k == name)
-        .map(|(_, v)| v.to_string())
 }
 
 fn message(status: StatusCode, title: &str, text: &str) -> Response {

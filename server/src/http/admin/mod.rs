@@ -23,6 +23,7 @@ use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::{MethodRouter, get, post};
 
+pub use super::cookie;
 use super::{ApiError, AppState};
 use crate::store::{Role, Session, StoreError, Study, unix_now};
 
@@ -201,17 +202,6 @@ impl Access {
     pub fn is_owner(&self) -> bool {
         self.role == Some(Role::Owner)
     }
-}
-
-pub fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
-    headers
-        .get_all(header::COOKIE)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(';'))
-        .filter_map(|kv| kv.trim().split_once('='))
-        .find(|(k, _)| *k == name)
-        .map(|(_, v)| v.to_string())
 }
 
 /// The live session of a request's cookie, if any.
