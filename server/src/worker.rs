@@ -73,6 +73,9 @@ struct Shared {
     inflight: Mutex<HashMap<String, Waiters>>,
     /// Budget measurements by stimulus hash (they do not change either).
     measured: Mutex<HashMap<String, Arc<Measured>>>,
+    /// Encoded PNGs served lately, bounded by [`MEMORY_CACHE_BYTES`]: a cached stimulus
+    /// is answered without touching the disk or the database.
+    memory: Mutex<MemoryCache>,
     /// Stimuli that failed lately, with why (see `recent_failure`).
     failed: Mutex<HashMap<String, (std::time::Instant, String)>>,
     cache_dir: PathBuf,
@@ -115,6 +118,7 @@ impl RenderWorker {
             inflight: Mutex::new(HashMap::new()),
             measured: Mutex::new(HashMap::new()),
             failed: Mutex::new(HashMap::new()),
+            memory: Mutex::new(MemoryCache::default()),
             cache_dir,
             renders: AtomicU64::new(0),
             restarts: AtomicU64::new(0),
@@ -202,6 +206,28 @@ impl RenderWorker {
         self.shared.cached_path(hash)
     }
 
+    /// The PNG of `hash` if it is cached (in memory, or whole on disk), without rendering:
+    /// the fast path of `/stimuli/{hash}.png`, which then needs no database lookup.
+    pub async fn cached(&self, hash: &str) -> Option<axum::body::Bytes> {
+        if let Some(b) = self
+            .shared
+            .memory
+            .lock()
+            .expect("memory cache poisoned")
+            .files
+            .get(hash)
+        {
+            return Some(b.clone());
+        }
+        let bytes = axum::body::Bytes::from(read_png(&self.cached_path(hash)).await?);
+        self.shared
+            .memory
+            .lock()
+            .expect("memory cache poisoned")
+            .insert(hash, bytes.clone());
+        Some(bytes)
+    }
+
     /// The PNG of the stimulus `hash` (rendered from `spec` if it is not cached yet).
     pub async fn get(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Vec<u8>>, StimulusError> {
         if let Some(why) = self.shared.recent_failure(hash) {
@@ -286,6 +312,34 @@ impl Shared {
         for w in pending.into_iter().flatten() {
             let _ = w.send(Err(StimulusError::Failed(why.into())));
         }
+    }
+}
+
+/// The most bytes of PNGs kept in memory (a demo study's 88 stimuli take about 3 MiB).
+pub const MEMORY_CACHE_BYTES: usize = 256 << 20;
+
+/// PNGs by hash, dropping the oldest inserted when full.
+#[derive(Default)]
+struct MemoryCache {
+    files: HashMap<String, axum::body::Bytes>,
+    order: std::collections::VecDeque<String>,
+    bytes: usize,
+}
+
+impl MemoryCache {
+    fn insert(&mut self, hash: &str, png: axum::body::Bytes) {
+        if png.len() > MEMORY_CACHE_BYTES || self.files.contains_key(hash) {
+            return;
+        }
+        while self.bytes + png.len() > MEMORY_CACHE_BYTES {
+            let Some(old) = self.order.pop_front() else { break };
+            if let Some(b) = self.files.remove(&old) {
+                self.bytes -= b.len();
+            }
+        }
+        self.bytes += png.len();
+        self.order.push_back(hash.to_string());
+        self.files.insert(hash.to_string(), png);
     }
 }
 

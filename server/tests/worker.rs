@@ -55,6 +55,12 @@ async fn a_failing_scene_fails_alone_and_a_dead_worker_comes_back() {
     let png = worker.get(&hash, &good).await.unwrap();
     assert!(png.starts_with(b"\x89PNG"));
     assert_eq!(worker.restarts(), 0);
+    // Cached: served from memory after the first read, also once the file is gone.
+    assert_eq!(worker.cached(&hash).await.as_deref(), Some(png.as_slice()));
+    assert!(
+        worker.cached(&"5".repeat(64)).await.is_none(),
+        "nothing rendered under that hash"
+    );
 
     // Its thread dies; the next request starts it again and is answered.
     worker.simulate_crash();

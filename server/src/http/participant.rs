@@ -488,9 +488,15 @@ pub async fn stimulus(State(state): State<Arc<AppState>>, Path(file): Path<Strin
     if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
         return Err(ApiError::NotFound("no such stimulus".into()));
     }
-    let spec = state.store.stimulus_spec(hash).await?;
-    let png = state.worker.get(hash, &spec).await?;
-    let mut r = (StatusCode::OK, png.as_ref().clone()).into_response();
+    // Cached: straight from memory (or the disk cache), no database, no copy.
+    let png = match state.worker.cached(hash).await {
+        Some(png) => png,
+        None => {
+            let spec = state.store.stimulus_spec(hash).await?;
+            axum::body::Bytes::from(state.worker.get(hash, &spec).await?.as_ref().clone())
+        }
+    };
+    let mut r = (StatusCode::OK, png).into_response();
     let h = r.headers_mut();
     h.insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
     // The hash names the content: it never changes.
