@@ -119,6 +119,37 @@ impl CsvSink for ChannelSink {
     }
 }
 
+/// The name of the study's method by its index in the package ("" for an index the
+/// package does not have: a row is never dropped for it).
+fn method_name(study: &Study, index: i64) -> &'static str {
+    usize::try_from(index)
+        .ok()
+        .and_then(|i| study.package.methods.get(i))
+        .map(|m| m.name())
+        .unwrap_or("")
+}
+
+/// Writes the header and one line per row of `rows` (as `fields` makes it) into the
+/// sink, a chunk at a time; returns the number of rows.
+async fn stream_csv(
+    sink: &mut impl CsvSink,
+    columns: &[&str],
+    mut rows: futures_util::stream::BoxStream<'_, Result<sqlx::any::AnyRow, sqlx::Error>>,
+    fields: impl Fn(&sqlx::any::AnyRow) -> Result<Vec<String>, ExportError>,
+) -> Result<u64, ExportError> {
+    let mut out = Vec::with_capacity(CHUNK + 4096);
+    let header: Vec<String> = columns.iter().map(|s| s.to_string()).collect();
+    line(&mut out, &header);
+    let mut n = 0u64;
+    while let Some(r) = rows.try_next().await? {
+        line(&mut out, &fields(&r)?);
+        flush(sink, &mut out, false).await?;
+        n += 1;
+    }
+    flush(sink, &mut out, true).await?;
+    Ok(n)
+}
+
 /// Sends the buffer once it holds a chunk (or, `last`, whatever it holds).
 async fn flush(sink: &mut impl CsvSink, buf: &mut Vec<u8>, last: bool) -> std::io::Result<()> {
     if buf.len() >= CHUNK || (last && !buf.is_empty()) {
@@ -152,11 +183,7 @@ impl Store {
     /// `trials.csv` into a sink, streamed from the database.
     pub async fn export_trials_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
-        let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
-        let header: Vec<String> = TRIAL_COLUMNS.iter().map(|s| s.to_string()).collect();
-        let mut out = Vec::with_capacity(CHUNK + 4096);
-        line(&mut out, &header);
-        let mut rows = sqlx::query(
+        let rows = sqlx::query(
             "SELECT p.id AS participant, p.external_id, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
              t.practice, p.state, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
              t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
@@ -166,14 +193,12 @@ impl Store {
         )
         .bind(study.id)
         .fetch(self.pool());
-        let mut n = 0u64;
-        while let Some(r) = rows.try_next().await? {
-            let method: i64 = r.try_get("method_index")?;
-            let fields = vec![
+        stream_csv(sink, &TRIAL_COLUMNS, rows, |r| {
+            Ok(vec![
                 study.slug.clone(),
                 r.try_get::<i64, _>("participant")?.to_string(),
                 r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
-                methods.get(method as usize).copied().unwrap_or("").to_string(),
+                method_name(&study, r.try_get("method_index")?).to_string(),
                 r.try_get("model")?,
                 r.try_get("part")?,
                 r.try_get("trial_key")?,
@@ -198,19 +223,14 @@ impl Store {
                 r.try_get("renderer_version")?,
                 r.try_get("received_at")?,
                 r.try_get("idempotency_key")?,
-            ];
-            line(&mut out, &fields);
-            flush(sink, &mut out, false).await?;
-            n += 1;
-        }
-        flush(sink, &mut out, true).await?;
-        Ok(n)
+            ])
+        })
+        .await
     }
 
     /// The study's trials as the analysis reads them: the same rows `trials.csv` holds,
     /// with practice trials and excluded participants left out (as `analyze` does).
     pub async fn analysis_dataset(&self, study: &Study, by_model: bool) -> Result<Dataset, ExportError> {
-        let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
         let mut rows = sqlx::query(
             "SELECT p.id AS participant, p.method_index, t.model, t.part, t.time_ms, t.angle_error_deg, \
              t.tilt_error_deg, t.slant_error_deg, t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, \
@@ -221,10 +241,9 @@ impl Store {
         .fetch(self.pool());
         let mut data = Dataset::new(by_model);
         while let Some(r) = rows.try_next().await? {
-            let method: i64 = r.try_get("method_index")?;
             let mut o = Observation {
                 participant: r.try_get::<i64, _>("participant")?.to_string(),
-                method: methods.get(method as usize).copied().unwrap_or("").to_string(),
+                method: method_name(study, r.try_get("method_index")?).to_string(),
                 model: r.try_get("model")?,
                 part: r.try_get("part")?,
                 values: [None; VARIABLES.len()],
@@ -244,39 +263,29 @@ impl Store {
     /// `participants.csv` into a sink, streamed from the database.
     pub async fn export_participants_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
-        let methods: Vec<&str> = study.package.methods.iter().map(|m| m.name()).collect();
-        let header: Vec<String> = PARTICIPANT_COLUMNS.iter().map(|s| s.to_string()).collect();
-        let mut out = Vec::with_capacity(CHUNK + 4096);
-        line(&mut out, &header);
-        let mut rows = sqlx::query(
+        let rows = sqlx::query(
             "SELECT id, external_id, row_index, method_index, state, age, gender, consented, created_at, finished_at \
              FROM participants WHERE study_id = $1 ORDER BY id",
         )
         .bind(study.id)
         .fetch(self.pool());
-        let mut n = 0u64;
-        while let Some(r) = rows.try_next().await? {
-            let method: i64 = r.try_get("method_index")?;
-            let fields = vec![
+        stream_csv(sink, &PARTICIPANT_COLUMNS, rows, |r| {
+            Ok(vec![
                 study.slug.clone(),
                 r.try_get::<i64, _>("id")?.to_string(),
                 r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
                 // 1-based, as the thesis numbers rows.
                 (r.try_get::<i64, _>("row_index")? + 1).to_string(),
-                methods.get(method as usize).copied().unwrap_or("").to_string(),
+                method_name(&study, r.try_get("method_index")?).to_string(),
                 r.try_get("state")?,
                 opt_i64(r.try_get("age")?),
                 r.try_get::<Option<String>, _>("gender")?.unwrap_or_default(),
                 r.try_get::<i64, _>("consented")?.to_string(),
                 r.try_get("created_at")?,
                 r.try_get::<Option<String>, _>("finished_at")?.unwrap_or_default(),
-            ];
-            line(&mut out, &fields);
-            flush(sink, &mut out, false).await?;
-            n += 1;
-        }
-        flush(sink, &mut out, true).await?;
-        Ok(n)
+            ])
+        })
+        .await
     }
 }
 

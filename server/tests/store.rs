@@ -63,3 +63,83 @@ async fn unsupported_urls_say_what_is_supported() {
     let e = Store::open("mysql://x").await.err().unwrap().to_string();
     assert!(e.contains("sqlite://") && e.contains("postgres://"), "{e}");
 }
+
+/// The monitor's states, derived from the stored state, the trials and last seen:
+/// started (no trial), in progress, abandoned (not seen within the timeout — the edge
+/// itself still counts as active), finished, excluded.
+async fn activity(url: &str) {
+    use diaphane::store::{Join, NewTrial};
+    let store = Store::open(url).await.unwrap();
+    let package = small_package("states");
+    let id = store.import(&package).await.unwrap();
+    store.set_status("states", "open").await.unwrap();
+    let join = |pid: &str| Join {
+        external_id: Some(pid.into()),
+        now: 1_000,
+        ..Join::default()
+    };
+    let a = store.join("states", &join("a")).await.unwrap().participant().clone();
+    let b = store.join("states", &join("b")).await.unwrap().participant().clone();
+    let c = store.join("states", &join("c")).await.unwrap().participant().clone();
+    let states = |rows: Vec<diaphane::store::ParticipantRow>| -> Vec<(i64, &'static str, i64)> {
+        let mut v: Vec<_> = rows.into_iter().map(|r| (r.id, r.activity, r.answered)).collect();
+        v.sort();
+        v
+    };
+    let all_started = states(store.participants_overview(id, 1_000).await.unwrap());
+    assert_eq!(
+        all_started,
+        vec![(a.id, "started", 0), (b.id, "started", 0), (c.id, "started", 0)]
+    );
+    store.consent(a.id).await.unwrap();
+    store.register(a.id, 30, "other").await.unwrap();
+    store
+        .record_trial(
+            a.id,
+            &NewTrial {
+                idempotency_key: "states-key-0123456789".into(),
+                trial_key: "depth:x".into(),
+                part: "depth".into(),
+                scene_id: "x".into(),
+                model: "bunny".into(),
+                method: "classic".into(),
+                practice: false,
+                response: "{}".into(),
+                time_ms: 1.0,
+                scores: Default::default(),
+                stimulus_hash: "ab".repeat(32),
+                renderer_version: "0".into(),
+            },
+        )
+        .await
+        .unwrap();
+    store.finish(b.id).await.unwrap();
+    store.set_excluded(c.id, true).await.unwrap();
+    // At the timeout's edge (seen 1800 s ago) a started participant is still active.
+    let edge = states(store.participants_overview(id, 1_000 + 1_800).await.unwrap());
+    assert_eq!(
+        edge,
+        vec![(a.id, "in progress", 1), (b.id, "finished", 0), (c.id, "excluded", 0)]
+    );
+    let later = states(store.participants_overview(id, 1_000 + 1_801).await.unwrap());
+    assert_eq!(later[0], (a.id, "abandoned", 1));
+    assert_eq!(
+        (later[1].1, later[2].1),
+        ("finished", "excluded"),
+        "only the started ones lapse"
+    );
+    assert!(store.participants_overview(id + 100, 0).await.is_err(), "no such study");
+    store.close().await;
+}
+
+#[tokio::test]
+async fn participant_states_on_sqlite() {
+    let tmp = tempfile::tempdir().unwrap();
+    activity(&format!("sqlite://{}/states.db", tmp.path().display())).await;
+}
+
+#[tokio::test]
+async fn participant_states_on_postgres() {
+    let pg = TempPostgres::start();
+    activity(&pg.url()).await;
+}
