@@ -129,6 +129,30 @@ async fn activity(url: &str) {
         "only the started ones lapse"
     );
     assert!(store.participants_overview(id + 100, 0).await.is_err(), "no such study");
+
+    // Being seen is written at most every LAST_SEEN_RESOLUTION_S (a trial must not cost
+    // a second durable write), and then exactly.
+    use diaphane::store::LAST_SEEN_RESOLUTION_S as R;
+    let d = store.join("states", &join("d")).await.unwrap().participant().clone();
+    assert_eq!(
+        store.participant(&d.token, 1_000 + R - 1).await.unwrap().last_seen,
+        1_000
+    );
+    assert_eq!(
+        store.participant(&d.token, 1_000 + R - 1).await.unwrap().last_seen,
+        1_000,
+        "not written"
+    );
+    assert_eq!(
+        store.participant(&d.token, 1_000 + R).await.unwrap().last_seen,
+        1_000 + R
+    );
+    let d_row = |rows: Vec<diaphane::store::ParticipantRow>| rows.into_iter().find(|r| r.id == d.id).unwrap();
+    assert_eq!(
+        d_row(store.participants_overview(id, 1_000 + R).await.unwrap()).last_seen,
+        1_000 + R,
+        "stored"
+    );
     store.close().await;
 }
 
@@ -142,4 +166,136 @@ async fn participant_states_on_sqlite() {
 async fn participant_states_on_postgres() {
     let pg = TempPostgres::start();
     activity(&pg.url()).await;
+}
+
+/// Packages are kept parsed per study id; a slug deleted and imported again is a new id
+/// (ids are never reused), so it reads the new package, never the kept old one.
+async fn reimported_slug_reads_its_new_package(url: &str) {
+    let store = Store::open(url).await.unwrap();
+    let mut first = small_package("again");
+    first.methods.truncate(1);
+    let old_id = store.import(&first).await.unwrap();
+    assert_eq!(store.study("again").await.unwrap().package.methods.len(), 1);
+    store.delete_draft(old_id).await.unwrap();
+    let second = small_package("again");
+    assert!(second.methods.len() > 1);
+    let new_id = store.import(&second).await.unwrap();
+    assert_ne!(new_id, old_id);
+    let study = store.study("again").await.unwrap();
+    assert_eq!(study.package.methods.len(), second.methods.len());
+    assert_eq!(store.study_by_id(new_id).await.unwrap().package.methods, second.methods);
+    assert!(store.study_by_id(old_id).await.is_err(), "the deleted study is gone");
+    store.close().await;
+}
+
+#[tokio::test]
+async fn reimported_slug_reads_its_new_package_on_sqlite() {
+    let dir = tempfile::tempdir().unwrap();
+    reimported_slug_reads_its_new_package(&format!("sqlite://{}", dir.path().join("s.db").display())).await;
+}
+
+#[tokio::test]
+async fn reimported_slug_reads_its_new_package_on_postgres() {
+    let pg = TempPostgres::start();
+    reimported_slug_reads_its_new_package(&pg.url()).await;
+}
+
+/// The trial path's one statement stores only for a participant who may post, and only
+/// a new trial; the identity it needs is kept by token across state changes.
+async fn guarded_insert(url: &str) {
+    use diaphane::store::{Join, NewTrial};
+    let store = Store::open(url).await.unwrap();
+    store.import(&small_package("guarded")).await.unwrap();
+    store.set_status("guarded", "open").await.unwrap();
+    let p = store
+        .join(
+            "guarded",
+            &Join {
+                now: 1_000,
+                ..Join::default()
+            },
+        )
+        .await
+        .unwrap()
+        .participant()
+        .clone();
+    let me = store.identity(&p.token, 1_000).await.unwrap();
+    assert_eq!(
+        (me.id, me.study_id, me.row, me.method),
+        (p.id, p.study_id, p.row, p.method)
+    );
+    let trial = |n: u32| NewTrial {
+        idempotency_key: format!("guarded-key-{n:08}"),
+        trial_key: format!("depth:s{n}"),
+        part: "depth".into(),
+        scene_id: format!("s{n}"),
+        model: "bunny".into(),
+        method: "classic".into(),
+        practice: false,
+        response: "{}".into(),
+        time_ms: 1.0,
+        scores: Default::default(),
+        stimulus_hash: "ab".repeat(32),
+        renderer_version: "0".into(),
+    };
+    assert_eq!(
+        store.insert_trial_if_registered(me.id, &trial(0)).await.unwrap(),
+        None,
+        "no consent"
+    );
+    store.consent(p.id).await.unwrap();
+    assert_eq!(
+        store.insert_trial_if_registered(me.id, &trial(0)).await.unwrap(),
+        None,
+        "not registered"
+    );
+    store.register(p.id, 30, "other").await.unwrap();
+    assert!(
+        store
+            .insert_trial_if_registered(me.id, &trial(0))
+            .await
+            .unwrap()
+            .is_some()
+    );
+    assert_eq!(
+        store.insert_trial_if_registered(me.id, &trial(0)).await.unwrap(),
+        None,
+        "a repeat"
+    );
+    store.set_excluded(p.id, true).await.unwrap();
+    assert_eq!(store.identity(&p.token, 1_001).await.unwrap(), me, "kept");
+    assert_eq!(
+        store.insert_trial_if_registered(me.id, &trial(1)).await.unwrap(),
+        None,
+        "excluded"
+    );
+    store.set_excluded(p.id, false).await.unwrap();
+    assert!(
+        store
+            .insert_trial_if_registered(me.id, &trial(1))
+            .await
+            .unwrap()
+            .is_some(),
+        "restored"
+    );
+    store.finish(p.id).await.unwrap();
+    assert_eq!(
+        store.insert_trial_if_registered(me.id, &trial(2)).await.unwrap(),
+        None,
+        "finished"
+    );
+    assert!(store.identity(&"0".repeat(32), 1_000).await.is_err(), "unknown token");
+    store.close().await;
+}
+
+#[tokio::test]
+async fn guarded_insert_on_sqlite() {
+    let dir = tempfile::tempdir().unwrap();
+    guarded_insert(&format!("sqlite://{}", dir.path().join("g.db").display())).await;
+}
+
+#[tokio::test]
+async fn guarded_insert_on_postgres() {
+    let pg = TempPostgres::start();
+    guarded_insert(&pg.url()).await;
 }

@@ -3,7 +3,7 @@
 
 pub mod admin;
 mod error;
-mod participant;
+pub(crate) mod participant;
 
 use std::collections::HashMap;
 use std::net::SocketAddr;

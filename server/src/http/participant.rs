@@ -156,22 +156,30 @@ async fn who(state: &AppState, token: &str) -> ApiResult<(Participant, Study)> {
     if token.len() != 32 || !token.bytes().all(|b| b.is_ascii_hexdigit()) {
         return Err(ApiError::NotFound("unknown participant".into()));
     }
-    let p = state.store.participant(token, unix_now()).await?;
-    let study = state.store.study_by_id(p.study_id).await?;
-    Ok((p, study))
+    Ok(state.store.participant_and_study(token, unix_now()).await?)
 }
 
 /// The plan of the participant's cell, computed once per cell (resolving every
 /// stimulus for its content hash loads models and lays out labels: CPU work, off the
 /// async threads), with every stimulus's spec recorded for `/stimuli/{hash}.png`.
 async fn plan_of(state: &Arc<AppState>, p: &Participant, study: &Study) -> ApiResult<Arc<Vec<Planned>>> {
-    let key = (study.id, p.row, p.method);
+    plan_of_cell(state, study.id, &study.package, p.row, p.method).await
+}
+
+async fn plan_of_cell(
+    state: &Arc<AppState>,
+    study_id: i64,
+    package: &Arc<diaphane_generator::StudyPackage>,
+    row: i64,
+    method: i64,
+) -> ApiResult<Arc<Vec<Planned>>> {
+    let key = (study_id, row, method);
     if let Some(plan) = state.plans.lock().expect("plans poisoned").get(&key) {
         return Ok(plan.clone());
     }
-    let package = study.package.clone();
+    let package = package.clone();
     let models = state.models.clone();
-    let (row, method) = (p.row as usize, p.method as usize);
+    let (row, method) = (row as usize, method as usize);
     let planned = tokio::task::spawn_blocking(move || -> Result<Vec<Planned>, String> {
         plan(&package, row, method)?
             .into_iter()
@@ -367,8 +375,15 @@ pub async fn post_trial(
     body: Result<Json<TrialPost>, axum::extract::rejection::JsonRejection>,
 ) -> ApiResult<Json<TrialAck>> {
     let Json(t) = body?;
-    let (p, study) = who(&state, &token).await?;
-    registered(&p)?;
+    // The hot path: the participant's identity and package from memory, the plan of
+    // their cell from memory, one statement to store the trial. Whether they may post is
+    // checked by that statement; when it stores nothing, the slow path says why.
+    if token.len() != 32 || !token.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(ApiError::NotFound("unknown participant".into()));
+    }
+    let now = unix_now();
+    let me = state.store.identity(&token, now).await?;
+    let package = state.store.package_of(me.study_id).await?;
     // Positive: a completion time is summarised on the log scale, and no one answers
     // in no time at all.
     if !(t.time_ms > 0.0 && t.time_ms <= MAX_TIME_MS) {
@@ -382,7 +397,7 @@ pub async fn post_trial(
             return Err(ApiError::Invalid("browser timestamps must be finite".into()));
         }
     }
-    let planned = plan_of(&state, &p, &study).await?;
+    let planned = plan_of_cell(&state, me.study_id, &package, me.row, me.method).await?;
     let Some(pt) = planned.iter().find(|x| x.trial.key == t.trial_key) else {
         return Err(ApiError::Invalid(format!(
             "{:?} is not one of your trials",
@@ -431,31 +446,35 @@ pub async fn post_trial(
             )));
         }
     };
-    let stored = state
-        .store
-        .record_trial(
-            p.id,
-            &NewTrial {
-                idempotency_key: t.idempotency_key.clone(),
-                trial_key: t.trial_key.clone(),
-                part: pt.trial.part.as_str().into(),
-                scene_id: pt.trial.scene_id.clone(),
-                model: pt.trial.model.clone(),
-                method: study
-                    .package
-                    .methods
-                    .get(p.method as usize)
-                    .map(|m| m.name().to_string())
-                    .unwrap_or_default(),
-                practice: pt.trial.practice,
-                response: serde_json::to_string(&t.response).map_err(|e| ApiError::Internal(e.to_string()))?,
-                time_ms: t.time_ms,
-                scores,
-                stimulus_hash: pt.hash.clone(),
-                renderer_version: diaphane_renderer::VERSION.into(),
-            },
-        )
-        .await?;
+    let new = NewTrial {
+        idempotency_key: t.idempotency_key.clone(),
+        trial_key: t.trial_key.clone(),
+        part: pt.trial.part.as_str().into(),
+        scene_id: pt.trial.scene_id.clone(),
+        model: pt.trial.model.clone(),
+        method: package
+            .methods
+            .get(me.method as usize)
+            .map(|m| m.name().to_string())
+            .unwrap_or_default(),
+        practice: pt.trial.practice,
+        response: serde_json::to_string(&t.response).map_err(|e| ApiError::Internal(e.to_string()))?,
+        time_ms: t.time_ms,
+        scores,
+        stimulus_hash: pt.hash.clone(),
+        renderer_version: diaphane_renderer::VERSION.into(),
+    };
+    if state.store.insert_trial_if_registered(me.id, &new).await?.is_some() {
+        return Ok(Json(TrialAck {
+            trial_key: new.trial_key,
+            stored: true,
+        }));
+    }
+    // Nothing stored: the participant may not post (yet, or any more), or this trial
+    // was stored before.
+    let p = state.store.participant(&token, now).await?;
+    registered(&p)?;
+    let stored = state.store.record_trial(p.id, &new).await?;
     Ok(Json(TrialAck {
         trial_key: stored.trial_key,
         stored: stored.created,

@@ -19,7 +19,7 @@ mod studies;
 mod trials;
 
 pub use accounts::{Experimenter, Role, Session, normalise_email};
-pub use participants::{Join, Joined, Participant, ParticipantRow, ParticipantState};
+pub use participants::{Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, Participant, ParticipantRow, ParticipantState};
 pub use studies::{Study, StudySettings};
 pub use trials::{NewTrial, StoredTrial, TrialScores};
 
@@ -64,6 +64,10 @@ pub enum Backend {
 pub struct Store {
     pool: AnyPool,
     backend: Backend,
+    /// Parsed study packages by study id, most recently used last (see `studies.rs`).
+    packages: std::sync::Arc<std::sync::Mutex<Vec<(i64, std::sync::Arc<StudyPackage>)>>>,
+    /// What never changes about a participant, by token (see `participants.rs`).
+    identities: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<String, Identity>>>,
 }
 
 /// A study as listed.
@@ -115,7 +119,12 @@ impl Store {
             Backend::Postgres => sqlx::migrate!("../migrations/postgres"),
         };
         migrator.run(&pool).await.context("applying migrations")?;
-        Ok(Store { pool, backend })
+        Ok(Store {
+            pool,
+            backend,
+            packages: Default::default(),
+            identities: Default::default(),
+        })
     }
 
     /// The pool, for the crate's streaming readers (`export`).
@@ -326,7 +335,7 @@ fn sqlite_url(url: &str) -> Result<String> {
 }
 
 /// The URL without its password, for error messages.
-fn redact(url: &str) -> String {
+pub(crate) fn redact(url: &str) -> String {
     match (url.find("://"), url.rfind('@')) {
         (Some(s), Some(at)) if at > s => {
             let creds = &url[s + 3..at];

@@ -4,7 +4,7 @@
 use sqlx::Row;
 use sqlx::any::AnyRow;
 
-use super::{Backend, Store, StoreError, now_rfc3339, random_token};
+use super::{Backend, Store, StoreError, Study, now_rfc3339, random_token};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ParticipantState {
@@ -107,6 +107,26 @@ impl Joined {
 
 /// Longest external id, study or session id kept (Prolific's are 24 characters).
 pub const MAX_EXTERNAL_ID: usize = 128;
+
+/// What never changes about a participant once they joined: their id, study and cell.
+/// A trial needs only this (whether they may still post is checked by the insert itself,
+/// `Store::insert_trial_if_registered`), so it is kept by token and a trial costs one
+/// statement.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Identity {
+    pub id: i64,
+    pub study_id: i64,
+    pub row: i64,
+    pub method: i64,
+    /// When `last_seen` was last written by this process.
+    seen: i64,
+}
+
+/// Identities kept; beyond it the memory starts afresh (a few MB at most).
+const IDENTITIES_KEPT: usize = 100_000;
+
+/// How stale `last_seen` may be (seconds): far below any activity timeout (minutes).
+pub const LAST_SEEN_RESOLUTION_S: i64 = 15;
 
 impl Store {
     /// Assigns a participant to the least-filled (row, method) cell of an open study,
@@ -229,7 +249,8 @@ impl Store {
         }))
     }
 
-    /// The participant holding `token`, seen now (`last_seen` updated).
+    /// The participant holding `token`, seen now (`last_seen` updated when it is
+    /// [`LAST_SEEN_RESOLUTION_S`] or more behind).
     pub async fn participant(&self, token: &str, now: i64) -> Result<Participant, StoreError> {
         let row = sqlx::query(concat!(
             "SELECT ",
@@ -243,7 +264,83 @@ impl Store {
             return Err(StoreError::NotFound("unknown participant".into()));
         };
         let mut p = participant(&row)?;
-        if p.state == ParticipantState::Started {
+        self.seen(&mut p, now).await?;
+        Ok(p)
+    }
+
+    /// The identity of the participant holding `token` (seen now, as
+    /// [`Store::participant`]): from memory after the first request, so that a trial
+    /// reads nothing before its insert.
+    pub async fn identity(&self, token: &str, now: i64) -> Result<Identity, StoreError> {
+        let kept = self.identities.lock().expect("identities poisoned").get(token).cloned();
+        if let Some(mut who) = kept {
+            if now - who.seen >= LAST_SEEN_RESOLUTION_S {
+                sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2 AND state = 'started'")
+                    .bind(now)
+                    .bind(who.id)
+                    .execute(&self.pool)
+                    .await?;
+                who.seen = now;
+                if let Some(w) = self.identities.lock().expect("identities poisoned").get_mut(token) {
+                    w.seen = now;
+                }
+            }
+            return Ok(who);
+        }
+        let p = self.participant(token, now).await?;
+        let who = Identity {
+            id: p.id,
+            study_id: p.study_id,
+            row: p.row,
+            method: p.method,
+            seen: p.last_seen,
+        };
+        let mut kept = self.identities.lock().expect("identities poisoned");
+        if kept.len() >= IDENTITIES_KEPT {
+            kept.clear();
+        }
+        kept.insert(token.to_string(), who.clone());
+        Ok(who)
+    }
+
+    /// The participant holding `token` and their study, in one query: every
+    /// participant request needs both (seen now, as [`Store::participant`]).
+    pub async fn participant_and_study(&self, token: &str, now: i64) -> Result<(Participant, Study), StoreError> {
+        let row = sqlx::query(
+            "SELECT p.id, p.study_id, p.token, p.external_id, p.row_index, p.method_index, p.state, p.age, \
+             p.gender, p.consented, p.last_seen, s.slug AS study_slug, s.title AS study_title, \
+             s.status AS study_status, s.consent_text AS study_consent_text, \
+             s.completion_code AS study_completion_code, s.redirect_url AS study_redirect_url, \
+             s.active_timeout_s AS study_active_timeout_s \
+             FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",
+        )
+        .bind(token)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(row) = row else {
+            return Err(StoreError::NotFound("unknown participant".into()));
+        };
+        let mut p = participant(&row)?;
+        let study = Study {
+            id: p.study_id,
+            slug: row.try_get("study_slug")?,
+            title: row.try_get("study_title")?,
+            status: row.try_get("study_status")?,
+            consent_text: row.try_get("study_consent_text")?,
+            completion_code: row.try_get("study_completion_code")?,
+            redirect_url: row.try_get("study_redirect_url")?,
+            active_timeout_s: row.try_get("study_active_timeout_s")?,
+            package: self.package_of(p.study_id).await?,
+        };
+        self.seen(&mut p, now).await?;
+        Ok((p, study))
+    }
+
+    /// Records that a started participant was seen at `now`: written at most every
+    /// LAST_SEEN_RESOLUTION_S, since otherwise every trial would cost a second durable
+    /// write (measured: `diaphane bench ingest`).
+    async fn seen(&self, p: &mut Participant, now: i64) -> Result<(), StoreError> {
+        if p.state == ParticipantState::Started && now - p.last_seen >= LAST_SEEN_RESOLUTION_S {
             sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2")
                 .bind(now)
                 .bind(p.id)
@@ -251,7 +348,7 @@ impl Store {
                 .await?;
             p.last_seen = now;
         }
-        Ok(p)
+        Ok(())
     }
 
     pub async fn consent(&self, participant_id: i64) -> Result<(), StoreError> {

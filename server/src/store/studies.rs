@@ -25,7 +25,7 @@ pub struct Study {
 /// The columns a [`Study`] is read from (a macro: sqlx wants `&'static str` SQL).
 macro_rules! study_columns {
     () => {
-        "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, package FROM studies"
+        "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s FROM studies"
     };
 }
 
@@ -40,10 +40,10 @@ impl Store {
             .fetch_optional(&self.pool)
             .await?
             .ok_or_else(|| StoreError::NotFound("no such study".into()))?;
-        let text: String = r.try_get("package")?;
-        let package = StudyPackage::from_json(&text).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+        let id: i64 = r.try_get("id")?;
+        let package = self.package_of(id).await?;
         Ok(Study {
-            id: r.try_get("id")?,
+            id,
             slug: r.try_get("slug")?,
             title: r.try_get("title")?,
             status: r.try_get("status")?,
@@ -51,8 +51,40 @@ impl Store {
             completion_code: r.try_get("completion_code")?,
             redirect_url: r.try_get("redirect_url")?,
             active_timeout_s: r.try_get("active_timeout_s")?,
-            package: Arc::new(package),
+            package,
         })
+    }
+
+    /// A study's package, read and parsed once per study: every participant request
+    /// reads its study, and fetching and parsing the package was most of that request's
+    /// time (`diaphane bench ingest`). Safe to keep because a study's package never
+    /// changes after import (no statement updates it) and study ids are never reused
+    /// (`AUTOINCREMENT` / `BIGSERIAL`): a re-imported slug is a new id.
+    pub async fn package_of(&self, id: i64) -> Result<Arc<StudyPackage>, StoreError> {
+        const KEPT: usize = 16;
+        {
+            let mut cache = self.packages.lock().expect("package cache poisoned");
+            if let Some(pos) = cache.iter().position(|(k, _)| *k == id) {
+                let entry = cache.remove(pos);
+                let package = entry.1.clone();
+                cache.push(entry);
+                return Ok(package);
+            }
+        }
+        let text: String = sqlx::query_scalar("SELECT package FROM studies WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| StoreError::NotFound("no such study".into()))?;
+        let package = Arc::new(StudyPackage::from_json(&text).map_err(|e| StoreError::Corrupt(e.to_string()))?);
+        let mut cache = self.packages.lock().expect("package cache poisoned");
+        if !cache.iter().any(|(k, _)| *k == id) {
+            if cache.len() >= KEPT {
+                cache.remove(0);
+            }
+            cache.push((id, package.clone()));
+        }
+        Ok(package)
     }
 
     pub async fn study(&self, slug: &str) -> Result<Study, StoreError> {

@@ -41,29 +41,77 @@ pub struct StoredTrial {
     pub created: bool,
 }
 
+fn check_trial(t: &NewTrial) -> Result<(), StoreError> {
+    if t.idempotency_key.len() < 16 || t.idempotency_key.len() > 64 {
+        return Err(StoreError::Invalid(
+            "the idempotency key must have 16–64 characters".into(),
+        ));
+    }
+    if !t.time_ms.is_finite() || t.time_ms < 0.0 {
+        return Err(StoreError::Invalid(format!(
+            "time_ms must be a finite number ≥ 0, got {}",
+            t.time_ms
+        )));
+    }
+    Ok(())
+}
+
 impl Store {
     /// Stores a trial of `participant_id` exactly once. A repeated idempotency key of the
     /// same participant, or a second answer to the same trial, stores nothing and
     /// returns the stored trial; a key that belongs to another participant is refused.
     pub async fn record_trial(&self, participant_id: i64, t: &NewTrial) -> Result<StoredTrial, StoreError> {
-        if t.idempotency_key.len() < 16 || t.idempotency_key.len() > 64 {
-            return Err(StoreError::Invalid(
-                "the idempotency key must have 16–64 characters".into(),
-            ));
+        check_trial(t)?;
+        if let Some(id) = self.insert_trial(participant_id, t).await? {
+            // New under every unique key: nothing else to check.
+            return Ok(StoredTrial {
+                id,
+                trial_key: t.trial_key.clone(),
+                created: true,
+            });
         }
-        if !t.time_ms.is_finite() || t.time_ms < 0.0 {
-            return Err(StoreError::Invalid(format!(
-                "time_ms must be a finite number ≥ 0, got {}",
-                t.time_ms
-            )));
+        let by_key = sqlx::query("SELECT id, participant_id, trial_key FROM trials WHERE idempotency_key = $1")
+            .bind(&t.idempotency_key)
+            .fetch_optional(&self.pool)
+            .await?;
+        if let Some(r) = by_key {
+            let owner: i64 = r.try_get("participant_id")?;
+            let key: String = r.try_get("trial_key")?;
+            if owner != participant_id || key != t.trial_key {
+                return Err(StoreError::Conflict(
+                    "this idempotency key was used for another trial; generate a new key per trial".into(),
+                ));
+            }
+            return Ok(StoredTrial {
+                id: r.try_get("id")?,
+                trial_key: key,
+                created: false,
+            });
         }
+        // Not stored under this key: the trial was answered before under another key.
+        let r = sqlx::query("SELECT id FROM trials WHERE participant_id = $1 AND trial_key = $2")
+            .bind(participant_id)
+            .bind(&t.trial_key)
+            .fetch_one(&self.pool)
+            .await?;
+        Ok(StoredTrial {
+            id: r.try_get("id")?,
+            trial_key: t.trial_key.clone(),
+            created: false,
+        })
+    }
+
+    /// The plain insert of a trial, its id when stored (nothing is stored on a conflict):
+    /// `record_trial`'s write, and what `diaphane bench ingest` times as the database's
+    /// ceiling.
+    pub(crate) async fn insert_trial(&self, participant_id: i64, t: &NewTrial) -> Result<Option<i64>, StoreError> {
         let s = &t.scores;
-        let inserted = sqlx::query(
+        Ok(sqlx::query(
             "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
              response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
              abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20) \
-             ON CONFLICT DO NOTHING",
+             ON CONFLICT DO NOTHING RETURNING id",
         )
         .bind(participant_id)
         .bind(&t.idempotency_key)
@@ -85,39 +133,55 @@ impl Store {
         .bind(&t.stimulus_hash)
         .bind(&t.renderer_version)
         .bind(now_rfc3339())
-        .execute(&self.pool)
+        .fetch_optional(&self.pool)
         .await?
-        .rows_affected()
-            == 1;
-        let by_key = sqlx::query("SELECT id, participant_id, trial_key FROM trials WHERE idempotency_key = $1")
-            .bind(&t.idempotency_key)
-            .fetch_optional(&self.pool)
-            .await?;
-        if let Some(r) = by_key {
-            let owner: i64 = r.try_get("participant_id")?;
-            let key: String = r.try_get("trial_key")?;
-            if owner != participant_id || key != t.trial_key {
-                return Err(StoreError::Conflict(
-                    "this idempotency key was used for another trial; generate a new key per trial".into(),
-                ));
-            }
-            return Ok(StoredTrial {
-                id: r.try_get("id")?,
-                trial_key: key,
-                created: inserted,
-            });
-        }
-        // Not stored under this key: the trial was answered before under another key.
-        let r = sqlx::query("SELECT id FROM trials WHERE participant_id = $1 AND trial_key = $2")
-            .bind(participant_id)
-            .bind(&t.trial_key)
-            .fetch_one(&self.pool)
-            .await?;
-        Ok(StoredTrial {
-            id: r.try_get("id")?,
-            trial_key: t.trial_key.clone(),
-            created: false,
-        })
+        .map(|r| r.try_get::<i64, _>("id"))
+        .transpose()?)
+    }
+
+    /// The trial path's one statement: inserts the trial if the participant may post
+    /// (started, consented, registered) and it is new under every unique key; its id,
+    /// or `None` (then [`Store::record_trial`] tells a repeat from a refusal).
+    pub async fn insert_trial_if_registered(
+        &self,
+        participant_id: i64,
+        t: &NewTrial,
+    ) -> Result<Option<i64>, StoreError> {
+        check_trial(t)?;
+        let s = &t.scores;
+        Ok(sqlx::query(
+            "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
+             response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
+             abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) \
+             SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20 \
+             WHERE EXISTS (SELECT 1 FROM participants WHERE id = $1 AND state = 'started' AND consented = 1 \
+             AND age IS NOT NULL AND gender IS NOT NULL) \
+             ON CONFLICT DO NOTHING RETURNING id",
+        )
+        .bind(participant_id)
+        .bind(&t.idempotency_key)
+        .bind(&t.trial_key)
+        .bind(&t.part)
+        .bind(&t.scene_id)
+        .bind(&t.model)
+        .bind(&t.method)
+        .bind(i64::from(t.practice))
+        .bind(&t.response)
+        .bind(t.time_ms)
+        .bind(s.angle_error_deg)
+        .bind(s.tilt_error_deg)
+        .bind(s.slant_error_deg)
+        .bind(s.tilt_error_deg.map(f64::abs))
+        .bind(s.slant_error_deg.map(f64::abs))
+        .bind(s.depth_error)
+        .bind(s.text_error)
+        .bind(&t.stimulus_hash)
+        .bind(&t.renderer_version)
+        .bind(now_rfc3339())
+        .fetch_optional(&self.pool)
+        .await?
+        .map(|r| r.try_get::<i64, _>("id"))
+        .transpose()?)
     }
 
     /// The trial keys a participant has answered (their progress through the sequence).
