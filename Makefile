@@ -69,8 +69,13 @@ demo: models
 
 ## make bench: the benchmarks of docs/benchmarks.md
 bench: models
+	$(BIN) models build --catalogue models/bench-catalogue.json
 	$(BIN) bench render --sizes 512,1024 --repeat 9 --reference
+	$(BIN) bench render --sizes 1024 --repeat 5 --models models/gramicidin.obj,models/bunny.obj,models/adr1.obj,models/adk.obj,models/hiv-protease.obj,models/hiv-protease-1m.obj
 	$(BIN) bench effects --size 1024 --repeat 7
+	scripts/bench-ingest.sh $(BIN) 8 1,100,1000 3
+	scripts/bench-http.sh $(BIN) 10 64
+	$(BIN) bench analysis --trials 1000000
 
 fmt:
 	$(CARGO) fmt --all

@@ -29,9 +29,31 @@ use crate::scene::Scene;
 /// Which renderer produced an image.
 #[derive(Clone, Debug, Serialize)]
 pub struct RendererInfo {
-    /// `"gpu-depth-peeling"` or `"cpu-reference"`.
+    /// `"gpu-fragment-list"`, `"gpu-depth-peeling"` or `"cpu-reference"`.
     pub strategy: String,
+    /// Why `layers.strategy: "auto"` did not get fragment lists, when it did not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strategy_note: Option<String>,
     pub adapter: Option<AdapterSummary>,
+}
+
+impl RendererInfo {
+    /// What a GPU render used.
+    pub fn gpu(img: &crate::GpuImage, adapter: &AdapterSummary) -> RendererInfo {
+        RendererInfo {
+            strategy: strategy_name(img.strategy).into(),
+            strategy_note: img.strategy_note.clone(),
+            adapter: Some(adapter.clone()),
+        }
+    }
+}
+
+/// The manifest's name of the strategy a GPU render used.
+pub fn strategy_name(s: crate::spec::LayerStrategy) -> &'static str {
+    match s {
+        crate::spec::LayerStrategy::FragmentList => "gpu-fragment-list",
+        _ => "gpu-depth-peeling",
+    }
 }
 
 /// What the exporter needs from either renderer.

@@ -24,7 +24,7 @@ pub mod shading;
 pub mod spec;
 
 pub use error::{RenderError, Result};
-pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer};
+pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer, MAX_FRAGMENTS_PER_PIXEL};
 pub use layers::{LayerStack, LayerStats};
 pub use reference::Reference;
 pub use scene::{ModelRoot, Scene};

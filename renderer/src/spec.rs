@@ -216,6 +216,31 @@ pub struct LayersSpec {
     /// stimulus server that renders a fixed budget many times can turn it off.
     #[serde(default = "yes")]
     pub measure_depth_complexity: bool,
+    /// How the GPU forms the layers; every strategy gives the same layers (see
+    /// docs/peeling.md), so this is about time and memory, never about the image.
+    #[serde(default, skip_serializing_if = "LayerStrategy::is_auto")]
+    pub strategy: LayerStrategy,
+}
+
+/// How the GPU renderer forms a scene's layers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LayerStrategy {
+    /// Fragment lists where the adapter has them and the scene fits their memory bound,
+    /// depth peeling otherwise (the render says which it used, and why).
+    #[default]
+    Auto,
+    /// Two geometry passes per layer, no memory beyond two depth buffers.
+    DepthPeeling,
+    /// One geometry pass into per-pixel lists in a bounded node pool; a scene that
+    /// overflows the pool is an error, never a silently dropped fragment.
+    FragmentList,
+}
+
+impl LayerStrategy {
+    pub fn is_auto(&self) -> bool {
+        *self == LayerStrategy::Auto
+    }
 }
 
 fn default_max_layers() -> u32 {
@@ -231,6 +256,7 @@ impl Default for LayersSpec {
         LayersSpec {
             max: None,
             measure_depth_complexity: true,
+            strategy: LayerStrategy::Auto,
         }
     }
 }

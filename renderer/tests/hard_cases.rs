@@ -221,13 +221,28 @@ fn the_budget_cuts_layers_off_and_says_so() {
         .unwrap();
     assert_ne!(exact.composite_rgba8, g.composite_rgba8);
 
+    // Depth peeling measures only when asked (a pass per extra layer); fragment lists
+    // count every pixel's layers in their sort anyway, so they always know.
     let unmeasured = scene(&format!(
-        r#"{{"model": "tests/fixtures/nested-boxes.obj", "size": [96, 80], "layers": {{"max": 1, "measure_depth_complexity": false}}{base}}}"#
+        r#"{{"model": "tests/fixtures/nested-boxes.obj", "size": [96, 80], "layers": {{"max": 1, "measure_depth_complexity": false, "strategy": "depth-peeling"}}{base}}}"#
     ));
     let m = gpu().render(&unmeasured, Capture::default()).unwrap();
     assert_eq!(m.stats.rendered, 1);
     assert!(!m.stats.complete);
     assert_eq!(m.stats.needed, None, "not measured when turned off");
+    assert_eq!(m.timings.geometry_passes, 3, "peel 0, resolve 0, peel 1");
+    if gpu().has_fragment_lists() {
+        let lists = scene(&format!(
+            r#"{{"model": "tests/fixtures/nested-boxes.obj", "size": [96, 80], "layers": {{"max": 1, "measure_depth_complexity": false, "strategy": "fragment-list"}}{base}}}"#
+        ));
+        let l = gpu().render(&lists, Capture::default()).unwrap();
+        assert_eq!(
+            (l.stats.rendered, l.stats.complete, l.stats.needed),
+            (1, false, Some(4))
+        );
+        assert_eq!(l.timings.geometry_passes, 1);
+        assert_eq!(l.composite_rgba8, m.composite_rgba8);
+    }
     // Exactly at the budget: complete, nothing cut.
     let four = scene(&format!(
         r#"{{"model": "tests/fixtures/nested-boxes.obj", "size": [96, 80], "layers": {{"max": 4}}{base}}}"#

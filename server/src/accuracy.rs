@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use diaphane_renderer::layers::LayerStats;
-use diaphane_renderer::spec::{MAX_LAYERS, Method};
+use diaphane_renderer::spec::{LayerStrategy, MAX_LAYERS, Method};
 use diaphane_renderer::{Capture, ModelRoot, Reference, Scene, SceneSpec};
 
 use crate::render::Engine;
@@ -72,6 +72,8 @@ pub struct AccuracyCase {
     pub time_ms: f64,
     /// `gpu-timestamps` (sum of the GPU stages) or `wall` (the whole render, host side).
     pub timing: &'static str,
+    /// `gpu-depth-peeling`, `gpu-fragment-list` or `cpu-reference`.
+    pub strategy: &'static str,
     #[serde(flatten)]
     pub error: ImageError,
 }
@@ -85,6 +87,7 @@ pub struct AccuracySummary {
     pub depth_complexity: u32,
     pub exact_ms: f64,
     pub timing: &'static str,
+    pub strategy: &'static str,
     pub smallest_budget: u32,
     pub smallest_budget_ms: f64,
     /// smallest_budget_ms / exact_ms.
@@ -114,21 +117,24 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// One render: the image, its layer stats, and the GPU time if the adapter measured it.
-fn render_once(engine: &Engine, scene: &Scene) -> Result<(Vec<u8>, LayerStats, Option<f64>)> {
+/// One render: the image, its layer stats, the GPU time if the adapter measured it, and
+/// the strategy that formed the layers.
+fn render_once(engine: &Engine, scene: &Scene) -> Result<(Vec<u8>, LayerStats, Option<f64>, &'static str)> {
     Ok(match engine {
         Engine::Gpu(gpu) => {
             let img = gpu.render(scene, Capture::default())?;
+            // Every stage: fragment lists' collect and sort included.
             let gpu_ms = img
                 .timings
                 .gpu
                 .as_ref()
-                .map(|g| g.peel_ms + g.resolve_ms + g.shade_ms + g.finish_ms);
-            (img.composite_rgba8, img.stats, gpu_ms)
+                .map(|g| g.peel_ms + g.resolve_ms + g.shade_ms + g.finish_ms + g.collect_ms + g.sort_ms);
+            let strategy = diaphane_renderer::export::strategy_name(img.strategy);
+            (img.composite_rgba8, img.stats, gpu_ms, strategy)
         }
         Engine::Reference => {
             let img = Reference::new(scene).render()?;
-            (img.composite_rgba8, img.stats, None)
+            (img.composite_rgba8, img.stats, None, "cpu-reference")
         }
     })
 }
@@ -136,12 +142,12 @@ fn render_once(engine: &Engine, scene: &Scene) -> Result<(Vec<u8>, LayerStats, O
 /// Renders `scene` `repeat` times after a warm-up: (median ms, which clock, the image,
 /// its stats).
 fn timed(engine: &Engine, scene: &Scene, repeat: usize) -> Result<(f64, &'static str, Vec<u8>, LayerStats)> {
-    let (image, stats, _) = render_once(engine, scene)?;
+    let (image, stats, _, _) = render_once(engine, scene)?;
     let mut times = Vec::new();
     let mut timing = "wall";
     for _ in 0..repeat.max(1) {
         let start = Instant::now();
-        let (_, _, gpu_ms) = render_once(engine, scene)?;
+        let (_, _, gpu_ms, _) = render_once(engine, scene)?;
         let wall = start.elapsed().as_secs_f64() * 1e3;
         match gpu_ms {
             Some(ms) => {
@@ -168,7 +174,7 @@ pub fn measure_spec(
     // The depth complexity, from a render with the largest budget.
     spec.layers.max = Some(MAX_LAYERS);
     spec.layers.measure_depth_complexity = true;
-    let (_, probe, _) = render_once(engine, &Scene::resolve(spec.clone(), models)?)?;
+    let (_, probe, _, strategy) = render_once(engine, &Scene::resolve(spec.clone(), models)?)?;
     if !probe.complete {
         return Ok(None);
     }
@@ -199,6 +205,7 @@ pub fn measure_spec(
             complete: budget == depth || stats.complete,
             time_ms,
             timing,
+            strategy,
             error,
         });
     }
@@ -211,6 +218,7 @@ pub fn measure_spec(
             depth_complexity: depth,
             exact_ms,
             timing,
+            strategy,
             smallest_budget: budget,
             smallest_budget_ms: ms,
             relative_cost: if exact_ms > 0.0 { ms / exact_ms } else { 1.0 },
@@ -247,6 +255,7 @@ pub fn bench_accuracy(
     models: &ModelRoot,
     files: &[PathBuf],
     methods: &[Method],
+    strategies: &[LayerStrategy],
     size: Option<u32>,
     repeat: usize,
 ) -> Result<(Vec<AccuracyCase>, Vec<AccuracySummary>)> {
@@ -264,9 +273,15 @@ pub fn bench_accuracy(
         } else {
             methods.iter().map(|m| Some(*m)).collect()
         };
-        for method in variants {
+        let strategies = if strategies.is_empty() {
+            &[base.layers.strategy][..]
+        } else {
+            strategies
+        };
+        for (method, &strategy) in variants.iter().flat_map(|m| strategies.iter().map(move |s| (*m, s))) {
             let mut spec = base.clone();
             spec.method = method;
+            spec.layers.strategy = strategy;
             if let Some(s) = size {
                 spec.size = [s, s];
             }
@@ -276,7 +291,8 @@ pub fn bench_accuracy(
                 Some((c, summary)) => {
                     for case in &c {
                         eprintln!(
-                            "{name} {method_name} budget {}/{}: {:.2} ms ({}), mean error {:.3}/255",
+                            "{name} {method_name} {} budget {}/{}: {:.2} ms ({}), mean error {:.3}/255",
+                            case.strategy,
                             case.budget,
                             summary.depth_complexity,
                             case.time_ms,
@@ -297,14 +313,15 @@ pub fn bench_accuracy(
 /// `accuracy.csv`: one row per case.
 pub fn csv(cases: &[AccuracyCase]) -> String {
     let mut out = String::from(
-        "scene,method,size,budget,layers,complete,time_ms,timing,mean_abs_error,max_abs_error,psnr_db,pixels_off_pct\r\n",
+        "scene,method,strategy,size,budget,layers,complete,time_ms,timing,mean_abs_error,max_abs_error,psnr_db,pixels_off_pct\r\n",
     );
     for c in cases {
         let _ = write!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{}\r\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}\r\n",
             crate::export::field(&c.scene),
             crate::export::field(&c.method),
+            c.strategy,
             c.size,
             c.budget,
             c.layers,
@@ -324,14 +341,15 @@ pub fn csv(cases: &[AccuracyCase]) -> String {
 pub fn markdown(summaries: &[AccuracySummary], adapter: &str) -> String {
     let mut out = format!(
         "Adapter: {adapter}. Errors against the complete render; \"budget for < 1/255\" is the smallest budget whose mean absolute error is below 1/255.\n\n\
-         | scene | method | depth complexity | exact (ms) | budget for < 1/255 | its time (ms) | of exact | timing |\n|---|---|---:|---:|---:|---:|---:|---|\n"
+         | scene | method | strategy | depth complexity | exact (ms) | budget for < 1/255 | its time (ms) | of exact | timing |\n|---|---|---|---:|---:|---:|---:|---:|---|\n"
     );
     for s in summaries {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.2} | {} | {:.2} | {:.0} % | {} |",
+            "| {} | {} | {} | {} | {:.2} | {} | {:.2} | {:.0} % | {} |",
             s.scene,
             s.method,
+            s.strategy.trim_start_matches("gpu-"),
             s.depth_complexity,
             s.exact_ms,
             s.smallest_budget,
@@ -343,15 +361,22 @@ pub fn markdown(summaries: &[AccuracySummary], adapter: &str) -> String {
     out
 }
 
-/// The error-against-time chart of one method: a curve per scene.
+/// The error-against-time chart of one method: a curve per scene (and per strategy,
+/// where more than one was measured).
 pub fn chart(cases: &[AccuracyCase], method: &str) -> String {
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let several = cases.iter().any(|c| c.strategy != cases[0].strategy);
     for c in cases.iter().filter(|c| c.method == method) {
         // In units of 1/255, floored for the log axis (the exact point is 0).
         let y = (c.error.mean_abs * 255.0).max(0.01);
-        match series.iter_mut().find(|(s, _)| *s == c.scene) {
+        let name = if several {
+            format!("{} ({})", c.scene, c.strategy.trim_start_matches("gpu-"))
+        } else {
+            c.scene.clone()
+        };
+        match series.iter_mut().find(|(s, _)| *s == name) {
             Some((_, pts)) => pts.push((c.time_ms, y)),
-            None => series.push((c.scene.clone(), vec![(c.time_ms, y)])),
+            None => series.push((name, vec![(c.time_ms, y)])),
         }
     }
     crate::plot::line_chart(

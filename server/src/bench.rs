@@ -1,4 +1,5 @@
-//! `diaphane bench render`: milliseconds per stimulus by model, size and stage.
+//! `diaphane bench render`: milliseconds per stimulus by model, size, layer strategy
+//! and stage.
 //!
 //! A benchmark, not a test: it asserts nothing about time. Each case is rendered once
 //! to warm up (shader compilation, geometry upload), then `repeat` times; the table
@@ -12,6 +13,7 @@ use std::time::Instant;
 use anyhow::Result;
 use diaphane_renderer::export::png_bytes;
 use diaphane_renderer::geometry::Model;
+use diaphane_renderer::spec::LayerStrategy;
 use diaphane_renderer::{Capture, GpuRenderer, ModelRoot, Reference, Scene, SceneSpec};
 use serde::Serialize;
 
@@ -20,6 +22,10 @@ pub struct RenderCase {
     pub model: String,
     pub triangles: usize,
     pub size: u32,
+    /// `gpu-depth-peeling` or `gpu-fragment-list`.
+    pub strategy: String,
+    /// Geometry passes of one render (peeling: 1 + 2 per layer; lists: 1).
+    pub geometry_passes: u32,
     pub layers: u32,
     pub complete: bool,
     /// Wall time of the whole render (median), PNG encoding excluded.
@@ -37,11 +43,15 @@ pub struct RenderCase {
     pub gpu_resolve_ms: Option<f64>,
     pub gpu_shade_composite_ms: Option<f64>,
     pub gpu_finish_ms: Option<f64>,
+    /// Fragment lists only: their geometry pass, and their sort (GPU time).
+    pub gpu_collect_ms: Option<f64>,
+    pub gpu_sort_ms: Option<f64>,
     pub png_encode_ms: f64,
     pub png_bytes: usize,
     /// First render of the model: geometry upload and pipeline compilation included.
     pub cold_ms: f64,
-    /// CPU reference (exact ray casting, BVH build included) wall time, median of 3.
+    /// CPU reference (exact ray casting, BVH build included) wall time, median of 3
+    /// (on the first strategy's row of a model and size only).
     pub reference_ms: Option<f64>,
 }
 
@@ -68,11 +78,21 @@ pub fn bench_spec(model: &str, size: u32, max_layers: u32) -> Result<SceneSpec> 
     ))?)
 }
 
+/// Strategies to compare: both where the adapter has fragment lists.
+pub fn strategies(gpu: &GpuRenderer) -> Vec<LayerStrategy> {
+    let mut v = vec![LayerStrategy::DepthPeeling];
+    if gpu.has_fragment_lists() {
+        v.push(LayerStrategy::FragmentList);
+    }
+    v
+}
+
 pub fn bench_render(
     gpu: &GpuRenderer,
     models: &ModelRoot,
     model_files: &[String],
     sizes: &[u32],
+    strategies: &[LayerStrategy],
     repeat: usize,
     with_reference: bool,
 ) -> Result<Vec<RenderCase>> {
@@ -80,82 +100,95 @@ pub fn bench_render(
     for file in model_files {
         let model: Arc<Model> = models.load(file)?;
         for &size in sizes {
-            let scene = Scene::with_model(bench_spec(file, size, 64)?, model.clone())?;
-            let cold = Instant::now();
-            gpu.render(&scene, Capture::default())?;
-            let cold_ms = cold.elapsed().as_secs_f64() * 1e3;
-            let mut totals = Vec::new();
-            let mut layers = Vec::new();
-            let mut finish = Vec::new();
-            let mut readback = Vec::new();
-            let (mut peel, mut resolve, mut shade, mut fin) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-            let mut encode = Vec::new();
-            let mut last = None;
-            for _ in 0..repeat.max(1) {
-                let start = Instant::now();
-                let img = gpu.render(&scene, Capture::default())?;
-                totals.push(start.elapsed().as_secs_f64() * 1e3);
-                layers.push(img.timings.layers_ms);
-                finish.push(img.timings.finish_ms);
-                readback.push(img.timings.readback_ms);
-                if let Some(g) = &img.timings.gpu {
-                    peel.push(g.peel_ms);
-                    resolve.push(g.resolve_ms);
-                    shade.push(g.shade_ms);
-                    fin.push(g.finish_ms);
-                }
-                let start = Instant::now();
-                let png = png_bytes(&img.composite_rgba8, size, size)?;
-                encode.push(start.elapsed().as_secs_f64() * 1e3);
-                last = Some((img.stats, png.len()));
-            }
-            let (stats, png_len) = last.expect("at least one repeat");
-            let captured = gpu.render(
-                &scene,
-                Capture {
-                    layers: true,
-                    composite_f32: false,
-                },
-            )?;
-            let opt = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
-            // The reference is slower to repeat; three runs (BVH build included) suffice
-            // for a stable median.
-            let reference_ms = if with_reference {
-                let mut t = Vec::new();
-                for _ in 0..3 {
+            for (nth, &strategy) in strategies.iter().enumerate() {
+                let mut spec = bench_spec(file, size, 64)?;
+                spec.layers.strategy = strategy;
+                let scene = Scene::with_model(spec, model.clone())?;
+                let cold = Instant::now();
+                gpu.render(&scene, Capture::default())?;
+                let cold_ms = cold.elapsed().as_secs_f64() * 1e3;
+                let mut totals = Vec::new();
+                let mut layers = Vec::new();
+                let mut finish = Vec::new();
+                let mut readback = Vec::new();
+                let (mut peel, mut resolve, mut shade, mut fin) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                let (mut collect, mut sort) = (Vec::new(), Vec::new());
+                let mut encode = Vec::new();
+                let mut last = None;
+                for _ in 0..repeat.max(1) {
                     let start = Instant::now();
-                    Reference::new(&scene).render()?;
-                    t.push(start.elapsed().as_secs_f64() * 1e3);
+                    let img = gpu.render(&scene, Capture::default())?;
+                    totals.push(start.elapsed().as_secs_f64() * 1e3);
+                    layers.push(img.timings.layers_ms);
+                    finish.push(img.timings.finish_ms);
+                    readback.push(img.timings.readback_ms);
+                    if let Some(g) = &img.timings.gpu {
+                        peel.push(g.peel_ms);
+                        resolve.push(g.resolve_ms);
+                        shade.push(g.shade_ms);
+                        fin.push(g.finish_ms);
+                        if img.lists.is_some() {
+                            collect.push(g.collect_ms);
+                            sort.push(g.sort_ms);
+                        }
+                    }
+                    let start = Instant::now();
+                    let png = png_bytes(&img.composite_rgba8, size, size)?;
+                    encode.push(start.elapsed().as_secs_f64() * 1e3);
+                    last = Some((img.stats, png.len(), img.strategy, img.timings.geometry_passes));
                 }
-                Some(median(t))
-            } else {
-                None
-            };
-            let case = RenderCase {
-                model: file.clone(),
-                triangles: model.triangle_count(),
-                size,
-                layers: stats.rendered,
-                complete: stats.complete,
-                total_ms: median(totals),
-                layers_wall_ms: median(layers),
-                finish_ms: median(finish),
-                readback_ms: median(readback),
-                capture_readback_ms: captured.timings.capture_ms,
-                gpu_peel_ms: opt(peel),
-                gpu_resolve_ms: opt(resolve),
-                gpu_shade_composite_ms: opt(shade),
-                gpu_finish_ms: opt(fin),
-                png_encode_ms: median(encode),
-                png_bytes: png_len,
-                cold_ms,
-                reference_ms,
-            };
-            eprintln!(
-                "{} {}²: {:.1} ms ({} layers)",
-                case.model, case.size, case.total_ms, case.layers
-            );
-            cases.push(case);
+                let (stats, png_len, used, geometry_passes) = last.expect("at least one repeat");
+                let captured = gpu.render(
+                    &scene,
+                    Capture {
+                        layers: true,
+                        composite_f32: false,
+                    },
+                )?;
+                let opt = |v: Vec<f64>| (!v.is_empty()).then(|| median(v));
+                // The reference is slower to repeat; three runs (BVH build included) suffice
+                // for a stable median.
+                let reference_ms = if with_reference && nth == 0 {
+                    let mut t = Vec::new();
+                    for _ in 0..3 {
+                        let start = Instant::now();
+                        Reference::new(&scene).render()?;
+                        t.push(start.elapsed().as_secs_f64() * 1e3);
+                    }
+                    Some(median(t))
+                } else {
+                    None
+                };
+                let case = RenderCase {
+                    model: file.clone(),
+                    triangles: model.triangle_count(),
+                    size,
+                    strategy: diaphane_renderer::export::strategy_name(used).into(),
+                    geometry_passes,
+                    layers: stats.rendered,
+                    complete: stats.complete,
+                    total_ms: median(totals),
+                    layers_wall_ms: median(layers),
+                    finish_ms: median(finish),
+                    readback_ms: median(readback),
+                    capture_readback_ms: captured.timings.capture_ms,
+                    gpu_peel_ms: opt(peel),
+                    gpu_resolve_ms: opt(resolve),
+                    gpu_shade_composite_ms: opt(shade),
+                    gpu_finish_ms: opt(fin),
+                    gpu_collect_ms: opt(collect),
+                    gpu_sort_ms: opt(sort),
+                    png_encode_ms: median(encode),
+                    png_bytes: png_len,
+                    cold_ms,
+                    reference_ms,
+                };
+                eprintln!(
+                    "{} {}² {}: {:.1} ms ({} layers)",
+                    case.model, case.size, case.strategy, case.total_ms, case.layers
+                );
+                cases.push(case);
+            }
         }
     }
     Ok(cases)
@@ -166,8 +199,9 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
     let f = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into());
     let mut s = format!(
         "Adapter: {adapter}. GPU stage times: {}.\n\n\
-         | model | triangles | size | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | shade + composite ms (GPU) | finish ms (wall) | readback ms (wall) | PNG encode ms | PNG KiB | layer capture ms | cold ms | CPU reference ms |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+         Fragment lists' \"peel\" and \"resolve\" are their full-screen reads of a layer; \"collect + sort\" is their one geometry pass and per-pixel sort.\n\n\
+         | model | triangles | size | strategy | geometry passes | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | collect + sort ms (GPU) | shade + composite ms (GPU) | finish ms (wall) | readback ms (wall) | PNG encode ms | PNG KiB | layer capture ms | cold ms | CPU reference ms |\n\
+         |---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         if timestamps {
             "timestamp queries"
         } else {
@@ -176,18 +210,21 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
     );
     for c in cases {
         s += &format!(
-            "| {} | {} | {}² | {}{} | {:.1} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.0} | {} |\n",
+            "| {} | {} | {}² | {} | {} | {}{} | {:.1} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.0} | {} |\n",
             Path::new(&c.model)
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default(),
             c.triangles,
             c.size,
+            c.strategy.trim_start_matches("gpu-"),
+            c.geometry_passes,
             c.layers,
             if c.complete { "" } else { "+" },
             c.total_ms,
             f(c.gpu_peel_ms),
             f(c.gpu_resolve_ms),
+            f(c.gpu_collect_ms.zip(c.gpu_sort_ms).map(|(a, b)| a + b)),
             f(c.gpu_shade_composite_ms),
             c.finish_ms,
             c.readback_ms,

@@ -394,6 +394,9 @@ enum BenchCommand {
         models: Vec<String>,
         #[arg(long, value_delimiter = ',', default_value = "512,1024")]
         sizes: Vec<u32>,
+        /// Layer strategies (depth-peeling, fragment-list); default: each the adapter has.
+        #[arg(long, value_delimiter = ',')]
+        strategies: Vec<String>,
         #[arg(long, default_value_t = 5)]
         repeat: usize,
         /// Also time the exact CPU reference.
@@ -427,6 +430,10 @@ enum BenchCommand {
         /// Methods to render each scene in (default: the scene's own).
         #[arg(long, value_delimiter = ',')]
         methods: Vec<String>,
+        /// Layer strategies to measure each in (depth-peeling, fragment-list); default:
+        /// each the adapter has.
+        #[arg(long, value_delimiter = ',')]
+        strategies: Vec<String>,
         /// Render every scene at this side instead of its own size.
         #[arg(long)]
         size: Option<u32>,
@@ -442,6 +449,27 @@ enum BenchCommand {
     Analysis {
         #[arg(long, default_value_t = 1_000_000)]
         trials: usize,
+    },
+    /// Trials stored per second over HTTP (driven by `wrk`) at each concurrency, against
+    /// the database's own insert ceiling at the same concurrency and durability.
+    Ingest {
+        /// The database to fill (use a throwaway one: it gets the study and its trials).
+        #[arg(long, default_value = "sqlite://out/bench-ingest/ingest.db")]
+        database: String,
+        /// The study package whose trials the simulated participants post.
+        #[arg(long, default_value = "studies/demo")]
+        package: PathBuf,
+        #[arg(long, value_delimiter = ',', default_value = "1,100,1000")]
+        concurrency: Vec<usize>,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Runs per level (medians are reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// PNG encoder settings on existing images: time and size.
     Png {
@@ -481,6 +509,20 @@ pub fn main() -> i32 {
             1
         }
     }
+}
+
+/// `--strategies`: the named layer strategies, or (none named) each the adapter has.
+fn parse_strategies(gpu: &GpuRenderer, names: &[String]) -> Result<Vec<diaphane_renderer::spec::LayerStrategy>> {
+    if names.is_empty() {
+        return Ok(crate::bench::strategies(gpu));
+    }
+    names
+        .iter()
+        .map(|s| {
+            serde_json::from_value(serde_json::Value::String(s.clone()))
+                .map_err(|_| anyhow::anyhow!("unknown strategy {s:?}; use depth-peeling or fragment-list"))
+        })
+        .collect()
 }
 
 fn gpu_renderer() -> Result<GpuRenderer> {
@@ -576,6 +618,7 @@ fn run(cli: Cli) -> Result<()> {
             BenchCommand::Render {
                 models,
                 sizes,
+                strategies,
                 repeat,
                 reference,
                 model_root,
@@ -590,7 +633,8 @@ fn run(cli: Cli) -> Result<()> {
                     models
                 };
                 let gpu = gpu_renderer()?;
-                let cases = crate::bench::bench_render(&gpu, &root, &files, &sizes, repeat, reference)?;
+                let strategies = parse_strategies(&gpu, &strategies)?;
+                let cases = crate::bench::bench_render(&gpu, &root, &files, &sizes, &strategies, repeat, reference)?;
                 println!(
                     "{}",
                     crate::bench::markdown(&cases, &gpu.adapter().label(), gpu.has_timestamps())
@@ -638,6 +682,7 @@ fn run(cli: Cli) -> Result<()> {
             BenchCommand::Accuracy {
                 scenes,
                 methods,
+                strategies,
                 size,
                 repeat,
                 model_root,
@@ -654,9 +699,17 @@ fn run(cli: Cli) -> Result<()> {
                     .collect::<Result<_>>()?;
                 let files = crate::accuracy::scene_files(&scenes)?;
                 let gpu = gpu_renderer()?;
+                let strategies = parse_strategies(&gpu, &strategies)?;
                 let root = ModelRoot::new(&model_root);
-                let (cases, summaries) =
-                    crate::accuracy::bench_accuracy(&Engine::Gpu(&gpu), &root, &files, &methods, size, repeat)?;
+                let (cases, summaries) = crate::accuracy::bench_accuracy(
+                    &Engine::Gpu(&gpu),
+                    &root,
+                    &files,
+                    &methods,
+                    &strategies,
+                    size,
+                    repeat,
+                )?;
                 let adapter = gpu.adapter().label();
                 crate::accuracy::write(&out, &cases, &summaries, &adapter)?;
                 println!("{}", crate::accuracy::markdown(&summaries, &adapter));
@@ -666,6 +719,48 @@ fn run(cli: Cli) -> Result<()> {
                     cases.len(),
                     out.display()
                 );
+                Ok(())
+            }
+            BenchCommand::Ingest {
+                database,
+                package,
+                concurrency,
+                seconds,
+                repeat,
+                model_root,
+                json,
+            } => {
+                let p = crate::package::read_package(&package)?;
+                let scratch = std::env::temp_dir().join(format!("diaphane-ingest-{}", std::process::id()));
+                std::fs::create_dir_all(&scratch)?;
+                if let Some(path) = database.strip_prefix("sqlite://")
+                    && let Some(dir) = Path::new(path).parent()
+                {
+                    std::fs::create_dir_all(dir)?;
+                }
+                let models = std::sync::Arc::new(ModelRoot::new(&model_root));
+                let rt = tokio::runtime::Runtime::new()?;
+                let cases = rt.block_on(crate::ingest::bench_ingest(
+                    &database,
+                    &p,
+                    models,
+                    &concurrency,
+                    seconds,
+                    repeat,
+                    &scratch,
+                ));
+                let _ = std::fs::remove_dir_all(&scratch);
+                let cases = cases?;
+                println!("{}", crate::ingest::markdown(&cases));
+                println!(
+                    "Machine: {} logical CPUs. Command: `diaphane bench ingest --database {} --concurrency {} --seconds {seconds} --repeat {repeat}`.",
+                    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+                    crate::store::redact(&database),
+                    concurrency.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","),
+                );
+                if let Some(path) = json {
+                    std::fs::write(&path, serde_json::to_string_pretty(&cases)?)?;
+                }
                 Ok(())
             }
             BenchCommand::Analysis { trials } => {

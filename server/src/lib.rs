@@ -10,6 +10,7 @@ pub mod design;
 pub mod export;
 pub mod gallery;
 pub mod http;
+pub mod ingest;
 pub mod package;
 pub mod plan;
 pub mod plot;

@@ -53,6 +53,10 @@ pub fn render_to_dir_with(scene: &Scene, engine: &Engine<'_>, out: &Path, timing
                 timings.push(("gpu_resolve".into(), g.resolve_ms));
                 timings.push(("gpu_shade_composite".into(), g.shade_ms));
                 timings.push(("gpu_finish".into(), g.finish_ms));
+                if img.lists.is_some() {
+                    timings.push(("gpu_collect".into(), g.collect_ms));
+                    timings.push(("gpu_sort".into(), g.sort_ms));
+                }
             }
             let stack = img.stack.as_ref().expect("layers were captured");
             export::write(
@@ -62,10 +66,7 @@ pub fn render_to_dir_with(scene: &Scene, engine: &Engine<'_>, out: &Path, timing
                     composite_rgba8: &img.composite_rgba8,
                     stack,
                     stats: img.stats,
-                    renderer: RendererInfo {
-                        strategy: "gpu-depth-peeling".into(),
-                        adapter: Some(gpu.adapter().clone()),
-                    },
+                    renderer: RendererInfo::gpu(&img, gpu.adapter()),
                     timings: keep.then_some(timings),
                 },
             )?
@@ -84,6 +85,7 @@ pub fn render_to_dir_with(scene: &Scene, engine: &Engine<'_>, out: &Path, timing
                     stats: img.stats,
                     renderer: RendererInfo {
                         strategy: "cpu-reference".into(),
+                        strategy_note: None,
                         adapter: None,
                     },
                     timings: keep.then(|| vec![("bvh_build".into(), build_ms), ("ray_cast".into(), img.cast_ms)]),

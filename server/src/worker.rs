@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 
+use diaphane_renderer::spec::LayerStrategy;
 use diaphane_renderer::{AdapterChoice, Capture, GpuRenderer, ModelRoot, Reference, Scene, SceneSpec, export};
 use tokio::sync::oneshot;
 
@@ -81,6 +82,8 @@ struct Shared {
     cache_dir: PathBuf,
     renders: AtomicU64,
     restarts: AtomicU64,
+    /// The worker threads started (the live one and any that ended), joined on drop.
+    threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
 }
 
 #[derive(Clone)]
@@ -90,6 +93,34 @@ pub struct RenderWorker {
     models: Arc<ModelRoot>,
     engine: Engine,
     queue: usize,
+    _stop: Arc<StopOnDrop>,
+}
+
+/// Dropped with the last clone of a [`RenderWorker`]: ends the worker thread and waits (a
+/// few seconds at most) until it has, so that its
+/// GPU device is dropped before the process exits: a Vulkan driver torn down at exit
+/// under a thread that still holds a device can crash the process (lavapipe does).
+struct StopOnDrop {
+    jobs: Arc<Mutex<SyncSender<Job>>>,
+    shared: Arc<Shared>,
+}
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        if let Ok(jobs) = self.jobs.lock() {
+            let _ = jobs.try_send(Job::Exit);
+        }
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        let threads = std::mem::take(&mut *self.shared.threads.lock().unwrap_or_else(|e| e.into_inner()));
+        for t in threads {
+            while !t.is_finished() && std::time::Instant::now() < deadline {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
+        }
+    }
 }
 
 /// Which renderer the worker uses.
@@ -122,10 +153,15 @@ impl RenderWorker {
             cache_dir,
             renders: AtomicU64::new(0),
             restarts: AtomicU64::new(0),
+            threads: Mutex::new(Vec::new()),
         });
-        let jobs = spawn_thread(&shared, &models, &engine, queue)?;
+        let jobs = Arc::new(Mutex::new(spawn_thread(&shared, &models, &engine, queue)?));
         Ok(RenderWorker {
-            jobs: Arc::new(Mutex::new(jobs)),
+            _stop: Arc::new(StopOnDrop {
+                jobs: jobs.clone(),
+                shared: shared.clone(),
+            }),
+            jobs,
             shared,
             models,
             engine,
@@ -385,9 +421,11 @@ fn spawn_thread(
     let (tx, rx) = sync_channel::<Job>(queue.max(1));
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
     let (shared, models, engine) = (shared.clone(), models.clone(), engine.clone());
-    std::thread::Builder::new()
+    let thread_shared = shared.clone();
+    let handle = std::thread::Builder::new()
         .name("render-worker".into())
         .spawn(move || {
+            let shared = thread_shared;
             // The device is made and used on this thread only.
             let gpu = match make_gpu(&engine) {
                 Ok(g) => g,
@@ -399,6 +437,7 @@ fn spawn_thread(
             let _ = ready_tx.send(Ok(()));
             run(&shared, rx, &models, &engine, gpu)
         })?;
+    shared.threads.lock().expect("threads poisoned").push(handle);
     match ready_rx.recv() {
         Ok(Ok(())) => Ok(tx),
         Ok(Err(e)) => {
@@ -421,6 +460,7 @@ fn make_gpu(engine: &Engine) -> Result<Option<GpuRenderer>, String> {
 
 fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, engine: &Engine, mut gpu: Option<GpuRenderer>) {
     let stopping = Stopping { shared, rx: Some(rx) };
+    let mut chooser = StrategyChooser::default();
     while let Some(Ok(job)) = stopping.rx.as_ref().map(Receiver::recv) {
         let (hash, spec) = match job {
             Job::Render { hash, spec } => (hash, spec),
@@ -463,7 +503,7 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, engine: &Engine, 
         // waiters and leaves the worker running for the next, with a renderer made
         // afresh (the old device may be in any state).
         let rendered = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            check_limits(&spec).and_then(|()| render_png(&spec, models, gpu.as_ref()))
+            check_limits(&spec).and_then(|()| render_png(&spec, models, gpu.as_ref(), &mut chooser))
         }));
         let panicked = rendered.is_err();
         // After a panic or a lost device (the adapter reset or went away), the next
@@ -477,7 +517,12 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, engine: &Engine, 
         }
         let result = rendered
             .unwrap_or_else(|_| Err("the renderer panicked on this scene".into()))
-            .and_then(|png| write_atomically(&shared.cached_path(&hash), &png).map(|()| png));
+            .and_then(|(png, manifest)| {
+                // The manifest first: a PNG in the cache always has its manifest beside it.
+                let json = serde_json::to_vec_pretty(&manifest).expect("manifest serialises");
+                write_atomically(&shared.cached_path(&hash).with_extension("json"), &json)?;
+                write_atomically(&shared.cached_path(&hash), &png).map(|()| png)
+            });
         match &result {
             Ok(_) => {
                 shared.renders.fetch_add(1, Ordering::Relaxed);
@@ -507,30 +552,159 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, engine: &Engine, 
     }
 }
 
-fn render_png(spec: &SceneSpec, models: &ModelRoot, gpu: Option<&GpuRenderer>) -> Result<Vec<u8>, String> {
-    let scene = Scene::resolve(spec.clone(), models).map_err(|e| e.to_string())?;
+/// What the worker writes beside each stimulus it renders (`<hash>.json`): which
+/// strategy formed the layers (and why, when `auto` could not use fragment lists), the
+/// layer stats and the times, so that an experimenter can see what a stimulus cost.
+#[derive(serde::Serialize)]
+pub struct StimulusManifest {
+    pub renderer_version: &'static str,
+    pub scene_hash: String,
+    pub renderer: export::RendererInfo,
+    pub layer_stats: diaphane_renderer::LayerStats,
+    pub render_ms: f64,
+    pub encode_ms: f64,
+}
+
+/// Picks, for `layers.strategy: "auto"`, the layer strategy measured cheapest on this
+/// worker's adapter for scenes like this one (same model, size and layer budget: what the
+/// cost depends on). Both strategies are exact (the renderer's tests hold them to each
+/// other bit for bit), so trying each once per kind of scene costs time only; a study's
+/// stimuli share models and sizes, so the choice is learnt within its first few renders.
+#[derive(Default)]
+pub struct StrategyChooser {
+    /// Last wall time (ms) of each strategy, [fragment lists, depth peeling], by
+    /// (model hash, width, height, budget); fragment lists that did not fit count as ∞.
+    costs: HashMap<(String, u32, u32, u32), [Option<f64>; 2]>,
+}
+
+impl StrategyChooser {
+    /// Kinds of scene remembered; beyond it the memory starts afresh.
+    const KEPT: usize = 4096;
+
+    fn key(scene: &Scene) -> (String, u32, u32, u32) {
+        (
+            scene.model.content_hash.clone(),
+            scene.width(),
+            scene.height(),
+            scene.layer_budget(),
+        )
+    }
+
+    /// The strategy to render `scene` with, and why.
+    pub fn choose(&self, scene: &Scene) -> (LayerStrategy, String) {
+        match self.costs.get(&Self::key(scene)).copied().unwrap_or_default() {
+            [None, _] => (
+                LayerStrategy::FragmentList,
+                "first render of its kind: fragment lists".into(),
+            ),
+            [Some(l), None] if l.is_finite() => (
+                LayerStrategy::DepthPeeling,
+                format!("measuring depth peeling against fragment lists ({l:.1} ms)"),
+            ),
+            [Some(_), None] => (
+                LayerStrategy::DepthPeeling,
+                "fragment lists do not fit this scene".into(),
+            ),
+            [Some(l), Some(p)] if l <= p => (
+                LayerStrategy::FragmentList,
+                format!("measured cheaper: fragment lists {l:.1} ms, depth peeling {p:.1} ms"),
+            ),
+            [Some(l), Some(p)] => (
+                LayerStrategy::DepthPeeling,
+                format!("measured cheaper: depth peeling {p:.1} ms, fragment lists {l:.1} ms"),
+            ),
+        }
+    }
+
+    /// Records what a render of `scene` with `used` cost (`asked` is what was chosen:
+    /// lists that fell back to peeling did not fit).
+    pub fn record(&mut self, scene: &Scene, asked: LayerStrategy, used: LayerStrategy, ms: f64) {
+        if self.costs.len() >= Self::KEPT {
+            self.costs.clear();
+        }
+        let entry = self.costs.entry(Self::key(scene)).or_default();
+        if asked == LayerStrategy::FragmentList && used != asked {
+            entry[0] = Some(f64::INFINITY);
+        }
+        match used {
+            LayerStrategy::FragmentList => entry[0] = Some(ms),
+            LayerStrategy::DepthPeeling => entry[1] = Some(ms),
+            LayerStrategy::Auto => {}
+        }
+    }
+}
+
+fn render_png(
+    spec: &SceneSpec,
+    models: &ModelRoot,
+    gpu: Option<&GpuRenderer>,
+    chooser: &mut StrategyChooser,
+) -> Result<(Vec<u8>, StimulusManifest), String> {
+    let mut scene = Scene::resolve(spec.clone(), models).map_err(|e| e.to_string())?;
     let (w, h) = (scene.width(), scene.height());
-    let rgba = match gpu {
+    let start = std::time::Instant::now();
+    let (rgba, renderer, layer_stats) = match gpu {
         Some(g) => {
-            g.render(&scene, Capture::default())
-                .map_err(|e| e.to_string())?
-                .composite_rgba8
+            // Decided here, after the content hash was taken: the strategy changes the
+            // cost, never the image.
+            let chosen =
+                (spec.layers.strategy == LayerStrategy::Auto && g.has_fragment_lists()).then(|| chooser.choose(&scene));
+            if let Some((strategy, _)) = &chosen {
+                scene.spec.layers.strategy = *strategy;
+            }
+            let img = match g.render(&scene, Capture::default()) {
+                // Lists beyond their bounds: peel, as `auto` would have.
+                Err(diaphane_renderer::RenderError::Limit(why))
+                    if chosen.as_ref().is_some_and(|(s, _)| *s == LayerStrategy::FragmentList) =>
+                {
+                    scene.spec.layers.strategy = LayerStrategy::DepthPeeling;
+                    let mut img = g.render(&scene, Capture::default()).map_err(|e| e.to_string())?;
+                    img.strategy_note = Some(why);
+                    img
+                }
+                other => other.map_err(|e| e.to_string())?,
+            };
+            if let Some((asked, why)) = chosen {
+                chooser.record(&scene, asked, img.strategy, start.elapsed().as_secs_f64() * 1e3);
+                let mut info = export::RendererInfo::gpu(&img, g.adapter());
+                info.strategy_note = Some(img.strategy_note.clone().unwrap_or(why));
+                (img.composite_rgba8, info, img.stats)
+            } else {
+                let info = export::RendererInfo::gpu(&img, g.adapter());
+                (img.composite_rgba8, info, img.stats)
+            }
         }
         None => {
-            Reference::new(&scene)
-                .render()
-                .map_err(|e| e.to_string())?
-                .composite_rgba8
+            let img = Reference::new(&scene).render().map_err(|e| e.to_string())?;
+            let info = export::RendererInfo {
+                strategy: "cpu-reference".into(),
+                strategy_note: None,
+                adapter: None,
+            };
+            (img.composite_rgba8, info, img.stats)
         }
     };
-    export::png_bytes(&rgba, w, h).map_err(|e| e.to_string())
+    let render_ms = start.elapsed().as_secs_f64() * 1e3;
+    let start = std::time::Instant::now();
+    let png = export::png_bytes(&rgba, w, h).map_err(|e| e.to_string())?;
+    let manifest = StimulusManifest {
+        renderer_version: diaphane_renderer::VERSION,
+        scene_hash: scene.content_hash.clone(),
+        renderer,
+        layer_stats,
+        render_ms,
+        encode_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok((png, manifest))
 }
 
 /// Written beside and renamed, the data synced first: after a crash or a power loss the
 /// cache holds the whole file or none (and `read_png` drops one cut short anyway).
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), String> {
     use std::io::Write;
-    let tmp = path.with_extension(format!("png.tmp{}", std::process::id()));
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".tmp{}", std::process::id()));
+    let tmp = path.with_file_name(name);
     let mut f = std::fs::File::create(&tmp).map_err(|e| format!("writing {}: {e}", tmp.display()))?;
     f.write_all(bytes)
         .and_then(|()| f.sync_all())

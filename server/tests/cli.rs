@@ -46,7 +46,13 @@ fn render_writes_the_whole_stack_and_a_manifest_that_describes_it() {
     assert!(m["near"].as_f64().unwrap() < m["far"].as_f64().unwrap());
     assert_eq!(m["renderer_version"], env!("CARGO_PKG_VERSION"));
     assert_eq!(m["scene_hash"].as_str().unwrap().len(), 64);
-    assert_eq!(m["renderer"]["strategy"], "gpu-depth-peeling");
+    // `auto`: fragment lists where the adapter has primitive_index (lavapipe does),
+    // else depth peeling with the reason beside it.
+    match m["renderer"]["strategy"].as_str().unwrap() {
+        "gpu-fragment-list" => assert!(m["renderer"].get("strategy_note").is_none()),
+        "gpu-depth-peeling" => assert!(m["renderer"]["strategy_note"].is_string()),
+        other => panic!("unexpected strategy {other}"),
+    }
     assert!(m["timings_ms"]["encode"].as_f64().unwrap() > 0.0);
     assert!(m["timings_ms"]["layers"].as_f64().unwrap() > 0.0);
     let stats = &m["layer_stats"];
@@ -632,7 +638,10 @@ fn a_study_is_shown_configured_and_prerendered() {
         out.contains("[16/16]") && out.contains("16 stimuli of \"small\" ready"),
         "{out}"
     );
-    assert_eq!(std::fs::read_dir(&cache).unwrap().count(), 16);
+    // Each stimulus with the manifest of its render beside it.
+    let files: Vec<_> = std::fs::read_dir(&cache).unwrap().map(|e| e.unwrap().path()).collect();
+    let with = |ext: &str| files.iter().filter(|p| p.extension().is_some_and(|e| e == ext)).count();
+    assert_eq!((with("png"), with("json"), files.len()), (16, 16, 32));
     let again = String::from_utf8_lossy(
         &diaphane(&[
             "study",
@@ -1085,6 +1094,31 @@ fn bench_accuracy_measures_every_budget_against_the_complete_render() {
             "{scene}: one layer is not all of them"
         );
         assert!(["gpu-timestamps", "wall"].contains(&first[col("timing")]));
+    }
+    // Both strategies where the adapter has fragment lists: the same image at every
+    // budget (they are exact to the bit), at their own cost.
+    let strategies: std::collections::BTreeSet<&str> = rows.iter().map(|r| r[col("strategy")]).collect();
+    if strategies.len() == 2 {
+        for r in rows.iter().filter(|r| r[col("strategy")] == "gpu-depth-peeling") {
+            let twin = rows
+                .iter()
+                .find(|t| {
+                    t[col("strategy")] == "gpu-fragment-list"
+                        && (t[0], t[1], t[col("budget")]) == (r[0], r[1], r[col("budget")])
+                })
+                .unwrap_or_else(|| panic!("no fragment-list row for {r:?}"));
+            for c in [
+                "mean_abs_error",
+                "max_abs_error",
+                "pixels_off_pct",
+                "layers",
+                "complete",
+            ] {
+                assert_eq!(twin[col(c)], r[col(c)], "{c} of {r:?}");
+            }
+        }
+    } else {
+        assert_eq!(strategies.into_iter().collect::<Vec<_>>(), ["gpu-depth-peeling"]);
     }
     let md = std::fs::read_to_string(out.join("accuracy.md")).unwrap();
     assert!(

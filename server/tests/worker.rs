@@ -54,6 +54,9 @@ async fn a_failing_scene_fails_alone_and_a_dead_worker_comes_back() {
     let hash = Scene::resolve(good.clone(), &models).unwrap().content_hash;
     let png = worker.get(&hash, &good).await.unwrap();
     assert!(png.starts_with(b"\x89PNG"));
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(worker.cached_path(&hash).with_extension("json")).unwrap()).unwrap();
+    assert_eq!(manifest["renderer"]["strategy"], "cpu-reference");
     assert_eq!(worker.restarts(), 0);
     // Cached: served from memory after the first read, also once the file is gone.
     assert_eq!(worker.cached(&hash).await.as_deref(), Some(png.as_slice()));
@@ -70,4 +73,83 @@ async fn a_failing_scene_fails_alone_and_a_dead_worker_comes_back() {
     assert_eq!(again, png);
     assert_eq!(worker.restarts(), 1);
     assert_eq!(worker.renders(), 2);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_stimulus_has_a_manifest_saying_how_it_was_rendered() {
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let models = Arc::new(ModelRoot::new(repo()));
+    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
+    let worker = RenderWorker::start(models.clone(), tmp.path().to_path_buf(), 4, engine).unwrap();
+    let manifest = |hash: &str| -> serde_json::Value {
+        let path = worker.cached_path(hash).with_extension("json");
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap()
+    };
+    // `auto`: the worker tries fragment lists first where the adapter has them
+    // (lavapipe does), depth peeling with the reason otherwise.
+    let auto = spec(GOOD);
+    let hash = Scene::resolve(auto.clone(), &models).unwrap().content_hash;
+    worker.get(&hash, &auto).await.unwrap();
+    let m = manifest(&hash);
+    assert_eq!(m["scene_hash"], hash.as_str());
+    assert_eq!(m["layer_stats"]["budget"], 4);
+    assert!(m["render_ms"].as_f64().unwrap() > 0.0 && m["encode_ms"].as_f64().unwrap() > 0.0);
+    // (Read from the manifest: a second renderer in this process would be a second
+    // Vulkan device, which lavapipe does not always survive at exit.)
+    if m["renderer"]["strategy"] == "gpu-fragment-list" {
+        assert_eq!(m["renderer"]["strategy"], "gpu-fragment-list", "{m}");
+        assert!(
+            m["renderer"]["strategy_note"]
+                .as_str()
+                .unwrap()
+                .contains("first render"),
+            "{m}"
+        );
+        // The next scene of the same kind (model, size, budget) measures depth peeling;
+        // from then on the cheaper one is used, and the manifest says both times.
+        let view = |yaw: u32| {
+            spec(&format!(
+                r#"{{"model": "models/bunny.obj", "size": [64, 64], "layers": {{"max": 4}}, "camera": {{"yaw_deg": {yaw}}}}}"#
+            ))
+        };
+        let mut notes = Vec::new();
+        for yaw in [10, 20, 30] {
+            let s = view(yaw);
+            let h = Scene::resolve(s.clone(), &models).unwrap().content_hash;
+            worker.get(&h, &s).await.unwrap();
+            let m = manifest(&h);
+            notes.push((
+                m["renderer"]["strategy"].as_str().unwrap().to_string(),
+                m["renderer"]["strategy_note"].as_str().unwrap().to_string(),
+            ));
+        }
+        assert_eq!(notes[0].0, "gpu-depth-peeling", "{notes:?}");
+        assert!(notes[0].1.starts_with("measuring depth peeling"), "{notes:?}");
+        for (strategy, note) in &notes[1..] {
+            assert!(note.starts_with("measured cheaper"), "{notes:?}");
+            let cheaper = if strategy == "gpu-fragment-list" {
+                "fragment lists"
+            } else {
+                "depth peeling"
+            };
+            assert!(note.contains(&format!("cheaper: {cheaper}")), "{notes:?}");
+        }
+    } else {
+        assert_eq!(m["renderer"]["strategy"], "gpu-depth-peeling", "{m}");
+        assert!(
+            m["renderer"]["strategy_note"]
+                .as_str()
+                .unwrap()
+                .contains("primitive_index")
+        );
+    }
+    // Asked for explicitly, peeling is used, and the same image comes out.
+    let peeled =
+        spec(r#"{"model": "models/bunny.obj", "size": [64, 64], "layers": {"max": 4, "strategy": "depth-peeling"}}"#);
+    let peeled_hash = Scene::resolve(peeled.clone(), &models).unwrap().content_hash;
+    assert_ne!(peeled_hash, hash, "the spec differs, so does its hash");
+    worker.get(&peeled_hash, &peeled).await.unwrap();
+    assert_eq!(manifest(&peeled_hash)["renderer"]["strategy"], "gpu-depth-peeling");
+    assert_eq!(manifest(&peeled_hash)["layer_stats"], m["layer_stats"]);
 }

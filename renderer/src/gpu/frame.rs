@@ -1,6 +1,7 @@
 //! One render's GPU resources (targets, bind groups, queries, readback buffers) and
 //! the passes that use them. [`super::GpuRenderer::render`] sequences the passes.
 
+use super::list::{FragmentLists, Pool};
 use super::readback::{TextureReadback, map_all, read_buffer};
 use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, Vertex, materials};
 use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes};
@@ -22,9 +23,11 @@ pub(crate) enum Stage {
     Resolve = 1,
     Shade = 2,
     Finish = 3,
+    Collect = 4,
+    Sort = 5,
 }
 
-const STAGES: u32 = 4;
+const STAGES: u32 = 6;
 /// Each query-resolve destination must be 256-byte aligned: the occlusion count at 0,
 /// then one slot per stage holding its begin and end timestamps.
 const SLOT: u64 = wgpu::QUERY_RESOLVE_BUFFER_ALIGNMENT;
@@ -63,10 +66,19 @@ pub(crate) struct Frame<'a> {
     /// Depth, normal, mesh, colour and next-distance readbacks of one layer (capture only).
     captures: Option<[TextureReadback; 5]>,
     capture: Capture,
+    /// Present when the layers come from fragment lists instead of depth peeling.
+    pub lists: Option<FragmentLists>,
 }
 
 impl<'a> Frame<'a> {
-    pub fn new(r: &'a GpuRenderer, scene: &'a Scene, geometry: &'a GpuGeometry, capture: Capture) -> Result<Frame<'a>> {
+    /// With a `pool`, the frame forms its layers from fragment lists in it.
+    pub fn new(
+        r: &'a GpuRenderer,
+        scene: &'a Scene,
+        geometry: &'a GpuGeometry,
+        capture: Capture,
+        pool: Option<&Pool>,
+    ) -> Result<Frame<'a>> {
         use wgpu::TextureUsages as U;
         let device = &r.device;
         let (width, height) = (scene.width(), scene.height());
@@ -332,6 +344,18 @@ impl<'a> Frame<'a> {
                 rb("next readback", 4, wgpu::TextureAspect::All),
             ]
         });
+        let lists = match (pool, &r.lists) {
+            (Some(pool), Some(p)) => Some(FragmentLists::new(
+                device,
+                &r.queue,
+                &p.layout,
+                pool,
+                width,
+                height,
+                crate::layers::DEPTH_MERGE_EPSILON,
+            )),
+            _ => None,
+        };
         Ok(Frame {
             r,
             scene,
@@ -363,6 +387,7 @@ impl<'a> Frame<'a> {
             query_read,
             captures,
             capture,
+            lists,
         })
     }
 
@@ -408,6 +433,28 @@ impl<'a> Frame<'a> {
     /// occlusion query.
     pub fn peel(&self, encoder: &mut wgpu::CommandEncoder, k: u32) {
         let p = (k % 2) as usize;
+        if let Some(lists) = &self.lists {
+            // The same depth buffer, written from layer k of the lists.
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("layer depth from lists"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth_views[p],
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: self.render_timestamps(Stage::Peel),
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.list_pipelines().depth);
+            pass.set_bind_group(1, &lists.group, &[]);
+            pass.draw(0..3, 0..1);
+            return;
+        }
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("peel"),
             color_attachments: &[],
@@ -446,6 +493,20 @@ impl<'a> Frame<'a> {
                 ops: clear,
             })
         };
+        if let Some(lists) = &self.lists {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("layer surface from lists"),
+                color_attachments: &[target(&self.normal_view), target(&self.mesh_view)],
+                depth_stencil_attachment: None,
+                timestamp_writes: self.render_timestamps(Stage::Resolve),
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.list_pipelines().surface);
+            pass.set_bind_group(1, &lists.group, &[]);
+            pass.draw(0..3, 0..1);
+            return;
+        }
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("resolve"),
             color_attachments: &[target(&self.normal_view), target(&self.mesh_view)],
@@ -465,6 +526,49 @@ impl<'a> Frame<'a> {
         pass.set_bind_group(0, &self.frame_groups[p], &[]);
         pass.set_bind_group(1, &self.layer_groups[p], &[]);
         self.draw(&mut pass);
+    }
+
+    fn list_pipelines(&self) -> &super::list::ListPipelines {
+        self.r
+            .lists
+            .as_ref()
+            .expect("a frame has lists only where the renderer compiled them")
+    }
+
+    /// The fragment-list strategy's single geometry pass, then its per-pixel sort; the
+    /// lists' summary is copied for reading after the submission.
+    pub fn collect(&self, encoder: &mut wgpu::CommandEncoder) {
+        let Some(lists) = &self.lists else { return };
+        lists.clear(encoder);
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("collect fragments"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.priority_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: self.render_timestamps(Stage::Collect),
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.list_pipelines().collect);
+            pass.set_bind_group(0, &self.frame_groups[0], &[]);
+            pass.set_bind_group(1, &lists.group, &[]);
+            self.draw(&mut pass);
+        }
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("sort fragments"),
+                timestamp_writes: self.compute_timestamps(Stage::Sort),
+            });
+            lists.sort(self.list_pipelines(), &mut pass);
+        }
+        lists.copy_summary(encoder);
     }
 
     /// Shades layer k and composites it under the accumulated image.
@@ -530,7 +634,10 @@ impl<'a> Frame<'a> {
         extra: &[&wgpu::Buffer],
         times: &mut GpuStageTimes,
     ) -> Result<u64> {
-        encoder.resolve_query_set(&self.occlusion, 0..1, &self.query_resolve, 0);
+        // Fragment lists run no occlusion query (they know their layer counts).
+        if self.lists.is_none() {
+            encoder.resolve_query_set(&self.occlusion, 0..1, &self.query_resolve, 0);
+        }
         if let Some(q) = &self.timestamps {
             for &s in stages {
                 let b = 2 * s as u32;
@@ -554,6 +661,8 @@ impl<'a> Frame<'a> {
                     Stage::Resolve => times.resolve_ms += ms,
                     Stage::Shade => times.shade_ms += ms,
                     Stage::Finish => times.finish_ms += ms,
+                    Stage::Collect => times.collect_ms += ms,
+                    Stage::Sort => times.sort_ms += ms,
                 }
             }
         }

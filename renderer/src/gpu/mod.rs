@@ -1,6 +1,9 @@
-//! The GPU renderer: depth peeling on wgpu, headless.
+//! The GPU renderer: depth peeling or per-pixel fragment lists on wgpu, headless.
 //!
-//! Per layer k, one submission runs: resolve(k) → peel(k+1) → shade(k) [→ capture(k)],
+//! Both strategies produce the same layers (docs/peeling.md). Fragment lists first run
+//! one geometry pass and a sort (`list.rs`); then, for either, per layer k one
+//! submission runs: resolve(k) → peel(k+1) → shade(k) [→ capture(k)], where peel and
+//! resolve are geometry passes when peeling and full-screen reads of the lists otherwise,
 //! then the host reads peel(k+1)'s occlusion count and stops when it is zero or the
 //! budget is spent. Peeling k+1 before shading k means the next sample's depth is
 //! known while layer k is shaded (the thesis's "two layers per iteration", needed by
@@ -8,6 +11,7 @@
 
 mod adapter;
 mod frame;
+mod list;
 mod readback;
 pub mod shader;
 mod uniforms;
@@ -19,11 +23,13 @@ use std::time::Instant;
 use serde::Serialize;
 
 pub use adapter::{AdapterChoice, AdapterSummary, list_adapters};
+pub use list::{FRAGMENT_POOL_BYTES, ListSummary, MAX_FRAGMENTS_PER_PIXEL, NODE_BYTES};
 
 use crate::effects::plan::EffectPlan;
 use crate::error::{RenderError, Result};
 use crate::layers::{LayerStack, LayerStats, MAX_STACK_BYTES};
 use crate::scene::Scene;
+use crate::spec::LayerStrategy;
 use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NEXT_FORMAT, NORMAL_FORMAT, Stage};
 use readback::read_buffer;
 use uniforms::Vertex;
@@ -67,6 +73,9 @@ pub struct GpuStageTimes {
     pub resolve_ms: f64,
     pub shade_ms: f64,
     pub finish_ms: f64,
+    /// Fragment lists only: the geometry pass that fills them, and their sort.
+    pub collect_ms: f64,
+    pub sort_ms: f64,
 }
 
 /// The result of a GPU render.
@@ -79,6 +88,12 @@ pub struct GpuImage {
     pub stack: Option<LayerStack>,
     pub stats: LayerStats,
     pub timings: StageTimings,
+    /// The strategy that formed the layers (never `Auto`).
+    pub strategy: LayerStrategy,
+    /// Why `Auto` did not get fragment lists, when it did not.
+    pub strategy_note: Option<String>,
+    /// What the fragment lists held (fragment-list renders only).
+    pub lists: Option<ListSummary>,
 }
 
 /// A model's vertices and indices on the GPU, shared by every scene of that model.
@@ -115,6 +130,12 @@ pub struct GpuRenderer {
     shade: Mutex<Vec<(ShadeKey, wgpu::ComputePipeline)>>,
     finish: [wgpu::ComputePipeline; 2],
     geometry: Mutex<Vec<(String, Arc<GpuGeometry>)>>,
+    /// Present where the adapter has `primitive_index` (the lists' tie-break needs it).
+    lists: Option<list::ListPipelines>,
+    /// The fragment node pool, kept between renders (see list.rs).
+    pool: Mutex<Option<list::Pool>>,
+    /// Nodes the pool may hold: the declared bound within the adapter's limits.
+    pool_bound: u64,
 }
 
 fn texture_entry(
@@ -151,7 +172,7 @@ fn storage_texture_entry(
     }
 }
 
-fn buffer_entry(
+pub(crate) fn buffer_entry(
     binding: u32,
     visibility: wgpu::ShaderStages,
     ty: wgpu::BufferBindingType,
@@ -174,11 +195,14 @@ impl GpuRenderer {
         let (_instance, adapter) = adapter::choose(choice)?;
         let info = AdapterSummary::from_info(&adapter.get_info());
         let timestamps = adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-        let required_features = if timestamps {
-            wgpu::Features::TIMESTAMP_QUERY
-        } else {
-            wgpu::Features::empty()
-        };
+        let primitive_index = adapter.features().contains(wgpu::Features::PRIMITIVE_INDEX);
+        let mut required_features = wgpu::Features::empty();
+        if timestamps {
+            required_features |= wgpu::Features::TIMESTAMP_QUERY;
+        }
+        if primitive_index {
+            required_features |= wgpu::Features::PRIMITIVE_INDEX;
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("diaphane"),
             required_features,
@@ -238,7 +262,9 @@ impl GpuRenderer {
 
         let peel_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("peel.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("peel.wgsl").into()),
+            source: wgpu::ShaderSource::Wgsl(
+                format!("{}\n{}", include_str!("raster.wgsl"), include_str!("peel.wgsl")).into(),
+            ),
         });
         let finish_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("finish.wgsl"),
@@ -346,6 +372,13 @@ impl GpuRenderer {
             })
         };
         let finish = [make_finish(false), make_finish(true)];
+        let lists =
+            primitive_index.then(|| list::ListPipelines::new(&device, &frame_layout, &vertex_layout, primitive));
+        let limits = device.limits();
+        let pool_bound = FRAGMENT_POOL_BYTES
+            .min(limits.max_storage_buffer_binding_size)
+            .min(limits.max_buffer_size)
+            / NODE_BYTES;
 
         Ok(GpuRenderer {
             adapter: info,
@@ -363,7 +396,20 @@ impl GpuRenderer {
             shade: Mutex::new(Vec::new()),
             finish,
             geometry: Mutex::new(Vec::new()),
+            lists,
+            pool: Mutex::new(None),
+            pool_bound,
         })
+    }
+
+    /// Whether this adapter can form layers from fragment lists.
+    pub fn has_fragment_lists(&self) -> bool {
+        self.lists.is_some()
+    }
+
+    /// Fragments the node pool may hold on this adapter.
+    pub fn fragment_pool_bound(&self) -> u64 {
+        self.pool_bound
     }
 
     /// Whether the device was lost (driver reset, GPU removed): every render fails from
@@ -554,7 +600,7 @@ impl GpuRenderer {
         }
         let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let result = self.render_inner(scene, capture);
+        let result = self.render_with_strategy(scene, capture);
         let oom = pollster::block_on(oom.pop());
         let validation = pollster::block_on(validation.pop());
         if let Some(e) = oom {
@@ -566,7 +612,98 @@ impl GpuRenderer {
         result
     }
 
-    fn render_inner(&self, scene: &Scene, capture: Capture) -> Result<GpuImage> {
+    /// Fragment lists where the spec allows them and they fit, else depth peeling.
+    fn render_with_strategy(&self, scene: &Scene, capture: Capture) -> Result<GpuImage> {
+        let requested = scene.spec.layers.strategy;
+        let mut note = None;
+        if requested != LayerStrategy::DepthPeeling {
+            let outcome = if self.lists.is_none() {
+                Err(format!(
+                    "{} lacks primitive_index, which fragment lists need to break ties as peeling does",
+                    self.adapter.label()
+                ))
+            } else {
+                self.render_with_lists(scene, capture)?
+            };
+            match outcome {
+                Ok(img) => return Ok(img),
+                Err(why) if requested == LayerStrategy::Auto => {
+                    tracing::debug!("depth peeling instead of fragment lists: {why}");
+                    note = Some(why);
+                }
+                Err(why) => {
+                    return Err(RenderError::Limit(format!(
+                        "fragment lists: {why}; set layers.strategy to \"depth-peeling\" or \"auto\""
+                    )));
+                }
+            }
+        }
+        match self.render_layers(scene, capture, None)? {
+            Layered::Done(mut img) => {
+                img.strategy_note = note;
+                Ok(*img)
+            }
+            Layered::Overflow(_) => unreachable!("depth peeling has no lists to overflow"),
+        }
+    }
+
+    /// Renders with fragment lists, growing the pool once to what the scene offered;
+    /// `Ok(Err(why))` when the scene does not fit their bounds.
+    fn render_with_lists(&self, scene: &Scene, capture: Capture) -> Result<std::result::Result<GpuImage, String>> {
+        let pixels = scene.width() as u64 * scene.height() as u64;
+        // A new pool's first guess: four fragments per pixel.
+        let mut want = (pixels * 4).min(self.pool_bound);
+        for _attempt in 0..2 {
+            let pool = self.take_pool(want);
+            let outcome = self.render_layers(scene, capture, Some(&pool));
+            let held = pool.nodes;
+            self.keep_pool(pool);
+            let summary = match outcome? {
+                Layered::Done(img) => return Ok(Ok(*img)),
+                Layered::Overflow(summary) => summary,
+            };
+            if summary.overflowed > 0 {
+                return Ok(Err(format!(
+                    "{} pixels have more than {MAX_FRAGMENTS_PER_PIXEL} fragments (the most: {})",
+                    summary.overflowed, summary.longest
+                )));
+            }
+            let offered = summary.offered as u64;
+            if offered > self.pool_bound {
+                return Ok(Err(format!(
+                    "the scene has {offered} fragments; the pool holds at most {} ({} MiB)",
+                    self.pool_bound,
+                    (self.pool_bound * NODE_BYTES) >> 20
+                )));
+            }
+            tracing::debug!("fragment pool of {held} nodes overflowed ({offered} fragments); growing it");
+            want = offered.next_power_of_two().min(self.pool_bound);
+        }
+        Ok(Err(
+            "the fragment pool overflowed again after growing to the scene's size".into(),
+        ))
+    }
+
+    /// The kept pool if it holds `nodes`, else a new one of that size.
+    fn take_pool(&self, nodes: u64) -> list::Pool {
+        let mut slot = self.pool.lock().expect("pool slot poisoned");
+        match slot.take() {
+            Some(p) if p.nodes >= nodes => p,
+            _ => list::Pool::new(&self.device, nodes),
+        }
+    }
+
+    /// Keeps the larger of `pool` and the pool kept now.
+    fn keep_pool(&self, pool: list::Pool) {
+        let mut slot = self.pool.lock().expect("pool slot poisoned");
+        if slot.as_ref().is_none_or(|p| p.nodes < pool.nodes) {
+            *slot = Some(pool);
+        }
+    }
+
+    /// Forms, shades and composites the layers, from fragment lists in `pool` or, without
+    /// one, by depth peeling.
+    fn render_layers(&self, scene: &Scene, capture: Capture, pool: Option<&list::Pool>) -> Result<Layered> {
         let (w, h) = (scene.width(), scene.height());
         let limits = self.device.limits();
         if w.max(h) > limits.max_texture_dimension_2d {
@@ -585,7 +722,7 @@ impl GpuRenderer {
         let mut timings = StageTimings::default();
         let upload_start = Instant::now();
         let (geometry, cached) = self.geometry(scene)?;
-        let f = Frame::new(self, scene, &geometry, capture)?;
+        let f = Frame::new(self, scene, &geometry, capture, pool)?;
         // Nothing runs until the first submission; this is the staging of buffers.
         timings.upload_ms = if cached {
             0.0
@@ -596,19 +733,46 @@ impl GpuRenderer {
         let mut gpu = GpuStageTimes::default();
 
         let layers_start = Instant::now();
+        // Fragment lists know every pixel's layer count after their sort.
+        let mut list_summary = None;
+        if let (Some(lists), Some(pool)) = (&f.lists, pool) {
+            let mut encoder = f.encoder();
+            f.collect(&mut encoder);
+            f.submit(
+                encoder,
+                &[Stage::Collect, Stage::Sort],
+                &[lists.summary_buffer()],
+                &mut gpu,
+            )?;
+            timings.geometry_passes += 1;
+            let summary = lists.read_summary()?;
+            if summary.offered as u64 > pool.nodes || summary.overflowed > 0 {
+                return Ok(Layered::Overflow(summary));
+            }
+            list_summary = Some(summary);
+        }
+        let peel_passes = if list_summary.is_some() { 0 } else { 1 };
+        // Whether layer k exists: from the lists, or from the occlusion count of its peel.
+        let exists = |k: u32, fragments: u64| match list_summary {
+            Some(s) => k < s.layers,
+            None => fragments > 0,
+        };
         let mut capture_ms = 0.0;
         let mut layers = Vec::new();
         let mut encoder = f.encoder();
         encoder.clear_buffer(&f.accum, 0, None);
+        if let Some(lists) = &f.lists {
+            lists.set_layers(&self.queue, 0, 0);
+        }
         f.peel(&mut encoder, 0);
-        let mut next_count = f.submit(encoder, &[Stage::Peel], &[], &mut gpu)?;
-        timings.geometry_passes += 1;
-        // Invariant at the top of the loop: layer `rendered` has been peeled and has
-        // `next_count` fragments.
+        let mut next_exists = exists(0, f.submit(encoder, &[Stage::Peel], &[], &mut gpu)?);
+        timings.geometry_passes += peel_passes;
+        // Invariant at the top of the loop: layer `rendered` has been peeled, and
+        // `next_exists` says whether it has any sample.
         let mut rendered = 0u32;
         // Bytes one captured layer takes in host memory (depth, mesh, normal, colour).
         let layer_bytes = f.pixels * (4 + 4 + 12 + 16);
-        while next_count > 0 && rendered < budget {
+        while next_exists && rendered < budget {
             let k = rendered;
             if capture.layers && (k as u64 + 1) * layer_bytes > MAX_STACK_BYTES {
                 return Err(RenderError::Limit(format!(
@@ -617,21 +781,27 @@ impl GpuRenderer {
                 )));
             }
             let mut encoder = f.encoder();
+            if let Some(lists) = &f.lists {
+                lists.set_layers(&self.queue, k, k + 1);
+            }
             f.resolve(&mut encoder, k);
             f.peel(&mut encoder, k + 1);
             f.shade(&mut encoder, k);
             f.copy_layer(&mut encoder, k);
             let stages = [Stage::Resolve, Stage::Peel, Stage::Shade];
-            next_count = f.submit(encoder, &stages, &f.capture_buffers(), &mut gpu)?;
-            timings.geometry_passes += 2;
+            next_exists = exists(k + 1, f.submit(encoder, &stages, &f.capture_buffers(), &mut gpu)?);
+            timings.geometry_passes += 2 * peel_passes;
             let start = Instant::now();
             layers.extend(f.read_layer()?);
             capture_ms += start.elapsed().as_secs_f64() * 1e3;
             rendered += 1;
         }
-        let complete = next_count == 0;
+        let complete = !next_exists;
         let mut needed = complete.then_some(rendered);
-        if !complete && scene.spec.layers.measure_depth_complexity {
+        if let Some(s) = list_summary {
+            // Exact and free: the sort counted every pixel's layers.
+            needed = Some(s.layers);
+        } else if !complete && scene.spec.layers.measure_depth_complexity {
             // Keep peeling depth only; layer `k` is known to be non-empty.
             let mut k = rendered;
             needed = loop {
@@ -671,7 +841,7 @@ impl GpuRenderer {
         timings.readback_ms = readback_start.elapsed().as_secs_f64() * 1e3;
         timings.gpu = self.timestamps.then_some(gpu);
 
-        Ok(GpuImage {
+        Ok(Layered::Done(Box::new(GpuImage {
             width: w,
             height: h,
             composite_rgba8,
@@ -688,8 +858,21 @@ impl GpuRenderer {
                 needed,
             },
             timings,
-        })
+            strategy: if list_summary.is_some() {
+                LayerStrategy::FragmentList
+            } else {
+                LayerStrategy::DepthPeeling
+            },
+            strategy_note: None,
+            lists: list_summary,
+        })))
     }
+}
+
+/// A render's outcome: the image, or the lists' summary when they overflowed.
+enum Layered {
+    Done(Box<GpuImage>),
+    Overflow(ListSummary),
 }
 
 // The render worker shares one renderer between threads.

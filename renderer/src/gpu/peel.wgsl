@@ -8,83 +8,12 @@
 // that holds `mesh / 65536`; ties within a mesh go to the first primitive drawn, which
 // the rasteriser's primitive order guarantees. It writes the layer's normal and mesh.
 //
-// Depth here is normalised view depth, (−z_view − near) / (far − near), from the
-// perspective-correctly interpolated view position: linear for both projections, so EPS
-// means the same distance everywhere in the view. (Intersecting the pixel's ray with the
-// triangle's plane instead was measured to be less accurate in f32 at grazing angles.)
+// raster.wgsl is prepended.
 
-struct Frame {
-    model_view: mat4x4<f32>,
-    normal_matrix: mat4x4<f32>,
-    projection: mat4x4<f32>,
-    near: f32,
-    far: f32,
-    eps: f32,
-    vanished_normal_len2: f32,
-    // Meshes from this id on are labels: their fragments exist where the glyph atlas has ink.
-    first_label: u32,
-    _pad: u32,
-    atlas_size: vec2<f32>,
-}
-
-@group(0) @binding(0) var<uniform> frame: Frame;
-// Layer k−1 (never read when FIRST_LAYER).
-@group(0) @binding(1) var prev_depth: texture_depth_2d;
-// The labels' glyph coverage (see labels.rs).
-@group(0) @binding(2) var atlas: texture_2d<f32>;
 // Layer k, from pass 1 (resolve pass only).
 @group(1) @binding(0) var layer_depth: texture_depth_2d;
 
 override FIRST_LAYER: bool = false;
-
-struct VsOut {
-    // Invariant so that both passes rasterise exactly the same fragments.
-    @builtin(position) @invariant clip: vec4<f32>,
-    @location(0) view_pos: vec3<f32>,
-    @location(1) view_normal: vec3<f32>,
-    @location(2) @interpolate(flat) mesh: u32,
-    @location(3) uv: vec2<f32>,
-}
-
-fn normalize_or(v: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
-    let len2 = dot(v, v);
-    if len2 > 1e-30 {
-        return v * inverseSqrt(len2);
-    }
-    return fallback;
-}
-
-@vertex
-fn vs_main(
-    @location(0) position: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) uv: vec2<f32>,
-    @builtin(instance_index) mesh: u32,
-) -> VsOut {
-    let view = frame.model_view * vec4<f32>(position, 1.0);
-    var out: VsOut;
-    out.clip = frame.projection * view;
-    out.view_pos = view.xyz;
-    out.view_normal = normalize_or((frame.normal_matrix * vec4<f32>(normal, 0.0)).xyz, vec3<f32>(0.0, 0.0, 1.0));
-    out.mesh = mesh;
-    out.uv = uv;
-    return out;
-}
-
-// Glyph coverage of a fragment: the nearest atlas texel on a label (as labels.rs reads
-// it on the CPU), 1 on the model.
-fn coverage(in: VsOut) -> f32 {
-    if in.mesh < frame.first_label {
-        return 1.0;
-    }
-    let size = vec2<i32>(frame.atlas_size);
-    let texel = clamp(vec2<i32>(floor(in.uv * frame.atlas_size)), vec2<i32>(0), size - vec2<i32>(1));
-    return textureLoad(atlas, texel, 0).r;
-}
-
-fn normalized_depth(view_pos: vec3<f32>) -> f32 {
-    return clamp((-view_pos.z - frame.near) / (frame.far - frame.near), 0.0, 1.0);
-}
 
 fn peeled(pixel: vec2<i32>, d: f32) -> bool {
     if FIRST_LAYER {
@@ -119,14 +48,9 @@ fn fs_resolve(in: VsOut, @builtin(front_facing) front: bool) -> Resolved {
     if peeled(pixel, d) || d > textureLoad(layer_depth, pixel, 0) + frame.eps || !(cov > 0.0) {
         discard;
     }
-    var n = in.view_normal;
-    if dot(n, n) < frame.vanished_normal_len2 {
-        // Opposite vertex normals cancelled: use the winding normal (front = CCW).
-        n = select(-towards_eye, towards_eye, front);
-    }
     var out: Resolved;
     // The glyph coverage rides along in the normal's spare component.
-    out.normal = vec4<f32>(normalize_or(n, vec3<f32>(0.0, 0.0, 1.0)), cov);
+    out.normal = vec4<f32>(surface_normal(in.view_normal, towards_eye, front), cov);
     out.mesh = in.mesh + 1u;
     out.priority = f32(in.mesh) * (1.0 / 65536.0);
     return out;

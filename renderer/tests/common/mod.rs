@@ -63,18 +63,71 @@ pub fn scene_with(model: Arc<geometry::Model>, json: &str) -> Scene {
     Scene::with_model(SceneSpec::from_json(json).unwrap(), model).unwrap()
 }
 
+/// Renders `scene` on the GPU with the strategy its spec asks for and on the reference.
+/// Where the adapter has fragment lists, the scene is also rendered with the other GPU
+/// strategy, and the two must give the same layers and composite bit for bit: they see
+/// the same fragments and merge them by the same rules, so any difference is a bug.
 pub fn render_both(scene: &Scene) -> (GpuImage, ReferenceImage) {
-    let g = gpu()
-        .render(
-            scene,
-            Capture {
-                layers: true,
-                composite_f32: true,
-            },
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
+    let g = render_gpu(scene);
+    if gpu().has_fragment_lists() {
+        use diaphane_renderer::spec::LayerStrategy;
+        let other = match g.strategy {
+            LayerStrategy::FragmentList => LayerStrategy::DepthPeeling,
+            _ => LayerStrategy::FragmentList,
+        };
+        let mut spec = scene.spec.clone();
+        spec.layers.strategy = other;
+        let twin = Scene::with_model(spec, scene.model.clone()).unwrap_or_else(|e| panic!("{e}"));
+        // A scene beyond the lists' bounds is peeled under `auto`; nothing to compare.
+        if let Ok(o) = gpu().render(&twin, FULL_CAPTURE) {
+            assert_strategies_agree(&g, &o);
+        }
+    }
     let r = Reference::new(scene).render().unwrap_or_else(|e| panic!("{e}"));
     (g, r)
+}
+
+const FULL_CAPTURE: Capture = Capture {
+    layers: true,
+    composite_f32: true,
+};
+
+pub fn render_gpu(scene: &Scene) -> GpuImage {
+    gpu().render(scene, FULL_CAPTURE).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Depth peeling and fragment lists agree exactly: stats, every layer, the composite.
+pub fn assert_strategies_agree(a: &GpuImage, b: &GpuImage) {
+    let what = format!("{:?} vs {:?}", a.strategy, b.strategy);
+    // Depth complexity may be unmeasured by peeling (`measure_depth_complexity` off);
+    // fragment lists always know it.
+    let unmeasured = |i: &GpuImage| LayerStats {
+        needed: None,
+        ..i.stats
+    };
+    if a.stats.needed.is_none() || b.stats.needed.is_none() {
+        assert_eq!(unmeasured(a), unmeasured(b), "{what}: layer stats");
+    } else {
+        assert_eq!(a.stats, b.stats, "{what}: layer stats");
+    }
+    assert_eq!(a.composite_rgba8, b.composite_rgba8, "{what}: composite");
+    let (sa, sb) = (a.stack.as_ref().unwrap(), b.stack.as_ref().unwrap());
+    assert_eq!(sa.layers.len(), sb.layers.len(), "{what}: layer count");
+    for (k, (la, lb)) in sa.layers.iter().zip(&sb.layers).enumerate() {
+        let first = |name: &str, differs: &dyn Fn(usize) -> bool| {
+            if let Some(i) = (0..la.mesh.len()).find(|&i| differs(i)) {
+                panic!(
+                    "{what}: layer {k} {name} differs at pixel {i}: depth {} / {}, mesh {} / {}, normal {:?} / {:?}",
+                    la.depth[i], lb.depth[i], la.mesh[i], lb.mesh[i], la.normal[i], lb.normal[i]
+                );
+            }
+        };
+        first("mesh", &|i| la.mesh[i] != lb.mesh[i]);
+        first("depth", &|i| la.depth[i].to_bits() != lb.depth[i].to_bits());
+        first("normal", &|i| la.normal[i] != lb.normal[i]);
+        first("next distance", &|i| la.next[i].to_bits() != lb.next[i].to_bits());
+        first("colour", &|i| la.rgba[i] != lb.rgba[i]);
+    }
 }
 
 /// Tolerances of GPU-vs-reference layer comparisons (issue 2's acceptance criteria,

@@ -541,6 +541,7 @@ struct BudgetsPage<'a> {
     smallest_ms: String,
     relative: String,
     timing: &'static str,
+    strategy: &'static str,
     rows: Vec<BudgetRow>,
     chart: String,
 }
@@ -583,6 +584,7 @@ pub async fn preview_budgets(
         smallest_ms: format!("{:.2}", summary.smallest_budget_ms),
         relative: format!("{:.0}", 100.0 * summary.relative_cost),
         timing: summary.timing,
+        strategy: summary.strategy,
         rows,
         chart: crate::accuracy::chart(&named, &summary.method),
     })

@@ -1,0 +1,192 @@
+// Per-pixel fragment lists: exact layers from one geometry pass (see docs/peeling.md).
+//
+// `fs_collect` (the only geometry pass) appends every fragment that depth peeling would
+// see to its pixel's linked list in a node pool of declared size. `sort_pixels` sorts
+// each pixel's list by depth and merges coincident fragments by the same rules as
+// peel.wgsl: a layer's depth is its nearest fragment, its members lie within EPS of it,
+// and its representative has the lowest mesh index, then the lowest primitive index.
+// Layer c is written into the c-th node of the pixel's list. Then, per layer, two
+// full-screen passes write exactly what peel.wgsl's passes write: `fs_layer_depth` the
+// layer's depth (as fs_peel), `fs_layer_surface` its normal and mesh (as fs_resolve),
+// so the shade pass is the same for both strategies.
+//
+// Nothing is dropped silently: a fragment that finds the pool full is still counted in
+// `summary.offered`, a pixel with more fragments than one invocation can sort is
+// counted in `summary.overflowed`, and the host turns either into an error (or, when
+// the strategy is `auto`, into a fallback to depth peeling).
+//
+// raster.wgsl is prepended (and `enable primitive_index;` before it).
+
+struct Node {
+    depth: f32,
+    mesh: u32,
+    primitive: u32,
+    coverage: f32,
+    nx: f32,
+    ny: f32,
+    nz: f32,
+    // 1 + index of the next node of the pixel's list; 0 ends it.
+    next: u32,
+}
+
+struct ListParams {
+    width: u32,
+    height: u32,
+    // Nodes in the pool.
+    capacity: u32,
+    eps: f32,
+    // The layer fs_layer_surface writes, and the one fs_layer_depth writes.
+    surface_layer: u32,
+    depth_layer: u32,
+}
+
+struct Summary {
+    // Fragments offered to the pool, stored or not (> capacity: the pool overflowed).
+    offered: atomic<u32>,
+    // Most fragments at one pixel.
+    longest: atomic<u32>,
+    // Most layers at one pixel: the scene's depth complexity.
+    layers: atomic<u32>,
+    // Pixels with more than MAX_PER_PIXEL fragments.
+    overflowed: atomic<u32>,
+}
+
+// Fragments one invocation sorts in its private memory.
+const MAX_PER_PIXEL: u32 = 64u;
+
+@group(1) @binding(0) var<uniform> list: ListParams;
+@group(1) @binding(1) var<storage, read_write> heads: array<atomic<u32>>;
+@group(1) @binding(2) var<storage, read_write> nodes: array<Node>;
+@group(1) @binding(3) var<storage, read_write> summary: Summary;
+// Layers per pixel, written by sort_pixels.
+@group(1) @binding(4) var<storage, read_write> layer_counts: array<u32>;
+
+@fragment
+fn fs_collect(in: VsOut, @builtin(front_facing) front: bool, @builtin(primitive_index) primitive: u32) {
+    let towards_eye = -cross(dpdx(in.view_pos), dpdy(in.view_pos));
+    let d = normalized_depth(in.view_pos);
+    let cov = coverage(in);
+    // fs_peel's depth test against the cleared value 1 keeps only d < 1.
+    if !(d < 1.0) || !(cov > 0.0) {
+        return;
+    }
+    let n = surface_normal(in.view_normal, towards_eye, front);
+    let i = atomicAdd(&summary.offered, 1u);
+    if i >= list.capacity {
+        return;
+    }
+    let pixel = u32(in.clip.y) * list.width + u32(in.clip.x);
+    let next = atomicExchange(&heads[pixel], i + 1u);
+    nodes[i] = Node(d, in.mesh, primitive, cov, n.x, n.y, n.z, next);
+}
+
+// Whether fragment a represents a layer before b: lowest mesh, then first primitive.
+fn precedes(a: Node, b: Node) -> bool {
+    return a.mesh < b.mesh || (a.mesh == b.mesh && a.primitive < b.primitive);
+}
+
+@compute @workgroup_size(8, 8)
+fn sort_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= list.width || id.y >= list.height {
+        return;
+    }
+    let pixel = id.y * list.width + id.x;
+    var local: array<Node, MAX_PER_PIXEL>;
+    var n = 0u;
+    var total = 0u;
+    var link = atomicLoad(&heads[pixel]);
+    // A list is a chain in the order its nodes were linked, so it ends; the bound on
+    // the walk only guards against a pool the collect pass never wrote.
+    while link != 0u && total < list.capacity {
+        let node = nodes[link - 1u];
+        if n < MAX_PER_PIXEL {
+            // Insertion sort by depth as the list is read.
+            var j = n;
+            while j > 0u && local[j - 1u].depth > node.depth {
+                local[j] = local[j - 1u];
+                j -= 1u;
+            }
+            local[j] = node;
+            n += 1u;
+        }
+        total += 1u;
+        link = node.next;
+    }
+    atomicMax(&summary.longest, total);
+    if total > MAX_PER_PIXEL {
+        atomicAdd(&summary.overflowed, 1u);
+        layer_counts[pixel] = 0u;
+        return;
+    }
+    // Merge coincident fragments as depth peeling does, layer c into the c-th node.
+    var layers = 0u;
+    var i = 0u;
+    link = atomicLoad(&heads[pixel]);
+    while i < n {
+        let nearest = local[i].depth;
+        var best = i;
+        var j = i + 1u;
+        while j < n && local[j].depth <= nearest + list.eps {
+            if precedes(local[j], local[best]) {
+                best = j;
+            }
+            j += 1u;
+        }
+        var layer = local[best];
+        layer.depth = nearest;
+        layer.next = nodes[link - 1u].next;
+        nodes[link - 1u] = layer;
+        link = layer.next;
+        layers += 1u;
+        i = j;
+    }
+    layer_counts[pixel] = layers;
+    atomicMax(&summary.layers, layers);
+}
+
+// A full-screen triangle.
+@vertex
+fn vs_fullscreen(@builtin(vertex_index) v: u32) -> @builtin(position) vec4<f32> {
+    let xy = vec2<f32>(f32((v << 1u) & 2u), f32(v & 2u));
+    return vec4<f32>(xy * 2.0 - 1.0, 0.0, 1.0);
+}
+
+// Index of the node holding layer k at the pixel, or -1 when it has fewer layers.
+fn layer_node(position: vec4<f32>, k: u32) -> i32 {
+    let pixel = u32(position.y) * list.width + u32(position.x);
+    if k >= layer_counts[pixel] {
+        return -1;
+    }
+    var link = atomicLoad(&heads[pixel]);
+    for (var s = 0u; s < k; s += 1u) {
+        link = nodes[link - 1u].next;
+    }
+    return i32(link) - 1;
+}
+
+@fragment
+fn fs_layer_depth(@builtin(position) position: vec4<f32>) -> @builtin(frag_depth) f32 {
+    let i = layer_node(position, list.depth_layer);
+    if i < 0 {
+        discard;
+    }
+    return nodes[i].depth;
+}
+
+struct Surface {
+    @location(0) normal: vec4<f32>,
+    @location(1) mesh: u32,
+}
+
+@fragment
+fn fs_layer_surface(@builtin(position) position: vec4<f32>) -> Surface {
+    let i = layer_node(position, list.surface_layer);
+    if i < 0 {
+        discard;
+    }
+    let node = nodes[i];
+    var out: Surface;
+    out.normal = vec4<f32>(node.nx, node.ny, node.nz, node.coverage);
+    out.mesh = node.mesh + 1u;
+    return out;
+}

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Trial ingestion against each database's own insert ceiling: `diaphane bench ingest` on
+# SQLite (a file in a temp dir) and on a throwaway PostgreSQL 15 cluster with its default
+# durability (fsync on, synchronous_commit on; unlike the tests' cluster, which runs with
+# fsync off). A benchmark (docs/benchmarks.md), not a test. Needs wrk (installed here if
+# missing, as root or with sudo). The load generator shares the machine's cores with the
+# server it measures.
+#
+#   scripts/bench-ingest.sh [BIN] [SECONDS] [CONCURRENCY] [REPEAT]
+set -euo pipefail
+BIN=${1:-target/release/diaphane}
+SECONDS_=${2:-10}
+CONCURRENCY=${3:-1,100,1000}
+REPEAT=${4:-3}
+cd "$(dirname "$0")/.."
+if ! dpkg-query -W -f='${Status}' wrk 2>/dev/null | grep -q "install ok installed"; then
+  sudo=""; [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq wrk
+fi
+# 1000 connections need as many file descriptors, twice (wrk's and the server's).
+ulimit -n 8192 2>/dev/null || true
+tmp=$(mktemp -d)
+pg_bin=$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -1)
+as_pg=()
+if [ "$(id -u)" -eq 0 ]; then chown postgres:postgres "$tmp"; as_pg=(runuser -u postgres --); fi
+stop() { "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$tmp/pg" -m fast -w stop >/dev/null 2>&1 || true; rm -rf "$tmp"; }
+trap stop EXIT
+port=$((20000 + RANDOM % 20000))
+"${as_pg[@]}" "$pg_bin/initdb" -D "$tmp/pg" -A trust -U postgres -E UTF8 >/dev/null
+"${as_pg[@]}" "$pg_bin/pg_ctl" -D "$tmp/pg" -o "-k $tmp -p $port -c listen_addresses=127.0.0.1 -c max_connections=200" \
+  -l "$tmp/pg.log" -w -t 60 start >/dev/null
+mkdir -p "$tmp/sqlite" && chmod 777 "$tmp/sqlite"
+RUST_LOG=warn "$BIN" bench ingest --database "sqlite://$tmp/sqlite/ingest.db" --seconds "$SECONDS_" --concurrency "$CONCURRENCY" --repeat "$REPEAT"
+RUST_LOG=warn "$BIN" bench ingest --database "postgres://postgres@127.0.0.1:$port/postgres" --seconds "$SECONDS_" --concurrency "$CONCURRENCY" --repeat "$REPEAT"
