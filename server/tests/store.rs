@@ -188,17 +188,28 @@ async fn reimported_slug_reads_its_new_package(url: &str) {
     store.close().await;
 }
 
-#[tokio::test]
-async fn reimported_slug_reads_its_new_package_on_sqlite() {
-    let dir = tempfile::tempdir().unwrap();
-    reimported_slug_reads_its_new_package(&format!("sqlite://{}", dir.path().join("s.db").display())).await;
+/// A store test on SQLite (a file in a temp dir) and on a throwaway Postgres cluster.
+macro_rules! on_both_backends {
+    ($on_sqlite:ident, $on_postgres:ident, $test:ident) => {
+        #[tokio::test]
+        async fn $on_sqlite() {
+            let dir = tempfile::tempdir().unwrap();
+            $test(&format!("sqlite://{}", dir.path().join("store.db").display())).await;
+        }
+
+        #[tokio::test]
+        async fn $on_postgres() {
+            let pg = TempPostgres::start();
+            $test(&pg.url()).await;
+        }
+    };
 }
 
-#[tokio::test]
-async fn reimported_slug_reads_its_new_package_on_postgres() {
-    let pg = TempPostgres::start();
-    reimported_slug_reads_its_new_package(&pg.url()).await;
-}
+on_both_backends!(
+    reimported_slug_reads_its_new_package_on_sqlite,
+    reimported_slug_reads_its_new_package_on_postgres,
+    reimported_slug_reads_its_new_package
+);
 
 /// The trial path's one statement stores only for a participant who may post, and only
 /// a new trial; the identity it needs is kept by token across state changes.
@@ -288,14 +299,4 @@ async fn guarded_insert(url: &str) {
     store.close().await;
 }
 
-#[tokio::test]
-async fn guarded_insert_on_sqlite() {
-    let dir = tempfile::tempdir().unwrap();
-    guarded_insert(&format!("sqlite://{}", dir.path().join("g.db").display())).await;
-}
-
-#[tokio::test]
-async fn guarded_insert_on_postgres() {
-    let pg = TempPostgres::start();
-    guarded_insert(&pg.url()).await;
-}
+on_both_backends!(guarded_insert_on_sqlite, guarded_insert_on_postgres, guarded_insert);

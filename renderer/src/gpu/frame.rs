@@ -433,30 +433,13 @@ impl<'a> Frame<'a> {
     /// occlusion query.
     pub fn peel(&self, encoder: &mut wgpu::CommandEncoder, k: u32) {
         let p = (k % 2) as usize;
-        if let Some(lists) = &self.lists {
-            // The same depth buffer, written from layer k of the lists.
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("layer depth from lists"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth_views[p],
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: self.render_timestamps(Stage::Peel),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.list_pipelines().depth);
-            pass.set_bind_group(1, &lists.group, &[]);
-            pass.draw(0..3, 0..1);
-            return;
-        }
+        // Fragment lists write the same depth buffer from their layer k, and need no count.
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("peel"),
+            label: Some(if self.lists.is_some() {
+                "layer depth from lists"
+            } else {
+                "peel"
+            }),
             color_attachments: &[],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.depth_views[p],
@@ -467,9 +450,15 @@ impl<'a> Frame<'a> {
                 stencil_ops: None,
             }),
             timestamp_writes: self.render_timestamps(Stage::Peel),
-            occlusion_query_set: Some(&self.occlusion),
+            occlusion_query_set: self.lists.is_none().then_some(&self.occlusion),
             multiview_mask: None,
         });
+        if let Some(lists) = &self.lists {
+            pass.set_pipeline(&self.list_pipelines().depth);
+            pass.set_bind_group(1, &lists.group, &[]);
+            pass.draw(0..3, 0..1);
+            return;
+        }
         pass.set_pipeline(&self.r.peel[(k > 0) as usize]);
         pass.set_bind_group(0, &self.frame_groups[p], &[]);
         pass.begin_occlusion_query(0);

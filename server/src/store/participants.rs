@@ -257,15 +257,22 @@ impl Store {
             participant_columns!(),
             " FROM participants WHERE token = $1"
         ))
-        .bind(token)
-        .fetch_optional(&self.pool)
-        .await?;
-        let Some(row) = row else {
+        .bind(token);
+        Ok(self.seen_participant(row, now).await?.0)
+    }
+
+    /// The one participant a token query finds, seen now, with its row.
+    async fn seen_participant<'q>(
+        &self,
+        query: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
+        now: i64,
+    ) -> Result<(Participant, AnyRow), StoreError> {
+        let Some(row) = query.fetch_optional(&self.pool).await? else {
             return Err(StoreError::NotFound("unknown participant".into()));
         };
         let mut p = participant(&row)?;
         self.seen(&mut p, now).await?;
-        Ok(p)
+        Ok((p, row))
     }
 
     /// The identity of the participant holding `token` (seen now, as
@@ -275,11 +282,7 @@ impl Store {
         let kept = self.identities.lock().expect("identities poisoned").get(token).cloned();
         if let Some(mut who) = kept {
             if now - who.seen >= LAST_SEEN_RESOLUTION_S {
-                sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2 AND state = 'started'")
-                    .bind(now)
-                    .bind(who.id)
-                    .execute(&self.pool)
-                    .await?;
+                self.write_seen(who.id, now).await?;
                 who.seen = now;
                 if let Some(w) = self.identities.lock().expect("identities poisoned").get_mut(token) {
                     w.seen = now;
@@ -314,25 +317,9 @@ impl Store {
              s.active_timeout_s AS study_active_timeout_s \
              FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",
         )
-        .bind(token)
-        .fetch_optional(&self.pool)
-        .await?;
-        let Some(row) = row else {
-            return Err(StoreError::NotFound("unknown participant".into()));
-        };
-        let mut p = participant(&row)?;
-        let study = Study {
-            id: p.study_id,
-            slug: row.try_get("study_slug")?,
-            title: row.try_get("study_title")?,
-            status: row.try_get("study_status")?,
-            consent_text: row.try_get("study_consent_text")?,
-            completion_code: row.try_get("study_completion_code")?,
-            redirect_url: row.try_get("study_redirect_url")?,
-            active_timeout_s: row.try_get("study_active_timeout_s")?,
-            package: self.package_of(p.study_id).await?,
-        };
-        self.seen(&mut p, now).await?;
+        .bind(token);
+        let (p, row) = self.seen_participant(row, now).await?;
+        let study = Study::from_row(&row, "study_", p.study_id, self.package_of(p.study_id).await?)?;
         Ok((p, study))
     }
 
@@ -341,13 +328,18 @@ impl Store {
     /// write (measured: `diaphane bench ingest`).
     async fn seen(&self, p: &mut Participant, now: i64) -> Result<(), StoreError> {
         if p.state == ParticipantState::Started && now - p.last_seen >= LAST_SEEN_RESOLUTION_S {
-            sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2")
-                .bind(now)
-                .bind(p.id)
-                .execute(&self.pool)
-                .await?;
+            self.write_seen(p.id, now).await?;
             p.last_seen = now;
         }
+        Ok(())
+    }
+
+    async fn write_seen(&self, participant_id: i64, now: i64) -> Result<(), StoreError> {
+        sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2 AND state = 'started'")
+            .bind(now)
+            .bind(participant_id)
+            .execute(&self.pool)
+            .await?;
         Ok(())
     }
 

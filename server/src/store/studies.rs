@@ -22,6 +22,29 @@ pub struct Study {
     pub package: Arc<StudyPackage>,
 }
 
+impl Study {
+    /// A study from a row whose study columns carry `prefix` (`study_` in a join).
+    pub(super) fn from_row(
+        r: &sqlx::any::AnyRow,
+        prefix: &str,
+        id: i64,
+        package: Arc<StudyPackage>,
+    ) -> Result<Study, StoreError> {
+        let col = |name: &str| format!("{prefix}{name}");
+        Ok(Study {
+            id,
+            slug: r.try_get(col("slug").as_str())?,
+            title: r.try_get(col("title").as_str())?,
+            status: r.try_get(col("status").as_str())?,
+            consent_text: r.try_get(col("consent_text").as_str())?,
+            completion_code: r.try_get(col("completion_code").as_str())?,
+            redirect_url: r.try_get(col("redirect_url").as_str())?,
+            active_timeout_s: r.try_get(col("active_timeout_s").as_str())?,
+            package,
+        })
+    }
+}
+
 /// The columns a [`Study`] is read from (a macro: sqlx wants `&'static str` SQL).
 macro_rules! study_columns {
     () => {
@@ -41,18 +64,7 @@ impl Store {
             .await?
             .ok_or_else(|| StoreError::NotFound("no such study".into()))?;
         let id: i64 = r.try_get("id")?;
-        let package = self.package_of(id).await?;
-        Ok(Study {
-            id,
-            slug: r.try_get("slug")?,
-            title: r.try_get("title")?,
-            status: r.try_get("status")?,
-            consent_text: r.try_get("consent_text")?,
-            completion_code: r.try_get("completion_code")?,
-            redirect_url: r.try_get("redirect_url")?,
-            active_timeout_s: r.try_get("active_timeout_s")?,
-            package,
-        })
+        Study::from_row(&r, "", id, self.package_of(id).await?)
     }
 
     /// A study's package, read and parsed once per study: every participant request

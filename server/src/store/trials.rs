@@ -41,6 +41,35 @@ pub struct StoredTrial {
     pub created: bool,
 }
 
+/// Binds a trial's twenty columns, in the order both inserts list them.
+fn bind_trial<'q>(
+    q: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
+    participant_id: i64,
+    t: &'q NewTrial,
+) -> sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments> {
+    let s = &t.scores;
+    q.bind(participant_id)
+        .bind(&t.idempotency_key)
+        .bind(&t.trial_key)
+        .bind(&t.part)
+        .bind(&t.scene_id)
+        .bind(&t.model)
+        .bind(&t.method)
+        .bind(i64::from(t.practice))
+        .bind(&t.response)
+        .bind(t.time_ms)
+        .bind(s.angle_error_deg)
+        .bind(s.tilt_error_deg)
+        .bind(s.slant_error_deg)
+        .bind(s.tilt_error_deg.map(f64::abs))
+        .bind(s.slant_error_deg.map(f64::abs))
+        .bind(s.depth_error)
+        .bind(s.text_error)
+        .bind(&t.stimulus_hash)
+        .bind(&t.renderer_version)
+        .bind(now_rfc3339())
+}
+
 fn check_trial(t: &NewTrial) -> Result<(), StoreError> {
     if t.idempotency_key.len() < 16 || t.idempotency_key.len() > 64 {
         return Err(StoreError::Invalid(
@@ -105,34 +134,13 @@ impl Store {
     /// `record_trial`'s write, and what `diaphane bench ingest` times as the database's
     /// ceiling.
     pub(crate) async fn insert_trial(&self, participant_id: i64, t: &NewTrial) -> Result<Option<i64>, StoreError> {
-        let s = &t.scores;
-        Ok(sqlx::query(
+        Ok(bind_trial(sqlx::query(
             "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
              response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
              abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20) \
              ON CONFLICT DO NOTHING RETURNING id",
-        )
-        .bind(participant_id)
-        .bind(&t.idempotency_key)
-        .bind(&t.trial_key)
-        .bind(&t.part)
-        .bind(&t.scene_id)
-        .bind(&t.model)
-        .bind(&t.method)
-        .bind(i64::from(t.practice))
-        .bind(&t.response)
-        .bind(t.time_ms)
-        .bind(s.angle_error_deg)
-        .bind(s.tilt_error_deg)
-        .bind(s.slant_error_deg)
-        .bind(s.tilt_error_deg.map(f64::abs))
-        .bind(s.slant_error_deg.map(f64::abs))
-        .bind(s.depth_error)
-        .bind(s.text_error)
-        .bind(&t.stimulus_hash)
-        .bind(&t.renderer_version)
-        .bind(now_rfc3339())
+        ), participant_id, t)
         .fetch_optional(&self.pool)
         .await?
         .map(|r| r.try_get::<i64, _>("id"))
@@ -148,8 +156,7 @@ impl Store {
         t: &NewTrial,
     ) -> Result<Option<i64>, StoreError> {
         check_trial(t)?;
-        let s = &t.scores;
-        Ok(sqlx::query(
+        Ok(bind_trial(sqlx::query(
             "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
              response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
              abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) \
@@ -157,27 +164,7 @@ impl Store {
              WHERE EXISTS (SELECT 1 FROM participants WHERE id = $1 AND state = 'started' AND consented = 1 \
              AND age IS NOT NULL AND gender IS NOT NULL) \
              ON CONFLICT DO NOTHING RETURNING id",
-        )
-        .bind(participant_id)
-        .bind(&t.idempotency_key)
-        .bind(&t.trial_key)
-        .bind(&t.part)
-        .bind(&t.scene_id)
-        .bind(&t.model)
-        .bind(&t.method)
-        .bind(i64::from(t.practice))
-        .bind(&t.response)
-        .bind(t.time_ms)
-        .bind(s.angle_error_deg)
-        .bind(s.tilt_error_deg)
-        .bind(s.slant_error_deg)
-        .bind(s.tilt_error_deg.map(f64::abs))
-        .bind(s.slant_error_deg.map(f64::abs))
-        .bind(s.depth_error)
-        .bind(s.text_error)
-        .bind(&t.stimulus_hash)
-        .bind(&t.renderer_version)
-        .bind(now_rfc3339())
+        ), participant_id, t)
         .fetch_optional(&self.pool)
         .await?
         .map(|r| r.try_get::<i64, _>("id"))
