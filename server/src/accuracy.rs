@@ -20,6 +20,8 @@ use diaphane_renderer::{Capture, ModelRoot, Reference, Scene, SceneSpec};
 use crate::render::Engine;
 use serde::Serialize;
 
+use crate::bench::median;
+
 /// How two RGBA8 images differ, in units of the full range (1 = 255).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct ImageError {
@@ -105,16 +107,6 @@ pub fn budgets(depth: u32) -> Vec<u32> {
     }
     b.dedup();
     b
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// One render: the image, its layer stats, the GPU time if the adapter measured it, and

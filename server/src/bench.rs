@@ -55,7 +55,8 @@ pub struct RenderCase {
     pub reference_ms: Option<f64>,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median (NaN for none), shared by the benchmarks.
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n == 0 {

@@ -19,6 +19,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
+use crate::bench::median;
+
 use diaphane_generator::StudyPackage;
 
 use crate::plan::Part;
@@ -348,15 +350,6 @@ pub async fn bench_ingest(
     }
     server.abort();
     Ok(levels.iter().map(|&c| medians(&cases, c)).collect())
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
 }
 
 /// The median of each figure over the runs of one concurrency (failures summed).

@@ -64,11 +64,29 @@ async fn unsupported_urls_say_what_is_supported() {
     assert!(e.contains("sqlite://") && e.contains("postgres://"), "{e}");
 }
 
+/// A depth trial of scene `scene` under idempotency key `key`.
+fn depth_trial(key: &str, scene: &str) -> diaphane::store::NewTrial {
+    diaphane::store::NewTrial {
+        idempotency_key: key.into(),
+        trial_key: format!("depth:{scene}"),
+        part: "depth".into(),
+        scene_id: scene.into(),
+        model: "bunny".into(),
+        method: "classic".into(),
+        practice: false,
+        response: "{}".into(),
+        time_ms: 1.0,
+        scores: Default::default(),
+        stimulus_hash: "ab".repeat(32),
+        renderer_version: "0".into(),
+    }
+}
+
 /// The monitor's states, derived from the stored state, the trials and last seen:
 /// started (no trial), in progress, abandoned (not seen within the timeout — the edge
 /// itself still counts as active), finished, excluded.
 async fn activity(url: &str) {
-    use diaphane::store::{Join, NewTrial};
+    use diaphane::store::Join;
     let store = Store::open(url).await.unwrap();
     let package = small_package("states");
     let id = store.import(&package).await.unwrap();
@@ -94,23 +112,7 @@ async fn activity(url: &str) {
     store.consent(a.id).await.unwrap();
     store.register(a.id, 30, "other").await.unwrap();
     store
-        .record_trial(
-            a.id,
-            &NewTrial {
-                idempotency_key: "states-key-0123456789".into(),
-                trial_key: "depth:x".into(),
-                part: "depth".into(),
-                scene_id: "x".into(),
-                model: "bunny".into(),
-                method: "classic".into(),
-                practice: false,
-                response: "{}".into(),
-                time_ms: 1.0,
-                scores: Default::default(),
-                stimulus_hash: "ab".repeat(32),
-                renderer_version: "0".into(),
-            },
-        )
+        .record_trial(a.id, &depth_trial("states-key-0123456789", "x"))
         .await
         .unwrap();
     store.finish(b.id).await.unwrap();
@@ -214,7 +216,7 @@ on_both_backends!(
 /// The trial path's one statement stores only for a participant who may post, and only
 /// a new trial; the identity it needs is kept by token across state changes.
 async fn guarded_insert(url: &str) {
-    use diaphane::store::{Join, NewTrial};
+    use diaphane::store::Join;
     let store = Store::open(url).await.unwrap();
     store.import(&small_package("guarded")).await.unwrap();
     store.set_status("guarded", "open").await.unwrap();
@@ -235,20 +237,7 @@ async fn guarded_insert(url: &str) {
         (me.id, me.study_id, me.row, me.method),
         (p.id, p.study_id, p.row, p.method)
     );
-    let trial = |n: u32| NewTrial {
-        idempotency_key: format!("guarded-key-{n:08}"),
-        trial_key: format!("depth:s{n}"),
-        part: "depth".into(),
-        scene_id: format!("s{n}"),
-        model: "bunny".into(),
-        method: "classic".into(),
-        practice: false,
-        response: "{}".into(),
-        time_ms: 1.0,
-        scores: Default::default(),
-        stimulus_hash: "ab".repeat(32),
-        renderer_version: "0".into(),
-    };
+    let trial = |n: u32| depth_trial(&format!("guarded-key-{n:08}"), &format!("s{n}"));
     assert_eq!(
         store.insert_trial_if_registered(me.id, &trial(0)).await.unwrap(),
         None,

@@ -41,6 +41,16 @@ pub struct StoredTrial {
     pub created: bool,
 }
 
+/// The head of both trial inserts: the twenty columns [`bind_trial`] binds, in order (a
+/// macro: sqlx wants `&'static str` SQL).
+macro_rules! insert_trial_into {
+    () => {
+        "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
+         response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
+         abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) "
+    };
+}
+
 /// Binds a trial's twenty columns, in the order both inserts list them.
 fn bind_trial<'q>(
     q: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
@@ -134,13 +144,15 @@ impl Store {
     /// `record_trial`'s write, and what `diaphane bench ingest` times as the database's
     /// ceiling.
     pub(crate) async fn insert_trial(&self, participant_id: i64, t: &NewTrial) -> Result<Option<i64>, StoreError> {
-        Ok(bind_trial(sqlx::query(
-            "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
-             response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
-             abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20) \
-             ON CONFLICT DO NOTHING RETURNING id",
-        ), participant_id, t)
+        Ok(bind_trial(
+            sqlx::query(concat!(
+                insert_trial_into!(),
+                "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20) \
+             ON CONFLICT DO NOTHING RETURNING id"
+            )),
+            participant_id,
+            t,
+        )
         .fetch_optional(&self.pool)
         .await?
         .map(|r| r.try_get::<i64, _>("id"))
@@ -156,15 +168,17 @@ impl Store {
         t: &NewTrial,
     ) -> Result<Option<i64>, StoreError> {
         check_trial(t)?;
-        Ok(bind_trial(sqlx::query(
-            "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
-             response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
-             abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) \
-             SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20 \
+        Ok(bind_trial(
+            sqlx::query(concat!(
+                insert_trial_into!(),
+                "SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20 \
              WHERE EXISTS (SELECT 1 FROM participants WHERE id = $1 AND state = 'started' AND consented = 1 \
              AND age IS NOT NULL AND gender IS NOT NULL) \
-             ON CONFLICT DO NOTHING RETURNING id",
-        ), participant_id, t)
+             ON CONFLICT DO NOTHING RETURNING id"
+            )),
+            participant_id,
+            t,
+        )
         .fetch_optional(&self.pool)
         .await?
         .map(|r| r.try_get::<i64, _>("id"))
