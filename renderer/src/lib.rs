@@ -26,7 +26,7 @@ pub mod spec;
 pub use error::{RenderError, Result};
 pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer, MAX_FRAGMENTS_PER_PIXEL};
 pub use layers::{LayerStack, LayerStats};
-pub use reference::Reference;
+pub use reference::{ModelGeometry, PixelRect, Reference};
 pub use scene::{ModelRoot, Scene};
 pub use spec::SceneSpec;
 

@@ -95,14 +95,11 @@ impl Scene {
         spec.opacity = Some(effects.opacity.clone());
         spec.shading = Some(effects.shading.clone());
         if spec.layers.max.is_none() {
-            spec.layers.max = Some(match spec.method {
-                // An opaque model hides everything behind its first sample, but a label in
-                // front of it blends its anti-aliased edge with what lies behind: each label
-                // adds at most one sample in front, so 1 + labels layers are exact.
-                Some(Method::Opaque) => 1 + spec.labels.len() as u32,
-                Some(m) => m.max_layers(),
-                None => 16,
-            });
+            spec.layers.max = Some(spec.method.map_or(16, |m| m.max_layers(spec.labels.len())));
+        }
+        // Written only where it is on, so that a scene without it hashes as before.
+        if spec.labels_on_top.is_none() && spec.method.is_some_and(Method::labels_on_top) {
+            spec.labels_on_top = Some(true);
         }
         let needed = effects.lights_needed();
         match &spec.lights {
@@ -229,6 +226,17 @@ impl Scene {
 
     pub fn layer_budget(&self) -> u32 {
         self.spec.layers.max.unwrap_or(16)
+    }
+
+    /// Whether labels are drawn without a depth test: both renderers then put every label
+    /// sample at normalised depth 0, in front of every surface.
+    pub fn labels_on_top(&self) -> bool {
+        self.spec.labels_on_top == Some(true)
+    }
+
+    /// Whether mesh id `mesh` (0-based, as in `materials`) is a label.
+    pub fn is_label(&self, mesh: u32) -> bool {
+        mesh as usize >= self.model.meshes.len()
     }
 
     /// Meshes that are drawn, with their index.

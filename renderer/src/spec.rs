@@ -271,11 +271,20 @@ pub struct MaterialSpec {
     #[serde(default = "default_opacity")]
     pub opacity: f64,
     /// Importance in [0, 1], used by importance-driven cues and colouring.
-    #[serde(default)]
+    #[serde(default = "default_importance")]
     pub importance: f64,
 }
 
 fn default_opacity() -> f64 {
+    0.5
+}
+
+/// The middle of the range, so that every importance-driven effect shows the model when
+/// a spec sets no importance: the `importance` cue is then as opaque as `classic`,
+/// Bruckner's `importance^(…)` rises from 0.5 on surfaces facing the light to 1 at
+/// contours, and attention colouring keeps half the saturation. With 0 (the earlier
+/// default) the first two were invisible: `0^x` = 0 for every exponent > 0.
+pub fn default_importance() -> f64 {
     0.5
 }
 
@@ -284,7 +293,7 @@ impl Default for MaterialSpec {
         MaterialSpec {
             colour: None,
             opacity: default_opacity(),
-            importance: 0.0,
+            importance: default_importance(),
         }
     }
 }
@@ -492,11 +501,14 @@ impl ShadingSpec {
 }
 
 /// The four methods of the thesis's study (chapter 5) as presets. A preset fills in
-/// `opacity`, `shading` and `layers.max` where the spec leaves them out.
+/// `opacity`, `shading`, `layers.max` and `labels_on_top` where the spec leaves them out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// The object fully transparent (opacity 0), so the labels lie on top of everything.
+    /// Labels over the object: the object drawn as `opaque` draws it (opacity 1, the same
+    /// shading), the labels composited over it without a depth test, so they are always
+    /// fully visible (thesis sec. 5.2, method 0: the surface "is occluded by text", which
+    /// only makes sense if the surface is there; its results show the shape was seen).
     LabelsOver,
     /// Classic semi-transparency: every mesh at its base opacity (0.5 by default).
     Classic,
@@ -525,7 +537,7 @@ impl Method {
     /// The opacity expression of the preset.
     pub fn opacity(self) -> OpacityExpr {
         match self {
-            Method::LabelsOver => OpacityExpr::Constant(0.0),
+            Method::LabelsOver => OpacityExpr::Constant(1.0),
             Method::Classic => OpacityExpr::base(),
             Method::Ghosting => {
                 OpacityExpr::from_json(&serde_json::json!("probsum(curvature(sP=0.25), fog(dP=5))"), "method")
@@ -546,11 +558,20 @@ impl Method {
         }
     }
 
-    pub fn max_layers(self) -> u32 {
+    /// The layer budget of the preset for a scene with `labels` labels. An opaque model
+    /// hides everything behind its first sample, but a label blends its anti-aliased
+    /// edge with what lies behind it: each label adds at most one sample in front, so
+    /// 1 + labels layers are exact for `opaque` and `labels-over`.
+    pub fn max_layers(self, labels: usize) -> u32 {
         match self {
-            Method::Opaque => 1,
+            Method::Opaque | Method::LabelsOver => 1 + labels as u32,
             _ => default_max_layers(),
         }
+    }
+
+    /// Whether the preset draws labels without a depth test.
+    pub fn labels_on_top(self) -> bool {
+        self == Method::LabelsOver
     }
 }
 
@@ -668,7 +689,7 @@ pub struct SceneSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lights: Option<Vec<LightSpec>>,
     /// A study method preset (`labels-over`, `classic`, `ghosting`, `opaque`); it fills
-    /// in `opacity`, `shading` and `layers.max` where they are left out.
+    /// in `opacity`, `shading`, `layers.max` and `labels_on_top` where they are left out.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<Method>,
     /// How opaque each sample is: an expression of cues (see docs/effects.md). Absent:
@@ -686,6 +707,11 @@ pub struct SceneSpec {
     pub colour: Option<ColourSpec>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub labels: Vec<LabelSpec>,
+    /// Labels are drawn over everything, without a depth test: their samples come first
+    /// along every ray, so no surface ever hides them. Absent: the method's (`true` for
+    /// `labels-over`), otherwise `false`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels_on_top: Option<bool>,
 }
 
 impl SceneSpec {

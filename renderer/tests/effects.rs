@@ -134,13 +134,25 @@ fn the_method_presets_do_what_the_study_needs() {
                 .unwrap(),
         )
     };
-    // labels-over: the object is invisible (opacity 0): the image is the background.
-    let (_, over) = render("labels-over");
-    assert!(over.composite_rgba8.chunks(4).all(|p| p == [255, 255, 255, 255]));
     // opaque: one layer, depth-tested.
     let (s, opaque) = render("opaque");
     assert_eq!(s.layer_budget(), 1);
     assert_eq!(opaque.stats.rendered, 1);
+    // labels-over draws the object exactly as opaque does (here without labels: the
+    // same image, bit for bit), never an empty frame.
+    let (over_scene, over) = render("labels-over");
+    assert_eq!(over_scene.layer_budget(), 1);
+    assert!(over_scene.labels_on_top());
+    assert_eq!(over.composite_rgba8, opaque.composite_rgba8);
+    let background = over
+        .composite_rgba8
+        .chunks(4)
+        .filter(|p| *p == [255, 255, 255, 255])
+        .count();
+    assert!(
+        background < over.composite_rgba8.len() / 4 * 3 / 4,
+        "the object covers a good part of the image ({background} background pixels)"
+    );
     assert!(
         opaque.stack.unwrap().layers[0]
             .rgba

@@ -315,3 +315,120 @@ fn distances_to_the_next_sample_match_the_geometry() {
         assert!((stack.layers[0].depth[i] - d0).abs() < 2e-6);
     }
 }
+
+/// A window of the reference's composite is exactly those pixels of the whole render:
+/// inside the image, along its borders and corners, with the cues that read neighbours
+/// (the window renders a one-pixel ring for them) and without, with labels and without.
+#[test]
+fn a_reference_window_is_the_same_pixels_as_the_whole_render() {
+    use diaphane_renderer::PixelRect;
+    for extra in [
+        r#", "method": "classic""#,
+        r#", "opacity": "probsum(curvature(sP=0.25), fog(dP=5))""#,
+        r#", "method": "labels-over", "layers": {}"#,
+    ] {
+        let s = scene(&merged(
+            r#"{"model": "models/bunny.obj", "size": [64, 48], "camera": {"yaw_deg": 30, "pitch_deg": 15}, "layers": {"max": 16},
+                "labels": [{"text": "win", "position": [0.0, 3.0, 0.0], "height": 2.5}]}"#,
+            extra,
+        ));
+        let reference = Reference::new(&s);
+        let whole = reference.render().unwrap().composite;
+        for rect in [
+            PixelRect {
+                x0: 10,
+                y0: 8,
+                x1: 40,
+                y1: 30,
+            },
+            PixelRect {
+                x0: 0,
+                y0: 0,
+                x1: 7,
+                y1: 5,
+            },
+            PixelRect {
+                x0: 50,
+                y0: 40,
+                x1: 64,
+                y1: 48,
+            },
+            PixelRect {
+                x0: 0,
+                y0: 20,
+                x1: 64,
+                y1: 21,
+            },
+            PixelRect {
+                x0: 30,
+                y0: 30,
+                x1: 31,
+                y1: 31,
+            },
+        ] {
+            let window = reference.composite_window(rect, true).unwrap();
+            assert_eq!(window.len(), rect.width() * rect.height());
+            for (i, px) in window.iter().enumerate() {
+                let (x, y) = (rect.x0 as usize + i % rect.width(), rect.y0 as usize + i / rect.width());
+                assert_eq!(*px, whole[y * 64 + x], "{extra}: pixel ({x}, {y}) of {rect:?}");
+            }
+        }
+        // Without labels: the render of the same scene with none.
+        let mut plain = s.spec.clone();
+        plain.labels.clear();
+        let plain = diaphane_renderer::Scene::with_model(plain, s.model.clone()).unwrap();
+        let bare = Reference::new(&plain).render().unwrap().composite;
+        let full = PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: 64,
+            y1: 48,
+        };
+        assert_eq!(reference.composite_window(full, false).unwrap(), bare, "{extra}");
+        // A rectangle beyond the image is clipped to it, and an empty one is empty.
+        let beyond = PixelRect {
+            x0: 60,
+            y0: 44,
+            x1: 200,
+            y1: 200,
+        };
+        assert_eq!(reference.composite_window(beyond, true).unwrap().len(), 4 * 4);
+        let empty = PixelRect {
+            x0: 5,
+            y0: 5,
+            x1: 5,
+            y1: 9,
+        };
+        assert!(reference.composite_window(empty, true).unwrap().is_empty());
+    }
+}
+
+/// A reference made from another's model geometry renders what a fresh one renders, for
+/// another method and other labels of the view; a scene of another view is refused.
+#[test]
+fn model_geometry_is_reused_within_a_view_and_refused_for_another() {
+    let base = r#"{"model": "models/bunny.obj", "size": [48, 40], "camera": {"yaw_deg": 30, "pitch_deg": 15}}"#;
+    let view = scene(base);
+    let geometry = Reference::new(&view).model_geometry();
+    for extra in [
+        r#", "method": "ghosting""#,
+        r#", "method": "opaque", "labels": [{"text": "new", "position": [0.0, 3.0, 2.0], "height": 2.0}]"#,
+    ] {
+        let other = scene(&merged(base, extra));
+        let reused = Reference::with_model_geometry(&other, &geometry)
+            .unwrap()
+            .render()
+            .unwrap();
+        let fresh = Reference::new(&other).render().unwrap();
+        assert_eq!(reused.composite, fresh.composite, "{extra}");
+        assert_eq!(reused.stats, fresh.stats, "{extra}");
+    }
+    for extra in [
+        r#", "camera": {"yaw_deg": 31, "pitch_deg": 15}"#,
+        r#", "size": [48, 41]"#,
+        r#", "meshes": {"bunny": {"visible": false}}"#,
+    ] {
+        let other = scene(&merged(base, extra));
+        assert!(Reference::with_model_geometry(&other, &geometry).is_err(), "{extra}");
+    }
+}

@@ -22,6 +22,7 @@ fn labels_peel_with_the_model_in_both_renderers() {
     for extra in [
         "",
         r#", "method": "ghosting""#,
+        r#", "method": "labels-over", "layers": {}"#,
         r#", "camera": {"projection": "perspective", "yaw_deg": -20}"#,
     ] {
         let scene = scene(&scene_json(extra));
@@ -68,25 +69,74 @@ fn a_label_inside_the_model_is_cut_by_its_surface() {
 }
 
 #[test]
-fn opaque_hides_the_label_inside_and_labels_over_shows_it_on_white() {
+fn opaque_hides_the_label_inside_and_labels_over_shows_it_over_the_object() {
     let blue = |rgba8: &[u8]| rgba8.chunks(4).filter(|p| p[2] > 150 && p[0] < 100).count();
-    let render = |method: &str| {
-        let s = scene(&scene_json(&format!(r#", "method": "{method}", "layers": {{}}"#)));
+    let render = |extra: &str| {
+        let s = scene(&scene_json(extra));
         gpu().render(&s, Capture::default()).unwrap()
     };
-    let opaque = render("opaque");
-    let over = render("labels-over");
+    let opaque = render(r#", "method": "opaque", "layers": {}"#);
+    let over = render(r#", "method": "labels-over", "layers": {}"#);
+    // The labels alone, on white: the bunny hidden.
+    let alone = render(r#", "meshes": {"bunny": {"visible": false}}"#);
     assert_eq!(
         blue(&opaque.composite_rgba8),
         0,
         "the inside label is hidden by the opaque bunny"
     );
+    assert!(blue(&alone.composite_rgba8) > 20);
+    // In full: as many of its pixels are blue over the bunny as on white (a few
+    // anti-aliased edge pixels blend with grey instead of white).
     assert!(
-        blue(&over.composite_rgba8) > 20,
-        "readable when the object is fully transparent"
+        blue(&over.composite_rgba8) * 10 >= blue(&alone.composite_rgba8) * 9,
+        "labels-over shows the inside label in full: {} of {}",
+        blue(&over.composite_rgba8),
+        blue(&alone.composite_rgba8)
     );
     let red = |rgba8: &[u8]| rgba8.chunks(4).filter(|p| p[0] > 150 && p[2] < 100).count();
     assert!(red(&opaque.composite_rgba8) > 20, "the front label stays visible");
+    // Where no label has ink, labels-over is the opaque image; where a label has full
+    // ink at opacity 1 ("front"), it is the label's colour: the surface never shows
+    // through or in front of it.
+    let pixels = |v: &[u8]| v.chunks(4).map(|p| [p[0], p[1], p[2], p[3]]).collect::<Vec<_>>();
+    let (o, l, a) = (
+        pixels(&opaque.composite_rgba8),
+        pixels(&over.composite_rgba8),
+        pixels(&alone.composite_rgba8),
+    );
+    let front = [204, 26, 26, 255];
+    let (mut bare, mut inked) = (0, 0);
+    for i in 0..o.len() {
+        if a[i] == [255, 255, 255, 255] {
+            assert_eq!(l[i], o[i], "pixel {i} without a label");
+            bare += 1;
+        } else if a[i] == front {
+            assert_eq!(l[i], front, "pixel {i} under the front label's ink");
+            inked += 1;
+        }
+    }
+    assert!(bare > 1000 && inked > 20, "{bare} bare and {inked} inked pixels");
+}
+
+#[test]
+fn labels_on_top_put_every_label_sample_first() {
+    let s = scene(&scene_json(r#", "method": "labels-over", "layers": {}"#));
+    assert_eq!(s.layer_budget(), 3, "one layer for the object and one per label");
+    let (g, r) = render_both(&s);
+    for stack in [g.stack.as_ref().unwrap(), &r.stack] {
+        for (k, layer) in stack.layers.iter().enumerate() {
+            for (i, m) in layer.mesh.iter().enumerate() {
+                if *m >= 2 {
+                    assert_eq!(k, 0, "a label sample in layer {k} at pixel {i}");
+                    assert_eq!(layer.depth[i], 0.0, "labels on top lie at depth 0");
+                }
+            }
+        }
+    }
+    // Without a method the same spec keeps its depth test, unless it asks.
+    assert!(!scene(&scene_json("")).labels_on_top());
+    assert!(scene(&scene_json(r#", "labels_on_top": true"#)).labels_on_top());
+    assert!(!scene(&scene_json(r#", "method": "labels-over", "labels_on_top": false"#)).labels_on_top());
 }
 
 #[test]

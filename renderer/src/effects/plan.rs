@@ -365,10 +365,13 @@ mod tests {
         assert_eq!(c.shading, ShadingSpec::Unlit {});
         assert!(!c.needs_neighbours() && !c.needs_next());
         assert_eq!(plan(r#"{"model": "m.obj"}"#).opacity, OpacityExpr::base());
-        assert_eq!(
-            plan(r#"{"model": "m.obj", "method": "labels-over"}"#).opacity,
-            OpacityExpr::Constant(0.0)
+        // labels-over draws the object as opaque does: the same opacity and shading.
+        let (over, opaque) = (
+            plan(r#"{"model": "m.obj", "method": "labels-over"}"#),
+            plan(r#"{"model": "m.obj", "method": "opaque"}"#),
         );
+        assert_eq!(over.opacity, OpacityExpr::Constant(1.0));
+        assert_eq!((over.opacity, over.shading), (opaque.opacity, opaque.shading));
     }
 
     #[test]

@@ -64,7 +64,7 @@ const MAX_PER_PIXEL: u32 = 64u;
 @fragment
 fn fs_collect(in: VsOut, @builtin(front_facing) front: bool, @builtin(primitive_index) primitive: u32) {
     let towards_eye = -cross(dpdx(in.view_pos), dpdy(in.view_pos));
-    let d = normalized_depth(in.view_pos);
+    let d = fragment_depth(in);
     let cov = coverage(in);
     // fs_peel's depth test against the cleared value 1 keeps only d < 1.
     if !(d < 1.0) || !(cov > 0.0) {

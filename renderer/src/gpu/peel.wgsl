@@ -24,7 +24,7 @@ fn peeled(pixel: vec2<i32>, d: f32) -> bool {
 
 @fragment
 fn fs_peel(in: VsOut) -> @builtin(frag_depth) f32 {
-    let d = normalized_depth(in.view_pos);
+    let d = fragment_depth(in);
     if peeled(vec2<i32>(in.clip.xy), d) || !(coverage(in) > 0.0) {
         discard;
     }
@@ -43,7 +43,7 @@ fn fs_resolve(in: VsOut, @builtin(front_facing) front: bool) -> Resolved {
     // before any branch that depends on the fragment.
     let towards_eye = -cross(dpdx(in.view_pos), dpdy(in.view_pos));
     let pixel = vec2<i32>(in.clip.xy);
-    let d = normalized_depth(in.view_pos);
+    let d = fragment_depth(in);
     let cov = coverage(in);
     if peeled(pixel, d) || d > textureLoad(layer_depth, pixel, 0) + frame.eps || !(cov > 0.0) {
         discard;

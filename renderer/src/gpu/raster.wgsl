@@ -17,7 +17,8 @@ struct Frame {
     vanished_normal_len2: f32,
     // Meshes from this id on are labels: their fragments exist where the glyph atlas has ink.
     first_label: u32,
-    _pad: u32,
+    // 1: labels are drawn without a depth test (their fragments lie at depth 0).
+    labels_on_top: u32,
     atlas_size: vec2<f32>,
 }
 
@@ -74,6 +75,16 @@ fn coverage(in: VsOut) -> f32 {
 
 fn normalized_depth(view_pos: vec3<f32>) -> f32 {
     return clamp((-view_pos.z - frame.near) / (frame.far - frame.near), 0.0, 1.0);
+}
+
+// The depth a fragment is peeled and sorted by: its normalised depth, or 0 for a label
+// drawn without a depth test, so that it comes before every surface (the reference
+// gives such label samples depth 0 as well).
+fn fragment_depth(in: VsOut) -> f32 {
+    if frame.labels_on_top != 0u && in.mesh >= frame.first_label {
+        return 0.0;
+    }
+    return normalized_depth(in.view_pos);
 }
 
 // The layer's normal of a fragment: the interpolated vertex normal, or where opposite

@@ -32,7 +32,8 @@ pub(crate) struct FrameUniform {
     vanished_normal_len2: f32,
     /// Meshes from this id on are labels (their fragments test the glyph atlas).
     first_label: u32,
-    pad: u32,
+    /// 1 when labels are drawn without a depth test (`Scene::labels_on_top`).
+    labels_on_top: u32,
     atlas_size: [f32; 2],
 }
 
@@ -49,7 +50,7 @@ impl FrameUniform {
             eps: DEPTH_MERGE_EPSILON,
             vanished_normal_len2: VANISHED_NORMAL_LEN2 as f32,
             first_label: scene.model.meshes.len() as u32,
-            pad: 0,
+            labels_on_top: u32::from(scene.labels_on_top()),
             atlas_size: [scene.atlas.width.max(1) as f32, scene.atlas.height.max(1) as f32],
         }
     }

@@ -8,6 +8,7 @@
 
 mod bvh;
 
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
@@ -51,12 +52,154 @@ pub struct Sample {
 
 pub struct Reference<'a> {
     scene: &'a Scene,
+    /// The model's triangles: the expensive part, shared by every scene of the same view
+    /// ([`Reference::with_model_geometry`]).
+    model: ModelGeometry,
+    /// The labels' triangles (two per label), indexed after the model's.
+    labels: Geometry,
+}
+
+/// A reference's model geometry (view-space triangles and their BVH), detached from its
+/// scene: keep it to make references for other scenes of the same view (other methods,
+/// other labels) without building the BVH again.
+#[derive(Clone)]
+pub struct ModelGeometry {
+    geometry: Arc<Geometry>,
+    view: ViewKey,
+}
+
+/// What the model geometry depends on: the model, the camera and which meshes are drawn.
+#[derive(Clone)]
+struct ViewKey {
+    model: Arc<crate::geometry::Model>,
+    model_view: glam::DMat4,
+    projection: glam::DMat4,
+    clip: (f64, f64),
+    size: (u32, u32),
+    visible: Vec<bool>,
+}
+
+impl ViewKey {
+    fn of(scene: &Scene) -> ViewKey {
+        let cam = &scene.camera;
+        ViewKey {
+            model: scene.model.clone(),
+            model_view: cam.model_view(),
+            projection: cam.projection_matrix,
+            clip: (cam.near, cam.far),
+            size: (cam.width, cam.height),
+            visible: scene.materials[..scene.model.meshes.len()]
+                .iter()
+                .map(|m| m.visible)
+                .collect(),
+        }
+    }
+
+    fn same(&self, other: &ViewKey) -> bool {
+        Arc::ptr_eq(&self.model, &other.model)
+            && self.model_view == other.model_view
+            && self.projection == other.projection
+            && self.clip == other.clip
+            && self.size == other.size
+            && self.visible == other.visible
+    }
+}
+
+/// Triangles in view space with what a hit on them needs.
+struct Geometry {
     tris: Vec<Triangle>,
     /// View-space unit vertex normals per triangle.
     normals: Vec<[DVec3; 3]>,
     /// Atlas coordinates of label triangles' vertices (None for the model's).
     uvs: Vec<Option<[[f64; 2]; 3]>>,
     bvh: Bvh,
+}
+
+impl Geometry {
+    fn new(tris: Vec<Triangle>, normals: Vec<[DVec3; 3]>, uvs: Vec<Option<[[f64; 2]; 3]>>) -> Geometry {
+        let bvh = Bvh::build(&tris);
+        Geometry {
+            tris,
+            normals,
+            uvs,
+            bvh,
+        }
+    }
+
+    /// The scene's visible meshes in view space.
+    fn of_model(scene: &Scene) -> Geometry {
+        let mv = scene.camera.model_view();
+        let normal_matrix = scene.camera.normal_matrix();
+        let mut tris = Vec::with_capacity(scene.model.triangle_count());
+        let mut normals = Vec::with_capacity(tris.capacity());
+        for (mesh_index, mesh) in scene.visible_meshes() {
+            for (prim, t) in mesh.triangles.iter().enumerate() {
+                let v = t.map(|i| mv.transform_point3(DVec3::from(mesh.positions[i as usize].map(f64::from))));
+                let n = t.map(|i| {
+                    (normal_matrix * DVec3::from(mesh.normals[i as usize].map(f64::from)))
+                        .try_normalize()
+                        .unwrap_or(DVec3::Z)
+                });
+                tris.push(Triangle {
+                    v,
+                    mesh: mesh_index as u32,
+                    prim: prim as u32,
+                });
+                normals.push(n);
+            }
+        }
+        let uvs = vec![None; tris.len()];
+        Geometry::new(tris, normals, uvs)
+    }
+
+    /// The scene's labels in view space.
+    fn of_labels(scene: &Scene) -> Geometry {
+        let mv = scene.camera.model_view();
+        let normal_matrix = scene.camera.normal_matrix();
+        let (mut tris, mut normals, mut uvs) = (Vec::new(), Vec::new(), Vec::new());
+        for label in &scene.labels {
+            let n = (normal_matrix * DVec3::from(label.normal))
+                .try_normalize()
+                .unwrap_or(DVec3::Z);
+            for (prim, t) in PlacedLabel::TRIANGLES.iter().enumerate() {
+                tris.push(Triangle {
+                    v: t.map(|i| mv.transform_point3(DVec3::from(label.corners[i]))),
+                    mesh: label.mesh,
+                    prim: prim as u32,
+                });
+                normals.push([n; 3]);
+                uvs.push(Some(t.map(|i| label.uv[i])));
+            }
+        }
+        Geometry::new(tris, normals, uvs)
+    }
+}
+
+/// A rectangle of pixels, `[x0, x1) × [y0, y1)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelRect {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+impl PixelRect {
+    pub fn width(&self) -> usize {
+        self.x1.saturating_sub(self.x0) as usize
+    }
+    pub fn height(&self) -> usize {
+        self.y1.saturating_sub(self.y0) as usize
+    }
+    /// The rectangle grown by `by` pixels on every side, within a `w` × `h` image.
+    pub fn grown(&self, by: u32, w: u32, h: u32) -> PixelRect {
+        PixelRect {
+            x0: self.x0.saturating_sub(by),
+            y0: self.y0.saturating_sub(by),
+            x1: (self.x1 + by).min(w),
+            y1: (self.y1 + by).min(h),
+        }
+    }
 }
 
 /// One sample's geometry as the stack stores it.
@@ -105,90 +248,125 @@ pub struct ReferenceImage {
 
 impl<'a> Reference<'a> {
     pub fn new(scene: &'a Scene) -> Reference<'a> {
-        let mv = scene.camera.model_view();
-        let normal_matrix = scene.camera.normal_matrix();
-        let mut tris = Vec::with_capacity(scene.model.triangle_count());
-        let mut normals = Vec::with_capacity(tris.capacity());
-        for (mesh_index, mesh) in scene.visible_meshes() {
-            for (prim, t) in mesh.triangles.iter().enumerate() {
-                let v = t.map(|i| mv.transform_point3(DVec3::from(mesh.positions[i as usize].map(f64::from))));
-                let n = t.map(|i| {
-                    (normal_matrix * DVec3::from(mesh.normals[i as usize].map(f64::from)))
-                        .try_normalize()
-                        .unwrap_or(DVec3::Z)
-                });
-                tris.push(Triangle {
-                    v,
-                    mesh: mesh_index as u32,
-                    prim: prim as u32,
-                });
-                normals.push(n);
-            }
-        }
-        let mut uvs = vec![None; tris.len()];
-        for label in &scene.labels {
-            let n = (normal_matrix * DVec3::from(label.normal))
-                .try_normalize()
-                .unwrap_or(DVec3::Z);
-            for (prim, t) in PlacedLabel::TRIANGLES.iter().enumerate() {
-                tris.push(Triangle {
-                    v: t.map(|i| mv.transform_point3(DVec3::from(label.corners[i]))),
-                    mesh: label.mesh,
-                    prim: prim as u32,
-                });
-                normals.push([n; 3]);
-                uvs.push(Some(t.map(|i| label.uv[i])));
-            }
-        }
-        let bvh = Bvh::build(&tris);
         Reference {
             scene,
-            tris,
-            normals,
-            uvs,
-            bvh,
+            model: ModelGeometry {
+                geometry: Arc::new(Geometry::of_model(scene)),
+                view: ViewKey::of(scene),
+            },
+            labels: Geometry::of_labels(scene),
         }
+    }
+
+    /// A reference for `scene` with model geometry made earlier (by
+    /// [`Reference::model_geometry`]): for another method, opacity, shading, layer budget
+    /// or other labels of the same view. Refuses a scene whose model, camera or visible
+    /// meshes differ, since those are what the geometry holds; the labels are `scene`'s.
+    pub fn with_model_geometry(scene: &'a Scene, model: &ModelGeometry) -> Result<Reference<'a>> {
+        if !model.view.same(&ViewKey::of(scene)) {
+            return Err(RenderError::Limit(
+                "model geometry can only be reused for a scene of the same model, camera and visible meshes".into(),
+            ));
+        }
+        Ok(Reference {
+            scene,
+            model: model.clone(),
+            labels: Geometry::of_labels(scene),
+        })
+    }
+
+    /// This reference's model geometry, for [`Reference::with_model_geometry`].
+    pub fn model_geometry(&self) -> ModelGeometry {
+        self.model.clone()
+    }
+
+    /// [`Reference::with_model_geometry`] with this reference's geometry.
+    pub fn rebind<'b>(&self, scene: &'b Scene) -> Result<Reference<'b>> {
+        Reference::with_model_geometry(scene, &self.model)
+    }
+
+    /// Calls `on_hit` for every hit on the model and the labels within [t_min, t_max];
+    /// a label's triangle index counts on from the model's.
+    fn for_each_hit(&self, origin: DVec3, dir: DVec3, t_min: f64, t_max: f64, mut on_hit: impl FnMut(Hit)) {
+        let (m, l) = (&*self.model.geometry, &self.labels);
+        m.bvh.for_each_hit(&m.tris, origin, dir, t_min, t_max, &mut on_hit);
+        let offset = m.tris.len() as u32;
+        l.bvh.for_each_hit(&l.tris, origin, dir, t_min, t_max, |h| {
+            on_hit(Hit {
+                triangle: h.triangle + offset,
+                ..h
+            })
+        });
+    }
+
+    /// The triangle of a hit's index, its vertex normals and its atlas coordinates.
+    fn triangle(&self, i: u32) -> (&Triangle, &[DVec3; 3], &Option<[[f64; 2]; 3]>) {
+        let m = &*self.model.geometry;
+        let (g, k) = match (i as usize).checked_sub(m.tris.len()) {
+            Some(k) => (&self.labels, k),
+            None => (m, i as usize),
+        };
+        (&g.tris[k], &g.normals[k], &g.uvs[k])
     }
 
     /// Every sample along the ray through continuous pixel coordinate (x, y), front to
     /// back (pixel centres are at +0.5).
     pub fn samples(&self, x: f64, y: f64) -> Vec<Sample> {
+        self.samples_of(x, y, true)
+    }
+
+    /// [`Reference::samples`], with the labels left out when `labels` is false: the same
+    /// scene as if it had none (the model's samples are the same either way, since a
+    /// label only adds samples of its own).
+    pub fn samples_of(&self, x: f64, y: f64, labels: bool) -> Vec<Sample> {
         let cam = &self.scene.camera;
         let (origin, dir) = cam.ray(x, y);
-        let mut hits: Vec<Hit> = Vec::new();
+        let on_top = self.scene.labels_on_top();
+        // (normalised depth, view depth, hit)
+        let mut hits: Vec<(f64, f64, Hit)> = Vec::new();
         // [near, far): a hit exactly at the far plane has normalised depth 1, which the
         // GPU's depth buffer (cleared to 1, test `Less`) cannot hold either.
         // A hit on a label texel without ink is no surface.
-        self.bvh.for_each_hit(&self.tris, origin, dir, cam.near, cam.far, |h| {
-            if h.t < cam.far && self.coverage(&h) > 0.0 {
-                hits.push(h)
+        self.for_each_hit(origin, dir, cam.near, cam.far, |h| {
+            let label = self.scene.is_label(self.triangle(h.triangle).0.mesh);
+            if h.t < cam.far && (labels || !label) && self.coverage(&h) > 0.0 {
+                // Labels without a depth test lie in front of everything (the shader
+                // gives their fragments depth 0 too).
+                if on_top && label {
+                    hits.push((0.0, cam.near, h))
+                } else {
+                    hits.push((cam.normalized_depth(h.t), h.t, h))
+                }
             }
         });
         let key = |h: &Hit| {
-            let t = &self.tris[h.triangle as usize];
+            let t = self.triangle(h.triangle).0;
             (t.mesh, t.prim)
         };
-        hits.sort_by(|a, b| a.t.total_cmp(&b.t).then(key(a).cmp(&key(b))));
+        hits.sort_by(|a, b| a.0.total_cmp(&b.0).then(key(&a.2).cmp(&key(&b.2))));
         let eps = DEPTH_MERGE_EPSILON as f64;
         let mut samples = Vec::new();
         let mut i = 0;
         while i < hits.len() {
             // A group runs from its nearest hit to every hit within eps of it.
-            let d0 = cam.normalized_depth(hits[i].t);
+            let d0 = hits[i].0;
             let mut j = i + 1;
-            while j < hits.len() && cam.normalized_depth(hits[j].t) <= d0 + eps {
+            while j < hits.len() && hits[j].0 <= d0 + eps {
                 j += 1;
             }
-            let rep = hits[i..j].iter().min_by_key(|h| key(h)).expect("non-empty group");
-            samples.push(self.sample(rep, d0, hits[i].t, origin + dir * rep.t, (j - i) as u32));
+            let rep = hits[i..j]
+                .iter()
+                .map(|h| &h.2)
+                .min_by_key(|h| key(h))
+                .expect("non-empty group");
+            samples.push(self.sample(rep, d0, hits[i].1, origin + dir * rep.t, (j - i) as u32));
             i = j;
         }
         samples
     }
 
     fn sample(&self, hit: &Hit, depth: f64, view_depth: f64, view_pos: DVec3, merged: u32) -> Sample {
-        let tri = &self.tris[hit.triangle as usize];
-        let [n0, n1, n2] = self.normals[hit.triangle as usize];
+        let (tri, &[n0, n1, n2], _) = self.triangle(hit.triangle);
         let n = n0 * hit.bary[0] + n1 * hit.bary[1] + n2 * hit.bary[2];
         let normal = if n.length_squared() < VANISHED_NORMAL_LEN2 {
             // The triangle's own normal by its winding.
@@ -211,10 +389,26 @@ impl<'a> Reference<'a> {
         }
     }
 
+    /// The glyph coverage of label mesh `mesh` under pixel coordinate (x, y), whatever
+    /// lies in front of or behind it: 0 where the ray misses the label or hits it
+    /// where it has no ink. Which pixels a label's letters cover, independently of
+    /// whether they are seen.
+    pub fn label_coverage(&self, x: f64, y: f64, mesh: u32) -> f32 {
+        let cam = &self.scene.camera;
+        let (origin, dir) = cam.ray(x, y);
+        let mut best: Option<(f64, f32)> = None;
+        self.for_each_hit(origin, dir, cam.near, cam.far, |h| {
+            if self.triangle(h.triangle).0.mesh == mesh && best.is_none_or(|b| h.t < b.0) {
+                best = Some((h.t, self.coverage(&h)));
+            }
+        });
+        best.map_or(0.0, |b| b.1)
+    }
+
     /// Glyph coverage at a hit: the atlas texel under its interpolated uv on a label,
     /// 1 on the model.
     fn coverage(&self, hit: &Hit) -> f32 {
-        match &self.uvs[hit.triangle as usize] {
+        match self.triangle(hit.triangle).2 {
             None => 1.0,
             Some([a, b, c]) => {
                 let w = hit.bary;
@@ -228,8 +422,47 @@ impl<'a> Reference<'a> {
     /// composite of those layers. Refuses (rather than exhausting memory) a stack larger
     /// than [`MAX_STACK_BYTES`].
     pub fn render(&self) -> Result<ReferenceImage> {
+        let full = PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: self.scene.width(),
+            y1: self.scene.height(),
+        };
+        self.render_rect(full, true)
+    }
+
+    /// The composite of the pixels in `rect` (row by row), exactly as [`Reference::render`]
+    /// gives them, with the labels left out when `labels` is false. Costs rays for the
+    /// rectangle and a one-pixel ring around it only (the ring for the cues that read
+    /// neighbours): this is how a study's generator measures what a label looks like in
+    /// each method without rendering whole images.
+    pub fn composite_window(&self, rect: PixelRect, labels: bool) -> Result<Vec<[f32; 4]>> {
+        let (iw, ih) = (self.scene.width(), self.scene.height());
+        let rect = PixelRect {
+            x0: rect.x0.min(iw),
+            y0: rect.y0.min(ih),
+            x1: rect.x1.min(iw),
+            y1: rect.y1.min(ih),
+        };
+        let ring = u32::from(self.scene.effects.needs_neighbours());
+        let outer = rect.grown(ring, iw, ih);
+        let img = self.render_rect(outer, labels)?;
+        let ow = outer.width();
+        let mut out = Vec::with_capacity(rect.width() * rect.height());
+        for y in rect.y0..rect.y1 {
+            let row = (y - outer.y0) as usize * ow;
+            let from = row + (rect.x0 - outer.x0) as usize;
+            out.extend_from_slice(&img.composite[from..from + rect.width()]);
+        }
+        Ok(out)
+    }
+
+    /// Renders the pixels of `rect` as an image of the rectangle's size. Neighbours are
+    /// clamped to the rectangle, as they are to the image: exact for the whole image, and
+    /// for a window's inner pixels ([`Reference::composite_window`]).
+    fn render_rect(&self, rect: PixelRect, labels: bool) -> Result<ReferenceImage> {
         let scene = self.scene;
-        let (w, h) = (scene.width() as usize, scene.height() as usize);
+        let (w, h) = (rect.width(), rect.height());
         let budget = scene.layer_budget() as usize;
         let start = Instant::now();
         let stored = AtomicU64::new(0);
@@ -245,7 +478,8 @@ impl<'a> Reference<'a> {
             .map(|y| {
                 let mut row = Vec::with_capacity(w);
                 for x in 0..w {
-                    let samples = self.samples(x as f64 + 0.5, y as f64 + 0.5);
+                    let (px, py) = ((rect.x0 as usize + x) as f64, (rect.y0 as usize + y) as f64);
+                    let samples = self.samples_of(px + 0.5, py + 0.5, labels);
                     // The next sample may lie beyond the budget; its distance is still known.
                     let kept: Vec<LayerPixel> = (0..samples.len().min(budget))
                         .map(|k| LayerPixel {
@@ -291,7 +525,7 @@ impl<'a> Reference<'a> {
         // opacity accumulated in front (Bruckner), so it runs after casting.
         let shaded: Vec<(Vec<[f32; 4]>, [f32; 4])> = (0..w * h)
             .into_par_iter()
-            .map(|i| self.shade_pixel(&layers, &coverage, i))
+            .map(|i| self.shade_pixel(&layers, &coverage, rect, i))
             .collect();
         let mut composite = Vec::with_capacity(w * h);
         for (i, (rgba, c)) in shaded.into_iter().enumerate() {
@@ -322,11 +556,18 @@ impl<'a> Reference<'a> {
 
     /// Shades pixel `i` of every layer front to back: the layers' straight colours and
     /// opacities, and the composite over the background.
-    fn shade_pixel(&self, layers: &[Layer], coverage: &[Vec<f32>], i: usize) -> (Vec<[f32; 4]>, [f32; 4]) {
+    fn shade_pixel(
+        &self,
+        layers: &[Layer],
+        coverage: &[Vec<f32>],
+        rect: PixelRect,
+        i: usize,
+    ) -> (Vec<[f32; 4]>, [f32; 4]) {
         let scene = self.scene;
         let plan = &scene.effects;
-        let (w, h) = (scene.width() as usize, scene.height() as usize);
+        let (w, h) = (rect.width(), rect.height());
         let (x, y) = (i % w, i / w);
+        let (gx, gy) = (rect.x0 as usize + x, rect.y0 as usize + y);
         let neighbours = plan.needs_neighbours();
         let mut acc = Accum::EMPTY;
         let mut out = Vec::new();
@@ -345,7 +586,7 @@ impl<'a> Reference<'a> {
             // The eye direction at the pixel centre and layer depth, as the shader has it.
             let p = scene
                 .camera
-                .view_position(x as f64 + 0.5, y as f64 + 0.5, scene.camera.view_depth(depth));
+                .view_position(gx as f64 + 0.5, gy as f64 + 0.5, scene.camera.view_depth(depth));
             let m = &scene.materials[layer.mesh[i] as usize - 1];
             let s = SampleInputs {
                 normal,
@@ -369,6 +610,6 @@ impl<'a> Reference<'a> {
     }
 
     pub fn triangles(&self) -> usize {
-        self.tris.len()
+        self.model.geometry.tris.len() + self.labels.tris.len()
     }
 }
