@@ -13,6 +13,7 @@ pub mod package;
 pub mod recipe;
 pub mod rng;
 pub mod surface;
+pub mod visibility;
 pub mod words;
 
 use std::collections::BTreeMap;
@@ -21,7 +22,7 @@ use std::sync::Arc;
 use diaphane_renderer::geometry::Model;
 use diaphane_renderer::labels::PlacedLabel;
 use diaphane_renderer::spec::{CameraSpec, LabelSpec, Method, Projection, Rgb};
-use diaphane_renderer::{ModelRoot, Reference, Scene, SceneSpec};
+use diaphane_renderer::{ModelGeometry, ModelRoot, Reference, Scene, SceneSpec};
 use glam::DVec3;
 
 pub use error::{GenerateError, Result};
@@ -30,7 +31,8 @@ pub use package::{
 };
 pub use recipe::{Fairness, Recipe, model_name};
 use rng::Stream;
-pub use surface::SurfaceMap;
+pub use surface::{FirstSurface, SurfaceMap};
+use visibility::{Demand, Looks};
 
 /// Labels keep this many pixels inside the image on every side.
 pub const IMAGE_INSET_PX: f64 = 2.0;
@@ -127,11 +129,62 @@ impl Reasons {
     fn add(&mut self, why: impl Into<String>) {
         *self.0.entry(why.into()).or_default() += 1;
     }
-    fn summary(&self, attempts: u32) -> String {
+    fn summary(&self, attempts: u32, checked: u32) -> String {
         let mut v: Vec<(&String, &u32)> = self.0.iter().collect();
         v.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
         let parts: Vec<String> = v.iter().map(|(w, n)| format!("{n}× {w}")).collect();
-        format!("no fair placement in {attempts} attempts ({})", parts.join("; "))
+        format!(
+            "no fair placement in {attempts} attempts, {checked} of them checked in full with their stimuli ({})",
+            parts.join("; ")
+        )
+    }
+}
+
+/// Most candidate placements of one scene that get the full check, the one that renders
+/// how their labels look in every method. Each costs a few label-sized windows of the
+/// exact renderer per method (the model's BVH is built once per view); the geometric
+/// filters before it are cheap and bounded by `fairness.attempts`.
+pub const MAX_CHECKED_CANDIDATES: u32 = 48;
+
+/// Anchors per label of a depth scene whose relief ([`ViewContext::relief`]) is measured
+/// to find where a label can be the farther one of its pair.
+const RELIEF_SAMPLES: usize = 2048;
+
+/// A depth label is placed at a depth among those of the visible surface under its box,
+/// at a quantile drawn from this range: it lies in front of the surface over roughly
+/// that share of its box, which is what the opaque method will show of it (the rendered
+/// check then measures the share exactly against [`visibility::CROSSING_MIN_SEEN`] and
+/// [`visibility::CROSSING_MAX_SEEN`]).
+pub const CROSSING_QUANTILES: (f64, f64) = (0.15, 0.85);
+
+/// A text label is placed behind the deepest point of the visible surface under its box
+/// by this many times `min_label_offset` (drawn), and in front of the second surface
+/// everywhere: clear of the first surface (the two never merge into one sample, and the
+/// opaque method hides the whole word), and seen through one layer only when the object
+/// is transparent.
+pub const TEXT_LABEL_BEHIND: (f64, f64) = (1.5, 3.0);
+
+/// Why a scene fails its check: `kind` is what the tally of an unfair scene counts, and
+/// `detail` says which label, gauge or method and by how much.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    pub kind: String,
+    pub detail: String,
+}
+
+impl Problem {
+    fn plain(why: impl Into<String>) -> Problem {
+        let why = why.into();
+        Problem {
+            kind: why.clone(),
+            detail: why,
+        }
+    }
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.detail)
     }
 }
 
@@ -141,23 +194,82 @@ struct ViewContext {
     spec: SceneSpec,
     scene: Scene,
     map: SurfaceMap,
+    /// The view's model geometry, shared by every candidate's rendered check.
+    geometry: ModelGeometry,
     /// Pixels (index) where an anchor is fair: on the model, away from every edge.
     safe: Vec<usize>,
+    /// Summed-area table of pixels on the model ((w + 1) × (h + 1)), so that whether a
+    /// label's box lies wholly over the model costs four lookups.
+    on_model: Vec<u32>,
 }
 
 impl ViewContext {
     fn new(model: Arc<Model>, spec: SceneSpec, fairness: &Fairness) -> Result<ViewContext> {
         let scene = Scene::with_model(spec.clone(), model.clone())?;
-        let map = SurfaceMap::new(&scene);
+        let (map, geometry) = SurfaceMap::with_geometry(&scene);
         let safe = (0..map.width * map.height)
             .filter(|&i| is_fair_anchor(&map, i, fairness))
             .collect();
+        let (w, h) = (map.width, map.height);
+        let mut on_model = vec![0u32; (w + 1) * (h + 1)];
+        for y in 0..h {
+            for x in 0..w {
+                let here = u32::from(map.first[y * w + x].is_some());
+                on_model[(y + 1) * (w + 1) + x + 1] =
+                    here + on_model[y * (w + 1) + x + 1] + on_model[(y + 1) * (w + 1) + x] - on_model[y * (w + 1) + x];
+            }
+        }
         Ok(ViewContext {
             model,
             spec,
             scene,
             map,
+            geometry,
             safe,
+            on_model,
+        })
+    }
+
+    /// The pixel range `[x0, x1) × [y0, y1)` whose centres lie in the box of extent
+    /// `(w, h)` centred on pixel `anchor`, clipped to the image.
+    fn box_range(&self, anchor: usize, (w, h): (f64, f64)) -> (usize, usize, usize, usize) {
+        let width = self.map.width;
+        let (cx, cy) = ((anchor % width) as f64 + 0.5, (anchor / width) as f64 + 0.5);
+        // Pixel x's centre x + 0.5 lies in [c − w/2, c + w/2].
+        let first = |c: f64, half: f64| (c - half - 0.5).ceil().max(0.0) as usize;
+        let last = |c: f64, half: f64, n: usize| ((c + half - 0.5).floor() + 1.0).clamp(0.0, n as f64) as usize;
+        (
+            first(cx, w / 2.0),
+            first(cy, h / 2.0),
+            last(cx, w / 2.0, width),
+            last(cy, h / 2.0, self.map.height),
+        )
+    }
+
+    /// Whether every pixel under a label's box is on the model.
+    fn box_on_model(&self, anchor: usize, extent: (f64, f64)) -> bool {
+        let (x0, y0, x1, y1) = self.box_range(anchor, extent);
+        if x1 <= x0 || y1 <= y0 {
+            return false;
+        }
+        let w1 = self.map.width + 1;
+        let t = &self.on_model;
+        let inside = t[y1 * w1 + x1] + t[y0 * w1 + x0] - t[y0 * w1 + x1] - t[y1 * w1 + x0];
+        inside as usize == (x1 - x0) * (y1 - y0)
+    }
+
+    /// Why no scene of this view can be fair, if none can.
+    fn unusable(&self, id: &str, least_safe: usize) -> Option<Rejection> {
+        let reason = if self.map.touches_border() {
+            "the model is cut off by the image border in this view (lower the recipe's zoom)".to_string()
+        } else if self.safe.len() < least_safe {
+            "the model has too few pixels far enough from its silhouette in this view".to_string()
+        } else {
+            return None;
+        };
+        Some(Rejection {
+            scene: id.into(),
+            reason,
         })
     }
 
@@ -206,8 +318,10 @@ impl ViewContext {
         Ok((b[2] - b[0], b[3] - b[1]))
     }
 
-    /// Safe pixels on which a label of this extent lies wholly inside the image.
-    fn anchors_for(&self, (w, h): (f64, f64)) -> Vec<usize> {
+    /// Safe pixels on which a label of this extent lies wholly inside the image and
+    /// wholly over the model (so that the opaque method can hide it, or cut it).
+    fn anchors_for(&self, extent: (f64, f64)) -> Vec<usize> {
+        let (w, h) = extent;
         let (iw, ih) = (self.map.width as f64, self.map.height as f64);
         let m = IMAGE_INSET_PX + 1.0;
         self.safe
@@ -217,13 +331,90 @@ impl ViewContext {
                 let (x, y) = ((i % self.map.width) as f64 + 0.5, (i / self.map.width) as f64 + 0.5);
                 x - w / 2.0 >= m && x + w / 2.0 <= iw - m && y - h / 2.0 >= m && y + h / 2.0 <= ih - m
             })
+            .filter(|&i| self.box_on_model(i, extent))
             .collect()
     }
 
-    fn thickness(&self, i: usize) -> f64 {
-        let f = self.map.first[i].expect("anchors are on the model");
-        (f.back_depth - f.depth).max(0.0)
+    /// The first surface under every pixel centre of a label's box (extent `(w, h)`,
+    /// centred on pixel `anchor`), or None where part of the box is off the model.
+    fn surface_under(&self, anchor: usize, extent: (f64, f64)) -> Option<Vec<FirstSurface>> {
+        let (x0, y0, x1, y1) = self.box_range(anchor, extent);
+        let mut under = Vec::with_capacity((x1 - x0) * (y1 - y0));
+        for y in y0..y1 {
+            for x in x0..x1 {
+                under.push(*self.map.at(x, y)?);
+            }
+        }
+        (!under.is_empty()).then_some(under)
     }
+
+    /// How far from its surface (at its centre) a label of this extent, centred on
+    /// `anchor` and crossing the surface ([`CROSSING_QUANTILES`]), can lie at most
+    /// within the recipe's range; 0 where its box is not wholly over the model.
+    fn relief(&self, anchor: usize, extent: (f64, f64), fairness: &Fairness) -> f64 {
+        let Some(under) = self.surface_under(anchor, extent) else {
+            return 0.0;
+        };
+        let mut depths: Vec<f64> = under.iter().map(|f| f.depth).collect();
+        depths.sort_by(f64::total_cmp);
+        let s = self.surface(anchor).depth;
+        let lo = (quantile(&depths, CROSSING_QUANTILES.0) - s).max(-fairness.max_in_front);
+        let hi = (quantile(&depths, CROSSING_QUANTILES.1) - s).min(fairness.max_behind);
+        lo.abs().max(hi.abs())
+    }
+
+    fn surface(&self, i: usize) -> FirstSurface {
+        self.map.first[i].expect("anchors are on the model")
+    }
+}
+
+/// Offsets from the surface at each label's centre (behind: positive), one from each
+/// of `ranges` (those that keep the label crossing its surface), that are at least
+/// `min_label_offset` from 0 (label and surface never merge into one sample) and whose
+/// absolute values differ by at least `depth_margin`; None where no such pair exists.
+/// The label that can be farther from its surface is made the farther one, then both
+/// offsets are drawn within what that leaves.
+fn crossing_offsets(ranges: [(f64, f64); 2], fairness: &Fairness, rng: &mut Stream) -> Option<[f64; 2]> {
+    let m = fairness.min_label_offset;
+    // The largest and the smallest allowed |offset| of a range.
+    let farthest = |(lo, hi): (f64, f64)| lo.abs().max(hi.abs());
+    let nearest = |(lo, hi): (f64, f64)| if lo <= m && hi >= -m { m } else { lo.abs().min(hi.abs()) };
+    if ranges.iter().any(|&(lo, hi)| !(lo <= hi) || farthest((lo, hi)) < m) {
+        return None;
+    }
+    let far = if farthest(ranges[0]) >= farthest(ranges[1]) {
+        0
+    } else {
+        1
+    };
+    let near = 1 - far;
+    if farthest(ranges[far]) < nearest(ranges[near]) + fairness.depth_margin {
+        return None;
+    }
+    for _ in 0..64 {
+        let o = ranges.map(|(lo, hi)| rng.range(lo, hi));
+        if o.iter().all(|v| v.abs() >= m) && o[far].abs() - o[near].abs() >= fairness.depth_margin {
+            return Some(o);
+        }
+    }
+    None
+}
+
+/// The deepest a label can lie over these pixels while no pixel sees it through more
+/// than one layer: wherever it is behind the first surface it must be `margin` in front
+/// of the second. A pixel limits the depth to its second surface (less the margin), or to
+/// its first where the two are closer than the margin.
+fn one_layer_limit(under: &[FirstSurface], margin: f64) -> f64 {
+    under
+        .iter()
+        .map(|f| f.depth.max(f.second_depth - margin))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The value at quantile `q` in [0, 1] of sorted `v` (nearest rank).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let i = (q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64).round() as usize;
+    sorted[i]
 }
 
 /// Screen box checks shared by every label: inside the image, legible.
@@ -261,16 +452,18 @@ fn label_truth(
         depth,
         surface_depth: surface,
         surface_distance: (depth - surface).abs(),
+        looks: BTreeMap::new(),
     }
 }
 
 /// Which scene is being made: its id (which also keys its random stream), its model's
-/// name in the package, its view and the recipe's seed.
+/// name in the package, its view, the recipe's seed and its methods.
 struct SceneId<'a> {
     id: &'a str,
     model_name: &'a str,
     view: &'a View,
     seed: u64,
+    methods: &'a [Method],
 }
 
 fn base_scene(at: &SceneId<'_>, task: Task, spec: SceneSpec) -> PackageScene {
@@ -291,8 +484,25 @@ fn base_scene(at: &SceneId<'_>, task: Task, spec: SceneSpec) -> PackageScene {
     }
 }
 
-/// A shape scene: one label (whose text the participant retypes) behind the visible
-/// surface, and `gauges` fair gauge points spread by Poisson-disk dart throwing.
+/// The last step of every placement: the candidate scene passes the very check that
+/// `study import` runs ([`check_scene`]: its geometry, and its labels as each method's
+/// stimulus shows them), and keeps what the stimuli showed; or the attempt fails with
+/// the check's reason.
+fn accept(
+    view: &ViewContext,
+    at: &SceneId<'_>,
+    fairness: &Fairness,
+    mut s: PackageScene,
+) -> std::result::Result<PackageScene, Problem> {
+    let looks = check_scene(&s, &view.model, at.methods, fairness, &view.map, &view.geometry)?;
+    for t in &mut s.truth.labels {
+        t.looks = looks.get(&t.text).cloned().unwrap_or_default();
+    }
+    Ok(s)
+}
+
+/// A shape scene: one label (whose text the participant retypes) just behind the
+/// visible surface, and `gauges` fair gauge points spread by Poisson-disk dart throwing.
 fn shape_scene(
     view: &ViewContext,
     at: &SceneId<'_>,
@@ -303,14 +513,11 @@ fn shape_scene(
     let id = at.id;
     let mut rng = Stream::new(at.seed, id);
     let mut reasons = Reasons::default();
-    if view.safe.is_empty() {
-        return Err(Rejection {
-            scene: id.into(),
-            reason: "the model has no pixel far enough from its silhouette in this view".into(),
-        });
+    if let Some(r) = view.unusable(id, 1) {
+        return Err(r);
     }
-    let anchors = match view.label_extent(word, fairness.label_height_px) {
-        Ok(extent) => view.anchors_for(extent),
+    let extent = match view.label_extent(word, fairness.label_height_px) {
+        Ok(extent) => extent,
         Err(e) => {
             return Err(Rejection {
                 scene: id.into(),
@@ -318,23 +525,44 @@ fn shape_scene(
             });
         }
     };
+    let anchors = view.anchors_for(extent);
     if anchors.is_empty() {
         return Err(Rejection {
             scene: id.into(),
-            reason: format!("no fair pixel leaves room for the label {word:?} inside the image"),
+            reason: format!("no fair pixel leaves room for the label {word:?} inside the image and over the model"),
         });
     }
-    for _ in 0..fairness.attempts {
+    let (mut attempts, mut checked) = (0, 0);
+    while attempts < fairness.attempts && checked < MAX_CHECKED_CANDIDATES {
+        attempts += 1;
         let anchor = anchors[rng.index(anchors.len())];
-        // Behind the surface, inside the model: readable when the object is transparent,
-        // hidden by the opaque method (thesis fig. 5.1).
-        let behind = view.thickness(anchor).min(fairness.max_behind);
-        if behind < 2.0 * fairness.min_label_offset {
+        // Just behind the visible surface over the label's whole box: hidden by the opaque
+        // method, readable through a transparent object (thesis fig. 5.1, sec. 5.2).
+        let Some(under) = view.surface_under(anchor, extent) else {
+            reasons.add("the label's box is not wholly over the model");
+            continue;
+        };
+        // Behind the first surface everywhere; in front of the second where the surface
+        // allows it (then a transparent object shows it through one layer), else as close
+        // behind the first as the offset rules allow (the rendered check decides).
+        let m = fairness.min_label_offset;
+        let deepest = under.iter().map(|f| f.depth).fold(f64::NEG_INFINITY, f64::max);
+        let back = under.iter().map(|f| f.back_depth).fold(f64::INFINITY, f64::min);
+        let (lo, mut hi) = (deepest + m * TEXT_LABEL_BEHIND.0, deepest + m * TEXT_LABEL_BEHIND.1);
+        let one_layer = one_layer_limit(&under, m);
+        if one_layer > lo {
+            hi = hi.min(one_layer);
+        }
+        if !(hi < back) {
             reasons.add("the model is too thin there to hide a label behind its surface");
             continue;
         }
-        let offset = rng.range(0.25, 0.75) * behind;
-        let offset = offset.max(fairness.min_label_offset);
+        let depth = rng.range(lo, hi);
+        let offset = depth - view.surface(anchor).depth;
+        if offset > fairness.max_behind {
+            reasons.add("the surface under the label is too uneven to hide it just behind");
+            continue;
+        }
         let (label, depth, surface) = view.label_at(word, anchor, offset, fairness.label_height_px);
         let Ok((spec, scene)) = view.with_labels(vec![label]) else {
             reasons.add("the label could not be laid out");
@@ -377,16 +605,24 @@ fn shape_scene(
             gauges: taken,
             labels: vec![label_truth(placed, anchor, view.map.width, depth, surface, None)],
         };
-        return Ok(s);
+        checked += 1;
+        match accept(view, at, fairness, s) {
+            Ok(s) => return Ok(s),
+            Err(p) => {
+                tracing::debug!("{id}: candidate {checked} refused: {}", p.detail);
+                reasons.add(p.kind)
+            }
+        }
     }
     Err(Rejection {
         scene: id.into(),
-        reason: reasons.summary(fairness.attempts),
+        reason: reasons.summary(attempts, checked),
     })
 }
 
-/// A depth scene: two labels over the model, one clearly left of the other, whose
-/// distances to the visible surface differ by at least the margin.
+/// A depth scene: two labels side by side over the model, each crossing its visible
+/// surface, whose distances to that surface (at their centres) differ by at least the
+/// margin.
 fn depth_scene(
     view: &ViewContext,
     at: &SceneId<'_>,
@@ -396,11 +632,8 @@ fn depth_scene(
     let id = at.id;
     let mut rng = Stream::new(at.seed, id);
     let mut reasons = Reasons::default();
-    if view.safe.len() < 2 {
-        return Err(Rejection {
-            scene: id.into(),
-            reason: "the model has fewer than two pixels far enough from its silhouette in this view".into(),
-        });
+    if let Some(r) = view.unusable(id, 2) {
+        return Err(r);
     }
     let w = view.map.width;
     let mut extents = [(0.0, 0.0); 2];
@@ -416,39 +649,87 @@ fn depth_scene(
     if candidates.iter().any(|c| c.is_empty()) {
         return Err(Rejection {
             scene: id.into(),
-            reason: "no fair pixel leaves room for both labels inside the image".into(),
+            reason: "no fair pixel leaves room for both labels inside the image and over the model".into(),
         });
     }
     // Centres this far apart horizontally leave the gap between the two boxes.
     let apart = (extents[0].0 + extents[1].0) / 2.0 + fairness.left_right_gap_px + 1.0;
-    for _ in 0..fairness.attempts {
-        let a = candidates[0][rng.index(candidates[0].len())];
-        let xa = (a % w) as f64;
-        let partners: Vec<usize> = candidates[1]
+    // Anchors where a label crossing its surface can still lie far enough from it to be
+    // the farther label of the pair: on a smooth stretch of surface every crossing label
+    // is close to it. A sample of at most RELIEF_SAMPLES anchors per label is measured.
+    let far_enough = fairness.depth_margin + fairness.min_label_offset;
+    let deep = [0, 1].map(|k| {
+        let step = candidates[k].len().div_ceil(RELIEF_SAMPLES).max(1);
+        candidates[k]
+            .iter()
+            .step_by(step)
+            .copied()
+            .filter(|&i| view.relief(i, extents[k], fairness) >= far_enough)
+            .collect::<Vec<usize>>()
+    });
+    let (mut attempts, mut checked) = (0, 0);
+    while attempts < fairness.attempts && checked < MAX_CHECKED_CANDIDATES {
+        attempts += 1;
+        // One of the two (either, by a coin) is drawn where the surface has relief.
+        let first_far = rng.unit() < 0.5;
+        let pool = |k: usize, far: bool| {
+            if far && !deep[k].is_empty() {
+                &deep[k]
+            } else {
+                &candidates[k]
+            }
+        };
+        let firsts = pool(0, first_far);
+        let a = firsts[rng.index(firsts.len())];
+        let (xa, ya) = ((a % w) as f64, (a / w) as f64);
+        // Side by side: clearly apart horizontally, and no more apart vertically than
+        // horizontally, so that "left" and "right" describe them.
+        let partners: Vec<usize> = pool(1, !first_far)
             .iter()
             .copied()
-            .filter(|&b| ((b % w) as f64 - xa).abs() >= apart)
+            .filter(|&b| {
+                let (dx, dy) = (((b % w) as f64 - xa).abs(), ((b / w) as f64 - ya).abs());
+                dx >= apart && dx >= dy
+            })
             .collect();
         if partners.is_empty() {
-            reasons.add("no room for the second label clearly left or right of the first");
+            reasons.add("no room for the second label beside the first");
             continue;
         }
         let anchors = [a, partners[rng.index(partners.len())]];
-        // Each label between max_in_front in front of the surface and max_behind behind
-        // it, never behind the model's back; a few draws to find distances that differ.
-        let ranges = anchors.map(|a| (-fairness.max_in_front, view.thickness(a).min(fairness.max_behind)));
-        let mut offsets = None;
-        for _ in 0..16 {
-            let o = ranges.map(|(lo, hi)| rng.range(lo, hi));
-            // Never on the surface itself, where label and surface would be one sample.
-            let clear = o.iter().all(|v| v.abs() >= fairness.min_label_offset);
-            if clear && (o[0].abs() - o[1].abs()).abs() >= fairness.depth_margin {
-                offsets = Some(o);
-                break;
-            }
-        }
+        let (Some(u0), Some(u1)) = (
+            view.surface_under(anchors[0], extents[0]),
+            view.surface_under(anchors[1], extents[1]),
+        ) else {
+            reasons.add("a label's box is not wholly over the model");
+            continue;
+        };
+        // Each label at a depth among those of the surface under its box, so that it
+        // crosses the surface: the opaque method hides part of it and shows the rest,
+        // the visibility discontinuity that method relies on (thesis sec. 5.2).
+        let unders = [u0, u1];
+        let sorted = unders.each_ref().map(|u| {
+            let mut d: Vec<f64> = u.iter().map(|f| f.depth).collect();
+            d.sort_by(f64::total_cmp);
+            d
+        });
+        let offsets = crossing_offsets(
+            [0, 1].map(|k| {
+                let s = view.surface(anchors[k]).depth;
+                let lo = quantile(&sorted[k], CROSSING_QUANTILES.0) - s;
+                let hi = quantile(&sorted[k], CROSSING_QUANTILES.1) - s;
+                // Within the recipe's range; and where the surface allows it, where it is
+                // behind the first surface, in front of the second one (seen through one
+                // layer of a transparent object).
+                let (lo, hi) = (lo.max(-fairness.max_in_front), hi.min(fairness.max_behind));
+                let one_layer = one_layer_limit(&unders[k], fairness.min_label_offset) - s;
+                (lo, if one_layer > lo { hi.min(one_layer) } else { hi })
+            }),
+            fairness,
+            &mut rng,
+        );
         let Some(offsets) = offsets else {
-            reasons.add("the model is too thin there for distances that differ by the margin");
+            reasons.add("the surface under the labels is too even for distances that differ by the margin");
             continue;
         };
         let mut labels = Vec::new();
@@ -500,11 +781,18 @@ fn depth_scene(
         s.right_text = Some(truths[1].text.clone());
         s.closer = Some(closer);
         s.truth.labels = truths;
-        return Ok(s);
+        checked += 1;
+        match accept(view, at, fairness, s) {
+            Ok(s) => return Ok(s),
+            Err(p) => {
+                tracing::debug!("{id}: candidate {checked} refused: {}", p.detail);
+                reasons.add(p.kind)
+            }
+        }
     }
     Err(Rejection {
         scene: id.into(),
-        reason: reasons.summary(fairness.attempts),
+        reason: reasons.summary(attempts, checked),
     })
 }
 
@@ -554,20 +842,11 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
     let mut infos = Vec::new();
     let mut text_trials = Vec::new();
     let methods = &recipe.methods;
-    // Every scene is verified against its view's map as soon as it is made.
-    let mut push = |r: std::result::Result<PackageScene, Rejection>,
-                    view: &ViewContext,
-                    scenes: &mut Vec<PackageScene>|
-     -> Result<()> {
-        match r {
-            Ok(s) => {
-                verify_scene(&s, &view.model, methods, f, &view.map)
-                    .map_err(|why| GenerateError::Package(format!("scene {} failed its own check: {why}", s.id)))?;
-                scenes.push(s);
-            }
-            Err(r) => rejected.push(r),
-        }
-        Ok(())
+    // Every scene passed the full check (`check_scene`) as its last placement step, so
+    // a made scene is kept and an unplaceable one reported.
+    let mut push = |r: std::result::Result<PackageScene, Rejection>, scenes: &mut Vec<PackageScene>| match r {
+        Ok(s) => scenes.push(s),
+        Err(r) => rejected.push(r),
     };
     let mut loaded: BTreeMap<String, Arc<Model>> = BTreeMap::new();
     let mut load = |file: &str| -> Result<Arc<Model>> {
@@ -605,6 +884,7 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
                     model_name: &name,
                     view: v,
                     seed: recipe.seed,
+                    methods,
                 };
                 let r = shape_scene(&view, &at, recipe.gauges, &word, f);
                 if let Ok(s) = &r {
@@ -615,7 +895,7 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
                         practice: false,
                     });
                 }
-                push(r, &view, &mut scenes)?;
+                push(r, &mut scenes);
             }
             for j in 0..recipe.label_pairs {
                 let id = format!("{name}-v{}-depth-{}", k + 1, j + 1);
@@ -625,8 +905,9 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
                     model_name: &name,
                     view: v,
                     seed: recipe.seed,
+                    methods,
                 };
-                push(depth_scene(&view, &at, [&pair[0], &pair[1]], f), &view, &mut scenes)?;
+                push(depth_scene(&view, &at, [&pair[0], &pair[1]], f), &mut scenes);
             }
             tracing::info!(
                 "{name} view {}: scenes placed in {:.0} ms",
@@ -669,6 +950,7 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
             model_name: &practice_name,
             view: &pv,
             seed: recipe.seed,
+            methods,
         };
         let r = practice(shape_scene(&view, &at, recipe.gauges.min(2), &word, f));
         if let Ok(s) = &r {
@@ -680,7 +962,7 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
                 practice: true,
             });
         }
-        push(r, &view, &mut scenes)?;
+        push(r, &mut scenes);
     }
     if recipe.label_pairs > 0 {
         let pair = deck.draw_pair();
@@ -689,12 +971,9 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
             model_name: &practice_name,
             view: &pv,
             seed: recipe.seed,
+            methods,
         };
-        push(
-            practice(depth_scene(&view, &at, [&pair[0], &pair[1]], f)),
-            &view,
-            &mut scenes,
-        )?;
+        push(practice(depth_scene(&view, &at, [&pair[0], &pair[1]], f)), &mut scenes);
     }
     if !rejected.is_empty() && !recipe.skip_unfair {
         return Err(GenerateError::Unfair(rejected));
@@ -717,22 +996,40 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
     Ok(package)
 }
 
-/// Checks a scene as participants will see it, against the geometry and not against
-/// its own stored numbers: it resolves in every method with the same geometry (camera,
-/// label placement); its labels are legible and inside the image; every gauge point
-/// passes [`check_gauge`] again on `map` (the first-surface map of the scene's view,
-/// without labels) with the stored normal, and no label lies in front of it; every
-/// label's distance to the visible surface is recomputed from its position, and a depth
-/// scene's `closer`, margin and left/right order follow from those distances. Used on
-/// every scene the generator makes and, through [`verify_package`], on every package
-/// that is imported.
-pub fn verify_scene(
+/// The order in which a scene's methods are rendered for its check: the most demanding
+/// first (opaque: hidden or crossing labels), so that a failing candidate fails early.
+fn check_order(m: Method) -> u8 {
+    match m {
+        Method::Opaque => 0,
+        Method::Classic => 1,
+        Method::Ghosting => 2,
+        Method::LabelsOver => 3,
+    }
+}
+
+/// Checks a scene as participants will see it, against the geometry and its rendered
+/// stimuli, not against its own stored numbers:
+/// - it resolves in every method with the same geometry (camera, label placement);
+/// - the model is not cut off by the image border (`map` is of the scene's view);
+/// - its labels are legible and inside the image;
+/// - every gauge point passes [`check_gauge`] again on `map` with the stored normal,
+///   and no label lies in front of it;
+/// - every label's distance to the visible surface is recomputed from its position; a
+///   depth scene's `closer`, margin, left/right order and side-by-side placement follow;
+/// - in every method's stimulus (the exact reference renderer, the model geometry of
+///   `geometry`), each label looks as the thesis says it must ([`visibility::Demand`]).
+///
+/// Returns how each label (by text) looked in each method (by name). The generator runs
+/// it as the last step of every placement, `study import` on every scene it stores
+/// ([`verify_scene`]).
+pub fn check_scene(
     s: &PackageScene,
     model: &Arc<Model>,
     methods: &[Method],
     fairness: &Fairness,
     map: &SurfaceMap,
-) -> std::result::Result<(), String> {
+    geometry: &ModelGeometry,
+) -> std::result::Result<BTreeMap<String, Looks>, Problem> {
     let meshes = model.meshes.len() as u32;
     // A method changes how samples are shaded and composited, never where they are:
     // every method must resolve to the same camera and label placement, so one exact
@@ -741,10 +1038,13 @@ pub fn verify_scene(
     for &m in methods {
         let mut spec = s.spec.clone();
         spec.method = Some(m);
-        scenes.push((m, Scene::with_model(spec, model.clone()).map_err(|e| e.to_string())?));
+        scenes.push((
+            m,
+            Scene::with_model(spec, model.clone()).map_err(|e| Problem::plain(e.to_string()))?,
+        ));
     }
     let Some((_, first)) = scenes.first() else {
-        return Err("no methods to check".into());
+        return Err(Problem::plain("no methods to check"));
     };
     for (m, scene) in &scenes {
         let same_view = scene.camera.model_view() == first.camera.model_view()
@@ -756,37 +1056,47 @@ pub fn verify_scene(
                 .zip(&first.labels)
                 .all(|(a, b)| a.corners == b.corners && a.bbox == b.bbox && a.text == b.text);
         if !(same_view && same_labels) {
-            return Err(format!(
+            return Err(Problem::plain(format!(
                 "{} places the geometry differently from the other methods",
                 m.name()
-            ));
+            )));
         }
     }
     if (map.width, map.height) != (first.width() as usize, first.height() as usize) {
-        return Err("the surface map is not of this scene's view".into());
+        return Err(Problem::plain("the surface map is not of this scene's view"));
+    }
+    if map.touches_border() {
+        return Err(Problem::plain(
+            "the model is cut off by the image border in this view (lower the recipe's zoom)",
+        ));
     }
     for l in &first.labels {
         if let Some(p) = label_problem(l, s.spec.size, fairness) {
-            return Err(format!("label {:?}: {p}", l.text));
+            return Err(Problem {
+                kind: p.into(),
+                detail: format!("label {:?}: {p}", l.text),
+            });
         }
     }
     let boxes: Vec<[f64; 4]> = first.labels.iter().filter_map(|l| l.bbox).collect();
-    let reference = Reference::new(first);
+    let reference = Reference::with_model_geometry(first, geometry).map_err(|e| Problem::plain(e.to_string()))?;
     for g in &s.truth.gauges {
-        let fresh = check_gauge(map, g.x as i64, g.y as i64, &boxes, fairness)
-            .map_err(|p| format!("gauge ({}, {}) is unfair: {}", g.x, g.y, p.describe()))?;
+        let fresh = check_gauge(map, g.x as i64, g.y as i64, &boxes, fairness).map_err(|p| Problem {
+            kind: format!("a gauge is unfair: {}", p.describe()),
+            detail: format!("gauge ({}, {}) is unfair: {}", g.x, g.y, p.describe()),
+        })?;
         if (DVec3::from(fresh.normal) - DVec3::from(g.normal)).length() > 1e-9 {
-            return Err(format!(
+            return Err(Problem::plain(format!(
                 "gauge ({}, {}): the stored normal is not the surface's",
                 g.x, g.y
-            ));
+            )));
         }
         let samples = reference.samples(g.x as f64 + 0.5, g.y as f64 + 0.5);
         if samples.first().is_none_or(|f| f.mesh >= meshes) {
-            return Err(format!(
+            return Err(Problem::plain(format!(
                 "gauge ({}, {}) is covered by a label or hits nothing",
                 g.x, g.y
-            ));
+            )));
         }
     }
     // Each label's distance to the visible surface, from its position.
@@ -794,71 +1104,157 @@ pub fn verify_scene(
     let mut distances = Vec::new();
     for t in &s.truth.labels {
         let Some(spec) = s.spec.labels.iter().find(|l| l.text == t.text) else {
-            return Err(format!("the truth names a label {:?} the scene does not have", t.text));
+            return Err(Problem::plain(format!(
+                "the truth names a label {:?} the scene does not have",
+                t.text
+            )));
         };
         let centre = mv.transform_point3(DVec3::from(spec.position));
         let Some([px, py, depth]) = first.camera.project_view(centre) else {
-            return Err(format!("label {:?} is behind the camera", t.text));
+            return Err(Problem::plain(format!("label {:?} is behind the camera", t.text)));
         };
         let (ax, ay) = (t.anchor.x as usize, t.anchor.y as usize);
         if (px - (ax as f64 + 0.5)).abs() > 1e-6 || (py - (ay as f64 + 0.5)).abs() > 1e-6 {
-            return Err(format!("label {:?} is not centred on its anchor pixel", t.text));
+            return Err(Problem::plain(format!(
+                "label {:?} is not centred on its anchor pixel",
+                t.text
+            )));
         }
         if ax >= map.width || ay >= map.height || !is_fair_anchor(map, ay * map.width + ax, fairness) {
-            return Err(format!("label {:?} is centred where the surface is ambiguous", t.text));
+            return Err(Problem {
+                kind: "a label is centred where the surface is ambiguous".into(),
+                detail: format!("label {:?} is centred where the surface is ambiguous", t.text),
+            });
         }
         let surface = map.at(ax, ay).expect("a fair anchor is on the model").depth;
         let distance = (depth - surface).abs();
         if distance < fairness.min_label_offset {
-            return Err(format!("label {:?} lies on the surface", t.text));
+            return Err(Problem {
+                kind: "a label lies on the surface".into(),
+                detail: format!("label {:?} lies on the surface", t.text),
+            });
         }
         if (distance - t.surface_distance).abs() > 1e-9 {
-            return Err(format!(
+            return Err(Problem::plain(format!(
                 "label {:?} is {distance} from the surface, the truth says {}",
                 t.text, t.surface_distance
-            ));
+            )));
         }
         distances.push((t.side, t.text.as_str(), distance));
     }
     if s.task == Task::Depth {
         let side = |sd: Side| distances.iter().find(|d| d.0 == Some(sd)).copied();
         let (Some(left), Some(right)) = (side(Side::Left), side(Side::Right)) else {
-            return Err("a depth scene needs a left and a right label".into());
+            return Err(Problem::plain("a depth scene needs a left and a right label"));
         };
         if Some(left.1) != s.left_text.as_deref() || Some(right.1) != s.right_text.as_deref() {
-            return Err("leftText/rightText are not the labels on the left and the right".into());
+            return Err(Problem::plain(
+                "leftText/rightText are not the labels on the left and the right",
+            ));
         }
         if (left.2 - right.2).abs() < fairness.depth_margin {
-            return Err("the labels' distances to the surface differ by less than the margin".into());
+            return Err(Problem::plain(
+                "the labels' distances to the surface differ by less than the margin",
+            ));
         }
         let closer = if left.2 < right.2 { Side::Left } else { Side::Right };
         if s.closer != Some(closer) {
-            return Err(format!("closer is {:?}, but by geometry it is {closer:?}", s.closer));
+            return Err(Problem::plain(format!(
+                "closer is {:?}, but by geometry it is {closer:?}",
+                s.closer
+            )));
         }
         let bbox = |text: &str| first.labels.iter().find(|l| l.text == text).and_then(|l| l.bbox);
         let (Some(l), Some(r)) = (bbox(left.1), bbox(right.1)) else {
-            return Err("the depth scene's labels have no screen box".into());
+            return Err(Problem::plain("the depth scene's labels have no screen box"));
         };
         if !(l[2] + fairness.left_right_gap_px <= r[0]) {
-            return Err(format!(
-                "left label ends at x = {:.1}, right begins at {:.1}",
-                l[2], r[0]
-            ));
+            return Err(Problem {
+                kind: "the labels are not clearly left and right of each other".into(),
+                detail: format!("left label ends at x = {:.1}, right begins at {:.1}", l[2], r[0]),
+            });
+        }
+        let (dx, dy) = (
+            (r[0] + r[2] - l[0] - l[2]) / 2.0,
+            ((r[1] + r[3] - l[1] - l[3]) / 2.0).abs(),
+        );
+        if !(dx >= dy) {
+            return Err(Problem {
+                kind: "the labels are stacked rather than side by side".into(),
+                detail: format!("the labels' centres are {dx:.1} px apart horizontally but {dy:.1} px vertically"),
+            });
+        }
+    }
+    // How each label looks in each method's stimulus.
+    let mut order: Vec<&(Method, Scene)> = scenes.iter().collect();
+    order.sort_by_key(|(m, _)| check_order(*m));
+    let mut looks: BTreeMap<String, Looks> = BTreeMap::new();
+    for (m, scene) in order {
+        let reference = Reference::with_model_geometry(scene, geometry).map_err(|e| Problem::plain(e.to_string()))?;
+        let measured = visibility::measure(&reference, scene).map_err(|e| Problem::plain(e.to_string()))?;
+        let demand = match s.task {
+            Task::Shape => Demand::text_label(*m),
+            Task::Depth => Demand::depth_label(*m),
+        };
+        for (label, look) in scene.labels.iter().zip(measured) {
+            demand.check(&look).map_err(|why| Problem {
+                kind: format!("in {}, a label is not {}", m.name(), demand.name()),
+                detail: format!("label {:?} in {}: {why}", label.text, m.name()),
+            })?;
+            looks
+                .entry(label.text.clone())
+                .or_default()
+                .insert(m.name().to_string(), look);
+        }
+    }
+    Ok(looks)
+}
+
+/// [`check_scene`], and the looks the package stores for each label must be the ones its
+/// stimuli show (a package made by a generator that measured nothing stores none).
+pub fn verify_scene(
+    s: &PackageScene,
+    model: &Arc<Model>,
+    methods: &[Method],
+    fairness: &Fairness,
+    map: &SurfaceMap,
+    geometry: &ModelGeometry,
+) -> std::result::Result<(), String> {
+    let looks = check_scene(s, model, methods, fairness, map, geometry).map_err(|p| p.detail)?;
+    for t in &s.truth.labels {
+        if t.looks.is_empty() {
+            continue;
+        }
+        let fresh = looks.get(&t.text).cloned().unwrap_or_default();
+        for (method, stored) in &t.looks {
+            let Some(seen) = fresh.get(method) else {
+                return Err(format!(
+                    "label {:?}: the package records how it looks in {method}, which the study does not use",
+                    t.text
+                ));
+            };
+            let same = (stored.seen - seen.seen).abs() <= 1e-12 && (stored.contrast - seen.contrast).abs() <= 1e-12;
+            if !same {
+                return Err(format!(
+                    "label {:?} in {method}: the package says {:.3} of it is seen at contrast {:.3}, its stimulus shows {:.3} at {:.3}",
+                    t.text, stored.seen, stored.contrast, seen.seen, seen.contrast
+                ));
+            }
         }
     }
     Ok(())
 }
 
-/// [`verify_scene`] for every scene of a package, with one first-surface map per view
-/// (model file and camera). `load` gives the model of a file, as on disk now; the
-/// package's blake3 of each model must match it.
+/// [`verify_scene`] for every scene of a package, with one first-surface map and model
+/// geometry per view (model file and camera). `load` gives the model of a file, as on
+/// disk now; the package's blake3 of each model must match it.
 pub fn verify_package(
     package: &StudyPackage,
     load: impl Fn(&str) -> Result<Arc<Model>>,
 ) -> std::result::Result<(), String> {
     package.check().map_err(|e| e.to_string())?;
     let fairness = &package.generator.recipe.fairness;
-    let mut maps: BTreeMap<String, SurfaceMap> = BTreeMap::new();
+    let mut maps: BTreeMap<String, (SurfaceMap, ModelGeometry)> = BTreeMap::new();
     for s in &package.scenes {
         let info = package
             .models
@@ -884,10 +1280,79 @@ pub fn verify_package(
         let key = serde_json::to_string(&plain).expect("a spec serialises");
         if !maps.contains_key(&key) {
             let scene = Scene::with_model(plain, model.clone()).map_err(|e| format!("scene {}: {e}", s.id))?;
-            maps.insert(key.clone(), SurfaceMap::new(&scene));
+            maps.insert(key.clone(), SurfaceMap::with_geometry(&scene));
         }
-        verify_scene(s, &model, &package.methods, fairness, &maps[&key])
+        let (map, geometry) = &maps[&key];
+        verify_scene(s, &model, &package.methods, fairness, map, geometry)
             .map_err(|why| format!("scene {}: {why}", s.id))?;
     }
     Ok(())
+}
+
+/// One label of a package in one method's stimulus: how it looks, what the thesis
+/// demands of it there, and whether it meets the demand.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LabelAudit {
+    pub scene: String,
+    pub task: Task,
+    pub practice: bool,
+    pub label: String,
+    pub method: &'static str,
+    pub seen: f64,
+    pub contrast: f64,
+    pub demand: &'static str,
+    /// None when the demand is met; why not otherwise.
+    pub problem: Option<String>,
+}
+
+/// How every label of a package looks in every method's stimulus, measured as
+/// [`check_scene`] measures it but without stopping at the first failure: what
+/// `diaphane study audit` prints, for packages made by any version.
+pub fn audit_package(
+    package: &StudyPackage,
+    load: impl Fn(&str) -> Result<Arc<Model>>,
+) -> std::result::Result<Vec<LabelAudit>, String> {
+    let mut out = Vec::new();
+    let mut geometries: BTreeMap<String, ModelGeometry> = BTreeMap::new();
+    for s in &package.scenes {
+        let info = package
+            .models
+            .iter()
+            .find(|m| m.name == s.model_name)
+            .ok_or_else(|| format!("scene {}: unknown model {:?}", s.id, s.model_name))?;
+        let model = load(&info.file).map_err(|e| format!("model {}: {e}", info.name))?;
+        let mut plain = s.spec.clone();
+        plain.labels.clear();
+        let key = serde_json::to_string(&plain).expect("a spec serialises");
+        if !geometries.contains_key(&key) {
+            let scene = Scene::with_model(plain, model.clone()).map_err(|e| format!("scene {}: {e}", s.id))?;
+            geometries.insert(key.clone(), Reference::new(&scene).model_geometry());
+        }
+        for &m in &package.methods {
+            let mut spec = s.spec.clone();
+            spec.method = Some(m);
+            let scene = Scene::with_model(spec, model.clone()).map_err(|e| format!("scene {}: {e}", s.id))?;
+            let reference = Reference::with_model_geometry(&scene, &geometries[&key])
+                .map_err(|e| format!("scene {}: {e}", s.id))?;
+            let looks = visibility::measure(&reference, &scene).map_err(|e| format!("scene {}: {e}", s.id))?;
+            let demand = match s.task {
+                Task::Shape => Demand::text_label(m),
+                Task::Depth => Demand::depth_label(m),
+            };
+            for (label, look) in scene.labels.iter().zip(looks) {
+                out.push(LabelAudit {
+                    scene: s.id.clone(),
+                    task: s.task,
+                    practice: s.practice,
+                    label: label.text.clone(),
+                    method: m.name(),
+                    seen: look.seen,
+                    contrast: look.contrast,
+                    demand: demand.name(),
+                    problem: demand.check(&look).err(),
+                });
+            }
+        }
+    }
+    Ok(out)
 }

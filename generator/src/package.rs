@@ -170,6 +170,11 @@ pub struct LabelTruth {
     pub surface_depth: f64,
     /// |depth − surface_depth|: the distance the depth task asks about.
     pub surface_distance: f64,
+    /// How the label looks in each method's stimulus (method name → share of its
+    /// lettering seen and its contrast), as the generator measured it and `study import`
+    /// measures again (`visibility`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub looks: crate::visibility::Looks,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -94,7 +94,7 @@ impl Default for Fairness {
             label_height_px: 22.0,
             min_label_px: 14.0,
             depth_margin: 0.1,
-            max_in_front: 0.05,
+            max_in_front: 0.6,
             max_behind: 0.6,
             min_label_offset: 0.02,
             left_right_gap_px: 16.0,

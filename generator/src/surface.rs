@@ -8,7 +8,7 @@
 //! outline), and away from the image border.
 
 use diaphane_renderer::Scene;
-use diaphane_renderer::reference::Reference;
+use diaphane_renderer::reference::{ModelGeometry, Reference};
 use diaphane_renderer::spec::Projection;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -20,6 +20,10 @@ pub struct FirstSurface {
     pub depth: f64,
     /// View depth of the last model sample on the same ray (the back of the model).
     pub back_depth: f64,
+    /// View depth of the second model sample on the ray (where a label just behind the
+    /// first surface must stay in front of, to be seen through one layer only); the
+    /// back's depth when there is only one.
+    pub second_depth: f64,
     /// Unit view-space normal as modelled (+z towards the viewer).
     pub normal: DVec3,
     pub mesh: u32,
@@ -53,6 +57,12 @@ impl SurfaceMap {
     /// Casts one exact ray per pixel centre. `scene` should carry no labels: the map
     /// describes the model.
     pub fn new(scene: &Scene) -> SurfaceMap {
+        SurfaceMap::with_geometry(scene).0
+    }
+
+    /// [`SurfaceMap::new`], and the reference's model geometry, so that the scenes of
+    /// this view can be rendered without building it again.
+    pub fn with_geometry(scene: &Scene) -> (SurfaceMap, ModelGeometry) {
         let (w, h) = (scene.width() as usize, scene.height() as usize);
         let model_meshes = scene.model.meshes.len() as u32;
         let reference = Reference::new(scene);
@@ -63,10 +73,12 @@ impl SurfaceMap {
                 let samples = reference.samples(x, y);
                 let mut model = samples.iter().filter(|s| s.mesh < model_meshes);
                 let front = model.next()?;
-                let back = model.next_back().unwrap_or(front);
+                let second = model.next();
+                let back = model.next_back().or(second).unwrap_or(front);
                 Some(FirstSurface {
                     depth: front.view_depth,
                     back_depth: back.view_depth,
+                    second_depth: second.unwrap_or(back).view_depth,
                     normal: front.normal,
                     mesh: front.mesh,
                     samples: samples.len() as u32,
@@ -99,7 +111,14 @@ impl SurfaceMap {
                 *d = d.min(border);
             }
         }
-        map
+        (map, reference.model_geometry())
+    }
+
+    /// Whether the model reaches the image border somewhere: the frame cuts it off.
+    pub fn touches_border(&self) -> bool {
+        let (w, h) = (self.width, self.height);
+        (0..w).any(|x| self.first[x].is_some() || self.first[(h - 1) * w + x].is_some())
+            || (0..h).any(|y| self.first[y * w].is_some() || self.first[y * w + w - 1].is_some())
     }
 
     pub fn at(&self, x: usize, y: usize) -> Option<&FirstSurface> {
@@ -267,6 +286,7 @@ mod tests {
         FirstSurface {
             depth,
             back_depth: depth,
+            second_depth: depth,
             normal: normal.normalize(),
             mesh: 0,
             samples: 1,

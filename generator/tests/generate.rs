@@ -283,7 +283,7 @@ fn assert_same_text(a: &str, b: &str) {
 #[test]
 fn the_same_recipe_and_seed_give_the_same_bytes() {
     let r = recipe(serde_json::json!({
-        "models": ["models/suzanne.obj"], "views": 2, "gauges": 3, "label_pairs": 1, "seed": 42, "size": [200, 200]
+        "models": ["models/suzanne.obj"], "views": 2, "gauges": 3, "label_pairs": 1, "seed": 42, "size": [320, 320]
     }));
     let text = |p: &StudyPackage| String::from_utf8(p.to_json_bytes()).unwrap();
     let a = text(&generate(&r, models()).unwrap());
@@ -438,5 +438,173 @@ fn a_package_passes_its_own_verification_and_edits_that_break_the_truth_do_not()
     fails(
         &|q| q.models[0].blake3 = "0".repeat(64),
         "not the file this package was made from",
+    );
+}
+
+/// Seeds 10 and 11 of this recipe used to stop with "failed its own check: label …
+/// lies on the surface": placement and verification disagreed at the boundary of
+/// `min_label_offset`. Placement now ends with the verifier's own check and re-places
+/// until it passes, so the generator never fails its own check; and import agrees.
+#[test]
+fn placement_ends_with_the_verifiers_own_check_and_never_fails_it() {
+    for seed in [10, 11] {
+        let r = recipe(serde_json::json!({
+            "models": ["models/suzanne.obj", "models/bunny.obj", "models/adr1.obj"],
+            "views": 2, "gauges": 6, "label_pairs": 2, "seed": seed
+        }));
+        let p = generate(&r, models()).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        assert!(p.skipped.is_empty());
+        assert_eq!(p.scenes.iter().filter(|s| !s.practice).count(), 3 * 2 * 3);
+        verify_package(&p, load).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+    }
+}
+
+/// Every label of a generated package, measured in every method's stimulus, looks as
+/// the thesis says it must there: text readable in labels-over, classic and ghosting and
+/// hidden in opaque; depth labels readable, and crossing the surface in opaque (partly
+/// seen). The package stores what its stimuli showed.
+#[test]
+fn every_label_looks_in_every_method_as_the_thesis_demands() {
+    let p = bunny_and_gramicidin();
+    let audit = audit_package(p, load).unwrap();
+    let labels: usize = p.scenes.iter().map(|s| s.spec.labels.len()).sum();
+    assert_eq!(audit.len(), labels * p.methods.len());
+    for a in &audit {
+        assert!(a.problem.is_none(), "{a:?}");
+        let stored = &p
+            .scenes
+            .iter()
+            .find(|s| s.id == a.scene)
+            .unwrap()
+            .truth
+            .labels
+            .iter()
+            .find(|t| t.text == a.label)
+            .unwrap()
+            .looks[a.method];
+        assert_eq!((stored.seen, stored.contrast), (a.seen, a.contrast), "{a:?}");
+    }
+    let of = |task: Task, method: &'static str| audit.iter().filter(move |a| a.task == task && a.method == method);
+    assert!(of(Task::Shape, "opaque").all(|a| a.seen <= visibility::HIDDEN_MAX_SEEN));
+    assert!(of(Task::Depth, "opaque").all(|a| a.seen > 0.0 && a.seen < 1.0));
+    assert!(
+        of(Task::Depth, "labels-over").all(|a| a.seen == 1.0),
+        "labels on top are seen whole"
+    );
+    for m in ["classic", "ghosting"] {
+        assert!(
+            of(Task::Shape, m)
+                .chain(of(Task::Depth, m))
+                .all(|a| a.seen >= visibility::READABLE_SEEN)
+        );
+    }
+}
+
+/// Depth pairs are side by side: the left box ends left of the right box's start, and
+/// their centres are no farther apart vertically than horizontally.
+#[test]
+fn depth_labels_are_side_by_side() {
+    let p = bunny_and_gramicidin();
+    let mut pairs = 0;
+    for s in p.scenes.iter().filter(|s| s.task == Task::Depth) {
+        let side = |sd: Side| s.truth.labels.iter().find(|t| t.side == Some(sd)).unwrap().bbox;
+        let (l, r) = (side(Side::Left), side(Side::Right));
+        let dx = (r[0] + r[2] - l[0] - l[2]) / 2.0;
+        let dy = ((r[1] + r[3] - l[1] - l[3]) / 2.0).abs();
+        assert!(l[2] + p.generator.recipe.fairness.left_right_gap_px <= r[0], "{}", s.id);
+        assert!(dx >= dy, "{}: dx {dx} dy {dy}", s.id);
+        pairs += 1;
+    }
+    assert_eq!(pairs, 2 * 2 * 2 + 1);
+}
+
+/// A view that the frame cuts off (zoomed in past the model's bounding sphere) is
+/// reported with the reason, for every scene of it.
+#[test]
+fn a_model_cut_off_by_the_frame_is_reported() {
+    let mut r = recipe(serde_json::json!({
+        "models": ["models/bunny.obj"], "views": 1, "gauges": 2, "label_pairs": 1, "seed": 3, "size": [160, 160],
+        "zoom": 2.0, "skip_unfair": true
+    }));
+    r.fairness.attempts = 10;
+    let p = generate(&r, models()).unwrap();
+    assert!(
+        p.scenes.is_empty(),
+        "{:?}",
+        p.scenes.iter().map(|s| &s.id).collect::<Vec<_>>()
+    );
+    assert_eq!(p.skipped.len(), 4);
+    assert!(
+        p.skipped.iter().all(|x| x.reason.contains("cut off")),
+        "{:?}",
+        p.skipped
+    );
+}
+
+/// Import measures the stimuli again: a package whose labels no longer look as their
+/// method demands (here a depth label pushed behind the surface, its truth edited to
+/// match), or whose stored looks are not its stimuli's, is refused with the reason.
+#[test]
+fn import_refuses_labels_that_do_not_look_as_their_method_demands() {
+    let p = bunny_and_gramicidin();
+    let depth = p
+        .scenes
+        .iter()
+        .position(|s| s.task == Task::Depth && !s.practice)
+        .unwrap();
+    let mut q = p.clone();
+    {
+        let s = &mut q.scenes[depth];
+        let scene = Scene::resolve(s.spec.clone(), models()).unwrap();
+        let mv = scene.camera.model_view();
+        let towards_eye = mv.inverse().transform_vector3(DVec3::Z).normalize();
+        let per_fitted_unit = 1.0 / mv.transform_vector3(towards_eye).length();
+        let text = s.spec.labels[0].text.clone();
+        let l = &mut s.spec.labels[0];
+        l.position = (DVec3::from(l.position) - towards_eye * 0.4 * per_fitted_unit).into();
+        let t = s.truth.labels.iter_mut().find(|t| t.text == text).unwrap();
+        t.depth += 0.4;
+        t.surface_distance = (t.depth - t.surface_depth).abs();
+        let (l, r) = (
+            s.truth
+                .labels
+                .iter()
+                .find(|t| t.side == Some(Side::Left))
+                .unwrap()
+                .surface_distance,
+            s.truth
+                .labels
+                .iter()
+                .find(|t| t.side == Some(Side::Right))
+                .unwrap()
+                .surface_distance,
+        );
+        s.closer = Some(if l < r { Side::Left } else { Side::Right });
+    }
+    let e = verify_package(&q, load).unwrap_err();
+    assert!(
+        e.contains("in opaque") || e.contains("in classic") || e.contains("in ghosting"),
+        "{e}"
+    );
+    let mut q = p.clone();
+    let look = q.scenes[depth].truth.labels[0].looks.get_mut("classic").unwrap();
+    look.seen -= 0.01;
+    let e = verify_package(&q, load).unwrap_err();
+    assert!(e.contains("its stimulus shows"), "{e}");
+}
+
+/// The committed demo: every one of its trials is answerable where the thesis says it
+/// must be, measured on the stimuli as they are served.
+#[test]
+fn every_trial_of_the_committed_demo_is_answerable() {
+    let text = std::fs::read_to_string(repo_root().join("studies/demo/study.json")).unwrap();
+    let p = StudyPackage::from_json(&text).unwrap();
+    let audit = audit_package(&p, load).unwrap();
+    let failing: Vec<&LabelAudit> = audit.iter().filter(|a| a.problem.is_some()).collect();
+    assert!(failing.is_empty(), "{failing:#?}");
+    assert_eq!(
+        audit.len(),
+        (4 + 1) * 4 + (16 + 1) * 2 * 4,
+        "every label of every scene in every method"
     );
 }

@@ -48,6 +48,9 @@ pub struct PlannedTrial {
     pub model: String,
     /// The gauge's pixel (shape trials).
     pub gauge: Option<[u32; 2]>,
+    /// Depth trials: the texts of the left and the right label, which the answer
+    /// buttons name (the labels are on the stimulus anyway; which is closer is not sent).
+    pub labels: Option<[String; 2]>,
     pub size: [u32; 2],
     /// The stimulus: the scene in the participant's method.
     pub spec: SceneSpec,
@@ -107,6 +110,7 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
                 scene_id: s.id.clone(),
                 model: s.model_name.clone(),
                 gauge: Some([g.x, g.y]),
+                labels: None,
                 size: s.spec.size,
                 spec: with_method(s),
                 answer: Answer::Normal(g.normal),
@@ -121,6 +125,10 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
             scene_id: s.id.clone(),
             model: s.model_name.clone(),
             gauge: None,
+            labels: match (&s.left_text, &s.right_text) {
+                (Some(l), Some(r)) => Some([l.clone(), r.clone()]),
+                _ => return Err(format!("depth scene {} has no left and right label", s.id)),
+            },
             size: s.spec.size,
             spec: with_method(s),
             answer: Answer::Closer(s.closer.ok_or_else(|| format!("depth scene {} has no answer", s.id))?),
@@ -164,6 +172,7 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
             scene_id: s.id.clone(),
             model: s.model_name.clone(),
             gauge: None,
+            labels: None,
             size: s.spec.size,
             spec: with_method(s),
             answer: Answer::Text(t.text.clone()),
@@ -221,6 +230,17 @@ mod tests {
             16
         );
         assert_eq!(trials.iter().filter(|t| t.part == Part::Text && !t.practice).count(), 4);
+        // Depth trials name their two labels, left first, and nothing else does.
+        for t in &trials {
+            let scene = p.scenes.iter().find(|s| s.id == t.scene_id).unwrap();
+            match t.part {
+                Part::Depth => assert_eq!(
+                    t.labels.clone().map(|[l, r]| (l, r)),
+                    Some((scene.left_text.clone().unwrap(), scene.right_text.clone().unwrap()))
+                ),
+                _ => assert!(t.labels.is_none()),
+            }
+        }
         // Every stimulus is in the participant's method, keys are unique.
         assert!(trials.iter().all(|t| t.spec.method == Some(Method::Ghosting)));
         let mut keys: Vec<&str> = trials.iter().map(|t| t.key.as_str()).collect();

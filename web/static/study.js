@@ -263,10 +263,13 @@ function depthTrial(trial, index, total) {
     let shownAt = null;
     const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
     const { box } = await stage(trial);
+    // The buttons name their label, so the question never depends on reading the
+    // stimulus's layout as "left" and "right".
+    const [left, right] = trial.labels || ["left", "right"];
     screen(header(trial, index, total), box, el("p", { text: "Which label is closer to the surface?" }),
       el("div", { class: "controls" },
-        el("button", { id: "left", text: "Left is closer", on: { click: () => done({ choice: "left" }) } }),
-        el("button", { id: "right", text: "Right is closer", on: { click: () => done({ choice: "right" }) } })));
+        el("button", { id: "left", text: `“${left}” (left) is closer`, on: { click: () => done({ choice: "left" }) } }),
+        el("button", { id: "right", text: `“${right}” (right) is closer`, on: { click: () => done({ choice: "right" }) } })));
     showing(trial);
     shownAt = await painted();
   });

@@ -215,6 +215,8 @@ pub struct TrialView {
     stimulus: String,
     size: [u32; 2],
     gauge: Option<[u32; 2]>,
+    /// Depth trials: the left and the right label's texts, for the answer buttons.
+    labels: Option<[String; 2]>,
 }
 
 #[derive(Serialize)]
@@ -264,6 +266,7 @@ pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<Stri
                 stimulus: format!("/stimuli/{}.png", t.hash),
                 size: t.trial.size,
                 gauge: t.trial.gauge,
+                labels: t.trial.labels.clone(),
             })
             .collect(),
         answered,
