@@ -117,6 +117,11 @@ enum Command {
         /// Also summarise per model.
         #[arg(long)]
         by_model: bool,
+        /// What one observation is: `participant` (each participant's mean, geometric
+        /// mean or proportion; the design's independent unit) or `trial` (every trial
+        /// counted as independent, as the thesis analysed it).
+        #[arg(long, value_enum, default_value_t = UnitArg::Participant)]
+        unit: UnitArg,
         #[arg(long, value_enum, default_value_t = AnalyzeFormat::Table)]
         format: AnalyzeFormat,
     },
@@ -271,6 +276,12 @@ enum AnalyzeFormat {
     Table,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum UnitArg {
+    Participant,
+    Trial,
+}
+
 #[derive(Subcommand)]
 enum AdminCommand {
     /// Create an account (an administrator unless --experimenter), the password read
@@ -327,6 +338,16 @@ enum StudyCommand {
         /// it holds this very package) instead of failing.
         #[arg(long)]
         skip_existing: bool,
+    },
+    /// How every label of a package looks in every method's stimulus, against what the
+    /// thesis demands there (readable, crossing the surface, hidden): a table, or JSON
+    /// with --json. Reads no database; exits 1 when a label fails its demand.
+    Audit {
+        package: PathBuf,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        json: bool,
     },
     /// Write a study's package (study.json; with --images, every stimulus too).
     Export {
@@ -853,6 +874,7 @@ fn run(cli: Cli) -> Result<()> {
             confidence,
             rate_interval,
             by_model,
+            unit,
             format,
         } => {
             let input = std::fs::File::open(&file).with_context(|| format!("opening {}", file.display()))?;
@@ -866,6 +888,10 @@ fn run(cli: Cli) -> Result<()> {
                     RateIntervalArg::ClopperPearson => crate::stats::RateInterval::ClopperPearson,
                 },
                 by_model,
+                unit: match unit {
+                    UnitArg::Participant => crate::analysis::Unit::Participant,
+                    UnitArg::Trial => crate::analysis::Unit::Trial,
+                },
             };
             let report = data.report(&options).map_err(anyhow::Error::msg)?;
             match format {
@@ -987,6 +1013,14 @@ fn run_admin(what: AdminCommand, database: &str) -> Result<()> {
 }
 
 fn run_study(what: StudyCommand, database: &str) -> Result<()> {
+    if let StudyCommand::Audit {
+        package,
+        model_root,
+        json,
+    } = &what
+    {
+        return audit_package(package, model_root, *json);
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -1033,6 +1067,12 @@ fn run_study(what: StudyCommand, database: &str) -> Result<()> {
                 println!("exported study {slug:?} to {}", path.display());
                 Ok(())
             }
+            // Answered above, before a store is opened; the same answer here.
+            StudyCommand::Audit {
+                package,
+                model_root,
+                json,
+            } => audit_package(&package, &model_root, json),
             StudyCommand::Show { slug } => show_study(&store, &slug).await,
             StudyCommand::Set {
                 slug,
@@ -1240,6 +1280,43 @@ fn build_models(catalogue: &Path, all: bool, check: bool) -> Result<()> {
     }
     if !mismatches.is_empty() {
         bail!("regenerated models differ from the files: {}", mismatches.join(", "));
+    }
+    Ok(())
+}
+
+/// `diaphane study audit`: every label's look in every method, and a summary.
+fn audit_package(package: &Path, model_root: &Path, json: bool) -> Result<()> {
+    let p = crate::package::read_package(package)?;
+    let models = ModelRoot::new(model_root);
+    let rows = diaphane_generator::audit_package(&p, |file| Ok(models.load(file)?)).map_err(anyhow::Error::msg)?;
+    let failing = rows.iter().filter(|r| r.problem.is_some()).count();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        println!(
+            "{:<28} {:<6} {:<12} {:<12} {:>6} {:>8}  {:<22} problem",
+            "scene", "task", "label", "method", "seen", "contrast", "demand"
+        );
+        for r in &rows {
+            println!(
+                "{:<28} {:<6} {:<12} {:<12} {:>5.0}% {:>8.2}  {:<22} {}",
+                r.scene,
+                format!("{:?}", r.task).to_lowercase(),
+                r.label,
+                r.method,
+                r.seen * 100.0,
+                r.contrast,
+                r.demand,
+                r.problem.as_deref().unwrap_or("")
+            );
+        }
+        println!("{failing} of {} label looks fail their demand", rows.len());
+    }
+    if failing > 0 {
+        bail!(
+            "{failing} of {} label looks fail what the thesis demands of them",
+            rows.len()
+        );
     }
     Ok(())
 }

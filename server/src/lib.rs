@@ -11,6 +11,7 @@ pub mod export;
 pub mod gallery;
 pub mod http;
 pub mod ingest;
+pub mod mixed;
 pub mod package;
 pub mod plan;
 pub mod plot;

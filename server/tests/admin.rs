@@ -766,17 +766,19 @@ async fn owner_runs_a_study(url: &str) {
     let mut cli = Vec::new();
     app.state.store.export_trials("study-a", &mut cli).await.unwrap();
     assert_eq!(csv.body.as_bytes(), cli.as_slice(), "the download is the CLI's export");
-    for (confidence, rate, by_model) in [
-        (0.95, "adjusted-wald", false),
-        (0.90, "wilson", true),
-        (0.99, "clopper-pearson", false),
+    for (confidence, rate, by_model, unit) in [
+        (0.95, "adjusted-wald", false, diaphane::analysis::Unit::Participant),
+        (0.90, "wilson", true, diaphane::analysis::Unit::Trial),
+        (0.99, "clopper-pearson", false, diaphane::analysis::Unit::Trial),
+        (0.95, "wilson", true, diaphane::analysis::Unit::Participant),
     ] {
         let dashboard: Value = serde_json::from_str(
             &owner
                 .get(
                     &app,
                     &format!(
-                        "/admin/studies/study-a/analysis.json?confidence={confidence:.2}&rate={rate}{}",
+                        "/admin/studies/study-a/analysis.json?confidence={confidence:.2}&rate={rate}&unit={}{}",
+                        unit.name(),
                         if by_model { "&by_model=1" } else { "" }
                     ),
                 )
@@ -793,7 +795,9 @@ async fn owner_runs_a_study(url: &str) {
                 _ => diaphane::stats::RateInterval::AdjustedWald,
             },
             by_model,
+            unit,
         };
+        assert_eq!(dashboard["unit"], unit.name());
         let offline = serde_json::to_value(data.report(&options).unwrap()).unwrap();
         assert_eq!(
             offline, dashboard,
@@ -893,6 +897,39 @@ async fn owner_runs_a_study(url: &str) {
     assert_eq!(
         owner
             .get(&app, "/admin/studies/study-a/results?confidence=0.5")
+            .await
+            .status,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    // Every table and chart says what it counts; participants unless asked otherwise.
+    let tables =
+        results.matches("<table class=\"summaries\"").count() + results.matches("<table class=\"comparisons\"").count();
+    assert!(tables > 4);
+    assert!(
+        results
+            .matches("<caption>participant-level (n = participants)</caption>")
+            .count()
+            >= tables,
+        "a caption on every table"
+    );
+    assert!(
+        results.contains("(95 % CI, participant-level (n = participants))"),
+        "the charts' titles"
+    );
+    assert!(results.contains("<table class=\"mixed\""), "the mixed models");
+    assert!(
+        results.contains("unit=participant"),
+        "the JSON and SVG links keep the unit"
+    );
+    let trial = owner.get(&app, "/admin/studies/study-a/results?unit=trial").await.body;
+    assert!(trial.contains("<caption>trial-level (n = trials, each counted as independent)</caption>"));
+    assert!(
+        trial.contains("not in a paper"),
+        "trial-level numbers come with a warning"
+    );
+    assert_eq!(
+        owner
+            .get(&app, "/admin/studies/study-a/results?unit=everyone")
             .await
             .status,
         StatusCode::UNPROCESSABLE_ENTITY

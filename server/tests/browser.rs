@@ -547,13 +547,16 @@ async fn experimenter(url: &str) {
             r#"const row = document.querySelector('table.summaries[data-part="shape"][data-variable="angle_error_deg"] tbody tr');
                const cells = row.querySelectorAll("td");
                return {xss: window.__xss === undefined ? null : window.__xss,
-                       method: row.dataset.method, n: Number(cells[2].textContent), estimate: cells[4].dataset.value,
+                       method: row.dataset.method, n: Number(cells[2].textContent), trials: Number(cells[4].textContent),
+                       estimate: cells[5].dataset.value,
                        plots: document.querySelectorAll("figure.plot svg").length};"#,
             vec![],
         )
         .await
         .unwrap();
-    assert_eq!(shown["n"].as_u64(), Some(shape_trials as u64));
+    // One participant: n counts participants (the default unit), beside the trials.
+    assert_eq!(shown["n"].as_u64(), Some(1));
+    assert_eq!(shown["trials"].as_u64(), Some(shape_trials as u64));
     assert_eq!(shown["xss"], Value::Null, "typed markup ran nowhere");
     let json = c
         .execute(

@@ -322,6 +322,25 @@ fn the_effects_gallery_has_every_method_cue_and_figure() {
         .unwrap();
     assert_eq!(fig46.matches("<figure").count(), 8);
     assert!(!html.contains("failed"));
+    // Every method and every cue shows the model: no blank white cell (with the earlier
+    // default importance 0, `importance` and `bruckner` were; so was `labels-over`).
+    let mut cells = 0;
+    for section in ["methods", "cues"] {
+        for dir in std::fs::read_dir(out.join(section)).unwrap() {
+            let png = dir.unwrap().path().join("composite.png");
+            let img = image::open(&png).unwrap().to_rgba8();
+            let shown = img.pixels().filter(|p| p.0[..3].iter().any(|&c| c < 255 - 8)).count();
+            let share = shown as f64 / (img.width() * img.height()) as f64;
+            assert!(
+                share > 0.1,
+                "{}: only {:.1} % of the image shows anything",
+                png.display(),
+                share * 100.0
+            );
+            cells += 1;
+        }
+    }
+    assert_eq!(cells, 2 * (4 + 8), "two models × (four methods + eight cues)");
 }
 
 #[test]
@@ -366,8 +385,10 @@ const SMALL: &[&str] = &[
     "1",
     "--seed",
     "9",
+    // Two 22 px labels side by side, each wholly over the bunny, need room: at 192 px
+    // there is none.
     "--size",
-    "192",
+    "256",
 ];
 
 #[test]
@@ -887,9 +908,63 @@ const TRIALS: &str = "participant,method,model,part,practice,excluded,time_ms,an
 fn analyze_reads_a_trials_csv_into_the_documented_json() {
     let tmp = tempfile::tempdir().unwrap();
     let file = write(tmp.path(), "trials.csv", TRIALS);
+    // Participant level, the default: one value per participant.
     let o = diaphane(&["analyze", file.to_str().unwrap(), "--format", "json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["unit"], "participant");
+    let angle = r["summaries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["variable"] == "angle_error_deg" && s["method"] == "classic" && s["model"].is_null())
+        .unwrap();
+    // Participant 1's trials 10 and 20 average 15, participant 2 has 30.
+    assert_eq!(
+        (
+            angle["n"].as_u64(),
+            angle["trials"].as_u64(),
+            angle["estimate"].as_f64()
+        ),
+        (Some(2), Some(3), Some(22.5))
+    );
+    let c = r["comparisons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["variable"] == "angle_error_deg")
+        .unwrap();
+    assert_eq!(
+        (c["n_a"].as_u64(), c["n_b"].as_u64(), c["test"].as_str()),
+        (Some(2), Some(1), Some("welch"))
+    );
+    assert!(c["p"].is_null(), "one ghosting participant: no test, {c}");
+    assert!(
+        r["mixed"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|m| m["variable"] == "angle_error_deg")
+    );
+    let o = diaphane(&["analyze", file.to_str().unwrap()]);
+    assert!(o.status.success());
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.starts_with("8 trials; unit: participant-level (n = participants)") && table.contains("mixed models"),
+        "{table}"
+    );
+    let o = diaphane(&["analyze", file.to_str().unwrap(), "--unit", "everyone"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("participant"),
+        "{}",
+        stderr(&o)
+    );
+
+    // Trial level: every trial counted, as the thesis did.
+    let o = diaphane(&["analyze", file.to_str().unwrap(), "--format", "json", "--unit", "trial"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["unit"], "trial");
     assert_eq!(r["confidence"], 0.95);
     assert_eq!(r["trials"], 8, "practice and excluded rows left out");
     let summaries = r["summaries"].as_array().unwrap();
@@ -956,6 +1031,8 @@ fn analyze_reads_a_trials_csv_into_the_documented_json() {
         "--by-model",
         "--confidence",
         "0.9",
+        "--unit",
+        "trial",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -975,11 +1052,11 @@ fn analyze_reads_a_trials_csv_into_the_documented_json() {
             .any(|s| s["interval"] == "clopper-pearson")
     );
 
-    let o = diaphane(&["analyze", file.to_str().unwrap()]);
+    let o = diaphane(&["analyze", file.to_str().unwrap(), "--unit", "trial"]);
     assert!(o.status.success());
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(
-        table.starts_with("8 trials; 95 % intervals") && table.contains("classic vs ghosting"),
+        table.starts_with("8 trials; unit: trial-level") && table.contains("classic vs ghosting"),
         "{table}"
     );
 

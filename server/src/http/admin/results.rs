@@ -13,7 +13,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::{Access, HtmlError, PageResult, html};
-use crate::analysis::{self, Options, Report, Scale, Summary, VARIABLES};
+use crate::analysis::{self, MixedRow, Options, Report, Scale, Summary, Unit, VARIABLES};
 use crate::http::{ApiError, AppState};
 use crate::plot::{self, Bar, TradeoffPoint};
 use crate::stats::RateInterval;
@@ -25,6 +25,8 @@ pub struct ResultsQuery {
     confidence: Option<String>,
     rate: Option<String>,
     by_model: Option<String>,
+    /// `participant` (the default) or `trial`.
+    unit: Option<String>,
     /// Planner half-widths: degrees, a proportion, a relative width for times.
     hw_deg: Option<f64>,
     hw_rate: Option<f64>,
@@ -53,10 +55,19 @@ impl ResultsQuery {
                 ))));
             }
         };
+        let unit = match self.unit.as_deref() {
+            None | Some("") => Unit::Participant,
+            Some(u) => Unit::parse(u).ok_or_else(|| {
+                HtmlError(ApiError::Invalid(format!(
+                    "the unit is participant or trial, not {u:?}"
+                )))
+            })?,
+        };
         Ok(Options {
             confidence,
             rate_interval,
             by_model: self.by_model.as_deref().is_some_and(|v| v == "1" || v == "on"),
+            unit,
         })
     }
 }
@@ -103,6 +114,7 @@ pub struct SummaryView {
     model: String,
     n: u64,
     participants: u64,
+    trials: u64,
     estimate: Cell,
     sd: Cell,
     low: Cell,
@@ -131,6 +143,56 @@ pub struct VariableView {
     summaries: Vec<SummaryView>,
     comparisons: Vec<ComparisonView>,
     omnibus: String,
+    mixed: Option<MixedView>,
+}
+
+/// The mixed model of one variable, as a table of effects against the reference.
+pub struct MixedView {
+    reference: String,
+    scale: &'static str,
+    effects: Vec<MixedEffectView>,
+    participant_sd: Cell,
+    residual_sd: Cell,
+    n_trials: u64,
+    n_participants: u64,
+    note: String,
+}
+
+pub struct MixedEffectView {
+    method: String,
+    estimate: Cell,
+    se: Cell,
+    low: Cell,
+    high: Cell,
+    p: Cell,
+}
+
+fn mixed_view(m: &MixedRow) -> MixedView {
+    MixedView {
+        reference: m.reference.clone().unwrap_or_else(|| "–".into()),
+        scale: if m.log {
+            "ln(ms): exp(effect) is a ratio of times"
+        } else {
+            "difference"
+        },
+        effects: m
+            .effects
+            .iter()
+            .map(|e| MixedEffectView {
+                method: e.method.clone(),
+                estimate: cell(Some(e.estimate)),
+                se: cell(Some(e.se)),
+                low: cell(Some(e.ci_low)),
+                high: cell(Some(e.ci_high)),
+                p: cell(Some(e.p)),
+            })
+            .collect(),
+        participant_sd: cell(m.participant_sd),
+        residual_sd: cell(m.residual_sd),
+        n_trials: m.n_trials,
+        n_participants: m.n_participants,
+        note: m.note.clone().unwrap_or_default(),
+    }
 }
 
 pub struct SideView {
@@ -159,6 +221,8 @@ struct ResultsPage<'a> {
     confidence: String,
     rate: &'static str,
     by_model: bool,
+    unit: &'static str,
+    unit_label: &'static str,
     hw_deg: f64,
     hw_rate: f64,
     hw_time: f64,
@@ -203,6 +267,10 @@ fn with_interval(s: Option<&&Summary>) -> String {
     }
 }
 
+fn unit_of(r: &Report) -> Unit {
+    Unit::parse(r.unit).unwrap_or_default()
+}
+
 /// The study's methods in the report's order (by name): each gets a place in every
 /// chart and table, "no data" until it has some.
 fn study_methods(study: &Study) -> Vec<String> {
@@ -227,7 +295,12 @@ fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable, methods: 
         })
         .collect();
     plot::interval_chart(
-        &format!("{part}: {} ({:.0} % CI)", variable.label, r.confidence * 100.0),
+        &format!(
+            "{part}: {} ({:.0} % CI, {})",
+            variable.label,
+            r.confidence * 100.0,
+            unit_of(r).label()
+        ),
         variable.label,
         &bars,
         variable.scale == Scale::Rate,
@@ -248,7 +321,11 @@ fn tradeoff_svg(r: &Report, part: &str) -> String {
         })
         .collect();
     plot::tradeoff_chart(
-        &format!("{part}: accuracy against time ({:.0} % CIs)", r.confidence * 100.0),
+        &format!(
+            "{part}: accuracy against time ({:.0} % CIs, {})",
+            r.confidence * 100.0,
+            unit_of(r).label()
+        ),
         "completion time (ms, geometric mean)",
         acc.label,
         &points,
@@ -314,13 +391,17 @@ pub async fn page(
                     model: s.model.clone().unwrap_or_else(|| "all".into()),
                     n: s.n,
                     participants: s.participants,
+                    trials: s.trials,
                     estimate: cell(s.estimate),
                     sd: cell(s.sd),
                     low: cell(s.ci_low),
                     high: cell(s.ci_high),
                     interval: s.interval,
-                    needed: analysis::participants_needed(s, hw, r.confidence)
-                        .map(|n| n.to_string())
+                    needed: analysis::participants_needed(s, options.unit, hw, r.confidence)
+                        .map(|n| match n.saturating_sub(s.participants) {
+                            0 => format!("{n} (reached)"),
+                            more => format!("{n} ({more} more)"),
+                        })
                         .unwrap_or_else(|e| format!("– ({e})")),
                     note: s.note.clone().unwrap_or_default(),
                 })
@@ -357,6 +438,11 @@ pub async fn page(
                     _ => format!("{}: {}", o.test, o.note.as_deref().unwrap_or("not computed")),
                 })
                 .unwrap_or_else(|| "one method only: no omnibus test".into());
+            let mixed = r
+                .mixed
+                .iter()
+                .find(|m| m.part == part && m.variable == v.name)
+                .map(mixed_view);
             variables.push(VariableView {
                 name: v.name,
                 label: v.label,
@@ -364,6 +450,7 @@ pub async fn page(
                 summaries,
                 comparisons,
                 omnibus,
+                mixed,
             });
         }
         parts.push(PartView {
@@ -382,6 +469,8 @@ pub async fn page(
         confidence: format!("{:.2}", options.confidence),
         rate: options.rate_interval.name(),
         by_model: options.by_model,
+        unit: options.unit.name(),
+        unit_label: options.unit.label(),
         hw_deg,
         hw_rate,
         hw_time,
