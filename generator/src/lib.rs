@@ -22,7 +22,7 @@ use std::sync::Arc;
 use diaphane_renderer::geometry::Model;
 use diaphane_renderer::labels::PlacedLabel;
 use diaphane_renderer::spec::{CameraSpec, LabelSpec, Method, Projection, Rgb};
-use diaphane_renderer::{ModelGeometry, ModelRoot, Reference, Scene, SceneSpec};
+use diaphane_renderer::{ModelGeometry, ModelRoot, Reference, RenderError, Scene, SceneSpec};
 use glam::DVec3;
 
 pub use error::{GenerateError, Result};
@@ -32,7 +32,7 @@ pub use package::{
 pub use recipe::{Fairness, Recipe, model_name};
 use rng::Stream;
 pub use surface::{FirstSurface, SurfaceMap};
-use visibility::{Demand, Looks};
+use visibility::{Demand, Look, Looks};
 
 /// Labels keep this many pixels inside the image on every side.
 pub const IMAGE_INSET_PX: f64 = 2.0;
@@ -187,6 +187,8 @@ impl std::fmt::Display for Problem {
         f.write_str(&self.detail)
     }
 }
+
+impl std::error::Error for Problem {}
 
 /// One model seen from one view, ready for placing labels and gauges.
 struct ViewContext {
@@ -1210,6 +1212,46 @@ pub fn check_scene(
     Ok(looks)
 }
 
+/// Why a package's scene is not true for the models on disk, or not as its stimuli show.
+#[derive(Debug, thiserror::Error)]
+pub enum Unverified {
+    #[error(transparent)]
+    Package(GenerateError),
+    #[error("{0}")]
+    Check(Problem),
+    #[error("label {label:?}: the package records how it looks in {method}, which the study does not use")]
+    UnusedMethod { label: String, method: String },
+    #[error(
+        "label {label:?} in {method}: the package says {:.3} of it is seen at contrast {:.3}, its stimulus shows {:.3} at {:.3}",
+        stored.seen, stored.contrast, shown.seen, shown.contrast
+    )]
+    LookDiffers {
+        label: String,
+        method: String,
+        stored: Look,
+        shown: Look,
+    },
+    #[error("scene {scene}: unknown model {model:?}")]
+    UnknownModel { scene: String, model: String },
+    #[error("scene {scene}: its spec renders {spec:?}, not {file:?}")]
+    OtherFile { scene: String, spec: String, file: String },
+    #[error("model {model}: {source}")]
+    Model { model: String, source: GenerateError },
+    #[error(
+        "{file} is not the file this package was made from (blake3 {found}, the package says {expected}); \
+         regenerate the package for this model"
+    )]
+    ModelChanged {
+        file: String,
+        found: String,
+        expected: String,
+    },
+    #[error("scene {scene}: {source}")]
+    Render { scene: String, source: RenderError },
+    #[error("scene {scene}: {source}")]
+    Scene { scene: String, source: Box<Unverified> },
+}
+
 /// [`check_scene`], and the looks the package stores for each label must be the ones its
 /// stimuli show (a package made by a generator that measured nothing stores none).
 pub fn verify_scene(
@@ -1219,26 +1261,28 @@ pub fn verify_scene(
     fairness: &Fairness,
     map: &SurfaceMap,
     geometry: &ModelGeometry,
-) -> std::result::Result<(), String> {
-    let looks = check_scene(s, model, methods, fairness, map, geometry).map_err(|p| p.detail)?;
+) -> std::result::Result<(), Unverified> {
+    let looks = check_scene(s, model, methods, fairness, map, geometry).map_err(Unverified::Check)?;
     for t in &s.truth.labels {
         if t.looks.is_empty() {
             continue;
         }
         let fresh = looks.get(&t.text).cloned().unwrap_or_default();
         for (method, stored) in &t.looks {
-            let Some(seen) = fresh.get(method) else {
-                return Err(format!(
-                    "label {:?}: the package records how it looks in {method}, which the study does not use",
-                    t.text
-                ));
+            let Some(shown) = fresh.get(method) else {
+                return Err(Unverified::UnusedMethod {
+                    label: t.text.clone(),
+                    method: method.clone(),
+                });
             };
-            let same = (stored.seen - seen.seen).abs() <= 1e-12 && (stored.contrast - seen.contrast).abs() <= 1e-12;
+            let same = (stored.seen - shown.seen).abs() <= 1e-12 && (stored.contrast - shown.contrast).abs() <= 1e-12;
             if !same {
-                return Err(format!(
-                    "label {:?} in {method}: the package says {:.3} of it is seen at contrast {:.3}, its stimulus shows {:.3} at {:.3}",
-                    t.text, stored.seen, stored.contrast, seen.seen, seen.contrast
-                ));
+                return Err(Unverified::LookDiffers {
+                    label: t.text.clone(),
+                    method: method.clone(),
+                    stored: *stored,
+                    shown: *shown,
+                });
             }
         }
     }
@@ -1251,8 +1295,8 @@ pub fn verify_scene(
 pub fn verify_package(
     package: &StudyPackage,
     load: impl Fn(&str) -> Result<Arc<Model>>,
-) -> std::result::Result<(), String> {
-    package.check().map_err(|e| e.to_string())?;
+) -> std::result::Result<(), Unverified> {
+    package.check().map_err(Unverified::Package)?;
     let fairness = &package.generator.recipe.fairness;
     let mut maps: BTreeMap<String, (SurfaceMap, ModelGeometry)> = BTreeMap::new();
     for s in &package.scenes {
@@ -1260,31 +1304,43 @@ pub fn verify_package(
             .models
             .iter()
             .find(|m| m.name == s.model_name)
-            .ok_or_else(|| format!("scene {}: unknown model {:?}", s.id, s.model_name))?;
+            .ok_or_else(|| Unverified::UnknownModel {
+                scene: s.id.clone(),
+                model: s.model_name.clone(),
+            })?;
         if s.spec.model != info.file {
-            return Err(format!(
-                "scene {}: its spec renders {:?}, not {:?}",
-                s.id, s.spec.model, info.file
-            ));
+            return Err(Unverified::OtherFile {
+                scene: s.id.clone(),
+                spec: s.spec.model.clone(),
+                file: info.file.clone(),
+            });
         }
-        let model = load(&info.file).map_err(|e| format!("model {}: {e}", info.name))?;
+        let model = load(&info.file).map_err(|source| Unverified::Model {
+            model: info.name.clone(),
+            source,
+        })?;
         if model.content_hash != info.blake3 {
-            return Err(format!(
-                "{} is not the file this package was made from (blake3 {}, the package says {}); \
-                 regenerate the package for this model",
-                info.file, model.content_hash, info.blake3
-            ));
+            return Err(Unverified::ModelChanged {
+                file: info.file.clone(),
+                found: model.content_hash.clone(),
+                expected: info.blake3.clone(),
+            });
         }
         let mut plain = s.spec.clone();
         plain.labels.clear();
         let key = serde_json::to_string(&plain).expect("a spec serialises");
         if !maps.contains_key(&key) {
-            let scene = Scene::with_model(plain, model.clone()).map_err(|e| format!("scene {}: {e}", s.id))?;
+            let scene = Scene::with_model(plain, model.clone()).map_err(|source| Unverified::Render {
+                scene: s.id.clone(),
+                source,
+            })?;
             maps.insert(key.clone(), SurfaceMap::with_geometry(&scene));
         }
         let (map, geometry) = &maps[&key];
-        verify_scene(s, &model, &package.methods, fairness, map, geometry)
-            .map_err(|why| format!("scene {}: {why}", s.id))?;
+        verify_scene(s, &model, &package.methods, fairness, map, geometry).map_err(|why| Unverified::Scene {
+            scene: s.id.clone(),
+            source: Box::new(why),
+        })?;
     }
     Ok(())
 }
@@ -1308,10 +1364,7 @@ pub struct LabelAudit {
 /// How every label of a package looks in every method's stimulus, measured as
 /// [`check_scene`] measures it but without stopping at the first failure: what
 /// `diaphane study audit` prints, for packages made by any version.
-pub fn audit_package(
-    package: &StudyPackage,
-    load: impl Fn(&str) -> Result<Arc<Model>>,
-) -> std::result::Result<Vec<LabelAudit>, String> {
+pub fn audit_package(package: &StudyPackage, load: impl Fn(&str) -> Result<Arc<Model>>) -> Result<Vec<LabelAudit>> {
     let mut out = Vec::new();
     let mut geometries: BTreeMap<String, ModelGeometry> = BTreeMap::new();
     for s in &package.scenes {
@@ -1319,22 +1372,21 @@ pub fn audit_package(
             .models
             .iter()
             .find(|m| m.name == s.model_name)
-            .ok_or_else(|| format!("scene {}: unknown model {:?}", s.id, s.model_name))?;
-        let model = load(&info.file).map_err(|e| format!("model {}: {e}", info.name))?;
+            .ok_or_else(|| GenerateError::Package(format!("scene {}: unknown model {:?}", s.id, s.model_name)))?;
+        let model = load(&info.file)?;
         let mut plain = s.spec.clone();
         plain.labels.clear();
         let key = serde_json::to_string(&plain).expect("a spec serialises");
         if !geometries.contains_key(&key) {
-            let scene = Scene::with_model(plain, model.clone()).map_err(|e| format!("scene {}: {e}", s.id))?;
+            let scene = Scene::with_model(plain, model.clone())?;
             geometries.insert(key.clone(), Reference::new(&scene).model_geometry());
         }
         for &m in &package.methods {
             let mut spec = s.spec.clone();
             spec.method = Some(m);
-            let scene = Scene::with_model(spec, model.clone()).map_err(|e| format!("scene {}: {e}", s.id))?;
-            let reference = Reference::with_model_geometry(&scene, &geometries[&key])
-                .map_err(|e| format!("scene {}: {e}", s.id))?;
-            let looks = visibility::measure(&reference, &scene).map_err(|e| format!("scene {}: {e}", s.id))?;
+            let scene = Scene::with_model(spec, model.clone())?;
+            let reference = Reference::with_model_geometry(&scene, &geometries[&key])?;
+            let looks = visibility::measure(&reference, &scene)?;
             let demand = match s.task {
                 Task::Shape => Demand::text_label(m),
                 Task::Depth => Demand::depth_label(m),
@@ -1349,7 +1401,7 @@ pub fn audit_package(
                     seen: look.seen,
                     contrast: look.contrast,
                     demand: demand.name(),
-                    problem: demand.check(&look).err(),
+                    problem: demand.check(&look).err().map(|unmet| unmet.to_string()),
                 });
             }
         }

@@ -376,7 +376,7 @@ fn a_package_passes_its_own_verification_and_edits_that_break_the_truth_do_not()
     let fails = |edit: &dyn Fn(&mut StudyPackage), expected: &str| {
         let mut q = p.clone();
         edit(&mut q);
-        let e = verify_package(&q, load).unwrap_err();
+        let e = verify_package(&q, load).unwrap_err().to_string();
         assert!(e.contains(expected), "expected {expected:?} in: {e}");
     };
     // A label moved toward the viewer: its stored distance is no longer true.
@@ -581,7 +581,7 @@ fn import_refuses_labels_that_do_not_look_as_their_method_demands() {
         );
         s.closer = Some(if l < r { Side::Left } else { Side::Right });
     }
-    let e = verify_package(&q, load).unwrap_err();
+    let e = verify_package(&q, load).unwrap_err().to_string();
     assert!(
         e.contains("in opaque") || e.contains("in classic") || e.contains("in ghosting"),
         "{e}"
@@ -589,7 +589,7 @@ fn import_refuses_labels_that_do_not_look_as_their_method_demands() {
     let mut q = p.clone();
     let look = q.scenes[depth].truth.labels[0].looks.get_mut("classic").unwrap();
     look.seen -= 0.01;
-    let e = verify_package(&q, load).unwrap_err();
+    let e = verify_package(&q, load).unwrap_err().to_string();
     assert!(e.contains("its stimulus shows"), "{e}");
 }
 

@@ -53,6 +53,18 @@ pub enum RenderError {
     /// PNG encoding failed.
     #[error("encoding {}: {message}", path.display())]
     Encode { path: PathBuf, message: String },
+
+    /// Two images that cannot be compared (of different sizes, or empty).
+    #[error("images cannot be compared: {0}")]
+    Compare(String),
+
+    /// An error in a file's contents, naming the file.
+    #[error("in {}: {source}", file.display())]
+    InFile {
+        file: PathBuf,
+        #[source]
+        source: Box<RenderError>,
+    },
 }
 
 impl RenderError {
@@ -67,6 +79,14 @@ impl RenderError {
         RenderError::Io {
             path: path.into(),
             source,
+        }
+    }
+
+    /// This error, as one in the contents of `file`.
+    pub fn in_file(self, file: &std::path::Path) -> Self {
+        RenderError::InFile {
+            file: file.to_path_buf(),
+            source: Box::new(self),
         }
     }
 }

@@ -57,7 +57,7 @@ pub fn strategy_name(s: crate::spec::LayerStrategy) -> &'static str {
 }
 
 /// What the exporter needs from either renderer.
-pub struct Rendered<'a> {
+pub struct Output<'a> {
     pub composite_rgba8: &'a [u8],
     pub stack: &'a LayerStack,
     pub stats: LayerStats,
@@ -225,7 +225,7 @@ fn remove_stale_layers(layers_dir: &Path) -> Result<()> {
 }
 
 /// Writes every file of the stack into `dir` and returns the manifest (also written).
-pub fn write(dir: &Path, scene: &Scene, r: &Rendered<'_>) -> Result<Manifest> {
+pub fn write(dir: &Path, scene: &Scene, r: &Output<'_>) -> Result<Manifest> {
     let (w, h) = (scene.width(), scene.height());
     check_finite(r.stack)?;
     let layers_dir = dir.join("layers");

@@ -3,16 +3,24 @@
 //!
 //! The renderer knows nothing of HTTP, databases or studies. Its API:
 //! - [`SceneSpec::from_json`] → [`Scene::resolve`] (load the model, fit the view);
-//! - [`GpuRenderer::render`] (depth peeling) or [`Reference::render`] (exact ray casting);
-//! - [`Reference::samples`] to probe what lies under a pixel;
-//! - [`export::write`] for the files of the 2.5D stack and the manifest.
+//! - [`Engine::render`], the one entry point: the GPU (depth peeling or fragment lists,
+//!   the same layers bit for bit) or the exact CPU ray caster, with the layer-strategy
+//!   choice and the renderer info a manifest records; [`Engine::render_to_dir`] writes
+//!   the 2.5D stack and its manifest;
+//! - [`Reference::samples`] to probe what lies under a pixel, and
+//!   [`Reference::composite_window`] to look at part of a stimulus;
+//! - [`accuracy::measure_spec`]: what every layer budget of a scene costs in accuracy
+//!   and saves in time;
+//! - [`files::write_atomically`]: how every crate of the workspace writes a file.
 
+pub mod accuracy;
 pub mod camera;
 pub mod composite;
 pub mod effects;
+pub mod engine;
 pub mod error;
 pub mod export;
-pub mod fuzzing;
+pub mod files;
 pub mod geometry;
 pub mod gpu;
 pub mod labels;
@@ -23,6 +31,7 @@ pub mod scene;
 pub mod shading;
 pub mod spec;
 
+pub use engine::{Engine, EngineChoice, Rendered};
 pub use error::{RenderError, Result};
 pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer, MAX_FRAGMENTS_PER_PIXEL};
 pub use layers::{LayerStack, LayerStats};

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Reference values for `diaphane analyze --unit participant`, from scipy and statsmodels.
 
-Writes, into server/tests/data/:
+Writes, into study/tests/data/:
   analysis-<name>.csv    datasets of the thesis's design (between-subject in the method,
                          every participant sees every model), in trials.csv's columns;
   analysis-vectors.json  what scipy/statsmodels compute from them at the participant level
@@ -10,7 +10,7 @@ Writes, into server/tests/data/:
                          (1 | participant) by REML (statsmodels MixedLM).
 
 Run it with `scripts/reference/make-analysis-vectors.sh` (a venv under target/ with numpy,
-pandas, scipy and statsmodels from PyPI); `server/tests/analysis_reference.rs` checks
+pandas, scipy and statsmodels from PyPI); `study/tests/analysis_reference.rs` checks
 Diaphane against the JSON. The datasets are seeded, so a rerun writes the same files.
 """
 
@@ -29,7 +29,7 @@ from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.oneway import anova_oneway
 from statsmodels.stats.weightstats import CompareMeans, DescrStatsW
 
-OUT = Path(__file__).resolve().parents[2] / "server" / "tests" / "data"
+OUT = Path(__file__).resolve().parents[2] / "study" / "tests" / "data"
 CONFIDENCE = 0.95
 
 SHAPE_VARIABLES = ["angle_error_deg", "abs_tilt_error_deg", "abs_slant_error_deg", "tilt_error_deg", "slant_error_deg"]

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Recomputes server/tests/data/analysis-*.csv and analysis-vectors.json with scipy and
+# Recomputes study/tests/data/analysis-*.csv and analysis-vectors.json with scipy and
 # statsmodels from PyPI, in a venv under target/ (nothing is installed system-wide).
 set -euo pipefail
 cd "$(dirname "$0")/../.."

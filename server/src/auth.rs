@@ -16,24 +16,35 @@ pub const MAX_PASSWORD: usize = 256;
 /// How long a login lasts, in seconds.
 pub const SESSION_SECONDS: i64 = 12 * 3600;
 
-pub fn check_password_policy(password: &str) -> Result<(), String> {
+/// A password that cannot be set, and why.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PasswordError {
+    #[error("a password needs at least {MIN_PASSWORD} characters")]
+    TooShort,
+    #[error("a password may have at most {MAX_PASSWORD} characters")]
+    TooLong,
+    #[error("hashing the password: {0}")]
+    Hashing(String),
+}
+
+pub fn check_password_policy(password: &str) -> Result<(), PasswordError> {
     let n = password.chars().count();
     if n < MIN_PASSWORD {
-        return Err(format!("a password needs at least {MIN_PASSWORD} characters"));
+        return Err(PasswordError::TooShort);
     }
     if n > MAX_PASSWORD {
-        return Err(format!("a password may have at most {MAX_PASSWORD} characters"));
+        return Err(PasswordError::TooLong);
     }
     Ok(())
 }
 
 /// The PHC string of a new hash with a fresh random salt.
-pub fn hash_password(password: &str) -> Result<String, String> {
+pub fn hash_password(password: &str) -> Result<String, PasswordError> {
     check_password_policy(password)?;
     Argon2::default()
         .hash_password(password.as_bytes())
         .map(|h| h.to_string())
-        .map_err(|e| format!("hashing the password: {e}"))
+        .map_err(|e| PasswordError::Hashing(e.to_string()))
 }
 
 /// Whether `password` matches the stored hash. Without an account (`None`) a dummy

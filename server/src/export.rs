@@ -7,10 +7,8 @@
 use std::io::Write;
 
 use futures_util::TryStreamExt;
-use sqlx::Row;
 
-use crate::analysis::{Dataset, Observation, Scale, VARIABLES};
-use crate::store::{Store, StoreError, Study};
+use crate::store::{StoreError, Study};
 
 /// The columns of `trials.csv`, in order.
 pub const TRIAL_COLUMNS: [&str; 23] = [
@@ -63,11 +61,11 @@ pub fn field(s: &str) -> String {
     }
 }
 
-fn opt_f64(v: Option<f64>) -> String {
+pub(crate) fn opt_f64(v: Option<f64>) -> String {
     v.filter(|x| x.is_finite()).map(|x| x.to_string()).unwrap_or_default()
 }
 
-fn opt_i64(v: Option<i64>) -> String {
+pub(crate) fn opt_i64(v: Option<i64>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
 }
 
@@ -121,7 +119,7 @@ impl CsvSink for ChannelSink {
 
 /// The name of the study's method by its index in the package ("" for an index the
 /// package does not have: a row is never dropped for it).
-fn method_name(study: &Study, index: i64) -> &'static str {
+pub(crate) fn method_name(study: &Study, index: i64) -> &'static str {
     usize::try_from(index)
         .ok()
         .and_then(|i| study.package.methods.get(i))
@@ -131,7 +129,7 @@ fn method_name(study: &Study, index: i64) -> &'static str {
 
 /// Writes the header and one line per row of `rows` (as `fields` makes it) into the
 /// sink, a chunk at a time; returns the number of rows.
-async fn stream_csv(
+pub(crate) async fn stream_csv(
     sink: &mut impl CsvSink,
     columns: &[&str],
     mut rows: futures_util::stream::BoxStream<'_, Result<sqlx::any::AnyRow, sqlx::Error>>,
@@ -169,124 +167,43 @@ pub enum ExportError {
     Io(#[from] std::io::Error),
 }
 
-impl Store {
-    /// Writes `trials.csv` of the study; returns the number of rows.
-    pub async fn export_trials(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
-        self.export_trials_to(slug, &mut WriteSink(out)).await
-    }
+/// Which table of a study to export.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Table {
+    Trials,
+    Participants,
+}
 
-    /// Writes `participants.csv` of the study; returns the number of rows.
-    pub async fn export_participants(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
-        self.export_participants_to(slug, &mut WriteSink(out)).await
-    }
-
-    /// `trials.csv` into a sink, streamed from the database.
-    pub async fn export_trials_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
-        let study = self.study(slug).await?;
-        let rows = sqlx::query(
-            "SELECT p.id AS participant, p.external_id, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
-             t.practice, p.state, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
-             t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
-             t.renderer_version, t.received_at, t.idempotency_key \
-             FROM trials t JOIN participants p ON p.id = t.participant_id \
-             WHERE p.study_id = $1 ORDER BY t.id",
-        )
-        .bind(study.id)
-        .fetch(self.pool());
-        stream_csv(sink, &TRIAL_COLUMNS, rows, |r| {
-            Ok(vec![
-                study.slug.clone(),
-                r.try_get::<i64, _>("participant")?.to_string(),
-                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
-                method_name(&study, r.try_get("method_index")?).to_string(),
-                r.try_get("model")?,
-                r.try_get("part")?,
-                r.try_get("trial_key")?,
-                r.try_get("scene_id")?,
-                r.try_get::<i64, _>("practice")?.to_string(),
-                if r.try_get::<String, _>("state")? == "excluded" {
-                    "1"
-                } else {
-                    "0"
-                }
-                .to_string(),
-                r.try_get("stimulus_hash")?,
-                r.try_get::<f64, _>("time_ms")?.to_string(),
-                opt_f64(r.try_get("angle_error_deg")?),
-                opt_f64(r.try_get("tilt_error_deg")?),
-                opt_f64(r.try_get("slant_error_deg")?),
-                opt_f64(r.try_get("abs_tilt_error_deg")?),
-                opt_f64(r.try_get("abs_slant_error_deg")?),
-                opt_i64(r.try_get("depth_error")?),
-                opt_i64(r.try_get("text_error")?),
-                r.try_get("response")?,
-                r.try_get("renderer_version")?,
-                r.try_get("received_at")?,
-                r.try_get("idempotency_key")?,
-            ])
-        })
-        .await
-    }
-
-    /// The study's trials as the analysis reads them: the same rows `trials.csv` holds,
-    /// with practice trials and excluded participants left out (as `analyze` does).
-    pub async fn analysis_dataset(&self, study: &Study, by_model: bool) -> Result<Dataset, ExportError> {
-        let mut rows = sqlx::query(
-            "SELECT p.id AS participant, p.method_index, t.model, t.part, t.time_ms, t.angle_error_deg, \
-             t.tilt_error_deg, t.slant_error_deg, t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, \
-             t.text_error FROM trials t JOIN participants p ON p.id = t.participant_id \
-             WHERE p.study_id = $1 AND t.practice = 0 AND p.state <> 'excluded' ORDER BY t.id",
-        )
-        .bind(study.id)
-        .fetch(self.pool());
-        let mut data = Dataset::new(by_model);
-        while let Some(r) = rows.try_next().await? {
-            let mut o = Observation {
-                participant: r.try_get::<i64, _>("participant")?.to_string(),
-                method: method_name(study, r.try_get("method_index")?).to_string(),
-                model: r.try_get("model")?,
-                part: r.try_get("part")?,
-                values: [None; VARIABLES.len()],
-            };
-            for (i, v) in VARIABLES.iter().enumerate() {
-                o.values[i] = match v.scale {
-                    Scale::Rate => r.try_get::<Option<i64>, _>(v.name)?.map(|x| x as f64),
-                    _ => r.try_get::<Option<f64>, _>(v.name)?,
-                };
-            }
-            data.add(&o)
-                .map_err(|e| StoreError::Corrupt(format!("a stored trial: {e}")))?;
+/// Writes a study's table to `out`, whole or not at all (a failed export leaves no half
+/// file: it is written beside and renamed), or to standard output for `-`. Returns the
+/// number of rows.
+pub async fn export_to(
+    store: &crate::store::Store,
+    slug: &str,
+    table: Table,
+    out: &std::path::Path,
+) -> Result<u64, ExportError> {
+    async fn into(
+        store: &crate::store::Store,
+        slug: &str,
+        table: Table,
+        w: &mut (impl Write + Send),
+    ) -> Result<u64, ExportError> {
+        match table {
+            Table::Trials => store.export_trials(slug, w).await,
+            Table::Participants => store.export_participants(slug, w).await,
         }
-        Ok(data)
     }
-
-    /// `participants.csv` into a sink, streamed from the database.
-    pub async fn export_participants_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
-        let study = self.study(slug).await?;
-        let rows = sqlx::query(
-            "SELECT id, external_id, row_index, method_index, state, age, gender, consented, created_at, finished_at \
-             FROM participants WHERE study_id = $1 ORDER BY id",
-        )
-        .bind(study.id)
-        .fetch(self.pool());
-        stream_csv(sink, &PARTICIPANT_COLUMNS, rows, |r| {
-            Ok(vec![
-                study.slug.clone(),
-                r.try_get::<i64, _>("id")?.to_string(),
-                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
-                // 1-based, as the thesis numbers rows.
-                (r.try_get::<i64, _>("row_index")? + 1).to_string(),
-                method_name(&study, r.try_get("method_index")?).to_string(),
-                r.try_get("state")?,
-                opt_i64(r.try_get("age")?),
-                r.try_get::<Option<String>, _>("gender")?.unwrap_or_default(),
-                r.try_get::<i64, _>("consented")?.to_string(),
-                r.try_get("created_at")?,
-                r.try_get::<Option<String>, _>("finished_at")?.unwrap_or_default(),
-            ])
-        })
-        .await
+    if out.as_os_str() == "-" {
+        let mut w = std::io::BufWriter::new(std::io::stdout());
+        let n = into(store, slug, table, &mut w).await?;
+        w.flush()?;
+        return Ok(n);
     }
+    let mut file = diaphane_renderer::files::AtomicFile::create(out).map_err(std::io::Error::other)?;
+    let n = into(store, slug, table, &mut file).await?;
+    file.commit().map_err(std::io::Error::other)?;
+    Ok(n)
 }
 
 #[cfg(test)]

@@ -1,22 +1,13 @@
-//! Diaphane's application crate: the `diaphane` command line, and (as the platform
-//! grows) the study server. The binary in `main.rs` only calls [`cli::main`].
+//! Diaphane's study server: the store over SQLite or Postgres ([`store`], all of its
+//! SQL), the participant routes and the dashboard ([`http`]), the render worker that
+//! turns stimuli into PNGs on demand ([`worker`]), accounts and passwords ([`auth`]),
+//! the streaming CSV format ([`export`]) and study packages on disk ([`package`]). The
+//! study's domain — plans, scoring, statistics — is `diaphane-study`; rendering is
+//! `diaphane-renderer`; the command line is the `diaphane` binary.
 
-pub mod accuracy;
-pub mod analysis;
 pub mod auth;
-pub mod bench;
-pub mod cli;
-pub mod design;
 pub mod export;
-pub mod gallery;
 pub mod http;
-pub mod ingest;
-pub mod mixed;
 pub mod package;
-pub mod plan;
-pub mod plot;
-pub mod render;
-pub mod scoring;
-pub mod stats;
 pub mod store;
 pub mod worker;

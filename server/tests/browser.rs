@@ -3,17 +3,16 @@
 //! and test trials of every part, a gauge dragged with the mouse, a reload half-way —
 //! then every stored row checked against what the browser did and the ground truth.
 
-mod common;
-
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use common::*;
-use diaphane::http::{AppState, router};
-use diaphane::store::Store;
-use diaphane::worker::{Engine, RenderWorker};
 use diaphane_generator::{Side, StudyPackage};
+use diaphane_renderer::EngineChoice as Engine;
+use diaphane_server::http::{AppState, router};
+use diaphane_server::store::Store;
+use diaphane_server::worker::RenderWorker;
+use diaphane_testkit::*;
 use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
 use fantoccini::{ClientBuilder, Locator};
 use serde_json::{Value, json};
@@ -191,7 +190,10 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
     let store = Store::open(&url).await.unwrap();
     let package = demo();
     store.import(&package).await.unwrap();
-    store.set_status("demo", "open").await.unwrap();
+    store
+        .set_status("demo", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
     let (c, base, _browser) = serve_and_browse(&store, tmp.path()).await;
 
     c.goto(&format!(
@@ -340,25 +342,19 @@ async fn wait_for_path(c: &fantoccini::Client, path: &str) {
 const TITLE: &str = "End <img src=x onerror=\"window.__xss=1\"> to <b>end</b>";
 const CONSENT: &str = "<script>window.__xss=2</script><img src=x onerror=\"window.__xss=3\">I agree.";
 
-/// An experimenter in a real browser: logs in, generates a study from a recipe, opens
-/// it, and sees a participant's result appear in the monitor and the statistics.
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium_sqlite() {
-    let tmp = tempfile::tempdir().unwrap();
-    experimenter(&format!("sqlite://{}/admin-browser.db", tmp.path().display())).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn an_experimenter_creates_opens_and_watches_a_study_in_chromium_postgres() {
-    let pg = TempPostgres::start();
-    experimenter(&pg.url()).await;
-}
+// An experimenter in a real browser: logs in, generates a study from a recipe, opens
+// it, and sees a participant's result appear in the monitor and the statistics.
+both_backends!(
+    an_experimenter_creates_opens_and_watches_a_study_in_chromium_sqlite,
+    an_experimenter_creates_opens_and_watches_a_study_in_chromium_postgres,
+    experimenter
+);
 
 async fn experimenter(url: &str) {
     ensure_models();
     let tmp = tempfile::tempdir().unwrap();
     let store = Store::open(url).await.unwrap();
-    let hash = diaphane::auth::hash_password("a long enough passphrase").unwrap();
+    let hash = diaphane_server::auth::hash_password("a long enough passphrase").unwrap();
     store
         .create_experimenter("lead@example.org", &hash, false)
         .await
@@ -415,7 +411,7 @@ async fn experimenter(url: &str) {
     store
         .update_settings(
             "e2e",
-            &diaphane::store::StudySettings {
+            &diaphane_server::store::StudySettings {
                 consent_text: Some(CONSENT.into()),
                 ..Default::default()
             },

@@ -1,11 +1,9 @@
 //! trials.csv and participants.csv on both backends: the columns, one row per trial,
 //! empty where a value does not apply, and RFC 4180 quoting that reads back exactly.
 
-mod common;
-
-use common::*;
-use diaphane::export::{PARTICIPANT_COLUMNS, TRIAL_COLUMNS};
-use diaphane::store::{Join, NewTrial, Store, TrialScores};
+use diaphane_server::export::{PARTICIPANT_COLUMNS, TRIAL_COLUMNS};
+use diaphane_server::store::{Join, NewTrial, Store, TrialScores};
+use diaphane_testkit::*;
 
 /// A strict RFC 4180 reader (CRLF line ends, quotes doubled inside quoted fields).
 fn parse(text: &str) -> Vec<Vec<String>> {
@@ -42,7 +40,7 @@ fn parse(text: &str) -> Vec<Vec<String>> {
     rows
 }
 
-/// pandas' `read_csv`, untouched, gives every column its type (tests/pandas_dtypes.py).
+/// pandas' `read_csv`, untouched, gives every column its type (server/tests/pandas_dtypes.py).
 fn pandas_reads(trials: &[u8], participants: &[u8]) {
     let tmp = tempfile::tempdir().unwrap();
     let (t, p) = (tmp.path().join("trials.csv"), tmp.path().join("participants.csv"));
@@ -66,7 +64,10 @@ async fn round_trip(url: &str) {
     let store = Store::open(url).await.unwrap();
     let package = small_package("csv");
     store.import(&package).await.unwrap();
-    store.set_status("csv", "open").await.unwrap();
+    store
+        .set_status("csv", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
     let a = store
         .join(
             "csv",
@@ -186,14 +187,4 @@ async fn round_trip(url: &str) {
     store.close().await;
 }
 
-#[tokio::test]
-async fn csv_exports_on_sqlite() {
-    let tmp = tempfile::tempdir().unwrap();
-    round_trip(&format!("sqlite://{}/csv.db", tmp.path().display())).await;
-}
-
-#[tokio::test]
-async fn csv_exports_on_postgres() {
-    let pg = TempPostgres::start();
-    round_trip(&pg.url()).await;
-}
+both_backends!(csv_exports_on_sqlite, csv_exports_on_postgres, round_trip);

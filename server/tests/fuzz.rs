@@ -3,30 +3,21 @@
 //! text answers — get a 2xx or a 4xx with a reason, never a 5xx or a panic; CSV given to
 //! `analyze` is read or refused with the line, and what is read gives a report without
 //! NaN. CI runs 256 cases each (seconds); longer:
-//! `PROPTEST_CASES=100000 cargo test --release -p diaphane --test fuzz`.
-
-mod common;
-
-use std::sync::Arc;
+//! `PROPTEST_CASES=100000 cargo test --release -p diaphane-server --test fuzz`.
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
-use common::*;
-use diaphane::http::{AppState, router};
-use diaphane::store::Store;
-use diaphane::worker::{Engine, RenderWorker};
-use diaphane_renderer::fuzzing::{mutate, within};
-use http_body_util::BodyExt;
+use diaphane_server::store::StudyStatus;
+use diaphane_testkit::fuzz::{mutate, within};
+use diaphane_testkit::*;
+
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use serde_json::Value;
-use tower::ServiceExt;
 
-async fn send(state: &Arc<AppState>, req: Request<Body>) -> (StatusCode, String) {
-    let r = router(state.clone()).oneshot(req).await.unwrap();
-    let status = r.status();
-    let body = r.into_body().collect().await.unwrap().to_bytes();
-    (status, String::from_utf8_lossy(&body).into_owned())
+async fn send(app: &TestApp, req: Request<Body>) -> (StatusCode, String) {
+    let r = app.send(req).await;
+    (r.status, r.text())
 }
 
 fn json_post(uri: &str, body: Vec<u8>) -> Request<Body> {
@@ -36,30 +27,20 @@ fn json_post(uri: &str, body: Vec<u8>) -> Request<Body> {
         .unwrap()
 }
 
-#[test]
-fn trial_posts_get_an_answer_never_a_server_error_sqlite() {
-    let tmp = tempfile::tempdir().unwrap();
-    trial_posts(&format!("sqlite://{}/fuzz.db", tmp.path().display()));
-}
-
-#[test]
-fn trial_posts_get_an_answer_never_a_server_error_postgres() {
-    let pg = TempPostgres::start();
-    trial_posts(&pg.url());
-}
+both_backends!(
+    sync: trial_posts_get_an_answer_never_a_server_error_sqlite,
+    trial_posts_get_an_answer_never_a_server_error_postgres,
+    trial_posts
+);
 
 fn trial_posts(url: &str) {
     ensure_models();
     let rt = tokio::runtime::Runtime::new().unwrap();
-    let tmp = tempfile::tempdir().unwrap();
     let (state, token, seeds) = rt.block_on(async {
-        let store = Store::open(url).await.unwrap();
+        let state = TestApp::at(url, 4).await;
         let package = small_package("fuzz");
-        store.import(&package).await.unwrap();
-        store.set_status("fuzz", "open").await.unwrap();
-        let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
-        let worker = RenderWorker::start(models.clone(), tmp.path().join("cache"), 4, Engine::Reference).unwrap();
-        let state = AppState::new(store, models, worker);
+        state.state.store.import(&package).await.unwrap();
+        state.state.store.set_status("fuzz", StudyStatus::Open).await.unwrap();
         let (_, page) = send(&state, Request::get("/s/fuzz").body(Body::empty()).unwrap()).await;
         let at = page.find("data-token=\"").unwrap() + 12;
         let token = page[at..at + 32].to_string();
@@ -140,7 +121,7 @@ proptest! {
         by_model in any::<bool>(),
     ) {
         let input = mutate(CSV.as_bytes(), &choices);
-        let read = within(std::time::Duration::from_secs(10), move || diaphane::analysis::read_csv(input.as_slice(), by_model));
+        let read = within(std::time::Duration::from_secs(10), move || diaphane_study::analysis::read_csv(input.as_slice(), by_model));
         prop_assert!(read.is_some(), "the CSV reader hung");
         match read.unwrap() {
             Ok(data) => {

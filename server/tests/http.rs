@@ -2,47 +2,23 @@
 //! and on Postgres: the whole flow, scoring from ground truth, idempotent trials, bad
 //! input refused with a reason, finished participants kept out, stimuli rendered once.
 
-mod common;
-
-use std::sync::Arc;
-
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
-use common::*;
-use diaphane::http::{AppState, router};
-use diaphane::store::Store;
-use diaphane::worker::{Engine, RenderWorker};
+use diaphane_server::http::router;
+use diaphane_testkit::*;
 use http_body_util::BodyExt;
 use serde_json::{Value, json};
 use tower::ServiceExt;
 
-struct App {
-    state: Arc<AppState>,
-    url: String,
-    _cache: tempfile::TempDir,
-}
+type App = TestApp;
 
 async fn app(url: &str, queue: usize) -> App {
-    ensure_models();
-    let store = Store::open(url).await.unwrap();
-    let cache = tempfile::tempdir().unwrap();
-    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
-    let worker = RenderWorker::start(models.clone(), cache.path().to_path_buf(), queue, Engine::Reference).unwrap();
-    App {
-        state: AppState::new(store, models, worker),
-        url: url.to_string(),
-        _cache: cache,
-    }
+    TestApp::at(url, queue).await
 }
 
 async fn send(app: &App, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
-    let r = router(app.state.clone()).oneshot(req).await.unwrap();
-    let (parts, body) = r.into_parts();
-    (
-        parts.status,
-        parts.headers,
-        body.collect().await.unwrap().to_bytes().to_vec(),
-    )
+    let r = app.send(req).await;
+    (r.status, r.headers, r.bytes)
 }
 
 async fn get(app: &App, uri: &str) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
@@ -73,7 +49,11 @@ async fn participant_flow(app: &App) {
     // A study that is not open is not available.
     let (s, _, _) = get(app, "/s/flow").await;
     assert_eq!(s, StatusCode::NOT_FOUND);
-    app.state.store.set_status("flow", "open").await.unwrap();
+    app.state
+        .store
+        .set_status("flow", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
 
     let (s, _, body) = get(app, "/healthz").await;
     assert_eq!((s, body.as_slice()), (StatusCode::OK, b"ok".as_slice()));
@@ -262,7 +242,11 @@ impl ClonePair for (StatusCode, axum::http::HeaderMap, Vec<u8>) {
 async fn stimuli_render_once(app: &App) {
     let package = small_package("stimuli");
     app.state.store.import(&package).await.unwrap();
-    app.state.store.set_status("stimuli", "open").await.unwrap();
+    app.state
+        .store
+        .set_status("stimuli", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
     let (_, _, page) = get(app, "/s/stimuli").await;
     let token = token_of(&page);
     let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
@@ -348,21 +332,21 @@ async fn a_full_queue_says_busy(url: &str) {
     assert!(busy >= 1, "a queue of one cannot take eight renders at once");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn participant_routes_on_sqlite() {
-    let tmp = tempfile::tempdir().unwrap();
-    let url = format!("sqlite://{}/http.db", tmp.path().display());
-    let app = app(&url, 16).await;
+async fn participant_routes(url: &str) {
+    let app = app(url, 16).await;
     participant_flow(&app).await;
     stimuli_render_once(&app).await;
-    let busy_url = format!("sqlite://{}/busy.db", tmp.path().display());
-    a_full_queue_says_busy(&busy_url).await;
 }
 
+both_backends!(
+    participant_routes_on_sqlite,
+    participant_routes_on_postgres,
+    participant_routes
+);
+
+/// A render queue of one, on SQLite (the queue is the worker's, not the database's).
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn participant_routes_on_postgres() {
-    let pg = TempPostgres::start();
-    let app = app(&pg.url(), 16).await;
-    participant_flow(&app).await;
-    stimuli_render_once(&app).await;
+async fn a_full_render_queue_says_busy() {
+    let tmp = tempfile::tempdir().unwrap();
+    a_full_queue_says_busy(&format!("sqlite://{}/busy.db", tmp.path().display())).await;
 }

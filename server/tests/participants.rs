@@ -1,10 +1,8 @@
 //! Assignment and trials on both backends: race-free joins, abandoned and excluded
 //! cells reused, resuming, trials stored exactly once.
 
-mod common;
-
-use common::*;
-use diaphane::store::{Join, Joined, NewTrial, Store, StoreError, TrialScores};
+use diaphane_server::store::{Join, Joined, NewTrial, Store, StoreError, TrialScores};
+use diaphane_testkit::*;
 
 /// The committed demo package: 4 test models (4 Latin-square rows) × 4 methods.
 fn demo() -> diaphane_generator::StudyPackage {
@@ -17,7 +15,10 @@ async fn open_copy(store: &Store, slug: &str) {
     let mut p = demo();
     p.slug = slug.into();
     store.import(&p).await.unwrap();
-    store.set_status(slug, "open").await.unwrap();
+    store
+        .set_status(slug, diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
 }
 
 fn at(now: i64) -> Join {
@@ -123,9 +124,15 @@ async fn external_ids_resume_and_finished_ones_cannot_restart(store: &Store) {
         store.join("nope", &at(t0)).await,
         Err(StoreError::NotFound(_))
     ));
-    store.set_status(slug, "closed").await.unwrap();
+    store
+        .set_status(slug, diaphane_server::store::StudyStatus::Closed)
+        .await
+        .unwrap();
     assert!(matches!(store.join(slug, &at(t0)).await, Err(StoreError::NotOpen(_))));
-    store.set_status(slug, "open").await.unwrap();
+    store
+        .set_status(slug, diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
 }
 
 fn trial(key: &str, trial_key: &str) -> NewTrial {
@@ -193,14 +200,8 @@ async fn everything(url: &str) {
     store.close().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn assignment_and_trials_on_sqlite() {
-    let tmp = tempfile::tempdir().unwrap();
-    everything(&format!("sqlite://{}/p.db", tmp.path().display())).await;
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn assignment_and_trials_on_postgres() {
-    let pg = TempPostgres::start();
-    everything(&pg.url()).await;
-}
+both_backends!(
+    assignment_and_trials_on_sqlite,
+    assignment_and_trials_on_postgres,
+    everything
+);

@@ -1,9 +1,7 @@
 //! The study store on both backends: migrations, import, export, refusals.
 
-mod common;
-
-use common::*;
-use diaphane::store::{Backend, Store};
+use diaphane_server::store::{Backend, Store};
+use diaphane_testkit::*;
 
 #[test]
 fn migrations_of_both_backends_stay_in_step() {
@@ -34,7 +32,7 @@ async fn round_trip(url: &str, backend: Backend) {
     let list = store.list().await.unwrap();
     assert_eq!(list.len(), 1);
     assert_eq!(list[0].slug, "bunny-check");
-    assert_eq!(list[0].status, "draft");
+    assert_eq!(list[0].status, diaphane_server::store::StudyStatus::Draft);
     assert_eq!(list[0].scenes as usize, package.scenes.len());
     let e = store.export("nope").await.unwrap_err().to_string();
     assert!(e.contains("no study"), "{e}");
@@ -45,17 +43,29 @@ async fn round_trip(url: &str, backend: Backend) {
     again.close().await;
 }
 
+/// The round trip on the backend the URL names.
+async fn import_and_export_round_trip(url: &str) {
+    let backend = if url.starts_with("sqlite:") {
+        Backend::Sqlite
+    } else {
+        Backend::Postgres
+    };
+    round_trip(url, backend).await;
+}
+
+both_backends!(
+    import_and_export_round_trip_on_sqlite,
+    import_and_export_round_trip_on_postgres,
+    import_and_export_round_trip
+);
+
+/// A SQLite file in a folder that does not exist yet: the folder is made.
 #[tokio::test]
-async fn import_and_export_round_trip_on_sqlite() {
+async fn a_sqlite_store_makes_its_folder() {
     let tmp = tempfile::tempdir().unwrap();
     let url = format!("sqlite://{}/sub/studies.db", tmp.path().display());
     round_trip(&url, Backend::Sqlite).await;
-}
-
-#[tokio::test]
-async fn import_and_export_round_trip_on_postgres() {
-    let pg = TempPostgres::start();
-    round_trip(&pg.url(), Backend::Postgres).await;
+    assert!(tmp.path().join("sub/studies.db").exists());
 }
 
 #[tokio::test]
@@ -65,8 +75,8 @@ async fn unsupported_urls_say_what_is_supported() {
 }
 
 /// A depth trial of scene `scene` under idempotency key `key`.
-fn depth_trial(key: &str, scene: &str) -> diaphane::store::NewTrial {
-    diaphane::store::NewTrial {
+fn depth_trial(key: &str, scene: &str) -> diaphane_server::store::NewTrial {
+    diaphane_server::store::NewTrial {
         idempotency_key: key.into(),
         trial_key: format!("depth:{scene}"),
         part: "depth".into(),
@@ -86,11 +96,14 @@ fn depth_trial(key: &str, scene: &str) -> diaphane::store::NewTrial {
 /// started (no trial), in progress, abandoned (not seen within the timeout — the edge
 /// itself still counts as active), finished, excluded.
 async fn activity(url: &str) {
-    use diaphane::store::Join;
+    use diaphane_server::store::Join;
     let store = Store::open(url).await.unwrap();
     let package = small_package("states");
     let id = store.import(&package).await.unwrap();
-    store.set_status("states", "open").await.unwrap();
+    store
+        .set_status("states", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
     let join = |pid: &str| Join {
         external_id: Some(pid.into()),
         now: 1_000,
@@ -99,7 +112,7 @@ async fn activity(url: &str) {
     let a = store.join("states", &join("a")).await.unwrap().participant().clone();
     let b = store.join("states", &join("b")).await.unwrap().participant().clone();
     let c = store.join("states", &join("c")).await.unwrap().participant().clone();
-    let states = |rows: Vec<diaphane::store::ParticipantRow>| -> Vec<(i64, &'static str, i64)> {
+    let states = |rows: Vec<diaphane_server::store::ParticipantRow>| -> Vec<(i64, &'static str, i64)> {
         let mut v: Vec<_> = rows.into_iter().map(|r| (r.id, r.activity, r.answered)).collect();
         v.sort();
         v
@@ -134,7 +147,7 @@ async fn activity(url: &str) {
 
     // Being seen is written at most every LAST_SEEN_RESOLUTION_S (a trial must not cost
     // a second durable write), and then exactly.
-    use diaphane::store::LAST_SEEN_RESOLUTION_S as R;
+    use diaphane_server::store::LAST_SEEN_RESOLUTION_S as R;
     let d = store.join("states", &join("d")).await.unwrap().participant().clone();
     assert_eq!(
         store.participant(&d.token, 1_000 + R - 1).await.unwrap().last_seen,
@@ -149,7 +162,7 @@ async fn activity(url: &str) {
         store.participant(&d.token, 1_000 + R).await.unwrap().last_seen,
         1_000 + R
     );
-    let d_row = |rows: Vec<diaphane::store::ParticipantRow>| rows.into_iter().find(|r| r.id == d.id).unwrap();
+    let d_row = |rows: Vec<diaphane_server::store::ParticipantRow>| rows.into_iter().find(|r| r.id == d.id).unwrap();
     assert_eq!(
         d_row(store.participants_overview(id, 1_000 + R).await.unwrap()).last_seen,
         1_000 + R,
@@ -158,17 +171,7 @@ async fn activity(url: &str) {
     store.close().await;
 }
 
-#[tokio::test]
-async fn participant_states_on_sqlite() {
-    let tmp = tempfile::tempdir().unwrap();
-    activity(&format!("sqlite://{}/states.db", tmp.path().display())).await;
-}
-
-#[tokio::test]
-async fn participant_states_on_postgres() {
-    let pg = TempPostgres::start();
-    activity(&pg.url()).await;
-}
+both_backends!(participant_states_on_sqlite, participant_states_on_postgres, activity);
 
 /// Packages are kept parsed per study id; a slug deleted and imported again is a new id
 /// (ids are never reused), so it reads the new package, never the kept old one.
@@ -190,24 +193,7 @@ async fn reimported_slug_reads_its_new_package(url: &str) {
     store.close().await;
 }
 
-/// A store test on SQLite (a file in a temp dir) and on a throwaway Postgres cluster.
-macro_rules! on_both_backends {
-    ($on_sqlite:ident, $on_postgres:ident, $test:ident) => {
-        #[tokio::test]
-        async fn $on_sqlite() {
-            let dir = tempfile::tempdir().unwrap();
-            $test(&format!("sqlite://{}", dir.path().join("store.db").display())).await;
-        }
-
-        #[tokio::test]
-        async fn $on_postgres() {
-            let pg = TempPostgres::start();
-            $test(&pg.url()).await;
-        }
-    };
-}
-
-on_both_backends!(
+both_backends!(
     reimported_slug_reads_its_new_package_on_sqlite,
     reimported_slug_reads_its_new_package_on_postgres,
     reimported_slug_reads_its_new_package
@@ -216,10 +202,13 @@ on_both_backends!(
 /// The trial path's one statement stores only for a participant who may post, and only
 /// a new trial; the identity it needs is kept by token across state changes.
 async fn guarded_insert(url: &str) {
-    use diaphane::store::Join;
+    use diaphane_server::store::Join;
     let store = Store::open(url).await.unwrap();
     store.import(&small_package("guarded")).await.unwrap();
-    store.set_status("guarded", "open").await.unwrap();
+    store
+        .set_status("guarded", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
     let p = store
         .join(
             "guarded",
@@ -288,4 +277,4 @@ async fn guarded_insert(url: &str) {
     store.close().await;
 }
 
-on_both_backends!(guarded_insert_on_sqlite, guarded_insert_on_postgres, guarded_insert);
+both_backends!(guarded_insert_on_sqlite, guarded_insert_on_postgres, guarded_insert);

@@ -2,13 +2,12 @@
 //! scene beyond the server's limits is refused with the reason, and a worker thread
 //! that dies is started again by the next request.
 
-mod common;
-
 use std::sync::Arc;
 
-use common::*;
-use diaphane::worker::{Engine, RenderWorker, StimulusError};
+use diaphane_renderer::EngineChoice as Engine;
 use diaphane_renderer::{ModelRoot, Scene, SceneSpec};
+use diaphane_server::worker::{RenderWorker, StimulusError};
+use diaphane_testkit::*;
 
 fn spec(json: &str) -> SceneSpec {
     SceneSpec::from_json(json).unwrap()

@@ -72,11 +72,41 @@ impl Catalogue {
                 });
             };
             let text = recipe.generate(dir, entry)?;
-            let tmp = path.with_extension(format!("obj.tmp{}", std::process::id()));
-            std::fs::write(&tmp, text).map_err(|e| RenderError::io(&tmp, e))?;
-            std::fs::rename(&tmp, &path).map_err(|e| RenderError::io(&path, e))?;
+            crate::files::write_atomically(&path, text.as_bytes())?;
         }
         Ok(())
+    }
+
+    /// Regenerates the models that have a recipe: the missing ones (or, with `all`,
+    /// every one, committed models included), written whole or not at all; with
+    /// `check`, nothing is written and each is compared with the file on disk. One
+    /// outcome per model considered.
+    pub fn build(&self, dir: &Path, all: bool, check: bool) -> Result<Vec<(PathBuf, Built)>> {
+        let mut out = Vec::new();
+        for entry in &self.models {
+            let Some(recipe) = &entry.recipe else { continue };
+            let path = entry.path(dir);
+            let wanted = all || check || !entry.committed;
+            if !wanted || (!all && !check && path.exists()) {
+                continue;
+            }
+            if check && !entry.committed && !path.exists() {
+                out.push((path, Built::NotGenerated));
+                continue;
+            }
+            let text = recipe.generate(dir, entry)?;
+            if check {
+                let same = std::fs::read_to_string(&path).is_ok_and(|on_disk| on_disk == text);
+                out.push((path, if same { Built::Identical } else { Built::Differs }));
+                continue;
+            }
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent).map_err(|e| RenderError::io(parent, e))?;
+            }
+            crate::files::write_atomically(&path, text.as_bytes())?;
+            out.push((path, Built::Generated(text.len())));
+        }
+        Ok(out)
     }
 
     /// Reads and checks a catalogue: every path stays inside the catalogue's directory
@@ -117,7 +147,7 @@ fn inside(p: &str) -> bool {
 }
 
 impl Recipe {
-    fn check(&self) -> std::result::Result<(), String> {
+    fn check(&self) -> std::result::Result<(), super::OutOfRange> {
         self.to_molecule_recipe().check()
     }
 
@@ -135,9 +165,9 @@ impl Recipe {
 
     /// Generates the OBJ text of this recipe; `dir` is the catalogue's directory.
     pub fn generate(&self, dir: &Path, entry: &CatalogueEntry) -> Result<String> {
-        self.check().map_err(|message| RenderError::Config {
+        self.check().map_err(|e| RenderError::Config {
             file: dir.join("catalogue.json"),
-            message,
+            message: e.to_string(),
         })?;
         let pdb_path = dir.join(&self.pdb);
         let text = std::fs::read_to_string(&pdb_path).map_err(|e| RenderError::io(&pdb_path, e))?;
@@ -218,4 +248,17 @@ mod tests {
         ));
         assert!(Catalogue::load(&path).is_ok());
     }
+}
+
+/// What [`Catalogue::build`] did with a model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Built {
+    /// Written, this many bytes.
+    Generated(usize),
+    /// `check`: regenerated and the same as the file.
+    Identical,
+    /// `check`: regenerated and not the same as the file.
+    Differs,
+    /// `check`: a model generated at build time that is not there yet.
+    NotGenerated,
 }

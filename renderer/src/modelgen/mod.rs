@@ -11,7 +11,7 @@ mod tube;
 use std::fmt::Write as _;
 use std::path::Path;
 
-pub use catalogue::{Catalogue, CatalogueEntry, Recipe};
+pub use catalogue::{Built, Catalogue, CatalogueEntry, Recipe};
 pub use pdb::{Atom, ca_traces, parse_pdb};
 pub use surface::{SurfaceParams, TriMesh, gaussian_surface};
 pub use tube::tube;
@@ -38,23 +38,49 @@ impl Default for MoleculeRecipe {
     }
 }
 
+/// A molecule recipe's parameter outside the range that keeps generation finite and the
+/// grid in memory.
+#[derive(Debug, thiserror::Error)]
+#[error("{name} must be in {range}, got {value}")]
+pub struct OutOfRange {
+    pub name: &'static str,
+    pub range: &'static str,
+    pub value: f64,
+}
+
 impl MoleculeRecipe {
     /// Ranges that keep generation finite and the grid in memory.
-    pub fn check(&self) -> std::result::Result<(), String> {
+    pub fn check(&self) -> std::result::Result<(), OutOfRange> {
         let p = &self.surface;
         if !(p.spacing >= 0.05 && p.spacing <= 10.0) {
-            return Err(format!("spacing must be in [0.05, 10] Å, got {}", p.spacing));
+            return Err(OutOfRange {
+                name: "spacing",
+                range: "[0.05, 10] Å",
+                value: p.spacing,
+            });
         }
         if !(p.blobbiness < 0.0 && p.blobbiness >= -20.0) {
-            return Err(format!("blobbiness must be in [-20, 0), got {}", p.blobbiness));
+            return Err(OutOfRange {
+                name: "blobbiness",
+                range: "[-20, 0)",
+                value: p.blobbiness,
+            });
         }
         if !(p.radius_offset >= 0.0 && p.radius_offset <= 10.0) {
-            return Err(format!("radius_offset must be in [0, 10] Å, got {}", p.radius_offset));
+            return Err(OutOfRange {
+                name: "radius_offset",
+                range: "[0, 10] Å",
+                value: p.radius_offset,
+            });
         }
         if let Some(r) = self.backbone_radius
             && !(r > 0.0 && r <= 5.0)
         {
-            return Err(format!("backbone_radius must be in (0, 5] Å, got {r}"));
+            return Err(OutOfRange {
+                name: "backbone_radius",
+                range: "(0, 5] Å",
+                value: r,
+            });
         }
         Ok(())
     }
@@ -62,9 +88,9 @@ impl MoleculeRecipe {
 
 /// Builds the meshes of a molecule: its surface, then (if asked) its backbone.
 pub fn molecule(pdb_text: &str, file: &Path, recipe: &MoleculeRecipe) -> Result<Vec<(String, TriMesh)>> {
-    recipe.check().map_err(|message| RenderError::Config {
+    recipe.check().map_err(|e| RenderError::Config {
         file: file.to_path_buf(),
-        message,
+        message: e.to_string(),
     })?;
     let atoms = parse_pdb(pdb_text, file)?;
     let centres: Vec<[f64; 3]> = atoms.iter().map(|a| a.position).collect();

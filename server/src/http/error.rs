@@ -49,9 +49,26 @@ impl From<StoreError> for ApiError {
             StoreError::Finished(m) => ApiError::Gone(m),
             StoreError::Invalid(m) => ApiError::Invalid(m),
             StoreError::Conflict(m) => ApiError::Conflict(m),
+            e @ StoreError::AlreadyExists(_) => ApiError::Conflict(e.to_string()),
+            e @ StoreError::Package(_) => ApiError::Invalid(e.to_string()),
             // Every connection busy for the pool's whole timeout: overloaded, not broken.
             StoreError::Database(sqlx::Error::PoolTimedOut) => ApiError::Busy(5),
-            e @ (StoreError::Corrupt(_) | StoreError::Database(_)) => ApiError::Internal(e.to_string()),
+            e @ (StoreError::Corrupt(_)
+            | StoreError::Database(_)
+            | StoreError::Config(_)
+            | StoreError::Open { .. }
+            | StoreError::Migrate(_)) => ApiError::Internal(e.to_string()),
+        }
+    }
+}
+
+impl From<crate::package::PackageError> for ApiError {
+    fn from(e: crate::package::PackageError) -> Self {
+        use crate::package::PackageError as P;
+        match e {
+            // The server's own files or renderer.
+            e @ (P::Io { .. } | P::Write(_) | P::Render { .. }) => ApiError::Internal(e.to_string()),
+            e => ApiError::Invalid(e.to_string()),
         }
     }
 }

@@ -15,7 +15,6 @@ use diaphane_renderer::ModelRoot;
 
 pub use error::ApiError;
 
-use crate::plan::PlannedTrial;
 use crate::store::Store;
 use crate::worker::RenderWorker;
 
@@ -25,12 +24,7 @@ pub const MAX_IN_FLIGHT: usize = 1024;
 /// Largest request body (a trial is a few hundred bytes).
 pub const MAX_BODY_BYTES: usize = 64 * 1024;
 
-/// A planned trial with the content hash of its stimulus.
-#[derive(Clone, Debug)]
-pub struct Planned {
-    pub trial: PlannedTrial,
-    pub hash: String,
-}
+pub use diaphane_study::plan::Planned;
 
 /// The value of the cookie `name` in a request.
 pub fn cookie(headers: &axum::http::HeaderMap, name: &str) -> Option<String> {
@@ -275,7 +269,7 @@ async fn security_headers(mut r: axum::response::Response) -> axum::response::Re
 
 /// Serves until SIGTERM or ctrl-c, then stops accepting and lets requests in flight
 /// finish.
-pub async fn serve(addr: SocketAddr, state: Arc<AppState>) -> anyhow::Result<()> {
+pub async fn serve(addr: SocketAddr, state: Arc<AppState>) -> std::io::Result<()> {
     let listener = tokio::net::TcpListener::bind(addr).await?;
     tracing::info!("serving on http://{}", listener.local_addr()?);
     // With the peer's address, for the login limiter.

@@ -9,14 +9,14 @@ use axum::Json;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
-use diaphane_generator::Side;
-use diaphane_renderer::Scene;
+use diaphane_study::Part;
+use diaphane_study::scoring::{self, TrialResponse};
 use serde::{Deserialize, Serialize};
 
 use super::{ApiError, AppState, Planned, cookie};
-use crate::plan::{Answer, Part, plan};
-use crate::scoring;
-use crate::store::{Join, NewTrial, Participant, ParticipantState, Study, TrialScores, unix_now};
+use crate::store::{
+    Join, NewTrial, Participant, ParticipantState, Study, check_idempotency_key, check_time_ms, unix_now,
+};
 
 type ApiResult<T> = Result<T, ApiError>;
 
@@ -180,22 +180,10 @@ async fn plan_of_cell(
     let package = package.clone();
     let models = state.models.clone();
     let (row, method) = (row as usize, method as usize);
-    let planned = tokio::task::spawn_blocking(move || -> Result<Vec<Planned>, String> {
-        plan(&package, row, method)?
-            .into_iter()
-            .map(|t| {
-                let scene =
-                    Scene::resolve(t.spec.clone(), &models).map_err(|e| format!("scene {}: {e}", t.scene_id))?;
-                Ok(Planned {
-                    hash: scene.content_hash,
-                    trial: t,
-                })
-            })
-            .collect()
-    })
-    .await
-    .map_err(|e| ApiError::Internal(e.to_string()))?
-    .map_err(ApiError::Internal)?;
+    let planned = tokio::task::spawn_blocking(move || diaphane_study::plan::stimuli(&package, row, method, &models))
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))?
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
     let mut seen = std::collections::BTreeSet::new();
     for t in &planned {
         if seen.insert(t.hash.clone()) {
@@ -256,7 +244,7 @@ pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<Stri
         },
         state: p.state.as_str(),
         consented: p.consented,
-        registered: p.age.is_some() && p.gender.is_some(),
+        registered: p.registered(),
         trials: planned
             .iter()
             .map(|t| TrialView {
@@ -285,18 +273,6 @@ fn started(p: &Participant) -> ApiResult<()> {
     match p.state {
         ParticipantState::Started => Ok(()),
         _ => Err(ApiError::Gone("this participation has ended".into())),
-    }
-}
-
-/// Trials come after consent and registration.
-fn registered(p: &Participant) -> ApiResult<()> {
-    started(p)?;
-    if p.consented && p.age.is_some() && p.gender.is_some() {
-        Ok(())
-    } else {
-        Err(ApiError::Conflict(
-            "consent and registration come before the trials".into(),
-        ))
     }
 }
 
@@ -329,7 +305,7 @@ pub async fn register(
     Ok(StatusCode::NO_CONTENT)
 }
 
-/// What the participant did in one trial.
+/// What the participant did in one trial, as the page posts it.
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrialPost {
@@ -340,24 +316,14 @@ pub struct TrialPost {
     response: TrialResponse,
 }
 
-#[derive(Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct TrialResponse {
-    /// Shape: the unit normal the gauge was set to (view space, +z towards the viewer).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    normal: Option<[f64; 3]>,
-    /// Depth: which label the participant chose as closer.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    choice: Option<Side>,
-    /// Text: what the participant typed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    text: Option<String>,
-    /// Browser timestamps (ms since the page's time origin) of the stimulus being painted
-    /// and of the answer, for the record.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    shown_at: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    answered_at: Option<f64>,
+impl TrialPost {
+    /// What a post must be, whoever sent it: the store's own rules for the key and the
+    /// time (the same ones its inserts check).
+    fn validate(&self) -> ApiResult<()> {
+        check_idempotency_key(&self.idempotency_key)?;
+        check_time_ms(self.time_ms)?;
+        Ok(())
+    }
 }
 
 #[derive(Serialize)]
@@ -366,11 +332,6 @@ pub struct TrialAck {
     /// False when this post repeated one already stored.
     stored: bool,
 }
-
-/// Longest text answer kept.
-pub const MAX_TEXT: usize = 256;
-/// Longest time a trial may take (a day): beyond it the measurement is broken.
-pub const MAX_TIME_MS: f64 = 86_400_000.0;
 
 pub async fn post_trial(
     State(state): State<Arc<AppState>>,
@@ -387,19 +348,7 @@ pub async fn post_trial(
     let now = unix_now();
     let me = state.store.identity(&token, now).await?;
     let package = state.store.package_of(me.study_id).await?;
-    // Positive: a completion time is summarised on the log scale, and no one answers
-    // in no time at all.
-    if !(t.time_ms > 0.0 && t.time_ms <= MAX_TIME_MS) {
-        return Err(ApiError::Invalid(format!(
-            "time_ms must be a finite number of milliseconds in (0, {MAX_TIME_MS}], got {}",
-            t.time_ms
-        )));
-    }
-    for v in [t.response.shown_at, t.response.answered_at].into_iter().flatten() {
-        if !v.is_finite() {
-            return Err(ApiError::Invalid("browser timestamps must be finite".into()));
-        }
-    }
+    t.validate()?;
     let planned = plan_of_cell(&state, me.study_id, &package, me.row, me.method).await?;
     let Some(pt) = planned.iter().find(|x| x.trial.key == t.trial_key) else {
         return Err(ApiError::Invalid(format!(
@@ -407,48 +356,7 @@ pub async fn post_trial(
             t.trial_key
         )));
     };
-    let r = &t.response;
-    let scores = match (&pt.trial.answer, r.normal, r.choice, &r.text) {
-        (Answer::Normal(truth), Some(n), None, None) => {
-            let n = scoring::check_user_normal(n).map_err(|e| ApiError::Invalid(e.0))?;
-            let s = scoring::score_shape(*truth, n);
-            TrialScores {
-                angle_error_deg: Some(s.angle_error_deg),
-                tilt_error_deg: s.tilt_error_deg,
-                slant_error_deg: Some(s.slant_error_deg),
-                ..TrialScores::default()
-            }
-        }
-        (Answer::Closer(closer), None, Some(choice), None) => TrialScores {
-            depth_error: Some(i64::from(scoring::depth_error(
-                choice == Side::Left,
-                *closer == Side::Left,
-            ))),
-            ..TrialScores::default()
-        },
-        (Answer::Text(label), None, None, Some(typed)) => {
-            if typed.chars().count() > MAX_TEXT {
-                return Err(ApiError::Invalid(format!(
-                    "the text answer is longer than {MAX_TEXT} characters"
-                )));
-            }
-            TrialScores {
-                text_error: Some(i64::from(scoring::text_error(typed, label))),
-                ..TrialScores::default()
-            }
-        }
-        _ => {
-            return Err(ApiError::Invalid(format!(
-                "a {} trial is answered with exactly {}",
-                pt.trial.part.as_str(),
-                match pt.trial.part {
-                    Part::Shape => "`normal`",
-                    Part::Depth => "`choice` (left or right)",
-                    Part::Text => "`text`",
-                }
-            )));
-        }
-    };
+    let scores = scoring::score(&pt.trial.answer, &t.response).map_err(|e| ApiError::Invalid(e.to_string()))?;
     let new = NewTrial {
         idempotency_key: t.idempotency_key.clone(),
         trial_key: t.trial_key.clone(),
@@ -476,7 +384,7 @@ pub async fn post_trial(
     // Nothing stored: the participant may not post (yet, or any more), or this trial
     // was stored before.
     let p = state.store.participant(&token, now).await?;
-    registered(&p)?;
+    p.may_post()?;
     let stored = state.store.record_trial(p.id, &new).await?;
     Ok(Json(TrialAck {
         trial_key: stored.trial_key,
@@ -491,7 +399,7 @@ pub async fn finish(State(state): State<Arc<AppState>>, Path(token): Path<String
     if p.state == ParticipantState::Finished {
         return Ok(Json(done_view(&study)));
     }
-    registered(&p)?;
+    p.may_post()?;
     let planned = plan_of(&state, &p, &study).await?;
     let answered: std::collections::BTreeSet<String> = state.store.answered(p.id).await?.into_iter().collect();
     let missing = planned.iter().filter(|t| !answered.contains(&t.trial.key)).count();

@@ -14,22 +14,23 @@ use std::path::Path;
 use std::time::Duration;
 
 mod accounts;
+mod export;
+#[macro_use]
 mod participants;
 mod studies;
 mod trials;
 
 pub use accounts::{Experimenter, Role, Session, normalise_email};
 pub use participants::{Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, Participant, ParticipantRow, ParticipantState};
-pub use studies::{Study, StudySettings};
-pub use trials::{NewTrial, StoredTrial, TrialScores};
+pub use studies::{Study, StudySettings, StudyStatus};
+pub use trials::{MAX_TIME_MS, NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
 
-use anyhow::{Context, Result, bail};
 use diaphane_generator::StudyPackage;
 use sqlx::any::{AnyConnectOptions, AnyPoolOptions};
 use sqlx::{AnyPool, Executor, Row};
 
-/// What the store refuses or fails at, for callers that answer differently to each
-/// (the HTTP handlers: 404, 409, 410, 422, 500).
+/// What the store refuses or fails at, one variant per answer a caller gives (the HTTP
+/// handlers: 404, 409, 410, 422, 500; the CLI: its message).
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("{0}")]
@@ -43,12 +44,32 @@ pub enum StoreError {
     Invalid(String),
     #[error("{0}")]
     Conflict(String),
+    /// A study with this slug exists: nothing was imported.
+    #[error("a study with the slug {0:?} exists already; change `slug` in the package (nothing was imported)")]
+    AlreadyExists(String),
+    /// A package that cannot become a study (or a stored one that no longer parses).
+    #[error("{0}")]
+    Package(#[from] diaphane_generator::GenerateError),
+    /// A database URL that names no backend, or a SQLite file that cannot be made.
+    #[error("{0}")]
+    Config(String),
+    /// The database could not be reached or migrated.
+    #[error("opening the database {url}: {source}")]
+    Open {
+        url: String,
+        #[source]
+        source: sqlx::Error,
+    },
+    #[error("applying migrations: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
     /// A row that cannot be what the schema allows: a bug, not input.
     #[error("the database holds an unexpected value: {0}")]
     Corrupt(String),
     #[error("database: {0}")]
     Database(#[from] sqlx::Error),
 }
+
+pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
 /// Where `diaphane` keeps its data unless `--database` or `DATABASE_URL` says
 /// otherwise.
@@ -70,12 +91,22 @@ pub struct Store {
     identities: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<String, Identity>>>,
 }
 
+/// What the store holds under a package's slug ([`Store::holds`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Holds {
+    Absent,
+    /// This very package.
+    Same,
+    /// Another package.
+    Different,
+}
+
 /// A study as listed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StudySummary {
     pub slug: String,
     pub title: String,
-    pub status: String,
+    pub status: StudyStatus,
     pub scenes: i64,
     pub created_at: String,
 }
@@ -89,13 +120,18 @@ impl Store {
         } else if url.starts_with("postgres:") || url.starts_with("postgresql:") {
             Backend::Postgres
         } else {
-            bail!("unsupported database URL {url:?}: use sqlite://FILE or postgres://…");
+            return Err(StoreError::Config(format!(
+                "unsupported database URL {url:?}: use sqlite://FILE or postgres://…"
+            )));
         };
         let url = match backend {
             Backend::Sqlite => sqlite_url(url)?,
             Backend::Postgres => url.to_string(),
         };
-        let options: AnyConnectOptions = url.parse().with_context(|| format!("database URL {url:?}"))?;
+        let options: AnyConnectOptions = url.parse().map_err(|e| StoreError::Open {
+            url: redact(&url),
+            source: e,
+        })?;
         let mut pool_options = AnyPoolOptions::new()
             .max_connections(if backend == Backend::Sqlite { 8 } else { 16 })
             .acquire_timeout(Duration::from_secs(30));
@@ -110,26 +146,21 @@ impl Store {
                 })
             });
         }
-        let pool = pool_options
-            .connect_with(options)
-            .await
-            .with_context(|| format!("opening the database {}", redact(&url)))?;
+        let pool = pool_options.connect_with(options).await.map_err(|e| StoreError::Open {
+            url: redact(&url),
+            source: e,
+        })?;
         let migrator = match backend {
             Backend::Sqlite => sqlx::migrate!("../migrations/sqlite"),
             Backend::Postgres => sqlx::migrate!("../migrations/postgres"),
         };
-        migrator.run(&pool).await.context("applying migrations")?;
+        migrator.run(&pool).await?;
         Ok(Store {
             pool,
             backend,
             packages: Default::default(),
             identities: Default::default(),
         })
-    }
-
-    /// The pool, for the crate's streaming readers (`export`).
-    pub(crate) fn pool(&self) -> &AnyPool {
-        &self.pool
     }
 
     pub fn backend(&self) -> Backend {
@@ -157,7 +188,7 @@ impl Store {
             s.methods.clear();
             s.normal_map = None;
         }
-        let text = String::from_utf8(package.to_json_bytes()).expect("JSON is UTF-8");
+        let text = String::from_utf8_lossy(&package.to_json_bytes()).into_owned();
         let hash = blake3::hash(text.as_bytes()).to_hex().to_string();
         // SQLite: take the write lock first, so that a concurrent import waits (busy
         // timeout) instead of failing when its read snapshot goes stale.
@@ -170,12 +201,11 @@ impl Store {
             .fetch_optional(&mut *tx)
             .await?;
         if exists.is_some() {
-            bail!(
-                "a study with the slug {:?} exists already; change `slug` in the package (nothing was imported)",
-                package.slug
-            );
+            return Err(StoreError::AlreadyExists(package.slug.clone()));
         }
-        let rows = crate::plan::latin_rows(&package).map_err(|e| anyhow::anyhow!(e))?.len();
+        let rows = diaphane_study::plan::latin_rows(&package)
+            .map_err(|e| StoreError::Invalid(e.to_string()))?
+            .len();
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO studies (slug, title, package, package_blake3, design_rows, design_methods, consent_text, \
              completion_code, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id",
@@ -193,11 +223,8 @@ impl Store {
         .await
         .map_err(|e| match &e {
             // Postgres: a concurrent import of the same slug won the race.
-            sqlx::Error::Database(d) if d.is_unique_violation() => anyhow::anyhow!(
-                "a study with the slug {:?} exists already; change `slug` in the package (nothing was imported)",
-                package.slug
-            ),
-            _ => anyhow::Error::from(e).context("inserting the study"),
+            sqlx::Error::Database(d) if d.is_unique_violation() => StoreError::AlreadyExists(package.slug.clone()),
+            _ => StoreError::Database(e),
         })?;
         for (position, s) in package.scenes.iter().enumerate() {
             sqlx::query(
@@ -213,22 +240,41 @@ impl Store {
             })
             .bind(i64::from(s.practice))
             .bind(&s.model_name)
-            .bind(serde_json::to_string(&s.spec)?)
-            .bind(serde_json::to_string(&s.truth)?)
+            .bind(json(&s.spec)?)
+            .bind(json(&s.truth)?)
             .execute(&mut *tx)
-            .await
-            .with_context(|| format!("inserting scene {}", s.id))?;
+            .await?;
         }
         if let Some(owner) = owner {
             sqlx::query("INSERT INTO study_members (study_id, experimenter_id, role) VALUES ($1, $2, 'owner')")
                 .bind(id)
                 .bind(owner)
                 .execute(&mut *tx)
-                .await
-                .context("making the creator the study's owner")?;
+                .await?;
         }
         tx.commit().await?;
         Ok(id)
+    }
+
+    /// Whether a study with the package's slug exists, and holds this very package
+    /// (image paths aside, which are not stored): what `study import --skip-existing`
+    /// (and so `make run`, on every start) decides by.
+    pub async fn holds(&self, package: &StudyPackage) -> Result<Holds> {
+        let existing = match self.export(&package.slug).await {
+            Ok(p) => p,
+            Err(StoreError::NotFound(_)) => return Ok(Holds::Absent),
+            Err(e) => return Err(e),
+        };
+        let mut incoming = package.clone();
+        for s in &mut incoming.scenes {
+            s.methods.clear();
+            s.normal_map = None;
+        }
+        Ok(if existing.to_json_bytes() == incoming.to_json_bytes() {
+            Holds::Same
+        } else {
+            Holds::Different
+        })
     }
 
     /// The study's package as stored (canonical `study.json` bytes).
@@ -238,23 +284,20 @@ impl Store {
             .fetch_optional(&self.pool)
             .await?;
         let Some(text) = text else {
-            bail!("no study with the slug {slug:?} (see `diaphane study list`)");
+            return Err(no_study(slug));
         };
         Ok(StudyPackage::from_json(&text)?)
     }
 
-    /// Opens or closes a study for participants (`draft`, `open`, `closed`).
-    pub async fn set_status(&self, slug: &str, status: &str) -> Result<()> {
-        if !["draft", "open", "closed"].contains(&status) {
-            bail!("a study's status is draft, open or closed, not {status:?}");
-        }
+    /// Opens or closes a study for participants.
+    pub async fn set_status(&self, slug: &str, status: StudyStatus) -> Result<()> {
         let done = sqlx::query("UPDATE studies SET status = $1 WHERE slug = $2")
-            .bind(status)
+            .bind(status.as_str())
             .bind(slug)
             .execute(&self.pool)
             .await?;
         if done.rows_affected() == 0 {
-            bail!("no study with the slug {slug:?} (see `diaphane study list`)");
+            return Err(no_study(slug));
         }
         Ok(())
     }
@@ -271,11 +314,21 @@ impl Store {
     }
 }
 
-fn study_summary(r: &sqlx::any::AnyRow) -> Result<StudySummary, StoreError> {
+/// The error of a slug that names no study.
+pub(crate) fn no_study(slug: &str) -> StoreError {
+    StoreError::NotFound(format!("no study with the slug {slug:?} (see `diaphane study list`)"))
+}
+
+/// A value as the JSON text a column stores.
+fn json(v: &impl serde::Serialize) -> Result<String> {
+    serde_json::to_string(v).map_err(|e| StoreError::Corrupt(format!("a value does not serialise: {e}")))
+}
+
+pub(crate) fn study_summary(r: &sqlx::any::AnyRow) -> Result<StudySummary, StoreError> {
     Ok(StudySummary {
         slug: r.try_get("slug")?,
         title: r.try_get("title")?,
-        status: r.try_get("status")?,
+        status: StudyStatus::from_column(&r.try_get::<String, _>("status")?)?,
         created_at: r.try_get("created_at")?,
         scenes: r.try_get("scenes")?,
     })
@@ -319,12 +372,14 @@ fn sqlite_url(url: &str) -> Result<String> {
     let rest = url.trim_start_matches("sqlite://").trim_start_matches("sqlite:");
     let (path, query) = rest.split_once('?').unwrap_or((rest, ""));
     if path.is_empty() || path == ":memory:" {
-        bail!("use a file for the SQLite database (sqlite://data/diaphane.db), not {url:?}");
+        return Err(StoreError::Config(format!(
+            "use a file for the SQLite database (sqlite://data/diaphane.db), not {url:?}"
+        )));
     }
     if let Some(dir) = Path::new(path).parent()
         && !dir.as_os_str().is_empty()
     {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| StoreError::Config(format!("creating {}: {e}", dir.display())))?;
     }
     let mut q: Vec<&str> = query
         .split('&')
@@ -335,7 +390,7 @@ fn sqlite_url(url: &str) -> Result<String> {
 }
 
 /// The URL without its password, for error messages.
-pub(crate) fn redact(url: &str) -> String {
+pub fn redact(url: &str) -> String {
     match (url.find("://"), url.rfind('@')) {
         (Some(s), Some(at)) if at > s => {
             let creds = &url[s + 3..at];

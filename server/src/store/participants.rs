@@ -48,6 +48,36 @@ pub struct Participant {
     pub last_seen: i64,
 }
 
+impl Participant {
+    /// Age and gender given.
+    pub fn registered(&self) -> bool {
+        self.age.is_some() && self.gender.is_some()
+    }
+
+    /// Whether the participant may post trials (and finish): a session that is still
+    /// started, with consent and registration done. The one rule; the guarded insert's
+    /// SQL ([`may_post_sql!`]) states the same for a row.
+    pub fn may_post(&self) -> Result<(), StoreError> {
+        if self.state != ParticipantState::Started {
+            return Err(StoreError::Finished("this participation has ended".into()));
+        }
+        if !(self.consented && self.registered()) {
+            return Err(StoreError::Conflict(
+                "consent and registration come before the trials".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// [`Participant::may_post`] as a condition on a `participants` row (a macro so that
+/// the statement stays `&'static str`).
+macro_rules! may_post_sql {
+    () => {
+        "state = 'started' AND consented = 1 AND age IS NOT NULL AND gender IS NOT NULL"
+    };
+}
+
 /// The columns [`participant`] reads; a macro so that queries stay `&'static str`
 /// (sqlx refuses SQL built at run time unless it is audited).
 macro_rules! participant_columns {
@@ -167,8 +197,8 @@ impl Store {
             return Err(StoreError::NotFound(format!("no study {slug:?}")));
         };
         let study_id: i64 = study.try_get("id")?;
-        let status: String = study.try_get("status")?;
-        if status != "open" {
+        let status = super::StudyStatus::from_column(&study.try_get::<String, _>("status")?)?;
+        if status != super::StudyStatus::Open {
             return Err(StoreError::NotOpen(format!("the study {slug:?} is {status}, not open")));
         }
         let rows: i64 = study.try_get("design_rows")?;

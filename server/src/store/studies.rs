@@ -8,13 +8,50 @@ use sqlx::Row;
 
 use super::{Store, StoreError, now_rfc3339};
 
+/// Where a study is in its life: created (from a package or the dashboard), open to
+/// participants, closed to new ones.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StudyStatus {
+    Draft,
+    Open,
+    Closed,
+}
+
+impl StudyStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StudyStatus::Draft => "draft",
+            StudyStatus::Open => "open",
+            StudyStatus::Closed => "closed",
+        }
+    }
+
+    /// A status as a person writes it (a form, the command line).
+    pub fn parse(s: &str) -> Option<StudyStatus> {
+        [StudyStatus::Draft, StudyStatus::Open, StudyStatus::Closed]
+            .into_iter()
+            .find(|x| x.as_str() == s)
+    }
+
+    /// A status as the `studies.status` column holds it.
+    pub(crate) fn from_column(s: &str) -> Result<StudyStatus, StoreError> {
+        StudyStatus::parse(s).ok_or_else(|| StoreError::Corrupt(format!("study status {s:?}")))
+    }
+}
+
+impl std::fmt::Display for StudyStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// An imported study with its package.
 #[derive(Clone, Debug)]
 pub struct Study {
     pub id: i64,
     pub slug: String,
     pub title: String,
-    pub status: String,
+    pub status: StudyStatus,
     pub consent_text: String,
     pub completion_code: String,
     pub redirect_url: Option<String>,
@@ -35,7 +72,7 @@ impl Study {
             id,
             slug: r.try_get(col("slug").as_str())?,
             title: r.try_get(col("title").as_str())?,
-            status: r.try_get(col("status").as_str())?,
+            status: StudyStatus::from_column(&r.try_get::<String, _>(col("status").as_str())?)?,
             consent_text: r.try_get(col("consent_text").as_str())?,
             completion_code: r.try_get(col("completion_code").as_str())?,
             redirect_url: r.try_get(col("redirect_url").as_str())?,
@@ -202,12 +239,12 @@ impl Store {
             .bind(study_id)
             .fetch_optional(&mut *tx)
             .await?;
-        let status = status.ok_or_else(|| StoreError::NotFound("no such study".into()))?;
+        let status = StudyStatus::from_column(&status.ok_or_else(|| StoreError::NotFound("no such study".into()))?)?;
         let joined: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE study_id = $1")
             .bind(study_id)
             .fetch_one(&mut *tx)
             .await?;
-        if status != "draft" || joined > 0 {
+        if status != StudyStatus::Draft || joined > 0 {
             return Err(StoreError::Conflict(format!(
                 "only a draft study that nobody has joined can be deleted (this one is {status}, with {joined} participants)"
             )));

@@ -4,15 +4,34 @@ use sqlx::Row;
 
 use super::{Store, StoreError, now_rfc3339};
 
-/// The scores the server computed from ground truth (`crate::scoring`); a field is
-/// `None` where it does not apply to the trial's part.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct TrialScores {
-    pub angle_error_deg: Option<f64>,
-    pub tilt_error_deg: Option<f64>,
-    pub slant_error_deg: Option<f64>,
-    pub depth_error: Option<i64>,
-    pub text_error: Option<i64>,
+/// The scores the server computed from ground truth (`diaphane_study::scoring::score`).
+pub use diaphane_study::scoring::TrialScores;
+
+/// Longest time a trial may take (a day): beyond it the measurement is broken.
+pub const MAX_TIME_MS: f64 = 86_400_000.0;
+
+/// A trial's time: positive (a completion time is summarised on the log scale, and no
+/// one answers in no time at all) and at most [`MAX_TIME_MS`]. The one rule, for the
+/// HTTP handler and the store alike.
+pub fn check_time_ms(time_ms: f64) -> Result<(), StoreError> {
+    if time_ms > 0.0 && time_ms <= MAX_TIME_MS {
+        Ok(())
+    } else {
+        Err(StoreError::Invalid(format!(
+            "time_ms must be a finite number of milliseconds in (0, {MAX_TIME_MS}], got {time_ms}"
+        )))
+    }
+}
+
+/// An idempotency key: 16–64 bytes (a UUID is 36).
+pub fn check_idempotency_key(key: &str) -> Result<(), StoreError> {
+    if (16..=64).contains(&key.len()) {
+        Ok(())
+    } else {
+        Err(StoreError::Invalid(
+            "the idempotency key must have 16–64 characters".into(),
+        ))
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -81,18 +100,8 @@ fn bind_trial<'q>(
 }
 
 fn check_trial(t: &NewTrial) -> Result<(), StoreError> {
-    if t.idempotency_key.len() < 16 || t.idempotency_key.len() > 64 {
-        return Err(StoreError::Invalid(
-            "the idempotency key must have 16–64 characters".into(),
-        ));
-    }
-    if !t.time_ms.is_finite() || t.time_ms < 0.0 {
-        return Err(StoreError::Invalid(format!(
-            "time_ms must be a finite number ≥ 0, got {}",
-            t.time_ms
-        )));
-    }
-    Ok(())
+    check_idempotency_key(&t.idempotency_key)?;
+    check_time_ms(t.time_ms)
 }
 
 impl Store {
@@ -172,9 +181,9 @@ impl Store {
             sqlx::query(concat!(
                 insert_trial_into!(),
                 "SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20 \
-             WHERE EXISTS (SELECT 1 FROM participants WHERE id = $1 AND state = 'started' AND consented = 1 \
-             AND age IS NOT NULL AND gender IS NOT NULL) \
-             ON CONFLICT DO NOTHING RETURNING id"
+             WHERE EXISTS (SELECT 1 FROM participants WHERE id = $1 AND ",
+                may_post_sql!(),
+                ") ON CONFLICT DO NOTHING RETURNING id"
             )),
             participant_id,
             t,
@@ -183,6 +192,13 @@ impl Store {
         .await?
         .map(|r| r.try_get::<i64, _>("id"))
         .transpose()?)
+    }
+
+    /// Trials stored, in every study (what `bench ingest` counts).
+    pub async fn trials_stored(&self) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM trials")
+            .fetch_one(&self.pool)
+            .await?)
     }
 
     /// The trial keys a participant has answered (their progress through the sequence).

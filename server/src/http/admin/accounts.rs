@@ -208,7 +208,7 @@ pub async fn create_account(
     let hash = tokio::task::spawn_blocking(move || auth::hash_password(&password))
         .await
         .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?
-        .map_err(|m| HtmlError(ApiError::Invalid(m)))?;
+        .map_err(|m| HtmlError(ApiError::Invalid(m.to_string())))?;
     state
         .store
         .create_experimenter(&f.email, &hash, f.admin.is_some())

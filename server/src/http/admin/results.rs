@@ -13,11 +13,11 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::{Access, HtmlError, PageResult, html};
-use crate::analysis::{self, MixedRow, Options, Report, Scale, Summary, Unit, VARIABLES};
 use crate::http::{ApiError, AppState};
-use crate::plot::{self, Bar, TradeoffPoint};
-use crate::stats::RateInterval;
 use crate::store::{Experimenter, Study};
+use diaphane_study::analysis::{self, MixedRow, Options, Report, Scale, Summary, Unit, VARIABLES};
+use diaphane_study::plot::{self, Bar, TradeoffPoint};
+use diaphane_study::stats::RateInterval;
 
 /// The dashboard's choices (a GET form: bookmarkable, no CSRF needed).
 #[derive(Clone, Debug, Deserialize)]
@@ -79,7 +79,7 @@ async fn report(state: &AppState, study: &Study, options: &Options) -> Result<Re
         .analysis_dataset(study, options.by_model)
         .await
         .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
-    data.report(options).map_err(|e| HtmlError(ApiError::Invalid(e)))
+    data.report(options).map_err(|e| HtmlError(ApiError::Invalid(e.0)))
 }
 
 /// The number as the page shows it (the exact value is in the cell's `data-value`).
@@ -232,11 +232,7 @@ struct ResultsPage<'a> {
 
 /// The variable a part's accuracy is read from (lower is better).
 fn accuracy_variable(part: &str) -> &'static str {
-    match part {
-        "shape" => "angle_error_deg",
-        "depth" => "depth_error",
-        _ => "text_error",
-    }
+    analysis::Part::parse(part).map_or("", |p| p.accuracy().name())
 }
 
 fn pooled<'r>(r: &'r Report, part: &str, variable: &str) -> Vec<&'r Summary> {
@@ -348,7 +344,7 @@ pub async fn page(
     );
     let methods = study_methods(study);
     let mut parts = Vec::new();
-    for part in analysis::PARTS {
+    for part in analysis::Part::ALL.map(analysis::Part::as_str) {
         if !r.summaries.iter().any(|s| s.part == part) {
             continue;
         }
@@ -501,7 +497,7 @@ pub async fn plot(
 ) -> Result<Response, HtmlError> {
     let not_found = || HtmlError(ApiError::NotFound(format!("no plot {part}/{file}")));
     let name = file.strip_suffix(".svg").ok_or_else(not_found)?;
-    let part: &'static str = analysis::PARTS.into_iter().find(|p| *p == part).ok_or_else(not_found)?;
+    let part: &'static str = analysis::Part::parse(&part).ok_or_else(not_found)?.as_str();
     let study = a.study()?;
     let r = report(&state, study, &q.options()?).await?;
     let svg = if name == "tradeoff" {

@@ -18,8 +18,10 @@ use serde::Deserialize;
 
 use super::{Access, HtmlError, PageResult, html, see_other};
 use crate::http::{ApiError, AppState};
-use crate::plan::{Part, latin_rows, plan, test_models};
-use crate::store::{Experimenter, ParticipantState, Role, StoreError, StudySettings, StudySummary, rfc3339, unix_now};
+use crate::store::{
+    Experimenter, ParticipantState, Role, StoreError, StudySettings, StudyStatus, StudySummary, rfc3339, unix_now,
+};
+use diaphane_study::plan::{Part, latin_rows, plan, test_models};
 
 fn internal(e: impl std::fmt::Display) -> HtmlError {
     HtmlError(ApiError::Internal(e.to_string()))
@@ -87,27 +89,17 @@ async fn create(state: &Arc<AppState>, a: &Access, package: StudyPackage) -> Pag
     let models = state.models.clone();
     let checked = package.clone();
     tokio::task::spawn_blocking(move || {
-        checked.check()?;
-        crate::package::verify_against_models(&checked, &models)
+        checked.check().map_err(|e| ApiError::Invalid(e.to_string()))?;
+        crate::package::verify_against_models(&checked, &models).map_err(ApiError::from)
     })
     .await
     .map_err(internal)?
-    .map_err(|e| invalid(format!("{e:#}")))?;
+    .map_err(HtmlError)?;
     let slug = package.slug.clone();
     state
         .store
         .import_owned(&package, Some(a.session.experimenter.id))
-        .await
-        .map_err(|e| {
-            let m = format!("{e:#}");
-            if e.chain().any(|c| c.is::<sqlx::Error>()) && !m.contains("exists already") {
-                internal(m)
-            } else if m.contains("exists already") {
-                HtmlError(ApiError::Conflict(m))
-            } else {
-                invalid(m)
-            }
-        })?;
+        .await?;
     tracing::info!(study = %slug, experimenter = a.session.experimenter.id, "study created");
     Ok(see_other(&format!("/admin/studies/{slug}")))
 }
@@ -290,7 +282,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         owner: a.is_owner(),
         slug: &study.slug,
         title: &study.title,
-        status: &study.status,
+        status: study.status.as_str(),
         consent_text: &study.consent_text,
         completion_code: &study.completion_code,
         redirect_url: study.redirect_url.as_deref().unwrap_or(""),
@@ -299,7 +291,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         methods,
         rows,
         parts,
-        can_delete: study.status == "draft" && participants.is_empty(),
+        can_delete: study.status == StudyStatus::Draft && participants.is_empty(),
         participants,
         counts: counts_by_activity,
         members,
@@ -355,16 +347,13 @@ pub async fn status(
     Form(f): Form<StatusForm>,
 ) -> PageResult {
     let study = a.study()?;
-    if !["open", "closed"].contains(&f.status.as_str()) {
-        return Err(invalid(format!("a study is opened or closed, not {:?}", f.status)));
-    }
+    let status = match StudyStatus::parse(&f.status) {
+        Some(s @ (StudyStatus::Open | StudyStatus::Closed)) => s,
+        _ => return Err(invalid(format!("a study is opened or closed, not {:?}", f.status))),
+    };
     // The status is checked above and the study exists (the guard found it): what can
     // still fail is the database.
-    state
-        .store
-        .set_status(&study.slug, &f.status)
-        .await
-        .map_err(|e| internal(format!("{e:#}")))?;
+    state.store.set_status(&study.slug, status).await?;
     tracing::info!(study = %study.slug, status = %f.status, "study status");
     Ok(see_other(&format!("/admin/studies/{}", study.slug)))
 }
@@ -541,7 +530,7 @@ struct BudgetsPage<'a> {
     smallest_ms: String,
     relative: String,
     timing: &'static str,
-    strategy: &'static str,
+    strategy: &'a str,
     rows: Vec<BudgetRow>,
     chart: String,
 }
@@ -584,8 +573,8 @@ pub async fn preview_budgets(
         smallest_ms: format!("{:.2}", summary.smallest_budget_ms),
         relative: format!("{:.0}", 100.0 * summary.relative_cost),
         timing: summary.timing,
-        strategy: summary.strategy,
+        strategy: &summary.strategy,
         rows,
-        chart: crate::accuracy::chart(&named, &summary.method),
+        chart: diaphane_study::plot::budget_chart(&named, &summary.method),
     })
 }

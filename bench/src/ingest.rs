@@ -1,0 +1,409 @@
+//! `diaphane bench ingest`: how fast the server stores trials, against how fast its
+//! database can insert them at all.
+//!
+//! A benchmark, not a test. For each concurrency level it registers enough fresh
+//! participants of a study (through the store, so that setting up does not count),
+//! serves the real router on a local port, and lets `wrk` (a real load generator, the
+//! Debian package) post every participant's trials, one new trial per request, with as
+//! many connections as simulated participants. The database's *ceiling* is the same
+//! number of concurrent tasks running only the trial insert, through the same pool at
+//! the same durability (SQLite: WAL, `synchronous = FULL`; Postgres: its defaults,
+//! `synchronous_commit = on`). Stored trials are counted in the database, so a request
+//! that stored nothing cannot inflate the rate; a benchmark participant first fetches its
+//! progress, as the page does, so that the plan of its cell is computed before its trials.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+
+use axum::body::Body;
+use axum::http::Request;
+use diaphane_generator::StudyPackage;
+use diaphane_renderer::EngineChoice;
+use diaphane_renderer::accuracy::median;
+use diaphane_server::store::{Join, NewTrial, Store, StudyStatus, TrialScores};
+use diaphane_study::Part;
+use tower::ServiceExt;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct IngestCase {
+    pub backend: String,
+    pub concurrency: usize,
+    /// Trials acknowledged per second through HTTP (each checked stored in the database).
+    pub http_trials_per_s: f64,
+    pub http_p50_ms: f64,
+    pub http_p99_ms: f64,
+    /// Requests that were not answered 200 (each one is an error of the benchmark).
+    pub http_failed: u64,
+    /// Runs the figures are medians of.
+    pub repeats: usize,
+    /// Plain inserts per second with the same concurrency, pool and durability.
+    pub ceiling_per_s: f64,
+    pub ceiling_p50_ms: f64,
+    pub ceiling_p99_ms: f64,
+}
+
+/// One participant's trials as `wrk` posts them: the request path and its JSON body.
+fn trial_lines(token: &str, planned: &[diaphane_study::plan::PlannedTrial], n: &mut usize) -> Vec<String> {
+    planned
+        .iter()
+        .map(|t| {
+            // Any well-formed answer of the trial's part; scoring does not care.
+            let response = match t.part {
+                Part::Shape => serde_json::json!({"normal": [0.0, 0.6, 0.8]}),
+                Part::Depth => serde_json::json!({"choice": "left"}),
+                Part::Text => serde_json::json!({"text": "abc"}),
+            };
+            *n += 1;
+            let body = serde_json::json!({
+                "idempotency_key": format!("bench-{n:012}-{token}"),
+                "trial_key": t.key,
+                "time_ms": 1500.0,
+                "response": response,
+            });
+            format!("/api/p/{token}/trials {body}")
+        })
+        .collect()
+}
+
+/// The `wrk` script: each thread takes every `threads`-th line, interleaved across
+/// participants, so that the requests in flight belong to different participants.
+const WRK_SCRIPT: &str = r#"
+local threads = {}
+local counter = 0
+function setup(thread)
+  thread:set("id", counter)
+  counter = counter + 1
+  table.insert(threads, thread)
+end
+function init(args)
+  requests = {}
+  wrapped = 0
+  local n = 0
+  for line in io.lines(args[1]) do
+    if n % tonumber(args[2]) == id then
+      local path, body = line:match("^(%S+) (.*)$")
+      requests[#requests + 1] = wrk.format("POST", path, {["Content-Type"] = "application/json"}, body)
+    end
+    n = n + 1
+  end
+  i = 0
+end
+function request()
+  i = i + 1
+  if i > #requests then
+    i = 1
+    wrapped = 1
+  end
+  return requests[i]
+end
+function done(summary, latency, requests)
+  local wrapped = 0
+  for _, t in ipairs(threads) do
+    wrapped = wrapped + t:get("wrapped")
+  end
+  io.write(string.format('DIAPHANE {"requests": %d, "duration_us": %d, "p50_us": %d, "p99_us": %d, "status_errors": %d, "socket_errors": %d, "wrapped": %d}\n',
+    summary.requests, summary.duration, latency:percentile(50), latency:percentile(99),
+    summary.errors.status, summary.errors.connect + summary.errors.read + summary.errors.write + summary.errors.timeout, wrapped))
+end
+"#;
+
+#[derive(serde::Deserialize)]
+struct WrkResult {
+    requests: u64,
+    duration_us: u64,
+    p50_us: u64,
+    p99_us: u64,
+    status_errors: u64,
+    socket_errors: u64,
+    wrapped: u64,
+}
+
+async fn trial_count(store: &Store) -> Result<i64> {
+    Ok(store.trials_stored().await?)
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let i = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// `concurrency` tasks inserting trials of `participant_id` for `seconds`.
+async fn ceiling(
+    store: &Store,
+    participant_id: i64,
+    concurrency: usize,
+    seconds: f64,
+    run: usize,
+) -> Result<(f64, f64, f64)> {
+    let store = Arc::new(store.clone());
+    let until = Instant::now() + Duration::from_secs_f64(seconds);
+    let start = Instant::now();
+    let mut tasks = Vec::new();
+    for task in 0..concurrency {
+        let store = store.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut latencies = Vec::new();
+            let mut n = 0usize;
+            while Instant::now() < until {
+                let t = NewTrial {
+                    idempotency_key: format!("ceiling-{run}-{task}-{n:09}"),
+                    trial_key: format!("ceiling:{run}:{task}:{n}"),
+                    part: "shape".into(),
+                    scene_id: "ceiling".into(),
+                    model: "models/bunny.obj".into(),
+                    method: "classic".into(),
+                    practice: false,
+                    response: r#"{"normal":[0.0,0.6,0.8]}"#.into(),
+                    time_ms: 1500.0,
+                    scores: TrialScores {
+                        angle_error_deg: Some(10.0),
+                        tilt_error_deg: Some(5.0),
+                        slant_error_deg: Some(5.0),
+                        ..TrialScores::default()
+                    },
+                    stimulus_hash: "0".repeat(64),
+                    renderer_version: diaphane_renderer::VERSION.into(),
+                };
+                let s = Instant::now();
+                if !store.record_trial(participant_id, &t).await?.created {
+                    bail!("a ceiling insert stored nothing");
+                }
+                latencies.push(s.elapsed().as_secs_f64() * 1e3);
+                n += 1;
+            }
+            Ok::<_, anyhow::Error>(latencies)
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await??);
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    all.sort_by(f64::total_cmp);
+    Ok((
+        all.len() as f64 / elapsed,
+        percentile(&all, 50.0),
+        percentile(&all, 99.0),
+    ))
+}
+
+/// Runs the benchmark against `database` (which must be empty of the study's slug).
+pub async fn bench_ingest(
+    database: &str,
+    package: &StudyPackage,
+    models: Arc<diaphane_renderer::ModelRoot>,
+    levels: &[usize],
+    seconds: f64,
+    repeat: usize,
+    scratch: &Path,
+) -> Result<Vec<IngestCase>> {
+    let wrk = which("wrk").context("`wrk` is not installed (Debian: apt-get install wrk)")?;
+    let store = Store::open(database).await?;
+    let backend = format!("{:?}", store.backend()).to_lowercase();
+    store.import(package).await.context("importing the benchmark's study")?;
+    store.set_status(&package.slug, StudyStatus::Open).await?;
+    let worker = diaphane_server::worker::RenderWorker::start(
+        models.clone(),
+        scratch.join("cache"),
+        1,
+        EngineChoice::Reference,
+    )?;
+    let state = diaphane_server::http::AppState::new(store.clone(), models, worker);
+    let app_state = state.clone();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let addr = listener.local_addr()?;
+    let server = tokio::spawn(async move {
+        axum::serve(
+            listener,
+            diaphane_server::http::router(state).into_make_service_with_connect_info::<std::net::SocketAddr>(),
+        )
+        .await
+    });
+    let script = scratch.join("ingest.lua");
+    std::fs::write(&script, WRK_SCRIPT)?;
+    let mut cases = Vec::new();
+    let mut counter = 0usize;
+    // The ceiling first: it bounds how many trials the HTTP run can store, so enough
+    // participants can be registered for it (1.5 times that, and at least one each).
+    // Each level `repeat` times, the ceiling and the HTTP run alternating, so that a
+    // drift of the disk's fsync time (large on a VM) affects both alike; medians are
+    // reported.
+    let runs = levels.iter().flat_map(|&c| std::iter::repeat_n(c, repeat.max(1)));
+    for (run, concurrency) in runs.enumerate() {
+        let (ceiling_rate, ceiling_p50, ceiling_p99) = {
+            let joined = store.join(&package.slug, &join()).await?;
+            ceiling(&store, joined.participant().id, concurrency, seconds, run).await?
+        };
+        let wanted = (ceiling_rate * seconds * 1.5) as usize + concurrency;
+        let mut lines: Vec<Vec<String>> = Vec::new();
+        let mut trials = 0;
+        let mut plans = std::collections::HashMap::new();
+        while trials < wanted || lines.len() < concurrency {
+            let joined = store.join(&package.slug, &join()).await?;
+            let p = joined.participant();
+            store.consent(p.id).await?;
+            store.register(p.id, 30, "prefer-not-to-say").await?;
+            let planned = match plans.get(&(p.row, p.method)) {
+                Some(v) => v,
+                None => {
+                    let v = diaphane_study::plan::plan(package, p.row as usize, p.method as usize)?;
+                    plans.entry((p.row, p.method)).or_insert(v)
+                }
+            };
+            // What the page does first (GET /api/p/{token}), which also computes the
+            // cell's plan; a participant never posts a trial before it.
+            let progress = diaphane_server::http::router(app_state.clone())
+                .oneshot(Request::get(format!("/api/p/{}", p.token)).body(Body::empty())?)
+                .await?;
+            if !progress.status().is_success() {
+                bail!("progress of a benchmark participant: {}", progress.status());
+            }
+            let l = trial_lines(&p.token, planned, &mut counter);
+            trials += l.len();
+            lines.push(l);
+        }
+        // Interleave: participant 0's first trial, participant 1's first, …
+        let longest = lines.iter().map(Vec::len).max().unwrap_or(0);
+        let mut data = String::new();
+        for k in 0..longest {
+            for l in &lines {
+                if let Some(line) = l.get(k) {
+                    data.push_str(line);
+                    data.push('\n');
+                }
+            }
+        }
+        let data_path = scratch.join(format!("ingest-{run}.txt"));
+        std::fs::write(&data_path, data)?;
+        let threads = concurrency.clamp(1, 2);
+        let before = trial_count(&store).await?;
+        let mut command = std::process::Command::new(&wrk);
+        command.args([
+            "-t",
+            &threads.to_string(),
+            "-c",
+            &concurrency.to_string(),
+            "-d",
+            &format!("{}s", seconds.ceil() as u64),
+            "--timeout",
+            "30s",
+            "-s",
+            script.to_str().context("scratch path is not UTF-8")?,
+            &format!("http://{addr}"),
+            "--",
+            data_path.to_str().context("scratch path is not UTF-8")?,
+            &threads.to_string(),
+        ]);
+        // wrk blocks; the server keeps running on the runtime's other threads.
+        let out = tokio::task::spawn_blocking(move || command.output()).await??;
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let Some(json) = stdout.lines().find_map(|l| l.strip_prefix("DIAPHANE ")) else {
+            bail!(
+                "wrk gave no summary: {stdout}\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        };
+        let w: WrkResult = serde_json::from_str(json).with_context(|| format!("wrk summary {json}"))?;
+        let stored = trial_count(&store).await? - before;
+        if w.wrapped > 0 {
+            bail!("wrk ran out of fresh trials at concurrency {concurrency}; raise the margin");
+        }
+        let failed = w.status_errors + w.socket_errors;
+        let answered = w.requests.saturating_sub(failed);
+        // Every request answered 200 stored a new trial (requests still in flight when
+        // wrk stopped may have stored one more each).
+        if (stored as u64) < answered {
+            bail!("{answered} trials were acknowledged but only {stored} stored");
+        }
+        let duration = w.duration_us as f64 / 1e6;
+        tracing::info!(
+            "{backend} × {concurrency}: {} requests, {stored} stored, {failed} failed",
+            w.requests
+        );
+        let case = IngestCase {
+            backend: backend.clone(),
+            concurrency,
+            http_trials_per_s: answered as f64 / duration,
+            http_p50_ms: w.p50_us as f64 / 1e3,
+            http_p99_ms: w.p99_us as f64 / 1e3,
+            http_failed: failed,
+            repeats: 1,
+            ceiling_per_s: ceiling_rate,
+            ceiling_p50_ms: ceiling_p50,
+            ceiling_p99_ms: ceiling_p99,
+        };
+        eprintln!(
+            "{} × {}: {:.0} trials/s over HTTP (p50 {:.1} ms, p99 {:.1} ms), ceiling {:.0}/s",
+            case.backend, concurrency, case.http_trials_per_s, case.http_p50_ms, case.http_p99_ms, case.ceiling_per_s
+        );
+        cases.push(case);
+    }
+    server.abort();
+    Ok(levels.iter().map(|&c| medians(&cases, c)).collect())
+}
+
+/// The median of each figure over the runs of one concurrency (failures summed).
+fn medians(cases: &[IngestCase], concurrency: usize) -> IngestCase {
+    let runs: Vec<&IngestCase> = cases.iter().filter(|c| c.concurrency == concurrency).collect();
+    let m = |f: fn(&IngestCase) -> f64| median(runs.iter().map(|c| f(c)).collect());
+    IngestCase {
+        backend: runs[0].backend.clone(),
+        concurrency,
+        http_trials_per_s: m(|c| c.http_trials_per_s),
+        http_p50_ms: m(|c| c.http_p50_ms),
+        http_p99_ms: m(|c| c.http_p99_ms),
+        http_failed: runs.iter().map(|c| c.http_failed).sum(),
+        repeats: runs.len(),
+        ceiling_per_s: m(|c| c.ceiling_per_s),
+        ceiling_p50_ms: m(|c| c.ceiling_p50_ms),
+        ceiling_p99_ms: m(|c| c.ceiling_p99_ms),
+    }
+}
+
+fn join() -> Join {
+    Join {
+        external_id: None,
+        external_study: None,
+        external_session: None,
+        now: diaphane_server::store::unix_now(),
+    }
+}
+
+fn which(program: &str) -> Option<std::path::PathBuf> {
+    std::env::var_os("PATH")?
+        .to_str()?
+        .split(':')
+        .map(|d| Path::new(d).join(program))
+        .find(|p| p.is_file())
+}
+
+pub fn markdown(cases: &[IngestCase]) -> String {
+    let mut s = String::from(
+        "| database | concurrent participants | runs | trials/s (HTTP, stored) | p50 ms | p99 ms | failed | ceiling inserts/s | ceiling p50 ms | ceiling p99 ms | HTTP / ceiling |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for c in cases {
+        s += &format!(
+            "| {} | {} | {} | {:.0} | {:.1} | {:.1} | {} | {:.0} | {:.1} | {:.1} | {:.0} % |\n",
+            c.backend,
+            c.concurrency,
+            c.repeats,
+            c.http_trials_per_s,
+            c.http_p50_ms,
+            c.http_p99_ms,
+            c.http_failed,
+            c.ceiling_per_s,
+            c.ceiling_p50_ms,
+            c.ceiling_p99_ms,
+            100.0 * c.http_trials_per_s / c.ceiling_per_s.max(f64::MIN_POSITIVE)
+        );
+    }
+    s
+}

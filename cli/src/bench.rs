@@ -1,0 +1,273 @@
+//! `bench render|effects|accuracy|analysis|ingest|png`: each prints a markdown table
+//! (and writes JSON on request) with the command and the machine it ran on.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use clap::Subcommand;
+use diaphane_bench::{accuracy, ingest, render};
+use diaphane_renderer::modelgen::Catalogue;
+use diaphane_renderer::spec::{LayerStrategy, Method};
+use diaphane_renderer::{Engine, GpuRenderer, ModelRoot};
+use diaphane_server::package::read_package;
+
+use crate::render::gpu_renderer;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Milliseconds per stimulus for each model and size, by stage.
+    Render {
+        /// Model files (relative to --model-root); default: every catalogue model.
+        #[arg(long, value_delimiter = ',')]
+        models: Vec<String>,
+        #[arg(long, value_delimiter = ',', default_value = "512,1024")]
+        sizes: Vec<u32>,
+        /// Layer strategies (depth-peeling, fragment-list); default: each the adapter has.
+        #[arg(long, value_delimiter = ',')]
+        strategies: Vec<String>,
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        /// Also time the exact CPU reference.
+        #[arg(long)]
+        reference: bool,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        /// Write the cases as JSON here too.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Each effect on and off against the classic baseline.
+    Effects {
+        #[arg(long, default_value = "models/gramicidin.obj")]
+        model: String,
+        #[arg(long, default_value_t = 1024)]
+        size: u32,
+        #[arg(long, default_value_t = 7)]
+        repeat: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// What a layer budget costs in accuracy and saves in time: every budget from 1 to
+    /// each scene's depth complexity against the complete render (CSV, markdown, SVG).
+    Accuracy {
+        /// Scene files or directories of them.
+        #[arg(long, value_delimiter = ',', default_value = "examples/scenes")]
+        scenes: Vec<PathBuf>,
+        /// Methods to render each scene in (default: the scene's own).
+        #[arg(long, value_delimiter = ',')]
+        methods: Vec<String>,
+        /// Layer strategies to measure each in (depth-peeling, fragment-list); default:
+        /// each the adapter has.
+        #[arg(long, value_delimiter = ',')]
+        strategies: Vec<String>,
+        /// Render every scene at this side instead of its own size.
+        #[arg(long)]
+        size: Option<u32>,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Time to compute the dashboard's statistics for N synthetic trials (and to read
+    /// them from trials.csv, as `analyze` does).
+    Analysis {
+        #[arg(long, default_value_t = 1_000_000)]
+        trials: usize,
+    },
+    /// Trials stored per second over HTTP (driven by `wrk`) at each concurrency, against
+    /// the database's own insert ceiling at the same concurrency and durability.
+    Ingest {
+        /// The database to fill (use a throwaway one: it gets the study and its trials).
+        #[arg(long, default_value = "sqlite://out/bench-ingest/ingest.db")]
+        database: String,
+        /// The study package whose trials the simulated participants post.
+        #[arg(long, default_value = "studies/demo")]
+        package: PathBuf,
+        #[arg(long, value_delimiter = ',', default_value = "1,100,1000")]
+        concurrency: Vec<usize>,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Runs per level (medians are reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// PNG encoder settings on existing images: time and size.
+    Png {
+        files: Vec<PathBuf>,
+        #[arg(long, default_value_t = 9)]
+        repeat: usize,
+    },
+}
+
+/// `--strategies`: the named layer strategies, or (none named) each the adapter has.
+fn parse_strategies(gpu: &GpuRenderer, names: &[String]) -> Result<Vec<LayerStrategy>> {
+    if names.is_empty() {
+        return Ok(render::strategies(gpu));
+    }
+    names
+        .iter()
+        .map(|s| {
+            serde_json::from_value(serde_json::Value::String(s.clone()))
+                .map_err(|_| anyhow::anyhow!("unknown strategy {s:?}; use depth-peeling or fragment-list"))
+        })
+        .collect()
+}
+
+fn cpus() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)
+}
+
+fn write_json(path: Option<PathBuf>, value: &impl serde::Serialize) -> Result<()> {
+    if let Some(path) = path {
+        diaphane_renderer::files::write_atomically(&path, serde_json::to_string_pretty(value)?.as_bytes())?;
+    }
+    Ok(())
+}
+
+pub fn run(what: BenchCommand) -> Result<()> {
+    match what {
+        BenchCommand::Render {
+            models,
+            sizes,
+            strategies,
+            repeat,
+            reference,
+            model_root,
+            json,
+        } => {
+            let files = if models.is_empty() {
+                let cat = Catalogue::load(&model_root.join("models/catalogue.json"))?;
+                cat.models.iter().map(|m| format!("models/{}", m.file)).collect()
+            } else {
+                models
+            };
+            let gpu = gpu_renderer()?;
+            let strategies = parse_strategies(&gpu, &strategies)?;
+            let root = ModelRoot::new(&model_root);
+            let cases = render::bench_render(&gpu, &root, &files, &sizes, &strategies, repeat, reference)?;
+            println!(
+                "{}",
+                render::markdown(&cases, &gpu.adapter().label(), gpu.has_timestamps())
+            );
+            println!(
+                "Machine: {} logical CPUs. Command: `diaphane bench render --sizes {} --repeat {repeat}{}`.",
+                cpus(),
+                sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(","),
+                if reference { " --reference" } else { "" }
+            );
+            write_json(json, &cases)
+        }
+        BenchCommand::Effects {
+            model,
+            size,
+            repeat,
+            model_root,
+            json,
+        } => {
+            let gpu = gpu_renderer()?;
+            let (base, cases) = render::bench_effects(&gpu, &ModelRoot::new(&model_root), &model, size, repeat)?;
+            println!("{}", render::effects_markdown(&base, &cases, &gpu.adapter().label()));
+            let command = format!("diaphane bench effects --model {model} --size {size} --repeat {repeat}");
+            println!("Machine: {} logical CPUs. Command: `{command}`.", cpus());
+            write_json(
+                json,
+                &serde_json::json!({"adapter": gpu.adapter().label(), "command": command, "baseline": base, "cases": cases}),
+            )
+        }
+        BenchCommand::Accuracy {
+            scenes,
+            methods,
+            strategies,
+            size,
+            repeat,
+            model_root,
+            out,
+        } => {
+            let methods: Vec<Method> = methods
+                .iter()
+                .map(|m| {
+                    Method::ALL
+                        .into_iter()
+                        .find(|x| x.name() == m)
+                        .with_context(|| format!("no method {m:?} (labels-over, classic, ghosting, opaque)"))
+                })
+                .collect::<Result<_>>()?;
+            let files = accuracy::scene_files(&scenes)?;
+            let gpu = gpu_renderer()?;
+            let strategies = parse_strategies(&gpu, &strategies)?;
+            let adapter = gpu.adapter().label();
+            let engine = Engine::gpu(gpu);
+            let root = ModelRoot::new(&model_root);
+            let (cases, summaries) =
+                accuracy::bench_accuracy(&engine, &root, &files, &methods, &strategies, size, repeat)?;
+            accuracy::write(&out, &cases, &summaries, &adapter)?;
+            println!("{}", accuracy::markdown(&summaries, &adapter));
+            println!(
+                "Machine: {} logical CPUs. {} cases → {}",
+                cpus(),
+                cases.len(),
+                out.display()
+            );
+            Ok(())
+        }
+        BenchCommand::Ingest {
+            database,
+            package,
+            concurrency,
+            seconds,
+            repeat,
+            model_root,
+            json,
+        } => {
+            let p = read_package(&package)?;
+            let scratch = std::env::temp_dir().join(format!("diaphane-ingest-{}", std::process::id()));
+            std::fs::create_dir_all(&scratch)?;
+            if let Some(path) = database.strip_prefix("sqlite://")
+                && let Some(dir) = Path::new(path).parent()
+            {
+                std::fs::create_dir_all(dir)?;
+            }
+            let models = Arc::new(ModelRoot::new(&model_root));
+            let rt = tokio::runtime::Runtime::new()?;
+            let cases = rt.block_on(ingest::bench_ingest(
+                &database,
+                &p,
+                models,
+                &concurrency,
+                seconds,
+                repeat,
+                &scratch,
+            ));
+            let _ = std::fs::remove_dir_all(&scratch);
+            let cases = cases?;
+            println!("{}", ingest::markdown(&cases));
+            println!(
+                "Machine: {} logical CPUs. Command: `diaphane bench ingest --database {} --concurrency {} --seconds {seconds} --repeat {repeat}`.",
+                cpus(),
+                diaphane_server::store::redact(&database),
+                concurrency.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","),
+            );
+            write_json(json, &cases)
+        }
+        BenchCommand::Analysis { trials } => {
+            println!("{}", diaphane_bench::analysis::bench(trials)?);
+            Ok(())
+        }
+        BenchCommand::Png { files, repeat } => {
+            if files.is_empty() {
+                bail!("name one or more PNG files");
+            }
+            println!("{}", render::bench_png(&files, repeat)?);
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,65 @@
+//! `serve`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::Result;
+use clap::Args;
+use diaphane_renderer::{AdapterChoice, EngineChoice, ModelRoot};
+use diaphane_server::http::{AppState, ServerOptions};
+use diaphane_server::store::Store;
+use diaphane_server::worker::RenderWorker;
+
+#[derive(Args)]
+pub struct ServeArgs {
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    addr: std::net::SocketAddr,
+    /// Database URL (see `study --help`).
+    #[arg(long, env = "DATABASE_URL", default_value = crate::DATABASE)]
+    database: String,
+    #[arg(long, default_value = ".")]
+    model_root: PathBuf,
+    /// Where rendered stimuli are cached (by content hash).
+    #[arg(long, default_value = "data/stimuli")]
+    cache: PathBuf,
+    /// Stimuli waiting to be rendered before requests get 503 + Retry-After.
+    #[arg(long, default_value_t = 64)]
+    queue: usize,
+    /// Render stimuli with the exact CPU ray caster instead of the GPU.
+    #[arg(long)]
+    reference: bool,
+    /// Mark cookies Secure: set this when the site is served over HTTPS (directly or
+    /// behind a proxy), so that browsers never send a session in clear text.
+    #[arg(long, env = "DIAPHANE_SECURE_COOKIES")]
+    secure_cookies: bool,
+    /// Behind one reverse proxy: take the client's address (for the login limits)
+    /// from the last X-Forwarded-For entry it appends.
+    #[arg(long, env = "DIAPHANE_TRUST_FORWARDED_FOR")]
+    trust_forwarded_for: bool,
+}
+
+/// The engine a server or a prerender renders with.
+pub fn engine_choice(reference: bool) -> EngineChoice {
+    if reference {
+        EngineChoice::Reference
+    } else {
+        EngineChoice::Gpu(AdapterChoice::from_env())
+    }
+}
+
+pub fn serve(a: ServeArgs) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(async {
+        let store = Store::open(&a.database).await?;
+        let models = Arc::new(ModelRoot::new(&a.model_root));
+        let worker = RenderWorker::start(models.clone(), a.cache, a.queue, engine_choice(a.reference))?;
+        let options = ServerOptions {
+            secure_cookies: a.secure_cookies,
+            trust_forwarded_for: a.trust_forwarded_for,
+        };
+        let state = AppState::with_options(store.clone(), models, worker, options);
+        let result = diaphane_server::http::serve(a.addr, state).await;
+        store.close().await;
+        Ok(result?)
+    })
+}

@@ -1,0 +1,538 @@
+//! `generate`, `study …`, `export …`, `analyze`, `latin-square`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use diaphane_generator::{Recipe, StudyPackage, Task};
+use diaphane_renderer::ModelRoot;
+use diaphane_server::export::{Table, export_to};
+use diaphane_server::package::{read_package, verify_against_models, write_package};
+use diaphane_server::store::{Holds, Store, StudySettings, StudyStatus, unix_now};
+use diaphane_server::worker::prerender;
+use diaphane_study::analysis::{self, Options, Unit};
+use diaphane_study::plan;
+use diaphane_study::stats::RateInterval;
+
+use crate::render::RenderTarget;
+use crate::serve::engine_choice;
+
+#[derive(Args)]
+pub struct GenerateArgs {
+    /// A recipe file (JSON, see docs/generator.md) instead of the flags below.
+    #[arg(long, conflicts_with_all = ["models", "views", "gauges", "label_pairs", "seed", "size", "slug", "title", "practice_model"])]
+    recipe: Option<PathBuf>,
+    /// OBJ file relative to --model-root; repeat (or separate by commas) for several.
+    #[arg(long = "model", value_delimiter = ',')]
+    models: Vec<String>,
+    /// Views per model.
+    #[arg(long)]
+    views: Option<u32>,
+    /// Gauge points per shape scene.
+    #[arg(long)]
+    gauges: Option<u32>,
+    /// Depth scenes (label pairs) per model and view.
+    #[arg(long)]
+    label_pairs: Option<u32>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Side of the square stimuli, in pixels.
+    #[arg(long)]
+    size: Option<u32>,
+    #[arg(long)]
+    slug: Option<String>,
+    #[arg(long)]
+    title: Option<String>,
+    /// Model of the practice scenes (default: the first model, from another view).
+    #[arg(long)]
+    practice_model: Option<String>,
+    /// Emit the scenes that are fair and list the others under `skipped`.
+    #[arg(long)]
+    skip_unfair: bool,
+    #[command(flatten)]
+    output: PackageOutput,
+}
+
+/// Where and how a package is written (`generate`, `study export`).
+#[derive(Args)]
+pub struct PackageOutput {
+    #[arg(long)]
+    out: PathBuf,
+    /// Also render every scene in every method (the 2.5D export) into the package.
+    #[arg(long)]
+    images: bool,
+    /// Replace an existing package in --out.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    target: RenderTarget,
+}
+
+impl PackageOutput {
+    fn write(&self, package: &mut StudyPackage) -> Result<PathBuf> {
+        let engine = if self.images { Some(self.target.engine()?) } else { None };
+        Ok(write_package(
+            &self.out,
+            package,
+            engine.as_ref(),
+            &self.target.models(),
+            self.force,
+        )?)
+    }
+}
+
+impl GenerateArgs {
+    /// The recipe: the file, or one made of the flags.
+    fn recipe(&self) -> Result<Recipe> {
+        if let Some(path) = &self.recipe {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            let mut r = Recipe::from_json(&text).with_context(|| format!("in {}", path.display()))?;
+            r.skip_unfair |= self.skip_unfair;
+            return Ok(r);
+        }
+        if self.models.is_empty() {
+            bail!("name a model with --model models/X.obj (or give --recipe FILE)");
+        }
+        let mut doc = serde_json::json!({ "models": self.models, "skip_unfair": self.skip_unfair });
+        let o = doc.as_object_mut().expect("an object");
+        let mut set = |k: &str, v: Option<serde_json::Value>| {
+            if let Some(v) = v {
+                o.insert(k.into(), v);
+            }
+        };
+        set("views", self.views.map(Into::into));
+        set("gauges", self.gauges.map(Into::into));
+        set("label_pairs", self.label_pairs.map(Into::into));
+        set("seed", self.seed.map(Into::into));
+        set("size", self.size.map(|v| serde_json::json!([v, v])));
+        set("slug", self.slug.clone().map(Into::into));
+        set("title", self.title.clone().map(Into::into));
+        set("practice_model", self.practice_model.clone().map(Into::into));
+        Ok(Recipe::from_json(&doc.to_string())?)
+    }
+}
+
+pub fn generate(a: GenerateArgs) -> Result<()> {
+    let mut package = diaphane_generator::generate(&a.recipe()?, &a.output.target.models())?;
+    let path = a.output.write(&mut package)?;
+    let count = |t: Task| package.scenes.iter().filter(|s| s.task == t && !s.practice).count();
+    println!(
+        "{}: {} shape scenes ({} gauge points), {} depth scenes, {} text trials, {} practice scenes{}",
+        path.display(),
+        count(Task::Shape),
+        package.scenes.iter().map(|s| s.truth.gauges.len()).sum::<usize>(),
+        count(Task::Depth),
+        package.text_trials.iter().filter(|t| !t.practice).count(),
+        package.scenes.iter().filter(|s| s.practice).count(),
+        if a.output.images {
+            format!(", {} images", package.scenes.len() * package.methods.len())
+        } else {
+            String::new()
+        }
+    );
+    for r in &package.skipped {
+        eprintln!("skipped {}: {}", r.scene, r.reason);
+    }
+    Ok(())
+}
+
+#[derive(Subcommand)]
+pub enum StudyCommand {
+    /// Create a study from a package (its directory or its study.json). Every scene
+    /// is checked again against the models on disk, which must be the ones the
+    /// package was made from.
+    Import {
+        package: PathBuf,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        /// A study with the package's slug exists already: leave it and succeed (when
+        /// it holds this very package) instead of failing.
+        #[arg(long)]
+        skip_existing: bool,
+    },
+    /// How every label of a package looks in every method's stimulus, against what the
+    /// thesis demands there (readable, crossing the surface, hidden): a table, or JSON
+    /// with --json. Reads no database; exits 1 when a label fails its demand.
+    Audit {
+        package: PathBuf,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a study's package (study.json; with --images, every stimulus too).
+    Export {
+        slug: String,
+        #[command(flatten)]
+        output: PackageOutput,
+    },
+    /// The studies in the database.
+    List,
+    /// The study's design: models, methods, the Latin square, the parts with their
+    /// repetition counts (trials per participant), the cells' fill, its settings.
+    Show { slug: String },
+    /// Change a study's settings.
+    Set {
+        slug: String,
+        #[arg(long)]
+        title: Option<String>,
+        /// A file with the consent text shown before the study.
+        #[arg(long)]
+        consent_file: Option<PathBuf>,
+        /// The code the done page shows (e.g. Prolific's completion code).
+        #[arg(long)]
+        completion_code: Option<String>,
+        /// Send finished participants here instead of showing the code ("" removes it).
+        #[arg(long)]
+        redirect_url: Option<String>,
+        /// A started participant holds their cell for this long after last being seen.
+        #[arg(long)]
+        active_timeout_s: Option<i64>,
+    },
+    /// Render every stimulus of the study (every cell's plan) into the cache, with
+    /// progress, so that participants never wait for a render.
+    Prerender(PrerenderArgs),
+    /// Open a study to participants.
+    Open {
+        /// First render every stimulus into the cache (as `prerender`), with progress.
+        #[arg(long)]
+        prerender: bool,
+        #[command(flatten)]
+        stimuli: PrerenderArgs,
+    },
+    /// Close a study (its link answers "not available").
+    Close { slug: String },
+}
+
+#[derive(Args)]
+pub struct PrerenderArgs {
+    slug: String,
+    #[arg(long, default_value = ".")]
+    model_root: PathBuf,
+    #[arg(long, default_value = "data/stimuli")]
+    cache: PathBuf,
+    #[arg(long)]
+    reference: bool,
+}
+
+pub fn run(what: StudyCommand, database: &str) -> Result<()> {
+    if let StudyCommand::Audit {
+        package,
+        model_root,
+        json,
+    } = &what
+    {
+        // Reads no database.
+        return audit(package, model_root, *json);
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let store = Store::open(database).await?;
+        let result = on_store(what, &store, database).await;
+        store.close().await;
+        result
+    })
+}
+
+async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<()> {
+    match what {
+        StudyCommand::Import {
+            package,
+            model_root,
+            skip_existing,
+        } => {
+            let p = read_package(&package)?;
+            if skip_existing {
+                match store.holds(&p).await? {
+                    Holds::Same => {
+                        println!("study {:?} is already imported", p.slug);
+                        return Ok(());
+                    }
+                    Holds::Different => bail!(
+                        "the study {:?} exists with a different package; export it or choose another slug",
+                        p.slug
+                    ),
+                    Holds::Absent => {}
+                }
+            }
+            verify_against_models(&p, &ModelRoot::new(&model_root))?;
+            store.import(&p).await?;
+            println!(
+                "imported study {:?} ({} scenes, {} text trials) into {database}",
+                p.slug,
+                p.scenes.len(),
+                p.text_trials.iter().filter(|t| !t.practice).count(),
+            );
+        }
+        StudyCommand::Audit {
+            package,
+            model_root,
+            json,
+        } => audit(&package, &model_root, json)?,
+        StudyCommand::Export { slug, output } => {
+            let path = output.write(&mut store.export(&slug).await?)?;
+            println!("exported study {slug:?} to {}", path.display());
+        }
+        StudyCommand::Show { slug } => show(store, &slug).await?,
+        StudyCommand::Set {
+            slug,
+            title,
+            consent_file,
+            completion_code,
+            redirect_url,
+            active_timeout_s,
+        } => {
+            let consent_text = match consent_file {
+                Some(f) => Some(std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?),
+                None => None,
+            };
+            let settings = StudySettings {
+                title,
+                consent_text,
+                completion_code,
+                redirect_url: redirect_url.map(|u| (!u.is_empty()).then_some(u)),
+                active_timeout_s,
+            };
+            store.update_settings(&slug, &settings).await?;
+            println!("study {slug:?} updated");
+        }
+        StudyCommand::Prerender(p) => prerender_study(store, p).await?,
+        StudyCommand::Open { prerender, stimuli } => {
+            let slug = stimuli.slug.clone();
+            if prerender {
+                prerender_study(store, stimuli).await?;
+            }
+            store.set_status(&slug, StudyStatus::Open).await?;
+            println!("study {slug:?} is open");
+        }
+        StudyCommand::Close { slug } => {
+            store.set_status(&slug, StudyStatus::Closed).await?;
+            println!("study {slug:?} is closed");
+        }
+        StudyCommand::List => {
+            for s in store.list().await? {
+                println!(
+                    "{}\t{}\t{} scenes\t{}\t{}",
+                    s.slug, s.status, s.scenes, s.created_at, s.title
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Renders every stimulus of every cell's plan that is not cached yet, printing progress.
+async fn prerender_study(store: &Store, a: PrerenderArgs) -> Result<()> {
+    let start = std::time::Instant::now();
+    let models = Arc::new(ModelRoot::new(&a.model_root));
+    let total = prerender(store, &a.slug, models, a.cache, engine_choice(a.reference), |p| {
+        println!(
+            "[{}/{}] {} {}{}",
+            p.index + 1,
+            p.total,
+            p.spec.model,
+            p.spec.method.map(|m| m.name()).unwrap_or("-"),
+            p.render_ms
+                .map(|ms| format!(" {ms:.0} ms"))
+                .unwrap_or_else(|| " (cached)".into())
+        )
+    })
+    .await?;
+    println!(
+        "{total} stimuli of {:?} ready in {:.1} s",
+        a.slug,
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `study show`: the design, the parts, the cells' fill and the settings.
+async fn show(store: &Store, slug: &str) -> Result<()> {
+    let study = store.study(slug).await?;
+    let p = &study.package;
+    let models = plan::test_models(p);
+    let rows = plan::latin_rows(p)?;
+    println!("{} ({}): {}", study.slug, study.status, study.title);
+    println!("models (counterbalanced): {}", models.join(", "));
+    let methods: Vec<&str> = p.methods.iter().map(|m| m.name()).collect();
+    println!("methods (between subjects): {}", methods.join(", "));
+    println!(
+        "Latin square ({} rows × {} methods = {} cells):",
+        rows.len(),
+        methods.len(),
+        rows.len() * methods.len()
+    );
+    for (i, r) in rows.iter().enumerate() {
+        let names: Vec<&str> = r.iter().map(|&k| models[k].as_str()).collect();
+        println!("  row {}: {}", i + 1, names.join(" → "));
+    }
+    let trials = plan::plan(p, 0, 0)?;
+    println!("parts (trials per participant, practice in brackets):");
+    println!("  participant: 1 (consent, age, gender)");
+    for part in diaphane_study::Part::ALL {
+        let n = trials.iter().filter(|t| t.part == part && !t.practice).count();
+        let k = trials.iter().filter(|t| t.part == part && t.practice).count();
+        println!("  {part}: {n} [{k}]");
+    }
+    println!("cell fill (rows × methods, finished + active):");
+    for (i, r) in store.cell_counts(slug, unix_now()).await?.iter().enumerate() {
+        println!("  row {}: {:?}", i + 1, r);
+    }
+    println!(
+        "completion code: {}; redirect: {}",
+        study.completion_code,
+        study.redirect_url.as_deref().unwrap_or("none")
+    );
+    Ok(())
+}
+
+/// `study audit`: every label's look in every method, and a summary.
+fn audit(package: &Path, model_root: &Path, json: bool) -> Result<()> {
+    let p = read_package(package)?;
+    let models = ModelRoot::new(model_root);
+    let rows = diaphane_generator::audit_package(&p, |file| Ok(models.load(file)?))?;
+    let failing = rows.iter().filter(|r| r.problem.is_some()).count();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        println!(
+            "{:<28} {:<6} {:<12} {:<12} {:>6} {:>8}  {:<22} problem",
+            "scene", "task", "label", "method", "seen", "contrast", "demand"
+        );
+        for r in &rows {
+            println!(
+                "{:<28} {:<6} {:<12} {:<12} {:>5.0}% {:>8.2}  {:<22} {}",
+                r.scene,
+                format!("{:?}", r.task).to_lowercase(),
+                r.label,
+                r.method,
+                r.seen * 100.0,
+                r.contrast,
+                r.demand,
+                r.problem.as_deref().unwrap_or("")
+            );
+        }
+        println!("{failing} of {} label looks fail their demand", rows.len());
+    }
+    if failing > 0 {
+        bail!(
+            "{failing} of {} label looks fail what the thesis demands of them",
+            rows.len()
+        );
+    }
+    Ok(())
+}
+
+#[derive(Subcommand)]
+pub enum ExportCommand {
+    /// trials.csv: one row per trial (see docs/study-server.md for the columns).
+    Trials {
+        #[arg(long)]
+        study: String,
+        /// The file to write (`-`: standard output).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// participants.csv: one row per participant.
+    Participants {
+        #[arg(long)]
+        study: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+pub fn export(what: ExportCommand, database: &str) -> Result<()> {
+    let (study, out, table) = match &what {
+        ExportCommand::Trials { study, out } => (study, out, Table::Trials),
+        ExportCommand::Participants { study, out } => (study, out, Table::Participants),
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(async {
+        let store = Store::open(database).await?;
+        let n = export_to(&store, study, table, out).await;
+        store.close().await;
+        let n = n.with_context(|| format!("exporting to {}", out.display()))?;
+        if out.as_os_str() == "-" {
+            eprintln!("{n} rows");
+        } else {
+            eprintln!("{n} rows → {}", out.display());
+        }
+        Ok(())
+    })
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum RateIntervalArg {
+    AdjustedWald,
+    Wilson,
+    ClopperPearson,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum AnalyzeFormat {
+    Json,
+    Table,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum UnitArg {
+    Participant,
+    Trial,
+}
+
+#[derive(Args)]
+pub struct AnalyzeArgs {
+    file: PathBuf,
+    #[arg(long, default_value_t = 0.95)]
+    confidence: f64,
+    #[arg(long, value_enum, default_value_t = RateIntervalArg::AdjustedWald)]
+    rate_interval: RateIntervalArg,
+    /// Also summarise per model.
+    #[arg(long)]
+    by_model: bool,
+    /// What one observation is: `participant` (each participant's mean, geometric mean
+    /// or proportion; the design's independent unit) or `trial` (every trial counted as
+    /// independent, as the thesis analysed it).
+    #[arg(long, value_enum, default_value_t = UnitArg::Participant)]
+    unit: UnitArg,
+    #[arg(long, value_enum, default_value_t = AnalyzeFormat::Table)]
+    format: AnalyzeFormat,
+}
+
+pub fn analyze(a: AnalyzeArgs) -> Result<()> {
+    let input = std::fs::File::open(&a.file).with_context(|| format!("opening {}", a.file.display()))?;
+    let data = analysis::read_csv(std::io::BufReader::new(input), a.by_model)
+        .with_context(|| format!("in {}", a.file.display()))?;
+    let options = Options {
+        confidence: a.confidence,
+        rate_interval: match a.rate_interval {
+            RateIntervalArg::AdjustedWald => RateInterval::AdjustedWald,
+            RateIntervalArg::Wilson => RateInterval::Wilson,
+            RateIntervalArg::ClopperPearson => RateInterval::ClopperPearson,
+        },
+        by_model: a.by_model,
+        unit: match a.unit {
+            UnitArg::Participant => Unit::Participant,
+            UnitArg::Trial => Unit::Trial,
+        },
+    };
+    let report = data.report(&options)?;
+    match a.format {
+        AnalyzeFormat::Json => println!("{}", serde_json::to_string_pretty(&report)?),
+        AnalyzeFormat::Table => print!("{}", report.table()),
+    }
+    Ok(())
+}
+
+pub fn latin_square(n: usize) -> Result<()> {
+    println!(
+        "{}",
+        serde_json::to_string(&diaphane_study::design::williams_one_based(n)?)?
+    );
+    Ok(())
+}

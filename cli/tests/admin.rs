@@ -1,0 +1,1033 @@
+//! The dashboard in-process (`oneshot`), on SQLite and Postgres: every route of the
+//! admin route table refuses the anonymous (303 to the login page, or 401), experimenters
+//! without the role (403) and forms without the session's CSRF token (403); logging in;
+//! an owner generating, opening and managing a study; exclusion freeing a cell; and the
+//! CSV round trip: the dashboard's CSV through `analyze` gives exactly the dashboard's
+//! numbers.
+
+use axum::body::Body;
+use axum::http::{HeaderMap, Method, Request, StatusCode, header};
+use diaphane_server::http::admin::{Need, route_table};
+use diaphane_testkit::*;
+
+use serde_json::{Value, json};
+
+type App = TestApp;
+
+async fn app(url: &str) -> App {
+    TestApp::at(url, 16).await
+}
+
+/// A response with its body as text.
+struct Reply {
+    status: StatusCode,
+    headers: HeaderMap,
+    body: String,
+}
+
+impl From<diaphane_testkit::Reply> for Reply {
+    fn from(r: diaphane_testkit::Reply) -> Reply {
+        Reply {
+            body: r.text(),
+            status: r.status,
+            headers: r.headers,
+        }
+    }
+}
+
+async fn send(app: &App, req: Request<Body>) -> Reply {
+    app.send(req).await.into()
+}
+
+/// A logged-in browser: its session cookie and the CSRF token its pages carry (the
+/// kit's, answering with text bodies).
+#[derive(Clone, Default)]
+struct Browser {
+    cookie: String,
+    csrf: String,
+}
+
+impl Browser {
+    fn kit(&self) -> diaphane_testkit::Browser {
+        diaphane_testkit::Browser {
+            cookie: self.cookie.clone(),
+            csrf: self.csrf.clone(),
+        }
+    }
+
+    async fn get(&self, app: &App, uri: &str) -> Reply {
+        self.kit().get(app, uri).await.into()
+    }
+
+    /// A form post with the session's CSRF token added.
+    async fn post(&self, app: &App, uri: &str, fields: &[(&str, &str)]) -> Reply {
+        self.kit().post(app, uri, fields).await.into()
+    }
+
+    async fn post_raw(&self, app: &App, uri: &str, fields: &[(&str, &str)]) -> Reply {
+        self.kit().post_raw(app, uri, fields).await.into()
+    }
+}
+
+fn hidden(html: &str, name: &str) -> String {
+    let marker = format!("name=\"{name}\" value=\"");
+    let at = html
+        .find(&marker)
+        .unwrap_or_else(|| panic!("no {name} field in {html}"))
+        + marker.len();
+    html[at..].split('"').next().unwrap().to_string()
+}
+
+fn set_cookie(headers: &HeaderMap, name: &str) -> Option<String> {
+    headers
+        .get_all(header::SET_COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .find(|v| v.starts_with(&format!("{name}=")))
+        .map(str::to_string)
+}
+
+async fn account(app: &App, email: &str, admin: bool) {
+    let hash = diaphane_server::auth::hash_password(&format!("{email} password")).unwrap();
+    app.state.store.create_experimenter(email, &hash, admin).await.unwrap();
+}
+
+async fn login(app: &App, email: &str) -> Browser {
+    let page = send(app, Request::get("/admin/login").body(Body::empty()).unwrap()).await;
+    assert_eq!(page.status, StatusCode::OK);
+    let login_cookie = set_cookie(&page.headers, "diaphane_login").unwrap();
+    assert!(login_cookie.contains("HttpOnly") && login_cookie.contains("SameSite=Strict"));
+    let anonymous = Browser {
+        cookie: login_cookie.split(';').next().unwrap().to_string(),
+        csrf: String::new(),
+    };
+    let r = anonymous
+        .post_raw(
+            app,
+            "/admin/login",
+            &[
+                ("csrf", &hidden(&page.body, "csrf")),
+                ("email", &email.to_uppercase()),
+                ("password", &format!("{email} password")),
+                ("next", "/admin"),
+            ],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    let session = set_cookie(&r.headers, "diaphane_admin").expect("a session cookie");
+    assert!(session.contains("HttpOnly") && session.contains("SameSite=Strict") && session.contains("Path=/admin"));
+    let mut b = Browser {
+        cookie: session.split(';').next().unwrap().to_string(),
+        csrf: String::new(),
+    };
+    let home = b.get(app, "/admin").await;
+    assert_eq!(home.status, StatusCode::OK, "{}", home.body);
+    b.csrf = hidden(&home.body, "csrf");
+    b
+}
+
+fn recipe(slug: &str) -> String {
+    json!({"slug": slug, "models": ["models/bunny.obj"], "views": 1, "gauges": 3, "label_pairs": 1, "seed": 3,
+           "size": [256, 256], "methods": ["classic", "ghosting"]})
+    .to_string()
+}
+
+/// A participant through the JSON API: consent, registration, every trial (shape
+/// answers tilted by `off` in x), finish. Returns their id.
+async fn take_part(app: &App, slug: &str, pid: &str, off: f64) -> i64 {
+    let start = send(
+        app,
+        Request::get(format!("/s/{slug}?pid={pid}"))
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(start.status, StatusCode::OK, "{}", start.body);
+    let at = start.body.find("data-token=\"").unwrap() + 12;
+    let token = &start.body[at..at + 32];
+    let post = |path: String, body: Value| {
+        Request::post(path)
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(body.to_string()))
+            .unwrap()
+    };
+    assert_eq!(
+        send(app, post(format!("/api/p/{token}/consent"), json!({})))
+            .await
+            .status,
+        StatusCode::NO_CONTENT
+    );
+    let r = send(
+        app,
+        post(
+            format!("/api/p/{token}/register"),
+            json!({"age": 30, "gender": "other"}),
+        ),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::NO_CONTENT);
+    let progress: Value = serde_json::from_str(
+        &send(
+            app,
+            Request::get(format!("/api/p/{token}")).body(Body::empty()).unwrap(),
+        )
+        .await
+        .body,
+    )
+    .unwrap();
+    let package = app.state.store.export(slug).await.unwrap();
+    for (n, t) in progress["trials"].as_array().unwrap().iter().enumerate() {
+        let key = t["key"].as_str().unwrap();
+        let mut answer = right_answer(&package, key);
+        if let Some(normal) = answer.get("normal").cloned() {
+            let v: Vec<f64> = normal.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            let w = [v[0] + off, v[1], v[2]];
+            let len = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+            answer = json!({"normal": [w[0] / len, w[1] / len, w[2] / len]});
+        }
+        let mut body = trial(key, n, answer);
+        body["idempotency_key"] = json!(format!("{pid}-{n:04}-0123456789abcdef"));
+        body["time_ms"] = json!(1200.0 + 97.0 * n as f64 + 1000.0 * off);
+        let r = send(app, post(format!("/api/p/{token}/trials"), body)).await;
+        assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    }
+    assert_eq!(
+        send(app, post(format!("/api/p/{token}/finish"), json!({})))
+            .await
+            .status,
+        StatusCode::OK
+    );
+    app.state.store.participant(token, 0).await.unwrap().id
+}
+
+/// The route's path with its parameters filled in.
+fn concrete(path: &str, slug: &str, participant: i64, scene: &str) -> String {
+    path.replace("{slug}", slug)
+        .replace("{id}", &participant.to_string())
+        .replace("{scene}", scene)
+        .replace("{method}", "0")
+        .replace("{part}", "shape")
+        .replace("{file}", "time_ms.svg")
+}
+
+async fn guarded_everywhere(url: &str) {
+    let app = app(url).await;
+    for (email, admin) in [
+        ("root@example.org", true),
+        ("owner@example.org", false),
+        ("member@example.org", false),
+        ("stranger@example.org", false),
+    ] {
+        account(&app, email, admin).await;
+    }
+    let owner = login(&app, "owner@example.org").await;
+    let stranger = login(&app, "stranger@example.org").await;
+    let member = login(&app, "member@example.org").await;
+    let root = login(&app, "root@example.org").await;
+
+    // The owner generates a draft, opens it and adds a member; a participant takes part.
+    let r = owner
+        .post(&app, "/admin/studies/generate", &[("recipe", &recipe("alpha"))])
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    assert_eq!(r.headers[header::LOCATION], "/admin/studies/alpha");
+    let r = owner
+        .post(
+            &app,
+            "/admin/studies/alpha/members",
+            &[("email", "member@example.org"), ("role", "member")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    assert_eq!(
+        owner
+            .post(&app, "/admin/studies/alpha/status", &[("status", "open")])
+            .await
+            .status,
+        StatusCode::SEE_OTHER
+    );
+    let participant = take_part(&app, "alpha", "p1", 0.0).await;
+    let scene = app.state.store.export("alpha").await.unwrap().scenes[0].id.clone();
+    // The stranger owns a study of their own.
+    let r = stranger
+        .post(&app, "/admin/studies/generate", &[("recipe", &recipe("beta"))])
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+
+    let table = route_table();
+    assert!(table.len() >= 20, "the whole table");
+    let anonymous = Browser::default();
+    for route in &table {
+        let uri = concrete(route.path, "alpha", participant, &scene);
+        let is_get = route.method == Method::GET;
+        let call = |b: Browser, with_csrf: bool| {
+            let uri = uri.clone();
+            let app = &app;
+            async move {
+                if is_get {
+                    b.get(app, &uri).await
+                } else if with_csrf {
+                    b.post(app, &uri, &[]).await
+                } else {
+                    b.post_raw(app, &uri, &[]).await
+                }
+            }
+        };
+        if route.need == Need::Anyone {
+            continue;
+        }
+        // Anonymous: GET → the login page (coming back here), anything else → 401.
+        let r = call(anonymous.clone(), false).await;
+        if is_get {
+            assert_eq!(r.status, StatusCode::SEE_OTHER, "{} {uri}", route.method);
+            let to = r.headers[header::LOCATION].to_str().unwrap();
+            assert!(
+                to.starts_with("/admin/login?next=%2Fadmin") || to.starts_with("/admin/login?next=/admin"),
+                "{to}"
+            );
+        } else {
+            assert_eq!(r.status, StatusCode::UNAUTHORIZED, "{} {uri}", route.method);
+        }
+        // Someone else's study, or not an administrator: 403, whatever the form holds.
+        if matches!(route.need, Need::Member | Need::Owner | Need::Admin) {
+            let r = call(stranger.clone(), true).await;
+            assert_eq!(
+                r.status,
+                StatusCode::FORBIDDEN,
+                "stranger: {} {uri}: {}",
+                route.method,
+                r.body
+            );
+        }
+        if route.need == Need::Owner {
+            let r = call(member.clone(), true).await;
+            assert_eq!(r.status, StatusCode::FORBIDDEN, "member: {} {uri}", route.method);
+        }
+        if route.need == Need::Member && is_get {
+            let r = call(member.clone(), false).await;
+            assert_eq!(r.status, StatusCode::OK, "member: GET {uri}: {}", r.body);
+        }
+        // A state-changing form without the session's token, or with another's: 403.
+        if !is_get {
+            let r = call(root.clone(), false).await;
+            assert_eq!(r.status, StatusCode::FORBIDDEN, "no CSRF token: POST {uri}");
+            assert!(r.body.contains("security token"), "{}", r.body);
+            let r = Browser {
+                csrf: stranger.csrf.clone(),
+                ..root.clone()
+            }
+            .post(&app, &uri, &[])
+            .await;
+            assert_eq!(
+                r.status,
+                StatusCode::FORBIDDEN,
+                "another session's CSRF token: POST {uri}"
+            );
+        }
+    }
+    // A participant of another study cannot be reached through this one, not even by its
+    // owner: the stranger's study gets a participant, alpha's owner tries to exclude them.
+    assert_eq!(
+        stranger
+            .post(&app, "/admin/studies/beta/status", &[("status", "open")])
+            .await
+            .status,
+        StatusCode::SEE_OTHER
+    );
+    let theirs = take_part(&app, "beta", "b1", 0.0).await;
+    let r = owner
+        .post(
+            &app,
+            &format!("/admin/studies/alpha/participants/{theirs}/exclusion"),
+            &[("excluded", "1")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
+    let beta = app.state.store.study("beta").await.unwrap();
+    let row = app.state.store.participants_overview(beta.id, 0).await.unwrap();
+    assert_eq!(row[0].activity, "finished", "untouched");
+
+    // An administrator sees every study; the stranger only their own.
+    assert!(root.get(&app, "/admin").await.body.contains("/admin/studies/beta"));
+    let theirs = stranger.get(&app, "/admin").await.body;
+    assert!(theirs.contains("/admin/studies/beta") && !theirs.contains("/admin/studies/alpha"));
+    // A study that does not exist is 404, also for an administrator.
+    assert_eq!(
+        root.get(&app, "/admin/studies/nope").await.status,
+        StatusCode::NOT_FOUND
+    );
+    // Logging out ends the session on the server, not only in the browser.
+    assert_eq!(
+        owner.post(&app, "/admin/logout", &[]).await.status,
+        StatusCode::SEE_OTHER
+    );
+    assert_eq!(owner.get(&app, "/admin").await.status, StatusCode::SEE_OTHER);
+}
+
+both_backends!(
+    every_admin_route_is_guarded_on_sqlite,
+    every_admin_route_is_guarded_on_postgres,
+    guarded_everywhere
+);
+
+async fn login_failures(app: &App) {
+    account(app, "ada@example.org", false).await;
+    let page = send(
+        app,
+        Request::get("/admin/login?next=/admin/studies/x")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    let cookie = set_cookie(&page.headers, "diaphane_login").unwrap();
+    let b = Browser {
+        cookie: cookie.split(';').next().unwrap().to_string(),
+        csrf: String::new(),
+    };
+    let csrf = hidden(&page.body, "csrf");
+    assert_eq!(hidden(&page.body, "next"), "/admin/studies/x");
+    let wrong = b
+        .post_raw(
+            app,
+            "/admin/login",
+            &[
+                ("csrf", &csrf),
+                ("email", "ada@example.org"),
+                ("password", "not the password"),
+            ],
+        )
+        .await;
+    let unknown = b
+        .post_raw(
+            app,
+            "/admin/login",
+            &[
+                ("csrf", &csrf),
+                ("email", "bob@example.org"),
+                ("password", "not the password"),
+            ],
+        )
+        .await;
+    // The same status and words: no telling which addresses have accounts.
+    assert_eq!(
+        (wrong.status, unknown.status),
+        (StatusCode::UNAUTHORIZED, StatusCode::UNAUTHORIZED)
+    );
+    for r in [&wrong, &unknown] {
+        assert!(r.body.contains("The e-mail address or the password is wrong."));
+        assert!(set_cookie(&r.headers, "diaphane_admin").is_none());
+    }
+    // Without the login page's cookie (a cross-site form), nobody is logged in.
+    let forged = Browser::default()
+        .post_raw(
+            app,
+            "/admin/login",
+            &[
+                ("csrf", &csrf),
+                ("email", "ada@example.org"),
+                ("password", "ada@example.org password"),
+            ],
+        )
+        .await;
+    assert_eq!(forged.status, StatusCode::FORBIDDEN);
+    // An open redirect is not: `next` stays on the dashboard.
+    let r = b
+        .post_raw(
+            app,
+            "/admin/login",
+            &[
+                ("csrf", &csrf),
+                ("email", "ada@example.org"),
+                ("password", "ada@example.org password"),
+                ("next", "//evil.example/admin"),
+            ],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER);
+    assert_eq!(r.headers[header::LOCATION], "/admin");
+    // A `next` with a line break cannot break the redirect (it was a 500).
+    let r = b
+        .post_raw(
+            app,
+            "/admin/login",
+            &[
+                ("csrf", &csrf),
+                ("email", "ada@example.org"),
+                ("password", "ada@example.org password"),
+                ("next", "/admin/\nx"),
+            ],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER);
+    assert_eq!(r.headers[header::LOCATION], "/admin");
+    // Behind an HTTPS proxy the cookies are Secure.
+    let page = send(
+        app,
+        Request::get("/admin/login")
+            .header("x-forwarded-proto", "https")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
+    assert!(
+        set_cookie(&page.headers, "diaphane_login")
+            .unwrap()
+            .contains("; Secure")
+    );
+    // A forged or expired session cookie is nobody.
+    let fake = Browser {
+        cookie: format!("diaphane_admin={}", "ab".repeat(16)),
+        csrf: String::new(),
+    };
+    assert_eq!(fake.get(app, "/admin").await.status, StatusCode::SEE_OTHER);
+
+    // Guessing is slowed down: after five failures an address is refused for a while,
+    // the right password included, whether or not it has an account (429 both ways).
+    for email in ["ada@example.org", "carol@example.org"] {
+        for _ in 0..5 {
+            let r = b
+                .post_raw(
+                    app,
+                    "/admin/login",
+                    &[("csrf", &csrf), ("email", email), ("password", "a wrong guess")],
+                )
+                .await;
+            assert_eq!(r.status, StatusCode::UNAUTHORIZED);
+        }
+        let r = b
+            .post_raw(
+                app,
+                "/admin/login",
+                &[
+                    ("csrf", &csrf),
+                    ("email", email),
+                    ("password", &format!("{email} password")),
+                ],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS, "{email}");
+        let wait: u32 = r.headers[header::RETRY_AFTER].to_str().unwrap().parse().unwrap();
+        assert!(wait > 0 && wait <= 900, "{wait}");
+        assert!(set_cookie(&r.headers, "diaphane_admin").is_none());
+    }
+}
+
+#[tokio::test]
+async fn every_response_carries_the_security_headers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let app = app(&format!("sqlite://{}/headers.db", tmp.path().display())).await;
+    for uri in [
+        "/healthz",
+        "/admin/login",
+        "/admin",
+        "/s/none",
+        "/static/study.js",
+        "/nope",
+    ] {
+        let r = send(&app, Request::get(uri).body(Body::empty()).unwrap()).await;
+        let h = |name: &str| {
+            r.headers
+                .get(name)
+                .map(|v| v.to_str().unwrap().to_string())
+                .unwrap_or_default()
+        };
+        let csp = h("content-security-policy");
+        assert!(
+            csp.contains("script-src 'self'") && csp.contains("frame-ancestors 'none'"),
+            "{uri}: {csp}"
+        );
+        assert!(!csp.contains("unsafe-inline"), "{uri}");
+        assert_eq!(h("x-content-type-options"), "nosniff", "{uri}");
+        assert_eq!(h("x-frame-options"), "DENY", "{uri}");
+        assert_eq!(h("referrer-policy"), "same-origin", "{uri}");
+    }
+}
+
+#[tokio::test]
+async fn login_failures_say_the_same_and_log_nobody_in() {
+    let tmp = tempfile::tempdir().unwrap();
+    let app = app(&format!("sqlite://{}/login.db", tmp.path().display())).await;
+    login_failures(&app).await;
+}
+
+fn number(v: &Value) -> Option<f64> {
+    v.as_f64()
+}
+
+async fn owner_runs_a_study(url: &str) {
+    let app = app(url).await;
+    account(&app, "owner@example.org", false).await;
+    account(&app, "member@example.org", false).await;
+    let owner = login(&app, "owner@example.org").await;
+    generating_and_uploading(&app, &owner).await;
+    settings_and_members(&app, &owner).await;
+    let ids = opening_and_taking_part(&app, &owner).await;
+    let dashboard = the_csv_round_trip(&app, &owner).await;
+    the_results_page(&app, &owner, &dashboard).await;
+    excluding_and_closing(&app, &owner, &ids, &dashboard).await;
+}
+
+/// Generating from a recipe (a bad one, a good one, the same slug twice) and uploading
+/// a package (without CSRF, escaped, tampered), then deleting that draft.
+async fn generating_and_uploading(app: &App, owner: &Browser) {
+    // A recipe that is not one: 422 with the reason, nothing created.
+    let r = owner
+        .post(app, "/admin/studies/generate", &[("recipe", "{\"slug\": \"x\"}")])
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(r.body.contains("models"), "{}", r.body);
+    let r = owner
+        .post(app, "/admin/studies/generate", &[("recipe", &recipe("study-a"))])
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    let page = owner.get(app, "/admin/studies/study-a").await;
+    assert!(
+        page.body.contains("draft") && page.body.contains("Open for participants"),
+        "{}",
+        page.body
+    );
+    assert!(page.body.contains("Delete this draft"));
+    // The same slug again: a conflict.
+    let r = owner
+        .post(app, "/admin/studies/generate", &[("recipe", &recipe("study-a"))])
+        .await;
+    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.body);
+
+    // Upload a package (multipart), then delete that draft.
+    let mut package = small_package("uploaded");
+    package.title = "An <uploaded> package".into();
+    let boundary = "diaphane-test-boundary";
+    let body = format!(
+        "--{boundary}\r\nContent-Disposition: form-data; name=\"csrf\"\r\n\r\n{}\r\n--{boundary}\r\nContent-Disposition: form-data; name=\"package\"; filename=\"study.json\"\r\nContent-Type: application/json\r\n\r\n{}\r\n--{boundary}--\r\n",
+        owner.csrf,
+        String::from_utf8(package.to_json_bytes()).unwrap()
+    );
+    let upload = |body: String| {
+        Request::post("/admin/studies")
+            .header(header::COOKIE, &owner.cookie)
+            .header(
+                header::CONTENT_TYPE,
+                format!("multipart/form-data; boundary={boundary}"),
+            )
+            .body(Body::from(body))
+            .unwrap()
+    };
+    // Without the CSRF field the upload is refused, whatever else the form holds.
+    let without = body.replacen(
+        &format!("name=\"csrf\"\r\n\r\n{}", owner.csrf),
+        "name=\"note\"\r\n\r\nx",
+        1,
+    );
+    assert_ne!(without, body);
+    assert_eq!(send(app, upload(without)).await.status, StatusCode::FORBIDDEN);
+    assert!(app.state.store.study("uploaded").await.is_err(), "nothing imported");
+    let r = send(app, upload(body.clone())).await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    let page = owner.get(app, "/admin/studies/uploaded").await;
+    assert!(
+        page.body.contains("An &#60;uploaded&#62; package") && !page.body.contains("<uploaded>"),
+        "{}",
+        &page.body[..page.body.len().min(1500)]
+    );
+    // A tampered package (an answer that is not true) is refused with the reason.
+    let mut tampered = small_package("tampered");
+    tampered
+        .scenes
+        .iter_mut()
+        .find(|s| !s.truth.gauges.is_empty())
+        .unwrap()
+        .truth
+        .gauges[0]
+        .normal = [0.0, 0.0, 1.0];
+    let r = send(
+        app,
+        upload(body.replace(
+            &String::from_utf8(package.to_json_bytes()).unwrap(),
+            &String::from_utf8(tampered.to_json_bytes()).unwrap(),
+        )),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert_eq!(
+        owner.post(app, "/admin/studies/uploaded/delete", &[]).await.status,
+        StatusCode::SEE_OTHER
+    );
+    assert_eq!(
+        owner.get(app, "/admin/studies/uploaded").await.status,
+        StatusCode::NOT_FOUND
+    );
+}
+
+async fn settings_and_members(app: &App, owner: &Browser) {
+    // Settings: a bad one is refused with the reason; a good one sticks.
+    let settings = |code: &'static str| {
+        vec![
+            ("title", "Study A"),
+            ("consent_text", "We record your answers. <b>bold?</b>"),
+            ("completion_code", code),
+            ("redirect_url", ""),
+            ("active_timeout_s", "900"),
+        ]
+    };
+    let r = owner
+        .post(app, "/admin/studies/study-a/settings", &settings("no spaces allowed"))
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(r.body.contains("completion code"), "{}", r.body);
+    assert_eq!(
+        owner
+            .post(app, "/admin/studies/study-a/settings", &settings("DONE-42"))
+            .await
+            .status,
+        StatusCode::SEE_OTHER
+    );
+    let study = app.state.store.study("study-a").await.unwrap();
+    assert_eq!(
+        (study.completion_code.as_str(), study.active_timeout_s),
+        ("DONE-42", 900)
+    );
+
+    // Members: the last owner stays; an unknown address is 404.
+    let r = owner
+        .post(
+            app,
+            "/admin/studies/study-a/members",
+            &[("email", "owner@example.org"), ("role", "member")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CONFLICT);
+    let r = owner
+        .post(
+            app,
+            "/admin/studies/study-a/members",
+            &[("email", "nobody@example.org"), ("role", "member")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND);
+    let r = owner
+        .post(
+            app,
+            "/admin/studies/study-a/members",
+            &[("email", "member@example.org"), ("role", "member")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER);
+}
+
+/// Opens study-a and sends four participants through it; returns their ids.
+async fn opening_and_taking_part(app: &App, owner: &Browser) -> Vec<i64> {
+    // Open; nobody has taken part: no results, and the statistics say so.
+    assert_eq!(
+        owner
+            .post(app, "/admin/studies/study-a/status", &[("status", "open")])
+            .await
+            .status,
+        StatusCode::SEE_OTHER
+    );
+    assert!(
+        owner
+            .get(app, "/admin/studies/study-a/results")
+            .await
+            .body
+            .contains("No results yet")
+    );
+    let empty: Value =
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+    assert_eq!(empty["trials"], 0);
+    // Two participants per method, answering differently.
+    let mut ids = Vec::new();
+    for (i, off) in [0.05, 0.3, 0.1, 0.5].iter().enumerate() {
+        ids.push(take_part(app, "study-a", &format!("p{i}"), *off).await);
+    }
+    let page = owner.get(app, "/admin/studies/study-a").await.body;
+    assert_eq!(page.matches("<td class=\"state\">finished</td>").count(), 4, "{page}");
+
+    ids
+}
+
+/// Returns the dashboard's default analysis, which later phases compare against.
+async fn the_csv_round_trip(app: &App, owner: &Browser) -> Value {
+    // The CSV round trip: the dashboard's download, through `analyze`, gives exactly the
+    // dashboard's numbers, at every level and interval the dashboard offers.
+    let csv = owner.get(app, "/admin/studies/study-a/trials.csv").await;
+    assert_eq!(csv.status, StatusCode::OK);
+    assert!(
+        csv.headers[header::CONTENT_TYPE]
+            .to_str()
+            .unwrap()
+            .starts_with("text/csv")
+    );
+    let mut cli = Vec::new();
+    app.state.store.export_trials("study-a", &mut cli).await.unwrap();
+    assert_eq!(csv.body.as_bytes(), cli.as_slice(), "the download is the CLI's export");
+    for (confidence, rate, by_model, unit) in [
+        (
+            0.95,
+            "adjusted-wald",
+            false,
+            diaphane_study::analysis::Unit::Participant,
+        ),
+        (0.90, "wilson", true, diaphane_study::analysis::Unit::Trial),
+        (0.99, "clopper-pearson", false, diaphane_study::analysis::Unit::Trial),
+        (0.95, "wilson", true, diaphane_study::analysis::Unit::Participant),
+    ] {
+        let dashboard: Value = serde_json::from_str(
+            &owner
+                .get(
+                    app,
+                    &format!(
+                        "/admin/studies/study-a/analysis.json?confidence={confidence:.2}&rate={rate}&unit={}{}",
+                        unit.name(),
+                        if by_model { "&by_model=1" } else { "" }
+                    ),
+                )
+                .await
+                .body,
+        )
+        .unwrap();
+        let data = diaphane_study::analysis::read_csv(csv.body.as_bytes(), by_model).unwrap();
+        let options = diaphane_study::analysis::Options {
+            confidence,
+            rate_interval: match rate {
+                "wilson" => diaphane_study::stats::RateInterval::Wilson,
+                "clopper-pearson" => diaphane_study::stats::RateInterval::ClopperPearson,
+                _ => diaphane_study::stats::RateInterval::AdjustedWald,
+            },
+            by_model,
+            unit,
+        };
+        assert_eq!(dashboard["unit"], unit.name());
+        let offline = serde_json::to_value(data.report(&options).unwrap()).unwrap();
+        assert_eq!(
+            offline, dashboard,
+            "analyze of the CSV = the dashboard at {confidence} {rate}"
+        );
+        let summaries = dashboard["summaries"].as_array().unwrap();
+        let angle: Vec<&Value> = summaries
+            .iter()
+            .filter(|s| s["variable"] == "angle_error_deg" && s["model"].is_null())
+            .collect();
+        assert_eq!(angle.len(), 2, "one per method");
+        for s in &angle {
+            assert_eq!(s["participants"], 2);
+            assert!(number(&s["ci_low"]).unwrap() < number(&s["estimate"]).unwrap());
+        }
+        assert!(
+            dashboard["comparisons"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|c| c["test"] == "welch-log")
+        );
+    }
+    // The binary itself: `diaphane analyze` of the downloaded file prints the same JSON.
+    let dashboard: Value =
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("trials.csv");
+    std::fs::write(&file, &csv.body).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_diaphane"))
+        .args(["analyze", file.to_str().unwrap(), "--format", "json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        serde_json::from_slice::<Value>(&out.stdout).unwrap(),
+        dashboard,
+        "diaphane analyze = the dashboard"
+    );
+
+    dashboard
+}
+
+async fn the_results_page(app: &App, owner: &Browser, dashboard: &Value) {
+    // The page shows those numbers, each in its own row (each cell carries its exact value).
+    let results = owner.get(app, "/admin/studies/study-a/results").await.body;
+    for s in dashboard["summaries"].as_array().unwrap() {
+        let table = format!(
+            "data-part=\"{}\" data-variable=\"{}\"",
+            s["part"].as_str().unwrap(),
+            s["variable"].as_str().unwrap()
+        );
+        let at = results
+            .find(&format!("<table class=\"summaries\" {table}"))
+            .unwrap_or_else(|| panic!("{table}"));
+        let rest = &results[at..];
+        let rest = &rest[..rest.find("</table>").unwrap()];
+        let row_at = rest
+            .find(&format!(
+                "<tr data-method=\"{}\" data-model=\"all\">",
+                s["method"].as_str().unwrap()
+            ))
+            .unwrap_or_else(|| panic!("{table} {}", s["method"]));
+        let row = &rest[row_at..];
+        let row = &row[..row.find("</tr>").unwrap()];
+        let values: Vec<&str> = row
+            .split("data-value=\"")
+            .skip(1)
+            .map(|v| v.split('"').next().unwrap())
+            .collect();
+        let shown = |v: &Value| v.as_f64().map(|x| x.to_string()).unwrap_or_default();
+        assert_eq!(
+            values,
+            vec![
+                shown(&s["estimate"]),
+                shown(&s["sd"]),
+                shown(&s["ci_low"]),
+                shown(&s["ci_high"])
+            ],
+            "{table} {}",
+            s["method"]
+        );
+        assert!(
+            row.contains(&format!("<td class=\"num\">{}</td>", s["n"])),
+            "n of {table}"
+        );
+    }
+    assert!(results.contains("Accuracy and time, side by side") && results.matches("<svg").count() >= 4);
+    let svg = owner
+        .get(app, "/admin/studies/study-a/plots/shape/angle_error_deg.svg")
+        .await;
+    assert_eq!(svg.headers[header::CONTENT_TYPE], "image/svg+xml; charset=utf-8");
+    roxmltree::Document::parse(&svg.body).expect("an SVG document");
+    assert_eq!(
+        owner
+            .get(app, "/admin/studies/study-a/plots/shape/nope.svg")
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        owner
+            .get(app, "/admin/studies/study-a/results?confidence=0.5")
+            .await
+            .status,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    // Every table and chart says what it counts; participants unless asked otherwise.
+    let tables =
+        results.matches("<table class=\"summaries\"").count() + results.matches("<table class=\"comparisons\"").count();
+    assert!(tables > 4);
+    assert!(
+        results
+            .matches("<caption>participant-level (n = participants)</caption>")
+            .count()
+            >= tables,
+        "a caption on every table"
+    );
+    assert!(
+        results.contains("(95 % CI, participant-level (n = participants))"),
+        "the charts' titles"
+    );
+    assert!(results.contains("<table class=\"mixed\""), "the mixed models");
+    assert!(
+        results.contains("unit=participant"),
+        "the JSON and SVG links keep the unit"
+    );
+    let trial = owner.get(app, "/admin/studies/study-a/results?unit=trial").await.body;
+    assert!(trial.contains("<caption>trial-level (n = trials, each counted as independent)</caption>"));
+    assert!(
+        trial.contains("not in a paper"),
+        "trial-level numbers come with a warning"
+    );
+    assert_eq!(
+        owner
+            .get(app, "/admin/studies/study-a/results?unit=everyone")
+            .await
+            .status,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+}
+
+async fn excluding_and_closing(app: &App, owner: &Browser, ids: &[i64], dashboard: &Value) {
+    // Excluding a participant leaves their trials out and frees their cell; restoring
+    // takes both back.
+    let before = app
+        .state
+        .store
+        .cell_counts("study-a", diaphane_server::store::unix_now())
+        .await
+        .unwrap();
+    let total: i64 = before.iter().flatten().sum();
+    let r = owner
+        .post(
+            app,
+            &format!("/admin/studies/study-a/participants/{}/exclusion", ids[0]),
+            &[("excluded", "1")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER);
+    let after = app
+        .state
+        .store
+        .cell_counts("study-a", diaphane_server::store::unix_now())
+        .await
+        .unwrap();
+    assert_eq!(after.iter().flatten().sum::<i64>(), total - 1);
+    let fewer: Value =
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+    assert!(fewer["trials"].as_u64().unwrap() < dashboard["trials"].as_u64().unwrap());
+    let csv = owner.get(app, "/admin/studies/study-a/trials.csv").await.body;
+    let offline = diaphane_study::analysis::read_csv(csv.as_bytes(), false)
+        .unwrap()
+        .report(&Default::default())
+        .unwrap();
+    assert_eq!(
+        serde_json::to_value(offline).unwrap(),
+        fewer,
+        "the CSV marks the excluded; analyze leaves them out"
+    );
+    assert!(
+        owner
+            .get(app, "/admin/studies/study-a")
+            .await
+            .body
+            .contains("<td class=\"state\">excluded</td>")
+    );
+    let r = owner
+        .post(
+            app,
+            &format!("/admin/studies/study-a/participants/{}/exclusion", ids[0]),
+            &[("excluded", "0")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER);
+    let restored: Value =
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+    assert_eq!(&restored, dashboard);
+    // A participant that does not exist: 404.
+    let r = owner
+        .post(
+            app,
+            "/admin/studies/study-a/participants/999999/exclusion",
+            &[("excluded", "1")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND);
+    // A study with participants is not deleted.
+    assert_eq!(
+        owner.post(app, "/admin/studies/study-a/delete", &[]).await.status,
+        StatusCode::CONFLICT
+    );
+    // participants.csv downloads too.
+    let p = owner.get(app, "/admin/studies/study-a/participants.csv").await;
+    assert_eq!(p.body.lines().count(), 5);
+    // Close.
+    assert_eq!(
+        owner
+            .post(app, "/admin/studies/study-a/status", &[("status", "closed")])
+            .await
+            .status,
+        StatusCode::SEE_OTHER
+    );
+    assert_eq!(
+        app.state.store.study("study-a").await.unwrap().status,
+        diaphane_server::store::StudyStatus::Closed
+    );
+}
+
+both_backends!(
+    an_owner_runs_a_study_on_sqlite,
+    an_owner_runs_a_study_on_postgres,
+    owner_runs_a_study
+);

@@ -1,0 +1,133 @@
+//! The SQL behind the CSV exports and the dashboard's analysis: trials and participants
+//! read row by row from the database, formatted by [`crate::export`].
+
+use std::io::Write;
+
+use diaphane_study::analysis::{Dataset, Observation, Scale, VARIABLES};
+use futures_util::TryStreamExt;
+use sqlx::Row;
+
+use super::{Store, StoreError, Study};
+use crate::export::{
+    CsvSink, ExportError, PARTICIPANT_COLUMNS, TRIAL_COLUMNS, WriteSink, method_name, opt_f64, opt_i64, stream_csv,
+};
+
+impl Store {
+    /// Writes `trials.csv` of the study; returns the number of rows.
+    pub async fn export_trials(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
+        self.export_trials_to(slug, &mut WriteSink(out)).await
+    }
+
+    /// Writes `participants.csv` of the study; returns the number of rows.
+    pub async fn export_participants(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
+        self.export_participants_to(slug, &mut WriteSink(out)).await
+    }
+
+    /// `trials.csv` into a sink, streamed from the database.
+    pub async fn export_trials_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
+        let study = self.study(slug).await?;
+        let rows = sqlx::query(
+            "SELECT p.id AS participant, p.external_id, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
+             t.practice, p.state, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
+             t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
+             t.renderer_version, t.received_at, t.idempotency_key \
+             FROM trials t JOIN participants p ON p.id = t.participant_id \
+             WHERE p.study_id = $1 ORDER BY t.id",
+        )
+        .bind(study.id)
+        .fetch(&self.pool);
+        stream_csv(sink, &TRIAL_COLUMNS, rows, |r| {
+            Ok(vec![
+                study.slug.clone(),
+                r.try_get::<i64, _>("participant")?.to_string(),
+                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
+                method_name(&study, r.try_get("method_index")?).to_string(),
+                r.try_get("model")?,
+                r.try_get("part")?,
+                r.try_get("trial_key")?,
+                r.try_get("scene_id")?,
+                r.try_get::<i64, _>("practice")?.to_string(),
+                if r.try_get::<String, _>("state")? == "excluded" {
+                    "1"
+                } else {
+                    "0"
+                }
+                .to_string(),
+                r.try_get("stimulus_hash")?,
+                r.try_get::<f64, _>("time_ms")?.to_string(),
+                opt_f64(r.try_get("angle_error_deg")?),
+                opt_f64(r.try_get("tilt_error_deg")?),
+                opt_f64(r.try_get("slant_error_deg")?),
+                opt_f64(r.try_get("abs_tilt_error_deg")?),
+                opt_f64(r.try_get("abs_slant_error_deg")?),
+                opt_i64(r.try_get("depth_error")?),
+                opt_i64(r.try_get("text_error")?),
+                r.try_get("response")?,
+                r.try_get("renderer_version")?,
+                r.try_get("received_at")?,
+                r.try_get("idempotency_key")?,
+            ])
+        })
+        .await
+    }
+
+    /// The study's trials as the analysis reads them: the same rows `trials.csv` holds,
+    /// with practice trials and excluded participants left out (as `analyze` does).
+    pub async fn analysis_dataset(&self, study: &Study, by_model: bool) -> Result<Dataset, ExportError> {
+        let mut rows = sqlx::query(
+            "SELECT p.id AS participant, p.method_index, t.model, t.part, t.time_ms, t.angle_error_deg, \
+             t.tilt_error_deg, t.slant_error_deg, t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, \
+             t.text_error FROM trials t JOIN participants p ON p.id = t.participant_id \
+             WHERE p.study_id = $1 AND t.practice = 0 AND p.state <> 'excluded' ORDER BY t.id",
+        )
+        .bind(study.id)
+        .fetch(&self.pool);
+        let mut data = Dataset::new(by_model);
+        while let Some(r) = rows.try_next().await? {
+            let mut o = Observation {
+                participant: r.try_get::<i64, _>("participant")?.to_string(),
+                method: method_name(study, r.try_get("method_index")?).to_string(),
+                model: r.try_get("model")?,
+                part: r.try_get("part")?,
+                values: [None; VARIABLES.len()],
+            };
+            for (i, v) in VARIABLES.iter().enumerate() {
+                o.values[i] = match v.scale {
+                    Scale::Rate => r.try_get::<Option<i64>, _>(v.name)?.map(|x| x as f64),
+                    _ => r.try_get::<Option<f64>, _>(v.name)?,
+                };
+            }
+            data.add(&o)
+                .map_err(|e| StoreError::Corrupt(format!("a stored trial: {e}")))?;
+        }
+        Ok(data)
+    }
+
+    /// `participants.csv` into a sink, streamed from the database.
+    pub async fn export_participants_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
+        let study = self.study(slug).await?;
+        let rows = sqlx::query(
+            "SELECT id, external_id, row_index, method_index, state, age, gender, consented, created_at, finished_at \
+             FROM participants WHERE study_id = $1 ORDER BY id",
+        )
+        .bind(study.id)
+        .fetch(&self.pool);
+        stream_csv(sink, &PARTICIPANT_COLUMNS, rows, |r| {
+            Ok(vec![
+                study.slug.clone(),
+                r.try_get::<i64, _>("id")?.to_string(),
+                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
+                // 1-based, as the thesis numbers rows.
+                (r.try_get::<i64, _>("row_index")? + 1).to_string(),
+                method_name(&study, r.try_get("method_index")?).to_string(),
+                r.try_get("state")?,
+                opt_i64(r.try_get("age")?),
+                r.try_get::<Option<String>, _>("gender")?.unwrap_or_default(),
+                r.try_get::<i64, _>("consented")?.to_string(),
+                r.try_get("created_at")?,
+                r.try_get::<Option<String>, _>("finished_at")?.unwrap_or_default(),
+            ])
+        })
+        .await
+    }
+}

@@ -1,0 +1,548 @@
+//! The render worker: one thread that owns the GPU renderer and renders stimuli on
+//! demand, with a bounded job queue, single flight (identical concurrent requests render
+//! once) and a disk cache named by the scene's content hash. A scene that fails (a bad
+//! model, a panic in the renderer, a scene beyond the server's limits) fails only its
+//! own requests; after a panic the GPU renderer is made afresh; a worker thread that dies
+//! is started again by the next request.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+
+use diaphane_renderer::accuracy::{AccuracyCase, AccuracySummary, measure_spec};
+use diaphane_renderer::files::write_atomically;
+use diaphane_renderer::{Engine, EngineChoice, ModelRoot, SceneSpec};
+use tokio::sync::oneshot;
+
+mod cache;
+mod stimulus;
+
+pub use cache::MEMORY_CACHE_BYTES;
+use cache::{MemoryCache, read_png};
+use stimulus::Failure;
+pub use stimulus::{LimitError, MAX_STIMULUS_LAYERS, MAX_STIMULUS_PIXELS, StimulusManifest, check_limits};
+
+/// Why a stimulus could not be had.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StimulusError {
+    /// The queue is full: try again later (HTTP 503 with Retry-After).
+    Busy,
+    /// The scene failed to render; the message says why.
+    Failed(String),
+}
+
+type Waiters = Vec<oneshot::Sender<Result<Arc<Vec<u8>>, StimulusError>>>;
+
+/// What a measurement of layer budgets gives ([`measure_spec`]).
+pub type Measured = (Vec<AccuracyCase>, AccuracySummary);
+
+enum Job {
+    Render {
+        hash: String,
+        spec: Box<SceneSpec>,
+    },
+    /// Every layer budget of a stimulus against its complete render (the dashboard's
+    /// accuracy/time preview), on the worker's own renderer.
+    Measure {
+        hash: String,
+        spec: Box<SceneSpec>,
+        reply: oneshot::Sender<Result<Arc<Measured>, StimulusError>>,
+    },
+    /// Ends the thread as if it had died (tests of the restart).
+    Exit,
+}
+
+/// What the worker threads share with the requests.
+struct Shared {
+    inflight: Mutex<HashMap<String, Waiters>>,
+    /// Budget measurements by stimulus hash (they do not change either).
+    measured: Mutex<HashMap<String, Arc<Measured>>>,
+    /// Encoded PNGs served lately, bounded by [`MEMORY_CACHE_BYTES`]: a cached stimulus
+    /// is answered without touching the disk or the database.
+    memory: Mutex<MemoryCache>,
+    /// Stimuli that failed lately, with why (see `recent_failure`).
+    failed: Mutex<HashMap<String, (std::time::Instant, String)>>,
+    cache_dir: PathBuf,
+    renders: AtomicU64,
+    restarts: AtomicU64,
+    /// The worker threads started (the live one and any that ended), joined on drop.
+    threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
+}
+
+#[derive(Clone)]
+pub struct RenderWorker {
+    jobs: Arc<Mutex<SyncSender<Job>>>,
+    shared: Arc<Shared>,
+    models: Arc<ModelRoot>,
+    engine: EngineChoice,
+    queue: usize,
+    _stop: Arc<StopOnDrop>,
+}
+
+/// Dropped with the last clone of a [`RenderWorker`]: ends the worker thread and waits (a
+/// few seconds at most) until it has, so that its
+/// GPU device is dropped before the process exits: a Vulkan driver torn down at exit
+/// under a thread that still holds a device can crash the process (lavapipe does).
+struct StopOnDrop {
+    jobs: Arc<Mutex<SyncSender<Job>>>,
+    shared: Arc<Shared>,
+}
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        if let Ok(jobs) = self.jobs.lock() {
+            let _ = jobs.try_send(Job::Exit);
+        }
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        let threads = std::mem::take(&mut *self.shared.threads.lock().unwrap_or_else(|e| e.into_inner()));
+        for t in threads {
+            while !t.is_finished() && std::time::Instant::now() < deadline {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+impl RenderWorker {
+    /// Starts the worker thread. `queue` bounds the jobs waiting (beyond them,
+    /// [`StimulusError::Busy`]).
+    /// Fails when the GPU was asked for and no adapter can render: the server then
+    /// refuses to start rather than serve stimuli from another renderer under the same
+    /// content hashes (pass `--reference` to ray cast on purpose).
+    pub fn start(
+        models: Arc<ModelRoot>,
+        cache_dir: PathBuf,
+        queue: usize,
+        engine: EngineChoice,
+    ) -> Result<RenderWorker, WorkerError> {
+        std::fs::create_dir_all(&cache_dir).map_err(|e| WorkerError::Cache(format!("{}: {e}", cache_dir.display())))?;
+        let shared = Arc::new(Shared {
+            inflight: Mutex::new(HashMap::new()),
+            measured: Mutex::new(HashMap::new()),
+            failed: Mutex::new(HashMap::new()),
+            memory: Mutex::new(MemoryCache::default()),
+            cache_dir,
+            renders: AtomicU64::new(0),
+            restarts: AtomicU64::new(0),
+            threads: Mutex::new(Vec::new()),
+        });
+        let jobs = Arc::new(Mutex::new(spawn_thread(&shared, &models, &engine, queue)?));
+        Ok(RenderWorker {
+            _stop: Arc::new(StopOnDrop {
+                jobs: jobs.clone(),
+                shared: shared.clone(),
+            }),
+            jobs,
+            shared,
+            models,
+            engine,
+            queue,
+        })
+    }
+
+    /// How many times a dead worker thread was started again.
+    pub fn restarts(&self) -> u64 {
+        self.shared.restarts.load(Ordering::Relaxed)
+    }
+
+    /// Ends the worker thread as a crash would (for tests of the restart).
+    #[doc(hidden)]
+    pub fn simulate_crash(&self) {
+        let _ = self.jobs.lock().expect("jobs poisoned").send(Job::Exit);
+    }
+
+    /// Every layer budget of the stimulus `hash` against its complete render, with the
+    /// time of each (measured once per stimulus, then remembered).
+    pub async fn measure(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Measured>, StimulusError> {
+        if let Some(m) = self.shared.measured.lock().expect("measured poisoned").get(hash) {
+            return Ok(m.clone());
+        }
+        let (tx, rx) = oneshot::channel();
+        self.enqueue(Job::Measure {
+            hash: hash.to_string(),
+            spec: Box::new(spec.clone()),
+            reply: tx,
+        })
+        .await?;
+        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
+            Err(_) => Err(StimulusError::Failed("the measurement took too long".into())),
+        }
+    }
+
+    /// Queues a job. A dead thread is started again (off the async threads, with no lock
+    /// held while the new renderer is made) and the job queued there.
+    async fn enqueue(&self, job: Job) -> Result<(), StimulusError> {
+        let job = match self.jobs.lock().expect("jobs poisoned").try_send(job) {
+            Ok(()) => return Ok(()),
+            Err(TrySendError::Full(_)) => return Err(StimulusError::Busy),
+            Err(TrySendError::Disconnected(job)) => job,
+        };
+        tracing::error!("the render worker had stopped; starting it again");
+        let (shared, models, engine, queue) = (
+            self.shared.clone(),
+            self.models.clone(),
+            self.engine.clone(),
+            self.queue,
+        );
+        let fresh = tokio::task::spawn_blocking(move || spawn_thread(&shared, &models, &engine, queue))
+            .await
+            .map_err(|e| StimulusError::Failed(format!("starting the render worker: {e}")))?
+            .map_err(|e| StimulusError::Failed(format!("the render worker could not start again: {e}")))?;
+        let mut jobs = self.jobs.lock().expect("jobs poisoned");
+        match jobs.try_send(job) {
+            // Another request started it meanwhile: that one stays, ours ends with `fresh`.
+            Ok(()) => Ok(()),
+            Err(TrySendError::Full(_)) => Err(StimulusError::Busy),
+            Err(TrySendError::Disconnected(job)) => {
+                *jobs = fresh;
+                self.shared.restarts.fetch_add(1, Ordering::Relaxed);
+                jobs.try_send(job).map_err(|_| StimulusError::Busy)
+            }
+        }
+    }
+
+    /// How many stimuli this worker has rendered (cache hits and joined requests do not
+    /// count).
+    pub fn renders(&self) -> u64 {
+        self.shared.renders.load(Ordering::Relaxed)
+    }
+
+    pub fn cached_path(&self, hash: &str) -> PathBuf {
+        self.shared.cached_path(hash)
+    }
+
+    /// The PNG of `hash` if it is cached (in memory, or whole on disk), without rendering:
+    /// the fast path of `/stimuli/{hash}.png`, which then needs no database lookup.
+    pub async fn cached(&self, hash: &str) -> Option<axum::body::Bytes> {
+        if let Some(b) = self
+            .shared
+            .memory
+            .lock()
+            .expect("memory cache poisoned")
+            .files
+            .get(hash)
+        {
+            return Some(b.clone());
+        }
+        let bytes = axum::body::Bytes::from(read_png(&self.cached_path(hash)).await?);
+        self.shared
+            .memory
+            .lock()
+            .expect("memory cache poisoned")
+            .insert(hash, bytes.clone());
+        Some(bytes)
+    }
+
+    /// The PNG of the stimulus `hash` (rendered from `spec` if it is not cached yet).
+    pub async fn get(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Vec<u8>>, StimulusError> {
+        if let Some(why) = self.shared.recent_failure(hash) {
+            return Err(StimulusError::Failed(why));
+        }
+        let path = self.cached_path(hash);
+        if let Some(bytes) = read_png(&path).await {
+            return Ok(Arc::new(bytes));
+        }
+        let (tx, rx) = oneshot::channel();
+        enum Next {
+            Disk,
+            Wait,
+            Enqueue,
+        }
+        // Decide under the lock, act after it (no guard may live across an await).
+        let next = {
+            let mut inflight = self.shared.inflight.lock().expect("inflight map poisoned");
+            // The worker writes the file before it takes the waiters out of the map: a
+            // render that finished since the read above is on disk now.
+            if !inflight.contains_key(hash) && path.exists() {
+                Next::Disk
+            } else if let Some(waiters) = inflight.get_mut(hash) {
+                waiters.push(tx);
+                Next::Wait
+            } else {
+                inflight.insert(hash.to_string(), vec![tx]);
+                Next::Enqueue
+            }
+        };
+        match next {
+            Next::Disk => {
+                return read_png(&path)
+                    .await
+                    .map(Arc::new)
+                    .ok_or_else(|| StimulusError::Failed(format!("reading {}", path.display())));
+            }
+            Next::Wait => {}
+            Next::Enqueue => {
+                let job = Job::Render {
+                    hash: hash.to_string(),
+                    spec: Box::new(spec.clone()),
+                };
+                if let Err(e) = self.enqueue(job).await {
+                    // Everyone who joined this request in the meantime hears the same.
+                    let waiters = self.shared.inflight.lock().expect("inflight map poisoned").remove(hash);
+                    for w in waiters.unwrap_or_default() {
+                        let _ = w.send(Err(e.clone()));
+                    }
+                }
+            }
+        }
+        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
+            Err(_) => Err(StimulusError::Failed("the render took too long".into())),
+        }
+    }
+}
+
+impl Shared {
+    fn cached_path(&self, hash: &str) -> PathBuf {
+        self.cache_dir.join(format!("{hash}.png"))
+    }
+
+    /// Why this stimulus failed, if it did within [`FAILURE_MEMORY`]: a broken scene is
+    /// not rendered again for every retry of every participant.
+    fn recent_failure(&self, hash: &str) -> Option<String> {
+        let failed = self.failed.lock().expect("failed map poisoned");
+        failed
+            .get(hash)
+            .filter(|(when, _)| when.elapsed() < FAILURE_MEMORY)
+            .map(|(_, why)| why.clone())
+    }
+
+    /// Fails every request still waiting (the thread is stopping).
+    fn fail_pending(&self, why: &str) {
+        let pending: Vec<Waiters> = match self.inflight.lock() {
+            Ok(mut m) => m.drain().map(|(_, w)| w).collect(),
+            Err(poisoned) => poisoned.into_inner().drain().map(|(_, w)| w).collect(),
+        };
+        for w in pending.into_iter().flatten() {
+            let _ = w.send(Err(StimulusError::Failed(why.into())));
+        }
+    }
+}
+
+/// How long a request waits for its render or measurement before it gives up.
+pub const JOB_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(300);
+/// How long a failed stimulus is answered from memory before it is tried again.
+pub const FAILURE_MEMORY: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// The worker thread's queue while it runs; when the thread ends — by request, or by a
+/// panic that escaped — the queue is closed first (nothing more can be sent into it) and
+/// then every waiting request is failed, so that none waits for ever.
+struct Stopping<'a> {
+    shared: &'a Shared,
+    rx: Option<Receiver<Job>>,
+}
+
+impl Drop for Stopping<'_> {
+    fn drop(&mut self) {
+        drop(self.rx.take());
+        self.shared.fail_pending("the render worker stopped; try again");
+    }
+}
+
+/// Why a render worker could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    #[error("the render cache: {0}")]
+    Cache(String),
+    #[error("the render worker has no GPU: {0} (or pass --reference to ray cast on the CPU)")]
+    NoGpu(diaphane_renderer::RenderError),
+    #[error("the render worker could not start: {0}")]
+    Thread(String),
+}
+
+/// Starts a worker thread with its own engine; returns its queue once the engine is
+/// started (or why it could not be).
+fn spawn_thread(
+    shared: &Arc<Shared>,
+    models: &Arc<ModelRoot>,
+    choice: &EngineChoice,
+    queue: usize,
+) -> Result<SyncSender<Job>, WorkerError> {
+    let (tx, rx) = sync_channel::<Job>(queue.max(1));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), diaphane_renderer::RenderError>>();
+    let (shared, models, choice) = (shared.clone(), models.clone(), choice.clone());
+    let thread_shared = shared.clone();
+    let handle = std::thread::Builder::new()
+        .name("render-worker".into())
+        .spawn(move || {
+            let shared = thread_shared;
+            // The device is made and used on this thread only.
+            let engine = match choice.start() {
+                Ok(e) => e,
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e));
+                    return;
+                }
+            };
+            tracing::info!("render worker on {}", engine.describe());
+            let _ = ready_tx.send(Ok(()));
+            run(&shared, rx, &models, &choice, engine)
+        })
+        .map_err(|e| WorkerError::Thread(e.to_string()))?;
+    shared.threads.lock().expect("threads poisoned").push(handle);
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(tx),
+        Ok(Err(e)) => Err(WorkerError::NoGpu(e)),
+        Err(_) => Err(WorkerError::Thread("the render worker stopped while starting".into())),
+    }
+}
+
+fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, choice: &EngineChoice, mut engine: Engine) {
+    let stopping = Stopping { shared, rx: Some(rx) };
+    while let Some(Ok(job)) = stopping.rx.as_ref().map(Receiver::recv) {
+        let (hash, spec) = match job {
+            Job::Render { hash, spec } => (hash, spec),
+            Job::Measure { hash, spec, reply } => {
+                let measured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    check_limits(&spec)?;
+                    measure_spec(
+                        &engine,
+                        models,
+                        &hash,
+                        spec.method.map(|m| m.name()).unwrap_or(""),
+                        &spec,
+                        1,
+                    )?
+                    .ok_or(Failure::TooDeep)
+                }))
+                .unwrap_or(Err(Failure::Panic))
+                .map(Arc::new)
+                .map_err(|f| f.to_string());
+                if let Ok(m) = &measured {
+                    shared
+                        .measured
+                        .lock()
+                        .expect("measured poisoned")
+                        .insert(hash, m.clone());
+                }
+                let _ = reply.send(measured.map_err(StimulusError::Failed));
+                continue;
+            }
+            Job::Exit => {
+                tracing::warn!("render worker exiting on request");
+                return;
+            }
+        };
+        // A panic in a render (a bug, a lost device) fails this stimulus, answers its
+        // waiters and leaves the worker running for the next, with an engine started
+        // afresh (the old device may be in any state).
+        let rendered = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
+            check_limits(&spec)?;
+            Ok(stimulus::render_png(&spec, models, &engine)?)
+        }));
+        let panicked = rendered.is_err();
+        // After a panic or a lost device (the adapter reset or went away), the next
+        // render gets a new device; this one fails with the reason.
+        let lost = engine.gpu_renderer().is_some_and(|g| g.is_lost());
+        if (panicked || lost) && engine.gpu_renderer().is_some() {
+            match std::panic::catch_unwind(|| choice.start()) {
+                Ok(Ok(e)) => engine = e,
+                Ok(Err(e)) => tracing::error!("making the GPU renderer again: {e}"),
+                Err(_) => tracing::error!("making the GPU renderer again panicked"),
+            }
+        }
+        let result = rendered
+            .unwrap_or(Err(Failure::Panic))
+            .and_then(|(png, manifest)| {
+                // The manifest first: a PNG in the cache always has its manifest beside it.
+                let json = serde_json::to_vec_pretty(&manifest)?;
+                write_atomically(&shared.cached_path(&hash).with_extension("json"), &json)?;
+                write_atomically(&shared.cached_path(&hash), &png)?;
+                Ok(png)
+            })
+            .map_err(|f| f.to_string());
+        match &result {
+            Ok(_) => {
+                shared.renders.fetch_add(1, Ordering::Relaxed);
+                shared.failed.lock().expect("failed map poisoned").remove(&hash);
+            }
+            Err(why) => {
+                shared
+                    .failed
+                    .lock()
+                    .expect("failed map poisoned")
+                    .insert(hash.clone(), (std::time::Instant::now(), why.clone()));
+            }
+        }
+        let result = result.map(Arc::new).map_err(StimulusError::Failed);
+        if let Err(StimulusError::Failed(e)) = &result {
+            tracing::warn!("stimulus {hash} failed: {e}");
+        }
+        let waiters = shared
+            .inflight
+            .lock()
+            .expect("inflight map poisoned")
+            .remove(&hash)
+            .unwrap_or_default();
+        for w in waiters {
+            let _ = w.send(result.clone());
+        }
+    }
+}
+
+/// One stimulus rendered (or found cached) by [`prerender`].
+pub struct Prerendered<'a> {
+    pub index: usize,
+    pub total: usize,
+    pub spec: &'a SceneSpec,
+    /// None when it was in the cache already.
+    pub render_ms: Option<f64>,
+}
+
+/// Why a study could not be prerendered.
+#[derive(Debug, thiserror::Error)]
+pub enum PrerenderError {
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+    #[error(transparent)]
+    Plan(#[from] diaphane_study::plan::PlanError),
+    #[error(transparent)]
+    Worker(#[from] WorkerError),
+    #[error("stimulus {hash}: {error:?}")]
+    Stimulus { hash: String, error: StimulusError },
+}
+
+/// Renders every stimulus of every cell of the study into the cache (so that no
+/// participant waits for a render), each one recorded in the store's stimuli table;
+/// `progress` hears of each. Returns how many there are.
+pub async fn prerender(
+    store: &crate::store::Store,
+    slug: &str,
+    models: Arc<ModelRoot>,
+    cache: PathBuf,
+    engine: EngineChoice,
+    mut progress: impl FnMut(Prerendered<'_>),
+) -> Result<usize, PrerenderError> {
+    let study = store.study(slug).await?;
+    let package = study.package.clone();
+    let planning = models.clone();
+    let stimuli = tokio::task::spawn_blocking(move || diaphane_study::plan::every_stimulus(&package, &planning))
+        .await
+        .map_err(|e| WorkerError::Thread(e.to_string()))??;
+    let worker = RenderWorker::start(models, cache, 4, engine)?;
+    let total = stimuli.len();
+    for (index, (hash, spec)) in stimuli.iter().enumerate() {
+        store.remember_stimulus(hash, spec).await?;
+        let cached = worker.cached_path(hash).exists();
+        let start = std::time::Instant::now();
+        worker.get(hash, spec).await.map_err(|error| PrerenderError::Stimulus {
+            hash: hash.clone(),
+            error,
+        })?;
+        progress(Prerendered {
+            index,
+            total,
+            spec,
+            render_ms: (!cached).then(|| start.elapsed().as_secs_f64() * 1e3),
+        });
+    }
+    Ok(total)
+}

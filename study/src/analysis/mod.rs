@@ -1,0 +1,1034 @@
+//! A study's results as statistics: per part × variable × method (and optionally per
+//! model) an estimate with its interval, pairwise comparisons of the methods with
+//! Holm-adjusted p, an omnibus test per variable, and a linear mixed model per
+//! continuous variable. One computation for the dashboard (rows read from the store)
+//! and for `diaphane analyze` (rows read from `trials.csv`), so both show the same
+//! numbers: the CSV holds every value in its shortest round-trip form, and both paths
+//! feed [`Dataset::add`] the same observations.
+//!
+//! Choices, written down (docs/study-server.md, "Statistics"):
+//! - **The unit of inference is the participant** by default ([`Unit::Participant`]).
+//!   The design is between-subject in the method (thesis 5.1, 5.3): trials of one
+//!   participant are not independent observations of their method, and intervals that
+//!   count them as such are far too narrow (a simulated null study in the thesis's
+//!   design covers the true zero difference 59 % of the time at trial level, 95 % at
+//!   participant level; `tests/analysis_reference.rs`). Each participant contributes one
+//!   value per part × variable × method (× model): the mean of their trials, the
+//!   geometric mean for times, the proportion for rates. Summaries, comparisons (Welch;
+//!   Welch on logs for times, a ratio of geometric means) and the omnibus test (Welch's
+//!   ANOVA) are computed over those values; `n` counts participants.
+//! - [`Unit::Trial`] is the thesis's own analysis (sec. 5.5), kept and labelled as
+//!   trial-level: `n` counts trials, rates get binomial intervals, Newcombe comparisons
+//!   and a χ² test.
+//! - The mixed model `value ~ method + model + (1 | participant)` (REML, Wald z; time on
+//!   ln) uses every trial and the participant structure at once ([`crate::mixed`]); it
+//!   is reported in both units, for every continuous variable.
+//! - Practice trials and excluded participants' trials are left out.
+//! - Methods are ordered by name, models by name, parts shape → depth → text; a
+//!   comparison `a` vs `b` has `a` first in that order (estimate a − b, or a / b), and
+//!   the mixed model's reference is the first method by name.
+//! - Comparisons and omnibus tests pool the models (the design counterbalances them).
+//! - `sd` is the SD on the scale of the interval: of the values (participant values at
+//!   participant level) for `t`, of the logs for `log-t`; none for binomial intervals.
+
+use std::collections::{BTreeMap, HashMap};
+
+use serde::Serialize;
+
+use crate::stats::{self, NoEstimate, RateInterval};
+
+mod reading;
+mod table;
+
+pub use reading::{CsvError, read_csv};
+
+pub use crate::part::{Part, Scale, VARIABLES, Var, Variable};
+
+/// The variable of a `trials.csv` column name.
+pub fn variable(name: &str) -> Option<&'static Variable> {
+    Var::by_name(name).map(Var::info)
+}
+
+/// A trial the analysis cannot take, and why (a rate that is not 0 or 1, a value that is
+/// not finite, an unknown part).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct BadObservation(pub String);
+
+/// One trial, as the analysis sees it.
+#[derive(Clone, Debug, Default)]
+pub struct Observation {
+    pub participant: String,
+    pub method: String,
+    pub model: String,
+    pub part: String,
+    /// By [`VARIABLES`] index; `None` where the trial has no value.
+    pub values: [Option<f64>; VARIABLES.len()],
+}
+
+/// What one observation of a summary, a comparison or an omnibus test is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Unit {
+    /// One value per participant (the design's independent unit): the default.
+    #[default]
+    Participant,
+    /// Every trial counted as an independent observation (the thesis's analysis).
+    Trial,
+}
+
+impl Unit {
+    pub fn name(self) -> &'static str {
+        match self {
+            Unit::Participant => "participant",
+            Unit::Trial => "trial",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Unit> {
+        match s {
+            "participant" => Some(Unit::Participant),
+            "trial" => Some(Unit::Trial),
+            _ => None,
+        }
+    }
+
+    /// How a table or chart says which unit it counts.
+    pub fn label(self) -> &'static str {
+        match self {
+            Unit::Participant => "participant-level (n = participants)",
+            Unit::Trial => "trial-level (n = trials, each counted as independent)",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Options {
+    pub confidence: f64,
+    pub rate_interval: RateInterval,
+    pub by_model: bool,
+    pub unit: Unit,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            confidence: 0.95,
+            rate_interval: RateInterval::AdjustedWald,
+            by_model: false,
+            unit: Unit::Participant,
+        }
+    }
+}
+
+/// (part index, variable index, method, model or none for all models).
+type Key = (usize, usize, String, Option<String>);
+
+/// The values of one summary's trials, each with its participant.
+#[derive(Default)]
+struct Group {
+    values: Vec<f64>,
+    /// Interned participant of each value.
+    who: Vec<u32>,
+}
+
+impl Group {
+    fn participants(&self) -> usize {
+        let mut w = self.who.clone();
+        w.sort_unstable();
+        w.dedup();
+        w.len()
+    }
+
+    /// One value per participant on the variable's own scale: the mean of their trials,
+    /// the geometric mean for times, the proportion for rates.
+    fn per_participant(&self, scale: Scale) -> Vec<f64> {
+        let mut pairs: Vec<(u32, f64)> = self.who.iter().copied().zip(self.values.iter().copied()).collect();
+        pairs.sort_by_key(|p| p.0);
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < pairs.len() {
+            let mut j = i;
+            let mut sum = 0.0;
+            while j < pairs.len() && pairs[j].0 == pairs[i].0 {
+                sum += if scale == Scale::LogMean {
+                    pairs[j].1.ln()
+                } else {
+                    pairs[j].1
+                };
+                j += 1;
+            }
+            let mean = sum / (j - i) as f64;
+            out.push(if scale == Scale::LogMean { mean.exp() } else { mean });
+            i = j;
+        }
+        out
+    }
+}
+
+/// A trial's value of one continuous variable for the mixed model (logs for times).
+#[derive(Clone, Copy)]
+struct ModelRow {
+    value: f64,
+    participant: u32,
+    method: u32,
+    model: u32,
+}
+
+/// Observations gathered into groups, ready to summarise.
+pub struct Dataset {
+    by_model: bool,
+    groups: BTreeMap<Key, Group>,
+    participants: HashMap<String, u32>,
+    methods: HashMap<String, u32>,
+    models: HashMap<String, u32>,
+    /// Per (part, continuous variable): every trial, for the mixed model.
+    model_rows: BTreeMap<(usize, usize), Vec<ModelRow>>,
+    trials: u64,
+    /// Completion times that cannot be on the log scale (≤ 0: only possible in data
+    /// stored before times were required to be positive), left out and reported.
+    times_not_positive: u64,
+}
+
+fn intern(table: &mut HashMap<String, u32>, name: &str) -> u32 {
+    if let Some(&i) = table.get(name) {
+        return i;
+    }
+    let i = table.len() as u32;
+    table.insert(name.to_string(), i);
+    i
+}
+
+/// Names by interned index, and each index's rank in name order (the mixed model's
+/// levels are in name order, as the rest of the report).
+fn ranked(table: &HashMap<String, u32>) -> (Vec<&str>, Vec<u32>) {
+    let mut names: Vec<(&str, u32)> = table.iter().map(|(n, &i)| (n.as_str(), i)).collect();
+    names.sort();
+    let mut rank = vec![0u32; names.len()];
+    for (r, (_, i)) in names.iter().enumerate() {
+        rank[*i as usize] = r as u32;
+    }
+    (names.into_iter().map(|n| n.0).collect(), rank)
+}
+
+impl Dataset {
+    pub fn new(by_model: bool) -> Dataset {
+        Dataset {
+            by_model,
+            groups: BTreeMap::new(),
+            participants: HashMap::new(),
+            methods: HashMap::new(),
+            models: HashMap::new(),
+            model_rows: BTreeMap::new(),
+            trials: 0,
+            times_not_positive: 0,
+        }
+    }
+
+    /// Trials added.
+    pub fn trials(&self) -> u64 {
+        self.trials
+    }
+
+    /// Adds one trial; refuses values the variables cannot take (a rate that is not 0
+    /// or 1, anything not finite, an unknown part). A time that is not positive is left
+    /// out of `time_ms` (the trial's other values count) and reported in `left_out`.
+    pub fn add(&mut self, o: &Observation) -> Result<(), BadObservation> {
+        let part = Part::parse(&o.part)
+            .ok_or_else(|| BadObservation(format!("part {:?} is not shape, depth or text", o.part)))?
+            .index();
+        if o.method.is_empty() {
+            return Err(BadObservation("the method is empty".into()));
+        }
+        for (i, v) in o.values.iter().enumerate() {
+            let Some(x) = *v else { continue };
+            let var = &VARIABLES[i];
+            if !x.is_finite() {
+                return Err(BadObservation(format!("{} is not a finite number", var.name)));
+            }
+            if var.scale == Scale::Rate && x != 0.0 && x != 1.0 {
+                return Err(BadObservation(format!("{} must be 0 or 1, got {x}", var.name)));
+            }
+        }
+        let who = intern(&mut self.participants, &o.participant);
+        let method = intern(&mut self.methods, &o.method);
+        let model = intern(&mut self.models, &o.model);
+        for (i, v) in o.values.iter().enumerate() {
+            let Some(x) = *v else { continue };
+            let scale = VARIABLES[i].scale;
+            if scale == Scale::LogMean && !(x > 0.0) {
+                self.times_not_positive += 1;
+                continue;
+            }
+            let mut keys = vec![(part, i, o.method.clone(), None)];
+            if self.by_model {
+                keys.push((part, i, o.method.clone(), Some(o.model.clone())));
+            }
+            for k in keys {
+                let g = self.groups.entry(k).or_default();
+                g.values.push(x);
+                g.who.push(who);
+            }
+            if scale != Scale::Rate {
+                self.model_rows.entry((part, i)).or_default().push(ModelRow {
+                    value: if scale == Scale::LogMean { x.ln() } else { x },
+                    participant: who,
+                    method,
+                    model,
+                });
+            }
+        }
+        self.trials += 1;
+        Ok(())
+    }
+
+    /// The statistics of everything added.
+    pub fn report(&self, options: &Options) -> Result<Report, NoEstimate> {
+        stats::check_confidence(options.confidence)?;
+        let c = options.confidence;
+        let mut summaries = Vec::new();
+        let mut comparisons = Vec::new();
+        let mut omnibus = Vec::new();
+        // What each group contributes as observations: its trials, or one value per
+        // participant.
+        let units = |k: &Key, g: &Group| -> Vec<f64> {
+            match options.unit {
+                Unit::Trial => g.values.clone(),
+                Unit::Participant => g.per_participant(VARIABLES[k.1].scale),
+            }
+        };
+        // Pooled summaries first (model none), then per model, each in key order.
+        let pooled: Vec<(&Key, &Group)> = self.groups.iter().filter(|(k, _)| k.3.is_none()).collect();
+        let per_model: Vec<(&Key, &Group)> = self.groups.iter().filter(|(k, _)| k.3.is_some()).collect();
+        let mut pooled_units: Vec<Vec<f64>> = Vec::with_capacity(pooled.len());
+        for (k, g) in &pooled {
+            let xs = units(k, g);
+            summaries.push(summarise(k, g, &xs, options));
+            pooled_units.push(xs);
+        }
+        for (k, g) in &per_model {
+            summaries.push(summarise(k, g, &units(k, g), options));
+        }
+        // Comparisons and the omnibus test per (part, variable), over pooled groups.
+        let mut by_variable: BTreeMap<(usize, usize), Vec<(&str, &[f64])>> = BTreeMap::new();
+        for ((k, _), xs) in pooled.iter().zip(&pooled_units) {
+            by_variable
+                .entry((k.0, k.1))
+                .or_default()
+                .push((k.2.as_str(), xs.as_slice()));
+        }
+        for ((part, var), groups) in &by_variable {
+            let variable = &VARIABLES[*var];
+            let first = comparisons.len();
+            for i in 0..groups.len() {
+                for j in i + 1..groups.len() {
+                    comparisons.push(compare(
+                        Part::ALL[*part].as_str(),
+                        variable,
+                        groups[i],
+                        groups[j],
+                        c,
+                        options.unit,
+                    ));
+                }
+            }
+            let family: Vec<usize> = (first..comparisons.len())
+                .filter(|&i| comparisons[i].p.is_some())
+                .collect();
+            let adjusted = stats::holm(
+                &family
+                    .iter()
+                    .map(|&i| comparisons[i].p.unwrap_or(1.0))
+                    .collect::<Vec<_>>(),
+            );
+            for (&i, p) in family.iter().zip(adjusted) {
+                comparisons[i].p_holm = Some(p);
+            }
+            if groups.len() >= 2 {
+                omnibus.push(omnibus_test(Part::ALL[*part].as_str(), variable, groups, options.unit));
+            }
+        }
+        let left_out = (self.times_not_positive > 0)
+            .then_some(LeftOut {
+                variable: "time_ms",
+                values: self.times_not_positive,
+                reason: "not positive: a completion time must be > 0 to be averaged on the log scale",
+            })
+            .into_iter()
+            .collect();
+        Ok(Report {
+            unit: options.unit.name(),
+            confidence: c,
+            rate_interval: options.rate_interval.name(),
+            trials: self.trials,
+            left_out,
+            summaries,
+            comparisons,
+            omnibus,
+            mixed: self.mixed_models(c),
+        })
+    }
+
+    /// The mixed model of every (part, continuous variable), with methods and models as
+    /// levels in name order.
+    fn mixed_models(&self, confidence: f64) -> Vec<MixedRow> {
+        let (method_names, method_rank) = ranked(&self.methods);
+        let (_, model_rank) = ranked(&self.models);
+        self.model_rows
+            .iter()
+            .map(|(&(part, var), rows)| {
+                let data: Vec<crate::mixed::Observation> = rows
+                    .iter()
+                    .map(|r| crate::mixed::Observation {
+                        value: r.value,
+                        participant: r.participant,
+                        method: method_rank[r.method as usize],
+                        model: model_rank[r.model as usize],
+                    })
+                    .collect();
+                let variable = &VARIABLES[var];
+                let mut row = MixedRow {
+                    part: Part::ALL[part].to_string(),
+                    variable: variable.name.to_string(),
+                    reference: None,
+                    log: variable.scale == Scale::LogMean,
+                    effects: Vec::new(),
+                    participant_sd: None,
+                    residual_sd: None,
+                    n_trials: data.len() as u64,
+                    n_participants: {
+                        let mut p: Vec<u32> = data.iter().map(|o| o.participant).collect();
+                        p.sort_unstable();
+                        p.dedup();
+                        p.len() as u64
+                    },
+                    note: None,
+                };
+                match crate::mixed::fit(&data, confidence) {
+                    Ok(f) => {
+                        row.reference = Some(method_names[f.reference as usize].to_string());
+                        row.effects = f
+                            .effects
+                            .iter()
+                            .map(|e| MixedEffect {
+                                method: method_names[e.method as usize].to_string(),
+                                estimate: e.estimate,
+                                se: e.se,
+                                ci_low: e.ci_low,
+                                ci_high: e.ci_high,
+                                p: e.p,
+                            })
+                            .collect();
+                        row.participant_sd = Some(f.participant_sd);
+                        row.residual_sd = Some(f.residual_sd);
+                    }
+                    Err(e) => row.note = Some(e.0),
+                }
+                row
+            })
+            .collect()
+    }
+}
+
+/// What `diaphane analyze --format json` prints and the dashboard shows.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Report {
+    /// `participant` or `trial`: what `n` counts and what the intervals and tests treat
+    /// as independent observations.
+    pub unit: &'static str,
+    pub confidence: f64,
+    pub rate_interval: &'static str,
+    /// Trials analysed (practice and excluded participants left out).
+    pub trials: u64,
+    /// Values that were present but could not be used, with why.
+    pub left_out: Vec<LeftOut>,
+    pub summaries: Vec<Summary>,
+    pub comparisons: Vec<ComparisonRow>,
+    pub omnibus: Vec<OmnibusRow>,
+    pub mixed: Vec<MixedRow>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct LeftOut {
+    pub variable: &'static str,
+    pub values: u64,
+    pub reason: &'static str,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Summary {
+    pub part: String,
+    pub variable: String,
+    pub method: String,
+    pub model: Option<String>,
+    /// Observations the interval is computed from: participants, or trials.
+    pub n: u64,
+    pub participants: u64,
+    /// Trials behind them.
+    pub trials: u64,
+    pub estimate: Option<f64>,
+    pub sd: Option<f64>,
+    pub ci_low: Option<f64>,
+    pub ci_high: Option<f64>,
+    pub interval: &'static str,
+    pub note: Option<String>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ComparisonRow {
+    pub part: String,
+    pub variable: String,
+    pub a: String,
+    pub b: String,
+    /// Observations on each side: participants, or trials.
+    pub n_a: u64,
+    pub n_b: u64,
+    pub estimate: Option<f64>,
+    pub ci_low: Option<f64>,
+    pub ci_high: Option<f64>,
+    pub p: Option<f64>,
+    pub p_holm: Option<f64>,
+    pub test: &'static str,
+    /// Hedges' g (a − b over the pooled SD), for means and participants' rates.
+    pub hedges_g: Option<f64>,
+    pub note: Option<String>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct OmnibusRow {
+    pub part: String,
+    pub variable: String,
+    /// `welch-anova` (means; participants' rates), `welch-anova-log` (log times),
+    /// `chi-square` (rates at trial level).
+    pub test: &'static str,
+    pub statistic: Option<f64>,
+    pub df1: Option<f64>,
+    /// Welch's denominator degrees of freedom; none for χ².
+    pub df2: Option<f64>,
+    pub p: Option<f64>,
+    pub note: Option<String>,
+}
+
+/// The mixed model of one continuous variable: `value ~ method + model + (1 |
+/// participant)` by REML, each method's effect against `reference` with a Wald z
+/// interval and p (on ln(time) when `log`: an effect e is a ratio exp(e)).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MixedRow {
+    pub part: String,
+    pub variable: String,
+    pub reference: Option<String>,
+    pub log: bool,
+    pub effects: Vec<MixedEffect>,
+    pub participant_sd: Option<f64>,
+    pub residual_sd: Option<f64>,
+    pub n_trials: u64,
+    pub n_participants: u64,
+    pub note: Option<String>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MixedEffect {
+    pub method: String,
+    pub estimate: f64,
+    pub se: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+    pub p: f64,
+}
+
+fn interval_name(scale: Scale, options: &Options) -> &'static str {
+    match (scale, options.unit) {
+        (Scale::Mean, _) | (Scale::Rate, Unit::Participant) => "t",
+        (Scale::LogMean, _) => "log-t",
+        (Scale::Rate, Unit::Trial) => options.rate_interval.name(),
+    }
+}
+
+/// A summary of `xs`, the group's observations in the report's unit.
+fn summarise(k: &Key, g: &Group, xs: &[f64], options: &Options) -> Summary {
+    let variable = &VARIABLES[k.1];
+    let c = options.confidence;
+    let n = xs.len() as u64;
+    let mut clamped = false;
+    let (estimate, sd, interval) = match (variable.scale, options.unit) {
+        (Scale::Mean, _) => (stats::mean(xs), stats::sd(xs), stats::mean_t(xs, c)),
+        (Scale::LogMean, _) => {
+            let logs: Vec<f64> = xs.iter().map(|x| x.ln()).collect();
+            (
+                stats::mean(&logs).map(f64::exp),
+                stats::sd(&logs),
+                stats::geometric_mean_t(xs, c),
+            )
+        }
+        (Scale::Rate, Unit::Participant) => {
+            // Participants' proportions: a t interval, kept within [0, 1].
+            let i = stats::mean_t(xs, c).map(|i| {
+                clamped = i.low < 0.0 || i.high > 1.0;
+                stats::Interval {
+                    low: i.low.max(0.0),
+                    high: i.high.min(1.0),
+                    ..i
+                }
+            });
+            (stats::mean(xs), stats::sd(xs), i)
+        }
+        (Scale::Rate, Unit::Trial) => {
+            let x = xs.iter().filter(|v| **v == 1.0).count() as u64;
+            let i = stats::proportion(x, n, c, options.rate_interval);
+            (
+                i.clone().map(|i| i.estimate),
+                Err(NoEstimate("rates have no SD".into())),
+                i,
+            )
+        }
+    };
+    let note = match (&estimate, &interval) {
+        (Err(e), _) | (Ok(_), Err(e)) => Some(e.0.clone()),
+        _ if sd.as_ref().is_ok_and(|s| *s == 0.0) => Some("every value is the same: the interval has no width".into()),
+        _ if clamped => Some("the t interval of the participants' proportions is cut to [0, 1]".into()),
+        _ => None,
+    };
+    Summary {
+        part: Part::ALL[k.0].to_string(),
+        variable: variable.name.to_string(),
+        method: k.2.clone(),
+        model: k.3.clone(),
+        n,
+        participants: g.participants() as u64,
+        trials: g.values.len() as u64,
+        estimate: estimate.ok(),
+        sd: sd.ok(),
+        ci_low: interval.as_ref().ok().map(|i| i.low),
+        ci_high: interval.as_ref().ok().map(|i| i.high),
+        interval: interval_name(variable.scale, options),
+        note,
+    }
+}
+
+fn compare(part: &str, variable: &Variable, a: (&str, &[f64]), b: (&str, &[f64]), c: f64, unit: Unit) -> ComparisonRow {
+    let (xa, xb) = (a.1, b.1);
+    let errors = |xs: &[f64]| xs.iter().filter(|v| **v == 1.0).count() as u64;
+    let (result, test, g) = match (variable.scale, unit) {
+        (Scale::Mean, _) | (Scale::Rate, Unit::Participant) => {
+            (stats::welch(xa, xb, c), "welch", stats::hedges_g(xa, xb).ok())
+        }
+        (Scale::LogMean, _) => (stats::welch_log(xa, xb, c), "welch-log", None),
+        (Scale::Rate, Unit::Trial) => (
+            stats::newcombe(errors(xa), xa.len() as u64, errors(xb), xb.len() as u64, c),
+            "newcombe",
+            None,
+        ),
+    };
+    ComparisonRow {
+        part: part.to_string(),
+        variable: variable.name.to_string(),
+        a: a.0.to_string(),
+        b: b.0.to_string(),
+        n_a: xa.len() as u64,
+        n_b: xb.len() as u64,
+        estimate: result.as_ref().ok().map(|r| r.estimate),
+        ci_low: result.as_ref().ok().map(|r| r.low),
+        ci_high: result.as_ref().ok().map(|r| r.high),
+        p: result.as_ref().ok().map(|r| r.p),
+        p_holm: None,
+        test,
+        hedges_g: g,
+        note: result.err().map(|e| e.0),
+    }
+}
+
+fn omnibus_test(part: &str, variable: &Variable, groups: &[(&str, &[f64])], unit: Unit) -> OmnibusRow {
+    let (result, test) = match (variable.scale, unit) {
+        (Scale::Mean, _) | (Scale::Rate, Unit::Participant) => {
+            let gs: Vec<&[f64]> = groups.iter().map(|g| g.1).collect();
+            (stats::welch_anova(&gs), "welch-anova")
+        }
+        (Scale::LogMean, _) => {
+            let logs: Vec<Vec<f64>> = groups.iter().map(|g| g.1.iter().map(|x| x.ln()).collect()).collect();
+            let gs: Vec<&[f64]> = logs.iter().map(|g| g.as_slice()).collect();
+            (stats::welch_anova(&gs), "welch-anova-log")
+        }
+        (Scale::Rate, Unit::Trial) => {
+            let table: Vec<(u64, u64)> = groups
+                .iter()
+                .map(|g| (g.1.iter().filter(|v| **v == 1.0).count() as u64, g.1.len() as u64))
+                .collect();
+            (stats::chi_square_rates(&table), "chi-square")
+        }
+    };
+    OmnibusRow {
+        part: part.to_string(),
+        variable: variable.name.to_string(),
+        test,
+        statistic: result.as_ref().ok().map(|r| r.f),
+        df1: result.as_ref().ok().map(|r| r.df1),
+        df2: result.as_ref().ok().map(|r| r.df2).filter(|d| d.is_finite()),
+        p: result.as_ref().ok().map(|r| r.p),
+        note: result.err().map(|e| e.0),
+    }
+}
+
+/// Participants needed in the summary's method for an interval of at most
+/// `half_width` — degrees for means, a proportion for rates, a relative half-width on
+/// the ratio scale for times (0.1: ±10 %) — from the current SD or proportion.
+///
+/// At participant level the SD is that of participants' values, so the count follows
+/// directly (t interval of participants). At trial level the trials needed are divided
+/// by the trials each participant contributes now, which assumes trials are
+/// independent: an underestimate whenever participants differ.
+pub fn participants_needed(s: &Summary, unit: Unit, half_width: f64, confidence: f64) -> Result<u64, NoEstimate> {
+    let variable = variable(&s.variable).ok_or_else(|| NoEstimate(format!("unknown variable {}", s.variable)))?;
+    if s.participants == 0 || s.n == 0 {
+        return Err(NoEstimate("no data".into()));
+    }
+    let sd = || s.sd.ok_or_else(|| NoEstimate("no SD yet (one participant)".into()));
+    let needed = match (variable.scale, unit) {
+        (Scale::Mean, _) | (Scale::Rate, Unit::Participant) => {
+            stats::participants_for_mean(sd()?, half_width, confidence)?
+        }
+        (Scale::LogMean, _) => {
+            if !(half_width > 0.0) {
+                return Err(NoEstimate("the half-width must be > 0".into()));
+            }
+            stats::participants_for_mean(sd()?, (1.0 + half_width).ln(), confidence)?
+        }
+        (Scale::Rate, Unit::Trial) => stats::participants_for_rate(
+            s.estimate.ok_or_else(|| NoEstimate("no estimate yet".into()))?,
+            half_width,
+            confidence,
+        )?,
+    };
+    Ok(match unit {
+        Unit::Participant => needed.max(2),
+        Unit::Trial => {
+            let per_participant = s.n as f64 / s.participants as f64;
+            ((needed as f64 / per_participant).ceil() as u64).max(1)
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(participant: &str, method: &str, part: &str, var: &str, x: f64) -> Observation {
+        let mut o = Observation {
+            participant: participant.into(),
+            method: method.into(),
+            model: "bunny".into(),
+            part: part.into(),
+            ..Default::default()
+        };
+        o.values[VARIABLES.iter().position(|v| v.name == var).unwrap()] = Some(x);
+        o
+    }
+
+    #[test]
+    fn one_observation_gives_an_estimate_and_a_reason_not_nan() {
+        let mut d = Dataset::new(false);
+        d.add(&obs("1", "ghosting", "shape", "angle_error_deg", 12.5)).unwrap();
+        let r = d.report(&Options::default()).unwrap();
+        assert_eq!(r.summaries.len(), 1);
+        let s = &r.summaries[0];
+        assert_eq!((s.n, s.participants, s.estimate), (1, 1, Some(12.5)));
+        assert_eq!((s.ci_low, s.ci_high, s.sd), (None, None, None));
+        assert!(s.note.as_deref().unwrap().contains("n = 1"), "{s:?}");
+        let json = serde_json::to_string(&r).unwrap();
+        assert!(!json.contains("NaN") && json.contains("\"ci_low\":null"), "{json}");
+        assert!(r.comparisons.is_empty() && r.omnibus.is_empty());
+    }
+
+    fn trial_level() -> Options {
+        Options {
+            unit: Unit::Trial,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn rates_at_zero_and_one_are_exact_and_compared() {
+        let mut d = Dataset::new(false);
+        for i in 0..5 {
+            d.add(&obs(&i.to_string(), "a", "depth", "depth_error", 0.0)).unwrap();
+            d.add(&obs(&(i + 10).to_string(), "b", "depth", "depth_error", 1.0))
+                .unwrap();
+        }
+        let r = d.report(&trial_level()).unwrap();
+        assert_eq!(r.unit, "trial");
+        let (a, b) = (&r.summaries[0], &r.summaries[1]);
+        assert_eq!((a.estimate, a.ci_low), (Some(0.0), Some(0.0)));
+        assert_eq!((b.estimate, b.ci_high), (Some(1.0), Some(1.0)));
+        assert_eq!(a.interval, "adjusted-wald");
+        let c = &r.comparisons[0];
+        assert_eq!((c.a.as_str(), c.b.as_str(), c.test), ("a", "b", "newcombe"));
+        assert_eq!(c.estimate, Some(-1.0));
+        assert!(c.p.unwrap() < 0.01 && c.p_holm == c.p);
+        assert_eq!(r.omnibus[0].test, "chi-square");
+        assert!(r.omnibus[0].p.unwrap() < 0.01);
+    }
+
+    #[test]
+    fn participant_level_takes_one_value_per_participant() {
+        let mut d = Dataset::new(false);
+        // Participant p1 (method a) has errors 0, 1, 1, 1: proportion 0.75; p2 has 0.25;
+        // p3 and p4 (method b) have 0 and 1. Times: geometric means per participant.
+        for (p, m, errors) in [("p1", "a", [0.0, 1.0, 1.0, 1.0]), ("p2", "a", [0.0, 0.0, 0.0, 1.0])] {
+            for e in errors {
+                d.add(&obs(p, m, "depth", "depth_error", e)).unwrap();
+            }
+        }
+        for (p, e) in [("p3", 0.0), ("p4", 1.0)] {
+            for _ in 0..4 {
+                d.add(&obs(p, "b", "depth", "depth_error", e)).unwrap();
+            }
+        }
+        for (p, times) in [("p1", [100.0, 400.0]), ("p2", [1000.0, 1000.0])] {
+            for t in times {
+                d.add(&obs(p, "a", "shape", "time_ms", t)).unwrap();
+            }
+        }
+        let r = d.report(&Options::default()).unwrap();
+        assert_eq!(r.unit, "participant");
+        let find = |part: &str, var: &str, m: &str| {
+            r.summaries
+                .iter()
+                .find(|s| s.part == part && s.variable == var && s.method == m)
+                .unwrap()
+        };
+        let a = find("depth", "depth_error", "a");
+        assert_eq!((a.n, a.participants, a.trials, a.interval), (2, 2, 8, "t"));
+        assert_eq!(a.estimate, Some(0.5), "the mean of 0.75 and 0.25");
+        // Proportions 0 and 1: the t interval of two values reaches far beyond [0, 1].
+        let b = find("depth", "depth_error", "b");
+        assert_eq!((b.ci_low, b.ci_high), (Some(0.0), Some(1.0)));
+        assert!(b.note.as_deref().unwrap().contains("[0, 1]"), "{b:?}");
+        let t = find("shape", "time_ms", "a");
+        // Geometric means 200 and 1000; their geometric mean is √200000.
+        assert!((t.estimate.unwrap() - 200_000f64.sqrt()).abs() < 1e-9, "{t:?}");
+        assert_eq!(t.n, 2);
+        let c = &r.comparisons[0];
+        assert_eq!((c.test, c.n_a, c.n_b), ("welch", 2, 2));
+        assert_eq!(r.omnibus[0].test, "welch-anova");
+        // The same data at trial level count trials.
+        let t = d.report(&trial_level()).unwrap();
+        let a = t
+            .summaries
+            .iter()
+            .find(|s| s.variable == "depth_error" && s.method == "a")
+            .unwrap();
+        assert_eq!((a.n, a.participants, a.interval), (8, 2, "adjusted-wald"));
+    }
+
+    #[test]
+    fn holm_runs_over_the_pairs_of_each_variable() {
+        let mut d = Dataset::new(false);
+        let data = [
+            ("a", [1.0, 2.0, 3.0, 4.0]),
+            ("b", [2.0, 3.0, 4.0, 6.0]),
+            ("c", [9.0, 8.0, 7.0, 9.5]),
+        ];
+        for (m, xs) in data {
+            for (i, x) in xs.iter().enumerate() {
+                d.add(&obs(&format!("{m}{i}"), m, "shape", "angle_error_deg", *x))
+                    .unwrap();
+                d.add(&obs(&format!("{m}{i}"), m, "shape", "time_ms", 1000.0 + 100.0 * x))
+                    .unwrap();
+            }
+        }
+        let r = d.report(&Options::default()).unwrap();
+        let angle: Vec<&ComparisonRow> = r
+            .comparisons
+            .iter()
+            .filter(|c| c.variable == "angle_error_deg")
+            .collect();
+        assert_eq!(angle.len(), 3);
+        let p: Vec<f64> = angle.iter().map(|c| c.p.unwrap()).collect();
+        let holm = stats::holm(&p);
+        for (c, h) in angle.iter().zip(holm) {
+            assert_eq!(c.p_holm, Some(h));
+            assert!(c.hedges_g.is_some());
+        }
+        let time = r.comparisons.iter().find(|c| c.variable == "time_ms").unwrap();
+        assert_eq!(time.test, "welch-log");
+        assert!(time.estimate.unwrap() < 1.0, "a is faster than b: ratio below 1");
+        assert_eq!(r.omnibus.len(), 2);
+    }
+
+    #[test]
+    fn bad_values_are_refused_with_the_reason() {
+        let mut d = Dataset::new(false);
+        assert!(
+            d.add(&obs("1", "a", "depth", "depth_error", 0.5))
+                .unwrap_err()
+                .0
+                .contains("0 or 1")
+        );
+        assert!(
+            d.add(&obs("1", "a", "shape", "angle_error_deg", f64::NAN))
+                .unwrap_err()
+                .0
+                .contains("finite")
+        );
+        assert!(
+            d.add(&obs("1", "a", "colour", "time_ms", 1.0))
+                .unwrap_err()
+                .0
+                .contains("part")
+        );
+        assert_eq!(d.trials(), 0);
+        // A time of 0 (stored before times had to be positive) is left out and said so.
+        let mut o = obs("1", "a", "shape", "time_ms", 0.0);
+        o.values[0] = Some(3.0);
+        d.add(&o).unwrap();
+        d.add(&obs("2", "a", "shape", "angle_error_deg", 3.0)).unwrap();
+        let r = d.report(&Options::default()).unwrap();
+        assert_eq!(r.left_out.len(), 1);
+        assert_eq!((r.left_out[0].variable, r.left_out[0].values), ("time_ms", 1));
+        assert_eq!(r.summaries.len(), 1, "no time summary from no usable time");
+        assert!(
+            r.summaries[0].note.as_deref().unwrap().contains("no width"),
+            "{:?}",
+            r.summaries[0]
+        );
+        assert!(
+            Dataset::new(false)
+                .report(&Options {
+                    confidence: 1.0,
+                    ..Default::default()
+                })
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn csv_errors_say_where() {
+        let e = read_csv("participant,method\n1,a\n".as_bytes(), false).err().unwrap();
+        assert!(e.to_string().contains("\"part\""), "{e}");
+        let e = read_csv("participant,method,part\n1,a,shape\n".as_bytes(), false)
+            .err()
+            .unwrap();
+        assert!(matches!(e, CsvError::NoVariables), "{e}");
+        let e = read_csv(
+            "participant,method,part,time_ms\n1,a,shape,12\n2,a,shape,fast\n".as_bytes(),
+            false,
+        )
+        .err()
+        .unwrap();
+        assert!(
+            e.to_string().starts_with("line 3:") && e.to_string().contains("fast"),
+            "{e}"
+        );
+        let e = read_csv("participant,method,part,time_ms\n1,a,shape,12,13\n".as_bytes(), false)
+            .err()
+            .unwrap();
+        assert!(e.to_string().starts_with("line 2:"), "{e}");
+        // A quoted field over two lines: the next record's line is still right.
+        let e = read_csv(
+            "participant,method,part,response,time_ms\r\n1,a,shape,\"two\r\nlines\",12\r\n2,a,shape,x,slow\r\n"
+                .as_bytes(),
+            false,
+        )
+        .err()
+        .unwrap();
+        assert!(e.to_string().starts_with("line 4:"), "{e}");
+        let e = read_csv("participant,method,part,time_ms\n1,a,shape,NaN\n".as_bytes(), false)
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("finite"), "{e}");
+        assert!(read_csv("participant,method,part,time_ms\n".as_bytes(), true).is_err());
+        // Practice and excluded rows are left out; by model adds per-model rows.
+        let d = read_csv(
+            "participant,method,model,part,practice,excluded,time_ms\n1,a,m,shape,1,0,5\n2,a,m,shape,0,1,6\n3,a,m,shape,0,0,7\n3,a,n,shape,0,0,8\n"
+                .as_bytes(),
+            true,
+        )
+        .unwrap();
+        assert_eq!(d.trials(), 2);
+        let r = d.report(&Options::default()).unwrap();
+        assert_eq!(r.summaries.len(), 3);
+        assert_eq!(r.summaries[0].model, None);
+        assert_eq!(r.summaries[0].participants, 1);
+        assert_eq!(r.summaries[1].model.as_deref(), Some("m"));
+    }
+
+    #[test]
+    fn planner_counts_participants() {
+        let s = Summary {
+            part: "shape".into(),
+            variable: "angle_error_deg".into(),
+            method: "a".into(),
+            model: None,
+            n: 40,
+            participants: 4,
+            trials: 40,
+            estimate: Some(20.0),
+            sd: Some(10.0),
+            ci_low: None,
+            ci_high: None,
+            interval: "t",
+            note: None,
+        };
+        // Trial level: the trials needed, divided by the trials per participant.
+        let trials = stats::participants_for_mean(10.0, 2.0, 0.95).unwrap();
+        assert_eq!(
+            participants_needed(&s, Unit::Trial, 2.0, 0.95).unwrap(),
+            trials.div_ceil(10)
+        );
+        let rate = Summary {
+            variable: "depth_error".into(),
+            sd: None,
+            estimate: Some(0.0),
+            ..s.clone()
+        };
+        let trials = stats::participants_for_rate(0.0, 0.05, 0.95).unwrap();
+        assert_eq!(
+            participants_needed(&rate, Unit::Trial, 0.05, 0.95).unwrap(),
+            trials.div_ceil(10)
+        );
+        // Participant level: the SD is of participants' values, the count is direct.
+        let p = Summary { n: 4, ..s.clone() };
+        assert_eq!(
+            participants_needed(&p, Unit::Participant, 2.0, 0.95).unwrap(),
+            stats::participants_for_mean(10.0, 2.0, 0.95).unwrap()
+        );
+        let p_rate = Summary {
+            variable: "depth_error".into(),
+            sd: Some(0.2),
+            n: 4,
+            ..s.clone()
+        };
+        assert_eq!(
+            participants_needed(&p_rate, Unit::Participant, 0.05, 0.95).unwrap(),
+            stats::participants_for_mean(0.2, 0.05, 0.95).unwrap()
+        );
+        let p_time = Summary {
+            variable: "time_ms".into(),
+            sd: Some(0.3),
+            n: 4,
+            ..s.clone()
+        };
+        assert_eq!(
+            participants_needed(&p_time, Unit::Participant, 0.1, 0.95).unwrap(),
+            stats::participants_for_mean(0.3, 1.1f64.ln(), 0.95).unwrap()
+        );
+        // One participant has no SD: no plan, and a reason.
+        let one = Summary {
+            n: 1,
+            participants: 1,
+            sd: None,
+            ..s.clone()
+        };
+        assert!(
+            participants_needed(&one, Unit::Participant, 2.0, 0.95)
+                .unwrap_err()
+                .0
+                .contains("SD")
+        );
+        let none = Summary {
+            n: 0,
+            participants: 0,
+            ..s
+        };
+        assert!(participants_needed(&none, Unit::Participant, 2.0, 0.95).is_err());
+    }
+}

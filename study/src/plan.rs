@@ -1,0 +1,301 @@
+//! A participant's sequence of trials, from the study package and their cell: the
+//! thesis's flow (appendix A) — shape practice and trials, depth practice and trials,
+//! text practice and trials — with the models of each part in the order of the
+//! participant's Latin-square row and every stimulus in the participant's method.
+
+use crate::design::{DesignError, williams};
+pub use crate::part::Part;
+use diaphane_generator::{PackageScene, Side, StudyPackage, Task};
+use diaphane_renderer::spec::Method;
+use diaphane_renderer::{ModelRoot, Scene, SceneSpec};
+
+/// Why a participant's plan cannot be made from a package: each a package the generator
+/// would not have written, or a cell the study does not have.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("method {0} is not in the study")]
+    NoMethod(usize),
+    #[error("row {0} is not in the study's Latin square")]
+    NoRow(usize),
+    #[error("depth scene {0} has no left and right label, or no answer")]
+    NoDepthAnswer(String),
+    #[error("text trial {0} names no scene")]
+    NoTextScene(String),
+    #[error(transparent)]
+    Design(#[from] DesignError),
+    /// A stimulus that does not resolve (its model is missing or not the package's).
+    #[error("scene {scene}: {source}")]
+    Scene {
+        scene: String,
+        #[source]
+        source: diaphane_renderer::RenderError,
+    },
+}
+
+/// What a trial asks and the answer it is scored against (the answer never leaves the
+/// server).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Answer {
+    Normal([f64; 3]),
+    Closer(Side),
+    Text(String),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannedTrial {
+    /// Unique within the participant's sequence: `shape:<scene>:<gauge>`,
+    /// `depth:<scene>`, `text:<text trial>`.
+    pub key: String,
+    pub part: Part,
+    pub practice: bool,
+    pub scene_id: String,
+    pub model: String,
+    /// The gauge's pixel (shape trials).
+    pub gauge: Option<[u32; 2]>,
+    /// Depth trials: the texts of the left and the right label, which the answer
+    /// buttons name (the labels are on the stimulus anyway; which is closer is not sent).
+    pub labels: Option<[String; 2]>,
+    pub size: [u32; 2],
+    /// The stimulus: the scene in the participant's method.
+    pub spec: SceneSpec,
+    pub answer: Answer,
+}
+
+/// The test models of a package (those in non-practice scenes), in package order: the
+/// conditions the Latin square counterbalances.
+pub fn test_models(package: &StudyPackage) -> Vec<String> {
+    package
+        .models
+        .iter()
+        .filter(|m| package.scenes.iter().any(|s| !s.practice && s.model_name == m.name))
+        .map(|m| m.name.clone())
+        .collect()
+}
+
+/// The Latin square over a package's test models: the rows participants are assigned to.
+pub fn latin_rows(package: &StudyPackage) -> Result<Vec<Vec<usize>>, DesignError> {
+    williams(test_models(package).len().max(1))
+}
+
+/// The trials of the participant in Latin-square `row` with method `method` (0-based).
+pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<PlannedTrial>, PlanError> {
+    let m: Method = *package.methods.get(method).ok_or(PlanError::NoMethod(method))?;
+    let models = test_models(package);
+    let rows = latin_rows(package)?;
+    let order: Vec<&str> = rows
+        .get(row)
+        .ok_or(PlanError::NoRow(row))?
+        .iter()
+        .filter_map(|&i| models.get(i).map(String::as_str))
+        .collect();
+    let with_method = |s: &PackageScene| {
+        let mut spec = s.spec.clone();
+        spec.method = Some(m);
+        spec
+    };
+    let practice = |task: Task| package.scenes.iter().filter(move |s| s.practice && s.task == task);
+    let tests = |task: Task, model: &str| {
+        let model = model.to_string();
+        package
+            .scenes
+            .iter()
+            .filter(move |s| !s.practice && s.task == task && s.model_name == model)
+    };
+    let mut out = Vec::new();
+    let shape_trials = |s: &PackageScene, out: &mut Vec<PlannedTrial>| {
+        for (i, g) in s.truth.gauges.iter().enumerate() {
+            out.push(PlannedTrial {
+                key: format!("shape:{}:{i}", s.id),
+                part: Part::Shape,
+                practice: s.practice,
+                scene_id: s.id.clone(),
+                model: s.model_name.clone(),
+                gauge: Some([g.x, g.y]),
+                labels: None,
+                size: s.spec.size,
+                spec: with_method(s),
+                answer: Answer::Normal(g.normal),
+            });
+        }
+    };
+    let depth_trial = |s: &PackageScene| -> Result<PlannedTrial, PlanError> {
+        Ok(PlannedTrial {
+            key: format!("depth:{}", s.id),
+            part: Part::Depth,
+            practice: s.practice,
+            scene_id: s.id.clone(),
+            model: s.model_name.clone(),
+            gauge: None,
+            labels: match (&s.left_text, &s.right_text) {
+                (Some(l), Some(r)) => Some([l.clone(), r.clone()]),
+                _ => return Err(PlanError::NoDepthAnswer(s.id.clone())),
+            },
+            size: s.spec.size,
+            spec: with_method(s),
+            answer: Answer::Closer(s.closer.ok_or_else(|| PlanError::NoDepthAnswer(s.id.clone()))?),
+        })
+    };
+    for s in practice(Task::Shape) {
+        shape_trials(s, &mut out);
+    }
+    for model in &order {
+        for s in tests(Task::Shape, model) {
+            shape_trials(s, &mut out);
+        }
+    }
+    for s in practice(Task::Depth) {
+        out.push(depth_trial(s)?);
+    }
+    for model in &order {
+        for s in tests(Task::Depth, model) {
+            out.push(depth_trial(s)?);
+        }
+    }
+    let text_trials = package
+        .text_trials
+        .iter()
+        .filter(|t| t.practice)
+        .chain(order.iter().flat_map(|model| {
+            package.text_trials.iter().filter(move |t| {
+                !t.practice && package.scenes.iter().any(|s| s.id == t.scene && s.model_name == *model)
+            })
+        }));
+    for t in text_trials {
+        let s = package
+            .scenes
+            .iter()
+            .find(|s| s.id == t.scene)
+            .ok_or_else(|| PlanError::NoTextScene(t.id.clone()))?;
+        out.push(PlannedTrial {
+            key: format!("text:{}", t.id),
+            part: Part::Text,
+            practice: t.practice,
+            scene_id: s.id.clone(),
+            model: s.model_name.clone(),
+            gauge: None,
+            labels: None,
+            size: s.spec.size,
+            spec: with_method(s),
+            answer: Answer::Text(t.text.clone()),
+        });
+    }
+    Ok(out)
+}
+
+/// A planned trial and the content hash of its stimulus (what `/stimuli/{hash}.png`
+/// names and the render cache keys).
+#[derive(Clone, Debug)]
+pub struct Planned {
+    pub trial: PlannedTrial,
+    pub hash: String,
+}
+
+/// The plan of one cell with every stimulus resolved for its content hash: what the
+/// study server serves a participant of that cell, and what `study prerender` renders.
+pub fn stimuli(
+    package: &StudyPackage,
+    row: usize,
+    method: usize,
+    models: &ModelRoot,
+) -> Result<Vec<Planned>, PlanError> {
+    plan(package, row, method)?
+        .into_iter()
+        .map(|t| {
+            let scene = Scene::resolve(t.spec.clone(), models).map_err(|source| PlanError::Scene {
+                scene: t.scene_id.clone(),
+                source,
+            })?;
+            Ok(Planned {
+                hash: scene.content_hash,
+                trial: t,
+            })
+        })
+        .collect()
+}
+
+/// Every distinct stimulus of every cell of the study, (hash, spec) in plan order.
+pub fn every_stimulus(package: &StudyPackage, models: &ModelRoot) -> Result<Vec<(String, SceneSpec)>, PlanError> {
+    let mut seen = std::collections::BTreeSet::new();
+    let mut out = Vec::new();
+    for row in 0..latin_rows(package)?.len() {
+        for method in 0..package.methods.len() {
+            for p in stimuli(package, row, method, models)? {
+                if seen.insert(p.hash.clone()) {
+                    out.push((p.hash, p.trial.spec));
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demo() -> StudyPackage {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../studies/demo/study.json")).unwrap();
+        StudyPackage::from_json(&text).unwrap()
+    }
+
+    #[test]
+    fn the_demo_plan_follows_the_thesis_flow_and_the_row_order() {
+        let p = demo();
+        let models = test_models(&p);
+        assert_eq!(models, ["gramicidin", "adr1", "adk", "hiv-protease"]);
+        // Row 1 of fig. 5.3 is 1 2 4 3: gramicidin, adr1, hiv-protease, adk.
+        let trials = plan(&p, 0, 2).unwrap();
+        let parts: Vec<(Part, bool)> = trials.iter().map(|t| (t.part, t.practice)).collect();
+        // Practice first in each part, parts in order shape, depth, text.
+        let mut seen = Vec::new();
+        for w in &parts {
+            if seen.last() != Some(w) {
+                seen.push(*w);
+            }
+        }
+        assert_eq!(
+            seen,
+            vec![
+                (Part::Shape, true),
+                (Part::Shape, false),
+                (Part::Depth, true),
+                (Part::Depth, false),
+                (Part::Text, true),
+                (Part::Text, false)
+            ]
+        );
+        let shape_models: Vec<&str> = trials
+            .iter()
+            .filter(|t| t.part == Part::Shape && !t.practice)
+            .map(|t| t.model.as_str())
+            .collect();
+        let mut order = shape_models.clone();
+        order.dedup();
+        assert_eq!(order, ["gramicidin", "adr1", "hiv-protease", "adk"]);
+        assert_eq!(shape_models.len(), 16, "4 gauges × 4 models (thesis: 16 shape values)");
+        assert_eq!(
+            trials.iter().filter(|t| t.part == Part::Depth && !t.practice).count(),
+            16
+        );
+        assert_eq!(trials.iter().filter(|t| t.part == Part::Text && !t.practice).count(), 4);
+        // Depth trials name their two labels, left first, and nothing else does.
+        for t in &trials {
+            let scene = p.scenes.iter().find(|s| s.id == t.scene_id).unwrap();
+            match t.part {
+                Part::Depth => assert_eq!(
+                    t.labels.clone().map(|[l, r]| (l, r)),
+                    Some((scene.left_text.clone().unwrap(), scene.right_text.clone().unwrap()))
+                ),
+                _ => assert!(t.labels.is_none()),
+            }
+        }
+        // Every stimulus is in the participant's method, keys are unique.
+        assert!(trials.iter().all(|t| t.spec.method == Some(Method::Ghosting)));
+        let mut keys: Vec<&str> = trials.iter().map(|t| t.key.as_str()).collect();
+        keys.sort();
+        keys.dedup();
+        assert_eq!(keys.len(), trials.len());
+        assert!(plan(&p, 4, 0).is_err());
+        assert!(plan(&p, 0, 4).is_err());
+    }
+}

@@ -1,0 +1,47 @@
+//! Diaphane's test kit, for the tests of every crate (a dev-dependency only): a study
+//! server in-process ([`TestApp`]) on SQLite or a throwaway Postgres cluster
+//! ([`TempPostgres`], [`both_backends!`]), the repository's models and small packages
+//! with right answers, and the input mutations of the fuzz tests ([`fuzz`]).
+
+mod app;
+pub mod fuzz;
+mod packages;
+mod postgres;
+
+pub use app::{Browser, Reply, TestApp, form_encode};
+pub use packages::{ensure_models, repo, right_answer, small_package, trial};
+pub use postgres::{TempPostgres, free_port};
+
+/// Defines two tests that run the async function `$test(url: &str)` on SQLite (a file in
+/// a temporary directory) and on a throwaway Postgres cluster: `both_backends!(on_sqlite,
+/// on_postgres, test)`. With `sync:` first, the tests are plain `#[test]`s and `$test`
+/// a plain function (it runs its own runtime).
+#[macro_export]
+macro_rules! both_backends {
+    ($on_sqlite:ident, $on_postgres:ident, $test:path) => {
+        #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+        async fn $on_sqlite() {
+            let dir = tempfile::tempdir().unwrap();
+            $test(&format!("sqlite://{}", dir.path().join("test.db").display())).await;
+        }
+
+        #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+        async fn $on_postgres() {
+            let pg = $crate::TempPostgres::start();
+            $test(&pg.url()).await;
+        }
+    };
+    (sync: $on_sqlite:ident, $on_postgres:ident, $test:path) => {
+        #[test]
+        fn $on_sqlite() {
+            let dir = tempfile::tempdir().unwrap();
+            $test(&format!("sqlite://{}", dir.path().join("test.db").display()));
+        }
+
+        #[test]
+        fn $on_postgres() {
+            let pg = $crate::TempPostgres::start();
+            $test(&pg.url());
+        }
+    };
+}

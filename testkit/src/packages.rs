@@ -1,0 +1,62 @@
+//! The repository, its models, small generated packages, and right answers to their
+//! trials.
+
+use std::path::PathBuf;
+
+use diaphane_generator::{Side, StudyPackage};
+use serde_json::{Value, json};
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Generates the catalogue's models that are not committed (hiv-protease), so that a
+/// test binary never depends on another having run first.
+pub fn ensure_models() {
+    static DONE: std::sync::Once = std::sync::Once::new();
+    DONE.call_once(|| {
+        diaphane_renderer::modelgen::Catalogue::load(&repo().join("models/catalogue.json"))
+            .unwrap()
+            .ensure_generated(&repo().join("models"))
+            .unwrap();
+    });
+}
+
+/// The correct response to a planned trial, from the package's truth.
+pub fn right_answer(package: &StudyPackage, key: &str) -> Value {
+    let mut parts = key.splitn(3, ':');
+    let (part, id) = (parts.next().unwrap(), parts.next().unwrap());
+    match part {
+        "shape" => {
+            let i: usize = parts.next().unwrap().parse().unwrap();
+            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
+            json!({ "normal": s.truth.gauges[i].normal })
+        }
+        "depth" => {
+            let s = package.scenes.iter().find(|s| s.id == id).unwrap();
+            json!({ "choice": if s.closer == Some(Side::Left) { "left" } else { "right" } })
+        }
+        _ => {
+            let t = package.text_trials.iter().find(|t| t.id == id).unwrap();
+            // Case and surrounding spaces are forgiven.
+            json!({ "text": format!("  {}  ", t.text.to_uppercase()) })
+        }
+    }
+}
+
+pub fn trial(key: &str, n: usize, response: Value) -> Value {
+    json!({ "idempotency_key": format!("k{n:04}-0123456789abcdef"), "trial_key": key, "time_ms": 1500.0 + n as f64, "response": response })
+}
+
+/// A small package of the bunny: one view, three gauges, one label pair.
+pub fn small_package(slug: &str) -> diaphane_generator::StudyPackage {
+    let recipe = diaphane_generator::Recipe::from_json(
+        &serde_json::json!({
+            "slug": slug, "models": ["models/bunny.obj"], "views": 1, "gauges": 3,
+            "label_pairs": 1, "seed": 3, "size": [256, 256]
+        })
+        .to_string(),
+    )
+    .unwrap();
+    diaphane_generator::generate(&recipe, &diaphane_renderer::ModelRoot::new(repo())).unwrap()
+}
