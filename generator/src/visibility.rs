@@ -64,6 +64,30 @@ pub struct Look {
     pub contrast: f64,
 }
 
+/// How a label's look falls short of its [`Demand`].
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum Unmet {
+    #[error("only {} of its lettering can be seen (readable needs {})", percent(*seen), percent(READABLE_SEEN))]
+    PartlyHidden { seen: f64 },
+    #[error("its lettering has a contrast of {contrast:.2} (readable needs {READABLE_CONTRAST})")]
+    Faint { contrast: f64 },
+    #[error(
+        "{} of its lettering can be seen; crossing the surface needs {}–{}",
+        percent(*seen),
+        percent(CROSSING_MIN_SEEN),
+        percent(CROSSING_MAX_SEEN)
+    )]
+    NotCrossing { seen: f64 },
+    #[error("the part in front of the surface has a contrast of {contrast:.2} (needs {READABLE_CONTRAST})")]
+    FaintInFront { contrast: f64 },
+    #[error("{} of its lettering shows through the opaque surface (hidden allows {})", percent(*seen), percent(HIDDEN_MAX_SEEN))]
+    ShowsThrough { seen: f64 },
+}
+
+fn percent(x: f64) -> String {
+    format!("{:.0} %", x * 100.0)
+}
+
 /// What a label must look like in a method, by what the trial asks of it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Demand {
@@ -85,33 +109,19 @@ impl Demand {
     }
 
     /// Whether `look` meets the demand; otherwise why not.
-    pub fn check(self, look: &Look) -> Result<(), String> {
-        let pct = |x: f64| format!("{:.0} %", x * 100.0);
+    pub fn check(self, look: &Look) -> Result<(), Unmet> {
         match self {
-            Demand::Readable if !(look.seen >= READABLE_SEEN) => Err(format!(
-                "only {} of its lettering can be seen (readable needs {})",
-                pct(look.seen),
-                pct(READABLE_SEEN)
-            )),
-            Demand::Readable if !(look.contrast >= READABLE_CONTRAST) => Err(format!(
-                "its lettering has a contrast of {:.2} (readable needs {READABLE_CONTRAST})",
-                look.contrast
-            )),
-            Demand::Crossing if !(CROSSING_MIN_SEEN..=CROSSING_MAX_SEEN).contains(&look.seen) => Err(format!(
-                "{} of its lettering can be seen; crossing the surface needs {}–{}",
-                pct(look.seen),
-                pct(CROSSING_MIN_SEEN),
-                pct(CROSSING_MAX_SEEN)
-            )),
-            Demand::Crossing if !(look.contrast >= READABLE_CONTRAST) => Err(format!(
-                "the part in front of the surface has a contrast of {:.2} (needs {READABLE_CONTRAST})",
-                look.contrast
-            )),
-            Demand::Hidden if !(look.seen <= HIDDEN_MAX_SEEN) => Err(format!(
-                "{} of its lettering shows through the opaque surface (hidden allows {})",
-                pct(look.seen),
-                pct(HIDDEN_MAX_SEEN)
-            )),
+            Demand::Readable if !(look.seen >= READABLE_SEEN) => Err(Unmet::PartlyHidden { seen: look.seen }),
+            Demand::Readable if !(look.contrast >= READABLE_CONTRAST) => Err(Unmet::Faint {
+                contrast: look.contrast,
+            }),
+            Demand::Crossing if !(CROSSING_MIN_SEEN..=CROSSING_MAX_SEEN).contains(&look.seen) => {
+                Err(Unmet::NotCrossing { seen: look.seen })
+            }
+            Demand::Crossing if !(look.contrast >= READABLE_CONTRAST) => Err(Unmet::FaintInFront {
+                contrast: look.contrast,
+            }),
+            Demand::Hidden if !(look.seen <= HIDDEN_MAX_SEEN) => Err(Unmet::ShowsThrough { seen: look.seen }),
             _ => Ok(()),
         }
     }

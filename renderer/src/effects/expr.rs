@@ -13,6 +13,19 @@ use serde_json::{Map, Value, json};
 
 use super::ops::Op;
 
+/// Why an opacity expression was refused, with the dotted path of the offending part in
+/// the spec (`method.opacity.args[1].sP: must be in [0, 100], got -1`). It reaches the
+/// user through serde's error, so its text is the whole interface.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct ExprError(String);
+
+impl From<String> for ExprError {
+    fn from(message: String) -> ExprError {
+        ExprError(message)
+    }
+}
+
 /// A cue with its parameters. Shape cues are raised to the shape power sP; depth cues
 /// are scaled by the distance power dP (see `cues.rs` for the formulas).
 #[derive(Clone, Debug, PartialEq)]
@@ -249,16 +262,19 @@ impl OpacityExpr {
 
     /// Parses the JSON form (or a string in the expression syntax); `path` is used in
     /// error messages.
-    pub fn from_json(v: &Value, path: &str) -> Result<OpacityExpr, String> {
+    pub fn from_json(v: &Value, path: &str) -> Result<OpacityExpr, ExprError> {
         let e = parse_value(v, path)?;
         if e.node_count() > MAX_NODES {
-            return Err(format!("{path}: at most {MAX_NODES} nodes, got {}", e.node_count()));
+            return Err(ExprError::from(format!(
+                "{path}: at most {MAX_NODES} nodes, got {}",
+                e.node_count()
+            )));
         }
         if e.param_count() > MAX_PARAMS {
-            return Err(format!(
+            return Err(ExprError::from(format!(
                 "{path}: at most {MAX_PARAMS} parameters (constants, cue parameters, weights), got {}",
                 e.param_count()
-            ));
+            )));
         }
         Ok(e)
     }
@@ -268,28 +284,30 @@ fn op_by_name(name: &str) -> Option<Op> {
     Op::ALL.iter().copied().find(|o| o.name() == name)
 }
 
-fn check_range(path: &str, key: &str, v: f64, (lo, hi): (f64, f64)) -> Result<(), String> {
+fn check_range(path: &str, key: &str, v: f64, (lo, hi): (f64, f64)) -> Result<(), ExprError> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(format!("{path}.{key}: must be in [{lo}, {hi}], got {v}"))
+        Err(ExprError::from(format!(
+            "{path}.{key}: must be in [{lo}, {hi}], got {v}"
+        )))
     }
 }
 
-fn make_cue(name: &str, params: &[(String, f64)], path: &str) -> Result<Cue, String> {
+fn make_cue(name: &str, params: &[(String, f64)], path: &str) -> Result<Cue, ExprError> {
     let mut cue =
         Cue::by_name(name).ok_or_else(|| format!("{path}: unknown cue {name:?} (cues: {})", Cue::NAMES.join(", ")))?;
     for (k, v) in params {
         if !cue.set(k, *v) {
             let known: Vec<&str> = cue.params().iter().map(|p| p.0).collect();
-            return Err(format!(
+            return Err(ExprError::from(format!(
                 "{path}: cue {name:?} has no parameter {k:?} (it has: {})",
                 if known.is_empty() {
                     "none".to_string()
                 } else {
                     known.join(", ")
                 }
-            ));
+            )));
         }
     }
     for (k, v, range) in cue.params() {
@@ -304,14 +322,14 @@ fn make_op(
     weights: Option<Vec<f64>>,
     alpha: Option<f64>,
     path: &str,
-) -> Result<OpacityExpr, String> {
+) -> Result<OpacityExpr, ExprError> {
     let op = op_by_name(name).ok_or_else(|| {
         let names: Vec<&str> = Op::ALL.iter().map(|o| o.name()).collect();
         format!("{path}: unknown operator {name:?} (operators: {})", names.join(", "))
     })?;
     let min_args = if op == Op::DuboisPrade { 2 } else { 1 };
     if args.len() < min_args || (op == Op::DuboisPrade && args.len() != 2) {
-        return Err(format!(
+        return Err(ExprError::from(format!(
             "{path}: {name} takes {} arguments, got {}",
             if op == Op::DuboisPrade {
                 "exactly 2"
@@ -319,22 +337,22 @@ fn make_op(
                 "at least 1"
             },
             args.len()
-        ));
+        )));
     }
     if op != Op::Weighted && weights.is_some() {
-        return Err(format!("{path}: only \"weighted\" takes weights"));
+        return Err(ExprError::from(format!("{path}: only \"weighted\" takes weights")));
     }
     if op != Op::DuboisPrade && alpha.is_some() {
-        return Err(format!("{path}: only \"dubois_prade\" takes alpha"));
+        return Err(ExprError::from(format!("{path}: only \"dubois_prade\" takes alpha")));
     }
     let weights = if op == Op::Weighted {
         let w = weights.unwrap_or_else(|| vec![1.0; args.len()]);
         if w.len() != args.len() {
-            return Err(format!(
+            return Err(ExprError::from(format!(
                 "{path}.weights: one weight per argument ({}), got {}",
                 args.len(),
                 w.len()
-            ));
+            )));
         }
         for (i, v) in w.iter().enumerate() {
             // 0, or in [1e-6, 1e6]: smaller weights would be f32 denormals on the GPU,
@@ -359,7 +377,7 @@ fn make_op(
     })
 }
 
-fn parse_value(v: &Value, path: &str) -> Result<OpacityExpr, String> {
+fn parse_value(v: &Value, path: &str) -> Result<OpacityExpr, ExprError> {
     match v {
         Value::Number(n) => {
             let x = n.as_f64().unwrap_or(f64::NAN);
@@ -386,9 +404,9 @@ fn parse_value(v: &Value, path: &str) -> Result<OpacityExpr, String> {
                     .ok_or_else(|| format!("{path}.op: must be an operator name"))?;
                 for k in m.keys() {
                     if !["op", "args", "weights", "alpha"].contains(&k.as_str()) {
-                        return Err(format!(
+                        return Err(ExprError::from(format!(
                             "{path}: unknown field `{k}` (an operator has op, args, weights, alpha)"
-                        ));
+                        )));
                     }
                 }
                 let args = m
@@ -415,12 +433,14 @@ fn parse_value(v: &Value, path: &str) -> Result<OpacityExpr, String> {
                 };
                 make_op(name, args, weights, alpha, path)
             } else {
-                Err(format!("{path}: an expression object needs \"cue\" or \"op\""))
+                Err(ExprError::from(format!(
+                    "{path}: an expression object needs \"cue\" or \"op\""
+                )))
             }
         }
-        _ => Err(format!(
+        _ => Err(ExprError::from(format!(
             "{path}: an opacity expression is a number in [0, 1], a cue name, an expression string, or an object with \"cue\" or \"op\""
-        )),
+        ))),
     }
 }
 
@@ -434,8 +454,12 @@ struct Parser<'a> {
 }
 
 impl Parser<'_> {
-    fn err(&self, msg: &str) -> String {
-        format!("{}: {msg} at character {} of the expression", self.path, self.i + 1)
+    fn err(&self, msg: &str) -> ExprError {
+        ExprError(format!(
+            "{}: {msg} at character {} of the expression",
+            self.path,
+            self.i + 1
+        ))
     }
     fn ws(&mut self) {
         while self.i < self.s.len() && self.s[self.i].is_ascii_whitespace() {
@@ -467,7 +491,7 @@ impl Parser<'_> {
                 None
             })
     }
-    fn number(&mut self) -> Result<f64, String> {
+    fn number(&mut self) -> Result<f64, ExprError> {
         self.ws();
         let start = self.i;
         while self.i < self.s.len() && (self.s[self.i].is_ascii_digit() || b".eE+-".contains(&self.s[self.i])) {
@@ -481,7 +505,7 @@ impl Parser<'_> {
                 self.err("expected a number")
             })
     }
-    fn expr(&mut self, depth: usize) -> Result<OpacityExpr, String> {
+    fn expr(&mut self, depth: usize) -> Result<OpacityExpr, ExprError> {
         if depth > MAX_NODES {
             return Err(self.err("expression nested too deeply"));
         }
@@ -535,31 +559,34 @@ impl Parser<'_> {
                 if k == "alpha" {
                     alpha = Some(v);
                 } else {
-                    return Err(format!("{}: operator {name:?} has no parameter {k:?}", self.path));
+                    return Err(ExprError::from(format!(
+                        "{}: operator {name:?} has no parameter {k:?}",
+                        self.path
+                    )));
                 }
             }
             make_op(&name, args, weights, alpha, self.path)
         } else if Cue::by_name(&name).is_none() {
             let ops: Vec<&str> = Op::ALL.iter().map(|o| o.name()).collect();
-            Err(format!(
+            Err(ExprError::from(format!(
                 "{}: unknown cue or operator {name:?} (cues: {}; operators: {})",
                 self.path,
                 Cue::NAMES.join(", "),
                 ops.join(", ")
-            ))
+            )))
         } else {
             if !args.is_empty() || weights.is_some() {
-                return Err(format!(
+                return Err(ExprError::from(format!(
                     "{}: cue {name:?} takes parameters (key=value), not expressions",
                     self.path
-                ));
+                )));
             }
             Ok(OpacityExpr::Cue(make_cue(&name, &params, self.path)?))
         }
     }
 }
 
-fn parse_text(text: &str, path: &str) -> Result<OpacityExpr, String> {
+fn parse_text(text: &str, path: &str) -> Result<OpacityExpr, ExprError> {
     let mut p = Parser {
         s: text.as_bytes(),
         i: 0,
@@ -635,7 +662,7 @@ mod tests {
     }
 
     /// Goes through `from_json`, as a scene's string does, so the size limits apply.
-    fn parse(s: &str) -> Result<OpacityExpr, String> {
+    fn parse(s: &str) -> Result<OpacityExpr, ExprError> {
         OpacityExpr::from_json(&Value::String(s.into()), "opacity")
     }
 
@@ -693,24 +720,29 @@ mod tests {
             ("base fog", "unexpected text"),
             ("curvature(base)", "takes parameters"),
         ] {
-            let e = parse(text).unwrap_err();
+            let e = parse(text).unwrap_err().to_string();
             assert!(e.contains(needle) && e.starts_with("opacity"), "{text}: {e}");
         }
-        let e = OpacityExpr::from_json(&json!({"op": "max", "args": ["base"], "weight": 1}), "opacity").unwrap_err();
+        let e = OpacityExpr::from_json(&json!({"op": "max", "args": ["base"], "weight": 1}), "opacity")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`weight`"), "{e}");
         let e = OpacityExpr::from_json(
             &json!({"op": "max", "args": ["base", {"cue": "fog", "dP": "x"}]}),
             "opacity",
         )
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("opacity.args[1].dP"), "{e}");
         let deep = (0..40).fold("base".to_string(), |acc, _| format!("max({acc})"));
         assert!(parse(&deep).is_err());
         // 23 nodes, but 22 weights + 44 cue parameters: more than the uniform slots hold.
         let wide = format!("weighted({})", vec!["curvature"; 22].join(", "));
-        let e = parse(&wide).unwrap_err();
+        let e = parse(&wide).unwrap_err().to_string();
         assert!(e.contains("at most 64 parameters"), "{e}");
-        let e = parse("weighted(base, fog, weights=[1e-30, 1])").unwrap_err();
+        let e = parse("weighted(base, fog, weights=[1e-30, 1])")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("weights[0]"), "{e}");
         assert!(parse("weighted(base, fog, weights=[0, 1])").is_ok());
     }

@@ -201,11 +201,30 @@ fn numbers(args: &[&str], err: &dyn Fn(String) -> RenderError) -> Result<Vec<f32
         .collect()
 }
 
+/// What is wrong with one vertex reference of a face.
+#[derive(Debug, thiserror::Error)]
+enum BadReference {
+    #[error("has more than three parts")]
+    TooManyParts,
+    #[error("has no vertex index")]
+    NoVertex,
+    #[error("{what} index `{part}` is not an integer")]
+    NotAnInteger { what: &'static str, part: String },
+    #[error("{what} index 0 (OBJ indices start at 1)")]
+    Zero { what: &'static str },
+    #[error("{what} index {index} is out of range: {defined} defined so far")]
+    OutOfRange {
+        what: &'static str,
+        index: i64,
+        defined: usize,
+    },
+}
+
 /// Checks one `v`, `v/vt`, `v//vn` or `v/vt/vn` reference.
-fn check_reference(reference: &str, counts: &Counts) -> std::result::Result<(), String> {
+fn check_reference(reference: &str, counts: &Counts) -> std::result::Result<(), BadReference> {
     let parts: Vec<&str> = reference.split('/').collect();
     if parts.len() > 3 {
-        return Err("has more than three parts".into());
+        return Err(BadReference::TooManyParts);
     }
     let kinds = [
         ("vertex", counts.v),
@@ -216,22 +235,21 @@ fn check_reference(reference: &str, counts: &Counts) -> std::result::Result<(), 
         let (what, defined) = kinds[k];
         if part.is_empty() {
             if k == 0 {
-                return Err("has no vertex index".into());
+                return Err(BadReference::NoVertex);
             }
             continue;
         }
-        let index: i64 = part
-            .parse()
-            .map_err(|_| format!("{what} index `{part}` is not an integer"))?;
+        let index: i64 = part.parse().map_err(|_| BadReference::NotAnInteger {
+            what,
+            part: part.to_string(),
+        })?;
         let ok = match index {
-            0 => return Err(format!("{what} index 0 (OBJ indices start at 1)")),
+            0 => return Err(BadReference::Zero { what }),
             i if i > 0 => (i as u64) <= defined as u64,
             i => i.unsigned_abs() <= defined as u64,
         };
         if !ok {
-            return Err(format!(
-                "{what} index {index} is out of range: {defined} defined so far"
-            ));
+            return Err(BadReference::OutOfRange { what, index, defined });
         }
     }
     Ok(())

@@ -618,10 +618,9 @@ impl GpuRenderer {
         let mut note = None;
         if requested != LayerStrategy::DepthPeeling {
             let outcome = if self.lists.is_none() {
-                Err(format!(
-                    "{} lacks primitive_index, which fragment lists need to break ties as peeling does",
-                    self.adapter.label()
-                ))
+                Err(ListsUnfit::NoPrimitiveIndex {
+                    adapter: self.adapter.label(),
+                })
             } else {
                 self.render_with_lists(scene, capture)?
             };
@@ -629,7 +628,7 @@ impl GpuRenderer {
                 Ok(img) => return Ok(img),
                 Err(why) if requested == LayerStrategy::Auto => {
                     tracing::debug!("depth peeling instead of fragment lists: {why}");
-                    note = Some(why);
+                    note = Some(why.to_string());
                 }
                 Err(why) => {
                     return Err(RenderError::Limit(format!(
@@ -649,7 +648,7 @@ impl GpuRenderer {
 
     /// Renders with fragment lists, growing the pool once to what the scene offered;
     /// `Ok(Err(why))` when the scene does not fit their bounds.
-    fn render_with_lists(&self, scene: &Scene, capture: Capture) -> Result<std::result::Result<GpuImage, String>> {
+    fn render_with_lists(&self, scene: &Scene, capture: Capture) -> Result<std::result::Result<GpuImage, ListsUnfit>> {
         let pixels = scene.width() as u64 * scene.height() as u64;
         // A new pool's first guess: four fragments per pixel.
         let mut want = (pixels * 4).min(self.pool_bound);
@@ -663,25 +662,23 @@ impl GpuRenderer {
                 Layered::Overflow(summary) => summary,
             };
             if summary.overflowed > 0 {
-                return Ok(Err(format!(
-                    "{} pixels have more than {MAX_FRAGMENTS_PER_PIXEL} fragments (the most: {})",
-                    summary.overflowed, summary.longest
-                )));
+                return Ok(Err(ListsUnfit::TooDeep {
+                    pixels: summary.overflowed,
+                    longest: summary.longest,
+                }));
             }
             let offered = summary.offered as u64;
             if offered > self.pool_bound {
-                return Ok(Err(format!(
-                    "the scene has {offered} fragments; the pool holds at most {} ({} MiB)",
-                    self.pool_bound,
-                    (self.pool_bound * NODE_BYTES) >> 20
-                )));
+                return Ok(Err(ListsUnfit::PoolTooSmall {
+                    offered,
+                    bound: self.pool_bound,
+                    mib: (self.pool_bound * NODE_BYTES) >> 20,
+                }));
             }
             tracing::debug!("fragment pool of {held} nodes overflowed ({offered} fragments); growing it");
             want = offered.next_power_of_two().min(self.pool_bound);
         }
-        Ok(Err(
-            "the fragment pool overflowed again after growing to the scene's size".into(),
-        ))
+        Ok(Err(ListsUnfit::OverflowedAgain))
     }
 
     /// The kept pool if it holds `nodes`, else a new one of that size.
@@ -880,3 +877,17 @@ const _: () = {
     const fn is_send_sync<T: Send + Sync>() {}
     is_send_sync::<GpuRenderer>()
 };
+
+/// Why a scene cannot be rendered with fragment lists (then `auto` peels instead, and
+/// says why in the manifest).
+#[derive(Debug, thiserror::Error)]
+enum ListsUnfit {
+    #[error("{adapter} lacks primitive_index, which fragment lists need to break ties as peeling does")]
+    NoPrimitiveIndex { adapter: String },
+    #[error("{pixels} pixels have more than {MAX_FRAGMENTS_PER_PIXEL} fragments (the most: {longest})")]
+    TooDeep { pixels: u32, longest: u32 },
+    #[error("the scene has {offered} fragments; the pool holds at most {bound} ({mib} MiB)")]
+    PoolTooSmall { offered: u64, bound: u64, mib: u64 },
+    #[error("the fragment pool overflowed again after growing to the scene's size")]
+    OverflowedAgain,
+}
