@@ -8,26 +8,41 @@ const token = app.dataset.token;
 const api = (path) => `/api/p/${token}${path}`;
 const OUTBOX = `diaphane-outbox-${token}`;
 
+// ---- retrying: one rule for every request that must get through ---------------------
+const sleep = (ms) => new Promise((ok) => setTimeout(ok, ms));
+// Calls `attempt` until it settles the matter: it returns `{ value }` to finish, or
+// `{ retry: message, after: ms }` to try again. Waits double from `first` up to `max`
+// (never less than `after`, a server's Retry-After); a network error counts as a retry;
+// `say` hears each wait.
+async function retrying(attempt, { first = 500, max = 30000, say = () => {} } = {}) {
+  for (let wait = first; ; wait = Math.min(wait * 2, max)) {
+    let outcome;
+    try { outcome = await attempt(); } catch { outcome = { retry: "Connection lost; retrying…" }; }
+    if (!("retry" in outcome)) return outcome.value;
+    const pause = Math.max(wait, outcome.after || 0);
+    say(outcome.retry, pause);
+    await sleep(pause);
+  }
+}
+
 // ---- outbox: every answer is kept until the server has it ------------------------
 function outbox() {
   try { return JSON.parse(localStorage.getItem(OUTBOX) || "[]"); } catch { return []; }
 }
 function saveOutbox(items) { localStorage.setItem(OUTBOX, JSON.stringify(items)); }
 let flushing = null;
-let delay = 500;
 function status(text) {
   const s = document.getElementById("status");
   if (s) s.textContent = text;
 }
+// Sends the outbox's answers in order; an answer leaves it on a 2xx, or on a 4xx that no
+// retry can fix (logged in the console), never otherwise.
 async function flush() {
   if (flushing) return flushing;
   flushing = (async () => {
-    for (;;) {
-      const items = outbox();
-      if (items.length === 0) { delay = 500; status(""); return; }
+    for (let items = outbox(); items.length > 0; items = outbox()) {
       const item = items[0];
-      let retry = false;
-      try {
+      await retrying(async () => {
         const r = await fetch(api("/trials"), {
           method: "POST",
           headers: { "Content-Type": "application/json" },
@@ -35,37 +50,28 @@ async function flush() {
         });
         if (r.ok || (r.status >= 400 && r.status < 500 && r.status !== 408 && r.status !== 429)) {
           if (!r.ok) console.error("trial refused", r.status, await r.text());
-          saveOutbox(outbox().filter((x) => x.idempotency_key !== item.idempotency_key));
-          delay = 500;
-          continue;
+          return { value: r };
         }
-        retry = true;
-      } catch {
-        retry = true;
-      }
-      if (retry) {
-        status(`Saving your answers… (retrying in ${Math.round(delay / 1000)} s)`);
-        await new Promise((ok) => setTimeout(ok, delay));
-        delay = Math.min(delay * 2, 30000);
-      }
+        return { retry: "Saving your answers…" };
+      }, { say: (text, ms) => status(`${text} (retrying in ${Math.round(ms / 1000)} s)`) });
+      saveOutbox(outbox().filter((x) => x.idempotency_key !== item.idempotency_key));
     }
+    status("");
   })().finally(() => { flushing = null; });
   return flushing;
 }
 window.addEventListener("online", () => flush());
 
-async function post(path, body) {
-  for (let wait = 500; ; wait = Math.min(wait * 2, 30000)) {
-    try {
-      const r = await fetch(api(path), {
-        method: "POST",
-        headers: { "Content-Type": "application/json" },
-        body: body === undefined ? undefined : JSON.stringify(body),
-      });
-      if (r.status < 500) return r;
-    } catch { /* offline: retry */ }
-    await new Promise((ok) => setTimeout(ok, wait));
-  }
+// A post whose answer is not a server error (retried until it is not).
+function post(path, body) {
+  return retrying(async () => {
+    const r = await fetch(api(path), {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: body === undefined ? undefined : JSON.stringify(body),
+    });
+    return r.status < 500 ? { value: r } : { retry: "Saving…" };
+  });
 }
 
 // ---- screens -----------------------------------------------------------------------
@@ -139,23 +145,22 @@ function instructions(part) {
 }
 
 // The stimulus, fetched until the server has it (a render may be queued: 503 with
-// Retry-After), decoded, then shown; no trial starts on a broken image.
+// Retry-After) and decoded, then shown; no trial starts on a broken image (one that does
+// not decode is fetched again).
 async function stage(trial) {
-  let blob;
-  for (let wait = 1000; ; wait = Math.min(wait * 2, 30000)) {
-    try {
-      const r = await fetch(trial.stimulus);
-      if (r.ok) { blob = await r.blob(); break; }
+  const img = await retrying(async () => {
+    const r = await fetch(trial.stimulus);
+    if (!r.ok) {
       const after = Number(r.headers.get("Retry-After"));
-      if (after > 0) wait = Math.max(wait, after * 1000);
-      status(r.status === 503 ? "Preparing the picture…" : `The picture could not be loaded (${r.status}); retrying…`);
-    } catch {
-      status("Connection lost; retrying…");
+      return {
+        retry: r.status === 503 ? "Preparing the picture…" : `The picture could not be loaded (${r.status}); retrying…`,
+        after: after > 0 ? after * 1000 : 0,
+      };
     }
-    await new Promise((ok) => setTimeout(ok, wait));
-  }
-  const img = el("img", { src: URL.createObjectURL(blob), width: trial.size[0], height: trial.size[1], alt: "stimulus" });
-  await img.decode();
+    const img = el("img", { src: URL.createObjectURL(await r.blob()), width: trial.size[0], height: trial.size[1], alt: "stimulus" });
+    try { await img.decode(); } catch { return { retry: "The picture was damaged; loading it again…" }; }
+    return { value: img };
+  }, { first: 1000, say: (text) => status(text) });
   status("");
   return { box: el("div", { class: "stage" }, img), img };
 }
@@ -196,11 +201,11 @@ function drawGauge(ctx, cx, cy, n, needle) {
 }
 // Each trial resolves with the participant's response and the time its stimulus was
 // first painted; its controls only work from that moment on.
-function shapeTrial(trial, index, total) {
-  return new Promise(async (resolve) => {
+async function shapeTrial(trial, index, total) {
+  const { box } = await stage(trial);
+  return new Promise((resolve) => {
     let shownAt = null;
     const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
-    const { box } = await stage(trial);
     const [w, h] = trial.size;
     const canvas = el("canvas", { id: "gauge", width: w, height: h, tabindex: "0" });
     box.append(canvas);
@@ -254,15 +259,15 @@ function shapeTrial(trial, index, total) {
       el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: () => done({ normal: n }) } })));
     showing(trial);
     canvas.focus();
-    shownAt = await painted();
+    painted().then((t) => { shownAt = t; });
   });
 }
 
-function depthTrial(trial, index, total) {
-  return new Promise(async (resolve) => {
+async function depthTrial(trial, index, total) {
+  const { box } = await stage(trial);
+  return new Promise((resolve) => {
     let shownAt = null;
     const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
-    const { box } = await stage(trial);
     // The buttons name their label, so the question never depends on reading the
     // stimulus's layout as "left" and "right".
     const [left, right] = trial.labels || ["left", "right"];
@@ -271,15 +276,15 @@ function depthTrial(trial, index, total) {
         el("button", { id: "left", text: `“${left}” (left) is closer`, on: { click: () => done({ choice: "left" }) } }),
         el("button", { id: "right", text: `“${right}” (right) is closer`, on: { click: () => done({ choice: "right" }) } })));
     showing(trial);
-    shownAt = await painted();
+    painted().then((t) => { shownAt = t; });
   });
 }
 
-function textTrial(trial, index, total) {
-  return new Promise(async (resolve) => {
+async function textTrial(trial, index, total) {
+  const { box } = await stage(trial);
+  return new Promise((resolve) => {
     let shownAt = null;
     const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
-    const { box } = await stage(trial);
     const input = el("input", { id: "typed", type: "text", autocomplete: "off", maxlength: "256" });
     const submit = () => done({ text: input.value });
     input.addEventListener("keydown", (e) => { if (e.key === "Enter") submit(); });
@@ -287,7 +292,7 @@ function textTrial(trial, index, total) {
       el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: submit } })));
     showing(trial);
     input.focus();
-    shownAt = await painted();
+    painted().then((t) => { shownAt = t; });
   });
 }
 
@@ -299,15 +304,13 @@ function doneScreen(done) {
 
 // ---- the session -------------------------------------------------------------------
 async function run() {
-  let progress;
-  for (let wait = 500; ; wait = Math.min(wait * 2, 30000)) {
-    try {
-      const r = await fetch(api(""));
-      if (r.ok) { progress = await r.json(); break; }
-      if (r.status < 500) { screen(el("p", { text: (await r.json()).error })); return; }
-    } catch { /* retry */ }
-    await new Promise((ok) => setTimeout(ok, wait));
-  }
+  const progress = await retrying(async () => {
+    const r = await fetch(api(""));
+    if (r.ok) return { value: await r.json() };
+    if (r.status < 500) return { value: { error: (await r.json()).error } };
+    return { retry: "Connecting…" };
+  });
+  if (progress.error) { screen(el("p", { text: progress.error })); return; }
   flush();
   if (progress.done) { doneScreen(progress.done); return; }
   if (progress.state !== "started") {
