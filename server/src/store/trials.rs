@@ -150,7 +150,8 @@ impl Store {
     }
 
     /// The plain insert of a trial, its id when stored (nothing is stored on a conflict):
-    /// `record_trial`'s write, and what `diaphane bench ingest` times as the database's
+    /// `record_trial`'s first statement, and for a new trial its only one — which is why
+    /// `diaphane bench ingest` times `record_trial` of new trials as the database's
     /// ceiling.
     pub(crate) async fn insert_trial(&self, participant_id: i64, t: &NewTrial) -> Result<Option<i64>, StoreError> {
         Ok(bind_trial(
