@@ -27,7 +27,8 @@ use glam::DVec3;
 
 pub use error::{GenerateError, Result};
 pub use package::{
-    GaugeTruth, LabelTruth, ModelInfo, PackageScene, Pixel, Rejection, Side, StudyPackage, Task, TextTrial, Truth, View,
+    BadTitle, GaugeTruth, LabelTruth, MAX_METHODS, MAX_SCENES, MAX_TEXT_TRIALS, MAX_TITLE_CHARS, ModelInfo,
+    PackageScene, Pixel, Rejection, Side, StudyPackage, Task, TextTrial, Truth, View, check_title, nul_at,
 };
 pub use recipe::{Fairness, Recipe, model_name};
 use rng::Stream;
@@ -994,6 +995,11 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
         text_trials,
         skipped: rejected,
     };
+    if package.trials_outside_practice() == 0 && !package.skipped.is_empty() {
+        // Every scene was skipped as unfair: a package without trials is no study, and
+        // the reasons are the useful answer.
+        return Err(GenerateError::Unfair(package.skipped));
+    }
     package.check()?;
     Ok(package)
 }

@@ -23,6 +23,92 @@ pub const FORMAT: &str = "diaphane-study/1";
 /// smaller).
 pub const MAX_PACKAGE_BYTES: usize = 64 << 20;
 
+/// A study's title: 1 to this many characters, as the dashboard's settings allow.
+pub const MAX_TITLE_CHARS: usize = 200;
+/// Methods of a package, each listed once (the between-subject factor's levels).
+pub const MAX_METHODS: usize = 16;
+/// Scenes of a package, practice included. Import renders every scene in every method
+/// to check its labels, so this bounds what one upload costs the server.
+pub const MAX_SCENES: usize = 1024;
+/// Text trials of a package.
+pub const MAX_TEXT_TRIALS: usize = 1024;
+
+/// A title that [`check_title`] refuses; says what a title may be.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BadTitle {
+    /// The title's length in characters.
+    pub chars: usize,
+}
+
+impl std::fmt::Display for BadTitle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the title must have 1–{MAX_TITLE_CHARS} characters, not all spaces, and no control characters (it has {})",
+            self.chars
+        )
+    }
+}
+
+impl std::error::Error for BadTitle {}
+
+/// A title as a study may have it: 1–[`MAX_TITLE_CHARS`] characters, not all space,
+/// no control characters.
+pub fn check_title(title: &str) -> std::result::Result<(), BadTitle> {
+    let chars = title.chars().count();
+    if title.trim().is_empty() || chars > MAX_TITLE_CHARS || title.chars().any(char::is_control) {
+        return Err(BadTitle { chars });
+    }
+    Ok(())
+}
+
+/// The path of the first string (or key) in `value` that holds a NUL character: text
+/// with NUL cannot be stored (Postgres refuses it) and is never meant.
+pub fn nul_at(value: &serde_json::Value) -> Option<String> {
+    use serde_json::Value;
+    fn walk(v: &Value, path: &mut String) -> bool {
+        match v {
+            Value::String(s) => s.contains('\0'),
+            Value::Array(items) => items.iter().enumerate().any(|(i, item)| {
+                let len = path.len();
+                path.push_str(&format!("[{i}]"));
+                let found = walk(item, path);
+                if !found {
+                    path.truncate(len);
+                }
+                found
+            }),
+            Value::Object(map) => map.iter().any(|(k, item)| {
+                let len = path.len();
+                if !path.is_empty() {
+                    path.push('.');
+                }
+                path.push_str(k);
+                let found = k.contains('\0') || walk(item, path);
+                if !found {
+                    path.truncate(len);
+                }
+                found
+            }),
+            _ => false,
+        }
+    }
+    let mut path = String::new();
+    walk(value, &mut path).then(|| if path.is_empty() { ".".into() } else { path })
+}
+
+/// Parses JSON text into `T` with the path of what is wrong, refusing NUL anywhere.
+pub(crate) fn parse_checked<T: serde::de::DeserializeOwned>(text: &str) -> std::result::Result<T, String> {
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    if let Some(path) = nul_at(&value) {
+        return Err(format!("at {path}: text must not contain the NUL character"));
+    }
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        format!("at {path}: {}", e.into_inner())
+    })
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudyPackage {
@@ -213,13 +299,23 @@ impl StudyPackage {
                 text.len()
             )));
         }
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let package: StudyPackage = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            GenerateError::Package(format!("at {path}: {}", e.into_inner()))
-        })?;
+        let package: StudyPackage = parse_checked(text).map_err(GenerateError::Package)?;
         package.check()?;
         Ok(package)
+    }
+
+    /// Trials a participant answers outside practice: a gauge of a shape scene, a depth
+    /// scene, a text trial.
+    pub fn trials_outside_practice(&self) -> usize {
+        self.scenes
+            .iter()
+            .filter(|s| !s.practice)
+            .map(|s| match s.task {
+                Task::Shape => s.truth.gauges.len(),
+                Task::Depth => 1,
+            })
+            .sum::<usize>()
+            + self.text_trials.iter().filter(|t| !t.practice).count()
     }
 
     pub fn check(&self) -> Result<()> {
@@ -234,8 +330,63 @@ impl StudyPackage {
             return bad(format!("format is {:?}; this Diaphane reads {FORMAT:?}", self.format));
         }
         check_slug(&self.slug)?;
-        if self.methods.is_empty() {
-            return bad("methods: at least one method is needed".into());
+        check_title(&self.title).map_err(|e| GenerateError::Package(format!("title: {e}")))?;
+        if self.methods.is_empty() || self.methods.len() > MAX_METHODS {
+            return bad(format!(
+                "methods: give 1–{MAX_METHODS} methods, got {}",
+                self.methods.len()
+            ));
+        }
+        for (i, m) in self.methods.iter().enumerate() {
+            if self.methods[..i].contains(m) {
+                return bad(format!("methods[{i}]: {:?} is listed twice", m.name()));
+            }
+        }
+        if self.models.is_empty() || self.models.len() > crate::recipe::MAX_MODELS {
+            return bad(format!(
+                "models: give 1–{} models, got {}",
+                crate::recipe::MAX_MODELS,
+                self.models.len()
+            ));
+        }
+        for (i, m) in self.models.iter().enumerate() {
+            if self.models[..i].iter().any(|o| o.name == m.name) {
+                return bad(format!("models[{i}]: the name {:?} is used twice", m.name));
+            }
+        }
+        if self.scenes.len() > MAX_SCENES {
+            return bad(format!("scenes: at most {MAX_SCENES}, got {}", self.scenes.len()));
+        }
+        if self.text_trials.len() > MAX_TEXT_TRIALS {
+            return bad(format!(
+                "text_trials: at most {MAX_TEXT_TRIALS}, got {}",
+                self.text_trials.len()
+            ));
+        }
+        for m in &self.models {
+            let mut views: Vec<(f64, f64)> = Vec::new();
+            for s in self.scenes.iter().filter(|s| s.model_name == m.name) {
+                let v = (s.view.yaw_deg, s.view.pitch_deg);
+                if !views.contains(&v) {
+                    views.push(v);
+                }
+            }
+            // The recipe's views, and the practice view.
+            let most = crate::recipe::MAX_VIEWS as usize + 1;
+            if views.len() > most {
+                return bad(format!(
+                    "scenes: model {:?} is seen from {} views; at most {most}",
+                    m.name,
+                    views.len()
+                ));
+            }
+        }
+        if self.trials_outside_practice() == 0 {
+            return bad(
+                "scenes: the package has no trial outside practice (a shape scene with gauges, a depth \
+                 scene or a text trial); participants would finish without answering anything"
+                    .into(),
+            );
         }
         let mut ids = std::collections::BTreeSet::new();
         let models: std::collections::BTreeSet<&str> = self.models.iter().map(|m| m.name.as_str()).collect();
@@ -250,6 +401,18 @@ impl StudyPackage {
             s.spec
                 .validate()
                 .map_err(|e| GenerateError::Package(format!("{at}.spec: {e}")))?;
+            let [w, h] = s.spec.size;
+            let side = crate::recipe::MAX_SIDE;
+            if w > side || h > side {
+                return bad(format!("{at}.spec.size: each side at most {side}, got [{w}, {h}]"));
+            }
+            if s.gauge_position.len() > crate::recipe::MAX_GAUGES as usize {
+                return bad(format!(
+                    "{at}: at most {} gauges, got {}",
+                    crate::recipe::MAX_GAUGES,
+                    s.gauge_position.len()
+                ));
+            }
             if s.spec.method.is_some() {
                 return bad(format!(
                     "{at}.spec: must not set a method (each method is applied to it)"

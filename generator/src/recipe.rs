@@ -137,11 +137,7 @@ pub const MAX_SIDE: u32 = 2048;
 
 impl Recipe {
     pub fn from_json(text: &str) -> Result<Recipe> {
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let r: Recipe = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            GenerateError::Recipe(format!("at {path}: {}", e.into_inner()))
-        })?;
+        let r: Recipe = crate::package::parse_checked(text).map_err(GenerateError::Recipe)?;
         r.validate()?;
         Ok(r)
     }
@@ -149,6 +145,7 @@ impl Recipe {
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(GenerateError::Recipe(m));
         check_slug(&self.slug).map_err(|e| GenerateError::Recipe(e.to_string()))?;
+        crate::package::check_title(&self.title).map_err(|e| GenerateError::Recipe(format!("title: {e}")))?;
         if self.models.is_empty() || self.models.len() > MAX_MODELS {
             return bad(format!("models: give 1..={MAX_MODELS} OBJ files"));
         }

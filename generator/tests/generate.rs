@@ -519,7 +519,8 @@ fn depth_labels_are_side_by_side() {
 }
 
 /// A view that the frame cuts off (zoomed in past the model's bounding sphere) is
-/// reported with the reason, for every scene of it.
+/// reported with the reason, for every scene of it; with every scene skipped nothing is
+/// left to ask, so the reasons are the error rather than an empty package.
 #[test]
 fn a_model_cut_off_by_the_frame_is_reported() {
     let mut r = recipe(serde_json::json!({
@@ -527,18 +528,16 @@ fn a_model_cut_off_by_the_frame_is_reported() {
         "zoom": 2.0, "skip_unfair": true
     }));
     r.fairness.attempts = 10;
-    let p = generate(&r, models()).unwrap();
-    assert!(
-        p.scenes.is_empty(),
-        "{:?}",
-        p.scenes.iter().map(|s| &s.id).collect::<Vec<_>>()
-    );
-    assert_eq!(p.skipped.len(), 4);
-    assert!(
-        p.skipped.iter().all(|x| x.reason.contains("cut off")),
-        "{:?}",
-        p.skipped
-    );
+    match generate(&r, models()) {
+        Err(GenerateError::Unfair(skipped)) => {
+            assert_eq!(skipped.len(), 4);
+            assert!(skipped.iter().all(|x| x.reason.contains("cut off")), "{skipped:?}");
+        }
+        other => panic!(
+            "every scene skipped, with the reason: {:?}",
+            other.map(|p| p.scenes.len())
+        ),
+    }
 }
 
 /// Import measures the stimuli again: a package whose labels no longer look as their
