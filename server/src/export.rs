@@ -3,6 +3,9 @@
 //! one row per participant. UTF-8, a header row, RFC 4180 quoting, `\r\n` line ends,
 //! empty fields where a value does not apply, numbers in their shortest round-trip form
 //! — so R's `read.csv` and pandas' `read_csv` load them with the right types untouched.
+//! Text cells that a spreadsheet would run as a formula (they begin with `=`, `+`, `-`,
+//! `@`, tab or CR) get a leading `'` ([`diaphane_study::analysis::protect_cell`]);
+//! numeric columns are written as they are.
 
 use std::io::Write;
 
@@ -52,6 +55,24 @@ pub const PARTICIPANT_COLUMNS: [&str; 11] = [
     "finished_at",
 ];
 
+/// The columns that hold numbers (or nothing): written as they are, never protected.
+pub const NUMERIC_COLUMNS: [&str; 14] = [
+    "participant",
+    "practice",
+    "excluded",
+    "time_ms",
+    "angle_error_deg",
+    "tilt_error_deg",
+    "slant_error_deg",
+    "abs_tilt_error_deg",
+    "abs_slant_error_deg",
+    "depth_error",
+    "text_error",
+    "row",
+    "age",
+    "consented",
+];
+
 /// One CSV field, quoted when it must be (RFC 4180: a comma, a quote, CR or LF).
 pub fn field(s: &str) -> String {
     if s.contains([',', '"', '\r', '\n']) {
@@ -69,8 +90,20 @@ pub(crate) fn opt_i64(v: Option<i64>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
 }
 
-fn line(out: &mut Vec<u8>, fields: &[String]) {
-    let joined: Vec<String> = fields.iter().map(|f| field(f)).collect();
+/// One record: text cells protected against formula injection, numbers as they are,
+/// every field quoted where RFC 4180 needs it.
+fn line(out: &mut Vec<u8>, fields: &[String], numeric: &[bool]) {
+    let joined: Vec<String> = fields
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            if numeric.get(i).copied().unwrap_or(false) {
+                field(f)
+            } else {
+                field(&diaphane_study::analysis::protect_cell(f))
+            }
+        })
+        .collect();
     out.extend_from_slice(joined.join(",").as_bytes());
     out.extend_from_slice(b"\r\n");
 }
@@ -137,10 +170,11 @@ pub(crate) async fn stream_csv(
 ) -> Result<u64, ExportError> {
     let mut out = Vec::with_capacity(CHUNK + 4096);
     let header: Vec<String> = columns.iter().map(|s| s.to_string()).collect();
-    line(&mut out, &header);
+    line(&mut out, &header, &[]);
+    let numeric: Vec<bool> = columns.iter().map(|c| NUMERIC_COLUMNS.contains(c)).collect();
     let mut n = 0u64;
     while let Some(r) = rows.try_next().await? {
-        line(&mut out, &fields(&r)?);
+        line(&mut out, &fields(&r)?, &numeric);
         flush(sink, &mut out, false).await?;
         n += 1;
     }

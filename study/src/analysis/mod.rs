@@ -40,7 +40,7 @@ use crate::stats::{self, NoEstimate, RateInterval};
 mod reading;
 mod table;
 
-pub use reading::{CsvError, read_csv};
+pub use reading::{CsvError, FORMULA_STARTS, protect_cell, read_csv, unprotect_cell};
 
 pub use crate::part::{Part, Scale, VARIABLES, Var, Variable};
 

@@ -4,6 +4,27 @@ use std::io::Read;
 
 use super::{Dataset, Observation, VARIABLES};
 
+/// Characters that make a spreadsheet read a cell as a formula (OWASP's list): `=`, `+`,
+/// `-`, `@`, tab and carriage return.
+pub const FORMULA_STARTS: [char; 6] = ['=', '+', '-', '@', '\t', '\r'];
+
+/// A text cell as Diaphane's CSVs write it: one `'` in front of a value that begins with
+/// a formula character (so Excel, LibreOffice and Sheets show it as text instead of
+/// running it) or with `'` itself (so that the rule can be undone exactly). Numeric
+/// columns are never passed through it: numbers stay numbers.
+pub fn protect_cell(value: &str) -> std::borrow::Cow<'_, str> {
+    if value.starts_with(FORMULA_STARTS) || value.starts_with('\'') {
+        format!("'{value}").into()
+    } else {
+        value.into()
+    }
+}
+
+/// The value of a text cell written by [`protect_cell`] (the one leading `'` removed).
+pub fn unprotect_cell(cell: &str) -> &str {
+    cell.strip_prefix('\'').unwrap_or(cell)
+}
+
 /// What is wrong with a CSV given to `diaphane analyze`, with where.
 #[derive(Debug, thiserror::Error)]
 pub enum CsvError {
@@ -19,7 +40,8 @@ pub enum CsvError {
 
 /// Reads `trials.csv` (as `diaphane export trials` writes it, or any CSV with those
 /// columns) into a dataset. Rows with `practice` = 1 or `excluded` = 1 are left out
-/// when those columns exist; an empty field is no value. Errors name the line (records
+/// when those columns exist; an empty field is no value; text cells are read back
+/// through [`unprotect_cell`]. Errors name the line (records
 /// counted from the header, line 1).
 pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
     let mut reader = csv::ReaderBuilder::new()
@@ -79,10 +101,12 @@ pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
             continue;
         }
         let mut o = Observation {
-            participant: record[participant].to_string(),
-            method: record[method].to_string(),
-            model: model.map(|c| record[c].to_string()).unwrap_or_default(),
-            part: record[part].to_string(),
+            participant: unprotect_cell(&record[participant]).to_string(),
+            method: unprotect_cell(&record[method]).to_string(),
+            model: model
+                .map(|c| unprotect_cell(&record[c]).to_string())
+                .unwrap_or_default(),
+            part: unprotect_cell(&record[part]).to_string(),
             values: [None; VARIABLES.len()],
         };
         for &(i, c) in &vars {
@@ -98,4 +122,33 @@ pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
         data.add(&o).map_err(|e| bad(e.0))?;
     }
     Ok(data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn protected_cells_read_back_exactly_and_formulas_never_lead() {
+        for v in [
+            "=HYPERLINK(\"http://x\",\"y\")",
+            "+1",
+            "-1",
+            "@SUM(A1)",
+            "\tx",
+            "\rx",
+            "'",
+            "''=x",
+            "'=x",
+            "plain",
+            "",
+            "a=b",
+        ] {
+            let cell = protect_cell(v);
+            assert!(!cell.starts_with(FORMULA_STARTS), "{v:?} → {cell:?}");
+            assert_eq!(unprotect_cell(&cell), v);
+        }
+        assert_eq!(protect_cell("plain"), "plain");
+        assert_eq!(protect_cell("=1+1"), "'=1+1");
+    }
 }
