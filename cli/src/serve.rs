@@ -32,8 +32,9 @@ pub struct ServeArgs {
     /// behind a proxy), so that browsers never send a session in clear text.
     #[arg(long, env = "DIAPHANE_SECURE_COOKIES")]
     secure_cookies: bool,
-    /// Behind one reverse proxy: take the client's address (for the login limits)
-    /// from the last X-Forwarded-For entry it appends.
+    /// Behind one reverse proxy: take the client's address (for the login limits and
+    /// the per-client request limit) from the last X-Forwarded-For entry it appends;
+    /// connections are then not capped per address (they all come from the proxy).
     #[arg(long, env = "DIAPHANE_TRUST_FORWARDED_FOR")]
     trust_forwarded_for: bool,
 }
@@ -56,6 +57,7 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let options = ServerOptions {
             secure_cookies: a.secure_cookies,
             trust_forwarded_for: a.trust_forwarded_for,
+            ..ServerOptions::default()
         };
         let state = AppState::with_options(store.clone(), models, worker, options);
         let result = diaphane_server::http::serve(a.addr, state).await;

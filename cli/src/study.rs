@@ -189,6 +189,10 @@ pub enum StudyCommand {
         /// A started participant holds their cell for this long after last being seen.
         #[arg(long)]
         active_timeout_s: Option<i64>,
+        /// Require Prolific's PROLIFIC_PID, SESSION_ID and this STUDY_ID in the link; a
+        /// Prolific id then resumes only in its own session ("" stops requiring them).
+        #[arg(long)]
+        prolific_study_id: Option<String>,
     },
     /// Render every stimulus of the study (every cell's plan) into the cache, with
     /// progress, so that participants never wait for a render.
@@ -285,6 +289,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
             completion_code,
             redirect_url,
             active_timeout_s,
+            prolific_study_id,
         } => {
             let consent_text = match consent_file {
                 Some(f) => Some(std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?),
@@ -296,6 +301,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 completion_code,
                 redirect_url: redirect_url.map(|u| (!u.is_empty()).then_some(u)),
                 active_timeout_s,
+                prolific_study_id: prolific_study_id.map(|id| (!id.is_empty()).then_some(id)),
             };
             store.update_settings(&slug, &settings).await?;
             println!("study {slug:?} updated");

@@ -69,61 +69,16 @@ impl Browser {
     }
 }
 
-fn hidden(html: &str, name: &str) -> String {
-    let marker = format!("name=\"{name}\" value=\"");
-    let at = html
-        .find(&marker)
-        .unwrap_or_else(|| panic!("no {name} field in {html}"))
-        + marker.len();
-    html[at..].split('"').next().unwrap().to_string()
-}
-
-fn set_cookie(headers: &HeaderMap, name: &str) -> Option<String> {
-    headers
-        .get_all(header::SET_COOKIE)
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .find(|v| v.starts_with(&format!("{name}=")))
-        .map(str::to_string)
-}
-
 async fn account(app: &App, email: &str, admin: bool) {
-    let hash = diaphane_server::auth::hash_password(&format!("{email} password")).unwrap();
-    app.state.store.create_experimenter(email, &hash, admin).await.unwrap();
+    app.account(email, admin).await;
 }
 
 async fn login(app: &App, email: &str) -> Browser {
-    let page = send(app, Request::get("/admin/login").body(Body::empty()).unwrap()).await;
-    assert_eq!(page.status, StatusCode::OK);
-    let login_cookie = set_cookie(&page.headers, "diaphane_login").unwrap();
-    assert!(login_cookie.contains("HttpOnly") && login_cookie.contains("SameSite=Strict"));
-    let anonymous = Browser {
-        cookie: login_cookie.split(';').next().unwrap().to_string(),
-        csrf: String::new(),
-    };
-    let r = anonymous
-        .post_raw(
-            app,
-            "/admin/login",
-            &[
-                ("csrf", &hidden(&page.body, "csrf")),
-                ("email", &email.to_uppercase()),
-                ("password", &format!("{email} password")),
-                ("next", "/admin"),
-            ],
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
-    let session = set_cookie(&r.headers, "diaphane_admin").expect("a session cookie");
-    assert!(session.contains("HttpOnly") && session.contains("SameSite=Strict") && session.contains("Path=/admin"));
-    let mut b = Browser {
-        cookie: session.split(';').next().unwrap().to_string(),
-        csrf: String::new(),
-    };
-    let home = b.get(app, "/admin").await;
-    assert_eq!(home.status, StatusCode::OK, "{}", home.body);
-    b.csrf = hidden(&home.body, "csrf");
-    b
+    let b = app.login(email).await;
+    Browser {
+        cookie: b.cookie,
+        csrf: b.csrf,
+    }
 }
 
 fn recipe(slug: &str) -> String {

@@ -145,3 +145,118 @@ proptest! {
         }
     }
 }
+
+both_backends!(
+    sync: text_inputs_are_refused_or_exported_inert_sqlite,
+    text_inputs_are_refused_or_exported_inert_postgres,
+    text_inputs
+);
+
+/// Strings made of what breaks text handling: NUL (Postgres refuses it in TEXT), the
+/// characters a spreadsheet starts a formula with, quotes and separators of CSV, the
+/// quote prefix itself, and ordinary and non-ASCII letters between them.
+fn nasty_text() -> impl Strategy<Value = String> {
+    let piece = prop_oneof![
+        Just("\0".to_string()),
+        Just("=".to_string()),
+        Just("+".to_string()),
+        Just("-".to_string()),
+        Just("@".to_string()),
+        Just("\t".to_string()),
+        Just("\r".to_string()),
+        Just("\n".to_string()),
+        Just("'".to_string()),
+        Just("\"".to_string()),
+        Just(",".to_string()),
+        Just("=HYPERLINK(\"http://x.example\")".to_string()),
+        "[a-zA-Z0-9 é日]{0,6}",
+    ];
+    prop::collection::vec(piece, 1..6).prop_map(|pieces| pieces.concat())
+}
+
+/// A panel id, a typed answer and an idempotency key made of [`nasty_text`], through
+/// the real router: every one is stored or refused with a 4xx (422 when it holds NUL),
+/// never a 5xx; and in the CSV exports no text cell can start a formula, while the
+/// stored value comes back by removing the one quote and `analyze` reads the file.
+fn text_inputs(url: &str) {
+    use diaphane_study::analysis::{FORMULA_STARTS, unprotect_cell};
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (app, package) = rt.block_on(async {
+        let app = TestApp::at(url, 4).await;
+        let package = small_package("fuzztext");
+        app.state.store.import(&package).await.unwrap();
+        app.state.store.set_status("fuzztext", StudyStatus::Open).await.unwrap();
+        (app, package)
+    });
+    let text_key = package
+        .text_trials
+        .iter()
+        .find(|t| !t.practice)
+        .map(|t| format!("text:{}", t.id))
+        .expect("a text trial");
+    let accepted_ids = std::cell::RefCell::new(std::collections::HashSet::new());
+    let never_a_server_error = |what: &str, s: &str, status: StatusCode, text: &str| -> Result<(), TestCaseError> {
+        prop_assert!(!status.is_server_error(), "{what} {s:?}: {status} {text}");
+        if s.contains('\0') {
+            prop_assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{} {:?}: {}", what, s, text);
+        }
+        Ok(())
+    };
+    let mut runner = TestRunner::new(Config::default());
+    runner
+        .run(&nasty_text(), |s| {
+            rt.block_on(async {
+                let pid = diaphane_server::http::admin::percent_encode(&s);
+                let page = app.get(&format!("/s/fuzztext?pid={pid}")).await;
+                never_a_server_error("panel id", &s, page.status, &page.text())?;
+                if page.status != StatusCode::OK {
+                    return Ok(());
+                }
+                accepted_ids.borrow_mut().insert(s.clone());
+                let token = token_of(&page.text());
+                app.post_json(&format!("/api/p/{token}/consent"), &Value::Null).await;
+                let body = serde_json::json!({"age": 30, "gender": "other"});
+                app.post_json(&format!("/api/p/{token}/register"), &body).await;
+                let typed = trial(&text_key, 0, serde_json::json!({ "text": s }));
+                let r = app.post_json(&format!("/api/p/{token}/trials"), &typed).await;
+                never_a_server_error("typed text", &s, r.status, &r.text())?;
+                let mut keyed = trial(&text_key, 1, serde_json::json!({ "text": "x" }));
+                keyed["idempotency_key"] = Value::String(format!("{s}-0123456789abcdef"));
+                let r = app.post_json(&format!("/api/p/{token}/trials"), &keyed).await;
+                never_a_server_error("idempotency key", &s, r.status, &r.text())?;
+                Ok(())
+            })
+        })
+        .unwrap();
+    let (participants, trials) = rt.block_on(async {
+        let mut participants = Vec::new();
+        app.state
+            .store
+            .export_participants("fuzztext", &mut participants)
+            .await
+            .unwrap();
+        let mut trials = Vec::new();
+        app.state.store.export_trials("fuzztext", &mut trials).await.unwrap();
+        (participants, trials)
+    });
+    for csv in [&participants, &trials] {
+        let mut reader = csv::Reader::from_reader(csv.as_slice());
+        let headers = reader.headers().unwrap().clone();
+        for row in reader.records() {
+            let row = row.unwrap();
+            for (column, cell) in headers.iter().zip(row.iter()) {
+                if !diaphane_server::export::NUMERIC_COLUMNS.contains(&column) {
+                    assert!(!cell.starts_with(FORMULA_STARTS), "{column}: {cell:?}");
+                }
+                if column == "external_id" && !cell.is_empty() {
+                    let stored = unprotect_cell(cell);
+                    assert!(
+                        accepted_ids.borrow().contains(stored),
+                        "{cell:?} is one that was accepted"
+                    );
+                }
+            }
+        }
+    }
+    diaphane_study::analysis::read_csv(trials.as_slice(), false).expect("analyze reads the export");
+}

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use axum::body::Body;
 use axum::http::{HeaderMap, Request, StatusCode, header};
 use diaphane_renderer::{EngineChoice, ModelRoot};
-use diaphane_server::http::{AppState, router};
+use diaphane_server::http::{AppState, ServerOptions, router};
 use diaphane_server::store::Store;
 use diaphane_server::worker::RenderWorker;
 use http_body_util::BodyExt;
@@ -44,6 +44,11 @@ impl Reply {
 impl TestApp {
     /// A server on the database at `url` with a render queue of `queue` jobs.
     pub async fn at(url: &str, queue: usize) -> TestApp {
+        TestApp::with_options(url, queue, ServerOptions::default()).await
+    }
+
+    /// [`TestApp::at`], deployed as `options` say (limits, proxy, cookies).
+    pub async fn with_options(url: &str, queue: usize, options: ServerOptions) -> TestApp {
         ensure_models();
         let store = Store::open(url).await.expect("the test database opens");
         let cache = tempfile::tempdir().expect("a temporary directory");
@@ -56,7 +61,7 @@ impl TestApp {
         )
         .expect("the render worker starts");
         TestApp {
-            state: AppState::new(store, models, worker),
+            state: AppState::with_options(store, models, worker, options),
             url: url.to_string(),
             _cache: cache,
         }
@@ -96,6 +101,101 @@ impl TestApp {
     }
 }
 
+impl TestApp {
+    /// An experimenter account whose password is `"{email} password"`.
+    pub async fn account(&self, email: &str, admin: bool) {
+        let hash = diaphane_server::auth::hash_password(&format!("{email} password")).expect("a password hashes");
+        self.state
+            .store
+            .create_experimenter(email, &hash, admin)
+            .await
+            .expect("the account is created");
+    }
+
+    /// Logs `email` in as a browser would (the login page's cookie and token, then the
+    /// form), checking the cookies' attributes; the browser holds the session and the
+    /// CSRF token of its pages.
+    pub async fn login(&self, email: &str) -> Browser {
+        let page = self.get("/admin/login").await;
+        assert_eq!(page.status, StatusCode::OK);
+        let login_cookie = set_cookie(&page.headers, "diaphane_login").expect("a login cookie");
+        assert!(login_cookie.contains("HttpOnly") && login_cookie.contains("SameSite=Strict"));
+        let anonymous = Browser {
+            cookie: login_cookie.split(';').next().unwrap_or_default().to_string(),
+            csrf: String::new(),
+        };
+        let r = anonymous
+            .post_raw(
+                self,
+                "/admin/login",
+                &[
+                    ("csrf", &hidden(&page.text(), "csrf")),
+                    ("email", &email.to_uppercase()),
+                    ("password", &format!("{email} password")),
+                    ("next", "/admin"),
+                ],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
+        let session = set_cookie(&r.headers, "diaphane_admin").expect("a session cookie");
+        assert!(session.contains("HttpOnly") && session.contains("SameSite=Strict") && session.contains("Path=/admin"));
+        let mut b = Browser {
+            cookie: session.split(';').next().unwrap_or_default().to_string(),
+            csrf: String::new(),
+        };
+        let home = b.get(self, "/admin").await;
+        assert_eq!(home.status, StatusCode::OK, "{}", home.text());
+        b.csrf = hidden(&home.text(), "csrf");
+        b
+    }
+}
+
+impl TestApp {
+    /// A participant through the study link `/s/{slug}?{query}`, consented and
+    /// registered: their token.
+    pub async fn registered(&self, slug: &str, query: &str) -> String {
+        let page = self.get(&format!("/s/{slug}?{query}")).await;
+        assert_eq!(page.status, StatusCode::OK, "{}", page.text());
+        let token = token_of(&page.text());
+        let r = self.post_json(&format!("/api/p/{token}/consent"), &Value::Null).await;
+        assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.text());
+        let r = self
+            .post_json(
+                &format!("/api/p/{token}/register"),
+                &serde_json::json!({"age": 30, "gender": "female"}),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.text());
+        token
+    }
+}
+
+/// The participant's token in the study page.
+pub fn token_of(html: &str) -> String {
+    let at = html.find("data-token=\"").expect("the page carries the token") + 12;
+    html[at..at + 32].to_string()
+}
+
+/// The value of the hidden form field `name` in a page.
+pub fn hidden(html: &str, name: &str) -> String {
+    let marker = format!("name=\"{name}\" value=\"");
+    let at = html
+        .find(&marker)
+        .unwrap_or_else(|| panic!("no {name} field in {html}"))
+        + marker.len();
+    html[at..].split('"').next().unwrap_or_default().to_string()
+}
+
+/// The `Set-Cookie` header that sets `name`.
+pub fn set_cookie(headers: &HeaderMap, name: &str) -> Option<String> {
+    headers
+        .get_all(header::SET_COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .find(|v| v.starts_with(&format!("{name}=")))
+        .map(str::to_string)
+}
+
 /// Percent-encodes a form field (`application/x-www-form-urlencoded`).
 pub fn form_encode(fields: &[(&str, &str)]) -> String {
     fields
@@ -132,6 +232,42 @@ impl Browser {
         let mut all: Vec<(&str, &str)> = vec![("csrf", self.csrf.as_str())];
         all.extend_from_slice(fields);
         self.post_raw(app, uri, &all).await
+    }
+
+    /// A multipart upload of one file (`field`, named `filename`) with the session's
+    /// CSRF token, as the dashboard's upload form sends it.
+    pub async fn upload(&self, app: &TestApp, uri: &str, field: &str, filename: &str, file: &[u8]) -> Reply {
+        app.send(self.upload_request(uri, field, filename, file)).await
+    }
+
+    /// The request [`Browser::upload`] sends.
+    pub fn upload_request(&self, uri: &str, field: &str, filename: &str, file: &[u8]) -> Request<Body> {
+        let boundary = "diaphane-test-boundary-7d1f";
+        let mut body = format!(
+            "--{boundary}\r\nContent-Disposition: form-data; name=\"csrf\"\r\n\r\n{}\r\n--{boundary}\r\n\
+             Content-Disposition: form-data; name=\"{field}\"; filename=\"{filename}\"\r\n\
+             Content-Type: application/json\r\n\r\n",
+            self.csrf
+        )
+        .into_bytes();
+        body.extend_from_slice(file);
+        body.extend_from_slice(format!("\r\n--{boundary}--\r\n").as_bytes());
+        Request::post(uri)
+            .header(header::COOKIE, &self.cookie)
+            .header(
+                header::CONTENT_TYPE,
+                format!("multipart/form-data; boundary={boundary}"),
+            )
+            .body(Body::from(body))
+            .expect("a request")
+    }
+
+    /// The bytes of the multipart body around a file of `file_len` bytes
+    /// ([`Browser::upload_request`]'s overhead), to size an upload exactly.
+    pub fn upload_overhead(&self, field: &str, filename: &str) -> usize {
+        let r = self.upload_request("/", field, filename, b"");
+        let (_, body) = r.into_parts();
+        http_body::Body::size_hint(&body).exact().expect("a full body") as usize
     }
 
     /// A form post of exactly `fields`.

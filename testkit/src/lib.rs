@@ -8,7 +8,7 @@ pub mod fuzz;
 mod packages;
 mod postgres;
 
-pub use app::{Browser, Reply, TestApp, form_encode};
+pub use app::{Browser, Reply, TestApp, form_encode, hidden, set_cookie, token_of};
 pub use packages::{ensure_models, repo, right_answer, small_package, trial};
 pub use postgres::{TempPostgres, free_port};
 

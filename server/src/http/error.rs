@@ -28,6 +28,11 @@ pub enum ApiError {
     Conflict(String),
     #[error("{0}")]
     TooLarge(String),
+    #[error("{0}")]
+    MethodNotAllowed(String),
+    /// The client stopped sending its request (a body read timed out).
+    #[error("{0}")]
+    TimedOut(String),
     /// Too much to do right now: try again after the given seconds.
     #[error("the server is busy; try again in {0} s")]
     Busy(u32),
@@ -94,10 +99,29 @@ impl From<axum::extract::rejection::JsonRejection> for ApiError {
                 "the request body is larger than {} bytes",
                 super::MAX_BODY_BYTES
             ))
+        } else if timed_out(&e) {
+            body_timed_out()
         } else {
             ApiError::Invalid(e.body_text())
         }
     }
+}
+
+/// Whether reading a body failed because the client stopped sending it
+/// (tower-http's body timeout somewhere in the error's sources).
+pub fn timed_out(e: &(dyn std::error::Error + 'static)) -> bool {
+    let mut source = Some(e);
+    while let Some(s) = source {
+        if s.is::<tower_http::timeout::TimeoutError>() {
+            return true;
+        }
+        source = s.source();
+    }
+    false
+}
+
+pub fn body_timed_out() -> ApiError {
+    ApiError::TimedOut("the request body stopped arriving; send it again".into())
 }
 
 impl ApiError {
@@ -109,7 +133,7 @@ impl ApiError {
         }
     }
 
-    /// The response status; the server's own failures are logged here.
+    /// The response status.
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
@@ -119,12 +143,28 @@ impl ApiError {
             ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::TimedOut(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::Busy(_) | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::TooManyAttempts(_) => StatusCode::TOO_MANY_REQUESTS,
-            ApiError::Internal(m) => {
-                tracing::error!("{m}");
-                StatusCode::INTERNAL_SERVER_ERROR
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+}
+
+impl ApiError {
+    /// What the client is told. The server's own failures say only that they happened
+    /// and where the log has them: a database's or a file's message is not the client's
+    /// business and may describe the server.
+    pub fn public_message(&self) -> String {
+        match self {
+            ApiError::Internal(detail) => {
+                let reference =
+                    &blake3::hash(format!("{detail}{:?}", std::time::SystemTime::now()).as_bytes()).to_hex()[..8];
+                tracing::error!(reference, "{detail}");
+                format!("internal error (reference {reference}); the server's log has the details")
             }
+            other => other.to_string(),
         }
     }
 }
@@ -132,7 +172,7 @@ impl ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = self.status();
-        let mut response = (status, Json(serde_json::json!({ "error": self.to_string() }))).into_response();
+        let mut response = (status, Json(serde_json::json!({ "error": self.public_message() }))).into_response();
         if let Some(s) = self.retry_after() {
             response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
         }

@@ -1,9 +1,12 @@
 //! The study server's HTTP side: the router (built by one function, so tests drive it
-//! in-process with `oneshot`), its state, and `serve` with graceful shutdown.
+//! in-process with `oneshot`), its state, and `serve` with its timeouts, connection caps
+//! and graceful shutdown.
 
 pub mod admin;
-mod error;
+pub(crate) mod error;
 pub(crate) mod participant;
+mod serve;
+pub mod text;
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -14,12 +17,13 @@ use axum::routing::{get, post};
 use diaphane_renderer::ModelRoot;
 
 pub use error::ApiError;
+pub use serve::{
+    BODY_READ_TIMEOUT, HEADER_READ_TIMEOUT, Limits, MAX_CONNECTIONS_PER_CLIENT, MAX_IN_FLIGHT,
+    MAX_IN_FLIGHT_PER_CLIENT, PerClient, SHUTDOWN_GRACE, serve, serve_on,
+};
 
 use crate::store::Store;
 use crate::worker::RenderWorker;
-
-/// Requests handled at once (each participant has one or two in flight).
-pub const MAX_IN_FLIGHT: usize = 1024;
 
 /// Largest request body (a trial is a few hundred bytes).
 pub const MAX_BODY_BYTES: usize = 64 * 1024;
@@ -79,6 +83,8 @@ pub struct ServerOptions {
     /// server is behind one reverse proxy that appends it; otherwise a client could
     /// claim any address).
     pub trust_forwarded_for: bool,
+    /// Timeouts and caps of connections and requests.
+    pub limits: Limits,
 }
 
 pub struct AppState {
@@ -97,6 +103,8 @@ pub struct AppState {
     pub exports: Arc<tokio::sync::Semaphore>,
     /// Plans by (study, row, method): every participant of a cell has the same one.
     plans: Mutex<HashMap<(i64, i64, i64), Arc<Vec<Planned>>>>,
+    /// Requests in flight per client address ([`Limits::in_flight_per_client`]).
+    pub in_flight: PerClient,
 }
 
 impl AppState {
@@ -120,6 +128,7 @@ impl AppState {
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),
             plans: Mutex::new(HashMap::new()),
+            in_flight: PerClient::default(),
         })
     }
 }
@@ -207,7 +216,12 @@ impl LoginLimiter {
 }
 
 /// Every route: the participant side here, the dashboard's from its route table.
+/// Layers that hold for every route (and for unmatched paths): security headers, NUL in
+/// the address refused, the per-client and the global limit of requests in flight (one
+/// semaphore shared by every route), panics caught, and each body's size and read
+/// timeout.
 pub fn router(state: Arc<AppState>) -> Router {
+    let limits = state.options.limits.clone();
     Router::new()
         .merge(admin::router(state.clone()))
         .route("/healthz", get(participant::healthz))
@@ -219,12 +233,18 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/api/p/{token}/finish", post(participant::finish))
         .route("/stimuli/{file}", get(participant::stimulus))
         .route("/static/{file}", get(participant::static_file))
+        .fallback(participant::not_found)
+        .method_not_allowed_fallback(participant::method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        // No piece of a body for this long: 408 (a stalled client holds nothing longer).
+        .layer(tower_http::timeout::RequestBodyTimeoutLayer::new(limits.body_read))
         // A handler that panics (a bug) answers 500 with the same JSON as other errors
         // instead of dropping the connection; the panic is logged.
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(panicked))
-        // At most MAX_IN_FLIGHT requests at once; beyond, 503 + Retry-After at once
-        // rather than a queue that grows with the load.
+        // At most `in_flight` requests at once over all routes together (a layer given
+        // to `Router::layer` is applied to each route: the global limiter shares one
+        // semaphore between them); beyond, 503 + Retry-After at once rather than a queue
+        // that grows with the load.
         .layer(
             tower::ServiceBuilder::new()
                 .layer(axum::error_handling::HandleErrorLayer::new(
@@ -234,10 +254,33 @@ pub fn router(state: Arc<AppState>) -> Router {
                     },
                 ))
                 .load_shed()
-                .concurrency_limit(MAX_IN_FLIGHT),
+                .layer(tower::limit::GlobalConcurrencyLimitLayer::new(limits.in_flight)),
         )
+        .layer(axum::middleware::from_fn_with_state(state.clone(), per_client_limit))
+        .layer(axum::middleware::from_fn(text::refuse_nul_in_address))
         .layer(axum::middleware::map_response(security_headers))
         .with_state(state)
+}
+
+/// At most [`Limits::in_flight_per_client`] requests of one client address at once, so
+/// that one client's stalled requests cannot take the global limit from everyone else.
+async fn per_client_limit(
+    axum::extract::State(state): axum::extract::State<Arc<AppState>>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    let Some(ip) = client_address(&state, req.headers(), req.extensions()) else {
+        return next.run(req).await;
+    };
+    match state.in_flight.enter(ip, state.options.limits.in_flight_per_client) {
+        Some(held) => {
+            let response = next.run(req).await;
+            drop(held);
+            response
+        }
+        None => ApiError::Busy(1).into_response(),
+    }
 }
 
 fn panicked(_: Box<dyn std::any::Any + Send + 'static>) -> axum::response::Response {
@@ -265,39 +308,4 @@ async fn security_headers(mut r: axum::response::Response) -> axum::response::Re
     h.insert(header::REFERRER_POLICY, HeaderValue::from_static("same-origin"));
     h.insert("cross-origin-opener-policy", HeaderValue::from_static("same-origin"));
     r
-}
-
-/// Serves until SIGTERM or ctrl-c, then stops accepting and lets requests in flight
-/// finish.
-pub async fn serve(addr: SocketAddr, state: Arc<AppState>) -> std::io::Result<()> {
-    let listener = tokio::net::TcpListener::bind(addr).await?;
-    tracing::info!("serving on http://{}", listener.local_addr()?);
-    // With the peer's address, for the login limiter.
-    axum::serve(
-        listener,
-        router(state).into_make_service_with_connect_info::<SocketAddr>(),
-    )
-    .with_graceful_shutdown(shutdown_signal())
-    .await?;
-    tracing::info!("stopped");
-    Ok(())
-}
-
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let terminate = async {
-        if let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            s.recv().await;
-        }
-    };
-    #[cfg(not(unix))]
-    let terminate = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {},
-        _ = terminate => {},
-    }
-    tracing::info!("shutting down");
 }

@@ -66,6 +66,34 @@ fn message(status: StatusCode, title: &str, text: &str) -> Response {
     (status, Html(page)).into_response()
 }
 
+/// Whether a path belongs to the JSON side (the page's API and the stimuli), whose
+/// errors are JSON like every other answer there.
+fn is_api(uri: &axum::http::Uri) -> bool {
+    uri.path().starts_with("/api/") || uri.path().starts_with("/stimuli/")
+}
+
+/// No route has this path: JSON under `/api/` and `/stimuli/`, a page elsewhere.
+pub async fn not_found(uri: axum::http::Uri) -> Response {
+    if is_api(&uri) {
+        ApiError::NotFound(format!("no API route {}", uri.path())).into_response()
+    } else {
+        message(StatusCode::NOT_FOUND, "Not found", "There is nothing at this address.")
+    }
+}
+
+/// The path exists, the method does not: 405, in the same two forms.
+pub async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri) -> Response {
+    if is_api(&uri) {
+        ApiError::MethodNotAllowed(format!("{} does not take {method}", uri.path())).into_response()
+    } else {
+        message(
+            StatusCode::METHOD_NOT_ALLOWED,
+            "Not allowed",
+            "This address does not take that kind of request.",
+        )
+    }
+}
+
 /// `/s/{slug}`: joins (or resumes, by cookie or external id) and serves the page.
 pub async fn start(
     State(state): State<Arc<AppState>>,
@@ -123,6 +151,7 @@ pub async fn start(
             ApiError::Gone(m) => message(StatusCode::GONE, "Thank you", &m),
             ApiError::NotFound(m) => message(StatusCode::NOT_FOUND, "Study not available", &m),
             ApiError::Invalid(m) => message(StatusCode::UNPROCESSABLE_ENTITY, "Invalid link", &m),
+            ApiError::Conflict(m) => message(StatusCode::CONFLICT, "Already in progress", &m),
             other => other.into_response(),
         },
     }
@@ -301,6 +330,7 @@ pub async fn register(
     if !p.consented {
         return Err(ApiError::Conflict("consent comes before registration".into()));
     }
+    super::text::check_text("gender", &r.gender)?;
     state.store.register(p.id, r.age, &r.gender).await?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -320,6 +350,11 @@ impl TrialPost {
     /// What a post must be, whoever sent it: the store's own rules for the key and the
     /// time (the same ones its inserts check).
     fn validate(&self) -> ApiResult<()> {
+        super::text::check_text("the idempotency key", &self.idempotency_key)?;
+        super::text::check_text("the trial key", &self.trial_key)?;
+        if let Some(text) = &self.response.text {
+            super::text::check_text("the typed answer", text)?;
+        }
         check_idempotency_key(&self.idempotency_key)?;
         check_time_ms(self.time_ms)?;
         Ok(())

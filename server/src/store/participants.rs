@@ -104,7 +104,8 @@ fn participant(r: &AnyRow) -> Result<Participant, StoreError> {
 
 macro_rules! study_to_join {
     () => {
-        "SELECT id, status, design_rows, design_methods, active_timeout_s FROM studies WHERE slug = $1"
+        "SELECT id, status, design_rows, design_methods, active_timeout_s, prolific_study_id FROM studies \
+         WHERE slug = $1"
     };
 }
 const STUDY_TO_JOIN: &str = study_to_join!();
@@ -204,12 +205,28 @@ impl Store {
         let rows: i64 = study.try_get("design_rows")?;
         let methods: i64 = study.try_get("design_methods")?;
         let timeout: i64 = study.try_get("active_timeout_s")?;
+        let prolific: Option<String> = study.try_get("prolific_study_id")?;
+        if let Some(required) = &prolific {
+            // Prolific sends all three; a link without them did not come from the study
+            // on Prolific (or was edited), and a participant is not created for it.
+            let (Some(_), Some(study_id), Some(_)) = (&who.external_id, &who.external_study, &who.external_session)
+            else {
+                return Err(StoreError::Invalid(
+                    "this study is taken through Prolific: please open it from your Prolific study page".into(),
+                ));
+            };
+            if study_id != required {
+                return Err(StoreError::Invalid(
+                    "this link belongs to another Prolific study: please open the study from your Prolific page".into(),
+                ));
+            }
+        }
 
         if let Some(ext) = &who.external_id {
             let known = sqlx::query(concat!(
                 "SELECT ",
                 participant_columns!(),
-                " FROM participants WHERE study_id = $1 AND external_id = $2"
+                ", external_session FROM participants WHERE study_id = $1 AND external_id = $2"
             ))
             .bind(study_id)
             .bind(ext)
@@ -217,6 +234,19 @@ impl Store {
             .await?;
             if let Some(row) = known {
                 let mut p = participant(&row)?;
+                // Behind Prolific a panel id is not a secret (researchers see it, and it
+                // travels in links); the session id of that participant's attempt is
+                // what resumes it.
+                if prolific.is_some() {
+                    let joined_with: Option<String> = row.try_get("external_session")?;
+                    if joined_with != who.external_session {
+                        return Err(StoreError::Conflict(
+                            "this Prolific id is taking part in another session; please return to the tab \
+                             where you started, or contact the researcher"
+                                .into(),
+                        ));
+                    }
+                }
                 match p.state {
                     ParticipantState::Finished => {
                         return Err(StoreError::Finished("you have already taken part in this study".into()));
@@ -344,7 +374,7 @@ impl Store {
              p.gender, p.consented, p.last_seen, s.slug AS study_slug, s.title AS study_title, \
              s.status AS study_status, s.consent_text AS study_consent_text, \
              s.completion_code AS study_completion_code, s.redirect_url AS study_redirect_url, \
-             s.active_timeout_s AS study_active_timeout_s \
+             s.active_timeout_s AS study_active_timeout_s, s.prolific_study_id AS study_prolific_study_id \
              FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",
         )
         .bind(token);
@@ -393,12 +423,23 @@ impl Store {
                 "gender must be female, male, other or prefer-not-to-say, got {gender:?}"
             )));
         }
-        sqlx::query("UPDATE participants SET age = $1, gender = $2 WHERE id = $3 AND state = 'started'")
-            .bind(age)
-            .bind(gender)
-            .bind(participant_id)
-            .execute(&self.pool)
-            .await?;
+        // Once a trial is stored, the registration it was answered under is part of the
+        // record: the same values again are a retry (fine), other values a conflict.
+        let updated = sqlx::query(
+            "UPDATE participants SET age = $1, gender = $2 WHERE id = $3 AND state = 'started' \
+             AND (NOT EXISTS (SELECT 1 FROM trials WHERE participant_id = $3) OR (age = $1 AND gender = $2))",
+        )
+        .bind(age)
+        .bind(gender)
+        .bind(participant_id)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        if updated == 0 {
+            return Err(StoreError::Conflict(
+                "your age and gender were recorded with your first answer and cannot change now".into(),
+            ));
+        }
         Ok(())
     }
 

@@ -56,6 +56,9 @@ pub struct Study {
     pub completion_code: String,
     pub redirect_url: Option<String>,
     pub active_timeout_s: i64,
+    /// When set, joining needs Prolific's `PROLIFIC_PID`, `SESSION_ID` and this
+    /// `STUDY_ID`, and a panel id resumes only with the session id it joined with.
+    pub prolific_study_id: Option<String>,
     pub package: Arc<StudyPackage>,
 }
 
@@ -77,6 +80,7 @@ impl Study {
             completion_code: r.try_get(col("completion_code").as_str())?,
             redirect_url: r.try_get(col("redirect_url").as_str())?,
             active_timeout_s: r.try_get(col("active_timeout_s").as_str())?,
+            prolific_study_id: r.try_get(col("prolific_study_id").as_str())?,
             package,
         })
     }
@@ -85,7 +89,8 @@ impl Study {
 /// The columns a [`Study`] is read from (a macro: sqlx wants `&'static str` SQL).
 macro_rules! study_columns {
     () => {
-        "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s FROM studies"
+        "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, \
+         prolific_study_id FROM studies"
     };
 }
 
@@ -176,20 +181,20 @@ pub struct StudySettings {
     /// `Some(None)` removes the redirect.
     pub redirect_url: Option<Option<String>>,
     pub active_timeout_s: Option<i64>,
+    /// `Some(None)` stops requiring Prolific's ids.
+    pub prolific_study_id: Option<Option<String>>,
 }
 
 impl Store {
     pub async fn update_settings(&self, slug: &str, s: &StudySettings) -> Result<(), StoreError> {
         let bad = |m: String| Err(StoreError::Invalid(m));
-        if let Some(t) = &s.title
-            && (t.trim().is_empty() || t.len() > 200)
-        {
-            return bad("the title must have 1–200 characters".into());
+        if let Some(t) = &s.title {
+            diaphane_generator::check_title(t).map_err(|e| StoreError::Invalid(e.to_string()))?;
         }
         if let Some(c) = &s.consent_text
-            && (c.trim().is_empty() || c.len() > 20_000)
+            && (c.trim().is_empty() || c.chars().count() > 20_000 || c.contains('\0'))
         {
-            return bad("the consent text must have 1–20000 characters".into());
+            return bad("the consent text must have 1–20000 characters, without NUL".into());
         }
         if let Some(c) = &s.completion_code
             && (c.is_empty() || c.len() > 64 || !c.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_'))
@@ -197,7 +202,7 @@ impl Store {
             return bad("a completion code is 1–64 letters, digits, '-' or '_'".into());
         }
         if let Some(Some(u)) = &s.redirect_url
-            && !(u.starts_with("https://") || u.starts_with("http://"))
+            && (!(u.starts_with("https://") || u.starts_with("http://")) || u.chars().any(char::is_control))
         {
             return bad(format!(
                 "the redirect URL must start with https:// or http://, got {u:?}"
@@ -208,16 +213,27 @@ impl Store {
         {
             return bad(format!("the active timeout must be 60 s to 7 days, got {t} s"));
         }
+        if let Some(Some(id)) = &s.prolific_study_id
+            && (id.is_empty()
+                || id.len() > super::participants::MAX_EXTERNAL_ID
+                || !id.bytes().all(|b| b.is_ascii_alphanumeric()))
+        {
+            return bad(format!(
+                "a Prolific study id is 1–{} letters and digits, got {id:?}",
+                super::participants::MAX_EXTERNAL_ID
+            ));
+        }
         let study = self.study(slug).await?;
         sqlx::query(
             "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
-             active_timeout_s = COALESCE($5, active_timeout_s) WHERE id = $6",
+             active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6 WHERE id = $7",
         )
         .bind(s.title.clone().unwrap_or(study.title))
         .bind(s.consent_text.clone().unwrap_or(study.consent_text))
         .bind(s.completion_code.clone().unwrap_or(study.completion_code))
         .bind(s.redirect_url.clone().unwrap_or(study.redirect_url))
         .bind(s.active_timeout_s)
+        .bind(s.prolific_study_id.clone().unwrap_or(study.prolific_study_id))
         .bind(study.id)
         .execute(&self.pool)
         .await?;

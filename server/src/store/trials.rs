@@ -23,13 +23,14 @@ pub fn check_time_ms(time_ms: f64) -> Result<(), StoreError> {
     }
 }
 
-/// An idempotency key: 16–64 bytes (a UUID is 36).
+/// An idempotency key: 16–64 characters (a UUID is 36), no control characters.
 pub fn check_idempotency_key(key: &str) -> Result<(), StoreError> {
-    if (16..=64).contains(&key.len()) {
+    // Characters, as the API documents it (a UUID is 36 of them).
+    if (16..=64).contains(&key.chars().count()) && !key.chars().any(char::is_control) {
         Ok(())
     } else {
         Err(StoreError::Invalid(
-            "the idempotency key must have 16–64 characters".into(),
+            "the idempotency key must have 16–64 characters, none of them control characters".into(),
         ))
     }
 }

@@ -106,6 +106,15 @@ pub async fn login(
             &f.email,
         );
     }
+    if f.email.contains('\0') || f.password.contains('\0') {
+        return login_form(
+            secure,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            &next,
+            Some("The e-mail address and the password must not contain the NUL character."),
+            "",
+        );
+    }
     // Rate limits (per address and client, per address, per client), counted before the
     // password is checked.
     let keys = crate::http::LoginLimiter::keys(&f.email, client_address(&state, &headers, &extensions));

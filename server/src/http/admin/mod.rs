@@ -17,7 +17,7 @@ use std::sync::Arc;
 use askama::Template;
 use axum::Router;
 use axum::body::{Body, Bytes};
-use axum::extract::{FromRequest, FromRequestParts, Multipart, Request, State};
+use axum::extract::{FromRequestParts, Request, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Redirect, Response};
@@ -283,12 +283,13 @@ async fn check(state: &Arc<AppState>, route: AdminRoute, req: Request) -> Result
     }
     // Every state-changing request carries the session's CSRF token in its form.
     let body = if parts.method != Method::GET && parts.method != Method::HEAD {
-        let bytes = axum::body::to_bytes(body, route.body_limit).await.map_err(|_| {
-            HtmlError(ApiError::TooLarge(format!(
-                "the request body is larger than {} bytes",
-                route.body_limit
-            )))
-            .into_response()
+        let bytes = axum::body::to_bytes(body, route.body_limit).await.map_err(|e| {
+            let error = if crate::http::error::timed_out(&e) {
+                crate::http::error::body_timed_out()
+            } else {
+                ApiError::TooLarge(format!("the request body is larger than {} bytes", route.body_limit))
+            };
+            HtmlError(error).into_response()
         })?;
         let content_type = parts
             .headers
@@ -296,11 +297,19 @@ async fn check(state: &Arc<AppState>, route: AdminRoute, req: Request) -> Result
             .and_then(|v| v.to_str().ok())
             .unwrap_or("")
             .to_string();
-        let sent = csrf_field(state, &content_type, bytes.clone()).await;
+        let sent = csrf_field(&content_type, bytes.clone()).await;
         if !sent.is_some_and(|t| crate::auth::constant_time_eq(&t, &session.csrf_token)) {
             return Err(HtmlError(ApiError::Forbidden(
                 "the form's security token is missing or stale; reload the page and try again".into(),
             ))
+            .into_response());
+        }
+        if content_type.starts_with("application/x-www-form-urlencoded")
+            && let Some(field) = crate::http::text::nul_in_form(&bytes)
+        {
+            return Err(HtmlError(ApiError::Invalid(format!(
+                "the field {field:?} must not contain the NUL character"
+            )))
             .into_response());
         }
         Body::from(bytes)
@@ -312,22 +321,18 @@ async fn check(state: &Arc<AppState>, route: AdminRoute, req: Request) -> Result
     Ok(req)
 }
 
-/// The `csrf` field of a URL-encoded or multipart form body.
-async fn csrf_field(state: &Arc<AppState>, content_type: &str, bytes: Bytes) -> Option<String> {
-    let rebuilt = || {
-        Request::builder()
-            .method(Method::POST)
-            .header(header::CONTENT_TYPE, content_type)
-            .body(Body::from(bytes.clone()))
-            .ok()
-    };
+/// The `csrf` field of a URL-encoded or multipart form body, read from the body as
+/// the route's own limit let it in (an extractor on a rebuilt request would apply
+/// axum's default 2 MiB limit to an upload the route allows up to 32 MiB).
+async fn csrf_field(content_type: &str, bytes: Bytes) -> Option<String> {
     if content_type.starts_with("application/x-www-form-urlencoded") {
-        let axum::Form(fields) = axum::Form::<Vec<(String, String)>>::from_request(rebuilt()?, state)
-            .await
-            .ok()?;
-        fields.into_iter().find(|(k, _)| k == "csrf").map(|(_, v)| v)
+        form_urlencoded::parse(&bytes)
+            .find(|(k, _)| k == "csrf")
+            .map(|(_, v)| v.into_owned())
     } else if content_type.starts_with("multipart/form-data") {
-        let mut form = Multipart::from_request(rebuilt()?, state).await.ok()?;
+        let boundary = multer::parse_boundary(content_type).ok()?;
+        let stream = futures_util::stream::once(async move { Ok::<_, std::convert::Infallible>(bytes) });
+        let mut form = multer::Multipart::new(stream, boundary);
         while let Ok(Some(field)) = form.next_field().await {
             if field.name() == Some("csrf") {
                 return field.text().await.ok();
@@ -397,7 +402,7 @@ impl IntoResponse for HtmlError {
             s if s.is_server_error() => "Something went wrong",
             _ => "Cannot do that",
         };
-        let message = self.0.to_string();
+        let message = self.0.public_message();
         let html = MessagePage {
             title,
             message: &message,

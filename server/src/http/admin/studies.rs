@@ -184,6 +184,7 @@ struct OverviewPage<'a> {
     completion_code: &'a str,
     redirect_url: &'a str,
     active_timeout_s: i64,
+    prolific_study_id: &'a str,
     models: Vec<String>,
     methods: Vec<&'static str>,
     rows: Vec<RowView>,
@@ -287,6 +288,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         completion_code: &study.completion_code,
         redirect_url: study.redirect_url.as_deref().unwrap_or(""),
         active_timeout_s: study.active_timeout_s,
+        prolific_study_id: study.prolific_study_id.as_deref().unwrap_or(""),
         models,
         methods,
         rows,
@@ -305,6 +307,9 @@ pub struct SettingsForm {
     completion_code: String,
     redirect_url: String,
     active_timeout_s: String,
+    /// Empty: Prolific's ids are not required.
+    #[serde(default)]
+    prolific_study_id: String,
 }
 
 pub async fn settings(
@@ -330,6 +335,7 @@ pub async fn settings(
                 completion_code: Some(f.completion_code.trim().to_string()),
                 redirect_url: Some((!redirect.is_empty()).then(|| redirect.to_string())),
                 active_timeout_s: Some(timeout),
+                prolific_study_id: Some(Some(f.prolific_study_id.trim().to_string()).filter(|id| !id.is_empty())),
             },
         )
         .await?;
