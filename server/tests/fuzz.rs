@@ -194,7 +194,10 @@ fn text_inputs(url: &str) {
         .find(|t| !t.practice)
         .map(|t| format!("text:{}", t.id))
         .expect("a text trial");
-    let accepted_ids = std::cell::RefCell::new(std::collections::HashSet::new());
+    // Typed answers and keys are fuzzed on one participant with an ordinary panel id, so
+    // that an id the link refuses cannot hide them.
+    let typist = rt.block_on(app.registered("fuzztext", "pid=typist"));
+    let accepted_ids = std::cell::RefCell::new(std::collections::HashSet::from(["typist".to_string()]));
     let never_a_server_error = |what: &str, s: &str, status: StatusCode, text: &str| -> Result<(), TestCaseError> {
         prop_assert!(!status.is_server_error(), "{what} {s:?}: {status} {text}");
         if s.contains('\0') {
@@ -202,28 +205,25 @@ fn text_inputs(url: &str) {
         }
         Ok(())
     };
+    let case = std::cell::Cell::new(0usize);
     let mut runner = TestRunner::new(Config::default());
     runner
         .run(&nasty_text(), |s| {
+            case.set(case.get() + 1);
             rt.block_on(async {
+                let typed = trial(&text_key, case.get(), serde_json::json!({ "text": s }));
+                let r = app.post_json(&format!("/api/p/{typist}/trials"), &typed).await;
+                never_a_server_error("typed text", &s, r.status, &r.text())?;
+                let mut keyed = trial(&text_key, case.get(), serde_json::json!({ "text": "x" }));
+                keyed["idempotency_key"] = Value::String(format!("{s}-0123456789abcdef"));
+                let r = app.post_json(&format!("/api/p/{typist}/trials"), &keyed).await;
+                never_a_server_error("idempotency key", &s, r.status, &r.text())?;
                 let pid = diaphane_server::http::admin::percent_encode(&s);
                 let page = app.get(&format!("/s/fuzztext?pid={pid}")).await;
                 never_a_server_error("panel id", &s, page.status, &page.text())?;
-                if page.status != StatusCode::OK {
-                    return Ok(());
+                if page.status == StatusCode::OK {
+                    accepted_ids.borrow_mut().insert(s.clone());
                 }
-                accepted_ids.borrow_mut().insert(s.clone());
-                let token = token_of(&page.text());
-                app.post_json(&format!("/api/p/{token}/consent"), &Value::Null).await;
-                let body = serde_json::json!({"age": 30, "gender": "other"});
-                app.post_json(&format!("/api/p/{token}/register"), &body).await;
-                let typed = trial(&text_key, 0, serde_json::json!({ "text": s }));
-                let r = app.post_json(&format!("/api/p/{token}/trials"), &typed).await;
-                never_a_server_error("typed text", &s, r.status, &r.text())?;
-                let mut keyed = trial(&text_key, 1, serde_json::json!({ "text": "x" }));
-                keyed["idempotency_key"] = Value::String(format!("{s}-0123456789abcdef"));
-                let r = app.post_json(&format!("/api/p/{token}/trials"), &keyed).await;
-                never_a_server_error("idempotency key", &s, r.status, &r.text())?;
                 Ok(())
             })
         })

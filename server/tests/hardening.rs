@@ -356,7 +356,14 @@ async fn csv_cells_cannot_run_as_formulas(url: &str) {
                 }
             }
         }
-        assert!(!text.contains(&format!(",{FORMULA}")), "{name}");
+        // The raw bytes too: the cell is quoted (it holds quotes) and must open with the
+        // ' inside its quotes, not with the formula.
+        let quoted = format!("\"{}", FORMULA.replace('"', "\"\""));
+        assert!(!text.contains(&quoted), "{name}: {text}");
+        assert!(
+            text.contains(&format!("\"'{}", FORMULA.replace('"', "\"\""))),
+            "{name}: {text}"
+        );
         if name == "trials.csv" {
             assert!(negative_numbers > 0, "signed errors are written as numbers");
         }
@@ -421,6 +428,22 @@ async fn small_findings(url: &str) {
     assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
     let r = app.post_json(&register, &json!({"age": 44, "gender": "male"})).await;
     assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.text());
+    // A participation that has ended takes no registration: 410, not "cannot change".
+    let ended = app.registered("small", "pid=p2").await;
+    let who = app
+        .state
+        .store
+        .participant(&ended, diaphane_server::store::unix_now())
+        .await
+        .unwrap();
+    app.state.store.set_excluded(who.id, true).await.unwrap();
+    let r = app
+        .post_json(
+            &format!("/api/p/{ended}/register"),
+            &json!({"age": 50, "gender": "other"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::GONE, "{}", r.text());
 
     // An idempotency key is counted in characters: 64 two-byte characters pass, 65 do not.
     for (key, expected) in [
@@ -470,6 +493,11 @@ async fn prolific_ids_can_be_required(url: &str) {
         ),
         (
             "/s/panel?PROLIFIC_PID=bbb&STUDY_ID=other&SESSION_ID=s1",
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
+        // A plain `pid` does not stand in for PROLIFIC_PID.
+        (
+            "/s/panel?pid=bbb&STUDY_ID=abc123&SESSION_ID=s1",
             StatusCode::UNPROCESSABLE_ENTITY,
         ),
         (

@@ -21,9 +21,12 @@ const PATIENCE: Duration = Duration::from_secs(15);
 fn short_limits() -> Limits {
     Limits {
         header_read: Duration::from_secs(1),
-        body_read: Duration::from_secs(1),
+        // Long enough that a loaded machine sets up its stalled requests well within it.
+        body_read: Duration::from_secs(3),
+        body_total: Duration::from_secs(6),
         in_flight: 8,
         in_flight_per_client: 4,
+        connections: 64,
         connections_per_client: 6,
         shutdown_grace: Duration::from_secs(1),
     }
@@ -122,8 +125,7 @@ async fn closed(stream: &mut TcpStream) -> bool {
 async fn get(stream: &mut TcpStream, path: &str, extra: &str) -> Option<u16> {
     let request = format!("GET {path} HTTP/1.1\r\nHost: test\r\n{extra}\r\n");
     stream.write_all(request.as_bytes()).await.unwrap();
-    let code = status(stream).await;
-    code
+    status(stream).await
 }
 
 /// Sends a trial post's headers and the start of its body, then nothing: the request
@@ -192,6 +194,16 @@ async fn a_stalled_body_is_answered_408_and_frees_its_place() {
     until_held(&server.app, "127.0.0.1", 1).await;
     assert_eq!(status(&mut stalled).await, Some(408));
     until_held(&server.app, "127.0.0.1", 0).await;
+    // The dashboard's login (a route without the dashboard's guard) answers the same.
+    let mut login = connect_from("127.0.0.1", server.addr).await;
+    login
+        .write_all(
+            b"POST /admin/login HTTP/1.1\r\nHost: test\r\nContent-Type: application/x-www-form-urlencoded\r\n\
+              Content-Length: 100\r\n\r\nemail=a",
+        )
+        .await
+        .unwrap();
+    assert_eq!(status(&mut login).await, Some(408));
     // Nothing was stored from the half body.
     let progress = server.app.get(&format!("/api/p/{token}")).await.json();
     assert_eq!(progress["answered"], serde_json::json!([]), "{progress}");
@@ -227,7 +239,8 @@ async fn one_client_cannot_take_the_requests_of_everyone() {
     }
     until_held(&server.app, "127.0.0.1", 0).await;
     until_held(&server.app, "127.0.0.2", 0).await;
-    assert_eq!(get(&mut third, "/healthz", "").await, Some(200));
+    let mut fourth = connect_from("127.0.0.3", server.addr).await;
+    assert_eq!(get(&mut fourth, "/healthz", "").await, Some(200));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
@@ -252,8 +265,69 @@ async fn one_address_cannot_open_unbounded_connections() {
     for stream in &mut open {
         assert!(closed(stream).await);
     }
-    let mut again = connect_from("127.0.0.4", server.addr).await;
-    assert_eq!(get(&mut again, "/healthz", "").await, Some(200));
+    // (The server forgets a connection just after closing it: a moment's retry.)
+    let deadline = tokio::time::Instant::now() + PATIENCE;
+    loop {
+        let mut again = connect_from("127.0.0.4", server.addr).await;
+        match get(&mut again, "/healthz", "").await {
+            Some(200) => break,
+            other => assert!(tokio::time::Instant::now() < deadline, "still refused: {other:?}"),
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_server_caps_its_connections_over_all_addresses() {
+    let limits = Limits {
+        header_read: Duration::from_secs(3),
+        connections: 4,
+        ..short_limits()
+    };
+    let server = live(options(limits.clone(), false)).await;
+    let mut open = Vec::new();
+    for i in 0..limits.connections {
+        open.push(connect_from(&format!("127.0.1.{}", i + 1), server.addr).await);
+    }
+    let mut over = connect_from("127.0.1.200", server.addr).await;
+    assert_eq!(get(&mut over, "/healthz", "").await, Some(503));
+    assert!(closed(&mut over).await);
+    // One of them is served meanwhile.
+    assert_eq!(get(&mut open[0], "/healthz", "").await, Some(200));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_body_that_trickles_is_cut_at_its_deadline() {
+    let limits = Limits {
+        body_read: Duration::from_secs(2),
+        body_total: Duration::from_secs(3),
+        ..short_limits()
+    };
+    let server = live(options(limits, false)).await;
+    let token = server.app.registered("limits", "").await;
+    let mut stream = stalled_post("127.0.0.1", server.addr, &token, "").await;
+    // A byte every half second: never a pause the per-frame timeout sees.
+    let answer = tokio::time::timeout(PATIENCE, async {
+        let mut byte = [0u8; 1];
+        loop {
+            tokio::select! {
+                read = stream.read(&mut byte) => break read.map(|n| (n, byte[0])),
+                _ = tokio::time::sleep(Duration::from_millis(500)) => {
+                    if stream.write_all(b" ").await.is_err() {
+                        break Ok((0, 0));
+                    }
+                }
+            }
+        }
+    })
+    .await
+    .expect("the server answers before the client gives up");
+    // The answer's first byte arrived; the rest is a 408.
+    let (n, first) = answer.unwrap();
+    assert_eq!((n, first), (1, b'H'));
+    let mut rest = [0u8; 11];
+    stream.read_exact(&mut rest).await.unwrap();
+    assert_eq!(&rest, b"TTP/1.1 408");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

@@ -30,6 +30,9 @@ pub enum ApiError {
     TooLarge(String),
     #[error("{0}")]
     MethodNotAllowed(String),
+    /// The request itself could not be read (a broken body, bad framing).
+    #[error("{0}")]
+    BadRequest(String),
     /// The client stopped sending its request (a body read timed out).
     #[error("{0}")]
     TimedOut(String),
@@ -107,12 +110,24 @@ impl From<axum::extract::rejection::JsonRejection> for ApiError {
     }
 }
 
-/// Whether reading a body failed because the client stopped sending it
-/// (tower-http's body timeout somewhere in the error's sources).
+/// Whether reading a body failed because the client stopped sending it or took too long
+/// (tower-http's body timeout or [`super::body::BodyDeadline`] among the error's sources).
 pub fn timed_out(e: &(dyn std::error::Error + 'static)) -> bool {
     let mut source = Some(e);
     while let Some(s) = source {
-        if s.is::<tower_http::timeout::TimeoutError>() {
+        if s.is::<tower_http::timeout::TimeoutError>() || s.is::<super::body::BodyDeadline>() {
+            return true;
+        }
+        source = s.source();
+    }
+    false
+}
+
+/// Whether reading a body failed because it was longer than the route's limit.
+pub fn over_length_limit(e: &(dyn std::error::Error + 'static)) -> bool {
+    let mut source = Some(e);
+    while let Some(s) = source {
+        if s.is::<http_body_util::LengthLimitError>() {
             return true;
         }
         source = s.source();
@@ -144,6 +159,7 @@ impl ApiError {
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
             ApiError::TimedOut(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::Busy(_) | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::TooManyAttempts(_) => StatusCode::TOO_MANY_REQUESTS,

@@ -3,6 +3,7 @@
 //! and graceful shutdown.
 
 pub mod admin;
+mod body;
 pub(crate) mod error;
 pub(crate) mod participant;
 mod serve;
@@ -16,10 +17,11 @@ use axum::Router;
 use axum::routing::{get, post};
 use diaphane_renderer::ModelRoot;
 
+pub use body::BodyDeadline;
 pub use error::ApiError;
 pub use serve::{
-    BODY_READ_TIMEOUT, HEADER_READ_TIMEOUT, Limits, MAX_CONNECTIONS_PER_CLIENT, MAX_IN_FLIGHT,
-    MAX_IN_FLIGHT_PER_CLIENT, PerClient, SHUTDOWN_GRACE, serve, serve_on,
+    BODY_READ_TIMEOUT, BODY_TOTAL_TIMEOUT, HEADER_READ_TIMEOUT, Limits, MAX_CONNECTIONS, MAX_CONNECTIONS_PER_CLIENT,
+    MAX_IN_FLIGHT, MAX_IN_FLIGHT_PER_CLIENT, PerClient, SHUTDOWN_GRACE, client_group, serve, serve_on,
 };
 
 use crate::store::Store;
@@ -52,7 +54,9 @@ pub fn secure_cookies(state: &AppState, headers: &axum::http::HeaderMap) -> bool
             .is_some_and(|v| v.eq_ignore_ascii_case("https"))
 }
 
-/// The client's address: the peer's, or behind a trusted proxy the one it forwarded.
+/// The client's address: the peer's, or behind a trusted proxy the one it forwarded —
+/// the last `X-Forwarded-For` entry, which the proxy appended; when that one does not
+/// parse, the peer's (an earlier entry is whatever the client wrote).
 pub fn client_address(
     state: &AppState,
     headers: &axum::http::HeaderMap,
@@ -64,8 +68,8 @@ pub fn client_address(
             .iter()
             .filter_map(|v| v.to_str().ok())
             .flat_map(|v| v.split(','))
-            .filter_map(|a| a.trim().parse::<std::net::IpAddr>().ok())
             .next_back()
+            .and_then(|a| a.trim().parse::<std::net::IpAddr>().ok())
     {
         return Some(ip);
     }
@@ -156,11 +160,8 @@ impl LoginLimiter {
         let mut keys = vec![(format!("e:{email}"), 100)];
         if let Some(ip) = client {
             // IPv6 clients by their /64: one host has many addresses.
-            let ip = match ip {
-                std::net::IpAddr::V6(v6) => {
-                    let s = v6.segments();
-                    format!("{:x}:{:x}:{:x}:{:x}::/64", s[0], s[1], s[2], s[3])
-                }
+            let ip = match client_group(ip) {
+                v6 @ std::net::IpAddr::V6(_) => format!("{v6}/64"),
                 v4 => v4.to_string(),
             };
             keys.push((format!("i:{ip}"), 100));
@@ -238,6 +239,11 @@ pub fn router(state: Arc<AppState>) -> Router {
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
         // No piece of a body for this long: 408 (a stalled client holds nothing longer).
         .layer(tower_http::timeout::RequestBodyTimeoutLayer::new(limits.body_read))
+        // Nor may a whole body take longer than this, however it trickles.
+        .layer(axum::middleware::from_fn_with_state(
+            limits.body_total,
+            body::with_deadline,
+        ))
         // A handler that panics (a bug) answers 500 with the same JSON as other errors
         // instead of dropping the connection; the panic is logged.
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(panicked))
@@ -273,7 +279,10 @@ async fn per_client_limit(
     let Some(ip) = client_address(&state, req.headers(), req.extensions()) else {
         return next.run(req).await;
     };
-    match state.in_flight.enter(ip, state.options.limits.in_flight_per_client) {
+    match state
+        .in_flight
+        .enter(client_group(ip), state.options.limits.in_flight_per_client)
+    {
         Some(held) => {
             let response = next.run(req).await;
             drop(held);

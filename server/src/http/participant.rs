@@ -135,7 +135,13 @@ pub async fn start(
         };
     }
     let who = Join {
-        external_id: q.prolific_pid.or(q.pid),
+        // A study that requires Prolific's link takes its participant id only from
+        // PROLIFIC_PID (a plain `pid` would let the requirement be met by hand).
+        external_id: if study.prolific_study_id.is_some() {
+            q.prolific_pid
+        } else {
+            q.prolific_pid.or(q.pid)
+        },
         external_study: q.study_id,
         external_session: q.session_id,
         now: unix_now(),

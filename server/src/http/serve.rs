@@ -7,15 +7,18 @@
 //! - headers: hyper's `header_read_timeout`, which also runs while a keep-alive
 //!   connection waits for its next request, so it bounds idle connections too;
 //! - bodies: tower-http's `RequestBodyTimeoutLayer` in the router (no frame of the body
-//!   for that long → 408);
+//!   for that long → 408), and a deadline for the whole body ([`super::body`]), which a
+//!   client trickling a byte at a time cannot stretch;
 //! - requests in flight: one global limit and one per client, in the router
 //!   ([`super::router`]), so they hold for `oneshot` tests as for the socket;
-//! - connections per client address: here, at accept (not behind a trusted proxy, whose
-//!   own address every connection has; there the per-client request limit, keyed by the
-//!   forwarded address, is what holds one client back).
+//! - connections: here, at accept, for the whole server and per client address (not
+//!   behind a trusted proxy, whose own address every connection has; there the per-client
+//!   request limit, keyed by the forwarded address, is what holds one client back).
+//!
+//! A "client address" is an IPv4 address or an IPv6 /64 ([`client_group`]): one IPv6
+//! host is given a whole /64 and could otherwise pick a new address per connection.
 
 use std::collections::HashMap;
-use std::convert::Infallible;
 use std::future::Future;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::{Arc, Mutex};
@@ -23,13 +26,13 @@ use std::time::Duration;
 
 use axum::body::Body;
 use axum::extract::ConnectInfo;
-use axum::http::{Request, Response};
+use axum::http::Request;
 use hyper::body::Incoming;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::service::TowerToHyperService;
 use tower::ServiceExt;
 
-use super::{ApiError, AppState, router};
+use super::{AppState, router};
 
 /// Every limit of a connection and of the requests on it.
 #[derive(Clone, Debug, PartialEq)]
@@ -39,11 +42,16 @@ pub struct Limits {
     pub header_read: Duration,
     /// Longest wait for the next piece of a request body (408 after it).
     pub body_read: Duration,
+    /// Longest time for a whole request body, from its headers (408 after it).
+    pub body_total: Duration,
     /// Requests handled at once, by the whole server; beyond it, 503 + Retry-After.
     pub in_flight: usize,
     /// Requests handled at once for one client address (the forwarded one behind a
     /// trusted proxy); beyond it, 503 + Retry-After.
     pub in_flight_per_client: usize,
+    /// Open connections, the whole server; beyond it, a new connection gets one 503 and
+    /// is closed.
+    pub connections: usize,
     /// Open connections from one peer address (not applied behind a trusted proxy);
     /// beyond it, the connection gets one 503 and is closed.
     pub connections_per_client: usize,
@@ -55,6 +63,12 @@ pub struct Limits {
 pub const HEADER_READ_TIMEOUT: Duration = Duration::from_secs(10);
 /// The longest a client may pause in the middle of a request body.
 pub const BODY_READ_TIMEOUT: Duration = Duration::from_secs(30);
+/// The longest a whole request body may take: a 32 MiB package upload at 2.2 Mbit/s (a
+/// trial's body is a few hundred bytes).
+pub const BODY_TOTAL_TIMEOUT: Duration = Duration::from_secs(120);
+/// Open connections, server-wide (each takes a file descriptor; keep `ulimit -n` above
+/// it).
+pub const MAX_CONNECTIONS: usize = 10_000;
 /// Requests in flight at once, server-wide (each participant has one or two).
 pub const MAX_IN_FLIGHT: usize = 1024;
 /// Requests in flight at once from one client address: a lab of 60 machines behind one
@@ -70,8 +84,10 @@ impl Default for Limits {
         Limits {
             header_read: HEADER_READ_TIMEOUT,
             body_read: BODY_READ_TIMEOUT,
+            body_total: BODY_TOTAL_TIMEOUT,
             in_flight: MAX_IN_FLIGHT,
             in_flight_per_client: MAX_IN_FLIGHT_PER_CLIENT,
+            connections: MAX_CONNECTIONS,
             connections_per_client: MAX_CONNECTIONS_PER_CLIENT,
             shutdown_grace: SHUTDOWN_GRACE,
         }
@@ -127,6 +143,21 @@ impl Drop for Held {
     }
 }
 
+/// What the per-client limits count as one client: an IPv4 address, or an IPv6 /64 (an
+/// IPv4 address mapped into IPv6 is the IPv4 address).
+pub fn client_group(ip: IpAddr) -> IpAddr {
+    match ip {
+        IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
+            Some(v4) => IpAddr::V4(v4),
+            None => {
+                let s = v6.segments();
+                IpAddr::V6(std::net::Ipv6Addr::new(s[0], s[1], s[2], s[3], 0, 0, 0, 0))
+            }
+        },
+        v4 => v4,
+    }
+}
+
 /// Serves until SIGTERM or ctrl-c, then stops accepting and lets requests in flight
 /// finish.
 pub async fn serve(addr: SocketAddr, state: Arc<AppState>) -> std::io::Result<()> {
@@ -148,10 +179,11 @@ pub async fn serve_on(
     let behind_proxy = state.options.trust_forwarded_for;
     let app = router(state);
     let connections = PerClient::default();
+    let open = Arc::new(tokio::sync::Semaphore::new(limits.connections));
     let graceful = hyper_util::server::graceful::GracefulShutdown::new();
     let mut http = hyper::server::conn::http1::Builder::new();
     http.timer(TokioTimer::new()).header_read_timeout(limits.header_read);
-    let http = Arc::new(http);
+    let mut tasks = tokio::task::JoinSet::new();
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
         let (stream, peer) = tokio::select! {
@@ -167,14 +199,21 @@ pub async fn serve_on(
             },
             _ = &mut shutdown => break,
         };
+        // Connections that ended are forgotten (their results are nothing).
+        while tasks.try_join_next().is_some() {}
         let _ = stream.set_nodelay(true);
+        let Ok(slot) = open.clone().try_acquire_owned() else {
+            tasks.spawn(refuse(stream, "the server has too many connections"));
+            continue;
+        };
         let held = if behind_proxy {
             None
         } else {
-            match connections.enter(peer.ip(), limits.connections_per_client) {
+            match connections.enter(client_group(peer.ip()), limits.connections_per_client) {
                 Some(h) => Some(h),
                 None => {
-                    tokio::spawn(refuse(http.clone(), stream, limits.connections_per_client));
+                    drop(slot);
+                    tasks.spawn(refuse(stream, "too many connections from your address"));
                     continue;
                 }
             }
@@ -186,11 +225,12 @@ pub async fn serve_on(
             app.clone().oneshot(req)
         });
         let connection = graceful.watch(http.serve_connection(TokioIo::new(stream), TowerToHyperService::new(service)));
-        tokio::spawn(async move {
+        tasks.spawn(async move {
             if let Err(e) = connection.await {
                 tracing::debug!("connection from {peer}: {e}");
             }
             drop(held);
+            drop(slot);
         });
     }
     drop(listener);
@@ -200,22 +240,31 @@ pub async fn serve_on(
             tracing::warn!("requests still in flight after {:?}; closing their connections", limits.shutdown_grace);
         }
     }
+    tasks.abort_all();
     Ok(())
 }
 
-/// One answer on a connection over the per-client cap: 503 with Retry-After, then close.
-async fn refuse(http: Arc<hyper::server::conn::http1::Builder>, stream: tokio::net::TcpStream, cap: usize) {
-    let service = hyper::service::service_fn(move |_req: Request<Incoming>| async move {
-        use axum::response::IntoResponse;
-        let mut r: Response<Body> = ApiError::Busy(1).into_response();
-        r.headers_mut().insert(
-            axum::http::header::CONNECTION,
-            axum::http::HeaderValue::from_static("close"),
-        );
-        tracing::debug!("a client over {cap} connections was refused one");
-        Ok::<_, Infallible>(r)
-    });
-    let _ = http.serve_connection(TokioIo::new(stream), service).await;
+/// The answer on a connection over a cap: 503 with Retry-After and `Connection: close`,
+/// written at once (hyper is not involved, so the refused connection costs no header
+/// wait); then what the client sent is read away for at most a second, so that closing
+/// does not reset the connection before the client has read the answer.
+async fn refuse(mut stream: tokio::net::TcpStream, why: &'static str) {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let body = format!("{{\"error\":\"{why}; try again in 1 s\"}}");
+    let answer = format!(
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nretry-after: 1\r\n\
+         connection: close\r\ncontent-length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    tracing::debug!("a connection was refused: {why}");
+    let _ = tokio::time::timeout(Duration::from_secs(1), async {
+        stream.write_all(answer.as_bytes()).await?;
+        stream.shutdown().await?;
+        let mut sink = [0u8; 1024];
+        while stream.read(&mut sink).await? > 0 {}
+        Ok::<_, std::io::Error>(())
+    })
+    .await;
 }
 
 async fn shutdown_signal() {
@@ -235,4 +284,45 @@ async fn shutdown_signal() {
         _ = terminate => {},
     }
     tracing::info!("shutting down");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_client_is_an_ipv4_address_or_an_ipv6_64() {
+        let ip = |s: &str| s.parse::<IpAddr>().unwrap();
+        assert_eq!(client_group(ip("192.0.2.7")), ip("192.0.2.7"));
+        assert_eq!(client_group(ip("::ffff:192.0.2.7")), ip("192.0.2.7"));
+        assert_eq!(
+            client_group(ip("2001:db8:1:2:aaaa:bbbb:cccc:dddd")),
+            ip("2001:db8:1:2::")
+        );
+        assert_eq!(
+            client_group(ip("2001:db8:1:2::1")),
+            client_group(ip("2001:db8:1:2:ffff::"))
+        );
+        assert_ne!(client_group(ip("2001:db8:1:2::1")), client_group(ip("2001:db8:1:3::1")));
+        assert_eq!(client_group(ip("::1")), ip("::"));
+    }
+
+    #[test]
+    fn counts_are_given_back_and_capped() {
+        let counts = PerClient::default();
+        let a = "192.0.2.1".parse().unwrap();
+        let first = counts.enter(a, 2).unwrap();
+        let second = counts.enter(a, 2).unwrap();
+        assert!(counts.enter(a, 2).is_none());
+        assert!(counts.enter("192.0.2.2".parse().unwrap(), 2).is_some());
+        drop(first);
+        assert_eq!(counts.held(a), 1);
+        drop(second);
+        assert_eq!(counts.held(a), 0);
+        assert!(
+            counts.0.lock().unwrap().is_empty(),
+            "nothing is kept for a client without requests"
+        );
+        assert!(counts.enter(a, 0).is_none(), "a cap of 0 admits nothing");
+    }
 }

@@ -436,9 +436,19 @@ impl Store {
         .await?
         .rows_affected();
         if updated == 0 {
-            return Err(StoreError::Conflict(
-                "your age and gender were recorded with your first answer and cannot change now".into(),
-            ));
+            // Either the participation has ended (finished or excluded meanwhile), or the
+            // values differ from those the trials were answered under.
+            let state: Option<String> = sqlx::query_scalar("SELECT state FROM participants WHERE id = $1")
+                .bind(participant_id)
+                .fetch_optional(&self.pool)
+                .await?;
+            return Err(match state.as_deref() {
+                None => StoreError::NotFound("no such participant".into()),
+                Some("started") => StoreError::Conflict(
+                    "your age and gender were recorded with your first answer and cannot change now".into(),
+                ),
+                Some(_) => StoreError::Finished("this participation has ended".into()),
+            });
         }
         Ok(())
     }

@@ -91,8 +91,15 @@ pub async fn login(
     State(state): State<Arc<AppState>>,
     extensions: axum::http::Extensions,
     headers: HeaderMap,
-    Form(f): Form<LoginForm>,
+    form: Result<Form<LoginForm>, axum::extract::rejection::FormRejection>,
 ) -> PageResult {
+    // The login route has no guard (there is no session yet), so its body's failures
+    // are told apart here: a stalled body is 408 as everywhere else.
+    let f = match form {
+        Ok(Form(f)) => f,
+        Err(e) if crate::http::error::timed_out(&e) => return Err(HtmlError(crate::http::error::body_timed_out())),
+        Err(e) => return Ok(axum::response::IntoResponse::into_response(e)),
+    };
     let next = safe_next(f.next.as_deref());
     let secure = secure_cookies(&state, &headers);
     // Login CSRF: the form must come from our own login page (its cookie matches).

@@ -286,8 +286,11 @@ async fn check(state: &Arc<AppState>, route: AdminRoute, req: Request) -> Result
         let bytes = axum::body::to_bytes(body, route.body_limit).await.map_err(|e| {
             let error = if crate::http::error::timed_out(&e) {
                 crate::http::error::body_timed_out()
-            } else {
+            } else if crate::http::error::over_length_limit(&e) {
                 ApiError::TooLarge(format!("the request body is larger than {} bytes", route.body_limit))
+            } else {
+                // The connection broke, or the body's framing was wrong.
+                ApiError::BadRequest(format!("the request body could not be read: {e}"))
             };
             HtmlError(error).into_response()
         })?;
