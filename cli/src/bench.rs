@@ -1,12 +1,13 @@
-//! `bench render|effects|accuracy|analysis|ingest|png`: each prints a markdown table
+//! `bench render|effects|accuracy|analysis|ingest|soak|png`: each prints a markdown table
 //! (and writes JSON on request) with the command and the machine it ran on.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::Subcommand;
-use diaphane_bench::{accuracy, ingest, render};
+use diaphane_bench::{accuracy, ingest, render, soak};
 use diaphane_renderer::modelgen::Catalogue;
 use diaphane_renderer::spec::{LayerStrategy, Method};
 use diaphane_renderer::{Engine, GpuRenderer, ModelRoot};
@@ -97,6 +98,36 @@ pub enum BenchCommand {
         repeat: usize,
         #[arg(long, default_value = ".")]
         model_root: PathBuf,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Participants at human pace against a running server for minutes (see
+    /// scripts/soak.sh): acknowledged against stored trials, latency, status codes, the
+    /// server's peak RSS and open file descriptors.
+    Soak {
+        /// The server.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        url: String,
+        /// An open study of that server.
+        #[arg(long, default_value = "demo")]
+        study: String,
+        /// Participants at once (each from its own loopback address 127.x.y.z).
+        #[arg(long, default_value_t = 1000)]
+        participants: usize,
+        #[arg(long, default_value_t = 600.0)]
+        seconds: f64,
+        /// Think time per trial, uniform between these seconds.
+        #[arg(long, value_delimiter = ',', default_value = "2,5")]
+        pace: Vec<f64>,
+        /// The server's process id (its peak RSS and open fds are sampled from /proc).
+        #[arg(long)]
+        server_pid: Option<u32>,
+        /// The server's database, to count the stored trials when the run is over.
+        #[arg(long)]
+        database: Option<String>,
+        /// The name of the backend in the report's table.
+        #[arg(long, default_value = "server")]
+        label: String,
         #[arg(long)]
         json: Option<PathBuf>,
     },
@@ -257,6 +288,44 @@ pub fn run(what: BenchCommand) -> Result<()> {
                 concurrency.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","),
             );
             write_json(json, &cases)
+        }
+        BenchCommand::Soak {
+            url,
+            study,
+            participants,
+            seconds,
+            pace,
+            server_pid,
+            database,
+            label,
+            json,
+        } => {
+            let pace = match pace[..] {
+                [a, b] if a.is_finite() && b.is_finite() && 0.0 <= a && a <= b => {
+                    (Duration::from_secs_f64(a), Duration::from_secs_f64(b))
+                }
+                _ => bail!("--pace: give two seconds, shortest first (e.g. 2,5)"),
+            };
+            if !(seconds.is_finite() && seconds > 0.0) {
+                bail!("--seconds: give a positive duration");
+            }
+            let options = soak::SoakOptions {
+                url,
+                study,
+                participants,
+                duration: Duration::from_secs_f64(seconds),
+                pace,
+                server_pid,
+                database,
+            };
+            let rt = tokio::runtime::Runtime::new()?;
+            let report = rt.block_on(soak::soak(&options))?;
+            println!("{}", soak::markdown(&label, &report));
+            println!(
+                "Machine: {} logical CPUs, client and server on the same machine. Command: `diaphane bench soak --participants {participants} --seconds {seconds}`.",
+                cpus()
+            );
+            write_json(json, &report)
         }
         BenchCommand::Analysis { trials } => {
             println!("{}", diaphane_bench::analysis::bench(trials)?);
