@@ -97,15 +97,26 @@ pub fn nul_at(value: &serde_json::Value) -> Option<String> {
     walk(value, &mut path).then(|| if path.is_empty() { ".".into() } else { path })
 }
 
+/// Why JSON text did not parse as a package or recipe.
+#[derive(Debug, thiserror::Error)]
+pub enum JsonError {
+    #[error("{0}")]
+    Syntax(serde_json::Error),
+    #[error("at {path}: text must not contain the NUL character")]
+    Nul { path: String },
+    #[error("at {path}: {source}")]
+    Field { path: String, source: serde_json::Error },
+}
+
 /// Parses JSON text into `T` with the path of what is wrong, refusing NUL anywhere.
-pub(crate) fn parse_checked<T: serde::de::DeserializeOwned>(text: &str) -> std::result::Result<T, String> {
-    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+pub(crate) fn parse_checked<T: serde::de::DeserializeOwned>(text: &str) -> std::result::Result<T, JsonError> {
+    let value: serde_json::Value = serde_json::from_str(text).map_err(JsonError::Syntax)?;
     if let Some(path) = nul_at(&value) {
-        return Err(format!("at {path}: text must not contain the NUL character"));
+        return Err(JsonError::Nul { path });
     }
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        format!("at {path}: {}", e.into_inner())
+    serde_path_to_error::deserialize(value).map_err(|e| JsonError::Field {
+        path: e.path().to_string(),
+        source: e.into_inner(),
     })
 }
 
@@ -299,7 +310,7 @@ impl StudyPackage {
                 text.len()
             )));
         }
-        let package: StudyPackage = parse_checked(text).map_err(GenerateError::Package)?;
+        let package: StudyPackage = parse_checked(text).map_err(|e| GenerateError::Package(e.to_string()))?;
         package.check()?;
         Ok(package)
     }

@@ -137,7 +137,7 @@ pub const MAX_SIDE: u32 = 2048;
 
 impl Recipe {
     pub fn from_json(text: &str) -> Result<Recipe> {
-        let r: Recipe = crate::package::parse_checked(text).map_err(GenerateError::Recipe)?;
+        let r: Recipe = crate::package::parse_checked(text).map_err(|e| GenerateError::Recipe(e.to_string()))?;
         r.validate()?;
         Ok(r)
     }

@@ -110,29 +110,20 @@ impl From<axum::extract::rejection::JsonRejection> for ApiError {
     }
 }
 
+/// Whether an error of type `E` is among `e`'s sources (itself included).
+fn caused_by<E: std::error::Error + 'static>(e: &(dyn std::error::Error + 'static)) -> bool {
+    std::iter::successors(Some(e), |s| s.source()).any(|s| s.is::<E>())
+}
+
 /// Whether reading a body failed because the client stopped sending it or took too long
 /// (tower-http's body timeout or [`super::body::BodyDeadline`] among the error's sources).
 pub fn timed_out(e: &(dyn std::error::Error + 'static)) -> bool {
-    let mut source = Some(e);
-    while let Some(s) = source {
-        if s.is::<tower_http::timeout::TimeoutError>() || s.is::<super::body::BodyDeadline>() {
-            return true;
-        }
-        source = s.source();
-    }
-    false
+    caused_by::<tower_http::timeout::TimeoutError>(e) || caused_by::<super::body::BodyDeadline>(e)
 }
 
 /// Whether reading a body failed because it was longer than the route's limit.
 pub fn over_length_limit(e: &(dyn std::error::Error + 'static)) -> bool {
-    let mut source = Some(e);
-    while let Some(s) = source {
-        if s.is::<http_body_util::LengthLimitError>() {
-            return true;
-        }
-        source = s.source();
-    }
-    false
+    caused_by::<http_body_util::LengthLimitError>(e)
 }
 
 pub fn body_timed_out() -> ApiError {
