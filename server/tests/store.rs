@@ -74,24 +74,6 @@ async fn unsupported_urls_say_what_is_supported() {
     assert!(e.contains("sqlite://") && e.contains("postgres://"), "{e}");
 }
 
-/// A depth trial of scene `scene` under idempotency key `key`.
-fn depth_trial(key: &str, scene: &str) -> diaphane_server::store::NewTrial {
-    diaphane_server::store::NewTrial {
-        idempotency_key: key.into(),
-        trial_key: format!("depth:{scene}"),
-        part: "depth".into(),
-        scene_id: scene.into(),
-        model: "bunny".into(),
-        method: "classic".into(),
-        practice: false,
-        response: "{}".into(),
-        time_ms: 1.0,
-        scores: Default::default(),
-        stimulus_hash: "ab".repeat(32),
-        renderer_version: "0".into(),
-    }
-}
-
 /// The monitor's states, derived from the stored state, the trials and last seen:
 /// started (no trial), in progress, abandoned (not seen within the timeout — the edge
 /// itself still counts as active), finished, excluded.

@@ -48,6 +48,25 @@ pub fn trial(key: &str, n: usize, response: Value) -> Value {
     json!({ "idempotency_key": format!("k{n:04}-0123456789abcdef"), "trial_key": key, "time_ms": 1500.0 + n as f64, "response": response })
 }
 
+/// A depth trial as the store takes it: idempotency key `key`, trial key `depth:{scene}`,
+/// no scores (what the store's own tests insert directly).
+pub fn depth_trial(key: &str, scene: &str) -> diaphane_server::store::NewTrial {
+    diaphane_server::store::NewTrial {
+        idempotency_key: key.into(),
+        trial_key: format!("depth:{scene}"),
+        part: "depth".into(),
+        scene_id: scene.into(),
+        model: "bunny".into(),
+        method: "classic".into(),
+        practice: false,
+        response: "{}".into(),
+        time_ms: 1.0,
+        scores: Default::default(),
+        stimulus_hash: "ab".repeat(32),
+        renderer_version: "0".into(),
+    }
+}
+
 /// A small package of the bunny: one view, three gauges, one label pair.
 pub fn small_package(slug: &str) -> diaphane_generator::StudyPackage {
     let recipe = diaphane_generator::Recipe::from_json(

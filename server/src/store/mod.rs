@@ -18,9 +18,12 @@ mod export;
 #[macro_use]
 mod participants;
 mod studies;
+#[macro_use]
 mod trials;
+mod group_commit;
 
 pub use accounts::{Experimenter, Role, Session, normalise_email};
+pub use group_commit::{BatchStats, MAX_BATCH_TRIALS};
 pub use participants::{Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, Participant, ParticipantRow, ParticipantState};
 pub use studies::{Study, StudySettings, StudyStatus};
 pub use trials::{MAX_TIME_MS, NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
@@ -89,6 +92,9 @@ pub struct Store {
     packages: std::sync::Arc<std::sync::Mutex<Vec<(i64, std::sync::Arc<StudyPackage>)>>>,
     /// What never changes about a participant, by token (see `participants.rs`).
     identities: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<String, Identity>>>,
+    /// The one task that writes participants' trials, in group commits
+    /// (`group_commit.rs`).
+    trial_writer: group_commit::TrialWriter,
 }
 
 /// What the store holds under a package's slug ([`Store::holds`]).
@@ -156,6 +162,7 @@ impl Store {
         };
         migrator.run(&pool).await?;
         Ok(Store {
+            trial_writer: group_commit::TrialWriter::start(pool.clone(), backend),
             pool,
             backend,
             packages: Default::default(),

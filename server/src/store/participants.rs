@@ -394,13 +394,10 @@ impl Store {
         Ok(())
     }
 
+    /// Through the trial writer, in its next batch: on its own it would take the
+    /// database's write lock between two batches of trials (`group_commit.rs`).
     async fn write_seen(&self, participant_id: i64, now: i64) -> Result<(), StoreError> {
-        sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2 AND state = 'started'")
-            .bind(now)
-            .bind(participant_id)
-            .execute(&self.pool)
-            .await?;
-        Ok(())
+        self.trial_writer.seen(participant_id, now).await
     }
 
     pub async fn consent(&self, participant_id: i64) -> Result<(), StoreError> {

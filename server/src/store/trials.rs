@@ -72,7 +72,7 @@ macro_rules! insert_trial_into {
 }
 
 /// Binds a trial's twenty columns, in the order both inserts list them.
-fn bind_trial<'q>(
+pub(super) fn bind_trial<'q>(
     q: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
     participant_id: i64,
     t: &'q NewTrial,
@@ -172,28 +172,32 @@ impl Store {
 
     /// The trial path's one statement: inserts the trial if the participant may post
     /// (started, consented, registered) and it is new under every unique key; its id,
-    /// or `None` (then [`Store::record_trial`] tells a repeat from a refusal).
+    /// or `None` (then [`Store::record_trial`] tells a repeat from a refusal). The
+    /// statement runs in the trial writer's next group commit, many trials to one
+    /// transaction, and this returns once that has committed (`group_commit.rs`).
     pub async fn insert_trial_if_registered(
         &self,
         participant_id: i64,
         t: &NewTrial,
     ) -> Result<Option<i64>, StoreError> {
         check_trial(t)?;
-        Ok(bind_trial(
-            sqlx::query(concat!(
-                insert_trial_into!(),
-                "SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20 \
-             WHERE EXISTS (SELECT 1 FROM participants WHERE id = $1 AND ",
-                may_post_sql!(),
-                ") ON CONFLICT DO NOTHING RETURNING id"
-            )),
-            participant_id,
-            t,
-        )
-        .fetch_optional(&self.pool)
-        .await?
-        .map(|r| r.try_get::<i64, _>("id"))
-        .transpose()?)
+        self.trial_writer.insert(participant_id, t).await
+    }
+
+    /// What the trial writer has done since the store was opened: batches, their sizes
+    /// and commit times (`diaphane bench ingest` reports them per run).
+    pub fn batch_stats(&self) -> super::BatchStats {
+        self.trial_writer.stats()
+    }
+
+    /// Trials waiting for the writer's next batch.
+    pub fn trials_queued(&self) -> usize {
+        self.trial_writer.queued()
+    }
+
+    /// Trials and updates in the batch the writer is writing now (0 between batches).
+    pub fn trials_writing(&self) -> usize {
+        self.trial_writer.writing()
     }
 
     /// Trials stored, in every study (what `bench ingest` counts).
