@@ -6,12 +6,16 @@
 # missing, as root or with sudo). The load generator shares the machine's cores with the
 # server it measures.
 #
-#   scripts/bench-ingest.sh [BIN] [SECONDS] [CONCURRENCY] [REPEAT]
+# Then, on each database, an open-loop run: 1,000 participants each posting one trial
+# every 2 s for OPEN_SECONDS (latency counted from when each post was due).
+#
+#   scripts/bench-ingest.sh [BIN] [SECONDS] [CONCURRENCY] [REPEAT] [OPEN_SECONDS]
 set -euo pipefail
 BIN=${1:-target/release/diaphane}
 SECONDS_=${2:-10}
 CONCURRENCY=${3:-1,100,1000}
 REPEAT=${4:-3}
+OPEN_SECONDS=${5:-20}
 cd "$(dirname "$0")/.."
 if ! dpkg-query -W -f='${Status}' wrk 2>/dev/null | grep -q "install ok installed"; then
   sudo=""; [ "$(id -u)" -ne 0 ] && sudo="sudo"
@@ -30,5 +34,13 @@ port=$((20000 + RANDOM % 20000))
 "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$tmp/pg" -o "-k $tmp -p $port -c listen_addresses=127.0.0.1 -c max_connections=200" \
   -l "$tmp/pg.log" -w -t 60 start >/dev/null
 mkdir -p "$tmp/sqlite" && chmod 777 "$tmp/sqlite"
-RUST_LOG=warn "$BIN" bench ingest --database "sqlite://$tmp/sqlite/ingest.db" --seconds "$SECONDS_" --concurrency "$CONCURRENCY" --repeat "$REPEAT"
-RUST_LOG=warn "$BIN" bench ingest --database "postgres://postgres@127.0.0.1:$port/postgres" --seconds "$SECONDS_" --concurrency "$CONCURRENCY" --repeat "$REPEAT"
+# sqlx's slow-statement warnings are the ceiling's own queueing, not news.
+export RUST_LOG=warn,sqlx=error
+"$pg_bin/createdb" -h 127.0.0.1 -p "$port" -U postgres open_loop
+# Each run imports the study, so each gets a database of its own.
+for db in sqlite://"$tmp"/sqlite/{closed,open}.db postgres://postgres@127.0.0.1:"$port"/{postgres,open_loop}; do
+  case $db in
+    */open.db | */open_loop) "$BIN" bench ingest --database "$db" --seconds "$OPEN_SECONDS" --concurrency 1000 --open-loop 2 ;;
+    *) "$BIN" bench ingest --database "$db" --seconds "$SECONDS_" --concurrency "$CONCURRENCY" --repeat "$REPEAT" ;;
+  esac
+done

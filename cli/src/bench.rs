@@ -96,6 +96,11 @@ pub enum BenchCommand {
         /// Runs per level (medians are reported).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
+        /// Open loop instead of `wrk`'s closed loop: each of `--concurrency` participants
+        /// posts one trial every this many seconds for `--seconds`, whatever the answers
+        /// (latency counted from when each post was due). No ceiling is run.
+        #[arg(long)]
+        open_loop: Option<f64>,
         #[arg(long, default_value = ".")]
         model_root: PathBuf,
         #[arg(long)]
@@ -256,6 +261,7 @@ pub fn run(what: BenchCommand) -> Result<()> {
             concurrency,
             seconds,
             repeat,
+            open_loop,
             model_root,
             json,
         } => {
@@ -269,6 +275,30 @@ pub fn run(what: BenchCommand) -> Result<()> {
             }
             let models = Arc::new(ModelRoot::new(&model_root));
             let rt = tokio::runtime::Runtime::new()?;
+            if let Some(interval) = open_loop {
+                if !(interval.is_finite() && interval > 0.0) {
+                    anyhow::bail!("--open-loop takes a positive number of seconds, got {interval}");
+                }
+                let cases = rt.block_on(ingest::bench_open_loop(
+                    &database,
+                    &p,
+                    models,
+                    &concurrency,
+                    std::time::Duration::from_secs_f64(interval),
+                    seconds,
+                    &scratch,
+                ));
+                let _ = std::fs::remove_dir_all(&scratch);
+                let cases = cases?;
+                println!("{}", ingest::open_loop_markdown(&cases));
+                println!(
+                    "Machine: {} logical CPUs. Command: `diaphane bench ingest --database {} --concurrency {} --seconds {seconds} --open-loop {interval}`.",
+                    cpus(),
+                    diaphane_server::store::redact(&database),
+                    concurrency.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","),
+                );
+                return write_json(json, &cases);
+            }
             let cases = rt.block_on(ingest::bench_ingest(
                 &database,
                 &p,
