@@ -511,9 +511,9 @@ pub struct AnalyzeArgs {
 }
 
 pub fn analyze(a: AnalyzeArgs) -> Result<()> {
-    let input = std::fs::File::open(&a.file).with_context(|| format!("opening {}", a.file.display()))?;
-    let data = analysis::read_csv(std::io::BufReader::new(input), a.by_model)
-        .with_context(|| format!("in {}", a.file.display()))?;
+    // Whole: the reader splits a large file between two threads.
+    let input = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
+    let data = analysis::read_csv_bytes(&input, a.by_model).with_context(|| format!("in {}", a.file.display()))?;
     let options = Options {
         confidence: a.confidence,
         rate_interval: match a.rate_interval {

@@ -21,8 +21,6 @@
 //! observed information in (β, γ), whose cross terms need only each participant's
 //! summed residual ([`Problem::fixed_effects_covariance`]).
 
-use std::collections::BTreeMap;
-
 use crate::stats::{NoEstimate, Stat, z_quantile};
 
 /// One observation: its value, its participant, its method and its model (each an index
@@ -72,6 +70,18 @@ struct Cluster {
     t: f64,
 }
 
+/// Participants whose rows have the same count and column sums (in a balanced design,
+/// every participant of a method): the criterion needs only their number and the sums of
+/// their values and squared values, so [`Problem::evaluate`] costs one term per pattern
+/// rather than one per participant.
+struct Pattern {
+    n: f64,
+    s: Vec<f64>,
+    count: f64,
+    t: f64,
+    tt: f64,
+}
+
 struct Problem {
     p: usize,
     n: usize,
@@ -79,6 +89,7 @@ struct Problem {
     xty: Vec<f64>,
     yty: f64,
     clusters: Vec<Cluster>,
+    patterns: Vec<Pattern>,
 }
 
 /// The profiled REML criterion at γ (larger is better), with β̂, σ̂² and A(γ)⁻¹.
@@ -97,16 +108,16 @@ impl Problem {
         let mut b = self.xty.clone();
         let mut yhy = self.yty;
         let mut logdet_h = 0.0;
-        for c in &self.clusters {
+        for c in &self.patterns {
             let ci = gamma / (1.0 + gamma * c.n);
             for r in 0..p {
                 b[r] -= ci * c.s[r] * c.t;
                 for k in 0..p {
-                    a[r * p + k] -= ci * c.s[r] * c.s[k];
+                    a[r * p + k] -= ci * c.count * c.s[r] * c.s[k];
                 }
             }
-            yhy -= ci * c.t * c.t;
-            logdet_h += (gamma * c.n).ln_1p();
+            yhy -= ci * c.tt;
+            logdet_h += c.count * (gamma * c.n).ln_1p();
         }
         let l = cholesky(&a, p)?;
         let beta = solve(&l, p, &b);
@@ -278,24 +289,35 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
     if let Some(o) = data.iter().find(|o| !o.value.is_finite()) {
         return Err(NoEstimate(format!("a value is not a finite number ({})", o.value)));
     }
+    // The levels present, in index order (a bitmap: the indices are small and dense).
     let levels = |f: fn(&Observation) -> u32| -> Vec<u32> {
-        let mut v: Vec<u32> = data.iter().map(f).collect();
-        v.sort_unstable();
-        v.dedup();
-        v
+        let mut present: Vec<bool> = Vec::new();
+        for o in data {
+            let i = f(o) as usize;
+            if i >= present.len() {
+                present.resize(i + 1, false);
+            }
+            present[i] = true;
+        }
+        (0..present.len() as u32).filter(|&i| present[i as usize]).collect()
     };
     let methods = levels(|o| o.method);
     let models = levels(|o| o.model);
     if methods.len() < 2 {
         return Err(NoEstimate("the mixed model needs at least two methods".into()));
     }
-    let method_col: BTreeMap<u32, usize> = methods.iter().skip(1).enumerate().map(|(i, &m)| (m, 1 + i)).collect();
-    let model_col: BTreeMap<u32, usize> = models
-        .iter()
-        .skip(1)
-        .enumerate()
-        .map(|(i, &m)| (m, methods.len() + i))
-        .collect();
+    // Column of each level by its index (none for the reference levels), and each
+    // participant's cluster by its index: dense, since the indices are the caller's
+    // interned ids.
+    let column = |levels: &[u32], first: usize| -> Vec<Option<usize>> {
+        let mut col = vec![None; levels.last().map_or(0, |&l| l as usize + 1)];
+        for (i, &l) in levels.iter().enumerate().skip(1) {
+            col[l as usize] = Some(first + i - 1);
+        }
+        col
+    };
+    let method_col = column(&methods, 1);
+    let model_col = column(&models, methods.len());
     let p = methods.len() + models.len() - 1;
     let n = data.len();
     if n <= p {
@@ -306,15 +328,15 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
     let mut xtx = vec![0.0; p * p];
     let mut xty = vec![0.0; p];
     let mut yty = 0.0;
-    let mut clusters: BTreeMap<u32, Cluster> = BTreeMap::new();
+    let mut clusters: Vec<Option<Cluster>> = Vec::new();
     let mut row = vec![0usize; 3];
     for o in data {
         row.clear();
         row.push(0);
-        if let Some(&c) = method_col.get(&o.method) {
+        if let Some(c) = method_col[o.method as usize] {
             row.push(c);
         }
-        if let Some(&c) = model_col.get(&o.model) {
+        if let Some(c) = model_col[o.model as usize] {
             row.push(c);
         }
         for &r in &row {
@@ -324,7 +346,11 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
             }
         }
         yty += o.value * o.value;
-        let c = clusters.entry(o.participant).or_insert_with(|| Cluster {
+        let who = o.participant as usize;
+        if who >= clusters.len() {
+            clusters.resize_with(who + 1, || None);
+        }
+        let c = clusters[who].get_or_insert_with(|| Cluster {
             n: 0.0,
             s: vec![0.0; p],
             t: 0.0,
@@ -335,14 +361,40 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
             c.s[r] += 1.0;
         }
     }
+    // In participant order, as the report lists them.
+    let clusters: Vec<Cluster> = clusters.into_iter().flatten().collect();
     let n_participants = clusters.len();
+    let mut patterns: Vec<Pattern> = Vec::new();
+    let mut pattern_of: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::new();
+    for c in &clusters {
+        // Counts: whole numbers, exact in f64, so equal patterns have equal bits.
+        let key: Vec<u64> = std::iter::once(c.n)
+            .chain(c.s.iter().copied())
+            .map(f64::to_bits)
+            .collect();
+        let i = *pattern_of.entry(key).or_insert_with(|| {
+            patterns.push(Pattern {
+                n: c.n,
+                s: c.s.clone(),
+                count: 0.0,
+                t: 0.0,
+                tt: 0.0,
+            });
+            patterns.len() - 1
+        });
+        let pattern = &mut patterns[i];
+        pattern.count += 1.0;
+        pattern.t += c.t;
+        pattern.tt += c.t * c.t;
+    }
     let problem = Problem {
         p,
         n,
         xtx,
         xty,
         yty,
-        clusters: clusters.into_values().collect(),
+        clusters,
+        patterns,
     };
     let Some(boundary) = problem.evaluate(0.0) else {
         return Err(NoEstimate(
@@ -394,7 +446,7 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
         .iter()
         .skip(1)
         .map(|&m| {
-            let c = method_col[&m];
+            let c = method_col[m as usize].expect("every method but the reference has a column");
             let estimate = e.beta[c];
             let se = cov[c * p + c].max(0.0).sqrt();
             let p_value = if se > 0.0 {

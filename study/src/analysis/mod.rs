@@ -40,7 +40,7 @@ use crate::stats::{self, NoEstimate, RateInterval};
 mod reading;
 mod table;
 
-pub use reading::{CsvError, FORMULA_STARTS, protect_cell, read_csv, unprotect_cell};
+pub use reading::{CsvError, FORMULA_STARTS, protect_cell, read_csv, read_csv_bytes, unprotect_cell};
 
 pub use crate::part::{Part, Scale, VARIABLES, Var, Variable};
 
@@ -121,8 +121,99 @@ impl Default for Options {
     }
 }
 
-/// (part index, variable index, method, model or none for all models).
+/// (part index, variable index, method, model or none for all models): a group as the
+/// report names it.
 type Key = (usize, usize, String, Option<String>);
+
+/// A group by interned ids: (part, variable, method, model or [`POOLED`]).
+type GroupId = (usize, usize, u32, u32);
+
+/// The model slot of a group that pools every model.
+const POOLED: u32 = u32::MAX;
+
+/// FxHash (rustc's hasher): the dataset hashes a few small ids or a short name per
+/// trial, where SipHash's resistance to chosen keys buys nothing (the keys are the
+/// analyst's own file) and costs a third of the reading time.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct FxHasher(u64);
+
+impl std::hash::Hasher for FxHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            self.add(u64::from_le_bytes(c.try_into().expect("8 bytes")));
+        }
+        for &b in chunks.remainder() {
+            self.add(u64::from(b));
+        }
+    }
+
+    fn write_u8(&mut self, i: u8) {
+        self.add(u64::from(i));
+    }
+
+    fn write_u32(&mut self, i: u32) {
+        self.add(u64::from(i));
+    }
+
+    fn write_u64(&mut self, i: u64) {
+        self.add(i);
+    }
+
+    fn write_usize(&mut self, i: usize) {
+        self.add(i as u64);
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+impl FxHasher {
+    fn add(&mut self, word: u64) {
+        self.0 = (self.0.rotate_left(5) ^ word).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+pub(crate) type FastMap<K, V> = HashMap<K, V, std::hash::BuildHasherDefault<FxHasher>>;
+
+/// Names by id, ids in order of first appearance.
+#[derive(Default)]
+pub(crate) struct Interner {
+    names: Vec<String>,
+    ids: FastMap<String, u32>,
+}
+
+impl Interner {
+    pub(crate) fn id(&mut self, name: &str) -> u32 {
+        if let Some(&i) = self.ids.get(name) {
+            return i;
+        }
+        let i = self.names.len() as u32;
+        self.names.push(name.to_string());
+        self.ids.insert(name.to_string(), i);
+        i
+    }
+
+    fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    fn name(&self, id: u32) -> &str {
+        &self.names[id as usize]
+    }
+
+    /// Each id's rank in name order (the report's order of methods and models).
+    fn ranks(&self) -> Vec<u32> {
+        let mut order: Vec<u32> = (0..self.names.len() as u32).collect();
+        order.sort_by(|&a, &b| self.names[a as usize].cmp(&self.names[b as usize]));
+        let mut rank = vec![0u32; order.len()];
+        for (r, &i) in order.iter().enumerate() {
+            rank[i as usize] = r as u32;
+        }
+        rank
+    }
+}
 
 /// The values of one summary's trials, each with its participant.
 #[derive(Default)]
@@ -133,36 +224,36 @@ struct Group {
 }
 
 impl Group {
-    fn participants(&self) -> usize {
-        let mut w = self.who.clone();
-        w.sort_unstable();
-        w.dedup();
-        w.len()
+    /// Participants with at least one value (`participants`: how many there are in all).
+    fn participants(&self, participants: usize) -> usize {
+        let mut seen = vec![false; participants];
+        let mut n = 0;
+        for &w in &self.who {
+            if !std::mem::replace(&mut seen[w as usize], true) {
+                n += 1;
+            }
+        }
+        n
     }
 
     /// One value per participant on the variable's own scale: the mean of their trials,
-    /// the geometric mean for times, the proportion for rates.
-    fn per_participant(&self, scale: Scale) -> Vec<f64> {
-        let mut pairs: Vec<(u32, f64)> = self.who.iter().copied().zip(self.values.iter().copied()).collect();
-        pairs.sort_by_key(|p| p.0);
-        let mut out = Vec::new();
-        let mut i = 0;
-        while i < pairs.len() {
-            let mut j = i;
-            let mut sum = 0.0;
-            while j < pairs.len() && pairs[j].0 == pairs[i].0 {
-                sum += if scale == Scale::LogMean {
-                    pairs[j].1.ln()
-                } else {
-                    pairs[j].1
-                };
-                j += 1;
-            }
-            let mean = sum / (j - i) as f64;
-            out.push(if scale == Scale::LogMean { mean.exp() } else { mean });
-            i = j;
+    /// the geometric mean for times, the proportion for rates; in participant id order,
+    /// each participant's trials summed in the order they were added.
+    fn per_participant(&self, scale: Scale, participants: usize) -> Vec<f64> {
+        let mut sum = vec![0.0; participants];
+        let mut count = vec![0u32; participants];
+        for (&w, &x) in self.who.iter().zip(&self.values) {
+            sum[w as usize] += if scale == Scale::LogMean { x.ln() } else { x };
+            count[w as usize] += 1;
         }
-        out
+        sum.iter()
+            .zip(&count)
+            .filter(|(_, c)| **c > 0)
+            .map(|(s, &c)| {
+                let mean = s / f64::from(c);
+                if scale == Scale::LogMean { mean.exp() } else { mean }
+            })
+            .collect()
     }
 }
 
@@ -175,13 +266,24 @@ struct ModelRow {
     model: u32,
 }
 
+/// The groups one (part, method, model) feeds, per variable (`u32::MAX`: not made yet):
+/// looked up once per trial instead of once per value.
+#[derive(Clone, Copy)]
+struct Cell {
+    pooled: [u32; VARIABLES.len()],
+    per_model: [u32; VARIABLES.len()],
+}
+
 /// Observations gathered into groups, ready to summarise.
 pub struct Dataset {
     by_model: bool,
-    groups: BTreeMap<Key, Group>,
-    participants: HashMap<String, u32>,
-    methods: HashMap<String, u32>,
-    models: HashMap<String, u32>,
+    groups: Vec<Group>,
+    group_ids: Vec<GroupId>,
+    group_of: FastMap<GroupId, u32>,
+    cells: FastMap<(usize, u32, u32), Cell>,
+    participants: Interner,
+    methods: Interner,
+    models: Interner,
     /// Per (part, continuous variable): every trial, for the mixed model.
     model_rows: BTreeMap<(usize, usize), Vec<ModelRow>>,
     trials: u64,
@@ -190,35 +292,33 @@ pub struct Dataset {
     times_not_positive: u64,
 }
 
-fn intern(table: &mut HashMap<String, u32>, name: &str) -> u32 {
-    if let Some(&i) = table.get(name) {
-        return i;
+/// Refuses values the variables cannot take: anything not finite, a rate that is not 0
+/// or 1.
+fn check_values(values: &[Option<f64>; VARIABLES.len()]) -> Result<(), BadObservation> {
+    for (i, v) in values.iter().enumerate() {
+        let Some(x) = *v else { continue };
+        let var = &VARIABLES[i];
+        if !x.is_finite() {
+            return Err(BadObservation(format!("{} is not a finite number", var.name)));
+        }
+        if var.scale == Scale::Rate && x != 0.0 && x != 1.0 {
+            return Err(BadObservation(format!("{} must be 0 or 1, got {x}", var.name)));
+        }
     }
-    let i = table.len() as u32;
-    table.insert(name.to_string(), i);
-    i
-}
-
-/// Names by interned index, and each index's rank in name order (the mixed model's
-/// levels are in name order, as the rest of the report).
-fn ranked(table: &HashMap<String, u32>) -> (Vec<&str>, Vec<u32>) {
-    let mut names: Vec<(&str, u32)> = table.iter().map(|(n, &i)| (n.as_str(), i)).collect();
-    names.sort();
-    let mut rank = vec![0u32; names.len()];
-    for (r, (_, i)) in names.iter().enumerate() {
-        rank[*i as usize] = r as u32;
-    }
-    (names.into_iter().map(|n| n.0).collect(), rank)
+    Ok(())
 }
 
 impl Dataset {
     pub fn new(by_model: bool) -> Dataset {
         Dataset {
             by_model,
-            groups: BTreeMap::new(),
-            participants: HashMap::new(),
-            methods: HashMap::new(),
-            models: HashMap::new(),
+            groups: Vec::new(),
+            group_ids: Vec::new(),
+            group_of: FastMap::default(),
+            cells: FastMap::default(),
+            participants: Interner::default(),
+            methods: Interner::default(),
+            models: Interner::default(),
             model_rows: BTreeMap::new(),
             trials: 0,
             times_not_positive: 0,
@@ -240,32 +340,40 @@ impl Dataset {
         if o.method.is_empty() {
             return Err(BadObservation("the method is empty".into()));
         }
-        for (i, v) in o.values.iter().enumerate() {
-            let Some(x) = *v else { continue };
-            let var = &VARIABLES[i];
-            if !x.is_finite() {
-                return Err(BadObservation(format!("{} is not a finite number", var.name)));
-            }
-            if var.scale == Scale::Rate && x != 0.0 && x != 1.0 {
-                return Err(BadObservation(format!("{} must be 0 or 1, got {x}", var.name)));
-            }
-        }
-        let who = intern(&mut self.participants, &o.participant);
-        let method = intern(&mut self.methods, &o.method);
-        let model = intern(&mut self.models, &o.model);
-        for (i, v) in o.values.iter().enumerate() {
+        check_values(&o.values)?;
+        let who = self.participants.id(&o.participant);
+        let method = self.methods.id(&o.method);
+        let model = self.models.id(&o.model);
+        self.add_ids(part, who, method, model, &o.values);
+        Ok(())
+    }
+
+    /// [`Dataset::add`] of a trial whose names are interned already and whose values
+    /// are checked ([`check_values`]): what `read_csv` calls.
+    fn add_ids(&mut self, part: usize, who: u32, method: u32, model: u32, values: &[Option<f64>; VARIABLES.len()]) {
+        let cell = *self.cells.entry((part, method, model)).or_insert(Cell {
+            pooled: [u32::MAX; VARIABLES.len()],
+            per_model: [u32::MAX; VARIABLES.len()],
+        });
+        let mut made = cell;
+        for (i, v) in values.iter().enumerate() {
             let Some(x) = *v else { continue };
             let scale = VARIABLES[i].scale;
             if scale == Scale::LogMean && !(x > 0.0) {
                 self.times_not_positive += 1;
                 continue;
             }
-            let mut keys = vec![(part, i, o.method.clone(), None)];
-            if self.by_model {
-                keys.push((part, i, o.method.clone(), Some(o.model.clone())));
+            if made.pooled[i] == u32::MAX {
+                made.pooled[i] = self.group((part, i, method, POOLED));
             }
-            for k in keys {
-                let g = self.groups.entry(k).or_default();
+            let g = &mut self.groups[made.pooled[i] as usize];
+            g.values.push(x);
+            g.who.push(who);
+            if self.by_model {
+                if made.per_model[i] == u32::MAX {
+                    made.per_model[i] = self.group((part, i, method, model));
+                }
+                let g = &mut self.groups[made.per_model[i] as usize];
                 g.values.push(x);
                 g.who.push(who);
             }
@@ -278,8 +386,70 @@ impl Dataset {
                 });
             }
         }
+        if made.pooled != cell.pooled || made.per_model != cell.per_model {
+            self.cells.insert((part, method, model), made);
+        }
         self.trials += 1;
-        Ok(())
+    }
+
+    /// Appends the trials of `other` (read after this dataset's: a file's second half) as
+    /// if they had been added here one by one: its names get this dataset's ids in the
+    /// order `other` first saw them, and each group's values follow this dataset's. The
+    /// result is the same, bit for bit, as one dataset that read both in turn.
+    fn append(&mut self, other: Dataset) {
+        let remap =
+            |into: &mut Interner, from: &Interner| -> Vec<u32> { from.names.iter().map(|n| into.id(n)).collect() };
+        let who = remap(&mut self.participants, &other.participants);
+        let method = remap(&mut self.methods, &other.methods);
+        let model = remap(&mut self.models, &other.models);
+        for (&(part, var, m, k), g) in other.group_ids.iter().zip(other.groups) {
+            let k = if k == POOLED { POOLED } else { model[k as usize] };
+            let target = self.group((part, var, method[m as usize], k)) as usize;
+            let target = &mut self.groups[target];
+            target.values.extend(g.values);
+            target.who.extend(g.who.iter().map(|&w| who[w as usize]));
+        }
+        for (key, rows) in other.model_rows {
+            self.model_rows
+                .entry(key)
+                .or_default()
+                .extend(rows.into_iter().map(|r| ModelRow {
+                    value: r.value,
+                    participant: who[r.participant as usize],
+                    method: method[r.method as usize],
+                    model: model[r.model as usize],
+                }));
+        }
+        self.trials += other.trials;
+        self.times_not_positive += other.times_not_positive;
+    }
+
+    /// The index of a group, made empty if new.
+    fn group(&mut self, id: GroupId) -> u32 {
+        if let Some(&g) = self.group_of.get(&id) {
+            return g;
+        }
+        let g = self.groups.len() as u32;
+        self.groups.push(Group::default());
+        self.group_ids.push(id);
+        self.group_of.insert(id, g);
+        g
+    }
+
+    /// Every group with its key, in the report's order: by part, variable, method name
+    /// and model name, the pooled groups (model none) first.
+    fn keyed_groups(&self) -> Vec<(Key, &Group)> {
+        let mut keyed: Vec<(Key, &Group)> = self
+            .group_ids
+            .iter()
+            .zip(&self.groups)
+            .map(|(&(part, var, method, model), g)| {
+                let model = (model != POOLED).then(|| self.models.name(model).to_string());
+                ((part, var, self.methods.name(method).to_string(), model), g)
+            })
+            .collect();
+        keyed.sort_by(|a, b| (a.0.3.is_some(), &a.0).cmp(&(b.0.3.is_some(), &b.0)));
+        keyed
     }
 
     /// The statistics of everything added.
@@ -291,23 +461,33 @@ impl Dataset {
         let mut omnibus = Vec::new();
         // What each group contributes as observations: its trials, or one value per
         // participant.
+        let participants = self.participants.len();
         let units = |k: &Key, g: &Group| -> Vec<f64> {
             match options.unit {
                 Unit::Trial => g.values.clone(),
-                Unit::Participant => g.per_participant(VARIABLES[k.1].scale),
+                Unit::Participant => g.per_participant(VARIABLES[k.1].scale, participants),
             }
         };
         // Pooled summaries first (model none), then per model, each in key order.
-        let pooled: Vec<(&Key, &Group)> = self.groups.iter().filter(|(k, _)| k.3.is_none()).collect();
-        let per_model: Vec<(&Key, &Group)> = self.groups.iter().filter(|(k, _)| k.3.is_some()).collect();
+        let keyed = self.keyed_groups();
+        let pooled: Vec<(&Key, &Group)> = keyed
+            .iter()
+            .filter(|(k, _)| k.3.is_none())
+            .map(|(k, g)| (k, *g))
+            .collect();
+        let per_model: Vec<(&Key, &Group)> = keyed
+            .iter()
+            .filter(|(k, _)| k.3.is_some())
+            .map(|(k, g)| (k, *g))
+            .collect();
         let mut pooled_units: Vec<Vec<f64>> = Vec::with_capacity(pooled.len());
         for (k, g) in &pooled {
             let xs = units(k, g);
-            summaries.push(summarise(k, g, &xs, options));
+            summaries.push(summarise(k, g, &xs, participants, options));
             pooled_units.push(xs);
         }
         for (k, g) in &per_model {
-            summaries.push(summarise(k, g, &units(k, g), options));
+            summaries.push(summarise(k, g, &units(k, g), participants, options));
         }
         // Comparisons and the omnibus test per (part, variable), over pooled groups.
         let mut by_variable: BTreeMap<(usize, usize), Vec<(&str, &[f64])>> = BTreeMap::new();
@@ -370,65 +550,100 @@ impl Dataset {
     }
 
     /// The mixed model of every (part, continuous variable), with methods and models as
-    /// levels in name order.
+    /// levels in name order. The fits are independent, so they run on the machine's
+    /// cores side by side; each is the same computation as alone.
     fn mixed_models(&self, confidence: f64) -> Vec<MixedRow> {
-        let (method_names, method_rank) = ranked(&self.methods);
-        let (_, model_rank) = ranked(&self.models);
-        self.model_rows
-            .iter()
-            .map(|(&(part, var), rows)| {
-                let data: Vec<crate::mixed::Observation> = rows
-                    .iter()
-                    .map(|r| crate::mixed::Observation {
-                        value: r.value,
-                        participant: r.participant,
-                        method: method_rank[r.method as usize],
-                        model: model_rank[r.model as usize],
-                    })
-                    .collect();
-                let variable = &VARIABLES[var];
-                let mut row = MixedRow {
-                    part: Part::ALL[part].to_string(),
-                    variable: variable.name.to_string(),
-                    reference: None,
-                    log: variable.scale == Scale::LogMean,
-                    effects: Vec::new(),
-                    participant_sd: None,
-                    residual_sd: None,
-                    n_trials: data.len() as u64,
-                    n_participants: {
-                        let mut p: Vec<u32> = data.iter().map(|o| o.participant).collect();
-                        p.sort_unstable();
-                        p.dedup();
-                        p.len() as u64
-                    },
-                    note: None,
-                };
-                match crate::mixed::fit(&data, confidence) {
-                    Ok(f) => {
-                        row.reference = Some(method_names[f.reference as usize].to_string());
-                        row.effects = f
-                            .effects
-                            .iter()
-                            .map(|e| MixedEffect {
-                                method: method_names[e.method as usize].to_string(),
-                                estimate: e.estimate,
-                                se: e.se,
-                                ci_low: e.ci_low,
-                                ci_high: e.ci_high,
-                                p: e.p,
-                            })
-                            .collect();
-                        row.participant_sd = Some(f.participant_sd);
-                        row.residual_sd = Some(f.residual_sd);
-                    }
-                    Err(e) => row.note = Some(e.0),
+        let method_rank = self.methods.ranks();
+        let model_rank = self.models.ranks();
+        let mut method_names = vec![""; method_rank.len()];
+        for (i, &r) in method_rank.iter().enumerate() {
+            method_names[r as usize] = self.methods.name(i as u32);
+        }
+        let one = |(&(part, var), rows): (&(usize, usize), &Vec<ModelRow>)| -> MixedRow {
+            let data: Vec<crate::mixed::Observation> = rows
+                .iter()
+                .map(|r| crate::mixed::Observation {
+                    value: r.value,
+                    participant: r.participant,
+                    method: method_rank[r.method as usize],
+                    model: model_rank[r.model as usize],
+                })
+                .collect();
+            let variable = &VARIABLES[var];
+            let mut row = MixedRow {
+                part: Part::ALL[part].to_string(),
+                variable: variable.name.to_string(),
+                reference: None,
+                log: variable.scale == Scale::LogMean,
+                effects: Vec::new(),
+                participant_sd: None,
+                residual_sd: None,
+                n_trials: data.len() as u64,
+                n_participants: {
+                    let mut seen = vec![false; self.participants.len()];
+                    data.iter()
+                        .filter(|o| !std::mem::replace(&mut seen[o.participant as usize], true))
+                        .count() as u64
+                },
+                note: None,
+            };
+            match crate::mixed::fit(&data, confidence) {
+                Ok(f) => {
+                    row.reference = Some(method_names[f.reference as usize].to_string());
+                    row.effects = f
+                        .effects
+                        .iter()
+                        .map(|e| MixedEffect {
+                            method: method_names[e.method as usize].to_string(),
+                            estimate: e.estimate,
+                            se: e.se,
+                            ci_low: e.ci_low,
+                            ci_high: e.ci_high,
+                            p: e.p,
+                        })
+                        .collect();
+                    row.participant_sd = Some(f.participant_sd);
+                    row.residual_sd = Some(f.residual_sd);
                 }
-                row
-            })
-            .collect()
+                Err(e) => row.note = Some(e.0),
+            }
+            row
+        };
+        let work: Vec<(&(usize, usize), &Vec<ModelRow>)> = self.model_rows.iter().collect();
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(work.len());
+        if threads <= 1 || self.trials < PARALLEL_FROM_TRIALS {
+            return work.into_iter().map(one).collect();
+        }
+        // Fit i on thread i mod threads; the rows go back in their order.
+        let mut rows: Vec<Option<MixedRow>> = vec![None; work.len()];
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    let work = &work;
+                    let one = &one;
+                    scope.spawn(move || {
+                        (t..work.len())
+                            .step_by(threads)
+                            .map(|i| (i, one(work[i])))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            for h in handles {
+                for (i, row) in h.join().expect("a mixed-model fit panicked") {
+                    rows[i] = Some(row);
+                }
+            }
+        });
+        rows.into_iter().map(|r| r.expect("every fit ran")).collect()
     }
 }
+
+/// Below this many trials the fits run one after the other: a thread costs more than a
+/// small fit.
+const PARALLEL_FROM_TRIALS: u64 = 20_000;
 
 /// What `diaphane analyze --format json` prints and the dashboard shows.
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -545,7 +760,7 @@ fn interval_name(scale: Scale, options: &Options) -> &'static str {
 }
 
 /// A summary of `xs`, the group's observations in the report's unit.
-fn summarise(k: &Key, g: &Group, xs: &[f64], options: &Options) -> Summary {
+fn summarise(k: &Key, g: &Group, xs: &[f64], participants: usize, options: &Options) -> Summary {
     let variable = &VARIABLES[k.1];
     let c = options.confidence;
     let n = xs.len() as u64;
@@ -594,7 +809,7 @@ fn summarise(k: &Key, g: &Group, xs: &[f64], options: &Options) -> Summary {
         method: k.2.clone(),
         model: k.3.clone(),
         n,
-        participants: g.participants() as u64,
+        participants: g.participants(participants) as u64,
         trials: g.values.len() as u64,
         estimate: estimate.ok(),
         sd: sd.ok(),

@@ -2,7 +2,7 @@
 
 use std::io::Read;
 
-use super::{Dataset, Observation, VARIABLES};
+use super::{Dataset, Interner, Part, VARIABLES, check_values};
 
 /// Characters that make a spreadsheet read a cell as a formula (OWASP's list): `=`, `+`,
 /// `-`, `@`, tab and carriage return.
@@ -43,11 +43,32 @@ pub enum CsvError {
 /// when those columns exist; an empty field is no value; text cells are read back
 /// through [`unprotect_cell`]. Errors name the line (records
 /// counted from the header, line 1).
-pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
+pub fn read_csv(mut input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
+    // Whole, so that it can be split: a million trials are 60–90 MB.
+    let mut bytes = Vec::new();
+    input
+        .read_to_end(&mut bytes)
+        .map_err(|e| CsvError::Read(e.to_string()))?;
+    read_csv_bytes(&bytes, by_model)
+}
+
+/// [`read_csv`] of a file already in memory (`std::fs::read` sizes its buffer once).
+pub fn read_csv_bytes(bytes: &[u8], by_model: bool) -> Result<Dataset, CsvError> {
+    read_bytes(bytes, by_model, SPLIT_FROM_BYTES)
+}
+
+/// Files from this size on are read as two halves, each on a thread of its own, and the
+/// second half's dataset is then appended to the first's (smaller ones are not worth a
+/// thread).
+const SPLIT_FROM_BYTES: usize = 4 << 20;
+
+/// [`read_csv`] of a file in memory; split in two at a record boundary from
+/// `split_from` bytes on.
+fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize) -> Result<Dataset, CsvError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
-        .flexible(false)
-        .from_reader(input);
+        .flexible(true)
+        .from_reader(bytes);
     let headers = reader.headers().map_err(|e| CsvError::Read(e.to_string()))?.clone();
     let column = |name: &str| headers.iter().position(|h| h.trim_start_matches('\u{feff}') == name);
     let need = |name: &str| column(name).ok_or_else(|| CsvError::MissingColumn(name.to_string()));
@@ -69,57 +90,264 @@ pub fn read_csv(input: impl Read, by_model: bool) -> Result<Dataset, CsvError> {
     if vars.is_empty() {
         return Err(CsvError::NoVariables);
     }
-    let mut data = Dataset::new(by_model);
-    let mut record = csv::StringRecord::new();
-    // The line a record starts on, counted here: the csv crate's own line numbers are
-    // off by one with CRLF ends. A record spans one line plus the line breaks inside its
-    // quoted fields.
-    let mut line: u64 = 1 + headers.iter().map(|h| h.matches('\n').count() as u64).sum::<u64>();
-    let mut next_line = line + 1;
-    loop {
-        line = next_line;
-        match reader.read_record(&mut record) {
-            Ok(false) => break,
-            Ok(true) => {}
-            Err(e) => {
-                return Err(CsvError::Bad {
-                    line,
-                    message: e.to_string(),
-                });
-            }
+    let columns = Columns {
+        fields: headers.len(),
+        participant,
+        method,
+        part,
+        model,
+        practice,
+        excluded,
+        vars,
+    };
+    let Some(at) = split_at_record(bytes, split_from) else {
+        return read_records(bytes, true, 1, &columns, by_model);
+    };
+    // The second half starts on the line after the first half's last line break.
+    let second_line = memchr::memchr_iter(b'\n', &bytes[..at]).count() as u64 + 1;
+    let (first, second) = std::thread::scope(|scope| {
+        let second = scope.spawn(|| read_records(&bytes[at..], false, second_line, &columns, by_model));
+        let first = read_records(&bytes[..at], true, 1, &columns, by_model);
+        (first, second.join().expect("reading the second half panicked"))
+    });
+    // The first error in file order is the one reported.
+    let mut data = first?;
+    data.append(second?);
+    Ok(data)
+}
+
+/// Where to cut `bytes` in two so that each half is whole records: after the first line
+/// break past the middle that no quoted field holds (an even number of `"` before it).
+/// `None` for a file under `split_from` bytes, or with no such break.
+fn split_at_record(bytes: &[u8], split_from: usize) -> Option<usize> {
+    if bytes.len() < split_from.max(2) {
+        return None;
+    }
+    let middle = bytes.len() / 2;
+    let mut quotes = memchr::memchr_iter(b'"', &bytes[..middle]).count();
+    let mut at = middle;
+    while let Some(i) = memchr::memchr(b'\n', &bytes[at..]).map(|i| at + i) {
+        quotes += memchr::memchr_iter(b'"', &bytes[at..i]).count();
+        if quotes.is_multiple_of(2) {
+            // Past the header (its line break is before any the middle can find in a
+            // file of two lines or more) and not the very end.
+            return (i + 1 < bytes.len()).then_some(i + 1);
         }
-        next_line = line + 1 + record.iter().map(|f| f.matches('\n').count() as u64).sum::<u64>();
+        at = i + 1;
+    }
+    None
+}
+
+/// Where a half's records come from: the csv crate, or, in a half where no field can be
+/// quoted, its lines and commas directly.
+enum Source<'a> {
+    Csv(csv::Reader<&'a [u8]>, csv::ByteRecord),
+    Plain(&'a [u8]),
+}
+
+/// Whether `half` can be split by lines and commas and give the very records the csv
+/// crate gives: no `"` (so no field is quoted: every comma ends a field, every line
+/// break a record) and no `\r` but before a `\n` (the csv crate ends a record at a lone
+/// `\r` too). What `export trials` writes is such a file unless a text cell needed
+/// quotes; a file with any is read by the csv crate.
+fn plain(half: &[u8]) -> bool {
+    memchr::memchr(b'"', half).is_none() && memchr::memchr_iter(b'\r', half).all(|i| half.get(i + 1) == Some(&b'\n'))
+}
+
+/// Where `read_records` finds each column it reads.
+struct Columns {
+    fields: usize,
+    participant: usize,
+    method: usize,
+    part: usize,
+    model: Option<usize>,
+    practice: Option<usize>,
+    excluded: Option<usize>,
+    /// (variable index, column).
+    vars: Vec<(usize, usize)>,
+}
+
+/// The trials of `half` (a whole file with its header, or the second half of one) into a
+/// dataset of their own; `start_line` is the line of its first byte.
+fn read_records(
+    half: &[u8],
+    with_header: bool,
+    start_line: u64,
+    columns: &Columns,
+    by_model: bool,
+) -> Result<Dataset, CsvError> {
+    let Columns {
+        fields,
+        participant,
+        method,
+        part,
+        model,
+        practice,
+        excluded,
+        ref vars,
+    } = *columns;
+    let mut data = Dataset::new(by_model);
+    // Consecutive trials mostly share their participant, method and model: the last
+    // name seen in each column and its id spare a lookup.
+    let mut last: [(Vec<u8>, u32); 3] = Default::default();
+    let mut have_last = [false; 3];
+    let mut source = if plain(half) {
+        // The header is one line: no field of this half is quoted.
+        let body = if with_header {
+            memchr::memchr(b'\n', half).map_or(&half[half.len()..], |i| &half[i + 1..])
+        } else {
+            half
+        };
+        Source::Plain(body)
+    } else {
+        Source::Csv(
+            csv::ReaderBuilder::new()
+                .has_headers(with_header)
+                .flexible(true)
+                .from_reader(half),
+            csv::ByteRecord::new(),
+        )
+    };
+    // Each field of the current record, as a range of `base`.
+    let mut ranges: Vec<std::ops::Range<usize>> = Vec::with_capacity(fields);
+    // Source::Csv: the line of byte `counted` of the half; Source::Plain: the line of the
+    // next line to read.
+    let mut next_line = if with_header && matches!(source, Source::Plain(_)) {
+        start_line + 1
+    } else {
+        start_line
+    };
+    let mut counted = 0usize;
+    loop {
+        let mut line = next_line;
+        let base: &[u8] = match &mut source {
+            Source::Csv(reader, record) => {
+                match reader.read_byte_record(record) {
+                    Ok(true) => {}
+                    Ok(false) => break,
+                    Err(e) => {
+                        return Err(CsvError::Bad {
+                            line,
+                            message: e.to_string(),
+                        });
+                    }
+                }
+                // The line a record starts on: the line breaks before its first byte,
+                // counted here (the csv crate's own line numbers are off by one with
+                // CRLF ends, and skip the empty lines it skips).
+                let mut at = record.position().map_or(counted, |p| p.byte() as usize).min(half.len());
+                // Where the record starts, the crate may still be at the end of the one
+                // before it (the `\n` of a CR LF) or at empty lines: none of that is the
+                // record, which never starts with a line break.
+                while at < half.len() && matches!(half[at], b'\r' | b'\n') {
+                    at += 1;
+                }
+                next_line += memchr::memchr_iter(b'\n', &half[counted.min(at)..at]).count() as u64;
+                counted = at.max(counted);
+                line = next_line;
+                ranges.clear();
+                ranges.extend((0..record.len()).map(|i| record.range(i).expect("a field of the record")));
+                record.as_slice()
+            }
+            Source::Plain(rest) => {
+                // The next line that is not empty (the csv crate skips empty lines).
+                let text = loop {
+                    if rest.is_empty() {
+                        break None;
+                    }
+                    let end = memchr::memchr(b'\n', rest).unwrap_or(rest.len());
+                    let mut text = &rest[..end];
+                    *rest = &rest[(end + 1).min(rest.len())..];
+                    line = next_line;
+                    next_line += 1;
+                    if let Some(t) = text.strip_suffix(b"\r") {
+                        text = t;
+                    }
+                    if !text.is_empty() {
+                        break Some(text);
+                    }
+                };
+                let Some(text) = text else { break };
+                ranges.clear();
+                let mut start = 0;
+                for comma in memchr::memchr_iter(b',', text) {
+                    ranges.push(start..comma);
+                    start = comma + 1;
+                }
+                ranges.push(start..text.len());
+                text
+            }
+        };
+        let record = |c: usize| &base[ranges[c].clone()];
         let bad = |message: String| CsvError::Bad { line, message };
+        if ranges.len() != fields {
+            return Err(bad(format!(
+                "found a record with {} fields, but the header has {fields}",
+                ranges.len()
+            )));
+        }
         let flag = |c: Option<usize>, name: &str| -> Result<bool, CsvError> {
-            match c.map(|c| &record[c]) {
-                None | Some("") | Some("0") => Ok(false),
-                Some("1") => Ok(true),
-                Some(v) => Err(bad(format!("{name} must be 0 or 1, got {v:?}"))),
+            match c.map(record) {
+                None | Some(b"") | Some(b"0") => Ok(false),
+                Some(b"1") => Ok(true),
+                Some(v) => Err(bad(format!(
+                    "{name} must be 0 or 1, got {:?}",
+                    String::from_utf8_lossy(v)
+                ))),
             }
         };
         if flag(practice, "practice")? || flag(excluded, "excluded")? {
             continue;
         }
-        let mut o = Observation {
-            participant: unprotect_cell(&record[participant]).to_string(),
-            method: unprotect_cell(&record[method]).to_string(),
-            model: model
-                .map(|c| unprotect_cell(&record[c]).to_string())
-                .unwrap_or_default(),
-            part: unprotect_cell(&record[part]).to_string(),
-            values: [None; VARIABLES.len()],
+        let text = |c: usize, name: &str| -> Result<&str, CsvError> {
+            std::str::from_utf8(record(c))
+                .map(unprotect_cell)
+                .map_err(|_| bad(format!("the {name} is not UTF-8 text")))
         };
-        for &(i, c) in &vars {
-            let text = record[c].trim();
-            if text.is_empty() {
+        let mut values = [None; VARIABLES.len()];
+        for &(i, c) in vars {
+            let cell = record(c).trim_ascii();
+            if cell.is_empty() {
                 continue;
             }
-            let x: f64 = text
-                .parse()
-                .map_err(|_| bad(format!("{} is not a number: {text:?}", VARIABLES[i].name)))?;
-            o.values[i] = Some(x);
+            // fast-float2: the shortest round-trip parse, on the bytes (no UTF-8 pass).
+            let x: f64 = fast_float2::parse(cell).map_err(|_| {
+                bad(format!(
+                    "{} is not a number: {:?}",
+                    VARIABLES[i].name,
+                    String::from_utf8_lossy(cell)
+                ))
+            })?;
+            values[i] = Some(x);
         }
-        data.add(&o).map_err(|e| bad(e.0))?;
+        // The checks in Dataset::add's order: part, method, values.
+        let part_text = text(part, "part")?;
+        let Some(part_index) = Part::parse(part_text).map(Part::index) else {
+            return Err(bad(format!("part {part_text:?} is not shape, depth or text")));
+        };
+        let mut id =
+            |slot: usize, column: Option<usize>, interner: &mut Interner, name: &str| -> Result<u32, CsvError> {
+                let bytes: &[u8] = column.map_or(&[], record);
+                if have_last[slot] && last[slot].0 == bytes {
+                    return Ok(last[slot].1);
+                }
+                let value = match column {
+                    Some(c) => text(c, name)?,
+                    None => "",
+                };
+                if slot == 1 && value.is_empty() {
+                    return Err(bad("the method is empty".into()));
+                }
+                let i = interner.id(value);
+                last[slot] = (bytes.to_vec(), i);
+                have_last[slot] = true;
+                Ok(i)
+            };
+        let who = id(0, Some(participant), &mut data.participants, "participant")?;
+        let method_id = id(1, Some(method), &mut data.methods, "method")?;
+        check_values(&values).map_err(|e| bad(e.0))?;
+        let model_id = id(2, model, &mut data.models, "model")?;
+        data.add_ids(part_index, who, method_id, model_id, &values);
     }
     Ok(data)
 }
@@ -150,5 +378,165 @@ mod tests {
         }
         assert_eq!(protect_cell("plain"), "plain");
         assert_eq!(protect_cell("=1+1"), "'=1+1");
+    }
+
+    /// A CSV of `n` trials with quoted fields, some holding line breaks and commas, so
+    /// that the middle of the file may fall inside one.
+    fn awkward_csv(n: usize) -> String {
+        let mut csv = String::from("participant,method,model,part,response,time_ms,depth_error\r\n");
+        for i in 0..n {
+            let response = match i % 3 {
+                0 => "\"a, \"\"quoted\"\"\r\nanswer\"".to_string(),
+                1 => "plain".to_string(),
+                _ => format!("\"{}\"", "x\n".repeat(i % 7)),
+            };
+            csv.push_str(&format!(
+                "p{},m{},model{},depth,{response},{},{}\r\n",
+                i / 5,
+                i % 3,
+                i % 2,
+                1000 + i,
+                i % 2
+            ));
+        }
+        csv
+    }
+
+    #[test]
+    fn a_split_file_reads_as_the_whole_file() {
+        use crate::analysis::Options;
+        for n in [1, 2, 3, 10, 57, 400] {
+            let csv = awkward_csv(n);
+            let whole = read_bytes(csv.as_bytes(), true, usize::MAX).unwrap();
+            let split = read_bytes(csv.as_bytes(), true, 0).unwrap();
+            assert_eq!(whole.trials(), n as u64);
+            assert_eq!(split.trials(), n as u64);
+            let options = Options {
+                by_model: true,
+                ..Default::default()
+            };
+            assert_eq!(
+                whole.report(&options).unwrap(),
+                split.report(&options).unwrap(),
+                "{n} trials"
+            );
+        }
+    }
+
+    #[test]
+    fn the_split_never_falls_inside_a_record() {
+        for n in [2, 3, 10, 57, 400] {
+            let csv = awkward_csv(n);
+            let bytes = csv.as_bytes();
+            let at = split_at_record(bytes, 0).expect("a file of several records splits");
+            assert_eq!(bytes[at - 1], b'\n');
+            // Both halves are whole records: each parses, and the records add up.
+            let count = |b: &[u8], headers: bool| {
+                csv::ReaderBuilder::new()
+                    .has_headers(headers)
+                    .from_reader(b)
+                    .byte_records()
+                    .map(|r| r.unwrap().len())
+                    .collect::<Vec<_>>()
+            };
+            let (first, second) = (count(&bytes[..at], true), count(&bytes[at..], false));
+            assert_eq!(first.len() + second.len(), n);
+            assert!(first.iter().chain(&second).all(|&fields| fields == 7));
+        }
+        assert_eq!(split_at_record(b"a,b\n1,2\n", 1 << 20), None, "small files stay whole");
+    }
+
+    #[test]
+    fn errors_in_the_second_half_name_their_line() {
+        let mut csv = awkward_csv(400);
+        let lines_before = csv.matches('\n').count();
+        csv.push_str("p9,m1,model0,depth,plain,slow,0\r\n");
+        let e = read_bytes(csv.as_bytes(), false, 0).err().unwrap();
+        let whole = read_bytes(csv.as_bytes(), false, usize::MAX).err().unwrap();
+        assert_eq!(e.to_string(), whole.to_string());
+        assert!(
+            e.to_string().starts_with(&format!("line {}:", lines_before + 1)),
+            "{e} (whole: {whole}), {lines_before}"
+        );
+        let short = format!("{}p9,m1\r\n", awkward_csv(400));
+        let e = read_bytes(short.as_bytes(), false, 0).err().unwrap();
+        assert!(
+            e.to_string()
+                .starts_with(&format!("line {}: found a record with 2 fields", lines_before + 1)),
+            "{e}"
+        );
+        // The first error in file order is the one reported.
+        let mut early = awkward_csv(400);
+        early.insert_str(early.find("\r\n").unwrap() + 2, "p0,m0,model0,depth,plain,early,0\r\n");
+        let e = read_bytes(
+            format!("{early}p9,m1,model0,depth,plain,late,0\r\n").as_bytes(),
+            false,
+            0,
+        )
+        .err()
+        .unwrap();
+        assert!(
+            e.to_string().starts_with("line 2:") && e.to_string().contains("early"),
+            "{e}"
+        );
+    }
+
+    /// A file without quotes is split by lines and commas; quoting its method cells sends
+    /// it through the csv crate instead. Both must read the same trials, blank lines, CR
+    /// LF or LF ends and a missing last line break included, and fail on the same line.
+    #[test]
+    fn the_plain_path_reads_what_the_csv_crate_reads() {
+        use crate::analysis::Options;
+        let rows: Vec<String> = (0..300)
+            .map(|i| {
+                format!(
+                    "p{},m{},model{},shape,0,{},{}",
+                    i / 7,
+                    i % 3,
+                    i % 4,
+                    900 + i,
+                    (i % 11) as f64 * 1.5
+                )
+            })
+            .collect();
+        let header = "participant,method,model,part,practice,time_ms,angle_error_deg";
+        let mut plain = format!("{header}\r\n");
+        for (i, r) in rows.iter().enumerate() {
+            plain.push_str(r);
+            plain.push_str(match i % 5 {
+                0 => "\n",
+                1 => "\r\n\r\n",
+                2 => "\n\n",
+                _ => "\r\n",
+            });
+        }
+        let plain = plain.trim_end().to_string();
+        let quoted = plain
+            .replace(",m0,", ",\"m0\",")
+            .replace(",m1,", ",\"m1\",")
+            .replace(",m2,", ",\"m2\",");
+        assert!(super::plain(plain.as_bytes()) && !super::plain(quoted.as_bytes()));
+        let options = Options {
+            by_model: true,
+            ..Default::default()
+        };
+        for split_from in [0, usize::MAX] {
+            let a = read_bytes(plain.as_bytes(), true, split_from).unwrap();
+            let b = read_bytes(quoted.as_bytes(), true, split_from).unwrap();
+            assert_eq!(a.trials(), 300);
+            assert_eq!(a.report(&options).unwrap(), b.report(&options).unwrap());
+            for bad in [
+                "p1,m1,model1,shape,0,fast,1",
+                "p1,m1,model1,shape,0",
+                "p1,m1,model1,shape,2,5,1",
+            ] {
+                let with = |text: &str| format!("{text}\r\n{bad}\r\n{}", rows[0].replace(",m0,", ",\"m0\","));
+                let ea = read_bytes(with(&plain).as_bytes(), true, split_from).err().unwrap();
+                let eb = read_bytes(with(&quoted).as_bytes(), true, split_from).err().unwrap();
+                assert_eq!(ea.to_string(), eb.to_string());
+                let line = plain.matches('\n').count() + 2;
+                assert!(ea.to_string().starts_with(&format!("line {line}:")), "{ea}");
+            }
+        }
     }
 }
