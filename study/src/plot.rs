@@ -241,6 +241,121 @@ pub struct TradeoffPoint {
     pub accuracy: Bar,
 }
 
+/// Width of a label's text, estimated (the server does not measure fonts): 12 px
+/// sans-serif averages under 0.6 em a character.
+fn text_width(text: &str) -> f64 {
+    7.0 * text.chars().count() as f64
+}
+
+/// Height of a label's box: the font size and a little room.
+const LABEL_HEIGHT: f64 = 15.0;
+
+/// Where a point's label goes: its baseline's start (`x`, `y`) and `text-anchor`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlacedLabel {
+    pub x: f64,
+    pub y: f64,
+    pub anchor: &'static str,
+}
+
+impl PlacedLabel {
+    /// The label's box, `(left, top, right, bottom)`.
+    fn bounds(&self, width: f64) -> (f64, f64, f64, f64) {
+        let left = match self.anchor {
+            "end" => self.x - width,
+            "middle" => self.x - width / 2.0,
+            _ => self.x,
+        };
+        (left, self.y - LABEL_HEIGHT + 3.0, left + width, self.y + 3.0)
+    }
+}
+
+fn overlap(a: (f64, f64, f64, f64), b: (f64, f64, f64, f64)) -> f64 {
+    let w = (a.2.min(b.2) - a.0.max(b.0)).max(0.0);
+    let h = (a.3.min(b.3) - a.1.max(b.1)).max(0.0);
+    w * h
+}
+
+/// Places one label beside each point (`anchors`, in SVG pixels) inside `area`
+/// (`left, top, right, bottom`): for each point in turn the first of eight positions
+/// around it that overlaps no label placed before, no point and nothing outside the
+/// area, else the one that overlaps least (outside the area counts most).
+pub fn place_labels(anchors: &[(f64, f64)], texts: &[String], area: (f64, f64, f64, f64)) -> Vec<PlacedLabel> {
+    const GAP: f64 = 8.0;
+    let candidates = |(x, y): (f64, f64)| {
+        [
+            PlacedLabel {
+                x: x + GAP,
+                y: y - GAP + 2.0,
+                anchor: "start",
+            },
+            PlacedLabel {
+                x: x + GAP,
+                y: y + GAP + 10.0,
+                anchor: "start",
+            },
+            PlacedLabel {
+                x: x - GAP,
+                y: y - GAP + 2.0,
+                anchor: "end",
+            },
+            PlacedLabel {
+                x: x - GAP,
+                y: y + GAP + 10.0,
+                anchor: "end",
+            },
+            PlacedLabel {
+                x,
+                y: y - GAP - 2.0,
+                anchor: "middle",
+            },
+            PlacedLabel {
+                x,
+                y: y + GAP + 14.0,
+                anchor: "middle",
+            },
+            PlacedLabel {
+                x: x + GAP,
+                y: y - GAP - LABEL_HEIGHT,
+                anchor: "start",
+            },
+            PlacedLabel {
+                x: x - GAP,
+                y: y + GAP + 10.0 + LABEL_HEIGHT,
+                anchor: "end",
+            },
+        ]
+    };
+    let markers: Vec<(f64, f64, f64, f64)> = anchors
+        .iter()
+        .map(|&(x, y)| (x - 6.0, y - 6.0, x + 6.0, y + 6.0))
+        .collect();
+    let mut placed: Vec<(PlacedLabel, (f64, f64, f64, f64))> = Vec::with_capacity(anchors.len());
+    for (i, &p) in anchors.iter().enumerate() {
+        let width = text_width(&texts[i]);
+        let cost = |c: &PlacedLabel| {
+            let b = c.bounds(width);
+            let inside = overlap(b, area);
+            let outside = (b.2 - b.0) * (b.3 - b.1) - inside;
+            let labels: f64 = placed.iter().map(|(_, o)| overlap(b, *o)).sum();
+            let points: f64 = markers.iter().map(|m| overlap(b, *m)).sum();
+            100.0 * outside + labels + points
+        };
+        let best = candidates(p)
+            .into_iter()
+            .map(|c| (cost(&c), c))
+            .fold(None::<(f64, PlacedLabel)>, |best, (k, c)| match best {
+                Some((bk, _)) if bk <= k => best,
+                _ => Some((k, c)),
+            })
+            .map(|(_, c)| c)
+            .expect("eight candidates");
+        let b = best.bounds(width);
+        placed.push((best, b));
+    }
+    placed.into_iter().map(|(l, _)| l).collect()
+}
+
 /// Accuracy (an error: lower is better) against completion time, one cross of
 /// intervals per method — the trade-off the thesis reports for ghosting.
 pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[TradeoffPoint], rate: bool) -> String {
@@ -248,12 +363,14 @@ pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[Trade
         .iter()
         .filter(|p| p.time.estimate.is_some() && p.accuracy.estimate.is_some())
         .collect();
+    // Both axes follow the data (completion times sit far from 0: an axis from 0 would
+    // crowd every method into one corner).
     let xaxis = Axis::new(
         shown
             .iter()
             .flat_map(|p| [p.time.estimate, p.time.low, p.time.high])
             .flatten(),
-        true,
+        false,
         false,
     );
     let yaxis = Axis::new(
@@ -261,7 +378,7 @@ pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[Trade
             .iter()
             .flat_map(|p| [p.accuracy.estimate, p.accuracy.low, p.accuracy.high])
             .flatten(),
-        true,
+        false,
         rate,
     );
     let mut out = String::new();
@@ -269,6 +386,20 @@ pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[Trade
     y_axis(&mut out, &yaxis, y_label);
     let (x0, x1, y0, y1) = (LEFT, W - RIGHT, H - BOTTOM, TOP);
     x_axis(&mut out, &xaxis, x_label);
+    let labels: Vec<String> = shown
+        .iter()
+        .map(|p| format!("{} (n = {})", p.label, p.accuracy.n))
+        .collect();
+    let anchors: Vec<(f64, f64)> = shown
+        .iter()
+        .map(|p| {
+            (
+                xaxis.map(p.time.estimate.unwrap_or(0.0), x0, x1),
+                yaxis.map(p.accuracy.estimate.unwrap_or(0.0), y0, y1),
+            )
+        })
+        .collect();
+    let placed = place_labels(&anchors, &labels, (x0, y1, x1, y0));
     for (i, p) in shown.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
         let (tx, ay) = (p.time.estimate.unwrap_or(0.0), p.accuracy.estimate.unwrap_or(0.0));
@@ -294,13 +425,14 @@ pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[Trade
                 yaxis.map(hi, y0, y1)
             );
         }
+        let l = &placed[i];
         let _ = write!(
             out,
-            r#"<circle cx="{cx:.2}" cy="{cy:.2}" r="5" fill="{colour}"/></g><text x="{:.2}" y="{:.2}" fill="{colour}">{} (n = {})</text>"#,
-            cx + 8.0,
-            cy - 8.0,
-            escape(&p.label),
-            p.accuracy.n
+            r#"<circle cx="{cx:.2}" cy="{cy:.2}" r="5" fill="{colour}"/></g><text class="label" x="{:.2}" y="{:.2}" text-anchor="{}" fill="{colour}" stroke="white" stroke-width="3" paint-order="stroke">{}</text>"#,
+            l.x,
+            l.y,
+            l.anchor,
+            escape(&labels[i])
         );
     }
     if shown.is_empty() {
@@ -529,6 +661,82 @@ mod tests {
             1
         );
         assert!(tradeoff_chart("x", "y", "z", &[], false).contains("no data"));
+    }
+
+    /// Every label's box in a trade-off chart, read back from the SVG.
+    fn label_boxes(svg: &str) -> Vec<(f64, f64, f64, f64)> {
+        let doc = roxmltree::Document::parse(svg).expect("well-formed SVG");
+        doc.descendants()
+            .filter(|n| n.attribute("class") == Some("label"))
+            .map(|n| {
+                let l = PlacedLabel {
+                    x: n.attribute("x").unwrap().parse().unwrap(),
+                    y: n.attribute("y").unwrap().parse().unwrap(),
+                    anchor: match n.attribute("text-anchor").unwrap() {
+                        "end" => "end",
+                        "middle" => "middle",
+                        _ => "start",
+                    },
+                };
+                l.bounds(text_width(n.text().unwrap_or_default()))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn tradeoff_labels_do_not_collide_and_axes_follow_the_data() {
+        // What the dashboard showed: four methods close together at 1,000–1,400 ms, one
+        // at the right edge whose label was clipped, and an x axis from 0.
+        let point = |label: &str, t: f64, a: f64| TradeoffPoint {
+            label: label.into(),
+            time: bar("t", 12, t, t - 60.0, t + 60.0),
+            accuracy: bar("a", 12, a, a - 2.0, a + 2.0),
+        };
+        let points = [
+            point("ghosting", 1400.0, 24.0),
+            point("classic", 1390.0, 24.5),
+            point("labels-over", 1010.0, 30.0),
+            point("opaque", 1020.0, 29.6),
+        ];
+        let svg = tradeoff_chart("Shape", "time (ms)", "angle error (°)", &points, false);
+        let boxes = label_boxes(&svg);
+        assert_eq!(boxes.len(), 4);
+        for (i, a) in boxes.iter().enumerate() {
+            assert!(
+                a.0 >= 0.0 && a.2 <= W && a.1 >= 0.0 && a.3 <= H,
+                "label {i} clipped: {a:?}"
+            );
+            for b in &boxes[i + 1..] {
+                assert_eq!(overlap(*a, *b), 0.0, "{a:?} and {b:?} collide");
+            }
+        }
+        let doc = roxmltree::Document::parse(&svg).unwrap();
+        let ticks: Vec<f64> = doc
+            .descendants()
+            .filter(|n| {
+                n.attribute("text-anchor") == Some("middle")
+                    && n.attribute("y") == Some(&format!("{}", H - BOTTOM + 16.0))
+            })
+            .filter_map(|n| n.text()?.parse().ok())
+            .collect();
+        assert!(!ticks.is_empty());
+        assert!(ticks[0] >= 800.0, "the time axis follows the data: {ticks:?}");
+        assert!(*ticks.last().unwrap() <= 1600.0, "{ticks:?}");
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn placed_labels_stay_inside_the_chart(points in proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0), 1..6)) {
+            let (x0, y1, x1, y0) = (LEFT, TOP, W - RIGHT, H - BOTTOM);
+            let anchors: Vec<(f64, f64)> = points.iter().map(|(u, v)| (x0 + u * (x1 - x0), y0 + v * (y1 - y0))).collect();
+            let texts: Vec<String> = (0..anchors.len()).map(|i| format!("method-{i} (n = 123)")).collect();
+            let placed = place_labels(&anchors, &texts, (x0, y1, x1, y0));
+            for (l, t) in placed.iter().zip(&texts) {
+                let b = l.bounds(text_width(t));
+                // Inside the whole SVG at least: never cut off.
+                proptest::prop_assert!(b.0 >= 0.0 && b.2 <= W && b.1 >= 0.0 && b.3 <= H, "{:?}", b);
+            }
+        }
     }
 
     #[test]
