@@ -137,6 +137,9 @@ pub struct TrialResponse {
     /// Text: what the participant typed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub text: Option<String>,
+    /// Text: the participant answered "I can't read it" (instead of typing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unreadable: Option<bool>,
     /// Browser timestamps (ms since the page's time origin) of the stimulus being painted
     /// and of the answer, for the record.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -154,6 +157,9 @@ pub struct TrialScores {
     pub slant_error_deg: Option<f64>,
     pub depth_error: Option<i64>,
     pub text_error: Option<i64>,
+    /// Text trials: 1 when the participant said they could not read the label (then
+    /// `text_error` is 1 too: the label was not read), 0 when they typed an answer.
+    pub text_unreadable: Option<i64>,
 }
 
 /// A response that cannot be scored, and why (every one is the client's mistake).
@@ -163,6 +169,10 @@ pub enum BadResponse {
     Normal(#[from] BadNormal),
     #[error("the text answer is longer than {MAX_TEXT} characters")]
     TextTooLong,
+    /// Nothing typed: a participant who cannot read the label says so
+    /// (`"unreadable": true`), which is scored as its own outcome.
+    #[error("the text answer is empty; send \"unreadable\": true when the label cannot be read")]
+    EmptyText,
     #[error("browser timestamps must be finite")]
     Timestamp,
     /// The answer's kind does not match the trial's part.
@@ -180,6 +190,10 @@ pub fn score(answer: &Answer, response: &TrialResponse) -> Result<TrialScores, B
         return Err(BadResponse::Timestamp);
     }
     let r = response;
+    let unreadable = r.unreadable.unwrap_or(false);
+    if r.unreadable.is_some() && !matches!(answer, Answer::Text(_)) {
+        return Err(kind_error(answer));
+    }
     match (answer, r.normal, r.choice, &r.text) {
         (Answer::Normal(truth), Some(n), None, None) => {
             let s = score_shape(*truth, check_user_normal(n)?);
@@ -194,24 +208,35 @@ pub fn score(answer: &Answer, response: &TrialResponse) -> Result<TrialScores, B
             depth_error: Some(i64::from(depth_error(choice == Side::Left, *closer == Side::Left))),
             ..TrialScores::default()
         }),
-        (Answer::Text(label), None, None, Some(typed)) => {
+        (Answer::Text(label), None, None, Some(typed)) if !unreadable => {
             if typed.chars().count() > MAX_TEXT {
                 return Err(BadResponse::TextTooLong);
             }
+            if normalise_text(typed).is_empty() {
+                return Err(BadResponse::EmptyText);
+            }
             Ok(TrialScores {
                 text_error: Some(i64::from(text_error(typed, label))),
+                text_unreadable: Some(0),
                 ..TrialScores::default()
             })
         }
-        (answer, ..) => {
-            let (part, expected) = match answer {
-                Answer::Normal(_) => (Part::Shape, "`normal`"),
-                Answer::Closer(_) => (Part::Depth, "`choice` (left or right)"),
-                Answer::Text(_) => (Part::Text, "`text`"),
-            };
-            Err(BadResponse::Kind { part, expected })
-        }
+        (Answer::Text(_), None, None, None) if unreadable => Ok(TrialScores {
+            text_error: Some(1),
+            text_unreadable: Some(1),
+            ..TrialScores::default()
+        }),
+        (answer, ..) => Err(kind_error(answer)),
     }
+}
+
+fn kind_error(answer: &Answer) -> BadResponse {
+    let (part, expected) = match answer {
+        Answer::Normal(_) => (Part::Shape, "`normal`"),
+        Answer::Closer(_) => (Part::Depth, "`choice` (left or right)"),
+        Answer::Text(_) => (Part::Text, "`text` (not empty), or `unreadable`: true"),
+    };
+    BadResponse::Kind { part, expected }
 }
 
 #[cfg(test)]
@@ -361,6 +386,40 @@ mod tests {
             score(&text, &typed(&"é".repeat(MAX_TEXT))).is_ok(),
             "characters, not bytes"
         );
+        // Nothing typed is refused; "I can't read it" is its own outcome, and comes alone.
+        assert_eq!(score(&text, &typed("")), Err(BadResponse::EmptyText));
+        assert_eq!(score(&text, &typed(" \t ")), Err(BadResponse::EmptyText));
+        assert_eq!(score(&text, &typed("wagon")).unwrap().text_unreadable, Some(0));
+        let cannot = |v: bool, text: Option<&str>| TrialResponse {
+            unreadable: Some(v),
+            text: text.map(str::to_string),
+            ..Default::default()
+        };
+        let s = score(&text, &cannot(true, None)).unwrap();
+        assert_eq!((s.text_error, s.text_unreadable), (Some(1), Some(1)));
+        assert!(matches!(
+            score(&text, &cannot(true, Some("falcon"))),
+            Err(BadResponse::Kind { part: Part::Text, .. })
+        ));
+        assert_eq!(
+            score(&text, &cannot(false, Some("falcon"))).unwrap().text_error,
+            Some(0)
+        );
+        assert!(matches!(
+            score(&text, &cannot(false, None)),
+            Err(BadResponse::Kind { part: Part::Text, .. })
+        ));
+        assert!(matches!(
+            score(
+                &depth,
+                &TrialResponse {
+                    unreadable: Some(true),
+                    choice: Some(Side::Left),
+                    ..Default::default()
+                }
+            ),
+            Err(BadResponse::Kind { part: Part::Depth, .. })
+        ));
         // The wrong kind of answer, or two at once.
         assert!(matches!(
             score(&shape, &chose(Side::Left)),
