@@ -22,6 +22,7 @@ DATABASE ?= sqlite://data/diaphane.db
 ## make run: build, generate models, import and open the demo study, serve it on http://$(ADDR):$(PORT)/s/demo
 run: models
 	$(BIN) study import studies/demo --skip-existing --database $(DATABASE)
+	$(BIN) study set demo --contact "This is a demonstration of Diaphane. In a real study the researcher's name, e-mail and ethics approval go here (dashboard: Settings)." --database $(DATABASE)
 	$(BIN) study open demo --database $(DATABASE)
 	@echo "The demo study: http://$(ADDR):$(PORT)/s/demo (Ctrl-C to stop)"
 	@echo "The dashboard: http://$(ADDR):$(PORT)/admin (first account: $(BIN) admin create --email you@example.org --password-stdin)"

@@ -207,6 +207,8 @@ async fn ceiling(
                     },
                     stimulus_hash: "0".repeat(64),
                     renderer_version: diaphane_renderer::VERSION.into(),
+                    position: 1,
+                    gauge_start_deg: None,
                 };
                 let s = Instant::now();
                 if !store.record_trial(participant_id, &t).await?.created {

@@ -213,11 +213,10 @@ impl Rng {
     }
 }
 
-/// The study page's token in the HTML of `/s/{slug}`.
-fn token_in(html: &[u8]) -> Option<String> {
-    let html = std::str::from_utf8(html).ok()?;
-    let at = html.find("data-token=\"")? + 12;
-    html.get(at..at + 32).map(str::to_string)
+/// The participant's token from the answer to `POST /api/s/{slug}/join`.
+fn token_in(body: &[u8]) -> Option<String> {
+    let v: Value = serde_json::from_slice(body).ok()?;
+    v["token"].as_str().map(str::to_string)
 }
 
 /// One simulated participant after another, from one source address, until `deadline`.
@@ -239,8 +238,24 @@ async fn participant_slot(slot: usize, browser: Browser, study: String, pace: (D
         else {
             return;
         };
-        let Some(token) = token_in(&start.body) else {
-            tracing::warn!("slot {slot}: no token in the study page ({})", start.status);
+        // The page creates nobody: the participant exists once they agree.
+        let Some(joined) = browser
+            .until_final(
+                "POST",
+                &format!("/api/s/{study}/join"),
+                Some(&json!({"pid": format!("soak-{slot}-{generation}")})),
+                deadline,
+            )
+            .await
+        else {
+            return;
+        };
+        let Some(token) = token_in(&joined.body) else {
+            tracing::warn!(
+                "slot {slot}: no token after agreeing ({} after {})",
+                joined.status,
+                start.status
+            );
             return;
         };
         browser.tally.lock().expect("tally poisoned").started += 1;
@@ -480,7 +495,10 @@ mod tests {
             assert!((v.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-9, "{v:?}");
         }
         assert!(answer("depth", &mut rng)["choice"].is_string());
-        assert!(token_in(b"<main data-token=\"0123456789abcdef0123456789abcdef\">").is_some());
+        assert_eq!(
+            token_in(br#"{"token": "0123456789abcdef0123456789abcdef"}"#).as_deref(),
+            Some("0123456789abcdef0123456789abcdef")
+        );
         assert!(token_in(b"<main>").is_none());
     }
 }

@@ -193,6 +193,14 @@ pub enum StudyCommand {
         /// Prolific id then resumes only in its own session ("" stops requiring them).
         #[arg(long)]
         prolific_study_id: Option<String>,
+        /// How participants reach the researcher (name, e-mail, ethics committee), shown
+        /// with the consent text ("" removes it).
+        #[arg(long)]
+        contact: Option<String>,
+        /// The smallest screen the study may be taken on, `WIDTHxHEIGHT` in CSS pixels
+        /// (either orientation; smaller screens are told so before consent).
+        #[arg(long, value_parser = parse_screen)]
+        min_screen: Option<[i64; 2]>,
     },
     /// Render every stimulus of the study (every cell's plan) into the cache, with
     /// progress, so that participants never wait for a render.
@@ -290,6 +298,8 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
             redirect_url,
             active_timeout_s,
             prolific_study_id,
+            contact,
+            min_screen,
         } => {
             let consent_text = match consent_file {
                 Some(f) => Some(std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?),
@@ -302,6 +312,8 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 redirect_url: redirect_url.map(|u| (!u.is_empty()).then_some(u)),
                 active_timeout_s,
                 prolific_study_id: prolific_study_id.map(|id| (!id.is_empty()).then_some(id)),
+                contact_text: contact,
+                min_screen,
             };
             store.update_settings(&slug, &settings).await?;
             println!("study {slug:?} updated");
@@ -541,4 +553,31 @@ pub fn latin_square(n: usize) -> Result<()> {
         serde_json::to_string(&diaphane_study::design::williams_one_based(n)?)?
     );
     Ok(())
+}
+
+/// `WIDTHxHEIGHT` (or `WIDTH×HEIGHT`) in pixels.
+fn parse_screen(s: &str) -> Result<[i64; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X', '×'])
+        .ok_or_else(|| format!("a screen size is WIDTHxHEIGHT, e.g. 1024x700, not {s:?}"))?;
+    let px = |v: &str| {
+        v.trim()
+            .parse::<i64>()
+            .map_err(|_| format!("{v:?} is not a whole number of pixels"))
+    };
+    Ok([px(w)?, px(h)?])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_screen;
+
+    #[test]
+    fn screen_sizes_parse_and_refuse_clearly() {
+        assert_eq!(parse_screen("1024x700"), Ok([1024, 700]));
+        assert_eq!(parse_screen("360×640"), Ok([360, 640]));
+        assert_eq!(parse_screen(" 0 X 0 "), Ok([0, 0]));
+        assert!(parse_screen("1024").unwrap_err().contains("WIDTHxHEIGHT"));
+        assert!(parse_screen("wide x 700").unwrap_err().contains("\"wide \""));
+    }
 }

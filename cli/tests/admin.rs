@@ -98,14 +98,17 @@ async fn take_part(app: &App, slug: &str, pid: &str, off: f64) -> i64 {
     )
     .await;
     assert_eq!(start.status, StatusCode::OK, "{}", start.body);
-    let at = start.body.find("data-token=\"").unwrap() + 12;
-    let token = &start.body[at..at + 32];
     let post = |path: String, body: Value| {
         Request::post(path)
             .header(header::CONTENT_TYPE, "application/json")
             .body(Body::from(body.to_string()))
             .unwrap()
     };
+    // The page creates nobody; agreeing does.
+    let joined = send(app, post(format!("/api/s/{slug}/join"), json!({ "pid": pid }))).await;
+    assert_eq!(joined.status, StatusCode::OK, "{}", joined.body);
+    let joined: Value = serde_json::from_str(&joined.body).unwrap();
+    let token = joined["token"].as_str().unwrap();
     assert_eq!(
         send(app, post(format!("/api/p/{token}/consent"), json!({})))
             .await

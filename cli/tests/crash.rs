@@ -207,8 +207,20 @@ async fn participant(
     tokio::time::sleep(Duration::from_millis(rng.next(400))).await;
     let (s, page) = until_answered(&c, Method::GET, &format!("{base}/s/{slug}?pid=crash-{n}"), None, &tally).await;
     assert_eq!(s, StatusCode::OK, "{page}");
-    let at = page.find("data-token=\"").unwrap() + 12;
-    let token = page[at..at + 32].to_string();
+    // The page creates nobody; agreeing does (and again, after a restart, resumes).
+    let (s, joined) = until_answered(
+        &c,
+        Method::POST,
+        &format!("{base}/api/s/{slug}/join"),
+        Some(&json!({"pid": format!("crash-{n}")})),
+        &tally,
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{joined}");
+    let token = serde_json::from_str::<Value>(&joined).unwrap()["token"]
+        .as_str()
+        .unwrap()
+        .to_string();
     let api = |p: &str| format!("{base}/api/p/{token}{p}");
     let (s, _) = until_answered(&c, Method::POST, &api("/consent"), Some(&json!({})), &tally).await;
     assert_eq!(s, StatusCode::NO_CONTENT);
@@ -399,20 +411,20 @@ async fn two_servers_on_one_postgres_assign_without_a_race() {
     let joins: Vec<_> = (0..JOINS)
         .map(|i| {
             // Each panel id arrives twice, once at each server, at the same moment.
-            let urls: Vec<String> = bases
-                .iter()
-                .map(|base| format!("{base}/s/shared?pid=twin-{i}"))
-                .collect();
+            let urls: Vec<String> = bases.iter().map(|base| format!("{base}/api/s/shared/join")).collect();
             let tally = tally.clone();
             tokio::spawn(async move {
                 let c = http();
+                let body = json!({ "pid": format!("twin-{i}") });
                 let (x, y) = tokio::join!(
-                    until_answered(&c, Method::GET, &urls[0], None, &tally),
-                    until_answered(&c, Method::GET, &urls[1], None, &tally)
+                    until_answered(&c, Method::POST, &urls[0], Some(&body), &tally),
+                    until_answered(&c, Method::POST, &urls[1], Some(&body), &tally)
                 );
-                let token = |page: &str| {
-                    let at = page.find("data-token=\"").unwrap() + 12;
-                    page[at..at + 32].to_string()
+                let token = |answer: &str| {
+                    serde_json::from_str::<Value>(answer).unwrap()["token"]
+                        .as_str()
+                        .unwrap()
+                        .to_string()
                 };
                 assert_eq!((x.0, y.0), (StatusCode::OK, StatusCode::OK));
                 (token(&x.1), token(&y.1))

@@ -14,7 +14,7 @@ use futures_util::TryStreamExt;
 use crate::store::{StoreError, Study};
 
 /// The columns of `trials.csv`, in order.
-pub const TRIAL_COLUMNS: [&str; 23] = [
+pub const TRIAL_COLUMNS: [&str; 27] = [
     "study",
     "participant",
     "external_id",
@@ -22,6 +22,8 @@ pub const TRIAL_COLUMNS: [&str; 23] = [
     "model",
     "part",
     "trial",
+    // The trial's 1-based place in the participant's session.
+    "position",
     "scene",
     "practice",
     // 1 when the participant is excluded (the dashboard and `analyze` leave them out).
@@ -35,19 +37,26 @@ pub const TRIAL_COLUMNS: [&str; 23] = [
     "abs_slant_error_deg",
     "depth_error",
     "text_error",
+    // Text trials: 1 when answered "I can't read it" (text_error is then 1 too).
+    "text_unreadable",
+    // Shape trials: the gauge's seeded starting orientation, in degrees.
+    "gauge_initial_slant_deg",
+    "gauge_initial_tilt_deg",
     "response",
     "renderer_version",
     "received_at",
     "idempotency_key",
 ];
 
-pub const PARTICIPANT_COLUMNS: [&str; 11] = [
+pub const PARTICIPANT_COLUMNS: [&str; 12] = [
     "study",
     "participant",
     "external_id",
     "row",
     "method",
     "state",
+    // Why the experimenter excluded them (empty unless excluded).
+    "exclusion_reason",
     "age",
     "gender",
     "consented",
@@ -56,7 +65,7 @@ pub const PARTICIPANT_COLUMNS: [&str; 11] = [
 ];
 
 /// The columns that hold numbers (or nothing): written as they are, never protected.
-pub const NUMERIC_COLUMNS: [&str; 14] = [
+pub const NUMERIC_COLUMNS: [&str; 18] = [
     "participant",
     "practice",
     "excluded",
@@ -68,6 +77,10 @@ pub const NUMERIC_COLUMNS: [&str; 14] = [
     "abs_slant_error_deg",
     "depth_error",
     "text_error",
+    "position",
+    "text_unreadable",
+    "gauge_initial_slant_deg",
+    "gauge_initial_tilt_deg",
     "row",
     "age",
     "consented",

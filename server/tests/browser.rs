@@ -1,7 +1,13 @@
-//! A real participant in a real browser (Debian's chromium, driven by chromedriver
-//! through WebDriver from Rust): the whole demo study — consent, registration, practice
-//! and test trials of every part, a gauge dragged with the mouse, a reload half-way —
-//! then every stored row checked against what the browser did and the ground truth.
+//! Real people in a real browser (Debian's chromium, driven by chromedriver through
+//! WebDriver from Rust).
+//!
+//! A participant takes the whole demo study twice: at 1280×800 with the keyboard
+//! (declining first, a reload and a server restart on the way; only the practice gauge
+//! is dragged with the mouse), and at 390×844 as a phone with touch. On every screen nothing may overflow horizontally, and on a trial
+//! the stimulus and every control must be in the viewport; a screenshot of each kind
+//! of screen goes to `out/screens/`. Then every stored row is checked against what the
+//! browser did and the ground truth. An experimenter creates, opens, watches and
+//! excludes.
 
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -9,11 +15,13 @@ use std::time::{Duration, Instant};
 
 use diaphane_generator::{Side, StudyPackage};
 use diaphane_renderer::EngineChoice as Engine;
-use diaphane_server::http::{AppState, router};
+use diaphane_server::http::{AppState, serve_on};
 use diaphane_server::store::Store;
 use diaphane_server::worker::RenderWorker;
 use diaphane_testkit::*;
-use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+use fantoccini::actions::{
+    InputSource, KeyAction, KeyActions, MOUSE_BUTTON_LEFT, MouseActions, PointerAction, TouchActions,
+};
 use fantoccini::{ClientBuilder, Locator};
 use serde_json::{Value, json};
 
@@ -49,28 +57,112 @@ struct Browser {
     _profile: tempfile::TempDir,
 }
 
-/// The server in-process (GPU worker: lavapipe without a GPU) on a free port, and a
-/// WebDriver session of a fresh headless Chromium: the client and the server's base URL.
-async fn serve_and_browse(store: &Store, tmp: &std::path::Path) -> (fantoccini::Client, String, Browser) {
-    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
-    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
-    let worker = RenderWorker::start(models.clone(), tmp.join("stimuli"), 64, engine).unwrap();
-    let state = AppState::new(store.clone(), models, worker);
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let base = format!("http://{}", listener.local_addr().unwrap());
-    tokio::spawn(async move { axum::serve(listener, router(state)).await.unwrap() });
+/// The server in-process (GPU worker: lavapipe without a GPU) on a port of its own,
+/// through the production accept loop; it can be stopped (every connection dropped at
+/// once, as a crash would) and started again on the same port.
+struct Server {
+    state: Arc<AppState>,
+    addr: std::net::SocketAddr,
+    task: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl Server {
+    async fn start(store: &Store, tmp: &std::path::Path) -> Server {
+        let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
+        let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
+        let worker = RenderWorker::start(models.clone(), tmp.join("stimuli"), 64, engine).unwrap();
+        let state = AppState::new(store.clone(), models, worker);
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let mut server = Server {
+            state,
+            addr,
+            task: None,
+        };
+        server.serve(listener);
+        server
+    }
+
+    fn serve(&mut self, listener: tokio::net::TcpListener) {
+        let state = self.state.clone();
+        self.task = Some(tokio::spawn(async move {
+            serve_on(listener, state, std::future::pending()).await.unwrap();
+        }));
+    }
+
+    fn base(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    /// Drops the listener and every open connection (the accept loop's tasks go with it).
+    async fn stop(&mut self) {
+        if let Some(t) = self.task.take() {
+            t.abort();
+            let _ = t.await;
+        }
+    }
+
+    async fn restart(&mut self) {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let listener = loop {
+            match tokio::net::TcpListener::bind(self.addr).await {
+                Ok(l) => break l,
+                Err(e) => {
+                    assert!(Instant::now() < deadline, "the port did not come free: {e}");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            }
+        };
+        self.serve(listener);
+    }
+}
+
+/// A screen the participant's page is shown on.
+#[derive(Clone, Copy, Debug)]
+struct Device {
+    name: &'static str,
+    width: u32,
+    height: u32,
+    /// A phone: touch events, device pixel ratio 3 (Chromium's mobile emulation).
+    phone: bool,
+}
+
+const DESKTOP: Device = Device {
+    name: "desktop",
+    width: 1280,
+    height: 800,
+    phone: false,
+};
+const PHONE: Device = Device {
+    name: "phone",
+    width: 390,
+    height: 844,
+    phone: true,
+};
+
+/// A WebDriver session of a fresh headless Chromium on `device`.
+async fn browse(device: Device) -> (fantoccini::Client, Browser) {
     let (driver, port) = start_chromedriver();
     let profile = tempfile::tempdir().unwrap();
-    let caps = json!({
-        "goog:chromeOptions": {
-            "binary": "/usr/bin/chromium",
-            "args": [
-                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--no-first-run",
-                format!("--user-data-dir={}", profile.path().display()), "--window-size=1200,1000"
-            ]
-        }
+    let mut options = json!({
+        "binary": "/usr/bin/chromium",
+        "args": [
+            "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
+            format!("--user-data-dir={}", profile.path().display()),
+            format!("--window-size={},{}", device.width, device.height)
+        ]
     });
+    // The viewport exactly (a window's size would include the browser's own bars).
+    options["mobileEmulation"] = if device.phone {
+        json!({
+            "deviceMetrics": {"width": device.width, "height": device.height, "pixelRatio": 3.0, "touch": true, "mobile": true},
+            "userAgent": "Mozilla/5.0 (Linux; Android 14; Pixel 8) AppleWebKit/537.36 (KHTML, like Gecko) Chrome/120.0 Mobile Safari/537.36"
+        })
+    } else {
+        json!({"deviceMetrics": {"width": device.width, "height": device.height, "pixelRatio": 1.0, "touch": false, "mobile": false}})
+    };
+    let caps = json!({ "goog:chromeOptions": options });
     let c = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
         .capabilities(caps.as_object().unwrap().clone())
         .connect(&format!("http://127.0.0.1:{port}"))
@@ -78,7 +170,6 @@ async fn serve_and_browse(store: &Store, tmp: &std::path::Path) -> (fantoccini::
         .expect("a WebDriver session");
     (
         c,
-        base,
         Browser {
             _driver: driver,
             _profile: profile,
@@ -90,83 +181,216 @@ fn demo() -> StudyPackage {
     StudyPackage::from_json(&std::fs::read_to_string(repo().join("studies/demo/study.json")).unwrap()).unwrap()
 }
 
-/// What the page shows now (polled: the page changes screens by itself).
-const STATE: &str = r#"
+/// What the page shows now (polled: the page changes screens by itself), and whether
+/// it fits: anything wider than the viewport, and any control or stimulus outside it
+/// (on a trial, vertically too: nothing to scroll to while the clock runs).
+const STATE: &str = r##"
   const app = document.getElementById("app");
   const code = document.getElementById("completion-code");
+  const vw = document.documentElement.clientWidth, vh = window.innerHeight;
+  const screen = app ? app.dataset.screen || null : null;
+  const outside = [];
+  for (const e of document.querySelectorAll("#app button, #app input, #app canvas, #app img, #app progress, #app .stage")) {
+    const r = e.getBoundingClientRect();
+    if (r.width === 0 && r.height === 0) continue;
+    const horizontally = r.left < -0.5 || r.right > vw + 0.5;
+    const vertically = screen === "trial" && (r.top < -0.5 || r.bottom > vh + 0.5);
+    if (horizontally || vertically) outside.push(`${e.tagName.toLowerCase()}#${e.id} [${Math.round(r.left)}, ${Math.round(r.top)}, ${Math.round(r.right)}, ${Math.round(r.bottom)}] in ${vw}×${vh}`);
+  }
   return {
+    screen,
     trial: app && app.dataset.trial || null,
     part: app && app.dataset.part || null,
-    consent: !!document.getElementById("consent"),
-    register: !!document.getElementById("register"),
-    begin: !!document.getElementById("begin"),
     code: code ? code.textContent : null,
+    banner: !!document.getElementById("banner") && !document.getElementById("banner").hidden,
+    overflow: document.documentElement.scrollWidth > vw + 0.5 ? document.documentElement.scrollWidth : null,
+    outside,
+    focus: document.activeElement ? document.activeElement.id : null,
   };
-"#;
+"##;
 
-/// Clicks the button `id` and waits until its screen has gone (the page may take a
-/// while: the next screen waits for its stimulus), so that no button is pressed twice.
-async fn click_and_wait(c: &fantoccini::Client, id: &str) {
-    c.find(Locator::Id(id)).await.unwrap().click().await.unwrap();
+/// Presses keys on whatever has the focus (no element targeted: the keyboard alone).
+async fn press(c: &fantoccini::Client, keys: &[char]) {
+    let mut a = KeyActions::new("keyboard".into());
+    for &k in keys {
+        a = a.then(KeyAction::Down { value: k }).then(KeyAction::Up { value: k });
+    }
+    c.perform_actions(a).await.unwrap();
+}
+const ENTER: char = '\u{E007}';
+const TAB: char = '\u{E004}';
+const ARROW_LEFT: char = '\u{E012}';
+const ARROW_UP: char = '\u{E013}';
+
+/// Waits until the page's screen is no longer `screen` showing `trial` (the page may
+/// take a while: the next screen waits for its stimulus), so nothing is done twice.
+async fn wait_to_leave(c: &fantoccini::Client, screen: &str, trial: Option<&str>) {
     let deadline = Instant::now() + Duration::from_secs(120);
-    while c
-        .execute(&format!("return !!document.getElementById('{id}')"), vec![])
-        .await
-        .unwrap()
-        == true
-    {
-        assert!(Instant::now() < deadline, "the page did not move on from #{id}");
+    loop {
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        if s["screen"].as_str() != Some(screen) || s["trial"].as_str() != trial {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the page did not move on from {screen} {trial:?}"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
 
-/// Answers the trial on screen like a participant: drags the gauge (from just beside it,
-/// so that the needle tilts toward the pointer), picks a side, or types the label.
+async fn click(c: &fantoccini::Client, id: &str) {
+    c.find(Locator::Id(id)).await.unwrap().click().await.unwrap();
+}
+
+/// A touch drag from `(x, y)` (CSS pixels from `element`'s centre) by `(dx, dy)`.
+async fn touch_drag(
+    c: &fantoccini::Client,
+    element: &fantoccini::elements::Element,
+    (x, y): (f64, f64),
+    (dx, dy): (f64, f64),
+) {
+    let drag = TouchActions::new("finger".into())
+        .then(PointerAction::MoveToElement {
+            element: element.clone(),
+            duration: None,
+            x,
+            y,
+        })
+        .then(PointerAction::Down {
+            button: MOUSE_BUTTON_LEFT,
+        })
+        .then(PointerAction::MoveBy {
+            duration: Some(Duration::from_millis(80)),
+            x: dx,
+            y: dy,
+        })
+        .then(PointerAction::Up {
+            button: MOUSE_BUTTON_LEFT,
+        });
+    c.perform_actions(drag).await.unwrap();
+}
+
+async fn normal_on_screen(c: &fantoccini::Client) -> Vec<f64> {
+    let raw = c
+        .find(Locator::Id("gauge"))
+        .await
+        .unwrap()
+        .attr("data-normal")
+        .await
+        .unwrap()
+        .unwrap_or_default();
+    serde_json::from_str(&raw).unwrap()
+}
+
+/// Answers the trial on screen as a participant on `device` would. On the desktop: the
+/// keyboard alone (arrow keys and Enter on the focused gauge, 1 or 2 in depth trials,
+/// typing and Enter in text trials, after an Enter on the empty field that must be
+/// refused). On the phone: a touch drag on the gauge's handle (after a swipe elsewhere
+/// on the picture, which must not turn it), taps on the buttons, and one "I can't
+/// read it". Returns what was answered.
 async fn answer(
     c: &fantoccini::Client,
+    device: Device,
     package: &StudyPackage,
     key: &str,
     part: &str,
     n: usize,
-) -> Result<Value, fantoccini::error::CmdError> {
+) -> Value {
     let mut parts = key.splitn(3, ':');
     let (_, id) = (parts.next(), parts.next().unwrap_or_default());
-    Ok(match part {
+    match part {
         "shape" => {
-            let i: usize = parts.next().and_then(|x| x.parse().ok()).unwrap_or(0);
-            let scene = package.scenes.iter().find(|s| s.id == id).expect("a planned scene");
-            let g = &scene.truth.gauges[i];
-            let [w, h] = scene.spec.size;
-            let canvas = c.find(Locator::Id("gauge")).await?;
-            // WebDriver offsets are from the element's centre.
-            let (x, y) = (g.x as f64 + 0.5 - w as f64 / 2.0, g.y as f64 + 0.5 - h as f64 / 2.0);
-            let drag = MouseActions::new("mouse".into())
-                .then(PointerAction::MoveToElement {
-                    element: canvas.clone(),
-                    duration: None,
-                    x: x + 6.0,
-                    y: y - 4.0,
-                })
-                .then(PointerAction::Down {
-                    button: MOUSE_BUTTON_LEFT,
-                })
-                .then(PointerAction::MoveBy {
-                    duration: Some(Duration::from_millis(50)),
-                    x: 10.0 + (n % 7) as f64 * 4.0,
-                    y: -8.0 + (n % 5) as f64 * 5.0,
-                })
-                .then(PointerAction::Up {
-                    button: MOUSE_BUTTON_LEFT,
-                });
-            c.perform_actions(drag).await?;
-            let normal: Value =
-                serde_json::from_str(&canvas.attr("data-normal").await?.unwrap_or_default()).unwrap_or(Value::Null);
-            c.find(Locator::Id("confirm")).await?.click().await?;
-            json!({ "normal": normal })
+            let start = normal_on_screen(c).await;
+            if device.phone {
+                let stage = c.find(Locator::Id("stage")).await.unwrap();
+                // A swipe across the picture away from the gauge scrolls; it does not
+                // turn the gauge.
+                let far: Vec<f64> = serde_json::from_value(
+                    c.execute(
+                        r#"const s = document.getElementById("stage").getBoundingClientRect();
+                           const h = document.getElementById("gauge-handle").getBoundingClientRect();
+                           const gx = (h.left + h.right) / 2 - (s.left + s.right) / 2, gy = (h.top + h.bottom) / 2 - (s.top + s.bottom) / 2;
+                           return [gx > 0 ? -s.width / 2 + 12 : s.width / 2 - 12, gy > 0 ? -s.height / 2 + 12 : s.height / 2 - 12];"#,
+                        vec![],
+                    )
+                    .await
+                    .unwrap(),
+                )
+                .unwrap();
+                touch_drag(c, &stage, (far[0], far[1]), (0.0, -60.0)).await;
+                assert_eq!(
+                    normal_on_screen(c).await,
+                    start,
+                    "{key}: a swipe off the gauge turned it"
+                );
+                let handle = c.find(Locator::Id("gauge-handle")).await.unwrap();
+                touch_drag(
+                    c,
+                    &handle,
+                    (6.0, -4.0),
+                    (8.0 + (n % 7) as f64 * 3.0, -6.0 + (n % 5) as f64 * 4.0),
+                )
+                .await;
+                let normal = normal_on_screen(c).await;
+                assert_ne!(normal, start, "{key}: a touch drag on the gauge sets it");
+                click(c, "confirm").await;
+                json!({ "normal": normal })
+            } else if package.scenes.iter().any(|s| s.id == id && s.practice) {
+                // The practice gauge by mouse (the one action off the keyboard): a drag from
+                // just beside the gauge, so that the needle tilts toward the pointer.
+                let canvas = c.find(Locator::Id("gauge")).await.unwrap();
+                let g: Vec<f64> = serde_json::from_value(
+                    c.execute(
+                        r##"const h = document.getElementById("gauge-handle").getBoundingClientRect();
+                           const s = document.getElementById("gauge").getBoundingClientRect();
+                           return [(h.left + h.right) / 2 - (s.left + s.right) / 2, (h.top + h.bottom) / 2 - (s.top + s.bottom) / 2];"##,
+                        vec![],
+                    )
+                    .await
+                    .unwrap(),
+                )
+                .unwrap();
+                let drag = MouseActions::new("mouse".into())
+                    .then(PointerAction::MoveToElement {
+                        element: canvas,
+                        duration: None,
+                        x: g[0] + 6.0,
+                        y: g[1] - 4.0,
+                    })
+                    .then(PointerAction::Down {
+                        button: MOUSE_BUTTON_LEFT,
+                    })
+                    .then(PointerAction::MoveBy {
+                        duration: Some(Duration::from_millis(50)),
+                        x: 14.0,
+                        y: -8.0,
+                    })
+                    .then(PointerAction::Up {
+                        button: MOUSE_BUTTON_LEFT,
+                    });
+                c.perform_actions(drag).await.unwrap();
+                let normal = normal_on_screen(c).await;
+                assert_ne!(normal, start, "{key}: a mouse drag sets the gauge");
+                press(c, &[ENTER]).await;
+                json!({ "normal": normal })
+            } else {
+                let mut keys = vec![ARROW_UP; 2 + n % 3];
+                keys.extend(std::iter::repeat_n(ARROW_LEFT, 1 + n % 4));
+                press(c, &keys).await;
+                let normal = normal_on_screen(c).await;
+                assert_ne!(normal, start, "{key}: the arrow keys turn the gauge");
+                press(c, &[ENTER]).await;
+                json!({ "normal": normal })
+            }
         }
         "depth" => {
             let choice = if n.is_multiple_of(2) { "left" } else { "right" };
-            c.find(Locator::Id(choice)).await?.click().await?;
+            if device.phone {
+                click(c, choice).await;
+            } else {
+                press(c, &[if choice == "left" { '1' } else { '2' }]).await;
+            }
             json!({ "choice": choice })
         }
         _ => {
@@ -175,15 +399,56 @@ async fn answer(
                 .iter()
                 .find(|t| format!("text:{}", t.id) == key)
                 .expect("a planned text trial");
-            c.find(Locator::Id("typed")).await?.send_keys(&t.text).await?;
-            c.find(Locator::Id("confirm")).await?.click().await?;
+            if device.phone && !t.practice && n.is_multiple_of(2) {
+                click(c, "unreadable").await;
+                return json!({ "unreadable": true });
+            }
+            if device.phone {
+                c.find(Locator::Id("typed"))
+                    .await
+                    .unwrap()
+                    .send_keys(&t.text)
+                    .await
+                    .unwrap();
+                click(c, "confirm").await;
+            } else {
+                // Nothing typed: Enter is refused, and the trial stays.
+                press(c, &[ENTER]).await;
+                tokio::time::sleep(Duration::from_millis(150)).await;
+                let s = c.execute(STATE, vec![]).await.unwrap();
+                assert_eq!(s["trial"].as_str(), Some(key), "an empty answer was accepted");
+                let mut keys: Vec<char> = t.text.chars().collect();
+                keys.push(ENTER);
+                press(c, &keys).await;
+            }
+            let _ = id;
             json!({ "text": t.text })
         }
-    })
+    }
+}
+
+/// Counts the participants in the database at `url`.
+async fn participants_in(url: &str) -> i64 {
+    let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    pool.close().await;
+    n
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn a_participant_completes_the_demo_study_in_chromium() {
+async fn a_participant_completes_the_demo_with_the_keyboard_on_a_desktop() {
+    take_the_demo(DESKTOP).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_participant_completes_the_demo_by_touch_on_a_phone() {
+    take_the_demo(PHONE).await;
+}
+
+async fn take_the_demo(device: Device) {
     ensure_models();
     let tmp = tempfile::tempdir().unwrap();
     let url = format!("sqlite://{}/browser.db", tmp.path().display());
@@ -194,16 +459,45 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
         .set_status("demo", diaphane_server::store::StudyStatus::Open)
         .await
         .unwrap();
-    let (c, base, _browser) = serve_and_browse(&store, tmp.path()).await;
+    let mut server = Server::start(&store, tmp.path()).await;
+    let base = server.base();
+    let (c, _browser) = browse(device).await;
+    let screens = repo().join("out/screens");
+    std::fs::create_dir_all(&screens).unwrap();
+    let mut shot = 0usize;
+    let mut seen_screens = std::collections::BTreeSet::new();
+    let pid = format!("e2e-{}-0001", device.name);
+    let link = format!("{base}/s/demo?PROLIFIC_PID={pid}&STUDY_ID=demo&SESSION_ID=s1");
 
-    c.goto(&format!(
-        "{base}/s/demo?PROLIFIC_PID=e2e-participant-0001&STUDY_ID=demo&SESSION_ID=s1"
-    ))
-    .await
-    .unwrap();
+    if device.phone {
+        // A study for larger screens says so at the start, before consent, and stores
+        // nothing.
+        let larger = diaphane_server::store::StudySettings {
+            min_screen: Some([1024, 700]),
+            ..Default::default()
+        };
+        store.update_settings("demo", &larger).await.unwrap();
+        c.goto(&link).await.unwrap();
+        c.wait()
+            .for_element(Locator::Css("#app[data-screen=too-small]"))
+            .await
+            .unwrap();
+        let said = c.find(Locator::Css("#app")).await.unwrap().text().await.unwrap();
+        assert!(said.contains("1024 × 700") && said.contains("390 × 844"), "{said}");
+        let png = c.screenshot().await.unwrap();
+        std::fs::write(screens.join(format!("{}-00-too-small.png", device.name)), png).unwrap();
+        assert_eq!(participants_in(&url).await, 0);
+        let fits = diaphane_server::store::StudySettings {
+            min_screen: Some([360, 640]),
+            ..Default::default()
+        };
+        store.update_settings("demo", &fits).await.unwrap();
+    }
+    c.goto(&link).await.unwrap();
     let mut handled: Vec<(String, Value)> = Vec::new();
-    let mut reloaded = false;
-    let deadline = Instant::now() + Duration::from_secs(600);
+    let mut starts: Vec<(String, Vec<f64>)> = Vec::new();
+    let (mut reloaded, mut declined, mut restarted) = (false, false, false);
+    let deadline = Instant::now() + Duration::from_secs(900);
     let code = loop {
         assert!(
             Instant::now() < deadline,
@@ -211,71 +505,244 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
             handled.len()
         );
         let s = c.execute(STATE, vec![]).await.unwrap();
+        let screen = s["screen"].as_str().unwrap_or("").to_string();
+        assert_eq!(
+            s["overflow"],
+            Value::Null,
+            "{}: the page is wider than the screen on {screen}: {s}",
+            device.name
+        );
+        assert!(
+            s["outside"].as_array().unwrap().is_empty(),
+            "{}: outside the viewport on {screen}: {s}",
+            device.name
+        );
+        let kind = match s["part"].as_str() {
+            Some(part) => format!("{screen}-{part}"),
+            None => screen.clone(),
+        };
+        if !screen.is_empty() && screen != "loading" && seen_screens.insert(kind.clone()) {
+            shot += 1;
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            let png = c.screenshot().await.unwrap();
+            std::fs::write(screens.join(format!("{}-{shot:02}-{kind}.png", device.name)), png).unwrap();
+        }
         if let Some(code) = s["code"].as_str() {
             break code.to_string();
         }
-        if s["consent"] == true {
-            click_and_wait(&c, "consent").await;
-        } else if s["register"] == true {
-            let age = c.find(Locator::Id("age")).await.unwrap();
-            age.clear().await.unwrap();
-            age.send_keys("34").await.unwrap();
-            c.find(Locator::Css("input[name=gender][value=female]"))
-                .await
-                .unwrap()
-                .click()
-                .await
-                .unwrap();
-            click_and_wait(&c, "register").await;
-        } else if s["begin"] == true {
-            click_and_wait(&c, "begin").await;
-        } else if let Some(key) = s["trial"].as_str()
-            && !handled.iter().any(|(k, _)| k == key)
-        {
-            let n = handled.len();
-            // A screen can change under a command (the page moves on by itself): such a
-            // trial is simply tried again on the next poll, unless the page has moved past it.
-            let response = match answer(&c, &package, key, s["part"].as_str().unwrap(), n).await {
-                Ok(r) => r,
-                Err(e) => {
-                    eprintln!("{key}: {e}; polling again");
-                    tokio::time::sleep(Duration::from_millis(100)).await;
+        match screen.as_str() {
+            "consent" => {
+                // Nobody exists before they agree: the GET (and any preview) created nothing.
+                assert_eq!(participants_in(&url).await, 0, "a participant before consent");
+                if !device.phone && !declined {
+                    // Saying no, by keyboard: Tab from "I agree" to "I do not agree".
+                    assert_eq!(s["focus"], "consent", "the focus starts on the answer");
+                    press(&c, &[TAB, ENTER]).await;
+                    wait_to_leave(&c, "consent", None).await;
+                    assert_eq!(c.execute(STATE, vec![]).await.unwrap()["screen"], "declined");
+                    assert_eq!(participants_in(&url).await, 0, "declining stores nothing");
+                    declined = true;
+                    let png = c.screenshot().await.unwrap();
+                    std::fs::write(screens.join(format!("{}-00-declined.png", device.name)), png).unwrap();
+                    c.goto(&link).await.unwrap();
                     continue;
                 }
-            };
-            handled.push((key.to_string(), response));
-            // Half-way through the depth trials, the participant reloads the page.
-            if !reloaded && handled.iter().filter(|(k, _)| k.starts_with("depth:")).count() == 6 {
-                tokio::time::sleep(Duration::from_millis(300)).await;
-                c.refresh().await.unwrap();
-                reloaded = true;
+                if device.phone {
+                    click(&c, "consent").await;
+                } else {
+                    press(&c, &[ENTER]).await;
+                }
+                wait_to_leave(&c, "consent", None).await;
             }
+            "register" => {
+                if device.phone {
+                    c.find(Locator::Id("age")).await.unwrap().send_keys("34").await.unwrap();
+                    c.find(Locator::Css("input[name=gender][value=female]"))
+                        .await
+                        .unwrap()
+                        .click()
+                        .await
+                        .unwrap();
+                    click(&c, "register").await;
+                } else {
+                    assert_eq!(s["focus"], "age");
+                    // Too young first: refused beside the field, and nothing leaves.
+                    press(&c, &['9', ENTER]).await;
+                    c.wait()
+                        .for_element(Locator::Css("#age-error:not(:empty)"))
+                        .await
+                        .unwrap();
+                    // Age, Tab to the first gender (female), Space, Tab to Continue, Enter.
+                    press(&c, &['\u{E003}', '3', '4', TAB, ' ', TAB, ENTER]).await;
+                }
+                wait_to_leave(&c, "register", None).await;
+            }
+            "instructions" | "feedback" => {
+                let button = if screen == "instructions" { "begin" } else { "continue" };
+                if device.phone {
+                    click(&c, button).await;
+                } else {
+                    assert_eq!(s["focus"], button, "the focus is on the way on");
+                    press(&c, &[ENTER]).await;
+                }
+                wait_to_leave(&c, &screen, None).await;
+            }
+            "trial" => {
+                let key = s["trial"].as_str().unwrap().to_string();
+                if handled.iter().any(|(k, _)| *k == key) {
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+                // The controls work from the first paint on.
+                c.wait()
+                    .for_element(Locator::Css("#app .controls button:not([disabled])"))
+                    .await
+                    .unwrap();
+                let part = s["part"].as_str().unwrap().to_string();
+                if part == "shape" {
+                    starts.push((key.clone(), normal_on_screen(&c).await));
+                }
+                let n = handled.len();
+                let response = answer(&c, device, &package, &key, &part, n).await;
+                handled.push((key.clone(), response));
+                wait_to_leave(&c, "trial", Some(&key)).await;
+                let depth_done = handled.iter().filter(|(k, _)| k.starts_with("depth:")).count();
+                // Half-way through the depth trials, the participant reloads the page.
+                if !reloaded && depth_done == 6 {
+                    tokio::time::sleep(Duration::from_millis(300)).await;
+                    c.refresh().await.unwrap();
+                    reloaded = true;
+                }
+                // On the desktop, the server goes down for 6 s after the third gauge.
+                if !device.phone && !restarted && handled.iter().filter(|(k, _)| k.starts_with("shape:")).count() == 3 {
+                    outage(&c, &mut server, &screens, device, &package, &mut handled).await;
+                    restarted = true;
+                }
+            }
+            _ => {}
         }
-        tokio::time::sleep(Duration::from_millis(100)).await;
+        tokio::time::sleep(Duration::from_millis(60)).await;
     };
     assert!(reloaded);
+    assert!(restarted || device.phone, "the desktop run went through a restart");
+    assert!(declined || device.phone, "the desktop run declined first");
     c.close().await.unwrap();
+    server.stop().await;
+    check_stored(&url, &package, &pid, &code, &handled, &starts).await;
+    store.close().await;
+}
 
-    // Every trial stored once, as the browser answered it, scored from the truth.
+/// Stops the server, answers the trial on screen (its answer cannot be delivered, and
+/// the banner must say so), starts the server again after 6 s, and checks that the page
+/// carries on within 2 s.
+async fn outage(
+    c: &fantoccini::Client,
+    server: &mut Server,
+    screens: &std::path::Path,
+    device: Device,
+    package: &StudyPackage,
+    handled: &mut Vec<(String, Value)>,
+) {
+    server.stop().await;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        if s["banner"] == true {
+            break;
+        }
+        if s["screen"] == "trial"
+            && let Some(key) = s["trial"].as_str()
+            && !handled.iter().any(|(k, _)| k == key)
+            && c.find(Locator::Css("#app .controls button:not([disabled])"))
+                .await
+                .is_ok()
+        {
+            // Its picture is in the browser's cache: the answer is what cannot get through.
+            let n = handled.len();
+            let response = answer(c, device, package, key, s["part"].as_str().unwrap(), n).await;
+            handled.push((key.to_string(), response));
+        }
+        assert!(Instant::now() < deadline, "no banner while the server is down: {s}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let png = c.screenshot().await.unwrap();
+    std::fs::write(screens.join(format!("{}-00-outage.png", device.name)), png).unwrap();
+    tokio::time::sleep(Duration::from_secs(6)).await;
+    assert_eq!(c.execute(STATE, vec![]).await.unwrap()["banner"], true);
+    server.restart().await;
+    let back = Instant::now();
+    loop {
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        if s["banner"] == false {
+            break;
+        }
+        assert!(
+            back.elapsed() < Duration::from_secs(10),
+            "the page did not notice the server is back"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let took = back.elapsed();
+    eprintln!("the page carried on {took:?} after the server came back");
+    assert!(
+        took < Duration::from_millis(2500),
+        "the page carried on only after {took:?}"
+    );
+}
+
+/// Every trial stored once, as the browser answered it, scored from the truth, in the
+/// order shown, with the gauge's start.
+async fn check_stored(
+    url: &str,
+    package: &StudyPackage,
+    pid: &str,
+    code: &str,
+    handled: &[(String, Value)],
+    starts: &[(String, Vec<f64>)],
+) {
     let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
-    let participant: (String, String, i64, String) = sqlx::query_as(
-        "SELECT p.state, p.gender, p.age, s.completion_code FROM participants p JOIN studies s ON s.id = p.study_id \
-         WHERE p.external_id = 'e2e-participant-0001'",
+    let participant: (String, String, i64, String, i64) = sqlx::query_as(
+        "SELECT p.state, p.gender, p.age, s.completion_code, p.consented FROM participants p \
+         JOIN studies s ON s.id = p.study_id WHERE p.external_id = $1",
     )
+    .bind(pid)
     .fetch_one(&pool)
     .await
     .unwrap();
-    assert_eq!(participant, ("finished".into(), "female".into(), 34, code.clone()));
-    let rows: Vec<(String, String, f64, Option<f64>, Option<i64>, Option<i64>, Option<f64>)> = sqlx::query_as(
-        "SELECT trial_key, response, time_ms, angle_error_deg, depth_error, text_error, abs_slant_error_deg \
-         FROM trials ORDER BY id",
+    assert_eq!(
+        participant,
+        ("finished".into(), "female".into(), 34, code.to_string(), 1)
+    );
+    assert_eq!(participants_in(url).await, 1, "one participant, whatever happened");
+    type Row = (
+        String,
+        String,
+        f64,
+        Option<f64>,
+        Option<i64>,
+        Option<i64>,
+        Option<f64>,
+        i64,
+        Option<f64>,
+        Option<f64>,
+        Option<i64>,
+    );
+    let rows: Vec<Row> = sqlx::query_as(
+        "SELECT trial_key, response, time_ms, angle_error_deg, depth_error, text_error, abs_slant_error_deg, position, \
+         gauge_initial_slant_deg, gauge_initial_tilt_deg, text_unreadable FROM trials ORDER BY id",
     )
     .fetch_all(&pool)
     .await
     .unwrap();
     assert_eq!(rows.len(), handled.len(), "one row per trial answered");
     assert_eq!(rows.len(), 2 + 16 + 1 + 16 + 1 + 4, "the whole demo plan");
-    for (key, response, time_ms, angle, depth, text, abs_slant) in &rows {
+    let positions: Vec<i64> = rows.iter().map(|r| r.7).collect();
+    assert_eq!(
+        positions,
+        (1..=rows.len() as i64).collect::<Vec<_>>(),
+        "stored in the order shown"
+    );
+    for (key, response, time_ms, angle, depth, text, abs_slant, _, start_slant, start_tilt, unreadable) in &rows {
         let (_, sent) = handled
             .iter()
             .find(|(k, _)| k == key)
@@ -309,18 +776,39 @@ async fn a_participant_completes_the_demo_study_in_chromium() {
                     "{key}: |slant error|"
                 );
                 assert!(n[2] > 0.0, "the needle never points away");
+                // The gauge started where the server says it did.
+                let (s0, t0) = (start_slant.unwrap(), start_tilt.unwrap());
+                assert!(
+                    (20.0..60.0).contains(&s0) && (-180.0..180.0).contains(&t0),
+                    "{key}: {s0} {t0}"
+                );
+                if let Some((_, shown)) = starts.iter().find(|(k, _)| k == key) {
+                    assert!(
+                        (slant(shown[2]) - s0).abs() < 1e-6,
+                        "{key}: shown {shown:?}, stored slant {s0}"
+                    );
+                    let tilt = shown[1].atan2(shown[0]).to_degrees();
+                    assert!((tilt - t0).abs() < 1e-6, "{key}: shown tilt {tilt}, stored {t0}");
+                }
             }
             "depth" => {
                 let closer = package.scenes.iter().find(|s| s.id == id).unwrap().closer.unwrap();
                 let chose_left = stored["choice"] == "left";
                 assert_eq!(stored["choice"], sent["choice"]);
                 assert_eq!(*depth, Some(i64::from(chose_left != (closer == Side::Left))), "{key}");
+                assert_eq!(*start_slant, None);
             }
-            _ => assert_eq!(*text, Some(0), "{key}: typed correctly"),
+            _ => {
+                if sent["unreadable"] == true {
+                    assert_eq!((*text, *unreadable), (Some(1), Some(1)), "{key}: can't read it");
+                    assert_eq!(stored["unreadable"], true);
+                } else {
+                    assert_eq!((*text, *unreadable), (Some(0), Some(0)), "{key}: typed correctly");
+                }
+            }
         }
     }
     pool.close().await;
-    store.close().await;
 }
 
 /// Waits until the browser is at `path` (a form's post and redirect may take a while:
@@ -359,7 +847,9 @@ async fn experimenter(url: &str) {
         .create_experimenter("lead@example.org", &hash, false)
         .await
         .unwrap();
-    let (c, base, _browser) = serve_and_browse(&store, tmp.path()).await;
+    let server = Server::start(&store, tmp.path()).await;
+    let base = server.base();
+    let (c, _browser) = browse(DESKTOP).await;
     let text = |id: &'static str| {
         let c = c.clone();
         async move { c.find(Locator::Id(id)).await.unwrap().text().await.unwrap() }
@@ -436,6 +926,8 @@ async fn experimenter(url: &str) {
     assert_eq!(page["injected"], 0, "{page}");
     assert!(page["text"].as_str().unwrap().contains(CONSENT), "{page}");
     assert_eq!(page["title"], TITLE);
+    // Nobody exists until they agree: the page carries no token yet. The participant
+    // agrees through the page's own API, with the link's panel id.
     let token = c
         .find(Locator::Id("app"))
         .await
@@ -444,6 +936,17 @@ async fn experimenter(url: &str) {
         .await
         .unwrap()
         .unwrap();
+    assert_eq!(token, "");
+    let token = c
+        .execute(
+            "return fetch('/api/s/e2e/join', {method: 'POST', headers: {'content-type': 'application/json'}, body: JSON.stringify({pid: new URLSearchParams(location.search).get('pid')})}).then(r => r.json()).then(j => j.token)",
+            vec![],
+        )
+        .await
+        .unwrap()
+        .as_str()
+        .unwrap()
+        .to_string();
     let progress = c
         .execute(
             "return fetch(`/api/p/${arguments[0]}`).then(r => r.json())",
@@ -575,8 +1078,73 @@ async fn experimenter(url: &str) {
         shown["plots"].as_u64().unwrap() >= 4,
         "charts drawn on the server: {shown}"
     );
+
+    // The monitor shows when they started and how long they took; excluding asks for a
+    // reason and a confirmation, and the reason is stored and exported.
+    c.goto(&format!("{base}/admin/studies/e2e")).await.unwrap();
+    wait_for_path(&c, "/admin/studies/e2e").await;
+    let row = c
+        .execute(
+            "const r = document.querySelector('#participant-list tbody tr'); return {started: r.querySelector('td.started').textContent, duration: r.querySelector('td.duration').textContent, refresh: document.getElementById('monitor').dataset.refresh};",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(row["started"].as_str().unwrap().starts_with("20"), "{row}");
+    assert!(row["duration"].as_str().unwrap().ends_with(" s"), "{row}");
+    assert_eq!(row["refresh"], "15");
+    // Without a reason the form does not go.
+    c.find(Locator::Css("form.exclusion button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(c.get_alert_text().await.is_err(), "no confirmation without a reason");
+    assert_eq!(text("status").await, "open");
+    let reason = "failed the attention question <b>twice</b>";
+    c.find(Locator::Css("form.exclusion input[name=reason]"))
+        .await
+        .unwrap()
+        .send_keys(reason)
+        .await
+        .unwrap();
+    c.find(Locator::Css("form.exclusion button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    let question = c.get_alert_text().await.expect("a confirmation");
+    assert!(question.contains(reason), "{question}");
+    c.accept_alert().await.unwrap();
+    wait_for_path(&c, "/admin/studies/e2e").await;
+    c.wait()
+        .for_element(Locator::Css("#participant-list span.reason"))
+        .await
+        .unwrap();
+    let shown = c
+        .execute(
+            "return {state: document.querySelector('#participant-list td.state').textContent, reason: document.querySelector('#participant-list span.reason').textContent, csv: null}",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(shown["state"], "excluded");
+    assert_eq!(shown["reason"], reason, "shown as text");
+    let csv = c
+        .execute(
+            "return fetch('/admin/studies/e2e/participants.csv').then(r => r.text())",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(csv.as_str().unwrap().contains(reason), "{csv}");
+
     c.find(Locator::Id("logout")).await.unwrap().click().await.unwrap();
     wait_for_path(&c, "/admin/login").await;
     c.close().await.unwrap();
+    drop(server);
     store.close().await;
 }

@@ -122,6 +122,7 @@ async fn round_trip(url: &str) {
             "text",
             TrialScores {
                 text_error: Some(0),
+                text_unreadable: Some(0),
                 ..TrialScores::default()
             },
             serde_json::json!({ "text": awkward }).to_string(),
@@ -144,6 +145,8 @@ async fn round_trip(url: &str) {
                     scores: *scores,
                     stimulus_hash: "ab".repeat(32),
                     renderer_version: "0.1.0".into(),
+                    position: 3 * i as i64 + 1,
+                    gauge_start_deg: (*part == "shape").then_some([33.5, -120.25]),
                 },
             )
             .await
@@ -166,6 +169,13 @@ async fn round_trip(url: &str) {
     assert_eq!(shape[col("abs_slant_error_deg")], "3.25");
     assert_eq!(shape[col("depth_error")], "");
     assert_eq!(shape[col("time_ms")], "1000.5");
+    assert_eq!(shape[col("position")], "1");
+    assert_eq!(shape[col("gauge_initial_slant_deg")], "33.5");
+    assert_eq!(shape[col("gauge_initial_tilt_deg")], "-120.25");
+    assert_eq!(shape[col("text_unreadable")], "");
+    assert_eq!(rows[2][col("position")], "4");
+    assert_eq!(rows[2][col("gauge_initial_slant_deg")], "", "not a gauge trial: empty");
+    assert_eq!(rows[3][col("text_unreadable")], "0");
     assert_eq!(rows[2][col("depth_error")], "1");
     assert_eq!(rows[2][col("angle_error_deg")], "");
     let typed: serde_json::Value = serde_json::from_str(&rows[3][col("response")]).unwrap();
@@ -183,6 +193,7 @@ async fn round_trip(url: &str) {
     assert_eq!(rows[1][col("row")], "1");
     assert_eq!(rows[2][col("participant")], b.id.to_string());
     assert_eq!(rows[2][col("age")], "", "not registered: empty");
+    assert_eq!(rows[1][col("exclusion_reason")], "");
     assert!(store.export_trials("nope", &mut Vec::new()).await.is_err());
     store.close().await;
 }

@@ -41,10 +41,7 @@ fn trial_posts(url: &str) {
         let package = small_package("fuzz");
         state.state.store.import(&package).await.unwrap();
         state.state.store.set_status("fuzz", StudyStatus::Open).await.unwrap();
-        let (_, page) = send(&state, Request::get("/s/fuzz").body(Body::empty()).unwrap()).await;
-        let at = page.find("data-token=\"").unwrap() + 12;
-        let token = page[at..at + 32].to_string();
-        send(&state, json_post(&format!("/api/p/{token}/consent"), b"{}".to_vec())).await;
+        let token = state.joined("fuzz", "").await;
         let (s, _) = send(
             &state,
             json_post(
@@ -221,7 +218,13 @@ fn text_inputs(url: &str) {
                 let pid = diaphane_server::http::admin::percent_encode(&s);
                 let page = app.get(&format!("/s/fuzztext?pid={pid}")).await;
                 never_a_server_error("panel id", &s, page.status, &page.text())?;
-                if page.status == StatusCode::OK {
+                // The GET creates nobody; agreeing with that id does.
+                let r = app
+                    .post_json("/api/s/fuzztext/join", &serde_json::json!({ "pid": s }))
+                    .await;
+                never_a_server_error("panel id joining", &s, r.status, &r.text())?;
+                if r.status == StatusCode::OK {
+                    prop_assert_eq!(page.status, StatusCode::OK, "{:?} joins but its link fails", s);
                     accepted_ids.borrow_mut().insert(s.clone());
                 }
                 Ok(())

@@ -436,7 +436,11 @@ async fn small_findings(url: &str) {
         .participant(&ended, diaphane_server::store::unix_now())
         .await
         .unwrap();
-    app.state.store.set_excluded(who.id, true).await.unwrap();
+    app.state
+        .store
+        .set_excluded(who.id, Some("test: excluded"))
+        .await
+        .unwrap();
     let r = app
         .post_json(
             &format!("/api/p/{ended}/register"),
@@ -470,10 +474,9 @@ async fn prolific_ids_can_be_required(url: &str) {
     let app = TestApp::at(url, 16).await;
     open_study(&app, &small_package("panel")).await;
     // Off: a panel id alone joins, and resumes its participant.
-    let page = app.get("/s/panel?PROLIFIC_PID=aaa").await;
-    assert_eq!(page.status, StatusCode::OK);
+    let page = app.joined("panel", "PROLIFIC_PID=aaa").await;
     let again = app.get("/s/panel?PROLIFIC_PID=aaa").await;
-    assert_eq!(token_of(&again.text()), token_of(&page.text()), "a panel id resumes");
+    assert_eq!(token_of(&again.text()), page, "a panel id resumes");
     app.state
         .store
         .update_settings(
@@ -508,11 +511,25 @@ async fn prolific_ids_can_be_required(url: &str) {
         let r = app.get(link).await;
         assert_eq!(r.status, expected, "{link}: {}", r.text());
     }
-    let first = app.get("/s/panel?PROLIFIC_PID=bbb&STUDY_ID=abc123&SESSION_ID=s1").await;
-    // The same panel id in another session does not take over the participant.
+    let first = app
+        .joined("panel", "PROLIFIC_PID=bbb&STUDY_ID=abc123&SESSION_ID=s1")
+        .await;
+    // The same panel id in another session does not take over the participant, by its
+    // link or by agreeing.
     let other = app.get("/s/panel?PROLIFIC_PID=bbb&STUDY_ID=abc123&SESSION_ID=s2").await;
     assert_eq!(other.status, StatusCode::CONFLICT, "{}", other.text());
-    assert!(!other.text().contains(&token_of(&first.text())));
+    assert!(!other.text().contains(&first));
+    let other = app
+        .post_json(
+            "/api/s/panel/join",
+            &json!({"PROLIFIC_PID": "bbb", "STUDY_ID": "abc123", "SESSION_ID": "s2"}),
+        )
+        .await;
+    assert_eq!(other.status, StatusCode::CONFLICT, "{}", other.text());
+    assert!(!other.text().contains(&first));
+    // Nor does a join without Prolific's ids.
+    let r = app.post_json("/api/s/panel/join", &json!({"pid": "zzz"})).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
     let study = app.state.store.study("panel").await.unwrap();
     let before = app
         .state

@@ -5,6 +5,7 @@
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
 use diaphane_server::http::router;
+use diaphane_server::store::{Join, unix_now};
 use diaphane_testkit::*;
 use http_body_util::BodyExt;
 use serde_json::{Value, json};
@@ -38,9 +39,7 @@ async fn post(app: &App, uri: &str, body: Value) -> (StatusCode, Value) {
 }
 
 fn token_of(html: &[u8]) -> String {
-    let html = String::from_utf8_lossy(html);
-    let at = html.find("data-token=\"").expect("the page carries the token") + 12;
-    html[at..at + 32].to_string()
+    diaphane_testkit::token_of(&String::from_utf8_lossy(html))
 }
 
 async fn participant_flow(app: &App) {
@@ -58,35 +57,114 @@ async fn participant_flow(app: &App) {
     let (s, _, body) = get(app, "/healthz").await;
     assert_eq!((s, body.as_slice()), (StatusCode::OK, b"ok".as_slice()));
 
-    let (s, headers, page) = get(
+    // A plain GET of the link (a chat app's preview, a crawler, curl) shows the welcome
+    // and creates nobody: no participant, no cell held, no cookie.
+    let link = "/s/flow?PROLIFIC_PID=60d5f1c0a1b2c3d4e5f60718&STUDY_ID=s1&SESSION_ID=x9";
+    let pool = sqlx::AnyPool::connect(&any_url(&app.url)).await.unwrap();
+    for _ in 0..3 {
+        let (s, headers, page) = get(app, link).await;
+        assert_eq!(s, StatusCode::OK);
+        assert_eq!(try_token_of(&String::from_utf8_lossy(&page)), None);
+        assert!(headers.get(header::SET_COOKIE).is_none());
+        assert_eq!(headers["x-robots-tag"], "noindex, nofollow");
+    }
+    let people: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(people, 0, "a GET creates no participant");
+    let (s, _, body) = get(app, "/api/s/flow").await;
+    assert_eq!(s, StatusCode::OK);
+    let welcome: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(welcome["slug"], "flow");
+    assert_eq!(welcome["min_screen"], json!([320, 480]));
+    assert!(welcome["consent"].as_str().unwrap().len() > 10, "{welcome}");
+
+    // "I agree": the participant exists from here on, consented, with the cookie.
+    let (s, headers, body) = send(
         app,
-        "/s/flow?PROLIFIC_PID=60d5f1c0a1b2c3d4e5f60718&STUDY_ID=s1&SESSION_ID=x9",
+        Request::post("/api/s/flow/join")
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(
+                json!({"PROLIFIC_PID": "60d5f1c0a1b2c3d4e5f60718", "STUDY_ID": "s1", "SESSION_ID": "x9"}).to_string(),
+            ))
+            .unwrap(),
     )
     .await;
-    assert_eq!(s, StatusCode::OK);
-    let token = token_of(&page);
+    assert_eq!(s, StatusCode::OK, "{}", String::from_utf8_lossy(&body));
+    let token = serde_json::from_slice::<Value>(&body).unwrap()["token"]
+        .as_str()
+        .unwrap()
+        .to_string();
     let cookie = headers[header::SET_COOKIE].to_str().unwrap();
     assert!(
         cookie.starts_with(&format!("diaphane_flow={token};")) && cookie.contains("HttpOnly"),
         "{cookie}"
     );
+    // The same link again resumes them: the page carries their token.
+    let (s, _, page) = get(app, link).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(token_of(&page), token);
+    // Agreeing twice (a double click, two tabs) is the same participant.
+    let (s, again) = post(
+        app,
+        "/api/s/flow/join",
+        json!({"PROLIFIC_PID": "60d5f1c0a1b2c3d4e5f60718", "STUDY_ID": "s1", "SESSION_ID": "x9"}),
+    )
+    .await;
+    assert_eq!((s, again["token"].as_str()), (StatusCode::OK, Some(token.as_str())));
+    let (s, e) = post(app, "/api/s/flow/join", json!({"PROLIFIC_PID": "x", "evil": 1})).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    let (s, _) = post(app, "/api/s/nope/join", json!({})).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    // Someone who joined without agreeing (a participant of an older version) agrees
+    // before registering.
+    let unconsented = app
+        .state
+        .store
+        .join(
+            "flow",
+            &Join {
+                now: unix_now(),
+                ..Join::default()
+            },
+        )
+        .await
+        .unwrap()
+        .participant()
+        .token
+        .clone();
+    let (s, _) = post(
+        app,
+        &format!("/api/p/{unconsented}/register"),
+        json!({"age": 30, "gender": "female"}),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT, "consent first");
+    pool.close().await;
 
     let (s, _, body) = get(app, &format!("/api/p/{token}")).await;
     assert_eq!(s, StatusCode::OK);
     let progress: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(progress["state"], "started");
-    assert_eq!(progress["consented"], false);
+    assert_eq!(progress["consented"], true);
     let trials = progress["trials"].as_array().unwrap().clone();
     // Practice gauges (2) + 3 gauges, practice depth + 1, practice text + 1.
     assert_eq!(trials.len(), 2 + 3 + 1 + 1 + 1 + 1);
-    assert!(
-        !String::from_utf8_lossy(&body).contains("normal"),
-        "no answers reach the browser"
-    );
+    for (i, t) in trials.iter().enumerate() {
+        // Only practice trials carry their answer (for the feedback after them).
+        assert_eq!(t["feedback"].is_null(), t["practice"] == false, "{t}");
+        assert_eq!(t["position"], i + 1);
+        assert_eq!(t["gauge_start_deg"].is_array(), t["part"] == "shape", "{t}");
+    }
+    let practice_shape = trials
+        .iter()
+        .find(|t| t["practice"] == true && t["part"] == "shape")
+        .unwrap();
+    let truth = right_answer(&package, practice_shape["key"].as_str().unwrap());
+    assert_eq!(practice_shape["feedback"]["normal"], truth["normal"]);
 
     let p = |path: &str| format!("/api/p/{token}{path}");
-    let (s, _) = post(app, &p("/register"), json!({"age": 30, "gender": "female"})).await;
-    assert_eq!(s, StatusCode::CONFLICT, "consent first");
     let k0 = trials[0]["key"].as_str().unwrap();
     let (s, e) = post(app, &p("/trials"), trial(k0, 800, right_answer(&package, k0))).await;
     assert_eq!(
@@ -247,8 +325,7 @@ async fn stimuli_render_once(app: &App) {
         .set_status("stimuli", diaphane_server::store::StudyStatus::Open)
         .await
         .unwrap();
-    let (_, _, page) = get(app, "/s/stimuli").await;
-    let token = token_of(&page);
+    let token = app.joined("stimuli", "").await;
     let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
     let progress: Value = serde_json::from_slice(&body).unwrap();
     let url = progress["trials"][0]["stimulus"].as_str().unwrap().to_string();

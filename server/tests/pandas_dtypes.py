@@ -9,12 +9,14 @@ from pandas.api.types import is_float_dtype, is_integer_dtype, is_object_dtype
 trials = pd.read_csv(sys.argv[1])
 participants = pd.read_csv(sys.argv[2])
 
-INTEGER = {"participant", "practice", "excluded"}
+INTEGER = {"participant", "practice", "excluded", "position"}
 FLOAT = {
     "time_ms", "angle_error_deg", "tilt_error_deg", "slant_error_deg",
     "abs_tilt_error_deg", "abs_slant_error_deg",
     # 0/1 with missing values where the part does not record them: float with NaN.
-    "depth_error", "text_error",
+    "depth_error", "text_error", "text_unreadable",
+    # Shape trials only: NaN elsewhere.
+    "gauge_initial_slant_deg", "gauge_initial_tilt_deg",
 }
 TEXT = {"study", "external_id", "method", "model", "part", "trial", "scene", "stimulus",
         "response", "renderer_version", "received_at", "idempotency_key"}
@@ -42,7 +44,7 @@ def check(frame, name, integer, floats, text):
 check(trials, "trials", INTEGER, FLOAT, TEXT)
 check(participants, "participants",
       {"participant", "row", "consented"}, {"age"},
-      {"study", "external_id", "method", "state", "gender", "created_at", "finished_at"})
+      {"study", "external_id", "method", "state", "exclusion_reason", "gender", "created_at", "finished_at"})
 
 # Values read back as written.
 shape = trials[trials.part == "shape"].iloc[0]

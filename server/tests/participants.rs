@@ -76,10 +76,10 @@ async fn abandoned_and_excluded_cells_are_reused(store: &Store) {
     assert_eq!((late.participant().row, late.participant().method), (1, 1));
     store.finish(late.participant().id).await.unwrap();
     // Excluding frees a cell; restoring takes it back.
-    store.set_excluded(people[3].id, true).await.unwrap();
+    store.set_excluded(people[3].id, Some("test: excluded")).await.unwrap();
     let next = store.join(slug, &at(t0 + 1900)).await.unwrap();
     assert_eq!((next.participant().row, next.participant().method), (0, 3));
-    store.set_excluded(people[3].id, false).await.unwrap();
+    store.set_excluded(people[3].id, None).await.unwrap();
     let counts = store.cell_counts(slug, t0 + 1900).await.unwrap();
     assert_eq!(counts[0][3], 2);
 }
@@ -152,6 +152,8 @@ fn trial(key: &str, trial_key: &str) -> NewTrial {
         },
         stimulus_hash: "0".repeat(64),
         renderer_version: "0.1.0".into(),
+        position: 1,
+        gauge_start_deg: None,
     }
 }
 

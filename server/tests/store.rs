@@ -111,7 +111,7 @@ async fn activity(url: &str) {
         .await
         .unwrap();
     store.finish(b.id).await.unwrap();
-    store.set_excluded(c.id, true).await.unwrap();
+    store.set_excluded(c.id, Some("test: excluded")).await.unwrap();
     // At the timeout's edge (seen 1800 s ago) a started participant is still active.
     let edge = states(store.participants_overview(id, 1_000 + 1_800).await.unwrap());
     assert_eq!(
@@ -233,14 +233,14 @@ async fn guarded_insert(url: &str) {
         None,
         "a repeat"
     );
-    store.set_excluded(p.id, true).await.unwrap();
+    store.set_excluded(p.id, Some("test: excluded")).await.unwrap();
     assert_eq!(store.identity(&p.token, 1_001).await.unwrap(), me, "kept");
     assert_eq!(
         store.insert_trial_if_registered(me.id, &trial(1)).await.unwrap(),
         None,
         "excluded"
     );
-    store.set_excluded(p.id, false).await.unwrap();
+    store.set_excluded(p.id, None).await.unwrap();
     assert!(
         store
             .insert_trial_if_registered(me.id, &trial(1))

@@ -151,14 +151,25 @@ impl TestApp {
 }
 
 impl TestApp {
+    /// A participant through the study link `/s/{slug}?{query}` as the page joins: the
+    /// GET shows the consent screen and creates nobody, "I agree" posts the link's ids
+    /// (`POST /api/s/{slug}/join`). Their token (consented, not registered).
+    pub async fn joined(&self, slug: &str, query: &str) -> String {
+        let page = self.get(&format!("/s/{slug}?{query}")).await;
+        assert_eq!(page.status, StatusCode::OK, "{}", page.text());
+        if let Some(token) = try_token_of(&page.text()) {
+            // Resumed by the link's panel id.
+            return token;
+        }
+        let r = self.post_json(&format!("/api/s/{slug}/join"), &link_ids(query)).await;
+        assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+        r.json()["token"].as_str().expect("a token").to_string()
+    }
+
     /// A participant through the study link `/s/{slug}?{query}`, consented and
     /// registered: their token.
     pub async fn registered(&self, slug: &str, query: &str) -> String {
-        let page = self.get(&format!("/s/{slug}?{query}")).await;
-        assert_eq!(page.status, StatusCode::OK, "{}", page.text());
-        let token = token_of(&page.text());
-        let r = self.post_json(&format!("/api/p/{token}/consent"), &Value::Null).await;
-        assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.text());
+        let token = self.joined(slug, query).await;
         let r = self
             .post_json(
                 &format!("/api/p/{token}/register"),
@@ -172,8 +183,24 @@ impl TestApp {
 
 /// The participant's token in the study page.
 pub fn token_of(html: &str) -> String {
-    let at = html.find("data-token=\"").expect("the page carries the token") + 12;
-    html[at..at + 32].to_string()
+    try_token_of(html).expect("the page carries a participant's token")
+}
+
+/// The participant's token in the study page, if it carries one (a page for someone
+/// who has not agreed yet carries none).
+pub fn try_token_of(html: &str) -> Option<String> {
+    let at = html.find("data-token=\"")? + 12;
+    let token = html[at..].split('"').next()?;
+    (token.len() == 32 && token.bytes().all(|b| b.is_ascii_hexdigit())).then(|| token.to_string())
+}
+
+/// A study link's query (`PROLIFIC_PID=…&pid=…`) as the page posts it with the consent.
+pub fn link_ids(query: &str) -> Value {
+    Value::Object(
+        form_urlencoded::parse(query.as_bytes())
+            .map(|(k, v)| (k.into_owned(), Value::String(v.into_owned())))
+            .collect(),
+    )
 }
 
 /// The value of the hidden form field `name` in a page.

@@ -8,7 +8,7 @@ pub mod fuzz;
 mod packages;
 mod postgres;
 
-pub use app::{Browser, Reply, TestApp, form_encode, hidden, set_cookie, token_of};
+pub use app::{Browser, Reply, TestApp, form_encode, hidden, link_ids, set_cookie, token_of, try_token_of};
 pub use packages::{depth_trial, ensure_models, repo, right_answer, small_package, trial};
 pub use postgres::{TempPostgres, free_port};
 

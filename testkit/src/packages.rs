@@ -64,6 +64,8 @@ pub fn depth_trial(key: &str, scene: &str) -> diaphane_server::store::NewTrial {
         scores: Default::default(),
         stimulus_hash: "ab".repeat(32),
         renderer_version: "0".into(),
+        position: 1,
+        gauge_start_deg: None,
     }
 }
 

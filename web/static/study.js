@@ -1,40 +1,81 @@
-// The participant's side of a Diaphane study: consent, registration, then the trials
-// the server planned (shape with a gauge figure, depth, text), each posted through an
-// outbox in localStorage that is retried with backoff until the server acknowledges.
+// The participant's side of a Diaphane study: the welcome and consent screen, then (once
+// the participant agrees, and only then, does the server create them) registration and
+// the trials the server planned (shape with a gauge figure, depth, text), each posted
+// through an outbox in localStorage that is retried until the server acknowledges.
 // The browser only reports what the participant did; the server scores it.
 
 const app = document.getElementById("app");
-const token = app.dataset.token;
+const banner = document.getElementById("banner");
+const slug = app.dataset.slug;
+let token = app.dataset.token;
 const api = (path) => `/api/p/${token}${path}`;
-const OUTBOX = `diaphane-outbox-${token}`;
+const outboxKey = () => `diaphane-outbox-${token}`;
 
 // ---- retrying: one rule for every request that must get through ---------------------
-const sleep = (ms) => new Promise((ok) => setTimeout(ok, ms));
-// Calls `attempt` until it settles the matter: it returns `{ value }` to finish, or
-// `{ retry: message, after: ms }` to try again. Waits double from `first` up to `max`
-// (never less than `after`, a server's Retry-After); a network error counts as a retry;
-// `say` hears each wait.
-async function retrying(attempt, { first = 500, max = 30000, say = () => {} } = {}) {
-  for (let wait = first; ; wait = Math.min(wait * 2, max)) {
+// Waits double from `first` up to RETRY_MAX_MS; every wait ends at once when the browser
+// comes back online or the page becomes visible again, and, during an outage, when a
+// probe (about once a second) finds the server answering again.
+const RETRY_MAX_MS = 5000;
+const PROBE_MS = 1000;
+const sleepers = new Set();
+function sleep(ms) {
+  return new Promise((ok) => {
+    const done = () => { clearTimeout(timer); sleepers.delete(done); ok(); };
+    const timer = setTimeout(done, ms);
+    sleepers.add(done);
+  });
+}
+function wakeAll() { for (const done of [...sleepers]) done(); }
+window.addEventListener("online", wakeAll);
+document.addEventListener("visibilitychange", () => { if (!document.hidden) wakeAll(); });
+
+// The outage banner: up while any request cannot reach the server, down once one does.
+let failing = 0;
+let probing = false;
+function outage(on) {
+  failing = on ? failing + 1 : 0;
+  banner.hidden = failing === 0;
+  if (failing > 0) {
+    banner.textContent = "Connection to the study server lost. Your answers are kept on this device and " +
+      "will be sent as soon as it is back. Please keep this page open.";
+    probe();
+  }
+}
+async function probe() {
+  if (probing) return;
+  probing = true;
+  try {
+    while (failing > 0) {
+      await new Promise((ok) => setTimeout(ok, PROBE_MS));
+      try {
+        const r = await fetch("/static/study.css", { method: "HEAD", cache: "no-store" });
+        if (r.ok) { wakeAll(); }
+      } catch { /* still down */ }
+    }
+  } finally { probing = false; }
+}
+
+// Calls `attempt` until it settles the matter: it returns `{ value }` to finish,
+// `{ retry: message, after: ms }` to try again while the server is busy (a render queued:
+// no outage), or `{ down: true }` when the server did not answer properly (an outage).
+// A network error is an outage. `say` hears each retry's message.
+async function retrying(attempt, { first = 500, say = () => {} } = {}) {
+  for (let wait = first; ; wait = Math.min(wait * 2, RETRY_MAX_MS)) {
     let outcome;
-    try { outcome = await attempt(); } catch { outcome = { retry: "Connection lost; retrying…" }; }
-    if (!("retry" in outcome)) return outcome.value;
-    const pause = Math.max(wait, outcome.after || 0);
-    say(outcome.retry, pause);
-    await sleep(pause);
+    try { outcome = await attempt(); } catch { outcome = { down: true }; }
+    if ("value" in outcome) { if (failing) outage(false); return outcome.value; }
+    if (outcome.down) outage(true); else if (failing) outage(false);
+    say(outcome.retry || "");
+    await sleep(Math.max(wait, outcome.after || 0));
   }
 }
 
 // ---- outbox: every answer is kept until the server has it ------------------------
 function outbox() {
-  try { return JSON.parse(localStorage.getItem(OUTBOX) || "[]"); } catch { return []; }
+  try { return JSON.parse(localStorage.getItem(outboxKey()) || "[]"); } catch { return []; }
 }
-function saveOutbox(items) { localStorage.setItem(OUTBOX, JSON.stringify(items)); }
+function saveOutbox(items) { localStorage.setItem(outboxKey(), JSON.stringify(items)); }
 let flushing = null;
-function status(text) {
-  const s = document.getElementById("status");
-  if (s) s.textContent = text;
-}
 // Sends the outbox's answers in order; an answer leaves it on a 2xx, or on a 4xx that no
 // retry can fix (logged in the console), never otherwise.
 async function flush() {
@@ -52,26 +93,28 @@ async function flush() {
           if (!r.ok) console.error("trial refused", r.status, await r.text());
           return { value: r };
         }
-        return { retry: "Saving your answers…" };
-      }, { say: (text, ms) => status(`${text} (retrying in ${Math.round(ms / 1000)} s)`) });
+        return r.status === 429 ? { retry: "busy", after: 1000 } : { down: true };
+      });
       saveOutbox(outbox().filter((x) => x.idempotency_key !== item.idempotency_key));
     }
-    status("");
   })().finally(() => { flushing = null; });
   return flushing;
 }
-window.addEventListener("online", () => flush());
+window.addEventListener("online", () => { if (token) flush(); });
 
 // A post whose answer is not a server error (retried until it is not).
 function post(path, body) {
   return retrying(async () => {
-    const r = await fetch(api(path), {
+    const r = await fetch(path, {
       method: "POST",
       headers: { "Content-Type": "application/json" },
       body: body === undefined ? undefined : JSON.stringify(body),
     });
-    return r.status < 500 ? { value: r } : { retry: "Saving…" };
+    return r.status < 500 ? { value: r } : { down: true };
   });
+}
+async function errorOf(r) {
+  try { return (await r.json()).error || ""; } catch { return ""; }
 }
 
 // ---- screens -----------------------------------------------------------------------
@@ -80,152 +123,278 @@ function el(tag, attrs = {}, ...children) {
   for (const [k, v] of Object.entries(attrs)) {
     if (k === "on") for (const [ev, f] of Object.entries(v)) e.addEventListener(ev, f);
     else if (k === "text") e.textContent = v;
-    else e.setAttribute(k, v);
+    else if (v !== false && v !== undefined) e.setAttribute(k, v === true ? "" : v);
   }
-  for (const c of children) e.append(c);
+  for (const c of children) if (c !== null && c !== undefined && c !== "") e.append(c);
   return e;
 }
-function screen(...children) {
-  app.replaceChildren(...children, el("p", { id: "status", class: "status" }));
+// Replaces the screen; `name` is for people reading the page (and the tests). Keys
+// bound for one screen are unbound when it goes.
+let screenKeys = null;
+function screen(name, ...children) {
+  if (screenKeys) { document.removeEventListener("keydown", screenKeys); screenKeys = null; }
+  app.replaceChildren(...children.filter((c) => c));
+  app.dataset.screen = name;
   delete app.dataset.trial;
+  delete app.dataset.part;
+  window.scrollTo(0, 0);
+}
+function keys(handler) {
+  screenKeys = handler;
+  document.addEventListener("keydown", handler);
+}
+function loading(text, ...above) {
+  screen("loading", ...above, el("p", { class: "loading", id: "loading", role: "status" },
+    el("span", { class: "spinner", "aria-hidden": "true" }), ` ${text}`));
+}
+function message(title, ...paragraphs) {
+  screen("message", el("h1", { text: title }), ...paragraphs.map((p) => el("p", { class: "message", text: p })));
 }
 // Marks the screen as showing `trial` (for people reading the page's source, and tests).
 function showing(trial) {
+  app.dataset.screen = "trial";
   app.dataset.trial = trial.key;
   app.dataset.part = trial.part;
 }
+function disable(root) {
+  for (const c of root.querySelectorAll("button, input, canvas")) {
+    c.disabled = true;
+    c.setAttribute("aria-disabled", "true");
+  }
+}
 
-function consentScreen(study) {
+// The link's panel ids, posted back with the consent (the server decides what they mean).
+function linkIds() {
+  const q = new URLSearchParams(location.search);
+  const ids = {};
+  for (const k of ["PROLIFIC_PID", "STUDY_ID", "SESSION_ID", "pid"]) if (q.get(k)) ids[k] = q.get(k);
+  return ids;
+}
+const fromPanel = () => !!new URLSearchParams(location.search).get("PROLIFIC_PID");
+
+// Whether this screen can show the study: its sides, either orientation, at least the
+// study's minimum (CSS pixels).
+function screenBigEnough([minW, minH]) {
+  const w = window.screen.width, h = window.screen.height;
+  const [small, large] = [Math.min(w, h), Math.max(w, h)];
+  return small >= Math.min(minW, minH) && large >= Math.max(minW, minH);
+}
+
+function consentScreen(study, agree) {
   return new Promise((done) => {
-    screen(
+    const error = el("p", { class: "error", id: "consent-error", role: "alert" });
+    const yes = el("button", { id: "consent", class: "primary", text: "I agree to take part" });
+    const no = el("button", { id: "decline", text: "I do not agree" });
+    yes.addEventListener("click", async () => {
+      yes.disabled = no.disabled = true;
+      yes.textContent = "One moment…";
+      const problem = await agree();
+      if (problem) {
+        error.textContent = problem;
+        yes.disabled = no.disabled = false;
+        yes.textContent = "I agree to take part";
+        return;
+      }
+      done(true);
+    });
+    no.addEventListener("click", () => done(false));
+    screen("consent",
       el("h1", { text: study.title }),
-      el("p", { id: "consent-text", text: study.consent }),
-      el("div", { class: "controls" },
-        el("button", { id: "consent", class: "primary", text: "I agree to take part", on: { click: async () => {
-          await post("/consent");
-          done();
-        } } })),
-    );
+      el("div", { id: "consent-text", class: "consent", text: study.consent }),
+      study.contact ? el("p", { class: "contact" }, el("strong", { text: "Questions? " }),
+        el("span", { id: "contact", text: study.contact })) : null,
+      error,
+      el("div", { class: "controls" }, yes, no));
+    yes.focus();
   });
+}
+
+function declined() {
+  const lines = ["You chose not to take part, and nothing about you was stored. You can close this page."];
+  if (fromPanel()) lines.push("If you came from Prolific, please return the study there, so that your place goes to someone else.");
+  message("Thank you for your time", ...lines);
+  app.dataset.screen = "declined";
+}
+
+function tooSmall(min) {
+  message("This study needs a larger screen",
+    `Its pictures need a screen of at least ${min[0]} × ${min[1]} pixels, and this one is ` +
+    `${window.screen.width} × ${window.screen.height}. Please open the link on a larger device ` +
+    "(a computer or a tablet). Nothing was stored.");
+  app.dataset.screen = "too-small";
 }
 
 function registrationScreen() {
   return new Promise((done) => {
-    const age = el("input", { id: "age", type: "number", min: "16", max: "120", required: "" });
+    const age = el("input", { id: "age", type: "number", inputmode: "numeric", min: "16", max: "120",
+      required: true, "aria-describedby": "age-error" });
+    const ageError = el("p", { class: "error", id: "age-error" });
+    const genderError = el("p", { class: "error", id: "gender-error" });
+    const formError = el("p", { class: "error", id: "register-error", role: "alert" });
     const genders = [["female", "Female"], ["male", "Male"], ["other", "Other"], ["prefer-not-to-say", "Prefer not to say"]];
-    const error = el("p", { class: "status" });
-    screen(
-      el("h1", { text: "About you" }),
-      el("p", {}, el("label", { for: "age", text: "Age " }), age),
-      el("fieldset", {}, el("legend", { text: "Gender" }),
-        ...genders.map(([v, t]) => el("label", {}, el("input", { type: "radio", name: "gender", value: v }), ` ${t}`))),
-      error,
-      el("div", { class: "controls" }, el("button", { id: "register", class: "primary", text: "Continue", on: { click: async () => {
-        const g = document.querySelector("input[name=gender]:checked");
-        const a = Number(age.value);
-        if (!g || !Number.isInteger(a)) { error.textContent = "Please give your age and gender."; return; }
-        const r = await post("/register", { age: a, gender: g.value });
-        if (r.ok) done(); else error.textContent = (await r.json()).error;
-      } } })),
-    );
+    const submit = el("button", { id: "register", class: "primary", type: "submit", text: "Continue" });
+    const form = el("form", { novalidate: true },
+      el("p", { class: "field" }, el("label", { for: "age", text: "Your age in years" }), age, ageError),
+      el("fieldset", { "aria-describedby": "gender-error" }, el("legend", { text: "Gender" }),
+        ...genders.map(([v, t]) => el("label", { class: "choice" },
+          el("input", { type: "radio", name: "gender", value: v }), ` ${t}`)),
+        genderError),
+      formError,
+      el("div", { class: "controls" }, submit));
+    form.addEventListener("submit", async (e) => {
+      e.preventDefault();
+      const g = form.querySelector("input[name=gender]:checked");
+      const a = Number(age.value);
+      ageError.textContent = Number.isInteger(a) && a >= 16 && a <= 120 ? "" : "Please enter your age in whole years (16 to 120).";
+      genderError.textContent = g ? "" : "Please choose one (or “Prefer not to say”).";
+      formError.textContent = "";
+      if (ageError.textContent) { age.focus(); return; }
+      if (genderError.textContent) { form.querySelector("input[name=gender]").focus(); return; }
+      submit.disabled = true;
+      submit.textContent = "Saving…";
+      const r = await post(api("/register"), { age: a, gender: g.value });
+      if (r.ok) { done(); return; }
+      submit.disabled = false;
+      submit.textContent = "Continue";
+      formError.textContent = r.status === 409 ? `${await errorOf(r)}.`
+        : r.status === 410 ? "This participation has ended. Thank you."
+        : "Your answers could not be saved. Please check them and try again.";
+    });
+    screen("register", el("h1", { text: "About you" }), form);
+    age.focus();
   });
 }
 
-const INSTRUCTIONS = {
-  shape: ["Shape", "A small gauge — a disk with a needle — sits on the object's surface. Turn it by dragging (or with the arrow keys) until the disk lies flat on the surface and the needle sticks straight out of it. The enlarged gauge in the corner shows the same orientation. Press Confirm when it fits. First, one practice scene."],
-  depth: ["Depth", "Two labels are placed in or near the object. Decide which of the two is closer to the object's surface. First, one practice scene."],
-  text: ["Text", "Type the label you see in the picture, then press Confirm. First, one practice scene."],
-};
-function instructions(part) {
-  return new Promise((done) => {
-    const [title, text] = INSTRUCTIONS[part];
-    screen(el("h1", { text: title }), el("p", { id: "instructions", text }),
-      el("div", { class: "controls" }, el("button", { id: "begin", class: "primary", text: "Begin", on: { click: done } })));
-  });
-}
-
-// The stimulus, fetched until the server has it (a render may be queued: 503 with
-// Retry-After) and decoded, then shown; no trial starts on a broken image (one that does
-// not decode is fetched again).
-async function stage(trial) {
+// ---- the stimulus ------------------------------------------------------------------
+// Fetched until the server has it (a render may be queued: 503 with Retry-After) and
+// decoded; no trial starts on a broken image (one that does not decode is fetched again).
+// The image keeps its pixel size as its aspect and shrinks to the screen's width.
+async function stimulusImage(trial, say) {
   const img = await retrying(async () => {
     const r = await fetch(trial.stimulus);
-    if (!r.ok) {
+    if (r.status === 503) {
       const after = Number(r.headers.get("Retry-After"));
-      return {
-        retry: r.status === 503 ? "Preparing the picture…" : `The picture could not be loaded (${r.status}); retrying…`,
-        after: after > 0 ? after * 1000 : 0,
-      };
+      return { retry: "Preparing the picture…", after: after > 0 ? after * 1000 : 0 };
     }
-    const img = el("img", { src: URL.createObjectURL(await r.blob()), width: trial.size[0], height: trial.size[1], alt: "stimulus" });
+    if (!r.ok) return { down: true };
+    const img = el("img", { src: URL.createObjectURL(await r.blob()), width: trial.size[0], height: trial.size[1],
+      alt: "The picture for this question", draggable: "false" });
     try { await img.decode(); } catch { return { retry: "The picture was damaged; loading it again…" }; }
     return { value: img };
-  }, { first: 1000, say: (text) => status(text) });
-  status("");
-  return { box: el("div", { class: "stage" }, img), img };
+  }, { first: 1000, say });
+  return img;
+}
+function stageOf(trial, img) {
+  const box = el("div", { class: "stage", id: "stage" }, img);
+  box.style.width = `${trial.size[0]}px`;
+  return box;
 }
 function painted() {
   return new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(() => ok(performance.now()))));
 }
-function header(trial, index, total) {
-  return el("p", { class: "progress" },
-    trial.practice ? el("span", { class: "practice", text: "Practice " }) : "",
-    `${index + 1} / ${total}`);
+
+// Per part: its test trials in order (practice is marked, not counted).
+function partProgress(trials, trial) {
+  if (trial.practice) {
+    return el("div", { class: "progress", id: "progress" },
+      el("span", { class: "practice", text: `Practice · ${PART_NAMES[trial.part]}` }),
+      el("span", { class: "hint", text: " This one is not counted." }));
+  }
+  const mine = trials.filter((t) => t.part === trial.part && !t.practice);
+  const at = mine.findIndex((t) => t.key === trial.key) + 1;
+  return el("div", { class: "progress", id: "progress", "data-at": String(at), "data-of": String(mine.length) },
+    el("span", { text: `${PART_NAMES[trial.part]} · ${at} of ${mine.length}` }),
+    el("progress", { max: String(mine.length), value: String(at - 1), "aria-label": `${PART_NAMES[trial.part]} progress` }));
 }
 
 // ---- gauge figure ----------------------------------------------------------------
-const NEEDLE = 24; // px; the disk's radius is 3/4 of the needle's length (thesis 2.6.2)
+const NEEDLE = 24; // image px; the disk's radius is 3/4 of the needle's length (thesis 2.6.2)
+const DEG = Math.PI / 180;
 function fromSlantTilt(s, t) { return [Math.sin(s) * Math.cos(t), Math.sin(s) * Math.sin(t), Math.cos(s)]; }
 function slantTilt(n) { return [Math.acos(Math.max(-1, Math.min(1, n[2]))), Math.atan2(n[1], n[0])]; }
 function unit(n) { const l = Math.hypot(...n); return n.map((v) => v / l); }
+const GAUGE_COLOURS = {
+  set: { fill: "rgba(40, 200, 90, 0.55)", line: "rgb(10, 90, 30)", needle: "rgb(200, 30, 30)" },
+  truth: { fill: "rgba(255, 170, 20, 0.45)", line: "rgb(150, 80, 0)", needle: "rgb(40, 60, 200)" },
+};
 // Orthographic projection of the disk (an ellipse) and the needle, view space +y up.
-function drawGauge(ctx, cx, cy, n, needle) {
+function drawGauge(ctx, cx, cy, n, needle, colours = GAUGE_COLOURS.set) {
   const r = 0.75 * needle;
   const len = Math.hypot(n[0], n[1]);
   const angle = len > 1e-9 ? Math.atan2(-n[1], n[0]) : 0;
   ctx.save();
   ctx.beginPath();
   ctx.ellipse(cx, cy, Math.max(r * Math.abs(n[2]), 0.5), r, angle, 0, 2 * Math.PI);
-  ctx.fillStyle = "rgba(40, 200, 90, 0.55)";
-  ctx.strokeStyle = "rgb(10, 90, 30)";
+  ctx.fillStyle = colours.fill;
+  ctx.strokeStyle = colours.line;
   ctx.lineWidth = 1.5;
   ctx.fill();
   ctx.stroke();
   ctx.beginPath();
   ctx.moveTo(cx, cy);
   ctx.lineTo(cx + needle * n[0], cy - needle * n[1]);
-  ctx.strokeStyle = "rgb(200, 30, 30)";
+  ctx.strokeStyle = colours.needle;
   ctx.lineWidth = 3;
   ctx.stroke();
   ctx.restore();
 }
+function gaugeCanvas(trial) {
+  const [w, h] = trial.size;
+  return el("canvas", { width: w, height: h });
+}
+// Draws gauges (`[normal, colours]`) on a trial's canvas, with the enlarged copy of the
+// first in the corner.
+function drawGauges(canvas, trial, gauges, ring) {
+  const ctx = canvas.getContext("2d");
+  const cx = trial.gauge[0] + 0.5, cy = trial.gauge[1] + 0.5;
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  if (ring) {
+    ctx.save();
+    ctx.setLineDash([4, 4]);
+    ctx.strokeStyle = "rgba(30, 60, 120, 0.35)";
+    ctx.beginPath(); ctx.arc(cx, cy, ring, 0, 2 * Math.PI); ctx.stroke();
+    ctx.restore();
+  }
+  ctx.fillStyle = "rgba(255, 255, 255, 0.85)";
+  ctx.beginPath(); ctx.arc(54, 54, 50, 0, 2 * Math.PI); ctx.fill();
+  for (const [n, colours] of gauges) drawGauge(ctx, 54, 54, n, 3 * NEEDLE / 2, colours);
+  for (const [n, colours] of gauges) drawGauge(ctx, cx, cy, n, NEEDLE, colours);
+}
+
 // Each trial resolves with the participant's response and the time its stimulus was
 // first painted; its controls only work from that moment on.
-async function shapeTrial(trial, index, total) {
-  const { box } = await stage(trial);
+function shapeTrial(trial, img, head) {
   return new Promise((resolve) => {
     let shownAt = null;
-    const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
     const [w, h] = trial.size;
-    const canvas = el("canvas", { id: "gauge", width: w, height: h, tabindex: "0" });
-    box.append(canvas);
-    const ctx = canvas.getContext("2d");
+    const box = stageOf(trial, img);
+    const canvas = gaugeCanvas(trial);
+    canvas.id = "gauge";
+    canvas.tabIndex = 0;
+    canvas.setAttribute("role", "slider");
+    canvas.setAttribute("aria-label", "Gauge: drag it, or turn it with the arrow keys; Enter confirms");
     const cx = trial.gauge[0] + 0.5, cy = trial.gauge[1] + 0.5;
-    // Slant and tilt are the state (the normal follows from them), so the arrow keys keep
-    // the tilt even while the needle points at the viewer.
-    let slant = 0, tilt = 0;
-    let n = [0, 0, 1];
-    const draw = () => {
-      ctx.clearRect(0, 0, w, h);
-      ctx.fillStyle = "rgba(255, 255, 255, 0.85)";
-      ctx.beginPath(); ctx.arc(54, 54, 50, 0, 2 * Math.PI); ctx.fill();
-      drawGauge(ctx, 54, 54, n, 3 * NEEDLE / 2);
-      drawGauge(ctx, cx, cy, n, NEEDLE);
-      canvas.dataset.normal = JSON.stringify(n);
-    };
     // Dragging points the needle: the pointer's offset from the gauge, on a sphere of
     // radius 3 needle lengths; the needle never points away from the viewer.
     const R = 3 * NEEDLE;
+    // Touch drags start only on the gauge's handle (the ring of radius R), which alone
+    // does not scroll: a swipe anywhere else on the picture scrolls the page.
+    const handle = el("div", { class: "gauge-handle", id: "gauge-handle", "aria-hidden": "true" });
+    Object.assign(handle.style, {
+      left: `${((cx - R) / w) * 100}%`, top: `${((cy - R) / h) * 100}%`,
+      width: `${((2 * R) / w) * 100}%`, height: `${((2 * R) / h) * 100}%`,
+    });
+    box.append(canvas, handle);
+    // Slant and tilt are the state (the normal follows from them), so the arrow keys keep
+    // the tilt even while the needle points at the viewer. The start is the server's
+    // seeded orientation for this participant and trial.
+    const [s0, t0] = trial.gauge_start_deg || [40, 0];
+    let slant = s0 * DEG, tilt = t0 * DEG;
+    let n = unit(fromSlantTilt(slant, tilt));
+    const draw = () => {
+      drawGauges(canvas, trial, [[n, GAUGE_COLOURS.set]], R);
+      canvas.dataset.normal = JSON.stringify(n);
+    };
     const aim = (e) => {
       const b = canvas.getBoundingClientRect();
       const dx = (e.clientX - b.left) * (w / b.width) - cx;
@@ -238,13 +407,30 @@ async function shapeTrial(trial, index, total) {
       if (Math.hypot(n[0], n[1]) < 1e-9) tilt = 0;
       draw();
     };
-    let dragging = false;
-    canvas.addEventListener("pointerdown", (e) => { dragging = true; canvas.setPointerCapture(e.pointerId); aim(e); });
-    canvas.addEventListener("pointermove", (e) => { if (dragging) aim(e); });
-    canvas.addEventListener("pointerup", () => { dragging = false; });
-    canvas.addEventListener("pointercancel", () => { dragging = false; });
+    const confirm = el("button", { id: "confirm", class: "primary", text: "Confirm", disabled: true });
+    let dragging = null;
+    box.addEventListener("pointerdown", (e) => {
+      if (shownAt === null || confirm.disabled) return;
+      if (e.pointerType !== "mouse" && e.target !== handle) return;
+      dragging = e.pointerId;
+      e.target.setPointerCapture(e.pointerId);
+      e.preventDefault();
+      canvas.focus({ preventScroll: true });
+      aim(e);
+    });
+    box.addEventListener("pointermove", (e) => { if (dragging === e.pointerId) aim(e); });
+    const stop = (e) => { if (dragging === e.pointerId) dragging = null; };
+    box.addEventListener("pointerup", stop);
+    box.addEventListener("pointercancel", stop);
+    const answer = () => {
+      if (shownAt === null || confirm.disabled) return;
+      disable(app);
+      resolve({ response: { normal: n }, shownAt });
+    };
+    confirm.addEventListener("click", answer);
     canvas.addEventListener("keydown", (e) => {
       const step = Math.PI / 60;
+      if (e.key === "Enter") { e.preventDefault(); answer(); return; }
       if (e.key === "ArrowLeft") tilt += 2 * step;
       else if (e.key === "ArrowRight") tilt -= 2 * step;
       else if (e.key === "ArrowUp") slant = Math.min(Math.PI / 2, slant + step);
@@ -255,78 +441,260 @@ async function shapeTrial(trial, index, total) {
       draw();
     });
     draw();
-    screen(header(trial, index, total), box,
-      el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: () => done({ normal: n }) } })));
+    screen("trial", head, box,
+      el("p", { class: "instruction", text: "Turn the gauge until its disk lies flat on the surface." }),
+      el("div", { class: "controls" }, confirm));
     showing(trial);
-    canvas.focus();
-    painted().then((t) => { shownAt = t; });
+    canvas.focus({ preventScroll: true });
+    painted().then((t) => { shownAt = t; confirm.disabled = false; });
   });
 }
 
-async function depthTrial(trial, index, total) {
-  const { box } = await stage(trial);
+function depthTrial(trial, img, head) {
   return new Promise((resolve) => {
     let shownAt = null;
-    const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
     // The buttons name their label, so the question never depends on reading the
     // stimulus's layout as "left" and "right".
     const [left, right] = trial.labels || ["left", "right"];
-    screen(header(trial, index, total), box, el("p", { text: "Which label is closer to the surface?" }),
-      el("div", { class: "controls" },
-        el("button", { id: "left", text: `“${left}” (left) is closer`, on: { click: () => done({ choice: "left" }) } }),
-        el("button", { id: "right", text: `“${right}” (right) is closer`, on: { click: () => done({ choice: "right" }) } })));
+    const answer = (choice) => {
+      if (shownAt === null) return;
+      // The first answer only.
+      const t = shownAt;
+      shownAt = null;
+      disable(app);
+      resolve({ response: { choice }, shownAt: t });
+    };
+    const buttons = [
+      el("button", { id: "left", class: "choice-button", disabled: true, on: { click: () => answer("left") } },
+        el("kbd", { text: "1" }), ` “${left}” (left) is closer`),
+      el("button", { id: "right", class: "choice-button", disabled: true, on: { click: () => answer("right") } },
+        el("kbd", { text: "2" }), ` “${right}” (right) is closer`),
+    ];
+    screen("trial", head, stageOf(trial, img),
+      el("p", { class: "instruction", text: "Which label is closer to the object's surface?" }),
+      el("div", { class: "controls" }, ...buttons));
     showing(trial);
-    painted().then((t) => { shownAt = t; });
+    keys((e) => {
+      if (e.key === "1" || e.key === "ArrowLeft") { e.preventDefault(); answer("left"); }
+      else if (e.key === "2" || e.key === "ArrowRight") { e.preventDefault(); answer("right"); }
+    });
+    painted().then((t) => {
+      shownAt = t;
+      for (const b of buttons) b.disabled = false;
+      buttons[0].focus({ preventScroll: true });
+    });
   });
 }
 
-async function textTrial(trial, index, total) {
-  const { box } = await stage(trial);
+function textTrial(trial, img, head) {
   return new Promise((resolve) => {
     let shownAt = null;
-    const done = (response) => { if (shownAt !== null) resolve({ response, shownAt }); };
-    const input = el("input", { id: "typed", type: "text", autocomplete: "off", maxlength: "256" });
-    const submit = () => done({ text: input.value });
-    input.addEventListener("keydown", (e) => { if (e.key === "Enter") submit(); });
-    screen(header(trial, index, total), box, el("p", {}, el("label", { for: "typed", text: "The label reads: " }), input),
-      el("div", { class: "controls" }, el("button", { id: "confirm", class: "primary", text: "Confirm", on: { click: submit } })));
+    const input = el("input", { id: "typed", type: "text", autocomplete: "off", autocapitalize: "none",
+      spellcheck: "false", maxlength: "256", "aria-describedby": "typed-hint" });
+    const hint = el("p", { class: "hint", id: "typed-hint", text: "Type what you read, or choose “I can't read it”." });
+    const confirm = el("button", { id: "confirm", class: "primary", text: "Confirm", disabled: true });
+    const cannot = el("button", { id: "unreadable", text: "I can't read it", disabled: true });
+    const answer = (response) => {
+      if (shownAt === null) return;
+      const t = shownAt;
+      shownAt = null;
+      disable(app);
+      resolve({ response, shownAt: t });
+    };
+    const typed = () => input.value.trim().length > 0;
+    const submit = () => {
+      if (!typed()) { hint.textContent = "Please type the label, or choose “I can't read it”."; hint.classList.add("error"); input.focus(); return; }
+      answer({ text: input.value });
+    };
+    input.addEventListener("input", () => { confirm.disabled = shownAt === null || !typed(); });
+    input.addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); submit(); } });
+    confirm.addEventListener("click", submit);
+    cannot.addEventListener("click", () => answer({ unreadable: true }));
+    screen("trial", head, stageOf(trial, img),
+      el("p", { class: "field" }, el("label", { for: "typed", text: "The label reads:" }), input, hint),
+      el("div", { class: "controls" }, confirm, cannot));
     showing(trial);
-    input.focus();
-    painted().then((t) => { shownAt = t; });
+    painted().then((t) => {
+      shownAt = t;
+      cannot.disabled = false;
+      confirm.disabled = !typed();
+      input.focus({ preventScroll: true });
+    });
   });
 }
 
+// ---- instructions and practice feedback ---------------------------------------------
+const PART_NAMES = { shape: "Shape", depth: "Depth", text: "Text" };
+const INSTRUCTIONS = {
+  shape: ["A small gauge (a disk with a needle) sits on the object's surface. Turn it until the disk lies flat on the " +
+    "surface and the needle sticks straight out of it, like a pin pushed into the surface. Drag on the gauge (with " +
+    "the mouse, or with your finger inside the dashed ring), or use the arrow keys; the enlarged gauge in the " +
+    "corner shows the same orientation. Press Confirm (or Enter) when it fits.",
+  "Example: this gauge (orange disk, blue needle) is set correctly."],
+  depth: ["Two labels are placed in or near the object. Decide which of the two is closer to the object's surface, " +
+    "with its button (or the keys 1 and 2).", "Example:"],
+  text: ["A word is written on the object. Type it and press Confirm (or Enter). If you cannot read it, choose " +
+    "“I can't read it”.", "Example:"],
+};
+function feedbackCaption(trial) {
+  const f = trial.feedback || {};
+  if (trial.part === "depth" && f.closer) {
+    const [left, right] = trial.labels || ["left", "right"];
+    return `“${f.closer === "left" ? left : right}” (${f.closer}) is the label closer to the surface.`;
+  }
+  if (trial.part === "text" && f.text) return `This label reads “${f.text}”.`;
+  return "";
+}
+function illustrated(trial, img) {
+  const box = stageOf(trial, img);
+  if (trial.part === "shape" && trial.feedback && trial.feedback.normal) {
+    const canvas = gaugeCanvas(trial);
+    drawGauges(canvas, trial, [[trial.feedback.normal, GAUGE_COLOURS.truth]]);
+    box.append(canvas);
+  }
+  return box;
+}
+// A part's instructions, illustrated with its own practice stimulus and right answer.
+async function instructions(part, example, trials) {
+  const [text, caption] = INSTRUCTIONS[part];
+  const count = trials.filter((t) => t.part === part && !t.practice).length;
+  const title = () => el("h1", { text: PART_NAMES[part] });
+  loading("Loading the instructions…", title());
+  const img = await stimulusImage(example, () => {});
+  const begin = el("button", { id: "begin", class: "primary", text: "Begin the practice" });
+  await new Promise((done) => {
+    begin.addEventListener("click", done);
+    screen("instructions", title(),
+      el("p", { id: "instructions", text }),
+      el("figure", { class: "example" },
+        el("figcaption", { text: `${caption} ${feedbackCaption(example)}`.trim() }), illustrated(example, img)),
+      el("p", { class: "hint", text: `First one practice question, with the answer shown after it; then ${count} questions.` }),
+      el("div", { class: "controls" }, begin));
+    app.dataset.part = part;
+    begin.focus({ preventScroll: true });
+  });
+}
+function practiceFeedback(trial, img, response) {
+  return new Promise((done) => {
+    const f = trial.feedback || {};
+    const box = stageOf(trial, img);
+    let verdict = "";
+    if (trial.part === "shape" && f.normal && response.normal) {
+      const canvas = gaugeCanvas(trial);
+      drawGauges(canvas, trial, [[response.normal, GAUGE_COLOURS.set], [f.normal, GAUGE_COLOURS.truth]]);
+      box.append(canvas);
+      const dot = f.normal.reduce((s, v, i) => s + v * response.normal[i], 0);
+      const off = Math.round(Math.acos(Math.max(-1, Math.min(1, dot))) / DEG);
+      verdict = `Your setting is green; the surface's true orientation is orange with a blue needle. They are ${off}° apart.`;
+    } else if (trial.part === "depth") {
+      verdict = `${response.choice === f.closer ? "Correct." : "Not quite."} ${feedbackCaption(trial)}`;
+    } else if (trial.part === "text") {
+      const typed = (response.text || "").trim().toLowerCase();
+      verdict = response.unreadable ? `You could not read it. ${feedbackCaption(trial)}`
+        : `${typed === (f.text || "").toLowerCase() ? "Correct." : `You typed “${response.text}”.`} ${feedbackCaption(trial)}`;
+    }
+    const next = el("button", { id: "continue", class: "primary", text: "Start the questions" });
+    next.addEventListener("click", done);
+    screen("feedback", el("div", { class: "progress" }, el("span", { class: "practice", text: `Practice · ${PART_NAMES[trial.part]}` })),
+      el("h2", { text: "How you did" }), el("p", { id: "feedback", text: verdict }), box,
+      el("p", { class: "hint", text: "The questions that follow are counted, and give no feedback." }),
+      el("div", { class: "controls" }, next));
+    app.dataset.part = trial.part;
+    next.focus({ preventScroll: true });
+  });
+}
+
+// ---- the end -------------------------------------------------------------------------
 function doneScreen(done) {
-  if (done.redirect_url) { location.href = done.redirect_url; return; }
-  screen(el("h1", { text: "Thank you!" }), el("p", { text: "You have finished the study. Your completion code:" }),
-    el("p", {}, el("strong", { id: "completion-code", text: done.completion_code })));
+  const code = el("strong", { id: "completion-code", class: "code", text: done.completion_code });
+  const copied = el("span", { class: "hint", id: "copied", role: "status" });
+  const copy = el("button", { id: "copy", text: "Copy the code" });
+  copy.addEventListener("click", async () => {
+    try { await navigator.clipboard.writeText(done.completion_code); }
+    catch {
+      const range = document.createRange();
+      range.selectNodeContents(code);
+      getSelection().removeAllRanges();
+      getSelection().addRange(range);
+      document.execCommand("copy");
+    }
+    copied.textContent = " Copied.";
+  });
+  const parts = [el("h1", { text: "Thank you!" }), el("p", { text: "You have finished the study. Your completion code:" }),
+    el("p", { class: "code-line" }, code, " ", copy, copied)];
+  if (done.redirect_url) {
+    parts.push(el("p", {}, "Taking you back to the panel… ", el("a", { href: done.redirect_url, id: "redirect", text: "Continue now" })));
+    setTimeout(() => { location.href = done.redirect_url; }, 2500);
+  }
+  screen("done", ...parts);
+  copy.focus({ preventScroll: true });
 }
 
 // ---- the session -------------------------------------------------------------------
+// Someone without a participant yet (a fresh link): the welcome and consent. They
+// exist from "I agree" on.
+async function welcome() {
+  const study = await retrying(async () => {
+    const r = await fetch(`/api/s/${slug}`);
+    if (r.ok) return { value: await r.json() };
+    if (r.status < 500) return { value: { error: r.status } };
+    return { down: true };
+  });
+  if (study.error) {
+    message("This study is not open", "This study is not taking participants at the moment. Thank you for your interest.");
+    return false;
+  }
+  if (!screenBigEnough(study.min_screen)) { tooSmall(study.min_screen); return false; }
+  const agreed = await consentScreen(study, async () => {
+    const r = await post(`/api/s/${slug}/join`, linkIds());
+    if (r.ok) { token = (await r.json()).token; app.dataset.token = token; return null; }
+    if (r.status === 404) return "This study is not taking participants at the moment.";
+    if (r.status === 410) return "You have already taken part in this study; it can be taken only once.";
+    return `${await errorOf(r) || "You could not be signed up"}. If this keeps happening, please contact the researcher.`;
+  });
+  if (!agreed) { declined(); return false; }
+  return true;
+}
+
 async function run() {
+  if (!token && !(await welcome())) return;
+  loading("Loading…");
   const progress = await retrying(async () => {
     const r = await fetch(api(""));
     if (r.ok) return { value: await r.json() };
-    if (r.status < 500) return { value: { error: (await r.json()).error } };
-    return { retry: "Connecting…" };
+    if (r.status < 500) return { value: { error: r.status } };
+    return { down: true };
   });
-  if (progress.error) { screen(el("p", { text: progress.error })); return; }
-  flush();
-  if (progress.done) { doneScreen(progress.done); return; }
-  if (progress.state !== "started") {
-    screen(el("p", { text: "This participation has ended. Thank you." }));
+  if (progress.error) {
+    message("This participation has ended", progress.error === 410 ? "Thank you for taking part." :
+      "This study link is no longer valid. Please open the study again from the link you were given.");
     return;
   }
-  if (!progress.consented) await consentScreen(progress.study);
+  flush();
+  if (progress.done) { doneScreen(progress.done); return; }
+  if (progress.state !== "started") { message("Thank you", "This participation has ended. Thank you."); return; }
+  if (!progress.consented) {
+    const agreed = await consentScreen(progress.study, async () => {
+      const r = await post(api("/consent"));
+      return r.ok ? null : "Your consent could not be saved; please try again.";
+    });
+    if (!agreed) { declined(); return; }
+  }
   if (!progress.registered) await registrationScreen();
   const answered = new Set([...progress.answered, ...outbox().map((x) => x.trial_key)]);
   const trials = progress.trials;
   for (let i = 0; i < trials.length; i++) {
     const trial = trials[i];
     if (answered.has(trial.key)) continue;
-    if (trial.practice && (i === 0 || trials[i - 1].part !== trial.part)) await instructions(trial.part);
+    const firstOfPart = i === 0 || trials[i - 1].part !== trial.part;
+    if (trial.practice && firstOfPart) await instructions(trial.part, trial, trials);
+    // The previous trial is gone before the next one loads: nobody answers a stale picture.
+    const head = partProgress(trials, trial);
+    loading("Loading the next picture…", head);
+    const say = (text) => { const l = document.getElementById("loading"); if (l && text) l.lastChild.textContent = ` ${text}`; };
+    const img = await stimulusImage(trial, say);
     const run = { shape: shapeTrial, depth: depthTrial, text: textTrial }[trial.part];
-    const { response, shownAt } = await run(trial, i, trials.length);
+    const { response, shownAt } = await run(trial, img, head);
     const answeredAt = performance.now();
     const item = {
       idempotency_key: crypto.randomUUID ? crypto.randomUUID() : `${Date.now()}-${Math.random()}`.padEnd(16, "0"),
@@ -337,14 +705,15 @@ async function run() {
     };
     saveOutbox([...outbox(), item]);
     flush();
+    if (trial.practice) await practiceFeedback(trial, img, response);
   }
-  screen(el("p", { text: "Saving your answers…" }));
+  loading("Saving your answers…");
   await flush();
-  const r = await post("/finish");
+  const r = await post(api("/finish"));
   if (r.ok) { doneScreen(await r.json()); return; }
   // 409: a trial is missing (an answer was refused): start over from the server's view,
   // which shows the missing trials again.
   if (r.status === 409) { setTimeout(run, 1000); return; }
-  screen(el("p", { text: (await r.json()).error }));
+  message("Something went wrong", "Your answers could not be completed. Please contact the researcher, and quote the study's link.");
 }
 run();

@@ -227,6 +227,8 @@ pub fn router(state: Arc<AppState>) -> Router {
         .merge(admin::router(state.clone()))
         .route("/healthz", get(participant::healthz))
         .route("/s/{slug}", get(participant::start))
+        .route("/api/s/{slug}", get(participant::welcome))
+        .route("/api/s/{slug}/join", post(participant::join))
         .route("/api/p/{token}", get(participant::progress))
         .route("/api/p/{token}/consent", post(participant::consent))
         .route("/api/p/{token}/register", post(participant::register))

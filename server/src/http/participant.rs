@@ -10,12 +10,13 @@ use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use diaphane_study::Part;
+use diaphane_study::plan::Answer;
 use diaphane_study::scoring::{self, TrialResponse};
 use serde::{Deserialize, Serialize};
 
 use super::{ApiError, AppState, Planned, cookie};
 use crate::store::{
-    Join, NewTrial, Participant, ParticipantState, Study, check_idempotency_key, check_time_ms, unix_now,
+    Join, NewTrial, Participant, ParticipantState, StoreError, Study, check_idempotency_key, check_time_ms, unix_now,
 };
 
 type ApiResult<T> = Result<T, ApiError>;
@@ -45,6 +46,8 @@ pub struct LinkParams {
 #[template(path = "participant.html")]
 struct ParticipantPage<'a> {
     title: &'a str,
+    slug: &'a str,
+    /// Empty until the participant has agreed (the page then joins by POST).
     token: &'a str,
 }
 
@@ -59,11 +62,16 @@ fn cookie_name(slug: &str) -> String {
     format!("diaphane_{}", slug.replace('-', "_"))
 }
 
+/// Study pages are for the people given the link: never indexed or followed.
+const NO_INDEX: HeaderValue = HeaderValue::from_static("noindex, nofollow");
+
 fn message(status: StatusCode, title: &str, text: &str) -> Response {
     let page = MessagePage { title, message: text }
         .render()
         .unwrap_or_else(|_| text.to_string());
-    (status, Html(page)).into_response()
+    let mut r = (status, Html(page)).into_response();
+    r.headers_mut().insert("x-robots-tag", NO_INDEX);
+    r
 }
 
 /// Whether a path belongs to the JSON side (the page's API and the stimuli), whose
@@ -94,7 +102,68 @@ pub async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri
     }
 }
 
-/// `/s/{slug}`: joins (or resumes, by cookie or external id) and serves the page.
+impl LinkParams {
+    fn join(self, study: &Study) -> Join {
+        Join {
+            // A study that requires Prolific's link takes its participant id only from
+            // PROLIFIC_PID (a plain `pid` would let the requirement be met by hand).
+            external_id: if study.prolific_study_id.is_some() {
+                self.prolific_pid
+            } else {
+                self.prolific_pid.or(self.pid)
+            },
+            external_study: self.study_id,
+            external_session: self.session_id,
+            now: unix_now(),
+        }
+    }
+}
+
+/// What a participant is told when the link cannot be followed, written for them.
+fn refusal(e: StoreError) -> Response {
+    match e {
+        StoreError::NotFound(_) => message(
+            StatusCode::NOT_FOUND,
+            "Study not found",
+            "There is no study at this address. Please check the link you were given.",
+        ),
+        StoreError::NotOpen(_) => message(
+            StatusCode::NOT_FOUND,
+            "This study is not open",
+            "This study is not taking participants at the moment. If you came from a panel such as \
+             Prolific, please return the study there. Thank you for your interest.",
+        ),
+        StoreError::Finished(_) => message(
+            StatusCode::GONE,
+            "Thank you",
+            "You have already taken part in this study; it can be taken only once.",
+        ),
+        StoreError::Invalid(m) => message(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "This link cannot be used",
+            &sentence(&m),
+        ),
+        StoreError::Conflict(m) => message(StatusCode::CONFLICT, "Already in progress", &sentence(&m)),
+        other => ApiError::from(other).into_response(),
+    }
+}
+
+/// A store message as a sentence: capitalised, with a full stop.
+fn sentence(m: &str) -> String {
+    let mut c = m.chars();
+    let mut out: String = c.next().map(|f| f.to_uppercase().collect()).unwrap_or_default();
+    out.push_str(c.as_str());
+    if !out.is_empty() && !out.ends_with('.') {
+        out.push('.');
+    }
+    out
+}
+
+/// `/s/{slug}`: the study's page. A participant who has joined (by this study's cookie,
+/// or by the panel id they joined with) resumes; anyone else gets the welcome and
+/// consent screen, and **nothing is created**: the participant and their cell exist
+/// from the consent POST ([`join`]) on, so a chat app's link preview or a crawler holds
+/// no cell.
 pub async fn start(
     State(state): State<Arc<AppState>>,
     Path(slug): Path<String>,
@@ -104,20 +173,15 @@ pub async fn start(
     let name = cookie_name(&slug);
     let study = match state.store.study(&slug).await {
         Ok(s) => s,
-        Err(_) => {
-            return message(
-                StatusCode::NOT_FOUND,
-                "Study not found",
-                "There is no study at this address.",
-            );
-        }
+        Err(e) => return refusal(e),
     };
+    let secure = super::secure_cookies(&state, &headers);
     // A participant who has this study's cookie resumes (or is told they are done). An
-    // unknown token joins afresh; any other failure must not start a second session.
+    // unknown token is a fresh visitor; any other failure must not start a second session.
     let known = match cookie(&headers, &name) {
         Some(token) => match state.store.participant(&token, unix_now()).await {
             Ok(p) => Some(p),
-            Err(crate::store::StoreError::NotFound(_)) => None,
+            Err(StoreError::NotFound(_)) => None,
             Err(e) => return ApiError::from(e).into_response(),
         },
         None => None,
@@ -126,46 +190,21 @@ pub async fn start(
         && p.study_id == study.id
     {
         return match p.state {
-            ParticipantState::Started => page(&study, &p.token, &name, super::secure_cookies(&state, &headers)),
-            _ => message(
-                StatusCode::GONE,
-                "Thank you",
-                "You have already taken part in this study; it can be taken only once.",
-            ),
+            ParticipantState::Started => page(&study, &p.token, &name, secure),
+            _ => refusal(StoreError::Finished(String::new())),
         };
     }
-    let who = Join {
-        // A study that requires Prolific's link takes its participant id only from
-        // PROLIFIC_PID (a plain `pid` would let the requirement be met by hand).
-        external_id: if study.prolific_study_id.is_some() {
-            q.prolific_pid
-        } else {
-            q.prolific_pid.or(q.pid)
-        },
-        external_study: q.study_id,
-        external_session: q.session_id,
-        now: unix_now(),
-    };
-    match state.store.join(&slug, &who).await {
-        Ok(joined) => page(
-            &study,
-            &joined.participant().token,
-            &name,
-            super::secure_cookies(&state, &headers),
-        ),
-        Err(e) => match ApiError::from(e) {
-            ApiError::Gone(m) => message(StatusCode::GONE, "Thank you", &m),
-            ApiError::NotFound(m) => message(StatusCode::NOT_FOUND, "Study not available", &m),
-            ApiError::Invalid(m) => message(StatusCode::UNPROCESSABLE_ENTITY, "Invalid link", &m),
-            ApiError::Conflict(m) => message(StatusCode::CONFLICT, "Already in progress", &m),
-            other => other.into_response(),
-        },
+    match state.store.resume(&slug, &q.join(&study)).await {
+        Ok(Some(p)) => page(&study, &p.token, &name, secure),
+        Ok(None) => page(&study, "", &name, secure),
+        Err(e) => refusal(e),
     }
 }
 
 fn page(study: &Study, token: &str, cookie_name: &str, secure: bool) -> Response {
     let html = match (ParticipantPage {
         title: &study.title,
+        slug: &study.slug,
         token,
     })
     .render()
@@ -174,16 +213,105 @@ fn page(study: &Study, token: &str, cookie_name: &str, secure: bool) -> Response
         Err(e) => return ApiError::Internal(format!("template: {e}")).into_response(),
     };
     let mut r = Html(html).into_response();
-    let c = format!(
-        "{cookie_name}={token}; Path=/; Max-Age=2592000; HttpOnly; SameSite=Lax{}",
-        if secure { "; Secure" } else { "" }
-    );
-    if let Ok(v) = HeaderValue::from_str(&c) {
+    if !token.is_empty()
+        && let Some(v) = participant_cookie(cookie_name, token, secure)
+    {
         r.headers_mut().insert(header::SET_COOKIE, v);
     }
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    r.headers_mut().insert("x-robots-tag", NO_INDEX);
     r
+}
+
+fn participant_cookie(cookie_name: &str, token: &str, secure: bool) -> Option<HeaderValue> {
+    let c = format!(
+        "{cookie_name}={token}; Path=/; Max-Age=2592000; HttpOnly; SameSite=Lax{}",
+        if secure { "; Secure" } else { "" }
+    );
+    HeaderValue::from_str(&c).ok()
+}
+
+/// What the welcome screen shows before anyone has joined.
+#[derive(Serialize)]
+pub struct WelcomeView {
+    slug: String,
+    title: String,
+    consent: String,
+    contact: String,
+    /// `[width, height]`, CSS pixels, either orientation.
+    min_screen: [i64; 2],
+}
+
+impl WelcomeView {
+    fn of(study: &Study) -> WelcomeView {
+        WelcomeView {
+            slug: study.slug.clone(),
+            title: study.title.clone(),
+            consent: study.consent_text.clone(),
+            contact: study.contact_text.clone(),
+            min_screen: study.min_screen,
+        }
+    }
+}
+
+/// `GET /api/s/{slug}`: the study's welcome (title, consent, contact, minimum screen).
+/// Creates nothing; a study that is not open answers 404 as its page does.
+pub async fn welcome(State(state): State<Arc<AppState>>, Path(slug): Path<String>) -> ApiResult<Json<WelcomeView>> {
+    let study = state.store.study(&slug).await?;
+    if study.status != crate::store::StudyStatus::Open {
+        return Err(ApiError::NotFound(
+            "this study is not taking participants at the moment".into(),
+        ));
+    }
+    Ok(Json(WelcomeView::of(&study)))
+}
+
+/// The link's panel ids, as the page posts them back with the consent.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JoinPost {
+    #[serde(default, rename = "PROLIFIC_PID")]
+    prolific_pid: Option<String>,
+    #[serde(default, rename = "STUDY_ID")]
+    study_id: Option<String>,
+    #[serde(default, rename = "SESSION_ID")]
+    session_id: Option<String>,
+    #[serde(default)]
+    pid: Option<String>,
+}
+
+#[derive(Serialize)]
+pub struct JoinAck {
+    token: String,
+}
+
+/// `POST /api/s/{slug}/join`: the participant agreed to the consent text. Creates the
+/// participant (consented) in the least-filled cell, or resumes the one their panel id
+/// joined with, and sets the study's cookie.
+pub async fn join(
+    State(state): State<Arc<AppState>>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+    body: Result<Json<JoinPost>, axum::extract::rejection::JsonRejection>,
+) -> ApiResult<Response> {
+    let Json(b) = body?;
+    let study = state.store.study(&slug).await?;
+    let link = LinkParams {
+        prolific_pid: b.prolific_pid,
+        study_id: b.study_id,
+        session_id: b.session_id,
+        pid: b.pid,
+    };
+    let joined = state.store.join_consented(&slug, &link.join(&study)).await?;
+    let token = joined.participant().token.clone();
+    let mut r = Json(JoinAck { token: token.clone() }).into_response();
+    if let Some(v) = participant_cookie(&cookie_name(&slug), &token, super::secure_cookies(&state, &headers)) {
+        r.headers_mut().insert(header::SET_COOKIE, v);
+    }
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    Ok(r)
 }
 
 /// The participant of a token, with their study.
@@ -235,16 +363,60 @@ pub struct TrialView {
     key: String,
     part: Part,
     practice: bool,
+    /// 1-based place in the session (what `trials.csv` calls `position`).
+    position: usize,
     stimulus: String,
     size: [u32; 2],
     gauge: Option<[u32; 2]>,
+    /// Shape trials: the gauge's seeded starting orientation, `[slant, tilt]` degrees.
+    gauge_start_deg: Option<[f64; 2]>,
     /// Depth trials: the left and the right label's texts, for the answer buttons.
     labels: Option<[String; 2]>,
+    /// Practice trials only: the right answer, shown after the participant's own (and
+    /// in the part's instructions). A test trial's answer never leaves the server.
+    feedback: Option<Feedback>,
+}
+
+/// The answer of a practice trial, as the page shows it.
+#[derive(Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Feedback {
+    Normal([f64; 3]),
+    Closer(diaphane_generator::Side),
+    Text(String),
+}
+
+/// Slant of a gauge's starting orientation, degrees: tilted enough that the needle is
+/// visible (at 0° it points at the viewer and is a dot), short of edge-on.
+pub const GAUGE_START_SLANT_DEG: std::ops::Range<f64> = 20.0..60.0;
+
+/// The gauge's starting orientation in one participant's trial, `[slant, tilt]` in
+/// degrees: slant uniform in [`GAUGE_START_SLANT_DEG`], tilt uniform in [−180, 180).
+/// Seeded by the participant's token and the trial's key, so a reload starts the same
+/// gauge the same way and the server knows (and stores) the start without trusting the
+/// browser; different participants start a trial differently, which is what removes the
+/// start's bias from the mean.
+pub fn gauge_start_deg(token: &str, trial_key: &str) -> [f64; 2] {
+    let mut h = blake3::Hasher::new();
+    h.update(b"diaphane gauge start v1\0");
+    h.update(token.as_bytes());
+    h.update(b"\0");
+    h.update(trial_key.as_bytes());
+    let bytes = h.finalize();
+    let b = bytes.as_bytes();
+    // 53 random bits each: a uniform f64 in [0, 1).
+    let unit = |k: usize| {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(&b[k..k + 8]);
+        (u64::from_le_bytes(w) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let span = GAUGE_START_SLANT_DEG.end - GAUGE_START_SLANT_DEG.start;
+    [GAUGE_START_SLANT_DEG.start + span * unit(0), -180.0 + 360.0 * unit(8)]
 }
 
 #[derive(Serialize)]
 pub struct ProgressView {
-    study: StudyView,
+    study: WelcomeView,
     state: &'static str,
     consented: bool,
     registered: bool,
@@ -254,42 +426,40 @@ pub struct ProgressView {
 }
 
 #[derive(Serialize)]
-pub struct StudyView {
-    slug: String,
-    title: String,
-    consent: String,
-}
-
-#[derive(Serialize)]
 pub struct DoneView {
     completion_code: String,
     redirect_url: Option<String>,
 }
 
-/// Everything the page needs to run (or resume) the participant's session; no answers.
+/// Everything the page needs to run (or resume) the participant's session; no answers
+/// but the practice trials'.
 pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<Json<ProgressView>> {
     let (p, study) = who(&state, &token).await?;
     let planned = plan_of(&state, &p, &study).await?;
     let answered = state.store.answered(p.id).await?;
     Ok(Json(ProgressView {
-        study: StudyView {
-            slug: study.slug.clone(),
-            title: study.title.clone(),
-            consent: study.consent_text.clone(),
-        },
+        study: WelcomeView::of(&study),
         state: p.state.as_str(),
         consented: p.consented,
         registered: p.registered(),
         trials: planned
             .iter()
-            .map(|t| TrialView {
+            .enumerate()
+            .map(|(i, t)| TrialView {
                 key: t.trial.key.clone(),
                 part: t.trial.part,
                 practice: t.trial.practice,
+                position: i + 1,
                 stimulus: format!("/stimuli/{}.png", t.hash),
                 size: t.trial.size,
                 gauge: t.trial.gauge,
+                gauge_start_deg: (t.trial.part == Part::Shape).then(|| gauge_start_deg(&p.token, &t.trial.key)),
                 labels: t.trial.labels.clone(),
+                feedback: t.trial.practice.then(|| match &t.trial.answer {
+                    Answer::Normal(n) => Feedback::Normal(*n),
+                    Answer::Closer(side) => Feedback::Closer(*side),
+                    Answer::Text(text) => Feedback::Text(text.clone()),
+                }),
             })
             .collect(),
         answered,
@@ -391,7 +561,7 @@ pub async fn post_trial(
     let package = state.store.package_of(me.study_id).await?;
     t.validate()?;
     let planned = plan_of_cell(&state, me.study_id, &package, me.row, me.method).await?;
-    let Some(pt) = planned.iter().find(|x| x.trial.key == t.trial_key) else {
+    let Some((index, pt)) = planned.iter().enumerate().find(|(_, x)| x.trial.key == t.trial_key) else {
         return Err(ApiError::Invalid(format!(
             "{:?} is not one of your trials",
             t.trial_key
@@ -415,6 +585,8 @@ pub async fn post_trial(
         scores,
         stimulus_hash: pt.hash.clone(),
         renderer_version: diaphane_renderer::VERSION.into(),
+        position: index as i64 + 1,
+        gauge_start_deg: (pt.trial.part == Part::Shape).then(|| gauge_start_deg(&token, &t.trial_key)),
     };
     if state.store.insert_trial_if_registered(me.id, &new).await?.is_some() {
         return Ok(Json(TrialAck {
@@ -487,6 +659,10 @@ pub async fn static_file(Path(file): Path<String>) -> ApiResult<Response> {
         ),
         "study.css" => (include_str!("../../../web/static/study.css"), "text/css; charset=utf-8"),
         "admin.css" => (include_str!("../../../web/static/admin.css"), "text/css; charset=utf-8"),
+        "admin.js" => (
+            include_str!("../../../web/static/admin.js"),
+            "text/javascript; charset=utf-8",
+        ),
         _ => return Err(ApiError::NotFound(format!("no static file {file:?}"))),
     };
     let mut r = (StatusCode::OK, body).into_response();
@@ -495,4 +671,43 @@ pub async fn static_file(Path(file): Path<String>) -> ApiResult<Response> {
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        #[test]
+        fn gauge_starts_are_seeded_and_in_range(token in "[0-9a-f]{32}", key in "shape:[a-z0-9-]{1,20}:[0-9]{1,2}") {
+            let [slant, tilt] = gauge_start_deg(&token, &key);
+            proptest::prop_assert!(GAUGE_START_SLANT_DEG.contains(&slant), "slant {}", slant);
+            proptest::prop_assert!((-180.0..180.0).contains(&tilt), "tilt {}", tilt);
+            proptest::prop_assert_eq!(gauge_start_deg(&token, &key), [slant, tilt]);
+        }
+    }
+
+    #[test]
+    fn gauge_starts_spread_over_their_range() {
+        // 2,000 trials: every tenth of the slant range and every 36° of tilt is used,
+        // roughly equally (a uniform start, not one orientation).
+        let mut slants = [0usize; 10];
+        let mut tilts = [0usize; 10];
+        for i in 0..2000 {
+            let [s, t] = gauge_start_deg(&format!("{i:032x}"), "shape:x:0");
+            slants[((s - 20.0) / 4.0) as usize] += 1;
+            tilts[((t + 180.0) / 36.0) as usize] += 1;
+        }
+        for n in slants.iter().chain(&tilts) {
+            assert!((140..=260).contains(n), "{slants:?} {tilts:?}");
+        }
+        assert_ne!(gauge_start_deg("a", "shape:x:0"), gauge_start_deg("a", "shape:x:1"));
+    }
+
+    #[test]
+    fn store_messages_become_sentences() {
+        assert_eq!(sentence("this link is bad"), "This link is bad.");
+        assert_eq!(sentence("Done."), "Done.");
+        assert_eq!(sentence(""), "");
+    }
 }

@@ -30,7 +30,8 @@ impl Store {
             "SELECT p.id AS participant, p.external_id, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
              t.practice, p.state, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
              t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
-             t.renderer_version, t.received_at, t.idempotency_key \
+             t.renderer_version, t.received_at, t.idempotency_key, t.position, t.text_unreadable, \
+             t.gauge_initial_slant_deg, t.gauge_initial_tilt_deg \
              FROM trials t JOIN participants p ON p.id = t.participant_id \
              WHERE p.study_id = $1 ORDER BY t.id",
         )
@@ -45,6 +46,7 @@ impl Store {
                 r.try_get("model")?,
                 r.try_get("part")?,
                 r.try_get("trial_key")?,
+                opt_i64(r.try_get("position")?),
                 r.try_get("scene_id")?,
                 r.try_get::<i64, _>("practice")?.to_string(),
                 if r.try_get::<String, _>("state")? == "excluded" {
@@ -62,6 +64,9 @@ impl Store {
                 opt_f64(r.try_get("abs_slant_error_deg")?),
                 opt_i64(r.try_get("depth_error")?),
                 opt_i64(r.try_get("text_error")?),
+                opt_i64(r.try_get("text_unreadable")?),
+                opt_f64(r.try_get("gauge_initial_slant_deg")?),
+                opt_f64(r.try_get("gauge_initial_tilt_deg")?),
                 r.try_get("response")?,
                 r.try_get("renderer_version")?,
                 r.try_get("received_at")?,
@@ -107,7 +112,8 @@ impl Store {
     pub async fn export_participants_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
         let rows = sqlx::query(
-            "SELECT id, external_id, row_index, method_index, state, age, gender, consented, created_at, finished_at \
+            "SELECT id, external_id, row_index, method_index, state, exclusion_reason, age, gender, consented, \
+             created_at, finished_at \
              FROM participants WHERE study_id = $1 ORDER BY id",
         )
         .bind(study.id)
@@ -121,6 +127,7 @@ impl Store {
                 (r.try_get::<i64, _>("row_index")? + 1).to_string(),
                 method_name(&study, r.try_get("method_index")?).to_string(),
                 r.try_get("state")?,
+                r.try_get::<Option<String>, _>("exclusion_reason")?.unwrap_or_default(),
                 opt_i64(r.try_get("age")?),
                 r.try_get::<Option<String>, _>("gender")?.unwrap_or_default(),
                 r.try_get::<i64, _>("consented")?.to_string(),

@@ -33,13 +33,13 @@ use std::time::{Duration, Instant};
 use sqlx::{AnyPool, Row};
 use tokio::sync::{mpsc, oneshot};
 
-use super::trials::{NewTrial, bind_trial};
+use super::trials::{NewTrial, TRIAL_PARAMETERS, bind_trial};
 use super::{Backend, StoreError};
 
 /// The most trials (and `last_seen` updates) one transaction holds. Measured on the
 /// 2-core VM (`bench ingest`, SQLite, 1,000 participants): batches of up to 256 took
 /// 0.29 ms a row (70 ms a commit, 3,600 trials/s), batches of up to 64 took 0.17 ms a
-/// row (11 ms, 5,900 trials/s); a longer statement costs more per row. 64 × 20
+/// row (11 ms, 5,900 trials/s); a longer statement costs more per row. 64 × 24
 /// parameters is far below both backends' limits (SQLite 32,766, Postgres 65,535).
 pub const MAX_BATCH_TRIALS: usize = 64;
 
@@ -350,11 +350,13 @@ fn chunk_sql(n: usize) -> &'static str {
             .map(|n| {
                 let rows: Vec<String> = (0..n)
                     .map(|r| {
-                        let params: Vec<String> = (1..=20).map(|c| format!("${}", r * 20 + c)).collect();
+                        let params: Vec<String> = (1..=TRIAL_PARAMETERS)
+                            .map(|c| format!("${}", r * TRIAL_PARAMETERS + c))
+                            .collect();
                         format!("({})", params.join(", "))
                     })
                     .collect();
-                let columns: Vec<String> = (1..=20).map(|c| format!("v.column{c}")).collect();
+                let columns: Vec<String> = (1..=TRIAL_PARAMETERS).map(|c| format!("v.column{c}")).collect();
                 // Built once per size and kept for the process's life: sqlx takes
                 // `&'static str` as SQL it may trust, and every parameter is bound.
                 String::leak(format!(
@@ -379,10 +381,10 @@ mod tests {
     fn one_statement_per_batch_size() {
         assert_eq!(SIZE_BUCKETS, 7);
         assert!(chunk_sql(1).contains("($1, $2,"));
-        assert!(!chunk_sql(1).contains("$21"));
+        assert!(!chunk_sql(1).contains(&format!("${}", TRIAL_PARAMETERS + 1)));
         for n in [2, 37, MAX_BATCH_TRIALS] {
-            assert!(chunk_sql(n).contains(&format!("${}", n * 20)));
-            assert!(!chunk_sql(n).contains(&format!("${}", n * 20 + 1)));
+            assert!(chunk_sql(n).contains(&format!("${}", n * TRIAL_PARAMETERS)));
+            assert!(!chunk_sql(n).contains(&format!("${}", n * TRIAL_PARAMETERS + 1)));
         }
     }
 

@@ -24,8 +24,10 @@ mod group_commit;
 
 pub use accounts::{Experimenter, Role, Session, normalise_email};
 pub use group_commit::{BatchStats, MAX_BATCH_TRIALS};
-pub use participants::{Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, Participant, ParticipantRow, ParticipantState};
-pub use studies::{Study, StudySettings, StudyStatus};
+pub use participants::{
+    Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant, ParticipantRow, ParticipantState,
+};
+pub use studies::{MAX_MIN_SCREEN, Study, StudySettings, StudyStatus};
 pub use trials::{MAX_TIME_MS, NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
 
 use diaphane_generator::StudyPackage;
@@ -419,6 +421,33 @@ pub fn now_rfc3339() -> String {
     rfc3339(secs)
 }
 
+/// Unix seconds of an RFC 3339 UTC time as [`rfc3339`] writes it
+/// (`YYYY-MM-DDTHH:MM:SSZ`), or `None` for anything else (days from civil, Hinnant).
+pub fn parse_rfc3339(s: &str) -> Option<i64> {
+    let b = s.as_bytes();
+    if b.len() != 20 || b[4] != b'-' || b[7] != b'-' || b[10] != b'T' || b[13] != b':' || b[16] != b':' || b[19] != b'Z'
+    {
+        return None;
+    }
+    let num = |r: std::ops::Range<usize>| -> Option<i64> {
+        let t = s.get(r)?;
+        t.bytes().all(|c| c.is_ascii_digit()).then(|| t.parse().ok())?
+    };
+    let (y, m, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
+    let (hh, mm, ss) = (num(11..13)?, num(14..16)?, num(17..19)?);
+    if !(1..=12).contains(&m) || !(1..=31).contains(&d) || hh > 23 || mm > 59 || ss > 60 {
+        return None;
+    }
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y.rem_euclid(400);
+    let mp = if m > 2 { m - 3 } else { m + 9 };
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some(days * 86_400 + hh * 3600 + mm * 60 + ss)
+}
+
 pub fn rfc3339(secs: i64) -> String {
     let days = secs.div_euclid(86_400);
     let tod = secs.rem_euclid(86_400);
@@ -449,6 +478,30 @@ mod tests {
         assert_eq!(rfc3339(951_782_400), "2000-02-29T00:00:00Z");
         assert_eq!(rfc3339(1_781_568_000 + 3661), "2026-06-16T01:01:01Z");
         assert_eq!(rfc3339(-1), "1969-12-31T23:59:59Z");
+    }
+
+    #[test]
+    fn rfc3339_parses_back() {
+        assert_eq!(parse_rfc3339("2000-02-29T00:00:00Z"), Some(951_782_400));
+        assert_eq!(parse_rfc3339("1969-12-31T23:59:59Z"), Some(-1));
+        for bad in [
+            "",
+            "2000-02-29",
+            "2000-13-01T00:00:00Z",
+            "2000-02-29T24:00:00Z",
+            "2000-02-29T00:00:00+01:00",
+            "20x0-02-29T00:00:00Z",
+            "2000-02-29 00:00:00Z",
+        ] {
+            assert_eq!(parse_rfc3339(bad), None, "{bad:?}");
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn rfc3339_round_trips(secs in -62_135_596_800i64..253_402_300_799) {
+            proptest::prop_assert_eq!(parse_rfc3339(&rfc3339(secs)), Some(secs));
+        }
     }
 
     #[test]

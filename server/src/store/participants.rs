@@ -136,6 +136,18 @@ impl Joined {
     }
 }
 
+/// What [`Store::enter`] may do for a link that nobody has joined with yet.
+#[derive(Clone, Copy, Debug)]
+enum Entry {
+    /// Resume a known participant only.
+    Resume,
+    /// Resume, or create a participant in the least-filled cell.
+    Join { consented: bool },
+}
+
+/// Longest reason for an exclusion, in characters.
+pub const MAX_EXCLUSION_REASON: usize = 500;
+
 /// Longest external id, study or session id kept (Prolific's are 24 characters).
 pub const MAX_EXTERNAL_ID: usize = 128;
 
@@ -168,6 +180,33 @@ impl Store {
     /// UPDATE` on the study's row), so simultaneous joins — from any number of server
     /// processes on one database — are serialised and never fill a cell twice.
     pub async fn join(&self, slug: &str, who: &Join) -> Result<Joined, StoreError> {
+        Ok(self
+            .enter(slug, who, Entry::Join { consented: false })
+            .await?
+            .expect("joining always returns a participant"))
+    }
+
+    /// As [`Store::join`], for a participant who has just agreed to the consent text: a
+    /// new participant is created consented, a resumed one is marked consented. The
+    /// study page creates participants only this way (a GET of the link creates nobody).
+    pub async fn join_consented(&self, slug: &str, who: &Join) -> Result<Joined, StoreError> {
+        Ok(self
+            .enter(slug, who, Entry::Join { consented: true })
+            .await?
+            .expect("joining always returns a participant"))
+    }
+
+    /// The participant an external id resumes, checked as [`Store::join`] checks it
+    /// (the study open, Prolific's ids, the session id), or `None` when nobody has joined
+    /// with it: creates nothing, so a link preview or a crawler holds no cell.
+    pub async fn resume(&self, slug: &str, who: &Join) -> Result<Option<Participant>, StoreError> {
+        Ok(self
+            .enter(slug, who, Entry::Resume)
+            .await?
+            .map(|j| j.participant().clone()))
+    }
+
+    async fn enter(&self, slug: &str, who: &Join, entry: Entry) -> Result<Option<Joined>, StoreError> {
         for (name, v) in [
             ("external id", &who.external_id),
             ("study id", &who.external_study),
@@ -177,7 +216,8 @@ impl Store {
                 && (v.is_empty() || v.len() > MAX_EXTERNAL_ID || v.chars().any(char::is_control))
             {
                 return Err(StoreError::Invalid(format!(
-                    "the {name} must be 1–{MAX_EXTERNAL_ID} printable characters"
+                    "the link's {name} is not valid (it must be 1–{MAX_EXTERNAL_ID} printable characters): \
+                     please open the study again from the link you were given"
                 )));
             }
         }
@@ -200,7 +240,9 @@ impl Store {
         let study_id: i64 = study.try_get("id")?;
         let status = super::StudyStatus::from_column(&study.try_get::<String, _>("status")?)?;
         if status != super::StudyStatus::Open {
-            return Err(StoreError::NotOpen(format!("the study {slug:?} is {status}, not open")));
+            return Err(StoreError::NotOpen(format!(
+                "this study is not taking participants at the moment (it is {status})"
+            )));
         }
         let rows: i64 = study.try_get("design_rows")?;
         let methods: i64 = study.try_get("design_methods")?;
@@ -256,16 +298,26 @@ impl Store {
                     }
                     ParticipantState::Started => {}
                 }
-                sqlx::query("UPDATE participants SET last_seen = $1 WHERE id = $2")
-                    .bind(who.now)
-                    .bind(p.id)
-                    .execute(&mut *tx)
-                    .await?;
+                let consent = matches!(entry, Entry::Join { consented: true });
+                sqlx::query(
+                    "UPDATE participants SET last_seen = $1, consented = CASE WHEN $2 = 1 THEN 1 ELSE consented END \
+                     WHERE id = $3",
+                )
+                .bind(who.now)
+                .bind(i64::from(consent))
+                .bind(p.id)
+                .execute(&mut *tx)
+                .await?;
                 tx.commit().await?;
                 p.last_seen = who.now;
-                return Ok(Joined::Resumed(p));
+                p.consented |= consent;
+                return Ok(Some(Joined::Resumed(p)));
             }
         }
+        let Entry::Join { consented } = entry else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
 
         let counts: Vec<i64> = filled_cells(&mut *tx, study_id, rows, methods, who.now - timeout)
             .await?
@@ -279,8 +331,8 @@ impl Store {
         let token = random_token();
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO participants (study_id, token, external_id, external_study, external_session, \
-             row_index, method_index, state, created_at, last_seen) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, 'started', $8, $9) RETURNING id",
+             row_index, method_index, state, created_at, last_seen, consented) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, 'started', $8, $9, $10) RETURNING id",
         )
         .bind(study_id)
         .bind(&token)
@@ -291,10 +343,11 @@ impl Store {
         .bind(method)
         .bind(now_rfc3339())
         .bind(who.now)
+        .bind(i64::from(consented))
         .fetch_one(&mut *tx)
         .await?;
         tx.commit().await?;
-        Ok(Joined::New(Participant {
+        Ok(Some(Joined::New(Participant {
             id,
             study_id,
             token,
@@ -304,9 +357,9 @@ impl Store {
             state: ParticipantState::Started,
             age: None,
             gender: None,
-            consented: false,
+            consented,
             last_seen: who.now,
-        }))
+        })))
     }
 
     /// The participant holding `token`, seen now (`last_seen` updated when it is
@@ -374,7 +427,9 @@ impl Store {
              p.gender, p.consented, p.last_seen, s.slug AS study_slug, s.title AS study_title, \
              s.status AS study_status, s.consent_text AS study_consent_text, \
              s.completion_code AS study_completion_code, s.redirect_url AS study_redirect_url, \
-             s.active_timeout_s AS study_active_timeout_s, s.prolific_study_id AS study_prolific_study_id \
+             s.active_timeout_s AS study_active_timeout_s, s.prolific_study_id AS study_prolific_study_id, \
+             s.contact_text AS study_contact_text, s.min_screen_width AS study_min_screen_width, \
+             s.min_screen_height AS study_min_screen_height \
              FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",
         )
         .bind(token);
@@ -459,17 +514,34 @@ impl Store {
         Ok(())
     }
 
-    /// Excludes a participant (their cell is free again) or restores them (it counts
-    /// again: a restored participant is `finished` if they finished, else `started`).
-    pub async fn set_excluded(&self, participant_id: i64, excluded: bool) -> Result<(), StoreError> {
-        let q = if excluded {
-            "UPDATE participants SET state = 'excluded' WHERE id = $1"
-        } else {
-            "UPDATE participants SET state = CASE WHEN finished_at IS NULL THEN 'started' ELSE 'finished' END \
-             WHERE id = $1 AND state = 'excluded'"
-        };
-        let done = sqlx::query(q).bind(participant_id).execute(&self.pool).await?;
-        if excluded && done.rows_affected() == 0 {
+    /// Excludes a participant with the experimenter's `reason` (their cell is free
+    /// again; the reason is kept and exported), or, with `None`, restores them (they
+    /// count again: `finished` if they finished, else `started`; the reason is cleared).
+    pub async fn set_excluded(&self, participant_id: i64, reason: Option<&str>) -> Result<(), StoreError> {
+        let done =
+            match reason {
+                Some(reason) => {
+                    let reason = reason.trim();
+                    if reason.is_empty() || reason.chars().count() > MAX_EXCLUSION_REASON || reason.contains('\0') {
+                        return Err(StoreError::Invalid(format!(
+                            "an exclusion needs a reason of 1–{MAX_EXCLUSION_REASON} characters"
+                        )));
+                    }
+                    sqlx::query("UPDATE participants SET state = 'excluded', exclusion_reason = $1 WHERE id = $2")
+                        .bind(reason)
+                        .bind(participant_id)
+                        .execute(&self.pool)
+                        .await?
+                }
+                None => sqlx::query(
+                    "UPDATE participants SET state = CASE WHEN finished_at IS NULL THEN 'started' ELSE 'finished' END, \
+                     exclusion_reason = NULL WHERE id = $1 AND state = 'excluded'",
+                )
+                .bind(participant_id)
+                .execute(&self.pool)
+                .await?,
+            };
+        if reason.is_some() && done.rows_affected() == 0 {
             return Err(StoreError::NotFound(format!("no participant {participant_id}")));
         }
         Ok(())
@@ -515,6 +587,8 @@ pub struct ParticipantRow {
     pub finished_at: Option<String>,
     /// Trials stored, practice included.
     pub answered: i64,
+    /// Why they were excluded (while excluded).
+    pub exclusion_reason: Option<String>,
 }
 
 impl Store {
@@ -526,7 +600,7 @@ impl Store {
             .await?
             .ok_or_else(|| StoreError::NotFound(format!("no study {study_id}")))?;
         let rows = sqlx::query(
-            "SELECT p.id, p.external_id, p.row_index, p.method_index, p.state, p.age, p.gender, p.created_at,              p.last_seen, p.finished_at, (SELECT COUNT(*) FROM trials t WHERE t.participant_id = p.id) AS answered              FROM participants p WHERE p.study_id = $1 ORDER BY p.id DESC",
+            "SELECT p.id, p.external_id, p.row_index, p.method_index, p.state, p.age, p.gender, p.created_at,              p.last_seen, p.finished_at, p.exclusion_reason, (SELECT COUNT(*) FROM trials t WHERE t.participant_id = p.id) AS answered              FROM participants p WHERE p.study_id = $1 ORDER BY p.id DESC",
         )
         .bind(study_id)
         .fetch_all(&self.pool)
@@ -556,6 +630,7 @@ impl Store {
                     last_seen,
                     finished_at: r.try_get("finished_at")?,
                     answered,
+                    exclusion_reason: r.try_get("exclusion_reason")?,
                 })
             })
             .collect()

@@ -59,6 +59,11 @@ pub struct Study {
     /// When set, joining needs Prolific's `PROLIFIC_PID`, `SESSION_ID` and this
     /// `STUDY_ID`, and a panel id resumes only with the session id it joined with.
     pub prolific_study_id: Option<String>,
+    /// How to reach the researcher (shown with the consent text; empty: not given).
+    pub contact_text: String,
+    /// The smallest screen the study may be taken on, CSS pixels `[width, height]` in
+    /// either orientation: a smaller screen is told so before consent.
+    pub min_screen: [i64; 2],
     pub package: Arc<StudyPackage>,
 }
 
@@ -81,6 +86,11 @@ impl Study {
             redirect_url: r.try_get(col("redirect_url").as_str())?,
             active_timeout_s: r.try_get(col("active_timeout_s").as_str())?,
             prolific_study_id: r.try_get(col("prolific_study_id").as_str())?,
+            contact_text: r.try_get(col("contact_text").as_str())?,
+            min_screen: [
+                r.try_get(col("min_screen_width").as_str())?,
+                r.try_get(col("min_screen_height").as_str())?,
+            ],
             package,
         })
     }
@@ -90,7 +100,7 @@ impl Study {
 macro_rules! study_columns {
     () => {
         "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, \
-         prolific_study_id FROM studies"
+         prolific_study_id, contact_text, min_screen_width, min_screen_height FROM studies"
     };
 }
 
@@ -183,7 +193,13 @@ pub struct StudySettings {
     pub active_timeout_s: Option<i64>,
     /// `Some(None)` stops requiring Prolific's ids.
     pub prolific_study_id: Option<Option<String>>,
+    pub contact_text: Option<String>,
+    /// `[width, height]`, CSS pixels.
+    pub min_screen: Option<[i64; 2]>,
 }
+
+/// The largest minimum screen side a study may ask for (CSS pixels).
+pub const MAX_MIN_SCREEN: i64 = 4096;
 
 impl Store {
     pub async fn update_settings(&self, slug: &str, s: &StudySettings) -> Result<(), StoreError> {
@@ -223,10 +239,24 @@ impl Store {
                 super::participants::MAX_EXTERNAL_ID
             ));
         }
+        if let Some(c) = &s.contact_text
+            && (c.chars().count() > 2_000 || c.contains('\0'))
+        {
+            return bad("the researcher's contact must have at most 2000 characters, without NUL".into());
+        }
+        if let Some([w, h]) = s.min_screen
+            && !((0..=MAX_MIN_SCREEN).contains(&w) && (0..=MAX_MIN_SCREEN).contains(&h))
+        {
+            return bad(format!(
+                "a minimum screen size is 0–{MAX_MIN_SCREEN} pixels on each side, got {w} × {h}"
+            ));
+        }
         let study = self.study(slug).await?;
+        let [min_w, min_h] = s.min_screen.unwrap_or(study.min_screen);
         sqlx::query(
             "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
-             active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6 WHERE id = $7",
+             active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6, contact_text = $7, \
+             min_screen_width = $8, min_screen_height = $9 WHERE id = $10",
         )
         .bind(s.title.clone().unwrap_or(study.title))
         .bind(s.consent_text.clone().unwrap_or(study.consent_text))
@@ -234,6 +264,9 @@ impl Store {
         .bind(s.redirect_url.clone().unwrap_or(study.redirect_url))
         .bind(s.active_timeout_s)
         .bind(s.prolific_study_id.clone().unwrap_or(study.prolific_study_id))
+        .bind(s.contact_text.clone().unwrap_or(study.contact_text))
+        .bind(min_w)
+        .bind(min_h)
         .bind(study.id)
         .execute(&self.pool)
         .await?;

@@ -50,6 +50,10 @@ pub struct NewTrial {
     pub scores: TrialScores,
     pub stimulus_hash: String,
     pub renderer_version: String,
+    /// The trial's 1-based place in the participant's session (the order of their plan).
+    pub position: i64,
+    /// Shape trials: the gauge's starting orientation, `[slant, tilt]` in degrees.
+    pub gauge_start_deg: Option<[f64; 2]>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -61,17 +65,21 @@ pub struct StoredTrial {
     pub created: bool,
 }
 
-/// The head of both trial inserts: the twenty columns [`bind_trial`] binds, in order (a
-/// macro: sqlx wants `&'static str` SQL).
+/// How many columns [`bind_trial`] binds per trial.
+pub(super) const TRIAL_PARAMETERS: usize = 24;
+
+/// The head of both trial inserts: the [`TRIAL_PARAMETERS`] columns [`bind_trial`]
+/// binds, in order (a macro: sqlx wants `&'static str` SQL).
 macro_rules! insert_trial_into {
     () => {
         "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
          response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
-         abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at) "
+         abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at, position, \
+         gauge_initial_slant_deg, gauge_initial_tilt_deg, text_unreadable) "
     };
 }
 
-/// Binds a trial's twenty columns, in the order both inserts list them.
+/// Binds a trial's [`TRIAL_PARAMETERS`] columns, in the order both inserts list them.
 pub(super) fn bind_trial<'q>(
     q: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
     participant_id: i64,
@@ -98,6 +106,10 @@ pub(super) fn bind_trial<'q>(
         .bind(&t.stimulus_hash)
         .bind(&t.renderer_version)
         .bind(now_rfc3339())
+        .bind(t.position)
+        .bind(t.gauge_start_deg.map(|g| g[0]))
+        .bind(t.gauge_start_deg.map(|g| g[1]))
+        .bind(s.text_unreadable)
 }
 
 fn check_trial(t: &NewTrial) -> Result<(), StoreError> {
@@ -158,7 +170,8 @@ impl Store {
         Ok(bind_trial(
             sqlx::query(concat!(
                 insert_trial_into!(),
-                "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20) \
+                "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, \
+             $21, $22, $23, $24) \
              ON CONFLICT DO NOTHING RETURNING id"
             )),
             participant_id,

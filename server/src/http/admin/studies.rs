@@ -19,7 +19,8 @@ use serde::Deserialize;
 use super::{Access, HtmlError, PageResult, html, see_other};
 use crate::http::{ApiError, AppState};
 use crate::store::{
-    Experimenter, ParticipantState, Role, StoreError, StudySettings, StudyStatus, StudySummary, rfc3339, unix_now,
+    Experimenter, ParticipantState, Role, StoreError, StudySettings, StudyStatus, StudySummary, parse_rfc3339, rfc3339,
+    unix_now,
 };
 use diaphane_study::plan::{Part, latin_rows, plan, test_models};
 
@@ -168,7 +169,22 @@ struct ParticipantView {
     gender: String,
     progress: String,
     last_seen: String,
+    /// When they agreed to take part (UTC), and how long they have taken so far (to
+    /// finishing, or to when they were last seen).
+    started: String,
+    duration: String,
     excluded: bool,
+    exclusion_reason: String,
+}
+
+/// A duration as a person reads it: `42 s`, `7 min 05 s`, `2 h 03 min`.
+pub fn human_duration(secs: i64) -> String {
+    let secs = secs.max(0);
+    match secs {
+        0..60 => format!("{secs} s"),
+        60..3600 => format!("{} min {:02} s", secs / 60, secs % 60),
+        _ => format!("{} h {:02} min", secs / 3600, secs / 60 % 60),
+    }
 }
 
 #[derive(Template)]
@@ -185,6 +201,10 @@ struct OverviewPage<'a> {
     redirect_url: &'a str,
     active_timeout_s: i64,
     prolific_study_id: &'a str,
+    contact_text: &'a str,
+    min_screen: [i64; 2],
+    /// When the page was made (UTC), for the monitor's "as of".
+    now: String,
     models: Vec<String>,
     methods: Vec<&'static str>,
     rows: Vec<RowView>,
@@ -267,7 +287,15 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
             gender: r.gender.unwrap_or_default(),
             progress: format!("{} / {total}", r.answered),
             last_seen: rfc3339(r.last_seen),
+            started: r.created_at.replace('T', " ").replace('Z', ""),
+            duration: parse_rfc3339(&r.created_at)
+                .map(|from| {
+                    let to = r.finished_at.as_deref().and_then(parse_rfc3339).unwrap_or(r.last_seen);
+                    human_duration(to - from)
+                })
+                .unwrap_or_default(),
             excluded: r.state == ParticipantState::Excluded,
+            exclusion_reason: r.exclusion_reason.unwrap_or_default(),
         });
     }
     let members = state
@@ -289,6 +317,9 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         redirect_url: study.redirect_url.as_deref().unwrap_or(""),
         active_timeout_s: study.active_timeout_s,
         prolific_study_id: study.prolific_study_id.as_deref().unwrap_or(""),
+        contact_text: &study.contact_text,
+        min_screen: study.min_screen,
+        now: rfc3339(now).replace('T', " ").replace('Z', ""),
         models,
         methods,
         rows,
@@ -310,6 +341,20 @@ pub struct SettingsForm {
     /// Empty: Prolific's ids are not required.
     #[serde(default)]
     prolific_study_id: String,
+    #[serde(default)]
+    contact_text: String,
+    /// Absent: unchanged.
+    #[serde(default)]
+    min_screen_width: Option<String>,
+    #[serde(default)]
+    min_screen_height: Option<String>,
+}
+
+/// A whole number of pixels from a form field.
+fn pixels(name: &str, v: &str) -> Result<i64, HtmlError> {
+    v.trim()
+        .parse()
+        .map_err(|_| invalid(format!("the minimum screen {name} must be whole pixels, got {v:?}")))
 }
 
 pub async fn settings(
@@ -325,6 +370,10 @@ pub async fn settings(
         ))
     })?;
     let redirect = f.redirect_url.trim();
+    let min_screen = match (&f.min_screen_width, &f.min_screen_height) {
+        (Some(w), Some(h)) => Some([pixels("width", w)?, pixels("height", h)?]),
+        _ => None,
+    };
     state
         .store
         .update_settings(
@@ -336,6 +385,8 @@ pub async fn settings(
                 redirect_url: Some((!redirect.is_empty()).then(|| redirect.to_string())),
                 active_timeout_s: Some(timeout),
                 prolific_study_id: Some(Some(f.prolific_study_id.trim().to_string()).filter(|id| !id.is_empty())),
+                contact_text: Some(f.contact_text.trim().to_string()),
+                min_screen,
             },
         )
         .await?;
@@ -400,6 +451,9 @@ pub async fn members(
 pub struct ExclusionForm {
     /// `1` excludes, `0` restores.
     excluded: String,
+    /// Why (required to exclude; stored, shown in the monitor and exported).
+    #[serde(default)]
+    reason: String,
 }
 
 pub async fn exclusion(
@@ -413,13 +467,13 @@ pub async fn exclusion(
     if state.store.participant_study(id).await? != study.id {
         return Err(StoreError::NotFound(format!("no participant {id} in this study")).into());
     }
-    let excluded = match f.excluded.as_str() {
-        "1" => true,
-        "0" => false,
+    let reason = match f.excluded.as_str() {
+        "1" => Some(f.reason.as_str()),
+        "0" => None,
         v => return Err(invalid(format!("excluded is 1 or 0, not {v:?}"))),
     };
-    state.store.set_excluded(id, excluded).await?;
-    tracing::info!(study = %study.slug, participant = id, excluded, "exclusion");
+    state.store.set_excluded(id, reason).await?;
+    tracing::info!(study = %study.slug, participant = id, reason, "exclusion");
     Ok(see_other(&format!("/admin/studies/{}#participants", study.slug)))
 }
 

@@ -1,0 +1,41 @@
+// The dashboard's few scripts (everything works without them): an exclusion asks for
+// confirmation, and the study's monitor refreshes itself.
+
+// Excluding takes a participant out of every analysis: confirm it, with its reason.
+function guardExclusions(root) {
+  for (const form of root.querySelectorAll("form.exclusion")) {
+    form.addEventListener("submit", (e) => {
+      const reason = form.querySelector("input[name=reason]");
+      if (!reason) return; // restoring needs no confirmation
+      if (!reason.value.trim()) { e.preventDefault(); reason.focus(); return; }
+      const who = form.dataset.participant;
+      if (!window.confirm(`Exclude participant ${who} from the analysis?\n\nReason: ${reason.value.trim()}\n\nTheir data are kept, marked excluded, and can be restored.`)) {
+        e.preventDefault();
+      }
+    });
+  }
+}
+
+// Replaces the monitor with a fresh copy of itself every `data-refresh` seconds, unless
+// the experimenter is typing a reason there (nothing they typed is thrown away).
+function refreshMonitor() {
+  const monitor = document.getElementById("monitor");
+  if (!monitor) return;
+  const seconds = Number(monitor.dataset.refresh) || 15;
+  setInterval(async () => {
+    const current = document.getElementById("monitor");
+    const busy = [...current.querySelectorAll("input[name=reason]")].some((i) => i.value || i === document.activeElement);
+    if (busy || document.hidden) return;
+    try {
+      const r = await fetch(location.pathname, { headers: { Accept: "text/html" }, cache: "no-store" });
+      if (!r.ok) return;
+      const fresh = new DOMParser().parseFromString(await r.text(), "text/html").getElementById("monitor");
+      if (!fresh) return;
+      current.replaceWith(fresh);
+      guardExclusions(fresh);
+    } catch { /* offline: try again next time */ }
+  }, seconds * 1000);
+}
+
+guardExclusions(document);
+refreshMonitor();
