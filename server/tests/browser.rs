@@ -469,6 +469,17 @@ async fn take_the_demo(device: Device) {
     let pid = format!("e2e-{}-0001", device.name);
     let link = format!("{base}/s/demo?PROLIFIC_PID={pid}&STUDY_ID=demo&SESSION_ID=s1");
 
+    let contact = "Dr A. Researcher, a.researcher@example.org; ethics approval 2026/17";
+    store
+        .update_settings(
+            "demo",
+            &diaphane_server::store::StudySettings {
+                contact_text: Some(contact.into()),
+                ..Default::default()
+            },
+        )
+        .await
+        .unwrap();
     if device.phone {
         // A study for larger screens says so at the start, before consent, and stores
         // nothing.
@@ -534,6 +545,10 @@ async fn take_the_demo(device: Device) {
             "consent" => {
                 // Nobody exists before they agree: the GET (and any preview) created nothing.
                 assert_eq!(participants_in(&url).await, 0, "a participant before consent");
+                assert_eq!(
+                    c.find(Locator::Id("contact")).await.unwrap().text().await.unwrap(),
+                    contact
+                );
                 if !device.phone && !declined {
                     // Saying no, by keyboard: Tab from "I agree" to "I do not agree".
                     assert_eq!(s["focus"], "consent", "the focus starts on the answer");

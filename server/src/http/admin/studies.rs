@@ -177,6 +177,11 @@ struct ParticipantView {
     exclusion_reason: String,
 }
 
+/// An RFC 3339 UTC time as the monitor shows it: `2026-12-17 04:34:10`.
+fn shown_utc(t: &str) -> String {
+    t.replacen('T', " ", 1).trim_end_matches('Z').to_string()
+}
+
 /// A duration as a person reads it: `42 s`, `7 min 05 s`, `2 h 03 min`.
 pub fn human_duration(secs: i64) -> String {
     let secs = secs.max(0);
@@ -286,8 +291,8 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
             age: r.age.map(|a| a.to_string()).unwrap_or_default(),
             gender: r.gender.unwrap_or_default(),
             progress: format!("{} / {total}", r.answered),
-            last_seen: rfc3339(r.last_seen),
-            started: r.created_at.replace('T', " ").replace('Z', ""),
+            last_seen: shown_utc(&rfc3339(r.last_seen)),
+            started: shown_utc(&r.created_at),
             duration: parse_rfc3339(&r.created_at)
                 .map(|from| {
                     let to = r.finished_at.as_deref().and_then(parse_rfc3339).unwrap_or(r.last_seen);
@@ -319,7 +324,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         prolific_study_id: study.prolific_study_id.as_deref().unwrap_or(""),
         contact_text: &study.contact_text,
         min_screen: study.min_screen,
-        now: rfc3339(now).replace('T', " ").replace('Z', ""),
+        now: shown_utc(&rfc3339(now)),
         models,
         methods,
         rows,
@@ -637,4 +642,21 @@ pub async fn preview_budgets(
         rows,
         chart: diaphane_study::plot::budget_chart(&named, &summary.method),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{human_duration, shown_utc};
+
+    #[test]
+    fn durations_read_at_their_edges() {
+        assert_eq!(human_duration(0), "0 s");
+        assert_eq!(human_duration(-5), "0 s", "a clock step back is not a negative time");
+        assert_eq!(human_duration(59), "59 s");
+        assert_eq!(human_duration(60), "1 min 00 s");
+        assert_eq!(human_duration(3599), "59 min 59 s");
+        assert_eq!(human_duration(3600), "1 h 00 min");
+        assert_eq!(human_duration(90_061), "25 h 01 min");
+        assert_eq!(shown_utc("2026-12-17T04:34:10Z"), "2026-12-17 04:34:10");
+    }
 }
