@@ -277,54 +277,54 @@ fn overlap(a: (f64, f64, f64, f64), b: (f64, f64, f64, f64)) -> f64 {
 }
 
 /// Places one label beside each point (`anchors`, in SVG pixels) inside `area`
-/// (`left, top, right, bottom`): for each point in turn the first of eight positions
-/// around it that overlaps no label placed before, no point and nothing outside the
-/// area, else the one that overlaps least (outside the area counts most).
+/// (`left, top, right, bottom`): for each point in turn the first of the positions
+/// around it (beside it, then stacked further out) that overlaps no label placed
+/// before, no point and nothing outside the area, else the one that overlaps least
+/// (outside the area counts most).
 pub fn place_labels(anchors: &[(f64, f64)], texts: &[String], area: (f64, f64, f64, f64)) -> Vec<PlacedLabel> {
     const GAP: f64 = 8.0;
+    const STACK: usize = 4;
+    // Beside the point on either side, above or below, then stacked further out (for
+    // points that share a place, such as curves ending together).
     let candidates = |(x, y): (f64, f64)| {
-        [
-            PlacedLabel {
+        let mut c = Vec::with_capacity(4 * STACK + 2);
+        for k in 0..STACK {
+            let up = y - GAP + 2.0 - k as f64 * LABEL_HEIGHT;
+            let down = y + GAP + 10.0 + k as f64 * LABEL_HEIGHT;
+            c.push(PlacedLabel {
                 x: x + GAP,
-                y: y - GAP + 2.0,
+                y: up,
                 anchor: "start",
-            },
-            PlacedLabel {
+            });
+            c.push(PlacedLabel {
                 x: x + GAP,
-                y: y + GAP + 10.0,
+                y: down,
                 anchor: "start",
-            },
-            PlacedLabel {
+            });
+            c.push(PlacedLabel {
                 x: x - GAP,
-                y: y - GAP + 2.0,
+                y: up,
                 anchor: "end",
-            },
-            PlacedLabel {
+            });
+            c.push(PlacedLabel {
                 x: x - GAP,
-                y: y + GAP + 10.0,
+                y: down,
                 anchor: "end",
-            },
-            PlacedLabel {
-                x,
-                y: y - GAP - 2.0,
-                anchor: "middle",
-            },
-            PlacedLabel {
-                x,
-                y: y + GAP + 14.0,
-                anchor: "middle",
-            },
-            PlacedLabel {
-                x: x + GAP,
-                y: y - GAP - LABEL_HEIGHT,
-                anchor: "start",
-            },
-            PlacedLabel {
-                x: x - GAP,
-                y: y + GAP + 10.0 + LABEL_HEIGHT,
-                anchor: "end",
-            },
-        ]
+            });
+            if k == 0 {
+                c.push(PlacedLabel {
+                    x,
+                    y: y - GAP - 2.0,
+                    anchor: "middle",
+                });
+                c.push(PlacedLabel {
+                    x,
+                    y: y + GAP + 14.0,
+                    anchor: "middle",
+                });
+            }
+        }
+        c
     };
     let markers: Vec<(f64, f64, f64, f64)> = anchors
         .iter()
@@ -349,7 +349,7 @@ pub fn place_labels(anchors: &[(f64, f64)], texts: &[String], area: (f64, f64, f
                 _ => Some((k, c)),
             })
             .map(|(_, c)| c)
-            .expect("eight candidates");
+            .expect("candidates around every point");
         let b = best.bounds(width);
         placed.push((best, b));
     }
@@ -504,6 +504,9 @@ pub fn line_chart(
     const COLOURS: [&str; 8] = [
         "#1f5fa8", "#c4411c", "#2e8b3e", "#7a3fa0", "#b8860b", "#444", "#0a8a8a", "#b03060",
     ];
+    // Each series is labelled at its last point, placed clear of the other labels and
+    // inside the plot.
+    let mut ends: Vec<(usize, (f64, f64))> = Vec::new();
     for (i, (label, pts)) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
         let mut pts: Vec<&(f64, f64)> = pts
@@ -522,14 +525,24 @@ pub fn line_chart(
             p = path.join(" ")
         );
         if let Some(last) = pts.last() {
-            let _ = write!(
-                out,
-                r#"<text x="{:.2}" y="{:.2}" fill="{colour}" font-size="10">{}</text>"#,
-                xaxis.map(last.0, x0, x1) + 4.0,
-                ymap(last.1) - 4.0,
-                escape(label)
-            );
+            ends.push((i, (xaxis.map(last.0, x0, x1), ymap(last.1))));
         }
+    }
+    let texts: Vec<String> = ends.iter().map(|(i, _)| series[*i].0.clone()).collect();
+    let anchors: Vec<(f64, f64)> = ends.iter().map(|(_, p)| *p).collect();
+    for ((i, _), (l, text)) in ends
+        .iter()
+        .zip(place_labels(&anchors, &texts, (x0, y1, x1, y0)).iter().zip(&texts))
+    {
+        let _ = write!(
+            out,
+            r#"<text class="label" x="{:.2}" y="{:.2}" text-anchor="{}" fill="{}" font-size="10" stroke="white" stroke-width="3" paint-order="stroke">{}</text>"#,
+            l.x,
+            l.y,
+            l.anchor,
+            COLOURS[i % COLOURS.len()],
+            escape(text)
+        );
     }
     out.push_str("</svg>");
     out
@@ -775,5 +788,30 @@ mod tests {
         );
         assert!(!svg.contains("a<b"));
         assert!(line_chart("x", "y", "z", &[], None).ends_with("</svg>"));
+    }
+
+    #[test]
+    fn line_labels_at_one_end_point_do_not_collide() {
+        // Three methods' budget curves that end at the same time and error (every
+        // budget reaches the exact image): their labels sat on top of each other, past
+        // the right edge.
+        let curve = |e: f64| vec![(1.0, e), (5.0, e / 10.0), (9.0, 0.01)];
+        let series: Vec<(String, Vec<(f64, f64)>)> = ["classic", "ghosting", "labels-over"]
+            .iter()
+            .zip([3.0, 2.0, 1.0])
+            .map(|(l, e)| (l.to_string(), curve(e)))
+            .collect();
+        let svg = line_chart("budgets", "ms", "error", &series, Some(0.5));
+        let boxes = label_boxes(&svg);
+        assert_eq!(boxes.len(), 3);
+        for (i, a) in boxes.iter().enumerate() {
+            assert!(
+                a.0 >= 0.0 && a.2 <= W && a.1 >= 0.0 && a.3 <= H,
+                "label {i} clipped: {a:?}"
+            );
+            for b in &boxes[i + 1..] {
+                assert_eq!(overlap(*a, *b), 0.0, "{a:?} and {b:?} collide");
+            }
+        }
     }
 }
