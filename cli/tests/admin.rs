@@ -907,14 +907,33 @@ async fn excluding_and_closing(app: &App, owner: &Browser, ids: &[i64], dashboar
         .await
         .unwrap();
     let total: i64 = before.iter().flatten().sum();
+    // An exclusion needs a reason.
+    for reason in [None, Some(""), Some("   ")] {
+        let mut form = vec![("excluded", "1")];
+        form.extend(reason.map(|r| ("reason", r)));
+        let r = owner
+            .post(
+                app,
+                &format!("/admin/studies/study-a/participants/{}/exclusion", ids[0]),
+                &form,
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{reason:?}");
+    }
     let r = owner
         .post(
             app,
             &format!("/admin/studies/study-a/participants/{}/exclusion", ids[0]),
-            &[("excluded", "1")],
+            &[("excluded", "1"), ("reason", "answered every gauge in under 300 ms")],
         )
         .await;
     assert_eq!(r.status, StatusCode::SEE_OTHER);
+    let mut csv = Vec::new();
+    app.state.store.export_participants("study-a", &mut csv).await.unwrap();
+    assert!(
+        String::from_utf8_lossy(&csv).contains("answered every gauge in under 300 ms"),
+        "the reason is exported"
+    );
     let after = app
         .state
         .store
