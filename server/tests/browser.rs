@@ -648,8 +648,8 @@ async fn take_the_demo(device: Device) {
 }
 
 /// Stops the server, answers the trial on screen (its answer cannot be delivered, and
-/// the banner must say so), starts the server again after 6 s, and checks that the page
-/// carries on within 2 s.
+/// the banner must say so), starts the server again after 6 s (`DIAPHANE_OUTAGE_S`),
+/// and checks that the page carries on within 2 s.
 async fn outage(
     c: &fantoccini::Client,
     server: &mut Server,
@@ -682,7 +682,12 @@ async fn outage(
     }
     let png = c.screenshot().await.unwrap();
     std::fs::write(screens.join(format!("{}-00-outage.png", device.name)), png).unwrap();
-    tokio::time::sleep(Duration::from_secs(6)).await;
+    // 6 s by default; `DIAPHANE_OUTAGE_S=20` reproduces the 20 s outage of issue 15.
+    let down = std::env::var("DIAPHANE_OUTAGE_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(6);
+    tokio::time::sleep(Duration::from_secs(down)).await;
     assert_eq!(c.execute(STATE, vec![]).await.unwrap()["banner"], true);
     server.restart().await;
     let back = Instant::now();
@@ -698,7 +703,7 @@ async fn outage(
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     let took = back.elapsed();
-    eprintln!("the page carried on {took:?} after the server came back");
+    eprintln!("after {down} s down, the page carried on {took:?} after the server came back");
     assert!(
         took < Duration::from_millis(2500),
         "the page carried on only after {took:?}"
