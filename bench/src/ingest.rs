@@ -509,10 +509,8 @@ fn medians(cases: &[IngestCase], concurrency: usize) -> IngestCase {
 
 fn join() -> Join {
     Join {
-        external_id: None,
-        external_study: None,
-        external_session: None,
         now: diaphane_server::store::unix_now(),
+        ..Join::default()
     }
 }
 

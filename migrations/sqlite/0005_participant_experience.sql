@@ -14,3 +14,8 @@ ALTER TABLE trials ADD COLUMN position INTEGER;
 ALTER TABLE trials ADD COLUMN gauge_initial_slant_deg REAL;
 ALTER TABLE trials ADD COLUMN gauge_initial_tilt_deg REAL;
 ALTER TABLE trials ADD COLUMN text_unreadable INTEGER CHECK (text_unreadable IN (0, 1));
+-- The page's key for one browser's consent (random, in its localStorage): a consent
+-- posted twice resumes the participant it created. Unique per study; NULL for
+-- participants who joined otherwise (NULLs are distinct in a unique index).
+ALTER TABLE participants ADD COLUMN join_key TEXT;
+CREATE UNIQUE INDEX participants_by_join_key ON participants (study_id, join_key);

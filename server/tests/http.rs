@@ -409,10 +409,54 @@ async fn a_full_queue_says_busy(url: &str) {
     assert!(busy >= 1, "a queue of one cannot take eight renders at once");
 }
 
+/// A consent posted twice with the page's join key (a retry whose answer was lost, a
+/// second tab) is one participant; the key does not carry over to another panel id.
+async fn joins_by_key(app: &App) {
+    let package = small_package("keys");
+    app.state.store.import(&package).await.unwrap();
+    app.state
+        .store
+        .set_status("keys", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
+    let key = "0b7c2f9e-8a41-4a55-9d3e-5c1f0a7b6e21";
+    let token = |v: &Value| v["token"].as_str().unwrap().to_string();
+    let (s, first) = post(app, "/api/s/keys/join", json!({ "join_key": key })).await;
+    assert_eq!(s, StatusCode::OK, "{first}");
+    let (s, again) = post(app, "/api/s/keys/join", json!({ "join_key": key })).await;
+    assert_eq!(
+        (s, token(&again)),
+        (StatusCode::OK, token(&first)),
+        "the same participant"
+    );
+    // Another link in the same browser (a panel id) is another participant, and so is
+    // that panel id with the key (which it may not take over).
+    let (_, with_pid) = post(app, "/api/s/keys/join", json!({ "join_key": key, "pid": "p-1" })).await;
+    assert_ne!(token(&with_pid), token(&first));
+    let (_, with_pid_again) = post(app, "/api/s/keys/join", json!({ "join_key": key, "pid": "p-1" })).await;
+    assert_eq!(token(&with_pid_again), token(&with_pid), "the panel id resumes");
+    let (_, fresh) = post(app, "/api/s/keys/join", json!({ "join_key": "another-key-0123456789" })).await;
+    assert_ne!(token(&fresh), token(&first));
+    for bad in ["short", "has spaces in it, 1234567890", &"x".repeat(65)] {
+        let (s, e) = post(app, "/api/s/keys/join", json!({ "join_key": bad })).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{bad:?}: {e}");
+        assert!(e["error"].as_str().unwrap().contains("join key"), "{e}");
+    }
+    let study = app.state.store.study("keys").await.unwrap();
+    let people = app
+        .state
+        .store
+        .participants_overview(study.id, unix_now())
+        .await
+        .unwrap();
+    assert_eq!(people.len(), 3, "first, p-1 and fresh");
+}
+
 async fn participant_routes(url: &str) {
     let app = app(url, 16).await;
     participant_flow(&app).await;
     stimuli_render_once(&app).await;
+    joins_by_key(&app).await;
 }
 
 both_backends!(

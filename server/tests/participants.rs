@@ -93,6 +93,7 @@ async fn external_ids_resume_and_finished_ones_cannot_restart(store: &Store) {
         external_study: Some("study-1".into()),
         external_session: Some("session-1".into()),
         now: t0,
+        ..Join::default()
     };
     let first = store.join(slug, &who).await.unwrap();
     assert!(matches!(first, Joined::New(_)));

@@ -103,8 +103,9 @@ pub async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri
 }
 
 impl LinkParams {
-    fn join(self, study: &Study) -> Join {
+    fn join(self, study: &Study, join_key: Option<String>) -> Join {
         Join {
+            join_key,
             // A study that requires Prolific's link takes its participant id only from
             // PROLIFIC_PID (a plain `pid` would let the requirement be met by hand).
             external_id: if study.prolific_study_id.is_some() {
@@ -144,7 +145,17 @@ fn refusal(e: StoreError) -> Response {
             &sentence(&m),
         ),
         StoreError::Conflict(m) => message(StatusCode::CONFLICT, "Already in progress", &sentence(&m)),
-        other => ApiError::from(other).into_response(),
+        other => {
+            // The server's own trouble: logged as any, and a page (not JSON) that says
+            // what to do.
+            let status = ApiError::from(other).into_response().status();
+            message(
+                status,
+                "Please try again in a minute",
+                "The study could not be opened just now, through no fault of yours. Please reload this page in \
+                 a minute; if it keeps happening, contact the researcher.",
+            )
+        }
     }
 }
 
@@ -182,7 +193,7 @@ pub async fn start(
         Some(token) => match state.store.participant(&token, unix_now()).await {
             Ok(p) => Some(p),
             Err(StoreError::NotFound(_)) => None,
-            Err(e) => return ApiError::from(e).into_response(),
+            Err(e) => return refusal(e),
         },
         None => None,
     };
@@ -194,7 +205,7 @@ pub async fn start(
             _ => refusal(StoreError::Finished(String::new())),
         };
     }
-    match state.store.resume(&slug, &q.join(&study)).await {
+    match state.store.resume(&slug, &q.join(&study, None)).await {
         Ok(Some(p)) => page(&study, &p.token, &name, secure),
         Ok(None) => page(&study, "", &name, secure),
         Err(e) => refusal(e),
@@ -279,6 +290,10 @@ pub struct JoinPost {
     session_id: Option<String>,
     #[serde(default)]
     pid: Option<String>,
+    /// The page's random key for this browser's consent: posted again (a retry, a
+    /// second tab), it resumes the participant it created.
+    #[serde(default)]
+    join_key: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -303,7 +318,10 @@ pub async fn join(
         session_id: b.session_id,
         pid: b.pid,
     };
-    let joined = state.store.join_consented(&slug, &link.join(&study)).await?;
+    let joined = state
+        .store
+        .join_consented(&slug, &link.join(&study, b.join_key))
+        .await?;
     let token = joined.participant().token.clone();
     let mut r = Json(JoinAck { token: token.clone() }).into_response();
     if let Some(v) = participant_cookie(&cookie_name(&slug), &token, super::secure_cookies(&state, &headers)) {

@@ -116,6 +116,10 @@ pub struct Join {
     pub external_id: Option<String>,
     pub external_study: Option<String>,
     pub external_session: Option<String>,
+    /// The page's own key for this browser's join (random, kept in its localStorage):
+    /// a consent posted again — a retry whose answer was lost, a second tab — resumes
+    /// the participant it created instead of creating another.
+    pub join_key: Option<String>,
     /// Unix seconds.
     pub now: i64,
 }
@@ -134,6 +138,33 @@ impl Joined {
             Joined::New(p) | Joined::Resumed(p) => p,
         }
     }
+}
+
+/// Whether a study's row (`STUDY_TO_JOIN`) takes `who`: open, and, when it requires
+/// Prolific's ids, given them with its study id. Its required Prolific study id.
+fn check_study_to_join(study: &sqlx::any::AnyRow, who: &Join) -> Result<Option<String>, StoreError> {
+    let status = super::StudyStatus::from_column(&study.try_get::<String, _>("status")?)?;
+    if status != super::StudyStatus::Open {
+        return Err(StoreError::NotOpen(format!(
+            "this study is not taking participants at the moment (it is {status})"
+        )));
+    }
+    let prolific: Option<String> = study.try_get("prolific_study_id")?;
+    if let Some(required) = &prolific {
+        // Prolific sends all three; a link without them did not come from the study on
+        // Prolific (or was edited), and a participant is not created for it.
+        let (Some(_), Some(study_id), Some(_)) = (&who.external_id, &who.external_study, &who.external_session) else {
+            return Err(StoreError::Invalid(
+                "this study is taken through Prolific: please open it from your Prolific study page".into(),
+            ));
+        };
+        if study_id != required {
+            return Err(StoreError::Invalid(
+                "this link belongs to another Prolific study: please open the study from your Prolific page".into(),
+            ));
+        }
+    }
+    Ok(prolific)
 }
 
 /// What [`Store::enter`] may do for a link that nobody has joined with yet.
@@ -221,6 +252,26 @@ impl Store {
                 )));
             }
         }
+        if let Some(key) = &who.join_key
+            && (!(16..=64).contains(&key.len())
+                || !key.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_'))
+        {
+            return Err(StoreError::Invalid(
+                "the join key must be 16–64 letters, digits, '-' or '_'".into(),
+            ));
+        }
+        // A link without a panel id (what a link preview or a crawler opens) resumes
+        // nobody: answered from a plain read, without the study's lock, so that such
+        // GETs never wait for, or hold up, joins and trial writes.
+        if matches!(entry, Entry::Resume) && who.external_id.is_none() {
+            let study = sqlx::query(STUDY_TO_JOIN)
+                .bind(slug)
+                .fetch_optional(&self.pool)
+                .await?
+                .ok_or_else(|| StoreError::NotFound(format!("no study {slug:?}")))?;
+            check_study_to_join(&study, who)?;
+            return Ok(None);
+        }
         let mut tx = match self.backend {
             Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
             Backend::Postgres => self.pool.begin().await?,
@@ -238,34 +289,17 @@ impl Store {
             return Err(StoreError::NotFound(format!("no study {slug:?}")));
         };
         let study_id: i64 = study.try_get("id")?;
-        let status = super::StudyStatus::from_column(&study.try_get::<String, _>("status")?)?;
-        if status != super::StudyStatus::Open {
-            return Err(StoreError::NotOpen(format!(
-                "this study is not taking participants at the moment (it is {status})"
-            )));
-        }
+        let prolific = check_study_to_join(&study, who)?;
         let rows: i64 = study.try_get("design_rows")?;
         let methods: i64 = study.try_get("design_methods")?;
         let timeout: i64 = study.try_get("active_timeout_s")?;
-        let prolific: Option<String> = study.try_get("prolific_study_id")?;
-        if let Some(required) = &prolific {
-            // Prolific sends all three; a link without them did not come from the study
-            // on Prolific (or was edited), and a participant is not created for it.
-            let (Some(_), Some(study_id), Some(_)) = (&who.external_id, &who.external_study, &who.external_session)
-            else {
-                return Err(StoreError::Invalid(
-                    "this study is taken through Prolific: please open it from your Prolific study page".into(),
-                ));
-            };
-            if study_id != required {
-                return Err(StoreError::Invalid(
-                    "this link belongs to another Prolific study: please open the study from your Prolific page".into(),
-                ));
-            }
-        }
 
+        // Who this is, if they have joined before: by panel id, or else by the page's
+        // join key (only for the same panel id, or none: a second link opened in the
+        // same browser is another participant).
+        let mut known = None;
         if let Some(ext) = &who.external_id {
-            let known = sqlx::query(concat!(
+            known = sqlx::query(concat!(
                 "SELECT ",
                 participant_columns!(),
                 ", external_session FROM participants WHERE study_id = $1 AND external_id = $2"
@@ -274,6 +308,30 @@ impl Store {
             .bind(ext)
             .fetch_optional(&mut *tx)
             .await?;
+        }
+        let mut join_key = who.join_key.as_ref();
+        if known.is_none()
+            && let Some(key) = join_key
+        {
+            let by_key = sqlx::query(concat!(
+                "SELECT ",
+                participant_columns!(),
+                ", external_session FROM participants WHERE study_id = $1 AND join_key = $2"
+            ))
+            .bind(study_id)
+            .bind(key)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if let Some(row) = by_key {
+                if row.try_get::<Option<String>, _>("external_id")? == who.external_id {
+                    known = Some(row);
+                } else {
+                    // Taken by another link's participant: this one joins without it.
+                    join_key = None;
+                }
+            }
+        }
+        {
             if let Some(row) = known {
                 let mut p = participant(&row)?;
                 // Behind Prolific a panel id is not a secret (researchers see it, and it
@@ -331,8 +389,8 @@ impl Store {
         let token = random_token();
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO participants (study_id, token, external_id, external_study, external_session, \
-             row_index, method_index, state, created_at, last_seen, consented) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, 'started', $8, $9, $10) RETURNING id",
+             row_index, method_index, state, created_at, last_seen, consented, join_key) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, 'started', $8, $9, $10, $11) RETURNING id",
         )
         .bind(study_id)
         .bind(&token)
@@ -344,6 +402,7 @@ impl Store {
         .bind(now_rfc3339())
         .bind(who.now)
         .bind(i64::from(consented))
+        .bind(join_key)
         .fetch_one(&mut *tx)
         .await?;
         tx.commit().await?;
