@@ -287,7 +287,7 @@ async fn normal_on_screen(c: &fantoccini::Client) -> Vec<f64> {
 /// keyboard alone (arrow keys and Enter on the focused gauge, 1 or 2 in depth trials,
 /// typing and Enter in text trials, after an Enter on the empty field that must be
 /// refused). On the phone: a touch drag on the gauge's handle (after a swipe elsewhere
-/// on the picture, which must not turn it), taps on the buttons, and one "I can't
+/// on the picture, which must not turn it), clicks on the buttons, and one "I can't
 /// read it". Returns what was answered.
 async fn answer(
     c: &fantoccini::Client,
@@ -375,6 +375,15 @@ async fn answer(
                 press(c, &[ENTER]).await;
                 json!({ "normal": normal })
             } else {
+                // Enter on the untouched gauge confirms nothing: an answer is never just
+                // the start.
+                press(c, &[ENTER]).await;
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                assert_eq!(c.execute(STATE, vec![]).await.unwrap()["trial"].as_str(), Some(key));
+                assert!(
+                    c.find(Locator::Css("#confirm[disabled]")).await.is_ok(),
+                    "{key}: Confirm before a move"
+                );
                 let mut keys = vec![ARROW_UP; 2 + n % 3];
                 keys.extend(std::iter::repeat_n(ARROW_LEFT, 1 + n % 4));
                 press(c, &keys).await;
@@ -610,7 +619,7 @@ async fn take_the_demo(device: Device) {
                 }
                 // The controls work from the first paint on.
                 c.wait()
-                    .for_element(Locator::Css("#app .controls button:not([disabled])"))
+                    .for_element(Locator::Css(&format!("#app[data-painted=\"{key}\"]")))
                     .await
                     .unwrap();
                 let part = s["part"].as_str().unwrap().to_string();
@@ -668,7 +677,7 @@ async fn outage(
         if s["screen"] == "trial"
             && let Some(key) = s["trial"].as_str()
             && !handled.iter().any(|(k, _)| k == key)
-            && c.find(Locator::Css("#app .controls button:not([disabled])"))
+            && c.find(Locator::Css(&format!("#app[data-painted=\"{key}\"]")))
                 .await
                 .is_ok()
         {
@@ -912,6 +921,11 @@ async fn experimenter(url: &str) {
     c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
     wait_for_path(&c, "/admin/studies/e2e").await;
     assert_eq!(text("study-title").await, TITLE, "markup in a title is text");
+    assert_eq!(
+        c.title().await.unwrap(),
+        format!("{TITLE} · Diaphane dashboard"),
+        "nothing else in the tab's title"
+    );
     assert_eq!(text("status").await, "draft");
     c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
     c.wait().for_element(Locator::Id("close")).await.unwrap();
@@ -946,6 +960,11 @@ async fn experimenter(url: &str) {
     assert_eq!(page["injected"], 0, "{page}");
     assert!(page["text"].as_str().unwrap().contains(CONSENT), "{page}");
     assert_eq!(page["title"], TITLE);
+    assert_eq!(
+        c.title().await.unwrap(),
+        TITLE,
+        "the tab's title is the study's, as text"
+    );
     // Nobody exists until they agree: the page carries no token yet. The participant
     // agrees through the page's own API, with the link's panel id.
     let token = c

@@ -12,32 +12,43 @@ const api = (path) => `/api/p/${token}${path}`;
 const outboxKey = () => `diaphane-outbox-${token}`;
 
 // ---- retrying: one rule for every request that must get through ---------------------
-// Waits double from `first` up to RETRY_MAX_MS; every wait ends at once when the browser
-// comes back online or the page becomes visible again, and, during an outage, when a
-// probe (about once a second) finds the server answering again.
+// Waits double from `first` up to RETRY_MAX_MS; a wait for an outage ends at once when
+// the browser comes back online or the page becomes visible again, and when a probe
+// (about once a second, only during an outage) finds the server answering again. A wait
+// the server asked for (Retry-After: it is busy, not gone) is kept.
 const RETRY_MAX_MS = 5000;
 const PROBE_MS = 1000;
+// No request may hang: a network that drops packets silently fails it after this.
+const REQUEST_TIMEOUT_MS = 15000;
 const sleepers = new Set();
-function sleep(ms) {
+function sleep(ms, wakeable = true) {
   return new Promise((ok) => {
     const done = () => { clearTimeout(timer); sleepers.delete(done); ok(); };
     const timer = setTimeout(done, ms);
-    sleepers.add(done);
+    if (wakeable) sleepers.add(done);
   });
 }
 function wakeAll() { for (const done of [...sleepers]) done(); }
 window.addEventListener("online", wakeAll);
 document.addEventListener("visibilitychange", () => { if (!document.hidden) wakeAll(); });
+function timeoutSignal() {
+  if (AbortSignal.timeout) return AbortSignal.timeout(REQUEST_TIMEOUT_MS);
+  const c = new AbortController();
+  setTimeout(() => c.abort(), REQUEST_TIMEOUT_MS);
+  return c.signal;
+}
+function request(url, options = {}) { return fetch(url, { ...options, signal: timeoutSignal() }); }
 
-// The outage banner: up while any request cannot reach the server, down once one does.
-let failing = 0;
+// The outage banner: up while any request (each `retrying` call is one) cannot reach
+// the server, down once every one of them has got through.
+const unreachable = new Set();
 let probing = false;
-function outage(on) {
-  failing = on ? failing + 1 : 0;
-  banner.hidden = failing === 0;
-  if (failing > 0) {
-    banner.textContent = "Connection to the study server lost. Your answers are kept on this device and " +
-      "will be sent as soon as it is back. Please keep this page open.";
+function outage(source, on) {
+  if (on) unreachable.add(source); else unreachable.delete(source);
+  banner.hidden = unreachable.size === 0;
+  if (unreachable.size > 0) {
+    banner.textContent = "The connection to the study server is lost. Nothing you have done is lost: " +
+      "this page keeps trying and carries on by itself once the server answers. Please keep it open.";
     probe();
   }
 }
@@ -45,29 +56,40 @@ async function probe() {
   if (probing) return;
   probing = true;
   try {
-    while (failing > 0) {
+    while (unreachable.size > 0) {
       await new Promise((ok) => setTimeout(ok, PROBE_MS));
       try {
-        const r = await fetch("/static/study.css", { method: "HEAD", cache: "no-store" });
-        if (r.ok) { wakeAll(); }
+        const r = await request("/static/study.css", { method: "HEAD", cache: "no-store" });
+        if (r.ok) wakeAll();
       } catch { /* still down */ }
     }
   } finally { probing = false; }
 }
+// Whether an answer means "busy, come back after Retry-After" (our server's 429 and 503
+// carry one) rather than "down" (a proxy's 502/504, or a 503 without it).
+function busy(r) {
+  const after = Number(r.headers.get("Retry-After"));
+  return (r.status === 429 || r.status === 503) && after > 0 ? after * 1000 : 0;
+}
 
 // Calls `attempt` until it settles the matter: it returns `{ value }` to finish,
-// `{ retry: message, after: ms }` to try again while the server is busy (a render queued:
-// no outage), or `{ down: true }` when the server did not answer properly (an outage).
-// A network error is an outage. `say` hears each retry's message.
+// `{ retry: message, after: ms }` to try again later while the server is busy or
+// unable (no outage), or `{ down: true }` when the server did not answer (an outage).
+// A network error or a timeout is an outage. `say` hears each retry's message.
+let sources = 0;
 async function retrying(attempt, { first = 500, say = () => {} } = {}) {
-  for (let wait = first; ; wait = Math.min(wait * 2, RETRY_MAX_MS)) {
-    let outcome;
-    try { outcome = await attempt(); } catch { outcome = { down: true }; }
-    if ("value" in outcome) { if (failing) outage(false); return outcome.value; }
-    if (outcome.down) outage(true); else if (failing) outage(false);
-    say(outcome.retry || "");
-    await sleep(Math.max(wait, outcome.after || 0));
-  }
+  const source = ++sources;
+  try {
+    for (let wait = first; ; wait = Math.min(wait * 2, RETRY_MAX_MS)) {
+      let outcome;
+      try { outcome = await attempt(); } catch { outcome = { down: true }; }
+      if ("value" in outcome) return outcome.value;
+      outage(source, !!outcome.down);
+      say(outcome.retry || "");
+      if (outcome.after) await sleep(Math.max(wait, outcome.after), false);
+      else await sleep(wait);
+    }
+  } finally { outage(source, false); }
 }
 
 // ---- outbox: every answer is kept until the server has it ------------------------
@@ -84,7 +106,7 @@ async function flush() {
     for (let items = outbox(); items.length > 0; items = outbox()) {
       const item = items[0];
       await retrying(async () => {
-        const r = await fetch(api("/trials"), {
+        const r = await request(api("/trials"), {
           method: "POST",
           headers: { "Content-Type": "application/json" },
           body: JSON.stringify(item),
@@ -93,7 +115,8 @@ async function flush() {
           if (!r.ok) console.error("trial refused", r.status, await r.text());
           return { value: r };
         }
-        return r.status === 429 ? { retry: "busy", after: 1000 } : { down: true };
+        const after = busy(r);
+        return after ? { retry: "busy", after } : { down: true };
       });
       saveOutbox(outbox().filter((x) => x.idempotency_key !== item.idempotency_key));
     }
@@ -105,16 +128,24 @@ window.addEventListener("online", () => { if (token) flush(); });
 // A post whose answer is not a server error (retried until it is not).
 function post(path, body) {
   return retrying(async () => {
-    const r = await fetch(path, {
+    const r = await request(path, {
       method: "POST",
       headers: { "Content-Type": "application/json" },
       body: body === undefined ? undefined : JSON.stringify(body),
     });
-    return r.status < 500 ? { value: r } : { down: true };
+    if (r.status < 500 && r.status !== 429 && r.status !== 408) return { value: r };
+    const after = busy(r);
+    return after ? { retry: "busy", after } : { down: true };
   });
 }
 async function errorOf(r) {
   try { return (await r.json()).error || ""; } catch { return ""; }
+}
+// A server message as a sentence for a participant: capitalised, with a full stop.
+function sentence(m) {
+  if (!m) return "";
+  const s = m[0].toUpperCase() + m.slice(1);
+  return /[.!?]$/.test(s) ? s : `${s}.`;
 }
 
 // ---- screens -----------------------------------------------------------------------
@@ -137,6 +168,7 @@ function screen(name, ...children) {
   app.dataset.screen = name;
   delete app.dataset.trial;
   delete app.dataset.part;
+  delete app.dataset.painted;
   window.scrollTo(0, 0);
 }
 function keys(handler) {
@@ -150,7 +182,8 @@ function loading(text, ...above) {
 function message(title, ...paragraphs) {
   screen("message", el("h1", { text: title }), ...paragraphs.map((p) => el("p", { class: "message", text: p })));
 }
-// Marks the screen as showing `trial` (for people reading the page's source, and tests).
+// Marks the screen as showing `trial` (for people reading the page's source, and tests);
+// `data-painted` follows once its stimulus has been painted and the clock runs.
 function showing(trial) {
   app.dataset.screen = "trial";
   app.dataset.trial = trial.key;
@@ -171,6 +204,18 @@ function linkIds() {
   return ids;
 }
 const fromPanel = () => !!new URLSearchParams(location.search).get("PROLIFIC_PID");
+// This browser's key for its consent to this study, kept across reloads and tabs: a
+// consent posted twice (a lost answer retried, a second tab) is one participant.
+function joinKey() {
+  const name = `diaphane-join-${slug}`;
+  const fresh = () => (crypto.randomUUID ? crypto.randomUUID()
+    : Array.from(crypto.getRandomValues(new Uint8Array(16)), (b) => b.toString(16).padStart(2, "0")).join(""));
+  try {
+    let key = localStorage.getItem(name);
+    if (!key) { key = fresh(); localStorage.setItem(name, key); }
+    return key;
+  } catch { return fresh(); }
+}
 
 // Whether this screen can show the study: its sides, either orientation, at least the
 // study's minimum (CSS pixels).
@@ -256,7 +301,7 @@ function registrationScreen() {
       if (r.ok) { done(); return; }
       submit.disabled = false;
       submit.textContent = "Continue";
-      formError.textContent = r.status === 409 ? `${await errorOf(r)}.`
+      formError.textContent = r.status === 409 ? sentence(await errorOf(r))
         : r.status === 410 ? "This participation has ended. Thank you."
         : "Your answers could not be saved. Please check them and try again.";
     });
@@ -271,22 +316,36 @@ function registrationScreen() {
 // The image keeps its pixel size as its aspect and shrinks to the screen's width.
 async function stimulusImage(trial, say) {
   const img = await retrying(async () => {
-    const r = await fetch(trial.stimulus);
+    const r = await request(trial.stimulus);
     if (r.status === 503) {
-      const after = Number(r.headers.get("Retry-After"));
-      return { retry: "Preparing the picture…", after: after > 0 ? after * 1000 : 0 };
+      // A render queued (or the server busy): it says when to come back.
+      return { retry: "Preparing the picture…", after: busy(r) || 1000 };
+    }
+    if (r.status >= 400 && r.status < 500) {
+      // Not a connection problem: the server cannot give this picture (yet).
+      return { retry: "This picture cannot be loaded at the moment; trying again…", after: 5000 };
     }
     if (!r.ok) return { down: true };
-    const img = el("img", { src: URL.createObjectURL(await r.blob()), width: trial.size[0], height: trial.size[1],
+    const url = URL.createObjectURL(await r.blob());
+    const img = el("img", { src: url, width: trial.size[0], height: trial.size[1],
       alt: "The picture for this question", draggable: "false" });
-    try { await img.decode(); } catch { return { retry: "The picture was damaged; loading it again…" }; }
+    try { await img.decode(); } catch { URL.revokeObjectURL(url); return { retry: "The picture was damaged; loading it again…" }; }
+    shownUrls.push(url);
     return { value: img };
   }, { first: 1000, say });
   return img;
 }
+// Object URLs of the pictures shown, let go of once their trial is over.
+const shownUrls = [];
+function forgetPictures() { while (shownUrls.length) URL.revokeObjectURL(shownUrls.pop()); }
+// The stage is as wide as the picture, the screen, and the height the screen leaves
+// beside the trial's controls (about 15rem) allow, whichever is least: no scrolling
+// while the clock runs.
 function stageOf(trial, img) {
-  const box = el("div", { class: "stage", id: "stage" }, img);
-  box.style.width = `${trial.size[0]}px`;
+  const box = el("div", { class: "stage", id: "stage", tabindex: "-1" }, img);
+  const [w, h] = trial.size;
+  box.style.width = `min(${w}px, 100%, calc((100vh - 15rem) * ${w / h}))`;
+  box.style.width = `min(${w}px, 100%, calc((100dvh - 15rem) * ${w / h}))`;
   return box;
 }
 function painted() {
@@ -405,12 +464,17 @@ function shapeTrial(trial, img, head) {
       n = unit([x, y, Math.sqrt(Math.max(0, 1 - x * x - y * y))]);
       [slant, tilt] = slantTilt(n);
       if (Math.hypot(n[0], n[1]) < 1e-9) tilt = 0;
+      moved = true;
       draw();
+      ready();
     };
     const confirm = el("button", { id: "confirm", class: "primary", text: "Confirm", disabled: true });
+    // Confirm works once the gauge has been turned: an answer is never just the start.
+    let moved = false;
+    const ready = () => { confirm.disabled = shownAt === null || !moved; };
     let dragging = null;
     box.addEventListener("pointerdown", (e) => {
-      if (shownAt === null || confirm.disabled) return;
+      if (shownAt === null || answered) return;
       if (e.pointerType !== "mouse" && e.target !== handle) return;
       dragging = e.pointerId;
       e.target.setPointerCapture(e.pointerId);
@@ -422,15 +486,20 @@ function shapeTrial(trial, img, head) {
     const stop = (e) => { if (dragging === e.pointerId) dragging = null; };
     box.addEventListener("pointerup", stop);
     box.addEventListener("pointercancel", stop);
+    let answered = false;
     const answer = () => {
-      if (shownAt === null || confirm.disabled) return;
+      if (shownAt === null || confirm.disabled || answered) return;
+      answered = true;
       disable(app);
       resolve({ response: { normal: n }, shownAt });
     };
     confirm.addEventListener("click", answer);
     canvas.addEventListener("keydown", (e) => {
       const step = Math.PI / 60;
-      if (e.key === "Enter") { e.preventDefault(); answer(); return; }
+      // A key held down from the previous screen, or pressed before this picture was
+      // painted, is not an answer to it.
+      if (shownAt === null || answered || e.timeStamp < shownAt) return;
+      if (e.key === "Enter") { e.preventDefault(); if (!e.repeat) answer(); return; }
       if (e.key === "ArrowLeft") tilt += 2 * step;
       else if (e.key === "ArrowRight") tilt -= 2 * step;
       else if (e.key === "ArrowUp") slant = Math.min(Math.PI / 2, slant + step);
@@ -438,15 +507,17 @@ function shapeTrial(trial, img, head) {
       else return;
       e.preventDefault();
       n = unit(fromSlantTilt(slant, tilt));
+      moved = true;
       draw();
+      ready();
     });
     draw();
     screen("trial", head, box,
-      el("p", { class: "instruction", text: "Turn the gauge until its disk lies flat on the surface." }),
+      el("p", { class: "instruction", text: "Turn the gauge until its disk lies flat on the surface, then confirm." }),
       el("div", { class: "controls" }, confirm));
     showing(trial);
     canvas.focus({ preventScroll: true });
-    painted().then((t) => { shownAt = t; confirm.disabled = false; });
+    painted().then((t) => { shownAt = t; app.dataset.painted = trial.key; ready(); });
   });
 }
 
@@ -475,13 +546,16 @@ function depthTrial(trial, img, head) {
       el("div", { class: "controls" }, ...buttons));
     showing(trial);
     keys((e) => {
+      if (shownAt === null || e.repeat || e.timeStamp < shownAt) return;
       if (e.key === "1" || e.key === "ArrowLeft") { e.preventDefault(); answer("left"); }
       else if (e.key === "2" || e.key === "ArrowRight") { e.preventDefault(); answer("right"); }
     });
     painted().then((t) => {
       shownAt = t;
+      app.dataset.painted = trial.key;
       for (const b of buttons) b.disabled = false;
-      buttons[0].focus({ preventScroll: true });
+      // The focus on the picture, not on a choice: a stray Enter or Space chooses nothing.
+      document.getElementById("stage").focus({ preventScroll: true });
     });
   });
 }
@@ -507,7 +581,11 @@ function textTrial(trial, img, head) {
       answer({ text: input.value });
     };
     input.addEventListener("input", () => { confirm.disabled = shownAt === null || !typed(); });
-    input.addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); submit(); } });
+    input.addEventListener("keydown", (e) => {
+      if (e.key !== "Enter") return;
+      e.preventDefault();
+      if (shownAt !== null && !e.repeat && e.timeStamp >= shownAt) submit();
+    });
     confirm.addEventListener("click", submit);
     cannot.addEventListener("click", () => answer({ unreadable: true }));
     screen("trial", head, stageOf(trial, img),
@@ -516,6 +594,7 @@ function textTrial(trial, img, head) {
     showing(trial);
     painted().then((t) => {
       shownAt = t;
+      app.dataset.painted = trial.key;
       cannot.disabled = false;
       confirm.disabled = !typed();
       input.focus({ preventScroll: true });
@@ -529,13 +608,15 @@ const INSTRUCTIONS = {
   shape: ["A small gauge (a disk with a needle) sits on the object's surface. Turn it until the disk lies flat on the " +
     "surface and the needle sticks straight out of it, like a pin pushed into the surface. Drag on the gauge (with " +
     "the mouse, or with your finger inside the dashed ring), or use the arrow keys; the enlarged gauge in the " +
-    "corner shows the same orientation. Press Confirm (or Enter) when it fits.",
-  "Example: this gauge (orange disk, blue needle) is set correctly."],
+    "corner shows the same orientation. Press Confirm (or Enter) when it fits."],
   depth: ["Two labels are placed in or near the object. Decide which of the two is closer to the object's surface, " +
-    "with its button (or the keys 1 and 2).", "Example:"],
+    "with its button (or the keys 1 and 2)."],
   text: ["A word is written on the object. Type it and press Confirm (or Enter). If you cannot read it, choose " +
-    "“I can't read it”.", "Example:"],
+    "“I can't read it”."],
 };
+// As the server compares typed text (scoring::normalise_text): outer whitespace gone,
+// inner runs one space, lower case.
+function normalised(t) { return (t || "").split(/\s+/).filter(Boolean).join(" ").toLowerCase(); }
 function feedbackCaption(trial) {
   const f = trial.feedback || {};
   if (trial.part === "depth" && f.closer) {
@@ -545,36 +626,56 @@ function feedbackCaption(trial) {
   if (trial.part === "text" && f.text) return `This label reads “${f.text}”.`;
   return "";
 }
-function illustrated(trial, img) {
+// The example a part's instructions show: its practice stimulus. For the shape part,
+// with a correctly set gauge: the part's last practice gauge when it has more than one
+// (the first practice gauge is then still a question the participant has not seen
+// answered). Depth and text show the picture without its answer, which comes after
+// the practice trial.
+function example(part, trials) {
+  const practice = trials.filter((t) => t.part === part && t.practice);
+  if (practice.length === 0) return null;
+  const shown = part === "shape" ? practice[practice.length - 1] : practice[0];
+  const caption = part === "shape"
+    ? (practice.length > 1 ? "Example: a gauge set correctly (orange disk, blue needle), at a point of the first practice picture."
+      : "Example: a gauge set correctly (orange disk, blue needle).")
+    : "The practice question is about this picture; its answer is shown after it.";
+  return { trial: shown, caption, answered: part === "shape" };
+}
+function illustrated(trial, img, answered) {
   const box = stageOf(trial, img);
-  if (trial.part === "shape" && trial.feedback && trial.feedback.normal) {
+  box.removeAttribute("id");
+  if (answered && trial.feedback && trial.feedback.normal) {
     const canvas = gaugeCanvas(trial);
     drawGauges(canvas, trial, [[trial.feedback.normal, GAUGE_COLOURS.truth]]);
     box.append(canvas);
   }
   return box;
 }
-// A part's instructions, illustrated with its own practice stimulus and right answer.
-async function instructions(part, example, trials) {
-  const [text, caption] = INSTRUCTIONS[part];
+// A part's instructions, illustrated with its own practice stimulus.
+async function instructions(part, trials) {
+  const [text] = INSTRUCTIONS[part];
   const count = trials.filter((t) => t.part === part && !t.practice).length;
+  const practice = trials.filter((t) => t.part === part && t.practice).length;
+  const shown = example(part, trials);
   const title = () => el("h1", { text: PART_NAMES[part] });
   loading("Loading the instructions…", title());
-  const img = await stimulusImage(example, () => {});
-  const begin = el("button", { id: "begin", class: "primary", text: "Begin the practice" });
+  const img = shown ? await stimulusImage(shown.trial, () => {}) : null;
+  const begin = el("button", { id: "begin", class: "primary", text: practice ? "Begin the practice" : "Begin" });
   await new Promise((done) => {
     begin.addEventListener("click", done);
     screen("instructions", title(),
       el("p", { id: "instructions", text }),
-      el("figure", { class: "example" },
-        el("figcaption", { text: `${caption} ${feedbackCaption(example)}`.trim() }), illustrated(example, img)),
-      el("p", { class: "hint", text: `First one practice question, with the answer shown after it; then ${count} questions.` }),
+      img ? el("figure", { class: "example" },
+        el("figcaption", { text: shown.caption }), illustrated(shown.trial, img, shown.answered)) : null,
+      el("p", { class: "hint", text: practice
+        ? `First ${practice === 1 ? "one practice question, with its answer" : `${practice} practice questions, each with its answer`} shown after it; then ${count} questions.`
+        : `${count} questions.` }),
       el("div", { class: "controls" }, begin));
     app.dataset.part = part;
     begin.focus({ preventScroll: true });
   });
 }
-function practiceFeedback(trial, img, response) {
+function practiceFeedback(trial, img, response, last) {
   return new Promise((done) => {
     const f = trial.feedback || {};
     const box = stageOf(trial, img);
@@ -589,15 +690,14 @@ function practiceFeedback(trial, img, response) {
     } else if (trial.part === "depth") {
       verdict = `${response.choice === f.closer ? "Correct." : "Not quite."} ${feedbackCaption(trial)}`;
     } else if (trial.part === "text") {
-      const typed = (response.text || "").trim().toLowerCase();
       verdict = response.unreadable ? `You could not read it. ${feedbackCaption(trial)}`
-        : `${typed === (f.text || "").toLowerCase() ? "Correct." : `You typed “${response.text}”.`} ${feedbackCaption(trial)}`;
+        : `${normalised(response.text) === normalised(f.text) ? "Correct." : `You typed “${response.text}”.`} ${feedbackCaption(trial)}`;
     }
-    const next = el("button", { id: "continue", class: "primary", text: "Start the questions" });
+    const next = el("button", { id: "continue", class: "primary", text: last ? "Start the questions" : "Next practice question" });
     next.addEventListener("click", done);
     screen("feedback", el("div", { class: "progress" }, el("span", { class: "practice", text: `Practice · ${PART_NAMES[trial.part]}` })),
       el("h2", { text: "How you did" }), el("p", { id: "feedback", text: verdict }), box,
-      el("p", { class: "hint", text: "The questions that follow are counted, and give no feedback." }),
+      last ? el("p", { class: "hint", text: "The questions that follow are counted, and give no feedback." }) : null,
       el("div", { class: "controls" }, next));
     app.dataset.part = trial.part;
     next.focus({ preventScroll: true });
@@ -635,7 +735,7 @@ function doneScreen(done) {
 // exist from "I agree" on.
 async function welcome() {
   const study = await retrying(async () => {
-    const r = await fetch(`/api/s/${slug}`);
+    const r = await request(`/api/s/${slug}`);
     if (r.ok) return { value: await r.json() };
     if (r.status < 500) return { value: { error: r.status } };
     return { down: true };
@@ -646,11 +746,11 @@ async function welcome() {
   }
   if (!screenBigEnough(study.min_screen)) { tooSmall(study.min_screen); return false; }
   const agreed = await consentScreen(study, async () => {
-    const r = await post(`/api/s/${slug}/join`, linkIds());
+    const r = await post(`/api/s/${slug}/join`, { ...linkIds(), join_key: joinKey() });
     if (r.ok) { token = (await r.json()).token; app.dataset.token = token; return null; }
     if (r.status === 404) return "This study is not taking participants at the moment.";
     if (r.status === 410) return "You have already taken part in this study; it can be taken only once.";
-    return `${await errorOf(r) || "You could not be signed up"}. If this keeps happening, please contact the researcher.`;
+    return `${sentence(await errorOf(r)) || "You could not be signed up."} If this keeps happening, please contact the researcher.`;
   });
   if (!agreed) { declined(); return false; }
   return true;
@@ -660,7 +760,7 @@ async function run() {
   if (!token && !(await welcome())) return;
   loading("Loading…");
   const progress = await retrying(async () => {
-    const r = await fetch(api(""));
+    const r = await request(api(""));
     if (r.ok) return { value: await r.json() };
     if (r.status < 500) return { value: { error: r.status } };
     return { down: true };
@@ -687,7 +787,8 @@ async function run() {
     const trial = trials[i];
     if (answered.has(trial.key)) continue;
     const firstOfPart = i === 0 || trials[i - 1].part !== trial.part;
-    if (trial.practice && firstOfPart) await instructions(trial.part, trial, trials);
+    if (firstOfPart) await instructions(trial.part, trials);
+    forgetPictures();
     // The previous trial is gone before the next one loads: nobody answers a stale picture.
     const head = partProgress(trials, trial);
     loading("Loading the next picture…", head);
@@ -705,7 +806,10 @@ async function run() {
     };
     saveOutbox([...outbox(), item]);
     flush();
-    if (trial.practice) await practiceFeedback(trial, img, response);
+    if (trial.practice) {
+      const next = trials[i + 1];
+      await practiceFeedback(trial, img, response, !(next && next.practice && next.part === trial.part));
+    }
   }
   loading("Saving your answers…");
   await flush();
