@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use diaphane_generator::{Side, StudyPackage};
 use diaphane_renderer::EngineChoice as Engine;
 use diaphane_server::http::{AppState, serve_on};
-use diaphane_server::store::Store;
+use diaphane_server::store::{Store, StudySettings};
 use diaphane_server::worker::RenderWorker;
 use diaphane_testkit::*;
 use fantoccini::actions::{
@@ -436,6 +436,11 @@ async fn answer(
     }
 }
 
+/// Changes a study's settings.
+async fn set(store: &Store, slug: &str, settings: StudySettings) {
+    store.update_settings(slug, &settings).await.unwrap();
+}
+
 /// Counts the participants in the database at `url`.
 async fn participants_in(url: &str) -> i64 {
     let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
@@ -479,24 +484,27 @@ async fn take_the_demo(device: Device) {
     let link = format!("{base}/s/demo?PROLIFIC_PID={pid}&STUDY_ID=demo&SESSION_ID=s1");
 
     let contact = "Dr A. Researcher, a.researcher@example.org; ethics approval 2026/17";
-    store
-        .update_settings(
-            "demo",
-            &diaphane_server::store::StudySettings {
-                contact_text: Some(contact.into()),
-                ..Default::default()
-            },
-        )
-        .await
-        .unwrap();
+    set(
+        &store,
+        "demo",
+        StudySettings {
+            contact_text: Some(contact.into()),
+            ..Default::default()
+        },
+    )
+    .await;
     if device.phone {
         // A study for larger screens says so at the start, before consent, and stores
         // nothing.
-        let larger = diaphane_server::store::StudySettings {
-            min_screen: Some([1024, 700]),
-            ..Default::default()
-        };
-        store.update_settings("demo", &larger).await.unwrap();
+        set(
+            &store,
+            "demo",
+            StudySettings {
+                min_screen: Some([1024, 700]),
+                ..Default::default()
+            },
+        )
+        .await;
         c.goto(&link).await.unwrap();
         c.wait()
             .for_element(Locator::Css("#app[data-screen=too-small]"))
@@ -507,11 +515,15 @@ async fn take_the_demo(device: Device) {
         let png = c.screenshot().await.unwrap();
         std::fs::write(screens.join(format!("{}-00-too-small.png", device.name)), png).unwrap();
         assert_eq!(participants_in(&url).await, 0);
-        let fits = diaphane_server::store::StudySettings {
-            min_screen: Some([360, 640]),
-            ..Default::default()
-        };
-        store.update_settings("demo", &fits).await.unwrap();
+        set(
+            &store,
+            "demo",
+            StudySettings {
+                min_screen: Some([360, 640]),
+                ..Default::default()
+            },
+        )
+        .await;
     }
     c.goto(&link).await.unwrap();
     let mut handled: Vec<(String, Value)> = Vec::new();
@@ -932,16 +944,15 @@ async fn experimenter(url: &str) {
     assert_eq!(text("status").await, "open");
 
     // Markup in the consent text and in a panel's participant id stays text.
-    store
-        .update_settings(
-            "e2e",
-            &diaphane_server::store::StudySettings {
-                consent_text: Some(CONSENT.into()),
-                ..Default::default()
-            },
-        )
-        .await
-        .unwrap();
+    set(
+        &store,
+        "e2e",
+        StudySettings {
+            consent_text: Some(CONSENT.into()),
+            ..Default::default()
+        },
+    )
+    .await;
 
     // A participant takes part (through the page's own API, from the study link).
     c.goto(&format!("{base}/s/e2e?pid=%3Csvg%2Fonload%3Dwindow.__xss%3D4%3E"))

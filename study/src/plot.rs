@@ -696,6 +696,21 @@ mod tests {
             .collect()
     }
 
+    /// `n` labels, none cut off by the SVG's edge, no two overlapping.
+    fn assert_labels_clear(svg: &str, n: usize) {
+        let boxes = label_boxes(svg);
+        assert_eq!(boxes.len(), n);
+        for (i, a) in boxes.iter().enumerate() {
+            assert!(
+                a.0 >= 0.0 && a.2 <= W && a.1 >= 0.0 && a.3 <= H,
+                "label {i} clipped: {a:?}"
+            );
+            for b in &boxes[i + 1..] {
+                assert_eq!(overlap(*a, *b), 0.0, "{a:?} and {b:?} collide");
+            }
+        }
+    }
+
     #[test]
     fn tradeoff_labels_do_not_collide_and_axes_follow_the_data() {
         // What the dashboard showed: four methods close together at 1,000–1,400 ms, one
@@ -712,17 +727,7 @@ mod tests {
             point("opaque", 1020.0, 29.6),
         ];
         let svg = tradeoff_chart("Shape", "time (ms)", "angle error (°)", &points, false);
-        let boxes = label_boxes(&svg);
-        assert_eq!(boxes.len(), 4);
-        for (i, a) in boxes.iter().enumerate() {
-            assert!(
-                a.0 >= 0.0 && a.2 <= W && a.1 >= 0.0 && a.3 <= H,
-                "label {i} clipped: {a:?}"
-            );
-            for b in &boxes[i + 1..] {
-                assert_eq!(overlap(*a, *b), 0.0, "{a:?} and {b:?} collide");
-            }
-        }
+        assert_labels_clear(&svg, 4);
         let doc = roxmltree::Document::parse(&svg).unwrap();
         let ticks: Vec<f64> = doc
             .descendants()
@@ -802,16 +807,6 @@ mod tests {
             .map(|(l, e)| (l.to_string(), curve(e)))
             .collect();
         let svg = line_chart("budgets", "ms", "error", &series, Some(0.5));
-        let boxes = label_boxes(&svg);
-        assert_eq!(boxes.len(), 3);
-        for (i, a) in boxes.iter().enumerate() {
-            assert!(
-                a.0 >= 0.0 && a.2 <= W && a.1 >= 0.0 && a.3 <= H,
-                "label {i} clipped: {a:?}"
-            );
-            for b in &boxes[i + 1..] {
-                assert_eq!(overlap(*a, *b), 0.0, "{a:?} and {b:?} collide");
-            }
-        }
+        assert_labels_clear(&svg, 3);
     }
 }
