@@ -54,7 +54,19 @@ fn start_chromedriver() -> (Driver, u16) {
 /// What a browser session holds until the test ends: chromedriver and the profile.
 struct Browser {
     _driver: Driver,
-    _profile: tempfile::TempDir,
+    profile: tempfile::TempDir,
+}
+
+impl Drop for Browser {
+    /// A test that fails before its session closes would leave Chromium running
+    /// (chromedriver's death does not take it along): end every process of this
+    /// session's profile.
+    fn drop(&mut self) {
+        let _ = Command::new("pkill")
+            .args(["-f", "--"])
+            .arg(format!("--user-data-dir={}", self.profile.path().display()))
+            .status();
+    }
 }
 
 /// The server in-process (GPU worker: lavapipe without a GPU) on a port of its own,
@@ -172,7 +184,7 @@ async fn browse(device: Device) -> (fantoccini::Client, Browser) {
         c,
         Browser {
             _driver: driver,
-            _profile: profile,
+            profile,
         },
     )
 }
