@@ -210,10 +210,7 @@ impl Store {
     pub async fn set_role(&self, study_id: i64, experimenter_id: i64, role: Option<Role>) -> Result<(), StoreError> {
         // The study's lock first (SQLite: the write lock; Postgres: its row), so that two
         // owners demoting each other at once cannot both see another owner left.
-        let mut tx = match self.backend {
-            super::Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
-            super::Backend::Postgres => self.pool.begin().await?,
-        };
+        let mut tx = super::begin_write(&self.pool, self.backend).await?;
         if self.backend == super::Backend::Postgres {
             sqlx::query("SELECT id FROM studies WHERE id = $1 FOR UPDATE")
                 .bind(study_id)

@@ -96,6 +96,11 @@ impl BatchStats {
         }
     }
 
+    /// Mean commit time of a batch, ms (0 without batches).
+    pub fn mean_commit_ms(&self) -> f64 {
+        self.commit_ms_total / (self.batches.max(1) as f64)
+    }
+
     fn record(&mut self, trials: usize, updates: usize, commit: Duration, failed: bool) {
         let ms = commit.as_secs_f64() * 1e3;
         let size = trials + updates;
@@ -279,12 +284,7 @@ async fn write_batch(
         (0, [only]) => return write_seen(pool, only).await.map(|()| Vec::new()),
         _ => {}
     }
-    // SQLite: take the write lock at BEGIN, so that the transaction never has to be
-    // retried because another writer went first.
-    let mut tx = match backend {
-        Backend::Sqlite => pool.begin_with("BEGIN IMMEDIATE").await?,
-        Backend::Postgres => pool.begin().await?,
-    };
+    let mut tx = super::begin_write(pool, backend).await?;
     for job in seen {
         write_seen(&mut *tx, job).await?;
     }
@@ -405,5 +405,7 @@ mod tests {
         assert!((d.commit_ms_total - 12.0).abs() < 1e-9);
         assert!((d.mean_size() - 33.0).abs() < 1e-12);
         assert_eq!(BatchStats::default().mean_size(), 0.0);
+        assert!((d.mean_commit_ms() - 6.0).abs() < 1e-12);
+        assert_eq!(BatchStats::default().mean_commit_ms(), 0.0);
     }
 }

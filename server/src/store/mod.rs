@@ -199,12 +199,8 @@ impl Store {
         }
         let text = String::from_utf8_lossy(&package.to_json_bytes()).into_owned();
         let hash = blake3::hash(text.as_bytes()).to_hex().to_string();
-        // SQLite: take the write lock first, so that a concurrent import waits (busy
-        // timeout) instead of failing when its read snapshot goes stale.
-        let mut tx = match self.backend {
-            Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
-            Backend::Postgres => self.pool.begin().await?,
-        };
+        // The write lock first, so that a concurrent import waits.
+        let mut tx = begin_write(&self.pool, self.backend).await?;
         let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM studies WHERE slug = $1")
             .bind(&package.slug)
             .fetch_optional(&mut *tx)
@@ -351,6 +347,19 @@ how long each took, your age and your gender, and nothing else; the data are sto
 used for research only. You may stop at any time by closing the page.";
 
 /// `n` random characters from an alphabet without look-alikes (no 0/O, 1/I/L).
+/// A transaction that will write: on SQLite it takes the write lock at BEGIN
+/// (`BEGIN IMMEDIATE`), so that it waits for another writer (busy timeout) instead of
+/// failing later when its read snapshot has gone stale; Postgres needs nothing special.
+pub(crate) async fn begin_write(
+    pool: &AnyPool,
+    backend: Backend,
+) -> Result<sqlx::Transaction<'static, sqlx::Any>, sqlx::Error> {
+    match backend {
+        Backend::Sqlite => pool.begin_with("BEGIN IMMEDIATE").await,
+        Backend::Postgres => pool.begin().await,
+    }
+}
+
 pub fn random_code(n: usize) -> String {
     const ALPHABET: &[u8] = b"23456789ABCDEFGHJKMNPQRSTUVWXYZ";
     let mut bytes = vec![0u8; n * 2];

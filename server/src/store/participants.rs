@@ -272,10 +272,7 @@ impl Store {
             check_study_to_join(&study, who)?;
             return Ok(None);
         }
-        let mut tx = match self.backend {
-            Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
-            Backend::Postgres => self.pool.begin().await?,
-        };
+        let mut tx = super::begin_write(&self.pool, self.backend).await?;
         let study = sqlx::query(match self.backend {
             Backend::Sqlite => STUDY_TO_JOIN,
             // Locks the study's row until the transaction ends: joins of one study are
