@@ -335,12 +335,7 @@ impl<'a> Rig<'a> {
 /// The writer's batches between two snapshots, as the four figures a case reports.
 fn batch_figures(before: &BatchStats, after: &BatchStats) -> (f64, f64, f64, f64) {
     let d = after.since(before);
-    (
-        d.mean_size(),
-        d.largest as f64,
-        d.commit_ms_total / (d.batches.max(1) as f64),
-        d.commit_ms_max,
-    )
+    (d.mean_size(), d.largest as f64, d.mean_commit_ms(), d.commit_ms_max)
 }
 
 /// Runs the benchmark against `database` (which must be empty of the study's slug).
@@ -380,11 +375,11 @@ pub async fn bench_ingest(
                 .iter()
                 .filter(|c| (c.concurrency == concurrency) == same)
                 .map(|c| c.http_trials_per_s)
-                .fold(None, |m: Option<f64>, r| Some(m.map_or(r, |m| m.max(r))))
+                .reduce(f64::max)
         };
         let expected = previous(true)
             .or(previous(false))
-            .map_or(ceiling_rate * 12.0, |r| r * 1.5)
+            .map_or(0.0, |r| r * 1.5)
             .max(ceiling_rate * 12.0);
         let lines = rig.participants(concurrency, (expected * seconds) as usize).await?;
         // Interleave: participant 0's first trial, participant 1's first, …
@@ -576,10 +571,10 @@ pub async fn bench_open_loop(
         bail!("--seconds {seconds} is shorter than one interval ({interval:?}): no post would be due");
     }
     let mut cases = Vec::new();
+    let plan_length = diaphane_study::plan::plan(package, 0, 0)?.len().max(1);
     for &participants in levels {
         // A participant's trials in order; one whose trials run out hands over to the
         // next fresh one (in the same slot, on the same connection).
-        let plan_length = diaphane_study::plan::plan(package, 0, 0)?.len().max(1);
         let per_slot_participants = posts_each.div_ceil(plan_length);
         let registered = rig.participants(participants * per_slot_participants, 0).await?;
         let mut slots: Vec<Vec<(String, String)>> = vec![Vec::new(); participants];
