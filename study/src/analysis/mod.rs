@@ -31,7 +31,7 @@
 //! - `sd` is the SD on the scale of the interval: of the values (participant values at
 //!   participant level) for `t`, of the logs for `log-t`; none for binomial intervals.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 use serde::Serialize;
 
@@ -131,51 +131,11 @@ type GroupId = (usize, usize, u32, u32);
 /// The model slot of a group that pools every model.
 const POOLED: u32 = u32::MAX;
 
-/// FxHash (rustc's hasher): the dataset hashes a few small ids or a short name per
+/// A map with rustc's FxHash: the dataset hashes a few small ids or a short name per
 /// trial, where SipHash's resistance to chosen keys buys nothing (the keys are the
-/// analyst's own file) and costs a third of the reading time.
-#[derive(Default, Clone, Copy)]
-pub(crate) struct FxHasher(u64);
-
-impl std::hash::Hasher for FxHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            self.add(u64::from_le_bytes(c.try_into().expect("8 bytes")));
-        }
-        for &b in chunks.remainder() {
-            self.add(u64::from(b));
-        }
-    }
-
-    fn write_u8(&mut self, i: u8) {
-        self.add(u64::from(i));
-    }
-
-    fn write_u32(&mut self, i: u32) {
-        self.add(u64::from(i));
-    }
-
-    fn write_u64(&mut self, i: u64) {
-        self.add(i);
-    }
-
-    fn write_usize(&mut self, i: usize) {
-        self.add(i as u64);
-    }
-
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-impl FxHasher {
-    fn add(&mut self, word: u64) {
-        self.0 = (self.0.rotate_left(5) ^ word).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-pub(crate) type FastMap<K, V> = HashMap<K, V, std::hash::BuildHasherDefault<FxHasher>>;
+/// analyst's own file) and costs a third of the reading time. Maps are only looked up,
+/// never iterated, so the hash's order never shows.
+pub(crate) type FastMap<K, V> = rustc_hash::FxHashMap<K, V>;
 
 /// Names by id, ids in order of first appearance.
 #[derive(Default)]
