@@ -213,6 +213,35 @@ pub struct PackageScene {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closer: Option<Side>,
     pub truth: Truth,
+    /// An attention check (a catch trial): not a condition of the study, scored like a
+    /// trial, reported apart and left out of the analysis. Its answer is what its
+    /// `instruction` asks for: the gauge pointing at the viewer (truth normal
+    /// `[0, 0, 1]`), or the label it names (`closer`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not", rename = "attention_check")]
+    pub attention_check: bool,
+    /// Attention checks: the instruction written on the stimulus.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instruction: Option<String>,
+    /// Attention checks: shown after this many of its part's test trials (at least 1: a
+    /// check never opens a part).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub after_trials: Option<u32>,
+}
+
+/// Longest instruction an attention check may write on its stimulus.
+pub const MAX_INSTRUCTION_CHARS: usize = 120;
+
+/// Test trials (not practice, not attention checks) of a task: what an attention
+/// check's `after_trials` counts.
+pub fn test_trials_of(scenes: &[PackageScene], task: Task) -> usize {
+    scenes
+        .iter()
+        .filter(|s| !s.practice && !s.attention_check && s.task == task)
+        .map(|s| match s.task {
+            Task::Shape => s.truth.gauges.len(),
+            Task::Depth => 1,
+        })
+        .sum()
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -315,17 +344,11 @@ impl StudyPackage {
         Ok(package)
     }
 
-    /// Trials a participant answers outside practice: a gauge of a shape scene, a depth
-    /// scene, a text trial.
+    /// Trials a participant answers outside practice and attention checks: a gauge of a
+    /// shape scene, a depth scene, a text trial.
     pub fn trials_outside_practice(&self) -> usize {
-        self.scenes
-            .iter()
-            .filter(|s| !s.practice)
-            .map(|s| match s.task {
-                Task::Shape => s.truth.gauges.len(),
-                Task::Depth => 1,
-            })
-            .sum::<usize>()
+        test_trials_of(&self.scenes, Task::Shape)
+            + test_trials_of(&self.scenes, Task::Depth)
             + self.text_trials.iter().filter(|t| !t.practice).count()
     }
 
@@ -429,6 +452,7 @@ impl StudyPackage {
                     "{at}.spec: must not set a method (each method is applied to it)"
                 ));
             }
+            check_attention(s, &self.scenes).map_err(|m| GenerateError::Package(format!("{at}: {m}")))?;
             match s.task {
                 Task::Shape => {
                     if s.gauge_position.is_empty() || s.gauge_position.len() != s.truth.gauges.len() {
@@ -489,6 +513,43 @@ impl StudyPackage {
         }
         Ok(())
     }
+}
+
+/// What an attention check must be, and what other scenes must not carry.
+fn check_attention(s: &PackageScene, scenes: &[PackageScene]) -> std::result::Result<(), String> {
+    if !s.attention_check {
+        if s.instruction.is_some() || s.after_trials.is_some() {
+            return Err("only an attention check has an instruction and after_trials".into());
+        }
+        return Ok(());
+    }
+    if s.practice {
+        return Err("an attention check cannot be a practice scene".into());
+    }
+    let Some(text) = s.instruction.as_deref() else {
+        return Err("an attention check needs the instruction written on its stimulus".into());
+    };
+    let chars = text.chars().count();
+    if text.trim().is_empty() || chars > MAX_INSTRUCTION_CHARS || text.chars().any(char::is_control) {
+        return Err(format!(
+            "the instruction must have 1–{MAX_INSTRUCTION_CHARS} characters and no control characters"
+        ));
+    }
+    let tests = test_trials_of(scenes, s.task);
+    match s.after_trials {
+        Some(k) if k >= 1 && k as usize <= tests => {}
+        k => {
+            return Err(format!(
+                "after_trials must be 1–{tests} (a check never opens its part), got {k:?}"
+            ));
+        }
+    }
+    if s.task == Task::Shape
+        && (s.truth.gauges.len() != 1 || s.truth.gauges[0].normal != [0.0, 0.0, 1.0] || !s.truth.labels.is_empty())
+    {
+        return Err("a shape attention check has one gauge, whose answer is [0, 0, 1], and no label".into());
+    }
+    Ok(())
 }
 
 /// A slug names a study in URLs and file names: 1–64 of `a-z`, `0-9`, `-`, starting

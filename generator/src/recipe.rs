@@ -45,6 +45,10 @@ pub struct Recipe {
     pub zoom: f64,
     #[serde(default)]
     pub fairness: Fairness,
+    /// Attention checks per part (shape and depth), each at a random place after at
+    /// least one of the part's test trials; 0: none.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub attention_checks: u32,
     /// Emit the fair scenes and list the others under `skipped`, instead of failing.
     #[serde(default)]
     pub skip_unfair: bool,
@@ -134,6 +138,11 @@ pub const MAX_VIEWS: u32 = 36;
 pub const MAX_GAUGES: u32 = 64;
 pub const MAX_LABEL_PAIRS: u32 = 64;
 pub const MAX_SIDE: u32 = 2048;
+pub const MAX_ATTENTION_CHECKS: u32 = 8;
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
+}
 
 impl Recipe {
     pub fn from_json(text: &str) -> Result<Recipe> {
@@ -177,6 +186,12 @@ impl Recipe {
             return bad(format!(
                 "label_pairs must be at most {MAX_LABEL_PAIRS}, got {}",
                 self.label_pairs
+            ));
+        }
+        if self.attention_checks > MAX_ATTENTION_CHECKS {
+            return bad(format!(
+                "attention_checks must be at most {MAX_ATTENTION_CHECKS} per part, got {}",
+                self.attention_checks
             ));
         }
         if self.gauges == 0 && self.label_pairs == 0 {

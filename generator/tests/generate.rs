@@ -603,7 +603,113 @@ fn every_trial_of_the_committed_demo_is_answerable() {
     assert!(failing.is_empty(), "{failing:#?}");
     assert_eq!(
         audit.len(),
-        (4 + 1) * 4 + (16 + 1) * 2 * 4,
-        "every label of every scene in every method"
+        (4 + 1) * 4 + (16 + 1 + 1) * 2 * 4,
+        "every label of every scene in every method (the shape check has none, the depth check two)"
     );
+}
+
+/// Attention checks: instructed, never first in their part, outside the conditions the
+/// Latin square orders, and verified as strictly as every other scene.
+#[test]
+fn attention_checks_are_instructed_placed_after_a_trial_and_verified() {
+    let r = recipe(serde_json::json!({
+        "models": ["models/bunny.obj", "models/gramicidin.obj"],
+        "views": 1, "gauges": 2, "label_pairs": 2, "seed": 5, "size": [320, 320],
+        "attention_checks": 2
+    }));
+    let p = generate(&r, models()).unwrap();
+    let checks: Vec<&PackageScene> = p.scenes.iter().filter(|s| s.attention_check).collect();
+    assert_eq!(checks.iter().filter(|s| s.task == Task::Shape).count(), 2);
+    assert_eq!(checks.iter().filter(|s| s.task == Task::Depth).count(), 2);
+    for s in &checks {
+        let n = diaphane_generator::package::test_trials_of(&p.scenes, s.task);
+        let after = s.after_trials.unwrap();
+        assert!((1..=n as u32).contains(&after), "{}: after {after} of {n}", s.id);
+        assert!(!s.practice && s.instruction.is_some());
+        match s.task {
+            Task::Shape => {
+                assert_eq!(s.truth.gauges.len(), 1);
+                assert_eq!(s.truth.gauges[0].normal, [0.0, 0.0, 1.0]);
+                assert!(s.spec.labels.is_empty());
+                assert!(f64::from(s.truth.gauges[0].y) <= ATTENTION_NOTE_TOP * 320.0);
+            }
+            Task::Depth => {
+                let closer = s.closer.unwrap();
+                let named = s.truth.labels.iter().find(|t| t.side == Some(closer)).unwrap();
+                assert_eq!(
+                    s.instruction.as_deref(),
+                    Some(depth_check_instruction(&named.text).as_str())
+                );
+                assert!(
+                    s.truth.labels.iter().all(|t| t.bbox[3] <= ATTENTION_NOTE_TOP * 320.0),
+                    "below the note"
+                );
+                let front = s.truth.labels.iter().find(|t| t.side != Some(closer)).unwrap();
+                assert!(
+                    front.depth <= front.surface_depth - ATTENTION_MIN_CLEARANCE,
+                    "{front:?}"
+                );
+                // Readable in every method, opaque included.
+                for m in &p.methods {
+                    let look = &front.looks[m.name()];
+                    assert!(
+                        look.seen >= 0.9 && look.contrast >= 0.15,
+                        "{} in {}: {look:?}",
+                        front.text,
+                        m.name()
+                    );
+                }
+            }
+        }
+    }
+    // Two checks of a part never share a place.
+    for task in [Task::Shape, Task::Depth] {
+        let mut after: Vec<u32> = checks
+            .iter()
+            .filter(|s| s.task == task)
+            .map(|s| s.after_trials.unwrap())
+            .collect();
+        after.dedup();
+        assert_eq!(after.len(), 2);
+    }
+    // The checks are on the practice model, which is no test condition: the test
+    // models, and so the Latin square, are those of the package without checks.
+    let mut without = p.clone();
+    without.scenes.retain(|s| !s.attention_check);
+    assert_eq!(p.trials_outside_practice(), without.trials_outside_practice());
+    verify_package(&p, load).unwrap();
+    // Tampering is refused with the reason.
+    let mut first = p.clone();
+    first
+        .scenes
+        .iter_mut()
+        .find(|s| s.attention_check)
+        .unwrap()
+        .after_trials = Some(0);
+    assert!(first.check().unwrap_err().to_string().contains("never opens its part"));
+    let mut answer = p.clone();
+    let s = answer
+        .scenes
+        .iter_mut()
+        .find(|s| s.attention_check && s.task == Task::Shape)
+        .unwrap();
+    s.truth.gauges[0].normal = [0.6, 0.0, 0.8];
+    assert!(answer.check().unwrap_err().to_string().contains("[0, 0, 1]"));
+    let mut plain = p.clone();
+    let s = plain.scenes.iter_mut().find(|s| !s.attention_check).unwrap();
+    s.instruction = Some("press left".into());
+    assert!(plain.check().is_err());
+}
+
+proptest::proptest! {
+    #[test]
+    fn attention_places_are_distinct_never_first_and_seeded(seed in 0u64..1_000_000, n in 0usize..64, k in 0u32..9) {
+        for task in [Task::Shape, Task::Depth] {
+            let places = attention_places(seed, task, n, k);
+            proptest::prop_assert_eq!(places.len(), (k as usize).min(n));
+            proptest::prop_assert!(places.iter().all(|&a| a >= 1 && a as usize <= n));
+            proptest::prop_assert!(places.windows(2).all(|w| w[0] < w[1]));
+            proptest::prop_assert_eq!(&places, &attention_places(seed, task, n, k));
+        }
+    }
 }

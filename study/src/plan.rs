@@ -59,6 +59,10 @@ pub struct PlannedTrial {
     /// The stimulus: the scene in the participant's method.
     pub spec: SceneSpec,
     pub answer: Answer,
+    /// An attention check (reported apart, left out of the analysis), with the
+    /// instruction the page writes on its stimulus.
+    pub attention_check: bool,
+    pub instruction: Option<String>,
 }
 
 /// The test models of a package (those in non-practice scenes), in package order: the
@@ -67,7 +71,12 @@ pub fn test_models(package: &StudyPackage) -> Vec<String> {
     package
         .models
         .iter()
-        .filter(|m| package.scenes.iter().any(|s| !s.practice && s.model_name == m.name))
+        .filter(|m| {
+            package
+                .scenes
+                .iter()
+                .any(|s| !s.practice && !s.attention_check && s.model_name == m.name)
+        })
         .map(|m| m.name.clone())
         .collect()
 }
@@ -99,7 +108,26 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
         package
             .scenes
             .iter()
-            .filter(move |s| !s.practice && s.task == task && s.model_name == model)
+            .filter(move |s| !s.practice && !s.attention_check && s.task == task && s.model_name == model)
+    };
+    // A part's attention checks, by the number of its test trials each follows.
+    let checks = |task: Task| {
+        let mut c: Vec<&PackageScene> = package
+            .scenes
+            .iter()
+            .filter(|s| s.attention_check && s.task == task)
+            .collect();
+        c.sort_by_key(|s| (s.after_trials, s.id.clone()));
+        c
+    };
+    // Inserts each check after its number of the part's test trials (which start at
+    // `start` in `out`): the checks' places do not depend on the row, and the test
+    // trials keep the row's order.
+    let insert_checks = |out: &mut Vec<PlannedTrial>, start: usize, checks: Vec<PlannedTrial>, after: Vec<usize>| {
+        for (t, a) in checks.into_iter().zip(after).rev() {
+            let at = (start + a).min(out.len());
+            out.insert(at, t);
+        }
     };
     let mut out = Vec::new();
     let shape_trials = |s: &PackageScene, out: &mut Vec<PlannedTrial>| {
@@ -115,6 +143,8 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
                 size: s.spec.size,
                 spec: with_method(s),
                 answer: Answer::Normal(g.normal),
+                attention_check: s.attention_check,
+                instruction: s.instruction.clone(),
             });
         }
     };
@@ -133,24 +163,42 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
             size: s.spec.size,
             spec: with_method(s),
             answer: Answer::Closer(s.closer.ok_or_else(|| PlanError::NoDepthAnswer(s.id.clone()))?),
+            attention_check: s.attention_check,
+            instruction: s.instruction.clone(),
         })
     };
     for s in practice(Task::Shape) {
         shape_trials(s, &mut out);
     }
+    let start = out.len();
     for model in &order {
         for s in tests(Task::Shape, model) {
             shape_trials(s, &mut out);
         }
     }
+    let mut shape_checks = Vec::new();
+    let mut shape_after = Vec::new();
+    for s in checks(Task::Shape) {
+        shape_trials(s, &mut shape_checks);
+        shape_after.push(s.after_trials.unwrap_or(1) as usize);
+    }
+    insert_checks(&mut out, start, shape_checks, shape_after);
     for s in practice(Task::Depth) {
         out.push(depth_trial(s)?);
     }
+    let start = out.len();
     for model in &order {
         for s in tests(Task::Depth, model) {
             out.push(depth_trial(s)?);
         }
     }
+    let mut depth_checks = Vec::new();
+    let mut depth_after = Vec::new();
+    for s in checks(Task::Depth) {
+        depth_checks.push(depth_trial(s)?);
+        depth_after.push(s.after_trials.unwrap_or(1) as usize);
+    }
+    insert_checks(&mut out, start, depth_checks, depth_after);
     let text_trials = package
         .text_trials
         .iter()
@@ -177,6 +225,8 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
             size: s.spec.size,
             spec: with_method(s),
             answer: Answer::Text(t.text.clone()),
+            attention_check: false,
+            instruction: None,
         });
     }
     Ok(out)
@@ -266,7 +316,7 @@ mod tests {
         );
         let shape_models: Vec<&str> = trials
             .iter()
-            .filter(|t| t.part == Part::Shape && !t.practice)
+            .filter(|t| t.part == Part::Shape && !t.practice && !t.attention_check)
             .map(|t| t.model.as_str())
             .collect();
         let mut order = shape_models.clone();
@@ -274,7 +324,10 @@ mod tests {
         assert_eq!(order, ["gramicidin", "adr1", "hiv-protease", "adk"]);
         assert_eq!(shape_models.len(), 16, "4 gauges × 4 models (thesis: 16 shape values)");
         assert_eq!(
-            trials.iter().filter(|t| t.part == Part::Depth && !t.practice).count(),
+            trials
+                .iter()
+                .filter(|t| t.part == Part::Depth && !t.practice && !t.attention_check)
+                .count(),
             16
         );
         assert_eq!(trials.iter().filter(|t| t.part == Part::Text && !t.practice).count(), 4);
@@ -297,5 +350,38 @@ mod tests {
         assert_eq!(keys.len(), trials.len());
         assert!(plan(&p, 4, 0).is_err());
         assert!(plan(&p, 0, 4).is_err());
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        /// Wherever a package places its attention checks, they never open their part,
+        /// sit after exactly the test trials they name, and leave the Latin square and
+        /// every cell's sequence of test trials as they are without them.
+        #[test]
+        fn checks_never_come_first_nor_change_the_latin_square(
+            shape_after in 1usize..=16, depth_after in 1usize..=16, row in 0usize..4, method in 0usize..4
+        ) {
+            let mut p = demo();
+            for s in p.scenes.iter_mut().filter(|s| s.attention_check) {
+                s.after_trials = Some(if s.task == diaphane_generator::Task::Shape { shape_after } else { depth_after } as u32);
+            }
+            p.check().unwrap();
+            let mut without = p.clone();
+            without.scenes.retain(|s| !s.attention_check);
+            proptest::prop_assert_eq!(latin_rows(&p).unwrap(), latin_rows(&without).unwrap());
+            proptest::prop_assert_eq!(test_models(&p), test_models(&without));
+            let with_checks = plan(&p, row, method).unwrap();
+            let plain: Vec<String> = plan(&without, row, method).unwrap().into_iter().map(|t| t.key).collect();
+            let kept: Vec<String> = with_checks.iter().filter(|t| !t.attention_check).map(|t| t.key.clone()).collect();
+            proptest::prop_assert_eq!(kept, plain);
+            for part in [Part::Shape, Part::Depth] {
+                let tests: Vec<&PlannedTrial> = with_checks.iter().filter(|t| t.part == part && !t.practice).collect();
+                let at = tests.iter().position(|t| t.attention_check).expect("one check per part");
+                proptest::prop_assert!(at >= 1, "a check opens the {:?} part", part);
+                let after = if part == Part::Shape { shape_after } else { depth_after };
+                proptest::prop_assert_eq!(at, after, "the check follows the test trials it names");
+                proptest::prop_assert!(tests[at].instruction.is_some());
+            }
+        }
     }
 }
