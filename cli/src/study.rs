@@ -13,6 +13,7 @@ use diaphane_server::store::{Holds, Store, StudySettings, StudyStatus, unix_now}
 use diaphane_server::worker::prerender;
 use diaphane_study::analysis::{self, Options, Unit};
 use diaphane_study::plan;
+use diaphane_study::quality::{self, ExclusionRules};
 use diaphane_study::stats::RateInterval;
 
 use crate::render::RenderTarget;
@@ -201,6 +202,13 @@ pub enum StudyCommand {
         /// (either orientation; smaller screens are told so before consent).
         #[arg(long, value_parser = parse_screen)]
         min_screen: Option<[i64; 2]>,
+        /// The study's exclusion rules (JSON text or a file; "{}" removes them), as the
+        /// dashboard's data-quality page previews and applies them.
+        #[arg(long, value_name = "JSON|FILE")]
+        exclusion_rules: Option<String>,
+        /// Ask for fullscreen at the start of each part (leaving it is recorded).
+        #[arg(long)]
+        fullscreen: Option<bool>,
     },
     /// Render every stimulus of the study (every cell's plan) into the cache, with
     /// progress, so that participants never wait for a render.
@@ -300,6 +308,8 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
             prolific_study_id,
             contact,
             min_screen,
+            exclusion_rules: rules,
+            fullscreen,
         } => {
             let consent_text = match consent_file {
                 Some(f) => Some(std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?),
@@ -314,6 +324,8 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 prolific_study_id: prolific_study_id.map(|id| (!id.is_empty()).then_some(id)),
                 contact_text: contact,
                 min_screen,
+                exclusion_rules: rules.as_deref().map(exclusion_rules).transpose()?,
+                fullscreen,
             };
             store.update_settings(&slug, &settings).await?;
             println!("study {slug:?} updated");
@@ -520,12 +532,58 @@ pub struct AnalyzeArgs {
     unit: UnitArg,
     #[arg(long, value_enum, default_value_t = AnalyzeFormat::Table)]
     format: AnalyzeFormat,
+    /// Exclusion rules, as the study's settings store them: JSON text, or a file that
+    /// holds it, e.g. '{"failed_checks_at_least":1,"median_time_below_ms":500}'. The
+    /// participants they name are left out, and the counts reported.
+    #[arg(long, value_name = "JSON|FILE")]
+    exclusion_rules: Option<String>,
+    /// `participants.csv` of the same study: the screen rule reads its screens.
+    #[arg(long, value_name = "FILE")]
+    participants: Option<PathBuf>,
+    /// The study's minimum screen, WIDTHxHEIGHT (the screen rule's minimum).
+    #[arg(long, value_parser = parse_screen, value_name = "WxH")]
+    min_screen: Option<[i64; 2]>,
+}
+
+/// The rules of `--exclusion-rules`: JSON text, or the file that holds it.
+fn exclusion_rules(arg: &str) -> Result<ExclusionRules> {
+    let text = if arg.trim_start().starts_with('{') {
+        arg.to_string()
+    } else {
+        std::fs::read_to_string(arg).with_context(|| format!("reading the exclusion rules from {arg}"))?
+    };
+    Ok(ExclusionRules::from_json(&text)?)
 }
 
 pub fn analyze(a: AnalyzeArgs) -> Result<()> {
     // Whole: the reader splits a large file between two threads.
     let input = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
-    let data = analysis::read_csv_bytes(&input, a.by_model).with_context(|| format!("in {}", a.file.display()))?;
+    let mut exclusions = None;
+    let mut left_out = analysis::ExcludedNames::default();
+    if let Some(arg) = &a.exclusion_rules {
+        let rules = exclusion_rules(arg)?;
+        if rules.screen_below_minimum && (a.participants.is_none() || a.min_screen.is_none()) {
+            bail!(
+                "the screen rule needs --participants participants.csv (the screens) and --min-screen WxH (the study's minimum)"
+            );
+        }
+        let people = a
+            .participants
+            .as_ref()
+            .map(|p| std::fs::read(p).with_context(|| format!("reading {}", p.display())))
+            .transpose()?;
+        let signals =
+            quality::signals_from_csv(&input, people.as_deref()).with_context(|| format!("in {}", a.file.display()))?;
+        let min = a
+            .min_screen
+            .unwrap_or([0, 0])
+            .map(|v| v.clamp(0, i64::from(u32::MAX)) as u32);
+        let preview = quality::preview(&rules, &signals, min);
+        left_out.extend(preview.excluded.iter().map(|(who, _)| who.as_bytes().to_vec()));
+        exclusions = Some((rules, preview));
+    }
+    let data = analysis::read_csv_bytes_without(&input, a.by_model, &left_out)
+        .with_context(|| format!("in {}", a.file.display()))?;
     let options = Options {
         confidence: a.confidence,
         rate_interval: match a.rate_interval {
@@ -541,8 +599,35 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
     };
     let report = data.report(&options)?;
     match a.format {
-        AnalyzeFormat::Json => println!("{}", serde_json::to_string_pretty(&report)?),
-        AnalyzeFormat::Table => print!("{}", report.table()),
+        AnalyzeFormat::Json => {
+            let mut json = serde_json::to_value(&report)?;
+            if let (Some((rules, preview)), Some(map)) = (&exclusions, json.as_object_mut()) {
+                map.insert(
+                    "exclusions".into(),
+                    serde_json::json!({ "rules": rules, "participants": preview.participants,
+                        "excluded": preview.excluded, "per_rule": preview.per_rule }),
+                );
+            }
+            println!("{}", serde_json::to_string_pretty(&json)?)
+        }
+        AnalyzeFormat::Table => {
+            if let Some((rules, preview)) = &exclusions {
+                println!("Exclusion rules: {}", rules.describe().join("; "));
+                println!(
+                    "  {} of {} participants excluded (left out below); per rule:",
+                    preview.excluded.len(),
+                    preview.participants
+                );
+                for (rule, n) in &preview.per_rule {
+                    println!("    {:<28} {n}", rule.name());
+                }
+                for (who, hits) in &preview.excluded {
+                    println!("  participant {who}: {}", ExclusionRules::reason(hits));
+                }
+                println!();
+            }
+            print!("{}", report.table())
+        }
     }
     Ok(())
 }

@@ -1216,3 +1216,101 @@ fn bench_accuracy_measures_every_budget_against_the_complete_render() {
         stderr(&o)
     );
 }
+
+/// The CSV of a study with attention checks and a hidden page: `analyze` leaves checks
+/// and spoilt times out by itself, and `--exclusion-rules` leaves out exactly the
+/// participants the rules name, with the counts.
+const QUALITY_TRIALS: &str = "participant,method,model,part,practice,attention_check,attention_failed,time_ms,timing_invalid,hidden_ms,focus_losses,angle_error_deg\r\n\
+1,classic,bunny,shape,0,0,,1000,0,0,0,10\r\n\
+1,classic,bunny,shape,0,1,1,400,0,0,0,45\r\n\
+2,classic,bunny,shape,0,0,,3000,0,0,0,30\r\n\
+2,classic,bunny,shape,0,0,,90000,1,60000,1,20\r\n\
+2,classic,bunny,shape,0,1,0,2000,0,0,0,3\r\n\
+3,classic,bunny,shape,0,0,,2000,0,0,0,40\r\n";
+
+#[test]
+fn analyze_applies_the_exclusion_rules_and_reports_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "trials.csv", QUALITY_TRIALS);
+    let summary = |r: &serde_json::Value, variable: &str| {
+        r["summaries"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["variable"] == variable && s["model"].is_null())
+            .unwrap()
+            .clone()
+    };
+    let o = diaphane(&["analyze", file.to_str().unwrap(), "--format", "json", "--unit", "trial"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["trials"], 4, "the two checks are left out");
+    assert_eq!(summary(&r, "angle_error_deg")["n"], 4);
+    assert_eq!(
+        summary(&r, "time_ms")["n"],
+        3,
+        "the hidden page's time is left out, its answer kept"
+    );
+    assert!(r.get("exclusions").is_none());
+
+    let rules = r#"{"failed_checks_at_least": 1, "hidden_above_ms": 30000}"#;
+    let o = diaphane(&[
+        "analyze",
+        file.to_str().unwrap(),
+        "--format",
+        "json",
+        "--unit",
+        "trial",
+        "--exclusion-rules",
+        rules,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let named: Vec<&str> = r["exclusions"]["excluded"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e[0].as_str().unwrap())
+        .collect();
+    assert_eq!(named, ["1", "2"], "1 failed a check, 2 hid the page for a minute");
+    assert_eq!(r["exclusions"]["participants"], 3);
+    assert_eq!(r["trials"], 1, "only participant 3 is left");
+    // The same rules from a file, as a table.
+    let path = write(tmp.path(), "rules.json", rules);
+    let o = diaphane(&[
+        "analyze",
+        file.to_str().unwrap(),
+        "--exclusion-rules",
+        path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("2 of 3 participants excluded"), "{table}");
+    assert!(
+        table.contains("participant 1: exclusion rule: failed 1 of 1 attention checks"),
+        "{table}"
+    );
+    // The screen rule needs the screens; bad rules are refused with the reason.
+    let o = diaphane(&[
+        "analyze",
+        file.to_str().unwrap(),
+        "--exclusion-rules",
+        r#"{"screen_below_minimum": true}"#,
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--participants"),
+        "{}",
+        stderr(&o)
+    );
+    let o = diaphane(&[
+        "analyze",
+        file.to_str().unwrap(),
+        "--exclusion-rules",
+        r#"{"failed_checks_at_least": 0}"#,
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("failed_checks_at_least"),
+        "{}",
+        stderr(&o)
+    );
+}

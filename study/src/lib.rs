@@ -11,6 +11,7 @@ pub mod mixed;
 pub mod part;
 pub mod plan;
 pub mod plot;
+pub mod quality;
 pub mod scoring;
 pub mod stats;
 

@@ -40,7 +40,10 @@ use crate::stats::{self, NoEstimate, RateInterval};
 mod reading;
 mod table;
 
-pub use reading::{CsvError, FORMULA_STARTS, protect_cell, read_csv, read_csv_bytes, unprotect_cell};
+pub use reading::{
+    CsvError, ExcludedNames, FORMULA_STARTS, protect_cell, read_csv, read_csv_bytes, read_csv_bytes_without,
+    unprotect_cell,
+};
 
 pub use crate::part::{Part, Scale, VARIABLES, Var, Variable};
 

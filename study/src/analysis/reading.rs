@@ -54,8 +54,17 @@ pub fn read_csv(mut input: impl Read, by_model: bool) -> Result<Dataset, CsvErro
 
 /// [`read_csv`] of a file already in memory (`std::fs::read` sizes its buffer once).
 pub fn read_csv_bytes(bytes: &[u8], by_model: bool) -> Result<Dataset, CsvError> {
-    read_bytes(bytes, by_model, SPLIT_FROM_BYTES)
+    read_bytes(bytes, by_model, SPLIT_FROM_BYTES, &ExcludedNames::default())
 }
+
+/// [`read_csv_bytes`] without the trials of the participants in `left_out` (those an
+/// exclusion rule names).
+pub fn read_csv_bytes_without(bytes: &[u8], by_model: bool, left_out: &ExcludedNames) -> Result<Dataset, CsvError> {
+    read_bytes(bytes, by_model, SPLIT_FROM_BYTES, left_out)
+}
+
+/// Participants (their `participant` cells) whose trials a read leaves out.
+pub type ExcludedNames = rustc_hash::FxHashSet<Vec<u8>>;
 
 /// Files from this size on are read as two halves, each on a thread of its own, and the
 /// second half's dataset is then appended to the first's (smaller ones are not worth a
@@ -64,7 +73,7 @@ const SPLIT_FROM_BYTES: usize = 4 << 20;
 
 /// [`read_csv`] of a file in memory; split in two at a record boundary from
 /// `split_from` bytes on.
-fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize) -> Result<Dataset, CsvError> {
+fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &ExcludedNames) -> Result<Dataset, CsvError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(true)
@@ -82,6 +91,12 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize) -> Result<Dataset
     };
     let practice = column("practice");
     let excluded = column("excluded");
+    let attention_check = column("attention_check");
+    let timing_invalid = column("timing_invalid");
+    let time = VARIABLES
+        .iter()
+        .position(|v| v.var == crate::Var::Time)
+        .expect("time is a variable");
     let vars: Vec<(usize, usize)> = VARIABLES
         .iter()
         .enumerate()
@@ -98,7 +113,11 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize) -> Result<Dataset
         model,
         practice,
         excluded,
+        attention_check,
+        timing_invalid,
+        time,
         vars,
+        left_out,
     };
     let Some(at) = split_at_record(bytes, split_from) else {
         return read_records(bytes, true, 1, &columns, by_model);
@@ -155,7 +174,7 @@ fn plain(half: &[u8]) -> bool {
 }
 
 /// Where `read_records` finds each column it reads.
-struct Columns {
+struct Columns<'a> {
     fields: usize,
     participant: usize,
     method: usize,
@@ -163,8 +182,15 @@ struct Columns {
     model: Option<usize>,
     practice: Option<usize>,
     excluded: Option<usize>,
+    /// Rows of attention checks are left out; a row whose time is invalid (the page was
+    /// hidden) keeps its other values.
+    attention_check: Option<usize>,
+    timing_invalid: Option<usize>,
+    /// The index of the time variable.
+    time: usize,
     /// (variable index, column).
     vars: Vec<(usize, usize)>,
+    left_out: &'a ExcludedNames,
 }
 
 /// The trials of `half` (a whole file with its header, or the second half of one) into a
@@ -173,7 +199,7 @@ fn read_records(
     half: &[u8],
     with_header: bool,
     start_line: u64,
-    columns: &Columns,
+    columns: &Columns<'_>,
     by_model: bool,
 ) -> Result<Dataset, CsvError> {
     let Columns {
@@ -184,7 +210,11 @@ fn read_records(
         model,
         practice,
         excluded,
+        attention_check,
+        timing_invalid,
+        time,
         ref vars,
+        left_out,
     } = *columns;
     let mut data = Dataset::new(by_model);
     // Consecutive trials mostly share their participant, method and model: the last
@@ -296,9 +326,13 @@ fn read_records(
                 ))),
             }
         };
-        if flag(practice, "practice")? || flag(excluded, "excluded")? {
+        if flag(practice, "practice")? || flag(excluded, "excluded")? || flag(attention_check, "attention_check")? {
             continue;
         }
+        if !left_out.is_empty() && left_out.contains(record(participant)) {
+            continue;
+        }
+        let time_invalid = flag(timing_invalid, "timing_invalid")?;
         let text = |c: usize, name: &str| -> Result<&str, CsvError> {
             std::str::from_utf8(record(c))
                 .map(unprotect_cell)
@@ -319,6 +353,9 @@ fn read_records(
                 ))
             })?;
             values[i] = Some(x);
+        }
+        if time_invalid {
+            values[time] = None;
         }
         // The checks in Dataset::add's order: part, method, values.
         let part_text = text(part, "part")?;
@@ -407,8 +444,8 @@ mod tests {
         use crate::analysis::Options;
         for n in [1, 2, 3, 10, 57, 400] {
             let csv = awkward_csv(n);
-            let whole = read_bytes(csv.as_bytes(), true, usize::MAX).unwrap();
-            let split = read_bytes(csv.as_bytes(), true, 0).unwrap();
+            let whole = read_bytes(csv.as_bytes(), true, usize::MAX, &ExcludedNames::default()).unwrap();
+            let split = read_bytes(csv.as_bytes(), true, 0, &ExcludedNames::default()).unwrap();
             assert_eq!(whole.trials(), n as u64);
             assert_eq!(split.trials(), n as u64);
             let options = Options {
@@ -451,15 +488,21 @@ mod tests {
         let mut csv = awkward_csv(400);
         let lines_before = csv.matches('\n').count();
         csv.push_str("p9,m1,model0,depth,plain,slow,0\r\n");
-        let e = read_bytes(csv.as_bytes(), false, 0).err().unwrap();
-        let whole = read_bytes(csv.as_bytes(), false, usize::MAX).err().unwrap();
+        let e = read_bytes(csv.as_bytes(), false, 0, &ExcludedNames::default())
+            .err()
+            .unwrap();
+        let whole = read_bytes(csv.as_bytes(), false, usize::MAX, &ExcludedNames::default())
+            .err()
+            .unwrap();
         assert_eq!(e.to_string(), whole.to_string());
         assert!(
             e.to_string().starts_with(&format!("line {}:", lines_before + 1)),
             "{e} (whole: {whole}), {lines_before}"
         );
         let short = format!("{}p9,m1\r\n", awkward_csv(400));
-        let e = read_bytes(short.as_bytes(), false, 0).err().unwrap();
+        let e = read_bytes(short.as_bytes(), false, 0, &ExcludedNames::default())
+            .err()
+            .unwrap();
         assert!(
             e.to_string()
                 .starts_with(&format!("line {}: found a record with 2 fields", lines_before + 1)),
@@ -472,6 +515,7 @@ mod tests {
             format!("{early}p9,m1,model0,depth,plain,late,0\r\n").as_bytes(),
             false,
             0,
+            &ExcludedNames::default(),
         )
         .err()
         .unwrap();
@@ -521,8 +565,8 @@ mod tests {
             ..Default::default()
         };
         for split_from in [0, usize::MAX] {
-            let a = read_bytes(plain.as_bytes(), true, split_from).unwrap();
-            let b = read_bytes(quoted.as_bytes(), true, split_from).unwrap();
+            let a = read_bytes(plain.as_bytes(), true, split_from, &ExcludedNames::default()).unwrap();
+            let b = read_bytes(quoted.as_bytes(), true, split_from, &ExcludedNames::default()).unwrap();
             assert_eq!(a.trials(), 300);
             assert_eq!(a.report(&options).unwrap(), b.report(&options).unwrap());
             for bad in [
@@ -531,8 +575,12 @@ mod tests {
                 "p1,m1,model1,shape,2,5,1",
             ] {
                 let with = |text: &str| format!("{text}\r\n{bad}\r\n{}", rows[0].replace(",m0,", ",\"m0\","));
-                let ea = read_bytes(with(&plain).as_bytes(), true, split_from).err().unwrap();
-                let eb = read_bytes(with(&quoted).as_bytes(), true, split_from).err().unwrap();
+                let ea = read_bytes(with(&plain).as_bytes(), true, split_from, &ExcludedNames::default())
+                    .err()
+                    .unwrap();
+                let eb = read_bytes(with(&quoted).as_bytes(), true, split_from, &ExcludedNames::default())
+                    .err()
+                    .unwrap();
                 assert_eq!(ea.to_string(), eb.to_string());
                 let line = plain.matches('\n').count() + 2;
                 assert!(ea.to_string().starts_with(&format!("line {line}:")), "{ea}");
