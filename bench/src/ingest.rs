@@ -209,6 +209,8 @@ async fn ceiling(
                     renderer_version: diaphane_renderer::VERSION.into(),
                     position: 1,
                     gauge_start_deg: None,
+                    attention_check: false,
+                    signals: Default::default(),
                 };
                 let s = Instant::now();
                 if !store.record_trial(participant_id, &t).await?.created {

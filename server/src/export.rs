@@ -14,7 +14,7 @@ use futures_util::TryStreamExt;
 use crate::store::{StoreError, Study};
 
 /// The columns of `trials.csv`, in order.
-pub const TRIAL_COLUMNS: [&str; 27] = [
+pub const TRIAL_COLUMNS: [&str; 35] = [
     "study",
     "participant",
     "external_id",
@@ -26,10 +26,17 @@ pub const TRIAL_COLUMNS: [&str; 27] = [
     "position",
     "scene",
     "practice",
+    // 1 for an attention check (reported apart, left out of the analysis), and then
+    // whether it was failed (diaphane_study::quality::attention_failed).
+    "attention_check",
+    "attention_failed",
     // 1 when the participant is excluded (the dashboard and `analyze` leave them out).
     "excluded",
     "stimulus",
     "time_ms",
+    // 1 when the page was hidden or unfocused long enough to spoil time_ms (the
+    // analysis leaves the time out, and keeps the answer).
+    "timing_invalid",
     "angle_error_deg",
     "tilt_error_deg",
     "slant_error_deg",
@@ -42,13 +49,20 @@ pub const TRIAL_COLUMNS: [&str; 27] = [
     // Shape trials: the gauge's seeded starting orientation, in degrees.
     "gauge_initial_slant_deg",
     "gauge_initial_tilt_deg",
+    // The stimulus's displayed width (CSS and device pixels), and while it was shown:
+    // the time the page was hidden or unfocused, how often, and fullscreen exits.
+    "stimulus_css_px",
+    "stimulus_device_px",
+    "hidden_ms",
+    "focus_losses",
+    "fullscreen_exits",
     "response",
     "renderer_version",
     "received_at",
     "idempotency_key",
 ];
 
-pub const PARTICIPANT_COLUMNS: [&str; 12] = [
+pub const PARTICIPANT_COLUMNS: [&str; 22] = [
     "study",
     "participant",
     "external_id",
@@ -62,10 +76,23 @@ pub const PARTICIPANT_COLUMNS: [&str; 12] = [
     "consented",
     "created_at",
     "finished_at",
+    // The device at consent (CSS pixels), and how many times it changed after.
+    "screen_width",
+    "screen_height",
+    "viewport_width",
+    "viewport_height",
+    "device_pixel_ratio",
+    "pointer",
+    "user_agent",
+    "device_changes",
+    // The smallest screen recorded, at consent or with any trial (by its shorter side,
+    // then its area): what the "screen below the minimum" rule looks at.
+    "smallest_screen_width",
+    "smallest_screen_height",
 ];
 
 /// The columns that hold numbers (or nothing): written as they are, never protected.
-pub const NUMERIC_COLUMNS: [&str; 18] = [
+pub const NUMERIC_COLUMNS: [&str; 34] = [
     "participant",
     "practice",
     "excluded",
@@ -84,6 +111,22 @@ pub const NUMERIC_COLUMNS: [&str; 18] = [
     "row",
     "age",
     "consented",
+    "attention_check",
+    "attention_failed",
+    "timing_invalid",
+    "stimulus_css_px",
+    "stimulus_device_px",
+    "hidden_ms",
+    "focus_losses",
+    "fullscreen_exits",
+    "screen_width",
+    "screen_height",
+    "viewport_width",
+    "viewport_height",
+    "device_pixel_ratio",
+    "device_changes",
+    "smallest_screen_width",
+    "smallest_screen_height",
 ];
 
 /// One CSV field, quoted when it must be (RFC 4180: a comma, a quote, CR or LF).

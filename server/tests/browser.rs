@@ -218,8 +218,32 @@ const STATE: &str = r##"
     overflow: document.documentElement.scrollWidth > vw + 0.5 ? document.documentElement.scrollWidth : null,
     outside,
     focus: document.activeElement ? document.activeElement.id : null,
+    check: !!document.getElementById("stimulus-note"),
   };
 "##;
+
+/// A Chrome DevTools Protocol command, through chromedriver's `goog/cdp/execute`.
+#[derive(Debug)]
+struct Cdp(&'static str, Value);
+
+impl fantoccini::wd::WebDriverCompatibleCommand for Cdp {
+    fn endpoint(&self, base: &url::Url, session: Option<&str>) -> Result<url::Url, url::ParseError> {
+        base.join(&format!("session/{}/goog/cdp/execute", session.unwrap_or_default()))
+    }
+
+    fn method_and_body(&self, _: &url::Url) -> (http::Method, Option<String>) {
+        (
+            http::Method::POST,
+            Some(json!({ "cmd": self.0, "params": self.1 }).to_string()),
+        )
+    }
+}
+
+/// A desktop window of `width` × `height` on a 1280 × 800 screen (CDP's device metrics).
+fn desktop_metrics(width: u32, height: u32) -> Value {
+    json!({"width": width, "height": height, "deviceScaleFactor": 1, "mobile": false,
+           "screenWidth": DESKTOP.width, "screenHeight": DESKTOP.height})
+}
 
 /// Presses keys on whatever has the focus (no element targeted: the keyboard alone).
 async fn press(c: &fantoccini::Client, keys: &[char]) {
@@ -311,10 +335,26 @@ async fn answer(
 ) -> Value {
     let mut parts = key.splitn(3, ':');
     let (_, id) = (parts.next(), parts.next().unwrap_or_default());
+    // An attention check: its instruction is written on the stimulus. The phone follows
+    // it; the desktop does not (and fails both checks).
+    let check = c.find(Locator::Id("stimulus-note")).await.is_ok();
+    assert_eq!(
+        check,
+        package.scenes.iter().any(|s| s.id == id && s.attention_check),
+        "{key}: the instruction is on the checks and only there"
+    );
     match part {
         "shape" => {
             let start = normal_on_screen(c).await;
-            if device.phone {
+            if device.phone && check {
+                // From beside the gauge's centre onto it: the needle points at the viewer.
+                let handle = c.find(Locator::Id("gauge-handle")).await.unwrap();
+                touch_drag(c, &handle, (6.0, -4.0), (-6.0, 4.0)).await;
+                let normal = normal_on_screen(c).await;
+                assert!(normal[2] > 0.99, "{key}: the gauge points at the viewer: {normal:?}");
+                click(c, "confirm").await;
+                json!({ "normal": normal })
+            } else if device.phone {
                 let stage = c.find(Locator::Id("stage")).await.unwrap();
                 // A swipe across the picture away from the gauge scrolls; it does not
                 // turn the gauge.
@@ -406,7 +446,18 @@ async fn answer(
             }
         }
         "depth" => {
-            let choice = if n.is_multiple_of(2) { "left" } else { "right" };
+            let mut choice = if n.is_multiple_of(2) { "left" } else { "right" };
+            if check {
+                let named = package.scenes.iter().find(|s| s.id == id).unwrap().closer.unwrap();
+                let named = if named == Side::Left { "left" } else { "right" };
+                choice = if device.phone {
+                    named
+                } else if named == "left" {
+                    "right"
+                } else {
+                    "left"
+                };
+            }
             if device.phone {
                 click(c, choice).await;
             } else {
@@ -541,6 +592,7 @@ async fn take_the_demo(device: Device) {
     let mut handled: Vec<(String, Value)> = Vec::new();
     let mut starts: Vec<(String, Vec<f64>)> = Vec::new();
     let (mut reloaded, mut declined, mut restarted) = (false, false, false);
+    let (mut resized, mut hidden): (Option<String>, Option<String>) = (None, None);
     let deadline = Instant::now() + Duration::from_secs(900);
     let code = loop {
         assert!(
@@ -562,6 +614,7 @@ async fn take_the_demo(device: Device) {
             device.name
         );
         let kind = match s["part"].as_str() {
+            Some(part) if s["check"] == true => format!("{screen}-{part}-check"),
             Some(part) => format!("{screen}-{part}"),
             None => screen.clone(),
         };
@@ -598,6 +651,15 @@ async fn take_the_demo(device: Device) {
                 if device.phone {
                     click(&c, "consent").await;
                 } else {
+                    // Headless Chromium's screen is 800 × 600 whatever the window (and
+                    // chromedriver's emulation is applied again on each page): a
+                    // desktop's screen is at least its window.
+                    c.issue_cmd(Cdp(
+                        "Emulation.setDeviceMetricsOverride",
+                        desktop_metrics(device.width, device.height),
+                    ))
+                    .await
+                    .unwrap();
                     press(&c, &[ENTER]).await;
                 }
                 wait_to_leave(&c, "consent", None).await;
@@ -651,6 +713,41 @@ async fn take_the_demo(device: Device) {
                     starts.push((key.clone(), normal_on_screen(&c).await));
                 }
                 let n = handled.len();
+                let counted = |prefix: &str| {
+                    handled
+                        .iter()
+                        .filter(|(k, _)| k.starts_with(prefix) && !k.contains("practice"))
+                        .count()
+                };
+                // On the desktop the window shrinks during a later counted gauge (a
+                // device record with that trial), and the participant looks at another
+                // tab during a counted depth trial (its time is spoilt).
+                if !device.phone
+                    && resized.is_none()
+                    && key.starts_with("shape:")
+                    && !key.contains("practice")
+                    && counted("shape:") >= 2
+                {
+                    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1000, 700)))
+                        .await
+                        .unwrap();
+                    tokio::time::sleep(Duration::from_millis(300)).await;
+                    resized = Some(key.clone());
+                }
+                if !device.phone
+                    && hidden.is_none()
+                    && key.starts_with("depth:")
+                    && !key.contains("practice")
+                    && counted("depth:") >= 1
+                {
+                    let me = c.window().await.unwrap();
+                    let other = c.new_window(true).await.unwrap();
+                    c.switch_to_window(other.handle).await.unwrap();
+                    tokio::time::sleep(Duration::from_millis(700)).await;
+                    c.close_window().await.unwrap();
+                    c.switch_to_window(me).await.unwrap();
+                    hidden = Some(key.clone());
+                }
                 let response = answer(&c, device, &package, &key, &part, n).await;
                 handled.push((key.clone(), response));
                 wait_to_leave(&c, "trial", Some(&key)).await;
@@ -659,6 +756,16 @@ async fn take_the_demo(device: Device) {
                 if !reloaded && depth_done == 6 {
                     tokio::time::sleep(Duration::from_millis(300)).await;
                     c.refresh().await.unwrap();
+                    if !device.phone {
+                        // The reload brings back chromedriver's emulation (and its
+                        // 800 × 600 screen); the desktop stays a 1280 × 800 desktop.
+                        c.issue_cmd(Cdp(
+                            "Emulation.setDeviceMetricsOverride",
+                            desktop_metrics(device.width, device.height),
+                        ))
+                        .await
+                        .unwrap();
+                    }
                     reloaded = true;
                 }
                 // On the desktop, the server goes down for 6 s after the third gauge.
@@ -677,7 +784,181 @@ async fn take_the_demo(device: Device) {
     c.close().await.unwrap();
     server.stop().await;
     check_stored(&url, &package, &pid, &code, &handled, &starts).await;
+    check_quality(&store, &url, device, resized.as_deref(), hidden.as_deref()).await;
     store.close().await;
+}
+
+/// What the page recorded about the device and the participant's attention, and the
+/// exclusion rules applied to it.
+async fn check_quality(store: &Store, url: &str, device: Device, resized: Option<&str>, hidden: Option<&str>) {
+    let pool = &sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
+    type P = (
+        Option<i64>,
+        Option<i64>,
+        Option<i64>,
+        Option<i64>,
+        Option<f64>,
+        Option<String>,
+        Option<String>,
+    );
+    let (sw, sh, vw, vh, dpr, pointer, ua): P = sqlx::query_as(
+        "SELECT screen_width, screen_height, viewport_width, viewport_height, device_pixel_ratio, pointer, user_agent \
+         FROM participants",
+    )
+    .fetch_one(pool)
+    .await
+    .unwrap();
+    let expected_dpr = if device.phone { 3.0 } else { 1.0 };
+    assert_eq!(
+        (sw, sh, vw, dpr, pointer.as_deref()),
+        (
+            Some(i64::from(device.width)),
+            Some(i64::from(device.height)),
+            Some(i64::from(device.width)),
+            Some(expected_dpr),
+            // Headless Chromium on a desktop has no pointing device (`pointer: none`);
+            // the page says so rather than guess.
+            Some(if device.phone { "touch" } else { "unknown" })
+        ),
+        "the device at consent"
+    );
+    assert!(vh.unwrap() > 0 && vh.unwrap() <= i64::from(device.height));
+    assert!(ua.unwrap().contains(if device.phone { "Android" } else { "Chrome" }));
+    type T = (
+        String,
+        i64,
+        Option<f64>,
+        Option<f64>,
+        Option<f64>,
+        Option<i64>,
+        Option<i64>,
+        Option<i64>,
+    );
+    let trials: Vec<T> = sqlx::query_as(
+        "SELECT trial_key, attention_check, stimulus_css_px, stimulus_device_px, hidden_ms, focus_losses, \
+         timing_invalid, fullscreen_exits FROM trials ORDER BY id",
+    )
+    .fetch_all(pool)
+    .await
+    .unwrap();
+    for (key, _, css, px, hidden_ms, losses, invalid, exits) in &trials {
+        let (css, px) = (css.expect("a displayed width"), px.expect("device pixels"));
+        assert!(
+            (px - css * expected_dpr).abs() < 0.02,
+            "{key}: {css} css px, {px} device px"
+        );
+        assert_eq!(*exits, Some(0), "{key}: no fullscreen asked, none left");
+        if Some(key.as_str()) == hidden {
+            assert!(hidden_ms.unwrap() >= 250.0, "{key}: hidden for {hidden_ms:?} ms");
+            assert!(losses.unwrap() >= 1);
+            assert_eq!(*invalid, Some(1), "{key}: a hidden page spoils the time");
+        } else {
+            assert_eq!(
+                (*invalid, *losses),
+                (Some(0), Some(0)),
+                "{key}: watched throughout ({hidden_ms:?} ms away)"
+            );
+        }
+        // Before the resize the 512 px stimulus shows at its size; in the resized window
+        // it fits 700 px of height beside its controls. (The reload later brings back
+        // chromedriver's own 1280 × 800.)
+        if !device.phone {
+            let at = |k: &str| trials.iter().position(|t| t.0 == k);
+            let resized_at = resized.and_then(at);
+            if Some(key.as_str()) == resized {
+                assert!(css < 500.0, "{key}: {css}");
+            } else if at(key) < resized_at {
+                assert_eq!(css, 512.0, "{key}");
+            }
+        }
+    }
+    if !device.phone {
+        assert!(resized.is_some() && hidden.is_some(), "the desktop run resized and hid");
+        let records: Vec<(String, i64, i64)> =
+            sqlx::query_as("SELECT trial_key, viewport_width, viewport_height FROM device_records ORDER BY id")
+                .fetch_all(pool)
+                .await
+                .unwrap();
+        assert_eq!(records[0].0, "", "the first record is the consent's");
+        let at = records
+            .iter()
+            .find(|r| Some(r.0.as_str()) == resized)
+            .expect("a record with the resized trial");
+        assert_eq!((at.1, at.2), (1000, 700));
+    }
+    let checks = trials.iter().filter(|t| t.1 == 1).count();
+    assert_eq!(checks, 2, "one attention check per part");
+    // The rules: the desktop failed both checks and hid the page; the phone passed both,
+    // and its screen is below a minimum of 1024 × 700.
+    let study = store.study("demo").await.unwrap();
+    let rules = diaphane_study::quality::ExclusionRules {
+        failed_checks_at_least: Some(1),
+        hidden_above_ms: Some(200.0),
+        screen_below_minimum: true,
+        ..Default::default()
+    };
+    set(
+        store,
+        "demo",
+        StudySettings {
+            min_screen: Some([1024, 700]),
+            exclusion_rules: Some(rules),
+            ..Default::default()
+        },
+    )
+    .await;
+    let study = store.study(&study.slug).await.unwrap();
+    let q = store.study_quality(&study, &study.exclusion_rules).await.unwrap();
+    let p = &q.participants[0];
+    assert_eq!(p.signals.checks, 2);
+    let named: Vec<diaphane_study::quality::Rule> = q
+        .preview
+        .excluded
+        .iter()
+        .flat_map(|(_, h)| h.iter().map(|x| x.rule))
+        .collect();
+    use diaphane_study::quality::Rule;
+    if device.phone {
+        assert_eq!(p.signals.failed_checks, 0, "the phone followed both instructions");
+        assert_eq!(named, [Rule::SmallScreen]);
+    } else {
+        assert_eq!(p.signals.failed_checks, 2, "the desktop ignored both instructions");
+        assert_eq!(p.signals.timing_invalid, 1);
+        assert_eq!(
+            named,
+            [Rule::FailedChecks, Rule::Hidden],
+            "the desktop's screen is large enough"
+        );
+    }
+    assert_eq!(store.apply_exclusion_rules(&study).await.unwrap(), 1);
+    let (state, reason): (String, Option<String>) = sqlx::query_as("SELECT state, exclusion_reason FROM participants")
+        .fetch_one(pool)
+        .await
+        .unwrap();
+    assert_eq!(state, "excluded");
+    assert!(reason.unwrap().starts_with("exclusion rule: "));
+    // Applying again excludes nobody more; the trials stay.
+    assert_eq!(store.apply_exclusion_rules(&study).await.unwrap(), 0);
+    let mut csv = Vec::new();
+    store.export_trials("demo", &mut csv).await.unwrap();
+    // Kept for a look in pandas or R (out/exports/, like the screenshots).
+    let exports = repo().join("out/exports");
+    std::fs::create_dir_all(&exports).unwrap();
+    std::fs::write(exports.join(format!("{}-trials.csv", device.name)), &csv).unwrap();
+    let mut people = Vec::new();
+    store.export_participants("demo", &mut people).await.unwrap();
+    std::fs::write(exports.join(format!("{}-participants.csv", device.name)), &people).unwrap();
+    let mut reader = csv::Reader::from_reader(csv.as_slice());
+    let h = reader.headers().unwrap().clone();
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), trials.len(), "excluding deletes nothing");
+    let failed: Vec<&str> = rows
+        .iter()
+        .filter(|r| &r[col("attention_check")] == "1")
+        .map(|r| &r[col("attention_failed")])
+        .collect();
+    assert_eq!(failed, if device.phone { ["0", "0"] } else { ["1", "1"] });
 }
 
 /// Stops the server, answers the trial on screen (its answer cannot be delivered, and
@@ -788,7 +1069,11 @@ async fn check_stored(
     .await
     .unwrap();
     assert_eq!(rows.len(), handled.len(), "one row per trial answered");
-    assert_eq!(rows.len(), 2 + 16 + 1 + 16 + 1 + 4, "the whole demo plan");
+    assert_eq!(
+        rows.len(),
+        2 + 16 + 1 + 1 + 16 + 1 + 1 + 4,
+        "the whole demo plan, its two checks included"
+    );
     let positions: Vec<i64> = rows.iter().map(|r| r.7).collect();
     assert_eq!(
         positions,
@@ -1203,6 +1488,135 @@ async fn experimenter(url: &str) {
         .await
         .unwrap();
     assert!(csv.as_str().unwrap().contains(reason), "{csv}");
+
+    // The data-quality page: restored, the participant is named by a rule in the
+    // preview (nothing saved), then by the saved rule, and excluded with its reason.
+    c.find(Locator::Css("form.exclusion button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_for_path(&c, "/admin/studies/e2e").await;
+    assert_eq!(
+        c.find(Locator::Css("#participant-list td.state"))
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap(),
+        "finished",
+        "restored"
+    );
+    c.find(Locator::Id("quality-link"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_for_path(&c, "/admin/studies/e2e/quality").await;
+    let paragraph = text("paragraph").await;
+    assert!(
+        paragraph.contains("1 participant joined (consented); 1 finished; 0 were excluded"),
+        "{paragraph}"
+    );
+    assert!(text("saved-rules").await.contains("Saved rules: none"));
+    c.find(Locator::Css("#rules-form input[name=median_time_below_ms]"))
+        .await
+        .unwrap()
+        .send_keys("10000000")
+        .await
+        .unwrap();
+    c.find(Locator::Id("preview-rules"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    c.wait().for_element(Locator::Id("preview-summary")).await.unwrap();
+    let preview = c
+        .execute(
+            "return {summary: document.getElementById('preview-summary').textContent, would: document.querySelector('#quality-list td.would').textContent, query: location.search, apply: !!document.getElementById('apply-rules')}",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(
+        preview["summary"]
+            .as_str()
+            .unwrap()
+            .contains("would exclude 1 participant (1 not excluded yet)"),
+        "{preview}"
+    );
+    assert!(
+        preview["would"]
+            .as_str()
+            .unwrap()
+            .starts_with("exclusion rule: median trial time"),
+        "{preview}"
+    );
+    assert!(
+        preview["query"].as_str().unwrap().contains("try=1"),
+        "a preview is a GET"
+    );
+    assert_eq!(preview["apply"], false, "a preview applies nothing");
+    assert_eq!(
+        store.study("e2e").await.unwrap().exclusion_rules,
+        Default::default(),
+        "nothing saved"
+    );
+    c.find(Locator::Id("save-rules")).await.unwrap().click().await.unwrap();
+    wait_for_path(&c, "/admin/studies/e2e/quality").await;
+    assert!(
+        text("saved-rules")
+            .await
+            .contains("median trial time below 10000000 ms")
+    );
+    c.find(Locator::Id("apply-rules")).await.unwrap().click().await.unwrap();
+    let question = c.get_alert_text().await.expect("a confirmation");
+    assert!(
+        question.contains("Exclude the 1 participant these rules name"),
+        "{question}"
+    );
+    c.accept_alert().await.unwrap();
+    wait_for_path(&c, "/admin/studies/e2e/quality").await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let after = c
+        .execute(
+            "const r = document.querySelector('#quality-list tbody tr'); return {state: r.children[3].textContent, reason: r.querySelector('td.reason').textContent, paragraph: document.getElementById('paragraph').textContent}",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(after["state"], "excluded");
+    assert!(
+        after["reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("exclusion rule: median trial time"),
+        "{after}"
+    );
+    assert!(
+        after["paragraph"]
+            .as_str()
+            .unwrap()
+            .contains("1 was excluded: 1 × “exclusion rule: median trial time"),
+        "{after}"
+    );
+    let png = c.screenshot().await.unwrap();
+    std::fs::create_dir_all(repo().join("out/screens")).unwrap();
+    std::fs::write(
+        repo().join(format!(
+            "out/screens/dashboard-quality-{}.png",
+            if url.starts_with("sqlite") {
+                "sqlite"
+            } else {
+                "postgres"
+            }
+        )),
+        png,
+    )
+    .unwrap();
 
     c.find(Locator::Id("logout")).await.unwrap().click().await.unwrap();
     wait_for_path(&c, "/admin/login").await;

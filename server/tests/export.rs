@@ -147,6 +147,8 @@ async fn round_trip(url: &str) {
                     renderer_version: "0.1.0".into(),
                     position: 3 * i as i64 + 1,
                     gauge_start_deg: (*part == "shape").then_some([33.5, -120.25]),
+                    attention_check: false,
+                    signals: Default::default(),
                 },
             )
             .await

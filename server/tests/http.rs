@@ -452,11 +452,110 @@ async fn joins_by_key(app: &App) {
     assert_eq!(people.len(), 3, "first, p-1 and fresh");
 }
 
+/// The device at consent and with a changed trial, and a trial's signals: stored once,
+/// out-of-range values refused with a reason before anything is stored.
+async fn device_and_signals(app: &App) {
+    let package = small_package("dq");
+    app.state.store.import(&package).await.unwrap();
+    app.state
+        .store
+        .set_status("dq", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
+    let device = json!({"screen_width": 390, "screen_height": 844, "viewport_width": 390, "viewport_height": 664,
+                        "device_pixel_ratio": 3.0, "user_agent": "Test/1.0", "pointer": "touch"});
+    let study = app.state.store.study("dq").await.unwrap();
+    let count = || async {
+        app.state
+            .store
+            .participants_overview(study.id, unix_now())
+            .await
+            .unwrap()
+            .len()
+    };
+    for (field, bad) in [
+        ("pointer", json!("stylus")),
+        ("device_pixel_ratio", json!(0)),
+        ("screen_width", json!(0)),
+    ] {
+        let mut d = device.clone();
+        d[field] = bad;
+        let (s, e) = post(app, "/api/s/dq/join", json!({ "device": d })).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{field}: {e}");
+        assert!(e["error"].as_str().unwrap().contains(field), "{e}");
+    }
+    assert_eq!(count().await, 0, "a refused device record creates nobody");
+    let (s, joined) = post(app, "/api/s/dq/join", json!({ "device": device })).await;
+    assert_eq!(s, StatusCode::OK, "{joined}");
+    let token = joined["token"].as_str().unwrap().to_string();
+    let (s, _) = post(
+        app,
+        &format!("/api/p/{token}/register"),
+        json!({"age": 30, "gender": "other"}),
+    )
+    .await;
+    assert_eq!(s, StatusCode::NO_CONTENT);
+    let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
+    let progress: Value = serde_json::from_slice(&body).unwrap();
+    // A counted trial (the stimulus sizes the methods paragraph reports are theirs).
+    let key = progress["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["practice"] == false)
+        .unwrap()["key"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mut body = trial(&key, 0, right_answer(&package, &key));
+    body["idempotency_key"] = json!("dq-0000-0123456789abcdef");
+    for bad in [
+        json!({"hidden_ms": -1.0, "focus_losses": 1}),
+        json!({"hidden_ms": 300.0, "focus_losses": 0}),
+        json!({"stimulus_css_px": 0.0}),
+        json!({"focus_losses": 100001}),
+    ] {
+        body["signals"] = bad.clone();
+        let (s, e) = post(app, &format!("/api/p/{token}/trials"), body.clone()).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{bad}: {e}");
+    }
+    body["signals"] = json!({"stimulus_css_px": 358.0, "stimulus_device_px": 1074.0, "hidden_ms": 400.0,
+                             "focus_losses": 1, "fullscreen_exits": 0});
+    let mut rotated = device.clone();
+    rotated["viewport_width"] = json!(844);
+    rotated["viewport_height"] = json!(390);
+    rotated["stimulus_css_px"] = json!(358.0);
+    body["device"] = rotated;
+    for _ in 0..2 {
+        let (s, e) = post(app, &format!("/api/p/{token}/trials"), body.clone()).await;
+        assert_eq!(s, StatusCode::OK, "{e}");
+    }
+    let me = app.state.store.participant(&token, unix_now()).await.unwrap();
+    let records = app.state.store.device_records(me.id).await.unwrap();
+    let keys: Vec<&str> = records.iter().map(|(k, _)| k.as_str()).collect();
+    assert_eq!(keys, ["", key.as_str()], "the consent's record, and the trial's once");
+    assert_eq!(records[1].1.viewport_width, 844);
+    let q = app
+        .state
+        .store
+        .study_quality(&study, &Default::default())
+        .await
+        .unwrap();
+    let p = &q.participants[0];
+    assert_eq!(p.device.as_ref().unwrap().screen_width, 390);
+    assert_eq!(
+        (p.device_changes, p.signals.timing_invalid, p.signals.focus_losses),
+        (1, 1, 1)
+    );
+    assert_eq!(q.stimulus_css_px, [358.0]);
+}
+
 async fn participant_routes(url: &str) {
     let app = app(url, 16).await;
     participant_flow(&app).await;
     stimuli_render_once(&app).await;
     joins_by_key(&app).await;
+    device_and_signals(&app).await;
 }
 
 both_backends!(

@@ -9,7 +9,7 @@ from pandas.api.types import is_float_dtype, is_integer_dtype, is_object_dtype
 trials = pd.read_csv(sys.argv[1])
 participants = pd.read_csv(sys.argv[2])
 
-INTEGER = {"participant", "practice", "excluded", "position"}
+INTEGER = {"participant", "practice", "excluded", "position", "attention_check"}
 FLOAT = {
     "time_ms", "angle_error_deg", "tilt_error_deg", "slant_error_deg",
     "abs_tilt_error_deg", "abs_slant_error_deg",
@@ -17,6 +17,9 @@ FLOAT = {
     "depth_error", "text_error", "text_unreadable",
     # Shape trials only: NaN elsewhere.
     "gauge_initial_slant_deg", "gauge_initial_tilt_deg",
+    # Attention checks only; and what the page measured (missing where it sent nothing).
+    "attention_failed", "timing_invalid", "stimulus_css_px", "stimulus_device_px",
+    "hidden_ms", "focus_losses", "fullscreen_exits",
 }
 TEXT = {"study", "external_id", "method", "model", "part", "trial", "scene", "stimulus",
         "response", "renderer_version", "received_at", "idempotency_key"}
@@ -43,8 +46,11 @@ def check(frame, name, integer, floats, text):
 
 check(trials, "trials", INTEGER, FLOAT, TEXT)
 check(participants, "participants",
-      {"participant", "row", "consented"}, {"age"},
-      {"study", "external_id", "method", "state", "exclusion_reason", "gender", "created_at", "finished_at"})
+      {"participant", "row", "consented", "device_changes"},
+      {"age", "screen_width", "screen_height", "viewport_width", "viewport_height", "device_pixel_ratio",
+       "smallest_screen_width", "smallest_screen_height"},
+      {"study", "external_id", "method", "state", "exclusion_reason", "gender", "created_at", "finished_at",
+       "pointer", "user_agent"})
 
 # Values read back as written.
 shape = trials[trials.part == "shape"].iloc[0]

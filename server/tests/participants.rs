@@ -155,6 +155,8 @@ fn trial(key: &str, trial_key: &str) -> NewTrial {
         renderer_version: "0.1.0".into(),
         position: 1,
         gauge_start_deg: None,
+        attention_check: false,
+        signals: Default::default(),
     }
 }
 

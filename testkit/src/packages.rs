@@ -66,6 +66,8 @@ pub fn depth_trial(key: &str, scene: &str) -> diaphane_server::store::NewTrial {
         renderer_version: "0".into(),
         position: 1,
         gauge_start_deg: None,
+        attention_check: false,
+        signals: Default::default(),
     }
 }
 

@@ -1,5 +1,6 @@
-// The dashboard's few scripts (everything works without them): an exclusion asks for
-// confirmation, and the study's monitor refreshes itself.
+// The dashboard's few scripts (everything works without them): an exclusion, and
+// applying the exclusion rules, ask for confirmation, and the study's monitor refreshes
+// itself.
 
 // Excluding takes a participant out of every analysis: confirm it, with its reason.
 function guardExclusions(root) {
@@ -37,5 +38,19 @@ function refreshMonitor() {
   }, seconds * 1000);
 }
 
+// Applying the exclusion rules excludes everyone they name: confirm it too.
+function guardRules() {
+  const form = document.getElementById("apply-form");
+  if (!form) return;
+  form.addEventListener("submit", (e) => {
+    const n = Number(form.dataset.count);
+    if (!window.confirm(`Exclude the ${n === 1 ? "1 participant" : `${n} participants`} these rules name from the analysis?\n\n` +
+      "Each keeps their data, marked excluded with the rules' reason, and can be restored on the study's page.")) {
+      e.preventDefault();
+    }
+  });
+}
+
 guardExclusions(document);
+guardRules();
 refreshMonitor();

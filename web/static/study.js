@@ -217,6 +217,84 @@ function joinKey() {
   } catch { return fresh(); }
 }
 
+// ---- data quality: the device, and whether the page was watched ----------------------
+// What the device is (CSS pixels): at consent, and again with any trial at which one of
+// these values changed. The viewport is the layout viewport (clientWidth/Height), which
+// a phone's URL bar sliding away does not change; a resize or a rotation does.
+function primaryPointer() {
+  if (matchMedia("(pointer: coarse)").matches) return "touch";
+  if (matchMedia("(pointer: fine)").matches) return "mouse";
+  return navigator.maxTouchPoints > 0 ? "touch" : "unknown";
+}
+function deviceRecord(stage) {
+  const d = {
+    screen_width: Math.max(1, Math.round(window.screen.width)),
+    screen_height: Math.max(1, Math.round(window.screen.height)),
+    viewport_width: Math.max(1, document.documentElement.clientWidth),
+    viewport_height: Math.max(1, document.documentElement.clientHeight),
+    device_pixel_ratio: window.devicePixelRatio || 1,
+    user_agent: navigator.userAgent || "",
+    pointer: primaryPointer(),
+  };
+  const img = stage && stage.querySelector("img");
+  if (img) {
+    const css = img.getBoundingClientRect().width;
+    if (css > 0) {
+      d.stimulus_css_px = Math.round(css * 100) / 100;
+      d.stimulus_device_px = Math.round(css * d.device_pixel_ratio * 100) / 100;
+    }
+  }
+  return d;
+}
+const deviceKey = () => `diaphane-device-${token}`;
+// The device record of this trial when anything changed since the last one the server
+// has (kept in localStorage, so a reload does not record the same device twice); the
+// stimulus size counts once a trial has shown one.
+function deviceChange(now) {
+  let last = null;
+  try { last = JSON.parse(localStorage.getItem(deviceKey()) || "null"); } catch { last = null; }
+  const fields = ["screen_width", "screen_height", "viewport_width", "viewport_height", "device_pixel_ratio", "user_agent", "pointer"];
+  if (last && "stimulus_css_px" in last) fields.push("stimulus_css_px");
+  const changed = !last || fields.some((f) => last[f] !== now[f]);
+  try { localStorage.setItem(deviceKey(), JSON.stringify(now)); } catch { /* private mode: record again */ }
+  return changed ? now : null;
+}
+// While a stimulus is shown: how long the page was hidden or without focus, how often,
+// and how often fullscreen was left.
+const watch = { active: false, since: null, hidden: 0, losses: 0, exits: 0 };
+function away() { return document.hidden || !document.hasFocus(); }
+function watchUpdate() {
+  if (!watch.active) return;
+  const now = performance.now();
+  if (away()) {
+    if (watch.since === null) { watch.since = now; watch.losses += 1; }
+  } else if (watch.since !== null) {
+    watch.hidden += now - watch.since;
+    watch.since = null;
+  }
+}
+document.addEventListener("visibilitychange", watchUpdate);
+window.addEventListener("blur", watchUpdate);
+window.addEventListener("focus", watchUpdate);
+document.addEventListener("fullscreenchange", () => {
+  if (watch.active && !document.fullscreenElement) watch.exits += 1;
+});
+function watchStart() {
+  Object.assign(watch, { active: true, since: null, hidden: 0, losses: 0, exits: 0 });
+  watchUpdate();
+}
+function watchStop() {
+  watchUpdate();
+  if (watch.since !== null) watch.hidden += performance.now() - watch.since;
+  watch.active = false;
+  return { hidden_ms: Math.round(watch.hidden), focus_losses: watch.losses, fullscreen_exits: watch.exits };
+}
+// Asks for fullscreen (studies that want it), from the click that starts a part.
+function askFullscreen(study) {
+  if (!study || !study.fullscreen || document.fullscreenElement || !document.documentElement.requestFullscreen) return;
+  document.documentElement.requestFullscreen().catch(() => { /* refused: recorded as not fullscreen */ });
+}
+
 // Whether this screen can show the study: its sides, either orientation, at least the
 // study's minimum (CSS pixels).
 function screenBigEnough([minW, minH]) {
@@ -343,6 +421,8 @@ function forgetPictures() { while (shownUrls.length) URL.revokeObjectURL(shownUr
 // while the clock runs.
 function stageOf(trial, img) {
   const box = el("div", { class: "stage", id: "stage", tabindex: "-1" }, img);
+  // An attention check's instruction is written on the picture itself.
+  if (trial.instruction) box.append(el("p", { class: "stimulus-note", id: "stimulus-note", text: trial.instruction }));
   const [w, h] = trial.size;
   box.style.width = `min(${w}px, 100%, calc((100vh - 15rem) * ${w / h}))`;
   box.style.width = `min(${w}px, 100%, calc((100dvh - 15rem) * ${w / h}))`;
@@ -517,7 +597,7 @@ function shapeTrial(trial, img, head) {
       el("div", { class: "controls" }, confirm));
     showing(trial);
     canvas.focus({ preventScroll: true });
-    painted().then((t) => { shownAt = t; app.dataset.painted = trial.key; ready(); });
+    painted().then((t) => { shownAt = t; watchStart(); app.dataset.painted = trial.key; ready(); });
   });
 }
 
@@ -552,6 +632,7 @@ function depthTrial(trial, img, head) {
     });
     painted().then((t) => {
       shownAt = t;
+      watchStart();
       app.dataset.painted = trial.key;
       for (const b of buttons) b.disabled = false;
       // The focus on the picture, not on a choice: a stray Enter or Space chooses nothing.
@@ -594,6 +675,7 @@ function textTrial(trial, img, head) {
     showing(trial);
     painted().then((t) => {
       shownAt = t;
+      watchStart();
       app.dataset.painted = trial.key;
       cannot.disabled = false;
       confirm.disabled = !typed();
@@ -652,7 +734,7 @@ function illustrated(trial, img, answered) {
   return box;
 }
 // A part's instructions, illustrated with its own practice stimulus.
-async function instructions(part, trials) {
+async function instructions(part, trials, study) {
   const [text] = INSTRUCTIONS[part];
   const count = trials.filter((t) => t.part === part && !t.practice).length;
   const practice = trials.filter((t) => t.part === part && t.practice).length;
@@ -662,7 +744,7 @@ async function instructions(part, trials) {
   const img = shown ? await stimulusImage(shown.trial, () => {}) : null;
   const begin = el("button", { id: "begin", class: "primary", text: practice ? "Begin the practice" : "Begin" });
   await new Promise((done) => {
-    begin.addEventListener("click", done);
+    begin.addEventListener("click", () => { askFullscreen(study); done(); });
     screen("instructions", title(),
       el("p", { id: "instructions", text }),
       img ? el("figure", { class: "example" },
@@ -746,8 +828,14 @@ async function welcome() {
   }
   if (!screenBigEnough(study.min_screen)) { tooSmall(study.min_screen); return false; }
   const agreed = await consentScreen(study, async () => {
-    const r = await post(`/api/s/${slug}/join`, { ...linkIds(), join_key: joinKey() });
-    if (r.ok) { token = (await r.json()).token; app.dataset.token = token; return null; }
+    const device = deviceRecord(null);
+    const r = await post(`/api/s/${slug}/join`, { ...linkIds(), join_key: joinKey(), device });
+    if (r.ok) {
+      token = (await r.json()).token;
+      app.dataset.token = token;
+      try { localStorage.setItem(deviceKey(), JSON.stringify(device)); } catch { /* recorded again later */ }
+      return null;
+    }
     if (r.status === 404) return "This study is not taking participants at the moment.";
     if (r.status === 410) return "You have already taken part in this study; it can be taken only once.";
     return `${sentence(await errorOf(r)) || "You could not be signed up."} If this keeps happening, please contact the researcher.`;
@@ -787,7 +875,7 @@ async function run() {
     const trial = trials[i];
     if (answered.has(trial.key)) continue;
     const firstOfPart = i === 0 || trials[i - 1].part !== trial.part;
-    if (firstOfPart) await instructions(trial.part, trials);
+    if (firstOfPart) await instructions(trial.part, trials, progress.study);
     forgetPictures();
     // The previous trial is gone before the next one loads: nobody answers a stale picture.
     const head = partProgress(trials, trial);
@@ -797,13 +885,19 @@ async function run() {
     const run = { shape: shapeTrial, depth: depthTrial, text: textTrial }[trial.part];
     const { response, shownAt } = await run(trial, img, head);
     const answeredAt = performance.now();
+    const signals = watchStop();
+    const now = deviceRecord(document.getElementById("stage"));
+    if (now.stimulus_css_px) { signals.stimulus_css_px = now.stimulus_css_px; signals.stimulus_device_px = now.stimulus_device_px; }
+    const changed = deviceChange(now);
     const item = {
       idempotency_key: crypto.randomUUID ? crypto.randomUUID() : `${Date.now()}-${Math.random()}`.padEnd(16, "0"),
       trial_key: trial.key,
       // At least 1 ms: the server refuses 0 (times are averaged on the log scale).
       time_ms: Math.max(1, answeredAt - shownAt),
       response: { ...response, shown_at: shownAt, answered_at: answeredAt },
+      signals,
     };
+    if (changed) item.device = changed;
     saveOutbox([...outbox(), item]);
     flush();
     if (trial.practice) {

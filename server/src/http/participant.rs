@@ -11,6 +11,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use diaphane_study::Part;
 use diaphane_study::plan::Answer;
+use diaphane_study::quality::{DeviceRecord, TrialSignals};
 use diaphane_study::scoring::{self, TrialResponse};
 use serde::{Deserialize, Serialize};
 
@@ -252,6 +253,8 @@ pub struct WelcomeView {
     contact: String,
     /// `[width, height]`, CSS pixels, either orientation.
     min_screen: [i64; 2],
+    /// Ask for fullscreen at the start of each part.
+    fullscreen: bool,
 }
 
 impl WelcomeView {
@@ -262,6 +265,7 @@ impl WelcomeView {
             consent: study.consent_text.clone(),
             contact: study.contact_text.clone(),
             min_screen: study.min_screen,
+            fullscreen: study.fullscreen,
         }
     }
 }
@@ -294,6 +298,9 @@ pub struct JoinPost {
     /// second tab), it resumes the participant it created.
     #[serde(default)]
     join_key: Option<String>,
+    /// The participant's device at consent.
+    #[serde(default)]
+    device: Option<DeviceRecord>,
 }
 
 #[derive(Serialize)]
@@ -318,10 +325,20 @@ pub async fn join(
         session_id: b.session_id,
         pid: b.pid,
     };
+    // Checked before anyone is created: a bad record refuses the join, not half of it.
+    let device = b
+        .device
+        .map(DeviceRecord::checked)
+        .transpose()
+        .map_err(|e| ApiError::Invalid(e.to_string()))?;
     let joined = state
         .store
         .join_consented(&slug, &link.join(&study, b.join_key))
         .await?;
+    if let Some(d) = &device {
+        // Once per participant: a consent posted again keeps the first record.
+        state.store.record_device(joined.participant().id, "", d).await?;
+    }
     let token = joined.participant().token.clone();
     let mut r = Json(JoinAck { token: token.clone() }).into_response();
     if let Some(v) = participant_cookie(&cookie_name(&slug), &token, super::secure_cookies(&state, &headers)) {
@@ -393,6 +410,10 @@ pub struct TrialView {
     /// Practice trials only: the right answer, shown after the participant's own (and
     /// in the part's instructions). A test trial's answer never leaves the server.
     feedback: Option<Feedback>,
+    /// Attention checks: the instruction the page writes on the stimulus. (Nothing else
+    /// tells a check from a trial.)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    instruction: Option<String>,
 }
 
 /// The answer of a practice trial, as the page shows it.
@@ -478,6 +499,7 @@ pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<Stri
                     Answer::Closer(side) => Feedback::Closer(*side),
                     Answer::Text(text) => Feedback::Text(text.clone()),
                 }),
+                instruction: t.trial.instruction.clone(),
             })
             .collect(),
         answered,
@@ -538,6 +560,12 @@ pub struct TrialPost {
     /// From the stimulus being painted to the answer, measured in the browser.
     time_ms: f64,
     response: TrialResponse,
+    /// What the page measured while the stimulus was shown (absent from older pages).
+    #[serde(default)]
+    signals: TrialSignals,
+    /// The device, when any of its values changed since the last record.
+    #[serde(default)]
+    device: Option<DeviceRecord>,
 }
 
 impl TrialPost {
@@ -551,6 +579,10 @@ impl TrialPost {
         }
         check_idempotency_key(&self.idempotency_key)?;
         check_time_ms(self.time_ms)?;
+        self.signals.check().map_err(|e| ApiError::Invalid(e.to_string()))?;
+        if let Some(d) = &self.device {
+            d.clone().checked().map_err(|e| ApiError::Invalid(e.to_string()))?;
+        }
         Ok(())
     }
 }
@@ -605,8 +637,13 @@ pub async fn post_trial(
         renderer_version: diaphane_renderer::VERSION.into(),
         position: index as i64 + 1,
         gauge_start_deg: (pt.trial.part == Part::Shape).then(|| gauge_start_deg(&token, &t.trial_key)),
+        attention_check: pt.trial.attention_check,
+        signals: t.signals.clone(),
     };
     if state.store.insert_trial_if_registered(me.id, &new).await?.is_some() {
+        if let Some(d) = &t.device {
+            state.store.record_device(me.id, &new.trial_key, d).await?;
+        }
         return Ok(Json(TrialAck {
             trial_key: new.trial_key,
             stored: true,

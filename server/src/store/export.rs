@@ -3,7 +3,9 @@
 
 use std::io::Write;
 
-use diaphane_study::analysis::{Dataset, Observation, Scale, VARIABLES};
+use diaphane_study::Part;
+use diaphane_study::analysis::{Dataset, Observation, Scale, VARIABLES, Var};
+use diaphane_study::quality::attention_failed_values;
 use futures_util::TryStreamExt;
 use sqlx::Row;
 
@@ -31,24 +33,37 @@ impl Store {
              t.practice, p.state, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
              t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
              t.renderer_version, t.received_at, t.idempotency_key, t.position, t.text_unreadable, \
-             t.gauge_initial_slant_deg, t.gauge_initial_tilt_deg \
+             t.gauge_initial_slant_deg, t.gauge_initial_tilt_deg, t.attention_check, t.timing_invalid, \
+             t.stimulus_css_px, t.stimulus_device_px, t.hidden_ms, t.focus_losses, t.fullscreen_exits \
              FROM trials t JOIN participants p ON p.id = t.participant_id \
              WHERE p.study_id = $1 ORDER BY t.id",
         )
         .bind(study.id)
         .fetch(&self.pool);
         stream_csv(sink, &TRIAL_COLUMNS, rows, |r| {
+            let part: String = r.try_get("part")?;
+            let check = r.try_get::<i64, _>("attention_check")?;
+            let failed = match (check, Part::parse(&part)) {
+                (1, Some(p)) => attention_failed_values(
+                    p,
+                    r.try_get("angle_error_deg")?,
+                    r.try_get::<Option<i64>, _>("depth_error")?.map(|e| e as f64),
+                ),
+                _ => None,
+            };
             Ok(vec![
                 study.slug.clone(),
                 r.try_get::<i64, _>("participant")?.to_string(),
                 r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
                 method_name(&study, r.try_get("method_index")?).to_string(),
                 r.try_get("model")?,
-                r.try_get("part")?,
+                part.clone(),
                 r.try_get("trial_key")?,
                 opt_i64(r.try_get("position")?),
                 r.try_get("scene_id")?,
                 r.try_get::<i64, _>("practice")?.to_string(),
+                check.to_string(),
+                opt_i64(failed.map(i64::from)),
                 if r.try_get::<String, _>("state")? == "excluded" {
                     "1"
                 } else {
@@ -57,6 +72,7 @@ impl Store {
                 .to_string(),
                 r.try_get("stimulus_hash")?,
                 r.try_get::<f64, _>("time_ms")?.to_string(),
+                opt_i64(r.try_get("timing_invalid")?),
                 opt_f64(r.try_get("angle_error_deg")?),
                 opt_f64(r.try_get("tilt_error_deg")?),
                 opt_f64(r.try_get("slant_error_deg")?),
@@ -67,6 +83,11 @@ impl Store {
                 opt_i64(r.try_get("text_unreadable")?),
                 opt_f64(r.try_get("gauge_initial_slant_deg")?),
                 opt_f64(r.try_get("gauge_initial_tilt_deg")?),
+                opt_f64(r.try_get("stimulus_css_px")?),
+                opt_f64(r.try_get("stimulus_device_px")?),
+                opt_f64(r.try_get("hidden_ms")?),
+                opt_i64(r.try_get("focus_losses")?),
+                opt_i64(r.try_get("fullscreen_exits")?),
                 r.try_get("response")?,
                 r.try_get("renderer_version")?,
                 r.try_get("received_at")?,
@@ -82,8 +103,9 @@ impl Store {
         let mut rows = sqlx::query(
             "SELECT p.id AS participant, p.method_index, t.model, t.part, t.time_ms, t.angle_error_deg, \
              t.tilt_error_deg, t.slant_error_deg, t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, \
-             t.text_error FROM trials t JOIN participants p ON p.id = t.participant_id \
-             WHERE p.study_id = $1 AND t.practice = 0 AND p.state <> 'excluded' ORDER BY t.id",
+             t.text_error, t.timing_invalid FROM trials t JOIN participants p ON p.id = t.participant_id \
+             WHERE p.study_id = $1 AND t.practice = 0 AND t.attention_check = 0 AND p.state <> 'excluded' \
+             ORDER BY t.id",
         )
         .bind(study.id)
         .fetch(&self.pool);
@@ -102,6 +124,13 @@ impl Store {
                     _ => r.try_get::<Option<f64>, _>(v.name)?,
                 };
             }
+            if r.try_get::<Option<i64>, _>("timing_invalid")? == Some(1) {
+                // The answer stands; the time, spoilt by a hidden page, does not.
+                o.values[VARIABLES
+                    .iter()
+                    .position(|v| v.var == Var::Time)
+                    .expect("time is a variable")] = None;
+            }
             data.add(&o)
                 .map_err(|e| StoreError::Corrupt(format!("a stored trial: {e}")))?;
         }
@@ -113,7 +142,16 @@ impl Store {
         let study = self.study(slug).await?;
         let rows = sqlx::query(
             "SELECT id, external_id, row_index, method_index, state, exclusion_reason, age, gender, consented, \
-             created_at, finished_at \
+             created_at, finished_at, screen_width, screen_height, viewport_width, viewport_height, \
+             device_pixel_ratio, pointer, user_agent, \
+             (SELECT COUNT(*) FROM device_records d WHERE d.participant_id = participants.id AND d.trial_key <> '') \
+             AS changes, \
+             (SELECT d.screen_width FROM device_records d WHERE d.participant_id = participants.id ORDER BY \
+              CASE WHEN d.screen_width < d.screen_height THEN d.screen_width ELSE d.screen_height END, \
+              d.screen_width * d.screen_height, d.id LIMIT 1) AS smallest_w, \
+             (SELECT d.screen_height FROM device_records d WHERE d.participant_id = participants.id ORDER BY \
+              CASE WHEN d.screen_width < d.screen_height THEN d.screen_width ELSE d.screen_height END, \
+              d.screen_width * d.screen_height, d.id LIMIT 1) AS smallest_h \
              FROM participants WHERE study_id = $1 ORDER BY id",
         )
         .bind(study.id)
@@ -133,6 +171,16 @@ impl Store {
                 r.try_get::<i64, _>("consented")?.to_string(),
                 r.try_get("created_at")?,
                 r.try_get::<Option<String>, _>("finished_at")?.unwrap_or_default(),
+                opt_i64(r.try_get("screen_width")?),
+                opt_i64(r.try_get("screen_height")?),
+                opt_i64(r.try_get("viewport_width")?),
+                opt_i64(r.try_get("viewport_height")?),
+                opt_f64(r.try_get("device_pixel_ratio")?),
+                r.try_get::<Option<String>, _>("pointer")?.unwrap_or_default(),
+                r.try_get::<Option<String>, _>("user_agent")?.unwrap_or_default(),
+                r.try_get::<i64, _>("changes")?.to_string(),
+                opt_i64(r.try_get("smallest_w")?),
+                opt_i64(r.try_get("smallest_h")?),
             ])
         })
         .await

@@ -1,5 +1,6 @@
 //! Studies as the participant side reads them, and the stimuli table.
 
+use diaphane_study::quality::ExclusionRules;
 use std::sync::Arc;
 
 use diaphane_generator::StudyPackage;
@@ -64,6 +65,10 @@ pub struct Study {
     /// The smallest screen the study may be taken on, CSS pixels `[width, height]` in
     /// either orientation: a smaller screen is told so before consent.
     pub min_screen: [i64; 2],
+    /// The exclusion rules the dashboard previews and applies (empty: none).
+    pub exclusion_rules: ExclusionRules,
+    /// Whether the page asks for fullscreen at the start of each part.
+    pub fullscreen: bool,
     pub package: Arc<StudyPackage>,
 }
 
@@ -91,6 +96,9 @@ impl Study {
                 r.try_get(col("min_screen_width").as_str())?,
                 r.try_get(col("min_screen_height").as_str())?,
             ],
+            exclusion_rules: ExclusionRules::from_json(&r.try_get::<String, _>(col("exclusion_rules").as_str())?)
+                .map_err(|e| StoreError::Corrupt(format!("study {id}: {e}")))?,
+            fullscreen: r.try_get::<i64, _>(col("fullscreen").as_str())? != 0,
             package,
         })
     }
@@ -100,7 +108,7 @@ impl Study {
 macro_rules! study_columns {
     () => {
         "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, \
-         prolific_study_id, contact_text, min_screen_width, min_screen_height FROM studies"
+         prolific_study_id, contact_text, min_screen_width, min_screen_height, exclusion_rules, fullscreen FROM studies"
     };
 }
 
@@ -196,6 +204,8 @@ pub struct StudySettings {
     pub contact_text: Option<String>,
     /// `[width, height]`, CSS pixels.
     pub min_screen: Option<[i64; 2]>,
+    pub exclusion_rules: Option<ExclusionRules>,
+    pub fullscreen: Option<bool>,
 }
 
 /// The largest minimum screen side a study may ask for (CSS pixels).
@@ -251,12 +261,17 @@ impl Store {
                 "a minimum screen size is 0–{MAX_MIN_SCREEN} pixels on each side, got {w} × {h}"
             ));
         }
+        if let Some(r) = &s.exclusion_rules {
+            r.check().map_err(|e| StoreError::Invalid(e.0))?;
+        }
         let study = self.study(slug).await?;
         let [min_w, min_h] = s.min_screen.unwrap_or(study.min_screen);
+        let rules = s.exclusion_rules.clone().unwrap_or(study.exclusion_rules);
+        let fullscreen = s.fullscreen.unwrap_or(study.fullscreen);
         sqlx::query(
             "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
              active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6, contact_text = $7, \
-             min_screen_width = $8, min_screen_height = $9 WHERE id = $10",
+             min_screen_width = $8, min_screen_height = $9, exclusion_rules = $10, fullscreen = $11 WHERE id = $12",
         )
         .bind(s.title.clone().unwrap_or(study.title))
         .bind(s.consent_text.clone().unwrap_or(study.consent_text))
@@ -267,6 +282,8 @@ impl Store {
         .bind(s.contact_text.clone().unwrap_or(study.contact_text))
         .bind(min_w)
         .bind(min_h)
+        .bind(rules.to_json())
+        .bind(i64::from(fullscreen))
         .bind(study.id)
         .execute(&self.pool)
         .await?;

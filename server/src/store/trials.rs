@@ -5,6 +5,7 @@ use sqlx::Row;
 use super::{Store, StoreError, now_rfc3339};
 
 /// The scores the server computed from ground truth (`diaphane_study::scoring::score`).
+pub use diaphane_study::quality::TrialSignals;
 pub use diaphane_study::scoring::TrialScores;
 
 /// Longest time a trial may take (a day): beyond it the measurement is broken.
@@ -54,6 +55,10 @@ pub struct NewTrial {
     pub position: i64,
     /// Shape trials: the gauge's starting orientation, `[slant, tilt]` in degrees.
     pub gauge_start_deg: Option<[f64; 2]>,
+    /// An attention check (reported apart, left out of the analysis).
+    pub attention_check: bool,
+    /// What the page measured while the stimulus was shown (checked by the caller).
+    pub signals: TrialSignals,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -66,7 +71,7 @@ pub struct StoredTrial {
 }
 
 /// How many columns [`bind_trial`] binds per trial.
-pub(super) const TRIAL_PARAMETERS: usize = 24;
+pub(super) const TRIAL_PARAMETERS: usize = 31;
 
 /// The head of both trial inserts: the [`TRIAL_PARAMETERS`] columns [`bind_trial`]
 /// binds, in order (a macro: sqlx wants `&'static str` SQL).
@@ -75,7 +80,8 @@ macro_rules! insert_trial_into {
         "INSERT INTO trials (participant_id, idempotency_key, trial_key, part, scene_id, model, method, practice, \
          response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
          abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at, position, \
-         gauge_initial_slant_deg, gauge_initial_tilt_deg, text_unreadable) "
+         gauge_initial_slant_deg, gauge_initial_tilt_deg, text_unreadable, attention_check, stimulus_css_px, \
+         stimulus_device_px, hidden_ms, focus_losses, fullscreen_exits, timing_invalid) "
     };
 }
 
@@ -110,11 +116,19 @@ pub(super) fn bind_trial<'q>(
         .bind(t.gauge_start_deg.map(|g| g[0]))
         .bind(t.gauge_start_deg.map(|g| g[1]))
         .bind(s.text_unreadable)
+        .bind(i64::from(t.attention_check))
+        .bind(t.signals.stimulus_css_px)
+        .bind(t.signals.stimulus_device_px)
+        .bind(t.signals.hidden_ms)
+        .bind(t.signals.focus_losses.map(i64::from))
+        .bind(t.signals.fullscreen_exits.map(i64::from))
+        .bind(t.signals.timing_invalid().map(i64::from))
 }
 
 fn check_trial(t: &NewTrial) -> Result<(), StoreError> {
     check_idempotency_key(&t.idempotency_key)?;
-    check_time_ms(t.time_ms)
+    check_time_ms(t.time_ms)?;
+    t.signals.check().map_err(|e| StoreError::Invalid(e.0))
 }
 
 impl Store {
@@ -171,7 +185,7 @@ impl Store {
             sqlx::query(concat!(
                 insert_trial_into!(),
                 "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, \
-             $21, $22, $23, $24) \
+             $21, $22, $23, $24, $25, $26, $27, $28, $29, $30, $31) \
              ON CONFLICT DO NOTHING RETURNING id"
             )),
             participant_id,

@@ -9,6 +9,7 @@
 //! → 403.
 
 mod accounts;
+mod quality;
 mod results;
 mod studies;
 
@@ -134,6 +135,19 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
             get(studies::preview_budgets),
         ),
         route(g.clone(), "/admin/studies/{slug}/results", Member, get(results::page)),
+        route(g.clone(), "/admin/studies/{slug}/quality", Member, get(quality::page)),
+        route(
+            p.clone(),
+            "/admin/studies/{slug}/quality/rules",
+            Owner,
+            post(quality::save_rules),
+        ),
+        route(
+            p.clone(),
+            "/admin/studies/{slug}/quality/apply",
+            Owner,
+            post(quality::apply),
+        ),
         route(
             g.clone(),
             "/admin/studies/{slug}/analysis.json",

@@ -208,6 +208,7 @@ struct OverviewPage<'a> {
     prolific_study_id: &'a str,
     contact_text: &'a str,
     min_screen: [i64; 2],
+    fullscreen: bool,
     /// When the page was made (UTC), for the monitor's "as of".
     now: String,
     models: Vec<String>,
@@ -324,6 +325,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         prolific_study_id: study.prolific_study_id.as_deref().unwrap_or(""),
         contact_text: &study.contact_text,
         min_screen: study.min_screen,
+        fullscreen: study.fullscreen,
         now: shown_utc(&rfc3339(now)),
         models,
         methods,
@@ -353,6 +355,9 @@ pub struct SettingsForm {
     min_screen_width: Option<String>,
     #[serde(default)]
     min_screen_height: Option<String>,
+    /// The checkbox: present when ticked.
+    #[serde(default)]
+    fullscreen: Option<String>,
 }
 
 /// A whole number of pixels from a form field.
@@ -392,6 +397,8 @@ pub async fn settings(
                 prolific_study_id: Some(Some(f.prolific_study_id.trim().to_string()).filter(|id| !id.is_empty())),
                 contact_text: Some(f.contact_text.trim().to_string()),
                 min_screen,
+                fullscreen: Some(f.fullscreen.is_some()),
+                ..StudySettings::default()
             },
         )
         .await?;
