@@ -452,8 +452,9 @@ async fn joins_by_key(app: &App) {
     assert_eq!(people.len(), 3, "first, p-1 and fresh");
 }
 
-/// The device at consent and with a changed trial, and a trial's signals: stored once,
-/// out-of-range values refused with a reason before anything is stored.
+/// The device at consent and with a changed trial, and a trial's signals: stored once.
+/// Out-of-range signals are refused with a reason before anything is stored; an
+/// out-of-range device record is left out and the join or answer goes through.
 async fn device_and_signals(app: &App) {
     let package = small_package("dq");
     app.state.store.import(&package).await.unwrap();
@@ -473,6 +474,8 @@ async fn device_and_signals(app: &App) {
             .unwrap()
             .len()
     };
+    // A device record out of range is not a reason to turn a participant away: they
+    // join, and nothing of the record is stored.
     for (field, bad) in [
         ("pointer", json!("stylus")),
         ("device_pixel_ratio", json!(0)),
@@ -481,10 +484,19 @@ async fn device_and_signals(app: &App) {
         let mut d = device.clone();
         d[field] = bad;
         let (s, e) = post(app, "/api/s/dq/join", json!({ "device": d })).await;
-        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{field}: {e}");
-        assert!(e["error"].as_str().unwrap().contains(field), "{e}");
+        assert_eq!(s, StatusCode::OK, "{field}: {e}");
+        let odd = app
+            .state
+            .store
+            .participant(e["token"].as_str().unwrap(), unix_now())
+            .await
+            .unwrap();
+        assert!(
+            app.state.store.device_records(odd.id).await.unwrap().is_empty(),
+            "{field}: a bad record is left out"
+        );
     }
-    assert_eq!(count().await, 0, "a refused device record creates nobody");
+    assert_eq!(count().await, 3, "each joined despite its odd device record");
     let (s, joined) = post(app, "/api/s/dq/join", json!({ "device": device })).await;
     assert_eq!(s, StatusCode::OK, "{joined}");
     let token = joined["token"].as_str().unwrap().to_string();
@@ -530,6 +542,25 @@ async fn device_and_signals(app: &App) {
         let (s, e) = post(app, &format!("/api/p/{token}/trials"), body.clone()).await;
         assert_eq!(s, StatusCode::OK, "{e}");
     }
+    // A second trial whose device record is out of range: the answer is stored, the
+    // record is not.
+    let key2 = progress["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["practice"] == false)
+        .nth(1)
+        .unwrap()["key"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mut odd = trial(&key2, 1, right_answer(&package, &key2));
+    let mut bad_device = device.clone();
+    bad_device["device_pixel_ratio"] = json!(-1.0);
+    odd["device"] = bad_device;
+    odd["idempotency_key"] = json!("dq-0001-0123456789abcdef");
+    let (s, e) = post(app, &format!("/api/p/{token}/trials"), odd).await;
+    assert_eq!((s, e["stored"].clone()), (StatusCode::OK, json!(true)), "{e}");
     let me = app.state.store.participant(&token, unix_now()).await.unwrap();
     let records = app.state.store.device_records(me.id).await.unwrap();
     let keys: Vec<&str> = records.iter().map(|(k, _)| k.as_str()).collect();
@@ -541,8 +572,14 @@ async fn device_and_signals(app: &App) {
         .study_quality(&study, &Default::default())
         .await
         .unwrap();
-    let p = &q.participants[0];
+    let p = q.participants.iter().find(|p| p.id == me.id).unwrap();
     assert_eq!(p.device.as_ref().unwrap().screen_width, 390);
+    assert!(
+        q.participants
+            .iter()
+            .filter(|p| p.id != me.id)
+            .all(|p| p.device.is_none())
+    );
     assert_eq!(
         (p.device_changes, p.signals.timing_invalid, p.signals.focus_losses),
         (1, 1, 1)

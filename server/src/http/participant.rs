@@ -325,12 +325,13 @@ pub async fn join(
         session_id: b.session_id,
         pid: b.pid,
     };
-    // Checked before anyone is created: a bad record refuses the join, not half of it.
-    let device = b
-        .device
-        .map(DeviceRecord::checked)
-        .transpose()
-        .map_err(|e| ApiError::Invalid(e.to_string()))?;
+    // The device is a record, not a condition of taking part: one out of range (an
+    // odd browser) is logged and left out, and the participant joins.
+    let device = b.device.and_then(|d| {
+        d.checked()
+            .map_err(|e| tracing::warn!(study = %slug, "a device record left out at consent: {e}"))
+            .ok()
+    });
     let joined = state
         .store
         .join_consented(&slug, &link.join(&study, b.join_key))
@@ -580,9 +581,6 @@ impl TrialPost {
         check_idempotency_key(&self.idempotency_key)?;
         check_time_ms(self.time_ms)?;
         self.signals.check().map_err(|e| ApiError::Invalid(e.to_string()))?;
-        if let Some(d) = &self.device {
-            d.clone().checked().map_err(|e| ApiError::Invalid(e.to_string()))?;
-        }
         Ok(())
     }
 }
@@ -641,9 +639,7 @@ pub async fn post_trial(
         signals: t.signals.clone(),
     };
     if state.store.insert_trial_if_registered(me.id, &new).await?.is_some() {
-        if let Some(d) = &t.device {
-            state.store.record_device(me.id, &new.trial_key, d).await?;
-        }
+        record_device_of(&state, me.id, &new.trial_key, t.device.as_ref()).await?;
         return Ok(Json(TrialAck {
             trial_key: new.trial_key,
             stored: true,
@@ -654,10 +650,30 @@ pub async fn post_trial(
     let p = state.store.participant(&token, now).await?;
     p.may_post()?;
     let stored = state.store.record_trial(p.id, &new).await?;
+    // On this path too: a retry after a failed record (stored once per trial key).
+    record_device_of(&state, p.id, &new.trial_key, t.device.as_ref()).await?;
     Ok(Json(TrialAck {
         trial_key: stored.trial_key,
         stored: stored.created,
     }))
+}
+
+/// A trial's device record, when the page sent one. One out of range is logged and left
+/// out: the answer it came with is stored whatever the device said.
+async fn record_device_of(
+    state: &AppState,
+    participant: i64,
+    trial_key: &str,
+    d: Option<&DeviceRecord>,
+) -> ApiResult<()> {
+    let Some(d) = d else { return Ok(()) };
+    match d.clone().checked() {
+        Ok(d) => Ok(state.store.record_device(participant, trial_key, &d).await?),
+        Err(e) => {
+            tracing::warn!(participant, trial_key, "a device record left out: {e}");
+            Ok(())
+        }
+    }
 }
 
 /// Ends the session once every trial is answered; returns the completion code (or
