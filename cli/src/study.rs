@@ -117,15 +117,27 @@ impl GenerateArgs {
 pub fn generate(a: GenerateArgs) -> Result<()> {
     let mut package = diaphane_generator::generate(&a.recipe()?, &a.output.target.models())?;
     let path = a.output.write(&mut package)?;
-    let count = |t: Task| package.scenes.iter().filter(|s| s.task == t && !s.practice).count();
+    let count = |t: Task| {
+        package
+            .scenes
+            .iter()
+            .filter(|s| s.task == t && !s.practice && !s.attention_check)
+            .count()
+    };
     println!(
-        "{}: {} shape scenes ({} gauge points), {} depth scenes, {} text trials, {} practice scenes{}",
+        "{}: {} shape scenes ({} gauge points), {} depth scenes, {} text trials, {} practice scenes, {} attention checks{}",
         path.display(),
         count(Task::Shape),
-        package.scenes.iter().map(|s| s.truth.gauges.len()).sum::<usize>(),
+        package
+            .scenes
+            .iter()
+            .filter(|s| !s.attention_check)
+            .map(|s| s.truth.gauges.len())
+            .sum::<usize>(),
         count(Task::Depth),
         package.text_trials.iter().filter(|t| !t.practice).count(),
         package.scenes.iter().filter(|s| s.practice).count(),
+        package.scenes.iter().filter(|s| s.attention_check).count(),
         if a.output.images {
             format!(", {} images", package.scenes.len() * package.methods.len())
         } else {
@@ -404,9 +416,18 @@ async fn show(store: &Store, slug: &str) -> Result<()> {
     println!("parts (trials per participant, practice in brackets):");
     println!("  participant: 1 (consent, age, gender)");
     for part in diaphane_study::Part::ALL {
-        let n = trials.iter().filter(|t| t.part == part && !t.practice).count();
+        let n = trials
+            .iter()
+            .filter(|t| t.part == part && !t.practice && !t.attention_check)
+            .count();
         let k = trials.iter().filter(|t| t.part == part && t.practice).count();
-        println!("  {part}: {n} [{k}]");
+        let c = trials.iter().filter(|t| t.part == part && t.attention_check).count();
+        let checks = if c > 0 {
+            format!(" + {c} attention check(s)")
+        } else {
+            String::new()
+        };
+        println!("  {part}: {n} [{k}]{checks}");
     }
     println!("cell fill (rows × methods, finished + active):");
     for (i, r) in store.cell_counts(slug, unix_now()).await?.iter().enumerate() {

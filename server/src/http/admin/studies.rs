@@ -156,6 +156,8 @@ struct PartView {
     name: &'static str,
     variables: &'static str,
     trials: usize,
+    /// Attention checks among them (not counted, not analysed).
+    checks: usize,
     practice: usize,
 }
 
@@ -259,7 +261,11 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         .map(|part| PartView {
             name: part.as_str(),
             variables: part_variables(part),
-            trials: first.iter().filter(|t| t.part == part && !t.practice).count(),
+            trials: first
+                .iter()
+                .filter(|t| t.part == part && !t.practice && !t.attention_check)
+                .count(),
+            checks: first.iter().filter(|t| t.part == part && t.attention_check).count(),
             practice: first.iter().filter(|t| t.part == part && t.practice).count(),
         })
         .collect();
