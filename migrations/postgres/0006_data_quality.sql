@@ -13,6 +13,9 @@ ALTER TABLE participants ADD COLUMN viewport_height BIGINT;
 ALTER TABLE participants ADD COLUMN device_pixel_ratio DOUBLE PRECISION;
 ALTER TABLE participants ADD COLUMN user_agent TEXT;
 ALTER TABLE participants ADD COLUMN pointer TEXT;
+-- 1 once an experimenter restored the participant: the exclusion rules, applied again,
+-- leave them alone (a person's decision outranks a rule).
+ALTER TABLE participants ADD COLUMN kept_despite_rules BIGINT NOT NULL DEFAULT 0 CHECK (kept_despite_rules IN (0, 1));
 -- Per trial: the stimulus's displayed width (CSS and device pixels), the time the page
 -- was hidden or unfocused while the stimulus was shown and how often that happened,
 -- how often fullscreen was left, whether the time is invalid (hidden for long enough

@@ -1148,6 +1148,62 @@ async fn check_stored(
     }
     pool.close().await;
 }
+/// Answers every trial of a joined participant through the page's own `fetch` (same
+/// origin, the API a participant's page uses) and finishes: gauges a little off, typed
+/// answers with markup. `prefix` keeps the idempotency keys of two participants apart.
+async fn answer_all_and_finish(
+    c: &fantoccini::Client,
+    package: &diaphane_generator::StudyPackage,
+    token: &str,
+    prefix: &str,
+) {
+    let progress = c
+        .execute(
+            "return fetch(`/api/p/${arguments[0]}`).then(r => r.json())",
+            vec![json!(token)],
+        )
+        .await
+        .unwrap();
+    let answers: Vec<Value> = progress["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(n, t)| {
+            let key = t["key"].as_str().unwrap();
+            let mut a = right_answer(package, key);
+            if let Some(v) = a.get("normal").cloned() {
+                let v: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+                let w = [v[0] + 0.15 * (n % 3) as f64, v[1], v[2]];
+                let l = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+                a = json!({"normal": [w[0] / l, w[1] / l, w[2] / l]});
+            }
+            // A typed answer with markup (scored wrong, stored as typed, shown nowhere as HTML).
+            if key.starts_with("text:") {
+                a = json!({"text": "<img src=x onerror=\"window.__xss=5\">"});
+            }
+            let mut body = trial(key, n, a);
+            body["idempotency_key"] = json!(format!("{prefix}-{n:04}-0123456789abcdef"));
+            body
+        })
+        .collect();
+    let outcome = c
+        .execute(
+            r#"const [token, answers] = arguments;
+               const post = (p, b) => fetch(`/api/p/${token}${p}`, {method: "POST",
+                   headers: {"content-type": "application/json"}, body: JSON.stringify(b)}).then(r => r.status);
+               return (async () => {
+                 if (await post("/consent", {}) !== 204) return "consent";
+                 if (await post("/register", {age: 33, gender: "female"}) !== 204) return "register";
+                 for (const a of answers) { const s = await post("/trials", a); if (s !== 200) return `trial ${s}`; }
+                 return String(await post("/finish", {}));
+               })();"#,
+            vec![json!(token), json!(answers)],
+        )
+        .await
+        .unwrap();
+    assert_eq!(outcome, "200");
+}
 
 /// Waits until the browser is at `path` (a form's post and redirect may take a while:
 /// generating a study runs the generator).
@@ -1294,53 +1350,8 @@ async fn experimenter(url: &str) {
         .as_str()
         .unwrap()
         .to_string();
-    let progress = c
-        .execute(
-            "return fetch(`/api/p/${arguments[0]}`).then(r => r.json())",
-            vec![json!(token)],
-        )
-        .await
-        .unwrap();
     let package = store.export("e2e").await.unwrap();
-    let answers: Vec<Value> = progress["trials"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .enumerate()
-        .map(|(n, t)| {
-            let key = t["key"].as_str().unwrap();
-            let mut a = right_answer(&package, key);
-            if let Some(v) = a.get("normal").cloned() {
-                let v: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
-                let w = [v[0] + 0.15 * (n % 3) as f64, v[1], v[2]];
-                let l = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
-                a = json!({"normal": [w[0] / l, w[1] / l, w[2] / l]});
-            }
-            // A typed answer with markup (scored wrong, stored as typed, shown nowhere as HTML).
-            if key.starts_with("text:") {
-                a = json!({"text": "<img src=x onerror=\"window.__xss=5\">"});
-            }
-            let mut body = trial(key, n, a);
-            body["idempotency_key"] = json!(format!("e2e-{n:04}-0123456789abcdef"));
-            body
-        })
-        .collect();
-    let outcome = c
-        .execute(
-            r#"const [token, answers] = arguments;
-               const post = (p, b) => fetch(`/api/p/${token}${p}`, {method: "POST",
-                   headers: {"content-type": "application/json"}, body: JSON.stringify(b)}).then(r => r.status);
-               return (async () => {
-                 if (await post("/consent", {}) !== 204) return "consent";
-                 if (await post("/register", {age: 33, gender: "female"}) !== 204) return "register";
-                 for (const a of answers) { const s = await post("/trials", a); if (s !== 200) return `trial ${s}`; }
-                 return String(await post("/finish", {}));
-               })();"#,
-            vec![json!(token), json!(answers)],
-        )
-        .await
-        .unwrap();
-    assert_eq!(outcome, "200");
+    answer_all_and_finish(&c, &package, &token, "e2e").await;
 
     // The monitor shows them finished in their cell; the results show their trials.
     c.goto(&format!("{base}/admin/studies/e2e")).await.unwrap();
@@ -1508,6 +1519,16 @@ async fn experimenter(url: &str) {
         "finished",
         "restored"
     );
+    // A second participant takes the whole study: the rules may exclude them, while the
+    // restored one stays as an experimenter decided.
+    let second = c
+        .execute(
+            "return fetch('/api/s/e2e/join', {method: 'POST', headers: {'content-type': 'application/json'}, body: JSON.stringify({pid: 'second-participant'})}).then(r => r.json()).then(j => j.token)",
+            vec![],
+        )
+        .await
+        .unwrap();
+    answer_all_and_finish(&c, &package, second.as_str().unwrap(), "e2f").await;
     c.find(Locator::Id("quality-link"))
         .await
         .unwrap()
@@ -1517,7 +1538,7 @@ async fn experimenter(url: &str) {
     wait_for_path(&c, "/admin/studies/e2e/quality").await;
     let paragraph = text("paragraph").await;
     assert!(
-        paragraph.contains("1 participant joined (consented); 1 finished; 0 were excluded"),
+        paragraph.contains("2 participants joined (consented); 2 finished; 0 were excluded"),
         "{paragraph}"
     );
     assert!(text("saved-rules").await.contains("Saved rules: none"));
@@ -1536,7 +1557,7 @@ async fn experimenter(url: &str) {
     c.wait().for_element(Locator::Id("preview-summary")).await.unwrap();
     let preview = c
         .execute(
-            "return {summary: document.getElementById('preview-summary').textContent, would: document.querySelector('#quality-list td.would').textContent, query: location.search, apply: !!document.getElementById('apply-rules')}",
+            "const w = document.querySelectorAll('#quality-list td.would'); return {summary: document.getElementById('preview-summary').textContent, restored: w[0].textContent, second: w[1].textContent, query: location.search, apply: !!document.getElementById('apply-rules')}",
             vec![],
         )
         .await
@@ -1545,11 +1566,18 @@ async fn experimenter(url: &str) {
         preview["summary"]
             .as_str()
             .unwrap()
-            .contains("would exclude 1 participant (1 not excluded yet)"),
+            .contains("would exclude 2 participants (1 of them finished, not excluded yet, and not restored"),
         "{preview}"
     );
     assert!(
-        preview["would"]
+        preview["restored"]
+            .as_str()
+            .unwrap()
+            .ends_with("kept: restored by an experimenter"),
+        "{preview}"
+    );
+    assert!(
+        preview["second"]
             .as_str()
             .unwrap()
             .starts_with("exclusion rule: median trial time"),
@@ -1575,7 +1603,7 @@ async fn experimenter(url: &str) {
     c.find(Locator::Id("apply-rules")).await.unwrap().click().await.unwrap();
     let question = c.get_alert_text().await.expect("a confirmation");
     assert!(
-        question.contains("Exclude the 1 participant these rules name"),
+        question.contains("Exclude 1 participant from the analysis? The rules name them"),
         "{question}"
     );
     c.accept_alert().await.unwrap();
@@ -1583,12 +1611,14 @@ async fn experimenter(url: &str) {
     tokio::time::sleep(Duration::from_millis(200)).await;
     let after = c
         .execute(
-            "const r = document.querySelector('#quality-list tbody tr'); return {state: r.children[3].textContent, reason: r.querySelector('td.reason').textContent, paragraph: document.getElementById('paragraph').textContent}",
+            "const r = document.querySelectorAll('#quality-list tbody tr'); return {kept: r[0].children[3].textContent, state: r[1].children[3].textContent, reason: r[1].querySelector('td.reason').textContent, paragraph: document.getElementById('paragraph').textContent, apply: !!document.getElementById('apply-rules')}",
             vec![],
         )
         .await
         .unwrap();
+    assert_eq!(after["kept"], "finished", "the restored one is left alone: {after}");
     assert_eq!(after["state"], "excluded");
+    assert_eq!(after["apply"], false, "nobody left to apply to");
     assert!(
         after["reason"]
             .as_str()
@@ -1600,7 +1630,7 @@ async fn experimenter(url: &str) {
         after["paragraph"]
             .as_str()
             .unwrap()
-            .contains("1 was excluded: 1 × “exclusion rule: median trial time"),
+            .contains("1 was excluded: 1 by the exclusion rules (median trial time too short: 1)"),
         "{after}"
     );
     let png = c.screenshot().await.unwrap();

@@ -39,13 +39,15 @@ pub struct DeviceRecord {
     /// `screen.width` × `screen.height`, CSS pixels.
     pub screen_width: u32,
     pub screen_height: u32,
-    /// The layout viewport (`innerWidth` × `innerHeight`), CSS pixels.
+    /// The layout viewport (`documentElement.clientWidth` × `clientHeight`), CSS pixels.
     pub viewport_width: u32,
     pub viewport_height: u32,
     /// `devicePixelRatio`: device pixels per CSS pixel (browser zoom changes it).
     pub device_pixel_ratio: f64,
     pub user_agent: String,
-    /// The primary pointer: `mouse`, `touch`, `pen` or `unknown`.
+    /// The primary pointer: `mouse`, `touch`, `pen` or `unknown`. The study page sends
+    /// `touch` (coarse), `mouse` (fine) or `unknown` (none); `pen` is accepted from other
+    /// clients and counted with the fine pointers.
     pub pointer: String,
     /// The stimulus's displayed width, CSS and device pixels (absent at consent, before
     /// any stimulus was shown).
@@ -325,9 +327,29 @@ impl ExclusionRules {
     /// The reason an experimenter's record shows for a participant these rules exclude.
     pub fn reason(hits: &[RuleHit]) -> String {
         let parts: Vec<&str> = hits.iter().map(|h| h.reason.as_str()).collect();
-        format!("exclusion rule: {}", parts.join("; "))
+        format!("{RULES_REASON_PREFIX}{}", parts.join("; "))
+    }
+
+    /// The rules a stored exclusion reason names, when [`ExclusionRules::reason`] wrote
+    /// it; `None` for an experimenter's own reason. A methods paragraph counts
+    /// exclusions per rule with it, whatever the numbers in each reason.
+    pub fn rules_in_reason(reason: &str) -> Option<Vec<Rule>> {
+        let parts = reason.strip_prefix(RULES_REASON_PREFIX)?;
+        let rules: Option<Vec<Rule>> = parts
+            .split("; ")
+            .map(|part| {
+                Rule::ALL
+                    .into_iter()
+                    .find(|r| part.starts_with(r.reason_opening()) && part.ends_with(')'))
+            })
+            .collect();
+        rules.filter(|r| !r.is_empty())
     }
 }
+
+/// How a reason written by the rules begins (an experimenter's may not: the dashboard
+/// and `analyze` tell the two apart by it).
+pub const RULES_REASON_PREFIX: &str = "exclusion rule: ";
 
 /// Whether a `w` × `h` screen holds `min`, in either orientation.
 pub fn fits(w: u32, h: u32, min: [u32; 2]) -> bool {
@@ -355,6 +377,17 @@ impl Rule {
             Rule::SmallScreen => "screen below the minimum",
         }
     }
+
+    /// How this rule's part of a reason begins ([`ExclusionRules::evaluate`] writes it; a
+    /// test keeps the two in step).
+    fn reason_opening(self) -> &'static str {
+        match self {
+            Rule::FailedChecks => "failed ",
+            Rule::FastMedian => "median trial time ",
+            Rule::Hidden => "page hidden or unfocused for ",
+            Rule::SmallScreen => "screen ",
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -374,8 +407,9 @@ pub struct ParticipantSignals {
     /// time is valid).
     pub trials: u32,
     pub median_time_ms: Option<f64>,
-    /// Hidden or unfocused time during stimuli, over every trial, and the trials whose
-    /// time it invalidated.
+    /// Hidden or unfocused time during stimuli, over every trial (practice and checks
+    /// included: attention is the participant's, whatever the trial), and the counted
+    /// trials whose time it invalidated.
     pub hidden_ms: f64,
     pub focus_losses: u32,
     pub timing_invalid: u32,
@@ -431,7 +465,6 @@ impl QualityAccumulator {
         s.hidden_ms += t.hidden_ms.unwrap_or(0.0);
         s.focus_losses += t.focus_losses.unwrap_or(0);
         s.fullscreen_exits += t.fullscreen_exits.unwrap_or(0);
-        s.timing_invalid += u32::from(t.timing_invalid);
         if t.practice {
             return;
         }
@@ -441,6 +474,8 @@ impl QualityAccumulator {
             return;
         }
         s.trials += 1;
+        // Counted trials only: a practice or check time is in no statistic to leave out of.
+        s.timing_invalid += u32::from(t.timing_invalid);
         if !t.timing_invalid && t.time_ms.is_finite() {
             times.push(t.time_ms);
         }
@@ -701,6 +736,44 @@ mod tests {
     }
 
     #[test]
+    fn a_stored_reason_names_its_rules_and_an_experimenters_none() {
+        let rules = ExclusionRules {
+            failed_checks_at_least: Some(1),
+            median_time_below_ms: Some(800.0),
+            hidden_above_ms: Some(10_000.0),
+            screen_below_minimum: true,
+        };
+        let mut everything = signals("x");
+        (everything.checks, everything.failed_checks) = (2, 2);
+        everything.median_time_ms = Some(12.0);
+        everything.hidden_ms = 99_999.0;
+        everything.smallest_screen = Some([320, 480]);
+        let hits = rules.evaluate(&everything, [1024, 700]);
+        assert_eq!(hits.len(), 4);
+        assert_eq!(
+            ExclusionRules::rules_in_reason(&ExclusionRules::reason(&hits)),
+            Some(Rule::ALL.to_vec())
+        );
+        for h in &hits {
+            assert_eq!(
+                ExclusionRules::rules_in_reason(&ExclusionRules::reason(std::slice::from_ref(h))),
+                Some(vec![h.rule]),
+                "{}",
+                h.reason
+            );
+        }
+        for own in [
+            "",
+            "failed the attention question twice",
+            "exclusion rule: ",
+            "exclusion rule: I just did not like them",
+            "exclusion rule: failed 1 of 2 attention checks (rule: 1 or more); and more",
+        ] {
+            assert_eq!(ExclusionRules::rules_in_reason(own), None, "{own:?}");
+        }
+    }
+
+    #[test]
     fn rules_parse_strictly() {
         assert!(ExclusionRules::from_json("{}").unwrap().is_empty());
         let r = ExclusionRules::from_json(r#"{"failed_checks_at_least":2,"screen_below_minimum":true}"#).unwrap();
@@ -743,6 +816,19 @@ mod tests {
                 ..TrialQuality::default()
             },
         );
+        // Hidden during a practice trial and a check: their hidden time is the
+        // participant's, but no counted time is invalid for it.
+        acc.trial(
+            "a",
+            &TrialQuality {
+                practice: true,
+                hidden_ms: Some(500.0),
+                focus_losses: Some(1),
+                timing_invalid: true,
+                ..TrialQuality::default()
+            },
+        );
+        acc.trial("a", &t(700.0, true, Some(false), 400.0, true));
         acc.screen("a", 1280, 800);
         acc.screen("a", 800, 600);
         acc.screen("a", 1920, 1080);
@@ -750,9 +836,9 @@ mod tests {
         let s = acc.finish();
         assert_eq!(s.len(), 2);
         let a = &s[0];
-        assert_eq!((a.checks, a.failed_checks, a.trials), (2, 1, 3));
+        assert_eq!((a.checks, a.failed_checks, a.trials), (3, 1, 3));
         assert_eq!(a.median_time_ms, Some(2000.0), "the invalid time is left out");
-        assert_eq!((a.hidden_ms, a.focus_losses, a.timing_invalid), (60_000.0, 1, 1));
+        assert_eq!((a.hidden_ms, a.focus_losses, a.timing_invalid), (60_900.0, 3, 1));
         assert_eq!(a.smallest_screen, Some([800, 600]));
         assert_eq!(s[1].median_time_ms, None);
     }

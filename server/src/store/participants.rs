@@ -592,7 +592,7 @@ impl Store {
                 }
                 None => sqlx::query(
                     "UPDATE participants SET state = CASE WHEN finished_at IS NULL THEN 'started' ELSE 'finished' END, \
-                     exclusion_reason = NULL WHERE id = $1 AND state = 'excluded'",
+                     exclusion_reason = NULL, kept_despite_rules = 1 WHERE id = $1 AND state = 'excluded'",
                 )
                 .bind(participant_id)
                 .execute(&self.pool)

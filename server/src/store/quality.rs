@@ -23,6 +23,8 @@ pub struct ParticipantQuality {
     pub device: Option<DeviceRecord>,
     /// Device records after consent: each a change seen with a trial.
     pub device_changes: u32,
+    /// Restored by an experimenter: applying the rules leaves them alone.
+    pub kept_despite_rules: bool,
     pub signals: ParticipantSignals,
 }
 
@@ -108,7 +110,7 @@ impl Store {
         let mut acc = QualityAccumulator::new();
         let people = sqlx::query(
             "SELECT id, external_id, method_index, state, exclusion_reason, screen_width, screen_height, \
-             viewport_width, viewport_height, device_pixel_ratio, user_agent, pointer, \
+             viewport_width, viewport_height, device_pixel_ratio, user_agent, pointer, kept_despite_rules, \
              (SELECT COUNT(*) FROM device_records d WHERE d.participant_id = p.id AND d.trial_key <> '') AS changes \
              FROM participants p WHERE study_id = $1 ORDER BY id",
         )
@@ -137,6 +139,7 @@ impl Store {
                 r.try_get::<Option<String>, _>("exclusion_reason")?,
                 device,
                 r.try_get::<i64, _>("changes")? as u32,
+                r.try_get::<i64, _>("kept_despite_rules")? != 0,
             ));
         }
         let mut screens = sqlx::query(
@@ -198,7 +201,7 @@ impl Store {
         let participants = listed
             .into_iter()
             .map(
-                |(id, external_id, method, state, exclusion_reason, device, device_changes)| ParticipantQuality {
+                |(id, external_id, method, state, exclusion_reason, device, device_changes, kept)| ParticipantQuality {
                     id,
                     external_id,
                     method,
@@ -206,6 +209,7 @@ impl Store {
                     exclusion_reason,
                     device,
                     device_changes,
+                    kept_despite_rules: kept,
                     signals: by_id.remove(&id.to_string()).unwrap_or_default(),
                 },
             )
@@ -218,7 +222,10 @@ impl Store {
     }
 
     /// Applies the study's rules: excludes, with the rules' reason, every participant
-    /// they name who is not excluded yet. Nobody is deleted, and nobody restored.
+    /// they name who has finished and is not excluded yet, unless an experimenter
+    /// restored them before ([`ParticipantQuality::kept_despite_rules`]). Someone still
+    /// taking the study is left alone (their median and checks are not complete, and an
+    /// exclusion would end their session). Nobody is deleted, and nobody restored.
     /// Returns how many were excluded now.
     pub async fn apply_exclusion_rules(&self, study: &Study) -> Result<usize, StoreError> {
         let quality = self.study_quality(study, &study.exclusion_rules).await?;
@@ -227,13 +234,21 @@ impl Store {
             let Some(p) = quality.participants.iter().find(|p| p.id.to_string() == *who) else {
                 continue;
             };
-            if p.state == "excluded" {
+            if !p.applies_now() {
                 continue;
             }
             self.set_excluded(p.id, Some(&ExclusionRules::reason(hits))).await?;
             done += 1;
         }
         Ok(done)
+    }
+}
+
+impl ParticipantQuality {
+    /// Whether applying the rules would exclude this participant now if they named them:
+    /// finished, not excluded, not kept by an experimenter.
+    pub fn applies_now(&self) -> bool {
+        self.state == "finished" && !self.kept_despite_rules
     }
 }
 

@@ -138,12 +138,33 @@ fn paragraph(q: &StudyQuality, min_screen: [i64; 2]) -> Vec<String> {
     let n = ps.len();
     let finished = ps.iter().filter(|p| p.state == "finished").count();
     let excluded: Vec<_> = ps.iter().filter(|p| p.state == "excluded").collect();
-    let mut reasons: BTreeMap<String, usize> = BTreeMap::new();
+    // Reasons the rules wrote are counted per rule (their numbers differ per person);
+    // an experimenter's own reasons by their text.
+    let (mut by_rule, mut by_rules, mut by_text) = (BTreeMap::new(), 0, BTreeMap::new());
     for p in &excluded {
-        *reasons
-            .entry(p.exclusion_reason.clone().unwrap_or_default())
-            .or_default() += 1;
+        let reason = p.exclusion_reason.clone().unwrap_or_default();
+        match ExclusionRules::rules_in_reason(&reason) {
+            Some(rules) => {
+                by_rules += 1;
+                for r in rules {
+                    *by_rule.entry(r).or_insert(0usize) += 1;
+                }
+            }
+            None => *by_text.entry(reason).or_insert(0usize) += 1,
+        }
     }
+    let mut reasons = Vec::new();
+    if by_rules > 0 {
+        reasons.push(format!(
+            "{by_rules} by the exclusion rules ({})",
+            by_rule
+                .iter()
+                .map(|(r, k)| format!("{}: {k}", Rule::name(*r)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    reasons.extend(by_text.iter().map(|(r, k)| format!("{k} × “{r}”")));
     let plural = |k: usize, one: &str, many: &str| {
         if k == 1 {
             format!("{k} {one}")
@@ -158,27 +179,27 @@ fn paragraph(q: &StudyQuality, min_screen: [i64; 2]) -> Vec<String> {
         if reasons.is_empty() {
             String::new()
         } else {
-            format!(
-                ": {}",
-                reasons
-                    .iter()
-                    .map(|(r, k)| format!("{k} × “{r}”"))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            )
+            format!(": {}", reasons.join("; "))
         }
     )];
     let devices: Vec<_> = ps.iter().filter_map(|p| p.device.as_ref()).collect();
     if !devices.is_empty() {
-        let touch = devices.iter().filter(|d| d.pointer == "touch").count();
+        let pointers = |kind: &str| devices.iter().filter(|d| d.pointer == kind).count();
+        let unknown = pointers("unknown");
         out.push(format!(
-            "Screens (CSS pixels, at consent): width {}, height {}; device pixel ratio {}; {} of {} used touch, \
-             the others a mouse or pen. The study asked for at least {} × {} pixels.",
+            "Screens (CSS pixels, at consent): width {}, height {}; device pixel ratio {}; of {}, {} used touch \
+             and {} a mouse or other fine pointer{}. The study asked for at least {} × {} pixels.",
             range_text(devices.iter().map(|d| f64::from(d.screen_width)).collect(), " px", 0),
             range_text(devices.iter().map(|d| f64::from(d.screen_height)).collect(), " px", 0),
             range_text(devices.iter().map(|d| d.device_pixel_ratio).collect(), "", 2),
-            touch,
             devices.len(),
+            pointers("touch"),
+            pointers("mouse") + pointers("pen"),
+            if unknown > 0 {
+                format!("; {unknown} reported no pointing device")
+            } else {
+                String::new()
+            },
             min_screen[0],
             min_screen[1],
         ));
@@ -231,7 +252,7 @@ async fn render_page(state: &AppState, a: &Access, form: RulesForm, trying: bool
     let would_exclude_new = q
         .participants
         .iter()
-        .filter(|p| p.state != "excluded" && would.contains_key(&p.id.to_string()))
+        .filter(|p| p.applies_now() && would.contains_key(&p.id.to_string()))
         .count();
     let rows = q
         .participants
@@ -267,7 +288,12 @@ async fn render_page(state: &AppState, a: &Access, form: RulesForm, trying: bool
                 dpr: d.map(|d| format!("{}", d.device_pixel_ratio)).unwrap_or_default(),
                 pointer: d.map(|d| d.pointer.clone()).unwrap_or_default(),
                 device_changes: p.device_changes,
-                would: would.get(&p.id.to_string()).cloned().unwrap_or_default(),
+                would: match would.get(&p.id.to_string()) {
+                    None => String::new(),
+                    Some(reason) if p.kept_despite_rules => format!("{reason} — kept: restored by an experimenter"),
+                    Some(reason) if p.state == "started" => format!("{reason} — not applied while they take part"),
+                    Some(reason) => reason.clone(),
+                },
             }
         })
         .collect();
@@ -342,4 +368,64 @@ pub async fn apply(State(state): State<Arc<AppState>>, Extension(a): Extension<A
         "/admin/studies/{}/quality#participants",
         study.slug
     )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::ParticipantQuality;
+    use diaphane_study::quality::{DeviceRecord, ParticipantSignals};
+
+    fn person(id: i64, state: &str, reason: Option<&str>, pointer: Option<&str>) -> ParticipantQuality {
+        ParticipantQuality {
+            id,
+            external_id: None,
+            method: "classic".into(),
+            state: state.into(),
+            exclusion_reason: reason.map(Into::into),
+            device: pointer.map(|pointer| DeviceRecord {
+                screen_width: 1280,
+                screen_height: 800,
+                viewport_width: 1280,
+                viewport_height: 700,
+                device_pixel_ratio: 1.0,
+                user_agent: "Test".into(),
+                pointer: pointer.into(),
+                stimulus_css_px: None,
+                stimulus_device_px: None,
+            }),
+            device_changes: 0,
+            kept_despite_rules: false,
+            signals: ParticipantSignals::default(),
+        }
+    }
+
+    #[test]
+    fn the_paragraph_counts_rule_exclusions_per_rule_and_own_reasons_by_text() {
+        let fast = "exclusion rule: median trial time 312 ms (rule: below 800 ms)";
+        let fast_and_hidden = "exclusion rule: median trial time 95 ms (rule: below 800 ms); \
+                               page hidden or unfocused for 71000 ms during stimuli (rule: above 60000 ms)";
+        let q = StudyQuality {
+            participants: vec![
+                person(1, "excluded", Some(fast), Some("mouse")),
+                person(2, "excluded", Some(fast_and_hidden), Some("touch")),
+                person(3, "excluded", Some("asked to be removed"), Some("unknown")),
+                person(4, "excluded", Some("asked to be removed"), None),
+                person(5, "finished", None, Some("pen")),
+            ],
+            stimulus_css_px: vec![],
+            preview: Default::default(),
+        };
+        let p = paragraph(&q, [1024, 700]);
+        assert_eq!(
+            p[0],
+            "5 participants joined (consented); 1 finished; 4 were excluded: 2 by the exclusion rules \
+             (median trial time too short: 2, page hidden too long: 1); 2 × “asked to be removed”."
+        );
+        assert!(
+            p[1].contains("of 4, 1 used touch and 2 a mouse or other fine pointer; 1 reported no pointing device."),
+            "{}",
+            p[1]
+        );
+    }
 }
