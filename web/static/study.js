@@ -220,7 +220,9 @@ function joinKey() {
 // ---- data quality: the device, and whether the page was watched ----------------------
 // What the device is (CSS pixels): at consent, and again with any trial at which one of
 // these values changed. The viewport is the layout viewport (clientWidth/Height), which
-// a phone's URL bar sliding away does not change; a resize or a rotation does.
+// a phone's URL bar sliding away and a pinch zoom do not change; a resize or a rotation
+// does. Its width leaves out a scrollbar, whose room study.css keeps on every page
+// (scrollbar-gutter), so a page growing long enough to scroll is no device change.
 function primaryPointer() {
   if (matchMedia("(pointer: coarse)").matches) return "touch";
   if (matchMedia("(pointer: fine)").matches) return "mouse";
@@ -247,16 +249,24 @@ function deviceRecord(stage) {
   return d;
 }
 const deviceKey = () => `diaphane-device-${token}`;
+// The last device record sent, in memory too: where localStorage refuses (a private
+// mode, a full quota) the page still compares against it instead of recording every
+// trial as a change.
+let lastDeviceSent = null;
+function rememberDevice(d) {
+  lastDeviceSent = d;
+  try { localStorage.setItem(deviceKey(), JSON.stringify(d)); } catch { /* kept in memory */ }
+}
 // The device record of this trial when anything changed since the last one the server
 // has (kept in localStorage, so a reload does not record the same device twice); the
 // stimulus size counts once a trial has shown one.
 function deviceChange(now) {
-  let last = null;
-  try { last = JSON.parse(localStorage.getItem(deviceKey()) || "null"); } catch { last = null; }
+  let last = lastDeviceSent;
+  try { last = JSON.parse(localStorage.getItem(deviceKey()) || "null") || last; } catch { /* in memory */ }
   const fields = ["screen_width", "screen_height", "viewport_width", "viewport_height", "device_pixel_ratio", "user_agent", "pointer"];
   if (last && "stimulus_css_px" in last) fields.push("stimulus_css_px");
   const changed = !last || fields.some((f) => last[f] !== now[f]);
-  try { localStorage.setItem(deviceKey(), JSON.stringify(now)); } catch { /* private mode: record again */ }
+  rememberDevice(now);
   return changed ? now : null;
 }
 // While a stimulus is shown: how long the page was hidden or without focus, how often,
@@ -292,7 +302,9 @@ function watchStop() {
 // Asks for fullscreen (studies that want it), from the click that starts a part.
 function askFullscreen(study) {
   if (!study || !study.fullscreen || document.fullscreenElement || !document.documentElement.requestFullscreen) return;
-  document.documentElement.requestFullscreen().catch(() => { /* refused: recorded as not fullscreen */ });
+  // A refusal is not held against anyone: the part goes on in the window. (Exits are
+  // counted only from fullscreen, during a stimulus, so a refusal counts none.)
+  document.documentElement.requestFullscreen().catch(() => {});
 }
 
 // Whether this screen can show the study: its sides, either orientation, at least the
@@ -833,7 +845,7 @@ async function welcome() {
     if (r.ok) {
       token = (await r.json()).token;
       app.dataset.token = token;
-      try { localStorage.setItem(deviceKey(), JSON.stringify(device)); } catch { /* recorded again later */ }
+      rememberDevice(device);
       return null;
     }
     if (r.status === 404) return "This study is not taking participants at the moment.";
