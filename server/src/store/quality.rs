@@ -49,38 +49,28 @@ impl Store {
     ) -> Result<(), StoreError> {
         let d = d.clone().checked().map_err(|e| StoreError::Invalid(e.0))?;
         let mut tx = super::begin_write(&self.pool, self.backend).await?;
-        sqlx::query(
+        let insert = sqlx::query(
             "INSERT INTO device_records (participant_id, trial_key, recorded_at, screen_width, screen_height, \
              viewport_width, viewport_height, device_pixel_ratio, user_agent, pointer, stimulus_css_px, \
              stimulus_device_px) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12) ON CONFLICT DO NOTHING",
         )
         .bind(participant_id)
         .bind(trial_key)
-        .bind(now_rfc3339())
-        .bind(i64::from(d.screen_width))
-        .bind(i64::from(d.screen_height))
-        .bind(i64::from(d.viewport_width))
-        .bind(i64::from(d.viewport_height))
-        .bind(d.device_pixel_ratio)
-        .bind(&d.user_agent)
-        .bind(&d.pointer)
-        .bind(d.stimulus_css_px)
-        .bind(d.stimulus_device_px)
-        .execute(&mut *tx)
-        .await?;
+        .bind(now_rfc3339());
+        bind_device(insert, &d)
+            .bind(d.stimulus_css_px)
+            .bind(d.stimulus_device_px)
+            .execute(&mut *tx)
+            .await?;
         if trial_key.is_empty() {
-            sqlx::query(
-                "UPDATE participants SET screen_width = $1, screen_height = $2, viewport_width = $3, \
-                 viewport_height = $4, device_pixel_ratio = $5, user_agent = $6, pointer = $7 \
-                 WHERE id = $8 AND screen_width IS NULL",
+            bind_device(
+                sqlx::query(
+                    "UPDATE participants SET screen_width = $1, screen_height = $2, viewport_width = $3, \
+                     viewport_height = $4, device_pixel_ratio = $5, user_agent = $6, pointer = $7 \
+                     WHERE id = $8 AND screen_width IS NULL",
+                ),
+                &d,
             )
-            .bind(i64::from(d.screen_width))
-            .bind(i64::from(d.screen_height))
-            .bind(i64::from(d.viewport_width))
-            .bind(i64::from(d.viewport_height))
-            .bind(d.device_pixel_ratio)
-            .bind(&d.user_agent)
-            .bind(&d.pointer)
             .bind(participant_id)
             .execute(&mut *tx)
             .await?;
@@ -250,6 +240,21 @@ impl ParticipantQuality {
     pub fn applies_now(&self) -> bool {
         self.state == "finished" && !self.kept_despite_rules
     }
+}
+
+/// Binds the seven device columns a device record and its participant share, in the
+/// order both statements list them.
+fn bind_device<'q>(
+    q: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
+    d: &'q DeviceRecord,
+) -> sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments> {
+    q.bind(i64::from(d.screen_width))
+        .bind(i64::from(d.screen_height))
+        .bind(i64::from(d.viewport_width))
+        .bind(i64::from(d.viewport_height))
+        .bind(d.device_pixel_ratio)
+        .bind(&d.user_agent)
+        .bind(&d.pointer)
 }
 
 fn device_of(r: &sqlx::any::AnyRow) -> Result<DeviceRecord, StoreError> {
