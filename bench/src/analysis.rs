@@ -155,16 +155,34 @@ pub fn bench(trials: usize) -> anyhow::Result<String> {
     }
     // analyze --exclusion-rules: the signals and the rules' preview, then the read that
     // leaves the named participants out.
+    // analyze --exclusion-rules: the signals and the rules' preview, then the read that
+    // leaves the named participants out; against the baseline, the same read and report
+    // without rules. The machine is noisy: each is the median of five, interleaved.
     let rules = ExclusionRules {
         failed_checks_at_least: Some(1),
         hidden_above_ms: Some(HIDDEN_CEILING_MS),
         ..Default::default()
     };
-    let start = Instant::now();
-    let signals = quality::signals_from_csv(csv.as_bytes(), None)?;
-    let preview = quality::preview(&rules, &signals, [0, 0]);
-    let signals_s = start.elapsed().as_secs_f64();
-    let names: std::collections::BTreeSet<String> = preview.excluded.iter().map(|(who, _)| who.clone()).collect();
+    let (mut plain, mut signalling, mut without) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut signals, mut names, mut kept) = (Vec::new(), std::collections::BTreeSet::new(), None);
+    for _ in 0..5 {
+        let start = Instant::now();
+        read_csv_bytes_without(csv.as_bytes(), false, &ExcludedNames::default())?.report(&Options::default())?;
+        plain.push(start.elapsed().as_secs_f64());
+        let start = Instant::now();
+        signals = quality::signals_from_csv(csv.as_bytes(), None)?;
+        let preview = quality::preview(&rules, &signals, [0, 0]);
+        signalling.push(start.elapsed().as_secs_f64());
+        names = preview.excluded.iter().map(|(who, _)| who.clone()).collect();
+        let left_out: ExcludedNames = names.iter().map(|n: &String| n.as_bytes().to_vec()).collect();
+        let start = Instant::now();
+        kept = Some(read_csv_bytes_without(csv.as_bytes(), false, &left_out)?.report(&Options::default())?);
+        without.push(start.elapsed().as_secs_f64());
+    }
+    let [plain_s, signals_s, without_s] = [plain, signalling, without].map(|mut v| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    });
     if names != named {
         anyhow::bail!(
             "the rules named {} participants, the generator {}",
@@ -172,18 +190,15 @@ pub fn bench(trials: usize) -> anyhow::Result<String> {
             named.len()
         );
     }
-    let left_out: ExcludedNames = names.iter().map(|n| n.as_bytes().to_vec()).collect();
-    let start = Instant::now();
-    let kept = read_csv_bytes_without(csv.as_bytes(), false, &left_out)?.report(&Options::default())?;
-    let without_s = start.elapsed().as_secs_f64();
-    if kept == report {
+    let kept = kept.expect("five runs");
+    if !names.is_empty() && kept == report {
         anyhow::bail!("leaving {} participants out changed nothing", names.len());
     }
     Ok(format!(
         "| trials | gather (Dataset::add) | statistics (report) | with per-model summaries | from trials.csv ({:.0} MiB: read + report) |\n|---:|---:|---:|---:|---:|\n| {trials} | {:.0} ms | {:.0} ms | {:.0} ms | {:.0} ms |\n\n\
-         With exclusion rules (`analyze --exclusion-rules`: failed checks ≥ 1, hidden > {HIDDEN_CEILING_MS:.0} ms; they name {} of {} participants):\n\n\
-         | signals + preview (`signals_from_csv`, `preview`) | read without them + report | whole path | ÷ without rules |\n|---:|---:|---:|---:|\n\
-         | {:.0} ms | {:.0} ms | {:.0} ms | {:.2}× |\n\n\
+         With exclusion rules (`analyze --exclusion-rules`: failed checks ≥ 1, hidden > {HIDDEN_CEILING_MS:.0} ms; they name {} of {} participants), medians of five:\n\n\
+         | without rules: read + report | signals + preview (`signals_from_csv`, `preview`) | read without them + report | with rules, in all | ÷ without rules |\n|---:|---:|---:|---:|---:|\n\
+         | {:.0} ms | {:.0} ms | {:.0} ms | {:.0} ms | {:.2}× |\n\n\
          {} summaries, {} comparisons, {} omnibus tests. Machine: {} logical CPUs, {} build. Command: `diaphane bench analysis --trials {trials}`.",
         csv.len() as f64 / (1 << 20) as f64,
         add_s * 1e3,
@@ -192,10 +207,11 @@ pub fn bench(trials: usize) -> anyhow::Result<String> {
         csv_s * 1e3,
         names.len(),
         signals.len(),
+        plain_s * 1e3,
         signals_s * 1e3,
         without_s * 1e3,
         (signals_s + without_s) * 1e3,
-        (signals_s + without_s) / csv_s,
+        (signals_s + without_s) / plain_s,
         report.summaries.len(),
         report.comparisons.len(),
         report.omnibus.len(),
