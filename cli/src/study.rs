@@ -558,7 +558,8 @@ pub struct AnalyzeArgs {
     /// participants they name are left out, and the counts reported.
     #[arg(long, value_name = "JSON|FILE")]
     exclusion_rules: Option<String>,
-    /// `participants.csv` of the same study: the screen rule reads its screens.
+    /// `participants.csv` of the same study: the screen rule reads its screens, and a
+    /// participant an experimenter restored (`kept_despite_rules`) stays in.
     #[arg(long, value_name = "FILE")]
     participants: Option<PathBuf>,
     /// The study's minimum screen, WIDTHxHEIGHT (the screen rule's minimum).
@@ -600,8 +601,26 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
             .unwrap_or([0, 0])
             .map(|v| v.clamp(0, i64::from(u32::MAX)) as u32);
         let preview = quality::preview(&rules, &signals, min);
-        left_out.extend(preview.excluded.iter().map(|(who, _)| who.as_bytes().to_vec()));
-        exclusions = Some((rules, preview));
+        // As on the dashboard: a participant an experimenter restored stays in.
+        let kept = match &people {
+            Some(bytes) => quality::kept_from_csv(bytes)
+                .with_context(|| format!("in {}", a.participants.as_ref().expect("read above").display()))?,
+            None => Default::default(),
+        };
+        left_out.extend(
+            preview
+                .excluded
+                .iter()
+                .filter(|(who, _)| !kept.contains(who))
+                .map(|(who, _)| who.as_bytes().to_vec()),
+        );
+        let kept: Vec<String> = preview
+            .excluded
+            .iter()
+            .filter(|(who, _)| kept.contains(who))
+            .map(|(who, _)| who.clone())
+            .collect();
+        exclusions = Some((rules, preview, kept));
     }
     let data = analysis::read_csv_bytes_without(&input, a.by_model, &left_out)
         .with_context(|| format!("in {}", a.file.display()))?;
@@ -622,28 +641,34 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
     match a.format {
         AnalyzeFormat::Json => {
             let mut json = serde_json::to_value(&report)?;
-            if let (Some((rules, preview)), Some(map)) = (&exclusions, json.as_object_mut()) {
+            if let (Some((rules, preview, kept)), Some(map)) = (&exclusions, json.as_object_mut()) {
                 map.insert(
                     "exclusions".into(),
                     serde_json::json!({ "rules": rules, "participants": preview.participants,
-                        "excluded": preview.excluded, "per_rule": preview.per_rule }),
+                        "excluded": preview.excluded, "per_rule": preview.per_rule,
+                        "kept_despite_rules": kept }),
                 );
             }
             println!("{}", serde_json::to_string_pretty(&json)?)
         }
         AnalyzeFormat::Table => {
-            if let Some((rules, preview)) = &exclusions {
+            if let Some((rules, preview, kept)) = &exclusions {
                 println!("Exclusion rules: {}", rules.describe().join("; "));
                 println!(
                     "  {} of {} participants excluded (left out below); per rule:",
-                    preview.excluded.len(),
+                    preview.excluded.len() - kept.len(),
                     preview.participants
                 );
                 for (rule, n) in &preview.per_rule {
                     println!("    {:<28} {n}", rule.name());
                 }
                 for (who, hits) in &preview.excluded {
-                    println!("  participant {who}: {}", ExclusionRules::reason(hits));
+                    let note = if kept.contains(who) {
+                        " (kept: restored by an experimenter)"
+                    } else {
+                        ""
+                    };
+                    println!("  participant {who}: {}{note}", ExclusionRules::reason(hits));
                 }
                 println!();
             }

@@ -1290,6 +1290,46 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
         table.contains("participant 1: exclusion rule: failed 1 of 1 attention checks"),
         "{table}"
     );
+    // An experimenter restored participant 1: named by the rules, yet kept in, as the
+    // dashboard keeps them.
+    let people = write(
+        tmp.path(),
+        "participants.csv",
+        "participant,state,screen_width,screen_height,kept_despite_rules\r\n\
+         1,finished,1280,800,1\r\n2,finished,1280,800,0\r\n3,finished,1280,800,0\r\n",
+    );
+    let o = diaphane(&[
+        "analyze",
+        file.to_str().unwrap(),
+        "--format",
+        "json",
+        "--unit",
+        "trial",
+        "--exclusion-rules",
+        rules,
+        "--participants",
+        people.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        r["exclusions"]["excluded"].as_array().unwrap().len(),
+        2,
+        "both still named"
+    );
+    assert_eq!(r["exclusions"]["kept_despite_rules"], serde_json::json!(["1"]));
+    assert_eq!(r["trials"], 2, "participants 1 and 3 are left");
+    let o = diaphane(&[
+        "analyze",
+        file.to_str().unwrap(),
+        "--exclusion-rules",
+        rules,
+        "--participants",
+        people.to_str().unwrap(),
+    ]);
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("1 of 3 participants excluded"), "{table}");
+    assert!(table.contains("(kept: restored by an experimenter)"), "{table}");
     // The screen rule needs the screens; bad rules are refused with the reason.
     let o = diaphane(&[
         "analyze",

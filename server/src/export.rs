@@ -62,7 +62,7 @@ pub const TRIAL_COLUMNS: [&str; 35] = [
     "idempotency_key",
 ];
 
-pub const PARTICIPANT_COLUMNS: [&str; 22] = [
+pub const PARTICIPANT_COLUMNS: [&str; 23] = [
     "study",
     "participant",
     "external_id",
@@ -89,10 +89,13 @@ pub const PARTICIPANT_COLUMNS: [&str; 22] = [
     // then its area): what the "screen below the minimum" rule looks at.
     "smallest_screen_width",
     "smallest_screen_height",
+    // 1 once an experimenter restored them after an exclusion: the exclusion rules,
+    // applied again, leave them alone.
+    "kept_despite_rules",
 ];
 
 /// The columns that hold numbers (or nothing): written as they are, never protected.
-pub const NUMERIC_COLUMNS: [&str; 34] = [
+pub const NUMERIC_COLUMNS: [&str; 35] = [
     "participant",
     "practice",
     "excluded",
@@ -127,6 +130,7 @@ pub const NUMERIC_COLUMNS: [&str; 34] = [
     "device_changes",
     "smallest_screen_width",
     "smallest_screen_height",
+    "kept_despite_rules",
 ];
 
 /// One CSV field, quoted when it must be (RFC 4180: a comma, a quote, CR or LF).

@@ -196,6 +196,17 @@ async fn round_trip(url: &str) {
     assert_eq!(rows[2][col("participant")], b.id.to_string());
     assert_eq!(rows[2][col("age")], "", "not registered: empty");
     assert_eq!(rows[1][col("exclusion_reason")], "");
+    assert_eq!(rows[1][col("kept_despite_rules")], "0");
+    // Excluded and restored by an experimenter: exported as kept despite the rules.
+    store.set_excluded(b.id, Some("looked away")).await.unwrap();
+    store.set_excluded(b.id, None).await.unwrap();
+    let mut again = Vec::new();
+    store.export_participants("csv", &mut again).await.unwrap();
+    let rows = parse(std::str::from_utf8(&again).unwrap());
+    assert_eq!(
+        (&rows[1][col("kept_despite_rules")], &rows[2][col("kept_despite_rules")]),
+        (&"0".to_string(), &"1".to_string())
+    );
     assert!(store.export_trials("nope", &mut Vec::new()).await.is_err());
     store.close().await;
 }

@@ -46,7 +46,7 @@ def check(frame, name, integer, floats, text):
 
 check(trials, "trials", INTEGER, FLOAT, TEXT)
 check(participants, "participants",
-      {"participant", "row", "consented", "device_changes"},
+      {"participant", "row", "consented", "device_changes", "kept_despite_rules"},
       {"age", "screen_width", "screen_height", "viewport_width", "viewport_height", "device_pixel_ratio",
        "smallest_screen_width", "smallest_screen_height"},
       {"study", "external_id", "method", "state", "exclusion_reason", "gender", "created_at", "finished_at",

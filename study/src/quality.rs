@@ -6,7 +6,7 @@
 //! both through [`QualityAccumulator`] and [`ExclusionRules::evaluate`], so both name
 //! the same participants.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
@@ -680,6 +680,38 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
     Ok(acc.finish())
 }
 
+/// The participants of `participants.csv` an experimenter restored after an exclusion
+/// (`kept_despite_rules` = 1): the dashboard's rules leave them alone, and so does
+/// `analyze`. A file without the column (an export from before it) keeps nobody.
+pub fn kept_from_csv(participants: &[u8]) -> Result<BTreeSet<String>, BadSignal> {
+    let mut reader = csv::ReaderBuilder::new().from_reader(participants);
+    let h = reader
+        .headers()
+        .map_err(|e| BadSignal(format!("participants.csv: {e}")))?
+        .clone();
+    let column = |name: &str| h.iter().position(|c| c.trim_start_matches('\u{feff}') == name);
+    let (Some(who), Some(kept)) = (column("participant"), column("kept_despite_rules")) else {
+        return Ok(BTreeSet::new());
+    };
+    let mut out = BTreeSet::new();
+    for (i, r) in reader.records().enumerate() {
+        let r = r.map_err(|e| BadSignal(format!("participants.csv line {}: {e}", i + 2)))?;
+        match r.get(kept).map(str::trim) {
+            None | Some("" | "0") => {}
+            Some("1") => {
+                out.insert(r.get(who).unwrap_or("").trim().to_string());
+            }
+            Some(v) => {
+                return Err(BadSignal(format!(
+                    "participants.csv line {}: kept_despite_rules must be 0 or 1, got {v:?}",
+                    i + 2
+                )));
+            }
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -984,6 +1016,24 @@ mod tests {
                 .contains("line 2")
         );
         assert!(signals_from_csv(b"part,time_ms\r\n", None).is_err());
+    }
+
+    #[test]
+    fn kept_participants_are_read_strictly_and_an_old_file_keeps_nobody() {
+        let people = "participant,state,kept_despite_rules\r\n1,finished,0\r\n2,finished,1\r\n3,started,\r\n";
+        assert_eq!(
+            kept_from_csv(people.as_bytes()).unwrap(),
+            BTreeSet::from(["2".to_string()])
+        );
+        assert!(
+            kept_from_csv(b"participant,state\r\n1,finished\r\n")
+                .unwrap()
+                .is_empty()
+        );
+        let e = kept_from_csv(b"participant,kept_despite_rules\r\n1,yes\r\n")
+            .unwrap_err()
+            .0;
+        assert!(e.contains("line 2") && e.contains("kept_despite_rules"), "{e}");
     }
 
     #[test]

@@ -143,7 +143,7 @@ impl Store {
         let rows = sqlx::query(
             "SELECT id, external_id, row_index, method_index, state, exclusion_reason, age, gender, consented, \
              created_at, finished_at, screen_width, screen_height, viewport_width, viewport_height, \
-             device_pixel_ratio, pointer, user_agent, \
+             device_pixel_ratio, pointer, user_agent, kept_despite_rules, \
              (SELECT COUNT(*) FROM device_records d WHERE d.participant_id = participants.id AND d.trial_key <> '') \
              AS changes, \
              (SELECT d.screen_width FROM device_records d WHERE d.participant_id = participants.id ORDER BY \
@@ -181,6 +181,7 @@ impl Store {
                 r.try_get::<i64, _>("changes")?.to_string(),
                 opt_i64(r.try_get("smallest_w")?),
                 opt_i64(r.try_get("smallest_h")?),
+                r.try_get::<i64, _>("kept_despite_rules")?.to_string(),
             ])
         })
         .await
