@@ -1563,10 +1563,9 @@ async fn experimenter(url: &str) {
         .await
         .unwrap();
     assert!(
-        preview["summary"]
-            .as_str()
-            .unwrap()
-            .contains("would exclude 2 participants (1 of them finished, not excluded yet, and not restored"),
+        preview["summary"].as_str().unwrap().contains(
+            "would exclude 2 participants (1 of them not excluded yet, not taking part now, and not restored"
+        ),
         "{preview}"
     );
     assert!(

@@ -196,16 +196,19 @@ async fn trials_are_stored_exactly_once(store: &Store) {
     assert!(store.answered(b.id).await.unwrap().is_empty());
 }
 
-/// Applying the exclusion rules excludes the finished participants they name, with the
-/// rules' reason; it leaves alone one still taking part (their median is not complete)
-/// and one an experimenter restored (a person's decision outranks a rule), and applying
-/// again changes nothing.
+/// Applying the exclusion rules excludes the participants they name who finished or
+/// abandoned the study, with the rules' reason; it leaves alone one still taking part
+/// (their median is not complete) and one an experimenter restored (a person's decision
+/// outranks a rule), and applying again changes nothing.
 async fn exclusion_rules_apply_to_finished_unrestored_participants(store: &Store) {
     let slug = "exclusion-rules-apply-to-finished-unrestored";
     open_copy(store, slug).await;
+    let now = diaphane_server::store::unix_now();
+    let study = store.study(slug).await.unwrap();
     let mut people = Vec::new();
-    for n in 0..3 {
-        let p = store.join(slug, &at(5_000_000)).await.unwrap().participant().clone();
+    // Joined (and last seen) long ago, long ago, long ago and now.
+    for (n, joined) in [5_000_000, 5_000_000, 5_000_000, now].into_iter().enumerate() {
+        let p = store.join(slug, &at(joined)).await.unwrap().participant().clone();
         store
             .record_trial(
                 p.id,
@@ -215,12 +218,16 @@ async fn exclusion_rules_apply_to_finished_unrestored_participants(store: &Store
             .unwrap();
         people.push(p);
     }
-    let (finished, restored, taking_part) = (people[0].id, people[1].id, people[2].id);
+    assert!(
+        now - 5_000_000 > study.active_timeout_s,
+        "the first three are not active"
+    );
+    let (finished, restored, abandoned, taking_part) = (people[0].id, people[1].id, people[2].id, people[3].id);
     store.finish(finished).await.unwrap();
     store.finish(restored).await.unwrap();
     store.set_excluded(restored, Some("looked away")).await.unwrap();
     store.set_excluded(restored, None).await.unwrap();
-    let mut study = store.study(slug).await.unwrap();
+    let mut study = study;
     study.exclusion_rules = diaphane_study::quality::ExclusionRules {
         median_time_below_ms: Some(10_000.0),
         ..Default::default()
@@ -229,25 +236,31 @@ async fn exclusion_rules_apply_to_finished_unrestored_participants(store: &Store
         let (store, study) = (store.clone(), study.clone());
         async move {
             let q = store.study_quality(&study, &study.exclusion_rules).await.unwrap();
-            assert_eq!(q.preview.excluded.len(), 3, "the rule names all three");
+            assert_eq!(q.preview.excluded.len(), 4, "the rule names all four");
             let p = q.participants.into_iter().find(|p| p.id == id).unwrap();
             let applies = p.applies_now();
             (p.state, p.exclusion_reason, applies)
         }
     };
     assert!(state_of(finished).await.2);
+    assert!(
+        state_of(abandoned).await.2,
+        "abandoned: their trials count, so the rules apply"
+    );
     assert!(!state_of(restored).await.2, "kept by an experimenter");
     assert!(!state_of(taking_part).await.2, "still taking part");
-    assert_eq!(store.apply_exclusion_rules(&study).await.unwrap(), 1);
-    let (state, reason, _) = state_of(finished).await;
-    assert_eq!(state, "excluded");
-    assert!(
-        reason
-            .as_deref()
-            .unwrap()
-            .starts_with("exclusion rule: median trial time"),
-        "{reason:?}"
-    );
+    assert_eq!(store.apply_exclusion_rules(&study).await.unwrap(), 2);
+    for id in [finished, abandoned] {
+        let (state, reason, _) = state_of(id).await;
+        assert_eq!(state, "excluded");
+        assert!(
+            reason
+                .as_deref()
+                .unwrap()
+                .starts_with("exclusion rule: median trial time"),
+            "{reason:?}"
+        );
+    }
     assert_eq!(state_of(restored).await.0, "finished");
     assert_eq!(state_of(taking_part).await.0, "started");
     assert_eq!(store.apply_exclusion_rules(&study).await.unwrap(), 0, "nothing new");

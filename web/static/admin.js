@@ -38,14 +38,14 @@ function refreshMonitor() {
   }, seconds * 1000);
 }
 
-// Applying the exclusion rules excludes everyone they name who has finished and was not
-// restored by an experimenter: confirm it too.
+// Applying the exclusion rules excludes everyone they name who is no longer taking part
+// and was not restored by an experimenter: confirm it too.
 function guardRules() {
   const form = document.getElementById("apply-form");
   if (!form) return;
   form.addEventListener("submit", (e) => {
     const n = Number(form.dataset.count);
-    if (!window.confirm(`Exclude ${n === 1 ? "1 participant" : `${n} participants`} from the analysis? The rules name ${n === 1 ? "them" : "each"}, and ${n === 1 ? "they have" : "each has"} finished and was not restored by an experimenter.\n\n` +
+    if (!window.confirm(`Exclude ${n === 1 ? "1 participant" : `${n} participants`} from the analysis? The rules name ${n === 1 ? "them" : "each"}; ${n === 1 ? "they are" : "each is"} no longer taking part and was not restored by an experimenter.\n\n` +
       "Each keeps their data, marked excluded with the rules' reason, and can be restored on the study's page.")) {
       e.preventDefault();
     }

@@ -9,7 +9,7 @@ use diaphane_study::quality::{
 use futures_util::TryStreamExt;
 use sqlx::Row;
 
-use super::{Store, StoreError, Study, now_rfc3339};
+use super::{Store, StoreError, Study, now_rfc3339, unix_now};
 
 /// One participant as the data-quality page lists them.
 #[derive(Clone, Debug)]
@@ -18,6 +18,9 @@ pub struct ParticipantQuality {
     pub external_id: Option<String>,
     pub method: String,
     pub state: String,
+    /// Started and seen within the study's activity timeout: still taking the study (an
+    /// abandoned participant is not; their trials are in the results like anyone's).
+    pub taking_part: bool,
     pub exclusion_reason: Option<String>,
     /// The device at consent (None for participants from before device records).
     pub device: Option<DeviceRecord>,
@@ -97,10 +100,11 @@ impl Store {
     /// Every participant's signals and the study's rules applied to them (`rules`: the
     /// study's own, or ones being tried in the dashboard).
     pub async fn study_quality(&self, study: &Study, rules: &ExclusionRules) -> Result<StudyQuality, StoreError> {
+        let now = unix_now();
         let mut acc = QualityAccumulator::new();
         let people = sqlx::query(
             "SELECT id, external_id, method_index, state, exclusion_reason, screen_width, screen_height, \
-             viewport_width, viewport_height, device_pixel_ratio, user_agent, pointer, kept_despite_rules, \
+             viewport_width, viewport_height, device_pixel_ratio, user_agent, pointer, kept_despite_rules, last_seen, \
              (SELECT COUNT(*) FROM device_records d WHERE d.participant_id = p.id AND d.trial_key <> '') AS changes \
              FROM participants p WHERE study_id = $1 ORDER BY id",
         )
@@ -116,21 +120,25 @@ impl Store {
                 None => None,
             };
             let method: i64 = r.try_get("method_index")?;
-            listed.push((
+            let state: String = r.try_get("state")?;
+            let taking_part = state == "started" && r.try_get::<i64, _>("last_seen")? >= now - study.active_timeout_s;
+            listed.push(ParticipantQuality {
                 id,
-                r.try_get::<Option<String>, _>("external_id")?,
-                study
+                external_id: r.try_get("external_id")?,
+                method: study
                     .package
                     .methods
                     .get(method as usize)
                     .map(|m| m.name().to_string())
                     .unwrap_or_default(),
-                r.try_get::<String, _>("state")?,
-                r.try_get::<Option<String>, _>("exclusion_reason")?,
+                state,
+                taking_part,
+                exclusion_reason: r.try_get("exclusion_reason")?,
                 device,
-                r.try_get::<i64, _>("changes")? as u32,
-                r.try_get::<i64, _>("kept_despite_rules")? != 0,
-            ));
+                device_changes: r.try_get::<i64, _>("changes")? as u32,
+                kept_despite_rules: r.try_get::<i64, _>("kept_despite_rules")? != 0,
+                signals: ParticipantSignals::default(),
+            });
         }
         let mut screens = sqlx::query(
             "SELECT d.participant_id, d.screen_width, d.screen_height FROM device_records d \
@@ -188,22 +196,10 @@ impl Store {
         let preview = preview(rules, &signals, min);
         let mut by_id: std::collections::BTreeMap<String, ParticipantSignals> =
             signals.into_iter().map(|s| (s.participant.clone(), s)).collect();
-        let participants = listed
-            .into_iter()
-            .map(
-                |(id, external_id, method, state, exclusion_reason, device, device_changes, kept)| ParticipantQuality {
-                    id,
-                    external_id,
-                    method,
-                    state,
-                    exclusion_reason,
-                    device,
-                    device_changes,
-                    kept_despite_rules: kept,
-                    signals: by_id.remove(&id.to_string()).unwrap_or_default(),
-                },
-            )
-            .collect();
+        let mut participants = listed;
+        for p in &mut participants {
+            p.signals = by_id.remove(&p.id.to_string()).unwrap_or_default();
+        }
         Ok(StudyQuality {
             participants,
             stimulus_css_px,
@@ -212,11 +208,12 @@ impl Store {
     }
 
     /// Applies the study's rules: excludes, with the rules' reason, every participant
-    /// they name who has finished and is not excluded yet, unless an experimenter
+    /// they name who is not excluded yet, finished or abandoned, unless an experimenter
     /// restored them before ([`ParticipantQuality::kept_despite_rules`]). Someone still
     /// taking the study is left alone (their median and checks are not complete, and an
-    /// exclusion would end their session). Nobody is deleted, and nobody restored.
-    /// Returns how many were excluded now.
+    /// exclusion would end their session); applying again once they finish or abandon
+    /// takes them too. Nobody is deleted, and nobody restored. Returns how many were
+    /// excluded now.
     pub async fn apply_exclusion_rules(&self, study: &Study) -> Result<usize, StoreError> {
         let quality = self.study_quality(study, &study.exclusion_rules).await?;
         let mut done = 0;
@@ -236,9 +233,9 @@ impl Store {
 
 impl ParticipantQuality {
     /// Whether applying the rules would exclude this participant now if they named them:
-    /// finished, not excluded, not kept by an experimenter.
+    /// not excluded, not taking part now, not kept by an experimenter.
     pub fn applies_now(&self) -> bool {
-        self.state == "finished" && !self.kept_despite_rules
+        self.state != "excluded" && !self.taking_part && !self.kept_despite_rules
     }
 }
 

@@ -291,7 +291,7 @@ async fn render_page(state: &AppState, a: &Access, form: RulesForm, trying: bool
                 would: match would.get(&p.id.to_string()) {
                     None => String::new(),
                     Some(reason) if p.kept_despite_rules => format!("{reason} — kept: restored by an experimenter"),
-                    Some(reason) if p.state == "started" => format!("{reason} — not applied while they take part"),
+                    Some(reason) if p.taking_part => format!("{reason} — not applied while they take part"),
                     Some(reason) => reason.clone(),
                 },
             }
@@ -382,6 +382,7 @@ mod tests {
             external_id: None,
             method: "classic".into(),
             state: state.into(),
+            taking_part: false,
             exclusion_reason: reason.map(Into::into),
             device: pointer.map(|pointer| DeviceRecord {
                 screen_width: 1280,
