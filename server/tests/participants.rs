@@ -269,6 +269,21 @@ async fn exclusion_rules_apply_to_finished_unrestored_participants(store: &Store
     assert_eq!(store.apply_exclusion_rules(&study).await.unwrap(), 1);
     assert_eq!(state_of(taking_part).await.0, "excluded");
     assert_eq!(state_of(restored).await.0, "finished");
+    // An experimenter's reason may not pass for a rule's; excluding by hand again clears
+    // the restore, so a later restore is what keeps them.
+    assert!(matches!(
+        store.set_excluded(restored, Some("Exclusion rule: looked away")).await,
+        Err(StoreError::Invalid(_))
+    ));
+    store.set_excluded(restored, Some("looked away again")).await.unwrap();
+    let q = store.study_quality(&study, &study.exclusion_rules).await.unwrap();
+    assert!(
+        !q.participants
+            .iter()
+            .find(|p| p.id == restored)
+            .unwrap()
+            .kept_despite_rules
+    );
 }
 
 async fn everything(url: &str) {

@@ -340,7 +340,7 @@ impl ExclusionRules {
             .map(|part| {
                 Rule::ALL
                     .into_iter()
-                    .find(|r| part.starts_with(r.reason_opening()) && part.ends_with(')'))
+                    .find(|r| part.starts_with(r.reason_opening()) && part.contains(" (rule: ") && part.ends_with(')'))
             })
             .collect();
         rules.filter(|r| !r.is_empty())
@@ -693,11 +693,14 @@ pub fn kept_from_csv(participants: &[u8]) -> Result<BTreeSet<String>, BadSignal>
     let (Some(who), Some(kept)) = (column("participant"), column("kept_despite_rules")) else {
         return Ok(BTreeSet::new());
     };
+    // One excluded (by a person, after the restore) is out whatever the flag says.
+    let state = column("state");
     let mut out = BTreeSet::new();
     for (i, r) in reader.records().enumerate() {
         let r = r.map_err(|e| BadSignal(format!("participants.csv line {}: {e}", i + 2)))?;
         match r.get(kept).map(str::trim) {
             None | Some("" | "0") => {}
+            Some("1") if state.and_then(|c| r.get(c)).map(str::trim) == Some("excluded") => {}
             Some("1") => {
                 out.insert(r.get(who).unwrap_or("").trim().to_string());
             }
@@ -800,6 +803,8 @@ mod tests {
             "exclusion rule: ",
             "exclusion rule: I just did not like them",
             "exclusion rule: failed 1 of 2 attention checks (rule: 1 or more); and more",
+            "exclusion rule: screen cracked (said so)",
+            "exclusion rule: failed to follow instructions (email)",
         ] {
             assert_eq!(ExclusionRules::rules_in_reason(own), None, "{own:?}");
         }
@@ -1020,7 +1025,8 @@ mod tests {
 
     #[test]
     fn kept_participants_are_read_strictly_and_an_old_file_keeps_nobody() {
-        let people = "participant,state,kept_despite_rules\r\n1,finished,0\r\n2,finished,1\r\n3,started,\r\n";
+        let people =
+            "participant,state,kept_despite_rules\r\n1,finished,0\r\n2,finished,1\r\n3,started,\r\n4,excluded,1\r\n";
         assert_eq!(
             kept_from_csv(people.as_bytes()).unwrap(),
             BTreeSet::from(["2".to_string()])

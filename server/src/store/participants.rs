@@ -584,11 +584,27 @@ impl Store {
                             "an exclusion needs a reason of 1–{MAX_EXCLUSION_REASON} characters"
                         )));
                     }
-                    sqlx::query("UPDATE participants SET state = 'excluded', exclusion_reason = $1 WHERE id = $2")
-                        .bind(reason)
-                        .bind(participant_id)
-                        .execute(&self.pool)
-                        .await?
+                    // The rules' reasons begin so, and the methods paragraph counts them
+                    // per rule by it: an experimenter's own reason may not pass for one.
+                    if reason
+                        .to_lowercase()
+                        .starts_with(diaphane_study::quality::RULES_REASON_PREFIX.trim_end())
+                    {
+                        return Err(StoreError::Invalid(format!(
+                            "a reason may not begin with {:?}: that is how the exclusion rules' own reasons begin",
+                            diaphane_study::quality::RULES_REASON_PREFIX.trim_end()
+                        )));
+                    }
+                    // A person's exclusion replaces an earlier restore: the rules may
+                    // name them again after a later restore only.
+                    sqlx::query(
+                        "UPDATE participants SET state = 'excluded', exclusion_reason = $1, kept_despite_rules = 0 \
+                         WHERE id = $2",
+                    )
+                    .bind(reason)
+                    .bind(participant_id)
+                    .execute(&self.pool)
+                    .await?
                 }
                 None => sqlx::query(
                     "UPDATE participants SET state = CASE WHEN finished_at IS NULL THEN 'started' ELSE 'finished' END, \

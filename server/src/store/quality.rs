@@ -224,8 +224,19 @@ impl Store {
             if !p.applies_now() {
                 continue;
             }
-            self.set_excluded(p.id, Some(&ExclusionRules::reason(hits))).await?;
-            done += 1;
+            // Checked again in the update itself: someone who came back, or whom an
+            // experimenter restored, since the signals were read is left alone.
+            let excluded = sqlx::query(
+                "UPDATE participants SET state = 'excluded', exclusion_reason = $1 WHERE id = $2 \
+                 AND state <> 'excluded' AND kept_despite_rules = 0 AND NOT (state = 'started' AND last_seen >= $3)",
+            )
+            .bind(ExclusionRules::reason(hits))
+            .bind(p.id)
+            .bind(unix_now() - study.active_timeout_s)
+            .execute(&self.pool)
+            .await?
+            .rows_affected();
+            done += excluded as usize;
         }
         Ok(done)
     }

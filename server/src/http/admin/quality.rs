@@ -182,6 +182,19 @@ fn paragraph(q: &StudyQuality, min_screen: [i64; 2]) -> Vec<String> {
             format!(": {}", reasons.join("; "))
         }
     )];
+    // A methods section reports who was kept against the rules, not only who was not.
+    let named: std::collections::BTreeSet<&str> = q.preview.excluded.iter().map(|(w, _)| w.as_str()).collect();
+    let kept = ps
+        .iter()
+        .filter(|p| p.kept_despite_rules && p.state != "excluded" && named.contains(p.id.to_string().as_str()))
+        .count();
+    if kept > 0 {
+        out[0].push_str(&format!(
+            " {} named by the exclusion rules {} kept in by an experimenter's decision.",
+            kept,
+            if kept == 1 { "was" } else { "were" }
+        ));
+    }
     let devices: Vec<_> = ps.iter().filter_map(|p| p.device.as_ref()).collect();
     if !devices.is_empty() {
         let pointers = |kind: &str| devices.iter().filter(|d| d.pointer == kind).count();
@@ -427,6 +440,18 @@ mod tests {
             p[1].contains("of 4, 1 used touch and 2 a mouse or other fine pointer; 1 reported no pointing device."),
             "{}",
             p[1]
+        );
+        // One the rules name, restored by an experimenter: reported as kept.
+        let mut q = q;
+        q.participants[4].kept_despite_rules = true;
+        q.preview.excluded = vec![("5".into(), vec![])];
+        let p = paragraph(&q, [1024, 700]);
+        assert!(
+            p[0].ends_with(
+                "“asked to be removed”. 1 named by the exclusion rules was kept in by an experimenter's decision."
+            ),
+            "{}",
+            p[0]
         );
     }
 }
