@@ -8,8 +8,8 @@ use diaphane_study::analysis::{
 };
 use diaphane_study::quality::{self, ExclusionRules};
 
-/// The synthetic study's data-quality signals: this share of trials is hidden for a
-/// while, a third of those long enough to spoil the time; each participant answers two
+/// The synthetic study's data-quality signals: this share of trials is hidden for up to
+/// 0.9 s, about 72 % of those (≥ 250 ms) long enough to spoil the time; each participant answers two
 /// attention checks (extra rows, as a package adds them), this share of them failed.
 const HIDDEN_SHARE: f64 = 0.03;
 const FAILED_CHECK_SHARE: f64 = 0.05;
@@ -153,8 +153,6 @@ pub fn bench(trials: usize) -> anyhow::Result<String> {
     if from_csv != report {
         anyhow::bail!("the CSV gave other numbers than memory");
     }
-    // analyze --exclusion-rules: the signals and the rules' preview, then the read that
-    // leaves the named participants out.
     // analyze --exclusion-rules: the signals and the rules' preview, then the read that
     // leaves the named participants out; against the baseline, the same read and report
     // without rules. The machine is noisy: each is the median of five, interleaved.

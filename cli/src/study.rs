@@ -605,7 +605,13 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
         let kept = match &people {
             Some(bytes) => quality::kept_from_csv(bytes)
                 .with_context(|| format!("in {}", a.participants.as_ref().expect("read above").display()))?,
-            None => Default::default(),
+            None => {
+                eprintln!(
+                    "note: without --participants participants.csv, analyze cannot see whom an experimenter \
+                     restored (kept_despite_rules): the rules leave out everyone they name"
+                );
+                Default::default()
+            }
         };
         left_out.extend(
             preview
@@ -644,9 +650,13 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
             if let (Some((rules, preview, kept)), Some(map)) = (&exclusions, json.as_object_mut()) {
                 map.insert(
                     "exclusions".into(),
+                    // `excluded`/`per_rule`: whom the rules name; `left_out`: those of
+                    // them the statistics leave out (all but the kept).
                     serde_json::json!({ "rules": rules, "participants": preview.participants,
                         "excluded": preview.excluded, "per_rule": preview.per_rule,
-                        "kept_despite_rules": kept }),
+                        "kept_despite_rules": kept,
+                        "left_out": preview.excluded.iter().map(|(who, _)| who)
+                            .filter(|who| !kept.contains(who)).collect::<Vec<_>>() }),
                 );
             }
             println!("{}", serde_json::to_string_pretty(&json)?)
@@ -655,9 +665,15 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
             if let Some((rules, preview, kept)) = &exclusions {
                 println!("Exclusion rules: {}", rules.describe().join("; "));
                 println!(
-                    "  {} of {} participants excluded (left out below); per rule:",
+                    "  {} of {} participants named by the rules, {} of them left out below{}; per rule:",
+                    preview.excluded.len(),
+                    preview.participants,
                     preview.excluded.len() - kept.len(),
-                    preview.participants
+                    if kept.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" ({} kept: restored by an experimenter)", kept.len())
+                    }
                 );
                 for (rule, n) in &preview.per_rule {
                     println!("    {:<28} {n}", rule.name());

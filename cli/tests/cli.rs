@@ -1285,7 +1285,10 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
-    assert!(table.contains("2 of 3 participants excluded"), "{table}");
+    assert!(
+        table.contains("2 of 3 participants named by the rules, 2 of them left out below; per rule:"),
+        "{table}"
+    );
     assert!(
         table.contains("participant 1: exclusion rule: failed 1 of 1 attention checks"),
         "{table}"
@@ -1318,6 +1321,7 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
         "both still named"
     );
     assert_eq!(r["exclusions"]["kept_despite_rules"], serde_json::json!(["1"]));
+    assert_eq!(r["exclusions"]["left_out"], serde_json::json!(["2"]));
     assert_eq!(r["trials"], 2, "participants 1 and 3 are left");
     let o = diaphane(&[
         "analyze",
@@ -1328,7 +1332,10 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
         people.to_str().unwrap(),
     ]);
     let table = String::from_utf8_lossy(&o.stdout);
-    assert!(table.contains("1 of 3 participants excluded"), "{table}");
+    assert!(
+        table.contains("2 of 3 participants named by the rules, 1 of them left out below (1 kept"),
+        "{table}"
+    );
     assert!(table.contains("(kept: restored by an experimenter)"), "{table}");
     // The screen rule needs the screens; bad rules are refused with the reason.
     let o = diaphane(&[
