@@ -196,12 +196,11 @@ impl Store {
         let preview = preview(rules, &signals, min);
         let mut by_id: std::collections::BTreeMap<String, ParticipantSignals> =
             signals.into_iter().map(|s| (s.participant.clone(), s)).collect();
-        let mut participants = listed;
-        for p in &mut participants {
+        for p in &mut listed {
             p.signals = by_id.remove(&p.id.to_string()).unwrap_or_default();
         }
         Ok(StudyQuality {
-            participants,
+            participants: listed,
             stimulus_css_px,
             preview,
         })
@@ -216,9 +215,13 @@ impl Store {
     /// excluded now.
     pub async fn apply_exclusion_rules(&self, study: &Study) -> Result<usize, StoreError> {
         let quality = self.study_quality(study, &study.exclusion_rules).await?;
+        // The preview names participants by their id's text: looked up once each, not
+        // by a scan of every participant per name.
+        let by_id: std::collections::HashMap<String, &ParticipantQuality> =
+            quality.participants.iter().map(|p| (p.id.to_string(), p)).collect();
         let mut done = 0;
         for (who, hits) in &quality.preview.excluded {
-            let Some(p) = quality.participants.iter().find(|p| p.id.to_string() == *who) else {
+            let Some(p) = by_id.get(who) else {
                 continue;
             };
             if !p.applies_now() {
