@@ -39,7 +39,9 @@ use super::{Backend, StoreError};
 /// The most trials (and `last_seen` updates) one transaction holds. Measured on the
 /// 2-core VM (`bench ingest`, SQLite, 1,000 participants): batches of up to 256 took
 /// 0.29 ms a row (70 ms a commit, 3,600 trials/s), batches of up to 64 took 0.17 ms a
-/// row (11 ms, 5,900 trials/s); a longer statement costs more per row. 64 × 24
+/// row (11 ms, 5,900 trials/s). Most of what grew with the statement was binding its
+/// `$N` parameters, quadratic in sqlx-sqlite, which SQLite's anonymous parameters have
+/// since removed ([`chunk_sql`]); larger batches were not measured again. 64 × 31
 /// parameters is far below both backends' limits (SQLite 32,766, Postgres 65,535).
 pub const MAX_BATCH_TRIALS: usize = 64;
 
@@ -238,7 +240,11 @@ async fn run(
                 );
                 let mut trial_answers: Vec<Result<Option<i64>, StoreError>> = Vec::with_capacity(trials.len());
                 for job in &trials {
-                    trial_answers.push(insert_chunk(&pool, std::slice::from_ref(job)).await.map(|ids| ids[0]));
+                    trial_answers.push(
+                        insert_chunk(&pool, backend, std::slice::from_ref(job))
+                            .await
+                            .map(|ids| ids[0]),
+                    );
                 }
                 let mut seen_answers: Vec<Result<(), StoreError>> = Vec::with_capacity(seen.len());
                 for job in &seen {
@@ -280,7 +286,7 @@ async fn write_batch(
 ) -> Result<Vec<Option<i64>>, StoreError> {
     // A statement commits on its own: one round trip instead of three.
     match (trials.len(), seen) {
-        (_, []) => return insert_chunk(pool, trials).await,
+        (_, []) => return insert_chunk(pool, backend, trials).await,
         (0, [only]) => return write_seen(pool, only).await.map(|()| Vec::new()),
         _ => {}
     }
@@ -291,7 +297,7 @@ async fn write_batch(
     let ids = if trials.is_empty() {
         Vec::new()
     } else {
-        insert_chunk(&mut *tx, trials).await?
+        insert_chunk(&mut *tx, backend, trials).await?
     };
     tx.commit().await?;
     Ok(ids)
@@ -309,9 +315,10 @@ async fn write_seen<'e>(db: impl sqlx::Executor<'e, Database = sqlx::Any>, job: 
 /// One multi-row insert of `chunk` (1 to [`MAX_BATCH_TRIALS`] trials).
 async fn insert_chunk<'e>(
     db: impl sqlx::Executor<'e, Database = sqlx::Any>,
+    backend: Backend,
     chunk: &[TrialJob],
 ) -> Result<Vec<Option<i64>>, StoreError> {
-    let mut q = sqlx::query(chunk_sql(chunk.len()));
+    let mut q = sqlx::query(chunk_sql(backend, chunk.len()));
     for job in chunk {
         q = bind_trial(q, job.participant_id, &job.trial);
     }
@@ -342,35 +349,46 @@ async fn insert_chunk<'e>(
 }
 
 /// The statement that inserts `n` trials (1 to [`MAX_BATCH_TRIALS`]), each only if its
-/// participant may post: built once per size.
-fn chunk_sql(n: usize) -> &'static str {
-    static SQL: OnceLock<Vec<&'static str>> = OnceLock::new();
+/// participant may post: built once per backend and size.
+///
+/// SQLite gets anonymous `?` parameters, bound in order, where Postgres needs `$N`:
+/// for every parameter sqlx-sqlite asks `sqlite3_bind_parameter_name`, which scans the
+/// statement's list of named parameters, so `$N` made binding a batch quadratic in its
+/// 64 × 31 parameters (27 % of the CPU while filling a database with `bench results`,
+/// `perf record`); an anonymous parameter has no name to scan for.
+fn chunk_sql(backend: Backend, n: usize) -> &'static str {
+    static SQL: OnceLock<[Vec<&'static str>; 2]> = OnceLock::new();
     let all = SQL.get_or_init(|| {
-        (1..=MAX_BATCH_TRIALS)
-            .map(|n| {
-                let rows: Vec<String> = (0..n)
-                    .map(|r| {
-                        let params: Vec<String> = (1..=TRIAL_PARAMETERS)
-                            .map(|c| format!("${}", r * TRIAL_PARAMETERS + c))
-                            .collect();
-                        format!("({})", params.join(", "))
-                    })
-                    .collect();
-                let columns: Vec<String> = (1..=TRIAL_PARAMETERS).map(|c| format!("v.column{c}")).collect();
-                // Built once per size and kept for the process's life: sqlx takes
-                // `&'static str` as SQL it may trust, and every parameter is bound.
-                String::leak(format!(
-                    "{} SELECT {} FROM (VALUES {}) AS v WHERE EXISTS (SELECT 1 FROM participants WHERE id = v.column1 AND {}) \
-                     ON CONFLICT DO NOTHING RETURNING id, idempotency_key, participant_id, trial_key",
-                    insert_trial_into!(),
-                    columns.join(", "),
-                    rows.join(", "),
-                    may_post_sql!()
-                )) as &'static str
-            })
-            .collect()
+        [Backend::Sqlite, Backend::Postgres].map(|backend| {
+            (1..=MAX_BATCH_TRIALS)
+                .map(|n| {
+                    let rows: Vec<String> = (0..n)
+                        .map(|r| {
+                            let params: Vec<String> = (1..=TRIAL_PARAMETERS)
+                                .map(|c| match backend {
+                                    Backend::Sqlite => "?".to_string(),
+                                    Backend::Postgres => format!("${}", r * TRIAL_PARAMETERS + c),
+                                })
+                                .collect();
+                            format!("({})", params.join(", "))
+                        })
+                        .collect();
+                    let columns: Vec<String> = (1..=TRIAL_PARAMETERS).map(|c| format!("v.column{c}")).collect();
+                    // Built once per size and kept for the process's life: sqlx takes
+                    // `&'static str` as SQL it may trust, and every parameter is bound.
+                    String::leak(format!(
+                        "{} SELECT {} FROM (VALUES {}) AS v WHERE EXISTS (SELECT 1 FROM participants WHERE id = v.column1 AND {}) \
+                         ON CONFLICT DO NOTHING RETURNING id, idempotency_key, participant_id, trial_key",
+                        insert_trial_into!(),
+                        columns.join(", "),
+                        rows.join(", "),
+                        may_post_sql!()
+                    )) as &'static str
+                })
+                .collect()
+        })
     });
-    all[n - 1]
+    all[usize::from(backend == Backend::Postgres)][n - 1]
 }
 
 #[cfg(test)]
@@ -380,12 +398,34 @@ mod tests {
     #[test]
     fn one_statement_per_batch_size() {
         assert_eq!(SIZE_BUCKETS, 7);
-        assert!(chunk_sql(1).contains("($1, $2,"));
-        assert!(!chunk_sql(1).contains(&format!("${}", TRIAL_PARAMETERS + 1)));
-        for n in [2, 37, MAX_BATCH_TRIALS] {
-            assert!(chunk_sql(n).contains(&format!("${}", n * TRIAL_PARAMETERS)));
-            assert!(!chunk_sql(n).contains(&format!("${}", n * TRIAL_PARAMETERS + 1)));
+        let pg = |n| chunk_sql(Backend::Postgres, n);
+        assert!(pg(1).contains("($1, $2,"));
+        assert!(!pg(1).contains(&format!("${}", TRIAL_PARAMETERS + 1)));
+        for n in [1, 2, 37, MAX_BATCH_TRIALS] {
+            assert!(pg(n).contains(&format!("${}", n * TRIAL_PARAMETERS)));
+            assert!(!pg(n).contains(&format!("${}", n * TRIAL_PARAMETERS + 1)));
+            // The same statement with anonymous parameters, as many of them.
+            let sqlite = chunk_sql(Backend::Sqlite, n);
+            assert!(!sqlite.contains('$'));
+            assert_eq!(sqlite.matches('?').count(), n * TRIAL_PARAMETERS);
+            assert_eq!(sqlite.replace('?', ""), without_parameter_names(pg(n)));
         }
+    }
+
+    /// `sql` without its `$N` parameters' names (the `$` and the digits).
+    fn without_parameter_names(sql: &str) -> String {
+        let mut out = String::new();
+        let mut chars = sql.chars().peekable();
+        while let Some(c) = chars.next() {
+            if c == '$' {
+                while chars.peek().is_some_and(char::is_ascii_digit) {
+                    chars.next();
+                }
+            } else {
+                out.push(c);
+            }
+        }
+        out
     }
 
     #[test]
