@@ -348,7 +348,6 @@ gauges, decide which of two labels is closer to a surface, and retype short word
 how long each took, your age and your gender, and nothing else; the data are stored without your name and \
 used for research only. You may stop at any time by closing the page.";
 
-/// `n` random characters from an alphabet without look-alikes (no 0/O, 1/I/L).
 /// A transaction that will write: on SQLite it takes the write lock at BEGIN
 /// (`BEGIN IMMEDIATE`), so that it waits for another writer (busy timeout) instead of
 /// failing later when its read snapshot has gone stale; Postgres needs nothing special.
@@ -362,6 +361,7 @@ pub(crate) async fn begin_write(
     }
 }
 
+/// `n` random characters from an alphabet without look-alikes (no 0/O, 1/I/L).
 pub fn random_code(n: usize) -> String {
     const ALPHABET: &[u8] = b"23456789ABCDEFGHJKMNPQRSTUVWXYZ";
     let mut bytes = vec![0u8; n * 2];
