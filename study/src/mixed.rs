@@ -286,11 +286,25 @@ fn solve(l: &[f64], p: usize, b: &[f64]) -> Vec<f64> {
 /// lowest method index present) and one per model after the lowest model present:
 /// treatment coding, as statsmodels' formula `y ~ C(method) + C(model)` builds it.
 pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
+    let identity = |level: fn(&Observation) -> u32| -> Vec<u32> {
+        (0..data.iter().map(level).max().map_or(0, |m| m + 1)).collect()
+    };
+    fit_ranked(data, &identity(|o| o.method), &identity(|o| o.model), confidence)
+}
+
+/// [`fit`] of `data` whose method and model indices are first mapped through
+/// `method_rank` and `model_rank` (each index must have a rank): the caller's rows as
+/// they are, without a copy of them in another numbering. (The analysis interns names
+/// in the order it first sees them and ranks them by name only at the end; a million
+/// trials' rows copied once per fit were 72 MB.)
+pub fn fit_ranked(data: &[Observation], method_rank: &[u32], model_rank: &[u32], confidence: f64) -> Stat<Fit> {
     if let Some(o) = data.iter().find(|o| !o.value.is_finite()) {
         return Err(NoEstimate(format!("a value is not a finite number ({})", o.value)));
     }
+    let method_of = |o: &Observation| method_rank[o.method as usize];
+    let model_of = |o: &Observation| model_rank[o.model as usize];
     // The levels present, in index order (a bitmap: the indices are small and dense).
-    let levels = |f: fn(&Observation) -> u32| -> Vec<u32> {
+    let levels = |f: &dyn Fn(&Observation) -> u32| -> Vec<u32> {
         let mut present: Vec<bool> = Vec::new();
         for o in data {
             let i = f(o) as usize;
@@ -301,8 +315,8 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
         }
         (0..present.len() as u32).filter(|&i| present[i as usize]).collect()
     };
-    let methods = levels(|o| o.method);
-    let models = levels(|o| o.model);
+    let methods = levels(&method_of);
+    let models = levels(&model_of);
     if methods.len() < 2 {
         return Err(NoEstimate("the mixed model needs at least two methods".into()));
     }
@@ -333,10 +347,10 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
     for o in data {
         row.clear();
         row.push(0);
-        if let Some(c) = method_col[o.method as usize] {
+        if let Some(c) = method_col[method_of(o) as usize] {
             row.push(c);
         }
-        if let Some(c) = model_col[o.model as usize] {
+        if let Some(c) = model_col[model_of(o) as usize] {
             row.push(c);
         }
         for &r in &row {
@@ -522,6 +536,39 @@ mod tests {
         // The participant offsets (SD ≈ 1.5) dominate the tiny residual.
         assert!(f.participant_sd > 1.0 && f.residual_sd < 2e-3, "{f:?}");
         assert_eq!((f.n_trials, f.n_participants), (96, 12));
+    }
+
+    #[test]
+    fn ranked_rows_fit_as_the_same_rows_renumbered() {
+        // Interned ids in first-seen order, ranked by name only later: fitting the rows
+        // through the ranks must be the fit of the rows renumbered, bit for bit.
+        let mut seed = 11;
+        let mut data = Vec::new();
+        for pid in 0..18u32 {
+            for model in 0..3u32 {
+                for _ in 0..4 {
+                    let v = 4.0 + (pid % 3) as f64 + 0.5 * model as f64 + noise(&mut seed);
+                    data.push(obs(v, pid, pid % 3, model));
+                }
+            }
+        }
+        let (method_rank, model_rank) = ([2u32, 0, 1], [1u32, 2, 0]);
+        let renumbered: Vec<Observation> = data
+            .iter()
+            .map(|o| {
+                obs(
+                    o.value,
+                    o.participant,
+                    method_rank[o.method as usize],
+                    model_rank[o.model as usize],
+                )
+            })
+            .collect();
+        let through_ranks = fit_ranked(&data, &method_rank, &model_rank, 0.95).unwrap();
+        assert_eq!(through_ranks, fit(&renumbered, 0.95).unwrap());
+        // The reference is the lowest rank present (rank 0: the rows' method 1).
+        assert_eq!(through_ranks.reference, 0);
+        assert_ne!(through_ranks, fit(&data, 0.95).unwrap());
     }
 
     #[test]

@@ -220,14 +220,9 @@ impl Group {
     }
 }
 
-/// A trial's value of one continuous variable for the mixed model (logs for times).
-#[derive(Clone, Copy)]
-struct ModelRow {
-    value: f64,
-    participant: u32,
-    method: u32,
-    model: u32,
-}
+/// A trial's value of one continuous variable for the mixed model (logs for times),
+/// with this dataset's interned ids: fitted as it is ([`crate::mixed::fit_ranked`]).
+type ModelRow = crate::mixed::Observation;
 
 /// The groups one (part, method, model) feeds, per variable (`u32::MAX`: not made yet):
 /// looked up once per trial instead of once per value.
@@ -523,15 +518,7 @@ impl Dataset {
             method_names[r as usize] = self.methods.name(i as u32);
         }
         let one = |(&(part, var), rows): (&(usize, usize), &Vec<ModelRow>)| -> MixedRow {
-            let data: Vec<crate::mixed::Observation> = rows
-                .iter()
-                .map(|r| crate::mixed::Observation {
-                    value: r.value,
-                    participant: r.participant,
-                    method: method_rank[r.method as usize],
-                    model: model_rank[r.model as usize],
-                })
-                .collect();
+            let data = rows.as_slice();
             let variable = &VARIABLES[var];
             let mut row = MixedRow {
                 part: Part::ALL[part].to_string(),
@@ -550,7 +537,7 @@ impl Dataset {
                 },
                 note: None,
             };
-            match crate::mixed::fit(&data, confidence) {
+            match crate::mixed::fit_ranked(data, &method_rank, &model_rank, confidence) {
                 Ok(f) => {
                     row.reference = Some(method_names[f.reference as usize].to_string());
                     row.effects = f
