@@ -23,16 +23,7 @@ if ! dpkg-query -W -f='${Status}' wrk 2>/dev/null | grep -q "install ok installe
 fi
 # 1000 connections need as many file descriptors, twice (wrk's and the server's).
 ulimit -n 8192 2>/dev/null || true
-tmp=$(mktemp -d)
-pg_bin=$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -1)
-as_pg=()
-if [ "$(id -u)" -eq 0 ]; then chown postgres:postgres "$tmp"; as_pg=(runuser -u postgres --); fi
-stop() { "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$tmp/pg" -m fast -w stop >/dev/null 2>&1 || true; rm -rf "$tmp"; }
-trap stop EXIT
-port=$((20000 + RANDOM % 20000))
-"${as_pg[@]}" "$pg_bin/initdb" -D "$tmp/pg" -A trust -U postgres -E UTF8 >/dev/null
-"${as_pg[@]}" "$pg_bin/pg_ctl" -D "$tmp/pg" -o "-k $tmp -p $port -c listen_addresses=127.0.0.1 -c max_connections=200" \
-  -l "$tmp/pg.log" -w -t 60 start >/dev/null
+. scripts/lib/throwaway-postgres.sh
 mkdir -p "$tmp/sqlite" && chmod 777 "$tmp/sqlite"
 # sqlx's slow-statement warnings are the ceiling's own queueing, not news.
 export RUST_LOG=warn,sqlx=error

@@ -235,6 +235,36 @@ async fn ceiling(
     ))
 }
 
+/// The server's state over `store` as the benchmarks serve it: the reference renderer,
+/// and the per-client cap on requests in flight lifted to the server-wide cap (which
+/// still applies), because every simulated participant connects from 127.0.0.1.
+pub(crate) fn app_state(
+    store: &Store,
+    models: Arc<diaphane_renderer::ModelRoot>,
+    scratch: &Path,
+) -> Result<Arc<diaphane_server::http::AppState>> {
+    let worker = diaphane_server::worker::RenderWorker::start(
+        models.clone(),
+        scratch.join("cache"),
+        1,
+        EngineChoice::Reference,
+    )?;
+    let limits = diaphane_server::http::Limits::default();
+    let options = diaphane_server::http::ServerOptions {
+        limits: diaphane_server::http::Limits {
+            in_flight_per_client: limits.in_flight,
+            ..limits
+        },
+        ..Default::default()
+    };
+    Ok(diaphane_server::http::AppState::with_options(
+        store.clone(),
+        models,
+        worker,
+        options,
+    ))
+}
+
 /// What a benchmark run needs: the store, the real router served on a local port, and a
 /// supply of registered participants.
 struct Rig<'a> {
@@ -260,24 +290,7 @@ impl<'a> Rig<'a> {
         let backend = format!("{:?}", store.backend()).to_lowercase();
         store.import(package).await.context("importing the benchmark's study")?;
         store.set_status(&package.slug, StudyStatus::Open).await?;
-        let worker = diaphane_server::worker::RenderWorker::start(
-            models.clone(),
-            scratch.join("cache"),
-            1,
-            EngineChoice::Reference,
-        )?;
-        // Every simulated participant connects from 127.0.0.1, so the per-client cap on
-        // requests in flight (one participant's browser) is lifted to the server-wide
-        // cap, which still applies.
-        let limits = diaphane_server::http::Limits::default();
-        let options = diaphane_server::http::ServerOptions {
-            limits: diaphane_server::http::Limits {
-                in_flight_per_client: limits.in_flight,
-                ..limits
-            },
-            ..Default::default()
-        };
-        let state = diaphane_server::http::AppState::with_options(store.clone(), models, worker, options);
+        let state = app_state(&store, models, scratch)?;
         let app_state = state.clone();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
@@ -504,7 +517,7 @@ fn medians(cases: &[IngestCase], concurrency: usize) -> IngestCase {
     }
 }
 
-fn join() -> Join {
+pub(crate) fn join() -> Join {
     Join {
         now: diaphane_server::store::unix_now(),
         ..Join::default()

@@ -80,6 +80,25 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 1_000_000)]
         trials: usize,
     },
+    /// The dashboard's results page for a study of N trials on a real database: the
+    /// database filled through the trial path, then the gather from the store, the
+    /// statistics and the whole page (GET, logged in) timed.
+    Results {
+        /// The database to fill (use a throwaway one: it gets the study and its trials).
+        #[arg(long, default_value = "sqlite://out/bench-results/results.db")]
+        database: String,
+        #[arg(long, default_value = "studies/demo")]
+        package: PathBuf,
+        #[arg(long, default_value_t = 1_000_000)]
+        trials: usize,
+        /// Timed runs (medians are reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Trials stored per second over HTTP (driven by `wrk`) at each concurrency, against
     /// the database's own insert ceiling at the same concurrency and durability.
     Ingest {
@@ -360,6 +379,37 @@ pub fn run(what: BenchCommand) -> Result<()> {
         BenchCommand::Analysis { trials } => {
             println!("{}", diaphane_bench::analysis::bench(trials)?);
             Ok(())
+        }
+        BenchCommand::Results {
+            database,
+            package,
+            trials,
+            repeat,
+            model_root,
+            json,
+        } => {
+            let p = read_package(&package)?;
+            let scratch = std::env::temp_dir().join(format!("diaphane-results-{}", std::process::id()));
+            std::fs::create_dir_all(&scratch)?;
+            if let Some(path) = database.strip_prefix("sqlite://")
+                && let Some(dir) = Path::new(path).parent()
+            {
+                std::fs::create_dir_all(dir)?;
+            }
+            let models = Arc::new(ModelRoot::new(&model_root));
+            let rt = tokio::runtime::Runtime::new()?;
+            let case = rt.block_on(diaphane_bench::results::bench_results(
+                &database, &p, models, trials, repeat, &scratch,
+            ));
+            let _ = std::fs::remove_dir_all(&scratch);
+            let case = case?;
+            println!("{}", diaphane_bench::results::markdown(std::slice::from_ref(&case)));
+            println!(
+                "Machine: {} logical CPUs. Command: `diaphane bench results --database {} --trials {trials} --repeat {repeat}`.",
+                cpus(),
+                diaphane_server::store::redact(&database),
+            );
+            write_json(json, &case)
         }
         BenchCommand::Png { files, repeat } => {
             if files.is_empty() {
