@@ -181,6 +181,35 @@ fn cpus() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)
 }
 
+/// What `bench ingest` and `bench results` start from: the package, a scratch folder of
+/// this process's own, the models, a runtime; and the SQLite file's folder, made.
+fn database_bench(
+    database: &str,
+    package: &Path,
+    model_root: &Path,
+    name: &str,
+) -> Result<(
+    diaphane_generator::StudyPackage,
+    PathBuf,
+    Arc<ModelRoot>,
+    tokio::runtime::Runtime,
+)> {
+    let p = read_package(package)?;
+    let scratch = std::env::temp_dir().join(format!("diaphane-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch)?;
+    if let Some(path) = database.strip_prefix("sqlite://")
+        && let Some(dir) = Path::new(path).parent()
+    {
+        std::fs::create_dir_all(dir)?;
+    }
+    Ok((
+        p,
+        scratch,
+        Arc::new(ModelRoot::new(model_root)),
+        tokio::runtime::Runtime::new()?,
+    ))
+}
+
 fn write_json(path: Option<PathBuf>, value: &impl serde::Serialize) -> Result<()> {
     if let Some(path) = path {
         diaphane_renderer::files::write_atomically(&path, serde_json::to_string_pretty(value)?.as_bytes())?;
@@ -284,16 +313,7 @@ pub fn run(what: BenchCommand) -> Result<()> {
             model_root,
             json,
         } => {
-            let p = read_package(&package)?;
-            let scratch = std::env::temp_dir().join(format!("diaphane-ingest-{}", std::process::id()));
-            std::fs::create_dir_all(&scratch)?;
-            if let Some(path) = database.strip_prefix("sqlite://")
-                && let Some(dir) = Path::new(path).parent()
-            {
-                std::fs::create_dir_all(dir)?;
-            }
-            let models = Arc::new(ModelRoot::new(&model_root));
-            let rt = tokio::runtime::Runtime::new()?;
+            let (p, scratch, models, rt) = database_bench(&database, &package, &model_root, "ingest")?;
             if let Some(interval) = open_loop {
                 if !(interval.is_finite() && interval > 0.0) {
                     anyhow::bail!("--open-loop takes a positive number of seconds, got {interval}");
@@ -388,16 +408,7 @@ pub fn run(what: BenchCommand) -> Result<()> {
             model_root,
             json,
         } => {
-            let p = read_package(&package)?;
-            let scratch = std::env::temp_dir().join(format!("diaphane-results-{}", std::process::id()));
-            std::fs::create_dir_all(&scratch)?;
-            if let Some(path) = database.strip_prefix("sqlite://")
-                && let Some(dir) = Path::new(path).parent()
-            {
-                std::fs::create_dir_all(dir)?;
-            }
-            let models = Arc::new(ModelRoot::new(&model_root));
-            let rt = tokio::runtime::Runtime::new()?;
+            let (p, scratch, models, rt) = database_bench(&database, &package, &model_root, "results")?;
             let case = rt.block_on(diaphane_bench::results::bench_results(
                 &database, &p, models, trials, repeat, &scratch,
             ));
