@@ -24,7 +24,8 @@
 use crate::stats::{NoEstimate, Stat, z_quantile};
 
 /// One observation: its value, its participant, its method and its model (each an index
-/// into the caller's sorted lists of names).
+/// into the caller's lists of names; [`fit`] takes the method and model indices as their
+/// order, [`fit_ranked`] maps them through its rank tables first).
 #[derive(Clone, Copy, Debug)]
 pub struct Observation {
     pub value: f64,
@@ -36,7 +37,8 @@ pub struct Observation {
 /// A method's effect against the reference method.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Effect {
-    /// Index of the method (as in the observations).
+    /// The method's rank: its index as in the observations for [`fit`], its rank in
+    /// `method_rank` for [`fit_ranked`].
     pub method: u32,
     pub estimate: f64,
     pub se: f64,
@@ -47,7 +49,8 @@ pub struct Effect {
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Fit {
-    /// The reference level: the lowest method index present.
+    /// The reference level: the lowest method rank present (the index itself for
+    /// [`fit`]).
     pub reference: u32,
     /// One per other method present, in index order.
     pub effects: Vec<Effect>,
@@ -286,15 +289,15 @@ fn solve(l: &[f64], p: usize, b: &[f64]) -> Vec<f64> {
 /// lowest method index present) and one per model after the lowest model present:
 /// treatment coding, as statsmodels' formula `y ~ C(method) + C(model)` builds it.
 pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
-    let identity = |level: fn(&Observation) -> u32| -> Vec<u32> {
-        (0..data.iter().map(level).max().map_or(0, |m| m + 1)).collect()
-    };
+    let identity =
+        |level: fn(&Observation) -> u32| -> Vec<u32> { (0..=data.iter().map(level).max().unwrap_or(0)).collect() };
     fit_ranked(data, &identity(|o| o.method), &identity(|o| o.model), confidence)
 }
 
 /// [`fit`] of `data` whose method and model indices are first mapped through
 /// `method_rank` and `model_rank` (each index must have a rank): the caller's rows as
-/// they are, without a copy of them in another numbering. (The analysis interns names
+/// they are, without a copy of them in another numbering; the fit's `reference` and each
+/// effect's `method` are ranks, not the rows' indices. (The analysis interns names
 /// in the order it first sees them and ranks them by name only at the end; a million
 /// trials' rows copied once per fit were 72 MB.)
 pub fn fit_ranked(data: &[Observation], method_rank: &[u32], model_rank: &[u32], confidence: f64) -> Stat<Fit> {
