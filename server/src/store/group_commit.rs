@@ -388,7 +388,11 @@ fn chunk_sql(backend: Backend, n: usize) -> &'static str {
                 .collect()
         })
     });
-    all[usize::from(backend == Backend::Postgres)][n - 1]
+    let of_backend = match backend {
+        Backend::Sqlite => &all[0],
+        Backend::Postgres => &all[1],
+    };
+    of_backend[n - 1]
 }
 
 #[cfg(test)]
