@@ -186,6 +186,7 @@ pub async fn bench_results(
         )
         .await?;
     let state = app_state(&store, models, scratch)?;
+    let router = diaphane_server::http::router(state);
     let study = store.study(&package.slug).await?;
 
     let (mut gather, mut report, mut page) = (Vec::new(), Vec::new(), Vec::new());
@@ -197,14 +198,22 @@ pub async fn bench_results(
         let start = Instant::now();
         let r = data.report(&Options::default())?;
         report.push(start.elapsed().as_secs_f64() * 1e3);
-        if r.summaries.is_empty() {
-            bail!("the report of {stored} trials has no summaries");
+        if r.summaries.is_empty() || r.trials != stored as u64 {
+            bail!(
+                "the report of {stored} stored trials analysed {} and has {} summaries",
+                r.trials,
+                r.summaries.len()
+            );
         }
         let start = Instant::now();
-        let response = diaphane_server::http::router(state.clone())
+        let response = router
+            .clone()
             .oneshot(
                 Request::get(format!("/admin/studies/{}/results", package.slug))
-                    .header(header::COOKIE, format!("diaphane_admin={token}"))
+                    .header(
+                        header::COOKIE,
+                        format!("{}={token}", diaphane_server::http::admin::SESSION_COOKIE),
+                    )
                     .body(Body::empty())?,
             )
             .await?;
@@ -215,8 +224,8 @@ pub async fn bench_results(
             bail!("the results page answered {status}");
         }
         let html = String::from_utf8_lossy(&body);
-        if !html.contains(&format!("{}", participants)) {
-            bail!("the results page does not show the {participants} participants");
+        if !html.contains(&format!("<p id=\"trial-count\">{stored} trials analysed")) {
+            bail!("the results page does not say that it analysed the {stored} trials");
         }
         page_bytes = body.len();
     }
@@ -236,11 +245,11 @@ pub async fn bench_results(
 
 pub fn markdown(cases: &[ResultsCase]) -> String {
     let mut s = String::from(
-        "| database | trials | participants | runs | gather from the store ms | report ms | whole page (GET, logged in) ms | page KiB |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| database | trials | participants | runs | gather from the store ms | report ms | whole page (GET, logged in) ms | page KiB | filling it (not timed as the page) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for c in cases {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} |\n",
+            "| {} | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.1} s |\n",
             c.backend,
             c.trials,
             c.participants,
@@ -248,7 +257,8 @@ pub fn markdown(cases: &[ResultsCase]) -> String {
             c.gather_ms,
             c.report_ms,
             c.page_ms,
-            c.page_bytes as f64 / 1024.0
+            c.page_bytes as f64 / 1024.0,
+            c.fill_s
         ));
     }
     s

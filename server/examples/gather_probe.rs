@@ -3,7 +3,9 @@
 //! counted, through the `Any` pool the store uses and through native pools with several
 //! row-buffer sizes, each with the store's plan and with one that scans `trials` in id
 //! order (`CROSS JOIN`). Figures in docs/benchmarks.md ("The results page over a
-//! database of a million trials"). Fill a database first:
+//! database of a million trials"). The queries are copies of the store's (change them
+//! together), over study id 1: the only study of a database `bench results` filled.
+//! Fill one first:
 //!
 //! ```sh
 //! target/release/diaphane bench results --database sqlite:///tmp/r.db --trials 1000000 --repeat 1
@@ -28,7 +30,9 @@ const QX: &str = "SELECT p.id AS participant, p.method_index, t.model, t.part, t
 
 #[tokio::main]
 async fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let url = std::env::args().nth(1).unwrap();
+    let Some(url) = std::env::args().nth(1) else {
+        return Err("usage: gather_probe sqlite://FILE (a database filled by `diaphane bench results`)".into());
+    };
     sqlx::any::install_default_drivers();
     let any = sqlx::any::AnyPoolOptions::new()
         .max_connections(2)
