@@ -349,6 +349,13 @@ fn committed_molecular_models_regenerate_byte_for_byte() {
     assert!(stdout.contains("adk.obj: identical"), "{stdout}");
 }
 
+/// `diaphane analyze` with `args` and `--format json`, which must succeed: its report.
+fn analyze_json(args: &[&str]) -> serde_json::Value {
+    let o = diaphane(&[&["analyze"], args, &["--format", "json"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -907,9 +914,7 @@ fn analyze_reads_a_trials_csv_into_the_documented_json() {
     let tmp = tempfile::tempdir().unwrap();
     let file = write(tmp.path(), "trials.csv", TRIALS);
     // Participant level, the default: one value per participant.
-    let o = diaphane(&["analyze", file.to_str().unwrap(), "--format", "json"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = analyze_json(&[file.to_str().unwrap()]);
     assert_eq!(r["unit"], "participant");
     let angle = r["summaries"]
         .as_array()
@@ -1019,11 +1024,8 @@ fn analyze_reads_a_trials_csv_into_the_documented_json() {
     assert!(d["p"].is_null() && d["note"].as_str().unwrap().contains("n = 1"), "{d}");
     assert!(!String::from_utf8_lossy(&o.stdout).contains("NaN"));
 
-    let o = diaphane(&[
-        "analyze",
+    let r = analyze_json(&[
         file.to_str().unwrap(),
-        "--format",
-        "json",
         "--rate-interval",
         "clopper-pearson",
         "--by-model",
@@ -1032,8 +1034,6 @@ fn analyze_reads_a_trials_csv_into_the_documented_json() {
         "--unit",
         "trial",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["confidence"], 0.9);
     let by_model: Vec<&serde_json::Value> = r["summaries"]
         .as_array()
@@ -1241,9 +1241,7 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
             .unwrap()
             .clone()
     };
-    let o = diaphane(&["analyze", file.to_str().unwrap(), "--format", "json", "--unit", "trial"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = analyze_json(&[file.to_str().unwrap(), "--unit", "trial"]);
     assert_eq!(r["trials"], 4, "the two checks are left out");
     assert_eq!(summary(&r, "angle_error_deg")["n"], 4);
     assert_eq!(
@@ -1254,18 +1252,7 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
     assert!(r.get("exclusions").is_none());
 
     let rules = r#"{"failed_checks_at_least": 1, "hidden_above_ms": 30000}"#;
-    let o = diaphane(&[
-        "analyze",
-        file.to_str().unwrap(),
-        "--format",
-        "json",
-        "--unit",
-        "trial",
-        "--exclusion-rules",
-        rules,
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = analyze_json(&[file.to_str().unwrap(), "--unit", "trial", "--exclusion-rules", rules]);
     let named: Vec<&str> = r["exclusions"]["excluded"]
         .as_array()
         .unwrap()
@@ -1301,11 +1288,8 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
         "participant,state,screen_width,screen_height,kept_despite_rules\r\n\
          1,finished,1280,800,1\r\n2,finished,1280,800,0\r\n3,finished,1280,800,0\r\n",
     );
-    let o = diaphane(&[
-        "analyze",
+    let r = analyze_json(&[
         file.to_str().unwrap(),
-        "--format",
-        "json",
         "--unit",
         "trial",
         "--exclusion-rules",
@@ -1313,8 +1297,6 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
         "--participants",
         people.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(
         r["exclusions"]["excluded"].as_array().unwrap().len(),
         2,
