@@ -1219,6 +1219,26 @@ async fn wait_for_path(c: &fantoccini::Client, path: &str) {
     }
 }
 
+/// Marks the page shown now, so that [`wait_for_new_page`] can tell it from the page a
+/// click then loads, which may have the same path (a form posted back to its page).
+async fn mark_page(c: &fantoccini::Client) {
+    c.execute("window.__diaphaneShown = true", vec![]).await.unwrap();
+}
+
+/// [`wait_for_path`], and the page marked by [`mark_page`] replaced: the new one is loaded.
+async fn wait_for_new_page(c: &fantoccini::Client, path: &str) {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        wait_for_path(c, path).await;
+        let marked = c.execute("return window.__diaphaneShown === true", vec![]).await;
+        if marked.is_ok_and(|m| m == false) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the page at {path} was not replaced");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// Markup where people type text: it must show as text everywhere (and the CSP would
 /// block it anyway; these checks do not rely on that).
 const TITLE: &str = "End <img src=x onerror=\"window.__xss=1\"> to <b>end</b>";
@@ -1468,6 +1488,7 @@ async fn experimenter(url: &str) {
         .send_keys(reason)
         .await
         .unwrap();
+    mark_page(&c).await;
     c.find(Locator::Css("form.exclusion button"))
         .await
         .unwrap()
@@ -1477,7 +1498,7 @@ async fn experimenter(url: &str) {
     let question = c.get_alert_text().await.expect("a confirmation");
     assert!(question.contains(reason), "{question}");
     c.accept_alert().await.unwrap();
-    wait_for_path(&c, "/admin/studies/e2e").await;
+    wait_for_new_page(&c, "/admin/studies/e2e").await;
     c.wait()
         .for_element(Locator::Css("#participant-list span.reason"))
         .await
@@ -1502,13 +1523,14 @@ async fn experimenter(url: &str) {
 
     // The data-quality page: restored, the participant is named by a rule in the
     // preview (nothing saved), then by the saved rule, and excluded with its reason.
+    mark_page(&c).await;
     c.find(Locator::Css("form.exclusion button"))
         .await
         .unwrap()
         .click()
         .await
         .unwrap();
-    wait_for_path(&c, "/admin/studies/e2e").await;
+    wait_for_new_page(&c, "/admin/studies/e2e").await;
     assert_eq!(
         c.find(Locator::Css("#participant-list td.state"))
             .await
@@ -1592,13 +1614,15 @@ async fn experimenter(url: &str) {
         Default::default(),
         "nothing saved"
     );
+    mark_page(&c).await;
     c.find(Locator::Id("save-rules")).await.unwrap().click().await.unwrap();
-    wait_for_path(&c, "/admin/studies/e2e/quality").await;
+    wait_for_new_page(&c, "/admin/studies/e2e/quality").await;
     assert!(
         text("saved-rules")
             .await
             .contains("median trial time below 10000000 ms")
     );
+    mark_page(&c).await;
     c.find(Locator::Id("apply-rules")).await.unwrap().click().await.unwrap();
     let question = c.get_alert_text().await.expect("a confirmation");
     assert!(
@@ -1606,8 +1630,7 @@ async fn experimenter(url: &str) {
         "{question}"
     );
     c.accept_alert().await.unwrap();
-    wait_for_path(&c, "/admin/studies/e2e/quality").await;
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    wait_for_new_page(&c, "/admin/studies/e2e/quality").await;
     let after = c
         .execute(
             "const r = document.querySelectorAll('#quality-list tbody tr'); return {kept: r[0].children[3].textContent, state: r[1].children[3].textContent, reason: r[1].querySelector('td.reason').textContent, paragraph: document.getElementById('paragraph').textContent, apply: !!document.getElementById('apply-rules')}",
