@@ -124,6 +124,8 @@ impl Engine {
                     renderer: RendererInfo {
                         strategy: "cpu-reference".into(),
                         strategy_note: None,
+                        path: None,
+                        path_reason: None,
                         adapter: None,
                     },
                     timings: vec![("bvh_build".into(), build_ms), ("ray_cast".into(), img.cast_ms)],
@@ -217,12 +219,12 @@ impl GpuEngine {
                 timings.push(("gpu_collect".into(), s.collect_ms));
                 timings.push(("gpu_sort".into(), s.sort_ms));
             }
+            if img.path == crate::gpu::RenderPath::OnePass {
+                timings.push(("gpu_one_pass_composite".into(), s.one_pass_ms));
+            }
         }
-        // Every stage: fragment lists' collect and sort included.
-        let gpu_ms = t
-            .gpu
-            .as_ref()
-            .map(|s| s.peel_ms + s.resolve_ms + s.shade_ms + s.finish_ms + s.collect_ms + s.sort_ms);
+        // Every stage: fragment lists' collect and sort, and the one-pass composite, included.
+        let gpu_ms = t.gpu.as_ref().map(|s| s.total_ms());
         Ok(Rendered {
             composite_rgba8: img.composite_rgba8,
             composite: img.composite,

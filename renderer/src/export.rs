@@ -34,6 +34,12 @@ pub struct RendererInfo {
     /// Why `layers.strategy: "auto"` did not get fragment lists, when it did not.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub strategy_note: Option<String>,
+    /// GPU only: `"one-pass"` (one geometry pass and one compute pass, nothing per
+    /// layer) or `"per-layer"`, and why the scene took it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path_reason: Option<String>,
     pub adapter: Option<AdapterSummary>,
 }
 
@@ -43,6 +49,8 @@ impl RendererInfo {
         RendererInfo {
             strategy: strategy_name(img.strategy).into(),
             strategy_note: img.strategy_note.clone(),
+            path: Some(img.path.name().into()),
+            path_reason: Some(img.path_reason.clone()),
             adapter: Some(adapter.clone()),
         }
     }

@@ -33,7 +33,7 @@ pub mod spec;
 
 pub use engine::{Engine, EngineChoice, Rendered};
 pub use error::{RenderError, Result};
-pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer, MAX_FRAGMENTS_PER_PIXEL};
+pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer, MAX_FRAGMENTS_PER_PIXEL, RenderPath};
 pub use layers::{LayerStack, LayerStats};
 pub use reference::{ModelGeometry, PixelRect, Reference};
 pub use scene::{ModelRoot, Scene};

@@ -104,9 +104,23 @@ impl EffectPlan {
 
     /// Whether neighbouring pixels of the layer are read (curvature).
     pub fn needs_neighbours(&self) -> bool {
-        self.edges.is_some()
-            || self.opacity.cues().iter().any(|c| matches!(c, Cue::Curvature { .. }))
-            || matches!(self.colour, Some(ColourSpec::Chromadepth { curvature_weight, .. }) if curvature_weight > 0.0)
+        self.neighbour_reason().is_some()
+    }
+
+    /// What reads a layer's neighbouring pixels, if anything does: such a scene needs
+    /// every layer as an image (the per-layer path); every other scene is one geometry
+    /// pass plus one compute pass (the one-pass path, docs/peeling.md).
+    pub fn neighbour_reason(&self) -> Option<&'static str> {
+        if self.edges.is_some() {
+            Some("edges read each layer's neighbouring pixels")
+        } else if self.opacity.cues().iter().any(|c| matches!(c, Cue::Curvature { .. })) {
+            Some("the curvature cue reads each layer's neighbouring pixels")
+        } else if matches!(self.colour, Some(ColourSpec::Chromadepth { curvature_weight, .. }) if curvature_weight > 0.0)
+        {
+            Some("chromadepth's curvature term reads each layer's neighbouring pixels")
+        } else {
+            None
+        }
     }
 
     /// Whether the next sample's depth is read.

@@ -4,7 +4,7 @@
 use super::list::{FragmentLists, Pool};
 use super::readback::{TextureReadback, map_all, read_buffer};
 use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, Vertex, materials};
-use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes};
+use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes, RenderPath, ShadePass};
 use crate::error::Result;
 use crate::labels::PlacedLabel;
 use crate::layers::{Layer, NO_SAMPLE};
@@ -25,9 +25,10 @@ pub(crate) enum Stage {
     Finish = 3,
     Collect = 4,
     Sort = 5,
+    OnePass = 6,
 }
 
-const STAGES: u32 = 6;
+const STAGES: u32 = 7;
 /// Each query-resolve destination must be 256-byte aligned: the occlusion count at 0,
 /// then one slot per stage holding its begin and end timestamps.
 const SLOT: u64 = wgpu::QUERY_RESOLVE_BUFFER_ALIGNMENT;
@@ -58,7 +59,10 @@ pub(crate) struct Frame<'a> {
     layer_groups: [wgpu::BindGroup; 2],
     shade_groups: [wgpu::BindGroup; 2],
     finish_group: wgpu::BindGroup,
-    shade_pipeline: wgpu::ComputePipeline,
+    /// The per-layer shade pass (per-layer path only).
+    shade_pipeline: Option<wgpu::ComputePipeline>,
+    /// The one-pass composite and its group 0 (one-pass path only).
+    one_pass: Option<(wgpu::ComputePipeline, wgpu::BindGroup)>,
     occlusion: wgpu::QuerySet,
     timestamps: Option<wgpu::QuerySet>,
     query_resolve: wgpu::Buffer,
@@ -71,14 +75,17 @@ pub(crate) struct Frame<'a> {
 }
 
 impl<'a> Frame<'a> {
-    /// With a `pool`, the frame forms its layers from fragment lists in it.
+    /// With a `pool`, the frame forms its layers from fragment lists in it; on the
+    /// one-pass path (which needs the pool) it holds no per-layer image at all.
     pub fn new(
         r: &'a GpuRenderer,
         scene: &'a Scene,
         geometry: &'a GpuGeometry,
         capture: Capture,
         pool: Option<&Pool>,
+        path: RenderPath,
     ) -> Result<Frame<'a>> {
+        let per_layer = path == RenderPath::PerLayer;
         use wgpu::TextureUsages as U;
         let device = &r.device;
         let (width, height) = (scene.width(), scene.height());
@@ -131,6 +138,8 @@ impl<'a> Frame<'a> {
             })
         };
         let full = (width, height);
+        // The one-pass path binds the per-layer images only to satisfy the layouts.
+        let layer_size = if per_layer { full } else { (1, 1) };
         // The glyph atlas (1×1 and empty without labels, to satisfy the layout).
         let atlas = &scene.atlas;
         let (aw, ah) = (atlas.width.max(1), atlas.height.max(1));
@@ -203,13 +212,13 @@ impl<'a> Frame<'a> {
                 "depth a",
                 DEPTH_FORMAT,
                 U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
-                full,
+                layer_size,
             ),
             texture(
                 "depth b",
                 DEPTH_FORMAT,
                 U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
-                full,
+                layer_size,
             ),
         ];
         let priority = texture("priority", DEPTH_FORMAT, U::RENDER_ATTACHMENT, full);
@@ -217,13 +226,13 @@ impl<'a> Frame<'a> {
             "normal",
             NORMAL_FORMAT,
             U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
-            full,
+            layer_size,
         );
         let g_mesh = texture(
             "mesh",
             MESH_FORMAT,
             U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_SRC,
-            full,
+            layer_size,
         );
         // Without capture the shader never stores to them; 1×1 satisfies the layout.
         let (layer_out, next_out) = if capture.layers {
@@ -245,7 +254,8 @@ impl<'a> Frame<'a> {
                 mapped_at_creation: false,
             })
         };
-        let accum = storage("accum", pixels * 16, wgpu::BufferUsages::COPY_DST);
+        let accum_size = if per_layer { pixels * 16 } else { 16 };
+        let accum = storage("accum", accum_size, wgpu::BufferUsages::COPY_DST);
         let out_rgba8 = storage("composite rgba8", pixels * 4, wgpu::BufferUsages::COPY_SRC);
         let f32_size = if capture.composite_f32 { pixels * 16 } else { 16 };
         let out_f32 = storage("composite f32", f32_size, wgpu::BufferUsages::COPY_SRC);
@@ -305,7 +315,43 @@ impl<'a> Frame<'a> {
                 entry(3, out_f32.as_entire_binding()),
             ],
         );
-        let shade_pipeline = r.shade_pipeline(&scene.effects, capture.layers)?;
+        let shade_pipeline = match path {
+            RenderPath::PerLayer => Some(r.shade_pipeline(
+                &scene.effects,
+                ShadePass::Layer {
+                    capture: capture.layers,
+                },
+            )?),
+            RenderPath::OnePass => None,
+        };
+        let one_pass = match (path, &r.one_pass_layout) {
+            (RenderPath::OnePass, Some((layout, _))) => {
+                let pipeline = r.shade_pipeline(
+                    &scene.effects,
+                    ShadePass::OnePass {
+                        keep_f32: capture.composite_f32,
+                    },
+                )?;
+                let group = group(
+                    "one-pass composite",
+                    layout,
+                    &[
+                        entry(0, shade_buf.as_entire_binding()),
+                        entry(1, material_buf.as_entire_binding()),
+                        entry(2, finish_buf.as_entire_binding()),
+                        entry(3, out_rgba8.as_entire_binding()),
+                        entry(4, out_f32.as_entire_binding()),
+                    ],
+                );
+                Some((pipeline, group))
+            }
+            (RenderPath::OnePass, None) => {
+                return Err(crate::error::RenderError::Gpu(
+                    "the one-pass path needs fragment lists, which this adapter lacks".into(),
+                ));
+            }
+            (RenderPath::PerLayer, _) => None,
+        };
         let occlusion = device.create_query_set(&wgpu::QuerySetDescriptor {
             label: Some("layer fragments"),
             ty: wgpu::QueryType::Occlusion,
@@ -352,7 +398,7 @@ impl<'a> Frame<'a> {
                 pool,
                 width,
                 height,
-                crate::layers::DEPTH_MERGE_EPSILON,
+                per_layer,
             )),
             _ => None,
         };
@@ -381,6 +427,7 @@ impl<'a> Frame<'a> {
             shade_groups,
             finish_group,
             shade_pipeline,
+            one_pass,
             occlusion,
             timestamps,
             query_resolve,
@@ -524,8 +571,9 @@ impl<'a> Frame<'a> {
             .expect("a frame has lists only where the renderer compiled them")
     }
 
-    /// The fragment-list strategy's single geometry pass, then its per-pixel sort; the
-    /// lists' summary is copied for reading after the submission.
+    /// The fragment-list strategy's single geometry pass, then (per-layer path) its
+    /// per-pixel sort or (one-pass path) the one-pass composite; the lists' summary is
+    /// copied for reading after the submission.
     pub fn collect(&self, encoder: &mut wgpu::CommandEncoder) {
         let Some(lists) = &self.lists else { return };
         lists.clear(encoder);
@@ -550,7 +598,16 @@ impl<'a> Frame<'a> {
             pass.set_bind_group(1, &lists.group, &[]);
             self.draw(&mut pass);
         }
-        {
+        if let Some((pipeline, group)) = &self.one_pass {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("one-pass composite"),
+                timestamp_writes: self.compute_timestamps(Stage::OnePass),
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, group, &[]);
+            pass.set_bind_group(1, &lists.group, &[]);
+            pass.dispatch_workgroups(self.width.div_ceil(8), self.height.div_ceil(8), 1);
+        } else {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("sort fragments"),
                 timestamp_writes: self.compute_timestamps(Stage::Sort),
@@ -566,7 +623,10 @@ impl<'a> Frame<'a> {
             label: Some("shade"),
             timestamp_writes: self.compute_timestamps(Stage::Shade),
         });
-        pass.set_pipeline(&self.shade_pipeline);
+        let Some(pipeline) = &self.shade_pipeline else {
+            unreachable!("the one-pass path shades no layer")
+        };
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &self.shade_groups[(k % 2) as usize], &[]);
         pass.dispatch_workgroups(self.width.div_ceil(8), self.height.div_ceil(8), 1);
     }
@@ -652,6 +712,7 @@ impl<'a> Frame<'a> {
                     Stage::Finish => times.finish_ms += ms,
                     Stage::Collect => times.collect_ms += ms,
                     Stage::Sort => times.sort_ms += ms,
+                    Stage::OnePass => times.one_pass_ms += ms,
                 }
             }
         }

@@ -24,8 +24,9 @@ pub const MAX_FRAGMENTS_PER_PIXEL: u32 = 64;
 /// The WGSL of the fragment-list passes.
 pub fn source() -> String {
     format!(
-        "enable primitive_index;\n{}\n{}",
+        "enable primitive_index;\n{}\n{}\n{}",
         include_str!("raster.wgsl"),
+        include_str!("list_nodes.wgsl"),
         include_str!("list.wgsl")
     )
 }
@@ -240,7 +241,7 @@ impl FragmentLists {
         pool: &Pool,
         width: u32,
         height: u32,
-        eps: f32,
+        per_layer: bool,
     ) -> FragmentLists {
         let pixels = width as u64 * height as u64;
         let buffer = |label, size: u64, usage| {
@@ -260,7 +261,9 @@ impl FragmentLists {
         let heads = buffer("list heads", pixels * 4, B::STORAGE | B::COPY_DST);
         let summary = buffer("list summary", 16, B::STORAGE | B::COPY_DST | B::COPY_SRC);
         let summary_read = buffer("list summary read", 16, B::COPY_DST | B::MAP_READ);
-        let layer_counts = buffer("layers per pixel", pixels * 4, B::STORAGE);
+        // Only the per-layer passes read a pixel's layer count back.
+        let counts = if per_layer { pixels * 4 } else { 4 };
+        let layer_counts = buffer("layers per pixel", counts, B::STORAGE);
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("fragment lists"),
             layout,
@@ -296,7 +299,7 @@ impl FragmentLists {
             width,
             height,
             capacity: pool.nodes.min(u32::MAX as u64 - 1) as u32,
-            eps,
+            eps: crate::layers::DEPTH_MERGE_EPSILON,
         };
         // The collect and sort passes read the size and capacity from the same uniform.
         lists.set_layers(queue, 0, 0);

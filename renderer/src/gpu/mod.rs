@@ -76,6 +76,21 @@ pub struct GpuStageTimes {
     /// Fragment lists only: the geometry pass that fills them, and their sort.
     pub collect_ms: f64,
     pub sort_ms: f64,
+    /// One-pass path only: the compute pass that sorts, shades and composites.
+    pub one_pass_ms: f64,
+}
+
+impl GpuStageTimes {
+    /// Every stage's GPU time.
+    pub fn total_ms(&self) -> f64 {
+        self.peel_ms
+            + self.resolve_ms
+            + self.shade_ms
+            + self.finish_ms
+            + self.collect_ms
+            + self.sort_ms
+            + self.one_pass_ms
+    }
 }
 
 /// The result of a GPU render.
@@ -92,6 +107,10 @@ pub struct GpuImage {
     pub strategy: LayerStrategy,
     /// Why `Auto` did not get fragment lists, when it did not.
     pub strategy_note: Option<String>,
+    /// Whether the layers were composited in one pass or one by one.
+    pub path: RenderPath,
+    /// Why the path was taken (the plan, the capture, the strategy or the adapter).
+    pub path_reason: String,
     /// What the fragment lists held (fragment-list renders only).
     pub lists: Option<ListSummary>,
 }
@@ -104,9 +123,39 @@ struct GpuGeometry {
     ranges: Vec<(u32, u32, i32)>,
 }
 
-/// Shader variant of the shade pass: the plan's structure and whether layers are
-/// captured decide what is compiled (`shader::shade_source`).
-type ShadeKey = (String, bool);
+/// Which pass a compiled shading variant is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ShadePass {
+    /// The per-layer shade pass, with or without the per-layer capture stores.
+    Layer { capture: bool },
+    /// The one-pass composite, with or without the f32 composite.
+    OnePass { keep_f32: bool },
+}
+
+/// Shader variant: the plan's structure and the pass decide what is compiled
+/// (`shader::shade_source`, `shader::one_pass_source`).
+type ShadeKey = (String, ShadePass);
+
+/// How a GPU render formed and composited its layers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RenderPath {
+    /// One geometry pass (the fragment lists' collect) and one compute pass that sorts,
+    /// groups, shades and composites every pixel in registers: nothing per layer.
+    OnePass,
+    /// Per layer an image (depth, normal, mesh) that the shade pass reads: needed where a
+    /// cue reads a layer's neighbouring pixels, or where the layers are captured.
+    PerLayer,
+}
+
+impl RenderPath {
+    pub fn name(self) -> &'static str {
+        match self {
+            RenderPath::OnePass => "one-pass",
+            RenderPath::PerLayer => "per-layer",
+        }
+    }
+}
 
 /// Shade-pass variants kept compiled (a server fed arbitrary specs stays bounded).
 const SHADE_CACHE: usize = 64;
@@ -125,6 +174,9 @@ pub struct GpuRenderer {
     shade_layout: wgpu::BindGroupLayout,
     finish_layout: wgpu::BindGroupLayout,
     shade_pipeline_layout: wgpu::PipelineLayout,
+    /// The one-pass composite's own group (group 0; group 1 is the lists'), and its
+    /// pipeline layout: present with the lists.
+    one_pass_layout: Option<(wgpu::BindGroupLayout, wgpu::PipelineLayout)>,
     peel: [wgpu::RenderPipeline; 2],
     resolve: [wgpu::RenderPipeline; 2],
     shade: Mutex<Vec<(ShadeKey, wgpu::ComputePipeline)>>,
@@ -268,7 +320,9 @@ impl GpuRenderer {
         });
         let finish_module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("finish.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("finish.wgsl").into()),
+            source: wgpu::ShaderSource::Wgsl(
+                format!("{}\n{}", include_str!("background.wgsl"), include_str!("finish.wgsl")).into(),
+            ),
         });
 
         let peel_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -374,6 +428,25 @@ impl GpuRenderer {
         let finish = [make_finish(false), make_finish(true)];
         let lists =
             primitive_index.then(|| list::ListPipelines::new(&device, &frame_layout, &vertex_layout, primitive));
+        let one_pass_layout = lists.as_ref().map(|l| {
+            let storage = wgpu::BufferBindingType::Storage { read_only: false };
+            let group = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("one-pass composite"),
+                entries: &[
+                    buffer_entry(0, comp, uniform),
+                    buffer_entry(1, comp, wgpu::BufferBindingType::Storage { read_only: true }),
+                    buffer_entry(2, comp, uniform),
+                    buffer_entry(3, comp, storage),
+                    buffer_entry(4, comp, storage),
+                ],
+            });
+            let pipeline = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("one-pass composite"),
+                bind_group_layouts: &[Some(&group), Some(&l.layout)],
+                immediate_size: 0,
+            });
+            (group, pipeline)
+        });
         let limits = device.limits();
         let pool_bound = FRAGMENT_POOL_BYTES
             .min(limits.max_storage_buffer_binding_size)
@@ -391,6 +464,7 @@ impl GpuRenderer {
             shade_layout,
             finish_layout,
             shade_pipeline_layout,
+            one_pass_layout,
             peel,
             resolve,
             shade: Mutex::new(Vec::new()),
@@ -436,8 +510,8 @@ impl GpuRenderer {
     /// The shade pipeline of `plan`, compiled on first use and cached by structure (the
     /// least recently used of more than `SHADE_CACHE` variants is dropped). A variant
     /// that fails to compile is an error and is not cached.
-    fn shade_pipeline(&self, plan: &EffectPlan, capture: bool) -> Result<wgpu::ComputePipeline> {
-        let key: ShadeKey = (plan.key(), capture);
+    fn shade_pipeline(&self, plan: &EffectPlan, pass: ShadePass) -> Result<wgpu::ComputePipeline> {
+        let key: ShadeKey = (plan.key(), pass);
         let mut cache = self.shade.lock().expect("pipeline cache poisoned");
         if let Some(pos) = cache.iter().position(|(k, _)| *k == key) {
             let entry = cache.remove(pos);
@@ -446,16 +520,38 @@ impl GpuRenderer {
             return Ok(p);
         }
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let (source, layout, entry, constants) = match pass {
+            ShadePass::Layer { capture } => (
+                shader::shade_source(plan, capture),
+                &self.shade_pipeline_layout,
+                "shade_layer",
+                vec![],
+            ),
+            ShadePass::OnePass { keep_f32 } => {
+                let Some((_, layout)) = &self.one_pass_layout else {
+                    return Err(RenderError::Gpu("the one-pass composite needs fragment lists".into()));
+                };
+                (
+                    shader::one_pass_source(plan),
+                    layout,
+                    "composite_pixels",
+                    vec![("CAPTURE", if keep_f32 { 1.0 } else { 0.0 })],
+                )
+            }
+        };
         let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("shade (generated)"),
-            source: wgpu::ShaderSource::Wgsl(shader::shade_source(plan, capture).into()),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
         });
         let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("shade"),
-            layout: Some(&self.shade_pipeline_layout),
+            label: Some(entry),
+            layout: Some(layout),
             module: &module,
-            entry_point: Some("shade_layer"),
-            compilation_options: Default::default(),
+            entry_point: Some(entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants: &constants,
+                ..Default::default()
+            },
             cache: None,
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -639,10 +735,33 @@ impl GpuRenderer {
         }
         match self.render_layers(scene, capture, None)? {
             Layered::Done(mut img) => {
+                img.path_reason = if requested == LayerStrategy::DepthPeeling {
+                    "depth peeling (layers.strategy) forms one image per layer".into()
+                } else {
+                    "depth peeling (fragment lists do not fit: see strategy_note) forms one image per layer".into()
+                };
                 img.strategy_note = note;
                 Ok(*img)
             }
             Layered::Overflow(_) => unreachable!("depth peeling has no lists to overflow"),
+        }
+    }
+
+    /// The path a fragment-list render of `scene` takes, and why: one pass unless a
+    /// cue reads a layer's neighbouring pixels or the layers are captured.
+    pub fn lists_path(scene: &Scene, capture: Capture) -> (RenderPath, String) {
+        if capture.layers {
+            (
+                RenderPath::PerLayer,
+                "the layers are captured (the 2.5D stack is exported)".into(),
+            )
+        } else if let Some(why) = scene.effects.neighbour_reason() {
+            (RenderPath::PerLayer, why.into())
+        } else {
+            (
+                RenderPath::OnePass,
+                "no cue reads a layer's neighbouring pixels and no layer is captured".into(),
+            )
         }
     }
 
@@ -652,13 +771,20 @@ impl GpuRenderer {
         let pixels = scene.width() as u64 * scene.height() as u64;
         // A new pool's first guess: four fragments per pixel.
         let mut want = (pixels * 4).min(self.pool_bound);
+        let (path, reason) = Self::lists_path(scene, capture);
         for _attempt in 0..2 {
             let pool = self.take_pool(want);
-            let outcome = self.render_layers(scene, capture, Some(&pool));
+            let outcome = match path {
+                RenderPath::OnePass => self.render_one_pass(scene, capture, &pool),
+                RenderPath::PerLayer => self.render_layers(scene, capture, Some(&pool)),
+            };
             let held = pool.nodes;
             self.keep_pool(pool);
             let summary = match outcome? {
-                Layered::Done(img) => return Ok(Ok(*img)),
+                Layered::Done(mut img) => {
+                    img.path_reason = reason;
+                    return Ok(Ok(*img));
+                }
                 Layered::Overflow(summary) => summary,
             };
             if summary.overflowed > 0 {
@@ -698,10 +824,8 @@ impl GpuRenderer {
         }
     }
 
-    /// Forms, shades and composites the layers, from fragment lists in `pool` or, without
-    /// one, by depth peeling.
-    fn render_layers(&self, scene: &Scene, capture: Capture, pool: Option<&list::Pool>) -> Result<Layered> {
-        let (w, h) = (scene.width(), scene.height());
+    /// Errors for a size beyond this adapter's textures or storage bindings.
+    fn check_size(&self, w: u32, h: u32) -> Result<()> {
         let limits = self.device.limits();
         if w.max(h) > limits.max_texture_dimension_2d {
             return Err(RenderError::Limit(format!(
@@ -716,10 +840,78 @@ impl GpuRenderer {
                 limits.max_storage_buffer_binding_size
             )));
         }
+        Ok(())
+    }
+
+    /// The one-pass path: the fragment lists' geometry pass, then one compute pass that
+    /// sorts, groups, shades and composites each pixel in registers (onepass.wgsl); one
+    /// submission and one wait, with the composite and the lists' summary read back.
+    fn render_one_pass(&self, scene: &Scene, capture: Capture, pool: &list::Pool) -> Result<Layered> {
+        let (w, h) = (scene.width(), scene.height());
+        self.check_size(w, h)?;
         let mut timings = StageTimings::default();
         let upload_start = Instant::now();
         let (geometry, cached) = self.geometry(scene)?;
-        let f = Frame::new(self, scene, &geometry, capture, pool)?;
+        let f = Frame::new(self, scene, &geometry, capture, Some(pool), RenderPath::OnePass)?;
+        timings.upload_ms = if cached {
+            0.0
+        } else {
+            upload_start.elapsed().as_secs_f64() * 1e3
+        };
+        let lists = f.lists.as_ref().expect("a one-pass frame has lists");
+        let mut gpu = GpuStageTimes::default();
+        let start = Instant::now();
+        let mut encoder = f.encoder();
+        f.collect(&mut encoder);
+        let (rgba8, f32s) = f.copy_composite(&mut encoder);
+        let mut extra = vec![lists.summary_buffer(), &rgba8];
+        extra.extend(f32s.as_ref());
+        f.submit(encoder, &[Stage::Collect, Stage::OnePass], &extra, &mut gpu)?;
+        timings.geometry_passes = 1;
+        timings.layers_ms = start.elapsed().as_secs_f64() * 1e3;
+        let summary = lists.read_summary()?;
+        if summary.offered as u64 > pool.nodes || summary.overflowed > 0 {
+            return Ok(Layered::Overflow(summary));
+        }
+        let readback_start = Instant::now();
+        let composite_rgba8 = read_buffer(&rgba8)?;
+        let composite = match &f32s {
+            Some(b) => Some(bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&read_buffer(b)?)),
+            None => None,
+        };
+        timings.readback_ms = readback_start.elapsed().as_secs_f64() * 1e3;
+        timings.gpu = self.timestamps.then_some(gpu);
+        let budget = scene.layer_budget();
+        Ok(Layered::Done(Box::new(GpuImage {
+            width: w,
+            height: h,
+            composite_rgba8,
+            composite,
+            stack: None,
+            stats: LayerStats {
+                budget,
+                rendered: summary.layers.min(budget),
+                complete: summary.layers <= budget,
+                needed: Some(summary.layers),
+            },
+            timings,
+            strategy: LayerStrategy::FragmentList,
+            strategy_note: None,
+            path: RenderPath::OnePass,
+            path_reason: String::new(),
+            lists: Some(summary),
+        })))
+    }
+
+    /// Forms, shades and composites the layers one by one, from fragment lists in `pool`
+    /// or, without one, by depth peeling.
+    fn render_layers(&self, scene: &Scene, capture: Capture, pool: Option<&list::Pool>) -> Result<Layered> {
+        let (w, h) = (scene.width(), scene.height());
+        self.check_size(w, h)?;
+        let mut timings = StageTimings::default();
+        let upload_start = Instant::now();
+        let (geometry, cached) = self.geometry(scene)?;
+        let f = Frame::new(self, scene, &geometry, capture, pool, RenderPath::PerLayer)?;
         // Nothing runs until the first submission; this is the staging of buffers.
         timings.upload_ms = if cached {
             0.0
@@ -861,6 +1053,8 @@ impl GpuRenderer {
                 LayerStrategy::DepthPeeling
             },
             strategy_note: None,
+            path: RenderPath::PerLayer,
+            path_reason: String::new(),
             lists: list_summary,
         })))
     }

@@ -1,7 +1,9 @@
-//! Assembling the shade pass's WGSL from what a scene enables.
+//! Assembling the WGSL that shades samples from what a scene enables: the per-layer
+//! shade pass (`sample.wgsl` + `shade.wgsl`) and the one-pass composite
+//! (`list_nodes.wgsl` + `sample.wgsl` + `background.wgsl` + `onepass.wgsl`).
 //!
-//! `shade.wgsl` is a template: blocks between `// #if FLAG` and `// #endif` stay only
-//! when the flag is set, and three markers receive the effect library and the code that
+//! They are templates: blocks between `// #if FLAG` and `// #endif` stay only when the
+//! flag is set, and three markers receive the effect library and the code that
 //! [`EffectPlan`] generates. The result depends on the plan's structure only (never on
 //! parameter values), so one compiled pipeline serves every scene of that structure.
 
@@ -9,7 +11,9 @@ use crate::effects::LIBRARY_WGSL;
 use crate::effects::plan::EffectPlan;
 use crate::spec::{ColourSpec, ShadingSpec};
 
-const TEMPLATE: &str = include_str!("shade.wgsl");
+const SAMPLE: &str = include_str!("sample.wgsl");
+const LAYER: &str = include_str!("shade.wgsl");
+const ONE_PASS: &str = include_str!("onepass.wgsl");
 
 /// Keeps the lines of `// #if FLAG` blocks whose flag is in `flags` (blocks nest).
 pub fn preprocess(source: &str, flags: &[&str]) -> String {
@@ -78,12 +82,27 @@ fn shade_call(plan: &EffectPlan) -> String {
     }
 }
 
-/// The WGSL of the shade pass for `plan`.
-pub fn shade_source(plan: &EffectPlan, capture: bool) -> String {
-    preprocess(TEMPLATE, &flags(plan, capture))
+fn fill(template: &str, plan: &EffectPlan, flags: &[&str]) -> String {
+    preprocess(template, flags)
         .replace("//{{LIBRARY}}", LIBRARY_WGSL)
         .replace("//{{SAMPLE_ALPHA}}", &plan.wgsl_opacity())
         .replace("//{{SHADE_CALL}}", &shade_call(plan))
+}
+
+/// The WGSL of the per-layer shade pass for `plan`.
+pub fn shade_source(plan: &EffectPlan, capture: bool) -> String {
+    fill(&format!("{SAMPLE}\n{LAYER}"), plan, &flags(plan, capture))
+}
+
+/// The WGSL of the one-pass composite for `plan` (which must not read neighbours:
+/// [`EffectPlan::per_layer_reason`]).
+pub fn one_pass_source(plan: &EffectPlan) -> String {
+    let template = format!(
+        "{}\n{SAMPLE}\n{}\n{ONE_PASS}",
+        include_str!("list_nodes.wgsl"),
+        include_str!("background.wgsl")
+    );
+    fill(&template, plan, &flags(plan, false))
 }
 
 #[cfg(test)]

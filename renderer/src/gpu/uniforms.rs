@@ -154,13 +154,15 @@ impl ShadeUniform {
     }
 }
 
-/// `Params` in finish.wgsl.
+/// `Composite` in background.wgsl (finish.wgsl's and onepass.wgsl's uniform).
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 pub(crate) struct FinishUniform {
     width: u32,
     height: u32,
-    pad: [u32; 2],
+    /// Layers the one-pass composite shades.
+    budget: u32,
+    pad: u32,
     background: [f32; 4],
 }
 
@@ -169,7 +171,8 @@ impl FinishUniform {
         FinishUniform {
             width: scene.width(),
             height: scene.height(),
-            pad: [0; 2],
+            budget: scene.layer_budget(),
+            pad: 0,
             background: scene.background.map(|v| v as f32),
         }
     }

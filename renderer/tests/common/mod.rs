@@ -67,8 +67,11 @@ pub fn scene_with(model: Arc<geometry::Model>, json: &str) -> Scene {
 /// Where the adapter has fragment lists, the scene is also rendered with the other GPU
 /// strategy, and the two must give the same layers and composite bit for bit: they see
 /// the same fragments and merge them by the same rules, so any difference is a bug.
+/// And where the scene allows the one-pass path, its composite (rendered without
+/// capturing layers, as a stimulus is) must be the captured stack's, bit for bit.
 pub fn render_both(scene: &Scene) -> (GpuImage, ReferenceImage) {
     let g = render_gpu(scene);
+    assert_one_pass_agrees(scene, &g);
     if gpu().has_fragment_lists() {
         use diaphane_renderer::spec::LayerStrategy;
         let other = match g.strategy {
@@ -85,6 +88,56 @@ pub fn render_both(scene: &Scene) -> (GpuImage, ReferenceImage) {
     }
     let r = Reference::new(scene).render().unwrap_or_else(|e| panic!("{e}"));
     (g, r)
+}
+
+/// Renders `scene` as a stimulus is rendered (no layer captured) and, where that took
+/// the one-pass path, holds its composite to `captured`'s (a per-layer render of the
+/// same scene) bit for bit, in RGBA8 and in f32, with the same layer statistics.
+pub fn assert_one_pass_agrees(scene: &Scene, captured: &GpuImage) {
+    if !gpu().has_fragment_lists() || scene.spec.layers.strategy == spec::LayerStrategy::DepthPeeling {
+        return;
+    }
+    let Ok(one) = gpu().render(
+        scene,
+        Capture {
+            layers: false,
+            composite_f32: true,
+        },
+    ) else {
+        // Beyond the lists' bounds: the per-layer render fell back to peeling as well.
+        return;
+    };
+    if one.path != RenderPath::OnePass {
+        assert!(
+            scene.effects.neighbour_reason().is_some() || one.strategy != spec::LayerStrategy::FragmentList,
+            "a scene without neighbour reads took {:?}: {}",
+            one.path,
+            one.path_reason
+        );
+        return;
+    }
+    assert_eq!(one.timings.geometry_passes, 1, "one-pass: geometry passes");
+    let what = format!("one-pass vs {:?} per-layer", captured.strategy);
+    let unmeasured = |i: &GpuImage| LayerStats {
+        needed: None,
+        ..i.stats
+    };
+    assert_eq!(unmeasured(&one), unmeasured(captured), "{what}: layer stats");
+    if let Some(n) = captured.stats.needed {
+        assert_eq!(one.stats.needed, Some(n), "{what}: depth complexity");
+    }
+    if let Some(i) = (0..one.composite_rgba8.len()).find(|&i| one.composite_rgba8[i] != captured.composite_rgba8[i]) {
+        panic!(
+            "{what}: RGBA8 composite differs at byte {i} (pixel {}): {} vs {}",
+            i / 4,
+            one.composite_rgba8[i],
+            captured.composite_rgba8[i]
+        );
+    }
+    let (a, b) = (one.composite.as_ref().unwrap(), captured.composite.as_ref().unwrap());
+    if let Some(i) = (0..a.len()).find(|&i| a[i].map(f32::to_bits) != b[i].map(f32::to_bits)) {
+        panic!("{what}: f32 composite differs at pixel {i}: {:?} vs {:?}", a[i], b[i]);
+    }
 }
 
 const FULL_CAPTURE: Capture = Capture {
