@@ -25,6 +25,8 @@ pub struct RenderCase {
     pub size: u32,
     /// `gpu-depth-peeling` or `gpu-fragment-list`.
     pub strategy: String,
+    /// `one-pass` or `per-layer` (RenderPath).
+    pub path: String,
     /// Geometry passes of one render (peeling: 1 + 2 per layer; lists: 1).
     pub geometry_passes: u32,
     pub layers: u32,
@@ -47,6 +49,12 @@ pub struct RenderCase {
     /// Fragment lists only: their geometry pass, and their sort (GPU time).
     pub gpu_collect_ms: Option<f64>,
     pub gpu_sort_ms: Option<f64>,
+    /// One-pass path only: its compute pass (sort, group, shade, composite, pack).
+    pub gpu_one_pass_ms: Option<f64>,
+    /// Fragment lists only: GPU memory per pixel that the fragments took (the nodes
+    /// they filled plus the per-pixel list heads; the pool itself is sized to the
+    /// largest scene seen, see list.rs).
+    pub fragment_bytes_per_pixel: Option<f64>,
     pub png_encode_ms: f64,
     pub png_bytes: usize,
     /// First render of the model: geometry upload and pipeline compilation included.
@@ -100,7 +108,7 @@ pub fn bench_render(
                 let mut finish = Vec::new();
                 let mut readback = Vec::new();
                 let (mut peel, mut resolve, mut shade, mut fin) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-                let (mut collect, mut sort) = (Vec::new(), Vec::new());
+                let (mut collect, mut sort, mut one_pass) = (Vec::new(), Vec::new(), Vec::new());
                 let mut encode = Vec::new();
                 let mut last = None;
                 for _ in 0..repeat.max(1) {
@@ -119,13 +127,27 @@ pub fn bench_render(
                             collect.push(g.collect_ms);
                             sort.push(g.sort_ms);
                         }
+                        if img.path == diaphane_renderer::RenderPath::OnePass {
+                            one_pass.push(g.one_pass_ms);
+                        }
                     }
                     let start = Instant::now();
                     let png = png_bytes(&img.composite_rgba8, size, size)?;
                     encode.push(start.elapsed().as_secs_f64() * 1e3);
-                    last = Some((img.stats, png.len(), img.strategy, img.timings.geometry_passes));
+                    last = Some((
+                        img.stats,
+                        png.len(),
+                        img.strategy,
+                        img.timings.geometry_passes,
+                        img.path,
+                        img.lists,
+                    ));
                 }
-                let (stats, png_len, used, geometry_passes) = last.expect("at least one repeat");
+                let (stats, png_len, used, geometry_passes, path, lists) = last.expect("at least one repeat");
+                let pixels = size as f64 * size as f64;
+                let fragment_bytes_per_pixel = lists.map(|l| {
+                    (l.offered as f64 * diaphane_renderer::gpu::NODE_BYTES as f64 + 4.0 * pixels) / pixels
+                });
                 let captured = gpu.render(
                     &scene,
                     Capture {
@@ -152,6 +174,7 @@ pub fn bench_render(
                     triangles: model.triangle_count(),
                     size,
                     strategy: diaphane_renderer::export::strategy_name(used).into(),
+                    path: path.name().into(),
                     geometry_passes,
                     layers: stats.rendered,
                     complete: stats.complete,
@@ -166,14 +189,16 @@ pub fn bench_render(
                     gpu_finish_ms: opt(fin),
                     gpu_collect_ms: opt(collect),
                     gpu_sort_ms: opt(sort),
+                    gpu_one_pass_ms: opt(one_pass),
+                    fragment_bytes_per_pixel,
                     png_encode_ms: median(encode),
                     png_bytes: png_len,
                     cold_ms,
                     reference_ms,
                 };
                 eprintln!(
-                    "{} {}² {}: {:.1} ms ({} layers)",
-                    case.model, case.size, case.strategy, case.total_ms, case.layers
+                    "{} {}² {} {}: {:.1} ms ({} layers)",
+                    case.model, case.size, case.strategy, case.path, case.total_ms, case.layers
                 );
                 cases.push(case);
             }
@@ -187,9 +212,11 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
     let f = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into());
     let mut s = format!(
         "Adapter: {adapter}. GPU stage times: {}.\n\n\
-         Fragment lists' \"peel\" and \"resolve\" are their full-screen reads of a layer; \"collect + sort\" is their one geometry pass and per-pixel sort.\n\n\
-         | model | triangles | size | strategy | geometry passes | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | collect + sort ms (GPU) | shade + composite ms (GPU) | finish ms (wall) | readback ms (wall) | PNG encode ms | PNG KiB | layer capture ms | cold ms | CPU reference ms |\n\
-         |---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+         Fragment lists' \"peel\" and \"resolve\" are their full-screen reads of a layer; \"collect + sort\" is their one geometry pass and per-pixel sort. \
+         On the one-pass path \"collect\" is that geometry pass and \"one-pass\" the compute pass that sorts, groups, shades and composites every pixel. \
+         \"B/px\" is the fragment memory per pixel (nodes filled plus list heads).\n\n\
+         | model | triangles | size | strategy | path | geometry passes | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | collect + sort ms (GPU) | shade + composite ms (GPU) | one-pass ms (GPU) | finish ms (wall) | readback ms (wall) | B/px | PNG encode ms | PNG KiB | layer capture ms | cold ms | CPU reference ms |\n\
+         |---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         if timestamps {
             "timestamp queries"
         } else {
@@ -198,7 +225,7 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
     );
     for c in cases {
         s += &format!(
-            "| {} | {} | {}² | {} | {} | {}{} | {:.1} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.1} | {:.0} | {} |\n",
+            "| {} | {} | {}² | {} | {} | {} | {}{} | {:.1} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {} | {:.1} | {:.0} | {:.1} | {:.0} | {} |\n",
             Path::new(&c.model)
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
@@ -206,6 +233,7 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
             c.triangles,
             c.size,
             c.strategy.trim_start_matches("gpu-"),
+            c.path,
             c.geometry_passes,
             c.layers,
             if c.complete { "" } else { "+" },
@@ -214,8 +242,10 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
             f(c.gpu_resolve_ms),
             f(c.gpu_collect_ms.zip(c.gpu_sort_ms).map(|(a, b)| a + b)),
             f(c.gpu_shade_composite_ms),
+            f(c.gpu_one_pass_ms),
             c.finish_ms,
             c.readback_ms,
+            f(c.fragment_bytes_per_pixel),
             c.png_encode_ms,
             c.png_bytes as f64 / 1024.0,
             c.capture_readback_ms,
