@@ -194,7 +194,7 @@ fn line_hits(model: &diaphane_renderer::geometry::Model, o: DVec3, d: DVec3) -> 
     let mut ts = Vec::new();
     for mesh in &model.meshes {
         for t in &mesh.triangles {
-            let [a, b, c] = t.map(|i| DVec3::from(mesh.positions[i as usize].map(f64::from)));
+            let [a, b, c] = t.map(|i| DVec3::from(model.model_position(mesh.positions[i as usize])));
             let (e1, e2) = (b - a, c - a);
             let p = d.cross(e2);
             let det = e1.dot(p);

@@ -5,7 +5,7 @@ mod normals;
 mod obj;
 
 pub use normals::{area_weighted_normals, normalize_or, triangle_normal};
-pub use obj::{MAX_OBJ_BYTES, MAX_TRIANGLES, load_obj, load_obj_bytes};
+pub use obj::{MAX_OBJ_BYTES, MAX_TRIANGLES, MIN_STEPS_ACROSS, load_obj, load_obj_bytes};
 
 /// One object/group of an OBJ file.
 #[derive(Clone, Debug)]
@@ -43,6 +43,10 @@ pub struct Bounds {
 #[derive(Clone, Debug)]
 pub struct Model {
     pub source: String,
+    /// The point (model coordinates, f64) that the meshes' f32 positions are relative
+    /// to: a vertex lies at `origin + position`. The loader recentres on the bounds'
+    /// centre so that a model far from the origin keeps its detail in f32.
+    pub origin: [f64; 3],
     pub meshes: Vec<Mesh>,
     /// blake3 of the file's bytes (hex), part of every scene's content hash.
     pub content_hash: String,
@@ -61,7 +65,18 @@ impl Model {
         self.meshes.iter().position(|m| m.name == name)
     }
 
-    /// Bounds over the vertices that triangles use, of all meshes.
+    /// A stored (relative) position in model coordinates.
+    pub fn model_position(&self, p: [f32; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|k| self.origin[k] + p[k] as f64)
+    }
+
+    /// The matrix from stored positions to model coordinates (a translation by `origin`),
+    /// to follow the camera's model-view on the meshes' vertices.
+    pub fn origin_matrix(&self) -> glam::DMat4 {
+        glam::DMat4::from_translation(glam::DVec3::from(self.origin))
+    }
+
+    /// Bounds over the vertices that triangles use, of all meshes (model coordinates).
     pub fn bounds(&self) -> Option<Bounds> {
         let mut min = [f64::INFINITY; 3];
         let mut max = [f64::NEG_INFINITY; 3];
@@ -69,10 +84,10 @@ impl Model {
         for mesh in &self.meshes {
             for t in &mesh.triangles {
                 for &i in t {
-                    let p = mesh.positions[i as usize];
+                    let p = self.model_position(mesh.positions[i as usize]);
                     for k in 0..3 {
-                        min[k] = min[k].min(p[k] as f64);
-                        max[k] = max[k].max(p[k] as f64);
+                        min[k] = min[k].min(p[k]);
+                        max[k] = max[k].max(p[k]);
                     }
                     any = true;
                 }
@@ -92,8 +107,8 @@ impl Model {
         for mesh in &self.meshes {
             for t in &mesh.triangles {
                 for &i in t {
-                    let p = mesh.positions[i as usize];
-                    let d2: f64 = (0..3).map(|k| (p[k] as f64 - c[k]).powi(2)).sum();
+                    let p = self.model_position(mesh.positions[i as usize]);
+                    let d2: f64 = (0..3).map(|k| (p[k] - c[k]).powi(2)).sum();
                     r2 = r2.max(d2);
                 }
             }

@@ -45,6 +45,7 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
     let (models, _) = tobj::load_obj_buf(&mut Cursor::new(bytes), &options, |_| Ok(Default::default()))
         .map_err(|e| model_err(file, None, format!("unreadable OBJ ({e})")))?;
 
+    let origin = recentring_origin(&models, file)?;
     let mut meshes: Vec<Mesh> = Vec::new();
     let mut by_name: HashMap<String, usize> = HashMap::new();
     for m in models {
@@ -53,7 +54,7 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
         } else {
             m.name.clone()
         };
-        let part = convert(&m.mesh);
+        let part = convert(&m.mesh, origin);
         if part.triangles.is_empty() {
             continue;
         }
@@ -75,6 +76,7 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
     }
     Ok(Model {
         source: file.display().to_string(),
+        origin,
         meshes,
         content_hash: blake3::hash(bytes).to_hex().to_string(),
     })
@@ -117,12 +119,12 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
                 }
                 let values = numbers(&args, &err)?;
                 if n == 4 {
-                    // tobj divides x, y, z by w in f32; refuse what that would overflow.
+                    // tobj divides x, y, z by w (in f64); refuse what that would overflow.
                     let w = values[3];
                     if w == 0.0 {
                         return Err(err("vertex weight w is 0".into()));
                     }
-                    if values[..3].iter().any(|v| !(v / w).is_finite()) {
+                    if values[..3].iter().any(|v| !((v / w).abs() <= f32::MAX as f64)) {
                         return Err(err(format!("x, y, z divided by the weight w = {w} are not finite")));
                     }
                 }
@@ -191,9 +193,15 @@ struct Counts {
     vn: usize,
 }
 
-fn numbers(args: &[&str], err: &dyn Fn(String) -> RenderError) -> Result<Vec<f32>> {
+fn numbers(args: &[&str], err: &dyn Fn(String) -> RenderError) -> Result<Vec<f64>> {
     args.iter()
-        .map(|a| match a.parse::<f32>() {
+        .map(|a| match a.parse::<f64>() {
+            // Parsed in f64 (detail far from the origin survives until recentring); the
+            // renderer's f32 must still hold every value.
+            Ok(v) if v.is_finite() && v.abs() > f32::MAX as f64 => Err(err(format!(
+                "`{a}` is not finite in f32, which the renderer draws in (beyond ±{:e})",
+                f32::MAX
+            ))),
             Ok(v) if v.is_finite() => Ok(v),
             Ok(v) => Err(err(format!("`{a}` is not a finite number ({v})"))),
             Err(_) => Err(err(format!("`{a}` is not a number"))),
@@ -255,11 +263,58 @@ fn check_reference(reference: &str, counts: &Counts) -> std::result::Result<(), 
     Ok(())
 }
 
+/// Fewest distinct f64 values across a model's extent that it is accepted with: an
+/// f32 model keeps 2^24 across itself, so a model whose file cannot say as much, even
+/// in f64, has lost detail that recentring cannot restore.
+pub const MIN_STEPS_ACROSS: f64 = (1u64 << 24) as f64;
+
+/// The point the model's positions are stored relative to: the centre of the bounds of
+/// every vertex, in f64. Positions are parsed in f64 (tobj's `use_f64`), recentred on it
+/// and only then rounded to f32, so a model translated by 10^8 renders as the model
+/// does (f32 holds 24 bits: at 10^8 its spacing is 8). Refuses, with the figures, a
+/// model whose extent is too small for f64 itself at its distance from the origin.
+fn recentring_origin(models: &[tobj::Model], file: &Path) -> Result<[f64; 3]> {
+    let mut min = [f64::INFINITY; 3];
+    let mut max = [f64::NEG_INFINITY; 3];
+    for p in models.iter().flat_map(|m| m.mesh.positions.chunks_exact(3)) {
+        for k in 0..3 {
+            min[k] = min[k].min(p[k]);
+            max[k] = max[k].max(p[k]);
+        }
+    }
+    if !(min[0] <= max[0]) {
+        return Ok([0.0; 3]);
+    }
+    let origin = [0, 1, 2].map(|k| 0.5 * min[k] + 0.5 * max[k]);
+    let extent = (0..3).map(|k| max[k] - min[k]).fold(0.0, f64::max);
+    let farthest = (0..3).map(|k| min[k].abs().max(max[k].abs())).fold(0.0, f64::max);
+    // The spacing of f64 at the farthest coordinate.
+    let ulp = farthest * f64::EPSILON;
+    if extent > 0.0 && extent < MIN_STEPS_ACROSS * ulp {
+        return Err(model_err(
+            file,
+            None,
+            format!(
+                "the model is {extent:.3e} across but lies {farthest:.3e} from the origin: even f64 holds only \
+                 {:.0} distinct positions across it (at least {MIN_STEPS_ACROSS:.0} are needed); \
+                 move it nearer the origin in the file",
+                extent / ulp
+            ),
+        ));
+    }
+    Ok(origin)
+}
+
 /// Converts one tobj mesh. Vertices are unique (position, normal) pairs when the file
 /// has normals for every face vertex; otherwise positions, with area-weighted normals
 /// computed over the shared positions (so UV seams do not split the shading).
-fn convert(m: &tobj::Mesh) -> Mesh {
-    let positions: Vec<[f32; 3]> = m.positions.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+fn convert(m: &tobj::Mesh, origin: [f64; 3]) -> Mesh {
+    // Recentred in f64, and only then rounded to f32 (see `recentring_origin`).
+    let positions: Vec<[f32; 3]> = m
+        .positions
+        .chunks_exact(3)
+        .map(|p| [0, 1, 2].map(|k| (p[k] - origin[k]) as f32))
+        .collect();
     let pos_triangles: Vec<[u32; 3]> = m.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
     let computed = area_weighted_normals(&positions, &pos_triangles, [0.0, 0.0, 1.0]);
     let file_normals = !m.normals.is_empty() && m.normal_indices.len() == m.indices.len();
@@ -285,7 +340,7 @@ fn convert(m: &tobj::Mesh) -> Mesh {
             let fallback = computed[p as usize];
             let v = m.normals.get(3 * n as usize..3 * n as usize + 3);
             let normal = match v {
-                Some(v) => normalize_or([v[0] as f64, v[1] as f64, v[2] as f64], fallback),
+                Some(v) => normalize_or([v[0], v[1], v[2]], fallback),
                 None => fallback,
             };
             out.positions.push(positions[p as usize]);

@@ -186,8 +186,11 @@ impl<'a> Frame<'a> {
             for l in &scene.labels {
                 let base = vertices.len() as u32;
                 for k in 0..4 {
+                    // Relative to the model's origin, as the meshes' vertices are.
+                    let c = l.corners[k];
+                    let origin = scene.model.origin;
                     vertices.push(Vertex {
-                        position: l.corners[k].map(|v| v as f32),
+                        position: [0, 1, 2].map(|i| (c[i] - origin[i]) as f32),
                         normal: l.normal.map(|v| v as f32),
                         uv: l.uv[k].map(|v| v as f32),
                     });
@@ -392,13 +395,7 @@ impl<'a> Frame<'a> {
         });
         let lists = match (pool, &r.lists) {
             (Some(pool), Some(p)) => Some(FragmentLists::new(
-                device,
-                &r.queue,
-                &p.layout,
-                pool,
-                width,
-                height,
-                per_layer,
+                device, &r.queue, &p.layout, pool, width, height, per_layer,
             )),
             _ => None,
         };

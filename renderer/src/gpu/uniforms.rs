@@ -40,7 +40,9 @@ pub(crate) struct FrameUniform {
 impl FrameUniform {
     pub fn new(scene: &Scene) -> FrameUniform {
         let cam = &scene.camera;
-        let mv = cam.model_view();
+        // Vertices (meshes' and labels') are uploaded relative to the model's origin,
+        // which this f64 product folds in before the matrix is rounded to f32.
+        let mv = cam.model_view() * scene.model.origin_matrix();
         FrameUniform {
             model_view: mat(mv),
             normal_matrix: mat(DMat4::from_mat3(cam.normal_matrix())),

@@ -128,7 +128,8 @@ impl Geometry {
 
     /// The scene's visible meshes in view space.
     fn of_model(scene: &Scene) -> Geometry {
-        let mv = scene.camera.model_view();
+        // Stored positions are relative to the model's origin (geometry::Model).
+        let mv = scene.camera.model_view() * scene.model.origin_matrix();
         let normal_matrix = scene.camera.normal_matrix();
         let mut tris = Vec::with_capacity(scene.model.triangle_count());
         let mut normals = Vec::with_capacity(tris.capacity());
