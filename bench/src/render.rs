@@ -145,9 +145,8 @@ pub fn bench_render(
                 }
                 let (stats, png_len, used, geometry_passes, path, lists) = last.expect("at least one repeat");
                 let pixels = size as f64 * size as f64;
-                let fragment_bytes_per_pixel = lists.map(|l| {
-                    (l.offered as f64 * diaphane_renderer::gpu::NODE_BYTES as f64 + 4.0 * pixels) / pixels
-                });
+                let fragment_bytes_per_pixel = lists
+                    .map(|l| (l.offered as f64 * diaphane_renderer::gpu::NODE_BYTES as f64 + 4.0 * pixels) / pixels);
                 let captured = gpu.render(
                     &scene,
                     Capture {

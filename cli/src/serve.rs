@@ -54,6 +54,8 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let store = Store::open(&a.database).await?;
         let models = Arc::new(ModelRoot::new(&a.model_root));
         let worker = RenderWorker::start(models.clone(), a.cache, a.queue, engine_choice(a.reference))?;
+        // The layer strategies `study prerender` measured: no request measures one.
+        worker.remember_strategies(store.strategy_choices().await?);
         let options = ServerOptions {
             secure_cookies: a.secure_cookies,
             trust_forwarded_for: a.trust_forwarded_for,

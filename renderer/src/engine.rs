@@ -5,14 +5,16 @@
 //! strategy for `layers.strategy: "auto"` (and its fallback), and the [`RendererInfo`]
 //! a manifest records.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
 
 use crate::error::{RenderError, Result};
 use crate::export::{self, Manifest, RendererInfo};
-use crate::gpu::{AdapterChoice, Capture, GpuRenderer};
+use crate::gpu::{AdapterChoice, Capture, GpuRenderer, RenderPath};
 use crate::layers::{LayerStack, LayerStats};
 use crate::reference::Reference;
 use crate::scene::{ModelRoot, Scene};
@@ -29,11 +31,18 @@ pub enum EngineChoice {
 }
 
 impl EngineChoice {
-    /// Starts the engine. A GPU engine started here learns, per kind of scene, which
-    /// exact layer strategy is cheaper on its adapter ([`Engine::learning`]).
+    /// Starts the engine. A GPU engine started here renders `auto` scenes with the
+    /// strategy measured cheaper for their kind where one was measured
+    /// ([`Engine::learning`]).
     pub fn start(&self) -> Result<Engine> {
+        self.start_with(SharedChooser::default())
+    }
+
+    /// Starts the engine with a chooser its owner keeps (and fills from the store)
+    /// across restarts of the engine.
+    pub fn start_with(&self, chooser: SharedChooser) -> Result<Engine> {
         match self {
-            EngineChoice::Gpu(choice) => Ok(Engine::learning(GpuRenderer::new(choice)?)),
+            EngineChoice::Gpu(choice) => Ok(Engine::learning(GpuRenderer::new(choice)?, chooser)),
             EngineChoice::Reference => Ok(Engine::Reference),
         }
     }
@@ -49,7 +58,7 @@ pub enum Engine {
 pub struct GpuEngine {
     renderer: GpuRenderer,
     /// Present when `auto` scenes get the strategy measured cheaper for their kind.
-    chooser: Option<Mutex<StrategyChooser>>,
+    chooser: Option<SharedChooser>,
 }
 
 /// One render, from either engine.
@@ -80,13 +89,71 @@ impl Engine {
         }))
     }
 
-    /// The GPU, learning per kind of scene which exact strategy is cheaper
+    /// The GPU, rendering `auto` scenes with the strategies `chooser` holds
     /// ([`StrategyChooser`]): for a server that renders many scenes of a few kinds.
-    pub fn learning(renderer: GpuRenderer) -> Engine {
+    pub fn learning(renderer: GpuRenderer, chooser: SharedChooser) -> Engine {
         Engine::Gpu(Box::new(GpuEngine {
             renderer,
-            chooser: Some(Mutex::new(StrategyChooser::default())),
+            chooser: Some(chooser),
         }))
+    }
+
+    /// Measures both exact strategies on `scene` as a stimulus renders it and keeps the
+    /// cheaper in this engine's chooser; `None` where there is nothing to choose (the
+    /// reference, an adapter without fragment lists, a strategy the spec fixes, a
+    /// one-pass scene, or a kind already measured). Never run for a participant's
+    /// request: `study prerender` runs it, before the stimuli are rendered.
+    pub fn measure_strategies(&self, scene: &Scene) -> Result<Option<StrategyChoice>> {
+        let Engine::Gpu(g) = self else { return Ok(None) };
+        let Some(chooser) = &g.chooser else { return Ok(None) };
+        let r = &g.renderer;
+        if scene.spec.layers.strategy != LayerStrategy::Auto
+            || !r.has_fragment_lists()
+            || GpuRenderer::lists_path(scene, Capture::default()).0 == RenderPath::OnePass
+        {
+            return Ok(None);
+        }
+        let key = StrategyKey::of(scene, &r.adapter().name);
+        if chooser
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .known
+            .contains_key(&key)
+        {
+            return Ok(None);
+        }
+        // Each strategy twice, the second timed: the first compiles and uploads.
+        let timed = |strategy| -> Result<Option<f64>> {
+            let mut s = scene.clone();
+            s.spec.layers.strategy = strategy;
+            let mut ms = None;
+            for _ in 0..2 {
+                let start = Instant::now();
+                match r.render(&s, Capture::default()) {
+                    Ok(_) => ms = Some(start.elapsed().as_secs_f64() * 1e3),
+                    Err(RenderError::Limit(_)) if strategy == LayerStrategy::FragmentList => return Ok(None),
+                    Err(e) => return Err(e),
+                }
+            }
+            Ok(ms)
+        };
+        let lists_ms = timed(LayerStrategy::FragmentList)?;
+        let peeling_ms = timed(LayerStrategy::DepthPeeling)?.unwrap_or(f64::INFINITY);
+        let strategy = match lists_ms {
+            Some(l) if l <= peeling_ms => LayerStrategy::FragmentList,
+            _ => LayerStrategy::DepthPeeling,
+        };
+        let choice = StrategyChoice {
+            key,
+            strategy,
+            lists_ms,
+            peeling_ms,
+        };
+        chooser
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remember(choice.clone());
+        Ok(Some(choice))
     }
 
     pub fn gpu_renderer(&self) -> Option<&GpuRenderer> {
@@ -170,9 +237,12 @@ impl Engine {
 impl GpuEngine {
     fn render(&self, scene: &Scene, capture: Capture, start: Instant) -> Result<Rendered> {
         let g = &self.renderer;
+        // One-pass scenes need no choice: one geometry pass beats 1 + 2 per layer.
+        let per_layer = GpuRenderer::lists_path(scene, capture).0 == RenderPath::PerLayer;
+        let key = StrategyKey::of(scene, &g.adapter().name);
         let chosen = match &self.chooser {
-            Some(c) if scene.spec.layers.strategy == LayerStrategy::Auto && g.has_fragment_lists() => {
-                Some(c.lock().unwrap_or_else(|e| e.into_inner()).choose(scene))
+            Some(c) if per_layer && scene.spec.layers.strategy == LayerStrategy::Auto && g.has_fragment_lists() => {
+                Some(c.lock().unwrap_or_else(|e| e.into_inner()).choose(&key))
             }
             _ => None,
         };
@@ -196,10 +266,9 @@ impl GpuEngine {
         let render_ms = start.elapsed().as_secs_f64() * 1e3;
         let mut renderer = RendererInfo::gpu(&img, g.adapter());
         if let (Some((asked, why)), Some(chooser)) = (chosen, &self.chooser) {
-            chooser
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .record(scene, asked, img.strategy, render_ms);
+            if asked == LayerStrategy::FragmentList && img.strategy != asked {
+                chooser.lock().unwrap_or_else(|e| e.into_inner()).unfit.insert(key);
+            }
             renderer.strategy_note = Some(img.strategy_note.clone().unwrap_or(why));
         }
         let t = &img.timings;
@@ -245,72 +314,100 @@ pub fn load_scene(spec_path: &Path, models: &ModelRoot) -> Result<Scene> {
     Scene::resolve(spec, models).map_err(|e| e.in_file(spec_path))
 }
 
-/// Picks, for `layers.strategy: "auto"`, the layer strategy measured cheapest on this
-/// engine's adapter for scenes like this one (same model, size and layer budget: what
-/// the cost depends on). Both strategies are exact (the renderer's tests hold them to
-/// each other bit for bit), so trying each once per kind of scene costs time only; a
-/// study's stimuli share models and sizes, so the choice is learnt within its first few
-/// renders.
+/// What the cost of a layer strategy depends on: the adapter, the model, the size and
+/// the layer budget. (Effects change the shading's cost, alike for both strategies.)
+#[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct StrategyKey {
+    pub adapter: String,
+    pub model_hash: String,
+    pub width: u32,
+    pub height: u32,
+    pub budget: u32,
+}
+
+impl StrategyKey {
+    pub fn of(scene: &Scene, adapter: &str) -> StrategyKey {
+        StrategyKey {
+            adapter: adapter.to_string(),
+            model_hash: scene.model.content_hash.clone(),
+            width: scene.width(),
+            height: scene.height(),
+            budget: scene.layer_budget(),
+        }
+    }
+}
+
+/// A measured choice of layer strategy for one kind of per-layer scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StrategyChoice {
+    pub key: StrategyKey,
+    /// `FragmentList` or `DepthPeeling`.
+    pub strategy: LayerStrategy,
+    /// Wall time of a warm render with fragment lists (None: they do not fit).
+    pub lists_ms: Option<f64>,
+    pub peeling_ms: f64,
+}
+
+/// The chooser an engine renders with, shared with its owner (the render worker keeps
+/// it across engine restarts and fills it from the store).
+pub type SharedChooser = Arc<Mutex<StrategyChooser>>;
+
+/// The layer strategy of `layers.strategy: "auto"` for scenes on the per-layer path
+/// (one-pass scenes always use fragment lists). Both strategies are exact (the
+/// renderer's tests hold them to each other bit for bit), so the choice changes the
+/// cost only. It is never measured on a participant's request: a kind of scene that
+/// was measured ([`Engine::measure_strategies`], run by `study prerender` and kept in
+/// the store) gets the cheaper one; any other gets fragment lists, which are cheaper
+/// wherever they fit on every adapter measured (docs/benchmarks.md), and depth peeling
+/// from the first render on which they did not fit.
 #[derive(Default)]
 pub struct StrategyChooser {
-    /// Last wall time (ms) of each strategy, [fragment lists, depth peeling], by
-    /// (model hash, width, height, budget); fragment lists that did not fit count as ∞.
-    costs: HashMap<(String, u32, u32, u32), [Option<f64>; 2]>,
+    known: HashMap<StrategyKey, StrategyChoice>,
+    /// Kinds whose fragment lists did not fit (learnt from renders, at no cost).
+    unfit: HashSet<StrategyKey>,
 }
 
 impl StrategyChooser {
     /// Kinds of scene remembered; beyond it the memory starts afresh.
     const KEPT: usize = 4096;
 
-    fn key(scene: &Scene) -> (String, u32, u32, u32) {
-        (
-            scene.model.content_hash.clone(),
-            scene.width(),
-            scene.height(),
-            scene.layer_budget(),
-        )
+    /// Keeps a measured choice.
+    pub fn remember(&mut self, choice: StrategyChoice) {
+        if self.known.len() >= Self::KEPT {
+            self.known.clear();
+        }
+        self.known.insert(choice.key.clone(), choice);
     }
 
-    /// The strategy to render `scene` with, and why.
-    pub fn choose(&self, scene: &Scene) -> (LayerStrategy, String) {
-        match self.costs.get(&Self::key(scene)).copied().unwrap_or_default() {
-            [None, _] => (
-                LayerStrategy::FragmentList,
-                "first render of its kind: fragment lists".into(),
-            ),
-            [Some(l), None] if l.is_finite() => (
-                LayerStrategy::DepthPeeling,
-                format!("measuring depth peeling against fragment lists ({l:.1} ms)"),
-            ),
-            [Some(_), None] => (
+    pub fn known(&self) -> usize {
+        self.known.len()
+    }
+
+    /// The strategy to render a scene of this kind with, and why.
+    pub fn choose(&self, key: &StrategyKey) -> (LayerStrategy, String) {
+        match self.known.get(key) {
+            Some(c) => {
+                let lists = c.lists_ms.map_or("do not fit".to_string(), |l| format!("{l:.1} ms"));
+                let (cheaper, other) = match c.strategy {
+                    LayerStrategy::FragmentList => (
+                        format!("fragment lists {lists}"),
+                        format!("depth peeling {:.1} ms", c.peeling_ms),
+                    ),
+                    _ => (
+                        format!("depth peeling {:.1} ms", c.peeling_ms),
+                        format!("fragment lists {lists}"),
+                    ),
+                };
+                (c.strategy, format!("measured cheaper: {cheaper}, {other}"))
+            }
+            None if self.unfit.contains(key) => (
                 LayerStrategy::DepthPeeling,
                 "fragment lists do not fit this scene".into(),
             ),
-            [Some(l), Some(p)] if l <= p => (
+            None => (
                 LayerStrategy::FragmentList,
-                format!("measured cheaper: fragment lists {l:.1} ms, depth peeling {p:.1} ms"),
+                "not measured on this adapter: fragment lists, the cheaper wherever they fit".into(),
             ),
-            [Some(l), Some(p)] => (
-                LayerStrategy::DepthPeeling,
-                format!("measured cheaper: depth peeling {p:.1} ms, fragment lists {l:.1} ms"),
-            ),
-        }
-    }
-
-    /// Records what a render of `scene` with `used` cost (`asked` is what was chosen:
-    /// lists that fell back to peeling did not fit).
-    pub fn record(&mut self, scene: &Scene, asked: LayerStrategy, used: LayerStrategy, ms: f64) {
-        if self.costs.len() >= Self::KEPT {
-            self.costs.clear();
-        }
-        let entry = self.costs.entry(Self::key(scene)).or_default();
-        if asked == LayerStrategy::FragmentList && used != asked {
-            entry[0] = Some(f64::INFINITY);
-        }
-        match used {
-            LayerStrategy::FragmentList => entry[0] = Some(ms),
-            LayerStrategy::DepthPeeling => entry[1] = Some(ms),
-            LayerStrategy::Auto => {}
         }
     }
 }

@@ -31,7 +31,7 @@ pub mod scene;
 pub mod shading;
 pub mod spec;
 
-pub use engine::{Engine, EngineChoice, Rendered};
+pub use engine::{Engine, EngineChoice, Rendered, SharedChooser, StrategyChoice, StrategyChooser, StrategyKey};
 pub use error::{RenderError, Result};
 pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer, MAX_FRAGMENTS_PER_PIXEL, RenderPath};
 pub use layers::{LayerStack, LayerStats};

@@ -260,3 +260,48 @@ async fn guarded_insert(url: &str) {
 }
 
 both_backends!(guarded_insert_on_sqlite, guarded_insert_on_postgres, guarded_insert);
+
+/// Layer-strategy choices survive a restart (`study prerender` saves them, `serve`
+/// loads them), a later measurement of a kind replaces the earlier, and unfit fragment
+/// lists (no time) come back as such.
+async fn strategy_choices(url: &str) {
+    use diaphane_renderer::spec::LayerStrategy;
+    use diaphane_renderer::{StrategyChoice, StrategyKey};
+    let store = Store::open(url).await.unwrap();
+    assert!(store.strategy_choices().await.unwrap().is_empty());
+    let key = |adapter: &str, width| StrategyKey {
+        adapter: adapter.into(),
+        model_hash: "ab".repeat(32),
+        width,
+        height: 64,
+        budget: 8,
+    };
+    let lists = StrategyChoice {
+        key: key("llvmpipe", 64),
+        strategy: LayerStrategy::FragmentList,
+        lists_ms: Some(3.25),
+        peeling_ms: 7.5,
+    };
+    let unfit = StrategyChoice {
+        key: key("NVIDIA H100", 4096),
+        strategy: LayerStrategy::DepthPeeling,
+        lists_ms: None,
+        peeling_ms: 1.5,
+    };
+    store.save_strategy_choice(&lists).await.unwrap();
+    store.save_strategy_choice(&unfit).await.unwrap();
+    let remeasured = StrategyChoice {
+        strategy: LayerStrategy::DepthPeeling,
+        lists_ms: Some(9.0),
+        peeling_ms: 2.0,
+        ..lists.clone()
+    };
+    store.save_strategy_choice(&remeasured).await.unwrap();
+    store.close().await;
+    let again = Store::open(url).await.unwrap();
+    let kept = again.strategy_choices().await.unwrap();
+    assert_eq!(kept, vec![unfit, remeasured]);
+    again.close().await;
+}
+
+both_backends!(strategy_choices_on_sqlite, strategy_choices_on_postgres, strategy_choices);

@@ -97,43 +97,88 @@ async fn each_stimulus_has_a_manifest_saying_how_it_was_rendered() {
     // (Read from the manifest: a second renderer in this process would be a second
     // Vulkan device, which lavapipe does not always survive at exit.)
     if m["renderer"]["strategy"] == "gpu-fragment-list" {
-        assert_eq!(m["renderer"]["strategy"], "gpu-fragment-list", "{m}");
-        assert!(
-            m["renderer"]["strategy_note"]
-                .as_str()
-                .unwrap()
-                .contains("first render"),
-            "{m}"
-        );
-        // The next scene of the same kind (model, size, budget) measures depth peeling;
-        // from then on the cheaper one is used, and the manifest says both times.
+        // A classic scene takes the one-pass path: nothing to choose, nothing measured.
+        assert_eq!(m["renderer"]["path"], "one-pass", "{m}");
+        assert!(m["renderer"].get("strategy_note").is_none(), "{m}");
+        // A scene with edges needs each layer as an image. Unmeasured, its kind gets
+        // fragment lists and says so; no request ever measures depth peeling.
         let view = |yaw: u32| {
             spec(&format!(
-                r#"{{"model": "models/bunny.obj", "size": [64, 64], "layers": {{"max": 4}}, "camera": {{"yaw_deg": {yaw}}}}}"#
+                r#"{{"model": "models/bunny.obj", "size": [64, 64], "layers": {{"max": 4}}, "edges": {{}}, "camera": {{"yaw_deg": {yaw}}}}}"#
             ))
         };
-        let mut notes = Vec::new();
-        for yaw in [10, 20, 30] {
-            let s = view(yaw);
-            let h = Scene::resolve(s.clone(), &models).unwrap().content_hash;
-            worker.get(&h, &s).await.unwrap();
-            let m = manifest(&h);
-            notes.push((
-                m["renderer"]["strategy"].as_str().unwrap().to_string(),
-                m["renderer"]["strategy_note"].as_str().unwrap().to_string(),
-            ));
+        let notes = |worker: &RenderWorker, yaws: &[u32]| {
+            let (worker, yaws) = (worker.clone(), yaws.to_vec());
+            let models = models.clone();
+            async move {
+                let mut notes = Vec::new();
+                for yaw in yaws {
+                    let s = view(yaw);
+                    let h = Scene::resolve(s.clone(), &models).unwrap().content_hash;
+                    worker.get(&h, &s).await.unwrap();
+                    let path = worker.cached_path(&h).with_extension("json");
+                    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+                    assert_eq!(m["renderer"]["path"], "per-layer", "{m}");
+                    assert!(m["renderer"]["path_reason"].as_str().unwrap().contains("edges"), "{m}");
+                    notes.push((
+                        m["renderer"]["strategy"].as_str().unwrap().to_string(),
+                        m["renderer"]["strategy_note"].as_str().unwrap().to_string(),
+                    ));
+                }
+                notes
+            }
+        };
+        for (strategy, note) in notes(&worker, &[10, 20, 30]).await {
+            assert_eq!(strategy, "gpu-fragment-list");
+            assert!(note.starts_with("not measured"), "{note}");
         }
-        assert_eq!(notes[0].0, "gpu-depth-peeling", "{notes:?}");
-        assert!(notes[0].1.starts_with("measuring depth peeling"), "{notes:?}");
-        for (strategy, note) in &notes[1..] {
-            assert!(note.starts_with("measured cheaper"), "{notes:?}");
+        // Calibration (what `study prerender` runs) measures the kind once…
+        let choice = worker
+            .calibrate(&view(40))
+            .await
+            .unwrap()
+            .expect("a per-layer kind to measure");
+        assert!(choice.peeling_ms > 0.0 && choice.lists_ms.unwrap() > 0.0, "{choice:?}");
+        assert_eq!(
+            worker.calibrate(&view(50)).await.unwrap(),
+            None,
+            "measured once per kind"
+        );
+        assert_eq!(
+            worker.calibrate(&auto).await.unwrap(),
+            None,
+            "one-pass kinds need no choice"
+        );
+        // … and from then on the cheaper one is used, and the manifest says both times.
+        for (strategy, note) in notes(&worker, &[60, 70]).await {
+            assert!(note.starts_with("measured cheaper"), "{note}");
             let cheaper = if strategy == "gpu-fragment-list" {
                 "fragment lists"
             } else {
                 "depth peeling"
             };
-            assert!(note.contains(&format!("cheaper: {cheaper}")), "{notes:?}");
+            assert!(note.contains(&format!("cheaper: {cheaper}")), "{note}");
         }
+        // A choice the store kept (a restarted server loads them) is used as measured:
+        // here one that says depth peeling for another size.
+        let mut kept = choice.clone();
+        kept.key.width = 48;
+        kept.key.height = 48;
+        kept.strategy = diaphane_renderer::spec::LayerStrategy::DepthPeeling;
+        kept.peeling_ms = 0.5;
+        worker.remember_strategies([kept]);
+        let small = spec(r#"{"model": "models/bunny.obj", "size": [48, 48], "layers": {"max": 4}, "edges": {}}"#);
+        let h = Scene::resolve(small.clone(), &models).unwrap().content_hash;
+        worker.get(&h, &small).await.unwrap();
+        let m = manifest(&h);
+        assert_eq!(m["renderer"]["strategy"], "gpu-depth-peeling", "{m}");
+        assert!(
+            m["renderer"]["strategy_note"]
+                .as_str()
+                .unwrap()
+                .starts_with("measured cheaper: depth peeling 0.5 ms"),
+            "{m}"
+        );
     } else {
         assert_eq!(m["renderer"]["strategy"], "gpu-depth-peeling", "{m}");
         assert!(

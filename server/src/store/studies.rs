@@ -4,7 +4,8 @@ use diaphane_study::quality::ExclusionRules;
 use std::sync::Arc;
 
 use diaphane_generator::StudyPackage;
-use diaphane_renderer::SceneSpec;
+use diaphane_renderer::spec::LayerStrategy;
+use diaphane_renderer::{SceneSpec, StrategyChoice, StrategyKey};
 use sqlx::Row;
 
 use super::{Store, StoreError, now_rfc3339};
@@ -324,5 +325,75 @@ impl Store {
         }
         tx.commit().await?;
         Ok(())
+    }
+}
+
+impl Store {
+    /// Keeps a measured layer-strategy choice (a later measurement of the same kind
+    /// replaces it).
+    pub async fn save_strategy_choice(&self, c: &StrategyChoice) -> Result<(), StoreError> {
+        sqlx::query(
+            "INSERT INTO render_strategies \
+             (adapter, model_hash, width, height, budget, strategy, lists_ms, peeling_ms, measured_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) \
+             ON CONFLICT (adapter, model_hash, width, height, budget) DO UPDATE SET \
+             strategy = excluded.strategy, lists_ms = excluded.lists_ms, \
+             peeling_ms = excluded.peeling_ms, measured_at = excluded.measured_at",
+        )
+        .bind(&c.key.adapter)
+        .bind(&c.key.model_hash)
+        .bind(c.key.width as i64)
+        .bind(c.key.height as i64)
+        .bind(c.key.budget as i64)
+        .bind(strategy_text(c.strategy))
+        .bind(c.lists_ms)
+        .bind(c.peeling_ms)
+        .bind(now_rfc3339())
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Every layer-strategy choice measured so far (on any adapter: each engine looks up
+    /// its own).
+    pub async fn strategy_choices(&self) -> Result<Vec<StrategyChoice>, StoreError> {
+        type Row = (String, String, i64, i64, i64, String, Option<f64>, f64);
+        let rows: Vec<Row> = sqlx::query_as(
+            "SELECT adapter, model_hash, width, height, budget, strategy, lists_ms, peeling_ms \
+             FROM render_strategies ORDER BY adapter, model_hash, width, height, budget",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(
+                |(adapter, model_hash, width, height, budget, strategy, lists_ms, peeling_ms)| {
+                    let dim =
+                        |v: i64| u32::try_from(v).map_err(|_| StoreError::Corrupt(format!("render_strategies: {v}")));
+                    Ok(StrategyChoice {
+                        key: StrategyKey {
+                            adapter,
+                            model_hash,
+                            width: dim(width)?,
+                            height: dim(height)?,
+                            budget: dim(budget)?,
+                        },
+                        strategy: match strategy.as_str() {
+                            "fragment-list" => LayerStrategy::FragmentList,
+                            "depth-peeling" => LayerStrategy::DepthPeeling,
+                            other => return Err(StoreError::Corrupt(format!("render_strategies: strategy {other:?}"))),
+                        },
+                        lists_ms,
+                        peeling_ms,
+                    })
+                },
+            )
+            .collect()
+    }
+}
+
+fn strategy_text(s: LayerStrategy) -> &'static str {
+    match s {
+        LayerStrategy::FragmentList => "fragment-list",
+        _ => "depth-peeling",
     }
 }

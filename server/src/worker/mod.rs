@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex};
 
 use diaphane_renderer::accuracy::{AccuracyCase, AccuracySummary, measure_spec};
 use diaphane_renderer::files::write_atomically;
-use diaphane_renderer::{Engine, EngineChoice, ModelRoot, SceneSpec};
+use diaphane_renderer::{Engine, EngineChoice, ModelRoot, Scene, SceneSpec, SharedChooser, StrategyChoice};
 use tokio::sync::oneshot;
 
 mod cache;
@@ -50,6 +50,12 @@ enum Job {
         spec: Box<SceneSpec>,
         reply: oneshot::Sender<Result<Arc<Measured>, StimulusError>>,
     },
+    /// Both layer strategies measured on a stimulus (`Engine::measure_strategies`):
+    /// `study prerender` only, never for a participant's request.
+    Calibrate {
+        spec: Box<SceneSpec>,
+        reply: oneshot::Sender<Result<Option<StrategyChoice>, StimulusError>>,
+    },
     /// Ends the thread as if it had died (tests of the restart).
     Exit,
 }
@@ -62,6 +68,9 @@ struct Shared {
     /// Encoded PNGs served lately, bounded by [`MEMORY_CACHE_BYTES`]: a cached stimulus
     /// is answered without touching the disk or the database.
     memory: Mutex<MemoryCache>,
+    /// The layer strategies the engine renders `auto` scenes with: filled from the store
+    /// and by calibration, kept across engine restarts.
+    chooser: SharedChooser,
     /// Stimuli that failed lately, with why (see `recent_failure`).
     failed: Mutex<HashMap<String, (std::time::Instant, String)>>,
     cache_dir: PathBuf,
@@ -125,6 +134,7 @@ impl RenderWorker {
             inflight: Mutex::new(HashMap::new()),
             measured: Mutex::new(HashMap::new()),
             failed: Mutex::new(HashMap::new()),
+            chooser: SharedChooser::default(),
             memory: Mutex::new(MemoryCache::default()),
             cache_dir,
             renders: AtomicU64::new(0),
@@ -154,6 +164,31 @@ impl RenderWorker {
     #[doc(hidden)]
     pub fn simulate_crash(&self) {
         let _ = self.jobs.lock().expect("jobs poisoned").send(Job::Exit);
+    }
+
+    /// Makes the engine render `auto` scenes of these kinds with these strategies (what
+    /// the store kept from earlier calibrations).
+    pub fn remember_strategies(&self, choices: impl IntoIterator<Item = StrategyChoice>) {
+        let mut chooser = self.shared.chooser.lock().unwrap_or_else(|e| e.into_inner());
+        for c in choices {
+            chooser.remember(c);
+        }
+    }
+
+    /// Measures both layer strategies on the stimulus `spec` where its kind has no
+    /// choice yet (`Engine::measure_strategies`); the new choice, for the store.
+    pub async fn calibrate(&self, spec: &SceneSpec) -> Result<Option<StrategyChoice>, StimulusError> {
+        let (tx, rx) = oneshot::channel();
+        self.enqueue(Job::Calibrate {
+            spec: Box::new(spec.clone()),
+            reply: tx,
+        })
+        .await?;
+        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
+            Err(_) => Err(StimulusError::Failed("the calibration took too long".into())),
+        }
     }
 
     /// Every layer budget of the stimulus `hash` against its complete render, with the
@@ -375,7 +410,7 @@ fn spawn_thread(
         .spawn(move || {
             let shared = thread_shared;
             // The device is made and used on this thread only.
-            let engine = match choice.start() {
+            let engine = match choice.start_with(shared.chooser.clone()) {
                 Ok(e) => e,
                 Err(e) => {
                     let _ = ready_tx.send(Err(e));
@@ -426,6 +461,17 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, choice: &EngineCh
                 let _ = reply.send(measured.map_err(StimulusError::Failed));
                 continue;
             }
+            Job::Calibrate { spec, reply } => {
+                let measured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
+                    check_limits(&spec)?;
+                    let scene = Scene::resolve((*spec).clone(), models)?;
+                    Ok(engine.measure_strategies(&scene)?)
+                }))
+                .unwrap_or(Err(Failure::Panic))
+                .map_err(|f| StimulusError::Failed(f.to_string()));
+                let _ = reply.send(measured);
+                continue;
+            }
             Job::Exit => {
                 tracing::warn!("render worker exiting on request");
                 return;
@@ -443,7 +489,7 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, choice: &EngineCh
         // render gets a new device; this one fails with the reason.
         let lost = engine.gpu_renderer().is_some_and(|g| g.is_lost());
         if (panicked || lost) && engine.gpu_renderer().is_some() {
-            match std::panic::catch_unwind(|| choice.start()) {
+            match std::panic::catch_unwind(|| choice.start_with(shared.chooser.clone())) {
                 Ok(Ok(e)) => engine = e,
                 Ok(Err(e)) => tracing::error!("making the GPU renderer again: {e}"),
                 Err(_) => tracing::error!("making the GPU renderer again panicked"),
@@ -528,6 +574,28 @@ pub async fn prerender(
         .await
         .map_err(|e| WorkerError::Thread(e.to_string()))??;
     let worker = RenderWorker::start(models, cache, 4, engine)?;
+    // Strategy choices first (kept in the store), so that neither these renders nor a
+    // participant's ever wait for a measurement.
+    worker.remember_strategies(store.strategy_choices().await?);
+    for (hash, spec) in &stimuli {
+        let choice = worker.calibrate(spec).await.map_err(|error| PrerenderError::Stimulus {
+            hash: hash.clone(),
+            error,
+        })?;
+        if let Some(c) = choice {
+            tracing::info!(
+                "layer strategy for {}×{} budget {} of model {}: {:?} (lists {:?} ms, peeling {:.1} ms)",
+                c.key.width,
+                c.key.height,
+                c.key.budget,
+                &c.key.model_hash[..12.min(c.key.model_hash.len())],
+                c.strategy,
+                c.lists_ms,
+                c.peeling_ms
+            );
+            store.save_strategy_choice(&c).await?;
+        }
+    }
     let total = stimuli.len();
     for (index, (hash, spec)) in stimuli.iter().enumerate() {
         store.remember_stimulus(hash, spec).await?;

@@ -1,0 +1,16 @@
+-- The layer strategy measured cheaper per adapter and kind of per-layer scene (model,
+-- size, layer budget), by `study prerender`, so that no participant's request waits for
+-- a measurement and a restarted server keeps what it learnt (sqlite).
+CREATE TABLE render_strategies (
+    adapter TEXT NOT NULL,
+    model_hash TEXT NOT NULL,
+    width INTEGER NOT NULL,
+    height INTEGER NOT NULL,
+    budget INTEGER NOT NULL,
+    strategy TEXT NOT NULL CHECK (strategy IN ('fragment-list', 'depth-peeling')),
+    -- NULL: fragment lists did not fit the scene.
+    lists_ms REAL,
+    peeling_ms REAL NOT NULL,
+    measured_at TEXT NOT NULL,
+    PRIMARY KEY (adapter, model_hash, width, height, budget)
+);
