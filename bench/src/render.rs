@@ -83,21 +83,28 @@ pub fn strategies(gpu: &GpuRenderer) -> Vec<LayerStrategy> {
     v
 }
 
+/// What `bench render` renders: every model at every size with every strategy, at one
+/// layer budget.
+pub struct BenchCases<'a> {
+    pub model_files: &'a [String],
+    pub sizes: &'a [u32],
+    pub strategies: &'a [LayerStrategy],
+    pub max_layers: u32,
+}
+
 pub fn bench_render(
     gpu: &GpuRenderer,
     models: &ModelRoot,
-    model_files: &[String],
-    sizes: &[u32],
-    strategies: &[LayerStrategy],
+    what: &BenchCases<'_>,
     repeat: usize,
     with_reference: bool,
 ) -> Result<Vec<RenderCase>> {
     let mut cases = Vec::new();
-    for file in model_files {
+    for file in what.model_files {
         let model: Arc<Model> = models.load(file)?;
-        for &size in sizes {
-            for (nth, &strategy) in strategies.iter().enumerate() {
-                let mut spec = bench_spec(file, size, 64)?;
+        for &size in what.sizes {
+            for (nth, &strategy) in what.strategies.iter().enumerate() {
+                let mut spec = bench_spec(file, size, what.max_layers)?;
                 spec.layers.strategy = strategy;
                 let scene = Scene::with_model(spec, model.clone())?;
                 let cold = Instant::now();

@@ -32,6 +32,10 @@ pub enum BenchCommand {
         /// Also time the exact CPU reference.
         #[arg(long)]
         reference: bool,
+        /// The layer budget of every case (the default renders every layer of the
+        /// shipped models).
+        #[arg(long, default_value_t = 64)]
+        max_layers: u32,
         #[arg(long, default_value = ".")]
         model_root: PathBuf,
         /// Write the cases as JSON here too.
@@ -225,9 +229,13 @@ pub fn run(what: BenchCommand) -> Result<()> {
             strategies,
             repeat,
             reference,
+            max_layers,
             model_root,
             json,
         } => {
+            if max_layers == 0 {
+                anyhow::bail!("--max-layers must be at least 1");
+            }
             let files = if models.is_empty() {
                 let cat = Catalogue::load(&model_root.join("models/catalogue.json"))?;
                 cat.models.iter().map(|m| format!("models/{}", m.file)).collect()
@@ -237,7 +245,18 @@ pub fn run(what: BenchCommand) -> Result<()> {
             let gpu = gpu_renderer()?;
             let strategies = parse_strategies(&gpu, &strategies)?;
             let root = ModelRoot::new(&model_root);
-            let cases = render::bench_render(&gpu, &root, &files, &sizes, &strategies, repeat, reference)?;
+            let cases = render::bench_render(
+                &gpu,
+                &root,
+                &render::BenchCases {
+                    model_files: &files,
+                    sizes: &sizes,
+                    strategies: &strategies,
+                    max_layers,
+                },
+                repeat,
+                reference,
+            )?;
             println!(
                 "{}",
                 render::markdown(&cases, &gpu.adapter().label(), gpu.has_timestamps())

@@ -447,132 +447,182 @@ pub fn tradeoff_chart(title: &str, x_label: &str, y_label: &str, points: &[Trade
     out
 }
 
-/// Curves of positive values on a logarithmic y axis against a linear x axis from 0
-/// (the accuracy/time report: error against time per scene), with an optional dashed
-/// horizontal line (a threshold).
-pub fn line_chart(
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    series: &[(String, Vec<(f64, f64)>)],
-    threshold: Option<f64>,
-) -> String {
-    let points = || {
-        series
-            .iter()
-            .flat_map(|(_, p)| p.iter())
-            .filter(|(x, y)| x.is_finite() && *y > 0.0 && y.is_finite())
-    };
-    let xaxis = Axis::new(points().map(|p| p.0), true, false);
-    let logs: Vec<f64> = points().map(|p| p.1.log10()).chain(threshold.map(f64::log10)).collect();
-    let (lo, hi) = logs
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
-    let (lo, hi) = if lo.is_finite() {
-        (lo.floor(), hi.ceil().max(lo.floor() + 1.0))
-    } else {
-        (0.0, 1.0)
-    };
-    let (x0, x1, y0, y1) = (LEFT, W - RIGHT, H - BOTTOM, TOP);
-    let ymap = |v: f64| y0 + (v.log10() - lo) / (hi - lo) * (y1 - y0);
-    let mut out = String::new();
-    open_svg(&mut out, title);
-    for e in (lo as i32)..=(hi as i32) {
-        let y = y0 + (f64::from(e) - lo) / (hi - lo) * (y1 - y0);
-        let _ = write!(
-            out,
-            r##"<line x1="{x0}" x2="{x1}" y1="{y:.2}" y2="{y:.2}" stroke="#ddd"/><text x="{tx}" y="{ty:.2}" text-anchor="end">{l}</text>"##,
-            tx = x0 - 6.0,
-            ty = y + 4.0,
-            l = escape(&format!("{}", 10f64.powi(e)))
-        );
+/// Side of one panel of the budget chart, and the panels per row.
+const PANEL_W: f64 = 360.0;
+const PANEL_H: f64 = 230.0;
+const PANELS_PER_ROW: usize = 3;
+/// Height of the chart's title and axis legend above the panels.
+const HEADER: f64 = 64.0;
+
+/// One scene's budgets: (budget, time, mean absolute error in 1/255), by budget.
+struct BudgetPanel {
+    title: String,
+    points: Vec<(u32, f64, f64)>,
+}
+
+impl BudgetPanel {
+    /// The exact render: the largest budget (the scene's depth complexity).
+    fn exact(&self) -> Option<(u32, f64, f64)> {
+        self.points.last().copied()
     }
-    let _ = write!(
-        out,
-        r##"<line x1="{x0}" x2="{x0}" y1="{y0}" y2="{y1}" stroke="#333"/><text transform="translate(18 {cy}) rotate(-90)" text-anchor="middle">{l}</text>"##,
-        cy = (y0 + y1) / 2.0,
-        l = escape(y_label)
-    );
-    x_axis(&mut out, &xaxis, x_label);
-    if let Some(t) = threshold {
-        let y = ymap(t);
-        let _ = write!(
-            out,
-            r##"<line class="threshold" x1="{x0}" x2="{x1}" y1="{y:.2}" y2="{y:.2}" stroke="#a11" stroke-dasharray="6 4"/>"##
-        );
+
+    /// The first budget whose mean error is below 1/255 (what the accuracy report's
+    /// summary calls the smallest sufficient budget; the exact render at worst).
+    fn sufficient(&self) -> Option<(u32, f64, f64)> {
+        self.points.iter().copied().find(|p| p.2 < 1.0).or(self.exact())
     }
-    const COLOURS: [&str; 8] = [
-        "#1f5fa8", "#c4411c", "#2e8b3e", "#7a3fa0", "#b8860b", "#444", "#0a8a8a", "#b03060",
-    ];
-    // Each series is labelled at its last point, placed clear of the other labels and
-    // inside the plot.
-    let mut ends: Vec<(usize, (f64, f64))> = Vec::new();
-    for (i, (label, pts)) in series.iter().enumerate() {
-        let colour = COLOURS[i % COLOURS.len()];
-        let mut pts: Vec<&(f64, f64)> = pts
-            .iter()
-            .filter(|(x, y)| x.is_finite() && *y > 0.0 && y.is_finite())
-            .collect();
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let path: Vec<String> = pts
-            .iter()
-            .map(|(x, y)| format!("{:.2},{:.2}", xaxis.map(*x, x0, x1), ymap(*y)))
-            .collect();
-        let _ = write!(
-            out,
-            r#"<polyline class="series" data-label="{l}" fill="none" stroke="{colour}" stroke-width="2" points="{p}"/>"#,
-            l = escape(label),
-            p = path.join(" ")
-        );
-        if let Some(last) = pts.last() {
-            ends.push((i, (xaxis.map(last.0, x0, x1), ymap(last.1))));
+}
+
+/// What accuracy costs in time, for one method: a small panel per scene (and per
+/// strategy, where more than one was measured), so that a small scene is as readable as
+/// a large one. In each panel time is a share of that scene's exact render (linear, 0 to
+/// 100 %), the mean absolute error is in 1/255 on a log axis (0.01 stands for exact),
+/// the dashed line is 1/255, and the first budget below it is ringed and captioned with
+/// its saving ("7 of 24 layers: 31 % of the exact time").
+pub fn budget_chart(cases: &[AccuracyCase], method: &str) -> String {
+    let several = cases.iter().any(|c| c.strategy != cases[0].strategy);
+    let mut panels: Vec<BudgetPanel> = Vec::new();
+    for c in cases.iter().filter(|c| c.method == method) {
+        let title = if several {
+            format!("{} ({})", c.scene, c.strategy.trim_start_matches("gpu-"))
+        } else {
+            c.scene.clone()
+        };
+        // In units of 1/255, floored for the log axis (the exact point is 0).
+        let point = (c.budget, c.time_ms, (c.error.mean_abs * 255.0).max(0.01));
+        match panels.iter_mut().find(|p| p.title == title) {
+            Some(p) => p.points.push(point),
+            None => panels.push(BudgetPanel {
+                title,
+                points: vec![point],
+            }),
         }
     }
-    let texts: Vec<String> = ends.iter().map(|(i, _)| series[*i].0.clone()).collect();
-    let anchors: Vec<(f64, f64)> = ends.iter().map(|(_, p)| *p).collect();
-    for ((i, _), (l, text)) in ends
-        .iter()
-        .zip(place_labels(&anchors, &texts, (x0, y1, x1, y0)).iter().zip(&texts))
-    {
+    for p in &mut panels {
+        p.points.sort_by_key(|q| q.0);
+    }
+    let cols = panels.len().clamp(1, PANELS_PER_ROW);
+    let rows = panels.len().div_ceil(PANELS_PER_ROW).max(1);
+    let (w, h) = (cols as f64 * PANEL_W, HEADER + rows as f64 * PANEL_H);
+    let title = format!("Layer budgets: error against time ({method})");
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        r##"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w} {h}" width="{w}" height="{h}" role="img" aria-label="{t}" font-family="sans-serif" font-size="11"><title>{t}</title><rect width="{w}" height="{h}" fill="white"/><text class="label" x="{cx}" y="20" text-anchor="middle" font-size="13" font-weight="bold">{t}</text><text class="label" x="{cx}" y="38" text-anchor="middle" fill="#555">x: time as a share of the scene's exact render</text><text class="label" x="{cx}" y="54" text-anchor="middle" fill="#555">y: mean absolute error in 1/255 (log; 0.01: exact)</text>"##,
+        t = escape(&title),
+        cx = w / 2.0
+    );
+    if panels.is_empty() {
         let _ = write!(
             out,
-            r#"<text class="label" x="{:.2}" y="{:.2}" text-anchor="{}" fill="{}" font-size="10" stroke="white" stroke-width="3" paint-order="stroke">{}</text>"#,
-            l.x,
-            l.y,
-            l.anchor,
-            COLOURS[i % COLOURS.len()],
-            escape(text)
+            r##"<text x="{}" y="{}" text-anchor="middle" fill="#999">no data</text>"##,
+            w / 2.0,
+            h / 2.0
         );
+    }
+    for (i, p) in panels.iter().enumerate() {
+        let ox = (i % PANELS_PER_ROW) as f64 * PANEL_W;
+        let oy = HEADER + (i / PANELS_PER_ROW) as f64 * PANEL_H;
+        budget_panel(&mut out, p, ox, oy);
     }
     out.push_str("</svg>");
     out
 }
 
-/// The error-against-time chart of one method: a curve per scene (and per strategy,
-/// where more than one was measured).
-pub fn budget_chart(cases: &[AccuracyCase], method: &str) -> String {
-    let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-    let several = cases.iter().any(|c| c.strategy != cases[0].strategy);
-    for c in cases.iter().filter(|c| c.method == method) {
-        // In units of 1/255, floored for the log axis (the exact point is 0).
-        let y = (c.error.mean_abs * 255.0).max(0.01);
-        let name = if several {
-            format!("{} ({})", c.scene, c.strategy.trim_start_matches("gpu-"))
-        } else {
-            c.scene.clone()
-        };
-        match series.iter_mut().find(|(s, _)| *s == name) {
-            Some((_, pts)) => pts.push((c.time_ms, y)),
-            None => series.push((name, vec![(c.time_ms, y)])),
-        }
+fn budget_panel(out: &mut String, p: &BudgetPanel, ox: f64, oy: f64) {
+    let Some((depth, exact_ms, _)) = p.exact() else { return };
+    // Room on the right for the last tick's label ("150 %").
+    let (x0, x1, y0, y1) = (ox + 48.0, ox + PANEL_W - 30.0, oy + PANEL_H - 40.0, oy + 44.0);
+    let share = |ms: f64| if exact_ms > 0.0 { 100.0 * ms / exact_ms } else { 100.0 };
+    let xmax = p.points.iter().map(|q| share(q.1)).fold(100.0f64, f64::max);
+    let xaxis = Axis::new([0.0, xmax].into_iter(), true, false);
+    let hi = p
+        .points
+        .iter()
+        .map(|q| q.2.log10())
+        .fold(0.0f64, f64::max)
+        .ceil()
+        .max(1.0);
+    let lo = -2.0;
+    let ymap = |v: f64| y0 + (v.log10() - lo) / (hi - lo) * (y1 - y0);
+    let xmap = |v: f64| xaxis.map(v, x0, x1);
+    let _ = write!(
+        out,
+        r##"<g class="panel" data-scene="{s}"><rect x="{rx}" y="{ry}" width="{rw}" height="{rh}" fill="none" stroke="#eee"/><text class="label" x="{tx}" y="{ty}" font-weight="bold">{s} · {depth} layers</text>"##,
+        s = escape(&p.title),
+        rx = ox + 4.0,
+        ry = oy + 4.0,
+        rw = PANEL_W - 8.0,
+        rh = PANEL_H - 8.0,
+        tx = ox + 12.0,
+        ty = oy + 20.0,
+    );
+    for e in (lo as i32)..=(hi as i32) {
+        let y = ymap(10f64.powi(e));
+        let _ = write!(
+            out,
+            r##"<line x1="{x0}" x2="{x1}" y1="{y:.2}" y2="{y:.2}" stroke="#eee"/><text x="{tx}" y="{ty:.2}" text-anchor="end" fill="#555">{l}</text>"##,
+            tx = x0 - 4.0,
+            ty = y + 4.0,
+            l = escape(&format!("{}", 10f64.powi(e)))
+        );
     }
-    line_chart(
-        &format!("Layer budgets: error against time ({method})"),
-        "time per stimulus (ms)",
-        "mean absolute error (1/255, log; 0.01 = exact)",
-        &series,
-        Some(1.0),
-    )
+    let step = xaxis.step();
+    for t in &xaxis.ticks {
+        let x = xmap(*t);
+        let _ = write!(
+            out,
+            r##"<line x1="{x:.2}" x2="{x:.2}" y1="{y0}" y2="{y1}" stroke="#f2f2f2"/><text x="{x:.2}" y="{ty}" text-anchor="middle" fill="#555">{l} %</text>"##,
+            ty = y0 + 14.0,
+            l = tick_label(*t, step)
+        );
+    }
+    let _ = write!(
+        out,
+        r##"<line x1="{x0}" x2="{x0}" y1="{y0}" y2="{y1}" stroke="#333"/><line x1="{x0}" x2="{x1}" y1="{y0}" y2="{y0}" stroke="#333"/><text x="{cx}" y="{ly}" text-anchor="middle" fill="#333">exact render: {exact_ms:.1} ms</text>"##,
+        cx = (x0 + x1) / 2.0,
+        ly = y0 + 30.0,
+    );
+    let ty = ymap(1.0);
+    let _ = write!(
+        out,
+        r##"<line class="threshold" x1="{x0}" x2="{x1}" y1="{ty:.2}" y2="{ty:.2}" stroke="#a11" stroke-dasharray="6 4"/><text x="{tx}" y="{tly:.2}" text-anchor="end" fill="#a11" font-size="10">1/255</text>"##,
+        tx = x1 - 2.0,
+        tly = ty - 3.0,
+    );
+    let path: Vec<String> = p
+        .points
+        .iter()
+        .map(|q| format!("{:.2},{:.2}", xmap(share(q.1)), ymap(q.2)))
+        .collect();
+    let _ = write!(
+        out,
+        r##"<polyline class="series" data-label="{l}" fill="none" stroke="#1f5fa8" stroke-width="2" points="{pts}"/>"##,
+        l = escape(&p.title),
+        pts = path.join(" ")
+    );
+    for q in &p.points {
+        let _ = write!(
+            out,
+            r##"<circle class="budget" data-budget="{b}" cx="{:.2}" cy="{:.2}" r="2.5" fill="#1f5fa8"/>"##,
+            xmap(share(q.1)),
+            ymap(q.2),
+            b = q.0
+        );
+    }
+    if let Some((b, ms, err)) = p.sufficient() {
+        let caption = format!("{b} of {depth} layers: {:.0} % of the exact time", share(ms));
+        let _ = write!(
+            out,
+            r##"<circle class="sufficient" data-budget="{b}" cx="{:.2}" cy="{:.2}" r="6" fill="none" stroke="#c4411c" stroke-width="2"/><text class="label caption" x="{cx}" y="{cy}" fill="#c4411c">{c}</text>"##,
+            xmap(share(ms)),
+            ymap(err),
+            cx = ox + 12.0,
+            cy = oy + 36.0,
+            c = escape(&caption)
+        );
+    }
+    out.push_str("</g>");
 }
 
 #[cfg(test)]
@@ -757,56 +807,156 @@ mod tests {
         }
     }
 
-    #[test]
-    fn line_charts_put_lower_errors_lower() {
-        let svg = line_chart(
-            "e",
-            "ms",
-            "error",
-            &[
-                ("a<b".into(), vec![(1.0, 10.0), (4.0, 0.1), (2.0, 1.0)]),
-                ("empty".into(), vec![]),
-            ],
-            Some(1.0),
+    fn case(scene: &str, budget: u32, ms: f64, error_255: f64) -> AccuracyCase {
+        AccuracyCase {
+            scene: scene.into(),
+            method: "classic".into(),
+            size: 512,
+            budget,
+            layers: budget,
+            complete: false,
+            time_ms: ms,
+            timing: "wall",
+            strategy: "gpu-fragment-list".into(),
+            error: diaphane_renderer::accuracy::ImageError {
+                mean_abs: error_255 / 255.0,
+                max_abs: error_255 / 255.0,
+                psnr_db: None,
+                pixels_off_pct: 0.0,
+            },
+        }
+    }
+
+    /// Every `class="label"` text's box and the SVG's size.
+    fn boxes_and_size(svg: &str) -> (Vec<(f64, f64, f64, f64)>, f64, f64) {
+        let doc = roxmltree::Document::parse(svg).expect("well-formed SVG");
+        let root = doc.root_element();
+        let (w, h) = (
+            root.attribute("width").unwrap().parse().unwrap(),
+            root.attribute("height").unwrap().parse().unwrap(),
         );
-        let doc = roxmltree::Document::parse(&svg).expect("well-formed SVG");
-        let line = doc
+        let boxes = doc
             .descendants()
-            .find(|n| n.attribute("class") == Some("series"))
-            .unwrap();
-        let ys: Vec<f64> = line
-            .attribute("points")
-            .unwrap()
-            .split(' ')
-            .map(|p| p.split(',').nth(1).unwrap().parse().unwrap())
+            .filter(|n| n.attribute("class").is_some_and(|c| c.split(' ').any(|c| c == "label")))
+            .map(|n| {
+                let l = PlacedLabel {
+                    x: n.attribute("x").unwrap().parse().unwrap(),
+                    y: n.attribute("y").unwrap().parse().unwrap(),
+                    anchor: match n.attribute("text-anchor") {
+                        Some("end") => "end",
+                        Some("middle") => "middle",
+                        _ => "start",
+                    },
+                };
+                l.bounds(text_width(n.text().unwrap_or_default()))
+            })
             .collect();
-        // Sorted by time; error falls, so y (downwards) grows, a decade per equal step.
-        assert!(ys[0] < ys[1] && ys[1] < ys[2], "{ys:?}");
-        assert!(((ys[1] - ys[0]) - (ys[2] - ys[1])).abs() < 0.01);
-        let t = doc
-            .descendants()
-            .find(|n| n.attribute("class") == Some("threshold"))
-            .unwrap();
-        assert!(
-            (t.attribute("y1").unwrap().parse::<f64>().unwrap() - ys[1]).abs() < 0.01,
-            "the 1.0 line"
-        );
-        assert!(!svg.contains("a<b"));
-        assert!(line_chart("x", "y", "z", &[], None).ends_with("</svg>"));
+        (boxes, w, h)
     }
 
     #[test]
-    fn line_labels_at_one_end_point_do_not_collide() {
-        // Three methods' budget curves that end at the same time and error (every
-        // budget reaches the exact image): their labels sat on top of each other, past
-        // the right edge.
-        let curve = |e: f64| vec![(1.0, e), (5.0, e / 10.0), (9.0, 0.01)];
-        let series: Vec<(String, Vec<(f64, f64)>)> = ["classic", "ghosting", "labels-over"]
-            .iter()
-            .zip([3.0, 2.0, 1.0])
-            .map(|(l, e)| (l.to_string(), curve(e)))
+    fn budget_charts_give_each_scene_a_panel_with_its_saving() {
+        // A small fast scene next to a deep slow one: on one linear time axis the small
+        // one was crushed into the first pixels and every curve label piled up.
+        let mut cases = Vec::new();
+        for (b, ms, e) in [
+            (1, 2.0, 30.0),
+            (2, 2.5, 4.0),
+            (3, 3.0, 0.6),
+            (4, 3.5, 0.2),
+            (6, 4.0, 0.0),
+        ] {
+            cases.push(case("bunny", b, ms, e));
+        }
+        for b in 1..=24u32 {
+            let e = if b < 7 {
+                50.0 / b as f64
+            } else if b < 24 {
+                0.9 / b as f64
+            } else {
+                0.0
+            };
+            cases.push(case("hiv-protease", b, 40.0 * b as f64, e));
+        }
+        cases.push(case("other-method", 1, 1.0, 1.0));
+        cases.last_mut().unwrap().method = "ghosting".into();
+        let svg = budget_chart(&cases, "classic");
+        let doc = roxmltree::Document::parse(&svg).expect("well-formed SVG");
+        let panels: Vec<_> = doc
+            .descendants()
+            .filter(|n| n.attribute("class") == Some("panel"))
             .collect();
-        let svg = line_chart("budgets", "ms", "error", &series, Some(0.5));
-        assert_labels_clear(&svg, 3);
+        assert_eq!(panels.len(), 2, "one panel per scene of this method");
+        let caption = |p: &roxmltree::Node| {
+            p.descendants()
+                .find(|n| n.attribute("class") == Some("label caption"))
+                .and_then(|n| n.text())
+                .unwrap()
+                .to_string()
+        };
+        // bunny: budget 3 is the first below 1/255, at 3 of 4 ms; hiv: budget 7.
+        assert_eq!(caption(&panels[0]), "3 of 6 layers: 75 % of the exact time");
+        assert_eq!(caption(&panels[1]), "7 of 24 layers: 29 % of the exact time");
+        let ring = |p: &roxmltree::Node| {
+            p.descendants()
+                .find(|n| n.attribute("class") == Some("sufficient"))
+                .map(|n| n.attribute("data-budget").unwrap().to_string())
+                .unwrap()
+        };
+        assert_eq!((ring(&panels[0]), ring(&panels[1])), ("3".into(), "7".into()));
+        // Within a panel, time runs left to right over the share of its own exact time:
+        // the exact point sits at the 100 % tick whatever the scene's milliseconds.
+        for p in &panels {
+            let xs: Vec<f64> = p
+                .descendants()
+                .filter(|n| n.attribute("class") == Some("budget"))
+                .map(|n| n.attribute("cx").unwrap().parse().unwrap())
+                .collect();
+            assert!(xs.windows(2).all(|w| w[0] < w[1]), "{xs:?}");
+            let tick = p
+                .descendants()
+                .find(|n| n.text() == Some("100 %"))
+                .map(|n| n.attribute("x").unwrap().parse::<f64>().unwrap())
+                .unwrap();
+            assert!((xs.last().unwrap() - tick).abs() < 0.01);
+        }
+        // Every text of a panel (ticks included) stays inside its panel's frame.
+        for p in &panels {
+            let frame = p.children().find(|n| n.has_tag_name("rect")).unwrap();
+            let f = |a: &str| frame.attribute(a).unwrap().parse::<f64>().unwrap();
+            let (fx, fy, fw, fh) = (f("x"), f("y"), f("width"), f("height"));
+            for t in p.descendants().filter(|n| n.has_tag_name("text")) {
+                let l = PlacedLabel {
+                    x: t.attribute("x").unwrap().parse().unwrap(),
+                    y: t.attribute("y").unwrap().parse().unwrap(),
+                    anchor: match t.attribute("text-anchor") {
+                        Some("end") => "end",
+                        Some("middle") => "middle",
+                        _ => "start",
+                    },
+                };
+                // Panel text is 11 px or smaller: 6 px per character is its width.
+                let b = l.bounds(6.0 * t.text().unwrap_or_default().chars().count() as f64);
+                assert!(
+                    b.0 >= fx && b.2 <= fx + fw && b.3 <= fy + fh,
+                    "{:?} leaves its panel: {b:?}",
+                    t.text()
+                );
+            }
+        }
+        // No text collides with another or leaves the picture.
+        let (boxes, w, h) = boxes_and_size(&svg);
+        for (i, a) in boxes.iter().enumerate() {
+            assert!(
+                a.0 >= 0.0 && a.2 <= w && a.1 >= 0.0 && a.3 <= h,
+                "text {i} clipped: {a:?}"
+            );
+            for b in &boxes[i + 1..] {
+                assert_eq!(overlap(*a, *b), 0.0, "{a:?} and {b:?} collide");
+            }
+        }
+        assert!(budget_chart(&[], "classic").contains("no data"));
+        let evil = budget_chart(&[case("<script>", 1, 1.0, 0.0)], "classic");
+        assert!(!evil.contains("<script>"));
     }
 }
