@@ -141,7 +141,7 @@ def diaphane_case(binary, path, size, repeat):
 
 def adapter(binary):
     out = subprocess.run([binary, "adapters"], check=True, capture_output=True, text=True).stdout
-    return out.strip().splitlines()[0] if out.strip() else "?"
+    return out.strip().splitlines()[0].split("\t")[0] if out.strip() else "?"
 
 
 def main():

@@ -9,6 +9,7 @@
 #   scripts/bench-peer-vtk.sh [BIN] [REPEAT] [MODELS...]
 # Default models: bunny, adk and hiv-protease (models/); sizes 512² and 1024².
 set -euo pipefail
+command="scripts/bench-peer-vtk.sh${*:+ $*}"
 BIN=${1:-target/release/diaphane}
 REPEAT=${2:-5}
 shift $(( $# > 2 ? 2 : $# ))
@@ -33,4 +34,4 @@ echo "machine: nproc $(nproc), $(uname -m), load average $load before the run" >
 VTK_DEFAULT_OPENGL_WINDOW=vtkOSOpenGLRenderWindow "$venv/bin/python" scripts/bench-peer-vtk.py \
   --bin "$BIN" --models "${MODELS[@]}" --repeat "$REPEAT" \
   --png-dir target/bench-peer-vtk --json target/bench-peer-vtk/cases.json \
-  --command "scripts/bench-peer-vtk.sh $BIN $REPEAT${MODELS[*]:+ }$(printf '%s ' "$@" | sed 's/ $//')"
+  --command "$command"

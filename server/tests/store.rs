@@ -304,4 +304,8 @@ async fn strategy_choices(url: &str) {
     again.close().await;
 }
 
-both_backends!(strategy_choices_on_sqlite, strategy_choices_on_postgres, strategy_choices);
+both_backends!(
+    strategy_choices_on_sqlite,
+    strategy_choices_on_postgres,
+    strategy_choices
+);

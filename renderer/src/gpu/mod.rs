@@ -1,6 +1,10 @@
 //! The GPU renderer: depth peeling or per-pixel fragment lists on wgpu, headless.
 //!
-//! Both strategies produce the same layers (docs/peeling.md). Fragment lists first run
+//! Where no cue reads a layer's neighbouring pixels and no layer is captured, a render
+//! takes the one-pass path (`render_one_pass`): the fragment lists' one geometry pass,
+//! then one compute pass (onepass.wgsl) that sorts, groups, shades and composites each
+//! pixel in registers, with nothing written per layer. Otherwise it goes per layer:
+//! both strategies produce the same layers (docs/peeling.md). Fragment lists first run
 //! one geometry pass and a sort (`list.rs`); then, for either, per layer k one
 //! submission runs: resolve(k) → peel(k+1) → shade(k) [→ capture(k)], where peel and
 //! resolve are geometry passes when peeling and full-screen reads of the lists otherwise,
