@@ -35,8 +35,10 @@ run)
   { nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>/dev/null || echo "no nvidia-smi"; } > "$OUT/gpu.txt"
   "$BIN" adapters > "$OUT/adapters.txt" 2>&1 || true
   cat "$OUT/gpu.txt" "$OUT/adapters.txt"
-  "$BIN" models build --catalogue models/bench-catalogue.json --all > "$OUT/models.txt" 2>&1
-  models=$(ls models/*.obj | tr '\n' ',')models/hiv-protease-1m.obj
+  # The generated models (the HIV protease is not committed) and the 1.2M-triangle one.
+  "$BIN" models build > "$OUT/models.txt" 2>&1
+  "$BIN" models build --catalogue models/bench-catalogue.json --all >> "$OUT/models.txt" 2>&1
+  models=$(ls models/*.obj | paste -sd, -)
   "$BIN" bench render --models "$models" --sizes 1024 --repeat 10 \
     --strategies depth-peeling,fragment-list --json "$OUT/bench-gpu.json" > "$OUT/bench-gpu.md" 2> "$OUT/bench-gpu.log"
   "$BIN" bench render --models models/hiv-protease-1m.obj --sizes 1024 --repeat 20 --max-layers 8 \
@@ -46,6 +48,9 @@ import json, sys
 out = sys.argv[1]
 gpu = open(f"{out}/gpu.txt").read().strip()
 for c in json.load(open(f"{out}/bench-gpu-1m-8.json")):
+    if c.get("gpu_one_pass_ms") is None and c.get("gpu_peel_ms") is None:
+        print(f"{gpu}: {c['model']} {c['strategy']}: no GPU timestamps on this adapter, wall {c['total_ms']:.2f} ms")
+        continue
     g = sum(v or 0 for k, v in c.items() if k.startswith("gpu_"))
     verdict = "" if c["path"] != "one-pass" else (" (target <= 2 ms: met)" if g <= 2 else " (target <= 2 ms: NOT met)")
     print(f"{gpu}: {c['model']} {c['size']}^2 {c['strategy']} {c['path']}, {c['layers']} layers: "

@@ -6,7 +6,7 @@
 # (Debian's libosmesa6, Mesa's llvmpipe: the CPU rasteriser of lavapipe's family), so
 # nothing but that one Debian package is installed system-wide.
 #
-#   scripts/bench-peer-vtk.sh [BIN] [REPEAT] [MODELS...]
+#   scripts/bench-peer-vtk.sh [BIN] [REPEAT] [MODELS...]   (MODELS: paths inside the repository)
 # Default models: bunny, adk and hiv-protease (models/); sizes 512² and 1024².
 set -euo pipefail
 command="scripts/bench-peer-vtk.sh${*:+ $*}"
@@ -15,8 +15,11 @@ REPEAT=${2:-5}
 shift $(( $# > 2 ? 2 : $# ))
 MODELS=("$@")
 [ ${#MODELS[@]} -gt 0 ] || MODELS=(models/bunny.obj models/adk.obj models/hiv-protease.obj)
-cd "$(dirname "$0")/.."
+# BIN may be relative to the caller's directory; MODELS are relative to the repository
+# (bench render's model root).
 [ -x "$BIN" ] || { echo "no executable $BIN (cargo build --release first)" >&2; exit 1; }
+BIN=$(realpath "$BIN")
+cd "$(dirname "$0")/.."
 if ! dpkg -s libosmesa6 >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ]; then
     apt-get install -y -q libosmesa6 >/dev/null

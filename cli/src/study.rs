@@ -10,7 +10,7 @@ use diaphane_renderer::ModelRoot;
 use diaphane_server::export::{Table, export_to};
 use diaphane_server::package::{read_package, verify_against_models, write_package};
 use diaphane_server::store::{Holds, Store, StudySettings, StudyStatus, unix_now};
-use diaphane_server::worker::prerender;
+use diaphane_server::worker::{Progress, prerender};
 use diaphane_study::analysis::{self, Options, Unit};
 use diaphane_study::plan;
 use diaphane_study::quality::{self, ExclusionRules};
@@ -371,18 +371,35 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
 async fn prerender_study(store: &Store, a: PrerenderArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let models = Arc::new(ModelRoot::new(&a.model_root));
-    let total = prerender(store, &a.slug, models, a.cache, engine_choice(a.reference), |p| {
-        println!(
-            "[{}/{}] {} {}{}",
-            p.index + 1,
-            p.total,
-            p.spec.model,
-            p.spec.method.map(|m| m.name()).unwrap_or("-"),
-            p.render_ms
-                .map(|ms| format!(" {ms:.0} ms"))
-                .unwrap_or_else(|| " (cached)".into())
-        )
-    })
+    let total = prerender(
+        store,
+        &a.slug,
+        models,
+        a.cache,
+        engine_choice(a.reference),
+        |p| match p {
+            Progress::Strategy { spec, choice: c } => println!(
+                "layer strategy for {} at {}×{}, budget {}: {} (fragment lists {}, depth peeling {:.0} ms)",
+                spec.model,
+                c.key.width,
+                c.key.height,
+                c.key.budget,
+                diaphane_renderer::export::strategy_name(c.strategy).trim_start_matches("gpu-"),
+                c.lists_ms.map_or("do not fit".into(), |l| format!("{l:.0} ms")),
+                c.peeling_ms
+            ),
+            Progress::Stimulus(p) => println!(
+                "[{}/{}] {} {}{}",
+                p.index + 1,
+                p.total,
+                p.spec.model,
+                p.spec.method.map(|m| m.name()).unwrap_or("-"),
+                p.render_ms
+                    .map(|ms| format!(" {ms:.0} ms"))
+                    .unwrap_or_else(|| " (cached)".into())
+            ),
+        },
+    )
     .await?;
     println!(
         "{total} stimuli of {:?} ready in {:.1} s",

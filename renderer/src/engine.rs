@@ -240,9 +240,21 @@ impl GpuEngine {
         // One-pass scenes need no choice: one geometry pass beats 1 + 2 per layer.
         let per_layer = GpuRenderer::lists_path(scene, capture).0 == RenderPath::PerLayer;
         let key = StrategyKey::of(scene, &g.adapter().name);
+        let choosing = scene.spec.layers.strategy == LayerStrategy::Auto && g.has_fragment_lists();
         let chosen = match &self.chooser {
-            Some(c) if per_layer && scene.spec.layers.strategy == LayerStrategy::Auto && g.has_fragment_lists() => {
-                Some(c.lock().unwrap_or_else(|e| e.into_inner()).choose(&key))
+            Some(c) if choosing => {
+                let c = c.lock().unwrap_or_else(|e| e.into_inner());
+                if c.unfit.contains(&key) {
+                    // Learnt from an earlier render of this kind: no failed attempt again.
+                    Some((
+                        LayerStrategy::DepthPeeling,
+                        "fragment lists do not fit this kind of scene (an earlier render overflowed them)".into(),
+                    ))
+                } else if per_layer {
+                    Some(c.choose(&key))
+                } else {
+                    None
+                }
             }
             _ => None,
         };
@@ -264,11 +276,23 @@ impl GpuEngine {
             }
         };
         let render_ms = start.elapsed().as_secs_f64() * 1e3;
+        let asked = chosen.as_ref().map(|(s, _)| *s);
+        if let Some(chooser) = &self.chooser
+            && choosing
+            && asked != Some(LayerStrategy::DepthPeeling)
+            && img.strategy == LayerStrategy::DepthPeeling
+        {
+            // Fragment lists were tried (by the chooser, or by the renderer's own `auto`
+            // on a one-pass scene) and did not fit: the next render of the kind peels.
+            chooser.lock().unwrap_or_else(|e| e.into_inner()).mark_unfit(key);
+        }
+        let mut img = img;
+        if asked == Some(LayerStrategy::DepthPeeling) {
+            img.path_reason =
+                "depth peeling (chosen for this kind of scene: see strategy_note) forms one image per layer".into();
+        }
         let mut renderer = RendererInfo::gpu(&img, g.adapter());
-        if let (Some((asked, why)), Some(chooser)) = (chosen, &self.chooser) {
-            if asked == LayerStrategy::FragmentList && img.strategy != asked {
-                chooser.lock().unwrap_or_else(|e| e.into_inner()).unfit.insert(key);
-            }
+        if let Some((_, why)) = chosen {
             renderer.strategy_note = Some(img.strategy_note.clone().unwrap_or(why));
         }
         let t = &img.timings;
@@ -379,11 +403,16 @@ impl StrategyChooser {
         self.known.insert(choice.key.clone(), choice);
     }
 
-    pub fn known(&self) -> usize {
-        self.known.len()
+    /// Keeps that fragment lists do not fit scenes of this kind.
+    fn mark_unfit(&mut self, key: StrategyKey) {
+        if self.unfit.len() >= Self::KEPT {
+            self.unfit.clear();
+        }
+        self.unfit.insert(key);
     }
 
-    /// The strategy to render a scene of this kind with, and why.
+    /// The strategy to render a per-layer scene of this kind with, and why (kinds whose
+    /// lists did not fit are peeled before this is asked).
     pub fn choose(&self, key: &StrategyKey) -> (LayerStrategy, String) {
         match self.known.get(key) {
             Some(c) => {
@@ -400,10 +429,6 @@ impl StrategyChooser {
                 };
                 (c.strategy, format!("measured cheaper: {cheaper}, {other}"))
             }
-            None if self.unfit.contains(key) => (
-                LayerStrategy::DepthPeeling,
-                "fragment lists do not fit this scene".into(),
-            ),
             None => (
                 LayerStrategy::FragmentList,
                 "not measured on this adapter: fragment lists, the cheaper wherever they fit".into(),

@@ -35,6 +35,19 @@ fn bunny() -> (Vec<[f64; 3]>, String) {
     (vertices, faces)
 }
 
+/// The bunny's largest extent along an axis, in its file's units.
+fn bunny_extent() -> f64 {
+    let (v, _) = bunny();
+    (0..3)
+        .map(|k| {
+            let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p[k]), b.max(p[k]))
+            });
+            hi - lo
+        })
+        .fold(0.0, f64::max)
+}
+
 /// The bunny scaled by `scale`, turned by `quarter_turns` × 90° about +Y and moved by
 /// `offset`, as OBJ text with every digit f64 has (`{:e}` prints the shortest exact form).
 fn transformed(scale: f64, quarter_turns: u32, offset: [f64; 3]) -> Vec<u8> {
@@ -105,8 +118,8 @@ fn the_bunny_moved_by_1e8_renders_as_the_bunny() {
 
 #[test]
 fn a_model_whose_detail_f64_cannot_hold_is_refused_with_the_figures() {
-    // The bunny is about 0.15 across; scaled by 1e-9 and moved by 1e12 it is 1.5e-10
-    // across at 1e12, where f64's spacing is 2.2e-4: not one distinct position.
+    // The bunny is about 10 across; scaled by 1e-9 and moved by 1e12 it is 1e-8 across
+    // at 1e12, where f64's spacing is 2.2e-4: not one distinct position.
     let err = load_obj_bytes(&transformed(1e-9, 0, [1e12, 0.0, 0.0]), Path::new("tiny-far.obj")).unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("tiny-far.obj") && msg.contains("from the origin"), "{msg}");
@@ -125,19 +138,28 @@ proptest! {
         let offset = direction.map(|d| d * 10f64.powf(offset_exp));
         let scale = 10f64.powf(scale_exp);
         let bytes = transformed(scale, quarter_turns, offset);
-        let extent = 0.16 * scale;
+        let extent = bunny_extent() * scale;
         let farthest = offset.iter().fold(0.0f64, |m, o| m.max(o.abs())) + extent;
+        // Distinct f64 positions across the model at its distance: what the file itself
+        // can say (this test computes it in f64 too, so below MIN_STEPS_ACROSS the file
+        // already lacks the detail, down to every vertex in one point).
+        let steps = extent / (farthest * f64::EPSILON);
         match load_obj_bytes(&bytes, Path::new("moved.obj")) {
             Ok(model) => {
                 let img = render(model, quarter_turns);
-                prop_assert_eq!(img.stats, original().stats);
-                let n = differing(&img, original());
-                prop_assert!(n <= MOST_DIFFERING, "offset {:?}, scale {}: {} pixels differ", offset, scale, n);
+                if steps >= MIN_STEPS_ACROSS / 4.0 {
+                    prop_assert_eq!(img.stats, original().stats);
+                    let n = differing(&img, original());
+                    prop_assert!(n <= MOST_DIFFERING, "offset {:?}, scale {}: {} pixels differ", offset, scale, n);
+                } else {
+                    // Accepted with fewer steps only where the file's vertices all
+                    // coincide: a point, which renders nothing (and no NaN).
+                    prop_assert_eq!(img.stats.rendered, 0, "a coarse model was accepted: {} steps", steps);
+                }
             }
             Err(e) => {
                 // Refused only where f64 truly holds too few positions across the model
-                // (with a factor 4 of margin for the rough extent used here).
-                let steps = extent / (farthest * f64::EPSILON);
+                // (with a factor 4 of margin: the loader measures the transformed file).
                 prop_assert!(steps < 4.0 * MIN_STEPS_ACROSS, "refused with {} steps across: {}", steps, e);
                 prop_assert!(e.to_string().contains("from the origin"), "{}", e);
             }

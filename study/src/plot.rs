@@ -480,9 +480,10 @@ impl BudgetPanel {
 /// the dashed line is 1/255, and the first budget below it is ringed and captioned with
 /// its saving ("7 of 24 layers: 31 % of the exact time").
 pub fn budget_chart(cases: &[AccuracyCase], method: &str) -> String {
-    let several = cases.iter().any(|c| c.strategy != cases[0].strategy);
+    let mine: Vec<&AccuracyCase> = cases.iter().filter(|c| c.method == method).collect();
+    let several = mine.iter().any(|c| c.strategy != mine[0].strategy);
     let mut panels: Vec<BudgetPanel> = Vec::new();
-    for c in cases.iter().filter(|c| c.method == method) {
+    for c in mine {
         let title = if several {
             format!("{} ({})", c.scene, c.strategy.trim_start_matches("gpu-"))
         } else {
@@ -726,23 +727,25 @@ mod tests {
         assert!(tradeoff_chart("x", "y", "z", &[], false).contains("no data"));
     }
 
+    /// A text element's position, read back from the SVG.
+    fn placed(n: &roxmltree::Node) -> PlacedLabel {
+        PlacedLabel {
+            x: n.attribute("x").unwrap().parse().unwrap(),
+            y: n.attribute("y").unwrap().parse().unwrap(),
+            anchor: match n.attribute("text-anchor") {
+                Some("end") => "end",
+                Some("middle") => "middle",
+                _ => "start",
+            },
+        }
+    }
+
     /// Every label's box in a trade-off chart, read back from the SVG.
     fn label_boxes(svg: &str) -> Vec<(f64, f64, f64, f64)> {
         let doc = roxmltree::Document::parse(svg).expect("well-formed SVG");
         doc.descendants()
             .filter(|n| n.attribute("class") == Some("label"))
-            .map(|n| {
-                let l = PlacedLabel {
-                    x: n.attribute("x").unwrap().parse().unwrap(),
-                    y: n.attribute("y").unwrap().parse().unwrap(),
-                    anchor: match n.attribute("text-anchor").unwrap() {
-                        "end" => "end",
-                        "middle" => "middle",
-                        _ => "start",
-                    },
-                };
-                l.bounds(text_width(n.text().unwrap_or_default()))
-            })
+            .map(|n| placed(&n).bounds(text_width(n.text().unwrap_or_default())))
             .collect()
     }
 
@@ -838,18 +841,7 @@ mod tests {
         let boxes = doc
             .descendants()
             .filter(|n| n.attribute("class").is_some_and(|c| c.split(' ').any(|c| c == "label")))
-            .map(|n| {
-                let l = PlacedLabel {
-                    x: n.attribute("x").unwrap().parse().unwrap(),
-                    y: n.attribute("y").unwrap().parse().unwrap(),
-                    anchor: match n.attribute("text-anchor") {
-                        Some("end") => "end",
-                        Some("middle") => "middle",
-                        _ => "start",
-                    },
-                };
-                l.bounds(text_width(n.text().unwrap_or_default()))
-            })
+            .map(|n| placed(&n).bounds(text_width(n.text().unwrap_or_default())))
             .collect();
         (boxes, w, h)
     }
@@ -926,17 +918,8 @@ mod tests {
             let f = |a: &str| frame.attribute(a).unwrap().parse::<f64>().unwrap();
             let (fx, fy, fw, fh) = (f("x"), f("y"), f("width"), f("height"));
             for t in p.descendants().filter(|n| n.has_tag_name("text")) {
-                let l = PlacedLabel {
-                    x: t.attribute("x").unwrap().parse().unwrap(),
-                    y: t.attribute("y").unwrap().parse().unwrap(),
-                    anchor: match t.attribute("text-anchor") {
-                        Some("end") => "end",
-                        Some("middle") => "middle",
-                        _ => "start",
-                    },
-                };
                 // Panel text is 11 px or smaller: 6 px per character is its width.
-                let b = l.bounds(6.0 * t.text().unwrap_or_default().chars().count() as f64);
+                let b = placed(&t).bounds(6.0 * t.text().unwrap_or_default().chars().count() as f64);
                 assert!(
                     b.0 >= fx && b.2 <= fx + fw && b.3 <= fy + fh,
                     "{:?} leaves its panel: {b:?}",

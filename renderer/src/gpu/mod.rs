@@ -878,11 +878,7 @@ impl GpuRenderer {
             return Ok(Layered::Overflow(summary));
         }
         let readback_start = Instant::now();
-        let composite_rgba8 = read_buffer(&rgba8)?;
-        let composite = match &f32s {
-            Some(b) => Some(bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&read_buffer(b)?)),
-            None => None,
-        };
+        let (composite_rgba8, composite) = read_composite(&rgba8, f32s.as_ref())?;
         timings.readback_ms = readback_start.elapsed().as_secs_f64() * 1e3;
         timings.gpu = self.timestamps.then_some(gpu);
         let budget = scene.layer_budget();
@@ -1026,11 +1022,7 @@ impl GpuRenderer {
         let mut extra = vec![&rgba8];
         extra.extend(f32s.as_ref());
         f.submit(encoder, &[], &extra, &mut gpu)?;
-        let composite_rgba8 = read_buffer(&rgba8)?;
-        let composite = match &f32s {
-            Some(b) => Some(bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&read_buffer(b)?)),
-            None => None,
-        };
+        let (composite_rgba8, composite) = read_composite(&rgba8, f32s.as_ref())?;
         timings.readback_ms = readback_start.elapsed().as_secs_f64() * 1e3;
         timings.gpu = self.timestamps.then_some(gpu);
 
@@ -1062,6 +1054,15 @@ impl GpuRenderer {
             lists: list_summary,
         })))
     }
+}
+
+/// The mapped composite buffers, read: RGBA8, and the f32 composite where it was kept.
+fn read_composite(rgba8: &wgpu::Buffer, f32s: Option<&wgpu::Buffer>) -> Result<(Vec<u8>, Option<Vec<[f32; 4]>>)> {
+    let composite = match f32s {
+        Some(b) => Some(bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&read_buffer(b)?)),
+        None => None,
+    };
+    Ok((read_buffer(rgba8)?, composite))
 }
 
 /// A render's outcome: the image, or the lists' summary when they overflowed.

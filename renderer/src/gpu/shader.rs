@@ -95,7 +95,7 @@ pub fn shade_source(plan: &EffectPlan, capture: bool) -> String {
 }
 
 /// The WGSL of the one-pass composite for `plan` (which must not read neighbours:
-/// [`EffectPlan::per_layer_reason`]).
+/// [`EffectPlan::neighbour_reason`]).
 pub fn one_pass_source(plan: &EffectPlan) -> String {
     let template = format!(
         "{}\n{SAMPLE}\n{}\n{ONE_PASS}",

@@ -359,12 +359,12 @@ impl Store {
     pub async fn strategy_choices(&self) -> Result<Vec<StrategyChoice>, StoreError> {
         type Row = (String, String, i64, i64, i64, String, Option<f64>, f64);
         let rows: Vec<Row> = sqlx::query_as(
-            "SELECT adapter, model_hash, width, height, budget, strategy, lists_ms, peeling_ms \
-             FROM render_strategies ORDER BY adapter, model_hash, width, height, budget",
+            "SELECT adapter, model_hash, width, height, budget, strategy, lists_ms, peeling_ms FROM render_strategies",
         )
         .fetch_all(&self.pool)
         .await?;
-        rows.into_iter()
+        let mut choices = rows
+            .into_iter()
             .map(
                 |(adapter, model_hash, width, height, budget, strategy, lists_ms, peeling_ms)| {
                     let dim =
@@ -387,7 +387,21 @@ impl Store {
                     })
                 },
             )
-            .collect()
+            .collect::<Result<Vec<_>, StoreError>>()?;
+        // Sorted here, not by SQL: Postgres would order text by the cluster's locale.
+        choices.sort_by(|a, b| {
+            let k = |c: &StrategyChoice| {
+                (
+                    c.key.adapter.clone(),
+                    c.key.model_hash.clone(),
+                    c.key.width,
+                    c.key.height,
+                    c.key.budget,
+                )
+            };
+            k(a).cmp(&k(b))
+        });
+        Ok(choices)
     }
 }
 

@@ -184,11 +184,7 @@ impl RenderWorker {
             reply: tx,
         })
         .await?;
-        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
-            Ok(Ok(r)) => r,
-            Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
-            Err(_) => Err(StimulusError::Failed("the calibration took too long".into())),
-        }
+        reply_within(rx, "the calibration").await
     }
 
     /// Every layer budget of the stimulus `hash` against its complete render, with the
@@ -204,11 +200,7 @@ impl RenderWorker {
             reply: tx,
         })
         .await?;
-        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
-            Ok(Ok(r)) => r,
-            Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
-            Err(_) => Err(StimulusError::Failed("the measurement took too long".into())),
-        }
+        reply_within(rx, "the measurement").await
     }
 
     /// Queues a job. A dead thread is started again (off the async threads, with no lock
@@ -393,6 +385,15 @@ pub enum WorkerError {
     Thread(String),
 }
 
+/// A queued job's answer, or why there is none within [`JOB_TIMEOUT`].
+async fn reply_within<T>(rx: oneshot::Receiver<Result<T, StimulusError>>, what: &str) -> Result<T, StimulusError> {
+    match tokio::time::timeout(JOB_TIMEOUT, rx).await {
+        Ok(Ok(r)) => r,
+        Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
+        Err(_) => Err(StimulusError::Failed(format!("{what} took too long"))),
+    }
+}
+
 /// Starts a worker thread with its own engine; returns its queue once the engine is
 /// started (or why it could not be).
 fn spawn_thread(
@@ -534,6 +535,16 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, choice: &EngineCh
     }
 }
 
+/// What [`prerender`] reports as it goes.
+pub enum Progress<'a> {
+    /// A layer strategy measured for the kind of `spec` (and saved in the store).
+    Strategy {
+        spec: &'a SceneSpec,
+        choice: &'a StrategyChoice,
+    },
+    Stimulus(Prerendered<'a>),
+}
+
 /// One stimulus rendered (or found cached) by [`prerender`].
 pub struct Prerendered<'a> {
     pub index: usize,
@@ -565,7 +576,7 @@ pub async fn prerender(
     models: Arc<ModelRoot>,
     cache: PathBuf,
     engine: EngineChoice,
-    mut progress: impl FnMut(Prerendered<'_>),
+    mut progress: impl FnMut(Progress<'_>),
 ) -> Result<usize, PrerenderError> {
     let study = store.study(slug).await?;
     let package = study.package.clone();
@@ -583,17 +594,8 @@ pub async fn prerender(
             error,
         })?;
         if let Some(c) = choice {
-            tracing::info!(
-                "layer strategy for {}×{} budget {} of model {}: {:?} (lists {:?} ms, peeling {:.1} ms)",
-                c.key.width,
-                c.key.height,
-                c.key.budget,
-                &c.key.model_hash[..12.min(c.key.model_hash.len())],
-                c.strategy,
-                c.lists_ms,
-                c.peeling_ms
-            );
             store.save_strategy_choice(&c).await?;
+            progress(Progress::Strategy { spec, choice: &c });
         }
     }
     let total = stimuli.len();
@@ -605,12 +607,12 @@ pub async fn prerender(
             hash: hash.clone(),
             error,
         })?;
-        progress(Prerendered {
+        progress(Progress::Stimulus(Prerendered {
             index,
             total,
             spec,
             render_ms: (!cached).then(|| start.elapsed().as_secs_f64() * 1e3),
-        });
+        }));
     }
     Ok(total)
 }
