@@ -27,6 +27,9 @@ pub struct RenderCase {
     pub strategy: String,
     /// `one-pass` or `per-layer` (RenderPath).
     pub path: String,
+    /// Fragment slots per pixel the one-pass composite read (0: the pool's lists), on
+    /// the fragment-list strategy.
+    pub slots: Option<u32>,
     /// Geometry passes of one render (peeling: 1 + 2 per layer; lists: 1).
     pub geometry_passes: u32,
     pub layers: u32,
@@ -152,8 +155,7 @@ pub fn bench_render(
                 }
                 let (stats, png_len, used, geometry_passes, path, lists) = last.expect("at least one repeat");
                 let pixels = size as f64 * size as f64;
-                let fragment_bytes_per_pixel = lists
-                    .map(|l| (l.offered as f64 * diaphane_renderer::gpu::NODE_BYTES as f64 + 4.0 * pixels) / pixels);
+                let fragment_bytes_per_pixel = lists.map(|l| l.memory_bytes(pixels as u64) as f64 / pixels);
                 let captured = gpu.render(
                     &scene,
                     Capture {
@@ -181,6 +183,7 @@ pub fn bench_render(
                     size,
                     strategy: diaphane_renderer::export::strategy_name(used).into(),
                     path: path.name().into(),
+                    slots: lists.map(|l| l.slots),
                     geometry_passes,
                     layers: stats.rendered,
                     complete: stats.complete,
@@ -220,7 +223,7 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
         "Adapter: {adapter}. GPU stage times: {}.\n\n\
          Fragment lists' \"peel\" and \"resolve\" are their full-screen reads of a layer; \"collect + sort\" is their one geometry pass and per-pixel sort. \
          On the one-pass path \"collect\" is that geometry pass and \"one-pass\" the compute pass that sorts, groups, shades and composites every pixel. \
-         \"B/px\" is the fragment memory per pixel (nodes filled plus list heads).\n\n\
+         \"B/px\" is the fragment memory per pixel: in slots, a counter and the slots every pixel has; in lists, a head and the nodes filled.\n\n\
          | model | triangles | size | strategy | path | geometry passes | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | collect + sort ms (GPU) | shade + composite ms (GPU) | one-pass ms (GPU) | finish ms (wall) | readback ms (wall) | B/px | PNG encode ms | PNG KiB | layer capture ms | cold ms | CPU reference ms |\n\
          |---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         if timestamps {
@@ -239,7 +242,11 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
             c.triangles,
             c.size,
             c.strategy.trim_start_matches("gpu-"),
-            c.path,
+            match c.slots {
+                Some(n) if n > 0 => format!("{}, {n} slots", c.path),
+                Some(_) if c.path == "one-pass" => format!("{}, lists", c.path),
+                _ => c.path.clone(),
+            },
             c.geometry_passes,
             c.layers,
             if c.complete { "" } else { "+" },

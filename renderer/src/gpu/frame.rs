@@ -1,7 +1,7 @@
 //! One render's GPU resources (targets, bind groups, queries, readback buffers) and
 //! the passes that use them. [`super::GpuRenderer::render`] sequences the passes.
 
-use super::list::{FragmentLists, Pool};
+use super::list::{FragmentLists, ListMemory};
 use super::readback::{TextureReadback, map_all, read_buffer};
 use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, Vertex, materials};
 use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes, RenderPath, ShadePass};
@@ -75,14 +75,14 @@ pub(crate) struct Frame<'a> {
 }
 
 impl<'a> Frame<'a> {
-    /// With a `pool`, the frame forms its layers from fragment lists in it; on the
-    /// one-pass path (which needs the pool) it holds no per-layer image at all.
+    /// With list `memory`, the frame forms its layers from fragment lists in it; on the
+    /// one-pass path (which needs it) it holds no per-layer image at all.
     pub fn new(
         r: &'a GpuRenderer,
         scene: &'a Scene,
         geometry: &'a GpuGeometry,
         capture: Capture,
-        pool: Option<&Pool>,
+        memory: Option<&ListMemory<'_>>,
         path: RenderPath,
     ) -> Result<Frame<'a>> {
         let per_layer = path == RenderPath::PerLayer;
@@ -333,6 +333,7 @@ impl<'a> Frame<'a> {
                     &scene.effects,
                     ShadePass::OnePass {
                         keep_f32: capture.composite_f32,
+                        slots: memory.is_some_and(|m| m.slots.is_some()),
                     },
                 )?;
                 let group = group(
@@ -393,9 +394,9 @@ impl<'a> Frame<'a> {
                 rb("next readback", 4, wgpu::TextureAspect::All),
             ]
         });
-        let lists = match (pool, &r.lists) {
-            (Some(pool), Some(p)) => Some(FragmentLists::new(
-                device, &r.queue, &p.layout, pool, width, height, per_layer,
+        let lists = match (memory, &r.lists) {
+            (Some(memory), Some(p)) => Some(FragmentLists::new(
+                device, &r.queue, &p.layout, memory, width, height, per_layer,
             )),
             _ => None,
         };
@@ -590,7 +591,12 @@ impl<'a> Frame<'a> {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.list_pipelines().collect);
+            let pipelines = self.list_pipelines();
+            pass.set_pipeline(if lists.has_slots() {
+                &pipelines.collect_slots
+            } else {
+                &pipelines.collect
+            });
             pass.set_bind_group(0, &self.frame_groups[0], &[]);
             pass.set_bind_group(1, &lists.group, &[]);
             self.draw(&mut pass);

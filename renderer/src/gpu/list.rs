@@ -11,8 +11,29 @@ use super::frame::{DEPTH_FORMAT, MESH_FORMAT, NORMAL_FORMAT};
 use super::readback::read_buffer;
 use crate::error::Result;
 
-/// Bytes of one fragment node (`Node` in list.wgsl).
+/// Bytes of one fragment node (`Node` in list_nodes.wgsl).
 pub const NODE_BYTES: u64 = 32;
+
+/// Bytes of one fragment slot (`Slot` in list_nodes.wgsl: a node without its link),
+/// stored as a depth, a normal and an id in three arrays.
+pub const SLOT_BYTES: u64 = 28;
+
+/// Bytes of a slot in its largest array (the normals' and the ids'), which must fit
+/// the adapter's largest storage binding.
+pub const SLOT_ARRAY_BYTES: u64 = 12;
+
+/// Fragment slots per pixel a one-pass render starts with: the fragments are stored
+/// there, found by the pixel's own counter, instead of linked into the pool. Four hold
+/// every fragment of almost every pixel of a closed mesh seen from outside (the bunny at
+/// 1024²: 99.98 % of its pixels); a scene that has more renders again with as many as
+/// its deepest pixel needs, up to [`MAX_SLOTS_PER_PIXEL`].
+pub const SLOTS_PER_PIXEL: u32 = 4;
+
+/// The most slots per pixel: the one-pass composite's registers (onepass.wgsl). Deeper
+/// scenes take the lists.
+pub const MAX_SLOTS_PER_PIXEL: u32 = 8;
+
+const SUMMARY_BYTES: u64 = 20;
 
 /// The declared memory bound of the fragment pool (further capped by the adapter's
 /// largest storage binding).
@@ -40,13 +61,15 @@ struct ListParams {
     eps: f32,
     surface_layer: u32,
     depth_layer: u32,
-    _pad: [u32; 2],
+    slots: u32,
+    _pad: u32,
 }
 
 /// What the collect and sort passes found (`Summary` in list.wgsl).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ListSummary {
-    /// Fragments offered to the pool (stored or not).
+    /// Fragments offered to the pool (stored or not); on the one-pass path, those that
+    /// found their pixel's slots full.
     pub offered: u32,
     /// Most fragments at one pixel.
     pub longest: u32,
@@ -54,11 +77,29 @@ pub struct ListSummary {
     pub layers: u32,
     /// Pixels with more fragments than [`MAX_FRAGMENTS_PER_PIXEL`].
     pub overflowed: u32,
+    /// Pixels with more fragments than slots (slots only).
+    pub beyond_slots: u32,
+    /// Slots per pixel the render had (0: the fragments went to the pool).
+    pub slots: u32,
+}
+
+impl ListSummary {
+    /// Bytes of fragment memory one render of `pixels` pixels used: with slots, every
+    /// pixel's counter and slots; with lists, every pixel's head and the nodes filled.
+    pub fn memory_bytes(&self, pixels: u64) -> u64 {
+        if self.slots > 0 {
+            (4 + self.slots as u64 * SLOT_BYTES) * pixels
+        } else {
+            4 * pixels + self.offered as u64 * NODE_BYTES
+        }
+    }
 }
 
 pub(crate) struct ListPipelines {
     pub layout: wgpu::BindGroupLayout,
     pub collect: wgpu::RenderPipeline,
+    /// The one-pass path's collect into slots.
+    pub collect_slots: wgpu::RenderPipeline,
     pub sort: wgpu::ComputePipeline,
     pub depth: wgpu::RenderPipeline,
     pub surface: wgpu::RenderPipeline,
@@ -88,6 +129,10 @@ impl ListPipelines {
                 storage(2),
                 storage(3),
                 storage(4),
+                storage(5),
+                storage(6),
+                storage(7),
+                storage(8),
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -113,27 +158,31 @@ impl ListPipelines {
             stencil: Default::default(),
             bias: Default::default(),
         };
-        let collect = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("collect fragments"),
-            layout: Some(&with_frame),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout.clone())],
-            },
-            primitive,
-            depth_stencil: Some(no_test),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_collect"),
-                compilation_options: Default::default(),
-                targets: &[],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let collect_with = |label, entry| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&with_frame),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(vertex_layout.clone())],
+                },
+                primitive,
+                depth_stencil: Some(no_test.clone()),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    targets: &[],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let collect = collect_with("collect fragments", "fs_collect");
+        let collect_slots = collect_with("collect fragments into slots", "fs_collect_slots");
         let sort = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("sort fragments"),
             layout: Some(&lists_only),
@@ -193,6 +242,7 @@ impl ListPipelines {
         ListPipelines {
             layout,
             collect,
+            collect_slots,
             sort,
             depth,
             surface,
@@ -200,18 +250,19 @@ impl ListPipelines {
     }
 }
 
-/// A node pool and its capacity in nodes.
+/// A node pool (or the pixels' slots) and its capacity in nodes (or slots); kept
+/// between renders, because wgpu zero-fills a storage buffer before its first use.
 pub(crate) struct Pool {
     pub buffer: wgpu::Buffer,
     pub nodes: u64,
 }
 
 impl Pool {
-    pub fn new(device: &wgpu::Device, nodes: u64) -> Pool {
+    pub fn new(device: &wgpu::Device, label: &str, nodes: u64, node_bytes: u64) -> Pool {
         Pool {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("fragment pool"),
-                size: nodes.max(1) * NODE_BYTES,
+                label: Some(label),
+                size: nodes.max(1) * node_bytes,
                 usage: wgpu::BufferUsages::STORAGE,
                 mapped_at_creation: false,
             }),
@@ -224,6 +275,7 @@ impl Pool {
 pub(crate) struct FragmentLists {
     params: wgpu::Buffer,
     heads: wgpu::Buffer,
+    counts: wgpu::Buffer,
     summary: wgpu::Buffer,
     summary_read: wgpu::Buffer,
     pub group: wgpu::BindGroup,
@@ -231,6 +283,44 @@ pub(crate) struct FragmentLists {
     height: u32,
     capacity: u32,
     eps: f32,
+    slots: u32,
+}
+
+/// The pixels' fragment slots: their depths, normals and ids (list_nodes.wgsl), kept
+/// between renders like the pool.
+pub(crate) struct Slots {
+    depths: wgpu::Buffer,
+    normals: wgpu::Buffer,
+    ids: wgpu::Buffer,
+    pub capacity: u64,
+}
+
+impl Slots {
+    pub fn new(device: &wgpu::Device, capacity: u64) -> Slots {
+        let capacity = capacity.max(1);
+        let buffer = |label, bytes: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: capacity * bytes,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            })
+        };
+        Slots {
+            depths: buffer("slot depths", 4),
+            normals: buffer("slot normals", 12),
+            ids: buffer("slot ids", 12),
+            capacity,
+        }
+    }
+}
+
+/// Where a render's fragments go: the pool, or (one-pass path) the pixels' slots.
+pub(crate) struct ListMemory<'a> {
+    pub pool: &'a Pool,
+    /// The slots and how many each pixel has (they hold at least width × height × that);
+    /// with them, nothing goes to the pool.
+    pub slots: Option<(&'a Slots, u32)>,
 }
 
 impl FragmentLists {
@@ -238,11 +328,12 @@ impl FragmentLists {
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         layout: &wgpu::BindGroupLayout,
-        pool: &Pool,
+        memory: &ListMemory<'_>,
         width: u32,
         height: u32,
         per_layer: bool,
     ) -> FragmentLists {
+        let pool = memory.pool;
         let pixels = width as u64 * height as u64;
         let buffer = |label, size: u64, usage| {
             device.create_buffer(&wgpu::BufferDescriptor {
@@ -259,11 +350,27 @@ impl FragmentLists {
             B::UNIFORM | B::COPY_DST,
         );
         let heads = buffer("list heads", pixels * 4, B::STORAGE | B::COPY_DST);
-        let summary = buffer("list summary", 16, B::STORAGE | B::COPY_DST | B::COPY_SRC);
-        let summary_read = buffer("list summary read", 16, B::COPY_DST | B::MAP_READ);
+        let summary = buffer("list summary", SUMMARY_BYTES, B::STORAGE | B::COPY_DST | B::COPY_SRC);
+        let summary_read = buffer("list summary read", SUMMARY_BYTES, B::COPY_DST | B::MAP_READ);
         // Only the per-layer passes read a pixel's layer count back.
         let counts = if per_layer { pixels * 4 } else { 4 };
         let layer_counts = buffer("layers per pixel", counts, B::STORAGE);
+        let slots_per_pixel = memory.slots.map_or(0, |(_, n)| n);
+        // The pixels' fragment counters: only where there are slots to count into.
+        let counts = buffer(
+            "fragments per pixel",
+            if slots_per_pixel > 0 { pixels * 4 } else { 4 },
+            B::STORAGE | B::COPY_DST,
+        );
+        // Without slots the shaders' slot arrays still need bindings: placeholders.
+        let no_slots;
+        let slots = match memory.slots {
+            Some((slots, _)) => slots,
+            None => {
+                no_slots = Slots::new(device, 1);
+                &no_slots
+            }
+        };
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("fragment lists"),
             layout,
@@ -288,11 +395,28 @@ impl FragmentLists {
                     binding: 4,
                     resource: layer_counts.as_entire_binding(),
                 },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: counts.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: slots.depths.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 7,
+                    resource: slots.normals.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 8,
+                    resource: slots.ids.as_entire_binding(),
+                },
             ],
         });
         let lists = FragmentLists {
             params,
             heads,
+            counts,
             summary,
             summary_read,
             group,
@@ -300,6 +424,7 @@ impl FragmentLists {
             height,
             capacity: pool.nodes.min(u32::MAX as u64 - 1) as u32,
             eps: crate::layers::DEPTH_MERGE_EPSILON,
+            slots: slots_per_pixel,
         };
         // The collect and sort passes read the size and capacity from the same uniform.
         lists.set_layers(queue, 0, 0);
@@ -315,7 +440,8 @@ impl FragmentLists {
             eps: self.eps,
             surface_layer,
             depth_layer,
-            _pad: [0; 2],
+            slots: self.slots,
+            _pad: 0,
         };
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
     }
@@ -323,6 +449,9 @@ impl FragmentLists {
     /// Empties the lists (before the collect pass).
     pub fn clear(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.clear_buffer(&self.heads, 0, None);
+        if self.slots > 0 {
+            encoder.clear_buffer(&self.counts, 0, None);
+        }
         encoder.clear_buffer(&self.summary, 0, None);
     }
 
@@ -334,7 +463,12 @@ impl FragmentLists {
     }
 
     pub fn copy_summary(&self, encoder: &mut wgpu::CommandEncoder) {
-        encoder.copy_buffer_to_buffer(&self.summary, 0, &self.summary_read, 0, 16);
+        encoder.copy_buffer_to_buffer(&self.summary, 0, &self.summary_read, 0, SUMMARY_BYTES);
+    }
+
+    /// Whether this render's fragments go to slots first (the one-pass path's collect).
+    pub fn has_slots(&self) -> bool {
+        self.slots > 0
     }
 
     pub fn summary_buffer(&self) -> &wgpu::Buffer {
@@ -350,6 +484,8 @@ impl FragmentLists {
             longest: v[1],
             layers: v[2],
             overflowed: v[3],
+            beyond_slots: v[4],
+            slots: self.slots,
         })
     }
 }

@@ -17,23 +17,62 @@
 //
 // raster.wgsl and list_nodes.wgsl are prepended (and `enable primitive_index;` before them).
 
-@fragment
-fn fs_collect(in: VsOut, @builtin(front_facing) front: bool, @builtin(primitive_index) primitive: u32) {
-    let towards_eye = -cross(dpdx(in.view_pos), dpdy(in.view_pos));
+@group(1) @binding(5) var<storage, read_write> counts: array<atomic<u32>>;
+
+// The fragment as depth peeling sees it (`next` 0), or depth 2 where peeling would not
+// see it: fs_peel's depth test against the cleared value 1 keeps only d < 1, and a
+// label's fragment exists only where its glyph has ink. `towards_eye` must come from
+// derivatives taken before any branch that depends on the fragment.
+fn seen_fragment(in: VsOut, towards_eye: vec3<f32>, front: bool, primitive: u32) -> Node {
     let d = fragment_depth(in);
     let cov = coverage(in);
-    // fs_peel's depth test against the cleared value 1 keeps only d < 1.
     if !(d < 1.0) || !(cov > 0.0) {
-        return;
+        return Node(2.0, 0u, 0u, 0.0, 0.0, 0.0, 0.0, 0u);
     }
     let n = surface_normal(in.view_normal, towards_eye, front);
+    return Node(d, in.mesh, primitive, cov, n.x, n.y, n.z, 0u);
+}
+
+// Links the fragment into its pixel's list in the pool (or counts it as offered to a
+// full pool).
+fn append_to_pool(pixel: u32, fragment: Node) {
     let i = atomicAdd(&summary.offered, 1u);
     if i >= list.capacity {
         return;
     }
+    var node = fragment;
+    node.next = atomicExchange(&heads[pixel], i + 1u);
+    nodes[i] = node;
+}
+
+// The per-layer path's collect: every fragment into the pool.
+@fragment
+fn fs_collect(in: VsOut, @builtin(front_facing) front: bool, @builtin(primitive_index) primitive: u32) {
+    let towards_eye = -cross(dpdx(in.view_pos), dpdy(in.view_pos));
+    let fragment = seen_fragment(in, towards_eye, front, primitive);
+    if fragment.depth > 1.0 {
+        return;
+    }
+    append_to_pool(u32(in.clip.y) * list.width + u32(in.clip.x), fragment);
+}
+
+// The one-pass path's collect into slots: a pixel's first `list.slots` fragments into
+// its slots. The counter counts every fragment, so that the composite knows when a
+// pixel had more (it then counts the pixel in `summary.beyond_slots`, and the host
+// renders again). Nothing goes to the pool: llvmpipe would run the pool's atomics,
+// masked, for every fragment (see onepass.wgsl).
+@fragment
+fn fs_collect_slots(in: VsOut, @builtin(front_facing) front: bool, @builtin(primitive_index) primitive: u32) {
+    let towards_eye = -cross(dpdx(in.view_pos), dpdy(in.view_pos));
+    let fragment = seen_fragment(in, towards_eye, front, primitive);
+    if fragment.depth > 1.0 {
+        return;
+    }
     let pixel = u32(in.clip.y) * list.width + u32(in.clip.x);
-    let next = atomicExchange(&heads[pixel], i + 1u);
-    nodes[i] = Node(d, in.mesh, primitive, cov, n.x, n.y, n.z, next);
+    let slot = atomicAdd(&counts[pixel], 1u);
+    if slot < list.slots {
+        store_slot(pixel * list.slots + slot, node_slot(fragment));
+    }
 }
 
 @compute @workgroup_size(8, 8)

@@ -1,5 +1,10 @@
 // The fragment lists' node pool and per-pixel heads (group 1): what list.wgsl's passes
 // and the one-pass composite (onepass.wgsl) share.
+//
+// On the one-pass path a pixel may instead own `list.slots` fragment slots in a
+// contiguous array, found by the pixel's own counter. A slot costs one atomic add on
+// that counter and no pointer to follow; the pool's append costs two atomics, one of
+// them on a counter every fragment of the frame contends for (docs/peeling.md).
 
 struct Node {
     depth: f32,
@@ -13,6 +18,17 @@ struct Node {
     next: u32,
 }
 
+// A fragment in its pixel's slots: a node without the link.
+struct Slot {
+    depth: f32,
+    mesh: u32,
+    primitive: u32,
+    coverage: f32,
+    nx: f32,
+    ny: f32,
+    nz: f32,
+}
+
 struct ListParams {
     width: u32,
     height: u32,
@@ -22,6 +38,8 @@ struct ListParams {
     // The layer fs_layer_surface writes, and the one fs_layer_depth writes.
     surface_layer: u32,
     depth_layer: u32,
+    // Slots per pixel (0: the fragments go to the pool).
+    slots: u32,
 }
 
 struct Summary {
@@ -33,6 +51,8 @@ struct Summary {
     layers: atomic<u32>,
     // Pixels with more than MAX_PER_PIXEL fragments.
     overflowed: atomic<u32>,
+    // Pixels with more fragments than slots (slots only).
+    beyond_slots: atomic<u32>,
 }
 
 // Fragments one invocation sorts in its private memory.
@@ -44,9 +64,44 @@ const MAX_PER_PIXEL: u32 = 64u;
 @group(1) @binding(3) var<storage, read_write> summary: Summary;
 // Layers per pixel, written by sort_pixels.
 @group(1) @binding(4) var<storage, read_write> layer_counts: array<u32>;
+// Binding 5 is the pixels' fragment counters: atomic in the collect pass (list.wgsl),
+// read plainly by the one-pass composite (onepass.wgsl).
+// Pixel p's slots are [p * list.slots ..][.. list.slots] of three arrays, split so that
+// each stays within an adapter's largest storage binding (lavapipe's is 128 MiB) and the
+// sort reads depths alone.
+@group(1) @binding(6) var<storage, read_write> slot_depths: array<f32>;
+@group(1) @binding(7) var<storage, read_write> slot_normals: array<array<f32, 3>>;
+@group(1) @binding(8) var<storage, read_write> slot_ids: array<SlotId>;
+
+// What identifies a slot's fragment, and its glyph coverage.
+struct SlotId {
+    mesh: u32,
+    primitive: u32,
+    coverage: f32,
+}
+
+fn store_slot(i: u32, s: Slot) {
+    slot_depths[i] = s.depth;
+    slot_normals[i] = array<f32, 3>(s.nx, s.ny, s.nz);
+    slot_ids[i] = SlotId(s.mesh, s.primitive, s.coverage);
+}
+
+fn load_slot(i: u32) -> Slot {
+    let id = slot_ids[i];
+    let n = slot_normals[i];
+    return Slot(slot_depths[i], id.mesh, id.primitive, id.coverage, n[0], n[1], n[2]);
+}
 
 // Whether fragment a represents a layer before b: lowest mesh, then first primitive.
 fn precedes(a: Node, b: Node) -> bool {
     return a.mesh < b.mesh || (a.mesh == b.mesh && a.primitive < b.primitive);
+}
+
+fn slot_precedes(a: Slot, b: Slot) -> bool {
+    return a.mesh < b.mesh || (a.mesh == b.mesh && a.primitive < b.primitive);
+}
+
+fn node_slot(n: Node) -> Slot {
+    return Slot(n.depth, n.mesh, n.primitive, n.coverage, n.nx, n.ny, n.nz);
 }
 

@@ -20,14 +20,14 @@ mod readback;
 pub mod shader;
 mod uniforms;
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use serde::Serialize;
 
 pub use adapter::{AdapterChoice, AdapterSummary, list_adapters};
-pub use list::{FRAGMENT_POOL_BYTES, ListSummary, MAX_FRAGMENTS_PER_PIXEL, NODE_BYTES};
+pub use list::{FRAGMENT_POOL_BYTES, ListSummary, MAX_FRAGMENTS_PER_PIXEL, NODE_BYTES, SLOT_BYTES, SLOTS_PER_PIXEL};
 
 use crate::effects::plan::EffectPlan;
 use crate::error::{RenderError, Result};
@@ -132,8 +132,8 @@ struct GpuGeometry {
 enum ShadePass {
     /// The per-layer shade pass, with or without the per-layer capture stores.
     Layer { capture: bool },
-    /// The one-pass composite, with or without the f32 composite.
-    OnePass { keep_f32: bool },
+    /// The one-pass composite, with or without the f32 composite, reading slots or lists.
+    OnePass { keep_f32: bool, slots: bool },
 }
 
 /// Shader variant: the plan's structure and the pass decide what is compiled
@@ -192,7 +192,20 @@ pub struct GpuRenderer {
     pool: Mutex<Option<list::Pool>>,
     /// Nodes the pool may hold: the declared bound within the adapter's limits.
     pool_bound: u64,
+    /// The pixels' fragment slots (one-pass path), kept between renders like the pool.
+    slots: Mutex<Option<list::Slots>>,
+    /// Slots the slot arrays may hold: the pool's declared bound in bytes, each array
+    /// within the adapter's limits.
+    slot_bound: u64,
+    /// Slots per pixel a one-pass render of a new model or size starts with
+    /// ([`SLOTS_PER_PIXEL`] unless set; 0: lists only).
+    slots_per_pixel: AtomicU32,
+    /// Slots per pixel that served each (model, width, height) (0: the lists).
+    slot_hints: Mutex<std::collections::HashMap<(String, u32, u32), u32>>,
 }
+
+/// Models × sizes whose slot counts are remembered.
+const SLOT_HINTS: usize = 256;
 
 fn texture_entry(
     binding: u32,
@@ -456,6 +469,8 @@ impl GpuRenderer {
             .min(limits.max_storage_buffer_binding_size)
             .min(limits.max_buffer_size)
             / NODE_BYTES;
+        let slot_bound = (FRAGMENT_POOL_BYTES / SLOT_BYTES)
+            .min(limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) / list::SLOT_ARRAY_BYTES);
 
         Ok(GpuRenderer {
             adapter: info,
@@ -477,12 +492,32 @@ impl GpuRenderer {
             lists,
             pool: Mutex::new(None),
             pool_bound,
+            slots: Mutex::new(None),
+            slot_bound,
+            slots_per_pixel: AtomicU32::new(SLOTS_PER_PIXEL),
+            slot_hints: Mutex::new(Default::default()),
         })
     }
 
     /// Whether this adapter can form layers from fragment lists.
     pub fn has_fragment_lists(&self) -> bool {
         self.lists.is_some()
+    }
+
+    /// Sets the fragment slots per pixel that one-pass renders start with, and forgets
+    /// what earlier renders needed (0: no slots, every fragment goes to the pool's lists).
+    /// The image does not depend on it; only the time and the memory do.
+    pub fn set_slots_per_pixel(&self, slots: u32) {
+        self.slots_per_pixel.store(slots, Ordering::Relaxed);
+        self.slot_hints.lock().expect("slot hints poisoned").clear();
+    }
+
+    /// The most fragment slots per pixel a one-pass render of `pixels` pixels may have on
+    /// this adapter: [`list::MAX_SLOTS_PER_PIXEL`], or fewer where the memory bound or
+    /// the adapter's largest storage binding holds fewer. A scene whose deepest pixel
+    /// needs more takes the lists.
+    pub fn slots_that_fit(&self, pixels: u64) -> u32 {
+        (self.slot_bound / pixels.max(1)).min(list::MAX_SLOTS_PER_PIXEL as u64) as u32
     }
 
     /// Fragments the node pool may hold on this adapter.
@@ -510,7 +545,6 @@ impl GpuRenderer {
         self.shade.lock().expect("pipeline cache poisoned").len()
     }
 
-    /// The shade pipeline of `plan`, compiled on first use and cached by structure.
     /// The shade pipeline of `plan`, compiled on first use and cached by structure (the
     /// least recently used of more than `SHADE_CACHE` variants is dropped). A variant
     /// that fails to compile is an error and is not cached.
@@ -531,12 +565,12 @@ impl GpuRenderer {
                 "shade_layer",
                 vec![],
             ),
-            ShadePass::OnePass { keep_f32 } => {
+            ShadePass::OnePass { keep_f32, slots } => {
                 let Some((_, layout)) = &self.one_pass_layout else {
                     return Err(RenderError::Gpu("the one-pass composite needs fragment lists".into()));
                 };
                 (
-                    shader::one_pass_source(plan),
+                    shader::one_pass_source(plan, slots),
                     layout,
                     "composite_pixels",
                     vec![("CAPTURE", if keep_f32 { 1.0 } else { 0.0 })],
@@ -770,25 +804,120 @@ impl GpuRenderer {
     }
 
     /// Renders with fragment lists, growing the pool once to what the scene offered;
-    /// `Ok(Err(why))` when the scene does not fit their bounds.
+    /// `Ok(Err(why))` when the scene does not fit their bounds. The one-pass path first
+    /// tries the pixels' slots.
     fn render_with_lists(&self, scene: &Scene, capture: Capture) -> Result<std::result::Result<GpuImage, ListsUnfit>> {
+        let (path, reason) = Self::lists_path(scene, capture);
+        let in_slots = match path {
+            RenderPath::OnePass => self.render_in_slots(scene, capture)?,
+            RenderPath::PerLayer => None,
+        };
+        let mut img = match in_slots {
+            Some(img) => Ok(img),
+            None => self.render_into_pool(scene, capture, path)?,
+        };
+        if let Ok(img) = &mut img {
+            img.path_reason = reason;
+        }
+        Ok(img)
+    }
+
+    /// The one-pass path in slots: as many per pixel as this model at this size needed
+    /// last time (at first [`SLOTS_PER_PIXEL`]), and once more with as many as its
+    /// deepest pixel turned out to need. `None` where that is more than
+    /// [`list::MAX_SLOTS_PER_PIXEL`] or than the memory bound holds: then the lists.
+    fn render_in_slots(&self, scene: &Scene, capture: Capture) -> Result<Option<GpuImage>> {
+        let pixels = scene.width() as u64 * scene.height() as u64;
+        let fits = self.slots_that_fit(pixels);
+        let key = (scene.model.content_hash.clone(), scene.width(), scene.height());
+        let first = self.slots_per_pixel.load(Ordering::Relaxed);
+        if first == 0 {
+            return Ok(None);
+        }
+        let hint = self.slot_hints.lock().expect("slot hints poisoned").get(&key).copied();
+        let mut want = hint.unwrap_or(first).min(fits);
+        for _attempt in 0..2 {
+            if want == 0 {
+                return Ok(None);
+            }
+            let slots = self.take_slots(pixels * want as u64);
+            // Nothing goes to the pool; it is bound only because the layout has it.
+            let pool = Self::take_kept(&self.device, &self.pool, "fragment pool", 1, NODE_BYTES);
+            let memory = list::ListMemory {
+                pool: &pool,
+                slots: Some((&slots, want)),
+            };
+            let outcome = self.render_one_pass(scene, capture, &memory);
+            Self::keep_larger(&self.pool, pool);
+            self.keep_slots(slots);
+            let needed = match outcome? {
+                Layered::Done(img) => {
+                    self.remember_slots(key, want);
+                    return Ok(Some(*img));
+                }
+                Layered::Overflow(summary) => summary.longest,
+            };
+            // More slots than any pixel needs (a hint from another view) cost only memory.
+            let next = if needed > fits { 0 } else { needed.max(want + 1) };
+            self.remember_slots(key.clone(), next);
+            tracing::debug!("{want} fragment slots per pixel were too few ({needed} needed); trying {next}");
+            want = next;
+        }
+        Ok(None)
+    }
+
+    /// The kept slots if they hold `capacity`, else new ones of that size.
+    fn take_slots(&self, capacity: u64) -> list::Slots {
+        let mut kept = self.slots.lock().expect("kept slots poisoned");
+        match kept.take() {
+            Some(s) if s.capacity >= capacity => s,
+            _ => list::Slots::new(&self.device, capacity),
+        }
+    }
+
+    /// Keeps the larger of `slots` and the slots kept now.
+    fn keep_slots(&self, slots: list::Slots) {
+        let mut kept = self.slots.lock().expect("kept slots poisoned");
+        if kept.as_ref().is_none_or(|s| s.capacity < slots.capacity) {
+            *kept = Some(slots);
+        }
+    }
+
+    /// Slots per pixel that served a model at a size (0: too many, use the lists).
+    fn remember_slots(&self, key: (String, u32, u32), slots: u32) {
+        let mut hints = self.slot_hints.lock().expect("slot hints poisoned");
+        // A bounded memory: models × sizes is small, but a server runs for weeks.
+        if hints.len() >= SLOT_HINTS && !hints.contains_key(&key) {
+            hints.clear();
+        }
+        hints.insert(key, slots);
+    }
+
+    /// Renders with every fragment in the pool's lists, growing the pool once to what the
+    /// scene offered.
+    fn render_into_pool(
+        &self,
+        scene: &Scene,
+        capture: Capture,
+        path: RenderPath,
+    ) -> Result<std::result::Result<GpuImage, ListsUnfit>> {
         let pixels = scene.width() as u64 * scene.height() as u64;
         // A new pool's first guess: four fragments per pixel.
         let mut want = (pixels * 4).min(self.pool_bound);
-        let (path, reason) = Self::lists_path(scene, capture);
         for _attempt in 0..2 {
-            let pool = self.take_pool(want);
+            let pool = Self::take_kept(&self.device, &self.pool, "fragment pool", want, NODE_BYTES);
+            let memory = list::ListMemory {
+                pool: &pool,
+                slots: None,
+            };
             let outcome = match path {
-                RenderPath::OnePass => self.render_one_pass(scene, capture, &pool),
-                RenderPath::PerLayer => self.render_layers(scene, capture, Some(&pool)),
+                RenderPath::OnePass => self.render_one_pass(scene, capture, &memory),
+                RenderPath::PerLayer => self.render_layers(scene, capture, Some(&memory)),
             };
             let held = pool.nodes;
-            self.keep_pool(pool);
+            Self::keep_larger(&self.pool, pool);
             let summary = match outcome? {
-                Layered::Done(mut img) => {
-                    img.path_reason = reason;
-                    return Ok(Ok(*img));
-                }
+                Layered::Done(img) => return Ok(Ok(*img)),
                 Layered::Overflow(summary) => summary,
             };
             if summary.overflowed > 0 {
@@ -811,20 +940,26 @@ impl GpuRenderer {
         Ok(Err(ListsUnfit::OverflowedAgain))
     }
 
-    /// The kept pool if it holds `nodes`, else a new one of that size.
-    fn take_pool(&self, nodes: u64) -> list::Pool {
-        let mut slot = self.pool.lock().expect("pool slot poisoned");
+    /// The buffer kept in `kept` if it holds `nodes`, else a new one of that size.
+    fn take_kept(
+        device: &wgpu::Device,
+        kept: &Mutex<Option<list::Pool>>,
+        label: &str,
+        nodes: u64,
+        node_bytes: u64,
+    ) -> list::Pool {
+        let mut slot = kept.lock().expect("kept buffer poisoned");
         match slot.take() {
             Some(p) if p.nodes >= nodes => p,
-            _ => list::Pool::new(&self.device, nodes),
+            _ => list::Pool::new(device, label, nodes, node_bytes),
         }
     }
 
-    /// Keeps the larger of `pool` and the pool kept now.
-    fn keep_pool(&self, pool: list::Pool) {
-        let mut slot = self.pool.lock().expect("pool slot poisoned");
-        if slot.as_ref().is_none_or(|p| p.nodes < pool.nodes) {
-            *slot = Some(pool);
+    /// Keeps the larger of `buffer` and the one kept now.
+    fn keep_larger(kept: &Mutex<Option<list::Pool>>, buffer: list::Pool) {
+        let mut slot = kept.lock().expect("kept buffer poisoned");
+        if slot.as_ref().is_none_or(|p| p.nodes < buffer.nodes) {
+            *slot = Some(buffer);
         }
     }
 
@@ -850,13 +985,13 @@ impl GpuRenderer {
     /// The one-pass path: the fragment lists' geometry pass, then one compute pass that
     /// sorts, groups, shades and composites each pixel in registers (onepass.wgsl); one
     /// submission and one wait, with the composite and the lists' summary read back.
-    fn render_one_pass(&self, scene: &Scene, capture: Capture, pool: &list::Pool) -> Result<Layered> {
+    fn render_one_pass(&self, scene: &Scene, capture: Capture, memory: &list::ListMemory<'_>) -> Result<Layered> {
         let (w, h) = (scene.width(), scene.height());
         self.check_size(w, h)?;
         let mut timings = StageTimings::default();
         let upload_start = Instant::now();
         let (geometry, cached) = self.geometry(scene)?;
-        let f = Frame::new(self, scene, &geometry, capture, Some(pool), RenderPath::OnePass)?;
+        let f = Frame::new(self, scene, &geometry, capture, Some(memory), RenderPath::OnePass)?;
         timings.upload_ms = if cached {
             0.0
         } else {
@@ -874,7 +1009,7 @@ impl GpuRenderer {
         timings.geometry_passes = 1;
         timings.layers_ms = start.elapsed().as_secs_f64() * 1e3;
         let summary = lists.read_summary()?;
-        if summary.offered as u64 > pool.nodes || summary.overflowed > 0 {
+        if summary.offered as u64 > memory.pool.nodes || summary.overflowed > 0 || summary.beyond_slots > 0 {
             return Ok(Layered::Overflow(summary));
         }
         let readback_start = Instant::now();
@@ -905,13 +1040,13 @@ impl GpuRenderer {
 
     /// Forms, shades and composites the layers one by one, from fragment lists in `pool`
     /// or, without one, by depth peeling.
-    fn render_layers(&self, scene: &Scene, capture: Capture, pool: Option<&list::Pool>) -> Result<Layered> {
+    fn render_layers(&self, scene: &Scene, capture: Capture, memory: Option<&list::ListMemory<'_>>) -> Result<Layered> {
         let (w, h) = (scene.width(), scene.height());
         self.check_size(w, h)?;
         let mut timings = StageTimings::default();
         let upload_start = Instant::now();
         let (geometry, cached) = self.geometry(scene)?;
-        let f = Frame::new(self, scene, &geometry, capture, pool, RenderPath::PerLayer)?;
+        let f = Frame::new(self, scene, &geometry, capture, memory, RenderPath::PerLayer)?;
         // Nothing runs until the first submission; this is the staging of buffers.
         timings.upload_ms = if cached {
             0.0
@@ -924,7 +1059,7 @@ impl GpuRenderer {
         let layers_start = Instant::now();
         // Fragment lists know every pixel's layer count after their sort.
         let mut list_summary = None;
-        if let (Some(lists), Some(pool)) = (&f.lists, pool) {
+        if let (Some(lists), Some(memory)) = (&f.lists, memory) {
             let mut encoder = f.encoder();
             f.collect(&mut encoder);
             f.submit(
@@ -935,7 +1070,7 @@ impl GpuRenderer {
             )?;
             timings.geometry_passes += 1;
             let summary = lists.read_summary()?;
-            if summary.offered as u64 > pool.nodes || summary.overflowed > 0 {
+            if summary.offered as u64 > memory.pool.nodes || summary.overflowed > 0 {
                 return Ok(Layered::Overflow(summary));
             }
             list_summary = Some(summary);

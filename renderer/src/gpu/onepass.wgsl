@@ -1,13 +1,29 @@
 // The one-pass composite: for scenes that need no per-layer image (no cue reads a
 // layer's neighbouring pixels, no layer is captured), everything after the collect
 // pass's single geometry pass happens here, in one compute pass and in registers.
-// Per pixel it reads its fragment list, sorts it by depth, groups coincident
-// fragments by the rule of list.wgsl's sort and peel.wgsl (a layer's depth is its
-// nearest fragment, its members lie within EPS of it, its representative has the
-// lowest mesh index, then the lowest primitive), shades each of the first `budget`
-// layers with sample.wgsl's `shade_sample` (the next layer's distance is the next
-// group's depth), composites them front to back with `under`, blends the background
-// and packs RGBA8. Nothing is written per layer.
+// Per pixel it reads its fragments, sorts them by depth, groups coincident fragments
+// by the rule of list.wgsl's sort and peel.wgsl (a layer's depth is its nearest
+// fragment, its members lie within EPS of it, its representative has the lowest mesh
+// index, then the lowest primitive), shades each of the first `budget` layers with
+// sample.wgsl's `shade_sample` (the next layer's distance is the next group's depth),
+// composites them front to back with `under`, blends the background and packs RGBA8.
+// Nothing is written per layer.
+//
+// Two variants, chosen by the host (gpu::shader::one_pass_source):
+// - SLOTS: the fragments are in the pixel's slots (at most MAX_SLOTS of them). Eight
+//   registers hold their depths, a sorting network orders them, and the front is
+//   consumed by shifting: no private array, no pointer to follow. A pixel with more
+//   fragments than it has slots is counted in `summary.beyond_slots` and left black;
+//   the host renders again with more slots, or with lists.
+// - LISTS: the fragments are in the pixel's linked list in the pool, read and
+//   insertion-sorted into private arrays (deep scenes, or sizes whose slots would not
+//   fit the memory bound).
+// Both compute every sample and every sum in the same order, so they give the same bits
+// (tests/one_pass.rs holds them to it).
+//
+// Why two variants and not one shader with both paths: llvmpipe (lavapipe) runs a
+// shader's `if` bodies under a mask, never skipping them, so every invocation would
+// pay for the path it does not take.
 //
 // It counts what list.wgsl's sort counts (the longest list, the most layers, the
 // pixels beyond MAX_PER_PIXEL), so that the host knows the depth complexity and never
@@ -23,20 +39,203 @@
 // Also keep the unquantised result (for exact comparisons).
 override CAPTURE: bool = false;
 
+// The shaded sample of one layer, composited under what lies in front of it: the
+// layer's depth is `nearest`, its representative `best`, the next layer's distance
+// `next` (−1: none).
+fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Slot, nearest: f32, next: f32) -> vec4<f32> {
+    let surface = vec4<f32>(best.nx, best.ny, best.nz, best.coverage);
+    return under(acc, shade_sample(pixel, best.mesh + 1u, nearest, surface, next, acc.a, 0.0, 0.0));
+}
+
+// #if SLOTS
+// Fragments per pixel, counted by the collect pass (atomically there, read plainly here).
+@group(1) @binding(5) var<storage, read_write> counts: array<u32>;
+
+// Pads the registers beyond a pixel's fragments: after every fragment (depths are below 1).
+const AFTER_ALL: f32 = 2.0;
+// #endif
+
 @compute @workgroup_size(8, 8)
 fn composite_pixels(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= list.width || gid.y >= list.height {
         return;
     }
     let pixel = gid.y * list.width + gid.x;
+    var acc = vec4<f32>(0.0);
+    var layers = 0u;
+// #if SLOTS
+    let count = counts[pixel];
+    if count > list.slots {
+        atomicMax(&summary.longest, count);
+        atomicAdd(&summary.beyond_slots, 1u);
+        out_rgba8[pixel] = 0u;
+        return;
+    }
+    if count > 0u {
+        // k: depths, s: their slots. Ties may sort either way: a group's members and its
+        // representative do not depend on their order.
+        let base = pixel * list.slots;
+        var k0 = slot_depths[base];
+        var k1 = AFTER_ALL;
+        if count > 1u {
+            k1 = slot_depths[base + 1u];
+        }
+        var k2 = AFTER_ALL;
+        if count > 2u {
+            k2 = slot_depths[base + 2u];
+        }
+        var k3 = AFTER_ALL;
+        if count > 3u {
+            k3 = slot_depths[base + 3u];
+        }
+        var k4 = AFTER_ALL;
+        if count > 4u {
+            k4 = slot_depths[base + 4u];
+        }
+        var k5 = AFTER_ALL;
+        if count > 5u {
+            k5 = slot_depths[base + 5u];
+        }
+        var k6 = AFTER_ALL;
+        if count > 6u {
+            k6 = slot_depths[base + 6u];
+        }
+        var k7 = AFTER_ALL;
+        if count > 7u {
+            k7 = slot_depths[base + 7u];
+        }
+        var s0 = 0u;
+        var s1 = 1u;
+        var s2 = 2u;
+        var s3 = 3u;
+        var s4 = 4u;
+        var s5 = 5u;
+        var s6 = 6u;
+        var s7 = 7u;
+        if k2 < k0 {
+            let k = k0; k0 = k2; k2 = k;
+            let s = s0; s0 = s2; s2 = s;
+        }
+        if k3 < k1 {
+            let k = k1; k1 = k3; k3 = k;
+            let s = s1; s1 = s3; s3 = s;
+        }
+        if k6 < k4 {
+            let k = k4; k4 = k6; k6 = k;
+            let s = s4; s4 = s6; s6 = s;
+        }
+        if k7 < k5 {
+            let k = k5; k5 = k7; k7 = k;
+            let s = s5; s5 = s7; s7 = s;
+        }
+        if k4 < k0 {
+            let k = k0; k0 = k4; k4 = k;
+            let s = s0; s0 = s4; s4 = s;
+        }
+        if k5 < k1 {
+            let k = k1; k1 = k5; k5 = k;
+            let s = s1; s1 = s5; s5 = s;
+        }
+        if k6 < k2 {
+            let k = k2; k2 = k6; k6 = k;
+            let s = s2; s2 = s6; s6 = s;
+        }
+        if k7 < k3 {
+            let k = k3; k3 = k7; k7 = k;
+            let s = s3; s3 = s7; s7 = s;
+        }
+        if k1 < k0 {
+            let k = k0; k0 = k1; k1 = k;
+            let s = s0; s0 = s1; s1 = s;
+        }
+        if k3 < k2 {
+            let k = k2; k2 = k3; k3 = k;
+            let s = s2; s2 = s3; s3 = s;
+        }
+        if k5 < k4 {
+            let k = k4; k4 = k5; k5 = k;
+            let s = s4; s4 = s5; s5 = s;
+        }
+        if k7 < k6 {
+            let k = k6; k6 = k7; k7 = k;
+            let s = s6; s6 = s7; s7 = s;
+        }
+        if k4 < k2 {
+            let k = k2; k2 = k4; k4 = k;
+            let s = s2; s2 = s4; s4 = s;
+        }
+        if k5 < k3 {
+            let k = k3; k3 = k5; k5 = k;
+            let s = s3; s3 = s5; s5 = s;
+        }
+        if k4 < k1 {
+            let k = k1; k1 = k4; k4 = k;
+            let s = s1; s1 = s4; s4 = s;
+        }
+        if k6 < k3 {
+            let k = k3; k3 = k6; k6 = k;
+            let s = s3; s3 = s6; s6 = s;
+        }
+        if k2 < k1 {
+            let k = k1; k1 = k2; k2 = k;
+            let s = s1; s1 = s2; s2 = s;
+        }
+        if k4 < k3 {
+            let k = k3; k3 = k4; k4 = k;
+            let s = s3; s3 = s4; s4 = s;
+        }
+        if k6 < k5 {
+            let k = k5; k5 = k6; k6 = k;
+            let s = s5; s5 = s6; s6 = s;
+        }
+        // Loops test at their end: llvmpipe runs a loop's body once more, masked, after
+        // every lane has left at the top. The first layer exists (count > 0).
+        var rest = count;
+        loop {
+            let nearest = k0;
+            var best = s0;
+            var best_id = slot_ids[base + s0];
+            k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
+            s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
+            rest -= 1u;
+            // Coincident fragments: rare, so their loop reads only the ids it compares.
+            while rest > 0u && k0 <= nearest + list.eps {
+                let other = slot_ids[base + s0];
+                if other.mesh < best_id.mesh || (other.mesh == best_id.mesh && other.primitive < best_id.primitive) {
+                    best = s0;
+                    best_id = other;
+                }
+                k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
+                s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
+                rest -= 1u;
+            }
+            if layers < composite.budget {
+                var next = -1.0;
+// #if NEXT
+                if rest > 0u {
+                    next = k0 - nearest;
+                }
+// #endif
+                let n = slot_normals[base + best];
+                let sample = Slot(nearest, best_id.mesh, best_id.primitive, best_id.coverage, n[0], n[1], n[2]);
+                acc = composite_layer(acc, gid.xy, sample, nearest, next);
+            }
+            layers += 1u;
+            if rest == 0u {
+                break;
+            }
+        }
+    }
+// #endif
+// #if LISTS
     // Depths and node indices only: sorting 8 bytes per fragment instead of a node's 32.
     var depth: array<f32, MAX_PER_PIXEL>;
     var index: array<u32, MAX_PER_PIXEL>;
     var n = 0u;
-    var total = 0u;
+    var count = 0u;
     var link = atomicLoad(&heads[pixel]);
     // As in list.wgsl: the bound only guards against a pool the collect pass never wrote.
-    while link != 0u && total < list.capacity {
+    while link != 0u && count < list.capacity {
         let i = link - 1u;
         let d = nodes[i].depth;
         if n < MAX_PER_PIXEL {
@@ -50,27 +249,23 @@ fn composite_pixels(@builtin(global_invocation_id) gid: vec3<u32>) {
             index[j] = i;
             n += 1u;
         }
-        total += 1u;
+        count += 1u;
         link = nodes[i].next;
     }
-    if total > 0u {
-        atomicMax(&summary.longest, total);
-    }
-    if total > MAX_PER_PIXEL {
+    if count > MAX_PER_PIXEL {
+        atomicMax(&summary.longest, count);
         atomicAdd(&summary.overflowed, 1u);
         out_rgba8[pixel] = 0u;
         return;
     }
-    var acc = vec4<f32>(0.0);
-    var layers = 0u;
     var i = 0u;
     while i < n {
         let nearest = depth[i];
-        var best = nodes[index[i]];
+        var best = node_slot(nodes[index[i]]);
         var j = i + 1u;
         while j < n && depth[j] <= nearest + list.eps {
-            let other = nodes[index[j]];
-            if precedes(other, best) {
+            let other = node_slot(nodes[index[j]]);
+            if slot_precedes(other, best) {
                 best = other;
             }
             j += 1u;
@@ -82,13 +277,14 @@ fn composite_pixels(@builtin(global_invocation_id) gid: vec3<u32>) {
                 next = depth[j] - nearest;
             }
 // #endif
-            let surface = vec4<f32>(best.nx, best.ny, best.nz, best.coverage);
-            acc = under(acc, shade_sample(gid.xy, best.mesh + 1u, nearest, surface, next, acc.a, 0.0, 0.0));
+            acc = composite_layer(acc, gid.xy, best, nearest, next);
         }
         layers += 1u;
         i = j;
     }
-    if layers > 0u {
+// #endif
+    if count > 0u {
+        atomicMax(&summary.longest, count);
         atomicMax(&summary.layers, layers);
     }
     let c = over_background(acc, composite.background);

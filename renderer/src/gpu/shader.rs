@@ -95,14 +95,16 @@ pub fn shade_source(plan: &EffectPlan, capture: bool) -> String {
 }
 
 /// The WGSL of the one-pass composite for `plan` (which must not read neighbours:
-/// [`EffectPlan::neighbour_reason`]).
-pub fn one_pass_source(plan: &EffectPlan) -> String {
+/// [`EffectPlan::neighbour_reason`]), reading the pixels' slots or their lists.
+pub fn one_pass_source(plan: &EffectPlan, slots: bool) -> String {
     let template = format!(
         "{}\n{SAMPLE}\n{}\n{ONE_PASS}",
         include_str!("list_nodes.wgsl"),
         include_str!("background.wgsl")
     );
-    fill(&template, plan, &flags(plan, false))
+    let mut flags = flags(plan, false);
+    flags.push(if slots { "SLOTS" } else { "LISTS" });
+    fill(&template, plan, &flags)
 }
 
 #[cfg(test)]
