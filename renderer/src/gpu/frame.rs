@@ -62,7 +62,8 @@ pub(crate) struct Frame<'a> {
     /// The per-layer shade pass (per-layer path only).
     shade_pipeline: Option<wgpu::ComputePipeline>,
     /// The one-pass composite and its group 0 (one-pass path only).
-    one_pass: Option<(wgpu::ComputePipeline, wgpu::BindGroup)>,
+    /// The one-pass composite, its group, and (slots) its entry for empty tiles.
+    one_pass: Option<(wgpu::ComputePipeline, wgpu::BindGroup, Option<wgpu::ComputePipeline>)>,
     occlusion: wgpu::QuerySet,
     timestamps: Option<wgpu::QuerySet>,
     query_resolve: wgpu::Buffer,
@@ -329,13 +330,18 @@ impl<'a> Frame<'a> {
         };
         let one_pass = match (path, &r.one_pass_layout) {
             (RenderPath::OnePass, Some((layout, _))) => {
-                let pipeline = r.shade_pipeline(
-                    &scene.effects,
-                    ShadePass::OnePass {
-                        keep_f32: capture.composite_f32,
-                        slots: memory.is_some_and(|m| m.slots.is_some()),
-                    },
-                )?;
+                let slots = memory.is_some_and(|m| m.slots.is_some());
+                let pass = |background| ShadePass::OnePass {
+                    keep_f32: capture.composite_f32,
+                    slots,
+                    background,
+                };
+                let pipeline = r.shade_pipeline(&scene.effects, pass(false))?;
+                let background = if slots {
+                    Some(r.shade_pipeline(&scene.effects, pass(true))?)
+                } else {
+                    None
+                };
                 let group = group(
                     "one-pass composite",
                     layout,
@@ -347,7 +353,7 @@ impl<'a> Frame<'a> {
                         entry(4, out_f32.as_entire_binding()),
                     ],
                 );
-                Some((pipeline, group))
+                Some((pipeline, group, background))
             }
             (RenderPath::OnePass, None) => {
                 return Err(crate::error::RenderError::Gpu(
@@ -396,7 +402,7 @@ impl<'a> Frame<'a> {
         });
         let lists = match (memory, &r.lists) {
             (Some(memory), Some(p)) => Some(FragmentLists::new(
-                device, &r.queue, &p.layout, memory, width, height, per_layer,
+                device, &r.queue, p, memory, width, height, per_layer,
             )),
             _ => None,
         };
@@ -601,15 +607,36 @@ impl<'a> Frame<'a> {
             pass.set_bind_group(1, &lists.group, &[]);
             self.draw(&mut pass);
         }
-        if let Some((pipeline, group)) = &self.one_pass {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("one-pass composite"),
-                timestamp_writes: self.compute_timestamps(Stage::OnePass),
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, group, &[]);
-            pass.set_bind_group(1, &lists.group, &[]);
-            pass.dispatch_workgroups(self.width.div_ceil(8), self.height.div_ceil(8), 1);
+        if let Some((pipeline, group, background)) = &self.one_pass {
+            if let (Some(args), Some(background)) = (lists.tile_dispatches(), background) {
+                // Slots: the tiles with fragments are listed, and each list dispatched.
+                {
+                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some("list tiles"),
+                        timestamp_writes: self.compute_timestamps(Stage::Sort),
+                    });
+                    lists.list_tiles(self.list_pipelines(), &mut pass);
+                }
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("one-pass composite"),
+                    timestamp_writes: self.compute_timestamps(Stage::OnePass),
+                });
+                pass.set_bind_group(0, group, &[]);
+                pass.set_bind_group(1, &lists.group, &[]);
+                pass.set_pipeline(pipeline);
+                pass.dispatch_workgroups_indirect(args, 0);
+                pass.set_pipeline(background);
+                pass.dispatch_workgroups_indirect(args, 12);
+            } else {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("one-pass composite"),
+                    timestamp_writes: self.compute_timestamps(Stage::OnePass),
+                });
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, group, &[]);
+                pass.set_bind_group(1, &lists.group, &[]);
+                pass.dispatch_workgroups(self.width.div_ceil(8), self.height.div_ceil(8), 1);
+            }
         } else {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("sort fragments"),

@@ -35,6 +35,9 @@ pub const MAX_SLOTS_PER_PIXEL: u32 = 8;
 
 const SUMMARY_BYTES: u64 = 20;
 
+/// The side of a tile (`TILE` in list_nodes.wgsl).
+const TILE: u32 = 8;
+
 /// The declared memory bound of the fragment pool (further capped by the adapter's
 /// largest storage binding).
 pub const FRAGMENT_POOL_BYTES: u64 = 512 << 20;
@@ -101,6 +104,11 @@ pub(crate) struct ListPipelines {
     /// The one-pass path's collect into slots.
     pub collect_slots: wgpu::RenderPipeline,
     pub sort: wgpu::ComputePipeline,
+    /// The tile lists and their dispatches (slots only), and the layout of the
+    /// dispatches' arguments (group 2).
+    pub compact_tiles: wgpu::ComputePipeline,
+    pub dispatch_tiles: wgpu::ComputePipeline,
+    pub tile_args_layout: wgpu::BindGroupLayout,
     pub depth: wgpu::RenderPipeline,
     pub surface: wgpu::RenderPipeline,
 }
@@ -133,6 +141,7 @@ impl ListPipelines {
                 storage(6),
                 storage(7),
                 storage(8),
+                storage(9),
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -191,6 +200,31 @@ impl ListPipelines {
             compilation_options: Default::default(),
             cache: None,
         });
+        let tile_args_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("tile dispatches"),
+            entries: &[super::buffer_entry(
+                0,
+                wgpu::ShaderStages::COMPUTE,
+                wgpu::BufferBindingType::Storage { read_only: false },
+            )],
+        });
+        let with_tile_args = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("tile lists"),
+            bind_group_layouts: &[None, Some(&layout), Some(&tile_args_layout)],
+            immediate_size: 0,
+        });
+        let tile_pipeline = |entry| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&with_tile_args),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let compact_tiles = tile_pipeline("compact_tiles");
+        let dispatch_tiles = tile_pipeline("dispatch_tiles");
         let fullscreen = |label, entry, targets: &[Option<wgpu::ColorTargetState>], depth| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
@@ -244,6 +278,9 @@ impl ListPipelines {
             collect,
             collect_slots,
             sort,
+            compact_tiles,
+            dispatch_tiles,
+            tile_args_layout,
             depth,
             surface,
         }
@@ -279,6 +316,10 @@ pub(crate) struct FragmentLists {
     summary: wgpu::Buffer,
     summary_read: wgpu::Buffer,
     pub group: wgpu::BindGroup,
+    /// The tiles' flags and lists (list_nodes.wgsl), and their dispatches' arguments
+    /// with the group that binds them: slots only.
+    tiles: wgpu::Buffer,
+    tile_args: Option<(wgpu::Buffer, wgpu::BindGroup)>,
     width: u32,
     height: u32,
     capacity: u32,
@@ -327,7 +368,7 @@ impl FragmentLists {
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-        layout: &wgpu::BindGroupLayout,
+        pipelines: &ListPipelines,
         memory: &ListMemory<'_>,
         width: u32,
         height: u32,
@@ -362,6 +403,28 @@ impl FragmentLists {
             if slots_per_pixel > 0 { pixels * 4 } else { 4 },
             B::STORAGE | B::COPY_DST,
         );
+        let tile_count = (width.div_ceil(TILE) * height.div_ceil(TILE)) as u64;
+        let tiles = buffer(
+            "tiles",
+            if slots_per_pixel > 0 {
+                (3 * tile_count + 2) * 4
+            } else {
+                4
+            },
+            B::STORAGE | B::COPY_DST,
+        );
+        let tile_args = (slots_per_pixel > 0).then(|| {
+            let args = buffer("tile dispatches", 24, B::STORAGE | B::INDIRECT | B::COPY_DST);
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("tile dispatches"),
+                layout: &pipelines.tile_args_layout,
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: args.as_entire_binding(),
+                }],
+            });
+            (args, group)
+        });
         // Without slots the shaders' slot arrays still need bindings: placeholders.
         let no_slots;
         let slots = match memory.slots {
@@ -373,7 +436,7 @@ impl FragmentLists {
         };
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("fragment lists"),
-            layout,
+            layout: &pipelines.layout,
             entries: &[
                 wgpu::BindGroupEntry {
                     binding: 0,
@@ -411,12 +474,18 @@ impl FragmentLists {
                     binding: 8,
                     resource: slots.ids.as_entire_binding(),
                 },
+                wgpu::BindGroupEntry {
+                    binding: 9,
+                    resource: tiles.as_entire_binding(),
+                },
             ],
         });
         let lists = FragmentLists {
             params,
             heads,
             counts,
+            tiles,
+            tile_args,
             summary,
             summary_read,
             group,
@@ -451,6 +520,10 @@ impl FragmentLists {
         encoder.clear_buffer(&self.heads, 0, None);
         if self.slots > 0 {
             encoder.clear_buffer(&self.counts, 0, None);
+            encoder.clear_buffer(&self.tiles, 0, None);
+        }
+        if let Some((args, _)) = &self.tile_args {
+            encoder.clear_buffer(args, 0, None);
         }
         encoder.clear_buffer(&self.summary, 0, None);
     }
@@ -464,6 +537,25 @@ impl FragmentLists {
 
     pub fn copy_summary(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.copy_buffer_to_buffer(&self.summary, 0, &self.summary_read, 0, SUMMARY_BYTES);
+    }
+
+    /// Lists the tiles with fragments and those without, and sets the dispatches over
+    /// them (after the collect pass; slots only).
+    pub fn list_tiles(&self, pipelines: &ListPipelines, pass: &mut wgpu::ComputePass<'_>) {
+        let Some((_, args_group)) = &self.tile_args else { return };
+        let tiles = self.width.div_ceil(TILE) * self.height.div_ceil(TILE);
+        pass.set_bind_group(1, &self.group, &[]);
+        pass.set_bind_group(2, args_group, &[]);
+        pass.set_pipeline(&pipelines.compact_tiles);
+        pass.dispatch_workgroups(tiles.div_ceil(64), 1, 1);
+        pass.set_pipeline(&pipelines.dispatch_tiles);
+        pass.dispatch_workgroups(1, 1, 1);
+    }
+
+    /// The indirect arguments of the dispatch over the tiles with fragments (offset 0)
+    /// and over those without (offset 12); slots only.
+    pub fn tile_dispatches(&self) -> Option<&wgpu::Buffer> {
+        self.tile_args.as_ref().map(|(args, _)| args)
     }
 
     /// Whether this render's fragments go to slots first (the one-pass path's collect).

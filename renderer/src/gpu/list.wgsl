@@ -73,6 +73,43 @@ fn fs_collect_slots(in: VsOut, @builtin(front_facing) front: bool, @builtin(prim
     if slot < list.slots {
         store_slot(pixel * list.slots + slot, node_slot(fragment));
     }
+    if slot == 0u {
+        tiles[(u32(in.clip.y) / TILE) * tiles_across() + u32(in.clip.x) / TILE] = 1u;
+    }
+}
+
+// The workgroup counts of the two tile dispatches: x, y, z for the tiles with
+// fragments, then for those without (group 2: bound apart, because a dispatch cannot
+// read its own indirect arguments as storage).
+@group(2) @binding(0) var<storage, read_write> tile_dispatch: array<atomic<u32>, 6>;
+
+// Lists the tiles with fragments and those without (their order does not matter: each
+// tile's pixels are written by one workgroup).
+@compute @workgroup_size(64)
+fn compact_tiles(@builtin(global_invocation_id) id: vec3<u32>) {
+    let total = tile_total();
+    if id.x >= total {
+        return;
+    }
+    if tiles[id.x] != 0u {
+        tiles[total + atomicAdd(&tile_dispatch[0], 1u)] = id.x;
+    } else {
+        tiles[2u * total + atomicAdd(&tile_dispatch[3], 1u)] = id.x;
+    }
+}
+
+// Turns the two counts into dispatches of TILE_ROW workgroups per row (a dispatch has
+// at most 65535 per dimension), and leaves the counts where the composite reads them.
+@compute @workgroup_size(1)
+fn dispatch_tiles() {
+    let total = tile_total();
+    for (var k = 0u; k < 2u; k += 1u) {
+        let n = atomicLoad(&tile_dispatch[3u * k]);
+        tiles[3u * total + k] = n;
+        atomicStore(&tile_dispatch[3u * k], min(n, TILE_ROW));
+        atomicStore(&tile_dispatch[3u * k + 1u], (n + TILE_ROW - 1u) / TILE_ROW);
+        atomicStore(&tile_dispatch[3u * k + 2u], 1u);
+    }
 }
 
 @compute @workgroup_size(8, 8)

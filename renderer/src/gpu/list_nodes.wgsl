@@ -73,6 +73,24 @@ const MAX_PER_PIXEL: u32 = 64u;
 @group(1) @binding(7) var<storage, read_write> slot_normals: array<array<f32, 3>>;
 @group(1) @binding(8) var<storage, read_write> slot_ids: array<SlotId>;
 
+// The 8×8 tiles of the image, where fragments are in slots: [0, T) whether tile t has a
+// fragment (set by the collect pass), [T, 2T) the tiles that have, [2T, 3T) those that
+// have not (listed by compact_tiles), then the two counts. The composite runs over the
+// first list and only writes the background over the second.
+@group(1) @binding(9) var<storage, read_write> tiles: array<u32>;
+
+const TILE: u32 = 8u;
+// Workgroups per row of a tile dispatch (rows: dispatch_tiles).
+const TILE_ROW: u32 = 32u;
+
+fn tiles_across() -> u32 {
+    return (list.width + TILE - 1u) / TILE;
+}
+
+fn tile_total() -> u32 {
+    return tiles_across() * ((list.height + TILE - 1u) / TILE);
+}
+
 // What identifies a slot's fragment, and its glyph coverage.
 struct SlotId {
     mesh: u32,

@@ -132,8 +132,13 @@ struct GpuGeometry {
 enum ShadePass {
     /// The per-layer shade pass, with or without the per-layer capture stores.
     Layer { capture: bool },
-    /// The one-pass composite, with or without the f32 composite, reading slots or lists.
-    OnePass { keep_f32: bool, slots: bool },
+    /// The one-pass composite, with or without the f32 composite, reading slots or lists;
+    /// `background`: its entry point for the tiles without fragments (slots only).
+    OnePass {
+        keep_f32: bool,
+        slots: bool,
+        background: bool,
+    },
 }
 
 /// Shader variant: the plan's structure and the pass decide what is compiled
@@ -565,14 +570,22 @@ impl GpuRenderer {
                 "shade_layer",
                 vec![],
             ),
-            ShadePass::OnePass { keep_f32, slots } => {
+            ShadePass::OnePass {
+                keep_f32,
+                slots,
+                background,
+            } => {
                 let Some((_, layout)) = &self.one_pass_layout else {
                     return Err(RenderError::Gpu("the one-pass composite needs fragment lists".into()));
                 };
                 (
                     shader::one_pass_source(plan, slots),
                     layout,
-                    "composite_pixels",
+                    if background {
+                        "background_pixels"
+                    } else {
+                        "composite_pixels"
+                    },
                     vec![("CAPTURE", if keep_f32 { 1.0 } else { 0.0 })],
                 )
             }
@@ -1005,7 +1018,13 @@ impl GpuRenderer {
         let (rgba8, f32s) = f.copy_composite(&mut encoder);
         let mut extra = vec![lists.summary_buffer(), &rgba8];
         extra.extend(f32s.as_ref());
-        f.submit(encoder, &[Stage::Collect, Stage::OnePass], &extra, &mut gpu)?;
+        // With slots, the tiles are listed in a pass of their own (timed as the sort).
+        let stages: &[Stage] = if lists.tile_dispatches().is_some() {
+            &[Stage::Collect, Stage::Sort, Stage::OnePass]
+        } else {
+            &[Stage::Collect, Stage::OnePass]
+        };
+        f.submit(encoder, stages, &extra, &mut gpu)?;
         timings.geometry_passes = 1;
         timings.layers_ms = start.elapsed().as_secs_f64() * 1e3;
         let summary = lists.read_summary()?;

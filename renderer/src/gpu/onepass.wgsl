@@ -10,7 +10,8 @@
 // Nothing is written per layer.
 //
 // Two variants, chosen by the host (gpu::shader::one_pass_source):
-// - SLOTS: the fragments are in the pixel's slots (at most MAX_SLOTS of them). Eight
+// - SLOTS: the fragments are in the pixel's slots (at most eight of them), and only
+//   the 8×8 tiles that have any are composited (background_pixels fills the rest). Eight
 //   registers hold their depths, a sorting network orders them, and the front is
 //   consumed by shifting: no private array, no pointer to follow. A pixel with more
 //   fragments than it has slots is counted in `summary.beyond_slots` and left black;
@@ -55,10 +56,71 @@ fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Slot, nearest: f32, n
 const AFTER_ALL: f32 = 2.0;
 // #endif
 
+// #if SLOTS
+// The pixel of invocation `local` of the workgroup that takes the `nth` tile of the
+// list at `list_start` (`count` tiles); none (x beyond the image) where there is none.
+fn tile_pixel(list_start: u32, count: u32, nth: u32, local: vec2<u32>) -> vec2<u32> {
+    if nth >= count {
+        return vec2<u32>(list.width, 0u);
+    }
+    let tile = tiles[list_start + nth];
+    return vec2<u32>(tile % tiles_across(), tile / tiles_across()) * TILE + local;
+}
+
+// The tiles without fragments: the background, as composite_pixels writes it where a
+// pixel has no fragment.
 @compute @workgroup_size(8, 8)
-fn composite_pixels(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn background_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) local: vec3<u32>) {
+    let total = tile_total();
+    let gid = tile_pixel(2u * total, tiles[3u * total + 1u], wg.y * TILE_ROW + wg.x, local.xy);
     if gid.x >= list.width || gid.y >= list.height {
         return;
+    }
+    let pixel = gid.y * list.width + gid.x;
+    let c = over_background(vec4<f32>(0.0), composite.background);
+    out_rgba8[pixel] = pack4x8unorm(c);
+    if CAPTURE {
+        out_f32[pixel] = c;
+    }
+}
+// #endif
+
+// Each pixel's fragment count and layers, so that one invocation per workgroup, not
+// every pixel, updates the summary: contended atomics on one address cost llvmpipe a
+// third of this pass (and atomics on workgroup memory most of the rest of it).
+var<workgroup> group_found: array<vec2<u32>, 64>;
+
+@compute @workgroup_size(8, 8)
+// #if SLOTS
+fn composite_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) local: vec3<u32>,
+                    @builtin(local_invocation_index) index: u32) {
+    // One workgroup per tile with fragments (the others: background_pixels).
+    let total = tile_total();
+    let gid = tile_pixel(total, tiles[3u * total], wg.y * TILE_ROW + wg.x, local.xy);
+// #endif
+// #if LISTS
+fn composite_pixels(@builtin(global_invocation_id) global: vec3<u32>, @builtin(local_invocation_index) index: u32) {
+    let gid = global.xy;
+// #endif
+    group_found[index] = composite_pixel(gid);
+    workgroupBarrier();
+    if index == 0u {
+        var most = vec2<u32>(0u);
+        for (var i = 0u; i < 64u; i += 1u) {
+            most = max(most, group_found[i]);
+        }
+        if most.x > 0u {
+            atomicMax(&summary.longest, most.x);
+            atomicMax(&summary.layers, most.y);
+        }
+    }
+}
+
+// Composites the pixel at `gid` (if it is in the image), and returns its fragment count
+// and its layers.
+fn composite_pixel(gid: vec2<u32>) -> vec2<u32> {
+    if gid.x >= list.width || gid.y >= list.height {
+        return vec2<u32>(0u);
     }
     let pixel = gid.y * list.width + gid.x;
     var acc = vec4<f32>(0.0);
@@ -66,10 +128,9 @@ fn composite_pixels(@builtin(global_invocation_id) gid: vec3<u32>) {
 // #if SLOTS
     let count = counts[pixel];
     if count > list.slots {
-        atomicMax(&summary.longest, count);
         atomicAdd(&summary.beyond_slots, 1u);
         out_rgba8[pixel] = 0u;
-        return;
+        return vec2<u32>(count, 0u);
     }
     if count > 0u {
         // k: depths, s: their slots. Ties may sort either way: a group's members and its
@@ -253,10 +314,9 @@ fn composite_pixels(@builtin(global_invocation_id) gid: vec3<u32>) {
         link = nodes[i].next;
     }
     if count > MAX_PER_PIXEL {
-        atomicMax(&summary.longest, count);
         atomicAdd(&summary.overflowed, 1u);
         out_rgba8[pixel] = 0u;
-        return;
+        return vec2<u32>(count, 0u);
     }
     var i = 0u;
     while i < n {
@@ -283,13 +343,10 @@ fn composite_pixels(@builtin(global_invocation_id) gid: vec3<u32>) {
         i = j;
     }
 // #endif
-    if count > 0u {
-        atomicMax(&summary.longest, count);
-        atomicMax(&summary.layers, layers);
-    }
     let c = over_background(acc, composite.background);
     out_rgba8[pixel] = pack4x8unorm(c);
     if CAPTURE {
         out_f32[pixel] = c;
     }
+    return vec2<u32>(count, layers);
 }
