@@ -15,8 +15,13 @@ use crate::error::Result;
 pub const NODE_BYTES: u64 = 32;
 
 /// Bytes of one fragment slot (`Slot` in list_nodes.wgsl: a node without its link),
-/// stored as a depth, a normal and an id in three arrays.
-pub const SLOT_BYTES: u64 = 28;
+/// stored as a depth, a normal, a packed id and a glyph coverage in four arrays.
+pub const SLOT_BYTES: u64 = 24;
+
+/// Slots pack a fragment's mesh above its primitive: meshes (model and labels) must be
+/// fewer than this, and triangles per mesh fewer than [`SLOT_PRIMITIVES`].
+pub const SLOT_MESHES: usize = 256;
+pub const SLOT_PRIMITIVES: usize = 1 << 24;
 
 /// Bytes of a slot in its largest array (the normals' and the ids'), which must fit
 /// the adapter's largest storage binding.
@@ -101,8 +106,8 @@ impl ListSummary {
 pub(crate) struct ListPipelines {
     pub layout: wgpu::BindGroupLayout,
     pub collect: wgpu::RenderPipeline,
-    /// The one-pass path's collect into slots.
-    pub collect_slots: wgpu::RenderPipeline,
+    /// The one-pass path's collect into slots, for scenes without labels and with.
+    pub collect_slots: [wgpu::RenderPipeline; 2],
     pub sort: wgpu::ComputePipeline,
     /// The tile lists and their dispatches (slots only), and the layout of the
     /// dispatches' arguments (group 2).
@@ -142,6 +147,7 @@ impl ListPipelines {
                 storage(7),
                 storage(8),
                 storage(9),
+                storage(10),
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -167,7 +173,7 @@ impl ListPipelines {
             stencil: Default::default(),
             bias: Default::default(),
         };
-        let collect_with = |label, entry| {
+        let collect_with = |label, entry, labels: bool| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&with_frame),
@@ -183,15 +189,21 @@ impl ListPipelines {
                 fragment: Some(wgpu::FragmentState {
                     module: &module,
                     entry_point: Some(entry),
-                    compilation_options: Default::default(),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &[("LABELS", if labels { 1.0 } else { 0.0 })],
+                        ..Default::default()
+                    },
                     targets: &[],
                 }),
                 multiview_mask: None,
                 cache: None,
             })
         };
-        let collect = collect_with("collect fragments", "fs_collect");
-        let collect_slots = collect_with("collect fragments into slots", "fs_collect_slots");
+        let collect = collect_with("collect fragments", "fs_collect", true);
+        let collect_slots = [
+            collect_with("collect fragments into slots, no labels", "fs_collect_slots", false),
+            collect_with("collect fragments into slots", "fs_collect_slots", true),
+        ];
         let sort = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("sort fragments"),
             layout: Some(&lists_only),
@@ -333,6 +345,7 @@ pub(crate) struct Slots {
     depths: wgpu::Buffer,
     normals: wgpu::Buffer,
     ids: wgpu::Buffer,
+    coverage: wgpu::Buffer,
     pub capacity: u64,
 }
 
@@ -350,7 +363,8 @@ impl Slots {
         Slots {
             depths: buffer("slot depths", 4),
             normals: buffer("slot normals", 12),
-            ids: buffer("slot ids", 12),
+            ids: buffer("slot ids", 4),
+            coverage: buffer("slot coverage", 4),
             capacity,
         }
     }
@@ -477,6 +491,10 @@ impl FragmentLists {
                 wgpu::BindGroupEntry {
                     binding: 9,
                     resource: tiles.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 10,
+                    resource: slots.coverage.as_entire_binding(),
                 },
             ],
         });

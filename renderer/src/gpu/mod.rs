@@ -132,12 +132,14 @@ struct GpuGeometry {
 enum ShadePass {
     /// The per-layer shade pass, with or without the per-layer capture stores.
     Layer { capture: bool },
-    /// The one-pass composite, with or without the f32 composite, reading slots or lists;
-    /// `background`: its entry point for the tiles without fragments (slots only).
+    /// The one-pass composite, with or without the f32 composite, reading slots or lists,
+    /// for a scene with labels or without; `background`: its entry point for the tiles
+    /// without fragments (slots only).
     OnePass {
         keep_f32: bool,
         slots: bool,
         background: bool,
+        labels: bool,
     },
 }
 
@@ -574,6 +576,7 @@ impl GpuRenderer {
                 keep_f32,
                 slots,
                 background,
+                labels,
             } => {
                 let Some((_, layout)) = &self.one_pass_layout else {
                     return Err(RenderError::Gpu("the one-pass composite needs fragment lists".into()));
@@ -586,7 +589,10 @@ impl GpuRenderer {
                     } else {
                         "composite_pixels"
                     },
-                    vec![("CAPTURE", if keep_f32 { 1.0 } else { 0.0 })],
+                    vec![
+                        ("CAPTURE", if keep_f32 { 1.0 } else { 0.0 }),
+                        ("LABELS", if labels { 1.0 } else { 0.0 }),
+                    ],
                 )
             }
         };
@@ -844,7 +850,14 @@ impl GpuRenderer {
         let fits = self.slots_that_fit(pixels);
         let key = (scene.model.content_hash.clone(), scene.width(), scene.height());
         let first = self.slots_per_pixel.load(Ordering::Relaxed);
-        if first == 0 {
+        // A slot packs the mesh above the primitive (list_nodes.wgsl).
+        let packs = scene.model.meshes.len() + scene.labels.len() <= list::SLOT_MESHES
+            && scene
+                .model
+                .meshes
+                .iter()
+                .all(|m| m.triangles.len() < list::SLOT_PRIMITIVES);
+        if first == 0 || !packs {
             return Ok(None);
         }
         let hint = self.slot_hints.lock().expect("slot hints poisoned").get(&key).copied();

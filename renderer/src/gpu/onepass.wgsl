@@ -88,7 +88,7 @@ fn background_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invoca
 // Each pixel's fragment count and layers, so that one invocation per workgroup, not
 // every pixel, updates the summary: contended atomics on one address cost llvmpipe a
 // third of this pass (and atomics on workgroup memory most of the rest of it).
-var<workgroup> group_found: array<vec2<u32>, 64>;
+var<workgroup> group_found: array<vec4<u32>, 64>;
 
 @compute @workgroup_size(8, 8)
 // #if SLOTS
@@ -105,22 +105,34 @@ fn composite_pixels(@builtin(global_invocation_id) global: vec3<u32>, @builtin(l
     group_found[index] = composite_pixel(gid);
     workgroupBarrier();
     if index == 0u {
+        // x, y: the most fragments and layers; z, w: the pixels beyond the slots and
+        // beyond MAX_PER_PIXEL.
         var most = vec2<u32>(0u);
+        var beyond = vec2<u32>(0u);
         for (var i = 0u; i < 64u; i += 1u) {
-            most = max(most, group_found[i]);
+            let f = group_found[i];
+            most = max(most, f.xy);
+            beyond += f.zw;
         }
         if most.x > 0u {
             atomicMax(&summary.longest, most.x);
             atomicMax(&summary.layers, most.y);
         }
+        if beyond.x > 0u {
+            atomicAdd(&summary.beyond_slots, beyond.x);
+        }
+        if beyond.y > 0u {
+            atomicAdd(&summary.overflowed, beyond.y);
+        }
     }
 }
 
-// Composites the pixel at `gid` (if it is in the image), and returns its fragment count
-// and its layers.
-fn composite_pixel(gid: vec2<u32>) -> vec2<u32> {
+// Composites the pixel at `gid` (if it is in the image), and returns its fragment count,
+// its layers, and 1 in z where it has more fragments than slots, in w where it has more
+// than MAX_PER_PIXEL (the pixel is then left black, for the host to render again).
+fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
     if gid.x >= list.width || gid.y >= list.height {
-        return vec2<u32>(0u);
+        return vec4<u32>(0u);
     }
     let pixel = gid.y * list.width + gid.x;
     var acc = vec4<f32>(0.0);
@@ -128,9 +140,8 @@ fn composite_pixel(gid: vec2<u32>) -> vec2<u32> {
 // #if SLOTS
     let count = counts[pixel];
     if count > list.slots {
-        atomicAdd(&summary.beyond_slots, 1u);
         out_rgba8[pixel] = 0u;
-        return vec2<u32>(count, 0u);
+        return vec4<u32>(count, 0u, 1u, 0u);
     }
     if count > 0u {
         // k: depths, s: their slots. Ties may sort either way: a group's members and its
@@ -259,10 +270,11 @@ fn composite_pixel(gid: vec2<u32>) -> vec2<u32> {
             k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
             s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
             rest -= 1u;
-            // Coincident fragments: rare, so their loop reads only the ids it compares.
+            // Coincident fragments: rare, so their loop reads only the ids it compares
+            // (packed, they order as `precedes`: mesh, then primitive).
             while rest > 0u && k0 <= nearest + list.eps {
                 let other = slot_ids[base + s0];
-                if other.mesh < best_id.mesh || (other.mesh == best_id.mesh && other.primitive < best_id.primitive) {
+                if other < best_id {
                     best = s0;
                     best_id = other;
                 }
@@ -277,9 +289,7 @@ fn composite_pixel(gid: vec2<u32>) -> vec2<u32> {
                     next = k0 - nearest;
                 }
 // #endif
-                let n = slot_normals[base + best];
-                let sample = Slot(nearest, best_id.mesh, best_id.primitive, best_id.coverage, n[0], n[1], n[2]);
-                acc = composite_layer(acc, gid.xy, sample, nearest, next);
+                acc = composite_layer(acc, gid.xy, load_slot(base + best, best_id, nearest), nearest, next);
             }
             layers += 1u;
             if rest == 0u {
@@ -314,9 +324,8 @@ fn composite_pixel(gid: vec2<u32>) -> vec2<u32> {
         link = nodes[i].next;
     }
     if count > MAX_PER_PIXEL {
-        atomicAdd(&summary.overflowed, 1u);
         out_rgba8[pixel] = 0u;
-        return vec2<u32>(count, 0u);
+        return vec4<u32>(count, 0u, 0u, 1u);
     }
     var i = 0u;
     while i < n {
@@ -348,5 +357,5 @@ fn composite_pixel(gid: vec2<u32>) -> vec2<u32> {
     if CAPTURE {
         out_f32[pixel] = c;
     }
-    return vec2<u32>(count, layers);
+    return vec4<u32>(count, layers, 0u, 0u);
 }
