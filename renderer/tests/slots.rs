@@ -57,6 +57,15 @@ fn slots_agree_with_lists(gpu: &GpuRenderer, what: &str, scene: &Scene) -> GpuIm
     assert_eq!(slots_used(&lists), 0, "{what}: forced to the lists");
     let slots = render_from(gpu, scene, 8);
     assert_eq!(slots_used(&slots), 8, "{what}: took the slots");
+    // Four where a pixel has at most four fragments (one vector of depths), else eight.
+    let four = render_from(gpu, scene, 4);
+    let longest = lists.lists.unwrap().longest;
+    assert_eq!(
+        slots_used(&four),
+        if longest <= 4 { 4 } else { 8 },
+        "{what}: {longest} deep"
+    );
+    assert_same_bits(what, &four, &lists);
     assert_eq!(slots.lists.unwrap().beyond_slots, 0);
     assert_same_bits(what, &slots, &lists);
     slots
@@ -139,13 +148,14 @@ fn too_few_slots_render_again_with_as_many_as_the_deepest_pixel_needs() {
     let lists = render_from(&gpu, &bunny, 0);
     let longest = lists.lists.unwrap().longest;
     assert!(longest > 2 && longest <= 8, "the bunny's deepest pixel: {longest}");
-    // One slot: too few, so the render is repeated with `longest`.
+    // Four slots: too few, so the render is repeated with eight.
     let retried = render_from(&gpu, &bunny, 1);
-    assert_eq!(slots_used(&retried), longest);
+    assert!(longest > 4, "the bunny's deepest pixel: {longest}");
+    assert_eq!(slots_used(&retried), 8);
     assert_same_bits("retried", &retried, &lists);
     // The next render of that model and size starts where the last one ended.
     let again = gpu.render(&bunny, STIMULUS).unwrap();
-    assert_eq!(slots_used(&again), longest);
+    assert_eq!(slots_used(&again), 8);
     assert_same_bits("again", &again, &lists);
 }
 
@@ -160,7 +170,7 @@ fn scenes_deeper_than_the_slots_take_the_lists() {
     assert_eq!(slots_used(&tried), 0, "fell back to the lists");
     assert_same_bits("hiv-protease", &tried, &lists);
     // A size whose slots would pass the memory bound: the lists, even for the bunny.
-    let side = 1400u32;
+    let side = 1100u32;
     let pixels = side as u64 * side as u64;
     let fit = gpu.slots_that_fit(pixels);
     let big = scene(&format!(r#"{{"model": "models/bunny.obj", "size": [{side}, {side}]}}"#));
@@ -168,7 +178,7 @@ fn scenes_deeper_than_the_slots_take_the_lists() {
     let longest = lists.lists.unwrap().longest;
     let img = render_from(&gpu, &big, 8);
     // Asked for 8, a render gets as many as fit, and the lists where its deepest pixel
-    // needs more (lavapipe's 128 MiB storage bindings hold 5 per pixel at 1400²).
+    // needs more (lavapipe's 128 MiB storage bindings hold 4 per pixel at 1100²).
     let expected = if longest <= fit { fit } else { 0 };
     assert_eq!(slots_used(&img), expected, "fit {fit}, longest {longest}");
     assert_same_bits("bunny at 1400²", &img, &lists);

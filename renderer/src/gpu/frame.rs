@@ -335,7 +335,6 @@ impl<'a> Frame<'a> {
                     keep_f32: capture.composite_f32,
                     slots,
                     background,
-                    labels: !scene.labels.is_empty(),
                 };
                 let pipeline = r.shade_pipeline(&scene.effects, pass(false))?;
                 let background = if slots {
@@ -600,7 +599,7 @@ impl<'a> Frame<'a> {
             });
             let pipelines = self.list_pipelines();
             pass.set_pipeline(if lists.has_slots() {
-                &pipelines.collect_slots[self.labels.is_some() as usize]
+                &pipelines.collect_slots
             } else {
                 &pipelines.collect
             });

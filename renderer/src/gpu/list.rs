@@ -15,7 +15,8 @@ use crate::error::Result;
 pub const NODE_BYTES: u64 = 32;
 
 /// Bytes of one fragment slot (`Slot` in list_nodes.wgsl: a node without its link),
-/// stored as a depth, a normal, a packed id and a glyph coverage in four arrays.
+/// stored as a depth, a surface (normal and glyph coverage) and a packed id in three
+/// arrays.
 pub const SLOT_BYTES: u64 = 24;
 
 /// Slots pack a fragment's mesh above its primitive: meshes (model and labels) must be
@@ -23,20 +24,29 @@ pub const SLOT_BYTES: u64 = 24;
 pub const SLOT_MESHES: usize = 256;
 pub const SLOT_PRIMITIVES: usize = 1 << 24;
 
-/// Bytes of a slot in its largest array (the normals' and the ids'), which must fit
-/// the adapter's largest storage binding.
-pub const SLOT_ARRAY_BYTES: u64 = 12;
+/// Bytes of a slot in its largest array (the surfaces'), which must fit the adapter's
+/// largest storage binding.
+pub const SLOT_ARRAY_BYTES: u64 = 16;
 
 /// Fragment slots per pixel a one-pass render starts with: the fragments are stored
 /// there, found by the pixel's own counter, instead of linked into the pool. Four hold
 /// every fragment of almost every pixel of a closed mesh seen from outside (the bunny at
-/// 1024²: 99.98 % of its pixels); a scene that has more renders again with as many as
-/// its deepest pixel needs, up to [`MAX_SLOTS_PER_PIXEL`].
+/// 1024²: 99.98 % of its pixels); a scene that has more renders again with eight.
 pub const SLOTS_PER_PIXEL: u32 = 4;
 
 /// The most slots per pixel: the one-pass composite's registers (onepass.wgsl). Deeper
 /// scenes take the lists.
 pub const MAX_SLOTS_PER_PIXEL: u32 = 8;
+
+/// The slots per pixel that hold `fragments`: 4 or 8, so that the composite reads a
+/// pixel's depths as one or two vectors; 0 beyond [`MAX_SLOTS_PER_PIXEL`].
+pub fn slots_for(fragments: u32) -> u32 {
+    match fragments {
+        0..=4 => 4,
+        5..=MAX_SLOTS_PER_PIXEL => MAX_SLOTS_PER_PIXEL,
+        _ => 0,
+    }
+}
 
 const SUMMARY_BYTES: u64 = 20;
 
@@ -106,8 +116,8 @@ impl ListSummary {
 pub(crate) struct ListPipelines {
     pub layout: wgpu::BindGroupLayout,
     pub collect: wgpu::RenderPipeline,
-    /// The one-pass path's collect into slots, for scenes without labels and with.
-    pub collect_slots: [wgpu::RenderPipeline; 2],
+    /// The one-pass path's collect into slots.
+    pub collect_slots: wgpu::RenderPipeline,
     pub sort: wgpu::ComputePipeline,
     /// The tile lists and their dispatches (slots only), and the layout of the
     /// dispatches' arguments (group 2).
@@ -147,7 +157,6 @@ impl ListPipelines {
                 storage(7),
                 storage(8),
                 storage(9),
-                storage(10),
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -173,7 +182,7 @@ impl ListPipelines {
             stencil: Default::default(),
             bias: Default::default(),
         };
-        let collect_with = |label, entry, labels: bool| {
+        let collect_with = |label, entry| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&with_frame),
@@ -189,21 +198,15 @@ impl ListPipelines {
                 fragment: Some(wgpu::FragmentState {
                     module: &module,
                     entry_point: Some(entry),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &[("LABELS", if labels { 1.0 } else { 0.0 })],
-                        ..Default::default()
-                    },
+                    compilation_options: Default::default(),
                     targets: &[],
                 }),
                 multiview_mask: None,
                 cache: None,
             })
         };
-        let collect = collect_with("collect fragments", "fs_collect", true);
-        let collect_slots = [
-            collect_with("collect fragments into slots, no labels", "fs_collect_slots", false),
-            collect_with("collect fragments into slots", "fs_collect_slots", true),
-        ];
+        let collect = collect_with("collect fragments", "fs_collect");
+        let collect_slots = collect_with("collect fragments into slots", "fs_collect_slots");
         let sort = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("sort fragments"),
             layout: Some(&lists_only),
@@ -343,9 +346,8 @@ pub(crate) struct FragmentLists {
 /// between renders like the pool.
 pub(crate) struct Slots {
     depths: wgpu::Buffer,
-    normals: wgpu::Buffer,
+    surfaces: wgpu::Buffer,
     ids: wgpu::Buffer,
-    coverage: wgpu::Buffer,
     pub capacity: u64,
 }
 
@@ -362,9 +364,8 @@ impl Slots {
         };
         Slots {
             depths: buffer("slot depths", 4),
-            normals: buffer("slot normals", 12),
+            surfaces: buffer("slot surfaces", 16),
             ids: buffer("slot ids", 4),
-            coverage: buffer("slot coverage", 4),
             capacity,
         }
     }
@@ -404,13 +405,15 @@ impl FragmentLists {
             std::mem::size_of::<ListParams>() as u64,
             B::UNIFORM | B::COPY_DST,
         );
-        let heads = buffer("list heads", pixels * 4, B::STORAGE | B::COPY_DST);
+        let slots_per_pixel = memory.slots.map_or(0, |(_, n)| n);
+        // With slots nothing is linked into the pool, so the heads are a placeholder.
+        let heads_size = if slots_per_pixel > 0 { 4 } else { pixels * 4 };
+        let heads = buffer("list heads", heads_size, B::STORAGE | B::COPY_DST);
         let summary = buffer("list summary", SUMMARY_BYTES, B::STORAGE | B::COPY_DST | B::COPY_SRC);
         let summary_read = buffer("list summary read", SUMMARY_BYTES, B::COPY_DST | B::MAP_READ);
         // Only the per-layer passes read a pixel's layer count back.
         let counts = if per_layer { pixels * 4 } else { 4 };
         let layer_counts = buffer("layers per pixel", counts, B::STORAGE);
-        let slots_per_pixel = memory.slots.map_or(0, |(_, n)| n);
         // The pixels' fragment counters: only where there are slots to count into.
         let counts = buffer(
             "fragments per pixel",
@@ -482,7 +485,7 @@ impl FragmentLists {
                 },
                 wgpu::BindGroupEntry {
                     binding: 7,
-                    resource: slots.normals.as_entire_binding(),
+                    resource: slots.surfaces.as_entire_binding(),
                 },
                 wgpu::BindGroupEntry {
                     binding: 8,
@@ -491,10 +494,6 @@ impl FragmentLists {
                 wgpu::BindGroupEntry {
                     binding: 9,
                     resource: tiles.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 10,
-                    resource: slots.coverage.as_entire_binding(),
                 },
             ],
         });

@@ -18,6 +18,15 @@
 // raster.wgsl and list_nodes.wgsl are prepended (and `enable primitive_index;` before them).
 
 @group(1) @binding(5) var<storage, read_write> counts: array<atomic<u32>>;
+@group(1) @binding(6) var<storage, read_write> slot_depths: array<f32>;
+
+// Three stores per fragment (see list_nodes.wgsl).
+fn store_slot(pixel: u32, k: u32, s: Slot) {
+    slot_depths[pixel * list.slots + k] = s.depth;
+    let i = slot_index(pixel, k);
+    slot_surfaces[i] = vec4<f32>(s.nx, s.ny, s.nz, s.coverage);
+    slot_ids[i] = (s.mesh << PRIMITIVE_BITS) | s.primitive;
+}
 
 // The fragment as depth peeling sees it (`next` 0), or depth 2 where peeling would not
 // see it: fs_peel's depth test against the cleared value 1 keeps only d < 1, and a
@@ -71,7 +80,7 @@ fn fs_collect_slots(in: VsOut, @builtin(front_facing) front: bool, @builtin(prim
     let pixel = u32(in.clip.y) * list.width + u32(in.clip.x);
     let slot = atomicAdd(&counts[pixel], 1u);
     if slot < list.slots {
-        store_slot(pixel * list.slots + slot, node_slot(fragment));
+        store_slot(pixel, slot, node_slot(fragment));
     }
     if slot == 0u {
         tiles[(u32(in.clip.y) / TILE) * tiles_across() + u32(in.clip.x) / TILE] = 1u;

@@ -66,20 +66,18 @@ const MAX_PER_PIXEL: u32 = 64u;
 @group(1) @binding(4) var<storage, read_write> layer_counts: array<u32>;
 // Binding 5 is the pixels' fragment counters: atomic in the collect pass (list.wgsl),
 // read plainly by the one-pass composite (onepass.wgsl).
-// Pixel p's slots are [p * list.slots ..][.. list.slots] of four arrays, split so that
-// each stays within an adapter's largest storage binding (lavapipe's is 128 MiB) and the
-// sort reads depths alone. A slot's id packs its mesh (< 256) above its primitive
-// (< 2^24), so that one comparison orders them as `precedes` does; the host sends
-// larger scenes to the lists. Only scenes with labels store glyph coverage (LABELS):
-// on the model it is 1. Every dword stored costs llvmpipe about 2 ms per 0.7 M
-// fragments, a third of the collect pass for the bunny at 1024².
-@group(1) @binding(6) var<storage, read_write> slot_depths: array<f32>;
-@group(1) @binding(7) var<storage, read_write> slot_normals: array<array<f32, 3>>;
+// Pixel p's slots are [p * list.slots ..][.. list.slots] (4 or 8 of them) of three
+// arrays: depths (binding 6: scalars here, vectors of four in the composite), surfaces
+// (normal and glyph coverage) and ids, split so that each stays within an adapter's
+// largest storage binding (lavapipe's is 128 MiB) and the sort reads depths alone. A
+// slot's id packs its mesh (< 256) above its primitive (< 2^24), so that one comparison
+// orders them as `precedes` does; the host sends larger scenes to the lists.
+//
+// Why so few stores: llvmpipe runs a storage access lane by lane, once per vector or
+// scalar, and each such pass costs its collect about 2 ms per 0.7 M fragments (a third
+// of the pass for the bunny at 1024² when a slot took seven).
+@group(1) @binding(7) var<storage, read_write> slot_surfaces: array<vec4<f32>>;
 @group(1) @binding(8) var<storage, read_write> slot_ids: array<u32>;
-@group(1) @binding(10) var<storage, read_write> slot_coverage: array<f32>;
-
-// Whether the scene has labels (set per pipeline; see above).
-override LABELS: bool = true;
 
 const PRIMITIVE_BITS: u32 = 24u;
 
@@ -101,24 +99,17 @@ fn tile_total() -> u32 {
     return tiles_across() * ((list.height + TILE - 1u) / TILE);
 }
 
-fn store_slot(i: u32, s: Slot) {
-    slot_depths[i] = s.depth;
-    slot_normals[i] = array<f32, 3>(s.nx, s.ny, s.nz);
-    slot_ids[i] = (s.mesh << PRIMITIVE_BITS) | s.primitive;
-    if LABELS {
-        slot_coverage[i] = s.coverage;
-    }
+// Where slot k of a pixel is in the surfaces and the ids: slot-major, so that the
+// fragments of neighbouring pixels (a triangle's) share cache lines.
+fn slot_index(pixel: u32, k: u32) -> u32 {
+    return k * list.width * list.height + pixel;
 }
 
 // Slot i's fragment at `depth` (its layer's), from its packed id.
 fn load_slot(i: u32, id: u32, depth: f32) -> Slot {
-    let n = slot_normals[i];
-    var coverage = 1.0;
-    if LABELS {
-        coverage = slot_coverage[i];
-    }
+    let s = slot_surfaces[i];
     let primitive = id & ((1u << PRIMITIVE_BITS) - 1u);
-    return Slot(depth, id >> PRIMITIVE_BITS, primitive, coverage, n[0], n[1], n[2]);
+    return Slot(depth, id >> PRIMITIVE_BITS, primitive, s.w, s.x, s.y, s.z);
 }
 
 // Whether fragment a represents a layer before b: lowest mesh, then first primitive.

@@ -132,14 +132,12 @@ struct GpuGeometry {
 enum ShadePass {
     /// The per-layer shade pass, with or without the per-layer capture stores.
     Layer { capture: bool },
-    /// The one-pass composite, with or without the f32 composite, reading slots or lists,
-    /// for a scene with labels or without; `background`: its entry point for the tiles
-    /// without fragments (slots only).
+    /// The one-pass composite, with or without the f32 composite, reading slots or lists;
+    /// `background`: its entry point for the tiles without fragments (slots only).
     OnePass {
         keep_f32: bool,
         slots: bool,
         background: bool,
-        labels: bool,
     },
 }
 
@@ -524,7 +522,11 @@ impl GpuRenderer {
     /// the adapter's largest storage binding holds fewer. A scene whose deepest pixel
     /// needs more takes the lists.
     pub fn slots_that_fit(&self, pixels: u64) -> u32 {
-        (self.slot_bound / pixels.max(1)).min(list::MAX_SLOTS_PER_PIXEL as u64) as u32
+        match self.slot_bound / pixels.max(1) {
+            n if n >= list::MAX_SLOTS_PER_PIXEL as u64 => list::MAX_SLOTS_PER_PIXEL,
+            n if n >= list::SLOTS_PER_PIXEL as u64 => list::SLOTS_PER_PIXEL,
+            _ => 0,
+        }
     }
 
     /// Fragments the node pool may hold on this adapter.
@@ -576,7 +578,6 @@ impl GpuRenderer {
                 keep_f32,
                 slots,
                 background,
-                labels,
             } => {
                 let Some((_, layout)) = &self.one_pass_layout else {
                     return Err(RenderError::Gpu("the one-pass composite needs fragment lists".into()));
@@ -589,10 +590,7 @@ impl GpuRenderer {
                     } else {
                         "composite_pixels"
                     },
-                    vec![
-                        ("CAPTURE", if keep_f32 { 1.0 } else { 0.0 }),
-                        ("LABELS", if labels { 1.0 } else { 0.0 }),
-                    ],
+                    vec![("CAPTURE", if keep_f32 { 1.0 } else { 0.0 })],
                 )
             }
         };
@@ -861,7 +859,13 @@ impl GpuRenderer {
             return Ok(None);
         }
         let hint = self.slot_hints.lock().expect("slot hints poisoned").get(&key).copied();
-        let mut want = hint.unwrap_or(first).min(fits);
+        let mut want = match hint {
+            // This model at this size was too deep for them.
+            Some(0) => 0,
+            Some(slots) => slots,
+            None => list::slots_for(first),
+        }
+        .min(fits);
         for _attempt in 0..2 {
             if want == 0 {
                 return Ok(None);
@@ -884,7 +888,10 @@ impl GpuRenderer {
                 Layered::Overflow(summary) => summary.longest,
             };
             // More slots than any pixel needs (a hint from another view) cost only memory.
-            let next = if needed > fits { 0 } else { needed.max(want + 1) };
+            let next = match list::slots_for(needed) {
+                n if n > fits => 0,
+                n => n,
+            };
             self.remember_slots(key.clone(), next);
             tracing::debug!("{want} fragment slots per pixel were too few ({needed} needed); trying {next}");
             want = next;

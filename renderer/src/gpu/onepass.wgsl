@@ -51,6 +51,9 @@ fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Slot, nearest: f32, n
 // #if SLOTS
 // Fragments per pixel, counted by the collect pass (atomically there, read plainly here).
 @group(1) @binding(5) var<storage, read_write> counts: array<u32>;
+// The slots' depths, four to a vector: llvmpipe reads a vector in one pass over the
+// lanes, and a scalar in one pass each.
+@group(1) @binding(6) var<storage, read_write> slot_depths4: array<vec4<f32>>;
 
 // Pads the registers beyond a pixel's fragments: after every fragment (depths are below 1).
 const AFTER_ALL: f32 = 2.0;
@@ -147,35 +150,20 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
         // k: depths, s: their slots. Ties may sort either way: a group's members and its
         // representative do not depend on their order.
         let base = pixel * list.slots;
-        var k0 = slot_depths[base];
-        var k1 = AFTER_ALL;
-        if count > 1u {
-            k1 = slot_depths[base + 1u];
-        }
-        var k2 = AFTER_ALL;
-        if count > 2u {
-            k2 = slot_depths[base + 2u];
-        }
-        var k3 = AFTER_ALL;
-        if count > 3u {
-            k3 = slot_depths[base + 3u];
-        }
-        var k4 = AFTER_ALL;
+        // One vector load per four depths (the slots per pixel are 4 or 8).
+        let front = slot_depths4[base / 4u];
+        var k0 = front.x;
+        var k1 = select(AFTER_ALL, front.y, count > 1u);
+        var k2 = select(AFTER_ALL, front.z, count > 2u);
+        var k3 = select(AFTER_ALL, front.w, count > 3u);
+        var back = vec4<f32>(AFTER_ALL);
         if count > 4u {
-            k4 = slot_depths[base + 4u];
+            back = slot_depths4[base / 4u + 1u];
         }
-        var k5 = AFTER_ALL;
-        if count > 5u {
-            k5 = slot_depths[base + 5u];
-        }
-        var k6 = AFTER_ALL;
-        if count > 6u {
-            k6 = slot_depths[base + 6u];
-        }
-        var k7 = AFTER_ALL;
-        if count > 7u {
-            k7 = slot_depths[base + 7u];
-        }
+        var k4 = back.x;
+        var k5 = select(AFTER_ALL, back.y, count > 5u);
+        var k6 = select(AFTER_ALL, back.z, count > 6u);
+        var k7 = select(AFTER_ALL, back.w, count > 7u);
         var s0 = 0u;
         var s1 = 1u;
         var s2 = 2u;
@@ -266,14 +254,14 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
         loop {
             let nearest = k0;
             var best = s0;
-            var best_id = slot_ids[base + s0];
+            var best_id = slot_ids[slot_index(pixel, s0)];
             k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
             s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
             rest -= 1u;
             // Coincident fragments: rare, so their loop reads only the ids it compares
             // (packed, they order as `precedes`: mesh, then primitive).
             while rest > 0u && k0 <= nearest + list.eps {
-                let other = slot_ids[base + s0];
+                let other = slot_ids[slot_index(pixel, s0)];
                 if other < best_id {
                     best = s0;
                     best_id = other;
@@ -289,7 +277,7 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
                     next = k0 - nearest;
                 }
 // #endif
-                acc = composite_layer(acc, gid.xy, load_slot(base + best, best_id, nearest), nearest, next);
+                acc = composite_layer(acc, gid.xy, load_slot(slot_index(pixel, best), best_id, nearest), nearest, next);
             }
             layers += 1u;
             if rest == 0u {
