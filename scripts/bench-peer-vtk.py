@@ -5,11 +5,15 @@ vertex normals (vtkPolyDataNormals, as Diaphane interpolates vertex normals) and
 as `bench render`'s scene shows it (renderer/src/camera.rs): orthographic, the bounding
 sphere (bounds' centre, farthest vertex) fitted to the shorter side, yaw 30 and pitch
 15 degrees, clip planes 1 % outside the sphere, opacity 0.5 on every surface, no
-back-face culling, up to 64 peels with an occlusion ratio of 0 (every layer). One VTK
-frame is Render() plus reading the RGBA composite back; one Diaphane frame is `bench
-render`'s total (the composite read back). For each model and size the two run one
-after the other, so drift of the machine touches both alike. Prints a markdown table
-and writes every figure as JSON.
+back-face culling, up to 64 peels with an occlusion ratio of 0 (every layer), and
+Diaphane's default lighting (Blinn-Phong, one light; see `case`), so that both compute
+the same shading per fragment. One VTK frame is Render() plus reading the RGBA
+composite back; one Diaphane frame is `bench render`'s total (the composite read back).
+
+For each model and size the two alternate for `--rounds` rounds (each a median of
+`--repeat` frames), and each side's figure is the median of its rounds: this machine's
+speed drifts by a quarter within a minute, and alternating lets the drift touch both
+alike. Prints a markdown table and writes every figure as JSON.
 """
 
 import argparse
@@ -56,10 +60,29 @@ def case(path, size, repeat, png_dir):
     prop.SetOpacity(0.5)
     prop.BackfaceCullingOff()
     prop.SetColor(0.8, 0.8, 0.8)
+    # Diaphane's default shading (renderer/src/spec.rs): Blinn-Phong with ambient 0.25,
+    # diffuse 0.75, specular 0.2, shininess 32, two-sided, one white light from
+    # (-0.4, 0.6, 1) in view space, so that both compute the same lighting per fragment.
+    prop.SetAmbientColor(0.8, 0.8, 0.8)
+    prop.SetAmbient(0.25)
+    prop.SetDiffuse(0.75)
+    prop.SetSpecular(0.2)
+    prop.SetSpecularColor(1, 1, 1)
+    prop.SetSpecularPower(32)
 
     ren = vtk.vtkRenderer()
     ren.AddActor(actor)
     ren.SetBackground(1, 1, 1)
+    ren.TwoSidedLightingOn()
+    light = vtk.vtkLight()
+    light.SetLightTypeToCameraLight()
+    light.SetPositional(False)
+    light.SetPosition(-0.4, 0.6, 1.0)
+    light.SetFocalPoint(0, 0, 0)
+    light.SetColor(1, 1, 1)
+    light.SetIntensity(1.0)
+    ren.AutomaticLightCreationOff()
+    ren.AddLight(light)
     ren.SetUseDepthPeeling(1)
     ren.SetMaximumNumberOfPeels(64)
     ren.SetOcclusionRatio(0.0)
@@ -150,6 +173,7 @@ def main():
     ap.add_argument("--models", nargs="+", required=True)
     ap.add_argument("--sizes", nargs="+", type=int, default=[512, 1024])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=3, help="alternations of the two per case")
     ap.add_argument("--png-dir")
     ap.add_argument("--json", help="write every case here")
     ap.add_argument("--command", default="scripts/bench-peer-vtk.sh")
@@ -157,23 +181,33 @@ def main():
     rows = []
     for path in a.models:
         for size in a.sizes:
-            ours = diaphane_case(a.bin, path, size, a.repeat)
-            peer = case(path, size, a.repeat, a.png_dir)
+            ours_rounds, peer_rounds = [], []
+            for _ in range(max(1, a.rounds)):
+                ours_rounds.append(diaphane_case(a.bin, path, size, a.repeat))
+                peer_rounds.append(case(path, size, a.repeat, a.png_dir))
+            ours = dict(ours_rounds[-1], total_ms=statistics.median(r["total_ms"] for r in ours_rounds),
+                        round_ms=[r["total_ms"] for r in ours_rounds])
+            peer = dict(peer_rounds[-1], ms=statistics.median(r["ms"] for r in peer_rounds),
+                        round_ms=[r["ms"] for r in peer_rounds])
             rows.append({"diaphane": ours, "vtk": peer, "ratio": peer["ms"] / ours["total_ms"]})
-            print(f"{path} {size}²: VTK {peer['ms']:.1f} ms, Diaphane {ours['total_ms']:.1f} ms", file=sys.stderr)
+            rounds = lambda v: ", ".join(f"{x:.1f}" for x in v)
+            print(f"{path} {size}²: VTK {rounds(peer['round_ms'])} ms; Diaphane {rounds(ours['round_ms'])} ms",
+                  file=sys.stderr)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=2)
     v = rows[0]["vtk"]
     print(f"VTK {v['vtk']} {v['peeling']} through {v['window']} on {v['gl_renderer']}; "
-          f"Diaphane on {adapter(a.bin)}. {os.cpu_count()} logical CPUs. Medians of {a.repeat} frames each, "
-          f"one model and size after the other. Command: `{a.command}`.\n")
+          f"Diaphane on {adapter(a.bin)}. {os.cpu_count()} logical CPUs. Each figure: the median of "
+          f"{a.rounds} rounds, each the median of {a.repeat} frames, the two alternating round by round. "
+          f"Command: `{a.command}`.\n")
     print("| model | triangles | size | VTK ms | Diaphane ms | path | geometry passes | layers | VTK ÷ Diaphane |")
     print("|---|---:|---:|---:|---:|---|---:|---:|---:|")
     for r in rows:
         d, v = r["diaphane"], r["vtk"]
         stem = os.path.splitext(os.path.basename(d["model"]))[0]
-        print(f"| {stem} | {d['triangles']} | {d['size']}² | {v['ms']:.1f} | {d['total_ms']:.1f} | {d['path']} | "
+        path = d["path"] + (f", {d['slots']} slots" if d.get("slots") else ", lists" if "slots" in d else "")
+        print(f"| {stem} | {d['triangles']} | {d['size']}² | {v['ms']:.1f} | {d['total_ms']:.1f} | {path} | "
               f"{d['geometry_passes']} | {d['layers']} | {r['ratio']:.2f}× |")
 
 

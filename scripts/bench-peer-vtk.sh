@@ -7,9 +7,10 @@
 # nothing but that one Debian package is installed system-wide.
 #
 #   scripts/bench-peer-vtk.sh [BIN] [REPEAT] [MODELS...]   (MODELS: paths inside the repository)
+# ROUNDS (environment, default 3): alternations of the two per case.
 # Default models: bunny, adk and hiv-protease (models/); sizes 512² and 1024².
 set -euo pipefail
-command="scripts/bench-peer-vtk.sh${*:+ $*}"
+command="${ROUNDS:+ROUNDS=$ROUNDS }scripts/bench-peer-vtk.sh${*:+ $*}"
 BIN=${1:-target/release/diaphane}
 REPEAT=${2:-5}
 shift $(( $# > 2 ? 2 : $# ))
@@ -35,6 +36,6 @@ mkdir -p target/bench-peer-vtk
 load=$(cut -d' ' -f1 /proc/loadavg)
 echo "machine: nproc $(nproc), $(uname -m), load average $load before the run" >&2
 VTK_DEFAULT_OPENGL_WINDOW=vtkOSOpenGLRenderWindow "$venv/bin/python" scripts/bench-peer-vtk.py \
-  --bin "$BIN" --models "${MODELS[@]}" --repeat "$REPEAT" \
+  --bin "$BIN" --models "${MODELS[@]}" --repeat "$REPEAT" --rounds "${ROUNDS:-3}" \
   --png-dir target/bench-peer-vtk --json target/bench-peer-vtk/cases.json \
   --command "$command"

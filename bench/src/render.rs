@@ -222,7 +222,7 @@ pub fn markdown(cases: &[RenderCase], adapter: &str, timestamps: bool) -> String
     let mut s = format!(
         "Adapter: {adapter}. GPU stage times: {}.\n\n\
          Fragment lists' \"peel\" and \"resolve\" are their full-screen reads of a layer; \"collect + sort\" is their one geometry pass and per-pixel sort. \
-         On the one-pass path \"collect\" is that geometry pass and \"one-pass\" the compute pass that sorts, groups, shades and composites every pixel. \
+         On the one-pass path \"collect + sort\" is that geometry pass (with slots, and the listing of the tiles that have fragments) and \"one-pass\" the compute pass that sorts, groups, shades and composites every pixel. \
          \"B/px\" is the fragment memory per pixel: in slots, a counter and the slots every pixel has; in lists, a head and the nodes filled.\n\n\
          | model | triangles | size | strategy | path | geometry passes | layers | total ms (wall) | peel ms (GPU) | resolve ms (GPU) | collect + sort ms (GPU) | shade + composite ms (GPU) | one-pass ms (GPU) | finish ms (wall) | readback ms (wall) | B/px | PNG encode ms | PNG KiB | layer capture ms | cold ms | CPU reference ms |\n\
          |---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
