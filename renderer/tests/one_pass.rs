@@ -104,14 +104,7 @@ fn hard_cases_in_one_pass_are_the_stack_composite() {
     if !lists_or_skip() {
         return;
     }
-    for file in [
-        "shared-face.obj",
-        "duplicated-faces.obj",
-        "degenerate-triangles.obj",
-        "nested-boxes.obj",
-        "plane.obj",
-        "triangle.obj",
-    ] {
+    for file in HARD_CASES {
         let s = scene(&format!(
             r#"{{"model": "tests/fixtures/{file}", "size": [97, 61], "camera": {{"yaw_deg": 20, "pitch_deg": 35}}}}"#
         ));

@@ -37,18 +37,7 @@ fn slots_used(img: &GpuImage) -> u32 {
 
 fn assert_same_bits(what: &str, a: &GpuImage, b: &GpuImage) {
     assert_eq!(a.stats, b.stats, "{what}: layer stats");
-    if let Some(i) = (0..a.composite_rgba8.len()).find(|&i| a.composite_rgba8[i] != b.composite_rgba8[i]) {
-        panic!(
-            "{what}: RGBA8 differs at pixel {}: {} vs {}",
-            i / 4,
-            a.composite_rgba8[i],
-            b.composite_rgba8[i]
-        );
-    }
-    let (fa, fb) = (a.composite.as_ref().unwrap(), b.composite.as_ref().unwrap());
-    if let Some(i) = (0..fa.len()).find(|&i| fa[i].map(f32::to_bits) != fb[i].map(f32::to_bits)) {
-        panic!("{what}: f32 differs at pixel {i}: {:?} vs {:?}", fa[i], fb[i]);
-    }
+    assert_same_composite(what, a, b);
 }
 
 /// Slots and lists agree on `scene`, which must fit the slots.
@@ -119,14 +108,7 @@ fn every_effect_without_neighbour_reads_gives_the_same_bits_from_slots_and_lists
 #[test]
 fn hard_cases_give_the_same_bits_from_slots_and_lists() {
     let Some(gpu) = own_renderer() else { return };
-    for file in [
-        "shared-face.obj",
-        "duplicated-faces.obj",
-        "degenerate-triangles.obj",
-        "nested-boxes.obj",
-        "plane.obj",
-        "triangle.obj",
-    ] {
+    for file in HARD_CASES {
         let s = scene(&format!(
             r#"{{"model": "tests/fixtures/{file}", "size": [97, 61], "camera": {{"yaw_deg": 20, "pitch_deg": 35}}}}"#
         ));

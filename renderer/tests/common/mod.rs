@@ -126,17 +126,32 @@ pub fn assert_one_pass_agrees(scene: &Scene, captured: &GpuImage) {
     if let Some(n) = captured.stats.needed {
         assert_eq!(one.stats.needed, Some(n), "{what}: depth complexity");
     }
-    if let Some(i) = (0..one.composite_rgba8.len()).find(|&i| one.composite_rgba8[i] != captured.composite_rgba8[i]) {
+    assert_same_composite(&what, &one, captured);
+}
+
+/// The hard-case fixtures (tests/fixtures) every exactness test renders.
+pub const HARD_CASES: [&str; 6] = [
+    "shared-face.obj",
+    "duplicated-faces.obj",
+    "degenerate-triangles.obj",
+    "nested-boxes.obj",
+    "plane.obj",
+    "triangle.obj",
+];
+
+/// `a`'s composite is `b`'s bit for bit, in RGBA8 and (where both kept it) in f32.
+pub fn assert_same_composite(what: &str, a: &GpuImage, b: &GpuImage) {
+    if let Some(i) = (0..a.composite_rgba8.len()).find(|&i| a.composite_rgba8[i] != b.composite_rgba8[i]) {
         panic!(
             "{what}: RGBA8 composite differs at byte {i} (pixel {}): {} vs {}",
             i / 4,
-            one.composite_rgba8[i],
-            captured.composite_rgba8[i]
+            a.composite_rgba8[i],
+            b.composite_rgba8[i]
         );
     }
-    let (a, b) = (one.composite.as_ref().unwrap(), captured.composite.as_ref().unwrap());
-    if let Some(i) = (0..a.len()).find(|&i| a[i].map(f32::to_bits) != b[i].map(f32::to_bits)) {
-        panic!("{what}: f32 composite differs at pixel {i}: {:?} vs {:?}", a[i], b[i]);
+    let (fa, fb) = (a.composite.as_ref().unwrap(), b.composite.as_ref().unwrap());
+    if let Some(i) = (0..fa.len()).find(|&i| fa[i].map(f32::to_bits) != fb[i].map(f32::to_bits)) {
+        panic!("{what}: f32 composite differs at pixel {i}: {:?} vs {:?}", fa[i], fb[i]);
     }
 }
 
