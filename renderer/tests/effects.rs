@@ -177,14 +177,20 @@ fn parameters_do_not_recompile_and_structures_do() {
     // A renderer of its own: other tests compile variants concurrently on the shared one.
     let gpu = diaphane_renderer::GpuRenderer::new(&diaphane_renderer::AdapterChoice::from_env()).unwrap();
     assert_eq!(gpu.compiled_shade_variants(), 0);
-    for dp in [1, 7, 25, 300] {
-        let s = scene(&spec(&format!(r#", "size": [32, 32], "opacity": "fog(dP={dp})""#)));
-        gpu.render(&s, Capture::default()).unwrap();
+    let fog = |dp| scene(&spec(&format!(r#", "size": [32, 32], "opacity": "fog(dP={dp})""#)));
+    gpu.render(&fog(1), Capture::default()).unwrap();
+    // The first one-pass render of adk tries the slots (their composite and the empty
+    // tiles' background, shared by every plan), finds adk deeper than they hold, and
+    // renders from the lists (their composite); later renders of adk at this size go
+    // straight to the lists.
+    assert_eq!(gpu.compiled_shade_variants(), 3, "slots, background, lists");
+    for dp in [7, 25, 300] {
+        gpu.render(&fog(dp), Capture::default()).unwrap();
     }
-    assert_eq!(gpu.compiled_shade_variants(), 1, "one variant for every fog value");
+    assert_eq!(gpu.compiled_shade_variants(), 3, "no variant for another fog value");
     let s = scene(&spec(r#", "size": [32, 32], "opacity": "distance(dP=7)""#));
     gpu.render(&s, Capture::default()).unwrap();
-    assert_eq!(gpu.compiled_shade_variants(), 2, "a new structure compiles once");
+    assert_eq!(gpu.compiled_shade_variants(), 4, "a new structure compiles once");
     gpu.render(
         &s,
         Capture {
@@ -193,7 +199,7 @@ fn parameters_do_not_recompile_and_structures_do() {
         },
     )
     .unwrap();
-    assert_eq!(gpu.compiled_shade_variants(), 3, "capturing is a variant of its own");
+    assert_eq!(gpu.compiled_shade_variants(), 5, "capturing is a variant of its own");
 }
 
 /// Neighbour-reading effects at the image border: zoomed in, the model crosses all four

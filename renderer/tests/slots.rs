@@ -163,5 +163,5 @@ fn scenes_deeper_than_the_slots_take_the_lists() {
     // needs more (lavapipe's 128 MiB storage bindings hold 4 per pixel at 1100²).
     let expected = if longest <= fit { fit } else { 0 };
     assert_eq!(slots_used(&img), expected, "fit {fit}, longest {longest}");
-    assert_same_bits("bunny at 1400²", &img, &lists);
+    assert_same_bits("bunny at 1100²", &img, &lists);
 }

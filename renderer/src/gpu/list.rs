@@ -50,6 +50,10 @@ pub fn slots_for(fragments: u32) -> u32 {
 
 const SUMMARY_BYTES: u64 = 20;
 
+/// Storage buffers the one-pass composite binds in its stage (3 of its own and the
+/// lists' 9); an adapter with fewer per stage renders by depth peeling only.
+pub const STORAGE_BUFFERS_PER_STAGE: u32 = 12;
+
 /// The side of a tile (`TILE` in list_nodes.wgsl).
 const TILE: u32 = 8;
 
@@ -86,8 +90,8 @@ struct ListParams {
 /// What the collect and sort passes found (`Summary` in list.wgsl).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ListSummary {
-    /// Fragments offered to the pool (stored or not); on the one-pass path, those that
-    /// found their pixel's slots full.
+    /// Fragments offered to the pool (stored or not); 0 with slots, where nothing goes
+    /// to the pool (a pixel beyond its slots is counted in `beyond_slots`).
     pub offered: u32,
     /// Most fragments at one pixel.
     pub longest: u32,
@@ -302,8 +306,8 @@ impl ListPipelines {
     }
 }
 
-/// A node pool (or the pixels' slots) and its capacity in nodes (or slots); kept
-/// between renders, because wgpu zero-fills a storage buffer before its first use.
+/// A node pool and its capacity in nodes; kept between renders, because wgpu zero-fills
+/// a storage buffer before its first use.
 pub(crate) struct Pool {
     pub buffer: wgpu::Buffer,
     pub nodes: u64,

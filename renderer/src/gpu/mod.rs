@@ -448,8 +448,19 @@ impl GpuRenderer {
             })
         };
         let finish = [make_finish(false), make_finish(true)];
-        let lists =
-            primitive_index.then(|| list::ListPipelines::new(&device, &frame_layout, &vertex_layout, primitive));
+        // The lists need `primitive_index` (their tie-break) and as many storage buffers
+        // per stage as the one-pass composite binds; without either, depth peeling.
+        let storage_enough = device.limits().max_storage_buffers_per_shader_stage >= list::STORAGE_BUFFERS_PER_STAGE;
+        if primitive_index && !storage_enough {
+            tracing::warn!(
+                "{}: {} storage buffers per shader stage, fragment lists need {}; depth peeling only",
+                info.label(),
+                device.limits().max_storage_buffers_per_shader_stage,
+                list::STORAGE_BUFFERS_PER_STAGE
+            );
+        }
+        let lists = (primitive_index && storage_enough)
+            .then(|| list::ListPipelines::new(&device, &frame_layout, &vertex_layout, primitive));
         let one_pass_layout = lists.as_ref().map(|l| {
             let storage = wgpu::BufferBindingType::Storage { read_only: false };
             let group = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -513,7 +524,9 @@ impl GpuRenderer {
     /// what earlier renders needed (0: no slots, every fragment goes to the pool's lists).
     /// The image does not depend on it; only the time and the memory do.
     pub fn set_slots_per_pixel(&self, slots: u32) {
-        self.slots_per_pixel.store(slots, Ordering::Relaxed);
+        // More than eight would mean the lists (`list::slots_for`); eight is meant.
+        self.slots_per_pixel
+            .store(slots.min(list::MAX_SLOTS_PER_PIXEL), Ordering::Relaxed);
         self.slot_hints.lock().expect("slot hints poisoned").clear();
     }
 
@@ -558,7 +571,13 @@ impl GpuRenderer {
     /// least recently used of more than `SHADE_CACHE` variants is dropped). A variant
     /// that fails to compile is an error and is not cached.
     fn shade_pipeline(&self, plan: &EffectPlan, pass: ShadePass) -> Result<wgpu::ComputePipeline> {
-        let key: ShadeKey = (plan.key(), pass);
+        // The empty tiles' entry point runs no plan code (only the background), so one
+        // pipeline serves every plan.
+        let plan_key = match pass {
+            ShadePass::OnePass { background: true, .. } => String::new(),
+            _ => plan.key(),
+        };
+        let key: ShadeKey = (plan_key, pass);
         let mut cache = self.shade.lock().expect("pipeline cache poisoned");
         if let Some(pos) = cache.iter().position(|(k, _)| *k == key) {
             let entry = cache.remove(pos);

@@ -26,9 +26,10 @@
 // shader's `if` bodies under a mask, never skipping them, so every invocation would
 // pay for the path it does not take.
 //
-// It counts what list.wgsl's sort counts (the longest list, the most layers, the
-// pixels beyond MAX_PER_PIXEL), so that the host knows the depth complexity and never
-// loses a fragment silently. No early termination: a remaining transmittance as small
+// It counts what list.wgsl's sort counts (the longest list, the most layers; LISTS: the
+// pixels beyond MAX_PER_PIXEL; SLOTS: the pixels beyond their slots, which covers those
+// as well, since slots are at most 8), so that the host knows the depth complexity and
+// never loses a fragment silently. No early termination: a remaining transmittance as small
 // as 1/512 can still carry a channel across an 8-bit rounding boundary (docs/peeling.md).
 //
 // list_nodes.wgsl, sample.wgsl and background.wgsl are prepended (gpu::shader).
