@@ -14,7 +14,7 @@ use crate::error::Result;
 /// Bytes of one fragment node (`Node` in list_nodes.wgsl).
 pub const NODE_BYTES: u64 = 32;
 
-/// Bytes of one fragment slot (`Slot` in list_nodes.wgsl: a node without its link),
+/// Bytes of one fragment slot (a node without its link),
 /// stored as a depth, a surface (normal and glyph coverage) and a packed id in three
 /// arrays.
 pub const SLOT_BYTES: u64 = 24;
@@ -600,5 +600,41 @@ impl FragmentLists {
             beyond_slots: v[4],
             slots: self.slots,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slots_come_in_fours_and_eights_and_none_beyond_eight() {
+        // An empty pixel, or one of 1–4 fragments: one vector of depths.
+        for n in 0..=4 {
+            assert_eq!(slots_for(n), 4, "{n}");
+        }
+        for n in 5..=8 {
+            assert_eq!(slots_for(n), 8, "{n}");
+        }
+        // Deeper than the registers: the lists.
+        for n in [9, MAX_FRAGMENTS_PER_PIXEL, MAX_FRAGMENTS_PER_PIXEL + 1, u32::MAX] {
+            assert_eq!(slots_for(n), 0, "{n}");
+        }
+    }
+
+    #[test]
+    fn slot_memory_is_every_pixel_s_and_list_memory_what_was_filled() {
+        let pixels = 1000;
+        let slots = ListSummary {
+            slots: 8,
+            ..Default::default()
+        };
+        assert_eq!(slots.memory_bytes(pixels), (4 + 8 * SLOT_BYTES) * pixels);
+        let lists = ListSummary {
+            offered: 250,
+            ..Default::default()
+        };
+        assert_eq!(lists.memory_bytes(pixels), 4 * pixels + 250 * NODE_BYTES);
+        assert_eq!(ListSummary::default().memory_bytes(0), 0);
     }
 }

@@ -21,7 +21,7 @@
 @group(1) @binding(6) var<storage, read_write> slot_depths: array<f32>;
 
 // Three stores per fragment (see list_nodes.wgsl).
-fn store_slot(pixel: u32, k: u32, s: Slot) {
+fn store_slot(pixel: u32, k: u32, s: Node) {
     slot_depths[pixel * list.slots + k] = s.depth;
     let i = slot_index(pixel, k);
     slot_surfaces[i] = vec4<f32>(s.nx, s.ny, s.nz, s.coverage);
@@ -80,7 +80,7 @@ fn fs_collect_slots(in: VsOut, @builtin(front_facing) front: bool, @builtin(prim
     let pixel = u32(in.clip.y) * list.width + u32(in.clip.x);
     let slot = atomicAdd(&counts[pixel], 1u);
     if slot < list.slots {
-        store_slot(pixel, slot, node_slot(fragment));
+        store_slot(pixel, slot, fragment);
     }
     if slot == 0u {
         tiles[(u32(in.clip.y) / TILE) * tiles_across() + u32(in.clip.x) / TILE] = 1u;

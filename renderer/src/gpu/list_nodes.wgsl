@@ -18,17 +18,6 @@ struct Node {
     next: u32,
 }
 
-// A fragment in its pixel's slots: a node without the link.
-struct Slot {
-    depth: f32,
-    mesh: u32,
-    primitive: u32,
-    coverage: f32,
-    nx: f32,
-    ny: f32,
-    nz: f32,
-}
-
 struct ListParams {
     width: u32,
     height: u32,
@@ -105,11 +94,12 @@ fn slot_index(pixel: u32, k: u32) -> u32 {
     return k * list.width * list.height + pixel;
 }
 
-// Slot i's fragment at `depth` (its layer's), from its packed id.
-fn load_slot(i: u32, id: u32, depth: f32) -> Slot {
+// Slot i's fragment at `depth` (its layer's), from its packed id, as a node without
+// a link.
+fn load_slot(i: u32, id: u32, depth: f32) -> Node {
     let s = slot_surfaces[i];
     let primitive = id & ((1u << PRIMITIVE_BITS) - 1u);
-    return Slot(depth, id >> PRIMITIVE_BITS, primitive, s.w, s.x, s.y, s.z);
+    return Node(depth, id >> PRIMITIVE_BITS, primitive, s.w, s.x, s.y, s.z, 0u);
 }
 
 // Whether fragment a represents a layer before b: lowest mesh, then first primitive.
@@ -117,11 +107,4 @@ fn precedes(a: Node, b: Node) -> bool {
     return a.mesh < b.mesh || (a.mesh == b.mesh && a.primitive < b.primitive);
 }
 
-fn slot_precedes(a: Slot, b: Slot) -> bool {
-    return a.mesh < b.mesh || (a.mesh == b.mesh && a.primitive < b.primitive);
-}
-
-fn node_slot(n: Node) -> Slot {
-    return Slot(n.depth, n.mesh, n.primitive, n.coverage, n.nx, n.ny, n.nz);
-}
 

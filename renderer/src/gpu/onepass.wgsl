@@ -44,7 +44,7 @@ override CAPTURE: bool = false;
 // The shaded sample of one layer, composited under what lies in front of it: the
 // layer's depth is `nearest`, its representative `best`, the next layer's distance
 // `next` (−1: none).
-fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Slot, nearest: f32, next: f32) -> vec4<f32> {
+fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Node, nearest: f32, next: f32) -> vec4<f32> {
     let surface = vec4<f32>(best.nx, best.ny, best.nz, best.coverage);
     return under(acc, shade_sample(pixel, best.mesh + 1u, nearest, surface, next, acc.a, 0.0, 0.0));
 }
@@ -319,11 +319,11 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
     var i = 0u;
     while i < n {
         let nearest = depth[i];
-        var best = node_slot(nodes[index[i]]);
+        var best = nodes[index[i]];
         var j = i + 1u;
         while j < n && depth[j] <= nearest + list.eps {
-            let other = node_slot(nodes[index[j]]);
-            if slot_precedes(other, best) {
+            let other = nodes[index[j]];
+            if precedes(other, best) {
                 best = other;
             }
             j += 1u;
