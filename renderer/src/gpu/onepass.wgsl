@@ -89,45 +89,34 @@ fn background_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invoca
 }
 // #endif
 
-// Each pixel's fragment count and layers, so that one invocation per workgroup, not
-// every pixel, updates the summary: contended atomics on one address cost llvmpipe a
-// third of this pass (and atomics on workgroup memory most of the rest of it).
-var<workgroup> group_found: array<vec4<u32>, 64>;
-
 @compute @workgroup_size(8, 8)
 // #if SLOTS
-fn composite_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) local: vec3<u32>,
-                    @builtin(local_invocation_index) index: u32) {
+fn composite_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) local: vec3<u32>) {
     // One workgroup per tile with fragments (the others: background_pixels).
     let total = tile_total();
     let gid = tile_pixel(total, tiles[3u * total], wg.y * TILE_ROW + wg.x, local.xy);
 // #endif
 // #if LISTS
-fn composite_pixels(@builtin(global_invocation_id) global: vec3<u32>, @builtin(local_invocation_index) index: u32) {
+fn composite_pixels(@builtin(global_invocation_id) global: vec3<u32>) {
     let gid = global.xy;
 // #endif
-    group_found[index] = composite_pixel(gid);
-    workgroupBarrier();
-    if index == 0u {
-        // x, y: the most fragments and layers; z, w: the pixels beyond the slots and
-        // beyond MAX_PER_PIXEL.
-        var most = vec2<u32>(0u);
-        var beyond = vec2<u32>(0u);
-        for (var i = 0u; i < 64u; i += 1u) {
-            let f = group_found[i];
-            most = max(most, f.xy);
-            beyond += f.zw;
-        }
-        if most.x > 0u {
-            atomicMax(&summary.longest, most.x);
-            atomicMax(&summary.layers, most.y);
-        }
-        if beyond.x > 0u {
-            atomicAdd(&summary.beyond_slots, beyond.x);
-        }
-        if beyond.y > 0u {
-            atomicAdd(&summary.overflowed, beyond.y);
-        }
+    let found = composite_pixel(gid);
+    // The maxima change in a handful of pixels per frame, so each invocation reads them
+    // and writes only a larger value. Contended read-modify-writes on one address cost
+    // llvmpipe a third of this pass when every pixel did two; gathering them per
+    // workgroup instead cost a barrier, whose coroutine switches took a sixth.
+    if found.x > atomicLoad(&summary.longest) {
+        atomicMax(&summary.longest, found.x);
+    }
+    if found.y > atomicLoad(&summary.layers) {
+        atomicMax(&summary.layers, found.y);
+    }
+    // Rare, and then the render is repeated.
+    if found.z > 0u {
+        atomicAdd(&summary.beyond_slots, found.z);
+    }
+    if found.w > 0u {
+        atomicAdd(&summary.overflowed, found.w);
     }
 }
 
