@@ -147,3 +147,42 @@ fn neighbour_reads_and_captures_take_the_per_layer_path_and_say_why() {
     assert_eq!(img.path, RenderPath::PerLayer);
     assert!(img.path_reason.contains("layers.strategy"), "{}", img.path_reason);
 }
+
+/// The scene's constants (lights, projection, labels: gpu::shader::SceneConstants) are
+/// compiled into the shaders, so the stack and the one-pass composite would agree even
+/// if one were wrong; the reference, which reads them from the scene, checks them. Each
+/// case also differs from its one-light, orthographic, label-free twin, so a constant
+/// stuck at the common case fails here.
+#[test]
+fn scene_constants_compiled_into_the_shaders_are_the_scene_s() {
+    if !lists_or_skip() {
+        return;
+    }
+    let base = r#"{"model": "models/bunny.obj", "size": [120, 100], "camera": {"yaw_deg": 30, "pitch_deg": 15}}"#;
+    let lights = r#""lights": [{"direction": [-0.4, 0.6, 1]}, {"direction": [0.8, -0.3, 0.5], "intensity": 0.6}, {"direction": [0, -1, 0.2], "intensity": 0.4}]"#;
+    let labels = r#""labels": [{"text": "EAR", "position": [-1, 8, 0], "height": 1.5}]"#;
+    let perspective = r#""camera": {"projection": "perspective", "yaw_deg": 30, "pitch_deg": 15}"#;
+    let plain = scene(base);
+    let plain_image = gpu().render(&plain, STIMULUS).unwrap();
+    for extra in [
+        format!(r#""shading": {{"model": "phong"}}, {lights}"#),
+        format!(r#""shading": {{"model": "lambert"}}, {lights}, {perspective}"#),
+        format!(r#""method": "labels-over", {labels}"#),
+        format!(r#"{perspective}, {labels}, {lights}"#),
+    ] {
+        let s = scene(&merged(base, &extra));
+        let one = one_pass_agrees(&s);
+        let r = diaphane_renderer::reference::Reference::new(&s).render().unwrap();
+        assert_composites_agree(&extra, &one, &r, 2.0 / 255.0, 0.995);
+        let changed = one
+            .composite_rgba8
+            .chunks(4)
+            .zip(plain_image.composite_rgba8.chunks(4))
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(
+            changed > 200,
+            "{extra}: only {changed} pixels differ from the plain scene"
+        );
+    }
+}

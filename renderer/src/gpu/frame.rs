@@ -3,6 +3,7 @@
 
 use super::list::{FragmentLists, ListMemory};
 use super::readback::{TextureReadback, map_all, read_buffer};
+use super::shader::SceneConstants;
 use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, Vertex, materials};
 use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes, RenderPath, ShadePass};
 use crate::error::Result;
@@ -319,12 +320,14 @@ impl<'a> Frame<'a> {
                 entry(3, out_f32.as_entire_binding()),
             ],
         );
+        let constants = SceneConstants::of(scene);
         let shade_pipeline = match path {
             RenderPath::PerLayer => Some(r.shade_pipeline(
                 &scene.effects,
                 ShadePass::Layer {
                     capture: capture.layers,
                 },
+                constants,
             )?),
             RenderPath::OnePass => None,
         };
@@ -336,9 +339,9 @@ impl<'a> Frame<'a> {
                     slots,
                     background,
                 };
-                let pipeline = r.shade_pipeline(&scene.effects, pass(false))?;
+                let pipeline = r.shade_pipeline(&scene.effects, pass(false), constants)?;
                 let background = if slots {
-                    Some(r.shade_pipeline(&scene.effects, pass(true))?)
+                    Some(r.shade_pipeline(&scene.effects, pass(true), constants)?)
                 } else {
                     None
                 };
@@ -598,10 +601,11 @@ impl<'a> Frame<'a> {
                 multiview_mask: None,
             });
             let pipelines = self.list_pipelines();
+            let labels = !self.scene.labels.is_empty() as usize;
             pass.set_pipeline(if lists.has_slots() {
-                &pipelines.collect_slots
+                &pipelines.collect_slots[labels]
             } else {
-                &pipelines.collect
+                &pipelines.collect[labels]
             });
             pass.set_bind_group(0, &self.frame_groups[0], &[]);
             pass.set_bind_group(1, &lists.group, &[]);

@@ -9,6 +9,7 @@
 
 use super::frame::{DEPTH_FORMAT, MESH_FORMAT, NORMAL_FORMAT};
 use super::readback::read_buffer;
+use super::shader::SceneConstants;
 use crate::error::Result;
 
 /// Bytes of one fragment node (`Node` in list_nodes.wgsl).
@@ -119,9 +120,11 @@ impl ListSummary {
 
 pub(crate) struct ListPipelines {
     pub layout: wgpu::BindGroupLayout,
-    pub collect: wgpu::RenderPipeline,
-    /// The one-pass path's collect into slots.
-    pub collect_slots: wgpu::RenderPipeline,
+    /// The collect into the pool, for scenes without labels ([0]) and with them ([1]):
+    /// without, no fragment reads the glyph atlas (`LABELS` in raster.wgsl).
+    pub collect: [wgpu::RenderPipeline; 2],
+    /// The one-pass path's collect into slots, likewise.
+    pub collect_slots: [wgpu::RenderPipeline; 2],
     pub sort: wgpu::ComputePipeline,
     /// The tile lists and their dispatches (slots only), and the layout of the
     /// dispatches' arguments (group 2).
@@ -186,14 +189,19 @@ impl ListPipelines {
             stencil: Default::default(),
             bias: Default::default(),
         };
-        let collect_with = |label, entry| {
+        let collect_with = |label, entry, labels: bool| {
+            let constants = SceneConstants::raster(labels);
+            let options = wgpu::PipelineCompilationOptions {
+                constants: &constants,
+                ..Default::default()
+            };
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&with_frame),
                 vertex: wgpu::VertexState {
                     module: &module,
                     entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
+                    compilation_options: options.clone(),
                     buffers: &[Some(vertex_layout.clone())],
                 },
                 primitive,
@@ -202,15 +210,16 @@ impl ListPipelines {
                 fragment: Some(wgpu::FragmentState {
                     module: &module,
                     entry_point: Some(entry),
-                    compilation_options: Default::default(),
+                    compilation_options: options,
                     targets: &[],
                 }),
                 multiview_mask: None,
                 cache: None,
             })
         };
-        let collect = collect_with("collect fragments", "fs_collect");
-        let collect_slots = collect_with("collect fragments into slots", "fs_collect_slots");
+        let collect = [false, true].map(|labels| collect_with("collect fragments", "fs_collect", labels));
+        let collect_slots =
+            [false, true].map(|labels| collect_with("collect fragments into slots", "fs_collect_slots", labels));
         let sort = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("sort fragments"),
             layout: Some(&lists_only),

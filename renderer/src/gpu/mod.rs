@@ -36,6 +36,7 @@ use crate::scene::Scene;
 use crate::spec::LayerStrategy;
 use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NEXT_FORMAT, NORMAL_FORMAT, Stage};
 use readback::read_buffer;
+use shader::SceneConstants;
 use uniforms::Vertex;
 
 /// Depth-only peeling passes run at most this deep when measuring depth complexity.
@@ -142,8 +143,8 @@ enum ShadePass {
 }
 
 /// Shader variant: the plan's structure and the pass decide what is compiled
-/// (`shader::shade_source`, `shader::one_pass_source`).
-type ShadeKey = (String, ShadePass);
+/// (`shader::shade_source`, `shader::one_pass_source`), the scene's constants how.
+type ShadeKey = (String, ShadePass, SceneConstants);
 
 /// How a GPU render formed and composited its layers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -377,7 +378,9 @@ impl GpuRenderer {
             bias: Default::default(),
         };
         let make_render = |first: bool, resolve: bool| {
-            let constants = [("FIRST_LAYER", if first { 1.0 } else { 0.0 })];
+            // Labels possible: peeling is the fallback path, compiled once per renderer.
+            let [labels] = SceneConstants::raster(true);
+            let constants = [("FIRST_LAYER", if first { 1.0 } else { 0.0 }), labels];
             let options = wgpu::PipelineCompilationOptions {
                 constants: &constants,
                 ..Default::default()
@@ -570,14 +573,19 @@ impl GpuRenderer {
     /// The shade pipeline of `plan`, compiled on first use and cached by structure (the
     /// least recently used of more than `SHADE_CACHE` variants is dropped). A variant
     /// that fails to compile is an error and is not cached.
-    fn shade_pipeline(&self, plan: &EffectPlan, pass: ShadePass) -> Result<wgpu::ComputePipeline> {
+    fn shade_pipeline(
+        &self,
+        plan: &EffectPlan,
+        pass: ShadePass,
+        scene: SceneConstants,
+    ) -> Result<wgpu::ComputePipeline> {
         // The empty tiles' entry point runs no plan code (only the background), so one
         // pipeline serves every plan.
         let plan_key = match pass {
             ShadePass::OnePass { background: true, .. } => String::new(),
             _ => plan.key(),
         };
-        let key: ShadeKey = (plan_key, pass);
+        let key: ShadeKey = (plan_key, pass, scene);
         let mut cache = self.shade.lock().expect("pipeline cache poisoned");
         if let Some(pos) = cache.iter().position(|(k, _)| *k == key) {
             let entry = cache.remove(pos);
@@ -591,7 +599,7 @@ impl GpuRenderer {
                 shader::shade_source(plan, capture),
                 &self.shade_pipeline_layout,
                 "shade_layer",
-                vec![],
+                Vec::from(scene.sample()),
             ),
             ShadePass::OnePass {
                 keep_f32,
@@ -609,7 +617,10 @@ impl GpuRenderer {
                     } else {
                         "composite_pixels"
                     },
-                    vec![("CAPTURE", if keep_f32 { 1.0 } else { 0.0 })],
+                    [("CAPTURE", if keep_f32 { 1.0 } else { 0.0 })]
+                        .into_iter()
+                        .chain(scene.sample())
+                        .collect(),
                 )
             }
         };

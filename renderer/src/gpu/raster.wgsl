@@ -22,6 +22,12 @@ struct Frame {
     atlas_size: vec2<f32>,
 }
 
+// Whether the scene has labels (gpu::shader::SceneConstants): without them, no fragment
+// reads the atlas. A pipeline constant rather than the uniform's `first_label`, because
+// llvmpipe runs an `if` body for every fragment, under a mask, even when no lane takes
+// it: the atlas read cost the bunny's collect pass a sixth of its time.
+override LABELS: bool;
+
 @group(0) @binding(0) var<uniform> frame: Frame;
 // Layer k−1 (never read when FIRST_LAYER).
 @group(0) @binding(1) var prev_depth: texture_depth_2d;
@@ -65,7 +71,7 @@ fn vs_main(
 // Glyph coverage of a fragment: the nearest atlas texel on a label (as labels.rs reads
 // it on the CPU), 1 on the model.
 fn coverage(in: VsOut) -> f32 {
-    if in.mesh < frame.first_label {
+    if !LABELS || in.mesh < frame.first_label {
         return 1.0;
     }
     let size = vec2<i32>(frame.atlas_size);
@@ -81,7 +87,7 @@ fn normalized_depth(view_pos: vec3<f32>) -> f32 {
 // drawn without a depth test, so that it comes before every surface (the reference
 // gives such label samples depth 0 as well).
 fn fragment_depth(in: VsOut) -> f32 {
-    if frame.labels_on_top != 0u && in.mesh >= frame.first_label {
+    if LABELS && frame.labels_on_top != 0u && in.mesh >= frame.first_label {
         return 0.0;
     }
     return normalized_depth(in.view_pos);

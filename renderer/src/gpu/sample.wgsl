@@ -44,6 +44,16 @@ struct Material {
 
 // `Ctx`, what the opacity expression reads about a sample, is in the library.
 
+// What the scene's structure fixes beyond its effects (gpu::shader::SceneConstants): the
+// number of lights, the projection, whether there are labels. Pipeline constants rather
+// than the uniform's fields, so that the compiler drops what a scene does not have:
+// llvmpipe runs every `if` body under a mask, and every loop once more after its last
+// lane has left, so a branch not taken and a light not there would still cost their
+// arithmetic. (`params.light_count` and `params.perspective` hold the same values.)
+override LIGHTS: u32;
+override PERSPECTIVE: bool;
+override LABELS: bool;
+
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> materials: array<Material>;
 
@@ -57,12 +67,12 @@ fn view_position(pixel: vec2<u32>, d: f32) -> vec3<f32> {
         1.0 - 2.0 * (f32(pixel.y) + 0.5) / f32(params.height),
     );
     let view_depth = params.near + d * (params.far - params.near);
-    let scale = select(1.0, view_depth, params.perspective != 0u);
+    let scale = select(1.0, view_depth, PERSPECTIVE);
     return vec3<f32>(ndc * params.half_extent * scale, -view_depth);
 }
 
 fn to_eye(p: vec3<f32>) -> vec3<f32> {
-    if params.perspective != 0u {
+    if PERSPECTIVE {
         return normalize_or(-p, vec3<f32>(0.0, 0.0, 1.0));
     }
     return vec3<f32>(0.0, 0.0, 1.0);
@@ -116,7 +126,7 @@ fn shade_sample(pixel: vec2<u32>, mesh: u32, d: f32, surface: vec4<f32>, next: f
         a = max(a, e);
     }
 // #endif
-    if m.extra.z != 0.0 {
+    if LABELS && m.extra.z != 0.0 {
         // A label: its colour as is, its opacity times the glyphs' coverage.
         rgb = m.colour.rgb;
         a = m.colour.a * surface.w;

@@ -9,11 +9,51 @@
 
 use crate::effects::LIBRARY_WGSL;
 use crate::effects::plan::EffectPlan;
-use crate::spec::{ColourSpec, ShadingSpec};
+use crate::scene::Scene;
+use crate::spec::{ColourSpec, MAX_LIGHTS, Projection, ShadingSpec};
 
 const SAMPLE: &str = include_str!("sample.wgsl");
 const LAYER: &str = include_str!("shade.wgsl");
 const ONE_PASS: &str = include_str!("onepass.wgsl");
+
+/// What a scene's structure fixes beyond its effect plan, given to the shaders as
+/// pipeline constants (`override` in raster.wgsl and sample.wgsl) so that the compiler
+/// drops what the scene does not have. On llvmpipe that is the difference between
+/// skipping work and running it under a mask: every `if` body runs for every
+/// invocation, and a loop runs once more after its last lane has left. Few values
+/// occur (1 or 3 lights, two projections, labels or none), so few variants are compiled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SceneConstants {
+    /// Lights that `lit()` loops over (the uniform holds at most MAX_LIGHTS).
+    pub lights: u32,
+    pub perspective: bool,
+    /// Whether any mesh is a label (reads the glyph atlas, is not shaded).
+    pub labels: bool,
+}
+
+impl SceneConstants {
+    pub fn of(scene: &Scene) -> SceneConstants {
+        SceneConstants {
+            lights: scene.lights.len().min(MAX_LIGHTS) as u32,
+            perspective: scene.camera.projection == Projection::Perspective,
+            labels: !scene.labels.is_empty(),
+        }
+    }
+
+    /// The constants of sample.wgsl (the shade pass and the one-pass composite).
+    pub fn sample(&self) -> [(&'static str, f64); 3] {
+        [
+            ("LIGHTS", self.lights as f64),
+            ("PERSPECTIVE", self.perspective as u8 as f64),
+            ("LABELS", self.labels as u8 as f64),
+        ]
+    }
+
+    /// The constants of raster.wgsl (the geometry passes), which only `labels` reaches.
+    pub fn raster(labels: bool) -> [(&'static str, f64); 1] {
+        [("LABELS", labels as u8 as f64)]
+    }
+}
 
 /// Keeps the lines of `// #if FLAG` blocks whose flag is in `flags` (blocks nest).
 pub fn preprocess(source: &str, flags: &[&str]) -> String {
@@ -67,9 +107,9 @@ fn shade_call(plan: &EffectPlan) -> String {
     match plan.shading {
         ShadingSpec::Unlit {} => "unit3(base)".into(),
         ShadingSpec::Lambert { .. } => {
-            "lit(base, n, c.eye, params.light_count, params.shading.x, params.shading.y, 0.0, 1.0)".into()
+            "lit(base, n, c.eye, LIGHTS, params.shading.x, params.shading.y, 0.0, 1.0)".into()
         }
-        ShadingSpec::Phong { .. } => "lit(base, n, c.eye, params.light_count, params.shading.x, \
+        ShadingSpec::Phong { .. } => "lit(base, n, c.eye, LIGHTS, params.shading.x, \
                                       params.shading.y, params.shading.z, params.shading.w)"
             .into(),
         ShadingSpec::Gooch { .. } => {
