@@ -15,18 +15,18 @@ use crate::error::Result;
 /// Bytes of one fragment node (`Node` in list_nodes.wgsl).
 pub const NODE_BYTES: u64 = 32;
 
-/// Bytes of one fragment slot (a node without its link),
-/// stored as a depth, a surface (normal and glyph coverage) and a packed id in three
-/// arrays.
-pub const SLOT_BYTES: u64 = 24;
+/// Bytes of one fragment slot (a node without its link), stored as a depth and a
+/// vector of the normal's bits (or a label's glyph coverage) and a packed id, in two
+/// arrays (`pack_slot` in list_nodes.wgsl).
+pub const SLOT_BYTES: u64 = 20;
 
 /// Slots pack a fragment's mesh above its primitive: meshes (model and labels) must be
 /// fewer than this, and triangles per mesh fewer than [`SLOT_PRIMITIVES`].
 pub const SLOT_MESHES: usize = 256;
 pub const SLOT_PRIMITIVES: usize = 1 << 24;
 
-/// Bytes of a slot in its largest array (the surfaces'), which must fit the adapter's
-/// largest storage binding.
+/// Bytes of a slot in its largest array (the packed fragments'), which must fit the
+/// adapter's largest storage binding.
 pub const SLOT_ARRAY_BYTES: u64 = 16;
 
 /// Fragment slots per pixel a one-pass render starts with: the fragments are stored
@@ -52,8 +52,8 @@ pub fn slots_for(fragments: u32) -> u32 {
 const SUMMARY_BYTES: u64 = 20;
 
 /// Storage buffers the one-pass composite binds in its stage (3 of its own and the
-/// lists' 9); an adapter with fewer per stage renders by depth peeling only.
-pub const STORAGE_BUFFERS_PER_STAGE: u32 = 12;
+/// lists' 8); an adapter with fewer per stage renders by depth peeling only.
+pub const STORAGE_BUFFERS_PER_STAGE: u32 = 11;
 
 /// The side of a tile (`TILE` in list_nodes.wgsl).
 const TILE: u32 = 8;
@@ -163,7 +163,6 @@ impl ListPipelines {
                 storage(6),
                 storage(7),
                 storage(8),
-                storage(9),
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -355,12 +354,11 @@ pub(crate) struct FragmentLists {
     slots: u32,
 }
 
-/// The pixels' fragment slots: their depths, normals and ids (list_nodes.wgsl), kept
-/// between renders like the pool.
+/// The pixels' fragment slots: their depths and packed fragments (list_nodes.wgsl),
+/// kept between renders like the pool.
 pub(crate) struct Slots {
     depths: wgpu::Buffer,
-    surfaces: wgpu::Buffer,
-    ids: wgpu::Buffer,
+    fragments: wgpu::Buffer,
     pub capacity: u64,
 }
 
@@ -377,8 +375,7 @@ impl Slots {
         };
         Slots {
             depths: buffer("slot depths", 4),
-            surfaces: buffer("slot surfaces", 16),
-            ids: buffer("slot ids", 4),
+            fragments: buffer("slot fragments", SLOT_ARRAY_BYTES),
             capacity,
         }
     }
@@ -498,14 +495,10 @@ impl FragmentLists {
                 },
                 wgpu::BindGroupEntry {
                     binding: 7,
-                    resource: slots.surfaces.as_entire_binding(),
+                    resource: slots.fragments.as_entire_binding(),
                 },
                 wgpu::BindGroupEntry {
                     binding: 8,
-                    resource: slots.ids.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 9,
                     resource: tiles.as_entire_binding(),
                 },
             ],

@@ -20,12 +20,10 @@
 @group(1) @binding(5) var<storage, read_write> counts: array<atomic<u32>>;
 @group(1) @binding(6) var<storage, read_write> slot_depths: array<f32>;
 
-// Three stores per fragment (see list_nodes.wgsl).
+// Two stores per fragment (see list_nodes.wgsl).
 fn store_slot(pixel: u32, k: u32, s: Node) {
     slot_depths[pixel * list.slots + k] = s.depth;
-    let i = slot_index(pixel, k);
-    slot_surfaces[i] = vec4<f32>(s.nx, s.ny, s.nz, s.coverage);
-    slot_ids[i] = (s.mesh << PRIMITIVE_BITS) | s.primitive;
+    slot_fragments[slot_index(pixel, k)] = pack_slot(s, LABELS && s.mesh >= frame.first_label);
 }
 
 // The fragment as depth peeling sees it (`next` 0), or depth 2 where peeling would not

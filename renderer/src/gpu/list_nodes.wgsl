@@ -55,26 +55,40 @@ const MAX_PER_PIXEL: u32 = 64u;
 @group(1) @binding(4) var<storage, read_write> layer_counts: array<u32>;
 // Binding 5 is the pixels' fragment counters: atomic in the collect pass (list.wgsl),
 // read plainly by the one-pass composite (onepass.wgsl).
-// Pixel p's slots are [p * list.slots ..][.. list.slots] (4 or 8 of them) of three
-// arrays: depths (binding 6: scalars here, vectors of four in the composite), surfaces
-// (normal and glyph coverage) and ids, split so that each stays within an adapter's
-// largest storage binding (lavapipe's is 128 MiB) and the sort reads depths alone. A
-// slot's id packs its mesh (< 256) above its primitive (< 2^24), so that one comparison
-// orders them as `precedes` does; the host sends larger scenes to the lists.
+// Pixel p's slots are [p * list.slots ..][.. list.slots] (4 or 8 of them) of two
+// arrays: depths (binding 6: scalars here, vectors of four in the composite) and
+// fragments (binding 7, `pack_slot`), split so that each stays within an adapter's
+// largest storage binding (lavapipe's is 128 MiB) and the sort reads depths alone.
 //
 // Why so few stores: llvmpipe runs a storage access lane by lane, once per vector or
 // scalar, and each such pass costs its collect about 2 ms per 0.7 M fragments (a third
 // of the pass for the bunny at 1024² when a slot took seven).
-@group(1) @binding(7) var<storage, read_write> slot_surfaces: array<vec4<f32>>;
-@group(1) @binding(8) var<storage, read_write> slot_ids: array<u32>;
+@group(1) @binding(7) var<storage, read_write> slot_fragments: array<vec4<u32>>;
 
 const PRIMITIVE_BITS: u32 = 24u;
+
+// A slot's fragment in one vector: its id in w, packing the mesh (< 256) above the
+// primitive (< 2^24) so that one comparison orders fragments as `precedes` does (the
+// host sends larger scenes to the lists); in xyz the bits of its normal, or on a label
+// (`label`) its glyph coverage in x. A model's coverage is 1, and a label's normal is
+// never read: sample.wgsl gives a label its colour as is and its opacity times the
+// coverage. Bits, not floats, so that no value is ever canonicalised on the way.
+fn pack_slot(s: Node, label: bool) -> vec4<u32> {
+    let normal = bitcast<vec3<u32>>(vec3<f32>(s.nx, s.ny, s.nz));
+    let coverage = vec3<u32>(bitcast<u32>(s.coverage), 0u, 0u);
+    return vec4<u32>(select(normal, coverage, label), (s.mesh << PRIMITIVE_BITS) | s.primitive);
+}
+
+// The id of a packed slot (ordered as `precedes` orders fragments).
+fn slot_id(f: vec4<u32>) -> u32 {
+    return f.w;
+}
 
 // The 8×8 tiles of the image, where fragments are in slots: [0, T) whether tile t has a
 // fragment (set by the collect pass), [T, 2T) the tiles that have, [2T, 3T) those that
 // have not (listed by compact_tiles), then the two counts. The composite runs over the
 // first list and only writes the background over the second.
-@group(1) @binding(9) var<storage, read_write> tiles: array<u32>;
+@group(1) @binding(8) var<storage, read_write> tiles: array<u32>;
 
 const TILE: u32 = 8u;
 // Workgroups per row of a tile dispatch (rows: dispatch_tiles).
@@ -88,18 +102,18 @@ fn tile_total() -> u32 {
     return tiles_across() * ((list.height + TILE - 1u) / TILE);
 }
 
-// Where slot k of a pixel is in the surfaces and the ids: slot-major, so that the
-// fragments of neighbouring pixels (a triangle's) share cache lines.
+// Where slot k of a pixel is in the fragments: slot-major, so that the fragments of
+// neighbouring pixels (a triangle's) share cache lines.
 fn slot_index(pixel: u32, k: u32) -> u32 {
     return k * list.width * list.height + pixel;
 }
 
-// Slot i's fragment at `depth` (its layer's), from its packed id, as a node without
-// a link.
-fn load_slot(i: u32, id: u32, depth: f32) -> Node {
-    let s = slot_surfaces[i];
-    let primitive = id & ((1u << PRIMITIVE_BITS) - 1u);
-    return Node(depth, id >> PRIMITIVE_BITS, primitive, s.w, s.x, s.y, s.z, 0u);
+// A packed slot's fragment at `depth` (its layer's) as a node without a link; `label`
+// as `pack_slot` had it.
+fn unpack_slot(f: vec4<u32>, depth: f32, label: bool) -> Node {
+    let n = bitcast<vec3<f32>>(f.xyz);
+    let coverage = select(1.0, n.x, label);
+    return Node(depth, f.w >> PRIMITIVE_BITS, f.w & ((1u << PRIMITIVE_BITS) - 1u), coverage, n.x, n.y, n.z, 0u);
 }
 
 // Whether fragment a represents a layer before b: lowest mesh, then first primitive.

@@ -50,6 +50,11 @@ fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Node, nearest: f32, n
 }
 
 // #if SLOTS
+// Whether a packed slot is a label's fragment, by the flag that shade_sample reads.
+fn is_label(f: vec4<u32>) -> bool {
+    return LABELS && materials[slot_id(f) >> PRIMITIVE_BITS].extra.z != 0.0;
+}
+
 // Fragments per pixel, counted by the collect pass (atomically there, read plainly here).
 @group(1) @binding(5) var<storage, read_write> counts: array<u32>;
 // The slots' depths, four to a vector: llvmpipe reads a vector in one pass over the
@@ -243,18 +248,16 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
         var rest = count;
         loop {
             let nearest = k0;
-            var best = s0;
-            var best_id = slot_ids[slot_index(pixel, s0)];
+            var best = slot_fragments[slot_index(pixel, s0)];
             k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
             s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
             rest -= 1u;
-            // Coincident fragments: rare, so their loop reads only the ids it compares
-            // (packed, they order as `precedes`: mesh, then primitive).
+            // Coincident fragments (rare): the lowest id represents them (packed ids
+            // order as `precedes`: mesh, then primitive).
             while rest > 0u && k0 <= nearest + list.eps {
-                let other = slot_ids[slot_index(pixel, s0)];
-                if other < best_id {
-                    best = s0;
-                    best_id = other;
+                let other = slot_fragments[slot_index(pixel, s0)];
+                if slot_id(other) < slot_id(best) {
+                    best = other;
                 }
                 k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
                 s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
@@ -267,7 +270,7 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
                     next = k0 - nearest;
                 }
 // #endif
-                acc = composite_layer(acc, gid.xy, load_slot(slot_index(pixel, best), best_id, nearest), nearest, next);
+                acc = composite_layer(acc, gid.xy, unpack_slot(best, nearest, is_label(best)), nearest, next);
             }
             layers += 1u;
             if rest == 0u {
