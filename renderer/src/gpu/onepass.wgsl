@@ -243,38 +243,44 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
             let k = k5; k5 = k6; k6 = k;
             let s = s5; s5 = s6; s6 = s;
         }
-        // Loops test at their end: llvmpipe runs a loop's body once more, masked, after
-        // every lane has left at the top. The first layer exists (count > 0).
+        // One iteration per fragment, front to back, and no loop inside: a group of
+        // coincident fragments (rare) is merged across iterations, and a layer is
+        // composited in the iteration of its last member. (A loop that merged each
+        // group cost a sixth of this pass: llvmpipe runs a loop's body once more,
+        // masked, after every lane has left, so once per layer for nothing.) For the
+        // same reason this loop tests at its end; the first fragment exists (count > 0).
+        // `nearest` is the group's depth; `best` its representative so far, the lowest
+        // id (packed ids order as `precedes`: mesh, then primitive).
         var rest = count;
+        var nearest = k0;
+        var best = slot_fragments[slot_index(pixel, s0)];
         loop {
-            let nearest = k0;
-            var best = slot_fragments[slot_index(pixel, s0)];
             k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
             s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
             rest -= 1u;
-            // Coincident fragments (rare): the lowest id represents them (packed ids
-            // order as `precedes`: mesh, then primitive).
-            while rest > 0u && k0 <= nearest + list.eps {
-                let other = slot_fragments[slot_index(pixel, s0)];
-                if slot_id(other) < slot_id(best) {
-                    best = other;
-                }
-                k0 = k1; k1 = k2; k2 = k3; k3 = k4; k4 = k5; k5 = k6; k6 = k7; k7 = AFTER_ALL;
-                s0 = s1; s1 = s2; s2 = s3; s3 = s4; s4 = s5; s5 = s6; s6 = s7;
-                rest -= 1u;
-            }
-            if layers < composite.budget {
-                var next = -1.0;
+            // The group ends unless the next fragment lies within EPS of its depth.
+            let ends = rest == 0u || !(k0 <= nearest + list.eps);
+            if ends {
+                if layers < composite.budget {
+                    var next = -1.0;
 // #if NEXT
-                if rest > 0u {
-                    next = k0 - nearest;
-                }
+                    if rest > 0u {
+                        next = k0 - nearest;
+                    }
 // #endif
-                acc = composite_layer(acc, gid.xy, unpack_slot(best, nearest, is_label(best)), nearest, next);
+                    acc = composite_layer(acc, gid.xy, unpack_slot(best, nearest, is_label(best)), nearest, next);
+                }
+                layers += 1u;
             }
-            layers += 1u;
             if rest == 0u {
                 break;
+            }
+            let fragment = slot_fragments[slot_index(pixel, s0)];
+            if ends {
+                nearest = k0;
+                best = fragment;
+            } else if slot_id(fragment) < slot_id(best) {
+                best = fragment;
             }
         }
     }
