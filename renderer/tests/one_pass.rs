@@ -151,38 +151,51 @@ fn neighbour_reads_and_captures_take_the_per_layer_path_and_say_why() {
 /// The scene's constants (lights, projection, labels: gpu::shader::SceneConstants) are
 /// compiled into the shaders, so the stack and the one-pass composite would agree even
 /// if one were wrong; the reference, which reads them from the scene, checks them. Each
-/// case also differs from its one-light, orthographic, label-free twin, so a constant
-/// stuck at the common case fails here.
+/// case is compared on the pixels that its constant changes: where the reference of the
+/// case differs from the reference of its twin without that feature (one light, an
+/// orthographic camera, no label), the GPU must match the case's reference.
 #[test]
 fn scene_constants_compiled_into_the_shaders_are_the_scene_s() {
     if !lists_or_skip() {
         return;
     }
-    let base = r#"{"model": "models/bunny.obj", "size": [120, 100], "camera": {"yaw_deg": 30, "pitch_deg": 15}}"#;
-    let lights = r#""lights": [{"direction": [-0.4, 0.6, 1]}, {"direction": [0.8, -0.3, 0.5], "intensity": 0.6}, {"direction": [0, -1, 0.2], "intensity": 0.4}]"#;
-    let labels = r#""labels": [{"text": "EAR", "position": [-1, 8, 0], "height": 1.5}]"#;
-    let perspective = r#""camera": {"projection": "perspective", "yaw_deg": 30, "pitch_deg": 15}"#;
-    let plain = scene(base);
-    let plain_image = gpu().render(&plain, STIMULUS).unwrap();
-    for extra in [
-        format!(r#""shading": {{"model": "phong"}}, {lights}"#),
-        format!(r#""shading": {{"model": "lambert"}}, {lights}, {perspective}"#),
-        format!(r#""method": "labels-over", {labels}"#),
-        format!(r#"{perspective}, {labels}, {lights}"#),
+    // Shiny, so that the highlights move with the eye (perspective) and each light adds
+    // its own.
+    let base = r#"{"model": "models/bunny.obj", "size": [120, 100], "camera": {"yaw_deg": 30, "pitch_deg": 15},
+        "shading": {"model": "phong", "specular": 0.8, "shininess": 8}}"#;
+    let three_lights = r#""lights": [{"direction": [-0.4, 0.6, 1]}, {"direction": [0.8, -0.3, 0.5], "intensity": 0.6}, {"direction": [0, -1, 0.2], "intensity": 0.4}]"#;
+    let one_light = r#""lights": [{"direction": [-0.4, 0.6, 1]}]"#;
+    let label = r#""labels": [{"text": "EAR", "position": [-1, 6, 2], "height": 4, "colour": [0.9, 0.2, 0.1], "opacity": 0.6}]"#;
+    let perspective = r#""camera": {"projection": "perspective", "yaw_deg": 30, "pitch_deg": 15, "fov_y_deg": 70}"#;
+    for (what, case, twin) in [
+        ("three lights", three_lights.to_string(), one_light.to_string()),
+        ("perspective", perspective.to_string(), String::new()),
+        ("a label", label.to_string(), String::new()),
+        (
+            "all three",
+            format!("{perspective}, {label}, {three_lights}"),
+            one_light.to_string(),
+        ),
     ] {
-        let s = scene(&merged(base, &extra));
+        let s = scene(&merged(base, &case));
         let one = one_pass_agrees(&s);
-        let r = diaphane_renderer::reference::Reference::new(&s).render().unwrap();
-        assert_composites_agree(&extra, &one, &r, 2.0 / 255.0, 0.995);
-        let changed = one
-            .composite_rgba8
-            .chunks(4)
-            .zip(plain_image.composite_rgba8.chunks(4))
-            .filter(|(a, b)| a != b)
-            .count();
+        let reference = |s: &Scene| {
+            diaphane_renderer::reference::Reference::new(s)
+                .render()
+                .unwrap()
+                .composite
+        };
+        let r = reference(&s);
+        let r_twin = reference(&scene(&merged(base, &twin)));
+        let off = |a: &[f32; 4], b: &[f32; 4]| (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
+        let g = one.composite.as_ref().unwrap();
+        let changed: Vec<usize> = (0..r.len()).filter(|&i| off(&r[i], &r_twin[i]) > 4.0 / 255.0).collect();
+        assert!(changed.len() > 100, "{what}: only {} pixels show it", changed.len());
+        let wrong = changed.iter().filter(|&&i| off(&g[i], &r[i]) > 2.0 / 255.0).count();
         assert!(
-            changed > 200,
-            "{extra}: only {changed} pixels differ from the plain scene"
+            wrong * 50 <= changed.len(),
+            "{what}: {wrong} of the {} pixels it changes differ from the reference",
+            changed.len()
         );
     }
 }

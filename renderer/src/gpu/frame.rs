@@ -405,7 +405,14 @@ impl<'a> Frame<'a> {
         });
         let lists = match (memory, &r.lists) {
             (Some(memory), Some(p)) => Some(FragmentLists::new(
-                device, &r.queue, p, memory, width, height, per_layer,
+                device,
+                &r.queue,
+                p,
+                memory,
+                width,
+                height,
+                scene.model.meshes.len() as u32,
+                per_layer,
             )),
             _ => None,
         };
@@ -601,7 +608,7 @@ impl<'a> Frame<'a> {
                 multiview_mask: None,
             });
             let pipelines = self.list_pipelines();
-            let labels = !self.scene.labels.is_empty() as usize;
+            let labels = SceneConstants::of(self.scene).labels as usize;
             pass.set_pipeline(if lists.has_slots() {
                 &pipelines.collect_slots[labels]
             } else {

@@ -85,7 +85,7 @@ struct ListParams {
     surface_layer: u32,
     depth_layer: u32,
     slots: u32,
-    _pad: u32,
+    first_label: u32,
 }
 
 /// What the collect and sort passes found (`Summary` in list.wgsl).
@@ -352,6 +352,8 @@ pub(crate) struct FragmentLists {
     capacity: u32,
     eps: f32,
     slots: u32,
+    /// Meshes from this id on are labels (`is_label_mesh` in list_nodes.wgsl).
+    first_label: u32,
 }
 
 /// The pixels' fragment slots: their depths and packed fragments (list_nodes.wgsl),
@@ -390,6 +392,7 @@ pub(crate) struct ListMemory<'a> {
 }
 
 impl FragmentLists {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -397,6 +400,7 @@ impl FragmentLists {
         memory: &ListMemory<'_>,
         width: u32,
         height: u32,
+        first_label: u32,
         per_layer: bool,
     ) -> FragmentLists {
         let pool = memory.pool;
@@ -517,6 +521,7 @@ impl FragmentLists {
             capacity: pool.nodes.min(u32::MAX as u64 - 1) as u32,
             eps: crate::layers::DEPTH_MERGE_EPSILON,
             slots: slots_per_pixel,
+            first_label,
         };
         // The collect and sort passes read the size and capacity from the same uniform.
         lists.set_layers(queue, 0, 0);
@@ -533,7 +538,7 @@ impl FragmentLists {
             surface_layer,
             depth_layer,
             slots: self.slots,
-            _pad: 0,
+            first_label: self.first_label,
         };
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
     }

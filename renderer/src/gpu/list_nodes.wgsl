@@ -29,6 +29,8 @@ struct ListParams {
     depth_layer: u32,
     // Slots per pixel (0: the fragments go to the pool).
     slots: u32,
+    // Meshes from this id on are labels (the model's meshes come first).
+    first_label: u32,
 }
 
 struct Summary {
@@ -70,9 +72,9 @@ const PRIMITIVE_BITS: u32 = 24u;
 // A slot's fragment in one vector: its id in w, packing the mesh (< 256) above the
 // primitive (< 2^24) so that one comparison orders fragments as `precedes` does (the
 // host sends larger scenes to the lists); in xyz the bits of its normal, or on a label
-// (`label`) its glyph coverage in x. A model's coverage is 1, and a label's normal is
-// never read: sample.wgsl gives a label its colour as is and its opacity times the
-// coverage. Bits, not floats, so that no value is ever canonicalised on the way.
+// (`is_label`) its glyph coverage in x. A model's coverage is 1, and a label's normal
+// never affects its sample: sample.wgsl gives a label its colour as is and its opacity
+// times the coverage. Bits, not floats, so that no value is ever canonicalised on the way.
 fn pack_slot(s: Node, label: bool) -> vec4<u32> {
     let normal = bitcast<vec3<u32>>(vec3<f32>(s.nx, s.ny, s.nz));
     let coverage = vec3<u32>(bitcast<u32>(s.coverage), 0u, 0u);
@@ -82,6 +84,12 @@ fn pack_slot(s: Node, label: bool) -> vec4<u32> {
 // The id of a packed slot (ordered as `precedes` orders fragments).
 fn slot_id(f: vec4<u32>) -> u32 {
     return f.w;
+}
+
+// Whether mesh id `mesh` is a label's: the one rule that both the collect pass, packing
+// a slot, and the composite, unpacking it, apply.
+fn is_label_mesh(mesh: u32) -> bool {
+    return LABELS && mesh >= list.first_label;
 }
 
 // The 8×8 tiles of the image, where fragments are in slots: [0, T) whether tile t has a

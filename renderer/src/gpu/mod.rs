@@ -579,11 +579,11 @@ impl GpuRenderer {
         pass: ShadePass,
         scene: SceneConstants,
     ) -> Result<wgpu::ComputePipeline> {
-        // The empty tiles' entry point runs no plan code (only the background), so one
-        // pipeline serves every plan.
-        let plan_key = match pass {
-            ShadePass::OnePass { background: true, .. } => String::new(),
-            _ => plan.key(),
+        // The empty tiles' entry point runs no plan code and reads no scene constant
+        // (only the background), so one pipeline serves every plan and scene.
+        let (plan_key, scene) = match pass {
+            ShadePass::OnePass { background: true, .. } => (String::new(), SceneConstants::NONE),
+            _ => (plan.key(), scene),
         };
         let key: ShadeKey = (plan_key, pass, scene);
         let mut cache = self.shade.lock().expect("pipeline cache poisoned");

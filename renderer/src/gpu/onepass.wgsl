@@ -50,9 +50,9 @@ fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Node, nearest: f32, n
 }
 
 // #if SLOTS
-// Whether a packed slot is a label's fragment, by the flag that shade_sample reads.
+// Whether a packed slot is a label's fragment (as pack_slot was told).
 fn is_label(f: vec4<u32>) -> bool {
-    return LABELS && materials[slot_id(f) >> PRIMITIVE_BITS].extra.z != 0.0;
+    return is_label_mesh(slot_id(f) >> PRIMITIVE_BITS);
 }
 
 // Fragments per pixel, counted by the collect pass (atomically there, read plainly here).
@@ -248,7 +248,8 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
         // composited in the iteration of its last member. (A loop that merged each
         // group cost a sixth of this pass: llvmpipe runs a loop's body once more,
         // masked, after every lane has left, so once per layer for nothing.) For the
-        // same reason this loop tests at its end; the first fragment exists (count > 0).
+        // same reason this loop never tests at its top, where the first fragment is
+        // certain (count > 0): it leaves after compositing the last layer.
         // `nearest` is the group's depth; `best` its representative so far, the lowest
         // id (packed ids order as `precedes`: mesh, then primitive).
         var rest = count;

@@ -127,7 +127,9 @@ fn shade_sample(pixel: vec2<u32>, mesh: u32, d: f32, surface: vec4<f32>, next: f
     }
 // #endif
     if LABELS && m.extra.z != 0.0 {
-        // A label: its colour as is, its opacity times the glyphs' coverage.
+        // A label: its colour as is, its opacity times the glyphs' coverage. Nothing
+        // from here on may read the normal: a label's slot holds no normal (pack_slot
+        // in list_nodes.wgsl), so the result must not depend on it.
         rgb = m.colour.rgb;
         a = m.colour.a * surface.w;
     }

@@ -32,6 +32,13 @@ pub struct SceneConstants {
 }
 
 impl SceneConstants {
+    /// For a pipeline whose entry point reads none of them (they must still be given).
+    pub const NONE: SceneConstants = SceneConstants {
+        lights: 0,
+        perspective: false,
+        labels: false,
+    };
+
     pub fn of(scene: &Scene) -> SceneConstants {
         SceneConstants {
             lights: scene.lights.len().min(MAX_LIGHTS) as u32,
