@@ -454,6 +454,26 @@ const PANELS_PER_ROW: usize = 3;
 /// Height of the chart's title and axis legend above the panels.
 const HEADER: f64 = 64.0;
 
+/// The tag of a budget panel's threshold line.
+const THRESHOLD_TAG: &str = "1/255";
+
+/// Whether the polyline `curve` (its points drawn as dots of radius 2.5) comes within
+/// the box (x0, y0, x1, y1): each segment is sampled every pixel or so.
+fn curve_meets_box(curve: &[(f64, f64)], (bx0, by0, bx1, by1): (f64, f64, f64, f64)) -> bool {
+    let near = |(x, y): (f64, f64), pad: f64| x >= bx0 - pad && x <= bx1 + pad && y >= by0 - pad && y <= by1 + pad;
+    if curve.iter().any(|&p| near(p, 2.5)) {
+        return true;
+    }
+    curve.windows(2).any(|w| {
+        let ((ax, ay), (bx, by)) = (w[0], w[1]);
+        let steps = ((bx - ax).abs().max((by - ay).abs()).ceil() as usize).clamp(1, 10_000);
+        (0..=steps).any(|i| {
+            let t = i as f64 / steps as f64;
+            near((ax + t * (bx - ax), ay + t * (by - ay)), 1.0)
+        })
+    })
+}
+
 /// One scene's budgets: (budget, time, mean absolute error in 1/255), by budget.
 struct BudgetPanel {
     title: String,
@@ -585,17 +605,24 @@ fn budget_panel(out: &mut String, p: &BudgetPanel, ox: f64, oy: f64) {
         ly = y0 + 30.0,
     );
     let ty = ymap(1.0);
+    let curve: Vec<(f64, f64)> = p.points.iter().map(|q| (xmap(share(q.1)), ymap(q.2))).collect();
+    // The line's tag goes at the right end, or at the left where the curve runs through
+    // the right one (a fragment-list scene's budgets all sit near 100 %); a white halo
+    // keeps it legible where the curve passes both.
+    let tag_w = 6.0 * THRESHOLD_TAG.len() as f64;
+    let right = (x1 - 2.0 - tag_w, ty - 12.0, x1 - 2.0, ty - 1.0);
+    let left = (x0 + 2.0, ty - 12.0, x0 + 2.0 + tag_w, ty - 1.0);
+    let (tx, anchor) = if curve_meets_box(&curve, right) && !curve_meets_box(&curve, left) {
+        (x0 + 2.0, "start")
+    } else {
+        (x1 - 2.0, "end")
+    };
     let _ = write!(
         out,
-        r##"<line class="threshold" x1="{x0}" x2="{x1}" y1="{ty:.2}" y2="{ty:.2}" stroke="#a11" stroke-dasharray="6 4"/><text x="{tx}" y="{tly:.2}" text-anchor="end" fill="#a11" font-size="10">1/255</text>"##,
-        tx = x1 - 2.0,
+        r##"<line class="threshold" x1="{x0}" x2="{x1}" y1="{ty:.2}" y2="{ty:.2}" stroke="#a11" stroke-dasharray="6 4"/><text class="threshold-tag" x="{tx}" y="{tly:.2}" text-anchor="{anchor}" fill="#a11" font-size="10" stroke="white" stroke-width="3" paint-order="stroke">{THRESHOLD_TAG}</text>"##,
         tly = ty - 3.0,
     );
-    let path: Vec<String> = p
-        .points
-        .iter()
-        .map(|q| format!("{:.2},{:.2}", xmap(share(q.1)), ymap(q.2)))
-        .collect();
+    let path: Vec<String> = curve.iter().map(|(x, y)| format!("{x:.2},{y:.2}")).collect();
     let _ = write!(
         out,
         r##"<polyline class="series" data-label="{l}" fill="none" stroke="#1f5fa8" stroke-width="2" points="{pts}"/>"##,
@@ -941,5 +968,69 @@ mod tests {
         assert!(budget_chart(&[], "classic").contains("no data"));
         let evil = budget_chart(&[case("<script>", 1, 1.0, 0.0)], "classic");
         assert!(!evil.contains("<script>"));
+    }
+
+    #[test]
+    fn the_threshold_tag_keeps_off_the_curve() {
+        // Peeling: a cut budget saves time, so the curve crosses 1/255 mid-panel. Lists:
+        // every budget costs about the exact time, so the curve climbs through 1/255 at
+        // 100 %, where the tag used to sit.
+        let mut cases = Vec::new();
+        for (b, ms, e) in [(1, 10.0, 20.0), (2, 20.0, 3.0), (3, 30.0, 0.5), (6, 60.0, 0.0)] {
+            cases.push(case("peeled", b, ms, e));
+        }
+        for (b, ms, e) in [(1, 6.8, 8.0), (2, 6.9, 2.0), (3, 6.95, 0.6), (6, 7.0, 0.0)] {
+            cases.push(case("listed", b, ms, e));
+        }
+        let svg = budget_chart(&cases, "classic");
+        let doc = roxmltree::Document::parse(&svg).expect("well-formed SVG");
+        let mut anchors = Vec::new();
+        for panel in doc.descendants().filter(|n| n.attribute("class") == Some("panel")) {
+            let curve: Vec<(f64, f64)> = panel
+                .descendants()
+                .find(|n| n.attribute("class") == Some("series"))
+                .unwrap()
+                .attribute("points")
+                .unwrap()
+                .split(' ')
+                .map(|xy| {
+                    let (x, y) = xy.split_once(',').unwrap();
+                    (x.parse().unwrap(), y.parse().unwrap())
+                })
+                .collect();
+            let tag = panel
+                .descendants()
+                .find(|n| n.attribute("class") == Some("threshold-tag"))
+                .unwrap();
+            assert_eq!(tag.text(), Some(THRESHOLD_TAG));
+            let at = |a: &str| tag.attribute(a).unwrap().parse::<f64>().unwrap();
+            let (x, y, w) = (at("x"), at("y"), 6.0 * THRESHOLD_TAG.len() as f64);
+            let anchor = tag.attribute("text-anchor").unwrap();
+            let (bx0, bx1) = if anchor == "end" { (x - w, x) } else { (x, x + w) };
+            assert!(
+                !curve_meets_box(&curve, (bx0, y - 9.0, bx1, y + 2.0)),
+                "{:?}: the tag at {anchor} lies on the curve {curve:?}",
+                panel.attribute("data-scene")
+            );
+            anchors.push(anchor.to_string());
+        }
+        // The right end where it is free, the left where the curve takes the right.
+        assert_eq!(anchors, ["end", "start"]);
+    }
+
+    #[test]
+    fn a_curve_meets_a_box_through_a_point_or_a_segment() {
+        let b = (10.0, 10.0, 20.0, 20.0);
+        assert!(curve_meets_box(&[(15.0, 15.0)], b), "a point inside");
+        assert!(curve_meets_box(&[(0.0, 15.0), (30.0, 15.0)], b), "a segment across");
+        assert!(
+            curve_meets_box(&[(15.0, 0.0), (15.0, 40.0)], b),
+            "a vertical segment across"
+        );
+        assert!(!curve_meets_box(&[(0.0, 0.0), (30.0, 0.0)], b), "a segment above");
+        assert!(!curve_meets_box(&[(0.0, 40.0), (5.0, 0.0)], b), "a segment beside");
+        assert!(!curve_meets_box(&[], b));
+        // A zero-length segment is its point.
+        assert!(curve_meets_box(&[(12.0, 12.0), (12.0, 12.0)], b));
     }
 }
