@@ -39,6 +39,8 @@ pub(crate) struct Frame<'a> {
     r: &'a GpuRenderer,
     scene: &'a Scene,
     geometry: &'a GpuGeometry,
+    /// What the scene's structure compiles into its pipelines.
+    constants: SceneConstants,
     /// The labels' quads (per render: they depend on the camera), or None.
     labels: Option<(wgpu::Buffer, wgpu::Buffer)>,
     width: u32,
@@ -420,6 +422,7 @@ impl<'a> Frame<'a> {
             r,
             scene,
             geometry,
+            constants,
             labels,
             width,
             height,
@@ -608,7 +611,7 @@ impl<'a> Frame<'a> {
                 multiview_mask: None,
             });
             let pipelines = self.list_pipelines();
-            let labels = SceneConstants::of(self.scene).labels as usize;
+            let labels = self.constants.labels as usize;
             pass.set_pipeline(if lists.has_slots() {
                 &pipelines.collect_slots[labels]
             } else {

@@ -23,7 +23,7 @@
 // Two stores per fragment (see list_nodes.wgsl).
 fn store_slot(pixel: u32, k: u32, s: Node) {
     slot_depths[pixel * list.slots + k] = s.depth;
-    slot_fragments[slot_index(pixel, k)] = pack_slot(s, is_label_mesh(s.mesh));
+    slot_fragments[slot_index(pixel, k)] = pack_slot(s);
 }
 
 // The fragment as depth peeling sees it (`next` 0), or depth 2 where peeling would not

@@ -72,13 +72,13 @@ const PRIMITIVE_BITS: u32 = 24u;
 // A slot's fragment in one vector: its id in w, packing the mesh (< 256) above the
 // primitive (< 2^24) so that one comparison orders fragments as `precedes` does (the
 // host sends larger scenes to the lists); in xyz the bits of its normal, or on a label
-// (`is_label`) its glyph coverage in x. A model's coverage is 1, and a label's normal
+// (`is_label_mesh`) its glyph coverage in x. A model's coverage is 1, and a label's normal
 // never affects its sample: sample.wgsl gives a label its colour as is and its opacity
 // times the coverage. Bits, not floats, so that no value is ever canonicalised on the way.
-fn pack_slot(s: Node, label: bool) -> vec4<u32> {
+fn pack_slot(s: Node) -> vec4<u32> {
     let normal = bitcast<vec3<u32>>(vec3<f32>(s.nx, s.ny, s.nz));
     let coverage = vec3<u32>(bitcast<u32>(s.coverage), 0u, 0u);
-    return vec4<u32>(select(normal, coverage, label), (s.mesh << PRIMITIVE_BITS) | s.primitive);
+    return vec4<u32>(select(normal, coverage, is_label_mesh(s.mesh)), (s.mesh << PRIMITIVE_BITS) | s.primitive);
 }
 
 // The id of a packed slot (ordered as `precedes` orders fragments).
@@ -116,12 +116,12 @@ fn slot_index(pixel: u32, k: u32) -> u32 {
     return k * list.width * list.height + pixel;
 }
 
-// A packed slot's fragment at `depth` (its layer's) as a node without a link; `label`
-// as `pack_slot` had it.
-fn unpack_slot(f: vec4<u32>, depth: f32, label: bool) -> Node {
+// A packed slot's fragment at `depth` (its layer's) as a node without a link.
+fn unpack_slot(f: vec4<u32>, depth: f32) -> Node {
+    let mesh = f.w >> PRIMITIVE_BITS;
     let n = bitcast<vec3<f32>>(f.xyz);
-    let coverage = select(1.0, n.x, label);
-    return Node(depth, f.w >> PRIMITIVE_BITS, f.w & ((1u << PRIMITIVE_BITS) - 1u), coverage, n.x, n.y, n.z, 0u);
+    let coverage = select(1.0, n.x, is_label_mesh(mesh));
+    return Node(depth, mesh, f.w & ((1u << PRIMITIVE_BITS) - 1u), coverage, n.x, n.y, n.z, 0u);
 }
 
 // Whether fragment a represents a layer before b: lowest mesh, then first primitive.

@@ -50,11 +50,6 @@ fn composite_layer(acc: vec4<f32>, pixel: vec2<u32>, best: Node, nearest: f32, n
 }
 
 // #if SLOTS
-// Whether a packed slot is a label's fragment (as pack_slot was told).
-fn is_label(f: vec4<u32>) -> bool {
-    return is_label_mesh(slot_id(f) >> PRIMITIVE_BITS);
-}
-
 // Fragments per pixel, counted by the collect pass (atomically there, read plainly here).
 @group(1) @binding(5) var<storage, read_write> counts: array<u32>;
 // The slots' depths, four to a vector: llvmpipe reads a vector in one pass over the
@@ -269,7 +264,7 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
                         next = k0 - nearest;
                     }
 // #endif
-                    acc = composite_layer(acc, gid.xy, unpack_slot(best, nearest, is_label(best)), nearest, next);
+                    acc = composite_layer(acc, gid.xy, unpack_slot(best, nearest), nearest, next);
                 }
                 layers += 1u;
             }
