@@ -62,9 +62,10 @@ const MAX_PER_PIXEL: u32 = 64u;
 // fragments (binding 7, `pack_slot`), split so that each stays within an adapter's
 // largest storage binding (lavapipe's is 128 MiB) and the sort reads depths alone.
 //
-// Why so few stores: llvmpipe runs a storage access lane by lane, once per vector or
-// scalar, and each such pass costs its collect about 2 ms per 0.7 M fragments (a third
-// of the pass for the bunny at 1024² when a slot took seven).
+// Why so few stores: llvmpipe runs each storage access as a loop over the lanes (and
+// in it, component by component, each with a bounds check), and each such loop cost
+// the collect about 2 ms per 0.7 M fragments (a third of the pass for the bunny at
+// 1024² when a slot took seven stores).
 @group(1) @binding(7) var<storage, read_write> slot_fragments: array<vec4<u32>>;
 
 const PRIMITIVE_BITS: u32 = 24u;

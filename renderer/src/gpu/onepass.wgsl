@@ -310,29 +310,40 @@ fn composite_pixel(gid: vec2<u32>) -> vec4<u32> {
         out_rgba8[pixel] = 0u;
         return vec4<u32>(count, 0u, 0u, 1u);
     }
-    var i = 0u;
-    while i < n {
-        let nearest = depth[i];
-        var best = nodes[index[i]];
-        var j = i + 1u;
-        while j < n && depth[j] <= nearest + list.eps {
-            let other = nodes[index[j]];
-            if precedes(other, best) {
-                best = other;
-            }
-            j += 1u;
-        }
-        if layers < composite.budget {
-            var next = -1.0;
+    // One iteration per fragment, as in the slots' loop above (and for its reason): a
+    // group is merged across iterations, and its layer composited in the iteration of
+    // its last member.
+    if n > 0u {
+        var i = 0u;
+        var nearest = depth[0];
+        var best = nodes[index[0]];
+        loop {
+            i += 1u;
+            // The group ends unless the next fragment lies within EPS of its depth.
+            let ends = i == n || !(depth[i] <= nearest + list.eps);
+            if ends {
+                if layers < composite.budget {
+                    var next = -1.0;
 // #if NEXT
-            if j < n {
-                next = depth[j] - nearest;
-            }
+                    if i < n {
+                        next = depth[i] - nearest;
+                    }
 // #endif
-            acc = composite_layer(acc, gid.xy, best, nearest, next);
+                    acc = composite_layer(acc, gid.xy, best, nearest, next);
+                }
+                layers += 1u;
+            }
+            if i == n {
+                break;
+            }
+            let fragment = nodes[index[i]];
+            if ends {
+                nearest = depth[i];
+                best = fragment;
+            } else if precedes(fragment, best) {
+                best = fragment;
+            }
         }
-        layers += 1u;
-        i = j;
     }
 // #endif
     let c = over_background(acc, composite.background);
