@@ -11,8 +11,9 @@
 struct Params {
     width: u32,
     height: u32,
-    light_count: u32,
-    perspective: u32,
+    // Where the light count and the projection were: they are pipeline constants now
+    // (LIGHTS, PERSPECTIVE below). Kept as padding so that `shading` stays 16-aligned.
+    unused: vec2<u32>,
     near: f32,
     far: f32,
     half_extent: vec2<f32>,
@@ -49,7 +50,7 @@ struct Material {
 // than the uniform's fields, so that the compiler drops what a scene does not have:
 // llvmpipe runs every `if` body under a mask, and every loop once more after its last
 // lane has left, so a branch not taken and a light not there would still cost their
-// arithmetic. (`params.light_count` and `params.perspective` hold the same values.)
+// arithmetic.
 override LIGHTS: u32;
 override PERSPECTIVE: bool;
 override LABELS: bool;

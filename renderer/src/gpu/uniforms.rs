@@ -9,7 +9,7 @@ use crate::effects::plan::MAX_SLOTS;
 use crate::layers::DEPTH_MERGE_EPSILON;
 use crate::reference::VANISHED_NORMAL_LEN2;
 use crate::scene::Scene;
-use crate::spec::{ColourSpec, MAX_LIGHTS, Projection, ShadingSpec};
+use crate::spec::{ColourSpec, MAX_LIGHTS, ShadingSpec};
 
 fn mat(m: DMat4) -> [[f32; 4]; 4] {
     m.as_mat4().to_cols_array_2d()
@@ -72,8 +72,9 @@ struct LightUniform {
 pub(crate) struct ShadeUniform {
     width: u32,
     height: u32,
-    light_count: u32,
-    perspective: u32,
+    /// Padding (`unused` in sample.wgsl): the light count and the projection reach the
+    /// shaders as pipeline constants (`gpu::shader::SceneConstants`).
+    unused: [u32; 2],
     near: f32,
     far: f32,
     half_extent: [f32; 2],
@@ -140,8 +141,7 @@ impl ShadeUniform {
         ShadeUniform {
             width: scene.width(),
             height: scene.height(),
-            light_count: scene.lights.len() as u32,
-            perspective: (cam.projection == Projection::Perspective) as u32,
+            unused: [0; 2],
             near: cam.near as f32,
             far: cam.far as f32,
             half_extent: [cam.half_extent[0] as f32, cam.half_extent[1] as f32],
