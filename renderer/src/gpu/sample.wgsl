@@ -12,7 +12,8 @@ struct Params {
     width: u32,
     height: u32,
     // Where the light count and the projection were: they are pipeline constants now
-    // (LIGHTS, PERSPECTIVE below). Kept as padding so that `shading` stays 16-aligned.
+    // (LIGHTS, PERSPECTIVE below). Kept as padding so that the Rust mirror's repr(C)
+    // layout (gpu::uniforms::ShadeUniform) still matches this one field for field.
     unused: vec2<u32>,
     near: f32,
     far: f32,

@@ -66,7 +66,7 @@ struct LightUniform {
     radiance: [f32; 4],
 }
 
-/// `Params` in shade.wgsl.
+/// `Params` in sample.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 pub(crate) struct ShadeUniform {
