@@ -623,7 +623,8 @@ impl<'a> Frame<'a> {
         }
         if let Some((pipeline, group, background)) = &self.one_pass {
             if let (Some(args), Some(background)) = (lists.tile_dispatches(), background) {
-                // Slots: the tiles with fragments are listed, and each list dispatched.
+                // Slots: the tiles with fragments are listed, and the composite dispatched
+                // over them.
                 {
                     let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                         label: Some("list tiles"),
@@ -639,8 +640,10 @@ impl<'a> Frame<'a> {
                 pass.set_bind_group(1, &lists.group, &[]);
                 pass.set_pipeline(pipeline);
                 pass.dispatch_workgroups_indirect(args, 0);
+                // The background, once; the host writes it over the tiles without
+                // fragments (FragmentLists::fill_empty_tiles).
                 pass.set_pipeline(background);
-                pass.dispatch_workgroups_indirect(args, 12);
+                pass.dispatch_workgroups(1, 1, 1);
             } else {
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                     label: Some("one-pass composite"),

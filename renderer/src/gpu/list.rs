@@ -10,7 +10,7 @@
 use super::frame::{DEPTH_FORMAT, MESH_FORMAT, NORMAL_FORMAT};
 use super::readback::read_buffer;
 use super::shader::SceneConstants;
-use crate::error::Result;
+use crate::error::{RenderError, Result};
 
 /// Bytes of one fragment node (`Node` in list_nodes.wgsl).
 pub const NODE_BYTES: u64 = 32;
@@ -57,6 +57,11 @@ pub const STORAGE_BUFFERS_PER_STAGE: u32 = 11;
 
 /// The side of a tile (`TILE` in list_nodes.wgsl).
 const TILE: u32 = 8;
+
+/// The words of the tiles' buffer after its three tile arrays: the two counts, the
+/// background as a packed pixel, and its four f32 bits (`BACKGROUND_AT` in
+/// list_nodes.wgsl).
+const TILE_TAIL_WORDS: u64 = 2 + 5;
 
 /// The declared memory bound of the fragment pool (further capped by the adapter's
 /// largest storage binding).
@@ -347,6 +352,8 @@ pub(crate) struct FragmentLists {
     /// with the group that binds them: slots only.
     tiles: wgpu::Buffer,
     tile_args: Option<(wgpu::Buffer, wgpu::BindGroup)>,
+    /// Where the tiles without fragments and the background are read back (slots only).
+    empty_tiles_read: Option<wgpu::Buffer>,
     width: u32,
     height: u32,
     capacity: u32,
@@ -438,12 +445,19 @@ impl FragmentLists {
         let tiles = buffer(
             "tiles",
             if slots_per_pixel > 0 {
-                (3 * tile_count + 2) * 4
+                (3 * tile_count + TILE_TAIL_WORDS) * 4
             } else {
                 4
             },
-            B::STORAGE | B::COPY_DST,
+            B::STORAGE | B::COPY_DST | B::COPY_SRC,
         );
+        let empty_tiles_read = (slots_per_pixel > 0).then(|| {
+            buffer(
+                "tiles without fragments read",
+                (tile_count + TILE_TAIL_WORDS) * 4,
+                B::COPY_DST | B::MAP_READ,
+            )
+        });
         let tile_args = (slots_per_pixel > 0).then(|| {
             let args = buffer("tile dispatches", 24, B::STORAGE | B::INDIRECT | B::COPY_DST);
             let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -513,6 +527,7 @@ impl FragmentLists {
             counts,
             tiles,
             tile_args,
+            empty_tiles_read,
             summary,
             summary_read,
             group,
@@ -565,13 +580,70 @@ impl FragmentLists {
 
     pub fn copy_summary(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.copy_buffer_to_buffer(&self.summary, 0, &self.summary_read, 0, SUMMARY_BYTES);
+        if let Some(read) = &self.empty_tiles_read {
+            // The list of the tiles without fragments, the counts and the background.
+            let tiles = self.tile_count();
+            encoder.copy_buffer_to_buffer(&self.tiles, 2 * tiles * 4, read, 0, (tiles + TILE_TAIL_WORDS) * 4);
+        }
     }
 
-    /// Lists the tiles with fragments and those without, and sets the dispatches over
-    /// them (after the collect pass; slots only).
+    fn tile_count(&self) -> u64 {
+        (self.width.div_ceil(TILE) * self.height.div_ceil(TILE)) as u64
+    }
+
+    /// The buffer to map with the submission that copied the tiles without fragments
+    /// (slots only).
+    pub fn empty_tiles_buffer(&self) -> Option<&wgpu::Buffer> {
+        self.empty_tiles_read.as_ref()
+    }
+
+    /// Writes the background into every pixel of the tiles without fragments, which
+    /// the composite never touched: RGBA8 rows of `width` pixels, and the f32
+    /// composite where it was kept. The values are the GPU's own (`background_value`
+    /// in onepass.wgsl), so these pixels have the bits the composite gives a pixel
+    /// without fragments. Slots only, once the buffer is mapped.
+    pub fn fill_empty_tiles(&self, rgba8: &mut [u8], f32s: Option<&mut [[f32; 4]]>) -> Result<()> {
+        let Some(read) = &self.empty_tiles_read else {
+            return Ok(());
+        };
+        let words: Vec<u32> = bytemuck::pod_collect_to_vec(&read_buffer(read)?);
+        let tiles = self.tile_count() as usize;
+        let empty = words[tiles + 1] as usize;
+        if empty > tiles {
+            return Err(RenderError::Gpu(format!(
+                "the GPU listed {empty} tiles without fragments of {tiles}"
+            )));
+        }
+        let at = tiles + 2;
+        let packed = words[at].to_le_bytes();
+        let background = [0, 1, 2, 3].map(|c| f32::from_bits(words[at + 1 + c]));
+        let (w, h) = (self.width as usize, self.height as usize);
+        let across = w.div_ceil(TILE as usize);
+        let mut f32s = f32s;
+        for &tile in &words[..empty] {
+            let tile = tile as usize;
+            if tile >= tiles {
+                return Err(RenderError::Gpu(format!("the GPU listed tile {tile} of {tiles}")));
+            }
+            let (x0, y0) = ((tile % across) * TILE as usize, (tile / across) * TILE as usize);
+            let x1 = (x0 + TILE as usize).min(w);
+            for y in y0..(y0 + TILE as usize).min(h) {
+                for px in rgba8[(y * w + x0) * 4..(y * w + x1) * 4].chunks_exact_mut(4) {
+                    px.copy_from_slice(&packed);
+                }
+                if let Some(f) = f32s.as_deref_mut() {
+                    f[y * w + x0..y * w + x1].fill(background);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Lists the tiles with fragments and those without, and sets the composite's
+    /// dispatch over the first (after the collect pass; slots only).
     pub fn list_tiles(&self, pipelines: &ListPipelines, pass: &mut wgpu::ComputePass<'_>) {
         let Some((_, args_group)) = &self.tile_args else { return };
-        let tiles = self.width.div_ceil(TILE) * self.height.div_ceil(TILE);
+        let tiles = self.tile_count() as u32;
         pass.set_bind_group(1, &self.group, &[]);
         pass.set_bind_group(2, args_group, &[]);
         pass.set_pipeline(&pipelines.compact_tiles);
@@ -580,8 +652,8 @@ impl FragmentLists {
         pass.dispatch_workgroups(1, 1, 1);
     }
 
-    /// The indirect arguments of the dispatch over the tiles with fragments (offset 0)
-    /// and over those without (offset 12); slots only.
+    /// The indirect arguments of the composite's dispatch over the tiles with
+    /// fragments (offset 0); slots only.
     pub fn tile_dispatches(&self) -> Option<&wgpu::Buffer> {
         self.tile_args.as_ref().map(|(args, _)| args)
     }

@@ -85,9 +85,10 @@ fn fs_collect_slots(in: VsOut, @builtin(front_facing) front: bool, @builtin(prim
     }
 }
 
-// The workgroup counts of the two tile dispatches: x, y, z for the tiles with
-// fragments, then for those without (group 2: bound apart, because a dispatch cannot
-// read its own indirect arguments as storage).
+// The tile counts as compact_tiles counts them: [0] the tiles with fragments (then
+// x, y, z of the composite's dispatch over them, from dispatch_tiles), [3] those
+// without (group 2: bound apart, because a dispatch cannot read its own indirect
+// arguments as storage).
 @group(2) @binding(0) var<storage, read_write> tile_dispatch: array<atomic<u32>, 6>;
 
 // Lists the tiles with fragments and those without (their order does not matter: each
@@ -105,18 +106,18 @@ fn compact_tiles(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
-// Turns the two counts into dispatches of TILE_ROW workgroups per row (a dispatch has
-// at most 65535 per dimension), and leaves the counts where the composite reads them.
+// Leaves the two counts where the composite and the host read them, and turns the
+// first into the composite's dispatch, TILE_ROW workgroups per row (a dispatch has at
+// most 65535 per dimension).
 @compute @workgroup_size(1)
 fn dispatch_tiles() {
     let total = tile_total();
-    for (var k = 0u; k < 2u; k += 1u) {
-        let n = atomicLoad(&tile_dispatch[3u * k]);
-        tiles[3u * total + k] = n;
-        atomicStore(&tile_dispatch[3u * k], min(n, TILE_ROW));
-        atomicStore(&tile_dispatch[3u * k + 1u], (n + TILE_ROW - 1u) / TILE_ROW);
-        atomicStore(&tile_dispatch[3u * k + 2u], 1u);
-    }
+    let n = atomicLoad(&tile_dispatch[0]);
+    tiles[3u * total] = n;
+    tiles[3u * total + 1u] = atomicLoad(&tile_dispatch[3]);
+    atomicStore(&tile_dispatch[0], min(n, TILE_ROW));
+    atomicStore(&tile_dispatch[1], (n + TILE_ROW - 1u) / TILE_ROW);
+    atomicStore(&tile_dispatch[2], 1u);
 }
 
 @compute @workgroup_size(8, 8)

@@ -95,11 +95,15 @@ fn is_label_mesh(mesh: u32) -> bool {
 
 // The 8×8 tiles of the image, where fragments are in slots: [0, T) whether tile t has a
 // fragment (set by the collect pass), [T, 2T) the tiles that have, [2T, 3T) those that
-// have not (listed by compact_tiles), then the two counts. The composite runs over the
-// first list and only writes the background over the second.
+// have not (listed by compact_tiles), then the two counts, then (at 3T + BACKGROUND_AT)
+// the background as a packed pixel and as four f32 bits. The composite runs over the
+// first list; the host reads [2T, 3T + BACKGROUND_AT + 5) back and writes the
+// background over the second (gpu::list::EmptyTiles).
 @group(1) @binding(8) var<storage, read_write> tiles: array<u32>;
 
 const TILE: u32 = 8u;
+// Where the background follows the two counts (gpu::list::TILE_TAIL_WORDS: 2 + 5).
+const BACKGROUND_AT: u32 = 2u;
 // Workgroups per row of a tile dispatch (rows: dispatch_tiles).
 const TILE_ROW: u32 = 32u;
 

@@ -134,7 +134,8 @@ enum ShadePass {
     /// The per-layer shade pass, with or without the per-layer capture stores.
     Layer { capture: bool },
     /// The one-pass composite, with or without the f32 composite, reading slots or lists;
-    /// `background`: its entry point for the tiles without fragments (slots only).
+    /// `background`: its entry point that computes the background for the tiles
+    /// without fragments (slots only).
     OnePass {
         keep_f32: bool,
         slots: bool,
@@ -613,7 +614,7 @@ impl GpuRenderer {
                     shader::one_pass_source(plan, slots),
                     layout,
                     if background {
-                        "background_pixels"
+                        "background_value"
                     } else {
                         "composite_pixels"
                     },
@@ -1068,6 +1069,7 @@ impl GpuRenderer {
         let (rgba8, f32s) = f.copy_composite(&mut encoder);
         let mut extra = vec![lists.summary_buffer(), &rgba8];
         extra.extend(f32s.as_ref());
+        extra.extend(lists.empty_tiles_buffer());
         // With slots, the tiles are listed in a pass of their own (timed as the sort).
         let stages: &[Stage] = if lists.tile_dispatches().is_some() {
             &[Stage::Collect, Stage::Sort, Stage::OnePass]
@@ -1082,7 +1084,8 @@ impl GpuRenderer {
             return Ok(Layered::Overflow(summary));
         }
         let readback_start = Instant::now();
-        let (composite_rgba8, composite) = read_composite(&rgba8, f32s.as_ref())?;
+        let (mut composite_rgba8, mut composite) = read_composite(&rgba8, f32s.as_ref())?;
+        lists.fill_empty_tiles(&mut composite_rgba8, composite.as_deref_mut())?;
         timings.readback_ms = readback_start.elapsed().as_secs_f64() * 1e3;
         timings.gpu = self.timestamps.then_some(gpu);
         let budget = scene.layer_budget();

@@ -11,7 +11,8 @@
 //
 // Two variants, chosen by the host (gpu::shader::one_pass_source):
 // - SLOTS: the fragments are in the pixel's slots (at most eight of them), and only
-//   the 8×8 tiles that have any are composited (background_pixels fills the rest). Eight
+//   the 8×8 tiles that have any are composited (the host fills the rest with the
+//   background that background_value computes). Eight
 //   registers hold their depths, a sorting network orders them, and the front is
 //   consumed by shifting: no private array, no pointer to follow. A pixel with more
 //   fragments than it has slots is counted in `summary.beyond_slots` and left black;
@@ -71,28 +72,27 @@ fn tile_pixel(list_start: u32, count: u32, nth: u32, local: vec2<u32>) -> vec2<u
     return vec2<u32>(tile % tiles_across(), tile / tiles_across()) * TILE + local;
 }
 
-// The tiles without fragments: the background, as composite_pixels writes it where a
-// pixel has no fragment.
-@compute @workgroup_size(8, 8)
-fn background_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) local: vec3<u32>) {
-    let total = tile_total();
-    let gid = tile_pixel(2u * total, tiles[3u * total + 1u], wg.y * TILE_ROW + wg.x, local.xy);
-    if gid.x >= list.width || gid.y >= list.height {
-        return;
-    }
-    let pixel = gid.y * list.width + gid.x;
+// The background, as composite_pixels writes it where a pixel has no fragment, computed
+// once, after the tiles' counts (`BACKGROUND_AT` in list_nodes.wgsl): the host writes it
+// into the tiles without fragments as it reads the image back. (A dispatch that wrote
+// it there, a workgroup per tile for what is a memset, took a tenth of the bunny's
+// CPU time at 512² on llvmpipe: docs/benchmarks.md.)
+@compute @workgroup_size(1)
+fn background_value() {
     let c = over_background(vec4<f32>(0.0), composite.background);
-    out_rgba8[pixel] = pack4x8unorm(c);
-    if CAPTURE {
-        out_f32[pixel] = c;
-    }
+    let at = 3u * tile_total() + BACKGROUND_AT;
+    tiles[at] = pack4x8unorm(c);
+    tiles[at + 1u] = bitcast<u32>(c.x);
+    tiles[at + 2u] = bitcast<u32>(c.y);
+    tiles[at + 3u] = bitcast<u32>(c.z);
+    tiles[at + 4u] = bitcast<u32>(c.w);
 }
 // #endif
 
 @compute @workgroup_size(8, 8)
 // #if SLOTS
 fn composite_pixels(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) local: vec3<u32>) {
-    // One workgroup per tile with fragments (the others: background_pixels).
+    // One workgroup per tile with fragments (the others: background_value).
     let total = tile_total();
     let gid = tile_pixel(total, tiles[3u * total], wg.y * TILE_ROW + wg.x, local.xy);
 // #endif
