@@ -589,8 +589,9 @@ impl<'a> Frame<'a> {
     }
 
     /// The fragment-list strategy's single geometry pass, then (per-layer path) its
-    /// per-pixel sort or (one-pass path) the one-pass composite; the lists' summary is
-    /// copied for reading after the submission.
+    /// per-pixel sort or (one-pass path) the one-pass composite; the lists' summary (and
+    /// with slots, the tiles without fragments and the background) is copied for reading
+    /// after the submission.
     pub fn collect(&self, encoder: &mut wgpu::CommandEncoder) {
         let Some(lists) = &self.lists else { return };
         lists.clear(encoder);

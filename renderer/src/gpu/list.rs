@@ -615,7 +615,8 @@ impl FragmentLists {
             )));
         }
         let at = tiles + 2;
-        let packed = words[at].to_le_bytes();
+        // The bytes as the GPU stored them (the words were read in native order).
+        let packed = words[at].to_ne_bytes();
         let background = [0, 1, 2, 3].map(|c| f32::from_bits(words[at + 1 + c]));
         let (w, h) = (self.width as usize, self.height as usize);
         let across = w.div_ceil(TILE as usize);

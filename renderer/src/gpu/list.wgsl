@@ -91,8 +91,8 @@ fn fs_collect_slots(in: VsOut, @builtin(front_facing) front: bool, @builtin(prim
 // arguments as storage).
 @group(2) @binding(0) var<storage, read_write> tile_dispatch: array<atomic<u32>, 6>;
 
-// Lists the tiles with fragments and those without (their order does not matter: each
-// tile's pixels are written by one workgroup).
+// Lists the tiles with fragments and those without (their order does not matter: a
+// tile with fragments is composited by one workgroup, one without is filled by the host).
 @compute @workgroup_size(64)
 fn compact_tiles(@builtin(global_invocation_id) id: vec3<u32>) {
     let total = tile_total();

@@ -98,7 +98,7 @@ fn is_label_mesh(mesh: u32) -> bool {
 // have not (listed by compact_tiles), then the two counts, then (at 3T + BACKGROUND_AT)
 // the background as a packed pixel and as four f32 bits. The composite runs over the
 // first list; the host reads [2T, 3T + BACKGROUND_AT + 5) back and writes the
-// background over the second (gpu::list::EmptyTiles).
+// background over the second (FragmentLists::fill_empty_tiles).
 @group(1) @binding(8) var<storage, read_write> tiles: array<u32>;
 
 const TILE: u32 = 8u;

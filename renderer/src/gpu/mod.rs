@@ -580,11 +580,24 @@ impl GpuRenderer {
         pass: ShadePass,
         scene: SceneConstants,
     ) -> Result<wgpu::ComputePipeline> {
-        // The empty tiles' entry point runs no plan code and reads no scene constant
-        // (only the background), so one pipeline serves every plan and scene.
-        let (plan_key, scene) = match pass {
-            ShadePass::OnePass { background: true, .. } => (String::new(), SceneConstants::NONE),
-            _ => (plan.key(), scene),
+        // The background's entry point runs no plan code, reads no scene constant and
+        // writes no f32 composite (only the background's value), so one pipeline serves
+        // every plan, scene and capture.
+        let (plan_key, pass, scene) = match pass {
+            ShadePass::OnePass {
+                background: true,
+                slots,
+                ..
+            } => (
+                String::new(),
+                ShadePass::OnePass {
+                    keep_f32: false,
+                    slots,
+                    background: true,
+                },
+                SceneConstants::NONE,
+            ),
+            _ => (plan.key(), pass, scene),
         };
         let key: ShadeKey = (plan_key, pass, scene);
         let mut cache = self.shade.lock().expect("pipeline cache poisoned");
@@ -1048,7 +1061,8 @@ impl GpuRenderer {
 
     /// The one-pass path: the fragment lists' geometry pass, then one compute pass that
     /// sorts, groups, shades and composites each pixel in registers (onepass.wgsl); one
-    /// submission and one wait, with the composite and the lists' summary read back.
+    /// submission and one wait, with the composite and the lists' summary read back (and
+    /// with slots, the tiles without fragments, which the host fills with the background).
     fn render_one_pass(&self, scene: &Scene, capture: Capture, memory: &list::ListMemory<'_>) -> Result<Layered> {
         let (w, h) = (scene.width(), scene.height());
         self.check_size(w, h)?;
