@@ -602,7 +602,7 @@ impl FragmentLists {
     /// composite where it was kept. The values are the GPU's own (`background_value`
     /// in onepass.wgsl), so these pixels have the bits the composite gives a pixel
     /// without fragments. Slots only, once the buffer is mapped.
-    pub fn fill_empty_tiles(&self, rgba8: &mut [u8], f32s: Option<&mut [[f32; 4]]>) -> Result<()> {
+    pub fn fill_empty_tiles(&self, rgba8: &mut [u8], mut f32s: Option<&mut [[f32; 4]]>) -> Result<()> {
         let Some(read) = &self.empty_tiles_read else {
             return Ok(());
         };
@@ -620,7 +620,6 @@ impl FragmentLists {
         let background = [0, 1, 2, 3].map(|c| f32::from_bits(words[at + 1 + c]));
         let (w, h) = (self.width as usize, self.height as usize);
         let across = w.div_ceil(TILE as usize);
-        let mut f32s = f32s;
         for &tile in &words[..empty] {
             let tile = tile as usize;
             if tile >= tiles {
