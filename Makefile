@@ -12,7 +12,8 @@ BIN := target/release/diaphane
 #   chromium + chromium-driver: the browser test drives Debian's Chromium through WebDriver.
 #   python3-pandas: a test loads the exported CSV with pandas' read_csv and checks its dtypes;
 #   python3-yaml: a test reads docker-compose.yml (there is no Docker engine to run it).
-DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver python3-pandas python3-yaml
+#   nodejs: `node --test` runs the participant page's module tests (web/tests/).
+DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver python3-pandas python3-yaml nodejs
 ADDR ?= 127.0.0.1
 PORT ?= 8080
 DATABASE ?= sqlite://data/diaphane.db
@@ -32,6 +33,7 @@ run: models
 test: deps
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
+	node --test web/tests/
 	$(CARGO) test --workspace --locked
 
 deps:

@@ -214,6 +214,11 @@ pub enum StudyCommand {
         /// (either orientation; smaller screens are told so before consent).
         #[arg(long, value_parser = parse_screen)]
         min_screen: Option<[i64; 2]>,
+        /// Part of the minimum screen: the smallest width in CSS pixels a stimulus may be
+        /// shown at (default 300). A window or a rotation that leaves less asks the
+        /// participant to turn the phone or enlarge the window, at any point.
+        #[arg(long, value_name = "PX")]
+        min_stimulus: Option<i64>,
         /// The study's exclusion rules (JSON text or a file; "{}" removes them), as the
         /// dashboard's data-quality page previews and applies them.
         #[arg(long, value_name = "JSON|FILE")]
@@ -320,6 +325,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
             prolific_study_id,
             contact,
             min_screen,
+            min_stimulus,
             exclusion_rules: rules,
             fullscreen,
         } => {
@@ -336,6 +342,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 prolific_study_id: prolific_study_id.map(|id| (!id.is_empty()).then_some(id)),
                 contact_text: contact,
                 min_screen,
+                min_stimulus_px: min_stimulus,
                 exclusion_rules: rules.as_deref().map(exclusion_rules).transpose()?,
                 fullscreen,
             };

@@ -479,7 +479,7 @@ async fn every_response_carries_the_security_headers() {
         "/admin/login",
         "/admin",
         "/s/none",
-        "/static/study.js",
+        "/static/main.js",
         "/nope",
     ] {
         let r = send(&app, Request::get(uri).body(Body::empty()).unwrap()).await;

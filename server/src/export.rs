@@ -14,7 +14,7 @@ use futures_util::TryStreamExt;
 use crate::store::{StoreError, Study};
 
 /// The columns of `trials.csv`, in order.
-pub const TRIAL_COLUMNS: [&str; 35] = [
+pub const TRIAL_COLUMNS: [&str; 36] = [
     "study",
     "participant",
     "external_id",
@@ -34,9 +34,12 @@ pub const TRIAL_COLUMNS: [&str; 35] = [
     "excluded",
     "stimulus",
     "time_ms",
-    // 1 when the page was hidden or unfocused long enough to spoil time_ms (the
-    // analysis leaves the time out, and keeps the answer).
+    // 1 when time_ms does not measure thinking (the analysis leaves the time out, and
+    // keeps the answer), and why: comma-separated, of hidden (the page hidden or
+    // unfocused long enough), outage (the server unreachable while the stimulus was
+    // shown), resize (the window resized or the phone rotated then). Empty when it counts.
     "timing_invalid",
+    "timing_invalid_reason",
     "angle_error_deg",
     "tilt_error_deg",
     "slant_error_deg",

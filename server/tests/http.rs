@@ -363,9 +363,19 @@ async fn stimuli_render_once(app: &App) {
     }
     let (s, _, _) = get(app, "/api/p/0123456789abcdef0123456789abcdef").await;
     assert_eq!(s, StatusCode::NOT_FOUND);
-    let (s, _, js) = get(app, "/static/study.js").await;
+    // Every module the page imports is served, from the table.
+    let (s, _, js) = get(app, "/static/main.js").await;
     assert_eq!(s, StatusCode::OK);
-    assert!(String::from_utf8_lossy(&js).contains("idempotency_key"));
+    let main = String::from_utf8_lossy(&js).to_string();
+    assert!(main.contains("idempotency_key"));
+    for module in ["net.js", "outbox.js", "device.js", "gauge.js", "text.js", "problems.js", "screens.js", "trials.js"] {
+        assert!(main.contains(&format!("\"./{module}\"")), "{module}");
+        let (s, _, body) = get(app, &format!("/static/{module}")).await;
+        assert_eq!(s, StatusCode::OK, "{module}");
+        assert!(!body.is_empty());
+    }
+    let (s, _, _) = get(app, "/static/study.js").await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "the old single script is gone");
 }
 
 /// A full queue answers 503 with Retry-After instead of piling up work.

@@ -131,6 +131,36 @@ pub struct TrialSignals {
     /// How often fullscreen was left then (studies that ask for it).
     #[serde(default)]
     pub fullscreen_exits: Option<u32>,
+    /// Milliseconds the page's outage banner was up while the stimulus was shown (the
+    /// study server could not be reached): the participant was reading a warning.
+    #[serde(default)]
+    pub outage_ms: Option<f64>,
+    /// How often the stimulus's displayed size changed while it was shown (a resize, a
+    /// rotation): the picture was not on screen as painted for the whole time.
+    #[serde(default)]
+    pub resizes: Option<u32>,
+}
+
+/// Why a trial's time is left out of the time statistics: each reason that applies, in
+/// this order, stored comma-separated in `timing_invalid_reason`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TimingInvalid {
+    /// Hidden or unfocused for at least [`TIMING_INVALID_HIDDEN_MS`].
+    Hidden,
+    /// The outage banner was up while the stimulus was shown.
+    Outage,
+    /// The stimulus was resized or the phone rotated while it was shown.
+    Resize,
+}
+
+impl TimingInvalid {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TimingInvalid::Hidden => "hidden",
+            TimingInvalid::Outage => "outage",
+            TimingInvalid::Resize => "resize",
+        }
+    }
 }
 
 /// Most focus losses or fullscreen exits one trial may report.
@@ -147,9 +177,17 @@ impl TrialSignals {
                 "hidden_ms must be 0–{MAX_HIDDEN_MS} milliseconds, got {h}"
             )));
         }
+        if let Some(o) = self.outage_ms
+            && !(o.is_finite() && (0.0..=MAX_HIDDEN_MS).contains(&o))
+        {
+            return Err(BadSignal(format!(
+                "outage_ms must be 0–{MAX_HIDDEN_MS} milliseconds, got {o}"
+            )));
+        }
         for (name, v) in [
             ("focus_losses", self.focus_losses),
             ("fullscreen_exits", self.fullscreen_exits),
+            ("resizes", self.resizes),
         ] {
             if v.is_some_and(|v| v > MAX_EVENTS_PER_TRIAL) {
                 return Err(BadSignal(format!("{name} must be at most {MAX_EVENTS_PER_TRIAL}")));
@@ -161,10 +199,34 @@ impl TrialSignals {
         Ok(())
     }
 
-    /// Whether the trial's time is spoilt by the page being hidden or unfocused
-    /// ([`TIMING_INVALID_HIDDEN_MS`]); `None` when the page reported nothing.
+    /// Whether the trial's time is spoilt ([`TimingInvalid`]); `None` when the page
+    /// reported nothing it could be judged by.
     pub fn timing_invalid(&self) -> Option<bool> {
-        self.hidden_ms.map(|h| h >= TIMING_INVALID_HIDDEN_MS)
+        if self.hidden_ms.is_none() && self.outage_ms.is_none() && self.resizes.is_none() {
+            return None;
+        }
+        Some(!self.timing_invalid_reasons().is_empty())
+    }
+
+    /// Every reason the trial's time is spoilt, in [`TimingInvalid`]'s order.
+    pub fn timing_invalid_reasons(&self) -> Vec<TimingInvalid> {
+        let mut out = Vec::new();
+        if self.hidden_ms.is_some_and(|h| h >= TIMING_INVALID_HIDDEN_MS) {
+            out.push(TimingInvalid::Hidden);
+        }
+        if self.outage_ms.is_some_and(|o| o > 0.0) {
+            out.push(TimingInvalid::Outage);
+        }
+        if self.resizes.is_some_and(|r| r > 0) {
+            out.push(TimingInvalid::Resize);
+        }
+        out
+    }
+
+    /// [`Self::timing_invalid_reasons`] as the column stores them (`None`: the time counts).
+    pub fn timing_invalid_reason(&self) -> Option<String> {
+        let r = self.timing_invalid_reasons();
+        (!r.is_empty()).then(|| r.iter().map(|r| r.as_str()).collect::<Vec<_>>().join(","))
     }
 }
 
@@ -930,7 +992,44 @@ mod tests {
             ..ok.clone()
         };
         assert_eq!(short.timing_invalid(), Some(false));
+        assert_eq!(short.timing_invalid_reason(), None);
+        assert_eq!(ok.timing_invalid_reason().as_deref(), Some("hidden"));
         assert_eq!(TrialSignals::default().timing_invalid(), None);
+        // An outage or a resize alone spoils the time; every reason is named, in order.
+        let outage = TrialSignals {
+            outage_ms: Some(0.5),
+            ..TrialSignals::default()
+        };
+        assert_eq!(outage.timing_invalid(), Some(true));
+        assert_eq!(outage.timing_invalid_reason().as_deref(), Some("outage"));
+        let calm = TrialSignals {
+            outage_ms: Some(0.0),
+            resizes: Some(0),
+            ..TrialSignals::default()
+        };
+        assert_eq!(calm.timing_invalid(), Some(false));
+        let all = TrialSignals {
+            resizes: Some(2),
+            outage_ms: Some(6000.0),
+            ..ok.clone()
+        };
+        assert_eq!(all.timing_invalid_reason().as_deref(), Some("hidden,outage,resize"));
+        for bad in [
+            TrialSignals {
+                outage_ms: Some(-1.0),
+                ..TrialSignals::default()
+            },
+            TrialSignals {
+                outage_ms: Some(f64::NAN),
+                ..TrialSignals::default()
+            },
+            TrialSignals {
+                resizes: Some(MAX_EVENTS_PER_TRIAL + 1),
+                ..TrialSignals::default()
+            },
+        ] {
+            assert!(bad.check().is_err(), "{bad:?}");
+        }
         for bad in [
             TrialSignals {
                 hidden_ms: Some(-1.0),

@@ -6,7 +6,9 @@ pub mod admin;
 mod body;
 pub(crate) mod error;
 pub(crate) mod participant;
+pub mod problems;
 mod serve;
+mod static_files;
 pub mod text;
 
 use std::collections::HashMap;
@@ -98,6 +100,9 @@ pub struct AppState {
     pub options: ServerOptions,
     /// Failed logins per address and per client, to slow down password guessing.
     pub logins: LoginLimiter,
+    /// Problem reports of participants' pages per address and per study (the same
+    /// fixed-window counter as logins).
+    pub problems: LoginLimiter,
     /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
     /// flood of logins waits here instead of filling the blocking pool.
     pub hashing: tokio::sync::Semaphore,
@@ -128,6 +133,7 @@ impl AppState {
             worker,
             options,
             logins: LoginLimiter::default(),
+            problems: LoginLimiter::default(),
             hashing: tokio::sync::Semaphore::new(4),
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),
@@ -229,13 +235,15 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/s/{slug}", get(participant::start))
         .route("/api/s/{slug}", get(participant::welcome))
         .route("/api/s/{slug}/join", post(participant::join))
+        .route("/api/s/{slug}/problems", post(problems::report))
         .route("/api/p/{token}", get(participant::progress))
         .route("/api/p/{token}/consent", post(participant::consent))
         .route("/api/p/{token}/register", post(participant::register))
         .route("/api/p/{token}/trials", post(participant::post_trial))
         .route("/api/p/{token}/finish", post(participant::finish))
+        .route("/api/p/{token}/withdraw", post(problems::withdraw))
         .route("/stimuli/{file}", get(participant::stimulus))
-        .route("/static/{file}", get(participant::static_file))
+        .route("/static/{file}", get(static_files::static_file))
         .fallback(participant::not_found)
         .method_not_allowed_fallback(participant::method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))

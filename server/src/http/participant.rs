@@ -253,8 +253,12 @@ pub struct WelcomeView {
     contact: String,
     /// `[width, height]`, CSS pixels, either orientation.
     min_screen: [i64; 2],
+    /// The smallest displayed stimulus, CSS pixels (part of the minimum screen).
+    min_stimulus_px: i64,
     /// Ask for fullscreen at the start of each part.
     fullscreen: bool,
+    /// Whether participants come through Prolific (the page's withdrawal path).
+    panel: bool,
 }
 
 impl WelcomeView {
@@ -265,7 +269,9 @@ impl WelcomeView {
             consent: study.consent_text.clone(),
             contact: study.contact_text.clone(),
             min_screen: study.min_screen,
+            min_stimulus_px: study.min_stimulus_px,
             fullscreen: study.fullscreen,
+            panel: study.prolific_study_id.is_some(),
         }
     }
 }
@@ -721,29 +727,6 @@ pub async fn stimulus(State(state): State<Arc<AppState>>, Path(file): Path<Strin
     Ok(r)
 }
 
-/// The page's script and style, compiled into the binary.
-pub async fn static_file(Path(file): Path<String>) -> ApiResult<Response> {
-    let (body, kind): (&'static str, &'static str) = match file.as_str() {
-        "study.js" => (
-            include_str!("../../../web/static/study.js"),
-            "text/javascript; charset=utf-8",
-        ),
-        "study.css" => (include_str!("../../../web/static/study.css"), "text/css; charset=utf-8"),
-        "admin.css" => (include_str!("../../../web/static/admin.css"), "text/css; charset=utf-8"),
-        "admin.js" => (
-            include_str!("../../../web/static/admin.js"),
-            "text/javascript; charset=utf-8",
-        ),
-        _ => return Err(ApiError::NotFound(format!("no static file {file:?}"))),
-    };
-    let mut r = (StatusCode::OK, body).into_response();
-    r.headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static(kind));
-    r.headers_mut()
-        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
-    Ok(r)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -775,10 +758,15 @@ mod tests {
         assert_ne!(gauge_start_deg("a", "shape:x:0"), gauge_start_deg("a", "shape:x:1"));
     }
 
+    /// The one table of cases the page's `sentence` (web/static/text.js, tested by
+    /// `node --test`) is held to as well: the server's rule is the one.
     #[test]
     fn store_messages_become_sentences() {
-        assert_eq!(sentence("this link is bad"), "This link is bad.");
-        assert_eq!(sentence("Done."), "Done.");
-        assert_eq!(sentence(""), "");
+        let cases: Vec<[String; 2]> =
+            serde_json::from_str(include_str!("../../../web/tests/sentence-cases.json")).unwrap();
+        assert!(cases.len() >= 5);
+        for [input, expected] in &cases {
+            assert_eq!(&sentence(input), expected, "{input:?}");
+        }
     }
 }

@@ -34,7 +34,7 @@ impl Store {
              t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
              t.renderer_version, t.received_at, t.idempotency_key, t.position, t.text_unreadable, \
              t.gauge_initial_slant_deg, t.gauge_initial_tilt_deg, t.attention_check, t.timing_invalid, \
-             t.stimulus_css_px, t.stimulus_device_px, t.hidden_ms, t.focus_losses, t.fullscreen_exits \
+             t.timing_invalid_reason, t.stimulus_css_px, t.stimulus_device_px, t.hidden_ms, t.focus_losses, t.fullscreen_exits \
              FROM trials t JOIN participants p ON p.id = t.participant_id \
              WHERE p.study_id = $1 ORDER BY t.id",
         )
@@ -73,6 +73,7 @@ impl Store {
                 r.try_get("stimulus_hash")?,
                 r.try_get::<f64, _>("time_ms")?.to_string(),
                 opt_i64(r.try_get("timing_invalid")?),
+                r.try_get::<Option<String>, _>("timing_invalid_reason")?.unwrap_or_default(),
                 opt_f64(r.try_get("angle_error_deg")?),
                 opt_f64(r.try_get("tilt_error_deg")?),
                 opt_f64(r.try_get("slant_error_deg")?),
@@ -125,7 +126,7 @@ impl Store {
                 };
             }
             if r.try_get::<Option<i64>, _>("timing_invalid")? == Some(1) {
-                // The answer stands; the time, spoilt by a hidden page, does not.
+                // The answer stands; the time, spoilt (hidden, outage, resize), does not.
                 o.values[VARIABLES
                     .iter()
                     .position(|v| v.var == Var::Time)

@@ -354,7 +354,7 @@ async fn insert_chunk<'e>(
 /// SQLite gets anonymous `?` parameters, bound in order, where Postgres needs `$N`:
 /// for every parameter sqlx-sqlite asks `sqlite3_bind_parameter_name`, which scans the
 /// statement's list of named parameters, so `$N` made binding a batch quadratic in its
-/// 64 × 31 parameters (27 % of the CPU while filling a database with `bench results`,
+/// 64 × 32 parameters (27 % of the CPU while filling a database with `bench results`,
 /// `perf record`); an anonymous parameter has no name to scan for.
 fn chunk_sql(backend: Backend, n: usize) -> &'static str {
     static SQL: OnceLock<[Vec<&'static str>; 2]> = OnceLock::new();

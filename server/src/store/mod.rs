@@ -17,6 +17,7 @@ mod accounts;
 mod export;
 #[macro_use]
 mod participants;
+mod problems;
 mod quality;
 mod studies;
 #[macro_use]
@@ -28,8 +29,9 @@ pub use group_commit::{BatchStats, MAX_BATCH_TRIALS};
 pub use participants::{
     Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant, ParticipantRow, ParticipantState,
 };
+pub use problems::{MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
-pub use studies::{MAX_MIN_SCREEN, Study, StudySettings, StudyStatus};
+pub use studies::{DEFAULT_MIN_STIMULUS_PX, MAX_MIN_SCREEN, Study, StudySettings, StudyStatus};
 pub use trials::{MAX_TIME_MS, NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
 
 use diaphane_generator::StudyPackage;

@@ -485,7 +485,8 @@ impl Store {
              s.completion_code AS study_completion_code, s.redirect_url AS study_redirect_url, \
              s.active_timeout_s AS study_active_timeout_s, s.prolific_study_id AS study_prolific_study_id, \
              s.contact_text AS study_contact_text, s.min_screen_width AS study_min_screen_width, \
-             s.min_screen_height AS study_min_screen_height, s.exclusion_rules AS study_exclusion_rules, \
+             s.min_screen_height AS study_min_screen_height, s.min_stimulus_px AS study_min_stimulus_px, \
+             s.exclusion_rules AS study_exclusion_rules, \
              s.fullscreen AS study_fullscreen \
              FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",
         )

@@ -66,6 +66,11 @@ pub struct Study {
     /// The smallest screen the study may be taken on, CSS pixels `[width, height]` in
     /// either orientation: a smaller screen is told so before consent.
     pub min_screen: [i64; 2],
+    /// Part of the minimum screen: the smallest width (CSS pixels) a stimulus may be
+    /// displayed at. A window or a rotation that leaves less room shows "turn your
+    /// phone" or "make the window larger" instead of a trial, at any point of the
+    /// session. (Never more than the stimulus's own width: a stimulus is never scaled up.)
+    pub min_stimulus_px: i64,
     /// The exclusion rules the dashboard previews and applies (empty: none).
     pub exclusion_rules: ExclusionRules,
     /// Whether the page asks for fullscreen at the start of each part.
@@ -97,6 +102,7 @@ impl Study {
                 r.try_get(col("min_screen_width").as_str())?,
                 r.try_get(col("min_screen_height").as_str())?,
             ],
+            min_stimulus_px: r.try_get(col("min_stimulus_px").as_str())?,
             exclusion_rules: ExclusionRules::from_json(&r.try_get::<String, _>(col("exclusion_rules").as_str())?)
                 .map_err(|e| StoreError::Corrupt(format!("study {id}: {e}")))?,
             fullscreen: r.try_get::<i64, _>(col("fullscreen").as_str())? != 0,
@@ -109,7 +115,7 @@ impl Study {
 macro_rules! study_columns {
     () => {
         "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, \
-         prolific_study_id, contact_text, min_screen_width, min_screen_height, exclusion_rules, fullscreen FROM studies"
+         prolific_study_id, contact_text, min_screen_width, min_screen_height, min_stimulus_px, exclusion_rules, fullscreen FROM studies"
     };
 }
 
@@ -205,12 +211,17 @@ pub struct StudySettings {
     pub contact_text: Option<String>,
     /// `[width, height]`, CSS pixels.
     pub min_screen: Option<[i64; 2]>,
+    /// The minimum screen's smallest displayed stimulus, CSS pixels.
+    pub min_stimulus_px: Option<i64>,
     pub exclusion_rules: Option<ExclusionRules>,
     pub fullscreen: Option<bool>,
 }
 
 /// The largest minimum screen side a study may ask for (CSS pixels).
 pub const MAX_MIN_SCREEN: i64 = 4096;
+/// The default smallest displayed stimulus (CSS pixels): below about 300 px a 512 px
+/// stimulus's labels and gauge are too small to read or set on a phone.
+pub const DEFAULT_MIN_STIMULUS_PX: i64 = 300;
 
 impl Store {
     pub async fn update_settings(&self, slug: &str, s: &StudySettings) -> Result<(), StoreError> {
@@ -262,6 +273,13 @@ impl Store {
                 "a minimum screen size is 0–{MAX_MIN_SCREEN} pixels on each side, got {w} × {h}"
             ));
         }
+        if let Some(px) = s.min_stimulus_px
+            && !(0..=MAX_MIN_SCREEN).contains(&px)
+        {
+            return bad(format!(
+                "a minimum stimulus size is 0–{MAX_MIN_SCREEN} pixels, got {px}"
+            ));
+        }
         if let Some(r) = &s.exclusion_rules {
             r.check().map_err(|e| StoreError::Invalid(e.0))?;
         }
@@ -272,7 +290,8 @@ impl Store {
         sqlx::query(
             "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
              active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6, contact_text = $7, \
-             min_screen_width = $8, min_screen_height = $9, exclusion_rules = $10, fullscreen = $11 WHERE id = $12",
+             min_screen_width = $8, min_screen_height = $9, exclusion_rules = $10, fullscreen = $11, \
+             min_stimulus_px = $12 WHERE id = $13",
         )
         .bind(s.title.clone().unwrap_or(study.title))
         .bind(s.consent_text.clone().unwrap_or(study.consent_text))
@@ -285,6 +304,7 @@ impl Store {
         .bind(min_h)
         .bind(rules.to_json())
         .bind(i64::from(fullscreen))
+        .bind(s.min_stimulus_px.unwrap_or(study.min_stimulus_px))
         .bind(study.id)
         .execute(&self.pool)
         .await?;

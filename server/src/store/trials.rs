@@ -71,7 +71,7 @@ pub struct StoredTrial {
 }
 
 /// How many columns [`bind_trial`] binds per trial.
-pub(super) const TRIAL_PARAMETERS: usize = 31;
+pub(super) const TRIAL_PARAMETERS: usize = 32;
 
 /// The head of both trial inserts: the [`TRIAL_PARAMETERS`] columns [`bind_trial`]
 /// binds, in order (a macro: sqlx wants `&'static str` SQL).
@@ -81,7 +81,7 @@ macro_rules! insert_trial_into {
          response, time_ms, angle_error_deg, tilt_error_deg, slant_error_deg, abs_tilt_error_deg, \
          abs_slant_error_deg, depth_error, text_error, stimulus_hash, renderer_version, received_at, position, \
          gauge_initial_slant_deg, gauge_initial_tilt_deg, text_unreadable, attention_check, stimulus_css_px, \
-         stimulus_device_px, hidden_ms, focus_losses, fullscreen_exits, timing_invalid) "
+         stimulus_device_px, hidden_ms, focus_losses, fullscreen_exits, timing_invalid, timing_invalid_reason) "
     };
 }
 
@@ -123,6 +123,7 @@ pub(super) fn bind_trial<'q>(
         .bind(t.signals.focus_losses.map(i64::from))
         .bind(t.signals.fullscreen_exits.map(i64::from))
         .bind(t.signals.timing_invalid().map(i64::from))
+        .bind(t.signals.timing_invalid_reason())
 }
 
 fn check_trial(t: &NewTrial) -> Result<(), StoreError> {
@@ -185,7 +186,7 @@ impl Store {
             sqlx::query(concat!(
                 insert_trial_into!(),
                 "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, \
-             $21, $22, $23, $24, $25, $26, $27, $28, $29, $30, $31) \
+             $21, $22, $23, $24, $25, $26, $27, $28, $29, $30, $31, $32) \
              ON CONFLICT DO NOTHING RETURNING id"
             )),
             participant_id,

@@ -210,7 +210,10 @@ struct OverviewPage<'a> {
     prolific_study_id: &'a str,
     contact_text: &'a str,
     min_screen: [i64; 2],
+    min_stimulus_px: i64,
     fullscreen: bool,
+    /// The newest problems participants' pages reported.
+    problems: Vec<ProblemView>,
     /// When the page was made (UTC), for the monitor's "as of".
     now: String,
     models: Vec<String>,
@@ -222,6 +225,19 @@ struct OverviewPage<'a> {
     members: Vec<(String, &'static str)>,
     can_delete: bool,
 }
+
+/// A problem a participant's page reported, as the monitor lists it.
+pub struct ProblemView {
+    created_at: String,
+    reference: String,
+    kind: String,
+    participant: String,
+    trial_key: String,
+    detail: String,
+}
+
+/// How many of a study's problem reports the monitor lists.
+const PROBLEMS_SHOWN: i64 = 50;
 
 /// The variables each part records (thesis fig. 5.5), as `trials.csv` names them.
 fn part_variables(part: Part) -> &'static str {
@@ -331,7 +347,22 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         prolific_study_id: study.prolific_study_id.as_deref().unwrap_or(""),
         contact_text: &study.contact_text,
         min_screen: study.min_screen,
+        min_stimulus_px: study.min_stimulus_px,
         fullscreen: study.fullscreen,
+        problems: state
+            .store
+            .recent_problems(study.id, PROBLEMS_SHOWN)
+            .await?
+            .into_iter()
+            .map(|x| ProblemView {
+                created_at: shown_utc(&x.created_at),
+                reference: x.reference,
+                kind: x.kind,
+                participant: x.participant_id.map(|id| id.to_string()).unwrap_or_default(),
+                trial_key: x.trial_key,
+                detail: x.detail,
+            })
+            .collect(),
         now: shown_utc(&rfc3339(now)),
         models,
         methods,
@@ -361,6 +392,8 @@ pub struct SettingsForm {
     min_screen_width: Option<String>,
     #[serde(default)]
     min_screen_height: Option<String>,
+    #[serde(default)]
+    min_stimulus_px: Option<String>,
     /// The checkbox: present when ticked.
     #[serde(default)]
     fullscreen: Option<String>,
@@ -403,6 +436,11 @@ pub async fn settings(
                 prolific_study_id: Some(Some(f.prolific_study_id.trim().to_string()).filter(|id| !id.is_empty())),
                 contact_text: Some(f.contact_text.trim().to_string()),
                 min_screen,
+                min_stimulus_px: f
+                    .min_stimulus_px
+                    .as_deref()
+                    .map(|v| pixels("stimulus size", v))
+                    .transpose()?,
                 fullscreen: Some(f.fullscreen.is_some()),
                 ..StudySettings::default()
             },

@@ -1,0 +1,42 @@
+//! The pages' scripts and styles, compiled into the binary and served from one table.
+//! The participant's page is ES modules loaded by the browser itself (no build step);
+//! the CSP's `script-src 'self'` allows them.
+
+use axum::extract::Path;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+
+use super::ApiError;
+
+const JS: &str = "text/javascript; charset=utf-8";
+const CSS: &str = "text/css; charset=utf-8";
+
+/// Every static file: its name under `/static/`, its content and its type.
+pub const STATIC_FILES: [(&str, &str, &str); 12] = [
+    ("main.js", include_str!("../../../web/static/main.js"), JS),
+    ("net.js", include_str!("../../../web/static/net.js"), JS),
+    ("outbox.js", include_str!("../../../web/static/outbox.js"), JS),
+    ("gauge.js", include_str!("../../../web/static/gauge.js"), JS),
+    ("device.js", include_str!("../../../web/static/device.js"), JS),
+    ("text.js", include_str!("../../../web/static/text.js"), JS),
+    ("trials.js", include_str!("../../../web/static/trials.js"), JS),
+    ("screens.js", include_str!("../../../web/static/screens.js"), JS),
+    ("problems.js", include_str!("../../../web/static/problems.js"), JS),
+    ("study.css", include_str!("../../../web/static/study.css"), CSS),
+    ("admin.css", include_str!("../../../web/static/admin.css"), CSS),
+    ("admin.js", include_str!("../../../web/static/admin.js"), JS),
+];
+
+/// `/static/{file}`: one of [`STATIC_FILES`], revalidated on every load (`no-cache`), so
+/// that a deploy reaches every page at once.
+pub async fn static_file(Path(file): Path<String>) -> Result<Response, ApiError> {
+    let Some((_, body, kind)) = STATIC_FILES.iter().find(|(name, _, _)| *name == file) else {
+        return Err(ApiError::NotFound(format!("no static file {file:?}")));
+    };
+    let mut r = (StatusCode::OK, *body).into_response();
+    r.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static(kind));
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    Ok(r)
+}

@@ -1,0 +1,319 @@
+// A trial: its stimulus fetched and decoded, then one lifecycle shared by the three
+// tasks (shape with a gauge, depth, text): shown → painted (the clock runs, the controls
+// work) → answered. While it is shown, the stimulus is fitted to the window at its own
+// size or smaller, never larger; a window too small for the study's minimum pauses the
+// clock behind a "turn your phone" or "make the window larger" screen.
+
+import { GIVE_UP_FAILURES, GIVE_UP_MS, busy, connectionLost, onConnection, request, retrying } from "./net.js";
+import { DRAG_RADIUS, GAUGE_COLOURS, DEG, aim, drawOnStimulus, fromSlantTilt, slantTilt, turn, unit } from "./gauge.js";
+import { Watch, fit, keyboardLikely } from "./device.js";
+import { DEPTH_QUESTION, PART_NAMES } from "./text.js";
+import { app, disable, el, keys, onLeave, screen } from "./screens.js";
+
+// Object URLs of the pictures shown, let go of once their trial is over.
+const shownUrls = [];
+export function forgetPictures() { while (shownUrls.length) URL.revokeObjectURL(shownUrls.pop()); }
+
+/** A trial's stimulus, fetched until the server has it (a render may be queued: 503 with
+ * Retry-After) and decoded; no trial starts on a broken image. Gives up (GaveUp) after
+ * GIVE_UP_FAILURES failures that no wait explains, or GIVE_UP_MS. */
+export function stimulusImage(trial, say = () => {}) {
+  return retrying(async () => {
+    const r = await request(trial.stimulus);
+    if (r.status === 503) {
+      const after = busy(r);
+      // A render queued (or the server busy): it says when to come back.
+      return after ? { retry: "Preparing the picture…", after, busy: true } : { down: true };
+    }
+    if (r.status >= 400 && r.status < 500) {
+      // Not a connection problem: the server cannot give this picture (yet).
+      return { retry: "This picture cannot be loaded at the moment; trying again…", after: 2000 };
+    }
+    if (!r.ok) return { down: true };
+    const url = URL.createObjectURL(await r.blob());
+    const img = el("img", { src: url, width: trial.size[0], height: trial.size[1],
+      alt: "The picture for this question", draggable: "false" });
+    try { await img.decode(); } catch { URL.revokeObjectURL(url); return { retry: "The picture was damaged; loading it again…" }; }
+    shownUrls.push(url);
+    return { value: img };
+  }, { first: 1000, say, giveUp: { failures: GIVE_UP_FAILURES, ms: GIVE_UP_MS } });
+}
+
+/** The stimulus in its box (with an attention check's instruction written on it). Sized
+ * by the trial's fitting; elsewhere (instructions, feedback) by `maxHeight`. */
+export function stageOf(trial, img, { maxHeight } = {}) {
+  const box = el("div", { class: "stage", id: "stage", tabindex: "-1" }, img);
+  if (trial.instruction) box.append(el("p", { class: "stimulus-note", id: "stimulus-note", text: trial.instruction }));
+  const [w, h] = trial.size;
+  if (maxHeight) box.style.width = `min(${w}px, 100%, calc(${maxHeight} * ${w / h}))`;
+  else box.style.width = `${w}px`;
+  return box;
+}
+export function painted() {
+  return new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(() => ok(performance.now()))));
+}
+
+/** Per part: its test trials in order (practice is marked, not counted). */
+export function partProgress(trials, trial) {
+  if (trial.practice) {
+    return el("div", { class: "progress", id: "progress" },
+      el("span", { class: "practice", text: `Practice · ${PART_NAMES[trial.part]}` }),
+      el("span", { class: "hint", text: " This one is not counted." }));
+  }
+  const mine = trials.filter((t) => t.part === trial.part && !t.practice);
+  const at = mine.findIndex((t) => t.key === trial.key) + 1;
+  return el("div", { class: "progress", id: "progress", "data-at": String(at), "data-of": String(mine.length) },
+    el("span", { text: `${PART_NAMES[trial.part]} · ${at} of ${mine.length}` }),
+    el("progress", { max: String(mine.length), value: String(at - 1), "aria-label": `${PART_NAMES[trial.part]} progress` }));
+}
+
+/**
+ * Runs one trial of `task` (shapeTask, depthTask, textTask). Resolves with the response,
+ * when the stimulus was first painted and when it was answered, the trial's time (the
+ * pauses left out) and its signals.
+ */
+export function runTrial(task, trial, img, head, { minStimulus = 300 } = {}) {
+  return new Promise((resolve) => {
+    const watch = new Watch();
+    let shownAt = null;
+    let answered = false;
+    const box = stageOf(trial, img);
+    const finish = (response) => {
+      if (shownAt === null || answered) return;
+      answered = true;
+      disable(app);
+      const answeredAt = performance.now();
+      const { signals, pausedMs } = watch.stop(answeredAt);
+      resolve({ response, shownAt, answeredAt, time_ms: Math.max(answeredAt - shownAt - pausedMs, 0), signals });
+    };
+    const live = () => shownAt !== null && !answered && !paused;
+    const t = task({ trial, box, answer: finish, live, since: () => shownAt });
+    const side = el("div", { class: "side" },
+      el("p", { class: "instruction", id: "question", text: t.question }), ...(t.below || []));
+    const layout = el("div", { class: "trial" }, head, box, side);
+    // Shown instead of the trial while the window cannot show the stimulus large enough.
+    const small = el("div", { class: "small-window", id: "small-window", role: "alert", hidden: true });
+    screen("trial", layout, small);
+    app.dataset.screen = "trial";
+    app.dataset.trial = trial.key;
+    app.dataset.part = trial.part;
+
+    let paused = false;
+    let lastPx = null;
+    let lastLayout = null;
+    // The stacked controls' height, measured while they are stacked (beside the picture
+    // they wrap differently).
+    let stackedControls;
+    const relayout = () => {
+      if (answered) return;
+      // The layout viewport: a phone's URL bar sliding away does not change it.
+      const style = getComputedStyle(app);
+      const width = app.clientWidth - parseFloat(style.paddingLeft) - parseFloat(style.paddingRight);
+      const height = document.documentElement.clientHeight;
+      if (app.dataset.layout === "stack" || stackedControls === undefined) {
+        const measured = head.getBoundingClientRect().height + side.getBoundingClientRect().height + 40;
+        if (!layout.hidden && measured > 40) stackedControls = measured;
+      }
+      const size = { size: trial.size, min: minStimulus, controls: stackedControls };
+      const f = fit({ width, height, ...size });
+      if (f.layout === "small") {
+        // Whether turning the phone would do, or only a larger window.
+        const vw = document.documentElement.clientWidth;
+        const turned = fit({ width: width - vw + height, height: vw, ...size }).layout !== "small";
+        small.replaceChildren(
+          el("h2", { text: turned ? "Please turn your phone" : "Please make the window larger" }),
+          el("p", { text: (turned ? `Held ${f.portrait ? "sideways" : "upright"}, the screen shows the picture large enough. `
+            : "The picture does not fit this window at the size the study needs. ") +
+            "The question waits here, and the time this takes is not counted." }));
+        small.hidden = false;
+        layout.hidden = true;
+        app.dataset.layout = "small";
+        if (!paused) { paused = true; watch.pause(); }
+        return;
+      }
+      app.dataset.layout = f.layout;
+      box.style.width = `${f.px}px`;
+      small.hidden = true;
+      layout.hidden = false;
+      // The picture moved or changed size while shown: not the stimulus as painted.
+      if (shownAt !== null && lastPx !== null && (Math.abs(f.px - lastPx) > 1 || f.layout !== lastLayout)) watch.resized();
+      lastPx = f.px;
+      lastLayout = f.layout;
+      if (paused) {
+        // Shown again: the clock goes on from the next paint.
+        watch.resized();
+        painted().then((at) => { if (!answered) { paused = false; watch.resume(at); t.resumed && t.resumed(); } });
+      }
+    };
+    relayout();
+    window.addEventListener("resize", relayout);
+    const away = () => watch.away(document.hidden || !document.hasFocus());
+    document.addEventListener("visibilitychange", away);
+    window.addEventListener("blur", away);
+    window.addEventListener("focus", away);
+    const exits = () => { if (!document.fullscreenElement) watch.fullscreenLeft(); };
+    document.addEventListener("fullscreenchange", exits);
+    const stopListening = onConnection((lost) => watch.connection(lost));
+    onLeave(() => {
+      window.removeEventListener("resize", relayout);
+      document.removeEventListener("visibilitychange", away);
+      window.removeEventListener("blur", away);
+      window.removeEventListener("focus", away);
+      document.removeEventListener("fullscreenchange", exits);
+      stopListening();
+    });
+    if (t.keys) {
+      keys((e) => {
+        // A key held down from the previous screen, or pressed before this picture was
+        // painted, is not an answer to it.
+        if (!live() || e.timeStamp < shownAt) return;
+        t.keys(e);
+      });
+    }
+    if (t.focus) t.focus();
+    painted().then((at) => {
+      shownAt = at;
+      watch.start(at, { away: document.hidden || !document.hasFocus(), lost: connectionLost() });
+      app.dataset.painted = trial.key;
+      t.painted();
+    });
+  });
+}
+
+/** The shape task: turn the gauge until it lies on the surface. */
+export function shapeTask({ trial, box, answer, live, since }) {
+  const [w, h] = trial.size;
+  const canvas = el("canvas", { width: w, height: h, id: "gauge", tabindex: "0", role: "slider",
+    "aria-label": keyboardLikely() ? "Gauge: drag it, or turn it with the arrow keys; Enter confirms" : "Gauge: drag inside its ring to turn it" });
+  const [gx, gy] = trial.gauge;
+  const cx = gx + 0.5, cy = gy + 0.5;
+  // Touch drags start only on the gauge's handle (the ring), which alone does not
+  // scroll: a swipe anywhere else on the picture scrolls the page.
+  const handle = el("div", { class: "gauge-handle", id: "gauge-handle", "aria-hidden": "true" });
+  Object.assign(handle.style, {
+    left: `${((cx - DRAG_RADIUS) / w) * 100}%`, top: `${((cy - DRAG_RADIUS) / h) * 100}%`,
+    width: `${((2 * DRAG_RADIUS) / w) * 100}%`, height: `${((2 * DRAG_RADIUS) / h) * 100}%`,
+  });
+  box.append(canvas, handle);
+  // Slant and tilt are the state (the normal follows from them), so the arrow keys keep
+  // the tilt even while the needle points at the viewer. The start is the server's
+  // seeded orientation for this participant and trial.
+  const [s0, t0] = trial.gauge_start_deg || [40, 0];
+  let st = [s0 * DEG, t0 * DEG];
+  let n = unit(fromSlantTilt(...st));
+  let moved = false;
+  const confirm = el("button", { id: "confirm", class: "primary", text: "Confirm", disabled: true });
+  // Confirm works once the gauge has been turned: an answer is never just the start.
+  const ready = () => { confirm.disabled = !live() || !moved; };
+  const draw = () => {
+    drawOnStimulus(canvas, trial.gauge, n, GAUGE_COLOURS.set, DRAG_RADIUS);
+    canvas.dataset.normal = JSON.stringify(n);
+  };
+  const aimAt = (e) => {
+    const b = canvas.getBoundingClientRect();
+    n = aim((e.clientX - b.left) * (w / b.width) - cx, (e.clientY - b.top) * (h / b.height) - cy);
+    st = slantTilt(n);
+    moved = true;
+    draw();
+    ready();
+  };
+  let dragging = null;
+  box.addEventListener("pointerdown", (e) => {
+    if (!live()) return;
+    if (e.pointerType !== "mouse" && e.target !== handle) return;
+    dragging = e.pointerId;
+    e.target.setPointerCapture(e.pointerId);
+    e.preventDefault();
+    canvas.focus({ preventScroll: true });
+    aimAt(e);
+  });
+  box.addEventListener("pointermove", (e) => { if (dragging === e.pointerId) aimAt(e); });
+  const stop = (e) => { if (dragging === e.pointerId) dragging = null; };
+  box.addEventListener("pointerup", stop);
+  box.addEventListener("pointercancel", stop);
+  const submit = () => { if (live() && !confirm.disabled) answer({ normal: n }); };
+  confirm.addEventListener("click", submit);
+  canvas.addEventListener("keydown", (e) => {
+    // A key held down from the previous screen, or pressed before this picture was
+    // painted, is not an answer to it.
+    if (!live() || e.timeStamp < since()) return;
+    if (e.key === "Enter") { e.preventDefault(); if (!e.repeat) submit(); return; }
+    const next = turn(st, e.key);
+    if (!next) return;
+    e.preventDefault();
+    st = next;
+    n = unit(fromSlantTilt(...st));
+    moved = true;
+    draw();
+    ready();
+  });
+  draw();
+  return {
+    question: "Turn the gauge until its disk lies flat on the surface, then confirm.",
+    below: [el("div", { class: "controls" }, confirm)],
+    focus: () => canvas.focus({ preventScroll: true }),
+    painted: ready,
+    resumed: ready,
+  };
+}
+
+/** The depth task: which of the two labels is closer to the surface. */
+export function depthTask({ trial, answer }) {
+  // The buttons name their label, so the question never depends on reading the
+  // stimulus's layout as "left" and "right".
+  const [left, right] = trial.labels || ["left", "right"];
+  const hints = keyboardLikely();
+  const buttons = [
+    el("button", { id: "left", class: "choice-button", disabled: true, on: { click: () => answer({ choice: "left" }) } },
+      hints ? el("kbd", { text: "1" }) : null, ` “${left}” (left) is closer`),
+    el("button", { id: "right", class: "choice-button", disabled: true, on: { click: () => answer({ choice: "right" }) } },
+      hints ? el("kbd", { text: "2" }) : null, ` “${right}” (right) is closer`),
+  ];
+  return {
+    question: DEPTH_QUESTION,
+    below: [el("div", { class: "controls" }, ...buttons)],
+    keys: (e) => {
+      if (e.repeat) return;
+      if (e.key === "1" || e.key === "ArrowLeft") { e.preventDefault(); answer({ choice: "left" }); }
+      else if (e.key === "2" || e.key === "ArrowRight") { e.preventDefault(); answer({ choice: "right" }); }
+    },
+    painted: () => {
+      for (const b of buttons) b.disabled = false;
+      // The focus on the picture, not on a choice: a stray Enter or Space chooses nothing.
+      document.getElementById("stage").focus({ preventScroll: true });
+    },
+  };
+}
+
+/** The text task: type the word on the object, or say it cannot be read. */
+export function textTask({ answer, live }) {
+  const input = el("input", { id: "typed", type: "text", autocomplete: "off", autocapitalize: "none",
+    spellcheck: "false", maxlength: "256", "aria-describedby": "typed-hint" });
+  const hint = el("p", { class: "hint", id: "typed-hint", text: "Type what you read, or choose “I can't read it”." });
+  const confirm = el("button", { id: "confirm", class: "primary", text: "Confirm", disabled: true });
+  const cannot = el("button", { id: "unreadable", text: "I can't read it", disabled: true });
+  const typed = () => input.value.trim().length > 0;
+  const submit = () => {
+    if (!live()) return;
+    if (!typed()) { hint.textContent = "Please type the label, or choose “I can't read it”."; hint.classList.add("error"); input.focus(); return; }
+    answer({ text: input.value });
+  };
+  input.addEventListener("input", () => { confirm.disabled = !live() || !typed(); });
+  input.addEventListener("keydown", (e) => {
+    if (e.key !== "Enter") return;
+    e.preventDefault();
+    if (live() && !e.repeat) submit();
+  });
+  confirm.addEventListener("click", submit);
+  cannot.addEventListener("click", () => answer({ unreadable: true }));
+  return {
+    question: "The label on the object reads:",
+    below: [el("p", { class: "field" }, el("label", { for: "typed", class: "visually-hidden", text: "The label reads" }), input, hint),
+      el("div", { class: "controls" }, confirm, cannot)],
+    painted: () => {
+      cannot.disabled = false;
+      confirm.disabled = !typed();
+      input.focus({ preventScroll: true });
+    },
+  };
+}
