@@ -152,6 +152,34 @@ const PHONE: Device = Device {
     phone: true,
 };
 
+/// The phone again, for the run with faults injected (its own screenshots and exports).
+const PHONE_FAULTS: Device = Device {
+    name: "phone-faults",
+    ..PHONE
+};
+
+/// What goes wrong on the way, beside what every run goes through.
+#[derive(Clone, Copy, Debug, Default)]
+struct Faults {
+    /// Every `Storage.setItem` throws QuotaExceededError (a private mode, a full quota),
+    /// from before the page's first script.
+    storage_refused: bool,
+    /// One depth trial's stimulus cannot be had (404) until the participant has reached
+    /// the problem screen; then it can.
+    failing_stimulus: bool,
+    /// An uncaught error in the page, on the text part's instructions.
+    page_error: bool,
+}
+
+impl Faults {
+    fn any(self) -> bool {
+        self.storage_refused || self.failing_stimulus || self.page_error
+    }
+}
+
+/// Makes every storage refuse, as a private mode or a full quota does.
+const REFUSE_STORAGE: &str = "Storage.prototype.setItem = function () {     throw new DOMException('The quota has been exceeded.', 'QuotaExceededError'); };";
+
 /// A WebDriver session of a fresh headless Chromium on `device`.
 async fn browse(device: Device) -> (fantoccini::Client, Browser) {
     let (driver, port) = start_chromedriver();
@@ -219,6 +247,10 @@ const STATE: &str = r##"
     outside,
     focus: document.activeElement ? document.activeElement.id : null,
     check: !!document.getElementById("stimulus-note"),
+    layout: app && app.dataset.layout || null,
+    painted: app && app.dataset.painted || null,
+    notice: !!document.getElementById("notice"),
+    stage: document.getElementById("stage") ? document.getElementById("stage").getBoundingClientRect().width : null,
   };
 "##;
 
@@ -370,7 +402,8 @@ async fn answer(
                     .unwrap(),
                 )
                 .unwrap();
-                touch_drag(c, &stage, (far[0], far[1]), (0.0, -60.0)).await;
+                // Toward the picture's middle, so that the swipe stays on the screen.
+                touch_drag(c, &stage, (far[0], far[1]), (0.0, if far[1] < 0.0 { 60.0 } else { -60.0 })).await;
                 assert_eq!(
                     normal_on_screen(c).await,
                     start,
@@ -515,17 +548,141 @@ async fn participants_in(url: &str) -> i64 {
     n
 }
 
+/// Counts the trials in the database at `url`.
+async fn stored_trials(url: &str) -> i64 {
+    let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM trials")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    pool.close().await;
+    n
+}
+
+/// The trials whose time is spoilt, by reason, as the run made them.
+struct Spoilt<'a> {
+    hidden: Option<&'a str>,
+    resized: Vec<&'a str>,
+    outage: Vec<&'a str>,
+}
+
+impl Spoilt<'_> {
+    /// The reasons `timing_invalid_reason` must hold for `key`, in the column's order.
+    fn reasons(&self, key: &str) -> Vec<&'static str> {
+        let mut r = Vec::new();
+        if self.hidden == Some(key) {
+            r.push("hidden");
+        }
+        if self.outage.contains(&key) {
+            r.push("outage");
+        }
+        if self.resized.contains(&key) {
+            r.push("resize");
+        }
+        r
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_participant_completes_the_demo_with_the_keyboard_on_a_desktop() {
-    take_the_demo(DESKTOP).await;
+    take_the_demo(DESKTOP, Faults::default()).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_participant_completes_the_demo_by_touch_on_a_phone() {
-    take_the_demo(PHONE).await;
+    take_the_demo(PHONE, Faults::default()).await;
 }
 
-async fn take_the_demo(device: Device) {
+/// Storage refused, a picture that keeps failing, and an error in the page, in one run:
+/// the whole demo completes and every trial is stored once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_participant_completes_the_demo_with_storage_refused_a_failing_picture_and_a_page_error() {
+    take_the_demo(
+        PHONE_FAULTS,
+        Faults {
+            storage_refused: true,
+            failing_stimulus: true,
+            page_error: true,
+        },
+    )
+    .await;
+}
+
+/// A problem report with `reference` as the server stored it: its kind (waits a moment:
+/// the page posts it beside showing the screen).
+async fn problem_reported(url: &str, reference: &str) -> String {
+    let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let kind = loop {
+        let kind: Option<String> = sqlx::query_scalar("SELECT kind FROM page_problems WHERE reference = $1")
+            .bind(reference)
+            .fetch_optional(&pool)
+            .await
+            .unwrap();
+        if let Some(k) = kind {
+            break k;
+        }
+        assert!(Instant::now() < deadline, "the problem {reference} never reached the server");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    pool.close().await;
+    kind
+}
+
+/// Phone metrics for CDP: `width` × `height`, held upright or sideways.
+fn phone_metrics(width: u32, height: u32) -> Value {
+    let orientation = if width > height {
+        json!({"type": "landscapePrimary", "angle": 90})
+    } else {
+        json!({"type": "portraitPrimary", "angle": 0})
+    };
+    json!({"width": width, "height": height, "deviceScaleFactor": 3, "mobile": true,
+           "screenWidth": width, "screenHeight": height, "screenOrientation": orientation})
+}
+
+/// Waits until the trial screen shows `layout` (`stack`, `side` or `small`).
+async fn wait_for_layout(c: &fantoccini::Client, layout: &str) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        if s["layout"] == layout {
+            return s;
+        }
+        assert!(Instant::now() < deadline, "the trial never showed the {layout} layout: {s}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The phone is turned sideways during the trial `key` (844 × 390: the controls go beside
+/// the picture, which keeps at least 300 CSS px), then an older, smaller phone's
+/// sideways (568 × 320: the page asks to turn it, and the question waits), then upright
+/// again: the same trial, painted again.
+async fn turn_the_phone(c: &fantoccini::Client, screens: &std::path::Path, key: &str) {
+    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", phone_metrics(844, 390)))
+        .await
+        .unwrap();
+    let s = wait_for_layout(c, "side").await;
+    assert_eq!(s["trial"], key);
+    assert!(s["outside"].as_array().unwrap().is_empty(), "sideways, everything in view: {s}");
+    assert!(s["stage"].as_f64().unwrap() >= 300.0, "sideways, the picture keeps 300 px: {s}");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    std::fs::write(screens.join("phone-00-landscape.png"), c.screenshot().await.unwrap()).unwrap();
+    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", phone_metrics(568, 320)))
+        .await
+        .unwrap();
+    wait_for_layout(c, "small").await;
+    let said = c.find(Locator::Id("small-window")).await.unwrap().text().await.unwrap();
+    assert!(said.contains("turn your phone"), "{said}");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    std::fs::write(screens.join("phone-00-turn-your-phone.png"), c.screenshot().await.unwrap()).unwrap();
+    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", phone_metrics(390, 844)))
+        .await
+        .unwrap();
+    let s = wait_for_layout(c, "stack").await;
+    assert_eq!((s["trial"].as_str(), s["painted"].as_str()), (Some(key), Some(key)), "the same trial resumes");
+}
+
+async fn take_the_demo(device: Device, faults: Faults) {
     ensure_models();
     let tmp = tempfile::tempdir().unwrap();
     let url = format!("sqlite://{}/browser.db", tmp.path().display());
@@ -539,6 +696,11 @@ async fn take_the_demo(device: Device) {
     let mut server = Server::start(&store, tmp.path()).await;
     let base = server.base();
     let (c, _browser) = browse(device).await;
+    if faults.storage_refused {
+        c.issue_cmd(Cdp("Page.addScriptToEvaluateOnNewDocument", json!({ "source": REFUSE_STORAGE })))
+            .await
+            .unwrap();
+    }
     let screens = repo().join("out/screens");
     std::fs::create_dir_all(&screens).unwrap();
     let mut shot = 0usize;
@@ -556,7 +718,7 @@ async fn take_the_demo(device: Device) {
         },
     )
     .await;
-    if device.phone {
+    if device.phone && !faults.any() {
         // A study for larger screens says so at the start, before consent, and stores
         // nothing.
         set(
@@ -593,6 +755,12 @@ async fn take_the_demo(device: Device) {
     let mut starts: Vec<(String, Vec<f64>)> = Vec::new();
     let (mut reloaded, mut declined, mut restarted) = (false, false, false);
     let (mut resized, mut hidden): (Option<String>, Option<String>) = (None, None);
+    let mut turned: Option<String> = None;
+    let mut outage_keys: Vec<String> = Vec::new();
+    // The failing stimulus while it fails: its hash and spec (to put back).
+    let mut failing: Option<(String, String)> = None;
+    let (mut failed_once, mut error_injected, mut notice_seen) = (false, false, false);
+    let mut problems_seen: Vec<String> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(900);
     let code = loop {
         assert!(
@@ -624,10 +792,47 @@ async fn take_the_demo(device: Device) {
             let png = c.screenshot().await.unwrap();
             std::fs::write(screens.join(format!("{}-{shot:02}-{kind}.png", device.name)), png).unwrap();
         }
+        if s["notice"] == true && !notice_seen {
+            // Storage refused: said once, and the study goes on in this tab.
+            assert!(faults.storage_refused, "the keep-this-tab-open notice with storage allowed: {s}");
+            notice_seen = true;
+            let said = c.find(Locator::Id("notice")).await.unwrap().text().await.unwrap();
+            assert!(said.contains("keep it open"), "{said}");
+            std::fs::write(screens.join(format!("{}-00-notice.png", device.name)), c.screenshot().await.unwrap()).unwrap();
+        }
         if let Some(code) = s["code"].as_str() {
             break code.to_string();
         }
         match screen.as_str() {
+            "problem" => {
+                let reference = c.find(Locator::Id("reference")).await.unwrap().text().await.unwrap();
+                let kind = problem_reported(&url, &reference).await;
+                let said = c.find(Locator::Id("problem")).await.unwrap().text().await.unwrap();
+                assert!(c.find(Locator::Id("withdraw")).await.is_ok(), "a way out");
+                assert!(c.find(Locator::Id("contact")).await.is_ok(), "the researcher's contact");
+                std::fs::write(
+                    screens.join(format!("{}-00-problem-{kind}.png", device.name)),
+                    c.screenshot().await.unwrap(),
+                )
+                .unwrap();
+                if let Some((hash, spec)) = failing.take() {
+                    assert_eq!(kind, "stimulus", "{said}");
+                    // The failure is lifted; "Try again" then brings the picture.
+                    let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
+                    sqlx::query("INSERT INTO stimuli (hash, spec, created_at) VALUES ($1, $2, '2026-12-23T00:00:00Z')")
+                        .bind(&hash)
+                        .bind(&spec)
+                        .execute(&pool)
+                        .await
+                        .unwrap();
+                    pool.close().await;
+                } else {
+                    assert_eq!(kind, "error", "{said}");
+                }
+                problems_seen.push(kind);
+                click(&c, "retry").await;
+                wait_to_leave(&c, "problem", None).await;
+            }
             "consent" => {
                 // Nobody exists before they agree: the GET (and any preview) created nothing.
                 assert_eq!(participants_in(&url).await, 0, "a participant before consent");
@@ -687,8 +892,33 @@ async fn take_the_demo(device: Device) {
                 }
                 wait_to_leave(&c, "register", None).await;
             }
+            "instructions" if faults.page_error && !error_injected && s["part"] == "text" => {
+                // An error nobody caught: the page shows the problem screen (above).
+                c.execute("setTimeout(() => { throw new Error('injected by the browser test'); }, 0)", vec![])
+                    .await
+                    .unwrap();
+                error_injected = true;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
             "instructions" | "feedback" => {
                 let button = if screen == "instructions" { "begin" } else { "continue" };
+                // The first screen of each part shows its action without scrolling: on
+                // the phone (390 × 844), and on a desktop down to 1280 × 720.
+                let in_view = "return document.getElementById(arguments[0]).getBoundingClientRect().bottom <= window.innerHeight";
+                if screen == "instructions" && !device.phone {
+                    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1280, 720)))
+                        .await
+                        .unwrap();
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    assert_eq!(c.execute(in_view, vec![json!(button)]).await.unwrap(), true, "{kind} at 1280 × 720");
+                    c.issue_cmd(Cdp(
+                        "Emulation.setDeviceMetricsOverride",
+                        desktop_metrics(device.width, device.height),
+                    ))
+                    .await
+                    .unwrap();
+                }
+                assert_eq!(c.execute(in_view, vec![json!(button)]).await.unwrap(), true, "{kind}: {button} below the fold");
                 if device.phone {
                     click(&c, button).await;
                 } else {
@@ -712,6 +942,38 @@ async fn take_the_demo(device: Device) {
                 if part == "shape" {
                     starts.push((key.clone(), normal_on_screen(&c).await));
                 }
+                if faults.failing_stimulus && !failed_once {
+                    // The last counted depth trial's picture (seen nowhere before it) is
+                    // taken away: the server answers 404 for it until it is put back.
+                    let progress = c
+                        .execute(
+                            "return fetch(`/api/p/${document.getElementById('app').dataset.token}`).then(r => r.json())",
+                            vec![],
+                        )
+                        .await
+                        .unwrap();
+                    let trial = progress["trials"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .rfind(|t| t["part"] == "depth" && t["practice"] == false && t.get("instruction").is_none())
+                        .unwrap();
+                    let hash = trial["stimulus"].as_str().unwrap().trim_start_matches("/stimuli/").trim_end_matches(".png");
+                    let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
+                    let spec: String = sqlx::query_scalar("SELECT spec FROM stimuli WHERE hash = $1")
+                        .bind(hash)
+                        .fetch_one(&pool)
+                        .await
+                        .unwrap();
+                    sqlx::query("DELETE FROM stimuli WHERE hash = $1")
+                        .bind(hash)
+                        .execute(&pool)
+                        .await
+                        .unwrap();
+                    pool.close().await;
+                    failing = Some((hash.to_string(), spec));
+                    failed_once = true;
+                }
                 let n = handled.len();
                 let counted = |prefix: &str| {
                     handled
@@ -719,16 +981,17 @@ async fn take_the_demo(device: Device) {
                         .filter(|(k, _)| k.starts_with(prefix) && !k.contains("practice"))
                         .count()
                 };
-                // On the desktop the window shrinks during a later counted gauge (a
-                // device record with that trial), and the participant looks at another
+                // On the desktop the window shrinks during a later counted gauge (after
+                // the one shown during the outage: a device record with that trial, and
+                // its time spoilt by the resize), and the participant looks at another
                 // tab during a counted depth trial (its time is spoilt).
                 if !device.phone
                     && resized.is_none()
                     && key.starts_with("shape:")
                     && !key.contains("practice")
-                    && counted("shape:") >= 2
+                    && counted("shape:") >= 3
                 {
-                    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1000, 700)))
+                    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1000, 600)))
                         .await
                         .unwrap();
                     tokio::time::sleep(Duration::from_millis(300)).await;
@@ -748,6 +1011,16 @@ async fn take_the_demo(device: Device) {
                     c.switch_to_window(me).await.unwrap();
                     hidden = Some(key.clone());
                 }
+                if device.phone
+                    && !faults.any()
+                    && turned.is_none()
+                    && key.starts_with("depth:")
+                    && !key.contains("practice")
+                    && counted("depth:") >= 2
+                {
+                    turn_the_phone(&c, &screens, &key).await;
+                    turned = Some(key.clone());
+                }
                 let response = answer(&c, device, &package, &key, &part, n).await;
                 handled.push((key.clone(), response));
                 wait_to_leave(&c, "trial", Some(&key)).await;
@@ -755,6 +1028,15 @@ async fn take_the_demo(device: Device) {
                 // Half-way through the depth trials, the participant reloads the page.
                 if !reloaded && depth_done == 6 {
                     tokio::time::sleep(Duration::from_millis(300)).await;
+                    if faults.storage_refused {
+                        // Nothing outlives a reload without storage: the participant
+                        // reloads once the server has every answer.
+                        let deadline = Instant::now() + Duration::from_secs(30);
+                        while (stored_trials(&url).await as usize) < handled.len() {
+                            assert!(Instant::now() < deadline, "the answers did not reach the server");
+                            tokio::time::sleep(Duration::from_millis(100)).await;
+                        }
+                    }
                     c.refresh().await.unwrap();
                     if !device.phone {
                         // The reload brings back chromedriver's emulation (and its
@@ -770,7 +1052,7 @@ async fn take_the_demo(device: Device) {
                 }
                 // On the desktop, the server goes down for 6 s after the third gauge.
                 if !device.phone && !restarted && handled.iter().filter(|(k, _)| k.starts_with("shape:")).count() == 3 {
-                    outage(&c, &mut server, &screens, device, &package, &mut handled).await;
+                    outage_keys = outage(&c, &mut server, &screens, device, &package, &mut handled).await;
                     restarted = true;
                 }
             }
@@ -780,17 +1062,39 @@ async fn take_the_demo(device: Device) {
     };
     assert!(reloaded);
     assert!(restarted || device.phone, "the desktop run went through a restart");
+    assert!(
+        !device.phone || faults.any() || turned.is_some(),
+        "the phone run was turned sideways"
+    );
+    if faults.storage_refused {
+        assert!(notice_seen, "storage refused is said");
+    }
+    if faults.failing_stimulus {
+        assert!(problems_seen.iter().any(|k| k == "stimulus"), "{problems_seen:?}");
+    }
+    if faults.page_error {
+        assert!(problems_seen.iter().any(|k| k == "error"), "{problems_seen:?}");
+    }
+    if restarted {
+        assert!(!outage_keys.is_empty(), "a trial was on screen during the outage");
+    }
     assert!(declined || device.phone, "the desktop run declined first");
     c.close().await.unwrap();
     server.stop().await;
     check_stored(&url, &package, &pid, &code, &handled, &starts).await;
-    check_quality(&store, &url, device, resized.as_deref(), hidden.as_deref()).await;
+    let spoilt = Spoilt {
+        hidden: hidden.as_deref(),
+        resized: [resized.as_deref(), turned.as_deref()].into_iter().flatten().collect(),
+        outage: outage_keys.iter().map(String::as_str).collect(),
+    };
+    check_quality(&store, &url, device, resized.as_deref(), &spoilt).await;
     store.close().await;
 }
 
 /// What the page recorded about the device and the participant's attention, and the
 /// exclusion rules applied to it.
-async fn check_quality(store: &Store, url: &str, device: Device, resized: Option<&str>, hidden: Option<&str>) {
+async fn check_quality(store: &Store, url: &str, device: Device, resized: Option<&str>, spoilt: &Spoilt<'_>) {
+    let hidden = spoilt.hidden;
     let pool = &sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
     type P = (
         Option<i64>,
@@ -833,15 +1137,16 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
         Option<i64>,
         Option<i64>,
         Option<i64>,
+        Option<String>,
     );
     let trials: Vec<T> = sqlx::query_as(
         "SELECT trial_key, attention_check, stimulus_css_px, stimulus_device_px, hidden_ms, focus_losses, \
-         timing_invalid, fullscreen_exits FROM trials ORDER BY id",
+         timing_invalid, fullscreen_exits, timing_invalid_reason FROM trials ORDER BY id",
     )
     .fetch_all(pool)
     .await
     .unwrap();
-    for (key, _, css, px, hidden_ms, losses, invalid, exits) in &trials {
+    for (key, _, css, px, hidden_ms, losses, invalid, exits, reason) in &trials {
         let (css, px) = (css.expect("a displayed width"), px.expect("device pixels"));
         assert!(
             (px - css * expected_dpr).abs() < 0.02,
@@ -851,25 +1156,24 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
         if Some(key.as_str()) == hidden {
             assert!(hidden_ms.unwrap() >= 250.0, "{key}: hidden for {hidden_ms:?} ms");
             assert!(losses.unwrap() >= 1);
-            assert_eq!(*invalid, Some(1), "{key}: a hidden page spoils the time");
         } else {
-            assert_eq!(
-                (*invalid, *losses),
-                (Some(0), Some(0)),
-                "{key}: watched throughout ({hidden_ms:?} ms away)"
-            );
+            assert_eq!(*losses, Some(0), "{key}: watched throughout ({hidden_ms:?} ms away)");
         }
-        // Before the resize the 512 px stimulus shows at its size; in the resized window
-        // it fits 700 px of height beside its controls. (The reload later brings back
-        // chromedriver's own 1280 × 800.)
+        // Hidden, shown during the outage, resized or turned: the time does not count,
+        // and the reason says why; every other trial's time counts.
+        let reasons = spoilt.reasons(key);
+        assert_eq!(
+            (*invalid, reason.clone().unwrap_or_default()),
+            (Some(i64::from(!reasons.is_empty())), reasons.join(",")),
+            "{key}"
+        );
+        // The 512 px stimulus shows at its own size throughout: in the resized window
+        // (1000 × 600) its controls go beside it rather than shrink it. (The reload later
+        // brings back chromedriver's own 1280 × 800.)
         if !device.phone {
-            let at = |k: &str| trials.iter().position(|t| t.0 == k);
-            let resized_at = resized.and_then(at);
-            if Some(key.as_str()) == resized {
-                assert!(css < 500.0, "{key}: {css}");
-            } else if at(key) < resized_at {
-                assert_eq!(css, 512.0, "{key}");
-            }
+            assert_eq!(css, 512.0, "{key}: never scaled");
+        } else {
+            assert!(css <= 390.0 && css >= 300.0, "{key}: {css}");
         }
     }
     if !device.phone {
@@ -884,7 +1188,7 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
             .iter()
             .find(|r| Some(r.0.as_str()) == resized)
             .expect("a record with the resized trial");
-        assert_eq!((at.1, at.2), (1000, 700));
+        assert_eq!((at.1, at.2), (1000, 600));
     }
     let checks = trials.iter().filter(|t| t.1 == 1).count();
     assert_eq!(checks, 2, "one attention check per part");
@@ -923,7 +1227,9 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
         assert_eq!(named, [Rule::SmallScreen]);
     } else {
         assert_eq!(p.signals.failed_checks, 2, "the desktop ignored both instructions");
-        assert_eq!(p.signals.timing_invalid, 1);
+        let spoilt_keys = trials.iter().filter(|t| !spoilt.reasons(&t.0).is_empty()).count();
+        assert_eq!(spoilt_keys, 3, "hidden, resized, and shown during the outage: one trial each");
+        assert_eq!(p.signals.timing_invalid as usize, spoilt_keys);
         assert_eq!(
             named,
             [Rule::FailedChecks, Rule::Hidden],
@@ -971,7 +1277,7 @@ async fn outage(
     device: Device,
     package: &StudyPackage,
     handled: &mut Vec<(String, Value)>,
-) {
+) -> Vec<String> {
     server.stop().await;
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
@@ -1001,8 +1307,21 @@ async fn outage(
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(6);
-    tokio::time::sleep(Duration::from_secs(down)).await;
-    assert_eq!(c.execute(STATE, vec![]).await.unwrap()["banner"], true);
+    // The trials painted while the banner is up: their times are not thinking.
+    let mut shown_during = Vec::new();
+    let until = Instant::now() + Duration::from_secs(down);
+    while Instant::now() < until {
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        assert_eq!(s["banner"], true, "the banner stays while the server is down");
+        if s["screen"] == "trial"
+            && let Some(key) = s["painted"].as_str()
+            && !handled.iter().any(|(k, _)| k == key)
+            && !shown_during.iter().any(|k| k == key)
+        {
+            shown_during.push(key.to_string());
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
     server.restart().await;
     let back = Instant::now();
     loop {
@@ -1022,6 +1341,7 @@ async fn outage(
         took < Duration::from_millis(2500),
         "the page carried on only after {took:?}"
     );
+    shown_during
 }
 
 /// Every trial stored once, as the browser answered it, scored from the truth, in the

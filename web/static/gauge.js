@@ -117,7 +117,7 @@ export function drawComparison(canvas, yours, truth, labels) {
   const ctx = canvas.getContext("2d");
   const w = canvas.width, h = canvas.height;
   ctx.clearRect(0, 0, w, h);
-  const r = Math.min(w / 4, (h - 28) / 2) - 4;
+  const r = Math.min(w / 4, (h * 0.83) / 2) - 4;
   const needle = r / 1.2;
   [[yours, GAUGE_COLOURS.set, labels[0]], [truth, GAUGE_COLOURS.truth, labels[1]]].forEach(([n, colours, label], i) => {
     const cx = (w / 4) * (1 + 2 * i), cy = r + 4;
@@ -127,9 +127,53 @@ export function drawComparison(canvas, yours, truth, labels) {
     ctx.beginPath(); ctx.arc(cx, cy, r, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
     drawGauge(ctx, cx, cy, n, needle, colours);
     ctx.fillStyle = "#222";
-    ctx.font = "600 15px system-ui, sans-serif";
+    ctx.font = `600 ${Math.round(h / 11)}px system-ui, sans-serif`;
     ctx.textAlign = "center";
     ctx.textBaseline = "top";
-    ctx.fillText(label, cx, 2 * r + 10);
+    ctx.fillText(label, cx, 2 * r + h / 17);
   });
+}
+
+/** The points of the instructions' ball where gauges are shown set correctly: image
+ * offsets from its centre in units of its radius (the surface's normal there is
+ * `[x, -y, sqrt(1 − x² − y²)]`), from head-on to steeply slanted. */
+export const BALL_GAUGES = [[0, 0], [-0.55, -0.35], [0.62, -0.3], [-0.3, 0.62], [0.72, 0.45]];
+
+/** The normal of a ball's surface at image offset `(x, y)` (units of its radius, +y
+ * down), or null off the ball. */
+export function ballNormal(x, y) {
+  const z2 = 1 - x * x - y * y;
+  return z2 < 0 ? null : [x, -y, Math.sqrt(z2)];
+}
+
+/** A shaded ball with gauges set correctly at BALL_GAUGES: how a disk lies on a surface
+ * that turns away (a flat circle where it faces the viewer, a narrow ellipse where it
+ * slants). */
+export function drawBall(canvas) {
+  const ctx = canvas.getContext("2d");
+  const w = canvas.width, h = canvas.height;
+  const r = Math.min(w, h) / 2 - 6, cx = w / 2, cy = h / 2;
+  ctx.clearRect(0, 0, w, h);
+  const shade = ctx.createRadialGradient(cx - r / 3, cy - r / 3, r / 10, cx, cy, r);
+  shade.addColorStop(0, "#f4f4f4");
+  shade.addColorStop(1, "#8a8a8a");
+  ctx.fillStyle = shade;
+  ctx.beginPath(); ctx.arc(cx, cy, r, 0, 2 * Math.PI); ctx.fill();
+  for (const [x, y] of BALL_GAUGES) {
+    drawGauge(ctx, cx + x * r, cy + y * r, ballNormal(x, y), r / 4, GAUGE_COLOURS.truth);
+  }
+}
+
+/** A ring around the gauge's point on a stimulus's canvas: where the feedback's gauges
+ * stood, without hiding the surface there. */
+export function drawMarker(canvas, at) {
+  const ctx = canvas.getContext("2d");
+  const cx = at[0] + 0.5, cy = at[1] + 0.5;
+  ctx.save();
+  for (const [colour, width] of [["rgba(255, 255, 255, 0.9)", 5], ["rgb(200, 30, 30)", 2.5]]) {
+    ctx.strokeStyle = colour;
+    ctx.lineWidth = width;
+    ctx.beginPath(); ctx.arc(cx, cy, NEEDLE * 1.1, 0, 2 * Math.PI); ctx.stroke();
+  }
+  ctx.restore();
 }

@@ -8,7 +8,7 @@
 import { GaveUp, errorOf, getJson, onConnection, post, randomId, request, retrying, busy } from "./net.js";
 import { Kept, Outbox } from "./outbox.js";
 import { DeviceMemory, deviceRecord, primaryPointer, screenBigEnough } from "./device.js";
-import { GAUGE_COLOURS, drawOnStimulus } from "./gauge.js";
+import { GAUGE_COLOURS, drawBall, drawOnStimulus } from "./gauge.js";
 import { PART_NAMES, sentence } from "./text.js";
 import { describe, newReference, report } from "./problems.js";
 import {
@@ -121,6 +121,14 @@ async function fatal(e) {
 window.addEventListener("error", (e) => { fatal(e.error || e.message); });
 window.addEventListener("unhandledrejection", (e) => { e.preventDefault(); fatal(e.reason); });
 
+/** Why a picture never came, in words, from the last retry's message. */
+function whyNoPicture(m) {
+  if (m.includes("Preparing")) return "the study server took too long to prepare it.";
+  if (m.includes("reached")) return "the study server could not be reached.";
+  if (m.includes("damaged")) return "it kept arriving damaged.";
+  return "the study server could not give it just now.";
+}
+
 /** A trial's stimulus, or the problem screen until it comes (try again, or withdraw). */
 async function picture(trial, say) {
   for (;;) {
@@ -130,7 +138,7 @@ async function picture(trial, say) {
       if (!(e instanceof GaveUp)) throw e;
       await stuck({ kind: e.message.includes("reached") ? "network" : "stimulus", trialKey: trial.key,
         title: "This picture could not be loaded",
-        text: `The picture for the next question did not arrive (${sentence(e.message).replace(/…\.$/, ".")})`,
+        text: `The picture for the next question did not arrive: ${whyNoPicture(e.message)}`,
         detail: `${trial.stimulus}: ${e.message} after ${e.failures} failures, ${Math.round(e.ms)} ms` });
       loading("Loading the picture again…");
     }
@@ -211,6 +219,16 @@ async function instructions(part, trials) {
       box.append(canvas);
     }
     figure = el("figure", { class: "example" }, el("figcaption", { text: shown.caption }), box);
+  }
+  if (part === "shape") {
+    // On a ball, where the surface's turn is plain to see: a disk facing the viewer is a
+    // circle, one on a slanted surface a narrow ellipse.
+    const ball = el("canvas", { width: 220, height: 220, class: "ball", role: "img",
+      "aria-label": "A ball with five gauges set correctly: each disk lies flat on the ball where it sits" });
+    drawBall(ball);
+    figure = el("div", { class: "examples" },
+      el("figure", { class: "example" }, el("figcaption", { text: "On a ball, gauges set correctly: each disk lies flat on the surface where it sits, and looks narrower where the surface turns away." }), ball),
+      figure);
   }
   await instructionsScreen({ part, count, practice, touch: primaryPointer() === "touch", figure,
     onBegin: () => askFullscreen() });

@@ -1,7 +1,7 @@
 // The page's screens outside a trial: each replaces the whole of #app, and says which
 // screen it is in `data-screen` (for people reading the page, and the tests).
 
-import { DEG, angleDeg, drawComparison, grade, GOOD_DEG, CLOSE_DEG } from "./gauge.js";
+import { DEG, angleDeg, drawComparison, drawMarker, grade, GOOD_DEG, CLOSE_DEG } from "./gauge.js";
 import { PART_NAMES, instructionsText, normalised } from "./text.js";
 
 export const app = typeof document !== "undefined" ? document.getElementById("app") : null;
@@ -148,27 +148,36 @@ export function registrationScreen(submitAnswers) {
   });
 }
 
-/** A one-line picture of what "closer to the surface" means: a surface seen edge-on,
- * the line of sight, and two labels at different distances from it. */
+/** A one-line picture of what "closer to the surface" means: the scene seen from the
+ * side, the viewer on the left, the surface, and two labels at different distances
+ * from it along the line of sight. Drawn at twice its CSS size (sharp on phones). */
 function depthPicture() {
-  const c = el("canvas", { width: 320, height: 64, class: "depth-picture", role: "img",
-    "aria-label": "The surface as a curve; label A sits just behind it, label B far in front: A is closer to the surface." });
+  const c = el("canvas", { width: 640, height: 150, class: "depth-picture", role: "img",
+    "aria-label": "Seen from the side: label A just in front of the surface, label B far in front of it. A is closer to the surface." });
   const ctx = c.getContext("2d");
-  ctx.strokeStyle = "#556"; ctx.lineWidth = 2;
-  ctx.beginPath(); ctx.moveTo(6, 40); ctx.bezierCurveTo(100, 20, 220, 52, 314, 32); ctx.stroke();
-  ctx.font = "12px system-ui, sans-serif"; ctx.fillStyle = "#556"; ctx.fillText("surface", 270, 56);
-  const label = (x, y, text) => {
-    ctx.fillStyle = "#2d4f8a"; ctx.fillRect(x - 14, y - 9, 28, 18);
-    ctx.fillStyle = "#fff"; ctx.font = "600 12px system-ui, sans-serif"; ctx.textAlign = "center"; ctx.textBaseline = "middle";
-    ctx.fillText(text, x, y);
-    ctx.textAlign = "start"; ctx.textBaseline = "alphabetic";
+  ctx.lineCap = "round";
+  // The viewer, looking right.
+  ctx.fillStyle = "#334"; ctx.font = "600 22px system-ui, sans-serif"; ctx.textBaseline = "middle";
+  ctx.fillText("you", 8, 75);
+  ctx.strokeStyle = "#889"; ctx.lineWidth = 2; ctx.setLineDash([]);
+  ctx.beginPath(); ctx.moveTo(56, 75); ctx.lineTo(120, 75); ctx.lineTo(110, 68); ctx.moveTo(120, 75); ctx.lineTo(110, 82); ctx.stroke();
+  // The surface, edge-on.
+  ctx.strokeStyle = "#556"; ctx.lineWidth = 4;
+  ctx.beginPath(); ctx.moveTo(520, 6); ctx.bezierCurveTo(470, 50, 560, 100, 500, 144); ctx.stroke();
+  ctx.fillStyle = "#556"; ctx.font = "20px system-ui, sans-serif"; ctx.fillText("surface", 545, 20);
+  const label = (x, y, text, to) => {
+    ctx.strokeStyle = "#2d4f8a"; ctx.lineWidth = 2; ctx.setLineDash([6, 6]);
+    ctx.beginPath(); ctx.moveTo(x + 22, y); ctx.lineTo(to, y); ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.fillStyle = "#2d4f8a"; ctx.fillRect(x - 22, y - 16, 44, 32);
+    ctx.fillStyle = "#fff"; ctx.font = "700 22px system-ui, sans-serif"; ctx.textAlign = "center";
+    ctx.fillText(text, x, y + 1);
+    ctx.textAlign = "start";
   };
-  // A: just off the surface (closer); B: far from it.
-  label(90, 38, "A");
-  label(200, 10, "B");
-  ctx.fillStyle = "#222"; ctx.font = "12px system-ui, sans-serif";
-  ctx.fillText("A is closer to the surface than B", 6, 12);
-  return c;
+  label(470, 42, "A", 500);
+  label(210, 112, "B", 505);
+  return el("figure", { class: "depth-figure" }, c,
+    el("figcaption", { class: "hint", text: "Seen from the side: A is closer to the surface than B. Behind the surface, it is the same." }));
 }
 
 /** A part's instructions, illustrated with its own practice stimulus (`figure`, made by
@@ -222,11 +231,15 @@ export function feedbackScreen({ trial, response, box, last }) {
     const words = feedbackWords(trial, response);
     let comparison = null;
     if (trial.part === "shape" && f.normal && response.normal) {
-      const canvas = el("canvas", { id: "comparison", width: 320, height: 170, role: "img",
+      // Drawn at twice its CSS size: sharp on a phone's screen.
+      const canvas = el("canvas", { id: "comparison", width: 640, height: 340, role: "img",
         "aria-label": `Your gauge beside the surface's true orientation, ${words.off}° apart` });
       drawComparison(canvas, response.normal, f.normal, ["Your setting", "The surface"]);
       comparison = el("figure", { class: "comparison" }, canvas,
-        el("figcaption", { class: "hint", text: "Green disk, red needle: your setting. Orange disk, blue needle: the surface's true orientation at the gauge." }));
+        el("figcaption", { class: "hint", text: "Green disk, red needle: your setting. Orange disk, blue needle: the surface's true orientation at the gauge, circled in red in the picture." }));
+      const marker = el("canvas", { width: trial.size[0], height: trial.size[1] });
+      drawMarker(marker, trial.gauge);
+      box.append(marker);
     }
     const next = el("button", { id: "continue", class: "primary", text: last ? "Start the questions" : "Next practice question" });
     next.addEventListener("click", done);

@@ -3,7 +3,7 @@
 import test from "node:test";
 import assert from "node:assert/strict";
 import {
-  CLOSE_DEG, DEG, DRAG_RADIUS, GOOD_DEG, SLANT_STEP, TILT_STEP, aim, angleDeg, fromSlantTilt, grade, slantTilt, turn,
+  BALL_GAUGES, CLOSE_DEG, DEG, DRAG_RADIUS, ballNormal, GOOD_DEG, SLANT_STEP, TILT_STEP, aim, angleDeg, fromSlantTilt, grade, slantTilt, turn,
   unit, wrap,
 } from "../static/gauge.js";
 
@@ -83,4 +83,14 @@ test("the angle between settings, and the guide", () => {
   assert.equal(grade(GOOD_DEG), "close");
   assert.equal(grade(CLOSE_DEG), "off");
   assert.equal(grade(180), "off");
+});
+
+test("the instructions' ball shows gauges from head-on to steeply slanted", () => {
+  const slants = BALL_GAUGES.map(([x, y]) => Math.acos(ballNormal(x, y)[2]) / DEG);
+  assert.equal(Math.min(...slants), 0);
+  assert.ok(Math.max(...slants) > 55, `${slants}`);
+  for (const [x, y] of BALL_GAUGES) close(Math.hypot(...ballNormal(x, y)), 1, 1e-12);
+  assert.equal(ballNormal(0.8, 0.8), null, "off the ball");
+  // Screen y down, normal y up.
+  assert.ok(ballNormal(0, -0.5)[1] > 0);
 });
