@@ -760,6 +760,7 @@ async fn take_the_demo(device: Device, faults: Faults) {
     // The failing stimulus while it fails: its hash and spec (to put back).
     let mut failing: Option<(String, String)> = None;
     let (mut failed_once, mut error_injected, mut notice_seen) = (false, false, false);
+    let mut feedback_reloaded = false;
     let mut problems_seen: Vec<String> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(900);
     let code = loop {
@@ -899,6 +900,18 @@ async fn take_the_demo(device: Device, faults: Faults) {
                     .unwrap();
                 error_injected = true;
                 tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+            "feedback" if device.phone && !faults.any() && !feedback_reloaded => {
+                // A reload on a feedback screen shows that feedback again.
+                let said = c.find(Locator::Id("feedback")).await.unwrap().text().await.unwrap();
+                c.refresh().await.unwrap();
+                c.wait()
+                    .for_element(Locator::Css("#app[data-screen=feedback]"))
+                    .await
+                    .unwrap();
+                let again = c.find(Locator::Id("feedback")).await.unwrap().text().await.unwrap();
+                assert_eq!(again, said, "the same feedback after the reload");
+                feedback_reloaded = true;
             }
             "instructions" | "feedback" => {
                 let button = if screen == "instructions" { "begin" } else { "continue" };
@@ -1063,8 +1076,8 @@ async fn take_the_demo(device: Device, faults: Faults) {
     assert!(reloaded);
     assert!(restarted || device.phone, "the desktop run went through a restart");
     assert!(
-        !device.phone || faults.any() || turned.is_some(),
-        "the phone run was turned sideways"
+        !device.phone || faults.any() || (turned.is_some() && feedback_reloaded),
+        "the phone run was turned sideways and reloaded on a feedback screen"
     );
     if faults.storage_refused {
         assert!(notice_seen, "storage refused is said");

@@ -22,7 +22,9 @@ FLOAT = {
     "hidden_ms", "focus_losses", "fullscreen_exits",
 }
 TEXT = {"study", "external_id", "method", "model", "part", "trial", "scene", "stimulus",
-        "response", "renderer_version", "received_at", "idempotency_key"}
+        "response", "renderer_version", "received_at", "idempotency_key",
+        # hidden, outage, resize (comma-separated); empty where the time counts.
+        "timing_invalid_reason"}
 
 problems = []
 

@@ -5,7 +5,7 @@
 // reports what the participant did; the server scores it. Every wait ends in a screen a
 // person can act on; nothing an exception reaches leaves the page without one.
 
-import { GaveUp, errorOf, getJson, onConnection, post, randomId, request, retrying, busy } from "./net.js";
+import { GaveUp, errorOf, getJson, onConnection, post, randomId } from "./net.js";
 import { Kept, Outbox } from "./outbox.js";
 import { DeviceMemory, deviceRecord, primaryPointer, screenBigEnough } from "./device.js";
 import { GAUGE_COLOURS, drawBall, drawOnStimulus } from "./gauge.js";
@@ -56,16 +56,9 @@ function flush() {
     const box = outboxOf();
     while (box.size > 0) {
       const item = box.first();
-      const r = await retrying(async () => {
-        const r = await request(api("/trials"), {
-          method: "POST",
-          headers: { "Content-Type": "application/json" },
-          body: JSON.stringify(item),
-        });
-        if (r.ok || (r.status >= 400 && r.status < 500 && r.status !== 408 && r.status !== 429)) return { value: r };
-        const after = busy(r);
-        return after ? { retry: "busy", after, busy: true } : { down: true };
-      });
+      // An answer leaves the outbox on a 2xx, or on a 4xx no retry can fix (shown to the
+      // participant, and its trial asked again), never otherwise.
+      const r = await post(api("/trials"), item);
       if (!r.ok) refused.push({ trial_key: item.trial_key, status: r.status, message: await errorOf(r) });
       box.remove(item.idempotency_key);
     }
