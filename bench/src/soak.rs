@@ -47,6 +47,9 @@ pub struct SoakOptions {
     pub server_pid: Option<u32>,
     /// The server's database, to count the stored trials afterwards.
     pub database: Option<String>,
+    /// Where to write the time of every acknowledgement (Unix seconds, one a line), for
+    /// a timeline of the run (scripts/bench-restart.sh reads it around a restart).
+    pub ack_log: Option<std::path::PathBuf>,
 }
 
 #[derive(Clone, Debug, Default, Serialize)]
@@ -82,6 +85,8 @@ struct Tally {
     started: u64,
     finished: u64,
     acknowledged: HashSet<String>,
+    /// When each trial was acknowledged, Unix seconds.
+    acked_at: Vec<f64>,
     post_ms: Vec<f64>,
     all_ms: Vec<f64>,
     statuses: BTreeMap<String, u64>,
@@ -294,7 +299,12 @@ async fn participant_slot(slot: usize, browser: Browser, study: String, pace: (D
                 .await
             {
                 Some(a) if a.status == 200 => {
-                    browser.tally.lock().expect("tally poisoned").acknowledged.insert(key);
+                    let at = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0.0, |d| d.as_secs_f64());
+                    let mut t = browser.tally.lock().expect("tally poisoned");
+                    t.acknowledged.insert(key);
+                    t.acked_at.push(at);
                 }
                 Some(a) => tracing::warn!(
                     "slot {slot}: trial refused {}: {}",
@@ -406,6 +416,10 @@ pub async fn soak(options: &SoakOptions) -> Result<SoakReport> {
         None => None,
     };
     let mut t = std::mem::take(&mut *tally.lock().expect("tally poisoned"));
+    if let Some(path) = &options.ack_log {
+        let lines: String = t.acked_at.iter().map(|a| format!("{a:.3}\n")).collect();
+        std::fs::write(path, lines).with_context(|| format!("writing {}", path.display()))?;
+    }
     let (rss, fds) = *peak.lock().expect("peak poisoned");
     let acknowledged = t.acknowledged.len() as u64;
     Ok(SoakReport {

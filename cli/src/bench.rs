@@ -158,6 +158,9 @@ pub enum BenchCommand {
         label: String,
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Write the time of every acknowledged trial here (Unix seconds, one a line).
+        #[arg(long)]
+        ack_log: Option<PathBuf>,
     },
     /// PNG encoder settings on existing images: time and size.
     Png {
@@ -387,6 +390,7 @@ pub fn run(what: BenchCommand) -> Result<()> {
             database,
             label,
             json,
+            ack_log,
         } => {
             let pace = match pace[..] {
                 [a, b] if a.is_finite() && b.is_finite() && 0.0 <= a && a <= b => {
@@ -405,6 +409,7 @@ pub fn run(what: BenchCommand) -> Result<()> {
                 pace,
                 server_pid,
                 database,
+                ack_log,
             };
             let rt = tokio::runtime::Runtime::new()?;
             let report = rt.block_on(soak::soak(&options))?;

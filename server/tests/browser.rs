@@ -403,7 +403,13 @@ async fn answer(
                 )
                 .unwrap();
                 // Toward the picture's middle, so that the swipe stays on the screen.
-                touch_drag(c, &stage, (far[0], far[1]), (0.0, if far[1] < 0.0 { 60.0 } else { -60.0 })).await;
+                touch_drag(
+                    c,
+                    &stage,
+                    (far[0], far[1]),
+                    (0.0, if far[1] < 0.0 { 60.0 } else { -60.0 }),
+                )
+                .await;
                 assert_eq!(
                     normal_on_screen(c).await,
                     start,
@@ -622,7 +628,10 @@ async fn problem_reported(url: &str, reference: &str) -> String {
         if let Some(k) = kind {
             break k;
         }
-        assert!(Instant::now() < deadline, "the problem {reference} never reached the server");
+        assert!(
+            Instant::now() < deadline,
+            "the problem {reference} never reached the server"
+        );
         tokio::time::sleep(Duration::from_millis(100)).await;
     };
     pool.close().await;
@@ -648,7 +657,10 @@ async fn wait_for_layout(c: &fantoccini::Client, layout: &str) -> Value {
         if s["layout"] == layout {
             return s;
         }
-        assert!(Instant::now() < deadline, "the trial never showed the {layout} layout: {s}");
+        assert!(
+            Instant::now() < deadline,
+            "the trial never showed the {layout} layout: {s}"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
@@ -663,8 +675,14 @@ async fn turn_the_phone(c: &fantoccini::Client, screens: &std::path::Path, key: 
         .unwrap();
     let s = wait_for_layout(c, "side").await;
     assert_eq!(s["trial"], key);
-    assert!(s["outside"].as_array().unwrap().is_empty(), "sideways, everything in view: {s}");
-    assert!(s["stage"].as_f64().unwrap() >= 300.0, "sideways, the picture keeps 300 px: {s}");
+    assert!(
+        s["outside"].as_array().unwrap().is_empty(),
+        "sideways, everything in view: {s}"
+    );
+    assert!(
+        s["stage"].as_f64().unwrap() >= 300.0,
+        "sideways, the picture keeps 300 px: {s}"
+    );
     tokio::time::sleep(Duration::from_millis(200)).await;
     std::fs::write(screens.join("phone-00-landscape.png"), c.screenshot().await.unwrap()).unwrap();
     c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", phone_metrics(568, 320)))
@@ -674,12 +692,20 @@ async fn turn_the_phone(c: &fantoccini::Client, screens: &std::path::Path, key: 
     let said = c.find(Locator::Id("small-window")).await.unwrap().text().await.unwrap();
     assert!(said.contains("turn your phone"), "{said}");
     tokio::time::sleep(Duration::from_millis(200)).await;
-    std::fs::write(screens.join("phone-00-turn-your-phone.png"), c.screenshot().await.unwrap()).unwrap();
+    std::fs::write(
+        screens.join("phone-00-turn-your-phone.png"),
+        c.screenshot().await.unwrap(),
+    )
+    .unwrap();
     c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", phone_metrics(390, 844)))
         .await
         .unwrap();
     let s = wait_for_layout(c, "stack").await;
-    assert_eq!((s["trial"].as_str(), s["painted"].as_str()), (Some(key), Some(key)), "the same trial resumes");
+    assert_eq!(
+        (s["trial"].as_str(), s["painted"].as_str()),
+        (Some(key), Some(key)),
+        "the same trial resumes"
+    );
 }
 
 async fn take_the_demo(device: Device, faults: Faults) {
@@ -697,9 +723,12 @@ async fn take_the_demo(device: Device, faults: Faults) {
     let base = server.base();
     let (c, _browser) = browse(device).await;
     if faults.storage_refused {
-        c.issue_cmd(Cdp("Page.addScriptToEvaluateOnNewDocument", json!({ "source": REFUSE_STORAGE })))
-            .await
-            .unwrap();
+        c.issue_cmd(Cdp(
+            "Page.addScriptToEvaluateOnNewDocument",
+            json!({ "source": REFUSE_STORAGE }),
+        ))
+        .await
+        .unwrap();
     }
     let screens = repo().join("out/screens");
     std::fs::create_dir_all(&screens).unwrap();
@@ -795,11 +824,18 @@ async fn take_the_demo(device: Device, faults: Faults) {
         }
         if s["notice"] == true && !notice_seen {
             // Storage refused: said once, and the study goes on in this tab.
-            assert!(faults.storage_refused, "the keep-this-tab-open notice with storage allowed: {s}");
+            assert!(
+                faults.storage_refused,
+                "the keep-this-tab-open notice with storage allowed: {s}"
+            );
             notice_seen = true;
             let said = c.find(Locator::Id("notice")).await.unwrap().text().await.unwrap();
             assert!(said.contains("keep it open"), "{said}");
-            std::fs::write(screens.join(format!("{}-00-notice.png", device.name)), c.screenshot().await.unwrap()).unwrap();
+            std::fs::write(
+                screens.join(format!("{}-00-notice.png", device.name)),
+                c.screenshot().await.unwrap(),
+            )
+            .unwrap();
         }
         if let Some(code) = s["code"].as_str() {
             break code.to_string();
@@ -895,9 +931,12 @@ async fn take_the_demo(device: Device, faults: Faults) {
             }
             "instructions" if faults.page_error && !error_injected && s["part"] == "text" => {
                 // An error nobody caught: the page shows the problem screen (above).
-                c.execute("setTimeout(() => { throw new Error('injected by the browser test'); }, 0)", vec![])
-                    .await
-                    .unwrap();
+                c.execute(
+                    "setTimeout(() => { throw new Error('injected by the browser test'); }, 0)",
+                    vec![],
+                )
+                .await
+                .unwrap();
                 error_injected = true;
                 tokio::time::sleep(Duration::from_millis(200)).await;
             }
@@ -917,13 +956,18 @@ async fn take_the_demo(device: Device, faults: Faults) {
                 let button = if screen == "instructions" { "begin" } else { "continue" };
                 // The first screen of each part shows its action without scrolling: on
                 // the phone (390 × 844), and on a desktop down to 1280 × 720.
-                let in_view = "return document.getElementById(arguments[0]).getBoundingClientRect().bottom <= window.innerHeight";
+                let in_view =
+                    "return document.getElementById(arguments[0]).getBoundingClientRect().bottom <= window.innerHeight";
                 if screen == "instructions" && !device.phone {
                     c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1280, 720)))
                         .await
                         .unwrap();
                     tokio::time::sleep(Duration::from_millis(100)).await;
-                    assert_eq!(c.execute(in_view, vec![json!(button)]).await.unwrap(), true, "{kind} at 1280 × 720");
+                    assert_eq!(
+                        c.execute(in_view, vec![json!(button)]).await.unwrap(),
+                        true,
+                        "{kind} at 1280 × 720"
+                    );
                     c.issue_cmd(Cdp(
                         "Emulation.setDeviceMetricsOverride",
                         desktop_metrics(device.width, device.height),
@@ -931,7 +975,11 @@ async fn take_the_demo(device: Device, faults: Faults) {
                     .await
                     .unwrap();
                 }
-                assert_eq!(c.execute(in_view, vec![json!(button)]).await.unwrap(), true, "{kind}: {button} below the fold");
+                assert_eq!(
+                    c.execute(in_view, vec![json!(button)]).await.unwrap(),
+                    true,
+                    "{kind}: {button} below the fold"
+                );
                 if device.phone {
                     click(&c, button).await;
                 } else {
@@ -971,7 +1019,11 @@ async fn take_the_demo(device: Device, faults: Faults) {
                         .iter()
                         .rfind(|t| t["part"] == "depth" && t["practice"] == false && t.get("instruction").is_none())
                         .unwrap();
-                    let hash = trial["stimulus"].as_str().unwrap().trim_start_matches("/stimuli/").trim_end_matches(".png");
+                    let hash = trial["stimulus"]
+                        .as_str()
+                        .unwrap()
+                        .trim_start_matches("/stimuli/")
+                        .trim_end_matches(".png");
                     let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
                     let spec: String = sqlx::query_scalar("SELECT spec FROM stimuli WHERE hash = $1")
                         .bind(hash)
@@ -1186,7 +1238,7 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
         if !device.phone {
             assert_eq!(css, 512.0, "{key}: never scaled");
         } else {
-            assert!(css <= 390.0 && css >= 300.0, "{key}: {css}");
+            assert!((300.0..=390.0).contains(&css), "{key}: {css}");
         }
     }
     if !device.phone {
@@ -1241,7 +1293,10 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
     } else {
         assert_eq!(p.signals.failed_checks, 2, "the desktop ignored both instructions");
         let spoilt_keys = trials.iter().filter(|t| !spoilt.reasons(&t.0).is_empty()).count();
-        assert_eq!(spoilt_keys, 3, "hidden, resized, and shown during the outage: one trial each");
+        assert_eq!(
+            spoilt_keys, 3,
+            "hidden, resized, and shown during the outage: one trial each"
+        );
         assert_eq!(p.signals.timing_invalid as usize, spoilt_keys);
         assert_eq!(
             named,

@@ -368,7 +368,16 @@ async fn stimuli_render_once(app: &App) {
     assert_eq!(s, StatusCode::OK);
     let main = String::from_utf8_lossy(&js).to_string();
     assert!(main.contains("idempotency_key"));
-    for module in ["net.js", "outbox.js", "device.js", "gauge.js", "text.js", "problems.js", "screens.js", "trials.js"] {
+    for module in [
+        "net.js",
+        "outbox.js",
+        "device.js",
+        "gauge.js",
+        "text.js",
+        "problems.js",
+        "screens.js",
+        "trials.js",
+    ] {
         assert!(main.contains(&format!("\"./{module}\"")), "{module}");
         let (s, _, body) = get(app, &format!("/static/{module}")).await;
         assert_eq!(s, StatusCode::OK, "{module}");

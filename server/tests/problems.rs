@@ -43,26 +43,53 @@ async fn problem_reports(url: &str) {
     assert_eq!(report(&app, "probs", &ok, [10, 0, 0, 1]).await, StatusCode::NO_CONTENT);
     // Before anyone has joined (no token) a report is anonymous; a foreign token is too.
     let anonymous = json!({"reference": "ABCD-EFGH", "kind": "error", "detail": "TypeError: x is undefined"});
-    assert_eq!(report(&app, "probs", &anonymous, [10, 0, 0, 1]).await, StatusCode::NO_CONTENT);
-    let problems = app.state.store.recent_problems(app.state.store.study("probs").await.unwrap().id, 10).await.unwrap();
+    assert_eq!(
+        report(&app, "probs", &anonymous, [10, 0, 0, 1]).await,
+        StatusCode::NO_CONTENT
+    );
+    let problems = app
+        .state
+        .store
+        .recent_problems(app.state.store.study("probs").await.unwrap().id, 10)
+        .await
+        .unwrap();
     assert_eq!(problems.len(), 2);
     assert_eq!(problems[0].reference, "ABCD-EFGH");
     assert_eq!(problems[0].participant_id, None);
     assert!(problems[1].participant_id.is_some(), "the token names the participant");
     assert!(problems[1].detail.chars().count() < 600, "the detail is cut");
-    assert!(problems[1].detail.ends_with("(1500 more characters)"), "{}", problems[1].detail);
+    assert!(
+        problems[1].detail.ends_with("(1500 more characters)"),
+        "{}",
+        problems[1].detail
+    );
 
     // What a report may not be: each answered with a reason, nothing stored.
     for (bad, status) in [
-        (json!({"reference": "K7Q2-M9XA", "kind": "panic"}), StatusCode::UNPROCESSABLE_ENTITY),
-        (json!({"reference": "<b>", "kind": "error"}), StatusCode::UNPROCESSABLE_ENTITY),
-        (json!({"reference": "K7Q2-M9XA", "kind": "error", "extra": 1}), StatusCode::UNPROCESSABLE_ENTITY),
+        (
+            json!({"reference": "K7Q2-M9XA", "kind": "panic"}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
+        (
+            json!({"reference": "<b>", "kind": "error"}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
+        (
+            json!({"reference": "K7Q2-M9XA", "kind": "error", "extra": 1}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
         (json!(["K7Q2-M9XA"]), StatusCode::UNPROCESSABLE_ENTITY),
-        (json!({"reference": "K7Q2-M9XA", "kind": "error", "detail": "y".repeat(5000)}), StatusCode::PAYLOAD_TOO_LARGE),
+        (
+            json!({"reference": "K7Q2-M9XA", "kind": "error", "detail": "y".repeat(5000)}),
+            StatusCode::PAYLOAD_TOO_LARGE,
+        ),
     ] {
         assert_eq!(report(&app, "probs", &bad, [10, 0, 0, 2]).await, status, "{bad}");
     }
-    assert_eq!(report(&app, "nope", &anonymous, [10, 0, 0, 2]).await, StatusCode::NOT_FOUND);
+    assert_eq!(
+        report(&app, "nope", &anonymous, [10, 0, 0, 2]).await,
+        StatusCode::NOT_FOUND
+    );
 
     // The rate: one address gets PROBLEMS_PER_CLIENT per window, then 429 with Retry-After;
     // another address is not held back by it.
@@ -71,9 +98,20 @@ async fn problem_reports(url: &str) {
     for _ in 0..limit + 3 {
         statuses.push(report(&app, "probs", &anonymous, [10, 0, 0, 3]).await);
     }
-    assert!(statuses[..limit as usize].iter().all(|s| *s == StatusCode::NO_CONTENT), "{statuses:?}");
-    assert!(statuses[limit as usize..].iter().all(|s| *s == StatusCode::TOO_MANY_REQUESTS), "{statuses:?}");
-    assert_eq!(report(&app, "probs", &anonymous, [10, 0, 0, 4]).await, StatusCode::NO_CONTENT);
+    assert!(
+        statuses[..limit as usize].iter().all(|s| *s == StatusCode::NO_CONTENT),
+        "{statuses:?}"
+    );
+    assert!(
+        statuses[limit as usize..]
+            .iter()
+            .all(|s| *s == StatusCode::TOO_MANY_REQUESTS),
+        "{statuses:?}"
+    );
+    assert_eq!(
+        report(&app, "probs", &anonymous, [10, 0, 0, 4]).await,
+        StatusCode::NO_CONTENT
+    );
 
     // The monitor lists them, markup shown as text.
     app.account("admin@example.org", true).await;
@@ -81,7 +119,10 @@ async fn problem_reports(url: &str) {
     let page = admin.get(&app, "/admin/studies/probs").await;
     assert_eq!(page.status, StatusCode::OK, "{}", page.text());
     let html = page.text();
-    assert!(html.contains("id=\"problem-list\"") && html.contains("K7Q2-M9XA"), "the monitor shows the reports");
+    assert!(
+        html.contains("id=\"problem-list\"") && html.contains("K7Q2-M9XA"),
+        "the monitor shows the reports"
+    );
 }
 
 both_backends!(
@@ -132,10 +173,13 @@ async fn withdrawal(url: &str) {
     // Through Prolific: they return the study there; no code is handed out.
     app.state
         .store
-        .update_settings("wd", &StudySettings {
-            prolific_study_id: Some(Some("s1".into())),
-            ..Default::default()
-        })
+        .update_settings(
+            "wd",
+            &StudySettings {
+                prolific_study_id: Some(Some("s1".into())),
+                ..Default::default()
+            },
+        )
         .await
         .unwrap();
     let panel = app.registered("wd", "PROLIFIC_PID=pp1&STUDY_ID=s1&SESSION_ID=x1").await;
@@ -144,9 +188,13 @@ async fn withdrawal(url: &str) {
 
     assert_eq!(r.json()["completion_code"], Value::Null);
     // Unknown tokens and bodies: 404, 422.
-    let r = app.post_json("/api/p/0123456789abcdef0123456789abcdef/withdraw", &json!({})).await;
+    let r = app
+        .post_json("/api/p/0123456789abcdef0123456789abcdef/withdraw", &json!({}))
+        .await;
     assert_eq!(r.status, StatusCode::NOT_FOUND);
-    let r = app.post_json(&format!("/api/p/{panel}/withdraw"), &json!({"why": 1})).await;
+    let r = app
+        .post_json(&format!("/api/p/{panel}/withdraw"), &json!({"why": 1}))
+        .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
     pool.close().await;
 }

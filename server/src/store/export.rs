@@ -73,7 +73,8 @@ impl Store {
                 r.try_get("stimulus_hash")?,
                 r.try_get::<f64, _>("time_ms")?.to_string(),
                 opt_i64(r.try_get("timing_invalid")?),
-                r.try_get::<Option<String>, _>("timing_invalid_reason")?.unwrap_or_default(),
+                r.try_get::<Option<String>, _>("timing_invalid_reason")?
+                    .unwrap_or_default(),
                 opt_f64(r.try_get("angle_error_deg")?),
                 opt_f64(r.try_get("tilt_error_deg")?),
                 opt_f64(r.try_get("slant_error_deg")?),

@@ -58,8 +58,7 @@ impl NewProblem {
             )));
         }
         let r = &self.reference;
-        if !(6..=MAX_PROBLEM_REFERENCE).contains(&r.len())
-            || !r.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-')
+        if !(6..=MAX_PROBLEM_REFERENCE).contains(&r.len()) || !r.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-')
         {
             return Err(StoreError::Invalid(format!(
                 "a problem's reference is 6–{MAX_PROBLEM_REFERENCE} letters, digits or '-'"

@@ -1,0 +1,112 @@
+#!/usr/bin/env bash
+# A restart under load: PARTICIPANTS simulated participants at human pace
+# (`diaphane bench soak`) against the release server on the demo study; at KILL_AT s the
+# server is killed with SIGKILL and a new one started at once on the same port and
+# database. Reports, per backend:
+#   - warm:    the new process's start to /healthz answering 200 (plans computed);
+#   - resumed: /healthz's 200 to the first trial acknowledged by the new process;
+#   - gap:     the longest time without an acknowledged trial around the restart;
+#   - RSS:     the old process's RSS just before the kill, and the new one's peak;
+#   - acknowledged against stored trials (every acknowledged trial stored once).
+# A benchmark for docs/benchmarks.md (issue 33's targets: warm within 5 s, resumed
+# within 2 s, peak RSS within 1.5x of warm), not a test: client and server share this
+# machine's cores.
+#
+#   scripts/bench-restart.sh [PARTICIPANTS] [KILL_AT] [SECONDS] [BACKENDS]
+#                            (defaults: 200 15 45 "sqlite postgres")
+set -euo pipefail
+PARTICIPANTS=${1:-200}
+KILL_AT=${2:-15}
+SECONDS_=${3:-45}
+BACKENDS=${4:-sqlite postgres}
+cd "$(dirname "$0")/.."
+cargo build --release --locked -p diaphane
+BIN=$PWD/target/release/diaphane
+out=$PWD/out/restart
+mkdir -p "$out"
+ulimit -n "$(ulimit -Hn)"
+# The demo's stimuli, rendered once: the restart measures plans and trials, not renders.
+cache=$PWD/target/soak-stimuli
+tmp=$(mktemp -d)
+chmod 755 "$tmp"
+server=""
+cleanup() {
+  [ -n "$server" ] && kill -9 "$server" 2>/dev/null && wait "$server" 2>/dev/null
+  if [ -d "$tmp/pg/data" ]; then as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -m immediate stop >/dev/null 2>&1 || true; fi
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+as_postgres() { if [ "$(id -u)" -eq 0 ]; then runuser -u postgres -- "$@"; else "$@"; fi; }
+pg_bin=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1)
+now() { date +%s.%N; }
+rss_kib() { awk -v k="$2" '$1 == k {print $2}' "/proc/$1/status" 2>/dev/null || echo 0; }
+
+for backend in $BACKENDS; do
+  case $backend in
+    sqlite) db="sqlite://$tmp/restart.db" ;;
+    postgres)
+      [ -n "$pg_bin" ] || { echo "no PostgreSQL server binaries (apt-get install postgresql-15)"; exit 1; }
+      mkdir -p "$tmp/pg"
+      [ "$(id -u)" -eq 0 ] && chown postgres:postgres "$tmp/pg"
+      pg_port=$((40000 + RANDOM % 20000))
+      as_postgres "$pg_bin/initdb" -D "$tmp/pg/data" -A trust -U postgres -E UTF8 >/dev/null
+      as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -l "$tmp/pg/log" -w \
+        -o "-k $tmp/pg -p $pg_port -c listen_addresses=127.0.0.1" start >/dev/null
+      db="postgres://postgres@127.0.0.1:$pg_port/postgres" ;;
+    *) echo "unknown backend $backend (sqlite or postgres)"; exit 1 ;;
+  esac
+  "$BIN" study import studies/demo --database "$db" >/dev/null
+  "$BIN" study open demo --prerender --database "$db" --cache "$cache" >/dev/null
+  port=$((20000 + RANDOM % 20000))
+  start_server() {
+    RUST_LOG=warn "$BIN" serve --addr "127.0.0.1:$port" --database "$db" --cache "$cache" 2>>"$out/server-$backend.log" &
+    server=$!
+  }
+  : >"$out/server-$backend.log"
+  start_server
+  until curl -fsS "http://127.0.0.1:$port/healthz" >/dev/null 2>&1; do sleep 0.1; done
+  acks="$out/acks-$backend.txt"
+  echo "== $backend: $PARTICIPANTS participants for $SECONDS_ s, SIGKILL at $KILL_AT s"
+  RUST_LOG=error "$BIN" bench soak --url "http://127.0.0.1:$port" --study demo \
+    --participants "$PARTICIPANTS" --seconds "$SECONDS_" --database "$db" --label "$backend" \
+    --ack-log "$acks" --json "$out/soak-$backend.json" >"$out/soak-$backend.md" &
+  soak=$!
+  sleep "$KILL_AT"
+  warm_rss=$(rss_kib "$server" VmRSS:)
+  t_kill=$(now)
+  kill -9 "$server"; wait "$server" 2>/dev/null || true
+  start_server
+  t_start=$(now)
+  # The new process's peak RSS, sampled while the soak runs (VmHWM is the kernel's).
+  ( while kill -0 "$server" 2>/dev/null; do rss_kib "$server" VmHWM: >"$out/peak-$backend.txt"; sleep 0.5; done ) &
+  sampler=$!
+  until [ "$(curl -s -o /dev/null -w '%{http_code}' "http://127.0.0.1:$port/healthz")" = 200 ]; do sleep 0.05; done
+  t_healthy=$(now)
+  wait "$soak"
+  kill "$sampler" 2>/dev/null || true
+  peak_rss=$(cat "$out/peak-$backend.txt" 2>/dev/null || echo 0)
+  kill "$server"; wait "$server" 2>/dev/null || true; server=""
+  python3 - "$acks" "$t_kill" "$t_start" "$t_healthy" "$warm_rss" "$peak_rss" "$out/soak-$backend.json" "$backend" <<'EOF'
+import json, sys
+acks_file, t_kill, t_start, t_healthy, warm, peak, report, backend = sys.argv[1:]
+t_kill, t_start, t_healthy = float(t_kill), float(t_start), float(t_healthy)
+acks = sorted(float(l) for l in open(acks_file) if l.strip())
+after = [a for a in acks if a > t_start]
+first = after[0] if after else float("nan")
+around = [a for a in acks if t_kill - 10 <= a <= (first if after else t_kill) + 10]
+gap = max((b - a for a, b in zip(around, around[1:])), default=float("nan"))
+r = json.load(open(report))
+warm, peak = int(warm) / 1024, int(peak) / 1024
+print(f"| {backend} | {r['participants_at_once']} | {t_healthy - t_start:.2f} | {first - t_healthy:+.2f} | "
+      f"{first - t_kill:.2f} | {gap:.2f} | {warm:.0f} | {peak:.0f} ({peak / warm:.2f}x) | "
+      f"{r['trials_acknowledged']} / {r['trials_stored']} |")
+EOF
+  echo "(columns: backend | participants | warm s (start → healthz 200) | resumed s (healthz 200 → first ack) |"
+  echo " kill → first ack s | longest gap between acks s | RSS before kill MiB | new peak RSS MiB | acked / stored)"
+  echo "server log at warn or above: $(wc -l <"$out/server-$backend.log") lines; the last 3:"
+  tail -3 "$out/server-$backend.log"
+  if [ "$backend" = postgres ]; then
+    as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -m fast stop >/dev/null
+    rm -rf "$tmp/pg"
+  fi
+done
