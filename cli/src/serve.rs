@@ -62,6 +62,9 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             ..ServerOptions::default()
         };
         let state = AppState::with_options(store.clone(), models, worker, options);
+        // The open studies' plans, computed while the server already accepts (its
+        // /healthz says "warming" meanwhile): a restart under load is not a stampede.
+        diaphane_server::http::plans::spawn_warming(&state);
         let result = diaphane_server::http::serve(a.addr, state).await;
         store.close().await;
         Ok(result?)

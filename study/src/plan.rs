@@ -23,6 +23,9 @@ pub enum PlanError {
     NoTextScene(String),
     #[error(transparent)]
     Design(#[from] DesignError),
+    /// A spec that does not serialise (never, for a spec that parsed).
+    #[error("a stimulus's spec: {0}")]
+    Spec(String),
     /// A stimulus that does not resolve (its model is missing or not the package's).
     #[error("scene {scene}: {source}")]
     Scene {
@@ -259,6 +262,40 @@ pub fn stimuli(
                 hash: scene.content_hash,
                 trial: t,
             })
+        })
+        .collect()
+}
+
+/// [`stimuli`], with the content hash of each spec already resolved looked up in
+/// `known` (spec JSON → hash) and each new one added: the cells of one method hold the
+/// same stimuli in another order, so a server planning every cell resolves each scene
+/// once. (A hash follows from the spec and the model files alone.)
+pub fn stimuli_known(
+    package: &StudyPackage,
+    row: usize,
+    method: usize,
+    models: &ModelRoot,
+    known: &std::sync::Mutex<std::collections::HashMap<String, String>>,
+) -> Result<Vec<Planned>, PlanError> {
+    plan(package, row, method)?
+        .into_iter()
+        .map(|t| {
+            let key = serde_json::to_string(&t.spec).map_err(|e| PlanError::Spec(e.to_string()))?;
+            let cached = known.lock().map_or(None, |k| k.get(&key).cloned());
+            let hash = match cached {
+                Some(h) => h,
+                None => {
+                    let scene = Scene::resolve(t.spec.clone(), models).map_err(|source| PlanError::Scene {
+                        scene: t.scene_id.clone(),
+                        source,
+                    })?;
+                    if let Ok(mut k) = known.lock() {
+                        k.insert(key, scene.content_hash.clone());
+                    }
+                    scene.content_hash
+                }
+            };
+            Ok(Planned { hash, trial: t })
         })
         .collect()
 }

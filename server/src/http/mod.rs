@@ -6,6 +6,7 @@ pub mod admin;
 mod body;
 pub(crate) mod error;
 pub(crate) mod participant;
+pub mod plans;
 pub mod problems;
 mod serve;
 mod static_files;
@@ -110,8 +111,9 @@ pub struct AppState {
     pub hashing_queue: tokio::sync::Semaphore,
     /// CSV downloads at once: each holds a database connection while the client reads.
     pub exports: Arc<tokio::sync::Semaphore>,
-    /// Plans by (study, row, method): every participant of a cell has the same one.
-    plans: Mutex<HashMap<(i64, i64, i64), Arc<Vec<Planned>>>>,
+    /// Plans by (study, row, method): every participant of a cell has the same one,
+    /// computed once ([`plans::PlanCache`]).
+    pub plans: plans::PlanCache,
     /// Requests in flight per client address ([`Limits::in_flight_per_client`]).
     pub in_flight: PerClient,
 }
@@ -137,7 +139,7 @@ impl AppState {
             hashing: tokio::sync::Semaphore::new(4),
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),
-            plans: Mutex::new(HashMap::new()),
+            plans: plans::PlanCache::default(),
             in_flight: PerClient::default(),
         })
     }

@@ -15,6 +15,7 @@ use diaphane_study::quality::{DeviceRecord, TrialSignals};
 use diaphane_study::scoring::{self, TrialResponse};
 use serde::{Deserialize, Serialize};
 
+use super::plans::plan_of_cell;
 use super::{ApiError, AppState, Planned, cookie};
 use crate::store::{
     Join, NewTrial, Participant, ParticipantState, StoreError, Study, check_idempotency_key, check_time_ms, unix_now,
@@ -22,13 +23,22 @@ use crate::store::{
 
 type ApiResult<T> = Result<T, ApiError>;
 
-pub async fn healthz(State(state): State<Arc<AppState>>) -> ApiResult<&'static str> {
+/// `ok` when the database answers and the open studies' plans are computed; 503
+/// "warming" (with Retry-After) while a server that just started computes them, so that
+/// a proxy or compose's health check sends it nobody yet.
+pub async fn healthz(State(state): State<Arc<AppState>>) -> ApiResult<Response> {
     state
         .store
         .list()
         .await
         .map_err(|e| ApiError::Internal(format!("database: {e:#}")))?;
-    Ok("ok")
+    if state.plans.warming() {
+        let mut r = (StatusCode::SERVICE_UNAVAILABLE, "warming").into_response();
+        r.headers_mut()
+            .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        return Ok(r);
+    }
+    Ok("ok".into_response())
 }
 
 /// Query parameters of a study link (Prolific's, or a plain `pid`).
@@ -364,40 +374,9 @@ async fn who(state: &AppState, token: &str) -> ApiResult<(Participant, Study)> {
     Ok(state.store.participant_and_study(token, unix_now()).await?)
 }
 
-/// The plan of the participant's cell, computed once per cell (resolving every
-/// stimulus for its content hash loads models and lays out labels: CPU work, off the
-/// async threads), with every stimulus's spec recorded for `/stimuli/{hash}.png`.
+/// The plan of the participant's cell ([`super::plans::plan_of_cell`]: computed once).
 async fn plan_of(state: &Arc<AppState>, p: &Participant, study: &Study) -> ApiResult<Arc<Vec<Planned>>> {
     plan_of_cell(state, study.id, &study.package, p.row, p.method).await
-}
-
-async fn plan_of_cell(
-    state: &Arc<AppState>,
-    study_id: i64,
-    package: &Arc<diaphane_generator::StudyPackage>,
-    row: i64,
-    method: i64,
-) -> ApiResult<Arc<Vec<Planned>>> {
-    let key = (study_id, row, method);
-    if let Some(plan) = state.plans.lock().expect("plans poisoned").get(&key) {
-        return Ok(plan.clone());
-    }
-    let package = package.clone();
-    let models = state.models.clone();
-    let (row, method) = (row as usize, method as usize);
-    let planned = tokio::task::spawn_blocking(move || diaphane_study::plan::stimuli(&package, row, method, &models))
-        .await
-        .map_err(|e| ApiError::Internal(e.to_string()))?
-        .map_err(|e| ApiError::Internal(e.to_string()))?;
-    let mut seen = std::collections::BTreeSet::new();
-    for t in &planned {
-        if seen.insert(t.hash.clone()) {
-            state.store.remember_stimulus(&t.hash, &t.trial.spec).await?;
-        }
-    }
-    let planned = Arc::new(planned);
-    state.plans.lock().expect("plans poisoned").insert(key, planned.clone());
-    Ok(planned)
 }
 
 #[derive(Serialize)]

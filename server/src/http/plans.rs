@@ -218,12 +218,13 @@ pub fn spawn_warming(state: &Arc<AppState>) -> tokio::task::JoinHandle<()> {
 /// Every cell of every open study.
 async fn open_cells(state: &AppState) -> Result<Vec<(i64, Arc<StudyPackage>, i64, i64)>, ApiError> {
     let mut out = Vec::new();
-    for study in state.store.list().await? {
-        if study.status != StudyStatus::Open {
+    for summary in state.store.list().await? {
+        if summary.status != StudyStatus::Open {
             continue;
         }
-        let package = state.store.package_of(study.id).await?;
-        let rows = diaphane_study::design::latin_rows(&package)
+        let study = state.store.study(&summary.slug).await?;
+        let package = study.package.clone();
+        let rows = diaphane_study::plan::latin_rows(&package)
             .map_err(|e| ApiError::Internal(e.to_string()))?
             .len();
         for row in 0..rows {
