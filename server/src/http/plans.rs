@@ -36,6 +36,10 @@ pub struct PlanCache {
     clock: AtomicU64,
     computed: AtomicU64,
     warming: AtomicBool,
+    /// Plans computed at once, whoever asks (warming or participants of different
+    /// cells): a herd over every cell would otherwise resolve them all together, each
+    /// on its own blocking thread, and the process's memory would balloon.
+    computing: tokio::sync::Semaphore,
     /// Content hashes of the specs already resolved (spec JSON → hash): cells of one
     /// method share their stimuli in another order, so each is resolved once.
     hashes: Arc<Mutex<HashMap<String, String>>>,
@@ -58,6 +62,7 @@ impl PlanCache {
             clock: AtomicU64::new(0),
             computed: AtomicU64::new(0),
             warming: AtomicBool::new(false),
+            computing: tokio::sync::Semaphore::new(std::thread::available_parallelism().map_or(2, |n| n.get())),
             hashes: Arc::new(Mutex::new(HashMap::new())),
         }
     }
@@ -101,6 +106,11 @@ impl PlanCache {
             }
         };
         cell.get_or_try_init(|| async {
+            let _turn = self
+                .computing
+                .acquire()
+                .await
+                .map_err(|_| ApiError::Internal("the plan cache is closed".into()))?;
             self.computed.fetch_add(1, Ordering::Relaxed);
             compute().await
         })
