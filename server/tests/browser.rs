@@ -573,8 +573,10 @@ struct Spoilt<'a> {
 }
 
 impl Spoilt<'_> {
-    /// The reasons `timing_invalid_reason` must hold for `key`, in the column's order.
-    fn reasons(&self, key: &str) -> Vec<&'static str> {
+    /// The reasons `timing_invalid_reason` must hold for `key` answered in `time_ms`, in
+    /// the column's order. (A robot answers faster than a person can: a time below 50 ms
+    /// is implausible.)
+    fn reasons(&self, key: &str, time_ms: f64) -> Vec<&'static str> {
         let mut r = Vec::new();
         if self.hidden == Some(key) {
             r.push("hidden");
@@ -584,6 +586,9 @@ impl Spoilt<'_> {
         }
         if self.resized.contains(&key) {
             r.push("resize");
+        }
+        if !diaphane_study::quality::plausible_time_ms(time_ms) {
+            r.push("implausible");
         }
         r
     }
@@ -1203,15 +1208,16 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
         Option<i64>,
         Option<i64>,
         Option<String>,
+        f64,
     );
     let trials: Vec<T> = sqlx::query_as(
         "SELECT trial_key, attention_check, stimulus_css_px, stimulus_device_px, hidden_ms, focus_losses, \
-         timing_invalid, fullscreen_exits, timing_invalid_reason FROM trials ORDER BY id",
+         timing_invalid, fullscreen_exits, timing_invalid_reason, time_ms FROM trials ORDER BY id",
     )
     .fetch_all(pool)
     .await
     .unwrap();
-    for (key, _, css, px, hidden_ms, losses, invalid, exits, reason) in &trials {
+    for (key, _, css, px, hidden_ms, losses, invalid, exits, reason, time_ms) in &trials {
         let (css, px) = (css.expect("a displayed width"), px.expect("device pixels"));
         assert!(
             (px - css * expected_dpr).abs() < 0.02,
@@ -1226,7 +1232,7 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
         }
         // Hidden, shown during the outage, resized or turned: the time does not count,
         // and the reason says why; every other trial's time counts.
-        let reasons = spoilt.reasons(key);
+        let reasons = spoilt.reasons(key, *time_ms);
         assert_eq!(
             (*invalid, reason.clone().unwrap_or_default()),
             (Some(i64::from(!reasons.is_empty())), reasons.join(",")),
@@ -1292,9 +1298,13 @@ async fn check_quality(store: &Store, url: &str, device: Device, resized: Option
         assert_eq!(named, [Rule::SmallScreen]);
     } else {
         assert_eq!(p.signals.failed_checks, 2, "the desktop ignored both instructions");
-        let spoilt_keys = trials.iter().filter(|t| !spoilt.reasons(&t.0).is_empty()).count();
+        let spoilt_keys = trials.iter().filter(|t| !spoilt.reasons(&t.0, t.9).is_empty()).count();
+        let by_the_run = trials
+            .iter()
+            .filter(|t| !spoilt.reasons(&t.0, 1000.0).is_empty())
+            .count();
         assert_eq!(
-            spoilt_keys, 3,
+            by_the_run, 3,
             "hidden, resized, and shown during the outage: one trial each"
         );
         assert_eq!(p.signals.timing_invalid as usize, spoilt_keys);

@@ -9,7 +9,8 @@ from pandas.api.types import is_float_dtype, is_integer_dtype, is_object_dtype
 trials = pd.read_csv(sys.argv[1])
 participants = pd.read_csv(sys.argv[2])
 
-INTEGER = {"participant", "practice", "excluded", "position", "attention_check"}
+# timing_invalid: judged for every trial the server stores (the time itself is checked).
+INTEGER = {"participant", "practice", "excluded", "position", "attention_check", "timing_invalid"}
 FLOAT = {
     "time_ms", "angle_error_deg", "tilt_error_deg", "slant_error_deg",
     "abs_tilt_error_deg", "abs_slant_error_deg",
@@ -18,7 +19,7 @@ FLOAT = {
     # Shape trials only: NaN elsewhere.
     "gauge_initial_slant_deg", "gauge_initial_tilt_deg",
     # Attention checks only; and what the page measured (missing where it sent nothing).
-    "attention_failed", "timing_invalid", "stimulus_css_px", "stimulus_device_px",
+    "attention_failed", "stimulus_css_px", "stimulus_device_px",
     "hidden_ms", "focus_losses", "fullscreen_exits",
 }
 TEXT = {"study", "external_id", "method", "model", "part", "trial", "scene", "stimulus",

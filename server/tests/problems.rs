@@ -200,6 +200,87 @@ async fn withdrawal(url: &str) {
 }
 
 both_backends!(
+    times_outside_the_plausible_range_are_stored_and_marked_sqlite,
+    times_outside_the_plausible_range_are_stored_and_marked_postgres,
+    time_bounds
+);
+
+/// 1e-300, 5e-324 and 49 ms, and above 30 minutes: stored (the answer counts) and marked
+/// `implausible`; 50 ms and 30 minutes count; 0, negative and infinite are refused.
+async fn time_bounds(url: &str) {
+    let app = TestApp::at(url, 4).await;
+    open(&app, "times").await;
+    let token = app.registered("times", "pid=t1").await;
+    let progress = app.get(&format!("/api/p/{token}")).await.json();
+    let trials = progress["trials"].as_array().unwrap().clone();
+    let post = |i: usize, time: Value| {
+        let t = &trials[i];
+        let response = match t["part"].as_str() {
+            Some("shape") => json!({"normal": [0.0, 0.0, 1.0]}),
+            Some("depth") => json!({"choice": "left"}),
+            _ => json!({"text": "word"}),
+        };
+        json!({"idempotency_key": format!("0123456789abcdef-t{i}"), "trial_key": t["key"], "time_ms": time,
+               "response": response})
+    };
+    for (time, status) in [
+        (json!(0.0), StatusCode::UNPROCESSABLE_ENTITY),
+        (json!(-5.0), StatusCode::UNPROCESSABLE_ENTITY),
+        (json!("Infinity"), StatusCode::UNPROCESSABLE_ENTITY),
+    ] {
+        let r = app
+            .post_json(&format!("/api/p/{token}/trials"), &post(0, time.clone()))
+            .await;
+        assert_eq!(r.status, status, "{time}: {}", r.text());
+    }
+    let cases = [
+        (1e-300, "implausible"),
+        (5e-324, "implausible"),
+        (49.0, "implausible"),
+        (50.0, ""),
+        (1_800_000.0, ""),
+        (1_800_000.5, "implausible"),
+    ];
+    assert!(trials.len() >= cases.len());
+    for (i, (time, _)) in cases.iter().enumerate() {
+        let r = app
+            .post_json(&format!("/api/p/{token}/trials"), &post(i, json!(time)))
+            .await;
+        assert_eq!(r.status, StatusCode::OK, "{time}: {}", r.text());
+    }
+    let mut csv = Vec::new();
+    app.state.store.export_trials("times", &mut csv).await.unwrap();
+    let mut reader = csv::Reader::from_reader(csv.as_slice());
+    let h = reader.headers().unwrap().clone();
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), cases.len(), "every answer stored");
+    for (row, (time, reason)) in rows.iter().zip(cases) {
+        assert_eq!(row[col("time_ms")].parse::<f64>().unwrap(), time);
+        assert_eq!(&row[col("timing_invalid_reason")], reason, "{time}");
+        assert_eq!(
+            &row[col("timing_invalid")],
+            if reason.is_empty() { "0" } else { "1" },
+            "{time}"
+        );
+    }
+    // The dashboard's statistics leave the implausible times out (the answers count).
+    let study = app.state.store.study("times").await.unwrap();
+    let report = app
+        .state
+        .store
+        .analysis_dataset(&study, false)
+        .await
+        .unwrap()
+        .report(&diaphane_study::analysis::Options::default())
+        .unwrap();
+    for s in report.summaries.iter().filter(|s| s.variable == "time_ms") {
+        let mean = s.estimate.unwrap();
+        assert!(mean >= 50.0 && mean <= 1_800_000.0, "{}: {mean}", s.part);
+    }
+}
+
+both_backends!(
     an_outage_or_a_resize_spoils_the_time_and_says_why_sqlite,
     an_outage_or_a_resize_spoils_the_time_and_says_why_postgres,
     reasons

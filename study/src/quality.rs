@@ -141,6 +141,21 @@ pub struct TrialSignals {
     pub resizes: Option<u32>,
 }
 
+/// The shortest trial time that can be a person looking and answering (ms): a simple
+/// reaction to a flash takes about 150 ms, choosing between two labels more; below 50 ms
+/// a time is a script's, a double event or a broken clock.
+pub const MIN_PLAUSIBLE_TIME_MS: f64 = 50.0;
+/// The longest trial time that is still one look at one stimulus (ms): half an hour.
+/// Longer, the participant was doing something else (the page's hidden time catches most
+/// of that; this catches a device that slept).
+pub const MAX_PLAUSIBLE_TIME_MS: f64 = 1_800_000.0;
+
+/// Whether a trial's time can be a person's: within [`MIN_PLAUSIBLE_TIME_MS`] and
+/// [`MAX_PLAUSIBLE_TIME_MS`] (a NaN is not).
+pub fn plausible_time_ms(time_ms: f64) -> bool {
+    (MIN_PLAUSIBLE_TIME_MS..=MAX_PLAUSIBLE_TIME_MS).contains(&time_ms)
+}
+
 /// Why a trial's time is left out of the time statistics: each reason that applies, in
 /// this order, stored comma-separated in `timing_invalid_reason`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -151,6 +166,8 @@ pub enum TimingInvalid {
     Outage,
     /// The stimulus was resized or the phone rotated while it was shown.
     Resize,
+    /// The time itself cannot be a person's ([`plausible_time_ms`]).
+    Implausible,
 }
 
 impl TimingInvalid {
@@ -159,6 +176,7 @@ impl TimingInvalid {
             TimingInvalid::Hidden => "hidden",
             TimingInvalid::Outage => "outage",
             TimingInvalid::Resize => "resize",
+            TimingInvalid::Implausible => "implausible",
         }
     }
 }
@@ -225,10 +243,26 @@ impl TrialSignals {
 
     /// [`Self::timing_invalid_reasons`] as the column stores them (`None`: the time counts).
     pub fn timing_invalid_reason(&self) -> Option<String> {
-        let r = self.timing_invalid_reasons();
-        (!r.is_empty()).then(|| r.iter().map(|r| r.as_str()).collect::<Vec<_>>().join(","))
+        reason_column(&self.timing_invalid_reasons())
     }
 }
+
+/// Reasons as `timing_invalid_reason` stores them, comma-separated (`None`: none).
+fn reason_column(r: &[TimingInvalid]) -> Option<String> {
+    (!r.is_empty()).then(|| r.iter().map(|r| r.as_str()).collect::<Vec<_>>().join(","))
+}
+
+/// A stored trial's timing: whether its time is spoilt, and why. Always judged: the time
+/// itself can be checked whatever the page reported.
+pub fn trial_timing(time_ms: f64, signals: &TrialSignals) -> (Option<bool>, Option<String>) {
+    let mut reasons = signals.timing_invalid_reasons();
+    if !plausible_time_ms(time_ms) {
+        reasons.push(TimingInvalid::Implausible);
+    }
+    (Some(!reasons.is_empty()), reason_column(&reasons))
+}
+
+impl TrialSignals {}
 
 /// Longest hidden time one trial may report (a day, as for the trial's time).
 pub const MAX_HIDDEN_MS: f64 = 86_400_000.0;

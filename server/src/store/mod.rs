@@ -32,7 +32,7 @@ pub use participants::{
 pub use problems::{MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
 pub use studies::{DEFAULT_MIN_STIMULUS_PX, MAX_MIN_SCREEN, Study, StudySettings, StudyStatus};
-pub use trials::{MAX_TIME_MS, NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
+pub use trials::{NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
 
 use diaphane_generator::StudyPackage;
 use sqlx::any::{AnyConnectOptions, AnyPoolOptions};

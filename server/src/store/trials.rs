@@ -8,18 +8,17 @@ use super::{Store, StoreError, now_rfc3339};
 pub use diaphane_study::quality::TrialSignals;
 pub use diaphane_study::scoring::TrialScores;
 
-/// Longest time a trial may take (a day): beyond it the measurement is broken.
-pub const MAX_TIME_MS: f64 = 86_400_000.0;
-
-/// A trial's time: positive (a completion time is summarised on the log scale, and no
-/// one answers in no time at all) and at most [`MAX_TIME_MS`]. The one rule, for the
-/// HTTP handler and the store alike.
+/// A trial's time: a finite positive number of milliseconds (a completion time is
+/// summarised on the log scale). The one rule, for the HTTP handler and the store alike.
+/// A time that is a number but cannot be a person's (below 50 ms, above 30 minutes:
+/// `diaphane_study::quality::plausible_time_ms`) is stored, answer and all, and marked
+/// `timing_invalid` with reason `implausible`: the page must never lose an answer.
 pub fn check_time_ms(time_ms: f64) -> Result<(), StoreError> {
-    if time_ms > 0.0 && time_ms <= MAX_TIME_MS {
+    if time_ms.is_finite() && time_ms > 0.0 {
         Ok(())
     } else {
         Err(StoreError::Invalid(format!(
-            "time_ms must be a finite number of milliseconds in (0, {MAX_TIME_MS}], got {time_ms}"
+            "time_ms must be a finite positive number of milliseconds, got {time_ms}"
         )))
     }
 }
@@ -92,6 +91,8 @@ pub(super) fn bind_trial<'q>(
     t: &'q NewTrial,
 ) -> sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments> {
     let s = &t.scores;
+    // A time out of the plausible range is stored (the answer counts) and marked.
+    let timing = diaphane_study::quality::trial_timing(t.time_ms, &t.signals);
     q.bind(participant_id)
         .bind(&t.idempotency_key)
         .bind(&t.trial_key)
@@ -122,8 +123,8 @@ pub(super) fn bind_trial<'q>(
         .bind(t.signals.hidden_ms)
         .bind(t.signals.focus_losses.map(i64::from))
         .bind(t.signals.fullscreen_exits.map(i64::from))
-        .bind(t.signals.timing_invalid().map(i64::from))
-        .bind(t.signals.timing_invalid_reason())
+        .bind(timing.0.map(i64::from))
+        .bind(timing.1)
 }
 
 fn check_trial(t: &NewTrial) -> Result<(), StoreError> {

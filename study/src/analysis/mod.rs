@@ -248,6 +248,8 @@ pub struct Dataset {
     /// Completion times that cannot be on the log scale (≤ 0: only possible in data
     /// stored before times were required to be positive), left out and reported.
     times_not_positive: u64,
+    /// Times a person cannot have taken (`quality::plausible_time_ms`): left out too.
+    times_implausible: u64,
 }
 
 /// Refuses values the variables cannot take: anything not finite, a rate that is not 0
@@ -280,6 +282,7 @@ impl Dataset {
             model_rows: BTreeMap::new(),
             trials: 0,
             times_not_positive: 0,
+            times_implausible: 0,
         }
     }
 
@@ -319,6 +322,12 @@ impl Dataset {
             let scale = VARIABLES[i].scale;
             if scale == Scale::LogMean && !(x > 0.0) {
                 self.times_not_positive += 1;
+                continue;
+            }
+            // The server marks such times itself; a CSV from elsewhere is held to the
+            // same bounds (a 5e-324 ms time would make a method's mean time 1e-37 ms).
+            if scale == Scale::LogMean && !crate::quality::plausible_time_ms(x) {
+                self.times_implausible += 1;
                 continue;
             }
             if made.pooled[i] == u32::MAX {
@@ -380,6 +389,7 @@ impl Dataset {
         }
         self.trials += other.trials;
         self.times_not_positive += other.times_not_positive;
+        self.times_implausible += other.times_implausible;
     }
 
     /// The index of a group, made empty if new.
@@ -486,14 +496,21 @@ impl Dataset {
                 omnibus.push(omnibus_test(Part::ALL[*part].as_str(), variable, groups, options.unit));
             }
         }
-        let left_out = (self.times_not_positive > 0)
-            .then_some(LeftOut {
+        let left_out = [
+            (self.times_not_positive > 0).then_some(LeftOut {
                 variable: "time_ms",
                 values: self.times_not_positive,
                 reason: "not positive: a completion time must be > 0 to be averaged on the log scale",
-            })
-            .into_iter()
-            .collect();
+            }),
+            (self.times_implausible > 0).then_some(LeftOut {
+                variable: "time_ms",
+                values: self.times_implausible,
+                reason: "implausible: below 50 ms or above 30 minutes (quality::MIN_PLAUSIBLE_TIME_MS, MAX_PLAUSIBLE_TIME_MS)",
+            }),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
         Ok(Report {
             unit: options.unit.name(),
             confidence: c,
@@ -1103,7 +1120,7 @@ mod tests {
         assert!(read_csv("participant,method,part,time_ms\n".as_bytes(), true).is_err());
         // Practice and excluded rows are left out; by model adds per-model rows.
         let d = read_csv(
-            "participant,method,model,part,practice,excluded,time_ms\n1,a,m,shape,1,0,5\n2,a,m,shape,0,1,6\n3,a,m,shape,0,0,7\n3,a,n,shape,0,0,8\n"
+            "participant,method,model,part,practice,excluded,time_ms\n1,a,m,shape,1,0,500\n2,a,m,shape,0,1,600\n3,a,m,shape,0,0,700\n3,a,n,shape,0,0,800\n"
                 .as_bytes(),
             true,
         )
@@ -1114,6 +1131,35 @@ mod tests {
         assert_eq!(r.summaries[0].model, None);
         assert_eq!(r.summaries[0].participants, 1);
         assert_eq!(r.summaries[1].model.as_deref(), Some("m"));
+    }
+
+    /// Times a person cannot have taken are left out of the time statistics and counted,
+    /// at the bounds' edges: 1e-300 and 5e-324 ms (which made a method's geometric mean
+    /// 4.2e-37 ms), 49 ms, and above 30 minutes; 50 ms and 30 minutes themselves count.
+    #[test]
+    fn implausible_times_are_left_out_and_counted() {
+        let mut csv = String::from("participant,method,part,time_ms\n");
+        for (i, t) in ["1e-300", "5e-324", "49", "50", "1800000", "1800000.5", "2000", "3000"]
+            .iter()
+            .enumerate()
+        {
+            csv.push_str(&format!("p{i},a,shape,{t}\n"));
+        }
+        let r = read_csv(csv.as_bytes(), false)
+            .unwrap()
+            .report(&Options::default())
+            .unwrap();
+        let implausible: Vec<u64> = r
+            .left_out
+            .iter()
+            .filter(|l| l.reason.starts_with("implausible"))
+            .map(|l| l.values)
+            .collect();
+        assert_eq!(implausible, [4]);
+        let time = r.summaries.iter().find(|s| s.variable == "time_ms").unwrap();
+        assert_eq!(time.participants, 4, "50 ms, 30 min, 2 s and 3 s");
+        let mean = time.estimate.unwrap();
+        assert!(mean > 50.0 && mean.is_finite(), "{mean}");
     }
 
     #[test]

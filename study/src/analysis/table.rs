@@ -29,6 +29,10 @@ impl Report {
                 "t on participants' proportions"
             }
         );
+        // What was present but left out, and why (times not positive, implausible).
+        for l in &self.left_out {
+            let _ = writeln!(out, "left out: {} {} values ({})", l.values, l.variable, l.reason);
+        }
         let _ = writeln!(
             out,
             "\n{:<6} {:<20} {:<14} {:<14} {:>7} {:>5} {:>10} {:>10} {:>10}  {:<15} note",
