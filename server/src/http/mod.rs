@@ -116,6 +116,9 @@ pub struct AppState {
     pub plans: plans::PlanCache,
     /// Requests in flight per client address ([`Limits::in_flight_per_client`]).
     pub in_flight: PerClient,
+    /// Device records left out since the start because they were malformed (each is
+    /// logged, cut): a count that says whether some browser sends them.
+    pub malformed_devices: std::sync::atomic::AtomicU64,
 }
 
 impl AppState {
@@ -141,6 +144,7 @@ impl AppState {
             exports: Arc::new(tokio::sync::Semaphore::new(2)),
             plans: plans::PlanCache::default(),
             in_flight: PerClient::default(),
+            malformed_devices: std::sync::atomic::AtomicU64::new(0),
         })
     }
 }

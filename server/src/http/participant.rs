@@ -314,9 +314,10 @@ pub struct JoinPost {
     /// second tab), it resumes the participant it created.
     #[serde(default)]
     join_key: Option<String>,
-    /// The participant's device at consent.
+    /// The participant's device at consent: read leniently ([`device_of`]), so that a
+    /// malformed record never blocks the join.
     #[serde(default)]
-    device: Option<DeviceRecord>,
+    device: Option<serde_json::Value>,
 }
 
 #[derive(Serialize)]
@@ -331,9 +332,14 @@ pub async fn join(
     State(state): State<Arc<AppState>>,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    body: Result<Json<JoinPost>, axum::extract::rejection::JsonRejection>,
+    body: Result<Json<serde_json::Value>, axum::extract::rejection::JsonRejection>,
 ) -> ApiResult<Response> {
-    let Json(b) = body?;
+    let Json(v) = body?;
+    // An object, and only an object (serde reads a JSON array as a struct too).
+    if !v.is_object() {
+        return Err(ApiError::Invalid("a join is a JSON object".into()));
+    }
+    let b: JoinPost = serde_json::from_value(v).map_err(|e| ApiError::Invalid(format!("a join: {e}")))?;
     let study = state.store.study(&slug).await?;
     let link = LinkParams {
         prolific_pid: b.prolific_pid,
@@ -343,11 +349,9 @@ pub async fn join(
     };
     // The device is a record, not a condition of taking part: one out of range (an
     // odd browser) is logged and left out, and the participant joins.
-    let device = b.device.and_then(|d| {
-        d.checked()
-            .map_err(|e| tracing::warn!(study = %slug, "a device record left out at consent: {e}"))
-            .ok()
-    });
+    let device = b
+        .device
+        .and_then(|d| device_of(&state, d, &format!("consent to {slug}")));
     let joined = state
         .store
         .join_consented(&slug, &link.join(&study, b.join_key))
@@ -549,9 +553,10 @@ pub struct TrialPost {
     /// What the page measured while the stimulus was shown (absent from older pages).
     #[serde(default)]
     signals: TrialSignals,
-    /// The device, when any of its values changed since the last record.
+    /// The device, when any of its values changed since the last record: read leniently
+    /// ([`device_of`]), so that a malformed record never costs the answer.
     #[serde(default)]
-    device: Option<DeviceRecord>,
+    device: Option<serde_json::Value>,
 }
 
 impl TrialPost {
@@ -643,20 +648,51 @@ pub async fn post_trial(
     }))
 }
 
-/// A trial's device record, when the page sent one. One out of range is logged and left
-/// out: the answer it came with is stored whatever the device said.
+/// A trial's device record, when the page sent one. One that is malformed or out of
+/// range is logged, counted and left out: the answer it came with is stored whatever the
+/// device said.
 async fn record_device_of(
     state: &AppState,
     participant: i64,
     trial_key: &str,
-    d: Option<&DeviceRecord>,
+    d: Option<&serde_json::Value>,
 ) -> ApiResult<()> {
     let Some(d) = d else { return Ok(()) };
-    match d.clone().checked() {
-        Ok(d) => Ok(state.store.record_device(participant, trial_key, &d).await?),
+    match device_of(
+        state,
+        d.clone(),
+        &format!("participant {participant}, trial {trial_key}"),
+    ) {
+        Some(d) => Ok(state.store.record_device(participant, trial_key, &d).await?),
+        None => Ok(()),
+    }
+}
+
+/// Most characters of a client's input a log line carries.
+const LOGGED_INPUT_CHARS: usize = 300;
+
+/// A device record as the page sent it, or `None` (logged, cut to a few hundred
+/// characters, and counted in [`AppState::malformed_devices`]) when it is not one: a
+/// missing or extra field, a fraction of a pixel, a value out of range. The device is a
+/// record, not a condition of taking part.
+fn device_of(state: &AppState, v: serde_json::Value, with: &str) -> Option<DeviceRecord> {
+    let parsed = serde_json::from_value::<DeviceRecord>(v.clone())
+        .map_err(|e| e.to_string())
+        .and_then(|d| d.checked().map_err(|e| e.to_string()));
+    match parsed {
+        Ok(d) => Some(d),
         Err(e) => {
-            tracing::warn!(participant, trial_key, "a device record left out: {e}");
-            Ok(())
+            let n = state
+                .malformed_devices
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+                + 1;
+            tracing::warn!(
+                malformed_device_records = n,
+                "a device record left out ({with}): {}; it was {}",
+                crate::store::cut(&e, LOGGED_INPUT_CHARS),
+                crate::store::cut(&v.to_string(), LOGGED_INPUT_CHARS)
+            );
+            None
         }
     }
 }

@@ -244,7 +244,8 @@ async fn check(state: &Arc<AppState>, route: AdminRoute, req: Request) -> Result
         .await
         .map_err(|e| HtmlError::from(e).into_response())?;
     let Some(session) = session else {
-        return Err(if req.method() == Method::GET {
+        // HEAD answers as GET does (a link checker, a proxy's probe).
+        return Err(if req.method() == Method::GET || req.method() == Method::HEAD {
             let next = req.uri().path_and_query().map(|p| p.as_str()).unwrap_or("/admin");
             Redirect::to(&format!("/admin/login?next={}", percent_encode(next))).into_response()
         } else {

@@ -1,0 +1,117 @@
+//! Odd clients, in-process on both backends: a malformed device record never blocks the
+//! join or the trial it came with (logged, counted, left out); a join body is an object;
+//! HEAD answers as GET does.
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use diaphane_server::store::StudyStatus;
+use diaphane_testkit::*;
+use serde_json::json;
+
+fn any_url(url: &str) -> String {
+    if url.starts_with("sqlite:") {
+        format!("{url}?mode=rw")
+    } else {
+        url.to_string()
+    }
+}
+
+both_backends!(
+    a_malformed_device_record_never_blocks_sqlite,
+    a_malformed_device_record_never_blocks_postgres,
+    malformed_devices
+);
+
+async fn malformed_devices(url: &str) {
+    let app = TestApp::at(url, 4).await;
+    app.state.store.import(&small_package("dev")).await.unwrap();
+    app.state.store.set_status("dev", StudyStatus::Open).await.unwrap();
+    let good = json!({"screen_width": 390, "screen_height": 844, "viewport_width": 390, "viewport_height": 700,
+                      "device_pixel_ratio": 3.0, "user_agent": "x", "pointer": "touch"});
+    let mut missing = good.clone();
+    missing.as_object_mut().unwrap().remove("pointer");
+    let mut extra = good.clone();
+    extra["battery"] = json!(0.5);
+    let mut fraction = good.clone();
+    fraction["screen_width"] = json!(1.5);
+    let mut huge = good.clone();
+    huge["pointer"] = json!("p".repeat(60_000));
+    let bad = [missing, extra, fraction, huge, json!("a phone"), json!([1, 2])];
+    // Each join with a malformed device joins.
+    for (i, d) in bad.iter().enumerate() {
+        let r = app
+            .post_json("/api/s/dev/join", &json!({"pid": format!("d{i}"), "device": d}))
+            .await;
+        assert_eq!(r.status, StatusCode::OK, "{d}: {}", r.text());
+    }
+    let token = app.registered("dev", "pid=dt").await;
+    let progress = app.get(&format!("/api/p/{token}")).await.json();
+    let trials: Vec<_> = progress["trials"].as_array().unwrap().to_vec();
+    assert!(trials.len() >= bad.len());
+    // Each trial with a malformed device is stored.
+    for (i, (t, d)) in trials.iter().zip(&bad).enumerate() {
+        let response = match t["part"].as_str() {
+            Some("shape") => json!({"normal": [0.0, 0.0, 1.0]}),
+            Some("depth") => json!({"choice": "left"}),
+            _ => json!({"text": "word"}),
+        };
+        let r = app
+            .post_json(
+                &format!("/api/p/{token}/trials"),
+                &json!({"idempotency_key": format!("0123456789abcdef-d{i}"), "trial_key": t["key"],
+                        "time_ms": 1500.0, "response": response, "device": d}),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::OK, "{d}: {}", r.text());
+    }
+    let pool = sqlx::AnyPool::connect(&any_url(url)).await.unwrap();
+    let stored: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM trials")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(stored, bad.len() as i64, "every trial stored");
+    let records: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM device_records")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(records, 0, "no malformed record stored");
+    pool.close().await;
+    assert_eq!(
+        app.state.malformed_devices.load(std::sync::atomic::Ordering::Relaxed),
+        2 * bad.len() as u64,
+        "each counted"
+    );
+    // A good one still is recorded.
+    let r = app
+        .post_json("/api/s/dev/join", &json!({"pid": "dgood", "device": good}))
+        .await;
+    assert_eq!(r.status, StatusCode::OK);
+}
+
+both_backends!(
+    a_join_is_an_object_and_head_is_get_sqlite,
+    a_join_is_an_object_and_head_is_get_postgres,
+    shapes
+);
+
+async fn shapes(url: &str) {
+    let app = TestApp::at(url, 4).await;
+    app.state.store.import(&small_package("obj")).await.unwrap();
+    app.state.store.set_status("obj", StudyStatus::Open).await.unwrap();
+    for body in [json!(["pid", "x"]), json!("pid"), json!(7), json!(null)] {
+        let r = app.post_json("/api/s/obj/join", &body).await;
+        assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {}", r.text());
+    }
+    let pool = sqlx::AnyPool::connect(&any_url(url)).await.unwrap();
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(n, 0, "no participant from a body that is not an object");
+    pool.close().await;
+    let get = app.send(Request::get("/admin").body(Body::empty()).unwrap()).await;
+    let head = app.send(Request::head("/admin").body(Body::empty()).unwrap()).await;
+    assert_eq!(get.status, StatusCode::SEE_OTHER);
+    assert_eq!(head.status, get.status, "HEAD answers as GET does");
+    assert_eq!(head.headers[header::LOCATION], get.headers[header::LOCATION]);
+}
