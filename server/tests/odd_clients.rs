@@ -115,3 +115,31 @@ async fn shapes(url: &str) {
     assert_eq!(head.status, get.status, "HEAD answers as GET does");
     assert_eq!(head.headers[header::LOCATION], get.headers[header::LOCATION]);
 }
+
+both_backends!(
+    a_recipe_names_only_listed_models_sqlite,
+    a_recipe_names_only_listed_models_postgres,
+    no_oracle
+);
+
+/// A recipe's models must be ones the server lists: a file that exists but is no model
+/// (the database, the README) and one that does not exist get the same answer.
+async fn no_oracle(url: &str) {
+    let app = TestApp::at(url, 4).await;
+    app.account("admin@example.org", true).await;
+    let admin = app.login("admin@example.org").await;
+    let mut answers = Vec::new();
+    for model in ["README.md", "Cargo.toml", "models/none.obj", "../etc/passwd"] {
+        let recipe = json!({"slug": "oracle", "models": [model]}).to_string();
+        let r = admin
+            .post(&app, "/admin/studies/generate", &[("recipe", &recipe)])
+            .await;
+        let page = r.text().replace(&format!("{model:?}"), "MODEL").replace(model, "MODEL");
+        assert!(page.contains("unknown model"), "{model}: {page}");
+        answers.push((r.status, page));
+    }
+    for a in &answers[1..] {
+        assert_eq!(a, &answers[0], "the same answer whatever the file");
+    }
+    assert_eq!(answers[0].0, StatusCode::UNPROCESSABLE_ENTITY);
+}

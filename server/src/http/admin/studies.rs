@@ -138,6 +138,19 @@ pub async fn generate(
     Form(f): Form<GenerateForm>,
 ) -> PageResult {
     let recipe = diaphane_generator::Recipe::from_json(&f.recipe).map_err(|e| invalid(format!("{e:#}")))?;
+    // Only the models the server lists: anything else (a file that exists but is no
+    // model, a path that names nothing) gets the same answer, so the form tells nothing
+    // about the server's files.
+    let listed = available_models(&state);
+    for m in recipe.models.iter().chain(recipe.practice_model.iter()) {
+        if !listed.iter().any(|l| l == m) {
+            return Err(invalid(format!(
+                "unknown model: {:?} (the server's models: {})",
+                crate::store::cut(m, 100),
+                listed.join(", ")
+            )));
+        }
+    }
     let models = state.models.clone();
     let package = tokio::task::spawn_blocking(move || diaphane_generator::generate(&recipe, &models))
         .await
