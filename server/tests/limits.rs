@@ -29,6 +29,7 @@ fn short_limits() -> Limits {
         connections: 64,
         connections_per_client: 6,
         shutdown_grace: Duration::from_secs(1),
+        write_stall: Duration::from_secs(2),
     }
 }
 
@@ -369,4 +370,49 @@ async fn behind_a_trusted_proxy_the_forwarded_address_is_the_client() {
     for stream in &mut stalled {
         assert_eq!(status(stream).await, Some(408));
     }
+}
+
+/// A client that pipelines requests and never reads their answers is cut off once it has
+/// read nothing for `write_stall`, and its connection closed: hyper alone would keep
+/// writing into a full socket for ever. Another client is served meanwhile.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_never_reads_is_cut_off() {
+    let limits = short_limits();
+    let server = live(options(limits.clone(), false)).await;
+    let socket = TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(4096).unwrap();
+    socket.bind("127.0.0.9:0".parse().unwrap()).unwrap();
+    let stream = socket.connect(server.addr).await.unwrap();
+    let (mut reader, mut writer) = stream.into_split();
+    // 2,000 GETs of the page's main script, pipelined: tens of MB of answers.
+    let requests = "GET /static/main.js HTTP/1.1\r\nHost: test\r\n\r\n".repeat(2000);
+    tokio::spawn(async move {
+        let _ = writer.write_all(requests.as_bytes()).await;
+        // Kept open: the client neither reads nor leaves.
+        tokio::time::sleep(PATIENCE * 2).await;
+        drop(writer);
+    });
+    tokio::time::sleep(limits.write_stall + Duration::from_secs(2)).await;
+    let mut other = connect_from("127.0.0.10", server.addr).await;
+    assert_eq!(
+        get(&mut other, "/healthz", "").await,
+        Some(200),
+        "another client is served"
+    );
+    // What was written before the stall is still there to read, then the end.
+    let mut sink = vec![0u8; 64 * 1024];
+    let mut read = 0usize;
+    let ended = loop {
+        match tokio::time::timeout(PATIENCE, reader.read(&mut sink)).await {
+            Ok(Ok(0)) | Ok(Err(_)) => break true,
+            Ok(Ok(n)) => read += n,
+            Err(_) => break false,
+        }
+    };
+    assert!(ended, "the connection was not closed");
+    let script = include_str!("../../web/static/main.js").len();
+    assert!(
+        read < 2000 * script / 2,
+        "cut off after {read} bytes, not served in full"
+    );
 }

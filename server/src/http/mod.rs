@@ -24,7 +24,8 @@ pub use body::BodyDeadline;
 pub use error::ApiError;
 pub use serve::{
     BODY_READ_TIMEOUT, BODY_TOTAL_TIMEOUT, HEADER_READ_TIMEOUT, Limits, MAX_CONNECTIONS, MAX_CONNECTIONS_PER_CLIENT,
-    MAX_IN_FLIGHT, MAX_IN_FLIGHT_PER_CLIENT, PerClient, SHUTDOWN_GRACE, client_group, serve, serve_on,
+    MAX_IN_FLIGHT, MAX_IN_FLIGHT_PER_CLIENT, PerClient, SHUTDOWN_GRACE, WRITE_STALL_TIMEOUT, client_group, serve,
+    serve_on,
 };
 
 use crate::store::Store;

@@ -57,6 +57,11 @@ pub struct Limits {
     pub connections_per_client: usize,
     /// How long shutdown waits for requests in flight before it closes their connections.
     pub shutdown_grace: Duration,
+    /// How long a response may wait for its client to read a byte of it: a client that
+    /// has not read for this long is cut off and its connection closed (hyper has no
+    /// write timeout). A request waiting for its render writes nothing, so it is not
+    /// affected; it keeps its own deadline.
+    pub write_stall: Duration,
 }
 
 /// hyper's header timeout; idle keep-alive connections are closed after it as well.
@@ -78,6 +83,8 @@ pub const MAX_IN_FLIGHT_PER_CLIENT: usize = 128;
 pub const MAX_CONNECTIONS_PER_CLIENT: usize = 256;
 /// Graceful shutdown's wait for requests in flight.
 pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(30);
+/// The longest a response waits for a client that reads none of it.
+pub const WRITE_STALL_TIMEOUT: Duration = Duration::from_secs(30);
 
 impl Default for Limits {
     fn default() -> Limits {
@@ -90,6 +97,7 @@ impl Default for Limits {
             connections: MAX_CONNECTIONS,
             connections_per_client: MAX_CONNECTIONS_PER_CLIENT,
             shutdown_grace: SHUTDOWN_GRACE,
+            write_stall: WRITE_STALL_TIMEOUT,
         }
     }
 }
@@ -224,6 +232,7 @@ pub async fn serve_on(
             req.extensions_mut().insert(ConnectInfo(peer));
             app.clone().oneshot(req)
         });
+        let stream = WriteStall::new(stream, limits.write_stall);
         let connection = graceful.watch(http.serve_connection(TokioIo::new(stream), TowerToHyperService::new(service)));
         tasks.spawn(async move {
             if let Err(e) = connection.await {
@@ -242,6 +251,102 @@ pub async fn serve_on(
     }
     tasks.abort_all();
     Ok(())
+}
+
+/// A connection whose writes fail once the client has read nothing for `limit`: every
+/// write that cannot go on (the socket's buffer full, because the client does not read)
+/// starts a timer, every write that goes on stops it, and a timer that runs out fails
+/// the write with `TimedOut`, which ends the connection. Reads are untouched.
+struct WriteStall<S> {
+    inner: S,
+    limit: Duration,
+    stalled: Option<std::pin::Pin<Box<tokio::time::Sleep>>>,
+}
+
+impl<S> WriteStall<S> {
+    fn new(inner: S, limit: Duration) -> WriteStall<S> {
+        WriteStall {
+            inner,
+            limit,
+            stalled: None,
+        }
+    }
+
+    /// After a write's outcome: pending starts (or goes on with) the timer, which fails
+    /// the write once it has run out; anything else stops it.
+    fn judge<T>(
+        &mut self,
+        cx: &mut std::task::Context<'_>,
+        outcome: std::task::Poll<std::io::Result<T>>,
+    ) -> std::task::Poll<std::io::Result<T>> {
+        use std::task::Poll;
+        match outcome {
+            Poll::Pending => {
+                let limit = self.limit;
+                let timer = self.stalled.get_or_insert_with(|| Box::pin(tokio::time::sleep(limit)));
+                match timer.as_mut().poll(cx) {
+                    Poll::Ready(()) => Poll::Ready(Err(std::io::Error::new(
+                        std::io::ErrorKind::TimedOut,
+                        format!("the client read nothing for {limit:?}"),
+                    ))),
+                    Poll::Pending => Poll::Pending,
+                }
+            }
+            ready => {
+                self.stalled = None;
+                ready
+            }
+        }
+    }
+}
+
+impl<S: tokio::io::AsyncRead + Unpin> tokio::io::AsyncRead for WriteStall<S> {
+    fn poll_read(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+        buf: &mut tokio::io::ReadBuf<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_read(cx, buf)
+    }
+}
+
+impl<S: tokio::io::AsyncWrite + Unpin> tokio::io::AsyncWrite for WriteStall<S> {
+    fn poll_write(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+        buf: &[u8],
+    ) -> std::task::Poll<std::io::Result<usize>> {
+        let outcome = std::pin::Pin::new(&mut self.inner).poll_write(cx, buf);
+        self.judge(cx, outcome)
+    }
+
+    fn poll_write_vectored(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+        bufs: &[std::io::IoSlice<'_>],
+    ) -> std::task::Poll<std::io::Result<usize>> {
+        let outcome = std::pin::Pin::new(&mut self.inner).poll_write_vectored(cx, bufs);
+        self.judge(cx, outcome)
+    }
+
+    fn is_write_vectored(&self) -> bool {
+        self.inner.is_write_vectored()
+    }
+
+    fn poll_flush(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        let outcome = std::pin::Pin::new(&mut self.inner).poll_flush(cx);
+        self.judge(cx, outcome)
+    }
+
+    fn poll_shutdown(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
 }
 
 /// The answer on a connection over a cap: 503 with Retry-After and `Connection: close`,
