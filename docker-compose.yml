@@ -1,15 +1,25 @@
 # Diaphane with Docker Compose (the image is built from ./Dockerfile; rendering on
 # Mesa's lavapipe, or on a GPU passed into the container).
 #
-#   POSTGRES_PASSWORD=… docker compose up -d server      Postgres + the server on :8080
+#   POSTGRES_PASSWORD=… DIAPHANE_SITE=study.example.org docker compose up -d proxy
+#                            Postgres, the server, and Caddy in front of it on :80/:443
+#                            (TLS certificates from Let's Encrypt for DIAPHANE_SITE)
 #   printf '%s\n' "$PASSWORD" | docker compose exec -T server diaphane admin create --email you@example.org --password-stdin
-#   docker compose --profile sqlite up server-sqlite     the same on SQLite, no Postgres
+#   docker compose --profile sqlite up server-sqlite     on SQLite, no Postgres, for a local try
 #   docker compose run --rm gallery                      the effect gallery into ./out/gallery
 #
-# The server imports and opens the demo study on start (skipped when it exists). Several
-# server processes may share the one Postgres database (assignment takes the study's row
-# lock; tested with two processes): run more behind a reverse proxy, which should also
-# terminate TLS and send X-Forwarded-Proto, so that cookies are marked Secure.
+# The server is published on 127.0.0.1:8080 only: participants reach it through the
+# proxy, which terminates TLS and appends the client's address to X-Forwarded-For. So
+# the server runs with --trust-forwarded-for (the login and request limits count each
+# participant's own address, not the proxy's: without it everyone behind the proxy
+# shares one address, and the 101st login attempt of anyone locks out the rest) and
+# --secure-cookies (cookies only over HTTPS). Do not publish 8080 on all interfaces
+# with these flags: a client could then forge X-Forwarded-For.
+#
+# The demo study is imported and opened on the first start only when asked
+# (DIAPHANE_DEMO=1); a demo that exists is never reopened. Several server processes may
+# share the one Postgres database (assignment takes the study's row lock; tested with
+# two processes): run more behind the proxy.
 services:
   postgres:
     image: postgres:15
@@ -36,23 +46,39 @@ services:
       DATABASE_URL: postgres://diaphane:${POSTGRES_PASSWORD:-change-me}@postgres:5432/diaphane
       # auto | cpu | gpu | <adapter name substring>; "auto" falls back to lavapipe.
       DIAPHANE_ADAPTER: auto
+      # 1: import and open the demo study when it is not in the database yet.
+      DIAPHANE_DEMO: ${DIAPHANE_DEMO:-0}
       RUST_LOG: diaphane=info
     ports:
-      - "8080:8080"
+      # Loopback only: the world comes in through the proxy.
+      - "127.0.0.1:8080:8080"
     volumes:
       - stimuli:/data
     entrypoint: ["/bin/sh", "-c"]
     command:
       - >-
-        diaphane study import studies/demo --skip-existing &&
-        diaphane study open demo &&
-        exec diaphane serve --addr 0.0.0.0:8080 --cache /data/stimuli
+        exec diaphane serve --addr 0.0.0.0:8080 --cache /data/stimuli --trust-forwarded-for --secure-cookies
     healthcheck:
       test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8080/healthz"]
       interval: 10s
       timeout: 5s
       retries: 5
       start_period: 30s
+    restart: unless-stopped
+
+  # TLS and the client's address for the server: Caddy's reverse proxy appends
+  # X-Forwarded-For and sets X-Forwarded-Proto.
+  proxy:
+    image: caddy:2
+    depends_on:
+      server:
+        condition: service_healthy
+    command: ["caddy", "reverse-proxy", "--from", "${DIAPHANE_SITE:?set DIAPHANE_SITE to the site's domain name}", "--to", "server:8080"]
+    ports:
+      - "80:80"
+      - "443:443"
+    volumes:
+      - caddy-data:/data
     restart: unless-stopped
 
   server-sqlite:
@@ -62,16 +88,16 @@ services:
     environment:
       DATABASE_URL: sqlite:///data/diaphane.db
       DIAPHANE_ADAPTER: auto
+      DIAPHANE_DEMO: ${DIAPHANE_DEMO:-0}
       RUST_LOG: diaphane=info
     ports:
-      - "8080:8080"
+      # A local try on this machine, over plain HTTP: loopback only, no proxy.
+      - "127.0.0.1:8080:8080"
     volumes:
       - sqlite-data:/data
     entrypoint: ["/bin/sh", "-c"]
     command:
       - >-
-        diaphane study import studies/demo --skip-existing &&
-        diaphane study open demo &&
         exec diaphane serve --addr 0.0.0.0:8080 --cache /data/stimuli
     healthcheck:
       test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8080/healthz"]
@@ -95,3 +121,4 @@ volumes:
   postgres-data:
   stimuli:
   sqlite-data:
+  caddy-data:

@@ -37,6 +37,34 @@ pub struct ServeArgs {
     /// connections are then not capped per address (they all come from the proxy).
     #[arg(long, env = "DIAPHANE_TRUST_FORWARDED_FOR")]
     trust_forwarded_for: bool,
+    /// Import the demo study (studies/demo under the model root) and open it, when it is
+    /// not in the database yet; a demo that exists is left as it is (a closed demo is
+    /// never reopened). Off unless asked for (DIAPHANE_DEMO=1 in the compose file).
+    #[arg(long, env = "DIAPHANE_DEMO")]
+    demo: bool,
+}
+
+/// `serve --demo`: the demo imported and opened once, never reopened.
+async fn import_demo(store: &Store, model_root: &std::path::Path) -> Result<()> {
+    use diaphane_server::store::{Holds, StudyStatus};
+    let package = diaphane_server::package::read_package(&model_root.join("studies/demo"))?;
+    match store.holds(&package).await? {
+        Holds::Absent => {
+            diaphane_server::package::verify_against_models(&package, &ModelRoot::new(model_root))?;
+            store.import(&package).await?;
+            store.set_status(&package.slug, StudyStatus::Open).await?;
+            tracing::info!("imported and opened the demo study {:?}", package.slug);
+        }
+        Holds::Same | Holds::Different => {
+            let study = store.study(&package.slug).await?;
+            tracing::info!(
+                "the demo study {:?} exists ({}): left as it is",
+                package.slug,
+                study.status.as_str()
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The engine a server or a prerender renders with.
@@ -52,6 +80,9 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async {
         let store = Store::open(&a.database).await?;
+        if a.demo {
+            import_demo(&store, &a.model_root).await?;
+        }
         let models = Arc::new(ModelRoot::new(&a.model_root));
         let worker = RenderWorker::start(models.clone(), a.cache, a.queue, engine_choice(a.reference))?;
         // The layer strategies `study prerender` measured: no request measures one.

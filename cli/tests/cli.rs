@@ -1113,6 +1113,29 @@ fn the_compose_file_describes_a_postgres_deployment() {
     );
     assert!(server["healthcheck"]["test"].to_string().contains("/healthz"));
     assert_eq!(server["build"], ".");
+    // Published on loopback only, behind the proxy, trusting its X-Forwarded-For and
+    // marking cookies Secure; the demo only when asked.
+    for name in ["server", "server-sqlite"] {
+        for port in c["services"][name]["ports"].as_array().unwrap() {
+            assert!(port.as_str().unwrap().starts_with("127.0.0.1:"), "{name}: {port}");
+        }
+        assert_eq!(
+            c["services"][name]["environment"]["DIAPHANE_DEMO"],
+            "${DIAPHANE_DEMO:-0}"
+        );
+    }
+    let command = server["command"][0].as_str().unwrap();
+    assert!(
+        command.contains("--trust-forwarded-for") && command.contains("--secure-cookies"),
+        "{command}"
+    );
+    let proxy = &c["services"]["proxy"];
+    assert_eq!(proxy["depends_on"]["server"]["condition"], "service_healthy");
+    assert!(
+        proxy["command"].to_string().contains("server:8080"),
+        "{}",
+        proxy["command"]
+    );
     let dockerfile = std::fs::read_to_string(repo().join("Dockerfile")).unwrap();
     assert!(dockerfile.contains("curl"), "the health check's curl is in the image");
     for name in ["server", "server-sqlite"] {
@@ -1342,4 +1365,64 @@ fn analyze_applies_the_exclusion_rules_and_reports_them() {
         "{}",
         stderr(&o)
     );
+}
+
+/// `serve --demo` (DIAPHANE_DEMO=1 in the compose file) imports and opens the demo once;
+/// a demo an experimenter closed stays closed on the next start.
+#[test]
+fn serve_demo_opens_the_demo_once_and_never_reopens_it() {
+    use std::io::{Read, Write};
+    let tmp = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/demo.db", tmp.path().display());
+    let serve_once = || {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
+            .args([
+                "serve",
+                "--demo",
+                "--reference",
+                "--addr",
+                &format!("127.0.0.1:{port}"),
+                "--database",
+                &db,
+            ])
+            .arg("--cache")
+            .arg(tmp.path().join("stimuli"))
+            .current_dir(repo())
+            .env("RUST_LOG", "error")
+            .spawn()
+            .unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+        loop {
+            let up = std::net::TcpStream::connect(("127.0.0.1", port)).is_ok_and(|mut s| {
+                let _ = s.write_all(b"GET /healthz HTTP/1.1\r\nHost: t\r\nConnection: close\r\n\r\n");
+                let mut answer = String::new();
+                let _ = s.read_to_string(&mut answer);
+                answer.starts_with("HTTP/1.1 200")
+            });
+            if up {
+                break;
+            }
+            assert!(std::time::Instant::now() < deadline, "the server did not come up");
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+    };
+    let status = || {
+        let o = diaphane(&["study", "show", "demo", "--database", &db]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    serve_once();
+    assert!(status().contains("demo (open)"), "{}", status());
+    let o = diaphane(&["study", "close", "demo", "--database", &db]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serve_once();
+    let shown = status();
+    assert!(shown.contains("demo (closed)"), "{shown}");
 }
