@@ -219,6 +219,14 @@ pub enum StudyCommand {
         /// participant to turn the phone or enlarge the window, at any point.
         #[arg(long, value_name = "PX")]
         min_stimulus: Option<i64>,
+        /// Joins one client address may make per 15 minutes (default 30; raise it for a
+        /// lab whose computers share one NAT address).
+        #[arg(long, value_name = "N")]
+        joins_per_address: Option<i64>,
+        /// The most participants the study takes (0 removes the cap); beyond it a join
+        /// is told the study is full.
+        #[arg(long, value_name = "N")]
+        max_participants: Option<i64>,
         /// The study's exclusion rules (JSON text or a file; "{}" removes them), as the
         /// dashboard's data-quality page previews and applies them.
         #[arg(long, value_name = "JSON|FILE")]
@@ -326,6 +334,8 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
             contact,
             min_screen,
             min_stimulus,
+            joins_per_address,
+            max_participants,
             exclusion_rules: rules,
             fullscreen,
         } => {
@@ -343,6 +353,8 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 contact_text: contact,
                 min_screen,
                 min_stimulus_px: min_stimulus,
+                joins_per_address,
+                max_participants: max_participants.map(|n| (n != 0).then_some(n)),
                 exclusion_rules: rules.as_deref().map(exclusion_rules).transpose()?,
                 fullscreen,
             };

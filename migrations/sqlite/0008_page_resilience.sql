@@ -9,6 +9,11 @@ ALTER TABLE trials ADD COLUMN timing_invalid_reason TEXT;
 -- The smallest displayed stimulus (CSS pixels, its width) a trial may be shown at, part
 -- of the minimum-screen setting: below it the page asks to rotate or enlarge instead.
 ALTER TABLE studies ADD COLUMN min_stimulus_px INTEGER NOT NULL DEFAULT 300;
+-- Joins one client address may make per 15 minutes (a lab behind one NAT address
+-- raises it), and the most participants the study takes (NULL: no cap); beyond either,
+-- a join is answered 429 with Retry-After, or "this study is full".
+ALTER TABLE studies ADD COLUMN joins_per_address INTEGER NOT NULL DEFAULT 30;
+ALTER TABLE studies ADD COLUMN max_participants INTEGER;
 -- When the participant withdrew from the page (a failure they could not get past, or
 -- their own choice); NULL: they did not.
 ALTER TABLE participants ADD COLUMN withdrawn_at TEXT;

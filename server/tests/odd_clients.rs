@@ -143,3 +143,84 @@ async fn no_oracle(url: &str) {
     }
     assert_eq!(answers[0].0, StatusCode::UNPROCESSABLE_ENTITY);
 }
+
+/// A join from the client address `from`.
+async fn join_from(app: &TestApp, slug: &str, body: serde_json::Value, from: [u8; 4]) -> diaphane_testkit::Reply {
+    let mut req = Request::post(format!("/api/s/{slug}/join"))
+        .header(header::CONTENT_TYPE, "application/json")
+        .body(Body::from(body.to_string()))
+        .unwrap();
+    req.extensions_mut()
+        .insert(axum::extract::ConnectInfo(std::net::SocketAddr::from((from, 40_000))));
+    app.send(req).await
+}
+
+both_backends!(
+    a_join_flood_is_limited_per_address_and_a_study_can_be_full_sqlite,
+    a_join_flood_is_limited_per_address_and_a_study_can_be_full_postgres,
+    join_limits
+);
+
+async fn join_limits(url: &str) {
+    use diaphane_server::store::{DEFAULT_JOINS_PER_ADDRESS, StudySettings};
+    let app = TestApp::at(url, 4).await;
+    app.state.store.import(&small_package("flood")).await.unwrap();
+    app.state.store.set_status("flood", StudyStatus::Open).await.unwrap();
+    let limit = DEFAULT_JOINS_PER_ADDRESS as usize;
+    let mut statuses = Vec::new();
+    for i in 0..limit + 5 {
+        statuses.push(join_from(&app, "flood", json!({"pid": format!("f{i}")}), [10, 1, 0, 1]).await);
+    }
+    assert!(statuses[..limit].iter().all(|r| r.status == StatusCode::OK));
+    for r in &statuses[limit..] {
+        assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS, "{}", r.text());
+        assert!(r.headers.contains_key("retry-after"));
+    }
+    let pool = sqlx::AnyPool::connect(&any_url(url)).await.unwrap();
+    let count = || async {
+        sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM participants")
+            .fetch_one(&pool)
+            .await
+            .unwrap()
+    };
+    assert_eq!(count().await, limit as i64, "nobody created beyond the limit");
+    // Another address is not held back; a lab behind one NAT address raises the limit.
+    assert_eq!(
+        join_from(&app, "flood", json!({"pid": "other"}), [10, 1, 0, 2])
+            .await
+            .status,
+        StatusCode::OK
+    );
+    app.state
+        .store
+        .update_settings(
+            "flood",
+            &StudySettings {
+                joins_per_address: Some(1000),
+                max_participants: Some(Some(limit as i64 + 3)),
+                ..Default::default()
+            },
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        join_from(&app, "flood", json!({"pid": "lab-1"}), [10, 1, 0, 1])
+            .await
+            .status,
+        StatusCode::OK
+    );
+    assert_eq!(
+        join_from(&app, "flood", json!({"pid": "lab-2"}), [10, 1, 0, 1])
+            .await
+            .status,
+        StatusCode::OK
+    );
+    // The cap: the study is full for anyone new, and a participant who joined resumes.
+    let full = join_from(&app, "flood", json!({"pid": "late"}), [10, 1, 0, 3]).await;
+    assert_eq!(full.status, StatusCode::CONFLICT, "{}", full.text());
+    assert!(full.text().contains("full"), "{}", full.text());
+    assert_eq!(count().await, limit as i64 + 3);
+    let again = join_from(&app, "flood", json!({"pid": "lab-1"}), [10, 1, 0, 4]).await;
+    assert_eq!(again.status, StatusCode::OK, "a participant who joined resumes");
+    pool.close().await;
+}

@@ -167,7 +167,7 @@ async function welcome() {
   if (!screenBigEnough(w.min_screen)) { tooSmall(w.min_screen); return false; }
   const agreed = await consentScreen(w, async () => {
     const device = deviceRecord(null);
-    const r = await post(`/api/s/${slug}/join`, { ...linkIds(), join_key: joinKey(), device });
+    const r = await post(`/api/s/${slug}/join`, { ...linkIds(), join_key: joinKey(), device }, { tooMany: true });
     if (r.ok) {
       token = (await r.json()).token;
       app.dataset.token = token;
@@ -176,6 +176,11 @@ async function welcome() {
     }
     if (r.status === 404) return "This study is not taking participants at the moment.";
     if (r.status === 410) return "You have already taken part in this study; it can be taken only once.";
+    if (r.status === 429) {
+      const minutes = Math.max(1, Math.ceil(Number(r.headers.get("Retry-After") || 60) / 60));
+      return `Many people have joined this study from your network in a short time. Please try again in about ${minutes} minute${minutes === 1 ? "" : "s"}.`;
+    }
+    if (r.status === 409) return sentence(await errorOf(r)) || "You could not be signed up.";
     return `${sentence(await errorOf(r)) || "You could not be signed up."} If this keeps happening, please contact the researcher.`;
   });
   if (!agreed) { declined(fromPanel()); return false; }

@@ -119,14 +119,16 @@ export async function retrying(attempt, { first = 500, say = () => {}, giveUp = 
   } finally { outage(source, false); }
 }
 
-/** A POST whose answer is not a server error (retried until it is not). */
-export function post(path, body) {
+/** A POST whose answer is not a server error (retried until it is not). With
+ * `tooMany`, a 429 is an answer too (a limit a person should hear of, not wait out). */
+export function post(path, body, { tooMany = false } = {}) {
   return retrying(async () => {
     const r = await request(path, {
       method: "POST",
       headers: { "Content-Type": "application/json" },
       body: body === undefined ? undefined : JSON.stringify(body),
     });
+    if (tooMany && r.status === 429) return { value: r };
     if (r.status < 500 && r.status !== 429 && r.status !== 408) return { value: r };
     const after = busy(r);
     return after ? { retry: "busy", after, busy: true } : { down: true };

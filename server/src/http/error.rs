@@ -57,6 +57,7 @@ impl From<StoreError> for ApiError {
             StoreError::Finished(m) => ApiError::Gone(m),
             StoreError::Invalid(m) => ApiError::Invalid(m),
             StoreError::Conflict(m) => ApiError::Conflict(m),
+            StoreError::Full(m) => ApiError::Conflict(m),
             e @ StoreError::AlreadyExists(_) => ApiError::Conflict(e.to_string()),
             e @ StoreError::Package(_) => ApiError::Invalid(e.to_string()),
             // Every connection busy for the pool's whole timeout: overloaded, not broken.

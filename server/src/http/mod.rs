@@ -105,6 +105,8 @@ pub struct AppState {
     /// Problem reports of participants' pages per address and per study (the same
     /// fixed-window counter as logins).
     pub problems: LoginLimiter,
+    /// Joins per client address and per study (the same fixed-window counter).
+    pub joins: LoginLimiter,
     /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
     /// flood of logins waits here instead of filling the blocking pool.
     pub hashing: tokio::sync::Semaphore,
@@ -140,6 +142,7 @@ impl AppState {
             options,
             logins: LoginLimiter::default(),
             problems: LoginLimiter::default(),
+            joins: LoginLimiter::default(),
             hashing: tokio::sync::Semaphore::new(4),
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),

@@ -320,6 +320,10 @@ pub struct JoinPost {
     device: Option<serde_json::Value>,
 }
 
+/// Joins one study takes per 15 minutes from everyone together: a launch on a panel
+/// brings hundreds in minutes, a script thousands in seconds.
+pub const JOINS_PER_STUDY: u32 = 5_000;
+
 #[derive(Serialize)]
 pub struct JoinAck {
     token: String,
@@ -332,15 +336,34 @@ pub async fn join(
     State(state): State<Arc<AppState>>,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    body: Result<Json<serde_json::Value>, axum::extract::rejection::JsonRejection>,
+    request: axum::extract::Request,
 ) -> ApiResult<Response> {
-    let Json(v) = body?;
+    let client = super::client_address(&state, &headers, request.extensions());
+    let body = axum::body::to_bytes(request.into_body(), super::MAX_BODY_BYTES)
+        .await
+        .map_err(|_| ApiError::TooLarge(format!("a join is at most {} bytes", super::MAX_BODY_BYTES)))?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&body).map_err(|e| ApiError::Invalid(format!("a join is JSON: {e}")))?;
     // An object, and only an object (serde reads a JSON array as a struct too).
     if !v.is_object() {
         return Err(ApiError::Invalid("a join is a JSON object".into()));
     }
     let b: JoinPost = serde_json::from_value(v).map_err(|e| ApiError::Invalid(format!("a join: {e}")))?;
     let study = state.store.study(&slug).await?;
+    // Joins are anonymous writes that hold a cell: limited per client address (the
+    // study's setting; a lab behind one NAT address raises it) and per study, as logins
+    // are, before anything is written.
+    let mut keys = vec![(format!("join-study:{}", study.id), JOINS_PER_STUDY)];
+    if let Some(ip) = client {
+        keys.push((
+            format!("join-ip:{}:{}", study.id, super::client_group(ip)),
+            u32::try_from(study.joins_per_address).unwrap_or(u32::MAX),
+        ));
+    }
+    state
+        .joins
+        .attempt(&keys, unix_now())
+        .map_err(ApiError::TooManyAttempts)?;
     let link = LinkParams {
         prolific_pid: b.prolific_pid,
         study_id: b.study_id,

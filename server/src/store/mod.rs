@@ -31,7 +31,10 @@ pub use participants::{
 };
 pub use problems::{MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
-pub use studies::{DEFAULT_MIN_STIMULUS_PX, MAX_MIN_SCREEN, Study, StudySettings, StudyStatus};
+pub use studies::{
+    DEFAULT_JOINS_PER_ADDRESS, DEFAULT_MIN_STIMULUS_PX, MAX_JOINS_PER_ADDRESS, MAX_MIN_SCREEN, Study, StudySettings,
+    StudyStatus,
+};
 pub use trials::{NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
 
 use diaphane_generator::StudyPackage;
@@ -53,6 +56,9 @@ pub enum StoreError {
     Invalid(String),
     #[error("{0}")]
     Conflict(String),
+    /// The study has all the participants its cap allows: nobody new joins.
+    #[error("{0}")]
+    Full(String),
     /// A study with this slug exists: nothing was imported.
     #[error("a study with the slug {0:?} exists already; change `slug` in the package (nothing was imported)")]
     AlreadyExists(String),

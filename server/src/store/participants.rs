@@ -104,7 +104,8 @@ fn participant(r: &AnyRow) -> Result<Participant, StoreError> {
 
 macro_rules! study_to_join {
     () => {
-        "SELECT id, status, design_rows, design_methods, active_timeout_s, prolific_study_id FROM studies \
+        "SELECT id, status, design_rows, design_methods, active_timeout_s, prolific_study_id, max_participants \
+         FROM studies \
          WHERE slug = $1"
     };
 }
@@ -382,6 +383,15 @@ impl Store {
         let Some((cell, _)) = counts.iter().enumerate().min_by_key(|(i, n)| (**n, *i)) else {
             return Err(StoreError::Corrupt(format!("the study {slug:?} has no cells")));
         };
+        // A study with a cap takes no one beyond it: those holding a cell (finished, or
+        // started and active) count; a resumed participant was let in above.
+        if let Some(cap) = study.try_get::<Option<i64>, _>("max_participants")?
+            && counts.iter().sum::<i64>() >= cap
+        {
+            return Err(StoreError::Full(
+                "this study is full: it has all the participants it needs. Thank you for your interest".into(),
+            ));
+        }
         let (row, method) = (cell as i64 / methods, cell as i64 % methods);
         let token = random_token();
         let id: i64 = sqlx::query_scalar(
@@ -486,6 +496,7 @@ impl Store {
              s.active_timeout_s AS study_active_timeout_s, s.prolific_study_id AS study_prolific_study_id, \
              s.contact_text AS study_contact_text, s.min_screen_width AS study_min_screen_width, \
              s.min_screen_height AS study_min_screen_height, s.min_stimulus_px AS study_min_stimulus_px, \
+             s.joins_per_address AS study_joins_per_address, s.max_participants AS study_max_participants, \
              s.exclusion_rules AS study_exclusion_rules, \
              s.fullscreen AS study_fullscreen \
              FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",

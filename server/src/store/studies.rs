@@ -71,6 +71,12 @@ pub struct Study {
     /// phone" or "make the window larger" instead of a trial, at any point of the
     /// session. (Never more than the stimulus's own width: a stimulus is never scaled up.)
     pub min_stimulus_px: i64,
+    /// Joins one client address may make per 15 minutes (beyond: 429 + Retry-After). A
+    /// lab whose computers share one NAT address raises it.
+    pub joins_per_address: i64,
+    /// The most participants the study takes (holding a cell: finished, or started and
+    /// active); `None`: no cap. Beyond it a join is told the study is full.
+    pub max_participants: Option<i64>,
     /// The exclusion rules the dashboard previews and applies (empty: none).
     pub exclusion_rules: ExclusionRules,
     /// Whether the page asks for fullscreen at the start of each part.
@@ -103,6 +109,8 @@ impl Study {
                 r.try_get(col("min_screen_height").as_str())?,
             ],
             min_stimulus_px: r.try_get(col("min_stimulus_px").as_str())?,
+            joins_per_address: r.try_get(col("joins_per_address").as_str())?,
+            max_participants: r.try_get(col("max_participants").as_str())?,
             exclusion_rules: ExclusionRules::from_json(&r.try_get::<String, _>(col("exclusion_rules").as_str())?)
                 .map_err(|e| StoreError::Corrupt(format!("study {id}: {e}")))?,
             fullscreen: r.try_get::<i64, _>(col("fullscreen").as_str())? != 0,
@@ -115,7 +123,8 @@ impl Study {
 macro_rules! study_columns {
     () => {
         "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, \
-         prolific_study_id, contact_text, min_screen_width, min_screen_height, min_stimulus_px, exclusion_rules, fullscreen FROM studies"
+         prolific_study_id, contact_text, min_screen_width, min_screen_height, min_stimulus_px, joins_per_address, max_participants, exclusion_rules, \
+         fullscreen FROM studies"
     };
 }
 
@@ -213,6 +222,9 @@ pub struct StudySettings {
     pub min_screen: Option<[i64; 2]>,
     /// The minimum screen's smallest displayed stimulus, CSS pixels.
     pub min_stimulus_px: Option<i64>,
+    pub joins_per_address: Option<i64>,
+    /// `Some(None)` removes the cap.
+    pub max_participants: Option<Option<i64>>,
     pub exclusion_rules: Option<ExclusionRules>,
     pub fullscreen: Option<bool>,
 }
@@ -222,6 +234,11 @@ pub const MAX_MIN_SCREEN: i64 = 4096;
 /// The default smallest displayed stimulus (CSS pixels): below about 300 px a 512 px
 /// stimulus's labels and gauge are too small to read or set on a phone.
 pub const DEFAULT_MIN_STIMULUS_PX: i64 = 300;
+/// The most a study may raise its joins per address to (per 15 minutes).
+pub const MAX_JOINS_PER_ADDRESS: i64 = 100_000;
+/// Joins one address may make per 15 minutes unless the study says otherwise: a few
+/// people sharing a household's or an office's address, not a script.
+pub const DEFAULT_JOINS_PER_ADDRESS: i64 = 30;
 
 impl Store {
     pub async fn update_settings(&self, slug: &str, s: &StudySettings) -> Result<(), StoreError> {
@@ -280,6 +297,18 @@ impl Store {
                 "a minimum stimulus size is 0–{MAX_MIN_SCREEN} pixels, got {px}"
             ));
         }
+        if let Some(n) = s.joins_per_address
+            && !(1..=MAX_JOINS_PER_ADDRESS).contains(&n)
+        {
+            return bad(format!(
+                "joins per address are 1–{MAX_JOINS_PER_ADDRESS} per 15 minutes, got {n}"
+            ));
+        }
+        if let Some(Some(n)) = s.max_participants
+            && n < 1
+        {
+            return bad(format!("a participant cap is at least 1, got {n}"));
+        }
         if let Some(r) = &s.exclusion_rules {
             r.check().map_err(|e| StoreError::Invalid(e.0))?;
         }
@@ -291,7 +320,7 @@ impl Store {
             "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
              active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6, contact_text = $7, \
              min_screen_width = $8, min_screen_height = $9, exclusion_rules = $10, fullscreen = $11, \
-             min_stimulus_px = $12 WHERE id = $13",
+             min_stimulus_px = $12, joins_per_address = $13, max_participants = $14 WHERE id = $15",
         )
         .bind(s.title.clone().unwrap_or(study.title))
         .bind(s.consent_text.clone().unwrap_or(study.consent_text))
@@ -305,6 +334,8 @@ impl Store {
         .bind(rules.to_json())
         .bind(i64::from(fullscreen))
         .bind(s.min_stimulus_px.unwrap_or(study.min_stimulus_px))
+        .bind(s.joins_per_address.unwrap_or(study.joins_per_address))
+        .bind(s.max_participants.unwrap_or(study.max_participants))
         .bind(study.id)
         .execute(&self.pool)
         .await?;

@@ -224,6 +224,8 @@ struct OverviewPage<'a> {
     contact_text: &'a str,
     min_screen: [i64; 2],
     min_stimulus_px: i64,
+    joins_per_address: i64,
+    max_participants: String,
     fullscreen: bool,
     /// The newest problems participants' pages reported.
     problems: Vec<ProblemView>,
@@ -361,6 +363,8 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         contact_text: &study.contact_text,
         min_screen: study.min_screen,
         min_stimulus_px: study.min_stimulus_px,
+        joins_per_address: study.joins_per_address,
+        max_participants: study.max_participants.map(|n| n.to_string()).unwrap_or_default(),
         fullscreen: study.fullscreen,
         problems: state
             .store
@@ -407,9 +411,21 @@ pub struct SettingsForm {
     min_screen_height: Option<String>,
     #[serde(default)]
     min_stimulus_px: Option<String>,
+    #[serde(default)]
+    joins_per_address: Option<String>,
+    /// Empty: no cap.
+    #[serde(default)]
+    max_participants: Option<String>,
     /// The checkbox: present when ticked.
     #[serde(default)]
     fullscreen: Option<String>,
+}
+
+/// A whole number from a form field.
+fn whole(name: &str, v: &str) -> Result<i64, HtmlError> {
+    v.trim()
+        .parse()
+        .map_err(|_| invalid(format!("the {name} must be a whole number, got {v:?}")))
 }
 
 /// A whole number of pixels from a form field.
@@ -455,6 +471,23 @@ pub async fn settings(
                     .map(|v| pixels("stimulus size", v))
                     .transpose()?,
                 fullscreen: Some(f.fullscreen.is_some()),
+                joins_per_address: f
+                    .joins_per_address
+                    .as_deref()
+                    .map(|v| whole("joins per address", v))
+                    .transpose()?,
+                max_participants: f
+                    .max_participants
+                    .as_deref()
+                    .map(|v| {
+                        let v = v.trim();
+                        if v.is_empty() {
+                            Ok(None)
+                        } else {
+                            whole("participant cap", v).map(Some)
+                        }
+                    })
+                    .transpose()?,
                 ..StudySettings::default()
             },
         )
