@@ -300,14 +300,6 @@ async fn participant_flow(app: &App) {
     pool.close().await;
 }
 
-fn any_url(url: &str) -> String {
-    if url.starts_with("sqlite:") {
-        format!("{url}?mode=rw")
-    } else {
-        url.to_string()
-    }
-}
-
 trait ClonePair {
     fn clone_pair(self) -> (StatusCode, String);
 }

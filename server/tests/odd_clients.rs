@@ -8,14 +8,6 @@ use diaphane_server::store::StudyStatus;
 use diaphane_testkit::*;
 use serde_json::json;
 
-fn any_url(url: &str) -> String {
-    if url.starts_with("sqlite:") {
-        format!("{url}?mode=rw")
-    } else {
-        url.to_string()
-    }
-}
-
 both_backends!(
     a_malformed_device_record_never_blocks_sqlite,
     a_malformed_device_record_never_blocks_postgres,
@@ -50,11 +42,7 @@ async fn malformed_devices(url: &str) {
     assert!(trials.len() >= bad.len());
     // Each trial with a malformed device is stored.
     for (i, (t, d)) in trials.iter().zip(&bad).enumerate() {
-        let response = match t["part"].as_str() {
-            Some("shape") => json!({"normal": [0.0, 0.0, 1.0]}),
-            Some("depth") => json!({"choice": "left"}),
-            _ => json!({"text": "word"}),
-        };
+        let response = some_answer(t["part"].as_str().unwrap_or_default());
         let r = app
             .post_json(
                 &format!("/api/p/{token}/trials"),

@@ -215,11 +215,7 @@ async fn time_bounds(url: &str) {
     let trials = progress["trials"].as_array().unwrap().clone();
     let post = |i: usize, time: Value| {
         let t = &trials[i];
-        let response = match t["part"].as_str() {
-            Some("shape") => json!({"normal": [0.0, 0.0, 1.0]}),
-            Some("depth") => json!({"choice": "left"}),
-            _ => json!({"text": "word"}),
-        };
+        let response = some_answer(t["part"].as_str().unwrap_or_default());
         json!({"idempotency_key": format!("0123456789abcdef-t{i}"), "trial_key": t["key"], "time_ms": time,
                "response": response})
     };
@@ -276,7 +272,7 @@ async fn time_bounds(url: &str) {
         .unwrap();
     for s in report.summaries.iter().filter(|s| s.variable == "time_ms") {
         let mean = s.estimate.unwrap();
-        assert!(mean >= 50.0 && mean <= 1_800_000.0, "{}: {mean}", s.part);
+        assert!((50.0..=1_800_000.0).contains(&mean), "{}: {mean}", s.part);
     }
 }
 
@@ -297,11 +293,7 @@ async fn reasons(url: &str) {
         .iter()
         .take(3)
         .map(|t| {
-            let response = match t["part"].as_str() {
-                Some("shape") => json!({"normal": [0.0, 0.0, 1.0]}),
-                Some("depth") => json!({"choice": "left"}),
-                _ => json!({"text": "word"}),
-            };
+            let response = some_answer(t["part"].as_str().unwrap_or_default());
             (t["key"].as_str().unwrap().to_string(), response)
         })
         .collect();
@@ -340,13 +332,4 @@ async fn reasons(url: &str) {
         .map(|r| (&r[col("timing_invalid")], &r[col("timing_invalid_reason")]))
         .collect();
     assert_eq!(got, [("1", "outage"), ("1", "resize"), ("0", "")]);
-}
-
-/// The URL sqlx's Any driver opens the test database at.
-fn any_url(url: &str) -> String {
-    if url.starts_with("sqlite:") {
-        format!("{url}?mode=rw")
-    } else {
-        url.to_string()
-    }
 }

@@ -19,14 +19,6 @@ async fn open(app: &TestApp, slug: &str) -> diaphane_generator::StudyPackage {
     package
 }
 
-fn any_url(url: &str) -> String {
-    if url.starts_with("sqlite:") {
-        format!("{url}?mode=rw")
-    } else {
-        url.to_string()
-    }
-}
-
 both_backends!(
     a_restart_herd_computes_each_plan_once_sqlite,
     a_restart_herd_computes_each_plan_once_postgres,

@@ -9,7 +9,7 @@ mod packages;
 mod postgres;
 
 pub use app::{Browser, Reply, TestApp, form_encode, hidden, link_ids, set_cookie, token_of, try_token_of};
-pub use packages::{depth_trial, ensure_models, repo, right_answer, small_package, trial};
+pub use packages::{any_url, depth_trial, ensure_models, repo, right_answer, small_package, some_answer, trial};
 pub use postgres::{TempPostgres, free_port};
 
 /// Defines two tests that run the async function `$test(url: &str)` on SQLite (a file in

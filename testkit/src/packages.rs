@@ -44,6 +44,25 @@ pub fn right_answer(package: &StudyPackage, key: &str) -> Value {
     }
 }
 
+/// A well-formed answer for a trial of `part` (`shape`, `depth`, `text`), right or not:
+/// what tests post when only the answer's shape matters.
+pub fn some_answer(part: &str) -> Value {
+    match part {
+        "shape" => json!({"normal": [0.0, 0.0, 1.0]}),
+        "depth" => json!({"choice": "left"}),
+        _ => json!({"text": "word"}),
+    }
+}
+
+/// The URL sqlx's Any driver opens a test database at (SQLite's file exists already).
+pub fn any_url(url: &str) -> String {
+    if url.starts_with("sqlite:") {
+        format!("{url}?mode=rw")
+    } else {
+        url.to_string()
+    }
+}
+
 pub fn trial(key: &str, n: usize, response: Value) -> Value {
     json!({ "idempotency_key": format!("k{n:04}-0123456789abcdef"), "trial_key": key, "time_ms": 1500.0 + n as f64, "response": response })
 }
