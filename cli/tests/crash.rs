@@ -1,10 +1,11 @@
 //! No trial lost, none doubled, when the server dies: the real `diaphane serve` binary,
 //! many simulated participants posting trials with the retrying outbox logic of the
-//! browser (`web/static/study.js`: an idempotency key made once per trial, the answer
-//! kept until the server acknowledges it, retried with backoff on any failure), and the
-//! server killed with SIGKILL at random moments and restarted, several times — on SQLite
-//! and on Postgres. Then: every trial acknowledged is stored exactly once, every trial a
-//! client still held arrived after a restart, every participant resumed and finished.
+//! browser (`web/static/main.js` and `outbox.js`: an idempotency key made once per
+//! trial, the answer kept until the server acknowledges it, retried with backoff on any
+//! failure), and the server killed with SIGKILL at random moments and restarted,
+//! several times — on SQLite and on Postgres. Then: every trial acknowledged is stored
+//! exactly once, every trial a client still held arrived after a restart, every
+//! participant resumed and finished.
 //! And two server processes on one Postgres database assign participants without a race.
 //!
 //! What is killed is the application server, not the database: a power loss is not
@@ -161,7 +162,7 @@ struct Tally {
 }
 
 /// Sends until there is an answer to act on, backing off like the page's outbox
-/// (`study.js`: a failure to connect, 408, 429 and 503 are retried). Any other 5xx is a
+/// (`net.js`: a failure to connect, 408, 429 and 503 are retried). Any other 5xx is a
 /// bug in the server, and fails the test.
 async fn until_answered(
     c: &Http,
@@ -399,6 +400,18 @@ async fn two_servers_on_one_postgres_assign_without_a_race() {
     store.import(&package).await.unwrap();
     store
         .set_status("shared", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
+    // Every simulated participant here comes from 127.0.0.1: the study raises its joins
+    // per address, as a lab behind one NAT address would.
+    store
+        .update_settings(
+            "shared",
+            &diaphane_server::store::StudySettings {
+                joins_per_address: Some(10_000),
+                ..Default::default()
+            },
+        )
         .await
         .unwrap();
     let mut a = Server::new(&pg.url(), &tmp.path().join("a"));
