@@ -227,6 +227,11 @@ pub enum StudyCommand {
         /// is told the study is full.
         #[arg(long, value_name = "N")]
         max_participants: Option<i64>,
+        /// Let a panel id alone (the link's `pid`) resume its participation in any
+        /// browser. Risky: whoever knows or guesses an id takes over that participation.
+        /// Off (the default), participants continue elsewhere with their resume code.
+        #[arg(long, value_name = "BOOL")]
+        resume_by_panel_id: Option<bool>,
         /// The study's exclusion rules (JSON text or a file; "{}" removes them), as the
         /// dashboard's data-quality page previews and applies them.
         #[arg(long, value_name = "JSON|FILE")]
@@ -336,6 +341,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
             min_stimulus,
             joins_per_address,
             max_participants,
+            resume_by_panel_id,
             exclusion_rules: rules,
             fullscreen,
         } => {
@@ -355,6 +361,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 min_stimulus_px: min_stimulus,
                 joins_per_address,
                 max_participants: max_participants.map(|n| (n != 0).then_some(n)),
+                resume_by_panel_id,
                 exclusion_rules: rules.as_deref().map(exclusion_rules).transpose()?,
                 fullscreen,
             };

@@ -619,6 +619,117 @@ async fn a_participant_completes_the_demo_with_storage_refused_a_failing_picture
     .await;
 }
 
+/// A participant who began on a desktop continues on a phone with the resume code shown
+/// at consent; the link's panel id alone gets them only "already taking part".
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_participant_continues_on_another_device_with_their_resume_code() {
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/browser.db", tmp.path().display());
+    let store = Store::open(&url).await.unwrap();
+    store.import(&demo()).await.unwrap();
+    store
+        .set_status("demo", diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
+    let server = Server::start(&store, tmp.path()).await;
+    let link = format!("{}/s/demo?pid=lab-17", server.base());
+    let screens = repo().join("out/screens");
+    std::fs::create_dir_all(&screens).unwrap();
+    let token_of = |c: &fantoccini::Client| {
+        let c = c.clone();
+        async move {
+            c.find(Locator::Id("app"))
+                .await
+                .unwrap()
+                .attr("data-token")
+                .await
+                .unwrap()
+                .unwrap_or_default()
+        }
+    };
+
+    // The desktop: agrees, is shown the code, and goes on.
+    let (desk, _b1) = browse(DESKTOP).await;
+    desk.goto(&link).await.unwrap();
+    desk.wait().for_element(Locator::Id("consent")).await.unwrap();
+    click(&desk, "consent").await;
+    desk.wait().for_element(Locator::Id("shown-resume-code")).await.unwrap();
+    let code = desk
+        .find(Locator::Id("shown-resume-code"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let token = token_of(&desk).await;
+    assert_eq!(token.len(), 32);
+    click(&desk, "noted").await;
+    desk.wait()
+        .for_element(Locator::Css("#app[data-screen=register]"))
+        .await
+        .unwrap();
+
+    // The phone, with the same link: the consent says the id is taking part, and opens
+    // the way in by code.
+    let (phone, _b2) = browse(PHONE).await;
+    phone.goto(&link).await.unwrap();
+    phone.wait().for_element(Locator::Id("consent")).await.unwrap();
+    assert_eq!(
+        token_of(&phone).await,
+        "",
+        "the panel id alone carries no participation"
+    );
+    click(&phone, "consent").await;
+    phone
+        .wait()
+        .for_element(Locator::Css("#consent-error:not(:empty)"))
+        .await
+        .unwrap();
+    let said = phone
+        .find(Locator::Id("consent-error"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        said.contains("already taking part") && said.contains("resume code"),
+        "{said}"
+    );
+    assert!(
+        phone.find(Locator::Css("#resume-elsewhere[open]")).await.is_ok(),
+        "the code entry is opened"
+    );
+    assert_eq!(participants_in(&url).await, 1, "nobody new");
+    // A mistyped code first: said beside the field.
+    let input = phone.find(Locator::Id("resume-code")).await.unwrap();
+    input.send_keys("AAAAA-AAAAA").await.unwrap();
+    click(&phone, "resume").await;
+    phone
+        .wait()
+        .for_element(Locator::Css("#resume-error:not(:empty)"))
+        .await
+        .unwrap();
+    std::fs::write(
+        screens.join("phone-00-resume-elsewhere.png"),
+        phone.screenshot().await.unwrap(),
+    )
+    .unwrap();
+    input.clear().await.unwrap();
+    input.send_keys(&code.to_lowercase()).await.unwrap();
+    click(&phone, "resume").await;
+    phone
+        .wait()
+        .for_element(Locator::Css("#app[data-screen=register]"))
+        .await
+        .unwrap();
+    assert_eq!(token_of(&phone).await, token, "the same participation");
+    assert_eq!(participants_in(&url).await, 1);
+    desk.close().await.unwrap();
+    phone.close().await.unwrap();
+}
+
 /// A problem report with `reference` as the server stored it: its kind (waits a moment:
 /// the page posts it beside showing the screen).
 async fn problem_reported(url: &str, reference: &str) -> String {
@@ -910,6 +1021,26 @@ async fn take_the_demo(device: Device, faults: Faults) {
                     press(&c, &[ENTER]).await;
                 }
                 wait_to_leave(&c, "consent", None).await;
+            }
+            "resume-code" => {
+                // Shown once, after consent: two groups of five, then on.
+                let shown = c
+                    .find(Locator::Id("shown-resume-code"))
+                    .await
+                    .unwrap()
+                    .text()
+                    .await
+                    .unwrap();
+                assert_eq!(
+                    diaphane_server::store::normalise_resume_code(&shown).map(|c| c.len()),
+                    Some(10),
+                    "{shown}"
+                );
+                assert!(s["outside"].as_array().unwrap().is_empty(), "{s}");
+                let png = c.screenshot().await.unwrap();
+                std::fs::write(screens.join(format!("{}-00-resume-code.png", device.name)), png).unwrap();
+                click(&c, "noted").await;
+                wait_to_leave(&c, "resume-code", None).await;
             }
             "register" => {
                 if device.phone {

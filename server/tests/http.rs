@@ -444,8 +444,11 @@ async fn joins_by_key(app: &App) {
     // that panel id with the key (which it may not take over).
     let (_, with_pid) = post(app, "/api/s/keys/join", json!({ "join_key": key, "pid": "p-1" })).await;
     assert_ne!(token(&with_pid), token(&first));
-    let (_, with_pid_again) = post(app, "/api/s/keys/join", json!({ "join_key": key, "pid": "p-1" })).await;
-    assert_eq!(token(&with_pid_again), token(&with_pid), "the panel id resumes");
+    // That key is another participant's, so this panel id joined without one: the
+    // panel id alone resumes nothing (server/tests/panel_ids.rs).
+    let (s, with_pid_again) = post(app, "/api/s/keys/join", json!({ "join_key": key, "pid": "p-1" })).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{with_pid_again}");
+    assert!(!with_pid_again.to_string().contains(&token(&with_pid)));
     let (_, fresh) = post(app, "/api/s/keys/join", json!({ "join_key": "another-key-0123456789" })).await;
     assert_ne!(token(&fresh), token(&first));
     for bad in ["short", "has spaces in it, 1234567890", &"x".repeat(65)] {

@@ -134,13 +134,7 @@ async fn no_oracle(url: &str) {
 
 /// A join from the client address `from`.
 async fn join_from(app: &TestApp, slug: &str, body: serde_json::Value, from: [u8; 4]) -> diaphane_testkit::Reply {
-    let mut req = Request::post(format!("/api/s/{slug}/join"))
-        .header(header::CONTENT_TYPE, "application/json")
-        .body(Body::from(body.to_string()))
-        .unwrap();
-    req.extensions_mut()
-        .insert(axum::extract::ConnectInfo(std::net::SocketAddr::from((from, 40_000))));
-    app.send(req).await
+    app.post_json_from(&format!("/api/s/{slug}/join"), &body, from).await
 }
 
 both_backends!(
@@ -192,9 +186,14 @@ async fn join_limits(url: &str) {
         .await
         .unwrap();
     assert_eq!(
-        join_from(&app, "flood", json!({"pid": "lab-1"}), [10, 1, 0, 1])
-            .await
-            .status,
+        join_from(
+            &app,
+            "flood",
+            json!({"pid": "lab-1", "join_key": "lab-browser-0123456789"}),
+            [10, 1, 0, 1]
+        )
+        .await
+        .status,
         StatusCode::OK
     );
     assert_eq!(
@@ -208,7 +207,13 @@ async fn join_limits(url: &str) {
     assert_eq!(full.status, StatusCode::CONFLICT, "{}", full.text());
     assert!(full.text().contains("full"), "{}", full.text());
     assert_eq!(count().await, limit as i64 + 3);
-    let again = join_from(&app, "flood", json!({"pid": "lab-1"}), [10, 1, 0, 4]).await;
+    let again = join_from(
+        &app,
+        "flood",
+        json!({"pid": "lab-1", "join_key": "lab-browser-0123456789"}),
+        [10, 1, 0, 4],
+    )
+    .await;
     assert_eq!(again.status, StatusCode::OK, "a participant who joined resumes");
     pool.close().await;
 }

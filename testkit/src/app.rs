@@ -89,6 +89,17 @@ impl TestApp {
         self.post_bytes(uri, body.to_string().into_bytes()).await
     }
 
+    /// A JSON post from the client address `from` (what the per-address limits count).
+    pub async fn post_json_from(&self, uri: &str, body: &Value, from: [u8; 4]) -> Reply {
+        let mut req = Request::post(uri)
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(body.to_string()))
+            .expect("a request");
+        req.extensions_mut()
+            .insert(axum::extract::ConnectInfo(std::net::SocketAddr::from((from, 40_000))));
+        self.send(req).await
+    }
+
     /// A JSON post of any bytes (the fuzz tests mutate valid bodies).
     pub async fn post_bytes(&self, uri: &str, body: Vec<u8>) -> Reply {
         self.send(

@@ -12,7 +12,7 @@ import { GAUGE_COLOURS, drawBall, drawOnStimulus } from "./gauge.js";
 import { PART_NAMES, sentence } from "./text.js";
 import { describe, newReference, report } from "./problems.js";
 import {
-  app, consentScreen, declined, doneScreen, el, feedbackScreen, instructionsScreen, loading, message, notice,
+  app, consentScreen, declined, resumeCodeScreen, doneScreen, el, feedbackScreen, instructionsScreen, loading, message, notice,
   problemScreen, registrationScreen, screen, slantDeg, tooSmall, withdrawnScreen,
 } from "./screens.js";
 import { depthTask, forgetPictures, partProgress, runTrial, shapeTask, stageOf, stimulusImage, textTask } from "./trials.js";
@@ -165,11 +165,14 @@ async function welcome() {
   }
   study = w;
   if (!screenBigEnough(w.min_screen)) { tooSmall(w.min_screen); return false; }
+  let resumeCode = null;
   const agreed = await consentScreen(w, async () => {
     const device = deviceRecord(null);
     const r = await post(`/api/s/${slug}/join`, { ...linkIds(), join_key: joinKey(), device }, { tooMany: true });
     if (r.ok) {
-      token = (await r.json()).token;
+      const ack = await r.json();
+      token = ack.token;
+      resumeCode = ack.resume_code || null;
       app.dataset.token = token;
       deviceMemory().remember(device);
       return null;
@@ -182,9 +185,28 @@ async function welcome() {
     }
     if (r.status === 409) return sentence(await errorOf(r)) || "You could not be signed up.";
     return `${sentence(await errorOf(r)) || "You could not be signed up."} If this keeps happening, please contact the researcher.`;
-  });
+  }, resumeElsewhere);
   if (!agreed) { declined(fromPanel()); return false; }
+  if (resumeCode) await resumeCodeScreen(resumeCode);
   return true;
+}
+
+/** Continues, in this browser, a participation begun elsewhere: a problem's text, or null. */
+async function resumeElsewhere(code) {
+  if (!code.trim()) return "Please enter the resume code you were shown when you agreed.";
+  const r = await post(`/api/s/${slug}/resume`, { code }, { tooMany: true });
+  if (r.ok) {
+    token = (await r.json()).token;
+    app.dataset.token = token;
+    return null;
+  }
+  if (r.status === 404) return sentence(await errorOf(r)) || "No participation has this resume code. Please check it.";
+  if (r.status === 410) return "That participation has ended: you have already taken part in this study.";
+  if (r.status === 429) {
+    const minutes = Math.max(1, Math.ceil(Number(r.headers.get("Retry-After") || 60) / 60));
+    return `Too many resume codes were tried from your network. Please try again in about ${minutes} minute${minutes === 1 ? "" : "s"}.`;
+  }
+  return `${sentence(await errorOf(r)) || "The code could not be checked."} If this keeps happening, please contact the researcher.`;
 }
 
 // ---- instructions and feedback -----------------------------------------------------

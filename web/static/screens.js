@@ -66,11 +66,36 @@ export function notice(text) {
   app.before(box);
 }
 
-export function consentScreen(study, agree) {
+/**
+ * The consent screen. `agree()` joins (a problem's text, or null); `resume(code)`, when
+ * given, continues a participation begun elsewhere with its resume code (the same).
+ * Resolves true once joined or resumed, false when the participant declines.
+ */
+export function consentScreen(study, agree, resume = null) {
   return new Promise((done) => {
     const error = el("p", { class: "error", id: "consent-error", role: "alert" });
     const yes = el("button", { id: "consent", class: "primary", text: "I agree to take part" });
     const no = el("button", { id: "decline", text: "I do not agree" });
+    let elsewhere = null;
+    if (resume) {
+      // Someone who began on another browser or device continues with the code they
+      // were shown there (a panel id alone does not let them in).
+      const input = el("input", { id: "resume-code", type: "text", autocomplete: "off", autocapitalize: "characters",
+        spellcheck: "false", maxlength: "16", placeholder: "ABCDE-FGHJK", "aria-label": "Resume code" });
+      const go = el("button", { id: "resume", type: "submit", text: "Continue" });
+      const said = el("p", { class: "error", id: "resume-error", role: "alert" });
+      const form = el("form", { class: "resume" }, el("label", { for: "resume-code", text: "Resume code " }), input, go, said);
+      form.addEventListener("submit", async (e) => {
+        e.preventDefault();
+        go.disabled = true;
+        const problem = await resume(input.value);
+        go.disabled = false;
+        if (problem) { said.textContent = problem; input.focus(); return; }
+        done(true);
+      });
+      elsewhere = el("details", { id: "resume-elsewhere" },
+        el("summary", { text: "Started on another device or browser? Continue with your resume code" }), form);
+    }
     yes.addEventListener("click", async () => {
       yes.disabled = no.disabled = true;
       yes.textContent = "One moment…";
@@ -79,6 +104,7 @@ export function consentScreen(study, agree) {
         error.textContent = problem;
         yes.disabled = no.disabled = false;
         yes.textContent = "I agree to take part";
+        if (elsewhere && problem.includes("resume code")) elsewhere.open = true;
         return;
       }
       done(true);
@@ -89,8 +115,24 @@ export function consentScreen(study, agree) {
       el("div", { id: "consent-text", class: "consent", text: study.consent }),
       contactLine(study.contact),
       error,
-      el("div", { class: "controls" }, yes, no));
+      el("div", { class: "controls" }, yes, no),
+      elsewhere);
     yes.focus();
+  });
+}
+
+/** Shows the resume code just issued, until the participant has taken note of it. */
+export function resumeCodeScreen(code) {
+  return new Promise((done) => {
+    const ok = el("button", { id: "noted", class: "primary", text: "Continue" });
+    ok.addEventListener("click", () => done());
+    screen("resume-code",
+      el("h1", { text: "Your resume code" }),
+      el("p", { class: "resume-code", id: "shown-resume-code", text: code }),
+      el("p", { text: "If you need to continue on another device or browser, open the study link there and enter this code. Please write it down: it is shown only now." }),
+      el("p", { text: "On this device you do not need it: the study remembers you." }),
+      el("div", { class: "controls" }, ok));
+    ok.focus({ preventScroll: true });
   });
 }
 

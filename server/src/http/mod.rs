@@ -22,6 +22,7 @@ use diaphane_renderer::ModelRoot;
 
 pub use body::BodyDeadline;
 pub use error::ApiError;
+pub use participant::{RESUMES_PER_ADDRESS, RESUMES_PER_STUDY};
 pub use serve::{
     BODY_READ_TIMEOUT, BODY_TOTAL_TIMEOUT, HEADER_READ_TIMEOUT, Limits, MAX_CONNECTIONS, MAX_CONNECTIONS_PER_CLIENT,
     MAX_IN_FLIGHT, MAX_IN_FLIGHT_PER_CLIENT, PerClient, SHUTDOWN_GRACE, WRITE_STALL_TIMEOUT, client_group, serve,
@@ -107,6 +108,9 @@ pub struct AppState {
     pub problems: LoginLimiter,
     /// Joins per client address and per study (the same fixed-window counter).
     pub joins: LoginLimiter,
+    /// Resume-code attempts per client address and per study (the same counter): a code
+    /// is short enough to type, so guessing is slowed as passwords are.
+    pub resumes: LoginLimiter,
     /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
     /// flood of logins waits here instead of filling the blocking pool.
     pub hashing: tokio::sync::Semaphore,
@@ -143,6 +147,7 @@ impl AppState {
             logins: LoginLimiter::default(),
             problems: LoginLimiter::default(),
             joins: LoginLimiter::default(),
+            resumes: LoginLimiter::default(),
             hashing: tokio::sync::Semaphore::new(4),
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),
@@ -245,6 +250,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/s/{slug}", get(participant::start))
         .route("/api/s/{slug}", get(participant::welcome))
         .route("/api/s/{slug}/join", post(participant::join))
+        .route("/api/s/{slug}/resume", post(participant::resume_with_code))
         .route("/api/s/{slug}/problems", post(problems::report))
         .route("/api/p/{token}", get(participant::progress))
         .route("/api/p/{token}/consent", post(participant::consent))

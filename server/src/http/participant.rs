@@ -324,9 +324,82 @@ pub struct JoinPost {
 /// brings hundreds in minutes, a script thousands in seconds.
 pub const JOINS_PER_STUDY: u32 = 5_000;
 
+/// Resume-code attempts one client address may make per study in 15 minutes: enough
+/// for a person's typos, far too few to guess one of 31¹⁰ codes.
+pub const RESUMES_PER_ADDRESS: u32 = 10;
+/// Resume-code attempts per study in 15 minutes from everyone together.
+pub const RESUMES_PER_STUDY: u32 = 1_000;
+
 #[derive(Serialize)]
 pub struct JoinAck {
     token: String,
+    /// The code that continues this participation on another browser (`ABCDE-FGHJK`):
+    /// shown at consent, stored only as a hash. A consent posted again issues a new one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    resume_code: Option<String>,
+}
+
+fn joined_response(state: &AppState, headers: &HeaderMap, slug: &str, ack: JoinAck) -> Response {
+    let cookie = participant_cookie(&cookie_name(slug), &ack.token, super::secure_cookies(state, headers));
+    let mut r = Json(ack).into_response();
+    if let Some(v) = cookie {
+        r.headers_mut().insert(header::SET_COOKIE, v);
+    }
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    r
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResumePost {
+    code: String,
+}
+
+/// `POST /api/s/{slug}/resume {"code"}`: continues a participation on this browser with
+/// the resume code shown at its consent, and sets the study's cookie. Attempts are
+/// limited per address and per study ([`RESUMES_PER_ADDRESS`], [`RESUMES_PER_STUDY`],
+/// 429 + Retry-After), counted before the code is looked at; a wrong code and a
+/// malformed one are answered alike (404).
+pub async fn resume_with_code(
+    State(state): State<Arc<AppState>>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+    request: axum::extract::Request,
+) -> ApiResult<Response> {
+    let client = super::client_address(&state, &headers, request.extensions());
+    let body = axum::body::to_bytes(request.into_body(), 1024)
+        .await
+        .map_err(|_| ApiError::TooLarge("a resume code is at most 1024 bytes".into()))?;
+    let shape = || ApiError::Invalid("a resume is a JSON object {\"code\": \"ABCDE-FGHJK\"}".into());
+    // An object, and only an object (serde reads a JSON array as a struct too).
+    let v: serde_json::Value = serde_json::from_slice(&body).map_err(|_| shape())?;
+    if !v.is_object() {
+        return Err(shape());
+    }
+    let b: ResumePost = serde_json::from_value(v).map_err(|_| shape())?;
+    let study = state.store.study(&slug).await?;
+    let mut keys = vec![(format!("resume-study:{}", study.id), RESUMES_PER_STUDY)];
+    if let Some(ip) = client {
+        keys.push((
+            format!("resume-ip:{}:{}", study.id, super::client_group(ip)),
+            RESUMES_PER_ADDRESS,
+        ));
+    }
+    state
+        .resumes
+        .attempt(&keys, unix_now())
+        .map_err(ApiError::TooManyAttempts)?;
+    let p = state.store.resume_with_code(&slug, &b.code, unix_now()).await?;
+    Ok(joined_response(
+        &state,
+        &headers,
+        &slug,
+        JoinAck {
+            token: p.token,
+            resume_code: None,
+        },
+    ))
 }
 
 /// `POST /api/s/{slug}/join`: the participant agreed to the consent text. Creates the
@@ -383,14 +456,12 @@ pub async fn join(
         // Once per participant: a consent posted again keeps the first record.
         state.store.record_device(joined.participant().id, "", d).await?;
     }
-    let token = joined.participant().token.clone();
-    let mut r = Json(JoinAck { token: token.clone() }).into_response();
-    if let Some(v) = participant_cookie(&cookie_name(&slug), &token, super::secure_cookies(&state, &headers)) {
-        r.headers_mut().insert(header::SET_COOKIE, v);
-    }
-    r.headers_mut()
-        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
-    Ok(r)
+    let resume_code = state.store.issue_resume_code(joined.participant()).await?;
+    let ack = JoinAck {
+        token: joined.participant().token.clone(),
+        resume_code: Some(resume_code),
+    };
+    Ok(joined_response(&state, &headers, &slug, ack))
 }
 
 /// The participant of a token, with their study.

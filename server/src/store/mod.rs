@@ -19,6 +19,7 @@ mod export;
 mod participants;
 mod problems;
 mod quality;
+mod resume;
 mod studies;
 #[macro_use]
 mod trials;
@@ -27,10 +28,12 @@ mod group_commit;
 pub use accounts::{Experimenter, Role, Session, normalise_email};
 pub use group_commit::{BatchStats, MAX_BATCH_TRIALS};
 pub use participants::{
-    Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant, ParticipantRow, ParticipantState,
+    ALREADY_TAKING_PART, Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant,
+    ParticipantRow, ParticipantState,
 };
 pub use problems::{MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
+pub use resume::{RESUME_CODE_LEN, display_resume_code, normalise_resume_code};
 pub use studies::{
     DEFAULT_JOINS_PER_ADDRESS, DEFAULT_MIN_STIMULUS_PX, MAX_JOINS_PER_ADDRESS, MAX_MIN_SCREEN, Study, StudySettings,
     StudyStatus,

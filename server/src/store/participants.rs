@@ -104,7 +104,8 @@ fn participant(r: &AnyRow) -> Result<Participant, StoreError> {
 
 macro_rules! study_to_join {
     () => {
-        "SELECT id, status, design_rows, design_methods, active_timeout_s, prolific_study_id, max_participants \
+        "SELECT id, status, design_rows, design_methods, active_timeout_s, prolific_study_id, max_participants, \
+         resume_by_panel_id \
          FROM studies \
          WHERE slug = $1"
     };
@@ -166,6 +167,17 @@ fn check_study_to_join(study: &sqlx::any::AnyRow, who: &Join) -> Result<Option<S
         }
     }
     Ok(prolific)
+}
+
+/// What someone is told who joins with a panel id that is taking part from another
+/// browser, in a study that does not take panel ids as proof.
+pub const ALREADY_TAKING_PART: &str = "this id is already taking part in this study from another browser or device. \
+     To continue here, enter the resume code you were shown when you agreed; or go back to the browser where \
+     you started";
+
+/// Whether a study's row (`STUDY_TO_JOIN`) lets a panel id alone resume.
+fn resumes_by_panel_id(study: &sqlx::any::AnyRow) -> Result<bool, StoreError> {
+    Ok(study.try_get::<i64, _>("resume_by_panel_id")? != 0)
 }
 
 /// What [`Store::enter`] may do for a link that nobody has joined with yet.
@@ -262,16 +274,40 @@ impl Store {
             ));
         }
         // A link without a panel id (what a link preview or a crawler opens) resumes
-        // nobody: answered from a plain read, without the study's lock, so that such
-        // GETs never wait for, or hold up, joins and trial writes.
-        if matches!(entry, Entry::Resume) && who.external_id.is_none() {
+        // nobody, and neither does a panel id the study does not take as proof (below):
+        // answered from a plain read, without the study's lock, so that such GETs never
+        // wait for, or hold up, joins and trial writes.
+        if matches!(entry, Entry::Resume) {
             let study = sqlx::query(STUDY_TO_JOIN)
                 .bind(slug)
                 .fetch_optional(&self.pool)
                 .await?
                 .ok_or_else(|| StoreError::NotFound(format!("no study {slug:?}")))?;
-            check_study_to_join(&study, who)?;
-            return Ok(None);
+            let prolific = check_study_to_join(&study, who)?;
+            let provable = prolific.is_some() || who.external_session.is_some() || resumes_by_panel_id(&study)?;
+            match &who.external_id {
+                None => return Ok(None),
+                Some(ext) if !provable => {
+                    // Nobody is resumed, but someone who has taken part is told so
+                    // rather than offered the consent again (their state is all it says).
+                    let state: Option<String> =
+                        sqlx::query_scalar("SELECT state FROM participants WHERE study_id = $1 AND external_id = $2")
+                            .bind(study.try_get::<i64, _>("id")?)
+                            .bind(ext)
+                            .fetch_optional(&self.pool)
+                            .await?;
+                    return match state.as_deref().map(ParticipantState::parse).transpose()? {
+                        Some(ParticipantState::Finished) => {
+                            Err(StoreError::Finished("you have already taken part in this study".into()))
+                        }
+                        Some(ParticipantState::Excluded) => {
+                            Err(StoreError::Finished("this participation has ended".into()))
+                        }
+                        _ => Ok(None),
+                    };
+                }
+                Some(_) => {}
+            }
         }
         let mut tx = super::begin_write(&self.pool, self.backend).await?;
         let study = sqlx::query(match self.backend {
@@ -291,6 +327,7 @@ impl Store {
         let rows: i64 = study.try_get("design_rows")?;
         let methods: i64 = study.try_get("design_methods")?;
         let timeout: i64 = study.try_get("active_timeout_s")?;
+        let by_panel_id = resumes_by_panel_id(&study)?;
 
         // Who this is, if they have joined before: by panel id, or else by the page's
         // join key (only for the same panel id, or none: a second link opened in the
@@ -300,7 +337,7 @@ impl Store {
             known = sqlx::query(concat!(
                 "SELECT ",
                 participant_columns!(),
-                ", external_session FROM participants WHERE study_id = $1 AND external_id = $2"
+                ", external_session, join_key FROM participants WHERE study_id = $1 AND external_id = $2"
             ))
             .bind(study_id)
             .bind(ext)
@@ -314,7 +351,7 @@ impl Store {
             let by_key = sqlx::query(concat!(
                 "SELECT ",
                 participant_columns!(),
-                ", external_session FROM participants WHERE study_id = $1 AND join_key = $2"
+                ", external_session, join_key FROM participants WHERE study_id = $1 AND join_key = $2"
             ))
             .bind(study_id)
             .bind(key)
@@ -332,6 +369,17 @@ impl Store {
         {
             if let Some(row) = known {
                 let mut p = participant(&row)?;
+                // Who has taken part is told so, whatever else they bring (it says no
+                // more than that, and a panel id never takes part twice).
+                match p.state {
+                    ParticipantState::Finished => {
+                        return Err(StoreError::Finished("you have already taken part in this study".into()));
+                    }
+                    ParticipantState::Excluded => {
+                        return Err(StoreError::Finished("this participation has ended".into()));
+                    }
+                    ParticipantState::Started => {}
+                }
                 // Behind Prolific a panel id is not a secret (researchers see it, and it
                 // travels in links); the session id of that participant's attempt is
                 // what resumes it.
@@ -344,15 +392,19 @@ impl Store {
                                 .into(),
                         ));
                     }
-                }
-                match p.state {
-                    ParticipantState::Finished => {
-                        return Err(StoreError::Finished("you have already taken part in this study".into()));
+                } else if !by_panel_id {
+                    // Without a panel's proof, a panel id is no credential: only the
+                    // session it joined with (a panel's session id, which only that
+                    // participant's link carries) or the browser that joined (its join
+                    // key) resumes. Anyone else is told the id is taking part, never
+                    // given the participation.
+                    let same = |column: &str, given: &Option<String>| -> Result<bool, StoreError> {
+                        let joined_with: Option<String> = row.try_get(column)?;
+                        Ok(joined_with.is_some() && joined_with.as_ref() == given.as_ref())
+                    };
+                    if !(same("external_session", &who.external_session)? || same("join_key", &who.join_key)?) {
+                        return Err(StoreError::Conflict(ALREADY_TAKING_PART.into()));
                     }
-                    ParticipantState::Excluded => {
-                        return Err(StoreError::Finished("this participation has ended".into()));
-                    }
-                    ParticipantState::Started => {}
                 }
                 let consent = matches!(entry, Entry::Join { consented: true });
                 sqlx::query(
@@ -497,6 +549,7 @@ impl Store {
              s.contact_text AS study_contact_text, s.min_screen_width AS study_min_screen_width, \
              s.min_screen_height AS study_min_screen_height, s.min_stimulus_px AS study_min_stimulus_px, \
              s.joins_per_address AS study_joins_per_address, s.max_participants AS study_max_participants, \
+             s.resume_by_panel_id AS study_resume_by_panel_id, \
              s.exclusion_rules AS study_exclusion_rules, \
              s.fullscreen AS study_fullscreen \
              FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",

@@ -77,6 +77,12 @@ pub struct Study {
     /// The most participants the study takes (holding a cell: finished, or started and
     /// active); `None`: no cap. Beyond it a join is told the study is full.
     pub max_participants: Option<i64>,
+    /// Whether a panel id alone (a link's `pid`, without Prolific's session proof)
+    /// resumes its participant from any browser. Off by default: an id travels in links
+    /// and researchers see it, so whoever knows or guesses one would take over that
+    /// participation. Without it, a participant continues elsewhere with their resume
+    /// code ([`Store::resume_with_code`]).
+    pub resume_by_panel_id: bool,
     /// The exclusion rules the dashboard previews and applies (empty: none).
     pub exclusion_rules: ExclusionRules,
     /// Whether the page asks for fullscreen at the start of each part.
@@ -111,6 +117,7 @@ impl Study {
             min_stimulus_px: r.try_get(col("min_stimulus_px").as_str())?,
             joins_per_address: r.try_get(col("joins_per_address").as_str())?,
             max_participants: r.try_get(col("max_participants").as_str())?,
+            resume_by_panel_id: r.try_get::<i64, _>(col("resume_by_panel_id").as_str())? != 0,
             exclusion_rules: ExclusionRules::from_json(&r.try_get::<String, _>(col("exclusion_rules").as_str())?)
                 .map_err(|e| StoreError::Corrupt(format!("study {id}: {e}")))?,
             fullscreen: r.try_get::<i64, _>(col("fullscreen").as_str())? != 0,
@@ -123,8 +130,8 @@ impl Study {
 macro_rules! study_columns {
     () => {
         "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, \
-         prolific_study_id, contact_text, min_screen_width, min_screen_height, min_stimulus_px, joins_per_address, max_participants, exclusion_rules, \
-         fullscreen FROM studies"
+         prolific_study_id, contact_text, min_screen_width, min_screen_height, min_stimulus_px, joins_per_address, max_participants, resume_by_panel_id, \
+         exclusion_rules, fullscreen FROM studies"
     };
 }
 
@@ -225,6 +232,7 @@ pub struct StudySettings {
     pub joins_per_address: Option<i64>,
     /// `Some(None)` removes the cap.
     pub max_participants: Option<Option<i64>>,
+    pub resume_by_panel_id: Option<bool>,
     pub exclusion_rules: Option<ExclusionRules>,
     pub fullscreen: Option<bool>,
 }
@@ -320,7 +328,8 @@ impl Store {
             "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
              active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6, contact_text = $7, \
              min_screen_width = $8, min_screen_height = $9, exclusion_rules = $10, fullscreen = $11, \
-             min_stimulus_px = $12, joins_per_address = $13, max_participants = $14 WHERE id = $15",
+             min_stimulus_px = $12, joins_per_address = $13, max_participants = $14, resume_by_panel_id = $15 \
+             WHERE id = $16",
         )
         .bind(s.title.clone().unwrap_or(study.title))
         .bind(s.consent_text.clone().unwrap_or(study.consent_text))
@@ -336,6 +345,7 @@ impl Store {
         .bind(s.min_stimulus_px.unwrap_or(study.min_stimulus_px))
         .bind(s.joins_per_address.unwrap_or(study.joins_per_address))
         .bind(s.max_participants.unwrap_or(study.max_participants))
+        .bind(i64::from(s.resume_by_panel_id.unwrap_or(study.resume_by_panel_id)))
         .bind(study.id)
         .execute(&self.pool)
         .await?;

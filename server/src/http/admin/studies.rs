@@ -226,6 +226,7 @@ struct OverviewPage<'a> {
     min_stimulus_px: i64,
     joins_per_address: i64,
     max_participants: String,
+    resume_by_panel_id: bool,
     fullscreen: bool,
     /// The newest problems participants' pages reported.
     problems: Vec<ProblemView>,
@@ -365,6 +366,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         min_stimulus_px: study.min_stimulus_px,
         joins_per_address: study.joins_per_address,
         max_participants: study.max_participants.map(|n| n.to_string()).unwrap_or_default(),
+        resume_by_panel_id: study.resume_by_panel_id,
         fullscreen: study.fullscreen,
         problems: state
             .store
@@ -419,6 +421,9 @@ pub struct SettingsForm {
     /// The checkbox: present when ticked.
     #[serde(default)]
     fullscreen: Option<String>,
+    /// The checkbox: present when ticked.
+    #[serde(default)]
+    resume_by_panel_id: Option<String>,
 }
 
 /// A whole number from a form field.
@@ -471,6 +476,7 @@ pub async fn settings(
                     .map(|v| pixels("stimulus size", v))
                     .transpose()?,
                 fullscreen: Some(f.fullscreen.is_some()),
+                resume_by_panel_id: Some(f.resume_by_panel_id.is_some()),
                 joins_per_address: f
                     .joins_per_address
                     .as_deref()
