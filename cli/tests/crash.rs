@@ -423,12 +423,13 @@ async fn two_servers_on_one_postgres_assign_without_a_race() {
     const JOINS: usize = 60;
     let joins: Vec<_> = (0..JOINS)
         .map(|i| {
-            // Each panel id arrives twice, once at each server, at the same moment.
+            // Each panel id arrives twice, once at each server, at the same moment, from
+            // one browser (its join key: a panel id alone resumes nobody).
             let urls: Vec<String> = bases.iter().map(|base| format!("{base}/api/s/shared/join")).collect();
             let tally = tally.clone();
             tokio::spawn(async move {
                 let c = http();
-                let body = json!({ "pid": format!("twin-{i}") });
+                let body = json!({ "pid": format!("twin-{i}"), "join_key": format!("twin-browser-{i:08}") });
                 let (x, y) = tokio::join!(
                     until_answered(&c, Method::POST, &urls[0], Some(&body), &tally),
                     until_answered(&c, Method::POST, &urls[1], Some(&body), &tally)
