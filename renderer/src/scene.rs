@@ -310,10 +310,18 @@ impl ModelRoot {
         let mut loaded = load_obj(&path)?;
         loaded.source = model.to_string();
         let loaded = Arc::new(loaded);
-        self.cache
-            .lock()
-            .expect("model cache poisoned")
-            .insert(path, (stamp.0, stamp.1, loaded.clone()));
+        // Two threads that missed the cache together both load; the first to get back
+        // keeps its copy and the other takes it, so that every caller of one file (as
+        // it is) holds the same `Arc`. Geometry made for a view is keyed by that
+        // pointer: a second copy made a concurrent verification refuse its own scenes
+        // ("model geometry can only be reused for … the same model").
+        let mut cache = self.cache.lock().expect("model cache poisoned");
+        if let Some((len, modified, m)) = cache.get(&path)
+            && (*len, *modified) == stamp
+        {
+            return Ok(m.clone());
+        }
+        cache.insert(path, (stamp.0, stamp.1, loaded.clone()));
         Ok(loaded)
     }
 }
@@ -321,6 +329,33 @@ impl ModelRoot {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn concurrent_loads_of_one_file_share_one_model() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("tri.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        for _ in 0..20 {
+            let root = Arc::new(ModelRoot::new(dir.path()));
+            let barrier = Arc::new(std::sync::Barrier::new(8));
+            let models: Vec<Arc<Model>> = (0..8)
+                .map(|_| {
+                    let (root, barrier) = (root.clone(), barrier.clone());
+                    std::thread::spawn(move || {
+                        barrier.wait();
+                        root.load("tri.obj").unwrap()
+                    })
+                })
+                .collect::<Vec<_>>()
+                .into_iter()
+                .map(|t| t.join().unwrap())
+                .collect();
+            let again = root.load("tri.obj").unwrap();
+            assert!(
+                models.iter().all(|m| Arc::ptr_eq(m, &again)),
+                "one Arc for every caller"
+            );
+        }
+    }
 
     #[test]
     fn model_paths_cannot_leave_the_root() {
