@@ -97,6 +97,105 @@ pub fn nul_at(value: &serde_json::Value) -> Option<String> {
     walk(value, &mut path).then(|| if path.is_empty() { ".".into() } else { path })
 }
 
+/// The lists of a package whose length bounds what reading it costs, with their
+/// limits: counted by [`census`] before the package is parsed.
+const COUNTED: [(&str, usize); 4] = [
+    ("scenes", MAX_SCENES),
+    ("text_trials", MAX_TEXT_TRIALS),
+    ("methods", MAX_METHODS),
+    ("models", crate::recipe::MAX_MODELS),
+];
+
+/// A cheap pre-scan of a package's text: walks the JSON without keeping any of it
+/// (serde's `IgnoredAny`) and counts the top-level lists of [`COUNTED`], stopping at the
+/// first one over its limit. Parsing a package builds a `Value` and then the structs,
+/// several times the text's size (a 30 MB package of 15,337 scenes took the server from
+/// 606 to 940 MB before its count was checked); this reads it in constant memory, so
+/// an oversized package is refused before any of that. Malformed JSON passes here and is
+/// reported by the parse, with its path.
+fn census(text: &str) -> std::result::Result<(), String> {
+    use serde::de::{self, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
+
+    struct Counted(&'static str, usize);
+    impl<'de> de::DeserializeSeed<'de> for Counted {
+        type Value = ();
+        fn deserialize<D: Deserializer<'de>>(self, d: D) -> std::result::Result<(), D::Error> {
+            d.deserialize_any(self)
+        }
+    }
+    impl<'de> Visitor<'de> for Counted {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "a list")
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<(), A::Error> {
+            let mut n = 0usize;
+            while seq.next_element::<IgnoredAny>()?.is_some() {
+                n += 1;
+                if n > self.1 {
+                    return Err(de::Error::custom(format!(
+                        "{}: at most {}, and this package has more (counting stopped at {n})",
+                        self.0, self.1
+                    )));
+                }
+            }
+            Ok(())
+        }
+        // Not a list: the parse says what is wrong with it.
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> std::result::Result<(), A::Error> {
+            while map.next_entry::<IgnoredAny, IgnoredAny>()?.is_some() {}
+            Ok(())
+        }
+        fn visit_bool<E>(self, _: bool) -> std::result::Result<(), E> {
+            Ok(())
+        }
+        fn visit_i64<E>(self, _: i64) -> std::result::Result<(), E> {
+            Ok(())
+        }
+        fn visit_u64<E>(self, _: u64) -> std::result::Result<(), E> {
+            Ok(())
+        }
+        fn visit_f64<E>(self, _: f64) -> std::result::Result<(), E> {
+            Ok(())
+        }
+        fn visit_str<E>(self, _: &str) -> std::result::Result<(), E> {
+            Ok(())
+        }
+        fn visit_unit<E>(self) -> std::result::Result<(), E> {
+            Ok(())
+        }
+    }
+
+    struct Top;
+    impl<'de> Visitor<'de> for Top {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "a study package (a JSON object)")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> std::result::Result<(), A::Error> {
+            while let Some(key) = map.next_key::<std::borrow::Cow<'de, str>>()? {
+                match COUNTED.iter().find(|(name, _)| *name == key.as_ref()) {
+                    Some(&(name, limit)) => map.next_value_seed(Counted(name, limit))?,
+                    None => {
+                        map.next_value::<IgnoredAny>()?;
+                    }
+                }
+            }
+            Ok(())
+        }
+    }
+
+    let mut d = serde_json::Deserializer::from_str(text);
+    match d.deserialize_map(Top) {
+        Err(e) if !e.is_syntax() && !e.is_eof() && e.to_string().contains("counting stopped") => {
+            // The message without serde_json's " at line … column …": the count says where.
+            let m = e.to_string();
+            Err(m.split(" at line ").next().unwrap_or(&m).to_string())
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Why JSON text did not parse as a package or recipe.
 #[derive(Debug, thiserror::Error)]
 pub enum JsonError {
@@ -339,6 +438,7 @@ impl StudyPackage {
                 text.len()
             )));
         }
+        census(text).map_err(GenerateError::Package)?;
         let package: StudyPackage = parse_checked(text).map_err(|e| GenerateError::Package(e.to_string()))?;
         package.check()?;
         Ok(package)
@@ -567,5 +667,55 @@ pub fn check_slug(slug: &str) -> Result<()> {
         Err(GenerateError::Package(format!(
             "slug {slug:?} must be 1–64 characters of a-z, 0-9 and '-', not starting with '-'"
         )))
+    }
+}
+
+#[cfg(test)]
+mod census_tests {
+    use super::*;
+
+    fn list(n: usize) -> String {
+        format!("[{}]", vec!["{\"id\": \"x\"}"; n].join(","))
+    }
+
+    #[test]
+    fn each_counted_list_is_refused_one_past_its_limit_and_not_at_it() {
+        for (name, limit) in COUNTED {
+            let at = format!("{{\"format\": \"x\", \"{name}\": {}}}", list(limit));
+            assert_eq!(census(&at), Ok(()), "{name} at its limit");
+            let over = format!(
+                "{{\"format\": \"x\", \"{name}\": {}, \"title\": \"t\"}}",
+                list(limit + 1)
+            );
+            let e = census(&over).unwrap_err();
+            assert_eq!(
+                e,
+                format!(
+                    "{name}: at most {limit}, and this package has more (counting stopped at {})",
+                    limit + 1
+                )
+            );
+            // And the import says so, before anything else.
+            let e = StudyPackage::from_json(&over).unwrap_err().to_string();
+            assert!(e.contains(&format!("{name}: at most {limit}")), "{e}");
+        }
+    }
+
+    #[test]
+    fn what_is_not_a_counted_list_is_left_to_the_parse() {
+        for text in [
+            "",
+            "[]",
+            "{",
+            "{\"scenes\": 3}",
+            "{\"scenes\": {\"a\": [1]}}",
+            "{\"other\": [1, 2, 3]}",
+            "nul",
+        ] {
+            assert_eq!(census(text), Ok(()), "{text:?}");
+        }
+        // A nested list of the same name is not the package's.
+        let nested = format!("{{\"generator\": {{\"scenes\": {}}}}}", list(MAX_SCENES + 5));
+        assert_eq!(census(&nested), Ok(()));
     }
 }
