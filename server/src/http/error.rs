@@ -47,6 +47,10 @@ pub enum ApiError {
     TooManyAttempts(u32),
     #[error("internal error: {0}")]
     Internal(String),
+    /// An internal error already logged, by its public message (with its reference):
+    /// answered again later (a queued job's outcome) without logging it twice.
+    #[error("{0}")]
+    Reported(String),
 }
 
 impl From<StoreError> for ApiError {
@@ -89,7 +93,10 @@ impl From<StimulusError> for ApiError {
             // The reason (which may name files on the server) goes to the log; the client
             // hears that this stimulus is unavailable for now.
             StimulusError::Failed(m) => {
-                tracing::warn!("stimulus unavailable: {m}");
+                tracing::warn!(
+                    "stimulus unavailable: {}",
+                    crate::store::cut(&m, crate::store::MAX_LOGGED_CHARS)
+                );
                 ApiError::Unavailable(10)
             }
         }
@@ -155,7 +162,7 @@ impl ApiError {
             ApiError::TimedOut(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::Busy(_) | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::TooManyAttempts(_) => StatusCode::TOO_MANY_REQUESTS,
-            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            ApiError::Internal(_) | ApiError::Reported(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
 }
@@ -169,7 +176,11 @@ impl ApiError {
             ApiError::Internal(detail) => {
                 let reference =
                     &blake3::hash(format!("{detail}{:?}", std::time::SystemTime::now()).as_bytes()).to_hex()[..8];
-                tracing::error!(reference, "{detail}");
+                tracing::error!(
+                    reference,
+                    "{}",
+                    crate::store::cut(detail, crate::store::MAX_LOGGED_CHARS)
+                );
                 format!("internal error (reference {reference}); the server's log has the details")
             }
             other => other.to_string(),

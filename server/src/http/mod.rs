@@ -111,6 +111,9 @@ pub struct AppState {
     /// Resume-code attempts per client address and per study (the same counter): a code
     /// is short enough to type, so guessing is slowed as passwords are.
     pub resumes: LoginLimiter,
+    /// New studies being verified, at most two at once, the rest queued with a page that
+    /// shows their place ([`admin::uploads::Verifications`]).
+    pub verifications: admin::uploads::Verifications,
     /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
     /// flood of logins waits here instead of filling the blocking pool.
     pub hashing: tokio::sync::Semaphore,
@@ -148,6 +151,7 @@ impl AppState {
             problems: LoginLimiter::default(),
             joins: LoginLimiter::default(),
             resumes: LoginLimiter::default(),
+            verifications: admin::uploads::Verifications::default(),
             hashing: tokio::sync::Semaphore::new(4),
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),

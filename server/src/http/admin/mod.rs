@@ -12,6 +12,7 @@ mod accounts;
 mod quality;
 mod results;
 mod studies;
+pub mod uploads;
 
 use std::sync::Arc;
 
@@ -93,6 +94,7 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         route(g.clone(), "/admin", Login, get(studies::list)),
         route(p.clone(), "/admin/studies", Login, post(studies::upload)),
         route(p.clone(), "/admin/studies/generate", Login, post(studies::generate)),
+        route(g.clone(), "/admin/uploads/{id}", Login, get(uploads::job)),
         route(g.clone(), "/admin/accounts", Admin, get(accounts::accounts_page)),
         route(p.clone(), "/admin/accounts", Admin, post(accounts::create_account)),
         route(g.clone(), "/admin/studies/{slug}", Member, get(studies::overview)),

@@ -83,26 +83,10 @@ pub async fn list(State(state): State<Arc<AppState>>, Extension(a): Extension<Ac
     })
 }
 
-/// Imports a checked package as a draft owned by its creator; its answers are
-/// re-derived from the geometry first (a hand-edited package with untrue answers is
-/// refused with the scene and the reason).
+/// Imports a checked package as a draft owned by its creator, once verified
+/// ([`super::uploads::create_verified`]: at most two at once, the rest queued).
 async fn create(state: &Arc<AppState>, a: &Access, package: StudyPackage) -> PageResult {
-    let models = state.models.clone();
-    let checked = package.clone();
-    tokio::task::spawn_blocking(move || {
-        checked.check().map_err(|e| ApiError::Invalid(e.to_string()))?;
-        crate::package::verify_against_models(&checked, &models).map_err(ApiError::from)
-    })
-    .await
-    .map_err(internal)?
-    .map_err(HtmlError)?;
-    let slug = package.slug.clone();
-    state
-        .store
-        .import_owned(&package, Some(a.session.experimenter.id))
-        .await?;
-    tracing::info!(study = %slug, experimenter = a.session.experimenter.id, "study created");
-    Ok(see_other(&format!("/admin/studies/{slug}")))
+    super::uploads::create_verified(state, a, package).await
 }
 
 /// `POST /admin/studies` (multipart): a `study.json` package file.
@@ -115,7 +99,7 @@ pub async fn upload(
     while let Some(field) = form.next_field().await.map_err(|e| invalid(e.body_text()))? {
         if field.name() == Some("package") {
             let bytes = field.bytes().await.map_err(|e| invalid(e.body_text()))?;
-            text = Some(String::from_utf8(bytes.to_vec()).map_err(|_| invalid("the package is not UTF-8 text"))?);
+            text = Some(String::from_utf8(Vec::from(bytes)).map_err(|_| invalid("the package is not UTF-8 text"))?);
         }
     }
     let text = text
