@@ -235,7 +235,7 @@ async fn run(
                 tracing::warn!(
                     trials = trials.len(),
                     updates = seen.len(),
-                    error = %e,
+                    error = %super::cut(&e.to_string(), super::MAX_LOGGED_CHARS),
                     "a batch failed; writing its trials and updates one by one"
                 );
                 let mut trial_answers: Vec<Result<Option<i64>, StoreError>> = Vec::with_capacity(trials.len());

@@ -31,7 +31,7 @@ pub use participants::{
     ALREADY_TAKING_PART, Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant,
     ParticipantRow, ParticipantState,
 };
-pub use problems::{MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
+pub use problems::{MAX_LOGGED_CHARS, MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
 pub use resume::{RESUME_CODE_LEN, display_resume_code, normalise_resume_code};
 pub use studies::{

@@ -35,6 +35,12 @@ pub struct Problem {
     pub created_at: String,
 }
 
+/// The most characters of anything that may carry a client's input (an error's
+/// message, a record left out) one log line takes: with [`cut`], no log line carries
+/// more than about 1 KB of it, however large the request (before, one join with a 60 KB
+/// `pointer` wrote a 60,224-character line).
+pub const MAX_LOGGED_CHARS: usize = 1000;
+
 /// `s` cut to at most `max` characters, saying how many were cut.
 pub fn cut(s: &str, max: usize) -> String {
     let n = s.chars().count();

@@ -521,7 +521,10 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, choice: &EngineCh
         }
         let result = result.map(Arc::new).map_err(StimulusError::Failed);
         if let Err(StimulusError::Failed(e)) = &result {
-            tracing::warn!("stimulus {hash} failed: {e}");
+            tracing::warn!(
+                "stimulus {hash} failed: {}",
+                crate::store::cut(e, crate::store::MAX_LOGGED_CHARS)
+            );
         }
         let waiters = shared
             .inflight
