@@ -466,7 +466,7 @@ pub async fn join(
 
 /// The participant of a token, with their study.
 async fn who(state: &AppState, token: &str) -> ApiResult<(Participant, Study)> {
-    if token.len() != 32 || !token.bytes().all(|b| b.is_ascii_hexdigit()) {
+    if !crate::store::is_token(token) {
         return Err(ApiError::NotFound("unknown participant".into()));
     }
     Ok(state.store.participant_and_study(token, unix_now()).await?)
@@ -685,7 +685,7 @@ pub async fn post_trial(
     // The hot path: the participant's identity and package from memory, the plan of
     // their cell from memory, one statement to store the trial. Whether they may post is
     // checked by that statement; when it stores nothing, the slow path says why.
-    if token.len() != 32 || !token.bytes().all(|b| b.is_ascii_hexdigit()) {
+    if !crate::store::is_token(&token) {
         return Err(ApiError::NotFound("unknown participant".into()));
     }
     let now = unix_now();

@@ -70,12 +70,10 @@ pub async fn report(
     .checked()?;
     // A token of this study names the participant; anything else is an anonymous report.
     let participant = match b.token.as_deref() {
-        Some(t) if t.len() == 32 && t.bytes().all(|c| c.is_ascii_hexdigit()) => {
-            match state.store.participant(t, unix_now()).await {
-                Ok(p) if p.study_id == study.id => Some(p.id),
-                _ => None,
-            }
-        }
+        Some(t) if crate::store::is_token(t) => match state.store.participant(t, unix_now()).await {
+            Ok(p) if p.study_id == study.id => Some(p.id),
+            _ => None,
+        },
         _ => None,
     };
     let kept = state.store.record_problem(study.id, participant, &problem).await?;
@@ -123,7 +121,7 @@ pub async fn withdraw(
     body: Result<Json<WithdrawPost>, axum::extract::rejection::JsonRejection>,
 ) -> Result<Json<Withdrawn>, ApiError> {
     let Json(b) = body?;
-    if token.len() != 32 || !token.bytes().all(|c| c.is_ascii_hexdigit()) {
+    if !crate::store::is_token(&token) {
         return Err(ApiError::NotFound("unknown participant".into()));
     }
     let (p, study) = state.store.participant_and_study(&token, unix_now()).await?;

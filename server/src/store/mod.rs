@@ -383,6 +383,13 @@ pub fn random_code(n: usize) -> String {
         .collect()
 }
 
+/// Whether `s` has the shape of a [`random_token`] (32 hex digits): what anything
+/// reads from a request before it is looked up, so that a malformed one is answered
+/// as unknown without a query.
+pub fn is_token(s: &str) -> bool {
+    s.len() == 32 && s.bytes().all(|b| b.is_ascii_hexdigit())
+}
+
 /// 128 random bits as 32 hex digits: participant tokens, never guessable.
 pub fn random_token() -> String {
     let mut bytes = [0u8; 16];
@@ -493,6 +500,21 @@ pub fn rfc3339(secs: i64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_token_is_32_hex_digits_and_nothing_else() {
+        assert!(is_token(&random_token()));
+        assert!(is_token("0123456789abcdefABCDEF0123456789"));
+        for not in [
+            "",
+            "0123456789abcdef0123456789abcde",
+            "0123456789abcdef0123456789abcdef0",
+            "0123456789abcdef0123456789abcdeg",
+            "0123456789abcdef0123456789abcdé",
+        ] {
+            assert!(!is_token(not), "{not:?}");
+        }
+    }
 
     #[test]
     fn rfc3339_of_known_instants() {

@@ -225,7 +225,7 @@ pub async fn current_session(state: &AppState, headers: &HeaderMap) -> Result<Op
     let Some(token) = cookie(headers, SESSION_COOKIE) else {
         return Ok(None);
     };
-    if token.len() != 32 || !token.bytes().all(|b| b.is_ascii_hexdigit()) {
+    if !crate::store::is_token(&token) {
         return Ok(None);
     }
     state.store.session(&crate::auth::token_hash(&token), unix_now()).await

@@ -146,7 +146,7 @@ pub async fn create_verified(state: &Arc<AppState>, a: &Access, package: StudyPa
         };
         set(&st, id, done, true);
     });
-    let finished = tokio::time::timeout(ANSWER_WITHIN, rx.wait_for(|s| is_finished(s))).await;
+    let finished = tokio::time::timeout(ANSWER_WITHIN, rx.wait_for(is_finished)).await;
     match finished {
         Ok(Ok(s)) => answer(s.clone()),
         _ => Ok(see_other(&format!("/admin/uploads/{id}"))),
