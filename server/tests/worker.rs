@@ -197,3 +197,67 @@ async fn each_stimulus_has_a_manifest_saying_how_it_was_rendered() {
     assert_eq!(manifest(&peeled_hash)["renderer"]["strategy"], "gpu-depth-peeling");
     assert_eq!(manifest(&peeled_hash)["layer_stats"], m["layer_stats"]);
 }
+
+/// Participants first, with no timing: while a studio job runs (held here), a burst of
+/// studio frames queues, and then a participant's stimulus. Once the running job ends,
+/// the participant's stimulus is the next job the worker takes; the frames follow. A
+/// frame is the stimulus of its spec, byte for byte.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_participants_stimulus_waits_for_at_most_the_running_studio_job() {
+    use diaphane_server::worker::{Lane, STUDIO_QUEUE};
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let models = Arc::new(ModelRoot::new(repo()));
+    let worker = RenderWorker::start(models.clone(), tmp.path().to_path_buf(), 4, Engine::Reference).unwrap();
+    let until = async |what: &str, ok: &dyn Fn() -> bool| {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while !ok() {
+            assert!(std::time::Instant::now() < deadline, "never: {what}");
+            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        }
+    };
+    let go_on = worker.hold_studio().await.unwrap();
+    until("the held job is taken", &|| {
+        worker.waiting() == (0, 0) && !worker.recent_jobs().is_empty()
+    })
+    .await;
+    // A burst of studio frames, as many as the lane takes; one more is shed.
+    let frame_spec = |i: usize| {
+        spec(&format!(
+            r#"{{"model": "models/bunny.obj", "size": [{}, 48], "layers": {{"max": 4}}}}"#,
+            40 + i
+        ))
+    };
+    let frames: Vec<_> = (0..STUDIO_QUEUE)
+        .map(|i| {
+            let (w, s) = (worker.clone(), frame_spec(i));
+            tokio::spawn(async move { w.frame(&s).await })
+        })
+        .collect();
+    until("the frames are queued", &|| worker.waiting() == (0, STUDIO_QUEUE)).await;
+    assert!(matches!(worker.frame(&frame_spec(99)).await, Err(StimulusError::Busy)));
+    // Then a participant's stimulus.
+    let good = spec(GOOD);
+    let hash = Scene::resolve(good.clone(), &models).unwrap().content_hash;
+    let participant = {
+        let (w, s, h) = (worker.clone(), good.clone(), hash.clone());
+        tokio::spawn(async move { w.get(&h, &s).await })
+    };
+    until("the stimulus is queued", &|| worker.waiting() == (1, STUDIO_QUEUE)).await;
+    go_on.send(()).unwrap();
+    let png = participant.await.unwrap().unwrap();
+    let mut rendered = Vec::new();
+    for f in frames {
+        rendered.push(f.await.unwrap().unwrap());
+    }
+    let order = worker.recent_jobs();
+    assert_eq!(order[0], (Lane::Studio, "hold"));
+    assert_eq!(order[1], (Lane::Participant, "render"), "{order:?}");
+    assert!(order[2..].iter().all(|j| *j == (Lane::Studio, "frame")), "{order:?}");
+    assert_eq!(order.len(), 2 + STUDIO_QUEUE);
+    // A frame of the stimulus's spec is that stimulus.
+    let same = worker.frame(&good).await.unwrap();
+    assert_eq!(same.png, *png, "byte-identical to the stimulus");
+    assert_eq!(same.manifest.scene_hash, hash);
+    assert!(rendered.iter().all(|f| f.png.starts_with(b"\x89PNG")));
+}

@@ -6,9 +6,9 @@
 //! is started again by the next request.
 
 use std::collections::HashMap;
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 
 use diaphane_renderer::accuracy::{AccuracyCase, AccuracySummary, measure_spec};
@@ -17,12 +17,28 @@ use diaphane_renderer::{Engine, EngineChoice, ModelRoot, Scene, SceneSpec, Share
 use tokio::sync::oneshot;
 
 mod cache;
+mod lanes;
 mod stimulus;
+
+pub use lanes::Lane;
+use lanes::{Lanes, Refused};
 
 pub use cache::MEMORY_CACHE_BYTES;
 use cache::{MemoryCache, read_png};
 use stimulus::Failure;
 pub use stimulus::{LimitError, MAX_STIMULUS_LAYERS, MAX_STIMULUS_PIXELS, StimulusManifest, check_limits};
+
+/// Studio jobs waiting at once, server-wide (beyond them, [`StimulusError::Busy`]): the
+/// studio lane is served only when no participant's job waits, so this bounds how stale
+/// a queued frame can get, not what a participant waits for.
+pub const STUDIO_QUEUE: usize = 8;
+
+/// A studio frame: the PNG exactly as the stimulus of the same spec would be, and what
+/// it cost and took (its manifest: the path, the layers, the times).
+pub struct Frame {
+    pub png: Vec<u8>,
+    pub manifest: StimulusManifest,
+}
 
 /// Why a stimulus could not be had.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,9 +72,34 @@ enum Job {
         spec: Box<SceneSpec>,
         reply: oneshot::Sender<Result<Option<StrategyChoice>, StimulusError>>,
     },
+    /// A studio frame: rendered as a stimulus is, never cached (a studio's specs are
+    /// one-offs), answered to its one request.
+    Frame {
+        spec: Box<SceneSpec>,
+        reply: oneshot::Sender<Result<Arc<Frame>, StimulusError>>,
+    },
+    /// Holds the worker until told to go on, or until the sender is dropped (tests that
+    /// need a job "running" for as long as they say).
+    Hold(std::sync::mpsc::Receiver<()>),
     /// Ends the thread as if it had died (tests of the restart).
     Exit,
 }
+
+impl Job {
+    fn name(&self) -> &'static str {
+        match self {
+            Job::Render { .. } => "render",
+            Job::Measure { .. } => "measure",
+            Job::Calibrate { .. } => "calibrate",
+            Job::Frame { .. } => "frame",
+            Job::Hold(_) => "hold",
+            Job::Exit => "exit",
+        }
+    }
+}
+
+/// Jobs the worker remembers having taken, newest last ([`RenderWorker::recent_jobs`]).
+const RECENT_JOBS: usize = 64;
 
 /// What the worker threads share with the requests.
 struct Shared {
@@ -78,11 +119,13 @@ struct Shared {
     restarts: AtomicU64,
     /// The worker threads started (the live one and any that ended), joined on drop.
     threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
+    /// The lane and kind of the jobs taken lately, in the order taken.
+    recent: Mutex<VecDeque<(Lane, &'static str)>>,
 }
 
 #[derive(Clone)]
 pub struct RenderWorker {
-    jobs: Arc<Mutex<SyncSender<Job>>>,
+    jobs: Arc<Mutex<Arc<Lanes<Job>>>>,
     shared: Arc<Shared>,
     models: Arc<ModelRoot>,
     engine: EngineChoice,
@@ -95,14 +138,16 @@ pub struct RenderWorker {
 /// GPU device is dropped before the process exits: a Vulkan driver torn down at exit
 /// under a thread that still holds a device can crash the process (lavapipe does).
 struct StopOnDrop {
-    jobs: Arc<Mutex<SyncSender<Job>>>,
+    jobs: Arc<Mutex<Arc<Lanes<Job>>>>,
     shared: Arc<Shared>,
 }
 
 impl Drop for StopOnDrop {
     fn drop(&mut self) {
         if let Ok(jobs) = self.jobs.lock() {
-            let _ = jobs.try_send(Job::Exit);
+            // Closing drops what waited (their requests fail) and ends the thread after
+            // the job it is on.
+            jobs.close();
         }
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
         let threads = std::mem::take(&mut *self.shared.threads.lock().unwrap_or_else(|e| e.into_inner()));
@@ -140,6 +185,7 @@ impl RenderWorker {
             renders: AtomicU64::new(0),
             restarts: AtomicU64::new(0),
             threads: Mutex::new(Vec::new()),
+            recent: Mutex::new(VecDeque::new()),
         });
         let jobs = Arc::new(Mutex::new(spawn_thread(&shared, &models, &engine, queue)?));
         Ok(RenderWorker {
@@ -163,7 +209,54 @@ impl RenderWorker {
     /// Ends the worker thread as a crash would (for tests of the restart).
     #[doc(hidden)]
     pub fn simulate_crash(&self) {
-        let _ = self.jobs.lock().expect("jobs poisoned").send(Job::Exit);
+        let _ = self
+            .jobs
+            .lock()
+            .expect("jobs poisoned")
+            .push(Lane::Participant, Job::Exit);
+    }
+
+    /// Holds the worker on a studio-lane job until the returned sender sends or is
+    /// dropped: a test's stand-in for the studio job that is running.
+    #[doc(hidden)]
+    pub async fn hold_studio(&self) -> Result<std::sync::mpsc::Sender<()>, StimulusError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        self.enqueue(Lane::Studio, Job::Hold(rx)).await?;
+        Ok(tx)
+    }
+
+    /// Jobs waiting in each lane now: (participant, studio).
+    pub fn waiting(&self) -> (usize, usize) {
+        self.jobs.lock().expect("jobs poisoned").waiting()
+    }
+
+    /// The lane and kind (`render`, `measure`, `calibrate`, `frame`, `hold`) of the last
+    /// jobs the worker took, in the order it took them.
+    pub fn recent_jobs(&self) -> Vec<(Lane, &'static str)> {
+        self.shared
+            .recent
+            .lock()
+            .expect("recent poisoned")
+            .iter()
+            .copied()
+            .collect()
+    }
+
+    /// A studio frame of `spec`: rendered as its stimulus would be (the same PNG, byte
+    /// for byte), in the studio lane, so that it never goes before a participant's
+    /// stimulus. Not cached.
+    pub async fn frame(&self, spec: &SceneSpec) -> Result<Arc<Frame>, StimulusError> {
+        check_limits(spec).map_err(|e| StimulusError::Failed(e.to_string()))?;
+        let (tx, rx) = oneshot::channel();
+        self.enqueue(
+            Lane::Studio,
+            Job::Frame {
+                spec: Box::new(spec.clone()),
+                reply: tx,
+            },
+        )
+        .await?;
+        reply_within(rx, "the frame").await
     }
 
     /// Makes the engine render `auto` scenes of these kinds with these strategies (what
@@ -179,10 +272,13 @@ impl RenderWorker {
     /// choice yet (`Engine::measure_strategies`); the new choice, for the store.
     pub async fn calibrate(&self, spec: &SceneSpec) -> Result<Option<StrategyChoice>, StimulusError> {
         let (tx, rx) = oneshot::channel();
-        self.enqueue(Job::Calibrate {
-            spec: Box::new(spec.clone()),
-            reply: tx,
-        })
+        self.enqueue(
+            Lane::Participant,
+            Job::Calibrate {
+                spec: Box::new(spec.clone()),
+                reply: tx,
+            },
+        )
         .await?;
         reply_within(rx, "the calibration").await
     }
@@ -194,22 +290,25 @@ impl RenderWorker {
             return Ok(m.clone());
         }
         let (tx, rx) = oneshot::channel();
-        self.enqueue(Job::Measure {
-            hash: hash.to_string(),
-            spec: Box::new(spec.clone()),
-            reply: tx,
-        })
+        self.enqueue(
+            Lane::Participant,
+            Job::Measure {
+                hash: hash.to_string(),
+                spec: Box::new(spec.clone()),
+                reply: tx,
+            },
+        )
         .await?;
         reply_within(rx, "the measurement").await
     }
 
     /// Queues a job. A dead thread is started again (off the async threads, with no lock
     /// held while the new renderer is made) and the job queued there.
-    async fn enqueue(&self, job: Job) -> Result<(), StimulusError> {
-        let job = match self.jobs.lock().expect("jobs poisoned").try_send(job) {
+    async fn enqueue(&self, lane: Lane, job: Job) -> Result<(), StimulusError> {
+        let job = match self.jobs.lock().expect("jobs poisoned").push(lane, job) {
             Ok(()) => return Ok(()),
-            Err(TrySendError::Full(_)) => return Err(StimulusError::Busy),
-            Err(TrySendError::Disconnected(job)) => job,
+            Err(Refused::Full(_)) => return Err(StimulusError::Busy),
+            Err(Refused::Closed(job)) => job,
         };
         tracing::error!("the render worker had stopped; starting it again");
         let (shared, models, engine, queue) = (
@@ -223,14 +322,20 @@ impl RenderWorker {
             .map_err(|e| StimulusError::Failed(format!("starting the render worker: {e}")))?
             .map_err(|e| StimulusError::Failed(format!("the render worker could not start again: {e}")))?;
         let mut jobs = self.jobs.lock().expect("jobs poisoned");
-        match jobs.try_send(job) {
+        match jobs.push(lane, job) {
             // Another request started it meanwhile: that one stays, ours ends with `fresh`.
-            Ok(()) => Ok(()),
-            Err(TrySendError::Full(_)) => Err(StimulusError::Busy),
-            Err(TrySendError::Disconnected(job)) => {
+            Ok(()) => {
+                fresh.close();
+                Ok(())
+            }
+            Err(Refused::Full(_)) => {
+                fresh.close();
+                Err(StimulusError::Busy)
+            }
+            Err(Refused::Closed(job)) => {
                 *jobs = fresh;
                 self.shared.restarts.fetch_add(1, Ordering::Relaxed);
-                jobs.try_send(job).map_err(|_| StimulusError::Busy)
+                jobs.push(lane, job).map_err(|_| StimulusError::Busy)
             }
         }
     }
@@ -310,7 +415,7 @@ impl RenderWorker {
                     hash: hash.to_string(),
                     spec: Box::new(spec.clone()),
                 };
-                if let Err(e) = self.enqueue(job).await {
+                if let Err(e) = self.enqueue(Lane::Participant, job).await {
                     // Everyone who joined this request in the meantime hears the same.
                     let waiters = self.shared.inflight.lock().expect("inflight map poisoned").remove(hash);
                     for w in waiters.unwrap_or_default() {
@@ -364,12 +469,12 @@ pub const FAILURE_MEMORY: std::time::Duration = std::time::Duration::from_secs(6
 /// then every waiting request is failed, so that none waits for ever.
 struct Stopping<'a> {
     shared: &'a Shared,
-    rx: Option<Receiver<Job>>,
+    lanes: Arc<Lanes<Job>>,
 }
 
 impl Drop for Stopping<'_> {
     fn drop(&mut self) {
-        drop(self.rx.take());
+        self.lanes.close();
         self.shared.fail_pending("the render worker stopped; try again");
     }
 }
@@ -401,8 +506,9 @@ fn spawn_thread(
     models: &Arc<ModelRoot>,
     choice: &EngineChoice,
     queue: usize,
-) -> Result<SyncSender<Job>, WorkerError> {
-    let (tx, rx) = sync_channel::<Job>(queue.max(1));
+) -> Result<Arc<Lanes<Job>>, WorkerError> {
+    let lanes = Arc::new(Lanes::new(queue, STUDIO_QUEUE));
+    let (tx, rx) = (lanes.clone(), lanes);
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), diaphane_renderer::RenderError>>();
     let (shared, models, choice) = (shared.clone(), models.clone(), choice.clone());
     let thread_shared = shared.clone();
@@ -431,9 +537,16 @@ fn spawn_thread(
     }
 }
 
-fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, choice: &EngineChoice, mut engine: Engine) {
-    let stopping = Stopping { shared, rx: Some(rx) };
-    while let Some(Ok(job)) = stopping.rx.as_ref().map(Receiver::recv) {
+fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &EngineChoice, mut engine: Engine) {
+    let stopping = Stopping { shared, lanes };
+    while let Some((lane, job)) = stopping.lanes.pop() {
+        {
+            let mut recent = shared.recent.lock().expect("recent poisoned");
+            if recent.len() >= RECENT_JOBS {
+                recent.pop_front();
+            }
+            recent.push_back((lane, job.name()));
+        }
         let (hash, spec) = match job {
             Job::Render { hash, spec } => (hash, spec),
             Job::Measure { hash, spec, reply } => {
@@ -471,6 +584,21 @@ fn run(shared: &Shared, rx: Receiver<Job>, models: &ModelRoot, choice: &EngineCh
                 .unwrap_or(Err(Failure::Panic))
                 .map_err(|f| StimulusError::Failed(f.to_string()));
                 let _ = reply.send(measured);
+                continue;
+            }
+            Job::Frame { spec, reply } => {
+                let framed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
+                    check_limits(&spec)?;
+                    Ok(stimulus::render_png(&spec, models, &engine)?)
+                }))
+                .unwrap_or(Err(Failure::Panic))
+                .map(|(png, manifest)| Arc::new(Frame { png, manifest }))
+                .map_err(|f| StimulusError::Failed(f.to_string()));
+                let _ = reply.send(framed);
+                continue;
+            }
+            Job::Hold(until) => {
+                let _ = until.recv();
                 continue;
             }
             Job::Exit => {
