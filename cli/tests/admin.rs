@@ -67,6 +67,11 @@ impl Browser {
     async fn post_raw(&self, app: &App, uri: &str, fields: &[(&str, &str)]) -> Reply {
         self.kit().post_raw(app, uri, fields).await.into()
     }
+
+    /// A JSON post (the studio's) with the session's CSRF token in the body.
+    async fn post_json(&self, app: &App, uri: &str, body: &Value) -> Reply {
+        self.kit().post_json(app, uri, body).await.into()
+    }
 }
 
 async fn account(app: &App, email: &str, admin: bool) {
@@ -283,6 +288,91 @@ async fn guarded_everywhere(url: &str) {
             );
         }
     }
+    // A saved method is its owner's: another account gets 404, as for one that does not
+    // exist; and a studio frame needs its session's token in the JSON body.
+    let spec = serde_json::json!({"model": "models/bunny.obj", "size": [32, 32], "opacity": "fog(dP=3)"});
+    let r = owner
+        .post_json(
+            &app,
+            "/admin/studio/methods",
+            &serde_json::json!({"name": "my-fog", "spec": spec}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.body);
+    let id = serde_json::from_str::<serde_json::Value>(&r.body).unwrap()["id"]
+        .as_i64()
+        .unwrap();
+    let mine = owner.get(&app, &format!("/admin/studio/methods/{id}")).await;
+    assert_eq!(mine.status, StatusCode::OK, "{}", mine.body);
+    assert!(mine.body.contains("fog(dP=3)"), "{}", mine.body);
+    for other in [&stranger, &member] {
+        let r = other.get(&app, &format!("/admin/studio/methods/{id}")).await;
+        assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
+        assert!(!r.body.contains("fog(dP=3)"));
+    }
+    let again = owner
+        .post_json(
+            &app,
+            "/admin/studio/methods",
+            &serde_json::json!({"name": "my-fog", "spec": spec}),
+        )
+        .await;
+    assert_eq!(again.status, StatusCode::CONFLICT, "{}", again.body);
+    let preset = owner
+        .post_json(
+            &app,
+            "/admin/studio/methods",
+            &serde_json::json!({"name": "ghosting", "spec": spec}),
+        )
+        .await;
+    assert_eq!(preset.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", preset.body);
+    let forged = Browser {
+        csrf: stranger.csrf.clone(),
+        ..owner.clone()
+    }
+    .post_json(&app, "/admin/studio/frame", &serde_json::json!({"spec": spec}))
+    .await;
+    assert_eq!(
+        forged.status,
+        StatusCode::FORBIDDEN,
+        "another session's token in the JSON"
+    );
+    let framed = owner
+        .post_json(
+            &app,
+            "/admin/studio/frame",
+            &serde_json::json!({"spec": spec, "still": true}),
+        )
+        .await;
+    assert_eq!(framed.status, StatusCode::OK, "{}", framed.body);
+    assert_eq!(framed.headers[header::CONTENT_TYPE], "image/png");
+    let bad = owner
+        .post_json(
+            &app,
+            "/admin/studio/frame",
+            &serde_json::json!({"spec": {"model": "models/bunny.obj", "opacity": "fog(dP=-1)"}}),
+        )
+        .await;
+    assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", bad.body);
+    assert!(bad.body.contains("\"path\":\"opacity\""), "{}", bad.body);
+    let elsewhere = owner
+        .post_json(
+            &app,
+            "/admin/studio/frame",
+            &serde_json::json!({"spec": {"model": "README.md"}}),
+        )
+        .await;
+    assert!(elsewhere.body.contains("unknown model"), "{}", elsewhere.body);
+    let huge = owner
+        .post_json(
+            &app,
+            "/admin/studio/frame",
+            &serde_json::json!({"spec": {"model": "models/bunny.obj", "size": [2048, 1024]}}),
+        )
+        .await;
+    assert_eq!(huge.status, StatusCode::TOO_MANY_REQUESTS, "{}", huge.body);
+    assert!(huge.headers.contains_key(header::RETRY_AFTER));
+
     // A participant of another study cannot be reached through this one, not even by its
     // owner: the stranger's study gets a participant, alpha's owner tries to exclude them.
     assert_eq!(

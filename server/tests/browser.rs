@@ -2205,3 +2205,233 @@ async fn experimenter(url: &str) {
     drop(server);
     store.close().await;
 }
+
+/// Logs `email` into the dashboard at `base` in Chromium.
+async fn log_in(c: &fantoccini::Client, base: &str, email: &str, password: &str) {
+    c.goto(&format!("{base}/admin/login")).await.unwrap();
+    c.find(Locator::Id("email"))
+        .await
+        .unwrap()
+        .send_keys(email)
+        .await
+        .unwrap();
+    c.find(Locator::Id("password"))
+        .await
+        .unwrap()
+        .send_keys(password)
+        .await
+        .unwrap();
+    c.find(Locator::Id("login")).await.unwrap().click().await.unwrap();
+    wait_for_path(c, "/admin").await;
+}
+
+/// The studio's current frame: its SHA-256 (as the page shows it, hex), how many frames
+/// the page has shown, and whether the last is a still.
+async fn studio_frame(c: &fantoccini::Client) -> (String, u64, bool) {
+    let v = c
+        .execute(
+            r#"const root = document.getElementById("studio");
+               return { digest: root.dataset.digest || "", frames: Number(root.dataset.frames || 0), still: root.dataset.still === "1" };"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    (
+        v["digest"].as_str().unwrap().to_string(),
+        v["frames"].as_u64().unwrap(),
+        v["still"].as_bool().unwrap(),
+    )
+}
+
+/// Waits until the studio has shown more than `after` frames and the last is a still.
+async fn studio_still_after(c: &fantoccini::Client, after: u64) -> String {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let (png, frames, still) = studio_frame(c).await;
+        if frames > after && still {
+            return png;
+        }
+        if Instant::now() >= deadline {
+            let page = c
+                .execute(
+                    "return ['frame-state', 'spec-error', 'opacity-error'].map((id) => { const e = document.getElementById(id); return e ? e.textContent : 'no #' + id; }).join(' | ')",
+                    vec![],
+                )
+                .await
+                .unwrap();
+            panic!("no new still frame after {after}: {page}");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+async fn studio_spec(c: &fantoccini::Client) -> Value {
+    let text = c
+        .execute("return document.getElementById('spec-json').value", vec![])
+        .await
+        .unwrap();
+    serde_json::from_str(text.as_str().unwrap()).unwrap()
+}
+
+/// The studio, as an experimenter uses it (1280×800): the bunny drawn; a drag turns it
+/// and the spec's yaw; the fog slider changes the frame; an invalid expression is named
+/// at its place and renders nothing; fixed, it is saved as the method `my-fog` and
+/// listed; and the still frame is byte-identical to `diaphane render`'s composite of the
+/// exported spec.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/studio.db", tmp.path().display());
+    let store = Store::open(&url).await.unwrap();
+    let hash = diaphane_server::auth::hash_password("a long enough passphrase").unwrap();
+    store
+        .create_experimenter("lab@example.org", &hash, false)
+        .await
+        .unwrap();
+    let server = Server::start(&store, tmp.path()).await;
+    let base = server.base();
+    let (c, _browser) = browse(Device {
+        width: 1280,
+        height: 800,
+        ..DESKTOP
+    })
+    .await;
+    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1280, 800)))
+        .await
+        .unwrap();
+    let screens = repo().join("out/screens");
+    std::fs::create_dir_all(&screens).unwrap();
+    log_in(&c, &base, "lab@example.org", "a long enough passphrase").await;
+
+    // 1. The studio on the bunny.
+    c.goto(&format!("{base}/admin/studio")).await.unwrap();
+    let first = studio_still_after(&c, 0).await;
+    assert_eq!(first.len(), 64, "the page shows the frame's SHA-256");
+    let spec = studio_spec(&c).await;
+    assert_eq!(spec["model"], "models/bunny.obj");
+    let (_, frames, _) = studio_frame(&c).await;
+
+    // 2. A drag: the frame changes, and so does the spec's yaw.
+    c.execute(
+        r#"const s = document.getElementById("stage"); const r = s.getBoundingClientRect();
+           const at = (x) => ({ clientX: r.left + x, clientY: r.top + r.height / 2, bubbles: true, pointerId: 1 });
+           s.dispatchEvent(new PointerEvent("pointerdown", at(200)));
+           for (let x = 210; x <= 320; x += 10) s.dispatchEvent(new PointerEvent("pointermove", at(x)));
+           s.dispatchEvent(new PointerEvent("pointerup", at(320)));"#,
+        vec![],
+    )
+    .await
+    .unwrap();
+    let turned = studio_still_after(&c, frames).await;
+    assert_ne!(turned, first, "the frame changed");
+    let yaw = studio_spec(&c).await["camera"]["yaw_deg"].as_f64().unwrap();
+    assert!((yaw - -60.0).abs() < 1e-9, "yaw {yaw}");
+    std::fs::write(screens.join("studio-turned.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // 3. The fog slider.
+    let (_, frames, _) = studio_frame(&c).await;
+    c.execute(
+        r#"const s = document.getElementById("cue-fog-dP"); s.value = "20";
+           s.dispatchEvent(new Event("input", { bubbles: true })); s.dispatchEvent(new Event("change", { bubbles: true }));"#,
+        vec![],
+    )
+    .await
+    .unwrap();
+    let fogged = studio_still_after(&c, frames).await;
+    assert_ne!(fogged, turned, "the fog changed the frame");
+    assert!(
+        studio_spec(&c).await["opacity"]
+            .as_str()
+            .unwrap()
+            .contains("fog(dP=20)")
+    );
+
+    // 4. An invalid expression: named at its place; the renderer is asked for nothing.
+    let jobs = server.state.worker.recent_jobs().len();
+    let (_, frames, _) = studio_frame(&c).await;
+    let expr = c.find(Locator::Id("opacity-expr")).await.unwrap();
+    expr.clear().await.unwrap();
+    expr.send_keys("probsum(curvature(sP=0.25), fgo(dP=20))").await.unwrap();
+    c.wait()
+        .for_element(Locator::Css("#opacity-error:not(:empty)"))
+        .await
+        .unwrap();
+    let said = c
+        .find(Locator::Id("opacity-error"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(said.starts_with("opacity") && said.contains("fgo"), "{said}");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(
+        server.state.worker.recent_jobs().len(),
+        jobs,
+        "no frame rendered for an invalid spec"
+    );
+    let (kept, frames_now, _) = studio_frame(&c).await;
+    assert_eq!(
+        (kept, frames_now),
+        (fogged.clone(), frames),
+        "the last good frame stays up"
+    );
+    std::fs::write(screens.join("studio-invalid.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // 5. Fixed, and saved as a method.
+    expr.clear().await.unwrap();
+    expr.send_keys("probsum(curvature(sP=0.25), fog(dP=20))").await.unwrap();
+    let fixed = studio_still_after(&c, frames).await;
+    assert_eq!(fixed, fogged, "the same spec, the same frame");
+    c.find(Locator::Id("method-name"))
+        .await
+        .unwrap()
+        .send_keys("my-fog")
+        .await
+        .unwrap();
+    c.find(Locator::Id("method-description"))
+        .await
+        .unwrap()
+        .send_keys("curvature with a dense fog")
+        .await
+        .unwrap();
+    click(&c, "save-method").await;
+    c.wait().for_element(Locator::Css("#saved-methods li a")).await.unwrap();
+    let listed = c
+        .find(Locator::Css("#saved-methods li"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(listed.starts_with("my-fog"), "{listed}");
+    let lab = store.experimenter_by_email("lab@example.org").await.unwrap().unwrap();
+    let saved = store.methods_of(lab.id).await.unwrap();
+    assert_eq!(saved.len(), 1);
+    assert_eq!(saved[0].name, "my-fog");
+    // The page after a reload lists it too.
+    c.refresh().await.unwrap();
+    c.wait().for_element(Locator::Css("#saved-methods li a")).await.unwrap();
+    std::fs::write(screens.join("studio-saved.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // 6. The still is `diaphane render`'s composite of the exported spec, byte for byte.
+    let still = studio_still_after(&c, 0).await;
+    let exported = studio_spec(&c).await;
+    let scene = diaphane_renderer::Scene::resolve(
+        diaphane_renderer::SceneSpec::from_json(&exported.to_string()).unwrap(),
+        &diaphane_renderer::ModelRoot::new(repo()),
+    )
+    .unwrap();
+    let out = tmp.path().join("rendered");
+    Engine::Gpu(diaphane_renderer::AdapterChoice::from_env())
+        .start()
+        .unwrap()
+        .render_to_dir(&scene, &out, false)
+        .unwrap();
+    use sha2::Digest as _;
+    let rendered = sha2::Sha256::digest(std::fs::read(out.join("composite.png")).unwrap());
+    let rendered: String = rendered.iter().map(|b| format!("{b:02x}")).collect();
+    assert_eq!(still, rendered, "byte-identical to diaphane render");
+    c.close().await.unwrap();
+}

@@ -317,4 +317,15 @@ impl Browser {
         app.send(r.body(Body::from(form_encode(fields))).expect("a request"))
             .await
     }
+
+    /// A JSON post (the studio's) with the session's CSRF token as its `csrf` member.
+    pub async fn post_json(&self, app: &TestApp, uri: &str, body: &Value) -> Reply {
+        let mut body = body.clone();
+        body["csrf"] = Value::String(self.csrf.clone());
+        let mut r = Request::post(uri).header(header::CONTENT_TYPE, "application/json");
+        if !self.cookie.is_empty() {
+            r = r.header(header::COOKIE, &self.cookie);
+        }
+        app.send(r.body(Body::from(body.to_string())).expect("a request")).await
+    }
 }

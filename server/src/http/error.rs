@@ -45,6 +45,10 @@ pub enum ApiError {
     /// Too many attempts (logins): try again after the given seconds.
     #[error("too many attempts; try again in {0} s")]
     TooManyAttempts(u32),
+    /// Shed for its rate or size (a studio frame): try again after the given seconds;
+    /// the message says what the bound is.
+    #[error("{1}")]
+    Shed(u32, String),
     #[error("internal error: {0}")]
     Internal(String),
     /// An internal error already logged, by its public message (with its reference):
@@ -142,7 +146,9 @@ impl ApiError {
     /// Seconds a client should wait before trying again, where that is the answer.
     pub fn retry_after(&self) -> Option<u32> {
         match self {
-            ApiError::Busy(s) | ApiError::TooManyAttempts(s) | ApiError::Unavailable(s) => Some(*s),
+            ApiError::Busy(s) | ApiError::TooManyAttempts(s) | ApiError::Unavailable(s) | ApiError::Shed(s, _) => {
+                Some(*s)
+            }
             _ => None,
         }
     }
@@ -161,7 +167,7 @@ impl ApiError {
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
             ApiError::TimedOut(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::Busy(_) | ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
-            ApiError::TooManyAttempts(_) => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::TooManyAttempts(_) | ApiError::Shed(..) => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Internal(_) | ApiError::Reported(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }

@@ -114,6 +114,9 @@ pub struct AppState {
     /// New studies being verified, at most two at once, the rest queued with a page that
     /// shows their place ([`admin::uploads::Verifications`]).
     pub verifications: admin::uploads::Verifications,
+    /// Studio sessions with a frame in flight, and their frame rate
+    /// ([`admin::studio::StudioSessions`]).
+    pub studio: admin::studio::StudioSessions,
     /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
     /// flood of logins waits here instead of filling the blocking pool.
     pub hashing: tokio::sync::Semaphore,
@@ -152,6 +155,7 @@ impl AppState {
             joins: LoginLimiter::default(),
             resumes: LoginLimiter::default(),
             verifications: admin::uploads::Verifications::default(),
+            studio: admin::studio::StudioSessions::default(),
             hashing: tokio::sync::Semaphore::new(4),
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),

@@ -12,7 +12,7 @@ const JS: &str = "text/javascript; charset=utf-8";
 const CSS: &str = "text/css; charset=utf-8";
 
 /// Every static file: its name under `/static/`, its content and its type.
-pub const STATIC_FILES: [(&str, &str, &str); 12] = [
+pub const STATIC_FILES: [(&str, &str, &str); 13] = [
     ("main.js", include_str!("../../../web/static/main.js"), JS),
     ("net.js", include_str!("../../../web/static/net.js"), JS),
     ("outbox.js", include_str!("../../../web/static/outbox.js"), JS),
@@ -25,6 +25,7 @@ pub const STATIC_FILES: [(&str, &str, &str); 12] = [
     ("study.css", include_str!("../../../web/static/study.css"), CSS),
     ("admin.css", include_str!("../../../web/static/admin.css"), CSS),
     ("admin.js", include_str!("../../../web/static/admin.js"), JS),
+    ("studio.js", include_str!("../../../web/static/studio.js"), JS),
 ];
 
 /// `/static/{file}`: one of [`STATIC_FILES`], revalidated on every load (`no-cache`), so

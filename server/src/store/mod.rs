@@ -15,6 +15,7 @@ use std::time::Duration;
 
 mod accounts;
 mod export;
+mod methods;
 #[macro_use]
 mod participants;
 mod problems;
@@ -27,6 +28,7 @@ mod group_commit;
 
 pub use accounts::{Experimenter, Role, Session, normalise_email};
 pub use group_commit::{BatchStats, MAX_BATCH_TRIALS};
+pub use methods::{MAX_METHOD_DESCRIPTION, MAX_METHOD_NAME, SavedMethod, check_method_name};
 pub use participants::{
     ALREADY_TAKING_PART, Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant,
     ParticipantRow, ParticipantState,

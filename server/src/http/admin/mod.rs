@@ -12,6 +12,7 @@ mod accounts;
 mod quality;
 mod results;
 mod studies;
+pub mod studio;
 pub mod uploads;
 
 use std::sync::Arc;
@@ -95,6 +96,10 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         route(p.clone(), "/admin/studies", Login, post(studies::upload)),
         route(p.clone(), "/admin/studies/generate", Login, post(studies::generate)),
         route(g.clone(), "/admin/uploads/{id}", Login, get(uploads::job)),
+        route(g.clone(), "/admin/studio", Login, get(studio::page)),
+        route(p.clone(), "/admin/studio/frame", Login, post(studio::frame)),
+        route(p.clone(), "/admin/studio/methods", Login, post(studio::save)),
+        route(g.clone(), "/admin/studio/methods/{id}", Login, get(studio::saved)),
         route(g.clone(), "/admin/accounts", Admin, get(accounts::accounts_page)),
         route(p.clone(), "/admin/accounts", Admin, post(accounts::create_account)),
         route(g.clone(), "/admin/studies/{slug}", Member, get(studies::overview)),
@@ -349,6 +354,10 @@ async fn csrf_field(content_type: &str, bytes: Bytes) -> Option<String> {
         form_urlencoded::parse(&bytes)
             .find(|(k, _)| k == "csrf")
             .map(|(_, v)| v.into_owned())
+    } else if content_type.starts_with("application/json") {
+        // The studio's requests: the token is the object's `csrf` member.
+        let v: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
+        v.get("csrf")?.as_str().map(str::to_string)
     } else if content_type.starts_with("multipart/form-data") {
         let boundary = multer::parse_boundary(content_type).ok()?;
         let stream = futures_util::stream::once(async move { Ok::<_, std::convert::Infallible>(bytes) });

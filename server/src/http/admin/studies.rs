@@ -44,7 +44,7 @@ struct StudiesPage<'a> {
 }
 
 /// The OBJ files under the model root's `models/` folder, as recipe paths.
-fn available_models(state: &AppState) -> Vec<String> {
+pub(super) fn available_models(state: &AppState) -> Vec<String> {
     let mut out: Vec<String> = std::fs::read_dir(state.models.root().join("models"))
         .map(|d| {
             d.flatten()

@@ -1,0 +1,262 @@
+//! The studio (`/admin/studio`): the thesis's application for combining visual cues
+//! (sec. 2.5, fig. 2.11), in the dashboard. The page edits a scene spec and asks for
+//! frames; each frame is drawn by the render worker through the stimulus's own path
+//! (`RenderWorker::frame`, byte-identical to the stimulus of the same spec), in the
+//! worker's studio lane, so a participant's stimulus never waits behind one. A design
+//! is kept as a method of one's own (`saved_methods`).
+
+use std::collections::HashSet;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use askama::Template;
+use axum::Extension;
+use axum::extract::{Path, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use diaphane_renderer::spec::Method;
+use diaphane_renderer::{RenderError, SceneSpec};
+use serde::Deserialize;
+
+use super::{Access, HtmlError, PageResult, html};
+use crate::http::{ApiError, AppState};
+use crate::store::{Experimenter, SavedMethod};
+
+/// The largest frame asked for while dragging or sliding (pixels): bounds what one
+/// studio job costs, and so what a participant's stimulus queued behind it waits.
+pub const MAX_FRAME_PIXELS: u64 = 1024 * 1024;
+/// The shortest time between two frames of one session: at most 30 frames a second.
+pub const MIN_FRAME_INTERVAL: Duration = Duration::from_millis(33);
+
+/// Studio sessions with a frame in flight, and when each last asked for one.
+#[derive(Default)]
+pub struct StudioSessions {
+    in_flight: Mutex<HashSet<String>>,
+    last: Mutex<std::collections::HashMap<String, Instant>>,
+}
+
+/// Frees a session's slot when its frame is answered (or its request dropped).
+struct InFlight<'a> {
+    sessions: &'a StudioSessions,
+    key: String,
+}
+
+impl Drop for InFlight<'_> {
+    fn drop(&mut self) {
+        self.sessions
+            .in_flight
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(&self.key);
+    }
+}
+
+impl StudioSessions {
+    /// A slot for one frame of `key`'s session, or how long to wait (seconds) when it
+    /// has one in flight or asked too lately.
+    fn take(&self, key: &str) -> Result<InFlight<'_>, u32> {
+        let now = Instant::now();
+        {
+            let mut last = self.last.lock().unwrap_or_else(|e| e.into_inner());
+            if last.len() > 10_000 {
+                last.retain(|_, t| now.duration_since(*t) < Duration::from_secs(60));
+            }
+            if let Some(t) = last.get(key)
+                && now.duration_since(*t) < MIN_FRAME_INTERVAL
+            {
+                return Err(1);
+            }
+            let mut in_flight = self.in_flight.lock().unwrap_or_else(|e| e.into_inner());
+            if !in_flight.insert(key.to_string()) {
+                return Err(1);
+            }
+            last.insert(key.to_string(), now);
+        }
+        Ok(InFlight {
+            sessions: self,
+            key: key.to_string(),
+        })
+    }
+}
+
+#[derive(Template)]
+#[template(path = "admin/studio.html")]
+struct StudioPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    models: Vec<String>,
+    presets: Vec<&'static str>,
+    saved: Vec<SavedMethod>,
+}
+
+/// `GET /admin/studio`.
+pub async fn page(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    let me = &a.session.experimenter;
+    html(StudioPage {
+        me,
+        csrf: &a.session.csrf_token,
+        models: super::studies::available_models(&state),
+        presets: Method::ALL.map(|m| m.name()).to_vec(),
+        saved: state.store.methods_of(me.id).await?,
+    })
+}
+
+/// A spec that cannot be drawn, with where: `{"error", "path"}` (422). The JSON
+/// parser's " at line 1 column N" is left out: it counts in the request's text, which
+/// the researcher never sees; the path and the message name the place.
+fn spec_error(path: &str, message: &str) -> Response {
+    let message = match message.rfind(" at line ") {
+        Some(at) if message[at..].contains(" column ") => &message[..at],
+        _ => message,
+    };
+    let mut r = (
+        StatusCode::UNPROCESSABLE_ENTITY,
+        axum::Json(serde_json::json!({ "error": message, "path": path })),
+    )
+        .into_response();
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    r
+}
+
+/// The spec of a studio request, checked as a stimulus's is, and naming only a model
+/// the server lists.
+fn checked_spec(state: &AppState, spec: &serde_json::Value) -> Result<SceneSpec, Response> {
+    let spec = SceneSpec::from_json(&spec.to_string()).map_err(|e| match e {
+        RenderError::Spec { path, message } => spec_error(&path, &message),
+        other => spec_error("(top level)", &other.to_string()),
+    })?;
+    if !super::studies::available_models(state).contains(&spec.model) {
+        return Err(spec_error(
+            "model",
+            &format!("unknown model: {:?}", crate::store::cut(&spec.model, 100)),
+        ));
+    }
+    Ok(spec)
+}
+
+#[derive(Deserialize)]
+pub struct FrameRequest {
+    spec: serde_json::Value,
+    /// The full-size still (on release): may be as large as a stimulus. Otherwise an
+    /// interactive frame, at most [`MAX_FRAME_PIXELS`].
+    #[serde(default)]
+    still: bool,
+}
+
+/// `POST /admin/studio/frame` `{"csrf", "spec", "still"}`: the frame as a PNG, with what
+/// it took in `X-Frame` (the stimulus manifest: path, layers, render and encode times)
+/// and `X-Server-Ms` (from the request to the encoded frame). One frame in flight per
+/// session, 30 a second at most, interactive frames at most 1024²: beyond, 429 +
+/// Retry-After. An invalid spec: 422 `{"error", "path"}`, and nothing is rendered.
+pub async fn frame(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    body: axum::body::Bytes,
+) -> Response {
+    let started = Instant::now();
+    let req: FrameRequest = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => {
+            return ApiError::Invalid(format!("a frame request is {{\"spec\": …, \"still\": …}}: {e}")).into_response();
+        }
+    };
+    let spec = match checked_spec(&state, &req.spec) {
+        Ok(s) => s,
+        Err(r) => return r,
+    };
+    let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
+    if !req.still && pixels > MAX_FRAME_PIXELS {
+        return ApiError::Shed(
+            1,
+            format!("an interactive frame is at most {MAX_FRAME_PIXELS} pixels (1024²); this one is {pixels}"),
+        )
+        .into_response();
+    }
+    let _slot = match state.studio.take(&a.session.csrf_token) {
+        Ok(slot) => slot,
+        Err(wait) => {
+            return ApiError::Shed(wait, "one studio frame at a time, at most 30 a second".into()).into_response();
+        }
+    };
+    let frame = match state.worker.frame(&spec).await {
+        Ok(f) => f,
+        Err(e) => return ApiError::from(e).into_response(),
+    };
+    let mut r = (StatusCode::OK, frame.png.clone()).into_response();
+    let h = r.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    if let Some(v) = serde_json::to_string(&frame.manifest)
+        .ok()
+        .and_then(|m| HeaderValue::from_str(&m).ok())
+    {
+        h.insert("x-frame", v);
+    }
+    if let Ok(v) = HeaderValue::from_str(&format!("{:.2}", started.elapsed().as_secs_f64() * 1e3)) {
+        h.insert("x-server-ms", v);
+    }
+    r
+}
+
+#[derive(Deserialize)]
+pub struct SaveMethod {
+    name: String,
+    #[serde(default)]
+    description: String,
+    spec: serde_json::Value,
+}
+
+/// `POST /admin/studio/methods` `{"csrf", "name", "description", "spec"}`: saves the
+/// design as a method of one's own: 201 `{"id", "name"}`; a name in use 409; a bad
+/// name or spec 422.
+pub async fn save(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    body: axum::body::Bytes,
+) -> Response {
+    let req: SaveMethod = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => {
+            return ApiError::Invalid(format!(
+                "a saved method is {{\"name\", \"description\", \"spec\"}}: {e}"
+            ))
+            .into_response();
+        }
+    };
+    // Checked as a stimulus's spec, and kept as the researcher wrote it (the opacity in
+    // the text syntax they typed, not its parsed form), so the studio reopens it as it was.
+    if let Err(r) = checked_spec(&state, &req.spec) {
+        return r;
+    }
+    let text = req.spec.to_string();
+    let name = req.name.trim();
+    match state
+        .store
+        .save_method(a.session.experimenter.id, name, req.description.trim(), &text)
+        .await
+    {
+        Ok(id) => {
+            tracing::info!(experimenter = a.session.experimenter.id, method = name, "method saved");
+            (
+                StatusCode::CREATED,
+                axum::Json(serde_json::json!({ "id": id, "name": name })),
+            )
+                .into_response()
+        }
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
+/// `GET /admin/studio/methods/{id}`: one's own saved method as JSON (anyone else's:
+/// 404, as one that does not exist).
+pub async fn saved(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path(id): Path<String>,
+) -> Result<axum::Json<SavedMethod>, HtmlError> {
+    let id: i64 = id
+        .parse()
+        .map_err(|_| HtmlError(ApiError::NotFound("no such saved method".into())))?;
+    Ok(axum::Json(state.store.method_of(a.session.experimenter.id, id).await?))
+}

@@ -1,0 +1,500 @@
+// The studio: one scene spec, edited by the controls, by dragging on the view, or as
+// JSON, and drawn by the server (POST /admin/studio/frame) on the stimuli's own path.
+// While the pointer drags or a slider moves, frames come at the interactive ratio; on
+// release, the full-size still. The latest state wins: at most one frame is in flight,
+// and a newer state replaces one still waiting. An invalid spec asks for no frame, and
+// the last good frame stays up. A tab nobody touches asks for nothing.
+
+const root = typeof document !== "undefined" ? document.getElementById("studio") : null;
+const $ = (id) => document.getElementById(id);
+const csrf = root ? root.dataset.csrf : "";
+
+// The cues of the spec's expression language, with the ranges the sliders cover
+// (docs/effects.md: the thesis's GUI ranges, in Diaphane's units).
+export const CUES = {
+  base: [],
+  importance: [],
+  curvature: [["sP", 0, 4, 0.01, 0.25], ["depth_gain", 0, 50, 0.5, 10]],
+  light: [["sP", 0, 8, 0.05, 1]],
+  three_point: [["sP", 0, 8, 0.05, 1]],
+  distance: [["dP", 0, 50, 0.1, 1]],
+  fog: [["dP", 0, 50, 0.1, 5]],
+  bruckner: [["dP", 0, 20, 0.1, 2], ["sP", 0, 10, 0.05, 2.5]],
+};
+
+/** The expression text of one operator over cues, as the spec's syntax writes it. */
+export function expressionOf(operator, cues) {
+  const terms = cues.map(({ name, params }) => {
+    const kv = Object.entries(params).map(([k, v]) => `${k}=${v}`);
+    return kv.length ? `${name}(${kv.join(", ")})` : name;
+  });
+  if (terms.length === 0) return "base";
+  if (!operator || terms.length === 1) return terms[0];
+  const extra = operator === "weighted" ? [`weights=[${cues.map(() => 1).join(", ")}]`]
+    : operator === "dubois_prade" ? ["alpha=0.5"] : [];
+  return `${operator}(${[...terms, ...extra].join(", ")})`;
+}
+
+/**
+ * The structured form of an expression, where it has one: a cue, or one operator over
+ * cues with literal parameters. Anything else (a nested tree, weights) is null: the
+ * structured editor then says the expression is edited as text.
+ */
+export function structureOf(text) {
+  const cue = /^\s*([a-z_]+)\s*(?:\(([^()]*)\))?\s*$/;
+  const parseCue = (t) => {
+    const m = cue.exec(t);
+    if (!m || !(m[1] in CUES)) return null;
+    const params = {};
+    if (m[2] && m[2].trim()) {
+      for (const kv of m[2].split(",")) {
+        const [k, v] = kv.split("=").map((s) => s.trim());
+        if (!CUES[m[1]].some(([p]) => p === k) || !Number.isFinite(Number(v))) return null;
+        params[k] = Number(v);
+      }
+    }
+    return { name: m[1], params };
+  };
+  const one = parseCue(text);
+  if (one) return { operator: "", cues: [one] };
+  const op = /^\s*(probsum|max|min|einstein|bounded)\s*\((.*)\)\s*$/.exec(text);
+  if (!op) return null;
+  // Split the arguments at top-level commas.
+  const args = [];
+  let depth = 0, start = 0;
+  for (let i = 0; i < op[2].length; i++) {
+    const c = op[2][i];
+    if (c === "(") depth++;
+    else if (c === ")") depth--;
+    else if (c === "," && depth === 0) { args.push(op[2].slice(start, i)); start = i + 1; }
+  }
+  args.push(op[2].slice(start));
+  const cues = args.map(parseCue);
+  return cues.every(Boolean) ? { operator: op[1], cues } : null;
+}
+
+const hexOf = (rgb) => "#" + rgb.slice(0, 3).map((v) => Math.round(v * 255).toString(16).padStart(2, "0")).join("");
+const rgbOf = (hex) => [1, 3, 5].map((i) => Math.round((parseInt(hex.slice(i, i + 2), 16) / 255) * 1000) / 1000);
+
+// ---- the state -------------------------------------------------------------------
+const models = root ? root.dataset.models.split("|").filter(Boolean) : [];
+let spec = {
+  model: models.includes("models/bunny.obj") ? "models/bunny.obj" : models[0],
+  size: [512, 512],
+  camera: { projection: "orthographic", yaw_deg: 0, pitch_deg: 0, roll_deg: 0, zoom: 1 },
+  background: [1, 1, 1],
+  material: { opacity: 0.5 },
+  opacity: "probsum(curvature(sP=0.25), fog(dP=5))",
+};
+// The structured editor's cues (what the expression is, where it is one of its forms).
+let structure = structureOf(spec.opacity);
+
+function fromFragment() {
+  const h = location.hash.slice(1);
+  if (h.startsWith("spec=")) {
+    try { spec = JSON.parse(decodeURIComponent(h.slice(5))); } catch { /* keep the default */ }
+  }
+}
+
+// ---- frames ----------------------------------------------------------------------
+let inFlight = false;
+let pending = null; // { still }
+let lastGood = null;
+let shownUrl = null;
+
+function request(still) {
+  pending = { still: still || (pending && pending.still) };
+  if (!inFlight) send();
+}
+
+async function send() {
+  if (!pending) return;
+  const { still } = pending;
+  pending = null;
+  inFlight = true;
+  const ratio = still ? 1 : Number($("ratio").value);
+  const asked = structuredClone(spec);
+  asked.size = asked.size.map((s) => Math.max(16, Math.round(s * ratio)));
+  const t0 = performance.now();
+  $("frame-state").textContent = still ? "Drawing the still…" : "Drawing…";
+  try {
+    const r = await fetch("/admin/studio/frame", {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ csrf, spec: asked, still }),
+    });
+    if (r.ok) {
+      const blob = await r.blob();
+      // The frame's SHA-256, shown with it: a still's is its stimulus's, so the two can be
+      // compared (crypto.subtle exists on https and on localhost).
+      let digest = "";
+      if (globalThis.crypto && crypto.subtle) {
+        const d = await crypto.subtle.digest("SHA-256", await blob.arrayBuffer());
+        digest = Array.from(new Uint8Array(d), (x) => x.toString(16).padStart(2, "0")).join("");
+      }
+      const img = $("frame");
+      if (shownUrl) URL.revokeObjectURL(shownUrl);
+      shownUrl = URL.createObjectURL(blob);
+      await new Promise((done) => { img.onload = done; img.onerror = done; img.src = shownUrl; });
+      // An interactive frame is shown at the still's size (a preview, not a stimulus);
+      // the still at its own pixels.
+      img.width = spec.size[0];
+      img.height = spec.size[1];
+      lastGood = structuredClone(spec);
+      const info = JSON.parse(r.headers.get("x-frame") || "{}");
+      showStats({ still, size: asked.size, roundTrip: performance.now() - t0, server: Number(r.headers.get("x-server-ms")), info, digest, bytes: blob.size });
+      root.dataset.frames = String(Number(root.dataset.frames || 0) + 1);
+      root.dataset.digest = digest;
+      root.dataset.still = still ? "1" : "0";
+      $("frame-state").textContent = still ? "Still frame: exactly the stimulus of this spec." : "Interactive frame.";
+    } else if (r.status === 422) {
+      const e = await r.json();
+      showError(e.path, e.error);
+    } else if (r.status === 429) {
+      pending = pending || { still };
+      await new Promise((d) => setTimeout(d, 100));
+    } else {
+      const text = await r.text();
+      $("frame-state").textContent = `The server could not draw this frame (${r.status}): ${text.slice(0, 200)}`;
+    }
+  } catch (e) {
+    $("frame-state").textContent = `The server could not be reached: ${e.message}. The last good frame stays up.`;
+  } finally {
+    inFlight = false;
+    if (pending) send();
+  }
+}
+
+function showStats({ still, size, roundTrip, server, info, digest, bytes }) {
+  const rows = [
+    ["frame", `${still ? "still" : "interactive"}, ${size[0]} × ${size[1]}`],
+    ["request → painted", `${roundTrip.toFixed(1)} ms`],
+    ["request → encoded (server)", `${server.toFixed(1)} ms`],
+    ["render", `${(info.render_ms ?? NaN).toFixed(1)} ms`],
+    ["encode", `${(info.encode_ms ?? NaN).toFixed(1)} ms`],
+  ];
+  const r = info.renderer || {};
+  if (r.strategy) rows.push(["layers formed by", r.strategy + (r.strategy_note ? ` (${r.strategy_note})` : "")]);
+  if (r.path) rows.push(["path", r.path + (r.path_reason ? ` (${r.path_reason})` : "")]);
+  if (r.adapter) rows.push(["adapter", r.adapter.name || JSON.stringify(r.adapter)]);
+  rows.push(["PNG", `${(bytes / 1024).toFixed(1)} KiB${digest ? `, SHA-256 ${digest}` : ""}`]);
+  const st = info.layer_stats || {};
+  if (st.rendered !== undefined) {
+    rows.push(["layers", `${st.rendered} of a budget of ${st.budget}; ${st.complete ? "complete" : `the scene needs ${st.needed ?? "more than 1024"}`}`]);
+  }
+  $("frame-stats").tBodies[0].replaceChildren(...rows.map(([k, v]) => {
+    const tr = document.createElement("tr");
+    const a = document.createElement("th"); a.textContent = k;
+    const b = document.createElement("td"); b.textContent = v;
+    tr.append(a, b);
+    return tr;
+  }));
+}
+
+function showError(path, message) {
+  const where = path && path.startsWith("opacity") ? "opacity-error" : "spec-error";
+  for (const id of ["opacity-error", "spec-error"]) $(id).textContent = id === where ? `${path}: ${message}` : "";
+  root.dataset.invalid = path || "spec";
+  $("frame-state").textContent = "The spec is not valid; the last good frame stays up.";
+}
+function clearErrors() {
+  $("opacity-error").textContent = "";
+  $("spec-error").textContent = "";
+  delete root.dataset.invalid;
+}
+
+// ---- the controls ----------------------------------------------------------------
+function renderCues() {
+  const box = $("cues");
+  box.replaceChildren();
+  if (!structure) {
+    const p = document.createElement("p");
+    p.className = "muted";
+    p.textContent = "This expression is edited as text (it is not one operator over cues).";
+    box.append(p);
+    return;
+  }
+  $("operator").value = structure.operator;
+  for (const [name, params] of Object.entries(CUES)) {
+    const used = structure.cues.find((c) => c.name === name);
+    const row = document.createElement("div");
+    row.className = "cue";
+    const on = document.createElement("input");
+    on.type = "checkbox";
+    on.id = `cue-${name}`;
+    on.checked = !!used;
+    const label = document.createElement("label");
+    label.htmlFor = on.id;
+    label.textContent = name;
+    row.append(on, label);
+    on.addEventListener("change", () => {
+      if (on.checked) structure.cues.push({ name, params: Object.fromEntries(params.map(([k, , , , d]) => [k, d])) });
+      else structure.cues = structure.cues.filter((c) => c.name !== name);
+      fromStructure(true);
+      renderCues();
+    });
+    for (const [k, lo, hi, step, d] of params) {
+      const slider = document.createElement("input");
+      slider.type = "range";
+      Object.assign(slider, { min: lo, max: hi, step, id: `cue-${name}-${k}` });
+      slider.value = used && used.params[k] !== undefined ? used.params[k] : d;
+      slider.disabled = !used;
+      slider.setAttribute("aria-label", `${name} ${k}`);
+      const out = document.createElement("output");
+      out.textContent = `${k} ${slider.value}`;
+      slider.addEventListener("input", () => {
+        out.textContent = `${k} ${slider.value}`;
+        const c = structure.cues.find((x) => x.name === name);
+        if (c) c.params[k] = Number(slider.value);
+        fromStructure(false);
+      });
+      slider.addEventListener("change", () => request(true));
+      row.append(slider, out);
+    }
+    box.append(row);
+  }
+}
+
+function fromStructure(still) {
+  spec.opacity = expressionOf(structure.operator, structure.cues);
+  $("opacity-expr").value = spec.opacity;
+  changed(still);
+}
+
+function fillControls() {
+  $("model").value = spec.model;
+  $("projection").value = (spec.camera && spec.camera.projection) || "orthographic";
+  $("width").value = spec.size[0];
+  $("height").value = spec.size[1];
+  $("background").value = hexOf(spec.background || [1, 1, 1]);
+  $("preset").value = spec.method || "";
+  $("base-opacity").value = (spec.material && spec.material.opacity) ?? 0.5;
+  $("base-opacity-value").textContent = $("base-opacity").value;
+  $("opacity-expr").value = typeof spec.opacity === "string" ? spec.opacity : spec.opacity ? JSON.stringify(spec.opacity) : "";
+  structure = typeof spec.opacity === "string" ? structureOf(spec.opacity) : spec.opacity ? null : { operator: "", cues: [] };
+  $("shading").value = (spec.shading && spec.shading.model) || "";
+  $("colour-mode").value = (spec.colour && spec.colour.mode) || "";
+  $("edges").checked = !!spec.edges;
+  $("edge-threshold").value = (spec.edges && spec.edges.threshold) ?? 0.5;
+  $("selective").checked = !!spec.selective_transparency;
+  $("layers").value = (spec.layers && spec.layers.max) ?? 16;
+  $("layers-value").textContent = $("layers").value;
+  $("strategy").value = (spec.layers && spec.layers.strategy) || "";
+  renderShadingParams();
+  renderCues();
+  fitStage();
+}
+
+const SHADING_PARAMS = {
+  phong: [["ambient", 0, 1, 0.01, 0.25], ["diffuse", 0, 1, 0.01, 0.75], ["specular", 0, 1, 0.01, 0.2], ["shininess", 1, 256, 1, 32]],
+  lambert: [["ambient", 0, 1, 0.01, 0.25], ["diffuse", 0, 1, 0.01, 0.75]],
+  gooch: [["alpha", 0, 1, 0.01, 0.25], ["beta", 0, 1, 0.01, 0.5], ["blue", 0, 1, 0.01, 0.4], ["yellow", 0, 1, 0.01, 0.4]],
+  npr: [["ambient", 0, 1, 0.01, 0.3], ["specular_power", 1, 256, 1, 32]],
+  unlit: [],
+};
+function renderShadingParams() {
+  const box = $("shading-params");
+  box.replaceChildren();
+  const model = spec.shading && spec.shading.model;
+  for (const [k, lo, hi, step, d] of SHADING_PARAMS[model] || []) {
+    const label = document.createElement("label");
+    label.textContent = `${k} `;
+    const slider = document.createElement("input");
+    Object.assign(slider, { type: "range", min: lo, max: hi, step, id: `shading-${k}` });
+    slider.value = spec.shading[k] ?? d;
+    const out = document.createElement("output");
+    out.textContent = slider.value;
+    slider.addEventListener("input", () => { out.textContent = slider.value; spec.shading[k] = Number(slider.value); changed(false); });
+    slider.addEventListener("change", () => request(true));
+    label.append(slider, out);
+    box.append(label);
+  }
+}
+
+function fitStage() {
+  const stage = $("stage");
+  stage.style.width = `${spec.size[0]}px`;
+  stage.style.height = `${spec.size[1]}px`;
+}
+
+/** The spec changed: its JSON is shown, and a frame asked for (unless invalid). */
+function changed(still) {
+  clearErrors();
+  $("spec-json").value = JSON.stringify(spec, null, 2);
+  if (spec.opacity === "") delete spec.opacity;
+  if (location.hash.startsWith("#spec=") || JSON.stringify(spec).length < 1500) {
+    history.replaceState(null, "", `#spec=${encodeURIComponent(JSON.stringify(spec))}`);
+  }
+  request(still);
+}
+
+function bind() {
+  const on = (id, ev, f) => $(id).addEventListener(ev, f);
+  on("model", "change", () => { spec.model = $("model").value; changed(true); });
+  on("projection", "change", () => { spec.camera.projection = $("projection").value; changed(true); });
+  for (const [id, i] of [["width", 0], ["height", 1]]) {
+    on(id, "change", () => {
+      const v = Math.round(Number($(id).value));
+      if (!Number.isFinite(v) || v < 16 || v > 2048) { showError("size", "each side must be 16–2048 pixels in the studio"); return; }
+      spec.size[i] = v; fitStage(); changed(true);
+    });
+  }
+  on("background", "input", () => { spec.background = rgbOf($("background").value); changed(false); });
+  on("background", "change", () => request(true));
+  on("preset", "change", () => {
+    if ($("preset").value) spec.method = $("preset").value; else delete spec.method;
+    changed(true);
+  });
+  on("base-opacity", "input", () => {
+    spec.material = { ...(spec.material || {}), opacity: Number($("base-opacity").value) };
+    $("base-opacity-value").textContent = $("base-opacity").value;
+    changed(false);
+  });
+  on("base-opacity", "change", () => request(true));
+  on("operator", "change", () => { if (structure) { structure.operator = $("operator").value; fromStructure(true); } });
+  on("opacity-expr", "input", () => {
+    const text = $("opacity-expr").value.trim();
+    if (text) spec.opacity = text; else delete spec.opacity;
+    structure = text ? structureOf(text) : { operator: "", cues: [] };
+    renderCues();
+    changed(true);
+  });
+  on("shading", "change", () => {
+    const m = $("shading").value;
+    if (m) spec.shading = { model: m }; else delete spec.shading;
+    renderShadingParams();
+    changed(true);
+  });
+  on("colour-mode", "change", () => {
+    const m = $("colour-mode").value;
+    if (m) spec.colour = { mode: m }; else delete spec.colour;
+    changed(true);
+  });
+  on("edges", "change", () => {
+    if ($("edges").checked) spec.edges = { threshold: Number($("edge-threshold").value) }; else delete spec.edges;
+    changed(true);
+  });
+  on("edge-threshold", "input", () => { if (spec.edges) { spec.edges.threshold = Number($("edge-threshold").value); changed(false); } });
+  on("edge-threshold", "change", () => request(true));
+  on("selective", "change", () => { spec.selective_transparency = $("selective").checked; changed(true); });
+  on("layers", "input", () => {
+    spec.layers = { ...(spec.layers || {}), max: Number($("layers").value) };
+    $("layers-value").textContent = $("layers").value;
+    changed(false);
+  });
+  on("layers", "change", () => request(true));
+  on("strategy", "change", () => {
+    spec.layers = { ...(spec.layers || {}) };
+    if ($("strategy").value) spec.layers.strategy = $("strategy").value; else delete spec.layers.strategy;
+    changed(true);
+  });
+  on("spec-json", "input", () => {
+    try {
+      const next = JSON.parse($("spec-json").value);
+      if (!next || typeof next !== "object" || Array.isArray(next)) throw new Error("the spec is a JSON object");
+      spec = next;
+      spec.camera = spec.camera || {};
+      spec.size = spec.size || [512, 512];
+      const text = $("spec-json").value;
+      fillControls();
+      $("spec-json").value = text;
+      clearErrors();
+      request(true);
+    } catch (e) {
+      showError("(JSON)", e.message);
+    }
+  });
+  on("copy-spec", "click", () => navigator.clipboard && navigator.clipboard.writeText(JSON.stringify(spec, null, 2)));
+  on("download-spec", "click", () => {
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(new Blob([JSON.stringify(spec, null, 2)], { type: "application/json" }));
+    a.download = "scene.json";
+    a.click();
+  });
+  on("save-method", "click", saveMethod);
+
+  // Orbit, zoom and roll on the view.
+  const stage = $("stage");
+  let drag = null;
+  stage.addEventListener("pointerdown", (e) => {
+    try { stage.setPointerCapture(e.pointerId); } catch { /* a synthetic pointer has none */ }
+    drag = { x: e.clientX, y: e.clientY, yaw: spec.camera.yaw_deg || 0, pitch: spec.camera.pitch_deg || 0, roll: spec.camera.roll_deg || 0, roll_mode: e.shiftKey };
+  });
+  stage.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
+    if (drag.roll_mode) {
+      spec.camera.roll_deg = Math.round((drag.roll + dx * 0.5) * 10) / 10;
+    } else {
+      spec.camera.yaw_deg = Math.round((((drag.yaw - dx * 0.5) % 360 + 540) % 360 - 180) * 10) / 10;
+      spec.camera.pitch_deg = Math.round(Math.max(-89, Math.min(89, drag.pitch + dy * 0.5)) * 10) / 10;
+    }
+    changed(false);
+  });
+  const release = () => { if (drag) { drag = null; request(true); } };
+  stage.addEventListener("pointerup", release);
+  stage.addEventListener("pointercancel", release);
+  let wheelTimer = null;
+  stage.addEventListener("wheel", (e) => {
+    e.preventDefault();
+    const z = (spec.camera.zoom || 1) * Math.exp(-e.deltaY * 0.001);
+    spec.camera.zoom = Math.round(Math.max(0.1, Math.min(20, z)) * 1000) / 1000;
+    changed(false);
+    clearTimeout(wheelTimer);
+    wheelTimer = setTimeout(() => request(true), 200);
+  }, { passive: false });
+}
+
+async function saveMethod() {
+  const name = $("method-name").value.trim();
+  const description = $("method-description").value.trim();
+  const r = await fetch("/admin/studio/methods", {
+    method: "POST",
+    headers: { "Content-Type": "application/json" },
+    body: JSON.stringify({ csrf, name, description, spec }),
+  });
+  const said = $("save-state");
+  if (r.status === 201) {
+    const { id } = await r.json();
+    said.textContent = `Saved as ${name}.`;
+    const li = document.createElement("li");
+    li.dataset.id = id;
+    const a = document.createElement("a");
+    a.href = `#method=${id}`;
+    a.textContent = name;
+    li.append(a);
+    if (description) li.append(` — ${description}`);
+    $("saved-methods").prepend(li);
+  } else if (r.status === 422 && (await r.clone().json()).path) {
+    const e = await r.json();
+    showError(e.path, e.error);
+    said.textContent = "Not saved: the spec is not valid.";
+  } else {
+    let m = "";
+    try { m = (await r.json()).error; } catch { m = `HTTP ${r.status}`; }
+    said.textContent = `Not saved: ${m}`;
+  }
+}
+
+async function openSaved(id) {
+  const r = await fetch(`/admin/studio/methods/${encodeURIComponent(id)}`);
+  if (!r.ok) { $("frame-state").textContent = "That saved method is not yours, or does not exist."; return; }
+  const m = await r.json();
+  spec = JSON.parse(m.spec);
+  fillControls();
+  changed(true);
+}
+
+function start() {
+  if (location.hash.startsWith("#method=")) {
+    openSaved(location.hash.slice(8));
+  } else {
+    fromFragment();
+  }
+  fillControls();
+  bind();
+  window.addEventListener("hashchange", () => { if (location.hash.startsWith("#method=")) openSaved(location.hash.slice(8)); });
+  changed(true);
+}
+
+if (root) start();
