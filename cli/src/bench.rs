@@ -78,6 +78,26 @@ pub enum BenchCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The studio's frames on the server: frames a second and the time from a frame's
+    /// request into the render worker to its encoded PNG, for each model, method and
+    /// size, one frame in flight (as the studio sends them), the first frame of each
+    /// combination (which compiles its shaders) reported apart.
+    Studio {
+        #[arg(long, value_delimiter = ',', default_value = "models/bunny.obj,models/adk.obj")]
+        models: Vec<String>,
+        #[arg(long, value_delimiter = ',', default_value = "classic,ghosting")]
+        methods: Vec<String>,
+        /// Interactive and still sides.
+        #[arg(long, value_delimiter = ',', default_value = "256,512")]
+        sizes: Vec<u32>,
+        /// Frames per case after the first.
+        #[arg(long, default_value_t = 30)]
+        frames: usize,
+        #[arg(long, default_value = ".")]
+        model_root: PathBuf,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Time to compute the dashboard's statistics for N synthetic trials (and to read
     /// them from trials.csv, as `analyze` does).
     Analysis {
@@ -420,6 +440,27 @@ pub fn run(what: BenchCommand) -> Result<()> {
             );
             write_json(json, &report)
         }
+        BenchCommand::Studio {
+            models,
+            methods,
+            sizes,
+            frames,
+            model_root,
+            json,
+        } => {
+            if frames == 0 || sizes.iter().any(|s| !(16..=2048).contains(s)) {
+                bail!("--frames must be at least 1 and each size 16–2048");
+            }
+            let rt = tokio::runtime::Runtime::new()?;
+            let report = rt.block_on(studio_frames(&models, &methods, &sizes, frames, &model_root))?;
+            println!("{}", report.0);
+            println!(
+                "Machine: {} logical CPUs; adapter {}. Command: `diaphane bench studio --frames {frames}`.",
+                cpus(),
+                report.2
+            );
+            write_json(json, &report.1)
+        }
         BenchCommand::Analysis { trials } => {
             println!("{}", diaphane_bench::analysis::bench(trials)?);
             Ok(())
@@ -454,4 +495,102 @@ pub fn run(what: BenchCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// One case of `bench studio`.
+#[derive(serde::Serialize)]
+struct StudioCase {
+    model: String,
+    method: String,
+    side: u32,
+    first_ms: f64,
+    p50_ms: f64,
+    p95_ms: f64,
+    frames_per_s: f64,
+    path: Option<String>,
+}
+
+/// `bench studio`: frames through the server's render worker, as the studio asks for
+/// them (one in flight, each a new yaw, so nothing is cached): the markdown table, the
+/// cases, the adapter.
+async fn studio_frames(
+    models: &[String],
+    methods: &[String],
+    sizes: &[u32],
+    frames: usize,
+    model_root: &Path,
+) -> Result<(String, Vec<StudioCase>, String)> {
+    let root = Arc::new(ModelRoot::new(model_root));
+    let scratch = std::env::temp_dir().join(format!("diaphane-studio-bench-{}", std::process::id()));
+    let worker = diaphane_server::worker::RenderWorker::start(
+        root,
+        scratch.clone(),
+        8,
+        diaphane_renderer::EngineChoice::Gpu(diaphane_renderer::AdapterChoice::from_env()),
+    )?;
+    let mut cases = Vec::new();
+    let mut adapter = String::from("?");
+    let mut table = String::from(
+        "| model | method | side | first frame ms (compiles) | p50 ms | p95 ms | frames/s | path |\n|---|---|---:|---:|---:|---:|---:|---|\n",
+    );
+    for model in models {
+        for method in methods {
+            for &side in sizes {
+                let spec = |yaw: f64| {
+                    diaphane_renderer::SceneSpec::from_json(
+                        &serde_json::json!({"model": model, "size": [side, side], "method": method,
+                                            "camera": {"yaw_deg": yaw, "pitch_deg": 10.0}})
+                        .to_string(),
+                    )
+                };
+                let started = std::time::Instant::now();
+                let first = worker
+                    .frame(&spec(0.0)?)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("{model} {method} {side}: {e:?}"))?;
+                let first_ms = started.elapsed().as_secs_f64() * 1e3;
+                if let Some(a) = &first.manifest.renderer.adapter {
+                    adapter = a.label();
+                }
+                let mut times = Vec::with_capacity(frames);
+                let all = std::time::Instant::now();
+                for i in 0..frames {
+                    let s = spec(1.0 + i as f64 * 3.0)?;
+                    let t = std::time::Instant::now();
+                    worker
+                        .frame(&s)
+                        .await
+                        .map_err(|e| anyhow::anyhow!("{model} {method} {side}: {e:?}"))?;
+                    times.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                let per_s = frames as f64 / all.elapsed().as_secs_f64();
+                times.sort_by(f64::total_cmp);
+                let at = |q: f64| times[((times.len() as f64 - 1.0) * q).round() as usize];
+                let case = StudioCase {
+                    model: model.clone(),
+                    method: method.clone(),
+                    side,
+                    first_ms,
+                    p50_ms: at(0.5),
+                    p95_ms: at(0.95),
+                    frames_per_s: per_s,
+                    path: first.manifest.renderer.path.clone(),
+                };
+                table.push_str(&format!(
+                    "| {} | {} | {side}² | {:.1} | {:.1} | {:.1} | {:.1} | {} |\n",
+                    case.model,
+                    case.method,
+                    case.first_ms,
+                    case.p50_ms,
+                    case.p95_ms,
+                    case.frames_per_s,
+                    case.path.as_deref().unwrap_or(&first.manifest.renderer.strategy)
+                ));
+                cases.push(case);
+            }
+        }
+    }
+    drop(worker);
+    let _ = std::fs::remove_dir_all(&scratch);
+    Ok((table, cases, adapter))
 }

@@ -1426,3 +1426,35 @@ fn serve_demo_opens_the_demo_once_and_never_reopens_it() {
     let shown = status();
     assert!(shown.contains("demo (closed)"), "{shown}");
 }
+
+#[test]
+fn bench_studio_reports_frames_a_second_for_each_case() {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("studio.json");
+    let o = diaphane(&[
+        "bench",
+        "studio",
+        "--models",
+        "models/bunny.obj",
+        "--methods",
+        "classic,ghosting",
+        "--sizes",
+        "48",
+        "--frames",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cases: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let cases = cases.as_array().unwrap();
+    assert_eq!(cases.len(), 2);
+    for c in cases {
+        assert!(c["frames_per_s"].as_f64().unwrap() > 0.0, "{c}");
+        assert!(c["p50_ms"].as_f64().unwrap() <= c["p95_ms"].as_f64().unwrap(), "{c}");
+    }
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("| models/bunny.obj | classic | 48² |"), "{out}");
+    let bad = diaphane(&["bench", "studio", "--frames", "0"]);
+    assert!(!bad.status.success());
+}
