@@ -372,6 +372,29 @@ async fn guarded_everywhere(url: &str) {
         .await;
     assert_eq!(huge.status, StatusCode::TOO_MANY_REQUESTS, "{}", huge.body);
     assert!(huge.headers.contains_key(header::RETRY_AFTER));
+    // The accuracy measurement: its own, smaller bound, and one at a time.
+    let measured = owner
+        .post_json(&app, "/admin/studio/accuracy", &serde_json::json!({"spec": spec}))
+        .await;
+    assert_eq!(measured.status, StatusCode::OK, "{}", measured.body);
+    let m: serde_json::Value = serde_json::from_str(&measured.body).unwrap();
+    assert!(m["cases"].as_array().unwrap().len() >= 2, "{m}");
+    assert!(m["chart"].as_str().unwrap().starts_with("<svg"), "{m}");
+    let big = owner
+        .post_json(
+            &app,
+            "/admin/studio/accuracy",
+            &serde_json::json!({"spec": {"model": "models/bunny.obj", "size": [600, 600]}}),
+        )
+        .await;
+    assert_eq!(big.status, StatusCode::TOO_MANY_REQUESTS, "{}", big.body);
+    let held = app.state.studio_measuring.try_acquire().unwrap();
+    let busy = owner
+        .post_json(&app, "/admin/studio/accuracy", &serde_json::json!({"spec": spec}))
+        .await;
+    assert_eq!(busy.status, StatusCode::TOO_MANY_REQUESTS, "{}", busy.body);
+    assert!(busy.body.contains("another accuracy measurement"), "{}", busy.body);
+    drop(held);
 
     // A participant of another study cannot be reached through this one, not even by its
     // owner: the stranger's study gets a participant, alpha's owner tries to exclude them.

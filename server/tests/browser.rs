@@ -2415,6 +2415,32 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     c.wait().for_element(Locator::Css("#saved-methods li a")).await.unwrap();
     std::fs::write(screens.join("studio-saved.png"), c.screenshot().await.unwrap()).unwrap();
 
+    // What accuracy costs: every budget against the exact stack, this view's marked.
+    click(&c, "measure").await;
+    c.wait()
+        .for_element(Locator::Css("#studio[data-measured]"))
+        .await
+        .unwrap();
+    let rows = c.find_all(Locator::Css("#measure-table tbody tr")).await.unwrap();
+    assert!(rows.len() >= 2, "budgets 1 … the depth complexity");
+    assert!(
+        c.find(Locator::Css("#measure-table tr.current")).await.is_ok(),
+        "this view's budget marked"
+    );
+    assert!(c.find(Locator::Css("#measure-chart svg")).await.is_ok(), "the chart");
+    let said = c
+        .find(Locator::Id("measure-state"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(said.contains("Depth complexity"), "{said}");
+    c.execute("document.getElementById('measure').scrollIntoView()", vec![])
+        .await
+        .unwrap();
+    std::fs::write(screens.join("studio-accuracy.png"), c.screenshot().await.unwrap()).unwrap();
+
     // 6. The still is `diaphane render`'s composite of the exported spec, byte for byte.
     let still = studio_still_after(&c, 0).await;
     let exported = studio_spec(&c).await;

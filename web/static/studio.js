@@ -412,6 +412,7 @@ function bind() {
     a.click();
   });
   on("save-method", "click", saveMethod);
+  on("measure", "click", measure);
 
   // Orbit, zoom and roll on the view.
   const stage = $("stage");
@@ -443,6 +444,48 @@ function bind() {
     clearTimeout(wheelTimer);
     wheelTimer = setTimeout(() => request(true), 200);
   }, { passive: false });
+}
+
+/** Every layer budget of the current view against its exact stack, charted and tabled,
+ * with the spec's own budget marked. */
+async function measure() {
+  const said = $("measure-state");
+  said.textContent = "Measuring every layer budget…";
+  $("measure").disabled = true;
+  try {
+    const r = await fetch("/admin/studio/accuracy", {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ csrf, spec }),
+    });
+    const body = await r.json().catch(() => ({ error: `HTTP ${r.status}` }));
+    if (!r.ok) {
+      if (r.status === 422 && body.path) showError(body.path, body.error);
+      said.textContent = `Not measured: ${body.error}`;
+      return;
+    }
+    const current = (spec.layers && spec.layers.max) || 16;
+    const svg = new DOMParser().parseFromString(body.chart, "image/svg+xml").documentElement;
+    $("measure-chart").replaceChildren(document.importNode(svg, true));
+    $("measure-table").tBodies[0].replaceChildren(...body.cases.map((c) => {
+      const tr = document.createElement("tr");
+      if (c.budget === Math.min(current, body.summary.depth_complexity)) tr.className = "current";
+      for (const v of [c.budget + (c.budget === current ? " (this view's)" : ""), c.time_ms.toFixed(2), (c.mean_abs * 255).toFixed(3),
+        (c.max_abs * 255).toFixed(0), c.psnr_db === null || c.psnr_db === undefined ? "∞" : c.psnr_db.toFixed(1), c.pixels_off_pct.toFixed(2)]) {
+        const td = document.createElement("td");
+        td.textContent = String(v);
+        tr.append(td);
+      }
+      return tr;
+    }));
+    const s = body.summary;
+    said.textContent = `Depth complexity ${s.depth_complexity}; exact ${s.exact_ms.toFixed(2)} ms; budget ${s.smallest_budget} is within 1/255 at ${(100 * s.relative_cost).toFixed(0)} % of the exact time (${s.timing}, ${s.strategy}). This view's budget: ${current}.`;
+    root.dataset.measured = String(body.cases.length);
+  } catch (e) {
+    said.textContent = `Not measured: ${e.message}`;
+  } finally {
+    $("measure").disabled = false;
+  }
 }
 
 async function saveMethod() {

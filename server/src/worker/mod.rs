@@ -64,6 +64,9 @@ enum Job {
     Measure {
         hash: String,
         spec: Box<SceneSpec>,
+        /// Kept by hash for the next request (a study's stimuli; a studio's one-off
+        /// specs are not kept, so that they cannot fill the memory).
+        remember: bool,
         reply: oneshot::Sender<Result<Arc<Measured>, StimulusError>>,
     },
     /// Both layer strategies measured on a stimulus (`Engine::measure_strategies`):
@@ -295,6 +298,25 @@ impl RenderWorker {
             Job::Measure {
                 hash: hash.to_string(),
                 spec: Box::new(spec.clone()),
+                remember: true,
+                reply: tx,
+            },
+        )
+        .await?;
+        reply_within(rx, "the measurement").await
+    }
+
+    /// [`RenderWorker::measure`] of a studio's spec: in the studio lane (after every
+    /// participant's job), not remembered.
+    pub async fn measure_for_studio(&self, spec: &SceneSpec) -> Result<Arc<Measured>, StimulusError> {
+        check_limits(spec).map_err(|e| StimulusError::Failed(e.to_string()))?;
+        let (tx, rx) = oneshot::channel();
+        self.enqueue(
+            Lane::Studio,
+            Job::Measure {
+                hash: "studio".into(),
+                spec: Box::new(spec.clone()),
+                remember: false,
                 reply: tx,
             },
         )
@@ -549,7 +571,12 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
         }
         let (hash, spec) = match job {
             Job::Render { hash, spec } => (hash, spec),
-            Job::Measure { hash, spec, reply } => {
+            Job::Measure {
+                hash,
+                spec,
+                remember,
+                reply,
+            } => {
                 let measured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                     check_limits(&spec)?;
                     measure_spec(
@@ -565,7 +592,9 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
                 .unwrap_or(Err(Failure::Panic))
                 .map(Arc::new)
                 .map_err(|f| f.to_string());
-                if let Ok(m) = &measured {
+                if let Ok(m) = &measured
+                    && remember
+                {
                     shared
                         .measured
                         .lock()

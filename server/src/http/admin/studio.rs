@@ -25,6 +25,12 @@ use crate::store::{Experimenter, SavedMethod};
 /// The largest frame asked for while dragging or sliding (pixels): bounds what one
 /// studio job costs, and so what a participant's stimulus queued behind it waits.
 pub const MAX_FRAME_PIXELS: u64 = 1024 * 1024;
+/// The largest view the studio measures at every layer budget (pixels): the
+/// measurement renders each budget up to the scene's depth complexity and the exact
+/// stack, so it is the costliest studio job; this bounds it (and, with one measurement at
+/// a time server-wide, what a participant's stimulus can wait behind it).
+pub const MAX_MEASURE_PIXELS: u64 = 512 * 512;
+
 /// The shortest time between two frames of one session: at most 30 frames a second.
 pub const MIN_FRAME_INTERVAL: Duration = Duration::from_millis(33);
 
@@ -196,6 +202,61 @@ pub async fn frame(
     if let Ok(v) = HeaderValue::from_str(&format!("{:.2}", started.elapsed().as_secs_f64() * 1e3)) {
         h.insert("x-server-ms", v);
     }
+    r
+}
+
+#[derive(Deserialize)]
+pub struct MeasureRequest {
+    spec: serde_json::Value,
+}
+
+/// `POST /admin/studio/accuracy` `{"csrf", "spec"}`: the view measured at every layer
+/// budget against its exact stack (`measure_spec`, as the budgets page does): JSON
+/// `{"cases", "summary", "chart"}` (the chart an SVG of error against time). One at a
+/// time on the whole server, at most 512² (beyond either: 429 + Retry-After).
+pub async fn accuracy(
+    State(state): State<Arc<AppState>>,
+    Extension(_a): Extension<Access>,
+    body: axum::body::Bytes,
+) -> Response {
+    let req: MeasureRequest = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => return ApiError::Invalid(format!("a measurement request is {{\"spec\": …}}: {e}")).into_response(),
+    };
+    let spec = match checked_spec(&state, &req.spec) {
+        Ok(s) => s,
+        Err(r) => return r,
+    };
+    let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
+    if pixels > MAX_MEASURE_PIXELS {
+        return ApiError::Shed(
+            1,
+            format!("the studio measures views of at most {MAX_MEASURE_PIXELS} pixels (512²); this one is {pixels}: make it smaller"),
+        )
+        .into_response();
+    }
+    let Ok(_one) = state.studio_measuring.try_acquire() else {
+        return ApiError::Shed(
+            5,
+            "another accuracy measurement is running on this server; try again in a few seconds".into(),
+        )
+        .into_response();
+    };
+    let measured = match state.worker.measure_for_studio(&spec).await {
+        Ok(m) => m,
+        Err(e) => return ApiError::from(e).into_response(),
+    };
+    let (cases, summary) = measured.as_ref();
+    // The chart is titled by method: a studio view without a preset is "this view".
+    let label = if summary.method.is_empty() { "this view" } else { summary.method.as_str() };
+    let mut named = cases.clone();
+    for c in &mut named {
+        c.method = label.to_string();
+    }
+    let chart = diaphane_study::plot::budget_chart(&named, label);
+    let mut r = axum::Json(serde_json::json!({ "cases": cases, "summary": summary, "chart": chart })).into_response();
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     r
 }
 
