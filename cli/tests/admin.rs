@@ -372,6 +372,23 @@ async fn guarded_everywhere(url: &str) {
         .await;
     assert_eq!(huge.status, StatusCode::TOO_MANY_REQUESTS, "{}", huge.body);
     assert!(huge.headers.contains_key(header::RETRY_AFTER));
+    // A model's meshes, for the per-mesh controls: only a listed model.
+    let listed = owner.get(&app, "/admin/studio/meshes?model=models/adk.obj").await;
+    assert_eq!(listed.status, StatusCode::OK, "{}", listed.body);
+    let meshes: serde_json::Value = serde_json::from_str(&listed.body).unwrap();
+    assert!(meshes["meshes"].as_array().unwrap().len() >= 2, "{meshes}");
+    let unknown: Vec<(StatusCode, String)> = {
+        let mut out = Vec::new();
+        for m in ["README.md", "models/none.obj", "../etc/passwd"] {
+            let r = owner.get(&app, &format!("/admin/studio/meshes?model={m}")).await;
+            out.push((r.status, r.body.replace(m, "…")));
+        }
+        out
+    };
+    assert!(
+        unknown.iter().all(|u| u == &unknown[0] && u.0 == StatusCode::NOT_FOUND),
+        "{unknown:?}"
+    );
     // The accuracy measurement: its own, smaller bound, and one at a time.
     let measured = owner
         .post_json(&app, "/admin/studio/accuracy", &serde_json::json!({"spec": spec}))

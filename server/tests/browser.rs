@@ -2459,5 +2459,38 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     let rendered = sha2::Sha256::digest(std::fs::read(out.join("composite.png")).unwrap());
     let rendered: String = rendered.iter().map(|b| format!("{b:02x}")).collect();
     assert_eq!(still, rendered, "byte-identical to diaphane render");
+
+    // Per mesh: another model lists its meshes; hiding one changes the frame.
+    let (_, frames, _) = studio_frame(&c).await;
+    c.execute(
+        r#"const m = document.getElementById("model"); m.value = "models/adk.obj";
+           m.dispatchEvent(new Event("change", { bubbles: true }));"#,
+        vec![],
+    )
+    .await
+    .unwrap();
+    let adk = studio_still_after(&c, frames).await;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let rows = loop {
+        let rows = c.find_all(Locator::Css("#meshes tbody tr")).await.unwrap();
+        if rows.len() >= 2 {
+            break rows;
+        }
+        assert!(Instant::now() < deadline, "adk's meshes were never listed");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    let first = rows[0].attr("data-mesh").await.unwrap().unwrap();
+    let (_, frames, _) = studio_frame(&c).await;
+    rows[0]
+        .find(Locator::Css("input[type=checkbox]"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    let hidden = studio_still_after(&c, frames).await;
+    assert_ne!(hidden, adk, "hiding {first} changed the frame");
+    assert_eq!(studio_spec(&c).await["meshes"][&first]["visible"], false);
+    std::fs::write(screens.join("studio-meshes.png"), c.screenshot().await.unwrap()).unwrap();
     c.close().await.unwrap();
 }

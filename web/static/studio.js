@@ -283,6 +283,8 @@ function fillControls() {
   renderShadingParams();
   renderCues();
   fitStage();
+  meshesOf = "";
+  loadMeshes();
 }
 
 const SHADING_PARAMS = {
@@ -311,15 +313,84 @@ function renderShadingParams() {
   }
 }
 
+// ---- per mesh --------------------------------------------------------------------
+let meshesOf = "";
+async function loadMeshes() {
+  if (meshesOf === spec.model) return;
+  meshesOf = spec.model;
+  const body = $("meshes").tBodies[0];
+  body.replaceChildren();
+  const r = await fetch(`/admin/studio/meshes?model=${encodeURIComponent(spec.model)}`);
+  if (!r.ok) return;
+  const { meshes } = await r.json();
+  if (meshesOf !== spec.model) return;
+  for (const m of meshes) body.append(meshRow(m));
+}
+function meshOverride(name) {
+  spec.meshes = spec.meshes || {};
+  spec.meshes[name] = spec.meshes[name] || {};
+  return spec.meshes[name];
+}
+function tidyMesh(name) {
+  if (spec.meshes && spec.meshes[name] && Object.keys(spec.meshes[name]).length === 0) delete spec.meshes[name];
+  if (spec.meshes && Object.keys(spec.meshes).length === 0) delete spec.meshes;
+}
+function meshRow(m) {
+  const o = (spec.meshes && spec.meshes[m.name]) || {};
+  const tr = document.createElement("tr");
+  tr.dataset.mesh = m.name;
+  const cell = (...children) => { const td = document.createElement("td"); td.append(...children); return td; };
+  const name = `${m.name} (${m.triangles} triangles)`;
+  const visible = Object.assign(document.createElement("input"), { type: "checkbox", checked: o.visible !== false });
+  visible.setAttribute("aria-label", `${m.name}: visible`);
+  visible.addEventListener("change", () => {
+    if (visible.checked) delete meshOverride(m.name).visible; else meshOverride(m.name).visible = false;
+    tidyMesh(m.name); changed(true);
+  });
+  const colour = Object.assign(document.createElement("input"), { type: "color", value: o.colour ? hexOf(o.colour) : "#b3b3b3" });
+  colour.setAttribute("aria-label", `${m.name}: colour`);
+  const useColour = Object.assign(document.createElement("input"), { type: "checkbox", checked: !!o.colour, title: "Use this colour (off: the palette's)" });
+  useColour.setAttribute("aria-label", `${m.name}: own colour`);
+  const setColour = (still) => {
+    if (useColour.checked) meshOverride(m.name).colour = rgbOf(colour.value); else delete meshOverride(m.name).colour;
+    tidyMesh(m.name); changed(still);
+  };
+  colour.addEventListener("input", () => { useColour.checked = true; setColour(false); });
+  colour.addEventListener("change", () => request(true));
+  useColour.addEventListener("change", () => setColour(true));
+  const slider = (key, fallback) => {
+    const s = Object.assign(document.createElement("input"), { type: "range", min: 0, max: 1, step: 0.01 });
+    s.value = o[key] ?? fallback;
+    s.setAttribute("aria-label", `${m.name}: ${key}`);
+    const out = document.createElement("output");
+    out.textContent = o[key] === undefined ? "—" : String(o[key]);
+    s.addEventListener("input", () => { meshOverride(m.name)[key] = Number(s.value); out.textContent = s.value; changed(false); });
+    s.addEventListener("change", () => request(true));
+    return [s, out];
+  };
+  tr.append(cell(name), cell(visible), cell(useColour, colour), cell(...slider("opacity", (spec.material && spec.material.opacity) ?? 0.5)),
+    cell(...slider("importance", (spec.material && spec.material.importance) ?? 0.5)));
+  return tr;
+}
+
 function fitStage() {
   const stage = $("stage");
   stage.style.width = `${spec.size[0]}px`;
   stage.style.height = `${spec.size[1]}px`;
 }
 
+// The spec the accuracy shown was measured for: once the view changes, it says so.
+let measuredFor = null;
+
 /** The spec changed: its JSON is shown, and a frame asked for (unless invalid). */
 function changed(still) {
   clearErrors();
+  if (measuredFor && measuredFor !== JSON.stringify(spec)) {
+    measuredFor = null;
+    $("measure-chart").classList.add("stale");
+    $("measure-table").classList.add("stale");
+    $("measure-state").textContent = "The view has changed since this was measured: measure again for the view as it is.";
+  }
   $("spec-json").value = JSON.stringify(spec, null, 2);
   if (spec.opacity === "") delete spec.opacity;
   if (location.hash.startsWith("#spec=") || JSON.stringify(spec).length < 1500) {
@@ -330,7 +401,7 @@ function changed(still) {
 
 function bind() {
   const on = (id, ev, f) => $(id).addEventListener(ev, f);
-  on("model", "change", () => { spec.model = $("model").value; changed(true); });
+  on("model", "change", () => { spec.model = $("model").value; delete spec.meshes; loadMeshes(); changed(true); });
   on("projection", "change", () => { spec.camera.projection = $("projection").value; changed(true); });
   for (const [id, i] of [["width", 0], ["height", 1]]) {
     on(id, "change", () => {
@@ -481,6 +552,9 @@ async function measure() {
     const s = body.summary;
     said.textContent = `Depth complexity ${s.depth_complexity}; exact ${s.exact_ms.toFixed(2)} ms; budget ${s.smallest_budget} is within 1/255 at ${(100 * s.relative_cost).toFixed(0)} % of the exact time (${s.timing}, ${s.strategy}). This view's budget: ${current}.`;
     root.dataset.measured = String(body.cases.length);
+    measuredFor = JSON.stringify(spec);
+    $("measure-chart").classList.remove("stale");
+    $("measure-table").classList.remove("stale");
   } catch (e) {
     said.textContent = `Not measured: ${e.message}`;
   } finally {

@@ -100,6 +100,7 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         route(p.clone(), "/admin/studio/frame", Login, post(studio::frame)),
         route(p.clone(), "/admin/studio/methods", Login, post(studio::save)),
         route(p.clone(), "/admin/studio/accuracy", Login, post(studio::accuracy)),
+        route(g.clone(), "/admin/studio/meshes", Login, get(studio::meshes)),
         route(g.clone(), "/admin/studio/methods/{id}", Login, get(studio::saved)),
         route(g.clone(), "/admin/accounts", Admin, get(accounts::accounts_page)),
         route(p.clone(), "/admin/accounts", Admin, post(accounts::create_account)),

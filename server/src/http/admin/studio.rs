@@ -206,6 +206,34 @@ pub async fn frame(
 }
 
 #[derive(Deserialize)]
+pub struct MeshesQuery {
+    model: String,
+}
+
+/// `GET /admin/studio/meshes?model=models/…`: the model's meshes (OBJ objects or
+/// groups) with their triangle counts, for the per-mesh controls. Only a model the
+/// server lists (anything else: "unknown model", whether or not the file exists).
+pub async fn meshes(
+    State(state): State<Arc<AppState>>,
+    Extension(_a): Extension<Access>,
+    axum::extract::Query(q): axum::extract::Query<MeshesQuery>,
+) -> Response {
+    if !super::studies::available_models(&state).contains(&q.model) {
+        return ApiError::NotFound(format!("unknown model: {:?}", crate::store::cut(&q.model, 100))).into_response();
+    }
+    let models = state.models.clone();
+    let loaded = tokio::task::spawn_blocking(move || models.load(&q.model)).await;
+    match loaded {
+        Ok(Ok(m)) => axum::Json(serde_json::json!({
+            "meshes": m.meshes.iter().map(|x| serde_json::json!({"name": x.name, "triangles": x.triangles.len()})).collect::<Vec<_>>()
+        }))
+        .into_response(),
+        Ok(Err(e)) => ApiError::Internal(format!("loading a listed model: {e}")).into_response(),
+        Err(e) => ApiError::Internal(e.to_string()).into_response(),
+    }
+}
+
+#[derive(Deserialize)]
 pub struct MeasureRequest {
     spec: serde_json::Value,
 }
@@ -248,7 +276,11 @@ pub async fn accuracy(
     };
     let (cases, summary) = measured.as_ref();
     // The chart is titled by method: a studio view without a preset is "this view".
-    let label = if summary.method.is_empty() { "this view" } else { summary.method.as_str() };
+    let label = if summary.method.is_empty() {
+        "this view"
+    } else {
+        summary.method.as_str()
+    };
     let mut named = cases.clone();
     for c in &mut named {
         c.method = label.to_string();
