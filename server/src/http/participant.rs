@@ -350,6 +350,43 @@ fn joined_response(state: &AppState, headers: &HeaderMap, slug: &str, ack: JoinA
     r
 }
 
+/// An anonymous JSON post's body (`what` names it in errors: "a join"), read up to
+/// `limit` bytes: a JSON object, and only an object (serde reads a JSON array as a
+/// struct too), as `T`.
+async fn object_body<T: serde::de::DeserializeOwned>(
+    request: axum::extract::Request,
+    limit: usize,
+    what: &str,
+) -> ApiResult<T> {
+    let body = axum::body::to_bytes(request.into_body(), limit)
+        .await
+        .map_err(|_| ApiError::TooLarge(format!("{what} is at most {limit} bytes")))?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&body).map_err(|e| ApiError::Invalid(format!("{what} is JSON: {e}")))?;
+    if !v.is_object() {
+        return Err(ApiError::Invalid(format!("{what} is a JSON object")));
+    }
+    serde_json::from_value(v).map_err(|e| ApiError::Invalid(format!("{what}: {e}")))
+}
+
+/// Counts one anonymous write of `kind` against `limiter` for the study and for the
+/// client's address (IPv6 by its /64), before anything is written: 429 + Retry-After
+/// beyond either limit.
+fn count_attempt(
+    limiter: &super::LoginLimiter,
+    kind: &str,
+    study_id: i64,
+    client: Option<std::net::IpAddr>,
+    per_study: u32,
+    per_address: u32,
+) -> ApiResult<()> {
+    let mut keys = vec![(format!("{kind}-study:{study_id}"), per_study)];
+    if let Some(ip) = client {
+        keys.push((format!("{kind}-ip:{study_id}:{}", super::client_group(ip)), per_address));
+    }
+    limiter.attempt(&keys, unix_now()).map_err(ApiError::TooManyAttempts)
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ResumePost {
@@ -368,28 +405,16 @@ pub async fn resume_with_code(
     request: axum::extract::Request,
 ) -> ApiResult<Response> {
     let client = super::client_address(&state, &headers, request.extensions());
-    let body = axum::body::to_bytes(request.into_body(), 1024)
-        .await
-        .map_err(|_| ApiError::TooLarge("a resume code is at most 1024 bytes".into()))?;
-    let shape = || ApiError::Invalid("a resume is a JSON object {\"code\": \"ABCDE-FGHJK\"}".into());
-    // An object, and only an object (serde reads a JSON array as a struct too).
-    let v: serde_json::Value = serde_json::from_slice(&body).map_err(|_| shape())?;
-    if !v.is_object() {
-        return Err(shape());
-    }
-    let b: ResumePost = serde_json::from_value(v).map_err(|_| shape())?;
+    let b: ResumePost = object_body(request, 1024, "a resume (a JSON object {\"code\": \"ABCDE-FGHJK\"})").await?;
     let study = state.store.study(&slug).await?;
-    let mut keys = vec![(format!("resume-study:{}", study.id), RESUMES_PER_STUDY)];
-    if let Some(ip) = client {
-        keys.push((
-            format!("resume-ip:{}:{}", study.id, super::client_group(ip)),
-            RESUMES_PER_ADDRESS,
-        ));
-    }
-    state
-        .resumes
-        .attempt(&keys, unix_now())
-        .map_err(ApiError::TooManyAttempts)?;
+    count_attempt(
+        &state.resumes,
+        "resume",
+        study.id,
+        client,
+        RESUMES_PER_STUDY,
+        RESUMES_PER_ADDRESS,
+    )?;
     let p = state.store.resume_with_code(&slug, &b.code, unix_now()).await?;
     Ok(joined_response(
         &state,
@@ -412,31 +437,19 @@ pub async fn join(
     request: axum::extract::Request,
 ) -> ApiResult<Response> {
     let client = super::client_address(&state, &headers, request.extensions());
-    let body = axum::body::to_bytes(request.into_body(), super::MAX_BODY_BYTES)
-        .await
-        .map_err(|_| ApiError::TooLarge(format!("a join is at most {} bytes", super::MAX_BODY_BYTES)))?;
-    let v: serde_json::Value =
-        serde_json::from_slice(&body).map_err(|e| ApiError::Invalid(format!("a join is JSON: {e}")))?;
-    // An object, and only an object (serde reads a JSON array as a struct too).
-    if !v.is_object() {
-        return Err(ApiError::Invalid("a join is a JSON object".into()));
-    }
-    let b: JoinPost = serde_json::from_value(v).map_err(|e| ApiError::Invalid(format!("a join: {e}")))?;
+    let b: JoinPost = object_body(request, super::MAX_BODY_BYTES, "a join").await?;
     let study = state.store.study(&slug).await?;
     // Joins are anonymous writes that hold a cell: limited per client address (the
     // study's setting; a lab behind one NAT address raises it) and per study, as logins
     // are, before anything is written.
-    let mut keys = vec![(format!("join-study:{}", study.id), JOINS_PER_STUDY)];
-    if let Some(ip) = client {
-        keys.push((
-            format!("join-ip:{}:{}", study.id, super::client_group(ip)),
-            u32::try_from(study.joins_per_address).unwrap_or(u32::MAX),
-        ));
-    }
-    state
-        .joins
-        .attempt(&keys, unix_now())
-        .map_err(ApiError::TooManyAttempts)?;
+    count_attempt(
+        &state.joins,
+        "join",
+        study.id,
+        client,
+        JOINS_PER_STUDY,
+        u32::try_from(study.joins_per_address).unwrap_or(u32::MAX),
+    )?;
     let link = LinkParams {
         prolific_pid: b.prolific_pid,
         study_id: b.study_id,
