@@ -272,7 +272,8 @@ async fn packages_are_validated_at_upload(url: &str) {
         (
             "a thousand methods",
             |p| p.methods = (0..1000).map(|i| p.methods[i % 2]).collect(),
-            "methods: give 1–16",
+            // Counted by the pre-scan, before the package is parsed.
+            "methods: at most 16",
         ),
         ("a title of 1 MiB", |p| p.title = "T".repeat(1 << 20), "title"),
         ("an empty title", |p| p.title = " ".into(), "title"),
@@ -473,10 +474,12 @@ both_backends!(small_findings_on_sqlite, small_findings_on_postgres, small_findi
 async fn prolific_ids_can_be_required(url: &str) {
     let app = TestApp::at(url, 16).await;
     open_study(&app, &small_package("panel")).await;
-    // Off: a panel id alone joins, and resumes its participant.
+    // Off: a panel id alone joins, but resumes nobody from another browser (without
+    // Prolific's session id it is no proof: server/tests/panel_ids.rs).
     let page = app.joined("panel", "PROLIFIC_PID=aaa").await;
     let again = app.get("/s/panel?PROLIFIC_PID=aaa").await;
-    assert_eq!(token_of(&again.text()), page, "a panel id resumes");
+    assert_eq!(try_token_of(&again.text()), None, "a panel id alone is no credential");
+    assert!(!again.text().contains(&page));
     app.state
         .store
         .update_settings(
