@@ -168,6 +168,21 @@ pub fn png_bytes(rgba8: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// Encodes an RGBA8 image to JPEG bytes at `quality` (1–100), its alpha dropped: the
+/// studio's lossy frames while dragging (a preview, never a stimulus; its still is the
+/// PNG). Quality is clamped to 1–100.
+pub fn jpeg_bytes(rgba8: &[u8], width: u32, height: u32, quality: u8) -> Result<Vec<u8>> {
+    let rgb: Vec<u8> = rgba8.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    let mut out = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100))
+        .write_image(&rgb, width, height, ExtendedColorType::Rgb8)
+        .map_err(|e| RenderError::Encode {
+            path: PathBuf::from("<memory>"),
+            message: e.to_string(),
+        })?;
+    Ok(out)
+}
+
 pub fn depth_to_u16(depth: f32, covered: bool) -> u16 {
     if !covered {
         return 0;
@@ -394,6 +409,35 @@ fn round3(v: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lossy_frame_is_a_jpeg_of_the_image_and_close_to_it() {
+        // A smooth gradient, as a shaded surface is: JPEG at the studio's quality keeps
+        // it within a few levels; the alpha is dropped, the size kept.
+        let (w, h) = (64u32, 48u32);
+        let rgba: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                let (x, y) = (i % w, i / w);
+                [(x * 4) as u8, (y * 5) as u8, 128, 200]
+            })
+            .collect();
+        let jpeg = jpeg_bytes(&rgba, w, h, 80).unwrap();
+        assert_eq!(&jpeg[..2], &[0xFF, 0xD8], "a JPEG's start of image");
+        let back = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg)
+            .unwrap()
+            .to_rgb8();
+        assert_eq!(back.dimensions(), (w, h));
+        let err: f64 = back
+            .pixels()
+            .zip(rgba.chunks_exact(4))
+            .map(|(a, b)| (0..3).map(|c| (f64::from(a[c]) - f64::from(b[c])).abs()).sum::<f64>() / 3.0)
+            .sum::<f64>()
+            / f64::from(w * h);
+        assert!(err < 3.0, "mean error {err} levels");
+        // The edges: one pixel, and qualities outside 1–100 clamped rather than refused.
+        assert!(jpeg_bytes(&[9, 9, 9, 255], 1, 1, 0).is_ok());
+        assert!(jpeg_bytes(&[9, 9, 9, 255], 1, 1, 255).is_ok());
+    }
 
     #[test]
     fn depth_encoding_reserves_zero_for_no_sample() {

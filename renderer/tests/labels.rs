@@ -183,3 +183,58 @@ fn label_edge_cases_render_without_errors_or_nan() {
         assert_composites_agree(&labels, &g, &r, 2.0 / 255.0, 0.99);
     }
 }
+
+#[test]
+fn a_clicked_point_is_on_the_surface_under_it_and_labels_are_looked_through() {
+    use diaphane_renderer::Reference;
+    for projection in ["orthographic", "perspective"] {
+        let scene = scene(&scene_json(&format!(
+            r#", "camera": {{"projection": "{projection}", "yaw_deg": 30, "pitch_deg": 15}}"#
+        )));
+        let reference = Reference::new(&scene);
+        let (x, y) = (80.5, 64.5);
+        let hit = reference.surface_at(x, y).expect("the bunny is under the centre");
+        // The point projects back onto the pixel clicked, at the depth of the first
+        // model sample there (the "front" label in front of it is looked through).
+        let cam = &scene.camera;
+        let view = cam.model_view().transform_point3(glam::DVec3::from(hit.position));
+        let [px, py, _] = cam.project_view(view).unwrap();
+        assert!(
+            (px - x).abs() < 1e-6 && (py - y).abs() < 1e-6,
+            "{projection}: ({px}, {py})"
+        );
+        let first_model = reference
+            .samples(x, y)
+            .into_iter()
+            .find(|s| !scene.is_label(s.mesh))
+            .unwrap();
+        assert!((first_model.view_pos - view).length() < 1e-9, "{projection}");
+        // The normal is a unit vector facing the camera (a front face).
+        let n = glam::DVec3::from(hit.normal);
+        assert!((n.length() - 1.0).abs() < 1e-9);
+        let towards_eye = cam.normal_matrix() * n;
+        assert!(towards_eye.z > 0.0, "{projection}: {towards_eye:?}");
+        assert!(hit.model_units_per_pixel.is_finite() && hit.model_units_per_pixel > 0.0);
+        // Where a label's ink is the first sample, the point is the model's behind it.
+        let (lx, ly, behind) = (0..128)
+            .flat_map(|py| (0..160).map(move |px| (px as f64 + 0.5, py as f64 + 0.5)))
+            .find_map(|(px, py)| {
+                let s = reference.samples(px, py);
+                let behind = s.iter().find(|s| !scene.is_label(s.mesh))?;
+                scene.is_label(s[0].mesh).then_some((px, py, behind.view_pos))
+            })
+            .expect("a label over the model somewhere");
+        let under = reference.surface_at(lx, ly).unwrap();
+        let under_view = cam.model_view().transform_point3(glam::DVec3::from(under.position));
+        assert!((under_view - behind).length() < 1e-9, "{projection}: at ({lx}, {ly})");
+        // Off the model, outside the image, or not a number: no point.
+        assert_eq!(
+            reference.surface_at(0.5, 0.5),
+            None,
+            "{projection}: a corner is background"
+        );
+        for (bx, by) in [(-1.0, 10.0), (10.0, 129.0), (f64::NAN, 3.0), (3.0, f64::INFINITY)] {
+            assert_eq!(reference.surface_at(bx, by), None, "{projection}: ({bx}, {by})");
+        }
+    }
+}

@@ -50,6 +50,19 @@ pub struct Sample {
     pub coverage: f32,
 }
 
+/// A point on the model's surface under a pixel ([`Reference::surface_at`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SurfacePoint {
+    /// In the model's coordinates (as in the OBJ file).
+    pub position: [f64; 3],
+    /// The unit surface normal there, as modelled, in the model's coordinates.
+    pub normal: [f64; 3],
+    /// The mesh (OBJ object or group) hit.
+    pub mesh: String,
+    /// The length one pixel on screen spans there, in model units.
+    pub model_units_per_pixel: f64,
+}
+
 pub struct Reference<'a> {
     scene: &'a Scene,
     /// The model's triangles: the expensive part, shared by every scene of the same view
@@ -364,6 +377,34 @@ impl<'a> Reference<'a> {
             i = j;
         }
         samples
+    }
+
+    /// The model's nearest surface under continuous pixel coordinate (x, y), in the
+    /// model's own coordinates (as a label's `position` is written), or `None` where the
+    /// ray meets no visible mesh. Labels are looked through: a label is placed on the
+    /// model, never on another label. What the studio places a clicked label with.
+    pub fn surface_at(&self, x: f64, y: f64) -> Option<SurfacePoint> {
+        let [w, h] = [f64::from(self.scene.width()), f64::from(self.scene.height())];
+        if !(x.is_finite() && y.is_finite() && (0.0..=w).contains(&x) && (0.0..=h).contains(&y)) {
+            return None;
+        }
+        let s = self.samples_of(x, y, false).into_iter().next()?;
+        let cam = &self.scene.camera;
+        let to_model = cam.model_view().inverse();
+        // One pixel's step on screen at the hit's depth, in model units: the scale of
+        // a label's height (perspective shrinks it with distance, orthographic not).
+        let next = cam.view_position(x, y + 1.0, s.view_depth);
+        let pixel = to_model.transform_vector3(next - s.view_pos).length();
+        let normal = (cam.normal_matrix().inverse() * s.normal)
+            .try_normalize()
+            .unwrap_or(DVec3::Z);
+        let mesh = &self.scene.model.meshes[s.mesh as usize];
+        Some(SurfacePoint {
+            position: to_model.transform_point3(s.view_pos).into(),
+            normal: normal.into(),
+            mesh: mesh.name.clone(),
+            model_units_per_pixel: pixel,
+        })
     }
 
     fn sample(&self, hit: &Hit, depth: f64, view_depth: f64, view_pos: DVec3, merged: u32) -> Sample {
