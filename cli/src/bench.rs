@@ -507,6 +507,9 @@ struct StudioCase {
     p50_ms: f64,
     p95_ms: f64,
     frames_per_s: f64,
+    /// `png` (the still) or `jpeg` (an interactive frame).
+    encoding: String,
+    kib: f64,
     path: Option<String>,
 }
 
@@ -531,8 +534,11 @@ async fn studio_frames(
     let mut cases = Vec::new();
     let mut adapter = String::from("?");
     let mut table = String::from(
-        "| model | method | side | first frame ms (compiles) | p50 ms | p95 ms | frames/s | path |\n|---|---|---:|---:|---:|---:|---:|---|\n",
+        "| model | method | side | encoding, KiB | first frame ms (compiles) | p50 ms | p95 ms | frames/s | path |\n|---|---|---:|---|---:|---:|---:|---:|---|\n",
     );
+    // The largest side is the still (the stimulus's PNG); smaller ones are interactive
+    // frames, encoded as the studio sends them while dragging.
+    let still_side = sizes.iter().copied().max().unwrap_or(512);
     for model in models {
         for method in methods {
             for &side in sizes {
@@ -543,9 +549,14 @@ async fn studio_frames(
                         .to_string(),
                     )
                 };
+                let encoding = if side == still_side {
+                    diaphane_server::worker::FrameEncoding::Png
+                } else {
+                    diaphane_server::worker::FrameEncoding::INTERACTIVE
+                };
                 let started = std::time::Instant::now();
                 let first = worker
-                    .frame(&spec(0.0)?)
+                    .frame(&spec(0.0)?, encoding)
                     .await
                     .map_err(|e| anyhow::anyhow!("{model} {method} {side}: {e:?}"))?;
                 let first_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -558,7 +569,7 @@ async fn studio_frames(
                     let s = spec(1.0 + i as f64 * 3.0)?;
                     let t = std::time::Instant::now();
                     worker
-                        .frame(&s)
+                        .frame(&s, encoding)
                         .await
                         .map_err(|e| anyhow::anyhow!("{model} {method} {side}: {e:?}"))?;
                     times.push(t.elapsed().as_secs_f64() * 1e3);
@@ -574,12 +585,16 @@ async fn studio_frames(
                     p50_ms: at(0.5),
                     p95_ms: at(0.95),
                     frames_per_s: per_s,
+                    encoding: encoding.content_type().trim_start_matches("image/").to_string(),
+                    kib: first.bytes.len() as f64 / 1024.0,
                     path: first.manifest.renderer.path.clone(),
                 };
                 table.push_str(&format!(
-                    "| {} | {} | {side}² | {:.1} | {:.1} | {:.1} | {:.1} | {} |\n",
+                    "| {} | {} | {side}² | {}, {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |\n",
                     case.model,
                     case.method,
+                    case.encoding,
+                    case.kib,
                     case.first_ms,
                     case.p50_ms,
                     case.p95_ms,

@@ -310,6 +310,73 @@ async fn guarded_everywhere(url: &str) {
         assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
         assert!(!r.body.contains("fog(dP=3)"));
     }
+    // Shared with a study, the method opens for that study's members, and only theirs;
+    // only its owner shares it, and only with a study they are on.
+    let share = |who: &Browser, what: &str, study: &str| {
+        let (who, uri, study) = (
+            who.clone(),
+            format!("/admin/studio/methods/{id}/{what}"),
+            study.to_string(),
+        );
+        let app = &app;
+        async move { who.post_json(app, &uri, &serde_json::json!({"study": study})).await }
+    };
+    let r = share(&owner, "share", "alpha").await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert!(r.body.contains("\"study_slug\":\"alpha\""), "{}", r.body);
+    let theirs = member.get(&app, &format!("/admin/studio/methods/{id}")).await;
+    assert_eq!(theirs.status, StatusCode::OK, "{}", theirs.body);
+    let page = member.get(&app, "/admin/studio").await;
+    assert!(
+        page.body.contains("my-fog") && page.body.contains("owner@example.org"),
+        "shared with you: {}",
+        page.body
+    );
+    let r = stranger.get(&app, &format!("/admin/studio/methods/{id}")).await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
+    for (who, study) in [
+        (&stranger, "beta"),
+        (&member, "alpha"),
+        (&owner, "beta"),
+        (&owner, "nonesuch"),
+    ] {
+        let r = share(who, "share", study).await;
+        assert_eq!(r.status, StatusCode::NOT_FOUND, "{study}: {}", r.body);
+    }
+    let r = share(&owner, "unshare", "alpha").await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let r = member.get(&app, &format!("/admin/studio/methods/{id}")).await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "unshared: {}", r.body);
+    // A state too long for a link's fragment is kept under its hash, for any logged-in
+    // experimenter with the link; the same spec, the same id.
+    let kept = owner
+        .post_json(&app, "/admin/studio/states", &serde_json::json!({"spec": spec}))
+        .await;
+    assert_eq!(kept.status, StatusCode::CREATED, "{}", kept.body);
+    let state_id = serde_json::from_str::<Value>(&kept.body).unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(state_id.len(), 32);
+    let twice = stranger
+        .post_json(&app, "/admin/studio/states", &serde_json::json!({"spec": spec}))
+        .await;
+    assert!(twice.body.contains(&state_id), "{}", twice.body);
+    let opened = stranger.get(&app, &format!("/admin/studio/states/{state_id}")).await;
+    assert_eq!(opened.status, StatusCode::OK, "{}", opened.body);
+    assert_eq!(serde_json::from_str::<Value>(&opened.body).unwrap()["spec"], spec);
+    for bad in ["0123456789abcdef0123456789abcdef", "nothex", "../../etc"] {
+        let r = owner.get(&app, &format!("/admin/studio/states/{bad}")).await;
+        assert_eq!(r.status, StatusCode::NOT_FOUND, "{bad}: {}", r.body);
+    }
+    let invalid = owner
+        .post_json(
+            &app,
+            "/admin/studio/states",
+            &serde_json::json!({"spec": {"model": "models/bunny.obj", "opacity": "fgo"}}),
+        )
+        .await;
+    assert_eq!(invalid.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", invalid.body);
     let again = owner
         .post_json(
             &app,
@@ -372,6 +439,79 @@ async fn guarded_everywhere(url: &str) {
         .await;
     assert_eq!(huge.status, StatusCode::TOO_MANY_REQUESTS, "{}", huge.body);
     assert!(huge.headers.contains_key(header::RETRY_AFTER));
+    // An interactive frame is a lossy preview of the same render. (Each studio request
+    // waits out the session's rate, 30 a second, first.)
+    tokio::time::sleep(diaphane_server::http::admin::studio::MIN_FRAME_INTERVAL).await;
+    let preview = owner
+        .post_json(&app, "/admin/studio/frame", &serde_json::json!({"spec": spec}))
+        .await;
+    assert_eq!(preview.status, StatusCode::OK, "{}", preview.body);
+    assert_eq!(preview.headers[header::CONTENT_TYPE], "image/jpeg");
+    // A click on the model: the surface under it, in the model's coordinates; off the
+    // model 404; outside the view 422 at "x".
+    tokio::time::sleep(diaphane_server::http::admin::studio::MIN_FRAME_INTERVAL).await;
+    let picked = owner
+        .post_json(
+            &app,
+            "/admin/studio/pick",
+            &serde_json::json!({"spec": spec, "x": 16.5, "y": 16.5}),
+        )
+        .await;
+    assert_eq!(picked.status, StatusCode::OK, "{}", picked.body);
+    let p: Value = serde_json::from_str(&picked.body).unwrap();
+    assert_eq!(p["position"].as_array().unwrap().len(), 3, "{p}");
+    assert!(p["model_units_per_pixel"].as_f64().unwrap() > 0.0, "{p}");
+    tokio::time::sleep(diaphane_server::http::admin::studio::MIN_FRAME_INTERVAL).await;
+    let missed = owner
+        .post_json(
+            &app,
+            "/admin/studio/pick",
+            &serde_json::json!({"spec": spec, "x": 0.5, "y": 0.5}),
+        )
+        .await;
+    assert_eq!(missed.status, StatusCode::NOT_FOUND, "{}", missed.body);
+    let outside = owner
+        .post_json(
+            &app,
+            "/admin/studio/pick",
+            &serde_json::json!({"spec": spec, "x": 99, "y": 3}),
+        )
+        .await;
+    assert_eq!(outside.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", outside.body);
+    assert!(outside.body.contains("\"path\":\"x\""), "{}", outside.body);
+    // The 2.5D export: a zip of what `diaphane render` writes, the composite the still.
+    let zipped = owner
+        .kit()
+        .post_json(&app, "/admin/studio/export", &serde_json::json!({"spec": spec}))
+        .await;
+    assert_eq!(zipped.status, StatusCode::OK, "{}", zipped.text());
+    assert_eq!(zipped.headers[header::CONTENT_TYPE], "application/zip");
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zipped.bytes)).unwrap();
+    let names: Vec<String> = archive.file_names().map(|n| n.unwrap().into_owned()).collect();
+    for want in [
+        "scene.json",
+        "composite.png",
+        "manifest.json",
+        "layers/layer-00.png",
+        "normals.png",
+    ] {
+        assert!(names.iter().any(|n| n == want), "{want} in {names:?}");
+    }
+    let mut composite = Vec::new();
+    std::io::Read::read_to_end(&mut archive.by_name("composite.png").unwrap(), &mut composite).unwrap();
+    tokio::time::sleep(diaphane_server::http::admin::studio::MIN_FRAME_INTERVAL).await;
+    let still = owner
+        .kit()
+        .post_json(
+            &app,
+            "/admin/studio/frame",
+            &serde_json::json!({"spec": spec, "still": true}),
+        )
+        .await;
+    assert_eq!(
+        composite, still.bytes,
+        "the export's composite is the still, byte for byte"
+    );
     // A model's meshes, for the per-mesh controls: only a listed model.
     let listed = owner.get(&app, "/admin/studio/meshes?model=models/adk.obj").await;
     assert_eq!(listed.status, StatusCode::OK, "{}", listed.body);

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use diaphane_renderer::EngineChoice as Engine;
 use diaphane_renderer::{ModelRoot, Scene, SceneSpec};
-use diaphane_server::worker::{RenderWorker, StimulusError};
+use diaphane_server::worker::{FrameEncoding, RenderWorker, StimulusError};
 use diaphane_testkit::*;
 
 fn spec(json: &str) -> SceneSpec {
@@ -231,11 +231,14 @@ async fn a_participants_stimulus_waits_for_at_most_the_running_studio_job() {
     let frames: Vec<_> = (0..STUDIO_QUEUE)
         .map(|i| {
             let (w, s) = (worker.clone(), frame_spec(i));
-            tokio::spawn(async move { w.frame(&s).await })
+            tokio::spawn(async move { w.frame(&s, FrameEncoding::INTERACTIVE).await })
         })
         .collect();
     until("the frames are queued", &|| worker.waiting() == (0, STUDIO_QUEUE)).await;
-    assert!(matches!(worker.frame(&frame_spec(99)).await, Err(StimulusError::Busy)));
+    assert!(matches!(
+        worker.frame(&frame_spec(99), FrameEncoding::INTERACTIVE).await,
+        Err(StimulusError::Busy)
+    ));
     // Then a participant's stimulus.
     let good = spec(GOOD);
     let hash = Scene::resolve(good.clone(), &models).unwrap().content_hash;
@@ -256,8 +259,12 @@ async fn a_participants_stimulus_waits_for_at_most_the_running_studio_job() {
     assert!(order[2..].iter().all(|j| *j == (Lane::Studio, "frame")), "{order:?}");
     assert_eq!(order.len(), 2 + STUDIO_QUEUE);
     // A frame of the stimulus's spec is that stimulus.
-    let same = worker.frame(&good).await.unwrap();
-    assert_eq!(same.png, *png, "byte-identical to the stimulus");
+    let same = worker.frame(&good, FrameEncoding::Png).await.unwrap();
+    assert_eq!(same.bytes, *png, "byte-identical to the stimulus");
     assert_eq!(same.manifest.scene_hash, hash);
-    assert!(rendered.iter().all(|f| f.png.starts_with(b"\x89PNG")));
+    // Interactive frames are lossy previews: JPEGs of the same render.
+    assert!(rendered.iter().all(|f| f.bytes.starts_with(&[0xFF, 0xD8])));
+    let preview = worker.frame(&good, FrameEncoding::INTERACTIVE).await.unwrap();
+    assert!(preview.bytes.starts_with(&[0xFF, 0xD8]));
+    assert_eq!(preview.manifest.scene_hash, hash, "the same render, encoded otherwise");
 }

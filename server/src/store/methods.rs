@@ -111,6 +111,158 @@ impl Store {
     }
 }
 
+/// A study a saved method is shared with.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MethodShare {
+    pub method_id: i64,
+    pub study_slug: String,
+    pub study_title: String,
+}
+
+/// A method someone else shared with a study one is on.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SharedMethod {
+    pub method: SavedMethod,
+    pub owner_email: String,
+    pub study_slug: String,
+}
+
+/// Most studio states one account keeps (links to states too long for a fragment).
+pub const MAX_STUDIO_STATES: i64 = 1_000;
+
+impl Store {
+    /// Shares `owner`'s method `method_id` with study `study_id` (the caller checks that
+    /// `owner` is on the study). Sharing twice is one share. Someone else's method is
+    /// [`StoreError::NotFound`].
+    pub async fn share_method(&self, owner: i64, method_id: i64, study_id: i64) -> Result<(), StoreError> {
+        self.method_of(owner, method_id).await?;
+        sqlx::query(
+            "INSERT INTO saved_method_shares (method_id, study_id, shared_at) VALUES ($1, $2, $3) \
+             ON CONFLICT (method_id, study_id) DO NOTHING",
+        )
+        .bind(method_id)
+        .bind(study_id)
+        .bind(now_rfc3339())
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Stops sharing `owner`'s method with the study (not shared: nothing to do).
+    pub async fn unshare_method(&self, owner: i64, method_id: i64, study_id: i64) -> Result<(), StoreError> {
+        self.method_of(owner, method_id).await?;
+        sqlx::query("DELETE FROM saved_method_shares WHERE method_id = $1 AND study_id = $2")
+            .bind(method_id)
+            .bind(study_id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// The studies `owner`'s methods are shared with, by method.
+    pub async fn shares_of(&self, owner: i64) -> Result<Vec<MethodShare>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT s.method_id, st.slug, st.title FROM saved_method_shares s \
+             JOIN saved_methods m ON m.id = s.method_id JOIN studies st ON st.id = s.study_id \
+             WHERE m.owner_id = $1 ORDER BY st.slug",
+        )
+        .bind(owner)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(MethodShare {
+                    method_id: r.try_get("method_id")?,
+                    study_slug: r.try_get("slug")?,
+                    study_title: r.try_get("title")?,
+                })
+            })
+            .collect()
+    }
+
+    /// Methods others shared with the studies `who` is on, newest first.
+    pub async fn methods_shared_with(&self, who: i64) -> Result<Vec<SharedMethod>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT m.id, m.owner_id, m.name, m.description, m.spec, m.created_at, e.email, st.slug \
+             FROM saved_method_shares s JOIN saved_methods m ON m.id = s.method_id \
+             JOIN study_members sm ON sm.study_id = s.study_id AND sm.experimenter_id = $1 \
+             JOIN studies st ON st.id = s.study_id JOIN experimenters e ON e.id = m.owner_id \
+             WHERE m.owner_id <> $1 ORDER BY m.id DESC, st.slug",
+        )
+        .bind(who)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(SharedMethod {
+                    method: saved(r)?,
+                    owner_email: r.try_get("email")?,
+                    study_slug: r.try_get("slug")?,
+                })
+            })
+            .collect()
+    }
+
+    /// A saved method `who` may open: their own, or one shared with a study they are on
+    /// (anything else is [`StoreError::NotFound`], as one that does not exist).
+    pub async fn method_for(&self, who: i64, id: i64) -> Result<SavedMethod, StoreError> {
+        let row = sqlx::query(
+            "SELECT id, owner_id, name, description, spec, created_at FROM saved_methods m WHERE m.id = $1 AND \
+             (m.owner_id = $2 OR EXISTS (SELECT 1 FROM saved_method_shares s JOIN study_members sm \
+              ON sm.study_id = s.study_id WHERE s.method_id = m.id AND sm.experimenter_id = $2))",
+        )
+        .bind(id)
+        .bind(who)
+        .fetch_optional(&self.pool)
+        .await?
+        .ok_or_else(|| StoreError::NotFound("no such saved method".into()))?;
+        saved(&row)
+    }
+
+    /// Keeps a studio state (a spec's text) and returns its id: 32 hex digits of its
+    /// BLAKE3 hash, the same for the same text. An account keeps at most
+    /// [`MAX_STUDIO_STATES`].
+    pub async fn save_studio_state(&self, owner: i64, spec: &str) -> Result<String, StoreError> {
+        let id = blake3::hash(spec.as_bytes()).to_hex()[..32].to_string();
+        let exists: Option<String> = sqlx::query_scalar("SELECT id FROM studio_states WHERE id = $1")
+            .bind(&id)
+            .fetch_optional(&self.pool)
+            .await?;
+        if exists.is_some() {
+            return Ok(id);
+        }
+        let kept: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM studio_states WHERE owner_id = $1")
+            .bind(owner)
+            .fetch_one(&self.pool)
+            .await?;
+        if kept >= MAX_STUDIO_STATES {
+            return Err(StoreError::Conflict(format!(
+                "this account keeps at most {MAX_STUDIO_STATES} studio states; save the design as a method instead"
+            )));
+        }
+        sqlx::query(
+            "INSERT INTO studio_states (id, owner_id, spec, created_at) VALUES ($1, $2, $3, $4) \
+             ON CONFLICT (id) DO NOTHING",
+        )
+        .bind(&id)
+        .bind(owner)
+        .bind(spec)
+        .bind(now_rfc3339())
+        .execute(&self.pool)
+        .await?;
+        Ok(id)
+    }
+
+    /// A kept studio state's spec text.
+    pub async fn studio_state(&self, id: &str) -> Result<String, StoreError> {
+        sqlx::query_scalar("SELECT spec FROM studio_states WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| StoreError::NotFound("no such studio state".into()))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

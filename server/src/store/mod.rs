@@ -28,7 +28,10 @@ mod group_commit;
 
 pub use accounts::{Experimenter, Role, Session, normalise_email};
 pub use group_commit::{BatchStats, MAX_BATCH_TRIALS};
-pub use methods::{MAX_METHOD_DESCRIPTION, MAX_METHOD_NAME, SavedMethod, check_method_name};
+pub use methods::{
+    MAX_METHOD_DESCRIPTION, MAX_METHOD_NAME, MAX_STUDIO_STATES, MethodShare, SavedMethod, SharedMethod,
+    check_method_name,
+};
 pub use participants::{
     ALREADY_TAKING_PART, Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant,
     ParticipantRow, ParticipantState,

@@ -33,11 +33,34 @@ pub use stimulus::{LimitError, MAX_STIMULUS_LAYERS, MAX_STIMULUS_PIXELS, Stimulu
 /// a queued frame can get, not what a participant waits for.
 pub const STUDIO_QUEUE: usize = 8;
 
-/// A studio frame: the PNG exactly as the stimulus of the same spec would be, and what
-/// it cost and took (its manifest: the path, the layers, the times).
+/// A studio frame: the encoded image (a still's PNG exactly as the stimulus of the same
+/// spec would be), and what it cost and took (its manifest: the path, the layers, the
+/// times).
 pub struct Frame {
-    pub png: Vec<u8>,
+    pub bytes: Vec<u8>,
+    pub encoding: FrameEncoding,
     pub manifest: StimulusManifest,
+}
+
+/// How a studio frame is encoded: the still as the stimulus's PNG; an interactive frame
+/// (while dragging or sliding) lossy, since it is a preview and is replaced on release.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameEncoding {
+    Png,
+    Jpeg { quality: u8 },
+}
+
+impl FrameEncoding {
+    /// The studio's interactive frames: JPEG at 80, ~1/5 of the PNG's bytes on the
+    /// bunny at 256² (docs/benchmarks.md, "Studio frames on the server").
+    pub const INTERACTIVE: FrameEncoding = FrameEncoding::Jpeg { quality: 80 };
+
+    pub fn content_type(self) -> &'static str {
+        match self {
+            FrameEncoding::Png => "image/png",
+            FrameEncoding::Jpeg { .. } => "image/jpeg",
+        }
+    }
 }
 
 /// Why a stimulus could not be had.
@@ -79,7 +102,15 @@ enum Job {
     /// one-offs), answered to its one request.
     Frame {
         spec: Box<SceneSpec>,
+        encoding: FrameEncoding,
         reply: oneshot::Sender<Result<Arc<Frame>, StimulusError>>,
+    },
+    /// The 2.5D export of a studio view: every layer written into `dir` as
+    /// `diaphane render` writes it (`Engine::render_to_dir`, without timings).
+    Export {
+        spec: Box<SceneSpec>,
+        dir: PathBuf,
+        reply: oneshot::Sender<Result<(), StimulusError>>,
     },
     /// Holds the worker until told to go on, or until the sender is dropped (tests that
     /// need a job "running" for as long as they say).
@@ -95,6 +126,7 @@ impl Job {
             Job::Measure { .. } => "measure",
             Job::Calibrate { .. } => "calibrate",
             Job::Frame { .. } => "frame",
+            Job::Export { .. } => "export",
             Job::Hold(_) => "hold",
             Job::Exit => "exit",
         }
@@ -248,13 +280,14 @@ impl RenderWorker {
     /// A studio frame of `spec`: rendered as its stimulus would be (the same PNG, byte
     /// for byte), in the studio lane, so that it never goes before a participant's
     /// stimulus. Not cached.
-    pub async fn frame(&self, spec: &SceneSpec) -> Result<Arc<Frame>, StimulusError> {
+    pub async fn frame(&self, spec: &SceneSpec, encoding: FrameEncoding) -> Result<Arc<Frame>, StimulusError> {
         check_limits(spec).map_err(|e| StimulusError::Failed(e.to_string()))?;
         let (tx, rx) = oneshot::channel();
         self.enqueue(
             Lane::Studio,
             Job::Frame {
                 spec: Box::new(spec.clone()),
+                encoding,
                 reply: tx,
             },
         )
@@ -322,6 +355,23 @@ impl RenderWorker {
         )
         .await?;
         reply_within(rx, "the measurement").await
+    }
+
+    /// The 2.5D export of a studio view into `dir` (what `diaphane render` writes: the
+    /// composite, every layer, the manifest), in the studio lane.
+    pub async fn export_for_studio(&self, spec: &SceneSpec, dir: PathBuf) -> Result<(), StimulusError> {
+        check_limits(spec).map_err(|e| StimulusError::Failed(e.to_string()))?;
+        let (tx, rx) = oneshot::channel();
+        self.enqueue(
+            Lane::Studio,
+            Job::Export {
+                spec: Box::new(spec.clone()),
+                dir,
+                reply: tx,
+            },
+        )
+        .await?;
+        reply_within(rx, "the export").await
     }
 
     /// Queues a job. A dead thread is started again (off the async threads, with no lock
@@ -559,6 +609,21 @@ fn spawn_thread(
     }
 }
 
+/// After a panic or a lost device (the adapter reset or went away), whatever job it was
+/// (a stimulus, a studio frame, a measurement), the next job gets a new device; this one
+/// fails with the reason. The CPU engine has no device to lose.
+fn renew_if_broken(panicked: bool, engine: &mut Engine, choice: &EngineChoice, shared: &Shared) {
+    let lost = engine.gpu_renderer().is_some_and(|g| g.is_lost());
+    if (panicked || lost) && engine.gpu_renderer().is_some() {
+        tracing::warn!(panicked, lost, "starting the GPU renderer afresh");
+        match std::panic::catch_unwind(|| choice.start_with(shared.chooser.clone())) {
+            Ok(Ok(e)) => *engine = e,
+            Ok(Err(e)) => tracing::error!("making the GPU renderer again: {e}"),
+            Err(_) => tracing::error!("making the GPU renderer again panicked"),
+        }
+    }
+}
+
 fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &EngineChoice, mut engine: Engine) {
     let stopping = Stopping { shared, lanes };
     while let Some((lane, job)) = stopping.lanes.pop() {
@@ -588,10 +653,12 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
                         1,
                     )?
                     .ok_or(Failure::TooDeep)
-                }))
-                .unwrap_or(Err(Failure::Panic))
-                .map(Arc::new)
-                .map_err(|f| f.to_string());
+                }));
+                renew_if_broken(measured.is_err(), &mut engine, choice, shared);
+                let measured = measured
+                    .unwrap_or(Err(Failure::Panic))
+                    .map(Arc::new)
+                    .map_err(|f| f.to_string());
                 if let Ok(m) = &measured
                     && remember
                 {
@@ -609,21 +676,45 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
                     check_limits(&spec)?;
                     let scene = Scene::resolve((*spec).clone(), models)?;
                     Ok(engine.measure_strategies(&scene)?)
-                }))
-                .unwrap_or(Err(Failure::Panic))
-                .map_err(|f| StimulusError::Failed(f.to_string()));
+                }));
+                renew_if_broken(measured.is_err(), &mut engine, choice, shared);
+                let measured = measured
+                    .unwrap_or(Err(Failure::Panic))
+                    .map_err(|f| StimulusError::Failed(f.to_string()));
                 let _ = reply.send(measured);
                 continue;
             }
-            Job::Frame { spec, reply } => {
+            Job::Frame { spec, encoding, reply } => {
                 let framed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
                     check_limits(&spec)?;
-                    Ok(stimulus::render_png(&spec, models, &engine)?)
-                }))
-                .unwrap_or(Err(Failure::Panic))
-                .map(|(png, manifest)| Arc::new(Frame { png, manifest }))
-                .map_err(|f| StimulusError::Failed(f.to_string()));
+                    Ok(stimulus::render_encoded(&spec, models, &engine, encoding)?)
+                }));
+                renew_if_broken(framed.is_err(), &mut engine, choice, shared);
+                let framed = framed
+                    .unwrap_or(Err(Failure::Panic))
+                    .map(|(bytes, manifest)| {
+                        Arc::new(Frame {
+                            bytes,
+                            encoding,
+                            manifest,
+                        })
+                    })
+                    .map_err(|f| StimulusError::Failed(f.to_string()));
                 let _ = reply.send(framed);
+                continue;
+            }
+            Job::Export { spec, dir, reply } => {
+                let written = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
+                    check_limits(&spec)?;
+                    let scene = Scene::resolve((*spec).clone(), models)?;
+                    engine.render_to_dir(&scene, &dir, false)?;
+                    Ok(())
+                }));
+                renew_if_broken(written.is_err(), &mut engine, choice, shared);
+                let written = written
+                    .unwrap_or(Err(Failure::Panic))
+                    .map_err(|f| StimulusError::Failed(f.to_string()));
+                let _ = reply.send(written);
                 continue;
             }
             Job::Hold(until) => {
@@ -642,17 +733,7 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
             check_limits(&spec)?;
             Ok(stimulus::render_png(&spec, models, &engine)?)
         }));
-        let panicked = rendered.is_err();
-        // After a panic or a lost device (the adapter reset or went away), the next
-        // render gets a new device; this one fails with the reason.
-        let lost = engine.gpu_renderer().is_some_and(|g| g.is_lost());
-        if (panicked || lost) && engine.gpu_renderer().is_some() {
-            match std::panic::catch_unwind(|| choice.start_with(shared.chooser.clone())) {
-                Ok(Ok(e)) => engine = e,
-                Ok(Err(e)) => tracing::error!("making the GPU renderer again: {e}"),
-                Err(_) => tracing::error!("making the GPU renderer again panicked"),
-            }
-        }
+        renew_if_broken(rendered.is_err(), &mut engine, choice, shared);
         let result = rendered
             .unwrap_or(Err(Failure::Panic))
             .and_then(|(png, manifest)| {

@@ -1,6 +1,7 @@
 //! One stimulus: the limits of what the server renders, the render through the
 //! engine, the PNG and the manifest written beside it.
 
+use super::FrameEncoding;
 use diaphane_renderer::{Capture, Engine, ModelRoot, RenderError, Scene, SceneSpec, export};
 
 /// The largest stimulus the server renders: a side of 2048 pixels and 64 layers (the
@@ -68,10 +69,25 @@ pub(super) fn render_png(
     models: &ModelRoot,
     engine: &Engine,
 ) -> Result<(Vec<u8>, StimulusManifest), RenderError> {
+    render_encoded(spec, models, engine, FrameEncoding::Png)
+}
+
+/// [`render_png`], encoded as asked: a studio's interactive frame is a JPEG of the same
+/// render (a stimulus, and a studio's still, is always the PNG).
+pub(super) fn render_encoded(
+    spec: &SceneSpec,
+    models: &ModelRoot,
+    engine: &Engine,
+    encoding: FrameEncoding,
+) -> Result<(Vec<u8>, StimulusManifest), RenderError> {
     let scene = Scene::resolve(spec.clone(), models)?;
     let img = engine.render(&scene, Capture::default())?;
     let start = std::time::Instant::now();
-    let png = export::png_bytes(&img.composite_rgba8, scene.width(), scene.height())?;
+    let (w, h) = (scene.width(), scene.height());
+    let png = match encoding {
+        FrameEncoding::Png => export::png_bytes(&img.composite_rgba8, w, h)?,
+        FrameEncoding::Jpeg { quality } => export::jpeg_bytes(&img.composite_rgba8, w, h, quality)?,
+    };
     let manifest = StimulusManifest {
         renderer_version: diaphane_renderer::VERSION,
         scene_hash: scene.content_hash.clone(),

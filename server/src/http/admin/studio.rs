@@ -21,6 +21,7 @@ use serde::Deserialize;
 use super::{Access, HtmlError, PageResult, html};
 use crate::http::{ApiError, AppState};
 use crate::store::{Experimenter, SavedMethod};
+use crate::worker::FrameEncoding;
 
 /// The largest frame asked for while dragging or sliding (pixels): bounds what one
 /// studio job costs, and so what a participant's stimulus queued behind it waits.
@@ -93,6 +94,18 @@ struct StudioPage<'a> {
     models: Vec<String>,
     presets: Vec<&'static str>,
     saved: Vec<SavedMethod>,
+    /// The studies each saved method is shared with.
+    shares: Vec<crate::store::MethodShare>,
+    /// Methods others shared with a study one is on.
+    shared: Vec<crate::store::SharedMethod>,
+    /// The studies one may share with (slug, title).
+    studies: Vec<(String, String)>,
+}
+
+impl StudioPage<'_> {
+    fn shares_of(&self, id: &i64) -> Vec<&crate::store::MethodShare> {
+        self.shares.iter().filter(|s| s.method_id == *id).collect()
+    }
 }
 
 /// `GET /admin/studio`.
@@ -104,6 +117,15 @@ pub async fn page(State(state): State<Arc<AppState>>, Extension(a): Extension<Ac
         models: super::studies::available_models(&state),
         presets: Method::ALL.map(|m| m.name()).to_vec(),
         saved: state.store.methods_of(me.id).await?,
+        shares: state.store.shares_of(me.id).await?,
+        shared: state.store.methods_shared_with(me.id).await?,
+        studies: state
+            .store
+            .visible_studies(me)
+            .await?
+            .into_iter()
+            .map(|s| (s.slug, s.title))
+            .collect(),
     })
 }
 
@@ -148,9 +170,21 @@ pub struct FrameRequest {
     /// interactive frame, at most [`MAX_FRAME_PIXELS`].
     #[serde(default)]
     still: bool,
+    /// `"png"` or `"jpeg"`; absent: the still a PNG (the stimulus's bytes), an
+    /// interactive frame a JPEG (a preview, replaced on release).
+    #[serde(default)]
+    encoding: Option<EncodingName>,
 }
 
-/// `POST /admin/studio/frame` `{"csrf", "spec", "still"}`: the frame as a PNG, with what
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum EncodingName {
+    Png,
+    Jpeg,
+}
+
+/// `POST /admin/studio/frame` `{"csrf", "spec", "still", "encoding"}`: the frame (a
+/// still as the stimulus's PNG, an interactive frame as a JPEG), with what
 /// it took in `X-Frame` (the stimulus manifest: path, layers, render and encode times)
 /// and `X-Server-Ms` (from the request to the encoded frame). One frame in flight per
 /// session, 30 a second at most, interactive frames at most 1024²: beyond, 429 +
@@ -185,13 +219,22 @@ pub async fn frame(
             return ApiError::Shed(wait, "one studio frame at a time, at most 30 a second".into()).into_response();
         }
     };
-    let frame = match state.worker.frame(&spec).await {
+    let encoding = match req.encoding {
+        Some(EncodingName::Png) => FrameEncoding::Png,
+        Some(EncodingName::Jpeg) => FrameEncoding::INTERACTIVE,
+        None if req.still => FrameEncoding::Png,
+        None => FrameEncoding::INTERACTIVE,
+    };
+    let frame = match state.worker.frame(&spec, encoding).await {
         Ok(f) => f,
         Err(e) => return ApiError::from(e).into_response(),
     };
-    let mut r = (StatusCode::OK, frame.png.clone()).into_response();
+    let mut r = (StatusCode::OK, frame.bytes.clone()).into_response();
     let h = r.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(frame.encoding.content_type()),
+    );
     h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     if let Some(v) = serde_json::to_string(&frame.manifest)
         .ok()
@@ -203,6 +246,65 @@ pub async fn frame(
         h.insert("x-server-ms", v);
     }
     r
+}
+
+#[derive(Deserialize)]
+pub struct PickRequest {
+    spec: serde_json::Value,
+    /// Continuous pixel coordinates in the spec's own size (pixel centres at +0.5).
+    x: f64,
+    y: f64,
+}
+
+/// `POST /admin/studio/pick` `{"csrf", "spec", "x", "y"}`: the model's surface under a
+/// pixel of the view, where a clicked label goes: `{"position", "normal", "mesh",
+/// "model_units_per_pixel"}` in the model's coordinates, by the exact ray cast
+/// (`Reference::surface_at`); 404 where the pixel shows no model. On the CPU, not the
+/// render worker, so it never delays a stimulus; it takes the session's one slot.
+pub async fn pick(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    body: axum::body::Bytes,
+) -> Response {
+    let req: PickRequest = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => {
+            return ApiError::Invalid(format!("a pick is {{\"spec\": …, \"x\": …, \"y\": …}}: {e}")).into_response();
+        }
+    };
+    let spec = match checked_spec(&state, &req.spec) {
+        Ok(s) => s,
+        Err(r) => return r,
+    };
+    let [w, h] = spec.size;
+    if !(req.x.is_finite()
+        && req.y.is_finite()
+        && (0.0..=f64::from(w)).contains(&req.x)
+        && (0.0..=f64::from(h)).contains(&req.y))
+    {
+        return spec_error(
+            "x",
+            &format!("the point ({}, {}) is outside the {w} × {h} view", req.x, req.y),
+        );
+    }
+    let _slot = match state.studio.take(&a.session.csrf_token) {
+        Ok(slot) => slot,
+        Err(wait) => {
+            return ApiError::Shed(wait, "one studio request at a time, at most 30 a second".into()).into_response();
+        }
+    };
+    let models = state.models.clone();
+    let picked = tokio::task::spawn_blocking(move || -> Result<_, RenderError> {
+        let scene = diaphane_renderer::Scene::resolve(spec, &models)?;
+        Ok(diaphane_renderer::Reference::new(&scene).surface_at(req.x, req.y))
+    })
+    .await;
+    match picked {
+        Ok(Ok(Some(point))) => axum::Json(point).into_response(),
+        Ok(Ok(None)) => ApiError::NotFound("no part of the model is under this point".into()).into_response(),
+        Ok(Err(e)) => ApiError::from(crate::worker::StimulusError::Failed(e.to_string())).into_response(),
+        Err(e) => ApiError::Internal(format!("picking a point: {e}")).into_response(),
+    }
 }
 
 #[derive(Deserialize)]
@@ -266,7 +368,7 @@ pub async fn accuracy(
     let Ok(_one) = state.studio_measuring.try_acquire() else {
         return ApiError::Shed(
             5,
-            "another accuracy measurement is running on this server; try again in a few seconds".into(),
+            "another accuracy measurement or export is running on this server; try again in a few seconds".into(),
         )
         .into_response();
     };
@@ -290,6 +392,104 @@ pub async fn accuracy(
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     r
+}
+
+/// A scratch directory removed when dropped (an export's files, once zipped).
+struct Scratch(std::path::PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Zips every file under `dir` by its path there, `scene.json` (the spec as asked)
+/// first. PNGs are stored as they are (already deflated); the JSON is deflated.
+fn zip_dir(dir: &std::path::Path, spec_json: &str) -> std::io::Result<Vec<u8>> {
+    use std::io::Write;
+    use zip::write::SimpleFileOptions;
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let deflated = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let stored = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    zip.start_file("scene.json", deflated)?;
+    zip.write_all(spec_json.as_bytes())?;
+    let mut files = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for entry in std::fs::read_dir(&d)? {
+            let path = entry?.path();
+            if path.is_dir() {
+                todo.push(path);
+            } else {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    for path in files {
+        let name = path
+            .strip_prefix(dir)
+            .map_err(std::io::Error::other)?
+            .to_string_lossy()
+            .replace('\\', "/");
+        let options = if name.ends_with(".png") { stored } else { deflated };
+        zip.start_file(name, options)?;
+        zip.write_all(&std::fs::read(&path)?)?;
+    }
+    Ok(zip.finish()?.into_inner())
+}
+
+/// `POST /admin/studio/export` `{"csrf", "spec"}`: the 2.5D export of the view as a zip
+/// of what `diaphane render` writes (`composite.png`, `normals.png`, `layers/`,
+/// `manifest.json`, without timings, so the same spec gives the same files) and the
+/// spec as `scene.json`. Rendered in the studio lane with every layer; with the accuracy
+/// measurement, one of the costly studio jobs: one at a time server-wide (429 beyond).
+pub async fn export(
+    State(state): State<Arc<AppState>>,
+    Extension(_a): Extension<Access>,
+    body: axum::body::Bytes,
+) -> Response {
+    let req: MeasureRequest = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => return ApiError::Invalid(format!("an export request is {{\"spec\": …}}: {e}")).into_response(),
+    };
+    let spec = match checked_spec(&state, &req.spec) {
+        Ok(s) => s,
+        Err(r) => return r,
+    };
+    let Ok(_one) = state.studio_measuring.try_acquire() else {
+        return ApiError::Shed(
+            5,
+            "another export or accuracy measurement is running on this server; try again in a few seconds".into(),
+        )
+        .into_response();
+    };
+    let dir = Scratch(std::env::temp_dir().join(format!("diaphane-studio-export-{}", crate::store::random_token())));
+    if let Err(e) = state.worker.export_for_studio(&spec, dir.0.clone()).await {
+        return ApiError::from(e).into_response();
+    }
+    let spec_json = serde_json::to_string_pretty(&req.spec).unwrap_or_default();
+    let zipped = tokio::task::spawn_blocking(move || {
+        let zipped = zip_dir(&dir.0, &spec_json);
+        drop(dir);
+        zipped
+    })
+    .await;
+    match zipped {
+        Ok(Ok(bytes)) => {
+            let mut r = (StatusCode::OK, bytes).into_response();
+            let h = r.headers_mut();
+            h.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/zip"));
+            h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+            h.insert(
+                header::CONTENT_DISPOSITION,
+                HeaderValue::from_static("attachment; filename=\"studio-view.zip\""),
+            );
+            r
+        }
+        Ok(Err(e)) => ApiError::Internal(format!("zipping the export: {e}")).into_response(),
+        Err(e) => ApiError::Internal(format!("zipping the export: {e}")).into_response(),
+    }
 }
 
 #[derive(Deserialize)]
@@ -341,8 +541,8 @@ pub async fn save(
     }
 }
 
-/// `GET /admin/studio/methods/{id}`: one's own saved method as JSON (anyone else's:
-/// 404, as one that does not exist).
+/// `GET /admin/studio/methods/{id}`: a saved method as JSON: one's own, or one shared
+/// with a study one is on (any other: 404, as one that does not exist).
 pub async fn saved(
     State(state): State<Arc<AppState>>,
     Extension(a): Extension<Access>,
@@ -351,5 +551,119 @@ pub async fn saved(
     let id: i64 = id
         .parse()
         .map_err(|_| HtmlError(ApiError::NotFound("no such saved method".into())))?;
-    Ok(axum::Json(state.store.method_of(a.session.experimenter.id, id).await?))
+    Ok(axum::Json(state.store.method_for(a.session.experimenter.id, id).await?))
+}
+
+#[derive(Deserialize)]
+pub struct ShareRequest {
+    study: String,
+}
+
+/// `POST /admin/studio/methods/{id}/share` and `…/unshare` `{"csrf", "study"}`: the
+/// owner shares the method with a study they are on (its members may then open it), or
+/// stops sharing it. Someone else's method: 404; a study one is not on: 404, as one that
+/// does not exist. Answers the method's shares.
+pub async fn share(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path(id): Path<String>,
+    body: axum::body::Bytes,
+) -> Response {
+    set_share(&state, &a, &id, &body, true).await
+}
+
+pub async fn unshare(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path(id): Path<String>,
+    body: axum::body::Bytes,
+) -> Response {
+    set_share(&state, &a, &id, &body, false).await
+}
+
+async fn set_share(state: &AppState, a: &Access, id: &str, body: &[u8], on: bool) -> Response {
+    let me = &a.session.experimenter;
+    let Ok(id) = id.parse::<i64>() else {
+        return ApiError::NotFound("no such saved method".into()).into_response();
+    };
+    let req: ShareRequest = match serde_json::from_slice(body) {
+        Ok(r) => r,
+        Err(e) => return ApiError::Invalid(format!("a share is {{\"study\": slug}}: {e}")).into_response(),
+    };
+    let not_on = || {
+        ApiError::NotFound(format!(
+            "no study {:?} that you are on",
+            crate::store::cut(&req.study, 100)
+        ))
+    };
+    let study = match state.store.study(&req.study).await {
+        Ok(s) => s,
+        Err(crate::store::StoreError::NotFound(_)) => return not_on().into_response(),
+        Err(e) => return ApiError::from(e).into_response(),
+    };
+    match state.store.role(study.id, me.id).await {
+        Ok(Some(_)) => {}
+        Ok(None) if me.is_admin => {}
+        Ok(None) => return not_on().into_response(),
+        Err(e) => return ApiError::from(e).into_response(),
+    }
+    let done = if on {
+        state.store.share_method(me.id, id, study.id).await
+    } else {
+        state.store.unshare_method(me.id, id, study.id).await
+    };
+    if let Err(e) = done {
+        return ApiError::from(e).into_response();
+    }
+    match state.store.shares_of(me.id).await {
+        Ok(all) => axum::Json(serde_json::json!({
+            "shares": all.into_iter().filter(|s| s.method_id == id).collect::<Vec<_>>()
+        }))
+        .into_response(),
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
+/// `POST /admin/studio/states` `{"csrf", "spec"}`: keeps a state too long for a link's
+/// fragment: 201 `{"id"}` (the same id for the same spec); the link is
+/// `/admin/studio#state={id}`. The spec is checked as a frame's is.
+pub async fn save_state(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    body: axum::body::Bytes,
+) -> Response {
+    let req: MeasureRequest = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => return ApiError::Invalid(format!("a studio state is {{\"spec\": …}}: {e}")).into_response(),
+    };
+    if let Err(r) = checked_spec(&state, &req.spec) {
+        return r;
+    }
+    match state
+        .store
+        .save_studio_state(a.session.experimenter.id, &req.spec.to_string())
+        .await
+    {
+        Ok(id) => (StatusCode::CREATED, axum::Json(serde_json::json!({ "id": id }))).into_response(),
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
+/// `GET /admin/studio/states/{id}`: a kept state's spec, `{"spec"}`, for any logged-in
+/// experimenter with the link (it holds a view, no data).
+pub async fn state_of(
+    State(state): State<Arc<AppState>>,
+    Extension(_a): Extension<Access>,
+    Path(id): Path<String>,
+) -> Response {
+    if id.len() != 32 || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return ApiError::NotFound("no such studio state".into()).into_response();
+    }
+    match state.store.studio_state(&id.to_ascii_lowercase()).await {
+        Ok(text) => match serde_json::from_str::<serde_json::Value>(&text) {
+            Ok(spec) => axum::Json(serde_json::json!({ "spec": spec })).into_response(),
+            Err(e) => ApiError::Internal(format!("a kept studio state is not JSON: {e}")).into_response(),
+        },
+        Err(e) => ApiError::from(e).into_response(),
+    }
 }
