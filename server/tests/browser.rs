@@ -2460,6 +2460,55 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     let rendered: String = rendered.iter().map(|b| format!("{b:02x}")).collect();
     assert_eq!(still, rendered, "byte-identical to diaphane render");
 
+    // A label placed by clicking on the model: the server finds the surface under the
+    // click; the label is in the spec and in the frame.
+    let (before, frames, _) = studio_frame(&c).await;
+    click(&c, "add-label").await;
+    c.execute(
+        r#"const s = document.getElementById("stage"); const r = document.getElementById("frame").getBoundingClientRect();
+           const at = { clientX: r.left + r.width / 2, clientY: r.top + r.height / 2, bubbles: true, pointerId: 1 };
+           s.dispatchEvent(new PointerEvent("pointerdown", at)); s.dispatchEvent(new PointerEvent("pointerup", at));"#,
+        vec![],
+    )
+    .await
+    .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while c.find(Locator::Css("#studio[data-labels='1']")).await.is_err() {
+        let said = c
+            .execute("return document.getElementById('label-state').textContent", vec![])
+            .await
+            .unwrap();
+        assert!(Instant::now() < deadline, "no label placed: {said}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let labelled = studio_still_after(&c, frames).await;
+    assert_ne!(labelled, before, "the label is drawn");
+    let label = &studio_spec(&c).await["labels"][0];
+    assert_eq!(label["text"], "A");
+    assert_eq!(label["position"].as_array().unwrap().len(), 3, "{label}");
+    assert!(label["height"].as_f64().unwrap() > 0.0, "{label}");
+    // Its text edited in place.
+    let (_, frames, _) = studio_frame(&c).await;
+    c.execute(
+        r##"const t = document.querySelector("#labels tbody input[type=text]"); t.value = "Ear";
+           t.dispatchEvent(new Event("input", { bubbles: true })); t.dispatchEvent(new Event("change", { bubbles: true }));"##,
+        vec![],
+    )
+    .await
+    .unwrap();
+    let renamed = studio_still_after(&c, frames).await;
+    assert_ne!(renamed, labelled);
+    assert_eq!(studio_spec(&c).await["labels"][0]["text"], "Ear");
+    c.execute("window.scrollTo(0, 0)", vec![]).await.unwrap();
+    std::fs::write(screens.join("studio-label.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // Lights: a second light, turned up, changes the frame.
+    let (_, frames, _) = studio_frame(&c).await;
+    click(&c, "add-light").await;
+    let lit = studio_still_after(&c, frames).await;
+    assert_ne!(lit, renamed, "a second light");
+    assert_eq!(studio_spec(&c).await["lights"].as_array().unwrap().len(), 2);
+
     // Per mesh: another model lists its meshes; hiding one changes the frame.
     let (_, frames, _) = studio_frame(&c).await;
     c.execute(
@@ -2492,5 +2541,63 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     assert_ne!(hidden, adk, "hiding {first} changed the frame");
     assert_eq!(studio_spec(&c).await["meshes"][&first]["visible"], false);
     std::fs::write(screens.join("studio-meshes.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // The 2.5D export downloads (its contents are checked in cli/tests/admin.rs).
+    click(&c, "export-view").await;
+    c.wait()
+        .for_element(Locator::Css("#studio[data-exported]"))
+        .await
+        .unwrap();
+
+    // A state too long for the fragment gets a kept state's link, which reopens it.
+    let mut long = studio_spec(&c).await;
+    long["labels"] = Value::Array(
+        (0..20)
+            .map(|i| serde_json::json!({"text": format!("a rather long label number {i}"), "position": [0, 0, 0], "height": 0.1}))
+            .collect(),
+    );
+    c.execute(
+        "const t = document.getElementById('spec-json'); t.value = arguments[0]; t.dispatchEvent(new Event('input', { bubbles: true }));",
+        vec![Value::String(serde_json::to_string_pretty(&long).unwrap())],
+    )
+    .await
+    .unwrap();
+    click(&c, "copy-link").await;
+    c.wait()
+        .for_element(Locator::Css("#studio[data-link*='#state=']"))
+        .await
+        .unwrap();
+    let link = c
+        .execute("return document.getElementById('studio').dataset.link", vec![])
+        .await
+        .unwrap();
+    c.goto(&format!("{base}/admin")).await.unwrap();
+    c.goto(link.as_str().unwrap()).await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let text = c
+            .execute("return document.getElementById('spec-json').value", vec![])
+            .await
+            .unwrap();
+        if serde_json::from_str::<Value>(text.as_str().unwrap_or("")).ok().as_ref() == Some(&long) {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the link never reopened the state: {text}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+
+    // A session that ended: the page says so, with a way to log in again.
+    c.delete_all_cookies().await.unwrap();
+    c.execute(
+        r#"const s = document.getElementById("base-opacity"); s.value = "0.3";
+           s.dispatchEvent(new Event("input", { bubbles: true }));"#,
+        vec![],
+    )
+    .await
+    .unwrap();
+    c.wait()
+        .for_element(Locator::Css("#session-ended:not([hidden]) a[href^='/admin/login']"))
+        .await
+        .unwrap();
     c.close().await.unwrap();
 }

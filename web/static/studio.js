@@ -96,6 +96,23 @@ function fromFragment() {
   }
 }
 
+// ---- requests --------------------------------------------------------------------
+/** A fetch that notices an ended session (401): the page says so, with a login link,
+ * instead of showing the login page's HTML as an error. */
+async function call(url, options) {
+  const r = await fetch(url, options);
+  if (r.status === 401) {
+    $("session-ended").hidden = false;
+    root.dataset.sessionEnded = "1";
+  }
+  return r;
+}
+const postJson = (url, body) => call(url, {
+  method: "POST",
+  headers: { "Content-Type": "application/json" },
+  body: JSON.stringify({ csrf, ...body }),
+});
+
 // ---- frames ----------------------------------------------------------------------
 let inFlight = false;
 let pending = null; // { still }
@@ -118,11 +135,7 @@ async function send() {
   const t0 = performance.now();
   $("frame-state").textContent = still ? "Drawing the still…" : "Drawing…";
   try {
-    const r = await fetch("/admin/studio/frame", {
-      method: "POST",
-      headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({ csrf, spec: asked, still }),
-    });
+    const r = await postJson("/admin/studio/frame", { spec: asked, still });
     if (r.ok) {
       const blob = await r.blob();
       // The frame's SHA-256, shown with it: a still's is its stimulus's, so the two can be
@@ -142,7 +155,7 @@ async function send() {
       img.height = spec.size[1];
       lastGood = structuredClone(spec);
       const info = JSON.parse(r.headers.get("x-frame") || "{}");
-      showStats({ still, size: asked.size, roundTrip: performance.now() - t0, server: Number(r.headers.get("x-server-ms")), info, digest, bytes: blob.size });
+      showStats({ still, size: asked.size, roundTrip: performance.now() - t0, server: Number(r.headers.get("x-server-ms")), info, digest, bytes: blob.size, type: blob.type });
       root.dataset.frames = String(Number(root.dataset.frames || 0) + 1);
       root.dataset.digest = digest;
       root.dataset.still = still ? "1" : "0";
@@ -153,6 +166,8 @@ async function send() {
     } else if (r.status === 429) {
       pending = pending || { still };
       await new Promise((d) => setTimeout(d, 100));
+    } else if (r.status === 401) {
+      $("frame-state").textContent = "Not drawn: your session has ended.";
     } else {
       const text = await r.text();
       $("frame-state").textContent = `The server could not draw this frame (${r.status}): ${text.slice(0, 200)}`;
@@ -165,7 +180,7 @@ async function send() {
   }
 }
 
-function showStats({ still, size, roundTrip, server, info, digest, bytes }) {
+function showStats({ still, size, roundTrip, server, info, digest, bytes, type }) {
   const rows = [
     ["frame", `${still ? "still" : "interactive"}, ${size[0]} × ${size[1]}`],
     ["request → painted", `${roundTrip.toFixed(1)} ms`],
@@ -177,7 +192,7 @@ function showStats({ still, size, roundTrip, server, info, digest, bytes }) {
   if (r.strategy) rows.push(["layers formed by", r.strategy + (r.strategy_note ? ` (${r.strategy_note})` : "")]);
   if (r.path) rows.push(["path", r.path + (r.path_reason ? ` (${r.path_reason})` : "")]);
   if (r.adapter) rows.push(["adapter", r.adapter.name || JSON.stringify(r.adapter)]);
-  rows.push(["PNG", `${(bytes / 1024).toFixed(1)} KiB${digest ? `, SHA-256 ${digest}` : ""}`]);
+  rows.push([type === "image/jpeg" ? "JPEG (a preview)" : "PNG", `${(bytes / 1024).toFixed(1)} KiB${digest ? `, SHA-256 ${digest}` : ""}`]);
   const st = info.layer_stats || {};
   if (st.rendered !== undefined) {
     rows.push(["layers", `${st.rendered} of a budget of ${st.budget}; ${st.complete ? "complete" : `the scene needs ${st.needed ?? "more than 1024"}`}`]);
@@ -282,6 +297,8 @@ function fillControls() {
   $("strategy").value = (spec.layers && spec.layers.strategy) || "";
   renderShadingParams();
   renderCues();
+  renderLights();
+  renderLabels();
   fitStage();
   meshesOf = "";
   loadMeshes();
@@ -313,6 +330,144 @@ function renderShadingParams() {
   }
 }
 
+
+// ---- lights ----------------------------------------------------------------------
+// The renderer's defaults where the spec has no lights (renderer/src/spec.rs): one key
+// light from the upper left, or the three-point rig where the shading or a cue needs it.
+export const KEY_LIGHT = { direction: [-0.4, 0.6, 1.0], colour: [1, 1, 1], intensity: 1 };
+export const THREE_POINT = [KEY_LIGHT,
+  { direction: [0.7, -0.2, 0.6], colour: [1, 1, 1], intensity: 0.5 },
+  { direction: [0.0, 0.4, -1.0], colour: [1, 1, 1], intensity: 0.6 }];
+export const MAX_LIGHTS = 8;
+
+/** The lights a spec without its own is drawn with. */
+export function defaultLightsOf(s) {
+  const three = (s.shading && s.shading.model === "npr") || (typeof s.opacity === "string" && s.opacity.includes("three_point"));
+  return structuredClone(three ? THREE_POINT : [KEY_LIGHT]);
+}
+
+function renderLights() {
+  const box = $("lights");
+  box.replaceChildren();
+  $("lights-state").textContent = spec.lights
+    ? `${spec.lights.length} of at most ${MAX_LIGHTS} lights, in view space (+x right, +y up, +z towards you).`
+    : "The renderer's default: " + (defaultLightsOf(spec).length === 3 ? "the three-point rig (this shading or cue needs three)." : "one key light from the upper left.");
+  $("add-light").disabled = !!spec.lights && spec.lights.length >= MAX_LIGHTS;
+  $("default-lights").disabled = !spec.lights;
+  (spec.lights || []).forEach((l, i) => {
+    const row = document.createElement("div");
+    row.className = "light";
+    row.dataset.light = String(i);
+    const slider = (label, lo, hi, step, get, set) => {
+      const wrap = document.createElement("label");
+      wrap.textContent = `${label} `;
+      const s = Object.assign(document.createElement("input"), { type: "range", min: lo, max: hi, step });
+      s.value = get();
+      s.setAttribute("aria-label", `light ${i + 1} ${label}`);
+      const out = document.createElement("output");
+      out.textContent = s.value;
+      s.addEventListener("input", () => { set(Number(s.value)); out.textContent = s.value; changed(false); });
+      s.addEventListener("change", () => request(true));
+      wrap.append(s, out);
+      return wrap;
+    };
+    for (const [k, axis] of [[0, "x"], [1, "y"], [2, "z"]]) {
+      row.append(slider(axis, -1, 1, 0.05, () => l.direction[k], (v) => { l.direction[k] = v; }));
+    }
+    row.append(slider("intensity", 0, 2, 0.05, () => l.intensity ?? 1, (v) => { l.intensity = v; }));
+    const colour = Object.assign(document.createElement("input"), { type: "color", value: hexOf(l.colour || [1, 1, 1]) });
+    colour.setAttribute("aria-label", `light ${i + 1} colour`);
+    colour.addEventListener("input", () => { l.colour = rgbOf(colour.value); changed(false); });
+    colour.addEventListener("change", () => request(true));
+    const remove = Object.assign(document.createElement("button"), { type: "button", textContent: "Remove" });
+    remove.addEventListener("click", () => {
+      spec.lights.splice(i, 1);
+      if (spec.lights.length === 0) delete spec.lights;
+      renderLights();
+      changed(true);
+    });
+    row.append(colour, remove);
+    box.append(row);
+  });
+}
+
+// ---- labels ----------------------------------------------------------------------
+// A label is placed where the researcher clicks: the server casts the exact ray there
+// (POST /admin/studio/pick) and answers the surface point in the model's coordinates.
+let placing = null; // the index of the label to place, or spec.labels.length for a new one
+const labelScale = new Map(); // label index → model units per pixel where it was placed
+
+function armPlacing(index) {
+  placing = index;
+  $("stage").classList.add("placing");
+  $("label-state").textContent = "Click on the model where the label goes (a drag still turns the view).";
+}
+
+async function placeAt(x, y) {
+  const index = placing;
+  placing = null;
+  $("stage").classList.remove("placing");
+  const r = await postJson("/admin/studio/pick", { spec, x, y });
+  if (r.status === 404) {
+    armPlacing(index);
+    $("label-state").textContent = "There is no model under that point: click on the model.";
+    return;
+  }
+  if (!r.ok) { $("label-state").textContent = `Not placed: ${(await r.json().catch(() => ({}))).error || `HTTP ${r.status}`}`; return; }
+  const hit = await r.json();
+  const round = (v) => Math.round(v * 1e5) / 1e5;
+  const position = hit.position.map(round);
+  spec.labels = spec.labels || [];
+  if (index < spec.labels.length) {
+    spec.labels[index].position = position;
+  } else {
+    // 24 pixels tall on screen where it was placed.
+    spec.labels.push({ text: String.fromCharCode(65 + (index % 26)), position, height: round(24 * hit.model_units_per_pixel) });
+  }
+  labelScale.set(index, hit.model_units_per_pixel);
+  $("label-state").textContent = `Placed on ${hit.mesh} at (${position.join(", ")}).`;
+  root.dataset.labels = String(spec.labels.length);
+  renderLabels();
+  changed(true);
+}
+
+function renderLabels() {
+  const body = $("labels").tBodies[0];
+  body.replaceChildren();
+  $("labels-on-top").value = spec.labels_on_top === undefined ? "" : String(spec.labels_on_top);
+  (spec.labels || []).forEach((l, i) => {
+    const tr = document.createElement("tr");
+    tr.dataset.label = String(i);
+    const cell = (...c) => { const td = document.createElement("td"); td.append(...c); return td; };
+    const text = Object.assign(document.createElement("input"), { type: "text", value: l.text, maxLength: 64, className: "short" });
+    text.setAttribute("aria-label", `label ${i + 1} text`);
+    text.addEventListener("input", () => { l.text = text.value; changed(false); });
+    text.addEventListener("change", () => request(true));
+    // The height in model units; the slider spans ¼× to 4× of where it started.
+    const h0 = l.height > 0 ? l.height : 1;
+    const height = Object.assign(document.createElement("input"), { type: "range", min: h0 / 4, max: h0 * 4, step: h0 / 100 });
+    height.value = l.height;
+    height.setAttribute("aria-label", `label ${i + 1} height`);
+    const out = document.createElement("output");
+    const px = () => labelScale.has(i) ? ` (≈ ${Math.round(l.height / labelScale.get(i))} px)` : "";
+    out.textContent = `${Number(l.height).toPrecision(3)}${px()}`;
+    height.addEventListener("input", () => { l.height = Number(Number(height.value).toPrecision(4)); out.textContent = `${l.height}${px()}`; changed(false); });
+    height.addEventListener("change", () => request(true));
+    const move = Object.assign(document.createElement("button"), { type: "button", textContent: "Place again" });
+    move.addEventListener("click", () => armPlacing(i));
+    const remove = Object.assign(document.createElement("button"), { type: "button", textContent: "Remove" });
+    remove.addEventListener("click", () => {
+      spec.labels.splice(i, 1);
+      labelScale.clear();
+      if (spec.labels.length === 0) delete spec.labels;
+      renderLabels();
+      changed(true);
+    });
+    tr.append(cell(text), cell(height, out), cell(move, remove));
+    body.append(tr);
+  });
+}
+
 // ---- per mesh --------------------------------------------------------------------
 let meshesOf = "";
 async function loadMeshes() {
@@ -320,7 +475,7 @@ async function loadMeshes() {
   meshesOf = spec.model;
   const body = $("meshes").tBodies[0];
   body.replaceChildren();
-  const r = await fetch(`/admin/studio/meshes?model=${encodeURIComponent(spec.model)}`);
+  const r = await call(`/admin/studio/meshes?model=${encodeURIComponent(spec.model)}`);
   if (!r.ok) return;
   const { meshes } = await r.json();
   if (meshesOf !== spec.model) return;
@@ -393,8 +548,11 @@ function changed(still) {
   }
   $("spec-json").value = JSON.stringify(spec, null, 2);
   if (spec.opacity === "") delete spec.opacity;
-  if (location.hash.startsWith("#spec=") || JSON.stringify(spec).length < 1500) {
+  // The address keeps a short state in its fragment (a long one has "Copy a link").
+  if (JSON.stringify(spec).length < FRAGMENT_LIMIT) {
     history.replaceState(null, "", `#spec=${encodeURIComponent(JSON.stringify(spec))}`);
+  } else if (location.hash.startsWith("#spec=")) {
+    history.replaceState(null, "", location.pathname);
   }
   request(still);
 }
@@ -434,6 +592,7 @@ function bind() {
     const m = $("shading").value;
     if (m) spec.shading = { model: m }; else delete spec.shading;
     renderShadingParams();
+    renderLights();
     changed(true);
   });
   on("colour-mode", "change", () => {
@@ -483,6 +642,27 @@ function bind() {
     a.click();
   });
   on("save-method", "click", saveMethod);
+  on("add-light", "click", () => {
+    spec.lights = spec.lights || defaultLightsOf(spec);
+    spec.lights.push({ direction: [0.5, 0.5, 1], colour: [1, 1, 1], intensity: 0.5 });
+    renderLights();
+    changed(true);
+  });
+  on("default-lights", "click", () => { delete spec.lights; renderLights(); changed(true); });
+  on("add-label", "click", () => armPlacing((spec.labels || []).length));
+  on("labels-on-top", "change", () => {
+    const v = $("labels-on-top").value;
+    if (v) spec.labels_on_top = v === "true"; else delete spec.labels_on_top;
+    changed(true);
+  });
+  on("export-view", "click", exportView);
+  on("copy-link", "click", copyLink);
+  for (const b of document.querySelectorAll("#saved-methods button.share")) {
+    b.addEventListener("click", () => share(b.closest("li"), b.closest("li").querySelector("select.share-study").value, "share"));
+  }
+  for (const b of document.querySelectorAll("#saved-methods button.unshare")) {
+    b.addEventListener("click", () => share(b.closest("li"), b.dataset.study, "unshare"));
+  }
   on("measure", "click", measure);
 
   // Orbit, zoom and roll on the view.
@@ -490,11 +670,14 @@ function bind() {
   let drag = null;
   stage.addEventListener("pointerdown", (e) => {
     try { stage.setPointerCapture(e.pointerId); } catch { /* a synthetic pointer has none */ }
-    drag = { x: e.clientX, y: e.clientY, yaw: spec.camera.yaw_deg || 0, pitch: spec.camera.pitch_deg || 0, roll: spec.camera.roll_deg || 0, roll_mode: e.shiftKey };
+    drag = { x0: e.clientX, y0: e.clientY, moved: false, x: e.clientX, y: e.clientY, yaw: spec.camera.yaw_deg || 0, pitch: spec.camera.pitch_deg || 0, roll: spec.camera.roll_deg || 0, roll_mode: e.shiftKey };
   });
   stage.addEventListener("pointermove", (e) => {
     if (!drag) return;
     const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
+    // A click that wanders a pixel or two is still a click (it places a label).
+    if (!drag.moved && Math.hypot(e.clientX - drag.x0, e.clientY - drag.y0) < 4) return;
+    drag.moved = true;
     if (drag.roll_mode) {
       spec.camera.roll_deg = Math.round((drag.roll + dx * 0.5) * 10) / 10;
     } else {
@@ -503,8 +686,19 @@ function bind() {
     }
     changed(false);
   });
-  const release = () => { if (drag) { drag = null; request(true); } };
-  stage.addEventListener("pointerup", release);
+  const release = () => { if (drag) { const moved = drag.moved; drag = null; if (moved) request(true); } };
+  stage.addEventListener("pointerup", (e) => {
+    if (drag && !drag.moved && placing !== null) {
+      // The click's place in the image's own pixels (it is shown at the still's size).
+      const box = $("frame").getBoundingClientRect();
+      const x = ((e.clientX - box.left) / box.width) * spec.size[0];
+      const y = ((e.clientY - box.top) / box.height) * spec.size[1];
+      drag = null;
+      if (x >= 0 && y >= 0 && x <= spec.size[0] && y <= spec.size[1]) placeAt(x, y);
+      return;
+    }
+    release();
+  });
   stage.addEventListener("pointercancel", release);
   let wheelTimer = null;
   stage.addEventListener("wheel", (e) => {
@@ -524,11 +718,7 @@ async function measure() {
   said.textContent = "Measuring every layer budget…";
   $("measure").disabled = true;
   try {
-    const r = await fetch("/admin/studio/accuracy", {
-      method: "POST",
-      headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({ csrf, spec }),
-    });
+    const r = await postJson("/admin/studio/accuracy", { spec });
     const body = await r.json().catch(() => ({ error: `HTTP ${r.status}` }));
     if (!r.ok) {
       if (r.status === 422 && body.path) showError(body.path, body.error);
@@ -565,11 +755,7 @@ async function measure() {
 async function saveMethod() {
   const name = $("method-name").value.trim();
   const description = $("method-description").value.trim();
-  const r = await fetch("/admin/studio/methods", {
-    method: "POST",
-    headers: { "Content-Type": "application/json" },
-    body: JSON.stringify({ csrf, name, description, spec }),
-  });
+  const r = await postJson("/admin/studio/methods", { name, description, spec });
   const said = $("save-state");
   if (r.status === 201) {
     const { id } = await r.json();
@@ -593,25 +779,103 @@ async function saveMethod() {
   }
 }
 
+/** The 2.5D export of the view: a zip of what `diaphane render` writes. */
+async function exportView() {
+  const said = $("keep-state");
+  said.textContent = "Rendering every layer for the export…";
+  $("export-view").disabled = true;
+  try {
+    const r = await postJson("/admin/studio/export", { spec });
+    if (!r.ok) {
+      const e = await r.json().catch(() => ({ error: `HTTP ${r.status}` }));
+      if (r.status === 422 && e.path) showError(e.path, e.error);
+      said.textContent = `Not exported: ${e.error}`;
+      return;
+    }
+    const blob = await r.blob();
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(blob);
+    a.download = "studio-view.zip";
+    a.click();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+    said.textContent = `Exported: studio-view.zip, ${(blob.size / 1024).toFixed(0)} KiB (composite.png, normals.png, layers/, manifest.json, scene.json).`;
+    root.dataset.exported = String(blob.size);
+  } catch (e) {
+    said.textContent = `Not exported: ${e.message}`;
+  } finally {
+    $("export-view").disabled = false;
+  }
+}
+
+/** The fragment of a link to this state: the spec itself while it is short, else a
+ * state kept on the server (`#state={id}`). */
+export const FRAGMENT_LIMIT = 1500;
+async function copyLink() {
+  const said = $("keep-state");
+  const text = JSON.stringify(spec);
+  let fragment;
+  if (text.length < FRAGMENT_LIMIT) {
+    fragment = `#spec=${encodeURIComponent(text)}`;
+  } else {
+    const r = await postJson("/admin/studio/states", { spec });
+    const body = await r.json().catch(() => ({ error: `HTTP ${r.status}` }));
+    if (r.status !== 201) { said.textContent = `No link: ${body.error}`; return; }
+    fragment = `#state=${body.id}`;
+    history.replaceState(null, "", fragment);
+  }
+  const link = `${location.origin}/admin/studio${fragment}`;
+  root.dataset.link = link;
+  try { await navigator.clipboard.writeText(link); said.textContent = `Link copied: ${link}`; } catch { said.textContent = `The link: ${link}`; }
+}
+
+/** Shares a saved method with a study (or stops), and shows its shares. */
+async function share(li, study, what) {
+  const r = await postJson(`/admin/studio/methods/${encodeURIComponent(li.dataset.id)}/${what}`, { study });
+  const body = await r.json().catch(() => ({ error: `HTTP ${r.status}` }));
+  const said = $("share-state");
+  if (!r.ok) { said.textContent = `Not ${what === "share" ? "shared" : "changed"}: ${body.error}`; return; }
+  const box = li.querySelector(".shares");
+  box.replaceChildren(...body.shares.map((x) => {
+    const span = Object.assign(document.createElement("span"), { className: "share", textContent: `shared with ${x.study_slug} ` });
+    span.dataset.study = x.study_slug;
+    const stop = Object.assign(document.createElement("button"), { type: "button", className: "unshare link", textContent: "stop" });
+    stop.dataset.study = x.study_slug;
+    stop.addEventListener("click", () => share(li, x.study_slug, "unshare"));
+    span.append(stop);
+    return span;
+  }));
+  said.textContent = what === "share" ? `Shared with ${study}: its members find it in their studio.` : `No longer shared with ${study}.`;
+}
+
+async function openState(id) {
+  const r = await call(`/admin/studio/states/${encodeURIComponent(id)}`);
+  if (!r.ok) { $("frame-state").textContent = "That studio state does not exist (or the link is cut short)."; return; }
+  spec = (await r.json()).spec;
+  fillControls();
+  changed(true);
+}
+
 async function openSaved(id) {
-  const r = await fetch(`/admin/studio/methods/${encodeURIComponent(id)}`);
-  if (!r.ok) { $("frame-state").textContent = "That saved method is not yours, or does not exist."; return; }
+  const r = await call(`/admin/studio/methods/${encodeURIComponent(id)}`);
+  if (!r.ok) { $("frame-state").textContent = "That saved method is not yours or shared with you, or does not exist."; return; }
   const m = await r.json();
   spec = JSON.parse(m.spec);
   fillControls();
   changed(true);
 }
 
+function openFragment() {
+  if (location.hash.startsWith("#method=")) openSaved(location.hash.slice(8));
+  else if (location.hash.startsWith("#state=")) openState(location.hash.slice(7));
+}
+
 function start() {
-  if (location.hash.startsWith("#method=")) {
-    openSaved(location.hash.slice(8));
-  } else {
-    fromFragment();
-  }
+  const elsewhere = location.hash.startsWith("#method=") || location.hash.startsWith("#state=");
+  if (!elsewhere) fromFragment();
   fillControls();
   bind();
-  window.addEventListener("hashchange", () => { if (location.hash.startsWith("#method=")) openSaved(location.hash.slice(8)); });
-  changed(true);
+  window.addEventListener("hashchange", openFragment);
+  if (elsewhere) openFragment(); else changed(true);
 }
 
 if (root) start();

@@ -1,7 +1,8 @@
 // The studio's expression editor: the structured form and the text kept in step.
 import test from "node:test";
 import assert from "node:assert/strict";
-import { CUES, expressionOf, structureOf } from "../static/studio.js";
+import { readFileSync } from "node:fs";
+import { CUES, expressionOf, structureOf, defaultLightsOf, KEY_LIGHT, THREE_POINT, MAX_LIGHTS } from "../static/studio.js";
 
 test("one operator over cues round-trips through the text", () => {
   const cues = [{ name: "curvature", params: { sP: 0.25, depth_gain: 10 } }, { name: "fog", params: { dP: 5 } }];
@@ -36,4 +37,23 @@ test("every slider's default lies in its range", () => {
       assert.ok(lo <= d && d <= hi && step > 0, `${name}.${k}`);
     }
   }
+});
+
+test("the lights shown as the default are the renderer's defaults", () => {
+  // Read from the renderer's source, so the two cannot drift apart.
+  const src = readFileSync(new URL("../../renderer/src/spec.rs", import.meta.url), "utf8");
+  const key = /fn default_lights\(\)[\s\S]*?direction: \[([^\]]+)\]/.exec(src)[1].split(",").map(Number);
+  assert.deepEqual(KEY_LIGHT.direction, key);
+  const rig = [.../fn three_point_lights\(\)[\s\S]*?vec!\[([\s\S]*?)\]\n\}/.exec(src)[1].matchAll(/light\(\[([^\]]+)\], ([\d.]+)\)/g)]
+    .map((m) => ({ direction: m[1].split(",").map(Number), intensity: Number(m[2]) }));
+  assert.deepEqual(THREE_POINT.map(({ direction, intensity }) => ({ direction, intensity })), rig);
+  assert.equal(MAX_LIGHTS, Number(/pub const MAX_LIGHTS: usize = (\d+);/.exec(src)[1]));
+  // Which rig: three where NPR shading or the three_point cue needs them.
+  assert.equal(defaultLightsOf({ shading: { model: "npr" } }).length, 3);
+  assert.equal(defaultLightsOf({ opacity: "max(three_point(sP=1), fog(dP=2))" }).length, 3);
+  assert.equal(defaultLightsOf({ opacity: "fog(dP=2)" }).length, 1);
+  assert.equal(defaultLightsOf({}).length, 1);
+  // A copy: editing it leaves the defaults alone.
+  defaultLightsOf({})[0].direction[0] = 9;
+  assert.equal(KEY_LIGHT.direction[0], -0.4);
 });
