@@ -12,7 +12,8 @@
 # scene: one geometry pass and one compute pass), and the 1.2M-triangle model again at
 # a budget of 8 layers. Everything lands in OUT/bench-gpu.json and .md, and
 # OUT/summary.txt says the one-pass GPU time (timestamp queries: collect + composite)
-# of the 1M-triangle, 8-layer 1024² case against the 2 ms target.
+# of the 1M-triangle, 8-layer 1024² case against the 2 ms target, and the studio's
+# frames a second at 512² for every shipped model (`bench studio`) against 60.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-run}
@@ -43,7 +44,20 @@ run)
     --strategies depth-peeling,fragment-list --json "$OUT/bench-gpu.json" > "$OUT/bench-gpu.md" 2> "$OUT/bench-gpu.log"
   "$BIN" bench render --models models/hiv-protease-1m.obj --sizes 1024 --repeat 20 --max-layers 8 \
     --strategies depth-peeling,fragment-list --json "$OUT/bench-gpu-1m-8.json" > "$OUT/bench-gpu-1m-8.md" 2>> "$OUT/bench-gpu.log"
-  python3 - "$OUT" <<'PY' | tee "$OUT/summary.txt"
+  # The studio: frames a second through the server's render worker (one in flight, a
+  # new yaw each), at 512² for every shipped model in classic (the one-pass path) and
+  # ghosting (per layer); the target is >= 60 frames/s at 512² in classic.
+  shipped=$(ls models/*.obj | grep -v -- '-1m\.obj$' | paste -sd, -)
+  "$BIN" bench studio --models "$shipped" --methods classic,ghosting --sizes 512 --frames 120 \
+    --json "$OUT/bench-studio.json" > "$OUT/bench-studio.md" 2>> "$OUT/bench-gpu.log"
+  python3 - "$OUT" <<'PY' | tee -a "$OUT/summary.txt"
+import json, sys
+out = sys.argv[1]
+for c in json.load(open(f"{out}/bench-studio.json")):
+    verdict = "" if c["method"] != "classic" else (" (target >= 60: met)" if c["frames_per_s"] >= 60 else " (target >= 60: NOT met)")
+    print(f"studio {c['model']} {c['side']}^2 {c['method']}: {c['frames_per_s']:.0f} frames/s, p50 {c['p50_ms']:.1f} ms{verdict}")
+PY
+  python3 - "$OUT" <<'PY' | tee -a "$OUT/summary.txt"
 import json, sys
 out = sys.argv[1]
 gpu = open(f"{out}/gpu.txt").read().strip()

@@ -2325,9 +2325,55 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     .unwrap();
     let turned = studio_still_after(&c, frames).await;
     assert_ne!(turned, first, "the frame changed");
+    let previews = c
+        .execute(
+            "return Number(document.getElementById('studio').dataset.interactive || 0)",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(
+        previews.as_u64().unwrap() >= 1,
+        "interactive frames were painted while dragging"
+    );
     let yaw = studio_spec(&c).await["camera"]["yaw_deg"].as_f64().unwrap();
     assert!((yaw - -60.0).abs() < 1e-9, "yaw {yaw}");
     std::fs::write(screens.join("studio-turned.png"), c.screenshot().await.unwrap()).unwrap();
+    // Each frame says what its scene compiles and its stages' times.
+    let stats = c.find(Locator::Id("frame-stats")).await.unwrap().text().await.unwrap();
+    assert!(
+        stats.contains("compiles") && stats.contains("cues: curvature, fog"),
+        "{stats}"
+    );
+    assert!(stats.contains("render by stage"), "{stats}");
+
+    // Two fingers spread apart: a pinch zooms in.
+    let (_, frames, _) = studio_frame(&c).await;
+    c.execute(
+        r#"const s = document.getElementById("stage"); const r = s.getBoundingClientRect();
+           const at = (id, dx) => ({ clientX: r.left + r.width / 2 + dx, clientY: r.top + r.height / 2, bubbles: true, pointerId: id, pointerType: "touch" });
+           s.dispatchEvent(new PointerEvent("pointerdown", at(1, -20))); s.dispatchEvent(new PointerEvent("pointerdown", at(2, 20)));
+           for (let d = 25; d <= 40; d += 5) { s.dispatchEvent(new PointerEvent("pointermove", at(1, -d))); s.dispatchEvent(new PointerEvent("pointermove", at(2, d))); }
+           s.dispatchEvent(new PointerEvent("pointerup", at(1, -40))); s.dispatchEvent(new PointerEvent("pointerup", at(2, 40)));"#,
+        vec![],
+    )
+    .await
+    .unwrap();
+    let pinched = studio_still_after(&c, frames).await;
+    assert_ne!(pinched, turned, "the pinch changed the frame");
+    let zoom = studio_spec(&c).await["camera"]["zoom"].as_f64().unwrap();
+    assert!((zoom - 2.0).abs() < 1e-9, "zoom {zoom}");
+    // Back to where it was, for the steps below.
+    let (_, frames, _) = studio_frame(&c).await;
+    c.execute(
+        r#"const t = document.getElementById("spec-json"); const s = JSON.parse(t.value); s.camera.zoom = 1;
+           t.value = JSON.stringify(s, null, 2); t.dispatchEvent(new Event("input", { bubbles: true }));"#,
+        vec![],
+    )
+    .await
+    .unwrap();
+    let back = studio_still_after(&c, frames).await;
+    assert_eq!(back, turned, "zoom 1 again: the same frame");
 
     // 3. The fog slider.
     let (_, frames, _) = studio_frame(&c).await;
@@ -2599,5 +2645,261 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
         .for_element(Locator::Css("#session-ended:not([hidden]) a[href^='/admin/login']"))
         .await
         .unwrap();
+    c.close().await.unwrap();
+}
+
+/// The studio's browser half of `scripts/bench-studio.sh`: not a test (no timing is
+/// asserted; it is ignored and run by the script), a measurement in headless Chromium.
+/// For each model and method at 512² (interactive frames at ½, JPEG; stills PNG):
+/// the time from each pointer move of a 60 Hz drag to the first painted frame that
+/// shows it (p50, p95), the frames painted a second while dragging, and the time from
+/// release to the painted still. Shaders are warm: the page's first still comes first.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+#[ignore = "a benchmark: scripts/bench-studio.sh runs it"]
+async fn studio_input_to_painted_benchmark() {
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let store = Store::open(&format!("sqlite://{}/bench.db", tmp.path().display()))
+        .await
+        .unwrap();
+    let hash = diaphane_server::auth::hash_password("a long enough passphrase").unwrap();
+    store
+        .create_experimenter("lab@example.org", &hash, false)
+        .await
+        .unwrap();
+    let server = Server::start(&store, tmp.path()).await;
+    let base = server.base();
+    let (c, _browser) = browse(Device {
+        width: 1280,
+        height: 800,
+        ..DESKTOP
+    })
+    .await;
+    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1280, 800)))
+        .await
+        .unwrap();
+    log_in(&c, &base, "lab@example.org", "a long enough passphrase").await;
+    let seconds: f64 = std::env::var("STUDIO_BENCH_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4.0);
+    let mut table = String::from(
+        "| model | method | drag: input → painted p50 ms | p95 ms | painted frames/s | request → painted p50 ms | of it on the server p50 ms | release → painted still p50 ms | p95 ms |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for model in ["models/bunny.obj", "models/adk.obj"] {
+        for method in ["classic", "ghosting"] {
+            let spec = json!({"model": model, "size": [512, 512], "method": method,
+                              "camera": {"projection": "orthographic", "yaw_deg": 0, "pitch_deg": 10, "roll_deg": 0, "zoom": 1}});
+            let fragment = url::form_urlencoded::byte_serialize(spec.to_string().as_bytes()).collect::<String>();
+            c.goto(&format!("{base}/admin")).await.unwrap();
+            c.goto(&format!("{base}/admin/studio#spec={}", fragment.replace('+', "%20")))
+                .await
+                .unwrap();
+            studio_still_after(&c, 0).await;
+            let measured = c
+                .execute_async(
+                    r#"const [seconds, done] = arguments;
+                       const root = document.getElementById("studio"), stage = document.getElementById("stage");
+                       const r = stage.getBoundingClientRect();
+                       const at = (x) => ({ clientX: r.left + x, clientY: r.top + r.height / 2, bubbles: true, pointerId: 1 });
+                       const painted = [];
+                       root.addEventListener("studio:painted", (e) => painted.push(e.detail));
+                       const sleep = (ms) => new Promise((d) => setTimeout(d, ms));
+                       const until = async (f) => { const end = performance.now() + 60000; while (!f() && performance.now() < end) await sleep(2); };
+                       (async () => {
+                         // A 60 Hz drag across the view and back.
+                         const inputs = [];
+                         stage.dispatchEvent(new PointerEvent("pointerdown", at(100)));
+                         const t0 = performance.now();
+                         let x = 110, dir = 2;
+                         while (performance.now() - t0 < seconds * 1000) {
+                           x += dir; if (x > 400 || x < 110) dir = -dir;
+                           stage.dispatchEvent(new PointerEvent("pointermove", at(x)));
+                           inputs.push({ seq: Number(root.dataset.seq), t: performance.now() });
+                           await sleep(16);
+                         }
+                         const dragged = performance.now() - t0;
+                         stage.dispatchEvent(new PointerEvent("pointerup", at(x)));
+                         await until(() => painted.some((p) => p.still));
+                         const moving = painted.filter((p) => !p.still);
+                         const drag = inputs.map((i) => { const p = moving.find((p) => p.seq >= i.seq); return p ? p.at - i.t : null; }).filter((v) => v !== null);
+                         // Release → still, after a short drag, five times.
+                         const still = [];
+                         for (let k = 0; k < 5; k++) {
+                           await sleep(300);
+                           stage.dispatchEvent(new PointerEvent("pointerdown", at(200)));
+                           for (let m = 1; m <= 3; m++) { stage.dispatchEvent(new PointerEvent("pointermove", at(200 + 10 * m + k))); await sleep(16); }
+                           const n = painted.length;
+                           const up = performance.now();
+                           stage.dispatchEvent(new PointerEvent("pointerup", at(240 + k)));
+                           await until(() => painted.slice(n).some((p) => p.still));
+                           still.push(painted.slice(n).find((p) => p.still).at - up);
+                         }
+                         const trip = moving.map((p) => p.at - p.sent), server = moving.map((p) => p.server);
+                         done({ trip, server, drag, frames: moving.filter((p) => p.at - t0 <= dragged).length, dragged, still });
+                       })();"#,
+                    vec![json!(seconds)],
+                )
+                .await
+                .unwrap();
+            let q = |v: &Value, p: f64| {
+                let mut xs: Vec<f64> = v.as_array().unwrap().iter().filter_map(Value::as_f64).collect();
+                xs.sort_by(f64::total_cmp);
+                if xs.is_empty() {
+                    return f64::NAN;
+                }
+                xs[((xs.len() as f64 - 1.0) * p).round() as usize]
+            };
+            let fps = measured["frames"].as_f64().unwrap() / (measured["dragged"].as_f64().unwrap() / 1e3);
+            table.push_str(&format!(
+                "| {model} | {method} | {:.0} | {:.0} | {fps:.1} | {:.0} | {:.0} | {:.0} | {:.0} |\n",
+                q(&measured["drag"], 0.5),
+                q(&measured["drag"], 0.95),
+                q(&measured["trip"], 0.5),
+                q(&measured["server"], 0.5),
+                q(&measured["still"], 0.5),
+                q(&measured["still"], 0.95),
+            ));
+        }
+    }
+    println!("\n{table}");
+    println!(
+        "Headless Chromium ({}), 1280×800, the studio at 512² with interactive ½ (256², JPEG); {seconds} s of a 60 Hz drag per case; {} logical CPUs.",
+        std::process::Command::new("/usr/bin/chromium")
+            .arg("--version")
+            .output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+            .unwrap_or_default(),
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)
+    );
+    c.close().await.unwrap();
+}
+
+/// Plain HTTP per frame or a WebSocket, for the studio's frames: the browser's half of
+/// the choice (`scripts/bench-studio.sh`; ignored, no timing asserted). A bare server
+/// answers each request with the same real frame bytes (the bunny's interactive JPEG at
+/// 256² and its 512² still PNG, rendered by the worker), so what differs is only the
+/// transport: a keep-alive `fetch` POST of a spec-sized JSON body and its body read as
+/// bytes, against a message on one WebSocket and its binary answer.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+#[ignore = "a benchmark: scripts/bench-studio.sh runs it"]
+async fn studio_transport_benchmark() {
+    use axum::extract::ws::{Message, WebSocketUpgrade};
+    use diaphane_server::worker::{FrameEncoding, RenderWorker};
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let worker = RenderWorker::start(
+        std::sync::Arc::new(diaphane_renderer::ModelRoot::new(repo())),
+        tmp.path().join("cache"),
+        4,
+        Engine::Gpu(diaphane_renderer::AdapterChoice::from_env()),
+    )
+    .unwrap();
+    let frame = |side: u32, encoding| {
+        let worker = worker.clone();
+        async move {
+            let spec = diaphane_renderer::SceneSpec::from_json(
+                &json!({"model": "models/bunny.obj", "size": [side, side], "method": "classic"}).to_string(),
+            )
+            .unwrap();
+            worker.frame(&spec, encoding).await.unwrap().bytes.clone()
+        }
+    };
+    let jpeg = std::sync::Arc::new(frame(256, FrameEncoding::INTERACTIVE).await);
+    let png = std::sync::Arc::new(frame(512, FrameEncoding::Png).await);
+    let pick = {
+        let (jpeg, png) = (jpeg.clone(), png.clone());
+        move |which: &str| {
+            if which.contains("png") {
+                png.clone()
+            } else {
+                jpeg.clone()
+            }
+        }
+    };
+    const PAGE: &str = r#"<!doctype html><meta charset="utf-8"><title>transport</title><script>
+      const spec = JSON.stringify({ spec: { model: "models/bunny.obj", size: [256, 256], method: "classic", camera: { yaw_deg: 12.5, pitch_deg: 10 } }, still: false, csrf: "x".repeat(43) });
+      const q = (xs, p) => { xs = xs.slice().sort((a, b) => a - b); return xs[Math.round((xs.length - 1) * p)]; };
+      window.measure = async (which, n) => {
+        const http = [], ws = [];
+        for (let i = 0; i < n; i++) {
+          const t = performance.now();
+          const r = await fetch("/frame?" + which, { method: "POST", headers: { "Content-Type": "application/json" }, body: spec });
+          await r.arrayBuffer();
+          http.push(performance.now() - t);
+        }
+        const sock = new WebSocket(`ws://${location.host}/ws`);
+        sock.binaryType = "arraybuffer";
+        await new Promise((d) => { sock.onopen = d; });
+        for (let i = 0; i < n; i++) {
+          const t = performance.now();
+          await new Promise((d) => { sock.onmessage = d; sock.send(which + spec); });
+          ws.push(performance.now() - t);
+        }
+        sock.close();
+        return { http: [q(http, 0.5), q(http, 0.95)], ws: [q(ws, 0.5), q(ws, 0.95)] };
+      };
+    </script>"#;
+    let app = axum::Router::new()
+        .route("/", axum::routing::get(|| async { axum::response::Html(PAGE) }))
+        .route(
+            "/frame",
+            axum::routing::post({
+                let pick = pick.clone();
+                move |q: axum::extract::RawQuery, _body: axum::body::Bytes| {
+                    let bytes = pick(&q.0.unwrap_or_default());
+                    async move { (*bytes).clone() }
+                }
+            }),
+        )
+        .route(
+            "/ws",
+            axum::routing::get(move |ws: WebSocketUpgrade| {
+                let pick = pick.clone();
+                async move {
+                    ws.on_upgrade(move |mut socket| async move {
+                        while let Some(Ok(Message::Text(t))) = socket.recv().await {
+                            let bytes = pick(t.as_str());
+                            if socket.send(Message::Binary((*bytes).clone().into())).await.is_err() {
+                                break;
+                            }
+                        }
+                    })
+                }
+            }),
+        );
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(async move { axum::serve(listener, app).await.unwrap() });
+    let (c, _browser) = browse(DESKTOP).await;
+    c.goto(&format!("http://{addr}/")).await.unwrap();
+    let n = 300;
+    let mut table = String::from(
+        "| payload | bytes | HTTP POST, keep-alive p50 ms | p95 ms | WebSocket p50 ms | p95 ms |\n|---|---:|---:|---:|---:|---:|\n",
+    );
+    for (which, label, bytes) in [
+        ("jpeg", "interactive 256² JPEG", jpeg.len()),
+        ("png", "still 512² PNG", png.len()),
+    ] {
+        let m = c
+            .execute_async(
+                "const [which, n, done] = arguments; window.measure(which, n).then(done);",
+                vec![json!(which), json!(n)],
+            )
+            .await
+            .unwrap();
+        table.push_str(&format!(
+            "| {label} | {bytes} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
+            m["http"][0].as_f64().unwrap(),
+            m["http"][1].as_f64().unwrap(),
+            m["ws"][0].as_f64().unwrap(),
+            m["ws"][1].as_f64().unwrap()
+        ));
+    }
+    println!("\n{table}");
+    println!(
+        "Headless Chromium to a bare axum server on 127.0.0.1, {n} round trips each, one at a time; {} logical CPUs.",
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0)
+    );
     c.close().await.unwrap();
 }

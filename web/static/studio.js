@@ -120,28 +120,43 @@ let lastGood = null;
 let shownUrl = null;
 
 function request(still) {
-  pending = { still: still || (pending && pending.still) };
+  // A still asked for stays asked for until it is sent (a boolean: the server
+  // refuses anything else).
+  pending = { still: Boolean(still || (pending && pending.still)) };
   if (!inFlight) send();
 }
 
+// The server takes at most 30 frames a second from a session (beyond: 429); the page
+// paces itself to that rather than meeting the 429 and backing off.
+const MIN_FRAME_MS = 34;
+let lastSentAt = -Infinity;
+
 async function send() {
   if (!pending) return;
+  inFlight = true;
+  const wait = lastSentAt + MIN_FRAME_MS - performance.now();
+  if (wait > 0) await new Promise((d) => setTimeout(d, wait));
+  // The newest state, as it is after the wait.
   const { still } = pending;
   pending = null;
-  inFlight = true;
+  lastSentAt = performance.now();
   const ratio = still ? 1 : Number($("ratio").value);
+  const sent = structuredClone(spec);
+  const seq = stateSeq;
   const asked = structuredClone(spec);
   asked.size = asked.size.map((s) => Math.max(16, Math.round(s * ratio)));
   const t0 = performance.now();
   $("frame-state").textContent = still ? "Drawing the still…" : "Drawing…";
   try {
     const r = await postJson("/admin/studio/frame", { spec: asked, still });
+    root.dataset.lastStatus = String(r.status);
     if (r.ok) {
       const blob = await r.blob();
       // The frame's SHA-256, shown with it: a still's is its stimulus's, so the two can be
       // compared (crypto.subtle exists on https and on localhost).
+      // Only a still's: an interactive frame is a preview, and hashing it costs a drag.
       let digest = "";
-      if (globalThis.crypto && crypto.subtle) {
+      if (still && globalThis.crypto && crypto.subtle) {
         const d = await crypto.subtle.digest("SHA-256", await blob.arrayBuffer());
         digest = Array.from(new Uint8Array(d), (x) => x.toString(16).padStart(2, "0")).join("");
       }
@@ -153,16 +168,23 @@ async function send() {
       // the still at its own pixels.
       img.width = spec.size[0];
       img.height = spec.size[1];
-      lastGood = structuredClone(spec);
+      lastGood = sent;
+      // Painted: the frame is on screen once the next animation frame has run (what the
+      // browser half of the benchmark times, from the input that made this state).
+      const server = Number(r.headers.get("x-server-ms"));
+      requestAnimationFrame(() => setTimeout(() => root.dispatchEvent(new CustomEvent("studio:painted", {
+        detail: { seq, still, at: performance.now(), sent: t0, server },
+      })), 0));
       const info = JSON.parse(r.headers.get("x-frame") || "{}");
       showStats({ still, size: asked.size, roundTrip: performance.now() - t0, server: Number(r.headers.get("x-server-ms")), info, digest, bytes: blob.size, type: blob.type });
       root.dataset.frames = String(Number(root.dataset.frames || 0) + 1);
       root.dataset.digest = digest;
       root.dataset.still = still ? "1" : "0";
+      if (!still) root.dataset.interactive = String(Number(root.dataset.interactive || 0) + 1);
       $("frame-state").textContent = still ? "Still frame: exactly the stimulus of this spec." : "Interactive frame.";
     } else if (r.status === 422) {
       const e = await r.json();
-      showError(e.path, e.error);
+      showError(e.path || "(the request)", e.error);
     } else if (r.status === 429) {
       pending = pending || { still };
       await new Promise((d) => setTimeout(d, 100));
@@ -188,6 +210,21 @@ function showStats({ still, size, roundTrip, server, info, digest, bytes, type }
     ["render", `${(info.render_ms ?? NaN).toFixed(1)} ms`],
     ["encode", `${(info.encode_ms ?? NaN).toFixed(1)} ms`],
   ];
+  if (Array.isArray(info.stages) && info.stages.length) {
+    rows.push(["render by stage", info.stages.filter(([, ms]) => ms > 0).map(([k, ms]) => `${k} ${ms.toFixed(1)}`).join(", ") + " ms"]);
+  }
+  const c = info.compiled;
+  if (c) {
+    // What the scene compiles, and so what an effect that is off leaves out.
+    const parts = [`cues: ${c.cues.length ? c.cues.join(", ") : "none (base opacity)"}`, `shading ${c.shading}`];
+    if (c.colour) parts.push(`colour ${c.colour}`);
+    if (c.edges) parts.push("edges");
+    if (c.selective_transparency) parts.push("selective transparency");
+    parts.push(c.reads_neighbours ? `reads neighbours (${c.reads_neighbours})` : "no neighbour reads");
+    parts.push(c.reads_next_depth ? "reads the next depth" : "no next-depth read");
+    parts.push(`${c.lights} light${c.lights === 1 ? "" : "s"}`);
+    rows.push(["compiles", parts.join("; ")]);
+  }
   const r = info.renderer || {};
   if (r.strategy) rows.push(["layers formed by", r.strategy + (r.strategy_note ? ` (${r.strategy_note})` : "")]);
   if (r.path) rows.push(["path", r.path + (r.path_reason ? ` (${r.path_reason})` : "")]);
@@ -210,6 +247,7 @@ function showError(path, message) {
   const where = path && path.startsWith("opacity") ? "opacity-error" : "spec-error";
   for (const id of ["opacity-error", "spec-error"]) $(id).textContent = id === where ? `${path}: ${message}` : "";
   root.dataset.invalid = path || "spec";
+  root.dataset.lastError = `${path}: ${message}`;
   $("frame-state").textContent = "The spec is not valid; the last good frame stays up.";
 }
 function clearErrors() {
@@ -538,7 +576,12 @@ function fitStage() {
 let measuredFor = null;
 
 /** The spec changed: its JSON is shown, and a frame asked for (unless invalid). */
+// Each edit makes a new state; a frame says which it drew.
+let stateSeq = 0;
+
 function changed(still) {
+  stateSeq += 1;
+  root.dataset.seq = String(stateSeq);
   clearErrors();
   if (measuredFor && measuredFor !== JSON.stringify(spec)) {
     measuredFor = null;
@@ -668,11 +711,24 @@ function bind() {
   // Orbit, zoom and roll on the view.
   const stage = $("stage");
   let drag = null;
+  // Two fingers on the view pinch to zoom; one drags.
+  const touches = new Map();
+  let pinch = null;
+  const spread = () => { const [a, b] = [...touches.values()]; return Math.hypot(a.x - b.x, a.y - b.y); };
   stage.addEventListener("pointerdown", (e) => {
     try { stage.setPointerCapture(e.pointerId); } catch { /* a synthetic pointer has none */ }
+    touches.set(e.pointerId, { x: e.clientX, y: e.clientY });
+    if (touches.size === 2) { drag = null; pinch = { d: spread() || 1, zoom: spec.camera.zoom || 1 }; return; }
     drag = { x0: e.clientX, y0: e.clientY, moved: false, x: e.clientX, y: e.clientY, yaw: spec.camera.yaw_deg || 0, pitch: spec.camera.pitch_deg || 0, roll: spec.camera.roll_deg || 0, roll_mode: e.shiftKey };
   });
   stage.addEventListener("pointermove", (e) => {
+    if (touches.has(e.pointerId)) touches.set(e.pointerId, { x: e.clientX, y: e.clientY });
+    if (pinch && touches.size === 2) {
+      const z = pinch.zoom * (spread() / pinch.d);
+      spec.camera.zoom = Math.round(Math.max(0.1, Math.min(20, z)) * 1000) / 1000;
+      changed(false);
+      return;
+    }
     if (!drag) return;
     const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
     // A click that wanders a pixel or two is still a click (it places a label).
@@ -687,7 +743,13 @@ function bind() {
     changed(false);
   });
   const release = () => { if (drag) { const moved = drag.moved; drag = null; if (moved) request(true); } };
+  const lift = (e) => {
+    touches.delete(e.pointerId);
+    if (pinch && touches.size < 2) { pinch = null; request(true); return true; }
+    return false;
+  };
   stage.addEventListener("pointerup", (e) => {
+    if (lift(e)) return;
     if (drag && !drag.moved && placing !== null) {
       // The click's place in the image's own pixels (it is shown at the still's size).
       const box = $("frame").getBoundingClientRect();
@@ -699,7 +761,7 @@ function bind() {
     }
     release();
   });
-  stage.addEventListener("pointercancel", release);
+  stage.addEventListener("pointercancel", (e) => { if (!lift(e)) release(); });
   let wheelTimer = null;
   stage.addEventListener("wheel", (e) => {
     e.preventDefault();

@@ -26,7 +26,7 @@ use lanes::{Lanes, Refused};
 pub use cache::MEMORY_CACHE_BYTES;
 use cache::{MemoryCache, read_png};
 use stimulus::Failure;
-pub use stimulus::{LimitError, MAX_STIMULUS_LAYERS, MAX_STIMULUS_PIXELS, StimulusManifest, check_limits};
+pub use stimulus::{Compiled, LimitError, MAX_STIMULUS_LAYERS, MAX_STIMULUS_PIXELS, StimulusManifest, check_limits};
 
 /// Studio jobs waiting at once, server-wide (beyond them, [`StimulusError::Busy`]): the
 /// studio lane is served only when no participant's job waits, so this bounds how stale
@@ -51,8 +51,8 @@ pub enum FrameEncoding {
 }
 
 impl FrameEncoding {
-    /// The studio's interactive frames: JPEG at 80, ~1/5 of the PNG's bytes on the
-    /// bunny at 256² (docs/benchmarks.md, "Studio frames on the server").
+    /// The studio's interactive frames: JPEG at 80, ~1/6 of the PNG's bytes on the
+    /// bunny at 256² (6.3 against 39.6 KiB; docs/benchmarks.md, "The studio").
     pub const INTERACTIVE: FrameEncoding = FrameEncoding::Jpeg { quality: 80 };
 
     pub fn content_type(self) -> &'static str {

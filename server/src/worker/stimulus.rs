@@ -44,6 +44,57 @@ pub struct StimulusManifest {
     pub layer_stats: diaphane_renderer::LayerStats,
     pub render_ms: f64,
     pub encode_ms: f64,
+    /// The render's stages and their times (ms), as the engine timed them (upload,
+    /// layers, readback, and on a GPU with timestamp queries each pass).
+    pub stages: Vec<(String, f64)>,
+    /// What the scene compiles: what an effect that is off leaves out.
+    pub compiled: Compiled,
+}
+
+/// What a scene's effect plan compiles ([`diaphane_renderer::effects::plan::EffectPlan`]):
+/// shown with each studio frame, so that "an effect that is off costs nothing" can be
+/// seen as well as be true.
+#[derive(serde::Serialize)]
+pub struct Compiled {
+    /// The opacity expression's cues, each once, in the order they first appear.
+    pub cues: Vec<&'static str>,
+    /// The shading model.
+    pub shading: String,
+    /// The colour mode, if any.
+    pub colour: Option<String>,
+    pub edges: bool,
+    pub selective_transparency: bool,
+    /// What reads each layer's neighbouring pixels (and so needs the per-layer path).
+    pub reads_neighbours: Option<&'static str>,
+    /// Whether the next sample's depth is read (distance, fog, selective transparency).
+    pub reads_next_depth: bool,
+    pub lights: usize,
+}
+
+impl Compiled {
+    pub fn of(scene: &Scene) -> Compiled {
+        let plan = &scene.effects;
+        let mut cues: Vec<&'static str> = Vec::new();
+        for c in plan.opacity.cues() {
+            if !cues.contains(&c.name()) {
+                cues.push(c.name());
+            }
+        }
+        let tag = |v: serde_json::Result<serde_json::Value>, key: &str| {
+            v.ok()
+                .and_then(|v| v.get(key).and_then(|m| m.as_str()).map(str::to_string))
+        };
+        Compiled {
+            cues,
+            shading: tag(serde_json::to_value(&plan.shading), "model").unwrap_or_default(),
+            colour: plan.colour.as_ref().and_then(|c| tag(serde_json::to_value(c), "mode")),
+            edges: plan.edges.is_some(),
+            selective_transparency: plan.selective,
+            reads_neighbours: plan.neighbour_reason(),
+            reads_next_depth: plan.needs_next(),
+            lights: scene.lights.len(),
+        }
+    }
 }
 
 /// Renders `spec` into a PNG with its manifest. The engine picks the layer strategy of
@@ -95,6 +146,8 @@ pub(super) fn render_encoded(
         layer_stats: img.stats,
         render_ms: img.render_ms,
         encode_ms: start.elapsed().as_secs_f64() * 1e3,
+        stages: img.timings.clone(),
+        compiled: Compiled::of(&scene),
     };
     Ok((png, manifest))
 }

@@ -340,6 +340,27 @@ pub struct MeasureRequest {
     spec: serde_json::Value,
 }
 
+/// A `{"csrf", "spec"}` request's spec, as written and checked (`what` names the
+/// request in the error of a body that is not that).
+fn spec_request(state: &AppState, body: &[u8], what: &str) -> Result<(serde_json::Value, SceneSpec), Response> {
+    let req: MeasureRequest = serde_json::from_slice(body)
+        .map_err(|e| ApiError::Invalid(format!("{what} is {{\"spec\": …}}: {e}")).into_response())?;
+    let spec = checked_spec(state, &req.spec)?;
+    Ok((req.spec, spec))
+}
+
+/// The one slot of the costly studio jobs, the accuracy measurement and the export: one
+/// at a time on the whole server (429 + Retry-After while it is taken).
+fn costly_slot(state: &AppState) -> Result<tokio::sync::SemaphorePermit<'_>, Response> {
+    state.studio_measuring.try_acquire().map_err(|_| {
+        ApiError::Shed(
+            5,
+            "another accuracy measurement or export is running on this server; try again in a few seconds".into(),
+        )
+        .into_response()
+    })
+}
+
 /// `POST /admin/studio/accuracy` `{"csrf", "spec"}`: the view measured at every layer
 /// budget against its exact stack (`measure_spec`, as the budgets page does): JSON
 /// `{"cases", "summary", "chart"}` (the chart an SVG of error against time). One at a
@@ -349,12 +370,8 @@ pub async fn accuracy(
     Extension(_a): Extension<Access>,
     body: axum::body::Bytes,
 ) -> Response {
-    let req: MeasureRequest = match serde_json::from_slice(&body) {
+    let (_, spec) = match spec_request(&state, &body, "a measurement request") {
         Ok(r) => r,
-        Err(e) => return ApiError::Invalid(format!("a measurement request is {{\"spec\": …}}: {e}")).into_response(),
-    };
-    let spec = match checked_spec(&state, &req.spec) {
-        Ok(s) => s,
         Err(r) => return r,
     };
     let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
@@ -365,12 +382,9 @@ pub async fn accuracy(
         )
         .into_response();
     }
-    let Ok(_one) = state.studio_measuring.try_acquire() else {
-        return ApiError::Shed(
-            5,
-            "another accuracy measurement or export is running on this server; try again in a few seconds".into(),
-        )
-        .into_response();
+    let _one = match costly_slot(&state) {
+        Ok(slot) => slot,
+        Err(r) => return r,
     };
     let measured = match state.worker.measure_for_studio(&spec).await {
         Ok(m) => m,
@@ -449,26 +463,19 @@ pub async fn export(
     Extension(_a): Extension<Access>,
     body: axum::body::Bytes,
 ) -> Response {
-    let req: MeasureRequest = match serde_json::from_slice(&body) {
+    let (written, spec) = match spec_request(&state, &body, "an export request") {
         Ok(r) => r,
-        Err(e) => return ApiError::Invalid(format!("an export request is {{\"spec\": …}}: {e}")).into_response(),
-    };
-    let spec = match checked_spec(&state, &req.spec) {
-        Ok(s) => s,
         Err(r) => return r,
     };
-    let Ok(_one) = state.studio_measuring.try_acquire() else {
-        return ApiError::Shed(
-            5,
-            "another export or accuracy measurement is running on this server; try again in a few seconds".into(),
-        )
-        .into_response();
+    let _one = match costly_slot(&state) {
+        Ok(slot) => slot,
+        Err(r) => return r,
     };
     let dir = Scratch(std::env::temp_dir().join(format!("diaphane-studio-export-{}", crate::store::random_token())));
     if let Err(e) = state.worker.export_for_studio(&spec, dir.0.clone()).await {
         return ApiError::from(e).into_response();
     }
-    let spec_json = serde_json::to_string_pretty(&req.spec).unwrap_or_default();
+    let spec_json = serde_json::to_string_pretty(&written).unwrap_or_default();
     let zipped = tokio::task::spawn_blocking(move || {
         let zipped = zip_dir(&dir.0, &spec_json);
         drop(dir);
@@ -632,16 +639,13 @@ pub async fn save_state(
     Extension(a): Extension<Access>,
     body: axum::body::Bytes,
 ) -> Response {
-    let req: MeasureRequest = match serde_json::from_slice(&body) {
+    let (written, _) = match spec_request(&state, &body, "a studio state") {
         Ok(r) => r,
-        Err(e) => return ApiError::Invalid(format!("a studio state is {{\"spec\": …}}: {e}")).into_response(),
+        Err(r) => return r,
     };
-    if let Err(r) = checked_spec(&state, &req.spec) {
-        return r;
-    }
     match state
         .store
-        .save_studio_state(a.session.experimenter.id, &req.spec.to_string())
+        .save_studio_state(a.session.experimenter.id, &written.to_string())
         .await
     {
         Ok(id) => (StatusCode::CREATED, axum::Json(serde_json::json!({ "id": id }))).into_response(),
