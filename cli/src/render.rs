@@ -53,6 +53,10 @@ pub struct RenderArgs {
 
 pub fn render(a: RenderArgs) -> Result<()> {
     let scene = load_scene(&a.scene, &a.target.models())?;
+    // What the model file holds that the renderer does not use, set aside on loading.
+    for i in &scene.model.ignored {
+        eprintln!("{}: {i}", scene.spec.model);
+    }
     let m = a.target.engine()?.render_to_dir(&scene, &a.out, true)?;
     let s = m.layer_stats;
     println!(

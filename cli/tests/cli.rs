@@ -1458,3 +1458,38 @@ fn bench_studio_reports_frames_a_second_for_each_case() {
     let bad = diaphane(&["bench", "studio", "--frames", "0"]);
     assert!(!bad.status.success());
 }
+
+#[test]
+fn render_says_what_it_set_aside_in_a_model_from_the_wild() {
+    // A Blender-style export whose faces name texture coordinates it never defines and
+    // whose material line is empty: the surface renders, and stderr says what was left.
+    let tmp = tempfile::tempdir().unwrap();
+    write(
+        tmp.path(),
+        "wild.obj",
+        "o Cube\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nusemtl\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n",
+    );
+    let spec = write(tmp.path(), "wild.json", r#"{"model": "wild.obj", "size": [32, 32]}"#);
+    let out = tmp.path().join("out");
+    let o = diaphane(&[
+        "render",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--model-root",
+        tmp.path().to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(out.join("composite.png").exists());
+    assert!(
+        stderr.contains(
+            "wild.obj: ignored 6 texture references to texture coordinates the file does not define, first at line 7"
+        ),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("ignored 1 `usemtl` lines without a material name"),
+        "{stderr}"
+    );
+}

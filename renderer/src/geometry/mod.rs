@@ -5,7 +5,7 @@ mod normals;
 mod obj;
 
 pub use normals::{area_weighted_normals, normalize_or, triangle_normal};
-pub use obj::{MAX_OBJ_BYTES, MAX_TRIANGLES, MIN_STEPS_ACROSS, load_obj, load_obj_bytes};
+pub use obj::{Ignored, MAX_OBJ_BYTES, MAX_TRIANGLES, MIN_STEPS_ACROSS, load_obj, load_obj_bytes};
 
 /// One object/group of an OBJ file.
 #[derive(Clone, Debug)]
@@ -50,6 +50,10 @@ pub struct Model {
     pub meshes: Vec<Mesh>,
     /// blake3 of the file's bytes (hex), part of every scene's content hash.
     pub content_hash: String,
+    /// What the file holds that the renderer does not use and the loader set aside
+    /// (dangling texture or normal references, unusable colours, empty `usemtl`, faces
+    /// of fewer than three vertices), each counted with its first line.
+    pub ignored: Vec<obj::Ignored>,
 }
 
 impl Model {

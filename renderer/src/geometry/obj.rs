@@ -35,6 +35,8 @@ pub fn load_obj(path: &Path) -> Result<Model> {
 /// Loads OBJ text already in memory; `file` is used in error messages.
 pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
     let summary = check(bytes, file)?;
+    let cleaned = (!summary.ignored.is_empty()).then(|| set_aside(bytes, &summary));
+    let text = cleaned.as_deref().unwrap_or(bytes);
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,
@@ -42,7 +44,7 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
         ignore_lines: true,
     };
     // Materials are not used (colours come from the scene spec); never open MTL files.
-    let (models, _) = tobj::load_obj_buf(&mut Cursor::new(bytes), &options, |_| Ok(Default::default()))
+    let (models, _) = tobj::load_obj_buf(&mut Cursor::new(text), &options, |_| Ok(Default::default()))
         .map_err(|e| model_err(file, None, format!("unreadable OBJ ({e})")))?;
 
     let origin = recentring_origin(&models, file)?;
@@ -68,17 +70,27 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
         }
     }
     if meshes.is_empty() {
+        let set_aside: Vec<String> = summary.ignored.iter().map(Ignored::to_string).collect();
         return Err(model_err(
             file,
             None,
-            "no triangles (the file has no faces with three or more vertices)",
+            if set_aside.is_empty() {
+                "no triangles (the file has no faces with three or more vertices)".to_string()
+            } else {
+                format!(
+                    "no triangles (the file has no faces with three or more vertices; {})",
+                    set_aside.join("; ")
+                )
+            },
         ));
     }
     Ok(Model {
         source: file.display().to_string(),
         origin,
         meshes,
+        // The file's own bytes: what was set aside is the same for the same file.
         content_hash: blake3::hash(bytes).to_hex().to_string(),
+        ignored: summary.ignored,
     })
 }
 
@@ -92,6 +104,53 @@ fn model_err(file: &Path, line: Option<usize>, message: impl Into<String>) -> Re
 
 struct Summary {
     has_names: bool,
+    /// What the file holds that the renderer does not use and was set aside.
+    ignored: Vec<Ignored>,
+    /// The file's texture or normal references are dropped before tobj reads it (some
+    /// resolve to nothing); vertex colours are dropped too (they are never used).
+    drop_texture_refs: bool,
+    drop_normal_refs: bool,
+    /// Lines tobj must not see (empty `usemtl`, faces of fewer than three vertices).
+    skipped_lines: Vec<usize>,
+    strip_colours: bool,
+}
+
+/// Data the renderer never uses, set aside while loading instead of refusing the file
+/// (each kind counted, with the line of its first case): "ignored 12 texture
+/// references, first at line 50".
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Ignored {
+    pub what: &'static str,
+    pub count: usize,
+    pub first_line: usize,
+}
+
+impl std::fmt::Display for Ignored {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "ignored {} {}, first at line {}",
+            self.count, self.what, self.first_line
+        )
+    }
+}
+
+/// Kinds of [`Ignored`].
+const DANGLING_TEXTURE: &str = "texture references to texture coordinates the file does not define";
+const DANGLING_NORMAL: &str = "normal references to normals the file does not define (normals computed instead)";
+const BAD_COLOUR: &str = "vertex colours that are not finite numbers or not on every vertex (colours are not used)";
+const EMPTY_USEMTL: &str = "`usemtl` lines without a material name (materials are not used)";
+const SHORT_FACE: &str = "faces with fewer than three vertices";
+
+fn note(ignored: &mut Vec<Ignored>, what: &'static str, line: usize) {
+    match ignored.iter_mut().find(|i| i.what == what) {
+        Some(i) => i.count += 1,
+        None => ignored.push(Ignored {
+            what,
+            count: 1,
+            first_line: line,
+        }),
+    }
 }
 
 /// Validates the file line by line, with the same rules tobj applies plus the checks
@@ -100,8 +159,11 @@ struct Summary {
 fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
     let mut counts = Counts::default();
     let mut coloured_vertices = 0usize;
+    let mut first_coloured = 0usize;
     let mut triangles = 0usize;
     let mut has_names = false;
+    let mut ignored: Vec<Ignored> = Vec::new();
+    let mut skipped_lines: Vec<usize> = Vec::new();
     for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
         let line_no = i + 1;
         let err = |msg: String| model_err(file, Some(line_no), msg);
@@ -117,7 +179,13 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
                         "a vertex needs x y z, x y z w or x y z r g b; got {n} values"
                     )));
                 }
-                let values = numbers(&args, &err)?;
+                // Positions (and a weight) must be numbers; colours are not used, so a
+                // colour that is not one is set aside, not refused.
+                let positions = if n == 6 { &args[..3] } else { &args[..] };
+                let values = numbers(positions, &err)?;
+                if n == 6 && numbers(&args[3..], &err).is_err() {
+                    note(&mut ignored, BAD_COLOUR, line_no);
+                }
                 if n == 4 {
                     // tobj divides x, y, z by w (in f64); refuse what that would overflow.
                     let w = values[3];
@@ -129,6 +197,9 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
                     }
                 }
                 if n == 6 {
+                    if coloured_vertices == 0 {
+                        first_coloured = line_no;
+                    }
                     coloured_vertices += 1;
                 }
                 counts.v += 1;
@@ -153,13 +224,31 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
             "f" | "l" => {
                 let min = if keyword == "f" { 3 } else { 2 };
                 if args.len() < min {
+                    if keyword == "f" && !args.is_empty() {
+                        // A stray point or edge among triangles makes no surface.
+                        note(&mut ignored, SHORT_FACE, line_no);
+                        skipped_lines.push(line_no);
+                        continue;
+                    }
                     return Err(err(format!(
                         "`{keyword}` needs at least {min} vertices, got {}",
                         args.len()
                     )));
                 }
                 for a in &args {
-                    check_reference(a, &counts).map_err(|m| err(format!("vertex reference `{a}`: {m}")))?;
+                    match check_reference(a, &counts) {
+                        Ok(()) => {}
+                        // Texture coordinates are never used, and normals that are not
+                        // there are computed: only the vertex index must resolve.
+                        Err(BadReference::OutOfRange {
+                            what: "texture coordinate",
+                            ..
+                        }) => note(&mut ignored, DANGLING_TEXTURE, line_no),
+                        Err(BadReference::OutOfRange { what: "normal", .. }) => {
+                            note(&mut ignored, DANGLING_NORMAL, line_no)
+                        }
+                        Err(m) => return Err(err(format!("vertex reference `{a}`: {m}"))),
+                    }
                 }
                 if keyword == "f" {
                     triangles += args.len() - 2;
@@ -168,22 +257,78 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
                     }
                 }
             }
-            "usemtl" if args.is_empty() => return Err(err("`usemtl` without a material name".into())),
+            "usemtl" if args.is_empty() => {
+                note(&mut ignored, EMPTY_USEMTL, line_no);
+                skipped_lines.push(line_no);
+            }
             "o" | "g" => has_names = true,
             _ => {}
         }
     }
     if coloured_vertices != 0 && coloured_vertices != counts.v {
-        return Err(model_err(
-            file,
-            None,
-            format!(
-                "{coloured_vertices} of {} vertices have colours; either all or none must",
-                counts.v
-            ),
-        ));
+        // Colours on some vertices only: tobj would misalign them; they are not used.
+        note(&mut ignored, BAD_COLOUR, first_coloured);
     }
-    Ok(Summary { has_names })
+    let has = |what| ignored.iter().any(|i: &Ignored| i.what == what);
+    Ok(Summary {
+        has_names,
+        drop_texture_refs: has(DANGLING_TEXTURE),
+        drop_normal_refs: has(DANGLING_NORMAL),
+        strip_colours: has(BAD_COLOUR),
+        skipped_lines,
+        ignored,
+    })
+}
+
+/// The file as tobj is to read it: what [`check`] set aside taken out (where some
+/// texture or normal references dangle, every such reference and the `vt` or `vn`
+/// lines; colours from every vertex; the skipped lines emptied), every line kept in its
+/// place.
+fn set_aside(bytes: &[u8], summary: &Summary) -> Vec<u8> {
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut skipped = summary.skipped_lines.iter().peekable();
+    for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
+        if i > 0 {
+            out.push(b'\n');
+        }
+        if skipped.peek() == Some(&&(i + 1)) {
+            skipped.next();
+            continue;
+        }
+        // `check` passed: every line is UTF-8.
+        let line = std::str::from_utf8(raw).unwrap_or("");
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("f") if summary.drop_texture_refs || summary.drop_normal_refs => {
+                out.extend_from_slice(b"f");
+                for r in words {
+                    let mut parts = r.split('/');
+                    let v = parts.next().unwrap_or("");
+                    let vt = parts.next().filter(|_| !summary.drop_texture_refs).unwrap_or("");
+                    let vn = parts.next().filter(|_| !summary.drop_normal_refs).unwrap_or("");
+                    let r = match (vt.is_empty(), vn.is_empty()) {
+                        (true, true) => v.to_string(),
+                        (false, true) => format!("{v}/{vt}"),
+                        (true, false) => format!("{v}//{vn}"),
+                        (false, false) => format!("{v}/{vt}/{vn}"),
+                    };
+                    out.push(b' ');
+                    out.extend_from_slice(r.as_bytes());
+                }
+            }
+            // tobj pairs normals with vertex indices where faces name none: the
+            // normals go too, so that they are computed, as for a file without them.
+            Some("vn") if summary.drop_normal_refs => {}
+            Some("vt") if summary.drop_texture_refs => {}
+            Some("v") if summary.strip_colours => {
+                let args: Vec<&str> = words.collect();
+                let keep = if args.len() == 6 { 3 } else { args.len() };
+                out.extend_from_slice(format!("v {}", args[..keep].join(" ")).as_bytes());
+            }
+            _ => out.extend_from_slice(raw),
+        }
+    }
+    out
 }
 
 #[derive(Default)]
@@ -427,17 +572,9 @@ mod tests {
             (&format!("{QUAD}f 1 2 5\n"), 5, "out of range"),
             (&format!("{QUAD}f 1 2 0\n"), 5, "index 0"),
             (&format!("{QUAD}f 1 2 -5\n"), 5, "out of range"),
-            (&format!("{QUAD}f 1 2\n"), 5, "at least 3"),
-            (
-                &format!("{QUAD}f 1/1 2 3\n"),
-                5,
-                "texture coordinate index 1 is out of range",
-            ),
-            (&format!("{QUAD}f 1//9 2 3\n"), 5, "normal index 9"),
             (&format!("{QUAD}f 1/2/3/4 2 3\n"), 5, "three parts"),
             (&format!("{QUAD}f /1 2 3\n"), 5, "no vertex index"),
             (&format!("{QUAD}f 1 2 99999999999999999999999\n"), 5, "not an integer"),
-            (&format!("{QUAD}usemtl\n"), 5, "usemtl"),
             (&format!("f 1 2 3\n{QUAD}"), 1, "out of range"),
         ];
         for (text, line, needle) in cases {
@@ -470,11 +607,80 @@ mod tests {
         assert!(e.starts_with("test.obj:1:"), "{e}");
     }
 
+    /// The five refusals of files from the wild (Blender, Rhino, Wings 3D…), all for
+    /// data the renderer never uses: now each is set aside, counted with its first
+    /// line, and the surface loads as it would without it.
     #[test]
-    fn mixed_vertex_colours_are_rejected() {
-        let (_, msg) = error("v 0 0 0 1 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
-        assert!(msg.contains("colours"), "{msg}");
-        assert!(load("v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 0 1 0 1 0 0\nf 1 2 3\n").is_ok());
+    fn what_the_renderer_does_not_use_is_set_aside_and_counted() {
+        let plain = load(&format!("{QUAD}f 1 2 3\nf 1 3 4\n")).unwrap();
+        let cases: [(&str, &str, usize, usize); 6] = [
+            ("vt 0 0\nf 1/1 2/2 3/3\nf 1/1 3/9 4/1\n", DANGLING_TEXTURE, 3, 6),
+            ("vn 0 0 1\nf 1//1 2//1 3//1\nf 1//1 3//7 4//7\n", DANGLING_NORMAL, 2, 7),
+            ("f 1 2 3\nf 1 3\nf 1 3 4\nf 2\n", SHORT_FACE, 2, 6),
+            ("usemtl\nf 1 2 3\nusemtl \nf 1 3 4\n", EMPTY_USEMTL, 2, 5),
+            ("", "", 0, 0),
+            ("", "", 0, 0),
+        ];
+        for (tail, what, count, first) in cases.into_iter().filter(|c| !c.0.is_empty()) {
+            let m = load(&format!("{QUAD}{tail}")).unwrap();
+            assert_eq!(
+                m.ignored,
+                vec![Ignored {
+                    what,
+                    count,
+                    first_line: first
+                }],
+                "{tail:?}"
+            );
+            assert_eq!(m.triangle_count(), 2, "{tail:?}");
+            assert_eq!(m.meshes[0].positions, plain.meshes[0].positions, "{tail:?}");
+            assert!(
+                !m.meshes[0].normals_from_file || what != DANGLING_NORMAL,
+                "normals computed"
+            );
+            assert!(
+                m.ignored[0].to_string().starts_with(&format!("ignored {count} ")),
+                "{}",
+                m.ignored[0]
+            );
+        }
+        // NaN in a colour, and colours on some vertices only.
+        for text in [
+            "v 0 0 0 nan 0 0\nv 1 0 0 1 0 0\nv 0 1 0 1 0 0\nf 1 2 3\n",
+            "v 0 0 0 1 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        ] {
+            let m = load(text).unwrap();
+            assert_eq!(m.ignored.len(), 1, "{text:?}");
+            assert_eq!(
+                (m.ignored[0].what, m.ignored[0].first_line),
+                (BAD_COLOUR, 1),
+                "{text:?}"
+            );
+            assert_eq!(m.triangle_count(), 1);
+        }
+        // Colours on every vertex are no problem at all; a NaN position still is.
+        assert!(
+            load("v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 0 1 0 1 0 0\nf 1 2 3\n")
+                .unwrap()
+                .ignored
+                .is_empty()
+        );
+        assert_eq!(error("v 0 0 nan 1 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").0, Some(1));
+        // The file's hash is its own bytes, whatever was set aside.
+        let text = format!("{QUAD}usemtl\nf 1 2 3\n");
+        assert_eq!(
+            load(&text).unwrap().content_hash,
+            blake3::hash(text.as_bytes()).to_hex().to_string()
+        );
+        // Left with no triangles: still refused, saying what was set aside.
+        let (_, msg) = error(&format!("{QUAD}f 1 2\n"));
+        assert!(
+            msg.contains("no triangles")
+                && msg.contains("ignored 1 faces with fewer than three vertices, first at line 5"),
+            "{msg}"
+        );
+        // A vertex index that does not resolve is still an error: it is the surface.
+        assert_eq!(error(&format!("{QUAD}f 1/9 2 5\n")).0, Some(5));
     }
 
     #[test]
