@@ -486,6 +486,15 @@ async fn guarded_everywhere(url: &str) {
         .await;
     assert_eq!(zipped.status, StatusCode::OK, "{}", zipped.text());
     assert_eq!(zipped.headers[header::CONTENT_TYPE], "application/zip");
+    let too_big = owner
+        .post_json(
+            &app,
+            "/admin/studio/export",
+            &serde_json::json!({"spec": {"model": "models/bunny.obj", "size": [2048, 1024]}}),
+        )
+        .await;
+    assert_eq!(too_big.status, StatusCode::TOO_MANY_REQUESTS, "{}", too_big.body);
+    assert!(too_big.body.contains("diaphane render"), "{}", too_big.body);
     let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zipped.bytes)).unwrap();
     let names: Vec<String> = archive.file_names().map(|n| n.unwrap().into_owned()).collect();
     for want in [

@@ -18,7 +18,9 @@ CREATE INDEX saved_method_shares_by_study ON saved_method_shares (study_id);
 -- saving the same spec twice gives the same id.
 CREATE TABLE studio_states (
     id TEXT PRIMARY KEY,
-    owner_id INTEGER NOT NULL REFERENCES experimenters (id) ON DELETE CASCADE,
+    -- Who kept it first (the same spec kept by another has the same id); a state
+    -- outlives its account, since others may hold links to it.
+    owner_id INTEGER REFERENCES experimenters (id) ON DELETE SET NULL,
     spec TEXT NOT NULL,
     created_at TEXT NOT NULL
 );

@@ -2645,6 +2645,18 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
         .for_element(Locator::Css("#session-ended:not([hidden]) a[href^='/admin/login']"))
         .await
         .unwrap();
+    let back = c
+        .find(Locator::Css("#session-ended a"))
+        .await
+        .unwrap()
+        .attr("href")
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        back.starts_with("/admin/login?next=%2Fadmin%2Fstudio%23"),
+        "the login comes back to this state: {back}"
+    );
     c.close().await.unwrap();
 }
 

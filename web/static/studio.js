@@ -101,11 +101,26 @@ function fromFragment() {
  * instead of showing the login page's HTML as an error. */
 async function call(url, options) {
   const r = await fetch(url, options);
-  if (r.status === 401) {
-    $("session-ended").hidden = false;
-    root.dataset.sessionEnded = "1";
+  // A POST hears 401; a GET is sent to the login page (and fetch follows it).
+  const toLogin = r.redirected && new URL(r.url).pathname === "/admin/login";
+  if (r.status === 401 || toLogin) {
+    sessionEnded("Your session has ended.");
+    return new Response(JSON.stringify({ error: "your session has ended: log in again" }), { status: 401 });
+  }
+  if (r.status === 403) {
+    // Logged in again elsewhere: this page's security token is an old session's.
+    const text = await r.clone().text();
+    if (text.includes("security token")) sessionEnded("This page belongs to a session that has ended.");
   }
   return r;
+}
+function sessionEnded(why) {
+  const box = $("session-ended");
+  box.firstChild.textContent = `${why} `;
+  // Back here after logging in, with this state (the fragment) where it is short.
+  box.querySelector("a").href = `/admin/login?next=${encodeURIComponent(location.pathname + location.hash)}`;
+  box.hidden = false;
+  root.dataset.sessionEnded = "1";
 }
 const postJson = (url, body) => call(url, {
   method: "POST",
@@ -186,7 +201,7 @@ async function send() {
       const e = await r.json();
       showError(e.path || "(the request)", e.error);
     } else if (r.status === 429) {
-      pending = pending || { still };
+      pending = { still: Boolean(still || (pending && pending.still)) };
       await new Promise((d) => setTimeout(d, 100));
     } else if (r.status === 401) {
       $("frame-state").textContent = "Not drawn: your session has ended.";
@@ -214,6 +229,10 @@ function showStats({ still, size, roundTrip, server, info, digest, bytes, type }
     rows.push(["render by stage", info.stages.filter(([, ms]) => ms > 0).map(([k, ms]) => `${k} ${ms.toFixed(1)}`).join(", ") + " ms"]);
   }
   const c = info.compiled;
+  if (c && !spec.lights && c.lights !== compiledLights) {
+    compiledLights = c.lights;
+    renderLights();
+  }
   if (c) {
     // What the scene compiles, and so what an effect that is off leaves out.
     const parts = [`cues: ${c.cues.length ? c.cues.join(", ") : "none (base opacity)"}`, `shading ${c.shading}`];
@@ -335,6 +354,8 @@ function fillControls() {
   $("strategy").value = (spec.layers && spec.layers.strategy) || "";
   renderShadingParams();
   renderCues();
+  labelScale.clear();
+  compiledLights = undefined;
   renderLights();
   renderLabels();
   fitStage();
@@ -379,17 +400,21 @@ export const THREE_POINT = [KEY_LIGHT,
 export const MAX_LIGHTS = 8;
 
 /** The lights a spec without its own is drawn with. */
-export function defaultLightsOf(s) {
-  const three = (s.shading && s.shading.model === "npr") || (typeof s.opacity === "string" && s.opacity.includes("three_point"));
+export function defaultLightsOf(s, compiledLights) {
+  // The last frame says how many lights its scene compiled (a preset's shading, e.g.
+  // ghosting's NPR, included); before any frame, the spec's own fields.
+  const three = compiledLights === 3 || (compiledLights === undefined &&
+    ((s.shading && s.shading.model === "npr") || (typeof s.opacity === "string" && s.opacity.includes("three_point"))));
   return structuredClone(three ? THREE_POINT : [KEY_LIGHT]);
 }
+let compiledLights; // of the last frame, for a spec without lights of its own
 
 function renderLights() {
   const box = $("lights");
   box.replaceChildren();
   $("lights-state").textContent = spec.lights
     ? `${spec.lights.length} of at most ${MAX_LIGHTS} lights, in view space (+x right, +y up, +z towards you).`
-    : "The renderer's default: " + (defaultLightsOf(spec).length === 3 ? "the three-point rig (this shading or cue needs three)." : "one key light from the upper left.");
+    : "The renderer's default: " + (defaultLightsOf(spec, compiledLights).length === 3 ? "the three-point rig (this shading or cue needs three)." : "one key light from the upper left.");
   $("add-light").disabled = !!spec.lights && spec.lights.length >= MAX_LIGHTS;
   $("default-lights").disabled = !spec.lights;
   (spec.lights || []).forEach((l, i) => {
@@ -442,10 +467,18 @@ function armPlacing(index) {
 }
 
 async function placeAt(x, y) {
-  const index = placing;
+  // The label to place, by object (an index could name another after a removal).
+  const target = spec.labels && placing < spec.labels.length ? spec.labels[placing] : null;
+  const index = target ? placing : (spec.labels || []).length;
   placing = null;
   $("stage").classList.remove("placing");
-  const r = await postJson("/admin/studio/pick", { spec, x, y });
+  let r;
+  // The session has one slot for frames and picks: wait for a frame in flight.
+  for (let tries = 0; tries < 50; tries++) {
+    r = await postJson("/admin/studio/pick", { spec, x, y });
+    if (r.status !== 429) break;
+    await new Promise((d) => setTimeout(d, 100));
+  }
   if (r.status === 404) {
     armPlacing(index);
     $("label-state").textContent = "There is no model under that point: click on the model.";
@@ -456,13 +489,13 @@ async function placeAt(x, y) {
   const round = (v) => Math.round(v * 1e5) / 1e5;
   const position = hit.position.map(round);
   spec.labels = spec.labels || [];
-  if (index < spec.labels.length) {
-    spec.labels[index].position = position;
+  if (target && spec.labels.includes(target)) {
+    target.position = position;
   } else {
     // 24 pixels tall on screen where it was placed.
     spec.labels.push({ text: String.fromCharCode(65 + (index % 26)), position, height: round(24 * hit.model_units_per_pixel) });
   }
-  labelScale.set(index, hit.model_units_per_pixel);
+  labelScale.set(target && spec.labels.includes(target) ? spec.labels.indexOf(target) : spec.labels.length - 1, hit.model_units_per_pixel);
   $("label-state").textContent = `Placed on ${hit.mesh} at (${position.join(", ")}).`;
   root.dataset.labels = String(spec.labels.length);
   renderLabels();
@@ -686,7 +719,7 @@ function bind() {
   });
   on("save-method", "click", saveMethod);
   on("add-light", "click", () => {
-    spec.lights = spec.lights || defaultLightsOf(spec);
+    spec.lights = spec.lights || defaultLightsOf(spec, compiledLights);
     spec.lights.push({ direction: [0.5, 0.5, 1], colour: [1, 1, 1], intensity: 0.5 });
     renderLights();
     changed(true);

@@ -118,7 +118,7 @@ pub struct AppState {
     /// ([`admin::studio::StudioSessions`]).
     pub studio: admin::studio::StudioSessions,
     /// The studio's accuracy measurement, one at a time on the whole server.
-    pub studio_measuring: tokio::sync::Semaphore,
+    pub studio_measuring: Arc<tokio::sync::Semaphore>,
     /// Argon2 runs at once (each takes 19 MiB and tens of milliseconds of a core): a
     /// flood of logins waits here instead of filling the blocking pool.
     pub hashing: tokio::sync::Semaphore,
@@ -158,7 +158,7 @@ impl AppState {
             resumes: LoginLimiter::default(),
             verifications: admin::uploads::Verifications::default(),
             studio: admin::studio::StudioSessions::default(),
-            studio_measuring: tokio::sync::Semaphore::new(1),
+            studio_measuring: Arc::new(tokio::sync::Semaphore::new(1)),
             hashing: tokio::sync::Semaphore::new(4),
             hashing_queue: tokio::sync::Semaphore::new(64),
             exports: Arc::new(tokio::sync::Semaphore::new(2)),

@@ -31,6 +31,10 @@ pub const MAX_FRAME_PIXELS: u64 = 1024 * 1024;
 /// stack, so it is the costliest studio job; this bounds it (and, with one measurement at
 /// a time server-wide, what a participant's stimulus can wait behind it).
 pub const MAX_MEASURE_PIXELS: u64 = 512 * 512;
+/// The largest view the studio exports as a 2.5D zip (pixels): every layer is written
+/// and zipped in memory, so this bounds the job and the answer (a larger one:
+/// `diaphane render`).
+pub const MAX_EXPORT_PIXELS: u64 = 1024 * 1024;
 
 /// The shortest time between two frames of one session: at most 30 frames a second.
 pub const MIN_FRAME_INTERVAL: Duration = Duration::from_millis(33);
@@ -223,6 +227,8 @@ pub async fn frame(
         Some(EncodingName::Png) => FrameEncoding::Png,
         Some(EncodingName::Jpeg) => FrameEncoding::INTERACTIVE,
         None if req.still => FrameEncoding::Png,
+        // JPEG has no alpha: a see-through background is previewed as PNG.
+        None if spec.background.0[3] < 1.0 => FrameEncoding::Png,
         None => FrameEncoding::INTERACTIVE,
     };
     let frame = match state.worker.frame(&spec, encoding).await {
@@ -287,22 +293,30 @@ pub async fn pick(
             &format!("the point ({}, {}) is outside the {w} × {h} view", req.x, req.y),
         );
     }
-    let _slot = match state.studio.take(&a.session.csrf_token) {
-        Ok(slot) => slot,
-        Err(wait) => {
-            return ApiError::Shed(wait, "one studio request at a time, at most 30 a second".into()).into_response();
-        }
-    };
-    let models = state.models.clone();
-    let picked = tokio::task::spawn_blocking(move || -> Result<_, RenderError> {
-        let scene = diaphane_renderer::Scene::resolve(spec, &models)?;
-        Ok(diaphane_renderer::Reference::new(&scene).surface_at(req.x, req.y))
+    // The session's one slot is held by a task that runs the cast to its end, so a
+    // request given up on cannot leave casts piling up behind it.
+    let (task_state, key) = (state.clone(), a.session.csrf_token.clone());
+    let picked = tokio::spawn(async move {
+        let Ok(_slot) = task_state.studio.take(&key) else {
+            return Err(ApiError::Shed(
+                1,
+                "one studio request at a time, at most 30 a second".into(),
+            ));
+        };
+        let models = task_state.models.clone();
+        tokio::task::spawn_blocking(move || -> Result<_, RenderError> {
+            let scene = diaphane_renderer::Scene::resolve(spec, &models)?;
+            Ok(diaphane_renderer::Reference::new(&scene).surface_at(req.x, req.y))
+        })
+        .await
+        .map_err(|e| ApiError::Internal(format!("picking a point: {e}")))?
+        .map_err(|e| ApiError::from(crate::worker::StimulusError::Failed(e.to_string())))
     })
     .await;
     match picked {
         Ok(Ok(Some(point))) => axum::Json(point).into_response(),
         Ok(Ok(None)) => ApiError::NotFound("no part of the model is under this point".into()).into_response(),
-        Ok(Err(e)) => ApiError::from(crate::worker::StimulusError::Failed(e.to_string())).into_response(),
+        Ok(Err(e)) => e.into_response(),
         Err(e) => ApiError::Internal(format!("picking a point: {e}")).into_response(),
     }
 }
@@ -351,8 +365,8 @@ fn spec_request(state: &AppState, body: &[u8], what: &str) -> Result<(serde_json
 
 /// The one slot of the costly studio jobs, the accuracy measurement and the export: one
 /// at a time on the whole server (429 + Retry-After while it is taken).
-fn costly_slot(state: &AppState) -> Result<tokio::sync::SemaphorePermit<'_>, Response> {
-    state.studio_measuring.try_acquire().map_err(|_| {
+fn costly_slot(state: &AppState) -> Result<tokio::sync::OwnedSemaphorePermit, Response> {
+    state.studio_measuring.clone().try_acquire_owned().map_err(|_| {
         ApiError::Shed(
             5,
             "another accuracy measurement or export is running on this server; try again in a few seconds".into(),
@@ -382,13 +396,23 @@ pub async fn accuracy(
         )
         .into_response();
     }
-    let _one = match costly_slot(&state) {
+    let one = match costly_slot(&state) {
         Ok(slot) => slot,
         Err(r) => return r,
     };
-    let measured = match state.worker.measure_for_studio(&spec).await {
-        Ok(m) => m,
-        Err(e) => return ApiError::from(e).into_response(),
+    // In a task of its own, holding the slot: a request given up on (a closed tab)
+    // keeps the slot until its job is done, so it cannot be re-sent into a queue.
+    let worker = state.worker.clone();
+    let measured = tokio::spawn(async move {
+        let measured = worker.measure_for_studio(&spec).await;
+        drop(one);
+        measured
+    })
+    .await;
+    let measured = match measured {
+        Ok(Ok(m)) => m,
+        Ok(Err(e)) => return ApiError::from(e).into_response(),
+        Err(e) => return ApiError::Internal(format!("measuring: {e}")).into_response(),
     };
     let (cases, summary) = measured.as_ref();
     // The chart is titled by method: a studio view without a preset is "this view".
@@ -467,18 +491,38 @@ pub async fn export(
         Ok(r) => r,
         Err(r) => return r,
     };
-    let _one = match costly_slot(&state) {
+    let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
+    if pixels > MAX_EXPORT_PIXELS {
+        return ApiError::Shed(
+            1,
+            format!(
+                "the studio exports views of at most {MAX_EXPORT_PIXELS} pixels (1024²); this one is {pixels}: make it smaller, or use `diaphane render`"
+            ),
+        )
+        .into_response();
+    }
+    let one = match costly_slot(&state) {
         Ok(slot) => slot,
         Err(r) => return r,
     };
-    let dir = Scratch(std::env::temp_dir().join(format!("diaphane-studio-export-{}", crate::store::random_token())));
-    if let Err(e) = state.worker.export_for_studio(&spec, dir.0.clone()).await {
-        return ApiError::from(e).into_response();
-    }
+    // The render, the zip and the removal of the scratch directory run to their end in
+    // a task of their own, holding the slot, whether or not the request is still there.
+    let worker = state.worker.clone();
     let spec_json = serde_json::to_string_pretty(&written).unwrap_or_default();
-    let zipped = tokio::task::spawn_blocking(move || {
-        let zipped = zip_dir(&dir.0, &spec_json);
-        drop(dir);
+    let zipped = tokio::spawn(async move {
+        let failed = |e: String| crate::worker::StimulusError::Failed(format!("zipping the export: {e}"));
+        let dir =
+            Scratch(std::env::temp_dir().join(format!("diaphane-studio-export-{}", crate::store::random_token())));
+        worker.export_for_studio(&spec, dir.0.clone()).await?;
+        let zipped = tokio::task::spawn_blocking(move || {
+            let zipped = zip_dir(&dir.0, &spec_json);
+            drop(dir);
+            zipped
+        })
+        .await
+        .map_err(|e| failed(e.to_string()))?
+        .map_err(|e| failed(e.to_string()));
+        drop(one);
         zipped
     })
     .await;
@@ -494,8 +538,8 @@ pub async fn export(
             );
             r
         }
-        Ok(Err(e)) => ApiError::Internal(format!("zipping the export: {e}")).into_response(),
-        Err(e) => ApiError::Internal(format!("zipping the export: {e}")).into_response(),
+        Ok(Err(e)) => ApiError::from(e).into_response(),
+        Err(e) => ApiError::Internal(format!("exporting: {e}")).into_response(),
     }
 }
 
@@ -608,9 +652,11 @@ async fn set_share(state: &AppState, a: &Access, id: &str, body: &[u8], on: bool
         Err(crate::store::StoreError::NotFound(_)) => return not_on().into_response(),
         Err(e) => return ApiError::from(e).into_response(),
     };
+    // Sharing needs a place on the study; stopping does not (an owner who has left a
+    // study can still take their method back from it).
     match state.store.role(study.id, me.id).await {
         Ok(Some(_)) => {}
-        Ok(None) if me.is_admin => {}
+        Ok(None) if me.is_admin || !on => {}
         Ok(None) => return not_on().into_response(),
         Err(e) => return ApiError::from(e).into_response(),
     }
