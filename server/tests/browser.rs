@@ -2273,25 +2273,21 @@ async fn studio_spec(c: &fantoccini::Client) -> Value {
     serde_json::from_str(text.as_str().unwrap()).unwrap()
 }
 
-/// The studio, as an experimenter uses it (1280×800): the bunny drawn; a drag turns it
-/// and the spec's yaw; the fog slider changes the frame; an invalid expression is named
-/// at its place and renders nothing; fixed, it is saved as the method `my-fog` and
-/// listed; and the still frame is byte-identical to `diaphane render`'s composite of the
-/// exported spec.
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
+/// An experimenter logged in to a fresh server (SQLite) in Chromium at 1280×800: the
+/// studio's test and its benchmark start here.
+async fn studio_session() -> (tempfile::TempDir, Store, Server, fantoccini::Client, Browser) {
     ensure_models();
     let tmp = tempfile::tempdir().unwrap();
-    let url = format!("sqlite://{}/studio.db", tmp.path().display());
-    let store = Store::open(&url).await.unwrap();
+    let store = Store::open(&format!("sqlite://{}/studio.db", tmp.path().display()))
+        .await
+        .unwrap();
     let hash = diaphane_server::auth::hash_password("a long enough passphrase").unwrap();
     store
         .create_experimenter("lab@example.org", &hash, false)
         .await
         .unwrap();
     let server = Server::start(&store, tmp.path()).await;
-    let base = server.base();
-    let (c, _browser) = browse(Device {
+    let (c, browser) = browse(Device {
         width: 1280,
         height: 800,
         ..DESKTOP
@@ -2300,9 +2296,21 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1280, 800)))
         .await
         .unwrap();
+    log_in(&c, &server.base(), "lab@example.org", "a long enough passphrase").await;
+    (tmp, store, server, c, browser)
+}
+
+/// The studio, as an experimenter uses it (1280×800): the bunny drawn; a drag turns it
+/// and the spec's yaw; the fog slider changes the frame; an invalid expression is named
+/// at its place and renders nothing; fixed, it is saved as the method `my-fog` and
+/// listed; and the still frame is byte-identical to `diaphane render`'s composite of the
+/// exported spec.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
+    let (tmp, store, server, c, _browser) = studio_session().await;
+    let base = server.base();
     let screens = repo().join("out/screens");
     std::fs::create_dir_all(&screens).unwrap();
-    log_in(&c, &base, "lab@example.org", "a long enough passphrase").await;
 
     // 1. The studio on the bunny.
     c.goto(&format!("{base}/admin/studio")).await.unwrap();
@@ -2669,28 +2677,8 @@ async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 #[ignore = "a benchmark: scripts/bench-studio.sh runs it"]
 async fn studio_input_to_painted_benchmark() {
-    ensure_models();
-    let tmp = tempfile::tempdir().unwrap();
-    let store = Store::open(&format!("sqlite://{}/bench.db", tmp.path().display()))
-        .await
-        .unwrap();
-    let hash = diaphane_server::auth::hash_password("a long enough passphrase").unwrap();
-    store
-        .create_experimenter("lab@example.org", &hash, false)
-        .await
-        .unwrap();
-    let server = Server::start(&store, tmp.path()).await;
+    let (_tmp, _store, server, c, _browser) = studio_session().await;
     let base = server.base();
-    let (c, _browser) = browse(Device {
-        width: 1280,
-        height: 800,
-        ..DESKTOP
-    })
-    .await;
-    c.issue_cmd(Cdp("Emulation.setDeviceMetricsOverride", desktop_metrics(1280, 800)))
-        .await
-        .unwrap();
-    log_in(&c, &base, "lab@example.org", "a long enough passphrase").await;
     let seconds: f64 = std::env::var("STUDIO_BENCH_SECONDS")
         .ok()
         .and_then(|s| s.parse().ok())
