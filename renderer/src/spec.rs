@@ -623,6 +623,16 @@ pub enum ColourSpec {
     Attention {},
 }
 
+impl ColourSpec {
+    /// The mode's name, as the spec writes it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ColourSpec::Chromadepth { .. } => "chromadepth",
+            ColourSpec::Attention {} => "attention",
+        }
+    }
+}
+
 fn chroma_near() -> Rgb {
     Rgb([1.0, 0.85, 0.1])
 }

@@ -103,7 +103,7 @@ enum Job {
     Frame {
         spec: Box<SceneSpec>,
         encoding: FrameEncoding,
-        reply: oneshot::Sender<Result<Arc<Frame>, StimulusError>>,
+        reply: oneshot::Sender<Result<Frame, StimulusError>>,
     },
     /// The 2.5D export of a studio view: every layer written into `dir` as
     /// `diaphane render` writes it (`Engine::render_to_dir`, without timings).
@@ -280,7 +280,7 @@ impl RenderWorker {
     /// A studio frame of `spec`: rendered as its stimulus would be (the same PNG, byte
     /// for byte), in the studio lane, so that it never goes before a participant's
     /// stimulus. Not cached.
-    pub async fn frame(&self, spec: &SceneSpec, encoding: FrameEncoding) -> Result<Arc<Frame>, StimulusError> {
+    pub async fn frame(&self, spec: &SceneSpec, encoding: FrameEncoding) -> Result<Frame, StimulusError> {
         check_limits(spec).map_err(|e| StimulusError::Failed(e.to_string()))?;
         let (tx, rx) = oneshot::channel();
         self.enqueue(
@@ -692,12 +692,10 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
                 renew_if_broken(framed.is_err(), &mut engine, choice, shared);
                 let framed = framed
                     .unwrap_or(Err(Failure::Panic))
-                    .map(|(bytes, manifest)| {
-                        Arc::new(Frame {
-                            bytes,
-                            encoding,
-                            manifest,
-                        })
+                    .map(|(bytes, manifest)| Frame {
+                        bytes,
+                        encoding,
+                        manifest,
                     })
                     .map_err(|f| StimulusError::Failed(f.to_string()));
                 let _ = reply.send(framed);

@@ -59,9 +59,9 @@ pub struct Compiled {
     /// The opacity expression's cues, each once, in the order they first appear.
     pub cues: Vec<&'static str>,
     /// The shading model.
-    pub shading: String,
+    pub shading: &'static str,
     /// The colour mode, if any.
-    pub colour: Option<String>,
+    pub colour: Option<&'static str>,
     pub edges: bool,
     pub selective_transparency: bool,
     /// What reads each layer's neighbouring pixels (and so needs the per-layer path).
@@ -80,14 +80,10 @@ impl Compiled {
                 cues.push(c.name());
             }
         }
-        let tag = |v: serde_json::Result<serde_json::Value>, key: &str| {
-            v.ok()
-                .and_then(|v| v.get(key).and_then(|m| m.as_str()).map(str::to_string))
-        };
         Compiled {
             cues,
-            shading: tag(serde_json::to_value(&plan.shading), "model").unwrap_or_default(),
-            colour: plan.colour.as_ref().and_then(|c| tag(serde_json::to_value(c), "mode")),
+            shading: plan.shading.name(),
+            colour: plan.colour.as_ref().map(|c| c.name()),
             edges: plan.edges.is_some(),
             selective_transparency: plan.selective,
             reads_neighbours: plan.neighbour_reason(),

@@ -209,13 +209,10 @@ pub async fn frame(
         Ok(s) => s,
         Err(r) => return r,
     };
-    let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
-    if !req.still && pixels > MAX_FRAME_PIXELS {
-        return ApiError::Shed(
-            1,
-            format!("an interactive frame is at most {MAX_FRAME_PIXELS} pixels (1024²); this one is {pixels}"),
-        )
-        .into_response();
+    if !req.still
+        && let Err(r) = at_most(&spec, MAX_FRAME_PIXELS, "an interactive frame is", "")
+    {
+        return r;
     }
     let _slot = match state.studio.take(&a.session.csrf_token) {
         Ok(slot) => slot,
@@ -235,7 +232,7 @@ pub async fn frame(
         Ok(f) => f,
         Err(e) => return ApiError::from(e).into_response(),
     };
-    let mut r = (StatusCode::OK, frame.bytes.clone()).into_response();
+    let mut r = (StatusCode::OK, frame.bytes).into_response();
     let h = r.headers_mut();
     h.insert(
         header::CONTENT_TYPE,
@@ -354,6 +351,21 @@ pub struct MeasureRequest {
     spec: serde_json::Value,
 }
 
+/// 429 + Retry-After for a view of more than `max` pixels, saying what it is (`what`)
+/// and what to do (`instead`).
+fn at_most(spec: &SceneSpec, max: u64, what: &str, instead: &str) -> Result<(), Response> {
+    let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
+    if pixels <= max {
+        return Ok(());
+    }
+    let side = (max as f64).sqrt() as u64;
+    Err(ApiError::Shed(
+        1,
+        format!("{what} at most {max} pixels ({side}²); this one is {pixels}{instead}"),
+    )
+    .into_response())
+}
+
 /// A `{"csrf", "spec"}` request's spec, as written and checked (`what` names the
 /// request in the error of a body that is not that).
 fn spec_request(state: &AppState, body: &[u8], what: &str) -> Result<(serde_json::Value, SceneSpec), Response> {
@@ -388,13 +400,13 @@ pub async fn accuracy(
         Ok(r) => r,
         Err(r) => return r,
     };
-    let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
-    if pixels > MAX_MEASURE_PIXELS {
-        return ApiError::Shed(
-            1,
-            format!("the studio measures views of at most {MAX_MEASURE_PIXELS} pixels (512²); this one is {pixels}: make it smaller"),
-        )
-        .into_response();
+    if let Err(r) = at_most(
+        &spec,
+        MAX_MEASURE_PIXELS,
+        "the studio measures views of",
+        ": make it smaller",
+    ) {
+        return r;
     }
     let one = match costly_slot(&state) {
         Ok(slot) => slot,
@@ -491,15 +503,13 @@ pub async fn export(
         Ok(r) => r,
         Err(r) => return r,
     };
-    let pixels = u64::from(spec.size[0]) * u64::from(spec.size[1]);
-    if pixels > MAX_EXPORT_PIXELS {
-        return ApiError::Shed(
-            1,
-            format!(
-                "the studio exports views of at most {MAX_EXPORT_PIXELS} pixels (1024²); this one is {pixels}: make it smaller, or use `diaphane render`"
-            ),
-        )
-        .into_response();
+    if let Err(r) = at_most(
+        &spec,
+        MAX_EXPORT_PIXELS,
+        "the studio exports views of",
+        ": make it smaller, or use `diaphane render`",
+    ) {
+        return r;
     }
     let one = match costly_slot(&state) {
         Ok(slot) => slot,
