@@ -493,13 +493,25 @@ fn audit(package: &Path, model_root: &Path, json: bool) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(&rows)?);
     } else {
+        // Each method's demands, derived from its definition, once before the rows.
+        let mut derivations: Vec<(&str, &str)> = Vec::new();
+        for r in &rows {
+            if !derivations.iter().any(|(m, _)| *m == r.method) {
+                derivations.push((&r.method, r.why));
+            }
+        }
+        println!("what each method demands of its labels:");
+        for (m, why) in &derivations {
+            println!("  {m}: {why}");
+        }
+        println!();
         println!(
-            "{:<28} {:<6} {:<12} {:<12} {:>6} {:>8}  {:<22} problem",
+            "{:<28} {:<6} {:<12} {:<20} {:>6} {:>8}  {:<22} problem",
             "scene", "task", "label", "method", "seen", "contrast", "demand"
         );
         for r in &rows {
             println!(
-                "{:<28} {:<6} {:<12} {:<12} {:>5.0}% {:>8.2}  {:<22} {}",
+                "{:<28} {:<6} {:<12} {:<20} {:>5.0}% {:>8.2}  {:<22} {}",
                 r.scene,
                 format!("{:?}", r.task).to_lowercase(),
                 r.label,
@@ -514,7 +526,7 @@ fn audit(package: &Path, model_root: &Path, json: bool) -> Result<()> {
     }
     if failing > 0 {
         bail!(
-            "{failing} of {} label looks fail what the thesis demands of them",
+            "{failing} of {} label looks fail what their method demands of them",
             rows.len()
         );
     }

@@ -393,9 +393,9 @@ async fn two_servers_on_one_postgres_assign_without_a_race() {
     let store = Store::open(&pg.url()).await.unwrap();
     let mut package = small_package("shared");
     package.methods = vec![
-        diaphane_renderer::spec::Method::Classic,
-        diaphane_renderer::spec::Method::Ghosting,
-        diaphane_renderer::spec::Method::Opaque,
+        diaphane_renderer::spec::Method::Classic.into(),
+        diaphane_renderer::spec::Method::Ghosting.into(),
+        diaphane_renderer::spec::Method::Opaque.into(),
     ];
     store.import(&package).await.unwrap();
     store

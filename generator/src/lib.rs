@@ -19,9 +19,10 @@ pub mod words;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+use diaphane_renderer::StudyMethod;
 use diaphane_renderer::geometry::Model;
 use diaphane_renderer::labels::PlacedLabel;
-use diaphane_renderer::spec::{CameraSpec, LabelSpec, Method, Projection, Rgb};
+use diaphane_renderer::spec::{CameraSpec, LabelSpec, Projection, Rgb};
 use diaphane_renderer::{ModelGeometry, ModelRoot, Reference, RenderError, Scene, SceneSpec};
 use glam::DVec3;
 
@@ -123,17 +124,32 @@ pub fn is_fair_anchor(map: &SurfaceMap, i: usize, fairness: &Fairness) -> bool {
 }
 
 /// Tallies the reasons of failed attempts, for the report of an unfair scene.
+/// For a failed full check, the last attempt's detail is kept too: which label, in
+/// which method, looked how (what a researcher needs to see why a method of their own
+/// cannot meet its demand).
 #[derive(Default)]
-struct Reasons(BTreeMap<String, u32>);
+struct Reasons(BTreeMap<String, u32>, BTreeMap<String, String>);
 
 impl Reasons {
     fn add(&mut self, why: impl Into<String>) {
         *self.0.entry(why.into()).or_default() += 1;
     }
+    fn add_problem(&mut self, p: Problem) {
+        if p.detail != p.kind {
+            self.1.insert(p.kind.clone(), p.detail);
+        }
+        self.add(p.kind);
+    }
     fn summary(&self, attempts: u32, checked: u32) -> String {
         let mut v: Vec<(&String, &u32)> = self.0.iter().collect();
         v.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
-        let parts: Vec<String> = v.iter().map(|(w, n)| format!("{n}× {w}")).collect();
+        let parts: Vec<String> = v
+            .iter()
+            .map(|(w, n)| match self.1.get(*w) {
+                Some(detail) if w.starts_with("in ") => format!("{n}× {w}, the last: {detail}"),
+                _ => format!("{n}× {w}"),
+            })
+            .collect();
         format!(
             "no fair placement in {attempts} attempts, {checked} of them checked in full with their stimuli ({})",
             parts.join("; ")
@@ -466,7 +482,7 @@ struct SceneId<'a> {
     model_name: &'a str,
     view: &'a View,
     seed: u64,
-    methods: &'a [Method],
+    methods: &'a [StudyMethod],
 }
 
 fn base_scene(at: &SceneId<'_>, task: Task, spec: SceneSpec) -> PackageScene {
@@ -616,7 +632,7 @@ fn shape_scene(
             Ok(s) => return Ok(s),
             Err(p) => {
                 tracing::debug!("{id}: candidate {checked} refused: {}", p.detail);
-                reasons.add(p.kind)
+                reasons.add_problem(p)
             }
         }
     }
@@ -792,7 +808,7 @@ fn depth_scene(
             Ok(s) => return Ok(s),
             Err(p) => {
                 tracing::debug!("{id}: candidate {checked} refused: {}", p.detail);
-                reasons.add(p.kind)
+                reasons.add_problem(p)
             }
         }
     }
@@ -861,7 +877,7 @@ fn attention_shape_scene(
         checked += 1;
         match accept(view, at, fairness, s) {
             Ok(s) => return Ok(s),
-            Err(p) => reasons.add(p.kind),
+            Err(p) => reasons.add_problem(p),
         }
     }
     Err(Rejection {
@@ -996,17 +1012,24 @@ pub fn attention_places(seed: u64, task: Task, n: usize, k: u32) -> Vec<u32> {
 
 /// What a label of scene `s` must look like in method `m`: the thesis's demand by task,
 /// except a depth check's label in front, which must be readable everywhere.
-fn demand_for(s: &PackageScene, label: &str, m: Method) -> Demand {
+fn demand_for(s: &PackageScene, label: &str, m: &StudyMethod) -> Demand {
+    let labels = s.spec.labels.len();
+    match s.task {
+        Task::Shape => Demand::text_label(m, labels),
+        Task::Depth if is_attention_front(s, label) => Demand::Readable,
+        Task::Depth => Demand::depth_label(m, labels),
+    }
+}
+
+/// Whether `label` is a depth attention check's label in front: the one its
+/// instruction names, which must be readable in every method.
+fn is_attention_front(s: &PackageScene, label: &str) -> bool {
     let closer_text = match s.closer {
         Some(Side::Left) => s.left_text.as_deref(),
         Some(Side::Right) => s.right_text.as_deref(),
         None => None,
     };
-    match s.task {
-        Task::Shape => Demand::text_label(m),
-        Task::Depth if s.attention_check && closer_text != Some(label) => Demand::Readable,
-        Task::Depth => Demand::depth_label(m),
-    }
+    s.attention_check && s.task == Task::Depth && closer_text != Some(label)
 }
 
 /// The method-less scene spec of a view.
@@ -1251,12 +1274,15 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
 
 /// The order in which a scene's methods are rendered for its check: the most demanding
 /// first (opaque: hidden or crossing labels), so that a failing candidate fails early.
-fn check_order(m: Method) -> u8 {
-    match m {
-        Method::Opaque => 0,
-        Method::Classic => 1,
-        Method::Ghosting => 2,
-        Method::LabelsOver => 3,
+fn check_order(m: &StudyMethod, labels: usize) -> u8 {
+    use diaphane_renderer::spec::Method;
+    match m.preset() {
+        Some(Method::Opaque) => 0,
+        Some(Method::Classic) => 1,
+        Some(Method::Ghosting) => 2,
+        Some(Method::LabelsOver) => 4,
+        None if m.is_opaque(labels) => 0,
+        None => 3,
     }
 }
 
@@ -1278,7 +1304,7 @@ fn check_order(m: Method) -> u8 {
 pub fn check_scene(
     s: &PackageScene,
     model: &Arc<Model>,
-    methods: &[Method],
+    methods: &[StudyMethod],
     fairness: &Fairness,
     map: &SurfaceMap,
     geometry: &ModelGeometry,
@@ -1288,9 +1314,8 @@ pub fn check_scene(
     // every method must resolve to the same camera and label placement, so one exact
     // reference answers for all of them.
     let mut scenes = Vec::with_capacity(methods.len());
-    for &m in methods {
-        let mut spec = s.spec.clone();
-        spec.method = Some(m);
+    for m in methods {
+        let spec = m.applied(&s.spec);
         scenes.push((
             m,
             Scene::with_model(spec, model.clone()).map_err(|e| Problem::plain(e.to_string()))?,
@@ -1402,8 +1427,7 @@ pub fn check_scene(
             )));
         }
         // A depth check's label in front (the one that must be readable everywhere).
-        let in_front =
-            s.attention_check && s.task == Task::Depth && demand_for(s, &t.text, Method::Opaque) == Demand::Readable;
+        let in_front = is_attention_front(s, &t.text);
         if in_front && !(depth <= surface - ATTENTION_MIN_CLEARANCE) {
             return Err(Problem::plain(format!(
                 "label {:?} of a depth attention check is not clearly in front of the surface",
@@ -1456,14 +1480,14 @@ pub fn check_scene(
         }
     }
     // How each label looks in each method's stimulus.
-    let mut order: Vec<&(Method, Scene)> = scenes.iter().collect();
-    order.sort_by_key(|(m, _)| check_order(*m));
+    let mut order: Vec<&(&StudyMethod, Scene)> = scenes.iter().collect();
+    order.sort_by_key(|(m, _)| check_order(m, s.spec.labels.len()));
     let mut looks: BTreeMap<String, Looks> = BTreeMap::new();
     for (m, scene) in order {
         let reference = Reference::with_model_geometry(scene, geometry).map_err(|e| Problem::plain(e.to_string()))?;
         let measured = visibility::measure(&reference, scene).map_err(|e| Problem::plain(e.to_string()))?;
         for (label, look) in scene.labels.iter().zip(measured) {
-            let demand = demand_for(s, &label.text, *m);
+            let demand = demand_for(s, &label.text, m);
             demand.check(&look).map_err(|why| Problem {
                 kind: format!("in {}, a label is not {}", m.name(), demand.name()),
                 detail: format!("label {:?} in {}: {why}", label.text, m.name()),
@@ -1522,7 +1546,7 @@ pub enum Unverified {
 pub fn verify_scene(
     s: &PackageScene,
     model: &Arc<Model>,
-    methods: &[Method],
+    methods: &[StudyMethod],
     fairness: &Fairness,
     map: &SurfaceMap,
     geometry: &ModelGeometry,
@@ -1618,10 +1642,12 @@ pub struct LabelAudit {
     pub task: Task,
     pub practice: bool,
     pub label: String,
-    pub method: &'static str,
+    pub method: String,
     pub seen: f64,
     pub contrast: f64,
     pub demand: &'static str,
+    /// Why the method demands it: the derivation from the method's definition.
+    pub why: &'static str,
     /// None when the demand is met; why not otherwise.
     pub problem: Option<String>,
 }
@@ -1646,23 +1672,23 @@ pub fn audit_package(package: &StudyPackage, load: impl Fn(&str) -> Result<Arc<M
             let scene = Scene::with_model(plain, model.clone())?;
             geometries.insert(key.clone(), Reference::new(&scene).model_geometry());
         }
-        for &m in &package.methods {
-            let mut spec = s.spec.clone();
-            spec.method = Some(m);
-            let scene = Scene::with_model(spec, model.clone())?;
+        for m in &package.methods {
+            let scene = Scene::with_model(m.applied(&s.spec), model.clone())?;
             let reference = Reference::with_model_geometry(&scene, &geometries[&key])?;
             let looks = visibility::measure(&reference, &scene)?;
             for (label, look) in scene.labels.iter().zip(looks) {
                 let demand = demand_for(s, &label.text, m);
+                let derived = visibility::Derived::of(m, s.spec.labels.len());
                 out.push(LabelAudit {
                     scene: s.id.clone(),
                     task: s.task,
                     practice: s.practice,
                     label: label.text.clone(),
-                    method: m.name(),
+                    method: m.name().to_string(),
                     seen: look.seen,
                     contrast: look.contrast,
                     demand: demand.name(),
+                    why: derived.why,
                     problem: demand.check(&look).err().map(|unmet| unmet.to_string()),
                 });
             }

@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 
 use diaphane_renderer::SceneSpec;
-use diaphane_renderer::spec::Method;
+use diaphane_renderer::StudyMethod;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GenerateError, Result};
@@ -27,6 +27,30 @@ pub const MAX_PACKAGE_BYTES: usize = 64 << 20;
 pub const MAX_TITLE_CHARS: usize = 200;
 /// Methods of a package, each listed once (the between-subject factor's levels).
 pub const MAX_METHODS: usize = 16;
+/// Methods are unique by name, and each is resolved (a package written by hand, or by
+/// an older version, gets the same check as a recipe).
+pub fn check_methods(methods: &[StudyMethod]) -> std::result::Result<(), String> {
+    if methods.is_empty() || methods.len() > MAX_METHODS {
+        return Err(format!("methods: give 1–{MAX_METHODS} methods, got {}", methods.len()));
+    }
+    for (i, m) in methods.iter().enumerate() {
+        if methods[..i].iter().any(|o| o.name() == m.name()) {
+            return Err(format!("methods[{i}]: {:?} is listed twice", m.name()));
+        }
+        match m.resolve() {
+            Ok(r) if &r == m => {}
+            Ok(_) => {
+                return Err(format!(
+                    "methods[{i}] ({}): not resolved; every default must be filled in",
+                    m.name()
+                ));
+            }
+            Err(e) => return Err(format!("methods[{i}].{e}")),
+        }
+    }
+    Ok(())
+}
+
 /// Scenes of a package, practice included. Import renders every scene in every method
 /// to check its labels, so this bounds what one upload costs the server.
 pub const MAX_SCENES: usize = 1024;
@@ -230,8 +254,9 @@ pub struct StudyPackage {
     pub generator: GeneratorInfo,
     pub models: Vec<ModelInfo>,
     /// The methods (levels of the between-subject factor), in presentation order of
-    /// the Latin-square rows' method index.
-    pub methods: Vec<Method>,
+    /// the Latin-square rows' method index: a preset by name, a method of one's own
+    /// as its resolved definition (every default filled in).
+    pub methods: Vec<StudyMethod>,
     pub scenes: Vec<PackageScene>,
     pub text_trials: Vec<TextTrial>,
     /// Scenes that could not be made fair (only with `skip_unfair`; otherwise the
@@ -471,11 +496,7 @@ impl StudyPackage {
                 self.methods.len()
             ));
         }
-        for (i, m) in self.methods.iter().enumerate() {
-            if self.methods[..i].contains(m) {
-                return bad(format!("methods[{i}]: {:?} is listed twice", m.name()));
-            }
-        }
+        check_methods(&self.methods).map_err(GenerateError::Package)?;
         if self.models.is_empty() || self.models.len() > crate::recipe::MAX_MODELS {
             return bad(format!(
                 "models: give 1–{} models, got {}",

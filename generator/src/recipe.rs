@@ -2,7 +2,7 @@
 //! rules and the seed. `diaphane generate` builds one from its flags or reads it from
 //! a file (the demo study's recipe is committed as `studies/demo/recipe.json`).
 
-use diaphane_renderer::spec::Method;
+use diaphane_renderer::StudyMethod;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GenerateError, Result};
@@ -30,8 +30,11 @@ pub struct Recipe {
     pub seed: u64,
     #[serde(default = "default_size")]
     pub size: [u32; 2],
+    /// The methods compared between subjects: presets by name, or methods of one's
+    /// own as objects (`{"name", "from", "opacity", …}`: see docs/generator.md),
+    /// resolved as they are read.
     #[serde(default = "default_methods")]
-    pub methods: Vec<Method>,
+    pub methods: Vec<StudyMethod>,
     /// Model of the practice scenes; absent: the first model, from a view between the
     /// test views.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -128,8 +131,8 @@ fn default_pitch() -> f64 {
 fn default_zoom() -> f64 {
     1.0
 }
-fn default_methods() -> Vec<Method> {
-    Method::ALL.to_vec()
+fn default_methods() -> Vec<StudyMethod> {
+    StudyMethod::presets()
 }
 
 /// Upper bounds that keep a recipe from asking for hours of ray casting.
@@ -201,9 +204,7 @@ impl Recipe {
         if !(64..=MAX_SIDE).contains(&w) || !(64..=MAX_SIDE).contains(&h) {
             return bad(format!("size: each side must be in 64..={MAX_SIDE}, got [{w}, {h}]"));
         }
-        if self.methods.is_empty() {
-            return bad("methods: at least one".into());
-        }
+        crate::package::check_methods(&self.methods).map_err(GenerateError::Recipe)?;
         if !self.pitch_deg.is_finite() || self.pitch_deg.abs() > 89.0 {
             return bad(format!("pitch_deg must be within ±89, got {}", self.pitch_deg));
         }

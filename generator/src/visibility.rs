@@ -12,8 +12,8 @@
 
 use std::collections::BTreeMap;
 
+use diaphane_renderer::StudyMethod;
 use diaphane_renderer::composite::quantize;
-use diaphane_renderer::spec::Method;
 use diaphane_renderer::{PixelRect, Reference, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -126,19 +126,52 @@ impl Demand {
         }
     }
 
-    /// The thesis's demand (sec. 5.2) on the text label of a shape scene, by method.
-    pub fn text_label(method: Method) -> Demand {
-        match method {
-            Method::Opaque => Demand::Hidden,
-            _ => Demand::Readable,
-        }
+    /// The demand on the text label of a shape scene in `method`, derived from its
+    /// definition (`labels` labels in the scene). The thesis (sec. 5.2) demands text
+    /// hidden in its opaque method and readable in the others; a method of one's own
+    /// gets the opaque demand exactly when it shows what opaque shows (every sample
+    /// opaque and depth-tested, with a layer for the surface behind each label:
+    /// [`StudyMethod::is_opaque`]), and readable otherwise, labels on top included.
+    pub fn text_label(method: &StudyMethod, labels: usize) -> Demand {
+        Derived::of(method, labels).text
     }
 
-    /// The demand on each label of a depth scene, by method.
-    pub fn depth_label(method: Method) -> Demand {
-        match method {
-            Method::Opaque => Demand::Crossing,
-            _ => Demand::Readable,
+    /// The demand on each label of a depth scene in `method`: crossing the surface
+    /// where the method is opaque (depth can then be told only by where a label
+    /// disappears), readable otherwise.
+    pub fn depth_label(method: &StudyMethod, labels: usize) -> Demand {
+        Derived::of(method, labels).depth
+    }
+}
+
+/// What a method demands of its labels, and why: what `diaphane study audit` shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Derived {
+    pub text: Demand,
+    pub depth: Demand,
+    pub why: &'static str,
+}
+
+impl Derived {
+    pub fn of(method: &StudyMethod, labels: usize) -> Derived {
+        if method.labels_on_top() {
+            Derived {
+                text: Demand::Readable,
+                depth: Demand::Readable,
+                why: "labels on top: never hidden by the surface, so readable",
+            }
+        } else if method.is_opaque(labels) {
+            Derived {
+                text: Demand::Hidden,
+                depth: Demand::Crossing,
+                why: "every sample opaque and depth-tested: the thesis's opaque demands (text hidden, depth labels crossing)",
+            }
+        } else {
+            Derived {
+                text: Demand::Readable,
+                depth: Demand::Readable,
+                why: "see-through: a label behind the surface must still be read",
+            }
         }
     }
 }
@@ -276,14 +309,34 @@ mod tests {
 
     #[test]
     fn the_thesis_demands_by_method() {
+        use diaphane_renderer::spec::Method;
         for m in Method::ALL {
-            let (text, depth) = (Demand::text_label(m), Demand::depth_label(m));
-            if m == Method::Opaque {
-                assert_eq!((text, depth), (Demand::Hidden, Demand::Crossing));
-            } else {
-                assert_eq!((text, depth), (Demand::Readable, Demand::Readable));
+            for labels in [1, 2] {
+                let m = StudyMethod::Preset(m);
+                let (text, depth) = (Demand::text_label(&m, labels), Demand::depth_label(&m, labels));
+                if m.preset() == Some(Method::Opaque) {
+                    assert_eq!((text, depth), (Demand::Hidden, Demand::Crossing));
+                } else {
+                    assert_eq!((text, depth), (Demand::Readable, Demand::Readable), "{m:?}");
+                }
             }
         }
+    }
+
+    #[test]
+    fn own_methods_demands_follow_their_definition() {
+        let own = |v: serde_json::Value| StudyMethod::from_value(&v).unwrap();
+        let opaque_like = own(serde_json::json!({"name": "flat", "opacity": 1, "shading": {"model": "unlit"}}));
+        assert_eq!(Derived::of(&opaque_like, 2).text, Demand::Hidden);
+        assert_eq!(Derived::of(&opaque_like, 2).depth, Demand::Crossing);
+        // Opaque, but without a layer for the surface behind each label: what it shows
+        // is not opaque's, so nothing is assumed hidden.
+        let starved = own(serde_json::json!({"name": "one", "opacity": 1, "layers": {"max": 2}}));
+        assert_eq!(Derived::of(&starved, 2).depth, Demand::Readable);
+        let on_top = own(serde_json::json!({"name": "top", "opacity": 1, "labels_on_top": true}));
+        assert_eq!(Derived::of(&on_top, 1).text, Demand::Readable);
+        let bruckner = own(serde_json::json!({"name": "cp", "opacity": "bruckner(dP=2, sP=2.5)"}));
+        assert_eq!(Derived::of(&bruckner, 1).text, Demand::Readable);
     }
 
     #[test]

@@ -481,7 +481,7 @@ fn every_label_looks_in_every_method_as_the_thesis_demands() {
             .iter()
             .find(|t| t.text == a.label)
             .unwrap()
-            .looks[a.method];
+            .looks[&a.method];
         assert_eq!((stored.seen, stored.contrast), (a.seen, a.contrast), "{a:?}");
     }
     let of = |task: Task, method: &'static str| audit.iter().filter(move |a| a.task == task && a.method == method);
@@ -712,4 +712,99 @@ proptest::proptest! {
             proptest::prop_assert_eq!(&places, &attention_places(seed, task, n, k));
         }
     }
+}
+
+#[test]
+fn methods_of_ones_own_are_generated_verified_and_stored_resolved() {
+    let r = recipe(serde_json::json!({
+        "models": ["models/bunny.obj"], "views": 1, "gauges": 2, "label_pairs": 1, "seed": 5, "size": [256, 256],
+        "methods": [
+            "ghosting",
+            {"name": "context-preserving", "opacity": "bruckner(dP=2, sP=2.5)"},
+            {"name": "flat-opaque", "from": "opaque", "shading": {"model": "unlit"}},
+        ]
+    }));
+    let p = generate(&r, models()).unwrap();
+    let names: Vec<&str> = p.methods.iter().map(|m| m.name()).collect();
+    assert_eq!(names, ["ghosting", "context-preserving", "flat-opaque"]);
+    // Stored resolved: every default written out, so later defaults cannot change it.
+    let text = String::from_utf8(p.to_json_bytes()).unwrap();
+    let back = StudyPackage::from_json(&text).unwrap();
+    assert_eq!(back.methods, p.methods);
+    let stored: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let own = &stored["methods"][1];
+    for field in [
+        "opacity",
+        "shading",
+        "layers",
+        "labels_on_top",
+        "selective_transparency",
+        "material",
+    ] {
+        assert!(own.get(field).is_some(), "{field} is written out: {own}");
+    }
+    // The derived demands held in each stimulus: the opaque one of one's own hides
+    // the shape scene's label, as the thesis's opaque does.
+    let rows = audit_package(&p, |f| Ok(models().load(f)?)).unwrap();
+    assert!(rows.iter().all(|r| r.problem.is_none()));
+    let shape_flat: Vec<_> = rows
+        .iter()
+        .filter(|r| r.method == "flat-opaque" && r.task == Task::Shape)
+        .collect();
+    assert!(!shape_flat.is_empty() && shape_flat.iter().all(|r| r.demand == "hidden"));
+    assert!(
+        rows.iter()
+            .filter(|r| r.method == "context-preserving")
+            .all(|r| r.demand == "readable")
+    );
+    // The stimulus hash covers the definition: two own methods that differ in one
+    // parameter render different stimuli.
+    let s = &p.scenes[0];
+    let hash = |m: &diaphane_renderer::StudyMethod| Scene::resolve(m.applied(&s.spec), models()).unwrap().content_hash;
+    let mut other = p.methods[1].clone();
+    if let diaphane_renderer::StudyMethod::Own(o) = &mut other {
+        o.description = "a description is no appearance".into();
+    }
+    assert_eq!(hash(&other), hash(&p.methods[1]), "the description is not rendered");
+    let changed = diaphane_renderer::StudyMethod::from_value(&serde_json::json!(
+        {"name": "context-preserving", "opacity": "bruckner(dP=2, sP=2.4)"}
+    ))
+    .unwrap();
+    assert_ne!(hash(&changed), hash(&p.methods[1]));
+}
+
+#[test]
+fn a_method_whose_labels_cannot_meet_their_demand_is_named_with_their_looks() {
+    // Opaque, but one layer: a label behind the surface is never drawn, so nothing is
+    // opaque's look and the labels must be readable, which no placement can make them.
+    let r = recipe(serde_json::json!({
+        "models": ["models/bunny.obj"], "views": 1, "gauges": 2, "label_pairs": 0, "seed": 5, "size": [256, 256],
+        "methods": ["classic", {"name": "one-layer", "opacity": 1, "layers": {"max": 1}}],
+        "fairness": {"attempts": 40}
+    }));
+    let e = generate(&r, models()).unwrap_err().to_string();
+    assert!(e.contains("in one-layer, a label is not readable"), "{e}");
+}
+
+#[test]
+fn a_recipes_methods_are_checked_with_their_paths() {
+    let bad = |methods: serde_json::Value| {
+        Recipe::from_json(&serde_json::json!({"models": ["models/bunny.obj"], "methods": methods}).to_string())
+            .unwrap_err()
+            .to_string()
+    };
+    let e = bad(serde_json::json!(["classic", "ghosting", {"name": "x", "opacity": "fog(dP=-1)"}]));
+    assert!(e.contains("methods[2]") && e.contains("opacity"), "{e}");
+    let e = bad(serde_json::json!(["classic", {"name": "classic", "from": "classic"}]));
+    assert!(e.contains("preset"), "{e}");
+    let e = bad(serde_json::json!([{"name": "a"}, {"name": "a", "opacity": 1}]));
+    assert!(e.contains("listed twice"), "{e}");
+    let e = bad(serde_json::json!(
+        (0..17)
+            .map(|i| format!("m{i}"))
+            .map(|n| serde_json::json!({"name": n}))
+            .collect::<Vec<_>>()
+    ));
+    assert!(e.contains("1–16"), "{e}");
+    assert!(bad(serde_json::json!([])).contains("methods"));
 }

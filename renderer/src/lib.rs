@@ -25,6 +25,7 @@ pub mod geometry;
 pub mod gpu;
 pub mod labels;
 pub mod layers;
+pub mod method;
 pub mod modelgen;
 pub mod reference;
 pub mod scene;
@@ -35,6 +36,7 @@ pub use engine::{Engine, EngineChoice, Rendered, SharedChooser, StrategyChoice, 
 pub use error::{RenderError, Result};
 pub use gpu::{AdapterChoice, AdapterSummary, Capture, GpuImage, GpuRenderer, MAX_FRAGMENTS_PER_PIXEL, RenderPath};
 pub use layers::{LayerStack, LayerStats};
+pub use method::{MethodError, OwnMethod, StudyMethod};
 pub use reference::{ModelGeometry, PixelRect, Reference};
 pub use scene::{ModelRoot, Scene};
 pub use spec::SceneSpec;

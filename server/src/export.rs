@@ -215,7 +215,7 @@ impl CsvSink for ChannelSink {
 
 /// The name of the study's method by its index in the package ("" for an index the
 /// package does not have: a row is never dropped for it).
-pub(crate) fn method_name(study: &Study, index: i64) -> &'static str {
+pub(crate) fn method_name(study: &Study, index: i64) -> &str {
     usize::try_from(index)
         .ok()
         .and_then(|i| study.package.methods.get(i))

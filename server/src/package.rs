@@ -30,7 +30,7 @@ pub enum PackageError {
     #[error("rendering scene {scene} with {method}: {source}")]
     Render {
         scene: String,
-        method: &'static str,
+        method: String,
         #[source]
         source: RenderError,
     },
@@ -72,11 +72,10 @@ pub fn write_package(
             for method in &package.methods {
                 let render = |source| PackageError::Render {
                     scene: scene.id.clone(),
-                    method: method.name(),
+                    method: method.name().to_string(),
                     source,
                 };
-                let mut spec = scene.spec.clone();
-                spec.method = Some(*method);
+                let spec = method.applied(&scene.spec);
                 let resolved = Scene::resolve(spec, models).map_err(render)?;
                 let rel = format!("images/{}/{}", scene.id, method.name());
                 engine

@@ -268,10 +268,14 @@ async fn packages_are_validated_at_upload(url: &str) {
             },
             "no trial outside practice",
         ),
-        ("a method twice", |p| p.methods.push(p.methods[0]), "is listed twice"),
+        (
+            "a method twice",
+            |p| p.methods.push(p.methods[0].clone()),
+            "is listed twice",
+        ),
         (
             "a thousand methods",
-            |p| p.methods = (0..1000).map(|i| p.methods[i % 2]).collect(),
+            |p| p.methods = (0..1000).map(|i| p.methods[i % 2].clone()).collect(),
             // Counted by the pre-scan, before the package is parsed.
             "methods: at most 16",
         ),

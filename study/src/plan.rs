@@ -6,7 +6,6 @@
 use crate::design::{DesignError, williams};
 pub use crate::part::Part;
 use diaphane_generator::{PackageScene, Side, StudyPackage, Task};
-use diaphane_renderer::spec::Method;
 use diaphane_renderer::{ModelRoot, Scene, SceneSpec};
 
 /// Why a participant's plan cannot be made from a package: each a package the generator
@@ -91,7 +90,7 @@ pub fn latin_rows(package: &StudyPackage) -> Result<Vec<Vec<usize>>, DesignError
 
 /// The trials of the participant in Latin-square `row` with method `method` (0-based).
 pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<PlannedTrial>, PlanError> {
-    let m: Method = *package.methods.get(method).ok_or(PlanError::NoMethod(method))?;
+    let m = package.methods.get(method).ok_or(PlanError::NoMethod(method))?;
     let models = test_models(package);
     let rows = latin_rows(package)?;
     let order: Vec<&str> = rows
@@ -100,11 +99,7 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
         .iter()
         .filter_map(|&i| models.get(i).map(String::as_str))
         .collect();
-    let with_method = |s: &PackageScene| {
-        let mut spec = s.spec.clone();
-        spec.method = Some(m);
-        spec
-    };
+    let with_method = |s: &PackageScene| m.applied(&s.spec);
     let practice = |task: Task| package.scenes.iter().filter(move |s| s.practice && s.task == task);
     let tests = |task: Task, model: &str| {
         let model = model.to_string();
@@ -380,7 +375,11 @@ mod tests {
             }
         }
         // Every stimulus is in the participant's method, keys are unique.
-        assert!(trials.iter().all(|t| t.spec.method == Some(Method::Ghosting)));
+        assert!(
+            trials
+                .iter()
+                .all(|t| t.spec.method == Some(diaphane_renderer::spec::Method::Ghosting))
+        );
         let mut keys: Vec<&str> = trials.iter().map(|t| t.key.as_str()).collect();
         keys.sort();
         keys.dedup();

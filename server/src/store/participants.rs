@@ -427,14 +427,11 @@ impl Store {
             return Ok(None);
         };
 
-        let counts: Vec<i64> = filled_cells(&mut *tx, study_id, rows, methods, who.now - timeout)
-            .await?
-            .into_iter()
-            .flatten()
-            .collect();
-        let Some((cell, _)) = counts.iter().enumerate().min_by_key(|(i, n)| (**n, *i)) else {
+        let cells = filled_cells(&mut *tx, study_id, rows, methods, who.now - timeout).await?;
+        let Some((row, method)) = least_filled_cell(&cells) else {
             return Err(StoreError::Corrupt(format!("the study {slug:?} has no cells")));
         };
+        let counts: Vec<i64> = cells.into_iter().flatten().collect();
         // A study with a cap takes no one beyond it: those holding a cell (finished, or
         // started and active) count; a resumed participant was let in above.
         if let Some(cap) = study.try_get::<Option<i64>, _>("max_participants")?
@@ -444,7 +441,6 @@ impl Store {
                 "this study is full: it has all the participants it needs. Thank you for your interest".into(),
             ));
         }
-        let (row, method) = (cell as i64 / methods, cell as i64 % methods);
         let token = random_token();
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO participants (study_id, token, external_id, external_study, external_session, \
@@ -784,6 +780,15 @@ impl Store {
     }
 }
 
+/// The (row, method) cell the next participant joins: the least filled, the first in
+/// row-major order among equals. Methods vary fastest, so at any moment the methods'
+/// counts differ by at most one, and within each method the Latin-square rows do too.
+pub(crate) fn least_filled_cell(counts: &[Vec<i64>]) -> Option<(i64, i64)> {
+    let methods = counts.first()?.len();
+    let (cell, _) = counts.iter().flatten().enumerate().min_by_key(|(i, n)| (**n, *i))?;
+    Some(((cell / methods) as i64, (cell % methods) as i64))
+}
+
 /// How many participants count toward each (row, method) cell, row-major: those who
 /// finished and those started and seen at or after `seen_since`. The one definition of a
 /// cell's fill, for assignment (inside its transaction) and for monitoring.
@@ -814,4 +819,40 @@ where
         }
     }
     Ok(counts)
+}
+
+#[cfg(test)]
+mod balance {
+    use super::least_filled_cell;
+
+    /// Methods are between subjects, and each method's participants get Williams rows
+    /// over the models: for every number of methods up to the most a package may have,
+    /// and square sizes from 1 to 6 models, each prefix of joins keeps every method's
+    /// count within one of the others', and every row within one inside each method.
+    #[test]
+    fn rows_times_methods_stay_balanced_for_every_number_of_methods() {
+        for methods in 1..=diaphane_generator::MAX_METHODS {
+            for models in 1..=6usize {
+                let rows = diaphane_study::design::williams(models).unwrap().len();
+                let mut counts = vec![vec![0i64; methods]; rows];
+                for joined in 1..=(3 * rows * methods) {
+                    let (r, m) = least_filled_cell(&counts).unwrap();
+                    counts[r as usize][m as usize] += 1;
+                    let per_method: Vec<i64> = (0..methods).map(|m| counts.iter().map(|r| r[m]).sum()).collect();
+                    let spread = |v: &[i64]| v.iter().max().unwrap() - v.iter().min().unwrap();
+                    assert!(
+                        spread(&per_method) <= 1,
+                        "{methods} methods, {models} models, {joined} joined"
+                    );
+                    for m in 0..methods {
+                        let by_row: Vec<i64> = counts.iter().map(|r| r[m]).collect();
+                        assert!(spread(&by_row) <= 1, "method {m} of {methods}, {models} models");
+                    }
+                }
+                assert!(counts.iter().flatten().all(|&n| n == 3));
+            }
+        }
+        assert_eq!(least_filled_cell(&[]), None);
+        assert_eq!(least_filled_cell(&[vec![]]), None);
+    }
 }

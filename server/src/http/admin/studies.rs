@@ -217,7 +217,7 @@ struct OverviewPage<'a> {
     /// When the page was made (UTC), for the monitor's "as of".
     now: String,
     models: Vec<String>,
-    methods: Vec<&'static str>,
+    methods: Vec<String>,
     rows: Vec<RowView>,
     parts: Vec<PartView>,
     participants: Vec<ParticipantView>,
@@ -254,7 +254,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
     let study = a.study()?;
     let p = &study.package;
     let models = test_models(p);
-    let methods: Vec<&'static str> = p.methods.iter().map(|m| m.name()).collect();
+    let methods: Vec<String> = p.methods.iter().map(|m| m.name().to_string()).collect();
     let now = unix_now();
     let counts = state.store.cell_counts(&study.slug, now).await?;
     let squares = latin_rows(p).map_err(internal)?;
@@ -309,7 +309,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
             id: r.id,
             external_id: r.external_id.unwrap_or_default(),
             row: r.row + 1,
-            method: methods.get(r.method as usize).copied().unwrap_or("?").to_string(),
+            method: methods.get(r.method as usize).map_or("?", String::as_str).to_string(),
             activity: r.activity,
             age: r.age.map(|a| a.to_string()).unwrap_or_default(),
             gender: r.gender.unwrap_or_default(),
@@ -572,7 +572,7 @@ pub async fn exclusion(
 struct PreviewView {
     model: String,
     scene: String,
-    methods: Vec<(usize, &'static str)>,
+    methods: Vec<(usize, String)>,
 }
 
 #[derive(Template)]
@@ -589,7 +589,7 @@ struct PreviewsPage<'a> {
 pub async fn previews(Extension(a): Extension<Access>) -> PageResult {
     let study = a.study()?;
     let p = &study.package;
-    let methods: Vec<(usize, &'static str)> = p.methods.iter().map(|m| m.name()).enumerate().collect();
+    let methods: Vec<(usize, String)> = p.methods.iter().map(|m| m.name().to_string()).enumerate().collect();
     let mut previews = Vec::new();
     for model in p.models.iter().map(|m| &m.name) {
         for task in [Task::Shape, Task::Depth] {
@@ -618,7 +618,7 @@ async fn preview_spec(
     a: &Access,
     scene: &str,
     method: usize,
-) -> Result<(String, diaphane_renderer::SceneSpec, &'static str), HtmlError> {
+) -> Result<(String, diaphane_renderer::SceneSpec, String), HtmlError> {
     let study = a.study()?;
     let p = &study.package;
     let s = p
@@ -626,12 +626,11 @@ async fn preview_spec(
         .iter()
         .find(|s| s.id == scene)
         .ok_or_else(|| HtmlError(ApiError::NotFound(format!("no scene {scene:?} in this study"))))?;
-    let m = *p
+    let m = p
         .methods
         .get(method)
         .ok_or_else(|| HtmlError(ApiError::NotFound(format!("no method {method} in this study"))))?;
-    let mut spec = s.spec.clone();
-    spec.method = Some(m);
+    let spec = m.applied(&s.spec);
     let models = state.models.clone();
     let resolved = spec.clone();
     let name = scene.to_string();
@@ -640,7 +639,7 @@ async fn preview_spec(
         .map_err(internal)?
         .map_err(|e| internal(format!("scene {name}: {e}")))?;
     state.store.remember_stimulus(&hash, &spec).await?;
-    Ok((hash, spec, m.name()))
+    Ok((hash, spec, m.name().to_string()))
 }
 
 /// A scene of the study in one method, rendered (or taken from the cache) now.
@@ -675,7 +674,7 @@ struct BudgetsPage<'a> {
     csrf: &'a str,
     slug: &'a str,
     scene: &'a str,
-    method: &'static str,
+    method: &'a str,
     depth: u32,
     exact_ms: String,
     smallest: u32,
@@ -718,7 +717,7 @@ pub async fn preview_budgets(
         csrf: &a.session.csrf_token,
         slug: &a.study()?.slug,
         scene: &scene,
-        method: method_name,
+        method: &method_name,
         depth: summary.depth_complexity,
         exact_ms: format!("{:.2}", summary.exact_ms),
         smallest: summary.smallest_budget,
