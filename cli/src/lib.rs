@@ -78,10 +78,14 @@ enum Command {
         #[arg(long, env = "DATABASE_URL", default_value = DATABASE, global = true)]
         database: String,
     },
-    /// Build or list the models of models/catalogue.json.
+    /// Build or list the models of models/catalogue.json, or add a model of one's own.
     Models {
         #[command(subcommand)]
         what: models::ModelsCommand,
+        /// Database URL (for `models add`): sqlite://FILE (default
+        /// sqlite://data/diaphane.db) or postgres://…; DATABASE_URL is read when absent.
+        #[arg(long, env = "DATABASE_URL", default_value = DATABASE, global = true)]
+        database: String,
     },
 }
 
@@ -109,6 +113,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::Export { what, database } => study::export(what, &database),
         Command::LatinSquare { n } => study::latin_square(n),
         Command::Study { what, database } => study::run(what, &database),
-        Command::Models { what } => models::run(what),
+        Command::Models { what, database } => models::run(what, &database),
     }
 }

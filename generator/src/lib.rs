@@ -31,7 +31,7 @@ pub use package::{
     BadTitle, GaugeTruth, LabelTruth, MAX_METHODS, MAX_SCENES, MAX_TEXT_TRIALS, MAX_TITLE_CHARS, ModelInfo,
     PackageScene, Pixel, Rejection, Side, StudyPackage, Task, TextTrial, Truth, View, check_title, nul_at,
 };
-pub use recipe::{Fairness, Recipe, model_name};
+pub use recipe::{Fairness, Recipe, UPLOAD_PREFIX, model_name};
 use rng::Stream;
 pub use surface::{FirstSurface, SurfaceMap};
 use visibility::{Demand, Look, Looks};
@@ -1070,7 +1070,28 @@ pub fn practice_view(recipe: &Recipe) -> View {
 
 /// Generates the study package of a recipe.
 pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
+    generate_with_uploads(recipe, models, &BTreeMap::new())
+}
+
+/// [`generate`], where the recipe may name uploaded models as `upload:<name>`:
+/// `uploads` maps each such reference to its file under the model root (the server's
+/// `models/uploads/<blake3>.obj`). The package names the model `<name>` and records
+/// the file and its hash; its recipe keeps the reference as written.
+pub fn generate_with_uploads(
+    recipe: &Recipe,
+    models: &ModelRoot,
+    uploads: &BTreeMap<String, String>,
+) -> Result<StudyPackage> {
     recipe.validate()?;
+    let file_of = |reference: &str| -> Result<String> {
+        match reference.strip_prefix(recipe::UPLOAD_PREFIX) {
+            Some(_) => uploads
+                .get(reference)
+                .cloned()
+                .ok_or_else(|| GenerateError::Recipe(format!("models: no uploaded model {reference:?}"))),
+            None => Ok(reference.to_string()),
+        }
+    };
     let f = &recipe.fairness;
     let mut deck = words::Deck::new(recipe.seed);
     let mut scenes = Vec::new();
@@ -1093,9 +1114,10 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
         loaded.insert(file.to_string(), m.clone());
         Ok(m)
     };
-    for file in &recipe.models {
+    for reference in &recipe.models {
+        let file = &file_of(reference)?;
         let model = load(file)?;
-        let name = model_name(file);
+        let name = model_name(reference);
         infos.push(ModelInfo {
             name: name.clone(),
             file: file.clone(),
@@ -1153,12 +1175,13 @@ pub fn generate(recipe: &Recipe, models: &ModelRoot) -> Result<StudyPackage> {
         }
     }
     // Practice: one scene per task from a view (or model) the test never shows.
-    let practice_file = recipe
+    let practice_reference = recipe
         .practice_model
         .clone()
         .unwrap_or_else(|| recipe.models[0].clone());
+    let practice_file = file_of(&practice_reference)?;
     let practice_model = load(&practice_file)?;
-    let practice_name = model_name(&practice_file);
+    let practice_name = model_name(&practice_reference);
     if !infos.iter().any(|m| m.name == practice_name) {
         infos.push(ModelInfo {
             name: practice_name.clone(),

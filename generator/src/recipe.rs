@@ -263,7 +263,15 @@ impl Recipe {
 }
 
 /// A model's name in the package: its file stem.
+/// How a recipe names a model uploaded to the server (`upload:bunny-scan`), which no
+/// file in the model root can be confused with.
+pub const UPLOAD_PREFIX: &str = "upload:";
+
+/// A model's name in the package: an uploaded model's given name, or the file's stem.
 pub fn model_name(file: &str) -> String {
+    if let Some(name) = file.strip_prefix(UPLOAD_PREFIX) {
+        return name.to_string();
+    }
     std::path::Path::new(file)
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())

@@ -5,7 +5,9 @@ mod normals;
 mod obj;
 
 pub use normals::{area_weighted_normals, normalize_or, triangle_normal};
-pub use obj::{Ignored, MAX_OBJ_BYTES, MAX_TRIANGLES, MIN_STEPS_ACROSS, load_obj, load_obj_bytes};
+pub use obj::{
+    Ignored, MAX_OBJ_BYTES, MAX_TRIANGLES, MIN_STEPS_ACROSS, ObjLimits, load_obj, load_obj_bytes, load_obj_bytes_within,
+};
 
 /// One object/group of an OBJ file.
 #[derive(Clone, Debug)]

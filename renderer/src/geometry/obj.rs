@@ -32,9 +32,38 @@ pub fn load_obj(path: &Path) -> Result<Model> {
     load_obj_bytes(&bytes, path)
 }
 
+/// Bounds on what loading one file may cost, beyond the loader's own
+/// ([`MAX_TRIANGLES`]): what a server applies to a model someone uploads.
+#[derive(Clone, Debug)]
+pub struct ObjLimits {
+    pub vertices: usize,
+    pub triangles: usize,
+    pub meshes: usize,
+    /// Reading stops with an error once this instant has passed.
+    pub deadline: Option<std::time::Instant>,
+}
+
+impl Default for ObjLimits {
+    fn default() -> Self {
+        ObjLimits {
+            vertices: usize::MAX,
+            triangles: MAX_TRIANGLES,
+            meshes: usize::MAX,
+            deadline: None,
+        }
+    }
+}
+
 /// Loads OBJ text already in memory; `file` is used in error messages.
 pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
-    let summary = check(bytes, file)?;
+    load_obj_bytes_within(bytes, file, &ObjLimits::default())
+}
+
+/// [`load_obj_bytes`] within `limits`: a file beyond them is refused with the line
+/// where it went beyond (the vertex or triangle count as it is read, so a huge file is
+/// refused without being parsed whole), or for its meshes once they are known.
+pub fn load_obj_bytes_within(bytes: &[u8], file: &Path, limits: &ObjLimits) -> Result<Model> {
+    let summary = check(bytes, file, limits)?;
     let cleaned = (!summary.ignored.is_empty()).then(|| set_aside(bytes, &summary));
     let text = cleaned.as_deref().unwrap_or(bytes);
     let options = tobj::LoadOptions {
@@ -68,6 +97,17 @@ pub fn load_obj_bytes(bytes: &[u8], file: &Path) -> Result<Model> {
                 meshes.push(Mesh { name, ..part });
             }
         }
+    }
+    if meshes.len() > limits.meshes {
+        return Err(model_err(
+            file,
+            None,
+            format!(
+                "{} meshes (objects or groups); the limit is {}",
+                meshes.len(),
+                limits.meshes
+            ),
+        ));
     }
     if meshes.is_empty() {
         let set_aside: Vec<String> = summary.ignored.iter().map(Ignored::to_string).collect();
@@ -156,7 +196,7 @@ fn note(ignored: &mut Vec<Ignored>, what: &'static str, line: usize) {
 /// Validates the file line by line, with the same rules tobj applies plus the checks
 /// it lacks. Indices must refer to elements defined on earlier lines, as the OBJ
 /// format specifies.
-fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
+fn check(bytes: &[u8], file: &Path, limits: &ObjLimits) -> Result<Summary> {
     let mut counts = Counts::default();
     let mut coloured_vertices = 0usize;
     let mut first_coloured = 0usize;
@@ -167,6 +207,12 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
     for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
         let line_no = i + 1;
         let err = |msg: String| model_err(file, Some(line_no), msg);
+        if i % 65_536 == 0
+            && let Some(deadline) = limits.deadline
+            && std::time::Instant::now() > deadline
+        {
+            return Err(err("reading the file took too long".into()));
+        }
         let line = std::str::from_utf8(raw).map_err(|_| err("line is not UTF-8 text".into()))?;
         let mut words = line.split_whitespace();
         let Some(keyword) = words.next() else { continue };
@@ -203,6 +249,9 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
                     coloured_vertices += 1;
                 }
                 counts.v += 1;
+                if counts.v > limits.vertices {
+                    return Err(err(format!("more than {} vertices", limits.vertices)));
+                }
             }
             "vt" => {
                 if !(2..=3).contains(&args.len()) {
@@ -252,8 +301,9 @@ fn check(bytes: &[u8], file: &Path) -> Result<Summary> {
                 }
                 if keyword == "f" {
                     triangles += args.len() - 2;
-                    if triangles > MAX_TRIANGLES {
-                        return Err(err(format!("more than {MAX_TRIANGLES} triangles")));
+                    let most = limits.triangles.min(MAX_TRIANGLES);
+                    if triangles > most {
+                        return Err(err(format!("more than {most} triangles")));
                     }
                 }
             }

@@ -115,6 +115,16 @@ impl Store {
             .transpose()
     }
 
+    /// The first administrator's id (what `diaphane models add` owns a model by when no
+    /// account is named), if there is one.
+    pub async fn first_admin(&self) -> Result<Option<i64>, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT id FROM experimenters WHERE is_admin = 1 ORDER BY id LIMIT 1")
+                .fetch_optional(&self.pool)
+                .await?,
+        )
+    }
+
     pub async fn experimenter_by_email(&self, email: &str) -> Result<Option<Experimenter>, StoreError> {
         Ok(self.experimenter_credentials(email).await?.map(|(e, _)| e))
     }

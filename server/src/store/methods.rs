@@ -16,30 +16,16 @@ pub struct SavedMethod {
     pub created_at: String,
 }
 
-/// Longest name and description of a saved method.
-pub const MAX_METHOD_NAME: usize = 64;
+/// Longest name and description of a saved method: a saved method becomes a study's
+/// method under its name, so it is named as a study's methods are.
+pub const MAX_METHOD_NAME: usize = diaphane_renderer::method::MAX_METHOD_NAME;
 pub const MAX_METHOD_DESCRIPTION: usize = 2_000;
 
-/// Whether `name` may name a saved method: 1–64 lower-case letters, digits and dashes,
-/// starting with a letter, and not a preset's name (a study's conditions are named by
-/// them, and one name must mean one appearance).
+/// Whether `name` may name a saved method: as a study's method
+/// ([`diaphane_renderer::method::check_method_name`]: 1–40 characters of `[a-z0-9-]`,
+/// not a preset's name, since one name must mean one appearance).
 pub fn check_method_name(name: &str) -> Result<(), StoreError> {
-    let ok = (1..=MAX_METHOD_NAME).contains(&name.len())
-        && name.starts_with(|c: char| c.is_ascii_lowercase())
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
-    if !ok {
-        return Err(StoreError::Invalid(format!(
-            "a method's name is 1–{MAX_METHOD_NAME} lower-case letters, digits and dashes, starting with a letter"
-        )));
-    }
-    if diaphane_renderer::spec::Method::ALL.iter().any(|m| m.name() == name) {
-        return Err(StoreError::Invalid(format!(
-            "{name:?} is a preset's name; choose another"
-        )));
-    }
-    Ok(())
+    diaphane_renderer::method::check_method_name(name).map_err(|e| StoreError::Invalid(e.message))
 }
 
 fn saved(r: &sqlx::any::AnyRow) -> Result<SavedMethod, StoreError> {
@@ -269,14 +255,18 @@ mod tests {
 
     #[test]
     fn method_names_are_checked_at_their_edges() {
-        for ok in ["my-fog", "a", "fog2", &format!("a{}", "b".repeat(MAX_METHOD_NAME - 1))] {
+        for ok in [
+            "my-fog",
+            "a",
+            "fog2",
+            "2fog",
+            &format!("a{}", "b".repeat(MAX_METHOD_NAME - 1)),
+        ] {
             assert!(check_method_name(ok).is_ok(), "{ok}");
         }
         for bad in [
             "",
             "My-fog",
-            "2fog",
-            "-fog",
             "fog fog",
             "föhn",
             "classic",

@@ -16,6 +16,7 @@ use std::time::Duration;
 mod accounts;
 mod export;
 mod methods;
+mod models;
 #[macro_use]
 mod participants;
 mod problems;
@@ -32,6 +33,7 @@ pub use methods::{
     MAX_METHOD_DESCRIPTION, MAX_METHOD_NAME, MAX_STUDIO_STATES, MethodShare, SavedMethod, SharedMethod,
     check_method_name,
 };
+pub use models::{MAX_MODEL_NAME, NewModel, UploadedModel, check_model_name, upload_file, upload_hash};
 pub use participants::{
     ALREADY_TAKING_PART, Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant,
     ParticipantRow, ParticipantState,

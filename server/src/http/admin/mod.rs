@@ -9,6 +9,7 @@
 //! → 403.
 
 mod accounts;
+mod models;
 mod quality;
 mod results;
 mod studies;
@@ -60,6 +61,9 @@ pub struct AdminRoute {
     pub path: &'static str,
     pub need: Need,
     pub body_limit: usize,
+    /// The handler reads the body itself, as it arrives, and checks its CSRF token
+    /// (the model upload: up to 64 MiB streamed to a file, never held whole).
+    pub streamed: bool,
 }
 
 fn route(
@@ -68,8 +72,11 @@ fn route(
     need: Need,
     handler: MethodRouter<Arc<AppState>>,
 ) -> (AdminRoute, MethodRouter<Arc<AppState>>) {
+    let streamed = path == "/admin/models" && method == Method::POST;
     let body_limit = if path == "/admin/studies" && method == Method::POST {
         UPLOAD_LIMIT
+    } else if streamed {
+        crate::models::MAX_MODEL_BYTES as usize + FORM_LIMIT
     } else {
         FORM_LIMIT
     };
@@ -79,6 +86,7 @@ fn route(
             path,
             need,
             body_limit,
+            streamed,
         },
         handler,
     )
@@ -105,6 +113,18 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         route(g.clone(), "/admin/studio/meshes", Login, get(studio::meshes)),
         route(g.clone(), "/admin/studio/methods/{id}", Login, get(studio::saved)),
         route(
+            g.clone(),
+            "/admin/studio/methods/{id}/thumbnail.png",
+            Login,
+            get(studies::saved_thumbnail),
+        ),
+        route(
+            g.clone(),
+            "/admin/methods/preset/{name}/thumbnail.png",
+            Login,
+            get(studies::preset_thumbnail),
+        ),
+        route(
             p.clone(),
             "/admin/studio/methods/{id}/share",
             Login,
@@ -118,6 +138,15 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         ),
         route(p.clone(), "/admin/studio/states", Login, post(studio::save_state)),
         route(g.clone(), "/admin/studio/states/{id}", Login, get(studio::state_of)),
+        route(g.clone(), "/admin/models", Login, get(models::page)),
+        route(p.clone(), "/admin/models", Login, post(models::upload)),
+        route(p.clone(), "/admin/models/{id}/delete", Login, post(models::delete)),
+        route(
+            g.clone(),
+            "/admin/models/{id}/thumbnail.png",
+            Login,
+            get(models::thumbnail),
+        ),
         route(g.clone(), "/admin/accounts", Admin, get(accounts::accounts_page)),
         route(p.clone(), "/admin/accounts", Admin, post(accounts::create_account)),
         route(g.clone(), "/admin/studies/{slug}", Member, get(studies::overview)),
@@ -322,7 +351,9 @@ async fn check(state: &Arc<AppState>, route: AdminRoute, req: Request) -> Result
         study = Some(s);
     }
     // Every state-changing request carries the session's CSRF token in its form.
-    let body = if parts.method != Method::GET && parts.method != Method::HEAD {
+    let body = if route.streamed {
+        body
+    } else if parts.method != Method::GET && parts.method != Method::HEAD {
         let bytes = axum::body::to_bytes(body, route.body_limit).await.map_err(|e| {
             let error = if crate::http::error::timed_out(&e) {
                 crate::http::error::body_timed_out()

@@ -12,8 +12,8 @@ use axum::extract::{Form, Multipart, Path, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use diaphane_generator::{StudyPackage, Task};
-use diaphane_renderer::Scene;
 use diaphane_renderer::spec::Method;
+use diaphane_renderer::{Scene, SceneSpec};
 use serde::Deserialize;
 
 use super::{Access, HtmlError, PageResult, html, see_other};
@@ -40,7 +40,89 @@ struct StudiesPage<'a> {
     studies: Vec<StudySummary>,
     recipe: String,
     models: Vec<String>,
-    methods: Vec<&'static str>,
+    methods: Vec<MethodChoice>,
+}
+
+/// A method the create form offers: a preset, or a saved method (one's own, or shared
+/// with a study one is on), with its thumbnail.
+pub(super) struct MethodChoice {
+    /// The form value: `preset:<name>` or `saved:<id>`.
+    pub value: String,
+    pub name: String,
+    pub note: String,
+    pub thumbnail: String,
+    /// Ticked when the page opens (the four presets).
+    pub ticked: bool,
+}
+
+async fn method_choices(state: &AppState, me: &Experimenter) -> Result<Vec<MethodChoice>, HtmlError> {
+    let mut out: Vec<MethodChoice> = Method::ALL
+        .iter()
+        .map(|m| MethodChoice {
+            value: format!("preset:{}", m.name()),
+            name: m.name().into(),
+            note: "the thesis's preset".into(),
+            thumbnail: format!("/admin/methods/preset/{}/thumbnail.png", m.name()),
+            ticked: true,
+        })
+        .collect();
+    for m in state.store.methods_of(me.id).await? {
+        out.push(MethodChoice {
+            value: format!("saved:{}", m.id),
+            name: m.name.clone(),
+            note: if m.description.is_empty() {
+                "yours".into()
+            } else {
+                crate::store::cut(&m.description, 120)
+            },
+            thumbnail: format!("/admin/studio/methods/{}/thumbnail.png", m.id),
+            ticked: false,
+        });
+    }
+    for sh in state.store.methods_shared_with(me.id).await? {
+        if out.iter().any(|c| c.value == format!("saved:{}", sh.method.id)) {
+            continue;
+        }
+        out.push(MethodChoice {
+            value: format!("saved:{}", sh.method.id),
+            name: sh.method.name.clone(),
+            note: format!("shared by {} with {}", sh.owner_email, sh.study_slug),
+            thumbnail: format!("/admin/studio/methods/{}/thumbnail.png", sh.method.id),
+            ticked: false,
+        });
+    }
+    Ok(out)
+}
+
+/// The methods ticked in the create form, in the form's order, as a study's methods: a
+/// saved method becomes a method of one's own under its name, its spec's appearance
+/// fields resolved ([`diaphane_renderer::OwnMethod::from_spec`]).
+async fn ticked_methods(
+    state: &AppState,
+    me: &Experimenter,
+    ticked: &[&str],
+) -> Result<Vec<diaphane_renderer::StudyMethod>, HtmlError> {
+    use diaphane_renderer::{OwnMethod, StudyMethod};
+    let mut out = Vec::new();
+    for t in ticked {
+        if let Some(name) = t.strip_prefix("preset:") {
+            let m = Method::ALL
+                .into_iter()
+                .find(|m| m.name() == name)
+                .ok_or_else(|| invalid(format!("no preset {:?}", crate::store::cut(name, 40))))?;
+            out.push(StudyMethod::Preset(m));
+        } else if let Some(id) = t.strip_prefix("saved:").and_then(|i| i.parse::<i64>().ok()) {
+            let saved = state.store.method_for(me.id, id).await?;
+            let spec = diaphane_renderer::SceneSpec::from_json(&saved.spec)
+                .map_err(|e| invalid(format!("saved method {:?}: {e}", saved.name)))?;
+            let own = OwnMethod::from_spec(&saved.name, &saved.description, &spec)
+                .map_err(|e| invalid(format!("saved method {:?}: {e}", saved.name)))?;
+            out.push(StudyMethod::Own(own));
+        } else {
+            return Err(invalid(format!("not a method choice: {:?}", crate::store::cut(t, 40))));
+        }
+    }
+    Ok(out)
 }
 
 /// The OBJ files under the model root's `models/` folder, as recipe paths.
@@ -70,7 +152,6 @@ pub async fn list(State(state): State<Arc<AppState>>, Extension(a): Extension<Ac
         "label_pairs": 4,
         "seed": 1,
         "size": [512, 512],
-        "methods": Method::ALL.map(|m| m.name()),
     }))
     .map_err(internal)?;
     html(StudiesPage {
@@ -79,8 +160,77 @@ pub async fn list(State(state): State<Arc<AppState>>, Extension(a): Extension<Ac
         studies: state.store.visible_studies(me).await?,
         recipe,
         models,
-        methods: Method::ALL.map(|m| m.name()).to_vec(),
+        methods: method_choices(&state, me).await?,
     })
+}
+
+/// The scene every method's thumbnail shows: the same model and view, so that the
+/// create form compares methods, not scenes. 192² pixels, shown at 96 CSS pixels (sharp
+/// on a high-density screen); a thumbnail is no stimulus.
+fn thumbnail_spec(state: &AppState, method: &diaphane_renderer::StudyMethod) -> Result<SceneSpec, HtmlError> {
+    let models = available_models(state);
+    let model = models
+        .iter()
+        .find(|m| m.as_str() == "models/bunny.obj")
+        .or(models.first())
+        .ok_or_else(|| HtmlError(ApiError::NotFound("the server has no models".into())))?;
+    let base = SceneSpec::from_json(
+        &serde_json::json!({"model": model, "size": [192, 192], "camera": {"yaw_deg": 30, "pitch_deg": 15}})
+            .to_string(),
+    )
+    .map_err(internal)?;
+    Ok(method.applied(&base))
+}
+
+async fn thumbnail(state: &Arc<AppState>, method: diaphane_renderer::StudyMethod) -> Result<Response, HtmlError> {
+    let spec = thumbnail_spec(state, &method)?;
+    png_of(state, spec, method.name()).await
+}
+
+/// A small picture for the dashboard (a thumbnail), rendered by the worker or taken
+/// from its cache; `label` names what it shows in an error.
+pub(super) async fn png_of(state: &Arc<AppState>, spec: SceneSpec, label: &str) -> Result<Response, HtmlError> {
+    let models = state.models.clone();
+    let resolved = spec.clone();
+    let hash = tokio::task::spawn_blocking(move || Scene::resolve(resolved, &models).map(|s| s.content_hash))
+        .await
+        .map_err(internal)?
+        .map_err(|e| invalid(format!("{label} cannot be shown: {e}")))?;
+    let png = state.worker.get(&hash, &spec).await.map_err(ApiError::from)?;
+    let mut r = (StatusCode::OK, png.as_ref().clone()).into_response();
+    r.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=3600"));
+    Ok(r)
+}
+
+/// `GET /admin/methods/preset/{name}/thumbnail.png`: a preset on the thumbnail scene.
+pub async fn preset_thumbnail(
+    State(state): State<Arc<AppState>>,
+    Path(name): Path<String>,
+) -> Result<Response, HtmlError> {
+    let m = Method::ALL
+        .into_iter()
+        .find(|m| m.name() == name)
+        .ok_or_else(|| HtmlError(ApiError::NotFound("no such preset".into())))?;
+    thumbnail(&state, diaphane_renderer::StudyMethod::Preset(m)).await
+}
+
+/// `GET /admin/studio/methods/{id}/thumbnail.png`: a saved method (one's own, or one
+/// shared with a study one is on) on the thumbnail scene, as a study would apply it.
+pub async fn saved_thumbnail(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    Path(id): Path<String>,
+) -> Result<Response, HtmlError> {
+    let id: i64 = id
+        .parse()
+        .map_err(|_| HtmlError(ApiError::NotFound("no such saved method".into())))?;
+    let saved = state.store.method_for(a.session.experimenter.id, id).await?;
+    let spec = SceneSpec::from_json(&saved.spec).map_err(invalid)?;
+    let own = diaphane_renderer::OwnMethod::from_spec(&saved.name, &saved.description, &spec).map_err(invalid)?;
+    thumbnail(&state, diaphane_renderer::StudyMethod::Own(own)).await
 }
 
 /// Imports a checked package as a draft owned by its creator, once verified
@@ -109,37 +259,62 @@ pub async fn upload(
     create(&state, &a, package).await
 }
 
-#[derive(Deserialize)]
-pub struct GenerateForm {
-    recipe: String,
-}
-
-/// `POST /admin/studies/generate`: runs the generator on a recipe; the package becomes
-/// a draft study whose overview and previews are the generator's preview.
+/// `POST /admin/studies/generate` (`recipe`, and `method` once per ticked method):
+/// runs the generator on a recipe; the package becomes a draft study whose overview and
+/// previews are the generator's preview. The ticked methods are the study's, in the
+/// form's order; a recipe that names methods itself is used as written only when none
+/// is ticked.
 pub async fn generate(
     State(state): State<Arc<AppState>>,
     Extension(a): Extension<Access>,
-    Form(f): Form<GenerateForm>,
+    Form(fields): Form<Vec<(String, String)>>,
 ) -> PageResult {
-    let recipe = diaphane_generator::Recipe::from_json(&f.recipe).map_err(|e| invalid(format!("{e:#}")))?;
+    let text = fields
+        .iter()
+        .find(|(k, _)| k == "recipe")
+        .map(|(_, v)| v.as_str())
+        .ok_or_else(|| invalid("the form has no recipe"))?;
+    let ticked: Vec<&str> = fields
+        .iter()
+        .filter(|(k, _)| k == "method")
+        .map(|(_, v)| v.as_str())
+        .collect();
+    let mut recipe = diaphane_generator::Recipe::from_json(text).map_err(|e| invalid(format!("{e:#}")))?;
+    if !ticked.is_empty() {
+        let written: serde_json::Value = serde_json::from_str(text).map_err(invalid)?;
+        if written.get("methods").is_some() {
+            return Err(invalid(
+                "the recipe lists \"methods\" and methods are ticked below it: choose them in one place",
+            ));
+        }
+        recipe.methods = ticked_methods(&state, &a.session.experimenter, &ticked).await?;
+        diaphane_generator::package::check_methods(&recipe.methods).map_err(invalid)?;
+    }
     // Only the models the server lists: anything else (a file that exists but is no
     // model, a path that names nothing) gets the same answer, so the form tells nothing
     // about the server's files.
     let listed = available_models(&state);
+    let mut uploads = std::collections::BTreeMap::new();
     for m in recipe.models.iter().chain(recipe.practice_model.iter()) {
+        if let Some(name) = m.strip_prefix(diaphane_generator::UPLOAD_PREFIX) {
+            let model = state.store.model_by_name(&a.session.experimenter, name).await?;
+            uploads.insert(m.clone(), model.file());
+            continue;
+        }
         if !listed.iter().any(|l| l == m) {
             return Err(invalid(format!(
-                "unknown model: {:?} (the server's models: {})",
+                "unknown model: {:?} (the server's models: {}; a model you uploaded is \"upload:NAME\")",
                 crate::store::cut(m, 100),
                 listed.join(", ")
             )));
         }
     }
     let models = state.models.clone();
-    let package = tokio::task::spawn_blocking(move || diaphane_generator::generate(&recipe, &models))
-        .await
-        .map_err(internal)?
-        .map_err(|e| invalid(format!("{e:#}")))?;
+    let package =
+        tokio::task::spawn_blocking(move || diaphane_generator::generate_with_uploads(&recipe, &models, &uploads))
+            .await
+            .map_err(internal)?
+            .map_err(|e| invalid(format!("{e:#}")))?;
     create(&state, &a, package).await
 }
 
@@ -218,12 +393,53 @@ struct OverviewPage<'a> {
     now: String,
     models: Vec<String>,
     methods: Vec<String>,
+    /// Each method's definition, as the package stores it.
+    definitions: Vec<MethodView>,
     rows: Vec<RowView>,
     parts: Vec<PartView>,
     participants: Vec<ParticipantView>,
     counts: Vec<(&'static str, usize)>,
     members: Vec<(String, &'static str)>,
     can_delete: bool,
+}
+
+/// A study's method as the overview shows it.
+pub(super) struct MethodView {
+    pub name: String,
+    /// `preset`, or `own` (with the preset it started from).
+    pub kind: String,
+    pub description: String,
+    /// The definition as JSON: a preset's name, or the own method's resolved fields.
+    pub definition: String,
+}
+
+pub(super) fn method_view(m: &diaphane_renderer::StudyMethod) -> MethodView {
+    use diaphane_renderer::StudyMethod;
+    match m {
+        StudyMethod::Preset(p) => MethodView {
+            name: p.name().into(),
+            kind: "preset (the thesis's)".into(),
+            description: String::new(),
+            definition: format!("{:?}", p.name()),
+        },
+        StudyMethod::Own(o) => {
+            let mut fields = serde_json::to_value(o).unwrap_or_default();
+            if let Some(f) = fields.as_object_mut() {
+                f.remove("name");
+                f.remove("description");
+                f.remove("from");
+            }
+            MethodView {
+                name: o.name.clone(),
+                kind: match o.from {
+                    Some(p) => format!("own, from {}", p.name()),
+                    None => "own".into(),
+                },
+                description: o.description.clone(),
+                definition: serde_json::to_string_pretty(&fields).unwrap_or_default(),
+            }
+        }
+    }
 }
 
 /// A problem a participant's page reported, as the monitor lists it.
@@ -368,6 +584,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
             .collect(),
         now: shown_utc(&rfc3339(now)),
         models,
+        definitions: p.methods.iter().map(method_view).collect(),
         methods,
         rows,
         parts,

@@ -95,7 +95,9 @@ impl StudioSessions {
 struct StudioPage<'a> {
     me: &'a Experimenter,
     csrf: &'a str,
-    models: Vec<String>,
+    /// (file, label): the server's models, then uploads one may use.
+    models: Vec<(String, String)>,
+    model_files: Vec<String>,
     presets: Vec<&'static str>,
     saved: Vec<SavedMethod>,
     /// The studies each saved method is shared with.
@@ -115,10 +117,12 @@ impl StudioPage<'_> {
 /// `GET /admin/studio`.
 pub async fn page(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
     let me = &a.session.experimenter;
+    let models = studio_models(&state, &a).await?;
     html(StudioPage {
         me,
         csrf: &a.session.csrf_token,
-        models: super::studies::available_models(&state),
+        model_files: models.iter().map(|(f, _)| f.clone()).collect(),
+        models,
         presets: Method::ALL.map(|m| m.name()).to_vec(),
         saved: state.store.methods_of(me.id).await?,
         shares: state.store.shares_of(me.id).await?,
@@ -153,18 +157,44 @@ fn spec_error(path: &str, message: &str) -> Response {
 
 /// The spec of a studio request, checked as a stimulus's is, and naming only a model
 /// the server lists.
-fn checked_spec(state: &AppState, spec: &serde_json::Value) -> Result<SceneSpec, Response> {
+async fn checked_spec(state: &AppState, a: &Access, spec: &serde_json::Value) -> Result<SceneSpec, Response> {
     let spec = SceneSpec::from_json(&spec.to_string()).map_err(|e| match e {
         RenderError::Spec { path, message } => spec_error(&path, &message),
         other => spec_error("(top level)", &other.to_string()),
     })?;
-    if !super::studies::available_models(state).contains(&spec.model) {
+    if !may_use_model(state, a, &spec.model).await {
         return Err(spec_error(
             "model",
             &format!("unknown model: {:?}", crate::store::cut(&spec.model, 100)),
         ));
     }
     Ok(spec)
+}
+
+/// Whether `model` is one the experimenter may render: a model the server lists, or
+/// an uploaded one they may use (by its file, `models/uploads/<blake3>.obj`).
+async fn may_use_model(state: &AppState, a: &Access, model: &str) -> bool {
+    match crate::store::upload_hash(model) {
+        Some(hash) => state
+            .store
+            .may_use_upload(&a.session.experimenter, hash)
+            .await
+            .unwrap_or(false),
+        None => super::studies::available_models(state).iter().any(|m| m == model),
+    }
+}
+
+/// The models the studio offers: the server's, then the uploads one may use, as
+/// (file, label) pairs.
+pub(super) async fn studio_models(state: &AppState, a: &Access) -> Result<Vec<(String, String)>, HtmlError> {
+    let mut out: Vec<(String, String)> = super::studies::available_models(state)
+        .into_iter()
+        .map(|m| (m.clone(), m))
+        .collect();
+    for m in state.store.visible_models(&a.session.experimenter).await? {
+        out.push((m.file(), format!("{}{}", diaphane_generator::UPLOAD_PREFIX, m.name)));
+    }
+    Ok(out)
 }
 
 #[derive(Deserialize)]
@@ -205,7 +235,7 @@ pub async fn frame(
             return ApiError::Invalid(format!("a frame request is {{\"spec\": …, \"still\": …}}: {e}")).into_response();
         }
     };
-    let spec = match checked_spec(&state, &req.spec) {
+    let spec = match checked_spec(&state, &a, &req.spec).await {
         Ok(s) => s,
         Err(r) => return r,
     };
@@ -275,7 +305,7 @@ pub async fn pick(
             return ApiError::Invalid(format!("a pick is {{\"spec\": …, \"x\": …, \"y\": …}}: {e}")).into_response();
         }
     };
-    let spec = match checked_spec(&state, &req.spec) {
+    let spec = match checked_spec(&state, &a, &req.spec).await {
         Ok(s) => s,
         Err(r) => return r,
     };
@@ -331,7 +361,7 @@ pub async fn meshes(
     Extension(_a): Extension<Access>,
     axum::extract::Query(q): axum::extract::Query<MeshesQuery>,
 ) -> Response {
-    if !super::studies::available_models(&state).contains(&q.model) {
+    if !may_use_model(&state, &_a, &q.model).await {
         return ApiError::NotFound(format!("unknown model: {:?}", crate::store::cut(&q.model, 100))).into_response();
     }
     let models = state.models.clone();
@@ -368,10 +398,15 @@ fn at_most(spec: &SceneSpec, max: u64, what: &str, instead: &str) -> Result<(), 
 
 /// A `{"csrf", "spec"}` request's spec, as written and checked (`what` names the
 /// request in the error of a body that is not that).
-fn spec_request(state: &AppState, body: &[u8], what: &str) -> Result<(serde_json::Value, SceneSpec), Response> {
+async fn spec_request(
+    state: &AppState,
+    a: &Access,
+    body: &[u8],
+    what: &str,
+) -> Result<(serde_json::Value, SceneSpec), Response> {
     let req: MeasureRequest = serde_json::from_slice(body)
         .map_err(|e| ApiError::Invalid(format!("{what} is {{\"spec\": …}}: {e}")).into_response())?;
-    let spec = checked_spec(state, &req.spec)?;
+    let spec = checked_spec(state, a, &req.spec).await?;
     Ok((req.spec, spec))
 }
 
@@ -393,10 +428,10 @@ fn costly_slot(state: &AppState) -> Result<tokio::sync::OwnedSemaphorePermit, Re
 /// time on the whole server, at most 512² (beyond either: 429 + Retry-After).
 pub async fn accuracy(
     State(state): State<Arc<AppState>>,
-    Extension(_a): Extension<Access>,
+    Extension(a): Extension<Access>,
     body: axum::body::Bytes,
 ) -> Response {
-    let (_, spec) = match spec_request(&state, &body, "a measurement request") {
+    let (_, spec) = match spec_request(&state, &a, &body, "a measurement request").await {
         Ok(r) => r,
         Err(r) => return r,
     };
@@ -496,10 +531,10 @@ fn zip_dir(dir: &std::path::Path, spec_json: &str) -> std::io::Result<Vec<u8>> {
 /// measurement, one of the costly studio jobs: one at a time server-wide (429 beyond).
 pub async fn export(
     State(state): State<Arc<AppState>>,
-    Extension(_a): Extension<Access>,
+    Extension(a): Extension<Access>,
     body: axum::body::Bytes,
 ) -> Response {
-    let (written, spec) = match spec_request(&state, &body, "an export request") {
+    let (written, spec) = match spec_request(&state, &a, &body, "an export request").await {
         Ok(r) => r,
         Err(r) => return r,
     };
@@ -580,7 +615,7 @@ pub async fn save(
     };
     // Checked as a stimulus's spec, and kept as the researcher wrote it (the opacity in
     // the text syntax they typed, not its parsed form), so the studio reopens it as it was.
-    if let Err(r) = checked_spec(&state, &req.spec) {
+    if let Err(r) = checked_spec(&state, &a, &req.spec).await {
         return r;
     }
     let text = req.spec.to_string();
@@ -695,7 +730,7 @@ pub async fn save_state(
     Extension(a): Extension<Access>,
     body: axum::body::Bytes,
 ) -> Response {
-    let (written, _) = match spec_request(&state, &body, "a studio state") {
+    let (written, _) = match spec_request(&state, &a, &body, "a studio state").await {
         Ok(r) => r,
         Err(r) => return r,
     };

@@ -99,6 +99,7 @@ impl Verifications {
 /// if that happens within [`ANSWER_WITHIN`]; otherwise 303 to its queue page.
 pub async fn create_verified(state: &Arc<AppState>, a: &Access, package: StudyPackage) -> PageResult {
     let owner = a.session.experimenter.id;
+    let experimenter = a.session.experimenter.clone();
     let (tx, mut rx) = tokio::sync::watch::channel(JobState::Queued);
     let id = {
         let mut jobs = state.verifications.jobs.lock().expect("verification jobs poisoned");
@@ -131,7 +132,7 @@ pub async fn create_verified(state: &Arc<AppState>, a: &Access, package: StudyPa
         let outcome = match st.verifications.running.clone().acquire_owned().await {
             Ok(permit) => {
                 set(&st, id, JobState::Verifying, false);
-                let outcome = verify_and_import(&st, owner, package).await;
+                let outcome = verify_and_import(&st, &experimenter, package).await;
                 drop(permit);
                 outcome
             }
@@ -184,7 +185,13 @@ fn answer(s: JobState) -> PageResult {
 /// Checks a package (its answers re-derived from the geometry: a hand-edited package
 /// with untrue answers is refused with the scene and the reason) and imports it as a
 /// draft owned by its creator.
-async fn verify_and_import(state: &Arc<AppState>, owner: i64, package: StudyPackage) -> Result<String, ApiError> {
+async fn verify_and_import(
+    state: &Arc<AppState>,
+    owner: &Experimenter,
+    package: StudyPackage,
+) -> Result<String, ApiError> {
+    // A package may use only the uploaded models its importer may use.
+    let uploads = state.store.uploads_of_package(owner, &package).await?;
     let models = state.models.clone();
     let checked = package.clone();
     tokio::task::spawn_blocking(move || {
@@ -194,8 +201,9 @@ async fn verify_and_import(state: &Arc<AppState>, owner: i64, package: StudyPack
     .await
     .map_err(|e| ApiError::Internal(e.to_string()))??;
     let slug = package.slug.clone();
-    state.store.import_owned(&package, Some(owner)).await?;
-    tracing::info!(study = %slug, experimenter = owner, "study created");
+    state.store.import_owned(&package, Some(owner.id)).await?;
+    state.store.link_uploads(&slug, &uploads).await?;
+    tracing::info!(study = %slug, experimenter = owner.id, "study created");
     Ok(slug)
 }
 
