@@ -2903,3 +2903,229 @@ async fn studio_transport_benchmark() {
     );
     c.close().await.unwrap();
 }
+
+/// Studying a technique of one's own on a model of one's own, in Chromium (1280×800):
+/// the experimenter uploads an OBJ file, creates a study comparing a method saved in
+/// the studio with two presets on it (the form's thumbnails drawn), previews it (every
+/// method's stimulus drawn) and opens it; participants take it, one per method, and
+/// trials.csv and the analysis name the method of one's own.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_experimenter_studies_a_method_of_their_own_on_their_own_model() {
+    let (tmp, store, server, c, _browser) = studio_session().await;
+    let base = server.base();
+    let screens = repo().join("out/screens");
+    std::fs::create_dir_all(&screens).unwrap();
+    let me = store.experimenter_by_email("lab@example.org").await.unwrap().unwrap();
+    // A method designed in the studio: Bruckner's context-preserving opacity.
+    let designed = json!({"model": "models/bunny.obj", "size": [256, 256], "opacity": "bruckner(dP=2, sP=2.5)",
+                          "shading": {"model": "phong"}, "camera": {"yaw_deg": 40}});
+    store
+        .save_method(me.id, "context-preserving", "Bruckner's opacity", &designed.to_string())
+        .await
+        .unwrap();
+
+    // 1. Upload a model (the bunny, under a name of one's own).
+    let file = tmp.path().join("Scanned Bunny.obj");
+    std::fs::copy(repo().join("models/bunny.obj"), &file).unwrap();
+    c.goto(&format!("{base}/admin/models")).await.unwrap();
+    c.find(Locator::Id("model-name"))
+        .await
+        .unwrap()
+        .send_keys("scanned-bunny")
+        .await
+        .unwrap();
+    c.find(Locator::Id("model-file"))
+        .await
+        .unwrap()
+        .send_keys(&file.display().to_string())
+        .await
+        .unwrap();
+    c.find(Locator::Id("model-submit"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    c.wait()
+        .for_element(Locator::Css("tr.added[data-model='scanned-bunny']"))
+        .await
+        .unwrap();
+    let drawn = |selector: &'static str| {
+        let c = c.clone();
+        async move {
+            let deadline = Instant::now() + Duration::from_secs(120);
+            loop {
+                let v = c
+                    .execute(
+                        "return [...document.querySelectorAll(arguments[0])].map(i => i.complete && i.naturalWidth > 0)",
+                        vec![json!(selector)],
+                    )
+                    .await
+                    .unwrap();
+                let all: Vec<bool> = v.as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect();
+                if !all.is_empty() && all.iter().all(|b| *b) {
+                    return all.len();
+                }
+                assert!(Instant::now() < deadline, "{selector}: pictures not drawn: {all:?}");
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        }
+    };
+    assert_eq!(drawn("#models img").await, 1);
+    std::fs::write(screens.join("models-uploaded.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // 2. Create a study: the saved method and two presets, ticked under their thumbnails.
+    c.goto(&format!("{base}/admin")).await.unwrap();
+    let choices = drawn("#method-choices img").await;
+    assert_eq!(choices, 5, "four presets and the saved method");
+    for untick in ["preset:labels-over", "preset:opaque"] {
+        c.find(Locator::Css(&format!("input[name=method][value='{untick}']")))
+            .await
+            .unwrap()
+            .click()
+            .await
+            .unwrap();
+    }
+    let saved = c
+        .find(Locator::Css("#method-choices li:last-child input[name=method]"))
+        .await
+        .unwrap();
+    assert!(saved.attr("value").await.unwrap().unwrap().starts_with("saved:"));
+    saved.click().await.unwrap();
+    let recipe = json!({"slug": "own-e2e", "title": "Methods and models of one's own", "models": ["upload:scanned-bunny"],
+                        "views": 1, "gauges": 3, "label_pairs": 1, "seed": 5, "size": [256, 256]});
+    let area = c.find(Locator::Id("recipe")).await.unwrap();
+    area.clear().await.unwrap();
+    area.send_keys(&recipe.to_string()).await.unwrap();
+    c.find(Locator::Id("method-choices")).await.unwrap();
+    std::fs::write(
+        screens.join("create-with-own-method.png"),
+        c.screenshot().await.unwrap(),
+    )
+    .unwrap();
+    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    wait_for_path(&c, "/admin/studies/own-e2e").await;
+    let design = c
+        .find(Locator::Id("design-summary"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(design.contains("3 methods between subjects"), "{design}");
+    assert!(design.contains("2 Williams rows over the 1 model"), "{design}");
+    let rows = c
+        .execute(
+            "return [...document.querySelectorAll('#methods tr[data-method]')].map(r => r.dataset.method + ' ' + r.textContent)",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let rows: Vec<String> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    assert!(
+        rows[0].starts_with("classic ") && rows[1].starts_with("ghosting "),
+        "{rows:?}"
+    );
+    assert!(
+        rows[2].starts_with("context-preserving ") && rows[2].contains("bruckner"),
+        "{rows:?}"
+    );
+    std::fs::write(screens.join("overview-own-method.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // 3. Preview it: every scene in every method drawn, then open it.
+    c.goto(&format!("{base}/admin/studies/own-e2e/previews")).await.unwrap();
+    let previews = drawn("img").await;
+    assert_eq!(
+        previews,
+        2 * 3,
+        "a shape and a depth scene in each of the three methods"
+    );
+    let package = store.export("own-e2e").await.unwrap();
+    assert_eq!(package.models[0].name, "scanned-bunny");
+    assert!(package.models[0].file.starts_with("models/uploads/"));
+    // The custom method's stimulus differs from each preset's.
+    let s = package.scenes.iter().find(|s| !s.practice).unwrap();
+    let png = |m: usize| {
+        let c = c.clone();
+        let url = format!("/admin/studies/own-e2e/preview/{}/{m}", s.id);
+        async move {
+            c.execute(
+                "return fetch(arguments[0]).then(r => r.arrayBuffer()).then(b => Array.from(new Uint8Array(b)).reduce((h, x) => (h * 31 + x) >>> 0, 7))",
+                vec![json!(url)],
+            )
+            .await
+            .unwrap()
+        }
+    };
+    let (classic, ghosting, own) = (png(0).await, png(1).await, png(2).await);
+    assert!(
+        own != classic && own != ghosting,
+        "the method of one's own renders its own stimulus"
+    );
+    c.goto(&format!("{base}/admin/studies/own-e2e")).await.unwrap();
+    c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("close")).await.unwrap();
+
+    // 4. Three participants take it, one per method (the least-filled cell).
+    c.goto(&format!("{base}/s/own-e2e?pid=own-0")).await.unwrap();
+    c.wait().for_element(Locator::Id("consent")).await.unwrap();
+    std::fs::write(screens.join("own-method-consent.png"), c.screenshot().await.unwrap()).unwrap();
+    for n in 0..3 {
+        // Each from the study's page, through its own API, with its own panel id.
+        let token = c
+            .execute(
+                "return fetch('/api/s/own-e2e/join', {method: 'POST', headers: {'content-type': 'application/json'}, body: JSON.stringify({pid: arguments[0]})}).then(r => r.json()).then(j => j.token)",
+                vec![json!(format!("own-{n}"))],
+            )
+            .await
+            .unwrap();
+        answer_all_and_finish(&c, &package, token.as_str().unwrap(), &format!("own{n}")).await;
+    }
+    c.goto(&format!("{base}/admin/studies/own-e2e")).await.unwrap();
+    let csv = c
+        .execute(
+            "return fetch('/admin/studies/own-e2e/trials.csv').then(r => r.text())",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let csv = csv.as_str().unwrap();
+    let mut reader = csv::Reader::from_reader(csv.as_bytes());
+    let headers = reader.headers().unwrap().clone();
+    let col = headers.iter().position(|h| h == "method").unwrap();
+    let mut methods: Vec<String> = reader.records().map(|r| r.unwrap()[col].to_string()).collect();
+    methods.sort();
+    methods.dedup();
+    assert_eq!(
+        methods,
+        ["classic", "context-preserving", "ghosting"],
+        "trials.csv names the method"
+    );
+    let analysis = c
+        .execute(
+            "return fetch('/admin/studies/own-e2e/analysis.json').then(r => r.json())",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let analysed: std::collections::BTreeSet<&str> = analysis["summaries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|s| s["method"].as_str())
+        .collect();
+    assert!(analysed.contains("context-preserving"), "{analysed:?}");
+    let dataset = diaphane_study::analysis::read_csv_bytes(csv.as_bytes(), false).unwrap();
+    let report = dataset.report(&Default::default()).unwrap();
+    assert!(
+        serde_json::to_string(&report).unwrap().contains("context-preserving"),
+        "analyze names it"
+    );
+    c.close().await.unwrap();
+}

@@ -352,6 +352,24 @@ async fn check(state: &Arc<AppState>, route: AdminRoute, req: Request) -> Result
     }
     // Every state-changing request carries the session's CSRF token in its form.
     let body = if route.streamed {
+        // The handler checks the token of a multipart form before it reads the file;
+        // anything else must carry it in its header.
+        let multipart = parts
+            .headers
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|t| t.starts_with("multipart/form-data"));
+        let header_ok = parts
+            .headers
+            .get("x-csrf-token")
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|t| crate::auth::constant_time_eq(t, &session.csrf_token));
+        if !multipart && !header_ok {
+            return Err(HtmlError(ApiError::Forbidden(
+                "the form's security token is missing or stale; reload the page and try again".into(),
+            ))
+            .into_response());
+        }
         body
     } else if parts.method != Method::GET && parts.method != Method::HEAD {
         let bytes = axum::body::to_bytes(body, route.body_limit).await.map_err(|e| {
