@@ -44,16 +44,12 @@ fn upload(b: &Browser, name: &str, replace: bool, file: &[u8], json: bool) -> Re
     r.body(Body::from(body)).unwrap()
 }
 
-fn uploads_on_disk() -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(repo().join("models/uploads"))
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
+/// Whether a file with these bytes is stored as an upload. (Both backends' tests share
+/// the model root, so each checks its own files rather than listing the folder.)
+fn stored(bytes: &[u8]) -> bool {
+    repo()
+        .join(format!("models/uploads/{}.obj", blake3::hash(bytes).to_hex()))
+        .exists()
 }
 
 async fn models_of_ones_own(url: &str) {
@@ -97,7 +93,6 @@ async fn models_of_ones_own(url: &str) {
         ),
         ("no triangles", b"v 0 0 0\nv 1 0 0\nf 1 2\n".to_vec(), "no triangles"),
     ];
-    let before = uploads_on_disk();
     for (what, bytes, says) in &hostile {
         let r = app.send(upload(&owner, "hostile", false, bytes, true)).await;
         assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{what}: {}", r.text());
@@ -111,7 +106,6 @@ async fn models_of_ones_own(url: &str) {
     }
     let r = app.send(upload(&owner, "huge", false, &huge, true)).await;
     assert_eq!(r.status, StatusCode::PAYLOAD_TOO_LARGE, "{}", r.text());
-    drop(huge);
     // A form without its token reads nothing.
     let mut stale = owner.clone();
     stale.csrf = "x".repeat(43);
@@ -128,7 +122,10 @@ async fn models_of_ones_own(url: &str) {
         app.state.store.visible_models(&me).await.unwrap().is_empty(),
         "nothing recorded"
     );
-    assert_eq!(uploads_on_disk(), before, "nothing written");
+    for (what, bytes, _) in &hostile {
+        assert!(!stored(bytes), "{what}: nothing written");
+    }
+    assert!(!stored(&huge) && !stored(tri.as_bytes()), "nothing written");
 
     // A real model, with texture references it never defines (set aside, reported).
     let mut bunny = std::fs::read(repo().join("models/bunny.obj")).unwrap();

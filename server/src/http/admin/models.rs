@@ -143,21 +143,25 @@ pub async fn upload(
             "replace" => replace = field.text().await.is_ok_and(|v| v == "1" || v == "on" || v == "true"),
             "model" => {
                 file_name = field.file_name().unwrap_or("").to_string();
+                // To a temporary file as it arrives: a slow upload holds disk, not
+                // memory, and the file is gone whatever ends the request.
+                let mut part = Incoming::create(state.models.root()).await.map_err(refused)?;
                 let mut field = field;
-                let mut got: Vec<u8> = Vec::new();
+                let mut written: u64 = 0;
                 loop {
                     match field.chunk().await {
                         Ok(Some(chunk)) => {
-                            if got.len() as u64 + chunk.len() as u64 > MAX_MODEL_BYTES {
+                            written += chunk.len() as u64;
+                            if written > MAX_MODEL_BYTES {
                                 return Err(refused(UploadError::TooLarge));
                             }
-                            got.extend_from_slice(&chunk);
+                            part.write(&chunk).await.map_err(refused)?;
                         }
                         Ok(None) => break,
                         Err(e) => return Err(body_error(e.body_text(), e.status())),
                     }
                 }
-                bytes = Some(got);
+                bytes = Some(part.finish().await.map_err(refused)?);
             }
             _ => {}
         }
@@ -199,6 +203,50 @@ pub async fn upload(
         return Ok(r);
     }
     Ok(see_other(&format!("/admin/models?added={id}")))
+}
+
+/// An upload's temporary file, `models/uploads/.incoming/<random>.part` under the model
+/// root (the same file system as where it is stored): removed when dropped.
+struct Incoming {
+    path: std::path::PathBuf,
+    file: tokio::fs::File,
+}
+
+impl Incoming {
+    async fn create(root: &std::path::Path) -> Result<Incoming, UploadError> {
+        let dir = root.join("models/uploads/.incoming");
+        tokio::fs::create_dir_all(&dir)
+            .await
+            .map_err(|e| UploadError::Io(format!("{}: {e}", dir.display())))?;
+        let path = dir.join(format!("{}.part", crate::store::random_token()));
+        let file = tokio::fs::File::create(&path)
+            .await
+            .map_err(|e| UploadError::Io(format!("{}: {e}", path.display())))?;
+        Ok(Incoming { path, file })
+    }
+
+    async fn write(&mut self, chunk: &[u8]) -> Result<(), UploadError> {
+        use tokio::io::AsyncWriteExt;
+        self.file
+            .write_all(chunk)
+            .await
+            .map_err(|e| UploadError::Io(format!("{}: {e}", self.path.display())))
+    }
+
+    /// The whole file, read back once it has all arrived (the loader reads bytes).
+    async fn finish(mut self) -> Result<Vec<u8>, UploadError> {
+        use tokio::io::AsyncWriteExt;
+        self.file.flush().await.map_err(|e| UploadError::Io(e.to_string()))?;
+        tokio::fs::read(&self.path)
+            .await
+            .map_err(|e| UploadError::Io(format!("{}: {e}", self.path.display())))
+    }
+}
+
+impl Drop for Incoming {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
 }
 
 /// A multipart body that could not be read: too large (413), or broken (400).

@@ -197,12 +197,17 @@ pub(super) async fn png_of(state: &Arc<AppState>, spec: SceneSpec, label: &str) 
         .map_err(internal)?
         .map_err(|e| invalid(format!("{label} cannot be shown: {e}")))?;
     let png = state.worker.get(&hash, &spec).await.map_err(ApiError::from)?;
-    let mut r = (StatusCode::OK, png.as_ref().clone()).into_response();
+    Ok(private_png(&png))
+}
+
+/// A PNG for the dashboard only: kept by the browser for an hour, by nobody else.
+fn private_png(png: &[u8]) -> Response {
+    let mut r = (StatusCode::OK, png.to_vec()).into_response();
     r.headers_mut()
         .insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=3600"));
-    Ok(r)
+    r
 }
 
 /// `GET /admin/methods/preset/{name}/thumbnail.png`: a preset on the thumbnail scene.
@@ -867,12 +872,7 @@ pub async fn preview_image(
 ) -> Result<Response, HtmlError> {
     let (hash, spec, _) = preview_spec(&state, &a, &scene, method).await?;
     let png = state.worker.get(&hash, &spec).await.map_err(ApiError::from)?;
-    let mut r = (StatusCode::OK, png.as_ref().clone()).into_response();
-    r.headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
-    r.headers_mut()
-        .insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=3600"));
-    Ok(r)
+    Ok(private_png(&png))
 }
 
 struct BudgetRow {

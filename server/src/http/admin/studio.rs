@@ -615,11 +615,17 @@ pub async fn save(
     };
     // Checked as a stimulus's spec, and kept as the researcher wrote it (the opacity in
     // the text syntax they typed, not its parsed form), so the studio reopens it as it was.
-    if let Err(r) = checked_spec(&state, &a, &req.spec).await {
-        return r;
-    }
+    let spec = match checked_spec(&state, &a, &req.spec).await {
+        Ok(s) => s,
+        Err(r) => return r,
+    };
     let text = req.spec.to_string();
     let name = req.name.trim();
+    // What a study will make of it: a method of one's own, validated as one enters a
+    // recipe (its name, and its appearance fields through the spec parser).
+    if let Err(e) = diaphane_renderer::OwnMethod::from_spec(name, req.description.trim(), &spec) {
+        return spec_error(&e.path, &e.message);
+    }
     match state
         .store
         .save_method(a.session.experimenter.id, name, req.description.trim(), &text)
