@@ -2978,8 +2978,8 @@ async fn an_experimenter_studies_a_method_of_their_own_on_their_own_model() {
     c.goto(&format!("{base}/admin")).await.unwrap();
     let choices = drawn("#method-choices img").await;
     assert_eq!(choices, 5, "four presets and the saved method");
-    for untick in ["preset:labels-over", "preset:opaque"] {
-        c.find(Locator::Css(&format!("input[name=method][value='{untick}']")))
+    for tick in ["preset:classic", "preset:ghosting"] {
+        c.find(Locator::Css(&format!("input[name=method][value='{tick}']")))
             .await
             .unwrap()
             .click()

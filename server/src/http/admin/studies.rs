@@ -51,7 +51,8 @@ pub(super) struct MethodChoice {
     pub name: String,
     pub note: String,
     pub thumbnail: String,
-    /// Ticked when the page opens (the four presets).
+    /// Ticked when the page opens (none: a recipe's own `"methods"`, or the four
+    /// presets, apply until something is ticked).
     pub ticked: bool,
 }
 
@@ -63,7 +64,7 @@ async fn method_choices(state: &AppState, me: &Experimenter) -> Result<Vec<Metho
             name: m.name().into(),
             note: "the thesis's preset".into(),
             thumbnail: format!("/admin/methods/preset/{}/thumbnail.png", m.name()),
-            ticked: true,
+            ticked: false,
         })
         .collect();
     for m in state.store.methods_of(me.id).await? {
