@@ -88,17 +88,25 @@ macro_rules! visible_models {
 }
 
 impl Store {
+    /// The models of `rows`, each with the slugs of the studies that use it (one query
+    /// for all of them, not one per model).
     async fn with_uses(&self, rows: Vec<sqlx::any::AnyRow>) -> Result<Vec<UploadedModel>, StoreError> {
+        let mut uses: std::collections::HashMap<i64, Vec<String>> = std::collections::HashMap::new();
+        if !rows.is_empty() {
+            let all = sqlx::query(
+                "SELECT u.model_id, s.slug FROM study_uploaded_models u JOIN studies s ON s.id = u.study_id \
+                 ORDER BY s.slug",
+            )
+            .fetch_all(&self.pool)
+            .await?;
+            for u in &all {
+                uses.entry(u.try_get("model_id")?).or_default().push(u.try_get("slug")?);
+            }
+        }
         let mut out = Vec::with_capacity(rows.len());
         for r in &rows {
             let id: i64 = r.try_get("id")?;
-            let used_by = sqlx::query_scalar(
-                "SELECT s.slug FROM study_uploaded_models u JOIN studies s ON s.id = u.study_id \
-                 WHERE u.model_id = $1 ORDER BY s.slug",
-            )
-            .bind(id)
-            .fetch_all(&self.pool)
-            .await?;
+            let used_by = uses.remove(&id).unwrap_or_default();
             out.push(UploadedModel {
                 id,
                 owner_id: r.try_get("owner_id")?,
