@@ -7,7 +7,11 @@ Writes, into study/tests/data/:
   analysis-vectors.json  what scipy/statsmodels compute from them at the participant level
                          (t and log-t intervals, Welch and Welch on logs with Holm, Welch's
                          ANOVA) and the linear mixed model value ~ method + model +
-                         (1 | participant) by REML (statsmodels MixedLM).
+                         (1 | participant) by REML (statsmodels MixedLM), for every variable
+                         Diaphane summarises: not the signed tilt error, which the CSVs hold
+                         but Diaphane reports as |tilt error| only (study/src/analysis).
+                         The intervals are scipy's own; the test cuts them to each
+                         variable's range as Diaphane does (angles, rates).
 
 Run it with `scripts/reference/make-analysis-vectors.sh` (a venv under target/ with numpy,
 pandas, scipy and statsmodels from PyPI); `study/tests/analysis_reference.rs` checks
@@ -33,6 +37,9 @@ OUT = Path(__file__).resolve().parents[2] / "study" / "tests" / "data"
 CONFIDENCE = 0.95
 
 SHAPE_VARIABLES = ["angle_error_deg", "abs_tilt_error_deg", "abs_slant_error_deg", "tilt_error_deg", "slant_error_deg"]
+# What Diaphane summarises of the shape part: not the signed tilt error (an angle on a
+# circle, reported as |tilt error|).
+SUMMARISED_SHAPE_VARIABLES = [v for v in SHAPE_VARIABLES if v != "tilt_error_deg"]
 RATE_OF_PART = {"depth": "depth_error", "text": "text_error"}
 COLUMNS = ["participant", "method", "model", "part", "practice", "excluded", "time_ms"] + SHAPE_VARIABLES + [
     "depth_error",
@@ -108,7 +115,7 @@ def participant_values(df, part, variable):
 def analyse(df):
     out = {"summaries": [], "comparisons": [], "omnibus": [], "mixed": []}
     for part in ["shape", "depth", "text"]:
-        variables = (SHAPE_VARIABLES if part == "shape" else [RATE_OF_PART[part]]) + ["time_ms"]
+        variables = (SUMMARISED_SHAPE_VARIABLES if part == "shape" else [RATE_OF_PART[part]]) + ["time_ms"]
         for variable in variables:
             values = participant_values(df, part, variable)
             log = variable == "time_ms"

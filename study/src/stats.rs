@@ -60,6 +60,24 @@ pub struct Interval {
     pub high: f64,
 }
 
+/// [lo, hi] cut to [min, max], never past the estimate; and whether anything was cut.
+fn cut_to(estimate: f64, lo: f64, hi: f64, min: f64, max: f64) -> (f64, f64, bool) {
+    let (l, h) = (lo.max(min).min(estimate), hi.min(max).max(estimate));
+    (l, h, l != lo || h != hi)
+}
+
+impl Interval {
+    /// The interval cut to [min, max], the range its quantity lies in (a mean of values
+    /// in [0, 180] lies there too), and whether it was cut. The true value lies in the
+    /// range, so cutting never removes it: the interval covers exactly as often as
+    /// before. An estimate outside the range (values outside it, which `analysis`
+    /// refuses) keeps its place inside its interval.
+    pub fn within(self, min: f64, max: f64) -> (Interval, bool) {
+        let (low, high, cut) = cut_to(self.estimate, self.low, self.high, min, max);
+        (Interval { low, high, ..self }, cut)
+    }
+}
+
 fn finite(xs: &[f64]) -> Stat<()> {
     if xs.iter().all(|x| x.is_finite()) {
         Ok(())
@@ -192,6 +210,15 @@ pub struct Comparison {
     /// Welch's statistic and degrees of freedom (z for proportions, df infinite).
     pub statistic: f64,
     pub df: f64,
+}
+
+impl Comparison {
+    /// The interval cut to [min, max], the range the difference lies in, and whether it
+    /// was cut (as [`Interval::within`]; the test is unchanged).
+    pub fn within(self, min: f64, max: f64) -> (Comparison, bool) {
+        let (low, high, cut) = cut_to(self.estimate, self.low, self.high, min, max);
+        (Comparison { low, high, ..self }, cut)
+    }
 }
 
 /// Welch's t test of mean(a) − mean(b) with its interval.
@@ -491,6 +518,36 @@ mod tests {
         let c = newcombe(0, 10, 0, 12, 0.95).unwrap();
         assert_eq!((c.estimate, c.p), (0.0, 1.0));
         assert!(c.low.is_finite() && c.high.is_finite());
+    }
+
+    #[test]
+    fn cutting_to_a_range_keeps_the_estimate_inside() {
+        let i = |estimate, low, high| Interval { estimate, low, high };
+        // n = 3 errors of 0, 0 and 3 degrees: the t interval reaches below 0.
+        let t = mean_t(&[0.0, 0.0, 3.0], 0.95).unwrap();
+        assert!(t.low < 0.0);
+        let (cut, was) = t.within(0.0, 180.0);
+        assert!(was && cut.low == 0.0 && cut.high == t.high && cut.estimate == 1.0);
+        // Inside: untouched. At the bound, of no width: untouched.
+        assert_eq!(i(5.0, 1.0, 9.0).within(0.0, 180.0), (i(5.0, 1.0, 9.0), false));
+        assert_eq!(i(0.0, 0.0, 0.0).within(0.0, 180.0), (i(0.0, 0.0, 0.0), false));
+        assert_eq!(
+            i(180.0, 170.0, 190.0).within(0.0, 180.0),
+            (i(180.0, 170.0, 180.0), true)
+        );
+        // Both ends.
+        assert_eq!(i(0.5, -0.2, 1.3).within(0.0, 1.0), (i(0.5, 0.0, 1.0), true));
+        // An estimate outside the range (values that analysis refuses) stays inside its
+        // interval.
+        let (o, _) = i(200.0, 190.0, 210.0).within(0.0, 180.0);
+        assert!(o.low <= o.estimate && o.estimate <= o.high, "{o:?}");
+        // A comparison: the interval is cut, the test kept.
+        let w = welch(&[0.0, 0.0, 3.0], &[178.0, 180.0, 180.0], 0.95).unwrap();
+        let (c, was) = w.within(-180.0, 180.0);
+        assert!(
+            was && c.low == -180.0 && c.p == w.p && c.estimate == w.estimate,
+            "{w:?}"
+        );
     }
 
     #[test]

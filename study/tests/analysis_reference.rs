@@ -7,7 +7,7 @@
 //! tests, statsmodels' `CompareMeans`, `anova_oneway` and `multipletests`, and
 //! `MixedLM` fitted by REML with tight tolerances).
 
-use diaphane_study::analysis::{Dataset, Observation, Options, Report, Unit, VARIABLES, read_csv};
+use diaphane_study::analysis::{Dataset, Observation, Options, Report, Unit, VARIABLES, Var, domain, read_csv};
 use serde_json::Value;
 
 fn data_dir() -> std::path::PathBuf {
@@ -34,6 +34,11 @@ fn num(v: &Value) -> Option<f64> {
     v.as_f64()
 }
 
+/// The range of the variable named in `w["variable"]`.
+fn range_of(w: &Value) -> (f64, f64) {
+    domain(Var::by_name(w["variable"].as_str().unwrap()).unwrap())
+}
+
 #[test]
 fn participant_level_statistics_match_scipy_and_statsmodels() {
     let vectors: Value =
@@ -44,6 +49,17 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
     for (name, want) in datasets {
         let r = report_of(name, Unit::Participant);
         assert_eq!(r.unit, "participant");
+        // Signed tilt errors are read and not summarised (|tilt error| is): the vectors
+        // have none, the report none either, and it says how many it left out.
+        assert!(r.summaries.iter().all(|s| s.variable != "tilt_error_deg"), "{name}");
+        assert!(r.comparisons.iter().all(|c| c.variable != "tilt_error_deg"));
+        assert!(r.omnibus.iter().all(|o| o.variable != "tilt_error_deg"));
+        assert!(r.mixed.iter().all(|m| m.variable != "tilt_error_deg"));
+        let tilt = r.left_out.iter().find(|l| l.variable == "tilt_error_deg").unwrap();
+        assert!(
+            tilt.values > 0 && tilt.reason.contains("abs_tilt_error_deg"),
+            "{tilt:?}"
+        );
         for w in want["summaries"].as_array().unwrap() {
             let s = r
                 .summaries
@@ -58,9 +74,10 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
                 close(s.estimate.unwrap(), w["estimate"].as_f64().unwrap(), 1e-9, 1e-12),
                 "{name}: {s:?} vs {w}"
             );
-            // Rates' t intervals are cut to [0, 1]; scipy's are not.
-            let rate = w["variable"].as_str().unwrap().ends_with("_error");
-            let cut = |x: f64| if rate { x.clamp(0.0, 1.0) } else { x };
+            // Rates', angles' and times' intervals are cut to their range ([0, 1],
+            // [0, 180]° for the angular error, …, [50, 1800000] ms); scipy's are not.
+            let (lo, hi) = range_of(w);
+            let cut = |x: f64| x.clamp(lo, hi);
             match (num(&w["ci_low"]), num(&w["ci_high"])) {
                 (Some(lo), Some(hi)) => {
                     assert!(close(s.ci_low.unwrap(), cut(lo), 1e-9, 1e-12), "{name}: {s:?} vs {w}");
@@ -78,6 +95,14 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
                 .unwrap_or_else(|| panic!("{name}: no comparison for {w}"));
             assert_eq!(c.test, w["test"].as_str().unwrap(), "{name}");
             assert_eq!((c.n_a, c.n_b), (w["n_a"].as_u64().unwrap(), w["n_b"].as_u64().unwrap()));
+            // A difference lies in ±(its range's width) (of an angle, of a proportion), a
+            // ratio of times in [lo/hi, hi/lo]: Diaphane cuts there, scipy does not.
+            let (lo, hi) = range_of(w);
+            let (least, most) = if w["test"] == "welch-log" {
+                (lo / hi, hi / lo)
+            } else {
+                (-(hi - lo), hi - lo)
+            };
             for (ours, key) in [
                 (c.estimate, "estimate"),
                 (c.ci_low, "ci_low"),
@@ -85,7 +110,10 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
                 (c.p, "p"),
                 (c.p_holm, "p_holm"),
             ] {
-                let theirs = w[key].as_f64().unwrap();
+                let mut theirs = w[key].as_f64().unwrap();
+                if key.starts_with("ci_") {
+                    theirs = theirs.clamp(least, most);
+                }
                 assert!(
                     close(ours.unwrap(), theirs, 1e-7, 1e-12),
                     "{name}: {key} {ours:?} vs {theirs} in {w}"
@@ -193,7 +221,8 @@ fn trial_level_output_is_labelled_and_counts_trials() {
     assert_eq!(p.mixed, t.mixed);
     let json = serde_json::to_value(&p).unwrap();
     assert_eq!(json["unit"], "participant");
-    assert!(json["mixed"].as_array().unwrap().len() == 8);
+    // Five shape variables and three times: the angles but the signed tilt, and time_ms.
+    assert!(json["mixed"].as_array().unwrap().len() == 7);
 }
 
 /// A seeded standard normal (Box–Muller over a 64-bit LCG): the simulation needs no
@@ -216,14 +245,16 @@ impl Normal {
 
 /// 300 simulated null studies in the thesis's design: 32 participants, 8 per method,
 /// 16 shape trials each (4 per model), participant SD 6°, trial SD 9°, no method effect.
-/// Every pairwise 95 % interval of the angular error's difference either covers the
-/// true 0 or not; participant-level intervals must cover 95 % ± 3 % of the time,
-/// trial-level ones fall far short (the study-validity review measured 59 %).
+/// Every pairwise 95 % interval of the error's difference either covers the true 0 or
+/// not; participant-level intervals must cover 95 % ± 3 % of the time, trial-level ones
+/// fall far short (the study-validity review measured 59 %). The errors are normal, so
+/// some are below 0: they are a signed error (slant error, whose range [−90, 90]° they
+/// stay in), not an angular error, which cannot be negative and would be refused.
 #[test]
 fn participant_level_intervals_cover_at_their_nominal_level_and_trial_level_ones_do_not() {
     let methods = ["classic", "ghosting", "labels-over", "opaque"];
     let models = ["adk", "adr1", "gramicidin", "hiv-protease"];
-    let angle = VARIABLES.iter().position(|v| v.name == "angle_error_deg").unwrap();
+    let angle = VARIABLES.iter().position(|v| v.name == "slant_error_deg").unwrap();
     let mut rng = Normal(2018);
     let (mut covered, mut total) = ([0u32; 2], 0u32);
     for study in 0..300 {
@@ -251,7 +282,7 @@ fn participant_level_intervals_cover_at_their_nominal_level_and_trial_level_ones
                     ..Default::default()
                 })
                 .unwrap();
-            for c in r.comparisons.iter().filter(|c| c.variable == "angle_error_deg") {
+            for c in r.comparisons.iter().filter(|c| c.variable == "slant_error_deg") {
                 if c.ci_low.unwrap() <= 0.0 && 0.0 <= c.ci_high.unwrap() {
                     covered[k] += 1;
                 }

@@ -30,6 +30,30 @@
 //! - Comparisons and omnibus tests pool the models (the design counterbalances them).
 //! - `sd` is the SD on the scale of the interval: of the values (participant values at
 //!   participant level) for `t`, of the logs for `log-t`; none for binomial intervals.
+//! - **Intervals stay in their variable's range** ([`domain`]): an angle's t interval
+//!   is cut to the range its values, and so their mean, lie in — [0, 180]° for the
+//!   angular and absolute tilt errors, [0, 90]° for the absolute slant error,
+//!   [−90, 90]° for the signed slant error — with a note, as the participants' rates'
+//!   intervals are cut to [0, 1]; a comparison's interval to the range of a difference
+//!   (± the range's width; [−1, 1] for rates). The true mean lies in the range, so the cut
+//!   never removes it: the interval covers as often as before, and no angular-error
+//!   interval reaches below 0°. (A log-scale interval, the other way to keep above 0,
+//!   would change the estimate to a geometric mean, unlike the thesis's mean errors, and
+//!   cannot take an error of exactly 0°.) A trial outside its variable's range is refused.
+//!   Times' log-t intervals are cut the same way to the plausible times, [50 ms,
+//!   30 min] (`quality::plausible_time_ms`: the others are left out), and ratios of two
+//!   to [1/36000, 36000]: with two participants a log-t interval can otherwise run from
+//!   a thousandth of a millisecond to a year.
+//! - **Signed tilt error is not summarised**, only |tilt error| (`abs_tilt_error_deg`),
+//!   as in the thesis. A tilt error is an angle on a circle: a mean on a line is wrong
+//!   wherever errors pass ±180° (a "−343° to +322°" interval), and a circular mean does
+//!   not rescue it, because the typical large tilt error of a gauge figure is a reversal
+//!   by 180° (the convex–concave ambiguity): signed errors then gather at 0° and ±180°,
+//!   their mean direction says nothing of either group and its interval, with a mean
+//!   resultant near 0, is undefined or spans the circle; comparisons, omnibus tests and
+//!   the mixed model would need circular counterparts too. |tilt error| (in [0, 180]°)
+//!   counts a reversal as the 180° error it is. The signed values stay in `trials.csv`;
+//!   the report counts them in `left_out`, with why.
 
 use std::collections::BTreeMap;
 
@@ -51,6 +75,29 @@ pub use crate::part::{Part, Scale, VARIABLES, Var, Variable};
 pub fn variable(name: &str) -> Option<&'static Variable> {
     Var::by_name(name).map(Var::info)
 }
+
+/// The values a variable can take, `(low, high)`: what the interval of its mean is cut
+/// to, what a chart's axis stays within, and beyond which a trial is refused (times:
+/// the plausible ones, `quality::plausible_time_ms`; others are left out rather than
+/// refused). Angles are the scorer's: the angle between two normals is in [0, 180]°;
+/// tilt differences are wrapped into [−180, 180); slants are in [0, 90]° (normals face
+/// the viewer), so their differences are in [−90, 90]°.
+pub fn domain(var: Var) -> (f64, f64) {
+    match var {
+        Var::AngleError | Var::AbsTiltError => (0.0, 180.0),
+        Var::AbsSlantError => (0.0, 90.0),
+        Var::TiltError => (-180.0, 180.0),
+        Var::SlantError => (-90.0, 90.0),
+        Var::DepthError | Var::TextError => (0.0, 1.0),
+        Var::Time => (
+            crate::quality::MIN_PLAUSIBLE_TIME_MS,
+            crate::quality::MAX_PLAUSIBLE_TIME_MS,
+        ),
+    }
+}
+
+/// Why signed tilt errors are not summarised (the report's `left_out` says it).
+pub const SIGNED_TILT_NOT_SUMMARISED: &str = "not summarised: tilt is an angle on a circle, and a gauge's large tilt errors are reversals by 180°, which a mean (linear or circular) of signed errors hides; |tilt error| (abs_tilt_error_deg) is summarised, as in the thesis";
 
 /// A trial the analysis cannot take, and why (a rate that is not 0 or 1, a value that is
 /// not finite, an unknown part).
@@ -250,10 +297,12 @@ pub struct Dataset {
     times_not_positive: u64,
     /// Times a person cannot have taken (`quality::plausible_time_ms`): left out too.
     times_implausible: u64,
+    /// Signed tilt errors: read, not summarised ([`SIGNED_TILT_NOT_SUMMARISED`]).
+    signed_tilts: u64,
 }
 
 /// Refuses values the variables cannot take: anything not finite, a rate that is not 0
-/// or 1.
+/// or 1, an angle outside its [`domain`].
 fn check_values(values: &[Option<f64>; VARIABLES.len()]) -> Result<(), BadObservation> {
     for (i, v) in values.iter().enumerate() {
         let Some(x) = *v else { continue };
@@ -263,6 +312,10 @@ fn check_values(values: &[Option<f64>; VARIABLES.len()]) -> Result<(), BadObserv
         }
         if var.scale == Scale::Rate && x != 0.0 && x != 1.0 {
             return Err(BadObservation(format!("{} must be 0 or 1, got {x}", var.name)));
+        }
+        let (lo, hi) = domain(var.var);
+        if var.scale == Scale::Mean && !(lo..=hi).contains(&x) {
+            return Err(BadObservation(format!("{} must be in [{lo}, {hi}], got {x}", var.name)));
         }
     }
     Ok(())
@@ -283,6 +336,7 @@ impl Dataset {
             trials: 0,
             times_not_positive: 0,
             times_implausible: 0,
+            signed_tilts: 0,
         }
     }
 
@@ -320,6 +374,10 @@ impl Dataset {
         for (i, v) in values.iter().enumerate() {
             let Some(x) = *v else { continue };
             let scale = VARIABLES[i].scale;
+            if i == Var::TiltError.index() {
+                self.signed_tilts += 1;
+                continue;
+            }
             if scale == Scale::LogMean && !(x > 0.0) {
                 self.times_not_positive += 1;
                 continue;
@@ -390,6 +448,7 @@ impl Dataset {
         self.trials += other.trials;
         self.times_not_positive += other.times_not_positive;
         self.times_implausible += other.times_implausible;
+        self.signed_tilts += other.signed_tilts;
     }
 
     /// The index of a group, made empty if new.
@@ -506,6 +565,11 @@ impl Dataset {
                 variable: "time_ms",
                 values: self.times_implausible,
                 reason: "implausible: below 50 ms or above 30 minutes (quality::MIN_PLAUSIBLE_TIME_MS, MAX_PLAUSIBLE_TIME_MS)",
+            }),
+            (self.signed_tilts > 0).then_some(LeftOut {
+                variable: "tilt_error_deg",
+                values: self.signed_tilts,
+                reason: SIGNED_TILT_NOT_SUMMARISED,
             }),
         ]
         .into_iter()
@@ -732,15 +796,29 @@ fn summarise(k: &Key, g: &Group, xs: &[f64], participants: usize, options: &Opti
     let c = options.confidence;
     let n = xs.len() as u64;
     let mut clamped = false;
+    let mut cut = false;
     let (estimate, sd, interval) = match (variable.scale, options.unit) {
-        (Scale::Mean, _) => (stats::mean(xs), stats::sd(xs), stats::mean_t(xs, c)),
+        (Scale::Mean, _) => {
+            // Cut to the variable's range, where the mean lies (the module's notes).
+            let (lo, hi) = domain(variable.var);
+            let i = stats::mean_t(xs, c).map(|i| {
+                let (i, was) = i.within(lo, hi);
+                cut = was;
+                i
+            });
+            (stats::mean(xs), stats::sd(xs), i)
+        }
         (Scale::LogMean, _) => {
             let logs: Vec<f64> = xs.iter().map(|x| x.ln()).collect();
-            (
-                stats::mean(&logs).map(f64::exp),
-                stats::sd(&logs),
-                stats::geometric_mean_t(xs, c),
-            )
+            // Cut to the plausible times, where their geometric mean lies (n = 2 gave
+            // "0.001 to 3.3e10 ms").
+            let (lo, hi) = domain(variable.var);
+            let i = stats::geometric_mean_t(xs, c).map(|i| {
+                let (i, was) = i.within(lo, hi);
+                cut = was;
+                i
+            });
+            (stats::mean(&logs).map(f64::exp), stats::sd(&logs), i)
         }
         (Scale::Rate, Unit::Participant) => {
             // Participants' proportions: a t interval, kept within [0, 1].
@@ -768,6 +846,14 @@ fn summarise(k: &Key, g: &Group, xs: &[f64], participants: usize, options: &Opti
         (Err(e), _) | (Ok(_), Err(e)) => Some(e.0.clone()),
         _ if sd.as_ref().is_ok_and(|s| *s == 0.0) => Some("every value is the same: the interval has no width".into()),
         _ if clamped => Some("the t interval of the participants' proportions is cut to [0, 1]".into()),
+        _ if cut => {
+            let (lo, hi) = domain(variable.var);
+            Some(if variable.scale == Scale::LogMean {
+                format!("the interval is cut to [{lo}, {hi}] ms, the plausible times, where their geometric mean lies")
+            } else {
+                format!("the t interval is cut to [{lo}, {hi}]°, the range of the values and of their mean")
+            })
+        }
         _ => None,
     };
     Summary {
@@ -790,11 +876,38 @@ fn summarise(k: &Key, g: &Group, xs: &[f64], participants: usize, options: &Opti
 fn compare(part: &str, variable: &Variable, a: (&str, &[f64]), b: (&str, &[f64]), c: f64, unit: Unit) -> ComparisonRow {
     let (xa, xb) = (a.1, b.1);
     let errors = |xs: &[f64]| xs.iter().filter(|v| **v == 1.0).count() as u64;
+    let mut cut = None;
     let (result, test, g) = match (variable.scale, unit) {
-        (Scale::Mean, _) | (Scale::Rate, Unit::Participant) => {
-            (stats::welch(xa, xb, c), "welch", stats::hedges_g(xa, xb).ok())
+        (Scale::Mean, _) => {
+            // A difference of two means in [lo, hi] lies in [−(hi − lo), hi − lo].
+            let (lo, hi) = domain(variable.var);
+            let w = hi - lo;
+            let result = stats::welch(xa, xb, c).map(|r| {
+                let (r, was) = r.within(-w, w);
+                cut = was.then_some(w);
+                r
+            });
+            (result, "welch", stats::hedges_g(xa, xb).ok())
         }
-        (Scale::LogMean, _) => (stats::welch_log(xa, xb, c), "welch-log", None),
+        (Scale::Rate, Unit::Participant) => {
+            // A difference of two proportions lies in [−1, 1].
+            let result = stats::welch(xa, xb, c).map(|r| {
+                let (r, was) = r.within(-1.0, 1.0);
+                cut = was.then_some(1.0);
+                r
+            });
+            (result, "welch", stats::hedges_g(xa, xb).ok())
+        }
+        (Scale::LogMean, _) => {
+            // A ratio of two geometric means of times in [lo, hi] lies in [lo/hi, hi/lo].
+            let (lo, hi) = domain(variable.var);
+            let result = stats::welch_log(xa, xb, c).map(|r| {
+                let (r, was) = r.within(lo / hi, hi / lo);
+                cut = was.then_some(hi / lo);
+                r
+            });
+            (result, "welch-log", None)
+        }
         (Scale::Rate, Unit::Trial) => (
             stats::newcombe(errors(xa), xa.len() as u64, errors(xb), xb.len() as u64, c),
             "newcombe",
@@ -815,7 +928,19 @@ fn compare(part: &str, variable: &Variable, a: (&str, &[f64]), b: (&str, &[f64])
         p_holm: None,
         test,
         hedges_g: g,
-        note: result.err().map(|e| e.0),
+        note: match (result, cut) {
+            (Err(e), _) => Some(e.0),
+            (Ok(_), Some(w)) if variable.scale == Scale::LogMean => Some(format!(
+                "the interval is cut to [1/{w}, {w}], the range of a ratio of two plausible times"
+            )),
+            (Ok(_), Some(_)) if variable.scale == Scale::Rate => {
+                Some("the interval is cut to [−1, 1], the range of a difference of two proportions".into())
+            }
+            (Ok(_), Some(w)) => Some(format!(
+                "the interval is cut to [−{w}, {w}]°, the range of a difference of two means"
+            )),
+            (Ok(_), None) => None,
+        },
     }
 }
 

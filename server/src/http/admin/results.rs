@@ -1,6 +1,9 @@
 //! A study's results: the statistics of [`crate::analysis`] as tables and SVG charts
 //! (accuracy and completion time side by side), the same numbers as JSON, and the tidy
-//! CSV downloads, streamed.
+//! CSV downloads, streamed. The page opens with a contents bar (a link per part and per
+//! variable to its section's `id`: no JavaScript), and says what the report left out.
+//! Each chart's value axis is [`ValueAxis::of`] its variable: times on a log axis,
+//! rates over [0, 1], angles within their range.
 
 use std::sync::Arc;
 
@@ -16,7 +19,7 @@ use super::{Access, HtmlError, PageResult, html};
 use crate::http::{ApiError, AppState};
 use crate::store::{Experimenter, Study};
 use diaphane_study::analysis::{self, MixedRow, Options, Report, Scale, Summary, Unit, VARIABLES};
-use diaphane_study::plot::{self, Bar, TradeoffPoint};
+use diaphane_study::plot::{self, Bar, TradeoffPoint, ValueAxis};
 use diaphane_study::stats::RateInterval;
 
 /// The dashboard's choices (a GET form: bookmarkable, no CSRF needed).
@@ -82,9 +85,10 @@ async fn report(state: &AppState, study: &Study, options: &Options) -> Result<Re
     data.report(options).map_err(|e| HtmlError(ApiError::Invalid(e.0)))
 }
 
-/// The number as the page shows it (the exact value is in the cell's `data-value`).
+/// The number as the page shows it (the exact value is in the cell's `data-value`);
+/// "–" for none (the report has no NaN, and the page shows none either).
 fn show(x: Option<f64>) -> String {
-    match x {
+    match x.filter(|x| x.is_finite()) {
         None => "–".into(),
         Some(0.0) => "0".into(),
         Some(x) if x.abs() >= 100.0 => format!("{x:.1}"),
@@ -94,7 +98,7 @@ fn show(x: Option<f64>) -> String {
 }
 
 fn raw(x: Option<f64>) -> String {
-    x.map(|x| x.to_string()).unwrap_or_default()
+    x.filter(|x| x.is_finite()).map(|x| x.to_string()).unwrap_or_default()
 }
 
 pub struct Cell {
@@ -227,6 +231,8 @@ struct ResultsPage<'a> {
     hw_rate: f64,
     hw_time: f64,
     trials: u64,
+    /// What the report left out, with why (signed tilt errors, times that cannot be).
+    left_out: Vec<String>,
     parts: Vec<PartView>,
 }
 
@@ -299,7 +305,7 @@ fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable, methods: 
         ),
         variable.label,
         &bars,
-        variable.scale == Scale::Rate,
+        ValueAxis::of(variable),
     )
 }
 
@@ -325,7 +331,8 @@ fn tradeoff_svg(r: &Report, part: &str) -> String {
         "completion time (ms, geometric mean)",
         acc.label,
         &points,
-        acc.scale == Scale::Rate,
+        ValueAxis::Log,
+        ValueAxis::of(acc),
     )
 }
 
@@ -471,6 +478,11 @@ pub async fn page(
         hw_rate,
         hw_time,
         trials: r.trials,
+        left_out: r
+            .left_out
+            .iter()
+            .map(|l| format!("{} {} values: {}", l.values, l.variable, l.reason))
+            .collect(),
         parts,
     })
 }
