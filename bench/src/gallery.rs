@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use askama::Template;
-use diaphane_renderer::modelgen::Catalogue;
+use diaphane_renderer::modelgen::{Catalogue, CatalogueEntry};
 use diaphane_renderer::{ModelRoot, Scene, SceneSpec};
 use serde_json::{Map, Value, json};
 
@@ -108,6 +108,7 @@ fn method_variants() -> Vec<(&'static str, Value)> {
 fn cue_variants() -> Vec<(&'static str, Value)> {
     vec![
         ("base (classic)", json!({"opacity": "base"})),
+        // Drawn by `importance_card`: on a model whose meshes differ in importance.
         ("importance", json!({"opacity": "importance"})),
         ("curvature", json!({"opacity": "curvature(sP=0.25)"})),
         ("light intensity", json!({"opacity": "light"})),
@@ -178,11 +179,15 @@ fn figure_variants() -> Vec<(&'static str, &'static str, Vec<Value>)> {
         ),
         (
             "Fig. 4.5",
-            "distance fog alone, then with NPR shading, dP = 0, 2, 7",
+            "distance fog over the model's own opacity, probsum(base, fog(dP)), then the same with NPR \
+             shading; dP = 0, 2, 7 (the thesis's 0, 10, 35 in our depth units). The thesis's top row, \
+             dP = 0, is the model without fog: eq. 2.3 gives 1 − e⁰ = 0 there, so fog alone as the \
+             opacity would be an empty image, and the fog is a depth factor combined with the \
+             model's opacity (thesis 2.4: probabilistic sum by default)",
             [0, 2, 7]
                 .iter()
                 .flat_map(|d| {
-                    let o = format!("fog(dP={d})");
+                    let o = format!("probsum(base, fog(dP={d}))");
                     [json!({"opacity": o}), json!({"opacity": o, "shading": npr})]
                 })
                 .collect(),
@@ -228,6 +233,9 @@ fn figure_variants() -> Vec<(&'static str, &'static str, Vec<Value>)> {
     ]
 }
 
+/// The colour of a multi-mesh model's inner mesh.
+const INNER_COLOUR: [f64; 3] = [0.85, 0.25, 0.2];
+
 /// The base spec of a model's cards: a three-quarter view, and for a model with an inner
 /// mesh, the inner mesh opaque red and important (the thesis's head and skull).
 fn base_spec(file: &str, meshes: &[String], size: u32) -> Map<String, Value> {
@@ -242,9 +250,9 @@ fn base_spec(file: &str, meshes: &[String], size: u32) -> Map<String, Value> {
     if meshes.len() > 1 {
         m.insert(
             "meshes".into(),
-            json!({meshes[1].clone(): {"colour": [0.85, 0.25, 0.2], "importance": 1.0}}),
+            json!({meshes[1].clone(): {"colour": INNER_COLOUR, "importance": IMPORTANCE_INNER}}),
         );
-        m.insert("material".into(), json!({"importance": 0.2}));
+        m.insert("material".into(), json!({"importance": IMPORTANCE_OUTER}));
     }
     m
 }
@@ -274,9 +282,75 @@ fn with(base: &Map<String, Value>, extra: &Value) -> String {
 }
 
 fn params_of(extra: &Value) -> String {
-    match extra {
+    let params = match extra {
         Value::Object(m) if m.is_empty() => "defaults (classic)".into(),
         other => other.to_string(),
+    };
+    match card_note(extra) {
+        Some(note) => format!("{params} — {note}"),
+        None => params,
+    }
+}
+
+/// What a card's image alone would not say: why it looks as it does.
+fn card_note(extra: &Value) -> Option<&'static str> {
+    let opacity = extra.get("opacity").and_then(Value::as_str).unwrap_or_default();
+    opacity.contains("fog(dP=0)").then_some(
+        "dP = 0 is no fog: fog(dP=0) = 1 − e⁰ = 0 for every sample, so the probabilistic sum is \
+         the model's own opacity (classic transparency), the thesis's reference row",
+    )
+}
+
+/// Importances of the two meshes of a multi-mesh model in its `importance` card: the inner
+/// structure important, the shell not (the thesis's skull inside the head).
+const IMPORTANCE_OUTER: f64 = 0.2;
+const IMPORTANCE_INNER: f64 = 1.0;
+
+/// The `importance` card of `entry`. Importance is set per mesh, so on a model with one
+/// mesh the cue is a uniform opacity — at the defaults (opacity and importance 0.5) the
+/// same image as `base`. Such a model's card shows the cue on `nested`, the catalogue's
+/// first multi-mesh model, instead, where it has one (and says so).
+fn importance_card(entry: &CatalogueEntry, nested: Option<&CatalogueEntry>, size: u32) -> CardPlan {
+    let shown = if entry.meshes.len() > 1 { Some(entry) } else { nested };
+    let Some(shown) = shown else {
+        let extra = json!({"opacity": "importance"});
+        return CardPlan {
+            title: format!("{} · importance", entry.name),
+            params: format!(
+                "{} — one mesh and no multi-mesh model in the catalogue: importance is uniform, \
+                 so this is the same image as base at the defaults",
+                params_of(&extra)
+            ),
+            source: CardSource::Spec(with(&base_spec(&entry.file, &entry.meshes, size), &extra)),
+        };
+    };
+    let (outer, inner) = (&shown.meshes[0], &shown.meshes[1]);
+    let extra = json!({
+        "opacity": "importance",
+        "meshes": {
+            outer.clone(): {"importance": IMPORTANCE_OUTER},
+            inner.clone(): {"colour": INNER_COLOUR, "importance": IMPORTANCE_INNER},
+        },
+    });
+    let base = base_spec(&shown.file, &shown.meshes, size);
+    if shown.name == entry.name {
+        CardPlan {
+            title: format!("{} · importance", entry.name),
+            params: params_of(&extra),
+            source: CardSource::Spec(with(&base, &extra)),
+        }
+    } else {
+        CardPlan {
+            title: format!("{} · importance (on {})", entry.name, shown.name),
+            params: format!(
+                "{} has one mesh, so importance would be uniform (the same image as base at the \
+                 defaults); shown on {}, whose meshes differ: {}",
+                entry.name,
+                shown.name,
+                params_of(&extra)
+            ),
+            source: CardSource::Spec(with(&base, &extra)),
+        }
     }
 }
 
@@ -292,6 +366,8 @@ pub fn effect_sections(
         .iter()
         .filter(|m| only.is_empty() || only.contains(&m.name))
         .collect();
+    // From the whole catalogue, so that `only` a single-mesh model still gets it.
+    let nested = catalogue.models.iter().find(|m| m.meshes.len() > 1);
     let mut methods = Vec::new();
     let mut cues = Vec::new();
     let mut shading = Vec::new();
@@ -311,6 +387,10 @@ pub fn effect_sections(
             });
         }
         for (title, extra) in cue_variants() {
+            if title == "importance" {
+                cues.push(importance_card(e, nested, size));
+                continue;
+            }
             cues.push(CardPlan {
                 title: format!("{} · {title}", e.name),
                 params: params_of(&extra),
