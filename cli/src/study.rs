@@ -125,7 +125,7 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
             .count()
     };
     println!(
-        "{}: {} shape scenes ({} gauge points), {} depth scenes, {} text trials, {} practice scenes, {} attention checks{}",
+        "{}: {} shape scenes ({} gauge points), {} depth scenes, {} text trials ({} text task, {} scenes of its own), {} practice scenes, {} attention checks{}",
         path.display(),
         count(Task::Shape),
         package
@@ -136,6 +136,8 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
             .sum::<usize>(),
         count(Task::Depth),
         package.text_trials.iter().filter(|t| !t.practice).count(),
+        package.generator.recipe.text_task().as_str(),
+        count(Task::Text),
         package.scenes.iter().filter(|s| s.practice).count(),
         package.scenes.iter().filter(|s| s.attention_check).count(),
         if a.output.images {
@@ -535,13 +537,16 @@ fn audit(package: &Path, model_root: &Path, json: bool) -> Result<()> {
 
 #[derive(Subcommand)]
 pub enum ExportCommand {
-    /// trials.csv: one row per trial (see docs/study-server.md for the columns).
+    /// trials.csv: one row per trial (`diaphane export codebook` describes the columns).
     Trials {
         #[arg(long)]
         study: String,
         /// The file to write (`-`: standard output).
         #[arg(long)]
         out: PathBuf,
+        /// Include pilot runs, with a `pilot` column (left out by default).
+        #[arg(long)]
+        include_pilots: bool,
     },
     /// participants.csv: one row per participant.
     Participants {
@@ -549,18 +554,47 @@ pub enum ExportCommand {
         study: String,
         #[arg(long)]
         out: PathBuf,
+        /// Include pilot runs, with a `pilot` column (left out by default).
+        #[arg(long)]
+        include_pilots: bool,
+    },
+    /// codebook.csv: every column of both files with its type, unit and meaning.
+    Codebook {
+        /// The file to write (`-`: standard output).
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
 pub fn export(what: ExportCommand, database: &str) -> Result<()> {
-    let (study, out, table) = match &what {
-        ExportCommand::Trials { study, out } => (study, out, Table::Trials),
-        ExportCommand::Participants { study, out } => (study, out, Table::Participants),
+    let (study, out, table, include_pilots) = match &what {
+        ExportCommand::Trials {
+            study,
+            out,
+            include_pilots,
+        } => (study, out, Table::Trials, *include_pilots),
+        ExportCommand::Participants {
+            study,
+            out,
+            include_pilots,
+        } => (study, out, Table::Participants, *include_pilots),
+        ExportCommand::Codebook { out } => {
+            let bytes = diaphane_server::export::codebook_csv();
+            if out.as_os_str() == "-" {
+                std::io::Write::write_all(&mut std::io::stdout(), &bytes)?;
+            } else {
+                let mut f = diaphane_renderer::files::AtomicFile::create(out)?;
+                std::io::Write::write_all(&mut f, &bytes)?;
+                f.commit()?;
+                eprintln!("codebook → {}", out.display());
+            }
+            return Ok(());
+        }
     };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(async {
         let store = Store::open(database).await?;
-        let n = export_to(&store, study, table, out).await;
+        let n = export_to(&store, study, table, out, include_pilots).await;
         store.close().await;
         let n = n.with_context(|| format!("exporting to {}", out.display()))?;
         if out.as_os_str() == "-" {

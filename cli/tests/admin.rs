@@ -824,11 +824,12 @@ async fn generating_and_uploading(app: &App, owner: &Browser) {
         page.body
     );
     assert!(page.body.contains("Delete this draft"));
-    // The same slug again: a conflict.
+    // The same slug again: the form comes back with the problem at the slug.
     let r = owner
         .post(app, "/admin/studies/generate", &[("recipe", &recipe("study-a"))])
         .await;
-    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.body);
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert!(r.body.contains("data-field=\"slug\""), "{}", r.body);
 
     // Upload a package (multipart), then delete that draft.
     let mut package = small_package("uploaded");

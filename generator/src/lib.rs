@@ -31,7 +31,7 @@ pub use package::{
     BadTitle, GaugeTruth, LabelTruth, MAX_METHODS, MAX_SCENES, MAX_TEXT_TRIALS, MAX_TITLE_CHARS, ModelInfo,
     PackageScene, Pixel, Rejection, Side, StudyPackage, Task, TextTrial, Truth, View, check_title, nul_at,
 };
-pub use recipe::{Fairness, Recipe, UPLOAD_PREFIX, model_name};
+pub use recipe::{Fairness, Recipe, TextTask, UPLOAD_PREFIX, model_name};
 use rng::Stream;
 pub use surface::{FirstSurface, SurfaceMap};
 use visibility::{Demand, Look, Looks};
@@ -1015,7 +1015,7 @@ pub fn attention_places(seed: u64, task: Task, n: usize, k: u32) -> Vec<u32> {
 fn demand_for(s: &PackageScene, label: &str, m: &StudyMethod) -> Demand {
     let labels = s.spec.labels.len();
     match s.task {
-        Task::Shape => Demand::text_label(m, labels),
+        Task::Shape | Task::Text => Demand::text_label(m, labels),
         Task::Depth if is_attention_front(s, label) => Demand::Readable,
         Task::Depth => Demand::depth_label(m, labels),
     }
@@ -1099,6 +1099,11 @@ pub fn generate_with_uploads(
     let mut infos = Vec::new();
     let mut text_trials = Vec::new();
     let methods = &recipe.methods;
+    let text_task = recipe.text_task();
+    // `fresh`: the views whose shape scene was made, for a label of the text task's own
+    // once every other scene has drawn its words (so those scenes are the same in both
+    // modes, and the text task's words are new to the session).
+    let mut text_views: Vec<(String, String, View, bool, Arc<ViewContext>)> = Vec::new();
     // Every scene passed the full check (`check_scene`) as its last placement step, so
     // a made scene is kept and an unplaceable one reported.
     let mut push = |r: std::result::Result<PackageScene, Rejection>, scenes: &mut Vec<PackageScene>| match r {
@@ -1126,7 +1131,11 @@ pub fn generate_with_uploads(
         });
         for (k, v) in test_views(recipe).iter().enumerate() {
             let start = std::time::Instant::now();
-            let view = ViewContext::new(model.clone(), view_spec(file, recipe.size, recipe.zoom, v), f)?;
+            let view = Arc::new(ViewContext::new(
+                model.clone(),
+                view_spec(file, recipe.size, recipe.zoom, v),
+                f,
+            )?);
             tracing::info!(
                 "{name} view {}: surface map in {:.0} ms ({} fair pixels)",
                 k + 1,
@@ -1146,12 +1155,22 @@ pub fn generate_with_uploads(
                 };
                 let r = shape_scene(&view, &at, recipe.gauges, &word, f);
                 if let Ok(s) = &r {
-                    text_trials.push(TextTrial {
-                        id: format!("{id}-text"),
-                        scene: id.clone(),
-                        text: s.truth.labels[0].text.clone(),
-                        practice: false,
-                    });
+                    match text_task {
+                        TextTask::Thesis => text_trials.push(TextTrial {
+                            id: format!("{id}-text"),
+                            scene: id.clone(),
+                            text: s.truth.labels[0].text.clone(),
+                            side: None,
+                            practice: false,
+                        }),
+                        TextTask::Fresh => text_views.push((
+                            format!("{name}-v{}", k + 1),
+                            name.clone(),
+                            v.clone(),
+                            false,
+                            view.clone(),
+                        )),
+                    }
                 }
                 push(r, &mut scenes);
             }
@@ -1165,7 +1184,24 @@ pub fn generate_with_uploads(
                     seed: recipe.seed,
                     methods,
                 };
-                push(depth_scene(&view, &at, [&pair[0], &pair[1]], f), &mut scenes);
+                let r = depth_scene(&view, &at, [&pair[0], &pair[1]], f);
+                if text_task == TextTask::Thesis
+                    && let Ok(s) = &r
+                {
+                    // Both labels, one trial each (the thesis's two input fields, timed and
+                    // scored apart).
+                    for l in &s.truth.labels {
+                        let side = l.side.expect("a depth label has its side");
+                        text_trials.push(TextTrial {
+                            id: format!("{id}-text-{}", if side == Side::Left { "left" } else { "right" }),
+                            scene: id.clone(),
+                            text: l.text.clone(),
+                            side: Some(side),
+                            practice: false,
+                        });
+                    }
+                }
+                push(r, &mut scenes);
             }
             tracing::info!(
                 "{name} view {}: scenes placed in {:.0} ms",
@@ -1191,11 +1227,11 @@ pub fn generate_with_uploads(
         });
     }
     let pv = practice_view(recipe);
-    let view = ViewContext::new(
+    let view = Arc::new(ViewContext::new(
         practice_model,
         view_spec(&practice_file, recipe.size, recipe.zoom, &pv),
         f,
-    )?;
+    )?);
     let practice = |r: std::result::Result<PackageScene, Rejection>| {
         r.map(|mut s| {
             s.practice = true;
@@ -1213,13 +1249,20 @@ pub fn generate_with_uploads(
         };
         let r = practice(shape_scene(&view, &at, recipe.gauges.min(2), &word, f));
         if let Ok(s) = &r {
-            // The text task's practice: the practice shape scene's label.
-            text_trials.push(TextTrial {
-                id: "practice-shape-text".into(),
-                scene: s.id.clone(),
-                text: s.truth.labels[0].text.clone(),
-                practice: true,
-            });
+            match text_task {
+                // The text task's practice: the practice shape scene's label.
+                TextTask::Thesis => text_trials.push(TextTrial {
+                    id: "practice-shape-text".into(),
+                    scene: s.id.clone(),
+                    text: s.truth.labels[0].text.clone(),
+                    side: None,
+                    practice: true,
+                }),
+                TextTask::Fresh => text_views.insert(
+                    0,
+                    ("practice".into(), practice_name.clone(), pv.clone(), true, view.clone()),
+                ),
+            }
         }
         push(r, &mut scenes);
     }
@@ -1253,11 +1296,11 @@ pub fn generate_with_uploads(
                     methods,
                 };
                 let r = match task {
-                    Task::Shape => attention_shape_scene(&view, &at, f),
                     Task::Depth => {
                         let pair = deck.draw_pair();
                         attention_depth_scene(&view, &at, [&pair[0], &pair[1]], f)
                     }
+                    _ => attention_shape_scene(&view, &at, f),
                 };
                 push(
                     r.map(|mut s| {
@@ -1269,9 +1312,45 @@ pub fn generate_with_uploads(
             }
         }
     }
+    // `fresh`: each text trial's label of its own, on its shape scene's geometry, drawn
+    // last so that every word in it is new to the session.
+    for (prefix, model_name, v, is_practice, view) in &text_views {
+        let id = format!("{prefix}-text");
+        let word = deck.draw();
+        let at = SceneId {
+            id: &id,
+            model_name,
+            view: v,
+            seed: recipe.seed,
+            methods,
+        };
+        let r = shape_scene(view, &at, 0, &word, f).map(|mut s| {
+            s.task = Task::Text;
+            s.practice = *is_practice;
+            s.gauge_position.clear();
+            s
+        });
+        if let Ok(s) = &r {
+            text_trials.push(TextTrial {
+                id: if *is_practice {
+                    "practice-text".into()
+                } else {
+                    id.clone()
+                },
+                scene: id.clone(),
+                text: s.truth.labels[0].text.clone(),
+                side: None,
+                practice: *is_practice,
+            });
+        }
+        push(r, &mut scenes);
+    }
     if !rejected.is_empty() && !recipe.skip_unfair {
         return Err(GenerateError::Unfair(rejected));
     }
+    let mut recipe = recipe.clone();
+    recipe.text_task = Some(text_task);
+    let recipe = &recipe;
     let package = StudyPackage {
         format: package::FORMAT.into(),
         slug: recipe.slug.clone(),

@@ -289,6 +289,9 @@ pub struct ModelInfo {
 pub enum Task {
     Shape,
     Depth,
+    /// A label placed on its own for the text task (`text_task: "fresh"`): no trial of
+    /// its own, shown only through the text trial that names it.
+    Text,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -364,6 +367,7 @@ pub fn test_trials_of(scenes: &[PackageScene], task: Task) -> usize {
         .map(|s| match s.task {
             Task::Shape => s.truth.gauges.len(),
             Task::Depth => 1,
+            Task::Text => 0,
         })
         .sum()
 }
@@ -434,6 +438,9 @@ pub struct TextTrial {
     /// The scene whose label the participant retypes.
     pub scene: String,
     pub text: String,
+    /// A depth scene's label (`text_task: "thesis"`): which of its two is asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub side: Option<Side>,
     /// The text task's practice trial (shown after its instructions, not scored).
     pub practice: bool,
 }
@@ -619,6 +626,25 @@ impl StudyPackage {
                         return bad(format!("{at}: closer is {c:?} but the labels' distances say otherwise"));
                     }
                 }
+                Task::Text => {
+                    if s.attention_check
+                        || !s.gauge_position.is_empty()
+                        || !s.truth.gauges.is_empty()
+                        || s.truth.labels.len() != 1
+                        || s.truth.labels[0].side.is_some()
+                        || s.left_text.is_some()
+                        || s.right_text.is_some()
+                    {
+                        return bad(format!(
+                            "{at}: a text scene has one label (no side), no gauges, and is no attention check"
+                        ));
+                    }
+                    if !self.text_trials.iter().any(|t| t.scene == s.id) {
+                        return bad(format!(
+                            "{at}: a text scene is shown only through a text trial, and none names it"
+                        ));
+                    }
+                }
             }
         }
         for (i, t) in self.text_trials.iter().enumerate() {
@@ -629,6 +655,28 @@ impl StudyPackage {
                 return bad(format!(
                     "text_trials[{i}]: scene {:?} has no label {:?}",
                     t.scene, t.text
+                ));
+            }
+            // A depth scene shows two labels: the trial says which one it asks for, and
+            // it is that one.
+            let asked = match (scene.task, t.side) {
+                (Task::Depth, Some(side)) => scene
+                    .truth
+                    .labels
+                    .iter()
+                    .any(|l| l.side == Some(side) && l.text == t.text),
+                (Task::Depth, None) => false,
+                (_, Some(_)) => false,
+                (_, None) => true,
+            };
+            if !asked {
+                return bad(format!(
+                    "text_trials[{i}]: a depth scene's label is asked for by its side (left or right), and only there"
+                ));
+            }
+            if t.practice != scene.practice {
+                return bad(format!(
+                    "text_trials[{i}]: a practice text trial shows a practice scene, and only it"
                 ));
             }
         }

@@ -55,6 +55,37 @@ pub struct Recipe {
     /// Emit the fair scenes and list the others under `skipped`, instead of failing.
     #[serde(default)]
     pub skip_unfair: bool,
+    /// How the text task is made ([`TextTask`]); absent: `fresh`. A package's recipe
+    /// always states the mode it was made with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub text_task: Option<TextTask>,
+}
+
+/// Which labels the text task asks participants to retype.
+///
+/// - `thesis`: as the thesis ran it (sec. 3.3 and 5): each shape scene's label, and both
+///   labels of each depth scene, one text trial per label, on the very stimulus the
+///   participant answered the shape or depth question on. Comparable with the thesis, but
+///   the word has been seen before (in four gauge trials, or one depth trial), so the
+///   task measures memory as well as legibility.
+/// - `fresh` (the default): each text trial shows a label of its own — a separate
+///   placement on the same geometry (model and view), with a word that appears nowhere
+///   else in the session, verified as its method demands (readable, or hidden in
+///   `opaque`). It measures legibility alone; it is not the thesis's protocol.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TextTask {
+    Thesis,
+    Fresh,
+}
+
+impl TextTask {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TextTask::Thesis => "thesis",
+            TextTask::Fresh => "fresh",
+        }
+    }
 }
 
 /// The rules that make a trial fair. Lengths in pixels are at the package's image size;
@@ -148,6 +179,11 @@ fn is_zero(n: &u32) -> bool {
 }
 
 impl Recipe {
+    /// The text task's mode: as written, else `fresh`.
+    pub fn text_task(&self) -> TextTask {
+        self.text_task.unwrap_or(TextTask::Fresh)
+    }
+
     pub fn from_json(text: &str) -> Result<Recipe> {
         let r: Recipe = crate::package::parse_checked(text).map_err(|e| GenerateError::Recipe(e.to_string()))?;
         r.validate()?;

@@ -63,7 +63,8 @@ fn the_package_has_what_the_recipe_asked_for() {
     assert_eq!(p.text_trials.iter().filter(|t| !t.practice).count(), 4);
     assert_eq!(p.text_trials.iter().filter(|t| t.practice).count(), 1);
     let practice: Vec<_> = p.scenes.iter().filter(|s| s.practice).map(|s| s.task).collect();
-    assert_eq!(practice, vec![Task::Shape, Task::Depth]);
+    // The text task's own label (`fresh`, the default) comes last.
+    assert_eq!(practice, vec![Task::Shape, Task::Depth, Task::Text]);
     // The practice view is none of the test views.
     let pv = &p.scenes.iter().find(|s| s.practice).unwrap().view;
     assert!(tests.iter().all(|s| &s.view != pv));
@@ -603,8 +604,9 @@ fn every_trial_of_the_committed_demo_is_answerable() {
     assert!(failing.is_empty(), "{failing:#?}");
     assert_eq!(
         audit.len(),
-        (4 + 1) * 4 + (16 + 1 + 1) * 2 * 4,
-        "every label of every scene in every method (the shape check has none, the depth check two)"
+        (4 + 1) * 4 + (16 + 1 + 1) * 2 * 4 + (4 + 1) * 4,
+        "every label of every scene in every method (the shape check has none, the depth check two, \
+         each text scene one)"
     );
 }
 
@@ -660,6 +662,7 @@ fn attention_checks_are_instructed_placed_after_a_trial_and_verified() {
                     );
                 }
             }
+            Task::Text => unreachable!("an attention check is never a text scene"),
         }
     }
     // Two checks of a part never share a place.
@@ -807,4 +810,117 @@ fn a_recipes_methods_are_checked_with_their_paths() {
     ));
     assert!(e.contains("1–16"), "{e}");
     assert!(bad(serde_json::json!([])).contains("methods"));
+}
+
+/// Every word a scene other than `except` shows.
+fn words_elsewhere<'a>(p: &'a StudyPackage, except: &str) -> Vec<&'a str> {
+    p.scenes
+        .iter()
+        .filter(|s| s.id != except)
+        .flat_map(|s| s.spec.labels.iter().map(|l| l.text.as_str()))
+        .collect()
+}
+
+/// The text task's two modes (docs/generator.md, "The text task"): `thesis` retypes the
+/// shape scene's label and both labels of each depth scene on the stimuli already
+/// answered; `fresh` (the default) retypes a word of its own, placed on the same model
+/// and view and verified as its method demands, that appears nowhere else. Both modes
+/// make the same shape and depth scenes.
+#[test]
+fn the_text_task_is_made_as_the_thesis_ran_it_or_with_words_never_seen_before() {
+    let base = serde_json::json!({
+        "models": ["models/bunny.obj"], "views": 1, "gauges": 2, "label_pairs": 2, "seed": 21, "size": [256, 256]
+    });
+    let with = |mode: Option<&str>| {
+        let mut r = base.clone();
+        if let Some(m) = mode {
+            r["text_task"] = serde_json::json!(m);
+        }
+        generate(&recipe(r), models()).unwrap()
+    };
+    let thesis = with(Some("thesis"));
+    let fresh = with(Some("fresh"));
+    assert_eq!(with(None), fresh, "a recipe without the field gets fresh");
+    assert_eq!(
+        fresh.generator.recipe.text_task,
+        Some(TextTask::Fresh),
+        "the package states its mode"
+    );
+    assert_eq!(thesis.generator.recipe.text_task, Some(TextTask::Thesis));
+
+    // The same shape and depth scenes in both modes.
+    let others =
+        |p: &StudyPackage| -> Vec<PackageScene> { p.scenes.iter().filter(|s| s.task != Task::Text).cloned().collect() };
+    assert_eq!(others(&thesis), others(&fresh));
+
+    // thesis: 1 shape label + 2 depth scenes × 2 labels, on those very scenes.
+    let tests: Vec<&TextTrial> = thesis.text_trials.iter().filter(|t| !t.practice).collect();
+    assert_eq!(tests.len(), 1 + 2 * 2);
+    assert!(thesis.scenes.iter().all(|s| s.task != Task::Text));
+    for t in &tests {
+        let scene = thesis.scenes.iter().find(|s| s.id == t.scene).unwrap();
+        match scene.task {
+            Task::Shape => assert_eq!(t.side, None),
+            Task::Depth => {
+                let side = t.side.expect("a depth label is asked for by its side");
+                let label = scene.truth.labels.iter().find(|l| l.side == Some(side)).unwrap();
+                assert_eq!(label.text, t.text);
+            }
+            Task::Text => unreachable!(),
+        }
+        assert!(
+            words_elsewhere(&thesis, "").contains(&t.text.as_str()),
+            "the word was seen in its scene"
+        );
+    }
+
+    // fresh: one per shape scene (and the practice), each on a scene of its own.
+    assert_eq!(fresh.text_trials.iter().filter(|t| !t.practice).count(), 1);
+    assert_eq!(fresh.text_trials.iter().filter(|t| t.practice).count(), 1);
+    for t in &fresh.text_trials {
+        let scene = fresh.scenes.iter().find(|s| s.id == t.scene).unwrap();
+        assert_eq!(scene.task, Task::Text);
+        assert_eq!(scene.practice, t.practice);
+        assert!(scene.truth.gauges.is_empty() && scene.truth.labels.len() == 1);
+        assert!(
+            !words_elsewhere(&fresh, &scene.id).contains(&t.text.as_str()),
+            "{:?} is seen nowhere else in the session",
+            t.text
+        );
+        // The same geometry as the shape scene of its view.
+        let shape = fresh
+            .scenes
+            .iter()
+            .find(|s| s.task == Task::Shape && s.practice == t.practice)
+            .unwrap();
+        assert_eq!((&scene.model_name, &scene.view), (&shape.model_name, &shape.view));
+        assert_eq!(scene.spec.camera, shape.spec.camera);
+    }
+    // Both verified and audited as every other scene: the label is readable in each
+    // transparent method and hidden in opaque.
+    for p in [&thesis, &fresh] {
+        verify_package(p, load).unwrap();
+        let audit = audit_package(p, load).unwrap();
+        assert!(audit.iter().all(|a| a.problem.is_none()), "{audit:#?}");
+        let text_labels: Vec<&LabelAudit> = audit.iter().filter(|a| a.task == Task::Text).collect();
+        if p == &fresh {
+            assert_eq!(text_labels.len(), 2 * p.methods.len());
+            assert!(
+                text_labels.iter().any(|a| a.method == "opaque" && a.demand == "hidden"),
+                "{text_labels:#?}"
+            );
+        }
+    }
+
+    // A package whose depth text trial does not say which label is refused.
+    let mut broken = thesis.clone();
+    let t = broken.text_trials.iter_mut().find(|t| t.side.is_some()).unwrap();
+    t.side = None;
+    let e = broken.check().unwrap_err().to_string();
+    assert!(e.contains("by its side"), "{e}");
+    // And a text scene that no text trial shows.
+    let mut broken = fresh.clone();
+    broken.text_trials.retain(|t| t.practice);
+    let e = broken.check().unwrap_err().to_string();
+    assert!(e.contains("text scene"), "{e}");
 }

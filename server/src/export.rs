@@ -13,128 +13,416 @@ use futures_util::TryStreamExt;
 
 use crate::store::{StoreError, Study};
 
+/// What a column holds, as the codebook states it and as the CSV writes it: numbers and
+/// flags as they are, text protected against formula injection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// A whole number.
+    Integer,
+    /// A real number, in its shortest round-trip form.
+    Number,
+    /// 0 or 1.
+    Flag,
+    /// One of a few fixed values (listed in the meaning).
+    Category,
+    /// Free or generated text.
+    Text,
+    /// RFC 3339, UTC (`2026-12-24T07:14:29Z`).
+    Timestamp,
+    /// A JSON document.
+    Json,
+}
+
+impl Kind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Kind::Integer => "integer",
+            Kind::Number => "number",
+            Kind::Flag => "flag (0/1)",
+            Kind::Category => "category",
+            Kind::Text => "text",
+            Kind::Timestamp => "timestamp (RFC 3339, UTC)",
+            Kind::Json => "JSON",
+        }
+    }
+
+    /// Written as it is (a number or nothing), never given a protecting `'`.
+    pub fn is_numeric(self) -> bool {
+        matches!(self, Kind::Integer | Kind::Number | Kind::Flag)
+    }
+}
+
+/// One exported column: its name, what it holds, its unit ("" when it has none) and what
+/// it means. The one table that writes the CSV headers and the codebook, so that the two
+/// cannot drift.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Column {
+    pub name: &'static str,
+    pub kind: Kind,
+    pub unit: &'static str,
+    pub meaning: &'static str,
+}
+
+const fn col(name: &'static str, kind: Kind, unit: &'static str, meaning: &'static str) -> Column {
+    Column {
+        name,
+        kind,
+        unit,
+        meaning,
+    }
+}
+
+use Kind::{Category, Flag, Integer, Json, Number, Text, Timestamp};
+
 /// The columns of `trials.csv`, in order.
-pub const TRIAL_COLUMNS: [&str; 36] = [
-    "study",
-    "participant",
-    "external_id",
-    "method",
-    "model",
-    "part",
-    "trial",
-    // The trial's 1-based place in the participant's session.
-    "position",
-    "scene",
-    "practice",
-    // 1 for an attention check (reported apart, left out of the analysis), and then
-    // whether it was failed (diaphane_study::quality::attention_failed).
-    "attention_check",
-    "attention_failed",
-    // 1 when the participant is excluded (the dashboard and `analyze` leave them out).
-    "excluded",
-    "stimulus",
-    "time_ms",
-    // 1 when time_ms does not measure thinking (the analysis leaves the time out, and
-    // keeps the answer), and why: comma-separated, of hidden (the page hidden or
-    // unfocused long enough), outage (the server unreachable while the stimulus was
-    // shown), resize (the window resized or the phone rotated then). Empty when it counts.
-    "timing_invalid",
-    "timing_invalid_reason",
-    "angle_error_deg",
-    "tilt_error_deg",
-    "slant_error_deg",
-    "abs_tilt_error_deg",
-    "abs_slant_error_deg",
-    "depth_error",
-    "text_error",
-    // Text trials: 1 when answered "I can't read it" (text_error is then 1 too).
-    "text_unreadable",
-    // Shape trials: the gauge's seeded starting orientation, in degrees.
-    "gauge_initial_slant_deg",
-    "gauge_initial_tilt_deg",
-    // The stimulus's displayed width (CSS and device pixels), and while it was shown:
-    // the time the page was hidden or unfocused, how often, and fullscreen exits.
-    "stimulus_css_px",
-    "stimulus_device_px",
-    "hidden_ms",
-    "focus_losses",
-    "fullscreen_exits",
-    "response",
-    "renderer_version",
-    "received_at",
-    "idempotency_key",
+pub const TRIAL_COLUMNS: &[Column] = &[
+    col("study", Text, "", "The study's slug."),
+    col(
+        "participant",
+        Integer,
+        "",
+        "The participant's number in this study (the key shared with participants.csv).",
+    ),
+    col(
+        "external_id",
+        Text,
+        "",
+        "The panel's participant id (Prolific's PROLIFIC_PID, or the link's pid); empty without one.",
+    ),
+    col(
+        "method",
+        Text,
+        "",
+        "The participant's method (the between-subject factor): a preset's name or a method of one's own.",
+    ),
+    col(
+        "model",
+        Text,
+        "",
+        "The model the trial shows (the within-subject factor the Latin square orders).",
+    ),
+    col(
+        "part",
+        Category,
+        "",
+        "The task: shape (gauge orientation), depth (which label is closer) or text (retype a label).",
+    ),
+    col(
+        "trial",
+        Text,
+        "",
+        "The trial's key in the participant's plan (part:scene[:gauge]).",
+    ),
+    col(
+        "position",
+        Integer,
+        "",
+        "The trial's 1-based place in the participant's session.",
+    ),
+    col("scene", Text, "", "The package scene the stimulus was made from."),
+    col(
+        "practice",
+        Flag,
+        "",
+        "1 for a practice trial (shown after the instructions with feedback; left out of the analysis).",
+    ),
+    col(
+        "attention_check",
+        Flag,
+        "",
+        "1 for an attention check: reported apart, left out of the analysis.",
+    ),
+    col(
+        "attention_failed",
+        Flag,
+        "",
+        "Attention checks: 1 when it was failed; empty for other trials.",
+    ),
+    col(
+        "excluded",
+        Flag,
+        "",
+        "1 when the participant is excluded (their rows stay; the statistics leave them out).",
+    ),
+    col(
+        "pilot",
+        Flag,
+        "",
+        "1 for a pilot run (an experimenter trying the study); present only in exports that include pilots, and left out of the analysis.",
+    ),
+    col(
+        "stimulus",
+        Text,
+        "",
+        "The stimulus's content hash (the PNG /stimuli/{hash}.png the participant saw).",
+    ),
+    col(
+        "time_ms",
+        Number,
+        "ms",
+        "From the stimulus being painted to the answer.",
+    ),
+    col(
+        "timing_invalid",
+        Flag,
+        "",
+        "1 when time_ms does not measure thinking (the analysis leaves the time out and keeps the answer).",
+    ),
+    col(
+        "timing_invalid_reason",
+        Text,
+        "",
+        "Why time_ms does not count, comma-separated: hidden (page hidden or unfocused long enough), outage (server unreachable), resize (window resized or phone rotated).",
+    ),
+    col(
+        "angle_error_deg",
+        Number,
+        "deg",
+        "Shape trials: the angle between the set and the true surface normal, 0–180.",
+    ),
+    col(
+        "tilt_error_deg",
+        Number,
+        "deg",
+        "Shape trials: true minus set tilt (thesis eq. 2.12), wrapped to [-180, 180); empty where either slant is below 0.5° (the tilt is then undefined).",
+    ),
+    col(
+        "slant_error_deg",
+        Number,
+        "deg",
+        "Shape trials: true minus set slant (thesis eq. 2.13): positive when the gauge was set flatter than the surface is.",
+    ),
+    col(
+        "abs_tilt_error_deg",
+        Number,
+        "deg",
+        "Shape trials: |tilt_error_deg|, 0–180.",
+    ),
+    col("abs_slant_error_deg", Number, "deg", "Shape trials: |slant_error_deg|."),
+    col(
+        "depth_error",
+        Flag,
+        "",
+        "Depth trials: 1 when the label chosen as closer is not the closer one.",
+    ),
+    col(
+        "text_error",
+        Flag,
+        "",
+        "Text trials: 1 when the typed text is not the label's (case, surrounding spaces and runs of spaces ignored), or for 'I can't read it'.",
+    ),
+    col(
+        "text_unreadable",
+        Flag,
+        "",
+        "Text trials: 1 when answered 'I can't read it' (text_error is then 1 too).",
+    ),
+    col(
+        "gauge_initial_slant_deg",
+        Number,
+        "deg",
+        "Shape trials: the gauge's seeded starting slant.",
+    ),
+    col(
+        "gauge_initial_tilt_deg",
+        Number,
+        "deg",
+        "Shape trials: the gauge's seeded starting tilt.",
+    ),
+    col(
+        "stimulus_css_px",
+        Number,
+        "CSS px",
+        "The stimulus's displayed width in CSS pixels (never scaled up).",
+    ),
+    col(
+        "stimulus_device_px",
+        Number,
+        "device px",
+        "The stimulus's displayed width in device pixels.",
+    ),
+    col(
+        "hidden_ms",
+        Number,
+        "ms",
+        "Time the page was hidden or unfocused while the stimulus was shown.",
+    ),
+    col(
+        "focus_losses",
+        Integer,
+        "",
+        "How often the page lost focus or was hidden while the stimulus was shown.",
+    ),
+    col(
+        "fullscreen_exits",
+        Integer,
+        "",
+        "How often fullscreen was left while the stimulus was shown (only when the study asks for fullscreen).",
+    ),
+    col(
+        "response",
+        Json,
+        "",
+        "What the browser posted: the answer, and shown_at / answered_at (ms since the page loaded).",
+    ),
+    col(
+        "renderer_version",
+        Text,
+        "",
+        "The Diaphane version that rendered the stimulus.",
+    ),
+    col("received_at", Timestamp, "", "When the server stored the trial."),
+    col(
+        "idempotency_key",
+        Text,
+        "",
+        "The browser's key for this answer: a retried post is stored once.",
+    ),
 ];
 
-pub const PARTICIPANT_COLUMNS: [&str; 23] = [
-    "study",
-    "participant",
-    "external_id",
-    "row",
-    "method",
-    "state",
-    // Why the experimenter excluded them (empty unless excluded).
-    "exclusion_reason",
-    "age",
-    "gender",
-    "consented",
-    "created_at",
-    "finished_at",
-    // The device at consent (CSS pixels), and how many times it changed after.
-    "screen_width",
-    "screen_height",
-    "viewport_width",
-    "viewport_height",
-    "device_pixel_ratio",
-    "pointer",
-    "user_agent",
-    "device_changes",
-    // The smallest screen recorded, at consent or with any trial (by its shorter side,
-    // then its area): what the "screen below the minimum" rule looks at.
-    "smallest_screen_width",
-    "smallest_screen_height",
-    // 1 once an experimenter restored them after an exclusion: the exclusion rules,
-    // applied again, leave them alone.
-    "kept_despite_rules",
+/// The columns of `participants.csv`, in order.
+pub const PARTICIPANT_COLUMNS: &[Column] = &[
+    col("study", Text, "", "The study's slug."),
+    col(
+        "participant",
+        Integer,
+        "",
+        "The participant's number in this study (the key shared with trials.csv).",
+    ),
+    col(
+        "external_id",
+        Text,
+        "",
+        "The panel's participant id; empty without one.",
+    ),
+    col(
+        "row",
+        Integer,
+        "",
+        "The participant's Williams row over the models (1-based): the order the models are shown in.",
+    ),
+    col(
+        "method",
+        Text,
+        "",
+        "The participant's method (the between-subject factor).",
+    ),
+    col("state", Category, "", "started, finished or excluded."),
+    col(
+        "exclusion_reason",
+        Text,
+        "",
+        "Why they were excluded: the experimenter's words, or the rules that applied; empty unless excluded.",
+    ),
+    col(
+        "pilot",
+        Flag,
+        "",
+        "1 for a pilot run; present only in exports that include pilots.",
+    ),
+    col("age", Integer, "years", "As the participant gave it."),
+    col(
+        "gender",
+        Category,
+        "",
+        "female, male, other or prefer-not-to-say, as the participant gave it.",
+    ),
+    col("consented", Flag, "", "1 once they agreed to the consent text."),
+    col(
+        "created_at",
+        Timestamp,
+        "",
+        "When they joined (agreed, or were created as a pilot).",
+    ),
+    col(
+        "finished_at",
+        Timestamp,
+        "",
+        "When they finished; empty if they did not.",
+    ),
+    col("screen_width", Integer, "CSS px", "The screen at consent."),
+    col("screen_height", Integer, "CSS px", "The screen at consent."),
+    col(
+        "viewport_width",
+        Integer,
+        "CSS px",
+        "The browser window's inner size at consent.",
+    ),
+    col(
+        "viewport_height",
+        Integer,
+        "CSS px",
+        "The browser window's inner size at consent.",
+    ),
+    col("device_pixel_ratio", Number, "device px per CSS px", "At consent."),
+    col(
+        "pointer",
+        Category,
+        "",
+        "The primary pointer at consent: mouse, touch or none.",
+    ),
+    col("user_agent", Text, "", "The browser's user-agent string at consent."),
+    col(
+        "device_changes",
+        Integer,
+        "",
+        "How many times the device record changed after consent (resize, rotation, another screen).",
+    ),
+    col(
+        "smallest_screen_width",
+        Integer,
+        "CSS px",
+        "The smallest screen recorded at consent or with any trial (by its shorter side, then area): what the minimum-screen rule looks at.",
+    ),
+    col(
+        "smallest_screen_height",
+        Integer,
+        "CSS px",
+        "The height of that smallest screen.",
+    ),
+    col(
+        "kept_despite_rules",
+        Flag,
+        "",
+        "1 once an experimenter restored them after an exclusion: the rules, applied again, leave them alone.",
+    ),
 ];
 
-/// The columns that hold numbers (or nothing): written as they are, never protected.
-pub const NUMERIC_COLUMNS: [&str; 35] = [
-    "participant",
-    "practice",
-    "excluded",
-    "time_ms",
-    "angle_error_deg",
-    "tilt_error_deg",
-    "slant_error_deg",
-    "abs_tilt_error_deg",
-    "abs_slant_error_deg",
-    "depth_error",
-    "text_error",
-    "position",
-    "text_unreadable",
-    "gauge_initial_slant_deg",
-    "gauge_initial_tilt_deg",
-    "row",
-    "age",
-    "consented",
-    "attention_check",
-    "attention_failed",
-    "timing_invalid",
-    "stimulus_css_px",
-    "stimulus_device_px",
-    "hidden_ms",
-    "focus_losses",
-    "fullscreen_exits",
-    "screen_width",
-    "screen_height",
-    "viewport_width",
-    "viewport_height",
-    "device_pixel_ratio",
-    "device_changes",
-    "smallest_screen_width",
-    "smallest_screen_height",
-    "kept_despite_rules",
-];
+/// Whether the column `name` (of either file) holds numbers, written as they are.
+pub fn is_numeric_column(name: &str) -> bool {
+    TRIAL_COLUMNS
+        .iter()
+        .chain(PARTICIPANT_COLUMNS)
+        .any(|c| c.name == name && c.kind.is_numeric())
+}
+
+/// The names of a table's columns as a default export (without pilots) writes them.
+pub fn names_of(table: &'static [Column]) -> Vec<&'static str> {
+    columns_of(table, false).iter().map(|c| c.name).collect()
+}
+
+/// Which of a table's columns an export writes: every column, but `pilot` only where the
+/// export includes pilots (a default export has none, and no column that says so).
+pub fn columns_of(table: &'static [Column], include_pilots: bool) -> Vec<&'static Column> {
+    table.iter().filter(|c| include_pilots || c.name != "pilot").collect()
+}
+
+/// The codebook: every column of both files with its type, unit and meaning, as CSV
+/// (`file, column, type, unit, meaning`), from the same table that writes the files.
+pub fn codebook_csv() -> Vec<u8> {
+    let mut out = Vec::new();
+    let header: Vec<String> = ["file", "column", "type", "unit", "meaning"].map(String::from).to_vec();
+    line(&mut out, &header, &[]);
+    for (file, table) in [("trials.csv", TRIAL_COLUMNS), ("participants.csv", PARTICIPANT_COLUMNS)] {
+        for c in table {
+            let fields = [file, c.name, c.kind.as_str(), c.unit, c.meaning]
+                .map(String::from)
+                .to_vec();
+            line(&mut out, &fields, &[]);
+        }
+    }
+    out
+}
 
 /// One CSV field, quoted when it must be (RFC 4180: a comma, a quote, CR or LF).
 pub fn field(s: &str) -> String {
@@ -227,14 +515,14 @@ pub(crate) fn method_name(study: &Study, index: i64) -> &str {
 /// sink, a chunk at a time; returns the number of rows.
 pub(crate) async fn stream_csv(
     sink: &mut impl CsvSink,
-    columns: &[&str],
+    columns: &[&Column],
     mut rows: futures_util::stream::BoxStream<'_, Result<sqlx::any::AnyRow, sqlx::Error>>,
     fields: impl Fn(&sqlx::any::AnyRow) -> Result<Vec<String>, ExportError>,
 ) -> Result<u64, ExportError> {
     let mut out = Vec::with_capacity(CHUNK + 4096);
-    let header: Vec<String> = columns.iter().map(|s| s.to_string()).collect();
+    let header: Vec<String> = columns.iter().map(|c| c.name.to_string()).collect();
     line(&mut out, &header, &[]);
-    let numeric: Vec<bool> = columns.iter().map(|c| NUMERIC_COLUMNS.contains(c)).collect();
+    let numeric: Vec<bool> = columns.iter().map(|c| c.kind.is_numeric()).collect();
     let mut n = 0u64;
     while let Some(r) = rows.try_next().await? {
         line(&mut out, &fields(&r)?, &numeric);
@@ -279,26 +567,29 @@ pub async fn export_to(
     slug: &str,
     table: Table,
     out: &std::path::Path,
+    include_pilots: bool,
 ) -> Result<u64, ExportError> {
     async fn into(
         store: &crate::store::Store,
         slug: &str,
         table: Table,
         w: &mut (impl Write + Send),
+        include_pilots: bool,
     ) -> Result<u64, ExportError> {
+        let sink = &mut WriteSink(w);
         match table {
-            Table::Trials => store.export_trials(slug, w).await,
-            Table::Participants => store.export_participants(slug, w).await,
+            Table::Trials => store.export_trials_to(slug, sink, include_pilots).await,
+            Table::Participants => store.export_participants_to(slug, sink, include_pilots).await,
         }
     }
     if out.as_os_str() == "-" {
         let mut w = std::io::BufWriter::new(std::io::stdout());
-        let n = into(store, slug, table, &mut w).await?;
+        let n = into(store, slug, table, &mut w, include_pilots).await?;
         w.flush()?;
         return Ok(n);
     }
     let mut file = diaphane_renderer::files::AtomicFile::create(out).map_err(std::io::Error::other)?;
-    let n = into(store, slug, table, &mut file).await?;
+    let n = into(store, slug, table, &mut file, include_pilots).await?;
     file.commit().map_err(std::io::Error::other)?;
     Ok(n)
 }

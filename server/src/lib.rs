@@ -7,6 +7,7 @@
 //! `diaphane-renderer`; the command line is the `diaphane` binary.
 
 pub mod auth;
+pub mod consent;
 pub mod export;
 pub mod http;
 pub mod models;

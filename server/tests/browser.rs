@@ -1842,6 +1842,9 @@ async fn experimenter(url: &str) {
     );
     assert_eq!(text("status").await, "draft");
     c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    // Opening asks first, on a page of its own.
+    c.wait().for_element(Locator::Id("confirm")).await.unwrap();
+    c.find(Locator::Id("confirm")).await.unwrap().click().await.unwrap();
     c.wait().for_element(Locator::Id("close")).await.unwrap();
     assert_eq!(text("status").await, "open");
 
@@ -1915,7 +1918,7 @@ async fn experimenter(url: &str) {
     assert_eq!(state, "finished");
     let monitor = c
         .execute(
-            "return {xss: window.__xss === undefined ? null : window.__xss, id: document.querySelector('#participant-list tbody td:nth-child(2)').textContent, svg: document.querySelectorAll('main svg').length}",
+            "return {xss: window.__xss === undefined ? null : window.__xss, id: document.querySelector('#participant-list tbody dl.details dd').textContent, svg: document.querySelectorAll('main svg').length}",
             vec![],
         )
         .await
@@ -2162,7 +2165,7 @@ async fn experimenter(url: &str) {
     wait_for_new_page(&c, "/admin/studies/e2e/quality").await;
     let after = c
         .execute(
-            "const r = document.querySelectorAll('#quality-list tbody tr'); return {kept: r[0].children[3].textContent, state: r[1].children[3].textContent, reason: r[1].querySelector('td.reason').textContent, paragraph: document.getElementById('paragraph').textContent, apply: !!document.getElementById('apply-rules')}",
+            "const r = document.querySelectorAll('#quality-list tbody tr'); return {kept: r[0].children[1].textContent, state: r[1].children[1].textContent, reason: r[1].querySelector('td.reason').textContent, paragraph: document.getElementById('paragraph').textContent, apply: !!document.getElementById('apply-rules')}",
             vec![],
         )
         .await
@@ -3070,6 +3073,9 @@ async fn an_experimenter_studies_a_method_of_their_own_on_their_own_model() {
     );
     c.goto(&format!("{base}/admin/studies/own-e2e")).await.unwrap();
     c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    // Opening asks first, on a page of its own.
+    c.wait().for_element(Locator::Id("confirm")).await.unwrap();
+    c.find(Locator::Id("confirm")).await.unwrap().click().await.unwrap();
     c.wait().for_element(Locator::Id("close")).await.unwrap();
 
     // 4. Three participants take it, one per method (the least-filled cell).
@@ -3128,4 +3134,262 @@ async fn an_experimenter_studies_a_method_of_their_own_on_their_own_model() {
         "analyze names it"
     );
     c.close().await.unwrap();
+}
+
+/// A full-page screenshot (CDP `captureBeyondViewport`), for pages longer than a window.
+async fn full_page(c: &fantoccini::Client, path: &std::path::Path) {
+    let shot = c
+        .issue_cmd(Cdp(
+            "Page.captureScreenshot",
+            json!({"format": "png", "captureBeyondViewport": true}),
+        ))
+        .await
+        .unwrap();
+    use base64::Engine as _;
+    let png = base64::engine::general_purpose::STANDARD
+        .decode(shot["data"].as_str().unwrap())
+        .unwrap();
+    std::fs::write(path, png).unwrap();
+}
+
+/// What sticks out of a 1280-px window: the page's own width and every table's right
+/// edge (CSS px), and any element whose action would be hidden off to the right.
+async fn widest(c: &fantoccini::Client) -> Value {
+    c.execute(
+        "return {page: document.documentElement.scrollWidth, window: window.innerWidth, \
+         tables: [...document.querySelectorAll('table')].map(t => ({id: t.id || t.className, right: Math.round(t.getBoundingClientRect().right)})), \
+         buttons: [...document.querySelectorAll('main button')].filter(b => b.getBoundingClientRect().right > window.innerWidth).length}",
+        vec![],
+    )
+    .await
+    .unwrap()
+}
+
+fn assert_fits(w: &Value, page: &str) {
+    let window = w["window"].as_f64().unwrap();
+    assert!(
+        w["page"].as_f64().unwrap() <= window,
+        "{page}: the page is wider than the window: {w}"
+    );
+    for t in w["tables"].as_array().unwrap() {
+        assert!(
+            t["right"].as_f64().unwrap() <= window,
+            "{page}: a table sticks out: {w}"
+        );
+    }
+    assert_eq!(w["buttons"], 0, "{page}: a button is off to the right: {w}");
+}
+
+/// The experimenter's side in Chromium at 1280×800 (issue: pilot runs, honest consent,
+/// readable results, tables that fit, a codebook): pilots a draft through the real
+/// participant pages, checks the pilot is in no statistic and no default export, deletes
+/// it, opens the study (after its confirmation), takes it once for real, and downloads
+/// the codebook. Screenshots of each, in out/screens/.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_the_study() {
+    let (_tmp, store, server, c, _browser) = studio_session().await;
+    let base = server.base();
+    let screens = repo().join("out/screens");
+    std::fs::create_dir_all(&screens).unwrap();
+
+    // A recipe with a typo in a model: the form comes back with the recipe as written
+    // and the problem at the model list.
+    let recipe = json!({"slug": "pilot", "title": "Pilot me", "models": ["models/bunny.obj", "models/adr2.obj"],
+                        "views": 1, "gauges": 2, "label_pairs": 1, "seed": 8, "size": [256, 256],
+                        "methods": ["classic", "opaque"], "text_task": "fresh"});
+    c.goto(&format!("{base}/admin")).await.unwrap();
+    let area = c.find(Locator::Id("recipe")).await.unwrap();
+    area.clear().await.unwrap();
+    area.send_keys(&recipe.to_string()).await.unwrap();
+    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("recipe-problem")).await.unwrap();
+    let kept = c
+        .find(Locator::Id("recipe"))
+        .await
+        .unwrap()
+        .prop("value")
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(kept, recipe.to_string(), "the edited recipe is kept");
+    let problem = c.find(Locator::Id("recipe-problem")).await.unwrap();
+    assert_eq!(problem.attr("data-field").await.unwrap().as_deref(), Some("models"));
+    assert!(
+        problem.text().await.unwrap().contains("models/adr1.obj"),
+        "the models that exist are offered"
+    );
+    std::fs::write(screens.join("desktop-recipe-error.png"), c.screenshot().await.unwrap()).unwrap();
+    // Corrected in place.
+    let area = c.find(Locator::Id("recipe")).await.unwrap();
+    area.clear().await.unwrap();
+    area.send_keys(&recipe.to_string().replace("adr2", "adr1"))
+        .await
+        .unwrap();
+    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    wait_for_path(&c, "/admin/studies/pilot").await;
+
+    // 1. Pilot the draft, in the cell of row 2 with opaque.
+    c.find(Locator::Css("#pilot-cell option[value='2-2']"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    c.find(Locator::Id("pilot")).await.unwrap().click().await.unwrap();
+    wait_for_path(&c, "/s/pilot").await;
+    c.wait().for_element(Locator::Id("consent")).await.unwrap();
+    let consent = c
+        .execute(
+            "return {banner: document.getElementById('pilot-banner')?.textContent, duration: document.getElementById('consent-duration')?.textContent, \
+             recorded: [...document.querySelectorAll('#consent-recorded li')].map(l => l.textContent), text: document.getElementById('consent-text').textContent}",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(
+        consent["banner"].as_str().unwrap().starts_with("Pilot run"),
+        "{consent}"
+    );
+    assert!(
+        consent["duration"].as_str().unwrap().starts_with("It takes about"),
+        "{consent}"
+    );
+    assert!(consent["recorded"].as_array().unwrap().len() >= 5, "{consent}");
+    assert!(!consent["text"].as_str().unwrap().contains("nothing else"));
+    std::fs::write(screens.join("desktop-pilot-consent.png"), c.screenshot().await.unwrap()).unwrap();
+    c.find(Locator::Id("consent")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("age")).await.unwrap();
+    let token = c
+        .find(Locator::Id("app"))
+        .await
+        .unwrap()
+        .attr("data-token")
+        .await
+        .unwrap()
+        .unwrap();
+    let p = store.participant(&token, 0).await.unwrap();
+    assert_eq!((p.pilot, p.row, p.method), (true, 1, 1));
+    let package = store.export("pilot").await.unwrap();
+    answer_all_and_finish(&c, &package, &token, "pilot").await;
+    c.refresh().await.unwrap();
+    c.wait().for_element(Locator::Id("pilot-banner")).await.unwrap();
+    std::fs::write(screens.join("desktop-pilot-done.png"), c.screenshot().await.unwrap()).unwrap();
+
+    // 2. In no statistic and no default export; listed as a pilot.
+    c.goto(&format!("{base}/admin/studies/pilot")).await.unwrap();
+    c.wait().for_element(Locator::Css("tr[data-pilot='1']")).await.unwrap();
+    let seen = c
+        .execute(
+            "return Promise.all(['trials.csv', 'participants.csv', 'trials.csv?pilots=1', 'analysis.json'].map(f => \
+             fetch(`/admin/studies/pilot/${f}`).then(r => r.text()))).then(([t, p, tp, a]) => ({trials: t.trim().split('\\r\\n').length, \
+             people: p.trim().split('\\r\\n').length, with: tp.trim().split('\\r\\n').length, analysis: JSON.parse(a).trials}))",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(seen["trials"], 1, "only the header: {seen}");
+    assert_eq!(seen["people"], 1, "{seen}");
+    assert!(
+        seen["with"].as_u64().unwrap() > 2,
+        "with the filter, the pilot's trials: {seen}"
+    );
+    assert_eq!(seen["analysis"], 0, "{seen}");
+    assert_fits(&widest(&c).await, "study");
+    full_page(&c, &screens.join("desktop-study-with-pilot.png")).await;
+
+    // 3. Delete it.
+    c.find(Locator::Css("form.delete-pilot button"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_for_path(&c, "/admin/studies/pilot").await;
+    let pilots = c
+        .execute(
+            "return document.querySelectorAll(\"tr[data-pilot='1']\").length",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(pilots, 0);
+    assert!(store.participant(&token, 0).await.is_err(), "the pilot is gone");
+
+    // 4. Open it (after the confirmation), take it once for real, read the codebook.
+    c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("confirm")).await.unwrap();
+    let question = c
+        .find(Locator::Id("confirm-heading"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(question.starts_with("Open “Pilot me”"), "{question}");
+    std::fs::write(screens.join("desktop-confirm-open.png"), c.screenshot().await.unwrap()).unwrap();
+    c.find(Locator::Id("confirm")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("close")).await.unwrap();
+    c.goto(&format!("{base}/s/pilot")).await.unwrap();
+    c.wait().for_element(Locator::Id("consent")).await.unwrap();
+    let banner = c
+        .execute("return document.getElementById('pilot-banner') === null", vec![])
+        .await
+        .unwrap();
+    assert_eq!(banner, true, "a participant sees no pilot banner");
+    c.find(Locator::Id("consent")).await.unwrap().click().await.unwrap();
+    c.wait().for_element(Locator::Id("age")).await.unwrap();
+    let token = c
+        .find(Locator::Id("app"))
+        .await
+        .unwrap()
+        .attr("data-token")
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(!store.participant(&token, 0).await.unwrap().pilot);
+    answer_all_and_finish(&c, &package, &token, "real").await;
+
+    c.goto(&format!("{base}/admin/studies/pilot/codebook")).await.unwrap();
+    c.wait().for_element(Locator::Id("codebook-csv")).await.unwrap();
+    let book = c
+        .execute(
+            "return fetch('/admin/studies/pilot/codebook.csv').then(r => r.text()).then(t => t.trim().split('\\r\\n'))",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let book: Vec<String> = book
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(book[0], "file,column,type,unit,meaning");
+    assert!(
+        book.iter().any(|l| l.starts_with("trials.csv,time_ms,number,ms,")),
+        "{book:?}"
+    );
+    assert_fits(&widest(&c).await, "codebook");
+    full_page(&c, &screens.join("desktop-codebook.png")).await;
+
+    // The results and data-quality pages fit, with the contents bar.
+    c.goto(&format!("{base}/admin/studies/pilot/results")).await.unwrap();
+    wait_for_path(&c, "/admin/studies/pilot/results").await;
+    assert_fits(&widest(&c).await, "results");
+    full_page(&c, &screens.join("desktop-results.png")).await;
+    c.goto(&format!("{base}/admin/studies/pilot/quality")).await.unwrap();
+    wait_for_path(&c, "/admin/studies/pilot/quality").await;
+    assert_fits(&widest(&c).await, "quality");
+    full_page(&c, &screens.join("desktop-quality.png")).await;
+    c.goto(&format!("{base}/admin/studies/pilot")).await.unwrap();
+    wait_for_path(&c, "/admin/studies/pilot").await;
+    assert_fits(&widest(&c).await, "study");
+    let icon = c
+        .execute(
+            "return fetch('/favicon.ico').then(r => [r.status, r.headers.get('content-type')])",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(icon, json!([200, "image/x-icon"]));
 }

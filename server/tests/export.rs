@@ -1,7 +1,7 @@
 //! trials.csv and participants.csv on both backends: the columns, one row per trial,
 //! empty where a value does not apply, and RFC 4180 quoting that reads back exactly.
 
-use diaphane_server::export::{PARTICIPANT_COLUMNS, TRIAL_COLUMNS};
+use diaphane_server::export::{PARTICIPANT_COLUMNS, TRIAL_COLUMNS, names_of};
 use diaphane_server::store::{Join, NewTrial, Store, TrialScores};
 use diaphane_testkit::*;
 
@@ -158,9 +158,10 @@ async fn round_trip(url: &str) {
     let mut out = Vec::new();
     assert_eq!(store.export_trials("csv", &mut out).await.unwrap(), 3);
     let rows = parse(std::str::from_utf8(&out).unwrap());
-    assert_eq!(rows[0], TRIAL_COLUMNS);
+    let trial_columns = names_of(TRIAL_COLUMNS);
+    assert_eq!(rows[0], trial_columns);
     assert_eq!(rows.len(), 4);
-    let col = |name: &str| TRIAL_COLUMNS.iter().position(|c| *c == name).unwrap();
+    let col = |name: &str| trial_columns.iter().position(|c| *c == name).unwrap();
     let shape = &rows[1];
     assert_eq!(shape[col("study")], "csv");
     assert_eq!(shape[col("external_id")], "P,1 \"quoted\"");
@@ -188,8 +189,9 @@ async fn round_trip(url: &str) {
     assert_eq!(store.export_participants("csv", &mut out).await.unwrap(), 2);
     pandas_reads(&trials_csv, &out);
     let rows = parse(std::str::from_utf8(&out).unwrap());
-    assert_eq!(rows[0], PARTICIPANT_COLUMNS);
-    let col = |name: &str| PARTICIPANT_COLUMNS.iter().position(|c| *c == name).unwrap();
+    let participant_columns = names_of(PARTICIPANT_COLUMNS);
+    assert_eq!(rows[0], participant_columns);
+    let col = |name: &str| participant_columns.iter().position(|c| *c == name).unwrap();
     assert_eq!(rows[1][col("age")], "41");
     assert_eq!(rows[1][col("gender")], "other");
     assert_eq!(rows[1][col("row")], "1");

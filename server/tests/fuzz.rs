@@ -248,7 +248,7 @@ fn text_inputs(url: &str) {
         for row in reader.records() {
             let row = row.unwrap();
             for (column, cell) in headers.iter().zip(row.iter()) {
-                if !diaphane_server::export::NUMERIC_COLUMNS.contains(&column) {
+                if !diaphane_server::export::is_numeric_column(column) {
                     assert!(!cell.starts_with(FORMULA_STARTS), "{column}: {cell:?}");
                 }
                 if column == "external_id" && !cell.is_empty() {

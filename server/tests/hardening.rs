@@ -350,7 +350,7 @@ async fn csv_cells_cannot_run_as_formulas(url: &str) {
             let record = record.unwrap();
             assert_eq!(&record[external], format!("'{FORMULA}"), "{name}");
             for (h, cell) in headers.iter().zip(record.iter()) {
-                if diaphane_server::export::NUMERIC_COLUMNS.contains(&h) {
+                if diaphane_server::export::is_numeric_column(h) {
                     assert!(!cell.starts_with('\''), "{name}: numbers stay numbers ({h} = {cell:?})");
                     negative_numbers += cell.starts_with('-') as usize;
                 } else {

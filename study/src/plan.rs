@@ -57,6 +57,9 @@ pub struct PlannedTrial {
     /// Depth trials: the texts of the left and the right label, which the answer
     /// buttons name (the labels are on the stimulus anyway; which is closer is not sent).
     pub labels: Option<[String; 2]>,
+    /// Text trials on a depth scene (`text_task: "thesis"`): which of its two labels
+    /// the participant retypes.
+    pub text_side: Option<diaphane_generator::Side>,
     pub size: [u32; 2],
     /// The stimulus: the scene in the participant's method.
     pub spec: SceneSpec,
@@ -138,6 +141,7 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
                 model: s.model_name.clone(),
                 gauge: Some([g.x, g.y]),
                 labels: None,
+                text_side: None,
                 size: s.spec.size,
                 spec: with_method(s),
                 answer: Answer::Normal(g.normal),
@@ -158,6 +162,7 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
                 (Some(l), Some(r)) => Some([l.clone(), r.clone()]),
                 _ => return Err(PlanError::NoDepthAnswer(s.id.clone())),
             },
+            text_side: None,
             size: s.spec.size,
             spec: with_method(s),
             answer: Answer::Closer(s.closer.ok_or_else(|| PlanError::NoDepthAnswer(s.id.clone()))?),
@@ -220,6 +225,7 @@ pub fn plan(package: &StudyPackage, row: usize, method: usize) -> Result<Vec<Pla
             model: s.model_name.clone(),
             gauge: None,
             labels: None,
+            text_side: t.side,
             size: s.spec.size,
             spec: with_method(s),
             answer: Answer::Text(t.text.clone()),

@@ -308,6 +308,11 @@ async function run() {
     return;
   }
   study = progress.study;
+  if (progress.pilot && !document.getElementById("pilot-banner")) {
+    // Outside #app, so that it stays on every screen.
+    document.body.prepend(el("p", { id: "pilot-banner", role: "note",
+      text: "Pilot run: this session is kept apart from the data, and the study's statistics and default exports leave it out." }));
+  }
   flush();
   if (progress.done) { doneScreen(progress.done); return; }
   if (progress.state !== "started") { message("Thank you", "This participation has ended. Thank you."); return; }

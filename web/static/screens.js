@@ -110,9 +110,16 @@ export function consentScreen(study, agree, resume = null) {
       done(true);
     });
     no.addEventListener("click", () => done(false));
+    // Under the researcher's text, what the server states itself: how long the study
+    // takes (estimated from its plan) and what it records (from its settings).
+    const recorded = (study.recorded || []).map((line) => el("li", { text: line }));
     screen("consent",
       el("h1", { text: study.title }),
       el("div", { id: "consent-text", class: "consent", text: study.consent }),
+      study.duration ? el("p", { id: "consent-duration", text: study.duration }) : null,
+      recorded.length ? el("section", { id: "consent-recorded", "aria-labelledby": "recorded-heading" },
+        el("h2", { id: "recorded-heading", text: "What this study records" }),
+        el("ul", {}, ...recorded)) : null,
       contactLine(study.contact),
       error,
       el("div", { class: "controls" }, yes, no),

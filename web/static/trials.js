@@ -286,7 +286,7 @@ export function depthTask({ trial, answer }) {
 }
 
 /** The text task: type the word on the object, or say it cannot be read. */
-export function textTask({ answer, live }) {
+export function textTask({ trial, answer, live }) {
   const input = el("input", { id: "typed", type: "text", autocomplete: "off", autocapitalize: "none",
     spellcheck: "false", maxlength: "256", "aria-describedby": "typed-hint" });
   const hint = el("p", { class: "hint", id: "typed-hint", text: "Type what you read, or choose “I can't read it”." });
@@ -306,8 +306,10 @@ export function textTask({ answer, live }) {
   });
   confirm.addEventListener("click", submit);
   cannot.addEventListener("click", () => answer({ unreadable: true }));
+  // A depth scene's label (the thesis's text task) is asked for by its side.
+  const which = trial && trial.text_side ? `The label on the ${trial.text_side} reads:` : "The label on the object reads:";
   return {
-    question: "The label on the object reads:",
+    question: which,
     below: [el("p", { class: "field" }, el("label", { for: "typed", class: "visually-hidden", text: "The label reads" }), input, hint),
       el("div", { class: "controls" }, confirm, cannot)],
     painted: () => {

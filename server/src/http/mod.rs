@@ -134,9 +134,32 @@ pub struct AppState {
     /// Device records left out since the start because they were malformed (each is
     /// logged, cut): a count that says whether some browser sends them.
     pub malformed_devices: std::sync::atomic::AtomicU64,
+    /// Each study's duration estimate for its consent screen, kept for a minute: the
+    /// estimate reads recent trials, and every page load shows it.
+    pub estimates: std::sync::Mutex<std::collections::HashMap<i64, (i64, crate::consent::Estimate)>>,
 }
 
 impl AppState {
+    /// The study's duration estimate, computed at most once a minute per study.
+    pub async fn estimate(
+        &self,
+        study: &crate::store::Study,
+    ) -> Result<crate::consent::Estimate, crate::store::StoreError> {
+        let now = crate::store::unix_now();
+        if let Some((at, e)) = self.estimates.lock().expect("estimates poisoned").get(&study.id)
+            && now - at < 60
+        {
+            return Ok(e.clone());
+        }
+        let e = crate::consent::estimate(&self.store, study).await?;
+        let mut kept = self.estimates.lock().expect("estimates poisoned");
+        if kept.len() > 10_000 {
+            kept.clear();
+        }
+        kept.insert(study.id, (now, e.clone()));
+        Ok(e)
+    }
+
     pub fn new(store: Store, models: Arc<ModelRoot>, worker: RenderWorker) -> Arc<AppState> {
         AppState::with_options(store, models, worker, ServerOptions::default())
     }
@@ -165,6 +188,7 @@ impl AppState {
             plans: plans::PlanCache::default(),
             in_flight: PerClient::default(),
             malformed_devices: std::sync::atomic::AtomicU64::new(0),
+            estimates: Default::default(),
         })
     }
 }
@@ -258,6 +282,7 @@ pub fn router(state: Arc<AppState>) -> Router {
     Router::new()
         .merge(admin::router(state.clone()))
         .route("/healthz", get(participant::healthz))
+        .route("/favicon.ico", get(static_files::favicon))
         .route("/s/{slug}", get(participant::start))
         .route("/api/s/{slug}", get(participant::welcome))
         .route("/api/s/{slug}/join", post(participant::join))

@@ -69,7 +69,7 @@ struct MessagePage<'a> {
     message: &'a str,
 }
 
-fn cookie_name(slug: &str) -> String {
+pub(crate) fn cookie_name(slug: &str) -> String {
     format!("diaphane_{}", slug.replace('-', "_"))
 }
 
@@ -246,7 +246,7 @@ fn page(study: &Study, token: &str, cookie_name: &str, secure: bool) -> Response
     r
 }
 
-fn participant_cookie(cookie_name: &str, token: &str, secure: bool) -> Option<HeaderValue> {
+pub(crate) fn participant_cookie(cookie_name: &str, token: &str, secure: bool) -> Option<HeaderValue> {
     let c = format!(
         "{cookie_name}={token}; Path=/; Max-Age=2592000; HttpOnly; SameSite=Lax{}",
         if secure { "; Secure" } else { "" }
@@ -269,11 +269,19 @@ pub struct WelcomeView {
     fullscreen: bool,
     /// Whether participants come through Prolific (the page's withdrawal path).
     panel: bool,
+    /// What the study records, from its settings ([`crate::consent::recorded`]): shown
+    /// under the researcher's consent text.
+    recorded: Vec<String>,
+    /// "It takes about N minutes.", estimated from the plan ([`crate::consent`]).
+    duration: String,
 }
 
 impl WelcomeView {
-    fn of(study: &Study) -> WelcomeView {
-        WelcomeView {
+    async fn of(state: &AppState, study: &Study) -> ApiResult<WelcomeView> {
+        let duration = state.estimate(study).await?.sentence();
+        Ok(WelcomeView {
+            recorded: crate::consent::recorded(study),
+            duration,
             slug: study.slug.clone(),
             title: study.title.clone(),
             consent: study.consent_text.clone(),
@@ -282,7 +290,7 @@ impl WelcomeView {
             min_stimulus_px: study.min_stimulus_px,
             fullscreen: study.fullscreen,
             panel: study.prolific_study_id.is_some(),
-        }
+        })
     }
 }
 
@@ -295,7 +303,7 @@ pub async fn welcome(State(state): State<Arc<AppState>>, Path(slug): Path<String
             "this study is not taking participants at the moment".into(),
         ));
     }
-    Ok(Json(WelcomeView::of(&study)))
+    Ok(Json(WelcomeView::of(&state, &study).await?))
 }
 
 /// The link's panel ids, as the page posts them back with the consent.
@@ -504,6 +512,9 @@ pub struct TrialView {
     gauge_start_deg: Option<[f64; 2]>,
     /// Depth trials: the left and the right label's texts, for the answer buttons.
     labels: Option<[String; 2]>,
+    /// Text trials on a depth scene: which label to retype (`left` or `right`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    text_side: Option<diaphane_generator::Side>,
     /// Practice trials only: the right answer, shown after the participant's own (and
     /// in the part's instructions). A test trial's answer never leaves the server.
     feedback: Option<Feedback>,
@@ -553,6 +564,8 @@ pub fn gauge_start_deg(token: &str, trial_key: &str) -> [f64; 2] {
 #[derive(Serialize)]
 pub struct ProgressView {
     study: WelcomeView,
+    /// A pilot run: the page says so on every screen.
+    pilot: bool,
     state: &'static str,
     consented: bool,
     registered: bool,
@@ -574,7 +587,8 @@ pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<Stri
     let planned = plan_of(&state, &p, &study).await?;
     let answered = state.store.answered(p.id).await?;
     Ok(Json(ProgressView {
-        study: WelcomeView::of(&study),
+        study: WelcomeView::of(&state, &study).await?,
+        pilot: p.pilot,
         state: p.state.as_str(),
         consented: p.consented,
         registered: p.registered(),
@@ -591,6 +605,7 @@ pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<Stri
                 gauge: t.trial.gauge,
                 gauge_start_deg: (t.trial.part == Part::Shape).then(|| gauge_start_deg(&p.token, &t.trial.key)),
                 labels: t.trial.labels.clone(),
+                text_side: t.trial.text_side,
                 feedback: t.trial.practice.then(|| match &t.trial.answer {
                     Answer::Normal(n) => Feedback::Normal(*n),
                     Answer::Closer(side) => Feedback::Closer(*side),

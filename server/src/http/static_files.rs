@@ -28,9 +28,31 @@ pub const STATIC_FILES: [(&str, &str, &str); 13] = [
     ("studio.js", include_str!("../../../web/static/studio.js"), JS),
 ];
 
+/// The site's icon, as browsers ask for it at `/favicon.ico` on every page (a 32×32
+/// PNG in an ICO container), and as the pages link it (SVG).
+const FAVICON_ICO: &[u8] = include_bytes!("../../../web/static/favicon.ico");
+const FAVICON_SVG: &str = include_str!("../../../web/static/favicon.svg");
+
+/// `/favicon.ico` (and `/static/favicon.svg`): the icon, cached for a day.
+pub async fn favicon() -> Response {
+    icon(FAVICON_ICO.to_vec(), "image/x-icon")
+}
+
+fn icon(body: Vec<u8>, kind: &'static str) -> Response {
+    let mut r = (StatusCode::OK, body).into_response();
+    r.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static(kind));
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("public, max-age=86400"));
+    r
+}
+
 /// `/static/{file}`: one of [`STATIC_FILES`], revalidated on every load (`no-cache`), so
 /// that a deploy reaches every page at once.
 pub async fn static_file(Path(file): Path<String>) -> Result<Response, ApiError> {
+    if file == "favicon.svg" {
+        return Ok(icon(FAVICON_SVG.as_bytes().to_vec(), "image/svg+xml"));
+    }
     let Some((_, body, kind)) = STATIC_FILES.iter().find(|(name, _, _)| *name == file) else {
         return Err(ApiError::NotFound(format!("no static file {file:?}")));
     };

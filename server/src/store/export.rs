@@ -11,22 +11,44 @@ use sqlx::Row;
 
 use super::{Store, StoreError, Study};
 use crate::export::{
-    CsvSink, ExportError, PARTICIPANT_COLUMNS, TRIAL_COLUMNS, WriteSink, method_name, opt_f64, opt_i64, stream_csv,
+    Column, CsvSink, ExportError, PARTICIPANT_COLUMNS, TRIAL_COLUMNS, WriteSink, columns_of, method_name, opt_f64,
+    opt_i64, stream_csv,
 };
 
+/// The fields of one row in `columns`' order: `all` holds every column of `table`, and
+/// the ones an export leaves out (`pilot`, without pilots) are dropped.
+fn chosen(table: &[Column], columns: &[&Column], all: Vec<String>) -> Vec<String> {
+    if columns.len() == table.len() {
+        return all;
+    }
+    table
+        .iter()
+        .zip(all)
+        .filter(|(c, _)| columns.iter().any(|k| k.name == c.name))
+        .map(|(_, v)| v)
+        .collect()
+}
+
 impl Store {
-    /// Writes `trials.csv` of the study; returns the number of rows.
+    /// Writes `trials.csv` of the study, without pilot runs; returns the number of rows.
     pub async fn export_trials(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
-        self.export_trials_to(slug, &mut WriteSink(out)).await
+        self.export_trials_to(slug, &mut WriteSink(out), false).await
     }
 
-    /// Writes `participants.csv` of the study; returns the number of rows.
+    /// Writes `participants.csv` of the study, without pilot runs; returns the number of
+    /// rows.
     pub async fn export_participants(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
-        self.export_participants_to(slug, &mut WriteSink(out)).await
+        self.export_participants_to(slug, &mut WriteSink(out), false).await
     }
 
-    /// `trials.csv` into a sink, streamed from the database.
-    pub async fn export_trials_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
+    /// `trials.csv` into a sink, streamed from the database; with `include_pilots`, the
+    /// pilot runs' trials too, and a `pilot` column that tells them apart.
+    pub async fn export_trials_to(
+        &self,
+        slug: &str,
+        sink: &mut impl CsvSink,
+        include_pilots: bool,
+    ) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
         let rows = sqlx::query(
             "SELECT p.id AS participant, p.external_id, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
@@ -34,13 +56,15 @@ impl Store {
              t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
              t.renderer_version, t.received_at, t.idempotency_key, t.position, t.text_unreadable, \
              t.gauge_initial_slant_deg, t.gauge_initial_tilt_deg, t.attention_check, t.timing_invalid, \
-             t.timing_invalid_reason, t.stimulus_css_px, t.stimulus_device_px, t.hidden_ms, t.focus_losses, t.fullscreen_exits \
-             FROM trials t JOIN participants p ON p.id = t.participant_id \
-             WHERE p.study_id = $1 ORDER BY t.id",
+             t.timing_invalid_reason, t.stimulus_css_px, t.stimulus_device_px, t.hidden_ms, t.focus_losses, t.fullscreen_exits, \
+             p.pilot FROM trials t JOIN participants p ON p.id = t.participant_id \
+             WHERE p.study_id = $1 AND (p.pilot = 0 OR $2 = 1) ORDER BY t.id",
         )
         .bind(study.id)
+        .bind(i64::from(include_pilots))
         .fetch(&self.pool);
-        stream_csv(sink, &TRIAL_COLUMNS, rows, |r| {
+        let columns = columns_of(TRIAL_COLUMNS, include_pilots);
+        stream_csv(sink, &columns, rows, |r| {
             let part: String = r.try_get("part")?;
             let check = r.try_get::<i64, _>("attention_check")?;
             let failed = match (check, Part::parse(&part)) {
@@ -51,7 +75,7 @@ impl Store {
                 ),
                 _ => None,
             };
-            Ok(vec![
+            let all = vec![
                 study.slug.clone(),
                 r.try_get::<i64, _>("participant")?.to_string(),
                 r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
@@ -70,6 +94,7 @@ impl Store {
                     "0"
                 }
                 .to_string(),
+                r.try_get::<i64, _>("pilot")?.to_string(),
                 r.try_get("stimulus_hash")?,
                 r.try_get::<f64, _>("time_ms")?.to_string(),
                 opt_i64(r.try_get("timing_invalid")?),
@@ -94,7 +119,8 @@ impl Store {
                 r.try_get("renderer_version")?,
                 r.try_get("received_at")?,
                 r.try_get("idempotency_key")?,
-            ])
+            ];
+            Ok(chosen(TRIAL_COLUMNS, &columns, all))
         })
         .await
     }
@@ -106,7 +132,7 @@ impl Store {
             "SELECT p.id AS participant, p.method_index, t.model, t.part, t.time_ms, t.angle_error_deg, \
              t.tilt_error_deg, t.slant_error_deg, t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, \
              t.text_error, t.timing_invalid FROM trials t JOIN participants p ON p.id = t.participant_id \
-             WHERE p.study_id = $1 AND t.practice = 0 AND t.attention_check = 0 AND p.state <> 'excluded' \
+             WHERE p.study_id = $1 AND t.practice = 0 AND t.attention_check = 0 AND p.state <> 'excluded' AND p.pilot = 0 \
              ORDER BY t.id",
         )
         .bind(study.id)
@@ -139,13 +165,19 @@ impl Store {
         Ok(data)
     }
 
-    /// `participants.csv` into a sink, streamed from the database.
-    pub async fn export_participants_to(&self, slug: &str, sink: &mut impl CsvSink) -> Result<u64, ExportError> {
+    /// `participants.csv` into a sink, streamed from the database; with
+    /// `include_pilots`, the pilot runs too, and a `pilot` column.
+    pub async fn export_participants_to(
+        &self,
+        slug: &str,
+        sink: &mut impl CsvSink,
+        include_pilots: bool,
+    ) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
         let rows = sqlx::query(
             "SELECT id, external_id, row_index, method_index, state, exclusion_reason, age, gender, consented, \
              created_at, finished_at, screen_width, screen_height, viewport_width, viewport_height, \
-             device_pixel_ratio, pointer, user_agent, kept_despite_rules, \
+             device_pixel_ratio, pointer, user_agent, kept_despite_rules, pilot, \
              (SELECT COUNT(*) FROM device_records d WHERE d.participant_id = participants.id AND d.trial_key <> '') \
              AS changes, \
              (SELECT d.screen_width FROM device_records d WHERE d.participant_id = participants.id ORDER BY \
@@ -154,12 +186,14 @@ impl Store {
              (SELECT d.screen_height FROM device_records d WHERE d.participant_id = participants.id ORDER BY \
               CASE WHEN d.screen_width < d.screen_height THEN d.screen_width ELSE d.screen_height END, \
               d.screen_width * d.screen_height, d.id LIMIT 1) AS smallest_h \
-             FROM participants WHERE study_id = $1 ORDER BY id",
+             FROM participants WHERE study_id = $1 AND (pilot = 0 OR $2 = 1) ORDER BY id",
         )
         .bind(study.id)
+        .bind(i64::from(include_pilots))
         .fetch(&self.pool);
-        stream_csv(sink, &PARTICIPANT_COLUMNS, rows, |r| {
-            Ok(vec![
+        let columns = columns_of(PARTICIPANT_COLUMNS, include_pilots);
+        stream_csv(sink, &columns, rows, |r| {
+            let all = vec![
                 study.slug.clone(),
                 r.try_get::<i64, _>("id")?.to_string(),
                 r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
@@ -168,6 +202,7 @@ impl Store {
                 method_name(&study, r.try_get("method_index")?).to_string(),
                 r.try_get("state")?,
                 r.try_get::<Option<String>, _>("exclusion_reason")?.unwrap_or_default(),
+                r.try_get::<i64, _>("pilot")?.to_string(),
                 opt_i64(r.try_get("age")?),
                 r.try_get::<Option<String>, _>("gender")?.unwrap_or_default(),
                 r.try_get::<i64, _>("consented")?.to_string(),
@@ -184,7 +219,8 @@ impl Store {
                 opt_i64(r.try_get("smallest_w")?),
                 opt_i64(r.try_get("smallest_h")?),
                 r.try_get::<i64, _>("kept_despite_rules")?.to_string(),
-            ])
+            ];
+            Ok(chosen(PARTICIPANT_COLUMNS, &columns, all))
         })
         .await
     }

@@ -36,7 +36,7 @@ pub use methods::{
 pub use models::{MAX_MODEL_NAME, NewModel, UploadedModel, check_model_name, upload_file, upload_hash};
 pub use participants::{
     ALREADY_TAKING_PART, Identity, Join, Joined, LAST_SEEN_RESOLUTION_S, MAX_EXCLUSION_REASON, Participant,
-    ParticipantRow, ParticipantState,
+    ParticipantRow, ParticipantState, PilotCell,
 };
 pub use problems::{MAX_LOGGED_CHARS, MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
@@ -262,6 +262,7 @@ impl Store {
             .bind(match s.task {
                 diaphane_generator::Task::Shape => "shape",
                 diaphane_generator::Task::Depth => "depth",
+                diaphane_generator::Task::Text => "text",
             })
             .bind(i64::from(s.practice))
             .bind(&s.model_name)
@@ -361,10 +362,9 @@ pub(crate) fn study_summary(r: &sqlx::any::AnyRow) -> Result<StudySummary, Store
 
 /// Shown on the consent page until an experimenter writes their own.
 pub const DEFAULT_CONSENT: &str = "This study is about how people see the shape and depth of \
-semi-transparent objects on a screen. It takes about 20 minutes. You will set the orientation of small \
-gauges, decide which of two labels is closer to a surface, and retype short words. We record your answers, \
-how long each took, your age and your gender, and nothing else; the data are stored without your name and \
-used for research only. You may stop at any time by closing the page.";
+semi-transparent objects on a screen. You will set the orientation of small gauges, decide which of two labels \
+is closer to a surface, and retype short words. Taking part is voluntary, and you may stop at any time by \
+closing the page. The data are stored without your name and used for research only.";
 
 /// A transaction that will write: on SQLite it takes the write lock at BEGIN
 /// (`BEGIN IMMEDIATE`), so that it waits for another writer (busy timeout) instead of

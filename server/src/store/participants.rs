@@ -46,6 +46,9 @@ pub struct Participant {
     pub gender: Option<String>,
     pub consented: bool,
     pub last_seen: i64,
+    /// A pilot run (an experimenter trying the study from the dashboard): holds no cell,
+    /// and is left out of every statistic and of the default exports.
+    pub pilot: bool,
 }
 
 impl Participant {
@@ -82,7 +85,7 @@ macro_rules! may_post_sql {
 /// (sqlx refuses SQL built at run time unless it is audited).
 macro_rules! participant_columns {
     () => {
-        "id, study_id, token, external_id, row_index, method_index, state, age, gender, consented, last_seen"
+        "id, study_id, token, external_id, row_index, method_index, state, age, gender, consented, last_seen, pilot"
     };
 }
 
@@ -99,6 +102,7 @@ fn participant(r: &AnyRow) -> Result<Participant, StoreError> {
         gender: r.try_get("gender")?,
         consented: r.try_get::<i64, _>("consented")? != 0,
         last_seen: r.try_get("last_seen")?,
+        pilot: r.try_get::<i64, _>("pilot")? != 0,
     })
 }
 
@@ -473,6 +477,7 @@ impl Store {
             gender: None,
             consented,
             last_seen: who.now,
+            pilot: false,
         })))
     }
 
@@ -538,7 +543,7 @@ impl Store {
     pub async fn participant_and_study(&self, token: &str, now: i64) -> Result<(Participant, Study), StoreError> {
         let row = sqlx::query(
             "SELECT p.id, p.study_id, p.token, p.external_id, p.row_index, p.method_index, p.state, p.age, \
-             p.gender, p.consented, p.last_seen, s.slug AS study_slug, s.title AS study_title, \
+             p.gender, p.consented, p.last_seen, p.pilot, s.slug AS study_slug, s.title AS study_title, \
              s.status AS study_status, s.consent_text AS study_consent_text, \
              s.completion_code AS study_completion_code, s.redirect_url AS study_redirect_url, \
              s.active_timeout_s AS study_active_timeout_s, s.prolific_study_id AS study_prolific_study_id, \
@@ -723,6 +728,8 @@ pub struct ParticipantRow {
     pub answered: i64,
     /// Why they were excluded (while excluded).
     pub exclusion_reason: Option<String>,
+    /// A pilot run (listed as such; deleted with one click).
+    pub pilot: bool,
 }
 
 impl Store {
@@ -734,7 +741,7 @@ impl Store {
             .await?
             .ok_or_else(|| StoreError::NotFound(format!("no study {study_id}")))?;
         let rows = sqlx::query(
-            "SELECT p.id, p.external_id, p.row_index, p.method_index, p.state, p.age, p.gender, p.created_at,              p.last_seen, p.finished_at, p.exclusion_reason, (SELECT COUNT(*) FROM trials t WHERE t.participant_id = p.id) AS answered              FROM participants p WHERE p.study_id = $1 ORDER BY p.id DESC",
+            "SELECT p.id, p.external_id, p.row_index, p.method_index, p.state, p.age, p.gender, p.created_at,              p.last_seen, p.finished_at, p.exclusion_reason, p.pilot, (SELECT COUNT(*) FROM trials t WHERE t.participant_id = p.id) AS answered              FROM participants p WHERE p.study_id = $1 ORDER BY p.id DESC",
         )
         .bind(study_id)
         .fetch_all(&self.pool)
@@ -765,6 +772,7 @@ impl Store {
                     finished_at: r.try_get("finished_at")?,
                     answered,
                     exclusion_reason: r.try_get("exclusion_reason")?,
+                    pilot: r.try_get::<i64, _>("pilot")? != 0,
                 })
             })
             .collect()
@@ -805,7 +813,7 @@ where
     let mut counts = vec![vec![0i64; methods.max(0) as usize]; rows.max(0) as usize];
     let filled = sqlx::query(
         "SELECT row_index, method_index, COUNT(*) AS n FROM participants \
-         WHERE study_id = $1 AND (state = 'finished' OR (state = 'started' AND last_seen >= $2)) \
+         WHERE study_id = $1 AND pilot = 0 AND (state = 'finished' OR (state = 'started' AND last_seen >= $2)) \
          GROUP BY row_index, method_index",
     )
     .bind(study_id)
@@ -854,5 +862,135 @@ mod balance {
         }
         assert_eq!(least_filled_cell(&[]), None);
         assert_eq!(least_filled_cell(&[vec![]]), None);
+    }
+}
+
+/// Which cell a pilot run takes: one the experimenter chose, or one at random.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PilotCell {
+    Chosen { row: i64, method: i64 },
+    Random,
+}
+
+/// Deletes one participant's rows (trials, device records, page problems, the
+/// participant) inside `tx`. Written out rather than left to `ON DELETE CASCADE`, so that
+/// what goes does not depend on a connection's `foreign_keys` setting.
+pub(super) async fn delete_participant_rows(
+    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    participant_id: i64,
+) -> Result<(), StoreError> {
+    for q in [
+        "DELETE FROM trials WHERE participant_id = $1",
+        "DELETE FROM device_records WHERE participant_id = $1",
+        "DELETE FROM page_problems WHERE participant_id = $1",
+        "DELETE FROM participants WHERE id = $1",
+    ] {
+        sqlx::query(q).bind(participant_id).execute(&mut **tx).await?;
+    }
+    Ok(())
+}
+
+impl Store {
+    /// Starts a pilot run of a draft or open study: a participant marked `pilot`, in the
+    /// given cell (or one drawn at random), not yet consented, so that it goes through
+    /// the same consent and registration screens as anyone. It takes no cell from the
+    /// Latin square and counts against no cap; the study need not be open.
+    pub async fn start_pilot(&self, study_id: i64, cell: PilotCell) -> Result<Participant, StoreError> {
+        let study = sqlx::query("SELECT status, design_rows, design_methods FROM studies WHERE id = $1")
+            .bind(study_id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("no study {study_id}")))?;
+        let status = super::StudyStatus::from_column(&study.try_get::<String, _>("status")?)?;
+        if status == super::StudyStatus::Closed {
+            return Err(StoreError::Conflict(
+                "a closed study takes no pilot runs: open it again, or pilot a new draft".into(),
+            ));
+        }
+        let (rows, methods): (i64, i64) = (study.try_get("design_rows")?, study.try_get("design_methods")?);
+        let (row, method) = match cell {
+            PilotCell::Chosen { row, method } => {
+                if !(0..rows).contains(&row) || !(0..methods).contains(&method) {
+                    return Err(StoreError::Invalid(format!(
+                        "no cell (row {}, method {}): the study has rows 1–{rows} and methods 1–{methods}",
+                        row + 1,
+                        method + 1
+                    )));
+                }
+                (row, method)
+            }
+            PilotCell::Random => {
+                let cells = (rows * methods).max(1) as u64;
+                let mut bytes = [0u8; 8];
+                getrandom::fill(&mut bytes).expect("the operating system provides random bytes");
+                let k = (u64::from_le_bytes(bytes) % cells) as i64;
+                (k / methods.max(1), k % methods.max(1))
+            }
+        };
+        let token = random_token();
+        let now = super::unix_now();
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO participants (study_id, token, row_index, method_index, state, created_at, last_seen, \
+             consented, pilot) VALUES ($1, $2, $3, $4, 'started', $5, $6, 0, 1) RETURNING id",
+        )
+        .bind(study_id)
+        .bind(&token)
+        .bind(row)
+        .bind(method)
+        .bind(now_rfc3339())
+        .bind(now)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(Participant {
+            id,
+            study_id,
+            token,
+            external_id: None,
+            row,
+            method,
+            state: ParticipantState::Started,
+            age: None,
+            gender: None,
+            consented: false,
+            last_seen: now,
+            pilot: true,
+        })
+    }
+
+    /// Deletes a pilot run of the study with everything it recorded. Only a pilot: a
+    /// participant's data is never deleted from here.
+    pub async fn delete_pilot(&self, study_id: i64, participant_id: i64) -> Result<(), StoreError> {
+        let mut tx = self.pool.begin().await?;
+        let row = sqlx::query("SELECT pilot, token FROM participants WHERE id = $1 AND study_id = $2")
+            .bind(participant_id)
+            .bind(study_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(row) = row else {
+            return Err(StoreError::NotFound(format!(
+                "no participant {participant_id} in this study"
+            )));
+        };
+        let token: String = row.try_get("token")?;
+        if row.try_get::<i64, _>("pilot")? == 0 {
+            return Err(StoreError::Conflict(format!(
+                "participant {participant_id} is not a pilot run: a participant's data is excluded, not deleted"
+            )));
+        }
+        delete_participant_rows(&mut tx, participant_id).await?;
+        tx.commit().await?;
+        // Its token answers 404 from now on, also in this process's memory.
+        self.identities.lock().expect("identities poisoned").remove(&token);
+        Ok(())
+    }
+
+    /// How many pilot runs the study has.
+    pub async fn pilot_count(&self, study_id: i64) -> Result<i64, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE study_id = $1 AND pilot = 1")
+                .bind(study_id)
+                .fetch_one(&self.pool)
+                .await?,
+        )
     }
 }

@@ -106,7 +106,7 @@ impl Store {
             "SELECT id, external_id, method_index, state, exclusion_reason, screen_width, screen_height, \
              viewport_width, viewport_height, device_pixel_ratio, user_agent, pointer, kept_despite_rules, last_seen, \
              (SELECT COUNT(*) FROM device_records d WHERE d.participant_id = p.id AND d.trial_key <> '') AS changes \
-             FROM participants p WHERE study_id = $1 ORDER BY id",
+             FROM participants p WHERE study_id = $1 AND pilot = 0 ORDER BY id",
         )
         .bind(study.id)
         .fetch_all(&self.pool)
@@ -142,7 +142,7 @@ impl Store {
         }
         let mut screens = sqlx::query(
             "SELECT d.participant_id, d.screen_width, d.screen_height FROM device_records d \
-             JOIN participants p ON p.id = d.participant_id WHERE p.study_id = $1",
+             JOIN participants p ON p.id = d.participant_id WHERE p.study_id = $1 AND p.pilot = 0",
         )
         .bind(study.id)
         .fetch(&self.pool);
@@ -155,7 +155,8 @@ impl Store {
         let mut trials = sqlx::query(
             "SELECT t.participant_id, t.part, t.practice, t.attention_check, t.time_ms, t.angle_error_deg, \
              t.depth_error, t.hidden_ms, t.focus_losses, t.timing_invalid, t.fullscreen_exits, t.stimulus_css_px \
-             FROM trials t JOIN participants p ON p.id = t.participant_id WHERE p.study_id = $1 ORDER BY t.id",
+             FROM trials t JOIN participants p ON p.id = t.participant_id WHERE p.study_id = $1 AND p.pilot = 0 \
+             ORDER BY t.id",
         )
         .bind(study.id)
         .fetch(&self.pool);
@@ -231,7 +232,7 @@ impl Store {
             // experimenter restored, since the signals were read is left alone.
             let excluded = sqlx::query(
                 "UPDATE participants SET state = 'excluded', exclusion_reason = $1 WHERE id = $2 \
-                 AND state <> 'excluded' AND kept_despite_rules = 0 AND NOT (state = 'started' AND last_seen >= $3)",
+                 AND state <> 'excluded' AND pilot = 0 AND kept_despite_rules = 0 AND NOT (state = 'started' AND last_seen >= $3)",
             )
             .bind(ExclusionRules::reason(hits))
             .bind(p.id)

@@ -368,7 +368,7 @@ impl Store {
             .fetch_optional(&mut *tx)
             .await?;
         let status = StudyStatus::from_column(&status.ok_or_else(|| StoreError::NotFound("no such study".into()))?)?;
-        let joined: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE study_id = $1")
+        let joined: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM participants WHERE study_id = $1 AND pilot = 0")
             .bind(study_id)
             .fetch_one(&mut *tx)
             .await?;
@@ -376,6 +376,14 @@ impl Store {
             return Err(StoreError::Conflict(format!(
                 "only a draft study that nobody has joined can be deleted (this one is {status}, with {joined} participants)"
             )));
+        }
+        // Its pilot runs go with it (the confirmation page said how many).
+        let pilots: Vec<i64> = sqlx::query_scalar("SELECT id FROM participants WHERE study_id = $1 AND pilot = 1")
+            .bind(study_id)
+            .fetch_all(&mut *tx)
+            .await?;
+        for id in pilots {
+            super::participants::delete_participant_rows(&mut tx, id).await?;
         }
         for q in [
             "DELETE FROM study_members WHERE study_id = $1",

@@ -245,3 +245,21 @@ impl Store {
         rows.iter().map(|r| Ok(r.try_get("trial_key")?)).collect()
     }
 }
+
+impl Store {
+    /// The times (ms) of the study's most recent `limit` trials of a part whose time
+    /// counts (pilot runs included): what the consent's duration estimate takes its
+    /// median from.
+    pub async fn recent_times_ms(&self, study_id: i64, part: &str, limit: i64) -> Result<Vec<f64>, StoreError> {
+        Ok(sqlx::query_scalar(
+            "SELECT t.time_ms FROM trials t JOIN participants p ON p.id = t.participant_id \
+             WHERE p.study_id = $1 AND t.part = $2 AND t.attention_check = 0 \
+             AND (t.timing_invalid IS NULL OR t.timing_invalid = 0) ORDER BY t.id DESC LIMIT $3",
+        )
+        .bind(study_id)
+        .bind(part)
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+}

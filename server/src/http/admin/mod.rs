@@ -9,7 +9,9 @@
 //! → 403.
 
 mod accounts;
+mod downloads;
 mod models;
+mod pilots;
 mod quality;
 mod results;
 mod studies;
@@ -156,8 +158,27 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
             Owner,
             post(studies::settings),
         ),
+        route(
+            g.clone(),
+            "/admin/studies/{slug}/status",
+            Owner,
+            get(studies::confirm_status),
+        ),
         route(p.clone(), "/admin/studies/{slug}/status", Owner, post(studies::status)),
+        route(
+            g.clone(),
+            "/admin/studies/{slug}/delete",
+            Owner,
+            get(studies::confirm_delete),
+        ),
         route(p.clone(), "/admin/studies/{slug}/delete", Owner, post(studies::delete)),
+        route(p.clone(), "/admin/studies/{slug}/pilot", Owner, post(pilots::start)),
+        route(
+            p.clone(),
+            "/admin/studies/{slug}/participants/{id}/delete-pilot",
+            Owner,
+            post(pilots::delete),
+        ),
         route(
             p.clone(),
             "/admin/studies/{slug}/members",
@@ -218,14 +239,21 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
             g.clone(),
             "/admin/studies/{slug}/trials.csv",
             Member,
-            get(results::trials_csv),
+            get(downloads::trials_csv),
         ),
         route(
-            g,
+            g.clone(),
             "/admin/studies/{slug}/participants.csv",
             Member,
-            get(results::participants_csv),
+            get(downloads::participants_csv),
         ),
+        route(
+            g.clone(),
+            "/admin/studies/{slug}/codebook.csv",
+            Member,
+            get(downloads::codebook_csv),
+        ),
+        route(g, "/admin/studies/{slug}/codebook", Member, get(downloads::codebook)),
     ]
 }
 

@@ -9,7 +9,6 @@ use std::sync::Arc;
 
 use askama::Template;
 use axum::Extension;
-use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -530,59 +529,4 @@ pub async fn plot(
     resp.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     Ok(resp)
-}
-
-/// A CSV download, streamed from the database through a bounded channel. At most
-/// `state.exports` run at once (each holds a database connection: the participants'
-/// requests must not wait behind slow downloads); beyond that, 503 with Retry-After.
-fn csv_response(state: &Arc<AppState>, study: &Study, trials: bool) -> Result<Response, HtmlError> {
-    let permit = state
-        .exports
-        .clone()
-        .try_acquire_owned()
-        .map_err(|_| HtmlError(ApiError::Busy(10)))?;
-    let (tx, rx) = tokio::sync::mpsc::channel::<Result<axum::body::Bytes, std::io::Error>>(8);
-    let store = state.store.clone();
-    let slug = study.slug.clone();
-    tokio::spawn(async move {
-        let _permit = permit;
-        let mut sink = crate::export::ChannelSink(tx.clone());
-        let result = if trials {
-            store.export_trials_to(&slug, &mut sink).await
-        } else {
-            store.export_participants_to(&slug, &mut sink).await
-        };
-        if let Err(e) = result {
-            tracing::error!(study = %slug, "CSV export failed: {e}");
-            // The body ends in an error: the client sees a broken download, not a short file.
-            let _ = tx.send(Err(std::io::Error::other(e.to_string()))).await;
-        }
-    });
-    let stream = futures_util::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|item| (item, rx)) });
-    let mut r = Response::new(Body::from_stream(stream));
-    let h = r.headers_mut();
-    h.insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("text/csv; charset=utf-8"),
-    );
-    let name = format!(
-        "attachment; filename=\"{}-{}.csv\"",
-        study
-            .slug
-            .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "_"),
-        if trials { "trials" } else { "participants" }
-    );
-    if let Ok(v) = HeaderValue::from_str(&name) {
-        h.insert(header::CONTENT_DISPOSITION, v);
-    }
-    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
-    Ok(r)
-}
-
-pub async fn trials_csv(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
-    csv_response(&state, a.study()?, true)
-}
-
-pub async fn participants_csv(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
-    csv_response(&state, a.study()?, false)
 }

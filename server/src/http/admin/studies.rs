@@ -41,6 +41,30 @@ struct StudiesPage<'a> {
     recipe: String,
     models: Vec<String>,
     methods: Vec<MethodChoice>,
+    /// Why the last generation failed, at its field (the form keeps what was written).
+    problem: Option<FormProblem>,
+}
+
+/// A form that could not be done, said at the field it is about, with what the field
+/// may hold instead where there is a list (`offered`: the models that exist).
+pub(super) struct FormProblem {
+    /// `recipe`, `slug`, `models` or `methods`.
+    pub field: &'static str,
+    pub message: String,
+    pub offered: Vec<String>,
+    /// A page that resolves it (the confirmation that deletes a draft of the same slug).
+    pub fix: Option<(String, String)>,
+}
+
+impl FormProblem {
+    fn at(field: &'static str, message: impl std::fmt::Display) -> FormProblem {
+        FormProblem {
+            field,
+            message: message.to_string(),
+            offered: Vec::new(),
+            fix: None,
+        }
+    }
 }
 
 /// A method the create form offers: a preset, or a saved method (one's own, or shared
@@ -162,6 +186,7 @@ pub async fn list(State(state): State<Arc<AppState>>, Extension(a): Extension<Ac
         recipe,
         models,
         methods: method_choices(&state, me).await?,
+        problem: None,
     })
 }
 
@@ -279,49 +304,138 @@ pub async fn generate(
         .iter()
         .find(|(k, _)| k == "recipe")
         .map(|(_, v)| v.as_str())
-        .ok_or_else(|| invalid("the form has no recipe"))?;
+        .unwrap_or("");
     let ticked: Vec<&str> = fields
         .iter()
         .filter(|(k, _)| k == "method")
         .map(|(_, v)| v.as_str())
         .collect();
-    let mut recipe = diaphane_generator::Recipe::from_json(text).map_err(|e| invalid(format!("{e:#}")))?;
+    match package_of_recipe(&state, &a, text, &ticked).await {
+        Ok(package) => create(&state, &a, package).await,
+        Err(problem) => {
+            // The form again, as it was sent, with the problem at its field: nothing
+            // written is lost (422: the recipe, not the server, is at fault).
+            let me = &a.session.experimenter;
+            let mut methods = method_choices(&state, me).await?;
+            for m in &mut methods {
+                m.ticked = ticked.contains(&m.value.as_str());
+            }
+            let page = StudiesPage {
+                me,
+                csrf: &a.session.csrf_token,
+                studies: state.store.visible_studies(me).await?,
+                recipe: text.to_string(),
+                models: available_models(&state),
+                methods,
+                problem: Some(problem),
+            };
+            let body = page.render().map_err(internal)?;
+            Ok((StatusCode::UNPROCESSABLE_ENTITY, axum::response::Html(body)).into_response())
+        }
+    }
+}
+
+/// The package a recipe (and the ticked methods) makes, or what is wrong, at its field.
+async fn package_of_recipe(
+    state: &Arc<AppState>,
+    a: &Access,
+    text: &str,
+    ticked: &[&str],
+) -> Result<StudyPackage, FormProblem> {
+    let me = &a.session.experimenter;
+    if text.trim().is_empty() {
+        return Err(FormProblem::at(
+            "recipe",
+            "the recipe is empty: write one, or start from the example",
+        ));
+    }
+    let mut recipe =
+        diaphane_generator::Recipe::from_json(text).map_err(|e| FormProblem::at("recipe", format!("{e:#}")))?;
     if !ticked.is_empty() {
-        let written: serde_json::Value = serde_json::from_str(text).map_err(invalid)?;
+        let written: serde_json::Value = serde_json::from_str(text).map_err(|e| FormProblem::at("recipe", e))?;
         if written.get("methods").is_some() {
-            return Err(invalid(
+            return Err(FormProblem::at(
+                "methods",
                 "the recipe lists \"methods\" and methods are ticked below it: choose them in one place",
             ));
         }
-        recipe.methods = ticked_methods(&state, &a.session.experimenter, &ticked).await?;
-        diaphane_generator::package::check_methods(&recipe.methods).map_err(invalid)?;
+        recipe.methods = ticked_methods(state, me, ticked)
+            .await
+            .map_err(|e| FormProblem::at("methods", e.0.public_message()))?;
+        diaphane_generator::package::check_methods(&recipe.methods).map_err(|e| FormProblem::at("methods", e))?;
+    }
+    // A slug that is taken: said before minutes of generating. A draft of the same slug
+    // may be deleted (with its pilot runs) to generate it again.
+    if let Ok(existing) = state.store.study(&recipe.slug).await {
+        let mut p = FormProblem::at(
+            "slug",
+            format!(
+                "a study with the slug {:?} exists ({}): choose another slug{}",
+                recipe.slug,
+                existing.status,
+                if existing.status == StudyStatus::Draft {
+                    ", or delete that draft to generate it again"
+                } else {
+                    ""
+                }
+            ),
+        );
+        if existing.status == StudyStatus::Draft && a_owns(state, &existing, me).await {
+            p.fix = Some((
+                format!("/admin/studies/{}/delete", existing.slug),
+                "Delete that draft (says what goes with it first)".into(),
+            ));
+        }
+        return Err(p);
     }
     // Only the models the server lists: anything else (a file that exists but is no
     // model, a path that names nothing) gets the same answer, so the form tells nothing
     // about the server's files.
-    let listed = available_models(&state);
+    let listed = available_models(state);
+    let uploaded: Vec<String> = state
+        .store
+        .visible_models(me)
+        .await
+        .map(|v| {
+            v.into_iter()
+                .map(|m| format!("{}{}", diaphane_generator::UPLOAD_PREFIX, m.name))
+                .collect()
+        })
+        .unwrap_or_default();
+    let unknown_model = |m: &str| FormProblem {
+        field: "models",
+        message: format!(
+            "unknown model: {:?} — choose one of the models below (a model you uploaded is \"upload:NAME\")",
+            crate::store::cut(m, 100)
+        ),
+        offered: listed.iter().chain(uploaded.iter()).cloned().collect(),
+        fix: None,
+    };
     let mut uploads = std::collections::BTreeMap::new();
     for m in recipe.models.iter().chain(recipe.practice_model.iter()) {
         if let Some(name) = m.strip_prefix(diaphane_generator::UPLOAD_PREFIX) {
-            let model = state.store.model_by_name(&a.session.experimenter, name).await?;
+            let model = state
+                .store
+                .model_by_name(me, name)
+                .await
+                .map_err(|_| unknown_model(m))?;
             uploads.insert(m.clone(), model.file());
             continue;
         }
         if !listed.iter().any(|l| l == m) {
-            return Err(invalid(format!(
-                "unknown model: {:?} (the server's models: {}; a model you uploaded is \"upload:NAME\")",
-                crate::store::cut(m, 100),
-                listed.join(", ")
-            )));
+            return Err(unknown_model(m));
         }
     }
     let models = state.models.clone();
-    let package =
-        tokio::task::spawn_blocking(move || diaphane_generator::generate_with_uploads(&recipe, &models, &uploads))
-            .await
-            .map_err(internal)?
-            .map_err(|e| invalid(format!("{e:#}")))?;
-    create(&state, &a, package).await
+    tokio::task::spawn_blocking(move || diaphane_generator::generate_with_uploads(&recipe, &models, &uploads))
+        .await
+        .map_err(|e| FormProblem::at("recipe", format!("the generator stopped: {e}")))?
+        .map_err(|e| FormProblem::at("recipe", format!("{e:#}")))
+}
+
+/// Whether `me` may delete the study (its owner, or an administrator).
+async fn a_owns(state: &AppState, study: &crate::store::Study, me: &Experimenter) -> bool {
+    me.is_admin || matches!(state.store.role(study.id, me.id).await, Ok(Some(Role::Owner)))
 }
 
 struct RowView {
@@ -355,6 +469,7 @@ struct ParticipantView {
     duration: String,
     excluded: bool,
     exclusion_reason: String,
+    pilot: bool,
 }
 
 /// An RFC 3339 UTC time as the monitor shows it: `2026-12-17 04:34:10`.
@@ -407,6 +522,11 @@ struct OverviewPage<'a> {
     counts: Vec<(&'static str, usize)>,
     members: Vec<(String, &'static str)>,
     can_delete: bool,
+    /// The cells a pilot run may take: (`ROW-METHOD`, 1-based, and how it reads).
+    pilot_cells: Vec<(String, String)>,
+    pilots: usize,
+    /// The expected duration the consent screen states, and where its medians come from.
+    estimate: crate::consent::Estimate,
 }
 
 /// A study's method as the overview shows it.
@@ -511,7 +631,7 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
     let mut participants = Vec::new();
     let list = state.store.participants_overview(study.id, now).await?;
     let mut counts_by_activity: Vec<(&'static str, usize)> =
-        ["started", "in progress", "abandoned", "finished", "excluded"]
+        ["started", "in progress", "abandoned", "finished", "excluded", "pilot"]
             .into_iter()
             .map(|k| (k, 0))
             .collect();
@@ -524,7 +644,8 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
                 n
             }
         };
-        if let Some(c) = counts_by_activity.iter_mut().find(|(k, _)| *k == r.activity) {
+        let counted_as = if r.pilot { "pilot" } else { r.activity };
+        if let Some(c) = counts_by_activity.iter_mut().find(|(k, _)| *k == counted_as) {
             c.1 += 1;
         }
         participants.push(ParticipantView {
@@ -546,15 +667,43 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
                 .unwrap_or_default(),
             excluded: r.state == ParticipantState::Excluded,
             exclusion_reason: r.exclusion_reason.unwrap_or_default(),
+            pilot: r.pilot,
         });
     }
-    let members = state
+    let mut members: Vec<(String, &'static str)> = state
         .store
         .members(study.id)
         .await?
         .into_iter()
         .map(|(e, r)| (e.email, r.as_str()))
         .collect();
+    // Administrators may do everything an owner may on every study: shown, so that no
+    // study looks ownerless and nobody's access is a surprise.
+    for e in state.store.experimenters().await? {
+        if e.is_admin {
+            match members.iter_mut().find(|(m, _)| *m == e.email) {
+                Some(m) => m.1 = "administrator (and member)",
+                None => members.push((e.email, "administrator (every study)")),
+            }
+        }
+    }
+    let pilot_cells = squares
+        .iter()
+        .enumerate()
+        .flat_map(|(i, r)| {
+            let order = r
+                .iter()
+                .filter_map(|&k| models.get(k).map(String::as_str))
+                .collect::<Vec<_>>()
+                .join(" → ");
+            methods
+                .iter()
+                .enumerate()
+                .map(move |(j, m)| (format!("{}-{}", i + 1, j + 1), format!("row {} ({order}) · {m}", i + 1)))
+        })
+        .collect();
+    let pilots = participants.iter().filter(|p| p.pilot).count();
+    let estimate = crate::consent::estimate(&state.store, study).await?;
     html(OverviewPage {
         me: &a.session.experimenter,
         csrf: &a.session.csrf_token,
@@ -594,8 +743,11 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         methods,
         rows,
         parts,
-        can_delete: study.status == StudyStatus::Draft && participants.is_empty(),
+        can_delete: study.status == StudyStatus::Draft && participants.iter().all(|p| p.pilot),
         participants,
+        pilot_cells,
+        pilots,
+        estimate,
         counts: counts_by_activity,
         members,
     })
@@ -730,6 +882,146 @@ pub async fn status(
     Ok(see_other(&format!("/admin/studies/{}", study.slug)))
 }
 
+/// A question before an action that cannot be taken back lightly: a page with the
+/// facts and one POST button, so that it works without JavaScript.
+#[derive(Template)]
+#[template(path = "admin/confirm.html")]
+struct ConfirmPage<'a> {
+    me: &'a Experimenter,
+    csrf: &'a str,
+    heading: String,
+    lines: Vec<String>,
+    action: String,
+    fields: Vec<(&'static str, String)>,
+    button: String,
+    button_class: &'static str,
+    back: String,
+}
+
+/// Who is in a study now, by what the monitor shows, pilots apart.
+struct Attendance {
+    taking_part: usize,
+    finished: usize,
+    pilots: usize,
+}
+
+async fn attendance(state: &AppState, study_id: i64) -> Result<Attendance, HtmlError> {
+    let list = state.store.participants_overview(study_id, unix_now()).await?;
+    let real = || list.iter().filter(|r| !r.pilot);
+    Ok(Attendance {
+        taking_part: real()
+            .filter(|r| matches!(r.activity, "started" | "in progress"))
+            .count(),
+        finished: real().filter(|r| r.activity == "finished").count(),
+        pilots: list.iter().filter(|r| r.pilot).count(),
+    })
+}
+
+fn people(n: usize) -> String {
+    match n {
+        1 => "1 participant".into(),
+        n => format!("{n} participants"),
+    }
+}
+
+#[derive(Deserialize)]
+pub struct ConfirmStatusQuery {
+    to: String,
+}
+
+/// `GET /admin/studies/{slug}/status?to=open|closed`: what opening or closing means
+/// now, and the button that does it.
+pub async fn confirm_status(
+    State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
+    axum::extract::Query(q): axum::extract::Query<ConfirmStatusQuery>,
+) -> PageResult {
+    let study = a.study()?;
+    let to = match StudyStatus::parse(&q.to) {
+        Some(s @ (StudyStatus::Open | StudyStatus::Closed)) => s,
+        _ => return Err(invalid(format!("a study is opened or closed, not {:?}", q.to))),
+    };
+    let now = attendance(&state, study.id).await?;
+    let mut lines = Vec::new();
+    let (heading, button) = match to {
+        StudyStatus::Open => {
+            lines.push(format!(
+                "Anyone with the link /s/{} can then join, and is assigned a Latin-square cell. {} finished before; {} taking part now.",
+                study.slug,
+                people(now.finished),
+                match now.taking_part {
+                    0 => "nobody is".to_string(),
+                    1 => "1 is".into(),
+                    n => format!("{n} are"),
+                }
+            ));
+            if now.pilots > 0 {
+                lines.push(format!(
+                    "The study has {} pilot {}: they stay out of the statistics and the default exports, and can be deleted from the study's page.",
+                    now.pilots,
+                    if now.pilots == 1 { "run" } else { "runs" }
+                ));
+            }
+            (
+                format!("Open “{}” for participants?", study.title),
+                "Open for participants",
+            )
+        }
+        _ => {
+            lines.push(format!(
+                "{} taking part right now: they can finish, and their answers are stored; nobody new can join. {} finished.",
+                match now.taking_part {
+                    0 => "Nobody is".to_string(),
+                    1 => "1 participant is".into(),
+                    n => format!("{n} participants are"),
+                },
+                people(now.finished)
+            ));
+            lines.push("A closed study can be opened again.".into());
+            (format!("Close “{}”?", study.title), "Close the study")
+        }
+    };
+    html(ConfirmPage {
+        me: &a.session.experimenter,
+        csrf: &a.session.csrf_token,
+        heading,
+        lines,
+        action: format!("/admin/studies/{}/status", study.slug),
+        fields: vec![("status", to.as_str().to_string())],
+        button: button.into(),
+        button_class: if to == StudyStatus::Open { "primary" } else { "danger" },
+        back: format!("/admin/studies/{}", study.slug),
+    })
+}
+
+/// `GET /admin/studies/{slug}/delete`: what deleting the draft takes with it (its pilot
+/// runs), before the button that does it. To generate a draft again, it is deleted and
+/// its recipe generated anew.
+pub async fn confirm_delete(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    let study = a.study()?;
+    let now = attendance(&state, study.id).await?;
+    let mut lines = vec![format!(
+        "The draft, its scenes and its settings are deleted; its slug {:?} is free again for a new draft (generate the recipe again to regenerate it).",
+        study.slug
+    )];
+    lines.push(match now.pilots {
+        0 => "It has no pilot runs.".to_string(),
+        1 => "Its 1 pilot run is deleted with it, with every answer it recorded.".into(),
+        n => format!("Its {n} pilot runs are deleted with it, with every answer they recorded."),
+    });
+    html(ConfirmPage {
+        me: &a.session.experimenter,
+        csrf: &a.session.csrf_token,
+        heading: format!("Delete the draft “{}”?", study.title),
+        lines,
+        action: format!("/admin/studies/{}/delete", study.slug),
+        fields: vec![],
+        button: "Delete this draft".into(),
+        button_class: "danger",
+        back: format!("/admin/studies/{}", study.slug),
+    })
+}
+
 pub async fn delete(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
     let study = a.study()?;
     state.store.delete_draft(study.id).await?;
@@ -815,7 +1107,7 @@ pub async fn previews(Extension(a): Extension<Access>) -> PageResult {
     let methods: Vec<(usize, String)> = p.methods.iter().map(|m| m.name().to_string()).enumerate().collect();
     let mut previews = Vec::new();
     for model in p.models.iter().map(|m| &m.name) {
-        for task in [Task::Shape, Task::Depth] {
+        for task in [Task::Shape, Task::Depth, Task::Text] {
             if let Some(s) = p.scenes.iter().find(|s| &s.model_name == model && s.task == task) {
                 previews.push(PreviewView {
                     model: format!("{model}{}", if s.practice { " (practice)" } else { "" }),
