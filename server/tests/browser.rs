@@ -3272,7 +3272,8 @@ async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_the_study() 
     let package = store.export("pilot").await.unwrap();
     answer_all_and_finish(&c, &package, &token, "pilot").await;
     c.refresh().await.unwrap();
-    c.wait().for_element(Locator::Id("pilot-banner")).await.unwrap();
+    let told = c.find(Locator::Css("h1")).await.unwrap().text().await.unwrap();
+    assert_eq!(told, "Pilot run finished");
     std::fs::write(screens.join("desktop-pilot-done.png"), c.screenshot().await.unwrap()).unwrap();
 
     // 2. In no statistic and no default export; listed as a pilot.
@@ -3337,6 +3338,9 @@ async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_the_study() 
         .unwrap();
     assert_eq!(banner, true, "a participant sees no pilot banner");
     c.find(Locator::Id("consent")).await.unwrap().click().await.unwrap();
+    // A participant (not a pilot) is shown their resume code first.
+    c.wait().for_element(Locator::Id("noted")).await.unwrap();
+    c.find(Locator::Id("noted")).await.unwrap().click().await.unwrap();
     c.wait().for_element(Locator::Id("age")).await.unwrap();
     let token = c
         .find(Locator::Id("app"))

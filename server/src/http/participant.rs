@@ -213,6 +213,13 @@ pub async fn start(
     {
         return match p.state {
             ParticipantState::Started => page(&study, &p.token, &name, secure),
+            // The experimenter who piloted it is told where it went, not thanked.
+            _ if p.pilot => message(
+                StatusCode::OK,
+                "Pilot run finished",
+                "This pilot run is finished. Its answers are kept apart from the data: the study's page in the \
+                 dashboard lists it as a pilot, and deletes it with one click. Start another pilot from there.",
+            ),
             _ => refusal(StoreError::Finished(String::new())),
         };
     }
