@@ -49,7 +49,11 @@ ALPHA = 1 - CONFIDENCE
 METHODS = ["classic", "ghosting", "labels-over", "opaque"]
 MODELS = ["adk", "adr1", "gramicidin", "hiv-protease"]
 PARTS = ["shape", "depth", "text"]
-SHAPE_VARIABLES = ["angle_error_deg", "abs_tilt_error_deg", "abs_slant_error_deg", "tilt_error_deg", "slant_error_deg"]
+# Signed tilt error is not summarised (Diaphane reports |tilt error| only, as the thesis
+# did: a mean of signed angles hides 180° reversals), so the peer leaves it out too.
+# Diaphane also cuts intervals to each variable's range (analysis::domain); at this
+# benchmark's sizes no interval comes near a bound, so the peer needs no cut.
+SHAPE_VARIABLES = ["angle_error_deg", "abs_tilt_error_deg", "abs_slant_error_deg", "slant_error_deg"]
 RATE_OF_PART = {"depth": "depth_error", "text": "text_error"}
 # Each part's variables in the order Diaphane reports them (study/src/part.rs).
 PART_VARIABLES = {

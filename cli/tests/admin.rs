@@ -912,6 +912,13 @@ async fn settings_and_members(app: &App, owner: &Browser) {
         .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(r.body.contains("completion code"), "{}", r.body);
+    // The page comes back with what was written, the problem at its field.
+    assert!(r.body.contains("data-field=\"completion_code\""), "{}", r.body);
+    assert!(r.body.contains("value=\"no spaces allowed\""), "the edit is kept");
+    assert!(
+        r.body.contains("&#60;b&#62;bold?&#60;/b&#62;") || r.body.contains("&lt;b&gt;bold?"),
+        "the consent text is kept"
+    );
     assert_eq!(
         owner
             .post(app, "/admin/studies/study-a/settings", &settings("DONE-42"))

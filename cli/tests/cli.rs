@@ -406,7 +406,10 @@ fn generate_writes_a_package_and_never_overwrites_one_unasked() {
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
-        stdout.contains("1 shape scenes (4 gauge points), 1 depth scenes, 1 text trials, 2 practice scenes"),
+        stdout.contains(
+            "1 shape scenes (4 gauge points), 1 depth scenes, 1 text trials (fresh text task, 1 scenes of its own), \
+             3 practice scenes"
+        ),
         "{stdout}"
     );
     let first = std::fs::read(out.join("study.json")).unwrap();
@@ -485,7 +488,8 @@ fn a_package_imports_exports_and_refuses_a_changed_model() {
     let o = diaphane(&["study", "list", "--database", &db]);
     let listed = String::from_utf8_lossy(&o.stdout).into_owned();
     assert_eq!(listed.lines().count(), 1, "{listed}");
-    assert!(listed.starts_with("bunny-small\tdraft\t4 scenes"), "{listed}");
+    // Shape, depth, the text task's own scene, and the practice shape, depth and text.
+    assert!(listed.starts_with("bunny-small\tdraft\t6 scenes"), "{listed}");
 
     let out = tmp.path().join("exported");
     let o = diaphane(&[
@@ -659,15 +663,15 @@ fn a_study_is_shown_configured_and_prerendered() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
-    // Four methods × (shape, depth, practice shape, practice depth) = 16 distinct stimuli.
+    // Four methods × (shape, depth, text, and their practice scenes) = 24 distinct stimuli.
     assert!(
-        out.contains("[16/16]") && out.contains("16 stimuli of \"small\" ready"),
+        out.contains("[24/24]") && out.contains("24 stimuli of \"small\" ready"),
         "{out}"
     );
     // Each stimulus with the manifest of its render beside it.
     let files: Vec<_> = std::fs::read_dir(&cache).unwrap().map(|e| e.unwrap().path()).collect();
     let with = |ext: &str| files.iter().filter(|p| p.extension().is_some_and(|e| e == ext)).count();
-    assert_eq!((with("png"), with("json"), files.len()), (16, 16, 32));
+    assert_eq!((with("png"), with("json"), files.len()), (24, 24, 48));
     let again = String::from_utf8_lossy(
         &diaphane(&[
             "study",
@@ -682,7 +686,7 @@ fn a_study_is_shown_configured_and_prerendered() {
         .stdout,
     )
     .into_owned();
-    assert_eq!(again.matches("(cached)").count(), 16, "{again}");
+    assert_eq!(again.matches("(cached)").count(), 24, "{again}");
 }
 
 #[test]

@@ -178,7 +178,14 @@ async fn models_of_ones_own(url: &str) {
             &[("recipe", &recipe("theirs")), ("method", "preset:classic")],
         )
         .await;
-    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.text());
+    // The same answer as for a model that does not exist: the form again, at the model
+    // list, offering only the models they may use.
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(r.text().contains("data-field=\"models\"") && r.text().contains("unknown model"));
+    assert!(
+        !r.text().contains("<code>upload:my-bunny</code>"),
+        "not offered to someone else"
+    );
 
     // The owner's recipe names it; the package records its file and hash.
     let r = owner

@@ -198,21 +198,21 @@ async fn pilots(url: &str) {
 
     // A pilot is deleted with one click, with every row it recorded; a participant is not.
     let pilot_id = app.state.store.participant(&chosen, 0).await.unwrap().id;
-    let r = owner
-        .post(
-            &app,
-            &format!("/admin/studies/pilot-me/participants/{real_id}/delete-pilot"),
-            &[],
-        )
-        .await;
+    let delete = |id: i64| {
+        let (app, owner) = (&app, &owner);
+        async move {
+            owner
+                .post(
+                    app,
+                    &format!("/admin/studies/pilot-me/participants/{id}/delete-pilot"),
+                    &[],
+                )
+                .await
+        }
+    };
+    let r = delete(real_id).await;
     assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
-    let r = owner
-        .post(
-            &app,
-            &format!("/admin/studies/pilot-me/participants/{pilot_id}/delete-pilot"),
-            &[],
-        )
-        .await;
+    let r = delete(pilot_id).await;
     assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
     assert_eq!(app.get(&format!("/api/p/{chosen}")).await.status, StatusCode::NOT_FOUND);
     let with = csv_rows(

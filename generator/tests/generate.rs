@@ -455,7 +455,8 @@ fn placement_ends_with_the_verifiers_own_check_and_never_fails_it() {
         }));
         let p = generate(&r, models()).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
         assert!(p.skipped.is_empty());
-        assert_eq!(p.scenes.iter().filter(|s| !s.practice).count(), 3 * 2 * 3);
+        // Per model and view: a shape scene, two depth scenes and the text task's own.
+        assert_eq!(p.scenes.iter().filter(|s| !s.practice).count(), 3 * 2 * 4);
         verify_package(&p, load).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
     }
 }

@@ -3046,8 +3046,8 @@ async fn an_experimenter_studies_a_method_of_their_own_on_their_own_model() {
     let previews = drawn("img").await;
     assert_eq!(
         previews,
-        2 * 3,
-        "a shape and a depth scene in each of the three methods"
+        3 * 3,
+        "a shape, a depth and a text scene in each of the three methods"
     );
     let package = store.export("own-e2e").await.unwrap();
     assert_eq!(package.models[0].name, "scanned-bunny");
@@ -3166,6 +3166,7 @@ async fn widest(c: &fantoccini::Client) -> Value {
 }
 
 fn assert_fits(w: &Value, page: &str) {
+    eprintln!("{page} at 1280 px: {w}");
     let window = w["window"].as_f64().unwrap();
     assert!(
         w["page"].as_f64().unwrap() <= window,

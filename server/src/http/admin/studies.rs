@@ -496,18 +496,12 @@ struct OverviewPage<'a> {
     slug: &'a str,
     title: &'a str,
     status: &'a str,
-    consent_text: &'a str,
-    completion_code: &'a str,
-    redirect_url: &'a str,
-    active_timeout_s: i64,
-    prolific_study_id: &'a str,
-    contact_text: &'a str,
-    min_screen: [i64; 2],
-    min_stimulus_px: i64,
-    joins_per_address: i64,
-    max_participants: String,
-    resume_by_panel_id: bool,
-    fullscreen: bool,
+    /// The settings form's values: the study's, or what was sent when saving failed.
+    form: SettingsValues,
+    /// Why saving the settings failed (`field`, `message`); the form keeps what was sent.
+    settings_problem: Option<(&'static str, String)>,
+    /// Why the members form was refused, with what it said.
+    members_problem: Option<MembersProblem>,
     /// The newest problems participants' pages reported.
     problems: Vec<ProblemView>,
     /// When the page was made (UTC), for the monitor's "as of".
@@ -593,6 +587,25 @@ fn part_variables(part: Part) -> &'static str {
 }
 
 pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
+    overview_page(&state, &a, None).await
+}
+
+/// The study's page; with `edited`, the settings form shows what was sent and why it
+/// could not be saved.
+async fn overview_page(
+    state: &Arc<AppState>,
+    a: &Access,
+    edited: Option<(SettingsValues, (&'static str, String))>,
+) -> PageResult {
+    overview_page_with(state, a, edited, None).await
+}
+
+async fn overview_page_with(
+    state: &Arc<AppState>,
+    a: &Access,
+    edited: Option<(SettingsValues, (&'static str, String))>,
+    members_problem: Option<MembersProblem>,
+) -> PageResult {
     let study = a.study()?;
     let p = &study.package;
     let models = test_models(p);
@@ -711,18 +724,12 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         slug: &study.slug,
         title: &study.title,
         status: study.status.as_str(),
-        consent_text: &study.consent_text,
-        completion_code: &study.completion_code,
-        redirect_url: study.redirect_url.as_deref().unwrap_or(""),
-        active_timeout_s: study.active_timeout_s,
-        prolific_study_id: study.prolific_study_id.as_deref().unwrap_or(""),
-        contact_text: &study.contact_text,
-        min_screen: study.min_screen,
-        min_stimulus_px: study.min_stimulus_px,
-        joins_per_address: study.joins_per_address,
-        max_participants: study.max_participants.map(|n| n.to_string()).unwrap_or_default(),
-        resume_by_panel_id: study.resume_by_panel_id,
-        fullscreen: study.fullscreen,
+        form: match &edited {
+            Some((values, _)) => values.clone(),
+            None => SettingsValues::of(study),
+        },
+        settings_problem: edited.map(|(_, problem)| problem),
+        members_problem,
         problems: state
             .store
             .recent_problems(study.id, PROBLEMS_SHOWN)
@@ -751,6 +758,98 @@ pub async fn overview(State(state): State<Arc<AppState>>, Extension(a): Extensio
         counts: counts_by_activity,
         members,
     })
+}
+
+/// The settings form's fields as the page shows them.
+#[derive(Clone, Debug, Default)]
+pub(super) struct SettingsValues {
+    title: String,
+    consent_text: String,
+    completion_code: String,
+    redirect_url: String,
+    active_timeout_s: String,
+    prolific_study_id: String,
+    contact_text: String,
+    min_screen: [String; 2],
+    min_stimulus_px: String,
+    joins_per_address: String,
+    max_participants: String,
+    resume_by_panel_id: bool,
+    fullscreen: bool,
+}
+
+impl SettingsValues {
+    fn of(study: &crate::store::Study) -> SettingsValues {
+        SettingsValues {
+            title: study.title.clone(),
+            consent_text: study.consent_text.clone(),
+            completion_code: study.completion_code.clone(),
+            redirect_url: study.redirect_url.clone().unwrap_or_default(),
+            active_timeout_s: study.active_timeout_s.to_string(),
+            prolific_study_id: study.prolific_study_id.clone().unwrap_or_default(),
+            contact_text: study.contact_text.clone(),
+            min_screen: study.min_screen.map(|v| v.to_string()),
+            min_stimulus_px: study.min_stimulus_px.to_string(),
+            joins_per_address: study.joins_per_address.to_string(),
+            max_participants: study.max_participants.map(|n| n.to_string()).unwrap_or_default(),
+            resume_by_panel_id: study.resume_by_panel_id,
+            fullscreen: study.fullscreen,
+        }
+    }
+
+    /// What was sent, over the study's values for fields the form left out.
+    fn sent(f: &SettingsForm, study: &crate::store::Study) -> SettingsValues {
+        let mut v = SettingsValues::of(study);
+        v.title = f.title.clone();
+        v.consent_text = f.consent_text.clone();
+        v.completion_code = f.completion_code.clone();
+        v.redirect_url = f.redirect_url.clone();
+        v.active_timeout_s = f.active_timeout_s.clone();
+        v.prolific_study_id = f.prolific_study_id.clone();
+        v.contact_text = f.contact_text.clone();
+        if let Some(w) = &f.min_screen_width {
+            v.min_screen[0] = w.clone();
+        }
+        if let Some(h) = &f.min_screen_height {
+            v.min_screen[1] = h.clone();
+        }
+        if let Some(x) = &f.min_stimulus_px {
+            v.min_stimulus_px = x.clone();
+        }
+        if let Some(x) = &f.joins_per_address {
+            v.joins_per_address = x.clone();
+        }
+        if let Some(x) = &f.max_participants {
+            v.max_participants = x.clone();
+        }
+        v.resume_by_panel_id = f.resume_by_panel_id.is_some();
+        v.fullscreen = f.fullscreen.is_some();
+        v
+    }
+}
+
+/// The settings field a refusal is about, from its words (each names its field).
+fn settings_field(message: &str) -> &'static str {
+    let m = message.to_lowercase();
+    [
+        ("completion code", "completion_code"),
+        ("redirect", "redirect_url"),
+        ("timeout", "active_timeout_s"),
+        ("prolific", "prolific_study_id"),
+        ("contact", "contact_text"),
+        ("stimulus", "min_stimulus_px"),
+        ("screen", "min_screen"),
+        ("width", "min_screen"),
+        ("height", "min_screen"),
+        ("joins", "joins_per_address"),
+        ("cap", "max_participants"),
+        ("participants", "max_participants"),
+        ("consent", "consent_text"),
+        ("title", "title"),
+    ]
+    .into_iter()
+    .find(|(word, _)| m.contains(word))
+    .map_or("settings", |(_, field)| field)
 }
 
 #[derive(Deserialize)]
@@ -805,6 +904,23 @@ pub async fn settings(
     Form(f): Form<SettingsForm>,
 ) -> PageResult {
     let study = a.study()?;
+    match save_settings(&state, study, &f).await {
+        Ok(()) => Ok(see_other(&format!("/admin/studies/{}", study.slug))),
+        // A refusal the experimenter can fix: the page again, as it was sent, with the
+        // problem at its field (422). Anything else is the server's (a plain error page).
+        Err(HtmlError(ApiError::Invalid(message))) => {
+            let field = settings_field(&message);
+            let values = SettingsValues::sent(&f, study);
+            let page = overview_page(&state, &a, Some((values, (field, message)))).await?;
+            let mut r = page.into_response();
+            *r.status_mut() = StatusCode::UNPROCESSABLE_ENTITY;
+            Ok(r)
+        }
+        Err(e) => Err(e),
+    }
+}
+
+async fn save_settings(state: &AppState, study: &crate::store::Study, f: &SettingsForm) -> Result<(), HtmlError> {
     let timeout: i64 = f.active_timeout_s.trim().parse().map_err(|_| {
         invalid(format!(
             "the active timeout must be whole seconds, got {:?}",
@@ -857,7 +973,7 @@ pub async fn settings(
             },
         )
         .await?;
-    Ok(see_other(&format!("/admin/studies/{}", study.slug)))
+    Ok(())
 }
 
 #[derive(Deserialize)]
@@ -1041,6 +1157,39 @@ pub async fn members(
     Form(f): Form<MemberForm>,
 ) -> PageResult {
     let study = a.study()?;
+    match set_member(&state, study, &f).await {
+        Ok(()) => Ok(see_other(&format!("/admin/studies/{}", study.slug))),
+        // The page again with the address kept and the reason beside the form, in the
+        // status the refusal has (404: no such account, 409: the last owner, 422).
+        Err(HtmlError(e @ (ApiError::Invalid(_) | ApiError::NotFound(_) | ApiError::Conflict(_)))) => {
+            let status = e.status();
+            let page = overview_page_with(
+                &state,
+                &a,
+                None,
+                Some(MembersProblem {
+                    email: f.email.clone(),
+                    role: f.role.clone(),
+                    message: e.public_message(),
+                }),
+            )
+            .await?;
+            let mut r = page.into_response();
+            *r.status_mut() = status;
+            Ok(r)
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// The members form as it was sent, and why it was refused.
+pub(super) struct MembersProblem {
+    email: String,
+    role: String,
+    message: String,
+}
+
+async fn set_member(state: &AppState, study: &crate::store::Study, f: &MemberForm) -> Result<(), HtmlError> {
     let role = match f.role.as_str() {
         "remove" => None,
         r => Some(Role::parse(r).ok_or_else(|| invalid(format!("a role is owner or member, not {r:?}")))?),
@@ -1051,7 +1200,7 @@ pub async fn members(
         .await?
         .ok_or_else(|| HtmlError(StoreError::NotFound(format!("no account for {:?}", f.email.trim())).into()))?;
     state.store.set_role(study.id, who.id, role).await?;
-    Ok(see_other(&format!("/admin/studies/{}", study.slug)))
+    Ok(())
 }
 
 #[derive(Deserialize)]
