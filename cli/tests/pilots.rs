@@ -518,3 +518,41 @@ both_backends!(
     both_text_tasks_are_taken_end_to_end_on_postgres,
     text_modes
 );
+
+/// Every dashboard form that can fail comes back as written: the new-account form keeps
+/// the address and the administrator box (never the password), with the reason.
+#[tokio::test]
+async fn a_refused_account_keeps_what_was_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = TestApp::at(&format!("sqlite://{}", dir.path().join("t.db").display()), 4).await;
+    app.account("root@example.org", true).await;
+    let admin = app.login("root@example.org").await;
+    let short = "short-secret";
+    let r = admin
+        .post(
+            &app,
+            "/admin/accounts",
+            &[("email", "new@example.org"), ("password", &short[..5]), ("admin", "1")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    let body = r.text();
+    assert!(
+        body.contains("id=\"account-problem\"") && body.contains("value=\"new@example.org\""),
+        "{body}"
+    );
+    assert!(
+        body.contains("value=\"1\" checked"),
+        "the administrator box stays ticked"
+    );
+    assert!(!body.contains(&short[..5]), "the password is never echoed");
+    let r = admin
+        .post(
+            &app,
+            "/admin/accounts",
+            &[("email", "root@example.org"), ("password", "a long enough passphrase")],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
+    assert!(r.text().contains("value=\"root@example.org\""));
+}

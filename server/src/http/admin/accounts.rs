@@ -198,6 +198,9 @@ struct AccountsPage<'a> {
     me: &'a Experimenter,
     csrf: &'a str,
     accounts: Vec<Experimenter>,
+    /// A refused new account: the address and the administrator box as sent (never the
+    /// password), and why.
+    problem: Option<(String, bool, String)>,
 }
 
 pub async fn accounts_page(State(state): State<Arc<AppState>>, Extension(a): Extension<Access>) -> PageResult {
@@ -205,6 +208,7 @@ pub async fn accounts_page(State(state): State<Arc<AppState>>, Extension(a): Ext
         me: &a.session.experimenter,
         csrf: &a.session.csrf_token,
         accounts: state.store.experimenters().await?,
+        problem: None,
     })
 }
 
@@ -217,10 +221,32 @@ pub struct NewAccount {
 
 pub async fn create_account(
     State(state): State<Arc<AppState>>,
+    Extension(a): Extension<Access>,
     Form(f): Form<NewAccount>,
 ) -> Result<Response, HtmlError> {
+    let (email, admin) = (f.email.clone(), f.admin.is_some());
+    match new_account(&state, f).await {
+        Ok(()) => Ok(see_other("/admin/accounts")),
+        // The page again with the address kept and the reason at the form, in the
+        // refusal's status (422, 409 for an address that has an account).
+        Err(HtmlError(e @ (ApiError::Invalid(_) | ApiError::Conflict(_)))) => {
+            let status = e.status();
+            let mut r = html(AccountsPage {
+                me: &a.session.experimenter,
+                csrf: &a.session.csrf_token,
+                accounts: state.store.experimenters().await?,
+                problem: Some((email, admin, e.public_message())),
+            })?;
+            *r.status_mut() = status;
+            Ok(r)
+        }
+        Err(e) => Err(e),
+    }
+}
+
+async fn new_account(state: &AppState, f: NewAccount) -> Result<(), HtmlError> {
     let password = f.password;
-    let _permit = hashing_permit(&state).await?;
+    let _permit = hashing_permit(state).await?;
     let hash = tokio::task::spawn_blocking(move || auth::hash_password(&password))
         .await
         .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?
@@ -229,5 +255,5 @@ pub async fn create_account(
         .store
         .create_experimenter(&f.email, &hash, f.admin.is_some())
         .await?;
-    Ok(see_other("/admin/accounts"))
+    Ok(())
 }
