@@ -1,6 +1,6 @@
 //! A study's results: the statistics of [`crate::analysis`] as tables and SVG charts
-//! (accuracy and completion time side by side), the same numbers as JSON, and the tidy
-//! CSV downloads, streamed. The page opens with a contents bar (a link per part and per
+//! (accuracy and completion time side by side) and the same numbers as JSON (the CSV
+//! downloads are [`super::downloads`]). The page opens with a contents bar (a link per part and per
 //! variable to its section's `id`: no JavaScript), and says what the report left out.
 //! Each chart's value axis is [`ValueAxis::of`] its variable: times on a log axis,
 //! rates over [0, 1], angles within their range.
