@@ -139,6 +139,22 @@ async fn pilots(url: &str) {
             .text(),
     );
     assert_eq!(people.len(), 3);
+    // `analyze` on an export that includes pilots leaves them out, as the dashboard
+    // does: the same report as on the default export, and no participant for the rules.
+    let with_text = owner
+        .get(&app, "/admin/studies/pilot-me/trials.csv?pilots=1")
+        .await
+        .text();
+    let report = |csv: &str| {
+        let data = diaphane_study::analysis::read_csv(csv.as_bytes(), false).unwrap();
+        format!("{:?}", data.report(&diaphane_study::analysis::Options::default()))
+    };
+    assert_eq!(report(&with_text), report(&trials));
+    let signals = diaphane_study::quality::signals_from_csv(with_text.as_bytes(), None).unwrap();
+    assert!(
+        signals.is_empty(),
+        "pilots are no participants for the rules: {signals:?}"
+    );
     // The CLI's export agrees with the download, both ways.
     let mut cli = Vec::new();
     app.state.store.export_trials("pilot-me", &mut cli).await.unwrap();

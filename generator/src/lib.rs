@@ -1102,8 +1102,9 @@ pub fn generate_with_uploads(
     let text_task = recipe.text_task();
     // `fresh`: the views whose shape scene was made, for a label of the text task's own
     // once every other scene has drawn its words (so those scenes are the same in both
-    // modes, and the text task's words are new to the session).
-    let mut text_views: Vec<(String, String, View, bool, Arc<ViewContext>)> = Vec::new();
+    // modes, and the text task's words are new to the session). Only the model and view
+    // are kept: a view's surface map is rebuilt then rather than held for the whole run.
+    let mut text_views: Vec<TextView> = Vec::new();
     // Every scene passed the full check (`check_scene`) as its last placement step, so
     // a made scene is kept and an unplaceable one reported.
     let mut push = |r: std::result::Result<PackageScene, Rejection>, scenes: &mut Vec<PackageScene>| match r {
@@ -1163,13 +1164,14 @@ pub fn generate_with_uploads(
                             side: None,
                             practice: false,
                         }),
-                        TextTask::Fresh => text_views.push((
-                            format!("{name}-v{}", k + 1),
-                            name.clone(),
-                            v.clone(),
-                            false,
-                            view.clone(),
-                        )),
+                        TextTask::Fresh => text_views.push(TextView {
+                            prefix: format!("{name}-v{}", k + 1),
+                            model_name: name.clone(),
+                            view: v.clone(),
+                            practice: false,
+                            model: model.clone(),
+                            file: file.clone(),
+                        }),
                     }
                 }
                 push(r, &mut scenes);
@@ -1227,11 +1229,11 @@ pub fn generate_with_uploads(
         });
     }
     let pv = practice_view(recipe);
-    let view = Arc::new(ViewContext::new(
-        practice_model,
+    let view = ViewContext::new(
+        practice_model.clone(),
         view_spec(&practice_file, recipe.size, recipe.zoom, &pv),
         f,
-    )?);
+    )?;
     let practice = |r: std::result::Result<PackageScene, Rejection>| {
         r.map(|mut s| {
             s.practice = true;
@@ -1260,7 +1262,14 @@ pub fn generate_with_uploads(
                 }),
                 TextTask::Fresh => text_views.insert(
                     0,
-                    ("practice".into(), practice_name.clone(), pv.clone(), true, view.clone()),
+                    TextView {
+                        prefix: "practice".into(),
+                        model_name: practice_name.clone(),
+                        view: pv.clone(),
+                        practice: true,
+                        model: practice_model.clone(),
+                        file: practice_file.clone(),
+                    },
                 ),
             }
         }
@@ -1314,17 +1323,36 @@ pub fn generate_with_uploads(
     }
     // `fresh`: each text trial's label of its own, on its shape scene's geometry, drawn
     // last so that every word in it is new to the session.
-    for (prefix, model_name, v, is_practice, view) in &text_views {
+    let mut seen: std::collections::BTreeSet<String> = scenes
+        .iter()
+        .flat_map(|s| s.spec.labels.iter().map(|l| l.text.clone()))
+        .collect();
+    for t in &text_views {
+        let (prefix, model_name, is_practice) = (&t.prefix, &t.model_name, &t.practice);
         let id = format!("{prefix}-text");
-        let word = deck.draw();
+        let word = words::draw_unseen(&mut deck, &seen).ok_or_else(|| {
+            GenerateError::Recipe(format!(
+                "text_task \"fresh\": the word list has {} words and the recipe's other scenes use {} of them, \
+                 so the text task has no word left that is not seen elsewhere: use fewer models, views or label \
+                 pairs, or text_task \"thesis\"",
+                words::all().len(),
+                seen.len()
+            ))
+        })?;
+        seen.insert(word.clone());
+        let view = ViewContext::new(
+            t.model.clone(),
+            view_spec(&t.file, recipe.size, recipe.zoom, &t.view),
+            f,
+        )?;
         let at = SceneId {
             id: &id,
             model_name,
-            view: v,
+            view: &t.view,
             seed: recipe.seed,
             methods,
         };
-        let r = shape_scene(view, &at, 0, &word, f).map(|mut s| {
+        let r = shape_scene(&view, &at, 0, &word, f).map(|mut s| {
             s.task = Task::Text;
             s.practice = *is_practice;
             s.gauge_position.clear();
@@ -1372,6 +1400,17 @@ pub fn generate_with_uploads(
     }
     package.check()?;
     Ok(package)
+}
+
+/// A view whose `fresh` text scene is placed once every other scene has its words.
+struct TextView {
+    /// The scene ids' stem: `{model}-v{k}`, or `practice`.
+    prefix: String,
+    model_name: String,
+    view: View,
+    practice: bool,
+    model: Arc<Model>,
+    file: String,
 }
 
 /// The order in which a scene's methods are rendered for its check: the most demanding

@@ -674,7 +674,9 @@ impl StudyPackage {
                     "text_trials[{i}]: a depth scene's label is asked for by its side (left or right), and only there"
                 ));
             }
-            if t.practice != scene.practice {
+            // A text scene is made for its trial: they agree on being practice. (Text
+            // trials on shape scenes are left as packages before text scenes had them.)
+            if scene.task == Task::Text && t.practice != scene.practice {
                 return bad(format!(
                     "text_trials[{i}]: a practice text trial shows a practice scene, and only it"
                 ));

@@ -50,9 +50,47 @@ impl Deck {
     }
 }
 
+/// The next word of the deck that is not in `seen`, within two passes over the whole
+/// list (a reshuffle may come between); `None` when every word has been seen.
+pub fn draw_unseen(deck: &mut Deck, seen: &std::collections::BTreeSet<String>) -> Option<String> {
+    let n = all().len();
+    if n <= seen.iter().filter(|w| all().contains(&w.as_str())).count() {
+        return None;
+    }
+    (0..2 * n).map(|_| deck.draw()).find(|w| !seen.contains(w))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The text task's fresh words: never one already seen, and a clear `None` (not a
+    /// loop) once the list is used up, whatever the deck has dealt before.
+    #[test]
+    fn an_unseen_word_is_drawn_while_one_is_left() {
+        let words = all();
+        for dealt in [0, 1, words.len() - 1, words.len(), words.len() + 3] {
+            let mut deck = Deck::new(7);
+            for _ in 0..dealt {
+                deck.draw();
+            }
+            // Every word but one seen: that one comes, after a reshuffle if need be.
+            let left = words[words.len() / 2];
+            let seen: std::collections::BTreeSet<String> =
+                words.iter().filter(|w| **w != left).map(|w| w.to_string()).collect();
+            assert_eq!(
+                draw_unseen(&mut deck, &seen).as_deref(),
+                Some(left),
+                "after {dealt} dealt"
+            );
+            let all_seen: std::collections::BTreeSet<String> = words.iter().map(|w| w.to_string()).collect();
+            assert_eq!(draw_unseen(&mut deck, &all_seen), None);
+        }
+        // Words outside the list do not count as using it up.
+        let mut deck = Deck::new(1);
+        let outside: std::collections::BTreeSet<String> = ["zzzz".to_string()].into();
+        assert!(draw_unseen(&mut deck, &outside).is_some());
+    }
 
     fn one_letter_apart(a: &str, b: &str) -> bool {
         a.len() == b.len() && a.bytes().zip(b.bytes()).filter(|(x, y)| x != y).count() == 1

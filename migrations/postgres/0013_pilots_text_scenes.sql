@@ -9,6 +9,7 @@ ALTER TABLE scenes DROP CONSTRAINT scenes_task_check;
 ALTER TABLE scenes ADD CONSTRAINT scenes_task_check CHECK (task IN ('shape', 'depth', 'text'));
 -- The default consent text said "about 20 minutes" and "and nothing else", neither of
 -- which was true. The consent screen now states the estimated duration and the list of
--- what is recorded itself; studies that kept the default get the corrected one.
+-- what is recorded itself; studies that kept the default get the corrected one, except
+-- closed ones, whose text is the record of what their participants agreed to.
 UPDATE studies SET consent_text = 'This study is about how people see the shape and depth of semi-transparent objects on a screen. You will set the orientation of small gauges, decide which of two labels is closer to a surface, and retype short words. Taking part is voluntary, and you may stop at any time by closing the page. The data are stored without your name and used for research only.'
-    WHERE consent_text = 'This study is about how people see the shape and depth of semi-transparent objects on a screen. It takes about 20 minutes. You will set the orientation of small gauges, decide which of two labels is closer to a surface, and retype short words. We record your answers, how long each took, your age and your gender, and nothing else; the data are stored without your name and used for research only. You may stop at any time by closing the page.';
+    WHERE status <> 'closed' AND consent_text = 'This study is about how people see the shape and depth of semi-transparent objects on a screen. It takes about 20 minutes. You will set the orientation of small gauges, decide which of two labels is closer to a surface, and retype short words. We record your answers, how long each took, your age and your gender, and nothing else; the data are stored without your name and used for research only. You may stop at any time by closing the page.';

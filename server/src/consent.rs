@@ -159,7 +159,9 @@ pub fn recorded(study: &Study) -> Vec<String> {
             "Your Prolific ID and the IDs of this Prolific study and session, which Prolific adds to the link.".into(),
         );
     } else {
-        out.push("A panel ID, if the link you were given carries one.".into());
+        out.push(
+            "The IDs the link you were given carries, if any: a panel ID, and a panel's study and session IDs.".into(),
+        );
     }
     out.push(
         "Your device: the size of the screen and of the browser window, the pixel ratio, whether you use a mouse or touch, \
@@ -167,21 +169,28 @@ pub fn recorded(study: &Study) -> Vec<String> {
          during the study."
             .into(),
     );
-    let mut signals =
-        "While each picture is shown: whether the page was hidden or lost focus, how often and for how long"
-            .to_string();
+    let mut signals = "While each picture is shown: how large it was displayed, whether the page was hidden or lost \
+                       focus, how often and for how long, and whether the window was resized or the server could not \
+                       be reached"
+        .to_string();
     if study.fullscreen {
         signals.push_str(", and how often fullscreen was left");
     }
     signals.push('.');
     out.push(signals);
-    out.push("When you started and finished.".into());
+    out.push("When you started, when you were last active, and when you finished or withdrew.".into());
+    out.push(
+        "In this browser, until they are stored: your answers, and a random key that keeps a reload from signing \
+         you up twice (also stored with your data)."
+            .into(),
+    );
     out.push(
         "A short technical report if a picture fails to load or the page hits an error, so that the problem can be fixed."
             .into(),
     );
     out.push(
-        "Your network address is used only to limit how often one network may sign up, in the server's memory; it is not stored with your data."
+        "Your network address is used only in the server's memory, to limit how often requests may come from one \
+         network; it is not stored with your data."
             .into(),
     );
     out

@@ -659,7 +659,18 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
     let column = |h: &csv::StringRecord, name: &str| h.iter().position(|c| c.trim_start_matches('\u{feff}') == name);
     let need = |name: &str| column(&headers, name).ok_or_else(|| BadSignal(format!("trials.csv has no {name} column")));
     let (who, part, time) = (need("participant")?, need("part")?, need("time_ms")?);
-    let [practice, check, failed, angle, depth, hidden, losses, invalid, exits] = [
+    let [
+        practice,
+        check,
+        failed,
+        angle,
+        depth,
+        hidden,
+        losses,
+        invalid,
+        exits,
+        pilot,
+    ] = [
         "practice",
         "attention_check",
         "attention_failed",
@@ -669,6 +680,7 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
         "focus_losses",
         "timing_invalid",
         "fullscreen_exits",
+        "pilot",
     ]
     .map(|n| column(&headers, n));
     let mut record = csv::StringRecord::new();
@@ -706,6 +718,10 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
                 })
                 .transpose()
         };
+        // Pilot runs (in an export that includes them) are no participants.
+        if flag(pilot, "pilot")? {
+            continue;
+        }
         let p = Part::parse(cell(Some(part)).unwrap_or("")).ok_or_else(|| bad("part is not shape, depth or text"))?;
         let attention_check = flag(check, "attention_check")?;
         let failed = if !attention_check {

@@ -622,14 +622,16 @@ pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<Stri
             })
             .collect(),
         answered,
-        done: (p.state == ParticipantState::Finished).then(|| done_view(&study)),
+        done: (p.state == ParticipantState::Finished).then(|| done_view(&study, &p)),
     }))
 }
 
-fn done_view(study: &Study) -> DoneView {
+/// The done screen's code and redirect. A pilot run is shown the code (to check it) but
+/// never sent on: a panel's redirect would report a completion that is no participant's.
+fn done_view(study: &Study, p: &Participant) -> DoneView {
     DoneView {
         completion_code: study.completion_code.clone(),
-        redirect_url: study.redirect_url.clone(),
+        redirect_url: study.redirect_url.clone().filter(|_| !p.pilot),
     }
 }
 
@@ -831,7 +833,7 @@ fn device_of(state: &AppState, v: serde_json::Value, with: &str) -> Option<Devic
 pub async fn finish(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<Json<DoneView>> {
     let (p, study) = who(&state, &token).await?;
     if p.state == ParticipantState::Finished {
-        return Ok(Json(done_view(&study)));
+        return Ok(Json(done_view(&study, &p)));
     }
     p.may_post()?;
     let planned = plan_of(&state, &p, &study).await?;
@@ -841,7 +843,7 @@ pub async fn finish(State(state): State<Arc<AppState>>, Path(token): Path<String
         return Err(ApiError::Conflict(format!("{missing} trials are not answered yet")));
     }
     state.store.finish(p.id).await?;
-    Ok(Json(done_view(&study)))
+    Ok(Json(done_view(&study, &p)))
 }
 
 /// `/stimuli/{hash}.png`: from the disk cache, or rendered by the worker.

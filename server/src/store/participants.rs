@@ -960,7 +960,8 @@ impl Store {
     /// Deletes a pilot run of the study with everything it recorded. Only a pilot: a
     /// participant's data is never deleted from here.
     pub async fn delete_pilot(&self, study_id: i64, participant_id: i64) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        // The write lock first (SQLite): trials keep arriving while an owner deletes.
+        let mut tx = super::begin_write(&self.pool, self.backend).await?;
         let row = sqlx::query("SELECT pilot, token FROM participants WHERE id = $1 AND study_id = $2")
             .bind(participant_id)
             .bind(study_id)

@@ -362,7 +362,7 @@ impl Store {
     /// Deletes a draft study nobody has joined (a generator run that was not wanted);
     /// an opened or closed study, or one with participants, keeps its data.
     pub async fn delete_draft(&self, study_id: i64) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = super::begin_write(&self.pool, self.backend).await?;
         let status: Option<String> = sqlx::query_scalar("SELECT status FROM studies WHERE id = $1")
             .bind(study_id)
             .fetch_optional(&mut *tx)

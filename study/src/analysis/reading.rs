@@ -39,7 +39,7 @@ pub enum CsvError {
 }
 
 /// Reads `trials.csv` (as `diaphane export trials` writes it, or any CSV with those
-/// columns) into a dataset. Rows with `practice` = 1 or `excluded` = 1 are left out
+/// columns) into a dataset. Rows with `practice` = 1, `excluded` = 1 or `pilot` = 1 are left out
 /// when those columns exist; an empty field is no value; text cells are read back
 /// through [`unprotect_cell`]. Errors name the line (records
 /// counted from the header, line 1).
@@ -91,6 +91,8 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &Exclud
     };
     let practice = column("practice");
     let excluded = column("excluded");
+    // An export that includes pilot runs marks them; they are never analysed.
+    let pilot = column("pilot");
     let attention_check = column("attention_check");
     let timing_invalid = column("timing_invalid");
     let time = VARIABLES
@@ -113,6 +115,7 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &Exclud
         model,
         practice,
         excluded,
+        pilot,
         attention_check,
         timing_invalid,
         time,
@@ -182,6 +185,7 @@ struct Columns<'a> {
     model: Option<usize>,
     practice: Option<usize>,
     excluded: Option<usize>,
+    pilot: Option<usize>,
     /// Rows of attention checks are left out; a row whose time is invalid (the page was
     /// hidden) keeps its other values.
     attention_check: Option<usize>,
@@ -210,6 +214,7 @@ fn read_records(
         model,
         practice,
         excluded,
+        pilot,
         attention_check,
         timing_invalid,
         time,
@@ -326,7 +331,11 @@ fn read_records(
                 ))),
             }
         };
-        if flag(practice, "practice")? || flag(excluded, "excluded")? || flag(attention_check, "attention_check")? {
+        if flag(practice, "practice")?
+            || flag(excluded, "excluded")?
+            || flag(pilot, "pilot")?
+            || flag(attention_check, "attention_check")?
+        {
             continue;
         }
         if !left_out.is_empty() && left_out.contains(record(participant)) {

@@ -312,7 +312,8 @@ pub async fn generate(
         .collect();
     match package_of_recipe(&state, &a, text, &ticked).await {
         Ok(package) => create(&state, &a, package).await,
-        Err(problem) => {
+        Err(Refused::Server(e)) => Err(e),
+        Err(Refused::Form(problem)) => {
             // The form again, as it was sent, with the problem at its field: nothing
             // written is lost (422: the recipe, not the server, is at fault).
             let me = &a.session.experimenter;
@@ -335,19 +336,28 @@ pub async fn generate(
     }
 }
 
+/// Why a recipe made no package: the recipe's fault, said at its field, or the server's.
+enum Refused {
+    Form(FormProblem),
+    Server(HtmlError),
+}
+
+impl From<FormProblem> for Refused {
+    fn from(p: FormProblem) -> Refused {
+        Refused::Form(p)
+    }
+}
+
 /// The package a recipe (and the ticked methods) makes, or what is wrong, at its field.
 async fn package_of_recipe(
     state: &Arc<AppState>,
     a: &Access,
     text: &str,
     ticked: &[&str],
-) -> Result<StudyPackage, FormProblem> {
+) -> Result<StudyPackage, Refused> {
     let me = &a.session.experimenter;
     if text.trim().is_empty() {
-        return Err(FormProblem::at(
-            "recipe",
-            "the recipe is empty: write one, or start from the example",
-        ));
+        return Err(FormProblem::at("recipe", "the recipe is empty: write one, or start from the example").into());
     }
     let mut recipe =
         diaphane_generator::Recipe::from_json(text).map_err(|e| FormProblem::at("recipe", format!("{e:#}")))?;
@@ -357,7 +367,8 @@ async fn package_of_recipe(
             return Err(FormProblem::at(
                 "methods",
                 "the recipe lists \"methods\" and methods are ticked below it: choose them in one place",
-            ));
+            )
+            .into());
         }
         recipe.methods = ticked_methods(state, me, ticked)
             .await
@@ -367,18 +378,24 @@ async fn package_of_recipe(
     // A slug that is taken: said before minutes of generating. A draft of the same slug
     // may be deleted (with its pilot runs) to generate it again.
     if let Ok(existing) = state.store.study(&recipe.slug).await {
+        // Only someone who may see that study learns more than that it exists.
+        let sees = me.is_admin || matches!(state.store.role(existing.id, me.id).await, Ok(Some(_)));
         let mut p = FormProblem::at(
             "slug",
-            format!(
-                "a study with the slug {:?} exists ({}): choose another slug{}",
-                recipe.slug,
-                existing.status,
-                if existing.status == StudyStatus::Draft {
-                    ", or delete that draft to generate it again"
-                } else {
-                    ""
-                }
-            ),
+            if sees {
+                format!(
+                    "a study with the slug {:?} exists ({}): choose another slug{}",
+                    recipe.slug,
+                    existing.status,
+                    if existing.status == StudyStatus::Draft {
+                        ", or delete that draft to generate it again"
+                    } else {
+                        ""
+                    }
+                )
+            } else {
+                format!("a study with the slug {:?} exists: choose another slug", recipe.slug)
+            },
         );
         if existing.status == StudyStatus::Draft && a_owns(state, &existing, me).await {
             p.fix = Some((
@@ -386,7 +403,7 @@ async fn package_of_recipe(
                 "Delete that draft (says what goes with it first)".into(),
             ));
         }
-        return Err(p);
+        return Err(p.into());
     }
     // Only the models the server lists: anything else (a file that exists but is no
     // model, a path that names nothing) gets the same answer, so the form tells nothing
@@ -423,14 +440,16 @@ async fn package_of_recipe(
             continue;
         }
         if !listed.iter().any(|l| l == m) {
-            return Err(unknown_model(m));
+            return Err(unknown_model(m).into());
         }
     }
     let models = state.models.clone();
-    tokio::task::spawn_blocking(move || diaphane_generator::generate_with_uploads(&recipe, &models, &uploads))
-        .await
-        .map_err(|e| FormProblem::at("recipe", format!("the generator stopped: {e}")))?
-        .map_err(|e| FormProblem::at("recipe", format!("{e:#}")))
+    // A generator that stopped (a panic) is the server's fault, not the recipe's.
+    let made =
+        tokio::task::spawn_blocking(move || diaphane_generator::generate_with_uploads(&recipe, &models, &uploads))
+            .await
+            .map_err(|e| Refused::Server(internal(e)))?;
+    Ok(made.map_err(|e| FormProblem::at("recipe", format!("{e:#}")))?)
 }
 
 /// Whether `me` may delete the study (its owner, or an administrator).
@@ -716,7 +735,7 @@ async fn overview_page_with(
         })
         .collect();
     let pilots = participants.iter().filter(|p| p.pilot).count();
-    let estimate = crate::consent::estimate(&state.store, study).await?;
+    let estimate = state.estimate(study).await?;
     html(OverviewPage {
         me: &a.session.experimenter,
         csrf: &a.session.csrf_token,
