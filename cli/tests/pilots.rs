@@ -31,31 +31,13 @@ fn pilot_token(r: &Reply, slug: &str) -> String {
     value.split_once('=').unwrap().1.to_string()
 }
 
-/// Consent, registration, every trial answered right, finish: as the page would.
+/// A pilot's session: it arrives unconsented, then goes as a participant's does.
 async fn take_as_pilot(app: &TestApp, slug: &str, token: &str) {
     let progress = app.get(&format!("/api/p/{token}")).await.json();
     assert_eq!(progress["pilot"], true, "{progress}");
     assert_eq!(progress["consented"], false, "a pilot goes through the consent screen");
     assert!(progress["study"]["recorded"].as_array().unwrap().len() >= 4);
-    let r = app.post_json(&format!("/api/p/{token}/consent"), &json!({})).await;
-    assert_eq!(r.status, StatusCode::NO_CONTENT);
-    let r = app
-        .post_json(
-            &format!("/api/p/{token}/register"),
-            &json!({"age": 40, "gender": "prefer-not-to-say"}),
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.text());
-    let package = app.state.store.export(slug).await.unwrap();
-    for (n, t) in progress["trials"].as_array().unwrap().iter().enumerate() {
-        let key = t["key"].as_str().unwrap();
-        let mut body = trial(key, n, right_answer(&package, key));
-        body["idempotency_key"] = json!(format!("{token}-{n:04}"));
-        let r = app.post_json(&format!("/api/p/{token}/trials"), &body).await;
-        assert_eq!(r.status, StatusCode::OK, "{}", r.text());
-    }
-    let r = app.post_json(&format!("/api/p/{token}/finish"), &json!({})).await;
-    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    take_as_participant(app, slug, token, &progress).await;
 }
 
 fn csv_rows(text: &str) -> Vec<Vec<String>> {

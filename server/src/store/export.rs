@@ -15,18 +15,26 @@ use crate::export::{
     opt_i64, stream_csv,
 };
 
-/// The fields of one row in `columns`' order: `all` holds every column of `table`, and
-/// the ones an export leaves out (`pilot`, without pilots) are dropped.
-fn chosen(table: &[Column], columns: &[&Column], all: Vec<String>) -> Vec<String> {
-    if columns.len() == table.len() {
-        return all;
-    }
+/// Which of a table's columns a row leaves out: worked out once per export, so that a
+/// row costs one index test per field (a million rows are written in one call).
+fn left_out(table: &[Column], columns: &[&Column]) -> Vec<bool> {
     table
         .iter()
-        .zip(all)
-        .filter(|(c, _)| columns.iter().any(|k| k.name == c.name))
-        .map(|(_, v)| v)
+        .map(|c| !columns.iter().any(|k| k.name == c.name))
         .collect()
+}
+
+/// The fields of one row in the export's order: `all` holds every column of the table,
+/// and those `out` marks (`pilot`, without pilots) are dropped.
+fn chosen(out: &[bool], mut all: Vec<String>) -> Vec<String> {
+    if out.iter().any(|o| *o) {
+        let mut i = 0;
+        all.retain(|_| {
+            i += 1;
+            !out[i - 1]
+        });
+    }
+    all
 }
 
 impl Store {
@@ -64,6 +72,7 @@ impl Store {
         .bind(i64::from(include_pilots))
         .fetch(&self.pool);
         let columns = columns_of(TRIAL_COLUMNS, include_pilots);
+        let out = left_out(TRIAL_COLUMNS, &columns);
         stream_csv(sink, &columns, rows, |r| {
             let part: String = r.try_get("part")?;
             let check = r.try_get::<i64, _>("attention_check")?;
@@ -120,7 +129,7 @@ impl Store {
                 r.try_get("received_at")?,
                 r.try_get("idempotency_key")?,
             ];
-            Ok(chosen(TRIAL_COLUMNS, &columns, all))
+            Ok(chosen(&out, all))
         })
         .await
     }
@@ -192,6 +201,7 @@ impl Store {
         .bind(i64::from(include_pilots))
         .fetch(&self.pool);
         let columns = columns_of(PARTICIPANT_COLUMNS, include_pilots);
+        let out = left_out(PARTICIPANT_COLUMNS, &columns);
         stream_csv(sink, &columns, rows, |r| {
             let all = vec![
                 study.slug.clone(),
@@ -220,7 +230,7 @@ impl Store {
                 opt_i64(r.try_get("smallest_h")?),
                 r.try_get::<i64, _>("kept_despite_rules")?.to_string(),
             ];
-            Ok(chosen(PARTICIPANT_COLUMNS, &columns, all))
+            Ok(chosen(&out, all))
         })
         .await
     }
