@@ -26,6 +26,7 @@ use diaphane_renderer::spec::{CameraSpec, LabelSpec, Projection, Rgb};
 use diaphane_renderer::{ModelGeometry, ModelRoot, Reference, RenderError, Scene, SceneSpec};
 use glam::DVec3;
 
+pub use diaphane_i18n::Language;
 pub use error::{GenerateError, Result};
 pub use package::{
     BadTitle, GaugeTruth, LabelTruth, MAX_METHODS, MAX_SCENES, MAX_TEXT_TRIALS, MAX_TITLE_CHARS, ModelInfo,
@@ -483,6 +484,8 @@ struct SceneId<'a> {
     view: &'a View,
     seed: u64,
     methods: &'a [StudyMethod],
+    /// The study's language: the attention checks' instructions are in it.
+    language: Language,
 }
 
 fn base_scene(at: &SceneId<'_>, task: Task, spec: SceneSpec) -> PackageScene {
@@ -818,13 +821,15 @@ fn depth_scene(
     })
 }
 
-/// Attention checks: the shape check's instruction, written on its stimulus.
-pub const SHAPE_CHECK_INSTRUCTION: &str =
-    "For this picture only: set the gauge to point straight at you (a full circle).";
+/// Attention checks: the shape check's instruction, written on its stimulus, in the
+/// study's language (`attention-shape` in `locales/*/server.ftl`).
+pub fn shape_check_instruction(language: Language) -> String {
+    diaphane_i18n::message(language, "attention-shape", &[])
+}
 
-/// The depth check's instruction, naming the label to choose.
-pub fn depth_check_instruction(word: &str) -> String {
-    format!("For this picture only: choose \u{201c}{word}\u{201d}.")
+/// The depth check's instruction, naming the label to choose (`attention-depth`).
+pub fn depth_check_instruction(language: Language, word: &str) -> String {
+    diaphane_i18n::message(language, "attention-depth", &[("word", diaphane_i18n::Arg::Text(word))])
 }
 
 /// A depth check's other label floats this far (fitted units) in front of the nearest
@@ -873,7 +878,7 @@ fn attention_shape_scene(
         s.gauge_position = vec![Pixel { x: t.x, y: t.y }];
         s.truth.gauges = vec![t];
         s.attention_check = true;
-        s.instruction = Some(SHAPE_CHECK_INSTRUCTION.into());
+        s.instruction = Some(shape_check_instruction(at.language));
         checked += 1;
         match accept(view, at, fairness, s) {
             Ok(s) => return Ok(s),
@@ -906,6 +911,7 @@ fn attention_depth_scene(
             view: at.view,
             seed: at.seed,
             methods: at.methods,
+            language: at.language,
         };
         match depth_scene(view, &tried, words, fairness) {
             Ok(s) => match label_in_front(view, at, fairness, s) {
@@ -987,7 +993,7 @@ fn label_in_front(
     s.spec = spec;
     s.id = at.id.to_string();
     s.attention_check = true;
-    s.instruction = Some(depth_check_instruction(&near.text));
+    s.instruction = Some(depth_check_instruction(at.language, &near.text));
     accept(view, at, fairness, s).map_err(|p| p.detail)
 }
 
@@ -1093,7 +1099,7 @@ pub fn generate_with_uploads(
         }
     };
     let f = &recipe.fairness;
-    let mut deck = words::Deck::new(recipe.seed);
+    let mut deck = words::Deck::of(recipe.seed, recipe.language);
     let mut scenes = Vec::new();
     let mut rejected = Vec::new();
     let mut infos = Vec::new();
@@ -1153,6 +1159,7 @@ pub fn generate_with_uploads(
                     view: v,
                     seed: recipe.seed,
                     methods,
+                    language: recipe.language,
                 };
                 let r = shape_scene(&view, &at, recipe.gauges, &word, f);
                 if let Ok(s) = &r {
@@ -1185,6 +1192,7 @@ pub fn generate_with_uploads(
                     view: v,
                     seed: recipe.seed,
                     methods,
+                    language: recipe.language,
                 };
                 let r = depth_scene(&view, &at, [&pair[0], &pair[1]], f);
                 if text_task == TextTask::Thesis
@@ -1248,6 +1256,7 @@ pub fn generate_with_uploads(
             view: &pv,
             seed: recipe.seed,
             methods,
+            language: recipe.language,
         };
         let r = practice(shape_scene(&view, &at, recipe.gauges.min(2), &word, f));
         if let Ok(s) = &r {
@@ -1283,6 +1292,7 @@ pub fn generate_with_uploads(
             view: &pv,
             seed: recipe.seed,
             methods,
+            language: recipe.language,
         };
         push(practice(depth_scene(&view, &at, [&pair[0], &pair[1]], f)), &mut scenes);
     }
@@ -1303,6 +1313,7 @@ pub fn generate_with_uploads(
                     view: &pv,
                     seed: recipe.seed,
                     methods,
+                    language: recipe.language,
                 };
                 let r = match task {
                     Task::Depth => {
@@ -1335,7 +1346,7 @@ pub fn generate_with_uploads(
                 "text_task \"fresh\": the word list has {} words and the recipe's other scenes use {} of them, \
                  so the text task has no word left that is not seen elsewhere: use fewer models, views or label \
                  pairs, or text_task \"thesis\"",
-                words::all().len(),
+                words::list(recipe.language).len(),
                 seen.len()
             ))
         })?;
@@ -1351,6 +1362,7 @@ pub fn generate_with_uploads(
             view: &t.view,
             seed: recipe.seed,
             methods,
+            language: recipe.language,
         };
         let r = shape_scene(&view, &at, 0, &word, f).map(|mut s| {
             s.task = Task::Text;

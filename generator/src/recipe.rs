@@ -3,6 +3,7 @@
 //! a file (the demo study's recipe is committed as `studies/demo/recipe.json`).
 
 use diaphane_renderer::StudyMethod;
+pub use diaphane_i18n::Language;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GenerateError, Result};
@@ -59,6 +60,27 @@ pub struct Recipe {
     /// always states the mode it was made with.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub text_task: Option<TextTask>,
+    /// The language participants take the study in (`en`, the default, or `cs`; `en-XA`
+    /// is the pseudo-locale for tests): the page's words, the attention checks'
+    /// instructions and the text task's word list. One per package, since the labels are
+    /// placed and checked for their words.
+    #[serde(default, skip_serializing_if = "Language::is_english")]
+    pub language: Language,
+    /// Whether a typed answer may omit a label's diacritics (`zaba` for `žába`): on by
+    /// default. The labels' marks are a few pixels at stimulus size, and the text task
+    /// measures whether the word was read, not whether the participant's keyboard has
+    /// a háček; a wrong or an added mark is an error either way. Fixed with the package,
+    /// so that every participant's answers are scored by one rule.
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub forgive_diacritics: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// Which labels the text task asks participants to retype.

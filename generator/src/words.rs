@@ -1,12 +1,34 @@
-//! Label texts: the bundled word list (`generator/assets/words.txt`, public domain),
-//! dealt from a deck shuffled by the recipe's seed, so that no word repeats within a
-//! package until the list is exhausted (then the deck is reshuffled).
+//! Label texts: the bundled word lists, one per language (`generator/assets/words.txt`
+//! in English, `words-cs.txt` in Czech; public domain), dealt from a deck shuffled by the
+//! recipe's seed, so that no word repeats within a package until the list is exhausted
+//! (then the deck is reshuffled).
+//!
+//! Every list keeps the same promises, counted in characters: 4–8 letters, no word a
+//! prefix of another, none one letter away from another, and all three again once
+//! diacritics are removed (a study may forgive a missing one: `zaba` must still name
+//! one word). `scripts/check-words.py` checks a list being edited; the tests here are
+//! the rule.
+
+use diaphane_i18n::Language;
 
 use crate::rng::Stream;
 
 static WORDS: &str = include_str!("../assets/words.txt");
+static WORDS_CS: &str = include_str!("../assets/words-cs.txt");
 
-/// The words of the bundled list, in file order.
+/// The words of a language's list, in file order (the pseudo-locale uses English's).
+pub fn list(language: Language) -> Vec<&'static str> {
+    let text = match language {
+        Language::Czech => WORDS_CS,
+        Language::English | Language::Pseudo => WORDS,
+    };
+    text.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect()
+}
+
+/// The words of the English list, in file order.
 pub fn all() -> Vec<&'static str> {
     WORDS
         .lines()
@@ -18,19 +40,27 @@ pub fn all() -> Vec<&'static str> {
 pub struct Deck {
     rng: Stream,
     cards: Vec<&'static str>,
+    words: Vec<&'static str>,
 }
 
 impl Deck {
+    /// A deck of the English list.
     pub fn new(seed: u64) -> Deck {
+        Deck::of(seed, Language::English)
+    }
+
+    /// A deck of `language`'s list.
+    pub fn of(seed: u64, language: Language) -> Deck {
         Deck {
             rng: Stream::new(seed, "words"),
             cards: Vec::new(),
+            words: list(language),
         }
     }
 
     pub fn draw(&mut self) -> String {
         if self.cards.is_empty() {
-            let mut cards = all();
+            let mut cards = self.words.clone();
             self.rng.shuffle(&mut cards);
             // Dealt from the end.
             cards.reverse();
@@ -53,8 +83,8 @@ impl Deck {
 /// The next word of the deck that is not in `seen`, within two passes over the whole
 /// list (a reshuffle may come between); `None` when every word has been seen.
 pub fn draw_unseen(deck: &mut Deck, seen: &std::collections::BTreeSet<String>) -> Option<String> {
-    let n = all().len();
-    if n <= seen.iter().filter(|w| all().contains(&w.as_str())).count() {
+    let n = deck.words.len();
+    if n <= seen.iter().filter(|w| deck.words.contains(&w.as_str())).count() {
         return None;
     }
     (0..2 * n).map(|_| deck.draw()).find(|w| !seen.contains(w))
@@ -93,24 +123,61 @@ mod tests {
     }
 
     fn one_letter_apart(a: &str, b: &str) -> bool {
-        a.len() == b.len() && a.bytes().zip(b.bytes()).filter(|(x, y)| x != y).count() == 1
+        let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+        a.len() == b.len() && a.iter().zip(&b).filter(|(x, y)| x != y).count() == 1
+    }
+
+    /// The word without its diacritics, as a forgiving comparison sees it.
+    fn stripped(w: &str) -> String {
+        use unicode_normalization::UnicodeNormalization;
+        w.nfd().filter(|c| !unicode_normalization::char::is_combining_mark(*c)).collect()
+    }
+
+    fn keeps_the_promises(words: &[&str], min: usize) {
+        use unicode_normalization::UnicodeNormalization;
+        assert!(words.len() >= min, "{}", words.len());
+        for (i, a) in words.iter().enumerate() {
+            let n = a.chars().count();
+            assert!((4..=8).contains(&n) && a.chars().all(char::is_lowercase), "{a}");
+            assert_eq!(a.nfc().collect::<String>(), *a, "{a} is not NFC");
+            for b in &words[i + 1..] {
+                for (x, y) in [(a.to_string(), b.to_string()), (stripped(a), stripped(b))] {
+                    assert_ne!(x, y, "{a} / {b}");
+                    assert!(!x.starts_with(&y) && !y.starts_with(&x), "{a} / {b}");
+                    assert!(!one_letter_apart(&x, &y), "{a} / {b}");
+                }
+            }
+        }
     }
 
     #[test]
     fn the_list_keeps_its_promises() {
         let words = all();
-        assert!(words.len() >= 150, "{}", words.len());
-        for (i, a) in words.iter().enumerate() {
-            assert!(
-                (4..=8).contains(&a.len()) && a.bytes().all(|b| b.is_ascii_lowercase()),
-                "{a}"
-            );
-            for b in &words[i + 1..] {
-                assert_ne!(a, b);
-                assert!(!a.starts_with(b) && !b.starts_with(a), "{a} / {b}");
-                assert!(!one_letter_apart(a, b), "{a} / {b}");
+        assert!(words.iter().all(|w| w.bytes().all(|b| b.is_ascii_lowercase())));
+        keeps_the_promises(&words, 150);
+    }
+
+    #[test]
+    fn the_label_font_draws_every_word_of_every_list() {
+        for language in Language::ALL {
+            for w in list(language) {
+                let missing = diaphane_renderer::labels::missing_glyphs(w);
+                assert!(missing.is_empty(), "{language}: {w} lacks {missing:?}");
             }
         }
+        // The check can fail: a letter outside DejaVu Sans is caught.
+        assert_eq!(diaphane_renderer::labels::missing_glyphs("a\u{10FFFD}"), vec!['\u{10FFFD}']);
+    }
+
+    #[test]
+    fn every_language_s_list_keeps_the_same_promises() {
+        for language in Language::ALL {
+            keeps_the_promises(&list(language), 150);
+        }
+        // The Czech list is there for its marks.
+        let cs = list(Language::Czech);
+        let marked = cs.iter().filter(|w| stripped(w) != **w).count();
+        assert!(marked * 3 >= cs.len(), "{marked} of {}", cs.len());
     }
 
     #[test]

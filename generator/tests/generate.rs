@@ -641,7 +641,7 @@ fn attention_checks_are_instructed_placed_after_a_trial_and_verified() {
                 let named = s.truth.labels.iter().find(|t| t.side == Some(closer)).unwrap();
                 assert_eq!(
                     s.instruction.as_deref(),
-                    Some(depth_check_instruction(&named.text).as_str())
+                    Some(depth_check_instruction(Default::default(), &named.text).as_str())
                 );
                 assert!(
                     s.truth.labels.iter().all(|t| t.bbox[3] <= ATTENTION_NOTE_TOP * 320.0),

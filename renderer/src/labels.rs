@@ -20,6 +20,18 @@ use crate::spec::LabelSpec;
 /// `renderer/assets/fonts/`.
 static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 
+/// The characters of `text` that the label font has no glyph for (drawn as nothing):
+/// a word list or a language whose letters the font lacks would make a label
+/// unreadable in every method.
+pub fn missing_glyphs(text: &str) -> Vec<char> {
+    let Ok(font) = FontRef::try_from_slice(FONT) else {
+        return text.chars().collect();
+    };
+    text.chars()
+        .filter(|c| !c.is_whitespace() && font.glyph_id(*c).0 == 0)
+        .collect()
+}
+
 /// Texels per screen pixel of the label's height, and the bounds of the raster height.
 const OVERSAMPLE: f64 = 2.0;
 const MIN_RASTER_PX: f64 = 12.0;

@@ -72,12 +72,13 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    /// The sentence the consent screen shows.
-    pub fn sentence(&self) -> String {
-        match self.minutes {
-            1 => "It takes about 1 minute.".into(),
-            m => format!("It takes about {m} minutes."),
-        }
+    /// The sentence the consent screen shows, in `language`.
+    pub fn sentence(&self, language: diaphane_i18n::Language) -> String {
+        diaphane_i18n::message(
+            language,
+            "consent-duration",
+            &[("minutes", diaphane_i18n::Arg::Number(f64::from(self.minutes)))],
+        )
     }
 }
 
@@ -147,51 +148,74 @@ pub async fn estimate(store: &Store, study: &Study) -> Result<Estimate, StoreErr
     Ok(estimate_from(&trials, &own))
 }
 
-/// What this study records about a participant, as the consent screen lists it: from
-/// its settings, so that switching one on or off changes the list.
+/// What this study records about a participant, as the consent screen lists it, in
+/// the study's language: from its settings, so that switching one on or off changes the
+/// list. Then the participant's rights (GDPR art. 13): how to withdraw, and how long
+/// what identifies them is kept.
 pub fn recorded(study: &Study) -> Vec<String> {
-    let mut out = vec![
-        "Your answer to each question, and how long you took to give it.".to_string(),
-        "Your age and your gender, as you give them.".into(),
-    ];
-    if study.prolific_study_id.is_some() {
-        out.push(
-            "Your Prolific ID and the IDs of this Prolific study and session, which Prolific adds to the link.".into(),
-        );
+    let lang = study.language();
+    let m = |id: &str| diaphane_i18n::message(lang, id, &[]);
+    let mut out = vec![m("recorded-answers"), m("recorded-age-gender")];
+    out.push(m(if study.prolific_study_id.is_some() {
+        "recorded-ids-prolific"
     } else {
-        out.push(
-            "The IDs the link you were given carries, if any: a panel ID, and a panel's study and session IDs.".into(),
-        );
+        "recorded-ids-link"
+    }));
+    out.push(m("recorded-device"));
+    out.push(m(if study.fullscreen {
+        "recorded-signals-fullscreen"
+    } else {
+        "recorded-signals"
+    }));
+    for id in ["recorded-times", "recorded-browser", "recorded-reports", "recorded-address", "rights-withdraw"] {
+        out.push(m(id));
     }
-    out.push(
-        "Your device: the size of the screen and of the browser window, the pixel ratio, whether you use a mouse or touch, \
-         and the browser's user-agent text (browser, version and operating system); again whenever one of these changes \
-         during the study."
-            .into(),
-    );
-    let mut signals = "While each picture is shown: how large it was displayed, whether the page was hidden or lost \
-                       focus, how often and for how long, and whether the window was resized or the server could not \
-                       be reached"
-        .to_string();
-    if study.fullscreen {
-        signals.push_str(", and how often fullscreen was left");
-    }
-    signals.push('.');
-    out.push(signals);
-    out.push("When you started, when you were last active, and when you finished or withdrew.".into());
-    out.push(
-        "In this browser, until they are stored: your answers, and a random key that keeps a reload from signing \
-         you up twice (also stored with your data)."
-            .into(),
-    );
-    out.push(
-        "A short technical report if a picture fails to load or the page hits an error, so that the problem can be fixed."
-            .into(),
-    );
-    out.push(
-        "Your network address is used only in the server's memory, to limit how often requests may come from one \
-         network; it is not stored with your data."
-            .into(),
-    );
+    out.push(match study.retention_days {
+        None => m("rights-retention-none"),
+        Some(days) => diaphane_i18n::message(
+            lang,
+            "rights-retention-days",
+            &[("days", diaphane_i18n::Arg::Number(days as f64))],
+        ),
+    });
     out
+}
+
+/// Everything the consent screen shows, and its version: the hash a participant's
+/// consent is recorded with. Editing the text, the contact or a setting that changes
+/// the list makes a new version; a page that shows an older one is refused at consent.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConsentVersion {
+    pub version: String,
+    pub language: diaphane_i18n::Language,
+    pub consent: String,
+    pub recorded: Vec<String>,
+    pub contact: String,
+}
+
+impl ConsentVersion {
+    pub fn of(study: &Study) -> ConsentVersion {
+        let (language, consent, recorded, contact) =
+            (study.language(), study.consent_text.clone(), recorded(study), study.contact_text.clone());
+        // Length-prefixed fields: no two different screens hash alike.
+        let mut h = blake3::Hasher::new_derive_key("diaphane consent version v1");
+        let mut field = |t: &str| {
+            h.update(&(t.len() as u64).to_le_bytes());
+            h.update(t.as_bytes());
+        };
+        field(language.code());
+        field(&consent);
+        field(&contact);
+        for line in &recorded {
+            field(line);
+        }
+        let version = h.finalize().to_hex()[..16].to_string();
+        ConsentVersion {
+            version,
+            language,
+            consent,
+            recorded,
+            contact,
+        }
+    }
 }

@@ -107,17 +107,75 @@ pub fn depth_error(chosen_left: bool, closer_is_left: bool) -> u8 {
     u8::from(chosen_left != closer_is_left)
 }
 
-/// How typed text is compared with a label: surrounding whitespace removed, runs of
-/// inner whitespace made one space, case folded (Unicode lower case). Labels are single
-/// words from the bundled list, so nothing else (accents, punctuation) is forgiven.
+/// How typed text is compared with a label: Unicode NFC (so that a keyboard that sends
+/// `z` + combining háček types the same `ž` as one that sends `ž`), surrounding
+/// whitespace removed, runs of inner whitespace made one space, case folded (Unicode
+/// lower case). The page applies the same rule (`web/static/answers.js`); both are tested
+/// against `web/tests/answer-cases.json`.
 pub fn normalise_text(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase()
+    use unicode_normalization::UnicodeNormalization;
+    let nfc: String = s.nfc().collect();
+    nfc.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase()
 }
 
-/// Thesis `text-error`: 0 if the label was retyped correctly (after
-/// [`normalise_text`]), 1 if not.
-pub fn text_error(typed: &str, label: &str) -> u8 {
-    u8::from(normalise_text(typed) != normalise_text(label))
+/// Whether a typed answer may omit a label's diacritics (`zaba` for `žába`): a study
+/// setting, on by default (docs/study-server.md says why).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TextComparison {
+    pub forgive_diacritics: bool,
+}
+
+impl Default for TextComparison {
+    fn default() -> Self {
+        TextComparison {
+            forgive_diacritics: true,
+        }
+    }
+}
+
+/// A normalised text as letters with the marks on each (NFD): `žába` is
+/// `[(Some('z'), "\u{30c}"), (Some('a'), "\u{301}"), (Some('b'), ""), (Some('a'), "")]`.
+/// Marks before any letter belong to a letter with no base (`None`).
+fn letters_and_marks(s: &str) -> Vec<(Option<char>, String)> {
+    use unicode_normalization::UnicodeNormalization;
+    use unicode_normalization::char::is_combining_mark;
+    let mut out: Vec<(Option<char>, String)> = Vec::new();
+    for c in s.nfd() {
+        if is_combining_mark(c) {
+            match out.last_mut() {
+                Some((_, marks)) => marks.push(c),
+                None => out.push((None, c.to_string())),
+            }
+        } else {
+            out.push((Some(c), String::new()));
+        }
+    }
+    out
+}
+
+/// Whether `typed` reads as `label`: equal after [`normalise_text`], or, when
+/// diacritics are forgiven, equal letter by letter where each typed letter carries
+/// either no mark or exactly the label's marks. Omitting a mark is forgiven; a wrong or
+/// an added one is not (`źába`, `tigér` are errors).
+pub fn text_matches(typed: &str, label: &str, how: TextComparison) -> bool {
+    let (t, l) = (normalise_text(typed), normalise_text(label));
+    if t == l {
+        return true;
+    }
+    if !how.forgive_diacritics {
+        return false;
+    }
+    let (t, l) = (letters_and_marks(&t), letters_and_marks(&l));
+    t.len() == l.len()
+        && t.iter()
+            .zip(&l)
+            .all(|((tc, tm), (lc, lm))| tc == lc && (tm.is_empty() || tm == lm))
+}
+
+/// Thesis `text-error`: 0 if the label was retyped correctly ([`text_matches`]), 1 if
+/// not.
+pub fn text_error(typed: &str, label: &str, how: TextComparison) -> u8 {
+    u8::from(!text_matches(typed, label, how))
 }
 
 /// Longest text answer kept, in characters.
@@ -180,8 +238,14 @@ pub enum BadResponse {
     Kind { part: Part, expected: &'static str },
 }
 
-/// Scores `response` against the trial's `answer`: the one rule every trial is scored by.
+/// Scores `response` against the trial's `answer`, typed text compared with diacritics
+/// forgiven (the default setting).
 pub fn score(answer: &Answer, response: &TrialResponse) -> Result<TrialScores, BadResponse> {
+    score_with(answer, response, TextComparison::default())
+}
+
+/// Scores `response` against the trial's `answer`: the one rule every trial is scored by.
+pub fn score_with(answer: &Answer, response: &TrialResponse, text: TextComparison) -> Result<TrialScores, BadResponse> {
     if [response.shown_at, response.answered_at]
         .iter()
         .flatten()
@@ -216,7 +280,7 @@ pub fn score(answer: &Answer, response: &TrialResponse) -> Result<TrialScores, B
                 return Err(BadResponse::EmptyText);
             }
             Ok(TrialScores {
-                text_error: Some(i64::from(text_error(typed, label))),
+                text_error: Some(i64::from(text_error(typed, label, text))),
                 text_unreadable: Some(0),
                 ..TrialScores::default()
             })
@@ -309,15 +373,47 @@ mod tests {
         assert!(check_user_normal([1.0, 0.0, 0.0]).is_ok());
     }
 
+    /// One row of `web/tests/answer-cases.json`, the table the page's rule passes too.
+    #[derive(serde::Deserialize)]
+    struct AnswerCase {
+        typed: String,
+        label: String,
+        strict: bool,
+        forgiving: bool,
+        why: String,
+    }
+
+    #[test]
+    fn typed_answers_follow_the_shared_table() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../web/tests/answer-cases.json");
+        let text = std::fs::read_to_string(path).expect("the shared table");
+        let cases: Vec<AnswerCase> = serde_json::from_str(&text).expect("the table parses");
+        assert!(cases.len() >= 30, "{}", cases.len());
+        for c in &cases {
+            for (forgive, expected) in [(false, c.strict), (true, c.forgiving)] {
+                let how = TextComparison { forgive_diacritics: forgive };
+                assert_eq!(
+                    text_matches(&c.typed, &c.label, how),
+                    expected,
+                    "{:?} for {:?} (forgiving {forgive}): {}",
+                    c.typed,
+                    c.label,
+                    c.why
+                );
+            }
+        }
+    }
+
     #[test]
     fn depth_and_text_errors() {
         assert_eq!(depth_error(true, true), 0);
         assert_eq!(depth_error(false, true), 1);
         assert_eq!(depth_error(false, false), 0);
-        assert_eq!(text_error("  Tiger\t", "tiger"), 0);
-        assert_eq!(text_error("tigre", "tiger"), 1);
-        assert_eq!(text_error("", "tiger"), 1);
-        assert_eq!(text_error("ti ger", "tiger"), 1);
+        let how = TextComparison::default();
+        assert_eq!(text_error("  Tiger\t", "tiger", how), 0);
+        assert_eq!(text_error("tigre", "tiger", how), 1);
+        assert_eq!(text_error("", "tiger", how), 1);
+        assert_eq!(text_error("ti ger", "tiger", how), 1);
         assert_eq!(normalise_text(" a \n  b "), "a b");
     }
 

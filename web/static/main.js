@@ -3,17 +3,21 @@
 // the trials the server planned (shape with a gauge figure, depth, text), each posted
 // through an outbox that is retried until the server acknowledges. The browser only
 // reports what the participant did; the server scores it. Every wait ends in a screen a
-// person can act on; nothing an exception reaches leaves the page without one.
+// person can act on; nothing an exception reaches leaves the page without one. Every
+// word comes from the study language's catalogue (i18n.js), loaded from the server's
+// first answer on; the participant may withdraw from every screen (the footer's link).
 
-import { GaveUp, errorOf, getJson, onConnection, post, randomId } from "./net.js";
+import { GIVE_UP_FAILURES, GIVE_UP_MS, GaveUp, getJson, onConnection, post, problemOf, randomId, sleep } from "./net.js";
 import { Kept, Outbox } from "./outbox.js";
 import { DeviceMemory, deviceRecord, primaryPointer, screenBigEnough } from "./device.js";
 import { GAUGE_COLOURS, drawBall, drawOnStimulus } from "./gauge.js";
-import { PART_NAMES, sentence } from "./text.js";
+import { partName } from "./text.js";
+import { LANGUAGES, catalogueOf, languageLoaded, loadLanguage, t } from "./i18n.js";
 import { describe, newReference, report } from "./problems.js";
 import {
-  app, consentScreen, declined, resumeCodeScreen, doneScreen, el, feedbackScreen, instructionsScreen, loading, message, notice,
-  problemScreen, registrationScreen, screen, slantDeg, tooSmall, withdrawnScreen,
+  app, consentScreen, declined, doneScreen, el, ending, feedbackScreen, footerCode, footerOff, footerOn, instructionsScreen,
+  languageFailedScreen, loading, notice, problemScreen, registrationScreen, resumeCodeScreen, screen, slantDeg, tooSmall,
+  withdrawScreen, withdrawnScreen,
 } from "./screens.js";
 import { depthTask, forgetPictures, partProgress, runTrial, shapeTask, stageOf, stimulusImage, textTask } from "./trials.js";
 
@@ -22,20 +26,59 @@ const slug = app.dataset.slug;
 let token = app.dataset.token;
 const api = (path) => `/api/p/${token}${path}`;
 let study = null;
+// Once withdrawn (or the storage cleared for it), nothing more is posted.
+let over = false;
 
 // ---- storage refused: said once, and the study goes on in this tab ------------------
-const KEEP_TAB_OPEN = "This browser does not let the page keep your answers if the tab is closed or reloaded. " +
-  "Nothing is lost while this tab stays open: please keep it open until the end of the study.";
-const storageOptions = { onUnkept: () => notice(KEEP_TAB_OPEN) };
+const storageOptions = { onUnkept: () => notice(t("storage-refused")) };
 
 // ---- the outage banner ---------------------------------------------------------------
-onConnection((lost) => {
-  banner.hidden = !lost;
-  if (lost) {
-    banner.textContent = "The connection to the study server is lost. Nothing you have done is lost: " +
-      "this page keeps trying and carries on by itself once the server answers. Please keep it open.";
+let bannerLost = false;
+function drawBanner() {
+  banner.hidden = !bannerLost;
+  // Before the language is known there are no words to say it with; the banner waits
+  // for them (drawn again once the catalogue is in).
+  if (bannerLost) banner.textContent = languageLoaded() ? t("connection-lost") : "";
+  if (bannerLost && !languageLoaded()) banner.hidden = true;
+}
+onConnection((lost) => { bannerLost = lost; drawBanner(); });
+
+// ---- the language: loaded once, from the first answer that names it --------------------
+/** Loads `lang` (or, failing that, English, which then says that the page's text did
+ * not arrive); with neither, the page's one fallback screen until a retry works. */
+async function language(lang) {
+  if (languageLoaded()) return;
+  for (;;) {
+    try {
+      await loadLanguage(lang);
+      drawBanner();
+      footerOn(() => withdrawFromStudy(null));
+      return;
+    } catch (e) {
+      console.error(`diaphane: the ${lang} catalogue could not be loaded: ${describe(e)}`);
+      // Another catalogue than English failed: English may still come, and say so.
+      if (catalogueOf(lang) !== "en") {
+        try {
+          await loadLanguage("en");
+          drawBanner();
+          await stuck({ kind: "network", title: t("language-failed-title"), text: t("language-failed-text"),
+            detail: `catalogue ${lang}: ${describe(e)}`, canWithdraw: false });
+          continue;
+        } catch { /* not even English: the fallback below */ }
+      }
+      const reference = newReference();
+      report(slug, { reference, kind: "network", detail: `catalogue ${lang}: ${describe(e)}`, token });
+      await languageFailedScreen();
+      loading(t("loading"));
+    }
   }
-});
+}
+/** The language the server rendered the page in (its `lang`), while no answer named one:
+ * a closed study's refusal says so in the study's language too. */
+function pageLanguage() {
+  const lang = document.documentElement.lang;
+  return LANGUAGES.includes(lang) ? lang : "en";
+}
 
 // ---- the outbox: every answer kept until the server has it -----------------------------
 let outbox = null;
@@ -58,44 +101,126 @@ function flush() {
       const item = box.first();
       // An answer leaves the outbox on a 2xx, or on a 4xx no retry can fix (shown to the
       // participant, and its trial asked again), never otherwise.
+      // A withdrawal that deletes the answers stops the sending between two of them.
+      if (over || holdAnswers) break;
       const r = await post(api("/trials"), item);
-      if (!r.ok) refused.push({ trial_key: item.trial_key, status: r.status, message: await errorOf(r) });
+      if (!r.ok) {
+        const { code, message } = await problemOf(r);
+        console.error(`diaphane: answer to ${item.trial_key} refused (${r.status} ${code}): ${message}`);
+        refused.push({ trial_key: item.trial_key, status: r.status, code });
+      }
       box.remove(item.idempotency_key);
     }
   })().finally(() => { flushing = null; });
   return flushing;
 }
-window.addEventListener("online", () => { if (token) flush(); });
+window.addEventListener("online", () => { if (token && !over) flush(); });
 
 // A practice trial's feedback on screen, kept so that a reload shows it again.
 const feedbackShown = () => new Kept(`diaphane-feedback-${token}`, storageOptions);
 const deviceMemory = () => new DeviceMemory(`diaphane-device-${token}`, storageOptions);
+// The withdrawal code, given at joining: shown under every screen until the end. Kept
+// in memory too, for a tab whose storage is refused.
+let withdrawalCode = null;
+const withdrawalKept = () => new Kept(`diaphane-withdrawal-${token}`, storageOptions);
+function keepWithdrawalCode(code) {
+  if (typeof code !== "string" || !code) return;
+  withdrawalCode = code;
+  withdrawalKept().write(code);
+  footerCode(code);
+}
+function shownWithdrawalCode() {
+  if (!withdrawalCode && token) {
+    const kept = withdrawalKept().read(null);
+    if (typeof kept === "string") withdrawalCode = kept;
+  }
+  footerCode(withdrawalCode);
+}
+
+/** Everything the page keeps for this participation and this study, gone (after a
+ * withdrawal: nothing of it may be sent or shown again). */
+function forgetEverything() {
+  const keys = [`diaphane-join-${slug}`];
+  if (token) {
+    keys.push(`diaphane-outbox-${token}`, `diaphane-feedback-${token}`, `diaphane-device-${token}`,
+      `diaphane-withdrawal-${token}`);
+  }
+  for (const key of keys) new Kept(key, storageOptions).clear();
+  outbox = null;
+  refused.length = 0;
+  withdrawalCode = null;
+  footerCode(null);
+}
 
 // ---- the way out of any wait -----------------------------------------------------------
 // Which run of the session is current: "Try again" after an error starts a new one, and
 // anything an older one still awaits must not draw over it.
 let generation = 0;
 
-async function withdraw(reference) {
+// ---- withdrawing ----------------------------------------------------------------------
+// Set by a withdrawal that deletes the answers: none more is sent.
+let holdAnswers = false;
+// How long a withdrawal that keeps the answers waits for the outbox to empty: the
+// withdrawal itself must not wait on an outage for ever.
+const FLUSH_BEFORE_WITHDRAWAL_MS = 15000;
+
+/** The footer's link, and the problem screen's button (with its `reference`): the
+ * choice between keeping and deleting the answers, or going back to the study. Before
+ * consent there is nothing to withdraw: it ends as declining does. */
+async function withdrawFromStudy(reference) {
+  generation += 1;
   if (!token) { declined(fromPanel()); return; }
-  loading("One moment…");
-  const r = await post(api("/withdraw"), { reference, from_panel: fromPanel() });
+  const choice = await withdrawScreen();
+  if (choice === "back") { run().catch(fatal); return; }
+  await withdraw(reference, choice === "keep");
+}
+
+async function withdraw(reference, keep) {
+  if (!keep) holdAnswers = true;
+  // No second way into a withdrawal under way.
+  footerOff();
+  loading(t("one-moment"));
+  // Answers to keep are sent first, as far as they go in a while; answers to delete
+  // are not sent at all.
+  if (keep && !over) await Promise.race([flush().catch(() => {}), sleep(FLUSH_BEFORE_WITHDRAWAL_MS, false)]);
   let w = null;
-  try { w = r.ok ? await r.json() : null; } catch { w = null; }
-  withdrawnScreen(w || { how: fromPanel() ? "panel" : "code", contact: study && study.contact });
+  for (;;) {
+    let r;
+    try {
+      r = await post(api("/withdraw"), { reference, from_panel: fromPanel(), keep },
+        { giveUp: { failures: GIVE_UP_FAILURES, ms: GIVE_UP_MS } });
+    } catch (e) {
+      if (!(e instanceof GaveUp)) throw e;
+      r = null;
+    }
+    if (r && r.ok) {
+      try { w = await r.json(); } catch { w = null; }
+      break;
+    }
+    // Already withdrawn or finished (or no such participation any more): withdrawn all
+    // the same.
+    if (r && (r.status === 410 || r.status === 404)) break;
+    // Never a dead end: the problem screen, with the researcher's contact, and again.
+    const detail = r ? `withdraw answered ${r.status} ${(await problemOf(r)).code}` : "withdraw: the server could not be reached";
+    await stuck({ kind: r ? "error" : "network", title: t("withdraw-failed-title"), text: t("withdraw-failed-text"),
+      detail, canWithdraw: false });
+    loading(t("one-moment"));
+  }
+  over = true;
+  forgetEverything();
+  withdrawnScreen({ how: fromPanel() ? "panel" : "code", contact: study && study.contact, ...(w || {}) });
 }
 
 /** Shows the problem screen for `kind` and reports it; resolves when the participant
  * chose to try again (a withdrawal ends the session here). */
-async function stuck({ kind, title, text, detail, trialKey = "" }) {
+async function stuck({ kind, title, text, detail, trialKey = "", canWithdraw = true }) {
   const reference = newReference();
   console.error(`diaphane: ${kind} (reference ${reference}): ${detail}`);
   report(slug, { reference, kind, detail, trialKey, token });
   const choice = await problemScreen({ title, text, reference, contact: study && study.contact,
-    pending: token ? outboxOf().size : 0 });
+    pending: token && !over ? outboxOf().size : 0, canWithdraw });
   if (choice === "withdraw") {
-    generation += 1;
-    await withdraw(reference);
+    await withdrawFromStudy(reference);
     return new Promise(() => {});
   }
 }
@@ -106,20 +231,24 @@ async function fatal(e) {
   failing = true;
   generation += 1;
   try {
-    await stuck({ kind: "error", title: "Something went wrong on this page",
-      text: "The page ran into an error, through no fault of yours.", detail: describe(e) });
+    if (languageLoaded()) {
+      await stuck({ kind: "error", title: t("problem-error-title"), text: t("problem-error-text"), detail: describe(e) });
+    } else {
+      // No words yet for the problem screen: the fallback's.
+      console.error(`diaphane: error before the language was known: ${describe(e)}`);
+      report(slug, { reference: newReference(), kind: "error", detail: describe(e), token });
+      await languageFailedScreen();
+    }
   } finally { failing = false; }
   run();
 }
 window.addEventListener("error", (e) => { fatal(e.error || e.message); });
 window.addEventListener("unhandledrejection", (e) => { e.preventDefault(); fatal(e.reason); });
 
-/** Why a picture never came, in words, from the last retry's message. */
-function whyNoPicture(m) {
-  if (m.includes("Preparing")) return "the study server took too long to prepare it.";
-  if (m.includes("reached")) return "the study server could not be reached.";
-  if (m.includes("damaged")) return "it kept arriving damaged.";
-  return "the study server could not give it just now.";
+/** Why a picture never came, in words, from the last retry's reason. */
+function whyNoPicture(reason) {
+  const known = ["preparing", "unreachable", "damaged"];
+  return t(`picture-failed-${known.includes(reason) ? reason : "unavailable"}`);
 }
 
 /** A trial's stimulus, or the problem screen until it comes (try again, or withdraw). */
@@ -129,11 +258,10 @@ async function picture(trial, say) {
       return await stimulusImage(trial, say);
     } catch (e) {
       if (!(e instanceof GaveUp)) throw e;
-      await stuck({ kind: e.message.includes("reached") ? "network" : "stimulus", trialKey: trial.key,
-        title: "This picture could not be loaded",
-        text: `The picture for the next question did not arrive: ${whyNoPicture(e.message)}`,
-        detail: `${trial.stimulus}: ${e.message} after ${e.failures} failures, ${Math.round(e.ms)} ms` });
-      loading("Loading the picture again…");
+      await stuck({ kind: e.reason === "unreachable" ? "network" : "stimulus", trialKey: trial.key,
+        title: t("picture-failed-title"), text: whyNoPicture(e.reason),
+        detail: `${trial.stimulus}: ${e.reason || "failed"} (${e.message}) after ${e.failures} failures, ${Math.round(e.ms)} ms` });
+      loading(t("loading-picture-again"));
     }
   }
 }
@@ -154,59 +282,72 @@ function joinKey() {
   if (typeof key !== "string") { key = randomId(); kept.write(key); }
   return key;
 }
+/** Minutes to wait, from a 429's Retry-After (at least one). */
+const retryMinutes = (r) => Math.max(1, Math.ceil(Number(r.headers.get("Retry-After") || 60) / 60));
 
 // Someone without a participant yet (a fresh link): the welcome and consent. They
-// exist from "I agree" on.
+// exist from "I agree" on. A consent that changed while it was read (409
+// stale-consent at joining) is fetched and shown again, saying so.
 async function welcome() {
-  const w = await getJson(`/api/s/${slug}`);
-  if (w.error) {
-    message("This study is not open", "This study is not taking participants at the moment. Thank you for your interest.");
-    return false;
+  let changed = false;
+  for (;;) {
+    const w = await getJson(`/api/s/${slug}`);
+    await language(w.language || pageLanguage());
+    if (w.error) {
+      console.error(`diaphane: welcome answered ${w.error} ${w.code}: ${w.message}`);
+      ending(t("closed-title"), t("closed-text"));
+      return false;
+    }
+    study = w;
+    if (!screenBigEnough(w.min_screen)) { tooSmall(w.min_screen); return false; }
+    let codes = null;
+    const agreed = await consentScreen(w, async () => {
+      const device = deviceRecord(null);
+      const r = await post(`/api/s/${slug}/join`,
+        { ...linkIds(), join_key: joinKey(), device, consent_version: w.consent_version ?? null }, { tooMany: true });
+      if (r.ok) {
+        const ack = await r.json();
+        token = ack.token;
+        codes = { resume: ack.resume_code || null, withdrawal: ack.withdrawal_code || null };
+        app.dataset.token = token;
+        deviceMemory().remember(device);
+        keepWithdrawalCode(codes.withdrawal);
+        return null;
+      }
+      if (r.status === 429) return t("join-too-many", { minutes: retryMinutes(r) });
+      const { code, message } = await problemOf(r);
+      console.error(`diaphane: join answered ${r.status} ${code}: ${message}`);
+      if (r.status === 409 && code === "stale-consent") return { again: true };
+      if (r.status === 409 && code === "full") return t("join-full");
+      if (r.status === 409 && code === "conflict") return { text: t("join-conflict"), resume: true };
+      if (r.status === 404) return t("join-closed");
+      if (r.status === 410) return t("join-already");
+      return t("join-failed");
+    }, resumeElsewhere, { changed });
+    if (agreed === "again") { changed = true; loading(t("loading")); continue; }
+    if (!agreed) { declined(fromPanel()); return false; }
+    if (codes && codes.resume) await resumeCodeScreen(codes.resume, codes.withdrawal);
+    return true;
   }
-  study = w;
-  if (!screenBigEnough(w.min_screen)) { tooSmall(w.min_screen); return false; }
-  let resumeCode = null;
-  const agreed = await consentScreen(w, async () => {
-    const device = deviceRecord(null);
-    const r = await post(`/api/s/${slug}/join`, { ...linkIds(), join_key: joinKey(), device }, { tooMany: true });
-    if (r.ok) {
-      const ack = await r.json();
-      token = ack.token;
-      resumeCode = ack.resume_code || null;
-      app.dataset.token = token;
-      deviceMemory().remember(device);
-      return null;
-    }
-    if (r.status === 404) return "This study is not taking participants at the moment.";
-    if (r.status === 410) return "You have already taken part in this study; it can be taken only once.";
-    if (r.status === 429) {
-      const minutes = Math.max(1, Math.ceil(Number(r.headers.get("Retry-After") || 60) / 60));
-      return `Many people have joined this study from your network in a short time. Please try again in about ${minutes} minute${minutes === 1 ? "" : "s"}.`;
-    }
-    if (r.status === 409) return sentence(await errorOf(r)) || "You could not be signed up.";
-    return `${sentence(await errorOf(r)) || "You could not be signed up."} If this keeps happening, please contact the researcher.`;
-  }, resumeElsewhere);
-  if (!agreed) { declined(fromPanel()); return false; }
-  if (resumeCode) await resumeCodeScreen(resumeCode);
-  return true;
 }
 
 /** Continues, in this browser, a participation begun elsewhere: a problem's text, or null. */
 async function resumeElsewhere(code) {
-  if (!code.trim()) return "Please enter the resume code you were shown when you agreed.";
+  if (!code.trim()) return t("resume-empty");
   const r = await post(`/api/s/${slug}/resume`, { code }, { tooMany: true });
   if (r.ok) {
-    token = (await r.json()).token;
+    const ack = await r.json();
+    token = ack.token;
     app.dataset.token = token;
+    keepWithdrawalCode(ack.withdrawal_code);
     return null;
   }
-  if (r.status === 404) return sentence(await errorOf(r)) || "No participation has this resume code. Please check it.";
-  if (r.status === 410) return "That participation has ended: you have already taken part in this study.";
-  if (r.status === 429) {
-    const minutes = Math.max(1, Math.ceil(Number(r.headers.get("Retry-After") || 60) / 60));
-    return `Too many resume codes were tried from your network. Please try again in about ${minutes} minute${minutes === 1 ? "" : "s"}.`;
-  }
-  return `${sentence(await errorOf(r)) || "The code could not be checked."} If this keeps happening, please contact the researcher.`;
+  if (r.status === 429) return t("resume-too-many", { minutes: retryMinutes(r) });
+  const { code: why, message } = await problemOf(r);
+  console.error(`diaphane: resume answered ${r.status} ${why}: ${message}`);
+  if (r.status === 404) return t("resume-not-found");
+  if (r.status === 410) return t("resume-ended");
+  return t("resume-failed");
 }
 
 // ---- instructions and feedback -----------------------------------------------------
@@ -217,17 +358,17 @@ async function resumeElsewhere(code) {
 function example(part, trials) {
   const practice = trials.filter((t) => t.part === part && t.practice);
   if (practice.length === 0) return null;
-  if (part !== "shape") return { trial: practice[0], caption: "The practice question is about this picture; its answer is shown after it." };
+  if (part !== "shape") return { trial: practice[0], caption: t("example-caption-practice") };
   const pool = practice.length > 1 ? practice.slice(1) : practice;
   const shown = pool.reduce((a, b) => (slantDeg(b.feedback.normal) > slantDeg(a.feedback.normal) ? b : a));
   return { trial: shown, answered: true,
-    caption: "Example: a gauge set correctly (orange disk, blue needle): the disk lies flat on the surface, the needle points straight out of it." };
+    caption: t("example-caption-shape") };
 }
 async function instructions(part, trials) {
   const count = trials.filter((t) => t.part === part && !t.practice).length;
   const practice = trials.filter((t) => t.part === part && t.practice).length;
   const shown = example(part, trials);
-  loading("Loading the instructions…", el("h1", { text: PART_NAMES[part] }));
+  loading(t("loading-instructions"), el("h1", { text: partName(part) }));
   let figure = null;
   if (shown) {
     const img = await picture(shown.trial, () => {});
@@ -244,10 +385,10 @@ async function instructions(part, trials) {
     // On a ball, where the surface's turn is plain to see: a disk facing the viewer is a
     // circle, one on a slanted surface a narrow ellipse.
     const ball = el("canvas", { width: 220, height: 220, class: "ball", role: "img",
-      "aria-label": "A ball with five gauges set correctly: each disk lies flat on the ball where it sits" });
+      "aria-label": t("ball-label") });
     drawBall(ball);
     figure = el("div", { class: "examples" },
-      el("figure", { class: "example" }, el("figcaption", { text: "On a ball, gauges set correctly: each disk lies flat on the surface where it sits, and looks narrower where the surface turns away." }), ball),
+      el("figure", { class: "example" }, el("figcaption", { text: t("ball-caption") }), ball),
       figure);
   }
   await instructionsScreen({ part, count, practice, touch: primaryPointer() === "touch", figure,
@@ -276,16 +417,17 @@ async function showRefusals(answered) {
   while (refused.length > 0) {
     const r = refused.shift();
     if (r.status === 404 || r.status === 410) {
-      message("This participation has ended", `${sentence(r.message) || "Your answer could not be stored."} Thank you for taking part.`);
+      if (r.code === "withdrawn") { over = true; forgetEverything(); withdrawnScreen({ contact: study && study.contact }); return true; }
+      ending(t("ended-title"), t("refused-ended"));
       return true;
     }
     answered.delete(r.trial_key);
     await new Promise((done) => {
-      const again = el("button", { id: "again", class: "primary", text: "Answer it again" });
+      const again = el("button", { id: "again", class: "primary", text: t("refused-button") });
       again.addEventListener("click", done);
-      screen("refused", el("h1", { text: "An answer was not accepted" }),
-        el("p", { id: "refusal", text: `The study server did not accept your answer to a question: ${sentence(r.message) || "it gave no reason."}` }),
-        el("p", { text: "That question is asked again now." }),
+      screen("refused", el("h1", { text: t("refused-title") }),
+        el("p", { id: "refusal", text: t("refused-text") }),
+        el("p", { text: t("refused-again") }),
         el("div", { class: "controls" }, again));
       again.focus({ preventScroll: true });
     });
@@ -297,39 +439,51 @@ async function showRefusals(answered) {
 async function run() {
   const gen = ++generation;
   const stale = () => gen !== generation;
+  if (over) return;
   if (!token && !(await welcome())) return;
   if (stale()) return;
-  loading("Loading…");
+  if (languageLoaded()) loading(t("loading"));
   const progress = await getJson(api(""));
   if (stale()) return;
+  // The first answer that names the language (a reload, a link with its token): the
+  // catalogue before any screen.
+  await language(progress.language || pageLanguage());
+  if (stale()) return;
   if (progress.error) {
-    message("This participation has ended", progress.error === 410 ? "Thank you for taking part." :
-      "This study link is no longer valid. Please open the study again from the link you were given.");
+    console.error(`diaphane: progress answered ${progress.error} ${progress.code}: ${progress.message}`);
+    if (progress.code === "withdrawn") {
+      over = true;
+      forgetEverything();
+      withdrawnScreen({});
+    } else {
+      ending(t("ended-title"), progress.error === 410 ? t("ended-thanks") : t("link-invalid"));
+    }
     return;
   }
   study = progress.study;
+  shownWithdrawalCode();
   if (progress.pilot && !document.getElementById("pilot-banner")) {
     // Outside #app, so that it stays on every screen.
-    document.body.prepend(el("p", { id: "pilot-banner", role: "note",
-      text: "Pilot run: this session is kept apart from the data, and the study's statistics and default exports leave it out." }));
+    document.body.prepend(el("p", { id: "pilot-banner", role: "note", text: t("pilot-banner") }));
   }
   flush();
   if (progress.done) { doneScreen(progress.done); return; }
-  if (progress.state !== "started") { message("Thank you", "This participation has ended. Thank you."); return; }
+  if (progress.state !== "started") { ending(t("thanks-title"), t("ended-text")); return; }
   if (!progress.consented) {
     const agreed = await consentScreen(progress.study, async () => {
       const r = await post(api("/consent"));
-      return r.ok ? null : "Your consent could not be saved; please try again.";
+      return r.ok ? null : t("consent-failed");
     });
     if (!agreed) { declined(fromPanel()); return; }
   }
+  if (stale()) return;
   if (!progress.registered) {
     await registrationScreen(async (age, gender) => {
       const r = await post(api("/register"), { age, gender });
       if (r.ok) return null;
-      return r.status === 409 ? sentence(await errorOf(r))
-        : r.status === 410 ? "This participation has ended. Thank you."
-        : "Your answers could not be saved. Please check them and try again.";
+      const { code, message } = await problemOf(r);
+      console.error(`diaphane: register answered ${r.status} ${code}: ${message}`);
+      return r.status === 409 ? t("register-conflict") : r.status === 410 ? t("ended-text") : t("register-failed");
     });
   }
   if (stale()) return;
@@ -342,7 +496,7 @@ async function run() {
   if (pending && answered.has(pending.trial_key)) {
     const trial = trials.find((t) => t.key === pending.trial_key);
     if (trial && trial.practice) {
-      loading("Loading…");
+      loading(t("loading"));
       const img = await picture(trial, () => {});
       if (stale()) return;
       await feedback(trial, img, pending.response, trials);
@@ -362,7 +516,7 @@ async function run() {
       forgetPictures();
       // The previous trial is gone before the next one loads: nobody answers a stale picture.
       const head = partProgress(trials, trial);
-      loading("Loading the next picture…", head);
+      loading(t("loading-picture"), head);
       const say = (text) => { const l = document.getElementById("loading"); if (l && text) l.lastChild.textContent = ` ${text}`; };
       const img = await picture(trial, say);
       if (stale()) return;
@@ -388,7 +542,7 @@ async function run() {
       if (trial.practice) await feedback(trial, img, done.response, trials);
       if (stale()) return;
     }
-    loading("Saving your answers…");
+    loading(t("saving-answers"));
     await flush();
     if (stale()) return;
     if (refused.length === 0) break;
@@ -402,10 +556,15 @@ async function run() {
   }
   // 409: a trial is missing (an answer was refused): start over from the server's view,
   // which shows the missing trials again.
-  if (r.status === 409) { setTimeout(run, 1000); return; }
-  if (r.status === 410) { message("This participation has ended", "Thank you for taking part."); return; }
-  await stuck({ kind: "error", title: "Your answers could not be completed",
-    text: "Every answer is stored, but the study could not be closed just now.", detail: `finish answered ${r.status}` });
+  if (r.status === 409) { setTimeout(() => run().catch(fatal), 1000); return; }
+  if (r.status === 410) {
+    const { code } = await problemOf(r);
+    if (code === "withdrawn") { over = true; forgetEverything(); withdrawnScreen({ contact: study && study.contact }); return; }
+    ending(t("ended-title"), t("ended-thanks"));
+    return;
+  }
+  await stuck({ kind: "error", title: t("finish-failed-title"), text: t("finish-failed-text"),
+    detail: `finish answered ${r.status}` });
   run();
 }
 run().catch(fatal);

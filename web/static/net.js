@@ -77,13 +77,16 @@ async function probe() {
   } finally { probing = false; }
 }
 
-/** A request given up on: `message` says what kept failing. */
+/** A request given up on: `message` says what kept failing (for the console and the
+ * problem report, in English); `reason`, a word the page maps to the participant's
+ * language (`unreachable` for an outage, else what the attempt said). */
 export class GaveUp extends Error {
-  constructor(message, failures, ms) {
+  constructor(message, failures, ms, reason = "") {
     super(message || "the study server did not answer");
     this.name = "GaveUp";
     this.failures = failures;
     this.ms = ms;
+    this.reason = reason;
   }
 }
 
@@ -91,7 +94,8 @@ let sources = 0;
 /**
  * Calls `attempt` until it settles the matter: it returns `{ value }` to finish,
  * `{ retry: message, after: ms }` to try again later while the server is busy or unable
- * (no outage; `busy: true` when waiting explains it, as for a render in its queue), or
+ * (no outage; `busy: true` when waiting explains it, as for a render in its queue;
+ * `reason`, a word for GaveUp), or
  * `{ down: true }` when the server did not answer (an outage). A network error or a
  * timeout is an outage. `say` hears each retry's message. With `giveUp`
  * (`{ failures, ms }`), it throws GaveUp after that many unexplained failures or that
@@ -111,7 +115,8 @@ export async function retrying(attempt, { first = 500, say = () => {}, giveUp = 
       say(outcome.retry || "");
       const spent = now() - started;
       if (giveUp && (failures >= giveUp.failures || spent >= giveUp.ms)) {
-        throw new GaveUp(outcome.retry || (outcome.down ? "the study server could not be reached" : ""), failures, spent);
+        throw new GaveUp(outcome.retry || (outcome.down ? "the study server could not be reached" : ""), failures, spent,
+          outcome.reason || (outcome.down ? "unreachable" : ""));
       }
       if (outcome.after) await pause(Math.max(wait, outcome.after), false);
       else await pause(wait, true);
@@ -120,8 +125,9 @@ export async function retrying(attempt, { first = 500, say = () => {}, giveUp = 
 }
 
 /** A POST whose answer is not a server error (retried until it is not). With
- * `tooMany`, a 429 is an answer too (a limit a person should hear of, not wait out). */
-export function post(path, body, { tooMany = false } = {}) {
+ * `tooMany`, a 429 is an answer too (a limit a person should hear of, not wait out).
+ * With `giveUp` (as for `retrying`), it throws GaveUp rather than wait for ever. */
+export function post(path, body, { tooMany = false, giveUp = null } = {}) {
   return retrying(async () => {
     const r = await request(path, {
       method: "POST",
@@ -132,23 +138,49 @@ export function post(path, body, { tooMany = false } = {}) {
     if (r.status < 500 && r.status !== 429 && r.status !== 408) return { value: r };
     const after = busy(r);
     return after ? { retry: "busy", after, busy: true } : { down: true };
-  });
+  }, { giveUp });
 }
 
-/** A GET of JSON: `{ value }` on 2xx, `{ error: status }` on a 4xx, retried otherwise. */
+/** A GET of JSON: `{ value }` on 2xx, `{ error: status, code, message }` on a 4xx (the
+ * server's `code` and its English `error`, see `problemOf`), retried otherwise. */
 export function getJson(path) {
   return retrying(async () => {
     const r = await request(path);
     if (r.ok) return { value: await r.json() };
-    if (r.status < 500 && r.status !== 429 && r.status !== 408) return { value: { error: r.status } };
+    if (r.status < 500 && r.status !== 429 && r.status !== 408) {
+      const { code, message } = await problemOf(r);
+      return { value: { error: r.status, code, message } };
+    }
     const after = busy(r);
     return after ? { retry: "busy", after, busy: true } : { down: true };
   });
 }
 
-/** The `error` of a JSON answer, or "". */
+/** A GET of text (the page's message catalogue), retried as `getJson` is; a 4xx is
+ * retried too (a deploy in progress), and the wait has an end: GaveUp. */
+export function getText(path) {
+  return retrying(async () => {
+    const r = await request(path);
+    if (r.ok) return { value: await r.text() };
+    if (r.status < 500 && r.status !== 429 && r.status !== 408) return { retry: `${path} answered ${r.status}`, after: 2000 };
+    const after = busy(r);
+    return after ? { retry: "busy", after, busy: true } : { down: true };
+  }, { first: 1000, giveUp: { failures: GIVE_UP_FAILURES, ms: GIVE_UP_MS } });
+}
+
+/** What a refusal says: the server's `code` (what the page maps to the participant's
+ * language) and its `error` (English: for the console and problem reports only, never
+ * shown as it is). Reads the body, once. */
+export async function problemOf(r) {
+  try {
+    const b = await r.json();
+    return { code: (b && typeof b.code === "string" && b.code) || "", message: (b && b.error) || "" };
+  } catch { return { code: "", message: "" }; }
+}
+
+/** The `error` of a JSON answer, or "" (English: for logs, not for the participant). */
 export async function errorOf(r) {
-  try { return (await r.json()).error || ""; } catch { return ""; }
+  return (await problemOf(r)).message;
 }
 
 /** A random id: the idempotency key of an answer, the join key of a consent. */

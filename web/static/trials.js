@@ -7,8 +7,16 @@
 import { GIVE_UP_FAILURES, GIVE_UP_MS, busy, connectionLost, onConnection, request, retrying } from "./net.js";
 import { DRAG_RADIUS, GAUGE_COLOURS, DEG, aim, drawOnStimulus, fromSlantTilt, slantTilt, turn, unit } from "./gauge.js";
 import { Watch, fit, keyboardLikely } from "./device.js";
-import { DEPTH_QUESTION, PART_NAMES } from "./text.js";
-import { app, disable, el, keys, onLeave, screen } from "./screens.js";
+import { depthQuestion, partName } from "./text.js";
+import { t, tParts } from "./i18n.js";
+import { app, disable, el, keys, onLeave, screen, verbatim } from "./screens.js";
+
+// Keys by `event.code` (the key's place), not `event.key` (its character): on a Czech
+// keyboard the key marked 1 types "+". Virtual keyboards often give no code for Enter:
+// its `key` is "Enter" on every layout.
+const isEnter = (e) => e.code === "Enter" || e.code === "NumpadEnter" || (!e.code && e.key === "Enter");
+const isLeftKey = (e) => e.code === "Digit1" || e.code === "Numpad1" || e.code === "ArrowLeft";
+const isRightKey = (e) => e.code === "Digit2" || e.code === "Numpad2" || e.code === "ArrowRight";
 
 // Object URLs of the pictures shown, let go of once their trial is over.
 const shownUrls = [];
@@ -23,17 +31,17 @@ export function stimulusImage(trial, say = () => {}) {
     if (r.status === 503) {
       const after = busy(r);
       // A render queued (or the server busy): it says when to come back.
-      return after ? { retry: "Preparing the picture…", after, busy: true } : { down: true };
+      return after ? { retry: t("picture-preparing"), reason: "preparing", after, busy: true } : { down: true };
     }
     if (r.status >= 400 && r.status < 500) {
       // Not a connection problem: the server cannot give this picture (yet).
-      return { retry: "This picture cannot be loaded at the moment; trying again…", after: 2000 };
+      return { retry: t("picture-unavailable-retry"), reason: "unavailable", after: 2000 };
     }
     if (!r.ok) return { down: true };
     const url = URL.createObjectURL(await r.blob());
     const img = el("img", { src: url, width: trial.size[0], height: trial.size[1],
-      alt: "The picture for this question", draggable: "false" });
-    try { await img.decode(); } catch { URL.revokeObjectURL(url); return { retry: "The picture was damaged; loading it again…" }; }
+      alt: t("picture-alt"), draggable: "false" });
+    try { await img.decode(); } catch { URL.revokeObjectURL(url); return { retry: t("picture-damaged-retry"), reason: "damaged" }; }
     shownUrls.push(url);
     return { value: img };
   }, { first: 1000, say, giveUp: { failures: GIVE_UP_FAILURES, ms: GIVE_UP_MS } });
@@ -43,7 +51,8 @@ export function stimulusImage(trial, say = () => {}) {
  * by the trial's fitting; elsewhere (instructions, feedback) by `maxHeight`. */
 export function stageOf(trial, img, { maxHeight } = {}) {
   const box = el("div", { class: "stage", id: "stage", tabindex: "-1" }, img);
-  if (trial.instruction) box.append(el("p", { class: "stimulus-note", id: "stimulus-note", text: trial.instruction }));
+  // An attention check's instruction is the study's text (its package), not ours.
+  if (trial.instruction) box.append(verbatim("p", trial.instruction, { class: "stimulus-note", id: "stimulus-note" }));
   const [w, h] = trial.size;
   if (maxHeight) box.style.width = `min(${w}px, 100%, calc(${maxHeight} * ${w / h}))`;
   else box.style.width = `${w}px`;
@@ -57,14 +66,14 @@ export function painted() {
 export function partProgress(trials, trial) {
   if (trial.practice) {
     return el("div", { class: "progress", id: "progress" },
-      el("span", { class: "practice", text: `Practice · ${PART_NAMES[trial.part]}` }),
-      el("span", { class: "hint", text: " This one is not counted." }));
+      el("span", { class: "practice", text: t("practice-tag", { part: partName(trial.part) }) }),
+      el("span", { class: "hint", text: ` ${t("practice-not-counted")}` }));
   }
   const mine = trials.filter((t) => t.part === trial.part && !t.practice);
   const at = mine.findIndex((t) => t.key === trial.key) + 1;
   return el("div", { class: "progress", id: "progress", "data-at": String(at), "data-of": String(mine.length) },
-    el("span", { text: `${PART_NAMES[trial.part]} · ${at} of ${mine.length}` }),
-    el("progress", { max: String(mine.length), value: String(at - 1), "aria-label": `${PART_NAMES[trial.part]} progress` }));
+    el("span", { text: t("progress-count", { part: partName(trial.part), at, total: mine.length }) }),
+    el("progress", { max: String(mine.length), value: String(at - 1), "aria-label": t("progress-label", { part: partName(trial.part) }) }));
 }
 
 /**
@@ -121,10 +130,8 @@ export function runTrial(task, trial, img, head, { minStimulus = 300 } = {}) {
         const vw = document.documentElement.clientWidth;
         const turned = fit({ width: width - vw + height, height: vw, ...size }).layout !== "small";
         small.replaceChildren(
-          el("h2", { text: turned ? "Please turn your phone" : "Please make the window larger" }),
-          el("p", { text: (turned ? `Held ${f.portrait ? "sideways" : "upright"}, the screen shows the picture large enough. `
-            : "The picture does not fit this window at the size the study needs. ") +
-            "The question waits here, and the time this takes is not counted." }));
+          el("h2", { text: turned ? t("small-window-turn-title") : t("small-window-larger-title") }),
+          el("p", { text: turned ? t("small-window-turn", { to: f.portrait ? "sideways" : "upright" }) : t("small-window-larger") }));
         small.hidden = false;
         layout.hidden = true;
         app.dataset.layout = "small";
@@ -184,7 +191,7 @@ export function runTrial(task, trial, img, head, { minStimulus = 300 } = {}) {
 export function shapeTask({ trial, box, answer, live, since }) {
   const [w, h] = trial.size;
   const canvas = el("canvas", { width: w, height: h, id: "gauge", tabindex: "0", role: "slider",
-    "aria-label": keyboardLikely() ? "Gauge: drag it, or turn it with the arrow keys; Enter confirms" : "Gauge: drag inside its ring to turn it" });
+    "aria-label": keyboardLikely() ? t("gauge-label-keys") : t("gauge-label-touch") });
   const [gx, gy] = trial.gauge;
   const cx = gx + 0.5, cy = gy + 0.5;
   // Touch drags start only on the gauge's handle (the ring), which alone does not
@@ -202,7 +209,7 @@ export function shapeTask({ trial, box, answer, live, since }) {
   let st = [s0 * DEG, t0 * DEG];
   let n = unit(fromSlantTilt(...st));
   let moved = false;
-  const confirm = el("button", { id: "confirm", class: "primary", text: "Confirm", disabled: true });
+  const confirm = el("button", { id: "confirm", class: "primary", text: t("confirm"), disabled: true });
   // Confirm works once the gauge has been turned: an answer is never just the start.
   const ready = () => { confirm.disabled = !live() || !moved; };
   const draw = () => {
@@ -237,8 +244,10 @@ export function shapeTask({ trial, box, answer, live, since }) {
     // A key held down from the previous screen, or pressed before this picture was
     // painted, is not an answer to it.
     if (!live() || e.timeStamp < since()) return;
-    if (e.key === "Enter") { e.preventDefault(); if (!e.repeat) submit(); return; }
-    const next = turn(st, e.key);
+    if (e.isComposing) return;
+    if (isEnter(e)) { e.preventDefault(); if (!e.repeat) submit(); return; }
+    // The arrow keys' codes are their names (what gauge.js's turn reads).
+    const next = turn(st, e.code);
     if (!next) return;
     e.preventDefault();
     st = next;
@@ -249,7 +258,7 @@ export function shapeTask({ trial, box, answer, live, since }) {
   });
   draw();
   return {
-    question: "Turn the gauge until its disk lies flat on the surface, then confirm.",
+    question: t("shape-question"),
     below: [el("div", { class: "controls" }, confirm)],
     focus: () => canvas.focus({ preventScroll: true }),
     painted: ready,
@@ -261,21 +270,21 @@ export function shapeTask({ trial, box, answer, live, since }) {
 export function depthTask({ trial, answer }) {
   // The buttons name their label, so the question never depends on reading the
   // stimulus's layout as "left" and "right".
-  const [left, right] = trial.labels || ["left", "right"];
+  // The labels are the picture's own (verbatim); a picture without names is asked by side.
+  const [left, right] = trial.labels || [null, null];
   const hints = keyboardLikely();
-  const buttons = [
-    el("button", { id: "left", class: "choice-button", disabled: true, on: { click: () => answer({ choice: "left" }) } },
-      hints ? el("kbd", { text: "1" }) : null, ` “${left}” (left) is closer`),
-    el("button", { id: "right", class: "choice-button", disabled: true, on: { click: () => answer({ choice: "right" }) } },
-      hints ? el("kbd", { text: "2" }) : null, ` “${right}” (right) is closer`),
-  ];
+  const named = (label, side) => (label === null || label === undefined ? t(`side-${side}`) : verbatim("span", label));
+  const choice = (side, label, key) => el("button", { id: side, class: "choice-button", disabled: true,
+    on: { click: () => answer({ choice: side }) } },
+  hints ? el("kbd", { text: key }) : null, " ", ...tParts("depth-choice", { label: named(label, side), side }));
+  const buttons = [choice("left", left, "1"), choice("right", right, "2")];
   return {
-    question: DEPTH_QUESTION,
+    question: depthQuestion(),
     below: [el("div", { class: "controls" }, ...buttons)],
     keys: (e) => {
-      if (e.repeat) return;
-      if (e.key === "1" || e.key === "ArrowLeft") { e.preventDefault(); answer({ choice: "left" }); }
-      else if (e.key === "2" || e.key === "ArrowRight") { e.preventDefault(); answer({ choice: "right" }); }
+      if (e.repeat || e.isComposing) return;
+      if (isLeftKey(e)) { e.preventDefault(); answer({ choice: "left" }); }
+      else if (isRightKey(e)) { e.preventDefault(); answer({ choice: "right" }); }
     },
     painted: () => {
       for (const b of buttons) b.disabled = false;
@@ -289,28 +298,30 @@ export function depthTask({ trial, answer }) {
 export function textTask({ trial, answer, live }) {
   const input = el("input", { id: "typed", type: "text", autocomplete: "off", autocapitalize: "none",
     spellcheck: "false", maxlength: "256", "aria-describedby": "typed-hint" });
-  const hint = el("p", { class: "hint", id: "typed-hint", text: "Type what you read, or choose “I can't read it”." });
-  const confirm = el("button", { id: "confirm", class: "primary", text: "Confirm", disabled: true });
-  const cannot = el("button", { id: "unreadable", text: "I can't read it", disabled: true });
+  const hint = el("p", { class: "hint", id: "typed-hint", text: t("text-hint") });
+  const confirm = el("button", { id: "confirm", class: "primary", text: t("confirm"), disabled: true });
+  const cannot = el("button", { id: "unreadable", text: t("text-unreadable"), disabled: true });
   const typed = () => input.value.trim().length > 0;
   const submit = () => {
     if (!live()) return;
-    if (!typed()) { hint.textContent = "Please type the label, or choose “I can't read it”."; hint.classList.add("error"); input.focus(); return; }
+    if (!typed()) { hint.textContent = t("text-hint-empty"); hint.classList.add("error"); input.focus(); return; }
     answer({ text: input.value });
   };
   input.addEventListener("input", () => { confirm.disabled = !live() || !typed(); });
   input.addEventListener("keydown", (e) => {
-    if (e.key !== "Enter") return;
+    // Enter while an input method composes (a Czech or Japanese IME) ends the
+    // composition, not the answer.
+    if (e.isComposing || !isEnter(e)) return;
     e.preventDefault();
     if (live() && !e.repeat) submit();
   });
   confirm.addEventListener("click", submit);
   cannot.addEventListener("click", () => answer({ unreadable: true }));
   // A depth scene's label (the thesis's text task) is asked for by its side.
-  const which = trial && trial.text_side ? `The label on the ${trial.text_side} reads:` : "The label on the object reads:";
+  const which = t("text-question", { side: (trial && trial.text_side) || "object" });
   return {
     question: which,
-    below: [el("p", { class: "field" }, el("label", { for: "typed", class: "visually-hidden", text: "The label reads" }), input, hint),
+    below: [el("p", { class: "field" }, el("label", { for: "typed", class: "visually-hidden", text: t("text-label") }), input, hint),
       el("div", { class: "controls" }, confirm, cannot)],
     painted: () => {
       cannot.disabled = false;

@@ -26,6 +26,11 @@ pub enum ApiError {
     Invalid(String),
     #[error("{0}")]
     Conflict(String),
+    /// A refusal the participant's page tells apart from others of its status, by its
+    /// code (`full`, `closed`, `stale-consent`, `withdrawn`): the page says it in the
+    /// study's language, so it cannot go by the English message.
+    #[error("{2}")]
+    Refused(StatusCode, &'static str, String),
     #[error("{0}")]
     TooLarge(String),
     #[error("{0}")]
@@ -61,11 +66,11 @@ impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
             StoreError::NotFound(m) => ApiError::NotFound(m),
-            StoreError::NotOpen(m) => ApiError::NotFound(m),
+            StoreError::NotOpen(m) => ApiError::Refused(StatusCode::NOT_FOUND, "closed", m),
             StoreError::Finished(m) => ApiError::Gone(m),
             StoreError::Invalid(m) => ApiError::Invalid(m),
             StoreError::Conflict(m) => ApiError::Conflict(m),
-            StoreError::Full(m) => ApiError::Conflict(m),
+            StoreError::Full(m) => ApiError::Refused(StatusCode::CONFLICT, "full", m),
             e @ StoreError::AlreadyExists(_) => ApiError::Conflict(e.to_string()),
             e @ StoreError::Package(_) => ApiError::Invalid(e.to_string()),
             // Every connection busy for the pool's whole timeout: overloaded, not broken.
@@ -162,6 +167,7 @@ impl ApiError {
             ApiError::Gone(_) => StatusCode::GONE,
             ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::Refused(status, ..) => *status,
             ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
@@ -174,6 +180,28 @@ impl ApiError {
 }
 
 impl ApiError {
+    /// The machine-readable kind of the error, in every JSON error body beside the
+    /// message: what the participant's page chooses its words by.
+    pub fn code(&self) -> &'static str {
+        match self {
+            ApiError::NotFound(_) => "not-found",
+            ApiError::Unauthorized(_) => "unauthorized",
+            ApiError::Forbidden(_) => "forbidden",
+            ApiError::Gone(_) => "gone",
+            ApiError::Invalid(_) => "invalid",
+            ApiError::Conflict(_) => "conflict",
+            ApiError::Refused(_, code, _) => code,
+            ApiError::TooLarge(_) => "too-large",
+            ApiError::MethodNotAllowed(_) => "method-not-allowed",
+            ApiError::BadRequest(_) => "bad-request",
+            ApiError::TimedOut(_) => "timed-out",
+            ApiError::Busy(_) => "busy",
+            ApiError::Unavailable(_) => "unavailable",
+            ApiError::TooManyAttempts(_) | ApiError::Shed(..) => "too-many-attempts",
+            ApiError::Internal(_) | ApiError::Reported(_) => "internal",
+        }
+    }
+
     /// What the client is told. The server's own failures say only that they happened
     /// and where the log has them: a database's or a file's message is not the client's
     /// business and may describe the server.
@@ -197,7 +225,7 @@ impl ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = self.status();
-        let mut response = (status, Json(serde_json::json!({ "error": self.public_message() }))).into_response();
+        let mut response = (status, Json(serde_json::json!({ "error": self.public_message(), "code": self.code() }))).into_response();
         if let Some(s) = self.retry_after() {
             response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
         }

@@ -5,6 +5,7 @@
 use std::sync::Arc;
 
 use askama::Template;
+use diaphane_i18n::Language;
 use axum::Json;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -60,11 +61,16 @@ struct ParticipantPage<'a> {
     slug: &'a str,
     /// Empty until the participant has agreed (the page then joins by POST).
     token: &'a str,
+    /// The study's language: `lang`, and the words shown before the page's script runs.
+    lang: &'a str,
+    loading: String,
+    noscript: String,
 }
 
 #[derive(Template)]
 #[template(path = "message.html")]
 struct MessagePage<'a> {
+    lang: &'a str,
     title: &'a str,
     message: &'a str,
 }
@@ -76,10 +82,17 @@ pub(crate) fn cookie_name(slug: &str) -> String {
 /// Study pages are for the people given the link: never indexed or followed.
 const NO_INDEX: HeaderValue = HeaderValue::from_static("noindex, nofollow");
 
-fn message(status: StatusCode, title: &str, text: &str) -> Response {
-    let page = MessagePage { title, message: text }
-        .render()
-        .unwrap_or_else(|_| text.to_string());
+/// A page that says one thing, in `lang`: the catalogue's `{key}-title` and `{key}-text`.
+fn message(status: StatusCode, lang: Language, key: &str) -> Response {
+    let title = diaphane_i18n::message(lang, &format!("{key}-title"), &[]);
+    let text = diaphane_i18n::message(lang, &format!("{key}-text"), &[]);
+    let page = MessagePage {
+        lang: lang.code(),
+        title: &title,
+        message: &text,
+    }
+    .render()
+    .unwrap_or_else(|_| text.clone());
     let mut r = (status, Html(page)).into_response();
     r.headers_mut().insert("x-robots-tag", NO_INDEX);
     r
@@ -96,7 +109,7 @@ pub async fn not_found(uri: axum::http::Uri) -> Response {
     if is_api(&uri) {
         ApiError::NotFound(format!("no API route {}", uri.path())).into_response()
     } else {
-        message(StatusCode::NOT_FOUND, "Not found", "There is nothing at this address.")
+        message(StatusCode::NOT_FOUND, Language::English, "page-not-found")
     }
 }
 
@@ -105,11 +118,7 @@ pub async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri
     if is_api(&uri) {
         ApiError::MethodNotAllowed(format!("{} does not take {method}", uri.path())).into_response()
     } else {
-        message(
-            StatusCode::METHOD_NOT_ALLOWED,
-            "Not allowed",
-            "This address does not take that kind of request.",
-        )
+        message(StatusCode::METHOD_NOT_ALLOWED, Language::English, "page-not-allowed")
     }
 }
 
@@ -131,54 +140,27 @@ impl LinkParams {
     }
 }
 
-/// What a participant is told when the link cannot be followed, written for them.
-fn refusal(e: StoreError) -> Response {
+/// What a participant is told when the link cannot be followed, written for them in
+/// the study's language (English when there is no study to say which).
+fn refusal(e: StoreError, lang: Language) -> Response {
     match e {
-        StoreError::NotFound(_) => message(
-            StatusCode::NOT_FOUND,
-            "Study not found",
-            "There is no study at this address. Please check the link you were given.",
-        ),
-        StoreError::NotOpen(_) => message(
-            StatusCode::NOT_FOUND,
-            "This study is not open",
-            "This study is not taking participants at the moment. If you came from a panel such as \
-             Prolific, please return the study there. Thank you for your interest.",
-        ),
-        StoreError::Finished(_) => message(
-            StatusCode::GONE,
-            "Thank you",
-            "You have already taken part in this study; it can be taken only once.",
-        ),
-        StoreError::Invalid(m) => message(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "This link cannot be used",
-            &sentence(&m),
-        ),
-        StoreError::Conflict(m) => message(StatusCode::CONFLICT, "Already in progress", &sentence(&m)),
+        StoreError::NotFound(_) => message(StatusCode::NOT_FOUND, lang, "study-not-found"),
+        StoreError::NotOpen(_) => message(StatusCode::NOT_FOUND, lang, "study-not-open"),
+        StoreError::Finished(_) => message(StatusCode::GONE, lang, "study-taken"),
+        // What the link lacks is the store's message, in English for the log; the
+        // participant is told what to do.
+        StoreError::Invalid(m) => {
+            tracing::info!("a study link was refused: {}", crate::store::cut(&m, 200));
+            message(StatusCode::UNPROCESSABLE_ENTITY, lang, "link-unusable")
+        }
+        StoreError::Conflict(_) => message(StatusCode::CONFLICT, lang, "in-progress"),
         other => {
             // The server's own trouble: logged as any, and a page (not JSON) that says
             // what to do.
             let status = ApiError::from(other).into_response().status();
-            message(
-                status,
-                "Please try again in a minute",
-                "The study could not be opened just now, through no fault of yours. Please reload this page in \
-                 a minute; if it keeps happening, contact the researcher.",
-            )
+            message(status, lang, "try-later")
         }
     }
-}
-
-/// A store message as a sentence: capitalised, with a full stop.
-fn sentence(m: &str) -> String {
-    let mut c = m.chars();
-    let mut out: String = c.next().map(|f| f.to_uppercase().collect()).unwrap_or_default();
-    out.push_str(c.as_str());
-    if !out.is_empty() && !out.ends_with('.') {
-        out.push('.');
-    }
-    out
 }
 
 /// `/s/{slug}`: the study's page. A participant who has joined (by this study's cookie,
@@ -195,8 +177,9 @@ pub async fn start(
     let name = cookie_name(&slug);
     let study = match state.store.study(&slug).await {
         Ok(s) => s,
-        Err(e) => return refusal(e),
+        Err(e) => return refusal(e, Language::English),
     };
+    let lang = study.language();
     let secure = super::secure_cookies(&state, &headers);
     // A participant who has this study's cookie resumes (or is told they are done). An
     // unknown token is a fresh visitor; any other failure must not start a second session.
@@ -204,7 +187,7 @@ pub async fn start(
         Some(token) => match state.store.participant(&token, unix_now()).await {
             Ok(p) => Some(p),
             Err(StoreError::NotFound(_)) => None,
-            Err(e) => return refusal(e),
+            Err(e) => return refusal(e, lang),
         },
         None => None,
     };
@@ -214,27 +197,28 @@ pub async fn start(
         return match p.state {
             ParticipantState::Started => page(&study, &p.token, &name, secure),
             // The experimenter who piloted it is told where it went, not thanked.
-            _ if p.pilot => message(
-                StatusCode::OK,
-                "Pilot run finished",
-                "This pilot run is finished. Its answers are kept apart from the data: the study's page in the \
-                 dashboard lists it as a pilot, and deletes it with one click. Start another pilot from there.",
-            ),
-            _ => refusal(StoreError::Finished(String::new())),
+            _ if p.pilot => message(StatusCode::OK, lang, "pilot-finished"),
+            // Withdrawn (with answers kept): told so, not thanked for finishing.
+            ParticipantState::Excluded if p.withdrawn => message(StatusCode::GONE, lang, "study-withdrawn"),
+            _ => refusal(StoreError::Finished(String::new()), lang),
         };
     }
     match state.store.resume(&slug, &q.join(&study, None)).await {
         Ok(Some(p)) => page(&study, &p.token, &name, secure),
         Ok(None) => page(&study, "", &name, secure),
-        Err(e) => refusal(e),
+        Err(e) => refusal(e, lang),
     }
 }
 
 fn page(study: &Study, token: &str, cookie_name: &str, secure: bool) -> Response {
+    let lang = study.language();
     let html = match (ParticipantPage {
         title: &study.title,
         slug: &study.slug,
         token,
+        lang: lang.code(),
+        loading: diaphane_i18n::message(lang, "page-loading", &[]),
+        noscript: diaphane_i18n::message(lang, "page-noscript", &[]),
     })
     .render()
     {
@@ -281,13 +265,21 @@ pub struct WelcomeView {
     recorded: Vec<String>,
     /// "It takes about N minutes.", estimated from the plan ([`crate::consent`]).
     duration: String,
+    /// The study's language (`en`, `cs`, `en-XA`): the page's catalogue and `lang`.
+    language: diaphane_i18n::Language,
+    /// The hash of everything this screen shows ([`crate::consent::ConsentVersion`]):
+    /// the page posts it back with the consent, and a stale one is refused.
+    consent_version: String,
 }
 
 impl WelcomeView {
     async fn of(state: &AppState, study: &Study) -> ApiResult<WelcomeView> {
-        let duration = state.estimate(study).await?.sentence();
+        let duration = state.estimate(study).await?.sentence(study.language());
+        let shown = crate::consent::ConsentVersion::of(study);
         Ok(WelcomeView {
-            recorded: crate::consent::recorded(study),
+            recorded: shown.recorded,
+            consent_version: shown.version,
+            language: study.language(),
             duration,
             slug: study.slug.clone(),
             title: study.title.clone(),
@@ -333,6 +325,12 @@ pub struct JoinPost {
     /// malformed record never blocks the join.
     #[serde(default)]
     device: Option<serde_json::Value>,
+    /// The consent version the page showed (the welcome view's `consent_version`): an
+    /// older one is refused with `stale-consent`, and the page shows the current one.
+    /// A client that shows no consent screen of its own (an API client, a test) may
+    /// leave it out; the current version is recorded.
+    #[serde(default)]
+    consent_version: Option<String>,
 }
 
 /// Joins one study takes per 15 minutes from everyone together: a launch on a panel
@@ -352,6 +350,10 @@ pub struct JoinAck {
     /// shown at consent, stored only as a hash. A consent posted again issues a new one.
     #[serde(skip_serializing_if = "Option::is_none")]
     resume_code: Option<String>,
+    /// The code with which the participant can later ask for erasure (`W-ABCD-EFGH`):
+    /// shown from consent on, stored only as a hash ([`crate::store::Selector`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    withdrawal_code: Option<String>,
 }
 
 fn joined_response(state: &AppState, headers: &HeaderMap, slug: &str, ack: JoinAck) -> Response {
@@ -438,6 +440,7 @@ pub async fn resume_with_code(
         JoinAck {
             token: p.token,
             resume_code: None,
+            withdrawal_code: None,
         },
     ))
 }
@@ -476,18 +479,35 @@ pub async fn join(
     let device = b
         .device
         .and_then(|d| device_of(&state, d, &format!("consent to {slug}")));
+    // The consent they agreed to is the one their page showed: if the text, the contact
+    // or a setting in the list changed since, they read it again first.
+    let shown = crate::consent::ConsentVersion::of(&study);
+    if b.consent_version.as_deref().is_some_and(|v| v != shown.version) {
+        return Err(ApiError::Refused(
+            StatusCode::CONFLICT,
+            "stale-consent",
+            "the consent text changed since this page showed it; read the current one and agree again".into(),
+        ));
+    }
     let joined = state
         .store
         .join_consented(&slug, &link.join(&study, b.join_key))
+        .await?;
+    state.store.record_consent_version(study.id, &shown).await?;
+    state
+        .store
+        .set_consent_version(joined.participant().id, &shown.version)
         .await?;
     if let Some(d) = &device {
         // Once per participant: a consent posted again keeps the first record.
         state.store.record_device(joined.participant().id, "", d).await?;
     }
     let resume_code = state.store.issue_resume_code(joined.participant()).await?;
+    let withdrawal_code = state.store.issue_withdrawal_code(joined.participant()).await?;
     let ack = JoinAck {
         token: joined.participant().token.clone(),
         resume_code: Some(resume_code),
+        withdrawal_code: Some(withdrawal_code),
     };
     Ok(joined_response(&state, &headers, &slug, ack))
 }
@@ -529,6 +549,11 @@ pub struct TrialView {
     /// tells a check from a trial.)
     #[serde(skip_serializing_if = "Option::is_none")]
     instruction: Option<String>,
+    /// Text trials: whether a typed answer may omit the label's diacritics (the
+    /// recipe's `forgive_diacritics`), so that a practice's feedback scores as the
+    /// server does.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    forgive_diacritics: Option<bool>,
 }
 
 /// The answer of a practice trial, as the page shows it.
@@ -619,6 +644,8 @@ pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<Stri
                     Answer::Text(text) => Feedback::Text(text.clone()),
                 }),
                 instruction: t.trial.instruction.clone(),
+                forgive_diacritics: (t.trial.part == Part::Text)
+                    .then_some(study.package.generator.recipe.forgive_diacritics),
             })
             .collect(),
         answered,
@@ -736,7 +763,11 @@ pub async fn post_trial(
             t.trial_key
         )));
     };
-    let scores = scoring::score(&pt.trial.answer, &t.response).map_err(|e| ApiError::Invalid(e.to_string()))?;
+    let text = scoring::TextComparison {
+        forgive_diacritics: package.generator.recipe.forgive_diacritics,
+    };
+    let scores =
+        scoring::score_with(&pt.trial.answer, &t.response, text).map_err(|e| ApiError::Invalid(e.to_string()))?;
     let new = NewTrial {
         idempotency_key: t.idempotency_key.clone(),
         trial_key: t.trial_key.clone(),
@@ -902,17 +933,5 @@ mod tests {
             assert!((140..=260).contains(n), "{slants:?} {tilts:?}");
         }
         assert_ne!(gauge_start_deg("a", "shape:x:0"), gauge_start_deg("a", "shape:x:1"));
-    }
-
-    /// The one table of cases the page's `sentence` (web/static/text.js, tested by
-    /// `node --test`) is held to as well: the server's rule is the one.
-    #[test]
-    fn store_messages_become_sentences() {
-        let cases: Vec<[String; 2]> =
-            serde_json::from_str(include_str!("../../../web/tests/sentence-cases.json")).unwrap();
-        assert!(cases.len() >= 5);
-        for [input, expected] in &cases {
-            assert_eq!(&sentence(input), expected, "{input:?}");
-        }
     }
 }

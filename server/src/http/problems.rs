@@ -11,7 +11,7 @@ use axum::http::{HeaderMap, StatusCode};
 use serde::{Deserialize, Serialize};
 
 use super::{ApiError, AppState, client_address, client_group};
-use crate::store::{NewProblem, ParticipantState, cut, unix_now};
+use crate::store::{NewProblem, ParticipantState, Withdrawal, cut, unix_now};
 
 /// Largest problem report body (bytes): a message and a trial key, not a log file.
 pub const MAX_PROBLEM_BODY: usize = 4 * 1024;
@@ -100,6 +100,10 @@ pub struct WithdrawPost {
     /// study there. Only chooses the words of the way out.
     #[serde(default)]
     from_panel: bool,
+    /// Keep the answers given so far (left out of every statistic), or delete them
+    /// (erased, with a tombstone). Required: the page asks, and no default would be the
+    /// participant's choice.
+    keep: bool,
 }
 
 /// How the participant leaves, as the study is set up.
@@ -110,11 +114,14 @@ pub struct Withdrawn {
     how: &'static str,
     completion_code: Option<String>,
     contact: String,
+    /// Whether their answers were deleted (their choice).
+    erased: bool,
 }
 
-/// `POST /api/p/{token}/withdraw`: the participant leaves from the page's problem
-/// screen. Recorded as a withdrawal (excluded, reason and time kept; their cell is free
-/// again); answered with the way out the study offers.
+/// `POST /api/p/{token}/withdraw`: the participant withdraws, from the link on every
+/// screen or the problem screen, keeping their answers or deleting them. Answered with
+/// the way out the study offers. The token is dead afterwards: its posts get 410 (kept)
+/// or 404 (erased: nothing of it is left to say it ended).
 pub async fn withdraw(
     State(state): State<Arc<AppState>>,
     Path(token): Path<String>,
@@ -125,21 +132,29 @@ pub async fn withdraw(
         return Err(ApiError::NotFound("unknown participant".into()));
     }
     let (p, study) = state.store.participant_and_study(&token, unix_now()).await?;
-    if p.state == ParticipantState::Finished {
-        return Err(ApiError::Gone("this participation has ended".into()));
+    if p.state != ParticipantState::Started {
+        return Err(ApiError::Refused(
+            StatusCode::GONE,
+            "withdrawn",
+            "this participation has ended already".into(),
+        ));
     }
     let why = match b.reference.as_deref() {
         Some(r) => format!("a problem they could not get past (reference {})", cut(r, 32)),
         None => "their own choice".to_string(),
     };
-    let now = state.store.withdraw(p.id, &why).await?;
-    if now {
-        tracing::info!(study = %study.slug, participant = p.id, "a participant withdrew: {why}");
+    let outcome = state.store.withdraw(&p, &why, b.keep).await?;
+    // The log names the study and the participant's number, never a panel id.
+    match outcome {
+        Withdrawal::Kept => tracing::info!(study = %study.slug, participant = p.id, "a participant withdrew, keeping their answers: {why}"),
+        Withdrawal::Erased => tracing::info!(study = %study.slug, "a participant withdrew and their data were erased: {why}"),
+        Withdrawal::AlreadyEnded => {}
     }
     let from_panel = study.prolific_study_id.is_some() || b.from_panel;
     Ok(Json(Withdrawn {
         how: if from_panel { "panel" } else { "code" },
         completion_code: (!from_panel).then(|| study.completion_code.clone()),
         contact: study.contact_text.clone(),
+        erased: outcome == Withdrawal::Erased,
     }))
 }

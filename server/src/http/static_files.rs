@@ -11,17 +11,30 @@ use super::ApiError;
 const JS: &str = "text/javascript; charset=utf-8";
 const CSS: &str = "text/css; charset=utf-8";
 
-/// Every static file: its name under `/static/`, its content and its type.
-pub const STATIC_FILES: [(&str, &str, &str); 13] = [
+/// Every static file: its name under `/static/`, its content and its type. The vendored
+/// @fluent/bundle (web/static/vendor/fluent/) is served flat, as `fluent-*.js` (its
+/// imports name those), and the participant's catalogues as `participant.{lang}.ftl`.
+pub const STATIC_FILES: [(&str, &str, &str); 24] = [
     ("main.js", include_str!("../../../web/static/main.js"), JS),
     ("net.js", include_str!("../../../web/static/net.js"), JS),
     ("outbox.js", include_str!("../../../web/static/outbox.js"), JS),
     ("gauge.js", include_str!("../../../web/static/gauge.js"), JS),
     ("device.js", include_str!("../../../web/static/device.js"), JS),
     ("text.js", include_str!("../../../web/static/text.js"), JS),
+    ("answers.js", include_str!("../../../web/static/answers.js"), JS),
     ("trials.js", include_str!("../../../web/static/trials.js"), JS),
     ("screens.js", include_str!("../../../web/static/screens.js"), JS),
     ("problems.js", include_str!("../../../web/static/problems.js"), JS),
+    ("i18n.js", include_str!("../../../web/static/i18n.js"), JS),
+    ("fluent-bundle.js", include_str!("../../../web/static/vendor/fluent/fluent-bundle.js"), JS),
+    ("fluent-resource.js", include_str!("../../../web/static/vendor/fluent/fluent-resource.js"), JS),
+    ("fluent-resolver.js", include_str!("../../../web/static/vendor/fluent/fluent-resolver.js"), JS),
+    ("fluent-scope.js", include_str!("../../../web/static/vendor/fluent/fluent-scope.js"), JS),
+    ("fluent-types.js", include_str!("../../../web/static/vendor/fluent/fluent-types.js"), JS),
+    ("fluent-builtins.js", include_str!("../../../web/static/vendor/fluent/fluent-builtins.js"), JS),
+    ("fluent-memoizer.js", include_str!("../../../web/static/vendor/fluent/fluent-memoizer.js"), JS),
+    ("participant.en.ftl", include_str!("../../../locales/en/participant.ftl"), "text/plain; charset=utf-8"),
+    ("participant.cs.ftl", include_str!("../../../locales/cs/participant.ftl"), "text/plain; charset=utf-8"),
     ("study.css", include_str!("../../../web/static/study.css"), CSS),
     ("admin.css", include_str!("../../../web/static/admin.css"), CSS),
     ("admin.js", include_str!("../../../web/static/admin.js"), JS),

@@ -22,6 +22,7 @@ mod participants;
 mod problems;
 mod quality;
 mod resume;
+mod rights;
 mod studies;
 #[macro_use]
 mod trials;
@@ -40,6 +41,10 @@ pub use participants::{
 };
 pub use problems::{MAX_LOGGED_CHARS, MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
+pub use rights::{
+    ErasurePlan, ErasureReason, Selector, Tombstone, WITHDRAWAL_CODE_LEN, Withdrawal, display_withdrawal_code,
+    normalise_withdrawal_code,
+};
 pub use resume::{RESUME_CODE_LEN, display_resume_code, normalise_resume_code};
 pub use studies::{
     DEFAULT_JOINS_PER_ADDRESS, DEFAULT_MIN_STIMULUS_PX, MAX_JOINS_PER_ADDRESS, MAX_MIN_SCREEN, Study, StudySettings,
@@ -169,6 +174,9 @@ impl Store {
                     conn.execute("PRAGMA journal_mode = WAL").await?;
                     conn.execute("PRAGMA synchronous = FULL").await?;
                     conn.execute("PRAGMA foreign_keys = ON").await?;
+                    // An erasure overwrites what it deletes instead of leaving it in free
+                    // pages (docs/study-server.md, "Participants' rights").
+                    conn.execute("PRAGMA secure_delete = ON").await?;
                     conn.execute("PRAGMA busy_timeout = 10000").await?;
                     Ok(())
                 })
@@ -317,8 +325,13 @@ impl Store {
 
     /// Opens or closes a study for participants.
     pub async fn set_status(&self, slug: &str, status: StudyStatus) -> Result<()> {
-        let done = sqlx::query("UPDATE studies SET status = $1 WHERE slug = $2")
+        // closed_at is when retention counts from: each closing sets it, and opening
+        // again clears it (a reopened study is not due for retention).
+        let done = sqlx::query(
+            "UPDATE studies SET status = $1, closed_at = CASE WHEN $1 = 'closed' THEN $2 ELSE NULL END WHERE slug = $3",
+        )
             .bind(status.as_str())
+            .bind(now_rfc3339())
             .bind(slug)
             .execute(&self.pool)
             .await?;

@@ -22,7 +22,7 @@ impl ParticipantState {
         }
     }
 
-    fn parse(s: &str) -> Result<ParticipantState, StoreError> {
+    pub(super) fn parse(s: &str) -> Result<ParticipantState, StoreError> {
         match s {
             "started" => Ok(ParticipantState::Started),
             "finished" => Ok(ParticipantState::Finished),
@@ -49,6 +49,8 @@ pub struct Participant {
     /// A pilot run (an experimenter trying the study from the dashboard): holds no cell,
     /// and is left out of every statistic and of the default exports.
     pub pilot: bool,
+    /// They withdrew (and kept their answers: one who chose deletion has no row).
+    pub withdrawn: bool,
 }
 
 impl Participant {
@@ -85,7 +87,8 @@ macro_rules! may_post_sql {
 /// (sqlx refuses SQL built at run time unless it is audited).
 macro_rules! participant_columns {
     () => {
-        "id, study_id, token, external_id, row_index, method_index, state, age, gender, consented, last_seen, pilot"
+        "id, study_id, token, external_id, row_index, method_index, state, age, gender, consented, last_seen, pilot, \
+         withdrawn_at"
     };
 }
 
@@ -103,6 +106,7 @@ fn participant(r: &AnyRow) -> Result<Participant, StoreError> {
         consented: r.try_get::<i64, _>("consented")? != 0,
         last_seen: r.try_get("last_seen")?,
         pilot: r.try_get::<i64, _>("pilot")? != 0,
+        withdrawn: r.try_get::<Option<String>, _>("withdrawn_at")?.is_some(),
     })
 }
 
@@ -478,6 +482,7 @@ impl Store {
             consented,
             last_seen: who.now,
             pilot: false,
+            withdrawn: false,
         })))
     }
 
@@ -543,7 +548,7 @@ impl Store {
     pub async fn participant_and_study(&self, token: &str, now: i64) -> Result<(Participant, Study), StoreError> {
         let row = sqlx::query(
             "SELECT p.id, p.study_id, p.token, p.external_id, p.row_index, p.method_index, p.state, p.age, \
-             p.gender, p.consented, p.last_seen, p.pilot, s.slug AS study_slug, s.title AS study_title, \
+             p.gender, p.consented, p.last_seen, p.pilot, p.withdrawn_at, s.slug AS study_slug, s.title AS study_title, \
              s.status AS study_status, s.consent_text AS study_consent_text, \
              s.completion_code AS study_completion_code, s.redirect_url AS study_redirect_url, \
              s.active_timeout_s AS study_active_timeout_s, s.prolific_study_id AS study_prolific_study_id, \
@@ -552,7 +557,9 @@ impl Store {
              s.joins_per_address AS study_joins_per_address, s.max_participants AS study_max_participants, \
              s.resume_by_panel_id AS study_resume_by_panel_id, \
              s.exclusion_rules AS study_exclusion_rules, \
-             s.fullscreen AS study_fullscreen \
+             s.fullscreen AS study_fullscreen, \
+             s.retention_days AS study_retention_days, s.closed_at AS study_closed_at, \
+             s.identifiers_erased_at AS study_identifiers_erased_at \
              FROM participants p JOIN studies s ON s.id = p.study_id WHERE p.token = $1",
         )
         .bind(token);
@@ -674,7 +681,8 @@ impl Store {
                 }
                 None => sqlx::query(
                     "UPDATE participants SET state = CASE WHEN finished_at IS NULL THEN 'started' ELSE 'finished' END, \
-                     exclusion_reason = NULL, kept_despite_rules = 1 WHERE id = $1 AND state = 'excluded'",
+                     exclusion_reason = NULL, kept_despite_rules = 1 WHERE id = $1 AND state = 'excluded' \
+                     AND withdrawn_at IS NULL",
                 )
                 .bind(participant_id)
                 .execute(&self.pool)
@@ -872,24 +880,6 @@ pub enum PilotCell {
     Random,
 }
 
-/// Deletes one participant's rows (trials, device records, page problems, the
-/// participant) inside `tx`. Written out rather than left to `ON DELETE CASCADE`, so that
-/// what goes does not depend on a connection's `foreign_keys` setting.
-pub(super) async fn delete_participant_rows(
-    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
-    participant_id: i64,
-) -> Result<(), StoreError> {
-    for q in [
-        "DELETE FROM trials WHERE participant_id = $1",
-        "DELETE FROM device_records WHERE participant_id = $1",
-        "DELETE FROM page_problems WHERE participant_id = $1",
-        "DELETE FROM participants WHERE id = $1",
-    ] {
-        sqlx::query(q).bind(participant_id).execute(&mut **tx).await?;
-    }
-    Ok(())
-}
-
 impl Store {
     /// Starts a pilot run of a draft or open study: a participant marked `pilot`, in the
     /// given cell (or one drawn at random), not yet consented, so that it goes through
@@ -954,6 +944,7 @@ impl Store {
             consented: false,
             last_seen: now,
             pilot: true,
+            withdrawn: false,
         })
     }
 
@@ -978,10 +969,10 @@ impl Store {
                 "participant {participant_id} is not a pilot run: a participant's data is excluded, not deleted"
             )));
         }
-        delete_participant_rows(&mut tx, participant_id).await?;
+        // The same deletion as an erasure's, without the tombstone.
+        super::rights::erase_in(&mut tx, study_id, participant_id, None).await?;
         tx.commit().await?;
-        // Its token answers 404 from now on, also in this process's memory.
-        self.identities.lock().expect("identities poisoned").remove(&token);
+        self.forget_erased(&token).await;
         Ok(())
     }
 

@@ -127,25 +127,6 @@ impl Store {
             })
             .collect()
     }
-
-    /// The participant withdraws from their page: excluded (their cell is free again),
-    /// the reason saying it was their withdrawal, the time kept. Their answers stay, as
-    /// for any exclusion (erasing them is a separate request). `false` when they were
-    /// no longer taking part (finished, excluded, or withdrawn already).
-    pub async fn withdraw(&self, participant_id: i64, why: &str) -> Result<bool, StoreError> {
-        let reason = cut(&format!("withdrew from the page: {}", why.replace('\0', "")), 500);
-        let done = sqlx::query(
-            "UPDATE participants SET state = 'excluded', exclusion_reason = $1, withdrawn_at = $2, \
-             kept_despite_rules = 0 WHERE id = $3 AND state = 'started'",
-        )
-        .bind(reason)
-        .bind(now_rfc3339())
-        .bind(participant_id)
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        Ok(done == 1)
-    }
 }
 
 #[cfg(test)]

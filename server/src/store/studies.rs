@@ -87,10 +87,21 @@ pub struct Study {
     pub exclusion_rules: ExclusionRules,
     /// Whether the page asks for fullscreen at the start of each part.
     pub fullscreen: bool,
+    /// Days after closing at which every participant's identifiers are erased
+    /// ([`Store::apply_retention`]); `None`: kept until erased by hand.
+    pub retention_days: Option<i64>,
+    /// When the study was last closed, and when retention erased its identifiers.
+    pub closed_at: Option<String>,
+    pub identifiers_erased_at: Option<String>,
     pub package: Arc<StudyPackage>,
 }
 
 impl Study {
+    /// The language participants take the study in (its package's recipe says it).
+    pub fn language(&self) -> diaphane_i18n::Language {
+        self.package.generator.recipe.language
+    }
+
     /// A study from a row whose study columns carry `prefix` (`study_` in a join).
     pub(super) fn from_row(
         r: &sqlx::any::AnyRow,
@@ -121,6 +132,9 @@ impl Study {
             exclusion_rules: ExclusionRules::from_json(&r.try_get::<String, _>(col("exclusion_rules").as_str())?)
                 .map_err(|e| StoreError::Corrupt(format!("study {id}: {e}")))?,
             fullscreen: r.try_get::<i64, _>(col("fullscreen").as_str())? != 0,
+            retention_days: r.try_get(col("retention_days").as_str())?,
+            closed_at: r.try_get(col("closed_at").as_str())?,
+            identifiers_erased_at: r.try_get(col("identifiers_erased_at").as_str())?,
             package,
         })
     }
@@ -131,7 +145,7 @@ macro_rules! study_columns {
     () => {
         "SELECT id, slug, title, status, consent_text, completion_code, redirect_url, active_timeout_s, \
          prolific_study_id, contact_text, min_screen_width, min_screen_height, min_stimulus_px, joins_per_address, max_participants, resume_by_panel_id, \
-         exclusion_rules, fullscreen FROM studies"
+         exclusion_rules, fullscreen, retention_days, closed_at, identifiers_erased_at FROM studies"
     };
 }
 
@@ -383,10 +397,12 @@ impl Store {
             .fetch_all(&mut *tx)
             .await?;
         for id in pilots {
-            super::participants::delete_participant_rows(&mut tx, id).await?;
+            super::rights::erase_in(&mut tx, study_id, id, None).await?;
         }
         for q in [
             "DELETE FROM study_members WHERE study_id = $1",
+            "DELETE FROM consent_versions WHERE study_id = $1",
+            "DELETE FROM erasures WHERE study_id = $1",
             "DELETE FROM scenes WHERE study_id = $1",
             "DELETE FROM studies WHERE id = $1",
         ] {

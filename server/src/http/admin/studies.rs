@@ -540,6 +540,8 @@ struct OverviewPage<'a> {
     pilots: usize,
     /// The expected duration the consent screen states, and where its medians come from.
     estimate: crate::consent::Estimate,
+    /// The study's language: the consent sentence is quoted as participants read it.
+    language: diaphane_i18n::Language,
 }
 
 /// A study's method as the overview shows it.
@@ -774,6 +776,7 @@ async fn overview_page_with(
         pilot_cells,
         pilots,
         estimate,
+        language: study.language(),
         counts: counts_by_activity,
         members,
     })
