@@ -7,9 +7,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use diaphane_generator::{Recipe, StudyPackage, Task};
 use diaphane_renderer::ModelRoot;
-use diaphane_server::export::{Table, export_to};
+use diaphane_server::export::{ExportOptions, Table, export_to};
 use diaphane_server::package::{read_package, verify_against_models, write_package};
-use diaphane_server::store::{Holds, Store, StudySettings, StudyStatus, unix_now};
+use diaphane_server::store::{ErasureReason, Holds, Selector, Store, StudySettings, StudyStatus, unix_now};
 use diaphane_server::worker::{Progress, prerender};
 use diaphane_study::analysis::{self, Options, Unit};
 use diaphane_study::plan;
@@ -241,6 +241,34 @@ pub enum StudyCommand {
         /// Ask for fullscreen at the start of each part (leaving it is recorded).
         #[arg(long)]
         fullscreen: Option<bool>,
+        /// Erase every participant's identifiers (panel ids, user agents) this many days
+        /// after the study closes; `none` (the default) keeps them until erased by hand.
+        #[arg(long, value_name = "DAYS|none", value_parser = parse_retention)]
+        retention_days: Option<Option<i64>>,
+    },
+    /// Erase one participant: their trials, device records, problem reports and
+    /// identifiers, in one transaction, leaving a tombstone (number, cell, when, by
+    /// whom, why). Without --yes it lists what would go and exits non-zero.
+    Erase {
+        slug: String,
+        #[command(flatten)]
+        who: WhoArgs,
+        /// participant-request, withdrawn, ethics or other.
+        #[arg(long)]
+        reason: String,
+        /// Erase (otherwise only list what would go).
+        #[arg(long)]
+        yes: bool,
+    },
+    /// One participant's rows (GDPR art. 15, access): participants.csv's row, their
+    /// trials and their device records, as three CSV files in --out.
+    CopyOf {
+        slug: String,
+        #[command(flatten)]
+        who: WhoArgs,
+        /// The directory to write participant.csv, trials.csv and device-records.csv to.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Render every stimulus of the study (every cell's plan) into the cache, with
     /// progress, so that participants never wait for a render.
@@ -255,6 +283,45 @@ pub enum StudyCommand {
     },
     /// Close a study (its link answers "not available").
     Close { slug: String },
+}
+
+/// Which participant: exactly one of their number, their panel id or their
+/// withdrawal code.
+#[derive(Args)]
+#[group(required = true, multiple = false)]
+pub struct WhoArgs {
+    /// The participant's number (the exports' `participant`).
+    #[arg(long)]
+    participant: Option<i64>,
+    /// The panel's participant id (Prolific's PID).
+    #[arg(long)]
+    external_id: Option<String>,
+    /// The withdrawal code the participant was shown (W-ABCD-EFGH).
+    #[arg(long)]
+    code: Option<String>,
+}
+
+impl WhoArgs {
+    fn selector(&self) -> Selector {
+        match (&self.participant, &self.external_id, &self.code) {
+            (Some(n), _, _) => Selector::Participant(*n),
+            (_, Some(x), _) => Selector::ExternalId(x.clone()),
+            (_, _, Some(c)) => Selector::WithdrawalCode(c.clone()),
+            // clap's group requires one.
+            (None, None, None) => Selector::Participant(0),
+        }
+    }
+}
+
+fn parse_retention(s: &str) -> std::result::Result<Option<i64>, String> {
+    if s.eq_ignore_ascii_case("none") {
+        return Ok(None);
+    }
+    s.parse::<i64>()
+        .ok()
+        .filter(|d| *d >= 0)
+        .map(Some)
+        .ok_or_else(|| format!("retention is a number of days (0 or more) or none, not {s:?}"))
 }
 
 #[derive(Args)]
@@ -346,6 +413,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
             resume_by_panel_id,
             exclusion_rules: rules,
             fullscreen,
+            retention_days,
         } => {
             let consent_text = match consent_file {
                 Some(f) => Some(std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?),
@@ -366,6 +434,7 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 resume_by_panel_id,
                 exclusion_rules: rules.as_deref().map(exclusion_rules).transpose()?,
                 fullscreen,
+                retention_days,
             };
             store.update_settings(&slug, &settings).await?;
             println!("study {slug:?} updated");
@@ -382,6 +451,48 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
         StudyCommand::Close { slug } => {
             store.set_status(&slug, StudyStatus::Closed).await?;
             println!("study {slug:?} is closed");
+        }
+        StudyCommand::Erase { slug, who, reason, yes } => {
+            let reason = ErasureReason::parse(&reason)?;
+            let study = store.study(&slug).await?;
+            let selector = who.selector();
+            if !yes {
+                let plan = store.erasure_plan(study.id, &selector).await?;
+                println!("erasing would delete, from study {slug:?}:");
+                for line in plan.lines() {
+                    println!("  {line}");
+                }
+                bail!("nothing was erased: run it again with --yes to erase");
+            }
+            let plan = store.erase(study.id, &selector, reason, "command line").await?;
+            println!("erased participant {} of study {slug:?} ({}):", plan.participant, reason.as_str());
+            for line in plan.lines() {
+                println!("  {line}");
+            }
+        }
+        StudyCommand::CopyOf { slug, who, out } => {
+            let study = store.study(&slug).await?;
+            let id = store.select_participant(study.id, &who.selector()).await?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let opts = ExportOptions {
+                include_pilots: true,
+                deidentify: false,
+                participant: Some(id),
+            };
+            let written = [
+                ("participant.csv", export_to(store, &slug, Table::Participants, &out.join("participant.csv"), opts).await?),
+                ("trials.csv", export_to(store, &slug, Table::Trials, &out.join("trials.csv"), opts).await?),
+                ("device-records.csv", {
+                    let mut f = diaphane_renderer::files::AtomicFile::create(&out.join("device-records.csv"))?;
+                    let n = store.export_device_records(id, &mut f).await?;
+                    f.commit()?;
+                    n
+                }),
+            ];
+            println!("participant {id} of study {slug:?} → {}:", out.display());
+            for (file, n) in written {
+                println!("  {file}: {n} rows");
+            }
         }
         StudyCommand::List => {
             for s in store.list().await? {
@@ -547,6 +658,11 @@ pub enum ExportCommand {
         /// Include pilot runs, with a `pilot` column (left out by default).
         #[arg(long)]
         include_pilots: bool,
+        /// The version fit to share (OSF, Zenodo): panel ids dropped, user agents as
+        /// browser and OS families, clock times as seconds since consent, the
+        /// experimenter's free-text reasons replaced (the codebook says each rule).
+        #[arg(long)]
+        deidentify: bool,
     },
     /// participants.csv: one row per participant.
     Participants {
@@ -557,6 +673,11 @@ pub enum ExportCommand {
         /// Include pilot runs, with a `pilot` column (left out by default).
         #[arg(long)]
         include_pilots: bool,
+        /// The version fit to share (OSF, Zenodo): panel ids dropped, user agents as
+        /// browser and OS families, clock times as seconds since consent, the
+        /// experimenter's free-text reasons replaced (the codebook says each rule).
+        #[arg(long)]
+        deidentify: bool,
     },
     /// codebook.csv: every column of both files with its type, unit and meaning.
     Codebook {
@@ -567,17 +688,24 @@ pub enum ExportCommand {
 }
 
 pub fn export(what: ExportCommand, database: &str) -> Result<()> {
-    let (study, out, table, include_pilots) = match &what {
+    let opts = |include_pilots: bool, deidentify: bool| ExportOptions {
+        include_pilots,
+        deidentify,
+        participant: None,
+    };
+    let (study, out, table, opts) = match &what {
         ExportCommand::Trials {
             study,
             out,
             include_pilots,
-        } => (study, out, Table::Trials, *include_pilots),
+            deidentify,
+        } => (study, out, Table::Trials, opts(*include_pilots, *deidentify)),
         ExportCommand::Participants {
             study,
             out,
             include_pilots,
-        } => (study, out, Table::Participants, *include_pilots),
+            deidentify,
+        } => (study, out, Table::Participants, opts(*include_pilots, *deidentify)),
         ExportCommand::Codebook { out } => {
             let bytes = diaphane_server::export::codebook_csv();
             if out.as_os_str() == "-" {
@@ -594,7 +722,7 @@ pub fn export(what: ExportCommand, database: &str) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(async {
         let store = Store::open(database).await?;
-        let n = export_to(&store, study, table, out, include_pilots).await;
+        let n = export_to(&store, study, table, out, opts).await;
         store.close().await;
         let n = n.with_context(|| format!("exporting to {}", out.display()))?;
         if out.as_os_str() == "-" {

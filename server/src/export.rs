@@ -52,15 +52,53 @@ impl Kind {
     }
 }
 
-/// One exported column: its name, what it holds, its unit ("" when it has none) and what
-/// it means. The one table that writes the CSV headers and the codebook, so that the two
-/// cannot drift.
+/// Whether a column can identify a participant, and what a de-identified export (for
+/// sharing: `--deidentify`, the dashboard's "for sharing" downloads) does to it. The rule
+/// lives beside the column, so that a new column states it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Identifying {
+    /// Identifies no one: written as it is.
+    No,
+    /// A panel's id: left out (`participant` stays the key).
+    Dropped,
+    /// The browser's user-agent text: browser family, major version and OS family.
+    BrowserFamily,
+    /// A clock time: seconds since the participant's consent.
+    SinceConsent,
+    /// The experimenter's free text: "excluded by the experimenter"; a rule's reason
+    /// and a withdrawal's stay as they are.
+    ExperimentersWords,
+}
+
+impl Identifying {
+    /// The codebook's two columns: whether it identifies, and what sharing does.
+    pub fn codebook(self) -> (&'static str, &'static str) {
+        match self {
+            Identifying::No => ("no", "kept"),
+            Identifying::Dropped => ("yes", "dropped"),
+            Identifying::BrowserFamily => (
+                "yes (with other data)",
+                "browser family, major version and OS family (e.g. Chrome 120 on Linux)",
+            ),
+            Identifying::SinceConsent => ("yes (with other data)", "seconds since the participant's consent"),
+            Identifying::ExperimentersWords => (
+                "may (free text)",
+                "\"excluded by the experimenter\"; a rule's or a withdrawal's reason is kept",
+            ),
+        }
+    }
+}
+
+/// One exported column: its name, what it holds, its unit ("" when it has none), what
+/// it means, and whether it identifies someone. The one table that writes the CSV
+/// headers and the codebook, so that the two cannot drift.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Column {
     pub name: &'static str,
     pub kind: Kind,
     pub unit: &'static str,
     pub meaning: &'static str,
+    pub identifying: Identifying,
 }
 
 const fn col(name: &'static str, kind: Kind, unit: &'static str, meaning: &'static str) -> Column {
@@ -69,7 +107,81 @@ const fn col(name: &'static str, kind: Kind, unit: &'static str, meaning: &'stat
         kind,
         unit,
         meaning,
+        identifying: Identifying::No,
     }
+}
+
+impl Column {
+    const fn identifying(self, identifying: Identifying) -> Column {
+        Column { identifying, ..self }
+    }
+
+    /// Whether the export writes the column's values as numbers (a de-identified clock
+    /// time is a number of seconds, which may be negative: never a protected text).
+    pub fn is_numeric_in(&self, opts: ExportOptions) -> bool {
+        self.kind.is_numeric() || (opts.deidentify && self.identifying == Identifying::SinceConsent)
+    }
+
+    /// The column's unit in a de-identified export (a clock time becomes seconds).
+    pub fn unit_in(&self, opts: ExportOptions) -> &'static str {
+        if opts.deidentify && self.identifying == Identifying::SinceConsent {
+            "s"
+        } else {
+            self.unit
+        }
+    }
+
+    /// A value of this column as a de-identified export writes it (`consented_at`: the
+    /// participant's consent, Unix seconds).
+    pub fn deidentified(&self, value: String, consented_at: Option<i64>) -> String {
+        match self.identifying {
+            Identifying::No | Identifying::Dropped => value,
+            Identifying::BrowserFamily => browser_family(&value),
+            Identifying::SinceConsent => match (crate::store::parse_rfc3339(&value), consented_at) {
+                (Some(t), Some(c)) => (t - c).to_string(),
+                _ => String::new(),
+            },
+            Identifying::ExperimentersWords => {
+                let rules = diaphane_study::quality::RULES_REASON_PREFIX.trim_end();
+                if value.is_empty() || value.starts_with(rules) || value.starts_with(WITHDRAWAL_REASON_PREFIX) {
+                    value
+                } else {
+                    "excluded by the experimenter".into()
+                }
+            }
+        }
+    }
+}
+
+/// How a withdrawal's exclusion reason begins ([`crate::store::Store::withdraw`]).
+pub const WITHDRAWAL_REASON_PREFIX: &str = "withdrew from the page";
+
+/// What an export writes: with pilot runs or without (the default), whole or
+/// de-identified for sharing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ExportOptions {
+    pub include_pilots: bool,
+    pub deidentify: bool,
+    /// Only this participant's rows (a copy for them: GDPR art. 15).
+    pub participant: Option<i64>,
+}
+
+/// A user-agent text as "browser major (OS)", from the `woothee` parser's families:
+/// `Chrome 120 (Linux)`; empty stays empty, and what it cannot read is "unknown".
+pub fn browser_family(user_agent: &str) -> String {
+    if user_agent.trim().is_empty() {
+        return String::new();
+    }
+    let Some(r) = woothee::parser::Parser::new().parse(user_agent) else {
+        return "unknown".into();
+    };
+    let major = r.version.split('.').next().unwrap_or("");
+    let browser = if major.is_empty() || major == "UNKNOWN" {
+        r.name.to_string()
+    } else {
+        format!("{} {major}", r.name)
+    };
+    format!("{browser} ({})", r.os)
 }
 
 use Kind::{Category, Flag, Integer, Json, Number, Text, Timestamp};
@@ -88,7 +200,8 @@ pub const TRIAL_COLUMNS: &[Column] = &[
         Text,
         "",
         "The panel's participant id (Prolific's PROLIFIC_PID, or the link's pid); empty without one.",
-    ),
+    )
+    .identifying(Identifying::Dropped),
     col(
         "method",
         Text,
@@ -143,6 +256,12 @@ pub const TRIAL_COLUMNS: &[Column] = &[
         Flag,
         "",
         "1 when the participant is excluded (their rows stay; the statistics leave them out).",
+    ),
+    col(
+        "withdrawn",
+        Flag,
+        "",
+        "1 when the participant withdrew and chose to keep their answers (then excluded as well): never analysed.",
     ),
     col(
         "pilot",
@@ -271,7 +390,7 @@ pub const TRIAL_COLUMNS: &[Column] = &[
         "",
         "The Diaphane version that rendered the stimulus.",
     ),
-    col("received_at", Timestamp, "", "When the server stored the trial."),
+    col("received_at", Timestamp, "", "When the server stored the trial.").identifying(Identifying::SinceConsent),
     col(
         "idempotency_key",
         Text,
@@ -294,7 +413,8 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
         Text,
         "",
         "The panel's participant id; empty without one.",
-    ),
+    )
+    .identifying(Identifying::Dropped),
     col(
         "row",
         Integer,
@@ -312,8 +432,16 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
         "exclusion_reason",
         Text,
         "",
-        "Why they were excluded: the experimenter's words, or the rules that applied; empty unless excluded.",
-    ),
+        "Why they were excluded: the experimenter's words, the rules that applied, or their withdrawal; empty unless excluded.",
+    )
+    .identifying(Identifying::ExperimentersWords),
+    col(
+        "withdrawn_at",
+        Timestamp,
+        "",
+        "When they withdrew, keeping their answers (then excluded); empty if they did not.",
+    )
+    .identifying(Identifying::SinceConsent),
     col(
         "pilot",
         Flag,
@@ -333,13 +461,15 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
         Timestamp,
         "",
         "When they joined (agreed, or were created as a pilot).",
-    ),
+    )
+    .identifying(Identifying::SinceConsent),
     col(
         "finished_at",
         Timestamp,
         "",
         "When they finished; empty if they did not.",
-    ),
+    )
+    .identifying(Identifying::SinceConsent),
     col("screen_width", Integer, "CSS px", "The screen at consent."),
     col("screen_height", Integer, "CSS px", "The screen at consent."),
     col(
@@ -361,7 +491,7 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
         "",
         "The primary pointer at consent: mouse, touch or none.",
     ),
-    col("user_agent", Text, "", "The browser's user-agent string at consent."),
+    col("user_agent", Text, "", "The browser's user-agent string at consent.").identifying(Identifying::BrowserFamily),
     col(
         "device_changes",
         Integer,
@@ -386,6 +516,14 @@ pub const PARTICIPANT_COLUMNS: &[Column] = &[
         "",
         "1 once an experimenter restored them after an exclusion: the rules, applied again, leave them alone.",
     ),
+    col(
+        "consent_version",
+        Text,
+        "",
+        "The consent screen they agreed to: the hash of its text, list, contact and language (the dashboard's \
+         Consent versions page has each text); empty for those who joined before versions were kept.",
+    ),
+    col("language", Category, "", "The language they took the study in: en or cs."),
 ];
 
 /// Whether the column `name` (of either file) holds numbers, written as they are.
@@ -398,24 +536,34 @@ pub fn is_numeric_column(name: &str) -> bool {
 
 /// The names of a table's columns as a default export (without pilots) writes them.
 pub fn names_of(table: &'static [Column]) -> Vec<&'static str> {
-    columns_of(table, false).iter().map(|c| c.name).collect()
+    columns_of(table, ExportOptions::default()).iter().map(|c| c.name).collect()
 }
 
 /// Which of a table's columns an export writes: every column, but `pilot` only where the
-/// export includes pilots (a default export has none, and no column that says so).
-pub fn columns_of(table: &'static [Column], include_pilots: bool) -> Vec<&'static Column> {
-    table.iter().filter(|c| include_pilots || c.name != "pilot").collect()
+/// export includes pilots (a default export has none, and no column that says so), and
+/// no dropped identifier in a de-identified one.
+pub fn columns_of(table: &'static [Column], opts: ExportOptions) -> Vec<&'static Column> {
+    table
+        .iter()
+        .filter(|c| opts.include_pilots || c.name != "pilot")
+        .filter(|c| !(opts.deidentify && c.identifying == Identifying::Dropped))
+        .collect()
 }
 
-/// The codebook: every column of both files with its type, unit and meaning, as CSV
-/// (`file, column, type, unit, meaning`), from the same table that writes the files.
+/// The codebook: every column of both files with its type, unit, meaning, whether it
+/// identifies someone and what a de-identified export does to it, as CSV (`file,
+/// column, type, unit, meaning, identifying, for_sharing`), from the same table that
+/// writes the files.
 pub fn codebook_csv() -> Vec<u8> {
     let mut out = Vec::new();
-    let header: Vec<String> = ["file", "column", "type", "unit", "meaning"].map(String::from).to_vec();
+    let header: Vec<String> = ["file", "column", "type", "unit", "meaning", "identifying", "for_sharing"]
+        .map(String::from)
+        .to_vec();
     line(&mut out, &header, &[]);
     for (file, table) in [("trials.csv", TRIAL_COLUMNS), ("participants.csv", PARTICIPANT_COLUMNS)] {
         for c in table {
-            let fields = [file, c.name, c.kind.as_str(), c.unit, c.meaning]
+            let (identifying, sharing) = c.identifying.codebook();
+            let fields = [file, c.name, c.kind.as_str(), c.unit, c.meaning, identifying, sharing]
                 .map(String::from)
                 .to_vec();
             line(&mut out, &fields, &[]);
@@ -516,13 +664,14 @@ pub(crate) fn method_name(study: &Study, index: i64) -> &str {
 pub(crate) async fn stream_csv(
     sink: &mut impl CsvSink,
     columns: &[&Column],
+    opts: ExportOptions,
     mut rows: futures_util::stream::BoxStream<'_, Result<sqlx::any::AnyRow, sqlx::Error>>,
     fields: impl Fn(&sqlx::any::AnyRow) -> Result<Vec<String>, ExportError>,
 ) -> Result<u64, ExportError> {
     let mut out = Vec::with_capacity(CHUNK + 4096);
     let header: Vec<String> = columns.iter().map(|c| c.name.to_string()).collect();
     line(&mut out, &header, &[]);
-    let numeric: Vec<bool> = columns.iter().map(|c| c.kind.is_numeric()).collect();
+    let numeric: Vec<bool> = columns.iter().map(|c| c.is_numeric_in(opts)).collect();
     let mut n = 0u64;
     while let Some(r) = rows.try_next().await? {
         line(&mut out, &fields(&r)?, &numeric);
@@ -567,29 +716,29 @@ pub async fn export_to(
     slug: &str,
     table: Table,
     out: &std::path::Path,
-    include_pilots: bool,
+    opts: ExportOptions,
 ) -> Result<u64, ExportError> {
     async fn into(
         store: &crate::store::Store,
         slug: &str,
         table: Table,
         w: &mut (impl Write + Send),
-        include_pilots: bool,
+        opts: ExportOptions,
     ) -> Result<u64, ExportError> {
         let sink = &mut WriteSink(w);
         match table {
-            Table::Trials => store.export_trials_to(slug, sink, include_pilots).await,
-            Table::Participants => store.export_participants_to(slug, sink, include_pilots).await,
+            Table::Trials => store.export_trials_to(slug, sink, opts).await,
+            Table::Participants => store.export_participants_to(slug, sink, opts).await,
         }
     }
     if out.as_os_str() == "-" {
         let mut w = std::io::BufWriter::new(std::io::stdout());
-        let n = into(store, slug, table, &mut w, include_pilots).await?;
+        let n = into(store, slug, table, &mut w, opts).await?;
         w.flush()?;
         return Ok(n);
     }
     let mut file = diaphane_renderer::files::AtomicFile::create(out).map_err(std::io::Error::other)?;
-    let n = into(store, slug, table, &mut file, include_pilots).await?;
+    let n = into(store, slug, table, &mut file, opts).await?;
     file.commit().map_err(std::io::Error::other)?;
     Ok(n)
 }

@@ -838,9 +838,13 @@ const LOGGED_INPUT_CHARS: usize = 300;
 /// missing or extra field, a fraction of a pixel, a value out of range. The device is a
 /// record, not a condition of taking part.
 fn device_of(state: &AppState, v: serde_json::Value, with: &str) -> Option<DeviceRecord> {
-    let parsed = serde_json::from_value::<DeviceRecord>(v.clone())
-        .map_err(|e| e.to_string())
-        .and_then(|d| d.checked().map_err(|e| e.to_string()));
+    // The log never holds the record's values: its user agent (and a malformed value
+    // that may be anything) would be personal data that an erasure could not reach.
+    // It names the fields sent, and a range check's complaint (numbers only).
+    let parsed = match serde_json::from_value::<DeviceRecord>(v.clone()) {
+        Ok(d) => d.checked().map_err(|e| e.to_string()),
+        Err(_) => Err("it does not parse as a device record".to_string()),
+    };
     match parsed {
         Ok(d) => Some(d),
         Err(e) => {
@@ -848,14 +852,29 @@ fn device_of(state: &AppState, v: serde_json::Value, with: &str) -> Option<Devic
                 .malformed_devices
                 .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
                 + 1;
+            let fields: Vec<String> = match &v {
+                serde_json::Value::Object(m) => m.keys().map(|k| crate::store::cut(k, 40)).collect(),
+                other => vec![format!("not an object but {}", json_kind(other))],
+            };
             tracing::warn!(
                 malformed_device_records = n,
-                "a device record left out ({with}): {}; it was {}",
+                "a device record left out ({with}): {}; its fields: {}",
                 crate::store::cut(&e, LOGGED_INPUT_CHARS),
-                crate::store::cut(&v.to_string(), LOGGED_INPUT_CHARS)
+                crate::store::cut(&fields.join(", "), LOGGED_INPUT_CHARS)
             );
             None
         }
+    }
+}
+
+fn json_kind(v: &serde_json::Value) -> &'static str {
+    match v {
+        serde_json::Value::Null => "null",
+        serde_json::Value::Bool(_) => "a boolean",
+        serde_json::Value::Number(_) => "a number",
+        serde_json::Value::String(_) => "a string",
+        serde_json::Value::Array(_) => "an array",
+        serde_json::Value::Object(_) => "an object",
     }
 }
 

@@ -166,6 +166,24 @@ pub fn client_group(ip: IpAddr) -> IpAddr {
     }
 }
 
+/// Retention ([`crate::store::Store::apply_retention`]) at start and once a day after.
+/// Idempotent, and safe with several servers on one database (each study is claimed
+/// in its transaction); a failure is logged and tried again the next day.
+async fn apply_retention_daily(store: crate::store::Store) {
+    const DAY: Duration = Duration::from_secs(86_400);
+    loop {
+        match store.apply_retention(crate::store::unix_now()).await {
+            Ok(done) => {
+                for (slug, n) in done {
+                    tracing::info!(study = %slug, participants = n, "retention applied");
+                }
+            }
+            Err(e) => tracing::warn!("retention: {e}"),
+        }
+        tokio::time::sleep(DAY).await;
+    }
+}
+
 /// Serves until SIGTERM or ctrl-c, then stops accepting and lets requests in flight
 /// finish.
 pub async fn serve(addr: SocketAddr, state: Arc<AppState>) -> std::io::Result<()> {
@@ -185,6 +203,7 @@ pub async fn serve_on(
 ) -> std::io::Result<()> {
     let limits = state.options.limits.clone();
     let behind_proxy = state.options.trust_forwarded_for;
+    let retention = tokio::spawn(apply_retention_daily(state.store.clone()));
     let app = router(state);
     let connections = PerClient::default();
     let open = Arc::new(tokio::sync::Semaphore::new(limits.connections));
@@ -243,6 +262,7 @@ pub async fn serve_on(
         });
     }
     drop(listener);
+    retention.abort();
     tokio::select! {
         _ = graceful.shutdown() => {}
         _ = tokio::time::sleep(limits.shutdown_grace) => {

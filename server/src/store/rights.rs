@@ -327,6 +327,16 @@ impl Store {
         }
     }
 
+    /// How many of the study's participants withdrew keeping their answers.
+    pub async fn withdrawn_kept(&self, study_id: i64) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar(
+            "SELECT COUNT(*) FROM participants WHERE study_id = $1 AND withdrawal_kept = 1 AND pilot = 0",
+        )
+        .bind(study_id)
+        .fetch_one(&self.pool)
+        .await?)
+    }
+
     /// The study's tombstones, newest first.
     pub async fn tombstones(&self, study_id: i64) -> Result<Vec<Tombstone>, StoreError> {
         let rows = sqlx::query(
@@ -461,19 +471,6 @@ impl Store {
             done.push((slug, n));
         }
         Ok(done)
-    }
-
-    /// Sets the study's retention (days after closing; `None`: kept until erased by hand).
-    pub async fn set_retention(&self, study_id: i64, days: Option<i64>) -> Result<(), StoreError> {
-        if days.is_some_and(|d| !(0..=36_500).contains(&d)) {
-            return Err(StoreError::Invalid("retention is 0–36500 days after the study closes, or none".into()));
-        }
-        sqlx::query("UPDATE studies SET retention_days = $1 WHERE id = $2")
-            .bind(days)
-            .bind(study_id)
-            .execute(&self.pool)
-            .await?;
-        Ok(())
     }
 
     /// Records a consent version the first time someone agrees to it (one copy each).

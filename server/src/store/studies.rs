@@ -249,7 +249,13 @@ pub struct StudySettings {
     pub resume_by_panel_id: Option<bool>,
     pub exclusion_rules: Option<ExclusionRules>,
     pub fullscreen: Option<bool>,
+    /// Days after closing at which every participant's identifiers are erased;
+    /// `Some(None)`: none (kept until erased by hand, the default).
+    pub retention_days: Option<Option<i64>>,
 }
+
+/// The longest retention a study may set (days after closing): a hundred years.
+pub const MAX_RETENTION_DAYS: i64 = 36_500;
 
 /// The largest minimum screen side a study may ask for (CSS pixels).
 pub const MAX_MIN_SCREEN: i64 = 4096;
@@ -334,6 +340,13 @@ impl Store {
         if let Some(r) = &s.exclusion_rules {
             r.check().map_err(|e| StoreError::Invalid(e.0))?;
         }
+        if let Some(Some(d)) = s.retention_days
+            && !(0..=MAX_RETENTION_DAYS).contains(&d)
+        {
+            return bad(format!(
+                "retention is 0–{MAX_RETENTION_DAYS} days after the study closes (or none), got {d}"
+            ));
+        }
         let study = self.study(slug).await?;
         let [min_w, min_h] = s.min_screen.unwrap_or(study.min_screen);
         let rules = s.exclusion_rules.clone().unwrap_or(study.exclusion_rules);
@@ -342,8 +355,8 @@ impl Store {
             "UPDATE studies SET title = $1, consent_text = $2, completion_code = $3, redirect_url = $4, \
              active_timeout_s = COALESCE($5, active_timeout_s), prolific_study_id = $6, contact_text = $7, \
              min_screen_width = $8, min_screen_height = $9, exclusion_rules = $10, fullscreen = $11, \
-             min_stimulus_px = $12, joins_per_address = $13, max_participants = $14, resume_by_panel_id = $15 \
-             WHERE id = $16",
+             min_stimulus_px = $12, joins_per_address = $13, max_participants = $14, resume_by_panel_id = $15, \
+             retention_days = $16 WHERE id = $17",
         )
         .bind(s.title.clone().unwrap_or(study.title))
         .bind(s.consent_text.clone().unwrap_or(study.consent_text))
@@ -360,6 +373,7 @@ impl Store {
         .bind(s.joins_per_address.unwrap_or(study.joins_per_address))
         .bind(s.max_participants.unwrap_or(study.max_participants))
         .bind(i64::from(s.resume_by_panel_id.unwrap_or(study.resume_by_panel_id)))
+        .bind(s.retention_days.unwrap_or(study.retention_days))
         .bind(study.id)
         .execute(&self.pool)
         .await?;

@@ -39,7 +39,7 @@ pub enum CsvError {
 }
 
 /// Reads `trials.csv` (as `diaphane export trials` writes it, or any CSV with those
-/// columns) into a dataset. Rows with `practice` = 1, `excluded` = 1 or `pilot` = 1 are left out
+/// columns) into a dataset. Rows with `practice` = 1, `excluded` = 1, `pilot` = 1 or `withdrawn` = 1 are left out
 /// when those columns exist; an empty field is no value; text cells are read back
 /// through [`unprotect_cell`]. Errors name the line (records
 /// counted from the header, line 1).
@@ -93,6 +93,9 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &Exclud
     let excluded = column("excluded");
     // An export that includes pilot runs marks them; they are never analysed.
     let pilot = column("pilot");
+    // A participant who withdrew and kept their answers is excluded too; the flag says
+    // why, and keeps them out even of an export edited by hand to clear `excluded`.
+    let withdrawn = column("withdrawn");
     let attention_check = column("attention_check");
     let timing_invalid = column("timing_invalid");
     let time = VARIABLES
@@ -116,6 +119,7 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &Exclud
         practice,
         excluded,
         pilot,
+        withdrawn,
         attention_check,
         timing_invalid,
         time,
@@ -186,6 +190,7 @@ struct Columns<'a> {
     practice: Option<usize>,
     excluded: Option<usize>,
     pilot: Option<usize>,
+    withdrawn: Option<usize>,
     /// Rows of attention checks are left out; a row whose time is invalid (the page was
     /// hidden) keeps its other values.
     attention_check: Option<usize>,
@@ -215,6 +220,7 @@ fn read_records(
         practice,
         excluded,
         pilot,
+        withdrawn,
         attention_check,
         timing_invalid,
         time,
@@ -334,6 +340,7 @@ fn read_records(
         if flag(practice, "practice")?
             || flag(excluded, "excluded")?
             || flag(pilot, "pilot")?
+            || flag(withdrawn, "withdrawn")?
             || flag(attention_check, "attention_check")?
         {
             continue;

@@ -14,20 +14,28 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::{Access, HtmlError, PageResult, html};
-use crate::export::{Column, PARTICIPANT_COLUMNS, TRIAL_COLUMNS};
+use crate::export::{Column, ExportOptions, PARTICIPANT_COLUMNS, TRIAL_COLUMNS};
 use crate::http::{ApiError, AppState};
 use crate::store::{Experimenter, Study};
 
-/// `?pilots=1`: include the pilot runs, with a `pilot` column.
+/// `?pilots=1`: include the pilot runs, with a `pilot` column; `?sharing=1`: the
+/// de-identified version, fit to share ([`crate::export::Identifying`]).
 #[derive(Deserialize, Default)]
 pub struct DownloadQuery {
     #[serde(default)]
     pilots: Option<String>,
+    #[serde(default)]
+    sharing: Option<String>,
 }
 
 impl DownloadQuery {
-    fn include_pilots(&self) -> bool {
-        matches!(self.pilots.as_deref(), Some("1" | "true" | "on"))
+    fn options(&self) -> ExportOptions {
+        let on = |v: &Option<String>| matches!(v.as_deref(), Some("1" | "true" | "on"));
+        ExportOptions {
+            include_pilots: on(&self.pilots),
+            deidentify: on(&self.sharing),
+            participant: None,
+        }
     }
 }
 
@@ -48,7 +56,7 @@ fn csv_response(
     state: &Arc<AppState>,
     study: &Study,
     trials: bool,
-    include_pilots: bool,
+    opts: ExportOptions,
 ) -> Result<Response, HtmlError> {
     let permit = state
         .exports
@@ -62,9 +70,9 @@ fn csv_response(
         let _permit = permit;
         let mut sink = crate::export::ChannelSink(tx.clone());
         let result = if trials {
-            store.export_trials_to(&slug, &mut sink, include_pilots).await
+            store.export_trials_to(&slug, &mut sink, opts).await
         } else {
-            store.export_participants_to(&slug, &mut sink, include_pilots).await
+            store.export_participants_to(&slug, &mut sink, opts).await
         };
         if let Err(e) = result {
             tracing::error!(study = %slug, "CSV export failed: {e}");
@@ -76,7 +84,15 @@ fn csv_response(
     let mut r = Response::new(Body::from_stream(stream));
     csv_headers(
         &mut r,
-        &file_name(study, if trials { "trials" } else { "participants" }),
+        &file_name(
+            study,
+            match (trials, opts.deidentify) {
+                (true, false) => "trials",
+                (true, true) => "trials-for-sharing",
+                (false, false) => "participants",
+                (false, true) => "participants-for-sharing",
+            },
+        ),
     );
     Ok(r)
 }
@@ -98,7 +114,7 @@ pub async fn trials_csv(
     Extension(a): Extension<Access>,
     Query(q): Query<DownloadQuery>,
 ) -> PageResult {
-    csv_response(&state, a.study()?, true, q.include_pilots())
+    csv_response(&state, a.study()?, true, q.options())
 }
 
 pub async fn participants_csv(
@@ -106,7 +122,7 @@ pub async fn participants_csv(
     Extension(a): Extension<Access>,
     Query(q): Query<DownloadQuery>,
 ) -> PageResult {
-    csv_response(&state, a.study()?, false, q.include_pilots())
+    csv_response(&state, a.study()?, false, q.options())
 }
 
 /// `codebook.csv`: the same for every study (the columns do not depend on one), named

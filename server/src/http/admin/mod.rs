@@ -14,6 +14,7 @@ mod models;
 mod pilots;
 mod quality;
 mod results;
+mod rights;
 mod studies;
 pub mod studio;
 pub mod uploads;
@@ -173,6 +174,9 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         ),
         route(p.clone(), "/admin/studies/{slug}/delete", Owner, post(studies::delete)),
         route(p.clone(), "/admin/studies/{slug}/pilot", Owner, post(pilots::start)),
+        route(g.clone(), "/admin/studies/{slug}/erase", Owner, get(rights::page)),
+        route(p.clone(), "/admin/studies/{slug}/erase", Owner, post(rights::erase)),
+        route(g.clone(), "/admin/studies/{slug}/consents", Member, get(rights::consents)),
         route(
             p.clone(),
             "/admin/studies/{slug}/participants/{id}/delete-pilot",

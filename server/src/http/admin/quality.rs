@@ -117,6 +117,10 @@ struct QualityPage<'a> {
     would_exclude_text: String,
     paragraph: Vec<String>,
     rows: Vec<Row>,
+    /// Participants who withdrew keeping their answers (left out by a fixed rule), and
+    /// those erased (tombstones).
+    withdrawn_kept: i64,
+    erased: usize,
 }
 
 fn range_text(mut v: Vec<f64>, unit: &str, digits: usize) -> String {
@@ -333,6 +337,8 @@ async fn render_page(state: &AppState, a: &Access, form: RulesForm, trying: bool
         would_exclude_new,
         paragraph: paragraph(&q, study.min_screen),
         rows,
+        withdrawn_kept: state.store.withdrawn_kept(study.id).await?,
+        erased: state.store.tombstones(study.id).await?.len(),
     };
     html(page)
 }

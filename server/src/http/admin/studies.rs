@@ -542,6 +542,10 @@ struct OverviewPage<'a> {
     estimate: crate::consent::Estimate,
     /// The study's language: the consent sentence is quoted as participants read it.
     language: diaphane_i18n::Language,
+    /// When retention erases (or erased) the identifiers, in words.
+    retention: String,
+    /// The study's tombstones (erased participants), newest first.
+    tombstones: Vec<crate::store::Tombstone>,
 }
 
 /// A study's method as the overview shows it.
@@ -777,9 +781,28 @@ async fn overview_page_with(
         pilots,
         estimate,
         language: study.language(),
+        retention: retention_words(study),
+        tombstones: state.store.tombstones(study.id).await?,
         counts: counts_by_activity,
         members,
     })
+}
+
+/// What retention does for this study, in words: when it will erase the identifiers,
+/// or when it did.
+fn retention_words(study: &crate::store::Study) -> String {
+    match (&study.identifiers_erased_at, study.retention_days, &study.closed_at) {
+        (Some(at), _, _) => format!("identifiers were erased at {} UTC (retention)", shown_utc(at)),
+        (None, None, _) => "none: identifiers are kept until erased by hand".into(),
+        (None, Some(d), None) => format!("identifiers are erased {d} days after the study closes"),
+        (None, Some(d), Some(closed)) => match crate::store::parse_rfc3339(closed) {
+            Some(t) => format!(
+                "identifiers are erased {d} days after the study closed, at {} UTC",
+                shown_utc(&rfc3339(t + d * 86_400))
+            ),
+            None => format!("identifiers are erased {d} days after the study closes"),
+        },
+    }
 }
 
 /// The settings form's fields as the page shows them.
@@ -798,6 +821,8 @@ pub(super) struct SettingsValues {
     max_participants: String,
     resume_by_panel_id: bool,
     fullscreen: bool,
+    /// Days after closing; empty: none.
+    retention_days: String,
 }
 
 impl SettingsValues {
@@ -816,6 +841,7 @@ impl SettingsValues {
             max_participants: study.max_participants.map(|n| n.to_string()).unwrap_or_default(),
             resume_by_panel_id: study.resume_by_panel_id,
             fullscreen: study.fullscreen,
+            retention_days: study.retention_days.map(|d| d.to_string()).unwrap_or_default(),
         }
     }
 
@@ -846,6 +872,9 @@ impl SettingsValues {
         }
         v.resume_by_panel_id = f.resume_by_panel_id.is_some();
         v.fullscreen = f.fullscreen.is_some();
+        if let Some(x) = &f.retention_days {
+            v.retention_days = x.clone();
+        }
         v
     }
 }
@@ -864,6 +893,7 @@ fn settings_field(message: &str) -> &'static str {
         ("width", "min_screen"),
         ("height", "min_screen"),
         ("joins", "joins_per_address"),
+        ("retention", "retention_days"),
         ("cap", "max_participants"),
         ("participants", "max_participants"),
         ("consent", "consent_text"),
@@ -904,6 +934,9 @@ pub struct SettingsForm {
     /// The checkbox: present when ticked.
     #[serde(default)]
     resume_by_panel_id: Option<String>,
+    /// Days after closing at which identifiers are erased; empty: none.
+    #[serde(default)]
+    retention_days: Option<String>,
 }
 
 /// A whole number from a form field.
@@ -988,6 +1021,18 @@ async fn save_settings(state: &AppState, study: &crate::store::Study, f: &Settin
                             Ok(None)
                         } else {
                             whole("participant cap", v).map(Some)
+                        }
+                    })
+                    .transpose()?,
+                retention_days: f
+                    .retention_days
+                    .as_deref()
+                    .map(|v| {
+                        let v = v.trim();
+                        if v.is_empty() {
+                            Ok(None)
+                        } else {
+                            whole("retention days", v).map(Some)
                         }
                     })
                     .transpose()?,
