@@ -66,9 +66,10 @@ models: build
 gallery: models
 	$(BIN) gallery --out out/gallery
 
-## make demo: regenerate the committed demo study package from its recipe
+## make demo: regenerate the committed demo study packages (English, Czech) from their recipes
 demo: models
 	$(BIN) generate --recipe studies/demo/recipe.json --out studies/demo --force
+	$(BIN) generate --recipe studies/demo-cs/recipe.json --out studies/demo-cs --force
 
 ## make bench: the benchmarks of docs/benchmarks.md
 bench: models

@@ -694,7 +694,7 @@ async fn a_participant_continues_on_another_device_with_their_resume_code() {
         .await
         .unwrap();
     assert!(
-        said.contains("already taking part") && said.contains("resume code"),
+        said.contains("already begun this study") && said.contains("resume code"),
         "{said}"
     );
     assert!(
@@ -3369,7 +3369,7 @@ async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_the_study() 
         .iter()
         .map(|l| l.as_str().unwrap().to_string())
         .collect();
-    assert_eq!(book[0], "file,column,type,unit,meaning");
+    assert_eq!(book[0], "file,column,type,unit,meaning,identifying,for_sharing");
     assert!(
         book.iter().any(|l| l.starts_with("trials.csv,time_ms,number,ms,")),
         "{book:?}"
@@ -3397,4 +3397,271 @@ async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_the_study() 
         .await
         .unwrap();
     assert_eq!(icon, json!([200, "image/x-icon"]));
+}
+
+/// What on the page is not from the catalogue in the pseudo-locale: every visible text
+/// node, `aria-label`, `alt`, `title` and `placeholder` outside `[data-verbatim]` (the
+/// researcher's texts, codes, what the participant typed) that has a plain ASCII letter
+/// (the pseudo-locale replaces every one). And the page's `lang`.
+const UNMARKED: &str = r##"
+  const leaks = [];
+  const skip = (e) => !e || e.closest("[data-verbatim], script, style, noscript, title");
+  const shown = (e) => { const st = getComputedStyle(e); const r = e.getBoundingClientRect();
+    return st.display !== "none" && st.visibility !== "hidden" && (r.width > 0 || r.height > 0); };
+  const walk = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
+  for (let n = walk.nextNode(); n; n = walk.nextNode()) {
+    const p = n.parentElement;
+    if (skip(p) || !shown(p)) continue;
+    if (/[A-Za-z]/.test(n.textContent)) leaks.push(`text ${JSON.stringify(n.textContent.trim())} in ${p.tagName.toLowerCase()}#${p.id}`);
+  }
+  for (const e of document.body.querySelectorAll("[aria-label], [alt], [title], [placeholder]")) {
+    if (skip(e)) continue;
+    for (const a of ["aria-label", "alt", "title", "placeholder"]) {
+      const v = e.getAttribute(a);
+      if (v && /[A-Za-z]/.test(v)) leaks.push(`${a}=${JSON.stringify(v)} on ${e.tagName.toLowerCase()}#${e.id}`);
+    }
+  }
+  return { lang: document.documentElement.lang, leaks, text: document.body.innerText };
+"##;
+
+/// The English catalogues' plain messages (no placeable) of 8 characters or more: none
+/// may appear on a page in another language.
+fn english_values() -> Vec<String> {
+    let mut out = Vec::new();
+    for file in ["locales/en/participant.ftl", "locales/en/server.ftl"] {
+        for line in std::fs::read_to_string(repo().join(file)).unwrap().lines() {
+            if let Some((id, value)) = line.split_once(" = ")
+                && !id.starts_with(' ')
+                && !id.starts_with('#')
+                && !value.contains('{')
+                && value.chars().count() >= 8
+            {
+                out.push(value.trim().to_string());
+            }
+        }
+    }
+    assert!(out.len() > 40, "{}", out.len());
+    out
+}
+
+/// Checks the page shown now in `lang`; returns the screen's name.
+async fn check_language(c: &fantoccini::Client, lang: &str, english: &[String], seen: &mut Vec<String>) -> String {
+    let s = c.execute(STATE, vec![]).await.unwrap();
+    let screen = s["screen"].as_str().unwrap_or("page").to_string();
+    let u = c.execute(UNMARKED, vec![]).await.unwrap();
+    assert_eq!(u["lang"], lang, "{screen}: the page's lang");
+    if lang == "en-XA" {
+        assert!(u["leaks"].as_array().unwrap().is_empty(), "{screen}: not from the catalogue: {}", u["leaks"]);
+    } else {
+        let text = u["text"].as_str().unwrap();
+        for e in english {
+            assert!(!text.contains(e.as_str()), "{screen}: English on a {lang} page: {e:?}\n{text}");
+        }
+    }
+    if !seen.contains(&screen) {
+        seen.push(screen.clone());
+        let dir = repo().join("out/screens");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(format!("{lang}-{:02}-{screen}.png", seen.len())), c.screenshot().await.unwrap()).unwrap();
+    }
+    screen
+}
+
+/// Takes a study in `lang` through its pages, checking every screen: the too-small and
+/// declined screens first, the consent, the codes, registration, each part's
+/// instructions, practice feedback, trials, the withdrawal screen and back, the done
+/// screen and the "taken already" page; then a second participant who withdraws.
+/// Waits for the participant screen `name`; on a timeout, says what the page shows.
+async fn wait_for_screen(c: &fantoccini::Client, name: &str) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        if s["screen"] == name {
+            return;
+        }
+        if Instant::now() > deadline {
+            let text = c.execute("return document.body.innerText", vec![]).await.unwrap();
+            panic!("no {name} screen: {s}\n{text}");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+async fn take_in_language(package: &StudyPackage, lang: &str) {
+    ensure_models();
+    let tmp = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}/languages.db", tmp.path().display());
+    let store = Store::open(&url).await.unwrap();
+    store.import(package).await.unwrap();
+    let slug = package.slug.as_str();
+    store.set_status(slug, diaphane_server::store::StudyStatus::Open).await.unwrap();
+    // The researcher's texts are given in the study's language.
+    let (consent, contact) = if lang == "cs" {
+        ("Tato studie zkoumá vnímání průhledných objektů.", "Dr. A. Výzkumná, vyzkum@example.org")
+    } else {
+        ("Ŧħīş şŧŭḓẏ īş ȧƀǿŭŧ ŧřȧƞşƥȧřḗƞƈẏ.", "Ḓř Ȧ. Řḗşḗȧřƈħḗř")
+    };
+    set(&store, slug, StudySettings { consent_text: Some(consent.into()), contact_text: Some(contact.into()),
+        min_screen: Some([2000, 2000]), ..Default::default() }).await;
+    let mut server = Server::start(&store, tmp.path()).await;
+    let base = server.base();
+    let (c, _browser) = browse(DESKTOP).await;
+    let english = english_values();
+    let mut seen = Vec::new();
+    let link = format!("{base}/s/{slug}");
+    // Too small, then the right size.
+    c.goto(&link).await.unwrap();
+    wait_for_screen(&c, "too-small").await;
+    check_language(&c, lang, &english, &mut seen).await;
+    set(&store, slug, StudySettings { min_screen: Some([320, 480]), ..Default::default() }).await;
+    // Declined, then agreed.
+    c.goto(&link).await.unwrap();
+    wait_for_screen(&c, "consent").await;
+    check_language(&c, lang, &english, &mut seen).await;
+    click(&c, "decline").await;
+    wait_for_screen(&c, "declined").await;
+    check_language(&c, lang, &english, &mut seen).await;
+    c.goto(&link).await.unwrap();
+    wait_for_screen(&c, "consent").await;
+    click(&c, "consent").await;
+    let mut n = 0usize;
+    let mut withdrew_and_came_back = false;
+    let mut back_to: Option<String> = None;
+    let deadline = Instant::now() + Duration::from_secs(900);
+    let code = loop {
+        assert!(Instant::now() < deadline, "the study did not finish; seen {seen:?}");
+        let s = c.execute(STATE, vec![]).await.unwrap();
+        if let Some(code) = s["code"].as_str() {
+            check_language(&c, lang, &english, &mut seen).await;
+            break code.to_string();
+        }
+        let screen = s["screen"].as_str().unwrap_or("").to_string();
+        // The consent stays until its join is answered.
+        if screen.is_empty() || screen == "loading" || screen == "consent" || (screen == "trial" && s["painted"].is_null()) {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            continue;
+        }
+        check_language(&c, lang, &english, &mut seen).await;
+        match screen.as_str() {
+            "resume-code" => {
+                assert!(c.find(Locator::Id("shown-withdrawal-code")).await.is_ok(), "the withdrawal code at consent");
+                click(&c, "noted").await;
+            }
+            "register" => {
+                c.find(Locator::Id("age")).await.unwrap().send_keys("29").await.unwrap();
+                c.find(Locator::Css("input[name=gender]")).await.unwrap().click().await.unwrap();
+                click(&c, "register").await;
+            }
+            "instructions" => click(&c, "begin").await,
+            "feedback" => click(&c, "continue").await,
+            "trial" => {
+                if !withdrew_and_came_back {
+                    // The way out, on a trial, and back to the same trial.
+                    let key = s["trial"].as_str().unwrap().to_string();
+                    click(&c, "withdraw-link").await;
+                    wait_for_screen(&c, "withdraw").await;
+                    check_language(&c, lang, &english, &mut seen).await;
+                    click(&c, "withdraw-back").await;
+                    wait_to_leave(&c, "withdraw", None).await;
+                    // Back to the same trial (after its part's instructions again, as a
+                    // reload would show them: it was the part's first).
+                    back_to = Some(key);
+                    withdrew_and_came_back = true;
+                    continue;
+                }
+                let key = s["trial"].as_str().unwrap().to_string();
+                if let Some(k) = back_to.take() {
+                    assert_eq!(key, k, "back from the withdrawal screen to the same trial");
+                }
+                let part = s["part"].as_str().unwrap().to_string();
+                answer(&c, DESKTOP, package, &key, &part, n).await;
+                n += 1;
+                wait_to_leave(&c, "trial", Some(&key)).await;
+            }
+            other => panic!("an unexpected screen {other:?}"),
+        }
+        tokio::time::sleep(Duration::from_millis(30)).await;
+    };
+    assert_eq!(code, store.study(slug).await.unwrap().completion_code);
+    // The server's own page, in the study's language.
+    c.goto(&link).await.unwrap();
+    c.wait().for_element(Locator::Id("message")).await.unwrap();
+    check_language(&c, lang, &english, &mut seen).await;
+    // A second participant (another browser), who withdraws keeping their answers.
+    c.close().await.unwrap();
+    let (c, _second) = browse(DESKTOP).await;
+    c.goto(&link).await.unwrap();
+    wait_for_screen(&c, "consent").await;
+    click(&c, "consent").await;
+    wait_for_screen(&c, "resume-code").await;
+    click(&c, "withdraw-link").await;
+    wait_for_screen(&c, "withdraw").await;
+    click(&c, "withdraw-keep").await;
+    wait_for_screen(&c, "withdrawn").await;
+    check_language(&c, lang, &english, &mut seen).await;
+    let left: Vec<String> = serde_json::from_value(
+        c.execute("return Object.keys(localStorage).filter(k => k.startsWith('diaphane'))", vec![]).await.unwrap(),
+    )
+    .unwrap();
+    assert!(left.is_empty(), "the page forgets what it kept: {left:?}");
+    for s in ["too-small", "consent", "declined", "resume-code", "register", "instructions", "trial", "feedback", "withdraw", "done", "page", "withdrawn"] {
+        assert!(seen.iter().any(|x| x == s), "{s} was not checked: {seen:?}");
+    }
+
+    // What was stored: the language, and the words typed as they were typed.
+    let trials = store_csv(&store, slug, true).await;
+    let typed: Vec<String> = trials
+        .iter()
+        .filter(|r| r["part"] == "text")
+        .map(|r| serde_json::from_str::<Value>(&r["response"]).unwrap()["text"].as_str().unwrap_or("").to_string())
+        .collect();
+    let words: Vec<&str> = package.text_trials.iter().map(|t| t.text.as_str()).collect();
+    assert!(!typed.is_empty() && typed.iter().all(|t| words.contains(&t.as_str())), "{typed:?}");
+    if lang == "cs" {
+        assert!(typed.iter().any(|t| !t.is_ascii()), "Czech words with their marks: {typed:?}");
+        assert!(trials.iter().filter(|r| r["part"] == "text").all(|r| r["text_error"] == "0"));
+    }
+    let people = store_csv(&store, slug, false).await;
+    assert!(people.iter().all(|r| r["language"] == lang), "{people:?}");
+    server.stop().await;
+}
+
+/// A table of the study as the CSV export writes it (trials, or participants), by column.
+async fn store_csv(store: &Store, slug: &str, trials: bool) -> Vec<std::collections::HashMap<String, String>> {
+    let mut out = Vec::new();
+    if trials {
+        store.export_trials(slug, &mut out).await.unwrap();
+    } else {
+        store.export_participants(slug, &mut out).await.unwrap();
+    }
+    let mut r = csv::Reader::from_reader(out.as_slice());
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    r.records()
+        .map(|x| header.iter().cloned().zip(x.unwrap().iter().map(String::from)).collect())
+        .collect()
+}
+
+/// The test that no string escapes the catalogue: a small study in the pseudo-locale,
+/// every participant screen checked for a plain letter outside the researcher's texts.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn no_participant_string_escapes_the_catalogue() {
+    ensure_models();
+    let recipe: diaphane_generator::Recipe = serde_json::from_value(json!({
+        "slug": "pseudo", "title": "Ƥşḗŭḓǿ", "models": ["models/bunny.obj"], "views": 1, "gauges": 1,
+        "label_pairs": 1, "seed": 3, "size": [256, 256], "methods": ["classic"], "attention_checks": 1,
+        "language": "en-XA"
+    }))
+    .unwrap();
+    let package = diaphane_generator::generate(&recipe, &diaphane_renderer::ModelRoot::new(repo())).unwrap();
+    take_in_language(&package, "en-XA").await;
+}
+
+/// A participant takes the Czech demo end to end: no English catalogue value on any
+/// screen, `lang="cs"`, the words typed with their marks, and `language` cs stored.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_participant_takes_the_czech_demo() {
+    let package =
+        StudyPackage::from_json(&std::fs::read_to_string(repo().join("studies/demo-cs/study.json")).unwrap()).unwrap();
+    assert_eq!(package.generator.recipe.language, diaphane_generator::Language::Czech);
+    take_in_language(&package, "cs").await;
 }

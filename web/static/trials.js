@@ -96,9 +96,10 @@ export function runTrial(task, trial, img, head, { minStimulus = 300 } = {}) {
       resolve({ response, shownAt, answeredAt, time_ms: Math.max(answeredAt - shownAt - pausedMs, 0), signals });
     };
     const live = () => shownAt !== null && !answered && !paused;
-    const t = task({ trial, box, answer: finish, live, since: () => shownAt });
+    // Not `t`: that is the catalogue's function, which this body calls too.
+    const asked = task({ trial, box, answer: finish, live, since: () => shownAt });
     const side = el("div", { class: "side" },
-      el("p", { class: "instruction", id: "question", text: t.question }), ...(t.below || []));
+      el("p", { class: "instruction", id: "question", text: asked.question }), ...(asked.below || []));
     const layout = el("div", { class: "trial" }, head, box, side);
     // Shown instead of the trial while the window cannot show the stimulus large enough.
     const small = el("div", { class: "small-window", id: "small-window", role: "alert", hidden: true });
@@ -149,7 +150,7 @@ export function runTrial(task, trial, img, head, { minStimulus = 300 } = {}) {
       if (paused) {
         // Shown again: the clock goes on from the next paint.
         watch.resized();
-        painted().then((at) => { if (!answered) { paused = false; watch.resume(at); t.resumed && t.resumed(); } });
+        painted().then((at) => { if (!answered) { paused = false; watch.resume(at); asked.resumed && asked.resumed(); } });
       }
     };
     relayout();
@@ -169,20 +170,20 @@ export function runTrial(task, trial, img, head, { minStimulus = 300 } = {}) {
       document.removeEventListener("fullscreenchange", exits);
       stopListening();
     });
-    if (t.keys) {
+    if (asked.keys) {
       keys((e) => {
         // A key held down from the previous screen, or pressed before this picture was
         // painted, is not an answer to it.
         if (!live() || e.timeStamp < shownAt) return;
-        t.keys(e);
+        asked.keys(e);
       });
     }
-    if (t.focus) t.focus();
+    if (asked.focus) asked.focus();
     painted().then((at) => {
       shownAt = at;
       watch.start(at, { away: document.hidden || !document.hasFocus(), lost: connectionLost() });
       app.dataset.painted = trial.key;
-      t.painted();
+      asked.painted();
     });
   });
 }
