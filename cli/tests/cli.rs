@@ -556,24 +556,21 @@ fn bad_recipes_say_what_is_wrong() {
 }
 
 #[test]
-fn the_committed_demo_package_is_what_its_recipe_generates() {
+fn the_committed_demo_packages_are_what_their_recipes_generate() {
     diaphane_testkit::ensure_models();
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("demo");
-    let o = diaphane(&[
-        "generate",
-        "--recipe",
-        "studies/demo/recipe.json",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let made = std::fs::read_to_string(out.join("study.json")).unwrap();
-    let committed = std::fs::read_to_string(repo().join("studies/demo/study.json")).unwrap();
-    assert!(
-        made == committed,
-        "studies/demo/study.json is stale: run `diaphane generate --recipe studies/demo/recipe.json --out studies/demo --force`"
-    );
+    for demo in ["demo", "demo-cs"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join(demo);
+        let recipe = format!("studies/{demo}/recipe.json");
+        let o = diaphane(&["generate", "--recipe", &recipe, "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let made = std::fs::read_to_string(out.join("study.json")).unwrap();
+        let committed = std::fs::read_to_string(repo().join(format!("studies/{demo}/study.json"))).unwrap();
+        assert!(
+            made == committed,
+            "studies/{demo}/study.json is stale: run `diaphane generate --recipe {recipe} --out studies/{demo} --force`"
+        );
+    }
 }
 
 #[test]

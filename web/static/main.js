@@ -471,8 +471,12 @@ async function run() {
   if (progress.state !== "started") { ending(t("thanks-title"), t("ended-text")); return; }
   if (!progress.consented) {
     const agreed = await consentScreen(progress.study, async () => {
-      const r = await post(api("/consent"));
-      return r.ok ? null : t("consent-failed");
+      const r = await post(api("/consent"), { consent_version: progress.study.consent_version });
+      if (r.ok) return null;
+      const { code } = await problemOf(r);
+      // The text changed since this page showed it: the current one, read again.
+      if (code === "stale-consent") { run().catch(fatal); return t("consent-changed"); }
+      return t("consent-failed");
     });
     if (!agreed) { declined(fromPanel()); return; }
   }

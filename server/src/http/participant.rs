@@ -669,10 +669,36 @@ fn started(p: &Participant) -> ApiResult<()> {
     }
 }
 
-pub async fn consent(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<StatusCode> {
-    let (p, _) = who(&state, &token).await?;
+/// What the page may post with a consent given after joining (a pilot's, or one that
+/// an older page left unrecorded): the version it showed.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConsentPost {
+    #[serde(default)]
+    consent_version: Option<String>,
+}
+
+/// `POST /api/p/{token}/consent`: the participant who exists already (a pilot) agrees;
+/// the version they were shown is checked and recorded as at a join.
+pub async fn consent(
+    State(state): State<Arc<AppState>>,
+    Path(token): Path<String>,
+    body: Option<Json<ConsentPost>>,
+) -> ApiResult<StatusCode> {
+    let (p, study) = who(&state, &token).await?;
     started(&p)?;
+    let shown = crate::consent::ConsentVersion::of(&study);
+    let posted = body.and_then(|Json(b)| b.consent_version);
+    if posted.as_deref().is_some_and(|v| v != shown.version) {
+        return Err(ApiError::Refused(
+            StatusCode::CONFLICT,
+            "stale-consent",
+            "the consent text changed since this page showed it; read the current one and agree again".into(),
+        ));
+    }
     state.store.consent(p.id).await?;
+    state.store.record_consent_version(study.id, &shown).await?;
+    state.store.set_consent_version(p.id, &shown.version).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
