@@ -465,7 +465,11 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 bail!("nothing was erased: run it again with --yes to erase");
             }
             let plan = store.erase(study.id, &selector, reason, "command line").await?;
-            println!("erased participant {} of study {slug:?} ({}):", plan.participant, reason.as_str());
+            println!(
+                "erased participant {} of study {slug:?} ({}):",
+                plan.participant,
+                reason.as_str()
+            );
             for line in plan.lines() {
                 println!("  {line}");
             }
@@ -480,8 +484,14 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
                 participant: Some(id),
             };
             let written = [
-                ("participant.csv", export_to(store, &slug, Table::Participants, &out.join("participant.csv"), opts).await?),
-                ("trials.csv", export_to(store, &slug, Table::Trials, &out.join("trials.csv"), opts).await?),
+                (
+                    "participant.csv",
+                    export_to(store, &slug, Table::Participants, &out.join("participant.csv"), opts).await?,
+                ),
+                (
+                    "trials.csv",
+                    export_to(store, &slug, Table::Trials, &out.join("trials.csv"), opts).await?,
+                ),
                 ("device-records.csv", {
                     let mut f = diaphane_renderer::files::AtomicFile::create(&out.join("device-records.csv"))?;
                     let n = store.export_device_records(id, &mut f).await?;

@@ -340,7 +340,18 @@ async fn the_codebook_describes_every_exported_column() {
     let book = owner.get(&app, "/admin/studies/books/codebook.csv").await;
     assert_eq!(book.status, StatusCode::OK);
     let rows = csv_rows(&book.text());
-    assert_eq!(rows[0], ["file", "column", "type", "unit", "meaning"]);
+    assert_eq!(
+        rows[0],
+        [
+            "file",
+            "column",
+            "type",
+            "unit",
+            "meaning",
+            "identifying",
+            "for_sharing"
+        ]
+    );
     for (file, path) in [
         ("trials.csv", "trials.csv?pilots=1"),
         ("participants.csv", "participants.csv?pilots=1"),
@@ -354,6 +365,10 @@ async fn the_codebook_describes_every_exported_column() {
         );
         for r in rows.iter().filter(|r| r[0] == file) {
             assert!(!r[2].is_empty() && r[4].len() > 10, "{r:?} has a type and a meaning");
+            assert!(
+                !r[5].is_empty() && !r[6].is_empty(),
+                "{r:?} says whether it identifies, and what sharing does"
+            );
         }
     }
     let page = owner.get(&app, "/admin/studies/books/codebook").await.text();

@@ -2,8 +2,8 @@
 //! rules and the seed. `diaphane generate` builds one from its flags or reads it from
 //! a file (the demo study's recipe is committed as `studies/demo/recipe.json`).
 
-use diaphane_renderer::StudyMethod;
 pub use diaphane_i18n::Language;
+use diaphane_renderer::StudyMethod;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GenerateError, Result};

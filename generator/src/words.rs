@@ -130,7 +130,9 @@ mod tests {
     /// The word without its diacritics, as a forgiving comparison sees it.
     fn stripped(w: &str) -> String {
         use unicode_normalization::UnicodeNormalization;
-        w.nfd().filter(|c| !unicode_normalization::char::is_combining_mark(*c)).collect()
+        w.nfd()
+            .filter(|c| !unicode_normalization::char::is_combining_mark(*c))
+            .collect()
     }
 
     fn keeps_the_promises(words: &[&str], min: usize) {
@@ -166,7 +168,10 @@ mod tests {
             }
         }
         // The check can fail: a letter outside DejaVu Sans is caught.
-        assert_eq!(diaphane_renderer::labels::missing_glyphs("a\u{10FFFD}"), vec!['\u{10FFFD}']);
+        assert_eq!(
+            diaphane_renderer::labels::missing_glyphs("a\u{10FFFD}"),
+            vec!['\u{10FFFD}']
+        );
     }
 
     #[test]

@@ -192,7 +192,10 @@ mod tests {
     fn every_catalogue_parses_and_has_the_same_messages() {
         for catalogues in [SERVER_CATALOGUES, PARTICIPANT_CATALOGUES] {
             for (tag, text) in catalogues {
-                assert!(FluentResource::try_new(text.to_string()).is_ok(), "{tag} does not parse");
+                assert!(
+                    FluentResource::try_new(text.to_string()).is_ok(),
+                    "{tag} does not parse"
+                );
             }
             let mut en = message_ids(catalogues[0].1);
             let mut cs = message_ids(catalogues[1].1);
@@ -216,8 +219,14 @@ mod tests {
     #[test]
     fn every_message_formats_in_every_language_with_no_plain_letter_in_the_pseudo_locale() {
         for id in message_ids(SERVER_CATALOGUES[0].1) {
-            let args = [("count", Arg::Number(3.0)), ("minutes", Arg::Number(5.0)), ("word", Arg::Text("42")),
-                ("days", Arg::Number(2.0)), ("date", Arg::Text("1")), ("contact", Arg::Text("1"))];
+            let args = [
+                ("count", Arg::Number(3.0)),
+                ("minutes", Arg::Number(5.0)),
+                ("word", Arg::Text("42")),
+                ("days", Arg::Number(2.0)),
+                ("date", Arg::Text("1")),
+                ("contact", Arg::Text("1")),
+            ];
             for lang in Language::ALL {
                 let text = message(lang, &id, &args);
                 assert!(!text.is_empty() && !text.starts_with('{'), "{lang} {id}: {text:?}");
@@ -234,7 +243,10 @@ mod tests {
         assert_ne!(minutes(1.0), minutes(2.0));
         assert_ne!(minutes(2.0), minutes(5.0));
         assert_eq!(minutes(2.0).replace('2', "3"), minutes(3.0));
-        assert_eq!(message(Language::English, "consent-duration", &[("minutes", Arg::Number(1.0))]), "It takes about 1 minute.");
+        assert_eq!(
+            message(Language::English, "consent-duration", &[("minutes", Arg::Number(1.0))]),
+            "It takes about 1 minute."
+        );
     }
 
     #[test]

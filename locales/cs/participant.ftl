@@ -263,7 +263,6 @@ withdrawn-erased = Vaše odpovědi byly smazány.
 withdrawn-kept = Vaše odpovědi zůstávají studii.
 withdrawn-panel = Vraťte prosím studii na Prolificu („Return submission“), abyste nebyli označeni jako ti, kdo ji opustili, a vaše místo mohl dostat někdo jiný.
 withdrawn-code = Pokud jste byli požádáni o kód jako doklad účasti, je to { $code }.
-withdrawn-return = Vrátit se na panel
 
 ## Strana popisku, kde obrázek popisky nepojmenoval
 

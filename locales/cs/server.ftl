@@ -32,7 +32,7 @@ pilot-finished-text = Tento pilotní běh je dokončen. Jeho odpovědi jsou vede
 
 ## Obrazovka souhlasu: co nepíše výzkumník
 
-default-consent = Tato studie zkoumá, jak lidé na obrazovce vnímají tvar a hloubku poloprůhledných objektů. Budete natáčet malé ukazatele, rozhodovat, který ze dvou popisků je blíže k povrchu, a přepisovat krátká slova. Účast je dobrovolná a kdykoli můžete skončit zavřením stránky. Data jsou uložena bez vašeho jména a slouží pouze k výzkumu.
+default-consent = Tato studie zkoumá, jak lidé na obrazovce vnímají tvar a hloubku poloprůhledných objektů. Budete natáčet malé ukazatele, rozhodovat, který ze dvou popisků je blíže k povrchu, a přepisovat krátká slova. Účast je dobrovolná: kdykoli můžete skončit odkazem „Odstoupit ze studie“ na každé obrazovce nebo zavřením stránky. Data jsou uložena bez vašeho jména a slouží pouze k výzkumu.
 consent-duration = { $minutes ->
     [one] Trvá asi { $minutes } minutu.
     [few] Trvá asi { $minutes } minuty.

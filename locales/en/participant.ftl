@@ -257,7 +257,6 @@ withdrawn-erased = The answers you gave have been deleted.
 withdrawn-kept = The answers you gave are kept for the study.
 withdrawn-panel = Please return the study on Prolific (“Return submission”), so that you are not marked as having abandoned it and your place goes to someone else.
 withdrawn-code = If you were asked for a code to show that you took part, it is { $code }.
-withdrawn-return = Return to the panel
 
 ## A label's side, where a picture names no labels
 

@@ -32,7 +32,7 @@ pilot-finished-text = This pilot run is finished. Its answers are kept apart fro
 
 ## The consent screen: what the researcher does not write
 
-default-consent = This study is about how people see the shape and depth of semi-transparent objects on a screen. You will set the orientation of small gauges, decide which of two labels is closer to a surface, and retype short words. Taking part is voluntary, and you may stop at any time by closing the page. The data are stored without your name and used for research only.
+default-consent = This study is about how people see the shape and depth of semi-transparent objects on a screen. You will set the orientation of small gauges, decide which of two labels is closer to a surface, and retype short words. Taking part is voluntary: you may stop at any time, with the “Withdraw from the study” link on every screen or by closing the page. The data are stored without your name and used for research only.
 consent-duration = { $minutes ->
     [one] It takes about { $minutes } minute.
    *[other] It takes about { $minutes } minutes.

@@ -12,6 +12,9 @@ ALTER TABLE participants ADD COLUMN withdrawal_kept INTEGER NOT NULL DEFAULT 0 C
 -- (consent_versions). NULL for those who joined before versions were kept.
 ALTER TABLE participants ADD COLUMN consent_version TEXT;
 CREATE INDEX participants_by_withdrawal ON participants (withdrawal_hash);
+-- Withdrawals recorded before this version (0008's, from the problem screen) kept
+-- their answers.
+UPDATE participants SET withdrawal_kept = 1 WHERE withdrawn_at IS NOT NULL;
 
 -- What an erasure leaves: who the participant was in the design (their number and
 -- cell), when, by whom and why; no answer and no identifier. Participant numbers are
@@ -31,7 +34,7 @@ CREATE TABLE erasures (
 );
 
 -- Every consent screen someone agreed to, one copy per version: the version is the
--- SHA-256 of these four fields (server/src/consent.rs), so that the record shows what
+-- BLAKE3 hash (64 bits, hex) of these four fields (server/src/consent.rs), so that the record shows what
 -- each participant read even after the text was edited.
 CREATE TABLE consent_versions (
     study_id INTEGER NOT NULL REFERENCES studies (id) ON DELETE CASCADE,
@@ -41,6 +44,8 @@ CREATE TABLE consent_versions (
     -- The generated "what is recorded" list and rights, one item per line.
     recorded TEXT NOT NULL,
     contact_text TEXT NOT NULL,
+    -- The day (YYYY-MM-DD) someone first agreed: no time, which with a tombstone
+    -- could date an erased participant's join.
     first_consent_at TEXT NOT NULL,
     PRIMARY KEY (study_id, version)
 );

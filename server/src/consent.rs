@@ -167,7 +167,13 @@ pub fn recorded(study: &Study) -> Vec<String> {
     } else {
         "recorded-signals"
     }));
-    for id in ["recorded-times", "recorded-browser", "recorded-reports", "recorded-address", "rights-withdraw"] {
+    for id in [
+        "recorded-times",
+        "recorded-browser",
+        "recorded-reports",
+        "recorded-address",
+        "rights-withdraw",
+    ] {
         out.push(m(id));
     }
     out.push(match study.retention_days {
@@ -195,8 +201,12 @@ pub struct ConsentVersion {
 
 impl ConsentVersion {
     pub fn of(study: &Study) -> ConsentVersion {
-        let (language, consent, recorded, contact) =
-            (study.language(), study.consent_text.clone(), recorded(study), study.contact_text.clone());
+        let (language, consent, recorded, contact) = (
+            study.language(),
+            study.consent_text.clone(),
+            recorded(study),
+            study.contact_text.clone(),
+        );
         // Length-prefixed fields: no two different screens hash alike.
         let mut h = blake3::Hasher::new_derive_key("diaphane consent version v1");
         let mut field = |t: &str| {

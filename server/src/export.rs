@@ -536,7 +536,10 @@ pub fn is_numeric_column(name: &str) -> bool {
 
 /// The names of a table's columns as a default export (without pilots) writes them.
 pub fn names_of(table: &'static [Column]) -> Vec<&'static str> {
-    columns_of(table, ExportOptions::default()).iter().map(|c| c.name).collect()
+    columns_of(table, ExportOptions::default())
+        .iter()
+        .map(|c| c.name)
+        .collect()
 }
 
 /// Which of a table's columns an export writes: every column, but `pilot` only where the
@@ -556,9 +559,17 @@ pub fn columns_of(table: &'static [Column], opts: ExportOptions) -> Vec<&'static
 /// writes the files.
 pub fn codebook_csv() -> Vec<u8> {
     let mut out = Vec::new();
-    let header: Vec<String> = ["file", "column", "type", "unit", "meaning", "identifying", "for_sharing"]
-        .map(String::from)
-        .to_vec();
+    let header: Vec<String> = [
+        "file",
+        "column",
+        "type",
+        "unit",
+        "meaning",
+        "identifying",
+        "for_sharing",
+    ]
+    .map(String::from)
+    .to_vec();
     line(&mut out, &header, &[]);
     for (file, table) in [("trials.csv", TRIAL_COLUMNS), ("participants.csv", PARTICIPANT_COLUMNS)] {
         for c in table {

@@ -3451,18 +3451,29 @@ async fn check_language(c: &fantoccini::Client, lang: &str, english: &[String], 
     let u = c.execute(UNMARKED, vec![]).await.unwrap();
     assert_eq!(u["lang"], lang, "{screen}: the page's lang");
     if lang == "en-XA" {
-        assert!(u["leaks"].as_array().unwrap().is_empty(), "{screen}: not from the catalogue: {}", u["leaks"]);
+        assert!(
+            u["leaks"].as_array().unwrap().is_empty(),
+            "{screen}: not from the catalogue: {}",
+            u["leaks"]
+        );
     } else {
         let text = u["text"].as_str().unwrap();
         for e in english {
-            assert!(!text.contains(e.as_str()), "{screen}: English on a {lang} page: {e:?}\n{text}");
+            assert!(
+                !text.contains(e.as_str()),
+                "{screen}: English on a {lang} page: {e:?}\n{text}"
+            );
         }
     }
     if !seen.contains(&screen) {
         seen.push(screen.clone());
         let dir = repo().join("out/screens");
         std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join(format!("{lang}-{:02}-{screen}.png", seen.len())), c.screenshot().await.unwrap()).unwrap();
+        std::fs::write(
+            dir.join(format!("{lang}-{:02}-{screen}.png", seen.len())),
+            c.screenshot().await.unwrap(),
+        )
+        .unwrap();
     }
     screen
 }
@@ -3494,15 +3505,30 @@ async fn take_in_language(package: &StudyPackage, lang: &str) {
     let store = Store::open(&url).await.unwrap();
     store.import(package).await.unwrap();
     let slug = package.slug.as_str();
-    store.set_status(slug, diaphane_server::store::StudyStatus::Open).await.unwrap();
+    store
+        .set_status(slug, diaphane_server::store::StudyStatus::Open)
+        .await
+        .unwrap();
     // The researcher's texts are given in the study's language.
     let (consent, contact) = if lang == "cs" {
-        ("Tato studie zkoumá vnímání průhledných objektů.", "Dr. A. Výzkumná, vyzkum@example.org")
+        (
+            "Tato studie zkoumá vnímání průhledných objektů.",
+            "Dr. A. Výzkumná, vyzkum@example.org",
+        )
     } else {
         ("Ŧħīş şŧŭḓẏ īş ȧƀǿŭŧ ŧřȧƞşƥȧřḗƞƈẏ.", "Ḓř Ȧ. Řḗşḗȧřƈħḗř")
     };
-    set(&store, slug, StudySettings { consent_text: Some(consent.into()), contact_text: Some(contact.into()),
-        min_screen: Some([2000, 2000]), ..Default::default() }).await;
+    set(
+        &store,
+        slug,
+        StudySettings {
+            consent_text: Some(consent.into()),
+            contact_text: Some(contact.into()),
+            min_screen: Some([2000, 2000]),
+            ..Default::default()
+        },
+    )
+    .await;
     let mut server = Server::start(&store, tmp.path()).await;
     let base = server.base();
     let (c, _browser) = browse(DESKTOP).await;
@@ -3513,7 +3539,15 @@ async fn take_in_language(package: &StudyPackage, lang: &str) {
     c.goto(&link).await.unwrap();
     wait_for_screen(&c, "too-small").await;
     check_language(&c, lang, &english, &mut seen).await;
-    set(&store, slug, StudySettings { min_screen: Some([320, 480]), ..Default::default() }).await;
+    set(
+        &store,
+        slug,
+        StudySettings {
+            min_screen: Some([320, 480]),
+            ..Default::default()
+        },
+    )
+    .await;
     // Declined, then agreed.
     c.goto(&link).await.unwrap();
     wait_for_screen(&c, "consent").await;
@@ -3537,19 +3571,31 @@ async fn take_in_language(package: &StudyPackage, lang: &str) {
         }
         let screen = s["screen"].as_str().unwrap_or("").to_string();
         // The consent stays until its join is answered.
-        if screen.is_empty() || screen == "loading" || screen == "consent" || (screen == "trial" && s["painted"].is_null()) {
+        if screen.is_empty()
+            || screen == "loading"
+            || screen == "consent"
+            || (screen == "trial" && s["painted"].is_null())
+        {
             tokio::time::sleep(Duration::from_millis(50)).await;
             continue;
         }
         check_language(&c, lang, &english, &mut seen).await;
         match screen.as_str() {
             "resume-code" => {
-                assert!(c.find(Locator::Id("shown-withdrawal-code")).await.is_ok(), "the withdrawal code at consent");
+                assert!(
+                    c.find(Locator::Id("shown-withdrawal-code")).await.is_ok(),
+                    "the withdrawal code at consent"
+                );
                 click(&c, "noted").await;
             }
             "register" => {
                 c.find(Locator::Id("age")).await.unwrap().send_keys("29").await.unwrap();
-                c.find(Locator::Css("input[name=gender]")).await.unwrap().click().await.unwrap();
+                c.find(Locator::Css("input[name=gender]"))
+                    .await
+                    .unwrap()
+                    .click()
+                    .await
+                    .unwrap();
                 click(&c, "register").await;
             }
             "instructions" => click(&c, "begin").await,
@@ -3600,11 +3646,29 @@ async fn take_in_language(package: &StudyPackage, lang: &str) {
     wait_for_screen(&c, "withdrawn").await;
     check_language(&c, lang, &english, &mut seen).await;
     let left: Vec<String> = serde_json::from_value(
-        c.execute("return Object.keys(localStorage).filter(k => k.startsWith('diaphane'))", vec![]).await.unwrap(),
+        c.execute(
+            "return Object.keys(localStorage).filter(k => k.startsWith('diaphane'))",
+            vec![],
+        )
+        .await
+        .unwrap(),
     )
     .unwrap();
     assert!(left.is_empty(), "the page forgets what it kept: {left:?}");
-    for s in ["too-small", "consent", "declined", "resume-code", "register", "instructions", "trial", "feedback", "withdraw", "done", "page", "withdrawn"] {
+    for s in [
+        "too-small",
+        "consent",
+        "declined",
+        "resume-code",
+        "register",
+        "instructions",
+        "trial",
+        "feedback",
+        "withdraw",
+        "done",
+        "page",
+        "withdrawn",
+    ] {
         assert!(seen.iter().any(|x| x == s), "{s} was not checked: {seen:?}");
     }
 
@@ -3613,13 +3677,29 @@ async fn take_in_language(package: &StudyPackage, lang: &str) {
     let typed: Vec<String> = trials
         .iter()
         .filter(|r| r["part"] == "text")
-        .map(|r| serde_json::from_str::<Value>(&r["response"]).unwrap()["text"].as_str().unwrap_or("").to_string())
+        .map(|r| {
+            serde_json::from_str::<Value>(&r["response"]).unwrap()["text"]
+                .as_str()
+                .unwrap_or("")
+                .to_string()
+        })
         .collect();
     let words: Vec<&str> = package.text_trials.iter().map(|t| t.text.as_str()).collect();
-    assert!(!typed.is_empty() && typed.iter().all(|t| words.contains(&t.as_str())), "{typed:?}");
+    assert!(
+        !typed.is_empty() && typed.iter().all(|t| words.contains(&t.as_str())),
+        "{typed:?}"
+    );
     if lang == "cs" {
-        assert!(typed.iter().any(|t| !t.is_ascii()), "Czech words with their marks: {typed:?}");
-        assert!(trials.iter().filter(|r| r["part"] == "text").all(|r| r["text_error"] == "0"));
+        assert!(
+            typed.iter().any(|t| !t.is_ascii()),
+            "Czech words with their marks: {typed:?}"
+        );
+        assert!(
+            trials
+                .iter()
+                .filter(|r| r["part"] == "text")
+                .all(|r| r["text_error"] == "0")
+        );
     }
     let people = store_csv(&store, slug, false).await;
     assert!(people.iter().all(|r| r["language"] == lang), "{people:?}");
@@ -3637,7 +3717,13 @@ async fn store_csv(store: &Store, slug: &str, trials: bool) -> Vec<std::collecti
     let mut r = csv::Reader::from_reader(out.as_slice());
     let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
     r.records()
-        .map(|x| header.iter().cloned().zip(x.unwrap().iter().map(String::from)).collect())
+        .map(|x| {
+            header
+                .iter()
+                .cloned()
+                .zip(x.unwrap().iter().map(String::from))
+                .collect()
+        })
         .collect()
 }
 

@@ -54,7 +54,7 @@ async fn log_lines_carry_at_most_about_a_kilobyte_of_client_input() {
     let r = app
         .post_json(
             &format!("/api/p/{token}/withdraw"),
-            &json!({"reference": "r".repeat(3_000)}),
+            &json!({"reference": "r".repeat(3_000), "keep": true}),
         )
         .await;
     assert!(r.status.is_success() || r.status.is_client_error(), "{}", r.text());

@@ -10,7 +10,7 @@ trials = pd.read_csv(sys.argv[1])
 participants = pd.read_csv(sys.argv[2])
 
 # timing_invalid: judged for every trial the server stores (the time itself is checked).
-INTEGER = {"participant", "practice", "excluded", "position", "attention_check", "timing_invalid"}
+INTEGER = {"participant", "practice", "excluded", "withdrawn", "position", "attention_check", "timing_invalid"}
 FLOAT = {
     "time_ms", "angle_error_deg", "tilt_error_deg", "slant_error_deg",
     "abs_tilt_error_deg", "abs_slant_error_deg",
@@ -53,7 +53,7 @@ check(participants, "participants",
       {"age", "screen_width", "screen_height", "viewport_width", "viewport_height", "device_pixel_ratio",
        "smallest_screen_width", "smallest_screen_height"},
       {"study", "external_id", "method", "state", "exclusion_reason", "gender", "created_at", "finished_at",
-       "pointer", "user_agent"})
+       "pointer", "user_agent", "withdrawn_at", "consent_version", "language"})
 
 # Values read back as written.
 shape = trials[trials.part == "shape"].iloc[0]

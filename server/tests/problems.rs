@@ -136,7 +136,10 @@ async fn withdrawal(url: &str) {
     open(&app, "wd").await;
     let token = app.registered("wd", "pid=w1").await;
     let r = app
-        .post_json(&format!("/api/p/{token}/withdraw"), &json!({"reference": "K7Q2-M9XA"}))
+        .post_json(
+            &format!("/api/p/{token}/withdraw"),
+            &json!({"reference": "K7Q2-M9XA", "keep": true}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     // Not through Prolific: the study's completion code is how they show they took part.
@@ -160,14 +163,24 @@ async fn withdrawal(url: &str) {
         )
         .await;
     assert!(t.status.is_client_error(), "{}", t.status);
-    // Withdrawing twice is no error (a retried request).
-    let again = app.post_json(&format!("/api/p/{token}/withdraw"), &json!({})).await;
-    assert_eq!(again.status, StatusCode::OK);
+    // After a withdrawal the token is dead, for a second withdrawal too (a retried
+    // request whose answer was lost): 410 with its code, which the page shows as the
+    // withdrawal it was.
+    let again = app
+        .post_json(&format!("/api/p/{token}/withdraw"), &json!({"keep": true}))
+        .await;
+    assert_eq!(
+        (again.status, again.json()["code"].clone()),
+        (StatusCode::GONE, json!("withdrawn"))
+    );
 
     // A page that came through Prolific's link says so (a study without Prolific's id).
     let linked = app.registered("wd", "pid=w2").await;
     let r = app
-        .post_json(&format!("/api/p/{linked}/withdraw"), &json!({"from_panel": true}))
+        .post_json(
+            &format!("/api/p/{linked}/withdraw"),
+            &json!({"from_panel": true, "keep": true}),
+        )
         .await;
     assert_eq!((r.status, r.json()["how"].as_str()), (StatusCode::OK, Some("panel")));
     // Through Prolific: they return the study there; no code is handed out.
@@ -183,13 +196,19 @@ async fn withdrawal(url: &str) {
         .await
         .unwrap();
     let panel = app.registered("wd", "PROLIFIC_PID=pp1&STUDY_ID=s1&SESSION_ID=x1").await;
-    let r = app.post_json(&format!("/api/p/{panel}/withdraw"), &json!({})).await;
+    let r = app
+        .post_json(&format!("/api/p/{panel}/withdraw"), &json!({"keep": false}))
+        .await;
     assert_eq!((r.status, r.json()["how"].as_str()), (StatusCode::OK, Some("panel")));
+    assert_eq!(r.json()["erased"], true);
 
     assert_eq!(r.json()["completion_code"], Value::Null);
     // Unknown tokens and bodies: 404, 422.
     let r = app
-        .post_json("/api/p/0123456789abcdef0123456789abcdef/withdraw", &json!({}))
+        .post_json(
+            "/api/p/0123456789abcdef0123456789abcdef/withdraw",
+            &json!({"keep": true}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::NOT_FOUND);
     let r = app

@@ -391,7 +391,9 @@ mod tests {
         assert!(cases.len() >= 30, "{}", cases.len());
         for c in &cases {
             for (forgive, expected) in [(false, c.strict), (true, c.forgiving)] {
-                let how = TextComparison { forgive_diacritics: forgive };
+                let how = TextComparison {
+                    forgive_diacritics: forgive,
+                };
                 assert_eq!(
                     text_matches(&c.typed, &c.label, how),
                     expected,

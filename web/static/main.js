@@ -104,6 +104,9 @@ function flush() {
       // A withdrawal that deletes the answers stops the sending between two of them.
       if (over || holdAnswers) break;
       const r = await post(api("/trials"), item);
+      // Withdrawn while this post was in flight: the outbox is forgotten already, and
+      // removing the item would write the rest back into storage.
+      if (over || holdAnswers) break;
       if (!r.ok) {
         const { code, message } = await problemOf(r);
         console.error(`diaphane: answer to ${item.trial_key} refused (${r.status} ${code}): ${message}`);
@@ -207,8 +210,12 @@ async function withdraw(reference, keep) {
     loading(t("one-moment"));
   }
   over = true;
+  // A participant who kept their answers may still ask for their deletion later: the
+  // withdrawal code is shown once more, before the page forgets it.
+  const code = withdrawalCode;
   forgetEverything();
-  withdrawnScreen({ how: fromPanel() ? "panel" : "code", contact: study && study.contact, ...(w || {}) });
+  withdrawnScreen({ how: fromPanel() ? "panel" : "code", contact: study && study.contact, ...(w || {}),
+    withdrawal_code: keep ? code : null });
 }
 
 /** Shows the problem screen for `kind` and reports it; resolves when the participant

@@ -429,15 +429,17 @@ export function withdrawScreen() {
   });
 }
 
-/** After a withdrawal: what became of the answers, and the way out the study offers
- * (the panel's return address, the panel's own return, or its code). */
+/** After a withdrawal: what became of the answers (with the withdrawal code, when they
+ * were kept), and the way out the study offers (the panel's own return, or its code). */
 export function withdrawnScreen(w) {
   footerOff();
   const lines = [el("p", { class: "message", text: t("withdrawn-text") })];
   if (w && typeof w.erased === "boolean") lines.push(el("p", { class: "message", id: "withdrawn-answers", text: t(w.erased ? "withdrawn-erased" : "withdrawn-kept") }));
-  if (w && w.return_url) {
-    lines.push(el("p", {}, el("a", { href: w.return_url, id: "return", class: "button primary", text: t("withdrawn-return") })));
-  } else if (w && w.how === "panel") {
+  if (w && w.withdrawal_code) {
+    lines.push(el("p", { class: "message", id: "withdrawn-withdrawal-code" }, ...tNodes("withdrawal-code-line",
+      { code: verbatim("strong", w.withdrawal_code, { class: "code" }) })));
+  }
+  if (w && w.how === "panel") {
     lines.push(el("p", { class: "message", text: t("withdrawn-panel") }));
   } else if (w && w.completion_code) {
     lines.push(el("p", { class: "message" }, ...tNodes("withdrawn-code",

@@ -17,6 +17,11 @@ import { app, disable, el, keys, onLeave, screen, verbatim } from "./screens.js"
 const isEnter = (e) => e.code === "Enter" || e.code === "NumpadEnter" || (!e.code && e.key === "Enter");
 const isLeftKey = (e) => e.code === "Digit1" || e.code === "Numpad1" || e.code === "ArrowLeft";
 const isRightKey = (e) => e.code === "Digit2" || e.code === "Numpad2" || e.code === "ArrowRight";
+// An input method is composing (Safari ends a composition with an Enter whose
+// isComposing is false but whose keyCode is 229): no key of it is an answer.
+const composing = (e) => e.isComposing || e.keyCode === 229;
+// The arrow keys by their code, or by their key where a keyboard sends no code.
+const arrowOf = (e) => e.code || (e.key && e.key.startsWith("Arrow") ? e.key : "");
 
 // Object URLs of the pictures shown, let go of once their trial is over.
 const shownUrls = [];
@@ -245,10 +250,10 @@ export function shapeTask({ trial, box, answer, live, since }) {
     // A key held down from the previous screen, or pressed before this picture was
     // painted, is not an answer to it.
     if (!live() || e.timeStamp < since()) return;
-    if (e.isComposing) return;
+    if (composing(e)) return;
     if (isEnter(e)) { e.preventDefault(); if (!e.repeat) submit(); return; }
     // The arrow keys' codes are their names (what gauge.js's turn reads).
-    const next = turn(st, e.code);
+    const next = turn(st, arrowOf(e));
     if (!next) return;
     e.preventDefault();
     st = next;
@@ -283,7 +288,7 @@ export function depthTask({ trial, answer }) {
     question: depthQuestion(),
     below: [el("div", { class: "controls" }, ...buttons)],
     keys: (e) => {
-      if (e.repeat || e.isComposing) return;
+      if (e.repeat || composing(e)) return;
       if (isLeftKey(e)) { e.preventDefault(); answer({ choice: "left" }); }
       else if (isRightKey(e)) { e.preventDefault(); answer({ choice: "right" }); }
     },
@@ -312,7 +317,7 @@ export function textTask({ trial, answer, live }) {
   input.addEventListener("keydown", (e) => {
     // Enter while an input method composes (a Czech or Japanese IME) ends the
     // composition, not the answer.
-    if (e.isComposing || !isEnter(e)) return;
+    if (composing(e) || !isEnter(e)) return;
     e.preventDefault();
     if (live() && !e.repeat) submit();
   });

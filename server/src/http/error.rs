@@ -68,6 +68,7 @@ impl From<StoreError> for ApiError {
             StoreError::NotFound(m) => ApiError::NotFound(m),
             StoreError::NotOpen(m) => ApiError::Refused(StatusCode::NOT_FOUND, "closed", m),
             StoreError::Finished(m) => ApiError::Gone(m),
+            StoreError::Withdrawn(m) => ApiError::Refused(StatusCode::GONE, "withdrawn", m),
             StoreError::Invalid(m) => ApiError::Invalid(m),
             StoreError::Conflict(m) => ApiError::Conflict(m),
             StoreError::Full(m) => ApiError::Refused(StatusCode::CONFLICT, "full", m),
@@ -225,7 +226,11 @@ impl ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = self.status();
-        let mut response = (status, Json(serde_json::json!({ "error": self.public_message(), "code": self.code() }))).into_response();
+        let mut response = (
+            status,
+            Json(serde_json::json!({ "error": self.public_message(), "code": self.code() })),
+        )
+            .into_response();
         if let Some(s) = self.retry_after() {
             response.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(s));
         }

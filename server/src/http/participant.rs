@@ -5,11 +5,11 @@
 use std::sync::Arc;
 
 use askama::Template;
-use diaphane_i18n::Language;
 use axum::Json;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
+use diaphane_i18n::Language;
 use diaphane_study::Part;
 use diaphane_study::plan::Answer;
 use diaphane_study::quality::{DeviceRecord, TrialSignals};
@@ -147,6 +147,7 @@ fn refusal(e: StoreError, lang: Language) -> Response {
         StoreError::NotFound(_) => message(StatusCode::NOT_FOUND, lang, "study-not-found"),
         StoreError::NotOpen(_) => message(StatusCode::NOT_FOUND, lang, "study-not-open"),
         StoreError::Finished(_) => message(StatusCode::GONE, lang, "study-taken"),
+        StoreError::Withdrawn(_) => message(StatusCode::GONE, lang, "study-withdrawn"),
         // What the link lacks is the store's message, in English for the log; the
         // participant is told what to do.
         StoreError::Invalid(m) => {
@@ -503,11 +504,13 @@ pub async fn join(
         state.store.record_device(joined.participant().id, "", d).await?;
     }
     let resume_code = state.store.issue_resume_code(joined.participant()).await?;
+    // Only the first join issues one: a consent posted again (a retry, a second tab)
+    // must not make the code another tab shows worthless.
     let withdrawal_code = state.store.issue_withdrawal_code(joined.participant()).await?;
     let ack = JoinAck {
         token: joined.participant().token.clone(),
         resume_code: Some(resume_code),
-        withdrawal_code: Some(withdrawal_code),
+        withdrawal_code,
     };
     Ok(joined_response(&state, &headers, &slug, ack))
 }
@@ -616,6 +619,10 @@ pub struct DoneView {
 /// but the practice trials'.
 pub async fn progress(State(state): State<Arc<AppState>>, Path(token): Path<String>) -> ApiResult<Json<ProgressView>> {
     let (p, study) = who(&state, &token).await?;
+    // A withdrawn participant's page says so (and forgets what it kept), on every load.
+    if p.withdrawn {
+        return Err(StoreError::Withdrawn("you withdrew from this study; nothing more is recorded".into()).into());
+    }
     let planned = plan_of(&state, &p, &study).await?;
     let answered = state.store.answered(p.id).await?;
     Ok(Json(ProgressView {
@@ -663,6 +670,9 @@ fn done_view(study: &Study, p: &Participant) -> DoneView {
 }
 
 fn started(p: &Participant) -> ApiResult<()> {
+    if p.withdrawn {
+        return Err(StoreError::Withdrawn("you withdrew from this study; nothing more is recorded".into()).into());
+    }
     match p.state {
         ParticipantState::Started => Ok(()),
         _ => Err(ApiError::Gone("this participation has ended".into())),

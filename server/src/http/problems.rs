@@ -146,8 +146,12 @@ pub async fn withdraw(
     let outcome = state.store.withdraw(&p, &why, b.keep).await?;
     // The log names the study and the participant's number, never a panel id.
     match outcome {
-        Withdrawal::Kept => tracing::info!(study = %study.slug, participant = p.id, "a participant withdrew, keeping their answers: {why}"),
-        Withdrawal::Erased => tracing::info!(study = %study.slug, "a participant withdrew and their data were erased: {why}"),
+        Withdrawal::Kept => {
+            tracing::info!(study = %study.slug, participant = p.id, "a participant withdrew, keeping their answers: {why}")
+        }
+        Withdrawal::Erased => {
+            tracing::info!(study = %study.slug, "a participant withdrew and their data were erased: {why}")
+        }
         Withdrawal::AlreadyEnded => {}
     }
     let from_panel = study.prolific_study_id.is_some() || b.from_panel;

@@ -56,13 +56,15 @@ fn chosen(
 impl Store {
     /// Writes `trials.csv` of the study, without pilot runs; returns the number of rows.
     pub async fn export_trials(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
-        self.export_trials_to(slug, &mut WriteSink(out), ExportOptions::default()).await
+        self.export_trials_to(slug, &mut WriteSink(out), ExportOptions::default())
+            .await
     }
 
     /// Writes `participants.csv` of the study, without pilot runs; returns the number of
     /// rows.
     pub async fn export_participants(&self, slug: &str, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
-        self.export_participants_to(slug, &mut WriteSink(out), ExportOptions::default()).await
+        self.export_participants_to(slug, &mut WriteSink(out), ExportOptions::default())
+            .await
     }
 
     /// `trials.csv` into a sink, streamed from the database; with `include_pilots`, the
@@ -264,7 +266,11 @@ impl Store {
     /// screen_height, viewport_width, viewport_height, device_pixel_ratio, pointer,
     /// user_agent, stimulus_css_px, stimulus_device_px`): with their trials and their
     /// participants.csv row, everything the study holds about them (GDPR art. 15).
-    pub async fn export_device_records(&self, participant: i64, out: &mut (impl Write + Send)) -> Result<u64, ExportError> {
+    pub async fn export_device_records(
+        &self,
+        participant: i64,
+        out: &mut (impl Write + Send),
+    ) -> Result<u64, ExportError> {
         let rows = sqlx::query(
             "SELECT trial_key, recorded_at, screen_width, screen_height, viewport_width, viewport_height, \
              device_pixel_ratio, pointer, user_agent, stimulus_css_px, stimulus_device_px FROM device_records \

@@ -41,11 +41,11 @@ pub use participants::{
 };
 pub use problems::{MAX_LOGGED_CHARS, MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
+pub use resume::{RESUME_CODE_LEN, display_resume_code, normalise_resume_code};
 pub use rights::{
     ErasurePlan, ErasureReason, Selector, Tombstone, WITHDRAWAL_CODE_LEN, Withdrawal, display_withdrawal_code,
     normalise_withdrawal_code,
 };
-pub use resume::{RESUME_CODE_LEN, display_resume_code, normalise_resume_code};
 pub use studies::{
     DEFAULT_JOINS_PER_ADDRESS, DEFAULT_MIN_STIMULUS_PX, MAX_JOINS_PER_ADDRESS, MAX_MIN_SCREEN, Study, StudySettings,
     StudyStatus,
@@ -67,6 +67,9 @@ pub enum StoreError {
     /// The participant has finished (or was excluded) and cannot start again.
     #[error("{0}")]
     Finished(String),
+    /// The participant withdrew (keeping their answers): their token is dead.
+    #[error("{0}")]
+    Withdrawn(String),
     #[error("{0}")]
     Invalid(String),
     #[error("{0}")]
@@ -249,7 +252,7 @@ impl Store {
         .bind(&hash)
         .bind(rows as i64)
         .bind(package.methods.len() as i64)
-        .bind(DEFAULT_CONSENT)
+        .bind(default_consent(package.generator.recipe.language))
         .bind(random_code(8))
         .bind(now_rfc3339())
         .fetch_one(&mut *tx)
@@ -325,16 +328,21 @@ impl Store {
 
     /// Opens or closes a study for participants.
     pub async fn set_status(&self, slug: &str, status: StudyStatus) -> Result<()> {
-        // closed_at is when retention counts from: each closing sets it, and opening
-        // again clears it (a reopened study is not due for retention).
+        // closed_at is when retention counts from: closing sets it, and opening again
+        // clears it (a reopened study is not due for retention).
+        // Closing a closed study keeps its closed_at; opening one clears what retention
+        // did, so that those who join after are erased in their turn.
         let done = sqlx::query(
-            "UPDATE studies SET status = $1, closed_at = CASE WHEN $1 = 'closed' THEN $2 ELSE NULL END WHERE slug = $3",
+            "UPDATE studies SET status = $1, \
+             closed_at = CASE WHEN $1 = 'closed' THEN COALESCE(closed_at, $2) ELSE NULL END, \
+             identifiers_erased_at = CASE WHEN $1 = 'closed' THEN identifiers_erased_at ELSE NULL END \
+             WHERE slug = $3",
         )
-            .bind(status.as_str())
-            .bind(now_rfc3339())
-            .bind(slug)
-            .execute(&self.pool)
-            .await?;
+        .bind(status.as_str())
+        .bind(now_rfc3339())
+        .bind(slug)
+        .execute(&self.pool)
+        .await?;
         if done.rows_affected() == 0 {
             return Err(no_study(slug));
         }
@@ -373,11 +381,11 @@ pub(crate) fn study_summary(r: &sqlx::any::AnyRow) -> Result<StudySummary, Store
     })
 }
 
-/// Shown on the consent page until an experimenter writes their own.
-pub const DEFAULT_CONSENT: &str = "This study is about how people see the shape and depth of \
-semi-transparent objects on a screen. You will set the orientation of small gauges, decide which of two labels \
-is closer to a surface, and retype short words. Taking part is voluntary, and you may stop at any time by \
-closing the page. The data are stored without your name and used for research only.";
+/// Shown on the consent page until an experimenter writes their own, in the study's
+/// language (`default-consent` in `locales/*/server.ftl`).
+pub fn default_consent(language: diaphane_i18n::Language) -> String {
+    diaphane_i18n::message(language, "default-consent", &[])
+}
 
 /// A transaction that will write: on SQLite it takes the write lock at BEGIN
 /// (`BEGIN IMMEDIATE`), so that it waits for another writer (busy timeout) instead of
@@ -392,9 +400,12 @@ pub(crate) async fn begin_write(
     }
 }
 
-/// `n` random characters from an alphabet without look-alikes (no 0/O, 1/I/L).
+/// The 31 letters and digits of codes people type: no 0/O, 1/I/L look-alikes.
+pub(crate) const CODE_ALPHABET: &[u8] = b"23456789ABCDEFGHJKMNPQRSTUVWXYZ";
+
+/// `n` random characters of [`CODE_ALPHABET`].
 pub fn random_code(n: usize) -> String {
-    const ALPHABET: &[u8] = b"23456789ABCDEFGHJKMNPQRSTUVWXYZ";
+    const ALPHABET: &[u8] = CODE_ALPHABET;
     let mut bytes = vec![0u8; n * 2];
     getrandom::fill(&mut bytes).expect("the operating system provides random bytes");
     bytes

@@ -63,6 +63,11 @@ impl Participant {
     /// started, with consent and registration done. The one rule; the guarded insert's
     /// SQL ([`may_post_sql!`]) states the same for a row.
     pub fn may_post(&self) -> Result<(), StoreError> {
+        if self.withdrawn {
+            return Err(StoreError::Withdrawn(
+                "you withdrew from this study; nothing more is recorded".into(),
+            ));
+        }
         if self.state != ParticipantState::Started {
             return Err(StoreError::Finished("this participation has ended".into()));
         }
@@ -659,6 +664,17 @@ impl Store {
                     }
                     // The rules' reasons begin so, and the methods paragraph counts them
                     // per rule by it: an experimenter's own reason may not pass for one.
+                    // Nor for a participant's own withdrawal, which a shared export keeps
+                    // word for word (an experimenter's words it replaces).
+                    if reason
+                        .to_lowercase()
+                        .starts_with(crate::export::WITHDRAWAL_REASON_PREFIX)
+                    {
+                        return Err(StoreError::Invalid(format!(
+                            "a reason may not begin with {:?}: that is how a participant's withdrawal is recorded",
+                            crate::export::WITHDRAWAL_REASON_PREFIX
+                        )));
+                    }
                     if reason
                         .to_lowercase()
                         .starts_with(diaphane_study::quality::RULES_REASON_PREFIX.trim_end())
@@ -688,8 +704,23 @@ impl Store {
                 .execute(&self.pool)
                 .await?,
             };
-        if reason.is_some() && done.rows_affected() == 0 {
-            return Err(StoreError::NotFound(format!("no participant {participant_id}")));
+        if done.rows_affected() == 0 {
+            let withdrawn: Option<Option<String>> =
+                sqlx::query_scalar("SELECT withdrawn_at FROM participants WHERE id = $1")
+                    .bind(participant_id)
+                    .fetch_optional(&self.pool)
+                    .await?;
+            match withdrawn {
+                None if reason.is_some() => {
+                    return Err(StoreError::NotFound(format!("no participant {participant_id}")));
+                }
+                Some(Some(_)) if reason.is_none() => {
+                    return Err(StoreError::Conflict(format!(
+                        "participant {participant_id} withdrew: their withdrawal is theirs, and cannot be undone here"
+                    )));
+                }
+                _ => {}
+            }
         }
         Ok(())
     }
@@ -738,6 +769,8 @@ pub struct ParticipantRow {
     pub exclusion_reason: Option<String>,
     /// A pilot run (listed as such; deleted with one click).
     pub pilot: bool,
+    /// They withdrew, keeping their answers (cannot be restored).
+    pub withdrawn: bool,
 }
 
 impl Store {
@@ -749,7 +782,7 @@ impl Store {
             .await?
             .ok_or_else(|| StoreError::NotFound(format!("no study {study_id}")))?;
         let rows = sqlx::query(
-            "SELECT p.id, p.external_id, p.row_index, p.method_index, p.state, p.age, p.gender, p.created_at,              p.last_seen, p.finished_at, p.exclusion_reason, p.pilot, (SELECT COUNT(*) FROM trials t WHERE t.participant_id = p.id) AS answered              FROM participants p WHERE p.study_id = $1 ORDER BY p.id DESC",
+            "SELECT p.id, p.external_id, p.row_index, p.method_index, p.state, p.age, p.gender, p.created_at,              p.last_seen, p.finished_at, p.exclusion_reason, p.pilot, p.withdrawn_at, (SELECT COUNT(*) FROM trials t WHERE t.participant_id = p.id) AS answered              FROM participants p WHERE p.study_id = $1 ORDER BY p.id DESC",
         )
         .bind(study_id)
         .fetch_all(&self.pool)
@@ -781,6 +814,7 @@ impl Store {
                     answered,
                     exclusion_reason: r.try_get("exclusion_reason")?,
                     pilot: r.try_get::<i64, _>("pilot")? != 0,
+                    withdrawn: r.try_get::<Option<String>, _>("withdrawn_at")?.is_some(),
                 })
             })
             .collect()
@@ -970,7 +1004,7 @@ impl Store {
             )));
         }
         // The same deletion as an erasure's, without the tombstone.
-        super::rights::erase_in(&mut tx, study_id, participant_id, None).await?;
+        super::rights::erase_in(&mut tx, self.backend, study_id, participant_id, None).await?;
         tx.commit().await?;
         self.forget_erased(&token).await;
         Ok(())

@@ -15,13 +15,19 @@ pub const RESUME_CODE_LEN: usize = 10;
 /// the spaces and dashes a person puts in; `None` when it cannot be a code (wrong
 /// length or a character codes never have).
 pub fn normalise_resume_code(typed: &str) -> Option<String> {
-    const ALPHABET: &str = "23456789ABCDEFGHJKMNPQRSTUVWXYZ";
+    normalise_code(typed, RESUME_CODE_LEN)
+}
+
+/// A code of [`super::random_code`]'s alphabet as typed, in the form it is hashed: upper
+/// case, without spaces and dashes; `None` unless it has `len` characters of that
+/// alphabet. Resume and withdrawal codes share it.
+pub(super) fn normalise_code(typed: &str, len: usize) -> Option<String> {
     let code: String = typed
         .chars()
         .filter(|c| !c.is_whitespace() && *c != '-')
         .map(|c| c.to_ascii_uppercase())
         .collect();
-    (code.chars().count() == RESUME_CODE_LEN && code.chars().all(|c| ALPHABET.contains(c))).then_some(code)
+    (code.chars().count() == len && code.bytes().all(|c| super::CODE_ALPHABET.contains(&c))).then_some(code)
 }
 
 /// A code as it is shown: `ABCDE-FGHJK`.

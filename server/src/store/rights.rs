@@ -148,11 +148,12 @@ pub const WITHDRAWAL_CODE_LEN: usize = 8;
 /// A withdrawal code as typed, in the form it is hashed: upper case, without the `W-`,
 /// spaces or dashes; `None` when it cannot be one.
 pub fn normalise_withdrawal_code(typed: &str) -> Option<String> {
-    const ALPHABET: &str = "23456789ABCDEFGHJKMNPQRSTUVWXYZ";
     let t = typed.trim().to_ascii_uppercase();
-    let t = t.strip_prefix("W-").or_else(|| t.strip_prefix('W')).unwrap_or(&t);
-    let code: String = t.chars().filter(|c| !c.is_whitespace() && *c != '-').collect();
-    (code.chars().count() == WITHDRAWAL_CODE_LEN && code.chars().all(|c| ALPHABET.contains(c))).then_some(code)
+    // The bare code first: W is in the alphabet, so a code may begin with one.
+    super::resume::normalise_code(&t, WITHDRAWAL_CODE_LEN).or_else(|| {
+        let rest = t.strip_prefix("W-").or_else(|| t.strip_prefix('W'))?;
+        super::resume::normalise_code(rest, WITHDRAWAL_CODE_LEN)
+    })
 }
 
 /// A code as shown: `W-ABCD-EFGH`.
@@ -174,11 +175,22 @@ fn withdrawal_hash(study_id: i64, code: &str) -> String {
 /// Returns the participant's token, for the caches of tokens.
 pub(super) async fn erase_in(
     tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    backend: super::Backend,
     study_id: i64,
     participant_id: i64,
     tombstone: Option<(ErasureReason, &str)>,
 ) -> Result<String, StoreError> {
-    let row = sqlx::query("SELECT token, row_index, method_index FROM participants WHERE id = $1 AND study_id = $2")
+    // The row locked first on Postgres (SQLite's write transaction holds the database):
+    // two erasures of one participant, or an erasure and a finish, take turns.
+    let select = match backend {
+        super::Backend::Postgres => {
+            "SELECT token, row_index, method_index FROM participants WHERE id = $1 AND study_id = $2 FOR UPDATE"
+        }
+        super::Backend::Sqlite => {
+            "SELECT token, row_index, method_index FROM participants WHERE id = $1 AND study_id = $2"
+        }
+    };
+    let row = sqlx::query(select)
         .bind(participant_id)
         .bind(study_id)
         .fetch_optional(&mut **tx)
@@ -248,13 +260,12 @@ impl Store {
             None => {
                 // Already erased? Say so, rather than "no such participant".
                 if let Selector::Participant(n) = selector {
-                    let gone: Option<String> = sqlx::query_scalar(
-                        "SELECT erased_at FROM erasures WHERE study_id = $1 AND participant = $2",
-                    )
-                    .bind(study_id)
-                    .bind(*n)
-                    .fetch_optional(&self.pool)
-                    .await?;
+                    let gone: Option<String> =
+                        sqlx::query_scalar("SELECT erased_at FROM erasures WHERE study_id = $1 AND participant = $2")
+                            .bind(study_id)
+                            .bind(*n)
+                            .fetch_optional(&self.pool)
+                            .await?;
                     if let Some(at) = gone {
                         return Err(StoreError::NotFound(format!("participant {n} was erased at {at}")));
                     }
@@ -279,7 +290,13 @@ impl Store {
         .fetch_one(&self.pool)
         .await?;
         let mut identifiers = Vec::new();
-        for name in ["external_id", "external_study", "external_session", "join_key", "user_agent"] {
+        for name in [
+            "external_id",
+            "external_study",
+            "external_session",
+            "join_key",
+            "user_agent",
+        ] {
             if r.try_get::<Option<String>, _>(name)?.is_some_and(|v| !v.is_empty()) {
                 identifiers.push(name);
             }
@@ -309,10 +326,22 @@ impl Store {
     ) -> Result<ErasurePlan, StoreError> {
         let plan = self.erasure_plan(study_id, selector).await?;
         let mut tx = super::begin_write(&self.pool, self.backend).await?;
-        let token = erase_in(&mut tx, study_id, plan.participant, (!plan.pilot).then_some((reason, by))).await?;
+        let token = erase_in(
+            &mut tx,
+            self.backend,
+            study_id,
+            plan.participant,
+            (!plan.pilot).then_some((reason, by)),
+        )
+        .await?;
         tx.commit().await?;
         self.forget_erased(&token).await;
-        tracing::info!(study_id, participant = plan.participant, reason = reason.as_str(), "a participant was erased");
+        tracing::info!(
+            study_id,
+            participant = plan.participant,
+            reason = reason.as_str(),
+            "a participant was erased"
+        );
         Ok(plan)
     }
 
@@ -320,10 +349,15 @@ impl Store {
     /// memory, and SQLite's write-ahead log no longer holds the deleted pages.
     pub(super) async fn forget_erased(&self, token: &str) {
         self.identities.lock().expect("identities poisoned").remove(token);
-        if self.backend == super::Backend::Sqlite
-            && let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)").execute(&self.pool).await
-        {
-            tracing::warn!("checkpoint after an erasure: {e}");
+        if self.backend == super::Backend::Sqlite {
+            // In the background: a checkpoint may wait for readers, and the withdrawal's
+            // answer need not.
+            let pool = self.pool.clone();
+            tokio::spawn(async move {
+                if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)").execute(&pool).await {
+                    tracing::warn!("checkpoint after an erasure: {e}");
+                }
+            });
         }
     }
 
@@ -360,16 +394,17 @@ impl Store {
             .collect()
     }
 
-    /// Issues the participant's withdrawal code (replacing an earlier one) and returns it
-    /// as shown. Only its hash is stored.
-    pub async fn issue_withdrawal_code(&self, participant: &Participant) -> Result<String, StoreError> {
+    /// Issues the participant's withdrawal code, once: `None` when they have one already
+    /// (it stays valid: only its hash is stored, so it cannot be shown again).
+    pub async fn issue_withdrawal_code(&self, participant: &Participant) -> Result<Option<String>, StoreError> {
         let code = super::random_code(WITHDRAWAL_CODE_LEN);
-        sqlx::query("UPDATE participants SET withdrawal_hash = $1 WHERE id = $2")
+        let set = sqlx::query("UPDATE participants SET withdrawal_hash = $1 WHERE id = $2 AND withdrawal_hash IS NULL")
             .bind(withdrawal_hash(participant.study_id, &code))
             .bind(participant.id)
             .execute(&self.pool)
-            .await?;
-        Ok(display_withdrawal_code(&code))
+            .await?
+            .rows_affected();
+        Ok((set == 1).then(|| display_withdrawal_code(&code)))
     }
 
     /// The participant withdraws from their page. `keep`: excluded (their cell is free
@@ -394,13 +429,20 @@ impl Store {
             .rows_affected();
             if done == 1 {
                 // The token is dead from now on (410): also in this process's memory.
-                self.identities.lock().expect("identities poisoned").remove(&participant.token);
+                self.identities
+                    .lock()
+                    .expect("identities poisoned")
+                    .remove(&participant.token);
                 return Ok(Withdrawal::Kept);
             }
             return Ok(Withdrawal::AlreadyEnded);
         }
         let mut tx = super::begin_write(&self.pool, self.backend).await?;
-        let still: Option<String> = sqlx::query_scalar("SELECT state FROM participants WHERE id = $1")
+        let select = match self.backend {
+            super::Backend::Postgres => "SELECT state FROM participants WHERE id = $1 FOR UPDATE",
+            super::Backend::Sqlite => "SELECT state FROM participants WHERE id = $1",
+        };
+        let still: Option<String> = sqlx::query_scalar(select)
             .bind(participant.id)
             .fetch_optional(&mut *tx)
             .await?;
@@ -408,7 +450,7 @@ impl Store {
             return Ok(Withdrawal::AlreadyEnded);
         }
         let tombstone = (!participant.pilot).then_some((ErasureReason::Withdrawn, "participant"));
-        let token = erase_in(&mut tx, participant.study_id, participant.id, tombstone).await?;
+        let token = erase_in(&mut tx, self.backend, participant.study_id, participant.id, tombstone).await?;
         tx.commit().await?;
         self.forget_erased(&token).await;
         Ok(Withdrawal::Erased)
@@ -474,7 +516,11 @@ impl Store {
     }
 
     /// Records a consent version the first time someone agrees to it (one copy each).
-    pub async fn record_consent_version(&self, study_id: i64, v: &crate::consent::ConsentVersion) -> Result<(), StoreError> {
+    pub async fn record_consent_version(
+        &self,
+        study_id: i64,
+        v: &crate::consent::ConsentVersion,
+    ) -> Result<(), StoreError> {
         sqlx::query(
             "INSERT INTO consent_versions (study_id, version, language, consent_text, recorded, contact_text, \
              first_consent_at) VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT DO NOTHING",
@@ -485,7 +531,8 @@ impl Store {
         .bind(&v.consent)
         .bind(v.recorded.join("\n"))
         .bind(&v.contact)
-        .bind(now_rfc3339())
+        // The day only: with a tombstone, a time would date an erased participant's join.
+        .bind(now_rfc3339()[..10].to_string())
         .execute(&self.pool)
         .await?;
         Ok(())
@@ -538,6 +585,9 @@ mod tests {
         assert_eq!(normalise_withdrawal_code("W-ABCD-EFGH").as_deref(), Some("ABCDEFGH"));
         assert_eq!(normalise_withdrawal_code(" w-abcd efgh ").as_deref(), Some("ABCDEFGH"));
         assert_eq!(normalise_withdrawal_code("abcdefgh").as_deref(), Some("ABCDEFGH"));
+        // A code that begins with W, typed without the prefix.
+        assert_eq!(normalise_withdrawal_code("WXYZ2345").as_deref(), Some("WXYZ2345"));
+        assert_eq!(normalise_withdrawal_code("W-WXYZ-2345").as_deref(), Some("WXYZ2345"));
         assert_eq!(normalise_withdrawal_code("W-ABCD-EFG"), None);
         // 0, O, 1, I and L are never in a code.
         assert_eq!(normalise_withdrawal_code("W-ABCD-EFG0"), None);
@@ -551,6 +601,11 @@ mod tests {
         for r in ErasureReason::ALL {
             assert_eq!(ErasureReason::parse(r.as_str()).unwrap(), r);
         }
-        assert!(ErasureReason::parse("because").unwrap_err().to_string().contains("participant-request"));
+        assert!(
+            ErasureReason::parse("because")
+                .unwrap_err()
+                .to_string()
+                .contains("participant-request")
+        );
     }
 }

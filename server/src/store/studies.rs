@@ -411,7 +411,7 @@ impl Store {
             .fetch_all(&mut *tx)
             .await?;
         for id in pilots {
-            super::rights::erase_in(&mut tx, study_id, id, None).await?;
+            super::rights::erase_in(&mut tx, self.backend, study_id, id, None).await?;
         }
         for q in [
             "DELETE FROM study_members WHERE study_id = $1",

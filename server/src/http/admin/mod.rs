@@ -176,7 +176,12 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         route(p.clone(), "/admin/studies/{slug}/pilot", Owner, post(pilots::start)),
         route(g.clone(), "/admin/studies/{slug}/erase", Owner, get(rights::page)),
         route(p.clone(), "/admin/studies/{slug}/erase", Owner, post(rights::erase)),
-        route(g.clone(), "/admin/studies/{slug}/consents", Member, get(rights::consents)),
+        route(
+            g.clone(),
+            "/admin/studies/{slug}/consents",
+            Member,
+            get(rights::consents),
+        ),
         route(
             p.clone(),
             "/admin/studies/{slug}/participants/{id}/delete-pilot",

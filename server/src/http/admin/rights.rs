@@ -28,7 +28,12 @@ pub struct Who {
 
 impl Who {
     fn selector(&self) -> Result<Selector, HtmlError> {
-        let given = |v: &Option<String>| v.as_deref().map(str::trim).filter(|v| !v.is_empty()).map(str::to_string);
+        let given = |v: &Option<String>| {
+            v.as_deref()
+                .map(str::trim)
+                .filter(|v| !v.is_empty())
+                .map(str::to_string)
+        };
         match (given(&self.participant), given(&self.code), given(&self.external_id)) {
             (Some(n), None, None) => n.parse().map(Selector::Participant).map_err(|_| {
                 HtmlError(ApiError::Invalid(format!(
@@ -106,10 +111,18 @@ pub async fn erase(
     let reason = ErasureReason::parse(&f.reason)?;
     let plan = state
         .store
-        .erase(study.id, &Selector::Participant(f.participant), reason, &a.session.experimenter.email)
+        .erase(
+            study.id,
+            &Selector::Participant(f.participant),
+            reason,
+            &a.session.experimenter.email,
+        )
         .await?;
     tracing::info!(study = %study.slug, participant = plan.participant, reason = reason.as_str(), "erased from the dashboard");
-    Ok(see_other(&format!("/admin/studies/{}?erased={}#participants", study.slug, plan.participant)))
+    Ok(see_other(&format!(
+        "/admin/studies/{}?erased={}#participants",
+        study.slug, plan.participant
+    )))
 }
 
 #[derive(Template)]

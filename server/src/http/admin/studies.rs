@@ -489,6 +489,8 @@ struct ParticipantView {
     excluded: bool,
     exclusion_reason: String,
     pilot: bool,
+    /// Withdrew keeping their answers: no Restore (their choice).
+    withdrawn: bool,
 }
 
 /// An RFC 3339 UTC time as the monitor shows it: `2026-12-17 04:34:10`.
@@ -706,6 +708,7 @@ async fn overview_page_with(
             excluded: r.state == ParticipantState::Excluded,
             exclusion_reason: r.exclusion_reason.unwrap_or_default(),
             pilot: r.pilot,
+            withdrawn: r.withdrawn,
         });
     }
     let mut members: Vec<(String, &'static str)> = state
@@ -946,6 +949,16 @@ fn whole(name: &str, v: &str) -> Result<i64, HtmlError> {
         .map_err(|_| invalid(format!("the {name} must be a whole number, got {v:?}")))
 }
 
+/// A whole number from a form field where empty means none (no cap, no retention).
+fn whole_or_none(name: &str, v: &str) -> Result<Option<i64>, HtmlError> {
+    let v = v.trim();
+    if v.is_empty() {
+        Ok(None)
+    } else {
+        whole(name, v).map(Some)
+    }
+}
+
 /// A whole number of pixels from a form field.
 fn pixels(name: &str, v: &str) -> Result<i64, HtmlError> {
     v.trim()
@@ -1015,26 +1028,12 @@ async fn save_settings(state: &AppState, study: &crate::store::Study, f: &Settin
                 max_participants: f
                     .max_participants
                     .as_deref()
-                    .map(|v| {
-                        let v = v.trim();
-                        if v.is_empty() {
-                            Ok(None)
-                        } else {
-                            whole("participant cap", v).map(Some)
-                        }
-                    })
+                    .map(|v| whole_or_none("participant cap", v))
                     .transpose()?,
                 retention_days: f
                     .retention_days
                     .as_deref()
-                    .map(|v| {
-                        let v = v.trim();
-                        if v.is_empty() {
-                            Ok(None)
-                        } else {
-                            whole("retention days", v).map(Some)
-                        }
-                    })
+                    .map(|v| whole_or_none("retention days", v))
                     .transpose()?,
                 ..StudySettings::default()
             },
