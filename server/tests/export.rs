@@ -1,7 +1,7 @@
 //! trials.csv and participants.csv on both backends: the columns, one row per trial,
 //! empty where a value does not apply, and RFC 4180 quoting that reads back exactly.
 
-use diaphane_server::export::{PARTICIPANT_COLUMNS, TRIAL_COLUMNS, names_of};
+use diaphane_server::export::{ExportOptions, PARTICIPANT_COLUMNS, TRIAL_COLUMNS, WriteSink, names_of};
 use diaphane_server::store::{Join, NewTrial, Store, TrialScores};
 use diaphane_testkit::*;
 
@@ -40,8 +40,9 @@ fn parse(text: &str) -> Vec<Vec<String>> {
     rows
 }
 
-/// pandas' `read_csv`, untouched, gives every column its type (server/tests/pandas_dtypes.py).
-fn pandas_reads(trials: &[u8], participants: &[u8]) {
+/// pandas' `read_csv`, untouched, gives every column its type (server/tests/pandas_dtypes.py);
+/// `shared`: the de-identified files.
+fn pandas_reads(trials: &[u8], participants: &[u8], shared: bool) {
     let tmp = tempfile::tempdir().unwrap();
     let (t, p) = (tmp.path().join("trials.csv"), tmp.path().join("participants.csv"));
     std::fs::write(&t, trials).unwrap();
@@ -50,6 +51,7 @@ fn pandas_reads(trials: &[u8], participants: &[u8]) {
     let out = std::process::Command::new("/usr/bin/python3")
         .arg(repo().join("server/tests/pandas_dtypes.py"))
         .args([&t, &p])
+        .args(shared.then_some("--shared"))
         .output()
         .expect("python3 runs (make test installs python3-pandas)");
     assert!(
@@ -187,7 +189,22 @@ async fn round_trip(url: &str) {
     let trials_csv = out;
     let mut out = Vec::new();
     assert_eq!(store.export_participants("csv", &mut out).await.unwrap(), 2);
-    pandas_reads(&trials_csv, &out);
+    pandas_reads(&trials_csv, &out, false);
+    // The files fit to share read as well: no panel id, seconds since consent.
+    let shared = ExportOptions {
+        deidentify: true,
+        ..Default::default()
+    };
+    let (mut shared_trials, mut shared_people) = (Vec::new(), Vec::new());
+    store
+        .export_trials_to("csv", &mut WriteSink(&mut shared_trials), shared)
+        .await
+        .unwrap();
+    store
+        .export_participants_to("csv", &mut WriteSink(&mut shared_people), shared)
+        .await
+        .unwrap();
+    pandas_reads(&shared_trials, &shared_people, true);
     let rows = parse(std::str::from_utf8(&out).unwrap());
     let participant_columns = names_of(PARTICIPANT_COLUMNS);
     assert_eq!(rows[0], participant_columns);

@@ -153,7 +153,9 @@ test("tParts keeps elements given as arguments in their place", () => {
 });
 
 test("i18n.js loads where there is no DOM, and the page's catalogues are served", () => {
-  const table = readFileSync(new URL("../../server/src/http/static_files.rs", import.meta.url), "utf8");
+  // The table's entries as rustfmt writes them, on one line or several: `("name"`.
+  const table = readFileSync(new URL("../../server/src/http/static_files.rs", import.meta.url), "utf8")
+    .replace(/\(\s+"/g, '("');
   for (const lang of ["en", "cs"]) assert.ok(table.includes(`"participant.${lang}.ftl"`), lang);
   // Every vendored module the bundle imports is served under its flat name.
   const vendor = new URL("../static/vendor/fluent/", import.meta.url);
