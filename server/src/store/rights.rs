@@ -588,7 +588,10 @@ mod tests {
         // A code that begins with W, typed without the prefix.
         assert_eq!(normalise_withdrawal_code("WXYZ2345").as_deref(), Some("WXYZ2345"));
         assert_eq!(normalise_withdrawal_code("W-WXYZ-2345").as_deref(), Some("WXYZ2345"));
-        assert_eq!(normalise_withdrawal_code("W-ABCD-EFG"), None);
+        // Too short with the prefix or without it. (A shown code missing its last
+        // character, W-ABCD-EFG, reads as the code WABCDEFG: it then names nobody.)
+        assert_eq!(normalise_withdrawal_code("W-ABCD-EF"), None);
+        assert_eq!(normalise_withdrawal_code("W-ABCD-EFG").as_deref(), Some("WABCDEFG"));
         // 0, O, 1, I and L are never in a code.
         assert_eq!(normalise_withdrawal_code("W-ABCD-EFG0"), None);
         assert_eq!(normalise_withdrawal_code(""), None);
