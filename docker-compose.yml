@@ -5,8 +5,19 @@
 #                            Postgres, the server, and Caddy in front of it on :80/:443
 #                            (TLS certificates from Let's Encrypt for DIAPHANE_SITE)
 #   printf '%s\n' "$PASSWORD" | docker compose exec -T server diaphane admin create --email you@example.org --password-stdin
-#   docker compose --profile sqlite up server-sqlite     on SQLite, no Postgres, for a local try
-#   docker compose run --rm gallery                      the effect gallery into ./out/gallery
+#   POSTGRES_PASSWORD=unused DIAPHANE_SITE=unused docker compose --profile sqlite up server-sqlite
+#                            on SQLite, no Postgres, for a local try
+#   POSTGRES_PASSWORD=unused DIAPHANE_SITE=unused docker compose run --rm --user "$(id -u):$(id -g)" gallery
+#                            the effect gallery into ./out/gallery (as you, so that the
+#                            files are yours)
+#
+# POSTGRES_PASSWORD and DIAPHANE_SITE are required by every command (Compose reads the
+# whole file): a forgotten password stops Compose with an error rather than starting
+# the database with a password everyone knows. For the SQLite profile and the tools,
+# which use neither, any value does.
+#
+# The image runs as an unprivileged user (uid 10001) with a read-only root file system;
+# data lives only in the named volumes (the database, the stimuli, uploaded models).
 #
 # The server is published on 127.0.0.1:8080 only: participants reach it through the
 # proxy, which terminates TLS and appends the client's address to X-Forwarded-For. So
@@ -26,7 +37,7 @@ services:
     environment:
       POSTGRES_USER: diaphane
       POSTGRES_DB: diaphane
-      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-change-me}
+      POSTGRES_PASSWORD: "${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD, the database password (required, never defaulted)}"
     volumes:
       - postgres-data:/var/lib/postgresql/data
     healthcheck:
@@ -43,7 +54,7 @@ services:
       postgres:
         condition: service_healthy
     environment:
-      DATABASE_URL: postgres://diaphane:${POSTGRES_PASSWORD:-change-me}@postgres:5432/diaphane
+      DATABASE_URL: postgres://diaphane:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}@postgres:5432/diaphane
       # auto | cpu | gpu | <adapter name substring>; "auto" falls back to lavapipe.
       DIAPHANE_ADAPTER: auto
       # 1: import and open the demo study when it is not in the database yet.
@@ -52,8 +63,15 @@ services:
     ports:
       # Loopback only: the world comes in through the proxy.
       - "127.0.0.1:8080:8080"
+    # The image runs as the unprivileged user diaphane (uid 10001); its root file system
+    # is read-only, and it writes only to its volumes (and a small /tmp in memory for
+    # the studio's 2.5D exports).
+    read_only: true
+    tmpfs:
+      - /tmp:size=256m
     volumes:
       - stimuli:/data
+      - uploads:/app/models/uploads
     entrypoint: ["/bin/sh", "-c"]
     command:
       - >-
@@ -93,8 +111,12 @@ services:
     ports:
       # A local try on this machine, over plain HTTP: loopback only, no proxy.
       - "127.0.0.1:8080:8080"
+    read_only: true
+    tmpfs:
+      - /tmp:size=256m
     volumes:
       - sqlite-data:/data
+      - uploads:/app/models/uploads
     entrypoint: ["/bin/sh", "-c"]
     command:
       - >-
@@ -119,6 +141,7 @@ services:
 
 volumes:
   postgres-data:
+  uploads:
   stimuli:
   sqlite-data:
   caddy-data:

@@ -1139,6 +1139,33 @@ fn the_compose_file_describes_a_postgres_deployment() {
     );
     let dockerfile = std::fs::read_to_string(repo().join("Dockerfile")).unwrap();
     assert!(dockerfile.contains("curl"), "the health check's curl is in the image");
+    // The image's last USER is not root, and the servers run on a read-only root file
+    // system with their data in volumes.
+    let user = dockerfile
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("USER "))
+        .last()
+        .expect("the Dockerfile sets a USER");
+    assert!(
+        !["root", "0", "0:0"].contains(&user.trim()) && !user.starts_with("0:"),
+        "USER {user}"
+    );
+    for name in ["server", "server-sqlite"] {
+        let s = &c["services"][name];
+        assert_eq!(s["read_only"], true, "{name}");
+        assert!(s["volumes"].to_string().contains("/data"), "{name}");
+    }
+    // A forgotten password is an error, not a default everyone knows.
+    let raw = std::fs::read_to_string(repo().join("docker-compose.yml")).unwrap();
+    assert!(!raw.contains("POSTGRES_PASSWORD:-"), "POSTGRES_PASSWORD has no default");
+    assert!(
+        pg["environment"]["POSTGRES_PASSWORD"]
+            .as_str()
+            .unwrap()
+            .starts_with("${POSTGRES_PASSWORD:?"),
+        "{}",
+        pg["environment"]["POSTGRES_PASSWORD"]
+    );
     for name in ["server", "server-sqlite"] {
         let command = c["services"][name]["command"][0].as_str().unwrap().to_string();
         for step in command.split("&&") {
