@@ -2,7 +2,10 @@
 """The peer of `diaphane analyze`: the same statistics from pandas, scipy and statsmodels,
 timed against the binary on the same trials.csv. Driven by scripts/bench-analysis-peer.sh.
 
-  generate --trials N --seed S --out FILE   a seeded trials.csv of the thesis's design
+  generate --trials N --seed S --out FILE [--order export|sorted]
+                                            a seeded trials.csv of the thesis's design, its
+                                            rows in export order (interleaved; the default)
+                                            or sorted by participant
   peer FILE [--results OUT] [--mixed-budget S]
                                             the analysis, timed stage by stage (JSON on stdout)
   bench --bin BIN --csv FILE --repeat R     peer and diaphane alternately, then the table
@@ -94,7 +97,7 @@ def scale(variable):
 # --------------------------------------------------------------------------- generate
 
 
-def generate(trials, seed, out):
+def generate(trials, seed, out, order="sorted"):
     """A study in the thesis's design, vectorised: participants in contiguous blocks of
     ~200 trials, one method each (round robin), every model in every part, session order
     shape → depth → text (4 : 4 : 1 trials), participant random effects on every
@@ -150,6 +153,18 @@ def generate(trials, seed, out):
         },
         columns=COLUMNS,
     )
+    if order == "export":
+        # An export lists trials as they arrived (`ORDER BY t.id`): participants who take
+        # the study at the same time interleave, each one's trials in their session's
+        # order. Each session starts at a seeded random time over a span 50 sessions
+        # long, so that ~100 run at once (5,000 participants) and neighbouring rows
+        # seldom share a participant; its trials follow at its own times. The sorted file
+        # is this one stably sorted by participant: the friendly order of earlier figures.
+        arrival = np.random.default_rng(seed + 1)
+        session_ms = count * 2500.0
+        start = arrival.uniform(0.0, 50.0 * session_ms.mean(), n_participants)[pid]
+        within = pd.Series(time_ms).groupby(pid).cumsum().to_numpy()
+        df = df.iloc[np.argsort(start + within, kind="stable")]
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_suffix(".partial")
@@ -161,6 +176,7 @@ def generate(trials, seed, out):
             {
                 "file": str(out),
                 "trials": trials,
+                "order": order,
                 "participants": int(n_participants),
                 "practice_rows": int(df.practice.sum()),
                 "bytes": out.stat().st_size,
@@ -653,8 +669,8 @@ def measure(args, work):
         row("peer", "whole process, wall (interpreter + imports + a + b + c; repeats 2…)", col("process_wall_s")[1:], "–"),
         f"| peer | MixedLM, shape angle_error_deg only (not in the total; once) | "
         f"{'–' if mixed_s is None else f'{mixed_s:.3f}'} | – | – |",
-        row("diaphane", "`analyze --format json` (participant level, with its 8 mixed models)", dp, f"{median([m for _, m in ours['participant']]):.0f}"),
-        row("diaphane", "`analyze --unit trial --format json` (with its 8 mixed models)", dt, f"{median([m for _, m in ours['trial']]):.0f}"),
+        row("diaphane", f"`analyze --format json` (participant level, with its {len(reference['participant']['mixed'])} mixed models)", dp, f"{median([m for _, m in ours['participant']]):.0f}"),
+        row("diaphane", f"`analyze --unit trial --format json` (with its {len(reference['trial']['mixed'])} mixed models)", dt, f"{median([m for _, m in ours['trial']]):.0f}"),
         "",
         "| ratio (medians) | value |",
         "|---|---:|",
@@ -712,6 +728,7 @@ def main():
     g.add_argument("--trials", type=int, required=True)
     g.add_argument("--seed", type=int, required=True)
     g.add_argument("--out", required=True)
+    g.add_argument("--order", choices=["export", "sorted"], default="export")
     q = sub.add_parser("peer")
     q.add_argument("csv")
     q.add_argument("--results")
@@ -724,7 +741,7 @@ def main():
     b.add_argument("--command")
     args = p.parse_args()
     if args.command_name == "generate":
-        generate(args.trials, args.seed, args.out)
+        generate(args.trials, args.seed, args.out, args.order)
     elif args.command_name == "peer":
         peer(args.csv, args.results, args.mixed_budget)
     else:

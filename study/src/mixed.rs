@@ -66,11 +66,16 @@ const LN_GAMMA: (f64, f64) = (-20.0, 20.0);
 const GRID: usize = 81;
 const GOLDEN_STEPS: usize = 100;
 
-/// Per participant: the rows' count, the column sums of X and the sum of the values.
+/// Per participant: the rows' count, the column sums of X and the sum of the values;
+/// and, for Xᵀy and yᵀy, the sums of the values in each column and of their squares.
+/// (Summed per participant first and then over participants in rank order, the totals
+/// do not depend on how participants' rows interleave in the input.)
 struct Cluster {
     n: f64,
     s: Vec<f64>,
     t: f64,
+    sy: Vec<f64>,
+    yy: f64,
 }
 
 /// Participants whose rows have the same count and column sums (in a balanced design,
@@ -291,7 +296,27 @@ fn solve(l: &[f64], p: usize, b: &[f64]) -> Vec<f64> {
 pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
     let identity =
         |level: fn(&Observation) -> u32| -> Vec<u32> { (0..=data.iter().map(level).max().unwrap_or(0)).collect() };
-    fit_ranked(data, &identity(|o| o.method), &identity(|o| o.model), confidence)
+    fit_ranked(
+        data,
+        &Ranks {
+            method: &identity(|o| o.method),
+            model: &identity(|o| o.model),
+            participant: &identity(|o| o.participant),
+        },
+        confidence,
+    )
+}
+
+/// Each interned index's rank, per factor: the order a fit uses, whatever order the
+/// caller's ids were made in. Methods and models rank as levels (the lowest rank
+/// present is the reference); participants rank as the order their sums are added in,
+/// so that the same rows give the same fit, bit for bit, however the participants'
+/// rows interleave (each participant's own rows in the same order).
+pub struct Ranks<'a> {
+    pub method: &'a [u32],
+    pub model: &'a [u32],
+    /// A permutation of the participant indices present (each index below its length).
+    pub participant: &'a [u32],
 }
 
 /// [`fit`] of `data` whose method and model indices are first mapped through
@@ -300,7 +325,8 @@ pub fn fit(data: &[Observation], confidence: f64) -> Stat<Fit> {
 /// effect's `method` are ranks, not the rows' indices. (The analysis interns names
 /// in the order it first sees them and ranks them by name only at the end; a million
 /// trials' rows copied once per fit were 72 MB.)
-pub fn fit_ranked(data: &[Observation], method_rank: &[u32], model_rank: &[u32], confidence: f64) -> Stat<Fit> {
+pub fn fit_ranked(data: &[Observation], ranks: &Ranks<'_>, confidence: f64) -> Stat<Fit> {
+    let (method_rank, model_rank) = (ranks.method, ranks.model);
     if let Some(o) = data.iter().find(|o| !o.value.is_finite()) {
         return Err(NoEstimate(format!("a value is not a finite number ({})", o.value)));
     }
@@ -343,8 +369,6 @@ pub fn fit_ranked(data: &[Observation], method_rank: &[u32], model_rank: &[u32],
         )));
     }
     let mut xtx = vec![0.0; p * p];
-    let mut xty = vec![0.0; p];
-    let mut yty = 0.0;
     let mut clusters: Vec<Option<Cluster>> = Vec::new();
     let mut row = vec![0usize; 3];
     for o in data {
@@ -356,13 +380,12 @@ pub fn fit_ranked(data: &[Observation], method_rank: &[u32], model_rank: &[u32],
         if let Some(c) = model_col[model_of(o) as usize] {
             row.push(c);
         }
+        // Counts: whole numbers, exact in any order.
         for &r in &row {
-            xty[r] += o.value;
             for &k in &row {
                 xtx[r * p + k] += 1.0;
             }
         }
-        yty += o.value * o.value;
         let who = o.participant as usize;
         if who >= clusters.len() {
             clusters.resize_with(who + 1, || None);
@@ -371,15 +394,37 @@ pub fn fit_ranked(data: &[Observation], method_rank: &[u32], model_rank: &[u32],
             n: 0.0,
             s: vec![0.0; p],
             t: 0.0,
+            sy: vec![0.0; p],
+            yy: 0.0,
         });
         c.n += 1.0;
         c.t += o.value;
+        c.yy += o.value * o.value;
         for &r in &row {
             c.s[r] += 1.0;
+            c.sy[r] += o.value;
         }
     }
-    // In participant order, as the report lists them.
-    let clusters: Vec<Cluster> = clusters.into_iter().flatten().collect();
+    // In participant rank order: every later sum over participants is then independent
+    // of the order the rows came in.
+    let mut ranked: Vec<Option<Cluster>> = Vec::new();
+    for (who, c) in clusters.into_iter().enumerate() {
+        let Some(c) = c else { continue };
+        let r = ranks.participant[who] as usize;
+        if r >= ranked.len() {
+            ranked.resize_with(r + 1, || None);
+        }
+        ranked[r] = Some(c);
+    }
+    let clusters: Vec<Cluster> = ranked.into_iter().flatten().collect();
+    let mut xty = vec![0.0; p];
+    let mut yty = 0.0;
+    for c in &clusters {
+        for (total, part) in xty.iter_mut().zip(&c.sy) {
+            *total += part;
+        }
+        yty += c.yy;
+    }
     let n_participants = clusters.len();
     let mut patterns: Vec<Pattern> = Vec::new();
     let mut pattern_of: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::new();
@@ -567,11 +612,50 @@ mod tests {
                 )
             })
             .collect();
-        let through_ranks = fit_ranked(&data, &method_rank, &model_rank, 0.95).unwrap();
+        let participant_rank: Vec<u32> = (0..18).collect();
+        let through_ranks = fit_ranked(
+            &data,
+            &Ranks {
+                method: &method_rank,
+                model: &model_rank,
+                participant: &participant_rank,
+            },
+            0.95,
+        )
+        .unwrap();
         assert_eq!(through_ranks, fit(&renumbered, 0.95).unwrap());
         // The reference is the lowest rank present (rank 0: the rows' method 1).
         assert_eq!(through_ranks.reference, 0);
         assert_ne!(through_ranks, fit(&data, 0.95).unwrap());
+    }
+
+    #[test]
+    fn the_fit_does_not_depend_on_how_participants_rows_interleave() {
+        // An export lists trials as they arrived: participants interleave, each one's
+        // rows in their own order. Any such interleaving is the same fit, bit for bit.
+        let mut seed = 5;
+        let mut by_participant: Vec<Vec<Observation>> = Vec::new();
+        for pid in 0..24u32 {
+            let offset = 3.0 * noise(&mut seed);
+            let rows = (0..12u32)
+                .map(|k| obs(20.0 + offset + (pid % 4) as f64 + 0.7 * (k % 3) as f64 + noise(&mut seed), pid, pid % 4, k % 3))
+                .collect();
+            by_participant.push(rows);
+        }
+        let sorted: Vec<Observation> = by_participant.iter().flatten().copied().collect();
+        let mut interleaved = Vec::new();
+        let mut next = vec![0usize; by_participant.len()];
+        while interleaved.len() < sorted.len() {
+            // A seeded participant whose next row comes now.
+            let pid = (((noise(&mut seed) + 0.5) * by_participant.len() as f64) as usize).min(by_participant.len() - 1);
+            if let Some(o) = by_participant[pid].get(next[pid]) {
+                interleaved.push(*o);
+                next[pid] += 1;
+            }
+        }
+        let who = |rows: &[Observation]| rows.iter().map(|o| o.participant).collect::<Vec<_>>();
+        assert_ne!(who(&sorted), who(&interleaved), "the rows interleave");
+        assert_eq!(fit(&sorted, 0.95).unwrap(), fit(&interleaved, 0.95).unwrap());
     }
 
     #[test]

@@ -247,14 +247,18 @@ impl Group {
     }
 
     /// One value per participant on the variable's own scale: the mean of their trials,
-    /// the geometric mean for times, the proportion for rates; in participant id order,
-    /// each participant's trials summed in the order they were added.
-    fn per_participant(&self, scale: Scale, participants: usize) -> Vec<f64> {
+    /// the geometric mean for times, the proportion for rates; in participant rank
+    /// order (`rank`: each interned participant's rank by name), each participant's
+    /// trials summed in the order they were added. So the values, and every statistic
+    /// of them, do not depend on how participants' trials interleave in the input.
+    fn per_participant(&self, scale: Scale, rank: &[u32]) -> Vec<f64> {
+        let participants = rank.len();
         let mut sum = vec![0.0; participants];
         let mut count = vec![0u32; participants];
         for (&w, &x) in self.who.iter().zip(&self.values) {
-            sum[w as usize] += if scale == Scale::LogMean { x.ln() } else { x };
-            count[w as usize] += 1;
+            let r = rank[w as usize] as usize;
+            sum[r] += if scale == Scale::LogMean { x.ln() } else { x };
+            count[r] += 1;
         }
         sum.iter()
             .zip(&count)
@@ -264,6 +268,26 @@ impl Group {
                 if scale == Scale::LogMean { mean.exp() } else { mean }
             })
             .collect()
+    }
+
+    /// The trials' values in participant rank order, each participant's in the order
+    /// they were added (a stable counting sort): the trial-level statistics then sum
+    /// them in an order that does not depend on how participants interleave.
+    fn in_participant_order(&self, rank: &[u32]) -> Vec<f64> {
+        let mut start = vec![0usize; rank.len() + 1];
+        for &w in &self.who {
+            start[rank[w as usize] as usize + 1] += 1;
+        }
+        for i in 1..start.len() {
+            start[i] += start[i - 1];
+        }
+        let mut out = vec![0.0; self.values.len()];
+        for (&w, &x) in self.who.iter().zip(&self.values) {
+            let slot = &mut start[rank[w as usize] as usize];
+            out[*slot] = x;
+            *slot += 1;
+        }
+        out
     }
 }
 
@@ -489,10 +513,11 @@ impl Dataset {
         // What each group contributes as observations: its trials, or one value per
         // participant.
         let participants = self.participants.len();
+        let participant_rank = self.participants.ranks();
         let units = |k: &Key, g: &Group| -> Vec<f64> {
             match options.unit {
-                Unit::Trial => g.values.clone(),
-                Unit::Participant => g.per_participant(VARIABLES[k.1].scale, participants),
+                Unit::Trial => g.in_participant_order(&participant_rank),
+                Unit::Participant => g.per_participant(VARIABLES[k.1].scale, &participant_rank),
             }
         };
         // Pooled summaries first (model none), then per model, each in key order.
@@ -594,6 +619,12 @@ impl Dataset {
     fn mixed_models(&self, confidence: f64) -> Vec<MixedRow> {
         let method_rank = self.methods.ranks();
         let model_rank = self.models.ranks();
+        let participant_rank = self.participants.ranks();
+        let ranks = crate::mixed::Ranks {
+            method: &method_rank,
+            model: &model_rank,
+            participant: &participant_rank,
+        };
         let mut method_names = vec![""; method_rank.len()];
         for (i, &r) in method_rank.iter().enumerate() {
             method_names[r as usize] = self.methods.name(i as u32);
@@ -618,7 +649,7 @@ impl Dataset {
                 },
                 note: None,
             };
-            match crate::mixed::fit_ranked(data, &method_rank, &model_rank, confidence) {
+            match crate::mixed::fit_ranked(data, &ranks, confidence) {
                 Ok(f) => {
                     row.reference = Some(method_names[f.reference as usize].to_string());
                     row.effects = f
@@ -1028,6 +1059,59 @@ mod tests {
         };
         o.values[VARIABLES.iter().position(|v| v.name == var).unwrap()] = Some(x);
         o
+    }
+
+    #[test]
+    fn the_report_does_not_depend_on_how_participants_interleave() {
+        // An export is in arrival order: participants interleave, each one's trials in
+        // their session's order. Sorted by participant or interleaved, the same trials
+        // give the same report, bit for bit, at both units, mixed models included.
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64) / ((1u64 << 53) as f64)
+        };
+        let methods = ["classic", "ghosting", "labels-over", "opaque"];
+        let models = ["adk", "adr1", "gramicidin"];
+        let mut sessions: Vec<Vec<Observation>> = Vec::new();
+        for p in 0..40 {
+            let offset = 10.0 * next();
+            let mut rows = Vec::new();
+            for k in 0..18 {
+                let (part, var, x) = match k % 3 {
+                    0 => ("shape", "angle_error_deg", 20.0 + offset + 40.0 * next()),
+                    1 => ("depth", "depth_error", f64::from(next() < 0.3)),
+                    _ => ("shape", "time_ms", 900.0 + 3000.0 * next() + 100.0 * offset),
+                };
+                let mut o = obs(&format!("p{p}"), methods[p % 4], part, var, x);
+                o.model = models[k % 3].into();
+                rows.push(o);
+            }
+            sessions.push(rows);
+        }
+        let sorted: Vec<&Observation> = sessions.iter().flatten().collect();
+        let mut interleaved = Vec::new();
+        let mut at = vec![0usize; sessions.len()];
+        while interleaved.len() < sorted.len() {
+            let p = ((next() * sessions.len() as f64) as usize).min(sessions.len() - 1);
+            if let Some(o) = sessions[p].get(at[p]) {
+                interleaved.push(o);
+                at[p] += 1;
+            }
+        }
+        assert_ne!(sorted[1].participant, interleaved[1].participant);
+        for unit in [Unit::Participant, Unit::Trial] {
+            let report = |rows: &[&Observation]| {
+                let mut d = Dataset::new(true);
+                for o in rows {
+                    d.add(o).unwrap();
+                }
+                d.report(&Options { unit, ..Options::default() }).unwrap()
+            };
+            let (a, b) = (report(&sorted), report(&interleaved));
+            assert!(a.mixed.iter().any(|m| !m.effects.is_empty()), "{:?}", a.mixed);
+            assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap(), "{unit:?}");
+        }
     }
 
     #[test]

@@ -228,10 +228,15 @@ fn read_records(
         left_out,
     } = *columns;
     let mut data = Dataset::new(by_model);
-    // Consecutive trials mostly share their participant, method and model: the last
-    // name seen in each column and its id spare a lookup.
+    // Consecutive trials of a file sorted by participant mostly share their participant,
+    // method and model: the last name seen in each column and its id spare a lookup. In
+    // export order (participants interleaved) they seldom do: each column's raw cells
+    // seen so far map to their ids, so that a name seen before costs one hash of its
+    // bytes, with no UTF-8 check, unquoting or allocation (`export order` in
+    // docs/benchmarks.md).
     let mut last: [(Vec<u8>, u32); 3] = Default::default();
     let mut have_last = [false; 3];
+    let mut seen: [rustc_hash::FxHashMap<Vec<u8>, u32>; 3] = Default::default();
     let mut source = if plain(half) {
         // The header is one line: no field of this half is quoted.
         let body = if with_header {
@@ -384,15 +389,25 @@ fn read_records(
                 if have_last[slot] && last[slot].0 == bytes {
                     return Ok(last[slot].1);
                 }
-                let value = match column {
-                    Some(c) => text(c, name)?,
-                    None => "",
+                let i = match seen[slot].get(bytes) {
+                    Some(&i) => i,
+                    None => {
+                        let value = match column {
+                            Some(c) => text(c, name)?,
+                            None => "",
+                        };
+                        if slot == 1 && value.is_empty() {
+                            return Err(bad("the method is empty".into()));
+                        }
+                        let i = interner.id(value);
+                        seen[slot].insert(bytes.to_vec(), i);
+                        i
+                    }
                 };
-                if slot == 1 && value.is_empty() {
-                    return Err(bad("the method is empty".into()));
-                }
-                let i = interner.id(value);
-                last[slot] = (bytes.to_vec(), i);
+                // The buffer is reused: no allocation per change of name.
+                last[slot].0.clear();
+                last[slot].0.extend_from_slice(bytes);
+                last[slot].1 = i;
                 have_last[slot] = true;
                 Ok(i)
             };
