@@ -13,12 +13,17 @@ BIN := target/release/diaphane
 #   python3-pandas: a test loads the exported CSV with pandas' read_csv and checks its dtypes;
 #   python3-yaml: a test reads docker-compose.yml (there is no Docker engine to run it).
 #   nodejs: `node --test` runs the participant page's module tests (web/tests/).
-DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver python3-pandas python3-yaml nodejs
+#   python3-venv: the venv of moto's S3 server (below), which the S3 store's tests start.
+DEBIAN_PACKAGES := mesa-vulkan-drivers libvulkan1 postgresql-15 chromium chromium-driver python3-pandas python3-yaml nodejs python3-venv
+# moto's S3-protocol server from PyPI, for the stimulus store's S3 tests (the way the
+# tests start their own Postgres); installed once into a venv under target/.
+MOTO_VENV := target/moto-venv
+MOTO_VERSION := 5.2.7
 ADDR ?= 127.0.0.1
 PORT ?= 8080
 DATABASE ?= sqlite://data/diaphane.db
 
-.PHONY: run test deps install-packages build models gallery demo bench fmt clean
+.PHONY: run test deps test-deps install-packages build models gallery demo bench fmt clean
 
 ## make run: build, generate models, import and open the demo study, serve it on http://$(ADDR):$(PORT)/s/demo
 run: models
@@ -30,7 +35,7 @@ run: models
 	$(BIN) serve --addr $(ADDR):$(PORT) --database $(DATABASE)
 
 ## make test: everything CI checks
-test: deps
+test: deps test-deps
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
 	node --test web/tests/
@@ -46,6 +51,13 @@ deps:
 	  echo "create_main_cluster = false" | $$sudo tee /etc/postgresql-common/createcluster.conf >/dev/null; \
 	fi
 	@$(MAKE) --no-print-directory install-packages PACKAGES="$(DEBIAN_PACKAGES)"
+
+## what only the tests need: moto's S3 server (make run does not install it)
+test-deps: deps
+	@[ -x $(MOTO_VENV)/bin/moto_server ] || { \
+	  echo "Installing moto[server]==$(MOTO_VERSION) into $(MOTO_VENV)"; \
+	  python3 -m venv $(MOTO_VENV) && $(MOTO_VENV)/bin/pip install -q "moto[server]==$(MOTO_VERSION)"; \
+	}
 
 install-packages:
 	@missing=""; for p in $(PACKAGES); do \

@@ -12,6 +12,7 @@ mod bench;
 mod models;
 mod render;
 mod serve;
+mod stimuli;
 mod study;
 
 #[derive(Parser)]
@@ -78,6 +79,13 @@ enum Command {
         #[arg(long, env = "DATABASE_URL", default_value = DATABASE, global = true)]
         database: String,
     },
+    /// The stimulus store: collect the stimuli no study refers to any more.
+    Stimuli {
+        #[command(subcommand)]
+        what: stimuli::StimuliCommand,
+        #[arg(long, env = "DATABASE_URL", default_value = DATABASE, global = true)]
+        database: String,
+    },
     /// Build or list the models of models/catalogue.json, or add a model of one's own.
     Models {
         #[command(subcommand)]
@@ -114,5 +122,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::LatinSquare { n } => study::latin_square(n),
         Command::Study { what, database } => study::run(what, &database),
         Command::Models { what, database } => models::run(what, &database),
+        Command::Stimuli { what, database } => stimuli::run(what, &database),
     }
 }

@@ -8,7 +8,7 @@ use clap::Args;
 use diaphane_renderer::{AdapterChoice, EngineChoice, ModelRoot};
 use diaphane_server::http::{AppState, ServerOptions};
 use diaphane_server::store::Store;
-use diaphane_server::worker::RenderWorker;
+use diaphane_server::worker::{RenderWorker, StimulusStore};
 
 #[derive(Args)]
 pub struct ServeArgs {
@@ -19,9 +19,16 @@ pub struct ServeArgs {
     database: String,
     #[arg(long, default_value = ".")]
     model_root: PathBuf,
-    /// Where rendered stimuli are cached (by content hash).
+    /// Where rendered stimuli are cached on this machine (by content hash): the store
+    /// itself unless --stimulus-store names another, then the disk cache in front of it.
     #[arg(long, default_value = "data/stimuli")]
     cache: PathBuf,
+    /// The store every server process shares: file://DIR (default: file:// of --cache),
+    /// postgres (the study database's table; Postgres only) or s3://BUCKET/PREFIX
+    /// (credentials, region and endpoint from AWS_* variables). See docs/study-server.md,
+    /// "Deployment".
+    #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
+    stimulus_store: Option<String>,
     /// Stimuli waiting to be rendered before requests get 503 + Retry-After.
     #[arg(long, default_value_t = 64)]
     queue: usize,
@@ -67,6 +74,14 @@ async fn import_demo(store: &Store, model_root: &std::path::Path) -> Result<()> 
     Ok(())
 }
 
+/// The stimulus store `url` names (`--stimulus-store`), or the file store of `cache`.
+pub fn open_stimulus_store(url: Option<&str>, cache: &std::path::Path, store: &Store) -> Result<StimulusStore> {
+    Ok(match url {
+        Some(url) => StimulusStore::open(url, store)?,
+        None => StimulusStore::File(cache.to_path_buf()),
+    })
+}
+
 /// The engine a server or a prerender renders with.
 pub fn engine_choice(reference: bool) -> EngineChoice {
     if reference {
@@ -84,7 +99,19 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             import_demo(&store, &a.model_root).await?;
         }
         let models = Arc::new(ModelRoot::new(&a.model_root));
-        let worker = RenderWorker::start(models.clone(), a.cache, a.queue, engine_choice(a.reference))?;
+        let stimuli = open_stimulus_store(a.stimulus_store.as_deref(), &a.cache, &store)?;
+        tracing::info!(
+            "stimuli kept in {}, cached on disk in {}",
+            stimuli.describe(),
+            a.cache.display()
+        );
+        let worker = RenderWorker::start_with_store(
+            models.clone(),
+            a.cache,
+            Some(stimuli),
+            a.queue,
+            engine_choice(a.reference),
+        )?;
         // The layer strategies `study prerender` measured: no request measures one.
         worker.remember_strategies(store.strategy_choices().await?);
         let options = ServerOptions {

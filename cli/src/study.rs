@@ -329,8 +329,12 @@ pub struct PrerenderArgs {
     slug: String,
     #[arg(long, default_value = ".")]
     model_root: PathBuf,
+    /// The disk cache (as `serve --cache`).
     #[arg(long, default_value = "data/stimuli")]
     cache: PathBuf,
+    /// The shared store to fill (as `serve --stimulus-store`).
+    #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
+    stimulus_store: Option<String>,
     #[arg(long)]
     reference: bool,
 }
@@ -520,11 +524,13 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
 async fn prerender_study(store: &Store, a: PrerenderArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let models = Arc::new(ModelRoot::new(&a.model_root));
+    let stimuli = crate::serve::open_stimulus_store(a.stimulus_store.as_deref(), &a.cache, store)?;
     let total = prerender(
         store,
         &a.slug,
         models,
         a.cache,
+        Some(stimuli),
         engine_choice(a.reference),
         |p| match p {
             Progress::Strategy { spec, choice: c } => println!(

@@ -1144,7 +1144,7 @@ fn the_compose_file_describes_a_postgres_deployment() {
     let user = dockerfile
         .lines()
         .filter_map(|l| l.trim().strip_prefix("USER "))
-        .last()
+        .next_back()
         .expect("the Dockerfile sets a USER");
     assert!(
         !["root", "0", "0:0"].contains(&user.trim()) && !user.starts_with("0:"),
@@ -1520,4 +1520,43 @@ fn render_says_what_it_set_aside_in_a_model_from_the_wild() {
         stderr.contains("ignored 1 `usemtl` lines without a material name"),
         "{stderr}"
     );
+}
+
+/// `stimuli gc` reports what no study refers to and deletes only with --delete; the
+/// `postgres` store on SQLite is refused with the reason.
+#[test]
+fn stimuli_gc_reports_before_it_deletes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}", tmp.path().join("db.sqlite").display());
+    let cache = tmp.path().join("stimuli");
+    std::fs::create_dir_all(&cache).unwrap();
+    // A stray stimulus: a whole PNG under a hash no study shows.
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::RgbaImage::from_pixel(1, 1, image::Rgba([1, 2, 3, 255]))
+        .write_to(&mut png, image::ImageFormat::Png)
+        .unwrap();
+    let stray = cache.join(format!("{}.png", "e".repeat(64)));
+    std::fs::write(&stray, png.into_inner()).unwrap();
+    let gc = |extra: &[&str]| {
+        let mut args = vec!["stimuli", "gc", "--database", &db, "--cache", cache.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        diaphane(&args)
+    };
+    let o = gc(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        out.contains("1 (0.0 MiB) referred to by none") && out.contains("nothing deleted"),
+        "{out}"
+    );
+    assert!(stray.exists());
+    let o = gc(&["--delete"]);
+    assert!(
+        o.status.success() && String::from_utf8_lossy(&o.stdout).contains("deleted 1"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stray.exists());
+    let o = gc(&["--stimulus-store", "postgres"]);
+    assert!(!o.status.success() && stderr(&o).contains("SQLite"), "{}", stderr(&o));
 }

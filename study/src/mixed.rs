@@ -638,7 +638,14 @@ mod tests {
         for pid in 0..24u32 {
             let offset = 3.0 * noise(&mut seed);
             let rows = (0..12u32)
-                .map(|k| obs(20.0 + offset + (pid % 4) as f64 + 0.7 * (k % 3) as f64 + noise(&mut seed), pid, pid % 4, k % 3))
+                .map(|k| {
+                    obs(
+                        20.0 + offset + (pid % 4) as f64 + 0.7 * (k % 3) as f64 + noise(&mut seed),
+                        pid,
+                        pid % 4,
+                        k % 3,
+                    )
+                })
                 .collect();
             by_participant.push(rows);
         }

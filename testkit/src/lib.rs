@@ -1,16 +1,18 @@
 //! Diaphane's test kit, for the tests of every crate (a dev-dependency only): a study
 //! server in-process ([`TestApp`]) on SQLite or a throwaway Postgres cluster
-//! ([`TempPostgres`], [`both_backends!`]), the repository's models and small packages
+//! ([`TempPostgres`], [`both_backends!`]), a throwaway S3-protocol server ([`TempS3`]), the repository's models and small packages
 //! with right answers, and the input mutations of the fuzz tests ([`fuzz`]).
 
 mod app;
 pub mod fuzz;
 mod packages;
 mod postgres;
+mod s3;
 
 pub use app::{Browser, Reply, TestApp, form_encode, hidden, link_ids, set_cookie, token_of, try_token_of};
 pub use packages::{any_url, depth_trial, ensure_models, repo, right_answer, small_package, some_answer, trial};
 pub use postgres::{TempPostgres, free_port};
+pub use s3::TempS3;
 
 /// Defines two tests that run the async function `$test(url: &str)` on SQLite (a file in
 /// a temporary directory) and on a throwaway Postgres cluster: `both_backends!(on_sqlite,

@@ -23,6 +23,7 @@ mod problems;
 mod quality;
 mod resume;
 mod rights;
+mod stimuli;
 mod studies;
 #[macro_use]
 mod trials;

@@ -34,7 +34,7 @@ impl MemoryCache {
 /// A cached PNG, if it is there and whole (a file cut short by a crash is removed).
 pub(super) async fn read_png(path: &Path) -> Option<Vec<u8>> {
     let bytes = tokio::fs::read(path).await.ok()?;
-    if bytes.len() > 8 && bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.ends_with(b"IEND\xaeB`\x82") {
+    if super::store::is_whole_png(&bytes) {
         Some(bytes)
     } else {
         let _ = tokio::fs::remove_file(path).await;

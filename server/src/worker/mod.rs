@@ -17,8 +17,10 @@ use diaphane_renderer::{Engine, EngineChoice, ModelRoot, Scene, SceneSpec, Share
 use tokio::sync::oneshot;
 
 mod cache;
+pub mod gc;
 mod lanes;
 mod stimulus;
+mod store;
 
 pub use lanes::Lane;
 use lanes::{Lanes, Refused};
@@ -27,6 +29,7 @@ pub use cache::MEMORY_CACHE_BYTES;
 use cache::{MemoryCache, read_png};
 use stimulus::Failure;
 pub use stimulus::{Compiled, LimitError, MAX_STIMULUS_LAYERS, MAX_STIMULUS_PIXELS, StimulusManifest, check_limits};
+pub use store::{StimulusStore, StimulusStoreError, StoredStimulus, is_stimulus_hash};
 
 /// Studio jobs waiting at once, server-wide (beyond them, [`StimulusError::Busy`]): the
 /// studio lane is served only when no participant's job waits, so this bounds how stale
@@ -150,6 +153,13 @@ struct Shared {
     /// Stimuli that failed lately, with why (see `recent_failure`).
     failed: Mutex<HashMap<String, (std::time::Instant, String)>>,
     cache_dir: PathBuf,
+    /// The store every process shares, behind the disk cache in `cache_dir` (None: the
+    /// disk cache is the store, `file://` of `cache_dir`).
+    store: Option<StimulusStore>,
+    /// The runtime the worker thread writes into `store` on (it is no async thread).
+    runtime: Option<tokio::runtime::Handle>,
+    /// Stimuli found in `store` rather than rendered.
+    fetched: AtomicU64,
     renders: AtomicU64,
     restarts: AtomicU64,
     /// The worker threads started (the live one and any that ended), joined on drop.
@@ -209,8 +219,37 @@ impl RenderWorker {
         queue: usize,
         engine: EngineChoice,
     ) -> Result<RenderWorker, WorkerError> {
+        RenderWorker::start_with_store(models, cache_dir, None, queue, engine)
+    }
+
+    /// [`RenderWorker::start`] in front of a store shared with other processes: a
+    /// stimulus not in `cache_dir` is looked for in `store` before it is rendered, and
+    /// every render is written to both. `store` the file store of `cache_dir` itself is
+    /// the same as none. Called within a Tokio runtime (the worker thread writes to the
+    /// store on it).
+    pub fn start_with_store(
+        models: Arc<ModelRoot>,
+        cache_dir: PathBuf,
+        store: Option<StimulusStore>,
+        queue: usize,
+        engine: EngineChoice,
+    ) -> Result<RenderWorker, WorkerError> {
         std::fs::create_dir_all(&cache_dir).map_err(|e| WorkerError::Cache(format!("{}: {e}", cache_dir.display())))?;
+        let store = store.filter(|s| !s.is_dir(&cache_dir));
+        let runtime = match (&store, tokio::runtime::Handle::try_current()) {
+            (None, _) => None,
+            (Some(_), Ok(h)) => Some(h),
+            (Some(s), Err(_)) => {
+                return Err(WorkerError::Cache(format!(
+                    "the stimulus store {} needs the worker to start within a Tokio runtime",
+                    s.describe()
+                )));
+            }
+        };
         let shared = Arc::new(Shared {
+            store,
+            runtime,
+            fetched: AtomicU64::new(0),
             inflight: Mutex::new(HashMap::new()),
             measured: Mutex::new(HashMap::new()),
             failed: Mutex::new(HashMap::new()),
@@ -435,12 +474,62 @@ impl RenderWorker {
         {
             return Some(b.clone());
         }
-        let bytes = axum::body::Bytes::from(read_png(&self.cached_path(hash)).await?);
+        let bytes = match read_png(&self.cached_path(hash)).await {
+            Some(b) => axum::body::Bytes::from(b),
+            None => self.fetch_from_store(hash).await?,
+        };
         self.shared
             .memory
             .lock()
             .expect("memory cache poisoned")
             .insert(hash, bytes.clone());
+        Some(bytes)
+    }
+
+    /// Stimuli this worker found in its shared store instead of rendering them.
+    pub fn fetched(&self) -> u64 {
+        self.shared.fetched.load(Ordering::Relaxed)
+    }
+
+    /// What the worker keeps stimuli in beyond its disk cache, if anything.
+    pub fn store(&self) -> Option<&StimulusStore> {
+        self.shared.store.as_ref()
+    }
+
+    /// Whether the stimulus `hash` is kept (on disk here, or in the shared store),
+    /// without rendering it.
+    pub async fn is_kept(&self, hash: &str) -> bool {
+        read_png(&self.cached_path(hash)).await.is_some() || self.fetch_from_store(hash).await.is_some()
+    }
+
+    /// The PNG of `hash` from the shared store, copied into the disk cache for the next
+    /// request (a failing store is logged and treated as a miss: the stimulus is then
+    /// rendered, which costs time but never a participant's trial).
+    async fn fetch_from_store(&self, hash: &str) -> Option<axum::body::Bytes> {
+        let store = self.shared.store.as_ref()?;
+        let bytes = match store.get(hash).await {
+            Ok(Some(b)) => b,
+            Ok(None) => return None,
+            Err(e) => {
+                tracing::warn!("reading {hash} from the stimulus store: {e}");
+                return None;
+            }
+        };
+        let manifest = store.manifest(hash).await.ok().flatten();
+        let (path, png) = (self.cached_path(hash), bytes.clone());
+        let written = tokio::task::spawn_blocking(move || -> Result<(), String> {
+            if let Some(m) = manifest {
+                write_atomically(&path.with_extension("json"), &m).map_err(|e| e.to_string())?;
+            }
+            write_atomically(&path, &png).map_err(|e| e.to_string())
+        })
+        .await
+        .map_err(|e| e.to_string())
+        .and_then(|r| r);
+        if let Err(e) = written {
+            tracing::warn!("caching {hash} from the stimulus store on disk: {e}");
+        }
+        self.shared.fetched.fetch_add(1, Ordering::Relaxed);
         Some(bytes)
     }
 
@@ -452,6 +541,9 @@ impl RenderWorker {
         let path = self.cached_path(hash);
         if let Some(bytes) = read_png(&path).await {
             return Ok(Arc::new(bytes));
+        }
+        if let Some(bytes) = self.fetch_from_store(hash).await {
+            return Ok(Arc::new(bytes.to_vec()));
         }
         let (tx, rx) = oneshot::channel();
         enum Next {
@@ -517,6 +609,19 @@ impl Shared {
             .get(hash)
             .filter(|(when, _)| when.elapsed() < FAILURE_MEMORY)
             .map(|(_, why)| why.clone())
+    }
+
+    /// Writes a render into the shared store, if there is one (on the worker thread,
+    /// before its waiters hear of it: another process that asks next finds it). A store
+    /// that fails is logged: this process has the stimulus on disk, and another one
+    /// renders it again.
+    fn keep_in_store(&self, hash: &str, png: &[u8], manifest: &[u8]) {
+        let (Some(store), Some(runtime)) = (&self.store, &self.runtime) else {
+            return;
+        };
+        if let Err(e) = runtime.block_on(store.put(hash, png, manifest)) {
+            tracing::warn!("keeping {hash} in the stimulus store: {e}");
+        }
     }
 
     /// Fails every request still waiting (the thread is stopping).
@@ -616,7 +721,9 @@ fn renew_if_broken(panicked: bool, engine: &mut Engine, choice: &EngineChoice, s
     let lost = engine.gpu_renderer().is_some_and(|g| g.is_lost());
     if (panicked || lost) && engine.gpu_renderer().is_some() {
         tracing::warn!(panicked, lost, "starting the GPU renderer afresh");
-        match std::panic::catch_unwind(|| choice.start_with(shared.chooser.clone())) {
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            choice.start_with(shared.chooser.clone())
+        })) {
             Ok(Ok(e)) => *engine = e,
             Ok(Err(e)) => tracing::error!("making the GPU renderer again: {e}"),
             Err(_) => tracing::error!("making the GPU renderer again panicked"),
@@ -739,6 +846,7 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
                 let json = serde_json::to_vec_pretty(&manifest)?;
                 write_atomically(&shared.cached_path(&hash).with_extension("json"), &json)?;
                 write_atomically(&shared.cached_path(&hash), &png)?;
+                shared.keep_in_store(&hash, &png, &json);
                 Ok(png)
             })
             .map_err(|f| f.to_string());
@@ -814,6 +922,7 @@ pub async fn prerender(
     slug: &str,
     models: Arc<ModelRoot>,
     cache: PathBuf,
+    stimuli_store: Option<StimulusStore>,
     engine: EngineChoice,
     mut progress: impl FnMut(Progress<'_>),
 ) -> Result<usize, PrerenderError> {
@@ -823,7 +932,7 @@ pub async fn prerender(
     let stimuli = tokio::task::spawn_blocking(move || diaphane_study::plan::every_stimulus(&package, &planning))
         .await
         .map_err(|e| WorkerError::Thread(e.to_string()))??;
-    let worker = RenderWorker::start(models, cache, 4, engine)?;
+    let worker = RenderWorker::start_with_store(models, cache, stimuli_store, 4, engine)?;
     // Strategy choices first (kept in the store), so that neither these renders nor a
     // participant's ever wait for a measurement.
     worker.remember_strategies(store.strategy_choices().await?);
@@ -840,7 +949,7 @@ pub async fn prerender(
     let total = stimuli.len();
     for (index, (hash, spec)) in stimuli.iter().enumerate() {
         store.remember_stimulus(hash, spec).await?;
-        let cached = worker.cached_path(hash).exists();
+        let cached = worker.is_kept(hash).await;
         let start = std::time::Instant::now();
         worker.get(hash, spec).await.map_err(|error| PrerenderError::Stimulus {
             hash: hash.clone(),

@@ -1106,11 +1106,19 @@ mod tests {
                 for o in rows {
                     d.add(o).unwrap();
                 }
-                d.report(&Options { unit, ..Options::default() }).unwrap()
+                d.report(&Options {
+                    unit,
+                    ..Options::default()
+                })
+                .unwrap()
             };
             let (a, b) = (report(&sorted), report(&interleaved));
             assert!(a.mixed.iter().any(|m| !m.effects.is_empty()), "{:?}", a.mixed);
-            assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap(), "{unit:?}");
+            assert_eq!(
+                serde_json::to_string(&a).unwrap(),
+                serde_json::to_string(&b).unwrap(),
+                "{unit:?}"
+            );
         }
     }
 
