@@ -49,6 +49,9 @@ enum Command {
     Generate(study::GenerateArgs),
     /// Serve the studies of the database to participants (until SIGTERM or ctrl-c).
     Serve(serve::ServeArgs),
+    /// Take render jobs from the database (for servers run with --render remote|both),
+    /// render them, and keep them in the shared stimulus store (until SIGTERM or ctrl-c).
+    Worker(serve::WorkerArgs),
     /// Experimenters' dashboard accounts.
     Admin {
         #[command(subcommand)]
@@ -116,6 +119,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench { what } => bench::run(what),
         Command::Generate(args) => study::generate(args),
         Command::Serve(args) => serve::serve(args),
+        Command::Worker(args) => serve::worker(args),
         Command::Admin { what, database } => admin::run(what, &database),
         Command::Analyze(args) => study::analyze(args),
         Command::Export { what, database } => study::export(what, &database),

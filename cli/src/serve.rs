@@ -8,6 +8,7 @@ use clap::Args;
 use diaphane_renderer::{AdapterChoice, EngineChoice, ModelRoot};
 use diaphane_server::http::{AppState, ServerOptions};
 use diaphane_server::store::Store;
+use diaphane_server::worker::remote::{RenderMode, WorkerLoop, take_jobs};
 use diaphane_server::worker::{RenderWorker, StimulusStore};
 
 #[derive(Args)]
@@ -29,6 +30,12 @@ pub struct ServeArgs {
     /// "Deployment".
     #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
     stimulus_store: Option<String>,
+    /// Where participants' stimuli are rendered: local (in this process, the default),
+    /// remote (by `diaphane worker` processes through the database's render jobs; this
+    /// process renders nothing) or both (through the jobs, and this process takes jobs
+    /// too). remote and both need Postgres and a shared --stimulus-store.
+    #[arg(long, env = "DIAPHANE_RENDER", default_value = "local", value_parser = ["local", "remote", "both"])]
+    render: String,
     /// Stimuli waiting to be rendered before requests get 503 + Retry-After.
     #[arg(long, default_value_t = 64)]
     queue: usize,
@@ -74,6 +81,30 @@ async fn import_demo(store: &Store, model_root: &std::path::Path) -> Result<()> 
     Ok(())
 }
 
+/// Re-reads the layer strategies every [`STRATEGY_REFRESH`], so that a measurement made
+/// by one process (a prerender, another server) reaches every process while it runs.
+pub fn refresh_strategies(store: &Store, worker: &RenderWorker) {
+    let (store, worker) = (store.clone(), worker.clone());
+    tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(STRATEGY_REFRESH).await;
+            match store.strategy_choices().await {
+                Ok(c) => worker.remember_strategies(c),
+                Err(e) => tracing::warn!("re-reading the layer strategies: {e}"),
+            }
+        }
+    });
+}
+
+/// How often each process re-reads the layer strategies.
+pub const STRATEGY_REFRESH: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// This process's name in the render jobs: host name and process id.
+pub fn worker_id() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_else(|_| "host".into());
+    format!("{}:{}", host.trim(), std::process::id())
+}
+
 /// The stimulus store `url` names (`--stimulus-store`), or the file store of `cache`.
 pub fn open_stimulus_store(url: Option<&str>, cache: &std::path::Path, store: &Store) -> Result<StimulusStore> {
     Ok(match url {
@@ -105,15 +136,34 @@ pub fn serve(a: ServeArgs) -> Result<()> {
             stimuli.describe(),
             a.cache.display()
         );
-        let worker = RenderWorker::start_with_store(
-            models.clone(),
-            a.cache,
-            Some(stimuli),
-            a.queue,
-            engine_choice(a.reference),
-        )?;
-        // The layer strategies `study prerender` measured: no request measures one.
+        let mode = RenderMode::parse(&a.render).expect("clap checked it");
+        let worker = match mode {
+            RenderMode::Remote => RenderWorker::renders_nothing(models.clone(), a.cache, stimuli, store.clone())?,
+            RenderMode::Local | RenderMode::Both => RenderWorker::start_with_store(
+                models.clone(),
+                a.cache,
+                Some(stimuli),
+                a.queue,
+                engine_choice(a.reference),
+            )?,
+        };
+        if mode == RenderMode::Both {
+            worker.render_through_jobs(store.clone())?;
+            let (store, worker) = (store.clone(), worker.clone());
+            tokio::spawn(async move {
+                let options = WorkerLoop {
+                    id: worker_id(),
+                    lease: std::time::Duration::from_secs(30),
+                };
+                if let Err(e) = take_jobs(&store, &worker, &options, std::future::pending()).await {
+                    tracing::error!("this server stopped taking render jobs: {e}");
+                }
+            });
+        }
+        // The layer strategies `study prerender` measured: no request measures one; and
+        // what another process measures reaches this one within a refresh.
         worker.remember_strategies(store.strategy_choices().await?);
+        refresh_strategies(&store, &worker);
         let options = ServerOptions {
             secure_cookies: a.secure_cookies,
             trust_forwarded_for: a.trust_forwarded_for,
@@ -126,5 +176,75 @@ pub fn serve(a: ServeArgs) -> Result<()> {
         let result = diaphane_server::http::serve(a.addr, state).await;
         store.close().await;
         Ok(result?)
+    })
+}
+
+#[derive(Args)]
+pub struct WorkerArgs {
+    /// The study database (Postgres: the render jobs are there).
+    #[arg(long, env = "DATABASE_URL")]
+    database: String,
+    /// The store the web processes read (postgres or s3://…; as `serve --stimulus-store`).
+    #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
+    stimulus_store: String,
+    /// This machine's disk cache.
+    #[arg(long, default_value = "data/stimuli")]
+    cache: PathBuf,
+    #[arg(long, default_value = ".")]
+    model_root: PathBuf,
+    /// Render with the exact CPU ray caster instead of the GPU.
+    #[arg(long)]
+    reference: bool,
+    /// This worker's name in the jobs table (default: host name and process id).
+    #[arg(long)]
+    id: Option<String>,
+    /// How long a job stays this worker's without a renewal (renewed every third of
+    /// it while rendering); a job of a worker that died is taken again after it.
+    #[arg(long, default_value_t = 30)]
+    lease_seconds: u64,
+}
+
+/// `diaphane worker`: takes render jobs until SIGTERM or ctrl-c.
+pub fn worker(a: WorkerArgs) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(async {
+        let store = Store::open(&a.database).await?;
+        if store.backend() != diaphane_server::store::Backend::Postgres {
+            anyhow::bail!(
+                "diaphane worker takes render jobs from Postgres; a SQLite server renders in its own process"
+            );
+        }
+        let stimuli = StimulusStore::open(&a.stimulus_store, &store)?;
+        if stimuli.is_dir(&a.cache) {
+            anyhow::bail!(
+                "--stimulus-store is --cache itself: the web processes would not see what this worker renders"
+            );
+        }
+        let models = Arc::new(ModelRoot::new(&a.model_root));
+        let worker =
+            RenderWorker::start_with_store(models, a.cache, Some(stimuli.clone()), 4, engine_choice(a.reference))?;
+        worker.remember_strategies(store.strategy_choices().await?);
+        refresh_strategies(&store, &worker);
+        let options = WorkerLoop {
+            id: a.id.unwrap_or_else(worker_id),
+            lease: std::time::Duration::from_secs(a.lease_seconds.max(1)),
+        };
+        tracing::info!(
+            "render worker {} taking jobs, storing in {}",
+            options.id,
+            stimuli.describe()
+        );
+        let stop = async {
+            let mut term =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).expect("SIGTERM handler");
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+        };
+        let done = take_jobs(&store, &worker, &options, stop).await?;
+        tracing::info!("render worker {} stopping after {done} jobs", options.id);
+        store.close().await;
+        Ok(())
     })
 }

@@ -21,6 +21,7 @@ mod models;
 mod participants;
 mod problems;
 mod quality;
+mod render_jobs;
 mod resume;
 mod rights;
 mod stimuli;
@@ -42,6 +43,7 @@ pub use participants::{
 };
 pub use problems::{MAX_LOGGED_CHARS, MAX_PROBLEM_DETAIL, NewProblem, PROBLEM_KINDS, Problem, cut};
 pub use quality::{ParticipantQuality, StudyQuality};
+pub use render_jobs::{ClaimedJob, DONE_CHANNEL, JobPriority, JobState, MAX_JOB_ATTEMPTS, QUEUED_CHANNEL};
 pub use resume::{RESUME_CODE_LEN, display_resume_code, normalise_resume_code};
 pub use rights::{
     ErasurePlan, ErasureReason, Selector, Tombstone, WITHDRAWAL_CODE_LEN, Withdrawal, display_withdrawal_code,
@@ -126,6 +128,9 @@ pub struct Store {
     /// The one task that writes participants' trials, in group commits
     /// (`group_commit.rs`).
     trial_writer: group_commit::TrialWriter,
+    /// The URL it was opened with (with its password: never shown), for the render jobs'
+    /// LISTEN connection (`render_jobs.rs`).
+    url: std::sync::Arc<str>,
 }
 
 /// What the store holds under a package's slug ([`Store::holds`]).
@@ -201,6 +206,7 @@ impl Store {
             backend,
             packages: Default::default(),
             identities: Default::default(),
+            url: url.as_str().into(),
         })
     }
 

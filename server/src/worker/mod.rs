@@ -16,9 +16,12 @@ use diaphane_renderer::files::write_atomically;
 use diaphane_renderer::{Engine, EngineChoice, ModelRoot, Scene, SceneSpec, SharedChooser, StrategyChoice};
 use tokio::sync::oneshot;
 
+use crate::store::Store;
+
 mod cache;
 pub mod gc;
 mod lanes;
+pub mod remote;
 mod stimulus;
 mod store;
 
@@ -160,6 +163,10 @@ struct Shared {
     runtime: Option<tokio::runtime::Handle>,
     /// Stimuli found in `store` rather than rendered.
     fetched: AtomicU64,
+    /// Set when participants' stimuli are rendered by worker processes (render jobs).
+    remote: std::sync::OnceLock<remote::Remote>,
+    /// This worker has no renderer of its own (`serve --render remote`).
+    renders_nothing: bool,
     renders: AtomicU64,
     restarts: AtomicU64,
     /// The worker threads started (the live one and any that ended), joined on drop.
@@ -234,6 +241,50 @@ impl RenderWorker {
         queue: usize,
         engine: EngineChoice,
     ) -> Result<RenderWorker, WorkerError> {
+        RenderWorker::make(models, cache_dir, store, queue, Some(engine))
+    }
+
+    /// A worker with no renderer (`serve --render remote`): participants' stimuli come
+    /// from the shared store or from worker processes through the render jobs of `db`
+    /// (Postgres); whatever would need a renderer here (studio frames, measurements,
+    /// exports) fails with why.
+    pub fn renders_nothing(
+        models: Arc<ModelRoot>,
+        cache_dir: PathBuf,
+        store: StimulusStore,
+        db: Store,
+    ) -> Result<RenderWorker, WorkerError> {
+        let w = RenderWorker::make(models, cache_dir, Some(store), 1, None)?;
+        w.render_through_jobs(db)?;
+        Ok(w)
+    }
+
+    /// From now on, participants' stimuli not in a cache or the store are rendered by
+    /// worker processes through the render jobs of `db` (Postgres), not by this worker
+    /// (`serve --render both`: this process's renderer then takes jobs as well, and
+    /// serves the studio).
+    pub fn render_through_jobs(&self, db: Store) -> Result<(), WorkerError> {
+        if db.backend() != crate::store::Backend::Postgres {
+            return Err(WorkerError::Cache(
+                "rendering through jobs (--render remote|both) needs Postgres; SQLite renders in the server (--render local)".into(),
+            ));
+        }
+        if self.shared.store.is_none() {
+            return Err(WorkerError::Cache(
+                "rendering through jobs needs a stimulus store that other processes share (--stimulus-store postgres or s3://…)".into(),
+            ));
+        }
+        let _ = self.shared.remote.set(remote::Remote::start(db));
+        Ok(())
+    }
+
+    fn make(
+        models: Arc<ModelRoot>,
+        cache_dir: PathBuf,
+        store: Option<StimulusStore>,
+        queue: usize,
+        engine: Option<EngineChoice>,
+    ) -> Result<RenderWorker, WorkerError> {
         std::fs::create_dir_all(&cache_dir).map_err(|e| WorkerError::Cache(format!("{}: {e}", cache_dir.display())))?;
         let store = store.filter(|s| !s.is_dir(&cache_dir));
         let runtime = match (&store, tokio::runtime::Handle::try_current()) {
@@ -250,6 +301,8 @@ impl RenderWorker {
             store,
             runtime,
             fetched: AtomicU64::new(0),
+            remote: std::sync::OnceLock::new(),
+            renders_nothing: engine.is_none(),
             inflight: Mutex::new(HashMap::new()),
             measured: Mutex::new(HashMap::new()),
             failed: Mutex::new(HashMap::new()),
@@ -261,7 +314,15 @@ impl RenderWorker {
             threads: Mutex::new(Vec::new()),
             recent: Mutex::new(VecDeque::new()),
         });
-        let jobs = Arc::new(Mutex::new(spawn_thread(&shared, &models, &engine, queue)?));
+        let jobs = Arc::new(Mutex::new(match &engine {
+            Some(engine) => spawn_thread(&shared, &models, engine, queue)?,
+            None => {
+                let closed = Arc::new(Lanes::new(1, 1));
+                closed.close();
+                closed
+            }
+        }));
+        let engine = engine.unwrap_or(EngineChoice::Reference);
         Ok(RenderWorker {
             _stop: Arc::new(StopOnDrop {
                 jobs: jobs.clone(),
@@ -416,6 +477,11 @@ impl RenderWorker {
     /// Queues a job. A dead thread is started again (off the async threads, with no lock
     /// held while the new renderer is made) and the job queued there.
     async fn enqueue(&self, lane: Lane, job: Job) -> Result<(), StimulusError> {
+        if self.shared.renders_nothing {
+            return Err(StimulusError::Failed(
+                "this server renders nothing (serve --render remote): the studio, previews and measurements need --render local or both".into(),
+            ));
+        }
         let job = match self.jobs.lock().expect("jobs poisoned").push(lane, job) {
             Ok(()) => return Ok(()),
             Err(Refused::Full(_)) => return Err(StimulusError::Busy),
@@ -533,8 +599,21 @@ impl RenderWorker {
         Some(bytes)
     }
 
-    /// The PNG of the stimulus `hash` (rendered from `spec` if it is not cached yet).
+    /// The PNG of the stimulus `hash` (rendered from `spec` if it is not cached yet: here,
+    /// or by a worker process when this worker renders through jobs).
     pub async fn get(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Vec<u8>>, StimulusError> {
+        if self.shared.remote.get().is_none() {
+            return self.render_here(hash, spec).await;
+        }
+        if let Some(bytes) = read_png(&self.cached_path(hash)).await {
+            return Ok(Arc::new(bytes));
+        }
+        self.render_remotely(hash, spec).await
+    }
+
+    /// [`RenderWorker::get`] rendered by this worker's own renderer if it is not kept
+    /// (what `diaphane worker` does with a job).
+    pub async fn render_here(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Vec<u8>>, StimulusError> {
         if let Some(why) = self.shared.recent_failure(hash) {
             return Err(StimulusError::Failed(why));
         }
