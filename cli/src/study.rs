@@ -335,6 +335,10 @@ pub struct PrerenderArgs {
     /// The shared store to fill (as `serve --stimulus-store`).
     #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
     stimulus_store: Option<String>,
+    /// Queue the stimuli as render jobs for every `diaphane worker` to take (Postgres),
+    /// and wait for them, instead of rendering them in this process.
+    #[arg(long)]
+    through_jobs: bool,
     #[arg(long)]
     reference: bool,
 }
@@ -525,6 +529,32 @@ async fn prerender_study(store: &Store, a: PrerenderArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let models = Arc::new(ModelRoot::new(&a.model_root));
     let stimuli = crate::serve::open_stimulus_store(a.stimulus_store.as_deref(), &a.cache, store)?;
+    if a.through_jobs {
+        let total = diaphane_server::worker::remote::prerender_through_jobs(
+            store,
+            &a.slug,
+            models,
+            &stimuli,
+            |(done, failed, total)| {
+                println!(
+                    "{done}/{total} stimuli in {}{}",
+                    stimuli.describe(),
+                    if failed > 0 {
+                        format!(", {failed} failed")
+                    } else {
+                        String::new()
+                    }
+                )
+            },
+        )
+        .await?;
+        println!(
+            "{total} stimuli of {:?} ready in {:.1} s (through the render jobs)",
+            a.slug,
+            start.elapsed().as_secs_f64()
+        );
+        return Ok(());
+    }
     let total = prerender(
         store,
         &a.slug,

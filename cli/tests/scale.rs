@@ -277,6 +277,34 @@ async fn scale_out(store: &str, env: Vec<(String, String)>) {
         );
     }
 
+    // `study prerender --through-jobs` fans the rest of the study out to both workers:
+    // every stimulus of every cell ends in the store, each rendered once.
+    let every = diaphane_study::plan::every_stimulus(&package, &ModelRoot::new(repo())).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_diaphane"))
+        .args([
+            "study",
+            "prerender",
+            "scale",
+            "--through-jobs",
+            "--database",
+            &top.database,
+        ])
+        .args(["--stimulus-store", &top.store, "--model-root", repo().to_str().unwrap()])
+        .envs(top.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.contains(&format!("{} stimuli of \"scale\" ready", every.len())),
+        "{out}"
+    );
+    let (done, renders, other) = job_counts(&db).await;
+    assert_eq!((done as usize, renders, other), (every.len(), done, 0), "{out}");
+    let rendered_by = |w: &Proc| w.log_text().matches("render job taken").count();
+    assert!(rendered_by(&w1) > 0 && rendered_by(&w2) > 0, "both workers took jobs");
+    assert_eq!(rendered_by(&w1) + rendered_by(&w2), every.len());
+
     // SIGKILL a worker mid-job: a stimulus big enough to take a while on the CPU, asked
     // for by a participant through server b, while only w1 takes jobs.
     drop(w2);

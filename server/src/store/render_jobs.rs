@@ -107,6 +107,57 @@ impl Store {
         Ok(())
     }
 
+    /// Queues `hash` again whatever became of its job, unless one is queued or running:
+    /// a job done whose PNG the store no longer holds (a gc, a bucket emptied), or a
+    /// failed one a prerender asks for again.
+    pub async fn requeue_render(&self, hash: &str, spec: &str, priority: JobPriority) -> Result<()> {
+        self.need_postgres()?;
+        let now = now_ms();
+        sqlx::query(
+            "INSERT INTO render_jobs (hash, spec, priority, state, attempts, renders, queued_ms, updated_ms) \
+             VALUES ($1, $2, $3, 'queued', 0, 0, $4, $4) \
+             ON CONFLICT (hash) DO UPDATE SET \
+               priority = LEAST(render_jobs.priority, EXCLUDED.priority), \
+               state = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.state ELSE 'queued' END, \
+               attempts = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.attempts ELSE 0 END, \
+               error = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.error ELSE NULL END, \
+               updated_ms = $4",
+        )
+        .bind(hash)
+        .bind(spec)
+        .bind(priority as i64)
+        .bind(now)
+        .execute(&self.pool)
+        .await?;
+        sqlx::query("SELECT pg_notify($1, $2)")
+            .bind(QUEUED_CHANNEL)
+            .bind(hash)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// The jobs of `hashes` that exist, with their states (queried 500 at a time).
+    pub async fn render_states(&self, hashes: &[String]) -> Result<Vec<(String, JobState)>> {
+        let mut out = Vec::with_capacity(hashes.len());
+        for chunk in hashes.chunks(500) {
+            let marks: Vec<String> = (1..=chunk.len()).map(|i| format!("${i}")).collect();
+            // Only placeholders are formatted into the text; the hashes are bound.
+            let sql = format!(
+                "SELECT hash, state, error FROM render_jobs WHERE hash IN ({})",
+                marks.join(", ")
+            );
+            let mut q = sqlx::query_as::<_, (String, String, Option<String>)>(sqlx::AssertSqlSafe(sql));
+            for h in chunk {
+                q = q.bind(h);
+            }
+            for (hash, state, error) in q.fetch_all(&self.pool).await? {
+                out.push((hash, job_state(&state, error)));
+            }
+        }
+        Ok(out)
+    }
+
     /// Takes the most urgent job that is queued, or whose worker's lease has expired,
     /// for `worker` until `lease_ms` from now. A job whose lease expired after its last
     /// allowed attempt is failed instead (and its waiters told).
@@ -199,12 +250,7 @@ impl Store {
                 .bind(hash)
                 .fetch_optional(&self.pool)
                 .await?;
-        Ok(row.map(|(state, error)| match state.as_str() {
-            "queued" => JobState::Queued,
-            "running" => JobState::Running,
-            "done" => JobState::Done,
-            _ => JobState::Failed(error.unwrap_or_else(|| "the render failed".into())),
-        }))
+        Ok(row.map(|(state, error)| job_state(&state, error)))
     }
 
     /// Per state, how many jobs; and the renders done in all (each job's count of
@@ -218,5 +264,14 @@ impl Store {
             .fetch_one(&self.pool)
             .await?;
         Ok((states, renders.unwrap_or(0)))
+    }
+}
+
+fn job_state(state: &str, error: Option<String>) -> JobState {
+    match state {
+        "queued" => JobState::Queued,
+        "running" => JobState::Running,
+        "done" => JobState::Done,
+        _ => JobState::Failed(error.unwrap_or_else(|| "the render failed".into())),
     }
 }

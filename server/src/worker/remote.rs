@@ -106,7 +106,7 @@ impl RenderWorker {
                 Some(JobState::Done) | None => {
                     remote
                         .db
-                        .queue_render(hash, &json, JobPriority::Participant, 0)
+                        .requeue_render(hash, &json, JobPriority::Participant)
                         .await
                         .map_err(failed)?;
                 }
@@ -259,4 +259,71 @@ impl QueuedListener {
     async fn next(&mut self, at_most: Duration) {
         let _ = tokio::time::timeout(at_most, self.rx.recv()).await;
     }
+}
+
+/// How `prerender_through_jobs` is getting on: (finished, failed, total).
+pub type JobProgress = (usize, usize, usize);
+
+/// `study prerender --through-jobs`: every stimulus of every cell of the study that the
+/// shared store does not hold, queued as a prerender job (after any participant's) for
+/// every worker to take, and waited for; `progress` hears whenever the count moves.
+/// Returns how many stimuli the study has; a stimulus whose job failed is an error once
+/// the rest are done.
+pub async fn prerender_through_jobs(
+    db: &Store,
+    slug: &str,
+    models: Arc<diaphane_renderer::ModelRoot>,
+    stimuli: &super::StimulusStore,
+    mut progress: impl FnMut(JobProgress),
+) -> Result<usize, super::PrerenderError> {
+    let package = db.study(slug).await?.package.clone();
+    let every = tokio::task::spawn_blocking(move || diaphane_study::plan::every_stimulus(&package, &models))
+        .await
+        .map_err(|e| super::WorkerError::Thread(e.to_string()))??;
+    let held: std::collections::HashSet<String> = stimuli
+        .list()
+        .await
+        .map_err(|e| super::WorkerError::Cache(e.to_string()))?
+        .into_iter()
+        .map(|s| s.hash)
+        .collect();
+    let mut outstanding = Vec::new();
+    for (hash, spec) in &every {
+        db.remember_stimulus(hash, spec).await?;
+        if !held.contains(hash) {
+            let json = serde_json::to_string(spec).map_err(|e| super::WorkerError::Thread(e.to_string()))?;
+            db.requeue_render(hash, &json, JobPriority::Prerender).await?;
+            outstanding.push(hash.clone());
+        }
+    }
+    let total = every.len();
+    let mut failed: Vec<(String, String)> = Vec::new();
+    let mut last = None;
+    while !outstanding.is_empty() {
+        let states: std::collections::HashMap<String, JobState> =
+            db.render_states(&outstanding).await?.into_iter().collect();
+        outstanding.retain(|h| match states.get(h) {
+            Some(JobState::Done) => false,
+            Some(JobState::Failed(why)) => {
+                failed.push((h.clone(), why.clone()));
+                false
+            }
+            _ => true,
+        });
+        let now = (total - outstanding.len() - failed.len(), failed.len(), total);
+        if last != Some(now) {
+            progress(now);
+            last = Some(now);
+        }
+        if !outstanding.is_empty() {
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    }
+    if let Some((hash, why)) = failed.into_iter().next() {
+        return Err(super::PrerenderError::Stimulus {
+            hash,
+            error: StimulusError::Failed(why),
+        });
+    }
+    Ok(total)
 }
