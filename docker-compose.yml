@@ -99,6 +99,104 @@ services:
       - caddy-data:/data
     restart: unless-stopped
 
+  # Profile "scale": two web servers that render nothing, one render worker (a GPU
+  # passed through where there is one) and Postgres, behind Caddy, which balances the
+  # two. Every stimulus is rendered once, by the worker, into the database's stimulus
+  # store, which both web servers read (docs/study-server.md, "Deployment"):
+  #   POSTGRES_PASSWORD=… DIAPHANE_SITE=study.example.org docker compose --profile scale up -d proxy-scale
+  # and with the host's NVIDIA GPU for the worker (the NVIDIA container toolkit):
+  #   … docker compose -f docker-compose.yml -f docker-compose.gpu.yml --profile scale up -d proxy-scale
+  web-1:
+    profiles: ["scale"]
+    build: .
+    image: diaphane:latest
+    depends_on:
+      postgres:
+        condition: service_healthy
+    environment: &web-environment
+      DATABASE_URL: postgres://diaphane:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}@postgres:5432/diaphane
+      DIAPHANE_DEMO: ${DIAPHANE_DEMO:-0}
+      RUST_LOG: diaphane=info
+    read_only: true
+    tmpfs:
+      - /tmp:size=256m
+    volumes:
+      - web-1-cache:/data
+      # Uploaded models: the worker renders them, so all three share the volume.
+      - uploads:/app/models/uploads
+    entrypoint: ["/bin/sh", "-c"]
+    command:
+      - >-
+        exec diaphane serve --addr 0.0.0.0:8080 --render remote --stimulus-store postgres --cache /data/stimuli --trust-forwarded-for --secure-cookies
+    healthcheck: &web-healthcheck
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8080/healthz"]
+      interval: 10s
+      timeout: 5s
+      retries: 5
+      start_period: 30s
+    restart: unless-stopped
+
+  web-2:
+    profiles: ["scale"]
+    build: .
+    image: diaphane:latest
+    depends_on:
+      postgres:
+        condition: service_healthy
+    environment: *web-environment
+    read_only: true
+    tmpfs:
+      - /tmp:size=256m
+    volumes:
+      - web-2-cache:/data
+      - uploads:/app/models/uploads
+    entrypoint: ["/bin/sh", "-c"]
+    command:
+      - >-
+        exec diaphane serve --addr 0.0.0.0:8080 --render remote --stimulus-store postgres --cache /data/stimuli --trust-forwarded-for --secure-cookies
+    healthcheck: *web-healthcheck
+    restart: unless-stopped
+
+  render-worker:
+    profiles: ["scale"]
+    build: .
+    image: diaphane:latest
+    depends_on:
+      postgres:
+        condition: service_healthy
+    environment:
+      DATABASE_URL: postgres://diaphane:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}@postgres:5432/diaphane
+      # auto: a GPU passed into the container (docker-compose.gpu.yml), else lavapipe.
+      DIAPHANE_ADAPTER: auto
+      RUST_LOG: diaphane=info
+    read_only: true
+    tmpfs:
+      - /tmp:size=256m
+    volumes:
+      - worker-cache:/data
+      - uploads:/app/models/uploads
+    entrypoint: ["/bin/sh", "-c"]
+    command:
+      - >-
+        exec diaphane worker --stimulus-store postgres --cache /data/stimuli
+    restart: unless-stopped
+
+  proxy-scale:
+    profiles: ["scale"]
+    image: caddy:2
+    depends_on:
+      web-1:
+        condition: service_healthy
+      web-2:
+        condition: service_healthy
+    command: ["caddy", "reverse-proxy", "--from", "${DIAPHANE_SITE:?set DIAPHANE_SITE to the site's domain name}", "--to", "web-1:8080", "--to", "web-2:8080"]
+    ports:
+      - "80:80"
+      - "443:443"
+    volumes:
+      - caddy-data:/data
+    restart: unless-stopped
+
   server-sqlite:
     profiles: ["sqlite"]
     build: .
@@ -142,6 +240,9 @@ services:
 volumes:
   postgres-data:
   uploads:
+  web-1-cache:
+  web-2-cache:
+  worker-cache:
   stimuli:
   sqlite-data:
   caddy-data:

@@ -38,8 +38,17 @@ pub struct ResultsCase {
     /// Medians of `runs`, ms.
     pub gather_ms: f64,
     pub report_ms: f64,
+    /// The first visit: the results cache is empty, so it reads every trial.
+    pub page_cold_ms: f64,
+    /// Later visits with nothing changed (median of `runs`).
     pub page_ms: f64,
     pub page_bytes: usize,
+    /// The visit after one more participant's trials were stored.
+    pub page_after_trials_ms: f64,
+    /// From that visit until the mixed models of the new data were fitted.
+    pub mixed_refresh_ms: f64,
+    /// The visit after a participant was excluded.
+    pub page_after_exclusion_ms: f64,
 }
 
 /// The value of the synthetic trial `i` of a participant: what `bench analysis` draws,
@@ -191,6 +200,38 @@ pub async fn bench_results(
 
     let (mut gather, mut report, mut page) = (Vec::new(), Vec::new(), Vec::new());
     let mut page_bytes = 0;
+    let get_page = |expected: i64| {
+        let router = router.clone();
+        let (slug, token) = (package.slug.clone(), token.clone());
+        async move {
+            let start = Instant::now();
+            let response = router
+                .oneshot(
+                    Request::get(format!("/admin/studies/{slug}/results"))
+                        .header(
+                            header::COOKIE,
+                            format!("{}={token}", diaphane_server::http::admin::SESSION_COOKIE),
+                        )
+                        .body(Body::empty())?,
+                )
+                .await?;
+            let status = response.status();
+            let body = axum::body::to_bytes(response.into_body(), usize::MAX).await?;
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            if !status.is_success() {
+                bail!("the results page answered {status}");
+            }
+            let html = String::from_utf8_lossy(&body);
+            if !html.contains(&format!("<p id=\"trial-count\">{expected} trials analysed")) {
+                bail!("the results page does not say that it analysed the {expected} trials");
+            }
+            Ok::<_, anyhow::Error>((ms, body.len()))
+        }
+    };
+    // The first visit fills the results cache (a full read), and its mixed models are
+    // fitted in the background: waited for, so that the visits below are "unchanged".
+    let (page_cold_ms, _) = get_page(stored).await?;
+    store.cached_report_settled(&study, &Options::default()).await?;
     for _ in 0..runs.max(1) {
         let start = Instant::now();
         let data = store.analysis_dataset(&study, false).await?;
@@ -205,30 +246,26 @@ pub async fn bench_results(
                 r.summaries.len()
             );
         }
-        let start = Instant::now();
-        let response = router
-            .clone()
-            .oneshot(
-                Request::get(format!("/admin/studies/{}/results", package.slug))
-                    .header(
-                        header::COOKIE,
-                        format!("{}={token}", diaphane_server::http::admin::SESSION_COOKIE),
-                    )
-                    .body(Body::empty())?,
-            )
-            .await?;
-        let status = response.status();
-        let body = axum::body::to_bytes(response.into_body(), usize::MAX).await?;
-        page.push(start.elapsed().as_secs_f64() * 1e3);
-        if !status.is_success() {
-            bail!("the results page answered {status}");
-        }
-        let html = String::from_utf8_lossy(&body);
-        if !html.contains(&format!("<p id=\"trial-count\">{stored} trials analysed")) {
-            bail!("the results page does not say that it analysed the {stored} trials");
-        }
-        page_bytes = body.len();
+        let (ms, bytes) = get_page(stored).await?;
+        page.push(ms);
+        page_bytes = bytes;
     }
+    // A change: one more participant's trials, then a visit, then the new mixed fit.
+    fill(&store, package, 1).await?;
+    let now_stored = store.trials_stored().await?;
+    let (page_after_trials_ms, _) = get_page(now_stored).await?;
+    let start = Instant::now();
+    store.cached_report_settled(&study, &Options::default()).await?;
+    let mixed_refresh_ms = start.elapsed().as_secs_f64() * 1e3;
+    // An exclusion: the first participant's trials leave the statistics.
+    let first: i64 = store
+        .participants_overview(study.id, diaphane_server::store::unix_now())
+        .await?
+        .first()
+        .map(|p| p.id)
+        .context("a participant")?;
+    store.set_excluded(first, Some("benchmark")).await?;
+    let (page_after_exclusion_ms, _) = get_page(now_stored - TRIALS_PER_PARTICIPANT as i64).await?;
     store.close().await;
     Ok(ResultsCase {
         backend,
@@ -238,25 +275,33 @@ pub async fn bench_results(
         runs: runs.max(1),
         gather_ms: median(gather),
         report_ms: median(report),
+        page_cold_ms,
         page_ms: median(page),
         page_bytes,
+        page_after_trials_ms,
+        mixed_refresh_ms,
+        page_after_exclusion_ms,
     })
 }
 
 pub fn markdown(cases: &[ResultsCase]) -> String {
     let mut s = String::from(
-        "| database | trials | participants | runs | gather from the store ms | report ms | whole page (GET, logged in) ms | page KiB | filling it (not timed as the page) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| database | trials | participants | runs | full read from the store ms | full report ms | first visit (cache empty) ms | visit, nothing changed ms | visit after +40 trials ms | mixed models refreshed after ms | visit after an exclusion ms | page KiB | filling it |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for c in cases {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.1} s |\n",
+            "| {} | {} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.1} s |\n",
             c.backend,
             c.trials,
             c.participants,
             c.runs,
             c.gather_ms,
             c.report_ms,
+            c.page_cold_ms,
             c.page_ms,
+            c.page_after_trials_ms,
+            c.mixed_refresh_ms,
+            c.page_after_exclusion_ms,
             c.page_bytes as f64 / 1024.0,
             c.fill_s
         ));

@@ -1166,7 +1166,41 @@ fn the_compose_file_describes_a_postgres_deployment() {
         "{}",
         pg["environment"]["POSTGRES_PASSWORD"]
     );
-    for name in ["server", "server-sqlite"] {
+    // The "scale" profile: two web servers that render nothing and one worker on one
+    // Postgres and one stimulus store, behind a proxy that balances both.
+    for name in ["web-1", "web-2"] {
+        let command = c["services"][name]["command"][0].as_str().unwrap();
+        assert!(
+            command.contains("--render remote") && command.contains("--stimulus-store postgres"),
+            "{command}"
+        );
+        assert_eq!(c["services"][name]["read_only"], true, "{name}");
+    }
+    let worker = c["services"]["render-worker"]["command"][0].as_str().unwrap();
+    assert!(worker.contains("diaphane worker --stimulus-store postgres"), "{worker}");
+    for name in ["web-1", "web-2", "render-worker"] {
+        assert_eq!(
+            c["services"][name]["environment"]["DATABASE_URL"],
+            server["environment"]["DATABASE_URL"]
+        );
+        assert!(
+            c["services"][name]["volumes"]
+                .to_string()
+                .contains("uploads:/app/models/uploads"),
+            "{name}"
+        );
+    }
+    let balanced = c["services"]["proxy-scale"]["command"].to_string();
+    assert!(
+        balanced.contains("web-1:8080") && balanced.contains("web-2:8080"),
+        "{balanced}"
+    );
+    let gpu = std::fs::read_to_string(repo().join("docker-compose.gpu.yml")).unwrap();
+    assert!(
+        gpu.contains("render-worker:") && gpu.contains("capabilities: [gpu]"),
+        "{gpu}"
+    );
+    for name in ["server", "server-sqlite", "web-1", "web-2", "render-worker"] {
         let command = c["services"][name]["command"][0].as_str().unwrap().to_string();
         for step in command.split("&&") {
             let words: Vec<&str> = step.split_whitespace().skip_while(|w| *w == "exec").skip(1).collect();

@@ -14,6 +14,7 @@ use std::path::Path;
 use std::time::Duration;
 
 mod accounts;
+mod analysis_cache;
 mod export;
 mod methods;
 mod models;
@@ -31,6 +32,7 @@ mod trials;
 mod group_commit;
 
 pub use accounts::{Experimenter, Role, Session, normalise_email};
+pub use analysis_cache::{CachedReport, RECHECK_IDS};
 pub use group_commit::{BatchStats, MAX_BATCH_TRIALS};
 pub use methods::{
     MAX_METHOD_DESCRIPTION, MAX_METHOD_NAME, MAX_STUDIO_STATES, MethodShare, SavedMethod, SharedMethod,
@@ -131,6 +133,8 @@ pub struct Store {
     /// The URL it was opened with (with its password: never shown), for the render jobs'
     /// LISTEN connection (`render_jobs.rs`).
     url: std::sync::Arc<str>,
+    /// Each study's analysis dataset, kept up to date by visits (`analysis_cache.rs`).
+    analysis: std::sync::Arc<analysis_cache::AnalysisCache>,
 }
 
 /// What the store holds under a package's slug ([`Store::holds`]).
@@ -207,6 +211,7 @@ impl Store {
             packages: Default::default(),
             identities: Default::default(),
             url: url.as_str().into(),
+            analysis: Default::default(),
         })
     }
 

@@ -323,6 +323,10 @@ pub struct Dataset {
     times_implausible: u64,
     /// Signed tilt errors: read, not summarised ([`SIGNED_TILT_NOT_SUMMARISED`]).
     signed_tilts: u64,
+    /// Per interned participant: [trials, times not positive, times implausible, signed
+    /// tilts], so that [`Dataset::remove_participants`] takes back exactly what each
+    /// one added.
+    counted: Vec<[u64; 4]>,
 }
 
 /// Refuses values the variables cannot take: anything not finite, a rate that is not 0
@@ -361,6 +365,7 @@ impl Dataset {
             times_not_positive: 0,
             times_implausible: 0,
             signed_tilts: 0,
+            counted: Vec::new(),
         }
     }
 
@@ -390,6 +395,9 @@ impl Dataset {
     /// [`Dataset::add`] of a trial whose names are interned already and whose values
     /// are checked ([`check_values`]): what `read_csv` calls.
     fn add_ids(&mut self, part: usize, who: u32, method: u32, model: u32, values: &[Option<f64>; VARIABLES.len()]) {
+        if who as usize >= self.counted.len() {
+            self.counted.resize(who as usize + 1, [0; 4]);
+        }
         let cell = *self.cells.entry((part, method, model)).or_insert(Cell {
             pooled: [u32::MAX; VARIABLES.len()],
             per_model: [u32::MAX; VARIABLES.len()],
@@ -400,16 +408,19 @@ impl Dataset {
             let scale = VARIABLES[i].scale;
             if i == Var::TiltError.index() {
                 self.signed_tilts += 1;
+                self.counted[who as usize][3] += 1;
                 continue;
             }
             if scale == Scale::LogMean && !(x > 0.0) {
                 self.times_not_positive += 1;
+                self.counted[who as usize][1] += 1;
                 continue;
             }
             // The server marks such times itself; a CSV from elsewhere is held to the
             // same bounds (a 5e-324 ms time would make a method's mean time 1e-37 ms).
             if scale == Scale::LogMean && !crate::quality::plausible_time_ms(x) {
                 self.times_implausible += 1;
+                self.counted[who as usize][2] += 1;
                 continue;
             }
             if made.pooled[i] == u32::MAX {
@@ -439,6 +450,63 @@ impl Dataset {
             self.cells.insert((part, method, model), made);
         }
         self.trials += 1;
+        self.counted[who as usize][0] += 1;
+    }
+
+    /// Takes every trial of these participants (by name) out, as if they had never been
+    /// added: the report is then the same, bit for bit, as that of a dataset that never
+    /// had them (the others' trials keep their order, and a group left empty is not
+    /// reported). Names it does not hold are ignored. What a results cache does when a
+    /// participant is excluded or erased.
+    pub fn remove_participants<'a>(&mut self, names: impl IntoIterator<Item = &'a str>) {
+        let mut gone = vec![false; self.participants.len()];
+        let mut any = false;
+        for name in names {
+            if let Some(&id) = self.participants.ids.get(name) {
+                gone[id as usize] = true;
+                any = true;
+            }
+        }
+        if !any {
+            return;
+        }
+        for g in &mut self.groups {
+            if !g.who.iter().any(|&w| gone[w as usize]) {
+                continue;
+            }
+            let mut keep = 0;
+            for i in 0..g.who.len() {
+                if !gone[g.who[i] as usize] {
+                    g.who[keep] = g.who[i];
+                    g.values[keep] = g.values[i];
+                    keep += 1;
+                }
+            }
+            g.who.truncate(keep);
+            g.values.truncate(keep);
+        }
+        for rows in self.model_rows.values_mut() {
+            rows.retain(|r| !gone[r.participant as usize]);
+        }
+        self.model_rows.retain(|_, rows| !rows.is_empty());
+        for (id, c) in self.counted.iter_mut().enumerate() {
+            if gone.get(id).copied().unwrap_or(false) {
+                self.trials -= c[0];
+                self.times_not_positive -= c[1];
+                self.times_implausible -= c[2];
+                self.signed_tilts -= c[3];
+                *c = [0; 4];
+            }
+        }
+    }
+
+    /// The names of the participants who have trials here now.
+    pub fn participant_names(&self) -> impl Iterator<Item = &str> {
+        self.counted
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c[0] > 0)
+            .map(|(id, _)| self.participants.name(id as u32))
     }
 
     /// Appends the trials of `other` (read after this dataset's: a file's second half) as
@@ -473,6 +541,15 @@ impl Dataset {
         self.times_not_positive += other.times_not_positive;
         self.times_implausible += other.times_implausible;
         self.signed_tilts += other.signed_tilts;
+        for (id, c) in other.counted.iter().enumerate() {
+            let target = who[id] as usize;
+            if target >= self.counted.len() {
+                self.counted.resize(target + 1, [0; 4]);
+            }
+            for (t, x) in self.counted[target].iter_mut().zip(c) {
+                *t += x;
+            }
+        }
     }
 
     /// The index of a group, made empty if new.
@@ -494,6 +571,8 @@ impl Dataset {
             .group_ids
             .iter()
             .zip(&self.groups)
+            // A group emptied by `remove_participants` is as if never made.
+            .filter(|(_, g)| !g.values.is_empty())
             .map(|(&(part, var, method, model), g)| {
                 let model = (model != POOLED).then(|| self.models.name(model).to_string());
                 ((part, var, self.methods.name(method).to_string(), model), g)
@@ -505,6 +584,10 @@ impl Dataset {
 
     /// The statistics of everything added.
     pub fn report(&self, options: &Options) -> Result<Report, NoEstimate> {
+        self.report_with(options, true)
+    }
+
+    fn report_with(&self, options: &Options, with_mixed: bool) -> Result<Report, NoEstimate> {
         stats::check_confidence(options.confidence)?;
         let c = options.confidence;
         let mut summaries = Vec::new();
@@ -609,7 +692,7 @@ impl Dataset {
             summaries,
             comparisons,
             omnibus,
-            mixed: self.mixed_models(c),
+            mixed: if with_mixed { self.mixed_models(c) } else { Vec::new() },
         })
     }
 
@@ -617,18 +700,95 @@ impl Dataset {
     /// levels in name order. The fits are independent, so they run on the machine's
     /// cores side by side; each is the same computation as alone.
     fn mixed_models(&self, confidence: f64) -> Vec<MixedRow> {
+        self.mixed_view(&self.model_rows).fit(confidence)
+    }
+
+    fn mixed_view<'a>(&'a self, rows: &'a BTreeMap<(usize, usize), Vec<ModelRow>>) -> MixedView<'a> {
         let method_rank = self.methods.ranks();
-        let model_rank = self.models.ranks();
-        let participant_rank = self.participants.ranks();
-        let ranks = crate::mixed::Ranks {
-            method: &method_rank,
-            model: &model_rank,
-            participant: &participant_rank,
-        };
-        let mut method_names = vec![""; method_rank.len()];
+        let mut method_names = vec![String::new(); method_rank.len()];
         for (i, &r) in method_rank.iter().enumerate() {
-            method_names[r as usize] = self.methods.name(i as u32);
+            method_names[r as usize] = self.methods.name(i as u32).to_string();
         }
+        MixedView {
+            rows,
+            method_rank,
+            model_rank: self.models.ranks(),
+            participant_rank: self.participants.ranks(),
+            method_names,
+            participants: self.participants.len(),
+            trials: self.trials,
+        }
+    }
+
+    /// [`Dataset::report`] without its mixed models (`mixed` is empty): what a results
+    /// page shows at once, while [`Dataset::mixed_input`]'s fits run in the background.
+    pub fn report_without_mixed(&self, options: &Options) -> Result<Report, NoEstimate> {
+        self.report_with(options, false)
+    }
+
+    /// What the mixed models need, copied out of the dataset (the rows by part and
+    /// variable, the ranks and names), to be fitted elsewhere while the dataset goes on
+    /// changing: `mixed_input().fit(c)` is `report(…).mixed`, bit for bit.
+    pub fn mixed_input(&self) -> MixedInput {
+        let v = self.mixed_view(&self.model_rows);
+        MixedInput {
+            rows: self.model_rows.clone(),
+            method_rank: v.method_rank,
+            model_rank: v.model_rank,
+            participant_rank: v.participant_rank,
+            method_names: v.method_names,
+            participants: v.participants,
+            trials: v.trials,
+        }
+    }
+}
+
+/// The mixed models' inputs, owned ([`Dataset::mixed_input`]).
+pub struct MixedInput {
+    rows: BTreeMap<(usize, usize), Vec<ModelRow>>,
+    method_rank: Vec<u32>,
+    model_rank: Vec<u32>,
+    participant_rank: Vec<u32>,
+    method_names: Vec<String>,
+    participants: usize,
+    trials: u64,
+}
+
+impl MixedInput {
+    /// Every mixed model, as [`Dataset::report`] has them.
+    pub fn fit(&self, confidence: f64) -> Vec<MixedRow> {
+        MixedView {
+            rows: &self.rows,
+            method_rank: self.method_rank.clone(),
+            model_rank: self.model_rank.clone(),
+            participant_rank: self.participant_rank.clone(),
+            method_names: self.method_names.clone(),
+            participants: self.participants,
+            trials: self.trials,
+        }
+        .fit(confidence)
+    }
+}
+
+/// The mixed models' inputs, borrowed or not.
+struct MixedView<'a> {
+    rows: &'a BTreeMap<(usize, usize), Vec<ModelRow>>,
+    method_rank: Vec<u32>,
+    model_rank: Vec<u32>,
+    participant_rank: Vec<u32>,
+    method_names: Vec<String>,
+    participants: usize,
+    trials: u64,
+}
+
+impl MixedView<'_> {
+    fn fit(&self, confidence: f64) -> Vec<MixedRow> {
+        let ranks = crate::mixed::Ranks {
+            method: &self.method_rank,
+            model: &self.model_rank,
+            participant: &self.participant_rank,
+        };
+        let method_names = &self.method_names;
         let one = |(&(part, var), rows): (&(usize, usize), &Vec<ModelRow>)| -> MixedRow {
             let data = rows.as_slice();
             let variable = &VARIABLES[var];
@@ -642,7 +802,7 @@ impl Dataset {
                 residual_sd: None,
                 n_trials: data.len() as u64,
                 n_participants: {
-                    let mut seen = vec![false; self.participants.len()];
+                    let mut seen = vec![false; self.participants];
                     data.iter()
                         .filter(|o| !std::mem::replace(&mut seen[o.participant as usize], true))
                         .count() as u64
@@ -671,7 +831,7 @@ impl Dataset {
             }
             row
         };
-        let work: Vec<(&(usize, usize), &Vec<ModelRow>)> = self.model_rows.iter().collect();
+        let work: Vec<(&(usize, usize), &Vec<ModelRow>)> = self.rows.iter().collect();
         let threads = std::thread::available_parallelism()
             .map_or(1, |n| n.get())
             .min(work.len());

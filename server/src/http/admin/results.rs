@@ -16,7 +16,7 @@ use serde::Deserialize;
 
 use super::{Access, HtmlError, PageResult, html};
 use crate::http::{ApiError, AppState};
-use crate::store::{Experimenter, Study};
+use crate::store::{CachedReport, Experimenter, Study};
 use diaphane_study::analysis::{self, MixedRow, Options, Report, Scale, Summary, Unit, VARIABLES};
 use diaphane_study::plot::{self, Bar, TradeoffPoint, ValueAxis};
 use diaphane_study::stats::RateInterval;
@@ -74,14 +74,15 @@ impl ResultsQuery {
     }
 }
 
-/// The report of the study's stored trials (practice and excluded left out).
-async fn report(state: &AppState, study: &Study, options: &Options) -> Result<Report, HtmlError> {
-    let data = state
+/// The report of the study's stored trials (practice and excluded left out), from the
+/// store's results cache: what changed since the last visit is read, not the study
+/// (`store/analysis_cache.rs`); the mixed models are the last fit's.
+async fn report(state: &AppState, study: &Study, options: &Options) -> Result<CachedReport, HtmlError> {
+    state
         .store
-        .analysis_dataset(study, options.by_model)
+        .cached_report(study, options)
         .await
-        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
-    data.report(options).map_err(|e| HtmlError(ApiError::Invalid(e.0)))
+        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))
 }
 
 /// The number as the page shows it (the exact value is in the cell's `data-value`);
@@ -230,6 +231,9 @@ struct ResultsPage<'a> {
     hw_rate: f64,
     hw_time: f64,
     trials: u64,
+    /// When the mixed models shown were fitted, and whether a newer fit is coming.
+    mixed_status: String,
+    mixed_pending: bool,
     /// What the report left out, with why (signed tilt errors, times that cannot be).
     left_out: Vec<String>,
     parts: Vec<PartView>,
@@ -342,7 +346,8 @@ pub async fn page(
 ) -> PageResult {
     let study = a.study()?;
     let options = q.options()?;
-    let r = report(&state, study, &options).await?;
+    let cached = report(&state, study, &options).await?;
+    let r = &*cached.report;
     let (hw_deg, hw_rate, hw_time) = (
         q.hw_deg.filter(|x| *x > 0.0 && x.is_finite()).unwrap_or(5.0),
         q.hw_rate.filter(|x| *x > 0.0 && *x < 1.0).unwrap_or(0.05),
@@ -355,8 +360,8 @@ pub async fn page(
             continue;
         }
         let acc = accuracy_variable(part);
-        let times = pooled(&r, part, "time_ms");
-        let accs = pooled(&r, part, acc);
+        let times = pooled(r, part, "time_ms");
+        let accs = pooled(r, part, acc);
         let side = methods
             .iter()
             .map(|m| {
@@ -448,7 +453,7 @@ pub async fn page(
             variables.push(VariableView {
                 name: v.name,
                 label: v.label,
-                svg: interval_svg(&r, part, v, &methods),
+                svg: interval_svg(r, part, v, &methods),
                 summaries,
                 comparisons,
                 omnibus,
@@ -458,7 +463,7 @@ pub async fn page(
         parts.push(PartView {
             name: part,
             accuracy_label: analysis::variable(acc).map(|v| v.label).unwrap_or(""),
-            tradeoff: tradeoff_svg(&r, part),
+            tradeoff: tradeoff_svg(r, part),
             side,
             variables,
         });
@@ -477,6 +482,16 @@ pub async fn page(
         hw_rate,
         hw_time,
         trials: r.trials,
+        mixed_status: match (&cached.mixed_fitted_at, cached.mixed_pending) {
+            (Some(at), false) => format!("The mixed models below were fitted at {at} on the trials above."),
+            (Some(at), true) => format!(
+                "The mixed models below were fitted at {at}, before the latest trials or exclusions: a fit of the data above is on its way (reload in a moment)."
+            ),
+            (None, _) => {
+                "The mixed models are being fitted on the trials above: reload in a moment to see them.".into()
+            }
+        },
+        mixed_pending: cached.mixed_pending,
         left_out: r
             .left_out
             .iter()
@@ -492,8 +507,14 @@ pub async fn json(
     Extension(a): Extension<Access>,
     Query(q): Query<ResultsQuery>,
 ) -> Result<Response, HtmlError> {
-    let r = report(&state, a.study()?, &q.options()?).await?;
-    let mut resp = axum::Json(r).into_response();
+    // Whole: the JSON is what `diaphane analyze` prints, mixed models of these trials
+    // included, so it waits for their fit.
+    let r = state
+        .store
+        .cached_report_settled(a.study()?, &q.options()?)
+        .await
+        .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
+    let mut resp = axum::Json(&*r.report).into_response();
     resp.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     Ok(resp)
@@ -510,12 +531,13 @@ pub async fn plot(
     let name = file.strip_suffix(".svg").ok_or_else(not_found)?;
     let part: &'static str = analysis::Part::parse(&part).ok_or_else(not_found)?.as_str();
     let study = a.study()?;
-    let r = report(&state, study, &q.options()?).await?;
+    let cached = report(&state, study, &q.options()?).await?;
+    let r = &*cached.report;
     let svg = if name == "tradeoff" {
-        tradeoff_svg(&r, part)
+        tradeoff_svg(r, part)
     } else {
         interval_svg(
-            &r,
+            r,
             part,
             analysis::variable(name).ok_or_else(not_found)?,
             &study_methods(study),
