@@ -112,8 +112,8 @@ fn synthetic_trial(
 /// Fills `store` with `participants` registered participants of the package's study and
 /// their trials, through the trial path the server uses (group commit), `FILLERS` at a
 /// time.
-async fn fill(store: &Store, package: &StudyPackage, participants: usize) -> Result<()> {
-    let next = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+async fn fill(store: &Store, package: &StudyPackage, first: usize, participants: usize) -> Result<()> {
+    let next = Arc::new(std::sync::atomic::AtomicUsize::new(first));
     let mut tasks = Vec::new();
     for filler in 0..FILLERS {
         let (store, next, package) = (store.clone(), next.clone(), package.clone());
@@ -127,7 +127,7 @@ async fn fill(store: &Store, package: &StudyPackage, participants: usize) -> Res
             };
             loop {
                 let n = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if n >= participants {
+                if n >= first + participants {
                     return Ok::<_, anyhow::Error>(());
                 }
                 let p = store.join(&package.slug, &join()).await?.participant().clone();
@@ -173,7 +173,7 @@ pub async fn bench_results(
     let participants = trials.div_ceil(TRIALS_PER_PARTICIPANT);
     eprintln!("filling {backend} with {participants} participants' trials …");
     let start = Instant::now();
-    fill(&store, package, participants).await?;
+    fill(&store, package, 0, participants).await?;
     let fill_s = start.elapsed().as_secs_f64();
     let stored = store.trials_stored().await?;
     if stored != (participants * TRIALS_PER_PARTICIPANT) as i64 {
@@ -231,7 +231,7 @@ pub async fn bench_results(
     // The first visit fills the results cache (a full read), and its mixed models are
     // fitted in the background: waited for, so that the visits below are "unchanged".
     let (page_cold_ms, _) = get_page(stored).await?;
-    store.cached_report_settled(&study, &Options::default()).await?;
+    store.cached_report_complete(&study, &Options::default()).await?;
     for _ in 0..runs.max(1) {
         let start = Instant::now();
         let data = store.analysis_dataset(&study, false).await?;
@@ -251,11 +251,11 @@ pub async fn bench_results(
         page_bytes = bytes;
     }
     // A change: one more participant's trials, then a visit, then the new mixed fit.
-    fill(&store, package, 1).await?;
+    fill(&store, package, participants, 1).await?;
     let now_stored = store.trials_stored().await?;
     let (page_after_trials_ms, _) = get_page(now_stored).await?;
     let start = Instant::now();
-    store.cached_report_settled(&study, &Options::default()).await?;
+    store.cached_report_complete(&study, &Options::default()).await?;
     let mixed_refresh_ms = start.elapsed().as_secs_f64() * 1e3;
     // An exclusion: the first participant's trials leave the statistics.
     let first: i64 = store

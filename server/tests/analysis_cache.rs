@@ -129,7 +129,7 @@ async fn the_cache_equals_a_full_recomputation(url: &str) {
         }
         let study = store.study("cache").await.unwrap();
         for o in &options {
-            let cached = store.cached_report_settled(&study, o).await.unwrap();
+            let cached = store.cached_report_complete(&study, o).await.unwrap();
             let full = store.analysis_dataset(&study, o.by_model).await.unwrap();
             match full.report(o) {
                 Ok(full) => assert_eq!(
@@ -145,7 +145,7 @@ async fn the_cache_equals_a_full_recomputation(url: &str) {
     // Nothing changed: nothing is read again.
     let study = store.study("cache").await.unwrap();
     let o = Options::default();
-    store.cached_report_settled(&study, &o).await.unwrap();
+    store.cached_report_complete(&study, &o).await.unwrap();
     let again = store.cached_report(&study, &o).await.unwrap();
     assert_eq!(again.trials_read, 0);
     assert!(!again.mixed_pending && again.mixed_fitted_at.is_some());

@@ -100,6 +100,12 @@ impl From<StimulusError> for ApiError {
     fn from(e: StimulusError) -> Self {
         match e {
             StimulusError::Busy => ApiError::Busy(2),
+            // Not for now: for as long as the server runs so (no Retry-After).
+            StimulusError::NoRenderer => ApiError::Refused(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "no-renderer",
+                "this server renders nothing (serve --render remote): the studio and layer-budget measurements need a server run with --render local or both".into(),
+            ),
             // The reason (which may name files on the server) goes to the log; the client
             // hears that this stimulus is unavailable for now.
             StimulusError::Failed(m) => {

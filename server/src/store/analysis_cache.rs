@@ -62,6 +62,9 @@ pub struct CachedReport {
 #[derive(Default)]
 pub(crate) struct AnalysisCache {
     entries: std::sync::Mutex<Vec<(Key, Arc<tokio::sync::Mutex<Entry>>)>>,
+    /// Versions for every dataset of this store, never reused: a dataset rebuilt after an
+    /// error never takes an old fit for its own.
+    versions: std::sync::atomic::AtomicU64,
 }
 
 type Key = (i64, bool);
@@ -97,9 +100,10 @@ struct Entry {
     version: u64,
     /// The last reports made, by version and options.
     reports: Vec<(u64, (u64, String, bool, &'static str), Arc<Report>)>,
-    mixed: Option<MixedFit>,
-    /// (version, confidence) of the fit running now.
-    fitting: Option<(u64, u64)>,
+    /// The last fit per confidence level (at most three).
+    mixed: Vec<MixedFit>,
+    /// A fit runs in the background now.
+    fitting: bool,
 }
 
 /// One trial as the analysis reads it.
@@ -145,38 +149,107 @@ fn read_row(study: &Study, r: &sqlx::any::AnyRow) -> Result<ReadTrial, sqlx::Err
 
 impl Store {
     /// The study's analysis trials (practice, attention checks, the excluded and pilots
-    /// left out) with `extra` added to the WHERE clause, in id order.
-    async fn read_analysis_trials(
-        &self,
+    /// left out) with `extra` added to the WHERE clause, in id order, each handed to
+    /// `each` as it is read, on `conn` (the visit's snapshot).
+    async fn stream_analysis_trials(
+        conn: &mut sqlx::AnyConnection,
         study: &Study,
         extra: &str,
         bind: Option<i64>,
-    ) -> Result<Vec<ReadTrial>, ExportError> {
+        mut each: impl FnMut(ReadTrial) -> Result<(), ExportError>,
+    ) -> Result<(), ExportError> {
         let sql = format!("{SELECT}{extra} ORDER BY t.id");
         let mut q = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(study.id);
         if let Some(b) = bind {
             q = q.bind(b);
         }
-        let mut rows = q.fetch(&self.pool);
-        let mut out = Vec::new();
+        let mut rows = q.fetch(conn);
         while let Some(r) = rows.try_next().await? {
-            out.push(read_row(study, &r)?);
+            each(read_row(study, &r)?)?;
         }
+        Ok(())
+    }
+
+    async fn read_analysis_trials(
+        conn: &mut sqlx::AnyConnection,
+        study: &Study,
+        extra: &str,
+        bind: Option<i64>,
+    ) -> Result<Vec<ReadTrial>, ExportError> {
+        let mut out = Vec::new();
+        Self::stream_analysis_trials(conn, study, extra, bind, |t| {
+            out.push(t);
+            Ok(())
+        })
+        .await?;
         Ok(out)
     }
 
+    /// Every analysis trial of the study into a dataset (a full read, as `diaphane
+    /// analyze` reads `trials.csv`); with the highest trial id, and the ids (with their
+    /// participants) within `recheck` of it.
+    async fn full_read(
+        conn: &mut sqlx::AnyConnection,
+        study: &Study,
+        by_model: bool,
+        recheck: i64,
+    ) -> Result<(Dataset, i64, Vec<(i64, i64)>), ExportError> {
+        let mut data = Dataset::new(by_model);
+        let mut tail: std::collections::VecDeque<(i64, i64)> = std::collections::VecDeque::new();
+        let mut highest = 0;
+        Self::stream_analysis_trials(conn, study, "", None, |t| {
+            highest = highest.max(t.id);
+            tail.push_back((t.id, t.participant));
+            while tail.front().is_some_and(|(id, _)| *id <= highest - recheck) {
+                tail.pop_front();
+            }
+            data.add(&t.observation)
+                .map_err(|e| StoreError::Corrupt(format!("a stored trial: {e}")).into())
+        })
+        .await?;
+        Ok((data, highest, tail.into_iter().collect()))
+    }
+
+    /// Every analysis trial of the study, read into a dataset: what the results page
+    /// computed on every visit before its cache, and what the cache is tested against.
+    pub async fn analysis_dataset(&self, study: &Study, by_model: bool) -> Result<Dataset, ExportError> {
+        let mut conn = self.pool.acquire().await?;
+        Ok(Self::full_read(&mut conn, study, by_model, 0).await?.0)
+    }
+
     /// The results page's report of `study`, brought up to date with what changed since
-    /// the last visit (see the module's notes); the mixed models are the last fit's.
+    /// the last visit (see the module's notes); the mixed models are the last fit's, and
+    /// a fit of the current data is started when none runs.
     pub async fn cached_report(&self, study: &Study, options: &Options) -> Result<CachedReport, ExportError> {
+        self.report_from_cache(study, options, false).await
+    }
+
+    /// [`Store::cached_report`] with the mixed models of the current data, fitted now if
+    /// they are not yet (what `results.json` answers, as `diaphane analyze` prints it).
+    pub async fn cached_report_complete(&self, study: &Study, options: &Options) -> Result<CachedReport, ExportError> {
+        self.report_from_cache(study, options, true).await
+    }
+
+    async fn report_from_cache(
+        &self,
+        study: &Study,
+        options: &Options,
+        complete: bool,
+    ) -> Result<CachedReport, ExportError> {
         let entry = self.analysis.entry((study.id, options.by_model));
         let mut e = entry.lock().await;
         let trials_read = match self.bring_up_to_date(study, options.by_model, &mut e).await {
             Ok(n) => n,
             Err(err) => {
-                // A half-applied change must not stand: the next visit rebuilds.
+                // A half-applied change must not stand: the next visit rebuilds (with a
+                // version above every earlier one: a fit of the old data is never taken
+                // for one of the new).
                 *e = Entry::default();
                 return Err(err);
             }
+        };
+        let Some(data) = e.data.take() else {
+            return Err(StoreError::Corrupt("the results cache lost its dataset".into()).into());
         };
         let key = options_key(options);
         let version = e.version;
@@ -185,56 +258,61 @@ impl Store {
             .iter()
             .find(|(v, k, _)| *v == version && *k == key)
             .map(|r| r.2.clone());
-        let mut report = match cached {
-            Some(r) => r,
+        let (data, report) = match cached {
+            Some(r) => (data, r),
             None => {
-                let data = e.data.take().expect("a dataset once brought up to date");
                 let opts = *options;
+                // The dataset moves into the blocking task and back: a visit cancelled
+                // meanwhile leaves none, and the next visit rebuilds.
                 let (data, made) = tokio::task::spawn_blocking(move || {
                     let r = data.report_without_mixed(&opts);
                     (data, r)
                 })
                 .await
                 .map_err(|j| StoreError::Corrupt(format!("the statistics: {j}")))?;
-                e.data = Some(data);
                 let r = Arc::new(made.map_err(|n| StoreError::Corrupt(n.0))?);
                 e.reports.retain(|(v, _, _)| *v == version);
                 if e.reports.len() >= 4 {
                     e.reports.remove(0);
                 }
                 e.reports.push((version, key, r.clone()));
-                r
+                (data, r)
             }
         };
-        // The mixed models: the last fit, and a new one on its way when that is older.
         let confidence = options.confidence.to_bits();
-        let fresh = e
-            .mixed
-            .as_ref()
-            .is_some_and(|m| m.version == version && m.confidence == confidence);
-        if !fresh && e.fitting != Some((version, confidence)) {
-            e.fitting = Some((version, confidence));
-            let input = e.data.as_ref().expect("a dataset").mixed_input();
+        let fresh = |e: &Entry| {
+            e.mixed
+                .iter()
+                .any(|m| m.version == version && m.confidence == confidence)
+        };
+        if complete && !fresh(&e) {
+            let input = data.mixed_input();
+            e.data = Some(data);
+            let c = options.confidence;
+            let rows = tokio::task::spawn_blocking(move || input.fit(c))
+                .await
+                .map_err(|j| StoreError::Corrupt(format!("the mixed models: {j}")))?;
+            install(&mut e, version, confidence, rows);
+        } else if !fresh(&e) && !e.fitting {
+            // One fit at a time per dataset; the next visit after it starts the next.
+            e.fitting = true;
+            let input = data.mixed_input();
+            e.data = Some(data);
             let (entry, c) = (entry.clone(), options.confidence);
             tokio::spawn(async move {
                 let fitted = tokio::task::spawn_blocking(move || input.fit(c)).await;
                 let mut e = entry.lock().await;
-                if e.fitting == Some((version, confidence)) {
-                    e.fitting = None;
-                }
-                if let Ok(rows) = fitted
-                    && e.mixed.as_ref().is_none_or(|m| m.version <= version)
-                {
-                    e.mixed = Some(MixedFit {
-                        version,
-                        confidence,
-                        rows: Arc::new(rows),
-                        at: super::now_rfc3339(),
-                    });
+                e.fitting = false;
+                match fitted {
+                    Ok(rows) => install(&mut e, version, confidence, rows),
+                    Err(j) => tracing::error!("fitting the mixed models: {j}"),
                 }
             });
+        } else {
+            e.data = Some(data);
         }
-        let shown = e.mixed.as_ref().filter(|m| m.confidence == confidence);
+        let shown = e.mixed.iter().find(|m| m.confidence == confidence);
+        let mut report = report;
         if let Some(m) = shown {
             let mut with = (*report).clone();
             with.mixed = (*m.rows).clone();
@@ -248,23 +326,20 @@ impl Store {
         })
     }
 
-    /// Waits until the mixed models of the current data are fitted (tests, benchmarks).
-    pub async fn cached_report_settled(&self, study: &Study, options: &Options) -> Result<CachedReport, ExportError> {
-        loop {
-            let r = self.cached_report(study, options).await?;
-            if !r.mixed_pending {
-                return Ok(r);
-            }
-            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
-        }
-    }
-
-    /// Applies to `e` what changed in the database; how many trials it read.
+    /// Applies to `e` what changed in the database, all of it read in one snapshot (a
+    /// read-only REPEATABLE READ transaction on Postgres; one read transaction on
+    /// SQLite), so that the participants and the trials agree; how many trials it read.
     async fn bring_up_to_date(&self, study: &Study, by_model: bool, e: &mut Entry) -> Result<u64, ExportError> {
+        let mut tx = self.pool.begin().await?;
+        if self.backend == Backend::Postgres {
+            sqlx::query("SET TRANSACTION ISOLATION LEVEL REPEATABLE READ, READ ONLY")
+                .execute(&mut *tx)
+                .await?;
+        }
         let included: HashSet<i64> =
             sqlx::query_scalar("SELECT id FROM participants WHERE study_id = $1 AND state <> 'excluded' AND pilot = 0")
                 .bind(study.id)
-                .fetch_all(&self.pool)
+                .fetch_all(&mut *tx)
                 .await?
                 .into_iter()
                 .collect();
@@ -274,68 +349,52 @@ impl Store {
             0
         };
         if e.data.is_none() {
-            let trials = self.read_analysis_trials(study, "", None).await?;
-            let n = trials.len() as u64;
-            let mut data = Dataset::new(by_model);
-            let mut highest = 0;
-            let mut above = Vec::new();
-            for t in &trials {
-                highest = highest.max(t.id);
-                above.push((t.id, t.participant));
-            }
+            let (data, highest, above) = Self::full_read(&mut tx, study, by_model, recheck).await?;
+            tx.commit().await?;
+            let n = data.trials();
             let mark = (highest - recheck).max(0);
-            let data = tokio::task::spawn_blocking(move || -> Result<Dataset, String> {
-                for t in &trials {
-                    data.add(&t.observation).map_err(|b| format!("a stored trial: {b}"))?;
-                }
-                Ok(data)
-            })
-            .await
-            .map_err(|j| StoreError::Corrupt(j.to_string()))?
-            .map_err(StoreError::Corrupt)?;
             *e = Entry {
                 data: Some(data),
                 included,
                 mark,
                 above_mark: above.into_iter().filter(|(id, _)| *id > mark).collect(),
                 highest,
-                version: 1,
-                ..Entry::default()
+                version: self.analysis.next_version(),
+                ..std::mem::take(e)
             };
+            e.reports.clear();
             return Ok(n);
         }
-        let mut changed = false;
         let left: Vec<i64> = e.included.difference(&included).copied().collect();
         let came: Vec<i64> = included.difference(&e.included).copied().collect();
-        let mut data = e.data.take().expect("a dataset");
+        let mut new: Vec<ReadTrial> = Vec::new();
+        for p in &came {
+            new.extend(Self::read_analysis_trials(&mut tx, study, " AND p.id = $2", Some(*p)).await?);
+        }
+        // A trial read above (a participant back or new) is not added twice from the tail.
+        let read: HashSet<i64> = new.iter().map(|t| t.id).collect();
+        let tail = Self::read_analysis_trials(&mut tx, study, " AND t.id > $2", Some(e.mark)).await?;
+        tx.commit().await?;
+        new.extend(
+            tail.into_iter()
+                .filter(|t| !read.contains(&t.id) && !e.above_mark.contains_key(&t.id)),
+        );
+        // Each participant's trials in id order, as a full read has them.
+        new.sort_by_key(|t| t.id);
+        let n = new.len() as u64;
+        let changed = !left.is_empty() || !new.is_empty();
+        let Some(mut data) = e.data.take() else {
+            return Err(StoreError::Corrupt("the results cache lost its dataset".into()).into());
+        };
         if !left.is_empty() {
             let names: Vec<String> = left.iter().map(|p| p.to_string()).collect();
             data.remove_participants(names.iter().map(String::as_str));
             let left: HashSet<i64> = left.into_iter().collect();
             e.above_mark.retain(|_, p| !left.contains(p));
-            changed = true;
         }
-        let mut new: Vec<ReadTrial> = Vec::new();
-        for p in &came {
-            new.extend(self.read_analysis_trials(study, " AND p.id = $2", Some(*p)).await?);
-        }
-        let came: HashSet<i64> = came.into_iter().collect();
-        let tail = self.read_analysis_trials(study, " AND t.id > $2", Some(e.mark)).await?;
-        new.extend(
-            tail.into_iter()
-                .filter(|t| !came.contains(&t.participant) && !e.above_mark.contains_key(&t.id)),
-        );
-        // Each participant's trials in id order, as a full read has them.
-        new.sort_by_key(|t| t.id);
-        let n = new.len() as u64;
         for t in &new {
             e.highest = e.highest.max(t.id);
-            if t.id > (e.highest - recheck) {
-                e.above_mark.insert(t.id, t.participant);
-            }
-        }
-        if !new.is_empty() || !came.is_empty() {
-            changed = true;
+            e.above_mark.insert(t.id, t.participant);
         }
         let data = if new.is_empty() {
             data
@@ -356,13 +415,42 @@ impl Store {
         let mark = e.mark;
         e.above_mark.retain(|id, _| *id > mark);
         if changed {
-            e.version += 1;
+            e.version = self.analysis.next_version();
         }
         Ok(n)
     }
 }
 
+/// Keeps a fit of `version` unless one of a later version (at the same confidence) is
+/// kept already.
+fn install(e: &mut Entry, version: u64, confidence: u64, rows: Vec<MixedRow>) {
+    if let Some(m) = e.mixed.iter_mut().find(|m| m.confidence == confidence) {
+        if m.version < version {
+            *m = MixedFit {
+                version,
+                confidence,
+                rows: Arc::new(rows),
+                at: super::now_rfc3339(),
+            };
+        }
+        return;
+    }
+    if e.mixed.len() >= 3 {
+        e.mixed.remove(0);
+    }
+    e.mixed.push(MixedFit {
+        version,
+        confidence,
+        rows: Arc::new(rows),
+        at: super::now_rfc3339(),
+    });
+}
+
 impl AnalysisCache {
+    fn next_version(&self) -> u64 {
+        self.versions.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1
+    }
+
     /// The entry of `key`, made empty if new; the least recently used dropped beyond
     /// [`DATASETS`].
     fn entry(&self, key: Key) -> Arc<tokio::sync::Mutex<Entry>> {

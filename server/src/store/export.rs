@@ -4,12 +4,10 @@
 use std::io::Write;
 
 use diaphane_study::Part;
-use diaphane_study::analysis::{Dataset, Observation, Scale, VARIABLES, Var};
 use diaphane_study::quality::attention_failed_values;
-use futures_util::TryStreamExt;
 use sqlx::Row;
 
-use super::{Store, StoreError, Study};
+use super::Store;
 use crate::export::{
     Column, CsvSink, ExportError, ExportOptions, Identifying, PARTICIPANT_COLUMNS, TRIAL_COLUMNS, WriteSink,
     columns_of, method_name, opt_f64, opt_i64, stream_csv,
@@ -153,46 +151,6 @@ impl Store {
             Ok(chosen(TRIAL_COLUMNS, &out, all, opts, consented_at))
         })
         .await
-    }
-
-    /// The study's trials as the analysis reads them: the same rows `trials.csv` holds,
-    /// with practice trials and excluded participants left out (as `analyze` does).
-    pub async fn analysis_dataset(&self, study: &Study, by_model: bool) -> Result<Dataset, ExportError> {
-        let mut rows = sqlx::query(
-            "SELECT p.id AS participant, p.method_index, t.model, t.part, t.time_ms, t.angle_error_deg, \
-             t.tilt_error_deg, t.slant_error_deg, t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, \
-             t.text_error, t.timing_invalid FROM trials t JOIN participants p ON p.id = t.participant_id \
-             WHERE p.study_id = $1 AND t.practice = 0 AND t.attention_check = 0 AND p.state <> 'excluded' AND p.pilot = 0 \
-             ORDER BY t.id",
-        )
-        .bind(study.id)
-        .fetch(&self.pool);
-        let mut data = Dataset::new(by_model);
-        while let Some(r) = rows.try_next().await? {
-            let mut o = Observation {
-                participant: r.try_get::<i64, _>("participant")?.to_string(),
-                method: method_name(study, r.try_get("method_index")?).to_string(),
-                model: r.try_get("model")?,
-                part: r.try_get("part")?,
-                values: [None; VARIABLES.len()],
-            };
-            for (i, v) in VARIABLES.iter().enumerate() {
-                o.values[i] = match v.scale {
-                    Scale::Rate => r.try_get::<Option<i64>, _>(v.name)?.map(|x| x as f64),
-                    _ => r.try_get::<Option<f64>, _>(v.name)?,
-                };
-            }
-            if r.try_get::<Option<i64>, _>("timing_invalid")? == Some(1) {
-                // The answer stands; the time, spoilt (hidden, outage, resize), does not.
-                o.values[VARIABLES
-                    .iter()
-                    .position(|v| v.var == Var::Time)
-                    .expect("time is a variable")] = None;
-            }
-            data.add(&o)
-                .map_err(|e| StoreError::Corrupt(format!("a stored trial: {e}")))?;
-        }
-        Ok(data)
     }
 
     /// `participants.csv` into a sink, streamed from the database; with

@@ -48,12 +48,10 @@ pub struct ClaimedJob {
     pub attempts: i64,
 }
 
-fn now_ms() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis() as i64)
-        .unwrap_or(0)
-}
+/// Now, in milliseconds since the epoch, by the database's clock: every process's
+/// leases are measured on one clock, so that machines whose clocks differ do not take
+/// each other's live jobs.
+const NOW_MS: &str = "CAST(EXTRACT(EPOCH FROM clock_timestamp()) * 1000 AS BIGINT)";
 
 impl Store {
     fn need_postgres(&self) -> Result<()> {
@@ -82,29 +80,23 @@ impl Store {
         retry_failed_after_ms: i64,
     ) -> Result<()> {
         self.need_postgres()?;
-        let now = now_ms();
-        sqlx::query(
+        let sql = format!(
             "INSERT INTO render_jobs (hash, spec, priority, state, attempts, renders, queued_ms, updated_ms) \
-             VALUES ($1, $2, $3, 'queued', 0, 0, $4, $4) \
+             VALUES ($1, $2, $3, 'queued', 0, 0, {NOW_MS}, {NOW_MS}) \
              ON CONFLICT (hash) DO UPDATE SET \
                priority = LEAST(render_jobs.priority, EXCLUDED.priority), \
-               state = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < $5 THEN 'queued' ELSE render_jobs.state END, \
-               attempts = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < $5 THEN 0 ELSE render_jobs.attempts END, \
-               updated_ms = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < $5 THEN $4 ELSE render_jobs.updated_ms END",
-        )
-        .bind(hash)
-        .bind(spec)
-        .bind(priority as i64)
-        .bind(now)
-        .bind(now - retry_failed_after_ms)
-        .execute(&self.pool)
-        .await?;
-        sqlx::query("SELECT pg_notify($1, $2)")
-            .bind(QUEUED_CHANNEL)
+               state = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < {NOW_MS} - $4 THEN 'queued' ELSE render_jobs.state END, \
+               attempts = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < {NOW_MS} - $4 THEN 0 ELSE render_jobs.attempts END, \
+               updated_ms = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < {NOW_MS} - $4 THEN {NOW_MS} ELSE render_jobs.updated_ms END"
+        );
+        sqlx::query(sqlx::AssertSqlSafe(sql))
             .bind(hash)
+            .bind(spec)
+            .bind(priority as i64)
+            .bind(retry_failed_after_ms)
             .execute(&self.pool)
             .await?;
-        Ok(())
+        self.notify(QUEUED_CHANNEL, hash).await
     }
 
     /// Queues `hash` again whatever became of its job, unless one is queued or running:
@@ -112,29 +104,23 @@ impl Store {
     /// failed one a prerender asks for again.
     pub async fn requeue_render(&self, hash: &str, spec: &str, priority: JobPriority) -> Result<()> {
         self.need_postgres()?;
-        let now = now_ms();
-        sqlx::query(
+        let sql = format!(
             "INSERT INTO render_jobs (hash, spec, priority, state, attempts, renders, queued_ms, updated_ms) \
-             VALUES ($1, $2, $3, 'queued', 0, 0, $4, $4) \
+             VALUES ($1, $2, $3, 'queued', 0, 0, {NOW_MS}, {NOW_MS}) \
              ON CONFLICT (hash) DO UPDATE SET \
                priority = LEAST(render_jobs.priority, EXCLUDED.priority), \
                state = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.state ELSE 'queued' END, \
                attempts = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.attempts ELSE 0 END, \
                error = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.error ELSE NULL END, \
-               updated_ms = $4",
-        )
-        .bind(hash)
-        .bind(spec)
-        .bind(priority as i64)
-        .bind(now)
-        .execute(&self.pool)
-        .await?;
-        sqlx::query("SELECT pg_notify($1, $2)")
-            .bind(QUEUED_CHANNEL)
+               updated_ms = {NOW_MS}"
+        );
+        sqlx::query(sqlx::AssertSqlSafe(sql))
             .bind(hash)
+            .bind(spec)
+            .bind(priority as i64)
             .execute(&self.pool)
             .await?;
-        Ok(())
+        self.notify(QUEUED_CHANNEL, hash).await
     }
 
     /// The jobs of `hashes` that exist, with their states (queried 500 at a time).
@@ -163,29 +149,27 @@ impl Store {
     /// allowed attempt is failed instead (and its waiters told).
     pub async fn claim_render(&self, worker: &str, lease_ms: i64) -> Result<Option<ClaimedJob>> {
         self.need_postgres()?;
-        let now = now_ms();
-        let given_up: Vec<String> = sqlx::query_scalar(
-            "UPDATE render_jobs SET state = 'failed', updated_ms = $1, \
+        let given_up: Vec<String> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+            "UPDATE render_jobs SET state = 'failed', updated_ms = {NOW_MS}, \
                error = 'the render worker stopped ' || attempts || ' times while rendering it' \
-             WHERE state = 'running' AND lease_until_ms < $1 AND attempts >= $2 RETURNING hash",
-        )
-        .bind(now)
+             WHERE state = 'running' AND lease_until_ms < {NOW_MS} AND attempts >= $1 RETURNING hash"
+        )))
         .bind(MAX_JOB_ATTEMPTS)
         .fetch_all(&self.pool)
         .await?;
         for hash in given_up {
             self.notify_done(&hash).await?;
         }
-        let row: Option<(String, String, i64)> = sqlx::query_as(
-            "UPDATE render_jobs SET state = 'running', worker = $1, lease_until_ms = $2, attempts = attempts + 1, updated_ms = $3 \
+        let row: Option<(String, String, i64)> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+            "UPDATE render_jobs SET state = 'running', worker = $1, lease_until_ms = {NOW_MS} + $2, \
+               attempts = attempts + 1, updated_ms = {NOW_MS} \
              WHERE hash = (SELECT hash FROM render_jobs \
-                           WHERE state = 'queued' OR (state = 'running' AND lease_until_ms < $3) \
+                           WHERE state = 'queued' OR (state = 'running' AND lease_until_ms < {NOW_MS}) \
                            ORDER BY priority, queued_ms, hash LIMIT 1 FOR UPDATE SKIP LOCKED) \
-             RETURNING hash, spec, attempts",
-        )
+             RETURNING hash, spec, attempts"
+        )))
         .bind(worker)
-        .bind(now + lease_ms)
-        .bind(now)
+        .bind(lease_ms)
         .fetch_optional(&self.pool)
         .await?;
         Ok(row.map(|(hash, spec, attempts)| ClaimedJob { hash, spec, attempts }))
@@ -194,10 +178,10 @@ impl Store {
     /// Extends `worker`'s lease on `hash`; false when the job is no longer its own (the
     /// lease expired and another worker took it).
     pub async fn renew_render(&self, hash: &str, worker: &str, lease_ms: i64) -> Result<bool> {
-        let n = sqlx::query(
-            "UPDATE render_jobs SET lease_until_ms = $1 WHERE hash = $2 AND worker = $3 AND state = 'running'",
-        )
-        .bind(now_ms() + lease_ms)
+        let n = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "UPDATE render_jobs SET lease_until_ms = {NOW_MS} + $1 WHERE hash = $2 AND worker = $3 AND state = 'running'"
+        )))
+        .bind(lease_ms)
         .bind(hash)
         .bind(worker)
         .execute(&self.pool)
@@ -206,25 +190,39 @@ impl Store {
         Ok(n == 1)
     }
 
+    /// Gives `worker`'s job back to the queue without a verdict: it could not be done for
+    /// a reason that may pass (the shared store failed, the worker's queue was full).
+    pub async fn release_render(&self, hash: &str, worker: &str) -> Result<()> {
+        self.need_postgres()?;
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "UPDATE render_jobs SET state = 'queued', worker = NULL, lease_until_ms = NULL, updated_ms = {NOW_MS} \
+             WHERE hash = $1 AND worker = $2 AND state = 'running'"
+        )))
+        .bind(hash)
+        .bind(worker)
+        .execute(&self.pool)
+        .await?;
+        self.notify(QUEUED_CHANNEL, hash).await
+    }
+
     /// Marks `worker`'s job done (its PNG is in the shared store) and tells the waiters.
     pub async fn finish_render(&self, hash: &str, worker: &str, result: std::result::Result<(), String>) -> Result<()> {
-        let now = now_ms();
         match result {
             Ok(()) => {
-                sqlx::query(
-                    "UPDATE render_jobs SET state = 'done', renders = renders + 1, error = NULL, updated_ms = $1 \
-                     WHERE hash = $2 AND worker = $3",
-                )
-                .bind(now)
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "UPDATE render_jobs SET state = 'done', renders = renders + 1, error = NULL, updated_ms = {NOW_MS} \
+                     WHERE hash = $1 AND worker = $2"
+                )))
                 .bind(hash)
                 .bind(worker)
                 .execute(&self.pool)
                 .await?;
             }
             Err(why) => {
-                sqlx::query("UPDATE render_jobs SET state = 'failed', error = $1, updated_ms = $2 WHERE hash = $3 AND worker = $4")
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "UPDATE render_jobs SET state = 'failed', error = $1, updated_ms = {NOW_MS} WHERE hash = $2 AND worker = $3"
+                )))
                     .bind(super::cut(&why, 2000))
-                    .bind(now)
                     .bind(hash)
                     .bind(worker)
                     .execute(&self.pool)
@@ -235,8 +233,12 @@ impl Store {
     }
 
     async fn notify_done(&self, hash: &str) -> Result<()> {
+        self.notify(DONE_CHANNEL, hash).await
+    }
+
+    async fn notify(&self, channel: &str, hash: &str) -> Result<()> {
         sqlx::query("SELECT pg_notify($1, $2)")
-            .bind(DONE_CHANNEL)
+            .bind(channel)
             .bind(hash)
             .execute(&self.pool)
             .await?;

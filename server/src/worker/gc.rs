@@ -45,6 +45,9 @@ pub enum GcError {
 /// Which stimuli of `stimuli` no study of `store` refers to: every study's every cell is
 /// planned (as `study prerender` does) and its hashes kept.
 pub async fn survey(store: &Store, stimuli: &StimulusStore, models: Arc<ModelRoot>) -> Result<Collection, GcError> {
+    // The store is listed first: a study imported (and prerendered) while the plans are
+    // read below has its stimuli in neither list, rather than listed as unreferenced.
+    let held = stimuli.list().await?;
     let mut referenced = BTreeSet::new();
     let studies = store.list().await?;
     for s in &studies {
@@ -68,7 +71,7 @@ pub async fn survey(store: &Store, stimuli: &StimulusStore, models: Arc<ModelRoo
         kept_bytes: 0,
         studies: studies.len(),
     };
-    for s in stimuli.list().await? {
+    for s in held {
         if referenced.contains(&s.hash) {
             c.kept += 1;
             c.kept_bytes += s.bytes;

@@ -76,6 +76,9 @@ pub enum StimulusError {
     Busy,
     /// The scene failed to render; the message says why.
     Failed(String),
+    /// This server has no renderer (`serve --render remote`), and the job needs one in
+    /// the process (a studio frame, a measurement, an export).
+    NoRenderer,
 }
 
 type Waiters = Vec<oneshot::Sender<Result<Arc<Vec<u8>>, StimulusError>>>;
@@ -478,9 +481,7 @@ impl RenderWorker {
     /// held while the new renderer is made) and the job queued there.
     async fn enqueue(&self, lane: Lane, job: Job) -> Result<(), StimulusError> {
         if self.shared.renders_nothing {
-            return Err(StimulusError::Failed(
-                "this server renders nothing (serve --render remote): the studio, previews and measurements need --render local or both".into(),
-            ));
+            return Err(StimulusError::NoRenderer);
         }
         let job = match self.jobs.lock().expect("jobs poisoned").push(lane, job) {
             Ok(()) => return Ok(()),

@@ -194,29 +194,58 @@ pub async fn take_jobs(
         };
         let result = render_and_store(worker, &job).await;
         renewing.abort();
-        if let Err(why) = &result {
-            tracing::warn!(hash = %job.hash, "render job failed: {why}");
+        // A failure that may pass gives the job back; a render that failed fails it. A
+        // database error here is only logged: the lease runs out and the job is taken
+        // again.
+        let recorded = match result {
+            Ok(()) => db.finish_render(&job.hash, &options.id, Ok(())).await,
+            Err(JobFailure::Render(why)) => {
+                tracing::warn!(hash = %job.hash, "render job failed: {why}");
+                db.finish_render(&job.hash, &options.id, Err(why)).await
+            }
+            Err(JobFailure::Passing(why)) => {
+                tracing::warn!(hash = %job.hash, "render job given back: {why}");
+                let r = db.release_render(&job.hash, &options.id).await;
+                tokio::time::sleep(Duration::from_secs(1)).await;
+                r
+            }
+        };
+        match recorded {
+            Ok(()) => finished += 1,
+            Err(e) => tracing::warn!(hash = %job.hash, "recording the render job: {e}"),
         }
-        db.finish_render(&job.hash, &options.id, result).await?;
-        finished += 1;
     }
 }
 
+/// Why a job was not done.
+enum JobFailure {
+    /// The render itself failed: another try would fail the same way.
+    Render(String),
+    /// Something that may pass (the store, a full queue): the job goes back.
+    Passing(String),
+}
+
 /// Renders a job's stimulus here and makes sure the shared store holds it.
-async fn render_and_store(worker: &RenderWorker, job: &crate::store::ClaimedJob) -> Result<(), String> {
-    let spec = SceneSpec::from_json(&job.spec).map_err(|e| format!("the job's scene: {e}"))?;
+async fn render_and_store(worker: &RenderWorker, job: &crate::store::ClaimedJob) -> Result<(), JobFailure> {
+    let spec = SceneSpec::from_json(&job.spec).map_err(|e| JobFailure::Render(format!("the job's scene: {e}")))?;
     let png = worker.render_here(&job.hash, &spec).await.map_err(|e| match e {
-        StimulusError::Busy => "the worker's queue is full".to_string(),
-        StimulusError::Failed(why) => why,
+        StimulusError::Busy => JobFailure::Passing("the worker's queue is full".to_string()),
+        StimulusError::NoRenderer => JobFailure::Passing("this worker has no renderer".to_string()),
+        StimulusError::Failed(why) => JobFailure::Render(why),
     })?;
     let Some(store) = worker.store() else {
-        return Err("this worker has no shared stimulus store (--stimulus-store)".into());
+        return Err(JobFailure::Passing(
+            "this worker has no shared stimulus store (--stimulus-store)".into(),
+        ));
     };
     let manifest = tokio::fs::read(worker.cached_path(&job.hash).with_extension("json"))
         .await
         .unwrap_or_else(|_| b"{}".to_vec());
     // Written by the worker thread already, unless the store failed then: once more.
-    store.put(&job.hash, &png, &manifest).await.map_err(|e| e.to_string())?;
+    store
+        .put(&job.hash, &png, &manifest)
+        .await
+        .map_err(|e| JobFailure::Passing(e.to_string()))?;
     Ok(())
 }
 
@@ -261,6 +290,9 @@ impl QueuedListener {
     }
 }
 
+/// How long `prerender_through_jobs` waits without a job finishing before it gives up.
+pub const PRERENDER_STALL: Duration = Duration::from_secs(600);
+
 /// How `prerender_through_jobs` is getting on: (finished, failed, total).
 pub type JobProgress = (usize, usize, usize);
 
@@ -299,6 +331,7 @@ pub async fn prerender_through_jobs(
     let total = every.len();
     let mut failed: Vec<(String, String)> = Vec::new();
     let mut last = None;
+    let mut moved = tokio::time::Instant::now();
     while !outstanding.is_empty() {
         let states: std::collections::HashMap<String, JobState> =
             db.render_states(&outstanding).await?.into_iter().collect();
@@ -314,6 +347,15 @@ pub async fn prerender_through_jobs(
         if last != Some(now) {
             progress(now);
             last = Some(now);
+            moved = tokio::time::Instant::now();
+        } else if moved.elapsed() > PRERENDER_STALL {
+            return Err(super::PrerenderError::Stimulus {
+                hash: outstanding[0].clone(),
+                error: StimulusError::Failed(format!(
+                    "no render job finished in {} s: is a `diaphane worker` running on this database?",
+                    PRERENDER_STALL.as_secs()
+                )),
+            });
         }
         if !outstanding.is_empty() {
             tokio::time::sleep(Duration::from_millis(200)).await;

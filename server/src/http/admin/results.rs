@@ -511,7 +511,7 @@ pub async fn json(
     // included, so it waits for their fit.
     let r = state
         .store
-        .cached_report_settled(a.study()?, &q.options()?)
+        .cached_report_complete(a.study()?, &q.options()?)
         .await
         .map_err(|e| HtmlError(ApiError::Internal(e.to_string())))?;
     let mut resp = axum::Json(&*r.report).into_response();
