@@ -6,7 +6,7 @@
 # REPEAT times each. A benchmark (docs/benchmarks.md), not a test. JSON of each run in
 # out/bench-results/.
 #
-#   scripts/bench-results.sh [BIN] [TRIALS] [REPEAT]
+#   [BACKENDS="sqlite postgres"] [SQLITE_TRIALS=N] scripts/bench-results.sh [BIN] [TRIALS] [REPEAT]
 set -euo pipefail
 BIN=${1:-target/release/diaphane}
 TRIALS=${2:-1000000}
@@ -17,7 +17,13 @@ cd "$(dirname "$0")/.."
 mkdir -p "$tmp/sqlite" out/bench-results && chmod 777 "$tmp/sqlite"
 # The gather's statement is slow on purpose here: sqlx's warnings about it are not news.
 export RUST_LOG=warn,sqlx=error
-for db in sqlite://"$tmp"/sqlite/results.db postgres://postgres@127.0.0.1:"$port"/postgres; do
-  "$BIN" bench results --database "$db" --trials "$TRIALS" --repeat "$REPEAT" \
-    --json "out/bench-results/${db%%:*}.json"
+# BACKENDS: which to run (default both); SQLITE_TRIALS: another size for SQLite.
+for backend in ${BACKENDS:-sqlite postgres}; do
+  case $backend in
+    sqlite) db=sqlite://"$tmp"/sqlite/results.db; n=${SQLITE_TRIALS:-$TRIALS} ;;
+    postgres) db=postgres://postgres@127.0.0.1:"$port"/postgres; n=$TRIALS ;;
+    *) echo "unknown backend $backend" >&2; exit 1 ;;
+  esac
+  "$BIN" bench results --database "$db" --trials "$n" --repeat "$REPEAT" \
+    --json "out/bench-results/$backend.json"
 done

@@ -82,9 +82,10 @@ rate() { echo "scale=1; $n / $1" | bc; }
 echo
 echo "| how | stimuli | s | stimuli/s |"
 echo "|---|---:|---:|---:|"
-echo "| in the process (study prerender) | $n | $t_local | $(rate "$t_local") |"
-echo "| 1 worker (render jobs) | $n | ${took[1]} | $(rate "${took[1]}") |"
-echo "| 2 workers (render jobs) | $n | ${took[2]} | $(rate "${took[2]}") |"
+secs() { printf '%.1f' "$1"; }
+echo "| in the process (study prerender) | $n | $(secs "$t_local") | $(rate "$t_local") |"
+echo "| 1 worker (render jobs) | $n | $(secs "${took[1]}") | $(rate "${took[1]}") |"
+echo "| 2 workers (render jobs) | $n | $(secs "${took[2]}") | $(rate "${took[2]}") |"
 echo
 echo "queue overhead per job (1 worker against in-process): $(echo "scale=1; (${took[1]} - $t_local) * 1000 / $n" | bc) ms"
 echo "2 workers against 1: $(echo "scale=2; ${took[1]} / ${took[2]}" | bc)×"

@@ -173,9 +173,11 @@ pub async fn bench_results(
     let participants = trials.div_ceil(TRIALS_PER_PARTICIPANT);
     eprintln!("filling {backend} with {participants} participants' trials …");
     let start = Instant::now();
-    fill(&store, package, 0, participants).await?;
+    fill(&store, package, 0, participants)
+        .await
+        .context("filling the database")?;
     let fill_s = start.elapsed().as_secs_f64();
-    let stored = store.trials_stored().await?;
+    let stored = store.trials_stored().await.context("counting the stored trials")?;
     if stored != (participants * TRIALS_PER_PARTICIPANT) as i64 {
         bail!("{stored} trials stored, not {}", participants * TRIALS_PER_PARTICIPANT);
     }
@@ -230,8 +232,11 @@ pub async fn bench_results(
     };
     // The first visit fills the results cache (a full read), and its mixed models are
     // fitted in the background: waited for, so that the visits below are "unchanged".
-    let (page_cold_ms, _) = get_page(stored).await?;
-    store.cached_report_complete(&study, &Options::default()).await?;
+    let (page_cold_ms, _) = get_page(stored).await.context("the first visit")?;
+    store
+        .cached_report_complete(&study, &Options::default())
+        .await
+        .context("the first mixed fit")?;
     for _ in 0..runs.max(1) {
         let start = Instant::now();
         let data = store.analysis_dataset(&study, false).await?;
@@ -246,12 +251,14 @@ pub async fn bench_results(
                 r.summaries.len()
             );
         }
-        let (ms, bytes) = get_page(stored).await?;
+        let (ms, bytes) = get_page(stored).await.context("a visit with nothing changed")?;
         page.push(ms);
         page_bytes = bytes;
     }
     // A change: one more participant's trials, then a visit, then the new mixed fit.
-    fill(&store, package, participants, 1).await?;
+    fill(&store, package, participants, 1)
+        .await
+        .context("one more participant")?;
     let now_stored = store.trials_stored().await?;
     let (page_after_trials_ms, _) = get_page(now_stored).await?;
     let start = Instant::now();
@@ -264,7 +271,10 @@ pub async fn bench_results(
         .first()
         .map(|p| p.id)
         .context("a participant")?;
-    store.set_excluded(first, Some("benchmark")).await?;
+    store
+        .set_excluded(first, Some("benchmark"))
+        .await
+        .context("the exclusion")?;
     let (page_after_exclusion_ms, _) = get_page(now_stored - TRIALS_PER_PARTICIPANT as i64).await?;
     store.close().await;
     Ok(ResultsCase {
