@@ -257,3 +257,39 @@ both_backends!(
     concurrent_posts_store_each_trial_once_on_postgres,
     concurrent_posts_store_each_trial_once
 );
+
+/// SQLite's busy handler is no queue: a writer polls while another that commits and
+/// begins again at once (the trial writer under load) keeps the lock, and at the busy
+/// timeout the poller fails with "database is locked" (the 1M-trial fill of
+/// `bench results` did so after 22,500 participants). The store's own writers must
+/// queue instead. With a busy timeout of zero, any two writers of the process that
+/// meet at SQLite's lock fail at once: 48 participants joining, consenting,
+/// registering and posting 40 trials each, all at the same time, must all succeed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn writers_of_one_process_queue_rather_than_meet_sqlites_busy_timeout() {
+    let dir = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("test.db").display());
+    let options = diaphane_server::store::OpenOptions {
+        sqlite_busy_timeout: Duration::ZERO,
+        ..Default::default()
+    };
+    let store = Arc::new(Store::open_with(&url, &options).await.unwrap());
+    store.import(&small_package("queued")).await.unwrap();
+    store.set_status("queued", StudyStatus::Open).await.unwrap();
+    let mut tasks = Vec::new();
+    for n in 0..48 {
+        let s = store.clone();
+        tasks.push(tokio::spawn(async move {
+            let id = participant(&s, "queued").await;
+            for i in 0..40 {
+                let t = depth_trial(&format!("queued-{n}-{i:08}"), &format!("s{i}"));
+                assert!(s.insert_trial_if_registered(id, &t).await.unwrap().is_some());
+            }
+        }));
+    }
+    for t in tasks {
+        t.await.unwrap();
+    }
+    assert_eq!(store.trials_stored().await.unwrap(), 48 * 40);
+    store.close().await;
+}

@@ -91,7 +91,7 @@ impl Store {
         .bind(password_hash)
         .bind(i64::from(is_admin))
         .bind(now_rfc3339())
-        .fetch_one(&self.pool)
+        .fetch_one(&self.writes)
         .await
         .map_err(|e| match &e {
             sqlx::Error::Database(d) if d.is_unique_violation() => {
@@ -138,7 +138,7 @@ impl Store {
 
     /// Changes an account's password and ends all its sessions.
     pub async fn set_password(&self, experimenter_id: i64, password_hash: &str) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         sqlx::query("UPDATE experimenters SET password_hash = $1 WHERE id = $2")
             .bind(password_hash)
             .bind(experimenter_id)
@@ -167,7 +167,7 @@ impl Store {
         .bind(csrf_token)
         .bind(now_rfc3339())
         .bind(expires_at)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         Ok(())
     }
@@ -197,7 +197,7 @@ impl Store {
         sqlx::query("DELETE FROM sessions WHERE token_hash = $1 OR expires_at <= $2")
             .bind(token_hash)
             .bind(now)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         Ok(())
     }
@@ -220,7 +220,7 @@ impl Store {
     pub async fn set_role(&self, study_id: i64, experimenter_id: i64, role: Option<Role>) -> Result<(), StoreError> {
         // The study's lock first (SQLite: the write lock; Postgres: its row), so that two
         // owners demoting each other at once cannot both see another owner left.
-        let mut tx = super::begin_write(&self.pool, self.backend).await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         if self.backend == super::Backend::Postgres {
             sqlx::query("SELECT id FROM studies WHERE id = $1 FOR UPDATE")
                 .bind(study_id)

@@ -59,7 +59,7 @@ impl Store {
         .bind(description)
         .bind(spec)
         .bind(now_rfc3339())
-        .fetch_one(&self.pool)
+        .fetch_one(&self.writes)
         .await;
         match r {
             Ok(id) => Ok(id),
@@ -129,7 +129,7 @@ impl Store {
         .bind(method_id)
         .bind(study_id)
         .bind(now_rfc3339())
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         Ok(())
     }
@@ -140,7 +140,7 @@ impl Store {
         sqlx::query("DELETE FROM saved_method_shares WHERE method_id = $1 AND study_id = $2")
             .bind(method_id)
             .bind(study_id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         Ok(())
     }
@@ -234,7 +234,7 @@ impl Store {
         .bind(owner)
         .bind(spec)
         .bind(now_rfc3339())
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         Ok(id)
     }

@@ -9,6 +9,15 @@
 //! `synchronous = FULL` (a committed transaction survives a power loss, not only a
 //! crash of the process), foreign keys on and a busy timeout, so that concurrent
 //! writers wait instead of failing.
+//!
+//! SQLite takes one writer at a time, and its busy handler is not a queue: a waiter
+//! polls (every 100 ms at most) while a writer that commits and begins again at once
+//! (the trial writer under load) keeps winning, until the waiter's busy timeout fails
+//! it with "database is locked". So on SQLite every write of this process goes
+//! through [`Store::writes`], a pool of one connection, whose waiters are served in
+//! order; reads use the other connections (WAL readers never wait for the writer).
+//! The busy timeout is left only for other processes (the CLI beside a server). On
+//! Postgres both are the same pool.
 
 use std::path::Path;
 use std::time::Duration;
@@ -121,7 +130,12 @@ pub enum Backend {
 
 #[derive(Clone)]
 pub struct Store {
+    /// Reads (and, on Postgres, writes).
     pool: AnyPool,
+    /// Every write: on SQLite a pool of one connection, so that this process's writers
+    /// queue in order instead of racing for SQLite's lock (module doc); on Postgres
+    /// `pool` itself.
+    writes: AnyPool,
     backend: Backend,
     /// Parsed study packages by study id, most recently used last (see `studies.rs`).
     packages: std::sync::Arc<std::sync::Mutex<Vec<(i64, std::sync::Arc<StudyPackage>)>>>,
@@ -135,6 +149,25 @@ pub struct Store {
     url: std::sync::Arc<str>,
     /// Each study's analysis dataset, kept up to date by visits (`analysis_cache.rs`).
     analysis: std::sync::Arc<analysis_cache::AnalysisCache>,
+}
+
+/// How [`Store::open_with`] opens a store.
+#[derive(Clone, Debug)]
+pub struct OpenOptions {
+    /// How long a SQLite write waits for another process's write lock before it fails
+    /// with "database is locked" (this process's writers queue instead: module doc).
+    pub sqlite_busy_timeout: Duration,
+    /// How long a query waits for a free connection before it fails.
+    pub acquire_timeout: Duration,
+}
+
+impl Default for OpenOptions {
+    fn default() -> OpenOptions {
+        OpenOptions {
+            sqlite_busy_timeout: Duration::from_secs(10),
+            acquire_timeout: Duration::from_secs(30),
+        }
+    }
 }
 
 /// What the store holds under a package's slug ([`Store::holds`]).
@@ -160,6 +193,11 @@ pub struct StudySummary {
 impl Store {
     /// Opens (creating a SQLite file and its folder if needed) and migrates.
     pub async fn open(url: &str) -> Result<Store> {
+        Store::open_with(url, &OpenOptions::default()).await
+    }
+
+    /// [`Store::open`] with `options`.
+    pub async fn open_with(url: &str, options: &OpenOptions) -> Result<Store> {
         sqlx::any::install_default_drivers();
         let backend = if url.starts_with("sqlite:") {
             Backend::Sqlite
@@ -174,39 +212,61 @@ impl Store {
             Backend::Sqlite => sqlite_url(url)?,
             Backend::Postgres => url.to_string(),
         };
-        let options: AnyConnectOptions = url.parse().map_err(|e| StoreError::Open {
+        let connect: AnyConnectOptions = url.parse().map_err(|e| StoreError::Open {
             url: redact(&url),
             source: e,
         })?;
-        let mut pool_options = AnyPoolOptions::new()
-            .max_connections(if backend == Backend::Sqlite { 8 } else { 16 })
-            .acquire_timeout(Duration::from_secs(30));
-        if backend == Backend::Sqlite {
-            pool_options = pool_options.after_connect(|conn, _| {
-                Box::pin(async move {
-                    conn.execute("PRAGMA journal_mode = WAL").await?;
-                    conn.execute("PRAGMA synchronous = FULL").await?;
-                    conn.execute("PRAGMA foreign_keys = ON").await?;
-                    // An erasure overwrites what it deletes instead of leaving it in free
-                    // pages (docs/study-server.md, "Participants' rights").
-                    conn.execute("PRAGMA secure_delete = ON").await?;
-                    conn.execute("PRAGMA busy_timeout = 10000").await?;
-                    Ok(())
-                })
-            });
-        }
-        let pool = pool_options.connect_with(options).await.map_err(|e| StoreError::Open {
+        let busy_ms = options.sqlite_busy_timeout.as_millis().min(i32::MAX as u128);
+        let pool_options = |connections: u32| {
+            let mut pool_options = AnyPoolOptions::new()
+                .max_connections(connections)
+                .acquire_timeout(options.acquire_timeout);
+            if backend == Backend::Sqlite {
+                pool_options = pool_options.after_connect(move |conn, _| {
+                    Box::pin(async move {
+                        conn.execute("PRAGMA journal_mode = WAL").await?;
+                        conn.execute("PRAGMA synchronous = FULL").await?;
+                        conn.execute("PRAGMA foreign_keys = ON").await?;
+                        // An erasure overwrites what it deletes instead of leaving it in free
+                        // pages (docs/study-server.md, "Participants' rights").
+                        conn.execute("PRAGMA secure_delete = ON").await?;
+                        sqlx::query(sqlx::AssertSqlSafe(format!("PRAGMA busy_timeout = {busy_ms}")))
+                            .execute(&mut *conn)
+                            .await?;
+                        Ok(())
+                    })
+                });
+            }
+            pool_options
+        };
+        let open_error = |e| StoreError::Open {
             url: redact(&url),
             source: e,
-        })?;
+        };
+        let (pool, writes) = match backend {
+            Backend::Sqlite => {
+                // The writer first: it creates the file and sets WAL mode, which readers
+                // then find.
+                let writes = pool_options(1)
+                    .connect_with(connect.clone())
+                    .await
+                    .map_err(open_error)?;
+                (pool_options(8).connect_with(connect).await.map_err(open_error)?, writes)
+            }
+            Backend::Postgres => {
+                let pool = pool_options(16).connect_with(connect).await.map_err(open_error)?;
+                (pool.clone(), pool)
+            }
+        };
         let migrator = match backend {
             Backend::Sqlite => sqlx::migrate!("../migrations/sqlite"),
             Backend::Postgres => sqlx::migrate!("../migrations/postgres"),
         };
-        migrator.run(&pool).await?;
+        migrator.run(&writes).await?;
         Ok(Store {
-            trial_writer: group_commit::TrialWriter::start(pool.clone(), backend),
+            trial_writer: group_commit::TrialWriter::start(writes.clone(), backend),
             pool,
+            writes,
             backend,
             packages: Default::default(),
             identities: Default::default(),
@@ -221,6 +281,7 @@ impl Store {
 
     pub async fn close(&self) {
         self.pool.close().await;
+        self.writes.close().await;
     }
 
     /// Creates a study from a checked package, in one transaction: a slug that exists
@@ -243,7 +304,7 @@ impl Store {
         let text = String::from_utf8_lossy(&package.to_json_bytes()).into_owned();
         let hash = blake3::hash(text.as_bytes()).to_hex().to_string();
         // The write lock first, so that a concurrent import waits.
-        let mut tx = begin_write(&self.pool, self.backend).await?;
+        let mut tx = begin_write(&self.writes, self.backend).await?;
         let exists: Option<i64> = sqlx::query_scalar("SELECT id FROM studies WHERE slug = $1")
             .bind(&package.slug)
             .fetch_optional(&mut *tx)
@@ -353,7 +414,7 @@ impl Store {
         .bind(status.as_str())
         .bind(now_rfc3339())
         .bind(slug)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         if done.rows_affected() == 0 {
             return Err(no_study(slug));

@@ -226,7 +226,7 @@ impl Store {
             .bind(m.ignored)
             .bind(now_rfc3339())
             .bind(id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
             return Ok(id);
         }
@@ -243,7 +243,7 @@ impl Store {
         .bind(m.meshes)
         .bind(m.ignored)
         .bind(now_rfc3339())
-        .fetch_one(&self.pool)
+        .fetch_one(&self.writes)
         .await;
         match r {
             Ok(id) => Ok(id),
@@ -275,7 +275,7 @@ impl Store {
              (SELECT 1 FROM study_uploaded_models WHERE model_id = $1)",
         )
         .bind(id)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         if deleted.rows_affected() == 0 {
             return Err(StoreError::Conflict(format!(
@@ -334,7 +334,7 @@ impl Store {
             )
             .bind(study)
             .bind(id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         }
         Ok(())

@@ -322,7 +322,7 @@ impl Store {
                 Some(_) => {}
             }
         }
-        let mut tx = super::begin_write(&self.pool, self.backend).await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         let study = sqlx::query(match self.backend {
             Backend::Sqlite => STUDY_TO_JOIN,
             // Locks the study's row until the transaction ends: joins of one study are
@@ -593,7 +593,7 @@ impl Store {
     pub async fn consent(&self, participant_id: i64) -> Result<(), StoreError> {
         sqlx::query("UPDATE participants SET consented = 1 WHERE id = $1 AND state = 'started'")
             .bind(participant_id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         Ok(())
     }
@@ -619,7 +619,7 @@ impl Store {
         .bind(age)
         .bind(gender)
         .bind(participant_id)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?
         .rows_affected();
         if updated == 0 {
@@ -627,7 +627,7 @@ impl Store {
             // values differ from those the trials were answered under.
             let state: Option<String> = sqlx::query_scalar("SELECT state FROM participants WHERE id = $1")
                 .bind(participant_id)
-                .fetch_optional(&self.pool)
+                .fetch_optional(&self.writes)
                 .await?;
             return Err(match state.as_deref() {
                 None => StoreError::NotFound("no such participant".into()),
@@ -644,7 +644,7 @@ impl Store {
         sqlx::query("UPDATE participants SET state = 'finished', finished_at = $1 WHERE id = $2 AND state = 'started'")
             .bind(now_rfc3339())
             .bind(participant_id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         Ok(())
     }
@@ -692,7 +692,7 @@ impl Store {
                     )
                     .bind(reason)
                     .bind(participant_id)
-                    .execute(&self.pool)
+                    .execute(&self.writes)
                     .await?
                 }
                 None => sqlx::query(
@@ -701,7 +701,7 @@ impl Store {
                      AND withdrawn_at IS NULL",
                 )
                 .bind(participant_id)
-                .execute(&self.pool)
+                .execute(&self.writes)
                 .await?,
             };
         if done.rows_affected() == 0 {
@@ -963,7 +963,7 @@ impl Store {
         .bind(method)
         .bind(now_rfc3339())
         .bind(now)
-        .fetch_one(&self.pool)
+        .fetch_one(&self.writes)
         .await?;
         Ok(Participant {
             id,
@@ -986,7 +986,7 @@ impl Store {
     /// participant's data is never deleted from here.
     pub async fn delete_pilot(&self, study_id: i64, participant_id: i64) -> Result<(), StoreError> {
         // The write lock first (SQLite): trials keep arriving while an owner deletes.
-        let mut tx = super::begin_write(&self.pool, self.backend).await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         let row = sqlx::query("SELECT pilot, token FROM participants WHERE id = $1 AND study_id = $2")
             .bind(participant_id)
             .bind(study_id)

@@ -98,7 +98,7 @@ impl Store {
         .bind(now_rfc3339())
         .bind(study_id)
         .bind(MAX_PROBLEMS_PER_STUDY)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?
         .rows_affected();
         Ok(stored == 1)

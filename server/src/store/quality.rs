@@ -51,7 +51,7 @@ impl Store {
         d: &DeviceRecord,
     ) -> Result<(), StoreError> {
         let d = d.clone().checked().map_err(|e| StoreError::Invalid(e.0))?;
-        let mut tx = super::begin_write(&self.pool, self.backend).await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         let insert = sqlx::query(
             "INSERT INTO device_records (participant_id, trial_key, recorded_at, screen_width, screen_height, \
              viewport_width, viewport_height, device_pixel_ratio, user_agent, pointer, stimulus_css_px, \
@@ -237,7 +237,7 @@ impl Store {
             .bind(ExclusionRules::reason(hits))
             .bind(p.id)
             .bind(unix_now() - study.active_timeout_s)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?
             .rows_affected();
             done += excluded as usize;

@@ -94,7 +94,7 @@ impl Store {
             .bind(spec)
             .bind(priority as i64)
             .bind(retry_failed_after_ms)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         self.notify(QUEUED_CHANNEL, hash).await
     }
@@ -118,7 +118,7 @@ impl Store {
             .bind(hash)
             .bind(spec)
             .bind(priority as i64)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         self.notify(QUEUED_CHANNEL, hash).await
     }
@@ -155,7 +155,7 @@ impl Store {
              WHERE state = 'running' AND lease_until_ms < {NOW_MS} AND attempts >= $1 RETURNING hash"
         )))
         .bind(MAX_JOB_ATTEMPTS)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.writes)
         .await?;
         for hash in given_up {
             self.notify_done(&hash).await?;
@@ -170,7 +170,7 @@ impl Store {
         )))
         .bind(worker)
         .bind(lease_ms)
-        .fetch_optional(&self.pool)
+        .fetch_optional(&self.writes)
         .await?;
         Ok(row.map(|(hash, spec, attempts)| ClaimedJob { hash, spec, attempts }))
     }
@@ -184,7 +184,7 @@ impl Store {
         .bind(lease_ms)
         .bind(hash)
         .bind(worker)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?
         .rows_affected();
         Ok(n == 1)
@@ -200,7 +200,7 @@ impl Store {
         )))
         .bind(hash)
         .bind(worker)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         self.notify(QUEUED_CHANNEL, hash).await
     }
@@ -215,7 +215,7 @@ impl Store {
                 )))
                 .bind(hash)
                 .bind(worker)
-                .execute(&self.pool)
+                .execute(&self.writes)
                 .await?;
             }
             Err(why) => {
@@ -225,7 +225,7 @@ impl Store {
                     .bind(super::cut(&why, 2000))
                     .bind(hash)
                     .bind(worker)
-                    .execute(&self.pool)
+                    .execute(&self.writes)
                     .await?;
             }
         }

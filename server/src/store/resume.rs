@@ -56,7 +56,7 @@ impl Store {
             let r = sqlx::query("UPDATE participants SET resume_hash = $1 WHERE id = $2")
                 .bind(resume_hash(participant.study_id, &code))
                 .bind(participant.id)
-                .execute(&self.pool)
+                .execute(&self.writes)
                 .await;
             match r {
                 Ok(_) => return Ok(display_resume_code(&code)),

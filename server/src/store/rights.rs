@@ -325,7 +325,7 @@ impl Store {
         by: &str,
     ) -> Result<ErasurePlan, StoreError> {
         let plan = self.erasure_plan(study_id, selector).await?;
-        let mut tx = super::begin_write(&self.pool, self.backend).await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         let token = erase_in(
             &mut tx,
             self.backend,
@@ -352,7 +352,7 @@ impl Store {
         if self.backend == super::Backend::Sqlite {
             // In the background: a checkpoint may wait for readers, and the withdrawal's
             // answer need not.
-            let pool = self.pool.clone();
+            let pool = self.writes.clone();
             tokio::spawn(async move {
                 if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)").execute(&pool).await {
                     tracing::warn!("checkpoint after an erasure: {e}");
@@ -401,7 +401,7 @@ impl Store {
         let set = sqlx::query("UPDATE participants SET withdrawal_hash = $1 WHERE id = $2 AND withdrawal_hash IS NULL")
             .bind(withdrawal_hash(participant.study_id, &code))
             .bind(participant.id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?
             .rows_affected();
         Ok((set == 1).then(|| display_withdrawal_code(&code)))
@@ -424,7 +424,7 @@ impl Store {
             .bind(reason)
             .bind(now_rfc3339())
             .bind(participant.id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?
             .rows_affected();
             if done == 1 {
@@ -437,7 +437,7 @@ impl Store {
             }
             return Ok(Withdrawal::AlreadyEnded);
         }
-        let mut tx = super::begin_write(&self.pool, self.backend).await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         let select = match self.backend {
             super::Backend::Postgres => "SELECT state FROM participants WHERE id = $1 FOR UPDATE",
             super::Backend::Sqlite => "SELECT state FROM participants WHERE id = $1",
@@ -481,7 +481,7 @@ impl Store {
             if now < closed.saturating_add(days.saturating_mul(86_400)) {
                 continue;
             }
-            let mut tx = super::begin_write(&self.pool, self.backend).await?;
+            let mut tx = super::begin_write(&self.writes, self.backend).await?;
             let claimed = sqlx::query(
                 "UPDATE studies SET identifiers_erased_at = $1 WHERE id = $2 AND identifiers_erased_at IS NULL",
             )
@@ -533,7 +533,7 @@ impl Store {
         .bind(&v.contact)
         // The day only: with a tombstone, a time would date an erased participant's join.
         .bind(now_rfc3339()[..10].to_string())
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         Ok(())
     }
@@ -543,7 +543,7 @@ impl Store {
         sqlx::query("UPDATE participants SET consent_version = $1 WHERE id = $2")
             .bind(version)
             .bind(participant_id)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         Ok(())
     }

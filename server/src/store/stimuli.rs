@@ -35,7 +35,7 @@ impl Store {
         .bind(String::from_utf8_lossy(manifest).into_owned())
         .bind(png.len() as i64)
         .bind(now_rfc3339())
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?
         .rows_affected();
         Ok(written == 1)
@@ -52,7 +52,7 @@ impl Store {
     pub async fn delete_stored_stimulus(&self, hash: &str) -> Result<()> {
         sqlx::query("DELETE FROM stored_stimuli WHERE hash = $1")
             .bind(hash)
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         Ok(())
     }

@@ -212,7 +212,7 @@ impl Store {
             .bind(hash)
             .bind(serde_json::to_string(spec).map_err(|e| StoreError::Corrupt(e.to_string()))?)
             .bind(now_rfc3339())
-            .execute(&self.pool)
+            .execute(&self.writes)
             .await?;
         Ok(())
     }
@@ -375,7 +375,7 @@ impl Store {
         .bind(i64::from(s.resume_by_panel_id.unwrap_or(study.resume_by_panel_id)))
         .bind(s.retention_days.unwrap_or(study.retention_days))
         .bind(study.id)
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         Ok(())
     }
@@ -390,7 +390,7 @@ impl Store {
     /// Deletes a draft study nobody has joined (a generator run that was not wanted);
     /// an opened or closed study, or one with participants, keeps its data.
     pub async fn delete_draft(&self, study_id: i64) -> Result<(), StoreError> {
-        let mut tx = super::begin_write(&self.pool, self.backend).await?;
+        let mut tx = super::begin_write(&self.writes, self.backend).await?;
         let status: Option<String> = sqlx::query_scalar("SELECT status FROM studies WHERE id = $1")
             .bind(study_id)
             .fetch_optional(&mut *tx)
@@ -448,7 +448,7 @@ impl Store {
         .bind(c.lists_ms)
         .bind(c.peeling_ms)
         .bind(now_rfc3339())
-        .execute(&self.pool)
+        .execute(&self.writes)
         .await?;
         Ok(())
     }
