@@ -139,8 +139,8 @@ async fn fill(store: &Store, package: &StudyPackage, first: usize, participants:
                         bail!("a synthetic trial was not stored");
                     }
                 }
-                if n % 2500 == 0 {
-                    eprintln!("  … {n} of {participants} participants");
+                if n % 2500 == 0 && participants > 1 {
+                    eprintln!("  … {} of {participants} participants", n - first);
                 }
             }
         }));
