@@ -1,4 +1,6 @@
 fn main() {
+    // SAFETY: the first statement of `main`: no other thread exists yet.
+    unsafe { diaphane_renderer::gpu::headless_environment() };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

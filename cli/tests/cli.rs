@@ -26,6 +26,34 @@ const MINIMAL: &str = r#"{"model": "models/bunny.obj", "size": [512, 512],
  "camera": {"projection": "orthographic", "yaw_deg": 30, "pitch_deg": 15},
  "layers": {"max": 16}}"#;
 
+/// On a machine with no desktop session (a server, CI), starting the renderer prints
+/// nothing that reads as a failure: OpenGL's EGL used to probe for a Wayland display
+/// and libwayland printed "error: XDG_RUNTIME_DIR is invalid or not set" on every
+/// command that made an adapter.
+#[test]
+fn the_renderer_starts_without_a_desktop_session_and_prints_no_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = write(tmp.path(), "bunny.json", MINIMAL);
+    let out = tmp.path().join("out");
+    for args in [
+        vec!["render", spec.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        vec!["adapters"],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_diaphane"))
+            .args(&args)
+            .current_dir(repo())
+            .env_remove("XDG_RUNTIME_DIR")
+            .env_remove("WAYLAND_DISPLAY")
+            .env_remove("RUST_LOG")
+            .output()
+            .expect("the binary runs");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{args:?}: {stderr}");
+        assert!(!stderr.to_lowercase().contains("error"), "{args:?} printed: {stderr}");
+    }
+    assert!(out.join("manifest.json").is_file());
+}
+
 #[test]
 fn render_writes_the_whole_stack_and_a_manifest_that_describes_it() {
     let tmp = tempfile::tempdir().unwrap();

@@ -88,6 +88,38 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
     (device, backend)
 }
 
+/// The environment variable that turns Mesa's device-selection layer off.
+pub const MESA_DEVICE_SELECT_OFF: &str = "NODEVICE_SELECT";
+
+/// Whether [`headless_environment`] would turn Mesa's device-selection layer off: on a
+/// machine with no desktop session (no `XDG_RUNTIME_DIR`), unless the user set the
+/// switch either way.
+///
+/// Why: Mesa's implicit Vulkan layer `VK_LAYER_MESA_device_select` picks the desktop's
+/// default GPU, and to find it asks libwayland for a display whenever the instance has
+/// the Wayland surface extension (wgpu enables it). Without a session libwayland prints
+/// "error: XDG_RUNTIME_DIR is invalid or not set in the environment." twice per
+/// enumeration — harmless, but it reads as a failure on every command that starts the
+/// renderer. Diaphane ranks the adapters itself ([`rank`]), so the layer has nothing
+/// to do for it there.
+pub fn quiets_device_select(xdg_runtime_dir: Option<&std::ffi::OsStr>, switch: Option<&std::ffi::OsStr>) -> bool {
+    xdg_runtime_dir.is_none_or(|d| d.is_empty()) && switch.is_none()
+}
+
+/// Prepares the process's environment for headless rendering ([`quiets_device_select`]).
+///
+/// # Safety
+/// It sets an environment variable: call it at the start of `main`, before any other
+/// thread exists (`std::env::set_var`'s contract).
+pub unsafe fn headless_environment() {
+    let dir = std::env::var_os("XDG_RUNTIME_DIR");
+    let switch = std::env::var_os(MESA_DEVICE_SELECT_OFF);
+    if quiets_device_select(dir.as_deref(), switch.as_deref()) {
+        // SAFETY: the caller promises no other thread runs (this function's contract).
+        unsafe { std::env::set_var(MESA_DEVICE_SELECT_OFF, "1") };
+    }
+}
+
 fn is_cpu(info: &wgpu::AdapterInfo) -> bool {
     let name = info.name.to_ascii_lowercase();
     info.device_type == wgpu::DeviceType::Cpu
@@ -184,6 +216,17 @@ pub(crate) fn choose(choice: &AdapterChoice) -> Result<(wgpu::Instance, wgpu::Ad
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mesas_device_select_is_quieted_only_without_a_session_and_a_choice() {
+        use std::ffi::OsStr;
+        assert!(quiets_device_select(None, None));
+        assert!(quiets_device_select(Some(OsStr::new("")), None));
+        assert!(!quiets_device_select(Some(OsStr::new("/run/user/1000")), None));
+        // The user's own setting wins, whatever it is.
+        assert!(!quiets_device_select(None, Some(OsStr::new("0"))));
+        assert!(!quiets_device_select(None, Some(OsStr::new("1"))));
+    }
 
     #[test]
     fn choices_parse() {
