@@ -69,3 +69,51 @@ fn the_issue_minimal_spec_renders_the_bunny() {
         &g.composite_rgba8[centre..centre + 4]
     );
 }
+
+/// A failed comparison leaves what wgpu's image tests leave: the actual, expected and
+/// difference images, where the difference shows the pixels that failed in red.
+#[test]
+fn a_failed_comparison_saves_actual_expected_and_difference_images() {
+    ensure_models();
+    let scene = scene(
+        r#"{"model": "models/bunny.obj", "size": [64, 48], "camera": {"projection": "orthographic"}, "layers": {"max": 8}}"#,
+    );
+    let (g, mut r) = render_both(&scene);
+    // The reference's left half made black: those pixels fail, the rest pass.
+    for (i, px) in r.composite.iter_mut().enumerate() {
+        if (i as u32 % g.width) < g.width / 2 {
+            *px = [0.0, 0.0, 0.0, 1.0];
+        }
+    }
+    let name = "saved failure (test)";
+    let failed = std::panic::catch_unwind(|| assert_composites_agree(name, &g, &r, 2.0 / 255.0, 0.995));
+    let message = *failed.unwrap_err().downcast::<String>().unwrap();
+    assert!(message.contains("test-failures"), "{message}");
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/test-failures");
+    let open = |suffix: &str| {
+        image::open(dir.join(format!("saved_failure__test_-{suffix}.png")))
+            .unwrap()
+            .to_rgba8()
+    };
+    let (actual, expected) = (open("actual"), open("expected"));
+    assert_eq!(actual.dimensions(), (g.width, g.height));
+    // The expected image is the changed reference: black on its left half.
+    assert!(
+        expected
+            .enumerate_pixels()
+            .all(|(x, _, p)| x >= g.width / 2 || p.0 == [0, 0, 0, 255])
+    );
+    assert_ne!(actual, expected);
+    let diff = image::open(dir.join("saved_failure__test_-difference.png"))
+        .unwrap()
+        .to_rgba8();
+    let red = |x: u32, y: u32| {
+        let p = diff.get_pixel(x, y).0;
+        p[0] > 0 && p[1] == 0 && p[2] == 0
+    };
+    let (w, h) = (g.width, g.height);
+    // Where the reference was changed and the GPU drew something other than black, red;
+    // on the right half, untouched, no pixel is red.
+    assert!((0..h).any(|y| (0..w / 2).any(|x| red(x, y))));
+    assert!((0..h).all(|y| (w / 2..w).all(|x| !red(x, y))));
+}

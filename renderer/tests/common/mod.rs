@@ -345,20 +345,72 @@ pub fn assert_composites_agree(name: &str, g: &GpuImage, r: &ReferenceImage, tol
     assert_eq!(gc.len(), r.composite.len());
     let mut bad = 0;
     let mut worst = 0.0f32;
+    let mut out_of_range = None;
     for (a, b) in gc.iter().zip(&r.composite) {
         let e = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max);
-        assert!(
-            a.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)),
-            "{name}: {a:?}"
-        );
+        if out_of_range.is_none() && !a.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)) {
+            out_of_range = Some(*a);
+        }
         worst = worst.max(e);
         if e > tol {
             bad += 1;
         }
     }
     let ok = 1.0 - bad as f64 / gc.len() as f64;
-    assert!(
-        ok >= fraction,
-        "{name}: composite within {tol} on {ok} of pixels (worst {worst})"
-    );
+    if out_of_range.is_some() || ok < fraction {
+        let saved = save_failure(name, g, r, tol);
+        if let Some(a) = out_of_range {
+            panic!("{name}: a GPU composite value out of [0, 1]: {a:?} ({saved})");
+        }
+        panic!("{name}: composite within {tol} on {ok} of pixels (worst {worst}) ({saved})");
+    }
+}
+
+/// On a failed comparison, what wgpu's image tests keep: the actual (GPU), expected
+/// (reference) and difference images, as PNGs in `target/test-failures/` (the
+/// difference: each pixel's largest channel error, white where it passes `tol`, red
+/// beyond it, brighter the larger). Returns where they are, for the panic's message.
+pub fn save_failure(name: &str, g: &GpuImage, r: &ReferenceImage, tol: f32) -> String {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/test-failures");
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        return format!("no images saved: {e}");
+    }
+    let file: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
+        .collect();
+    let gc = g.composite.as_ref().expect("captured");
+    let diff: Vec<u8> = gc
+        .iter()
+        .zip(&r.composite)
+        .flat_map(|(a, b)| {
+            let e = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max);
+            if !(e > tol) {
+                [255, 255, 255, 255]
+            } else {
+                let v = (64.0 + 191.0 * e.min(1.0)).round() as u8;
+                [v, 0, 0, 255]
+            }
+        })
+        .collect();
+    // What was compared: the f32 composites, to 8 bits.
+    let to_rgba8 = |c: &[[f32; 4]]| -> Vec<u8> {
+        c.iter()
+            .flat_map(|p| p.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+            .collect()
+    };
+    for (suffix, rgba) in [
+        ("actual", &to_rgba8(gc)),
+        ("expected", &to_rgba8(&r.composite)),
+        ("difference", &diff),
+    ] {
+        let path = dir.join(format!("{file}-{suffix}.png"));
+        let written = diaphane_renderer::export::png_bytes(rgba, g.width, g.height)
+            .map_err(|e| e.to_string())
+            .and_then(|png| std::fs::write(&path, png).map_err(|e| e.to_string()));
+        if let Err(e) = written {
+            return format!("saving {}: {e}", path.display());
+        }
+    }
+    format!("images in {}/{file}-{{actual,expected,difference}}.png", dir.display())
 }
