@@ -18,7 +18,7 @@
 
 use std::collections::{BTreeMap, HashSet};
 use std::net::{IpAddr, Ipv4Addr};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -153,7 +153,7 @@ impl Browser {
         }
         .await;
         let ms = started.elapsed().as_secs_f64() * 1000.0;
-        let mut t = self.tally.lock().expect("tally poisoned");
+        let mut t = self.tally.lock().unwrap_or_else(PoisonError::into_inner);
         t.all_ms.push(ms);
         let key = answered
             .as_ref()
@@ -263,7 +263,7 @@ async fn participant_slot(slot: usize, browser: Browser, study: String, pace: (D
             );
             return;
         };
-        browser.tally.lock().expect("tally poisoned").started += 1;
+        browser.tally.lock().unwrap_or_else(PoisonError::into_inner).started += 1;
         let api = format!("/api/p/{token}");
         browser
             .until_final("POST", &format!("{api}/consent"), Some(&Value::Null), deadline)
@@ -302,7 +302,7 @@ async fn participant_slot(slot: usize, browser: Browser, study: String, pace: (D
                     let at = std::time::SystemTime::now()
                         .duration_since(std::time::UNIX_EPOCH)
                         .map_or(0.0, |d| d.as_secs_f64());
-                    let mut t = browser.tally.lock().expect("tally poisoned");
+                    let mut t = browser.tally.lock().unwrap_or_else(PoisonError::into_inner);
                     t.acknowledged.insert(key);
                     t.acked_at.push(at);
                 }
@@ -320,7 +320,7 @@ async fn participant_slot(slot: usize, browser: Browser, study: String, pace: (D
                 .await
             && a.status == 200
         {
-            browser.tally.lock().expect("tally poisoned").finished += 1;
+            browser.tally.lock().unwrap_or_else(PoisonError::into_inner).finished += 1;
         }
     }
 }
@@ -372,7 +372,7 @@ pub async fn soak(options: &SoakOptions) -> Result<SoakReport> {
     if health.is_none_or(|a| a.status != 200) {
         bail!("no server answers {}/healthz", options.url);
     }
-    *tally.lock().expect("tally poisoned") = Tally::default();
+    *tally.lock().unwrap_or_else(PoisonError::into_inner) = Tally::default();
     let started = Instant::now();
     let deadline = started + options.duration;
     let peak = Arc::new(Mutex::new((None::<f64>, None::<u64>)));
@@ -381,7 +381,7 @@ pub async fn soak(options: &SoakOptions) -> Result<SoakReport> {
         tokio::spawn(async move {
             loop {
                 if let Some((rss, fds)) = process_sample(pid) {
-                    let mut p = peak.lock().expect("peak poisoned");
+                    let mut p = peak.lock().unwrap_or_else(PoisonError::into_inner);
                     p.0 = Some(p.0.map_or(rss, |r: f64| r.max(rss)));
                     p.1 = Some(p.1.map_or(fds, |f: u64| f.max(fds)));
                 }
@@ -415,12 +415,12 @@ pub async fn soak(options: &SoakOptions) -> Result<SoakReport> {
         }
         None => None,
     };
-    let mut t = std::mem::take(&mut *tally.lock().expect("tally poisoned"));
+    let mut t = std::mem::take(&mut *tally.lock().unwrap_or_else(PoisonError::into_inner));
     if let Some(path) = &options.ack_log {
         let lines: String = t.acked_at.iter().map(|a| format!("{a:.3}\n")).collect();
         std::fs::write(path, lines).with_context(|| format!("writing {}", path.display()))?;
     }
-    let (rss, fds) = *peak.lock().expect("peak poisoned");
+    let (rss, fds) = *peak.lock().unwrap_or_else(PoisonError::into_inner);
     let acknowledged = t.acknowledged.len() as u64;
     Ok(SoakReport {
         participants_at_once: options.participants,

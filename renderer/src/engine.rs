@@ -7,7 +7,7 @@
 
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -116,7 +116,7 @@ impl Engine {
         let key = StrategyKey::of(scene, &r.adapter().name);
         if chooser
             .lock()
-            .unwrap_or_else(|e| e.into_inner())
+            .unwrap_or_else(PoisonError::into_inner)
             .known
             .contains_key(&key)
         {
@@ -151,7 +151,7 @@ impl Engine {
         };
         chooser
             .lock()
-            .unwrap_or_else(|e| e.into_inner())
+            .unwrap_or_else(PoisonError::into_inner)
             .remember(choice.clone());
         Ok(Some(choice))
     }
@@ -243,7 +243,7 @@ impl GpuEngine {
         let choosing = scene.spec.layers.strategy == LayerStrategy::Auto && g.has_fragment_lists();
         let chosen = match &self.chooser {
             Some(c) if choosing => {
-                let c = c.lock().unwrap_or_else(|e| e.into_inner());
+                let c = c.lock().unwrap_or_else(PoisonError::into_inner);
                 if c.unfit.contains(&key) {
                     // Learnt from an earlier render of this kind: no failed attempt again.
                     Some((
@@ -284,7 +284,7 @@ impl GpuEngine {
         {
             // Fragment lists were tried (by the chooser, or by the renderer's own `auto`
             // on a one-pass scene) and did not fit: the next render of the kind peels.
-            chooser.lock().unwrap_or_else(|e| e.into_inner()).mark_unfit(key);
+            chooser.lock().unwrap_or_else(PoisonError::into_inner).mark_unfit(key);
         }
         let mut img = img;
         if asked == Some(LayerStrategy::DepthPeeling) {

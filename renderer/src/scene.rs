@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 use std::path::{Component, Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use glam::DVec3;
 use serde::Serialize;
@@ -302,7 +302,7 @@ impl ModelRoot {
             message: format!("cannot read: {e}"),
         })?;
         let stamp = (meta.len(), meta.modified().ok());
-        if let Some((len, modified, m)) = self.cache.lock().expect("model cache poisoned").get(&path)
+        if let Some((len, modified, m)) = self.cache.lock().unwrap_or_else(PoisonError::into_inner).get(&path)
             && (*len, *modified) == stamp
         {
             return Ok(m.clone());
@@ -315,7 +315,7 @@ impl ModelRoot {
         // it is) holds the same `Arc`. Geometry made for a view is keyed by that
         // pointer: a second copy made a concurrent verification refuse its own scenes
         // ("model geometry can only be reused for … the same model").
-        let mut cache = self.cache.lock().expect("model cache poisoned");
+        let mut cache = self.cache.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some((len, modified, m)) = cache.get(&path)
             && (*len, *modified) == stamp
         {

@@ -21,12 +21,12 @@ pub mod shader;
 mod uniforms;
 
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
 use serde::Serialize;
 
-pub use adapter::{AdapterChoice, AdapterSummary, list_adapters};
+pub use adapter::{AdapterChoice, AdapterSummary, headless_environment, list_adapters, quiets_device_select};
 pub use list::{FRAGMENT_POOL_BYTES, ListSummary, MAX_FRAGMENTS_PER_PIXEL, NODE_BYTES, SLOT_BYTES, SLOTS_PER_PIXEL};
 
 use crate::effects::plan::EffectPlan;
@@ -531,7 +531,7 @@ impl GpuRenderer {
         // More than eight would mean the lists (`list::slots_for`); eight is meant.
         self.slots_per_pixel
             .store(slots.min(list::MAX_SLOTS_PER_PIXEL), Ordering::Relaxed);
-        self.slot_hints.lock().expect("slot hints poisoned").clear();
+        self.slot_hints.lock().unwrap_or_else(PoisonError::into_inner).clear();
     }
 
     /// The most fragment slots per pixel a one-pass render of `pixels` pixels may have on
@@ -568,7 +568,7 @@ impl GpuRenderer {
 
     /// Shade-pass variants compiled so far (one per effect set that scenes used).
     pub fn compiled_shade_variants(&self) -> usize {
-        self.shade.lock().expect("pipeline cache poisoned").len()
+        self.shade.lock().unwrap_or_else(PoisonError::into_inner).len()
     }
 
     /// The shade pipeline of `plan`, compiled on first use and cached by structure (the
@@ -600,7 +600,7 @@ impl GpuRenderer {
             _ => (plan.key(), pass, scene),
         };
         let key: ShadeKey = (plan_key, pass, scene);
-        let mut cache = self.shade.lock().expect("pipeline cache poisoned");
+        let mut cache = self.shade.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some(pos) = cache.iter().position(|(k, _)| *k == key) {
             let entry = cache.remove(pos);
             let p = entry.1.clone();
@@ -665,7 +665,7 @@ impl GpuRenderer {
 
     fn geometry(&self, scene: &Scene) -> Result<(Arc<GpuGeometry>, bool)> {
         let key = scene.model.content_hash.clone();
-        let mut cache = self.geometry.lock().expect("geometry cache poisoned");
+        let mut cache = self.geometry.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some(pos) = cache.iter().position(|(k, _)| *k == key) {
             let entry = cache.remove(pos);
             let g = entry.1.clone();
@@ -902,7 +902,12 @@ impl GpuRenderer {
         if first == 0 || !packs {
             return Ok(None);
         }
-        let hint = self.slot_hints.lock().expect("slot hints poisoned").get(&key).copied();
+        let hint = self
+            .slot_hints
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(&key)
+            .copied();
         let mut want = match hint {
             // This model at this size was too deep for them.
             Some(0) => 0,
@@ -945,7 +950,7 @@ impl GpuRenderer {
 
     /// The kept slots if they hold `capacity`, else new ones of that size.
     fn take_slots(&self, capacity: u64) -> list::Slots {
-        let mut kept = self.slots.lock().expect("kept slots poisoned");
+        let mut kept = self.slots.lock().unwrap_or_else(PoisonError::into_inner);
         match kept.take() {
             Some(s) if s.capacity >= capacity => s,
             _ => list::Slots::new(&self.device, capacity),
@@ -954,7 +959,7 @@ impl GpuRenderer {
 
     /// Keeps the larger of `slots` and the slots kept now.
     fn keep_slots(&self, slots: list::Slots) {
-        let mut kept = self.slots.lock().expect("kept slots poisoned");
+        let mut kept = self.slots.lock().unwrap_or_else(PoisonError::into_inner);
         if kept.as_ref().is_none_or(|s| s.capacity < slots.capacity) {
             *kept = Some(slots);
         }
@@ -962,7 +967,7 @@ impl GpuRenderer {
 
     /// Slots per pixel that served a model at a size (0: too many, use the lists).
     fn remember_slots(&self, key: (String, u32, u32), slots: u32) {
-        let mut hints = self.slot_hints.lock().expect("slot hints poisoned");
+        let mut hints = self.slot_hints.lock().unwrap_or_else(PoisonError::into_inner);
         // A bounded memory: models × sizes is small, but a server runs for weeks.
         if hints.len() >= SLOT_HINTS && !hints.contains_key(&key) {
             hints.clear();
@@ -1025,7 +1030,7 @@ impl GpuRenderer {
         nodes: u64,
         node_bytes: u64,
     ) -> list::Pool {
-        let mut slot = kept.lock().expect("kept buffer poisoned");
+        let mut slot = kept.lock().unwrap_or_else(PoisonError::into_inner);
         match slot.take() {
             Some(p) if p.nodes >= nodes => p,
             _ => list::Pool::new(device, label, nodes, node_bytes),
@@ -1034,7 +1039,7 @@ impl GpuRenderer {
 
     /// Keeps the larger of `buffer` and the one kept now.
     fn keep_larger(kept: &Mutex<Option<list::Pool>>, buffer: list::Pool) {
-        let mut slot = kept.lock().expect("kept buffer poisoned");
+        let mut slot = kept.lock().unwrap_or_else(PoisonError::into_inner);
         if slot.as_ref().is_none_or(|p| p.nodes < buffer.nodes) {
             *slot = Some(buffer);
         }

@@ -14,7 +14,7 @@ pub mod text;
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use axum::Router;
 use axum::routing::{get, post};
@@ -146,13 +146,17 @@ impl AppState {
         study: &crate::store::Study,
     ) -> Result<crate::consent::Estimate, crate::store::StoreError> {
         let now = crate::store::unix_now();
-        if let Some((at, e)) = self.estimates.lock().expect("estimates poisoned").get(&study.id)
+        if let Some((at, e)) = self
+            .estimates
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(&study.id)
             && now - at < 60
         {
             return Ok(e.clone());
         }
         let e = crate::consent::estimate(&self.store, study).await?;
-        let mut kept = self.estimates.lock().expect("estimates poisoned");
+        let mut kept = self.estimates.lock().unwrap_or_else(PoisonError::into_inner);
         if kept.len() > 10_000 {
             kept.clear();
         }
@@ -231,7 +235,7 @@ impl LoginLimiter {
     /// Counts an attempt; `Err(seconds to wait)` when a key is over its limit (the
     /// attempt is then not counted).
     pub fn attempt(&self, keys: &[(String, u32)], now: i64) -> Result<(), u32> {
-        let mut map = self.attempts.lock().expect("login limiter poisoned");
+        let mut map = self.attempts.lock().unwrap_or_else(PoisonError::into_inner);
         let mut wait = None;
         for (k, limit) in keys {
             if let Some(&(n, start)) = map.get(k)
@@ -265,7 +269,7 @@ impl LoginLimiter {
 
     /// A successful login clears the attempts of its address from its client.
     pub fn succeeded(&self, keys: &[(String, u32)]) {
-        let mut map = self.attempts.lock().expect("login limiter poisoned");
+        let mut map = self.attempts.lock().unwrap_or_else(PoisonError::into_inner);
         for (k, _) in keys.iter().filter(|(k, _)| k.starts_with("ei:")) {
             map.remove(k);
         }

@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use diaphane_generator::StudyPackage;
 use tokio::sync::OnceCell;
@@ -76,7 +76,7 @@ impl PlanCache {
         Fut: std::future::Future<Output = Result<Plan, ApiError>>,
     {
         let cell = {
-            let mut cells = self.cells.lock().expect("plans poisoned");
+            let mut cells = self.cells.lock().unwrap_or_else(PoisonError::into_inner);
             let now = self.clock.fetch_add(1, Ordering::Relaxed);
             if let Some(e) = cells.get_mut(&key) {
                 e.used = now;
@@ -125,7 +125,7 @@ impl PlanCache {
 
     /// Plans held (computed or being computed).
     pub fn len(&self) -> usize {
-        self.cells.lock().expect("plans poisoned").len()
+        self.cells.lock().unwrap_or_else(PoisonError::into_inner).len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -138,7 +138,7 @@ impl PlanCache {
     }
 
     fn known_hashes(&self) -> Arc<Mutex<HashMap<String, String>>> {
-        let mut known = self.hashes.lock().expect("hashes poisoned");
+        let mut known = self.hashes.lock().unwrap_or_else(PoisonError::into_inner);
         if known.len() > MAX_KNOWN_HASHES {
             known.clear();
         }

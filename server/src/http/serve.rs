@@ -21,7 +21,7 @@
 use std::collections::HashMap;
 use std::future::Future;
 use std::net::{IpAddr, SocketAddr};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 use axum::body::Body;
@@ -116,7 +116,7 @@ pub struct Held {
 impl PerClient {
     /// One more for `ip`, unless it already holds `cap`.
     pub fn enter(&self, ip: IpAddr, cap: usize) -> Option<Held> {
-        let mut map = self.0.lock().expect("per-client counts poisoned");
+        let mut map = self.0.lock().unwrap_or_else(PoisonError::into_inner);
         let n = map.entry(ip).or_default();
         if *n >= cap {
             return None;
@@ -132,7 +132,7 @@ impl PerClient {
     pub fn held(&self, ip: IpAddr) -> usize {
         self.0
             .lock()
-            .expect("per-client counts poisoned")
+            .unwrap_or_else(PoisonError::into_inner)
             .get(&ip)
             .copied()
             .unwrap_or(0)
@@ -141,7 +141,7 @@ impl PerClient {
 
 impl Drop for Held {
     fn drop(&mut self) {
-        let mut map = self.counts.0.lock().expect("per-client counts poisoned");
+        let mut map = self.counts.0.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some(n) = map.get_mut(&self.ip) {
             *n -= 1;
             if *n == 0 {

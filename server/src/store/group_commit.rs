@@ -27,7 +27,7 @@
 //! connection (within sqlx's cache of 100).
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 use std::time::{Duration, Instant};
 
 use sqlx::{AnyPool, Row};
@@ -195,7 +195,7 @@ impl TrialWriter {
     }
 
     pub(crate) fn stats(&self) -> BatchStats {
-        self.stats.lock().unwrap_or_else(|e| e.into_inner()).clone()
+        self.stats.lock().unwrap_or_else(PoisonError::into_inner).clone()
     }
 }
 
@@ -255,7 +255,7 @@ async fn run(
         };
         stats
             .lock()
-            .unwrap_or_else(|e| e.into_inner())
+            .unwrap_or_else(PoisonError::into_inner)
             .record(trials.len(), seen.len(), elapsed, failed);
         tracing::debug!(
             trials = trials.len(),

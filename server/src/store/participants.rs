@@ -3,6 +3,7 @@
 
 use sqlx::Row;
 use sqlx::any::AnyRow;
+use std::sync::PoisonError;
 
 use super::{Backend, Store, StoreError, Study, now_rfc3339, random_token};
 
@@ -521,12 +522,22 @@ impl Store {
     /// [`Store::participant`]): from memory after the first request, so that a trial
     /// reads nothing before its insert.
     pub async fn identity(&self, token: &str, now: i64) -> Result<Identity, StoreError> {
-        let kept = self.identities.lock().expect("identities poisoned").get(token).cloned();
+        let kept = self
+            .identities
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(token)
+            .cloned();
         if let Some(mut who) = kept {
             if now - who.seen >= LAST_SEEN_RESOLUTION_S {
                 self.write_seen(who.id, now).await?;
                 who.seen = now;
-                if let Some(w) = self.identities.lock().expect("identities poisoned").get_mut(token) {
+                if let Some(w) = self
+                    .identities
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .get_mut(token)
+                {
                     w.seen = now;
                 }
             }
@@ -540,7 +551,7 @@ impl Store {
             method: p.method,
             seen: p.last_seen,
         };
-        let mut kept = self.identities.lock().expect("identities poisoned");
+        let mut kept = self.identities.lock().unwrap_or_else(PoisonError::into_inner);
         if kept.len() >= IDENTITIES_KEPT {
             kept.clear();
         }

@@ -7,6 +7,7 @@
 //! that chose deletion, and a pilot's deletion all go through it, in one transaction.
 
 use sqlx::Row;
+use std::sync::PoisonError;
 
 use super::participants::ParticipantState;
 use super::{Participant, Store, StoreError, now_rfc3339};
@@ -348,7 +349,10 @@ impl Store {
     /// After an erasure: the token answers 404 from now on, also in this process's
     /// memory, and SQLite's write-ahead log no longer holds the deleted pages.
     pub(super) async fn forget_erased(&self, token: &str) {
-        self.identities.lock().expect("identities poisoned").remove(token);
+        self.identities
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .remove(token);
         if self.backend == super::Backend::Sqlite {
             // In the background: a checkpoint may wait for readers, and the withdrawal's
             // answer need not.
@@ -431,7 +435,7 @@ impl Store {
                 // The token is dead from now on (410): also in this process's memory.
                 self.identities
                     .lock()
-                    .expect("identities poisoned")
+                    .unwrap_or_else(PoisonError::into_inner)
                     .remove(&participant.token);
                 return Ok(Withdrawal::Kept);
             }

@@ -2,6 +2,7 @@
 
 use diaphane_study::quality::ExclusionRules;
 use std::sync::Arc;
+use std::sync::PoisonError;
 
 use diaphane_generator::StudyPackage;
 use diaphane_renderer::spec::LayerStrategy;
@@ -172,7 +173,7 @@ impl Store {
     pub async fn package_of(&self, id: i64) -> Result<Arc<StudyPackage>, StoreError> {
         const KEPT: usize = 16;
         {
-            let mut cache = self.packages.lock().expect("package cache poisoned");
+            let mut cache = self.packages.lock().unwrap_or_else(PoisonError::into_inner);
             if let Some(pos) = cache.iter().position(|(k, _)| *k == id) {
                 let entry = cache.remove(pos);
                 let package = entry.1.clone();
@@ -186,7 +187,7 @@ impl Store {
             .await?
             .ok_or_else(|| StoreError::NotFound("no such study".into()))?;
         let package = Arc::new(StudyPackage::from_json(&text).map_err(|e| StoreError::Corrupt(e.to_string()))?);
-        let mut cache = self.packages.lock().expect("package cache poisoned");
+        let mut cache = self.packages.lock().unwrap_or_else(PoisonError::into_inner);
         if !cache.iter().any(|(k, _)| *k == id) {
             if cache.len() >= KEPT {
                 cache.remove(0);

@@ -6,7 +6,7 @@
 //! then fail.
 
 use std::collections::VecDeque;
-use std::sync::{Condvar, Mutex};
+use std::sync::{Condvar, Mutex, PoisonError};
 
 /// Which lane a job waits in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -53,7 +53,7 @@ impl<J> Lanes<J> {
     }
 
     pub(super) fn push(&self, lane: Lane, job: J) -> Result<(), Refused<J>> {
-        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         if s.closed {
             return Err(Refused::Closed(job));
         }
@@ -72,7 +72,7 @@ impl<J> Lanes<J> {
 
     /// The next job, a participant's first; waits for one. `None` once closed.
     pub(super) fn pop(&self) -> Option<(Lane, J)> {
-        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         loop {
             if s.closed {
                 return None;
@@ -83,7 +83,7 @@ impl<J> Lanes<J> {
             if let Some(j) = s.studio.pop_front() {
                 return Some((Lane::Studio, j));
             }
-            s = self.ready.wait(s).unwrap_or_else(|e| e.into_inner());
+            s = self.ready.wait(s).unwrap_or_else(PoisonError::into_inner);
         }
     }
 
@@ -91,7 +91,7 @@ impl<J> Lanes<J> {
     /// job drops its reply, which wakes its request).
     pub(super) fn close(&self) {
         let (a, b) = {
-            let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+            let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
             s.closed = true;
             (std::mem::take(&mut s.participant), std::mem::take(&mut s.studio))
         };
@@ -101,7 +101,7 @@ impl<J> Lanes<J> {
 
     /// Jobs waiting in each lane: (participant, studio).
     pub(super) fn waiting(&self) -> (usize, usize) {
-        let s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         (s.participant.len(), s.studio.len())
     }
 }

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use diaphane_renderer::accuracy::{AccuracyCase, AccuracySummary, measure_spec};
 use diaphane_renderer::files::write_atomically;
@@ -205,7 +205,7 @@ impl Drop for StopOnDrop {
             jobs.close();
         }
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
-        let threads = std::mem::take(&mut *self.shared.threads.lock().unwrap_or_else(|e| e.into_inner()));
+        let threads = std::mem::take(&mut *self.shared.threads.lock().unwrap_or_else(PoisonError::into_inner));
         for t in threads {
             while !t.is_finished() && std::time::Instant::now() < deadline {
                 std::thread::sleep(std::time::Duration::from_millis(5));
@@ -350,7 +350,7 @@ impl RenderWorker {
         let _ = self
             .jobs
             .lock()
-            .expect("jobs poisoned")
+            .unwrap_or_else(PoisonError::into_inner)
             .push(Lane::Participant, Job::Exit);
     }
 
@@ -365,7 +365,7 @@ impl RenderWorker {
 
     /// Jobs waiting in each lane now: (participant, studio).
     pub fn waiting(&self) -> (usize, usize) {
-        self.jobs.lock().expect("jobs poisoned").waiting()
+        self.jobs.lock().unwrap_or_else(PoisonError::into_inner).waiting()
     }
 
     /// The lane and kind (`render`, `measure`, `calibrate`, `frame`, `hold`) of the last
@@ -374,7 +374,7 @@ impl RenderWorker {
         self.shared
             .recent
             .lock()
-            .expect("recent poisoned")
+            .unwrap_or_else(PoisonError::into_inner)
             .iter()
             .copied()
             .collect()
@@ -401,7 +401,7 @@ impl RenderWorker {
     /// Makes the engine render `auto` scenes of these kinds with these strategies (what
     /// the store kept from earlier calibrations).
     pub fn remember_strategies(&self, choices: impl IntoIterator<Item = StrategyChoice>) {
-        let mut chooser = self.shared.chooser.lock().unwrap_or_else(|e| e.into_inner());
+        let mut chooser = self.shared.chooser.lock().unwrap_or_else(PoisonError::into_inner);
         for c in choices {
             chooser.remember(c);
         }
@@ -425,7 +425,13 @@ impl RenderWorker {
     /// Every layer budget of the stimulus `hash` against its complete render, with the
     /// time of each (measured once per stimulus, then remembered).
     pub async fn measure(&self, hash: &str, spec: &SceneSpec) -> Result<Arc<Measured>, StimulusError> {
-        if let Some(m) = self.shared.measured.lock().expect("measured poisoned").get(hash) {
+        if let Some(m) = self
+            .shared
+            .measured
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(hash)
+        {
             return Ok(m.clone());
         }
         let (tx, rx) = oneshot::channel();
@@ -483,7 +489,7 @@ impl RenderWorker {
         if self.shared.renders_nothing {
             return Err(StimulusError::NoRenderer);
         }
-        let job = match self.jobs.lock().expect("jobs poisoned").push(lane, job) {
+        let job = match self.jobs.lock().unwrap_or_else(PoisonError::into_inner).push(lane, job) {
             Ok(()) => return Ok(()),
             Err(Refused::Full(_)) => return Err(StimulusError::Busy),
             Err(Refused::Closed(job)) => job,
@@ -499,7 +505,7 @@ impl RenderWorker {
             .await
             .map_err(|e| StimulusError::Failed(format!("starting the render worker: {e}")))?
             .map_err(|e| StimulusError::Failed(format!("the render worker could not start again: {e}")))?;
-        let mut jobs = self.jobs.lock().expect("jobs poisoned");
+        let mut jobs = self.jobs.lock().unwrap_or_else(PoisonError::into_inner);
         match jobs.push(lane, job) {
             // Another request started it meanwhile: that one stays, ours ends with `fresh`.
             Ok(()) => {
@@ -535,7 +541,7 @@ impl RenderWorker {
             .shared
             .memory
             .lock()
-            .expect("memory cache poisoned")
+            .unwrap_or_else(PoisonError::into_inner)
             .files
             .get(hash)
         {
@@ -548,7 +554,7 @@ impl RenderWorker {
         self.shared
             .memory
             .lock()
-            .expect("memory cache poisoned")
+            .unwrap_or_else(PoisonError::into_inner)
             .insert(hash, bytes.clone());
         Some(bytes)
     }
@@ -633,7 +639,7 @@ impl RenderWorker {
         }
         // Decide under the lock, act after it (no guard may live across an await).
         let next = {
-            let mut inflight = self.shared.inflight.lock().expect("inflight map poisoned");
+            let mut inflight = self.shared.inflight.lock().unwrap_or_else(PoisonError::into_inner);
             // The worker writes the file before it takes the waiters out of the map: a
             // render that finished since the read above is on disk now.
             if !inflight.contains_key(hash) && path.exists() {
@@ -661,7 +667,12 @@ impl RenderWorker {
                 };
                 if let Err(e) = self.enqueue(Lane::Participant, job).await {
                     // Everyone who joined this request in the meantime hears the same.
-                    let waiters = self.shared.inflight.lock().expect("inflight map poisoned").remove(hash);
+                    let waiters = self
+                        .shared
+                        .inflight
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .remove(hash);
                     for w in waiters.unwrap_or_default() {
                         let _ = w.send(Err(e.clone()));
                     }
@@ -684,7 +695,7 @@ impl Shared {
     /// Why this stimulus failed, if it did within [`FAILURE_MEMORY`]: a broken scene is
     /// not rendered again for every retry of every participant.
     fn recent_failure(&self, hash: &str) -> Option<String> {
-        let failed = self.failed.lock().expect("failed map poisoned");
+        let failed = self.failed.lock().unwrap_or_else(PoisonError::into_inner);
         failed
             .get(hash)
             .filter(|(when, _)| when.elapsed() < FAILURE_MEMORY)
@@ -786,7 +797,11 @@ fn spawn_thread(
             run(&shared, rx, &models, &choice, engine)
         })
         .map_err(|e| WorkerError::Thread(e.to_string()))?;
-    shared.threads.lock().expect("threads poisoned").push(handle);
+    shared
+        .threads
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .push(handle);
     match ready_rx.recv() {
         Ok(Ok(())) => Ok(tx),
         Ok(Err(e)) => Err(WorkerError::NoGpu(e)),
@@ -815,7 +830,7 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
     let stopping = Stopping { shared, lanes };
     while let Some((lane, job)) = stopping.lanes.pop() {
         {
-            let mut recent = shared.recent.lock().expect("recent poisoned");
+            let mut recent = shared.recent.lock().unwrap_or_else(PoisonError::into_inner);
             if recent.len() >= RECENT_JOBS {
                 recent.pop_front();
             }
@@ -852,7 +867,7 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
                     shared
                         .measured
                         .lock()
-                        .expect("measured poisoned")
+                        .unwrap_or_else(PoisonError::into_inner)
                         .insert(hash, m.clone());
                 }
                 let _ = reply.send(measured.map_err(StimulusError::Failed));
@@ -933,13 +948,17 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
         match &result {
             Ok(_) => {
                 shared.renders.fetch_add(1, Ordering::Relaxed);
-                shared.failed.lock().expect("failed map poisoned").remove(&hash);
+                shared
+                    .failed
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .remove(&hash);
             }
             Err(why) => {
                 shared
                     .failed
                     .lock()
-                    .expect("failed map poisoned")
+                    .unwrap_or_else(PoisonError::into_inner)
                     .insert(hash.clone(), (std::time::Instant::now(), why.clone()));
             }
         }
@@ -953,7 +972,7 @@ fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &Eng
         let waiters = shared
             .inflight
             .lock()
-            .expect("inflight map poisoned")
+            .unwrap_or_else(PoisonError::into_inner)
             .remove(&hash)
             .unwrap_or_default();
         for w in waiters {

@@ -6,7 +6,7 @@
 //! is kept as a method of one's own (`saved_methods`).
 
 use std::collections::HashSet;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use askama::Template;
@@ -57,7 +57,7 @@ impl Drop for InFlight<'_> {
         self.sessions
             .in_flight
             .lock()
-            .unwrap_or_else(|e| e.into_inner())
+            .unwrap_or_else(PoisonError::into_inner)
             .remove(&self.key);
     }
 }
@@ -68,7 +68,7 @@ impl StudioSessions {
     fn take(&self, key: &str) -> Result<InFlight<'_>, u32> {
         let now = Instant::now();
         {
-            let mut last = self.last.lock().unwrap_or_else(|e| e.into_inner());
+            let mut last = self.last.lock().unwrap_or_else(PoisonError::into_inner);
             if last.len() > 10_000 {
                 last.retain(|_, t| now.duration_since(*t) < Duration::from_secs(60));
             }
@@ -77,7 +77,7 @@ impl StudioSessions {
             {
                 return Err(1);
             }
-            let mut in_flight = self.in_flight.lock().unwrap_or_else(|e| e.into_inner());
+            let mut in_flight = self.in_flight.lock().unwrap_or_else(PoisonError::into_inner);
             if !in_flight.insert(key.to_string()) {
                 return Err(1);
             }

@@ -7,7 +7,7 @@
 //! refused is known.
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use askama::Template;
@@ -63,7 +63,7 @@ impl Default for Verifications {
 impl Verifications {
     /// Jobs not yet finished, by state: (queued, verifying).
     pub fn load(&self) -> (usize, usize) {
-        let jobs = self.jobs.lock().expect("verification jobs poisoned");
+        let jobs = self.jobs.lock().unwrap_or_else(PoisonError::into_inner);
         jobs.1.values().fold((0, 0), |(q, v), j| match *j.state.borrow() {
             JobState::Queued => (q + 1, v),
             JobState::Verifying => (q, v + 1),
@@ -78,7 +78,7 @@ impl Verifications {
 
     /// Queued jobs ahead of `id`.
     fn ahead_of(&self, id: u64) -> usize {
-        let jobs = self.jobs.lock().expect("verification jobs poisoned");
+        let jobs = self.jobs.lock().unwrap_or_else(PoisonError::into_inner);
         jobs.1
             .iter()
             .filter(|(k, j)| **k < id && *j.state.borrow() == JobState::Queued)
@@ -86,7 +86,7 @@ impl Verifications {
     }
 
     fn state_of(&self, id: u64, owner: i64) -> Option<(JobState, String)> {
-        let jobs = self.jobs.lock().expect("verification jobs poisoned");
+        let jobs = self.jobs.lock().unwrap_or_else(PoisonError::into_inner);
         jobs.1
             .get(&id)
             .filter(|j| j.owner == owner)
@@ -102,7 +102,7 @@ pub async fn create_verified(state: &Arc<AppState>, a: &Access, package: StudyPa
     let experimenter = a.session.experimenter.clone();
     let (tx, mut rx) = tokio::sync::watch::channel(JobState::Queued);
     let id = {
-        let mut jobs = state.verifications.jobs.lock().expect("verification jobs poisoned");
+        let mut jobs = state.verifications.jobs.lock().unwrap_or_else(PoisonError::into_inner);
         let now = Instant::now();
         jobs.1.retain(|_, j| j.finished.is_none_or(|t| now - t < KEPT_FOR));
         let waiting = jobs
@@ -159,7 +159,7 @@ fn is_finished(s: &JobState) -> bool {
 }
 
 fn set(state: &AppState, id: u64, to: JobState, finished: bool) {
-    let mut jobs = state.verifications.jobs.lock().expect("verification jobs poisoned");
+    let mut jobs = state.verifications.jobs.lock().unwrap_or_else(PoisonError::into_inner);
     if let Some(j) = jobs.1.get_mut(&id) {
         j.state.send_replace(to);
         if finished {
