@@ -1,7 +1,8 @@
 //! Beyond one machine, as processes: a throwaway Postgres, two `diaphane serve --render
 //! remote` web servers that render nothing, and two `diaphane worker` processes that
 //! take the render jobs, with the stimuli in one shared store (the study database's, and
-//! S3 against moto). Participants take a study through both servers at once. Checked:
+//! S3 against moto). Four participants take a study through both servers at once: the
+//! demo on the database's store, the test kit's small study on S3. Checked:
 //! every stimulus rendered exactly once across the workers (counted in the jobs table);
 //! a worker killed with SIGKILL mid-job leaves its job to the other, and the participant
 //! waiting for it gets the stimulus, no 5xx; a web server restarted with an empty disk
@@ -179,10 +180,11 @@ async fn until_healthy(c: &Http, base: &str, p: &Proc) {
 async fn participant(bases: [String; 2], n: usize, package: Arc<diaphane_generator::StudyPackage>) -> Vec<String> {
     let c = http();
     let base = &bases[n % 2];
+    let slug = &package.slug;
     let joined = json_call(
         &c,
         Method::POST,
-        &format!("{base}/api/s/scale/join"),
+        &format!("{base}/api/s/{slug}/join"),
         Some(&json!({"pid": format!("scale-{n}")})),
     )
     .await;
@@ -222,15 +224,23 @@ async fn job_counts(db: &Store) -> (i64, i64, i64) {
     (done, renders, other)
 }
 
-async fn scale_out(store: &str, env: Vec<(String, String)>) {
+/// The demo study (the thesis's four proteins × four methods at 512²), as committed.
+fn demo() -> diaphane_generator::StudyPackage {
+    diaphane_generator::StudyPackage::from_json(
+        &std::fs::read_to_string(repo().join("studies/demo/study.json")).unwrap(),
+    )
+    .unwrap()
+}
+
+async fn scale_out(store: &str, env: Vec<(String, String)>, package: diaphane_generator::StudyPackage) {
     ensure_models();
     let pg = TempPostgres::start();
     let db = Store::open(&pg.url()).await.unwrap();
-    let package = small_package("scale");
+    let slug = package.slug.clone();
     db.import(&package).await.unwrap();
-    db.set_status("scale", StudyStatus::Open).await.unwrap();
+    db.set_status(&slug, StudyStatus::Open).await.unwrap();
     db.update_settings(
-        "scale",
+        &slug,
         &StudySettings {
             joins_per_address: Some(10_000),
             ..Default::default()
@@ -238,7 +248,7 @@ async fn scale_out(store: &str, env: Vec<(String, String)>) {
     )
     .await
     .unwrap();
-    let package = Arc::new(db.export("scale").await.unwrap());
+    let package = Arc::new(db.export(&slug).await.unwrap());
     let top = Topology {
         tmp: tempfile::tempdir().unwrap(),
         database: pg.url(),
@@ -284,7 +294,7 @@ async fn scale_out(store: &str, env: Vec<(String, String)>) {
         .args([
             "study",
             "prerender",
-            "scale",
+            &slug,
             "--through-jobs",
             "--database",
             &top.database,
@@ -296,7 +306,7 @@ async fn scale_out(store: &str, env: Vec<(String, String)>) {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
     assert!(
-        out.contains(&format!("{} stimuli of \"scale\" ready", every.len())),
+        out.contains(&format!("{} stimuli of {slug:?} ready", every.len())),
         "{out}"
     );
     let (done, renders, other) = job_counts(&db).await;
@@ -353,11 +363,14 @@ async fn scale_out(store: &str, env: Vec<(String, String)>) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn two_servers_and_two_workers_share_the_postgres_store() {
-    scale_out("postgres", Vec::new()).await;
+    scale_out("postgres", Vec::new(), demo()).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn two_servers_and_two_workers_share_an_s3_store() {
     let s3 = TempS3::start();
-    scale_out(&format!("s3://{}/stimuli", s3.bucket), s3.env()).await;
+    // The same topology and checks; the test kit's small study rather than the demo's 88
+    // stimuli again, to keep CI's time (the demo's rendering takes about a minute on 2
+    // cores, and what differs here is only where the PNGs live).
+    scale_out(&format!("s3://{}/stimuli", s3.bucket), s3.env(), small_package("scale")).await;
 }
