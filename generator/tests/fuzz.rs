@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use diaphane_fuzz::{mutate, within};
 use diaphane_generator::{Recipe, StudyPackage};
-use diaphane_testkit::fuzz::{mutate, within};
 use proptest::prelude::*;
 
 fn demo(file: &str) -> Vec<u8> {

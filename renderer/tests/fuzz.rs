@@ -7,9 +7,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use diaphane_fuzz::{mutate, within};
 use diaphane_renderer::SceneSpec;
 use diaphane_renderer::geometry::load_obj_bytes;
-use diaphane_testkit::fuzz::{mutate, within};
 use proptest::prelude::*;
 
 fn repo() -> PathBuf {

@@ -4,7 +4,7 @@
 //! with right answers, and the input mutations of the fuzz tests ([`fuzz`]).
 
 mod app;
-pub mod fuzz;
+pub use diaphane_fuzz as fuzz;
 mod packages;
 mod postgres;
 mod s3;
