@@ -276,13 +276,13 @@ pub fn stimuli_known(
     row: usize,
     method: usize,
     models: &ModelRoot,
-    known: &std::sync::Mutex<std::collections::HashMap<String, String>>,
+    known: &std::sync::Mutex<diaphane_cache::Lru<String, String>>,
 ) -> Result<Vec<Planned>, PlanError> {
     plan(package, row, method)?
         .into_iter()
         .map(|t| {
             let key = serde_json::to_string(&t.spec).map_err(|e| PlanError::Spec(e.to_string()))?;
-            let cached = known.lock().map_or(None, |k| k.get(&key).cloned());
+            let cached = known.lock().map_or(None, |mut k| k.get(&key).cloned());
             let hash = match cached {
                 Some(h) => h,
                 None => {

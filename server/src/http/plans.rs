@@ -7,7 +7,7 @@
 //! `/healthz` answers 503 "warming". The cache is bounded: beyond its capacity the least
 //! recently used plans go (a plan is recomputed when asked for again).
 
-use std::collections::HashMap;
+use diaphane_cache::Lru;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -24,16 +24,14 @@ type Plan = Arc<Vec<Planned>>;
 /// Plans kept at most (a study of 16 methods × 37 rows has 592 cells).
 pub const PLAN_CAPACITY: usize = 4096;
 
-struct Entry {
-    plan: Arc<OnceCell<Plan>>,
-    used: u64,
-}
+/// A cell's plan, or its computation in flight (callers that come meanwhile wait on
+/// it). A computation evicted before it ends still answers its callers; only its plan
+/// is not kept.
+type Entry = Arc<OnceCell<Plan>>;
 
 /// The plans of cells, each computed once at a time ([`PlanCache::get_or_compute`]).
 pub struct PlanCache {
-    cells: Mutex<HashMap<CellKey, Entry>>,
-    capacity: usize,
-    clock: AtomicU64,
+    cells: Mutex<Lru<CellKey, Entry>>,
     computed: AtomicU64,
     warming: AtomicBool,
     /// Plans computed at once, whoever asks (warming or participants of different
@@ -42,10 +40,10 @@ pub struct PlanCache {
     computing: tokio::sync::Semaphore,
     /// Content hashes of the specs already resolved (spec JSON → hash): cells of one
     /// method share their stimuli in another order, so each is resolved once.
-    hashes: Arc<Mutex<HashMap<String, String>>>,
+    hashes: Arc<Mutex<Lru<String, String>>>,
 }
 
-/// Most spec → hash pairs kept (then the memo starts again).
+/// Most spec → hash pairs kept (the least recently used forgotten first).
 const MAX_KNOWN_HASHES: usize = 100_000;
 
 impl Default for PlanCache {
@@ -57,13 +55,11 @@ impl Default for PlanCache {
 impl PlanCache {
     pub fn with_capacity(capacity: usize) -> PlanCache {
         PlanCache {
-            cells: Mutex::new(HashMap::new()),
-            capacity: capacity.max(1),
-            clock: AtomicU64::new(0),
+            cells: Mutex::new(Lru::new(capacity)),
             computed: AtomicU64::new(0),
             warming: AtomicBool::new(false),
             computing: tokio::sync::Semaphore::new(std::thread::available_parallelism().map_or(2, |n| n.get())),
-            hashes: Arc::new(Mutex::new(HashMap::new())),
+            hashes: Arc::new(Mutex::new(Lru::new(MAX_KNOWN_HASHES))),
         }
     }
 
@@ -77,32 +73,13 @@ impl PlanCache {
     {
         let cell = {
             let mut cells = self.cells.lock().unwrap_or_else(PoisonError::into_inner);
-            let now = self.clock.fetch_add(1, Ordering::Relaxed);
-            if let Some(e) = cells.get_mut(&key) {
-                e.used = now;
-                e.plan.clone()
-            } else {
-                if cells.len() >= self.capacity {
-                    // The least recently used plan that is computed goes; plans being
-                    // computed stay (their callers wait on them).
-                    if let Some(old) = cells
-                        .iter()
-                        .filter(|(_, e)| e.plan.initialized())
-                        .min_by_key(|(_, e)| e.used)
-                        .map(|(k, _)| *k)
-                    {
-                        cells.remove(&old);
-                    }
+            match cells.get(&key) {
+                Some(plan) => plan.clone(),
+                None => {
+                    let plan = Arc::new(OnceCell::new());
+                    cells.insert(key, plan.clone());
+                    plan
                 }
-                let plan = Arc::new(OnceCell::new());
-                cells.insert(
-                    key,
-                    Entry {
-                        plan: plan.clone(),
-                        used: now,
-                    },
-                );
-                plan
             }
         };
         cell.get_or_try_init(|| async {
@@ -137,12 +114,7 @@ impl PlanCache {
         self.warming.load(Ordering::Relaxed)
     }
 
-    fn known_hashes(&self) -> Arc<Mutex<HashMap<String, String>>> {
-        let mut known = self.hashes.lock().unwrap_or_else(PoisonError::into_inner);
-        if known.len() > MAX_KNOWN_HASHES {
-            known.clear();
-        }
-        drop(known);
+    fn known_hashes(&self) -> Arc<Mutex<Lru<String, String>>> {
         self.hashes.clone()
     }
 }

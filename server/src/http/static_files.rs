@@ -14,7 +14,7 @@ const CSS: &str = "text/css; charset=utf-8";
 /// Every static file: its name under `/static/`, its content and its type. The vendored
 /// @fluent/bundle (web/static/vendor/fluent/) is served flat, as `fluent-*.js` (its
 /// imports name those), and the participant's catalogues as `participant.{lang}.ftl`.
-pub const STATIC_FILES: [(&str, &str, &str); 24] = [
+pub const STATIC_FILES: [(&str, &str, &str); 28] = [
     ("main.js", include_str!("../../../web/static/main.js"), JS),
     ("net.js", include_str!("../../../web/static/net.js"), JS),
     ("outbox.js", include_str!("../../../web/static/outbox.js"), JS),
@@ -75,6 +75,18 @@ pub const STATIC_FILES: [(&str, &str, &str); 24] = [
     ("admin.css", include_str!("../../../web/static/admin.css"), CSS),
     ("admin.js", include_str!("../../../web/static/admin.js"), JS),
     ("studio.js", include_str!("../../../web/static/studio.js"), JS),
+    (
+        "studio-meshes.js",
+        include_str!("../../../web/static/studio-meshes.js"),
+        JS,
+    ),
+    ("studio-net.js", include_str!("../../../web/static/studio-net.js"), JS),
+    ("studio-spec.js", include_str!("../../../web/static/studio-spec.js"), JS),
+    (
+        "studio-stats.js",
+        include_str!("../../../web/static/studio-stats.js"),
+        JS,
+    ),
 ];
 
 /// The site's icon, as browsers ask for it at `/favicon.ico` on every page (a 32×32

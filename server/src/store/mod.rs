@@ -66,6 +66,7 @@ pub use studies::{
 };
 pub use trials::{NewTrial, StoredTrial, TrialScores, check_idempotency_key, check_time_ms};
 
+use diaphane_cache::Lru;
 use diaphane_generator::StudyPackage;
 use sqlx::any::{AnyConnectOptions, AnyPoolOptions};
 use sqlx::{AnyPool, Executor, Row};
@@ -137,10 +138,12 @@ pub struct Store {
     /// `pool` itself.
     writes: AnyPool,
     backend: Backend,
-    /// Parsed study packages by study id, most recently used last (see `studies.rs`).
-    packages: std::sync::Arc<std::sync::Mutex<Vec<(i64, std::sync::Arc<StudyPackage>)>>>,
-    /// What never changes about a participant, by token (see `participants.rs`).
-    identities: std::sync::Arc<std::sync::Mutex<std::collections::HashMap<String, Identity>>>,
+    /// Parsed study packages by study id, at most [`studies::PACKAGES_KEPT`] (see
+    /// `studies.rs`).
+    packages: std::sync::Arc<std::sync::Mutex<Lru<i64, std::sync::Arc<StudyPackage>>>>,
+    /// What never changes about a participant, by token, at most
+    /// [`participants::IDENTITIES_KEPT`] (see `participants.rs`).
+    identities: std::sync::Arc<std::sync::Mutex<Lru<String, Identity>>>,
     /// The one task that writes participants' trials, in group commits
     /// (`group_commit.rs`).
     trial_writer: group_commit::TrialWriter,
@@ -268,8 +271,8 @@ impl Store {
             pool,
             writes,
             backend,
-            packages: Default::default(),
-            identities: Default::default(),
+            packages: std::sync::Arc::new(std::sync::Mutex::new(Lru::new(studies::PACKAGES_KEPT))),
+            identities: std::sync::Arc::new(std::sync::Mutex::new(Lru::new(participants::IDENTITIES_KEPT))),
             url: url.as_str().into(),
             analysis: Default::default(),
         })

@@ -11,6 +11,9 @@ use sqlx::Row;
 
 use super::{Store, StoreError, now_rfc3339};
 
+/// Parsed packages kept in memory: every open study's, for a server running a few.
+pub const PACKAGES_KEPT: usize = 16;
+
 /// Where a study is in its life: created (from a package or the dashboard), open to
 /// participants, closed to new ones.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -165,21 +168,15 @@ impl Store {
         Study::from_row(&r, "", id, self.package_of(id).await?)
     }
 
-    /// A study's package, read and parsed once per study: every participant request
+    /// A study's package, read and parsed once per study (the [`PACKAGES_KEPT`] most
+    /// recently used are kept): every participant request
     /// reads its study, and fetching and parsing the package was most of that request's
     /// time (`diaphane bench ingest`). Safe to keep because a study's package never
     /// changes after import (no statement updates it) and study ids are never reused
     /// (`AUTOINCREMENT` / `BIGSERIAL`): a re-imported slug is a new id.
     pub async fn package_of(&self, id: i64) -> Result<Arc<StudyPackage>, StoreError> {
-        const KEPT: usize = 16;
-        {
-            let mut cache = self.packages.lock().unwrap_or_else(PoisonError::into_inner);
-            if let Some(pos) = cache.iter().position(|(k, _)| *k == id) {
-                let entry = cache.remove(pos);
-                let package = entry.1.clone();
-                cache.push(entry);
-                return Ok(package);
-            }
+        if let Some(package) = self.packages.lock().unwrap_or_else(PoisonError::into_inner).get(&id) {
+            return Ok(package.clone());
         }
         let text: String = sqlx::query_scalar("SELECT package FROM studies WHERE id = $1")
             .bind(id)
@@ -188,11 +185,8 @@ impl Store {
             .ok_or_else(|| StoreError::NotFound("no such study".into()))?;
         let package = Arc::new(StudyPackage::from_json(&text).map_err(|e| StoreError::Corrupt(e.to_string()))?);
         let mut cache = self.packages.lock().unwrap_or_else(PoisonError::into_inner);
-        if !cache.iter().any(|(k, _)| *k == id) {
-            if cache.len() >= KEPT {
-                cache.remove(0);
-            }
-            cache.push((id, package.clone()));
+        if !cache.contains_key(&id) {
+            cache.insert(id, package.clone());
         }
         Ok(package)
     }

@@ -21,15 +21,21 @@ use crate::store::Store;
 mod cache;
 pub mod gc;
 mod lanes;
+mod prerender;
 pub mod remote;
 mod stimulus;
 mod store;
+mod thread;
+
+pub use prerender::*;
+use thread::*;
 
 pub use lanes::Lane;
 use lanes::{Lanes, Refused};
 
 pub use cache::MEMORY_CACHE_BYTES;
-use cache::{MemoryCache, read_png};
+use cache::{memory_cache, read_png};
+use diaphane_cache::Lru;
 use stimulus::Failure;
 pub use stimulus::{Compiled, LimitError, MAX_STIMULUS_LAYERS, MAX_STIMULUS_PIXELS, StimulusManifest, check_limits};
 pub use store::{StimulusStore, StimulusStoreError, StoredStimulus, is_stimulus_hash};
@@ -149,10 +155,11 @@ const RECENT_JOBS: usize = 64;
 struct Shared {
     inflight: Mutex<HashMap<String, Waiters>>,
     /// Budget measurements by stimulus hash (they do not change either).
-    measured: Mutex<HashMap<String, Arc<Measured>>>,
+    /// At most [`MEASURED_KEPT`], the least recently asked for forgotten first.
+    measured: Mutex<Lru<String, Arc<Measured>>>,
     /// Encoded PNGs served lately, bounded by [`MEMORY_CACHE_BYTES`]: a cached stimulus
     /// is answered without touching the disk or the database.
-    memory: Mutex<MemoryCache>,
+    memory: Mutex<Lru<String, axum::body::Bytes>>,
     /// The layer strategies the engine renders `auto` scenes with: filled from the store
     /// and by calibration, kept across engine restarts.
     chooser: SharedChooser,
@@ -307,10 +314,10 @@ impl RenderWorker {
             remote: std::sync::OnceLock::new(),
             renders_nothing: engine.is_none(),
             inflight: Mutex::new(HashMap::new()),
-            measured: Mutex::new(HashMap::new()),
+            measured: Mutex::new(Lru::new(MEASURED_KEPT)),
             failed: Mutex::new(HashMap::new()),
             chooser: SharedChooser::default(),
-            memory: Mutex::new(MemoryCache::default()),
+            memory: Mutex::new(memory_cache()),
             cache_dir,
             renders: AtomicU64::new(0),
             restarts: AtomicU64::new(0),
@@ -542,7 +549,6 @@ impl RenderWorker {
             .memory
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .files
             .get(hash)
         {
             return Some(b.clone());
@@ -555,7 +561,7 @@ impl RenderWorker {
             .memory
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .insert(hash, bytes.clone());
+            .insert(hash.to_string(), bytes.clone());
         Some(bytes)
     }
 
@@ -729,23 +735,12 @@ impl Shared {
 
 /// How long a request waits for its render or measurement before it gives up.
 pub const JOB_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(300);
+/// Stimuli whose budget measurement is remembered (each a few hundred bytes: every
+/// stimulus of a few large studies).
+pub const MEASURED_KEPT: usize = 4096;
+
 /// How long a failed stimulus is answered from memory before it is tried again.
 pub const FAILURE_MEMORY: std::time::Duration = std::time::Duration::from_secs(60);
-
-/// The worker thread's queue while it runs; when the thread ends — by request, or by a
-/// panic that escaped — the queue is closed first (nothing more can be sent into it) and
-/// then every waiting request is failed, so that none waits for ever.
-struct Stopping<'a> {
-    shared: &'a Shared,
-    lanes: Arc<Lanes<Job>>,
-}
-
-impl Drop for Stopping<'_> {
-    fn drop(&mut self) {
-        self.lanes.close();
-        self.shared.fail_pending("the render worker stopped; try again");
-    }
-}
 
 /// Why a render worker could not start.
 #[derive(Debug, thiserror::Error)]
@@ -756,310 +751,4 @@ pub enum WorkerError {
     NoGpu(diaphane_renderer::RenderError),
     #[error("the render worker could not start: {0}")]
     Thread(String),
-}
-
-/// A queued job's answer, or why there is none within [`JOB_TIMEOUT`].
-async fn reply_within<T>(rx: oneshot::Receiver<Result<T, StimulusError>>, what: &str) -> Result<T, StimulusError> {
-    match tokio::time::timeout(JOB_TIMEOUT, rx).await {
-        Ok(Ok(r)) => r,
-        Ok(Err(_)) => Err(StimulusError::Failed("the render worker dropped the job".into())),
-        Err(_) => Err(StimulusError::Failed(format!("{what} took too long"))),
-    }
-}
-
-/// Starts a worker thread with its own engine; returns its queue once the engine is
-/// started (or why it could not be).
-fn spawn_thread(
-    shared: &Arc<Shared>,
-    models: &Arc<ModelRoot>,
-    choice: &EngineChoice,
-    queue: usize,
-) -> Result<Arc<Lanes<Job>>, WorkerError> {
-    let lanes = Arc::new(Lanes::new(queue, STUDIO_QUEUE));
-    let (tx, rx) = (lanes.clone(), lanes);
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), diaphane_renderer::RenderError>>();
-    let (shared, models, choice) = (shared.clone(), models.clone(), choice.clone());
-    let thread_shared = shared.clone();
-    let handle = std::thread::Builder::new()
-        .name("render-worker".into())
-        .spawn(move || {
-            let shared = thread_shared;
-            // The device is made and used on this thread only.
-            let engine = match choice.start_with(shared.chooser.clone()) {
-                Ok(e) => e,
-                Err(e) => {
-                    let _ = ready_tx.send(Err(e));
-                    return;
-                }
-            };
-            tracing::info!("render worker on {}", engine.describe());
-            let _ = ready_tx.send(Ok(()));
-            run(&shared, rx, &models, &choice, engine)
-        })
-        .map_err(|e| WorkerError::Thread(e.to_string()))?;
-    shared
-        .threads
-        .lock()
-        .unwrap_or_else(PoisonError::into_inner)
-        .push(handle);
-    match ready_rx.recv() {
-        Ok(Ok(())) => Ok(tx),
-        Ok(Err(e)) => Err(WorkerError::NoGpu(e)),
-        Err(_) => Err(WorkerError::Thread("the render worker stopped while starting".into())),
-    }
-}
-
-/// After a panic or a lost device (the adapter reset or went away), whatever job it was
-/// (a stimulus, a studio frame, a measurement), the next job gets a new device; this one
-/// fails with the reason. The CPU engine has no device to lose.
-fn renew_if_broken(panicked: bool, engine: &mut Engine, choice: &EngineChoice, shared: &Shared) {
-    let lost = engine.gpu_renderer().is_some_and(|g| g.is_lost());
-    if (panicked || lost) && engine.gpu_renderer().is_some() {
-        tracing::warn!(panicked, lost, "starting the GPU renderer afresh");
-        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            choice.start_with(shared.chooser.clone())
-        })) {
-            Ok(Ok(e)) => *engine = e,
-            Ok(Err(e)) => tracing::error!("making the GPU renderer again: {e}"),
-            Err(_) => tracing::error!("making the GPU renderer again panicked"),
-        }
-    }
-}
-
-fn run(shared: &Shared, lanes: Arc<Lanes<Job>>, models: &ModelRoot, choice: &EngineChoice, mut engine: Engine) {
-    let stopping = Stopping { shared, lanes };
-    while let Some((lane, job)) = stopping.lanes.pop() {
-        {
-            let mut recent = shared.recent.lock().unwrap_or_else(PoisonError::into_inner);
-            if recent.len() >= RECENT_JOBS {
-                recent.pop_front();
-            }
-            recent.push_back((lane, job.name()));
-        }
-        let (hash, spec) = match job {
-            Job::Render { hash, spec } => (hash, spec),
-            Job::Measure {
-                hash,
-                spec,
-                remember,
-                reply,
-            } => {
-                let measured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    check_limits(&spec)?;
-                    measure_spec(
-                        &engine,
-                        models,
-                        &hash,
-                        spec.method.map(|m| m.name()).unwrap_or(""),
-                        &spec,
-                        1,
-                    )?
-                    .ok_or(Failure::TooDeep)
-                }));
-                renew_if_broken(measured.is_err(), &mut engine, choice, shared);
-                let measured = measured
-                    .unwrap_or(Err(Failure::Panic))
-                    .map(Arc::new)
-                    .map_err(|f| f.to_string());
-                if let Ok(m) = &measured
-                    && remember
-                {
-                    shared
-                        .measured
-                        .lock()
-                        .unwrap_or_else(PoisonError::into_inner)
-                        .insert(hash, m.clone());
-                }
-                let _ = reply.send(measured.map_err(StimulusError::Failed));
-                continue;
-            }
-            Job::Calibrate { spec, reply } => {
-                let measured = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
-                    check_limits(&spec)?;
-                    let scene = Scene::resolve((*spec).clone(), models)?;
-                    Ok(engine.measure_strategies(&scene)?)
-                }));
-                renew_if_broken(measured.is_err(), &mut engine, choice, shared);
-                let measured = measured
-                    .unwrap_or(Err(Failure::Panic))
-                    .map_err(|f| StimulusError::Failed(f.to_string()));
-                let _ = reply.send(measured);
-                continue;
-            }
-            Job::Frame { spec, encoding, reply } => {
-                let framed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
-                    check_limits(&spec)?;
-                    Ok(stimulus::render_encoded(&spec, models, &engine, encoding)?)
-                }));
-                renew_if_broken(framed.is_err(), &mut engine, choice, shared);
-                let framed = framed
-                    .unwrap_or(Err(Failure::Panic))
-                    .map(|(bytes, manifest)| Frame {
-                        bytes,
-                        encoding,
-                        manifest,
-                    })
-                    .map_err(|f| StimulusError::Failed(f.to_string()));
-                let _ = reply.send(framed);
-                continue;
-            }
-            Job::Export { spec, dir, reply } => {
-                let written = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
-                    check_limits(&spec)?;
-                    let scene = Scene::resolve((*spec).clone(), models)?;
-                    engine.render_to_dir(&scene, &dir, false)?;
-                    Ok(())
-                }));
-                renew_if_broken(written.is_err(), &mut engine, choice, shared);
-                let written = written
-                    .unwrap_or(Err(Failure::Panic))
-                    .map_err(|f| StimulusError::Failed(f.to_string()));
-                let _ = reply.send(written);
-                continue;
-            }
-            Job::Hold(until) => {
-                let _ = until.recv();
-                continue;
-            }
-            Job::Exit => {
-                tracing::warn!("render worker exiting on request");
-                return;
-            }
-        };
-        // A panic in a render (a bug, a lost device) fails this stimulus, answers its
-        // waiters and leaves the worker running for the next, with an engine started
-        // afresh (the old device may be in any state).
-        let rendered = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<_, Failure> {
-            check_limits(&spec)?;
-            Ok(stimulus::render_png(&spec, models, &engine)?)
-        }));
-        renew_if_broken(rendered.is_err(), &mut engine, choice, shared);
-        let result = rendered
-            .unwrap_or(Err(Failure::Panic))
-            .and_then(|(png, manifest)| {
-                // The manifest first: a PNG in the cache always has its manifest beside it.
-                let json = serde_json::to_vec_pretty(&manifest)?;
-                write_atomically(&shared.cached_path(&hash).with_extension("json"), &json)?;
-                write_atomically(&shared.cached_path(&hash), &png)?;
-                shared.keep_in_store(&hash, &png, &json);
-                Ok(png)
-            })
-            .map_err(|f| f.to_string());
-        match &result {
-            Ok(_) => {
-                shared.renders.fetch_add(1, Ordering::Relaxed);
-                shared
-                    .failed
-                    .lock()
-                    .unwrap_or_else(PoisonError::into_inner)
-                    .remove(&hash);
-            }
-            Err(why) => {
-                shared
-                    .failed
-                    .lock()
-                    .unwrap_or_else(PoisonError::into_inner)
-                    .insert(hash.clone(), (std::time::Instant::now(), why.clone()));
-            }
-        }
-        let result = result.map(Arc::new).map_err(StimulusError::Failed);
-        if let Err(StimulusError::Failed(e)) = &result {
-            tracing::warn!(
-                "stimulus {hash} failed: {}",
-                crate::store::cut(e, crate::store::MAX_LOGGED_CHARS)
-            );
-        }
-        let waiters = shared
-            .inflight
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .remove(&hash)
-            .unwrap_or_default();
-        for w in waiters {
-            let _ = w.send(result.clone());
-        }
-    }
-}
-
-/// What [`prerender`] reports as it goes.
-pub enum Progress<'a> {
-    /// A layer strategy measured for the kind of `spec` (and saved in the store).
-    Strategy {
-        spec: &'a SceneSpec,
-        choice: &'a StrategyChoice,
-    },
-    Stimulus(Prerendered<'a>),
-}
-
-/// One stimulus rendered (or found cached) by [`prerender`].
-pub struct Prerendered<'a> {
-    pub index: usize,
-    pub total: usize,
-    pub spec: &'a SceneSpec,
-    /// None when it was in the cache already.
-    pub render_ms: Option<f64>,
-}
-
-/// Why a study could not be prerendered.
-#[derive(Debug, thiserror::Error)]
-pub enum PrerenderError {
-    #[error(transparent)]
-    Store(#[from] crate::store::StoreError),
-    #[error(transparent)]
-    Plan(#[from] diaphane_study::plan::PlanError),
-    #[error(transparent)]
-    Worker(#[from] WorkerError),
-    #[error("stimulus {hash}: {error:?}")]
-    Stimulus { hash: String, error: StimulusError },
-}
-
-/// Renders every stimulus of every cell of the study into the cache (so that no
-/// participant waits for a render), each one recorded in the store's stimuli table;
-/// `progress` hears of each. Returns how many there are.
-pub async fn prerender(
-    store: &crate::store::Store,
-    slug: &str,
-    models: Arc<ModelRoot>,
-    cache: PathBuf,
-    stimuli_store: Option<StimulusStore>,
-    engine: EngineChoice,
-    mut progress: impl FnMut(Progress<'_>),
-) -> Result<usize, PrerenderError> {
-    let study = store.study(slug).await?;
-    let package = study.package.clone();
-    let planning = models.clone();
-    let stimuli = tokio::task::spawn_blocking(move || diaphane_study::plan::every_stimulus(&package, &planning))
-        .await
-        .map_err(|e| WorkerError::Thread(e.to_string()))??;
-    let worker = RenderWorker::start_with_store(models, cache, stimuli_store, 4, engine)?;
-    // Strategy choices first (kept in the store), so that neither these renders nor a
-    // participant's ever wait for a measurement.
-    worker.remember_strategies(store.strategy_choices().await?);
-    for (hash, spec) in &stimuli {
-        let choice = worker.calibrate(spec).await.map_err(|error| PrerenderError::Stimulus {
-            hash: hash.clone(),
-            error,
-        })?;
-        if let Some(c) = choice {
-            store.save_strategy_choice(&c).await?;
-            progress(Progress::Strategy { spec, choice: &c });
-        }
-    }
-    let total = stimuli.len();
-    for (index, (hash, spec)) in stimuli.iter().enumerate() {
-        store.remember_stimulus(hash, spec).await?;
-        let cached = worker.is_kept(hash).await;
-        let start = std::time::Instant::now();
-        worker.get(hash, spec).await.map_err(|error| PrerenderError::Stimulus {
-            hash: hash.clone(),
-            error,
-        })?;
-        progress(Progress::Stimulus(Prerendered {
-            index,
-            total,
-            spec,
-            render_ms: (!cached).then(|| start.elapsed().as_secs_f64() * 1e3),
-        }));
-    }
-    Ok(total)
 }
