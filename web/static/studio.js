@@ -5,76 +5,18 @@
 // and a newer state replaces one still waiting. An invalid spec asks for no frame, and
 // the last good frame stays up. A tab nobody touches asks for nothing.
 
+import {
+  CUES, FRAGMENT_LIMIT, KEY_LIGHT, MAX_LIGHTS, SHADING_PARAMS, THREE_POINT,
+  defaultLightsOf, expressionOf, hexOf, rgbOf, structureOf,
+} from "./studio-spec.js";
+import { meshTable } from "./studio-meshes.js";
+import { call, postJson } from "./studio-net.js";
+import { statsRows } from "./studio-stats.js";
+// The tests import the vocabulary from here too.
+export { CUES, FRAGMENT_LIMIT, KEY_LIGHT, MAX_LIGHTS, THREE_POINT, defaultLightsOf, expressionOf, structureOf };
+
 const root = typeof document !== "undefined" ? document.getElementById("studio") : null;
 const $ = (id) => document.getElementById(id);
-const csrf = root ? root.dataset.csrf : "";
-
-// The cues of the spec's expression language, with the ranges the sliders cover
-// (docs/effects.md: the thesis's GUI ranges, in Diaphane's units).
-export const CUES = {
-  base: [],
-  importance: [],
-  curvature: [["sP", 0, 4, 0.01, 0.25], ["depth_gain", 0, 50, 0.5, 10]],
-  light: [["sP", 0, 8, 0.05, 1]],
-  three_point: [["sP", 0, 8, 0.05, 1]],
-  distance: [["dP", 0, 50, 0.1, 1]],
-  fog: [["dP", 0, 50, 0.1, 5]],
-  bruckner: [["dP", 0, 20, 0.1, 2], ["sP", 0, 10, 0.05, 2.5]],
-};
-
-/** The expression text of one operator over cues, as the spec's syntax writes it. */
-export function expressionOf(operator, cues) {
-  const terms = cues.map(({ name, params }) => {
-    const kv = Object.entries(params).map(([k, v]) => `${k}=${v}`);
-    return kv.length ? `${name}(${kv.join(", ")})` : name;
-  });
-  if (terms.length === 0) return "base";
-  if (!operator || terms.length === 1) return terms[0];
-  const extra = operator === "weighted" ? [`weights=[${cues.map(() => 1).join(", ")}]`]
-    : operator === "dubois_prade" ? ["alpha=0.5"] : [];
-  return `${operator}(${[...terms, ...extra].join(", ")})`;
-}
-
-/**
- * The structured form of an expression, where it has one: a cue, or one operator over
- * cues with literal parameters. Anything else (a nested tree, weights) is null: the
- * structured editor then says the expression is edited as text.
- */
-export function structureOf(text) {
-  const cue = /^\s*([a-z_]+)\s*(?:\(([^()]*)\))?\s*$/;
-  const parseCue = (t) => {
-    const m = cue.exec(t);
-    if (!m || !(m[1] in CUES)) return null;
-    const params = {};
-    if (m[2] && m[2].trim()) {
-      for (const kv of m[2].split(",")) {
-        const [k, v] = kv.split("=").map((s) => s.trim());
-        if (!CUES[m[1]].some(([p]) => p === k) || !Number.isFinite(Number(v))) return null;
-        params[k] = Number(v);
-      }
-    }
-    return { name: m[1], params };
-  };
-  const one = parseCue(text);
-  if (one) return { operator: "", cues: [one] };
-  const op = /^\s*(probsum|max|min|einstein|bounded)\s*\((.*)\)\s*$/.exec(text);
-  if (!op) return null;
-  // Split the arguments at top-level commas.
-  const args = [];
-  let depth = 0, start = 0;
-  for (let i = 0; i < op[2].length; i++) {
-    const c = op[2][i];
-    if (c === "(") depth++;
-    else if (c === ")") depth--;
-    else if (c === "," && depth === 0) { args.push(op[2].slice(start, i)); start = i + 1; }
-  }
-  args.push(op[2].slice(start));
-  const cues = args.map(parseCue);
-  return cues.every(Boolean) ? { operator: op[1], cues } : null;
-}
-
-const hexOf = (rgb) => "#" + rgb.slice(0, 3).map((v) => Math.round(v * 255).toString(16).padStart(2, "0")).join("");
-const rgbOf = (hex) => [1, 3, 5].map((i) => Math.round((parseInt(hex.slice(i, i + 2), 16) / 255) * 1000) / 1000);
 
 // ---- the state -------------------------------------------------------------------
 const models = root ? root.dataset.models.split("|").filter(Boolean) : [];
@@ -95,38 +37,6 @@ function fromFragment() {
     try { spec = JSON.parse(decodeURIComponent(h.slice(5))); } catch { /* keep the default */ }
   }
 }
-
-// ---- requests --------------------------------------------------------------------
-/** A fetch that notices an ended session (401): the page says so, with a login link,
- * instead of showing the login page's HTML as an error. */
-async function call(url, options) {
-  const r = await fetch(url, options);
-  // A POST hears 401; a GET is sent to the login page (and fetch follows it).
-  const toLogin = r.redirected && new URL(r.url).pathname === "/admin/login";
-  if (r.status === 401 || toLogin) {
-    sessionEnded("Your session has ended.");
-    return new Response(JSON.stringify({ error: "your session has ended: log in again" }), { status: 401 });
-  }
-  if (r.status === 403) {
-    // Logged in again elsewhere: this page's security token is an old session's.
-    const text = await r.clone().text();
-    if (text.includes("security token")) sessionEnded("This page belongs to a session that has ended.");
-  }
-  return r;
-}
-function sessionEnded(why) {
-  const box = $("session-ended");
-  box.firstChild.textContent = `${why} `;
-  // Back here after logging in, with this state (the fragment) where it is short.
-  box.querySelector("a").href = `/admin/login?next=${encodeURIComponent(location.pathname + location.hash)}`;
-  box.hidden = false;
-  root.dataset.sessionEnded = "1";
-}
-const postJson = (url, body) => call(url, {
-  method: "POST",
-  headers: { "Content-Type": "application/json" },
-  body: JSON.stringify({ csrf, ...body }),
-});
 
 // ---- frames ----------------------------------------------------------------------
 let inFlight = false;
@@ -217,43 +127,13 @@ async function send() {
   }
 }
 
-function showStats({ still, size, roundTrip, server, info, digest, bytes, type }) {
-  const rows = [
-    ["frame", `${still ? "still" : "interactive"}, ${size[0]} × ${size[1]}`],
-    ["request → painted", `${roundTrip.toFixed(1)} ms`],
-    ["request → encoded (server)", `${server.toFixed(1)} ms`],
-    ["render", `${(info.render_ms ?? NaN).toFixed(1)} ms`],
-    ["encode", `${(info.encode_ms ?? NaN).toFixed(1)} ms`],
-  ];
-  if (Array.isArray(info.stages) && info.stages.length) {
-    rows.push(["render by stage", info.stages.filter(([, ms]) => ms > 0).map(([k, ms]) => `${k} ${ms.toFixed(1)}`).join(", ") + " ms"]);
-  }
-  const c = info.compiled;
+function showStats(frame) {
+  const c = frame.info.compiled;
   if (c && !spec.lights && c.lights !== compiledLights) {
     compiledLights = c.lights;
     renderLights();
   }
-  if (c) {
-    // What the scene compiles, and so what an effect that is off leaves out.
-    const parts = [`cues: ${c.cues.length ? c.cues.join(", ") : "none (base opacity)"}`, `shading ${c.shading}`];
-    if (c.colour) parts.push(`colour ${c.colour}`);
-    if (c.edges) parts.push("edges");
-    if (c.selective_transparency) parts.push("selective transparency");
-    parts.push(c.reads_neighbours ? `reads neighbours (${c.reads_neighbours})` : "no neighbour reads");
-    parts.push(c.reads_next_depth ? "reads the next depth" : "no next-depth read");
-    parts.push(`${c.lights} light${c.lights === 1 ? "" : "s"}`);
-    rows.push(["compiles", parts.join("; ")]);
-  }
-  const r = info.renderer || {};
-  if (r.strategy) rows.push(["layers formed by", r.strategy + (r.strategy_note ? ` (${r.strategy_note})` : "")]);
-  if (r.path) rows.push(["path", r.path + (r.path_reason ? ` (${r.path_reason})` : "")]);
-  if (r.adapter) rows.push(["adapter", r.adapter.name || JSON.stringify(r.adapter)]);
-  rows.push([type === "image/jpeg" ? "JPEG (a preview)" : "PNG", `${(bytes / 1024).toFixed(1)} KiB${digest ? `, SHA-256 ${digest}` : ""}`]);
-  const st = info.layer_stats || {};
-  if (st.rendered !== undefined) {
-    rows.push(["layers", `${st.rendered} of a budget of ${st.budget}; ${st.complete ? "complete" : `the scene needs ${st.needed ?? "more than 1024"}`}`]);
-  }
-  $("frame-stats").tBodies[0].replaceChildren(...rows.map(([k, v]) => {
+  $("frame-stats").tBodies[0].replaceChildren(...statsRows(frame).map(([k, v]) => {
     const tr = document.createElement("tr");
     const a = document.createElement("th"); a.textContent = k;
     const b = document.createElement("td"); b.textContent = v;
@@ -359,17 +239,10 @@ function fillControls() {
   renderLights();
   renderLabels();
   fitStage();
-  meshesOf = "";
-  loadMeshes();
+  meshes.forget();
+  meshes.load();
 }
 
-const SHADING_PARAMS = {
-  phong: [["ambient", 0, 1, 0.01, 0.25], ["diffuse", 0, 1, 0.01, 0.75], ["specular", 0, 1, 0.01, 0.2], ["shininess", 1, 256, 1, 32]],
-  lambert: [["ambient", 0, 1, 0.01, 0.25], ["diffuse", 0, 1, 0.01, 0.75]],
-  gooch: [["alpha", 0, 1, 0.01, 0.25], ["beta", 0, 1, 0.01, 0.5], ["blue", 0, 1, 0.01, 0.4], ["yellow", 0, 1, 0.01, 0.4]],
-  npr: [["ambient", 0, 1, 0.01, 0.3], ["specular_power", 1, 256, 1, 32]],
-  unlit: [],
-};
 function renderShadingParams() {
   const box = $("shading-params");
   box.replaceChildren();
@@ -389,24 +262,6 @@ function renderShadingParams() {
   }
 }
 
-
-// ---- lights ----------------------------------------------------------------------
-// The renderer's defaults where the spec has no lights (renderer/src/spec.rs): one key
-// light from the upper left, or the three-point rig where the shading or a cue needs it.
-export const KEY_LIGHT = { direction: [-0.4, 0.6, 1.0], colour: [1, 1, 1], intensity: 1 };
-export const THREE_POINT = [KEY_LIGHT,
-  { direction: [0.7, -0.2, 0.6], colour: [1, 1, 1], intensity: 0.5 },
-  { direction: [0.0, 0.4, -1.0], colour: [1, 1, 1], intensity: 0.6 }];
-export const MAX_LIGHTS = 8;
-
-/** The lights a spec without its own is drawn with. */
-export function defaultLightsOf(s, compiledLights) {
-  // The last frame says how many lights its scene compiled (a preset's shading, e.g.
-  // ghosting's NPR, included); before any frame, the spec's own fields.
-  const three = compiledLights === 3 || (compiledLights === undefined &&
-    ((s.shading && s.shading.model === "npr") || (typeof s.opacity === "string" && s.opacity.includes("three_point"))));
-  return structuredClone(three ? THREE_POINT : [KEY_LIGHT]);
-}
 let compiledLights; // of the last frame, for a spec without lights of its own
 
 function renderLights() {
@@ -540,64 +395,7 @@ function renderLabels() {
 }
 
 // ---- per mesh --------------------------------------------------------------------
-let meshesOf = "";
-async function loadMeshes() {
-  if (meshesOf === spec.model) return;
-  meshesOf = spec.model;
-  const body = $("meshes").tBodies[0];
-  body.replaceChildren();
-  const r = await call(`/admin/studio/meshes?model=${encodeURIComponent(spec.model)}`);
-  if (!r.ok) return;
-  const { meshes } = await r.json();
-  if (meshesOf !== spec.model) return;
-  for (const m of meshes) body.append(meshRow(m));
-}
-function meshOverride(name) {
-  spec.meshes = spec.meshes || {};
-  spec.meshes[name] = spec.meshes[name] || {};
-  return spec.meshes[name];
-}
-function tidyMesh(name) {
-  if (spec.meshes && spec.meshes[name] && Object.keys(spec.meshes[name]).length === 0) delete spec.meshes[name];
-  if (spec.meshes && Object.keys(spec.meshes).length === 0) delete spec.meshes;
-}
-function meshRow(m) {
-  const o = (spec.meshes && spec.meshes[m.name]) || {};
-  const tr = document.createElement("tr");
-  tr.dataset.mesh = m.name;
-  const cell = (...children) => { const td = document.createElement("td"); td.append(...children); return td; };
-  const name = `${m.name} (${m.triangles} triangles)`;
-  const visible = Object.assign(document.createElement("input"), { type: "checkbox", checked: o.visible !== false });
-  visible.setAttribute("aria-label", `${m.name}: visible`);
-  visible.addEventListener("change", () => {
-    if (visible.checked) delete meshOverride(m.name).visible; else meshOverride(m.name).visible = false;
-    tidyMesh(m.name); changed(true);
-  });
-  const colour = Object.assign(document.createElement("input"), { type: "color", value: o.colour ? hexOf(o.colour) : "#b3b3b3" });
-  colour.setAttribute("aria-label", `${m.name}: colour`);
-  const useColour = Object.assign(document.createElement("input"), { type: "checkbox", checked: !!o.colour, title: "Use this colour (off: the palette's)" });
-  useColour.setAttribute("aria-label", `${m.name}: own colour`);
-  const setColour = (still) => {
-    if (useColour.checked) meshOverride(m.name).colour = rgbOf(colour.value); else delete meshOverride(m.name).colour;
-    tidyMesh(m.name); changed(still);
-  };
-  colour.addEventListener("input", () => { useColour.checked = true; setColour(false); });
-  colour.addEventListener("change", () => request(true));
-  useColour.addEventListener("change", () => setColour(true));
-  const slider = (key, fallback) => {
-    const s = Object.assign(document.createElement("input"), { type: "range", min: 0, max: 1, step: 0.01 });
-    s.value = o[key] ?? fallback;
-    s.setAttribute("aria-label", `${m.name}: ${key}`);
-    const out = document.createElement("output");
-    out.textContent = o[key] === undefined ? "—" : String(o[key]);
-    s.addEventListener("input", () => { meshOverride(m.name)[key] = Number(s.value); out.textContent = s.value; changed(false); });
-    s.addEventListener("change", () => request(true));
-    return [s, out];
-  };
-  tr.append(cell(name), cell(visible), cell(useColour, colour), cell(...slider("opacity", (spec.material && spec.material.opacity) ?? 0.5)),
-    cell(...slider("importance", (spec.material && spec.material.importance) ?? 0.5)));
-  return tr;
-}
+const meshes = meshTable({ spec: () => spec, changed, request, call });
 
 function fitStage() {
   const stage = $("stage");
@@ -635,7 +433,7 @@ function changed(still) {
 
 function bind() {
   const on = (id, ev, f) => $(id).addEventListener(ev, f);
-  on("model", "change", () => { spec.model = $("model").value; delete spec.meshes; loadMeshes(); changed(true); });
+  on("model", "change", () => { spec.model = $("model").value; delete spec.meshes; meshes.load(); changed(true); });
   on("projection", "change", () => { spec.camera.projection = $("projection").value; changed(true); });
   for (const [id, i] of [["width", 0], ["height", 1]]) {
     on(id, "change", () => {
@@ -902,9 +700,6 @@ async function exportView() {
   }
 }
 
-/** The fragment of a link to this state: the spec itself while it is short, else a
- * state kept on the server (`#state={id}`). */
-export const FRAGMENT_LIMIT = 1500;
 async function copyLink() {
   const said = $("keep-state");
   const text = JSON.stringify(spec);

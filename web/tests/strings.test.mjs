@@ -7,7 +7,7 @@ import assert from "node:assert/strict";
 import { readdirSync, readFileSync } from "node:fs";
 
 const dir = new URL("../static/", import.meta.url);
-const modules = readdirSync(dir).filter((f) => f.endsWith(".js") && !["admin.js", "studio.js", "i18n.js"].includes(f));
+const modules = readdirSync(dir).filter((f) => f.endsWith(".js") && !["admin.js", "i18n.js"].includes(f) && !f.startsWith("studio"));
 
 // Where English is allowed: the console and problem reports (for the researcher),
 // errors, and the retry rule's own messages (net.js: for the report's detail).

@@ -3,6 +3,7 @@ import test from "node:test";
 import assert from "node:assert/strict";
 import { readFileSync } from "node:fs";
 import { CUES, expressionOf, structureOf, defaultLightsOf, KEY_LIGHT, THREE_POINT, MAX_LIGHTS } from "../static/studio.js";
+import { statsRows } from "../static/studio-stats.js";
 
 test("one operator over cues round-trips through the text", () => {
   const cues = [{ name: "curvature", params: { sP: 0.25, depth_gain: 10 } }, { name: "fog", params: { dP: 5 } }];
@@ -41,7 +42,8 @@ test("every slider's default lies in its range", () => {
 
 test("the lights shown as the default are the renderer's defaults", () => {
   // Read from the renderer's source, so the two cannot drift apart.
-  const src = readFileSync(new URL("../../renderer/src/spec.rs", import.meta.url), "utf8");
+  const src = ["mod.rs", "material.rs"]
+    .map((f) => readFileSync(new URL(`../../renderer/src/spec/${f}`, import.meta.url), "utf8")).join("\n");
   const key = /fn default_lights\(\)[\s\S]*?direction: \[([^\]]+)\]/.exec(src)[1].split(",").map(Number);
   assert.deepEqual(KEY_LIGHT.direction, key);
   const rig = [.../fn three_point_lights\(\)[\s\S]*?vec!\[([\s\S]*?)\]\n\}/.exec(src)[1].matchAll(/light\(\[([^\]]+)\], ([\d.]+)\)/g)]
@@ -56,4 +58,19 @@ test("the lights shown as the default are the renderer's defaults", () => {
   // A copy: editing it leaves the defaults alone.
   defaultLightsOf({})[0].direction[0] = 9;
   assert.equal(KEY_LIGHT.direction[0], -0.4);
+});
+
+test("a frame's stats say what it compiled, and show a dash rather than NaN", () => {
+  const rows = statsRows({
+    still: true, size: [512, 512], roundTrip: 12.34, server: 8, digest: "", bytes: 2048, type: "image/png",
+    info: { compiled: { cues: [], shading: "phong", lights: 1, reads_neighbours: null }, layer_stats: { rendered: 4, budget: 8, complete: true } },
+  });
+  const by = Object.fromEntries(rows);
+  assert.equal(by.frame, "still, 512 × 512");
+  assert.equal(by["request → painted"], "12.3 ms");
+  assert.equal(by.render, "—");
+  assert.match(by.compiles, /^cues: none \(base opacity\); shading phong; no neighbour reads; no next-depth read; 1 light$/);
+  assert.equal(by.layers, "4 of a budget of 8; complete");
+  assert.equal(by.PNG, "2.0 KiB");
+  assert.ok(rows.every(([, v]) => !v.includes("NaN")), JSON.stringify(rows));
 });
