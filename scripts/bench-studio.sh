@@ -11,7 +11,7 @@
 #
 #   scripts/bench-studio.sh [FRAMES] [DRAG_SECONDS]
 #
-# Steps 2 and 3 are ignored tests in server/tests/browser.rs, run here in release; they
+# Steps 2 and 3 are ignored tests in server/tests/browser/experimenter.rs, run here in release; they
 # assert no timing. Needs chromium and chromium-driver (make test installs them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
