@@ -124,14 +124,7 @@ pub fn generate_with_uploads(
             if recipe.gauges > 0 {
                 let id = format!("{name}-v{}-shape", k + 1);
                 let word = deck.draw();
-                let at = SceneId {
-                    id: &id,
-                    model_name: &name,
-                    view: v,
-                    seed: recipe.seed,
-                    methods,
-                    language: recipe.language,
-                };
+                let at = SceneId::new(&id, &name, v, recipe, methods);
                 let r = shape_scene(&view, &at, recipe.gauges, &word, f);
                 if let Ok(s) = &r {
                     match text_task {
@@ -157,14 +150,7 @@ pub fn generate_with_uploads(
             for j in 0..recipe.label_pairs {
                 let id = format!("{name}-v{}-depth-{}", k + 1, j + 1);
                 let pair = deck.draw_pair();
-                let at = SceneId {
-                    id: &id,
-                    model_name: &name,
-                    view: v,
-                    seed: recipe.seed,
-                    methods,
-                    language: recipe.language,
-                };
+                let at = SceneId::new(&id, &name, v, recipe, methods);
                 let r = depth_scene(&view, &at, [&pair[0], &pair[1]], f);
                 if text_task == TextTask::Thesis
                     && let Ok(s) = &r
@@ -221,14 +207,7 @@ pub fn generate_with_uploads(
     };
     if recipe.gauges > 0 {
         let word = deck.draw();
-        let at = SceneId {
-            id: "practice-shape",
-            model_name: &practice_name,
-            view: &pv,
-            seed: recipe.seed,
-            methods,
-            language: recipe.language,
-        };
+        let at = SceneId::new("practice-shape", &practice_name, &pv, recipe, methods);
         let r = practice(shape_scene(&view, &at, recipe.gauges.min(2), &word, f));
         if let Ok(s) = &r {
             match text_task {
@@ -257,14 +236,7 @@ pub fn generate_with_uploads(
     }
     if recipe.label_pairs > 0 {
         let pair = deck.draw_pair();
-        let at = SceneId {
-            id: "practice-depth",
-            model_name: &practice_name,
-            view: &pv,
-            seed: recipe.seed,
-            methods,
-            language: recipe.language,
-        };
+        let at = SceneId::new("practice-depth", &practice_name, &pv, recipe, methods);
         push(practice(depth_scene(&view, &at, [&pair[0], &pair[1]], f)), &mut scenes);
     }
     if recipe.attention_checks > 0 {
@@ -278,14 +250,7 @@ pub fn generate_with_uploads(
             {
                 let name = if task == Task::Shape { "shape" } else { "depth" };
                 let id = format!("attention-{name}-{}", j + 1);
-                let at = SceneId {
-                    id: &id,
-                    model_name: &practice_name,
-                    view: &pv,
-                    seed: recipe.seed,
-                    methods,
-                    language: recipe.language,
-                };
+                let at = SceneId::new(&id, &practice_name, &pv, recipe, methods);
                 let r = match task {
                     Task::Depth => {
                         let pair = deck.draw_pair();
@@ -327,14 +292,7 @@ pub fn generate_with_uploads(
             view_spec(&t.file, recipe.size, recipe.zoom, &t.view),
             f,
         )?;
-        let at = SceneId {
-            id: &id,
-            model_name,
-            view: &t.view,
-            seed: recipe.seed,
-            methods,
-            language: recipe.language,
-        };
+        let at = SceneId::new(&id, model_name, &t.view, recipe, methods);
         let r = shape_scene(&view, &at, 0, &word, f).map(|mut s| {
             s.task = Task::Text;
             s.practice = *is_practice;

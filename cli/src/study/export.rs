@@ -2,39 +2,30 @@
 
 use super::*;
 
+/// What `export trials` and `export participants` take.
+#[derive(Args)]
+pub struct TableArgs {
+    #[arg(long)]
+    study: String,
+    /// The file to write (`-`: standard output).
+    #[arg(long)]
+    out: PathBuf,
+    /// Include pilot runs, with a `pilot` column (left out by default).
+    #[arg(long)]
+    include_pilots: bool,
+    /// The version fit to share (OSF, Zenodo): panel ids dropped, user agents as
+    /// browser and OS families, clock times as seconds since consent, the
+    /// experimenter's free-text reasons replaced (the codebook says each rule).
+    #[arg(long)]
+    deidentify: bool,
+}
+
 #[derive(Subcommand)]
 pub enum ExportCommand {
     /// trials.csv: one row per trial (`diaphane export codebook` describes the columns).
-    Trials {
-        #[arg(long)]
-        study: String,
-        /// The file to write (`-`: standard output).
-        #[arg(long)]
-        out: PathBuf,
-        /// Include pilot runs, with a `pilot` column (left out by default).
-        #[arg(long)]
-        include_pilots: bool,
-        /// The version fit to share (OSF, Zenodo): panel ids dropped, user agents as
-        /// browser and OS families, clock times as seconds since consent, the
-        /// experimenter's free-text reasons replaced (the codebook says each rule).
-        #[arg(long)]
-        deidentify: bool,
-    },
+    Trials(TableArgs),
     /// participants.csv: one row per participant.
-    Participants {
-        #[arg(long)]
-        study: String,
-        #[arg(long)]
-        out: PathBuf,
-        /// Include pilot runs, with a `pilot` column (left out by default).
-        #[arg(long)]
-        include_pilots: bool,
-        /// The version fit to share (OSF, Zenodo): panel ids dropped, user agents as
-        /// browser and OS families, clock times as seconds since consent, the
-        /// experimenter's free-text reasons replaced (the codebook says each rule).
-        #[arg(long)]
-        deidentify: bool,
-    },
+    Participants(TableArgs),
     /// codebook.csv: every column of both files with its type, unit and meaning.
     Codebook {
         /// The file to write (`-`: standard output).
@@ -44,24 +35,9 @@ pub enum ExportCommand {
 }
 
 pub fn export(what: ExportCommand, database: &str) -> Result<()> {
-    let opts = |include_pilots: bool, deidentify: bool| ExportOptions {
-        include_pilots,
-        deidentify,
-        participant: None,
-    };
-    let (study, out, table, opts) = match &what {
-        ExportCommand::Trials {
-            study,
-            out,
-            include_pilots,
-            deidentify,
-        } => (study, out, Table::Trials, opts(*include_pilots, *deidentify)),
-        ExportCommand::Participants {
-            study,
-            out,
-            include_pilots,
-            deidentify,
-        } => (study, out, Table::Participants, opts(*include_pilots, *deidentify)),
+    let (a, table) = match &what {
+        ExportCommand::Trials(a) => (a, Table::Trials),
+        ExportCommand::Participants(a) => (a, Table::Participants),
         ExportCommand::Codebook { out } => {
             let bytes = diaphane_server::export::codebook_csv();
             if out.as_os_str() == "-" {
@@ -74,6 +50,12 @@ pub fn export(what: ExportCommand, database: &str) -> Result<()> {
             }
             return Ok(());
         }
+    };
+    let (study, out) = (&a.study, &a.out);
+    let opts = ExportOptions {
+        include_pilots: a.include_pilots,
+        deidentify: a.deidentify,
+        participant: None,
     };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(async {

@@ -61,15 +61,11 @@ pub(crate) fn attention_shape_scene(
         s.attention_check = true;
         s.instruction = Some(shape_check_instruction(at.language));
         checked += 1;
-        match accept(view, at, fairness, s) {
-            Ok(s) => return Ok(s),
-            Err(p) => reasons.add_problem(p),
+        if let Some(s) = accept_or_tally(view, at, fairness, s, checked, &mut reasons) {
+            return Ok(s);
         }
     }
-    Err(Rejection {
-        scene: at.id.into(),
-        reason: reasons.summary(ATTENTION_GAUGE_CANDIDATES as u32, checked),
-    })
+    Err(reasons.rejection(at.id, ATTENTION_GAUGE_CANDIDATES as u32, checked))
 }
 
 /// A depth attention check: a depth scene placed as any other, whose farther label is
@@ -86,14 +82,7 @@ pub(crate) fn attention_depth_scene(
     for attempt in 0..ATTENTION_ATTEMPTS {
         // Each attempt its own random stream; the scene keeps the check's id.
         let id = format!("{}#{attempt}", at.id);
-        let tried = SceneId {
-            id: &id,
-            model_name: at.model_name,
-            view: at.view,
-            seed: at.seed,
-            methods: at.methods,
-            language: at.language,
-        };
+        let tried = SceneId { id: &id, ..*at };
         match depth_scene(view, &tried, words, fairness) {
             Ok(s) => match label_in_front(view, at, fairness, s) {
                 Ok(s) => return Ok(s),

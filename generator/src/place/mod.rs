@@ -28,6 +28,13 @@ impl Reasons {
         }
         self.add(p.kind);
     }
+    /// The scene `id` could not be placed: why, from the tally.
+    pub(crate) fn rejection(&self, id: &str, attempts: u32, checked: u32) -> Rejection {
+        Rejection {
+            scene: id.into(),
+            reason: self.summary(attempts, checked),
+        }
+    }
     pub(crate) fn summary(&self, attempts: u32, checked: u32) -> String {
         let mut v: Vec<(&String, &u32)> = self.0.iter().collect();
         v.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
@@ -169,6 +176,27 @@ pub(crate) struct SceneId<'a> {
     pub(crate) language: Language,
 }
 
+impl<'a> SceneId<'a> {
+    /// Scene `id` of the model named `model_name` seen from `view`, in the study that
+    /// `recipe` and `methods` describe.
+    pub(crate) fn new(
+        id: &'a str,
+        model_name: &'a str,
+        view: &'a View,
+        recipe: &'a Recipe,
+        methods: &'a [StudyMethod],
+    ) -> SceneId<'a> {
+        SceneId {
+            id,
+            model_name,
+            view,
+            seed: recipe.seed,
+            methods,
+            language: recipe.language,
+        }
+    }
+}
+
 pub(crate) fn base_scene(at: &SceneId<'_>, task: Task, spec: SceneSpec) -> PackageScene {
     PackageScene {
         id: at.id.to_string(),
@@ -205,6 +233,26 @@ pub(crate) fn accept(
         t.looks = looks.get(&t.text).cloned().unwrap_or_default();
     }
     Ok(s)
+}
+
+/// [`accept`] of the `checked`-th candidate that got the full check: the scene, or
+/// `None` with the refusal tallied in `reasons`.
+pub(crate) fn accept_or_tally(
+    view: &ViewContext,
+    at: &SceneId<'_>,
+    fairness: &Fairness,
+    s: PackageScene,
+    checked: u32,
+    reasons: &mut Reasons,
+) -> Option<PackageScene> {
+    match accept(view, at, fairness, s) {
+        Ok(s) => Some(s),
+        Err(p) => {
+            tracing::debug!("{}: candidate {checked} refused: {}", at.id, p.detail);
+            reasons.add_problem(p);
+            None
+        }
+    }
 }
 
 #[cfg(test)]

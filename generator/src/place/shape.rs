@@ -107,16 +107,9 @@ pub(crate) fn shape_scene(
             labels: vec![label_truth(placed, anchor, view.map.width, depth, surface, None)],
         };
         checked += 1;
-        match accept(view, at, fairness, s) {
-            Ok(s) => return Ok(s),
-            Err(p) => {
-                tracing::debug!("{id}: candidate {checked} refused: {}", p.detail);
-                reasons.add_problem(p)
-            }
+        if let Some(s) = accept_or_tally(view, at, fairness, s, checked, &mut reasons) {
+            return Ok(s);
         }
     }
-    Err(Rejection {
-        scene: id.into(),
-        reason: reasons.summary(attempts, checked),
-    })
+    Err(reasons.rejection(id, attempts, checked))
 }
