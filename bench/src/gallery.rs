@@ -570,5 +570,79 @@ pub fn gallery(
     .context("rendering the gallery page")?;
     std::fs::write(out.join("index.html"), page).with_context(|| format!("writing {}", out.display()))?;
     std::fs::write(out.join("gallery.css"), include_str!("../../web/static/gallery.css"))?;
+    write_methods_strip(&rendered, out)?;
     Ok(rendered)
+}
+
+/// The file [`gallery`] writes the four methods on one model into, side by side: the
+/// README's first picture (`docs/screens/methods.png` is a copy).
+pub const METHODS_STRIP: &str = "methods.png";
+
+/// Pixels between the images of a strip (white, the stimuli's background).
+const STRIP_GAP: u32 = 8;
+
+/// Writes [`METHODS_STRIP`]: the first model's four method cards of the "methods"
+/// section, each at the size it was rendered (a stimulus is never scaled). Nothing is
+/// written when that section is absent or one of its four failed.
+fn write_methods_strip(sections: &[Section], out: &Path) -> Result<()> {
+    let Some(methods) = sections.iter().find(|s| s.id == "methods") else {
+        return Ok(());
+    };
+    let first = &methods.cards[..methods.cards.len().min(4)];
+    if first.len() < 4 || first.iter().any(|c| c.error.is_some()) {
+        return Ok(());
+    }
+    let images = first
+        .iter()
+        .map(|c| {
+            let path = out.join(&c.dir).join("composite.png");
+            image::open(&path)
+                .with_context(|| format!("reading {}", path.display()))
+                .map(|i| i.to_rgba8())
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let path = out.join(METHODS_STRIP);
+    side_by_side(&images, STRIP_GAP)
+        .save(&path)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Images in a row, top-aligned, `gap` white pixels apart and on white where one is
+/// shorter than the tallest; every image is copied pixel for pixel.
+pub fn side_by_side(images: &[image::RgbaImage], gap: u32) -> image::RgbaImage {
+    let width = images.iter().map(|i| i.width()).sum::<u32>() + gap * images.len().saturating_sub(1) as u32;
+    let height = images.iter().map(|i| i.height()).max().unwrap_or(0);
+    let mut strip = image::RgbaImage::from_pixel(width, height, image::Rgba([255, 255, 255, 255]));
+    let mut x = 0;
+    for i in images {
+        image::imageops::replace(&mut strip, i, x as i64, 0);
+        x += i.width() + gap;
+    }
+    strip
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::{Rgba, RgbaImage};
+
+    #[test]
+    fn a_strip_copies_each_image_unscaled_with_white_between_and_below() {
+        let red = RgbaImage::from_pixel(3, 2, Rgba([255, 0, 0, 255]));
+        let blue = RgbaImage::from_pixel(2, 4, Rgba([0, 0, 255, 128]));
+        let s = side_by_side(&[red, blue], 1);
+        assert_eq!(s.dimensions(), (3 + 1 + 2, 4));
+        let white = Rgba([255, 255, 255, 255]);
+        for y in 0..4 {
+            for x in 0..6 {
+                let want = match (x, y) {
+                    (0..=2, 0..=1) => Rgba([255, 0, 0, 255]),
+                    (4..=5, _) => Rgba([0, 0, 255, 128]),
+                    _ => white,
+                };
+                assert_eq!(*s.get_pixel(x, y), want, "pixel ({x}, {y})");
+            }
+        }
+        assert_eq!(side_by_side(&[], STRIP_GAP).dimensions(), (0, 0));
+    }
 }

@@ -46,40 +46,32 @@ fn before_tests(text: &str) -> &str {
     text.find("#[cfg(test)]\nmod ").map_or(text, |i| &text[..i])
 }
 
-/// A source file does one job: none is over 800 lines before its inline tests. The
-/// files listed were over when this check was written; they may shrink, never grow,
-/// and leave the list once under (issue "Code health").
+/// A source file does one job: none is over 800 lines before its inline tests (the
+/// participant page's scripts, `web/static/`, too). When this check was written, 11
+/// Rust files were over; issue "Code health" split them by job.
 #[test]
 fn no_source_file_grows_past_800_lines() {
     const MAX_LINES: usize = 800;
-    const OVER_ALREADY: &[(&str, usize)] = &[
-        ("generator/src/lib.rs", 1851),
-        ("server/src/http/admin/studies.rs", 1457),
-        ("renderer/src/gpu/mod.rs", 1318),
-        ("study/src/analysis/mod.rs", 1207),
-        ("study/src/plot.rs", 1112),
-        ("server/src/worker/mod.rs", 1065),
-        ("cli/src/study.rs", 980),
-        ("server/src/http/participant.rs", 961),
-        ("renderer/src/spec.rs", 949),
-        ("server/src/store/participants.rs", 884),
-        ("study/src/quality.rs", 829),
-    ];
     let mut problems = Vec::new();
     for (name, text) in sources() {
         let lines = before_tests(&text).lines().count();
-        match OVER_ALREADY.iter().find(|(n, _)| *n == name) {
-            Some((_, ceiling)) if lines > *ceiling => {
-                problems.push(format!("{name}: {lines} lines, more than the {ceiling} it had"))
-            }
-            Some(_) if lines <= MAX_LINES => problems.push(format!(
-                "{name}: {lines} lines, now under {MAX_LINES}: take it off the list"
-            )),
-            Some(_) => {}
-            None if lines > MAX_LINES => problems.push(format!("{name}: {lines} lines (at most {MAX_LINES})")),
-            None => {}
+        if lines > MAX_LINES {
+            problems.push(format!("{name}: {lines} lines (at most {MAX_LINES})"));
         }
     }
+    let web = repo().join("web/static");
+    let mut scripts = 0;
+    for entry in std::fs::read_dir(&web).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|x| x == "js") {
+            scripts += 1;
+            let lines = std::fs::read_to_string(&path).unwrap().lines().count();
+            if lines > MAX_LINES {
+                problems.push(format!("{}: {lines} lines (at most {MAX_LINES})", path.display()));
+            }
+        }
+    }
+    assert!(scripts > 5, "found only {scripts} scripts in {}", web.display());
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
 
@@ -102,4 +94,47 @@ fn no_lock_panics_on_a_poisoned_mutex() {
         }
     }
     assert!(found.is_empty(), "locks that panic on poison:\n{}", found.join("\n"));
+}
+
+/// The README shows before it explains: its pictures come before the Quick start, each
+/// one a PNG in the repository, and the Quick start is exactly the two commands.
+#[test]
+fn the_readme_shows_what_it_makes_before_its_two_commands() {
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let quick = readme.find("## Quick start").expect("a Quick start section");
+    let image = regex::Regex::new(r"!\[[^\]]+\]\(([^)]+)\)").unwrap();
+    let pictures: Vec<&str> = image
+        .captures_iter(&readme[..quick])
+        .map(|c| c.get(1).unwrap().as_str())
+        .collect();
+    assert!(
+        pictures.len() >= 3,
+        "the methods, the participant's page and the results: {pictures:?}"
+    );
+    for p in &pictures {
+        let bytes = std::fs::read(repo().join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+        assert!(
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,
+            "{p} is no picture"
+        );
+    }
+    let intro = readme[..quick].split("![").next().unwrap();
+    let sentences = intro
+        .lines()
+        .skip(1)
+        .collect::<Vec<_>>()
+        .join(" ")
+        .matches(". ")
+        .count()
+        + 1;
+    assert!(
+        sentences <= 2,
+        "the first paragraph says what Diaphane is in two sentences: {intro}"
+    );
+    let block = &readme[quick..];
+    let start = block.find("```sh\n").unwrap() + 6;
+    let commands: Vec<&str> = block[start..block[start..].find("```").unwrap() + start]
+        .lines()
+        .collect();
+    assert_eq!(commands, ["make run", "make test"]);
 }
