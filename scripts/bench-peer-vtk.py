@@ -60,7 +60,7 @@ def case(path, size, repeat, png_dir):
     prop.SetOpacity(0.5)
     prop.BackfaceCullingOff()
     prop.SetColor(0.8, 0.8, 0.8)
-    # Diaphane's default shading (renderer/src/spec.rs): Blinn-Phong with ambient 0.25,
+    # Diaphane's default shading (renderer/src/spec/): Blinn-Phong with ambient 0.25,
     # diffuse 0.75, specular 0.2, shininess 32, two-sided, one white light from
     # (-0.4, 0.6, 1) in view space, so that both compute the same lighting per fragment.
     prop.SetAmbientColor(0.8, 0.8, 0.8)
