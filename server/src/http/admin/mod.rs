@@ -69,27 +69,52 @@ pub struct AdminRoute {
     pub streamed: bool,
 }
 
+/// What a route's request body may be, declared beside it in the route table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BodyKind {
+    /// A form or a JSON object, read whole: at most [`FORM_LIMIT`].
+    Form,
+    /// A study package, read whole: at most [`UPLOAD_LIMIT`].
+    Package,
+    /// A model file, read by the handler as it arrives and written to a file (never held
+    /// whole): at most the model limit and a form's worth of fields.
+    Streamed,
+}
+
+impl BodyKind {
+    pub fn limit(self) -> usize {
+        match self {
+            BodyKind::Form => FORM_LIMIT,
+            BodyKind::Package => UPLOAD_LIMIT,
+            BodyKind::Streamed => crate::models::MAX_MODEL_BYTES as usize + FORM_LIMIT,
+        }
+    }
+}
+
+/// A route whose body is a form ([`BodyKind::Form`]).
 fn route(
     method: Method,
     path: &'static str,
     need: Need,
     handler: MethodRouter<Arc<AppState>>,
 ) -> (AdminRoute, MethodRouter<Arc<AppState>>) {
-    let streamed = path == "/admin/models" && method == Method::POST;
-    let body_limit = if path == "/admin/studies" && method == Method::POST {
-        UPLOAD_LIMIT
-    } else if streamed {
-        crate::models::MAX_MODEL_BYTES as usize + FORM_LIMIT
-    } else {
-        FORM_LIMIT
-    };
+    route_with(method, path, need, BodyKind::Form, handler)
+}
+
+fn route_with(
+    method: Method,
+    path: &'static str,
+    need: Need,
+    body: BodyKind,
+    handler: MethodRouter<Arc<AppState>>,
+) -> (AdminRoute, MethodRouter<Arc<AppState>>) {
     (
         AdminRoute {
             method,
             path,
             need,
-            body_limit,
-            streamed,
+            body_limit: body.limit(),
+            streamed: body == BodyKind::Streamed,
         },
         handler,
     )
@@ -104,7 +129,13 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         route(p.clone(), "/admin/login", Anyone, post(accounts::login)),
         route(p.clone(), "/admin/logout", Login, post(accounts::logout)),
         route(g.clone(), "/admin", Login, get(studies::list)),
-        route(p.clone(), "/admin/studies", Login, post(studies::upload)),
+        route_with(
+            p.clone(),
+            "/admin/studies",
+            Login,
+            BodyKind::Package,
+            post(studies::upload),
+        ),
         route(p.clone(), "/admin/studies/generate", Login, post(studies::generate)),
         route(g.clone(), "/admin/uploads/{id}", Login, get(uploads::job)),
         route(g.clone(), "/admin/studio", Login, get(studio::page)),
@@ -142,7 +173,13 @@ fn routes() -> Vec<(AdminRoute, MethodRouter<Arc<AppState>>)> {
         route(p.clone(), "/admin/studio/states", Login, post(studio::save_state)),
         route(g.clone(), "/admin/studio/states/{id}", Login, get(studio::state_of)),
         route(g.clone(), "/admin/models", Login, get(models::page)),
-        route(p.clone(), "/admin/models", Login, post(models::upload)),
+        route_with(
+            p.clone(),
+            "/admin/models",
+            Login,
+            BodyKind::Streamed,
+            post(models::upload),
+        ),
         route(p.clone(), "/admin/models/{id}/delete", Login, post(models::delete)),
         route(
             g.clone(),
@@ -570,3 +607,36 @@ pub fn see_other(to: &str) -> Response {
 }
 
 pub type PageResult = Result<Response, HtmlError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn body_limits_are_what_the_route_table_declares() {
+        let table = route_table();
+        let post = |path: &str| {
+            table
+                .iter()
+                .find(|r| r.method == Method::POST && r.path == path)
+                .unwrap_or_else(|| panic!("POST {path}"))
+                .clone()
+        };
+        assert_eq!(post("/admin/studies").body_limit, UPLOAD_LIMIT);
+        assert!(!post("/admin/studies").streamed);
+        let models = post("/admin/models");
+        assert!(models.streamed && models.body_limit > crate::models::MAX_MODEL_BYTES as usize);
+        // Every other route takes a form's worth at most.
+        let others: Vec<_> = table
+            .iter()
+            .filter(|r| r.body_limit != FORM_LIMIT)
+            .map(|r| r.path)
+            .collect();
+        assert_eq!(others, ["/admin/studies", "/admin/models"]);
+        assert!(
+            table
+                .iter()
+                .all(|r| r.streamed == (r.path == "/admin/models" && r.method == Method::POST))
+        );
+    }
+}
