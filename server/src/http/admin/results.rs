@@ -240,8 +240,8 @@ struct ResultsPage<'a> {
 }
 
 /// The variable a part's accuracy is read from (lower is better).
-fn accuracy_variable(part: &str) -> &'static str {
-    analysis::Part::parse(part).map_or("", |p| p.accuracy().name())
+fn accuracy_variable(part: analysis::Part) -> &'static analysis::Variable {
+    part.accuracy().info()
 }
 
 fn pooled<'r>(r: &'r Report, part: &str, variable: &str) -> Vec<&'r Summary> {
@@ -312,8 +312,8 @@ fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable, methods: 
     )
 }
 
-fn tradeoff_svg(r: &Report, part: &str) -> String {
-    let acc = analysis::variable(accuracy_variable(part)).expect("a known variable");
+fn tradeoff_svg(r: &Report, p: analysis::Part) -> String {
+    let (part, acc) = (p.as_str(), accuracy_variable(p));
     let times = pooled(r, part, "time_ms");
     let points: Vec<TradeoffPoint> = pooled(r, part, acc.name)
         .into_iter()
@@ -355,11 +355,12 @@ pub async fn page(
     );
     let methods = study_methods(study);
     let mut parts = Vec::new();
-    for part in analysis::Part::ALL.map(analysis::Part::as_str) {
+    for p in analysis::Part::ALL {
+        let part = p.as_str();
         if !r.summaries.iter().any(|s| s.part == part) {
             continue;
         }
-        let acc = accuracy_variable(part);
+        let acc = accuracy_variable(p).name;
         let times = pooled(r, part, "time_ms");
         let accs = pooled(r, part, acc);
         let side = methods
@@ -463,7 +464,7 @@ pub async fn page(
         parts.push(PartView {
             name: part,
             accuracy_label: analysis::variable(acc).map(|v| v.label).unwrap_or(""),
-            tradeoff: tradeoff_svg(r, part),
+            tradeoff: tradeoff_svg(r, p),
             side,
             variables,
         });
@@ -529,12 +530,13 @@ pub async fn plot(
 ) -> Result<Response, HtmlError> {
     let not_found = || HtmlError(ApiError::NotFound(format!("no plot {part}/{file}")));
     let name = file.strip_suffix(".svg").ok_or_else(not_found)?;
-    let part: &'static str = analysis::Part::parse(&part).ok_or_else(not_found)?.as_str();
+    let p = analysis::Part::parse(&part).ok_or_else(not_found)?;
+    let part = p.as_str();
     let study = a.study()?;
     let cached = report(&state, study, &q.options()?).await?;
     let r = &*cached.report;
     let svg = if name == "tradeoff" {
-        tradeoff_svg(r, part)
+        tradeoff_svg(r, p)
     } else {
         interval_svg(
             r,
