@@ -59,9 +59,8 @@ pub struct CachedReport {
     pub trials_read: u64,
 }
 
-#[derive(Default)]
 pub(crate) struct AnalysisCache {
-    entries: std::sync::Mutex<Vec<(Key, Arc<tokio::sync::Mutex<Entry>>)>>,
+    entries: std::sync::Mutex<diaphane_cache::Lru<Key, Arc<tokio::sync::Mutex<Entry>>>>,
     /// Versions for every dataset of this store, never reused: a dataset rebuilt after an
     /// error never takes an old fit for its own.
     versions: std::sync::atomic::AtomicU64,
@@ -446,6 +445,15 @@ fn install(e: &mut Entry, version: u64, confidence: u64, rows: Vec<MixedRow>) {
     });
 }
 
+impl Default for AnalysisCache {
+    fn default() -> Self {
+        AnalysisCache {
+            entries: std::sync::Mutex::new(diaphane_cache::Lru::new(DATASETS)),
+            versions: Default::default(),
+        }
+    }
+}
+
 impl AnalysisCache {
     fn next_version(&self) -> u64 {
         self.versions.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1
@@ -455,17 +463,11 @@ impl AnalysisCache {
     /// [`DATASETS`].
     fn entry(&self, key: Key) -> Arc<tokio::sync::Mutex<Entry>> {
         let mut entries = self.entries.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(i) = entries.iter().position(|(k, _)| *k == key) {
-            let e = entries.remove(i);
-            let arc = e.1.clone();
-            entries.push(e);
-            return arc;
-        }
-        if entries.len() >= DATASETS {
-            entries.remove(0);
+        if let Some(e) = entries.get(&key) {
+            return e.clone();
         }
         let e = Arc::new(tokio::sync::Mutex::new(Entry::default()));
-        entries.push((key, e.clone()));
+        entries.insert(key, e.clone());
         e
     }
 }
