@@ -289,7 +289,11 @@ async fn time_bounds(url: &str) {
         .unwrap()
         .report(&diaphane_study::analysis::Options::default())
         .unwrap();
-    for s in report.summaries.iter().filter(|s| s.variable == "time_ms") {
+    for s in report
+        .summaries
+        .iter()
+        .filter(|s| s.variable == diaphane_study::Var::Time)
+    {
         let mean = s.estimate.unwrap();
         assert!((50.0..=1_800_000.0).contains(&mean), "{}: {mean}", s.part);
     }

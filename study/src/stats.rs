@@ -138,6 +138,13 @@ pub enum RateInterval {
     ClopperPearson,
 }
 
+/// Written as its name (`adjusted-wald`, …), as `--rate-interval` takes it.
+impl serde::Serialize for RateInterval {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
 impl RateInterval {
     pub fn name(self) -> &'static str {
         match self {

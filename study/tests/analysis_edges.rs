@@ -44,7 +44,7 @@ fn report(var: Var, values: &[&[f64]], unit: Unit) -> Report {
 fn check(r: &Report, why: &str) {
     let finite = |x: Option<f64>| x.is_none_or(f64::is_finite);
     for s in &r.summaries {
-        let var = Var::by_name(&s.variable).unwrap();
+        let var = s.variable;
         let (lo, hi) = domain(var);
         // A geometric mean, exp(mean(ln x)), of times at a bound may round past it.
         let (lo, hi) = (lo - 1e-12 * lo.abs(), hi + 1e-12 * hi.abs());
@@ -72,7 +72,7 @@ fn check(r: &Report, why: &str) {
         );
         if let (Some(e), Some(l), Some(h)) = (c.estimate, c.ci_low, c.ci_high) {
             assert!(l <= e && e <= h, "{why}: {c:?}");
-            let var = Var::by_name(&c.variable).unwrap();
+            let var = c.variable;
             let (lo, hi) = domain(var);
             match var.scale() {
                 Scale::Mean => assert!(-(hi - lo) <= l && h <= hi - lo, "{why}: {c:?}"),
@@ -139,7 +139,7 @@ fn no_data_gives_no_rows_and_no_nan() {
         check(&r, "empty");
         // A part with trials but none of this variable: no row for it.
         let r = report(Var::AngleError, &[&[10.0]], unit);
-        assert!(r.summaries.iter().all(|s| s.variable == "angle_error_deg"));
+        assert!(r.summaries.iter().all(|s| s.variable == Var::AngleError));
         check(&r, "one variable only");
     }
 }
@@ -303,9 +303,9 @@ fn signed_tilt_is_counted_not_summarised() {
         .report(&Options::default())
         .unwrap();
     check(&r, "tilt");
-    assert!(r.summaries.iter().all(|s| s.variable == "abs_tilt_error_deg"));
-    assert!(r.mixed.iter().all(|m| m.variable != "tilt_error_deg"));
-    let left = r.left_out.iter().find(|l| l.variable == "tilt_error_deg").unwrap();
+    assert!(r.summaries.iter().all(|s| s.variable == Var::AbsTiltError));
+    assert!(r.mixed.iter().all(|m| m.variable != Var::TiltError));
+    let left = r.left_out.iter().find(|l| l.variable == Var::TiltError).unwrap();
     assert_eq!(left.values, 4);
     // Reversals are large errors in |tilt|: a's participants err by 179° and 180°.
     let a = r.summaries.iter().find(|s| s.method == "a").unwrap();

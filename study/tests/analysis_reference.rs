@@ -7,7 +7,7 @@
 //! tests, statsmodels' `CompareMeans`, `anova_oneway` and `multipletests`, and
 //! `MixedLM` fitted by REML with tight tolerances).
 
-use diaphane_study::analysis::{Dataset, Observation, Options, Report, Unit, VARIABLES, Var, domain, read_csv};
+use diaphane_study::analysis::{Dataset, Observation, Options, Part, Report, Unit, VARIABLES, Var, domain, read_csv};
 use serde_json::Value;
 
 fn data_dir() -> std::path::PathBuf {
@@ -48,14 +48,14 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
     let mut checked = 0;
     for (name, want) in datasets {
         let r = report_of(name, Unit::Participant);
-        assert_eq!(r.unit, "participant");
+        assert_eq!(r.unit, Unit::Participant);
         // Signed tilt errors are read and not summarised (|tilt error| is): the vectors
         // have none, the report none either, and it says how many it left out.
-        assert!(r.summaries.iter().all(|s| s.variable != "tilt_error_deg"), "{name}");
-        assert!(r.comparisons.iter().all(|c| c.variable != "tilt_error_deg"));
-        assert!(r.omnibus.iter().all(|o| o.variable != "tilt_error_deg"));
-        assert!(r.mixed.iter().all(|m| m.variable != "tilt_error_deg"));
-        let tilt = r.left_out.iter().find(|l| l.variable == "tilt_error_deg").unwrap();
+        assert!(r.summaries.iter().all(|s| s.variable != Var::TiltError), "{name}");
+        assert!(r.comparisons.iter().all(|c| c.variable != Var::TiltError));
+        assert!(r.omnibus.iter().all(|o| o.variable != Var::TiltError));
+        assert!(r.mixed.iter().all(|m| m.variable != Var::TiltError));
+        let tilt = r.left_out.iter().find(|l| l.variable == Var::TiltError).unwrap();
         assert!(
             tilt.values > 0 && tilt.reason.contains("abs_tilt_error_deg"),
             "{tilt:?}"
@@ -65,7 +65,10 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
                 .summaries
                 .iter()
                 .find(|s| {
-                    s.part == w["part"] && s.variable == w["variable"] && s.method == w["method"] && s.model.is_none()
+                    s.part.as_str() == w["part"]
+                        && s.variable.name() == w["variable"]
+                        && s.method == w["method"]
+                        && s.model.is_none()
                 })
                 .unwrap_or_else(|| panic!("{name}: no summary for {w}"));
             assert_eq!(s.n, w["n"].as_u64().unwrap(), "{name}: {w}");
@@ -91,7 +94,9 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
             let c = r
                 .comparisons
                 .iter()
-                .find(|c| c.part == w["part"] && c.variable == w["variable"] && c.a == w["a"] && c.b == w["b"])
+                .find(|c| {
+                    c.part.as_str() == w["part"] && c.variable.name() == w["variable"] && c.a == w["a"] && c.b == w["b"]
+                })
                 .unwrap_or_else(|| panic!("{name}: no comparison for {w}"));
             assert_eq!(c.test, w["test"].as_str().unwrap(), "{name}");
             assert_eq!((c.n_a, c.n_b), (w["n_a"].as_u64().unwrap(), w["n_b"].as_u64().unwrap()));
@@ -125,7 +130,7 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
             let o = r
                 .omnibus
                 .iter()
-                .find(|o| o.part == w["part"] && o.variable == w["variable"])
+                .find(|o| o.part.as_str() == w["part"] && o.variable.name() == w["variable"])
                 .unwrap_or_else(|| panic!("{name}: no omnibus for {w}"));
             assert_eq!(o.test, w["test"].as_str().unwrap(), "{name}");
             for (ours, key) in [(o.statistic, "statistic"), (o.df1, "df1"), (o.df2, "df2"), (o.p, "p")] {
@@ -141,7 +146,7 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
             let m = r
                 .mixed
                 .iter()
-                .find(|m| m.part == w["part"] && m.variable == w["variable"])
+                .find(|m| m.part.as_str() == w["part"] && m.variable.name() == w["variable"])
                 .unwrap_or_else(|| panic!("{name}: no mixed model for {w}"));
             assert_eq!(m.reference.as_deref(), w["reference"].as_str(), "{name}");
             assert_eq!(m.log, w["log"].as_bool().unwrap());
@@ -201,11 +206,11 @@ fn participant_level_statistics_match_scipy_and_statsmodels() {
 fn trial_level_output_is_labelled_and_counts_trials() {
     let p = report_of("thesis-design", Unit::Participant);
     let t = report_of("thesis-design", Unit::Trial);
-    assert_eq!(t.unit, "trial");
+    assert_eq!(t.unit, Unit::Trial);
     let find = |r: &Report| {
         r.summaries
             .iter()
-            .find(|s| s.part == "shape" && s.variable == "angle_error_deg" && s.method == "classic")
+            .find(|s| s.part == Part::Shape && s.variable == Var::AngleError && s.method == "classic")
             .unwrap()
             .clone()
     };
@@ -215,7 +220,13 @@ fn trial_level_output_is_labelled_and_counts_trials() {
     // The same point estimate in a balanced design, a far narrower trial-level interval.
     assert!((ps.estimate.unwrap() - ts.estimate.unwrap()).abs() < 1e-9);
     assert!(ts.ci_high.unwrap() - ts.ci_low.unwrap() < 0.8 * (ps.ci_high.unwrap() - ps.ci_low.unwrap()));
-    let rate = |r: &Report| r.comparisons.iter().find(|c| c.variable == "depth_error").unwrap().test;
+    let rate = |r: &Report| {
+        r.comparisons
+            .iter()
+            .find(|c| c.variable == Var::DepthError)
+            .unwrap()
+            .test
+    };
     assert_eq!((rate(&p), rate(&t)), ("welch", "newcombe"));
     // The mixed model does not depend on the unit.
     assert_eq!(p.mixed, t.mixed);
@@ -282,7 +293,7 @@ fn participant_level_intervals_cover_at_their_nominal_level_and_trial_level_ones
                     ..Default::default()
                 })
                 .unwrap();
-            for c in r.comparisons.iter().filter(|c| c.variable == "slant_error_deg") {
+            for c in r.comparisons.iter().filter(|c| c.variable == Var::SlantError) {
                 if c.ci_low.unwrap() <= 0.0 && 0.0 <= c.ci_high.unwrap() {
                     covered[k] += 1;
                 }

@@ -212,7 +212,7 @@ mod tests {
                 .unwrap();
         }
         let r = d.report(&trial_level()).unwrap();
-        assert_eq!(r.unit, "trial");
+        assert_eq!(r.unit, Unit::Trial);
         let (a, b) = (&r.summaries[0], &r.summaries[1]);
         assert_eq!((a.estimate, a.ci_low), (Some(0.0), Some(0.0)));
         assert_eq!((b.estimate, b.ci_high), (Some(1.0), Some(1.0)));
@@ -223,6 +223,48 @@ mod tests {
         assert!(c.p.unwrap() < 0.01 && c.p_holm == c.p);
         assert_eq!(r.omnibus[0].test, "chi-square");
         assert!(r.omnibus[0].p.unwrap() < 0.01);
+    }
+
+    #[test]
+    fn typed_rows_write_the_json_they_always_wrote() {
+        // Part, Var, Unit and RateInterval are written as the strings `diaphane analyze`
+        // and the dashboard's JSON always carried, which R and pandas scripts select on.
+        let mut d = Dataset::new(false);
+        for (p, m, x) in [("p1", "a", 0.0), ("p2", "a", 1.0), ("p3", "b", 1.0), ("p4", "b", 1.0)] {
+            d.add(&obs(p, m, "depth", "depth_error", x)).unwrap();
+            d.add(&obs(p, m, "depth", "time_ms", 900.0 + 100.0 * x)).unwrap();
+        }
+        let r = d.report(&trial_level()).unwrap();
+        let j = serde_json::to_value(&r).unwrap();
+        assert_eq!(
+            (&j["unit"], &j["rate_interval"]),
+            (&serde_json::json!("trial"), &serde_json::json!("adjusted-wald"))
+        );
+        for table in ["summaries", "comparisons", "omnibus"] {
+            let rows = j[table].as_array().unwrap();
+            assert!(!rows.is_empty(), "{table}");
+            for row in rows {
+                assert_eq!(row["part"], "depth", "{table}");
+                assert!(
+                    ["depth_error", "time_ms"].contains(&row["variable"].as_str().unwrap()),
+                    "{table}"
+                );
+            }
+        }
+
+        // Report::of picks one variable's rows of every table, and nothing else.
+        let time = r.of(Part::Depth, Var::Time);
+        assert_eq!(time.summaries.len(), 2);
+        assert!(time.summaries.iter().all(|s| s.variable == Var::Time));
+        assert_eq!(
+            (time.comparisons.len(), time.omnibus.map(|o| o.test)),
+            (1, Some("welch-anova-log"))
+        );
+        assert_eq!(time.pooled_of("b").map(|s| s.participants), Some(2));
+        assert!(time.pooled_of("c").is_none());
+        assert!(r.of(Part::Shape, Var::Time).is_empty() && !r.has(Part::Shape) && r.has(Part::Depth));
+        // Names pad in the terminal's table like the strings they replace.
+        assert_eq!(format!("{:<6}|{:<12}|", Part::Text, Var::Time), "text  |time_ms     |");
     }
 
     #[test]
@@ -246,11 +288,11 @@ mod tests {
             }
         }
         let r = d.report(&Options::default()).unwrap();
-        assert_eq!(r.unit, "participant");
+        assert_eq!(r.unit, Unit::Participant);
         let find = |part: &str, var: &str, m: &str| {
             r.summaries
                 .iter()
-                .find(|s| s.part == part && s.variable == var && s.method == m)
+                .find(|s| s.part.as_str() == part && s.variable.name() == var && s.method == m)
                 .unwrap()
         };
         let a = find("depth", "depth_error", "a");
@@ -272,7 +314,7 @@ mod tests {
         let a = t
             .summaries
             .iter()
-            .find(|s| s.variable == "depth_error" && s.method == "a")
+            .find(|s| s.variable == Var::DepthError && s.method == "a")
             .unwrap();
         assert_eq!((a.n, a.participants, a.interval), (8, 2, "adjusted-wald"));
     }
@@ -294,11 +336,7 @@ mod tests {
             }
         }
         let r = d.report(&Options::default()).unwrap();
-        let angle: Vec<&ComparisonRow> = r
-            .comparisons
-            .iter()
-            .filter(|c| c.variable == "angle_error_deg")
-            .collect();
+        let angle: Vec<&ComparisonRow> = r.comparisons.iter().filter(|c| c.variable == Var::AngleError).collect();
         assert_eq!(angle.len(), 3);
         let p: Vec<f64> = angle.iter().map(|c| c.p.unwrap()).collect();
         let holm = stats::holm(&p);
@@ -306,7 +344,7 @@ mod tests {
             assert_eq!(c.p_holm, Some(h));
             assert!(c.hedges_g.is_some());
         }
-        let time = r.comparisons.iter().find(|c| c.variable == "time_ms").unwrap();
+        let time = r.comparisons.iter().find(|c| c.variable == Var::Time).unwrap();
         assert_eq!(time.test, "welch-log");
         assert!(time.estimate.unwrap() < 1.0, "a is faster than b: ratio below 1");
         assert_eq!(r.omnibus.len(), 2);
@@ -341,7 +379,7 @@ mod tests {
         d.add(&obs("2", "a", "shape", "angle_error_deg", 3.0)).unwrap();
         let r = d.report(&Options::default()).unwrap();
         assert_eq!(r.left_out.len(), 1);
-        assert_eq!((r.left_out[0].variable, r.left_out[0].values), ("time_ms", 1));
+        assert_eq!((r.left_out[0].variable, r.left_out[0].values), (Var::Time, 1));
         assert_eq!(r.summaries.len(), 1, "no time summary from no usable time");
         assert!(
             r.summaries[0].note.as_deref().unwrap().contains("no width"),
@@ -432,7 +470,7 @@ mod tests {
             .map(|l| l.values)
             .collect();
         assert_eq!(implausible, [4]);
-        let time = r.summaries.iter().find(|s| s.variable == "time_ms").unwrap();
+        let time = r.summaries.iter().find(|s| s.variable == Var::Time).unwrap();
         assert_eq!(time.participants, 4, "50 ms, 30 min, 2 s and 3 s");
         let mean = time.estimate.unwrap();
         assert!(mean > 50.0 && mean.is_finite(), "{mean}");
@@ -441,8 +479,8 @@ mod tests {
     #[test]
     fn planner_counts_participants() {
         let s = Summary {
-            part: "shape".into(),
-            variable: "angle_error_deg".into(),
+            part: Part::Shape,
+            variable: Var::AngleError,
             method: "a".into(),
             model: None,
             n: 40,
@@ -462,7 +500,7 @@ mod tests {
             trials.div_ceil(10)
         );
         let rate = Summary {
-            variable: "depth_error".into(),
+            variable: Var::DepthError,
             sd: None,
             estimate: Some(0.0),
             ..s.clone()
@@ -479,7 +517,7 @@ mod tests {
             stats::participants_for_mean(10.0, 2.0, 0.95).unwrap()
         );
         let p_rate = Summary {
-            variable: "depth_error".into(),
+            variable: Var::DepthError,
             sd: Some(0.2),
             n: 4,
             ..s.clone()
@@ -489,7 +527,7 @@ mod tests {
             stats::participants_for_mean(0.2, 0.05, 0.95).unwrap()
         );
         let p_time = Summary {
-            variable: "time_ms".into(),
+            variable: Var::Time,
             sd: Some(0.3),
             n: 4,
             ..s.clone()

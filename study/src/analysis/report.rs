@@ -115,7 +115,7 @@ impl Dataset {
             for i in 0..groups.len() {
                 for j in i + 1..groups.len() {
                     comparisons.push(compare(
-                        Part::ALL[*part].as_str(),
+                        Part::ALL[*part],
                         variable,
                         groups[i],
                         groups[j],
@@ -137,22 +137,22 @@ impl Dataset {
                 comparisons[i].p_holm = Some(p);
             }
             if groups.len() >= 2 {
-                omnibus.push(omnibus_test(Part::ALL[*part].as_str(), variable, groups, options.unit));
+                omnibus.push(omnibus_test(Part::ALL[*part], variable, groups, options.unit));
             }
         }
         let left_out = [
             (self.times_not_positive > 0).then_some(LeftOut {
-                variable: "time_ms",
+                variable: Var::Time,
                 values: self.times_not_positive,
                 reason: "not positive: a completion time must be > 0 to be averaged on the log scale",
             }),
             (self.times_implausible > 0).then_some(LeftOut {
-                variable: "time_ms",
+                variable: Var::Time,
                 values: self.times_implausible,
                 reason: "implausible: below 50 ms or above 30 minutes (quality::MIN_PLAUSIBLE_TIME_MS, MAX_PLAUSIBLE_TIME_MS)",
             }),
             (self.signed_tilts > 0).then_some(LeftOut {
-                variable: "tilt_error_deg",
+                variable: Var::TiltError,
                 values: self.signed_tilts,
                 reason: SIGNED_TILT_NOT_SUMMARISED,
             }),
@@ -161,9 +161,9 @@ impl Dataset {
         .flatten()
         .collect();
         Ok(Report {
-            unit: options.unit.name(),
+            unit: options.unit,
             confidence: c,
-            rate_interval: options.rate_interval.name(),
+            rate_interval: options.rate_interval,
             trials: self.trials,
             left_out,
             summaries,
@@ -270,8 +270,8 @@ impl MixedView<'_> {
             let data = rows.as_slice();
             let variable = &VARIABLES[var];
             let mut row = MixedRow {
-                part: Part::ALL[part].to_string(),
-                variable: variable.name.to_string(),
+                part: Part::ALL[part],
+                variable: variable.var,
                 reference: None,
                 log: variable.scale == Scale::LogMean,
                 effects: Vec::new(),
@@ -349,9 +349,9 @@ pub(crate) const PARALLEL_FROM_TRIALS: u64 = 20_000;
 pub struct Report {
     /// `participant` or `trial`: what `n` counts and what the intervals and tests treat
     /// as independent observations.
-    pub unit: &'static str,
+    pub unit: Unit,
     pub confidence: f64,
-    pub rate_interval: &'static str,
+    pub rate_interval: RateInterval,
     /// Trials analysed (practice and excluded participants left out).
     pub trials: u64,
     /// Values that were present but could not be used, with why.
@@ -362,17 +362,68 @@ pub struct Report {
     pub mixed: Vec<MixedRow>,
 }
 
+/// What a report says of one variable of one part: its rows of every table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Of<'r> {
+    /// Pooled over models first, then by model, in the report's order.
+    pub summaries: Vec<&'r Summary>,
+    pub comparisons: Vec<&'r ComparisonRow>,
+    pub omnibus: Option<&'r OmnibusRow>,
+    pub mixed: Option<&'r MixedRow>,
+}
+
+impl Of<'_> {
+    /// The summaries pooled over models (one a method).
+    pub fn pooled(&self) -> impl Iterator<Item = &Summary> + '_ {
+        self.summaries.iter().copied().filter(|s| s.model.is_none())
+    }
+
+    /// The pooled summary of `method`, if the report has one.
+    pub fn pooled_of(&self, method: &str) -> Option<&Summary> {
+        self.pooled().find(|s| s.method == method)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.summaries.is_empty()
+    }
+}
+
+impl Report {
+    /// Its rows of `variable` in `part`, from every table.
+    pub fn of(&self, part: Part, variable: Var) -> Of<'_> {
+        Of {
+            summaries: self
+                .summaries
+                .iter()
+                .filter(|s| s.part == part && s.variable == variable)
+                .collect(),
+            comparisons: self
+                .comparisons
+                .iter()
+                .filter(|c| c.part == part && c.variable == variable)
+                .collect(),
+            omnibus: self.omnibus.iter().find(|o| o.part == part && o.variable == variable),
+            mixed: self.mixed.iter().find(|m| m.part == part && m.variable == variable),
+        }
+    }
+
+    /// Whether any summary is of `part`.
+    pub fn has(&self, part: Part) -> bool {
+        self.summaries.iter().any(|s| s.part == part)
+    }
+}
+
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct LeftOut {
-    pub variable: &'static str,
+    pub variable: Var,
     pub values: u64,
     pub reason: &'static str,
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Summary {
-    pub part: String,
-    pub variable: String,
+    pub part: Part,
+    pub variable: Var,
     pub method: String,
     pub model: Option<String>,
     /// Observations the interval is computed from: participants, or trials.
@@ -390,8 +441,8 @@ pub struct Summary {
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct ComparisonRow {
-    pub part: String,
-    pub variable: String,
+    pub part: Part,
+    pub variable: Var,
     pub a: String,
     pub b: String,
     /// Observations on each side: participants, or trials.
@@ -410,8 +461,8 @@ pub struct ComparisonRow {
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct OmnibusRow {
-    pub part: String,
-    pub variable: String,
+    pub part: Part,
+    pub variable: Var,
     /// `welch-anova` (means; participants' rates), `welch-anova-log` (log times),
     /// `chi-square` (rates at trial level).
     pub test: &'static str,
@@ -428,8 +479,8 @@ pub struct OmnibusRow {
 /// interval and p (on ln(time) when `log`: an effect e is a ratio exp(e)).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct MixedRow {
-    pub part: String,
-    pub variable: String,
+    pub part: Part,
+    pub variable: Var,
     pub reference: Option<String>,
     pub log: bool,
     pub effects: Vec<MixedEffect>,
@@ -525,8 +576,8 @@ pub(crate) fn summarise(k: &Key, g: &Group, xs: &[f64], participants: usize, opt
         _ => None,
     };
     Summary {
-        part: Part::ALL[k.0].to_string(),
-        variable: variable.name.to_string(),
+        part: Part::ALL[k.0],
+        variable: variable.var,
         method: k.2.clone(),
         model: k.3.clone(),
         n,
@@ -542,7 +593,7 @@ pub(crate) fn summarise(k: &Key, g: &Group, xs: &[f64], participants: usize, opt
 }
 
 pub(crate) fn compare(
-    part: &str,
+    part: Part,
     variable: &Variable,
     a: (&str, &[f64]),
     b: (&str, &[f64]),
@@ -590,8 +641,8 @@ pub(crate) fn compare(
         ),
     };
     ComparisonRow {
-        part: part.to_string(),
-        variable: variable.name.to_string(),
+        part,
+        variable: variable.var,
         a: a.0.to_string(),
         b: b.0.to_string(),
         n_a: xa.len() as u64,
@@ -619,7 +670,7 @@ pub(crate) fn compare(
     }
 }
 
-pub(crate) fn omnibus_test(part: &str, variable: &Variable, groups: &[(&str, &[f64])], unit: Unit) -> OmnibusRow {
+pub(crate) fn omnibus_test(part: Part, variable: &Variable, groups: &[(&str, &[f64])], unit: Unit) -> OmnibusRow {
     let (result, test) = match (variable.scale, unit) {
         (Scale::Mean, _) | (Scale::Rate, Unit::Participant) => {
             let gs: Vec<&[f64]> = groups.iter().map(|g| g.1).collect();
@@ -639,8 +690,8 @@ pub(crate) fn omnibus_test(part: &str, variable: &Variable, groups: &[(&str, &[f
         }
     };
     OmnibusRow {
-        part: part.to_string(),
-        variable: variable.name.to_string(),
+        part,
+        variable: variable.var,
         test,
         statistic: result.as_ref().ok().map(|r| r.f),
         df1: result.as_ref().ok().map(|r| r.df1),
@@ -659,7 +710,7 @@ pub(crate) fn omnibus_test(part: &str, variable: &Variable, groups: &[(&str, &[f
 /// by the trials each participant contributes now, which assumes trials are
 /// independent: an underestimate whenever participants differ.
 pub fn participants_needed(s: &Summary, unit: Unit, half_width: f64, confidence: f64) -> Result<u64, NoEstimate> {
-    let variable = variable(&s.variable).ok_or_else(|| NoEstimate(format!("unknown variable {}", s.variable)))?;
+    let variable = s.variable.info();
     if s.participants == 0 || s.n == 0 {
         return Err(NoEstimate("no data".into()));
     }

@@ -16,7 +16,7 @@ impl Report {
     pub fn table(&self) -> String {
         use std::fmt::Write;
         let mut out = String::new();
-        let unit = Unit::parse(self.unit).unwrap_or_default();
+        let unit = self.unit;
         let _ = writeln!(
             out,
             "{} trials; unit: {}; {:.0} % intervals; rates: {}",
@@ -24,7 +24,7 @@ impl Report {
             unit.label(),
             self.confidence * 100.0,
             if unit == Unit::Trial {
-                self.rate_interval
+                self.rate_interval.name()
             } else {
                 "t on participants' proportions"
             }
@@ -77,7 +77,7 @@ impl Report {
                 c.note.as_deref().unwrap_or("")
             );
         }
-        let _ = writeln!(out, "\nomnibus ({} level):", self.unit);
+        let _ = writeln!(out, "\nomnibus ({} level):", self.unit.name());
         for o in &self.omnibus {
             let _ = writeln!(
                 out,

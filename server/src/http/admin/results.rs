@@ -239,18 +239,6 @@ struct ResultsPage<'a> {
     parts: Vec<PartView>,
 }
 
-/// The variable a part's accuracy is read from (lower is better).
-fn accuracy_variable(part: analysis::Part) -> &'static analysis::Variable {
-    part.accuracy().info()
-}
-
-fn pooled<'r>(r: &'r Report, part: &str, variable: &str) -> Vec<&'r Summary> {
-    r.summaries
-        .iter()
-        .filter(|s| s.part == part && s.variable == variable && s.model.is_none())
-        .collect()
-}
-
 fn bar(s: &Summary) -> Bar {
     Bar {
         label: s.method.clone(),
@@ -261,7 +249,7 @@ fn bar(s: &Summary) -> Bar {
     }
 }
 
-fn with_interval(s: Option<&&Summary>) -> String {
+fn with_interval(s: Option<&Summary>) -> String {
     match s {
         Some(s) => match (s.estimate, s.ci_low, s.ci_high) {
             (Some(e), Some(l), Some(h)) => format!("{} [{}, {}]", show(Some(e)), show(Some(l)), show(Some(h))),
@@ -272,10 +260,6 @@ fn with_interval(s: Option<&&Summary>) -> String {
     }
 }
 
-fn unit_of(r: &Report) -> Unit {
-    Unit::parse(r.unit).unwrap_or_default()
-}
-
 /// The study's methods in the report's order (by name): each gets a place in every
 /// chart and table, "no data" until it has some.
 fn study_methods(study: &Study) -> Vec<String> {
@@ -284,11 +268,11 @@ fn study_methods(study: &Study) -> Vec<String> {
     m
 }
 
-fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable, methods: &[String]) -> String {
-    let found = pooled(r, part, variable.name);
+fn interval_svg(r: &Report, part: analysis::Part, variable: &analysis::Variable, methods: &[String]) -> String {
+    let found = r.of(part, variable.var);
     let bars: Vec<Bar> = methods
         .iter()
-        .map(|m| match found.iter().find(|s| &s.method == m) {
+        .map(|m| match found.pooled_of(m) {
             Some(s) => bar(s),
             None => Bar {
                 label: m.clone(),
@@ -304,7 +288,7 @@ fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable, methods: 
             "{part}: {} ({:.0} % CI, {})",
             variable.label,
             r.confidence * 100.0,
-            unit_of(r).label()
+            r.unit.label()
         ),
         variable.label,
         &bars,
@@ -312,13 +296,14 @@ fn interval_svg(r: &Report, part: &str, variable: &analysis::Variable, methods: 
     )
 }
 
-fn tradeoff_svg(r: &Report, p: analysis::Part) -> String {
-    let (part, acc) = (p.as_str(), accuracy_variable(p));
-    let times = pooled(r, part, "time_ms");
-    let points: Vec<TradeoffPoint> = pooled(r, part, acc.name)
-        .into_iter()
+fn tradeoff_svg(r: &Report, part: analysis::Part) -> String {
+    let acc = part.accuracy().info();
+    let times = r.of(part, analysis::Var::Time);
+    let points: Vec<TradeoffPoint> = r
+        .of(part, acc.var)
+        .pooled()
         .filter_map(|a| {
-            times.iter().find(|t| t.method == a.method).map(|t| TradeoffPoint {
+            times.pooled_of(&a.method).map(|t| TradeoffPoint {
                 label: a.method.clone(),
                 time: bar(t),
                 accuracy: bar(a),
@@ -329,7 +314,7 @@ fn tradeoff_svg(r: &Report, p: analysis::Part) -> String {
         &format!(
             "{part}: accuracy against time ({:.0} % CIs, {})",
             r.confidence * 100.0,
-            unit_of(r).label()
+            r.unit.label()
         ),
         "completion time (ms, geometric mean)",
         acc.label,
@@ -355,19 +340,18 @@ pub async fn page(
     );
     let methods = study_methods(study);
     let mut parts = Vec::new();
-    for p in analysis::Part::ALL {
-        let part = p.as_str();
-        if !r.summaries.iter().any(|s| s.part == part) {
+    for part in analysis::Part::ALL {
+        if !r.has(part) {
             continue;
         }
-        let acc = accuracy_variable(p).name;
-        let times = pooled(r, part, "time_ms");
-        let accs = pooled(r, part, acc);
+        let acc = part.accuracy().info();
+        let times = r.of(part, analysis::Var::Time);
+        let accs = r.of(part, acc.var);
         let side = methods
             .iter()
             .map(|m| {
-                let a = accs.iter().find(|s| s.method == *m);
-                let t = times.iter().find(|s| s.method == *m);
+                let a = accs.pooled_of(m);
+                let t = times.pooled_of(m);
                 SideView {
                     method: m.to_string(),
                     n: a.or(t).map(|s| s.n).unwrap_or(0),
@@ -379,12 +363,8 @@ pub async fn page(
             .collect();
         let mut variables = Vec::new();
         for v in &VARIABLES {
-            let rows: Vec<&Summary> = r
-                .summaries
-                .iter()
-                .filter(|s| s.part == part && s.variable == v.name)
-                .collect();
-            if rows.is_empty() {
+            let of = r.of(part, v.var);
+            if of.is_empty() {
                 continue;
             }
             let hw = match v.scale {
@@ -392,7 +372,8 @@ pub async fn page(
                 Scale::Rate => hw_rate,
                 Scale::LogMean => hw_time,
             };
-            let summaries = rows
+            let summaries = of
+                .summaries
                 .iter()
                 .map(|s| SummaryView {
                     method: s.method.clone(),
@@ -414,10 +395,9 @@ pub async fn page(
                     note: s.note.clone().unwrap_or_default(),
                 })
                 .collect();
-            let comparisons = r
+            let comparisons = of
                 .comparisons
                 .iter()
-                .filter(|c| c.part == part && c.variable == v.name)
                 .map(|c| ComparisonView {
                     pair: format!("{} vs {}", c.a, c.b),
                     estimate: cell(c.estimate),
@@ -430,10 +410,8 @@ pub async fn page(
                     note: c.note.clone().unwrap_or_default(),
                 })
                 .collect();
-            let omnibus = r
+            let omnibus = of
                 .omnibus
-                .iter()
-                .find(|o| o.part == part && o.variable == v.name)
                 .map(|o| match (o.statistic, o.p) {
                     (Some(s), Some(p)) => format!(
                         "{}: statistic {}, df {}{}, p = {}",
@@ -446,11 +424,7 @@ pub async fn page(
                     _ => format!("{}: {}", o.test, o.note.as_deref().unwrap_or("not computed")),
                 })
                 .unwrap_or_else(|| "one method only: no omnibus test".into());
-            let mixed = r
-                .mixed
-                .iter()
-                .find(|m| m.part == part && m.variable == v.name)
-                .map(mixed_view);
+            let mixed = of.mixed.map(mixed_view);
             variables.push(VariableView {
                 name: v.name,
                 label: v.label,
@@ -462,9 +436,9 @@ pub async fn page(
             });
         }
         parts.push(PartView {
-            name: part,
-            accuracy_label: analysis::variable(acc).map(|v| v.label).unwrap_or(""),
-            tradeoff: tradeoff_svg(r, p),
+            name: part.as_str(),
+            accuracy_label: acc.label,
+            tradeoff: tradeoff_svg(r, part),
             side,
             variables,
         });
@@ -531,7 +505,6 @@ pub async fn plot(
     let not_found = || HtmlError(ApiError::NotFound(format!("no plot {part}/{file}")));
     let name = file.strip_suffix(".svg").ok_or_else(not_found)?;
     let p = analysis::Part::parse(&part).ok_or_else(not_found)?;
-    let part = p.as_str();
     let study = a.study()?;
     let cached = report(&state, study, &q.options()?).await?;
     let r = &*cached.report;
@@ -540,7 +513,7 @@ pub async fn plot(
     } else {
         interval_svg(
             r,
-            part,
+            p,
             analysis::variable(name).ok_or_else(not_found)?,
             &study_methods(study),
         )
