@@ -32,29 +32,16 @@ chmod 755 "$tmp"
 server=""
 cleanup() {
   [ -n "$server" ] && kill -9 "$server" 2>/dev/null && wait "$server" 2>/dev/null
-  if [ -d "$tmp/pg/data" ]; then as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -m immediate stop >/dev/null 2>&1 || true; fi
+  stop_backend "$tmp" immediate
   rm -rf "$tmp"
 }
 trap cleanup EXIT
-as_postgres() { if [ "$(id -u)" -eq 0 ]; then runuser -u postgres -- "$@"; else "$@"; fi; }
-pg_bin=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1)
+. scripts/lib/backend.sh
 now() { date +%s.%N; }
 rss_kib() { awk -v k="$2" '$1 == k {print $2}' "/proc/$1/status" 2>/dev/null || echo 0; }
 
 for backend in $BACKENDS; do
-  case $backend in
-    sqlite) db="sqlite://$tmp/restart.db" ;;
-    postgres)
-      [ -n "$pg_bin" ] || { echo "no PostgreSQL server binaries (apt-get install postgresql-15)"; exit 1; }
-      mkdir -p "$tmp/pg"
-      [ "$(id -u)" -eq 0 ] && chown postgres:postgres "$tmp/pg"
-      pg_port=$((40000 + RANDOM % 20000))
-      as_postgres "$pg_bin/initdb" -D "$tmp/pg/data" -A trust -U postgres -E UTF8 >/dev/null
-      as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -l "$tmp/pg/log" -w \
-        -o "-k $tmp/pg -p $pg_port -c listen_addresses=127.0.0.1" start >/dev/null
-      db="postgres://postgres@127.0.0.1:$pg_port/postgres" ;;
-    *) echo "unknown backend $backend (sqlite or postgres)"; exit 1 ;;
-  esac
+  backend_database "$backend" "$tmp" restart
   "$BIN" study import studies/demo --database "$db" >/dev/null
   "$BIN" study open demo --prerender --database "$db" --cache "$cache" >/dev/null
   port=$((20000 + RANDOM % 20000))
@@ -105,8 +92,5 @@ EOF
   echo " kill → first ack s | longest gap between acks s | RSS before kill MiB | new peak RSS MiB | acked / stored)"
   echo "server log at warn or above: $(wc -l <"$out/server-$backend.log") lines; the last 3:"
   tail -3 "$out/server-$backend.log"
-  if [ "$backend" = postgres ]; then
-    as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -m fast stop >/dev/null
-    rm -rf "$tmp/pg"
-  fi
+  stop_backend "$tmp"
 done

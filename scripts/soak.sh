@@ -24,28 +24,14 @@ tmp=$(mktemp -d)
 chmod 755 "$tmp"
 cleanup() {
   [ -n "${server:-}" ] && kill "$server" 2>/dev/null && wait "$server" 2>/dev/null
-  if [ -d "$tmp/pg/data" ]; then as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -m immediate stop >/dev/null 2>&1 || true; fi
+  stop_backend "$tmp" immediate
   rm -rf "$tmp"
 }
 trap cleanup EXIT
-as_postgres() { if [ "$(id -u)" -eq 0 ]; then runuser -u postgres -- "$@"; else "$@"; fi; }
-pg_bin=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1)
+. scripts/lib/backend.sh
 
 for backend in $BACKENDS; do
-  case $backend in
-    sqlite) db="sqlite://$tmp/soak.db" ;;
-    postgres)
-      [ -n "$pg_bin" ] || { echo "no PostgreSQL server binaries (apt-get install postgresql-15)"; exit 1; }
-      mkdir -p "$tmp/pg"
-      [ "$(id -u)" -eq 0 ] && chown postgres:postgres "$tmp/pg"
-      pg_port=$((40000 + RANDOM % 20000))
-      as_postgres "$pg_bin/initdb" -D "$tmp/pg/data" -A trust -U postgres -E UTF8 >/dev/null
-      # Postgres's default of 100 connections is above the server's pool.
-      as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -l "$tmp/pg/log" -w \
-        -o "-k $tmp/pg -p $pg_port -c listen_addresses=127.0.0.1" start >/dev/null
-      db="postgres://postgres@127.0.0.1:$pg_port/postgres" ;;
-    *) echo "unknown backend $backend (sqlite or postgres)"; exit 1 ;;
-  esac
+  backend_database "$backend" "$tmp" soak
   "$BIN" study import studies/demo --database "$db" >/dev/null
   "$BIN" study open demo --prerender --database "$db" --cache "$cache" >/dev/null
   port=$((20000 + RANDOM % 20000))
@@ -59,8 +45,5 @@ for backend in $BACKENDS; do
   kill "$server"; wait "$server" 2>/dev/null || true; server=""
   echo "server log at warn or above ($(wc -l <"$out/server-$backend.log") lines; the last 5):"
   tail -5 "$out/server-$backend.log"
-  if [ "$backend" = postgres ]; then
-    as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -m fast stop >/dev/null
-    rm -rf "$tmp/pg"
-  fi
+  stop_backend "$tmp"
 done

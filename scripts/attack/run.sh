@@ -13,25 +13,14 @@ BIN=$PWD/target/release/diaphane
 [ -x "$BIN" ] || cargo build --release --locked -p diaphane
 ulimit -n "$(ulimit -Hn)"
 tmp=$(mktemp -d); chmod 755 "$tmp"
-as_postgres() { if [ "$(id -u)" -eq 0 ]; then runuser -u postgres -- "$@"; else "$@"; fi; }
-pg_bin=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1)
+. scripts/lib/backend.sh
 cleanup() {
   [ -n "${server:-}" ] && kill "$server" 2>/dev/null && wait "$server" 2>/dev/null
-  [ -d "$tmp/pg/data" ] && as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -m immediate stop >/dev/null 2>&1
+  stop_backend "$tmp" immediate
   rm -rf "$tmp"
 }
 trap cleanup EXIT
-case $BACKEND in
-  sqlite) db="sqlite://$tmp/attack.db" ;;
-  postgres)
-    mkdir -p "$tmp/pg"; [ "$(id -u)" -eq 0 ] && chown postgres:postgres "$tmp/pg"
-    pg_port=$((40000 + RANDOM % 20000))
-    as_postgres "$pg_bin/initdb" -D "$tmp/pg/data" -A trust -U postgres -E UTF8 >/dev/null
-    as_postgres "$pg_bin/pg_ctl" -D "$tmp/pg/data" -l "$tmp/pg/log" -w \
-      -o "-k $tmp/pg -p $pg_port -c listen_addresses=127.0.0.1" start >/dev/null
-    db="postgres://postgres@127.0.0.1:$pg_port/postgres" ;;
-  *) echo "sqlite or postgres"; exit 1 ;;
-esac
+backend_database "$BACKEND" "$tmp" attack
 "$BIN" study import studies/demo --database "$db" >/dev/null
 "$BIN" study open demo --database "$db" >/dev/null
 printf '%s\n' 'r16 password 123456' | "$BIN" admin create --email a@x.org --password-stdin --database "$db" >/dev/null
