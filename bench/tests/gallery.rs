@@ -91,15 +91,7 @@ impl Image {
 /// composite are finite and in [0, 1].
 fn render(engine: &Engine, root: &ModelRoot, spec: &str) -> Image {
     let scene = Scene::resolve(SceneSpec::from_json(spec).unwrap(), root).unwrap();
-    let r = engine
-        .render(
-            &scene,
-            Capture {
-                layers: true,
-                composite_f32: true,
-            },
-        )
-        .unwrap();
+    let r = engine.render(&scene, Capture::EVERYTHING).unwrap();
     let stack = r.stack.as_ref().expect("layers captured");
     for (k, layer) in stack.layers.iter().enumerate() {
         for (i, v) in layer.rgba.iter().enumerate() {

@@ -173,7 +173,7 @@ fn concrete(path: &str, slug: &str, participant: i64, scene: &str) -> String {
         .replace("{file}", "time_ms.svg")
 }
 
-async fn guarded_everywhere(url: &str) {
+async fn every_admin_route_is_guarded(url: &str) {
     let app = app(url).await;
     for (email, admin) in [
         ("root@example.org", true),
@@ -601,11 +601,7 @@ async fn guarded_everywhere(url: &str) {
     assert_eq!(owner.get(&app, "/admin").await.status, StatusCode::SEE_OTHER);
 }
 
-both_backends!(
-    every_admin_route_is_guarded_on_sqlite,
-    every_admin_route_is_guarded_on_postgres,
-    guarded_everywhere
-);
+both_backends!(every_admin_route_is_guarded);
 
 async fn login_failures(app: &App) {
     account(app, "ada@example.org", false).await;
@@ -791,7 +787,7 @@ fn number(v: &Value) -> Option<f64> {
     v.as_f64()
 }
 
-async fn owner_runs_a_study(url: &str) {
+async fn an_owner_runs_a_study(url: &str) {
     let app = app(url).await;
     account(&app, "owner@example.org", false).await;
     account(&app, "member@example.org", false).await;
@@ -1290,8 +1286,4 @@ async fn excluding_and_closing(app: &App, owner: &Browser, ids: &[i64], dashboar
     );
 }
 
-both_backends!(
-    an_owner_runs_a_study_on_sqlite,
-    an_owner_runs_a_study_on_postgres,
-    owner_runs_a_study
-);
+both_backends!(an_owner_runs_a_study);

@@ -138,18 +138,7 @@ impl Drop for Server {
     }
 }
 
-/// A tiny deterministic generator for the killer's moments and the clients' pauses.
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self, below: u64) -> u64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 33) % below
-    }
-}
+use diaphane_testkit::fuzz::Lcg;
 
 #[derive(Default)]
 struct Tally {
@@ -261,7 +250,7 @@ async fn participant(
     (token, trials.len())
 }
 
-async fn crash_and_recover(url: &str) {
+async fn no_trial_is_lost_or_doubled_when_the_server_is_killed(url: &str) {
     ensure_models();
     let tmp = tempfile::tempdir().unwrap();
     let store = Store::open(url).await.unwrap();
@@ -376,11 +365,7 @@ async fn crash_and_recover(url: &str) {
     store.close().await;
 }
 
-both_backends!(
-    no_trial_is_lost_or_doubled_when_the_server_is_killed_sqlite,
-    no_trial_is_lost_or_doubled_when_the_server_is_killed_postgres,
-    crash_and_recover
-);
+both_backends!(no_trial_is_lost_or_doubled_when_the_server_is_killed);
 
 /// Two server processes on one Postgres database: joins through both at once still fill
 /// the Latin-square cells evenly, and one panel id is one participant whichever server

@@ -40,15 +40,6 @@ async fn take_as_pilot(app: &TestApp, slug: &str, token: &str) {
     take_as_participant(app, slug, token, &progress).await;
 }
 
-fn csv_rows(text: &str) -> Vec<Vec<String>> {
-    let mut r = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .from_reader(text.as_bytes());
-    r.records()
-        .map(|x| x.unwrap().iter().map(String::from).collect())
-        .collect()
-}
-
 async fn pilots(url: &str) {
     let app = TestApp::at(url, 16).await;
     app.account("owner@example.org", false).await;
@@ -253,7 +244,7 @@ both_backends!(
 
 /// A draft with pilot runs is deleted with them (regenerating a draft is deleting it and
 /// generating its recipe again); the slug is then free.
-async fn draft_with_pilots(url: &str) {
+async fn a_draft_goes_with_its_pilots(url: &str) {
     let app = TestApp::at(url, 16).await;
     app.account("owner@example.org", false).await;
     let owner = app.login("owner@example.org").await;
@@ -310,11 +301,7 @@ async fn draft_with_pilots(url: &str) {
     );
 }
 
-both_backends!(
-    a_draft_goes_with_its_pilots_on_sqlite,
-    a_draft_goes_with_its_pilots_on_postgres,
-    draft_with_pilots
-);
+both_backends!(a_draft_goes_with_its_pilots);
 
 /// The codebook covers every exported column, in the files' order, with a type and a
 /// meaning; the download and the page say the same.
@@ -426,7 +413,7 @@ async fn the_consent_says_what_this_study_records() {
 /// The text task's two modes, generated, imported and taken end to end: `thesis` asks
 /// for the shape scene's label and both depth labels (by side), `fresh` for a word of
 /// its own; both are scored, exported and read by `analyze`.
-async fn text_modes(url: &str) {
+async fn both_text_tasks_are_taken_end_to_end(url: &str) {
     let app = TestApp::at(url, 16).await;
     let models = diaphane_renderer::ModelRoot::new(repo());
     for (mode, text_trials) in [("thesis", 1 + 2), ("fresh", 1)] {
@@ -526,11 +513,7 @@ async fn take_as_participant(app: &TestApp, slug: &str, token: &str, progress: &
     );
 }
 
-both_backends!(
-    both_text_tasks_are_taken_end_to_end_on_sqlite,
-    both_text_tasks_are_taken_end_to_end_on_postgres,
-    text_modes
-);
+both_backends!(both_text_tasks_are_taken_end_to_end);
 
 /// Every dashboard form that can fail comes back as written: the new-account form keeps
 /// the address and the administrator box (never the password), with the reason.

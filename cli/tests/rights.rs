@@ -170,15 +170,6 @@ fn assert_gone(stored: &str, c: &Canaries, hash: &str, how: &str) {
     }
 }
 
-fn csv_rows(text: &str) -> Vec<Vec<String>> {
-    let mut r = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .from_reader(text.as_bytes());
-    r.records()
-        .map(|x| x.unwrap().iter().map(String::from).collect())
-        .collect()
-}
-
 fn column<'a>(rows: &'a [Vec<String>], name: &str) -> Vec<&'a str> {
     let i = rows[0]
         .iter()

@@ -37,6 +37,27 @@ pub const NASTY: &[&[u8]] = &[
     b"<script>",
 ];
 
+/// A tiny deterministic generator (Knuth's MMIX LCG, high bits) for tests that need
+/// reproducible choices without proptest: a killer's moments, clients' pauses, data.
+#[derive(Clone, Debug)]
+pub struct Lcg(pub u64);
+
+impl Lcg {
+    /// The next number in `0..below` (`below` > 0).
+    pub fn next(&mut self, below: u64) -> u64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 33) % below
+    }
+
+    /// The next number in [0, 1), in steps of 2⁻³⁰.
+    pub fn unit(&mut self) -> f64 {
+        self.next(1 << 30) as f64 / (1u64 << 30) as f64
+    }
+}
+
 /// Runs `f` on its own thread and waits at most `limit` for it: `None` is a hang (the
 /// thread is left behind; the test fails on it). A check after the call returns could
 /// never see a hang.
@@ -114,5 +135,21 @@ mod tests {
             None,
             "a hang is seen"
         );
+    }
+
+    #[test]
+    fn the_generator_is_reproducible_and_in_range() {
+        let (mut a, mut b) = (Lcg(2018), Lcg(2018));
+        let xs: Vec<u64> = (0..1000).map(|_| a.next(7)).collect();
+        assert_eq!(xs, (0..1000).map(|_| b.next(7)).collect::<Vec<_>>());
+        assert!(
+            xs.iter().all(|x| *x < 7) && (0..7).all(|v| xs.contains(&v)),
+            "every value comes"
+        );
+        assert!((0..100).all(|_| a.next(1) == 0));
+        let us: Vec<f64> = (0..1000).map(|_| a.unit()).collect();
+        assert!(us.iter().all(|u| (0.0..1.0).contains(u)));
+        let mean = us.iter().sum::<f64>() / 1000.0;
+        assert!((mean - 0.5).abs() < 0.05, "{mean}");
     }
 }

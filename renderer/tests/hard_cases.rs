@@ -267,15 +267,7 @@ fn opaque_front_layers_hide_the_rest_and_renders_are_deterministic() {
         }
     }
     assert_composites_agree("opaque", &g, &r, 1.0 / 255.0, 1.0);
-    let again = gpu()
-        .render(
-            &scene,
-            Capture {
-                layers: true,
-                composite_f32: true,
-            },
-        )
-        .unwrap();
+    let again = gpu().render(&scene, Capture::EVERYTHING).unwrap();
     assert_eq!(
         again.composite_rgba8, g.composite_rgba8,
         "the same scene renders the same bytes"

@@ -7,10 +7,7 @@ mod common;
 use common::*;
 use diaphane_renderer::{Capture, GpuImage, RenderPath, Scene};
 
-const STIMULUS: Capture = Capture {
-    layers: false,
-    composite_f32: true,
-};
+const STIMULUS: Capture = Capture::COMPOSITE_F32;
 
 /// Renders `scene` per layer (capturing) and as a stimulus; the stimulus must take the
 /// one-pass path and agree bit for bit.

@@ -8,10 +8,7 @@ mod common;
 use common::*;
 use diaphane_renderer::{AdapterChoice, Capture, GpuImage, GpuRenderer, RenderPath, Scene};
 
-const STIMULUS: Capture = Capture {
-    layers: false,
-    composite_f32: true,
-};
+const STIMULUS: Capture = Capture::COMPOSITE_F32;
 
 /// A renderer of its own: the slots per pixel are set on it, and tests run in parallel.
 fn own_renderer() -> Option<GpuRenderer> {

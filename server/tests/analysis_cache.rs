@@ -8,20 +8,7 @@ use diaphane_server::store::{ErasureReason, Join, NewTrial, Selector, Store, Stu
 use diaphane_study::analysis::{Options, Unit};
 use diaphane_testkit::*;
 
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self, below: u64) -> u64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 33) % below
-    }
-    fn unit(&mut self) -> f64 {
-        self.next(1 << 30) as f64 / (1u64 << 30) as f64
-    }
-}
+use diaphane_testkit::fuzz::Lcg;
 
 /// A scored trial of part `part` (shape or depth) with seeded values.
 fn scored(rng: &mut Lcg, n: u64, part: &str, model: &str) -> NewTrial {

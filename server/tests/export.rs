@@ -62,7 +62,7 @@ fn pandas_reads(trials: &[u8], participants: &[u8], shared: bool) {
     );
 }
 
-async fn round_trip(url: &str) {
+async fn csv_exports(url: &str) {
     let store = Store::open(url).await.unwrap();
     let package = small_package("csv");
     store.import(&package).await.unwrap();
@@ -230,4 +230,4 @@ async fn round_trip(url: &str) {
     store.close().await;
 }
 
-both_backends!(csv_exports_on_sqlite, csv_exports_on_postgres, round_trip);
+both_backends!(csv_exports);

@@ -27,13 +27,9 @@ fn json_post(uri: &str, body: Vec<u8>) -> Request<Body> {
         .unwrap()
 }
 
-both_backends!(
-    sync: trial_posts_get_an_answer_never_a_server_error_sqlite,
-    trial_posts_get_an_answer_never_a_server_error_postgres,
-    trial_posts
-);
+both_backends!(sync: trial_posts_get_an_answer_never_a_server_error);
 
-fn trial_posts(url: &str) {
+fn trial_posts_get_an_answer_never_a_server_error(url: &str) {
     ensure_models();
     let rt = tokio::runtime::Runtime::new().unwrap();
     let (state, token, seeds) = rt.block_on(async {
@@ -143,11 +139,7 @@ proptest! {
     }
 }
 
-both_backends!(
-    sync: text_inputs_are_refused_or_exported_inert_sqlite,
-    text_inputs_are_refused_or_exported_inert_postgres,
-    text_inputs
-);
+both_backends!(sync: text_inputs_are_refused_or_exported_inert);
 
 /// Strings made of what breaks text handling: NUL (Postgres refuses it in TEXT), the
 /// characters a spreadsheet starts a formula with, quotes and separators of CSV, the
@@ -175,7 +167,7 @@ fn nasty_text() -> impl Strategy<Value = String> {
 /// the real router: every one is stored or refused with a 4xx (422 when it holds NUL),
 /// never a 5xx; and in the CSV exports no text cell can start a formula, while the
 /// stored value comes back by removing the one quote and `analyze` reads the file.
-fn text_inputs(url: &str) {
+fn text_inputs_are_refused_or_exported_inert(url: &str) {
     use diaphane_study::analysis::{FORMULA_STARTS, unprotect_cell};
     let rt = tokio::runtime::Runtime::new().unwrap();
     let (app, package) = rt.block_on(async {

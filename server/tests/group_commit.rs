@@ -144,11 +144,7 @@ async fn one_batch_with_repeats(url: &str) {
     store.close().await;
 }
 
-both_backends!(
-    one_batch_with_repeats_on_sqlite,
-    one_batch_with_repeats_on_postgres,
-    one_batch_with_repeats
-);
+both_backends!(one_batch_with_repeats);
 
 /// A trigger that refuses one scene: a failure inside a batch that only the database
 /// can see (every check before the writer passed).
@@ -213,11 +209,7 @@ async fn a_failed_batch_fails_only_its_bad_trial(url: &str) {
     store.close().await;
 }
 
-both_backends!(
-    a_failed_batch_fails_only_its_bad_trial_on_sqlite,
-    a_failed_batch_fails_only_its_bad_trial_on_postgres,
-    a_failed_batch_fails_only_its_bad_trial
-);
+both_backends!(a_failed_batch_fails_only_its_bad_trial);
 
 /// Many participants posting at once: every trial is stored once and acknowledged as
 /// stored, whatever the batches were.
@@ -252,11 +244,7 @@ async fn concurrent_posts_store_each_trial_once(url: &str) {
     store.close().await;
 }
 
-both_backends!(
-    concurrent_posts_store_each_trial_once_on_sqlite,
-    concurrent_posts_store_each_trial_once_on_postgres,
-    concurrent_posts_store_each_trial_once
-);
+both_backends!(concurrent_posts_store_each_trial_once);
 
 /// SQLite's busy handler is no queue: a writer polls while another that commits and
 /// begins again at once (the trial writer under load) keeps the lock, and at the busy

@@ -168,11 +168,7 @@ async fn nul_is_refused_in_every_text(url: &str) {
     assert!(e.to_string().contains("NUL"), "{e}");
 }
 
-both_backends!(
-    nul_is_refused_in_every_text_on_sqlite,
-    nul_is_refused_in_every_text_on_postgres,
-    nul_is_refused_in_every_text
-);
+both_backends!(nul_is_refused_in_every_text);
 
 async fn server_failures_never_show_the_database(url: &str) {
     let app = TestApp::at(url, 16).await;
@@ -196,11 +192,7 @@ async fn server_failures_never_show_the_database(url: &str) {
     }
 }
 
-both_backends!(
-    server_failures_never_show_the_database_on_sqlite,
-    server_failures_never_show_the_database_on_postgres,
-    server_failures_never_show_the_database
-);
+both_backends!(server_failures_never_show_the_database);
 
 /// A study upload's body: `study.json` padded with spaces (still the same JSON) so that
 /// the whole multipart body is exactly `total` bytes.
@@ -238,11 +230,7 @@ async fn uploads_are_read_up_to_the_documented_limit(url: &str) {
     }
 }
 
-both_backends!(
-    uploads_are_read_up_to_the_documented_limit_on_sqlite,
-    uploads_are_read_up_to_the_documented_limit_on_postgres,
-    uploads_are_read_up_to_the_documented_limit
-);
+both_backends!(uploads_are_read_up_to_the_documented_limit);
 
 async fn packages_are_validated_at_upload(url: &str) {
     let app = TestApp::at(url, 16).await;
@@ -305,11 +293,7 @@ async fn packages_are_validated_at_upload(url: &str) {
     assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
 }
 
-both_backends!(
-    packages_are_validated_at_upload_on_sqlite,
-    packages_are_validated_at_upload_on_postgres,
-    packages_are_validated_at_upload
-);
+both_backends!(packages_are_validated_at_upload);
 
 const FORMULA: &str = "=HYPERLINK(\"http://attacker.example/\",\"click\")";
 
@@ -393,11 +377,7 @@ async fn csv_cells_cannot_run_as_formulas(url: &str) {
     );
 }
 
-both_backends!(
-    csv_cells_cannot_run_as_formulas_on_sqlite,
-    csv_cells_cannot_run_as_formulas_on_postgres,
-    csv_cells_cannot_run_as_formulas
-);
+both_backends!(csv_cells_cannot_run_as_formulas);
 
 async fn small_findings(url: &str) {
     let app = TestApp::at(url, 16).await;
@@ -473,7 +453,7 @@ fn key_of(progress: &Value, i: usize) -> String {
     progress["trials"][i]["key"].as_str().unwrap().to_string()
 }
 
-both_backends!(small_findings_on_sqlite, small_findings_on_postgres, small_findings);
+both_backends!(small_findings);
 
 async fn prolific_ids_can_be_required(url: &str) {
     let app = TestApp::at(url, 16).await;
@@ -572,8 +552,4 @@ async fn prolific_ids_can_be_required(url: &str) {
     );
 }
 
-both_backends!(
-    prolific_ids_can_be_required_on_sqlite,
-    prolific_ids_can_be_required_on_postgres,
-    prolific_ids_can_be_required
-);
+both_backends!(prolific_ids_can_be_required);

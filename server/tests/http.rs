@@ -609,11 +609,7 @@ async fn participant_routes(url: &str) {
     device_and_signals(&app).await;
 }
 
-both_backends!(
-    participant_routes_on_sqlite,
-    participant_routes_on_postgres,
-    participant_routes
-);
+both_backends!(participant_routes);
 
 /// A render queue of one, on SQLite (the queue is the worker's, not the database's).
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

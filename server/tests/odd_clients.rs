@@ -76,13 +76,9 @@ async fn malformed_devices(url: &str) {
     assert_eq!(r.status, StatusCode::OK);
 }
 
-both_backends!(
-    a_join_is_an_object_and_head_is_get_sqlite,
-    a_join_is_an_object_and_head_is_get_postgres,
-    shapes
-);
+both_backends!(a_join_is_an_object_and_head_is_get);
 
-async fn shapes(url: &str) {
+async fn a_join_is_an_object_and_head_is_get(url: &str) {
     let app = TestApp::at(url, 4).await;
     app.state.store.import(&small_package("obj")).await.unwrap();
     app.state.store.set_status("obj", StudyStatus::Open).await.unwrap();
@@ -104,15 +100,11 @@ async fn shapes(url: &str) {
     assert_eq!(head.headers[header::LOCATION], get.headers[header::LOCATION]);
 }
 
-both_backends!(
-    a_recipe_names_only_listed_models_sqlite,
-    a_recipe_names_only_listed_models_postgres,
-    no_oracle
-);
+both_backends!(a_recipe_names_only_listed_models);
 
 /// A recipe's models must be ones the server lists: a file that exists but is no model
 /// (the database, the README) and one that does not exist get the same answer.
-async fn no_oracle(url: &str) {
+async fn a_recipe_names_only_listed_models(url: &str) {
     let app = TestApp::at(url, 4).await;
     app.account("admin@example.org", true).await;
     let admin = app.login("admin@example.org").await;
@@ -137,13 +129,9 @@ async fn join_from(app: &TestApp, slug: &str, body: serde_json::Value, from: [u8
     app.post_json_from(&format!("/api/s/{slug}/join"), &body, from).await
 }
 
-both_backends!(
-    a_join_flood_is_limited_per_address_and_a_study_can_be_full_sqlite,
-    a_join_flood_is_limited_per_address_and_a_study_can_be_full_postgres,
-    join_limits
-);
+both_backends!(a_join_flood_is_limited_per_address_and_a_study_can_be_full);
 
-async fn join_limits(url: &str) {
+async fn a_join_flood_is_limited_per_address_and_a_study_can_be_full(url: &str) {
     use diaphane_server::store::{DEFAULT_JOINS_PER_ADDRESS, StudySettings};
     let app = TestApp::at(url, 4).await;
     app.state.store.import(&small_package("flood")).await.unwrap();

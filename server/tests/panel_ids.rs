@@ -8,16 +8,12 @@ use diaphane_server::store::{RESUME_CODE_LEN, StudySettings, StudyStatus};
 use diaphane_testkit::*;
 use serde_json::json;
 
-both_backends!(
-    a_panel_id_alone_takes_over_nothing_sqlite,
-    a_panel_id_alone_takes_over_nothing_postgres,
-    panel_ids
-);
+both_backends!(a_panel_id_alone_takes_over_nothing);
 
 const HOME: [u8; 4] = [10, 2, 0, 1];
 const ELSEWHERE: [u8; 4] = [10, 2, 0, 2];
 
-async fn panel_ids(url: &str) {
+async fn a_panel_id_alone_takes_over_nothing(url: &str) {
     let app = TestApp::at(url, 4).await;
     app.state.store.import(&small_package("pid")).await.unwrap();
     app.state.store.set_status("pid", StudyStatus::Open).await.unwrap();

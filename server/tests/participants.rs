@@ -286,7 +286,7 @@ async fn exclusion_rules_apply_to_finished_unrestored_participants(store: &Store
     );
 }
 
-async fn everything(url: &str) {
+async fn assignment_and_trials(url: &str) {
     let store = Store::open(url).await.unwrap();
     concurrent_joins_fill_cells_evenly(&store).await;
     abandoned_and_excluded_cells_are_reused(&store).await;
@@ -296,8 +296,4 @@ async fn everything(url: &str) {
     store.close().await;
 }
 
-both_backends!(
-    assignment_and_trials_on_sqlite,
-    assignment_and_trials_on_postgres,
-    everything
-);
+both_backends!(assignment_and_trials);

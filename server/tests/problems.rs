@@ -28,13 +28,9 @@ async fn report(app: &TestApp, slug: &str, body: &Value, from: [u8; 4]) -> Statu
     app.send(req).await.status
 }
 
-both_backends!(
-    problem_reports_are_kept_bounded_and_shown_sqlite,
-    problem_reports_are_kept_bounded_and_shown_postgres,
-    problem_reports
-);
+both_backends!(problem_reports_are_kept_bounded_and_shown);
 
-async fn problem_reports(url: &str) {
+async fn problem_reports_are_kept_bounded_and_shown(url: &str) {
     let app = TestApp::at(url, 4).await;
     open(&app, "probs").await;
     let token = app.registered("probs", "pid=p1").await;
@@ -218,15 +214,11 @@ async fn withdrawal(url: &str) {
     pool.close().await;
 }
 
-both_backends!(
-    times_outside_the_plausible_range_are_stored_and_marked_sqlite,
-    times_outside_the_plausible_range_are_stored_and_marked_postgres,
-    time_bounds
-);
+both_backends!(times_outside_the_plausible_range_are_stored_and_marked);
 
 /// 1e-300, 5e-324 and 49 ms, and above 30 minutes: stored (the answer counts) and marked
 /// `implausible`; 50 ms and 30 minutes count; 0, negative and infinite are refused.
-async fn time_bounds(url: &str) {
+async fn times_outside_the_plausible_range_are_stored_and_marked(url: &str) {
     let app = TestApp::at(url, 4).await;
     open(&app, "times").await;
     let token = app.registered("times", "pid=t1").await;
@@ -299,13 +291,9 @@ async fn time_bounds(url: &str) {
     }
 }
 
-both_backends!(
-    an_outage_or_a_resize_spoils_the_time_and_says_why_sqlite,
-    an_outage_or_a_resize_spoils_the_time_and_says_why_postgres,
-    reasons
-);
+both_backends!(an_outage_or_a_resize_spoils_the_time_and_says_why);
 
-async fn reasons(url: &str) {
+async fn an_outage_or_a_resize_spoils_the_time_and_says_why(url: &str) {
     let app = TestApp::at(url, 4).await;
     open(&app, "why").await;
     let token = app.registered("why", "pid=r1").await;

@@ -53,11 +53,7 @@ async fn import_and_export_round_trip(url: &str) {
     round_trip(url, backend).await;
 }
 
-both_backends!(
-    import_and_export_round_trip_on_sqlite,
-    import_and_export_round_trip_on_postgres,
-    import_and_export_round_trip
-);
+both_backends!(import_and_export_round_trip);
 
 /// A SQLite file in a folder that does not exist yet: the folder is made.
 #[tokio::test]
@@ -175,11 +171,7 @@ async fn reimported_slug_reads_its_new_package(url: &str) {
     store.close().await;
 }
 
-both_backends!(
-    reimported_slug_reads_its_new_package_on_sqlite,
-    reimported_slug_reads_its_new_package_on_postgres,
-    reimported_slug_reads_its_new_package
-);
+both_backends!(reimported_slug_reads_its_new_package);
 
 /// The trial path's one statement stores only for a participant who may post, and only
 /// a new trial; the identity it needs is kept by token across state changes.
@@ -259,7 +251,7 @@ async fn guarded_insert(url: &str) {
     store.close().await;
 }
 
-both_backends!(guarded_insert_on_sqlite, guarded_insert_on_postgres, guarded_insert);
+both_backends!(guarded_insert);
 
 /// Layer-strategy choices survive a restart (`study prerender` saves them, `serve`
 /// loads them), a later measurement of a kind replaces the earlier, and unfit fragment
@@ -304,8 +296,4 @@ async fn strategy_choices(url: &str) {
     again.close().await;
 }
 
-both_backends!(
-    strategy_choices_on_sqlite,
-    strategy_choices_on_postgres,
-    strategy_choices
-);
+both_backends!(strategy_choices);

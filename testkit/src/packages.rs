@@ -102,3 +102,14 @@ pub fn small_package(slug: &str) -> diaphane_generator::StudyPackage {
     .unwrap();
     diaphane_generator::generate(&recipe, &diaphane_renderer::ModelRoot::new(repo())).unwrap()
 }
+
+/// The records of a CSV text, the header row first, each a row of fields: a panic on a
+/// malformed file, which is the test's finding.
+pub fn csv_rows(text: &str) -> Vec<Vec<String>> {
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_reader(text.as_bytes());
+    r.records()
+        .map(|x| x.unwrap().iter().map(String::from).collect())
+        .collect()
+}

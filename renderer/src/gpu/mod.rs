@@ -56,6 +56,19 @@ pub struct Capture {
     pub composite_f32: bool,
 }
 
+impl Capture {
+    /// Every layer and the unquantised composite: what comparisons and exports read.
+    pub const EVERYTHING: Capture = Capture {
+        layers: true,
+        composite_f32: true,
+    };
+    /// The unquantised composite alone: what comparisons of stimuli read.
+    pub const COMPOSITE_F32: Capture = Capture {
+        layers: false,
+        composite_f32: true,
+    };
+}
+
 /// Wall-clock and (where the adapter has timestamp queries) GPU time per stage.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct StageTimings {

@@ -97,13 +97,7 @@ pub fn assert_one_pass_agrees(scene: &Scene, captured: &GpuImage) {
     if !gpu().has_fragment_lists() || scene.spec.layers.strategy == spec::LayerStrategy::DepthPeeling {
         return;
     }
-    let Ok(one) = gpu().render(
-        scene,
-        Capture {
-            layers: false,
-            composite_f32: true,
-        },
-    ) else {
+    let Ok(one) = gpu().render(scene, Capture::COMPOSITE_F32) else {
         // Beyond the lists' bounds: the per-layer render fell back to peeling as well.
         return;
     };
@@ -155,10 +149,7 @@ pub fn assert_same_composite(what: &str, a: &GpuImage, b: &GpuImage) {
     }
 }
 
-const FULL_CAPTURE: Capture = Capture {
-    layers: true,
-    composite_f32: true,
-};
+const FULL_CAPTURE: Capture = Capture::EVERYTHING;
 
 pub fn render_gpu(scene: &Scene) -> GpuImage {
     gpu().render(scene, FULL_CAPTURE).unwrap_or_else(|e| panic!("{e}"))
