@@ -139,7 +139,7 @@ async fn take_part(app: &App, slug: &str, pid: &str, off: f64) -> i64 {
     )
     .unwrap();
     let package = app.state.store.export(slug).await.unwrap();
-    for (n, t) in progress["trials"].as_array().unwrap().iter().enumerate() {
+    for (n, t) in trials_of(&progress).iter().enumerate() {
         let key = t["key"].as_str().unwrap();
         let mut answer = right_answer(&package, key);
         if let Some(normal) = answer.get("normal").cloned() {

@@ -225,7 +225,7 @@ async fn participant(
     assert!(s == StatusCode::NO_CONTENT || s == StatusCode::CONFLICT, "{s} {b}");
     let (_, progress) = until_answered(&c, Method::GET, &api(""), None, &tally).await;
     let progress: Value = serde_json::from_str(&progress).unwrap();
-    let trials = progress["trials"].as_array().unwrap().clone();
+    let trials = trials_of(&progress).to_vec();
     for (i, t) in trials.iter().enumerate() {
         let key = t["key"].as_str().unwrap();
         // The outbox: the key is made once, the same body is sent until acknowledged.

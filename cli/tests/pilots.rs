@@ -328,16 +328,8 @@ async fn the_codebook_describes_every_exported_column() {
     assert_eq!(book.status, StatusCode::OK);
     let rows = csv_rows(&book.text());
     assert_eq!(
-        rows[0],
-        [
-            "file",
-            "column",
-            "type",
-            "unit",
-            "meaning",
-            "identifying",
-            "for_sharing"
-        ]
+        rows[0].join(","),
+        "file,column,type,unit,meaning,identifying,for_sharing"
     );
     for (file, path) in [
         ("trials.csv", "trials.csv?pilots=1"),
@@ -435,9 +427,7 @@ async fn both_text_tasks_are_taken_end_to_end(url: &str) {
         assert_eq!(joined.status, StatusCode::OK, "{}", joined.text());
         let token = joined.json()["token"].as_str().unwrap().to_string();
         let progress = app.get(&format!("/api/p/{token}")).await.json();
-        let texts: Vec<&Value> = progress["trials"]
-            .as_array()
-            .unwrap()
+        let texts: Vec<&Value> = trials_of(&progress)
             .iter()
             .filter(|t| t["part"] == "text" && t["practice"] == false)
             .collect();
@@ -445,9 +435,7 @@ async fn both_text_tasks_are_taken_end_to_end(url: &str) {
         let sides: Vec<&Value> = texts.iter().filter_map(|t| t.get("text_side")).collect();
         assert_eq!(sides.len(), if mode == "thesis" { 2 } else { 0 }, "{mode}");
         // The stimulus: the shape trial's own in `thesis`, one of its own in `fresh`.
-        let shape_stimuli: Vec<&str> = progress["trials"]
-            .as_array()
-            .unwrap()
+        let shape_stimuli: Vec<&str> = trials_of(&progress)
             .iter()
             .filter(|t| t["part"] != "text")
             .map(|t| t["stimulus"].as_str().unwrap())
@@ -498,7 +486,7 @@ async fn take_as_participant(app: &TestApp, slug: &str, token: &str, progress: &
         .await;
     assert_eq!(r.status, StatusCode::NO_CONTENT);
     let package = app.state.store.export(slug).await.unwrap();
-    for (n, t) in progress["trials"].as_array().unwrap().iter().enumerate() {
+    for (n, t) in trials_of(&progress).iter().enumerate() {
         let key = t["key"].as_str().unwrap();
         let mut body = trial(key, n, right_answer(&package, key));
         body["idempotency_key"] = json!(format!("{token}-{n:04}"));

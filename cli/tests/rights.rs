@@ -64,7 +64,7 @@ async fn join_with(app: &TestApp, slug: &str, c: &Canaries, finish: bool) -> (St
     assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.text());
     let progress = app.get(&format!("/api/p/{token}")).await.json();
     let package = app.state.store.export(slug).await.unwrap();
-    for (n, t) in progress["trials"].as_array().unwrap().iter().enumerate() {
+    for (n, t) in trials_of(&progress).iter().enumerate() {
         let key = t["key"].as_str().unwrap();
         let answer = if key.starts_with("text:") {
             json!({"text": c.typed})

@@ -115,47 +115,29 @@ struct Topology {
 }
 
 impl Topology {
-    fn server(&self, name: &str, port: u16) -> Proc {
-        let args: Vec<String> = [
-            "serve",
-            "--addr",
-            &format!("127.0.0.1:{port}"),
-            "--database",
-            &self.database,
-            "--render",
-            "remote",
-            "--stimulus-store",
-            &self.store,
-            "--cache",
-            self.tmp.path().join(name).to_str().unwrap(),
-            "--model-root",
-            repo().to_str().unwrap(),
-        ]
-        .map(String::from)
-        .to_vec();
+    /// `diaphane COMMAND` named `name` on this topology's database and store, with a
+    /// cache of its own, then `extra`.
+    fn start(&self, command: &str, name: &str, extra: &[&str]) -> Proc {
+        let cache = self.tmp.path().join(name);
+        let mut args: Vec<String> = [command, "--database", &self.database, "--stimulus-store", &self.store]
+            .map(String::from)
+            .to_vec();
+        args.extend(["--cache".into(), cache.display().to_string()]);
+        args.extend(["--model-root".into(), repo().display().to_string()]);
+        args.extend(extra.iter().map(|a| a.to_string()));
         Proc::start(&args, &self.env, self.tmp.path().join(format!("{name}.log")))
     }
 
-    fn worker(&self, name: &str) -> Proc {
-        let args: Vec<String> = [
-            "worker",
-            "--database",
-            &self.database,
-            "--stimulus-store",
-            &self.store,
-            "--cache",
-            self.tmp.path().join(name).to_str().unwrap(),
-            "--model-root",
-            repo().to_str().unwrap(),
-            "--reference",
-            "--id",
+    fn server(&self, name: &str, port: u16) -> Proc {
+        self.start(
+            "serve",
             name,
-            "--lease-seconds",
-            "3",
-        ]
-        .map(String::from)
-        .to_vec();
-        Proc::start(&args, &self.env, self.tmp.path().join(format!("{name}.log")))
+            &["--addr", &format!("127.0.0.1:{port}"), "--render", "remote"],
+        )
+    }
+
+    fn worker(&self, name: &str) -> Proc {
+        self.start("worker", name, &["--reference", "--id", name, "--lease-seconds", "3"])
     }
 }
 
@@ -201,7 +183,7 @@ async fn participant(bases: [String; 2], n: usize, package: Arc<diaphane_generat
     assert!(s.is_success() || s == StatusCode::CONFLICT, "{s}");
     let progress = json_call(&c, Method::GET, &api(""), None).await;
     let mut paths = Vec::new();
-    for (i, t) in progress["trials"].as_array().unwrap().iter().enumerate() {
+    for (i, t) in trials_of(&progress).iter().enumerate() {
         let path = t["stimulus"].as_str().unwrap().to_string();
         let (s, png) = call(&c, Method::GET, &format!("{}{path}", bases[(n + i) % 2]), None).await;
         assert_eq!(s, StatusCode::OK, "{path}: {}", String::from_utf8_lossy(&png));

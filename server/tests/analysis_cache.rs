@@ -66,8 +66,7 @@ async fn the_cache_equals_a_full_recomputation(url: &str) {
                         "cache",
                         &Join {
                             external_id: Some(format!("cache-{step}")),
-                            now: 10,
-                            ..Join::default()
+                            ..Join::at(10)
                         },
                     )
                     .await

@@ -75,8 +75,7 @@ async fn csv_exports(url: &str) {
             "csv",
             &Join {
                 external_id: Some("P,1 \"quoted\"".into()),
-                now: 10,
-                ..Join::default()
+                ..Join::at(10)
             },
         )
         .await
@@ -85,18 +84,7 @@ async fn csv_exports(url: &str) {
         .clone();
     store.consent(a.id).await.unwrap();
     store.register(a.id, 41, "other").await.unwrap();
-    let b = store
-        .join(
-            "csv",
-            &Join {
-                now: 10,
-                ..Join::default()
-            },
-        )
-        .await
-        .unwrap()
-        .participant()
-        .clone();
+    let b = store.join("csv", &Join::at(10)).await.unwrap().participant().clone();
     let awkward = "line one,\r\n\"two\" — ünïcode";
     let trials = [
         (

@@ -54,9 +54,7 @@ fn trial_posts_get_an_answer_never_a_server_error(url: &str) {
         .await;
         let progress: Value = serde_json::from_str(&progress).unwrap();
         // A valid post per part, to mutate.
-        let seeds: Vec<Vec<u8>> = progress["trials"]
-            .as_array()
-            .unwrap()
+        let seeds: Vec<Vec<u8>> = trials_of(&progress)
             .iter()
             .enumerate()
             .map(|(n, t)| {

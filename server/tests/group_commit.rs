@@ -17,18 +17,7 @@ use tokio::task::JoinHandle;
 
 /// A registered participant of a fresh open study.
 async fn participant(store: &Store, slug: &str) -> i64 {
-    let p = store
-        .join(
-            slug,
-            &Join {
-                now: 1_000,
-                ..Join::default()
-            },
-        )
-        .await
-        .unwrap()
-        .participant()
-        .clone();
+    let p = store.join(slug, &Join::at(1_000)).await.unwrap().participant().clone();
     store.consent(p.id).await.unwrap();
     store.register(p.id, 30, "other").await.unwrap();
     p.id

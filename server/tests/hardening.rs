@@ -22,9 +22,7 @@ async fn open_study(app: &TestApp, package: &StudyPackage) {
 }
 
 fn first_key(progress: &Value, part: &str) -> String {
-    progress["trials"]
-        .as_array()
-        .unwrap()
+    trials_of(&progress)
         .iter()
         .find(|t| t["part"] == part)
         .unwrap_or_else(|| panic!("a {part} trial"))["key"]
@@ -304,7 +302,7 @@ async fn csv_cells_cannot_run_as_formulas(url: &str) {
     let pid = diaphane_server::http::admin::percent_encode(FORMULA);
     let token = app.registered("formula", &format!("pid={pid}")).await;
     let progress = app.get(&format!("/api/p/{token}")).await.json();
-    for (n, t) in progress["trials"].as_array().unwrap().iter().enumerate() {
+    for (n, t) in trials_of(&progress).iter().enumerate() {
         let key = t["key"].as_str().unwrap();
         // Tilted answers, so that signed errors (negative numbers) are in the file.
         let response = match t["part"].as_str().unwrap() {

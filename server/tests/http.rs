@@ -122,13 +122,7 @@ async fn participant_flow(app: &App) {
     let unconsented = app
         .state
         .store
-        .join(
-            "flow",
-            &Join {
-                now: unix_now(),
-                ..Join::default()
-            },
-        )
+        .join("flow", &Join::at(unix_now()))
         .await
         .unwrap()
         .participant()
@@ -148,7 +142,7 @@ async fn participant_flow(app: &App) {
     let progress: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(progress["state"], "started");
     assert_eq!(progress["consented"], true);
-    let trials = progress["trials"].as_array().unwrap().clone();
+    let trials = trials_of(&progress).to_vec();
     // Practice gauges (2) + 3 gauges, practice depth + 1, practice text + 1.
     assert_eq!(trials.len(), 2 + 3 + 1 + 1 + 1 + 1);
     for (i, t) in trials.iter().enumerate() {
@@ -524,12 +518,7 @@ async fn device_and_signals(app: &App) {
     let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
     let progress: Value = serde_json::from_slice(&body).unwrap();
     // A counted trial (the stimulus sizes the methods paragraph reports are theirs).
-    let key = progress["trials"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|t| t["practice"] == false)
-        .unwrap()["key"]
+    let key = trials_of(&progress).iter().find(|t| t["practice"] == false).unwrap()["key"]
         .as_str()
         .unwrap()
         .to_string();
@@ -558,9 +547,7 @@ async fn device_and_signals(app: &App) {
     }
     // A second trial whose device record is out of range: the answer is stored, the
     // record is not.
-    let key2 = progress["trials"]
-        .as_array()
-        .unwrap()
+    let key2 = trials_of(&progress)
         .iter()
         .filter(|t| t["practice"] == false)
         .nth(1)

@@ -38,7 +38,7 @@ async fn malformed_devices(url: &str) {
     }
     let token = app.registered("dev", "pid=dt").await;
     let progress = app.get(&format!("/api/p/{token}")).await.json();
-    let trials: Vec<_> = progress["trials"].as_array().unwrap().to_vec();
+    let trials: Vec<_> = trials_of(&progress).to_vec();
     assert!(trials.len() >= bad.len());
     // Each trial with a malformed device is stored.
     for (i, (t, d)) in trials.iter().zip(&bad).enumerate() {

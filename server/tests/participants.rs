@@ -21,10 +21,6 @@ async fn open_copy(store: &Store, slug: &str) {
         .unwrap();
 }
 
-fn at(now: i64) -> Join {
-    Join { now, ..Join::default() }
-}
-
 async fn concurrent_joins_fill_cells_evenly(store: &Store) {
     let slug = "concurrent-joins-fill-cells-evenly";
     open_copy(store, slug).await;
@@ -32,7 +28,7 @@ async fn concurrent_joins_fill_cells_evenly(store: &Store) {
     let mut tasks = Vec::new();
     for _ in 0..240 {
         let s = store.clone();
-        tasks.push(tokio::spawn(async move { s.join(slug, &at(t0)).await }));
+        tasks.push(tokio::spawn(async move { s.join(slug, &Join::at(t0)).await }));
     }
     let mut tokens = std::collections::BTreeSet::new();
     for t in tasks {
@@ -55,7 +51,7 @@ async fn abandoned_and_excluded_cells_are_reused(store: &Store) {
     let t0 = 2_000_000;
     let mut people = Vec::new();
     for _ in 0..16 {
-        people.push(store.join(slug, &at(t0)).await.unwrap().participant().clone());
+        people.push(store.join(slug, &Join::at(t0)).await.unwrap().participant().clone());
     }
     // One per cell, in the thesis's order: row 0 with methods 0..3, then row 1, ...
     for (i, p) in people.iter().enumerate() {
@@ -68,16 +64,16 @@ async fn abandoned_and_excluded_cells_are_reused(store: &Store) {
         }
     }
     // Within the timeout the quiet one still counts: every cell has one, the first wins.
-    let soon = store.join(slug, &at(t0 + 60)).await.unwrap();
+    let soon = store.join(slug, &Join::at(t0 + 60)).await.unwrap();
     assert_eq!((soon.participant().row, soon.participant().method), (0, 0));
     store.finish(soon.participant().id).await.unwrap();
     // After the timeout (30 min) cell 5 is free again.
-    let late = store.join(slug, &at(t0 + 1801)).await.unwrap();
+    let late = store.join(slug, &Join::at(t0 + 1801)).await.unwrap();
     assert_eq!((late.participant().row, late.participant().method), (1, 1));
     store.finish(late.participant().id).await.unwrap();
     // Excluding frees a cell; restoring takes it back.
     store.set_excluded(people[3].id, Some("test: excluded")).await.unwrap();
-    let next = store.join(slug, &at(t0 + 1900)).await.unwrap();
+    let next = store.join(slug, &Join::at(t0 + 1900)).await.unwrap();
     assert_eq!((next.participant().row, next.participant().method), (0, 3));
     store.set_excluded(people[3].id, None).await.unwrap();
     let counts = store.cell_counts(slug, t0 + 1900).await.unwrap();
@@ -92,8 +88,7 @@ async fn external_ids_resume_and_finished_ones_cannot_restart(store: &Store) {
         external_id: Some("5f1d0c7e9a8b7c6d5e4f3a2b".into()),
         external_study: Some("study-1".into()),
         external_session: Some("session-1".into()),
-        now: t0,
-        ..Join::default()
+        ..Join::at(t0)
     };
     let first = store.join(slug, &who).await.unwrap();
     assert!(matches!(first, Joined::New(_)));
@@ -117,19 +112,21 @@ async fn external_ids_resume_and_finished_ones_cannot_restart(store: &Store) {
     // Bad ids and closed studies are refused with a reason.
     let bad = Join {
         external_id: Some("x\u{7}".into()),
-        now: t0,
-        ..Join::default()
+        ..Join::at(t0)
     };
     assert!(matches!(store.join(slug, &bad).await, Err(StoreError::Invalid(_))));
     assert!(matches!(
-        store.join("nope", &at(t0)).await,
+        store.join("nope", &Join::at(t0)).await,
         Err(StoreError::NotFound(_))
     ));
     store
         .set_status(slug, diaphane_server::store::StudyStatus::Closed)
         .await
         .unwrap();
-    assert!(matches!(store.join(slug, &at(t0)).await, Err(StoreError::NotOpen(_))));
+    assert!(matches!(
+        store.join(slug, &Join::at(t0)).await,
+        Err(StoreError::NotOpen(_))
+    ));
     store
         .set_status(slug, diaphane_server::store::StudyStatus::Open)
         .await
@@ -163,8 +160,18 @@ fn trial(key: &str, trial_key: &str) -> NewTrial {
 async fn trials_are_stored_exactly_once(store: &Store) {
     let slug = "trials-are-stored-exactly-once";
     open_copy(store, slug).await;
-    let a = store.join(slug, &at(4_000_000)).await.unwrap().participant().clone();
-    let b = store.join(slug, &at(4_000_000)).await.unwrap().participant().clone();
+    let a = store
+        .join(slug, &Join::at(4_000_000))
+        .await
+        .unwrap()
+        .participant()
+        .clone();
+    let b = store
+        .join(slug, &Join::at(4_000_000))
+        .await
+        .unwrap()
+        .participant()
+        .clone();
     let t = trial("key-0123456789abcdef", "depth:adk-v1-depth-1");
     let first = store.record_trial(a.id, &t).await.unwrap();
     assert!(first.created);
@@ -208,7 +215,7 @@ async fn exclusion_rules_apply_to_finished_unrestored_participants(store: &Store
     let mut people = Vec::new();
     // Joined (and last seen) long ago, long ago, long ago and now.
     for (n, joined) in [5_000_000, 5_000_000, 5_000_000, now].into_iter().enumerate() {
-        let p = store.join(slug, &at(joined)).await.unwrap().participant().clone();
+        let p = store.join(slug, &Join::at(joined)).await.unwrap().participant().clone();
         store
             .record_trial(
                 p.id,

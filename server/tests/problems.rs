@@ -223,7 +223,7 @@ async fn times_outside_the_plausible_range_are_stored_and_marked(url: &str) {
     open(&app, "times").await;
     let token = app.registered("times", "pid=t1").await;
     let progress = app.get(&format!("/api/p/{token}")).await.json();
-    let trials = progress["trials"].as_array().unwrap().clone();
+    let trials = trials_of(&progress).to_vec();
     let post = |i: usize, time: Value| {
         let t = &trials[i];
         let response = some_answer(t["part"].as_str().unwrap_or_default());
@@ -298,9 +298,7 @@ async fn an_outage_or_a_resize_spoils_the_time_and_says_why(url: &str) {
     open(&app, "why").await;
     let token = app.registered("why", "pid=r1").await;
     let progress = app.get(&format!("/api/p/{token}")).await.json();
-    let trials: Vec<(String, Value)> = progress["trials"]
-        .as_array()
-        .unwrap()
+    let trials: Vec<(String, Value)> = trials_of(&progress)
         .iter()
         .take(3)
         .map(|t| {

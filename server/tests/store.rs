@@ -84,8 +84,7 @@ async fn activity(url: &str) {
         .unwrap();
     let join = |pid: &str| Join {
         external_id: Some(pid.into()),
-        now: 1_000,
-        ..Join::default()
+        ..Join::at(1_000)
     };
     let a = store.join("states", &join("a")).await.unwrap().participant().clone();
     let b = store.join("states", &join("b")).await.unwrap().participant().clone();
@@ -184,13 +183,7 @@ async fn guarded_insert(url: &str) {
         .await
         .unwrap();
     let p = store
-        .join(
-            "guarded",
-            &Join {
-                now: 1_000,
-                ..Join::default()
-            },
-        )
+        .join("guarded", &Join::at(1_000))
         .await
         .unwrap()
         .participant()

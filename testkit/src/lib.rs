@@ -11,7 +11,7 @@ mod s3;
 
 pub use app::{Browser, Reply, TestApp, form_encode, hidden, link_ids, set_cookie, token_of, try_token_of};
 pub use packages::{
-    any_url, csv_rows, depth_trial, ensure_models, repo, right_answer, small_package, some_answer, trial,
+    any_url, csv_rows, depth_trial, ensure_models, repo, right_answer, small_package, some_answer, trial, trials_of,
 };
 pub use postgres::{TempPostgres, free_port};
 pub use s3::TempS3;

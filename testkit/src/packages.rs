@@ -113,3 +113,11 @@ pub fn csv_rows(text: &str) -> Vec<Vec<String>> {
         .map(|x| x.unwrap().iter().map(String::from).collect())
         .collect()
 }
+
+/// The trials a participant's progress (`GET /api/p/{token}`) lists, in session order.
+pub fn trials_of(progress: &Value) -> &[Value] {
+    progress["trials"]
+        .as_array()
+        .map(Vec::as_slice)
+        .unwrap_or_else(|| panic!("a progress answer lists its trials: {progress}"))
+}

@@ -143,6 +143,13 @@ pub struct Join {
     pub now: i64,
 }
 
+impl Join {
+    /// A join at `now` (Unix seconds) with no panel ids and no key: an anonymous visitor.
+    pub fn at(now: i64) -> Join {
+        Join { now, ..Join::default() }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub enum Joined {
     New(Participant),

@@ -732,9 +732,7 @@ pub(crate) async fn take_the_demo(device: Device, faults: Faults) {
                         )
                         .await
                         .unwrap();
-                    let trial = progress["trials"]
-                        .as_array()
-                        .unwrap()
+                    let trial = trials_of(&progress)
                         .iter()
                         .rfind(|t| t["part"] == "depth" && t["practice"] == false && t.get("instruction").is_none())
                         .unwrap();
@@ -1281,9 +1279,7 @@ pub(crate) async fn answer_all_and_finish(
         )
         .await
         .unwrap();
-    let answers: Vec<Value> = progress["trials"]
-        .as_array()
-        .unwrap()
+    let answers: Vec<Value> = trials_of(&progress)
         .iter()
         .enumerate()
         .map(|(n, t)| {
