@@ -146,14 +146,14 @@ pub(crate) fn check_order(m: &StudyMethod, labels: usize) -> u8 {
 /// Returns how each label (by text) looked in each method (by name). The generator runs
 /// it as the last step of every placement, `study import` on every scene it stores
 /// ([`verify_scene`]).
-pub fn check_scene(
-    s: &PackageScene,
-    model: &Arc<Model>,
-    methods: &[StudyMethod],
-    fairness: &Fairness,
-    map: &SurfaceMap,
-    geometry: &ModelGeometry,
-) -> std::result::Result<BTreeMap<String, Looks>, Problem> {
+pub fn check_scene(s: &PackageScene, against: &Against<'_>) -> std::result::Result<BTreeMap<String, Looks>, Problem> {
+    let Against {
+        model,
+        methods,
+        fairness,
+        map,
+        geometry,
+    } = *against;
     let meshes = model.meshes.len() as u32;
     // A method changes how samples are shaded and composited, never where they are:
     // every method must resolve to the same camera and label placement, so one exact
@@ -386,17 +386,22 @@ pub enum Unverified {
     Scene { scene: String, source: Box<Unverified> },
 }
 
+/// What a scene is checked against: its model, the study's methods and fairness rules,
+/// and its view's first-surface map and model geometry (one per view, shared by the
+/// view's scenes).
+#[derive(Clone, Copy)]
+pub struct Against<'a> {
+    pub model: &'a Arc<Model>,
+    pub methods: &'a [StudyMethod],
+    pub fairness: &'a Fairness,
+    pub map: &'a SurfaceMap,
+    pub geometry: &'a ModelGeometry,
+}
+
 /// [`check_scene`], and the looks the package stores for each label must be the ones its
 /// stimuli show (a package made by a generator that measured nothing stores none).
-pub fn verify_scene(
-    s: &PackageScene,
-    model: &Arc<Model>,
-    methods: &[StudyMethod],
-    fairness: &Fairness,
-    map: &SurfaceMap,
-    geometry: &ModelGeometry,
-) -> std::result::Result<(), Unverified> {
-    let looks = check_scene(s, model, methods, fairness, map, geometry).map_err(Unverified::Check)?;
+pub fn verify_scene(s: &PackageScene, against: &Against<'_>) -> std::result::Result<(), Unverified> {
+    let looks = check_scene(s, against).map_err(Unverified::Check)?;
     for t in &s.truth.labels {
         if t.looks.is_empty() {
             continue;
@@ -471,7 +476,14 @@ pub fn verify_package(
             maps.insert(key.clone(), SurfaceMap::with_geometry(&scene));
         }
         let (map, geometry) = &maps[&key];
-        verify_scene(s, &model, &package.methods, fairness, map, geometry).map_err(|why| Unverified::Scene {
+        let against = Against {
+            model: &model,
+            methods: &package.methods,
+            fairness,
+            map,
+            geometry,
+        };
+        verify_scene(s, &against).map_err(|why| Unverified::Scene {
             scene: s.id.clone(),
             source: Box::new(why),
         })?;

@@ -228,7 +228,14 @@ pub(crate) fn accept(
     fairness: &Fairness,
     mut s: PackageScene,
 ) -> std::result::Result<PackageScene, Problem> {
-    let looks = check_scene(&s, &view.model, at.methods, fairness, &view.map, &view.geometry)?;
+    let against = Against {
+        model: &view.model,
+        methods: at.methods,
+        fairness,
+        map: &view.map,
+        geometry: &view.geometry,
+    };
+    let looks = check_scene(&s, &against)?;
     for t in &mut s.truth.labels {
         t.looks = looks.get(&t.text).cloned().unwrap_or_default();
     }

@@ -8,7 +8,7 @@
 //! learns the exact number, so one retry with a pool of that size is exact.
 
 use super::frame::{DEPTH_FORMAT, MESH_FORMAT, NORMAL_FORMAT};
-use super::readback::read_buffer;
+use super::readback::{empty_buffer, read_buffer};
 use super::shader::SceneConstants;
 use crate::error::{RenderError, Result};
 
@@ -329,12 +329,7 @@ pub(crate) struct Pool {
 impl Pool {
     pub fn new(device: &wgpu::Device, label: &str, nodes: u64, node_bytes: u64) -> Pool {
         Pool {
-            buffer: device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: nodes.max(1) * node_bytes,
-                usage: wgpu::BufferUsages::STORAGE,
-                mapped_at_creation: false,
-            }),
+            buffer: empty_buffer(device, label, nodes.max(1) * node_bytes, wgpu::BufferUsages::STORAGE),
             nodes: nodes.max(1),
         }
     }
@@ -374,14 +369,7 @@ pub(crate) struct Slots {
 impl Slots {
     pub fn new(device: &wgpu::Device, capacity: u64) -> Slots {
         let capacity = capacity.max(1);
-        let buffer = |label, bytes: u64| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: capacity * bytes,
-                usage: wgpu::BufferUsages::STORAGE,
-                mapped_at_creation: false,
-            })
-        };
+        let buffer = |label, bytes: u64| empty_buffer(device, label, capacity * bytes, wgpu::BufferUsages::STORAGE);
         Slots {
             depths: buffer("slot depths", 4),
             fragments: buffer("slot fragments", SLOT_ARRAY_BYTES),
@@ -412,14 +400,7 @@ impl FragmentLists {
     ) -> FragmentLists {
         let pool = memory.pool;
         let pixels = width as u64 * height as u64;
-        let buffer = |label, size: u64, usage| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
+        let buffer = |label, size: u64, usage| empty_buffer(device, label, size, usage);
         use wgpu::BufferUsages as B;
         let params = buffer(
             "list params",

@@ -36,12 +36,8 @@ impl GpuRenderer {
             )));
         }
         let make = |label, bytes: &[u8], usage| {
-            let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: (bytes.len() as u64).max(4).next_multiple_of(4),
-                usage: usage | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
+            let size = (bytes.len() as u64).max(4).next_multiple_of(4);
+            let buffer = empty_buffer(&self.device, label, size, usage | wgpu::BufferUsages::COPY_DST);
             self.queue.write_buffer(&buffer, 0, bytes);
             buffer
         };

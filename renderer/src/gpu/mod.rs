@@ -40,7 +40,7 @@ use crate::scene::Scene;
 use crate::spec::LayerStrategy;
 use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NEXT_FORMAT, NORMAL_FORMAT, Stage};
 use pipelines::*;
-use readback::read_buffer;
+use readback::{empty_buffer, read_buffer};
 use shader::SceneConstants;
 use uniforms::Vertex;
 
@@ -311,14 +311,7 @@ impl GpuRenderer {
             compilation_options: Default::default(),
             cache: None,
         });
-        let buffer = |label, size: u64, usage| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
+        let buffer = |label, size: u64, usage| empty_buffer(device, label, size, usage);
         use wgpu::BufferUsages as B;
         let inputs = buffer("harness in", input.len() as u64, B::STORAGE | B::COPY_DST);
         self.queue.write_buffer(&inputs, 0, input);

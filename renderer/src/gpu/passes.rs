@@ -202,6 +202,27 @@ impl GpuRenderer {
         Ok(())
     }
 
+    /// The scene's size checked and its geometry on the GPU, with the upload's time
+    /// (0 when the geometry was cached; nothing runs until the first submission, so
+    /// this is the staging of buffers).
+    fn checked_geometry(&self, scene: &Scene) -> Result<(Arc<GpuGeometry>, StageTimings)> {
+        self.check_size(scene.width(), scene.height())?;
+        let upload_start = Instant::now();
+        let (geometry, cached) = self.geometry(scene)?;
+        let upload_ms = if cached {
+            0.0
+        } else {
+            upload_start.elapsed().as_secs_f64() * 1e3
+        };
+        Ok((
+            geometry,
+            StageTimings {
+                upload_ms,
+                ..StageTimings::default()
+            },
+        ))
+    }
+
     /// The one-pass path: the fragment lists' geometry pass, then one compute pass that
     /// sorts, groups, shades and composites each pixel in registers (onepass.wgsl); one
     /// submission and one wait, with the composite and the lists' summary read back (and
@@ -213,16 +234,8 @@ impl GpuRenderer {
         memory: &list::ListMemory<'_>,
     ) -> Result<Layered> {
         let (w, h) = (scene.width(), scene.height());
-        self.check_size(w, h)?;
-        let mut timings = StageTimings::default();
-        let upload_start = Instant::now();
-        let (geometry, cached) = self.geometry(scene)?;
+        let (geometry, mut timings) = self.checked_geometry(scene)?;
         let f = Frame::new(self, scene, &geometry, capture, Some(memory), RenderPath::OnePass)?;
-        timings.upload_ms = if cached {
-            0.0
-        } else {
-            upload_start.elapsed().as_secs_f64() * 1e3
-        };
         let lists = f.lists.as_ref().expect("a one-pass frame has lists");
         let mut gpu = GpuStageTimes::default();
         let start = Instant::now();
@@ -281,17 +294,8 @@ impl GpuRenderer {
         memory: Option<&list::ListMemory<'_>>,
     ) -> Result<Layered> {
         let (w, h) = (scene.width(), scene.height());
-        self.check_size(w, h)?;
-        let mut timings = StageTimings::default();
-        let upload_start = Instant::now();
-        let (geometry, cached) = self.geometry(scene)?;
+        let (geometry, mut timings) = self.checked_geometry(scene)?;
         let f = Frame::new(self, scene, &geometry, capture, memory, RenderPath::PerLayer)?;
-        // Nothing runs until the first submission; this is the staging of buffers.
-        timings.upload_ms = if cached {
-            0.0
-        } else {
-            upload_start.elapsed().as_secs_f64() * 1e3
-        };
         let budget = scene.layer_budget();
         let mut gpu = GpuStageTimes::default();
 

@@ -10,6 +10,16 @@ pub(crate) fn padded_row_bytes(width: u32, bytes_per_pixel: u32) -> u32 {
     unpadded.div_ceil(align) * align
 }
 
+/// A buffer of `size` bytes, not mapped: what every pass allocates and then fills or
+/// reads on the GPU.
+pub(crate) fn empty_buffer(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage,
+        mapped_at_creation: false,
+    })
+}
 /// A mappable buffer that receives one texture per copy.
 pub(crate) struct TextureReadback {
     pub buffer: wgpu::Buffer,
@@ -30,12 +40,12 @@ impl TextureReadback {
     ) -> Self {
         let size = padded_row_bytes(width, bytes_per_pixel) as u64 * height as u64;
         TextureReadback {
-            buffer: device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
+            buffer: empty_buffer(
+                device,
+                label,
                 size,
-                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-                mapped_at_creation: false,
-            }),
+                wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            ),
             width,
             height,
             bytes_per_pixel,

@@ -5,7 +5,7 @@
 use sqlx::Row;
 use sqlx::any::AnyRow;
 
-use super::{Store, StoreError, StudySummary, now_rfc3339, study_summary};
+use super::{Store, StoreError, StudySummary, conflict_if_taken, now_rfc3339, study_summary};
 
 /// A study role, ordered: an owner may do everything a member may.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -84,7 +84,7 @@ impl Store {
         is_admin: bool,
     ) -> Result<Experimenter, StoreError> {
         let email = normalise_email(email)?;
-        let id: i64 = sqlx::query_scalar(
+        let id: std::result::Result<i64, _> = sqlx::query_scalar(
             "INSERT INTO experimenters (email, password_hash, is_admin, created_at) VALUES ($1, $2, $3, $4) RETURNING id",
         )
         .bind(&email)
@@ -92,13 +92,8 @@ impl Store {
         .bind(i64::from(is_admin))
         .bind(now_rfc3339())
         .fetch_one(&self.writes)
-        .await
-        .map_err(|e| match &e {
-            sqlx::Error::Database(d) if d.is_unique_violation() => {
-                StoreError::Conflict(format!("an account for {email} exists already"))
-            }
-            _ => StoreError::Database(e),
-        })?;
+        .await;
+        let id = conflict_if_taken(id, || format!("an account for {email} exists already"))?;
         Ok(Experimenter { id, email, is_admin })
     }
 

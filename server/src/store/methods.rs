@@ -2,7 +2,7 @@
 
 use sqlx::Row;
 
-use super::{Store, StoreError, now_rfc3339};
+use super::{Store, StoreError, conflict_if_taken, now_rfc3339};
 
 /// A saved method.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -61,13 +61,7 @@ impl Store {
         .bind(now_rfc3339())
         .fetch_one(&self.writes)
         .await;
-        match r {
-            Ok(id) => Ok(id),
-            Err(sqlx::Error::Database(d)) if d.is_unique_violation() => Err(StoreError::Conflict(format!(
-                "you already have a method named {name:?}"
-            ))),
-            Err(e) => Err(e.into()),
-        }
+        conflict_if_taken(r, || format!("you already have a method named {name:?}"))
     }
 
     /// The methods `owner` saved, newest first.

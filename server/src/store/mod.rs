@@ -119,6 +119,18 @@ pub enum StoreError {
 
 pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
+/// A write's result with a unique-constraint violation as the conflict `conflict` says
+/// (someone's name taken, an address registered): the client's doing, not a fault.
+pub(crate) fn conflict_if_taken<T>(
+    r: std::result::Result<T, sqlx::Error>,
+    conflict: impl FnOnce() -> String,
+) -> Result<T> {
+    match r {
+        Err(sqlx::Error::Database(d)) if d.is_unique_violation() => Err(StoreError::Conflict(conflict())),
+        r => r.map_err(StoreError::Database),
+    }
+}
+
 /// Where `diaphane` keeps its data unless `--database` or `DATABASE_URL` says
 /// otherwise.
 pub const DEFAULT_DATABASE_URL: &str = "sqlite://data/diaphane.db";

@@ -4,7 +4,7 @@
 
 use sqlx::Row;
 
-use super::{Experimenter, Store, StoreError, now_rfc3339};
+use super::{Experimenter, Store, StoreError, conflict_if_taken, now_rfc3339};
 
 /// Longest name of an uploaded model: it names the model in the package, its scenes'
 /// ids and the CSV, so it is short and plain.
@@ -245,14 +245,12 @@ impl Store {
         .bind(now_rfc3339())
         .fetch_one(&self.writes)
         .await;
-        match r {
-            Ok(id) => Ok(id),
-            Err(sqlx::Error::Database(d)) if d.is_unique_violation() => Err(StoreError::Conflict(format!(
+        conflict_if_taken(r, || {
+            format!(
                 "you already have a model named {:?}: replace it, or upload under another name",
                 m.name
-            ))),
-            Err(e) => Err(e.into()),
-        }
+            )
+        })
     }
 
     /// Deletes an uploaded model: its owner or an administrator, and only while no

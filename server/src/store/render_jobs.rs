@@ -79,47 +79,56 @@ impl Store {
         priority: JobPriority,
         retry_failed_after_ms: i64,
     ) -> Result<()> {
-        self.need_postgres()?;
-        let sql = format!(
-            "INSERT INTO render_jobs (hash, spec, priority, state, attempts, renders, queued_ms, updated_ms) \
-             VALUES ($1, $2, $3, 'queued', 0, 0, {NOW_MS}, {NOW_MS}) \
-             ON CONFLICT (hash) DO UPDATE SET \
-               priority = LEAST(render_jobs.priority, EXCLUDED.priority), \
-               state = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < {NOW_MS} - $4 THEN 'queued' ELSE render_jobs.state END, \
-               attempts = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < {NOW_MS} - $4 THEN 0 ELSE render_jobs.attempts END, \
-               updated_ms = CASE WHEN render_jobs.state = 'failed' AND render_jobs.updated_ms < {NOW_MS} - $4 THEN {NOW_MS} ELSE render_jobs.updated_ms END"
+        let retry = format!("render_jobs.state = 'failed' AND render_jobs.updated_ms < {NOW_MS} - $4");
+        let on_conflict = format!(
+            "state = CASE WHEN {retry} THEN 'queued' ELSE render_jobs.state END, \
+             attempts = CASE WHEN {retry} THEN 0 ELSE render_jobs.attempts END, \
+             updated_ms = CASE WHEN {retry} THEN {NOW_MS} ELSE render_jobs.updated_ms END"
         );
-        sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(hash)
-            .bind(spec)
-            .bind(priority as i64)
-            .bind(retry_failed_after_ms)
-            .execute(&self.writes)
-            .await?;
-        self.notify(QUEUED_CHANNEL, hash).await
+        self.upsert_job(hash, spec, priority, &on_conflict, Some(retry_failed_after_ms))
+            .await
     }
 
     /// Queues `hash` again whatever became of its job, unless one is queued or running:
     /// a job done whose PNG the store no longer holds (a gc, a bucket emptied), or a
     /// failed one a prerender asks for again.
     pub async fn requeue_render(&self, hash: &str, spec: &str, priority: JobPriority) -> Result<()> {
+        let busy = "render_jobs.state IN ('queued', 'running')";
+        let on_conflict = format!(
+            "state = CASE WHEN {busy} THEN render_jobs.state ELSE 'queued' END, \
+             attempts = CASE WHEN {busy} THEN render_jobs.attempts ELSE 0 END, \
+             error = CASE WHEN {busy} THEN render_jobs.error ELSE NULL END, \
+             updated_ms = {NOW_MS}"
+        );
+        self.upsert_job(hash, spec, priority, &on_conflict, None).await
+    }
+
+    /// Inserts a queued job for `hash`, or sets `on_conflict` on the job that exists
+    /// (whose priority becomes the higher of the two), and tells the workers. `$4`, if
+    /// `on_conflict` reads it, is `param`.
+    async fn upsert_job(
+        &self,
+        hash: &str,
+        spec: &str,
+        priority: JobPriority,
+        on_conflict: &str,
+        param: Option<i64>,
+    ) -> Result<()> {
         self.need_postgres()?;
         let sql = format!(
             "INSERT INTO render_jobs (hash, spec, priority, state, attempts, renders, queued_ms, updated_ms) \
              VALUES ($1, $2, $3, 'queued', 0, 0, {NOW_MS}, {NOW_MS}) \
              ON CONFLICT (hash) DO UPDATE SET \
-               priority = LEAST(render_jobs.priority, EXCLUDED.priority), \
-               state = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.state ELSE 'queued' END, \
-               attempts = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.attempts ELSE 0 END, \
-               error = CASE WHEN render_jobs.state IN ('queued', 'running') THEN render_jobs.error ELSE NULL END, \
-               updated_ms = {NOW_MS}"
+               priority = LEAST(render_jobs.priority, EXCLUDED.priority), {on_conflict}"
         );
-        sqlx::query(sqlx::AssertSqlSafe(sql))
+        let mut q = sqlx::query(sqlx::AssertSqlSafe(sql))
             .bind(hash)
             .bind(spec)
-            .bind(priority as i64)
-            .execute(&self.writes)
-            .await?;
+            .bind(priority as i64);
+        if let Some(p) = param {
+            q = q.bind(p);
+        }
+        q.execute(&self.writes).await?;
         self.notify(QUEUED_CHANNEL, hash).await
     }
 
