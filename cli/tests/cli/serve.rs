@@ -7,11 +7,7 @@ use super::*;
 pub(crate) fn serve_answers_health_checks_and_stops_cleanly_on_sigterm() {
     let tmp = tempfile::tempdir().unwrap();
     let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = diaphane_testkit::free_port();
     let mut child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
         .args([
             "serve",
@@ -204,11 +200,7 @@ pub(crate) fn serve_demo_opens_the_demo_once_and_never_reopens_it() {
     let tmp = tempfile::tempdir().unwrap();
     let db = format!("sqlite://{}/demo.db", tmp.path().display());
     let serve_once = || {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
+        let port = diaphane_testkit::free_port();
         let mut child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
             .args([
                 "serve",

@@ -20,6 +20,21 @@ pub(crate) const SMALL: &[&str] = &[
     "256",
 ];
 
+/// A temporary directory holding the SMALL package (slug `small`) in `pkg/`, imported
+/// into a SQLite database there: the directory, the database URL and the package.
+fn small_study_imported() -> (tempfile::TempDir, String, PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
+    let pkg = tmp.path().join("pkg");
+    let mut args = SMALL.to_vec();
+    args.extend(["--slug", "small", "--out", pkg.to_str().unwrap()]);
+    let o = diaphane(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = diaphane(&["study", "import", pkg.to_str().unwrap(), "--database", &db]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    (tmp, db, pkg)
+}
+
 #[test]
 pub(crate) fn generate_writes_a_package_and_never_overwrites_one_unasked() {
     let tmp = tempfile::tempdir().unwrap();
@@ -215,17 +230,7 @@ pub(crate) fn latin_square_prints_the_williams_rows() {
 
 #[test]
 pub(crate) fn a_study_is_shown_configured_and_prerendered() {
-    let tmp = tempfile::tempdir().unwrap();
-    let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
-    let pkg = tmp.path().join("pkg");
-    let mut args = SMALL.to_vec();
-    args.extend(["--slug", "small", "--out", pkg.to_str().unwrap()]);
-    assert!(diaphane(&args).status.success());
-    assert!(
-        diaphane(&["study", "import", pkg.to_str().unwrap(), "--database", &db])
-            .status
-            .success()
-    );
+    let (tmp, db, pkg) = small_study_imported();
     // Importing the same package again with --skip-existing succeeds and changes nothing.
     let o = diaphane(&[
         "study",
@@ -312,17 +317,7 @@ pub(crate) fn a_study_is_shown_configured_and_prerendered() {
 
 #[test]
 pub(crate) fn export_writes_csv_files_whole_or_not_at_all() {
-    let tmp = tempfile::tempdir().unwrap();
-    let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
-    let pkg = tmp.path().join("pkg");
-    let mut args = SMALL.to_vec();
-    args.extend(["--slug", "small", "--out", pkg.to_str().unwrap()]);
-    assert!(diaphane(&args).status.success());
-    assert!(
-        diaphane(&["study", "import", pkg.to_str().unwrap(), "--database", &db])
-            .status
-            .success()
-    );
+    let (tmp, db, _) = small_study_imported();
     let file = tmp.path().join("trials.csv");
     let o = diaphane(&[
         "export",

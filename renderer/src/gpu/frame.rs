@@ -2,7 +2,7 @@
 //! the passes that use them. [`super::GpuRenderer::render`] sequences the passes.
 
 use super::list::{FragmentLists, ListMemory};
-use super::readback::{TextureReadback, map_all, read_buffer};
+use super::readback::{TextureReadback, filled_buffer, map_all, read_buffer};
 use super::shader::SceneConstants;
 use super::uniforms::{FinishUniform, FrameUniform, ShadeUniform, Vertex, materials};
 use super::{Capture, GpuGeometry, GpuRenderer, GpuStageTimes, RenderPath, ShadePass};
@@ -94,34 +94,15 @@ impl<'a> Frame<'a> {
         let device = &r.device;
         let (width, height) = (scene.width(), scene.height());
         let pixels = width as u64 * height as u64;
-        let filled = |label, bytes: &[u8], usage: wgpu::BufferUsages| {
-            let b = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: (bytes.len() as u64).max(16),
-                usage: usage | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            r.queue.write_buffer(&b, 0, bytes);
-            b
-        };
-        let frame_buf = filled(
-            "frame",
-            bytemuck::bytes_of(&FrameUniform::new(scene)),
-            wgpu::BufferUsages::UNIFORM,
-        );
-        let shade_buf = filled(
-            "shade",
-            bytemuck::bytes_of(&ShadeUniform::new(scene)),
-            wgpu::BufferUsages::UNIFORM,
-        );
-        let finish_buf = filled(
-            "finish",
-            bytemuck::bytes_of(&FinishUniform::new(scene)),
-            wgpu::BufferUsages::UNIFORM,
-        );
+        let filled = |label, bytes: &[u8], usage| filled_buffer(device, &r.queue, label, bytes, usage);
+        let uniform = |label, bytes: &[u8]| filled(label, bytes, wgpu::BufferUsages::UNIFORM);
+        let frame_buf = uniform("frame", bytemuck::bytes_of(&FrameUniform::new(scene)));
+        let shade_buf = uniform("shade", bytemuck::bytes_of(&ShadeUniform::new(scene)));
+        let finish_buf = uniform("finish", bytemuck::bytes_of(&FinishUniform::new(scene)));
+        let materials = materials(scene);
         let material_buf = filled(
             "materials",
-            bytemuck::cast_slice(&materials(scene)),
+            bytemuck::cast_slice(&materials),
             wgpu::BufferUsages::STORAGE,
         );
 

@@ -35,12 +35,7 @@ impl GpuRenderer {
                 limits.max_buffer_size
             )));
         }
-        let make = |label, bytes: &[u8], usage| {
-            let size = (bytes.len() as u64).max(4).next_multiple_of(4);
-            let buffer = empty_buffer(&self.device, label, size, usage | wgpu::BufferUsages::COPY_DST);
-            self.queue.write_buffer(&buffer, 0, bytes);
-            buffer
-        };
+        let make = |label, bytes: &[u8], usage| filled_buffer(&self.device, &self.queue, label, bytes, usage);
         let g = Arc::new(GpuGeometry {
             vertices: make("vertices", bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
             indices: make("indices", bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),

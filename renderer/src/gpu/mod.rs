@@ -40,7 +40,7 @@ use crate::scene::Scene;
 use crate::spec::LayerStrategy;
 use frame::{DEPTH_FORMAT, Frame, LAYER_FORMAT, MESH_FORMAT, NEXT_FORMAT, NORMAL_FORMAT, Stage};
 use pipelines::*;
-use readback::{empty_buffer, read_buffer};
+use readback::{empty_buffer, filled_buffer, read_buffer};
 use shader::SceneConstants;
 use uniforms::Vertex;
 

@@ -20,6 +20,21 @@ pub(crate) fn empty_buffer(device: &wgpu::Device, label: &str, size: u64, usage:
         mapped_at_creation: false,
     })
 }
+
+/// A buffer holding `bytes`, sized at least 16 bytes and in whole words (what uniforms
+/// and queue writes need).
+pub(crate) fn filled_buffer(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    label: &str,
+    bytes: &[u8],
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    let size = (bytes.len() as u64).max(16).next_multiple_of(4);
+    let buffer = empty_buffer(device, label, size, usage | wgpu::BufferUsages::COPY_DST);
+    queue.write_buffer(&buffer, 0, bytes);
+    buffer
+}
 /// A mappable buffer that receives one texture per copy.
 pub(crate) struct TextureReadback {
     pub buffer: wgpu::Buffer,

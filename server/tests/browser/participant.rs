@@ -196,6 +196,15 @@ pub(crate) async fn set(store: &Store, slug: &str, settings: StudySettings) {
     store.update_settings(slug, &settings).await.unwrap();
 }
 
+/// Sets only the study's smallest screen, `[width, height]` in CSS pixels.
+pub(crate) async fn set_min_screen(store: &Store, slug: &str, min_screen: [i64; 2]) {
+    let settings = StudySettings {
+        min_screen: Some(min_screen),
+        ..Default::default()
+    };
+    set(store, slug, settings).await;
+}
+
 /// Counts the participants in the database at `url`.
 pub(crate) async fn participants_in(url: &str) -> i64 {
     let pool = sqlx::AnyPool::connect(&format!("{url}?mode=rw")).await.unwrap();
@@ -449,15 +458,7 @@ pub(crate) async fn take_the_demo(device: Device, faults: Faults) {
     if device.phone && !faults.any() {
         // A study for larger screens says so at the start, before consent, and stores
         // nothing.
-        set(
-            &store,
-            "demo",
-            StudySettings {
-                min_screen: Some([1024, 700]),
-                ..Default::default()
-            },
-        )
-        .await;
+        set_min_screen(&store, "demo", [1024, 700]).await;
         c.goto(&link).await.unwrap();
         c.wait()
             .for_element(Locator::Css("#app[data-screen=too-small]"))
@@ -468,15 +469,7 @@ pub(crate) async fn take_the_demo(device: Device, faults: Faults) {
         let png = c.screenshot().await.unwrap();
         std::fs::write(screens.join(format!("{}-00-too-small.png", device.name)), png).unwrap();
         assert_eq!(participants_in(&url).await, 0);
-        set(
-            &store,
-            "demo",
-            StudySettings {
-                min_screen: Some([360, 640]),
-                ..Default::default()
-            },
-        )
-        .await;
+        set_min_screen(&store, "demo", [360, 640]).await;
     }
     c.goto(&link).await.unwrap();
     let mut handled: Vec<(String, Value)> = Vec::new();
@@ -1463,15 +1456,7 @@ pub(crate) async fn take_in_language(package: &StudyPackage, lang: &str) {
     c.goto(&link).await.unwrap();
     wait_for_screen(&c, "too-small").await;
     check_language(&c, lang, &english, &mut seen).await;
-    set(
-        &store,
-        slug,
-        StudySettings {
-            min_screen: Some([320, 480]),
-            ..Default::default()
-        },
-    )
-    .await;
+    set_min_screen(&store, slug, [320, 480]).await;
     // Declined, then agreed.
     c.goto(&link).await.unwrap();
     wait_for_screen(&c, "consent").await;

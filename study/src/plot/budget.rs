@@ -89,12 +89,7 @@ pub fn budget_chart(cases: &[AccuracyCase], method: &str) -> String {
         cx = w / 2.0
     );
     if panels.is_empty() {
-        let _ = write!(
-            out,
-            r##"<text x="{}" y="{}" text-anchor="middle" fill="#999">no data</text>"##,
-            w / 2.0,
-            h / 2.0
-        );
+        no_data(&mut out, w / 2.0, h / 2.0);
     }
     for (i, p) in panels.iter().enumerate() {
         let ox = (i % PANELS_PER_ROW) as f64 * PANEL_W;

@@ -534,6 +534,15 @@ fn x_axis(out: &mut String, axis: &Axis, label: &str, top: f64) {
 }
 
 /// The note under a chart with an interval that runs past its axis.
+/// "no data", greyed, centred on (x, y): where a chart or one of its bars has nothing
+/// to show.
+fn no_data(out: &mut String, x: f64, y: f64) {
+    let _ = write!(
+        out,
+        r##"<text x="{x:.2}" y="{y:.2}" text-anchor="middle" fill="#999">no data</text>"##
+    );
+}
+
 fn clipped_note(out: &mut String, text: &str) {
     let _ = write!(
         out,
@@ -600,13 +609,7 @@ pub fn interval_chart(title: &str, y_label: &str, bars: &[Bar], axis: ValueAxis)
             n = b.n
         );
         match b.estimate.filter(|e| e.is_finite()) {
-            None => {
-                let _ = write!(
-                    out,
-                    r##"<text x="{x:.2}" y="{y:.2}" text-anchor="middle" fill="#999">no data</text>"##,
-                    y = (y0 + y1) / 2.0
-                );
-            }
+            None => no_data(&mut out, x, (y0 + y1) / 2.0),
             Some(e) => {
                 let ye = axis.map(e, y0, y1);
                 if let (Some(lo), Some(hi)) = (b.low.filter(|v| v.is_finite()), b.high.filter(|v| v.is_finite())) {

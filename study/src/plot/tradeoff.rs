@@ -229,12 +229,7 @@ pub fn tradeoff_chart(
         );
     }
     if shown.is_empty() {
-        let _ = write!(
-            out,
-            r##"<text x="{}" y="{}" text-anchor="middle" fill="#999">no data</text>"##,
-            W / 2.0,
-            H / 2.0
-        );
+        no_data(&mut out, W / 2.0, H / 2.0);
     }
     if clipped {
         clipped_note(
