@@ -298,6 +298,25 @@ def welch_anova_row(part, variable, groups, log):
     }
 
 
+def summary_rows(part, variable, n, participants, trials, est, sd, lo, hi):
+    """One summary row a method (the index of `n`), as Diaphane's report writes them."""
+    return [
+        {
+            "part": part,
+            "variable": variable,
+            "method": method,
+            "n": int(n[method]),
+            "participants": int(participants[method]),
+            "trials": int(trials[method]),
+            "estimate": est[method],
+            "sd": sd[method],
+            "ci_low": lo[method],
+            "ci_high": hi[method],
+        }
+        for method in n.index
+    ]
+
+
 def participant_level(df):
     """One value per participant (mean; mean log time; error proportion), then t
     intervals, Welch, Welch's ANOVA over those values."""
@@ -318,21 +337,8 @@ def participant_level(df):
                 est, lo, hi = np.exp(est), np.exp(lo), np.exp(hi)
             elif kind == "rate":
                 lo, hi = lo.clip(lower=0.0), hi.clip(upper=1.0)
-            for method in a.index:
-                summaries.append(
-                    {
-                        "part": part,
-                        "variable": variable,
-                        "method": method,
-                        "n": int(a["count"][method]),
-                        "participants": int(a["count"][method]),
-                        "trials": int(trials.loc[method, variable]),
-                        "estimate": est[method],
-                        "sd": a["std"][method],
-                        "ci_low": lo[method],
-                        "ci_high": hi[method],
-                    }
-                )
+            participants = a["count"]
+            summaries += summary_rows(part, variable, a["count"], participants, trials[variable], est, a["std"], lo, hi)
             column = values[variable].dropna()
             groups = {m: g.to_numpy() for m, g in column.groupby(level="method", observed=True)}
             comparisons += holm(welch_rows(part, variable, groups, kind == "log"))
@@ -365,21 +371,7 @@ def trial_level(df):
                 est, sd = a["mean"], a["std"]
                 if kind == "log":
                     est, lo, hi = np.exp(est), np.exp(lo), np.exp(hi)
-            for method in a.index:
-                summaries.append(
-                    {
-                        "part": part,
-                        "variable": variable,
-                        "method": method,
-                        "n": int(a["count"][method]),
-                        "participants": int(participants[method]),
-                        "trials": int(a["count"][method]),
-                        "estimate": est[method],
-                        "sd": sd[method],
-                        "ci_low": lo[method],
-                        "ci_high": hi[method],
-                    }
-                )
+            summaries += summary_rows(part, variable, a["count"], participants, a["count"], est, sd, lo, hi)
             if kind == "rate":
                 counts = {m: (int(a["sum"][m]), int(a["count"][m])) for m in a.index}
                 comparisons += holm(newcombe_rows(part, variable, counts))

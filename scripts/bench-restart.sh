@@ -20,23 +20,10 @@ KILL_AT=${2:-15}
 SECONDS_=${3:-45}
 BACKENDS=${4:-sqlite postgres}
 cd "$(dirname "$0")/.."
-cargo build --release --locked -p diaphane
-BIN=$PWD/target/release/diaphane
-out=$PWD/out/restart
-mkdir -p "$out"
-ulimit -n "$(ulimit -Hn)"
-# The demo's stimuli, rendered once: the restart measures plans and trials, not renders.
-cache=$PWD/target/soak-stimuli
-tmp=$(mktemp -d)
-chmod 755 "$tmp"
-server=""
-cleanup() {
-  [ -n "$server" ] && kill -9 "$server" 2>/dev/null && wait "$server" 2>/dev/null
-  stop_backend "$tmp" immediate
-  rm -rf "$tmp"
-}
-trap cleanup EXIT
 . scripts/lib/backend.sh
+# An aborted run kills its server outright, as the run itself does.
+STOP_SIGNAL=KILL
+release_run restart
 now() { date +%s.%N; }
 rss_kib() { awk -v k="$2" '$1 == k {print $2}' "/proc/$1/status" 2>/dev/null || echo 0; }
 

@@ -11,24 +11,8 @@ PARTICIPANTS=${1:-1000}
 SECONDS_=${2:-600}
 BACKENDS=${3:-sqlite postgres}
 cd "$(dirname "$0")/.."
-cargo build --release --locked -p diaphane
-BIN=$PWD/target/release/diaphane
-out=$PWD/out/soak
-mkdir -p "$out"
-# The server and the client each hold a connection per participant.
-ulimit -n "$(ulimit -Hn)"
-# The demo's stimuli, rendered once and shared by both runs, so that the session
-# measures trials rather than the first renders.
-cache=$PWD/target/soak-stimuli
-tmp=$(mktemp -d)
-chmod 755 "$tmp"
-cleanup() {
-  [ -n "${server:-}" ] && kill "$server" 2>/dev/null && wait "$server" 2>/dev/null
-  stop_backend "$tmp" immediate
-  rm -rf "$tmp"
-}
-trap cleanup EXIT
 . scripts/lib/backend.sh
+release_run soak
 
 for backend in $BACKENDS; do
   backend_database "$backend" "$tmp" soak

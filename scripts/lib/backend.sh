@@ -3,7 +3,8 @@
 # Postgres (unlike throwaway-postgres.sh, which starts one on sourcing):
 #   backend_database BACKEND DIR NAME  sets $db to a fresh database: SQLite's DIR/NAME.db,
 #                                      or a throwaway cluster in DIR/pg on a random port;
-#   stop_backend DIR [fast|immediate]  stops and deletes the cluster in DIR/pg, if any.
+#   stop_backend DIR [fast|immediate]  stops and deletes the cluster in DIR/pg, if any;
+#   release_run NAME                   what a run of the release server needs (below).
 # A cluster keeps Postgres's default of 100 connections, above the server's pool.
 pg_bin=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1 || true)
 # initdb refuses root: the cluster belongs to the postgres user then.
@@ -31,4 +32,28 @@ stop_backend() {
     as_postgres "$pg_bin/pg_ctl" -D "$1/pg/data" -m "${2:-fast}" stop >/dev/null 2>&1 || true
     rm -rf "$1/pg"
   fi
+}
+
+# Builds the release binary ($BIN), makes out/NAME ($out) and a temp dir ($tmp), raises
+# the open-file limit (the server and the client each hold a connection per
+# participant) and points $cache at the demo's stimuli, rendered once and shared by every
+# run, so that runs measure trials rather than first renders. On exit the server
+# ($server, once set) gets $STOP_SIGNAL (TERM unless set), and any cluster goes.
+release_run() {
+  cargo build --release --locked -p diaphane
+  BIN=$PWD/target/release/diaphane
+  out=$PWD/out/$1
+  mkdir -p "$out"
+  ulimit -n "$(ulimit -Hn)"
+  cache=$PWD/target/soak-stimuli
+  tmp=$(mktemp -d)
+  chmod 755 "$tmp"
+  server=""
+  trap release_run_cleanup EXIT
+}
+
+release_run_cleanup() {
+  if [ -n "${server:-}" ]; then kill -"${STOP_SIGNAL:-TERM}" "$server" 2>/dev/null && wait "$server" 2>/dev/null; fi
+  stop_backend "$tmp" immediate
+  rm -rf "$tmp"
 }

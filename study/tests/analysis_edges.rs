@@ -282,16 +282,9 @@ fn values_outside_their_range_are_refused_and_the_ends_taken() {
         d.add(&obs("1", "a", var, good)).unwrap();
     }
     // The CSV reader refuses the same, with the line.
-    let e = read_csv(
-        "participant,method,part,angle_error_deg\n1,a,shape,12\n2,a,shape,-3\n".as_bytes(),
-        false,
-    )
-    .err()
-    .unwrap();
-    assert!(
-        e.to_string().starts_with("line 3:") && e.to_string().contains("[0, 180]"),
-        "{e}"
-    );
+    let csv = "participant,method,part,angle_error_deg\n1,a,shape,12\n2,a,shape,-3\n";
+    let e = read_csv(csv.as_bytes(), false).err().expect("refused").to_string();
+    assert!(e.starts_with("line 3:") && e.contains("[0, 180]"), "{e}");
 }
 
 #[test]

@@ -398,38 +398,21 @@ mod tests {
 
     #[test]
     fn csv_errors_say_where() {
-        let e = read_csv("participant,method\n1,a\n".as_bytes(), false).err().unwrap();
+        let refused = |text: &str| read_csv(text.as_bytes(), false).err().expect("the CSV is refused");
+        let e = refused("participant,method\n1,a\n");
         assert!(e.to_string().contains("\"part\""), "{e}");
-        let e = read_csv("participant,method,part\n1,a,shape\n".as_bytes(), false)
-            .err()
-            .unwrap();
+        let e = refused("participant,method,part\n1,a,shape\n");
         assert!(matches!(e, CsvError::NoVariables), "{e}");
-        let e = read_csv(
-            "participant,method,part,time_ms\n1,a,shape,12\n2,a,shape,fast\n".as_bytes(),
-            false,
-        )
-        .err()
-        .unwrap();
-        assert!(
-            e.to_string().starts_with("line 3:") && e.to_string().contains("fast"),
-            "{e}"
-        );
-        let e = read_csv("participant,method,part,time_ms\n1,a,shape,12,13\n".as_bytes(), false)
-            .err()
-            .unwrap();
+        let e = refused("participant,method,part,time_ms\n1,a,shape,12\n2,a,shape,fast\n").to_string();
+        assert!(e.starts_with("line 3:") && e.contains("fast"), "{e}");
+        let e = refused("participant,method,part,time_ms\n1,a,shape,12,13\n");
         assert!(e.to_string().starts_with("line 2:"), "{e}");
         // A quoted field over two lines: the next record's line is still right.
-        let e = read_csv(
-            "participant,method,part,response,time_ms\r\n1,a,shape,\"two\r\nlines\",12\r\n2,a,shape,x,slow\r\n"
-                .as_bytes(),
-            false,
-        )
-        .err()
-        .unwrap();
+        let e = refused(
+            "participant,method,part,response,time_ms\r\n1,a,shape,\"two\r\nlines\",12\r\n2,a,shape,x,slow\r\n",
+        );
         assert!(e.to_string().starts_with("line 4:"), "{e}");
-        let e = read_csv("participant,method,part,time_ms\n1,a,shape,NaN\n".as_bytes(), false)
-            .err()
-            .unwrap();
+        let e = refused("participant,method,part,time_ms\n1,a,shape,NaN\n");
         assert!(e.to_string().contains("finite"), "{e}");
         assert!(read_csv("participant,method,part,time_ms\n".as_bytes(), true).is_err());
         // Practice and excluded rows are left out; by model adds per-model rows.
