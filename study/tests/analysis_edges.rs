@@ -13,15 +13,7 @@ fn obs(participant: &str, method: &str, var: Var, x: f64) -> Observation {
         Var::TextError => "text",
         _ => "shape",
     };
-    let mut o = Observation {
-        participant: participant.into(),
-        method: method.into(),
-        model: "bunny".into(),
-        part: part.into(),
-        ..Default::default()
-    };
-    o.values[var.index()] = Some(x);
-    o
+    Observation::one(participant, method, "bunny", part, var, x)
 }
 
 /// The report of `values[m]` for method m, one participant per value, in `unit`.

@@ -440,6 +440,19 @@ impl<'a> Frame<'a> {
         self.r.device.create_command_encoder(&Default::default())
     }
 
+    /// The priority depth buffer, cleared to the far plane and discarded after the pass:
+    /// only the pass itself tests against it.
+    fn priority_depth(&self) -> Option<wgpu::RenderPassDepthStencilAttachment<'_>> {
+        Some(wgpu::RenderPassDepthStencilAttachment {
+            view: &self.priority_view,
+            depth_ops: Some(wgpu::Operations {
+                load: wgpu::LoadOp::Clear(1.0),
+                store: wgpu::StoreOp::Discard,
+            }),
+            stencil_ops: None,
+        })
+    }
+
     fn render_timestamps(&self, stage: Stage) -> Option<wgpu::RenderPassTimestampWrites<'_>> {
         self.timestamps.as_ref().map(|q| wgpu::RenderPassTimestampWrites {
             query_set: q,
@@ -544,14 +557,7 @@ impl<'a> Frame<'a> {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("resolve"),
             color_attachments: &[target(&self.normal_view), target(&self.mesh_view)],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &self.priority_view,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
+            depth_stencil_attachment: self.priority_depth(),
             timestamp_writes: self.render_timestamps(Stage::Resolve),
             occlusion_query_set: None,
             multiview_mask: None,
@@ -580,14 +586,7 @@ impl<'a> Frame<'a> {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("collect fragments"),
                 color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.priority_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
+                depth_stencil_attachment: self.priority_depth(),
                 timestamp_writes: self.render_timestamps(Stage::Collect),
                 occlusion_query_set: None,
                 multiview_mask: None,

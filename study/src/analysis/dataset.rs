@@ -20,6 +20,22 @@ pub struct Observation {
     pub values: [Option<f64>; VARIABLES.len()],
 }
 
+impl Observation {
+    /// A trial of `participant` in `method` on `model`, in `part`, with the one value
+    /// `x` of `var`.
+    pub fn one(participant: &str, method: &str, model: &str, part: &str, var: Var, x: f64) -> Observation {
+        let mut o = Observation {
+            participant: participant.into(),
+            method: method.into(),
+            model: model.into(),
+            part: part.into(),
+            ..Default::default()
+        };
+        o.values[var.index()] = Some(x);
+        o
+    }
+}
+
 /// (part index, variable index, method, model or none for all models): a group as the
 /// report names it.
 pub(crate) type Key = (usize, usize, String, Option<String>);

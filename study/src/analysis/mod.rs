@@ -109,15 +109,7 @@ mod tests {
     use super::*;
 
     fn obs(participant: &str, method: &str, part: &str, var: &str, x: f64) -> Observation {
-        let mut o = Observation {
-            participant: participant.into(),
-            method: method.into(),
-            model: "bunny".into(),
-            part: part.into(),
-            ..Default::default()
-        };
-        o.values[VARIABLES.iter().position(|v| v.name == var).unwrap()] = Some(x);
-        o
+        Observation::one(participant, method, "bunny", part, Var::by_name(var).unwrap(), x)
     }
 
     #[test]

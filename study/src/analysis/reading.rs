@@ -81,49 +81,39 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &Exclud
     let headers = reader.headers().map_err(|e| CsvError::Read(e.to_string()))?.clone();
     let column = |name: &str| headers.iter().position(|h| h.trim_start_matches('\u{feff}') == name);
     let need = |name: &str| column(name).ok_or_else(|| CsvError::MissingColumn(name.to_string()));
-    let participant = need("participant")?;
-    let method = need("method")?;
-    let part = need("part")?;
-    let model = if by_model {
-        Some(need("model")?)
-    } else {
-        column("model")
-    };
-    let practice = column("practice");
-    let excluded = column("excluded");
-    // An export that includes pilot runs marks them; they are never analysed.
-    let pilot = column("pilot");
-    // A participant who withdrew and kept their answers is excluded too; the flag says
-    // why, and keeps them out even of an export edited by hand to clear `excluded`.
-    let withdrawn = column("withdrawn");
-    let attention_check = column("attention_check");
-    let timing_invalid = column("timing_invalid");
-    let time = VARIABLES
-        .iter()
-        .position(|v| v.var == crate::Var::Time)
-        .expect("time is a variable");
     let vars: Vec<(usize, usize)> = VARIABLES
         .iter()
         .enumerate()
         .filter_map(|(i, v)| column(v.name).map(|c| (i, c)))
         .collect();
-    if vars.is_empty() {
-        return Err(CsvError::NoVariables);
-    }
+    // Fields are evaluated in order: a missing required column is named before a file
+    // without variables is refused.
     let columns = Columns {
         fields: headers.len(),
-        participant,
-        method,
-        part,
-        model,
-        practice,
-        excluded,
-        pilot,
-        withdrawn,
-        attention_check,
-        timing_invalid,
-        time,
-        vars,
+        participant: need("participant")?,
+        method: need("method")?,
+        part: need("part")?,
+        model: if by_model {
+            Some(need("model")?)
+        } else {
+            column("model")
+        },
+        practice: column("practice"),
+        excluded: column("excluded"),
+        // An export that includes pilot runs marks them; they are never analysed.
+        pilot: column("pilot"),
+        // A participant who withdrew and kept their answers is excluded too; the flag
+        // says why, and keeps them out even of an export edited by hand to clear
+        // `excluded`.
+        withdrawn: column("withdrawn"),
+        attention_check: column("attention_check"),
+        timing_invalid: column("timing_invalid"),
+        time: crate::Var::Time.index(),
+        vars: if vars.is_empty() {
+            return Err(CsvError::NoVariables);
+        } else {
+            vars
+        },
         left_out,
     };
     let Some(at) = split_at_record(bytes, split_from) else {
