@@ -18,18 +18,8 @@ pub struct ServeArgs {
     /// Database URL (see `study --help`).
     #[arg(long, env = "DATABASE_URL", default_value = crate::DATABASE)]
     database: String,
-    #[arg(long, default_value = ".")]
-    model_root: PathBuf,
-    /// Where rendered stimuli are cached on this machine (by content hash): the store
-    /// itself unless --stimulus-store names another, then the disk cache in front of it.
-    #[arg(long, default_value = "data/stimuli")]
-    cache: PathBuf,
-    /// The store every server process shares: file://DIR (default: file:// of --cache),
-    /// postgres (the study database's table; Postgres only) or s3://BUCKET/PREFIX
-    /// (credentials, region and endpoint from AWS_* variables). See docs/study-server.md,
-    /// "Deployment".
-    #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
-    stimulus_store: Option<String>,
+    #[command(flatten)]
+    stimuli: StimulusArgs,
     /// Where participants' stimuli are rendered: local (in this process, the default),
     /// remote (by `diaphane worker` processes through the database's render jobs; this
     /// process renders nothing) or both (through the jobs, and this process takes jobs
@@ -56,6 +46,30 @@ pub struct ServeArgs {
     /// never reopened). Off unless asked for (DIAPHANE_DEMO=1 in the compose file).
     #[arg(long, env = "DIAPHANE_DEMO")]
     demo: bool,
+}
+
+/// Where stimuli are rendered from and kept: what `serve` and `study prerender` share.
+#[derive(Args)]
+pub struct StimulusArgs {
+    #[arg(long, default_value = ".")]
+    pub model_root: PathBuf,
+    /// Where rendered stimuli are cached on this machine (by content hash): the store
+    /// itself unless --stimulus-store names another, then the disk cache in front of it.
+    #[arg(long, default_value = "data/stimuli")]
+    pub cache: PathBuf,
+    /// The store every server process shares: file://DIR (default: file:// of --cache),
+    /// postgres (the study database's table; Postgres only) or s3://BUCKET/PREFIX
+    /// (credentials, region and endpoint from AWS_* variables). See docs/study-server.md,
+    /// "Deployment".
+    #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
+    pub stimulus_store: Option<String>,
+}
+
+impl StimulusArgs {
+    /// The store `--stimulus-store` names, or the file store of `--cache`.
+    pub fn open(&self, store: &Store) -> Result<StimulusStore> {
+        open_stimulus_store(self.stimulus_store.as_deref(), &self.cache, store)
+    }
 }
 
 /// `serve --demo`: the demo imported and opened once, never reopened.
@@ -127,21 +141,22 @@ pub fn serve(a: ServeArgs) -> Result<()> {
     runtime.block_on(async {
         let store = Store::open(&a.database).await?;
         if a.demo {
-            import_demo(&store, &a.model_root).await?;
+            import_demo(&store, &a.stimuli.model_root).await?;
         }
-        let models = Arc::new(ModelRoot::new(&a.model_root));
-        let stimuli = open_stimulus_store(a.stimulus_store.as_deref(), &a.cache, &store)?;
+        let models = Arc::new(ModelRoot::new(&a.stimuli.model_root));
+        let stimuli = a.stimuli.open(&store)?;
+        let cache = a.stimuli.cache;
         tracing::info!(
             "stimuli kept in {}, cached on disk in {}",
             stimuli.describe(),
-            a.cache.display()
+            cache.display()
         );
         let mode = RenderMode::parse(&a.render).expect("clap checked it");
         let worker = match mode {
-            RenderMode::Remote => RenderWorker::renders_nothing(models.clone(), a.cache, stimuli, store.clone())?,
+            RenderMode::Remote => RenderWorker::renders_nothing(models.clone(), cache, stimuli, store.clone())?,
             RenderMode::Local | RenderMode::Both => RenderWorker::start_with_store(
                 models.clone(),
-                a.cache,
+                cache,
                 Some(stimuli),
                 a.queue,
                 engine_choice(a.reference),

@@ -333,14 +333,8 @@ fn parse_retention(s: &str) -> std::result::Result<Option<i64>, String> {
 #[derive(Args)]
 pub struct PrerenderArgs {
     slug: String,
-    #[arg(long, default_value = ".")]
-    model_root: PathBuf,
-    /// The disk cache (as `serve --cache`).
-    #[arg(long, default_value = "data/stimuli")]
-    cache: PathBuf,
-    /// The shared store to fill (as `serve --stimulus-store`).
-    #[arg(long, env = "DIAPHANE_STIMULUS_STORE")]
-    stimulus_store: Option<String>,
+    #[command(flatten)]
+    stimuli: crate::serve::StimulusArgs,
     /// Queue the stimuli as render jobs for every `diaphane worker` to take (Postgres),
     /// and wait for them, instead of rendering them in this process.
     #[arg(long)]
@@ -533,8 +527,8 @@ async fn on_store(what: StudyCommand, store: &Store, database: &str) -> Result<(
 /// Renders every stimulus of every cell's plan that is not cached yet, printing progress.
 async fn prerender_study(store: &Store, a: PrerenderArgs) -> Result<()> {
     let start = std::time::Instant::now();
-    let models = Arc::new(ModelRoot::new(&a.model_root));
-    let stimuli = crate::serve::open_stimulus_store(a.stimulus_store.as_deref(), &a.cache, store)?;
+    let models = Arc::new(ModelRoot::new(&a.stimuli.model_root));
+    let stimuli = a.stimuli.open(store)?;
     if a.through_jobs {
         let total = diaphane_server::worker::remote::prerender_through_jobs(
             store,
@@ -565,7 +559,7 @@ async fn prerender_study(store: &Store, a: PrerenderArgs) -> Result<()> {
         store,
         &a.slug,
         models,
-        a.cache,
+        a.stimuli.cache,
         Some(stimuli),
         engine_choice(a.reference),
         |p| match p {

@@ -197,12 +197,15 @@ impl Store {
         .bind(owner)
         .fetch_optional(&self.pool)
         .await?;
+        let taken = || {
+            format!(
+                "you already have a model named {:?}: replace it, or upload under another name",
+                m.name
+            )
+        };
         if let Some(id) = existing {
             if !replace {
-                return Err(StoreError::Conflict(format!(
-                    "you already have a model named {:?}: replace it, or upload under another name",
-                    m.name
-                )));
+                return Err(StoreError::Conflict(taken()));
             }
             let used: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM study_uploaded_models WHERE model_id = $1")
                 .bind(id)
@@ -214,43 +217,29 @@ impl Store {
                     m.name
                 )));
             }
-            sqlx::query(
-                "UPDATE uploaded_models SET blake3 = $1, bytes = $2, vertices = $3, triangles = $4, meshes = $5, \
-                 ignored = $6, created_at = $7 WHERE id = $8",
-            )
+        }
+        // A replacement keeps the record (and its id) and points it at the new file.
+        let sql = if existing.is_some() {
+            "UPDATE uploaded_models SET owner_id = $1, name = $2, blake3 = $3, bytes = $4, vertices = $5, \
+             triangles = $6, meshes = $7, ignored = $8, created_at = $9 WHERE id = $10 RETURNING id"
+        } else {
+            "INSERT INTO uploaded_models (owner_id, name, blake3, bytes, vertices, triangles, meshes, ignored, \
+             created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id"
+        };
+        let mut q = sqlx::query_scalar::<_, i64>(sql)
+            .bind(owner)
+            .bind(m.name)
             .bind(m.blake3)
             .bind(m.bytes)
             .bind(m.vertices)
             .bind(m.triangles)
             .bind(m.meshes)
             .bind(m.ignored)
-            .bind(now_rfc3339())
-            .bind(id)
-            .execute(&self.writes)
-            .await?;
-            return Ok(id);
+            .bind(now_rfc3339());
+        if let Some(id) = existing {
+            q = q.bind(id);
         }
-        let r = sqlx::query_scalar(
-            "INSERT INTO uploaded_models (owner_id, name, blake3, bytes, vertices, triangles, meshes, ignored, \
-             created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id",
-        )
-        .bind(owner)
-        .bind(m.name)
-        .bind(m.blake3)
-        .bind(m.bytes)
-        .bind(m.vertices)
-        .bind(m.triangles)
-        .bind(m.meshes)
-        .bind(m.ignored)
-        .bind(now_rfc3339())
-        .fetch_one(&self.writes)
-        .await;
-        conflict_if_taken(r, || {
-            format!(
-                "you already have a model named {:?}: replace it, or upload under another name",
-                m.name
-            )
-        })
+        conflict_if_taken(q.fetch_one(&self.writes).await, taken)
     }
 
     /// Deletes an uploaded model: its owner or an administrator, and only while no
