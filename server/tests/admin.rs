@@ -2,11 +2,11 @@
 //! admin route table refuses the anonymous (303 to the login page, or 401), experimenters
 //! without the role (403) and forms without the session's CSRF token (403); logging in;
 //! an owner generating, opening and managing a study; exclusion freeing a cell; and the
-//! CSV round trip: the dashboard's CSV through `analyze` gives exactly the dashboard's
-//! numbers.
+//! CSV round trip: the dashboard's CSV through the analysis gives exactly the
+//! dashboard's numbers.
 
 use axum::body::Body;
-use axum::http::{HeaderMap, Method, Request, StatusCode, header};
+use axum::http::{Method, Request, StatusCode, header};
 use diaphane_server::http::admin::{Need, route_table};
 use diaphane_testkit::*;
 
@@ -18,74 +18,6 @@ async fn app(url: &str) -> App {
     TestApp::at(url, 16).await
 }
 
-/// A response with its body as text.
-struct Reply {
-    status: StatusCode,
-    headers: HeaderMap,
-    body: String,
-}
-
-impl From<diaphane_testkit::Reply> for Reply {
-    fn from(r: diaphane_testkit::Reply) -> Reply {
-        Reply {
-            body: r.text(),
-            status: r.status,
-            headers: r.headers,
-        }
-    }
-}
-
-async fn send(app: &App, req: Request<Body>) -> Reply {
-    app.send(req).await.into()
-}
-
-/// A logged-in browser: its session cookie and the CSRF token its pages carry (the
-/// kit's, answering with text bodies).
-#[derive(Clone, Default)]
-struct Browser {
-    cookie: String,
-    csrf: String,
-}
-
-impl Browser {
-    fn kit(&self) -> diaphane_testkit::Browser {
-        diaphane_testkit::Browser {
-            cookie: self.cookie.clone(),
-            csrf: self.csrf.clone(),
-        }
-    }
-
-    async fn get(&self, app: &App, uri: &str) -> Reply {
-        self.kit().get(app, uri).await.into()
-    }
-
-    /// A form post with the session's CSRF token added.
-    async fn post(&self, app: &App, uri: &str, fields: &[(&str, &str)]) -> Reply {
-        self.kit().post(app, uri, fields).await.into()
-    }
-
-    async fn post_raw(&self, app: &App, uri: &str, fields: &[(&str, &str)]) -> Reply {
-        self.kit().post_raw(app, uri, fields).await.into()
-    }
-
-    /// A JSON post (the studio's) with the session's CSRF token in the body.
-    async fn post_json(&self, app: &App, uri: &str, body: &Value) -> Reply {
-        self.kit().post_json(app, uri, body).await.into()
-    }
-}
-
-async fn account(app: &App, email: &str, admin: bool) {
-    app.account(email, admin).await;
-}
-
-async fn login(app: &App, email: &str) -> Browser {
-    let b = app.login(email).await;
-    Browser {
-        cookie: b.cookie,
-        csrf: b.csrf,
-    }
-}
-
 fn recipe(slug: &str) -> String {
     json!({"slug": slug, "models": ["models/bunny.obj"], "views": 1, "gauges": 3, "label_pairs": 1, "seed": 3,
            "size": [256, 256], "methods": ["classic", "ghosting"]})
@@ -95,14 +27,14 @@ fn recipe(slug: &str) -> String {
 /// A participant through the JSON API: consent, registration, every trial (shape
 /// answers tilted by `off` in x), finish. Returns their id.
 async fn take_part(app: &App, slug: &str, pid: &str, off: f64) -> i64 {
-    let start = send(
-        app,
-        Request::get(format!("/s/{slug}?pid={pid}"))
-            .body(Body::empty())
-            .unwrap(),
-    )
-    .await;
-    assert_eq!(start.status, StatusCode::OK, "{}", start.body);
+    let start = app
+        .send(
+            Request::get(format!("/s/{slug}?pid={pid}"))
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(start.status, StatusCode::OK, "{}", start.text());
     let post = |path: String, body: Value| {
         Request::post(path)
             .header(header::CONTENT_TYPE, "application/json")
@@ -110,32 +42,29 @@ async fn take_part(app: &App, slug: &str, pid: &str, off: f64) -> i64 {
             .unwrap()
     };
     // The page creates nobody; agreeing does.
-    let joined = send(app, post(format!("/api/s/{slug}/join"), json!({ "pid": pid }))).await;
-    assert_eq!(joined.status, StatusCode::OK, "{}", joined.body);
-    let joined: Value = serde_json::from_str(&joined.body).unwrap();
+    let joined = app
+        .send(post(format!("/api/s/{slug}/join"), json!({ "pid": pid })))
+        .await;
+    assert_eq!(joined.status, StatusCode::OK, "{}", joined.text());
+    let joined: Value = serde_json::from_str(&joined.text()).unwrap();
     let token = joined["token"].as_str().unwrap();
     assert_eq!(
-        send(app, post(format!("/api/p/{token}/consent"), json!({})))
+        app.send(post(format!("/api/p/{token}/consent"), json!({})))
             .await
             .status,
         StatusCode::NO_CONTENT
     );
-    let r = send(
-        app,
-        post(
+    let r = app
+        .send(post(
             format!("/api/p/{token}/register"),
             json!({"age": 30, "gender": "other"}),
-        ),
-    )
-    .await;
+        ))
+        .await;
     assert_eq!(r.status, StatusCode::NO_CONTENT);
     let progress: Value = serde_json::from_str(
-        &send(
-            app,
-            Request::get(format!("/api/p/{token}")).body(Body::empty()).unwrap(),
-        )
-        .await
-        .body,
+        &app.send(Request::get(format!("/api/p/{token}")).body(Body::empty()).unwrap())
+            .await
+            .text(),
     )
     .unwrap();
     let package = app.state.store.export(slug).await.unwrap();
@@ -151,13 +80,11 @@ async fn take_part(app: &App, slug: &str, pid: &str, off: f64) -> i64 {
         let mut body = trial(key, n, answer);
         body["idempotency_key"] = json!(format!("{pid}-{n:04}-0123456789abcdef"));
         body["time_ms"] = json!(1200.0 + 97.0 * n as f64 + 1000.0 * off);
-        let r = send(app, post(format!("/api/p/{token}/trials"), body)).await;
-        assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+        let r = app.send(post(format!("/api/p/{token}/trials"), body)).await;
+        assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     }
     assert_eq!(
-        send(app, post(format!("/api/p/{token}/finish"), json!({})))
-            .await
-            .status,
+        app.send(post(format!("/api/p/{token}/finish"), json!({}))).await.status,
         StatusCode::OK
     );
     app.state.store.participant(token, 0).await.unwrap().id
@@ -181,18 +108,18 @@ async fn every_admin_route_is_guarded(url: &str) {
         ("member@example.org", false),
         ("stranger@example.org", false),
     ] {
-        account(&app, email, admin).await;
+        app.account(email, admin).await;
     }
-    let owner = login(&app, "owner@example.org").await;
-    let stranger = login(&app, "stranger@example.org").await;
-    let member = login(&app, "member@example.org").await;
-    let root = login(&app, "root@example.org").await;
+    let owner = app.login("owner@example.org").await;
+    let stranger = app.login("stranger@example.org").await;
+    let member = app.login("member@example.org").await;
+    let root = app.login("root@example.org").await;
 
     // The owner generates a draft, opens it and adds a member; a participant takes part.
     let r = owner
         .post(&app, "/admin/studies/generate", &[("recipe", &recipe("alpha"))])
         .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
     assert_eq!(r.headers[header::LOCATION], "/admin/studies/alpha");
     let r = owner
         .post(
@@ -201,7 +128,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &[("email", "member@example.org"), ("role", "member")],
         )
         .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
     assert_eq!(
         owner
             .post(&app, "/admin/studies/alpha/status", &[("status", "open")])
@@ -215,7 +142,7 @@ async fn every_admin_route_is_guarded(url: &str) {
     let r = stranger
         .post(&app, "/admin/studies/generate", &[("recipe", &recipe("beta"))])
         .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
 
     let table = route_table();
     assert!(table.len() >= 20, "the whole table");
@@ -259,7 +186,7 @@ async fn every_admin_route_is_guarded(url: &str) {
                 StatusCode::FORBIDDEN,
                 "stranger: {} {uri}: {}",
                 route.method,
-                r.body
+                r.text()
             );
         }
         if route.need == Need::Owner {
@@ -268,13 +195,13 @@ async fn every_admin_route_is_guarded(url: &str) {
         }
         if route.need == Need::Member && is_get {
             let r = call(member.clone(), false).await;
-            assert_eq!(r.status, StatusCode::OK, "member: GET {uri}: {}", r.body);
+            assert_eq!(r.status, StatusCode::OK, "member: GET {uri}: {}", r.text());
         }
         // A state-changing form without the session's token, or with another's: 403.
         if !is_get {
             let r = call(root.clone(), false).await;
             assert_eq!(r.status, StatusCode::FORBIDDEN, "no CSRF token: POST {uri}");
-            assert!(r.body.contains("security token"), "{}", r.body);
+            assert!(r.text().contains("security token"), "{}", r.text());
             let r = Browser {
                 csrf: stranger.csrf.clone(),
                 ..root.clone()
@@ -298,17 +225,17 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"name": "my-fog", "spec": spec}),
         )
         .await;
-    assert_eq!(r.status, StatusCode::CREATED, "{}", r.body);
-    let id = serde_json::from_str::<serde_json::Value>(&r.body).unwrap()["id"]
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let id = serde_json::from_str::<serde_json::Value>(&r.text()).unwrap()["id"]
         .as_i64()
         .unwrap();
     let mine = owner.get(&app, &format!("/admin/studio/methods/{id}")).await;
-    assert_eq!(mine.status, StatusCode::OK, "{}", mine.body);
-    assert!(mine.body.contains("fog(dP=3)"), "{}", mine.body);
+    assert_eq!(mine.status, StatusCode::OK, "{}", mine.text());
+    assert!(mine.text().contains("fog(dP=3)"), "{}", mine.text());
     for other in [&stranger, &member] {
         let r = other.get(&app, &format!("/admin/studio/methods/{id}")).await;
-        assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
-        assert!(!r.body.contains("fog(dP=3)"));
+        assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.text());
+        assert!(!r.text().contains("fog(dP=3)"));
     }
     // Shared with a study, the method opens for that study's members, and only theirs;
     // only its owner shares it, and only with a study they are on.
@@ -322,18 +249,18 @@ async fn every_admin_route_is_guarded(url: &str) {
         async move { who.post_json(app, &uri, &serde_json::json!({"study": study})).await }
     };
     let r = share(&owner, "share", "alpha").await;
-    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
-    assert!(r.body.contains("\"study_slug\":\"alpha\""), "{}", r.body);
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert!(r.text().contains("\"study_slug\":\"alpha\""), "{}", r.text());
     let theirs = member.get(&app, &format!("/admin/studio/methods/{id}")).await;
-    assert_eq!(theirs.status, StatusCode::OK, "{}", theirs.body);
+    assert_eq!(theirs.status, StatusCode::OK, "{}", theirs.text());
     let page = member.get(&app, "/admin/studio").await;
     assert!(
-        page.body.contains("my-fog") && page.body.contains("owner@example.org"),
+        page.text().contains("my-fog") && page.text().contains("owner@example.org"),
         "shared with you: {}",
-        page.body
+        page.text()
     );
     let r = stranger.get(&app, &format!("/admin/studio/methods/{id}")).await;
-    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.text());
     for (who, study) in [
         (&stranger, "beta"),
         (&member, "alpha"),
@@ -341,19 +268,19 @@ async fn every_admin_route_is_guarded(url: &str) {
         (&owner, "nonesuch"),
     ] {
         let r = share(who, "share", study).await;
-        assert_eq!(r.status, StatusCode::NOT_FOUND, "{study}: {}", r.body);
+        assert_eq!(r.status, StatusCode::NOT_FOUND, "{study}: {}", r.text());
     }
     let r = share(&owner, "unshare", "alpha").await;
-    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     let r = member.get(&app, &format!("/admin/studio/methods/{id}")).await;
-    assert_eq!(r.status, StatusCode::NOT_FOUND, "unshared: {}", r.body);
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "unshared: {}", r.text());
     // A state too long for a link's fragment is kept under its hash, for any logged-in
     // experimenter with the link; the same spec, the same id.
     let kept = owner
         .post_json(&app, "/admin/studio/states", &serde_json::json!({"spec": spec}))
         .await;
-    assert_eq!(kept.status, StatusCode::CREATED, "{}", kept.body);
-    let state_id = serde_json::from_str::<Value>(&kept.body).unwrap()["id"]
+    assert_eq!(kept.status, StatusCode::CREATED, "{}", kept.text());
+    let state_id = serde_json::from_str::<Value>(&kept.text()).unwrap()["id"]
         .as_str()
         .unwrap()
         .to_string();
@@ -361,13 +288,13 @@ async fn every_admin_route_is_guarded(url: &str) {
     let twice = stranger
         .post_json(&app, "/admin/studio/states", &serde_json::json!({"spec": spec}))
         .await;
-    assert!(twice.body.contains(&state_id), "{}", twice.body);
+    assert!(twice.text().contains(&state_id), "{}", twice.text());
     let opened = stranger.get(&app, &format!("/admin/studio/states/{state_id}")).await;
-    assert_eq!(opened.status, StatusCode::OK, "{}", opened.body);
-    assert_eq!(serde_json::from_str::<Value>(&opened.body).unwrap()["spec"], spec);
+    assert_eq!(opened.status, StatusCode::OK, "{}", opened.text());
+    assert_eq!(serde_json::from_str::<Value>(&opened.text()).unwrap()["spec"], spec);
     for bad in ["0123456789abcdef0123456789abcdef", "nothex", "../../etc"] {
         let r = owner.get(&app, &format!("/admin/studio/states/{bad}")).await;
-        assert_eq!(r.status, StatusCode::NOT_FOUND, "{bad}: {}", r.body);
+        assert_eq!(r.status, StatusCode::NOT_FOUND, "{bad}: {}", r.text());
     }
     let invalid = owner
         .post_json(
@@ -376,7 +303,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": {"model": "models/bunny.obj", "opacity": "fgo"}}),
         )
         .await;
-    assert_eq!(invalid.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", invalid.body);
+    assert_eq!(invalid.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", invalid.text());
     let again = owner
         .post_json(
             &app,
@@ -384,7 +311,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"name": "my-fog", "spec": spec}),
         )
         .await;
-    assert_eq!(again.status, StatusCode::CONFLICT, "{}", again.body);
+    assert_eq!(again.status, StatusCode::CONFLICT, "{}", again.text());
     let preset = owner
         .post_json(
             &app,
@@ -392,7 +319,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"name": "ghosting", "spec": spec}),
         )
         .await;
-    assert_eq!(preset.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", preset.body);
+    assert_eq!(preset.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", preset.text());
     let forged = Browser {
         csrf: stranger.csrf.clone(),
         ..owner.clone()
@@ -411,7 +338,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": spec, "still": true}),
         )
         .await;
-    assert_eq!(framed.status, StatusCode::OK, "{}", framed.body);
+    assert_eq!(framed.status, StatusCode::OK, "{}", framed.text());
     assert_eq!(framed.headers[header::CONTENT_TYPE], "image/png");
     let bad = owner
         .post_json(
@@ -420,8 +347,8 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": {"model": "models/bunny.obj", "opacity": "fog(dP=-1)"}}),
         )
         .await;
-    assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", bad.body);
-    assert!(bad.body.contains("\"path\":\"opacity\""), "{}", bad.body);
+    assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", bad.text());
+    assert!(bad.text().contains("\"path\":\"opacity\""), "{}", bad.text());
     let elsewhere = owner
         .post_json(
             &app,
@@ -429,7 +356,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": {"model": "README.md"}}),
         )
         .await;
-    assert!(elsewhere.body.contains("unknown model"), "{}", elsewhere.body);
+    assert!(elsewhere.text().contains("unknown model"), "{}", elsewhere.text());
     let huge = owner
         .post_json(
             &app,
@@ -437,7 +364,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": {"model": "models/bunny.obj", "size": [2048, 1024]}}),
         )
         .await;
-    assert_eq!(huge.status, StatusCode::TOO_MANY_REQUESTS, "{}", huge.body);
+    assert_eq!(huge.status, StatusCode::TOO_MANY_REQUESTS, "{}", huge.text());
     assert!(huge.headers.contains_key(header::RETRY_AFTER));
     // An interactive frame is a lossy preview of the same render. (Each studio request
     // waits out the session's rate, 30 a second, first.)
@@ -445,7 +372,7 @@ async fn every_admin_route_is_guarded(url: &str) {
     let preview = owner
         .post_json(&app, "/admin/studio/frame", &serde_json::json!({"spec": spec}))
         .await;
-    assert_eq!(preview.status, StatusCode::OK, "{}", preview.body);
+    assert_eq!(preview.status, StatusCode::OK, "{}", preview.text());
     assert_eq!(preview.headers[header::CONTENT_TYPE], "image/jpeg");
     // A click on the model: the surface under it, in the model's coordinates; off the
     // model 404; outside the view 422 at "x".
@@ -457,8 +384,8 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": spec, "x": 16.5, "y": 16.5}),
         )
         .await;
-    assert_eq!(picked.status, StatusCode::OK, "{}", picked.body);
-    let p: Value = serde_json::from_str(&picked.body).unwrap();
+    assert_eq!(picked.status, StatusCode::OK, "{}", picked.text());
+    let p: Value = serde_json::from_str(&picked.text()).unwrap();
     assert_eq!(p["position"].as_array().unwrap().len(), 3, "{p}");
     assert!(p["model_units_per_pixel"].as_f64().unwrap() > 0.0, "{p}");
     tokio::time::sleep(diaphane_server::http::admin::studio::MIN_FRAME_INTERVAL).await;
@@ -469,7 +396,7 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": spec, "x": 0.5, "y": 0.5}),
         )
         .await;
-    assert_eq!(missed.status, StatusCode::NOT_FOUND, "{}", missed.body);
+    assert_eq!(missed.status, StatusCode::NOT_FOUND, "{}", missed.text());
     let outside = owner
         .post_json(
             &app,
@@ -477,11 +404,10 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": spec, "x": 99, "y": 3}),
         )
         .await;
-    assert_eq!(outside.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", outside.body);
-    assert!(outside.body.contains("\"path\":\"x\""), "{}", outside.body);
+    assert_eq!(outside.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", outside.text());
+    assert!(outside.text().contains("\"path\":\"x\""), "{}", outside.text());
     // The 2.5D export: a zip of what `diaphane render` writes, the composite the still.
     let zipped = owner
-        .kit()
         .post_json(&app, "/admin/studio/export", &serde_json::json!({"spec": spec}))
         .await;
     assert_eq!(zipped.status, StatusCode::OK, "{}", zipped.text());
@@ -493,8 +419,8 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": {"model": "models/bunny.obj", "size": [2048, 1024]}}),
         )
         .await;
-    assert_eq!(too_big.status, StatusCode::TOO_MANY_REQUESTS, "{}", too_big.body);
-    assert!(too_big.body.contains("diaphane render"), "{}", too_big.body);
+    assert_eq!(too_big.status, StatusCode::TOO_MANY_REQUESTS, "{}", too_big.text());
+    assert!(too_big.text().contains("diaphane render"), "{}", too_big.text());
     let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zipped.bytes)).unwrap();
     let names: Vec<String> = archive.file_names().map(|n| n.unwrap().into_owned()).collect();
     for want in [
@@ -510,7 +436,6 @@ async fn every_admin_route_is_guarded(url: &str) {
     std::io::Read::read_to_end(&mut archive.by_name("composite.png").unwrap(), &mut composite).unwrap();
     tokio::time::sleep(diaphane_server::http::admin::studio::MIN_FRAME_INTERVAL).await;
     let still = owner
-        .kit()
         .post_json(
             &app,
             "/admin/studio/frame",
@@ -523,14 +448,14 @@ async fn every_admin_route_is_guarded(url: &str) {
     );
     // A model's meshes, for the per-mesh controls: only a listed model.
     let listed = owner.get(&app, "/admin/studio/meshes?model=models/adk.obj").await;
-    assert_eq!(listed.status, StatusCode::OK, "{}", listed.body);
-    let meshes: serde_json::Value = serde_json::from_str(&listed.body).unwrap();
+    assert_eq!(listed.status, StatusCode::OK, "{}", listed.text());
+    let meshes: serde_json::Value = serde_json::from_str(&listed.text()).unwrap();
     assert!(meshes["meshes"].as_array().unwrap().len() >= 2, "{meshes}");
     let unknown: Vec<(StatusCode, String)> = {
         let mut out = Vec::new();
         for m in ["README.md", "models/none.obj", "../etc/passwd"] {
             let r = owner.get(&app, &format!("/admin/studio/meshes?model={m}")).await;
-            out.push((r.status, r.body.replace(m, "…")));
+            out.push((r.status, r.text().replace(m, "…")));
         }
         out
     };
@@ -542,8 +467,8 @@ async fn every_admin_route_is_guarded(url: &str) {
     let measured = owner
         .post_json(&app, "/admin/studio/accuracy", &serde_json::json!({"spec": spec}))
         .await;
-    assert_eq!(measured.status, StatusCode::OK, "{}", measured.body);
-    let m: serde_json::Value = serde_json::from_str(&measured.body).unwrap();
+    assert_eq!(measured.status, StatusCode::OK, "{}", measured.text());
+    let m: serde_json::Value = serde_json::from_str(&measured.text()).unwrap();
     assert!(m["cases"].as_array().unwrap().len() >= 2, "{m}");
     assert!(m["chart"].as_str().unwrap().starts_with("<svg"), "{m}");
     let big = owner
@@ -553,13 +478,13 @@ async fn every_admin_route_is_guarded(url: &str) {
             &serde_json::json!({"spec": {"model": "models/bunny.obj", "size": [600, 600]}}),
         )
         .await;
-    assert_eq!(big.status, StatusCode::TOO_MANY_REQUESTS, "{}", big.body);
+    assert_eq!(big.status, StatusCode::TOO_MANY_REQUESTS, "{}", big.text());
     let held = app.state.studio_measuring.try_acquire().unwrap();
     let busy = owner
         .post_json(&app, "/admin/studio/accuracy", &serde_json::json!({"spec": spec}))
         .await;
-    assert_eq!(busy.status, StatusCode::TOO_MANY_REQUESTS, "{}", busy.body);
-    assert!(busy.body.contains("another accuracy measurement"), "{}", busy.body);
+    assert_eq!(busy.status, StatusCode::TOO_MANY_REQUESTS, "{}", busy.text());
+    assert!(busy.text().contains("another accuracy measurement"), "{}", busy.text());
     drop(held);
 
     // A participant of another study cannot be reached through this one, not even by its
@@ -579,14 +504,14 @@ async fn every_admin_route_is_guarded(url: &str) {
             &[("excluded", "1")],
         )
         .await;
-    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.body);
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "{}", r.text());
     let beta = app.state.store.study("beta").await.unwrap();
     let row = app.state.store.participants_overview(beta.id, 0).await.unwrap();
     assert_eq!(row[0].activity, "finished", "untouched");
 
     // An administrator sees every study; the stranger only their own.
-    assert!(root.get(&app, "/admin").await.body.contains("/admin/studies/beta"));
-    let theirs = stranger.get(&app, "/admin").await.body;
+    assert!(root.get(&app, "/admin").await.text().contains("/admin/studies/beta"));
+    let theirs = stranger.get(&app, "/admin").await.text();
     assert!(theirs.contains("/admin/studies/beta") && !theirs.contains("/admin/studies/alpha"));
     // A study that does not exist is 404, also for an administrator.
     assert_eq!(
@@ -604,21 +529,21 @@ async fn every_admin_route_is_guarded(url: &str) {
 both_backends!(every_admin_route_is_guarded);
 
 async fn login_failures(app: &App) {
-    account(app, "ada@example.org", false).await;
-    let page = send(
-        app,
-        Request::get("/admin/login?next=/admin/studies/x")
-            .body(Body::empty())
-            .unwrap(),
-    )
-    .await;
+    app.account("ada@example.org", false).await;
+    let page = app
+        .send(
+            Request::get("/admin/login?next=/admin/studies/x")
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await;
     let cookie = set_cookie(&page.headers, "diaphane_login").unwrap();
     let b = Browser {
         cookie: cookie.split(';').next().unwrap().to_string(),
         csrf: String::new(),
     };
-    let csrf = hidden(&page.body, "csrf");
-    assert_eq!(hidden(&page.body, "next"), "/admin/studies/x");
+    let csrf = hidden(&page.text(), "csrf");
+    assert_eq!(hidden(&page.text(), "next"), "/admin/studies/x");
     let wrong = b
         .post_raw(
             app,
@@ -647,7 +572,7 @@ async fn login_failures(app: &App) {
         (StatusCode::UNAUTHORIZED, StatusCode::UNAUTHORIZED)
     );
     for r in [&wrong, &unknown] {
-        assert!(r.body.contains("The e-mail address or the password is wrong."));
+        assert!(r.text().contains("The e-mail address or the password is wrong."));
         assert!(set_cookie(&r.headers, "diaphane_admin").is_none());
     }
     // Without the login page's cookie (a cross-site form), nobody is logged in.
@@ -694,14 +619,14 @@ async fn login_failures(app: &App) {
     assert_eq!(r.status, StatusCode::SEE_OTHER);
     assert_eq!(r.headers[header::LOCATION], "/admin");
     // Behind an HTTPS proxy the cookies are Secure.
-    let page = send(
-        app,
-        Request::get("/admin/login")
-            .header("x-forwarded-proto", "https")
-            .body(Body::empty())
-            .unwrap(),
-    )
-    .await;
+    let page = app
+        .send(
+            Request::get("/admin/login")
+                .header("x-forwarded-proto", "https")
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await;
     assert!(
         set_cookie(&page.headers, "diaphane_login")
             .unwrap()
@@ -757,7 +682,7 @@ async fn every_response_carries_the_security_headers() {
         "/static/main.js",
         "/nope",
     ] {
-        let r = send(&app, Request::get(uri).body(Body::empty()).unwrap()).await;
+        let r = app.send(Request::get(uri).body(Body::empty()).unwrap()).await;
         let h = |name: &str| {
             r.headers
                 .get(name)
@@ -789,9 +714,9 @@ fn number(v: &Value) -> Option<f64> {
 
 async fn an_owner_runs_a_study(url: &str) {
     let app = app(url).await;
-    account(&app, "owner@example.org", false).await;
-    account(&app, "member@example.org", false).await;
-    let owner = login(&app, "owner@example.org").await;
+    app.account("owner@example.org", false).await;
+    app.account("member@example.org", false).await;
+    let owner = app.login("owner@example.org").await;
     generating_and_uploading(&app, &owner).await;
     settings_and_members(&app, &owner).await;
     let ids = opening_and_taking_part(&app, &owner).await;
@@ -808,24 +733,24 @@ async fn generating_and_uploading(app: &App, owner: &Browser) {
         .post(app, "/admin/studies/generate", &[("recipe", "{\"slug\": \"x\"}")])
         .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
-    assert!(r.body.contains("models"), "{}", r.body);
+    assert!(r.text().contains("models"), "{}", r.text());
     let r = owner
         .post(app, "/admin/studies/generate", &[("recipe", &recipe("study-a"))])
         .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
     let page = owner.get(app, "/admin/studies/study-a").await;
     assert!(
-        page.body.contains("draft") && page.body.contains("Open for participants"),
+        page.text().contains("draft") && page.text().contains("Open for participants"),
         "{}",
-        page.body
+        page.text()
     );
-    assert!(page.body.contains("Delete this draft"));
+    assert!(page.text().contains("Delete this draft"));
     // The same slug again: the form comes back with the problem at the slug.
     let r = owner
         .post(app, "/admin/studies/generate", &[("recipe", &recipe("study-a"))])
         .await;
-    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
-    assert!(r.body.contains("data-field=\"slug\""), "{}", r.body);
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(r.text().contains("data-field=\"slug\""), "{}", r.text());
 
     // Upload a package (multipart), then delete that draft.
     let mut package = small_package("uploaded");
@@ -853,15 +778,15 @@ async fn generating_and_uploading(app: &App, owner: &Browser) {
         1,
     );
     assert_ne!(without, body);
-    assert_eq!(send(app, upload(without)).await.status, StatusCode::FORBIDDEN);
+    assert_eq!(app.send(upload(without)).await.status, StatusCode::FORBIDDEN);
     assert!(app.state.store.study("uploaded").await.is_err(), "nothing imported");
-    let r = send(app, upload(body.clone())).await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    let r = app.send(upload(body.clone())).await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
     let page = owner.get(app, "/admin/studies/uploaded").await;
     assert!(
-        page.body.contains("An &#60;uploaded&#62; package") && !page.body.contains("<uploaded>"),
+        page.text().contains("An &#60;uploaded&#62; package") && !page.text().contains("<uploaded>"),
         "{}",
-        &page.body[..page.body.len().min(1500)]
+        &page.text()[..page.text().len().min(1500)]
     );
     // A tampered package (an answer that is not true) is refused with the reason.
     let mut tampered = small_package("tampered");
@@ -873,15 +798,13 @@ async fn generating_and_uploading(app: &App, owner: &Browser) {
         .truth
         .gauges[0]
         .normal = [0.0, 0.0, 1.0];
-    let r = send(
-        app,
-        upload(body.replace(
+    let r = app
+        .send(upload(body.replace(
             &String::from_utf8(package.to_json_bytes()).unwrap(),
             &String::from_utf8(tampered.to_json_bytes()).unwrap(),
-        )),
-    )
-    .await;
-    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+        )))
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
     assert_eq!(
         owner.post(app, "/admin/studies/uploaded/delete", &[]).await.status,
         StatusCode::SEE_OTHER
@@ -907,12 +830,12 @@ async fn settings_and_members(app: &App, owner: &Browser) {
         .post(app, "/admin/studies/study-a/settings", &settings("no spaces allowed"))
         .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
-    assert!(r.body.contains("completion code"), "{}", r.body);
+    assert!(r.text().contains("completion code"), "{}", r.text());
     // The page comes back with what was written, the problem at its field.
-    assert!(r.body.contains("data-field=\"completion_code\""), "{}", r.body);
-    assert!(r.body.contains("value=\"no spaces allowed\""), "the edit is kept");
+    assert!(r.text().contains("data-field=\"completion_code\""), "{}", r.text());
+    assert!(r.text().contains("value=\"no spaces allowed\""), "the edit is kept");
     assert!(
-        r.body.contains("&#60;b&#62;bold?&#60;/b&#62;") || r.body.contains("&lt;b&gt;bold?"),
+        r.text().contains("&#60;b&#62;bold?&#60;/b&#62;") || r.text().contains("&lt;b&gt;bold?"),
         "the consent text is kept"
     );
     assert_eq!(
@@ -969,18 +892,18 @@ async fn opening_and_taking_part(app: &App, owner: &Browser) -> Vec<i64> {
         owner
             .get(app, "/admin/studies/study-a/results")
             .await
-            .body
+            .text()
             .contains("No results yet")
     );
     let empty: Value =
-        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.text()).unwrap();
     assert_eq!(empty["trials"], 0);
     // Two participants per method, answering differently.
     let mut ids = Vec::new();
     for (i, off) in [0.05, 0.3, 0.1, 0.5].iter().enumerate() {
         ids.push(take_part(app, "study-a", &format!("p{i}"), *off).await);
     }
-    let page = owner.get(app, "/admin/studies/study-a").await.body;
+    let page = owner.get(app, "/admin/studies/study-a").await.text();
     assert_eq!(page.matches("<td class=\"state\">finished</td>").count(), 4, "{page}");
 
     ids
@@ -1000,7 +923,11 @@ async fn the_csv_round_trip(app: &App, owner: &Browser) -> Value {
     );
     let mut cli = Vec::new();
     app.state.store.export_trials("study-a", &mut cli).await.unwrap();
-    assert_eq!(csv.body.as_bytes(), cli.as_slice(), "the download is the CLI's export");
+    assert_eq!(
+        csv.text().as_bytes(),
+        cli.as_slice(),
+        "the download is the CLI's export"
+    );
     for (confidence, rate, by_model, unit) in [
         (
             0.95,
@@ -1023,10 +950,10 @@ async fn the_csv_round_trip(app: &App, owner: &Browser) -> Value {
                     ),
                 )
                 .await
-                .body,
+                .text(),
         )
         .unwrap();
-        let data = diaphane_study::analysis::read_csv(csv.body.as_bytes(), by_model).unwrap();
+        let data = diaphane_study::analysis::read_csv(csv.text().as_bytes(), by_model).unwrap();
         let options = diaphane_study::analysis::Options {
             confidence,
             rate_interval: match rate {
@@ -1061,21 +988,18 @@ async fn the_csv_round_trip(app: &App, owner: &Browser) -> Value {
                 .any(|c| c["test"] == "welch-log")
         );
     }
-    // The binary itself: `diaphane analyze` of the downloaded file prints the same JSON.
+    // The analysis of the downloaded file is the dashboard's JSON (and `diaphane analyze`
+    // prints that analysis: cli/tests/cli/analyze.rs).
     let dashboard: Value =
-        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("trials.csv");
-    std::fs::write(&file, &csv.body).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_diaphane"))
-        .args(["analyze", file.to_str().unwrap(), "--format", "json"])
-        .output()
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.text()).unwrap();
+    let of_the_file = diaphane_study::analysis::read_csv_bytes(csv.text().as_bytes(), false)
+        .unwrap()
+        .report(&Default::default())
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(
-        serde_json::from_slice::<Value>(&out.stdout).unwrap(),
+        serde_json::to_value(&of_the_file).unwrap(),
         dashboard,
-        "diaphane analyze = the dashboard"
+        "the downloaded CSV's analysis = the dashboard"
     );
 
     dashboard
@@ -1083,7 +1007,7 @@ async fn the_csv_round_trip(app: &App, owner: &Browser) -> Value {
 
 async fn the_results_page(app: &App, owner: &Browser, dashboard: &Value) {
     // The page shows those numbers, each in its own row (each cell carries its exact value).
-    let results = owner.get(app, "/admin/studies/study-a/results").await.body;
+    let results = owner.get(app, "/admin/studies/study-a/results").await.text();
     for s in dashboard["summaries"].as_array().unwrap() {
         let table = format!(
             "data-part=\"{}\" data-variable=\"{}\"",
@@ -1130,7 +1054,7 @@ async fn the_results_page(app: &App, owner: &Browser, dashboard: &Value) {
         .get(app, "/admin/studies/study-a/plots/shape/angle_error_deg.svg")
         .await;
     assert_eq!(svg.headers[header::CONTENT_TYPE], "image/svg+xml; charset=utf-8");
-    roxmltree::Document::parse(&svg.body).expect("an SVG document");
+    roxmltree::Document::parse(&svg.text()).expect("an SVG document");
     assert_eq!(
         owner
             .get(app, "/admin/studies/study-a/plots/shape/nope.svg")
@@ -1165,7 +1089,7 @@ async fn the_results_page(app: &App, owner: &Browser, dashboard: &Value) {
         results.contains("unit=participant"),
         "the JSON and SVG links keep the unit"
     );
-    let trial = owner.get(app, "/admin/studies/study-a/results?unit=trial").await.body;
+    let trial = owner.get(app, "/admin/studies/study-a/results?unit=trial").await.text();
     assert!(trial.contains("<caption>trial-level (n = trials, each counted as independent)</caption>"));
     assert!(
         trial.contains("not in a paper"),
@@ -1225,9 +1149,9 @@ async fn excluding_and_closing(app: &App, owner: &Browser, ids: &[i64], dashboar
         .unwrap();
     assert_eq!(after.iter().flatten().sum::<i64>(), total - 1);
     let fewer: Value =
-        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.text()).unwrap();
     assert!(fewer["trials"].as_u64().unwrap() < dashboard["trials"].as_u64().unwrap());
-    let csv = owner.get(app, "/admin/studies/study-a/trials.csv").await.body;
+    let csv = owner.get(app, "/admin/studies/study-a/trials.csv").await.text();
     let offline = diaphane_study::analysis::read_csv(csv.as_bytes(), false)
         .unwrap()
         .report(&Default::default())
@@ -1241,7 +1165,7 @@ async fn excluding_and_closing(app: &App, owner: &Browser, ids: &[i64], dashboar
         owner
             .get(app, "/admin/studies/study-a")
             .await
-            .body
+            .text()
             .contains("<td class=\"state\">excluded</td>")
     );
     let r = owner
@@ -1253,7 +1177,7 @@ async fn excluding_and_closing(app: &App, owner: &Browser, ids: &[i64], dashboar
         .await;
     assert_eq!(r.status, StatusCode::SEE_OTHER);
     let restored: Value =
-        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.body).unwrap();
+        serde_json::from_str(&owner.get(app, "/admin/studies/study-a/analysis.json").await.text()).unwrap();
     assert_eq!(&restored, dashboard);
     // A participant that does not exist: 404.
     let r = owner
@@ -1271,7 +1195,7 @@ async fn excluding_and_closing(app: &App, owner: &Browser, ids: &[i64], dashboar
     );
     // participants.csv downloads too.
     let p = owner.get(app, "/admin/studies/study-a/participants.csv").await;
-    assert_eq!(p.body.lines().count(), 5);
+    assert_eq!(p.text().lines().count(), 5);
     // Close.
     assert_eq!(
         owner
