@@ -13,40 +13,11 @@ use tower::ServiceExt;
 
 type App = TestApp;
 
-async fn app(url: &str, queue: usize) -> App {
-    TestApp::at(url, queue).await
-}
-
-async fn send(app: &App, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
-    let r = app.send(req).await;
-    (r.status, r.headers, r.bytes)
-}
-
-async fn get(app: &App, uri: &str) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
-    send(app, Request::get(uri).body(Body::empty()).unwrap()).await
-}
-
-async fn post(app: &App, uri: &str, body: Value) -> (StatusCode, Value) {
-    let (s, _, b) = send(
-        app,
-        Request::post(uri)
-            .header(header::CONTENT_TYPE, "application/json")
-            .body(Body::from(body.to_string()))
-            .unwrap(),
-    )
-    .await;
-    (s, serde_json::from_slice(&b).unwrap_or(Value::Null))
-}
-
-fn token_of(html: &[u8]) -> String {
-    diaphane_testkit::token_of(&String::from_utf8_lossy(html))
-}
-
 async fn participant_flow(app: &App) {
     let package = small_package("flow");
     app.state.store.import(&package).await.unwrap();
     // A study that is not open is not available.
-    let (s, _, _) = get(app, "/s/flow").await;
+    let Reply { status: s, .. } = app.get("/s/flow").await;
     assert_eq!(s, StatusCode::NOT_FOUND);
     app.state
         .store
@@ -54,7 +25,9 @@ async fn participant_flow(app: &App) {
         .await
         .unwrap();
 
-    let (s, _, body) = get(app, "/healthz").await;
+    let Reply {
+        status: s, bytes: body, ..
+    } = app.get("/healthz").await;
     assert_eq!((s, body.as_slice()), (StatusCode::OK, b"ok".as_slice()));
 
     // A plain GET of the link (a chat app's preview, a crawler, curl) shows the welcome
@@ -62,7 +35,11 @@ async fn participant_flow(app: &App) {
     let link = "/s/flow?PROLIFIC_PID=60d5f1c0a1b2c3d4e5f60718&STUDY_ID=s1&SESSION_ID=x9";
     let pool = sqlx::AnyPool::connect(&any_url(&app.url)).await.unwrap();
     for _ in 0..3 {
-        let (s, headers, page) = get(app, link).await;
+        let Reply {
+            status: s,
+            headers,
+            bytes: page,
+        } = app.get(link).await;
         assert_eq!(s, StatusCode::OK);
         assert_eq!(try_token_of(&String::from_utf8_lossy(&page)), None);
         assert!(headers.get(header::SET_COOKIE).is_none());
@@ -73,7 +50,9 @@ async fn participant_flow(app: &App) {
         .await
         .unwrap();
     assert_eq!(people, 0, "a GET creates no participant");
-    let (s, _, body) = get(app, "/api/s/flow").await;
+    let Reply {
+        status: s, bytes: body, ..
+    } = app.get("/api/s/flow").await;
     assert_eq!(s, StatusCode::OK);
     let welcome: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(welcome["slug"], "flow");
@@ -81,16 +60,21 @@ async fn participant_flow(app: &App) {
     assert!(welcome["consent"].as_str().unwrap().len() > 10, "{welcome}");
 
     // "I agree": the participant exists from here on, consented, with the cookie.
-    let (s, headers, body) = send(
-        app,
-        Request::post("/api/s/flow/join")
-            .header(header::CONTENT_TYPE, "application/json")
-            .body(Body::from(
-                json!({"PROLIFIC_PID": "60d5f1c0a1b2c3d4e5f60718", "STUDY_ID": "s1", "SESSION_ID": "x9"}).to_string(),
-            ))
-            .unwrap(),
-    )
-    .await;
+    let Reply {
+        status: s,
+        headers,
+        bytes: body,
+    } = app
+        .send(
+            Request::post("/api/s/flow/join")
+                .header(header::CONTENT_TYPE, "application/json")
+                .body(Body::from(
+                    json!({"PROLIFIC_PID": "60d5f1c0a1b2c3d4e5f60718", "STUDY_ID": "s1", "SESSION_ID": "x9"})
+                        .to_string(),
+                ))
+                .unwrap(),
+        )
+        .await;
     assert_eq!(s, StatusCode::OK, "{}", String::from_utf8_lossy(&body));
     let token = serde_json::from_slice::<Value>(&body).unwrap()["token"]
         .as_str()
@@ -102,20 +86,26 @@ async fn participant_flow(app: &App) {
         "{cookie}"
     );
     // The same link again resumes them: the page carries their token.
-    let (s, _, page) = get(app, link).await;
+    let Reply {
+        status: s, bytes: page, ..
+    } = app.get(link).await;
     assert_eq!(s, StatusCode::OK);
-    assert_eq!(token_of(&page), token);
+    assert_eq!(token_of(&String::from_utf8_lossy(&page)), token);
     // Agreeing twice (a double click, two tabs) is the same participant.
-    let (s, again) = post(
-        app,
-        "/api/s/flow/join",
-        json!({"PROLIFIC_PID": "60d5f1c0a1b2c3d4e5f60718", "STUDY_ID": "s1", "SESSION_ID": "x9"}),
-    )
-    .await;
+    let (s, again) = app
+        .post_json(
+            "/api/s/flow/join",
+            &json!({"PROLIFIC_PID": "60d5f1c0a1b2c3d4e5f60718", "STUDY_ID": "s1", "SESSION_ID": "x9"}),
+        )
+        .await
+        .status_and_json();
     assert_eq!((s, again["token"].as_str()), (StatusCode::OK, Some(token.as_str())));
-    let (s, e) = post(app, "/api/s/flow/join", json!({"PROLIFIC_PID": "x", "evil": 1})).await;
+    let (s, e) = app
+        .post_json("/api/s/flow/join", &json!({"PROLIFIC_PID": "x", "evil": 1}))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
-    let (s, _) = post(app, "/api/s/nope/join", json!({})).await;
+    let (s, _) = app.post_json("/api/s/nope/join", &json!({})).await.status_and_json();
     assert_eq!(s, StatusCode::NOT_FOUND);
     // Someone who joined without agreeing (a participant of an older version) agrees
     // before registering.
@@ -128,16 +118,19 @@ async fn participant_flow(app: &App) {
         .participant()
         .token
         .clone();
-    let (s, _) = post(
-        app,
-        &format!("/api/p/{unconsented}/register"),
-        json!({"age": 30, "gender": "female"}),
-    )
-    .await;
+    let (s, _) = app
+        .post_json(
+            &format!("/api/p/{unconsented}/register"),
+            &json!({"age": 30, "gender": "female"}),
+        )
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::CONFLICT, "consent first");
     pool.close().await;
 
-    let (s, _, body) = get(app, &format!("/api/p/{token}")).await;
+    let Reply {
+        status: s, bytes: body, ..
+    } = app.get(&format!("/api/p/{token}")).await;
     assert_eq!(s, StatusCode::OK);
     let progress: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(progress["state"], "started");
@@ -160,22 +153,36 @@ async fn participant_flow(app: &App) {
 
     let p = |path: &str| format!("/api/p/{token}{path}");
     let k0 = trials[0]["key"].as_str().unwrap();
-    let (s, e) = post(app, &p("/trials"), trial(k0, 800, right_answer(&package, k0))).await;
+    let (s, e) = app
+        .post_json(&p("/trials"), &trial(k0, 800, right_answer(&package, k0)))
+        .await
+        .status_and_json();
     assert_eq!(
         s,
         StatusCode::CONFLICT,
         "trials come after consent and registration: {e}"
     );
-    let (s, _, _) = send(app, Request::post(p("/finish")).body(Body::empty()).unwrap()).await;
+    let Reply { status: s, .. } = app.send(Request::post(p("/finish")).body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::CONFLICT);
-    let (s, _, _) = send(app, Request::post(p("/consent")).body(Body::empty()).unwrap()).await;
+    let Reply { status: s, .. } = app
+        .send(Request::post(p("/consent")).body(Body::empty()).unwrap())
+        .await;
     assert_eq!(s, StatusCode::NO_CONTENT);
-    let (s, e) = post(app, &p("/register"), json!({"age": 200, "gender": "female"})).await;
+    let (s, e) = app
+        .post_json(&p("/register"), &json!({"age": 200, "gender": "female"}))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(e["error"].as_str().unwrap().contains("age"), "{e}");
-    let (s, e) = post(app, &p("/register"), json!({"age": 30, "gender": "robot"})).await;
+    let (s, e) = app
+        .post_json(&p("/register"), &json!({"age": 30, "gender": "robot"}))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
-    let (s, _) = post(app, &p("/register"), json!({"age": 30, "gender": "prefer-not-to-say"})).await;
+    let (s, _) = app
+        .post_json(&p("/register"), &json!({"age": 30, "gender": "prefer-not-to-say"}))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::NO_CONTENT);
 
     // Bad input: a 4xx that says what is wrong, and nothing stored.
@@ -205,37 +212,41 @@ async fn participant_flow(app: &App) {
             "unknown field",
         ),
     ] {
-        let (s, e) = post(app, &p("/trials"), body.clone()).await;
+        let (s, e) = app.post_json(&p("/trials"), &body.clone()).await.status_and_json();
         assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{body} → {e}");
         assert!(e["error"].as_str().unwrap().contains(expected), "{body}: {e}");
     }
-    let (s, _, _) = send(
-        app,
-        Request::post(p("/trials"))
-            .header(header::CONTENT_TYPE, "application/json")
-            .body(Body::from(vec![b' '; 100_000]))
-            .unwrap(),
-    )
-    .await;
+    let Reply { status: s, .. } = app
+        .send(
+            Request::post(p("/trials"))
+                .header(header::CONTENT_TYPE, "application/json")
+                .body(Body::from(vec![b' '; 100_000]))
+                .unwrap(),
+        )
+        .await;
     assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
 
     // Answer all but the last trial correctly; the first shape trial twice (a retry).
     for (n, t) in trials.iter().enumerate().take(trials.len() - 1) {
         let key = t["key"].as_str().unwrap();
-        let (s, ack) = post(app, &p("/trials"), trial(key, n, right_answer(&package, key))).await;
+        let (s, ack) = app
+            .post_json(&p("/trials"), &trial(key, n, right_answer(&package, key)))
+            .await
+            .status_and_json();
         assert_eq!(s, StatusCode::OK, "{key}: {ack}");
         assert_eq!(ack["stored"], true);
     }
     let key0 = trials[0]["key"].as_str().unwrap();
-    let (s, ack) = post(app, &p("/trials"), trial(key0, 0, right_answer(&package, key0))).await;
+    let (s, ack) = app
+        .post_json(&p("/trials"), &trial(key0, 0, right_answer(&package, key0)))
+        .await
+        .status_and_json();
     assert_eq!((s, ack["stored"].clone()), (StatusCode::OK, Value::Bool(false)));
 
-    let (s, e) = send(app, Request::post(p("/finish")).body(Body::empty()).unwrap())
-        .await
-        .clone_pair();
-    assert_eq!(s, StatusCode::CONFLICT, "{e}");
+    let r = app.send(Request::post(p("/finish")).body(Body::empty()).unwrap()).await;
+    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
     // Reloading mid-way: the progress lists what is answered.
-    let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
+    let Reply { bytes: body, .. } = app.get(&format!("/api/p/{token}")).await;
     let progress: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(progress["answered"].as_array().unwrap().len(), trials.len() - 1);
     assert_eq!(progress["registered"], true);
@@ -243,27 +254,37 @@ async fn participant_flow(app: &App) {
     // The last one wrong on purpose (a text trial: a typo).
     let last = trials.last().unwrap()["key"].as_str().unwrap();
     assert!(last.starts_with("text:"));
-    let (s, _) = post(app, &p("/trials"), trial(last, 99, json!({"text": "xylophone"}))).await;
+    let (s, _) = app
+        .post_json(&p("/trials"), &trial(last, 99, json!({"text": "xylophone"})))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::OK);
-    let (s, _, body) = send(app, Request::post(p("/finish")).body(Body::empty()).unwrap()).await;
+    let Reply {
+        status: s, bytes: body, ..
+    } = app.send(Request::post(p("/finish")).body(Body::empty()).unwrap()).await;
     assert_eq!(s, StatusCode::OK);
     let done: Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(done["completion_code"].as_str().unwrap().len(), 8);
 
     // Finished: neither the panel id nor the cookie starts again; no more trials.
-    let (s, _, page) = get(app, "/s/flow?PROLIFIC_PID=60d5f1c0a1b2c3d4e5f60718").await;
+    let Reply {
+        status: s, bytes: page, ..
+    } = app.get("/s/flow?PROLIFIC_PID=60d5f1c0a1b2c3d4e5f60718").await;
     assert_eq!(s, StatusCode::GONE);
     assert!(String::from_utf8_lossy(&page).contains("already taken part"));
-    let (s, _, _) = send(
-        app,
-        Request::get("/s/flow")
-            .header(header::COOKIE, format!("other=1; diaphane_flow={token}"))
-            .body(Body::empty())
-            .unwrap(),
-    )
-    .await;
+    let Reply { status: s, .. } = app
+        .send(
+            Request::get("/s/flow")
+                .header(header::COOKIE, format!("other=1; diaphane_flow={token}"))
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await;
     assert_eq!(s, StatusCode::GONE);
-    let (s, _) = post(app, &p("/trials"), trial(last, 98, json!({"text": "x"}))).await;
+    let (s, _) = app
+        .post_json(&p("/trials"), &trial(last, 98, json!({"text": "x"})))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::GONE);
 
     // What was stored, scored by the server.
@@ -294,15 +315,6 @@ async fn participant_flow(app: &App) {
     pool.close().await;
 }
 
-trait ClonePair {
-    fn clone_pair(self) -> (StatusCode, String);
-}
-impl ClonePair for (StatusCode, axum::http::HeaderMap, Vec<u8>) {
-    fn clone_pair(self) -> (StatusCode, String) {
-        (self.0, String::from_utf8_lossy(&self.2).into_owned())
-    }
-}
-
 async fn stimuli_render_once(app: &App) {
     let package = small_package("stimuli");
     app.state.store.import(&package).await.unwrap();
@@ -312,7 +324,7 @@ async fn stimuli_render_once(app: &App) {
         .await
         .unwrap();
     let token = app.joined("stimuli", "").await;
-    let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
+    let Reply { bytes: body, .. } = app.get(&format!("/api/p/{token}")).await;
     let progress: Value = serde_json::from_slice(&body).unwrap();
     let url = progress["trials"][0]["stimulus"].as_str().unwrap().to_string();
     let before = app.state.worker.renders();
@@ -334,7 +346,9 @@ async fn stimuli_render_once(app: &App) {
     }
     assert_eq!(app.state.worker.renders() - before, 1);
     // Cached: no render on a second request.
-    let (s, h, _) = get(app, &url).await;
+    let Reply {
+        status: s, headers: h, ..
+    } = app.get(&url).await;
     assert_eq!(s, StatusCode::OK);
     assert!(h[header::CACHE_CONTROL].to_str().unwrap().contains("immutable"));
     assert_eq!(app.state.worker.renders() - before, 1);
@@ -344,13 +358,15 @@ async fn stimuli_render_once(app: &App) {
         &format!("/stimuli/{}.png", "a".repeat(64)),
         "/stimuli/x.jpg",
     ] {
-        let (s, _, _) = get(app, bad).await;
+        let Reply { status: s, .. } = app.get(bad).await;
         assert_eq!(s, StatusCode::NOT_FOUND, "{bad}");
     }
-    let (s, _, _) = get(app, "/api/p/0123456789abcdef0123456789abcdef").await;
+    let Reply { status: s, .. } = app.get("/api/p/0123456789abcdef0123456789abcdef").await;
     assert_eq!(s, StatusCode::NOT_FOUND);
     // Every module the page imports is served, from the table.
-    let (s, _, js) = get(app, "/static/main.js").await;
+    let Reply {
+        status: s, bytes: js, ..
+    } = app.get("/static/main.js").await;
     assert_eq!(s, StatusCode::OK);
     let main = String::from_utf8_lossy(&js).to_string();
     assert!(main.contains("idempotency_key"));
@@ -365,17 +381,19 @@ async fn stimuli_render_once(app: &App) {
         "trials.js",
     ] {
         assert!(main.contains(&format!("\"./{module}\"")), "{module}");
-        let (s, _, body) = get(app, &format!("/static/{module}")).await;
+        let Reply {
+            status: s, bytes: body, ..
+        } = app.get(&format!("/static/{module}")).await;
         assert_eq!(s, StatusCode::OK, "{module}");
         assert!(!body.is_empty());
     }
-    let (s, _, _) = get(app, "/static/study.js").await;
+    let Reply { status: s, .. } = app.get("/static/study.js").await;
     assert_eq!(s, StatusCode::NOT_FOUND, "the old single script is gone");
 }
 
 /// A full queue answers 503 with Retry-After instead of piling up work.
 async fn a_full_queue_says_busy(url: &str) {
-    let app = app(url, 1).await;
+    let app = TestApp::at(url, 1).await;
     let package = small_package("busy");
     app.state.store.import(&package).await.unwrap();
     // Eight distinct stimuli: the bunny at eight sizes.
@@ -426,9 +444,15 @@ async fn joins_by_key(app: &App) {
         .unwrap();
     let key = "0b7c2f9e-8a41-4a55-9d3e-5c1f0a7b6e21";
     let token = |v: &Value| v["token"].as_str().unwrap().to_string();
-    let (s, first) = post(app, "/api/s/keys/join", json!({ "join_key": key })).await;
+    let (s, first) = app
+        .post_json("/api/s/keys/join", &json!({ "join_key": key }))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::OK, "{first}");
-    let (s, again) = post(app, "/api/s/keys/join", json!({ "join_key": key })).await;
+    let (s, again) = app
+        .post_json("/api/s/keys/join", &json!({ "join_key": key }))
+        .await
+        .status_and_json();
     assert_eq!(
         (s, token(&again)),
         (StatusCode::OK, token(&first)),
@@ -436,17 +460,29 @@ async fn joins_by_key(app: &App) {
     );
     // Another link in the same browser (a panel id) is another participant, and so is
     // that panel id with the key (which it may not take over).
-    let (_, with_pid) = post(app, "/api/s/keys/join", json!({ "join_key": key, "pid": "p-1" })).await;
+    let (_, with_pid) = app
+        .post_json("/api/s/keys/join", &json!({ "join_key": key, "pid": "p-1" }))
+        .await
+        .status_and_json();
     assert_ne!(token(&with_pid), token(&first));
     // That key is another participant's, so this panel id joined without one: the
     // panel id alone resumes nothing (server/tests/panel_ids.rs).
-    let (s, with_pid_again) = post(app, "/api/s/keys/join", json!({ "join_key": key, "pid": "p-1" })).await;
+    let (s, with_pid_again) = app
+        .post_json("/api/s/keys/join", &json!({ "join_key": key, "pid": "p-1" }))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::CONFLICT, "{with_pid_again}");
     assert!(!with_pid_again.to_string().contains(&token(&with_pid)));
-    let (_, fresh) = post(app, "/api/s/keys/join", json!({ "join_key": "another-key-0123456789" })).await;
+    let (_, fresh) = app
+        .post_json("/api/s/keys/join", &json!({ "join_key": "another-key-0123456789" }))
+        .await
+        .status_and_json();
     assert_ne!(token(&fresh), token(&first));
     for bad in ["short", "has spaces in it, 1234567890", &"x".repeat(65)] {
-        let (s, e) = post(app, "/api/s/keys/join", json!({ "join_key": bad })).await;
+        let (s, e) = app
+            .post_json("/api/s/keys/join", &json!({ "join_key": bad }))
+            .await
+            .status_and_json();
         assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{bad:?}: {e}");
         assert!(e["error"].as_str().unwrap().contains("join key"), "{e}");
     }
@@ -491,7 +527,10 @@ async fn device_and_signals(app: &App) {
     ] {
         let mut d = device.clone();
         d[field] = bad;
-        let (s, e) = post(app, "/api/s/dq/join", json!({ "device": d })).await;
+        let (s, e) = app
+            .post_json("/api/s/dq/join", &json!({ "device": d }))
+            .await
+            .status_and_json();
         assert_eq!(s, StatusCode::OK, "{field}: {e}");
         let odd = app
             .state
@@ -505,17 +544,21 @@ async fn device_and_signals(app: &App) {
         );
     }
     assert_eq!(count().await, 3, "each joined despite its odd device record");
-    let (s, joined) = post(app, "/api/s/dq/join", json!({ "device": device })).await;
+    let (s, joined) = app
+        .post_json("/api/s/dq/join", &json!({ "device": device }))
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::OK, "{joined}");
     let token = joined["token"].as_str().unwrap().to_string();
-    let (s, _) = post(
-        app,
-        &format!("/api/p/{token}/register"),
-        json!({"age": 30, "gender": "other"}),
-    )
-    .await;
+    let (s, _) = app
+        .post_json(
+            &format!("/api/p/{token}/register"),
+            &json!({"age": 30, "gender": "other"}),
+        )
+        .await
+        .status_and_json();
     assert_eq!(s, StatusCode::NO_CONTENT);
-    let (_, _, body) = get(app, &format!("/api/p/{token}")).await;
+    let Reply { bytes: body, .. } = app.get(&format!("/api/p/{token}")).await;
     let progress: Value = serde_json::from_slice(&body).unwrap();
     // A counted trial (the stimulus sizes the methods paragraph reports are theirs).
     let key = trials_of(&progress).iter().find(|t| t["practice"] == false).unwrap()["key"]
@@ -531,7 +574,10 @@ async fn device_and_signals(app: &App) {
         json!({"focus_losses": 100001}),
     ] {
         body["signals"] = bad.clone();
-        let (s, e) = post(app, &format!("/api/p/{token}/trials"), body.clone()).await;
+        let (s, e) = app
+            .post_json(&format!("/api/p/{token}/trials"), &body.clone())
+            .await
+            .status_and_json();
         assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{bad}: {e}");
     }
     body["signals"] = json!({"stimulus_css_px": 358.0, "stimulus_device_px": 1074.0, "hidden_ms": 400.0,
@@ -542,7 +588,10 @@ async fn device_and_signals(app: &App) {
     rotated["stimulus_css_px"] = json!(358.0);
     body["device"] = rotated;
     for _ in 0..2 {
-        let (s, e) = post(app, &format!("/api/p/{token}/trials"), body.clone()).await;
+        let (s, e) = app
+            .post_json(&format!("/api/p/{token}/trials"), &body.clone())
+            .await
+            .status_and_json();
         assert_eq!(s, StatusCode::OK, "{e}");
     }
     // A second trial whose device record is out of range: the answer is stored, the
@@ -560,7 +609,10 @@ async fn device_and_signals(app: &App) {
     bad_device["device_pixel_ratio"] = json!(-1.0);
     odd["device"] = bad_device;
     odd["idempotency_key"] = json!("dq-0001-0123456789abcdef");
-    let (s, e) = post(app, &format!("/api/p/{token}/trials"), odd).await;
+    let (s, e) = app
+        .post_json(&format!("/api/p/{token}/trials"), &odd)
+        .await
+        .status_and_json();
     assert_eq!((s, e["stored"].clone()), (StatusCode::OK, json!(true)), "{e}");
     let me = app.state.store.participant(&token, unix_now()).await.unwrap();
     let records = app.state.store.device_records(me.id).await.unwrap();
@@ -589,7 +641,7 @@ async fn device_and_signals(app: &App) {
 }
 
 async fn participant_routes(url: &str) {
-    let app = app(url, 16).await;
+    let app = TestApp::at(url, 16).await;
     participant_flow(&app).await;
     stimuli_render_once(&app).await;
     joins_by_key(&app).await;

@@ -39,6 +39,11 @@ impl Reply {
     pub fn json(&self) -> Value {
         serde_json::from_slice(&self.bytes).unwrap_or(Value::Null)
     }
+
+    /// The status with the body as JSON, for a `let (status, body) = …`.
+    pub fn status_and_json(&self) -> (StatusCode, Value) {
+        (self.status, self.json())
+    }
 }
 
 impl TestApp {
