@@ -9,7 +9,7 @@
 use std::net::{IpAddr, SocketAddr};
 use std::time::Duration;
 
-use diaphane_server::http::{Limits, ServerOptions, serve_on};
+use diaphane_server::http::{Limits, ServerOptions};
 use diaphane_testkit::*;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpSocket, TcpStream};
@@ -37,14 +37,14 @@ fn short_limits() -> Limits {
 struct Live {
     app: TestApp,
     addr: SocketAddr,
-    _stop: tokio::sync::oneshot::Sender<()>,
+    _server: LiveServer,
     _db: tempfile::TempDir,
 }
 
 async fn live(options: ServerOptions) -> Live {
     let db = tempfile::tempdir().unwrap();
     let url = format!("sqlite://{}", db.path().join("test.db").display());
-    let app = TestApp::with_options(&url, 16, options).await;
+    let (app, server) = spawn_app(&url, 16, options).await;
     let package = small_package("limits");
     app.state.store.import(&package).await.unwrap();
     app.state
@@ -52,21 +52,10 @@ async fn live(options: ServerOptions) -> Live {
         .set_status("limits", diaphane_server::store::StudyStatus::Open)
         .await
         .unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let state = app.state.clone();
-    tokio::spawn(async move {
-        serve_on(listener, state, async {
-            let _ = stopped.await;
-        })
-        .await
-        .unwrap();
-    });
     Live {
         app,
-        addr,
-        _stop: stop,
+        addr: server.addr,
+        _server: server,
         _db: db,
     }
 }

@@ -4,12 +4,14 @@
 //! with right answers, and the input mutations of the fuzz tests ([`fuzz`]).
 
 mod app;
+mod live;
 pub use diaphane_fuzz as fuzz;
 mod packages;
 mod postgres;
 mod s3;
 
 pub use app::{Browser, Reply, TestApp, form_encode, hidden, link_ids, set_cookie, token_of, try_token_of};
+pub use live::{LiveServer, spawn_app};
 pub use packages::{
     any_url, csv_rows, depth_trial, ensure_models, repo, right_answer, small_package, some_answer, trial, trials_of,
 };

@@ -25,7 +25,7 @@ pub(crate) async fn experimenter(url: &str) {
         .create_experimenter("lead@example.org", &hash, false)
         .await
         .unwrap();
-    let server = Server::start(&store, tmp.path()).await;
+    let server = start_server(&store, tmp.path()).await;
     let base = server.base();
     let (c, _browser) = browse(DESKTOP).await;
     let text = |id: &'static str| {
@@ -524,7 +524,7 @@ pub(crate) async fn studio_session() -> (tempfile::TempDir, Store, Server, fanto
         .create_experimenter("lab@example.org", &hash, false)
         .await
         .unwrap();
-    let server = Server::start(&store, tmp.path()).await;
+    let server = start_server(&store, tmp.path()).await;
     let (c, browser) = browse(Device {
         width: 1280,
         height: 800,

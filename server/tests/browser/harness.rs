@@ -48,64 +48,16 @@ impl Drop for Browser {
     }
 }
 
-/// The server in-process (GPU worker: lavapipe without a GPU) on a port of its own,
-/// through the production accept loop; it can be stopped (every connection dropped at
-/// once, as a crash would) and started again on the same port.
-pub(crate) struct Server {
-    pub(crate) state: Arc<AppState>,
-    pub(crate) addr: std::net::SocketAddr,
-    pub(crate) task: Option<tokio::task::JoinHandle<()>>,
-}
+/// The server in-process (GPU worker: lavapipe without a GPU) on a port of its own
+/// (the kit's live server: stopped as a crash would, started again on the same port).
+pub(crate) type Server = LiveServer;
 
-impl Server {
-    pub(crate) async fn start(store: &Store, tmp: &std::path::Path) -> Server {
-        let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
-        let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
-        let worker = RenderWorker::start(models.clone(), tmp.join("stimuli"), 64, engine).unwrap();
-        let state = AppState::new(store.clone(), models, worker);
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let mut server = Server {
-            state,
-            addr,
-            task: None,
-        };
-        server.serve(listener);
-        server
-    }
-
-    pub(crate) fn serve(&mut self, listener: tokio::net::TcpListener) {
-        let state = self.state.clone();
-        self.task = Some(tokio::spawn(async move {
-            serve_on(listener, state, std::future::pending()).await.unwrap();
-        }));
-    }
-
-    pub(crate) fn base(&self) -> String {
-        format!("http://{}", self.addr)
-    }
-
-    /// Drops the listener and every open connection (the accept loop's tasks go with it).
-    pub(crate) async fn stop(&mut self) {
-        if let Some(t) = self.task.take() {
-            t.abort();
-            let _ = t.await;
-        }
-    }
-
-    pub(crate) async fn restart(&mut self) {
-        let deadline = Instant::now() + Duration::from_secs(10);
-        let listener = loop {
-            match tokio::net::TcpListener::bind(self.addr).await {
-                Ok(l) => break l,
-                Err(e) => {
-                    assert!(Instant::now() < deadline, "the port did not come free: {e}");
-                    tokio::time::sleep(Duration::from_millis(50)).await;
-                }
-            }
-        };
-        self.serve(listener);
-    }
+/// A live server of `store` whose stimuli render on the GPU into `tmp/stimuli`.
+pub(crate) async fn start_server(store: &Store, tmp: &std::path::Path) -> Server {
+    let models = Arc::new(diaphane_renderer::ModelRoot::new(repo()));
+    let engine = Engine::Gpu(diaphane_renderer::AdapterChoice::from_env());
+    let worker = RenderWorker::start(models.clone(), tmp.join("stimuli"), 64, engine).unwrap();
+    LiveServer::start(AppState::new(store.clone(), models, worker)).await
 }
 
 /// A screen the participant's page is shown on.

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use diaphane_generator::{Side, StudyPackage};
 use diaphane_renderer::EngineChoice as Engine;
-use diaphane_server::http::{AppState, serve_on};
+use diaphane_server::http::AppState;
 use diaphane_server::store::{Store, StudySettings};
 use diaphane_server::worker::RenderWorker;
 use diaphane_testkit::*;

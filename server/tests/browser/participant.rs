@@ -294,7 +294,7 @@ pub(crate) async fn a_participant_continues_on_another_device_with_their_resume_
         .set_status("demo", diaphane_server::store::StudyStatus::Open)
         .await
         .unwrap();
-    let server = Server::start(&store, tmp.path()).await;
+    let server = start_server(&store, tmp.path()).await;
     let link = format!("{}/s/demo?pid=lab-17", server.base());
     let screens = repo().join("out/screens");
     std::fs::create_dir_all(&screens).unwrap();
@@ -427,7 +427,7 @@ pub(crate) async fn take_the_demo(device: Device, faults: Faults) {
         .set_status("demo", diaphane_server::store::StudyStatus::Open)
         .await
         .unwrap();
-    let mut server = Server::start(&store, tmp.path()).await;
+    let mut server = start_server(&store, tmp.path()).await;
     let base = server.base();
     let (c, _browser) = browse(device).await;
     if faults.storage_refused {
@@ -1446,7 +1446,7 @@ pub(crate) async fn take_in_language(package: &StudyPackage, lang: &str) {
         },
     )
     .await;
-    let mut server = Server::start(&store, tmp.path()).await;
+    let mut server = start_server(&store, tmp.path()).await;
     let base = server.base();
     let (c, _browser) = browse(DESKTOP).await;
     let english = english_values();
