@@ -627,6 +627,19 @@ pub struct Preview {
     pub participants: usize,
 }
 
+impl Preview {
+    /// The policy for a participant an experimenter restored against the rules: whom the
+    /// rules name, split into those they leave out and those `kept` says stay in (the
+    /// dashboard, its methods text and `diaphane analyze` all apply it), each in the
+    /// preview's order.
+    pub fn left_out_and_kept(&self, kept: impl Fn(&str) -> bool) -> (Vec<&str>, Vec<&str>) {
+        self.excluded
+            .iter()
+            .map(|(who, _)| who.as_str())
+            .partition(|who| !kept(who))
+    }
+}
+
 pub fn preview(rules: &ExclusionRules, signals: &[ParticipantSignals], min_screen: [u32; 2]) -> Preview {
     let mut excluded = Vec::new();
     let mut counts: BTreeMap<Rule, usize> = BTreeMap::new();
@@ -658,6 +671,19 @@ mod tests {
             participant: name.into(),
             ..ParticipantSignals::default()
         }
+    }
+
+    #[test]
+    fn restored_participants_are_kept_and_the_rest_left_out() {
+        let hit = |who: &str| (who.to_string(), vec![]);
+        let p = Preview {
+            excluded: vec![hit("3"), hit("1"), hit("2")],
+            ..Preview::default()
+        };
+        assert_eq!(p.left_out_and_kept(|w| w == "1"), (vec!["3", "2"], vec!["1"]));
+        assert_eq!(p.left_out_and_kept(|_| false), (vec!["3", "1", "2"], vec![]));
+        assert_eq!(p.left_out_and_kept(|_| true), (vec![], vec!["3", "1", "2"]));
+        assert_eq!(Preview::default().left_out_and_kept(|_| true), (vec![], vec![]));
     }
 
     #[test]

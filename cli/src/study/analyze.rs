@@ -98,19 +98,9 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
                 Default::default()
             }
         };
-        left_out.extend(
-            preview
-                .excluded
-                .iter()
-                .filter(|(who, _)| !kept.contains(who))
-                .map(|(who, _)| who.as_bytes().to_vec()),
-        );
-        let kept: Vec<String> = preview
-            .excluded
-            .iter()
-            .filter(|(who, _)| kept.contains(who))
-            .map(|(who, _)| who.clone())
-            .collect();
+        let (out, kept) = preview.left_out_and_kept(|who| kept.contains(who));
+        left_out.extend(out.iter().map(|who| who.as_bytes().to_vec()));
+        let kept: Vec<String> = kept.into_iter().map(String::from).collect();
         exclusions = Some((rules, preview, kept));
     }
     let data = analysis::read_csv_bytes_without(&input, a.by_model, &left_out)

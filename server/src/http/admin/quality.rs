@@ -187,11 +187,12 @@ fn paragraph(q: &StudyQuality, min_screen: [i64; 2]) -> Vec<String> {
         }
     )];
     // A methods section reports who was kept against the rules, not only who was not.
-    let named: std::collections::BTreeSet<&str> = q.preview.excluded.iter().map(|(w, _)| w.as_str()).collect();
-    let kept = ps
+    let restored: std::collections::BTreeSet<String> = ps
         .iter()
-        .filter(|p| p.kept_despite_rules && p.state != "excluded" && named.contains(p.id.to_string().as_str()))
-        .count();
+        .filter(|p| p.kept_despite_rules && p.state != "excluded")
+        .map(|p| p.id.to_string())
+        .collect();
+    let kept = q.preview.left_out_and_kept(|who| restored.contains(who)).1.len();
     if kept > 0 {
         out[0].push_str(&format!(
             " {} named by the exclusion rules {} kept in by an experimenter's decision.",
