@@ -171,3 +171,44 @@ pub(crate) fn depth_scene(
     }
     Err(reasons.rejection(id, attempts, checked))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_depth_scene_names_the_closer_label_by_at_least_the_margin() {
+        let (recipe, v, view) = bunny_view();
+        let f = &recipe.fairness;
+        let at = SceneId::new("bunny-v1-depth-1", "bunny", &v, &recipe, &recipe.methods);
+        let s = depth_scene(&view, &at, ["pear", "plum"], f).expect("the bunny has room for two labels");
+        assert!(passes_import_check(&s, &view, &recipe));
+        let [a, b] = [&s.truth.labels[0], &s.truth.labels[1]];
+        // Side by side, the gap between their boxes at least the recipe's.
+        let (left, right) = if a.bbox[0] < b.bbox[0] { (a, b) } else { (b, a) };
+        assert!(
+            right.bbox[0] - left.bbox[2] >= f.left_right_gap_px,
+            "{:?} {:?}",
+            left.bbox,
+            right.bbox
+        );
+        assert_eq!((left.side, right.side), (Some(Side::Left), Some(Side::Right)));
+        // Each crosses its surface within the limits; their distances differ by the margin.
+        for l in [a, b] {
+            assert!((l.depth - l.surface_depth).abs() - l.surface_distance < 1e-12);
+            assert!(l.depth - l.surface_depth <= f.max_behind && l.surface_depth - l.depth <= f.max_in_front);
+        }
+        assert!((a.surface_distance - b.surface_distance).abs() >= f.depth_margin);
+        let closer = if left.surface_distance < right.surface_distance {
+            Side::Left
+        } else {
+            Side::Right
+        };
+        assert_eq!(s.closer, Some(closer));
+        assert_eq!(
+            (s.left_text.as_deref(), s.right_text.as_deref()),
+            (Some(left.text.as_str()), Some(right.text.as_str()))
+        );
+        assert_eq!(depth_scene(&view, &at, ["pear", "plum"], f).unwrap(), s, "reproducible");
+    }
+}

@@ -262,6 +262,34 @@ pub(crate) fn accept_or_tally(
     }
 }
 
+/// A view of the repository's bunny as a study's first test view sees it, for the
+/// placements' unit tests.
+#[cfg(test)]
+pub(crate) fn bunny_view() -> (Recipe, View, ViewContext) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let recipe = Recipe::from_json(r#"{"models": ["models/bunny.obj"], "size": [256, 256]}"#).expect("a recipe");
+    let model = diaphane_renderer::ModelRoot::new(root)
+        .load("models/bunny.obj")
+        .expect("the repository's bunny");
+    let view = test_views(&recipe)[0].clone();
+    let spec = view_spec("models/bunny.obj", recipe.size, recipe.zoom, &view);
+    let context = ViewContext::new(model, spec, &recipe.fairness).expect("a view of the bunny");
+    (recipe, view, context)
+}
+
+/// The import check of `s` against `view`, run again from scratch.
+#[cfg(test)]
+pub(crate) fn passes_import_check(s: &PackageScene, view: &ViewContext, recipe: &Recipe) -> bool {
+    let against = Against {
+        model: &view.model,
+        methods: &recipe.methods,
+        fairness: &recipe.fairness,
+        map: &view.map,
+        geometry: &view.geometry,
+    };
+    verify_scene(s, &against).is_ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -113,3 +113,57 @@ pub(crate) fn shape_scene(
     }
     Err(reasons.rejection(id, attempts, checked))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_shape_scene_is_fair_spaced_reproducible_and_passes_the_import_check() {
+        let (recipe, v, view) = bunny_view();
+        let f = &recipe.fairness;
+        let at = SceneId::new("bunny-v1-shape", "bunny", &v, &recipe, &recipe.methods);
+        let s = shape_scene(&view, &at, 3, "pear", f).expect("the bunny has room for three gauges");
+        assert!(passes_import_check(&s, &view, &recipe));
+        // Three gauges on fair pixels, at least the spacing apart, in reading order.
+        let g = &s.truth.gauges;
+        assert_eq!((g.len(), s.gauge_position.len()), (3, 3));
+        for (i, a) in g.iter().enumerate() {
+            assert!(view.safe.contains(&(a.y as usize * view.map.width + a.x as usize)));
+            assert!(
+                a.edge_distance_px >= f.silhouette_margin_px && a.slant_deg <= f.max_slant_deg,
+                "{a:?}"
+            );
+            let n = a.normal;
+            assert!(((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-9 && n[2] > 0.0);
+            for b in &g[i + 1..] {
+                let d = ((a.x as f64 - b.x as f64).powi(2) + (a.y as f64 - b.y as f64).powi(2)).sqrt();
+                assert!(d >= f.gauge_spacing_px, "{d} px apart");
+                assert!((a.y, a.x) <= (b.y, b.x), "reading order");
+            }
+        }
+        // The label lies behind the visible surface under it, within the offset rules.
+        let l = &s.truth.labels[0];
+        assert_eq!((l.text.as_str(), l.side), ("pear", None));
+        assert!(
+            l.depth > l.surface_depth && l.depth - l.surface_depth <= f.max_behind,
+            "{l:?}"
+        );
+        // The same seed places the same scene; another seed another one.
+        assert_eq!(shape_scene(&view, &at, 3, "pear", f).unwrap(), s);
+        let other = SceneId {
+            seed: at.seed + 1,
+            ..at
+        };
+        assert_ne!(shape_scene(&view, &other, 3, "pear", f).unwrap(), s);
+    }
+
+    #[test]
+    fn more_gauges_than_fit_are_refused_with_the_count_that_fits() {
+        let (recipe, v, view) = bunny_view();
+        let at = SceneId::new("bunny-v1-shape", "bunny", &v, &recipe, &recipe.methods);
+        let e = shape_scene(&view, &at, 5_000, "pear", &recipe.fairness).unwrap_err();
+        assert!(e.reason.contains("of 5000 gauge points fit"), "{}", e.reason);
+        assert_eq!(e.scene, "bunny-v1-shape");
+    }
+}
