@@ -486,7 +486,7 @@ async fn take_as_participant(app: &TestApp, slug: &str, token: &str, progress: &
         .await;
     assert_eq!(r.status, StatusCode::NO_CONTENT);
     let package = app.state.store.export(slug).await.unwrap();
-    for (n, t) in trials_of(&progress).iter().enumerate() {
+    for (n, t) in trials_of(progress).iter().enumerate() {
         let key = t["key"].as_str().unwrap();
         let mut body = trial(key, n, right_answer(&package, key));
         body["idempotency_key"] = json!(format!("{token}-{n:04}"));

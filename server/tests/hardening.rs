@@ -22,7 +22,7 @@ async fn open_study(app: &TestApp, package: &StudyPackage) {
 }
 
 fn first_key(progress: &Value, part: &str) -> String {
-    trials_of(&progress)
+    trials_of(progress)
         .iter()
         .find(|t| t["part"] == part)
         .unwrap_or_else(|| panic!("a {part} trial"))["key"]
