@@ -14,12 +14,8 @@ BIN=$PWD/target/release/diaphane
 ulimit -n "$(ulimit -Hn)"
 tmp=$(mktemp -d); chmod 755 "$tmp"
 . scripts/lib/backend.sh
-cleanup() {
-  [ -n "${server:-}" ] && kill "$server" 2>/dev/null && wait "$server" 2>/dev/null
-  stop_backend "$tmp" immediate
-  rm -rf "$tmp"
-}
-trap cleanup EXIT
+# The server, the cluster and $tmp go on exit, as after a release run.
+trap release_run_cleanup EXIT
 backend_database "$BACKEND" "$tmp" attack
 "$BIN" study import studies/demo --database "$db" >/dev/null
 "$BIN" study open demo --database "$db" >/dev/null

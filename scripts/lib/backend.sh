@@ -53,7 +53,8 @@ release_run() {
 }
 
 release_run_cleanup() {
-  if [ -n "${server:-}" ]; then kill -"${STOP_SIGNAL:-TERM}" "$server" 2>/dev/null && wait "$server" 2>/dev/null; fi
+  # A killed server's wait returns its signal: no reason to leave the cluster running.
+  if [ -n "${server:-}" ]; then kill -"${STOP_SIGNAL:-TERM}" "$server" 2>/dev/null && { wait "$server" 2>/dev/null || true; }; fi
   stop_backend "$tmp" immediate
   rm -rf "$tmp"
 }
