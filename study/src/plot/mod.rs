@@ -533,7 +533,6 @@ fn x_axis(out: &mut String, axis: &Axis, label: &str, top: f64) {
     );
 }
 
-/// The note under a chart with an interval that runs past its axis.
 /// "no data", greyed, centred on (x, y): where a chart or one of its bars has nothing
 /// to show.
 fn no_data(out: &mut String, x: f64, y: f64) {
@@ -543,6 +542,7 @@ fn no_data(out: &mut String, x: f64, y: f64) {
     );
 }
 
+/// The note under a chart with an interval that runs past its axis.
 fn clipped_note(out: &mut String, text: &str) {
     let _ = write!(
         out,
