@@ -24,7 +24,7 @@ pub(crate) fn analyze_reads_a_trials_csv_into_the_documented_json() {
     let r = analyze_json(&[file.to_str().unwrap()]);
     assert_eq!(r["unit"], "participant");
     // What it prints is the library's report of the file, which the dashboard shows
-    // (server/tests/admin.rs checks the dashboard against the library).
+    // (server/tests/it/admin.rs checks the dashboard against the library).
     let library = diaphane_study::analysis::read_csv_bytes(TRIALS.as_bytes(), false)
         .unwrap()
         .report(&Default::default())

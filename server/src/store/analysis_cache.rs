@@ -12,7 +12,7 @@
 //!
 //! Trials are read in id order within each participant, as a full read does, and the
 //! dataset's sums run per participant and then in participant rank order, so the report
-//! is the same, bit for bit, as a full recomputation's (`server/tests/analysis_cache.rs`
+//! is the same, bit for bit, as a full recomputation's (`server/tests/it/analysis_cache.rs`
 //! checks this after random interleavings of trials, exclusions, restores and
 //! erasures).
 //!

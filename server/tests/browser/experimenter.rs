@@ -834,7 +834,7 @@ pub(crate) async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     assert_eq!(studio_spec(&c).await["meshes"][&first]["visible"], false);
     std::fs::write(screens.join("studio-meshes.png"), c.screenshot().await.unwrap()).unwrap();
 
-    // The 2.5D export downloads (its contents are checked in server/tests/admin.rs).
+    // The 2.5D export downloads (its contents are checked in server/tests/it/admin.rs).
     click(&c, "export-view").await;
     c.wait()
         .for_element(Locator::Css("#studio[data-exported]"))

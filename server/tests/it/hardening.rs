@@ -457,7 +457,7 @@ async fn prolific_ids_can_be_required(url: &str) {
     let app = TestApp::at(url, 16).await;
     open_study(&app, &small_package("panel")).await;
     // Off: a panel id alone joins, but resumes nobody from another browser (without
-    // Prolific's session id it is no proof: server/tests/panel_ids.rs).
+    // Prolific's session id it is no proof: server/tests/it/panel_ids.rs).
     let page = app.joined("panel", "PROLIFIC_PID=aaa").await;
     let again = app.get("/s/panel?PROLIFIC_PID=aaa").await;
     assert_eq!(try_token_of(&again.text()), None, "a panel id alone is no credential");

@@ -466,7 +466,7 @@ async fn joins_by_key(app: &App) {
         .status_and_json();
     assert_ne!(token(&with_pid), token(&first));
     // That key is another participant's, so this panel id joined without one: the
-    // panel id alone resumes nothing (server/tests/panel_ids.rs).
+    // panel id alone resumes nothing (server/tests/it/panel_ids.rs).
     let (s, with_pid_again) = app
         .post_json("/api/s/keys/join", &json!({ "join_key": key, "pid": "p-1" }))
         .await

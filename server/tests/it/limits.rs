@@ -399,7 +399,7 @@ async fn a_client_that_never_reads_is_cut_off() {
         }
     };
     assert!(ended, "the connection was not closed");
-    let script = include_str!("../../web/static/main.js").len();
+    let script = include_str!("../../../web/static/main.js").len();
     assert!(
         read < 2000 * script / 2,
         "cut off after {read} bytes, not served in full"
