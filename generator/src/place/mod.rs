@@ -262,32 +262,53 @@ pub(crate) fn accept_or_tally(
     }
 }
 
-/// A view of the repository's bunny as a study's first test view sees it, for the
+/// The repository's bunny as a study's first test view sees it (256 px), for the
 /// placements' unit tests.
 #[cfg(test)]
-pub(crate) fn bunny_view() -> (Recipe, View, ViewContext) {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let recipe = Recipe::from_json(r#"{"models": ["models/bunny.obj"], "size": [256, 256]}"#).expect("a recipe");
-    let model = diaphane_renderer::ModelRoot::new(root)
-        .load("models/bunny.obj")
-        .expect("the repository's bunny");
-    let view = test_views(&recipe)[0].clone();
-    let spec = view_spec("models/bunny.obj", recipe.size, recipe.zoom, &view);
-    let context = ViewContext::new(model, spec, &recipe.fairness).expect("a view of the bunny");
-    (recipe, view, context)
+pub(crate) struct Bunny {
+    pub(crate) recipe: Recipe,
+    pub(crate) view: View,
+    pub(crate) context: ViewContext,
 }
 
-/// The import check of `s` against `view`, run again from scratch.
 #[cfg(test)]
-pub(crate) fn passes_import_check(s: &PackageScene, view: &ViewContext, recipe: &Recipe) -> bool {
-    let against = Against {
-        model: &view.model,
-        methods: &recipe.methods,
-        fairness: &recipe.fairness,
-        map: &view.map,
-        geometry: &view.geometry,
-    };
-    verify_scene(s, &against).is_ok()
+impl Bunny {
+    pub(crate) fn new() -> Bunny {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let recipe = Recipe::from_json(r#"{"models": ["models/bunny.obj"], "size": [256, 256]}"#).expect("a recipe");
+        let model = diaphane_renderer::ModelRoot::new(root)
+            .load("models/bunny.obj")
+            .expect("the repository's bunny");
+        let view = test_views(&recipe)[0].clone();
+        let spec = view_spec("models/bunny.obj", recipe.size, recipe.zoom, &view);
+        let context = ViewContext::new(model, spec, &recipe.fairness).expect("a view of the bunny");
+        Bunny { recipe, view, context }
+    }
+
+    /// Scene `id` of this view, in the recipe's study.
+    pub(crate) fn at<'a>(&'a self, id: &'a str) -> SceneId<'a> {
+        SceneId::new(id, "bunny", &self.view, &self.recipe, &self.recipe.methods)
+    }
+
+    /// What `place` makes of scene `id`: it must be placed, and pass the import check
+    /// run again from scratch.
+    pub(crate) fn placed(
+        &self,
+        id: &str,
+        place: impl FnOnce(&ViewContext, &SceneId<'_>, &Fairness) -> std::result::Result<PackageScene, Rejection>,
+    ) -> PackageScene {
+        let s =
+            place(&self.context, &self.at(id), &self.recipe.fairness).unwrap_or_else(|r| panic!("{id}: {}", r.reason));
+        let against = Against {
+            model: &self.context.model,
+            methods: &self.recipe.methods,
+            fairness: &self.recipe.fairness,
+            map: &self.context.map,
+            geometry: &self.context.geometry,
+        };
+        assert!(verify_scene(&s, &against).is_ok(), "{id} passes the import check");
+        s
+    }
 }
 
 #[cfg(test)]
@@ -363,5 +384,89 @@ mod tests {
                 prop_assert!((o[0].abs() - o[1].abs()).abs() >= f.depth_margin);
             }
         }
+    }
+
+    // Whole placements on the bunny: a shape scene, then a depth scene.
+
+    #[test]
+    fn a_shape_scene_is_fair_spaced_reproducible_and_passes_the_import_check() {
+        let b = Bunny::new();
+        let s = b.placed("bunny-v1-shape", |v, at, f| shape_scene(v, at, 3, "pear", f));
+        let (f, view) = (&b.recipe.fairness, &b.context);
+        // Three gauges on fair pixels, at least the spacing apart, in reading order.
+        let g = &s.truth.gauges;
+        assert_eq!((g.len(), s.gauge_position.len()), (3, 3));
+        for (i, a) in g.iter().enumerate() {
+            assert!(view.safe.contains(&(a.y as usize * view.map.width + a.x as usize)));
+            assert!(
+                a.edge_distance_px >= f.silhouette_margin_px && a.slant_deg <= f.max_slant_deg,
+                "{a:?}"
+            );
+            let n = a.normal;
+            assert!(((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-9 && n[2] > 0.0);
+            for b in &g[i + 1..] {
+                let d = ((a.x as f64 - b.x as f64).powi(2) + (a.y as f64 - b.y as f64).powi(2)).sqrt();
+                assert!(d >= f.gauge_spacing_px, "{d} px apart");
+                assert!((a.y, a.x) <= (b.y, b.x), "reading order");
+            }
+        }
+        // The label lies behind the visible surface under it, within the offset rules.
+        let l = &s.truth.labels[0];
+        assert_eq!((l.text.as_str(), l.side), ("pear", None));
+        assert!(
+            l.depth > l.surface_depth && l.depth - l.surface_depth <= f.max_behind,
+            "{l:?}"
+        );
+        // The same seed places the same scene; another seed another one.
+        let at = b.at("bunny-v1-shape");
+        assert_eq!(shape_scene(view, &at, 3, "pear", f).unwrap(), s);
+        let other = SceneId {
+            seed: at.seed + 1,
+            ..at
+        };
+        assert_ne!(shape_scene(view, &other, 3, "pear", f).unwrap(), s);
+    }
+
+    #[test]
+    fn more_gauges_than_fit_are_refused_with_the_count_that_fits() {
+        let b = Bunny::new();
+        let e = shape_scene(&b.context, &b.at("bunny-v1-shape"), 5_000, "pear", &b.recipe.fairness).unwrap_err();
+        assert!(e.reason.contains("of 5000 gauge points fit"), "{}", e.reason);
+        assert_eq!(e.scene, "bunny-v1-shape");
+    }
+
+    #[test]
+    fn a_depth_scene_names_the_closer_label_by_at_least_the_margin() {
+        let bunny = Bunny::new();
+        let s = bunny.placed("bunny-v1-depth-1", |v, at, f| depth_scene(v, at, ["pear", "plum"], f));
+        let f = &bunny.recipe.fairness;
+        let [a, b] = [&s.truth.labels[0], &s.truth.labels[1]];
+        // Side by side, the gap between their boxes at least the recipe's.
+        let (left, right) = if a.bbox[0] < b.bbox[0] { (a, b) } else { (b, a) };
+        assert!(
+            right.bbox[0] - left.bbox[2] >= f.left_right_gap_px,
+            "{:?} {:?}",
+            left.bbox,
+            right.bbox
+        );
+        assert_eq!((left.side, right.side), (Some(Side::Left), Some(Side::Right)));
+        // Each crosses its surface within the limits; their distances differ by the margin.
+        for l in [a, b] {
+            assert!((l.depth - l.surface_depth).abs() - l.surface_distance < 1e-12);
+            assert!(l.depth - l.surface_depth <= f.max_behind && l.surface_depth - l.depth <= f.max_in_front);
+        }
+        assert!((a.surface_distance - b.surface_distance).abs() >= f.depth_margin);
+        let closer = if left.surface_distance < right.surface_distance {
+            Side::Left
+        } else {
+            Side::Right
+        };
+        assert_eq!(s.closer, Some(closer));
+        assert_eq!(
+            (s.left_text.as_deref(), s.right_text.as_deref()),
+            (Some(left.text.as_str()), Some(right.text.as_str()))
+        );
+        let again = depth_scene(&bunny.context, &bunny.at("bunny-v1-depth-1"), ["pear", "plum"], f).unwrap();
+        assert_eq!(again, s, "reproducible");
     }
 }
