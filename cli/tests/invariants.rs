@@ -96,6 +96,46 @@ fn no_lock_panics_on_a_poisoned_mutex() {
     assert!(found.is_empty(), "locks that panic on poison:\n{}", found.join("\n"));
 }
 
+/// The exported files' columns are named once, in `study/src/columns.rs`: the code that
+/// writes the CSVs (with the store's SELECT) and the code that reads them back finds
+/// each by its constant there, never by a string of its own, so that a renamed or added
+/// column cannot leave one of them behind. When this check was written, those files
+/// named columns by hand 127 times, besides the 66 of the table itself.
+#[test]
+fn export_and_readers_name_columns_only_by_the_table() {
+    use diaphane_study::columns::{PARTICIPANT_COLUMNS, TRIAL_COLUMNS};
+    const WRITERS_AND_READERS: [&str; 5] = [
+        "server/src/export.rs",
+        "server/src/store/export.rs",
+        "study/src/analysis/reading.rs",
+        "study/src/quality/from_csv.rs",
+        "study/src/part.rs",
+    ];
+    let names: std::collections::BTreeSet<&str> = TRIAL_COLUMNS
+        .iter()
+        .chain(PARTICIPANT_COLUMNS)
+        .map(|c| c.name)
+        .collect();
+    assert!(names.len() > 50, "the tables hold only {} names", names.len());
+    let literal = regex::Regex::new(r#""([a-z_]+)""#).unwrap();
+    let sources = sources();
+    let mut found = Vec::new();
+    for file in WRITERS_AND_READERS {
+        let (_, text) = sources
+            .iter()
+            .find(|(n, _)| n == file)
+            .unwrap_or_else(|| panic!("no {file}"));
+        let code = before_tests(text);
+        for c in literal.captures_iter(code) {
+            if names.contains(&c[1]) {
+                let line = code[..c.get(0).unwrap().start()].lines().count();
+                found.push(format!("{file}:{line}: {}", &c[0]));
+            }
+        }
+    }
+    assert!(found.is_empty(), "column names written by hand:\n{}", found.join("\n"));
+}
+
 /// The README shows before it explains: its pictures come before the Quick start, each
 /// one a PNG in the repository, and the Quick start is exactly the two commands.
 #[test]

@@ -2,10 +2,11 @@
 //! of a study ([`design`]), a participant's sequence of trials ([`plan`]), the parts and
 //! the variables they measure ([`part`]), scoring from ground truth ([`scoring`]), the
 //! statistics ([`stats`], [`mixed`]), a study's analysis ([`analysis`]) and its SVG
-//! charts ([`plot`]). The study server feeds it trials from its database, `diaphane
+//! charts ([`plot`]), and the columns of the files it exports and reads ([`columns`]). The study server feeds it trials from its database, `diaphane
 //! analyze` from a CSV; both get the same numbers.
 
 pub mod analysis;
+pub mod columns;
 pub mod design;
 pub mod mixed;
 pub mod part;

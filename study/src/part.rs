@@ -2,6 +2,7 @@
 //! measure: one definition that the plan, scoring, the store, the export and the
 //! analysis all read.
 
+use crate::columns::trials;
 use serde::{Deserialize, Serialize};
 
 /// How a variable is summarised.
@@ -40,53 +41,53 @@ pub struct Variable {
     pub label: &'static str,
 }
 
-/// Every variable, in the order reports list them (and `Var as usize` indexes).
+/// Every variable, in the order reports list them (each named by its `trials.csv` column) (and `Var as usize` indexes).
 pub const VARIABLES: [Variable; 8] = [
     Variable {
         var: Var::AngleError,
-        name: "angle_error_deg",
+        name: trials::ANGLE_ERROR_DEG.name,
         scale: Scale::Mean,
         label: "angular error (°)",
     },
     Variable {
         var: Var::AbsTiltError,
-        name: "abs_tilt_error_deg",
+        name: trials::ABS_TILT_ERROR_DEG.name,
         scale: Scale::Mean,
         label: "absolute tilt error (°)",
     },
     Variable {
         var: Var::AbsSlantError,
-        name: "abs_slant_error_deg",
+        name: trials::ABS_SLANT_ERROR_DEG.name,
         scale: Scale::Mean,
         label: "absolute slant error (°)",
     },
     Variable {
         var: Var::TiltError,
-        name: "tilt_error_deg",
+        name: trials::TILT_ERROR_DEG.name,
         scale: Scale::Mean,
         label: "tilt error, true − set (°)",
     },
     Variable {
         var: Var::SlantError,
-        name: "slant_error_deg",
+        name: trials::SLANT_ERROR_DEG.name,
         scale: Scale::Mean,
         label: "slant error, true − set (°)",
     },
     Variable {
         var: Var::DepthError,
-        name: "depth_error",
+        name: trials::DEPTH_ERROR.name,
         scale: Scale::Rate,
         label: "depth error rate",
     },
     Variable {
         var: Var::TextError,
-        name: "text_error",
+        name: trials::TEXT_ERROR.name,
         scale: Scale::Rate,
         label: "text error rate",
     },
     Variable {
         var: Var::Time,
-        name: "time_ms",
+        name: trials::TIME_MS.name,
         scale: Scale::LogMean,
         label: "completion time (ms, geometric mean)",
     },

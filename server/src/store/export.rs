@@ -4,40 +4,75 @@
 use std::io::Write;
 
 use diaphane_study::Part;
+use diaphane_study::columns::{self, device_records, trials};
 use diaphane_study::quality::attention_failed_values;
 use sqlx::Row;
+use sqlx::any::AnyRow;
 
 use super::Store;
 use crate::export::{
-    Column, CsvSink, ExportError, ExportOptions, Identifying, PARTICIPANT_COLUMNS, TRIAL_COLUMNS, WriteSink,
-    columns_of, method_name, opt_f64, opt_i64, stream_csv,
+    Column, CsvSink, Derived, ExportError, ExportOptions, Identifying, Kind, PARTICIPANT_COLUMNS, Source,
+    TRIAL_COLUMNS, WriteSink, columns_of, deidentified, method_name, opt_f64, opt_i64, stream_csv,
 };
 
-/// Which of a table's columns a row leaves out: worked out once per export, so that a
-/// row costs one index test per field (a million rows are written in one call).
-fn left_out(table: &[Column], columns: &[&Column]) -> Vec<bool> {
-    table
-        .iter()
-        .map(|c| !columns.iter().any(|k| k.name == c.name))
-        .collect()
+/// What every export's statement selects after its table's stored columns: the
+/// participant's method (by index, for [`Derived::Method`]) and consent (for the
+/// de-identified clock times).
+const INPUTS: [&str; 2] = ["p.method_index", "p.created_at"];
+
+/// The export's statement for `table`: its stored columns by their expressions, in the
+/// table's order (so that a row's field `i` is [`columns::stored_index`] `i`), then
+/// `inputs` ([`INPUTS`], or none for a file that derives and de-identifies nothing),
+/// then `from` (FROM, WHERE and ORDER BY).
+fn statement(table: &[Column], inputs: &[&str], from: &str) -> String {
+    let stored = table.iter().filter_map(|c| match c.source {
+        Source::Sql(e) => Some(e),
+        Source::Derived(_) => None,
+    });
+    let selected: Vec<&str> = stored.chain(inputs.iter().copied()).collect();
+    format!("SELECT {} {from}", selected.join(", "))
 }
 
-/// The fields of one row in the export's order: `all` holds every column of the table,
-/// and those `out` marks (`pilot`, without pilots) are dropped.
-/// The row's fields as the export writes them: de-identified where `opts` says so (for
-/// each column by its rule; `consented_at`: the participant's consent, Unix seconds),
-/// then without the columns left out.
-fn chosen(
+/// A stored value as the CSV writes it, read as its kind says: NULL is an empty field,
+/// a number its shortest round-trip form (a non-finite one, which no column should
+/// hold, empty rather than `NaN`).
+fn stored(r: &AnyRow, i: usize, kind: Kind) -> Result<String, sqlx::Error> {
+    Ok(match kind {
+        Kind::Integer | Kind::Flag => opt_i64(r.try_get(i)?),
+        Kind::Number => opt_f64(r.try_get(i)?),
+        Kind::Category | Kind::Text | Kind::Timestamp | Kind::Json => {
+            r.try_get::<Option<String>, _>(i)?.unwrap_or_default()
+        }
+    })
+}
+
+/// One row of `table` as the export writes it: every column's field in order (stored
+/// ones read by kind, derived ones from `derive`), de-identified where `opts` says so
+/// (each by its column's rule, against the participant's consent: the statement's
+/// [`INPUTS`]), then without the columns `out` marks.
+fn fields(
     table: &[Column],
     out: &[bool],
-    mut all: Vec<String>,
+    r: &AnyRow,
     opts: ExportOptions,
-    consented_at: Option<i64>,
-) -> Vec<String> {
+    derive: impl Fn(Derived) -> Result<String, ExportError>,
+) -> Result<Vec<String>, ExportError> {
+    let mut all = Vec::with_capacity(table.len());
+    let mut at = 0;
+    for c in table {
+        all.push(match c.source {
+            Source::Sql(_) => {
+                at += 1;
+                stored(r, at - 1, c.kind)?
+            }
+            Source::Derived(d) => derive(d)?,
+        });
+    }
     if opts.deidentify {
+        let consented_at = crate::store::parse_rfc3339(&r.try_get::<String, _>(at + 1)?);
         for (c, v) in table.iter().zip(all.iter_mut()) {
             if c.identifying != Identifying::No {
-                *v = c.deidentified(std::mem::take(v), consented_at);
+                *v = deidentified(c, std::mem::take(v), consented_at);
             }
         }
     }
@@ -48,7 +83,27 @@ fn chosen(
             !out[i - 1]
         });
     }
-    all
+    Ok(all)
+}
+
+/// Which of a table's columns a row leaves out: worked out once per export, so that a
+/// row costs one index test per field (a million rows are written in one call).
+fn left_out(table: &[Column], columns: &[&Column]) -> Vec<bool> {
+    table
+        .iter()
+        .map(|c| !columns.iter().any(|k| k.name == c.name))
+        .collect()
+}
+
+/// Where the inputs of [`Derived::AttentionFailed`] are in a `trials.csv` row.
+const PART_AT: usize = columns::stored_index(TRIAL_COLUMNS, &trials::PART);
+const CHECK_AT: usize = columns::stored_index(TRIAL_COLUMNS, &trials::ATTENTION_CHECK);
+const ANGLE_AT: usize = columns::stored_index(TRIAL_COLUMNS, &trials::ANGLE_ERROR_DEG);
+const DEPTH_AT: usize = columns::stored_index(TRIAL_COLUMNS, &trials::DEPTH_ERROR);
+
+/// The row's method index: the first of [`INPUTS`], after the stored columns.
+fn method_index(table: &[Column], r: &AnyRow) -> Result<i64, sqlx::Error> {
+    r.try_get(table.iter().filter(|c| matches!(c.source, Source::Sql(_))).count())
 }
 
 impl Store {
@@ -74,81 +129,41 @@ impl Store {
         opts: ExportOptions,
     ) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
-        let rows = sqlx::query(
-            "SELECT p.id AS participant, p.external_id, p.created_at AS consented_at, p.withdrawn_at, p.method_index, t.model, t.part, t.trial_key, t.scene_id, \
-             t.practice, p.state, t.stimulus_hash, t.time_ms, t.angle_error_deg, t.tilt_error_deg, t.slant_error_deg, \
-             t.abs_tilt_error_deg, t.abs_slant_error_deg, t.depth_error, t.text_error, t.response, \
-             t.renderer_version, t.received_at, t.idempotency_key, t.position, t.text_unreadable, \
-             t.gauge_initial_slant_deg, t.gauge_initial_tilt_deg, t.attention_check, t.timing_invalid, \
-             t.timing_invalid_reason, t.stimulus_css_px, t.stimulus_device_px, t.hidden_ms, t.focus_losses, t.fullscreen_exits, \
-             p.pilot FROM trials t JOIN participants p ON p.id = t.participant_id \
+        let sql = statement(
+            TRIAL_COLUMNS,
+            &INPUTS,
+            "FROM trials t JOIN participants p ON p.id = t.participant_id \
              WHERE p.study_id = $1 AND (p.pilot = 0 OR $2 = 1) AND ($3 = 0 OR p.id = $3) ORDER BY t.id",
-        )
-        .bind(study.id)
-        .bind(i64::from(opts.include_pilots))
-        .bind(opts.participant.unwrap_or(0))
-        .fetch(&self.pool);
+        );
+        // Made only of the column table's constant expressions: no value of anyone's.
+        let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(study.id)
+            .bind(i64::from(opts.include_pilots))
+            .bind(opts.participant.unwrap_or(0))
+            .fetch(&self.pool);
         let columns = columns_of(TRIAL_COLUMNS, opts);
         let out = left_out(TRIAL_COLUMNS, &columns);
+        let language = study.language().code();
         stream_csv(sink, &columns, opts, rows, |r| {
-            let part: String = r.try_get("part")?;
-            let check = r.try_get::<i64, _>("attention_check")?;
-            let failed = match (check, Part::parse(&part)) {
-                (1, Some(p)) => attention_failed_values(
-                    p,
-                    r.try_get("angle_error_deg")?,
-                    r.try_get::<Option<i64>, _>("depth_error")?.map(|e| e as f64),
-                ),
-                _ => None,
-            };
-            let all = vec![
-                study.slug.clone(),
-                r.try_get::<i64, _>("participant")?.to_string(),
-                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
-                method_name(&study, r.try_get("method_index")?).to_string(),
-                r.try_get("model")?,
-                part.clone(),
-                r.try_get("trial_key")?,
-                opt_i64(r.try_get("position")?),
-                r.try_get("scene_id")?,
-                r.try_get::<i64, _>("practice")?.to_string(),
-                check.to_string(),
-                opt_i64(failed.map(i64::from)),
-                if r.try_get::<String, _>("state")? == "excluded" {
-                    "1"
-                } else {
-                    "0"
-                }
-                .to_string(),
-                i64::from(r.try_get::<Option<String>, _>("withdrawn_at")?.is_some()).to_string(),
-                r.try_get::<i64, _>("pilot")?.to_string(),
-                r.try_get("stimulus_hash")?,
-                r.try_get::<f64, _>("time_ms")?.to_string(),
-                opt_i64(r.try_get("timing_invalid")?),
-                r.try_get::<Option<String>, _>("timing_invalid_reason")?
-                    .unwrap_or_default(),
-                opt_f64(r.try_get("angle_error_deg")?),
-                opt_f64(r.try_get("tilt_error_deg")?),
-                opt_f64(r.try_get("slant_error_deg")?),
-                opt_f64(r.try_get("abs_tilt_error_deg")?),
-                opt_f64(r.try_get("abs_slant_error_deg")?),
-                opt_i64(r.try_get("depth_error")?),
-                opt_i64(r.try_get("text_error")?),
-                opt_i64(r.try_get("text_unreadable")?),
-                opt_f64(r.try_get("gauge_initial_slant_deg")?),
-                opt_f64(r.try_get("gauge_initial_tilt_deg")?),
-                opt_f64(r.try_get("stimulus_css_px")?),
-                opt_f64(r.try_get("stimulus_device_px")?),
-                opt_f64(r.try_get("hidden_ms")?),
-                opt_i64(r.try_get("focus_losses")?),
-                opt_i64(r.try_get("fullscreen_exits")?),
-                r.try_get("response")?,
-                r.try_get("renderer_version")?,
-                r.try_get("received_at")?,
-                r.try_get("idempotency_key")?,
-            ];
-            let consented_at = crate::store::parse_rfc3339(&r.try_get::<String, _>("consented_at")?);
-            Ok(chosen(TRIAL_COLUMNS, &out, all, opts, consented_at))
+            fields(TRIAL_COLUMNS, &out, r, opts, |d| {
+                Ok(match d {
+                    Derived::Study => study.slug.clone(),
+                    Derived::Method => method_name(&study, method_index(TRIAL_COLUMNS, r)?).to_string(),
+                    Derived::Language => language.to_string(),
+                    Derived::AttentionFailed => {
+                        let part = Part::parse(&r.try_get::<String, _>(PART_AT)?);
+                        let failed = match (r.try_get::<i64, _>(CHECK_AT)?, part) {
+                            (1, Some(p)) => attention_failed_values(
+                                p,
+                                r.try_get(ANGLE_AT)?,
+                                r.try_get::<Option<i64>, _>(DEPTH_AT)?.map(|e| e as f64),
+                            ),
+                            _ => None,
+                        };
+                        opt_i64(failed.map(i64::from))
+                    }
+                })
+            })
         })
         .await
     }
@@ -162,105 +177,60 @@ impl Store {
         opts: ExportOptions,
     ) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
-        let rows = sqlx::query(
-            "SELECT id, external_id, row_index, method_index, state, exclusion_reason, age, gender, consented, \
-             created_at, finished_at, screen_width, screen_height, viewport_width, viewport_height, \
-             device_pixel_ratio, pointer, user_agent, kept_despite_rules, pilot, withdrawn_at, consent_version, \
-             (SELECT COUNT(*) FROM device_records d WHERE d.participant_id = participants.id AND d.trial_key <> '') \
-             AS changes, \
-             (SELECT d.screen_width FROM device_records d WHERE d.participant_id = participants.id ORDER BY \
-              CASE WHEN d.screen_width < d.screen_height THEN d.screen_width ELSE d.screen_height END, \
-              d.screen_width * d.screen_height, d.id LIMIT 1) AS smallest_w, \
-             (SELECT d.screen_height FROM device_records d WHERE d.participant_id = participants.id ORDER BY \
-              CASE WHEN d.screen_width < d.screen_height THEN d.screen_width ELSE d.screen_height END, \
-              d.screen_width * d.screen_height, d.id LIMIT 1) AS smallest_h \
-             FROM participants WHERE study_id = $1 AND (pilot = 0 OR $2 = 1) AND ($3 = 0 OR id = $3) ORDER BY id",
-        )
-        .bind(study.id)
-        .bind(i64::from(opts.include_pilots))
-        .bind(opts.participant.unwrap_or(0))
-        .fetch(&self.pool);
+        let sql = statement(
+            PARTICIPANT_COLUMNS,
+            &INPUTS,
+            "FROM participants p WHERE p.study_id = $1 AND (p.pilot = 0 OR $2 = 1) AND ($3 = 0 OR p.id = $3) \
+             ORDER BY p.id",
+        );
+        // Made only of the column table's constant expressions: no value of anyone's.
+        let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(study.id)
+            .bind(i64::from(opts.include_pilots))
+            .bind(opts.participant.unwrap_or(0))
+            .fetch(&self.pool);
         let columns = columns_of(PARTICIPANT_COLUMNS, opts);
         let out = left_out(PARTICIPANT_COLUMNS, &columns);
-        let language = study.language().code().to_string();
+        let language = study.language().code();
         stream_csv(sink, &columns, opts, rows, |r| {
-            let all = vec![
-                study.slug.clone(),
-                r.try_get::<i64, _>("id")?.to_string(),
-                r.try_get::<Option<String>, _>("external_id")?.unwrap_or_default(),
-                // 1-based, as the thesis numbers rows.
-                (r.try_get::<i64, _>("row_index")? + 1).to_string(),
-                method_name(&study, r.try_get("method_index")?).to_string(),
-                r.try_get("state")?,
-                r.try_get::<Option<String>, _>("exclusion_reason")?.unwrap_or_default(),
-                r.try_get::<Option<String>, _>("withdrawn_at")?.unwrap_or_default(),
-                r.try_get::<i64, _>("pilot")?.to_string(),
-                opt_i64(r.try_get("age")?),
-                r.try_get::<Option<String>, _>("gender")?.unwrap_or_default(),
-                r.try_get::<i64, _>("consented")?.to_string(),
-                r.try_get("created_at")?,
-                r.try_get::<Option<String>, _>("finished_at")?.unwrap_or_default(),
-                opt_i64(r.try_get("screen_width")?),
-                opt_i64(r.try_get("screen_height")?),
-                opt_i64(r.try_get("viewport_width")?),
-                opt_i64(r.try_get("viewport_height")?),
-                opt_f64(r.try_get("device_pixel_ratio")?),
-                r.try_get::<Option<String>, _>("pointer")?.unwrap_or_default(),
-                r.try_get::<Option<String>, _>("user_agent")?.unwrap_or_default(),
-                r.try_get::<i64, _>("changes")?.to_string(),
-                opt_i64(r.try_get("smallest_w")?),
-                opt_i64(r.try_get("smallest_h")?),
-                r.try_get::<i64, _>("kept_despite_rules")?.to_string(),
-                r.try_get::<Option<String>, _>("consent_version")?.unwrap_or_default(),
-                language.clone(),
-            ];
-            let consented_at = crate::store::parse_rfc3339(&r.try_get::<String, _>("created_at")?);
-            Ok(chosen(PARTICIPANT_COLUMNS, &out, all, opts, consented_at))
+            fields(PARTICIPANT_COLUMNS, &out, r, opts, |d| {
+                Ok(match d {
+                    Derived::Study => study.slug.clone(),
+                    Derived::Method => method_name(&study, method_index(PARTICIPANT_COLUMNS, r)?).to_string(),
+                    Derived::Language => language.to_string(),
+                    // A trials.csv column: participants.csv has none to work out.
+                    Derived::AttentionFailed => String::new(),
+                })
+            })
         })
         .await
     }
 
-    /// One participant's device records as CSV (`trial, recorded_at, screen_width,
-    /// screen_height, viewport_width, viewport_height, device_pixel_ratio, pointer,
-    /// user_agent, stimulus_css_px, stimulus_device_px`): with their trials and their
-    /// participants.csv row, everything the study holds about them (GDPR art. 15).
+    /// One participant's device records as CSV ([`device_records::COLUMNS`]): with their
+    /// trials and their participants.csv row, everything the study holds about them
+    /// (GDPR art. 15).
     pub async fn export_device_records(
         &self,
         participant: i64,
         out: &mut (impl Write + Send),
     ) -> Result<u64, ExportError> {
-        let rows = sqlx::query(
-            "SELECT trial_key, recorded_at, screen_width, screen_height, viewport_width, viewport_height, \
-             device_pixel_ratio, pointer, user_agent, stimulus_css_px, stimulus_device_px FROM device_records \
-             WHERE participant_id = $1 ORDER BY id",
-        )
-        .bind(participant)
-        .fetch_all(&self.pool)
-        .await?;
-        let header = "trial,recorded_at,screen_width,screen_height,viewport_width,viewport_height,device_pixel_ratio,\
-                      pointer,user_agent,stimulus_css_px,stimulus_device_px\r\n";
-        out.write_all(header.as_bytes())?;
-        for r in &rows {
-            let fields = [
-                r.try_get::<String, _>("trial_key")?,
-                r.try_get("recorded_at")?,
-                r.try_get::<i64, _>("screen_width")?.to_string(),
-                r.try_get::<i64, _>("screen_height")?.to_string(),
-                r.try_get::<i64, _>("viewport_width")?.to_string(),
-                r.try_get::<i64, _>("viewport_height")?.to_string(),
-                r.try_get::<f64, _>("device_pixel_ratio")?.to_string(),
-                r.try_get("pointer")?,
-                r.try_get("user_agent")?,
-                opt_f64(r.try_get("stimulus_css_px")?),
-                opt_f64(r.try_get("stimulus_device_px")?),
-            ];
-            let line: Vec<String> = fields
-                .iter()
-                .map(|f| crate::export::field(&diaphane_study::analysis::protect_cell(f)))
-                .collect();
-            out.write_all(line.join(",").as_bytes())?;
-            out.write_all(b"\r\n")?;
-        }
-        Ok(rows.len() as u64)
+        let table = device_records::COLUMNS;
+        let sql = statement(
+            table,
+            &[],
+            "FROM device_records d WHERE d.participant_id = $1 ORDER BY d.id",
+        );
+        // Made only of the column table's constant expressions: no value of anyone's.
+        let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(participant)
+            .fetch(&self.pool);
+        let opts = ExportOptions::default();
+        let columns: Vec<&Column> = table.iter().collect();
+        let out_none = vec![false; table.len()];
+        stream_csv(&mut WriteSink(out), &columns, opts, rows, |r| {
+            // Derives nothing: every column is stored.
+            fields(table, &out_none, r, opts, |_| Ok(String::new()))
+        })
+        .await
     }
 }

@@ -3,6 +3,7 @@
 use std::io::Read;
 
 use super::{Dataset, Interner, Part, VARIABLES, check_values};
+use crate::columns::{self, trials};
 
 /// Characters that make a spreadsheet read a cell as a formula (OWASP's list): `=`, `+`,
 /// `-`, `@`, tab and carriage return.
@@ -79,7 +80,7 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &Exclud
         .flexible(true)
         .from_reader(bytes);
     let headers = reader.headers().map_err(|e| CsvError::Read(e.to_string()))?.clone();
-    let column = |name: &str| headers.iter().position(|h| h.trim_start_matches('\u{feff}') == name);
+    let column = |name: &str| columns::position(&headers, name);
     let need = |name: &str| column(name).ok_or_else(|| CsvError::MissingColumn(name.to_string()));
     let vars: Vec<(usize, usize)> = VARIABLES
         .iter()
@@ -90,24 +91,24 @@ fn read_bytes(bytes: &[u8], by_model: bool, split_from: usize, left_out: &Exclud
     // without variables is refused.
     let columns = Columns {
         fields: headers.len(),
-        participant: need("participant")?,
-        method: need("method")?,
-        part: need("part")?,
+        participant: need(trials::PARTICIPANT.name)?,
+        method: need(trials::METHOD.name)?,
+        part: need(trials::PART.name)?,
         model: if by_model {
-            Some(need("model")?)
+            Some(need(trials::MODEL.name)?)
         } else {
-            column("model")
+            column(trials::MODEL.name)
         },
-        practice: column("practice"),
-        excluded: column("excluded"),
+        practice: column(trials::PRACTICE.name),
+        excluded: column(trials::EXCLUDED.name),
         // An export that includes pilot runs marks them; they are never analysed.
-        pilot: column("pilot"),
+        pilot: column(trials::PILOT.name),
         // A participant who withdrew and kept their answers is excluded too; the flag
         // says why, and keeps them out even of an export edited by hand to clear
         // `excluded`.
-        withdrawn: column("withdrawn"),
-        attention_check: column("attention_check"),
-        timing_invalid: column("timing_invalid"),
+        withdrawn: column(trials::WITHDRAWN.name),
+        attention_check: column(trials::ATTENTION_CHECK.name),
+        timing_invalid: column(trials::TIMING_INVALID.name),
         time: crate::Var::Time.index(),
         vars: if vars.is_empty() {
             return Err(CsvError::NoVariables);
@@ -332,18 +333,18 @@ fn read_records(
                 ))),
             }
         };
-        if flag(practice, "practice")?
-            || flag(excluded, "excluded")?
-            || flag(pilot, "pilot")?
-            || flag(withdrawn, "withdrawn")?
-            || flag(attention_check, "attention_check")?
+        if flag(practice, trials::PRACTICE.name)?
+            || flag(excluded, trials::EXCLUDED.name)?
+            || flag(pilot, trials::PILOT.name)?
+            || flag(withdrawn, trials::WITHDRAWN.name)?
+            || flag(attention_check, trials::ATTENTION_CHECK.name)?
         {
             continue;
         }
         if !left_out.is_empty() && left_out.contains(record(participant)) {
             continue;
         }
-        let time_invalid = flag(timing_invalid, "timing_invalid")?;
+        let time_invalid = flag(timing_invalid, trials::TIMING_INVALID.name)?;
         let text = |c: usize, name: &str| -> Result<&str, CsvError> {
             std::str::from_utf8(record(c))
                 .map(unprotect_cell)
@@ -369,7 +370,7 @@ fn read_records(
             values[time] = None;
         }
         // The checks in Dataset::add's order: part, method, values.
-        let part_text = text(part, "part")?;
+        let part_text = text(part, trials::PART.name)?;
         let Some(part_index) = Part::parse(part_text).map(Part::index) else {
             return Err(bad(format!("part {part_text:?} is not shape, depth or text")));
         };
@@ -401,10 +402,10 @@ fn read_records(
                 have_last[slot] = true;
                 Ok(i)
             };
-        let who = id(0, Some(participant), &mut data.participants, "participant")?;
-        let method_id = id(1, Some(method), &mut data.methods, "method")?;
+        let who = id(0, Some(participant), &mut data.participants, trials::PARTICIPANT.name)?;
+        let method_id = id(1, Some(method), &mut data.methods, trials::METHOD.name)?;
         check_values(&values).map_err(|e| bad(e.0))?;
-        let model_id = id(2, model, &mut data.models, "model")?;
+        let model_id = id(2, model, &mut data.models, trials::MODEL.name)?;
         data.add_ids(part_index, who, method_id, model_id, &values);
     }
     Ok(data)

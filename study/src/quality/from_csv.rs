@@ -2,6 +2,7 @@
 //! `participants.csv` for `diaphane analyze`.
 
 use super::*;
+use crate::columns::{self, participants, trials};
 
 /// Every participant's signals from `trials.csv` (as `diaphane export trials` writes it)
 /// and, for the screen rule, `participants.csv` (its `smallest_screen_*` columns, else
@@ -14,9 +15,14 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
         .headers()
         .map_err(|e| BadSignal(format!("trials.csv: {e}")))?
         .clone();
-    let column = |h: &csv::StringRecord, name: &str| h.iter().position(|c| c.trim_start_matches('\u{feff}') == name);
-    let need = |name: &str| column(&headers, name).ok_or_else(|| BadSignal(format!("trials.csv has no {name} column")));
-    let (who, part, time) = (need("participant")?, need("part")?, need("time_ms")?);
+    let need = |name: &str| {
+        columns::position(&headers, name).ok_or_else(|| BadSignal(format!("trials.csv has no {name} column")))
+    };
+    let (who, part, time) = (
+        need(trials::PARTICIPANT.name)?,
+        need(trials::PART.name)?,
+        need(trials::TIME_MS.name)?,
+    );
     let [
         practice,
         check,
@@ -29,18 +35,18 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
         exits,
         pilot,
     ] = [
-        "practice",
-        "attention_check",
-        "attention_failed",
-        "angle_error_deg",
-        "depth_error",
-        "hidden_ms",
-        "focus_losses",
-        "timing_invalid",
-        "fullscreen_exits",
-        "pilot",
+        trials::PRACTICE.name,
+        trials::ATTENTION_CHECK.name,
+        trials::ATTENTION_FAILED.name,
+        trials::ANGLE_ERROR_DEG.name,
+        trials::DEPTH_ERROR.name,
+        trials::HIDDEN_MS.name,
+        trials::FOCUS_LOSSES.name,
+        trials::TIMING_INVALID.name,
+        trials::FULLSCREEN_EXITS.name,
+        trials::PILOT.name,
     ]
-    .map(|n| column(&headers, n));
+    .map(|n| columns::position(&headers, n));
     let mut record = csv::StringRecord::new();
     let mut line = 1u64;
     loop {
@@ -77,29 +83,33 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
                 .transpose()
         };
         // Pilot runs (in an export that includes them) are no participants.
-        if flag(pilot, "pilot")? {
+        if flag(pilot, trials::PILOT.name)? {
             continue;
         }
         let p = Part::parse(cell(Some(part)).unwrap_or("")).ok_or_else(|| bad("part is not shape, depth or text"))?;
-        let attention_check = flag(check, "attention_check")?;
+        let attention_check = flag(check, trials::ATTENTION_CHECK.name)?;
         let failed = if !attention_check {
             None
         } else if failed.is_some() && cell(failed).is_some() {
-            Some(flag(failed, "attention_failed")?)
+            Some(flag(failed, trials::ATTENTION_FAILED.name)?)
         } else {
-            attention_failed_values(p, number(angle, "angle_error_deg")?, number(depth, "depth_error")?)
+            attention_failed_values(
+                p,
+                number(angle, trials::ANGLE_ERROR_DEG.name)?,
+                number(depth, trials::DEPTH_ERROR.name)?,
+            )
         };
         acc.trial(
             cell(Some(who)).unwrap_or(""),
             &TrialQuality {
-                practice: flag(practice, "practice")?,
+                practice: flag(practice, trials::PRACTICE.name)?,
                 attention_check,
                 failed,
-                time_ms: number(Some(time), "time_ms")?.unwrap_or(f64::NAN),
-                hidden_ms: number(hidden, "hidden_ms")?,
-                focus_losses: count(losses, "focus_losses")?,
-                timing_invalid: flag(invalid, "timing_invalid")?,
-                fullscreen_exits: count(exits, "fullscreen_exits")?,
+                time_ms: number(Some(time), trials::TIME_MS.name)?.unwrap_or(f64::NAN),
+                hidden_ms: number(hidden, trials::HIDDEN_MS.name)?,
+                focus_losses: count(losses, trials::FOCUS_LOSSES.name)?,
+                timing_invalid: flag(invalid, trials::TIMING_INVALID.name)?,
+                fullscreen_exits: count(exits, trials::FULLSCREEN_EXITS.name)?,
             },
         );
     }
@@ -109,14 +119,17 @@ pub fn signals_from_csv(trials: &[u8], participants: Option<&[u8]>) -> Result<Ve
             .headers()
             .map_err(|e| BadSignal(format!("participants.csv: {e}")))?
             .clone();
-        let who =
-            column(&h, "participant").ok_or_else(|| BadSignal("participants.csv has no participant column".into()))?;
+        let who = columns::position(&h, participants::PARTICIPANT.name)
+            .ok_or_else(|| BadSignal("participants.csv has no participant column".into()))?;
         let (w, hh) = match (
-            column(&h, "smallest_screen_width"),
-            column(&h, "smallest_screen_height"),
+            columns::position(&h, participants::SMALLEST_SCREEN_WIDTH.name),
+            columns::position(&h, participants::SMALLEST_SCREEN_HEIGHT.name),
         ) {
             (Some(w), Some(hh)) => (w, hh),
-            _ => match (column(&h, "screen_width"), column(&h, "screen_height")) {
+            _ => match (
+                columns::position(&h, participants::SCREEN_WIDTH.name),
+                columns::position(&h, participants::SCREEN_HEIGHT.name),
+            ) {
                 (Some(w), Some(hh)) => (w, hh),
                 _ => {
                     return Err(BadSignal(
@@ -159,18 +172,21 @@ pub fn kept_from_csv(participants: &[u8]) -> Result<BTreeSet<String>, BadSignal>
         .headers()
         .map_err(|e| BadSignal(format!("participants.csv: {e}")))?
         .clone();
-    let column = |name: &str| h.iter().position(|c| c.trim_start_matches('\u{feff}') == name);
-    let (Some(who), Some(kept)) = (column("participant"), column("kept_despite_rules")) else {
+    let column = |name: &str| columns::position(&h, name);
+    let (Some(who), Some(kept)) = (
+        column(participants::PARTICIPANT.name),
+        column(participants::KEPT_DESPITE_RULES.name),
+    ) else {
         return Ok(BTreeSet::new());
     };
     // One excluded (by a person, after the restore) is out whatever the flag says.
-    let state = column("state");
+    let state = column(participants::STATE.name);
     let mut out = BTreeSet::new();
     for (i, r) in reader.records().enumerate() {
         let r = r.map_err(|e| BadSignal(format!("participants.csv line {}: {e}", i + 2)))?;
         match r.get(kept).map(str::trim) {
             None | Some("" | "0") => {}
-            Some("1") if state.and_then(|c| r.get(c)).map(str::trim) == Some("excluded") => {}
+            Some("1") if state.and_then(|c| r.get(c)).map(str::trim) == Some(participants::EXCLUDED) => {}
             Some("1") => {
                 out.insert(r.get(who).unwrap_or("").trim().to_string());
             }
