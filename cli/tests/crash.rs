@@ -12,7 +12,6 @@
 //! simulated (see docs/study-server.md on durability).
 
 use std::collections::BTreeSet;
-use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -49,10 +48,12 @@ async fn call(c: &Http, method: Method, url: &str, body: Option<&Value>) -> anyh
     Ok((status, String::from_utf8_lossy(&body).into_owned()))
 }
 
-/// The server binary on a port, restartable; its log goes to a file per start.
+/// The server binary, restartable on the port its first start was given; its log goes
+/// to a file per start.
 struct Server {
-    child: Option<Child>,
-    port: u16,
+    process: Option<Process>,
+    /// Chosen by the kernel at the first start (`--addr 127.0.0.1:0`), kept for restarts.
+    port: Option<u16>,
     database: String,
     cache: std::path::PathBuf,
     starts: usize,
@@ -61,8 +62,8 @@ struct Server {
 impl Server {
     fn new(database: &str, cache: &std::path::Path) -> Server {
         Server {
-            child: None,
-            port: free_port(),
+            process: None,
+            port: None,
             database: database.to_string(),
             cache: cache.to_path_buf(),
             starts: 0,
@@ -70,30 +71,35 @@ impl Server {
     }
 
     fn base(&self) -> String {
-        format!("http://127.0.0.1:{}", self.port)
+        format!("http://127.0.0.1:{}", self.port.expect("a server that has started"))
     }
 
     async fn start(&mut self) {
-        let child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
-            .args([
-                "serve",
-                "--addr",
-                &format!("127.0.0.1:{}", self.port),
-                "--database",
-                &self.database,
-                "--reference",
-                "--cache",
-            ])
-            .arg(&self.cache)
-            .arg("--model-root")
-            .arg(repo())
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(self.log(self.starts)).unwrap())
-            .spawn()
-            .expect("the server binary starts");
+        let addr = format!("127.0.0.1:{}", self.port.unwrap_or(0));
+        let cache = self.cache.display().to_string();
+        let root = repo().display().to_string();
+        let args = [
+            "serve",
+            "--addr",
+            &addr,
+            "--database",
+            &self.database,
+            "--reference",
+            "--cache",
+            &cache,
+            "--model-root",
+            &root,
+        ];
+        let mut process = Process::start(
+            std::path::Path::new(env!("CARGO_BIN_EXE_diaphane")),
+            &args,
+            &[],
+            self.log(self.starts),
+        );
         self.starts += 1;
-        self.child = Some(child);
+        let bound = process.serving_on(Duration::from_secs(60)).unwrap();
+        self.port = Some(bound.port());
+        self.process = Some(process);
         let c = http();
         let deadline = Instant::now() + Duration::from_secs(60);
         loop {
@@ -106,7 +112,7 @@ impl Server {
     }
 
     fn log(&self, n: usize) -> std::path::PathBuf {
-        self.cache.with_extension(format!("server-{}-{n}.log", self.port))
+        self.cache.with_extension(format!("server-{n}.log"))
     }
 
     /// Every log line of every start that says the server panicked.
@@ -125,16 +131,9 @@ impl Server {
 
     /// SIGKILL: no shutdown, no flushing, nothing the process can do about it.
     fn kill(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            c.kill().unwrap();
-            c.wait().unwrap();
+        if let Some(mut p) = self.process.take() {
+            p.kill();
         }
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        self.kill();
     }
 }
 

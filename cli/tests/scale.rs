@@ -8,7 +8,7 @@
 //! waiting for it gets the stimulus, no 5xx; a web server restarted with an empty disk
 //! cache serves every stimulus from the store without a render.
 
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -57,56 +57,6 @@ async fn json_call(c: &Http, method: Method, url: &str, body: Option<&Value>) ->
     }
 }
 
-/// A `diaphane` process, killed (SIGKILL) when dropped; its log in `log`.
-struct Proc {
-    child: Child,
-    log: std::path::PathBuf,
-}
-
-impl Proc {
-    fn start(args: &[String], env: &[(String, String)], log: std::path::PathBuf) -> Proc {
-        let child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
-            .args(args)
-            .envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
-            .env("RUST_LOG", "diaphane=info,diaphane_server=info")
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .expect("the diaphane binary starts");
-        Proc { child, log }
-    }
-
-    fn kill(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-
-    /// The log so far, without its colours' escape sequences.
-    fn log_text(&self) -> String {
-        let raw = std::fs::read_to_string(&self.log).unwrap_or_default();
-        let mut out = String::with_capacity(raw.len());
-        let mut chars = raw.chars();
-        while let Some(c) = chars.next() {
-            if c == '\u{1b}' {
-                for d in chars.by_ref() {
-                    if d == 'm' {
-                        break;
-                    }
-                }
-            } else {
-                out.push(c);
-            }
-        }
-        out
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        self.kill();
-    }
-}
-
 struct Topology {
     tmp: tempfile::TempDir,
     database: String,
@@ -117,7 +67,7 @@ struct Topology {
 impl Topology {
     /// `diaphane COMMAND` named `name` on this topology's database and store, with a
     /// cache of its own, then `extra`.
-    fn start(&self, command: &str, name: &str, extra: &[&str]) -> Proc {
+    fn start(&self, command: &str, name: &str, extra: &[&str]) -> Process {
         let cache = self.tmp.path().join(name);
         let mut args: Vec<String> = [command, "--database", &self.database, "--stimulus-store", &self.store]
             .map(String::from)
@@ -125,23 +75,31 @@ impl Topology {
         args.extend(["--cache".into(), cache.display().to_string()]);
         args.extend(["--model-root".into(), repo().display().to_string()]);
         args.extend(extra.iter().map(|a| a.to_string()));
-        Proc::start(&args, &self.env, self.tmp.path().join(format!("{name}.log")))
+        // Info: the tests read who took which render job from the logs.
+        let mut env = vec![("RUST_LOG", "diaphane=info,diaphane_server=info")];
+        env.extend(self.env.iter().map(|(k, v)| (k.as_str(), v.as_str())));
+        let bin = std::path::Path::new(env!("CARGO_BIN_EXE_diaphane"));
+        Process::start(bin, &args, &env, self.tmp.path().join(format!("{name}.log")))
     }
 
-    fn server(&self, name: &str, port: u16) -> Proc {
-        self.start(
+    /// `diaphane serve` named `name`, rendering through the workers, on `port` (0: one
+    /// the kernel chooses as it binds); with the port it serves on.
+    fn server(&self, name: &str, port: u16) -> (Process, u16) {
+        let mut p = self.start(
             "serve",
             name,
             &["--addr", &format!("127.0.0.1:{port}"), "--render", "remote"],
-        )
+        );
+        let port = p.serving_on(Duration::from_secs(60)).unwrap().port();
+        (p, port)
     }
 
-    fn worker(&self, name: &str) -> Proc {
+    fn worker(&self, name: &str) -> Process {
         self.start("worker", name, &["--reference", "--id", name, "--lease-seconds", "3"])
     }
 }
 
-async fn until_healthy(c: &Http, base: &str, p: &Proc) {
+async fn until_healthy(c: &Http, base: &str, p: &Process) {
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         let req = Request::get(format!("{base}/healthz"))
@@ -238,10 +196,10 @@ async fn scale_out(store: &str, env: Vec<(String, String)>, package: diaphane_ge
         env,
     };
     let c = http();
-    let ports = [free_port(), free_port()];
+    let (mut a, port_a) = top.server("a", 0);
+    let (b, port_b) = top.server("b", 0);
+    let ports = [port_a, port_b];
     let bases = ports.map(|p| format!("http://127.0.0.1:{p}"));
-    let mut a = top.server("a", ports[0]);
-    let b = top.server("b", ports[1]);
     until_healthy(&c, &bases[0], &a).await;
     until_healthy(&c, &bases[1], &b).await;
     let (mut w1, w2) = (top.worker("w1"), top.worker("w2"));
@@ -293,7 +251,7 @@ async fn scale_out(store: &str, env: Vec<(String, String)>, package: diaphane_ge
     );
     let (done, renders, other) = job_counts(&db).await;
     assert_eq!((done as usize, renders, other), (every.len(), done, 0), "{out}");
-    let rendered_by = |w: &Proc| w.log_text().matches("render job taken").count();
+    let rendered_by = |w: &Process| w.log_text().matches("render job taken").count();
     assert!(rendered_by(&w1) > 0 && rendered_by(&w2) > 0, "both workers took jobs");
     assert_eq!(rendered_by(&w1) + rendered_by(&w2), every.len());
 
@@ -332,7 +290,7 @@ async fn scale_out(store: &str, env: Vec<(String, String)>, package: diaphane_ge
     // no job, no render.
     a.kill();
     std::fs::remove_dir_all(top.tmp.path().join("a")).unwrap();
-    let a = top.server("a", ports[0]);
+    let (a, _) = top.server("a", ports[0]);
     until_healthy(&c, &bases[0], &a).await;
     for path in &distinct {
         let (s, png) = call(&c, Method::GET, &format!("{}{path}", bases[0]), None).await;

@@ -1,13 +1,14 @@
 //! Diaphane's test kit, for the tests of every crate (a dev-dependency only): a study
 //! server in-process ([`TestApp`]) on SQLite or a throwaway Postgres cluster
 //! ([`TempPostgres`], [`both_backends!`]), a throwaway S3-protocol server ([`TempS3`]), the repository's models and small packages
-//! with right answers, and the input mutations of the fuzz tests ([`fuzz`]).
+//! with right answers, `diaphane` child processes that die with their test ([`Process`]), and the input mutations of the fuzz tests ([`fuzz`]).
 
 mod app;
 mod live;
 pub use diaphane_fuzz as fuzz;
 mod packages;
 mod postgres;
+mod process;
 mod s3;
 
 pub use app::{Browser, Reply, TestApp, form_encode, hidden, link_ids, set_cookie, token_of, try_token_of};
@@ -16,6 +17,7 @@ pub use packages::{
     any_url, csv_rows, depth_trial, ensure_models, repo, right_answer, small_package, some_answer, trial, trials_of,
 };
 pub use postgres::{TempPostgres, free_port};
+pub use process::{Process, SERVING_ON_LOG};
 pub use s3::TempS3;
 
 /// Defines two tests that run the async function `$test(url: &str)` on SQLite (a file in

@@ -2,56 +2,64 @@
 //! deployment, checked against the binary.
 
 use super::*;
+use diaphane_testkit::Process;
+use std::time::Duration;
+
+/// `GET /healthz` on `addr`, answered (`None`: no answer yet).
+fn health(addr: std::net::SocketAddr) -> Option<String> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).ok()?;
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .ok()?;
+    let mut r = String::new();
+    s.read_to_string(&mut r).ok()?;
+    Some(r)
+}
+
+/// `diaphane serve` with `args` on a port the kernel chooses, until `/healthz` answers
+/// 200 (within `within`); killed when the returned process is dropped.
+fn serve_until_healthy(args: &[&str], log: std::path::PathBuf, within: Duration) -> (Process, std::net::SocketAddr) {
+    let mut all = vec!["serve", "--addr", "127.0.0.1:0"];
+    all.extend_from_slice(args);
+    let mut p = Process::start(std::path::Path::new(env!("CARGO_BIN_EXE_diaphane")), &all, &[], log);
+    let addr = p.serving_on(within).unwrap();
+    let deadline = std::time::Instant::now() + within;
+    loop {
+        if health(addr).is_some_and(|r| r.starts_with("HTTP/1.1 200")) {
+            return (p, addr);
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the server did not come up: {}",
+            p.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
 
 #[test]
 pub(crate) fn serve_answers_health_checks_and_stops_cleanly_on_sigterm() {
     let tmp = tempfile::tempdir().unwrap();
     let db = format!("sqlite://{}/db.sqlite", tmp.path().display());
-    let port = diaphane_testkit::free_port();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
-        .args([
-            "serve",
-            "--reference",
-            "--addr",
-            &format!("127.0.0.1:{port}"),
-            "--database",
-            &db,
-        ])
-        .args(["--cache", tmp.path().join("cache").to_str().unwrap()])
-        .current_dir(repo())
-        .env("RUST_LOG", "error")
-        .spawn()
-        .unwrap();
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-    let response = loop {
-        if let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) {
-            use std::io::{Read, Write};
-            s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
-                .unwrap();
-            let mut r = String::new();
-            s.read_to_string(&mut r).unwrap();
-            break r;
-        }
-        assert!(std::time::Instant::now() < deadline, "the server did not start");
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    };
+    let cache = tmp.path().join("cache").display().to_string();
+    let (mut server, addr) = serve_until_healthy(
+        &["--reference", "--database", &db, "--cache", &cache],
+        tmp.path().join("serve.log"),
+        Duration::from_secs(30),
+    );
+    let response = health(addr).unwrap();
     assert!(
         response.starts_with("HTTP/1.1 200") && response.ends_with("ok"),
         "{response}"
     );
     let killed = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
+        .args(["-TERM", &server.id().unwrap().to_string()])
         .status()
         .unwrap();
     assert!(killed.success());
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(std::time::Instant::now() < deadline, "SIGTERM did not stop the server");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let status = server
+        .wait_for_exit(Duration::from_secs(10))
+        .expect("SIGTERM stops the server");
     assert!(status.success(), "a graceful stop exits 0, got {status}");
 }
 
@@ -196,43 +204,16 @@ pub(crate) fn the_compose_file_describes_a_postgres_deployment() {
 /// a demo an experimenter closed stays closed on the next start.
 #[test]
 pub(crate) fn serve_demo_opens_the_demo_once_and_never_reopens_it() {
-    use std::io::{Read, Write};
     let tmp = tempfile::tempdir().unwrap();
     let db = format!("sqlite://{}/demo.db", tmp.path().display());
     let serve_once = || {
-        let port = diaphane_testkit::free_port();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_diaphane"))
-            .args([
-                "serve",
-                "--demo",
-                "--reference",
-                "--addr",
-                &format!("127.0.0.1:{port}"),
-                "--database",
-                &db,
-            ])
-            .arg("--cache")
-            .arg(tmp.path().join("stimuli"))
-            .current_dir(repo())
-            .env("RUST_LOG", "error")
-            .spawn()
-            .unwrap();
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-        loop {
-            let up = std::net::TcpStream::connect(("127.0.0.1", port)).is_ok_and(|mut s| {
-                let _ = s.write_all(b"GET /healthz HTTP/1.1\r\nHost: t\r\nConnection: close\r\n\r\n");
-                let mut answer = String::new();
-                let _ = s.read_to_string(&mut answer);
-                answer.starts_with("HTTP/1.1 200")
-            });
-            if up {
-                break;
-            }
-            assert!(std::time::Instant::now() < deadline, "the server did not come up");
-            std::thread::sleep(std::time::Duration::from_millis(100));
-        }
-        child.kill().unwrap();
-        child.wait().unwrap();
+        let stimuli = tmp.path().join("stimuli").display().to_string();
+        let (server, _) = serve_until_healthy(
+            &["--demo", "--reference", "--database", &db, "--cache", &stimuli],
+            tmp.path().join("demo.log"),
+            Duration::from_secs(120),
+        );
+        drop(server);
     };
     let status = || {
         let o = diaphane(&["study", "show", "demo", "--database", &db]);
