@@ -1,5 +1,8 @@
 //! The `diaphane` binary as a person uses it: files written, errors printed. One
-//! module per command group; the helpers that run the binary are here.
+//! module per command group, and beside them the binary's longer scenarios (a server
+//! killed under load, the scale topology, models, pilots, participants' rights) and
+//! the repository's invariants: one test binary, so that the CLI's tests link once.
+//! The helpers that run the binary are here.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -10,6 +13,14 @@ mod bench;
 mod render;
 mod serve;
 mod study;
+
+// Scenarios and checks of their own, each with its own helpers.
+mod crash;
+mod invariants;
+mod models;
+mod pilots;
+mod rights;
+mod scale;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
