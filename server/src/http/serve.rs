@@ -203,7 +203,10 @@ pub async fn serve_on(
 ) -> std::io::Result<()> {
     let limits = state.options.limits.clone();
     let behind_proxy = state.options.trust_forwarded_for;
-    let retention = tokio::spawn(apply_retention_daily(state.store.clone()));
+    // In a set of its own, which aborts it when dropped: a serve_on that is itself
+    // aborted (a test's crash) ends its retention loop too, not only a graceful stop.
+    let mut background = tokio::task::JoinSet::new();
+    background.spawn(apply_retention_daily(state.store.clone()));
     let app = router(state);
     let connections = PerClient::default();
     let open = Arc::new(tokio::sync::Semaphore::new(limits.connections));
@@ -262,7 +265,7 @@ pub async fn serve_on(
         });
     }
     drop(listener);
-    retention.abort();
+    background.abort_all();
     tokio::select! {
         _ = graceful.shutdown() => {}
         _ = tokio::time::sleep(limits.shutdown_grace) => {

@@ -113,3 +113,32 @@ async fn warming(url: &str) {
     assert_eq!(app.get(&format!("/api/p/{token}")).await.status, StatusCode::OK);
     assert_eq!(app.state.plans.computed(), cells as u64, "warm: nothing computed again");
 }
+
+/// A server stopped as a crash would (its accept loop aborted, as `LiveServer::stop`
+/// does) leaves none of its tasks running: the daily retention loop it started ends
+/// with it. Before, each stop left one behind, holding a connection pool.
+#[tokio::test(flavor = "current_thread")]
+async fn a_crashed_server_leaves_no_task_running() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = TestApp::at(&format!("sqlite://{}", dir.path().join("t.db").display()), 8).await;
+    let alive = || tokio::runtime::Handle::current().metrics().num_alive_tasks();
+    let settle = || async {
+        for _ in 0..20 {
+            tokio::task::yield_now().await;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    };
+    settle().await;
+    let before = alive();
+    let mut server = LiveServer::start(app.state.clone()).await;
+    settle().await;
+    assert!(alive() > before, "the server runs tasks of its own");
+    for _ in 0..3 {
+        server.stop().await;
+        server.restart().await;
+        settle().await;
+    }
+    server.stop().await;
+    settle().await;
+    assert_eq!(alive(), before, "tasks left running after the server stopped");
+}
