@@ -218,28 +218,51 @@ impl Store {
                 )));
             }
         }
-        // A replacement keeps the record (and its id) and points it at the new file.
-        let sql = if existing.is_some() {
-            "UPDATE uploaded_models SET owner_id = $1, name = $2, blake3 = $3, bytes = $4, vertices = $5, \
-             triangles = $6, meshes = $7, ignored = $8, created_at = $9 WHERE id = $10 RETURNING id"
-        } else {
-            "INSERT INTO uploaded_models (owner_id, name, blake3, bytes, vertices, triangles, meshes, ignored, \
-             created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id"
+        self.record_model(existing, owner, m, taken).await
+    }
+
+    /// Writes the upload's record: a replacement (`existing`) keeps the record, and its
+    /// id, and points it at the new file. A record deleted since the caller looked
+    /// (`existing` no longer there) leaves the name free, so the upload becomes a new
+    /// record rather than an error; a name taken meanwhile is [`StoreError::Conflict`].
+    async fn record_model(
+        &self,
+        existing: Option<i64>,
+        owner: Option<i64>,
+        m: &NewModel<'_>,
+        taken: impl Fn() -> String,
+    ) -> Result<i64, StoreError> {
+        let bind = |sql: &'static str| {
+            sqlx::query_scalar::<_, i64>(sql)
+                .bind(owner)
+                .bind(m.name)
+                .bind(m.blake3)
+                .bind(m.bytes)
+                .bind(m.vertices)
+                .bind(m.triangles)
+                .bind(m.meshes)
+                .bind(m.ignored)
+                .bind(now_rfc3339())
         };
-        let mut q = sqlx::query_scalar::<_, i64>(sql)
-            .bind(owner)
-            .bind(m.name)
-            .bind(m.blake3)
-            .bind(m.bytes)
-            .bind(m.vertices)
-            .bind(m.triangles)
-            .bind(m.meshes)
-            .bind(m.ignored)
-            .bind(now_rfc3339());
         if let Some(id) = existing {
-            q = q.bind(id);
+            let replaced = bind(
+                "UPDATE uploaded_models SET owner_id = $1, name = $2, blake3 = $3, bytes = $4, vertices = $5, \
+                 triangles = $6, meshes = $7, ignored = $8, created_at = $9 WHERE id = $10 RETURNING id",
+            )
+            .bind(id)
+            .fetch_optional(&self.writes)
+            .await;
+            if let Some(id) = conflict_if_taken(replaced, &taken)? {
+                return Ok(id);
+            }
         }
-        conflict_if_taken(q.fetch_one(&self.writes).await, taken)
+        let inserted = bind(
+            "INSERT INTO uploaded_models (owner_id, name, blake3, bytes, vertices, triangles, meshes, ignored, \
+             created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) RETURNING id",
+        )
+        .fetch_one(&self.writes)
+        .await;
+        conflict_if_taken(inserted, taken)
     }
 
     /// Deletes an uploaded model: its owner or an administrator, and only while no
@@ -345,5 +368,44 @@ mod tests {
         assert_eq!(upload_hash("models/uploads/../x.obj"), None);
         assert_eq!(upload_hash(&format!("models/uploads/{}.obj", "A".repeat(64))), None);
         assert_eq!(upload_hash("models/bunny.obj"), None);
+    }
+
+    /// The race `add_model` met: the record it found was deleted before its UPDATE. The
+    /// name is free then, and the upload becomes a new record (before: RowNotFound, a
+    /// 500); a name taken again meanwhile is a conflict, not a second record.
+    #[tokio::test]
+    async fn a_replacement_whose_record_was_deleted_meanwhile_is_a_new_record() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&format!("sqlite://{}", dir.path().join("m.db").display()))
+            .await
+            .unwrap();
+        let h = "b".repeat(64);
+        let m = NewModel {
+            name: "scan",
+            blake3: &h,
+            bytes: 10,
+            vertices: 3,
+            triangles: 1,
+            meshes: 1,
+            ignored: "[]",
+        };
+        let owner = Some(store.create_experimenter("e@example.org", "x", false).await.unwrap().id);
+        let taken = || "taken".to_string();
+        let gone = 4242;
+        let id = store.record_model(Some(gone), owner, &m, taken).await.unwrap();
+        assert_ne!(id, gone);
+        let named: Vec<i64> = sqlx::query_scalar("SELECT id FROM uploaded_models WHERE name = 'scan'")
+            .fetch_all(&store.pool)
+            .await
+            .unwrap();
+        assert_eq!(named, [id]);
+        // The same owner's name, taken by then: refused, and still one record.
+        let again = store.record_model(Some(gone + 1), owner, &m, taken).await;
+        assert!(
+            matches!(again, Err(StoreError::Conflict(ref t)) if t == "taken"),
+            "{again:?}"
+        );
+        // A live replacement keeps its id.
+        assert_eq!(store.record_model(Some(id), owner, &m, taken).await.unwrap(), id);
     }
 }
