@@ -277,16 +277,19 @@ pub(crate) fn a_study_is_shown_configured_and_prerendered() {
     );
 
     let cache = tmp.path().join("cache");
-    let o = diaphane(&[
-        "study",
-        "prerender",
-        "small",
-        "--reference",
-        "--cache",
-        cache.to_str().unwrap(),
-        "--database",
-        &db,
-    ]);
+    let prerender = || {
+        diaphane(&[
+            "study",
+            "prerender",
+            "small",
+            "--reference",
+            "--cache",
+            cache.to_str().unwrap(),
+            "--database",
+            &db,
+        ])
+    };
+    let o = prerender();
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
     // Four methods × (shape, depth, text, and their practice scenes) = 24 distinct stimuli.
@@ -298,20 +301,7 @@ pub(crate) fn a_study_is_shown_configured_and_prerendered() {
     let files: Vec<_> = std::fs::read_dir(&cache).unwrap().map(|e| e.unwrap().path()).collect();
     let with = |ext: &str| files.iter().filter(|p| p.extension().is_some_and(|e| e == ext)).count();
     assert_eq!((with("png"), with("json"), files.len()), (24, 24, 48));
-    let again = String::from_utf8_lossy(
-        &diaphane(&[
-            "study",
-            "prerender",
-            "small",
-            "--reference",
-            "--cache",
-            cache.to_str().unwrap(),
-            "--database",
-            &db,
-        ])
-        .stdout,
-    )
-    .into_owned();
+    let again = String::from_utf8_lossy(&prerender().stdout).into_owned();
     assert_eq!(again.matches("(cached)").count(), 24, "{again}");
 }
 

@@ -12,7 +12,7 @@ use sqlx::any::AnyRow;
 use super::Store;
 use crate::export::{
     Column, CsvSink, Derived, ExportError, ExportOptions, Identifying, Kind, PARTICIPANT_COLUMNS, Source,
-    TRIAL_COLUMNS, WriteSink, columns_of, deidentified, method_name, opt_f64, opt_i64, stream_csv,
+    TRIAL_COLUMNS, Table, WriteSink, columns_of, deidentified, method_name, opt_f64, opt_i64, stream_csv,
 };
 
 /// What every export's statement selects after its table's stored columns: the
@@ -128,29 +128,60 @@ impl Store {
         sink: &mut impl CsvSink,
         opts: ExportOptions,
     ) -> Result<u64, ExportError> {
+        self.export_table_to(slug, Table::Trials, sink, opts).await
+    }
+
+    /// `participants.csv` into a sink, streamed from the database; with
+    /// `include_pilots`, the pilot runs too, and a `pilot` column.
+    pub async fn export_participants_to(
+        &self,
+        slug: &str,
+        sink: &mut impl CsvSink,
+        opts: ExportOptions,
+    ) -> Result<u64, ExportError> {
+        self.export_table_to(slug, Table::Participants, sink, opts).await
+    }
+
+    /// One of a study's files into a sink: its table's statement over `from` (`$1` the
+    /// study, `$2` 1 to include pilot runs, `$3` one participant or 0 for all), each row
+    /// written as [`fields`] makes it.
+    async fn export_table_to(
+        &self,
+        slug: &str,
+        file: Table,
+        sink: &mut impl CsvSink,
+        opts: ExportOptions,
+    ) -> Result<u64, ExportError> {
         let study = self.study(slug).await?;
-        let sql = statement(
-            TRIAL_COLUMNS,
-            &INPUTS,
-            "FROM trials t JOIN participants p ON p.id = t.participant_id \
-             WHERE p.study_id = $1 AND (p.pilot = 0 OR $2 = 1) AND ($3 = 0 OR p.id = $3) ORDER BY t.id",
-        );
+        let (table, from) = match file {
+            Table::Trials => (
+                TRIAL_COLUMNS,
+                "FROM trials t JOIN participants p ON p.id = t.participant_id \
+                 WHERE p.study_id = $1 AND (p.pilot = 0 OR $2 = 1) AND ($3 = 0 OR p.id = $3) ORDER BY t.id",
+            ),
+            Table::Participants => (
+                PARTICIPANT_COLUMNS,
+                "FROM participants p WHERE p.study_id = $1 AND (p.pilot = 0 OR $2 = 1) AND ($3 = 0 OR p.id = $3) \
+                 ORDER BY p.id",
+            ),
+        };
         // Made only of the column table's constant expressions: no value of anyone's.
-        let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
+        let rows = sqlx::query(sqlx::AssertSqlSafe(statement(table, &INPUTS, from)))
             .bind(study.id)
             .bind(i64::from(opts.include_pilots))
             .bind(opts.participant.unwrap_or(0))
             .fetch(&self.pool);
-        let columns = columns_of(TRIAL_COLUMNS, opts);
-        let out = left_out(TRIAL_COLUMNS, &columns);
+        let columns = columns_of(table, opts);
+        let out = left_out(table, &columns);
         let language = study.language().code();
         stream_csv(sink, &columns, opts, rows, |r| {
-            fields(TRIAL_COLUMNS, &out, r, opts, |d| {
+            fields(table, &out, r, opts, |d| {
                 Ok(match d {
                     Derived::Study => study.slug.clone(),
-                    Derived::Method => method_name(&study, method_index(TRIAL_COLUMNS, r)?).to_string(),
+                    Derived::Method => method_name(&study, method_index(table, r)?).to_string(),
                     Derived::Language => language.to_string(),
-                    Derived::AttentionFailed => {
+                    // Only trials.csv has the column (its inputs are trial columns).
+                    Derived::AttentionFailed if file == Table::Trials => {
                         let part = Part::parse(&r.try_get::<String, _>(PART_AT)?);
                         let failed = match (r.try_get::<i64, _>(CHECK_AT)?, part) {
                             (1, Some(p)) => attention_failed_values(
@@ -162,43 +193,6 @@ impl Store {
                         };
                         opt_i64(failed.map(i64::from))
                     }
-                })
-            })
-        })
-        .await
-    }
-
-    /// `participants.csv` into a sink, streamed from the database; with
-    /// `include_pilots`, the pilot runs too, and a `pilot` column.
-    pub async fn export_participants_to(
-        &self,
-        slug: &str,
-        sink: &mut impl CsvSink,
-        opts: ExportOptions,
-    ) -> Result<u64, ExportError> {
-        let study = self.study(slug).await?;
-        let sql = statement(
-            PARTICIPANT_COLUMNS,
-            &INPUTS,
-            "FROM participants p WHERE p.study_id = $1 AND (p.pilot = 0 OR $2 = 1) AND ($3 = 0 OR p.id = $3) \
-             ORDER BY p.id",
-        );
-        // Made only of the column table's constant expressions: no value of anyone's.
-        let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(study.id)
-            .bind(i64::from(opts.include_pilots))
-            .bind(opts.participant.unwrap_or(0))
-            .fetch(&self.pool);
-        let columns = columns_of(PARTICIPANT_COLUMNS, opts);
-        let out = left_out(PARTICIPANT_COLUMNS, &columns);
-        let language = study.language().code();
-        stream_csv(sink, &columns, opts, rows, |r| {
-            fields(PARTICIPANT_COLUMNS, &out, r, opts, |d| {
-                Ok(match d {
-                    Derived::Study => study.slug.clone(),
-                    Derived::Method => method_name(&study, method_index(PARTICIPANT_COLUMNS, r)?).to_string(),
-                    Derived::Language => language.to_string(),
-                    // A trials.csv column: participants.csv has none to work out.
                     Derived::AttentionFailed => String::new(),
                 })
             })

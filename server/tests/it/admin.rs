@@ -528,6 +528,13 @@ async fn every_admin_route_is_guarded(url: &str) {
 
 both_backends!(every_admin_route_is_guarded);
 
+/// The login form posted by `b` with the page's `csrf` (and `next` where given).
+async fn log_in(app: &App, b: &Browser, csrf: &str, email: &str, password: &str, next: Option<&str>) -> Reply {
+    let mut form = vec![("csrf", csrf), ("email", email), ("password", password)];
+    form.extend(next.map(|n| ("next", n)));
+    b.post_raw(app, "/admin/login", &form).await
+}
+
 async fn login_failures(app: &App) {
     app.account("ada@example.org", false).await;
     let page = app
@@ -544,28 +551,8 @@ async fn login_failures(app: &App) {
     };
     let csrf = hidden(&page.text(), "csrf");
     assert_eq!(hidden(&page.text(), "next"), "/admin/studies/x");
-    let wrong = b
-        .post_raw(
-            app,
-            "/admin/login",
-            &[
-                ("csrf", &csrf),
-                ("email", "ada@example.org"),
-                ("password", "not the password"),
-            ],
-        )
-        .await;
-    let unknown = b
-        .post_raw(
-            app,
-            "/admin/login",
-            &[
-                ("csrf", &csrf),
-                ("email", "bob@example.org"),
-                ("password", "not the password"),
-            ],
-        )
-        .await;
+    let wrong = log_in(app, &b, &csrf, "ada@example.org", "not the password", None).await;
+    let unknown = log_in(app, &b, &csrf, "bob@example.org", "not the password", None).await;
     // The same status and words: no telling which addresses have accounts.
     assert_eq!(
         (wrong.status, unknown.status),
@@ -576,46 +563,38 @@ async fn login_failures(app: &App) {
         assert!(set_cookie(&r.headers, "diaphane_admin").is_none());
     }
     // Without the login page's cookie (a cross-site form), nobody is logged in.
-    let forged = Browser::default()
-        .post_raw(
-            app,
-            "/admin/login",
-            &[
-                ("csrf", &csrf),
-                ("email", "ada@example.org"),
-                ("password", "ada@example.org password"),
-            ],
-        )
-        .await;
+    let forged = log_in(
+        app,
+        &Browser::default(),
+        &csrf,
+        "ada@example.org",
+        "ada@example.org password",
+        None,
+    )
+    .await;
     assert_eq!(forged.status, StatusCode::FORBIDDEN);
     // An open redirect is not: `next` stays on the dashboard.
-    let r = b
-        .post_raw(
-            app,
-            "/admin/login",
-            &[
-                ("csrf", &csrf),
-                ("email", "ada@example.org"),
-                ("password", "ada@example.org password"),
-                ("next", "//evil.example/admin"),
-            ],
-        )
-        .await;
+    let r = log_in(
+        app,
+        &b,
+        &csrf,
+        "ada@example.org",
+        "ada@example.org password",
+        Some("//evil.example/admin"),
+    )
+    .await;
     assert_eq!(r.status, StatusCode::SEE_OTHER);
     assert_eq!(r.headers[header::LOCATION], "/admin");
     // A `next` with a line break cannot break the redirect (it was a 500).
-    let r = b
-        .post_raw(
-            app,
-            "/admin/login",
-            &[
-                ("csrf", &csrf),
-                ("email", "ada@example.org"),
-                ("password", "ada@example.org password"),
-                ("next", "/admin/\nx"),
-            ],
-        )
-        .await;
+    let r = log_in(
+        app,
+        &b,
+        &csrf,
+        "ada@example.org",
+        "ada@example.org password",
+        Some("/admin/\nx"),
+    )
+    .await;
     assert_eq!(r.status, StatusCode::SEE_OTHER);
     assert_eq!(r.headers[header::LOCATION], "/admin");
     // Behind an HTTPS proxy the cookies are Secure.
@@ -643,26 +622,10 @@ async fn login_failures(app: &App) {
     // the right password included, whether or not it has an account (429 both ways).
     for email in ["ada@example.org", "carol@example.org"] {
         for _ in 0..5 {
-            let r = b
-                .post_raw(
-                    app,
-                    "/admin/login",
-                    &[("csrf", &csrf), ("email", email), ("password", "a wrong guess")],
-                )
-                .await;
+            let r = log_in(app, &b, &csrf, email, "a wrong guess", None).await;
             assert_eq!(r.status, StatusCode::UNAUTHORIZED);
         }
-        let r = b
-            .post_raw(
-                app,
-                "/admin/login",
-                &[
-                    ("csrf", &csrf),
-                    ("email", email),
-                    ("password", &format!("{email} password")),
-                ],
-            )
-            .await;
+        let r = log_in(app, &b, &csrf, email, &format!("{email} password"), None).await;
         assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS, "{email}");
         let wait: u32 = r.headers[header::RETRY_AFTER].to_str().unwrap().parse().unwrap();
         assert!(wait > 0 && wait <= 900, "{wait}");
