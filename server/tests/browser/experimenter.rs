@@ -48,7 +48,7 @@ pub(crate) async fn experimenter(url: &str) {
         .send_keys("not it")
         .await
         .unwrap();
-    c.find(Locator::Id("login")).await.unwrap().click().await.unwrap();
+    click(&c, "login").await;
     c.wait().for_element(Locator::Id("login-error")).await.unwrap();
     assert!(text("login-error").await.contains("wrong"));
     c.find(Locator::Id("password"))
@@ -57,7 +57,7 @@ pub(crate) async fn experimenter(url: &str) {
         .send_keys("a long enough passphrase")
         .await
         .unwrap();
-    c.find(Locator::Id("login")).await.unwrap().click().await.unwrap();
+    click(&c, "login").await;
     wait_for_path(&c, "/admin").await;
     assert_eq!(text("who").await, "lead@example.org");
 
@@ -67,7 +67,7 @@ pub(crate) async fn experimenter(url: &str) {
     let area = c.find(Locator::Id("recipe")).await.unwrap();
     area.clear().await.unwrap();
     area.send_keys(&recipe.to_string()).await.unwrap();
-    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    click(&c, "generate").await;
     wait_for_path(&c, "/admin/studies/e2e").await;
     assert_eq!(text("study-title").await, TITLE, "markup in a title is text");
     assert_eq!(
@@ -76,10 +76,10 @@ pub(crate) async fn experimenter(url: &str) {
         "nothing else in the tab's title"
     );
     assert_eq!(text("status").await, "draft");
-    c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    click(&c, "open").await;
     // Opening asks first, on a page of its own.
     c.wait().for_element(Locator::Id("confirm")).await.unwrap();
-    c.find(Locator::Id("confirm")).await.unwrap().click().await.unwrap();
+    click(&c, "confirm").await;
     c.wait().for_element(Locator::Id("close")).await.unwrap();
     assert_eq!(text("status").await, "open");
 
@@ -118,14 +118,7 @@ pub(crate) async fn experimenter(url: &str) {
     );
     // Nobody exists until they agree: the page carries no token yet. The participant
     // agrees through the page's own API, with the link's panel id.
-    let token = c
-        .find(Locator::Id("app"))
-        .await
-        .unwrap()
-        .attr("data-token")
-        .await
-        .unwrap()
-        .unwrap();
+    let token = token_on_page(&c).await;
     assert_eq!(token, "");
     let token = c
         .execute(
@@ -382,7 +375,7 @@ pub(crate) async fn experimenter(url: &str) {
         "nothing saved"
     );
     mark_page(&c).await;
-    c.find(Locator::Id("save-rules")).await.unwrap().click().await.unwrap();
+    click(&c, "save-rules").await;
     wait_for_new_page(&c, "/admin/studies/e2e/quality").await;
     assert!(
         text("saved-rules")
@@ -390,7 +383,7 @@ pub(crate) async fn experimenter(url: &str) {
             .contains("median trial time below 10000000 ms")
     );
     mark_page(&c).await;
-    c.find(Locator::Id("apply-rules")).await.unwrap().click().await.unwrap();
+    click(&c, "apply-rules").await;
     let question = c.get_alert_text().await.expect("a confirmation");
     assert!(
         question.contains("Exclude 1 participant from the analysis? The rules name them"),
@@ -437,7 +430,7 @@ pub(crate) async fn experimenter(url: &str) {
     )
     .unwrap();
 
-    c.find(Locator::Id("logout")).await.unwrap().click().await.unwrap();
+    click(&c, "logout").await;
     wait_for_path(&c, "/admin/login").await;
     c.close().await.unwrap();
     drop(server);
@@ -459,7 +452,7 @@ pub(crate) async fn log_in(c: &fantoccini::Client, base: &str, email: &str, pass
         .send_keys(password)
         .await
         .unwrap();
-    c.find(Locator::Id("login")).await.unwrap().click().await.unwrap();
+    click(&c, "login").await;
     wait_for_path(c, "/admin").await;
 }
 
@@ -584,7 +577,7 @@ pub(crate) async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     );
     let yaw = studio_spec(&c).await["camera"]["yaw_deg"].as_f64().unwrap();
     assert!((yaw - -60.0).abs() < 1e-9, "yaw {yaw}");
-    std::fs::write(screens.join("studio-turned.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("studio-turned.png")).await;
     // Each frame says what its scene compiles and its stages' times.
     let stats = c.find(Locator::Id("frame-stats")).await.unwrap().text().await.unwrap();
     assert!(
@@ -669,7 +662,7 @@ pub(crate) async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
         (fogged.clone(), frames),
         "the last good frame stays up"
     );
-    std::fs::write(screens.join("studio-invalid.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("studio-invalid.png")).await;
 
     // 5. Fixed, and saved as a method.
     expr.clear().await.unwrap();
@@ -705,7 +698,7 @@ pub(crate) async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     // The page after a reload lists it too.
     c.refresh().await.unwrap();
     c.wait().for_element(Locator::Css("#saved-methods li a")).await.unwrap();
-    std::fs::write(screens.join("studio-saved.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("studio-saved.png")).await;
 
     // What accuracy costs: every budget against the exact stack, this view's marked.
     click(&c, "measure").await;
@@ -731,7 +724,7 @@ pub(crate) async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     c.execute("document.getElementById('measure').scrollIntoView()", vec![])
         .await
         .unwrap();
-    std::fs::write(screens.join("studio-accuracy.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("studio-accuracy.png")).await;
 
     // 6. The still is `diaphane render`'s composite of the exported spec, byte for byte.
     let still = studio_still_after(&c, 0).await;
@@ -792,7 +785,7 @@ pub(crate) async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     assert_ne!(renamed, labelled);
     assert_eq!(studio_spec(&c).await["labels"][0]["text"], "Ear");
     c.execute("window.scrollTo(0, 0)", vec![]).await.unwrap();
-    std::fs::write(screens.join("studio-label.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("studio-label.png")).await;
 
     // Lights: a second light, turned up, changes the frame.
     let (_, frames, _) = studio_frame(&c).await;
@@ -832,7 +825,7 @@ pub(crate) async fn an_experimenter_designs_a_cue_combination_in_the_studio() {
     let hidden = studio_still_after(&c, frames).await;
     assert_ne!(hidden, adk, "hiding {first} changed the frame");
     assert_eq!(studio_spec(&c).await["meshes"][&first]["visible"], false);
-    std::fs::write(screens.join("studio-meshes.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("studio-meshes.png")).await;
 
     // The 2.5D export downloads (its contents are checked in server/tests/it/admin.rs).
     click(&c, "export-view").await;
@@ -1210,7 +1203,7 @@ pub(crate) async fn an_experimenter_studies_a_method_of_their_own_on_their_own_m
         }
     };
     assert_eq!(drawn("#models img").await, 1);
-    std::fs::write(screens.join("models-uploaded.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("models-uploaded.png")).await;
 
     // 2. Create a study: the saved method and two presets, ticked under their thumbnails.
     c.goto(&format!("{base}/admin")).await.unwrap();
@@ -1241,7 +1234,7 @@ pub(crate) async fn an_experimenter_studies_a_method_of_their_own_on_their_own_m
         c.screenshot().await.unwrap(),
     )
     .unwrap();
-    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    click(&c, "generate").await;
     wait_for_path(&c, "/admin/studies/own-e2e").await;
     let design = c
         .find(Locator::Id("design-summary"))
@@ -1274,7 +1267,7 @@ pub(crate) async fn an_experimenter_studies_a_method_of_their_own_on_their_own_m
         rows[2].starts_with("context-preserving ") && rows[2].contains("bruckner"),
         "{rows:?}"
     );
-    std::fs::write(screens.join("overview-own-method.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("overview-own-method.png")).await;
 
     // 3. Preview it: every scene in every method drawn, then open it.
     c.goto(&format!("{base}/admin/studies/own-e2e/previews")).await.unwrap();
@@ -1307,16 +1300,16 @@ pub(crate) async fn an_experimenter_studies_a_method_of_their_own_on_their_own_m
         "the method of one's own renders its own stimulus"
     );
     c.goto(&format!("{base}/admin/studies/own-e2e")).await.unwrap();
-    c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    click(&c, "open").await;
     // Opening asks first, on a page of its own.
     c.wait().for_element(Locator::Id("confirm")).await.unwrap();
-    c.find(Locator::Id("confirm")).await.unwrap().click().await.unwrap();
+    click(&c, "confirm").await;
     c.wait().for_element(Locator::Id("close")).await.unwrap();
 
     // 4. Three participants take it, one per method (the least-filled cell).
     c.goto(&format!("{base}/s/own-e2e?pid=own-0")).await.unwrap();
     c.wait().for_element(Locator::Id("consent")).await.unwrap();
-    std::fs::write(screens.join("own-method-consent.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("own-method-consent.png")).await;
     for n in 0..3 {
         // Each from the study's page, through its own API, with its own panel id.
         let token = c
@@ -1392,7 +1385,7 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
     let area = c.find(Locator::Id("recipe")).await.unwrap();
     area.clear().await.unwrap();
     area.send_keys(&recipe.to_string()).await.unwrap();
-    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    click(&c, "generate").await;
     c.wait().for_element(Locator::Id("recipe-problem")).await.unwrap();
     let kept = c
         .find(Locator::Id("recipe"))
@@ -1409,14 +1402,14 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
         problem.text().await.unwrap().contains("models/adr1.obj"),
         "the models that exist are offered"
     );
-    std::fs::write(screens.join("desktop-recipe-error.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("desktop-recipe-error.png")).await;
     // Corrected in place.
     let area = c.find(Locator::Id("recipe")).await.unwrap();
     area.clear().await.unwrap();
     area.send_keys(&recipe.to_string().replace("adr2", "adr1"))
         .await
         .unwrap();
-    c.find(Locator::Id("generate")).await.unwrap().click().await.unwrap();
+    click(&c, "generate").await;
     wait_for_path(&c, "/admin/studies/pilot").await;
 
     // 1. Pilot the draft, in the cell of row 2 with opaque.
@@ -1426,7 +1419,7 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
         .click()
         .await
         .unwrap();
-    c.find(Locator::Id("pilot")).await.unwrap().click().await.unwrap();
+    click(&c, "pilot").await;
     wait_for_path(&c, "/s/pilot").await;
     c.wait().for_element(Locator::Id("consent")).await.unwrap();
     let consent = c
@@ -1447,17 +1440,10 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
     );
     assert!(consent["recorded"].as_array().unwrap().len() >= 5, "{consent}");
     assert!(!consent["text"].as_str().unwrap().contains("nothing else"));
-    std::fs::write(screens.join("desktop-pilot-consent.png"), c.screenshot().await.unwrap()).unwrap();
-    c.find(Locator::Id("consent")).await.unwrap().click().await.unwrap();
+    screenshot(&c, &screens.join("desktop-pilot-consent.png")).await;
+    click(&c, "consent").await;
     c.wait().for_element(Locator::Id("age")).await.unwrap();
-    let token = c
-        .find(Locator::Id("app"))
-        .await
-        .unwrap()
-        .attr("data-token")
-        .await
-        .unwrap()
-        .unwrap();
+    let token = token_on_page(&c).await;
     let p = store.participant(&token, 0).await.unwrap();
     assert_eq!((p.pilot, p.row, p.method), (true, 1, 1));
     let package = store.export("pilot").await.unwrap();
@@ -1465,7 +1451,7 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
     c.refresh().await.unwrap();
     let told = c.find(Locator::Css("h1")).await.unwrap().text().await.unwrap();
     assert_eq!(told, "Pilot run finished");
-    std::fs::write(screens.join("desktop-pilot-done.png"), c.screenshot().await.unwrap()).unwrap();
+    screenshot(&c, &screens.join("desktop-pilot-done.png")).await;
 
     // 2. In no statistic and no default export; listed as a pilot.
     c.goto(&format!("{base}/admin/studies/pilot")).await.unwrap();
@@ -1508,7 +1494,7 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
     assert!(store.participant(&token, 0).await.is_err(), "the pilot is gone");
 
     // 4. Open it (after the confirmation), take it once for real, read the codebook.
-    c.find(Locator::Id("open")).await.unwrap().click().await.unwrap();
+    click(&c, "open").await;
     c.wait().for_element(Locator::Id("confirm")).await.unwrap();
     let question = c
         .find(Locator::Id("confirm-heading"))
@@ -1518,8 +1504,8 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
         .await
         .unwrap();
     assert!(question.starts_with("Open “Pilot me”"), "{question}");
-    std::fs::write(screens.join("desktop-confirm-open.png"), c.screenshot().await.unwrap()).unwrap();
-    c.find(Locator::Id("confirm")).await.unwrap().click().await.unwrap();
+    screenshot(&c, &screens.join("desktop-confirm-open.png")).await;
+    click(&c, "confirm").await;
     c.wait().for_element(Locator::Id("close")).await.unwrap();
     c.goto(&format!("{base}/s/pilot")).await.unwrap();
     c.wait().for_element(Locator::Id("consent")).await.unwrap();
@@ -1528,19 +1514,12 @@ pub(crate) async fn an_experimenter_pilots_a_draft_deletes_the_pilot_and_opens_t
         .await
         .unwrap();
     assert_eq!(banner, true, "a participant sees no pilot banner");
-    c.find(Locator::Id("consent")).await.unwrap().click().await.unwrap();
+    click(&c, "consent").await;
     // A participant (not a pilot) is shown their resume code first.
     c.wait().for_element(Locator::Id("noted")).await.unwrap();
-    c.find(Locator::Id("noted")).await.unwrap().click().await.unwrap();
+    click(&c, "noted").await;
     c.wait().for_element(Locator::Id("age")).await.unwrap();
-    let token = c
-        .find(Locator::Id("app"))
-        .await
-        .unwrap()
-        .attr("data-token")
-        .await
-        .unwrap()
-        .unwrap();
+    let token = token_on_page(&c).await;
     assert!(!store.participant(&token, 0).await.unwrap().pilot);
     answer_all_and_finish(&c, &package, &token, "real").await;
 

@@ -187,6 +187,17 @@ pub(crate) async fn wait_for_new_page(c: &fantoccini::Client, path: &str) {
     }
 }
 
+/// The window as it is, as a PNG at `path`.
+pub(crate) async fn screenshot(c: &fantoccini::Client, path: &std::path::Path) {
+    std::fs::write(path, c.screenshot().await.unwrap()).unwrap();
+}
+
+/// The participant's token, from the page's `#app` (once they have joined).
+pub(crate) async fn token_on_page(c: &fantoccini::Client) -> String {
+    let app = c.find(Locator::Id("app")).await.unwrap();
+    app.attr("data-token").await.unwrap().expect("the page has a token")
+}
+
 /// A full-page screenshot (CDP `captureBeyondViewport`), for pages longer than a window.
 pub(crate) async fn full_page(c: &fantoccini::Client, path: &std::path::Path) {
     let shot = c
