@@ -452,7 +452,7 @@ pub(crate) async fn log_in(c: &fantoccini::Client, base: &str, email: &str, pass
         .send_keys(password)
         .await
         .unwrap();
-    click(&c, "login").await;
+    click(c, "login").await;
     wait_for_path(c, "/admin").await;
 }
 

@@ -815,30 +815,15 @@ async fn settings_and_members(app: &App, owner: &Browser) {
     );
 
     // Members: the last owner stays; an unknown address is 404.
-    let r = owner
-        .post(
-            app,
-            "/admin/studies/study-a/members",
-            &[("email", "owner@example.org"), ("role", "member")],
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::CONFLICT);
-    let r = owner
-        .post(
-            app,
-            "/admin/studies/study-a/members",
-            &[("email", "nobody@example.org"), ("role", "member")],
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::NOT_FOUND);
-    let r = owner
-        .post(
-            app,
-            "/admin/studies/study-a/members",
-            &[("email", "member@example.org"), ("role", "member")],
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER);
+    for (email, status) in [
+        ("owner@example.org", StatusCode::CONFLICT),
+        ("nobody@example.org", StatusCode::NOT_FOUND),
+        ("member@example.org", StatusCode::SEE_OTHER),
+    ] {
+        let form = [("email", email), ("role", "member")];
+        let r = owner.post(app, "/admin/studies/study-a/members", &form).await;
+        assert_eq!(r.status, status, "making {email} a member");
+    }
 }
 
 /// Opens study-a and sends four participants through it; returns their ids.
