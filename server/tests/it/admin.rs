@@ -573,30 +573,21 @@ async fn login_failures(app: &App) {
     )
     .await;
     assert_eq!(forged.status, StatusCode::FORBIDDEN);
-    // An open redirect is not: `next` stays on the dashboard.
-    let r = log_in(
-        app,
-        &b,
-        &csrf,
-        "ada@example.org",
-        "ada@example.org password",
-        Some("//evil.example/admin"),
-    )
-    .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER);
-    assert_eq!(r.headers[header::LOCATION], "/admin");
-    // A `next` with a line break cannot break the redirect (it was a 500).
-    let r = log_in(
-        app,
-        &b,
-        &csrf,
-        "ada@example.org",
-        "ada@example.org password",
-        Some("/admin/\nx"),
-    )
-    .await;
-    assert_eq!(r.status, StatusCode::SEE_OTHER);
-    assert_eq!(r.headers[header::LOCATION], "/admin");
+    // An open redirect is not: `next` stays on the dashboard. Nor can a `next` with a
+    // line break break the redirect (it was a 500).
+    for next in ["//evil.example/admin", "/admin/\nx"] {
+        let r = log_in(
+            app,
+            &b,
+            &csrf,
+            "ada@example.org",
+            "ada@example.org password",
+            Some(next),
+        )
+        .await;
+        assert_eq!(r.status, StatusCode::SEE_OTHER, "{next:?}");
+        assert_eq!(r.headers[header::LOCATION], "/admin", "{next:?}");
+    }
     // Behind an HTTPS proxy the cookies are Secure.
     let page = app
         .send(
