@@ -411,8 +411,9 @@ const fn same(a: &str, b: &str) -> bool {
     true
 }
 
-/// Where the column `name` is in a CSV header, a byte-order mark before the first name
-/// ignored (Excel writes one when it saves UTF-8): how every reader finds its columns.
+/// Where the column `name` is in a CSV header, a byte-order mark at the start of a name
+/// ignored (Excel writes one before the first when it saves UTF-8): how every reader
+/// finds its columns.
 pub fn position<'h>(header: impl IntoIterator<Item = &'h str>, name: &str) -> Option<usize> {
     header
         .into_iter()

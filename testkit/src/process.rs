@@ -93,12 +93,19 @@ impl Process {
     /// by the kernel as it binds, so that no other test can take the port between a
     /// test choosing it and the server binding it (what a port chosen ahead could not
     /// promise). An error, with the log, if the process ended or the time ran out.
+    /// (`TempPostgres`, `TempS3` and the browser tests' chromedriver still take a port
+    /// chosen ahead: those servers cannot bind port 0 and say which they got.)
     pub fn serving_on(&mut self, within: Duration) -> Result<SocketAddr, String> {
         let deadline = Instant::now() + within;
         loop {
             let log = self.log_text();
-            // The first start's line: a restarted process logs to a new file.
-            if let Some(rest) = log.split("serving on http://").nth(1) {
+            // Only a whole line: a read that meets the line half written (`…:43` of
+            // `…:4321`) would otherwise take a wrong port for the right one.
+            let line = log
+                .split("serving on http://")
+                .nth(1)
+                .and_then(|rest| rest.split_once('\n'));
+            if let Some((rest, _)) = line {
                 let addr = rest.split_whitespace().next().unwrap_or("");
                 return addr
                     .parse()
@@ -153,6 +160,18 @@ mod tests {
         assert!(
             !Path::new(&format!("/proc/{pid}")).exists(),
             "process {pid} outlived its guard"
+        );
+    }
+
+    #[test]
+    fn a_line_still_being_written_is_not_read_as_an_address() {
+        let dir = tempfile::tempdir().unwrap();
+        // Half the line, a pause, then the rest: only the whole line counts.
+        let line = "printf 'serving on http://127.0.0.1:43' >&2; sleep 0.3; printf '21\\n' >&2; exec sleep 60";
+        let mut p = Process::start(Path::new("/bin/sh"), &["-c", line], &[], dir.path().join("sh.log"));
+        assert_eq!(
+            p.serving_on(Duration::from_secs(10)).unwrap(),
+            "127.0.0.1:4321".parse().unwrap()
         );
     }
 

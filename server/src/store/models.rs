@@ -224,7 +224,10 @@ impl Store {
     /// Writes the upload's record: a replacement (`existing`) keeps the record, and its
     /// id, and points it at the new file. A record deleted since the caller looked
     /// (`existing` no longer there) leaves the name free, so the upload becomes a new
-    /// record rather than an error; a name taken meanwhile is [`StoreError::Conflict`].
+    /// record rather than an error; a name an owner took meanwhile is
+    /// [`StoreError::Conflict`]. (Owner-less uploads, `diaphane models add` without an
+    /// account, are not unique by name in the database: `UNIQUE (owner_id, name)` lets
+    /// NULL owners repeat, so only `add_model`'s look-up guards them.)
     async fn record_model(
         &self,
         existing: Option<i64>,
