@@ -17,7 +17,9 @@ make -s models >/dev/null
 tmp=$(mktemp -d)
 server=""
 cleanup() {
-  [ -n "$server" ] && kill "$server" 2>/dev/null && wait "$server" 2>/dev/null
+  # `|| true`: under set -e a failed kill or wait would skip the rm (as in
+  # scripts/lib/backend.sh's release_run_cleanup).
+  if [ -n "$server" ]; then kill "$server" 2>/dev/null || true; wait "$server" 2>/dev/null || true; fi
   rm -rf "$tmp"
 }
 trap cleanup EXIT

@@ -98,10 +98,11 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
                 Default::default()
             }
         };
-        let (out, kept) = preview.left_out_and_kept(|who| kept.contains(who));
+        let (out, restored) = preview.left_out_and_kept(|who| kept.contains(who));
         left_out.extend(out.iter().map(|who| who.as_bytes().to_vec()));
-        let kept: Vec<String> = kept.into_iter().map(String::from).collect();
-        exclusions = Some((rules, preview, kept));
+        let out: Vec<String> = out.into_iter().map(String::from).collect();
+        let restored: Vec<String> = restored.into_iter().map(String::from).collect();
+        exclusions = Some((rules, preview, restored, out));
     }
     let data = analysis::read_csv_bytes_without(&input, a.by_model, &left_out)
         .with_context(|| format!("in {}", a.file.display()))?;
@@ -122,22 +123,20 @@ pub fn analyze(a: AnalyzeArgs) -> Result<()> {
     match a.format {
         AnalyzeFormat::Json => {
             let mut json = serde_json::to_value(&report)?;
-            if let (Some((rules, preview, kept)), Some(map)) = (&exclusions, json.as_object_mut()) {
+            if let (Some((rules, preview, kept, out)), Some(map)) = (&exclusions, json.as_object_mut()) {
                 map.insert(
                     "exclusions".into(),
                     // `excluded`/`per_rule`: whom the rules name; `left_out`: those of
                     // them the statistics leave out (all but the kept).
                     serde_json::json!({ "rules": rules, "participants": preview.participants,
                         "excluded": preview.excluded, "per_rule": preview.per_rule,
-                        "kept_despite_rules": kept,
-                        "left_out": preview.excluded.iter().map(|(who, _)| who)
-                            .filter(|who| !kept.contains(who)).collect::<Vec<_>>() }),
+                        "kept_despite_rules": kept, "left_out": out }),
                 );
             }
             println!("{}", serde_json::to_string_pretty(&json)?)
         }
         AnalyzeFormat::Table => {
-            if let Some((rules, preview, kept)) = &exclusions {
+            if let Some((rules, preview, kept, _)) = &exclusions {
                 println!("Exclusion rules: {}", rules.describe().join("; "));
                 println!(
                     "  {} of {} participants named by the rules, {} of them left out below{}; per rule:",

@@ -306,7 +306,9 @@ impl Bunny {
             map: &self.context.map,
             geometry: &self.context.geometry,
         };
-        assert!(verify_scene(&s, &against).is_ok(), "{id} passes the import check");
+        if let Err(e) = verify_scene(&s, &against) {
+            panic!("{id} fails the import check: {e:?}");
+        }
         s
     }
 }
@@ -452,7 +454,7 @@ mod tests {
         assert_eq!((left.side, right.side), (Some(Side::Left), Some(Side::Right)));
         // Each crosses its surface within the limits; their distances differ by the margin.
         for l in [a, b] {
-            assert!((l.depth - l.surface_depth).abs() - l.surface_distance < 1e-12);
+            assert!(((l.depth - l.surface_depth).abs() - l.surface_distance).abs() < 1e-12);
             assert!(l.depth - l.surface_depth <= f.max_behind && l.surface_depth - l.depth <= f.max_in_front);
         }
         assert!((a.surface_distance - b.surface_distance).abs() >= f.depth_margin);

@@ -3,7 +3,7 @@
 //! text answers — get a 2xx or a 4xx with a reason, never a 5xx or a panic; CSV given to
 //! `analyze` is read or refused with the line, and what is read gives a report without
 //! NaN. CI runs 256 cases each (seconds); longer:
-//! `PROPTEST_CASES=100000 cargo test --release -p diaphane-server --test fuzz`.
+//! `PROPTEST_CASES=100000 cargo test --release -p diaphane-server --test it fuzz::`.
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
